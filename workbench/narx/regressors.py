@@ -1,0 +1,130 @@
+"""Regressor matrices: evaluate terms on data, vectorised over samples.
+
+Rows run over k = max_lag .. N-1 (the first ``max_lag`` samples only serve as
+initial conditions); every matrix built for one model uses the same ``start``
+so rows line up.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+
+from workbench.narx.terms import Term
+
+
+def check_signals(signals: Mapping[str, np.ndarray]) -> int:
+    """Validate equal-length, finite 1-D signals; returns N or raises ValueError."""
+    n = None
+    for name, values in signals.items():
+        arr = np.asarray(values)
+        if arr.ndim != 1:
+            raise ValueError(f"signal {name!r} must be 1-D, got shape {arr.shape}")
+        if not np.issubdtype(arr.dtype, np.number):
+            raise ValueError(f"signal {name!r} is not numeric (dtype {arr.dtype})")
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(f"signal {name!r} has a non-finite value ({arr[bad[0]]}) at row {bad[0]}")
+        if n is None:
+            n = arr.shape[0]
+        elif arr.shape[0] != n:
+            raise ValueError(f"signal {name!r} has {arr.shape[0]} samples, expected {n} (mismatched lengths)")
+    if n is None:
+        raise ValueError("no signals given")
+    return n
+
+
+def regressor_matrix(terms: Sequence[Term], signals: Mapping[str, np.ndarray],
+                     start: int | None = None, validate: bool = True) -> np.ndarray:
+    """Evaluate ``terms`` on ``signals``: returns P, shape (N - start, len(terms)).
+
+    ``start`` defaults to the largest lag of the terms. Lagged columns and
+    powers are computed once and shared between terms.
+    """
+    if validate:
+        n = check_signals(signals)
+    else:
+        n = len(next(iter(signals.values())))
+    max_lag = max((t.max_lag for t in terms), default=0)
+    start = max_lag if start is None else start
+    if start < max_lag:
+        raise ValueError(f"start={start} is smaller than the largest lag {max_lag}")
+    rows = n - start
+    if rows <= 0:
+        raise ValueError(f"too few samples: {n} samples for lags up to {start}")
+    for t in terms:
+        for f in t.factors:
+            if f.signal not in signals:
+                raise ValueError(
+                    f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}"
+                )
+    arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
+    cache: dict[tuple[str, int, int], np.ndarray] = {}
+
+    def factor_column(signal: str, lag: int, power: int) -> np.ndarray:
+        key = (signal, lag, power)
+        col = cache.get(key)
+        if col is None:
+            if power == 1:
+                col = arrays[signal][start - lag: n - lag]
+            else:
+                col = factor_column(signal, lag, 1) ** power
+            cache[key] = col
+        return col
+
+    P = np.empty((rows, len(terms)), order="F")
+    prefix: dict[tuple, np.ndarray] = {}
+    for j, t in enumerate(terms):
+        if t.is_constant:
+            P[:, j] = 1.0
+            continue
+        fs = t.factors
+        key = tuple((f.signal, f.lag, f.power) for f in fs[:-1])
+        head = prefix.get(key) if key else None
+        if key and head is None:
+            head = factor_column(*key[0])
+            for k2 in range(1, len(key)):
+                sub = key[: k2 + 1]
+                nxt = prefix.get(sub)
+                if nxt is None:
+                    nxt = head * factor_column(*key[k2])
+                    prefix[sub] = nxt
+                head = nxt
+            prefix[key] = head
+        last = factor_column(fs[-1].signal, fs[-1].lag, fs[-1].power)
+        if head is None:
+            P[:, j] = last
+        else:
+            np.multiply(head, last, out=P[:, j])
+    return P
+
+
+@dataclass(frozen=True)
+class DedupeReport:
+    """Terms removed because their columns equal an earlier term's on the data."""
+
+    kept: tuple[int, ...]
+    removed: tuple[tuple[Term, Term], ...]  # (removed term, identical kept term)
+
+
+def dedupe(terms: Sequence[Term], P: np.ndarray) -> DedupeReport:
+    """Find terms whose columns are identical to an earlier one (e.g. sign(v)^2 = 1).
+
+    ``P`` is (rows, len(terms)); the first occurrence is kept. Comparison is
+    exact (bitwise), which is what a multi-valued signal produces.
+    """
+    if P.shape[1] != len(terms):
+        raise ValueError(f"P has {P.shape[1]} columns for {len(terms)} terms")
+    seen: dict[bytes, int] = {}
+    kept: list[int] = []
+    removed: list[tuple[Term, Term]] = []
+    for j in range(P.shape[1]):
+        key = np.ascontiguousarray(P[:, j]).tobytes()
+        first = seen.get(key)
+        if first is None:
+            seen[key] = j
+            kept.append(j)
+        else:
+            removed.append((terms[j], terms[first]))
+    return DedupeReport(tuple(kept), tuple(removed))
