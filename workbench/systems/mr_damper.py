@@ -1,0 +1,345 @@
+"""Bouc–Wen magnetorheological damper, phenomenological model of Spencer et al. (1997).
+
+Model (units cm, N, s, V), exactly as in DESIGN.md section 2::
+
+    F   = c1*dy + k1*(x - x0)
+    dy  = [alpha*z + c0*dx + k0*(x - y)] / (c0 + c1)
+    dz  = -gamma*|dx - dy|*z*|z|^(n-1) - beta*(dx - dy)*|z|^n + A*(dx - dy)
+    alpha = alpha_a + alpha_b*u,  c1 = c1a + c1b*u,  c0 = c0a + c0b*u
+    du  = -eta*(u - E)
+
+References: B. F. Spencer Jr., S. J. Dyke, M. K. Sain, J. D. Carlson,
+"Phenomenological model for magnetorheological dampers", J. Eng. Mech. 123
+(1997) 230–238; the ``leva_piroddi_2002`` set is the one used by Martins &
+Aguirre, Mech. Syst. Signal Process. 75 (2016) 607–617.
+
+Integration: classical fixed-step RK4 with ``substeps`` sub-steps per sample
+interval. Displacement, velocity and voltage are interpolated *linearly*
+between samples inside the integrator (not held). When ``velocity`` is not
+given it is the second-order central difference of ``x`` (``numpy.gradient``
+with ``edge_order=2``), i.e. consistent with ``x`` to O(dt^2).
+
+Bound on z: for ``beta + gamma > 0`` and ``gamma >= -beta`` the interval
+``|z| <= z_max = (A / (beta + gamma))**(1/n)`` is invariant: at ``z = +z_max``
+``dz = (dx-dy)*(A - (beta+gamma)*z_max^n) = 0`` when ``dx-dy > 0`` and
+``dz = (dx-dy)*2*gamma*A/(beta+gamma) < 0`` when ``dx-dy < 0`` (``gamma > 0``);
+symmetrically at ``-z_max``. With ``z(0) = 0`` the state stays inside.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields
+from typing import Any, Mapping
+
+import numpy as np
+
+__all__ = [
+    "MRDamperParams",
+    "PARAMETER_SETS",
+    "DamperResponse",
+    "resolve_params",
+    "z_max",
+    "simulate",
+    "auto_substeps",
+]
+
+#: Fewest RK4 sub-steps per sample interval chosen by ``substeps=None`` (automatic).
+MIN_AUTO_SUBSTEPS = 4
+#: Target |lambda|*h of the automatic choice (RK4's real stability limit is about 2.78).
+AUTO_LAMBDA_H = 2.0
+
+
+@dataclass(frozen=True)
+class MRDamperParams:
+    """Parameters of the Spencer et al. (1997) model.
+
+    Units: c* in N·s/cm (``*b`` per V), k* in N/cm, x0 in cm, alpha in N/cm
+    (``alpha_b`` per V), gamma and beta in cm^-2 (for n = 2), A dimensionless, eta in 1/s.
+    """
+
+    c0a: float
+    c0b: float
+    k0: float
+    c1a: float
+    c1b: float
+    k1: float
+    x0: float
+    alpha_a: float
+    alpha_b: float
+    gamma: float
+    beta: float
+    A: float
+    n: float
+    eta: float
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            try:
+                fv = float(value)
+            except (TypeError, ValueError):
+                raise ValueError(f"MR damper parameter {f.name!r} must be a number, got {value!r}") from None
+            if not math.isfinite(fv):
+                raise ValueError(f"MR damper parameter {f.name!r} must be finite, got {value!r}")
+            object.__setattr__(self, f.name, fv)
+        if self.n <= 0:
+            raise ValueError(f"MR damper parameter 'n' must be > 0, got {self.n}")
+        if self.beta + self.gamma <= 0:
+            raise ValueError(
+                f"MR damper parameters need beta + gamma > 0, got beta={self.beta}, gamma={self.gamma}"
+            )
+
+    def to_dict(self) -> dict[str, float]:
+        """Plain ``{name: float}`` mapping (JSON friendly)."""
+        return asdict(self)
+
+    @property
+    def z_max(self) -> float:
+        """Invariant bound of |z|: ``(A / (beta + gamma))**(1/n)``."""
+        return z_max(self)
+
+
+PARAMETER_SETS: Mapping[str, MRDamperParams] = {
+    "leva_piroddi_2002": MRDamperParams(
+        c0a=20.2, c0b=2.68, k0=15.0, c1a=350.0, c1b=70.7, k1=5.37, x0=0.0,
+        alpha_a=44.9, alpha_b=638.0, gamma=39.3, beta=39.3, A=47.2, n=2.0, eta=251.0,
+    ),
+    "spencer_1997": MRDamperParams(
+        c0a=21.0, c0b=3.50, k0=46.9, c1a=283.0, c1b=2.95, k1=5.00, x0=14.3,
+        alpha_a=140.0, alpha_b=695.0, gamma=363.0, beta=363.0, A=301.0, n=2.0, eta=190.0,
+    ),
+}
+
+_PARAM_NAMES = tuple(f.name for f in fields(MRDamperParams))
+
+
+def resolve_params(params: str | MRDamperParams | Mapping[str, Any]) -> MRDamperParams:
+    """A parameter-set name, an ``MRDamperParams`` or a full mapping -> ``MRDamperParams``.
+
+    Unknown set names or mapping keys raise ``ValueError`` naming them and listing
+    the allowed ones; a mapping must give every parameter.
+    """
+    if isinstance(params, MRDamperParams):
+        return params
+    if isinstance(params, str):
+        try:
+            return PARAMETER_SETS[params]
+        except KeyError:
+            raise ValueError(
+                f"unknown MR damper parameter set {params!r}; allowed: {sorted(PARAMETER_SETS)}"
+            ) from None
+    if isinstance(params, Mapping):
+        given = {str(k): v for k, v in params.items()}
+        unknown = sorted(set(given) - set(_PARAM_NAMES))
+        if unknown:
+            raise ValueError(
+                f"unknown MR damper parameter(s) {unknown}; allowed: {list(_PARAM_NAMES)}"
+            )
+        missing = [k for k in _PARAM_NAMES if k not in given]
+        if missing:
+            raise ValueError(f"missing MR damper parameter(s) {missing}; required: {list(_PARAM_NAMES)}")
+        return MRDamperParams(**given)
+    raise ValueError(
+        f"params must be a parameter-set name {sorted(PARAMETER_SETS)}, a mapping or MRDamperParams, "
+        f"got {type(params).__name__}"
+    )
+
+
+def z_max(params: str | MRDamperParams | Mapping[str, Any] = "leva_piroddi_2002") -> float:
+    """Bound ``(A / (beta + gamma))**(1/n)`` of the Bouc–Wen state z (see module docstring)."""
+    p = resolve_params(params)
+    return (p.A / (p.beta + p.gamma)) ** (1.0 / p.n)
+
+
+@dataclass(frozen=True)
+class DamperResponse:
+    """Simulated damper record; every array has shape (N,).
+
+    ``force`` [N], ``y`` [cm] (internal displacement), ``z`` [cm] (Bouc–Wen
+    evolutionary variable), ``u`` [V] (filtered voltage), ``velocity`` [cm/s]
+    (the dx/dt used by the integrator at the samples), ``dy`` [cm/s].
+    """
+
+    force: np.ndarray
+    y: np.ndarray
+    z: np.ndarray
+    u: np.ndarray
+    velocity: np.ndarray
+    dy: np.ndarray
+    params: MRDamperParams
+    dt: float
+    substeps: int
+
+
+def _as_signal(a: Any, name: str) -> np.ndarray:
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    bad = np.flatnonzero(~np.isfinite(arr))
+    if bad.size:
+        raise ValueError(f"{name} has a non-finite value {arr[bad[0]]!r} at sample {int(bad[0])}")
+    return arr
+
+
+def simulate(
+    x: Any,
+    voltage: Any,
+    *,
+    dt: float,
+    params: str | MRDamperParams | Mapping[str, Any] = "leva_piroddi_2002",
+    velocity: Any | None = None,
+    substeps: int | None = None,
+    y0: float | None = None,
+    z0: float = 0.0,
+    u0: float | None = None,
+) -> DamperResponse:
+    """Simulate the Spencer et al. (1997) MR damper.
+
+    Args:
+        x: displacement [cm], shape (N,), sampled every ``dt``.
+        voltage: command voltage E [V], shape (N,) or a scalar.
+        dt: sampling step [s], > 0.
+        params: parameter-set name, ``MRDamperParams`` or full mapping.
+        velocity: dx/dt [cm/s], shape (N,); default: central difference of ``x``.
+        substeps: RK4 steps per sample interval (>= 1); ``None`` picks them with
+            ``auto_substeps`` from the stiffness of the record (4 for the default
+            parameters and the paper's random record, about 20 for ``spencer_1997``).
+        y0, z0, u0: initial state; defaults y0 = x[0] (no initial spring force),
+            z0 = 0, u0 = E[0] (filter at rest).
+
+    Returns:
+        ``DamperResponse`` with arrays of shape (N,); ``force[k]`` is F(t_k).
+    """
+    p = resolve_params(params)
+    try:
+        dt_f = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"dt must be a positive number, got {dt!r}") from None
+    if not (dt_f > 0.0 and math.isfinite(dt_f)):
+        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+    if substeps is not None and (
+        isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1
+    ):
+        raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
+    xs = _as_signal(x, "x")
+    n_samples = xs.shape[0]
+    if n_samples < 1:
+        raise ValueError("x must have at least one sample")
+    es = np.asarray(voltage, dtype=float)
+    if es.ndim == 0:
+        es = np.full(n_samples, float(es))
+    es = _as_signal(es, "voltage")
+    if es.shape[0] != n_samples:
+        raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
+    if velocity is None:
+        vs = np.gradient(xs, dt_f, edge_order=2) if n_samples >= 3 else (
+            np.gradient(xs, dt_f) if n_samples == 2 else np.zeros(1)
+        )
+    else:
+        vs = _as_signal(velocity, "velocity")
+        if vs.shape[0] != n_samples:
+            raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
+
+    u_init = float(es[0]) if u0 is None else float(u0)
+    m = int(substeps) if substeps is not None else auto_substeps(
+        p, dt_f, float(np.max(np.abs(vs))), float(min(es.min(), u_init)), float(max(es.max(), u_init))
+    )
+    y, dy, z, u = _integrate(
+        xs.tolist(), vs.tolist(), es.tolist(), dt_f, m, p,
+        float(xs[0]) if y0 is None else float(y0),
+        float(z0),
+        u_init,
+    )
+    y_a = np.array(y)
+    dy_a = np.array(dy)
+    u_a = np.array(u)
+    force = (p.c1a + p.c1b * u_a) * dy_a + p.k1 * (xs - p.x0)
+    return DamperResponse(
+        force=force, y=y_a, z=np.array(z), u=u_a, velocity=np.array(vs, dtype=float), dy=dy_a,
+        params=p, dt=dt_f, substeps=m,
+    )
+
+
+def auto_substeps(p: MRDamperParams, dt: float, v_max: float, u_min: float, u_max: float) -> int:
+    """RK4 sub-steps per interval from a bound of the Jacobian's spectral radius.
+
+    ``lambda = n (beta+gamma) z_max^(n-1) r_max + |A| max(alpha/(c0+c1)) + eta`` with
+    ``r_max = v_max + max(alpha) z_max / min(c0+c1)`` bounding |dx - dy|; returns
+    ``max(MIN_AUTO_SUBSTEPS, ceil(lambda dt / AUTO_LAMBDA_H))``.
+    """
+    zm = z_max(p)
+    us = (u_min, u_max)
+    alpha = [abs(p.alpha_a + p.alpha_b * u) for u in us]
+    csum = [abs(p.c0a + p.c0b * u + p.c1a + p.c1b * u) for u in us]
+    ratio = max(a / c for a, c in zip(alpha, csum))
+    r_max = abs(v_max) + max(alpha) * zm / min(csum)
+    lam = p.n * (p.beta + p.gamma) * zm ** (p.n - 1.0) * r_max + abs(p.A) * ratio + abs(p.eta)
+    return max(MIN_AUTO_SUBSTEPS, int(math.ceil(lam * dt / AUTO_LAMBDA_H)))
+
+
+def _integrate(
+    xs: list[float], vs: list[float], es: list[float], dt: float, m: int,
+    p: MRDamperParams, y: float, z: float, u: float,
+) -> tuple[list[float], list[float], list[float], list[float]]:
+    """RK4 over each sample interval with ``m`` sub-steps; plain scalar floats (fast in CPython).
+
+    Returns lists (N,) of y, dy, z, u at the samples.
+    """
+    c0a, c0b, k0, c1a, c1b = p.c0a, p.c0b, p.k0, p.c1a, p.c1b
+    aa, ab, gam, bet, A, eta = p.alpha_a, p.alpha_b, p.gamma, p.beta, p.A, p.eta
+    n = p.n
+    n_is_2 = n == 2.0
+    nm1 = n - 1.0
+    fabs = math.fabs
+    h = dt / m
+    h2 = 0.5 * h
+    h6 = h / 6.0
+    inv_m = 1.0 / m
+
+    def rhs(x: float, v: float, e: float, y: float, z: float, u: float) -> tuple[float, float, float]:
+        c0 = c0a + c0b * u
+        c1 = c1a + c1b * u
+        dy = ((aa + ab * u) * z + c0 * v + k0 * (x - y)) / (c0 + c1)
+        r = v - dy
+        az = fabs(z)
+        if n_is_2:
+            dz = -gam * fabs(r) * z * az - bet * r * az * az + A * r
+        else:
+            azn1 = az ** nm1
+            dz = -gam * fabs(r) * z * azn1 - bet * r * azn1 * az + A * r
+        return dy, dz, -eta * (u - e)
+
+    n_samples = len(xs)
+    ys = [0.0] * n_samples
+    dys = [0.0] * n_samples
+    zs = [0.0] * n_samples
+    us = [0.0] * n_samples
+    ys[0], zs[0], us[0] = y, z, u
+    dys[0] = rhs(xs[0], vs[0], es[0], y, z, u)[0]
+    for k in range(n_samples - 1):
+        xa, va, ea = xs[k], vs[k], es[k]
+        dxs = (xs[k + 1] - xa) * inv_m
+        dvs = (vs[k + 1] - va) * inv_m
+        des = (es[k + 1] - ea) * inv_m
+        for j in range(m):
+            # inputs at the sub-step start, middle and end (linear interpolation)
+            x1 = xa + j * dxs
+            v1 = va + j * dvs
+            e1 = ea + j * des
+            x2 = x1 + 0.5 * dxs
+            v2 = v1 + 0.5 * dvs
+            e2 = e1 + 0.5 * des
+            x3 = x1 + dxs
+            v3 = v1 + dvs
+            e3 = e1 + des
+            a1, b1, g1 = rhs(x1, v1, e1, y, z, u)
+            a2, b2, g2 = rhs(x2, v2, e2, y + h2 * a1, z + h2 * b1, u + h2 * g1)
+            a3, b3, g3 = rhs(x2, v2, e2, y + h2 * a2, z + h2 * b2, u + h2 * g2)
+            a4, b4, g4 = rhs(x3, v3, e3, y + h * a3, z + h * b3, u + h * g3)
+            y += h6 * (a1 + 2.0 * (a2 + a3) + a4)
+            z += h6 * (b1 + 2.0 * (b2 + b3) + b4)
+            u += h6 * (g1 + 2.0 * (g2 + g3) + g4)
+        k1_ = k + 1
+        ys[k1_], zs[k1_], us[k1_] = y, z, u
+        dys[k1_] = rhs(xs[k1_], vs[k1_], es[k1_], y, z, u)[0]
+    return ys, dys, zs, us
