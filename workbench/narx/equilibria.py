@@ -1,0 +1,178 @@
+"""Equilibria of NARX models for constant inputs, and their stability.
+
+For a polynomial model at steady state every term of a cluster takes the
+same value, so the static model is the polynomial
+ȳ = Σ_Ω Σ_Ω · ȳ^{p_y(Ω)} · Π_i ū_i^{p_i(Ω)} (Aguirre & Billings 1995;
+Martins & Aguirre 2016, Prop. 3.3). Its real roots are the equilibria; each is
+classified by the eigenvalues of the companion Jacobian of the map
+(y(k-1), …, y(k-n_y)) -> y(k) at (ȳ, ū) (eq. 7 of the paper): stable iff all
+|λ| < 1. A multi-valued input φ is given its constant value (e.g. +1 for
+loading, -1 for unloading).
+
+For non-polynomial one-step maps (the RBF baseline) :func:`fixed_points`
+searches a bracket numerically.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+from scipy.optimize import brentq
+
+from workbench.narx.model import PolynomialNARX
+
+
+@dataclass(frozen=True)
+class Equilibrium:
+    """A steady state ȳ for constant inputs ``u`` with its companion-Jacobian eigenvalues."""
+
+    y: float
+    stable: bool
+    eigenvalues: np.ndarray = field(repr=False)
+    u: tuple[float, ...] = ()
+
+    @property
+    def spectral_radius(self) -> float:
+        return float(np.max(np.abs(self.eigenvalues), initial=0.0))
+
+
+def companion_eigenvalues(lag_gradient: Sequence[float]) -> np.ndarray:
+    """Eigenvalues of the companion matrix whose first row is ∂y(k)/∂y(k-i), i = 1..n_y."""
+    a = np.asarray(lag_gradient, dtype=float).reshape(-1)
+    n = a.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=complex)
+    C = np.zeros((n, n))
+    C[0] = a
+    C[1:, :-1] = np.eye(n - 1)
+    return np.linalg.eigvals(C).astype(complex)
+
+
+def _input_vector(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+    if isinstance(u_bar, Mapping):
+        missing = [k for k in model.inputs if k not in u_bar]
+        extra = [k for k in u_bar if k not in model.inputs]
+        if missing or extra:
+            raise ValueError(f"constant inputs must name exactly {list(model.inputs)}; missing {missing}, unknown {extra}")
+        u = np.array([float(u_bar[k]) for k in model.inputs])
+    else:
+        u = np.asarray(u_bar, dtype=float).reshape(-1)
+        if u.shape[0] != len(model.inputs):
+            raise ValueError(f"expected {len(model.inputs)} constant inputs {list(model.inputs)}, got {u.shape[0]}")
+    if not np.all(np.isfinite(u)):
+        raise ValueError(f"constant inputs must be finite, got {u.tolist()}")
+    return u
+
+
+def static_polynomial(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+    """Coefficients c_p (low to high degree) of F(ȳ) = Σ_p c_p ȳ^p, the static model at ``u_bar``.
+
+    Built from the cluster coefficients (lags are irrelevant at steady state).
+    """
+    u = _input_vector(model, u_bar)
+    values = dict(zip(model.inputs, u))
+    coef = np.zeros(1 + max([0] + [c.power_of(model.output) for c in model.clusters()]))
+    for cl, sigma in model.clusters().items():
+        v = sigma
+        for s, p in cl.powers:
+            if s != model.output:
+                v *= values[s] ** p
+        coef[cl.power_of(model.output)] += v
+    return coef
+
+
+def lag_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray) -> np.ndarray:
+    """∂y(k)/∂y(k-i) for i = 1..n_y at the steady state (ȳ, ū), shape (n_y,)."""
+    values = dict(zip(model.inputs, u))
+    grad = np.zeros(model.ylag)
+    for t, th in zip(model.terms, model.theta):
+        ys = [f for f in t.factors if f.signal == model.output]
+        if not ys:
+            continue
+        xpart = float(th)
+        for f in t.factors:
+            if f.signal != model.output:
+                xpart *= values[f.signal] ** f.power
+        py = sum(f.power for f in ys)
+        for f in ys:
+            grad[f.lag - 1] += xpart * f.power * y_bar ** (py - 1)
+    return grad
+
+
+def polynomial_equilibria(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float],
+                          *, imag_tol: float = 1e-8) -> list[Equilibrium]:
+    """All real equilibria ȳ = F(ȳ, ū) of a polynomial model, sorted by ȳ.
+
+    Roots of F(ȳ) - ȳ (companion-matrix root finder, then Newton polishing).
+    A static model with F(ȳ) ≡ ȳ (every ȳ an equilibrium) raises ValueError;
+    one with no real root returns an empty list.
+    """
+    u = _input_vector(model, u_bar)
+    coef = static_polynomial(model, u).copy()
+    if coef.shape[0] < 2:
+        coef = np.append(coef, 0.0)
+    coef[1] -= 1.0
+    scale = np.max(np.abs(coef))
+    nz = np.flatnonzero(np.abs(coef) > 1e-14 * max(scale, 1e-300))
+    if scale == 0.0 or nz.size == 0:
+        raise ValueError(f"degenerate static model at u={u.tolist()}: every ȳ is an equilibrium")
+    coef = coef[: nz[-1] + 1]
+    if coef.shape[0] == 1:
+        return []  # a nonzero constant: no equilibrium
+    roots = np.polynomial.polynomial.polyroots(coef)
+    real = roots[np.abs(roots.imag) <= imag_tol * np.maximum(1.0, np.abs(roots))].real
+    dcoef = np.polynomial.polynomial.polyder(coef)
+    out: list[Equilibrium] = []
+    for r in np.unique(real):
+        for _ in range(3):
+            d = np.polynomial.polynomial.polyval(r, dcoef)
+            if d == 0:
+                break
+            r = r - np.polynomial.polynomial.polyval(r, coef) / d
+        eig = companion_eigenvalues(lag_gradient(model, float(r), u))
+        out.append(Equilibrium(float(r), bool(np.all(np.abs(eig) < 1.0)), eig, tuple(u.tolist())))
+    out.sort(key=lambda e: e.y)
+    merged: list[Equilibrium] = []
+    for e in out:  # merge roots that polishing made coincide
+        if merged and abs(e.y - merged[-1].y) <= 1e-12 * max(1.0, abs(e.y)):
+            continue
+        merged.append(e)
+    return merged
+
+
+def fixed_points(step: Callable[[np.ndarray], np.ndarray], bracket: tuple[float, float], *,
+                 lag_gradient: Callable[[float], np.ndarray], n_grid: int = 2001,
+                 xtol: float = 1e-12, u: tuple[float, ...] = ()) -> list[Equilibrium]:
+    """Numeric equilibria of a one-step map with every output lag set to ȳ.
+
+    ``step(ybar)`` maps an array of candidate ȳ (G,) to the next output (G,);
+    roots of step(ȳ) - ȳ are bracketed on a grid of ``n_grid`` points over
+    ``bracket`` and refined with Brent's method; ``lag_gradient(ȳ)`` gives
+    ∂y(k)/∂y(k-i) (n_y,) for the stability test. Roots without a sign change
+    (tangencies) are not found; an empty list means none in the bracket.
+    """
+    lo, hi = float(bracket[0]), float(bracket[1])
+    if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi:
+        raise ValueError(f"bracket must be finite with lo < hi, got {bracket}")
+    if n_grid < 3:
+        raise ValueError(f"n_grid must be >= 3, got {n_grid}")
+    grid = np.linspace(lo, hi, n_grid)
+    h = np.asarray(step(grid), dtype=float) - grid
+    roots: list[float] = []
+    for i in range(n_grid - 1):
+        a, b = h[i], h[i + 1]
+        if not (np.isfinite(a) and np.isfinite(b)):
+            continue
+        if a == 0.0:
+            roots.append(float(grid[i]))
+        elif a * b < 0.0:
+            f = lambda s: float(np.asarray(step(np.array([s])), dtype=float)[0] - s)  # noqa: E731
+            roots.append(float(brentq(f, grid[i], grid[i + 1], xtol=xtol)))
+    if h[-1] == 0.0:
+        roots.append(float(grid[-1]))
+    out = []
+    for r in roots:
+        eig = companion_eigenvalues(lag_gradient(r))
+        out.append(Equilibrium(r, bool(np.all(np.abs(eig) < 1.0)), eig, tuple(u)))
+    return out

@@ -1,0 +1,145 @@
+"""Parameter estimation: least squares and extended least squares (NARMAX).
+
+Extended least squares (Billings 2013, sec. 3.6; Chen, Billings & Luo 1989):
+the residuals of a process-only fit stand in for the unknown noise; noise
+terms (products with at least one lagged residual) are selected by ERR given
+the process terms, and process + noise parameters are re-estimated jointly,
+with the residuals recomputed, until the parameters settle.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Sequence
+
+import numpy as np
+import scipy.linalg
+
+from workbench.narx.candidates import noise_candidate_terms
+from workbench.narx.frols import frols
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
+from workbench.narx.terms import Term
+
+
+def least_squares(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None,
+                  rcond: float = 1e-12) -> np.ndarray:
+    """θ = argmin ||y - Pθ|| for P (N, n), y (N,), by pivoted QR.
+
+    A rank-deficient P raises ValueError naming the dependent column(s).
+    """
+    P = np.asarray(P, dtype=float)
+    y = np.asarray(y, dtype=float)
+    if P.ndim != 2 or y.shape != (P.shape[0],):
+        raise ValueError(f"shapes do not match: P {P.shape}, y {y.shape} (mismatched lengths)")
+    if P.shape[0] < P.shape[1]:
+        raise ValueError(f"too few samples: {P.shape[0]} rows for {P.shape[1]} parameters")
+    for name, arr in (("regressor matrix", P), ("output", y)):
+        bad = np.argwhere(~np.isfinite(arr))
+        if bad.size:
+            raise ValueError(f"{name} has a non-finite value at {tuple(int(v) for v in bad[0])}")
+    if P.shape[1] == 0:
+        return np.zeros(0)
+    Q, R, piv = scipy.linalg.qr(P, mode="economic", pivoting=True, check_finite=False)
+    d = np.abs(np.diag(R))
+    rank = int(np.sum(d > rcond * d[0])) if d[0] > 0 else 0
+    if rank < P.shape[1]:
+        dep = [int(j) for j in piv[rank:]]
+        names = [str(terms[j]) for j in dep] if terms is not None else [f"column {j}" for j in dep]
+        raise ValueError(f"rank-deficient regressor matrix (rank {rank} of {P.shape[1]}): "
+                         f"dependent {', '.join(names)}")
+    z = Q.T @ y
+    theta = np.empty(P.shape[1])
+    theta[piv] = scipy.linalg.solve_triangular(R, z, check_finite=False)
+    return theta
+
+
+@dataclass(frozen=True)
+class ELSResult:
+    """Outcome of extended least squares.
+
+    ``theta`` (n,), ``noise_terms`` / ``noise_theta`` (m,), ``residuals`` (N,)
+    (zero over the initial window), ``history`` (iterations+1, n) process
+    parameters per iteration (row 0: plain LS), ``converged``, ``iterations``.
+    """
+
+    theta: np.ndarray
+    noise_terms: tuple[Term, ...]
+    noise_theta: np.ndarray
+    residuals: np.ndarray
+    history: np.ndarray
+    converged: bool
+    iterations: int
+
+
+def extended_least_squares(terms: Sequence[Term], signals: Mapping[str, np.ndarray], output: str,
+                           inputs: Sequence[str], *, n_noise_terms: int = 5, noise_degree: int = 1,
+                           noise_lag: int = 3, noise_cross_lag: int | None = None,
+                           residual: str = "e", max_iter: int = 20, tol: float = 1e-6,
+                           start: int | None = None) -> ELSResult:
+    """ELS for process ``terms`` on full-length ``signals`` (name -> (N,)).
+
+    Noise candidates: monomials up to ``noise_degree`` of e(k-1..noise_lag)
+    and (for degree > 1) the process signals up to ``noise_cross_lag``, each
+    containing e; ``n_noise_terms`` of them are chosen by ERR after the
+    process terms (``0`` gives plain LS). Iterates until the relative change of
+    the parameters is below ``tol``.
+    """
+    N = check_signals(signals)
+    if residual in signals:
+        raise ValueError(f"signal name {residual!r} is reserved for the residual")
+    y = np.asarray(signals[output], dtype=float)
+    cross = noise_lag if noise_cross_lag is None else noise_cross_lag
+    cand = (noise_candidate_terms(output, list(inputs), residual, cross, cross, noise_lag, noise_degree)
+            if n_noise_terms > 0 else [])
+    L = max([t.max_lag for t in terms] + [t.max_lag for t in cand] + [0])
+    L = L if start is None else max(L, start)
+    if N - L <= len(terms) + n_noise_terms:
+        raise ValueError(f"too few samples: {N} for lags up to {L} and {len(terms) + n_noise_terms} parameters")
+    P = regressor_matrix(terms, signals, start=L, validate=False)
+    target = y[L:]
+    theta = least_squares(P, target, terms)
+    history = [theta]
+    e = np.zeros(N)
+    e[L:] = target - P @ theta
+    if not cand:
+        return ELSResult(theta, (), np.zeros(0), e, np.array(history), True, 0)
+    sig = dict(signals)
+    sig[residual] = e
+    Pe = regressor_matrix(cand, sig, start=L, validate=False)
+    rep = dedupe(cand, Pe)
+    cand = [cand[i] for i in rep.kept]
+    Pe = Pe[:, list(rep.kept)]
+    n_proc = len(terms)
+    sel = frols(np.hstack([P, Pe]), target, list(terms) + cand, n_terms=n_proc + n_noise_terms,
+                preselect=range(n_proc), check_duplicates=False)
+    noise = [t for t in sel.terms[n_proc:]]
+    converged = False
+    it = 0
+    theta_e = np.zeros(len(noise))
+    for it in range(1, max_iter + 1):
+        sig[residual] = e
+        Pn = regressor_matrix(noise, sig, start=L, validate=False) if noise else np.empty((N - L, 0))
+        full = least_squares(np.hstack([P, Pn]), target, list(terms) + noise)
+        new_theta, theta_e = full[:n_proc], full[n_proc:]
+        e = np.zeros(N)
+        e[L:] = target - np.hstack([P, Pn]) @ full
+        change = np.linalg.norm(new_theta - theta) / max(np.linalg.norm(new_theta), 1e-300)
+        theta = new_theta
+        history.append(theta)
+        if change < tol:
+            converged = True
+            break
+    return ELSResult(theta, tuple(noise), theta_e, e, np.array(history), converged, it)
+
+
+def fit_narx(terms: Sequence[Term], signals: Mapping[str, np.ndarray], output: str, inputs: Sequence[str],
+             *, estimator: str = "els", **els_options) -> tuple[PolynomialNARX, ELSResult]:
+    """Estimate a PolynomialNARX with ``estimator`` "ls" or "els" (options of :func:`extended_least_squares`)."""
+    if estimator not in ("ls", "els"):
+        raise ValueError(f"unknown estimator {estimator!r}; allowed: ['ls', 'els']")
+    if estimator == "ls":
+        els_options = {**els_options, "n_noise_terms": 0}
+    res = extended_least_squares(terms, signals, output, inputs, **els_options)
+    model = PolynomialNARX(output, inputs, terms, res.theta, res.noise_terms, res.noise_theta,
+                           els_options.get("residual", "e"))
+    return model, res

@@ -1,0 +1,355 @@
+"""Polynomial NARX(MAX) models: one-step prediction, free-run simulation, clusters.
+
+y(k) = Σ_i θ_i p_i(k) + Σ_j θ^e_j p^e_j(k) + e(k), with process terms p_i of
+lagged output/inputs and noise terms p^e_j containing lagged residuals
+(Billings 2013, ch. 2). Simulation (free run) feeds the simulated output back
+and drops the noise part.
+"""
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from workbench.narx.regressors import regressor_matrix
+from workbench.narx.terms import Cluster, Term
+
+MODEL_KIND = "PolynomialNARX"
+MODEL_VERSION = 1
+
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """Free-run output ``y`` (N,); after a divergence the remaining samples are NaN.
+
+    ``diverged_at`` is the first sample whose value was non-finite or beyond
+    ``bound`` (None when the run stayed bounded).
+    """
+
+    y: np.ndarray
+    diverged: bool
+    diverged_at: int | None
+    bound: float
+    message: str = ""
+
+    @property
+    def success(self) -> bool:
+        return not self.diverged
+
+
+def _as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
+    """Inputs as (N, n_inputs): accepts an array or a mapping name -> (N,)."""
+    if isinstance(u, Mapping):
+        missing = [name for name in inputs if name not in u]
+        if missing:
+            raise ValueError(f"missing input channels {missing}; given {sorted(u)}")
+        u = np.column_stack([np.asarray(u[name], dtype=float) for name in inputs]) if inputs else None
+    arr = np.asarray(u, dtype=float)
+    if arr.ndim == 1 and len(inputs) == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[1] != len(inputs):
+        raise ValueError(f"inputs must have shape (N, {len(inputs)}) for {list(inputs)}, got {arr.shape}")
+    bad = np.argwhere(~np.isfinite(arr))
+    if bad.size:
+        r, c = bad[0]
+        raise ValueError(f"input {inputs[c]!r} has a non-finite value at row {r}")
+    return arr
+
+
+def _fmt(v: float) -> str:
+    return f"{v:.6g}"
+
+
+class PolynomialNARX:
+    """A polynomial NARX(MAX) model.
+
+    ``terms`` (n,) with ``theta`` (n,) form the process part; ``noise_terms``
+    with ``noise_theta`` the moving-average part (signal ``residual``), used by
+    one-step prediction with ``with_noise=True`` and dropped in simulation.
+    """
+
+    def __init__(self, output: str, inputs: Sequence[str], terms: Sequence[Term | str],
+                 theta: Sequence[float], noise_terms: Sequence[Term | str] = (),
+                 noise_theta: Sequence[float] = (), residual: str = "e") -> None:
+        self.output = str(output)
+        self.inputs = tuple(str(s) for s in inputs)
+        self.residual = str(residual)
+        self.terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in terms)
+        self.theta = np.array(theta, dtype=float).reshape(-1)
+        self.noise_terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in noise_terms)
+        self.noise_theta = np.array(noise_theta, dtype=float).reshape(-1)
+        self._validate()
+        self.theta.setflags(write=False)
+        self.noise_theta.setflags(write=False)
+        self._loop = None
+
+    def _validate(self) -> None:
+        known = {self.output, *self.inputs}
+        if len(known) != len(self.inputs) + 1 or self.residual in known:
+            raise ValueError(f"signal names must be distinct: {self.output!r}, {self.inputs}, {self.residual!r}")
+        if len(self.terms) != self.theta.shape[0]:
+            raise ValueError(f"{len(self.terms)} terms but {self.theta.shape[0]} parameters")
+        if len(self.noise_terms) != self.noise_theta.shape[0]:
+            raise ValueError(f"{len(self.noise_terms)} noise terms but {self.noise_theta.shape[0]} noise parameters")
+        for group, allowed in ((self.terms, known), (self.noise_terms, known | {self.residual})):
+            seen = set()
+            for t in group:
+                if t in seen:
+                    raise ValueError(f"duplicate term {str(t)!r}")
+                seen.add(t)
+                unknown = t.signals - allowed
+                if unknown:
+                    raise ValueError(f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(allowed)}")
+                if any(f.signal == self.output and f.lag == 0 for f in t.factors):
+                    raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
+        for t in self.noise_terms:
+            if self.residual not in t.signals:
+                raise ValueError(f"noise term {str(t)!r} has no factor of the residual {self.residual!r}")
+        for name, v in (("theta", self.theta), ("noise_theta", self.noise_theta)):
+            bad = np.flatnonzero(~np.isfinite(v))
+            if bad.size:
+                raise ValueError(f"{name}[{bad[0]}] is not finite ({v[bad[0]]})")
+
+    # -- structure ---------------------------------------------------------
+    @property
+    def max_lag(self) -> int:
+        """Initial-condition window: the largest lag of the process terms (>= 1)."""
+        return max([1] + [t.max_lag for t in self.terms])
+
+    @property
+    def ylag(self) -> int:
+        return max([0] + [f.lag for t in self.terms for f in t.factors if f.signal == self.output])
+
+    @property
+    def n_parameters(self) -> int:
+        return len(self.terms)
+
+    def clusters(self) -> dict[Cluster, float]:
+        """Cluster coefficients Σ_Ω: the sum of the parameters of each cluster's terms."""
+        out: dict[Cluster, float] = defaultdict(float)
+        for t, v in zip(self.terms, self.theta):
+            out[t.cluster] += float(v)
+        return dict(sorted(out.items(), key=lambda kv: (kv[0].degree, str(kv[0]))))
+
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list:
+        """Real equilibria for constant inputs; see :func:`workbench.narx.equilibria.polynomial_equilibria`."""
+        from workbench.narx.equilibria import polynomial_equilibria
+
+        return polynomial_equilibria(self, u_bar)
+
+    # -- evaluation --------------------------------------------------------
+    def _signals(self, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
+        sig = {name: u[:, i] for i, name in enumerate(self.inputs)}
+        sig[self.output] = y
+        return sig
+
+    def predict_one_step(self, u: Any, y: np.ndarray, *, with_noise: bool = False) -> np.ndarray:
+        """One-step-ahead prediction (N,), the first ``max_lag`` samples copied from ``y``.
+
+        Process part only (the NARX predictor) unless ``with_noise``, which adds
+        the noise terms with residuals e(k) = y(k) - ŷ(k) computed recursively.
+        """
+        U = _as_input_matrix(u, self.inputs)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (U.shape[0],):
+            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        L = self.max_lag
+        if U.shape[0] <= L:
+            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {L}")
+        P = regressor_matrix(self.terms, self._signals(U, y), start=L)
+        yhat = y.copy()
+        yhat[L:] = P @ self.theta
+        if with_noise and self.noise_terms:
+            e = np.zeros_like(y)
+            sig = self._signals(U, y)
+            sig[self.residual] = e
+            for k in range(L, y.shape[0]):
+                row = regressor_matrix(self.noise_terms, {n: s[: k + 1] for n, s in sig.items()},
+                                       start=k, validate=False)
+                yhat[k] += float(row[0] @ self.noise_theta)
+                e[k] = y[k] - yhat[k]
+        return yhat
+
+    def _y_groups(self) -> list[tuple[tuple[tuple[int, int], ...], list[int]]]:
+        """Process terms grouped by their output monomial ((lag, power), ...)."""
+        groups: dict[tuple, list[int]] = defaultdict(list)
+        for i, t in enumerate(self.terms):
+            key = tuple((f.lag, f.power) for f in t.factors if f.signal == self.output)
+            groups[key].append(i)
+        return sorted(groups.items())
+
+    def _input_coefficients(self, U: np.ndarray, L: int) -> list[np.ndarray | float]:
+        """For each output monomial, Σ θ_i·(input part of term i) over k (N,), or a float."""
+        N = U.shape[0]
+        sig = {name: U[:, i] for i, name in enumerate(self.inputs)}
+        coeffs: list[np.ndarray | float] = []
+        for _, idx in self._y_groups():
+            xparts = [self.terms[i].without([self.output]) for i in idx]
+            th = self.theta[idx]
+            if all(x.is_constant for x in xparts):
+                coeffs.append(float(th.sum()))
+                continue
+            col = np.zeros(N)
+            Px = regressor_matrix(xparts, sig, start=L, validate=False) if self.inputs else np.ones((N - L, len(idx)))
+            col[L:] = Px @ th
+            coeffs.append(col)
+        return coeffs
+
+    def _constant_groups(self) -> list[float | None]:
+        """Per output monomial: the summed parameter if no term has an input factor, else None."""
+        out: list[float | None] = []
+        for _, idx in self._y_groups():
+            if all(not (self.terms[i].signals - {self.output}) for i in idx):
+                out.append(float(self.theta[idx].sum()))
+            else:
+                out.append(None)
+        return out
+
+    def _compiled_loop(self):
+        """Generated scalar recursion: y(k) = Σ_m c_m(k)·m(y(k-1), ..., y(k-ny)).
+
+        Constant coefficients are inlined as literals; time-varying ones (input
+        parts, precomputed vectorised) are passed as lists. No per-step dispatch
+        over Term objects.
+        """
+        if self._loop is not None:
+            return self._loop
+        groups = self._y_groups()
+        consts = self._constant_groups()
+        ny = max(1, self.ylag)
+        names = [f"c{m}" for m, c in enumerate(consts) if c is None]
+        lines = [f"def _run({', '.join(names + ['y', 'L', 'N', 'bound'])}):"]
+        for lag in range(1, ny + 1):
+            lines.append(f"    y{lag} = y[L - {lag}]")
+        lines.append("    for k in range(L, N):")
+        parts = []
+        for m, (key, _) in enumerate(groups):
+            mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
+            coef = f"c{m}[k]" if consts[m] is None else f"({consts[m]!r})"
+            parts.append(coef + (f"*{mono}" if mono else ""))
+        lines.append("        v = " + (" + ".join(parts) if parts else "0.0"))
+        lines.append("        if not (-bound <= v <= bound):")
+        lines.append("            return k")
+        lines.append("        y[k] = v")
+        if ny > 1:
+            lines.append("        " + ", ".join(f"y{lag}" for lag in range(ny, 0, -1)) + " = "
+                         + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1)) + ", v")
+        else:
+            lines.append("        y1 = v")
+        lines.append("    return -1")
+        namespace: dict[str, Any] = {}
+        exec(compile("\n".join(lines), f"<narx-loop {len(groups)} monomials>", "exec"), namespace)
+        self._loop = namespace["_run"]
+        return self._loop
+
+    def _bound(self, y0: np.ndarray, bound: float | None) -> float:
+        return float(bound) if bound is not None else 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
+
+    def simulate(self, u: Any, y0: Sequence[float], *, bound: float | None = None) -> SimulationResult:
+        """Free run over inputs ``u`` (N, n_inputs); ``y0`` gives y(0..max_lag-1).
+
+        Never raises on divergence: the first sample that is non-finite or
+        exceeds ``bound`` (default 1e6·max(1, |y0|)) is reported and the rest is NaN.
+        """
+        U = _as_input_matrix(u, self.inputs)
+        N, L = U.shape[0], self.max_lag
+        y0 = np.asarray(y0, dtype=float).reshape(-1)
+        if y0.shape[0] < L:
+            raise ValueError(f"y0 has {y0.shape[0]} values, the model needs {L} initial conditions")
+        if not np.all(np.isfinite(y0[:L])):
+            raise ValueError("initial conditions y0 must be finite")
+        if N < L:
+            raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
+        bnd = self._bound(y0[:L], bound)
+        arrays = [c.tolist() for c in self._input_coefficients(U, L) if isinstance(c, np.ndarray)]
+        y = [0.0] * N
+        y[:L] = y0[:L].tolist()
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                at = self._compiled_loop()(*arrays, y, L, N, bnd)
+            except OverflowError:
+                at = -2
+        out = np.array(y, dtype=float)
+        if at == -2:  # float overflow inside a power: find the sample from the partial output
+            finite = np.abs(out[L:]) <= bnd
+            at = L + int(np.argmin(finite)) if not finite.all() else N - 1
+        if at >= 0:
+            out[at:] = np.nan
+            return SimulationResult(out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
+        return SimulationResult(out, False, None, bnd)
+
+    def simulate_batch(self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Free run of B trajectories at once: ``u`` (B, N, n_inputs), ``y0`` (B, max_lag).
+
+        Returns ``y`` (B, N) (NaN after divergence) and ``diverged_at`` (B,) (-1 if bounded).
+        """
+        u = np.asarray(u, dtype=float)
+        y0 = np.asarray(y0, dtype=float)
+        if u.ndim != 3 or u.shape[2] != len(self.inputs):
+            raise ValueError(f"u must have shape (B, N, {len(self.inputs)}), got {u.shape}")
+        B, N, _ = u.shape
+        L = self.max_lag
+        if y0.shape != (B, L):
+            raise ValueError(f"y0 must have shape ({B}, {L}), got {y0.shape}")
+        bnd = self._bound(y0, bound)
+        groups = self._y_groups()
+        coeffs = np.stack([np.broadcast_to(np.asarray(c, dtype=float), (N,)) if not isinstance(c, np.ndarray) else c
+                           for b in range(B) for c in self._input_coefficients(u[b], L)]).reshape(B, len(groups), N)
+        y = np.full((B, N), np.nan)
+        y[:, :L] = y0
+        alive = np.ones(B, dtype=bool)
+        div = np.full(B, -1)
+        with np.errstate(over="ignore", invalid="ignore"):
+            for k in range(L, N):
+                v = np.zeros(B)
+                for m, (key, _) in enumerate(groups):
+                    term = coeffs[:, m, k].copy()
+                    for lag, p in key:
+                        term *= y[:, k - lag] ** p
+                    v += term
+                bad = alive & ~(np.abs(v) <= bnd)
+                div[bad] = k
+                alive &= ~bad
+                v[~alive] = np.nan
+                y[:, k] = v
+        return y, div
+
+    # -- presentation, persistence ----------------------------------------
+    def equation(self, latex: bool = False, digits: int = 4) -> str:
+        """The model as ``y(k) = ...`` (plain text) or LaTeX."""
+        lhs = f"{self.output}_{{k}}" if latex else f"{self.output}(k)"
+        parts = []
+        for t, v in zip(self.terms, self.theta):
+            body = (t.latex() if latex else str(t)) if not t.is_constant else ""
+            coef = f"{abs(v):.{digits}g}"
+            sep = " " if latex else " "
+            parts.append(("- " if v < 0 else "+ ") + coef + (sep + body if body else ""))
+        rhs = " ".join(parts) if parts else "0"
+        if rhs.startswith("+ "):
+            rhs = rhs[2:]
+        return f"{lhs} = {rhs}"
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": MODEL_KIND, "version": MODEL_VERSION, "output": self.output, "inputs": list(self.inputs),
+            "residual": self.residual, "terms": [str(t) for t in self.terms], "theta": self.theta.tolist(),
+            "noise_terms": [str(t) for t in self.noise_terms], "noise_theta": self.noise_theta.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialNARX":
+        if not isinstance(d, Mapping) or d.get("kind") != MODEL_KIND:
+            got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
+            raise ValueError(f"not a {MODEL_KIND} document (kind={got!r})")
+        if d.get("version") != MODEL_VERSION:
+            raise ValueError(f"unsupported {MODEL_KIND} version {d.get('version')!r}; this build reads {MODEL_VERSION}")
+        try:
+            return cls(d["output"], d["inputs"], d["terms"], d["theta"], d.get("noise_terms", ()),
+                       d.get("noise_theta", ()), d.get("residual", "e"))
+        except KeyError as exc:
+            raise ValueError(f"{MODEL_KIND} document lacks key {exc.args[0]!r}") from None
+
+    def __repr__(self) -> str:
+        return f"PolynomialNARX({self.equation()!r})"
