@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Sequence
+from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -38,7 +38,7 @@ class ClusterEvolution:
 
     ``sizes`` (n,) = 1..n; ``clusters`` (c,); ``history`` (n, c): Σ_Ω of the
     model with the first ``sizes[i]`` terms (NaN before Ω's first term enters);
-    ``verdicts`` cluster -> "genuine" | "spurious: ..." | "absent";
+    ``verdicts`` cluster -> "genuine" | "spurious: <reason>" | "absent";
     thresholds as used.
     """
 
@@ -48,6 +48,7 @@ class ClusterEvolution:
     verdicts: dict[Cluster, str]
     zero_rtol: float
     sign_rtol: float
+    zero_atol: float = 0.0
     all_clusters: tuple[Cluster, ...] = field(default=())
 
     @property
@@ -59,12 +60,16 @@ class ClusterEvolution:
         return tuple(c for c in self.clusters if self.verdicts[c].startswith("spurious"))
 
 
-def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float) -> str:
+def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float,
+             scale: float = 1.0, zero_atol: float = 0.0) -> str:
     """Verdict for one coefficient history (NaN before the cluster enters).
 
-    Spurious if the final |Σ| < ``zero_rtol``·max|Σ| (tends to zero), or if,
-    at some size where |Σ| > ``sign_rtol``·max|Σ|, its sign differs from the
-    final sign (changes sign as terms are added).
+    Spurious if it tends to zero: the final |Σ| < ``zero_rtol``·max|Σ|, or
+    the final contribution |Σ|·``scale`` < ``zero_atol`` (``scale`` = RMS of
+    the cluster's unit-delayed regressor / RMS of the output, so the
+    contribution is the cluster's share of the output); or if, at some size
+    where |Σ| > ``sign_rtol``·max|Σ|, its sign differs from the final sign
+    (changes sign as terms are added).
     """
     s = series[np.isfinite(series)]
     if s.size == 0:
@@ -73,6 +78,8 @@ def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float) -> str:
     final = float(s[-1])
     if peak == 0.0 or abs(final) < zero_rtol * peak:
         return f"spurious: tends to zero (final {final:.3g}, peak {peak:.3g})"
+    if abs(final) * scale < zero_atol:
+        return f"spurious: tends to zero (contribution {abs(final) * scale:.3g} < {zero_atol:g} of the output RMS)"
     big = np.abs(s) > sign_rtol * peak
     if np.any(np.sign(s[big]) != np.sign(final)):
         return "spurious: changes sign"
@@ -80,13 +87,15 @@ def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float) -> str:
 
 
 def cluster_evolution(selection: SelectionResult, *, n_max: int | None = None,
-                      zero_rtol: float = 0.1, sign_rtol: float = 0.05,
+                      zero_rtol: float = 0.1, sign_rtol: float = 0.05, zero_atol: float = 0.0,
+                      scales: Mapping[Cluster, float] | None = None,
                       pool: Sequence[Term] = ()) -> ClusterEvolution:
     """Re-estimate the nested models 1..n_max of ``selection`` and classify clusters.
 
     Parameters of each nested model come from the FROLS triangular factor
     (exact least squares, O(n²) each). Clusters of ``pool`` that never enter
-    the ordering are reported as "absent".
+    the ordering are reported as "absent". ``scales`` (cluster -> RMS ratio,
+    see :func:`classify`) enable the absolute ``zero_atol`` test.
     """
     n = len(selection.indices) if n_max is None else min(n_max, len(selection.indices))
     if n < 1:
@@ -99,12 +108,14 @@ def cluster_evolution(selection: SelectionResult, *, n_max: int | None = None,
         th = selection.nested_parameters(size)
         for c, v in cluster_coefficients(terms[:size], th).items():
             hist[size - 1, col[c]] = v
-    verdicts = {c: classify(hist[:, col[c]], zero_rtol, sign_rtol) for c in cl}
+    sc = dict(scales or {})
+    verdicts = {c: classify(hist[:, col[c]], zero_rtol, sign_rtol, sc.get(c, 1.0), zero_atol if scales else 0.0)
+                for c in cl}
     everything = clusters_of(list(pool)) if pool else cl
     for c in everything:
         verdicts.setdefault(c, "absent")
     return ClusterEvolution(np.arange(1, n + 1), tuple(cl), hist, verdicts, zero_rtol, sign_rtol,
-                            tuple(everything))
+                            zero_atol, tuple(everything))
 
 
 def unit_delayed_terms(clusters: Sequence[Cluster]) -> list[Term]:

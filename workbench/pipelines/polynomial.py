@@ -1,0 +1,189 @@
+"""What the classical and cluster-based pipelines share: data -> NARX signals,
+and the fitted polynomial model honouring the pipeline protocol.
+
+Dataset channels map to the paper's notation: output -> ``y``, inputs in
+order -> ``x1, x2, …`` (for the damper: x1 = E, x2 = v, x3 = sign(v)).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from workbench.data import Dataset
+from workbench.narx.candidates import candidate_terms
+from workbench.narx.equilibria import Equilibrium
+from workbench.narx.estimation import ELSResult, fit_narx
+from workbench.narx.frols import SelectionResult, frols
+from workbench.narx.model import PolynomialNARX, SimulationResult
+from workbench.narx.regressors import DedupeReport, dedupe, regressor_matrix
+from workbench.narx.terms import Term
+from workbench.pipelines.base import ModelDescription
+
+OUTPUT = "y"
+FITTED_KIND = "PolynomialFitted"
+FITTED_VERSION = 1
+
+
+def aliases(ds: Dataset) -> dict[str, str]:
+    """Channel name -> NARX signal name (``x1``, ``x2``, …)."""
+    return {name: f"x{i + 1}" for i, name in enumerate(ds.input_names)}
+
+
+def narx_signals(ds: Dataset) -> dict[str, np.ndarray]:
+    """``{"y": output, "x1": first input, ...}``, each (N,)."""
+    sig = {alias: ds.inputs[name] for name, alias in aliases(ds).items()}
+    sig[OUTPUT] = ds.output
+    return sig
+
+
+def multi_valued_channels(ds: Dataset, max_values: int = 3) -> tuple[str, ...]:
+    """Input channels taking at most ``max_values`` distinct values (e.g. sign(v) ∈ {-1, 0, 1})."""
+    return tuple(n for n in ds.input_names if np.unique(ds.inputs[n]).size <= max_values)
+
+
+@dataclass(frozen=True)
+class CandidatePool:
+    """Candidate terms after removing identical columns, with the matrix and target."""
+
+    terms: tuple[Term, ...]
+    P: np.ndarray
+    target: np.ndarray
+    start: int
+    dedupe: DedupeReport
+    n_generated: int
+
+
+def build_pool(terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None = None) -> CandidatePool:
+    """Regressor matrix of ``terms`` with identical columns removed (first kept)."""
+    start = max(t.max_lag for t in terms) if start is None else start
+    P = regressor_matrix(terms, signals, start=start)
+    rep = dedupe(terms, P)
+    kept = list(rep.kept)
+    return CandidatePool(tuple(terms[i] for i in kept), np.asfortranarray(P[:, kept]),
+                         np.asarray(signals[OUTPUT], dtype=float)[start:], start, rep, len(terms))
+
+
+def full_pool(train: Dataset, ylag: int, xlag: int | list, degree: int) -> CandidatePool:
+    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``."""
+    sig = narx_signals(train)
+    terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
+    return build_pool(terms, sig)
+
+
+@dataclass(frozen=True)
+class EstimatorOptions:
+    """Parameter estimation of the selected structure (ELS options of :func:`fit_narx`)."""
+
+    estimator: str = "els"
+    n_noise_terms: int = 5
+    noise_degree: int = 1
+    noise_lag: int = 3
+    max_iter: int = 20
+    tol: float = 1e-6
+
+    def fit(self, terms: Sequence[Term], train: Dataset, start: int) -> tuple[PolynomialNARX, ELSResult]:
+        inputs = [aliases(train)[n] for n in train.input_names]
+        return fit_narx(list(terms), narx_signals(train), OUTPUT, inputs, estimator=self.estimator,
+                        n_noise_terms=self.n_noise_terms, noise_degree=self.noise_degree,
+                        noise_lag=self.noise_lag, max_iter=self.max_iter, tol=self.tol, start=start)
+
+
+def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
+    return frols(pool.P, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
+                 check_duplicates=False)
+
+
+@dataclass
+class PolynomialFitted:
+    """A fitted polynomial NARX model on dataset channels (protocol ``Fitted``).
+
+    ``model`` uses the signals y, x1, …; ``channels`` are the dataset input
+    names in order; ``steps`` holds every intermediate result of the pipeline.
+    """
+
+    pipeline: str
+    model: PolynomialNARX
+    channels: tuple[str, ...]
+    output_name: str
+    multi_valued: tuple[str, ...] = ()
+    steps: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return self.channels
+
+    @property
+    def max_lag(self) -> int:
+        return self.model.max_lag
+
+    def _check(self, ds: Dataset) -> None:
+        if ds.input_names != self.channels:
+            raise ValueError(f"dataset {ds.name!r} has inputs {list(ds.input_names)}, model expects {list(self.channels)}")
+
+    def simulate(self, ds: Dataset) -> SimulationResult:
+        self._check(ds)
+        return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag])
+
+    def predict_one_step(self, ds: Dataset) -> np.ndarray:
+        self._check(ds)
+        return self.model.predict_one_step(ds.input_matrix, ds.output)
+
+    def _u_vector(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[float]:
+        if isinstance(u_bar, Mapping):
+            missing = [c for c in self.channels if c not in u_bar]
+            extra = [c for c in u_bar if c not in self.channels]
+            if missing or extra:
+                raise ValueError(f"constant inputs must name {list(self.channels)}; missing {missing}, unknown {extra}")
+            return [float(u_bar[c]) for c in self.channels]
+        return [float(v) for v in u_bar]
+
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+        return self.model.equilibria(self._u_vector(u_bar))
+
+    def legend(self) -> str:
+        return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
+
+    def describe(self) -> ModelDescription:
+        m = self.model
+        rows = "\n".join(f"| `{t}` | Ω_{{{t.cluster}}} | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        noise = ""
+        if m.noise_terms:
+            noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
+                f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta))
+        clusters = ", ".join(f"Σ_{{{c}}} = {v:+.4g}" for c, v in m.clusters().items())
+        md = (f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
+              f"$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
+              f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n")
+        return ModelDescription("polynomial NARX", m.n_parameters, len(m.terms),
+                                f"{m.equation()}   [{self.legend()}]", md,
+                                {"clusters": {str(c): v for c, v in m.clusters().items()},
+                                 "noise_terms": [str(t) for t in m.noise_terms]})
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"kind": FITTED_KIND, "version": FITTED_VERSION, "pipeline": self.pipeline,
+                "channels": list(self.channels), "output_name": self.output_name,
+                "multi_valued": list(self.multi_valued), "model": self.model.to_dict()}
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialFitted":
+        if not isinstance(d, Mapping) or d.get("kind") != FITTED_KIND:
+            got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
+            raise ValueError(f"not a {FITTED_KIND} document (kind={got!r})")
+        if d.get("version") != FITTED_VERSION:
+            raise ValueError(f"unsupported {FITTED_KIND} version {d.get('version')!r}")
+        return cls(d["pipeline"], PolynomialNARX.from_dict(d["model"]), tuple(d["channels"]),
+                   d["output_name"], tuple(d.get("multi_valued", ())))
+
+
+def validate_common(name: str, ylag: int, xlag: Any, degree: int, n_terms: int, criterion: str, rule: str) -> None:
+    from workbench.narx.criteria import CRITERIA, RULES
+
+    for key, v in (("ylag", ylag), ("degree", degree), ("n_terms", n_terms)):
+        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
+            raise ValueError(f"{name}: {key} must be a positive integer, got {v!r}")
+    if criterion.lower() not in CRITERIA:
+        raise ValueError(f"{name}: unknown criterion {criterion!r}; allowed: {sorted(CRITERIA)}")
+    if rule not in RULES:
+        raise ValueError(f"{name}: unknown rule {rule!r}; allowed: {list(RULES)}")
