@@ -105,15 +105,21 @@ def filtered_noise(
     std: float = 1.0,
     clip: Sequence[float] | None = None,
     numtaps: int | None = None,
+    standardize_from: int = 0,
 ) -> np.ndarray:
     """Low-pass filtered white Gaussian noise, shape (n,).
 
     ``n + numtaps - 1`` standard normal draws are filtered by ``lowpass_fir`` keeping
     only the fully overlapped ('valid') part (no filter start-up transient); the result
-    is standardised to exactly ``mean`` and ``std`` over the n samples, then clipped to
+    is standardised to exactly ``mean`` and ``std`` over samples ``standardize_from:``
+    (e.g. the part kept after a discarded transient), then clipped to
     ``clip = (low, high)`` if given (clipping moves the realised mean/std slightly).
     """
     n = _count(n, "n", 1)
+    if isinstance(standardize_from, bool) or not isinstance(standardize_from, (int, np.integer)) or not (
+        0 <= standardize_from < n - 1
+    ):
+        raise ValueError(f"standardize_from must be an integer in [0, n-2] = [0, {n - 2}], got {standardize_from!r}")
     h = lowpass_fir(cutoff_hz, dt, numtaps)
     try:
         mean_f, std_f = float(mean), float(std)
@@ -132,8 +138,9 @@ def filtered_noise(
     g = as_generator(rng)
     white = g.standard_normal(n + h.shape[0] - 1)
     y = np.convolve(white, h, mode="valid")
-    s = y.std()
-    y = mean_f + std_f * (y - y.mean()) / s if s > 0 else np.full(n, mean_f)
+    ref = y[int(standardize_from):]
+    s = ref.std()
+    y = mean_f + std_f * (y - ref.mean()) / s if s > 0 else np.full(n, mean_f)
     if clip is not None:
         y = np.clip(y, lo, hi)
     return y

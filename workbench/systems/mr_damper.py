@@ -177,7 +177,7 @@ def _as_signal(a: Any, name: str) -> np.ndarray:
         raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
-        raise ValueError(f"{name} has a non-finite value {arr[bad[0]]!r} at sample {int(bad[0])}")
+        raise ValueError(f"{name} has a non-finite value {float(arr[bad[0]])!r} at sample {int(bad[0])}")
     return arr
 
 
