@@ -1,0 +1,88 @@
+import json
+
+import numpy as np
+import pytest
+
+from workbench.narx import PolynomialNARX, Term, regressor_matrix
+
+
+def _model():
+    return PolynomialNARX("y", ["x1", "x2"], ["y(k-1)", "y(k-2)", "x1(k-1)", "y(k-1)*x2(k-2)", "x1(k-3)^2", "1"],
+                          [1.2, -0.5, 0.3, -0.2, 0.1, 0.05])
+
+
+def _inputs(n=300, seed=0):
+    rng = np.random.default_rng(seed)
+    return np.column_stack([rng.uniform(-1, 1, n), np.sign(rng.standard_normal(n))])
+
+
+def test_simulate_equals_hand_written_recursion():
+    m, U = _model(), _inputs()
+    y0 = [0.1, -0.2, 0.05]
+    y = np.zeros(len(U))
+    y[:3] = y0
+    for k in range(3, len(U)):
+        y[k] = (1.2 * y[k - 1] - 0.5 * y[k - 2] + 0.3 * U[k - 1, 0] - 0.2 * y[k - 1] * U[k - 2, 1]
+                + 0.1 * U[k - 3, 0] ** 2 + 0.05)
+    res = m.simulate(U, y0)
+    assert not res.diverged and res.diverged_at is None
+    np.testing.assert_allclose(res.y, y, rtol=1e-13, atol=1e-13)
+    yb, div = m.simulate_batch(np.stack([U, U]), np.array([y0, y0]))
+    np.testing.assert_allclose(yb[1], y, rtol=1e-12, atol=1e-12)
+    assert np.all(div == -1)
+
+
+def test_predict_one_step_equals_regressor_matrix_times_theta():
+    m, U = _model(), _inputs()
+    y = m.simulate(U, [0, 0, 0]).y + 0.01 * np.random.default_rng(1).standard_normal(len(U))
+    P = regressor_matrix(m.terms, {"y": y, "x1": U[:, 0], "x2": U[:, 1]}, start=3)
+    yhat = m.predict_one_step(U, y)
+    np.testing.assert_allclose(yhat[3:], P @ m.theta, rtol=1e-14)
+    np.testing.assert_array_equal(yhat[:3], y[:3])
+
+
+def test_divergence_is_flagged_not_raised():
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)^2", "1"], [2.0, 1.0])
+    res = m.simulate(np.zeros((50, 1)), [1.0])
+    assert res.diverged and res.diverged_at == 4  # 1, 3, 19, 723, 1045459 > 1e6
+    assert np.all(np.isnan(res.y[4:])) and res.y[3] == 723.0
+    lin = PolynomialNARX("y", ["x1"], ["y(k-1)"], [1.5])
+    r2 = lin.simulate(np.zeros((200, 1)), [1.0], bound=1e3)
+    assert r2.diverged and r2.diverged_at == int(np.ceil(np.log(1e3) / np.log(1.5)))
+
+
+def test_json_round_trip_and_equation():
+    m = _model()
+    d = json.loads(json.dumps(m.to_dict()))
+    m2 = PolynomialNARX.from_dict(d)
+    assert m2.terms == m.terms and np.array_equal(m2.theta, m.theta)
+    assert m.equation().startswith("y(k) = 0.05 + 1.2 y(k-1)") or "1.2 y(k-1)" in m.equation()
+    assert "x_{1,k-3}^{2}" in m.equation(latex=True)
+    with pytest.raises(ValueError, match="not a PolynomialNARX document"):
+        PolynomialNARX.from_dict({"kind": "RBF"})
+    with pytest.raises(ValueError, match="unsupported PolynomialNARX version 99"):
+        PolynomialNARX.from_dict({**d, "version": 99})
+
+
+def test_clusters_sum_parameters():
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)", "y(k-2)", "x1(k-1)*y(k-1)", "x1(k-2)*y(k-1)"], [0.5, 0.3, 0.1, -0.4])
+    cl = {str(c): v for c, v in m.clusters().items()}
+    assert cl == pytest.approx({"y": 0.8, "y*x1": -0.3})
+
+
+def test_bad_model_definitions():
+    with pytest.raises(ValueError, match="unknown signal"):
+        PolynomialNARX("y", ["x1"], ["x2(k-1)"], [1.0])
+    with pytest.raises(ValueError, match="2 terms but 1 parameters"):
+        PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)"], [1.0])
+    with pytest.raises(ValueError, match="current output"):
+        PolynomialNARX("y", ["x1"], ["y(k)"], [1.0])
+    with pytest.raises(ValueError, match="theta\\[0\\] is not finite"):
+        PolynomialNARX("y", ["x1"], ["y(k-1)"], [np.nan])
+    m = _model()
+    U = _inputs()
+    U[7, 1] = np.inf
+    with pytest.raises(ValueError, match="input 'x2' has a non-finite value at row 7"):
+        m.simulate(U, [0, 0, 0])
+    with pytest.raises(ValueError, match="needs 3 initial conditions"):
+        m.simulate(_inputs(), [0.0])
