@@ -397,6 +397,8 @@ class Scaling:
     def _map(self, ds: Dataset, forward: bool) -> Dataset:
         scaled = bool(ds.metadata.get("scaled", False))
         if self.kind == "none":
+            if forward:  # identity, but the metadata says so
+                return ds.replace(metadata={**ds.metadata, "scaled": False, "scaling": self.to_dict()})
             return ds
         if forward and scaled:
             raise ValueError(f"dataset {ds.name!r} is already scaled")
@@ -461,12 +463,13 @@ def fingerprint(datasets: Sequence[Dataset], scaling: Scaling) -> str:
     return h.hexdigest()
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class DataBundle:
     """Identification set, ordered validation sets, the scaling and a fingerprint.
 
     ``fingerprint`` is computed from the arrays when empty; a given one that does not
-    match the arrays raises ``ValueError`` (e.g. a corrupted file).
+    match the arrays raises ``ValueError`` (e.g. a corrupted file). Two bundles are
+    equal when their fingerprints are (same arrays, names and scaling).
     """
 
     identification: Dataset
@@ -486,6 +489,12 @@ class DataBundle:
         if self.fingerprint and self.fingerprint != fp:
             raise ValueError(f"fingerprint mismatch: given {self.fingerprint}, arrays give {fp}")
         object.__setattr__(self, "fingerprint", fp)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, DataBundle) and other.fingerprint == self.fingerprint
+
+    def __hash__(self) -> int:
+        return hash(self.fingerprint)
 
     @property
     def datasets(self) -> dict[str, Dataset]:
@@ -800,13 +809,17 @@ class _Columns(Mapping):
     def __iter__(self):
         return iter(self._index)
 
+    @property
+    def n_rows(self) -> int:
+        return len(self._rows)
+
     def __len__(self) -> int:
         return len(self._index)
 
 
 def read_csv(
     path: str | os.PathLike[str], *, columns: Mapping[str, str] | None = None, delimiter: str = ","
-) -> Mapping[str, np.ndarray]:
+) -> "_Columns":
     """Read a CSV with a header row of column names; returns a lazy column mapping.
 
     ``columns`` renames ``{file name: channel name}``. Rows with a wrong number of
@@ -910,7 +923,7 @@ class CSVData:
         if self.scaling not in SCALING_KINDS:
             raise ValueError(f"unknown scaling {self.scaling!r}; allowed: {list(SCALING_KINDS)}")
         cols = read_csv(self.path, columns=dict(self.columns) if self.columns else None, delimiter=self.delimiter)
-        n = len(getattr(cols, "_rows"))
+        n = cols.n_rows
         if n < 2:
             raise ValueError(f"{self.path}: the record has {n} data rows, need at least 2")
         names = list(cols)
