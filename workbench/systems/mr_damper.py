@@ -19,11 +19,12 @@ between samples inside the integrator (not held). When ``velocity`` is not
 given it is the second-order central difference of ``x`` (``numpy.gradient``
 with ``edge_order=2``), i.e. consistent with ``x`` to O(dt^2).
 
-Bound on z: for ``beta + gamma > 0`` and ``gamma >= -beta`` the interval
+Bound on z: for ``A > 0``, ``beta + gamma > 0`` and ``gamma >= 0`` the interval
 ``|z| <= z_max = (A / (beta + gamma))**(1/n)`` is invariant: at ``z = +z_max``
 ``dz = (dx-dy)*(A - (beta+gamma)*z_max^n) = 0`` when ``dx-dy > 0`` and
-``dz = (dx-dy)*2*gamma*A/(beta+gamma) < 0`` when ``dx-dy < 0`` (``gamma > 0``);
-symmetrically at ``-z_max``. With ``z(0) = 0`` the state stays inside.
+``dz = (dx-dy)*2*gamma*A/(beta+gamma) <= 0`` when ``dx-dy < 0``; symmetrically at
+``-z_max``. With ``|z(0)| <= z_max`` (default 0) the exact state stays inside, and
+z_max is reached under sustained motion in one direction (z_max is the fixed point).
 """
 from __future__ import annotations
 
@@ -254,10 +255,10 @@ def simulate(
     dy_a = np.array(dy)
     u_a = np.array(u)
     force = (p.c1a + p.c1b * u_a) * dy_a + p.k1 * (xs - p.x0)
-    return DamperResponse(
-        force=force, y=y_a, z=np.array(z), u=u_a, velocity=np.array(vs, dtype=float), dy=dy_a,
-        params=p, dt=dt_f, substeps=m,
-    )
+    arrays = {"force": force, "y": y_a, "z": np.array(z), "u": u_a, "velocity": np.array(vs, dtype=float), "dy": dy_a}
+    for a in arrays.values():
+        a.setflags(write=False)
+    return DamperResponse(**arrays, params=p, dt=dt_f, substeps=m)
 
 
 def auto_substeps(p: MRDamperParams, dt: float, v_max: float, u_min: float, u_max: float) -> int:
