@@ -1,0 +1,29 @@
+# Main experiment: the classical, cluster-based and RBF pipelines side by side
+# on the same Bouc–Wen MR damper data (Martins & Aguirre 2016).
+# `pipelines` lists the entries of `catalog` to run, in order: any subset, or two
+# variants of one (e.g. pipelines=[cluster,cluster_bic]).
+defaults:
+  - compare_schema
+  - data: mr_damper
+  - system: leva_piroddi_2002
+  - pipeline@catalog.classical: classical
+  - pipeline@catalog.cluster: cluster
+  - pipeline@catalog.cluster_bic: cluster_bic
+  - pipeline@catalog.rbf: rbf
+  - tracking: rerun
+  - optional experiment: null
+  - _self_
+
+seed: 0
+pipelines: [classical, cluster, rbf]
+blas_threads: 1          # small LS problems run fastest single-threaded (and NumPy/SciPy BLAS pools don't fight)
+pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as failed ("timeout")
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

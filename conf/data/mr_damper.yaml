@@ -1,0 +1,20 @@
+# The paper's damper recipe (DESIGN.md section 2); mirrors workbench.data.MRDamperData.
+defaults:
+  - mr_damper_schema
+  - _self_
+params: ${system.params}
+dt: 0.002
+n_samples: 4000
+n_identification: 1500
+transient: 1.0
+cutoff_hz: 6.0
+x_std: 0.35
+e_mean: 1.1
+e_std: 0.4
+e_clip: [0.0, 2.25]
+inputs: [E, v, sign(v)]
+output_noise: 0.05
+input_noise: 0.0
+noise_on_validation: false
+scaling: maxabs
+validation: [random, sine_3hz, sine_1hz, loading_unloading]

@@ -1,0 +1,8 @@
+# @package _global_
+# Noise sweep: python experiments/compare.py -m experiment=noise_sweep
+pipelines: [classical, cluster, rbf]
+hydra:
+  sweeper:
+    params:
+      seed: 0,1,2
+      data.output_noise: 0.0,0.05,0.1

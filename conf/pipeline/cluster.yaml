@@ -1,0 +1,16 @@
+# Section 4.2: term-cluster-based structure selection. Mirrors ClusterPipeline.
+defaults:
+  - cluster_schema
+  - _self_
+name: cluster
+ylag: 3
+xlag: 3
+degree: 3
+n_order: 30
+zero_rtol: 0.1
+sign_rtol: 0.05
+zero_atol: 0.02
+criterion: aic
+rule: min
+estimator: els
+n_noise_terms: 5

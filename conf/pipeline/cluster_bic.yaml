@@ -1,0 +1,6 @@
+# The cluster pipeline sized by BIC instead of AIC (run it beside `cluster`).
+defaults:
+  - cluster
+  - _self_
+name: cluster_bic
+criterion: bic

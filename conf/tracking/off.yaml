@@ -1,0 +1,4 @@
+defaults:
+  - tracking_schema
+  - _self_
+enabled: false

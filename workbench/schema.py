@@ -1,0 +1,135 @@
+"""Structured-config schemas for Hydra, generated from the constructors they mirror.
+
+Each schema is a dataclass whose fields are the constructor's parameters
+(same names, types, defaults) plus ``_target_``, registered in Hydra's
+ConfigStore so that a YAML config extending it fails at composition on an
+unknown key or a wrong type, with Hydra's message naming the key. Generating
+them from ``inspect.signature`` keeps configs and constructors from drifting.
+"""
+from __future__ import annotations
+
+import dataclasses
+import inspect
+import typing
+from dataclasses import field, make_dataclass
+from typing import Any, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+from workbench.data import CSVData, MRDamperData
+from workbench.pipelines.classical import ClassicalPipeline
+from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.rbf import RBFPipeline
+
+_SIMPLE = (int, float, bool, str)
+
+
+def _field_type(annotation: Any) -> Any:
+    """An OmegaConf-compatible type for a constructor annotation (Any when it has none)."""
+    origin = typing.get_origin(annotation)
+    args = [a for a in typing.get_args(annotation) if a is not type(None)]
+    if annotation in _SIMPLE:
+        return annotation
+    if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
+        if len(args) == 1 and args[0] in _SIMPLE:
+            return Optional[args[0]]
+        if len(args) == 2 and set(args) == {int, float}:
+            return float
+        return Any
+    return Any
+
+
+def _default(value: Any) -> Any:
+    if isinstance(value, (list, tuple, dict)):
+        frozen = list(value) if not isinstance(value, dict) else dict(value)
+        return field(default_factory=lambda v=frozen: (list(v) if isinstance(v, list) else dict(v)))
+    return field(default=value)
+
+
+def schema_of(cls: type, name: str | None = None) -> type:
+    """A dataclass mirroring ``cls.__init__`` with ``_target_`` set to ``cls``'s import path."""
+    hints = typing.get_type_hints(cls.__init__)
+    fields = [("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}"))]
+    for pname, p in inspect.signature(cls.__init__).parameters.items():
+        if pname == "self" or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        typ = _field_type(hints.get(pname, Any))
+        if p.default is inspect.Parameter.empty:
+            fields.append((pname, typ, field(default=MISSING)))  # "???": required in the config
+        else:
+            default = p.default
+            if default is not None and typ is not Any and not isinstance(default, _SIMPLE):
+                typ = Any
+            fields.append((pname, typ, _default(default)))
+    return make_dataclass(name or f"{cls.__name__}Conf", fields)
+
+
+ClassicalConf = schema_of(ClassicalPipeline)
+ClusterConf = schema_of(ClusterPipeline)
+RBFConf = schema_of(RBFPipeline)
+MRDamperDataConf = schema_of(MRDamperData)
+CSVDataConf = schema_of(CSVData)
+
+
+@dataclasses.dataclass
+class TrackingConf:
+    """What goes into ``recording.rrd`` (see ``workbench.tracking``)."""
+
+    enabled: bool = True
+    recording: str = "recording.rrd"
+    application_id: str = "hysteresis-workbench"
+    log_data: bool = True
+    log_loops: bool = True
+    log_equilibria: bool = True
+    log_selection: bool = True
+    log_training: bool = True
+
+
+@dataclasses.dataclass
+class AnalysisConf:
+    """Post-fit analysis: bounding structures, loops, operating range, local memory."""
+
+    loop_set: str = "sine_1hz"
+    grid_points: int = 41
+    path_points: int = 150
+    phi_input: str = "sign(v)"
+    velocity_input: str = "v"
+    local_memory_window: int = 25
+    equilibria: bool = True
+
+
+@dataclasses.dataclass
+class SystemConf:
+    name: str = "leva_piroddi_2002"
+    params: dict = field(default_factory=dict)
+
+
+@dataclasses.dataclass
+class CompareConf:
+    """Top level of ``experiments/compare.py``."""
+
+    seed: int = 0
+    pipelines: list = field(default_factory=lambda: ["classical", "cluster", "rbf"])
+    catalog: dict = field(default_factory=dict)
+    data: Any = None
+    system: SystemConf = field(default_factory=SystemConf)
+    tracking: TrackingConf = field(default_factory=TrackingConf)
+    analysis: AnalysisConf = field(default_factory=AnalysisConf)
+    blas_threads: int = 1
+    pipeline_timeout_s: float = 900.0
+    output_dir: Optional[str] = None
+
+
+def register(cs: ConfigStore | None = None) -> ConfigStore:
+    """Store every schema under ``schema/...`` (idempotent)."""
+    cs = cs or ConfigStore.instance()
+    cs.store(name="compare_schema", node=CompareConf)
+    cs.store(group="pipeline", name="classical_schema", node=ClassicalConf)
+    cs.store(group="pipeline", name="cluster_schema", node=ClusterConf)
+    cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
+    cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
+    cs.store(group="data", name="csv_schema", node=CSVDataConf)
+    cs.store(group="tracking", name="tracking_schema", node=TrackingConf)
+    cs.store(group="system", name="system_schema", node=SystemConf)
+    return cs
