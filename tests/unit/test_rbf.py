@@ -87,7 +87,7 @@ def test_fits_known_static_nonlinearity() -> None:
         return Dataset(name=name, t=np.arange(u.size) * DT, inputs={"u": u}, output=y, output_name="y")
 
     train = ds(rng.uniform(-1, 1, n), "train")
-    f = RBFPipeline(n_centers=12, epochs=150, free_run_epochs=0, lr=0.02, log_every=0, patience=200,
+    f = RBFPipeline(n_centers=12, epochs=150, free_run_epochs=0, lr=0.02, log_every=0, patience=200, width_init=1.0,
                     linear=False).fit(train)
     test = ds(np.linspace(-0.95, 0.95, 300), "test")
     yh = f.predict_one_step(test)

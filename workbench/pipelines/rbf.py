@@ -539,19 +539,25 @@ class RBFPipeline:
             minibatches of ``batch_size`` rows). width_init: initial widths in standardised units.
         free_run_epochs: max free-run fine-tuning epochs (0: none), over windows of
             ``window`` samples tiling the training part (random offset per epoch),
-            back-propagating through ``tbptt`` steps at a time; lr ``free_run_lr`` (default ``lr``/3).
+            back-propagating through ``tbptt`` steps at a time; lr ``free_run_lr`` (None: ``lr``/3).
         validation_fraction: held-out tail of the record for early stopping (one-step
             MSE in phase 1, free-run MSE in phase 2), with ``patience`` epochs.
         ridge: ridge of the initial least-squares output layer.
         seed: all randomness (k-means++, shuffling, offsets). device: ``cpu``, ``cuda``, ``auto``.
         log_every: INFO line on ``workbench.rbf`` every this many epochs (0: none).
+        linear: add a direct linear connection z -> output (D parameters); it lets the
+            model extrapolate like an ARX model outside the training range (Gaussian
+            units decay to zero there). ``False`` gives the plain RBF network.
+        num_threads: torch intra-op threads during ``fit`` (scoped, restored after);
+            1 by default because the tensors are tiny and extra threads only add
+            synchronisation cost; ``None`` keeps torch's setting.
     """
 
-    def __init__(self, name: str = "rbf", ylag: int = 1, xlag: int = 1, n_centers: int = 40, epochs: int = 300,
-                 lr: float = 0.01, batch_size: int = 64, width_init: float = 1.0, free_run_epochs: int = 60,
-                 window: int = 150, tbptt: int = 50, validation_fraction: float = 0.2, patience: int = 40,
-                 seed: int = 0, device: str = "cpu", log_every: int = 25, free_run_lr: float | None = None,
-                 ridge: float = 1e-6, linear: bool = True) -> None:
+    def __init__(self, name: str = "rbf", ylag: int = 1, xlag: int = 1, n_centers: int = 40, epochs: int = 600,
+                 lr: float = 0.003, batch_size: int = 64, width_init: float = 2.0, free_run_epochs: int = 200,
+                 window: int = 150, tbptt: int = 50, validation_fraction: float = 0.2, patience: int = 80,
+                 seed: int = 0, device: str = "cpu", log_every: int = 25, free_run_lr: float | None = 0.001,
+                 ridge: float = 1e-6, linear: bool = True, num_threads: int | None = 1) -> None:
         self.name = name
         self.ylag = ylag
         self.xlag = xlag
@@ -571,12 +577,13 @@ class RBFPipeline:
         self.free_run_lr = free_run_lr
         self.ridge = ridge
         self.linear = linear
+        self.num_threads = num_threads
 
     def get_params(self) -> dict[str, Any]:
         return {k: getattr(self, k) for k in ("name", "ylag", "xlag", "n_centers", "epochs", "lr", "batch_size",
                                               "width_init", "free_run_epochs", "window", "tbptt",
                                               "validation_fraction", "patience", "seed", "device", "log_every",
-                                              "free_run_lr", "ridge", "linear")}
+                                              "free_run_lr", "ridge", "linear", "num_threads")}
 
     def _validated(self) -> dict[str, Any]:
         p: dict[str, Any] = {}
@@ -604,6 +611,7 @@ class RBFPipeline:
         if not isinstance(self.linear, (bool, np.bool_)):
             raise ValueError(f"linear must be True or False, got {self.linear!r}")
         p["linear"] = bool(self.linear)
+        p["num_threads"] = None if self.num_threads is None else _int_param(self.num_threads, "num_threads", 1)
         p["device"] = resolve_device(self.device)
         return p
 
@@ -620,8 +628,14 @@ class RBFPipeline:
             raise ValueError(f"train must be a workbench.data.Dataset, got {type(train).__name__}")
         _check_finite_dataset(train, "training")
         t0 = time.perf_counter()
-        with _deterministic(p["seed"]):
-            fitted = self._fit(train, p, t0)
+        threads = torch.get_num_threads()
+        try:
+            if p["num_threads"] is not None:
+                torch.set_num_threads(p["num_threads"])
+            with _deterministic(p["seed"]):
+                fitted = self._fit(train, p, t0)
+        finally:
+            torch.set_num_threads(threads)
         return fitted
 
     # ---------------------------------------------------------------- training
