@@ -1,0 +1,259 @@
+"""Aggregate a Hydra multirun directory into a comparison table.
+
+A multirun writes one job directory per parameter combination
+(``multirun/DATE/TIME/N/``) holding ``.hydra/overrides.yaml`` and, when the job
+finished, ``summary.json``. :func:`collect` reads them all; a job without a
+readable summary is a *failure* row (never a missing one). :func:`aggregate`
+groups rows by the swept parameters other than the seed and reports, per
+pipeline, mean ± std of each metric and the counts of diverged and failed runs.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+SUMMARY = "summary.json"
+DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse")
+SEED_KEYS = ("seed",)
+
+
+@dataclass(frozen=True)
+class SweepRow:
+    """One job of a multirun: its overrides and (when it finished) its summary."""
+
+    job: str
+    path: Path
+    overrides: dict[str, str]
+    status: str  # "ok" | "failed" | "missing"
+    error: str | None
+    summary: dict[str, Any] | None
+
+    @property
+    def run_id(self) -> str:
+        return (self.summary or {}).get("run_id") or f"job{self.job}"
+
+
+@dataclass(frozen=True)
+class SweepTable:
+    """All jobs of a multirun directory, in job order."""
+
+    root: Path
+    rows: tuple[SweepRow, ...]
+    swept: tuple[str, ...]  # override keys that take more than one value
+    pipelines: tuple[str, ...]
+    sets: tuple[str, ...]
+    messages: tuple[str, ...] = field(default=())
+
+    def long_format(self, metrics: Sequence[str] = DEFAULT_METRICS) -> list[dict[str, Any]]:
+        """One record per (job, pipeline, validation set) with the swept values and metrics."""
+        out = []
+        for row in self.rows:
+            base = {"job": row.job, "run_id": row.run_id, **{k: row.overrides.get(k) for k in self.swept}}
+            pipes = (row.summary or {}).get("pipelines") or {}
+            for p in self.pipelines:
+                entry = pipes.get(p)
+                status = row.status if entry is None else entry.get("status", "failed")
+                error = row.error if entry is None else entry.get("error")
+                for s in self.sets:
+                    v = ((entry or {}).get("validation") or {}).get(s) or {}
+                    rec = {**base, "pipeline": p, "set": s, "status": status, "error": error,
+                           "diverged": v.get("diverged"), "n_parameters": (entry or {}).get("n_parameters")}
+                    for m in metrics:
+                        rec[m] = v.get(m)
+                    out.append(rec)
+        return out
+
+
+_OVERRIDE = re.compile(r"^([^=]+)=(.*)$")
+
+
+def _read_overrides(job: Path) -> dict[str, str]:
+    path = job / ".hydra" / "overrides.yaml"
+    if not path.exists():
+        return {}
+    out = {}
+    for line in path.read_text().splitlines():
+        line = line.strip()
+        if line.startswith("- "):
+            m = _OVERRIDE.match(line[2:].strip().strip("'\""))
+            if m:
+                out[m.group(1).lstrip("+~")] = m.group(2)
+    return out
+
+
+def _job_dirs(root: Path) -> list[Path]:
+    jobs = [p for p in root.iterdir() if p.is_dir() and p.name.isdigit()]
+    return sorted(jobs, key=lambda p: int(p.name))
+
+
+def collect(root: str | Path) -> SweepTable:
+    """Read every job directory under a multirun ``root``; unreadable summaries become failures."""
+    root = Path(root)
+    if not root.is_dir():
+        raise ValueError(f"multirun directory {str(root)!r} does not exist")
+    jobs = _job_dirs(root)
+    if not jobs:
+        raise ValueError(f"{str(root)!r} holds no job directories (0/, 1/, ...): is it a multirun directory?")
+    rows, messages = [], []
+    expected = _expected_jobs(root)
+    for job in jobs:
+        ov = _read_overrides(job)
+        path = job / SUMMARY
+        if not path.exists():
+            rows.append(SweepRow(job.name, job, ov, "missing", "no summary.json (job crashed or still running)", None))
+            continue
+        try:
+            summary = json.loads(path.read_text())
+            if summary.get("schema", "").split("/")[0] != "workbench.summary":
+                raise ValueError(f"not a workbench summary (schema={summary.get('schema')!r})")
+        except (ValueError, OSError) as exc:
+            rows.append(SweepRow(job.name, job, ov, "failed", f"unreadable summary.json: {exc}", None))
+            continue
+        status = "ok" if summary.get("status") == "ok" else "failed"
+        err = summary.get("error") or (", ".join(summary.get("failed_pipelines") or []) or None)
+        rows.append(SweepRow(job.name, job, ov, status, err, summary))
+    if expected is not None and expected > len(jobs):
+        messages.append(f"{expected - len(jobs)} job(s) of the sweep have no directory (launcher died?)")
+        for n in range(expected):
+            if not (root / str(n)).exists():
+                rows.append(SweepRow(str(n), root / str(n), {}, "missing", "job directory missing", None))
+    keys: dict[str, set] = {}
+    for r in rows:
+        for k, v in r.overrides.items():
+            keys.setdefault(k, set()).add(v)
+    swept = tuple(sorted(k for k, v in keys.items() if len(v) > 1 or k in SEED_KEYS))
+    pipes: list[str] = []
+    sets: list[str] = []
+    for r in rows:
+        for p, entry in ((r.summary or {}).get("pipelines") or {}).items():
+            if p not in pipes:
+                pipes.append(p)
+            for s in (entry.get("validation") or {}):
+                if s not in sets:
+                    sets.append(s)
+    rows.sort(key=lambda r: int(r.job) if r.job.isdigit() else 1 << 30)
+    return SweepTable(root, tuple(rows), swept, tuple(pipes), tuple(sets), tuple(messages))
+
+
+def _expected_jobs(root: Path) -> int | None:
+    """Number of jobs the sweep launched, from ``multirun.yaml`` when Hydra wrote one."""
+    path = root / "multirun.yaml"
+    if not path.exists():
+        return None
+    try:
+        from omegaconf import OmegaConf
+
+        cfg = OmegaConf.load(path)
+        params = OmegaConf.select(cfg, "hydra.overrides.task") or []
+        n = 1
+        for o in params:
+            m = _OVERRIDE.match(str(o))
+            if m and "," in m.group(2) and not m.group(2).startswith("["):
+                n *= len(m.group(2).split(","))
+        return n
+    except Exception:  # noqa: BLE001 - an odd multirun.yaml only costs the expected count
+        return None
+
+
+def _mean_std(values: Iterable[Any]) -> tuple[float | None, float | None, int]:
+    v = np.array([x for x in values if isinstance(x, (int, float)) and x is not None and math.isfinite(x)], dtype=float)
+    if v.size == 0:
+        return None, None, 0
+    return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0, int(v.size)
+
+
+def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> list[dict[str, Any]]:
+    """Mean ± std over seeds per (swept values except seed, pipeline, set); failure and divergence counts."""
+    group_keys = [k for k in table.swept if k not in SEED_KEYS]
+    groups: dict[tuple, list[dict[str, Any]]] = {}
+    for rec in table.long_format(metrics):
+        key = tuple(rec.get(k) for k in group_keys) + (rec["pipeline"], rec["set"])
+        groups.setdefault(key, []).append(rec)
+    out = []
+    for key, recs in groups.items():
+        ok = [r for r in recs if r["status"] == "ok"]
+        row: dict[str, Any] = dict(zip(group_keys, key[:-2]))
+        row.update({"pipeline": key[-2], "set": key[-1], "runs": len(recs), "failed": len(recs) - len(ok),
+                    "diverged": sum(1 for r in ok if r.get("diverged"))})
+        for m in metrics:
+            mean, std, n = _mean_std(r.get(m) for r in ok if not r.get("diverged"))
+            row[f"{m}_mean"], row[f"{m}_std"], row[f"{m}_n"] = mean, std, n
+        params = _mean_std(r.get("n_parameters") for r in ok)
+        row["n_parameters_mean"] = params[0]
+        out.append(row)
+    return out
+
+
+def to_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    if not rows:
+        return ""
+    cols = list(rows[0])
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r.get(k) is None else r.get(k)) for k in cols})
+    return buf.getvalue()
+
+
+def _pm(mean: float | None, std: float | None) -> str:
+    return "—" if mean is None else f"{mean:.4f} ± {std:.4f}"
+
+
+def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: str = "rrse") -> str:
+    """Per swept setting and pipeline: free-run ``metric`` mean ± std per set, divergences, failures."""
+    group_keys = [k for k in table.swept if k not in SEED_KEYS]
+    lines = [f"# Sweep {table.root}", "",
+             f"{len(table.rows)} jobs; swept: {', '.join(table.swept) or 'nothing'}; "
+             f"{sum(r.status != 'ok' for r in table.rows)} job(s) failed or missing.", ""]
+    lines += [f"> {m}" for m in table.messages]
+    head = group_keys + ["pipeline"] + [f"{metric} {s}" for s in table.sets] + ["params", "diverged", "failed"]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    index = {}
+    for r in rows:
+        index[tuple(r.get(k) for k in group_keys) + (r["pipeline"],)] = index.get(
+            tuple(r.get(k) for k in group_keys) + (r["pipeline"],), []) + [r]
+    for key, recs in index.items():
+        by_set = {r["set"]: r for r in recs}
+        cells = [str(v) for v in key[:-1]] + [key[-1]]
+        cells += [_pm(by_set[s].get(f"{metric}_mean"), by_set[s].get(f"{metric}_std")) if s in by_set else "—"
+                  for s in table.sets]
+        first = recs[0]
+        npar = first.get("n_parameters_mean")
+        cells += ["—" if npar is None else f"{npar:.1f}",
+                  f"{sum(r['diverged'] for r in recs)}/{sum(r['runs'] - r['failed'] for r in recs)}",
+                  f"{first['failed']}/{first['runs']}"]
+        lines.append("| " + " | ".join(cells) + " |")
+    bad = [r for r in table.rows if r.status != "ok"]
+    if bad:
+        lines += ["", "Failed or missing jobs:"]
+        lines += [f"- job {r.job} ({', '.join(f'{k}={v}' for k, v in r.overrides.items())}): {r.status}: {r.error}"
+                  for r in bad]
+    return "\n".join(lines) + "\n"
+
+
+def write_outputs(root: str | Path, *, recording: bool = True, metrics: Sequence[str] = DEFAULT_METRICS) -> dict[str, Path]:
+    """Write ``sweep.csv``, ``sweep.md`` (and ``sweep.rrd``) into the multirun ``root``; atomic writes."""
+    from workbench.experiment import atomic_write
+
+    table = collect(root)
+    rows = aggregate(table, metrics)
+    root = Path(root)
+    files = {"sweep.csv": root / "sweep.csv", "sweep.md": root / "sweep.md",
+             "sweep_runs.csv": root / "sweep_runs.csv"}
+    atomic_write(files["sweep.csv"], to_csv(rows))
+    atomic_write(files["sweep_runs.csv"], to_csv(table.long_format(metrics)))
+    atomic_write(files["sweep.md"], to_markdown(table, rows))
+    if recording:
+        from workbench.tracking import write_sweep_recording
+
+        files["sweep.rrd"] = write_sweep_recording(table, root / "sweep.rrd")
+    return files
