@@ -69,7 +69,7 @@ def test_bench_one_step_epoch(benchmark) -> None:
 
 
 def test_bench_free_run_epoch(benchmark) -> None:
-    """Initialisation + one teacher-forced + one free-run (TBPTT) epoch, minus nothing: an upper bound."""
+    """Initialisation + one teacher-forced + one free-run (TBPTT) epoch; minus the one-step benchmark: the free-run epoch."""
     train = _record(N_ID, 0, "id")
     pipe = RBFPipeline(epochs=1, free_run_epochs=1, log_every=0)
     f = benchmark.pedantic(pipe.fit, args=(train,), rounds=3, iterations=1, warmup_rounds=1)
