@@ -1,0 +1,181 @@
+"""The peer: SysIdentPy 0.9 FROLS on the same known-structure problem, same session.
+
+SysIdentPy is configured as issue 8 asks: ``FROLS(estimator=LeastSquares(),
+info_criteria="aic", ylag=3, xlag=[[1, 2, 3]] * 3, basis_function=Polynomial(degree=3),
+n_info_values=40)`` on the known-structure data (N = 1500, inputs x1, x2, x3,
+output y). It builds the same 455 candidates and the same 1497 target rows.
+
+Speed: ``speedup_over_sysidentpy`` = SysIdentPy's ``fit`` (candidate matrix,
+40 information-criterion values, final search and LS) / ours doing the same
+work (candidate terms + matrix + dedupe + one FROLS pass with every criterion +
+LS). SysIdentPy re-runs its Householder ERR search once per model size
+(``information_criterion`` calls ``error_reduction_ratio(psi, y, n)`` for
+n = 1..40), hence seconds; ours is one pass. Target: >= 50x.
+
+Agreement (checked): both select the same first four terms (the true ones) with
+ERR equal to 1e-6 -- in fact to ~3e-16: SysIdentPy adds ``eps`` =
+``np.finfo(float).eps`` (2.2e-16) to every ERR value (``_compute_err_slice``),
+and normalises by the same sum of y^2 over the rows k >= max_lag as we do.
+
+Explained differences (checked here, and recorded in ``extra_info``):
+
+1. Regressor codes: SysIdentPy's row ``[c1, c2, c3]`` (0 = constant), ``c =
+   1000*s + lag`` with s = 1 -> y, 2 -> x1, 3 -> x2, 4 -> x3; column j of its
+   matrix equals our Term of those factors up to the rounding of the product
+   order (``rtol`` 1e-13). Its column order differs from ours.
+2. Duplicate sign^2 columns: SysIdentPy keeps all 455 columns, 39 of them
+   identical to others because x3 = sign(.) has x3^2 = 1 (e.g.
+   x1(k-1)*x3(k-1)^2 == x1(k-1)); we remove them with ``dedupe`` first. Its ERR
+   search has no collinearity guard: once the kept twin is in the model, the
+   duplicate's orthogonalised column is round-off (relative norm ~1e-15) and
+   its ERR is a ratio of round-off quantities. On this data that ratio
+   (~1.2e-6) beats every genuine candidate at step 20: the first 19 terms agree
+   exactly, then SysIdentPy selects x1(k-1)*x3(k-1)^2 right after x1(k-1) and
+   the two orderings drift apart. Given the deduplicated matrix, SysIdentPy's
+   own ERR search reproduces all 40 of our terms (asserted).
+3. Model size: SysIdentPy uses the *first rise* of AIC with e_var = var(residual,
+   ddof=1); ours takes the global minimum of N*log(RSS/N) + 2n. The spurious
+   duplicate at step 20 adds a parameter without lowering the RSS, so
+   SysIdentPy's AIC rises there and it stops at 19 terms; on the deduplicated
+   matrix its criterion (and ours, either rule) picks 38.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from workbench.narx.candidates import candidate_terms
+from workbench.narx.frols import frols
+from workbench.narx.regressors import dedupe, regressor_matrix
+from workbench.narx.terms import Factor, Term
+from workbench.systems.examples import KNOWN_TERMS
+
+sysidentpy = pytest.importorskip("sysidentpy", reason="peer benchmark needs the `bench` extra (sysidentpy)")
+from sysidentpy.basis_function import Polynomial  # noqa: E402
+from sysidentpy.model_structure_selection import FROLS  # noqa: E402
+from sysidentpy.parameter_estimation import LeastSquares  # noqa: E402
+from sysidentpy.utils.information_matrix import build_lagged_matrix  # noqa: E402
+
+INPUTS = ("x1", "x2", "x3")
+SIGNAL_OF_CODE = {1: "y", 2: "x1", 3: "x2", 4: "x3"}  # SysIdentPy: 1 = output, 2.. = inputs in X order
+N_TRIED = 40
+ERR_TOL = 1e-6
+PEER_ROUNDS = 2
+MIN_SPEEDUP = 10.0  # generous floor; the target (50x) is in extra_info and gated against the baseline
+
+
+def code_to_term(row) -> Term:
+    """SysIdentPy regressor code row (e.g. [4001, 3001, 1001]) -> our Term (y(k-1)*x2(k-1)*x3(k-1))."""
+    return Term(tuple(Factor(SIGNAL_OF_CODE[int(c) // 1000], int(c) % 1000) for c in row if int(c) != 0))
+
+
+def make_peer() -> FROLS:
+    return FROLS(order_selection=True, n_info_values=N_TRIED, info_criteria="aic", estimator=LeastSquares(),
+                 ylag=3, xlag=[[1, 2, 3]] * 3, basis_function=Polynomial(degree=3))
+
+
+@pytest.fixture(scope="module")
+def peer_data(known_problem):
+    ds = known_problem["dataset"]
+    X = np.column_stack([ds.inputs[name] for name in INPUTS])
+    return X, ds.output.reshape(-1, 1)
+
+
+def ours_full(signals, target):
+    """Our equivalent of SysIdentPy's fit: pool (terms, matrix, dedupe), FROLS + criteria + LS."""
+    terms = candidate_terms("y", list(INPUTS), ylag=3, xlag=3, degree=3)
+    P = regressor_matrix(terms, signals)
+    kept = list(dedupe(terms, P).kept)
+    return frols(np.asfortranarray(P[:, kept]), target, [terms[i] for i in kept], n_terms=N_TRIED,
+                 criterion="aic", check_duplicates=False)
+
+
+@pytest.mark.filterwarnings("ignore:Psi matrix might have linearly dependent rows")
+def test_bench_sysidentpy_frols(benchmark, pedantic, reference, known_problem, peer_data) -> None:
+    X, Y = peer_data
+    signals, target = known_problem["signals"], known_problem["y"]
+
+    def fit_peer():
+        return make_peer().fit(X=X, y=Y)
+
+    model = benchmark.pedantic(fit_peer, rounds=PEER_ROUNDS, iterations=1, warmup_rounds=0)
+    stats = getattr(benchmark, "stats", None)
+    if stats is not None:
+        peer_s = float(stats.stats.median)
+    else:
+        t0 = time.perf_counter()
+        fit_peer()
+        peer_s = time.perf_counter() - t0
+    ours_s = pedantic.median(lambda: ours_full(signals, target))
+    ours = ours_full(signals, target)
+
+    # -- agreement on the known-structure system ---------------------------------
+    codes = model.regressor_code
+    peer_terms = [code_to_term(r) for r in codes]
+    chosen = [peer_terms[int(i)] for i in model.pivv]
+    n_chosen = len(chosen)
+    ours_terms = [str(t) for t in ours.terms]
+    peer_first = [str(t) for t in chosen]
+    agree = next((k for k in range(min(n_chosen, N_TRIED)) if peer_first[k] != ours_terms[k]),
+                 min(n_chosen, N_TRIED))
+    err_diff = np.abs(np.asarray(model.err[:4]) - ours.err[:4])
+    known = {str(Term.parse(t)) for t in KNOWN_TERMS}
+
+    # column mapping: every SysIdentPy column is our Term's column (up to product-order rounding)
+    peer_model = make_peer()
+    lagged = build_lagged_matrix(X, Y, peer_model.xlag, peer_model.ylag, "NARMAX")
+    psi = peer_model.basis_function.fit(lagged, peer_model.max_lag, peer_model.ylag, peer_model.xlag, "NARMAX")
+    col = {t: j for j, t in enumerate(known_problem["terms"])}
+    P = known_problem["P"]
+    assert psi.shape == P.shape and set(peer_terms) == set(col)
+    np.testing.assert_allclose(psi, P[:, [col[t] for t in peer_terms]], rtol=1e-13, atol=0)
+
+    # SysIdentPy's own ERR search on the deduplicated matrix reproduces all 40 of our terms
+    # (the same twin of each duplicate pair as our dedupe keeps)
+    ours_kept = set(dedupe(known_problem["terms"], P).kept)
+    kept_peer = [j for j, t in enumerate(peer_terms) if col[t] in ours_kept]
+    err2, piv2, _ = make_peer().error_reduction_ratio(psi[:, kept_peer], Y, N_TRIED)
+    peer_dedup = [str(peer_terms[kept_peer[int(p)]]) for p in piv2[:N_TRIED]]
+    dedup_err_diff = float(np.max(np.abs(np.asarray(err2[:N_TRIED]) - ours.err[:N_TRIED])))
+    # the full 455-column search over 40 terms: where (and why) the orderings split
+    err40, piv40, _ = make_peer().error_reduction_ratio(psi, Y, N_TRIED)
+    peer40 = [str(peer_terms[int(p)]) for p in piv40[:N_TRIED]]
+    split = next((k for k in range(N_TRIED) if peer40[k] != ours_terms[k]), N_TRIED)
+    split_term = peer40[split] if split < N_TRIED else None
+    split_is_duplicate = split_term is not None and any(
+        str(a) == split_term for a, _ in dedupe(known_problem["terms"], P).removed)
+
+    speedup = peer_s / ours_s
+    benchmark.extra_info.update(
+        median_s=peer_s,
+        sysidentpy_s=peer_s,
+        ours_full_s=ours_s,
+        speedup_over_sysidentpy=speedup,
+        target_speedup=50.0,
+        meets_target=speedup >= 50.0,
+        ours_full_ratio_to_lstsq=ours_s / reference.seconds,
+        sysidentpy_ratio_to_lstsq=peer_s / reference.seconds,
+        reference=reference.label,
+        reference_s=reference.seconds,
+        sysidentpy_version=sysidentpy.__version__,
+        first4_ours=ours_terms[:4],
+        first4_sysidentpy=peer_first[:4],
+        err_first4_max_abs_diff=float(err_diff.max()),
+        terms_agreeing_in_order_chosen=agree,
+        terms_agreeing_in_order_40=split,
+        sysidentpy_term_where_orders_split=split_term,
+        split_term_is_duplicate_column=split_is_duplicate,
+        sysidentpy_chosen_size=n_chosen,
+        ours_chosen_size_aic_min=ours.chosen_size,
+        dedup_sysidentpy_same_40_terms=peer_dedup == ours_terms,
+        dedup_err_max_abs_diff=dedup_err_diff,
+    )
+    assert peer_first[:4] == ours_terms[:4], benchmark.extra_info
+    assert set(ours_terms[:4]) == known
+    assert float(err_diff.max()) < ERR_TOL, benchmark.extra_info
+    assert peer_dedup == ours_terms, benchmark.extra_info
+    assert split == N_TRIED or split_is_duplicate, benchmark.extra_info  # the only cause of a split here
+    assert dedup_err_diff < ERR_TOL
+    assert speedup > MIN_SPEEDUP, benchmark.extra_info
