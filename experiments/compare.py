@@ -18,19 +18,20 @@ from workbench.experiment import run  # noqa: E402
 from workbench.schema import register  # noqa: E402
 
 register()
+_exit = {"code": 0}  # hydra.main discards the task's return value: keep the worst exit code here
 
 
 @hydra.main(config_path="../conf", config_name="compare", version_base="1.3")
-def main(cfg: DictConfig) -> int:
+def main(cfg: DictConfig) -> None:
     report = run(cfg)
     print(report.summary_markdown)
     print(f"outputs: {report.output_dir}")
-    if report.error:
+    if report.error:  # a configuration mistake: one line, no traceback
         print(f"error: {report.error}", file=sys.stderr)
-        return 2
-    return 1 if report.failed else 0
+    code = 2 if report.error else (1 if report.failed else 0)
+    _exit["code"] = max(_exit["code"], code)
 
 
 if __name__ == "__main__":
-    code = main()
-    sys.exit(code if isinstance(code, int) else 0)
+    main()
+    sys.exit(_exit["code"])

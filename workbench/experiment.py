@@ -524,7 +524,7 @@ def run(cfg: DictConfig | Mapping[str, Any], output_dir: str | os.PathLike[str] 
     error = None
     from threadpoolctl import threadpool_limits
 
-    with threadpool_limits(limits=int(plain.get("blas_threads", 1) or 1), user_api="blas"):
+    with threadpool_limits(limits=int(plain.get("blas_threads", 1) or 1)):  # BLAS and OpenMP (torch)
         try:
             pipelines = build_pipelines(plain)
             bundle = build_data(plain)

@@ -412,7 +412,7 @@ class RBFFitted:
         return g[: self.ylag].detach().cpu().numpy()
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], *, bracket: tuple[float, float] | None = None,
-                   margin: float = BRACKET_MARGIN, n_grid: int = 2001, xtol: float = 1e-13) -> list[Equilibrium]:
+                   margin: float = BRACKET_MARGIN, n_grid: int = 401, xtol: float = 1e-13) -> list[Equilibrium]:
         """Equilibria ȳ = F(ȳ, ū) for constant inputs, via ``workbench.narx.equilibria.fixed_points``.
 
         ``bracket`` defaults to the training output range [y_min, y_max] widened by

@@ -1,0 +1,25 @@
+import os
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+CONF = ROOT / "conf"
+
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+
+@pytest.fixture(scope="session")
+def compose_cfg():
+    """compose(overrides) -> the composed conf/compare.yaml (structured schemas registered)."""
+    from hydra import compose, initialize_config_dir
+
+    from workbench.schema import register
+
+    register()
+
+    def _compose(overrides=()):
+        with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+            return compose("compare", overrides=list(overrides))
+
+    return _compose
