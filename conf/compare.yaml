@@ -27,3 +27,8 @@ hydra:
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
+  callbacks:
+    sweep:
+      _target_: workbench.callbacks.SweepCallback
+      aggregate: true
+      recording: true
