@@ -1,0 +1,47 @@
+"""experiments/bounding_structure.py: the paper's examples and model (19), end to end."""
+import json
+
+import pytest
+from hydra import compose, initialize_config_dir
+
+from workbench.reproduction import run
+
+from ..conftest import CONF
+
+
+@pytest.fixture(scope="module")
+def result(tmp_path_factory):
+    from workbench.schema import register
+
+    register()
+    out = tmp_path_factory.mktemp("bs")
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("bounding_structure", overrides=["tracking=off", "n_random_models=10",
+                                                       "data.n_samples=1500", "data.n_identification=500"])
+    return run(cfg, output_dir=out), out
+
+
+def test_examples_match_the_paper(result):
+    s, out = result
+    e31, e32 = s["example_3_1"], s["example_3_2"]
+    assert e31["equilibria"] == {"loading": pytest.approx([5.0] * 3), "unloading": pytest.approx([-5.0] * 3)}
+    assert e32["equilibria"]["loading"] == pytest.approx([10.0, 12.5, 15.0])
+    assert e32["equilibria"]["unloading"] == pytest.approx([0.0, 2.5, 5.0], abs=1e-12)
+    for e in (e31, e32):
+        assert all(lp["fraction_inside_H"] == 1.0 for lp in e["loops"])  # loops confined by H for ω = 1, 0.1
+        assert e["rih"]["converges"] and e["rih"]["area_persists"]
+    assert e31["rih"]["area"][-1] == pytest.approx(20.0, rel=0.02)  # H encloses (5 - (-5)) * 2
+    assert json.loads((out / "bounding_structure.json").read_text())["schema"] == "workbench.bounding_structure/1"
+    assert "## Example 3.1" in (out / "bounding_structure.md").read_text()
+
+
+def test_model_19_analysis(result):
+    s, _ = result
+    m = s["model_19"]
+    lo, hi = m["stability_interval_x2x3"]
+    assert lo == pytest.approx(-0.14640 / 0.4407, rel=1e-4) and hi == pytest.approx(1.8536 / 0.4407, rel=1e-4)
+    # on the damper x2*x3 = |v| >= 0, so every record lies in the stability domain
+    assert set(m["operating_range"].values()) == {1.0}
+    assert s["propositions"]["max_rel_error_32"] < 1e-12 and s["propositions"]["stability_agrees"]
+    areas = m["family"]["loop_areas"]
+    assert areas == sorted(areas)  # a weaker cross term (closer to 0) widens the loop monotonically
