@@ -221,6 +221,9 @@ def main(argv: list[str] | None = None) -> int:
     print(f"gate: {n_ok} ok, {regressions} regressed, {missing} missing, "
           f"{sum(r[-1] == 'NEW' for r in rows)} new")
     if regressions:
+        for r in rows:
+            if r[-1] == "REGRESSED":
+                print(f"gate: REGRESSED {r[0]} {r[1]}: baseline {r[2]}, now {r[3]} (limit {r[5]})")
         print(f"gate: FAILED: {regressions} metric(s) regressed by more than {100 * args.tolerance:.0f} %")
         return 1
     print("gate: PASSED")

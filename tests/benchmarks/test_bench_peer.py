@@ -41,6 +41,7 @@ Explained differences (checked here, and recorded in ``extra_info``):
 """
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
@@ -63,6 +64,7 @@ SIGNAL_OF_CODE = {1: "y", 2: "x1", 3: "x2", 4: "x3"}  # SysIdentPy: 1 = output, 
 N_TRIED = 40
 ERR_TOL = 1e-6
 PEER_ROUNDS = 2
+OURS_MIN_ROUNDS = 15
 MIN_SPEEDUP = 10.0  # generous floor; the target (50x) is in extra_info and gated against the baseline
 
 
@@ -108,7 +110,9 @@ def test_bench_sysidentpy_frols(benchmark, pedantic, reference, known_problem, p
         t0 = time.perf_counter()
         fit_peer()
         peer_s = time.perf_counter() - t0
-    ours_s = pedantic.median(lambda: ours_full(signals, target))
+    # ours takes ~30 ms: more rounds than the peer's so a burst of machine load does not decide the ratio
+    ours_rounds = max(pedantic.rounds, OURS_MIN_ROUNDS)
+    ours_s = dataclasses.replace(pedantic, rounds=ours_rounds).median(lambda: ours_full(signals, target))
     ours = ours_full(signals, target)
 
     # -- agreement on the known-structure system ---------------------------------
@@ -152,6 +156,8 @@ def test_bench_sysidentpy_frols(benchmark, pedantic, reference, known_problem, p
         median_s=peer_s,
         sysidentpy_s=peer_s,
         ours_full_s=ours_s,
+        ours_full_rounds=ours_rounds,
+        peer_rounds=PEER_ROUNDS,
         speedup_over_sysidentpy=speedup,
         target_speedup=50.0,
         meets_target=speedup >= 50.0,
