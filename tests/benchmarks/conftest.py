@@ -58,7 +58,11 @@ import numpy as np
 import scipy.linalg  # noqa: F401  (loads SciPy's OpenBLAS)
 import torch  # noqa: F401  (loads libgomp)
 import pytest
-from threadpoolctl import threadpool_info, threadpool_limits
+
+try:  # imported here, but a missing package must not break the default (non-benchmark) test run
+    from threadpoolctl import threadpool_info, threadpool_limits
+except ImportError:  # pragma: no cover - reported by the session fixture below
+    threadpool_info = threadpool_limits = None
 
 from workbench.narx.candidates import candidate_terms
 from workbench.narx.regressors import regressor_matrix
@@ -121,6 +125,9 @@ def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: di
 @pytest.fixture(scope="session", autouse=True)
 def _single_threaded_blas():
     """All benchmarks under threadpool_limits(1) (both OpenBLAS runtimes and libgomp)."""
+    if threadpool_limits is None:
+        raise RuntimeError("the benchmarks need threadpoolctl (pinned 3.8.0) to run single-threaded BLAS; "
+                           "install the project's test extra")
     with threadpool_limits(limits=BLAS_THREADS):
         info = threadpool_info()
         bad = [i["filepath"] for i in info if i.get("num_threads") != BLAS_THREADS]
