@@ -264,7 +264,7 @@ class PolynomialNARX:
             raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
         bnd = self._bound(y0[:L], bound)
         arrays = [c.tolist() for c in self._input_coefficients(U, L) if isinstance(c, np.ndarray)]
-        y = [0.0] * N
+        y = [float("nan")] * N  # samples the loop never reaches (overflow) stay NaN
         y[:L] = y0[:L].tolist()
         with np.errstate(over="ignore", invalid="ignore"):
             try:
@@ -272,9 +272,8 @@ class PolynomialNARX:
             except OverflowError:
                 at = -2
         out = np.array(y, dtype=float)
-        if at == -2:  # float overflow inside a power: find the sample from the partial output
-            finite = np.abs(out[L:]) <= bnd
-            at = L + int(np.argmin(finite)) if not finite.all() else N - 1
+        if at == -2:  # float overflow inside a power: the first sample the loop did not write
+            at = L + int(np.argmax(~(np.abs(out[L:]) <= bnd)))
         if at >= 0:
             out[at:] = np.nan
             return SimulationResult(out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
