@@ -349,6 +349,8 @@ class PolynomialNARX:
                        d.get("noise_theta", ()), d.get("residual", "e"))
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document lacks key {exc.args[0]!r}") from None
+        except TypeError as exc:  # e.g. inputs: 5, theta: {...}: a corrupted document
+            raise ValueError(f"malformed {MODEL_KIND} document: {exc}") from None
 
     def __repr__(self) -> str:
         return f"PolynomialNARX({self.equation()!r})"
