@@ -12,8 +12,8 @@ from dataclasses import dataclass
 from typing import Iterable
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
-_FACTOR_RE = re.compile(rf"^({_NAME})\(k(?:-(\d+))?\)(?:\^(\d+))?$")
-_CLUSTER_FACTOR_RE = re.compile(rf"^({_NAME})(?:\^(\d+))?$")
+_FACTOR_RE = re.compile(rf"({_NAME})\(k(?:-([0-9]+))?\)(?:\^([0-9]+))?")
+_CLUSTER_FACTOR_RE = re.compile(rf"({_NAME})(?:\^([0-9]+))?")
 
 
 @dataclass(frozen=True, order=True)
@@ -70,7 +70,7 @@ class Cluster:
             return cls(())
         acc: dict[str, int] = {}
         for part in s.split("*"):
-            m = _CLUSTER_FACTOR_RE.match(part)
+            m = _CLUSTER_FACTOR_RE.fullmatch(part)
             if not m:
                 raise ValueError(f"malformed cluster factor {part!r} in {text!r}")
             acc[m.group(1)] = acc.get(m.group(1), 0) + int(m.group(2) or 1)
@@ -120,7 +120,7 @@ class Term:
             raise ValueError("empty term string")
         factors = []
         for part in s.split("*"):
-            m = _FACTOR_RE.match(part)
+            m = _FACTOR_RE.fullmatch(part)
             if not m:
                 raise ValueError(
                     f"malformed factor {part!r} in term {text!r} (expected e.g. 'y(k-1)' or 'x1(k-2)^2')"
