@@ -827,8 +827,13 @@ def read_csv(
     ``ValueError`` with the column and row. Blank lines are not allowed inside the data.
     """
     path_s = os.fspath(path)
-    with open(path_s, newline="") as fh:
-        rows = list(csv.reader(fh, delimiter=delimiter))
+    try:  # utf-8-sig: a byte-order mark (spreadsheet exports) must not become part of the first name
+        with open(path_s, newline="", encoding="utf-8-sig") as fh:
+            rows = list(csv.reader(fh, delimiter=delimiter))
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path_s}: not a UTF-8 text file ({exc})") from None
+    except csv.Error as exc:  # e.g. a field longer than csv.field_size_limit()
+        raise ValueError(f"{path_s}: malformed CSV ({exc})") from None
     if not rows:
         raise ValueError(f"{path_s}: empty file, expected a header row of column names")
     header = [h.strip() for h in rows[0]]
@@ -859,7 +864,7 @@ def save_csv(path: str | os.PathLike[str], columns: Mapping[str, Any], *, delimi
     if len(n) != 1 or any(a.ndim != 1 for a in arrays):
         raise ValueError(f"columns must be one-dimensional of equal length, got shapes {[a.shape for a in arrays]}")
     p = Path(path)
-    with open(p, "w", newline="") as fh:
+    with open(p, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, delimiter=delimiter)
         w.writerow(names)
         for row in zip(*(a.tolist() for a in arrays)):
