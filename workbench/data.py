@@ -1074,18 +1074,22 @@ def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
         if header.get("version") != BUNDLE_VERSION:
             raise ValueError(f"{p}: bundle version {header.get('version')!r} is not supported (expected {BUNDLE_VERSION})")
         sets = []
-        for i, d in enumerate(header["datasets"]):
-            sets.append(Dataset(
-                name=d["name"], t=npz[f"d{i}_t"],
-                inputs={k: npz[f"d{i}_in{j}"] for j, k in enumerate(d["inputs"])},
-                output=npz[f"d{i}_out"], output_name=d["output_name"],
-                aux={k: npz[f"d{i}_aux{j}"] for j, k in enumerate(d["aux"])},
-                units=d["units"], metadata=d["metadata"],
-            ))
-    if not sets:
-        raise ValueError(f"{p}: bundle has no datasets")
+        try:  # a truncated or hand-edited archive: missing arrays/keys, wrong types
+            for i, d in enumerate(header["datasets"]):
+                sets.append(Dataset(
+                    name=d["name"], t=npz[f"d{i}_t"],
+                    inputs={k: npz[f"d{i}_in{j}"] for j, k in enumerate(d["inputs"])},
+                    output=npz[f"d{i}_out"], output_name=d["output_name"],
+                    aux={k: npz[f"d{i}_aux{j}"] for j, k in enumerate(d["aux"])},
+                    units=d["units"], metadata=d["metadata"],
+                ))
+            if not sets:
+                raise ValueError(f"{p}: bundle has no datasets")
+            scaling = Scaling.from_dict(header["scaling"])
+            fp = header["fingerprint"]
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{p}: corrupted data bundle ({type(exc).__name__}: {exc})") from None
     return DataBundle(
         identification=sets[0], validation={ds.name: ds for ds in sets[1:]},
-        scaling=Scaling.from_dict(header["scaling"]), fingerprint=header["fingerprint"],
-        metadata=header.get("metadata", {}),
+        scaling=scaling, fingerprint=fp, metadata=header.get("metadata", {}),
     )
