@@ -1,0 +1,15 @@
+"""rerun recordings of runs and sweeps (the only package that imports rerun).
+
+- :func:`write_recording` — ``recording.rrd`` of one run (``workbench.experiment.run``).
+- :func:`write_sweep_recording` — ``sweep.rrd`` comparing the runs of a multirun
+  (``workbench.sweep.write_outputs``).
+
+Entity paths: :mod:`workbench.tracking.paths`; blueprints:
+:mod:`workbench.tracking.blueprint`.
+"""
+from __future__ import annotations
+
+from workbench.tracking.recording import APPLICATION_ID, write_recording
+from workbench.tracking.sweep import write_sweep_recording
+
+__all__ = ["APPLICATION_ID", "write_recording", "write_sweep_recording"]

@@ -1,0 +1,154 @@
+"""Entity paths and timelines of the recordings, in one place.
+
+Per run (``recording.rrd``)::
+
+    /data/<set>/input/<name>                 measured inputs (Scalars, physical units)
+    /data/<set>/output                       measured output F [N]
+    /pipelines/<name>/<set>/simulated        free-run simulation F [N]
+    /pipelines/<name>/<set>/error            measured − simulated [N]
+    /loops/<set>/<plane>/measured            x–y loop (LineStrips2D, normalised units), plane "F-x" or "F-v"
+    /loops/<set>/<plane>/<name>              the pipeline's loop in the same plane
+    /loops/<set>/<plane>/axes                axis lines (and /labels)
+    /loops/<set>/<plane>/legend              coloured points naming the curves
+    /equilibria/<name>/<branch>/{stable,unstable}   bounding structure H in the v–F plane
+    /equilibria/<name>/axes
+    /selection/<name>/err                    ERR of each selected term (BarChart, selection order)
+    /selection/<name>/err_log10              the same, log10 (what the view shows: the first term takes ~99 %)
+    /selection/<name>/criterion              information criterion vs number of terms
+    /selection/<name>/chosen                 the chosen size (one point on the criterion curve)
+    /selection/<name>/cluster_coefficients/<cluster>   cluster coefficient over the nested models
+    /training/<name>/loss/{train,heldout}    RBF loss per epoch
+    /models/<name>                           equation / architecture (markdown)
+    /summary                                 the comparison table (markdown)
+
+Sweep (``sweep.rrd``)::
+
+    /metrics/<metric>/<set>/<pipeline>/runs  one point per job against the swept parameter
+    /metrics/<metric>/<set>/<pipeline>/mean  mean over seeds per setting
+    /runs/<run id>/loops/<set>/<plane>/<pipeline>
+    /runs/<run id>/pipelines/<pipeline>/<set>/error
+    /summary                                 sweep.md
+
+Every part that is not a fixed word is escaped with ``rr.escape_entity_path_part``
+(cluster names such as ``x1^2*x2`` or inputs such as ``sign(v)`` contain characters
+that entity paths reserve).
+"""
+from __future__ import annotations
+
+import rerun as rr
+
+# timelines
+SAMPLE = "sample"          # sample index k of a record
+TIME = "time"              # seconds from the start of the record (duration timeline)
+N_TERMS = "n_terms"        # size of a nested model in a selection
+EPOCH = "epoch"            # training epoch
+JOB = "job"                # job number of a multirun
+
+PLANES = ("F-x", "F-v")
+MEASURED = "measured"
+AXES = "axes"
+LEGEND = "legend"
+BRANCH_PARTS = ("stable", "unstable")
+
+
+def _p(part: str) -> str:
+    return rr.escape_entity_path_part(str(part))
+
+
+# -- per run -------------------------------------------------------------------------
+
+def data_input(set_name: str, name: str) -> str:
+    return f"/data/{_p(set_name)}/input/{_p(name)}"
+
+
+def data_output(set_name: str) -> str:
+    return f"/data/{_p(set_name)}/output"
+
+
+def data_set(set_name: str) -> str:
+    return f"/data/{_p(set_name)}"
+
+
+def simulated(pipeline: str, set_name: str) -> str:
+    return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/simulated"
+
+
+def error(pipeline: str, set_name: str) -> str:
+    return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/error"
+
+
+def loop_plane(set_name: str, plane: str) -> str:
+    return f"/loops/{_p(set_name)}/{_p(plane)}"
+
+
+def loop(set_name: str, plane: str, who: str) -> str:
+    """``who`` is ``MEASURED``, ``AXES`` or a pipeline name."""
+    return f"{loop_plane(set_name, plane)}/{_p(who)}"
+
+
+def equilibria_root(pipeline: str) -> str:
+    return f"/equilibria/{_p(pipeline)}"
+
+
+def equilibria(pipeline: str, branch: str, part: str | None = None) -> str:
+    base = f"{equilibria_root(pipeline)}/{_p(branch)}"
+    return base if part is None else f"{base}/{_p(part)}"
+
+
+def selection_root(pipeline: str) -> str:
+    return f"/selection/{_p(pipeline)}"
+
+
+def selection_err(pipeline: str) -> str:
+    return f"{selection_root(pipeline)}/err"
+
+
+def selection_err_log10(pipeline: str) -> str:
+    return f"{selection_root(pipeline)}/err_log10"
+
+
+def selection_criterion(pipeline: str) -> str:
+    return f"{selection_root(pipeline)}/criterion"
+
+
+def selection_chosen(pipeline: str) -> str:
+    return f"{selection_root(pipeline)}/chosen"
+
+
+def cluster_coefficients(pipeline: str) -> str:
+    return f"{selection_root(pipeline)}/cluster_coefficients"
+
+
+def cluster_coefficient(pipeline: str, cluster: str) -> str:
+    return f"{cluster_coefficients(pipeline)}/{_p(cluster)}"
+
+
+def training_loss(pipeline: str, which: str | None = None) -> str:
+    base = f"/training/{_p(pipeline)}/loss"
+    return base if which is None else f"{base}/{_p(which)}"
+
+
+def model(pipeline: str) -> str:
+    return f"/models/{_p(pipeline)}"
+
+
+SUMMARY = "/summary"
+
+
+# -- sweep ---------------------------------------------------------------------------
+
+def metric(metric_name: str, set_name: str, pipeline: str, part: str) -> str:
+    """``part``: ``"runs"`` (one point per job) or ``"mean"`` (mean per setting)."""
+    return f"/metrics/{_p(metric_name)}/{_p(set_name)}/{_p(pipeline)}/{_p(part)}"
+
+
+def run_root(run_id: str) -> str:
+    return f"/runs/{_p(run_id)}"
+
+
+def run_loop(run_id: str, set_name: str, plane: str, pipeline: str) -> str:
+    return f"{run_root(run_id)}{loop(set_name, plane, pipeline)}"
+
+
+def run_error(run_id: str, set_name: str, pipeline: str) -> str:
+    return f"{run_root(run_id)}{error(pipeline, set_name)}"

@@ -1,0 +1,449 @@
+"""The per-run recording: ``write_recording(report, path, options) -> Path``.
+
+One explicit :class:`rerun.RecordingStream` (application id fixed, recording id
+= ``report.run_id``, so the same configuration and seed give the same
+recording), saved to a temporary file next to ``path`` with the default
+blueprint, disconnected (which writes the footer) and renamed over ``path``.
+Nothing connects to a viewer or the network. One ``log_*`` function per entity
+subtree (:mod:`workbench.tracking.paths`); whole series go in with
+``send_columns``; styles (colour per pipeline, legend names) are static.
+
+Units: time series are in physical units (the scaled record times its scale,
+e.g. F in N); the x–y loops and the bounding structure are in the normalised
+units the models see (max-abs scaling, so both axes span about [-1, 1] and a
+2-D view shows them undistorted). The axis labels say what 1 means.
+"""
+from __future__ import annotations
+
+import contextlib
+import os
+import re
+import tempfile
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+import rerun as rr
+
+from workbench.tracking import blueprint as bp
+from workbench.tracking import paths as P
+
+APPLICATION_ID = "hysteresis-workbench"
+
+# Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
+# pipeline looks the same in every run and in a sweep.
+PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167),
+           (213, 94, 0), (240, 228, 66), (0, 114, 178))
+# 12 distinguishable hues for the cluster-coefficient histories (spurious clusters are grey)
+CLUSTER_PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (240, 228, 66), (0, 114, 178), (213, 94, 0),
+                   (204, 121, 167), (255, 255, 255), (160, 110, 235), (140, 220, 120), (255, 130, 130),
+                   (120, 240, 240))
+KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "cluster_bic": 3}
+MEASURED_COLOR = (235, 235, 235)
+AXES_COLOR = (120, 120, 120)
+UNSTABLE_ALPHA = 120
+BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}
+LOOP_RADIUS = 0.006
+DEFAULTS: dict[str, Any] = {"application_id": APPLICATION_ID, "log_data": True, "log_loops": True,
+                            "log_equilibria": True, "log_selection": True, "log_training": True}
+
+
+def pipeline_colors(names: Iterable[str]) -> dict[str, tuple[int, int, int]]:
+    """Colour per pipeline: fixed for known names, then the free palette entries in order."""
+    names = list(names)
+    used = {KNOWN[n] for n in names if n in KNOWN}
+    free = [i for i in range(len(PALETTE)) if i not in used] or list(range(len(PALETTE)))
+    out, j = {}, 0
+    for n in names:
+        if n in KNOWN:
+            out[n] = PALETTE[KNOWN[n]]
+        else:
+            out[n] = PALETTE[free[j % len(free)]]
+            j += 1
+    return out
+
+
+def _rgba(c: Sequence[int], a: int = 255) -> tuple[int, int, int, int]:
+    return (int(c[0]), int(c[1]), int(c[2]), a)
+
+
+# -- small helpers -------------------------------------------------------------------
+
+def _indexes(ds: Any) -> list[rr.TimeColumn]:
+    n = len(ds)
+    return [rr.TimeColumn(P.SAMPLE, sequence=np.arange(n, dtype=np.int64)),
+            rr.TimeColumn(P.TIME, duration=np.asarray(ds.t, dtype=np.float64) - float(ds.t[0]))]
+
+
+def _series(rec: rr.RecordingStream, path: str, indexes: list, values: np.ndarray) -> None:
+    rec.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
+
+
+def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], width: float = 1.5) -> None:
+    rec.log(path, rr.SeriesLines(colors=[_rgba(color)], names=[name], widths=[width]), static=True)
+
+
+def _scale(report: Any, name: str) -> float:
+    try:
+        return float(report.data.scaling.scale(name))
+    except (AttributeError, KeyError):
+        return 1.0
+
+
+def _unit(ds: Any, name: str) -> str:
+    u = (getattr(ds, "units", None) or {}).get(name)
+    return f" [{u}]" if u and u != "1" else ""
+
+
+def _loop_slice(ds: Any) -> slice:
+    """The last full cycle of the displacement (what ``loop_area`` measures), else the whole record."""
+    from workbench.hysteresis import last_cycle
+
+    x = ds.aux.get("x") if getattr(ds, "aux", None) else None
+    if x is None:
+        return slice(0, len(ds))
+    try:
+        return last_cycle(x)
+    except ValueError:
+        return slice(0, len(ds))
+
+
+def _display_scale(v: np.ndarray) -> float:
+    m = float(np.nanmax(np.abs(v))) if np.size(v) else 0.0
+    return m if np.isfinite(m) and m > 0 else 1.0
+
+
+def plane_transform(sx: float, sy: float) -> rr.Transform3D:
+    """Display transform of a 2-D plane: divide by the loop's extent (so it fills [-1, 1]²) and flip y
+    (rerun's 2-D space points y down). The logged values stay in the models' units."""
+    return rr.Transform3D(scale=[1.0 / sx, -1.0 / sy, 1.0])
+
+
+def log_plane_frame(rec: rr.RecordingStream, root: str, sx: float, sy: float, x_label: str, y_label: str,
+                    legend: Sequence[tuple[str, Sequence[int]]]) -> None:
+    """Axes through the origin, axis labels at their ends and a legend in the top-left corner, placed in
+    display coordinates (pre-multiplied by the plane's scale)."""
+    e = 1.1
+    rec.log(f"{root}/{P.AXES}", rr.LineStrips2D([[[-e * sx, 0.0], [e * sx, 0.0]], [[0.0, -e * sy], [0.0, e * sy]]],
+                                               colors=[_rgba(AXES_COLOR)] * 2, radii=[0.003 * sy] * 2,
+                                               draw_order=-10.0), static=True)
+    rec.log(f"{root}/{P.AXES}/labels", rr.Points2D([[0.88 * sx, -0.07 * sy], [0.02 * sx, e * sy]], radii=[0.0, 0.0],
+                                                   labels=[x_label, y_label], colors=[_rgba(AXES_COLOR)] * 2,
+                                                   show_labels=True), static=True)
+    if legend:
+        pos = [[-0.72 * sx, (1.36 - 0.085 * i) * sy] for i in range(len(legend))]
+        rec.log(f"{root}/{P.LEGEND}", rr.Points2D(pos, radii=[0.018 * sy] * len(legend),
+                                                  colors=[_rgba(c) for _, c in legend],
+                                                  labels=[n for n, _ in legend], show_labels=True,
+                                                  draw_order=20.0), static=True)
+
+
+def _axis_label(name: str, ds: Any, scale: float) -> str:
+    u = (getattr(ds, "units", None) or {}).get(name, "")
+    return f"{name} (1 = {scale:.4g} {u})" if u and u != "1" else name
+
+
+def _loop_xy(ds: Any, plane: str, velocity: str) -> np.ndarray | None:
+    """The abscissa of a loop plane: displacement for F-x, the velocity input for F-v."""
+    if plane == "F-x":
+        return ds.aux.get("x") if getattr(ds, "aux", None) else None
+    return ds.inputs.get(velocity)
+
+
+def _strip(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    # rerun's 2-D space has y pointing down: the view flips it back with a transform on /loops/<set>/<plane>
+    return np.column_stack([x, y]).astype(np.float32)
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """Half-open [start, stop) runs of True in ``mask`` with at least two samples."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= 2]
+
+
+def branch_strips(g: np.ndarray, y: np.ndarray, stable: np.ndarray, want_stable: bool,
+                  clip: float = 3.0) -> list[np.ndarray]:
+    """Line strips (k, 2) of one branch: each equilibrium column split where it stops being finite or
+    (un)stable; points beyond ``clip`` (normalised units) are left out."""
+    out = []
+    y = np.asarray(y, float)
+    stable = np.asarray(stable, bool)
+    for r in range(y.shape[1]):
+        col = y[:, r]
+        ok = np.isfinite(col) & (np.abs(np.nan_to_num(col, nan=np.inf)) <= clip)
+        ok &= stable[:, r] if want_stable else ~stable[:, r]
+        for a, b in _runs(ok):
+            out.append(_strip(g[a:b], col[a:b]))
+    return out
+
+
+# -- one function per subtree --------------------------------------------------------
+
+def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
+    """Legend names and colours of every series, static, once."""
+    for set_name, ds in report.data.validation.items():
+        for k, name in enumerate(ds.input_names):
+            _style(rec, P.data_input(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 4) % len(PALETTE)])
+        _style(rec, P.data_output(set_name), f"measured {ds.output_name}{_unit(ds, ds.output_name)}", MEASURED_COLOR, 2.0)
+        for pipe, run in report.runs.items():
+            if set_name not in run.sets:
+                continue
+            _style(rec, P.simulated(pipe, set_name), f"{pipe} (free run)", colors[pipe])
+            _style(rec, P.error(pipe, set_name), f"{pipe} error", colors[pipe])
+
+
+def log_data(rec: rr.RecordingStream, report: Any) -> None:
+    for set_name, ds in report.data.validation.items():
+        idx = _indexes(ds)
+        for name in ds.input_names:
+            _series(rec, P.data_input(set_name, name), idx, ds.inputs[name] * _scale(report, name))
+        _series(rec, P.data_output(set_name), idx, ds.output * _scale(report, ds.output_name))
+
+
+def log_pipelines(rec: rr.RecordingStream, report: Any) -> None:
+    for pipe, run in report.runs.items():
+        for set_name, sr in run.sets.items():
+            ds = report.data.validation[set_name]
+            s = _scale(report, ds.output_name)
+            idx = _indexes(ds)
+            y = np.asarray(sr.simulation.y, dtype=np.float64)
+            _series(rec, P.simulated(pipe, set_name), idx, y * s)
+            _series(rec, P.error(pipe, set_name), idx, (ds.output - y) * s)
+
+
+def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]], velocity: str = "v") -> None:
+    """Static x–y loops over the last full cycle: measured and every pipeline's free run, per plane."""
+    F = None
+    for set_name, ds in report.data.validation.items():
+        cyc = _loop_slice(ds)
+        F = ds.output_name
+        sy = _display_scale(ds.output[cyc])
+        y_label = _axis_label(F, ds, sy * _scale(report, F))
+        for plane in P.PLANES:
+            xs = _loop_xy(ds, plane, velocity)
+            if xs is None:
+                continue
+            xname = "x" if plane == "F-x" else velocity
+            sx = _display_scale(xs[cyc])
+            root = P.loop_plane(set_name, plane)
+            shown = [(p, r.sets[set_name]) for p, r in report.runs.items()
+                     if set_name in r.sets and not r.sets[set_name].simulation.diverged]
+            legend = [("measured", MEASURED_COLOR)] + [(p, colors[p]) for p, _ in shown]
+            legend += [(f"{p} (diverged)", AXES_COLOR) for p, r in report.runs.items()
+                       if set_name in r.sets and r.sets[set_name].simulation.diverged]
+            rec.log(root, plane_transform(sx, sy), static=True)
+            log_plane_frame(rec, root, sx, sy, _axis_label(xname, ds, sx * _scale(report, xname)), y_label, legend)
+            rec.log(P.loop(set_name, plane, P.MEASURED),
+                    rr.LineStrips2D([_strip(xs[cyc], ds.output[cyc])], colors=[_rgba(MEASURED_COLOR)],
+                                    radii=[LOOP_RADIUS * 1.6 * sy], draw_order=1.0), static=True)
+            for pipe, sr in shown:
+                rec.log(P.loop(set_name, plane, pipe),
+                        rr.LineStrips2D([_strip(xs[cyc], np.asarray(sr.simulation.y)[cyc])],
+                                        colors=[_rgba(colors[pipe])], radii=[LOOP_RADIUS * sy], draw_order=2.0),
+                        static=True)
+
+
+def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]],
+                   velocity: str = "v") -> None:
+    """H per pipeline in the v–F plane: each branch in its colour (loading red, unloading violet), stable
+    parts thick, unstable parts thin and faded; displayed at the scale of the loop set's F–v loop so the
+    loops of ``/loops/<loop set>/F-v`` overlay it."""
+    for pipe, run in report.runs.items():
+        eq = run.equilibria
+        if eq is None:
+            continue
+        grid = eq.grid
+        col = grid.input_names.index(eq.grid_input)
+        ds = report.data.validation.get(eq.path_set)
+        root = P.equilibria_root(pipe)
+        sx = sy = 1.0
+        if ds is not None:
+            cyc = _loop_slice(ds)
+            xs = ds.inputs.get(eq.grid_input)
+            sx = _display_scale(xs[cyc]) if xs is not None else 1.0
+            sy = _display_scale(ds.output[cyc])
+        rec.log(root, plane_transform(sx, sy), static=True)
+        legend = [("measured loop", MEASURED_COLOR), (f"{pipe} loop", colors[pipe])]
+        legend += [(f"H {b} (thin: unstable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in grid.branches]
+        if ds is not None:
+            log_plane_frame(rec, root, sx, sy, _axis_label(eq.grid_input, ds, sx * _scale(report, eq.grid_input)),
+                            _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)), legend)
+        for bname, br in grid.branches.items():
+            g = np.asarray(br.points[:, col], float)
+            base = BRANCH_COLORS.get(bname, AXES_COLOR)
+            for part in P.BRANCH_PARTS:
+                strips = branch_strips(g, br.y, br.stable, part == "stable", clip=3.0 * sy)
+                if not strips:
+                    continue
+                stable = part == "stable"
+                c = _rgba(base, 255 if stable else UNSTABLE_ALPHA)
+                rec.log(P.equilibria(pipe, bname, part),
+                        rr.LineStrips2D(strips, colors=[c] * len(strips),
+                                        radii=[(0.012 if stable else 0.004) * sy] * len(strips),
+                                        draw_order=0.5 if stable else 0.2), static=True)
+
+
+def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
+    """ERR per selected term, the criterion curve with the chosen size, cluster coefficient histories."""
+    steps = getattr(fitted, "steps", None) or {}
+    sel = steps.get("selection")
+    if sel is None:
+        return False
+    err = np.asarray(sel.err, dtype=np.float64)
+    rec.log(P.selection_err(pipe), rr.BarChart(err, color=_rgba(color)), static=True)
+    with np.errstate(divide="ignore"):  # the first term takes ~99 %: the display shows log10 ERR
+        rec.log(P.selection_err_log10(pipe), rr.BarChart(np.log10(np.maximum(err, 1e-16)), color=_rgba(color)),
+                static=True)
+    crit = np.asarray(sel.criteria[sel.criterion], dtype=np.float64)
+    sizes = np.arange(1, crit.size + 1, dtype=np.int64)
+    idx = [rr.TimeColumn(P.N_TERMS, sequence=sizes), rr.TimeColumn(P.SAMPLE, sequence=sizes)]
+    _style(rec, P.selection_criterion(pipe), f"{pipe} {sel.criterion.upper()}", color, 2.0)
+    _series(rec, P.selection_criterion(pipe), idx, crit)
+    k = int(sel.chosen_size)
+    if 1 <= k <= crit.size:
+        rec.log(P.selection_chosen(pipe), rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], names=[f"chosen: {k} terms"],
+                                                          marker_sizes=[6.0]), static=True)
+        one = np.array([k], dtype=np.int64)
+        _series(rec, P.selection_chosen(pipe), [rr.TimeColumn(P.N_TERMS, sequence=one),
+                                                rr.TimeColumn(P.SAMPLE, sequence=one)], crit[k - 1:k])
+    ev = steps.get("evolution")
+    if ev is not None:
+        hist = np.asarray(ev.history, dtype=np.float64)
+        sizes = np.asarray(ev.sizes, dtype=np.int64)
+        idx = [rr.TimeColumn(P.N_TERMS, sequence=sizes), rr.TimeColumn(P.SAMPLE, sequence=sizes)]
+        genuine = [c for c in ev.clusters if str(ev.verdicts.get(c, "")).startswith("genuine")]
+        for j, cl in enumerate(ev.clusters):
+            verdict = str(ev.verdicts.get(cl, ""))
+            path = P.cluster_coefficient(pipe, str(cl))
+            if verdict.startswith("genuine"):
+                c = CLUSTER_PALETTE[genuine.index(cl) % len(CLUSTER_PALETTE)]
+                rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"Σ {cl}"], widths=[2.0]), static=True)
+            else:
+                rec.log(path, rr.SeriesLines(colors=[_rgba(AXES_COLOR, 200)], names=[f"Σ {cl} ({verdict})"],
+                                             widths=[1.0]), static=True)
+            _series(rec, path, idx, hist[:, j])
+    return True
+
+
+def log_training(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
+    hist = getattr(fitted, "loss_history_", None)
+    if not hist or "epoch" not in hist:
+        return False
+    epochs = np.asarray(hist["epoch"], dtype=np.int64)
+    idx = [rr.TimeColumn(P.EPOCH, sequence=epochs), rr.TimeColumn(P.SAMPLE, sequence=epochs)]
+    phase = np.asarray(hist.get("phase", np.zeros(epochs.size)))
+    free = epochs[phase > 0]
+    note = f" (free run from epoch {int(free[0])})" if free.size else ""
+    for which, c, w in (("train", color, 1.5), ("heldout", MEASURED_COLOR, 2.0)):
+        if which in hist:
+            _style(rec, P.training_loss(pipe, which), f"{pipe} {which} loss{note}", c, w)
+            _series(rec, P.training_loss(pipe, which), idx, np.asarray(hist[which], dtype=np.float64))
+    return True
+
+
+def model_markdown(run: Any) -> str:
+    """The model document. The viewer's markdown renders no LaTeX: a ``$$...$$`` block is shown as the
+    plain-text equation in a code block instead."""
+    if not run.ok:
+        return f"### {run.name}: **{run.status}**\n\n```\n{run.error}\n```\n"
+    if run.description is None:
+        return f"### {run.name}\n"
+    md = run.description.markdown
+    text = getattr(run.description, "text", "")
+    if text and "$$" in md:
+        md = re.sub(r"\$\$.*?\$\$", lambda _m: "```\n" + text.replace(" + ", "\n  + ").replace(" - ", "\n  - ") + "\n```",
+                    md, count=1, flags=re.S)
+    if run.analysis_error:
+        md += f"\n\n**Analysis error:** {run.analysis_error}\n"
+    return md
+
+
+def log_documents(rec: rr.RecordingStream, report: Any) -> None:
+    for pipe, run in report.runs.items():
+        rec.log(P.model(pipe), rr.TextDocument(model_markdown(run), media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log(P.SUMMARY, rr.TextDocument(report.summary_markdown, media_type=rr.MediaType.MARKDOWN), static=True)
+
+
+# -- entry point ---------------------------------------------------------------------
+
+def _layout(report: Any, options: Mapping[str, Any]) -> bp.RunLayout:
+    runs = report.runs
+    sets = list(report.data.validation) if report.data is not None else []
+    loop_set = None
+    for r in runs.values():
+        if r.equilibria is not None:
+            loop_set = r.equilibria.path_set
+            break
+    selection = [n for n, r in runs.items() if r.fitted is not None and (getattr(r.fitted, "steps", None) or {}).get("selection") is not None]
+    clusters = [n for n, r in runs.items() if r.fitted is not None and (getattr(r.fitted, "steps", None) or {}).get("evolution") is not None]
+    training = [n for n, r in runs.items() if r.fitted is not None and getattr(r.fitted, "loss_history_", None)]
+    return bp.RunLayout(
+        pipelines=tuple(runs), sets=tuple(sets),
+        ok={n: tuple(r.sets) for n, r in runs.items()},
+        loop_set=loop_set,
+        equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.get("log_equilibria", True) else (),
+        selection=tuple(selection) if options.get("log_selection", True) else (),
+        clusters=tuple(clusters) if options.get("log_selection", True) else (),
+        training=tuple(training) if options.get("log_training", True) else (),
+        loops=bool(options.get("log_loops", True)),
+        data=bool(options.get("log_data", True)),
+    )
+
+
+def record(rec: rr.RecordingStream, report: Any, options: Mapping[str, Any]) -> None:
+    """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
+    colors = pipeline_colors(report.runs)
+    velocity = ((report.config or {}).get("analysis") or {}).get("velocity_input", "v")
+    if report.data is not None:
+        log_styles(rec, report, colors)
+        if options.get("log_data", True):
+            log_data(rec, report)
+        log_pipelines(rec, report)
+        if options.get("log_loops", True):
+            log_loops(rec, report, colors, velocity)
+        if options.get("log_equilibria", True):
+            log_equilibria(rec, report, colors, velocity)
+    for pipe, run in report.runs.items():
+        if run.fitted is None:
+            continue
+        if options.get("log_selection", True):
+            log_selection(rec, pipe, run.fitted, colors[pipe])
+        if options.get("log_training", True):
+            log_training(rec, pipe, run.fitted, colors[pipe])
+    log_documents(rec, report)
+
+
+def save_atomically(path: Path, application_id: str, recording_id: str, blueprint: Any, fill) -> Path:
+    """Open a stream saving to a temporary file next to ``path``, ``fill(stream)``, disconnect, rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=True)
+    try:
+        rec.save(tmp, default_blueprint=blueprint)
+        fill(rec)
+        rec.flush()
+        rec.disconnect()  # writes the footer and closes the file
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; a recording is an ordinary output file
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            rec.disconnect()
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_recording(report: Any, path: str | os.PathLike[str], options: Mapping[str, Any] | None = None) -> Path:
+    """Write ``report`` as a rerun recording at ``path`` (atomically) and return the path."""
+    opts = {**DEFAULTS, **dict(options or {})}
+    layout = _layout(report, opts)
+    blueprint = bp.run_blueprint(layout)
+    return save_atomically(Path(path), str(opts.get("application_id") or APPLICATION_ID), str(report.run_id),
+                           blueprint, lambda rec: record(rec, report, opts))
