@@ -49,20 +49,26 @@ def companion_eigenvalues(lag_gradient: Sequence[float]) -> np.ndarray:
     return np.linalg.eigvals(C).astype(complex)
 
 
-def _input_vector(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+def constant_inputs(names: Sequence[str], u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+    """Constant inputs ū (n_inputs,) in ``names`` order, from a mapping name -> value or a sequence."""
+    names = list(names)
     if isinstance(u_bar, Mapping):
-        missing = [k for k in model.inputs if k not in u_bar]
-        extra = [k for k in u_bar if k not in model.inputs]
+        missing = [k for k in names if k not in u_bar]
+        extra = [k for k in u_bar if k not in names]
         if missing or extra:
-            raise ValueError(f"constant inputs must name exactly {list(model.inputs)}; missing {missing}, unknown {extra}")
-        u = np.array([float(u_bar[k]) for k in model.inputs])
+            raise ValueError(f"constant inputs must name exactly {names}; missing {missing}, unknown {extra}")
+        u = np.array([float(u_bar[k]) for k in names])
     else:
         u = np.asarray(u_bar, dtype=float).reshape(-1)
-        if u.shape[0] != len(model.inputs):
-            raise ValueError(f"expected {len(model.inputs)} constant inputs {list(model.inputs)}, got {u.shape[0]}")
+        if u.shape[0] != len(names):
+            raise ValueError(f"expected {len(names)} constant inputs {names}, got {u.shape[0]}")
     if not np.all(np.isfinite(u)):
         raise ValueError(f"constant inputs must be finite, got {u.tolist()}")
     return u
+
+
+def _input_vector(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+    return constant_inputs(model.inputs, u_bar)
 
 
 def static_polynomial(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:

@@ -7,6 +7,7 @@ and drops the noise part.
 """
 from __future__ import annotations
 
+import sys
 from collections import defaultdict
 from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
@@ -58,8 +59,13 @@ def _as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
     return arr
 
 
-def _fmt(v: float) -> str:
-    return f"{v:.6g}"
+def check_document(d: Any, kind: str, version: int) -> None:
+    """A JSON document must carry ``kind`` and a ``version`` this build reads, else ValueError."""
+    if not isinstance(d, Mapping) or d.get("kind") != kind:
+        got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
+        raise ValueError(f"not a {kind} document (kind={got!r})")
+    if d.get("version") != version:
+        raise ValueError(f"unsupported {kind} version {d.get('version')!r}; this build reads {version}")
 
 
 class PolynomialNARX:
@@ -245,7 +251,14 @@ class PolynomialNARX:
         return self._loop
 
     def _bound(self, y0: np.ndarray, bound: float | None) -> float:
-        return float(bound) if bound is not None else 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
+        if bound is None:
+            b = 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
+        else:
+            b = float(bound)
+            if not b > 0.0:
+                raise ValueError(f"bound must be positive, got {bound!r}")
+        # bound=inf means "no bound", but an infinite value is still a divergence
+        return min(b, sys.float_info.max)
 
     def simulate(self, u: Any, y0: Sequence[float], *, bound: float | None = None) -> SimulationResult:
         """Free run over inputs ``u`` (N, n_inputs); ``y0`` gives y(0..max_lag-1).
@@ -339,11 +352,7 @@ class PolynomialNARX:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialNARX":
-        if not isinstance(d, Mapping) or d.get("kind") != MODEL_KIND:
-            got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
-            raise ValueError(f"not a {MODEL_KIND} document (kind={got!r})")
-        if d.get("version") != MODEL_VERSION:
-            raise ValueError(f"unsupported {MODEL_KIND} version {d.get('version')!r}; this build reads {MODEL_VERSION}")
+        check_document(d, MODEL_KIND, MODEL_VERSION)
         try:
             return cls(d["output"], d["inputs"], d["terms"], d["theta"], d.get("noise_terms", ()),
                        d.get("noise_theta", ()), d.get("residual", "e"))

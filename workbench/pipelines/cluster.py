@@ -17,12 +17,12 @@ import numpy as np
 
 from workbench.narx.clusters import cluster_evolution, clusters_of, unit_delayed_terms
 from workbench.pipelines.polynomial import (
-    EstimatorOptions, PolynomialFitted, build_pool, full_pool, multi_valued_channels, narx_signals,
+    PolynomialFitted, PolynomialPipelineParams, build_pool, full_pool, multi_valued_channels, narx_signals,
     select, validate_common,
 )
 
 
-class ClusterPipeline:
+class ClusterPipeline(PolynomialPipelineParams):
     """Cluster-based structure selection; every intermediate result is kept in ``steps``."""
 
     def __init__(self, name: str = "cluster", ylag: int = 3, xlag: Any = 3, degree: int = 3,
@@ -30,22 +30,7 @@ class ClusterPipeline:
                  criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
                  els_max_iter: int = 20, els_tol: float = 1e-6) -> None:
-        self.name = name
-        self.ylag = ylag
-        self.xlag = xlag
-        self.degree = degree
-        self.n_order = n_order
-        self.zero_rtol = zero_rtol
-        self.sign_rtol = sign_rtol
-        self.zero_atol = zero_atol
-        self.criterion = criterion
-        self.rule = rule
-        self.estimator = estimator
-        self.n_noise_terms = n_noise_terms
-        self.noise_degree = noise_degree
-        self.noise_lag = noise_lag
-        self.els_max_iter = els_max_iter
-        self.els_tol = els_tol
+        self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
         validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_order, self.criterion, self.rule)
@@ -69,9 +54,7 @@ class ClusterPipeline:
                              f"loosen zero_rtol/sign_rtol or raise n_order")
         reduced = build_pool(unit_delayed_terms(genuine), signals, start=pool.start)
         final = select(reduced, len(reduced.terms), self.criterion, self.rule)
-        est = EstimatorOptions(self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag,
-                               self.els_max_iter, self.els_tol)
-        model, els = est.fit(final.chosen_terms, train, pool.start)
+        model, els = self._estimator().fit(final.chosen_terms, train, pool.start)
         steps = {"pool": pool, "ordering": ordering, "evolution": evolution, "reduced_pool": reduced,
                  "selection": final, "els": els, "fit_seconds": time.perf_counter() - t0}
         return PolynomialFitted(self.name, model, train.input_names, train.output_name,

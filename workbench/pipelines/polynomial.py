@@ -13,10 +13,10 @@ import numpy as np
 
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms
-from workbench.narx.equilibria import Equilibrium
+from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
-from workbench.narx.model import PolynomialNARX, SimulationResult
+from workbench.narx.model import PolynomialNARX, SimulationResult, check_document
 from workbench.narx.regressors import DedupeReport, dedupe, regressor_matrix
 from workbench.narx.terms import Term
 from workbench.pipelines.base import ModelDescription
@@ -90,6 +90,25 @@ class EstimatorOptions:
                         noise_lag=self.noise_lag, max_iter=self.max_iter, tol=self.tol, start=start)
 
 
+class PolynomialPipelineParams:
+    """What the polynomial pipelines share: constructor parameters stored as given
+    (scikit-learn style: ``__init__`` validates nothing), the ELS estimator built from them."""
+
+    def _store(self, params: Mapping[str, Any]) -> None:
+        for key, value in params.items():
+            if key not in ("self", "__class__"):
+                setattr(self, key, value)
+
+    def _estimator(self) -> EstimatorOptions:
+        return EstimatorOptions(self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag,
+                                self.els_max_iter, self.els_tol)
+
+    def get_params(self) -> dict[str, Any]:
+        import inspect
+
+        return {k: getattr(self, k) for k in inspect.signature(type(self).__init__).parameters if k != "self"}
+
+
 def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
     return frols(pool.P, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
                  check_duplicates=False)
@@ -130,17 +149,8 @@ class PolynomialFitted:
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
-    def _u_vector(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[float]:
-        if isinstance(u_bar, Mapping):
-            missing = [c for c in self.channels if c not in u_bar]
-            extra = [c for c in u_bar if c not in self.channels]
-            if missing or extra:
-                raise ValueError(f"constant inputs must name {list(self.channels)}; missing {missing}, unknown {extra}")
-            return [float(u_bar[c]) for c in self.channels]
-        return [float(v) for v in u_bar]
-
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
-        return self.model.equilibria(self._u_vector(u_bar))
+        return self.model.equilibria(constant_inputs(self.channels, u_bar))
 
     def legend(self) -> str:
         return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
@@ -168,11 +178,7 @@ class PolynomialFitted:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialFitted":
-        if not isinstance(d, Mapping) or d.get("kind") != FITTED_KIND:
-            got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
-            raise ValueError(f"not a {FITTED_KIND} document (kind={got!r})")
-        if d.get("version") != FITTED_VERSION:
-            raise ValueError(f"unsupported {FITTED_KIND} version {d.get('version')!r}")
+        check_document(d, FITTED_KIND, FITTED_VERSION)
         return cls(d["pipeline"], PolynomialNARX.from_dict(d["model"]), tuple(d["channels"]),
                    d["output_name"], tuple(d.get("multi_valued", ())))
 

@@ -32,8 +32,8 @@ import numpy as np
 import torch
 
 from workbench.data import Dataset
-from workbench.narx.equilibria import Equilibrium, fixed_points
-from workbench.narx.model import SimulationResult
+from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
+from workbench.narx.model import SimulationResult, check_document
 from workbench.pipelines.base import ModelDescription
 
 logger = logging.getLogger("workbench.rbf")
@@ -377,19 +377,7 @@ class RBFFitted:
 
     # -- equilibria ----------------------------------------------------------
     def _u_vector(self, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
-        if isinstance(u_bar, Mapping):
-            missing = [k for k in self.input_names if k not in u_bar]
-            extra = [k for k in u_bar if k not in self.input_names]
-            if missing or extra:
-                raise ValueError(f"constant inputs must name exactly {list(self.input_names)}; missing {missing}, unknown {extra}")
-            u = np.array([float(u_bar[k]) for k in self.input_names])
-        else:
-            u = np.asarray(u_bar, dtype=float).reshape(-1)
-            if u.shape[0] != len(self.input_names):
-                raise ValueError(f"expected {len(self.input_names)} constant inputs {list(self.input_names)}, got {u.shape[0]}")
-        if not np.all(np.isfinite(u)):
-            raise ValueError(f"constant inputs must be finite, got {u.tolist()}")
-        return u
+        return constant_inputs(self.input_names, u_bar)
 
     def static_map(self, y_bar: np.ndarray, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
         """F(ȳ, ū): the one-step map with every output lag ȳ (G,) and inputs held at ū -> (G,)."""
@@ -497,11 +485,7 @@ class RBFFitted:
     def from_dict(cls, d: Mapping[str, Any], state: Mapping[str, Any] | None = None, *,
                   device: str = "cpu") -> "RBFFitted":
         """Rebuild from ``to_dict`` output and a state dict (or ``d["parameters"]``)."""
-        if not isinstance(d, Mapping) or d.get("kind") != MODEL_KIND:
-            got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
-            raise ValueError(f"not a {MODEL_KIND} document (kind={got!r})")
-        if d.get("version") != MODEL_VERSION:
-            raise ValueError(f"unsupported {MODEL_KIND} version {d.get('version')!r}; this build reads {MODEL_VERSION}")
+        check_document(d, MODEL_KIND, MODEL_VERSION)
         if state is None:
             if "parameters" not in d:
                 raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
