@@ -134,9 +134,17 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
                 f"rank-deficient candidate matrix: {len(rep.removed)} identical columns ({shown}"
                 f"{', ...' if len(rep.removed) > 3 else ''}); remove them with dedupe() first"
             )
-    yy = float(y @ y)
-    if yy == 0.0:
+    if not np.any(y):
         raise ValueError("output is identically zero: ERR is undefined")
+    # Exact power-of-two rescaling of every column and of y to unit size: floating-point
+    # results are unchanged for ordinary data, and tiny (1e-150) or huge signals no longer
+    # underflow/overflow in the norms and projections (ERR is invariant to column scaling).
+    col_max = np.max(np.abs(P), axis=0) if N else np.zeros(M)
+    ec = np.where(col_max > 0.0, np.frexp(col_max)[1], 0)
+    ey = int(np.frexp(np.max(np.abs(y)))[1])
+    Ps = np.ldexp(P, -ec)
+    ys = np.ldexp(y, -ey)
+    yy = float(ys @ ys)
     preselect = [int(i) for i in preselect]
     if len(set(preselect)) != len(preselect) or any(not 0 <= i < M for i in preselect):
         raise ValueError(f"preselect must hold distinct column indices in 0..{M - 1}, got {preselect}")
@@ -145,8 +153,8 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
         raise ValueError(f"n_terms must be >= 1, got {n_terms}")
     n_max = max(n_max, len(preselect))
 
-    W = np.array(P, dtype=float, order="F", copy=True)
-    r = y.copy()
+    W = np.array(Ps, dtype=float, order="F", copy=True)
+    r = ys.copy()
     norm0 = np.einsum("ij,ij->j", W, W)
     nrm = norm0.copy()
     ref = norm0.copy()  # norm at the last exact recomputation (downdate safeguard)
@@ -206,9 +214,17 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     tri = np.eye(n)
     for t in range(n):
         tri[t, t + 1:] = proj[t, sel[t + 1:]]
+    # back to the original columns and output: P_sel = (W_s D) (D^-1 T_s D), y = 2^ey W_s g_s
+    e_sel = ec[sel]
+    tri = np.ldexp(tri, e_sel[None, :] - e_sel[:, None])
+    g = np.ldexp(np.array(g), ey - e_sel)
     err_arr = np.array(err)
-    sigma2 = np.array(rss) / N
-    crits = {name: fn(sigma2, N) for name, fn in CRITERIA.items()}
+    sigma2_s = np.array(rss) / N
+    sigma2 = np.ldexp(sigma2_s, 2 * ey)
+    if np.all((sigma2 > np.finfo(float).tiny) & np.isfinite(sigma2)) or not np.any(sigma2_s > 0):
+        crits = {name: fn(sigma2, N) for name, fn in CRITERIA.items()}
+    else:  # σ² under/overflows in physical units: N ln(σ²) = N ln(σ²_s) + 2·ey·N·ln 2
+        crits = {name: fn(sigma2_s, N) + 2.0 * ey * N * np.log(2.0) for name, fn in CRITERIA.items()}
     lo = max(len(preselect), 1)
     size = lo - 1 + choose_size(crits[crit][lo - 1:], rule)
     theta = _lstsq(P[:, sel[:size]], y)
@@ -216,5 +232,5 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
         indices=tuple(sel), terms=tuple(terms[i] for i in sel), err=err_arr,
         cumulative_err=np.cumsum(err_arr), sigma2=sigma2, criteria=crits, criterion=crit,
         rule=rule, chosen_size=size, theta=theta, n_samples=N, triangular=tri,
-        g=np.array(g), n_candidates=M, stop_reason=stop,
+        g=g, n_candidates=M, stop_reason=stop,
     )
