@@ -200,7 +200,9 @@ def test_frols_invariants_on_random_data(problem):
     np.testing.assert_allclose(1.0 - sel.cumulative_err, sel.sigma2 * len(y) / yy, atol=1e-8)
     # never a zero column, never two copies of one direction
     chosen = P[:, list(sel.indices)]
-    assert np.all(np.linalg.norm(chosen, axis=0) > 0)
+    peak = np.max(np.abs(chosen), axis=0)
+    assert np.all(peak > 0), "a zero column selected"
+    chosen = chosen / peak  # (columns may be ~1e-300: normalise before squaring)
     unit = chosen / np.linalg.norm(chosen, axis=0)
     gram = np.abs(unit.T @ unit) - np.eye(n)
     assert np.all(gram < 1.0 - 1e-9), "collinear candidates both selected"
