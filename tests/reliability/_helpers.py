@@ -5,8 +5,9 @@ import contextlib
 import signal
 from typing import Any, Iterator
 
-#: Keys whose values are wall-clock timings (never reproducible).
-TIMING_SUFFIX = "_seconds"
+#: Keys whose values are wall-clock timings (never reproducible): ``*_seconds`` in the summary,
+#: ``fit_time_s`` in the RBF training report.
+TIMING_SUFFIXES = ("_seconds", "_time_s")
 #: Paths (dotted) excluded from the reproducibility comparison besides timings: the commit
 #: moves when anyone commits between two runs, and "+dirty" with the working tree.
 VOLATILE_PATHS = ("environment.git_commit",)
@@ -18,7 +19,7 @@ def strip_volatile(doc: Any, path: str = "") -> Any:
         out = {}
         for k, v in doc.items():
             p = f"{path}.{k}" if path else str(k)
-            if str(k).endswith(TIMING_SUFFIX) or p in VOLATILE_PATHS:
+            if str(k).endswith(TIMING_SUFFIXES) or p in VOLATILE_PATHS:
                 continue
             out[k] = strip_volatile(v, p)
         return out
