@@ -148,20 +148,20 @@ def run_blueprint(layout: RunLayout, active_tab: int | None = None) -> rrb.Bluep
 
 # -- sweep -------------------------------------------------------------------------
 
-def sweep_blueprint(layout: SweepLayout) -> rrb.Blueprint:
+def sweep_blueprint(layout: SweepLayout, active_tab: int = 0) -> rrb.Blueprint:
     """Metrics vs the swept parameter (a column per metric, a view per set), then per set the runs overlaid."""
     metric_cols = []
     for m in layout.metrics:
-        views = [_time_series(f"{m} on {s} vs {layout.x_label}",
-                              [f"/metrics/{P._p(m)}/{P._p(s)}/**"]) for s in layout.sets]
+        views = [_time_series(f"{m} on {s} vs {layout.x_label}", [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
+                              plot_legend=rrb.PlotLegend(corner="LeftTop")) for s in layout.sets]
         metric_cols.append(rrb.Vertical(*views, name=m))
     tabs: list[Any] = [rrb.Horizontal(*metric_cols, name="metrics vs " + layout.x_label)]
     for s in layout.sets:
         cols = []
         for p in layout.pipelines:
-            loops = [f"{P.run_root(r)}/loops/{P._p(s)}/{P._p('F-x')}/{P._p(p)}" for r in layout.runs]
-            loops += [f"{P.run_root(r)}/loops/{P._p(s)}/{P._p('F-x')}/{P.MEASURED}" for r in layout.runs[:1]]
-            loops += [P.loop(s, "F-x", P.AXES)]
+            loops = [P.run_loop(r, s, "F-x", p) for r in layout.runs]
+            loops += [P.run_loop(r, s, "F-x", P.MEASURED) for r in layout.runs[:1]]
+            loops += [f"{P.loop(s, 'F-x', P.AXES)}/**", P.loop(s, "F-x", P.LEGEND)]
             cols.append(rrb.Vertical(
                 rrb.Spatial2DView(origin="/", contents=loops, visual_bounds=LOOP_BOUNDS, background=(24, 24, 28),
                                   name=f"{p} on {s}: F–x loops of every run"),
@@ -169,5 +169,5 @@ def sweep_blueprint(layout: SweepLayout) -> rrb.Blueprint:
                              [P.run_error(r, s, p) for r in layout.runs]), name=p))
         tabs.append(rrb.Horizontal(*cols, name=f"runs on {s}"))
     tabs.append(rrb.TextDocumentView(origin=P.SUMMARY, name="sweep summary"))
-    root = _fix_ids(rrb.Tabs(*tabs, active_tab=0))
-    return rrb.Blueprint(root, *_panels(layout.x_timeline), auto_layout=False, auto_views=False)
+    root = _fix_ids(rrb.Tabs(*tabs, active_tab=active_tab))
+    return rrb.Blueprint(root, *_panels(P.SAMPLE), auto_layout=False, auto_views=False)

@@ -127,11 +127,11 @@ def log_plane_frame(rec: rr.RecordingStream, root: str, sx: float, sy: float, x_
     rec.log(f"{root}/{P.AXES}", rr.LineStrips2D([[[-e * sx, 0.0], [e * sx, 0.0]], [[0.0, -e * sy], [0.0, e * sy]]],
                                                colors=[_rgba(AXES_COLOR)] * 2, radii=[0.003 * sy] * 2,
                                                draw_order=-10.0), static=True)
-    rec.log(f"{root}/{P.AXES}/labels", rr.Points2D([[0.88 * sx, -0.07 * sy], [0.02 * sx, e * sy]], radii=[0.0, 0.0],
+    rec.log(f"{root}/{P.AXES}/labels", rr.Points2D([[0.88 * sx, -0.07 * sy], [0.3 * sx, 1.04 * sy]], radii=[0.0, 0.0],
                                                    labels=[x_label, y_label], colors=[_rgba(AXES_COLOR)] * 2,
                                                    show_labels=True), static=True)
     if legend:
-        pos = [[-0.72 * sx, (1.36 - 0.085 * i) * sy] for i in range(len(legend))]
+        pos = [[-0.75 * sx, (1.22 - 0.085 * i) * sy] for i in range(len(legend))]
         rec.log(f"{root}/{P.LEGEND}", rr.Points2D(pos, radii=[0.018 * sy] * len(legend),
                                                   colors=[_rgba(c) for _, c in legend],
                                                   labels=[n for n, _ in legend], show_labels=True,
@@ -312,7 +312,6 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
     if ev is not None:
         hist = np.asarray(ev.history, dtype=np.float64)
         sizes = np.asarray(ev.sizes, dtype=np.int64)
-        idx = [rr.TimeColumn(P.N_TERMS, sequence=sizes), rr.TimeColumn(P.SAMPLE, sequence=sizes)]
         genuine = [c for c in ev.clusters if str(ev.verdicts.get(c, "")).startswith("genuine")]
         for j, cl in enumerate(ev.clusters):
             verdict = str(ev.verdicts.get(cl, ""))
@@ -323,7 +322,10 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
             else:
                 rec.log(path, rr.SeriesLines(colors=[_rgba(AXES_COLOR, 200)], names=[f"Σ {cl} ({verdict})"],
                                              widths=[1.0]), static=True)
-            _series(rec, path, idx, hist[:, j])
+            ok = np.isfinite(hist[:, j])  # NaN before the cluster enters (and NaN != NaN for rrd compare)
+            if ok.any():
+                _series(rec, path, [rr.TimeColumn(P.N_TERMS, sequence=sizes[ok]),
+                                    rr.TimeColumn(P.SAMPLE, sequence=sizes[ok])], hist[ok, j])
     return True
 
 
@@ -360,10 +362,29 @@ def model_markdown(run: Any) -> str:
     return md
 
 
+def recorded_summary(report: Any) -> str:
+    """The comparison table without its wall-clock column ("fit s"): the same run must give the same
+    recording (``rerun rrd compare``); timings stay in ``summary.json``."""
+    lines = (report.summary_markdown or "").splitlines()
+    out, drop = [], None
+    for line in lines:
+        cells = line.split("|")
+        if line.startswith("|") and drop is None:
+            names = [c.strip() for c in cells]
+            drop = names.index("fit s") if "fit s" in names else -1
+        if line.startswith("|") and drop is not None and drop > 0 and len(cells) > drop:
+            line = "|".join(cells[:drop] + cells[drop + 1:])
+        elif not line.startswith("|") and drop is not None:
+            drop = None if not line.strip() else drop
+        out.append(line)
+    text = "\n".join(out) + ("\n" if (report.summary_markdown or "").endswith("\n") else "")
+    return text + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
+
+
 def log_documents(rec: rr.RecordingStream, report: Any) -> None:
     for pipe, run in report.runs.items():
         rec.log(P.model(pipe), rr.TextDocument(model_markdown(run), media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log(P.SUMMARY, rr.TextDocument(report.summary_markdown, media_type=rr.MediaType.MARKDOWN), static=True)
+    rec.log(P.SUMMARY, rr.TextDocument(recorded_summary(report), media_type=rr.MediaType.MARKDOWN), static=True)
 
 
 # -- entry point ---------------------------------------------------------------------
