@@ -50,7 +50,7 @@ def _stable_coefficients(draw, n, radius):
     raw = np.array(draw(st.lists(st.floats(-1, 1), min_size=n, max_size=n)))
     total = np.abs(raw).sum()
     scale = draw(st.floats(0.0, radius))
-    return raw * (scale / total) if total > 0 else raw * 0.0
+    return raw * (scale / total) if total > 1e-12 else raw * 0.0
 
 
 def _one_step(model: PolynomialNARX, y_bar: float, u_bar) -> float:
