@@ -152,6 +152,9 @@ def atomic_write(path: Path, data: str | bytes) -> None:
             fh.write(data.encode() if isinstance(data, str) else data)
             fh.flush()
             os.fsync(fh.fileno())
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; outputs are ordinary files
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -260,9 +263,14 @@ def _loop_areas(ds: Dataset, y: np.ndarray, velocity: str) -> dict[str, float | 
     return out
 
 
-def evaluate(fitted: Fitted, ds: Dataset, analysis: Mapping[str, Any]) -> SetResult:
+def divergence_bound(bundle: DataBundle, analysis: Mapping[str, Any]) -> float:
+    """|y| beyond ``divergence_factor`` × max |identification output| counts as a diverged free run."""
+    return float(analysis.get("divergence_factor", 100.0)) * max(1e-300, float(np.max(np.abs(bundle.identification.output))))
+
+
+def evaluate(fitted: Fitted, ds: Dataset, analysis: Mapping[str, Any], bound: float | None = None) -> SetResult:
     t0 = time.perf_counter()
-    sim = fitted.simulate(ds)
+    sim = fitted.simulate(ds, bound=bound)
     dt = time.perf_counter() - t0
     skip = fitted.max_lag
     one = fitted.predict_one_step(ds)
@@ -328,8 +336,9 @@ def run_pipeline(name: str, target: str, pipeline: Any, bundle: DataBundle, cfg:
             run.fitted = pipeline.fit(bundle.identification)
             run.fit_seconds = time.perf_counter() - t0
             run.description = run.fitted.describe()
+            bound = divergence_bound(bundle, analysis)
             for set_name, ds in bundle.validation.items():
-                run.sets[set_name] = evaluate(run.fitted, ds, analysis)
+                run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound)
             if analysis.get("equilibria", True):
                 try:
                     run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
@@ -424,7 +433,8 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
     if bundle is not None:
         measured = {}
         for k, ds in bundle.validation.items():
-            measured[k] = {"n_samples": len(ds), "loop_area": _loop_areas(ds, ds.output, "v")}
+            measured[k] = {"n_samples": len(ds),
+                           "loop_area": _loop_areas(ds, ds.output, (cfg.get("analysis") or {}).get("velocity_input", "v"))}
         data = {"fingerprint": bundle.fingerprint, "identification_samples": len(bundle.identification),
                 "inputs": list(bundle.identification.input_names), "output": bundle.identification.output_name,
                 "scaling": bundle.scaling.to_dict(), "validation": measured}
@@ -473,11 +483,11 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         if p.get("error"):
             lines.append(f"- **{name} failed**: {p['error']}")
         elif p.get("model"):
-            lines.append(f"- **{name}**: {p['model']}")
+            lines.append(f"- **{name}**: `{p['model']}`")
             sel = p.get("selection") or {}
             if sel.get("genuine_clusters") is not None:
                 lines.append(f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
-                             f"evaluated): {', '.join(sel['genuine_clusters'])}")
+                             f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}")
             eq = p.get("equilibria")
             if eq:
                 parts = [f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
@@ -540,6 +550,7 @@ def run(cfg: DictConfig | Mapping[str, Any], output_dir: str | os.PathLike[str] 
     report = Report(plain, bundle, runs, summary, md, out, run_id, failed=summary["status"] != "ok", error=error)
     report.files.update(write_models(runs, out))
     tracking = plain.get("tracking") or {}
+    summary["recording_seconds"] = None
     if tracking.get("enabled", False) and bundle is not None:
         from workbench.tracking import write_recording
 

@@ -97,6 +97,7 @@ class AnalysisConf:
     velocity_input: str = "v"
     local_memory_window: int = 25
     equilibria: bool = True
+    divergence_factor: float = 100.0  # |y| > factor × max|identification output| counts as diverged
 
 
 @dataclasses.dataclass

@@ -16,7 +16,7 @@ def result(tmp_path_factory):
     register()
     out = tmp_path_factory.mktemp("bs")
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("bounding_structure", overrides=["tracking=off", "n_random_models=10",
+        cfg = compose("bounding_structure", overrides=["n_random_models=10",
                                                        "data.n_samples=1500", "data.n_identification=500"])
     return run(cfg, output_dir=out), out
 
@@ -45,3 +45,13 @@ def test_model_19_analysis(result):
     assert s["propositions"]["max_rel_error_32"] < 1e-12 and s["propositions"]["stability_agrees"]
     areas = m["family"]["loop_areas"]
     assert areas == sorted(areas)  # a weaker cross term (closer to 0) widens the loop monotonically
+
+
+def test_recording_holds_the_structures(result):
+    from rerun.chunk import RrdReader
+
+    _, out = result
+    entities = {ch.entity_path for ch in RrdReader(out / "recording.rrd").stream()}
+    for e in ("/paper/example_3_1/H/loading", "/paper/example_3_2/H/unloading", "/paper/example_3_1/loops/omega_0.1",
+              "/paper/model_19/H/loading/stable", "/paper/model_19/family/-0.4407", "/paper/summary"):
+        assert e in entities, sorted(entities)

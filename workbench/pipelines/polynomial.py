@@ -141,9 +141,10 @@ class PolynomialFitted:
         if ds.input_names != self.channels:
             raise ValueError(f"dataset {ds.name!r} has inputs {list(ds.input_names)}, model expects {list(self.channels)}")
 
-    def simulate(self, ds: Dataset) -> SimulationResult:
+    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
+        """Free run on ``ds`` from its first ``max_lag`` outputs; |y| > ``bound`` counts as divergence."""
         self._check(ds)
-        return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag])
+        return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag], bound=bound)
 
     def predict_one_step(self, ds: Dataset) -> np.ndarray:
         self._check(ds)
@@ -157,14 +158,14 @@ class PolynomialFitted:
 
     def describe(self) -> ModelDescription:
         m = self.model
-        rows = "\n".join(f"| `{t}` | Ω_{{{t.cluster}}} | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
         noise = ""
         if m.noise_terms:
             noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
                 f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta))
-        clusters = ", ".join(f"Σ_{{{c}}} = {v:+.4g}" for c, v in m.clusters().items())
+        clusters = ", ".join(f"`Σ_{c} = {v:+.4g}`" for c, v in m.clusters().items())
         md = (f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
-              f"$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
+              f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
               f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n")
         return ModelDescription("polynomial NARX", m.n_parameters, len(m.terms),
                                 f"{m.equation()}   [{self.legend()}]", md,

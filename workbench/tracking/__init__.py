@@ -3,13 +3,15 @@
 - :func:`write_recording` — ``recording.rrd`` of one run (``workbench.experiment.run``).
 - :func:`write_sweep_recording` — ``sweep.rrd`` comparing the runs of a multirun
   (``workbench.sweep.write_outputs``).
+- :func:`write_paper_recording` — the bounding structures of ``experiments/bounding_structure.py``.
 
 Entity paths: :mod:`workbench.tracking.paths`; blueprints:
 :mod:`workbench.tracking.blueprint`.
 """
 from __future__ import annotations
 
+from workbench.tracking.paper import write_paper_recording
 from workbench.tracking.recording import APPLICATION_ID, write_recording
 from workbench.tracking.sweep import write_sweep_recording
 
-__all__ = ["APPLICATION_ID", "write_recording", "write_sweep_recording"]
+__all__ = ["APPLICATION_ID", "write_paper_recording", "write_recording", "write_sweep_recording"]

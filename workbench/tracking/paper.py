@@ -1,0 +1,123 @@
+"""Recording of ``experiments/bounding_structure.py``: the paper's examples and model (19).
+
+Entities::
+
+    /paper/<example>/H/<branch>            bounding structure H in the x–y plane (LineStrips2D)
+    /paper/<example>/loops/omega_<ω>       the free-run loop for x = sin(ωk) (last cycle)
+    /paper/model_19/H/<branch>/{stable,unstable}   H of model (19) in the v–F plane at fixed E
+    /paper/model_19/family/<value>         loops (x–F, last cycle) with one parameter varied (Fig. 9(b))
+    /paper/summary                         the markdown report
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from workbench.hysteresis import last_cycle
+from workbench.tracking import paths as P
+from workbench.tracking.blueprint import _fix_ids, _panels
+from workbench.tracking.recording import (APPLICATION_ID, BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR,
+                                          UNSTABLE_ALPHA, _display_scale, _rgba, _strip, branch_strips,
+                                          log_plane_frame, plane_transform, save_atomically)
+
+ROOT = "/paper"
+BOUNDS = rrb.VisualBounds2D(x_range=[-1.2, 1.2], y_range=[-1.5, 1.2])  # display y points down: the legend sits above +1
+
+
+def _e(*parts: Any) -> str:
+    return "/".join([ROOT, *(rr.escape_entity_path_part(str(p)) for p in parts)])
+
+
+def log_example(rec: rr.RecordingStream, ex: Any) -> None:
+    """H and the loops of one example; displayed so that H's extent fills the view."""
+    root = _e(ex.name)
+    H = ex.structure
+    ys = np.concatenate([np.ravel(b.y) for b in H.branches.values()])
+    sy = _display_scale(ys[np.isfinite(ys)])
+    rec.log(root, plane_transform(1.0, sy), static=True)
+    colors = {lp.omega: CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i, lp in enumerate(ex.loops)}
+    legend = [(f"H {b}", BRANCH_COLORS[b]) for b in H.branches] + [(f"loop ω = {w:g}", c) for w, c in colors.items()]
+    log_plane_frame(rec, root, 1.0, sy, "x̄", "ȳ", legend)
+    for name, br in H.branches.items():
+        strips = branch_strips(ex.x_grid, br.y, br.stable, True, clip=np.inf)
+        rec.log(_e(ex.name, "H", name), rr.LineStrips2D(strips, colors=[_rgba(BRANCH_COLORS[name])] * len(strips),
+                                                        radii=[0.012 * sy] * len(strips)), static=True)
+    for lp in ex.loops:
+        cyc = last_cycle(lp.u[:, 0])
+        rec.log(_e(ex.name, "loops", f"omega_{lp.omega:g}"),
+                rr.LineStrips2D([_strip(lp.u[cyc, 0], lp.y[cyc])], colors=[_rgba(colors[lp.omega])],
+                                radii=[0.006 * sy]), static=True)
+
+
+def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
+    """H of model (19) over v at fixed E (stable thick, unstable thin) and the Fig. 9(b) loop family."""
+    root = _e("model_19", "H")
+    sy = 1.2
+    rec.log(root, plane_transform(1.0, sy), static=True)
+    log_plane_frame(rec, root, 1.0, sy, "v̄ (normalised)", "F̄ (normalised)",
+                    [(f"H {b} (thin: unstable)", BRANCH_COLORS[b]) for b in r.structure.branches])
+    col = r.structure.input_names.index("x2")
+    for name, br in r.structure.branches.items():
+        g = br.points[:, col]
+        for part in P.BRANCH_PARTS:
+            strips = branch_strips(g, br.y, br.stable, part == "stable", clip=3.0 * sy)
+            if strips:
+                c = _rgba(BRANCH_COLORS[name], 255 if part == "stable" else UNSTABLE_ALPHA)
+                rec.log(_e("model_19", "H", name, part),
+                        rr.LineStrips2D(strips, colors=[c] * len(strips),
+                                        radii=[(0.012 if part == "stable" else 0.004) * sy] * len(strips)),
+                        static=True)
+    if r.family is None or r.family_set not in bundle.validation:
+        return
+    ds = bundle.validation[r.family_set]
+    x = ds.aux["x"]
+    cyc = last_cycle(x)
+    fam_root = _e("model_19", "family")
+    sx, sy2 = _display_scale(x[cyc]), _display_scale(np.concatenate([ds.output[cyc], np.ravel(r.family[:, cyc])]))
+    rec.log(fam_root, plane_transform(sx, sy2), static=True)
+    colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(r.family_values))]
+    legend = [("measured", MEASURED_COLOR)] + [(f"θ[{r.family_term}] = {v:g}", c) for v, c in zip(r.family_values, colors)]
+    log_plane_frame(rec, fam_root, sx, sy2, "x (normalised)", "F (normalised)", legend)
+    rec.log(_e("model_19", "family", "measured"),
+            rr.LineStrips2D([_strip(x[cyc], ds.output[cyc])], colors=[_rgba(MEASURED_COLOR)], radii=[0.006 * sy2]),
+            static=True)
+    for v, y, c in zip(r.family_values, r.family, colors):
+        rec.log(_e("model_19", "family", f"{v:g}"),
+                rr.LineStrips2D([_strip(x[cyc], y[cyc])], colors=[_rgba(c)], radii=[0.005 * sy2]), static=True)
+
+
+def paper_blueprint(examples: Sequence[Any], active_tab: int = 0) -> rrb.Blueprint:
+    tabs = [rrb.Spatial2DView(origin="/", contents=[f"{_e(ex.name)}/**"], name=f"{ex.name.replace('_', ' ')}: H and loops",
+                              visual_bounds=BOUNDS, background=(24, 24, 28)) for ex in examples]
+    tabs.append(rrb.Horizontal(
+        rrb.Spatial2DView(origin="/", contents=[f"{_e('model_19', 'H')}/**"], name="model (19): H over v (E fixed)",
+                          visual_bounds=BOUNDS, background=(24, 24, 28)),
+        rrb.Spatial2DView(origin="/", contents=[f"{_e('model_19', 'family')}/**"],
+                          name="model (19): loop family (Fig. 9(b))", visual_bounds=BOUNDS, background=(24, 24, 28)),
+        name="model (19)"))
+    tabs.append(rrb.TextDocumentView(origin=_e("summary"), name="report"))
+    return rrb.Blueprint(_fix_ids(rrb.Tabs(*tabs, name="bounding structures", active_tab=active_tab)),
+                         *_panels(P.SAMPLE))
+
+
+def write_paper_recording(examples: Sequence[Any], model19: Any, bundle: Any, path: str | os.PathLike[str],
+                          markdown: str, options: Mapping[str, Any] | None = None) -> Path:
+    """Write the bounding-structure reproduction to ``path`` (atomically)."""
+    opts = dict(options or {})
+
+    def fill(rec: rr.RecordingStream) -> None:
+        for ex in examples:
+            log_example(rec, ex)
+        log_model_19(rec, model19, bundle)
+        rec.log(_e("summary"), rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
+
+    return save_atomically(Path(path), str(opts.get("application_id") or APPLICATION_ID), "bounding-structure",
+                           paper_blueprint(examples), fill)
+
+
+__all__ = ["write_paper_recording"]
