@@ -93,8 +93,6 @@ def test_polynomial_model_document_missing_a_key(key):
         PolynomialNARX.from_dict(doc)
 
 
-@pytest.mark.xfail(strict=True, reason="PolynomialFitted.from_dict (workbench/pipelines/polynomial.py) lets "
-                   "KeyError/TypeError escape for a document of the right kind with a missing or mistyped field")
 @pytest.mark.parametrize("mutation", ["drop:pipeline", "drop:channels", "drop:output_name", "drop:model",
                                       "channels=5"])
 def test_corrupted_fitted_polynomial_document(outputs, mutation):
@@ -154,8 +152,6 @@ def test_malicious_state_file_is_never_executed(outputs, tmp_path):
     assert not marker.exists()
 
 
-@pytest.mark.xfail(strict=True, reason="RBFFitted.load (workbench/pipelines/rbf.py) lets torch's "
-                   "pickle.UnpicklingError escape for a .pt that is not a weights-only state dict")
 @pytest.mark.parametrize("content", ["garbage", "pickle"])
 def test_wrong_state_file_gives_value_error(outputs, tmp_path, content):
     prefix = _copy_rbf(outputs, tmp_path)

@@ -180,8 +180,16 @@ class PolynomialFitted:
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialFitted":
         check_document(d, FITTED_KIND, FITTED_VERSION)
-        return cls(d["pipeline"], PolynomialNARX.from_dict(d["model"]), tuple(d["channels"]),
-                   d["output_name"], tuple(d.get("multi_valued", ())))
+        try:
+            channels = d["channels"]
+            if isinstance(channels, str) or not all(isinstance(c, str) for c in channels):
+                raise TypeError(f"channels must be a list of names, got {channels!r}")
+            return cls(str(d["pipeline"]), PolynomialNARX.from_dict(d["model"]), tuple(channels),
+                       str(d["output_name"]), tuple(d.get("multi_valued", ())))
+        except KeyError as exc:
+            raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
+        except TypeError as exc:
+            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
 
 
 def validate_common(name: str, ylag: int, xlag: Any, degree: int, n_terms: int, criterion: str, rule: str) -> None:

@@ -478,7 +478,13 @@ class RBFFitted:
         """Read a model written by :meth:`save` (``torch.load(..., weights_only=True)``)."""
         p = Path(path_prefix)
         d = json.loads(p.with_name(p.name + ".json").read_text())
-        state = torch.load(p.with_name(p.name + ".pt"), map_location="cpu", weights_only=True)
+        pt = p.with_name(p.name + ".pt")
+        if not pt.is_file():
+            raise FileNotFoundError(f"RBF state file {pt} does not exist")
+        try:
+            state = torch.load(pt, map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - the weights-only unpickler raises many types on bad files
+            raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
         return cls.from_dict(d, state, device=device)
 
     @classmethod
