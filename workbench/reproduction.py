@@ -39,7 +39,8 @@ def markdown(s: Mapping[str, Any]) -> str:
         e = s[name]
         lines += [f"## Example {name[-3:].replace('_', '.')}", "",
                   f"- max |numeric − closed form| over the bounding structure: {e['bounding_structure_max_error']:.2e}",
-                  f"- equilibria at x̄ = −1, 0, 1: loading {e['equilibria']['loading']}, unloading {e['equilibria']['unloading']}"]
+                  "- equilibria at x̄ = −1, 0, 1: " + "; ".join(
+                      f"{b} {', '.join(f'{v:.6g}' for v in e['equilibria'][b])}" for b in ("loading", "unloading"))]
         for lp in e["loops"]:
             lines.append(f"- ω = {lp['omega']}: loop area {lp['area']:.3f}, {lp['fraction_inside_H']:.0%} of samples inside H")
         r = e["rih"]
