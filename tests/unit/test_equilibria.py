@@ -163,3 +163,12 @@ def test_parameter_family_changes_the_loop():
     assert fam.shape == (3, 1000)
     assert np.array_equal(fam[1], MODEL_19.simulate(U, [0.0]).y)
     assert np.max(np.abs(fam[2] - fam[0])) > 0.1
+
+
+def test_model_bounding_structure_method_matches_the_function():
+    m = example_3_2()
+    xs = np.linspace(-1, 1, 5)
+    a = m.bounding_structure({"x": xs}, phi="phi")
+    b = bounding_structure(m, {"x": xs}, phi="phi")
+    for name in ("loading", "unloading"):
+        np.testing.assert_array_equal(a.branches[name].y, b.branches[name].y)

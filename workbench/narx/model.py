@@ -145,6 +145,13 @@ class PolynomialNARX:
 
         return polynomial_equilibria(self, u_bar)
 
+    def bounding_structure(self, grid: Mapping[str, Sequence[float]] | np.ndarray, phi: str,
+                           phi_values: Mapping[str, float] | None = None) -> Any:
+        """Loading/unloading equilibria over ``grid``; see :func:`workbench.hysteresis.bounding_structure`."""
+        from workbench.hysteresis import PHI_VALUES, bounding_structure
+
+        return bounding_structure(self, grid, phi, PHI_VALUES if phi_values is None else phi_values)
+
     # -- evaluation --------------------------------------------------------
     def _signals(self, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
         sig = {name: u[:, i] for i, name in enumerate(self.inputs)}
