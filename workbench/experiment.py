@@ -310,7 +310,6 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: Mapping[str
 def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: Mapping[str, Any]) -> None:
     """Operating range per set and containment of the loop in the bounding structure."""
     fitted = run.fitted
-    names = tuple(fitted.input_names)
     for name, sr in run.sets.items():
         ds = bundle.validation[name]
         idx = _subsample(len(ds), int(analysis.get("path_points", 150)))
@@ -320,7 +319,6 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: Mapping[str, An
         lo, hi = eq.path.envelope()
         sim = run.sets[eq.path_set].simulation.y[eq.path_index]
         run.sets[eq.path_set].containment = containment(sim, lo, hi, tol=1e-6)
-    del names
 
 
 def run_pipeline(name: str, target: str, pipeline: Any, bundle: DataBundle, cfg: Mapping[str, Any]) -> PipelineRun:

@@ -690,10 +690,20 @@ class RBFPipeline:
                 logger.info("rbf epoch %d (%s): train loss %.6g, held-out loss %.6g", e,
                             "one-step" if phase == 0 else "free-run", tr, ho)
 
+        counter = {"since": 0}
+
+        def patience_exhausted(loss: float) -> bool:
+            """Keep the best parameters so far; True once ``patience`` epochs brought no improvement."""
+            if loss < state["best"]:
+                state.update(best=loss, best_state=copy.deepcopy(net.state_dict()), best_epoch=state["epoch"])
+                counter["since"] = 0
+                return False
+            counter["since"] += 1
+            return counter["since"] >= p["patience"]
+
         # ---- phase 1: teacher-forced one-step MSE
         opt = torch.optim.Adam(net.parameters(), lr=p["lr"])
         n_tr = Ztr.shape[0]
-        since = 0
         ep1 = 0
         for ep in range(p["epochs"]):
             ep1 += 1
@@ -722,14 +732,9 @@ class RBFPipeline:
                 logger.warning("rbf: %s", message)
                 break
             record(0, tr_loss, ho_loss)
-            if ho_loss < state["best"]:
-                state.update(best=ho_loss, best_state=copy.deepcopy(net.state_dict()), best_epoch=state["epoch"])
-                since = 0
-            else:
-                since += 1
-                if since >= p["patience"]:
-                    stopped_early = True
-                    break
+            if patience_exhausted(ho_loss):
+                stopped_early = True
+                break
         net.load_state_dict(state["best_state"])
 
         # ---- phase 2: free-run fine-tuning with truncated BPTT
@@ -753,7 +758,7 @@ class RBFPipeline:
                              best_state=copy.deepcopy(net.state_dict()))
             opt = torch.optim.Adam(net.parameters(), lr=p["free_run_lr"])
             W = min(p["window"], split - L)
-            since = 0
+            counter["since"] = 0
             for ep in range(p["free_run_epochs"]):
                 ep2 += 1
                 off = int(torch.randint(0, W, (1,), generator=gen)) if split - L > W else 0
@@ -793,15 +798,9 @@ class RBFPipeline:
                     break
                 tr_loss = tot / max(cnt, 1)
                 record(1, tr_loss, ho_loss)
-                crit = ho_loss if n_hold else tr_loss
-                if crit < state["best"]:
-                    state.update(best=crit, best_state=copy.deepcopy(net.state_dict()), best_epoch=state["epoch"])
-                    since = 0
-                else:
-                    since += 1
-                    if since >= p["patience"]:
-                        stopped_early = True
-                        break
+                if patience_exhausted(ho_loss if n_hold else tr_loss):
+                    stopped_early = True
+                    break
             net.load_state_dict(state["best_state"])
 
         fit_time = time.perf_counter() - t0
