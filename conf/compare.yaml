@@ -11,8 +11,8 @@ defaults:
   - pipeline@catalog.cluster_bic: cluster_bic
   - pipeline@catalog.rbf: rbf
   - tracking: rerun
-  - optional experiment: null
   - _self_
+  - optional experiment: null   # after _self_: a preset overrides this file's values
 
 seed: 0
 pipelines: [classical, cluster, rbf]

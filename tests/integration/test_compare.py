@@ -132,3 +132,11 @@ def test_unknown_key_fails_at_composition(tmp_path):
 def test_missing_csv_is_a_one_line_error(tmp_path):
     p = _cli("tracking=off", f"output_dir={tmp_path}", "data=csv", f"data.path={tmp_path / 'missing.csv'}")
     assert p.returncode == 2 and "missing.csv" in p.stderr and "Traceback" not in p.stderr
+
+
+def test_experiment_presets_override_the_primary_config(compose_cfg):
+    cfg = compose_cfg(["experiment=cluster_thresholds"])
+    assert list(cfg.pipelines) == ["cluster"]
+    assert compose_cfg(["experiment=cluster_thresholds", "pipelines=[rbf]"]).pipelines == ["rbf"]  # CLI wins
+    tiny = compose_cfg(["experiment=tiny"])
+    assert tiny.data.n_samples == 900 and tiny.catalog.rbf.epochs == 8

@@ -1,0 +1,9 @@
+# @package _global_
+# How the cluster pipeline's "tends to zero" threshold shapes the model (5 seeds x 5 thresholds):
+#   python experiments/compare.py -m experiment=cluster_thresholds
+pipelines: [cluster]
+hydra:
+  sweeper:
+    params:
+      seed: range(5)
+      catalog.cluster.zero_atol: 0.0,0.005,0.01,0.02,0.05
