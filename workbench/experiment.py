@@ -30,7 +30,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from workbench.data import DataBundle, Dataset
-from workbench.hysteresis import (BoundingStructure, bounding_structure, containment, last_cycle,
+from workbench.hysteresis import (BoundingStructure, bounding_structure, branch_distance, containment, last_cycle,
                                   local_memory, loop_area, operating_range)
 from workbench.metrics import all_metrics, rrse
 from workbench.narx.model import SimulationResult
@@ -65,6 +65,8 @@ class SetResult:
     local_memory: dict[str, float] | None = None
     operating_range: float | None = None
     containment: float | None = None
+    branch_distance: float | None = None  # RMS(ŷ - ȳ_active)/RMS(ŷ) along the loop record
+    measured_branch_distance: float | None = None  # the same for the measured output
 
 
 @dataclass
@@ -308,7 +310,8 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: Mapping[str
 
 
 def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: Mapping[str, Any]) -> None:
-    """Operating range per set and containment of the loop in the bounding structure."""
+    """Operating range per set; containment of the loop in the bounding structure and its distance from
+    the branch that sign(v) selects, for the simulated and the measured output."""
     fitted = run.fitted
     for name, sr in run.sets.items():
         ds = bundle.validation[name]
@@ -318,7 +321,12 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: Mapping[str, An
     if eq is not None and eq.path_set in run.sets:
         lo, hi = eq.path.envelope()
         sim = run.sets[eq.path_set].simulation.y[eq.path_index]
-        run.sets[eq.path_set].containment = containment(sim, lo, hi, tol=1e-6)
+        sr = run.sets[eq.path_set]
+        sr.containment = containment(sim, lo, hi, tol=1e-6)
+        ds = bundle.validation[eq.path_set]
+        phi = ds.inputs[eq.path.phi_input][eq.path_index]
+        sr.branch_distance = branch_distance(sim, eq.path, phi)
+        sr.measured_branch_distance = branch_distance(ds.output[eq.path_index], eq.path, phi)
 
 
 def run_pipeline(name: str, target: str, pipeline: Any, bundle: DataBundle, cfg: Mapping[str, Any]) -> PipelineRun:
@@ -420,7 +428,8 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
                                    "diverged_at": s.simulation.diverged_at,
                                    "simulate_seconds": s.simulate_seconds, "loop_area": s.loop_area,
                                    "local_memory": s.local_memory, "operating_range": s.operating_range,
-                                   "containment": s.containment}
+                                   "containment": s.containment, "branch_distance": s.branch_distance,
+                                   "measured_branch_distance": s.measured_branch_distance}
                                for k, s in r.sets.items()},
                 "selection": _selection_summary(r.fitted),
                 "equilibria": _equilibria_summary(r.equilibria),
@@ -454,6 +463,31 @@ def _fmt(v: Any, spec: str = ".4f") -> str:
     return str(v)
 
 
+def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
+    """Loops and bounding structures on the loop set (the set with equilibria analysed)."""
+    loop_set = ((summary.get("config") or {}).get("analysis") or {}).get("loop_set", "sine_1hz")
+    measured = (((summary.get("data") or {}).get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
+    rows = []
+    for name, p in summary["pipelines"].items():
+        v = (p.get("validation") or {}).get(loop_set)
+        if not v:
+            continue
+        lm = v.get("local_memory") or {}
+        area = v.get("loop_area") or {}
+        rows.append(f"| {name} | {_fmt(area.get('F-x'), '.3f')} | {_fmt(area.get('F-v'), '.4f')} | "
+                    f"{_fmt(v.get('branch_distance'), '.3f')} / {_fmt(v.get('measured_branch_distance'), '.3f')} | "
+                    f"{_fmt(v.get('containment'), '.0%')} | {_fmt(v.get('operating_range'), '.0%')} | "
+                    f"{_fmt(lm.get('ratio'), '.2f')} |")
+    if not rows:
+        return []
+    return [f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: F–x {_fmt(measured.get('F-x'), '.3f')}, "
+            f"F–v {_fmt(measured.get('F-v'), '.4f')}). Distance to H: RMS(y − ȳ of the branch sign(v) selects) / RMS(y), "
+            "for the model's free run and for the measured force; inside H: share of the loop between the branches; "
+            "local memory: RMSE within 25 samples after a reversal of x / elsewhere.", "",
+            "| pipeline | F–x loop area | F–v loop area | distance to H (free run / measured) | inside H | "
+            "operating range | local memory |", "|---|---|---|---|---|---|---|", *rows, ""]
+
+
 def summary_markdown(summary: Mapping[str, Any]) -> str:
     """The comparison table a person reads first."""
     sets = list((summary.get("data") or {}).get("validation", {}))
@@ -477,6 +511,7 @@ def summary_markdown(summary: Mapping[str, Any]) -> str:
         row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
+    lines += _hysteresis_table(summary)
     for name, p in summary["pipelines"].items():
         if p.get("error"):
             lines.append(f"- **{name} failed**: {p['error']}")

@@ -160,6 +160,31 @@ def loop_area(x: np.ndarray, y: np.ndarray) -> float:
     return float(abs(np.sum(0.5 * (yc[1:] + yc[:-1]) * np.diff(xc))))
 
 
+def active_branch(H: BoundingStructure, phi: np.ndarray) -> np.ndarray:
+    """Per path point (G,), the stable equilibrium of the branch that φ selects there
+    (loading for φ > 0, unloading for φ < 0); NaN for φ = 0 or without a unique stable one."""
+    phi = np.asarray(phi, dtype=float)
+    out = np.full(phi.shape[0], np.nan)
+    for br in H.branches.values():
+        pick = np.sign(phi) == np.sign(br.phi)
+        out[pick] = br.unique_stable[pick]
+    return out
+
+
+def branch_distance(y: np.ndarray, H: BoundingStructure, phi: np.ndarray) -> float:
+    """RMS(y - ȳ_active) / RMS(y) over the path points with an active equilibrium (see :func:`active_branch`).
+
+    0 means the loop lies on its bounding structure (the quasi-static limit of Property 3.1).
+    """
+    y = np.asarray(y, dtype=float)
+    target = active_branch(H, phi)
+    ok = np.isfinite(target) & np.isfinite(y)
+    if not ok.any():
+        return float("nan")
+    rms = float(np.sqrt(np.mean(y[ok] ** 2)))
+    return float(np.sqrt(np.mean((y[ok] - target[ok]) ** 2)) / rms) if rms > 0 else float("nan")
+
+
 def containment(y: np.ndarray, lower: np.ndarray, upper: np.ndarray, tol: float = 1e-9) -> float:
     """Fraction of samples with lower - tol <= y <= upper + tol (samples with NaN bounds excluded)."""
     y, lower, upper = (np.asarray(a, dtype=float) for a in (y, lower, upper))

@@ -60,10 +60,13 @@ def test_end_to_end_summary(tiny_report):
             if not v["diverged"]:
                 assert math.isfinite(v["rrse"]) and v["rrse"] > 0
         assert (out / "models" / f"{name}.json").exists()
+        loop = p["validation"]["sine_1hz"]
+        assert 0 <= loop["branch_distance"] < 1 and 0 <= loop["measured_branch_distance"] < 2
     # the markdown table lists every pipeline with its RRSE on every set
     md = (out / "summary.md").read_text()
     for name in ("classical", "cluster", "rbf"):
         assert f"| {name} | ok |" in md
+    assert "| pipeline | F–x loop area |" in md
     assert s["environment"]["versions"]["numpy"] == np.__version__
 
 

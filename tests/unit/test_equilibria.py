@@ -172,3 +172,22 @@ def test_model_bounding_structure_method_matches_the_function():
     b = bounding_structure(m, {"x": xs}, phi="phi")
     for name in ("loading", "unloading"):
         np.testing.assert_array_equal(a.branches[name].y, b.branches[name].y)
+
+
+def test_branch_distance_zero_on_the_structure_and_shrinking_with_omega():
+    from workbench.hysteresis import active_branch, branch_distance
+
+    m = example_3_2()
+    xs = np.linspace(-1, 1, 9)
+    phi = np.where(np.arange(9) % 2 == 0, 1.0, -1.0)
+    H = m.bounding_structure({"x": xs}, phi="phi")
+    target = active_branch(H, phi)
+    np.testing.assert_allclose(target, np.where(phi > 0, 12.5, 2.5) + 2.5 * xs ** 3, atol=1e-12)
+    assert branch_distance(target, H, phi) == 0.0
+    assert np.isnan(active_branch(H, np.zeros(9))).all()  # φ = 0 selects no branch
+    dist = []
+    for w in (0.3, 0.03, 0.003):  # the slower the input, the closer the loop to H (Property 3.1)
+        U = sine_drive(w, n_periods=2)
+        y = m.simulate(U, [7.5]).y
+        dist.append(branch_distance(y, m.bounding_structure({"x": U[:, 0]}, phi="phi"), U[:, 1]))
+    assert dist[0] > dist[1] > dist[2] and dist[2] < 0.2 * dist[0]
