@@ -13,7 +13,6 @@ import contextlib
 import hashlib
 import json
 import logging
-import math
 import os
 import platform
 import signal
@@ -30,15 +29,15 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from workbench.data import DataBundle, Dataset
-from workbench.hysteresis import (BoundingStructure, bounding_structure, branch_distance, containment, last_cycle,
-                                  local_memory, loop_area, operating_range)
+from workbench.hysteresis import (BoundingStructure, bounding_structure, branch_distance, containment, local_memory,
+                                  operating_range)
 from workbench.metrics import all_metrics, rrse
 from workbench.narx.model import SimulationResult
 from workbench.pipelines.base import Fitted, ModelDescription
+from workbench.summary import json_safe, loop_areas, make_summary, summary_markdown
 
 log = logging.getLogger("workbench.experiment")
 
-SUMMARY_SCHEMA = "workbench.summary/1"
 PACKAGES = ("numpy", "scipy", "torch", "rerun-sdk", "hydra-core", "omegaconf")
 
 
@@ -126,23 +125,6 @@ def config_hash(config: Mapping[str, Any]) -> str:
     """sha256 (16 hex) of the resolved config, without output locations."""
     c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra")}
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
-
-
-def _finite(v: Any) -> Any:
-    """JSON-safe: non-finite floats -> None, numpy scalars -> Python."""
-    if isinstance(v, (np.floating, float)):
-        return float(v) if math.isfinite(float(v)) else None
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    if isinstance(v, dict):
-        return {str(k): _finite(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_finite(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _finite(v.tolist())
-    return v
 
 
 def atomic_write(path: Path, data: str | bytes) -> None:
@@ -251,20 +233,6 @@ def build_pipelines(cfg: Mapping[str, Any]) -> list[tuple[str, str, Any]]:
     return out
 
 
-def _loop_areas(ds: Dataset, y: np.ndarray, velocity: str) -> dict[str, float | None]:
-    """Loop areas over the last full cycle of x: force–displacement and force–velocity."""
-    if "x" not in ds.aux:
-        return {}
-    try:
-        cyc = last_cycle(ds.aux["x"])
-    except ValueError:
-        return {}
-    out: dict[str, float | None] = {"F-x": loop_area(ds.aux["x"][cyc], y[cyc])}
-    if velocity in ds.inputs:
-        out["F-v"] = loop_area(ds.inputs[velocity][cyc], y[cyc])
-    return out
-
-
 def divergence_bound(bundle: DataBundle, analysis: Mapping[str, Any]) -> float:
     """|y| beyond ``divergence_factor`` × max |identification output| counts as a diverged free run."""
     return float(analysis.get("divergence_factor", 100.0)) * max(1e-300, float(np.max(np.abs(bundle.identification.output))))
@@ -282,7 +250,7 @@ def evaluate(fitted: Fitted, ds: Dataset, analysis: Mapping[str, Any], bound: fl
     if "x" in ds.aux and not sim.diverged:
         m = local_memory(ds.output, sim.y, ds.aux["x"], int(analysis.get("local_memory_window", 25)), skip)
         lm = {"rmse_near_reversal": m.rmse_near, "rmse_elsewhere": m.rmse_far, "ratio": m.ratio}
-    areas = _loop_areas(ds, sim.y, analysis.get("velocity_input", "v")) if not sim.diverged else {}
+    areas = loop_areas(ds, sim.y, analysis.get("velocity_input", "v")) if not sim.diverged else {}
     return SetResult(ds.name, sim, one, metrics, dt, areas, lm)
 
 
@@ -359,176 +327,6 @@ def run_pipeline(name: str, target: str, pipeline: Any, bundle: DataBundle, cfg:
     return run
 
 
-# -- summary -------------------------------------------------------------------------
-
-def _selection_summary(fitted: Fitted) -> dict[str, Any]:
-    steps = getattr(fitted, "steps", None) or {}
-    out: dict[str, Any] = {}
-    sel = steps.get("selection")
-    if sel is not None:
-        out["criterion"] = sel.criterion
-        out["rule"] = sel.rule
-        out["chosen_size"] = sel.chosen_size
-        out["terms_in_err_order"] = [str(t) for t in sel.terms]
-        out["err"] = sel.err.tolist()
-    pool = steps.get("pool")
-    if pool is not None:
-        out["candidates"] = pool.n_generated
-        out["candidates_after_dedupe"] = len(pool.terms)
-        out["removed_duplicates"] = [[str(a), str(b)] for a, b in pool.dedupe.removed]
-    ev = steps.get("evolution")
-    if ev is not None:
-        out["clusters_evaluated"] = len(ev.clusters)
-        out["candidate_clusters"] = len(ev.all_clusters)
-        out["genuine_clusters"] = [str(c) for c in ev.genuine]
-        out["cluster_verdicts"] = {str(c): v for c, v in ev.verdicts.items() if v != "absent"}
-    els = steps.get("els")
-    if els is not None:
-        out["els"] = {"iterations": els.iterations, "converged": els.converged,
-                      "noise_terms": [str(t) for t in els.noise_terms]}
-    training = getattr(fitted, "training_", None)
-    if training is not None:
-        out["training"] = {k: v for k, v in vars(training).items() if isinstance(v, (int, float, str, bool))}
-    return out
-
-
-def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None:
-    if eq is None:
-        return None
-    out = {"grid_input": eq.grid_input, "fixed_inputs": eq.fixed, "path_set": eq.path_set, "branches": {}}
-    for name, br in eq.grid.branches.items():
-        g = br.points[:, eq.grid.input_names.index(eq.grid_input)]
-        reach = g > 0 if br.phi > 0 else g < 0  # the half of the grid where φ = sign(v) is consistent
-        has = br.stable.any(axis=1)
-        out["branches"][name] = {
-            "phi": br.phi,
-            "stable_fraction": float(np.mean(has)),
-            "stable_fraction_consistent_half": float(np.mean(has[reach])) if reach.any() else None,
-            "max_equilibria_per_point": int(np.max(np.sum(np.isfinite(br.y), axis=1))),
-        }
-    return out
-
-
-def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[str, PipelineRun],
-                 run_id: str, env: Mapping[str, Any], error: str | None = None) -> dict[str, Any]:
-    pipelines = {}
-    for name, r in runs.items():
-        entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
-        if r.fitted is not None:
-            d = r.description
-            entry.update({
-                "n_parameters": d.n_parameters if d else None,
-                "n_terms": d.n_terms if d else None,
-                "model": d.text if d else None,
-                "fit_seconds": r.fit_seconds,
-                "data_fingerprint": bundle.fingerprint if bundle else None,
-                "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values())),
-                "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
-                "validation": {k: {**s.metrics, "diverged": s.simulation.diverged,
-                                   "diverged_at": s.simulation.diverged_at,
-                                   "simulate_seconds": s.simulate_seconds, "loop_area": s.loop_area,
-                                   "local_memory": s.local_memory, "operating_range": s.operating_range,
-                                   "containment": s.containment, "branch_distance": s.branch_distance,
-                                   "measured_branch_distance": s.measured_branch_distance}
-                               for k, s in r.sets.items()},
-                "selection": _selection_summary(r.fitted),
-                "equilibria": _equilibria_summary(r.equilibria),
-                "analysis_error": r.analysis_error,
-            })
-        pipelines[name] = entry
-    data = None
-    if bundle is not None:
-        measured = {}
-        for k, ds in bundle.validation.items():
-            measured[k] = {"n_samples": len(ds),
-                           "loop_area": _loop_areas(ds, ds.output, (cfg.get("analysis") or {}).get("velocity_input", "v"))}
-        data = {"fingerprint": bundle.fingerprint, "identification_samples": len(bundle.identification),
-                "inputs": list(bundle.identification.input_names), "output": bundle.identification.output_name,
-                "scaling": bundle.scaling.to_dict(), "validation": measured}
-    failed = [n for n, r in runs.items() if not r.ok]
-    return _finite({
-        "schema": SUMMARY_SCHEMA, "run_id": run_id, "status": "failed" if (failed or error) else "ok",
-        "error": error, "failed_pipelines": failed, "seed": cfg.get("seed"), "config": cfg, "data": data,
-        "pipelines": pipelines, "environment": dict(env),
-    })
-
-
-def _fmt(v: Any, spec: str = ".4f") -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return format(v, spec)
-    return str(v)
-
-
-def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
-    """Loops and bounding structures on the loop set (the set with equilibria analysed)."""
-    loop_set = ((summary.get("config") or {}).get("analysis") or {}).get("loop_set", "sine_1hz")
-    measured = (((summary.get("data") or {}).get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
-    rows = []
-    for name, p in summary["pipelines"].items():
-        v = (p.get("validation") or {}).get(loop_set)
-        if not v:
-            continue
-        lm = v.get("local_memory") or {}
-        area = v.get("loop_area") or {}
-        rows.append(f"| {name} | {_fmt(area.get('F-x'), '.3f')} | {_fmt(area.get('F-v'), '.4f')} | "
-                    f"{_fmt(v.get('branch_distance'), '.3f')} / {_fmt(v.get('measured_branch_distance'), '.3f')} | "
-                    f"{_fmt(v.get('containment'), '.0%')} | {_fmt(v.get('operating_range'), '.0%')} | "
-                    f"{_fmt(lm.get('ratio'), '.2f')} |")
-    if not rows:
-        return []
-    return [f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: F–x {_fmt(measured.get('F-x'), '.3f')}, "
-            f"F–v {_fmt(measured.get('F-v'), '.4f')}). Distance to H: RMS(y − ȳ of the branch sign(v) selects) / RMS(y), "
-            "for the model's free run and for the measured force; inside H: share of the loop between the branches; "
-            "local memory: RMSE within 25 samples after a reversal of x / elsewhere.", "",
-            "| pipeline | F–x loop area | F–v loop area | distance to H (free run / measured) | inside H | "
-            "operating range | local memory |", "|---|---|---|---|---|---|---|", *rows, ""]
-
-
-def summary_markdown(summary: Mapping[str, Any]) -> str:
-    """The comparison table a person reads first."""
-    sets = list((summary.get("data") or {}).get("validation", {}))
-    lines = [f"# Comparison {summary['run_id']} (seed {summary.get('seed')})", ""]
-    if summary.get("error"):
-        lines += [f"**Run failed:** {summary['error']}", ""]
-    if summary.get("data"):
-        d = summary["data"]
-        lines += [f"Data: {d['identification_samples']} identification samples, inputs {', '.join(d['inputs'])} "
-                  f"-> {d['output']}; fingerprint `{d['fingerprint'][:12]}`.", ""]
-    head = ["pipeline", "status", "params", "stable (free run)", "fit s"] + [f"RRSE {s}" for s in sets] + ["one-step RRSE (random)" if "random" in sets else "one-step RRSE"]
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, p in summary["pipelines"].items():
-        val = p.get("validation") or {}
-        first = "random" if "random" in val else (sets[0] if sets else None)
-        row = [name, p["status"], _fmt(p.get("n_parameters")), _fmt(p.get("stable_in_free_run")),
-               _fmt(p.get("fit_seconds"), ".2f")]
-        for s in sets:
-            v = val.get(s)
-            row.append("—" if v is None else ("diverged" if v.get("diverged") else _fmt(v.get("rrse"))))
-        row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
-        lines.append("| " + " | ".join(row) + " |")
-    lines.append("")
-    lines += _hysteresis_table(summary)
-    for name, p in summary["pipelines"].items():
-        if p.get("error"):
-            lines.append(f"- **{name} failed**: {p['error']}")
-        elif p.get("model"):
-            lines.append(f"- **{name}**: `{p['model']}`")
-            sel = p.get("selection") or {}
-            if sel.get("genuine_clusters") is not None:
-                lines.append(f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
-                             f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}")
-            eq = p.get("equilibria")
-            if eq:
-                parts = [f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
-                         for b, v in eq["branches"].items()]
-                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
-    return "\n".join(lines) + "\n"
-
-
 # -- outputs -------------------------------------------------------------------------
 
 def write_models(runs: Mapping[str, PipelineRun], out: Path) -> dict[str, str]:
@@ -549,7 +347,7 @@ def write_models(runs: Mapping[str, PipelineRun], out: Path) -> dict[str, str]:
                     os.replace(w, dest)
                     files[f"models/{w.name}"] = str(dest)
             continue
-        atomic_write(path, json.dumps(doc, indent=2, default=_finite))
+        atomic_write(path, json.dumps(doc, indent=2, default=json_safe))
         files[f"models/{name}.json"] = str(path)
     return files
 

@@ -9,9 +9,9 @@ import logging
 from pathlib import Path
 from typing import Any, Mapping
 
-import numpy as np
 
-from workbench.experiment import _finite, _hydra_output_dir, _plain, atomic_write, build_data, environment
+from workbench.experiment import _hydra_output_dir, _plain, atomic_write, build_data, environment
+from workbench.summary import json_safe
 from workbench.paper import ExampleResult, Model19Result, analyse_model_19, check_propositions, example_results
 
 log = logging.getLogger("workbench.reproduction")
@@ -84,7 +84,7 @@ def run(cfg: Any, output_dir: str | None = None) -> dict[str, Any]:
                            family_term=fam.get("term", "y(k-1)*x2(k-1)*x3(k-1)"),
                            family_values=fam.get("values", (-0.6, -0.4407, -0.3, -0.15)),
                            family_set=fam.get("set", "sine_1hz"))
-    summary = _finite({"schema": "workbench.bounding_structure/1", "config": plain, "environment": environment(),
+    summary = json_safe({"schema": "workbench.bounding_structure/1", "config": plain, "environment": environment(),
                        "data_fingerprint": bundle.fingerprint,
                        "example_3_1": _example_summary(e31), "example_3_2": _example_summary(e32),
                        "propositions": vars(props), "model_19": _model19_summary(r19)})

@@ -1,7 +1,6 @@
 """Multirun sweeps (basic, joblib, submitit_local, Ray launchers) and their aggregation."""
 import csv
 import importlib.util
-import json
 import os
 import subprocess
 import sys

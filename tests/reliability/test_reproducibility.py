@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import subprocess
 from importlib import metadata
-from pathlib import Path
 
 import pytest
 import torch

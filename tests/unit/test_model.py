@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from workbench.narx import PolynomialNARX, Term, regressor_matrix
+from workbench.narx import PolynomialNARX, regressor_matrix
 
 
 def _model():

@@ -24,7 +24,7 @@ import json
 import logging
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterator, Mapping, Sequence
 
@@ -421,16 +421,19 @@ class RBFFitted:
     def describe(self) -> ModelDescription:
         C, D = self.n_centers, self.n_regressors
         regs = ", ".join(self.regressor_names())
+        lin = self.net.linear is not None
         text = (f"RBF-NARX: {self.output_name}(k) = {self.output_name}_mean + {self.output_name}_std * "
-                f"(sum_i a_i exp(-||(z - c_i)/w_i||^2) + b), z = standardised [{regs}]; "
+                f"(sum_i a_i exp(-||(z - c_i)/w_i||^2) + {'l^T z + ' if lin else ''}b), z = standardised [{regs}]; "
                 f"{C} Gaussian units on {D} regressors, {self.n_parameters} parameters")
         md = "\n".join([
             "### RBF-NARX (Gaussian radial basis network)",
             "",
             f"- regressors (D = {D}): {', '.join('`' + r + '`' for r in self.regressor_names())}, standardised",
             f"- hidden layer: {C} Gaussian units, φ_i = exp(-‖(z − c_i) ⊘ w_i‖²), learnable centres c (C×D) and widths w (C×D)",
-            f"- output: linear layer with bias, ŷ = μ_y + σ_y (aᵀφ + b)",
-            f"- parameters: {self.n_parameters} (centres {C * D}, widths {C * D}, weights {C}, bias 1)",
+            ("- output: linear layer with bias and a direct linear connection from z, ŷ = μ_y + σ_y (aᵀφ + lᵀz + b)"
+             if lin else "- output: linear layer with bias, ŷ = μ_y + σ_y (aᵀφ + b)"),
+            f"- parameters: {self.n_parameters} (centres {C * D}, widths {C * D}, weights {C}, bias 1"
+            + (f", linear {D})" if lin else ")"),
             "",
             "Reference: Du, Lam & Zhang (2006), RBF networks for MR dampers.",
         ])

@@ -25,6 +25,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 import rerun as rr
 
+from workbench.summary import summary_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
 
@@ -363,22 +364,10 @@ def model_markdown(run: Any) -> str:
 
 
 def recorded_summary(report: Any) -> str:
-    """The comparison table without its wall-clock column ("fit s"): the same run must give the same
-    recording (``rerun rrd compare``); timings stay in ``summary.json``."""
-    lines = (report.summary_markdown or "").splitlines()
-    out, drop = [], None
-    for line in lines:
-        cells = line.split("|")
-        if line.startswith("|") and drop is None:
-            names = [c.strip() for c in cells]
-            drop = names.index("fit s") if "fit s" in names else -1
-        if line.startswith("|") and drop is not None and drop > 0 and len(cells) > drop:
-            line = "|".join(cells[:drop] + cells[drop + 1:])
-        elif not line.startswith("|") and drop is not None:
-            drop = None if not line.strip() else drop
-        out.append(line)
-    text = "\n".join(out) + ("\n" if (report.summary_markdown or "").endswith("\n") else "")
-    return text + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
+    """The comparison table without its wall-clock column: the same run must give the same recording
+    (``rerun rrd compare``); timings stay in ``summary.json``."""
+
+    return summary_markdown(report.summary, timings=False) + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
 
 
 def log_documents(rec: rr.RecordingStream, report: Any) -> None:
