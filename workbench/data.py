@@ -26,7 +26,6 @@ from __future__ import annotations
 import csv
 import dataclasses
 import hashlib
-import inspect
 import json
 import math
 import os
@@ -47,6 +46,7 @@ from workbench.signals import (
     sine,
     sine_rate,
 )
+from workbench.params import constructor_params
 from workbench.systems.mr_damper import resolve_params
 from workbench.systems.mr_damper import simulate as simulate_damper
 
@@ -651,8 +651,7 @@ class MRDamperData:
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters as a JSON-friendly dict."""
-        names = list(inspect.signature(type(self).__init__).parameters)[1:]
-        return {k: _plain(getattr(self, k)) for k in names}
+        return {k: _plain(v) for k, v in constructor_params(self).items()}
 
     def _n(self, seconds: float, name: str, dt: float) -> int:
         s = float(seconds)
@@ -918,8 +917,8 @@ class CSVData:
         self.delimiter = delimiter
 
     def get_params(self) -> dict[str, Any]:
-        names = list(inspect.signature(type(self).__init__).parameters)[1:]
-        return {k: _plain(getattr(self, k)) for k in names}
+        """The constructor parameters as a JSON-friendly dict."""
+        return {k: _plain(v) for k, v in constructor_params(self).items()}
 
     def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
         """Read, validate, split, add noise, derive channels and scale."""

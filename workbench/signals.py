@@ -46,7 +46,8 @@ def as_generator(rng: np.random.Generator | int | np.integer) -> np.random.Gener
     raise ValueError(f"rng must be a numpy.random.Generator or an int seed, got {type(rng).__name__} {rng!r}")
 
 
-def _positive(value: Any, name: str) -> float:
+def positive(value: Any, name: str) -> float:
+    """``value`` as a positive finite float, else ValueError naming ``name``."""
     try:
         v = float(value)
     except (TypeError, ValueError):
@@ -65,7 +66,7 @@ def _count(value: Any, name: str, minimum: int = 1) -> int:
 def time_vector(n: int, dt: float, t0: float = 0.0) -> np.ndarray:
     """``t0 + dt * arange(n)``, shape (n,)."""
     n = _count(n, "n", 0)
-    dt = _positive(dt, "dt")
+    dt = positive(dt, "dt")
     return float(t0) + dt * np.arange(n, dtype=float)
 
 
@@ -76,8 +77,8 @@ def default_numtaps(cutoff_hz: float, dt: float) -> int:
     ``8*fs/numtaps = cutoff`` wide (from ~cutoff/2 to ~3*cutoff/2). For the paper's
     6 Hz at fs = 500 Hz this gives 667 taps.
     """
-    fs = 1.0 / _positive(dt, "dt")
-    cutoff_hz = _positive(cutoff_hz, "cutoff_hz")
+    fs = 1.0 / positive(dt, "dt")
+    cutoff_hz = positive(cutoff_hz, "cutoff_hz")
     return 2 * int(round(4.0 * fs / cutoff_hz)) + 1
 
 
@@ -86,8 +87,8 @@ def lowpass_fir(cutoff_hz: float, dt: float, numtaps: int | None = None) -> np.n
 
     Raises ``ValueError`` for a non-positive dt, a cut-off <= 0 or >= Nyquist (0.5/dt).
     """
-    dt = _positive(dt, "dt")
-    cutoff = _positive(cutoff_hz, "cutoff_hz")
+    dt = positive(dt, "dt")
+    cutoff = positive(cutoff_hz, "cutoff_hz")
     nyq = 0.5 / dt
     if cutoff >= nyq:
         raise ValueError(f"cutoff_hz={cutoff_hz!r} must be below the Nyquist frequency {nyq:g} Hz (dt={dt!r})")
@@ -148,14 +149,14 @@ def filtered_noise(
 
 def sine(t: Any, *, frequency_hz: float, amplitude: float = 1.0, phase: float = 0.0, offset: float = 0.0) -> np.ndarray:
     """``offset + amplitude*sin(2*pi*frequency_hz*t + phase)``, shape of ``t``."""
-    f = _positive(frequency_hz, "frequency_hz")
+    f = positive(frequency_hz, "frequency_hz")
     t = np.asarray(t, dtype=float)
     return float(offset) + float(amplitude) * np.sin(2.0 * np.pi * f * t + float(phase))
 
 
 def sine_rate(t: Any, *, frequency_hz: float, amplitude: float = 1.0, phase: float = 0.0) -> np.ndarray:
     """Analytic time derivative of ``sine``: ``2*pi*f*amplitude*cos(2*pi*f*t + phase)``."""
-    f = _positive(frequency_hz, "frequency_hz")
+    f = positive(frequency_hz, "frequency_hz")
     t = np.asarray(t, dtype=float)
     w = 2.0 * np.pi * f
     return float(amplitude) * w * np.cos(w * t + float(phase))
@@ -174,7 +175,7 @@ def loading_unloading(
     ``shape="cosine"``: ``offset - amplitude*cos(2*pi*t/period)`` (smooth velocity);
     ``shape="triangle"``: constant-rate ramps (velocity jumps at the turning points).
     """
-    T = _positive(period, "period")
+    T = positive(period, "period")
     t = np.asarray(t, dtype=float)
     if shape == "cosine":
         return float(offset) - float(amplitude) * np.cos(2.0 * np.pi * t / T)
@@ -188,7 +189,7 @@ def loading_unloading_rate(
     t: Any, *, period: float, amplitude: float = 1.0, shape: str = "cosine"
 ) -> np.ndarray:
     """Analytic time derivative of ``loading_unloading`` (triangle: +-4A/T, +4A/T at the turning points' left)."""
-    T = _positive(period, "period")
+    T = positive(period, "period")
     t = np.asarray(t, dtype=float)
     if shape == "cosine":
         return float(amplitude) * (2.0 * np.pi / T) * np.sin(2.0 * np.pi * t / T)

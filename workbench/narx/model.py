@@ -40,7 +40,7 @@ class SimulationResult:
         return not self.diverged
 
 
-def _as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
+def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
     """Inputs as (N, n_inputs): accepts an array or a mapping name -> (N,)."""
     if isinstance(u, Mapping):
         missing = [name for name in inputs if name not in u]
@@ -164,7 +164,7 @@ class PolynomialNARX:
         Process part only (the NARX predictor) unless ``with_noise``, which adds
         the noise terms with residuals e(k) = y(k) - ŷ(k) computed recursively.
         """
-        U = _as_input_matrix(u, self.inputs)
+        U = as_input_matrix(u, self.inputs)
         y = np.asarray(y, dtype=float)
         if y.shape != (U.shape[0],):
             raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
@@ -273,7 +273,7 @@ class PolynomialNARX:
         Never raises on divergence: the first sample that is non-finite or
         exceeds ``bound`` (default 1e6·max(1, |y0|)) is reported and the rest is NaN.
         """
-        U = _as_input_matrix(u, self.inputs)
+        U = as_input_matrix(u, self.inputs)
         N, L = U.shape[0], self.max_lag
         y0 = np.asarray(y0, dtype=float).reshape(-1)
         if y0.shape[0] < L:

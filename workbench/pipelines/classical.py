@@ -5,7 +5,6 @@ are dropped in simulation.
 """
 from __future__ import annotations
 
-import time
 from typing import Any
 
 from workbench.data import Dataset
@@ -25,10 +24,9 @@ class ClassicalPipeline(PolynomialPipelineParams):
 
     def fit(self, train: Dataset) -> PolynomialFitted:
         validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_terms, self.criterion, self.rule)
-        t0 = time.perf_counter()
         pool = full_pool(train, self.ylag, self.xlag, self.degree)
         sel = select(pool, self.n_terms, self.criterion, self.rule)
         model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
-        steps = {"pool": pool, "selection": sel, "els": els, "fit_seconds": time.perf_counter() - t0}
+        steps = {"pool": pool, "selection": sel, "els": els}
         return PolynomialFitted(self.name, model, train.input_names, train.output_name,
                                 multi_valued_channels(train), steps)

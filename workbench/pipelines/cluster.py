@@ -9,7 +9,6 @@
 """
 from __future__ import annotations
 
-import time
 from typing import Any
 
 from workbench.data import Dataset
@@ -38,7 +37,6 @@ class ClusterPipeline(PolynomialPipelineParams):
             v = getattr(self, key)
             if not 0.0 <= v < 1.0:
                 raise ValueError(f"{self.name}: {key} must be in [0, 1), got {v!r}")
-        t0 = time.perf_counter()
         pool = full_pool(train, self.ylag, self.xlag, self.degree)
         ordering = select(pool, self.n_order, self.criterion, self.rule)
         signals = narx_signals(train)
@@ -56,6 +54,6 @@ class ClusterPipeline(PolynomialPipelineParams):
         final = select(reduced, len(reduced.terms), self.criterion, self.rule)
         model, els = self._estimator().fit(final.chosen_terms, train, pool.start)
         steps = {"pool": pool, "ordering": ordering, "evolution": evolution, "reduced_pool": reduced,
-                 "selection": final, "els": els, "fit_seconds": time.perf_counter() - t0}
+                 "selection": final, "els": els}
         return PolynomialFitted(self.name, model, train.input_names, train.output_name,
                                 multi_valued_channels(train), steps)

@@ -19,6 +19,7 @@ from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX, SimulationResult, check_document
 from workbench.narx.regressors import DedupeReport, dedupe, regressor_matrix
 from workbench.narx.terms import Term
+from workbench.params import constructor_params
 from workbench.pipelines.base import ModelDescription
 
 OUTPUT = "y"
@@ -104,9 +105,7 @@ class PolynomialPipelineParams:
                                 self.els_max_iter, self.els_tol)
 
     def get_params(self) -> dict[str, Any]:
-        import inspect
-
-        return {k: getattr(self, k) for k in inspect.signature(type(self).__init__).parameters if k != "self"}
+        return constructor_params(self)
 
 
 def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:

@@ -33,7 +33,8 @@ import torch
 
 from workbench.data import Dataset
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
-from workbench.narx.model import SimulationResult, check_document
+from workbench.narx.model import SimulationResult, as_input_matrix, check_document
+from workbench.params import constructor_params
 from workbench.pipelines.base import ModelDescription
 
 logger = logging.getLogger("workbench.rbf")
@@ -260,14 +261,12 @@ class RBFFitted:
         missing = [c for c in self.input_names if c not in ds.inputs]
         if missing:
             raise ValueError(f"dataset {ds.name!r} lacks input channel(s) {missing}; the model uses {list(self.input_names)}")
-        U = np.column_stack([ds.inputs[c] for c in self.input_names]) if self.input_names else np.empty((len(ds), 0))
         if len(ds) <= self.max_lag:
             raise ValueError(f"dataset {ds.name!r} has {len(ds)} samples; the model needs more than {self.max_lag}")
-        bad = np.argwhere(~np.isfinite(U))
-        if bad.size:
-            r, c = bad[0]
-            raise ValueError(f"dataset {ds.name!r}: input {self.input_names[c]!r} is non-finite at row {int(r)}")
-        return U
+        try:
+            return as_input_matrix(ds.inputs, self.input_names) if self.input_names else np.empty((len(ds), 0))
+        except ValueError as exc:
+            raise ValueError(f"dataset {ds.name!r}: {exc}") from None
 
     def _t(self, a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.array(a, dtype=float, copy=True), dtype=DTYPE, device=self.device)
@@ -573,10 +572,7 @@ class RBFPipeline:
         self.num_threads = num_threads
 
     def get_params(self) -> dict[str, Any]:
-        return {k: getattr(self, k) for k in ("name", "ylag", "xlag", "n_centers", "epochs", "lr", "batch_size",
-                                              "width_init", "free_run_epochs", "window", "tbptt",
-                                              "validation_fraction", "patience", "seed", "device", "log_every",
-                                              "free_run_lr", "ridge", "linear", "num_threads")}
+        return constructor_params(self)
 
     def _validated(self) -> dict[str, Any]:
         p: dict[str, Any] = {}

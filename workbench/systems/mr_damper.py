@@ -34,6 +34,8 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from workbench.signals import positive
+
 __all__ = [
     "MRDamperParams",
     "PARAMETER_SETS",
@@ -212,12 +214,7 @@ def simulate(
         ``DamperResponse`` with arrays of shape (N,); ``force[k]`` is F(t_k).
     """
     p = resolve_params(params)
-    try:
-        dt_f = float(dt)
-    except (TypeError, ValueError):
-        raise ValueError(f"dt must be a positive number, got {dt!r}") from None
-    if not (dt_f > 0.0 and math.isfinite(dt_f)):
-        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+    dt_f = positive(dt, "dt")
     if substeps is not None and (
         isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1
     ):
