@@ -22,6 +22,7 @@ model_19:
 
 hydra:
   job:
+    name: bounding_structure   # the entry point lives in workbench.app.main
     chdir: false
   run:
     dir: outputs/bounding_structure/${now:%Y-%m-%d_%H-%M-%S}

@@ -21,6 +21,7 @@ pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as faile
 
 hydra:
   job:
+    name: compare   # the entry point lives in workbench.app.main
     chdir: false
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
@@ -29,6 +30,6 @@ hydra:
     subdir: ${hydra.job.num}
   callbacks:
     sweep:
-      _target_: workbench.callbacks.SweepCallback
+      _target_: workbench.app.callbacks.SweepCallback
       aggregate: true
       recording: true

@@ -14,7 +14,7 @@ def compose_cfg():
     """compose(overrides) -> the composed conf/compare.yaml (structured schemas registered)."""
     from hydra import compose, initialize_config_dir
 
-    from workbench.schema import register
+    from workbench.app.schema import register
 
     register()
 

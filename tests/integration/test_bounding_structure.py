@@ -4,14 +4,14 @@ import json
 import pytest
 from hydra import compose, initialize_config_dir
 
-from workbench.reproduction import run
+from workbench.app.reproduction import run
 
 from ..conftest import CONF
 
 
 @pytest.fixture(scope="module")
 def result(tmp_path_factory):
-    from workbench.schema import register
+    from workbench.app.schema import register
 
     register()
     out = tmp_path_factory.mktemp("bs")

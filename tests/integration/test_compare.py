@@ -9,7 +9,7 @@ import pytest
 from hydra.errors import ConfigCompositionException
 from hydra.utils import instantiate
 
-from workbench.experiment import run
+from workbench.app.main import run
 from workbench.pipelines.base import Pipeline
 
 from ..conftest import ROOT

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from workbench.sweep import aggregate, collect, to_markdown
+from workbench.experiment.sweep import aggregate, collect, to_markdown
 
 from ..conftest import ROOT
 

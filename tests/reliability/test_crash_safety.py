@@ -12,9 +12,9 @@ from pathlib import Path
 
 import pytest
 
-from workbench import experiment
-from workbench.experiment import run
-from workbench.sweep import aggregate, collect, to_markdown
+from workbench.core import io as core_io
+from workbench.app.main import run
+from workbench.experiment.sweep import aggregate, collect, to_markdown
 
 from ..conftest import ROOT
 
@@ -52,7 +52,7 @@ def test_interrupted_summary_write_keeps_the_previous_summary(compose_cfg, tmp_p
             raise Interrupted("killed while writing summary.json")
         return real_fsync(fd)
 
-    monkeypatch.setattr(experiment.os, where, replace if where == "replace" else fsync)
+    monkeypatch.setattr(core_io.os, where, replace if where == "replace" else fsync)
     with pytest.raises(Interrupted):
         run(compose_cfg(FAST + ["seed=7"]), output_dir=tmp_path)
     assert (tmp_path / "summary.json").read_bytes() == before  # the old, complete summary
@@ -69,7 +69,7 @@ def test_interrupted_first_write_leaves_no_summary(compose_cfg, tmp_path, monkey
             raise Interrupted()
         return real(src, dst, *a, **k)
 
-    monkeypatch.setattr(experiment.os, "replace", replace)
+    monkeypatch.setattr(core_io.os, "replace", replace)
     with pytest.raises(Interrupted):
         run(compose_cfg(FAST), output_dir=tmp_path)
     assert not (tmp_path / "summary.json").exists() and not _temporaries(tmp_path)
@@ -77,7 +77,7 @@ def test_interrupted_first_write_leaves_no_summary(compose_cfg, tmp_path, monkey
 
 def test_interrupted_model_write_leaves_no_truncated_model(compose_cfg, tmp_path, monkeypatch):
     """Killed while the model document is being written (before fsync/rename)."""
-    monkeypatch.setattr(experiment.os, "fsync", lambda fd: (_ for _ in ()).throw(Interrupted()))
+    monkeypatch.setattr(core_io.os, "fsync", lambda fd: (_ for _ in ()).throw(Interrupted()))
     with pytest.raises(Interrupted):
         run(compose_cfg(FAST), output_dir=tmp_path)
     assert not (tmp_path / "models" / "cluster.json").exists() and not _temporaries(tmp_path)

@@ -11,7 +11,8 @@ import torch
 from hydra.utils import instantiate
 
 from workbench.data import CSVData, MRDamperData, save_csv
-from workbench.experiment import PACKAGES, run
+from workbench.app.main import run
+from workbench.experiment import PACKAGES
 
 from ..conftest import ROOT
 from ._helpers import differences, strip_volatile

@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from workbench.data import MRDamperData, load_bundle, save_bundle
-from workbench.experiment import run
+from workbench.app.main import run
 from workbench.narx import PolynomialNARX
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted

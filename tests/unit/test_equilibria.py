@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from workbench.hysteresis import (bounding_structure, containment, last_cycle, local_memory, loop_area,
+from workbench.analysis.hysteresis import (bounding_structure, containment, last_cycle, local_memory, loop_area,
                                   operating_range, parameter_family, rih_check, stability_interval)
 from workbench.narx import PolynomialNARX, fixed_points, polynomial_equilibria, static_polynomial
 from workbench.systems.examples import example_3_1, example_3_2, sine_drive
@@ -148,7 +148,7 @@ def test_loops_area_and_local_memory():
     assert containment(np.array([0.0, 1.0, 2.0]), np.zeros(3), np.ones(3)) == pytest.approx(2 / 3)
     y = np.zeros_like(x)
     yhat = y.copy()
-    from workbench.hysteresis import reversal_points
+    from workbench.analysis.hysteresis import reversal_points
 
     for r in reversal_points(x):
         yhat[r: r + 10] = 1.0
@@ -165,22 +165,13 @@ def test_parameter_family_changes_the_loop():
     assert np.max(np.abs(fam[2] - fam[0])) > 0.1
 
 
-def test_model_bounding_structure_method_matches_the_function():
-    m = example_3_2()
-    xs = np.linspace(-1, 1, 5)
-    a = m.bounding_structure({"x": xs}, phi="phi")
-    b = bounding_structure(m, {"x": xs}, phi="phi")
-    for name in ("loading", "unloading"):
-        np.testing.assert_array_equal(a.branches[name].y, b.branches[name].y)
-
-
 def test_branch_distance_zero_on_the_structure_and_shrinking_with_omega():
-    from workbench.hysteresis import active_branch, branch_distance
+    from workbench.analysis.hysteresis import active_branch, branch_distance
 
     m = example_3_2()
     xs = np.linspace(-1, 1, 9)
     phi = np.where(np.arange(9) % 2 == 0, 1.0, -1.0)
-    H = m.bounding_structure({"x": xs}, phi="phi")
+    H = bounding_structure(m, {"x": xs}, phi="phi")
     target = active_branch(H, phi)
     np.testing.assert_allclose(target, np.where(phi > 0, 12.5, 2.5) + 2.5 * xs ** 3, atol=1e-12)
     assert branch_distance(target, H, phi) == 0.0
@@ -189,5 +180,5 @@ def test_branch_distance_zero_on_the_structure_and_shrinking_with_omega():
     for w in (0.3, 0.03, 0.003):  # the slower the input, the closer the loop to H (Property 3.1)
         U = sine_drive(w, n_periods=2)
         y = m.simulate(U, [7.5]).y
-        dist.append(branch_distance(y, m.bounding_structure({"x": U[:, 0]}, phi="phi"), U[:, 1]))
+        dist.append(branch_distance(y, bounding_structure(m, {"x": U[:, 0]}, phi="phi"), U[:, 1]))
     assert dist[0] > dist[1] > dist[2] and dist[2] < 0.2 * dist[0]

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from workbench.signals import filtered_noise
+from workbench.systems.signals import filtered_noise
 from workbench.systems import PARAMETER_SETS, MRDamperParams, resolve_params, simulate, z_max
 from workbench.systems.mr_damper import auto_substeps
 

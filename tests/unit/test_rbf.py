@@ -10,8 +10,9 @@ import torch
 
 from workbench.data import Dataset
 from workbench.narx.equilibria import companion_eigenvalues
-from workbench.narx.model import SimulationResult
+from workbench.core.results import SimulationResult
 from workbench.pipelines import rbf as rbf_mod
+from workbench.rbf import training as rbf_training
 from workbench.pipelines.base import Fitted, ModelDescription, Pipeline
 from workbench.pipelines.rbf import MODEL_KIND, RBFFitted, RBFPipeline, kmeans
 
@@ -281,20 +282,20 @@ def test_nan_in_training_data_names_column_and_row(column: str) -> None:
 
 def test_diverging_loss_stops_and_keeps_best(monkeypatch) -> None:
     calls = {"n": 0}
-    real = rbf_mod._mse
+    real = rbf_training.mse
 
     def flaky(pred, target):
         calls["n"] += 1
         out = real(pred, target)
         return out * float("nan") if calls["n"] > 60 else out
 
-    monkeypatch.setattr(rbf_mod, "_mse", flaky)
+    monkeypatch.setattr(rbf_training, "mse", flaky)
     f = RBFPipeline(**SMALL).fit(dynamic_dataset(300))
     assert not f.training_.success
     assert "diverged" in f.training_.message and "kept the best parameters" in f.training_.message
     assert all(torch.isfinite(v).all() for v in f.state_dict().values())
     assert f.training_.best_epoch >= 1
-    monkeypatch.setattr(rbf_mod, "_mse", real)
+    monkeypatch.setattr(rbf_training, "mse", real)
     r = f.simulate(dynamic_dataset(100, seed=3))
     assert not r.diverged and np.all(np.isfinite(r.y))
 

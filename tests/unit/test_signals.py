@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy import signal as sps
 
-from workbench.signals import (
+from workbench.systems.signals import (
     MultiValued,
     as_generator,
     default_numtaps,

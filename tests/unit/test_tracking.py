@@ -29,7 +29,7 @@ def _cli(*args: str) -> subprocess.CompletedProcess:
 
 
 def _run(compose_cfg, out: Path, extra=()):
-    from workbench.experiment import run
+    from workbench.app.main import run
 
     cfg = compose_cfg([*FAST, f"output_dir={out}", *extra])
     return run(cfg)
@@ -159,14 +159,16 @@ def test_logging_time_under_a_second(runs):
 
 
 def test_failed_pipeline_is_recorded(compose_cfg, tmp_path, monkeypatch):
-    import workbench.experiment as ex
+    import dataclasses
+
+    import workbench.experiment.runner as ex
 
     real = ex.run_pipeline
 
-    def failing(name, target, pipeline, bundle, cfg):
-        if name == "cluster":
-            pipeline = RuntimeError("injected failure")
-        return real(name, target, pipeline, bundle, cfg)
+    def failing(entry, bundle, analysis, timeout):
+        if entry.name == "cluster":
+            entry = dataclasses.replace(entry, pipeline=RuntimeError("injected failure"))
+        return real(entry, bundle, analysis, timeout)
 
     monkeypatch.setattr(ex, "run_pipeline", failing)
     rep = _run(compose_cfg, tmp_path, ["pipelines=[classical,cluster]"])
@@ -209,7 +211,7 @@ def test_write_recording_honours_options(runs, tmp_path):
 
 
 def test_sweep_recording(runs, compose_cfg, tmp_path):
-    from workbench.sweep import collect
+    from workbench.experiment.sweep import collect
     from workbench.tracking import write_sweep_recording
 
     root, a, _ = runs

@@ -15,12 +15,26 @@ searches a bracket numerically.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Sequence
+from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
 from scipy.optimize import brentq
 
-from workbench.narx.model import PolynomialNARX
+from workbench.narx.terms import Cluster, Term
+
+
+class PolynomialNARX(Protocol):
+    """What the equilibrium analysis reads of a polynomial model (``workbench.narx.model.PolynomialNARX``)."""
+
+    output: str
+    inputs: tuple[str, ...]
+    terms: tuple[Term, ...]
+    theta: np.ndarray
+
+    @property
+    def ylag(self) -> int: ...
+
+    def clusters(self) -> dict[Cluster, float]: ...
 
 
 @dataclass(frozen=True)

@@ -9,35 +9,18 @@ from __future__ import annotations
 
 import sys
 from collections import defaultdict
-from dataclasses import dataclass
 from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from workbench.core.io import check_document
+from workbench.core.results import SimulationResult
+from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
-
-
-@dataclass(frozen=True)
-class SimulationResult:
-    """Free-run output ``y`` (N,); after a divergence the remaining samples are NaN.
-
-    ``diverged_at`` is the first sample whose value was non-finite or beyond
-    ``bound`` (None when the run stayed bounded).
-    """
-
-    y: np.ndarray
-    diverged: bool
-    diverged_at: int | None
-    bound: float
-    message: str = ""
-
-    @property
-    def success(self) -> bool:
-        return not self.diverged
 
 
 def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
@@ -57,15 +40,6 @@ def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
         r, c = bad[0]
         raise ValueError(f"input {inputs[c]!r} has a non-finite value at row {r}")
     return arr
-
-
-def check_document(d: Any, kind: str, version: int) -> None:
-    """A JSON document must carry ``kind`` and a ``version`` this build reads, else ValueError."""
-    if not isinstance(d, Mapping) or d.get("kind") != kind:
-        got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
-        raise ValueError(f"not a {kind} document (kind={got!r})")
-    if d.get("version") != version:
-        raise ValueError(f"unsupported {kind} version {d.get('version')!r}; this build reads {version}")
 
 
 class PolynomialNARX:
@@ -139,18 +113,13 @@ class PolynomialNARX:
             out[t.cluster] += float(v)
         return dict(sorted(out.items(), key=lambda kv: (kv[0].degree, str(kv[0]))))
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list:
-        """Real equilibria for constant inputs; see :func:`workbench.narx.equilibria.polynomial_equilibria`."""
-        from workbench.narx.equilibria import polynomial_equilibria
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+        """Real equilibria for constant inputs; see :func:`workbench.narx.equilibria.polynomial_equilibria`.
 
+        The bounding structure (equilibria over a grid of inputs, per value of a multi-valued input) is
+        :func:`workbench.analysis.hysteresis.bounding_structure`.
+        """
         return polynomial_equilibria(self, u_bar)
-
-    def bounding_structure(self, grid: Mapping[str, Sequence[float]] | np.ndarray, phi: str,
-                           phi_values: Mapping[str, float] | None = None) -> Any:
-        """Loading/unloading equilibria over ``grid``; see :func:`workbench.hysteresis.bounding_structure`."""
-        from workbench.hysteresis import PHI_VALUES, bounding_structure
-
-        return bounding_structure(self, grid, phi, PHI_VALUES if phi_values is None else phi_values)
 
     # -- evaluation --------------------------------------------------------
     def _signals(self, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:

@@ -1,40 +1,32 @@
-"""The pipeline protocol: every identification method is fitted and judged alike.
+"""The pipeline protocol: every identification method is fitted and judged alike (docs/design.md, contracts).
 
-``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run) and predicts
-one step ahead on any ``Dataset`` with the same channels, reports equilibria for
-constant inputs and describes itself. The experiment treats all pipelines alike.
+``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run) and predicts one step ahead on any
+``Dataset`` with the same channels, reports equilibria for constant inputs, describes itself, and carries
+its selection record (``steps``) and training record (``training_``, ``loss_history_``) — None/empty where a
+method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
+``get_params``/``set_params``, ``fit`` validates and returns the fitted model.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
 
 import numpy as np
 
+from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.data import Dataset
 from workbench.narx.equilibria import Equilibrium
-from workbench.narx.model import SimulationResult
+from workbench.narx.steps import SelectionSteps
 
-
-@dataclass(frozen=True)
-class ModelDescription:
-    """What a fitted model is: size, and its equation or architecture.
-
-    ``text`` is plain text, ``markdown`` a document for the recording/summary.
-    """
-
-    kind: str
-    n_parameters: int
-    n_terms: int | None
-    text: str
-    markdown: str
-    details: Mapping[str, Any] = field(default_factory=dict)
+__all__ = ["Fitted", "ModelDescription", "Pipeline", "SelectionSteps", "TrainingReport"]
 
 
 @runtime_checkable
 class Fitted(Protocol):
     input_names: tuple[str, ...]
     max_lag: int
+    steps: SelectionSteps
+    training_: TrainingReport | None
+    loss_history_: Mapping[str, np.ndarray]
 
     def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult: ...
 
@@ -52,3 +44,7 @@ class Pipeline(Protocol):
     name: str
 
     def fit(self, train: Dataset) -> Fitted: ...
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]: ...
+
+    def set_params(self, **params: Any) -> "Pipeline": ...

@@ -8,6 +8,7 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.data import Dataset
+from workbench.narx.steps import SelectionSteps
 from workbench.pipelines.polynomial import (
     PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, select, validate_common,
 )
@@ -27,6 +28,6 @@ class ClassicalPipeline(PolynomialPipelineParams):
         pool = full_pool(train, self.ylag, self.xlag, self.degree)
         sel = select(pool, self.n_terms, self.criterion, self.rule)
         model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
-        steps = {"pool": pool, "selection": sel, "els": els}
+        steps = SelectionSteps(pool=pool, selection=sel, els=els)
         return PolynomialFitted(self.name, model, train.input_names, train.output_name,
                                 multi_valued_channels(train), steps)

@@ -11,12 +11,14 @@ from __future__ import annotations
 
 from typing import Any
 
-from workbench.data import Dataset
 import numpy as np
 
+from workbench.data import Dataset
+from workbench.narx.pool import build_pool
+from workbench.narx.steps import SelectionSteps
 from workbench.narx.clusters import cluster_evolution, clusters_of, unit_delayed_terms
 from workbench.pipelines.polynomial import (
-    PolynomialFitted, PolynomialPipelineParams, build_pool, full_pool, multi_valued_channels, narx_signals,
+    PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, narx_signals,
     select, validate_common,
 )
 
@@ -53,7 +55,7 @@ class ClusterPipeline(PolynomialPipelineParams):
         reduced = build_pool(unit_delayed_terms(genuine), signals, start=pool.start)
         final = select(reduced, len(reduced.terms), self.criterion, self.rule)
         model, els = self._estimator().fit(final.chosen_terms, train, pool.start)
-        steps = {"pool": pool, "ordering": ordering, "evolution": evolution, "reduced_pool": reduced,
-                 "selection": final, "els": els}
+        steps = SelectionSteps(pool=pool, ordering=ordering, evolution=evolution, reduced_pool=reduced,
+                               selection=final, els=els)
         return PolynomialFitted(self.name, model, train.input_names, train.output_name,
                                 multi_valued_channels(train), steps)

@@ -1,5 +1,5 @@
 """What the classical and cluster-based pipelines share: data -> NARX signals,
-and the fitted polynomial model honouring the pipeline protocol.
+and the fitted polynomial model honouring the pipeline protocol (docs/design.md, contracts).
 
 Dataset channels map to the paper's notation: output -> ``y``, inputs in
 order -> ``x1, x2, …`` (for the damper: x1 = E, x2 = v, x3 = sign(v)).
@@ -11,18 +11,20 @@ from typing import Any, Mapping, Sequence
 
 import numpy as np
 
+from workbench.core.io import check_document
+from workbench.core.params import constructor_params, set_constructor_params
+from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms
+from workbench.narx.criteria import CRITERIA, RULES
 from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
-from workbench.narx.model import PolynomialNARX, SimulationResult, check_document
-from workbench.narx.regressors import DedupeReport, dedupe, regressor_matrix
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
+from workbench.narx.steps import SelectionSteps
 from workbench.narx.terms import Term
-from workbench.params import constructor_params
-from workbench.pipelines.base import ModelDescription
 
-OUTPUT = "y"
 FITTED_KIND = "PolynomialFitted"
 FITTED_VERSION = 1
 
@@ -42,28 +44,6 @@ def narx_signals(ds: Dataset) -> dict[str, np.ndarray]:
 def multi_valued_channels(ds: Dataset, max_values: int = 3) -> tuple[str, ...]:
     """Input channels taking at most ``max_values`` distinct values (e.g. sign(v) ∈ {-1, 0, 1})."""
     return tuple(n for n in ds.input_names if np.unique(ds.inputs[n]).size <= max_values)
-
-
-@dataclass(frozen=True)
-class CandidatePool:
-    """Candidate terms after removing identical columns, with the matrix and target."""
-
-    terms: tuple[Term, ...]
-    P: np.ndarray
-    target: np.ndarray
-    start: int
-    dedupe: DedupeReport
-    n_generated: int
-
-
-def build_pool(terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None = None) -> CandidatePool:
-    """Regressor matrix of ``terms`` with identical columns removed (first kept)."""
-    start = max(t.max_lag for t in terms) if start is None else start
-    P = regressor_matrix(terms, signals, start=start)
-    rep = dedupe(terms, P)
-    kept = list(rep.kept)
-    return CandidatePool(tuple(terms[i] for i in kept), np.asfortranarray(P[:, kept]),
-                         np.asarray(signals[OUTPUT], dtype=float)[start:], start, rep, len(terms))
 
 
 def full_pool(train: Dataset, ylag: int, xlag: int | list, degree: int) -> CandidatePool:
@@ -104,8 +84,13 @@ class PolynomialPipelineParams:
         return EstimatorOptions(self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag,
                                 self.els_max_iter, self.els_tol)
 
-    def get_params(self) -> dict[str, Any]:
+    def get_params(self, deep: bool = True) -> dict[str, Any]:  # noqa: ARG002 - no nested estimators
+        """Constructor parameters (scikit-learn convention)."""
         return constructor_params(self)
+
+    def set_params(self, **params: Any) -> "PolynomialPipelineParams":
+        """Set constructor parameters by name (unknown names -> ValueError listing the allowed ones)."""
+        return set_constructor_params(self, params)
 
 
 def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
@@ -126,7 +111,9 @@ class PolynomialFitted:
     channels: tuple[str, ...]
     output_name: str
     multi_valued: tuple[str, ...] = ()
-    steps: dict[str, Any] = field(default_factory=dict)
+    steps: SelectionSteps = field(default_factory=SelectionSteps)
+    training_: TrainingReport | None = None  # no iterative training: least squares
+    loss_history_: Mapping[str, np.ndarray] = field(default_factory=dict)
 
     @property
     def input_names(self) -> tuple[str, ...]:
@@ -192,8 +179,6 @@ class PolynomialFitted:
 
 
 def validate_common(name: str, ylag: int, xlag: Any, degree: int, n_terms: int, criterion: str, rule: str) -> None:
-    from workbench.narx.criteria import CRITERIA, RULES
-
     for key, v in (("ylag", ylag), ("degree", degree), ("n_terms", n_terms)):
         if not isinstance(v, int) or isinstance(v, bool) or v < 1:
             raise ValueError(f"{name}: {key} must be a positive integer, got {v!r}")

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.signal import firwin, lfilter
 
-from workbench.data import Dataset
+from workbench.core.dataset import Dataset
 from workbench.narx.model import PolynomialNARX
 
 #: Terms and parameters of the known-structure system (the form of the paper's eq. (19)).

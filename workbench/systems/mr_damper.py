@@ -34,7 +34,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from workbench.signals import positive
+from workbench.core.validation import positive
 
 __all__ = [
     "MRDamperParams",

@@ -1,8 +1,8 @@
 """rerun recordings of runs and sweeps (the only package that imports rerun).
 
-- :func:`write_recording` — ``recording.rrd`` of one run (``workbench.experiment.run``).
+- :func:`write_recording` — ``recording.rrd`` of one run (``workbench.experiment.Report``).
 - :func:`write_sweep_recording` — ``sweep.rrd`` comparing the runs of a multirun
-  (``workbench.sweep.write_outputs``).
+  (``workbench.app.sweep_outputs``).
 - :func:`write_paper_recording` — the bounding structures of ``experiments/bounding_structure.py``.
 
 Entity paths: :mod:`workbench.tracking.paths`; blueprints:
@@ -11,7 +11,8 @@ Entity paths: :mod:`workbench.tracking.paths`; blueprints:
 from __future__ import annotations
 
 from workbench.tracking.paper import write_paper_recording
-from workbench.tracking.recording import APPLICATION_ID, write_recording
+from workbench.tracking.options import APPLICATION_ID, TrackingOptions
+from workbench.tracking.recording import write_recording
 from workbench.tracking.sweep import write_sweep_recording
 
-__all__ = ["APPLICATION_ID", "write_paper_recording", "write_recording", "write_sweep_recording"]
+__all__ = ["APPLICATION_ID", "TrackingOptions", "write_paper_recording", "write_recording", "write_sweep_recording"]

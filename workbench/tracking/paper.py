@@ -12,16 +12,17 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Sequence
 
 import numpy as np
 import rerun as rr
 import rerun.blueprint as rrb
 
-from workbench.hysteresis import last_cycle
+from workbench.analysis.hysteresis import last_cycle
 from workbench.tracking import paths as P
 from workbench.tracking.blueprint import _fix_ids, _panels
-from workbench.tracking.recording import (APPLICATION_ID, BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR,
+from workbench.tracking.options import APPLICATION_ID, TrackingOptions
+from workbench.tracking.recording import (BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR,
                                           UNSTABLE_ALPHA, _display_scale, _rgba, _strip, branch_strips,
                                           log_plane_frame, plane_transform, save_atomically)
 
@@ -106,9 +107,9 @@ def paper_blueprint(examples: Sequence[Any], active_tab: int = 0) -> rrb.Bluepri
 
 
 def write_paper_recording(examples: Sequence[Any], model19: Any, bundle: Any, path: str | os.PathLike[str],
-                          markdown: str, options: Mapping[str, Any] | None = None) -> Path:
+                          markdown: str, options: TrackingOptions | None = None) -> Path:
     """Write the bounding-structure reproduction to ``path`` (atomically)."""
-    opts = dict(options or {})
+    opts = options or TrackingOptions()
 
     def fill(rec: rr.RecordingStream) -> None:
         for ex in examples:
@@ -116,7 +117,7 @@ def write_paper_recording(examples: Sequence[Any], model19: Any, bundle: Any, pa
         log_model_19(rec, model19, bundle)
         rec.log(_e("summary"), rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
 
-    return save_atomically(Path(path), str(opts.get("application_id") or APPLICATION_ID), "bounding-structure",
+    return save_atomically(Path(path), opts.application_id or APPLICATION_ID, "bounding-structure",
                            paper_blueprint(examples), fill)
 
 

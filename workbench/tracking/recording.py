@@ -18,18 +18,19 @@ from __future__ import annotations
 import contextlib
 import os
 import re
-import tempfile
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 import rerun as rr
 
-from workbench.summary import summary_markdown
+from workbench.core.io import publish, temporary_path
+from workbench.experiment.results import Report
+from workbench.experiment.summary import summary_markdown
+from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
 
-APPLICATION_ID = "hysteresis-workbench"
 
 # Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
 # pipeline looks the same in every run and in a sweep.
@@ -45,8 +46,6 @@ AXES_COLOR = (120, 120, 120)
 UNSTABLE_ALPHA = 120
 BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}
 LOOP_RADIUS = 0.006
-DEFAULTS: dict[str, Any] = {"application_id": APPLICATION_ID, "log_data": True, "log_loops": True,
-                            "log_equilibria": True, "log_selection": True, "log_training": True}
 
 
 def pipeline_colors(names: Iterable[str]) -> dict[str, tuple[int, int, int]]:
@@ -98,7 +97,7 @@ def _unit(ds: Any, name: str) -> str:
 
 def _loop_slice(ds: Any) -> slice:
     """The last full cycle of the displacement (what ``loop_area`` measures), else the whole record."""
-    from workbench.hysteresis import last_cycle
+    from workbench.analysis.hysteresis import last_cycle
 
     x = ds.aux.get("x") if getattr(ds, "aux", None) else None
     if x is None:
@@ -288,8 +287,7 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
 
 def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
     """ERR per selected term, the criterion curve with the chosen size, cluster coefficient histories."""
-    steps = getattr(fitted, "steps", None) or {}
-    sel = steps.get("selection")
+    sel = fitted.steps.selection
     if sel is None:
         return False
     err = np.asarray(sel.err, dtype=np.float64)
@@ -309,7 +307,7 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
         one = np.array([k], dtype=np.int64)
         _series(rec, P.selection_chosen(pipe), [rr.TimeColumn(P.N_TERMS, sequence=one),
                                                 rr.TimeColumn(P.SAMPLE, sequence=one)], crit[k - 1:k])
-    ev = steps.get("evolution")
+    ev = fitted.steps.evolution
     if ev is not None:
         hist = np.asarray(ev.history, dtype=np.float64)
         sizes = np.asarray(ev.sizes, dtype=np.int64)
@@ -331,7 +329,7 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
 
 
 def log_training(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
-    hist = getattr(fitted, "loss_history_", None)
+    hist = fitted.loss_history_
     if not hist or "epoch" not in hist:
         return False
     epochs = np.asarray(hist["epoch"], dtype=np.int64)
@@ -378,7 +376,7 @@ def log_documents(rec: rr.RecordingStream, report: Any) -> None:
 
 # -- entry point ---------------------------------------------------------------------
 
-def _layout(report: Any, options: Mapping[str, Any]) -> bp.RunLayout:
+def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     runs = report.runs
     sets = list(report.data.validation) if report.data is not None else []
     loop_set = None
@@ -386,41 +384,41 @@ def _layout(report: Any, options: Mapping[str, Any]) -> bp.RunLayout:
         if r.equilibria is not None:
             loop_set = r.equilibria.path_set
             break
-    selection = [n for n, r in runs.items() if r.fitted is not None and (getattr(r.fitted, "steps", None) or {}).get("selection") is not None]
-    clusters = [n for n, r in runs.items() if r.fitted is not None and (getattr(r.fitted, "steps", None) or {}).get("evolution") is not None]
-    training = [n for n, r in runs.items() if r.fitted is not None and getattr(r.fitted, "loss_history_", None)]
+    selection = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.selection is not None]
+    clusters = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.evolution is not None]
+    training = [n for n, r in runs.items() if r.fitted is not None and r.fitted.loss_history_]
     return bp.RunLayout(
         pipelines=tuple(runs), sets=tuple(sets),
         ok={n: tuple(r.sets) for n, r in runs.items()},
         loop_set=loop_set,
-        equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.get("log_equilibria", True) else (),
-        selection=tuple(selection) if options.get("log_selection", True) else (),
-        clusters=tuple(clusters) if options.get("log_selection", True) else (),
-        training=tuple(training) if options.get("log_training", True) else (),
-        loops=bool(options.get("log_loops", True)),
-        data=bool(options.get("log_data", True)),
+        equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.log_equilibria else (),
+        selection=tuple(selection) if options.log_selection else (),
+        clusters=tuple(clusters) if options.log_selection else (),
+        training=tuple(training) if options.log_training else (),
+        loops=options.log_loops,
+        data=options.log_data,
     )
 
 
-def record(rec: rr.RecordingStream, report: Any, options: Mapping[str, Any]) -> None:
+def record(rec: rr.RecordingStream, report: Report, options: TrackingOptions) -> None:
     """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
     colors = pipeline_colors(report.runs)
-    velocity = ((report.config or {}).get("analysis") or {}).get("velocity_input", "v")
+    velocity = report.analysis.velocity_input
     if report.data is not None:
         log_styles(rec, report, colors)
-        if options.get("log_data", True):
+        if options.log_data:
             log_data(rec, report)
         log_pipelines(rec, report)
-        if options.get("log_loops", True):
+        if options.log_loops:
             log_loops(rec, report, colors, velocity)
-        if options.get("log_equilibria", True):
+        if options.log_equilibria:
             log_equilibria(rec, report, colors, velocity)
     for pipe, run in report.runs.items():
         if run.fitted is None:
             continue
-        if options.get("log_selection", True):
+        if options.log_selection:
             log_selection(rec, pipe, run.fitted, colors[pipe])
-        if options.get("log_training", True):
+        if options.log_training:
             log_training(rec, pipe, run.fitted, colors[pipe])
     log_documents(rec, report)
 
@@ -428,19 +426,14 @@ def record(rec: rr.RecordingStream, report: Any, options: Mapping[str, Any]) -> 
 def save_atomically(path: Path, application_id: str, recording_id: str, blueprint: Any, fill) -> Path:
     """Open a stream saving to a temporary file next to ``path``, ``fill(stream)``, disconnect, rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    tmp = temporary_path(path, suffix=".tmp")
     rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=True)
     try:
         rec.save(tmp, default_blueprint=blueprint)
         fill(rec)
         rec.flush()
         rec.disconnect()  # writes the footer and closes the file
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; a recording is an ordinary output file
-        os.replace(tmp, path)
+        publish(tmp, path)
     except BaseException:
         with contextlib.suppress(Exception):
             rec.disconnect()
@@ -450,10 +443,10 @@ def save_atomically(path: Path, application_id: str, recording_id: str, blueprin
     return path
 
 
-def write_recording(report: Any, path: str | os.PathLike[str], options: Mapping[str, Any] | None = None) -> Path:
+def write_recording(report: Report, path: str | os.PathLike[str], options: TrackingOptions | None = None) -> Path:
     """Write ``report`` as a rerun recording at ``path`` (atomically) and return the path."""
-    opts = {**DEFAULTS, **dict(options or {})}
+    opts = options or TrackingOptions()
     layout = _layout(report, opts)
     blueprint = bp.run_blueprint(layout)
-    return save_atomically(Path(path), str(opts.get("application_id") or APPLICATION_ID), str(report.run_id),
+    return save_atomically(Path(path), opts.application_id or APPLICATION_ID, str(report.run_id),
                            blueprint, lambda rec: record(rec, report, opts))

@@ -27,9 +27,11 @@ import numpy as np
 import rerun as rr
 from rerun.chunk import RrdReader
 
+from workbench.experiment.sweep import SEED_KEYS, aggregate, to_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
-from workbench.tracking.recording import (APPLICATION_ID, CLUSTER_PALETTE, MEASURED_COLOR, _rgba,
+from workbench.tracking.options import APPLICATION_ID
+from workbench.tracking.recording import (CLUSTER_PALETTE, MEASURED_COLOR, _rgba,
                                           pipeline_colors, save_atomically)
 
 SWEEP_METRICS = ("rrse", "one_step_rrse")
@@ -95,7 +97,6 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
     them integers (the timeline name says so, e.g. ``data.output_noise ×100``); anything else becomes the
     index of the sorted distinct values. Without a swept key: the job number.
     """
-    from workbench.sweep import SEED_KEYS
 
     keys = [k for k in table.swept if k not in SEED_KEYS]
     if not keys:
@@ -202,7 +203,6 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
 
 
 def _summary_markdown(table: Any, missing: Iterable[str]) -> str:
-    from workbench.sweep import aggregate, to_markdown
 
     md = to_markdown(table, aggregate(table))
     missing = list(missing)
@@ -212,7 +212,7 @@ def _summary_markdown(table: Any, missing: Iterable[str]) -> str:
 
 
 def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS) -> Path:
-    """Write the comparison recording of a collected multirun (``workbench.sweep.collect``) at ``path``."""
+    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) at ``path``."""
     timeline, x_label, xs = x_axis(table)
     colors = pipeline_colors(table.pipelines)
     jobs: dict[str, JobRecording] = {}

@@ -18,9 +18,11 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from workbench.data import CSVData, MRDamperData
+from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
+from workbench.tracking.options import TrackingOptions
 
 _SIMPLE = (int, float, bool, str)
 
@@ -47,10 +49,10 @@ def _default(value: Any) -> Any:
     return field(default=value)
 
 
-def schema_of(cls: type, name: str | None = None) -> type:
-    """A dataclass mirroring ``cls.__init__`` with ``_target_`` set to ``cls``'s import path."""
+def schema_of(cls: type, target: str, name: str | None = None) -> type:
+    """A dataclass mirroring ``cls.__init__`` with ``_target_`` = ``target``, the class's public import path."""
     hints = typing.get_type_hints(cls.__init__)
-    fields = [("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}"))]
+    fields = [("_target_", str, field(default=target))]
     for pname, p in inspect.signature(cls.__init__).parameters.items():
         if pname == "self" or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
             continue
@@ -65,39 +67,11 @@ def schema_of(cls: type, name: str | None = None) -> type:
     return make_dataclass(name or f"{cls.__name__}Conf", fields)
 
 
-ClassicalConf = schema_of(ClassicalPipeline)
-ClusterConf = schema_of(ClusterPipeline)
-RBFConf = schema_of(RBFPipeline)
-MRDamperDataConf = schema_of(MRDamperData)
-CSVDataConf = schema_of(CSVData)
-
-
-@dataclasses.dataclass
-class TrackingConf:
-    """What goes into ``recording.rrd`` (see ``workbench.tracking``)."""
-
-    enabled: bool = True
-    recording: str = "recording.rrd"
-    application_id: str = "hysteresis-workbench"
-    log_data: bool = True
-    log_loops: bool = True
-    log_equilibria: bool = True
-    log_selection: bool = True
-    log_training: bool = True
-
-
-@dataclasses.dataclass
-class AnalysisConf:
-    """Post-fit analysis: bounding structures, loops, operating range, local memory."""
-
-    loop_set: str = "sine_1hz"
-    grid_points: int = 41
-    path_points: int = 150
-    phi_input: str = "sign(v)"
-    velocity_input: str = "v"
-    local_memory_window: int = 25
-    equilibria: bool = True
-    divergence_factor: float = 100.0  # |y| > factor × max|identification output| counts as diverged
+ClassicalConf = schema_of(ClassicalPipeline, "workbench.pipelines.classical.ClassicalPipeline")
+ClusterConf = schema_of(ClusterPipeline, "workbench.pipelines.cluster.ClusterPipeline")
+RBFConf = schema_of(RBFPipeline, "workbench.pipelines.rbf.RBFPipeline")
+MRDamperDataConf = schema_of(MRDamperData, "workbench.data.MRDamperData")
+CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 
 
 @dataclasses.dataclass
@@ -115,8 +89,8 @@ class CompareConf:
     catalog: dict = field(default_factory=dict)
     data: Any = None
     system: SystemConf = field(default_factory=SystemConf)
-    tracking: TrackingConf = field(default_factory=TrackingConf)
-    analysis: AnalysisConf = field(default_factory=AnalysisConf)
+    tracking: TrackingOptions = field(default_factory=TrackingOptions)
+    analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
     pipeline_timeout_s: float = 900.0
     output_dir: Optional[str] = None
@@ -131,6 +105,6 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
     cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
     cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
     cs.store(group="data", name="csv_schema", node=CSVDataConf)
-    cs.store(group="tracking", name="tracking_schema", node=TrackingConf)
+    cs.store(group="tracking", name="tracking_schema", node=TrackingOptions)
     cs.store(group="system", name="system_schema", node=SystemConf)
     return cs

@@ -1,39 +1,21 @@
 """The run summary: ``summary.json`` (JSON-safe, timings under ``*_seconds`` keys) and ``summary.md``.
 
-Pure functions of the run's results (``workbench.experiment.PipelineRun``/``Report``, used by attribute).
+Pure functions of the run's results (:mod:`workbench.experiment.results`).
 """
 from __future__ import annotations
 
-import math
-from typing import TYPE_CHECKING, Any, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
+from workbench.analysis.hysteresis import last_cycle, loop_area
+from workbench.core.io import json_safe
 from workbench.data import DataBundle, Dataset
-from workbench.hysteresis import last_cycle, loop_area
-
-if TYPE_CHECKING:
-    from workbench.experiment import EquilibriumAnalysis, PipelineRun
-    from workbench.pipelines.base import Fitted
+from workbench.experiment.results import EquilibriumAnalysis, PipelineRun
+from workbench.experiment.settings import AnalysisSettings
+from workbench.pipelines.base import Fitted
 
 SUMMARY_SCHEMA = "workbench.summary/1"
-
-
-def json_safe(v: Any) -> Any:
-    """JSON-safe: non-finite floats -> None, numpy scalars -> Python."""
-    if isinstance(v, (np.floating, float)):
-        return float(v) if math.isfinite(float(v)) else None
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    if isinstance(v, dict):
-        return {str(k): json_safe(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [json_safe(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return json_safe(v.tolist())
-    return v
 
 
 def loop_areas(ds: Dataset, y: np.ndarray, velocity: str) -> dict[str, float | None]:
@@ -51,31 +33,31 @@ def loop_areas(ds: Dataset, y: np.ndarray, velocity: str) -> dict[str, float | N
 
 
 def _selection_summary(fitted: Fitted) -> dict[str, Any]:
-    steps = getattr(fitted, "steps", None) or {}
+    steps = fitted.steps
     out: dict[str, Any] = {}
-    sel = steps.get("selection")
+    sel = steps.selection
     if sel is not None:
         out["criterion"] = sel.criterion
         out["rule"] = sel.rule
         out["chosen_size"] = sel.chosen_size
         out["terms_in_err_order"] = [str(t) for t in sel.terms]
         out["err"] = sel.err.tolist()
-    pool = steps.get("pool")
+    pool = steps.pool
     if pool is not None:
         out["candidates"] = pool.n_generated
         out["candidates_after_dedupe"] = len(pool.terms)
         out["removed_duplicates"] = [[str(a), str(b)] for a, b in pool.dedupe.removed]
-    ev = steps.get("evolution")
+    ev = steps.evolution
     if ev is not None:
         out["clusters_evaluated"] = len(ev.clusters)
         out["candidate_clusters"] = len(ev.all_clusters)
         out["genuine_clusters"] = [str(c) for c in ev.genuine]
         out["cluster_verdicts"] = {str(c): v for c, v in ev.verdicts.items() if v != "absent"}
-    els = steps.get("els")
+    els = steps.els
     if els is not None:
         out["els"] = {"iterations": els.iterations, "converged": els.converged,
                       "noise_terms": [str(t) for t in els.noise_terms]}
-    training = getattr(fitted, "training_", None)
+    training = fitted.training_
     if training is not None:
         out["training"] = {k: v for k, v in vars(training).items() if isinstance(v, (int, float, str, bool))}
     return out
@@ -99,7 +81,10 @@ def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None
 
 
 def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[str, PipelineRun],
-                 run_id: str, env: Mapping[str, Any], error: str | None = None) -> dict[str, Any]:
+                 run_id: str, env: Mapping[str, Any], error: str | None = None,
+                 analysis: AnalysisSettings | None = None) -> dict[str, Any]:
+    """The JSON document of a run (schema ``workbench.summary/1``); ``cfg`` is recorded as given."""
+    analysis = analysis or AnalysisSettings()
     pipelines = {}
     for name, r in runs.items():
         entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
@@ -130,7 +115,7 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
         measured = {}
         for k, ds in bundle.validation.items():
             measured[k] = {"n_samples": len(ds),
-                           "loop_area": loop_areas(ds, ds.output, (cfg.get("analysis") or {}).get("velocity_input", "v"))}
+                           "loop_area": loop_areas(ds, ds.output, analysis.velocity_input)}
         data = {"fingerprint": bundle.fingerprint, "identification_samples": len(bundle.identification),
                 "inputs": list(bundle.identification.input_names), "output": bundle.identification.output_name,
                 "scaling": bundle.scaling.to_dict(), "validation": measured}
@@ -140,6 +125,13 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
         "error": error, "failed_pipelines": failed, "seed": cfg.get("seed"), "config": cfg, "data": data,
         "pipelines": pipelines, "environment": dict(env),
     })
+
+
+def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
+    """The analysis settings recorded in a summary's config (defaults for keys it lacks)."""
+    given = ((summary.get("config") or {}).get("analysis") or {})
+    known = AnalysisSettings.__dataclass_fields__
+    return AnalysisSettings(**{k: v for k, v in given.items() if k in known})
 
 
 def _fmt(v: Any, spec: str = ".4f") -> str:
@@ -154,7 +146,8 @@ def _fmt(v: Any, spec: str = ".4f") -> str:
 
 def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
     """Loops and bounding structures on the loop set (the set with equilibria analysed)."""
-    loop_set = ((summary.get("config") or {}).get("analysis") or {}).get("loop_set", "sine_1hz")
+    analysis = _analysis_of(summary)
+    loop_set = analysis.loop_set
     measured = (((summary.get("data") or {}).get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
     rows = []
     for name, p in summary["pipelines"].items():
@@ -172,7 +165,7 @@ def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
     return [f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: F–x {_fmt(measured.get('F-x'), '.3f')}, "
             f"F–v {_fmt(measured.get('F-v'), '.4f')}). Distance to H: RMS(y − ȳ of the branch sign(v) selects) / RMS(y), "
             "for the model's free run and for the measured force; inside H: share of the loop between the branches; "
-            "local memory: RMSE within 25 samples after a reversal of x / elsewhere.", "",
+            f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of x / elsewhere.", "",
             "| pipeline | F–x loop area | F–v loop area | distance to H (free run / measured) | inside H | "
             "operating range | local memory |", "|---|---|---|---|---|---|---|", *rows, ""]
 

@@ -10,9 +10,11 @@ from pathlib import Path
 from typing import Any, Mapping
 
 
-from workbench.experiment import _hydra_output_dir, _plain, atomic_write, build_data, environment
-from workbench.summary import json_safe
-from workbench.paper import ExampleResult, Model19Result, analyse_model_19, check_propositions, example_results
+from workbench.analysis.paper import ExampleResult, Model19Result, analyse_model_19, check_propositions, example_results
+from workbench.app.config import build_data, plain, tracking_options
+from workbench.core.io import atomic_write, json_safe
+from workbench.experiment import ConfigError, environment
+from workbench.tracking import write_paper_recording
 
 log = logging.getLogger("workbench.reproduction")
 
@@ -70,30 +72,32 @@ def markdown(s: Mapping[str, Any]) -> str:
 
 
 def run(cfg: Any, output_dir: str | None = None) -> dict[str, Any]:
-    plain = {k: v for k, v in _plain(cfg).items() if k != "hydra"}
-    out = Path(output_dir or plain.get("output_dir") or _hydra_output_dir() or "outputs/bounding_structure")
+    """Reproduce section 3 and model (19); write ``bounding_structure.{json,md}`` and the recording."""
+    record = plain(cfg)
+    out = Path(output_dir or record.get("output_dir") or "outputs/bounding_structure")
     out.mkdir(parents=True, exist_ok=True)
-    ex = plain.get("examples", {})
+    ex = record.get("examples", {})
     e31, e32 = example_results(ex.get("omegas", (1.0, 0.1)), ex.get("rih_omegas", (0.5, 0.1, 0.02, 0.004)),
                                ex.get("periods", 4.0))
-    props = check_propositions(int(plain.get("n_random_models", 50)), int(plain.get("seed", 0)))
-    bundle = build_data(plain)
-    m19 = plain.get("model_19", {})
+    props = check_propositions(int(record.get("n_random_models", 50)), int(record.get("seed", 0)))
+    try:
+        bundle = build_data(cfg).build(int(record.get("seed", 0)))
+    except (ValueError, OSError) as exc:
+        raise ConfigError(f"data: {exc}") from exc
+    m19 = record.get("model_19", {})
     fam = m19.get("family", {})
     r19 = analyse_model_19(bundle.validation, window=int(m19.get("local_memory_window", 25)),
                            family_term=fam.get("term", "y(k-1)*x2(k-1)*x3(k-1)"),
                            family_values=fam.get("values", (-0.6, -0.4407, -0.3, -0.15)),
                            family_set=fam.get("set", "sine_1hz"))
-    summary = json_safe({"schema": "workbench.bounding_structure/1", "config": plain, "environment": environment(),
+    summary = json_safe({"schema": "workbench.bounding_structure/1", "config": record, "environment": environment(),
                        "data_fingerprint": bundle.fingerprint,
                        "example_3_1": _example_summary(e31), "example_3_2": _example_summary(e32),
                        "propositions": vars(props), "model_19": _model19_summary(r19)})
     md = markdown(summary)
-    tracking = plain.get("tracking") or {}
-    if tracking.get("enabled", False):
-        from workbench.tracking import write_paper_recording
-
-        write_paper_recording((e31, e32), r19, bundle, out / tracking.get("recording", "recording.rrd"), md, tracking)
+    tracking = tracking_options(cfg)
+    if tracking.enabled:
+        write_paper_recording((e31, e32), r19, bundle, out / tracking.recording, md, tracking)
     atomic_write(out / "bounding_structure.md", md)
     atomic_write(out / "bounding_structure.json", json.dumps(summary, indent=2))
     summary["markdown"] = md

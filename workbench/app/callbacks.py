@@ -3,7 +3,7 @@
 ``SweepCallback``: before a multirun, moves results of an earlier sweep in the
 same directory aside (``superseded/<time>/``) so old and new jobs never mix;
 after it, aggregates the jobs into ``sweep.csv``, ``sweep.md`` and ``sweep.rrd``
-(see :mod:`workbench.sweep`).
+(see :mod:`workbench.app.sweep_outputs`).
 """
 from __future__ import annotations
 
@@ -15,6 +15,8 @@ from typing import Any
 
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig
+
+from workbench.app.sweep_outputs import write_sweep_outputs
 
 log = logging.getLogger("workbench.sweep")
 
@@ -48,10 +50,8 @@ class SweepCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         if not self.aggregate:
             return
-        from workbench.sweep import write_outputs
-
         try:
-            files = write_outputs(config.hydra.sweep.dir, recording=self.recording and bool(config.tracking.enabled))
+            files = write_sweep_outputs(config.hydra.sweep.dir, recording=self.recording and bool(config.tracking.enabled))
             log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
         except Exception as exc:  # noqa: BLE001 - aggregation can be re-run with experiments/aggregate.py
             log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s",

@@ -21,6 +21,8 @@ from typing import Any, Sequence
 import numpy as np
 from scipy import signal as _sps
 
+from workbench.core.validation import as_generator, positive
+
 __all__ = [
     "as_generator",
     "time_vector",
@@ -34,28 +36,6 @@ __all__ = [
     "sign_phi",
     "MultiValued",
 ]
-
-def as_generator(rng: np.random.Generator | int | np.integer) -> np.random.Generator:
-    """A ``Generator`` as is, or ``numpy.random.default_rng(seed)`` for an int seed."""
-    if isinstance(rng, np.random.Generator):
-        return rng
-    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
-        if rng < 0:
-            raise ValueError(f"seed must be a non-negative integer, got {rng!r}")
-        return np.random.default_rng(int(rng))
-    raise ValueError(f"rng must be a numpy.random.Generator or an int seed, got {type(rng).__name__} {rng!r}")
-
-
-def positive(value: Any, name: str) -> float:
-    """``value`` as a positive finite float, else ValueError naming ``name``."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
-    if not (v > 0.0 and math.isfinite(v)):
-        raise ValueError(f"{name} must be positive and finite, got {value!r}")
-    return v
-
 
 def _count(value: Any, name: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:

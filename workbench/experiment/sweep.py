@@ -19,6 +19,7 @@ from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
+import yaml
 
 SUMMARY = "summary.json"
 DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse")
@@ -149,10 +150,8 @@ def _expected_jobs(root: Path) -> int | None:
     if not path.exists():
         return None
     try:
-        from omegaconf import OmegaConf
-
-        cfg = OmegaConf.load(path)
-        params = OmegaConf.select(cfg, "hydra.overrides.task") or []
+        cfg = yaml.safe_load(path.read_text()) or {}
+        params = ((cfg.get("hydra") or {}).get("overrides") or {}).get("task") or []
         n = 1
         for o in params:
             m = _OVERRIDE.match(str(o))
@@ -238,22 +237,3 @@ def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: st
         lines += [f"- job {r.job} ({', '.join(f'{k}={v}' for k, v in r.overrides.items())}): {r.status}: {r.error}"
                   for r in bad]
     return "\n".join(lines) + "\n"
-
-
-def write_outputs(root: str | Path, *, recording: bool = True, metrics: Sequence[str] = DEFAULT_METRICS) -> dict[str, Path]:
-    """Write ``sweep.csv``, ``sweep.md`` (and ``sweep.rrd``) into the multirun ``root``; atomic writes."""
-    from workbench.experiment import atomic_write
-
-    table = collect(root)
-    rows = aggregate(table, metrics)
-    root = Path(root)
-    files = {"sweep.csv": root / "sweep.csv", "sweep.md": root / "sweep.md",
-             "sweep_runs.csv": root / "sweep_runs.csv"}
-    atomic_write(files["sweep.csv"], to_csv(rows))
-    atomic_write(files["sweep_runs.csv"], to_csv(table.long_format(metrics)))
-    atomic_write(files["sweep.md"], to_markdown(table, rows))
-    if recording:
-        from workbench.tracking import write_sweep_recording
-
-        files["sweep.rrd"] = write_sweep_recording(table, root / "sweep.rrd")
-    return files

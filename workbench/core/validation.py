@@ -1,0 +1,90 @@
+"""Argument checks with messages that name the offending key, column or value."""
+from __future__ import annotations
+
+import math
+import sys
+from typing import Any
+
+import numpy as np
+
+
+def first_nonfinite(a: np.ndarray) -> int | None:
+    """Flat index of the first NaN/inf of ``a``, or None; one pass when all values are finite."""
+    if np.isfinite(a).all():
+        return None
+    return int(np.flatnonzero(~np.isfinite(a.ravel()))[0])
+
+
+def check_finite(a: np.ndarray, what: str) -> None:
+    """ValueError naming ``what``, the bad value and its row when ``a`` (N,) or (N, M) is not finite.
+
+    ``what`` is a phrase such as ``"dataset 'random': channel 'F'"``; for 2-D arrays the column is
+    given as ``[row, col]``.
+    """
+    i = first_nonfinite(np.asarray(a))
+    if i is None:
+        return
+    a = np.asarray(a)
+    where = f"row {i}" if a.ndim <= 1 else f"row {i // a.shape[1]}, column {i % a.shape[1]}"
+    raise ValueError(f"{what} has a non-finite value {float(a.ravel()[i])!r} at {where}")
+
+
+def as_generator(rng: np.random.Generator | int | np.integer) -> np.random.Generator:
+    """A ``Generator`` as is, or ``numpy.random.default_rng(seed)`` for an int seed."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, (int, np.integer)) and not isinstance(rng, bool):
+        if rng < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {rng!r}")
+        return np.random.default_rng(int(rng))
+    raise ValueError(f"rng must be a numpy.random.Generator or an int seed, got {type(rng).__name__} {rng!r}")
+
+
+def positive(value: Any, name: str) -> float:
+    """``value`` as a positive finite float, else ValueError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a positive number, got {value!r}") from None
+    if not (v > 0.0 and math.isfinite(v)):
+        raise ValueError(f"{name} must be positive and finite, got {value!r}")
+    return v
+
+
+def number(value: Any, name: str, *, positive: bool = True) -> float:
+    """``value`` as a finite float (``positive``: > 0), else ValueError naming ``name``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a number, got {value!r}") from None
+    if not math.isfinite(v) or (positive and v <= 0):
+        raise ValueError(f"{name} must be a positive finite number, got {value!r}")
+    return v
+
+
+def integer(value: Any, name: str, minimum: int) -> int:
+    """``value`` as an int >= ``minimum`` (bools refused), else ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
+    return int(value)
+
+
+def divergence_bound(y_reference: np.ndarray, factor: float) -> float:
+    """|y| beyond ``factor`` × max |y_reference| counts as a diverged free run (docs/design.md, decisions).
+
+    ``factor`` must be positive; a zero reference gives a tiny positive bound rather than 0.
+    """
+    f = positive(factor, "divergence_factor")
+    return f * max(1e-300, float(np.max(np.abs(np.asarray(y_reference, dtype=float)))))
+
+
+def simulation_bound(y0: np.ndarray, bound: float | None) -> float:
+    """The |y| limit of a free run: ``bound`` (must be positive; ``inf`` means none, capped at the largest
+    float so that an infinite value still counts as a divergence), or 1e6 × max(1, max |y0|) when None."""
+    if bound is None:
+        b = 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
+    else:
+        b = float(bound)
+        if not b > 0.0:
+            raise ValueError(f"bound must be positive, got {bound!r}")
+    return min(b, sys.float_info.max)

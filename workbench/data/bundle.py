@@ -1,0 +1,203 @@
+"""``DataBundle`` (identification + validation sets + scaling + fingerprint), the builders' shared
+split/scale steps, and ``save_bundle``/``load_bundle`` (npz + JSON header, no pickle)."""
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from workbench.core.io import json_safe
+from workbench.core.dataset import Dataset
+from workbench.data.scaling import Scaling
+
+
+
+def _hash_array(h: "hashlib._Hash", key: str, a: np.ndarray) -> None:
+    h.update(key.encode("utf-8") + b"\0")
+    h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+
+
+def fingerprint(datasets: Sequence[Dataset], scaling: Scaling) -> str:
+    """sha256 (hex) of every dataset's name, channel names and float64 little-endian
+    arrays (t, inputs in order, output, aux in order) and of the scaling."""
+    h = hashlib.sha256()
+    for ds in datasets:
+        h.update(b"dataset\0" + ds.name.encode("utf-8") + b"\0")
+        _hash_array(h, "t", ds.t)
+        for k, v in ds.inputs.items():
+            _hash_array(h, "in:" + k, v)
+        _hash_array(h, "out:" + ds.output_name, ds.output)
+        for k, v in ds.aux.items():
+            _hash_array(h, "aux:" + k, v)
+    h.update(json.dumps(scaling.to_dict(), sort_keys=True).encode("utf-8"))
+    return h.hexdigest()
+
+
+@dataclass(frozen=True, eq=False)
+class DataBundle:
+    """Identification set, ordered validation sets, the scaling and a fingerprint.
+
+    ``fingerprint`` is computed from the arrays when empty; a given one that does not
+    match the arrays raises ``ValueError`` (e.g. a corrupted file). Two bundles are
+    equal when their fingerprints are (same arrays, names and scaling).
+    """
+
+    identification: Dataset
+    validation: Mapping[str, Dataset]
+    scaling: Scaling
+    fingerprint: str = ""
+    metadata: Mapping[str, Any] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        val = dict(self.validation)
+        for k, ds in val.items():
+            if not isinstance(ds, Dataset):
+                raise ValueError(f"validation set {k!r} is not a Dataset")
+        object.__setattr__(self, "validation", MappingProxyType(val))
+        object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
+        fp = fingerprint([self.identification, *val.values()], self.scaling)
+        if self.fingerprint and self.fingerprint != fp:
+            raise ValueError(f"fingerprint mismatch: given {self.fingerprint}, arrays give {fp}")
+        object.__setattr__(self, "fingerprint", fp)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, DataBundle) and other.fingerprint == self.fingerprint
+
+    def __hash__(self) -> int:
+        return hash(self.fingerprint)
+
+    @property
+    def datasets(self) -> dict[str, Dataset]:
+        """``{"identification": ..., **validation}`` in order."""
+        return {"identification": self.identification, **self.validation}
+
+    def unscaled(self, name: str) -> Dataset:
+        """One set (``"identification"`` or a validation name) back in physical units."""
+        sets = self.datasets
+        if name not in sets:
+            raise ValueError(f"no dataset {name!r}; available: {list(sets)}")
+        ds = sets[name]
+        return self.scaling.invert(ds) if ds.metadata.get("scaled", False) else ds
+
+    def save(self, path: str | os.PathLike[str]) -> Path:
+        return save_bundle(self, path)
+
+
+def _split_point(n_total: int, n_identification: int, need_rest: bool, what: str) -> int:
+    n_id = int(n_identification)
+    if n_id < 1:
+        raise ValueError(f"n_identification must be >= 1, got {n_identification!r}")
+    if n_id > n_total or (need_rest and n_id >= n_total):
+        raise ValueError(
+            f"split longer than the record: n_identification={n_id} but {what} has {n_total} samples"
+            + (" (the validation part would be empty)" if need_rest and n_id == n_total else "")
+        )
+    return n_id
+
+
+def _finish(
+    ident: Dataset, validation: dict[str, Dataset], scaling_kind: str, metadata: dict[str, Any]
+) -> DataBundle:
+    scaling = Scaling.fit(ident, scaling_kind)
+    ident_s = scaling.apply(ident)
+    val_s = {k: scaling.apply(v) for k, v in validation.items()}
+    return DataBundle(ident_s, val_s, scaling, metadata=metadata)
+
+
+def _plain(x: Any) -> Any:
+    """JSON-friendly copy for metadata (see :func:`workbench.core.io.json_safe`, strict)."""
+    return json_safe(x, strict=True)
+
+
+def _str_list(value: Any, name: str) -> list[str]:
+    if isinstance(value, str) or not isinstance(value, Sequence):
+        raise ValueError(f"{name} must be a list of names, got {value!r}")
+    return [str(v) for v in value]
+
+
+def _seed_info(seed: Any) -> Any:
+    return int(seed) if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else "generator"
+
+
+
+# ----------------------------------------------------------------------------
+# save / load
+# ----------------------------------------------------------------------------
+
+BUNDLE_KIND = "workbench.DataBundle"
+BUNDLE_VERSION = 1
+
+
+def save_bundle(bundle: DataBundle, path: str | os.PathLike[str]) -> Path:
+    """Write ``bundle`` as an ``.npz`` of float64 arrays plus a JSON header (no pickle)."""
+    header: dict[str, Any] = {
+        "kind": BUNDLE_KIND, "version": BUNDLE_VERSION, "fingerprint": bundle.fingerprint,
+        "scaling": bundle.scaling.to_dict(), "metadata": _plain(bundle.metadata), "datasets": [],
+    }
+    arrays: dict[str, np.ndarray] = {}
+    for i, ds in enumerate(bundle.datasets.values()):
+        header["datasets"].append({
+            "name": ds.name, "output_name": ds.output_name, "inputs": list(ds.inputs), "aux": list(ds.aux),
+            "units": dict(ds.units), "metadata": _plain(ds.metadata),
+        })
+        arrays[f"d{i}_t"] = ds.t
+        arrays[f"d{i}_out"] = ds.output
+        for j, v in enumerate(ds.inputs.values()):
+            arrays[f"d{i}_in{j}"] = v
+        for j, v in enumerate(ds.aux.values()):
+            arrays[f"d{i}_aux{j}"] = v
+    arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    p = Path(path)
+    with open(p, "wb") as fh:
+        np.savez(fh, **arrays)
+    return p
+
+
+def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
+    """Read a file written by ``save_bundle``; wrong kind/version or a fingerprint that
+    does not match the arrays -> ``ValueError``."""
+    p = os.fspath(path)
+    try:
+        npz = np.load(p, allow_pickle=False)
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"{p}: not a data bundle file ({exc})") from None
+    if not isinstance(npz, np.lib.npyio.NpzFile):
+        raise ValueError(f"{p}: not a data bundle file (expected an .npz archive)")
+    with npz:
+        if "header" not in npz.files:
+            raise ValueError(f"{p}: not a data bundle file (no header)")
+        try:
+            header = json.loads(npz["header"].tobytes().decode("utf-8"))
+        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise ValueError(f"{p}: unreadable bundle header ({exc})") from None
+        if not isinstance(header, dict) or header.get("kind") != BUNDLE_KIND:
+            kind = header.get("kind") if isinstance(header, dict) else None
+            raise ValueError(f"{p}: file kind {kind!r} is not {BUNDLE_KIND!r}")
+        if header.get("version") != BUNDLE_VERSION:
+            raise ValueError(f"{p}: bundle version {header.get('version')!r} is not supported (expected {BUNDLE_VERSION})")
+        sets = []
+        try:  # a truncated or hand-edited archive: missing arrays/keys, wrong types
+            for i, d in enumerate(header["datasets"]):
+                sets.append(Dataset(
+                    name=d["name"], t=npz[f"d{i}_t"],
+                    inputs={k: npz[f"d{i}_in{j}"] for j, k in enumerate(d["inputs"])},
+                    output=npz[f"d{i}_out"], output_name=d["output_name"],
+                    aux={k: npz[f"d{i}_aux{j}"] for j, k in enumerate(d["aux"])},
+                    units=d["units"], metadata=d["metadata"],
+                ))
+            if not sets:
+                raise ValueError(f"{p}: bundle has no datasets")
+            scaling = Scaling.from_dict(header["scaling"])
+            fp = header["fingerprint"]
+        except (KeyError, TypeError, AttributeError) as exc:
+            raise ValueError(f"{p}: corrupted data bundle ({type(exc).__name__}: {exc})") from None
+    return DataBundle(
+        identification=sets[0], validation={ds.name: ds for ds in sets[1:]},
+        scaling=scaling, fingerprint=fp, metadata=header.get("metadata", {}),
+    )

@@ -1,0 +1,218 @@
+"""``MRDamperData``: the data recipe of Martins & Aguirre (2016), section 4, on the Spencer et al. (1997) damper."""
+from __future__ import annotations
+
+import math
+from types import MappingProxyType
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+
+from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
+from workbench.data.channels import make_dataset
+from workbench.core.dataset import Dataset
+from workbench.data.noise import _noise_fractions, add_noise
+from workbench.core.params import constructor_params
+from workbench.data.scaling import check_scaling_kind
+from workbench.core.validation import as_generator
+from workbench.systems.signals import filtered_noise, loading_unloading, loading_unloading_rate, lowpass_fir, sine, sine_rate
+from workbench.systems.mr_damper import resolve_params
+from workbench.systems.mr_damper import simulate as simulate_damper
+
+
+
+VALIDATION_SETS = ("random", "sine_3hz", "sine_1hz", "loading_unloading")
+DAMPER_UNITS: Mapping[str, str] = MappingProxyType({"x": "cm", "v": "cm/s", "E": "V", "F": "N", "t": "s"})
+
+
+class MRDamperData:
+    """The data recipe of Martins & Aguirre (2016), section 4, on the Spencer et al.
+    (1997) MR damper (``workbench.systems.mr_damper``); ``build(seed) -> DataBundle``.
+
+    Measured channels of every record: ``x`` [cm], ``v`` [cm/s], ``E`` [V], ``F`` [N].
+    Random record: ``transient`` seconds (discarded) + ``n_samples`` of filtered
+    Gaussian x (std ``x_std``) and E (mean ``e_mean``, std ``e_std``, clipped to
+    ``e_clip``), both with cut-off ``cutoff_hz``; v = central difference of x. The
+    first ``n_identification`` samples identify, the rest is validation set
+    ``"random"``. Validation sets ``"sine_3hz"`` (x = sin(2 pi 3 t) cm,
+    E = 0.5 sin(2 pi 0.5 t) + 1.6 V), ``"sine_1hz"`` (x = sin(2 pi t) cm,
+    E = sin(2 pi t) + 1.5 V) and ``"loading_unloading"`` (x = quasi-static
+    loading-unloading of ``loading_unloading_amplitude`` cm and period
+    ``loading_unloading_period`` s, E constant) use analytic velocities and are
+    simulated from ``transient`` seconds before t = 0 (the warm-up is discarded).
+    Noise (``output_noise``, ``input_noise``: a fraction of each signal's std, on the
+    measured channels, see ``add_noise``) goes on the identification set, and on the
+    validation sets when ``noise_on_validation``. ``scaling``: ``"maxabs"`` or ``"none"``.
+    Every dataset carries ``x`` in ``aux`` (plus ``aux`` extras).
+
+    ``__init__`` only stores plain parameters (mirrored by the Hydra config
+    ``_target_: workbench.data.MRDamperData``); ``build`` validates them.
+    """
+
+    def __init__(
+        self,
+        params: str | Mapping[str, float] = "leva_piroddi_2002",
+        dt: float = 0.002,
+        n_samples: int = 4000,
+        n_identification: int = 1500,
+        transient: float = 1.0,
+        cutoff_hz: float = 6.0,
+        numtaps: int | None = None,
+        x_std: float = 0.35,
+        e_mean: float = 1.1,
+        e_std: float = 0.4,
+        e_clip: Sequence[float] = (0.0, 2.25),
+        inputs: Sequence[str] = ("E", "v", "sign(v)"),
+        aux: Sequence[str] = ("x",),
+        output_noise: float = 0.05,
+        input_noise: float | Mapping[str, float] = 0.0,
+        noise_on_validation: bool = False,
+        scaling: str = "maxabs",
+        validation: Sequence[str] = VALIDATION_SETS,
+        sine_3hz_duration: float = 2.0,
+        sine_1hz_duration: float = 3.0,
+        loading_unloading_period: float = 10.0,
+        loading_unloading_cycles: float = 2.0,
+        loading_unloading_amplitude: float = 1.0,
+        loading_unloading_voltage: float = 1.1,
+        loading_unloading_shape: str = "cosine",
+        substeps: int | None = None,
+    ) -> None:
+        self.params = params
+        self.dt = dt
+        self.n_samples = n_samples
+        self.n_identification = n_identification
+        self.transient = transient
+        self.cutoff_hz = cutoff_hz
+        self.numtaps = numtaps
+        self.x_std = x_std
+        self.e_mean = e_mean
+        self.e_std = e_std
+        self.e_clip = e_clip
+        self.inputs = inputs
+        self.aux = aux
+        self.output_noise = output_noise
+        self.input_noise = input_noise
+        self.noise_on_validation = noise_on_validation
+        self.scaling = scaling
+        self.validation = validation
+        self.sine_3hz_duration = sine_3hz_duration
+        self.sine_1hz_duration = sine_1hz_duration
+        self.loading_unloading_period = loading_unloading_period
+        self.loading_unloading_cycles = loading_unloading_cycles
+        self.loading_unloading_amplitude = loading_unloading_amplitude
+        self.loading_unloading_voltage = loading_unloading_voltage
+        self.loading_unloading_shape = loading_unloading_shape
+        self.substeps = substeps
+
+    def get_params(self) -> dict[str, Any]:
+        """The constructor parameters as a JSON-friendly dict."""
+        return {k: _plain(v) for k, v in constructor_params(self).items()}
+
+    def _n(self, seconds: float, name: str, dt: float) -> int:
+        s = float(seconds)
+        if not (s >= 0 and math.isfinite(s)):
+            raise ValueError(f"{name} must be >= 0 seconds, got {seconds!r}")
+        return int(round(s / dt))
+
+    def build(self, seed: int | np.random.Generator) -> DataBundle:
+        """Simulate every record and return the scaled ``DataBundle``.
+
+        Same seed (and parameters) -> bit-identical arrays and fingerprint.
+        """
+        p = resolve_params(dict(self.params) if isinstance(self.params, Mapping) else self.params)
+        dt = float(self.dt)
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"dt must be positive and finite, got {self.dt!r}")
+        lowpass_fir(self.cutoff_hz, dt, self.numtaps)  # validates cut-off vs Nyquist
+        validation = _str_list(self.validation, "validation")
+        unknown = [v for v in validation if v not in VALIDATION_SETS]
+        if unknown:
+            raise ValueError(f"unknown validation set(s) {unknown}; allowed: {list(VALIDATION_SETS)}")
+        if len(set(validation)) != len(validation):
+            raise ValueError(f"validation sets repeated: {validation}")
+        inputs = _str_list(self.inputs, "inputs")
+        aux = _str_list(self.aux, "aux")
+        if "x" not in aux:
+            aux = ["x", *aux]
+        check_scaling_kind(self.scaling)
+        if isinstance(self.n_samples, bool) or int(self.n_samples) != self.n_samples or int(self.n_samples) < 2:
+            raise ValueError(f"n_samples must be an integer >= 2, got {self.n_samples!r}")
+        n_samples = int(self.n_samples)
+        n_id = _split_point(n_samples, self.n_identification, "random" in validation, "the random record")
+        n_tr = self._n(self.transient, "transient", dt)
+        measured_names = ["x", "v", "E", "F"]
+        fractions = _noise_fractions(measured_names, "F", self.output_noise, self.input_noise)
+        clip = None if self.e_clip is None else [float(c) for c in self.e_clip]
+
+        g = as_generator(seed)
+        g_x, g_e, g_noise = g.spawn(3)
+        noise_gens = dict(zip(["identification", *VALIDATION_SETS], g_noise.spawn(1 + len(VALIDATION_SETS))))
+
+        recipe = {"system": "mr_damper", "params_name": self.params if isinstance(self.params, str) else None,
+                  "params": p.to_dict(), "builder": self.get_params()}
+        base_meta = {"source": "MRDamperData", "seed": _seed_info(seed), "recipe": recipe}
+
+        def simulate_record(x: np.ndarray, v: np.ndarray | None, e: np.ndarray, skip: int) -> dict[str, np.ndarray]:
+            r = simulate_damper(x, e, dt=dt, params=p, velocity=v, substeps=self.substeps)
+            return {"x": x[skip:], "v": r.velocity[skip:], "E": e[skip:], "F": r.force[skip:]}
+
+        def dataset(name: str, t: np.ndarray, measured: dict[str, np.ndarray], how: dict[str, Any],
+                    noisy: bool) -> Dataset:
+            if noisy:
+                measured, stds = add_noise(measured, fractions, noise_gens[name])
+            else:
+                stds = {k: 0.0 for k in measured}
+            meta = dict(base_meta, set=name, how=how,
+                        noise={"applied": noisy, "fractions": fractions, "std": stds,
+                               "on_validation": bool(self.noise_on_validation)})
+            return make_dataset(name, t, measured, inputs=inputs, output="F", aux=aux,
+                                units=DAMPER_UNITS, metadata=meta)
+
+        # random record
+        n_rec = n_tr + n_samples
+        x = filtered_noise(n_rec, dt=dt, rng=g_x, cutoff_hz=self.cutoff_hz, mean=0.0, std=self.x_std,
+                           numtaps=self.numtaps, standardize_from=n_tr)
+        e = filtered_noise(n_rec, dt=dt, rng=g_e, cutoff_hz=self.cutoff_hz, mean=self.e_mean, std=self.e_std,
+                           clip=clip, numtaps=self.numtaps, standardize_from=n_tr)
+        rec = simulate_record(x, np.gradient(x, dt, edge_order=2), e, n_tr)
+        t_rec = dt * np.arange(n_samples, dtype=float)
+        how_rand = {"kind": "filtered_noise", "cutoff_hz": float(self.cutoff_hz), "transient_samples": n_tr,
+                    "x_std": float(self.x_std), "e_mean": float(self.e_mean), "e_std": float(self.e_std),
+                    "e_clip": clip, "velocity": "central difference of x"}
+        ident = dataset("identification", t_rec[:n_id], {k: v[:n_id] for k, v in rec.items()},
+                        dict(how_rand, samples=[0, n_id]), True)
+        sets: dict[str, Dataset] = {}
+        nov = bool(self.noise_on_validation)
+        for name in validation:
+            if name == "random":
+                sets[name] = dataset(name, t_rec[n_id:], {k: v[n_id:] for k, v in rec.items()},
+                                     dict(how_rand, samples=[n_id, n_samples]), nov)
+                continue
+            if name == "sine_3hz":
+                n = self._n(self.sine_3hz_duration, "sine_3hz_duration", dt)
+                tt = dt * np.arange(-n_tr, n, dtype=float)
+                xs, vs = sine(tt, frequency_hz=3.0), sine_rate(tt, frequency_hz=3.0)
+                es = sine(tt, frequency_hz=0.5, amplitude=0.5, offset=1.6)
+                how = {"kind": "sine", "x": "sin(2*pi*3*t) cm", "E": "0.5*sin(2*pi*0.5*t) + 1.6 V"}
+            elif name == "sine_1hz":
+                n = self._n(self.sine_1hz_duration, "sine_1hz_duration", dt)
+                tt = dt * np.arange(-n_tr, n, dtype=float)
+                xs, vs = sine(tt, frequency_hz=1.0), sine_rate(tt, frequency_hz=1.0)
+                es = sine(tt, frequency_hz=1.0, offset=1.5)
+                how = {"kind": "sine", "x": "sin(2*pi*t) cm", "E": "sin(2*pi*t) + 1.5 V"}
+            else:
+                period = float(self.loading_unloading_period)
+                n = self._n(period * float(self.loading_unloading_cycles), "loading_unloading duration", dt)
+                tt = dt * np.arange(-n_tr, n, dtype=float)
+                kw = dict(period=period, amplitude=float(self.loading_unloading_amplitude),
+                          shape=self.loading_unloading_shape)
+                xs, vs = loading_unloading(tt, **kw), loading_unloading_rate(tt, **kw)
+                es = np.full(tt.shape, float(self.loading_unloading_voltage))
+                how = {"kind": "loading_unloading", **kw, "cycles": float(self.loading_unloading_cycles),
+                       "E": float(self.loading_unloading_voltage)}
+            if n < 2:
+                raise ValueError(f"validation set {name!r} would have {n} samples; make its duration longer")
+            how.update(transient_samples=n_tr, velocity="analytic")
+            sets[name] = dataset(name, tt[n_tr:], simulate_record(xs, vs, es, n_tr), how, nov)
+        meta = dict(base_meta, fingerprint_of="arrays of all sets and the scaling")
+        return _finish(ident, sets, self.scaling, meta)

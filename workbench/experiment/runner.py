@@ -1,0 +1,232 @@
+"""The side-by-side comparison: ``run(spec) -> Report`` (computes; writes nothing).
+
+Builds the data once, fits every pipeline on the same identification set, simulates each on every
+validation set, and analyses equilibria / bounding structures / loops. One pipeline failing (exception,
+timeout) is recorded with its message and does not stop the others. Writing the outputs (summary,
+models, recording) is the application's job (``workbench.app.outputs``).
+"""
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import json
+import logging
+import signal
+import time
+import traceback
+from dataclasses import asdict, dataclass, field
+from typing import Any, Iterator, Mapping, Protocol, Sequence
+
+import numpy as np
+from threadpoolctl import threadpool_limits
+
+from workbench.analysis.hysteresis import (bounding_structure, branch_distance, containment, local_memory,
+                                           operating_range)
+from workbench.analysis.metrics import all_metrics, rrse
+from workbench.core.validation import divergence_bound
+from workbench.data import DataBundle, Dataset
+from workbench.experiment.environment import PACKAGES, environment
+from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
+from workbench.experiment.settings import AnalysisSettings
+from workbench.experiment.summary import loop_areas, make_summary, summary_markdown
+from workbench.pipelines.base import Fitted
+
+log = logging.getLogger("workbench.experiment")
+
+__all__ = ["PACKAGES", "ConfigError", "PipelineSpec", "PipelineTimeout", "RunSpec", "config_hash", "run"]
+
+
+class ConfigError(ValueError):
+    """A configuration mistake (unknown pipeline, bad data key, ...): reported in one line."""
+
+
+class PipelineTimeout(Exception):
+    """A pipeline ran past ``pipeline_timeout_s``."""
+
+
+class DataBuilder(Protocol):
+    def build(self, seed: int) -> DataBundle: ...
+
+
+@dataclass(frozen=True)
+class PipelineSpec:
+    """One entry of the comparison: its name, the constructor path, and the pipeline (or the exception
+    its construction raised: a bad constructor argument fails that pipeline only)."""
+
+    name: str
+    target: str
+    pipeline: Any
+
+
+@dataclass
+class RunSpec:
+    """What a comparison run needs, as objects (``workbench.app.config`` builds it from the Hydra config).
+
+    ``config`` is the resolved configuration recorded verbatim in the summary (and hashed into the run id).
+    """
+
+    data: DataBuilder | None
+    pipelines: Sequence[PipelineSpec]
+    seed: int = 0
+    analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
+    blas_threads: int = 1
+    pipeline_timeout_s: float = 900.0
+    config: dict[str, Any] = field(default_factory=dict)
+    error: str | None = None  # a configuration error found while building the spec
+
+
+def config_hash(config: Mapping[str, Any]) -> str:
+    """sha256 (16 hex) of the resolved config, without output locations."""
+    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra")}
+    return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+# -- helpers -----------------------------------------------------------------------
+
+@contextlib.contextmanager
+def time_limit(seconds: float, what: str) -> Iterator[None]:
+    """Raise PipelineTimeout in the main thread after ``seconds`` (SIGALRM; no-op elsewhere)."""
+    use = seconds and seconds > 0 and hasattr(signal, "SIGALRM")
+    try:
+        use = use and signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None, signal.default_int_handler)
+        if use:
+            def handler(signum, frame):  # noqa: ARG001
+                raise PipelineTimeout(f"{what} exceeded pipeline_timeout_s={seconds:g}")
+
+            signal.signal(signal.SIGALRM, handler)
+            signal.setitimer(signal.ITIMER_REAL, float(seconds))
+    except ValueError:  # not the main thread
+        use = False
+    try:
+        yield
+    finally:
+        if use:
+            signal.setitimer(signal.ITIMER_REAL, 0)
+            signal.signal(signal.SIGALRM, signal.SIG_DFL)
+
+
+# -- building blocks -----------------------------------------------------------------
+
+def build_data(builder: DataBuilder | None, seed: int) -> DataBundle:
+    """``builder.build(seed)``; a missing builder or a bad data setting -> ConfigError."""
+    if builder is None:
+        raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
+    try:
+        return builder.build(seed)
+    except (ValueError, FileNotFoundError, OSError) as exc:
+        raise ConfigError(f"data: {exc}") from exc
+
+
+def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: float | None = None) -> SetResult:
+    """Free run and one-step prediction of ``fitted`` on ``ds`` with their metrics, loop areas, local memory."""
+    t0 = time.perf_counter()
+    sim = fitted.simulate(ds, bound=bound)
+    dt = time.perf_counter() - t0
+    skip = fitted.max_lag
+    one = fitted.predict_one_step(ds)
+    metrics = all_metrics(ds.output, sim.y, skip)
+    metrics["one_step_rrse"] = rrse(ds.output, one, skip)
+    lm = None
+    if "x" in ds.aux and not sim.diverged:
+        m = local_memory(ds.output, sim.y, ds.aux["x"], analysis.local_memory_window, skip)
+        lm = {"rmse_near_reversal": m.rmse_near, "rmse_elsewhere": m.rmse_far, "ratio": m.ratio}
+    areas = loop_areas(ds, sim.y, analysis.velocity_input) if not sim.diverged else {}
+    return SetResult(ds.name, sim, one, metrics, dt, areas, lm)
+
+
+def _subsample(n: int, k: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, max(2, min(k, n))).round().astype(int))
+
+
+def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSettings) -> EquilibriumAnalysis | None:
+    """Bounding structure over the velocity input (others at the loop set's means), and along the loop set."""
+    phi, vel = analysis.phi_input, analysis.velocity_input
+    names = tuple(fitted.input_names)
+    if phi not in names:
+        return None
+    set_name = analysis.loop_set
+    ds = bundle.validation.get(set_name) or bundle.identification
+    fixed = {n: float(np.mean(ds.inputs[n])) for n in names if n not in (phi, vel)}
+    G = analysis.grid_points
+    grid_input = vel if vel in names else next(n for n in names if n != phi)
+    lo, hi = float(np.min(ds.inputs[grid_input])), float(np.max(ds.inputs[grid_input]))
+    path = {grid_input: np.linspace(lo, hi, G), **fixed}
+    grid = bounding_structure(fitted, path, phi)
+    idx = _subsample(len(ds), analysis.path_points)
+    along = bounding_structure(fitted, {n: ds.inputs[n][idx] for n in names if n != phi}, phi)
+    return EquilibriumAnalysis(grid, grid_input, along, idx, ds.name, fixed)
+
+
+def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> None:
+    """Operating range per set; containment of the loop in the bounding structure and its distance from
+    the branch that sign(v) selects, for the simulated and the measured output."""
+    fitted = run.fitted
+    for name, sr in run.sets.items():
+        ds = bundle.validation[name]
+        idx = _subsample(len(ds), analysis.path_points)
+        sr.operating_range = float(np.mean(operating_range(fitted, ds.input_matrix[idx])))
+    eq = run.equilibria
+    if eq is not None and eq.path_set in run.sets:
+        lo, hi = eq.path.envelope()
+        sim = run.sets[eq.path_set].simulation.y[eq.path_index]
+        sr = run.sets[eq.path_set]
+        sr.containment = containment(sim, lo, hi, tol=1e-6)
+        ds = bundle.validation[eq.path_set]
+        phi = ds.inputs[eq.path.phi_input][eq.path_index]
+        sr.branch_distance = branch_distance(sim, eq.path, phi)
+        sr.measured_branch_distance = branch_distance(ds.output[eq.path_index], eq.path, phi)
+
+
+def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSettings, timeout: float) -> PipelineRun:
+    """Fit, evaluate on every validation set and analyse one pipeline; failures are recorded, not raised."""
+    name, pipeline = entry.name, entry.pipeline
+    run = PipelineRun(name, entry.target)
+    if isinstance(pipeline, Exception):
+        run.status, run.error = "failed", f"config: {pipeline}"
+        return run
+    try:
+        with time_limit(timeout, f"pipeline {name!r}"):
+            t0 = time.perf_counter()
+            run.fitted = pipeline.fit(bundle.identification)
+            run.fit_seconds = time.perf_counter() - t0
+            run.description = run.fitted.describe()
+            bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
+            for set_name, ds in bundle.validation.items():
+                run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound)
+            if analysis.equilibria:
+                try:
+                    run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
+                    analyse_sets(run, bundle, analysis)
+                except (ValueError, ArithmeticError) as exc:
+                    run.analysis_error = f"{type(exc).__name__}: {exc}"
+    except Exception as exc:  # noqa: BLE001 - one pipeline's failure is data, not a crash
+        run.status = "timeout" if isinstance(exc, PipelineTimeout) else "failed"
+        run.error = f"{type(exc).__name__}: {exc}"
+        run.traceback = traceback.format_exc()
+        log.error("pipeline %s failed: %s", name, run.error)
+    return run
+
+
+def run(spec: RunSpec) -> Report:
+    """Run the comparison described by ``spec``; returns the :class:`Report` (writes nothing)."""
+    config = dict(spec.config) or {"seed": spec.seed, "analysis": asdict(spec.analysis)}
+    run_id = f"{config_hash(config)}-s{spec.seed}"
+    env = environment()
+    runs: dict[str, PipelineRun] = {}
+    bundle: DataBundle | None = None
+    error = spec.error
+    with threadpool_limits(limits=int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch)
+        if error is None:
+            try:
+                bundle = build_data(spec.data, spec.seed)
+            except ConfigError as exc:
+                error = str(exc)
+                log.error("%s", error)
+        if error is None:
+            for entry in spec.pipelines:
+                log.info("fitting %s", entry.name)
+                runs[entry.name] = run_pipeline(entry, bundle, spec.analysis, float(spec.pipeline_timeout_s or 0))
+    summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis)
+    md = summary_markdown(summary)
+    return Report(config, bundle, runs, summary, md, run_id, failed=summary["status"] != "ok",
+                  analysis=spec.analysis, error=error)

@@ -1,0 +1,348 @@
+"""The fitted RBF-NARX model: one-step map, free run, equilibria, description and persistence.
+
+One-step map (Du, Lam & Zhang 2006 used RBF networks for this MR damper)::
+
+    x(k)  = [y(k-1..k-ylag), u_1(k-1..k-xlag), ..., u_m(k-1..k-xlag)]      (D,)
+    z     = (x - x_mean) / x_std                                          standardised
+    φ_i   = exp(-Σ_d ((z_d - c_id) / w_id)²),  i = 1..C                   Gaussian units
+    ŷ(k)  = y_mean + y_std · (Σ_i a_i φ_i + lᵀz + b)                     linear layer, skip connection, bias
+
+Everything runs in float64. Training lives in :mod:`workbench.rbf.training`.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+import numpy as np
+import torch
+
+from workbench.core.io import check_document
+from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.validation import simulation_bound
+from workbench.core.dataset import Dataset
+from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
+from workbench.narx.model import as_input_matrix
+from workbench.narx.steps import SelectionSteps
+from workbench.rbf.device import resolve_device
+from workbench.rbf.network import DTYPE, RBFNet, lagged_regressors
+
+MODEL_KIND = "RBFNARX"
+MODEL_VERSION = 1
+#: default widening of the training output range for the equilibrium bracket (fraction of the span, each side)
+BRACKET_MARGIN = 0.5
+
+class RBFFitted:
+    """A fitted RBF-NARX model honouring the ``Fitted`` protocol (docs/design.md, contracts).
+
+    Regressor layout (D = ylag + n_inputs·xlag): y(k-1..k-ylag) then each input
+    channel at lags 1..xlag, in ``input_names`` order. ``max_lag = max(ylag, xlag)``.
+    """
+
+    def __init__(self, *, input_names: Sequence[str], output_name: str, ylag: int, xlag: int,
+                 net: RBFNet, x_mean: np.ndarray, x_std: np.ndarray, y_mean: float, y_std: float,
+                 y_range: tuple[float, float], hyper: Mapping[str, Any] | None = None,
+                 device: str | torch.device = "cpu", name: str = "rbf",
+                 loss_history: Mapping[str, np.ndarray] | None = None,
+                 training: TrainingReport | None = None) -> None:
+        self.name = str(name)
+        self.input_names: tuple[str, ...] = tuple(input_names)
+        self.output_name = str(output_name)
+        self.ylag, self.xlag = int(ylag), int(xlag)
+        self.max_lag: int = max(self.ylag, self.xlag)
+        self.device = torch.device(device) if not isinstance(device, torch.device) else device
+        self.net = net.to(self.device)
+        self.x_mean = np.asarray(x_mean, dtype=float).copy()
+        self.x_std = np.asarray(x_std, dtype=float).copy()
+        self.y_mean, self.y_std = float(y_mean), float(y_std)
+        self.y_range = (float(y_range[0]), float(y_range[1]))
+        self.hyper = dict(hyper or {})
+        self.loss_history_: dict[str, np.ndarray] = {k: np.asarray(v) for k, v in (loss_history or {}).items()}
+        self.training_ = training
+        self.steps = SelectionSteps()  # no structure selection: the architecture is fixed by the hyper-parameters
+        self._xm = torch.as_tensor(self.x_mean, dtype=DTYPE, device=self.device)
+        self._xs = torch.as_tensor(self.x_std, dtype=DTYPE, device=self.device)
+
+    # -- sizes ---------------------------------------------------------------
+    @property
+    def n_centers(self) -> int:
+        return int(self.net.centers.shape[0])
+
+    @property
+    def n_regressors(self) -> int:
+        return int(self.net.centers.shape[1])
+
+    @property
+    def n_parameters(self) -> int:
+        return int(sum(p.numel() for p in self.net.parameters()))
+
+    @property
+    def fit_time_s_(self) -> float | None:
+        return None if self.training_ is None else self.training_.fit_time_s
+
+    def regressor_names(self) -> list[str]:
+        names = [f"{self.output_name}(k-{i})" for i in range(1, self.ylag + 1)]
+        for u in self.input_names:
+            names += [f"{u}(k-{i})" for i in range(1, self.xlag + 1)]
+        return names
+
+    # -- evaluation ----------------------------------------------------------
+    def _inputs_of(self, ds: Dataset) -> np.ndarray:
+        missing = [c for c in self.input_names if c not in ds.inputs]
+        if missing:
+            raise ValueError(f"dataset {ds.name!r} lacks input channel(s) {missing}; the model uses {list(self.input_names)}")
+        if len(ds) <= self.max_lag:
+            raise ValueError(f"dataset {ds.name!r} has {len(ds)} samples; the model needs more than {self.max_lag}")
+        try:
+            return as_input_matrix(ds.inputs, self.input_names) if self.input_names else np.empty((len(ds), 0))
+        except ValueError as exc:
+            raise ValueError(f"dataset {ds.name!r}: {exc}") from None
+
+    def _t(self, a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.array(a, dtype=float, copy=True), dtype=DTYPE, device=self.device)
+
+    def one_step(self, X: np.ndarray) -> np.ndarray:
+        """The one-step map on raw regressor rows ``X`` (n, D) -> ŷ (n,)."""
+        with torch.no_grad():
+            z = (self._t(np.atleast_2d(X)) - self._xm) / self._xs
+            return (self.y_mean + self.y_std * self.net(z)).cpu().numpy()
+
+    def predict_one_step(self, ds: Dataset) -> np.ndarray:
+        """One-step-ahead prediction (N,); the first ``max_lag`` samples are the measured output."""
+        U = self._inputs_of(ds)
+        y = np.asarray(ds.output, dtype=float)
+        out = y.copy()
+        out[self.max_lag:] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlag))
+        return out
+
+    def _input_part(self, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Input part of the map for every k, U (B, N, n_in) -> squared distances (B, N, C)
+        and linear part (B, N) (rows k < L zero)."""
+        B, N, m = U.shape
+        L, C = self.max_lag, self.n_centers
+        d2 = torch.zeros(B, N, C, dtype=DTYPE, device=U.device)
+        li = torch.zeros(B, N, dtype=DTYPE, device=U.device)
+        if m == 0:
+            return d2, li
+        cols = [U[:, L - i:N - i, j] for j in range(m) for i in range(1, self.xlag + 1)]
+        Xu = torch.stack(cols, dim=-1)  # (B, N-L, m*xlag)
+        zu = (Xu - self._xm[self.ylag:]) / self._xs[self.ylag:]
+        d2[:, L:] = self.net.sqdist(zu, slice(self.ylag, None))
+        li[:, L:] = self.net.lin(zu, slice(self.ylag, None))
+        return d2, li
+
+    def _run(self, part: tuple[torch.Tensor, torch.Tensor], ystd0: torch.Tensor, start: int, stop: int) -> torch.Tensor:
+        """Free run in standardised output units from k = start to stop-1.
+
+        ``part`` = (squared input distances (B, N, C), linear input part (B, N)) from
+        ``_input_part``; ``ystd0`` (B, ylag) standardised y(start-1..start-ylag)
+        (most recent first). Returns standardised ŷ (B, stop-start). Differentiable.
+        """
+        d2u, liu = part
+        ny = self.ylag
+        # standardisation of the y regressor columns, in standardised-output units
+        a = (self.y_std / self._xs[:ny])
+        b = (self.y_mean - self._xm[:ny]) / self._xs[:ny]
+        c = self.net.centers[:, :ny]
+        iw = torch.exp(-self.net.log_width[:, :ny])
+        hist = ystd0
+        outs = []
+        for k in range(start, stop):
+            zy = hist * a + b  # (B, ny)
+            dy = (((zy.unsqueeze(-2) - c) * iw) ** 2).sum(-1)  # (B, C)
+            v = self.net.head(d2u[:, k] + dy) + liu[:, k] + self.net.lin(zy, slice(0, ny))
+            outs.append(v)
+            hist = torch.cat([v.unsqueeze(-1), hist[:, :-1]], dim=1) if ny > 1 else v.unsqueeze(-1)
+        return torch.stack(outs, dim=1) if outs else ystd0.new_zeros(ystd0.shape[0], 0)
+
+    def simulate_batch(self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """Free run of B trajectories in torch: ``u`` (B, N, n_in), ``y0`` (B, max_lag) = y(0..L-1).
+
+        Returns ``y`` (B, N) (NaN from the first sample that is non-finite or beyond
+        ``bound``, default 1e6·max(1, |y0|)) and ``diverged_at`` (B,) (-1 if bounded).
+        """
+        u = np.asarray(u, dtype=float)
+        y0 = np.asarray(y0, dtype=float)
+        m, L = len(self.input_names), self.max_lag
+        if u.ndim != 3 or u.shape[2] != m:
+            raise ValueError(f"u must have shape (B, N, {m}), got {u.shape}")
+        B, N, _ = u.shape
+        if y0.shape != (B, L):
+            raise ValueError(f"y0 must have shape ({B}, {L}), got {y0.shape}")
+        if N <= L:
+            raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
+        if not np.all(np.isfinite(y0)) or not np.all(np.isfinite(u)):
+            raise ValueError("inputs and initial conditions must be finite")
+        bnd = simulation_bound(y0, bound)
+        with torch.no_grad():
+            d2u = self._input_part(self._t(u))
+            ys0 = (self._t(y0[:, ::-1][:, :self.ylag]) - self.y_mean) / self.y_std
+            ys = self._run(d2u, ys0, L, N)
+            yk = (self.y_mean + self.y_std * ys).cpu().numpy()
+        y = np.empty((B, N))
+        y[:, :L] = y0
+        y[:, L:] = yk
+        bad = ~(np.abs(y[:, L:]) <= bnd)
+        div = np.where(bad.any(axis=1), L + np.argmax(bad, axis=1), -1)
+        for i in np.flatnonzero(div >= 0):
+            y[i, div[i]:] = np.nan
+        return y, div
+
+    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
+        """Free run on ``ds`` from y(0..max_lag-1) = ``ds.output[:max_lag]``; never raises on divergence."""
+        U = self._inputs_of(ds)
+        y0 = np.asarray(ds.output[: self.max_lag], dtype=float)
+        if not np.all(np.isfinite(y0)):
+            raise ValueError(f"dataset {ds.name!r}: initial conditions {ds.output_name}[:{self.max_lag}] must be finite")
+        y, div = self.simulate_batch(U[None], y0[None], bound=bound)
+        bnd = simulation_bound(y0, bound)
+        if div[0] >= 0:
+            at = int(div[0])
+            return SimulationResult(y[0], True, at, bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
+        return SimulationResult(y[0], False, None, bnd)
+
+    # -- equilibria ----------------------------------------------------------
+    def _u_vector(self, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        return constant_inputs(self.input_names, u_bar)
+
+    def static_map(self, y_bar: np.ndarray, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """F(ȳ, ū): the one-step map with every output lag ȳ (G,) and inputs held at ū -> (G,)."""
+        u = self._u_vector(u_bar)
+        return self._static(np.asarray(y_bar, dtype=float).reshape(-1), u)
+
+    def _static(self, yb: np.ndarray, u: np.ndarray) -> np.ndarray:
+        X = np.column_stack([np.repeat(yb[:, None], self.ylag, axis=1), np.tile(np.repeat(u, self.xlag), (yb.shape[0], 1))])
+        return self.one_step(X)
+
+    def lag_gradient(self, y_bar: float, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+        """∂y(k)/∂y(k-i), i = 1..ylag, at the steady state (ȳ, ū) by torch autograd, (ylag,)."""
+        return self._grad(float(y_bar), self._u_vector(u_bar))
+
+    def _grad(self, yb: float, u: np.ndarray) -> np.ndarray:
+        x = np.concatenate([np.full(self.ylag, yb), np.repeat(u, self.xlag)])
+        xt = self._t(x).requires_grad_(True)
+        out = self.y_mean + self.y_std * self.net((xt - self._xm) / self._xs)
+        (g,) = torch.autograd.grad(out, xt)
+        return g[: self.ylag].detach().cpu().numpy()
+
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], *, bracket: tuple[float, float] | None = None,
+                   margin: float = BRACKET_MARGIN, n_grid: int = 401, xtol: float = 1e-13) -> list[Equilibrium]:
+        """Equilibria ȳ = F(ȳ, ū) for constant inputs, via ``workbench.narx.equilibria.fixed_points``.
+
+        ``bracket`` defaults to the training output range [y_min, y_max] widened by
+        ``margin``·(y_max - y_min) on each side (an RBF map is bounded, so fixed points
+        far outside the data are artefacts of the basis). Stability from the
+        companion matrix of the autograd lag gradient.
+        """
+        u = self._u_vector(u_bar)
+        if bracket is None:
+            lo, hi = self.y_range
+            span = max(hi - lo, 1e-12)
+            bracket = (lo - margin * span, hi + margin * span)
+        return fixed_points(lambda g: self._static(np.asarray(g, dtype=float), u), bracket,
+                            lag_gradient=lambda r: self._grad(float(r), u), n_grid=n_grid, xtol=xtol,
+                            u=tuple(u.tolist()))
+
+    # -- presentation, persistence --------------------------------------------
+    def describe(self) -> ModelDescription:
+        C, D = self.n_centers, self.n_regressors
+        regs = ", ".join(self.regressor_names())
+        lin = self.net.linear is not None
+        text = (f"RBF-NARX: {self.output_name}(k) = {self.output_name}_mean + {self.output_name}_std * "
+                f"(sum_i a_i exp(-||(z - c_i)/w_i||^2) + {'l^T z + ' if lin else ''}b), z = standardised [{regs}]; "
+                f"{C} Gaussian units on {D} regressors, {self.n_parameters} parameters")
+        md = "\n".join([
+            "### RBF-NARX (Gaussian radial basis network)",
+            "",
+            f"- regressors (D = {D}): {', '.join('`' + r + '`' for r in self.regressor_names())}, standardised",
+            f"- hidden layer: {C} Gaussian units, φ_i = exp(-‖(z − c_i) ⊘ w_i‖²), learnable centres c (C×D) and widths w (C×D)",
+            ("- output: linear layer with bias and a direct linear connection from z, ŷ = μ_y + σ_y (aᵀφ + lᵀz + b)"
+             if lin else "- output: linear layer with bias, ŷ = μ_y + σ_y (aᵀφ + b)"),
+            f"- parameters: {self.n_parameters} (centres {C * D}, widths {C * D}, weights {C}, bias 1"
+            + (f", linear {D})" if lin else ")"),
+            "",
+            "Reference: Du, Lam & Zhang (2006), RBF networks for MR dampers.",
+        ])
+        details: dict[str, Any] = {"n_centers": C, "n_regressors": D, "regressors": self.regressor_names(),
+                                   "ylag": self.ylag, "xlag": self.xlag, "hyper": dict(self.hyper)}
+        if self.training_ is not None:
+            details["training"] = dict(self.training_.__dict__)
+        return ModelDescription(kind=MODEL_KIND, n_parameters=self.n_parameters, n_terms=C, text=text,
+                                markdown=md, details=details)
+
+    def to_dict(self, *, include_parameters: bool = False) -> dict[str, Any]:
+        """JSON-able description: kind/version, hyper-parameters, scalers, training summary.
+
+        With ``include_parameters`` the network parameters are added as nested lists
+        (the state dict itself is saved by :meth:`save`).
+        """
+        d: dict[str, Any] = {
+            "kind": MODEL_KIND, "version": MODEL_VERSION, "name": self.name,
+            "input_names": list(self.input_names), "output_name": self.output_name,
+            "ylag": self.ylag, "xlag": self.xlag, "n_centers": self.n_centers, "n_regressors": self.n_regressors,
+            "n_parameters": self.n_parameters, "regressors": self.regressor_names(),
+            "x_mean": self.x_mean.tolist(), "x_std": self.x_std.tolist(), "y_mean": self.y_mean, "y_std": self.y_std,
+            "y_range": list(self.y_range), "hyper": dict(self.hyper),
+            "training": None if self.training_ is None else dict(self.training_.__dict__),
+            "loss_history": {k: np.asarray(v).tolist() for k, v in self.loss_history_.items()},
+        }
+        if include_parameters:
+            d["parameters"] = {k: v.detach().cpu().numpy().tolist() for k, v in self.net.state_dict().items()}
+        return d
+
+    def state_dict(self) -> dict[str, torch.Tensor]:
+        """The network parameters (CPU copies): centers (C, D), log_width (C, D), weight (C,), bias ()."""
+        return {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()}
+
+    def save(self, path_prefix: str | Path) -> tuple[Path, Path]:
+        """Write ``<prefix>.json`` (``to_dict``) and ``<prefix>.pt`` (``torch.save`` of the state dict)."""
+        p = Path(path_prefix)
+        pj, pt = p.with_name(p.name + ".json"), p.with_name(p.name + ".pt")
+        pj.write_text(json.dumps(self.to_dict(), indent=1))
+        torch.save(self.state_dict(), pt)
+        return pj, pt
+
+    @classmethod
+    def load(cls, path_prefix: str | Path, *, device: str = "cpu") -> "RBFFitted":
+        """Read a model written by :meth:`save` (``torch.load(..., weights_only=True)``)."""
+        p = Path(path_prefix)
+        d = json.loads(p.with_name(p.name + ".json").read_text())
+        pt = p.with_name(p.name + ".pt")
+        if not pt.is_file():
+            raise FileNotFoundError(f"RBF state file {pt} does not exist")
+        try:
+            state = torch.load(pt, map_location="cpu", weights_only=True)
+        except Exception as exc:  # noqa: BLE001 - the weights-only unpickler raises many types on bad files
+            raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
+        return cls.from_dict(d, state, device=device)
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], state: Mapping[str, Any] | None = None, *,
+                  device: str = "cpu") -> "RBFFitted":
+        """Rebuild from ``to_dict`` output and a state dict (or ``d["parameters"]``)."""
+        check_document(d, MODEL_KIND, MODEL_VERSION)
+        if state is None:
+            if "parameters" not in d:
+                raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
+            state = d["parameters"]
+        try:
+            t = {k: torch.as_tensor(np.asarray(state[k], dtype=float), dtype=DTYPE)
+                 for k in ("centers", "log_width", "weight", "bias")}
+            lin = torch.as_tensor(np.asarray(state["linear"], dtype=float), dtype=DTYPE) if "linear" in state else None
+            net = RBFNet(t["centers"], t["log_width"], t["weight"], t["bias"], lin)
+            tr = d.get("training")
+            return cls(input_names=d["input_names"], output_name=d["output_name"], ylag=d["ylag"], xlag=d["xlag"],
+                       net=net, x_mean=np.asarray(d["x_mean"]), x_std=np.asarray(d["x_std"]), y_mean=d["y_mean"],
+                       y_std=d["y_std"], y_range=tuple(d["y_range"]), hyper=d.get("hyper"),
+                       device=resolve_device(device), name=d.get("name", "rbf"),
+                       loss_history={k: np.asarray(v) for k, v in d.get("loss_history", {}).items()},
+                       training=TrainingReport(**tr) if tr else None)
+        except KeyError as exc:
+            raise ValueError(f"{MODEL_KIND} document or state dict lacks key {exc.args[0]!r}") from None
+
+    def __repr__(self) -> str:
+        return (f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, "
+                f"parameters={self.n_parameters})")
+
+
