@@ -1,4 +1,4 @@
-# The paper's damper recipe (DESIGN.md section 2); mirrors workbench.data.MRDamperData.
+# The paper's damper recipe (Martins & Aguirre 2016, section 4; docs/design.md); mirrors workbench.data.MRDamperData.
 defaults:
   - mr_damper_schema
   - _self_

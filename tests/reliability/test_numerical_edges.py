@@ -49,7 +49,7 @@ def test_constant_input_channel_scaled_to_one_is_deduplicated(pipe):
     ds = Scaling.fit(raw).apply(raw)
     fitted = pipe.fit(ds)
     m = _check_fitted(fitted, ds)
-    removed = {str(a) for a, _ in fitted.steps["pool"].dedupe.removed}
+    removed = {str(a) for a, _ in fitted.steps.pool.dedupe.removed}
     assert "x1(k-1)" in removed and "y(k-1)*x1(k-1)" in removed
 
 

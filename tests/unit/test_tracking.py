@@ -14,7 +14,9 @@ import pytest
 rr = pytest.importorskip("rerun")
 from rerun.chunk import RrdReader  # noqa: E402
 
-from workbench.tracking import APPLICATION_ID, blueprint as bp, paths as P, write_recording  # noqa: E402
+from workbench.tracking import APPLICATION_ID, TrackingOptions, write_recording  # noqa: E402
+from workbench.tracking import blueprint as bp  # noqa: E402
+from workbench.tracking import paths as P  # noqa: E402
 
 FAST = ["catalog.rbf.epochs=20", "catalog.rbf.free_run_epochs=5"]
 RERUN = Path(sys.executable).with_name("rerun")
@@ -103,10 +105,10 @@ def test_entity_layout_and_row_counts(runs):
         assert rows[P.equilibria(pipe, "unloading", "stable")]["static"] == 1
         assert "TextDocument:text" in rows[P.model(pipe)]
     for pipe in ("classical", "cluster"):
-        sel = a.runs[pipe].fitted.steps["selection"]
+        sel = a.runs[pipe].fitted.steps.selection
         assert "BarChart:values" in rows[P.selection_err(pipe)]
         assert rows[P.selection_criterion(pipe)]["temporal"] == len(sel.criteria[sel.criterion])
-    ev = a.runs["cluster"].fitted.steps["evolution"]
+    ev = a.runs["cluster"].fitted.steps.evolution
     hist = np.asarray(ev.history)
     for j, cl in enumerate(ev.clusters):  # one row per nested model in which the cluster is present
         n = int(np.isfinite(hist[:, j]).sum())
@@ -131,7 +133,7 @@ def test_values_are_the_reports(runs):
     tensor = ch.to_record_batch().column("BarChart:values").to_pylist()[0][0]
     buf = tensor["buffer"]
     bars = next(v for v in buf.values() if v is not None) if isinstance(buf, dict) else buf
-    np.testing.assert_allclose(np.asarray(bars, dtype=float), a.runs["classical"].fitted.steps["selection"].err)
+    np.testing.assert_allclose(np.asarray(bars, dtype=float), a.runs["classical"].fitted.steps.selection.err)
     (doc,) = list(RrdReader(path).stream().filter(content=P.SUMMARY))
     text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
     # the comparison table minus the wall-clock column (so the same run gives the same recording)
@@ -203,7 +205,7 @@ def test_blueprint_is_pure_and_has_a_tab_per_set():
 
 def test_write_recording_honours_options(runs, tmp_path):
     _, a, _ = runs
-    path = write_recording(a, tmp_path / "r.rrd", {"log_data": False, "log_selection": False})
+    path = write_recording(a, tmp_path / "r.rrd", TrackingOptions(log_data=False, log_selection=False))
     rows = _rows(path)
     assert not any(e.startswith("/data/") and rows[e]["temporal"] for e in rows)
     assert not any(e.startswith("/selection/") for e in rows)

@@ -1,6 +1,6 @@
 """Bouc–Wen magnetorheological damper, phenomenological model of Spencer et al. (1997).
 
-Model (units cm, N, s, V), exactly as in DESIGN.md section 2::
+Model (units cm, N, s, V); the two parameter sets are ``PARAMETER_SETS`` below::
 
     F   = c1*dy + k1*(x - x0)
     dy  = [alpha*z + c0*dx + k0*(x - y)] / (c0 + c1)
