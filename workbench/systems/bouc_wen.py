@@ -65,6 +65,10 @@ __all__ = [
 
 #: Newton iterations per step before the step is reported as failed.
 MAX_NEWTON = 50
+#: Newton stops once |Δz| <= NEWTON_TOL·(|z₁| + |z₀|): convergence is quadratic (F is
+#: piecewise quadratic in z₁ for ν = 1, F' ≈ 1), so the error left is ~|Δz|² ≪ rounding,
+#: and at most ~1e-3·|Δz| where an iterate crosses a kink of |ẏ| or |z|.
+NEWTON_TOL = 1e-9
 
 
 @dataclass(frozen=True)
@@ -206,7 +210,7 @@ def integrate(u: Any, h: float, params: str | BoucWenParams | Mapping[str, Any] 
     D = 1.0 + h * c / (2.0 * m) + h * h * k / (4.0 * m)
     B = hm / D
     nu1 = nu - 1.0
-    eps = 4.0 * np.finfo(float).eps
+    eps = NEWTON_TOL
     fabs, copysign = abs, math.copysign
     for i in range(1, n):
         az = fabs(z)
