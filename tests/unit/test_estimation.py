@@ -5,6 +5,7 @@ import pytest
 import scipy.linalg
 
 from workbench.narx import Term, fit_narx, least_squares
+from workbench.narx.estimation import column_scales
 from workbench.narx.regressors import regressor_matrix
 from workbench.systems.examples import narmax_coloured_noise
 
@@ -113,3 +114,23 @@ def test_els_reports_fewer_noise_terms_than_requested(caplog):
     assert any("2 of 6 requested" in r.getMessage() for r in caplog.records)
     with pytest.raises(ValueError, match="n_noise_terms must be an integer >= 0"):
         fit_narx(TERMS, sig, "y", ["x1"], n_noise_terms=-1)
+
+
+def test_column_scales_are_exact_powers_of_two_to_unit_norm():
+    P = np.column_stack([np.full(16, 3e-9), np.linspace(-1e6, 2e6, 16), np.zeros(16)])
+    e = column_scales(P)
+    norms = np.linalg.norm(np.ldexp(P, -e), axis=0)
+    assert np.all((norms[:2] >= 0.5) & (norms[:2] < 1.0)) and e[2] == 0
+    np.testing.assert_array_equal(np.ldexp(np.ldexp(P, -e), e), P)  # exact round trip
+
+
+def test_els_is_invariant_to_the_units_of_the_signals():
+    """y in mm -> m and x in N -> cN: same noise terms, same iterations, parameters rescaled."""
+    ds = narmax_coloured_noise(2000, seed=3)
+    sig = {"y": ds.output, "x1": ds.inputs["x1"]}
+    sy, sx = 1e-3, 1e2
+    _, a = fit_narx(TERMS, sig, "y", ["x1"], n_noise_terms=2, max_iter=50)
+    _, b = fit_narx(TERMS, {"y": sy * sig["y"], "x1": sx * sig["x1"]}, "y", ["x1"], n_noise_terms=2, max_iter=50)
+    assert a.noise_terms == b.noise_terms and a.iterations == b.iterations and a.converged and b.converged
+    np.testing.assert_allclose(b.theta, a.theta * np.array([1.0, sy / sx]), rtol=1e-9)
+    np.testing.assert_allclose(b.noise_theta, a.noise_theta, rtol=1e-9)
