@@ -32,7 +32,7 @@ def rhs(t, s, p=P):
 @pytest.fixture(scope="module")
 def reference():
     """LSODA at rtol 1e-11 over 0.3 s, cross-checked against DOP853."""
-    kw = dict(rtol=1e-11, atol=[1e-16, 1e-14, 1e-11], dense_output=True)
+    kw = {"rtol": 1e-11, "atol": [1e-16, 1e-14, 1e-11], "dense_output": True}
     sol = solve_ivp(rhs, (0.0, 0.3), [0.0, 0.0, 0.0], method="LSODA", **kw)
     alt = solve_ivp(rhs, (0.0, 0.3), [0.0, 0.0, 0.0], method="DOP853", **{**kw, "rtol": 1e-12})
     t = np.linspace(0, 0.3, 3001)
@@ -46,7 +46,8 @@ def rel(a, b):
 
 
 def test_parameters_and_validation():
-    assert P.to_dict() == dict(m_L=2.0, c_L=10.0, k_L=5e4, alpha=5e4, beta=1e3, gamma=0.8, delta=-1.1, nu=1.0)
+    assert P.to_dict() == {"m_L": 2.0, "c_L": 10.0, "k_L": 5e4, "alpha": 5e4, "beta": 1e3, "gamma": 0.8, "delta": -1.1,
+                          "nu": 1.0}
     with pytest.raises(ValueError, match="'m_L' must be > 0"):
         bw.resolve_params({"m_L": 0})
     with pytest.raises(ValueError, match="'c_L' must be >= 0"):

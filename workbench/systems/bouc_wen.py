@@ -37,8 +37,9 @@ z₁ − z₀ − h/2 (ż(v₀, z₀) + ż(v₁, z₁)) = 0 by Newton's method t
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 import scipy.signal
@@ -46,21 +47,21 @@ import scipy.signal
 from workbench.signals import positive
 
 __all__ = [
-    "BoucWenParams",
     "PARAMETER_SETS",
+    "TRAINING_NOISE_STD",
+    "BenchmarkRecord",
+    "BoucWenParams",
     "BoucWenResponse",
     "FineResponse",
-    "resolve_params",
-    "integrate",
     "decimate",
-    "upsample_input",
-    "simulate_fine",
-    "simulate",
-    "prime_factors",
-    "BenchmarkRecord",
+    "integrate",
     "multisine_record",
+    "prime_factors",
+    "resolve_params",
+    "simulate",
+    "simulate_fine",
     "sweep_record",
-    "TRAINING_NOISE_STD",
+    "upsample_input",
 ]
 
 #: Newton iterations per step before the step is reported as failed.

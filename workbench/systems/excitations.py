@@ -23,7 +23,7 @@ import numpy as np
 
 from workbench.signals import positive
 
-__all__ = ["Multisine", "SineSweep", "multisine", "sine_sweep", "as_generator", "output_noise"]
+__all__ = ["Multisine", "SineSweep", "as_generator", "multisine", "output_noise", "sine_sweep"]
 
 
 def as_generator(rng: Any) -> np.random.Generator:
@@ -108,7 +108,7 @@ class SineSweep:
 
     @property
     def n(self) -> int:
-        return int(math.floor((self.f1 - self.f0) / self.rate * self.fs)) + 1
+        return math.floor((self.f1 - self.f0) / self.rate * self.fs) + 1
 
     def sample(self, upsample: int = 1, extra: int = 0) -> np.ndarray:
         """The sweep at ``fs·upsample`` over (n + ``extra``) samples of ``fs``, continued
