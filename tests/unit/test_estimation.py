@@ -134,3 +134,24 @@ def test_els_is_invariant_to_the_units_of_the_signals():
     assert a.noise_terms == b.noise_terms and a.iterations == b.iterations and a.converged and b.converged
     np.testing.assert_allclose(b.theta, a.theta * np.array([1.0, sy / sx]), rtol=1e-9)
     np.testing.assert_allclose(b.noise_theta, a.noise_theta, rtol=1e-9)
+
+
+def test_direct_feedthrough_structure_is_recovered_from_a_lag_zero_pool():
+    """y(k) = 0.5 y(k-1) + 2 u(k) - 0.3 u(k) u(k-1): FROLS on the xlag=[[0, 1]] pool picks exactly
+    these terms and least squares recovers the parameters."""
+    from workbench.narx import candidate_terms, frols
+
+    rng = np.random.default_rng(7)
+    u = rng.uniform(-1, 1, 600)
+    y = np.zeros(600)
+    for k in range(1, 600):
+        y[k] = 0.5 * y[k - 1] + 2.0 * u[k] - 0.3 * u[k] * u[k - 1]
+    sig = {"y": y, "u": u}
+    pool = candidate_terms("y", ["u"], 1, [[0, 1]], 2)
+    P = regressor_matrix(pool, sig, start=1)
+    sel = frols(P, y[1:], pool, n_terms=3)
+    assert set(sel.terms) == {Term.parse(t) for t in ("y(k-1)", "u(k)", "u(k)*u(k-1)")}
+    model, res = fit_narx(list(sel.terms), sig, "y", ["u"], estimator="ls")
+    truth = {"y(k-1)": 0.5, "u(k)": 2.0, "u(k)*u(k-1)": -0.3}
+    np.testing.assert_allclose(model.theta, [truth[str(t)] for t in model.terms], rtol=1e-10)
+    np.testing.assert_allclose(model.simulate(u, y[:1]).y, y, rtol=1e-9, atol=1e-12)
