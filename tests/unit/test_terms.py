@@ -136,6 +136,9 @@ def test_lag_zero_in_regressors_one_step_and_simulation_match_a_hand_recursion()
     ref = (0.6 * noisy[k - 1] - 0.1 * noisy[k - 1] ** 2 + 0.5 * u[k] + 0.2 * u[k] * u[k - 2]
            - 0.3 * noisy[k - 1] * u[k] + 0.05)
     np.testing.assert_allclose(one[2:], ref, rtol=1e-13, atol=1e-15)
+    batch, div = model.simulate_batch(np.stack([u, -u])[:, :, None], np.array([y[:2], y[:2]]))
+    np.testing.assert_allclose(batch[0], y, rtol=1e-13, atol=1e-15)
+    assert np.all(div == -1)
 
 
 def test_static_model_with_only_lag_zero_inputs():
