@@ -7,12 +7,21 @@
 - :mod:`~workbench.experiment.sweep`: aggregation of a multirun directory (tables, no files written);
 - :mod:`~workbench.experiment.environment`: versions and git commit of a run.
 """
-from workbench.experiment.environment import PACKAGES, environment
-from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
-from workbench.experiment.runner import ConfigError, PipelineSpec, PipelineTimeout, RunSpec, config_hash, run
-from workbench.experiment.settings import AnalysisSettings
+from importlib import import_module
+from typing import Any
 
-__all__ = [
-    "PACKAGES", "AnalysisSettings", "ConfigError", "EquilibriumAnalysis", "PipelineRun", "PipelineSpec",
-    "PipelineTimeout", "Report", "RunSpec", "SetResult", "config_hash", "environment", "run",
-]
+#: public name -> defining module; imported on first use, so that ``workbench.experiment.sweep`` (aggregation)
+#: does not pay for the runner's imports (data, analysis, pipelines)
+_EXPORTS = {
+    "PACKAGES": "environment", "environment": "environment", "AnalysisSettings": "settings",
+    "EquilibriumAnalysis": "results", "PipelineRun": "results", "Report": "results", "SetResult": "results",
+    "ConfigError": "runner", "PipelineSpec": "runner", "PipelineTimeout": "runner", "RunSpec": "runner",
+    "config_hash": "runner", "run": "runner",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'workbench.experiment' has no attribute {name!r}")
+    return getattr(import_module(f"workbench.experiment.{_EXPORTS[name]}"), name)

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from typing import Callable, Mapping, Protocol, Sequence
 
 import numpy as np
-from scipy.optimize import brentq
 
 from workbench.narx.terms import Cluster, Term
 
@@ -172,6 +171,8 @@ def fixed_points(step: Callable[[np.ndarray], np.ndarray], bracket: tuple[float,
     ∂y(k)/∂y(k-i) (n_y,) for the stability test. Roots without a sign change
     (tangencies) are not found; an empty list means none in the bracket.
     """
+    from scipy.optimize import brentq  # imported here: the polynomial path never needs scipy.optimize
+
     lo, hi = float(bracket[0]), float(bracket[1])
     if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi:
         raise ValueError(f"bracket must be finite with lo < hi, got {bracket}")

@@ -9,7 +9,6 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import firwin, lfilter
 
 from workbench.core.dataset import Dataset
 from workbench.narx.model import PolynomialNARX
@@ -20,6 +19,8 @@ KNOWN_THETA = (0.85, 0.04, 0.6, -0.44)
 
 
 def _lowpass(rng: np.random.Generator, n: int, cutoff: float = 0.5, taps: int = 31) -> np.ndarray:
+    from scipy.signal import firwin, lfilter  # heavy import, only when test data are made
+
     x = lfilter(firwin(taps, cutoff), 1.0, rng.standard_normal(n + taps))[taps:]
     return x / np.max(np.abs(x))
 

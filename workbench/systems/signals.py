@@ -19,7 +19,6 @@ from dataclasses import dataclass
 from typing import Any, Sequence
 
 import numpy as np
-from scipy import signal as _sps
 
 from workbench.core.validation import as_generator, positive
 
@@ -73,7 +72,9 @@ def lowpass_fir(cutoff_hz: float, dt: float, numtaps: int | None = None) -> np.n
     if cutoff >= nyq:
         raise ValueError(f"cutoff_hz={cutoff_hz!r} must be below the Nyquist frequency {nyq:g} Hz (dt={dt!r})")
     taps = default_numtaps(cutoff, dt) if numtaps is None else _count(numtaps, "numtaps", 3)
-    return _sps.firwin(taps, cutoff, window="blackmanharris", fs=1.0 / dt)
+    from scipy.signal import firwin  # scipy.signal costs ~0.6 s to import: only where a filter is designed
+
+    return firwin(taps, cutoff, window="blackmanharris", fs=1.0 / dt)
 
 
 def filtered_noise(
