@@ -1,0 +1,238 @@
+"""Free-run simulation of a polynomial NARX model with its exact parameter sensitivities.
+
+For y(k) = F(ŷ(k-1), …, ŷ(k-n_y), u; θ) = Σ_i θ_i p_i(k), the free run ŷ feeds the
+simulated output back. Its sensitivities s_j(k) = ∂ŷ(k)/∂θ_j obey the forward recursion
+(docs/design.md, "Simulation-error methods"; Piroddi & Spinelli 2003)
+
+    s_j(k) = p_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l),   a_l(k) = ∂F/∂ŷ(k-l),
+
+with s_j = 0 over the initial-condition window (measured outputs). Once ŷ is known, p_j(k)
+and a_l(k) are vectorised over k, and the recursion for all parameters at once is the unit
+lower-triangular banded system (I - A) S = Φ (bandwidth n_y), solved by LAPACK ``dtbtrs``
+in O(N·n·n_y). The free run itself is one generated scalar loop per model *structure*
+(parameters are arguments, so refinement never recompiles), the input-only parts of every
+term precomputed as arrays.
+"""
+from __future__ import annotations
+
+import sys
+from collections import defaultdict
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import numpy as np
+from scipy.linalg import lapack
+
+from workbench.narx.model import PolynomialNARX, as_input_matrix
+from workbench.narx.regressors import regressor_matrix
+from workbench.narx.terms import Term
+
+YMono = tuple[tuple[int, int], ...]  # ((lag, power), ...) of the output factors of a term
+
+
+@dataclass(frozen=True)
+class FreeRun:
+    """Free run ``y`` (N,) and sensitivities ``S`` = ∂y/∂θ (N, n) (None if not asked or diverged).
+
+    The first ``max_lag`` samples are the given initial conditions (S = 0 there). After a
+    divergence (|y| > ``bound`` or non-finite at sample ``diverged_at``) y is NaN onwards.
+    """
+
+    y: np.ndarray
+    S: np.ndarray | None
+    diverged: bool
+    diverged_at: int | None
+    bound: float
+
+    @property
+    def success(self) -> bool:
+        return not self.diverged
+
+
+def default_bound(y0: np.ndarray) -> float:
+    """``model.simulate``'s default divergence bound: 1e6·max(1, |y0|)."""
+    return 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
+
+
+class SensitivityKernel:
+    """Free run and Jacobian for one structure (output ``output``, ``inputs``, ``terms``).
+
+    Build once per structure, :meth:`input_parts` once per input record, then
+    :meth:`run` for any θ (n,).
+    """
+
+    def __init__(self, terms: Sequence[Term | str], output: str, inputs: Sequence[str]) -> None:
+        self.terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in terms)
+        self.output = str(output)
+        self.inputs = tuple(str(s) for s in inputs)
+        known = {self.output, *self.inputs}
+        for t in self.terms:
+            unknown = t.signals - known
+            if unknown:
+                raise ValueError(f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(known)}")
+            if any(f.signal == self.output and f.lag == 0 for f in t.factors):
+                raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
+        self.max_lag = max([1] + [t.max_lag for t in self.terms])
+        self.ymono: tuple[YMono, ...] = tuple(
+            tuple((f.lag, f.power) for f in t.factors if f.signal == self.output) for t in self.terms)
+        self.xparts = tuple(t.without([self.output]) for t in self.terms)
+        self.ylag = max([0] + [lag for key in self.ymono for lag, _ in key])
+        groups: dict[YMono, list[int]] = defaultdict(list)
+        for i, key in enumerate(self.ymono):
+            groups[key].append(i)
+        self.groups = sorted(groups.items())
+        #: per group: True when no term of it has an input factor (coefficient is a scalar)
+        self.constant_group = tuple(all(self.xparts[i].is_constant for i in idx) for _, idx in self.groups)
+        self._loop = self._compile()
+
+    @classmethod
+    def from_model(cls, model: PolynomialNARX) -> "SensitivityKernel":
+        return cls(model.terms, model.output, model.inputs)
+
+    # -- precomputation ---------------------------------------------------
+    def input_parts(self, u: Any) -> np.ndarray:
+        """Input-only factor of every term, X (N - max_lag, n); rows are k = max_lag..N-1."""
+        U = as_input_matrix(u, self.inputs)
+        N, L = U.shape[0], self.max_lag
+        if N <= L:
+            raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
+        if not self.terms:
+            return np.ones((N - L, 0))
+        if not self.inputs:
+            return np.ones((N - L, len(self.terms)))
+        sig = {name: U[:, i] for i, name in enumerate(self.inputs)}
+        return regressor_matrix(list(self.xparts), sig, start=L, validate=False)
+
+    def _compile(self) -> Callable[..., int]:
+        """Generated scalar loop y(k) = Σ_m c_m(k)·m(y(k-1..k-n_y)); c_m are arguments."""
+        ny = max(1, self.ylag)
+        names = [f"c{m}" for m in range(len(self.groups))]
+        lines = [f"def _run({', '.join(names + ['y', 'L', 'N', 'bound'])}):"]
+        for lag in range(1, ny + 1):
+            lines.append(f"    y{lag} = y[L - {lag}]")
+        lines.append("    for k in range(L, N):")
+        parts = []
+        for m, (key, _) in enumerate(self.groups):
+            mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
+            coef = f"c{m}" if self.constant_group[m] else f"c{m}[k]"
+            parts.append(coef + (f"*{mono}" if mono else ""))
+        lines.append("        v = " + (" + ".join(parts) if parts else "0.0"))
+        lines.append("        if not (-bound <= v <= bound):")
+        lines.append("            return k")
+        lines.append("        y[k] = v")
+        if ny > 1:
+            lines.append("        " + ", ".join(f"y{lag}" for lag in range(ny, 0, -1)) + " = "
+                         + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1)) + ", v")
+        else:
+            lines.append("        y1 = v")
+        lines.append("    return -1")
+        namespace: dict[str, Any] = {}
+        exec(compile("\n".join(lines), f"<narx-sensitivity {len(self.groups)} monomials>", "exec"), namespace)
+        return namespace["_run"]
+
+    # -- evaluation -------------------------------------------------------
+    def run(self, theta: np.ndarray, X: np.ndarray, y0: Sequence[float], *, bound: float | None = None,
+            jacobian: bool = True) -> FreeRun:
+        """Free run (and S if ``jacobian``) for parameters ``theta`` (n,) on input parts ``X``.
+
+        ``X`` from :meth:`input_parts` (N - L, n); ``y0`` the first L = max_lag outputs.
+        """
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        n, L = len(self.terms), self.max_lag
+        if theta.shape[0] != n:
+            raise ValueError(f"{n} terms but {theta.shape[0]} parameters")
+        if X.ndim != 2 or X.shape[1] != n:
+            raise ValueError(f"input parts must have shape (rows, {n}), got {X.shape}")
+        y0 = np.asarray(y0, dtype=float).reshape(-1)[:L]
+        if y0.shape[0] < L or not np.all(np.isfinite(y0)):
+            raise ValueError(f"the model needs {L} finite initial conditions, got {y0.shape[0]}")
+        R = X.shape[0]
+        N = R + L
+        bnd = default_bound(y0) if bound is None else float(bound)
+        if not bnd > 0.0:
+            raise ValueError(f"bound must be positive, got {bound!r}")
+        bnd = min(bnd, sys.float_info.max)
+        # coefficient of each output monomial: Σ_{i in group} θ_i X_i(k), as a list indexed by k
+        pad = [0.0] * L
+        coeffs: list[Any] = []
+        for m, (_, idx) in enumerate(self.groups):
+            if self.constant_group[m]:
+                coeffs.append(float(theta[idx].sum()))
+            else:
+                coeffs.append(pad + (X[:, idx] @ theta[idx]).tolist())
+        y = [float("nan")] * N
+        y[:L] = y0.tolist()
+        with np.errstate(over="ignore", invalid="ignore"):
+            try:
+                at = self._loop(*coeffs, y, L, N, bnd)
+            except OverflowError:
+                at = -2
+        out = np.array(y, dtype=float)
+        if at == -2:
+            at = L + int(np.argmax(~(np.abs(out[L:]) <= bnd)))
+        if at >= 0:
+            out[at:] = np.nan
+            return FreeRun(out, None, True, int(at), bnd)
+        S = self._jacobian(theta, X, out) if jacobian else None
+        if S is not None and not np.all(np.isfinite(S)):
+            return FreeRun(out, None, True, L + int(np.argmax(~np.all(np.isfinite(S[L:]), axis=1))), bnd)
+        return FreeRun(out, S, False, None, bnd)
+
+    def _jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion."""
+        n, L = len(self.terms), self.max_lag
+        R = X.shape[0]
+        N = R + L
+        lagged = {lag: y[L - lag: N - lag] for lag in range(1, self.ylag + 1)}  # ŷ(k-lag), k = L..N-1
+        mono_cache: dict[YMono, np.ndarray] = {}
+
+        def mono(key: YMono) -> np.ndarray | float:
+            if not key:
+                return 1.0
+            v = mono_cache.get(key)
+            if v is None:
+                v = np.ones(R)
+                for lag, p in key:
+                    v = v * (lagged[lag] if p == 1 else lagged[lag] ** p)
+                mono_cache[key] = v
+            return v
+
+        Phi = np.empty((R, n), order="F")
+        for i, key in enumerate(self.ymono):
+            np.multiply(X[:, i], mono(key), out=Phi[:, i])
+        S = np.zeros((N, n))
+        if self.ylag == 0 or n == 0:
+            S[L:] = Phi
+            return S
+        # a_l(k) = ∂F/∂ŷ(k-l) = Σ_i θ_i X_i(k) ∂m_i/∂ŷ(k-l)
+        ny = self.ylag
+        a = np.zeros((ny + 1, R))
+        for (key, idx), const in zip(self.groups, self.constant_group):
+            if not key:
+                continue
+            c = float(theta[idx].sum()) if const else X[:, idx] @ theta[idx]
+            for j, (lag, p) in enumerate(key):
+                rest = tuple(kp for jj, kp in enumerate(key) if jj != j)
+                d = mono(rest)
+                if p > 1:
+                    d = d * (p * (lagged[lag] if p == 2 else lagged[lag] ** (p - 1)))
+                a[lag] += c * d
+        ab = np.zeros((ny + 1, R), order="F")
+        ab[0] = 1.0
+        for lag in range(1, ny + 1):
+            ab[lag, : R - lag] = -a[lag, lag:]
+        sol, info = lapack.dtbtrs(ab, Phi, uplo="L", trans="N", diag="U")
+        if info != 0:  # pragma: no cover - unit diagonal: LAPACK reports only argument errors
+            raise ValueError(f"dtbtrs failed (info={info})")
+        S[L:] = sol
+        return S
+
+
+def free_run_sensitivity(model: PolynomialNARX, u: Any, y0: Sequence[float], *,
+                         bound: float | None = None) -> FreeRun:
+    """Free run of ``model`` over inputs ``u`` (N, n_inputs) from ``y0`` with S = ∂ŷ/∂θ (N, n).
+
+    Matches ``model.simulate`` (noise terms dropped); see :class:`SensitivityKernel`.
+    """
+    kernel = SensitivityKernel.from_model(model)
+    return kernel.run(model.theta, kernel.input_parts(u), y0, bound=bound)
