@@ -11,7 +11,8 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
+from itertools import combinations_with_replacement, product
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -19,17 +20,21 @@ from workbench.narx.frols import SelectionResult
 from workbench.narx.terms import Cluster, Factor, Term
 
 
-def cluster_coefficients(terms: Sequence[Term], theta: Sequence[float]) -> dict[Cluster, float]:
-    """Σ_Ω for every cluster present in ``terms`` (parameters ``theta``)."""
+def cluster_coefficients(terms: Sequence[Term], theta: Sequence[float], pm1: Sequence[str] = ()) -> dict[Cluster, float]:
+    """Σ_Ω for every cluster present in ``terms`` (parameters ``theta``).
+
+    ``pm1``: ±1 signals whose powers are reduced mod 2 first (:func:`sign_reduce_cluster`).
+    """
     out: dict[Cluster, float] = defaultdict(float)
     for t, v in zip(terms, theta):
-        out[t.cluster] += float(v)
+        out[sign_reduce_cluster(t.cluster, pm1) if pm1 else t.cluster] += float(v)
     return dict(out)
 
 
-def clusters_of(terms: Sequence[Term]) -> list[Cluster]:
-    """Distinct clusters of ``terms``, sorted by degree then name."""
-    return sorted({t.cluster for t in terms}, key=lambda c: (c.degree, str(c)))
+def clusters_of(terms: Sequence[Term], pm1: Sequence[str] = ()) -> list[Cluster]:
+    """Distinct clusters of ``terms`` (reduced for the ±1 signals ``pm1``), sorted by degree then name."""
+    return sorted({sign_reduce_cluster(t.cluster, pm1) if pm1 else t.cluster for t in terms},
+                  key=lambda c: (c.degree, str(c)))
 
 
 @dataclass(frozen=True)
@@ -89,29 +94,30 @@ def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float,
 def cluster_evolution(selection: SelectionResult, *, n_max: int | None = None,
                       zero_rtol: float = 0.1, sign_rtol: float = 0.05, zero_atol: float = 0.0,
                       scales: Mapping[Cluster, float] | None = None,
-                      pool: Sequence[Term] = ()) -> ClusterEvolution:
+                      pool: Sequence[Term] = (), pm1: Sequence[str] = ()) -> ClusterEvolution:
     """Re-estimate the nested models 1..n_max of ``selection`` and classify clusters.
 
     Parameters of each nested model come from the FROLS triangular factor
     (exact least squares, O(n²) each). Clusters of ``pool`` that never enter
     the ordering are reported as "absent". ``scales`` (cluster -> RMS ratio,
-    see :func:`classify`) enable the absolute ``zero_atol`` test.
+    see :func:`classify`) enable the absolute ``zero_atol`` test. ``pm1``: ±1 signals (sign² ≡ 1):
+    clusters are reduced (:func:`sign_reduce_cluster`), so Ω_{x2 x3^2} counts as Ω_{x2}.
     """
     n = len(selection.indices) if n_max is None else min(n_max, len(selection.indices))
     if n < 1:
         raise ValueError("the selection holds no terms")
     terms = selection.terms[:n]
-    cl = clusters_of(terms)
+    cl = clusters_of(terms, pm1)
     col = {c: i for i, c in enumerate(cl)}
     hist = np.full((n, len(cl)), np.nan)
     for size in range(1, n + 1):
         th = selection.nested_parameters(size)
-        for c, v in cluster_coefficients(terms[:size], th).items():
+        for c, v in cluster_coefficients(terms[:size], th, pm1).items():
             hist[size - 1, col[c]] = v
     sc = dict(scales or {})
     verdicts = {c: classify(hist[:, col[c]], zero_rtol, sign_rtol, sc.get(c, 1.0), zero_atol if scales else 0.0)
                 for c in cl}
-    everything = clusters_of(list(pool)) if pool else cl
+    everything = clusters_of(list(pool), pm1) if pool else cl
     for c in everything:
         verdicts.setdefault(c, "absent")
     return ClusterEvolution(np.arange(1, n + 1), tuple(cl), hist, verdicts, zero_rtol, sign_rtol,
@@ -121,3 +127,168 @@ def cluster_evolution(selection: SelectionResult, *, n_max: int | None = None,
 def unit_delayed_terms(clusters: Sequence[Cluster]) -> list[Term]:
     """One unit-delayed term per cluster: Ω_{y x2 x3} -> y(k-1)*x2(k-1)*x3(k-1); Ω_0 -> 1."""
     return [Term(tuple(Factor(s, 1, p) for s, p in c.powers)) for c in clusters]
+
+
+def _lag_list(spec: int | Sequence[int], what: str) -> list[int]:
+    """``3`` -> [1, 2, 3]; ``[1, 3]`` -> [1, 3] (distinct lags >= 1)."""
+    if isinstance(spec, bool):
+        raise ValueError(f"{what}: lag must be an int or a list of ints, got {spec!r}")
+    if isinstance(spec, (int, np.integer)):
+        if spec < 1:
+            raise ValueError(f"{what}: maximum lag must be >= 1, got {spec}")
+        return list(range(1, int(spec) + 1))
+    lags = sorted(int(v) for v in spec)
+    if not lags or any(v < 1 for v in lags) or len(set(lags)) != len(lags):
+        raise ValueError(f"{what}: lags must be distinct integers >= 1, got {list(spec)!r}")
+    return lags
+
+
+def lagged_terms(clusters: Sequence[Cluster], ylag: int | Sequence[int],
+                 xlag: int | Sequence[int] | Mapping[str, int | Sequence[int]], output: str = "y") -> list[Term]:
+    """Every term of ``clusters`` with lags up to ``ylag`` (output) / ``xlag`` (inputs).
+
+    For Ω_{y x2} and ylag = xlag = 2: y(k-1)x2(k-1), y(k-1)x2(k-2), y(k-2)x2(k-1), y(k-2)x2(k-2).
+    ``xlag``: one spec for every input or a mapping input -> spec; a spec is a maximum lag or a
+    list of lags. These are exactly the terms of the candidate pool
+    (:func:`~workbench.narx.candidates.candidate_terms` with the same lags) whose cluster is in
+    ``clusters``. Order: by cluster as given, the unit-delayed term first, then by lags.
+    """
+    out: list[Term] = []
+    seen: set[Term] = set()
+    for c in clusters:
+        per_signal: list[list[tuple[Factor, ...]]] = []
+        for s, p in c.powers:
+            if s == output:
+                lags = _lag_list(ylag, f"ylag of {s!r}")
+            elif isinstance(xlag, Mapping):
+                if s not in xlag:
+                    raise ValueError(f"xlag has no entry for input {s!r} of cluster {c}; given {sorted(xlag)}")
+                lags = _lag_list(xlag[s], f"xlag of {s!r}")
+            else:
+                lags = _lag_list(xlag, f"xlag of {s!r}")
+            per_signal.append([tuple(Factor(s, lag) for lag in combo)
+                               for combo in combinations_with_replacement(lags, p)])
+        combos = [Term(tuple(f for part in parts for f in part)) for parts in product(*per_signal)]
+        combos.sort(key=lambda t: (not t.unit_delayed, tuple(f.lag for f in t.factors)))
+        for t in combos:
+            if t not in seen:
+                seen.add(t)
+                out.append(t)
+    return out
+
+
+# -- multi-valued ±1 inputs: sign² ≡ 1 ----------------------------------------------------------
+
+def check_plus_minus_one(signals: Mapping[str, np.ndarray], names: Sequence[str]) -> None:
+    """ValueError unless every signal in ``names`` takes only the values -1 and +1.
+
+    sign(0) = 0 (a flat step of the velocity) breaks sign² ≡ 1, so such a signal must not be
+    reduced (see tests/reliability/test_numerical_edges.py).
+    """
+    for name in names:
+        if name not in signals:
+            raise ValueError(f"declared ±1 signal {name!r} is not among the signals {sorted(signals)}")
+        v = np.asarray(signals[name], dtype=float)
+        bad = np.flatnonzero(np.abs(v) != 1.0)
+        if bad.size:
+            raise ValueError(f"signal {name!r} is declared ±1 but has the value {v[bad[0]]!r} at row {bad[0]} "
+                             f"({bad.size} such samples); sign² ≡ 1 does not hold")
+
+
+def plus_minus_one_signals(signals: Mapping[str, np.ndarray]) -> tuple[str, ...]:
+    """Names of the signals whose every value is exactly -1 or +1."""
+    return tuple(n for n, v in signals.items() if np.all(np.abs(np.asarray(v, dtype=float)) == 1.0))
+
+
+def sign_reduce_term(term: Term, pm1: Sequence[str]) -> Term:
+    """The term with s(k-j)^p -> 1 (p even) or s(k-j) (p odd) for every ±1 signal s in ``pm1``.
+
+    x2(k-1)*x3(k-1)^2 -> x2(k-1); x3(k-1)^3 -> x3(k-1); x3(k-1)*x3(k-2) is kept (different lags).
+    """
+    keep = set(pm1)
+    fs = []
+    for f in term.factors:
+        if f.signal in keep:
+            if f.power % 2:
+                fs.append(Factor(f.signal, f.lag, 1))
+        else:
+            fs.append(f)
+    return Term(tuple(fs))
+
+
+def sign_reduce_cluster(cluster: Cluster, pm1: Sequence[str]) -> Cluster:
+    """Ω with every ±1 signal's power reduced mod 2 (steady state: s̄² = 1): Ω_{x2 x3^2} -> Ω_{x2}."""
+    keep = set(pm1)
+    return Cluster(tuple((s, p if s not in keep else 1) for s, p in cluster.powers
+                         if s not in keep or p % 2))
+
+
+@dataclass(frozen=True)
+class SignReduction:
+    """Canonical terms/clusters under s² ≡ 1 for the ±1 signals ``pm1``.
+
+    ``kept``: the reduced items, duplicates merged (first occurrence's position); ``mapping``:
+    (original, reduced) for every item that changed; ``merged``: (original, representative) for
+    every item that became equal to another kept one (the simplest form is kept).
+    """
+
+    pm1: tuple[str, ...]
+    kept: tuple[Term, ...] | tuple[Cluster, ...]
+    mapping: tuple[tuple[Any, Any], ...]
+    merged: tuple[tuple[Any, Any], ...]
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"pm1": list(self.pm1), "kept": [str(k) for k in self.kept],
+                "mapping": [[str(a), str(b)] for a, b in self.mapping],
+                "merged": [[str(a), str(b)] for a, b in self.merged]}
+
+
+def _reduce(items: Sequence[Any], pm1: Sequence[str], fn) -> SignReduction:
+    kept: list[Any] = []
+    where: dict[Any, int] = {}
+    mapping, merged = [], []
+    for it in items:
+        red = fn(it, pm1)
+        if red != it:
+            mapping.append((it, red))
+        if red in where:
+            merged.append((it, red))
+        else:
+            where[red] = len(kept)
+            kept.append(red)
+    return SignReduction(tuple(pm1), tuple(kept), tuple(mapping), tuple(merged))
+
+
+def reduce_terms(terms: Sequence[Term], pm1: Sequence[str]) -> SignReduction:
+    """:func:`sign_reduce_term` over ``terms``, duplicates merged (order of first occurrence)."""
+    return _reduce(terms, pm1, sign_reduce_term)
+
+
+def reduce_clusters(clusters: Sequence[Cluster], pm1: Sequence[str]) -> SignReduction:
+    """:func:`sign_reduce_cluster` over ``clusters``: {Ω_x2, Ω_{x2 x3^2}} -> {Ω_x2}."""
+    return _reduce(clusters, pm1, sign_reduce_cluster)
+
+
+def reduce_model(model: Any, pm1: Sequence[str]) -> tuple[Any, SignReduction]:
+    """A PolynomialNARX with its (process and noise) terms reduced, parameters of merged terms summed.
+
+    Exact on data where every signal of ``pm1`` is ±1 (check with :func:`check_plus_minus_one`).
+    """
+    from workbench.narx.model import PolynomialNARX
+
+    def merge(terms: Sequence[Term], theta: Sequence[float]) -> tuple[list[Term], list[float]]:
+        acc: dict[Term, float] = {}
+        for t, v in zip(terms, theta):
+            r = sign_reduce_term(t, pm1)
+            acc[r] = acc.get(r, 0.0) + float(v)
+        return list(acc), list(acc.values())
+
+    unknown = set(pm1) - set(model.inputs)
+    if unknown:
+        raise ValueError(f"±1 signals {sorted(unknown)} are not inputs of the model {list(model.inputs)}")
+    t, th = merge(model.terms, model.theta)
+    nt, nth = merge(model.noise_terms, model.noise_theta)
+    keep = [i for i, x in enumerate(nt) if model.residual in x.signals]
+    reduced = PolynomialNARX(model.output, model.inputs, t, th, [nt[i] for i in keep], [nth[i] for i in keep],
+                             model.residual)
+    return reduced, reduce_terms(list(model.terms) + list(model.noise_terms), pm1)

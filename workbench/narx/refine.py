@@ -104,20 +104,25 @@ def segment_bounds(n_samples: int, segments: int | Sequence[tuple[int, int]] | N
 
 def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int | None = None,
                       max_nfev: int = 100, segments: int | Sequence[tuple[int, int]] | None = None,
-                      bound_factor: float = 100.0, method: str = "trf", ftol: float = 1e-8,
-                      xtol: float = 1e-8, gtol: float = 1e-8) -> RefineResult:
+                      bound_factor: float = 100.0, method: str = "lm", ftol: float = 1e-8,
+                      xtol: float = 1e-8, gtol: float = 1e-8, ridge: float = 0.0) -> RefineResult:
     """Refine ``model``'s parameters by simulation-error minimisation on ``u`` (N, n_inputs), ``y`` (N,).
 
     ``skip``: residuals from sample ``skip`` (default ``model.max_lag``, as the workbench's
     metrics); ``bound_factor``: a free run beyond ``bound_factor``·max|y| counts as diverged;
     ``segments``: multiple shooting (None, a count, or (start, stop) pairs);
-    ``method``/``ftol``/``xtol``/``gtol``/``max_nfev``: of ``scipy.optimize.least_squares``.
+    ``method``/``ftol``/``xtol``/``gtol``/``max_nfev``: of ``scipy.optimize.least_squares``;
+    ``ridge`` (>= 0): adds ``ridge``·n_res·Σ_j (d_j (θ_j - θ0_j))² to the objective, d_j the RMS of
+    the start's sensitivity column j (so ridge is dimensionless: a parameter change that moves ŷ by
+    its RMS costs as much as an RMS error of sqrt(ridge)·that in every sample).
     """
     t0 = time.perf_counter()
     if method not in METHODS:
         raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
     if not isinstance(max_nfev, (int, np.integer)) or isinstance(max_nfev, bool) or max_nfev < 1:
         raise ValueError(f"max_nfev must be a positive integer, got {max_nfev!r}")
+    if not (np.isfinite(ridge) and ridge >= 0.0):
+        raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
     if not (np.isfinite(bound_factor) and bound_factor > 1.0):
         raise ValueError(f"bound_factor must be a finite number > 1, got {bound_factor!r}")
     U = as_input_matrix(u, model.inputs)
@@ -193,13 +198,20 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
         cache[key] = (r, J)
         return r, J
 
+    weights = np.zeros(n)  # ridge rows: sqrt(ridge·n_res)·d_j, set from the start's Jacobian below
+
     def fun(theta: np.ndarray) -> np.ndarray:
-        return evaluate(theta)[0]
+        r = evaluate(theta)[0]
+        if ridge == 0.0:
+            return r
+        extra = np.full(n, penalty) if evaluate(theta)[1] is None else weights * (theta - theta0)
+        return np.concatenate([r, extra])
 
     def jac(theta: np.ndarray) -> np.ndarray:
         counters["njev"] += 1
         J = evaluate(theta)[1]
-        return np.zeros((n_res, n)) if J is None else J
+        J = np.zeros((n_res, n)) if J is None else J
+        return J if ridge == 0.0 else np.vstack([J, np.diag(weights)])
 
     theta0 = np.array(model.theta, dtype=float)
     cost0, y_free0 = free_run_cost(theta0)
@@ -216,8 +228,10 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
                             time.perf_counter() - t0, free0, free1, one0, one1, start_diverged,
                             counters["diverged"], len(segs), skip, np.array(history))
 
-    r0, _ = evaluate(theta0)
-    if not np.isfinite(r0[0]) or counters["diverged"]:
+    r0, J0 = evaluate(theta0)
+    if J0 is not None:
+        weights = np.sqrt(ridge * n_res) * np.sqrt(np.mean(J0 ** 2, axis=0))
+    if J0 is None:
         where = "over the whole record" if len(segs) == 1 else "on some segment"
         return finish(theta0, False, False, f"the start's free run diverges {where} (|y| > {bound:.3g}); "
                       f"nothing to refine" + (" (try segments)" if len(segs) == 1 else ""), 1)
