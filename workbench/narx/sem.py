@@ -4,7 +4,8 @@ docs/design.md, "Simulation-error methods". The candidates are pre-ranked by ERR
 one-step problem (FROLS, :mod:`workbench.narx.frols`) and the top ``prerank`` kept. Starting
 from the empty model, each step adds the candidate whose model (parameters by one-step least
 squares, or a short simulation-error refinement) has the lowest free-run (simulation) MSE on the
-identification data, then prunes, one at a time, terms whose removal does not raise it. Every
+identification data, then prunes, one at a time, terms whose removal does not raise it, or raises
+it by less than the criterion's penalty of a term (or by an SRR below ``srr_tol``). Every
 model reached is scored by an information criterion on the simulation error,
 N·ln σ²_sim + penalty(n); the best one is chosen and its parameters refined by
 :func:`workbench.narx.refine.refine_simulation`. A model whose free run diverges scores +inf.
@@ -270,7 +271,10 @@ def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], o
             if not trials:
                 break
             m_rm, i_rm = min(trials)
-            if not m_rm <= mse:
+            n_rm = len(current) - 1
+            worse = (m_rm - mse) / power  # SRR of the term: how much its removal raises the MSE
+            if not (m_rm <= mse or sim_criterion(crit, m_rm, n_rm, n_res) <= sim_criterion(crit, mse, n_rm + 1, n_res)
+                    or (srr_tol > 0.0 and worse < srr_tol)):
                 break
             current = [c for c in current if c != i_rm]
             mse = m_rm
