@@ -1,0 +1,104 @@
+"""Simulation-error selection (Piroddi & Spinelli 2003): structure recovery on the known system of
+the paper's eq. (19) form, a history that agrees with independent free runs, the criterion."""
+import numpy as np
+import pytest
+
+from workbench.narx import PolynomialNARX, Term, candidate_terms, least_squares, regressor_matrix
+from workbench.narx.sem import SEM_CRITERIA, sem_select, sim_criterion
+from workbench.systems.examples import KNOWN_TERMS, KNOWN_THETA, known_structure_data
+
+POOL = candidate_terms("y", ["x1", "x2", "x3"], 3, 3, 3)
+TRUTH = {Term.parse(t) for t in KNOWN_TERMS}
+
+
+def _signals(seed: int):
+    ds = known_structure_data(1500, seed=seed)
+    return {"y": ds.output, **ds.inputs}
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_recovers_the_known_structure(seed):
+    """Equation-error noise (std 0.005): the greedy simulation-error search adds the four true terms
+    first (SRR 0.13-0.82 each), the best fifth term has SRR < 1e-4, so srr_tol = 1e-3 stops at
+    the truth (seeds 0-5 checked; 1e-4 gives the same). Refined parameters within 2 %."""
+    res = sem_select(POOL, _signals(seed), "y", ["x1", "x2", "x3"], prerank=30, srr_tol=1e-3)
+    assert set(res.terms) == TRUTH
+    assert "SRR" in res.message
+    est = dict(zip(res.model.terms, res.model.theta))
+    for t, v in zip(KNOWN_TERMS, KNOWN_THETA):
+        assert est[Term.parse(t)] == pytest.approx(v, rel=0.02)
+    assert res.refinement is not None and res.refinement.free_run_rrse_after <= res.refinement.free_run_rrse_before
+    assert res.seconds < 30
+
+
+def test_criterion_alone_overfits_coloured_simulation_error():
+    """Documented limitation: with equation-error noise the simulation error is coloured and
+    N ln σ²_sim keeps falling faster than the AIC penalty, so AIC alone grows past the truth."""
+    res = sem_select(POOL, _signals(0), "y", ["x1", "x2", "x3"], prerank=30, criterion="aic", refine=False)
+    assert TRUTH <= set(res.terms) and len(res.terms) > 4
+
+
+def test_history_agrees_with_independent_free_runs():
+    sig = _signals(1)
+    res = sem_select(POOL, sig, "y", ["x1", "x2", "x3"], prerank=20, n_max=6, refine=False)
+    start = 3  # the pool's largest lag
+    y = sig["y"]
+    U = np.column_stack([sig["x1"], sig["x2"], sig["x3"]])
+    assert res.history[0].action == "start" and res.history[0].terms == ()
+    assert res.history[0].mse == pytest.approx(np.mean(y[start:] ** 2))
+    for s in res.history[1:]:
+        assert s.action in ("added", "pruned")
+        assert (s.term in s.terms) == (s.action == "added")
+        P = regressor_matrix(list(s.terms), sig, start=start)
+        theta = least_squares(P, y[start:])
+        np.testing.assert_allclose(s.theta, theta, rtol=1e-8, atol=1e-12)
+        m = PolynomialNARX("y", ["x1", "x2", "x3"], s.terms, theta)
+        sim = m.simulate(U, y[: m.max_lag])
+        assert s.mse == pytest.approx(np.mean((sim.y[start:] - y[start:]) ** 2), rel=1e-9)
+        assert s.criterion == pytest.approx(sim_criterion("aic", s.mse, len(s.terms), y.size - start))
+    crit = [s.criterion for s in res.history]
+    assert res.chosen_step == int(np.argmin(crit))
+    assert set(res.ls_model.terms) == set(res.history[res.chosen_step].terms)
+    assert res.model is res.ls_model  # refine=False
+    assert len(res.ranked) == 20 and res.n_evaluations > 0
+    assert all(isinstance(d["mse"], float) for d in res.history_table())
+
+
+def test_diverging_candidates_score_inf():
+    """An explosive pool: y(k-1)^2 with a large input makes its LS model diverge; never chosen."""
+    rng = np.random.default_rng(0)
+    u = rng.uniform(-1, 1, 600)
+    y = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)"], [0.5, 1.0]).simulate(u[:, None], [0.0]).y
+    y = y + 0.01 * rng.standard_normal(600)
+    res = sem_select(candidate_terms("y", ["x1"], 1, 1, 3), {"y": y, "x1": u}, "y", ["x1"], n_max=3,
+                     criterion="bic")
+    assert {Term.parse("y(k-1)"), Term.parse("x1(k-1)")} <= set(res.terms)
+    assert all(np.isfinite(s.mse) for s in res.history)
+    assert sim_criterion("bic", float("inf"), 2, 100) == float("inf")
+
+
+def test_sim_criterion_formulas():
+    assert sim_criterion("aic", 0.5, 3, 100) == pytest.approx(100 * np.log(0.5) + 6)
+    assert sim_criterion("bic", 0.5, 3, 100) == pytest.approx(100 * np.log(0.5) + 3 * np.log(100))
+    assert sim_criterion("aicc", 0.5, 3, 100) == pytest.approx(100 * np.log(0.5) + 6 + 24 / 96)
+    assert set(SEM_CRITERIA) == {"aic", "bic", "aicc"}
+
+
+@pytest.mark.parametrize("kw, match", [
+    ({"criterion": "hqc"}, "unknown criterion 'hqc'"),
+    ({"estimate": "els"}, "unknown estimate 'els'"),
+    ({"n_max": 0}, "n_max must be a positive integer"),
+    ({"prerank": 1.5}, "prerank must be a positive integer"),
+    ({"srr_tol": -1}, "srr_tol must be"),
+    ({"start": 1}, "smaller than the pool's largest lag"),
+])
+def test_bad_options_raise(kw, match):
+    with pytest.raises(ValueError, match=match):
+        sem_select(POOL, _signals(0), "y", ["x1", "x2", "x3"], **kw)
+
+
+def test_missing_signal_raises():
+    sig = _signals(0)
+    del sig["x3"]
+    with pytest.raises(ValueError, match="lack"):
+        sem_select(POOL, sig, "y", ["x1", "x2", "x3"])
