@@ -191,7 +191,7 @@ def check_plus_minus_one(signals: Mapping[str, np.ndarray], names: Sequence[str]
         v = np.asarray(signals[name], dtype=float)
         bad = np.flatnonzero(np.abs(v) != 1.0)
         if bad.size:
-            raise ValueError(f"signal {name!r} is declared ±1 but has the value {v[bad[0]]!r} at row {bad[0]} "
+            raise ValueError(f"signal {name!r} is declared ±1 but has the value {float(v[bad[0]])!r} at row {bad[0]} "
                              f"({bad.size} such samples); sign² ≡ 1 does not hold")
 
 
