@@ -125,12 +125,12 @@ def test_cluster_evolution_under_reduction():
     assert cluster_coefficients(terms, theta)[Cluster.parse("x2*x3^2")] == pytest.approx(0.3)
     red = cluster_coefficients(terms, theta, ["x3"])
     assert red == {Cluster.parse("y"): 0.5, Cluster.parse("x2"): pytest.approx(0.5)}
-    assert clusters_of(terms, ["x3"]) == [Cluster.parse("y"), Cluster.parse("x2")]
+    assert clusters_of(terms, ["x3"]) == [Cluster.parse("x2"), Cluster.parse("y")]  # by degree, then name
     rng = np.random.default_rng(2)
     n = 800
     x2 = rng.standard_normal(n)
     x3 = np.sign(np.convolve(rng.standard_normal(n), np.ones(20) / 20, mode="same"))
-    y = PolynomialNARX("y", ["x2", "x3"], terms, theta).simulate(np.column_stack([x2, x3]), [0.0]).y
+    y = PolynomialNARX("y", ["x2", "x3"], terms, theta).simulate(np.column_stack([x2, x3]), [0.0, 0.0]).y
     y = y + 0.01 * rng.standard_normal(n)
     sig = {"y": y, "x2": x2, "x3": x3}
     P = regressor_matrix(terms, sig, start=2)
