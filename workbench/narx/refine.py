@@ -39,8 +39,8 @@ class RefineResult:
     False). RRSEs are on the given data from sample ``skip``: ``free_run_*`` of the single free
     run over the record, ``one_step_*`` of the one-step predictor. ``nfev``/``njev``: residual and
     Jacobian evaluations; ``diverged_evaluations``: iterates whose free run diverged (penalised);
-    ``start_diverged``: the start's free run over the record diverged. ``history``: objective
-    (half the sum of squared residuals) of every evaluation, NaN when penalised.
+    ``start_diverged``: the start's free run over the record diverged. ``history``: data objective
+    (half the sum of squared free-run errors, ridge excluded) of every evaluation, NaN when penalised.
     """
 
     model: PolynomialNARX
@@ -246,7 +246,7 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
         cands.append(best["theta"])
     scored = [(free_run_cost(c)[0], i, c) for i, c in enumerate(cands)]
     cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
-    nfev = int(sol.nfev) + 1
+    nfev = len(history)  # free runs with sensitivities (least_squares' first call is the cached start)
     msg = f"least_squares ({method}): {sol.message}"
     if counters["diverged"]:
         msg += f"; {counters['diverged']} diverged iterate(s) penalised"

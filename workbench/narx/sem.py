@@ -71,7 +71,9 @@ class SEMResult:
     parameters; ``history``: every step; ``chosen_step``: index into ``history``;
     ``ranked``: the pre-ranked candidates (ERR order); ``refinement``: the final
     :class:`~workbench.narx.refine.RefineResult` (None if not refined); ``n_evaluations``:
-    candidate models simulated; ``n_samples``: residual samples of the MSE.
+    candidate models simulated; ``n_samples``: residual samples of the MSE; ``success`` is True
+    whenever a result is returned (no bounded model raises ValueError), ``message`` says why the
+    search stopped.
     """
 
     model: PolynomialNARX
