@@ -105,7 +105,8 @@ def segment_bounds(n_samples: int, segments: int | Sequence[tuple[int, int]] | N
 def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int | None = None,
                       max_nfev: int = 100, segments: int | Sequence[tuple[int, int]] | None = None,
                       bound_factor: float = 100.0, method: str = "lm", ftol: float = 1e-8,
-                      xtol: float = 1e-8, gtol: float = 1e-8, ridge: float = 0.0) -> RefineResult:
+                      xtol: float = 1e-8, gtol: float = 1e-8, ridge: float = 0.0,
+                      stress: Sequence[tuple[Any, Sequence[float]]] = ()) -> RefineResult:
     """Refine ``model``'s parameters by simulation-error minimisation on ``u`` (N, n_inputs), ``y`` (N,).
 
     ``skip``: residuals from sample ``skip`` (default ``model.max_lag``, as the workbench's
@@ -114,7 +115,10 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
     ``method``/``ftol``/``xtol``/``gtol``/``max_nfev``: of ``scipy.optimize.least_squares``;
     ``ridge`` (>= 0): adds ``ridge``·n_res·Σ_j (d_j (θ_j - θ0_j))² to the objective, d_j the RMS of
     the start's sensitivity column j (so ridge is dimensionless: a parameter change that moves ŷ by
-    its RMS costs as much as an RMS error of sqrt(ridge)·that in every sample).
+    its RMS costs as much as an RMS error of sqrt(ridge)·that in every sample);
+    ``stress``: extra (inputs (M, n_inputs), initial outputs) records, e.g. the identification
+    inputs over a wider range, on which every iterate's free run must stay within the bound
+    (else it is penalised like a divergence); the start must pass them.
     """
     t0 = time.perf_counter()
     if method not in METHODS:
@@ -143,6 +147,20 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
     X_full = kernel.input_parts(U)  # rows k = L..N-1
     start = PolynomialNARX(model.output, model.inputs, model.terms, model.theta, residual=model.residual)
 
+    stress_runs = []
+    for i, rec in enumerate(stress):
+        try:
+            su, sy0 = rec
+        except (TypeError, ValueError):
+            raise ValueError(f"stress[{i}] must be an (inputs, initial outputs) pair") from None
+        stress_runs.append((kernel.input_parts(su), np.asarray(sy0, dtype=float).reshape(-1)[:L]))
+
+    def stressed(theta: np.ndarray) -> bool:
+        """True when some stress record's free run diverges."""
+        return any(kernel.run(theta, Xs, y0s, bound=bound, jacobian=False).diverged for Xs, y0s in stress_runs)
+
+    if stress_runs and stressed(np.asarray(model.theta, dtype=float)):
+        raise ValueError("the start's free run diverges on a stress record; drop it or widen bound_factor")
     segs = segment_bounds(N, segments, L + max(n, 1) + 1)
     # per segment: input-part rows, initial conditions, residual rows (k >= skip within the record)
     plan = []
@@ -175,7 +193,9 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
         J: np.ndarray | None = np.empty((n_res, n))
         pos = 0
         ok = True
-        for X, y0, a, b, off in plan:
+        if stress_runs and stressed(theta):
+            ok = False
+        for X, y0, a, b, off in plan if ok else ():
             fr = kernel.run(theta, X, y0, bound=bound, jacobian=True)
             m = b - a - off
             if fr.diverged:
@@ -244,7 +264,8 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
     cands = [np.asarray(sol.x, dtype=float)]
     if best["theta"] is not None:
         cands.append(best["theta"])
-    scored = [(free_run_cost(c)[0], i, c) for i, c in enumerate(cands)]
+    scored = [(free_run_cost(c)[0] if not (stress_runs and stressed(c)) else float("inf"), i, c)
+              for i, c in enumerate(cands)]
     cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
     nfev = len(history)  # free runs with sensitivities (least_squares' first call is the cached start)
     msg = f"least_squares ({method}): {sol.message}"
