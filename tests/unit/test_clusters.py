@@ -2,10 +2,26 @@
 import numpy as np
 import pytest
 
-from workbench.narx import Cluster, PolynomialNARX, Term, candidate_terms, frols, regressor_matrix
+from workbench.narx import (
+    Cluster,
+    PolynomialNARX,
+    Term,
+    candidate_terms,
+    frols,
+    regressor_matrix,
+)
 from workbench.narx.clusters import (
-    check_plus_minus_one, cluster_coefficients, cluster_evolution, clusters_of, lagged_terms,
-    plus_minus_one_signals, reduce_clusters, reduce_model, reduce_terms, sign_reduce_cluster, sign_reduce_term,
+    check_plus_minus_one,
+    cluster_coefficients,
+    cluster_evolution,
+    clusters_of,
+    lagged_terms,
+    plus_minus_one_signals,
+    reduce_clusters,
+    reduce_model,
+    reduce_terms,
+    sign_reduce_cluster,
+    sign_reduce_term,
     unit_delayed_terms,
 )
 from workbench.narx.regressors import dedupe

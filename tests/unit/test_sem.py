@@ -3,7 +3,13 @@ the paper's eq. (19) form, a history that agrees with independent free runs, the
 import numpy as np
 import pytest
 
-from workbench.narx import PolynomialNARX, Term, candidate_terms, least_squares, regressor_matrix
+from workbench.narx import (
+    PolynomialNARX,
+    Term,
+    candidate_terms,
+    least_squares,
+    regressor_matrix,
+)
 from workbench.narx.sem import SEM_CRITERIA, sem_select, sim_criterion
 from workbench.systems.examples import KNOWN_TERMS, KNOWN_THETA, known_structure_data
 

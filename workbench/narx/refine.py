@@ -17,6 +17,7 @@ the acceptance test is always on the single free run over the whole record.
 from __future__ import annotations
 
 import time
+from itertools import pairwise
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -87,7 +88,7 @@ def segment_bounds(n_samples: int, segments: int | Sequence[tuple[int, int]] | N
         if s < 1:
             raise ValueError(f"segments must be >= 1, got {segments!r}")
         edges = np.linspace(0, n_samples, s + 1).round().astype(int)
-        out = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:])]
+        out = [(int(a), int(b)) for a, b in pairwise(edges)]
     else:
         try:
             out = [(int(a), int(b)) for a, b in segments]
@@ -248,7 +249,7 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
                             time.perf_counter() - t0, free0, free1, one0, one1, start_diverged,
                             counters["diverged"], len(segs), skip, np.array(history))
 
-    r0, J0 = evaluate(theta0)
+    _, J0 = evaluate(theta0)
     if J0 is not None:
         weights = np.sqrt(ridge * n_res) * np.sqrt(np.mean(J0 ** 2, axis=0))
     if J0 is None:

@@ -226,7 +226,7 @@ def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], o
     current: list[int] = []
     mse, th = ev(current)
     history = [SEMStep(0, "start", None, (), th, mse, sim_criterion(crit, mse, 0, n_res))]
-    visited = {tuple()}
+    visited: set[tuple[int, ...]] = {()}
     message = f"reached n_max={n_max} terms"
     step = 0
 
