@@ -6,7 +6,7 @@ loading_unloading). One benchmark per pipeline times its ``fit`` (the RBF
 network once, ``rounds=1``; the two polynomial pipelines, which take ~0.1 s,
 three rounds so that their ``ratio_to_lstsq`` is not a single noisy sample) and
 stores in ``extra_info``, for every validation set, the free-run RRSE
-(``workbench.metrics.rrse`` with ``skip = fitted.max_lag``; ``inf`` once
+(``workbench.core.metrics.rrse`` with ``skip = fitted.max_lag``; ``inf`` once
 diverged) and the divergence flag, plus the number of parameters -- so the saved
 benchmark JSON is also the comparison table over time. ``gate.py`` fails CI
 when an RRSE grows by more than 50 % or a stable pipeline starts diverging.
@@ -21,7 +21,7 @@ import math
 import pytest
 
 from workbench.data import MRDamperData
-from workbench.metrics import rrse
+from workbench.core.metrics import rrse
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline

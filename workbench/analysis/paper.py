@@ -17,7 +17,7 @@ import numpy as np
 from workbench.data import Dataset
 from workbench.analysis.hysteresis import (BoundingStructure, RIHResult, bounding_structure, containment, last_cycle, local_memory,
                                   loop_area, operating_range, parameter_family, rih_check, stability_interval)
-from workbench.analysis.metrics import rrse
+from workbench.core.metrics import rrse
 from workbench.narx.model import PolynomialNARX
 from workbench.systems.examples import example_3_1, example_3_2, sine_drive
 

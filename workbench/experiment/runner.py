@@ -22,7 +22,7 @@ from threadpoolctl import threadpool_limits
 
 from workbench.analysis.hysteresis import (bounding_structure, branch_distance, containment, local_memory,
                                            operating_range)
-from workbench.analysis.metrics import all_metrics, rrse
+from workbench.core.metrics import all_metrics, rrse
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset
 from workbench.experiment.environment import PACKAGES, environment

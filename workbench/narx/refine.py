@@ -24,7 +24,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from workbench.metrics import rrse
+from workbench.core.metrics import rrse
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.sensitivity import SensitivityKernel
 
