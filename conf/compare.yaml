@@ -1,4 +1,4 @@
-# Main experiment: the classical, cluster-based and RBF pipelines side by side
+# Main experiment: the classical, cluster-based, simulation-error (sem) and RBF pipelines side by side
 # on the same Bouc–Wen MR damper data (Martins & Aguirre 2016).
 # `pipelines` lists the entries of `catalog` to run, in order: any subset, or two
 # variants of one (e.g. pipelines=[cluster,cluster_bic]).
@@ -9,13 +9,14 @@ defaults:
   - pipeline@catalog.classical: classical
   - pipeline@catalog.cluster: cluster
   - pipeline@catalog.cluster_bic: cluster_bic
+  - pipeline@catalog.sem: sem
   - pipeline@catalog.rbf: rbf
   - tracking: rerun
   - _self_
   - optional experiment: null   # after _self_: a preset overrides this file's values
 
 seed: 0
-pipelines: [classical, cluster, rbf]
+pipelines: [classical, cluster, sem, rbf]
 blas_threads: 1          # small LS problems run fastest single-threaded (and NumPy/SciPy BLAS pools don't fight)
 pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as failed ("timeout")
 

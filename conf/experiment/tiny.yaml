@@ -11,6 +11,7 @@ catalog:
   classical: {n_terms: 12, n_noise_terms: 2}
   cluster: {n_order: 12, n_noise_terms: 2}
   cluster_bic: {n_order: 12, n_noise_terms: 2}
+  sem: {n_max: 4, prerank: 10}
   rbf: {epochs: 8, free_run_epochs: 2, n_centers: 8, patience: 5, log_every: 100}
 analysis:
   path_points: 40

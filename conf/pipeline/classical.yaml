@@ -11,3 +11,4 @@ criterion: aic
 rule: min
 estimator: els
 n_noise_terms: 5
+refine: none             # none | simulation (simulation-error refinement of the final parameters)

@@ -22,6 +22,7 @@ from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
+from workbench.pipelines.sem import SEMPipeline
 from workbench.tracking.options import TrackingOptions
 
 _SIMPLE = (int, float, bool, str)
@@ -70,6 +71,7 @@ def schema_of(cls: type, target: str, name: str | None = None) -> type:
 ClassicalConf = schema_of(ClassicalPipeline, "workbench.pipelines.classical.ClassicalPipeline")
 ClusterConf = schema_of(ClusterPipeline, "workbench.pipelines.cluster.ClusterPipeline")
 RBFConf = schema_of(RBFPipeline, "workbench.pipelines.rbf.RBFPipeline")
+SEMConf = schema_of(SEMPipeline, "workbench.pipelines.sem.SEMPipeline")
 MRDamperDataConf = schema_of(MRDamperData, "workbench.data.MRDamperData")
 CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 
@@ -85,7 +87,7 @@ class CompareConf:
     """Top level of ``experiments/compare.py``."""
 
     seed: int = 0
-    pipelines: list = field(default_factory=lambda: ["classical", "cluster", "rbf"])
+    pipelines: list = field(default_factory=lambda: ["classical", "cluster", "sem", "rbf"])
     catalog: dict = field(default_factory=dict)
     data: Any = None
     system: SystemConf = field(default_factory=SystemConf)
@@ -103,6 +105,7 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
     cs.store(group="pipeline", name="classical_schema", node=ClassicalConf)
     cs.store(group="pipeline", name="cluster_schema", node=ClusterConf)
     cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
+    cs.store(group="pipeline", name="sem_schema", node=SEMConf)
     cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
     cs.store(group="data", name="csv_schema", node=CSVDataConf)
     cs.store(group="tracking", name="tracking_schema", node=TrackingOptions)

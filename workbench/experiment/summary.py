@@ -53,6 +53,15 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
         out["candidate_clusters"] = len(ev.all_clusters)
         out["genuine_clusters"] = [str(c) for c in ev.genuine]
         out["cluster_verdicts"] = {str(c): v for c, v in ev.verdicts.items() if v != "absent"}
+    if steps.sign_reduction is not None:
+        out["sign_reduction"] = steps.sign_reduction.to_dict()
+    if steps.sem is not None:
+        sem = steps.sem
+        out["sem"] = {"criterion": sem.criterion, "chosen_step": sem.chosen_step, "message": sem.message,
+                      "evaluations": sem.n_evaluations, "prerank": [str(t) for t in sem.ranked],
+                      "history": sem.history_table(), "selection_seconds": sem.seconds}
+    if steps.refinement is not None:
+        out["refinement"] = steps.refinement.summary()
     els = steps.els
     if els is not None:
         out["els"] = {"iterations": els.iterations, "converged": els.converged,
@@ -205,6 +214,26 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
             if sel.get("genuine_clusters") is not None:
                 lines.append(f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
                              f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}")
+            red = sel.get("sign_reduction") or {}
+            if red.get("mapping"):
+                lines.append("  - clusters reduced under sign² ≡ 1: "
+                             + ", ".join(f"`{a}` → `{b}`" for a, b in red["mapping"]))
+            if sel.get("sem"):
+                sem = sel["sem"]
+                steps = [h for h in sem["history"] if h["action"] != "start"]
+                lines.append(f"  - simulation-error selection: {len(steps)} steps "
+                             f"({sum(h['action'] == 'added' for h in steps)} added, "
+                             f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
+                             f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}")
+            ref = sel.get("refinement")
+            if ref:
+                lines.append(f"  - simulation-error refinement: free-run RRSE on the identification record "
+                             f"{_fmt(ref['free_run_rrse_before'])} → {_fmt(ref['free_run_rrse_after'])}, one-step "
+                             f"{_fmt(ref['one_step_rrse_before'])} → {_fmt(ref['one_step_rrse_after'])}, "
+                             f"{ref['nfev']} evaluations; stability domain "
+                             f"{'changed' if ref['stability_domain_changed'] else 'unchanged'} "
+                             f"({_fmt(ref['stable_fraction_before'], '.0%')} → "
+                             f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)")
             eq = p.get("equilibria")
             if eq:
                 parts = [f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"

@@ -17,6 +17,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from workbench.narx.frols import SelectionResult
+from workbench.narx.model import PolynomialNARX
 from workbench.narx.terms import Cluster, Factor, Term
 
 
@@ -269,13 +270,11 @@ def reduce_clusters(clusters: Sequence[Cluster], pm1: Sequence[str]) -> SignRedu
     return _reduce(clusters, pm1, sign_reduce_cluster)
 
 
-def reduce_model(model: Any, pm1: Sequence[str]) -> tuple[Any, SignReduction]:
+def reduce_model(model: PolynomialNARX, pm1: Sequence[str]) -> tuple[PolynomialNARX, SignReduction]:
     """A PolynomialNARX with its (process and noise) terms reduced, parameters of merged terms summed.
 
     Exact on data where every signal of ``pm1`` is ±1 (check with :func:`check_plus_minus_one`).
     """
-    from workbench.narx.model import PolynomialNARX
-
     def merge(terms: Sequence[Term], theta: Sequence[float]) -> tuple[list[Term], list[float]]:
         acc: dict[Term, float] = {}
         for t, v in zip(terms, theta):

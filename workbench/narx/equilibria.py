@@ -197,3 +197,19 @@ def fixed_points(step: Callable[[np.ndarray], np.ndarray], bracket: tuple[float,
         eig = companion_eigenvalues(lag_gradient(r))
         out.append(Equilibrium(r, bool(np.all(np.abs(eig) < 1.0)), eig, tuple(u)))
     return out
+
+
+def stability_domain(model: PolynomialNARX, points: np.ndarray) -> np.ndarray:
+    """For each constant-input point (G, n_inputs): does the model have a stable equilibrium there? (G,) bool.
+
+    Comparing the domains of two models on the same points says whether a change of parameters
+    (e.g. simulation-error refinement) moved the region where the model has a stable steady state.
+    """
+    pts = np.asarray(points, dtype=float)
+    out = np.zeros(pts.shape[0], dtype=bool)
+    for i, row in enumerate(pts):
+        try:
+            out[i] = any(e.stable for e in polynomial_equilibria(model, row))
+        except ValueError:  # degenerate static model at this point: no isolated equilibrium
+            out[i] = False
+    return out

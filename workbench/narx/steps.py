@@ -4,10 +4,41 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from workbench.narx.clusters import ClusterEvolution
+from typing import Any
+
+import numpy as np
+
+from workbench.narx.clusters import ClusterEvolution, SignReduction
 from workbench.narx.estimation import ELSResult
 from workbench.narx.frols import SelectionResult
 from workbench.narx.pool import CandidatePool
+from workbench.narx.refine import RefineResult
+from workbench.narx.sem import SEMResult
+
+
+@dataclass(frozen=True)
+class RefinementRecord:
+    """Simulation-error refinement of a pipeline's model (docs/design.md, "Simulation-error methods").
+
+    ``result``: the :class:`RefineResult` (RRSE before/after, evaluations, time); ``points`` (G, n_inputs):
+    constant inputs drawn from the identification record (multi-valued inputs at each of their values)
+    where the equilibria were checked; ``stable_before``/``stable_after`` (G,): a stable equilibrium exists.
+    """
+
+    result: RefineResult
+    points: np.ndarray
+    stable_before: np.ndarray
+    stable_after: np.ndarray
+
+    @property
+    def stability_domain_changed(self) -> bool:
+        return bool(np.any(self.stable_before != self.stable_after))
+
+    def summary(self) -> dict[str, Any]:
+        return {**self.result.summary(), "stability_points": int(self.points.shape[0]),
+                "stable_fraction_before": float(np.mean(self.stable_before)) if self.points.size else None,
+                "stable_fraction_after": float(np.mean(self.stable_after)) if self.points.size else None,
+                "stability_domain_changed": self.stability_domain_changed}
 
 
 @dataclass(frozen=True)
@@ -19,7 +50,10 @@ class SelectionSteps:
     - ``evolution``: cluster verdicts (genuine / spurious) along that ordering;
     - ``reduced_pool``: the pool restricted to the genuine clusters' regressors;
     - ``selection``: the final ERR ordering with its information criterion and chosen size;
-    - ``els``: the parameter estimate (LS/ELS) of the chosen structure.
+    - ``els``: the parameter estimate (LS/ELS) of the chosen structure;
+    - ``sign_reduction``: clusters merged under s² ≡ 1 for the ±1 inputs (cluster pipeline);
+    - ``sem``: the simulation-error selection history (sem pipeline);
+    - ``refinement``: the simulation-error refinement of the final parameters, when enabled.
     """
 
     pool: CandidatePool | None = None
@@ -28,3 +62,6 @@ class SelectionSteps:
     reduced_pool: CandidatePool | None = None
     selection: SelectionResult | None = None
     els: ELSResult | None = None
+    sign_reduction: SignReduction | None = None
+    sem: SEMResult | None = None
+    refinement: RefinementRecord | None = None

@@ -1,7 +1,7 @@
 """Classical pipeline (Martins & Aguirre 2016, sec. 4.1): ERR ordering of the
 full candidate pool (n_y = n_x = ℓ = 3 -> 455 terms), size by an information
 criterion (AIC), parameters by extended least squares with noise terms that
-are dropped in simulation.
+are dropped in simulation; optionally refined by simulation-error minimisation (``refine``).
 """
 from __future__ import annotations
 
@@ -20,7 +20,8 @@ class ClassicalPipeline(PolynomialPipelineParams):
     def __init__(self, name: str = "classical", ylag: int = 3, xlag: Any = 3, degree: int = 3,
                  n_terms: int = 40, criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
-                 els_max_iter: int = 20, els_tol: float = 1e-6) -> None:
+                 els_max_iter: int = 20, els_tol: float = 1e-6, refine: str = "none",
+                 refine_max_nfev: int = 100, refine_ridge: float = 0.0) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
@@ -28,6 +29,7 @@ class ClassicalPipeline(PolynomialPipelineParams):
         pool = full_pool(train, self.ylag, self.xlag, self.degree)
         sel = select(pool, self.n_terms, self.criterion, self.rule)
         model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
-        steps = SelectionSteps(pool=pool, selection=sel, els=els)
+        model, refinement = self._refined(model, train)
+        steps = SelectionSteps(pool=pool, selection=sel, els=els, refinement=refinement)
         return PolynomialFitted(self.name, model, train.input_names, train.output_name,
                                 multi_valued_channels(train), steps)

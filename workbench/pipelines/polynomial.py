@@ -22,8 +22,9 @@ from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
-from workbench.narx.steps import SelectionSteps
+from workbench.narx.steps import RefinementRecord, SelectionSteps
 from workbench.narx.terms import Term
+from workbench.pipelines.refinement import check_refine, refine_model
 
 FITTED_KIND = "PolynomialFitted"
 FITTED_VERSION = 1
@@ -79,6 +80,14 @@ class PolynomialPipelineParams:
         for key, value in params.items():
             if key not in ("self", "__class__"):
                 setattr(self, key, value)
+
+    def _refined(self, model: PolynomialNARX, train: Dataset) -> tuple[PolynomialNARX, RefinementRecord | None]:
+        """The final model after the optional simulation-error refinement (``refine``), with its record."""
+        check_refine(self.name, self.refine, self.refine_max_nfev, self.refine_ridge)
+        if self.refine == "none":
+            return model, None
+        return refine_model(model, train, multi_valued_channels(train), max_nfev=self.refine_max_nfev,
+                            ridge=self.refine_ridge)
 
     def _estimator(self) -> EstimatorOptions:
         return EstimatorOptions(self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag,

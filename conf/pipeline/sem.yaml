@@ -1,0 +1,14 @@
+# Simulation-error selection (Piroddi & Spinelli 2003): ERR pre-ranking, terms added/pruned by free-run error.
+# Mirrors workbench.pipelines.sem.SEMPipeline.
+defaults:
+  - sem_schema
+  - _self_
+name: sem
+ylag: 1
+xlag: 1
+degree: 3
+n_max: 10
+prerank: 30
+criterion: aic
+srr_tol: 0.0
+refine: none

@@ -1,0 +1,110 @@
+"""The simulation-error methods wired into the pipelines (issue 13): the sem pipeline, ``refine``,
+cluster ``lags``, and the sign² ≡ 1 reduction of clusters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.core.dataset import Dataset
+from workbench.core.metrics import rrse
+from workbench.data import MRDamperData
+from workbench.narx import Term
+from workbench.pipelines.classical import ClassicalPipeline
+from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.sem import SEMPipeline
+from workbench.systems.examples import KNOWN_TERMS, known_structure_data
+
+
+def _output_error_system(n: int = 1200, seed: int = 0, noise: float = 0.05) -> tuple[Dataset, dict[str, float]]:
+    """y_true(k) = 0.7 y_true(k-1) + 0.5 u(k-1) - 0.2 y_true(k-1) u(k-1)²; measured y = y_true + white noise.
+
+    Output-error noise makes least squares on lagged *measured* outputs biased (errors in variables);
+    the simulation-error estimate is consistent.
+    """
+    rng = np.random.default_rng(seed)
+    u = np.clip(rng.standard_normal(n), -2, 2)
+    y = np.zeros(n)
+    for k in range(1, n):
+        y[k] = 0.7 * y[k - 1] + 0.5 * u[k - 1] - 0.2 * y[k - 1] * u[k - 1] ** 2
+    meas = y + noise * np.std(y) / 0.05 * 0.05 * rng.standard_normal(n)
+    truth = {"y(k-1)": 0.7, "x1(k-1)": 0.5, "y(k-1)*x1(k-1)^2": -0.2}
+    return Dataset("oe", np.arange(n, dtype=float), {"u": u}, meas, output_name="y"), truth
+
+
+def test_sem_pipeline_recovers_the_known_structure():
+    ds = known_structure_data(1500, seed=0)
+    f = SEMPipeline(ylag=1, xlag=1, degree=3, n_max=8, srr_tol=1e-3).fit(ds)
+    assert set(f.model.terms) == {Term.parse(t) for t in KNOWN_TERMS}
+    hist = f.steps.sem.history
+    assert [h.action for h in hist][0] == "start" and all(h.action in ("added", "pruned") for h in hist[1:])
+    mses = [h.mse for h in hist if h.action == "added"]
+    assert all(b < a for a, b in zip(mses, mses[1:]))  # every accepted addition lowers the simulation error
+
+
+@pytest.mark.parametrize("pipeline", [ClassicalPipeline(n_terms=6, n_noise_terms=0, estimator="ls", ylag=1, xlag=1),
+                                      SEMPipeline(n_max=6, srr_tol=1e-3)], ids=["classical", "sem"])
+def test_refinement_removes_the_output_error_bias(pipeline):
+    ds, truth = _output_error_system(noise=0.3)
+    base = pipeline.set_params(refine="none").fit(ds)
+    refined = pipeline.set_params(refine="simulation").fit(ds)
+    assert {str(t) for t in base.model.terms} >= set(truth)  # the structure is found in both
+    coef = lambda f: dict(zip(map(str, f.model.terms), f.model.theta))  # noqa: E731
+    err_ls = max(abs(coef(base)[t] - v) / abs(v) for t, v in truth.items())
+    err_se = max(abs(coef(refined)[t] - v) / abs(v) for t, v in truth.items())
+    assert err_ls > 0.08 and err_se < 0.5 * err_ls, (err_ls, err_se)
+    rec = refined.steps.refinement
+    assert rec is not None and rec.result.free_run_rrse_after <= rec.result.free_run_rrse_before
+    assert base.steps.refinement is None
+
+
+def test_refinement_is_never_worse_on_the_identification_record_and_reports_the_stability_domain():
+    b = MRDamperData(n_samples=2000, validation=["random"]).build(1)
+    f = ClusterPipeline(refine="simulation").fit(b.identification)
+    rec = f.steps.refinement
+    y = b.identification.output
+    before = rrse(y, rec.result.start.simulate(b.identification.input_matrix, y[:3]).y, f.max_lag)
+    after = rrse(y, f.model.simulate(b.identification.input_matrix, y[:3]).y, f.max_lag)
+    assert after <= before + 1e-12
+    s = rec.summary()
+    assert s["stability_points"] == rec.points.shape[0] > 0
+    assert s["stability_domain_changed"] == bool(np.any(rec.stable_before != rec.stable_after))
+    assert set(np.unique(rec.points[:, 2])) == {-1.0, 1.0}  # sign(v) at each of its values
+
+
+def test_cluster_lags_all_expresses_second_order_dynamics():
+    """y(k) = 1.2 y(k-1) - 0.5 y(k-2) + 0.3 u(k-2): the unit-delayed pool cannot hold y(k-2) or u(k-2)."""
+    rng = np.random.default_rng(3)
+    n = 1500
+    u = rng.standard_normal(n)
+    y = np.zeros(n)
+    for k in range(2, n):
+        y[k] = 1.2 * y[k - 1] - 0.5 * y[k - 2] + 0.3 * u[k - 2] + 0.001 * rng.standard_normal()
+    ds = Dataset("second_order", np.arange(n, dtype=float), {"u": u}, y, output_name="y")
+    unit = ClusterPipeline(ylag=2, xlag=2, degree=1, n_order=6, n_noise_terms=0, estimator="ls").fit(ds)
+    full = ClusterPipeline(ylag=2, xlag=2, degree=1, n_order=6, n_noise_terms=0, estimator="ls", lags="all").fit(ds)
+    assert all(t.unit_delayed for t in unit.model.terms)
+    assert {Term.parse("y(k-2)"), Term.parse("x1(k-2)")} <= set(full.model.terms)
+    val = ds.slice(0, 600)
+    assert rrse(val.output, full.simulate(val).y, 2) < 0.05 < rrse(val.output, unit.simulate(val).y, 2)
+    with pytest.raises(ValueError, match=r"unknown lags 'some'; allowed: \['unit', 'all'\]"):
+        ClusterPipeline(lags="some").fit(ds)
+
+
+def test_sign_squared_clusters_merge_into_the_simplest_representative():
+    b = MRDamperData(validation=["random"]).build(0)
+    f = ClusterPipeline().fit(b.identification)
+    red = f.steps.sign_reduction
+    assert red is not None and red.pm1 == ("x3",)
+    assert ["x2*x3^2", "x2"] in red.to_dict()["mapping"]
+    for c in f.steps.evolution.clusters:  # no cluster with an even power of sign(v) is judged
+        assert c.power_of("x3") in (0, 1)
+    assert all(t.power_of("x3") <= 1 for t in f.model.terms)
+    assert Term.parse("x2(k-1)") in f.model.terms  # was x2(k-1)*x3(k-1)^2 before the reduction
+
+
+def test_bad_refine_settings_name_the_key():
+    ds = known_structure_data(300)
+    with pytest.raises(ValueError, match=r"classical: unknown refine 'yes'; allowed: \['none', 'simulation'\]"):
+        ClassicalPipeline(refine="yes").fit(ds)
+    with pytest.raises(ValueError, match="refine_ridge must be a finite number >= 0"):
+        SEMPipeline(refine="simulation", refine_ridge=-1.0).fit(ds)
