@@ -9,6 +9,11 @@ from workbench.core.dataset import Dataset
 from workbench.core.metrics import rrse
 from workbench.data import MRDamperData
 from workbench.narx import Term
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.refine import refine_simulation
+from workbench.pipelines import refinement
+from workbench.pipelines.polynomial import multi_valued_channels
+from workbench.pipelines.refinement import safeguarded_refinement, stress_inputs, stress_peak
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.sem import SEMPipeline
@@ -108,3 +113,60 @@ def test_bad_refine_settings_name_the_key():
         ClassicalPipeline(refine="yes").fit(ds)
     with pytest.raises(ValueError, match="refine_ridge must be a finite number >= 0"):
         SEMPipeline(refine="simulation", refine_ridge=-1.0).fit(ds)
+
+
+def test_stress_record_and_peak_by_hand():
+    """y(k) = 0.5 y(k-1) + x1(k-1) with x1 = 1 + 0.1 sin, x2 = sign: stress scales x1 only; hand recursion."""
+    n = 60
+    k = np.arange(n)
+    u = 1.0 + 0.1 * np.sin(0.3 * k)
+    s = np.where(k % 7 < 3, -1.0, 1.0)
+    y = np.zeros(n)
+    for i in range(1, n):
+        y[i] = 0.5 * y[i - 1] + u[i - 1]
+    ds = Dataset("lin", k.astype(float), {"u": u, "s": s}, y, output_name="y")
+    multi = multi_valued_channels(ds)
+    assert multi == ("s",)
+    U_s = stress_inputs(ds, multi)
+    np.testing.assert_array_equal(U_s[:, 0], 1.5 * u)
+    np.testing.assert_array_equal(U_s[:, 1], s)  # a multi-valued input is never scaled
+    model = PolynomialNARX("y", ("x1", "x2"), [Term.parse("y(k-1)"), Term.parse("x1(k-1)")], [0.5, 1.0])
+    ys = np.zeros(n)
+    for i in range(1, n):
+        ys[i] = 0.5 * ys[i - 1] + 1.5 * u[i - 1]
+    peak = stress_peak(model, U_s, y, float(np.max(np.abs(y))), bound=10.0)
+    assert peak == pytest.approx(np.max(np.abs(ys)) / np.max(np.abs(y)), rel=1e-12)
+    assert peak == pytest.approx(1.5, rel=1e-3)  # a linear model scales with its input
+    assert stress_peak(model, U_s, y, float(np.max(np.abs(y))), bound=1.2) == float("inf")
+
+
+@pytest.fixture(scope="module")
+def damper_cluster():
+    ident = MRDamperData(validation=["random"]).build(0).identification
+    return ident, ClusterPipeline().fit(ident).model
+
+
+def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_cluster):
+    """Seed 0: the unconstrained refinement of the cluster model diverges when the continuous inputs are 1.5x
+    their identification values; the safeguard raises the ridge until the refined model stays bounded."""
+    ident, start = damper_cluster
+    multi = multi_valued_channels(ident)
+    U, y = ident.input_matrix, ident.output
+    U_s, y_max = stress_inputs(ident, multi), float(np.max(np.abs(y)))
+    raw = refine_simulation(start, U, y)
+    assert raw.improved and stress_peak(raw.model, U_s, y, y_max) == float("inf")
+    assert np.isfinite(stress_peak(start, U_s, y, y_max))
+    safe = safeguarded_refinement(start, ident, multi, max_nfev=100, ridge=0.0)
+    assert safe.improved and "-> accepted" in safe.message and "ridge 0: stress peak inf" in safe.message
+    assert np.isfinite(stress_peak(safe.model, U_s, y, y_max))
+    assert raw.free_run_rrse_after <= safe.free_run_rrse_after < safe.free_run_rrse_before
+
+
+def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, monkeypatch):
+    ident, start = damper_cluster
+    monkeypatch.setattr(refinement, "STRESS_BOUND", 1.0)  # no model stays within max|y| at 1.5x inputs
+    res = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=20, ridge=0.0)
+    assert not res.improved and not res.success and "start kept" in res.message
+    assert res.message.count("stress peak inf") == 1 + len(refinement.RIDGE_LADDER)
+    np.testing.assert_array_equal(res.model.theta, start.theta)
+    assert res.free_run_rrse_after == res.free_run_rrse_before

@@ -1,19 +1,35 @@
 """The optional last step of every polynomial pipeline: simulation-error refinement of the parameters
 (``refine: none | simulation``; docs/design.md, "Simulation-error methods"), with the check of whether
-the refined model's stability domain (constant inputs where it has a stable equilibrium) moved."""
+the refined model's stability domain (constant inputs where it has a stable equilibrium) moved.
+
+Extrapolation safeguard (identification information only): simulation-error refinement raises the
+coefficients of cubic output/input terms, and a refined model can diverge on inputs slightly outside
+the identification range. A refined model is therefore accepted only if its free run on the stress
+record -- the identification inputs with every continuous (not multi-valued) input scaled by
+``STRESS_SCALE`` -- stays within ``STRESS_BOUND``·max|y|. The ridge towards the start (``refine_ridge``)
+is raised along ``RIDGE_LADDER`` until a refinement passes; when none does, the start is kept.
+"""
 from __future__ import annotations
+
+import dataclasses
 
 import numpy as np
 
 from workbench.core.dataset import Dataset
 from workbench.narx.equilibria import stability_domain
 from workbench.narx.model import PolynomialNARX
-from workbench.narx.refine import refine_simulation
+from workbench.narx.refine import RefineResult, refine_simulation
 from workbench.narx.steps import RefinementRecord
 
 REFINE_MODES = ("none", "simulation")
 #: constant-input points (rows of the identification record) at which the stability domain is compared
 STABILITY_POINTS = 40
+#: the stress record scales every continuous identification input by this factor
+STRESS_SCALE = 1.5
+#: a free run on the stress record beyond this multiple of max|y| (identification) fails the safeguard
+STRESS_BOUND = 10.0
+#: ridges tried after ``refine_ridge`` (those above it), in order, until a refinement passes the stress test
+RIDGE_LADDER = (1e-3, 1e-2, 1e-1)
 
 
 def check_refine(name: str, refine: str, max_nfev: int, ridge: float) -> None:
@@ -37,10 +53,56 @@ def stability_points(train: Dataset, multi_valued: tuple[str, ...], n: int = STA
     return rows
 
 
+def stress_inputs(train: Dataset, multi_valued: tuple[str, ...], scale: float = STRESS_SCALE) -> np.ndarray:
+    """(N, n_inputs) identification inputs with every continuous (not multi-valued) input times ``scale``."""
+    U = np.array(train.input_matrix, dtype=float)
+    for j, name in enumerate(train.input_names):
+        if name not in multi_valued:
+            U[:, j] *= scale
+    return U
+
+
+def stress_peak(model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: float,
+                bound: float = STRESS_BOUND) -> float:
+    """max|ŷ| / ``y_max`` of the free run on the stress inputs ``U`` (N, n_inputs); inf beyond ``bound``·y_max."""
+    run = model.simulate(U, y0[: model.max_lag], bound=bound * y_max)
+    return float("inf") if run.diverged else float(np.max(np.abs(run.y))) / y_max
+
+
+def _kept_start(res: RefineResult, why: str) -> RefineResult:
+    """``res`` with the start as its model (nothing accepted), the after-figures set to the before-figures."""
+    return dataclasses.replace(res, model=res.start, improved=False, success=False,
+                               free_run_rrse_after=res.free_run_rrse_before,
+                               one_step_rrse_after=res.one_step_rrse_before, message=f"{res.message}; {why}")
+
+
+def safeguarded_refinement(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *,
+                           max_nfev: int, ridge: float) -> RefineResult:
+    """Refinement on ``train`` with the extrapolation safeguard (module docstring): the first ridge of
+    ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test."""
+    U_s = stress_inputs(train, multi_valued)
+    y = train.output
+    y_max = max(float(np.max(np.abs(y))), 1e-300)
+    ladder = [float(ridge)] + [r for r in RIDGE_LADDER if r > ridge]
+    verdicts = []
+    res = None
+    for r in ladder:
+        res = refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=r)
+        peak = stress_peak(res.model, U_s, y, y_max, STRESS_BOUND)
+        verdicts.append(f"ridge {r:g}: stress peak {peak:.3g}·max|y|")
+        if np.isfinite(peak):
+            note = f"safeguard ({STRESS_SCALE:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): " + \
+                ", ".join(verdicts) + " -> accepted"
+            return dataclasses.replace(res, message=f"{res.message}; {note}")
+    assert res is not None
+    return _kept_start(res, f"safeguard ({STRESS_SCALE:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
+                            + ", ".join(verdicts) + " -> no refinement passes, start kept")
+
+
 def refine_model(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *, max_nfev: int,
                  ridge: float) -> tuple[PolynomialNARX, RefinementRecord]:
-    """Refine ``model`` on the identification record ``train`` by simulation-error minimisation."""
-    res = refine_simulation(model, train.input_matrix, train.output, max_nfev=max_nfev, ridge=ridge)
+    """Refine ``model`` on the identification record ``train`` by simulation-error minimisation (safeguarded)."""
+    res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge)
     pts = stability_points(train, multi_valued)
     record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))
     return res.model, record
