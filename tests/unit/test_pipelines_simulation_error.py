@@ -168,5 +168,6 @@ def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, mon
     res = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=20, ridge=0.0)
     assert not res.improved and not res.success and "start kept" in res.message
     assert res.message.count("stress peak inf") == 1 + len(refinement.RIDGE_LADDER)
+    assert res.nfev >= 1 + len(refinement.RIDGE_LADDER)  # the evaluations of every rung tried
     np.testing.assert_array_equal(res.model.theta, start.theta)
     assert res.free_run_rrse_after == res.free_run_rrse_before

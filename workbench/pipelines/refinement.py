@@ -12,6 +12,7 @@ is raised along ``RIDGE_LADDER`` until a refinement passes; when none does, the 
 from __future__ import annotations
 
 import dataclasses
+import time
 
 import numpy as np
 
@@ -79,24 +80,29 @@ def _kept_start(res: RefineResult, why: str) -> RefineResult:
 def safeguarded_refinement(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *,
                            max_nfev: int, ridge: float) -> RefineResult:
     """Refinement on ``train`` with the extrapolation safeguard (module docstring): the first ridge of
-    ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test."""
+    ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test.
+    ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried."""
     U_s = stress_inputs(train, multi_valued)
     y = train.output
     y_max = max(float(np.max(np.abs(y))), 1e-300)
     ladder = [float(ridge)] + [r for r in RIDGE_LADDER if r > ridge]
-    verdicts = []
+    verdicts: list[str] = []
+    totals = {"nfev": 0, "njev": 0}
+    t0 = time.perf_counter()
+    head = f"safeguard ({STRESS_SCALE:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
     res = None
     for r in ladder:
         res = refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=r)
+        totals["nfev"] += res.nfev
+        totals["njev"] += res.njev
         peak = stress_peak(res.model, U_s, y, y_max, STRESS_BOUND)
         verdicts.append(f"ridge {r:g}: stress peak {peak:.3g}·max|y|")
         if np.isfinite(peak):
-            note = f"safeguard ({STRESS_SCALE:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): " + \
-                ", ".join(verdicts) + " -> accepted"
-            return dataclasses.replace(res, message=f"{res.message}; {note}")
+            return dataclasses.replace(res, message=f"{res.message}; {head}{', '.join(verdicts)} -> accepted",
+                                       seconds=time.perf_counter() - t0, **totals)
     assert res is not None
-    return _kept_start(res, f"safeguard ({STRESS_SCALE:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
-                            + ", ".join(verdicts) + " -> no refinement passes, start kept")
+    res = dataclasses.replace(res, seconds=time.perf_counter() - t0, **totals)
+    return _kept_start(res, f"{head}{', '.join(verdicts)} -> no refinement passes, start kept")
 
 
 def refine_model(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *, max_nfev: int,
