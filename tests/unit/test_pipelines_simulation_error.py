@@ -12,10 +12,10 @@ from workbench.narx import Term
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import refine_simulation
 from workbench.pipelines import refinement
-from workbench.pipelines.polynomial import multi_valued_channels
-from workbench.pipelines.refinement import safeguarded_refinement, stress_inputs, stress_peak
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.polynomial import multi_valued_channels
+from workbench.pipelines.refinement import safeguarded_refinement, stress_inputs, stress_peak
 from workbench.pipelines.sem import SEMPipeline
 from workbench.systems.examples import KNOWN_TERMS, known_structure_data
 
@@ -171,3 +171,13 @@ def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, mon
     assert res.nfev >= 1 + len(refinement.RIDGE_LADDER)  # the evaluations of every rung tried
     np.testing.assert_array_equal(res.model.theta, start.theta)
     assert res.free_run_rrse_after == res.free_run_rrse_before
+
+
+def test_safeguard_off_is_the_plain_refinement(damper_cluster):
+    ident, start = damper_cluster
+    off = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=100, ridge=0.0, stress_scale=0)
+    raw = refine_simulation(start, ident.input_matrix, ident.output)
+    np.testing.assert_array_equal(off.model.theta, raw.model.theta)
+    assert "safeguard" not in off.message
+    with pytest.raises(ValueError, match="stress_scale must be a finite number >= 0, got -1"):
+        safeguarded_refinement(start, ident, (), max_nfev=10, ridge=0.0, stress_scale=-1)

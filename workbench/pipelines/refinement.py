@@ -78,18 +78,24 @@ def _kept_start(res: RefineResult, why: str) -> RefineResult:
 
 
 def safeguarded_refinement(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *,
-                           max_nfev: int, ridge: float) -> RefineResult:
+                           max_nfev: int, ridge: float, stress_scale: float | None = None) -> RefineResult:
     """Refinement on ``train`` with the extrapolation safeguard (module docstring): the first ridge of
     ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test.
-    ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried."""
-    U_s = stress_inputs(train, multi_valued)
+    ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress_scale``: the stress
+    record's factor (None: ``STRESS_SCALE``); 0 turns the safeguard off (one refinement at ``ridge``)."""
+    scale = STRESS_SCALE if stress_scale is None else stress_scale
+    if not (isinstance(scale, (int, float)) and not isinstance(scale, bool) and np.isfinite(scale) and scale >= 0):
+        raise ValueError(f"stress_scale must be a finite number >= 0, got {stress_scale!r}")
     y = train.output
+    if scale == 0:
+        return refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=ridge)
+    U_s = stress_inputs(train, multi_valued, scale)
     y_max = max(float(np.max(np.abs(y))), 1e-300)
     ladder = [float(ridge)] + [r for r in RIDGE_LADDER if r > ridge]
     verdicts: list[str] = []
     totals = {"nfev": 0, "njev": 0}
     t0 = time.perf_counter()
-    head = f"safeguard ({STRESS_SCALE:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
+    head = f"safeguard ({scale:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
     res = None
     for r in ladder:
         res = refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=r)
@@ -106,9 +112,10 @@ def safeguarded_refinement(model: PolynomialNARX, train: Dataset, multi_valued: 
 
 
 def refine_model(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *, max_nfev: int,
-                 ridge: float) -> tuple[PolynomialNARX, RefinementRecord]:
-    """Refine ``model`` on the identification record ``train`` by simulation-error minimisation (safeguarded)."""
-    res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge)
+                 ridge: float, stress_scale: float | None = None) -> tuple[PolynomialNARX, RefinementRecord]:
+    """Refine ``model`` on the identification record ``train`` by simulation-error minimisation, safeguarded
+    (``stress_scale`` of :func:`safeguarded_refinement`)."""
+    res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress_scale=stress_scale)
     pts = stability_points(train, multi_valued)
     record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))
     return res.model, record
