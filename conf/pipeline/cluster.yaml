@@ -14,5 +14,5 @@ criterion: aic
 rule: min
 estimator: els
 n_noise_terms: 5
-refine: none             # none | simulation (simulation-error refinement of the final parameters)
+refine: simulation       # none | simulation: safeguarded simulation-error refinement (docs/design.md; 10-seed evidence in the README)
 lags: unit               # unit: the paper's unit-delayed regressors of the genuine clusters; all: every lag up to ylag/xlag

@@ -49,7 +49,7 @@ class ClusterPipeline(PolynomialPipelineParams):
                  criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
                  els_max_iter: int = 20, els_tol: float = 1e-6, lags: str = "unit", refine: str = "none",
-                 refine_max_nfev: int = 100, refine_ridge: float = 0.0) -> None:
+                 refine_max_nfev: int = 100, refine_ridge: float = 0.0, refine_stress: float = 1.5) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:

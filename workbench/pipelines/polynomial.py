@@ -87,7 +87,7 @@ class PolynomialPipelineParams:
         if self.refine == "none":
             return model, None
         return refine_model(model, train, multi_valued_channels(train), max_nfev=self.refine_max_nfev,
-                            ridge=self.refine_ridge)
+                            ridge=self.refine_ridge, stress_scale=self.refine_stress)
 
     def _estimator(self) -> EstimatorOptions:
         return EstimatorOptions(self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag,

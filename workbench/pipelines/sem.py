@@ -33,12 +33,14 @@ class SEMPipeline(PolynomialPipelineParams):
         criterion: ``aic`` | ``bic`` | ``aicc`` on the simulation-error variance.
         srr_tol: stop growing when the best addition's simulation-error reduction ratio is below it (0: grow
             to ``n_max``, the criterion sizes the model).
-        refine / refine_max_nfev / refine_ridge: simulation-error refinement of the chosen model's parameters.
+        refine / refine_max_nfev / refine_ridge / refine_stress: simulation-error refinement of the chosen model's
+            parameters (``workbench.pipelines.refinement``; stress: the identification inputs' scale a refined model
+            must stay bounded at, 0 switches the safeguard off).
     """
 
     def __init__(self, name: str = "sem", ylag: int = 1, xlag: Any = 1, degree: int = 3, n_max: int = 10,
                  prerank: int = 30, criterion: str = "aic", srr_tol: float = 0.0, refine: str = "none",
-                 refine_max_nfev: int = 100, refine_ridge: float = 0.0) -> None:
+                 refine_max_nfev: int = 100, refine_ridge: float = 0.0, refine_stress: float = 1.5) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
