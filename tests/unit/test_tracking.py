@@ -239,7 +239,8 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
         names = [ch.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
                  for ch in reader.stream().filter(content=P.run_error(rep.run_id, "sine_1hz", "cluster"),
                                                   is_static=True)]
-        assert names and rep.run_id in names[0]  # the run id is in the legend
+        # labels lead with the swept values, then the pipeline; the run id is in the entity path only
+        assert names and names[0].startswith(f"seed={rep.config['seed']} · cluster") and rep.run_id not in names[0]
     for pipe in a.runs:
         assert rows[P.metric("rrse", "sine_1hz", pipe, "runs")]["temporal"] == 2
     # metric values are the jobs' summary values
@@ -248,4 +249,6 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
                     ["sine_1hz"]["rrse"] for j in ("0", "1"))
     np.testing.assert_allclose(sorted(vals), expect)
     (doc,) = list(reader.stream().filter(content=P.SUMMARY))
-    assert "job 2" in doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    assert "job 2" in text
+    assert f"| seed=1 | ok | `{b.run_id}` |" in text  # the run table maps labels to run ids

@@ -21,14 +21,50 @@ from typing import Any, Mapping, Sequence
 import rerun.blueprint as rrb
 
 from workbench.tracking import paths as P
+from workbench.tracking import ranges as R
+from workbench.tracking.frame import BACKGROUND, frame_layout
 
 _NS = uuid.UUID("6b1f7e2c-3a51-4c1e-9a0e-6a1c2f0b9d11")
-LOOP_BOUNDS = rrb.VisualBounds2D(x_range=[-1.2, 1.2], y_range=[-1.15, 1.42])
+Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 (display, y down)
+
+# nominal geometry (logical px) of the README's 1600×900 screenshots: what a legend's share of a plot is
+# estimated from (a bigger window leaves the legend more room, never less)
+CONTENT_PX = 810.0     # window minus the top bar, the tab bar and the collapsed time panel
+VIEW_CHROME_PX = 46.0  # a view's title bar and its x-axis labels
+RUN_ROWS = (3, 2, 2)   # output, error, channels in a set tab's right column
+
+
+def bounds_of(frame: Any) -> Bounds:
+    """A :class:`workbench.tracking.frame.Frame`'s view bounds as a plain tuple."""
+    return tuple(frame.extent())  # type: ignore[return-value]
+
+
+def _vb(bounds: Bounds | None) -> rrb.VisualBounds2D:
+    if bounds is None:
+        return frame_layout(["x" * 14]).bounds()
+    return rrb.VisualBounds2D(x_range=[bounds[0], bounds[1]], y_range=[bounds[2], bounds[3]])
+
+
+@dataclass(frozen=True)
+class PlaneView:
+    """One loop view of a set: the plane's entity name, the title, whose curves it overlays, bounds."""
+
+    plane: str
+    title: str
+    curves: tuple[str, ...] = ()
+    bounds: Bounds | None = None
 
 
 @dataclass(frozen=True)
 class RunLayout:
-    """What a run recording holds, as far as its blueprint cares."""
+    """What a run recording holds, as far as its blueprint cares (plain data: same layout, same blueprint).
+
+    ``planes``: per set the loop views (default: the damper's F–x and F–v with every pipeline);
+    ``ranges``: fixed y ranges of ``"<set>/output"`` and ``"<set>/error"`` (from the bounded runs);
+    ``diverged``: per set the pipelines whose free run diverged (their markers join the views);
+    ``channels``: per set (entity, title) of every input/recorded channel view;
+    ``output_label``: per set ``"F [N]"``; ``equilibria_planes``/``equilibria_bounds`` per pipeline.
+    """
 
     pipelines: tuple[str, ...]
     sets: tuple[str, ...]
@@ -40,16 +76,35 @@ class RunLayout:
     training: tuple[str, ...] = ()
     loops: bool = True
     data: bool = True
+    planes: Mapping[str, tuple[PlaneView, ...]] = field(default_factory=dict)
+    ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    diverged: Mapping[str, tuple[str, ...]] = field(default_factory=dict)
+    channels: Mapping[str, tuple[tuple[str, str], ...]] = field(default_factory=dict)
+    output_label: Mapping[str, str] = field(default_factory=dict)
+    equilibria_planes: Mapping[str, str] = field(default_factory=dict)
+    equilibria_bounds: Mapping[str, Bounds] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class SweepLayout:
+    """What a sweep recording holds: run ids, pipelines, sets, metrics; the x timeline and its label;
+    per set the loop plane shown; fixed ranges (``"<metric>/<set>"``, ``"error/<set>/<pipeline>"``);
+    the number of legend entries of each error view; the loop views' bounds per set."""
+
     runs: tuple[str, ...]
     pipelines: tuple[str, ...]
     sets: tuple[str, ...]
     metrics: tuple[str, ...]
     x_timeline: str
     x_label: str
+    planes: Mapping[str, str] = field(default_factory=dict)
+    ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
+    x_range: tuple[int, int] | None = None
+    metric_labels: Mapping[str, str] = field(default_factory=dict)
+    metric_rows: Mapping[str, int] = field(default_factory=dict)
+    error_rows: Mapping[str, int] = field(default_factory=dict)
+    loop_bounds: Mapping[str, Bounds] = field(default_factory=dict)
+    diverged: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # "<set>/<pipeline>" -> run ids
 
 
 def _fix_ids(node: Any, where: str = "root") -> Any:
@@ -66,33 +121,77 @@ def _panels(timeline: str) -> tuple[Any, ...]:
             rrb.TimePanel(state="collapsed", timeline=timeline))
 
 
-def loop_view(set_name: str, plane: str, pipelines: Sequence[str], name: str | None = None) -> rrb.Spatial2DView:
+def plot_px(share: float, total: float) -> float:
+    """Nominal plot height of a view taking ``share`` of ``total`` rows of the content area."""
+    return max(60.0, CONTENT_PX * share / total - VIEW_CHROME_PX)
+
+
+def loop_view(set_name: str, plane: str, pipelines: Sequence[str], name: str | None = None,
+              bounds: Bounds | None = None) -> rrb.Spatial2DView:
     who = [P.MEASURED, *pipelines]
     contents = [P.loop(set_name, plane, w) for w in who]
     contents += [f"{P.loop(set_name, plane, P.AXES)}/**", P.loop(set_name, plane, P.LEGEND)]
     return rrb.Spatial2DView(origin="/", contents=contents,
                              name=name or f"{set_name}: {plane.replace('-', '–')} loop (last cycle)",
-                             visual_bounds=LOOP_BOUNDS, background=(24, 24, 28))
+                             visual_bounds=_vb(bounds), background=BACKGROUND)
 
 
-def _time_series(name: str, contents: Sequence[str], **kw: Any) -> rrb.TimeSeriesView:
-    kw.setdefault("plot_legend", rrb.PlotLegend(corner="RightTop"))
+def time_series(name: str, contents: Sequence[str], y_range: tuple[float, float] | None = None,
+                px: float | None = None, legend: bool = True, x_range: tuple[int, int] | None = None,
+                rows: int | None = None) -> rrb.TimeSeriesView:
+    """A time-series view with its legend in the top-right corner. With ``y_range`` the y axis is fixed
+    to it, extended at the top so that a legend of ``rows`` entries (default: one per content entry) in
+    a plot ``px`` high sits above the data (:func:`workbench.tracking.ranges.with_legend_room`);
+    ``x_range`` fixes the x axis (sequence values)."""
+    kw: dict[str, Any] = {"plot_legend": rrb.PlotLegend(corner="RightTop", visible=legend)}
+    if y_range is not None:
+        lo, hi = y_range
+        if legend and px is not None:
+            lo, hi = R.with_legend_room(lo, hi, len(contents) if rows is None else rows, px)
+        kw["axis_y"] = rrb.ScalarAxis(range=(float(lo), float(hi)), zoom_lock=False)
+    if x_range is not None:
+        kw["axis_x"] = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seq=x_range[0]),
+                                                             end=rrb.TimeRangeBoundary.absolute(seq=x_range[1])))
     return rrb.TimeSeriesView(origin="/", contents=list(contents), name=name, **kw)
+
+
+_time_series = time_series  # the name paper/sweep used
+
+
+def _planes_of(layout: RunLayout, set_name: str, pipes: Sequence[str]) -> tuple[PlaneView, ...]:
+    if set_name in layout.planes:
+        return tuple(PlaneView(v.plane, v.title, tuple(p for p in v.curves if p in pipes), v.bounds)
+                     for v in layout.planes[set_name])
+    return tuple(PlaneView(pl, f"{set_name}: {pl.replace('-', '–')} loop (last cycle)", tuple(pipes)) for pl in P.PLANES)
 
 
 def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
     pipes = [p for p in layout.pipelines if set_name in layout.ok.get(p, ())]
-    right = [
-        _time_series(f"{set_name}: F measured vs free run [N]",
-                     ([P.data_output(set_name)] if layout.data else []) + [P.simulated(p, set_name) for p in pipes]),
-        _time_series(f"{set_name}: free-run error (measured − simulated) [N]", [P.error(p, set_name) for p in pipes]),
+    div = [p for p in layout.diverged.get(set_name, ()) if p in pipes]
+    out_label = layout.output_label.get(set_name, "output")
+    total = sum(RUN_ROWS) if layout.data else sum(RUN_ROWS[:2])
+    out_contents = ([P.data_output(set_name)] if layout.data else []) + [P.simulated(p, set_name) for p in pipes]
+    out_contents += [P.diverged(P.simulated(p, set_name)) for p in div]
+    err_contents = [P.error(p, set_name) for p in pipes] + [P.diverged(P.error(p, set_name)) for p in div]
+    right: list[Any] = [
+        time_series(f"{set_name}: {out_label} measured and free run", out_contents,
+                    layout.ranges.get(f"{set_name}/output"), plot_px(RUN_ROWS[0], total)),
+        time_series(f"{set_name}: free-run error (measured − simulated), {out_label}", err_contents,
+                    layout.ranges.get(f"{set_name}/error"), plot_px(RUN_ROWS[1], total)),
     ]
     if layout.data:
-        right.append(_time_series(f"{set_name}: inputs", [f"{P.data_set(set_name)}/input/**"]))
+        chans = layout.channels.get(set_name)
+        if chans:
+            right.append(rrb.Horizontal(*[time_series(f"{set_name}: {title}", [ent], legend=False)
+                                          for ent, title in chans]))
+        else:
+            right.append(time_series(f"{set_name}: inputs", [f"{P.data_set(set_name)}/input/**"]))
     cols: list[Any] = []
     if layout.loops:
-        cols.append(rrb.Vertical(loop_view(set_name, "F-x", pipes), loop_view(set_name, "F-v", pipes)))
-    cols.append(rrb.Vertical(*right, row_shares=[3, 2, 2][:len(right)]))
+        views = [loop_view(set_name, v.plane, v.curves, v.title, v.bounds) for v in _planes_of(layout, set_name, pipes)]
+        if views:
+            cols.append(rrb.Vertical(*views))
+    cols.append(rrb.Vertical(*right, row_shares=list(RUN_ROWS[:len(right)])))
     return rrb.Horizontal(*cols, column_shares=[2, 3][:len(cols)] if len(cols) == 2 else None, name=set_name)
 
 
@@ -100,12 +199,14 @@ def equilibria_tab(layout: RunLayout) -> rrb.Container:
     s = layout.loop_set
     views = []
     for p in layout.equilibria:
+        plane = layout.equilibria_planes.get(p, "F-v")
         contents = [f"{P.equilibria_root(p)}/**"]  # branches, axes and legend
         if s is not None and layout.loops:
-            contents += [P.loop(s, "F-v", P.MEASURED)] + ([P.loop(s, "F-v", p)] if s in layout.ok.get(p, ()) else [])
-        views.append(rrb.Spatial2DView(origin="/", contents=contents, visual_bounds=LOOP_BOUNDS,
-                                       background=(24, 24, 28),
-                                       name=f"{p}: bounding structure H (v–F, thick = stable) + {s} loop"))
+            contents += [P.loop(s, plane, P.MEASURED)] + ([P.loop(s, plane, p)] if s in layout.ok.get(p, ()) else [])
+        y, x = plane.split("-", 1) if "-" in plane else (plane, "")
+        views.append(rrb.Spatial2DView(origin="/", contents=contents, visual_bounds=_vb(layout.equilibria_bounds.get(p)),
+                                       background=BACKGROUND,
+                                       name=f"{p}: bounding structure H ({x}–{y}, thick = stable) and the {s} loop"))
     return rrb.Grid(*views, grid_columns=min(3, max(1, len(views))), name="bounding structures")
 
 
@@ -115,13 +216,14 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
         cols.append(rrb.Vertical(
             rrb.BarChartView(origin=P.selection_err_log10(p), name=f"{p}: log10 ERR per selected term (selection order)",
                              plot_legend=rrb.PlotLegend(visible=False)),
-            _time_series(f"{p}: information criterion vs number of terms", [P.selection_criterion(p), P.selection_chosen(p)]),
+            time_series(f"{p}: information criterion vs number of terms", [P.selection_criterion(p), P.selection_chosen(p)],
+                        layout.ranges.get(f"selection/{p}"), plot_px(1, 2)),
             name=p))
         if p in layout.clusters:
-            cols.append(_time_series(f"{p}: cluster coefficients Σ over the nested models (grey = spurious)",
-                                     [f"{P.cluster_coefficients(p)}/**"]))
+            cols.append(time_series(f"{p}: cluster coefficients Σ over the nested models (grey = spurious)",
+                                    [f"{P.cluster_coefficients(p)}/**"], legend=False))
     for p in layout.training:
-        cols.append(_time_series(f"{p}: training loss per epoch (MSE, normalised)", [f"{P.training_loss(p)}/**"]))
+        cols.append(time_series(f"{p}: training loss per epoch (MSE, normalised)", [f"{P.training_loss(p)}/**"]))
     return rrb.Horizontal(*cols, name="selection & training")
 
 
@@ -132,7 +234,21 @@ def documents_tab(layout: RunLayout) -> rrb.Container:
                           column_shares=[1, 1], name="summary & models")
 
 
-def run_blueprint(layout: RunLayout, active_tab: int | None = None) -> rrb.Blueprint:
+def _tab_index(tabs: Sequence[Any], active: int | str | None, default: int) -> int:
+    """``active`` as an index into ``tabs`` (a tab name or an index); ValueError naming the choices."""
+    if active is None:
+        return default
+    names = [t.name for t in tabs]
+    if isinstance(active, str):
+        if active not in names:
+            raise ValueError(f"active_tab {active!r} is not a tab; tabs: {names}")
+        return names.index(active)
+    if not 0 <= int(active) < len(tabs):
+        raise ValueError(f"active_tab {active!r} out of range: {len(tabs)} tabs {names}")
+    return int(active)
+
+
+def run_blueprint(layout: RunLayout, active_tab: int | str | None = None) -> rrb.Blueprint:
     """The default blueprint of a run recording (pure: same layout, same blueprint)."""
     tabs: list[Any] = [set_tab(layout, s) for s in layout.sets]
     if layout.equilibria:
@@ -140,34 +256,44 @@ def run_blueprint(layout: RunLayout, active_tab: int | None = None) -> rrb.Bluep
     if layout.selection or layout.training:
         tabs.append(selection_tab(layout))
     tabs.append(documents_tab(layout))
-    active = layout.sets.index(layout.loop_set) if layout.loop_set in layout.sets else 0
-    active = active if active_tab is None else active_tab
-    root = _fix_ids(rrb.Tabs(*tabs, active_tab=active))
+    default = layout.sets.index(layout.loop_set) if layout.loop_set in layout.sets else 0
+    root = _fix_ids(rrb.Tabs(*tabs, active_tab=_tab_index(tabs, active_tab, default)))
     return rrb.Blueprint(root, *_panels(P.SAMPLE), auto_layout=False, auto_views=False)
 
 
 # -- sweep -------------------------------------------------------------------------
 
-def sweep_blueprint(layout: SweepLayout, active_tab: int = 0) -> rrb.Blueprint:
-    """Metrics vs the swept parameter (a column per metric, a view per set), then per set the runs overlaid."""
-    metric_cols = []
+MAX_SWEEP_LEGEND = 8  # more runs than this: the error views hide their legend (the loop view above keys them)
+
+
+def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Blueprint:
+    """Metrics vs the swept parameter (a row per metric, a view per set), then per set the runs overlaid:
+    per pipeline the loops of every run and their free-run errors."""
+    rows = []
     for m in layout.metrics:
-        views = [_time_series(f"{m} on {s} vs {layout.x_label}", [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
-                              plot_legend=rrb.PlotLegend(corner="LeftTop")) for s in layout.sets]
-        metric_cols.append(rrb.Vertical(*views, name=m))
-    tabs: list[Any] = [rrb.Horizontal(*metric_cols, name="metrics vs " + layout.x_label)]
+        views = [time_series(f"{s}: {layout.metric_labels.get(m, m)}", [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
+                             layout.ranges.get(f"{m}/{s}"), plot_px(1, len(layout.metrics)),
+                             x_range=layout.x_range, rows=layout.metric_rows.get(f"{m}/{s}")) for s in layout.sets]
+        rows.append(rrb.Horizontal(*views, name=m))
+    tabs: list[Any] = [rrb.Vertical(*rows, name="metrics vs " + layout.x_label)]
     for s in layout.sets:
+        plane = layout.planes.get(s, "F-x")
+        y, x = plane.split("-", 1) if "-" in plane else (plane, "")
         cols = []
         for p in layout.pipelines:
-            loops = [P.run_loop(r, s, "F-x", p) for r in layout.runs]
-            loops += [P.run_loop(r, s, "F-x", P.MEASURED) for r in layout.runs[:1]]
-            loops += [f"{P.loop(s, 'F-x', P.AXES)}/**", P.loop(s, "F-x", P.LEGEND)]
+            loops = [P.run_loop(r, s, plane, p) for r in layout.runs]
+            loops += [P.run_loop(r, s, plane, P.MEASURED) for r in layout.runs[:1]]
+            loops += [f"{P.loop(s, plane, P.AXES)}/**", P.loop(s, plane, P.LEGEND)]
+            n = layout.error_rows.get(f"{s}/{p}", len(layout.runs))
+            errs = [P.run_error(r, s, p) for r in layout.runs]
+            errs += [P.diverged(P.run_error(r, s, p)) for r in layout.diverged.get(f"{s}/{p}", ())]
             cols.append(rrb.Vertical(
-                rrb.Spatial2DView(origin="/", contents=loops, visual_bounds=LOOP_BOUNDS, background=(24, 24, 28),
-                                  name=f"{p} on {s}: F–x loops of every run"),
-                _time_series(f"{p} on {s}: free-run error [N] of every run",
-                             [P.run_error(r, s, p) for r in layout.runs]), name=p))
+                rrb.Spatial2DView(origin="/", contents=loops, visual_bounds=_vb(layout.loop_bounds.get(s)),
+                                  background=BACKGROUND, name=f"{p} on {s}: {y}–{x} loops of every run"),
+                time_series(f"{p} on {s}: free-run error of every run{layout.metric_labels.get('error/' + s, '')}",
+                            errs, layout.ranges.get(f"error/{s}/{p}"), plot_px(1, 2), legend=n <= MAX_SWEEP_LEGEND),
+                name=p))
         tabs.append(rrb.Horizontal(*cols, name=f"runs on {s}"))
     tabs.append(rrb.TextDocumentView(origin=P.SUMMARY, name="sweep summary"))
-    root = _fix_ids(rrb.Tabs(*tabs, active_tab=active_tab))
+    root = _fix_ids(rrb.Tabs(*tabs, active_tab=_tab_index(tabs, active_tab, 0)))
     return rrb.Blueprint(root, *_panels(P.SAMPLE), auto_layout=False, auto_views=False)

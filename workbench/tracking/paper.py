@@ -21,13 +21,32 @@ import rerun.blueprint as rrb
 from workbench.analysis.hysteresis import last_cycle
 from workbench.tracking import paths as P
 from workbench.tracking.blueprint import _fix_ids, _panels
+from workbench.tracking.frame import BACKGROUND, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking.recording import (BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR,
                                           UNSTABLE_ALPHA, _display_scale, _rgba, _strip, branch_strips,
-                                          log_plane_frame, plane_transform, save_atomically)
+                                          save_atomically)
 
 ROOT = "/paper"
-BOUNDS = rrb.VisualBounds2D(x_range=[-1.2, 1.2], y_range=[-1.5, 1.2])  # display y points down: the legend sits above +1
+
+
+def example_legend(ex: Any) -> list[tuple[str, Sequence[int]]]:
+    colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(ex.loops))]
+    return ([(f"H {b}", BRANCH_COLORS[b]) for b in ex.structure.branches]
+            + [(f"loop ω = {lp.omega:g}", c) for lp, c in zip(ex.loops, colors)])
+
+
+def model19_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
+    return [(f"H {b} (thin: unstable)", BRANCH_COLORS[b]) for b in r.structure.branches]
+
+
+def family_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
+    colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(r.family_values))]
+    return [("measured", MEASURED_COLOR)] + [(f"θ[{r.family_term}] = {v:g}", c) for v, c in zip(r.family_values, colors)]
+
+
+def _bounds(legend: Sequence[tuple[str, Sequence[int]]]) -> rrb.VisualBounds2D:
+    return frame_layout([n for n, _ in legend]).bounds()
 
 
 def _e(*parts: Any) -> str:
@@ -42,8 +61,7 @@ def log_example(rec: rr.RecordingStream, ex: Any) -> None:
     sy = _display_scale(ys[np.isfinite(ys)])
     rec.log(root, plane_transform(1.0, sy), static=True)
     colors = {lp.omega: CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i, lp in enumerate(ex.loops)}
-    legend = [(f"H {b}", BRANCH_COLORS[b]) for b in H.branches] + [(f"loop ω = {w:g}", c) for w, c in colors.items()]
-    log_plane_frame(rec, root, 1.0, sy, "x̄", "ȳ", legend)
+    log_plane_frame(rec, root, 1.0, sy, "x̄", "ȳ", example_legend(ex))
     for name, br in H.branches.items():
         strips = branch_strips(ex.x_grid, br.y, br.stable, True, clip=np.inf)
         rec.log(_e(ex.name, "H", name), rr.LineStrips2D(strips, colors=[_rgba(BRANCH_COLORS[name])] * len(strips),
@@ -60,8 +78,7 @@ def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
     root = _e("model_19", "H")
     sy = 1.2
     rec.log(root, plane_transform(1.0, sy), static=True)
-    log_plane_frame(rec, root, 1.0, sy, "v̄ (normalised)", "F̄ (normalised)",
-                    [(f"H {b} (thin: unstable)", BRANCH_COLORS[b]) for b in r.structure.branches])
+    log_plane_frame(rec, root, 1.0, sy, "v̄ (normalised)", "F̄ (normalised)", model19_legend(r))
     col = r.structure.input_names.index("x2")
     for name, br in r.structure.branches.items():
         g = br.points[:, col]
@@ -82,8 +99,7 @@ def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
     sx, sy2 = _display_scale(x[cyc]), _display_scale(np.concatenate([ds.output[cyc], np.ravel(r.family[:, cyc])]))
     rec.log(fam_root, plane_transform(sx, sy2), static=True)
     colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(r.family_values))]
-    legend = [("measured", MEASURED_COLOR)] + [(f"θ[{r.family_term}] = {v:g}", c) for v, c in zip(r.family_values, colors)]
-    log_plane_frame(rec, fam_root, sx, sy2, "x (normalised)", "F (normalised)", legend)
+    log_plane_frame(rec, fam_root, sx, sy2, "x (normalised)", "F (normalised)", family_legend(r))
     rec.log(_e("model_19", "family", "measured"),
             rr.LineStrips2D([_strip(x[cyc], ds.output[cyc])], colors=[_rgba(MEASURED_COLOR)], radii=[0.006 * sy2]),
             static=True)
@@ -92,14 +108,17 @@ def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
                 rr.LineStrips2D([_strip(x[cyc], y[cyc])], colors=[_rgba(c)], radii=[0.005 * sy2]), static=True)
 
 
-def paper_blueprint(examples: Sequence[Any], active_tab: int = 0) -> rrb.Blueprint:
+def paper_blueprint(examples: Sequence[Any], model19: Any = None, active_tab: int = 0) -> rrb.Blueprint:
     tabs = [rrb.Spatial2DView(origin="/", contents=[f"{_e(ex.name)}/**"], name=f"{ex.name.replace('_', ' ')}: H and loops",
-                              visual_bounds=BOUNDS, background=(24, 24, 28)) for ex in examples]
+                              visual_bounds=_bounds(example_legend(ex)), background=BACKGROUND) for ex in examples]
+    h_legend = model19_legend(model19) if model19 is not None else []
+    fam_legend = family_legend(model19) if model19 is not None and model19.family is not None else []
     tabs.append(rrb.Horizontal(
         rrb.Spatial2DView(origin="/", contents=[f"{_e('model_19', 'H')}/**"], name="model (19): H over v (E fixed)",
-                          visual_bounds=BOUNDS, background=(24, 24, 28)),
+                          visual_bounds=_bounds(h_legend), background=BACKGROUND),
         rrb.Spatial2DView(origin="/", contents=[f"{_e('model_19', 'family')}/**"],
-                          name="model (19): loop family (Fig. 9(b))", visual_bounds=BOUNDS, background=(24, 24, 28)),
+                          name="model (19): loop family (Fig. 9(b))", visual_bounds=_bounds(fam_legend),
+                          background=BACKGROUND),
         name="model (19)"))
     tabs.append(rrb.TextDocumentView(origin=_e("summary"), name="report"))
     return rrb.Blueprint(_fix_ids(rrb.Tabs(*tabs, name="bounding structures", active_tab=active_tab)),
@@ -118,7 +137,7 @@ def write_paper_recording(examples: Sequence[Any], model19: Any, bundle: Any, pa
         rec.log(_e("summary"), rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
 
     return save_atomically(Path(path), opts.application_id or APPLICATION_ID, "bounding-structure",
-                           paper_blueprint(examples), fill)
+                           paper_blueprint(examples, model19), fill)
 
 
 __all__ = ["write_paper_recording"]

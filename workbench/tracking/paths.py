@@ -3,10 +3,13 @@
 Per run (``recording.rrd``)::
 
     /data/<set>/input/<name>                 measured inputs (Scalars, physical units)
+    /data/<set>/aux/<name>                   recorded channels that are not model inputs (e.g. x, z)
     /data/<set>/output                       measured output F [N]
-    /pipelines/<name>/<set>/simulated        free-run simulation F [N]
-    /pipelines/<name>/<set>/error            measured − simulated [N]
-    /loops/<set>/<plane>/measured            x–y loop (LineStrips2D, normalised units), plane "F-x" or "F-v"
+    /pipelines/<name>/<set>/simulated        free-run simulation F [N], up to the divergence sample
+    /pipelines/<name>/<set>/error            measured − simulated [N], up to the divergence sample
+    /pipelines/<name>/<set>/{simulated,error}/diverged   one marker point where a free run diverged
+    /loops/<set>/<plane>/measured            x–y loop (LineStrips2D, normalised units), plane "<y>-<x>" for
+                                             each loop pair of the data ("F-x", "F-v" for the damper)
     /loops/<set>/<plane>/<name>              the pipeline's loop in the same plane
     /loops/<set>/<plane>/axes                axis lines (and /labels)
     /loops/<set>/<plane>/legend              coloured points naming the curves
@@ -25,8 +28,10 @@ Sweep (``sweep.rrd``)::
 
     /metrics/<metric>/<set>/<pipeline>/runs  one point per job against the swept parameter
     /metrics/<metric>/<set>/<pipeline>/mean  mean over seeds per setting
+    /metrics/<metric>/<set>/<pipeline>/diverged   diverged runs, drawn at the top of the axis
     /runs/<run id>/loops/<set>/<plane>/<pipeline>
-    /runs/<run id>/pipelines/<pipeline>/<set>/error
+    /runs/<run id>/pipelines/<pipeline>/<set>/error            (up to the divergence sample)
+    /runs/<run id>/pipelines/<pipeline>/<set>/error/diverged   the divergence marker
     /summary                                 sweep.md
 
 Every part that is not a fixed word is escaped with ``rr.escape_entity_path_part``
@@ -44,7 +49,7 @@ N_TERMS = "n_terms"        # size of a nested model in a selection
 EPOCH = "epoch"            # training epoch
 JOB = "job"                # job number of a multirun
 
-PLANES = ("F-x", "F-v")
+PLANES = ("F-x", "F-v")   # the damper's planes (others come from the data's loop pairs)
 MEASURED = "measured"
 AXES = "axes"
 LEGEND = "legend"
@@ -61,6 +66,10 @@ def data_input(set_name: str, name: str) -> str:
     return f"/data/{_p(set_name)}/input/{_p(name)}"
 
 
+def data_aux(set_name: str, name: str) -> str:
+    return f"/data/{_p(set_name)}/aux/{_p(name)}"
+
+
 def data_output(set_name: str) -> str:
     return f"/data/{_p(set_name)}/output"
 
@@ -75,6 +84,14 @@ def simulated(pipeline: str, set_name: str) -> str:
 
 def error(pipeline: str, set_name: str) -> str:
     return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/error"
+
+
+DIVERGED = "diverged"
+
+
+def diverged(series: str) -> str:
+    """The divergence marker of a series entity (``simulated``, ``error`` or a sweep's run error)."""
+    return f"{series}/{DIVERGED}"
 
 
 def loop_plane(set_name: str, plane: str) -> str:

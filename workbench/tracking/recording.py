@@ -12,6 +12,12 @@ Units: time series are in physical units (the scaled record times its scale,
 e.g. F in N); the x–y loops and the bounding structure are in the normalised
 units the models see (max-abs scaling, so both axes span about [-1, 1] and a
 2-D view shows them undistorted). The axis labels say what 1 means.
+
+What is plotted comes from the data (:mod:`workbench.tracking.channels`): a loop view
+per loop pair, a time-series view per input and recorded channel, units from
+``Dataset.units``. A diverged free run is logged up to its divergence sample and
+marked there; every time-series view has a fixed y range from the bounded runs
+(:mod:`workbench.tracking.ranges`), so one diverged run never squashes the others.
 """
 from __future__ import annotations
 
@@ -29,7 +35,11 @@ from workbench.experiment.results import Report
 from workbench.experiment.summary import summary_markdown
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking import blueprint as bp
+from workbench.tracking import channels as C
 from workbench.tracking import paths as P
+from workbench.tracking import ranges as R
+from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
+from workbench.tracking.tables import errors_markdown
 
 
 # Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
@@ -42,7 +52,6 @@ CLUSTER_PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (240, 228, 66),
                    (120, 240, 240))
 KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "cluster_bic": 3}
 MEASURED_COLOR = (235, 235, 235)
-AXES_COLOR = (120, 120, 120)
 UNSTABLE_ALPHA = 120
 BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}
 LOOP_RADIUS = 0.006
@@ -69,10 +78,11 @@ def _rgba(c: Sequence[int], a: int = 255) -> tuple[int, int, int, int]:
 
 # -- small helpers -------------------------------------------------------------------
 
-def _indexes(ds: Any) -> list[rr.TimeColumn]:
-    n = len(ds)
+def _indexes(ds: Any, n: int | None = None) -> list[rr.TimeColumn]:
+    """``sample`` and ``time`` columns of the first ``n`` samples of ``ds`` (all by default)."""
+    n = len(ds) if n is None else int(n)
     return [rr.TimeColumn(P.SAMPLE, sequence=np.arange(n, dtype=np.int64)),
-            rr.TimeColumn(P.TIME, duration=np.asarray(ds.t, dtype=np.float64) - float(ds.t[0]))]
+            rr.TimeColumn(P.TIME, duration=np.asarray(ds.t[:n], dtype=np.float64) - float(ds.t[0]))]
 
 
 def _series(rec: rr.RecordingStream, path: str, indexes: list, values: np.ndarray) -> None:
@@ -83,23 +93,30 @@ def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], 
     rec.log(path, rr.SeriesLines(colors=[_rgba(color)], names=[name], widths=[width]), static=True)
 
 
+def log_marker(rec: rr.RecordingStream, path: str, sample: int, value: float, name: str,
+               color: Sequence[int]) -> None:
+    """One cross at (``sample``, ``value``) named ``name`` in the legend (a divergence marker)."""
+    rec.log(path, rr.SeriesPoints(colors=[_rgba(color)], names=[name], markers=["cross"], marker_sizes=[9.0]),
+            static=True)
+    one = np.array([int(sample)], dtype=np.int64)
+    _series(rec, path, [rr.TimeColumn(P.SAMPLE, sequence=one)], np.array([value], dtype=np.float64))
+
+
 def _scale(report: Any, name: str) -> float:
-    try:
-        return float(report.data.scaling.scale(name))
-    except (AttributeError, KeyError):
-        return 1.0
+    return C.scale(report.data, name)
 
 
 def _unit(ds: Any, name: str) -> str:
-    u = (getattr(ds, "units", None) or {}).get(name)
-    return f" [{u}]" if u and u != "1" else ""
+    u = C.unit(ds, name)
+    return f" [{u}]" if u else ""
 
 
-def _loop_slice(ds: Any) -> slice:
-    """The last full cycle of the displacement (what ``loop_area`` measures), else the whole record."""
+def _loop_slice(ds: Any, channel: str | None = "x") -> slice:
+    """The last full cycle of ``channel`` (the first loop pair's x: what ``loop_area`` measures for the
+    damper), else the whole record."""
     from workbench.analysis.hysteresis import last_cycle
 
-    x = ds.aux.get("x") if getattr(ds, "aux", None) else None
+    x = ds.channels.get(channel) if channel else None
     if x is None:
         return slice(0, len(ds))
     try:
@@ -109,45 +126,12 @@ def _loop_slice(ds: Any) -> slice:
 
 
 def _display_scale(v: np.ndarray) -> float:
-    m = float(np.nanmax(np.abs(v))) if np.size(v) else 0.0
-    return m if np.isfinite(m) and m > 0 else 1.0
-
-
-def plane_transform(sx: float, sy: float) -> rr.Transform3D:
-    """Display transform of a 2-D plane: divide by the loop's extent (so it fills [-1, 1]²) and flip y
-    (rerun's 2-D space points y down). The logged values stay in the models' units."""
-    return rr.Transform3D(scale=[1.0 / sx, -1.0 / sy, 1.0])
-
-
-def log_plane_frame(rec: rr.RecordingStream, root: str, sx: float, sy: float, x_label: str, y_label: str,
-                    legend: Sequence[tuple[str, Sequence[int]]]) -> None:
-    """Axes through the origin, axis labels at their ends and a legend in the top-left corner, placed in
-    display coordinates (pre-multiplied by the plane's scale)."""
-    e = 1.1
-    rec.log(f"{root}/{P.AXES}", rr.LineStrips2D([[[-e * sx, 0.0], [e * sx, 0.0]], [[0.0, -e * sy], [0.0, e * sy]]],
-                                               colors=[_rgba(AXES_COLOR)] * 2, radii=[0.003 * sy] * 2,
-                                               draw_order=-10.0), static=True)
-    rec.log(f"{root}/{P.AXES}/labels", rr.Points2D([[0.88 * sx, -0.07 * sy], [0.3 * sx, 1.04 * sy]], radii=[0.0, 0.0],
-                                                   labels=[x_label, y_label], colors=[_rgba(AXES_COLOR)] * 2,
-                                                   show_labels=True), static=True)
-    if legend:
-        pos = [[-0.75 * sx, (1.22 - 0.085 * i) * sy] for i in range(len(legend))]
-        rec.log(f"{root}/{P.LEGEND}", rr.Points2D(pos, radii=[0.018 * sy] * len(legend),
-                                                  colors=[_rgba(c) for _, c in legend],
-                                                  labels=[n for n, _ in legend], show_labels=True,
-                                                  draw_order=20.0), static=True)
+    return C.finite_extent(v)
 
 
 def _axis_label(name: str, ds: Any, scale: float) -> str:
-    u = (getattr(ds, "units", None) or {}).get(name, "")
-    return f"{name} (1 = {scale:.4g} {u})" if u and u != "1" else name
-
-
-def _loop_xy(ds: Any, plane: str, velocity: str) -> np.ndarray | None:
-    """The abscissa of a loop plane: displacement for F-x, the velocity input for F-v."""
-    if plane == "F-x":
-        return ds.aux.get("x") if getattr(ds, "aux", None) else None
-    return ds.inputs.get(velocity)
+    u = C.unit(ds, name)
+    return f"{name} (1 = {scale:.4g} {u})" if u else f"{name} (normalised)"
 
 
 def _strip(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -179,19 +163,84 @@ def branch_strips(g: np.ndarray, y: np.ndarray, stable: np.ndarray, want_stable:
     return out
 
 
+# -- what the views show (computed before logging: the blueprint needs it) ------------
+
+def shown(report: Any, set_name: str) -> tuple[list[str], list[str]]:
+    """(pipelines with a bounded free run on ``set_name``, pipelines whose free run diverged there)."""
+    ok, div = [], []
+    for p, r in report.runs.items():
+        sr = r.sets.get(set_name)
+        if sr is not None:
+            (div if sr.simulation.diverged else ok).append(p)
+    return ok, div
+
+
+def diverged_name(pipe: str, sr: Any) -> str:
+    return f"{pipe}: diverged at sample {sr.simulation.diverged_at}"
+
+
+def series_ranges(report: Any) -> dict[str, tuple[float, float]]:
+    """Fixed y ranges of the time-series views, from the measured output and the *bounded* free runs
+    only (physical units): ``"<set>/output"`` and ``"<set>/error"``."""
+    out: dict[str, tuple[float, float]] = {}
+    for s, ds in report.data.validation.items():
+        k = _scale(report, ds.output_name)
+        ok, _ = shown(report, s)
+        sims = [np.asarray(report.runs[p].sets[s].simulation.y) * k for p in ok]
+        out[f"{s}/output"] = R.data_range([ds.output * k, *sims])
+        errs = [(ds.output - np.asarray(report.runs[p].sets[s].simulation.y)) * k for p in ok]
+        if not errs:  # nothing bounded: the spread of the measured output around its mean
+            errs = [(ds.output - ds.output.mean()) * k]
+        out[f"{s}/error"] = R.data_range(errs)
+    return out
+
+
+def selection_ranges(report: Any) -> dict[str, tuple[float, float]]:
+    """``"selection/<pipeline>"``: the information-criterion curve's range (finite values)."""
+    out = {}
+    for p, r in report.runs.items():
+        sel = r.fitted.steps.selection if r.fitted is not None else None
+        if sel is not None:
+            out[f"selection/{p}"] = R.data_range([np.asarray(sel.criteria[sel.criterion], dtype=float)])
+    return out
+
+
+def plane_legend(report: Any, set_name: str, x: str, y: str,
+                 colors: Mapping[str, Sequence[int]]) -> list[tuple[str, Sequence[int]]]:
+    """Legend of a loop plane: measured, then each pipeline with a curve in it (only planes whose y is the
+    output show the pipelines), then the diverged ones (no curve; named with the divergence sample)."""
+    legend: list[tuple[str, Sequence[int]]] = [("measured", MEASURED_COLOR)]
+    ds = report.data.validation[set_name]
+    if y != ds.output_name:
+        return legend
+    ok, div = shown(report, set_name)
+    legend += [(p, colors[p]) for p in ok]
+    legend += [(f"{diverged_name(p, report.runs[p].sets[set_name])} (no loop)", AXES_COLOR) for p in div]
+    return legend
+
+
+def equilibria_legend(pipe: str, eq: Any, colors: Mapping[str, Sequence[int]]) -> list[tuple[str, Sequence[int]]]:
+    legend = [("measured loop", MEASURED_COLOR), (f"{pipe} loop", colors[pipe])]
+    return legend + [(f"H {b} (thin: unstable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in eq.grid.branches]
+
+
 # -- one function per subtree --------------------------------------------------------
 
 def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
-    """Legend names and colours of every series, static, once."""
+    """Legend names and colours of every series, static, once. Names lead with the pipeline."""
     for set_name, ds in report.data.validation.items():
         for k, name in enumerate(ds.input_names):
             _style(rec, P.data_input(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 4) % len(PALETTE)])
+        for k, name in enumerate(ds.aux):
+            _style(rec, P.data_aux(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 1) % len(PALETTE)])
         _style(rec, P.data_output(set_name), f"measured {ds.output_name}{_unit(ds, ds.output_name)}", MEASURED_COLOR, 2.0)
         for pipe, run in report.runs.items():
-            if set_name not in run.sets:
+            sr = run.sets.get(set_name)
+            if sr is None:
                 continue
-            _style(rec, P.simulated(pipe, set_name), f"{pipe} (free run)", colors[pipe])
-            _style(rec, P.error(pipe, set_name), f"{pipe} error", colors[pipe])
+            note = f" (until sample {sr.simulation.diverged_at})" if sr.simulation.diverged else ""
+            _style(rec, P.simulated(pipe, set_name), f"{pipe} free run{note}", colors[pipe])
+            _style(rec, P.error(pipe, set_name), f"{pipe} error{note}", colors[pipe])
 
 
 def log_data(rec: rr.RecordingStream, report: Any) -> None:
@@ -199,57 +248,72 @@ def log_data(rec: rr.RecordingStream, report: Any) -> None:
         idx = _indexes(ds)
         for name in ds.input_names:
             _series(rec, P.data_input(set_name, name), idx, ds.inputs[name] * _scale(report, name))
+        for name, v in ds.aux.items():
+            _series(rec, P.data_aux(set_name, name), idx, v * _scale(report, name))
         _series(rec, P.data_output(set_name), idx, ds.output * _scale(report, ds.output_name))
 
 
-def log_pipelines(rec: rr.RecordingStream, report: Any) -> None:
+def log_pipelines(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]],
+                  ranges: Mapping[str, tuple[float, float]]) -> None:
+    """Free run and error of every pipeline; a diverged run only up to its divergence sample, with a
+    cross at that sample (clipped into the view's range) named ``"<pipe>: diverged at sample k"``."""
     for pipe, run in report.runs.items():
         for set_name, sr in run.sets.items():
             ds = report.data.validation[set_name]
             s = _scale(report, ds.output_name)
-            idx = _indexes(ds)
-            y = np.asarray(sr.simulation.y, dtype=np.float64)
-            _series(rec, P.simulated(pipe, set_name), idx, y * s)
-            _series(rec, P.error(pipe, set_name), idx, (ds.output - y) * s)
+            sim = sr.simulation
+            y = R.until_divergence(np.asarray(sim.y, dtype=np.float64), sim.diverged_at if sim.diverged else None)
+            n = y.size
+            idx = _indexes(ds, n)
+            sim_v, err_v = y * s, (ds.output[:n] - y) * s
+            if n:
+                _series(rec, P.simulated(pipe, set_name), idx, sim_v)
+                _series(rec, P.error(pipe, set_name), idx, err_v)
+            if sim.diverged:
+                name = diverged_name(pipe, sr)
+                for path, v, key in ((P.simulated(pipe, set_name), sim_v, "output"),
+                                     (P.error(pipe, set_name), err_v, "error")):
+                    lo, hi = ranges[f"{set_name}/{key}"]
+                    log_marker(rec, P.diverged(path), n, R.marker_value(R.last_finite(v), lo, hi), name,
+                               colors[pipe])
 
 
-def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]], velocity: str = "v") -> None:
-    """Static x–y loops over the last full cycle: measured and every pipeline's free run, per plane."""
-    F = None
+def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
+    """Static x–y loops over the last full cycle, per loop pair of the data: measured and (where the
+    plane's y is the output) every bounded pipeline's free run."""
+    pairs = C.loop_pairs(report.data)
+    cyc_ch = C.cycle_channel(report.data)
     for set_name, ds in report.data.validation.items():
-        cyc = _loop_slice(ds)
-        F = ds.output_name
-        sy = _display_scale(ds.output[cyc])
-        y_label = _axis_label(F, ds, sy * _scale(report, F))
-        for plane in P.PLANES:
-            xs = _loop_xy(ds, plane, velocity)
-            if xs is None:
+        cyc = _loop_slice(ds, cyc_ch)
+        chans = ds.channels
+        for x, y in pairs:
+            if x not in chans or y not in chans:
                 continue
-            xname = "x" if plane == "F-x" else velocity
-            sx = _display_scale(xs[cyc])
+            xs, ys = chans[x], chans[y]
+            sx, sy = _display_scale(xs[cyc]), _display_scale(ys[cyc])
+            plane = C.plane_name(x, y)
             root = P.loop_plane(set_name, plane)
-            shown = [(p, r.sets[set_name]) for p, r in report.runs.items()
-                     if set_name in r.sets and not r.sets[set_name].simulation.diverged]
-            legend = [("measured", MEASURED_COLOR)] + [(p, colors[p]) for p, _ in shown]
-            legend += [(f"{p} (diverged)", AXES_COLOR) for p, r in report.runs.items()
-                       if set_name in r.sets and r.sets[set_name].simulation.diverged]
             rec.log(root, plane_transform(sx, sy), static=True)
-            log_plane_frame(rec, root, sx, sy, _axis_label(xname, ds, sx * _scale(report, xname)), y_label, legend)
+            log_plane_frame(rec, root, sx, sy, _axis_label(x, ds, sx * _scale(report, x)),
+                            _axis_label(y, ds, sy * _scale(report, y)), plane_legend(report, set_name, x, y, colors))
             rec.log(P.loop(set_name, plane, P.MEASURED),
-                    rr.LineStrips2D([_strip(xs[cyc], ds.output[cyc])], colors=[_rgba(MEASURED_COLOR)],
+                    rr.LineStrips2D([_strip(xs[cyc], ys[cyc])], colors=[_rgba(MEASURED_COLOR)],
                                     radii=[LOOP_RADIUS * 1.6 * sy], draw_order=1.0), static=True)
-            for pipe, sr in shown:
+            if y != ds.output_name:
+                continue
+            for pipe in shown(report, set_name)[0]:
+                yhat = np.asarray(report.runs[pipe].sets[set_name].simulation.y)
                 rec.log(P.loop(set_name, plane, pipe),
-                        rr.LineStrips2D([_strip(xs[cyc], np.asarray(sr.simulation.y)[cyc])],
+                        rr.LineStrips2D([_strip(xs[cyc], yhat[cyc])],
                                         colors=[_rgba(colors[pipe])], radii=[LOOP_RADIUS * sy], draw_order=2.0),
                         static=True)
 
 
-def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]],
-                   velocity: str = "v") -> None:
-    """H per pipeline in the v–F plane: each branch in its colour (loading red, unloading violet), stable
-    parts thick, unstable parts thin and faded; displayed at the scale of the loop set's F–v loop so the
-    loops of ``/loops/<loop set>/F-v`` overlay it."""
+def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
+    """H per pipeline in the (grid input)–output plane: each branch in its colour (loading red, unloading
+    violet), stable parts thick, unstable parts thin and faded; displayed at the scale of the loop set's
+    loop in the same plane so the loops of ``/loops/<loop set>/<plane>`` overlay it."""
+    cyc_ch = C.cycle_channel(report.data)
     for pipe, run in report.runs.items():
         eq = run.equilibria
         if eq is None:
@@ -260,16 +324,15 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
         root = P.equilibria_root(pipe)
         sx = sy = 1.0
         if ds is not None:
-            cyc = _loop_slice(ds)
-            xs = ds.inputs.get(eq.grid_input)
+            cyc = _loop_slice(ds, cyc_ch)
+            xs = ds.channels.get(eq.grid_input)
             sx = _display_scale(xs[cyc]) if xs is not None else 1.0
             sy = _display_scale(ds.output[cyc])
         rec.log(root, plane_transform(sx, sy), static=True)
-        legend = [("measured loop", MEASURED_COLOR), (f"{pipe} loop", colors[pipe])]
-        legend += [(f"H {b} (thin: unstable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in grid.branches]
         if ds is not None:
             log_plane_frame(rec, root, sx, sy, _axis_label(eq.grid_input, ds, sx * _scale(report, eq.grid_input)),
-                            _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)), legend)
+                            _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)),
+                            equilibria_legend(pipe, eq, colors))
         for bname, br in grid.branches.items():
             g = np.asarray(br.points[:, col], float)
             base = BRANCH_COLORS.get(bname, AXES_COLOR)
@@ -362,10 +425,10 @@ def model_markdown(run: Any) -> str:
 
 
 def recorded_summary(report: Any) -> str:
-    """The comparison table without its wall-clock column: the same run must give the same recording
-    (``rerun rrd compare``); timings stay in ``summary.json``."""
-
-    return summary_markdown(report.summary, timings=False) + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
+    """The comparison table without its wall-clock column (the same run must give the same recording,
+    ``rerun rrd compare``; timings stay in ``summary.json``), then the free-run errors in physical units."""
+    return (summary_markdown(report.summary, timings=False) + "\n" + errors_markdown(report)
+            + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n")
 
 
 def log_documents(rec: rr.RecordingStream, report: Any) -> None:
@@ -375,6 +438,24 @@ def log_documents(rec: rr.RecordingStream, report: Any) -> None:
 
 
 # -- entry point ---------------------------------------------------------------------
+
+def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[str, tuple[bp.PlaneView, ...]]:
+    """Per set, the loop views in loop-pair order (plane, title, whose curves, frame bounds)."""
+    out: dict[str, tuple[bp.PlaneView, ...]] = {}
+    pairs = C.loop_pairs(report.data)
+    for s, ds in report.data.validation.items():
+        ok, _ = shown(report, s)
+        views = []
+        for x, y in pairs:
+            if x not in ds.channels or y not in ds.channels:
+                continue
+            legend = plane_legend(report, s, x, y, colors)
+            views.append(bp.PlaneView(plane=C.plane_name(x, y), title=f"{s}: {y}–{x} loop (last cycle)",
+                                      curves=tuple(ok) if y == ds.output_name else (),
+                                      bounds=bp.bounds_of(frame_layout([n for n, _ in legend]))))
+        out[s] = tuple(views)
+    return out
+
 
 def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     runs = report.runs
@@ -387,6 +468,23 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     selection = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.selection is not None]
     clusters = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.evolution is not None]
     training = [n for n, r in runs.items() if r.fitted is not None and r.fitted.loss_history_]
+    colors = pipeline_colors(runs)
+    data = report.data
+    channels: dict[str, tuple[tuple[str, str], ...]] = {}
+    diverged: dict[str, tuple[str, ...]] = {}
+    units: dict[str, str] = {}
+    eq_planes: dict[str, str] = {}
+    eq_bounds: dict[str, tuple[float, float, float, float]] = {}
+    if data is not None:
+        for s, ds in data.validation.items():
+            channels[s] = tuple((P.data_input(s, k), C.with_unit(ds, k)) for k in ds.inputs) + \
+                tuple((P.data_aux(s, k), C.with_unit(ds, k) + " (recorded, not a model input)") for k in ds.aux)
+            diverged[s] = tuple(shown(report, s)[1])
+            units[s] = C.with_unit(ds, ds.output_name)
+        for n, r in runs.items():
+            if r.equilibria is not None:
+                eq_planes[n] = C.plane_name(r.equilibria.grid_input, data.identification.output_name)
+                eq_bounds[n] = bp.bounds_of(frame_layout([t for t, _ in equilibria_legend(n, r.equilibria, colors)]))
     return bp.RunLayout(
         pipelines=tuple(runs), sets=tuple(sets),
         ok={n: tuple(r.sets) for n, r in runs.items()},
@@ -397,22 +495,26 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         training=tuple(training) if options.log_training else (),
         loops=options.log_loops,
         data=options.log_data,
+        planes=_plane_views(report, colors) if data is not None else {},
+        ranges={**(series_ranges(report) if data is not None else {}), **selection_ranges(report)},
+        diverged=diverged, channels=channels, output_label=units,
+        equilibria_planes=eq_planes, equilibria_bounds=eq_bounds,
     )
 
 
-def record(rec: rr.RecordingStream, report: Report, options: TrackingOptions) -> None:
+def record(rec: rr.RecordingStream, report: Report, options: TrackingOptions,
+           ranges: Mapping[str, tuple[float, float]] | None = None) -> None:
     """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
     colors = pipeline_colors(report.runs)
-    velocity = report.analysis.velocity_input
     if report.data is not None:
         log_styles(rec, report, colors)
         if options.log_data:
             log_data(rec, report)
-        log_pipelines(rec, report)
+        log_pipelines(rec, report, colors, series_ranges(report) if ranges is None else ranges)
         if options.log_loops:
-            log_loops(rec, report, colors, velocity)
+            log_loops(rec, report, colors)
         if options.log_equilibria:
-            log_equilibria(rec, report, colors, velocity)
+            log_equilibria(rec, report, colors)
     for pipe, run in report.runs.items():
         if run.fitted is None:
             continue
@@ -443,10 +545,12 @@ def save_atomically(path: Path, application_id: str, recording_id: str, blueprin
     return path
 
 
-def write_recording(report: Report, path: str | os.PathLike[str], options: TrackingOptions | None = None) -> Path:
-    """Write ``report`` as a rerun recording at ``path`` (atomically) and return the path."""
+def write_recording(report: Report, path: str | os.PathLike[str], options: TrackingOptions | None = None,
+                    active_tab: int | str | None = None) -> Path:
+    """Write ``report`` as a rerun recording at ``path`` (atomically) and return the path.
+    ``active_tab`` (index or tab name) picks the tab the viewer opens on (default: the loop set)."""
     opts = options or TrackingOptions()
     layout = _layout(report, opts)
-    blueprint = bp.run_blueprint(layout)
+    blueprint = bp.run_blueprint(layout, active_tab=active_tab)
     return save_atomically(Path(path), opts.application_id or APPLICATION_ID, str(report.run_id),
-                           blueprint, lambda rec: record(rec, report, opts))
+                           blueprint, lambda rec: record(rec, report, opts, layout.ranges or None))

@@ -5,11 +5,14 @@ One recording in which the runs of a multirun are compared:
 - ``/metrics/<metric>/<set>/<pipeline>/{runs,mean}``: each job's metric (from its
   ``summary.json``, via ``table.long_format()``) against the swept parameter, one
   point per job, and the mean over seeds per setting as a line;
-- ``/runs/<run id>/loops/<set>/F-x/<pipeline>`` (and ``measured``) and
-  ``/runs/<run id>/pipelines/<pipeline>/<set>/error``: every run's loops and
-  errors, read back from the job's own ``recording.rrd`` with
-  :class:`rerun.chunk.RrdReader` and re-logged with a colour per run and the run
-  id (plus its swept values) in the legend, so they overlay in one view.
+- ``/runs/<run id>/loops/<set>/<plane>/<pipeline>`` (and ``measured``; the set's
+  first loop plane, F–x for the damper) and ``/runs/<run id>/pipelines/<pipeline>/<set>/error``:
+  every run's loops and errors, read back from the job's own ``recording.rrd`` with
+  :class:`rerun.chunk.RrdReader` and re-logged with a colour per run, labelled by
+  its swept values (the run id is in the entity path and the summary's run table),
+  so they overlay in one view. A diverged run's error stops at its divergence sample
+  (``diverged_at`` of the job's summary) and is marked there; each view's y range
+  comes from the bounded runs.
 
 Reading the job recordings back (rather than re-simulating from ``models/*.json``)
 costs no model code, needs nothing but the files the jobs wrote, and shows exactly
@@ -30,9 +33,12 @@ from rerun.chunk import RrdReader
 from workbench.experiment.sweep import SEED_KEYS, aggregate, to_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
+from workbench.tracking import ranges as R
+from workbench.tracking.frame import frame_layout
 from workbench.tracking.options import APPLICATION_ID
-from workbench.tracking.recording import (CLUSTER_PALETTE, MEASURED_COLOR, _rgba,
+from workbench.tracking.recording import (CLUSTER_PALETTE, MEASURED_COLOR, _rgba, log_marker,
                                           pipeline_colors, save_atomically)
+from workbench.tracking.tables import runs_markdown
 
 SWEEP_METRICS = ("rrse", "one_step_rrse")
 RECORDING = "recording.rrd"
@@ -41,7 +47,8 @@ RECORDING = "recording.rrd"
 # -- reading a job's recording back ------------------------------------------------
 
 class JobRecording:
-    """The loops and errors of one job's ``recording.rrd`` (static strips, sample-indexed errors)."""
+    """The loops and errors of one job's ``recording.rrd`` (static strips, sample-indexed errors), the
+    loop planes per set in the order the job logged them, and the output's unit label per set."""
 
     def __init__(self, path: Path):
         self.path = Path(path)
@@ -49,12 +56,15 @@ class JobRecording:
         self.series: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.transforms: dict[str, list[float]] = {}
         self.frame_chunks: list[Any] = []
+        self.planes: dict[str, list[str]] = {}
+        self.output_names: dict[str, str] = {}
         store = RrdReader(self.path).store()
         for chunk in store.stream().filter(content=["/loops/**", "/pipelines/**"]):
             ent = chunk.entity_path
             rb = chunk.to_record_batch()
             names = rb.schema.names
-            if "LineStrips2D:strips" in names and ent.count("/") == 4 and not ent.endswith(f"/{P.AXES}"):
+            parts = ent.strip("/").split("/")
+            if "LineStrips2D:strips" in names and len(parts) == 4 and parts[-1] not in (P.AXES, P.LEGEND):
                 strips = rb.column("LineStrips2D:strips").to_pylist()[-1]
                 if strips:
                     self.strips[ent] = np.asarray(strips[0], dtype=np.float32)
@@ -67,8 +77,15 @@ class JobRecording:
                 self.series[ent] = (k, v)
             elif "Transform3D:scale" in names:
                 self.transforms[ent] = list(rb.column("Transform3D:scale").to_pylist()[-1][0])
-            if f"/{P.AXES}" in ent:
+                if parts[0] == "loops" and len(parts) == 3:
+                    self.planes.setdefault(parts[1], []).append(parts[2])
+            if len(parts) >= 4 and parts[0] == "loops" and parts[3] == P.AXES:
                 self.frame_chunks.append(chunk)
+        for chunk in store.stream().filter(content="/data/**", is_static=True):
+            rb = chunk.to_record_batch()
+            if chunk.entity_path.endswith("/output") and "SeriesLines:names" in rb.schema.names:
+                self.output_names[chunk.entity_path.strip("/").split("/")[1]] = rb.column(
+                    "SeriesLines:names").to_pylist()[-1][0]
         for ent, (k, v) in list(self.series.items()):
             order = np.argsort(k, kind="stable")
             self.series[ent] = (k[order], v[order])
@@ -78,6 +95,12 @@ class JobRecording:
 
     def error(self, pipeline: str, set_name: str) -> tuple[np.ndarray, np.ndarray] | None:
         return self.series.get(P.error(pipeline, set_name))
+
+    def unit(self, set_name: str) -> str:
+        """``" [N]"`` from the measured output's legend name ``"measured F [N]"`` ("" when unknown)."""
+        name = self.output_names.get(rr.escape_entity_path_part(set_name), self.output_names.get(set_name, ""))
+        i = name.rfind(" [")
+        return name[i:] if i >= 0 and name.endswith("]") else ""
 
 
 # -- the swept parameter as a timeline ---------------------------------------------
@@ -93,9 +116,11 @@ def _as_float(v: Any) -> float | None:
 def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
     """(timeline name, label, job -> integer position) for the first swept key that is not the seed.
 
-    Integer values are used as they are; decimals are multiplied by the smallest power of ten that makes
-    them integers (the timeline name says so, e.g. ``data.output_noise ×100``); anything else becomes the
-    index of the sorted distinct values. Without a swept key: the job number.
+    A positive parameter spanning two decades or more is placed at round(100·log10(value)) (the label
+    says ``log10(key) ×100``); other integer values are used as they are; decimals are multiplied by
+    the smallest power of ten that makes them integers and spreads them over at least 10 steps (the
+    label says so, e.g. ``data.output_noise ×100``); anything else becomes the index of the sorted
+    distinct values. Without a swept key: the job number.
     """
 
     keys = [k for k in table.swept if k not in SEED_KEYS]
@@ -105,11 +130,15 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
     raw = {r.job: r.overrides.get(key) for r in table.rows}
     nums = {j: _as_float(v) for j, v in raw.items()}
     if all(v is not None for v in nums.values()):
+        if R.spans_decades(nums.values()):
+            name = f"log10({key}) ×100"
+            return name, name, {j: int(round(100 * math.log10(v))) for j, v in nums.items()}
         for d in range(0, 7):
             f = 10 ** d
             ints = [round(v * f) for v in nums.values()]
-            if all(abs(v * f - round(v * f)) < 1e-9 for v in nums.values()) and (max(ints) - min(ints) >= 10 or d == 6
-                                                                                  or all(float(v).is_integer() for v in nums.values()) and d == 0):
+            exact = all(abs(v * f - round(v * f)) < 1e-9 for v in nums.values())
+            if exact and (max(ints) - min(ints) >= 10 or d == 6 or (d == 0 and all(float(v).is_integer()
+                                                                                     for v in nums.values()))):
                 name = key if d == 0 else f"{key} ×{f}"
                 return name, name, {j: int(round(v * f)) for j, v in nums.items()}
     distinct = sorted({str(v) for v in raw.values()})
@@ -119,100 +148,217 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
 
 
 def run_label(row: Any, swept: Sequence[str]) -> str:
+    """What tells a run apart: its swept values (``output_noise=0.05, seed=1``); ``job N`` when nothing
+    is swept. The run id is not in it (it is in the entity path and the summary's run table)."""
     vals = ", ".join(f"{k.split('.')[-1]}={row.overrides.get(k)}" for k in swept if k in row.overrides)
-    return f"{row.run_id} ({vals})" if vals else row.run_id
+    return vals or f"job {row.job}"
+
+
+def _diverged_at(row: Any, pipeline: str, set_name: str) -> int | None:
+    v = ((((row.summary or {}).get("pipelines") or {}).get(pipeline) or {}).get("validation") or {}).get(set_name) or {}
+    return int(v["diverged_at"]) if v.get("diverged") and v.get("diverged_at") is not None else None
 
 
 # -- logging -----------------------------------------------------------------------
 
+def metric_values(table: Any, metrics: Sequence[str], xs: Mapping[str, int]) -> dict[tuple[str, str, str], dict]:
+    """Per (metric, set, pipeline): ``points`` [(x, job, value)] of the bounded runs and ``diverged``
+    [(x, job)]."""
+    out: dict[tuple[str, str, str], dict] = {}
+    for r in table.long_format(metrics):
+        if r["status"] != "ok":
+            continue
+        for m in metrics:
+            d = out.setdefault((m, r["set"], r["pipeline"]), {"points": [], "diverged": []})
+            job = int(r["job"]) if str(r["job"]).isdigit() else 0
+            if r.get("diverged"):
+                d["diverged"].append((xs[r["job"]], job))
+            elif r.get(m) is not None and math.isfinite(float(r[m])):
+                d["points"].append((xs[r["job"]], job, float(r[m])))
+    for d in out.values():
+        d["points"].sort()
+        d["diverged"].sort()
+    return out
+
+
+def metric_scales(values: Mapping[tuple[str, str, str], dict], metrics: Sequence[str]) -> dict[str, bool]:
+    """Per metric: log10 display when its bounded values span 1.5 decades or more (over every set)."""
+    return {m: R.spans_decades([p[2] for (mm, _, _), d in values.items() if mm == m for p in d["points"]], 1.5)
+            for m in metrics}
+
+
 def log_metrics(rec: rr.RecordingStream, table: Any, metrics: Sequence[str], timeline: str,
-                xs: Mapping[str, int], colors: Mapping[str, Sequence[int]]) -> None:
-    recs = [r for r in table.long_format(metrics) if r["status"] == "ok" and not r.get("diverged")]
+                xs: Mapping[str, int], colors: Mapping[str, Sequence[int]],
+                values: Mapping[tuple[str, str, str], dict], logs: Mapping[str, bool],
+                ranges: Mapping[str, tuple[float, float]]) -> dict[str, int]:
+    """Each job's metric against the swept parameter (points), the mean over seeds (a line, only where a
+    setting has several runs), diverged runs as crosses at the top of the axis. Returns the number of
+    legend entries per ``"<metric>/<set>"``."""
+    rows: dict[str, int] = {}
+    for m in metrics:
+        tf = (lambda v: np.log10(v)) if logs[m] else (lambda v: v)
+        for s in table.sets:
+            n = 0
+            for p in table.pipelines:
+                d = values.get((m, s, p))
+                if d is None:
+                    continue
+                pts, c = d["points"], colors[p]
+                several = len({t[0] for t in pts}) < len(pts)
+                if pts:
+                    x = np.array([t[0] for t in pts], dtype=np.int64)
+                    path = P.metric(m, s, p, "runs")
+                    rec.log(path, rr.SeriesPoints(colors=[_rgba(c)], names=[f"{p}: each run" if several else p],
+                                                  marker_sizes=[4.0]), static=True)
+                    # also on `sample` (the x value), so the view shows without switching timelines
+                    rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=x), rr.TimeColumn(P.SAMPLE, sequence=x),
+                                                    rr.TimeColumn(P.JOB, sequence=np.array([t[1] for t in pts], np.int64))],
+                                     columns=rr.Scalars.columns(scalars=tf(np.array([t[2] for t in pts]))))
+                    ux = np.unique(x)
+                    mean = np.array([np.mean([t[2] for t in pts if t[0] == u]) for u in ux])
+                    path = P.metric(m, s, p, "mean")
+                    rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{p}: mean over seeds"] if several else [p],
+                                                 widths=[2.0 if several else 1.2]), static=True)
+                    rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=ux), rr.TimeColumn(P.SAMPLE, sequence=ux)],
+                                     columns=rr.Scalars.columns(scalars=tf(mean)))
+                    n += 2
+                if d["diverged"]:
+                    dx = np.array(sorted({t[0] for t in d["diverged"]}), dtype=np.int64)
+                    top = ranges[f"{m}/{s}"][1]
+                    path = P.metric(m, s, p, P.DIVERGED)
+                    rec.log(path, rr.SeriesPoints(colors=[_rgba(c)], names=[f"{p}: diverged ({len(d['diverged'])} "
+                                                                            f"run{'s' if len(d['diverged']) > 1 else ''})"],
+                                                  markers=["cross"], marker_sizes=[9.0]), static=True)
+                    rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=dx), rr.TimeColumn(P.SAMPLE, sequence=dx)],
+                                     columns=rr.Scalars.columns(scalars=np.full(dx.size, top)))
+                    n += 1
+            rows[f"{m}/{s}"] = n
+    return rows
+
+
+def metric_ranges(table: Any, metrics: Sequence[str], values: Mapping[tuple[str, str, str], dict],
+                  logs: Mapping[str, bool]) -> dict[str, tuple[float, float]]:
+    """Fixed y range per ``"<metric>/<set>"`` from the bounded runs (log10 where ``logs`` says)."""
+    out = {}
     for m in metrics:
         for s in table.sets:
-            for p in table.pipelines:
-                pts = sorted((xs[r["job"]], int(r["job"]) if str(r["job"]).isdigit() else 0, float(r[m]))
-                             for r in recs if r["pipeline"] == p and r["set"] == s and r.get(m) is not None)
-                if not pts:
+            v = np.array([t[2] for p in table.pipelines for t in (values.get((m, s, p)) or {"points": []})["points"]])
+            if logs[m]:
+                v = np.log10(v[v > 0])
+            lo, hi = R.data_range([v], pad=0.08, fallback=(0.0, 1.0))
+            if not logs[m] and v.size and 0.0 <= float(v.min()) < 0.5 * float(v.max()):
+                lo = 0.0  # a non-negative error that varies a lot: from 0
+            out[f"{m}/{s}"] = (lo, hi)
+    return out
+
+
+def error_ranges(table: Any, jobs: Mapping[str, JobRecording]) -> dict[str, tuple[float, float]]:
+    """Fixed y range per ``"error/<set>/<pipeline>"`` from the bounded runs' errors (all runs'
+    values before their divergence when none stayed bounded)."""
+    out = {}
+    for s in table.sets:
+        for p in table.pipelines:
+            bounded, before = [], []
+            for row in table.rows:
+                jr = jobs.get(row.job)
+                e = jr.error(p, s) if jr is not None else None
+                if e is None:
                     continue
-                c = colors[p]
-                path = P.metric(m, s, p, "runs")
-                rec.log(path, rr.SeriesPoints(colors=[_rgba(c)], names=[f"{p} (each run)"], marker_sizes=[4.0]),
-                        static=True)
-                x = np.array([t[0] for t in pts], dtype=np.int64)
-                # also on `sample` (the x value), so the view shows without switching timelines
-                rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=x), rr.TimeColumn(P.SAMPLE, sequence=x),
-                                                rr.TimeColumn(P.JOB, sequence=np.array([t[1] for t in pts], np.int64))],
-                                 columns=rr.Scalars.columns(scalars=np.array([t[2] for t in pts])))
-                ux = np.unique(x)
-                mean = np.array([np.mean([t[2] for t in pts if t[0] == u]) for u in ux])
-                path = P.metric(m, s, p, "mean")
-                rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{p} mean over seeds"], widths=[2.0]),
-                        static=True)
-                rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=ux), rr.TimeColumn(P.SAMPLE, sequence=ux)],
-                                 columns=rr.Scalars.columns(scalars=mean))
+                k = _diverged_at(row, p, s)
+                (before if k is not None else bounded).append(R.until_divergence(e[1], k))
+            if not bounded and before:  # every run diverged: the middle 90 % of what they did before
+                v = np.concatenate(before)
+                v = v[np.isfinite(v)]
+                bounded = [np.percentile(v, [5, 95])] if v.size else []
+            out[f"error/{s}/{p}"] = R.data_range(bounded)
+    return out
 
 
 def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecording], labels: Mapping[str, str],
-             run_colors: Mapping[str, Sequence[int]]) -> None:
+             run_colors: Mapping[str, Sequence[int]], planes: Mapping[str, str],
+             ranges: Mapping[str, tuple[float, float]]) -> tuple[dict[str, tuple[str, ...]], dict[str, Any]]:
+    """Every run's loops (in the set's first plane) and free-run errors, each diverged run's error up to
+    its divergence sample with a cross there. Returns (``"<set>/<pipeline>"`` -> diverged run ids,
+    set -> frame of the loop view)."""
     frame_done: set[str] = set()
+    diverged: dict[str, list[str]] = {}
     for row in table.rows:
         jr = jobs.get(row.job)
         if jr is None:
             continue
         rid, c = row.run_id, run_colors[row.run_id]
         for s in table.sets:
-            plane = "F-x"
-            root_src = P.loop_plane(s, plane)
-            if s not in frame_done and root_src in jr.transforms:
+            plane = planes.get(s)
+            root_src = P.loop_plane(s, plane) if plane else None
+            if plane and s not in frame_done and root_src in jr.transforms:
                 # the first run's display frame (scale, axes) for every run's loops of this set
                 rec.log(root_src, rr.Transform3D(scale=jr.transforms[root_src]), static=True)
                 rr.send_chunks([ch for ch in jr.frame_chunks if ch.entity_path.startswith(root_src + "/")],
                                recording=rec)
                 frame_done.add(s)
-            if root_src in jr.transforms:
+            if plane and root_src in jr.transforms:
                 rec.log(f"{P.run_root(rid)}{root_src}", rr.Transform3D(scale=jr.transforms[root_src]), static=True)
-            for who in (P.MEASURED, *table.pipelines):
-                strip = jr.loop(s, plane, who)
-                if strip is None:
-                    continue
-                color = MEASURED_COLOR if who == P.MEASURED else c
-                rec.log(P.run_loop(rid, s, plane, who),
-                        rr.LineStrips2D([strip], colors=[_rgba(color)], radii=[0.006 / abs(jr.transforms.get(root_src, [1, 1])[1])],
-                                        draw_order=1.0 if who == P.MEASURED else 2.0), static=True)
+                for who in (P.MEASURED, *table.pipelines):
+                    strip = jr.loop(s, plane, who)
+                    if strip is None:
+                        continue
+                    color = MEASURED_COLOR if who == P.MEASURED else c
+                    rec.log(P.run_loop(rid, s, plane, who),
+                            rr.LineStrips2D([strip], colors=[_rgba(color)],
+                                            radii=[0.006 / abs(jr.transforms[root_src][1])],
+                                            draw_order=1.0 if who == P.MEASURED else 2.0), static=True)
             for p in table.pipelines:
                 e = jr.error(p, s)
                 if e is None:
                     continue
+                k_div = _diverged_at(row, p, s)
+                keep = e[0] < k_div if k_div is not None else np.ones(e[0].size, bool)
+                k, v = e[0][keep], e[1][keep]
                 path = P.run_error(rid, s, p)
-                rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[labels[rid]], widths=[1.2]), static=True)
-                rec.send_columns(path, indexes=[rr.TimeColumn(P.SAMPLE, sequence=e[0])],
-                                 columns=rr.Scalars.columns(scalars=e[1]))
+                rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{labels[rid]} · {p}"], widths=[1.2]),
+                        static=True)
+                if k.size:
+                    rec.send_columns(path, indexes=[rr.TimeColumn(P.SAMPLE, sequence=k)],
+                                     columns=rr.Scalars.columns(scalars=v))
+                if k_div is not None:
+                    lo, hi = ranges[f"error/{s}/{p}"]
+                    log_marker(rec, P.diverged(path), k_div, R.marker_value(R.last_finite(v), lo, hi),
+                               f"{labels[rid]} · {p}: diverged at {k_div}", c)
+                    diverged.setdefault(f"{s}/{p}", []).append(rid)
     # a legend of the runs in every loop frame (display coordinates through the frame's transform)
-    for s in frame_done:
-        root = P.loop_plane(s, "F-x")
+    frames = {}
+    for s in sorted(frame_done):
+        root = P.loop_plane(s, planes[s])
         sc = next(jobs[r.job].transforms[root] for r in table.rows if r.job in jobs and root in jobs[r.job].transforms)
         sx, sy = 1.0 / sc[0], -1.0 / sc[1]
-        items = [(labels[r.run_id], run_colors[r.run_id]) for r in table.rows if r.job in jobs]
-        items = [("measured (first run)", MEASURED_COLOR)] + items
-        pos = [[-0.75 * sx, (1.22 - 0.085 * i) * sy] for i in range(len(items))]
-        rec.log(f"{root}/{P.LEGEND}", rr.Points2D(pos, radii=[0.018 * sy] * len(items),
+        items = [("measured (first run)", MEASURED_COLOR)]
+        items += [(labels[r.run_id], run_colors[r.run_id]) for r in table.rows if r.job in jobs]
+        fr = frame_layout([n for n, _ in items])
+        pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
+        rec.log(f"{root}/{P.LEGEND}", rr.Points2D(pos, radii=[0.025 * sy] * len(items),
                                                   colors=[_rgba(col) for _, col in items],
                                                   labels=[n for n, _ in items], show_labels=True, draw_order=20.0),
                 static=True)
+        frames[s] = fr
+    return {k: tuple(v) for k, v in diverged.items()}, frames
 
 
-def _summary_markdown(table: Any, missing: Iterable[str]) -> str:
-
+def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, str]) -> str:
     md = to_markdown(table, aggregate(table))
     missing = list(missing)
     if missing:
         md += "\nJobs without a readable recording (metrics only): " + ", ".join(missing) + "\n"
-    return md
+    return md + "\n" + runs_markdown(table.rows, dict(labels))
 
 
-def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS) -> Path:
-    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) at ``path``."""
+METRIC_NAMES = {"rrse": "free-run RRSE", "one_step_rrse": "one-step RRSE", "nrmse": "free-run NRMSE",
+                "rmse": "free-run RMSE (normalised)"}
+
+
+def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS,
+                          active_tab: int | str = 0) -> Path:
+    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) at ``path``
+    (``active_tab``: the tab the viewer opens on, index or name)."""
     timeline, x_label, xs = x_axis(table)
     colors = pipeline_colors(table.pipelines)
     jobs: dict[str, JobRecording] = {}
@@ -229,14 +375,47 @@ def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] =
     ids = [r.run_id for r in table.rows]
     run_colors = {rid: CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i, rid in enumerate(dict.fromkeys(ids))}
     labels = {r.run_id: run_label(r, table.swept) for r in table.rows}
-    layout = bp.SweepLayout(runs=tuple(r.run_id for r in table.rows if r.job in jobs), pipelines=tuple(table.pipelines),
-                            sets=tuple(table.sets), metrics=tuple(metrics), x_timeline=timeline, x_label=x_label)
+    planes: dict[str, str] = {}
+    units: dict[str, str] = {}
+    for jr in jobs.values():
+        for s in table.sets:
+            got = jr.planes.get(rr.escape_entity_path_part(s)) or jr.planes.get(s)
+            if got and s not in planes:
+                planes[s] = got[0]
+            if s not in units and jr.unit(s):
+                units[s] = jr.unit(s)
+    values = metric_values(table, metrics, xs)
+    logs = metric_scales(values, metrics)
+    ranges = metric_ranges(table, metrics, values, logs)
+    ranges.update(error_ranges(table, jobs))
+    x_all = list(xs.values())
+    pad = max(1, int(round(0.06 * (max(x_all) - min(x_all))))) if x_all else 1
+    x_range = (min(x_all) - pad, max(x_all) + pad) if x_all else None
+    labels_m = {m: f"log10 {METRIC_NAMES.get(m, m)}" if logs[m] else METRIC_NAMES.get(m, m) for m in metrics}
+    labels_m.update({f"error/{s}": u for s, u in units.items()})
     rec_id = "sweep-" + hashlib.sha256("\n".join(ids).encode()).hexdigest()[:16]
+    runs = tuple(r.run_id for r in table.rows if r.job in jobs)
+
+    # what the blueprint needs is known before logging: legend rows and diverged runs per view
+    metric_rows = {f"{m}/{s}": sum((2 if (values.get((m, s, p)) or {}).get("points") else 0)
+                                   + (1 if (values.get((m, s, p)) or {}).get("diverged") else 0)
+                                   for p in table.pipelines) for m in metrics for s in table.sets}
+    diverged = {f"{s}/{p}": tuple(r.run_id for r in table.rows if r.job in jobs and _diverged_at(r, p, s) is not None
+                                  and jobs[r.job].error(p, s) is not None)
+                for s in table.sets for p in table.pipelines}
+    error_rows = {f"{s}/{p}": sum(1 for r in table.rows if r.job in jobs and jobs[r.job].error(p, s) is not None)
+                  + len(diverged[f"{s}/{p}"]) for s in table.sets for p in table.pipelines}
+    legend = ["measured (first run)"] + [labels[r] for r in runs]
+    loop_bounds = {s: bp.bounds_of(frame_layout(legend)) for s in planes}
+    layout = bp.SweepLayout(runs=runs, pipelines=tuple(table.pipelines), sets=tuple(table.sets),
+                            metrics=tuple(metrics), x_timeline=timeline, x_label=x_label, planes=planes,
+                            ranges=ranges, x_range=x_range, metric_labels=labels_m, metric_rows=metric_rows,
+                            error_rows=error_rows, loop_bounds=loop_bounds, diverged=diverged)
 
     def fill(rec: rr.RecordingStream) -> None:
-        log_metrics(rec, table, metrics, timeline, xs, colors)
-        log_runs(rec, table, jobs, labels, run_colors)
-        rec.log(P.SUMMARY, rr.TextDocument(_summary_markdown(table, missing), media_type=rr.MediaType.MARKDOWN),
+        log_metrics(rec, table, metrics, timeline, xs, colors, values, logs, ranges)
+        log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
+        rec.log(P.SUMMARY, rr.TextDocument(_summary_markdown(table, missing, labels), media_type=rr.MediaType.MARKDOWN),
                 static=True)
 
-    return save_atomically(Path(path), APPLICATION_ID, rec_id, bp.sweep_blueprint(layout), fill)
+    return save_atomically(Path(path), APPLICATION_ID, rec_id, bp.sweep_blueprint(layout, active_tab), fill)

@@ -1,0 +1,76 @@
+"""Make the viewer screenshots of the README (docs/img/*.png) with the real rerun viewer.
+
+    apt-get install -y mesa-vulkan-drivers        # once: the headless viewer renders with lavapipe
+    RERUN_ANALYTICS=0 PYTHONPATH=$PWD .venv/bin/python docs/img/make_screenshots.py /tmp/shots [IMAGE_DIR]
+
+Runs the default comparison (``experiments/compare.py`` defaults) and a two-job sweep in which the
+noise-free classical model diverges (``-m data.output_noise=0,0.05 pipelines=[classical,cluster]``),
+writes each recording again with the tab to show active (``write_recording(..., active_tab=)``,
+``write_sweep_recording(..., active_tab=)``: a headless screenshot shows the active tab only), and
+pipes each into ``rerun --headless --screenshot-to`` (stdin: a file argument goes through the
+viewer's catalog and is not shown in time). Screens are 1600×900 logical pixels, saved at that size.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+IMG = ROOT / "docs" / "img"
+VIEWER = Path(sys.executable).with_name("rerun")
+SIZE = (1600, 900)
+RUN_TABS = {"run.png": "sine_1hz", "run_summary.png": "summary & models", "run_selection.png": "selection & training"}
+SWEEP = ["-m", "data.output_noise=0,0.05", "pipelines=[classical,cluster]"]
+SWEEP_TABS = {"sweep.png": "runs on sine_1hz", "sweep_metrics.png": 0}
+
+
+def screenshot(rrd: Path, png: Path) -> None:
+    env = {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "error"}
+    xdg = Path(env.get("XDG_RUNTIME_DIR") or (rrd.parent / "xdg"))
+    xdg.mkdir(mode=0o700, exist_ok=True)
+    env["XDG_RUNTIME_DIR"] = str(xdg)
+    with open(rrd, "rb") as fh:
+        subprocess.run([str(VIEWER), "--bind", "127.0.0.1", "--port", "19877", "--headless", "--renderer", "vulkan",
+                        "--window-size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-to", str(png), "-"],
+                       stdin=fh, env=env, check=True, timeout=180, capture_output=True)
+    try:  # the viewer writes at the display scale (2×): store the logical size, palette PNG
+        from PIL import Image
+
+        im = Image.open(png).convert("RGB").resize(SIZE, Image.LANCZOS)
+        im.quantize(colors=255, method=Image.Quantize.MEDIANCUT).save(png, optimize=True)
+    except ImportError:
+        pass
+
+
+def main(out: Path, img: Path = IMG) -> None:
+    sys.path.insert(0, str(ROOT))
+    from hydra import compose, initialize_config_dir
+
+    from workbench.app.main import run
+    from workbench.app.schema import register
+    from workbench.experiment.sweep import collect
+    from workbench.tracking import write_recording, write_sweep_recording
+    from workbench.app.config import tracking_options
+
+    out.mkdir(parents=True, exist_ok=True)
+    register()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        cfg = compose("compare", overrides=[])
+    report = run(cfg, output_dir=out / "run")
+    for png, tab in RUN_TABS.items():
+        rrd = write_recording(report, out / f"{png}.rrd", tracking_options(cfg), active_tab=tab)
+        screenshot(rrd, img / png)
+    sweep = out / "sweep"
+    subprocess.run([sys.executable, str(ROOT / "experiments" / "compare.py"), *SWEEP, f"hydra.sweep.dir={sweep}"],
+                   check=True, cwd=ROOT, capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    table = collect(sweep)
+    for png, tab in SWEEP_TABS.items():
+        rrd = write_sweep_recording(table, out / f"{png}.rrd", active_tab=tab)
+        screenshot(rrd, img / png)
+    print("\n".join(str(img / p) for p in [*RUN_TABS, *SWEEP_TABS]))
+
+
+if __name__ == "__main__":
+    main(Path(sys.argv[1] if len(sys.argv) > 1 else "/tmp/screenshots"), Path(sys.argv[2]) if len(sys.argv) > 2 else IMG)

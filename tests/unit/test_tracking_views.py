@@ -1,0 +1,290 @@
+"""Readable recordings (issue 17): diverged runs stop at their divergence sample and are marked there,
+fixed y ranges come from the bounded runs, legends sit outside the data, labels lead with the swept
+values, layouts come from the data's channels, physical-unit errors beside RRSE."""
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import shutil
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from workbench.core.dataset import Dataset  # noqa: E402
+from workbench.core.results import SimulationResult  # noqa: E402
+from workbench.tracking import TrackingOptions, write_recording  # noqa: E402
+from workbench.tracking import blueprint as bp  # noqa: E402
+from workbench.tracking import channels as C  # noqa: E402
+from workbench.tracking import frame as F  # noqa: E402
+from workbench.tracking import paths as P  # noqa: E402
+from workbench.tracking import ranges as R  # noqa: E402
+
+FAST = ["catalog.rbf.epochs=20", "catalog.rbf.free_run_epochs=5", "pipelines=[classical,cluster]"]
+SET, PIPE, K = "sine_1hz", "classical", 300
+
+
+# -- pure pieces -----------------------------------------------------------------------
+
+def test_until_divergence_and_marker():
+    v = np.arange(10.0)
+    assert R.until_divergence(v, None).size == 10
+    np.testing.assert_array_equal(R.until_divergence(v, 4), [0, 1, 2, 3])
+    with pytest.raises(ValueError, match="diverged_at"):
+        R.until_divergence(v, -1)
+    assert R.marker_value(5e6, -10.0, 10.0) == 10.0 and R.marker_value(-5e6, -10.0, 10.0) == -10.0
+    assert R.marker_value(3.0, -10.0, 10.0) == 3.0 and R.marker_value(math.nan, -1.0, 2.0) == 2.0
+    assert R.last_finite(np.array([1.0, 2.0, np.nan])) == 2.0 and math.isnan(R.last_finite(np.array([np.nan])))
+
+
+def test_data_range_ignores_non_finite_and_pads():
+    lo, hi = R.data_range([np.array([0.0, 10.0, np.nan, np.inf])], pad=0.1)
+    assert (lo, hi) == pytest.approx((-1.0, 11.0))
+    assert R.data_range([np.array([np.nan])], fallback=(2.0, 3.0)) == (2.0, 3.0)
+    lo, hi = R.data_range([np.array([5.0, 5.0])])
+    assert lo < 5.0 < hi
+
+
+@pytest.mark.parametrize("rows, px", [(1, 300.0), (4, 300.0), (3, 185.0), (30, 100.0)])
+def test_legend_room_leaves_the_data_the_bottom_share(rows, px):
+    lo, hi = -2.0, 6.0
+    lo2, hi2 = R.with_legend_room(lo, hi, rows, px)
+    f = R.legend_share(rows, px)
+    assert lo2 == lo
+    # the data [lo, hi] takes the bottom 1 - f of the axis: the legend's pixels above it are free
+    assert (hi - lo) / (hi2 - lo2) == pytest.approx(1.0 - f)
+    assert f == pytest.approx(min(R.MAX_LEGEND_SHARE, (rows * R.LEGEND_ROW_PX + R.LEGEND_PAD_PX) / px))
+    assert R.with_legend_room(lo, hi, 0, px) == (lo, hi)
+
+
+def test_spans_decades():
+    assert R.spans_decades([1e-3, 1e-2, 1e-1])
+    assert not R.spans_decades([0.0, 0.05, 0.1])  # a zero: no log axis
+    assert not R.spans_decades([0.02, 0.08])
+
+
+def test_frame_keeps_labels_and_legend_off_the_data():
+    labels = ["measured", "classical", "cluster: diverged at sample 1234 (no loop)"]
+    fr = F.frame_layout(labels)
+    half = max(F.label_width(t) for t in labels) / 2
+    assert fr.legend_x - half >= F.LEGEND_LEFT > F.DATA_EDGE  # the whole legend column is right of the data
+    assert fr.right >= fr.legend_x + half
+    assert all(F.BOTTOM < y <= F.DATA_EDGE for y in fr.legend_y) and list(fr.legend_y) == sorted(fr.legend_y)[::-1]
+    assert F.X_LABEL_Y < -F.DATA_EDGE + 0.0 < F.Y_LABEL_Y - 0.1 and F.Y_LABEL_Y > F.DATA_EDGE
+    x0, x1, y0, y1 = fr.extent()
+    assert x0 < -F.DATA_EDGE and x1 == fr.right and y0 <= -F.Y_LABEL_Y and y1 >= -F.BOTTOM - 1e-12
+    many = F.frame_layout([f"run {i}" for i in range(40)])  # rows get closer, never leave the view
+    assert min(many.legend_y) > F.BOTTOM
+
+
+# -- channels from the data ---------------------------------------------------------------
+
+def _ds(inputs, output="y", aux=None, units=None, n=50):
+    t = np.arange(n) * 0.01
+    return Dataset("d", t, {k: np.sin(t * (i + 1)) for i, k in enumerate(inputs)}, np.cos(t), output,
+                   aux={k: np.sin(2 * t) for k in (aux or ())}, units=units or {})
+
+
+def test_loop_pairs_from_the_channels_and_from_the_bundle():
+    damper = SimpleNamespace(identification=_ds(["E", "v", "sign(v)"], "F", aux=["x"]))
+    assert C.loop_pairs(damper) == (("x", "F"), ("v", "F"))
+    assert C.multi_valued(damper) == "sign(v)"
+    csv = SimpleNamespace(identification=_ds(["u1", "u2", "u3"], "y"))
+    assert C.loop_pairs(csv) == (("u1", "y"), ("u2", "y")) and C.multi_valued(csv) is None
+    osc = SimpleNamespace(identification=_ds(["u"], "y", aux=["z"]), loops=(("u", "y"), ("y", "z")), multi_valued=None)
+    assert C.loop_pairs(osc) == (("u", "y"), ("y", "z"))
+    bad = SimpleNamespace(identification=_ds(["u"], "y"), loops=(("u", "q"),))
+    with pytest.raises(ValueError, match="'q'"):
+        C.loop_pairs(bad)
+    assert C.plane_name("x", "F") == "F-x"
+    assert C.with_unit(_ds(["u"], "y", units={"y": "m", "u": "1"}), "y") == "y [m]"
+    assert C.with_unit(_ds(["u"], "y", units={"u": "1"}), "u") == "u"
+
+
+# -- a run with a diverged free run ---------------------------------------------------------
+
+def _rows(path: Path) -> dict[str, dict[str, int]]:
+    out: dict[str, dict[str, int]] = {}
+    for ch in RrdReader(path).stream():
+        d = out.setdefault(ch.entity_path, {"static": 0, "temporal": 0})
+        d["static" if ch.is_static else "temporal"] += ch.num_rows
+    return out
+
+
+def _samples(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    ks, vals = [], []
+    for ch in RrdReader(path).stream().filter(content=entity, is_static=False):
+        rb = ch.to_record_batch()
+        ks += rb.column(P.SAMPLE).to_pylist()
+        vals += [v[0] for v in rb.column("Scalars:scalars").to_pylist()]
+    o = np.argsort(ks, kind="stable")
+    return np.asarray(ks)[o], np.asarray(vals, dtype=float)[o]
+
+
+def _static_names(path: Path, entity: str, column: str) -> list[str]:
+    return [n for ch in RrdReader(path).stream().filter(content=entity, is_static=True)
+            if column in ch.to_record_batch().schema.names
+            for n in ch.to_record_batch().column(column).to_pylist()[0]]
+
+
+def _diverge(report, pipe=PIPE, set_name=SET, k=K):
+    """A copy of ``report`` in which ``pipe``'s free run on ``set_name`` blows up to 1e6 before sample ``k``
+    (then NaN), as the simulators report it; the summary says so too."""
+    rep = copy.copy(report)
+    rep.runs = dict(report.runs)
+    run = dataclasses.replace(report.runs[pipe], sets=dict(report.runs[pipe].sets))
+    sr = run.sets[set_name]
+    y = np.array(sr.simulation.y, dtype=float)
+    y[k - 20:k] = np.geomspace(10.0, 1e6, 20)
+    y[k:] = np.nan
+    run.sets[set_name] = dataclasses.replace(sr, simulation=SimulationResult(y, True, k, 1e6, "diverged"),
+                                             metrics={**sr.metrics, "rrse": math.inf, "rmse": math.inf})
+    rep.runs[pipe] = run
+    rep.summary = copy.deepcopy(report.summary)
+    v = rep.summary["pipelines"][pipe]["validation"][set_name]
+    v.update(diverged=True, diverged_at=k, rrse=None, rmse=None)
+    return rep
+
+
+@pytest.fixture(scope="module")
+def bounded(compose_cfg, tmp_path_factory):
+    from workbench.app.main import run
+
+    out = tmp_path_factory.mktemp("views") / "a"
+    return run(compose_cfg([*FAST, f"output_dir={out}"]))
+
+
+def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_path):
+    rep = _diverge(bounded)
+    path = write_recording(rep, tmp_path / "r.rrd")
+    s = rep.data.scaling.scale("F")
+    ks, vals = _samples(path, P.simulated(PIPE, SET))
+    np.testing.assert_array_equal(ks, np.arange(K))  # nothing logged from the divergence sample on
+    np.testing.assert_allclose(vals, rep.runs[PIPE].sets[SET].simulation.y[:K] * s)
+    ke, _ = _samples(path, P.error(PIPE, SET))
+    assert ke.size == K
+    layout = bp.RunLayout  # noqa: F841 - (the ranges below are the blueprint's)
+    from workbench.tracking.recording import _layout
+
+    lay = _layout(rep, TrackingOptions())
+    lo, hi = lay.ranges[f"{SET}/output"]
+    measured = rep.data.validation[SET].output * s
+    assert lo <= measured.min() and hi >= measured.max()
+    assert hi < 1e5 * s / 100 and hi < 2 * np.abs(measured).max()  # the 1e6 blow-up is not in the range
+    for which, key in ((P.simulated(PIPE, SET), "output"), (P.error(PIPE, SET), "error")):
+        mk, mv = _samples(path, P.diverged(which))
+        lo, hi = lay.ranges[f"{SET}/{key}"]
+        assert mk.tolist() == [K] and lo <= mv[0] <= hi  # the marker: at the sample, inside the view
+        (name,) = _static_names(path, P.diverged(which), "SeriesPoints:names")
+        assert name == f"{PIPE}: diverged at sample {K}"
+    # the blueprint's fixed y axis is that range (plus the legend's room on top), and shows the marker
+    tab = bp.set_tab(lay, SET)
+    out_view, err_view = tab.contents[1].contents[:2]
+    y = out_view.properties["ScalarAxis"].range.as_arrow_array().to_pylist()[0]
+    assert y[0] == pytest.approx(lay.ranges[f"{SET}/output"][0]) and lay.ranges[f"{SET}/output"][1] < y[1] < 1e4 * s
+    assert P.diverged(P.simulated(PIPE, SET)) in out_view.contents and P.diverged(P.error(PIPE, SET)) in err_view.contents
+    # the loop views show no curve of the diverged pipeline; their legends say why
+    loops = tab.contents[0].contents[0]
+    assert P.loop(SET, "F-x", PIPE) not in loops.contents and P.loop(SET, "F-x", "cluster") in loops.contents
+    labels = _static_names(path, f"{P.loop_plane(SET, 'F-x')}/{P.LEGEND}", "Points2D:labels")
+    assert labels[0] == "measured" and f"{PIPE}: diverged at sample {K} (no loop)" in labels
+
+
+def test_summary_shows_physical_errors_beside_rrse(bounded, tmp_path):
+    from workbench.tracking.tables import errors_markdown, physical_rmse
+
+    ds = bounded.data.validation[SET]
+    sr = bounded.runs["cluster"].sets[SET]
+    s = bounded.data.scaling.scale("F")
+    skip = bounded.runs["cluster"].fitted.max_lag
+    direct = float(np.sqrt(np.mean(((ds.output - sr.simulation.y) * s)[skip:] ** 2)))  # by hand, in N
+    assert physical_rmse(bounded, "cluster", SET) == pytest.approx(direct, rel=1e-12)
+    md = errors_markdown(bounded)
+    assert f"| {SET} | cluster | {sr.metrics['rrse']:.4f} | {direct:.4g} N |" in md
+    md = errors_markdown(_diverge(bounded))
+    assert f"| {SET} | {PIPE} | — | — |" in md and f"diverged at sample {K}" in md
+    path = write_recording(bounded, tmp_path / "r.rrd")
+    (doc,) = list(RrdReader(path).stream().filter(content=P.SUMMARY))
+    assert f"{direct:.4g} N" in doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+
+
+def test_every_input_and_recorded_channel_has_a_view_with_its_unit(bounded):
+    from workbench.tracking.recording import _layout
+
+    lay = _layout(bounded, TrackingOptions())
+    ds = bounded.data.validation[SET]
+    titles = [t for _, t in lay.channels[SET]]
+    assert titles[:len(ds.inputs)] == [C.with_unit(ds, k) for k in ds.inputs]
+    assert any(t.startswith("x [cm]") for t in titles)  # the damper's displacement (aux)
+    assert [v.plane for v in lay.planes[SET]] == ["F-x", "F-v"]
+    assert lay.output_label[SET] == "F [N]"
+
+
+# -- a sweep with a diverged run --------------------------------------------------------------
+
+def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_path):
+    from workbench.experiment.sweep import collect
+    from workbench.tracking import write_sweep_recording
+    from workbench.tracking.sweep import JobRecording, error_ranges
+
+    multi = tmp_path / "multi"
+    src = Path(bounded.output_dir or Path(bounded.files["recording"]).parent)
+    for job, (rep, noise) in enumerate([(bounded, "0.05"), (_diverge(bounded), "0")]):
+        d = multi / str(job)
+        shutil.copytree(src, d)
+        write_recording(rep, d / "recording.rrd")
+        (d / "summary.json").write_text(json.dumps(rep.summary))
+        (d / ".hydra").mkdir()
+        (d / ".hydra" / "overrides.yaml").write_text(f"- data.output_noise={noise}\n")
+    table = collect(multi)
+    path = write_sweep_recording(table, multi / "sweep.rrd")
+    rid = bounded.run_id
+    ranges = error_ranges(table, {r.job: JobRecording(Path(r.path) / "recording.rrd") for r in table.rows})
+    lo, hi = ranges[f"error/{SET}/{PIPE}"]
+    bounded_err = (bounded.data.validation[SET].output - bounded.runs[PIPE].sets[SET].simulation.y) * \
+        bounded.data.scaling.scale("F")
+    assert lo <= bounded_err.min() and hi >= bounded_err.max() and hi < 10 * np.abs(bounded_err).max()
+    for row in table.rows:
+        ks, vals = _samples(path, P.run_error(row.run_id, SET, PIPE))
+        diverged = row.overrides["data.output_noise"] == "0"
+        assert ks.size == (K if diverged else len(bounded.data.validation[SET]))
+        names = _static_names(path, P.run_error(row.run_id, SET, PIPE), "SeriesLines:names")
+        noise = row.overrides["data.output_noise"]
+        assert names == [f"output_noise={noise} · {PIPE}"]  # swept values first, then the pipeline
+        marker = P.diverged(P.run_error(row.run_id, SET, PIPE))
+        mk, mv = _samples(path, marker)
+        if diverged:
+            assert mk.tolist() == [K] and lo <= mv[0] <= hi
+            assert _static_names(path, marker, "SeriesPoints:names") == [f"output_noise=0 · {PIPE}: diverged at {K}"]
+        else:
+            assert mk.size == 0
+    assert rid  # both jobs share the run id of the copied run: the entity paths still keep them apart
+    # the metric views: the diverged run is a cross at the top of the axis, not a point
+    rows = _rows(path)
+    assert rows[P.metric("rrse", SET, PIPE, "runs")]["temporal"] == 1
+    assert rows[P.metric("rrse", SET, PIPE, P.DIVERGED)]["temporal"] == 1
+
+
+def test_x_axis_goes_log_when_the_parameter_spans_decades():
+    from workbench.tracking.sweep import x_axis
+
+    rows = [SimpleNamespace(job=str(i), overrides={"catalog.l2": v}) for i, v in enumerate(["0.001", "0.01", "0.1"])]
+    name, label, xs = x_axis(SimpleNamespace(swept=("catalog.l2",), rows=rows))
+    assert name == label == "log10(catalog.l2) ×100" and xs == {"0": -300, "1": -200, "2": -100}
+    rows = [SimpleNamespace(job=str(i), overrides={"data.output_noise": v}) for i, v in enumerate(["0", "0.05"])]
+    name, _, xs = x_axis(SimpleNamespace(swept=("data.output_noise",), rows=rows))
+    assert name == "data.output_noise ×1000" and xs == {"0": 0, "1": 50}
+
+
+def test_run_labels_lead_with_swept_values():
+    from workbench.tracking.sweep import run_label
+
+    row = SimpleNamespace(run_id="18423a2647a51943-s0", job="3", overrides={"data.output_noise": "0.05", "seed": "3"})
+    assert run_label(row, ("data.output_noise", "seed")) == "output_noise=0.05, seed=3"
+    assert run_label(row, ()) == "job 3"
