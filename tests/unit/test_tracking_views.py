@@ -137,6 +137,7 @@ def _diverge(report, pipe=PIPE, set_name=SET, k=K):
     """A copy of ``report`` in which ``pipe``'s free run on ``set_name`` blows up to 1e6 before sample ``k``
     (then NaN), as the simulators report it; the summary says so too."""
     rep = copy.copy(report)
+    rep.run_id = f"{report.run_id}-diverged"
     rep.runs = dict(report.runs)
     run = dataclasses.replace(report.runs[pipe], sets=dict(report.runs[pipe].sets))
     sr = run.sets[set_name]
@@ -147,6 +148,7 @@ def _diverge(report, pipe=PIPE, set_name=SET, k=K):
                                              metrics={**sr.metrics, "rrse": math.inf, "rmse": math.inf})
     rep.runs[pipe] = run
     rep.summary = copy.deepcopy(report.summary)
+    rep.summary["run_id"] = rep.run_id
     v = rep.summary["pipelines"][pipe]["validation"][set_name]
     v.update(diverged=True, diverged_at=k, rrse=None, rmse=None)
     return rep
@@ -264,7 +266,7 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
             assert _static_names(path, marker, "SeriesPoints:names") == [f"output_noise=0 · {PIPE}: diverged at {K}"]
         else:
             assert mk.size == 0
-    assert rid  # both jobs share the run id of the copied run: the entity paths still keep them apart
+    assert {r.run_id for r in table.rows} == {rid, f"{rid}-diverged"}
     # the metric views: the diverged run is a cross at the top of the axis, not a point
     rows = _rows(path)
     assert rows[P.metric("rrse", SET, PIPE, "runs")]["temporal"] == 1

@@ -83,6 +83,7 @@ class RunLayout:
     output_label: Mapping[str, str] = field(default_factory=dict)
     equilibria_planes: Mapping[str, str] = field(default_factory=dict)
     equilibria_bounds: Mapping[str, Bounds] = field(default_factory=dict)
+    n_clusters: Mapping[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -214,16 +215,18 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
     cols: list[Any] = []
     for p in layout.selection:
         cols.append(rrb.Vertical(
-            rrb.BarChartView(origin=P.selection_err_log10(p), name=f"{p}: log10 ERR per selected term (selection order)",
+            rrb.BarChartView(origin=P.selection_err_log10(p), name=f"{p}: log10 ERR per term, selection order",
                              plot_legend=rrb.PlotLegend(visible=False)),
-            time_series(f"{p}: information criterion vs number of terms", [P.selection_criterion(p), P.selection_chosen(p)],
+            time_series(f"{p}: criterion vs number of terms", [P.selection_criterion(p), P.selection_chosen(p)],
                         layout.ranges.get(f"selection/{p}"), plot_px(1, 2)),
             name=p))
         if p in layout.clusters:
-            cols.append(time_series(f"{p}: cluster coefficients Σ over the nested models (grey = spurious)",
-                                    [f"{P.cluster_coefficients(p)}/**"], legend=False))
+            cols.append(time_series(f"{p}: Σ cluster coefficients vs model size (grey: spurious)",
+                                    [f"{P.cluster_coefficients(p)}/**"], layout.ranges.get(f"clusters/{p}"),
+                                    plot_px(1, 1), rows=layout.n_clusters.get(p, 1)))
     for p in layout.training:
-        cols.append(time_series(f"{p}: training loss per epoch (MSE, normalised)", [f"{P.training_loss(p)}/**"]))
+        cols.append(time_series(f"{p}: training loss per epoch (MSE, normalised)", [f"{P.training_loss(p)}/**"],
+                                layout.ranges.get(f"training/{p}"), plot_px(1, 1), rows=2))
     return rrb.Horizontal(*cols, name="selection & training")
 
 

@@ -69,7 +69,7 @@ def frame_layout(legend: Sequence[str]) -> Frame:
         return Frame(DATA_EDGE, (), DATA_EDGE + 0.1)
     w = max(label_width(t) for t in legend)
     x = LEGEND_LEFT + w / 2
-    pitch = min(ROW, (TOP - BOTTOM - 0.15) / max(1, len(legend)))
+    pitch = min(ROW, (DATA_EDGE - BOTTOM - 0.15) / max(1, len(legend) - 1))  # the last label hangs ~0.15 below
     ys = tuple(DATA_EDGE - i * pitch for i in range(len(legend)))
     return Frame(x, ys, LEGEND_LEFT + w + 0.05)
 

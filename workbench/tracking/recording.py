@@ -196,12 +196,23 @@ def series_ranges(report: Any) -> dict[str, tuple[float, float]]:
 
 
 def selection_ranges(report: Any) -> dict[str, tuple[float, float]]:
-    """``"selection/<pipeline>"``: the information-criterion curve's range (finite values)."""
+    """Ranges of the selection and training views (finite values): ``"selection/<pipeline>"`` the
+    information-criterion curve, ``"clusters/<pipeline>"`` the cluster-coefficient histories,
+    ``"training/<pipeline>"`` the loss curves."""
     out = {}
     for p, r in report.runs.items():
-        sel = r.fitted.steps.selection if r.fitted is not None else None
+        if r.fitted is None:
+            continue
+        sel = r.fitted.steps.selection
         if sel is not None:
             out[f"selection/{p}"] = R.data_range([np.asarray(sel.criteria[sel.criterion], dtype=float)])
+        ev = r.fitted.steps.evolution
+        if ev is not None:
+            out[f"clusters/{p}"] = R.data_range([np.asarray(ev.history, dtype=float)])
+        hist = r.fitted.loss_history_
+        if hist and "epoch" in hist:
+            out[f"training/{p}"] = R.data_range([np.asarray(hist[w], dtype=float) for w in ("train", "heldout")
+                                                 if w in hist])
     return out
 
 
@@ -427,8 +438,20 @@ def model_markdown(run: Any) -> str:
 def recorded_summary(report: Any) -> str:
     """The comparison table without its wall-clock column (the same run must give the same recording,
     ``rerun rrd compare``; timings stay in ``summary.json``), then the free-run errors in physical units."""
-    return (summary_markdown(report.summary, timings=False) + "\n" + errors_markdown(report)
-            + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n")
+    return _after_first_table(summary_markdown(report.summary, timings=False), errors_markdown(report)) + \
+        "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
+
+
+def _after_first_table(md: str, insert: str) -> str:
+    """``md`` with ``insert`` right after its first markdown table (appended when it has none)."""
+    lines = md.split("\n")
+    seen = False
+    for i, line in enumerate(lines):
+        if line.startswith("|"):
+            seen = True
+        elif seen:
+            return "\n".join(lines[:i] + ["", insert.rstrip("\n"), ""] + lines[i:])
+    return md + "\n" + insert
 
 
 def log_documents(rec: rr.RecordingStream, report: Any) -> None:
@@ -468,6 +491,8 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     selection = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.selection is not None]
     clusters = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.evolution is not None]
     training = [n for n, r in runs.items() if r.fitted is not None and r.fitted.loss_history_]
+    n_clusters = {n: len(r.fitted.steps.evolution.clusters) for n in clusters
+                  for r in [runs[n]]}
     colors = pipeline_colors(runs)
     data = report.data
     channels: dict[str, tuple[tuple[str, str], ...]] = {}
@@ -498,7 +523,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         planes=_plane_views(report, colors) if data is not None else {},
         ranges={**(series_ranges(report) if data is not None else {}), **selection_ranges(report)},
         diverged=diverged, channels=channels, output_label=units,
-        equilibria_planes=eq_planes, equilibria_bounds=eq_bounds,
+        equilibria_planes=eq_planes, equilibria_bounds=eq_bounds, n_clusters=n_clusters,
     )
 
 
