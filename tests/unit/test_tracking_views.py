@@ -247,7 +247,10 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
     table = collect(multi)
     path = write_sweep_recording(table, multi / "sweep.rrd")
     rid = bounded.run_id
-    ranges = error_ranges(table, {r.job: JobRecording(Path(r.path) / "recording.rrd") for r in table.rows})
+    jobs = {r.job: JobRecording(Path(r.path) / "recording.rrd") for r in table.rows}
+    assert all(j.planes[SET] == ["F-x", "F-v"] for j in jobs.values())  # the data's loop-pair order
+    assert all(j.unit(SET) == " [N]" for j in jobs.values())
+    ranges = error_ranges(table, jobs)
     lo, hi = ranges[f"error/{SET}/{PIPE}"]
     bounded_err = (bounded.data.validation[SET].output - bounded.runs[PIPE].sets[SET].simulation.y) * \
         bounded.data.scaling.scale("F")

@@ -50,6 +50,7 @@ EPOCH = "epoch"            # training epoch
 JOB = "job"                # job number of a multirun
 
 PLANES = ("F-x", "F-v")   # the damper's planes (others come from the data's loop pairs)
+LOOP_INDEX = "loop_index"  # AnyValues on /loops/<set>/<plane>: the loop pair's position in the data's order
 MEASURED = "measured"
 AXES = "axes"
 LEGEND = "legend"

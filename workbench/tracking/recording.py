@@ -297,7 +297,7 @@ def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequenc
     for set_name, ds in report.data.validation.items():
         cyc = _loop_slice(ds, cyc_ch)
         chans = ds.channels
-        for x, y in pairs:
+        for i, (x, y) in enumerate(pairs):
             if x not in chans or y not in chans:
                 continue
             xs, ys = chans[x], chans[y]
@@ -305,6 +305,7 @@ def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequenc
             plane = C.plane_name(x, y)
             root = P.loop_plane(set_name, plane)
             rec.log(root, plane_transform(sx, sy), static=True)
+            rec.log(root, rr.AnyValues(**{P.LOOP_INDEX: i}), static=True)  # the sweep shows the first pair
             log_plane_frame(rec, root, sx, sy, _axis_label(x, ds, sx * _scale(report, x)),
                             _axis_label(y, ds, sy * _scale(report, y)), plane_legend(report, set_name, x, y, colors))
             rec.log(P.loop(set_name, plane, P.MEASURED),

@@ -46,6 +46,11 @@ RECORDING = "recording.rrd"
 
 # -- reading a job's recording back ------------------------------------------------
 
+def _last(rb: Any, column: str) -> Any:
+    """The last non-null value of a record-batch column (static chunks may hold several components)."""
+    return next(v for v in reversed(rb.column(column).to_pylist()) if v is not None)
+
+
 class JobRecording:
     """The loops and errors of one job's ``recording.rrd`` (static strips, sample-indexed errors), the
     loop planes per set in the order the job logged them, and the output's unit label per set."""
@@ -59,6 +64,7 @@ class JobRecording:
         self.planes: dict[str, list[str]] = {}
         self.output_names: dict[str, str] = {}
         store = RrdReader(self.path).store()
+        order: dict[tuple[str, str], int] = {}
         for chunk in store.stream().filter(content=["/loops/**", "/pipelines/**"]):
             ent = chunk.entity_path
             rb = chunk.to_record_batch()
@@ -76,9 +82,11 @@ class JobRecording:
                     k, v = np.concatenate([prev[0], k]), np.concatenate([prev[1], v])
                 self.series[ent] = (k, v)
             elif "Transform3D:scale" in names:
-                self.transforms[ent] = list(rb.column("Transform3D:scale").to_pylist()[-1][0])
+                self.transforms[ent] = list(_last(rb, "Transform3D:scale")[0])
                 if parts[0] == "loops" and len(parts) == 3:
                     self.planes.setdefault(parts[1], []).append(parts[2])
+            if P.LOOP_INDEX in names and parts[0] == "loops" and len(parts) == 3:
+                order[(parts[1], parts[2])] = int(_last(rb, P.LOOP_INDEX)[0])
             if len(parts) >= 4 and parts[0] == "loops" and parts[3] == P.AXES:
                 self.frame_chunks.append(chunk)
         for chunk in store.stream().filter(content="/data/**", is_static=True):
@@ -87,8 +95,10 @@ class JobRecording:
                 self.output_names[chunk.entity_path.strip("/").split("/")[1]] = rb.column(
                     "SeriesLines:names").to_pylist()[-1][0]
         for ent, (k, v) in list(self.series.items()):
-            order = np.argsort(k, kind="stable")
-            self.series[ent] = (k[order], v[order])
+            o = np.argsort(k, kind="stable")
+            self.series[ent] = (k[o], v[o])
+        for s, planes in self.planes.items():  # the data's loop-pair order (chunks come in any order)
+            planes.sort(key=lambda pl: (order.get((s, pl), 1 << 30), pl))
 
     def loop(self, set_name: str, plane: str, who: str) -> np.ndarray | None:
         return self.strips.get(P.loop(set_name, plane, who))
