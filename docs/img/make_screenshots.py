@@ -3,8 +3,9 @@
     apt-get install -y mesa-vulkan-drivers        # once: the headless viewer renders with lavapipe
     RERUN_ANALYTICS=0 PYTHONPATH=$PWD .venv/bin/python docs/img/make_screenshots.py /tmp/shots [IMAGE_DIR]
 
-Runs the default comparison (``experiments/compare.py`` defaults) and a two-job sweep in which the
-noise-free classical model diverges (``-m data.output_noise=0,0.05 pipelines=[classical,cluster]``),
+Runs the default comparison (``experiments/compare.py`` defaults), a two-job sweep in which the
+noise-free classical model diverges (``-m data.output_noise=0,0.05 pipelines=[classical,cluster]``) and
+``experiments/bounding_structure.py``,
 writes each recording again with the tab to show active (``write_recording(..., active_tab=)``,
 ``write_sweep_recording(..., active_tab=)``: a headless screenshot shows the active tab only), and
 pipes each into ``rerun --headless --screenshot-to`` (stdin: a file argument goes through the
@@ -48,11 +49,11 @@ def main(out: Path, img: Path = IMG) -> None:
     sys.path.insert(0, str(ROOT))
     from hydra import compose, initialize_config_dir
 
+    from workbench.app.config import tracking_options
     from workbench.app.main import run
     from workbench.app.schema import register
     from workbench.experiment.sweep import collect
     from workbench.tracking import write_recording, write_sweep_recording
-    from workbench.app.config import tracking_options
 
     out.mkdir(parents=True, exist_ok=True)
     register()
@@ -69,7 +70,12 @@ def main(out: Path, img: Path = IMG) -> None:
     for png, tab in SWEEP_TABS.items():
         rrd = write_sweep_recording(table, out / f"{png}.rrd", active_tab=tab)
         screenshot(rrd, img / png)
-    print("\n".join(str(img / p) for p in [*RUN_TABS, *SWEEP_TABS]))
+    paper = out / "bounding_structure"
+    subprocess.run([sys.executable, str(ROOT / "experiments" / "bounding_structure.py"), f"output_dir={paper}",
+                    f"hydra.run.dir={paper}"], check=True, cwd=ROOT, capture_output=True,
+                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+    screenshot(paper / "recording.rrd", img / "bounding_structure.png")  # its first tab: Example 3.1
+    print("\n".join(str(img / p) for p in [*RUN_TABS, *SWEEP_TABS, "bounding_structure.png"]))
 
 
 if __name__ == "__main__":

@@ -10,8 +10,8 @@ Entity paths: :mod:`workbench.tracking.paths`; blueprints:
 """
 from __future__ import annotations
 
-from workbench.tracking.paper import write_paper_recording
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
+from workbench.tracking.paper import write_paper_recording
 from workbench.tracking.recording import write_recording
 from workbench.tracking.sweep import write_sweep_recording
 

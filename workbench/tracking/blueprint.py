@@ -15,8 +15,9 @@ so the same inputs give the same blueprint, byte for byte.
 from __future__ import annotations
 
 import uuid
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import rerun.blueprint as rrb
 

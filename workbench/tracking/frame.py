@@ -9,8 +9,8 @@ lies inside [-1.1, 1.1]², so it never covers the curves, and the view title sit
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import rerun as rr
 import rerun.blueprint as rrb

@@ -10,7 +10,7 @@ the top so the legend sits above the data (:func:`with_legend_room`).
 from __future__ import annotations
 
 import math
-from typing import Iterable
+from collections.abc import Iterable
 
 import numpy as np
 

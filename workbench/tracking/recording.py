@@ -24,8 +24,9 @@ from __future__ import annotations
 import contextlib
 import os
 import re
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -33,14 +34,13 @@ import rerun as rr
 from workbench.core.io import publish, temporary_path
 from workbench.experiment.results import Report
 from workbench.experiment.summary import summary_markdown
-from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
 from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
+from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking.tables import errors_markdown
-
 
 # Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
 # pipeline looks the same in every run and in a sweep.

@@ -23,8 +23,9 @@ from __future__ import annotations
 
 import hashlib
 import math
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -36,8 +37,14 @@ from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
 from workbench.tracking.frame import frame_layout
 from workbench.tracking.options import APPLICATION_ID
-from workbench.tracking.recording import (CLUSTER_PALETTE, MEASURED_COLOR, _rgba, log_marker,
-                                          pipeline_colors, save_atomically)
+from workbench.tracking.recording import (
+    CLUSTER_PALETTE,
+    MEASURED_COLOR,
+    _rgba,
+    log_marker,
+    pipeline_colors,
+    save_atomically,
+)
 from workbench.tracking.tables import runs_markdown
 
 SWEEP_METRICS = ("rrse", "one_step_rrse")
@@ -380,7 +387,7 @@ def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] =
             continue
         try:
             jobs[row.job] = JobRecording(f)
-        except Exception as exc:  # noqa: BLE001 - one unreadable recording costs that run's curves only
+        except Exception as exc:  # one unreadable recording costs that run's curves only
             missing.append(f"job {row.job} ({type(exc).__name__}: {exc})")
     ids = [r.run_id for r in table.rows]
     run_colors = {rid: CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i, rid in enumerate(dict.fromkeys(ids))}

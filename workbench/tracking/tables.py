@@ -3,7 +3,8 @@ runs of a sweep with their swept values and ids."""
 from __future__ import annotations
 
 import math
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 from workbench.tracking import channels as C
 
