@@ -91,7 +91,7 @@ class RunLayout:
 class SweepLayout:
     """What a sweep recording holds: run ids, pipelines, sets, metrics; the x timeline and its label;
     per set the loop plane shown; fixed ranges (``"<metric>/<set>"``, ``"error/<set>/<pipeline>"``);
-    the number of legend entries of each error view; the loop views' bounds per set."""
+    the number of legend entries of each error view; the loop views' bounds per ``"<set>/<pipeline>"``."""
 
     runs: tuple[str, ...]
     pipelines: tuple[str, ...]
@@ -287,12 +287,12 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
         for p in layout.pipelines:
             loops = [P.run_loop(r, s, plane, p) for r in layout.runs]
             loops += [P.run_loop(r, s, plane, P.MEASURED) for r in layout.runs[:1]]
-            loops += [f"{P.loop(s, plane, P.AXES)}/**", P.loop(s, plane, P.LEGEND)]
+            loops += [f"{P.loop(s, plane, P.AXES)}/**", P.loop_legend(s, plane, p)]
             n = layout.error_rows.get(f"{s}/{p}", len(layout.runs))
             errs = [P.run_error(r, s, p) for r in layout.runs]
             errs += [P.diverged(P.run_error(r, s, p)) for r in layout.diverged.get(f"{s}/{p}", ())]
             cols.append(rrb.Vertical(
-                rrb.Spatial2DView(origin="/", contents=loops, visual_bounds=_vb(layout.loop_bounds.get(s)),
+                rrb.Spatial2DView(origin="/", contents=loops, visual_bounds=_vb(layout.loop_bounds.get(f"{s}/{p}")),
                                   background=BACKGROUND, name=f"{p} on {s}: {y}–{x} loops of every run"),
                 time_series(f"{p} on {s}: free-run error of every run{layout.metric_labels.get('error/' + s, '')}",
                             errs, layout.ranges.get(f"error/{s}/{p}"), plot_px(1, 2), legend=n <= MAX_SWEEP_LEGEND),

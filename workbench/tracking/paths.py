@@ -29,6 +29,7 @@ Sweep (``sweep.rrd``)::
     /metrics/<metric>/<set>/<pipeline>/runs  one point per job against the swept parameter
     /metrics/<metric>/<set>/<pipeline>/mean  mean over seeds per setting
     /metrics/<metric>/<set>/<pipeline>/diverged   diverged runs, drawn at the top of the axis
+    /loops/<set>/<plane>/legend/<pipeline>   the runs' key of each pipeline's loop view
     /runs/<run id>/loops/<set>/<plane>/<pipeline>
     /runs/<run id>/pipelines/<pipeline>/<set>/error            (up to the divergence sample)
     /runs/<run id>/pipelines/<pipeline>/<set>/error/diverged   the divergence marker
@@ -102,6 +103,12 @@ def loop_plane(set_name: str, plane: str) -> str:
 def loop(set_name: str, plane: str, who: str) -> str:
     """``who`` is ``MEASURED``, ``AXES`` or a pipeline name."""
     return f"{loop_plane(set_name, plane)}/{_p(who)}"
+
+
+def loop_legend(set_name: str, plane: str, who: str | None = None) -> str:
+    """The 2-D legend of a loop plane (a sweep keys each pipeline's view: ``who``)."""
+    base = loop(set_name, plane, LEGEND)
+    return base if who is None else f"{base}/{_p(who)}"
 
 
 def equilibria_root(pipeline: str) -> str:

@@ -94,12 +94,15 @@ def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], 
 
 
 def log_marker(rec: rr.RecordingStream, path: str, sample: int, value: float, name: str,
-               color: Sequence[int]) -> None:
-    """One cross at (``sample``, ``value``) named ``name`` in the legend (a divergence marker)."""
+               color: Sequence[int], seconds: float | None = None) -> None:
+    """One cross at (``sample``, ``value``) named ``name`` in the legend (a divergence marker); also on the
+    ``time`` timeline when ``seconds`` (from the record's start) is given."""
     rec.log(path, rr.SeriesPoints(colors=[_rgba(color)], names=[name], markers=["cross"], marker_sizes=[9.0]),
             static=True)
-    one = np.array([int(sample)], dtype=np.int64)
-    _series(rec, path, [rr.TimeColumn(P.SAMPLE, sequence=one)], np.array([value], dtype=np.float64))
+    idx = [rr.TimeColumn(P.SAMPLE, sequence=np.array([int(sample)], dtype=np.int64))]
+    if seconds is not None:
+        idx.append(rr.TimeColumn(P.TIME, duration=np.array([float(seconds)], dtype=np.float64)))
+    _series(rec, path, idx, np.array([value], dtype=np.float64))
 
 
 def _scale(report: Any, name: str) -> float:
@@ -286,7 +289,7 @@ def log_pipelines(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Seq
                                      (P.error(pipe, set_name), err_v, "error")):
                     lo, hi = ranges[f"{set_name}/{key}"]
                     log_marker(rec, P.diverged(path), n, R.marker_value(R.last_finite(v), lo, hi), name,
-                               colors[pipe])
+                               colors[pipe], float(ds.t[n] - ds.t[0]) if n < len(ds) else None)
 
 
 def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
@@ -394,7 +397,7 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
                 c = CLUSTER_PALETTE[genuine.index(cl) % len(CLUSTER_PALETTE)]
                 rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"Σ {cl}"], widths=[2.0]), static=True)
             else:
-                rec.log(path, rr.SeriesLines(colors=[_rgba(AXES_COLOR, 200)], names=[f"Σ {cl} ({verdict})"],
+                rec.log(path, rr.SeriesLines(colors=[_rgba(AXES_COLOR, 200)], names=[f"Σ {cl} ({verdict.split(':')[0] or 'not kept'})"],
                                              widths=[1.0]), static=True)
             ok = np.isfinite(hist[:, j])  # NaN before the cluster enters (and NaN != NaN for rrd compare)
             if ok.any():

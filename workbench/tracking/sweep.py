@@ -293,10 +293,10 @@ def error_ranges(table: Any, jobs: Mapping[str, JobRecording]) -> dict[str, tupl
 
 def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecording], labels: Mapping[str, str],
              run_colors: Mapping[str, Sequence[int]], planes: Mapping[str, str],
-             ranges: Mapping[str, tuple[float, float]]) -> tuple[dict[str, tuple[str, ...]], dict[str, Any]]:
+             ranges: Mapping[str, tuple[float, float]]) -> tuple[dict[str, tuple[str, ...]], dict[Any, Any]]:
     """Every run's loops (in the set's first plane) and free-run errors, each diverged run's error up to
     its divergence sample with a cross there. Returns (``"<set>/<pipeline>"`` -> diverged run ids,
-    set -> frame of the loop view)."""
+    (set, pipeline) -> frame of the loop view)."""
     frame_done: set[str] = set()
     diverged: dict[str, list[str]] = {}
     for row in table.rows:
@@ -342,22 +342,34 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
                     log_marker(rec, P.diverged(path), k_div, R.marker_value(R.last_finite(v), lo, hi),
                                f"{labels[rid]} · {p}: diverged at {k_div}", c)
                     diverged.setdefault(f"{s}/{p}", []).append(rid)
-    # a legend of the runs in every loop frame (display coordinates through the frame's transform)
+    # per pipeline a legend of the runs in the loop frame (display coordinates through the frame's transform)
     frames = {}
     for s in sorted(frame_done):
         root = P.loop_plane(s, planes[s])
         sc = next(jobs[r.job].transforms[root] for r in table.rows if r.job in jobs and root in jobs[r.job].transforms)
         sx, sy = 1.0 / sc[0], -1.0 / sc[1]
-        items = [("measured (first run)", MEASURED_COLOR)]
-        items += [(labels[r.run_id], run_colors[r.run_id]) for r in table.rows if r.job in jobs]
-        fr = frame_layout([n for n, _ in items])
-        pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-        rec.log(f"{root}/{P.LEGEND}", rr.Points2D(pos, radii=[0.025 * sy] * len(items),
-                                                  colors=[_rgba(col) for _, col in items],
-                                                  labels=[n for n, _ in items], show_labels=True, draw_order=20.0),
-                static=True)
-        frames[s] = fr
+        for p in table.pipelines:
+            items = loop_legend(table, jobs, labels, run_colors, s, p)
+            fr = frame_layout([n for n, _ in items])
+            pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
+            rec.log(P.loop_legend(s, planes[s], p), rr.Points2D(pos, radii=[0.025 * sy] * len(items),
+                                                                colors=[_rgba(col) for _, col in items],
+                                                                labels=[n for n, _ in items], show_labels=True,
+                                                                draw_order=20.0), static=True)
+            frames[(s, p)] = fr
     return {k: tuple(v) for k, v in diverged.items()}, frames
+
+
+def loop_legend(table: Any, jobs: Mapping[str, JobRecording], labels: Mapping[str, str],
+                run_colors: Mapping[str, Sequence[int]], set_name: str, pipeline: str) -> list[tuple[str, Sequence[int]]]:
+    """The loop view's key for one pipeline: the measured loop, then each run by its swept values (a run
+    whose free run diverged on the set has no loop, and says so)."""
+    items: list[tuple[str, Sequence[int]]] = [("measured (first run)", MEASURED_COLOR)]
+    for r in table.rows:
+        if r.job in jobs:
+            note = " (diverged: no loop)" if _diverged_at(r, pipeline, set_name) is not None else ""
+            items.append((labels[r.run_id] + note, run_colors[r.run_id]))
+    return items
 
 
 def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, str]) -> str:
@@ -422,8 +434,8 @@ def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] =
                 for s in table.sets for p in table.pipelines}
     error_rows = {f"{s}/{p}": sum(1 for r in table.rows if r.job in jobs and jobs[r.job].error(p, s) is not None)
                   + len(diverged[f"{s}/{p}"]) for s in table.sets for p in table.pipelines}
-    legend = ["measured (first run)"] + [labels[r] for r in runs]
-    loop_bounds = {s: bp.bounds_of(frame_layout(legend)) for s in planes}
+    loop_bounds = {f"{s}/{p}": bp.bounds_of(frame_layout([n for n, _ in loop_legend(table, jobs, labels, run_colors, s, p)]))
+                   for s in planes for p in table.pipelines}
     layout = bp.SweepLayout(runs=runs, pipelines=tuple(table.pipelines), sets=tuple(table.sets),
                             metrics=tuple(metrics), x_timeline=timeline, x_label=x_label, planes=planes,
                             ranges=ranges, x_range=x_range, metric_labels=labels_m, metric_rows=metric_rows,
