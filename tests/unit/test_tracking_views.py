@@ -270,6 +270,11 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
         else:
             assert mk.size == 0
     assert {r.run_id for r in table.rows} == {rid, f"{rid}-diverged"}
+    # each pipeline's loop view has its own key: the diverged run says it has no loop
+    key = _static_names(path, P.loop_legend(SET, "F-x", PIPE), "Points2D:labels")
+    assert key == ["measured (first run)", "output_noise=0.05", "output_noise=0 (diverged: no loop)"]
+    assert _static_names(path, P.loop_legend(SET, "F-x", "cluster"), "Points2D:labels")[1:] == \
+        ["output_noise=0.05", "output_noise=0"]
     # the metric views: the diverged run is a cross at the top of the axis, not a point
     rows = _rows(path)
     assert rows[P.metric("rrse", SET, PIPE, "runs")]["temporal"] == 1
@@ -293,3 +298,33 @@ def test_run_labels_lead_with_swept_values():
     row = SimpleNamespace(run_id="18423a2647a51943-s0", job="3", overrides={"data.output_noise": "0.05", "seed": "3"})
     assert run_label(row, ("data.output_noise", "seed")) == "output_noise=0.05, seed=3"
     assert run_label(row, ()) == "job 3"
+
+
+def test_layout_follows_the_data_for_another_system(tmp_path):
+    """An oscillator-like record (input u [N], output y [m], recorded z) with its own loop pairs: the views
+    and their units come from the data; no damper name appears."""
+    from workbench.data.scaling import Scaling
+    from workbench.experiment.results import Report
+    from workbench.tracking.recording import _layout
+
+    n = 400
+    t = np.arange(n) * 0.01
+    ds = Dataset("test_1", t, {"u": np.sin(2 * np.pi * t)}, 0.5 * np.sin(2 * np.pi * t - 0.4), "y",
+                 aux={"z": np.cos(2 * np.pi * t)}, units={"u": "N", "y": "m", "z": "1"})
+    bundle = SimpleNamespace(identification=ds, validation={"test_1": ds}, scaling=Scaling("none", {}),
+                             loops=(("u", "y"), ("y", "z")), multi_valued=None, fingerprint="0" * 64)
+    rep = Report(config={}, data=bundle, runs={}, summary={"run_id": "osc", "pipelines": {}, "data": None},
+                 summary_markdown="", run_id="osc", failed=False)
+    lay = _layout(rep, TrackingOptions())
+    views = lay.planes["test_1"]
+    assert [v.plane for v in views] == ["y-u", "z-y"] and [v.title for v in views] == \
+        ["test_1: y–u loop (last cycle)", "test_1: z–y loop (last cycle)"]
+    assert lay.output_label["test_1"] == "y [m]"
+    assert [t for _, t in lay.channels["test_1"]] == ["u [N]", "z (recorded, not a model input)"]
+    path = write_recording(rep, tmp_path / "osc.rrd")
+    rows = _rows(path)
+    assert P.loop("test_1", "y-u", P.MEASURED) in rows and P.loop("test_1", "z-y", P.MEASURED) in rows
+    assert rows[P.data_aux("test_1", "z")]["temporal"] == n
+    labels = _static_names(path, f"{P.loop_plane('test_1', 'y-u')}/{P.AXES}/labels", "Points2D:labels")
+    cyc = slice(*[int(i) for i in np.flatnonzero(np.isclose(ds.inputs["u"], 1.0))[-2:]])  # the last cycle of u
+    assert labels == ["u (1 = 1 N)", f"y (1 = {np.max(np.abs(ds.output[cyc.start:cyc.stop + 1])):.4g} m)"]
