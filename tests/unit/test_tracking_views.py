@@ -171,7 +171,6 @@ def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_
     np.testing.assert_allclose(vals, rep.runs[PIPE].sets[SET].simulation.y[:K] * s)
     ke, _ = _samples(path, P.error(PIPE, SET))
     assert ke.size == K
-    layout = bp.RunLayout  # noqa: F841 - (the ranges below are the blueprint's)
     from workbench.tracking.recording import _layout
 
     lay = _layout(rep, TrackingOptions())

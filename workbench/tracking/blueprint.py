@@ -1,13 +1,19 @@
 """Default blueprints, built by pure functions from a small layout description.
 
-``run_blueprint(RunLayout)``: a tab per validation set (the measured loop and
-every pipeline's loop overlaid in the F–x and F–v planes, the simulated output
-and the errors over time, the inputs), a tab with each pipeline's bounding
-structure and the loop inside it, a tab with the selection / cluster / training
-views, and a tab with the summary and model documents.
+``run_blueprint(RunLayout)``: a tab per validation set (a loop view per loop
+pair of the data — the measured loop and every bounded pipeline's loop overlaid —,
+the measured and simulated output and the errors over time with fixed y ranges
+from the bounded runs, a view per input/recorded channel), a tab with each
+pipeline's bounding structure and the loop inside it, a tab with the selection /
+cluster / training views, and a tab with the summary and model documents.
 
-``sweep_blueprint(SweepLayout)``: metrics against the swept parameter per
-pipeline, and per validation set every run's loops and errors overlaid.
+``sweep_blueprint(SweepLayout)``: metrics against the swept parameter (a row per
+metric, a view per set), and per validation set every run's loops and errors
+overlaid, a column per pipeline.
+
+Legends: the time-series legend sits in the top-right corner above the data (the
+fixed range leaves it room, :func:`workbench.tracking.ranges.with_legend_room`);
+the 2-D views' legends are logged right of the data (:mod:`workbench.tracking.frame`).
 
 View and container ids are derived from their place in the tree (not random),
 so the same inputs give the same blueprint, byte for byte.
@@ -155,9 +161,6 @@ def time_series(name: str, contents: Sequence[str], y_range: tuple[float, float]
         kw["axis_x"] = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seq=x_range[0]),
                                                              end=rrb.TimeRangeBoundary.absolute(seq=x_range[1])))
     return rrb.TimeSeriesView(origin="/", contents=list(contents), name=name, **kw)
-
-
-_time_series = time_series  # the name paper/sweep used
 
 
 def _planes_of(layout: RunLayout, set_name: str, pipes: Sequence[str]) -> tuple[PlaneView, ...]:
