@@ -81,15 +81,16 @@ def log_plane_frame(rec: rr.RecordingStream, root: str, sx: float, sy: float, x_
     scale). Returns the :class:`Frame` (its ``bounds()`` go in the view's blueprint)."""
     fr = frame_layout([n for n, _ in legend])
     e = DATA_EDGE
+    r = min(sx, sy)  # radii in data units: the smaller scale keeps dots and lines thin in a stretched plane
     rec.log(f"{root}/{AXES}", rr.LineStrips2D([[[-e * sx, 0.0], [e * sx, 0.0]], [[0.0, -e * sy], [0.0, e * sy]]],
-                                              colors=[_rgba(AXES_COLOR)] * 2, radii=[0.003 * sy] * 2,
+                                              colors=[_rgba(AXES_COLOR)] * 2, radii=[0.003 * r] * 2,
                                               draw_order=-10.0), static=True)
     rec.log(f"{root}/{AXES}/labels", rr.Points2D([[0.0, X_LABEL_Y * sy], [0.0, Y_LABEL_Y * sy]], radii=[0.0, 0.0],
                                                  labels=[x_label, y_label], colors=[_rgba(AXES_COLOR)] * 2,
                                                  show_labels=True), static=True)
     if legend:
         pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-        rec.log(f"{root}/{LEGEND}", rr.Points2D(pos, radii=[0.025 * sy] * len(legend),
+        rec.log(f"{root}/{LEGEND}", rr.Points2D(pos, radii=[0.025 * r] * len(legend),
                                                 colors=[_rgba(c) for _, c in legend],
                                                 labels=[n for n, _ in legend], show_labels=True,
                                                 draw_order=20.0), static=True)

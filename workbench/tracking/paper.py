@@ -74,12 +74,12 @@ def log_example(rec: rr.RecordingStream, ex: Any) -> None:
     for name, br in H.branches.items():
         strips = branch_strips(ex.x_grid, br.y, br.stable, True, clip=np.inf)
         rec.log(_e(ex.name, "H", name), rr.LineStrips2D(strips, colors=[_rgba(BRANCH_COLORS[name])] * len(strips),
-                                                        radii=[0.012 * sy] * len(strips)), static=True)
+                                                        radii=[0.012 * min(1.0, sy)] * len(strips)), static=True)
     for lp in ex.loops:
         cyc = last_cycle(lp.u[:, 0])
         rec.log(_e(ex.name, "loops", f"omega_{lp.omega:g}"),
                 rr.LineStrips2D([_strip(lp.u[cyc, 0], lp.y[cyc])], colors=[_rgba(colors[lp.omega])],
-                                radii=[0.006 * sy]), static=True)
+                                radii=[0.006 * min(1.0, sy)]), static=True)
 
 
 def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:

@@ -352,7 +352,7 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
             items = loop_legend(table, jobs, labels, run_colors, s, p)
             fr = frame_layout([n for n, _ in items])
             pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-            rec.log(P.loop_legend(s, planes[s], p), rr.Points2D(pos, radii=[0.025 * sy] * len(items),
+            rec.log(P.loop_legend(s, planes[s], p), rr.Points2D(pos, radii=[0.025 * min(sx, sy)] * len(items),
                                                                 colors=[_rgba(col) for _, col in items],
                                                                 labels=[n for n, _ in items], show_labels=True,
                                                                 draw_order=20.0), static=True)
