@@ -66,6 +66,9 @@ def main(out: Path, img: Path = IMG) -> None:
     sweep = out / "sweep"
     subprocess.run([sys.executable, str(ROOT / "experiments" / "compare.py"), *SWEEP, f"hydra.sweep.dir={sweep}"],
                    check=True, cwd=ROOT, capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
+    diverged = next(r for r in sorted(sweep.iterdir()) if r.is_dir() and (r / "recording.rrd").exists()
+                    and "data.output_noise=0\n" in (r / ".hydra" / "overrides.yaml").read_text())
+    screenshot(diverged / "recording.rrd", img / "run_diverged.png")  # noise-free: classical diverges
     table = collect(sweep)
     for png, tab in SWEEP_TABS.items():
         rrd = write_sweep_recording(table, out / f"{png}.rrd", active_tab=tab)
@@ -75,7 +78,7 @@ def main(out: Path, img: Path = IMG) -> None:
                     f"hydra.run.dir={paper}"], check=True, cwd=ROOT, capture_output=True,
                    env={**os.environ, "PYTHONPATH": str(ROOT)})
     screenshot(paper / "recording.rrd", img / "bounding_structure.png")  # its first tab: Example 3.1
-    print("\n".join(str(img / p) for p in [*RUN_TABS, *SWEEP_TABS, "bounding_structure.png"]))
+    print("\n".join(str(img / p) for p in [*RUN_TABS, "run_diverged.png", *SWEEP_TABS, "bounding_structure.png"]))
 
 
 if __name__ == "__main__":

@@ -319,7 +319,7 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
     assert [v.plane for v in views] == ["y-u", "z-y"] and [v.title for v in views] == \
         ["test_1: y–u loop (last cycle)", "test_1: z–y loop (last cycle)"]
     assert lay.output_label["test_1"] == "y [m]"
-    assert [t for _, t in lay.channels["test_1"]] == ["u [N]", "z (recorded, not a model input)"]
+    assert [t for _, t in lay.channels["test_1"]] == ["u [N]", "z (recorded)"]
     path = write_recording(rep, tmp_path / "osc.rrd")
     rows = _rows(path)
     assert P.loop("test_1", "y-u", P.MEASURED) in rows and P.loop("test_1", "z-y", P.MEASURED) in rows

@@ -507,7 +507,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     if data is not None:
         for s, ds in data.validation.items():
             channels[s] = tuple((P.data_input(s, k), C.with_unit(ds, k)) for k in ds.inputs) + \
-                tuple((P.data_aux(s, k), C.with_unit(ds, k) + " (recorded, not a model input)") for k in ds.aux)
+                tuple((P.data_aux(s, k), C.with_unit(ds, k) + " (recorded)") for k in ds.aux)
             diverged[s] = tuple(shown(report, s)[1])
             units[s] = C.with_unit(ds, ds.output_name)
         for n, r in runs.items():
