@@ -36,11 +36,10 @@ def screenshot(rrd: Path, png: Path) -> None:
         subprocess.run([str(VIEWER), "--bind", "127.0.0.1", "--port", "19877", "--headless", "--renderer", "vulkan",
                         "--window-size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-to", str(png), "-"],
                        stdin=fh, env=env, check=True, timeout=180, capture_output=True)
-    try:  # the viewer writes at the display scale (2×): store the logical size, palette PNG
-        from PIL import Image
+    try:  # the viewer writes at the display scale (2×): store the logical size (RGB: a palette merges the
+        from PIL import Image  # pipeline colours)
 
-        im = Image.open(png).convert("RGB").resize(SIZE, Image.LANCZOS)
-        im.quantize(colors=255, method=Image.Quantize.MEDIANCUT).save(png, optimize=True)
+        Image.open(png).convert("RGB").resize(SIZE, Image.LANCZOS).save(png, optimize=True)
     except ImportError:
         pass
 
