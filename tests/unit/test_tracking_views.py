@@ -7,7 +7,10 @@ import copy
 import dataclasses
 import json
 import math
+import os
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -245,6 +248,12 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
         (d / ".hydra" / "overrides.yaml").write_text(f"- data.output_noise={noise}\n")
     table = collect(multi)
     path = write_sweep_recording(table, multi / "sweep.rrd")
+    again = write_sweep_recording(collect(multi), tmp_path / "again.rrd")
+    exe = Path(sys.executable).with_name("rerun")
+    if exe.exists():  # the same jobs give the same sweep recording
+        c = subprocess.run([str(exe), "rrd", "compare", "--unordered", str(path), str(again)], capture_output=True,
+                           text=True, env={**os.environ, "RERUN_ANALYTICS": "0"}, timeout=120)
+        assert c.returncode == 0, (c.stdout + c.stderr)[-2000:]
     rid = bounded.run_id
     jobs = {r.job: JobRecording(Path(r.path) / "recording.rrd") for r in table.rows}
     assert all(j.planes[SET] == ["F-x", "F-v"] for j in jobs.values())  # the data's loop-pair order
