@@ -3,10 +3,13 @@
 Per run (``recording.rrd``)::
 
     /data/<set>/input/<name>                 measured inputs (Scalars, physical units)
+    /data/<set>/aux/<name>                   recorded channels that are not model inputs (e.g. x, z)
     /data/<set>/output                       measured output F [N]
-    /pipelines/<name>/<set>/simulated        free-run simulation F [N]
-    /pipelines/<name>/<set>/error            measured − simulated [N]
-    /loops/<set>/<plane>/measured            x–y loop (LineStrips2D, normalised units), plane "F-x" or "F-v"
+    /pipelines/<name>/<set>/simulated        free-run simulation F [N], up to the divergence sample
+    /pipelines/<name>/<set>/error            measured − simulated [N], up to the divergence sample
+    /pipelines/<name>/<set>/{simulated,error}/diverged   one marker point where a free run diverged
+    /loops/<set>/<plane>/measured            x–y loop (LineStrips2D, normalised units), plane "<y>-<x>" for
+                                             each loop pair of the data ("F-x", "F-v" for the damper)
     /loops/<set>/<plane>/<name>              the pipeline's loop in the same plane
     /loops/<set>/<plane>/axes                axis lines (and /labels)
     /loops/<set>/<plane>/legend              coloured points naming the curves
@@ -25,8 +28,11 @@ Sweep (``sweep.rrd``)::
 
     /metrics/<metric>/<set>/<pipeline>/runs  one point per job against the swept parameter
     /metrics/<metric>/<set>/<pipeline>/mean  mean over seeds per setting
+    /metrics/<metric>/<set>/<pipeline>/diverged   diverged runs, drawn at the top of the axis
+    /loops/<set>/<plane>/legend/<pipeline>   the runs' key of each pipeline's loop view
     /runs/<run id>/loops/<set>/<plane>/<pipeline>
-    /runs/<run id>/pipelines/<pipeline>/<set>/error
+    /runs/<run id>/pipelines/<pipeline>/<set>/error            (up to the divergence sample)
+    /runs/<run id>/pipelines/<pipeline>/<set>/error/diverged   the divergence marker
     /summary                                 sweep.md
 
 Every part that is not a fixed word is escaped with ``rr.escape_entity_path_part``
@@ -44,7 +50,8 @@ N_TERMS = "n_terms"        # size of a nested model in a selection
 EPOCH = "epoch"            # training epoch
 JOB = "job"                # job number of a multirun
 
-PLANES = ("F-x", "F-v")
+PLANES = ("F-x", "F-v")   # the damper's planes (others come from the data's loop pairs)
+LOOP_INDEX = "loop_index"  # AnyValues on /loops/<set>/<plane>: the loop pair's position in the data's order
 MEASURED = "measured"
 AXES = "axes"
 LEGEND = "legend"
@@ -59,6 +66,10 @@ def _p(part: str) -> str:
 
 def data_input(set_name: str, name: str) -> str:
     return f"/data/{_p(set_name)}/input/{_p(name)}"
+
+
+def data_aux(set_name: str, name: str) -> str:
+    return f"/data/{_p(set_name)}/aux/{_p(name)}"
 
 
 def data_output(set_name: str) -> str:
@@ -77,6 +88,14 @@ def error(pipeline: str, set_name: str) -> str:
     return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/error"
 
 
+DIVERGED = "diverged"
+
+
+def diverged(series: str) -> str:
+    """The divergence marker of a series entity (``simulated``, ``error`` or a sweep's run error)."""
+    return f"{series}/{DIVERGED}"
+
+
 def loop_plane(set_name: str, plane: str) -> str:
     return f"/loops/{_p(set_name)}/{_p(plane)}"
 
@@ -84,6 +103,12 @@ def loop_plane(set_name: str, plane: str) -> str:
 def loop(set_name: str, plane: str, who: str) -> str:
     """``who`` is ``MEASURED``, ``AXES`` or a pipeline name."""
     return f"{loop_plane(set_name, plane)}/{_p(who)}"
+
+
+def loop_legend(set_name: str, plane: str, who: str | None = None) -> str:
+    """The 2-D legend of a loop plane (a sweep keys each pipeline's view: ``who``)."""
+    base = loop(set_name, plane, LEGEND)
+    return base if who is None else f"{base}/{_p(who)}"
 
 
 def equilibria_root(pipeline: str) -> str:
