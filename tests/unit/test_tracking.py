@@ -252,3 +252,26 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
     text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
     assert "job 2" in text
     assert f"| seed=1 | ok | `{b.run_id}` |" in text  # the run table maps labels to run ids
+
+
+def test_refined_model_overlays_its_free_run_before_refinement(runs):
+    """The cluster pipeline refines by default: its set results carry the start model's free run, which the
+    recording logs beside the refined one (the before/after overlay) and the summary reports as RRSE."""
+    root, a, _ = runs
+    run = a.runs["cluster"]
+    rec = run.fitted.steps.refinement
+    assert rec is not None
+    for set_name, sr in run.sets.items():
+        if not rec.result.improved:
+            assert sr.unrefined is None
+            continue
+        ds = a.data.validation[set_name]
+        start = rec.result.start
+        expect = start.simulate(ds.input_matrix, ds.output[: start.max_lag], bound=sr.simulation.bound).y
+        np.testing.assert_array_equal(sr.unrefined.y, expect)
+        n = sr.unrefined.diverged_at if sr.unrefined.diverged else len(ds)
+        k = a.data.scaling.scale(ds.output_name)
+        np.testing.assert_allclose(_scalars(Path(a.files["recording"]), P.unrefined("cluster", set_name)),
+                                   expect[:n] * k, rtol=1e-12)
+        assert a.summary["pipelines"]["cluster"]["validation"][set_name]["rrse_unrefined"] is not None or sr.unrefined.diverged
+    assert all(sr.unrefined is None for sr in a.runs["classical"].sets.values())  # classical does not refine

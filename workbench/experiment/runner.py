@@ -134,6 +134,17 @@ def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: flo
     return SetResult(ds.name, sim, one, metrics, dt, areas, lm)
 
 
+def compare_unrefined(fitted: Fitted, ds: Dataset, sr: SetResult, bound: float | None) -> None:
+    """For a refined model: the free run of its start (before simulation-error refinement) on ``ds``, and its
+    RRSE as ``metrics["rrse_unrefined"]`` (the before/after comparison on held-out records)."""
+    rec = fitted.steps.refinement
+    if rec is None or not rec.result.improved:
+        return
+    start = rec.result.start
+    sr.unrefined = start.simulate(ds.input_matrix, ds.output[: start.max_lag], bound=bound)
+    sr.metrics["rrse_unrefined"] = rrse(ds.output, sr.unrefined.y, fitted.max_lag)
+
+
 def _subsample(n: int, k: int) -> np.ndarray:
     return np.unique(np.linspace(0, n - 1, max(2, min(k, n))).round().astype(int))
 
@@ -193,6 +204,7 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
             bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
             for set_name, ds in bundle.validation.items():
                 run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound)
+                compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
             if analysis.equilibria:
                 try:
                     run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)

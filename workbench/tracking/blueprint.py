@@ -91,6 +91,7 @@ class RunLayout:
     equilibria_planes: Mapping[str, str] = field(default_factory=dict)
     equilibria_bounds: Mapping[str, Bounds] = field(default_factory=dict)
     n_clusters: Mapping[str, int] = field(default_factory=dict)
+    unrefined: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # set -> refined pipelines (overlay)
 
 
 @dataclass(frozen=True)
@@ -177,6 +178,7 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
     total = sum(RUN_ROWS) if layout.data else sum(RUN_ROWS[:2])
     out_contents = ([P.data_output(set_name)] if layout.data else []) + [P.simulated(p, set_name) for p in pipes]
     out_contents += [P.diverged(P.simulated(p, set_name)) for p in div]
+    out_contents += [P.unrefined(p, set_name) for p in layout.unrefined.get(set_name, ()) if p in pipes]
     err_contents = [P.error(p, set_name) for p in pipes] + [P.diverged(P.error(p, set_name)) for p in div]
     right: list[Any] = [
         time_series(f"{set_name}: {out_label} measured and free run", out_contents,

@@ -84,6 +84,11 @@ def simulated(pipeline: str, set_name: str) -> str:
     return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/simulated"
 
 
+def unrefined(pipeline: str, set_name: str) -> str:
+    """Free run of a refined pipeline's model *before* simulation-error refinement (the overlay)."""
+    return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/unrefined"
+
+
 def error(pipeline: str, set_name: str) -> str:
     return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/error"
 

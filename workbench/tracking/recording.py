@@ -72,6 +72,11 @@ def pipeline_colors(names: Iterable[str]) -> dict[str, tuple[int, int, int]]:
     return out
 
 
+def _dim(c: Sequence[int]) -> tuple[int, int, int]:
+    """The colour halfway to the background grey: the 'before' curve of a before/after pair."""
+    return tuple(int(round(0.5 * v + 0.5 * 90)) for v in c[:3])  # type: ignore[return-value]
+
+
 def _rgba(c: Sequence[int], a: int = 255) -> tuple[int, int, int, int]:
     return (int(c[0]), int(c[1]), int(c[2]), a)
 
@@ -254,6 +259,8 @@ def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequen
                 continue
             note = f" (until sample {sr.simulation.diverged_at})" if sr.simulation.diverged else ""
             _style(rec, P.simulated(pipe, set_name), f"{pipe} free run{note}", colors[pipe])
+            if sr.unrefined is not None:
+                _style(rec, P.unrefined(pipe, set_name), f"{pipe} before refinement", _dim(colors[pipe]), 1.0)
             _style(rec, P.error(pipe, set_name), f"{pipe} error{note}", colors[pipe])
 
 
@@ -283,6 +290,11 @@ def log_pipelines(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Seq
             if n:
                 _series(rec, P.simulated(pipe, set_name), idx, sim_v)
                 _series(rec, P.error(pipe, set_name), idx, err_v)
+            if sr.unrefined is not None:  # the before/after overlay of a refined model
+                u = R.until_divergence(np.asarray(sr.unrefined.y, dtype=np.float64),
+                                       sr.unrefined.diverged_at if sr.unrefined.diverged else None)
+                if u.size:
+                    _series(rec, P.unrefined(pipe, set_name), _indexes(ds, u.size), u * s)
             if sim.diverged:
                 name = diverged_name(pipe, sr)
                 for path, v, key in ((P.simulated(pipe, set_name), sim_v, "output"),
@@ -517,6 +529,8 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     return bp.RunLayout(
         pipelines=tuple(runs), sets=tuple(sets),
         ok={n: tuple(r.sets) for n, r in runs.items()},
+        unrefined={s: tuple(n for n, r in runs.items() if s in r.sets and r.sets[s].unrefined is not None)
+                   for s in sets},
         loop_set=loop_set,
         equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.log_equilibria else (),
         selection=tuple(selection) if options.log_selection else (),
