@@ -275,3 +275,17 @@ def test_refined_model_overlays_its_free_run_before_refinement(runs):
                                    expect[:n] * k, rtol=1e-12)
         assert a.summary["pipelines"]["cluster"]["validation"][set_name]["rrse_unrefined"] is not None or sr.unrefined.diverged
     assert all(sr.unrefined is None for sr in a.runs["classical"].sets.values())  # classical does not refine
+
+
+def test_sem_selection_history_is_recorded(compose_cfg, tmp_path):
+    """Terms added/pruned and the free-run MSE of every step of the simulation-error selection."""
+    a = _run(compose_cfg, tmp_path / "sem", ["pipelines=[sem]", "catalog.sem.n_max=4"])
+    sem = a.runs["sem"].fitted.steps.sem
+    path = Path(a.files["recording"])
+    mse = np.array([h.mse for h in sem.history])
+    np.testing.assert_allclose(_scalars(path, P.sem_history("sem", "mse")), mse[np.isfinite(mse)], rtol=1e-12)
+    added = [h.mse for h in sem.history if h.action == "added" and np.isfinite(h.mse)]
+    np.testing.assert_allclose(_scalars(path, P.sem_history("sem", "added")), added, rtol=1e-12)
+    (doc,) = list(RrdReader(path).stream().filter(content=P.sem_history("sem", "table")))
+    text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
+    assert all(f"`{h.term}`" in text for h in sem.history if h.term is not None)

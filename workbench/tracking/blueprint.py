@@ -92,6 +92,7 @@ class RunLayout:
     equilibria_bounds: Mapping[str, Bounds] = field(default_factory=dict)
     n_clusters: Mapping[str, int] = field(default_factory=dict)
     unrefined: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # set -> refined pipelines (overlay)
+    sem: tuple[str, ...] = ()  # pipelines with a simulation-error selection history
 
 
 @dataclass(frozen=True)
@@ -230,6 +231,11 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
             cols.append(time_series(f"{p}: Σ cluster coefficients vs model size (grey: spurious)",
                                     [f"{P.cluster_coefficients(p)}/**"], layout.ranges.get(f"clusters/{p}"),
                                     plot_px(1, 1), rows=layout.n_clusters.get(p, 1)))
+    for p in layout.sem:
+        cols.append(rrb.Vertical(
+            time_series(f"{p}: simulation-error selection, free-run MSE per step", [f"{P.sem_history(p)}/**"],
+                        None, plot_px(1, 2), rows=4),
+            rrb.TextDocumentView(origin=P.sem_history(p, "table"), name=f"{p}: terms added and pruned"), name=p))
     for p in layout.training:
         cols.append(time_series(f"{p}: training loss per epoch (MSE, normalised)", [f"{P.training_loss(p)}/**"],
                                 layout.ranges.get(f"training/{p}"), plot_px(1, 1), rows=2))
@@ -262,7 +268,7 @@ def run_blueprint(layout: RunLayout, active_tab: int | str | None = None) -> rrb
     tabs: list[Any] = [set_tab(layout, s) for s in layout.sets]
     if layout.equilibria:
         tabs.append(equilibria_tab(layout))
-    if layout.selection or layout.training:
+    if layout.selection or layout.training or layout.sem:
         tabs.append(selection_tab(layout))
     tabs.append(documents_tab(layout))
     default = layout.sets.index(layout.loop_set) if layout.loop_set in layout.sets else 0

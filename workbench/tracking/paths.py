@@ -48,6 +48,7 @@ SAMPLE = "sample"          # sample index k of a record
 TIME = "time"              # seconds from the start of the record (duration timeline)
 N_TERMS = "n_terms"        # size of a nested model in a selection
 EPOCH = "epoch"            # training epoch
+SEM_STEP = "sem_step"      # step of a simulation-error selection (a term added or pruned)
 JOB = "job"                # job number of a multirun
 
 PLANES = ("F-x", "F-v")   # the damper's planes (others come from the data's loop pairs)
@@ -143,6 +144,12 @@ def selection_criterion(pipeline: str) -> str:
 
 def selection_chosen(pipeline: str) -> str:
     return f"{selection_root(pipeline)}/chosen"
+
+
+def sem_history(pipeline: str, which: str | None = None) -> str:
+    """Simulation-error selection: ``mse`` (free-run MSE after each step), ``added``/``pruned`` (markers)."""
+    base = f"{selection_root(pipeline)}/sem"
+    return base if which is None else f"{base}/{_p(which)}"
 
 
 def cluster_coefficients(pipeline: str) -> str:

@@ -418,6 +418,40 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
     return True
 
 
+def log_sem(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
+    """The simulation-error selection history: free-run MSE after every step, each step a marker named by
+    its action and term (``+ y(k-1)``, ``− x2(k-1)^3``), the chosen step marked."""
+    sem = fitted.steps.sem
+    if sem is None:
+        return False
+    steps = np.arange(len(sem.history), dtype=np.int64)
+    mse = np.array([h.mse for h in sem.history], dtype=np.float64)
+    ok = np.isfinite(mse)
+    idx = lambda k: [rr.TimeColumn(P.SEM_STEP, sequence=k), rr.TimeColumn(P.SAMPLE, sequence=k)]  # noqa: E731
+    _style(rec, P.sem_history(pipe, "mse"), f"{pipe}: free-run MSE after each step", color, 2.0)
+    if ok.any():
+        _series(rec, P.sem_history(pipe, "mse"), idx(steps[ok]), mse[ok])
+    for action, sign, c in (("added", "+", color), ("pruned", "−", AXES_COLOR)):
+        k = np.array([h.step for h in sem.history if h.action == action and np.isfinite(h.mse)], dtype=np.int64)
+        rec.log(P.sem_history(pipe, action), rr.SeriesPoints(colors=[_rgba(c)], names=[f"term {action}"],
+                                                             marker_sizes=[5.0]), static=True)
+        if k.size:
+            _series(rec, P.sem_history(pipe, action), idx(k), mse[k])
+    ch = int(sem.chosen_step)
+    rec.log(P.sem_history(pipe, "chosen"), rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], marker_sizes=[8.0],
+                                                           names=[f"chosen: step {ch}, {len(sem.terms)} terms"]),
+            static=True)
+    if 0 <= ch < mse.size and np.isfinite(mse[ch]):
+        _series(rec, P.sem_history(pipe, "chosen"), idx(np.array([ch], dtype=np.int64)), mse[ch:ch + 1])
+    lines = ["| step | action | term | free-run MSE | criterion |", "|---|---|---|---|---|"]
+    lines += [f"| {h.step} | {h.action} | {'' if h.term is None else f'`{h.term}`'} | {h.mse:.4g} | {h.criterion:.4g} |"
+              for h in sem.history]
+    rec.log(P.sem_history(pipe, "table"), rr.TextDocument(f"### {pipe}: simulation-error selection\n\n"
+                                                          + "\n".join(lines) + f"\n\n{sem.message}\n",
+                                                          media_type=rr.MediaType.MARKDOWN), static=True)
+    return True
+
+
 def log_training(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
     hist = fitted.loss_history_
     if not hist or "epoch" not in hist:
@@ -507,6 +541,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     selection = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.selection is not None]
     clusters = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.evolution is not None]
     training = [n for n, r in runs.items() if r.fitted is not None and r.fitted.loss_history_]
+    sem = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.sem is not None]
     n_clusters = {n: len(r.fitted.steps.evolution.clusters) for n in clusters
                   for r in [runs[n]]}
     colors = pipeline_colors(runs)
@@ -536,6 +571,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         selection=tuple(selection) if options.log_selection else (),
         clusters=tuple(clusters) if options.log_selection else (),
         training=tuple(training) if options.log_training else (),
+        sem=tuple(sem) if options.log_selection else (),
         loops=options.log_loops,
         data=options.log_data,
         planes=_plane_views(report, colors) if data is not None else {},
@@ -563,6 +599,7 @@ def record(rec: rr.RecordingStream, report: Report, options: TrackingOptions,
             continue
         if options.log_selection:
             log_selection(rec, pipe, run.fitted, colors[pipe])
+            log_sem(rec, pipe, run.fitted, colors[pipe])
         if options.log_training:
             log_training(rec, pipe, run.fitted, colors[pipe])
     log_documents(rec, report)
