@@ -6,9 +6,11 @@ term's ERR, the residual variance of *every* nested model (so all information
 criteria cost nothing extra) and the triangular factor from which the
 parameters of every nested model follow by back-substitution.
 
-Cost: O(N·M) per selected term (one matrix–vector product and one rank-1
-update of the N×M orthogonalised candidates), i.e. linear in the number of
-terms tried; the search is never re-run per model size.
+Cost: O(N·M) per selected term (one matrix–vector product with the
+unmodified N×M candidate matrix; only the chosen columns are orthogonalised),
+i.e. linear in the number of terms tried; the search is never re-run per model
+size. Extra memory O(N·n_terms): the candidate matrix is never copied (except
+for columns of extreme magnitude, see ``SAFE_EXPONENT``).
 """
 from __future__ import annotations
 
@@ -86,48 +88,137 @@ def _lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
     return theta
 
 
-def _validate(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None) -> None:
+#: Columns whose largest magnitude lies within 2^±SAFE_EXPONENT are used as given: their
+#: norms, projections and their products stay far inside the double range. Beyond it
+#: (e.g. 1e-150 or 1e100-cubed columns) FROLS works on an exactly power-of-two
+#: equilibrated copy of the candidate columns (the only case that copies the matrix).
+SAFE_EXPONENT = 256
+
+
+def _locate_non_finite(P: np.ndarray, columns: np.ndarray, terms: Sequence[Term] | None) -> None:
+    """Raise the ValueError naming the first non-finite entry (only called when one exists)."""
+    for pos, c in enumerate(columns):
+        bad = np.flatnonzero(~np.isfinite(P[:, c]))
+        if bad.size:
+            name = str(terms[pos]) if terms is not None else f"column {pos}"
+            raise ValueError(f"candidate {name!r} has a non-finite value at row {bad[0]}")
+
+
+def _validate(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Check shapes and finiteness; returns each candidate's max and min, shape (M,) each."""
     if P.ndim != 2:
         raise ValueError(f"candidate matrix must be 2-D, got shape {P.shape}")
     if y.ndim != 1 or y.shape[0] != P.shape[0]:
         raise ValueError(f"output has shape {y.shape}, candidate matrix has {P.shape[0]} rows (mismatched lengths)")
-    if terms is not None and len(terms) != P.shape[1]:
-        raise ValueError(f"{len(terms)} terms for {P.shape[1]} candidate columns")
-    bad = np.argwhere(~np.isfinite(P))
-    if bad.size:
-        r, c = bad[0]
-        name = str(terms[c]) if terms is not None else f"column {c}"
-        raise ValueError(f"candidate {name!r} has a non-finite value at row {r}")
-    bad_y = np.flatnonzero(~np.isfinite(y))
-    if bad_y.size:
-        raise ValueError(f"output has a non-finite value at row {bad_y[0]}")
+    if terms is not None and len(terms) != columns.shape[0]:
+        raise ValueError(f"{len(terms)} terms for {columns.shape[0]} candidate columns")
+    if P.shape[0] == 0 or P.shape[1] == 0:
+        hi = lo = np.zeros(P.shape[1])
+    else:  # column extremes: no N x M temporary; NaN/inf propagate into them
+        hi, lo = P.max(axis=0), P.min(axis=0)
+    hi, lo = hi[columns], lo[columns]
+    if not (np.isfinite(hi).all() and np.isfinite(lo).all()):
+        _locate_non_finite(P, columns, terms)
+    if not np.isfinite(y).all():
+        raise ValueError(f"output has a non-finite value at row {np.flatnonzero(~np.isfinite(y))[0]}")
+    return hi, lo
+
+
+def _columns(columns: Sequence[int] | np.ndarray | None, n_cols: int) -> np.ndarray:
+    """Candidate columns of P: None = all, a boolean mask (n_cols,) or distinct indices."""
+    if columns is None:
+        return np.arange(n_cols)
+    cols = np.asarray(columns)
+    if cols.dtype == bool:
+        if cols.shape != (n_cols,):
+            raise ValueError(f"columns mask has shape {cols.shape}, the matrix has {n_cols} columns")
+        return np.flatnonzero(cols)
+    cols = cols.astype(int).reshape(-1)
+    if cols.size and (cols.min() < 0 or cols.max() >= n_cols or np.unique(cols).size != cols.size):
+        raise ValueError(f"columns must be distinct indices in 0..{n_cols - 1}")
+    return cols
+
+
+class _Columns:
+    """Products with the candidate columns ``P[:, columns]`` without copying them."""
+
+    def __init__(self, P: np.ndarray, columns: np.ndarray) -> None:
+        self.all = columns.shape[0] == P.shape[1] and bool(np.all(columns == np.arange(P.shape[1])))
+        if P.flags.f_contiguous:
+            self.mat, self.trans = P, 1
+        elif P.flags.c_contiguous:
+            self.mat, self.trans = P.T, 0
+        else:
+            self.mat, self.trans = np.asfortranarray(P), 1
+        self.P, self.columns = P, columns
+
+    def rmatvec(self, v: np.ndarray) -> np.ndarray:
+        """P[:, columns]ᵀ v, shape (M,): one BLAS dgemv on the unmodified matrix."""
+        out = blas.dgemv(1.0, self.mat, v, trans=self.trans)
+        return out if self.all else out[self.columns]
+
+    def column(self, j: int) -> np.ndarray:
+        return np.array(self.P[:, self.columns[j]], dtype=float)
+
+    def block(self, idx: np.ndarray) -> np.ndarray:
+        return np.asfortranarray(self.P[:, self.columns[idx]])
+
+
+def _orthogonalise(x: np.ndarray, Q: np.ndarray, qq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Remove from ``x`` (N,) or (N, K) its components on the orthogonal columns of ``Q`` (N, s).
+
+    Classical Gram–Schmidt applied twice ("twice is enough": Giraud et al., Numer. Math.
+    101 (2005) 87–100), as stable as re-orthogonalised modified Gram–Schmidt. Returns the
+    orthogonalised ``x`` and the coefficients (s,) or (s, K) with x = Q·coef + result.
+    """
+    if Q.shape[1] == 0:
+        return x, np.zeros((0,) + x.shape[1:])
+    coef = (Q.T @ x) / (qq if x.ndim == 1 else qq[:, None])
+    x = x - Q @ coef
+    c2 = (Q.T @ x) / (qq if x.ndim == 1 else qq[:, None])
+    x -= Q @ c2
+    return x, coef + c2
 
 
 def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
           n_terms: int = 40, criterion: str = "aic", rule: str = "min",
           err_tol: float | None = None, preselect: Sequence[int] = (),
-          collinear_tol: float = 1e-10, check_duplicates: bool = True) -> SelectionResult:
-    """Select terms from candidate matrix ``P`` (N, M) for output ``y`` (N,).
+          collinear_tol: float = 1e-10, check_duplicates: bool = True,
+          columns: Sequence[int] | np.ndarray | None = None) -> SelectionResult:
+    """Select terms from the candidate matrix ``P[:, columns]`` (N, M) for output ``y`` (N,).
 
+    ``columns``: indices (M,) or a boolean mask of P's columns forming the candidates
+    (default all; P itself is never copied, e.g. pass dedupe's ``kept``); ``terms``,
+    ``preselect`` and the result's ``indices`` refer to the M candidates.
     ``n_terms``: most terms tried; ``err_tol``: stop once 1 - ΣERR < err_tol;
-    ``preselect``: column indices forced first, in order (e.g. process terms
+    ``preselect``: candidate indices forced first, in order (e.g. process terms
     when selecting noise terms); ``collinear_tol``: a candidate whose
     orthogonalised norm² falls below this fraction of its original norm² is
     treated as collinear with the selected ones and never chosen.
     Identical columns (e.g. sign² ≡ 1) raise a ValueError unless
     ``check_duplicates=False``: run :func:`~workbench.narx.regressors.dedupe` first.
+
+    Per step: the chosen column is orthogonalised against the stored orthogonal ones
+    (:func:`_orthogonalise`) and every candidate is scored with one matrix–vector product
+    ``P[:, columns]ᵀ w`` on the unmodified matrix: since w ⊥ earlier w's, it gives each
+    candidate's projection on w, from which its orthogonalised norm² and its inner
+    product with the residual are downdated (recomputed exactly after heavy cancellation,
+    as in LAPACK xGEQP3). Work O(N·M) per term, extra memory O(N·n_terms).
     """
     P = np.asarray(P, dtype=float)
     y = np.asarray(y, dtype=float)
-    _validate(P, y, terms)
+    if P.ndim != 2:
+        raise ValueError(f"candidate matrix must be 2-D, got shape {P.shape}")
+    cols = _columns(columns, P.shape[1])
+    hi, lo = _validate(P, y, terms, cols)
     crit = criterion.lower()
     _criterion(crit)
     choose_size(np.zeros(1), rule)  # validates the rule name
-    N, M = P.shape
+    N, M = P.shape[0], cols.shape[0]
     if terms is None:
         terms = [Term.parse(f"c{j}(k)") for j in range(M)]
     if check_duplicates:
-        rep = dedupe(terms, P)
+        rep = dedupe(terms, P, columns=cols)
         if rep.removed:
             shown = ", ".join(f"{str(a)!r} == {str(b)!r}" for a, b in rep.removed[:3])
             raise ValueError(
@@ -136,15 +227,6 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
             )
     if not np.any(y):
         raise ValueError("output is identically zero: ERR is undefined")
-    # Exact power-of-two rescaling of every column and of y to unit size: floating-point
-    # results are unchanged for ordinary data, and tiny (1e-150) or huge signals no longer
-    # underflow/overflow in the norms and projections (ERR is invariant to column scaling).
-    col_max = np.max(np.abs(P), axis=0) if N else np.zeros(M)
-    ec = np.where(col_max > 0.0, np.frexp(col_max)[1], 0)
-    ey = int(np.frexp(np.max(np.abs(y)))[1])
-    Ps = np.ldexp(P, -ec)
-    ys = np.ldexp(y, -ey)
-    yy = float(ys @ ys)
     preselect = [int(i) for i in preselect]
     if len(set(preselect)) != len(preselect) or any(not 0 <= i < M for i in preselect):
         raise ValueError(f"preselect must hold distinct column indices in 0..{M - 1}, got {preselect}")
@@ -153,16 +235,32 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
         raise ValueError(f"n_terms must be >= 1, got {n_terms}")
     n_max = max(n_max, len(preselect))
 
-    W = np.array(Ps, dtype=float, order="F", copy=True)
-    r = ys.copy()
-    norm0 = np.einsum("ij,ij->j", W, W)
+    # y is rescaled by an exact power of two to unit size. Columns are used as given unless
+    # their size is extreme; then an exactly power-of-two equilibrated copy is used, so tiny
+    # (1e-150) or huge signals do not underflow/overflow (ERR is invariant to column scaling).
+    col_max = np.maximum(hi, -lo)
+    ec = np.where(col_max > 0.0, np.frexp(col_max)[1], 0)
+    if np.any(np.abs(ec) > SAFE_EXPONENT):
+        A = _Columns(np.ldexp(P[:, cols], -ec), np.arange(M))
+    else:
+        A, ec = _Columns(P, cols), np.zeros(M, dtype=int)
+    ey = int(np.frexp(np.max(np.abs(y)))[1])
+    r = np.ldexp(y, -ey)
+    yy = float(r @ r)
+
+    norm0 = np.zeros(M)
+    for start in range(0, M, 64):  # column norms² without an N x M temporary
+        blk = A.P[:, A.columns[start:start + 64]]
+        norm0[start:start + 64] = np.einsum("ij,ij->j", blk, blk)
     nrm = norm0.copy()
     ref = norm0.copy()  # norm at the last exact recomputation (downdate safeguard)
     # All BLAS calls in the loop go to SciPy's BLAS: interleaving NumPy's and SciPy's
     # OpenBLAS runtimes makes their spinning thread pools fight for the cores (20x slower).
-    c = blas.dgemv(1.0, W, r, trans=1)
+    c = A.rmatvec(r)
     available = norm0 > 0.0
-    proj = np.zeros((n_max, M))
+    Q = np.zeros((N, n_max), order="F")  # orthogonal basis w_1..w_n
+    qqs = np.zeros(n_max)
+    tri = np.eye(n_max)
     sel: list[int] = []
     err: list[float] = []
     rss: list[float] = []
@@ -183,23 +281,24 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
             if score[j] <= 0.0:
                 stop = "remaining candidates orthogonal to the residual"
                 break
-        q = W[:, j].copy()
+        q, coef = _orthogonalise(A.column(j), Q[:, :s], qqs[:s])
+        tri[:s, s] = coef
         qq = blas.ddot(q, q)
+        Q[:, s] = q
+        qqs[s] = qq
         gj = blas.ddot(q, r) / qq
-        a = blas.dgemv(1.0 / qq, W, q, trans=1)  # projection of every column on q
-        proj[s] = a
-        W = blas.dger(-1.0, q, a, a=W, overwrite_a=True)
+        a = A.rmatvec(q) / qq  # projection of every candidate on q
         r -= gj * q
         c -= a * (gj * qq)
         nrm -= a * a * qq
         available[j] = False
-        # Downdated norms lose accuracy after heavy cancellation: recompute those (LAPACK xGEQP3 style).
+        # Downdated norms lose accuracy after heavy cancellation: recompute those exactly.
         stale = available & (nrm < 1e-3 * ref)
         if stale.any():
             idx = np.flatnonzero(stale)
-            sub = W[:, idx]
+            sub, _ = _orthogonalise(A.block(idx), Q[:, :s + 1], qqs[:s + 1])
             nrm[idx] = np.einsum("ij,ij->j", sub, sub)
-            c[idx] = blas.dgemv(1.0, sub, r, trans=1)
+            c[idx] = sub.T @ r
             ref[idx] = nrm[idx]
         sel.append(j)
         g.append(gj)
@@ -211,9 +310,7 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     n = len(sel)
     if n == 0:
         raise ValueError("no term could be selected (all candidate columns are zero)")
-    tri = np.eye(n)
-    for t in range(n):
-        tri[t, t + 1:] = proj[t, sel[t + 1:]]
+    tri = tri[:n, :n]
     # back to the original columns and output: P_sel = (W_s D) (D^-1 T_s D), y = 2^ey W_s g_s
     e_sel = ec[sel]
     tri = np.ldexp(tri, e_sel[None, :] - e_sel[:, None])
@@ -225,9 +322,9 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
         crits = {name: fn(sigma2, N) for name, fn in CRITERIA.items()}
     else:  # σ² under/overflows in physical units: N ln(σ²) = N ln(σ²_s) + 2·ey·N·ln 2
         crits = {name: fn(sigma2_s, N) + 2.0 * ey * N * np.log(2.0) for name, fn in CRITERIA.items()}
-    lo = max(len(preselect), 1)
-    size = lo - 1 + choose_size(crits[crit][lo - 1:], rule)
-    theta = _lstsq(P[:, sel[:size]], y)
+    lo_size = max(len(preselect), 1)
+    size = lo_size - 1 + choose_size(crits[crit][lo_size - 1:], rule)
+    theta = solve_triangular(tri[:size, :size], g[:size], lower=False, unit_diagonal=True)
     return SelectionResult(
         indices=tuple(sel), terms=tuple(terms[i] for i in sel), err=err_arr,
         cumulative_err=np.cumsum(err_arr), sigma2=sigma2, criteria=crits, criterion=crit,

@@ -108,23 +108,48 @@ class DedupeReport:
     removed: tuple[tuple[Term, Term], ...]  # (removed term, identical kept term)
 
 
-def dedupe(terms: Sequence[Term], P: np.ndarray) -> DedupeReport:
+def dedupe(terms: Sequence[Term], P: np.ndarray, columns: Sequence[int] | np.ndarray | None = None) -> DedupeReport:
     """Find terms whose columns are identical to an earlier one (e.g. sign(v)^2 = 1).
 
-    ``P`` is (rows, len(terms)); the first occurrence is kept. Comparison is
-    exact (bitwise), which is what a multi-valued signal produces.
+    ``P`` is (rows, n) and ``columns`` (len(terms),) the indices of the terms' columns
+    (default all n). The first occurrence is kept; ``kept`` indexes ``terms``. Comparison
+    is exact (elementwise equality), which is what a multi-valued signal produces.
+
+    Candidate groups come from one random projection h = Pᵀz (identical columns give h
+    equal to rounding, within a bound of the dot product's rounding error); only columns
+    inside one group are compared exactly, so no column is copied or hashed.
     """
-    if P.shape[1] != len(terms):
-        raise ValueError(f"P has {P.shape[1]} columns for {len(terms)} terms")
-    seen: dict[bytes, int] = {}
-    kept: list[int] = []
-    removed: list[tuple[Term, Term]] = []
-    for j in range(P.shape[1]):
-        key = np.ascontiguousarray(P[:, j]).tobytes()
-        first = seen.get(key)
-        if first is None:
-            seen[key] = j
-            kept.append(j)
-        else:
-            removed.append((terms[j], terms[first]))
-    return DedupeReport(tuple(kept), tuple(removed))
+    cols = np.arange(P.shape[1]) if columns is None else np.asarray(columns, dtype=int).reshape(-1)
+    if cols.shape[0] != len(terms):
+        raise ValueError(f"P has {cols.shape[0]} columns for {len(terms)} terms")
+    M, N = cols.shape[0], P.shape[0]
+    if M == 0:
+        return DedupeReport((), ())
+    z = np.random.default_rng(0x5EED).standard_normal(N)
+    h = (P.T @ z)[cols]
+    # |fl(Pⱼᵀz) - Pⱼᵀz| <= N·eps·Σ|P_ij z_i| <= N·eps·‖Pⱼ‖·‖z‖ (Higham 2002, eq. 3.5)
+    norms = np.zeros(M)
+    for start in range(0, M, 64):
+        blk = P[:, cols[start:start + 64]]
+        norms[start:start + 64] = np.sqrt(np.einsum("ij,ij->j", blk, blk))
+    tol = 4.0 * max(N, 1) * np.finfo(float).eps * norms * float(np.linalg.norm(z))
+    order = np.argsort(h, kind="stable")
+    hs, ts = h[order], tol[order]
+    # break the sorted projections into chains of values within each other's tolerance
+    split = np.flatnonzero(~(np.diff(hs) <= ts[1:] + ts[:-1])) + 1
+    duplicate_of = np.full(M, -1)
+    for group in np.split(order, split):
+        if group.size < 2:
+            continue
+        reps: list[int] = []
+        for j in np.sort(group):
+            col = P[:, cols[j]]
+            for first in reps:
+                if np.array_equal(P[:, cols[first]], col):
+                    duplicate_of[j] = first
+                    break
+            else:
+                reps.append(int(j))
+    kept = tuple(int(j) for j in np.flatnonzero(duplicate_of < 0))
+    removed = tuple((terms[j], terms[duplicate_of[j]]) for j in np.flatnonzero(duplicate_of >= 0))
+    return DedupeReport(kept, removed)

@@ -46,23 +46,32 @@ def multi_valued_channels(ds: Dataset, max_values: int = 3) -> tuple[str, ...]:
 
 @dataclass(frozen=True)
 class CandidatePool:
-    """Candidate terms after removing identical columns, with the matrix and target."""
+    """Candidate terms after removing identical columns, with the matrix and target.
+
+    ``matrix`` (N, n_generated) holds every generated term's column; ``columns``
+    (len(terms),) the kept ones (dedupe's ``kept``), so no deduplicated copy is made.
+    """
 
     terms: tuple[Term, ...]
-    P: np.ndarray
+    matrix: np.ndarray
+    columns: tuple[int, ...]
     target: np.ndarray
     start: int
     dedupe: DedupeReport
     n_generated: int
 
+    @property
+    def P(self) -> np.ndarray:
+        """The kept candidates' columns, (N, len(terms)) (a copy; FROLS does not need it)."""
+        return np.asfortranarray(self.matrix[:, list(self.columns)])
+
 
 def build_pool(terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None = None) -> CandidatePool:
-    """Regressor matrix of ``terms`` with identical columns removed (first kept)."""
+    """Regressor matrix of ``terms`` with identical columns marked (first kept)."""
     start = max(t.max_lag for t in terms) if start is None else start
     P = regressor_matrix(terms, signals, start=start)
     rep = dedupe(terms, P)
-    kept = list(rep.kept)
-    return CandidatePool(tuple(terms[i] for i in kept), np.asfortranarray(P[:, kept]),
+    return CandidatePool(tuple(terms[i] for i in rep.kept), P, rep.kept,
                          np.asarray(signals[OUTPUT], dtype=float)[start:], start, rep, len(terms))
 
 
@@ -109,8 +118,8 @@ class PolynomialPipelineParams:
 
 
 def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
-    return frols(pool.P, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
-                 check_duplicates=False)
+    return frols(pool.matrix, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
+                 check_duplicates=False, columns=pool.columns)
 
 
 @dataclass
