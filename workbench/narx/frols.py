@@ -169,14 +169,21 @@ def _orthogonalise(x: np.ndarray, Q: np.ndarray, qq: np.ndarray) -> tuple[np.nda
 
     Classical Gram–Schmidt applied twice ("twice is enough": Giraud et al., Numer. Math.
     101 (2005) 87–100), as stable as re-orthogonalised modified Gram–Schmidt. Returns the
-    orthogonalised ``x`` and the coefficients (s,) or (s, K) with x = Q·coef + result.
+    orthogonalised ``x`` (overwritten) and the coefficients (s,) or (s, K), x = Q·coef + result.
     """
-    if Q.shape[1] == 0:
+    s = Q.shape[1]
+    if s == 0:
         return x, np.zeros((0,) + x.shape[1:])
-    coef = (Q.T @ x) / (qq if x.ndim == 1 else qq[:, None])
-    x = x - Q @ coef
-    c2 = (Q.T @ x) / (qq if x.ndim == 1 else qq[:, None])
-    x -= Q @ c2
+    if x.ndim == 1:
+        coef = blas.dgemv(1.0, Q, x, trans=1) / qq
+        x = blas.dgemv(-1.0, Q, coef, beta=1.0, y=x, overwrite_y=True)
+        c2 = blas.dgemv(1.0, Q, x, trans=1) / qq
+        x = blas.dgemv(-1.0, Q, c2, beta=1.0, y=x, overwrite_y=True)
+    else:
+        coef = blas.dgemm(1.0, Q, x, trans_a=1) / qq[:, None]
+        x = blas.dgemm(-1.0, Q, coef, beta=1.0, c=x, overwrite_c=True)
+        c2 = blas.dgemm(1.0, Q, x, trans_a=1) / qq[:, None]
+        x = blas.dgemm(-1.0, Q, c2, beta=1.0, c=x, overwrite_c=True)
     return x, coef + c2
 
 
@@ -248,10 +255,8 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     r = np.ldexp(y, -ey)
     yy = float(r @ r)
 
-    norm0 = np.zeros(M)
-    for start in range(0, M, 64):  # column norms² without an N x M temporary
-        blk = A.P[:, A.columns[start:start + 64]]
-        norm0[start:start + 64] = np.einsum("ij,ij->j", blk, blk)
+    norm0 = np.einsum("ij,ij->j", A.P, A.P)  # column norms², no N x M temporary
+    norm0 = norm0 if A.all else norm0[A.columns]
     nrm = norm0.copy()
     ref = norm0.copy()  # norm at the last exact recomputation (downdate safeguard)
     # All BLAS calls in the loop go to SciPy's BLAS: interleaving NumPy's and SciPy's
@@ -298,7 +303,7 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
             idx = np.flatnonzero(stale)
             sub, _ = _orthogonalise(A.block(idx), Q[:, :s + 1], qqs[:s + 1])
             nrm[idx] = np.einsum("ij,ij->j", sub, sub)
-            c[idx] = sub.T @ r
+            c[idx] = blas.dgemv(1.0, sub, r, trans=1)
             ref[idx] = nrm[idx]
         sel.append(j)
         g.append(gj)

@@ -128,10 +128,7 @@ def dedupe(terms: Sequence[Term], P: np.ndarray, columns: Sequence[int] | np.nda
     z = np.random.default_rng(0x5EED).standard_normal(N)
     h = (P.T @ z)[cols]
     # |fl(Pⱼᵀz) - Pⱼᵀz| <= N·eps·Σ|P_ij z_i| <= N·eps·‖Pⱼ‖·‖z‖ (Higham 2002, eq. 3.5)
-    norms = np.zeros(M)
-    for start in range(0, M, 64):
-        blk = P[:, cols[start:start + 64]]
-        norms[start:start + 64] = np.sqrt(np.einsum("ij,ij->j", blk, blk))
+    norms = np.sqrt(np.einsum("ij,ij->j", P, P))[cols]
     tol = 4.0 * max(N, 1) * np.finfo(float).eps * norms * float(np.linalg.norm(z))
     order = np.argsort(h, kind="stable")
     hs, ts = h[order], tol[order]
