@@ -52,9 +52,8 @@ def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[1] != len(inputs):
         raise ValueError(f"inputs must have shape (N, {len(inputs)}) for {list(inputs)}, got {arr.shape}")
-    bad = np.argwhere(~np.isfinite(arr))
-    if bad.size:
-        r, c = bad[0]
+    if arr.size and not (np.isfinite(arr.max(axis=0)).all() and np.isfinite(arr.min(axis=0)).all()):
+        r, c = np.argwhere(~np.isfinite(arr))[0]  # (max/min propagate NaN and inf: no N-sized temporary)
         raise ValueError(f"input {inputs[c]!r} has a non-finite value at row {r}")
     return arr
 
@@ -193,10 +192,17 @@ class PolynomialNARX:
             groups[key].append(i)
         return sorted(groups.items())
 
-    def _input_coefficients(self, U: np.ndarray, L: int) -> list[np.ndarray | float]:
-        """For each output monomial, Σ θ_i·(input part of term i) over k (N,), or a float."""
-        N = U.shape[0]
-        sig = {name: U[:, i] for i, name in enumerate(self.inputs)}
+    def _input_coefficients(self, U: np.ndarray, L: int, lo: int | None = None,
+                            hi: int | None = None) -> list[np.ndarray | float]:
+        """For each output monomial, Σ θ_i·(input part of term i) at k = lo..hi-1, or a float.
+
+        ``lo`` defaults to ``L`` (>= the largest input lag), ``hi`` to N; arrays have shape
+        (hi - lo,). Input factors of any lag >= 0 are read as u(k - lag), so a direct
+        feedthrough u(k) works like any other lag.
+        """
+        lo = L if lo is None else lo
+        hi = U.shape[0] if hi is None else hi
+        sig = {name: U[lo - L: hi, i] for i, name in enumerate(self.inputs)}
         coeffs: list[np.ndarray | float] = []
         for _, idx in self._y_groups():
             xparts = [self.terms[i].without([self.output]) for i in idx]
@@ -204,10 +210,8 @@ class PolynomialNARX:
             if all(x.is_constant for x in xparts):
                 coeffs.append(float(th.sum()))
                 continue
-            col = np.zeros(N)
-            Px = regressor_matrix(xparts, sig, start=L, validate=False) if self.inputs else np.ones((N - L, len(idx)))
-            col[L:] = Px @ th
-            coeffs.append(col)
+            Px = regressor_matrix(xparts, sig, start=L, validate=False) if self.inputs else np.ones((hi - lo, len(idx)))
+            coeffs.append(Px @ th)
         return coeffs
 
     def _constant_groups(self) -> list[float | None]:
@@ -221,11 +225,13 @@ class PolynomialNARX:
         return out
 
     def _compiled_loop(self):
-        """Generated scalar recursion: y(k) = Σ_m c_m(k)·m(y(k-1), ..., y(k-ny)).
+        """Generated scalar recursion over one block: y(k) = Σ_m c_m(k)·m(y(k-1), ..., y(k-ny)).
 
-        Constant coefficients are inlined as literals; time-varying ones (input
-        parts, precomputed vectorised) are passed as lists. No per-step dispatch
-        over Term objects.
+        ``_run(c.., state, out, bound)``: ``state`` holds the last ``ny`` outputs (oldest
+        first), ``out`` a list that receives the block's outputs in place; returns the
+        block offset of the first sample that is non-finite or beyond ``bound``, else -1.
+        Constant coefficients are inlined as literals; time-varying ones (input parts,
+        vectorised per block) are lists of the block. No per-step dispatch over Terms.
         """
         if self._loop is not None:
             return self._loop
@@ -233,19 +239,19 @@ class PolynomialNARX:
         consts = self._constant_groups()
         ny = max(1, self.ylag)
         names = [f"c{m}" for m, c in enumerate(consts) if c is None]
-        lines = [f"def _run({', '.join(names + ['y', 'L', 'N', 'bound'])}):"]
+        lines = [f"def _run({', '.join(names + ['state', 'out', 'bound'])}):"]
         for lag in range(1, ny + 1):
-            lines.append(f"    y{lag} = y[L - {lag}]")
-        lines.append("    for k in range(L, N):")
+            lines.append(f"    y{lag} = state[{ny - lag}]")
+        lines.append("    for i in range(len(out)):")
         parts = []
         for m, (key, _) in enumerate(groups):
             mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
-            coef = f"c{m}[k]" if consts[m] is None else f"({consts[m]!r})"
+            coef = f"c{m}[i]" if consts[m] is None else f"({consts[m]!r})"
             parts.append(coef + (f"*{mono}" if mono else ""))
         lines.append("        v = " + (" + ".join(parts) if parts else "0.0"))
         lines.append("        if not (-bound <= v <= bound):")
-        lines.append("            return k")
-        lines.append("        y[k] = v")
+        lines.append("            return i")
+        lines.append("        out[i] = v")
         if ny > 1:
             lines.append("        " + ", ".join(f"y{lag}" for lag in range(ny, 0, -1)) + " = "
                          + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1)) + ", v")
@@ -256,6 +262,13 @@ class PolynomialNARX:
         exec(compile("\n".join(lines), f"<narx-loop {len(groups)} monomials>", "exec"), namespace)
         self._loop = namespace["_run"]
         return self._loop
+
+    def _block_size(self, N: int) -> int:
+        """Samples per free-run block: the block's Python lists (32 B per float) and
+        coefficient arrays stay below ~4 B per sample of the whole record, whatever the
+        number of time-varying monomials G (blocks of N / (16 G), at least 4096)."""
+        n_varying = sum(c is None for c in self._constant_groups())
+        return max(4096, N // (16 * max(1, n_varying)))
 
     def _bound(self, y0: np.ndarray, bound: float | None) -> float:
         if bound is None:
@@ -283,17 +296,28 @@ class PolynomialNARX:
         if N < L:
             raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
         bnd = self._bound(y0[:L], bound)
-        arrays = [c.tolist() for c in self._input_coefficients(U, L) if isinstance(c, np.ndarray)]
-        y = [float("nan")] * N  # samples the loop never reaches (overflow) stay NaN
-        y[:L] = y0[:L].tolist()
+        ny = max(1, self.ylag)
+        out = np.full(N, np.nan)  # samples the loop never reaches (divergence) stay NaN
+        out[:L] = y0[:L]
+        run = self._compiled_loop()
+        state = out[L - ny: L].tolist()  # ylag <= max_lag
+        block = self._block_size(N)
+        at = -1
         with np.errstate(over="ignore", invalid="ignore"):
-            try:
-                at = self._compiled_loop()(*arrays, y, L, N, bnd)
-            except OverflowError:
-                at = -2
-        out = np.array(y, dtype=float)
-        if at == -2:  # float overflow inside a power: the first sample the loop did not write
-            at = L + int(np.argmax(~(np.abs(out[L:]) <= bnd)))
+            for lo in range(L, N, block):
+                hi = min(N, lo + block)
+                arrays = [c.tolist() for c in self._input_coefficients(U, L, lo, hi) if isinstance(c, np.ndarray)]
+                buf = [float("nan")] * (hi - lo)
+                try:
+                    i = run(*arrays, state, buf, bnd)
+                except OverflowError:  # float overflow inside a power: the first sample not written
+                    vals = np.array(buf)
+                    i = int(np.argmax(~(np.abs(vals) <= bnd)))
+                out[lo:hi] = buf
+                if i >= 0:
+                    at = lo + i
+                    break
+                state = buf[-ny:] if len(buf) >= ny else (state + buf)[-ny:]
         if at >= 0:
             out[at:] = np.nan
             return SimulationResult(out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
@@ -314,8 +338,10 @@ class PolynomialNARX:
             raise ValueError(f"y0 must have shape ({B}, {L}), got {y0.shape}")
         bnd = self._bound(y0, bound)
         groups = self._y_groups()
-        coeffs = np.stack([np.broadcast_to(np.asarray(c, dtype=float), (N,)) if not isinstance(c, np.ndarray) else c
-                           for b in range(B) for c in self._input_coefficients(u[b], L)]).reshape(B, len(groups), N)
+        coeffs = np.empty((B, len(groups), max(N - L, 0)))  # c_m(k) at k = L..N-1
+        for b in range(B):
+            for m, c in enumerate(self._input_coefficients(u[b], L)):
+                coeffs[b, m] = c
         y = np.full((B, N), np.nan)
         y[:, :L] = y0
         alive = np.ones(B, dtype=bool)
@@ -324,7 +350,7 @@ class PolynomialNARX:
             for k in range(L, N):
                 v = np.zeros(B)
                 for m, (key, _) in enumerate(groups):
-                    term = coeffs[:, m, k].copy()
+                    term = coeffs[:, m, k - L].copy()
                     for lag, p in key:
                         term *= y[:, k - lag] ** p
                     v += term
