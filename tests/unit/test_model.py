@@ -86,3 +86,57 @@ def test_bad_model_definitions():
         m.simulate(U, [0, 0, 0])
     with pytest.raises(ValueError, match="needs 3 initial conditions"):
         m.simulate(_inputs(), [0.0])
+
+
+def test_direct_feedthrough_input_reads_u_k():
+    """A lag-0 input factor u(k) enters y(k) itself (hand-written recursion)."""
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k)", "y(k-2)*x1(k)", "x1(k-1)^2"], [0.5, 1.0, 0.1, -0.3])
+    U = _inputs(400, seed=4)[:, :1]
+    y = np.zeros(len(U))
+    y[:2] = [0.2, -0.1]
+    for k in range(2, len(U)):
+        y[k] = 0.5 * y[k - 1] + U[k, 0] + 0.1 * y[k - 2] * U[k, 0] - 0.3 * U[k - 1, 0] ** 2
+    np.testing.assert_allclose(m.simulate(U, y[:2]).y, y, rtol=1e-13, atol=1e-13)
+    yb, _ = m.simulate_batch(U[None], y[None, :2])
+    np.testing.assert_allclose(yb[0], y, rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("block", [1, 2, 5, 64])
+def test_free_run_blocks_do_not_change_the_result(block, monkeypatch):
+    """The loop runs in blocks carrying y(k-1..k-ny) across: any block size gives the
+    same bits, and a divergence inside a later block is located exactly."""
+    m, U = _model(), _inputs(300)
+    y0 = [0.1, -0.2, 0.05]
+    ref = m.simulate(U, y0)
+    div = PolynomialNARX("y", ["x1"], ["y(k-1)^2", "1"], [2.0, 1.0])
+    ref_div = div.simulate(np.zeros((50, 1)), [1.0])
+    monkeypatch.setattr(PolynomialNARX, "_block_size", lambda self, N: block)
+    np.testing.assert_array_equal(_model().simulate(U, y0).y, ref.y)
+    d = PolynomialNARX("y", ["x1"], ["y(k-1)^2", "1"], [2.0, 1.0]).simulate(np.zeros((50, 1)), [1.0])
+    assert d.diverged_at == ref_div.diverged_at == 4
+    np.testing.assert_array_equal(d.y, ref_div.y)
+
+
+def test_overflow_inside_a_power_is_a_divergence():
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)^9"], [1.0])
+    res = m.simulate(np.zeros((20, 1)), [1e40], bound=np.inf)  # (1e40)^9 overflows a float
+    assert res.diverged and res.diverged_at == 1 and np.all(np.isnan(res.y[1:]))
+
+
+def test_free_run_working_memory_per_sample():
+    """Issue 16: the free run needs <= 24 B/sample beyond its (8 B/sample) output array."""
+    import tracemalloc
+
+    m = PolynomialNARX("y", ["x", "phi"], ["y(k-1)", "phi(k-1)", "x(k-1)^3", "1"], [0.9, 0.5, 0.25, 0.75])
+    N = 400_000
+    k = np.arange(N)
+    U = np.column_stack([np.sin(2e-4 * k), np.sign(np.cos(2e-4 * k))])
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        sim = m.simulate(U, [0.0])
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert not sim.diverged
+    assert peak / N <= 8 + 24, peak / N

@@ -211,7 +211,10 @@ class PolynomialNARX:
                 coeffs.append(float(th.sum()))
                 continue
             Px = regressor_matrix(xparts, sig, start=L, validate=False) if self.inputs else np.ones((hi - lo, len(idx)))
-            coeffs.append(Px @ th)
+            col = Px[:, 0] * th[0]  # sample by sample, the same bits whatever the block
+            for j in range(1, len(idx)):
+                col += Px[:, j] * th[j]
+            coeffs.append(col)
         return coeffs
 
     def _constant_groups(self) -> list[float | None]:
