@@ -8,7 +8,7 @@ import pytest
 
 from workbench.signals import filtered_noise
 from workbench.systems import PARAMETER_SETS, MRDamperParams, resolve_params, simulate, z_max
-from workbench.systems.mr_damper import auto_substeps
+from workbench.systems.mr_damper import auto_substeps, interval_substeps
 
 DT = 0.002
 SETS = ["leva_piroddi_2002", "spencer_1997"]
@@ -193,3 +193,48 @@ def test_auto_substeps_scale_with_stiffness() -> None:
     assert auto_substeps(lp, DT, 20.0, 0.0, 2.25) == 4
     assert auto_substeps(sp, DT, 20.0, 0.0, 2.25) > 4 * auto_substeps(lp, DT, 20.0, 0.0, 2.25) - 4
     assert auto_substeps(lp, DT / 10, 20.0, 0.0, 2.25) == 4
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_output_prefix_does_not_depend_on_record_length(name: str) -> None:
+    """Issue 16: sub-steps are chosen per interval from samples up to its end, so the first
+    4,000 samples of a 40,000-sample record are integrated exactly as the 4,000-sample record
+    (before, the whole record's maximum velocity set one sub-step count for every interval)."""
+    x, e = random_record(40_000, seed=7)
+    x[20_000:] *= 3.0  # faster strokes later on: a global choice would take more sub-steps
+    v = np.gradient(x, DT, edge_order=2)
+    long = simulate(x, e, dt=DT, params=name, velocity=v)
+    short = simulate(x[:4000], e[:4000], dt=DT, params=name, velocity=v[:4000])
+    for key in ("force", "y", "z", "u", "dy"):
+        np.testing.assert_array_equal(getattr(short, key), getattr(long, key)[:4000], err_msg=key)
+    np.testing.assert_array_equal(short.substeps_per_interval, long.substeps_per_interval[:3999])
+    assert long.substeps > short.substeps  # the test is not vacuous: the long record needs more
+    # with the default (central-difference) velocity only the last sample's one-sided
+    # difference differs, so only the last output sample may differ
+    d_long = simulate(x, e, dt=DT, params=name)
+    d_short = simulate(x[:4000], e[:4000], dt=DT, params=name)
+    np.testing.assert_array_equal(d_short.force[:-1], d_long.force[:3999])
+
+
+def test_interval_substeps_agree_with_the_global_bound_on_steady_data() -> None:
+    for name in SETS:
+        p = PARAMETER_SETS[name]
+        for v, volt in ((0.0, 0.0), (5.0, 1.0), (20.0, 2.25)):
+            counts = interval_substeps(p, DT, np.full(50, v), np.full(50, volt), volt)
+            assert counts.shape == (49,)
+            assert np.all(counts == auto_substeps(p, DT, v, volt, volt)), (name, v, volt)
+
+
+def test_per_interval_substeps_follow_the_local_velocity() -> None:
+    x, e = random_record(3000, seed=1)
+    x[1500:] *= 4.0
+    r = simulate(x, e, dt=DT, params="spencer_1997")
+    n = r.substeps_per_interval
+    assert n.shape == (2999,) and n.min() >= 4
+    assert n[1500:].mean() > 2 * n[:1499].mean()
+    assert r.substeps == n.max()
+    fixed = simulate(x, e, dt=DT, params="spencer_1997", substeps=9)
+    np.testing.assert_array_equal(fixed.substeps_per_interval, 9)
+    # converged against a run at least 4x finer on every interval
+    fine = simulate(x, e, dt=DT, params="spencer_1997", substeps=4 * r.substeps)
+    assert nrmse(r.force, fine.force) <= 1e-3

@@ -13,8 +13,11 @@ References: B. F. Spencer Jr., S. J. Dyke, M. K. Sain, J. D. Carlson,
 (1997) 230–238; the ``leva_piroddi_2002`` set is the one used by Martins &
 Aguirre, Mech. Syst. Signal Process. 75 (2016) 607–617.
 
-Integration: classical fixed-step RK4 with ``substeps`` sub-steps per sample
-interval. Displacement, velocity and voltage are interpolated *linearly*
+Integration: classical RK4 with ``m_k`` equal sub-steps on sample interval
+[t_k, t_k+1]: a fixed ``substeps``, or (default) chosen per interval from that
+interval's velocity and the voltages seen so far (``interval_substeps``), so the
+output prefix depends only on the input prefix, never on the record's length.
+Displacement, velocity and voltage are interpolated *linearly*
 between samples inside the integrator (not held). When ``velocity`` is not
 given it is the second-order central difference of ``x`` (``numpy.gradient``
 with ``edge_order=2``), i.e. consistent with ``x`` to O(dt^2).
@@ -44,6 +47,7 @@ __all__ = [
     "z_max",
     "simulate",
     "auto_substeps",
+    "interval_substeps",
 ]
 
 #: Fewest RK4 sub-steps per sample interval chosen by ``substeps=None`` (automatic).
@@ -160,7 +164,8 @@ class DamperResponse:
 
     ``force`` [N], ``y`` [cm] (internal displacement), ``z`` [cm] (Bouc–Wen
     evolutionary variable), ``u`` [V] (filtered voltage), ``velocity`` [cm/s]
-    (the dx/dt used by the integrator at the samples), ``dy`` [cm/s].
+    (the dx/dt used by the integrator at the samples), ``dy`` [cm/s];
+    ``substeps_per_interval`` (N-1,) the RK4 sub-steps of each sample interval.
     """
 
     force: np.ndarray
@@ -171,7 +176,8 @@ class DamperResponse:
     dy: np.ndarray
     params: MRDamperParams
     dt: float
-    substeps: int
+    substeps: int  # the most sub-steps of any interval
+    substeps_per_interval: np.ndarray | None = None  # (N-1,) RK4 sub-steps on [t_k, t_k+1]
 
 
 def _as_signal(a: Any, name: str) -> np.ndarray:
@@ -204,9 +210,10 @@ def simulate(
         dt: sampling step [s], > 0.
         params: parameter-set name, ``MRDamperParams`` or full mapping.
         velocity: dx/dt [cm/s], shape (N,); default: central difference of ``x``.
-        substeps: RK4 steps per sample interval (>= 1); ``None`` picks them with
-            ``auto_substeps`` from the stiffness of the record (4 for the default
-            parameters and the paper's random record, about 20 for ``spencer_1997``).
+        substeps: RK4 steps per sample interval (>= 1); ``None`` picks them per
+            interval with ``interval_substeps`` from the local stiffness bound (4 for
+            the default parameters and the paper's random record, up to about 25-36
+            for ``spencer_1997``); the same input prefix gives the same output prefix.
         y0, z0, u0: initial state; defaults y0 = x[0] (no initial spring force),
             z0 = 0, u0 = E[0] (filter at rest).
 
@@ -239,11 +246,12 @@ def simulate(
             raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
 
     u_init = float(es[0]) if u0 is None else float(u0)
-    m = int(substeps) if substeps is not None else auto_substeps(
-        p, dt_f, float(np.max(np.abs(vs))), float(min(es.min(), u_init)), float(max(es.max(), u_init))
-    )
+    if substeps is not None:
+        counts = np.full(max(n_samples - 1, 0), int(substeps), dtype=np.int64)
+    else:
+        counts = interval_substeps(p, dt_f, vs, es, u_init)
     y, dy, z, u = _integrate(
-        xs.tolist(), vs.tolist(), es.tolist(), dt_f, m, p,
+        xs.tolist(), vs.tolist(), es.tolist(), counts.tolist(), dt_f, p,
         float(xs[0]) if y0 is None else float(y0),
         float(z0),
         u_init,
@@ -252,9 +260,11 @@ def simulate(
     dy_a = np.array(dy)
     u_a = np.array(u)
     force = (p.c1a + p.c1b * u_a) * dy_a + p.k1 * (xs - p.x0)
-    arrays = {"force": force, "y": y_a, "z": np.array(z), "u": u_a, "velocity": np.array(vs, dtype=float), "dy": dy_a}
+    arrays = {"force": force, "y": y_a, "z": np.array(z), "u": u_a, "velocity": np.array(vs, dtype=float), "dy": dy_a,
+              "substeps_per_interval": counts}
     for a in arrays.values():
         a.setflags(write=False)
+    m = int(counts.max()) if counts.size else (int(substeps) if substeps is not None else MIN_AUTO_SUBSTEPS)
     return DamperResponse(**arrays, params=p, dt=dt_f, substeps=m)
 
 
@@ -275,46 +285,53 @@ def auto_substeps(p: MRDamperParams, dt: float, v_max: float, u_min: float, u_ma
     return max(MIN_AUTO_SUBSTEPS, int(math.ceil(lam * dt / AUTO_LAMBDA_H)))
 
 
-def _integrate(
-    xs: list[float], vs: list[float], es: list[float], dt: float, m: int,
-    p: MRDamperParams, y: float, z: float, u: float,
-) -> tuple[list[float], list[float], list[float], list[float]]:
-    """RK4 over each sample interval with ``m`` sub-steps; plain scalar floats (fast in CPython).
+def interval_substeps(p: MRDamperParams, dt: float, velocity: np.ndarray, voltage: np.ndarray,
+                      u0: float) -> np.ndarray:
+    """RK4 sub-steps (N-1,) of each sample interval [t_k, t_k+1], from local data only.
 
-    Returns lists (N,) of y, dy, z, u at the samples.
+    The bound of :func:`auto_substeps` with v_max = max(|v_k|, |v_k+1|) and the filtered
+    voltage's range bounded by the hull of u0 and E_0..E_k+1 (u is a first-order lag of E,
+    so it stays inside): interval k depends only on samples 0..k+1, hence a prefix of a
+    record is integrated exactly as the record itself. Elementwise IEEE operations only
+    (no vectorised transcendental functions), so the counts are bitwise reproducible.
     """
-    c0a, c0b, k0, c1a, c1b = p.c0a, p.c0b, p.k0, p.c1a, p.c1b
-    aa, ab, gam, bet, A, eta = p.alpha_a, p.alpha_b, p.gamma, p.beta, p.A, p.eta
-    n = p.n
-    n_is_2 = n == 2.0
-    nm1 = n - 1.0
-    fabs = math.fabs
-    h = dt / m
-    h2 = 0.5 * h
-    h6 = h / 6.0
-    inv_m = 1.0 / m
+    v = np.abs(np.asarray(velocity, dtype=float))
+    e = np.asarray(voltage, dtype=float)
+    if v.shape[0] < 2:
+        return np.zeros(0, dtype=np.int64)
+    v_int = np.maximum(v[:-1], v[1:])
+    u_lo = np.minimum(np.minimum.accumulate(e)[1:], u0)
+    u_hi = np.maximum(np.maximum.accumulate(e)[1:], u0)
+    zm = z_max(p)
+    alpha_lo, alpha_hi = np.abs(p.alpha_a + p.alpha_b * u_lo), np.abs(p.alpha_a + p.alpha_b * u_hi)
+    c_lo = np.abs(p.c0a + p.c0b * u_lo + p.c1a + p.c1b * u_lo)
+    c_hi = np.abs(p.c0a + p.c0b * u_hi + p.c1a + p.c1b * u_hi)
+    ratio = np.maximum(alpha_lo / c_lo, alpha_hi / c_hi)
+    r_max = v_int + np.maximum(alpha_lo, alpha_hi) * zm / np.minimum(c_lo, c_hi)
+    lam = p.n * (p.beta + p.gamma) * zm ** (p.n - 1.0) * r_max + abs(p.A) * ratio + abs(p.eta)
+    return np.maximum(MIN_AUTO_SUBSTEPS, np.ceil(lam * dt / AUTO_LAMBDA_H)).astype(np.int64)
 
-    def rhs(x: float, v: float, e: float, y: float, z: float, u: float) -> tuple[float, float, float]:
-        c0 = c0a + c0b * u
-        c1 = c1a + c1b * u
-        dy = ((aa + ab * u) * z + c0 * v + k0 * (x - y)) / (c0 + c1)
-        r = v - dy
-        az = fabs(z)
-        if n_is_2:
-            dz = -gam * fabs(r) * z * az - bet * r * az * az + A * r
-        else:
-            azn1 = az ** nm1
-            dz = -gam * fabs(r) * z * azn1 - bet * r * azn1 * az + A * r
-        return dy, dz, -eta * (u - e)
 
-    n_samples = len(xs)
-    ys = [0.0] * n_samples
-    dys = [0.0] * n_samples
-    zs = [0.0] * n_samples
-    us = [0.0] * n_samples
-    ys[0], zs[0], us[0] = y, z, u
-    dys[0] = rhs(xs[0], vs[0], es[0], y, z, u)[0]
-    for k in range(n_samples - 1):
+# One RK4 right-hand side, inlined four times per sub-step (a call per stage costs ~20 %).
+# {X},{V},{E},{Y},{Z},{U}: the stage's inputs and state; {o}: suffix of the results.
+_RHS = """
+            c0 = c0a + c0b * {U}
+            csum = c0 + (c1a + c1b * {U})
+            a{o} = ((aa + ab * {U}) * {Z} + c0 * {V} + k0 * ({X} - {Y})) / csum
+            r = {V} - a{o}
+            az = fabs({Z})
+            azn1 = {AZN1}
+            b{o} = -gam * fabs(r) * {Z} * azn1 - bet * r * azn1 * az + A * r
+            g{o} = -eta * ({U} - {E})"""
+
+_LOOP = """
+def _run(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us):
+    for k in range(len(counts)):
+        m = counts[k]
+        h = dt / m
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        inv_m = 1.0 / m
         xa, va, ea = xs[k], vs[k], es[k]
         dxs = (xs[k + 1] - xa) * inv_m
         dvs = (vs[k + 1] - va) * inv_m
@@ -330,14 +347,74 @@ def _integrate(
             x3 = x1 + dxs
             v3 = v1 + dvs
             e3 = e1 + des
-            a1, b1, g1 = rhs(x1, v1, e1, y, z, u)
-            a2, b2, g2 = rhs(x2, v2, e2, y + h2 * a1, z + h2 * b1, u + h2 * g1)
-            a3, b3, g3 = rhs(x2, v2, e2, y + h2 * a2, z + h2 * b2, u + h2 * g2)
-            a4, b4, g4 = rhs(x3, v3, e3, y + h * a3, z + h * b3, u + h * g3)
+{S1}
+            ys2 = y + h2 * a1
+            zs2 = z + h2 * b1
+            us2 = u + h2 * g1
+{S2}
+            ys3 = y + h2 * a2
+            zs3 = z + h2 * b2
+            us3 = u + h2 * g2
+{S3}
+            ys4 = y + h * a3
+            zs4 = z + h * b3
+            us4 = u + h * g3
+{S4}
             y += h6 * (a1 + 2.0 * (a2 + a3) + a4)
             z += h6 * (b1 + 2.0 * (b2 + b3) + b4)
             u += h6 * (g1 + 2.0 * (g2 + g3) + g4)
-        k1_ = k + 1
-        ys[k1_], zs[k1_], us[k1_] = y, z, u
-        dys[k1_] = rhs(xs[k1_], vs[k1_], es[k1_], y, z, u)[0]
+        ys[k + 1], zs[k + 1], us[k + 1] = y, z, u
+{S5}
+        dys[k + 1] = a5
+"""
+
+
+def _stage(o: str, X: str, V: str, E: str, Y: str, Z: str, U: str, azn1: str) -> str:
+    return "\n".join(_RHS.format(o=o, X=X, V=V, E=E, Y=Y, Z=Z, U=U, AZN1=azn1).splitlines()[1:])
+
+
+_KERNELS: dict[bool, Any] = {}
+
+
+def _kernel(n_is_2: bool):
+    """The integration loop with the right-hand side inlined (``|z|^(n-1)`` as ``az`` for n = 2)."""
+    if n_is_2 not in _KERNELS:
+        azn1 = "az" if n_is_2 else "az ** nm1"
+        stages = {
+            "S1": _stage("1", "x1", "v1", "e1", "y", "z", "u", azn1),
+            "S2": _stage("2", "x2", "v2", "e2", "ys2", "zs2", "us2", azn1),
+            "S3": _stage("3", "x2", "v2", "e2", "ys3", "zs3", "us3", azn1),
+            "S4": _stage("4", "x3", "v3", "e3", "ys4", "zs4", "us4", azn1),
+            # dy at the new sample, from its inputs and state (an 8-space body)
+            "S5": "\n".join(line[4:] for line in _stage(
+                "5", "xs[k + 1]", "vs[k + 1]", "es[k + 1]", "y", "z", "u", azn1).splitlines()),
+        }
+        _KERNELS[n_is_2] = _LOOP.format(**stages)
+    return _KERNELS[n_is_2]
+
+
+def _integrate(
+    xs: list[float], vs: list[float], es: list[float], counts: list[int], dt: float,
+    p: MRDamperParams, y: float, z: float, u: float,
+) -> tuple[list[float], list[float], list[float], list[float]]:
+    """RK4 over each sample interval k with ``counts[k]`` sub-steps; plain scalar floats (fast in CPython).
+
+    Returns lists (N,) of y, dy, z, u at the samples.
+    """
+    namespace: dict[str, Any] = {
+        "c0a": p.c0a, "c0b": p.c0b, "k0": p.k0, "c1a": p.c1a, "c1b": p.c1b,
+        "aa": p.alpha_a, "ab": p.alpha_b, "gam": p.gamma, "bet": p.beta, "A": p.A, "eta": p.eta,
+        "nm1": p.n - 1.0, "fabs": math.fabs,
+    }
+    exec(compile(_kernel(p.n == 2.0), "<mr-damper rk4>", "exec"), namespace)
+    n_samples = len(xs)
+    ys = [0.0] * n_samples
+    dys = [0.0] * n_samples
+    zs = [0.0] * n_samples
+    us = [0.0] * n_samples
+    ys[0], zs[0], us[0] = y, z, u
+    # dy at the first sample: the right-hand side's first component
+    c0 = p.c0a + p.c0b * u
+    dys[0] = ((p.alpha_a + p.alpha_b * u) * z + c0 * vs[0] + p.k0 * (xs[0] - y)) / (c0 + (p.c1a + p.c1b * u))
+    namespace["_run"](xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)
     return ys, dys, zs, us
