@@ -124,3 +124,116 @@ def test_reproducible(known_problem):
     a, b = frols(P, y, terms), frols(P, y, terms)
     assert a.indices == b.indices
     assert np.array_equal(a.err, b.err) and np.array_equal(a.theta, b.theta)
+
+
+def _reference_frols(P, y, n_terms, collinear_tol=1e-10):
+    """Textbook FROLS (Billings 2013, sec. 3.2): at every step orthogonalise *every* remaining
+    column against the selected orthogonal vectors (modified Gram–Schmidt, from scratch) and
+    take the largest ERR. Returns the selected columns, ERRs and unit upper-triangular A."""
+    yy = y @ y
+    W, sel, err, A = [], [], [], np.eye(n_terms)
+    for s in range(n_terms):
+        best, best_err, best_w = None, -1.0, None
+        for j in range(P.shape[1]):
+            if j in sel:
+                continue
+            w = P[:, j].copy()
+            for wt in W:
+                w -= (wt @ w) / (wt @ wt) * wt
+            if w @ w <= collinear_tol * (P[:, j] @ P[:, j]):
+                continue
+            e = (w @ y) ** 2 / ((w @ w) * yy)
+            if e > best_err:
+                best, best_err, best_w = j, e, w
+        for t, wt in enumerate(W):
+            A[t, s] = (wt @ P[:, best]) / (wt @ wt)
+        sel.append(best)
+        err.append(best_err)
+        W.append(best_w)
+    return sel, np.array(err), A
+
+
+def test_matches_a_textbook_reference_implementation(known_problem):
+    P, y, terms = known_problem
+    n = 15
+    sel_ref, err_ref, A_ref = _reference_frols(P, y, n)
+    res = frols(P, y, terms, n_terms=n)
+    assert list(res.indices) == sel_ref
+    np.testing.assert_allclose(res.err, err_ref, rtol=1e-10, atol=1e-15)
+    np.testing.assert_allclose(res.triangular, A_ref, rtol=1e-8, atol=1e-10)
+    # parameters of every nested model by back-substitution = least squares on the columns
+    for k in (1, 4, n):
+        theta, *_ = np.linalg.lstsq(P[:, sel_ref[:k]], y, rcond=None)
+        np.testing.assert_allclose(res.nested_parameters(k), theta, rtol=1e-8, atol=1e-12)
+    np.testing.assert_array_equal(res.theta, res.nested_parameters(res.chosen_size))
+
+
+def test_column_subset_equals_the_copied_submatrix():
+    """``columns`` (indices or mask) selects candidates without copying P: same result as
+    passing P[:, columns]; C- and Fortran-ordered matrices agree."""
+    ds = known_structure_data(600, seed=2)
+    pool = candidate_terms("y", ["x1", "x2", "x3"], 2, 2, 2)
+    P = regressor_matrix(pool, {"y": ds.output, **ds.inputs})
+    y = ds.output[2:]
+    rep = dedupe(pool, P)
+    kept = list(rep.kept)
+    terms = [pool[i] for i in kept]
+    ref = frols(np.asfortranarray(P[:, kept]), y, terms, n_terms=10)
+    mask = np.zeros(P.shape[1], dtype=bool)
+    mask[kept] = True
+    for cols in (kept, mask):
+        for mat in (P, np.ascontiguousarray(P)):
+            res = frols(mat, y, terms, n_terms=10, columns=cols)
+            assert res.indices == ref.indices and res.chosen_size == ref.chosen_size
+            np.testing.assert_allclose(res.err, ref.err, rtol=1e-12, atol=1e-16)
+            np.testing.assert_allclose(res.theta, ref.theta, rtol=1e-9)
+    with pytest.raises(ValueError, match="rank-deficient"):
+        frols(P, y, pool, n_terms=5)  # the duplicates are still in the full matrix
+    with pytest.raises(ValueError, match="distinct indices"):
+        frols(P, y, columns=[0, 0])
+    with pytest.raises(ValueError, match="2 terms for 3 candidate columns"):
+        frols(P, y, terms[:2], columns=[0, 1, 2])
+
+
+def test_non_finite_value_is_located_in_a_column_subset():
+    P = np.random.default_rng(0).standard_normal((20, 4))
+    P[7, 2] = np.nan
+    with pytest.raises(ValueError, match="candidate 'column 1' has a non-finite value at row 7"):
+        frols(P, np.ones(20), columns=[0, 2])
+    frols(P, np.ones(20), columns=[0, 1, 3])  # the bad column is not a candidate
+
+
+def test_dedupe_exact_groups_without_hashing():
+    rng = np.random.default_rng(3)
+    a, b = rng.standard_normal(500), rng.standard_normal(500)
+    near = a.copy()
+    near[123] = np.nextafter(near[123], np.inf)  # differs in one bit: not a duplicate
+    zero = np.zeros(500)
+    negzero = -zero  # equal values (-0.0 == 0.0): a duplicate
+    P = np.column_stack([a, b, a, near, zero, negzero, b * 1.0, a])
+    terms = [Term.parse(f"c{j}(k)") for j in range(P.shape[1])]
+    rep = dedupe(terms, P)
+    assert rep.kept == (0, 1, 3, 4)
+    assert [(str(r), str(k)) for r, k in rep.removed] == [
+        ("c2(k)", "c0(k)"), ("c5(k)", "c4(k)"), ("c6(k)", "c1(k)"), ("c7(k)", "c0(k)")]
+    sub = dedupe([terms[i] for i in (3, 7, 0)], P, columns=[3, 7, 0])
+    assert sub.kept == (0, 1) and str(sub.removed[0][0]) == "c0(k)"
+
+
+def test_peak_memory_of_a_fit_is_below_the_candidate_matrix():
+    """Issue 16: no full-matrix copies (before: 2.2x the candidate matrix on top of it)."""
+    import tracemalloc
+
+    rng = np.random.default_rng(0)
+    N, M = 20_000, 300
+    P = np.asfortranarray(rng.standard_normal((N, M)))
+    y = P[:, :5] @ np.arange(1.0, 6.0) + 0.1 * rng.standard_normal(N)
+    tracemalloc.start()
+    try:
+        tracemalloc.reset_peak()
+        res = frols(P, y, n_terms=40)
+        _, peak = tracemalloc.get_traced_memory()
+    finally:
+        tracemalloc.stop()
+    assert set(res.indices[:5]) == set(range(5))
+    assert peak <= 0.5 * P.nbytes, peak / P.nbytes

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
+from scipy.linalg import blas
 
 from workbench.narx.terms import Term
 
@@ -126,7 +127,12 @@ def dedupe(terms: Sequence[Term], P: np.ndarray, columns: Sequence[int] | np.nda
     if M == 0:
         return DedupeReport((), ())
     z = np.random.default_rng(0x5EED).standard_normal(N)
-    h = (P.T @ z)[cols]
+    if P.flags.f_contiguous:  # SciPy's BLAS, like FROLS (see the note there)
+        h = blas.dgemv(1.0, P, z, trans=1)[cols]
+    elif P.flags.c_contiguous:
+        h = blas.dgemv(1.0, P.T, z, trans=0)[cols]
+    else:
+        h = (P.T @ z)[cols]
     # |fl(Pⱼᵀz) - Pⱼᵀz| <= N·eps·Σ|P_ij z_i| <= N·eps·‖Pⱼ‖·‖z‖ (Higham 2002, eq. 3.5)
     norms = np.sqrt(np.einsum("ij,ij->j", P, P))[cols]
     tol = 4.0 * max(N, 1) * np.finfo(float).eps * norms * float(np.linalg.norm(z))
