@@ -248,7 +248,8 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     col_max = np.maximum(hi, -lo)
     ec = np.where(col_max > 0.0, np.frexp(col_max)[1], 0)
     if np.any(np.abs(ec) > SAFE_EXPONENT):
-        A = _Columns(np.ldexp(P[:, cols], -ec), np.arange(M))
+        W = np.asfortranarray(P[:, cols])
+        A = _Columns(np.ldexp(W, -ec, out=W), np.arange(M))
     else:
         A, ec = _Columns(P, cols), np.zeros(M, dtype=int)
     ey = int(np.frexp(np.max(np.abs(y)))[1])
