@@ -316,11 +316,11 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     n = len(sel)
     if n == 0:
         raise ValueError("no term could be selected (all candidate columns are zero)")
-    tri = tri[:n, :n]
+    tri_s, g_s = tri[:n, :n], np.array(g)
     # back to the original columns and output: P_sel = (W_s D) (D^-1 T_s D), y = 2^ey W_s g_s
     e_sel = ec[sel]
-    tri = np.ldexp(tri, e_sel[None, :] - e_sel[:, None])
-    g = np.ldexp(np.array(g), ey - e_sel)
+    tri = np.ldexp(tri_s, e_sel[None, :] - e_sel[:, None])
+    g = np.ldexp(g_s, ey - e_sel)
     err_arr = np.array(err)
     sigma2_s = np.array(rss) / N
     sigma2 = np.ldexp(sigma2_s, 2 * ey)
@@ -330,7 +330,9 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
         crits = {name: fn(sigma2_s, N) + 2.0 * ey * N * np.log(2.0) for name, fn in CRITERIA.items()}
     lo_size = max(len(preselect), 1)
     size = lo_size - 1 + choose_size(crits[crit][lo_size - 1:], rule)
-    theta = solve_triangular(tri[:size, :size], g[:size], lower=False, unit_diagonal=True)
+    # parameters by back-substitution in the equilibrated units (no overflow there), then rescaled
+    theta = np.ldexp(solve_triangular(tri_s[:size, :size], g_s[:size], lower=False, unit_diagonal=True),
+                     ey - e_sel[:size])
     return SelectionResult(
         indices=tuple(sel), terms=tuple(terms[i] for i in sel), err=err_arr,
         cumulative_err=np.cumsum(err_arr), sigma2=sigma2, criteria=crits, criterion=crit,
