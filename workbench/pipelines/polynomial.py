@@ -7,6 +7,7 @@ order -> ``x1, x2, …`` (for the damper: x1 = E, x2 = v, x3 = sign(v)).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 from typing import Any, Mapping, Sequence
 
 import numpy as np
@@ -60,9 +61,10 @@ class CandidatePool:
     dedupe: DedupeReport
     n_generated: int
 
-    @property
+    @cached_property
     def P(self) -> np.ndarray:
-        """The kept candidates' columns, (N, len(terms)) (a copy; FROLS does not need it)."""
+        """The kept candidates' columns, (N, len(terms)): a copy made on first use (FROLS uses
+        ``matrix`` and ``columns`` instead)."""
         return np.asfortranarray(self.matrix[:, list(self.columns)])
 
 
