@@ -32,6 +32,7 @@ z_max is reached under sustained motion in one direction (z_max is the fixed poi
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import asdict, dataclass, fields
 from typing import Any, Mapping
 
@@ -313,19 +314,19 @@ def interval_substeps(p: MRDamperParams, dt: float, velocity: np.ndarray, voltag
 
 
 # One RK4 right-hand side, inlined four times per sub-step (a call per stage costs ~20 %).
-# {X},{V},{E},{Y},{Z},{U}: the stage's inputs and state; {o}: suffix of the results.
+# {X},{V},{E},{Y},{Z},{U}: the stage's inputs and state; {o}: suffix of the results;
+# {AZ}: |z|^(n-1) (``az`` itself for n = 2, else ``azn1`` computed on the {AZN1} line).
 _RHS = """
             c0 = c0a + c0b * {U}
             csum = c0 + (c1a + c1b * {U})
             a{o} = ((aa + ab * {U}) * {Z} + c0 * {V} + k0 * ({X} - {Y})) / csum
             r = {V} - a{o}
-            az = fabs({Z})
-            azn1 = {AZN1}
-            b{o} = -gam * fabs(r) * {Z} * azn1 - bet * r * azn1 * az + A * r
+            az = fabs({Z}){AZN1}
+            b{o} = -gam * fabs(r) * {Z} * {AZ} - bet * r * {AZ} * az + A * r
             g{o} = -eta * ({U} - {E})"""
 
 _LOOP = """
-def _run(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us):
+def _run(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us, fabs=fabs):
     for k in range(len(counts)):
         m = counts[k]
         h = dt / m
@@ -370,7 +371,9 @@ def _run(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us):
 
 
 def _stage(o: str, X: str, V: str, E: str, Y: str, Z: str, U: str, azn1: str) -> str:
-    return "\n".join(_RHS.format(o=o, X=X, V=V, E=E, Y=Y, Z=Z, U=U, AZN1=azn1).splitlines()[1:])
+    az = "az" if azn1 == "az" else "azn1"
+    line = "" if azn1 == "az" else f"\n            azn1 = {azn1}"
+    return "\n".join(_RHS.format(o=o, X=X, V=V, E=E, Y=Y, Z=Z, U=U, AZN1=line, AZ=az).splitlines()[1:])
 
 
 _KERNELS: dict[bool, Any] = {}
@@ -401,12 +404,14 @@ def _integrate(
 
     Returns lists (N,) of y, dy, z, u at the samples.
     """
-    namespace: dict[str, Any] = {
-        "c0a": p.c0a, "c0b": p.c0b, "k0": p.k0, "c1a": p.c1a, "c1b": p.c1b,
-        "aa": p.alpha_a, "ab": p.alpha_b, "gam": p.gamma, "bet": p.beta, "A": p.A, "eta": p.eta,
-        "nm1": p.n - 1.0, "fabs": math.fabs,
-    }
-    exec(compile(_kernel(p.n == 2.0), "<mr-damper rk4>", "exec"), namespace)
+    # the parameters enter the generated loop as float literals (exact: repr round-trips)
+    consts = {"c0a": p.c0a, "c0b": p.c0b, "k0": p.k0, "c1a": p.c1a, "c1b": p.c1b, "aa": p.alpha_a,
+              "ab": p.alpha_b, "gam": p.gamma, "bet": p.beta, "A": p.A, "eta": p.eta, "nm1": p.n - 1.0}
+    src = _kernel(p.n == 2.0)
+    for name, value in consts.items():
+        src = re.sub(rf"\b{name}\b", f"({float(value)!r})", src)
+    namespace: dict[str, Any] = {"fabs": math.fabs}
+    exec(compile(src, "<mr-damper rk4>", "exec"), namespace)
     n_samples = len(xs)
     ys = [0.0] * n_samples
     dys = [0.0] * n_samples
