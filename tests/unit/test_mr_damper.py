@@ -238,3 +238,42 @@ def test_per_interval_substeps_follow_the_local_velocity() -> None:
     # converged against a run at least 4x finer on every interval
     fine = simulate(x, e, dt=DT, params="spencer_1997", substeps=4 * r.substeps)
     assert nrmse(r.force, fine.force) <= 1e-3
+
+
+def _reference_rk4(x, v, e, dt, counts, p):
+    """Straightforward RK4 of the Spencer model (module docstring) with linear interpolation
+    of x, v, E inside each interval and ``counts[k]`` sub-steps on interval k."""
+    def f(t_x, t_v, t_e, s):
+        y, z, u = s
+        c0, c1, alpha = p.c0a + p.c0b * u, p.c1a + p.c1b * u, p.alpha_a + p.alpha_b * u
+        dy = (alpha * z + c0 * t_v + p.k0 * (t_x - y)) / (c0 + c1)
+        r = t_v - dy
+        dz = -p.gamma * abs(r) * z * abs(z) ** (p.n - 1) - p.beta * r * abs(z) ** p.n + p.A * r
+        return np.array([dy, dz, -p.eta * (u - t_e)])
+
+    s = np.array([x[0], 0.0, e[0]])
+    force = [(p.c1a + p.c1b * s[2]) * f(x[0], v[0], e[0], s)[0] + p.k1 * (x[0] - p.x0)]
+    for k, m in enumerate(counts):
+        h = dt / m
+        lerp = lambda a, tau: a[k] + tau * (a[k + 1] - a[k])  # noqa: E731
+        for j in range(m):
+            ins = [(lerp(x, t), lerp(v, t), lerp(e, t)) for t in ((j + 0.0) / m, (j + 0.5) / m, (j + 1.0) / m)]
+            k1 = f(*ins[0], s)
+            k2 = f(*ins[1], s + 0.5 * h * k1)
+            k3 = f(*ins[1], s + 0.5 * h * k2)
+            k4 = f(*ins[2], s + h * k3)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        force.append((p.c1a + p.c1b * s[2]) * f(x[k + 1], v[k + 1], e[k + 1], s)[0] + p.k1 * (x[k + 1] - p.x0))
+    return np.array(force)
+
+
+@pytest.mark.parametrize("n_exp", [2.0, 1.5])
+def test_integrator_equals_a_reference_rk4(n_exp: float) -> None:
+    p = MRDamperParams(**{**PARAMETER_SETS["spencer_1997"].to_dict(), "n": n_exp})
+    x, e = random_record(300, seed=4)
+    x = 2 * x
+    v = np.gradient(x, DT, edge_order=2)
+    r = simulate(x, e, dt=DT, params=p, velocity=v)  # per-interval sub-steps
+    ref = _reference_rk4(x, v, e, DT, r.substeps_per_interval.tolist(), p)
+    np.testing.assert_allclose(r.force, ref, rtol=1e-10, atol=1e-10 * np.max(np.abs(ref)))
+    assert len(set(r.substeps_per_interval.tolist())) > 1  # really varying sub-steps
