@@ -7,7 +7,13 @@ import numpy as np
 import pytest
 
 from workbench.signals import filtered_noise
-from workbench.systems import PARAMETER_SETS, MRDamperParams, resolve_params, simulate, z_max
+from workbench.systems import (
+    PARAMETER_SETS,
+    MRDamperParams,
+    resolve_params,
+    simulate,
+    z_max,
+)
 from workbench.systems.mr_damper import auto_substeps, interval_substeps
 
 DT = 0.002
@@ -255,9 +261,9 @@ def _reference_rk4(x, v, e, dt, counts, p):
     force = [(p.c1a + p.c1b * s[2]) * f(x[0], v[0], e[0], s)[0] + p.k1 * (x[0] - p.x0)]
     for k, m in enumerate(counts):
         h = dt / m
-        lerp = lambda a, tau: a[k] + tau * (a[k + 1] - a[k])  # noqa: E731
         for j in range(m):
-            ins = [(lerp(x, t), lerp(v, t), lerp(e, t)) for t in ((j + 0.0) / m, (j + 0.5) / m, (j + 1.0) / m)]
+            ins = [tuple(a[k] + t * (a[k + 1] - a[k]) for a in (x, v, e))
+                   for t in ((j + 0.0) / m, (j + 0.5) / m, (j + 1.0) / m)]
             k1 = f(*ins[0], s)
             k2 = f(*ins[1], s + 0.5 * h * k1)
             k3 = f(*ins[1], s + 0.5 * h * k2)
