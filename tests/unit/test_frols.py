@@ -237,3 +237,19 @@ def test_peak_memory_of_a_fit_is_below_the_candidate_matrix():
         tracemalloc.stop()
     assert set(res.indices[:5]) == set(range(5))
     assert peak <= 0.5 * P.nbytes, peak / P.nbytes
+
+
+@pytest.mark.parametrize("tiny", [1e-170, 1e-300, 1e170])
+def test_columns_whose_norm_under_or_overflows(tiny):
+    """A column of 1e-170 has a norm² that underflows to 0 (1e170: overflows to inf): it is
+    neither zero nor non-finite, so FROLS equilibrates it exactly and still finds the model."""
+    rng = np.random.default_rng(5)
+    a, b = rng.standard_normal(300), rng.standard_normal(300)
+    P = np.column_stack([b, tiny * a, b + 0.3 * rng.standard_normal(300)])
+    y = tiny * (3.0 * a + 0.5 * b)  # = 3·P[:, 1] + (0.5·tiny)·P[:, 0]
+    res = frols(P, y, n_terms=3, criterion="bic")
+    assert set(res.indices[:2]) == {0, 1} and res.cumulative_err[1] == pytest.approx(1.0, abs=1e-12)
+    est = dict(zip(res.indices[:2], res.theta))
+    assert res.chosen_size == 2
+    assert est[0] == pytest.approx(0.5 * tiny, rel=1e-10)
+    assert est[1] == pytest.approx(3.0, rel=1e-10)

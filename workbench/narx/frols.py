@@ -104,24 +104,33 @@ def _locate_non_finite(P: np.ndarray, columns: np.ndarray, terms: Sequence[Term]
             raise ValueError(f"candidate {name!r} has a non-finite value at row {bad[0]}")
 
 
-def _validate(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None, columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Check shapes and finiteness; returns each candidate's max and min, shape (M,) each."""
-    if P.ndim != 2:
-        raise ValueError(f"candidate matrix must be 2-D, got shape {P.shape}")
+def _validate(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None,
+              columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Check shapes and finiteness in one pass over P.
+
+    Returns the candidates' norms² (M,) and binary exponents (M,) of their largest
+    magnitudes: exact (frexp) for the columns whose norm² is outside [2^-400, 2^400]
+    (zero, tiny, huge or non-finite: only those are scanned again), 0 for the others
+    (whose exponents lie within ±(200 + log2(N)/2) < SAFE_EXPONENT).
+    """
     if y.ndim != 1 or y.shape[0] != P.shape[0]:
         raise ValueError(f"output has shape {y.shape}, candidate matrix has {P.shape[0]} rows (mismatched lengths)")
     if terms is not None and len(terms) != columns.shape[0]:
         raise ValueError(f"{len(terms)} terms for {columns.shape[0]} candidate columns")
-    if P.shape[0] == 0 or P.shape[1] == 0:
-        hi = lo = np.zeros(P.shape[1])
-    else:  # column extremes: no N x M temporary; NaN/inf propagate into them
-        hi, lo = P.max(axis=0), P.min(axis=0)
-    hi, lo = hi[columns], lo[columns]
-    if not (np.isfinite(hi).all() and np.isfinite(lo).all()):
-        _locate_non_finite(P, columns, terms)
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        norm0 = np.einsum("ij,ij->j", P, P)[columns]  # no N x M temporary; inf/NaN propagate
+    ec = np.zeros(columns.shape[0], dtype=int)
+    odd = np.flatnonzero(~((norm0 >= 2.0 ** -400) & (norm0 <= 2.0 ** 400)))
+    if odd.size and P.shape[0]:
+        sub = P[:, columns[odd]]
+        hi, lo = sub.max(axis=0), sub.min(axis=0)
+        if not (np.isfinite(hi).all() and np.isfinite(lo).all()):
+            _locate_non_finite(P, columns, terms)
+        peak = np.maximum(hi, -lo)
+        ec[odd] = np.where(peak > 0.0, np.frexp(peak)[1], 0)
     if not np.isfinite(y).all():
         raise ValueError(f"output has a non-finite value at row {np.flatnonzero(~np.isfinite(y))[0]}")
-    return hi, lo
+    return norm0, ec
 
 
 def _columns(columns: Sequence[int] | np.ndarray | None, n_cols: int) -> np.ndarray:
@@ -217,7 +226,7 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     if P.ndim != 2:
         raise ValueError(f"candidate matrix must be 2-D, got shape {P.shape}")
     cols = _columns(columns, P.shape[1])
-    hi, lo = _validate(P, y, terms, cols)
+    norm0, ec = _validate(P, y, terms, cols)
     crit = criterion.lower()
     _criterion(crit)
     choose_size(np.zeros(1), rule)  # validates the rule name
@@ -245,19 +254,15 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     # y is rescaled by an exact power of two to unit size. Columns are used as given unless
     # their size is extreme; then an exactly power-of-two equilibrated copy is used, so tiny
     # (1e-150) or huge signals do not underflow/overflow (ERR is invariant to column scaling).
-    col_max = np.maximum(hi, -lo)
-    ec = np.where(col_max > 0.0, np.frexp(col_max)[1], 0)
     if np.any(np.abs(ec) > SAFE_EXPONENT):
         W = np.asfortranarray(P[:, cols])
         A = _Columns(np.ldexp(W, -ec, out=W), np.arange(M))
+        norm0 = np.einsum("ij,ij->j", W, W)
     else:
         A, ec = _Columns(P, cols), np.zeros(M, dtype=int)
     ey = int(np.frexp(np.max(np.abs(y)))[1])
     r = np.ldexp(y, -ey)
     yy = float(r @ r)
-
-    norm0 = np.einsum("ij,ij->j", A.P, A.P)  # column norms², no N x M temporary
-    norm0 = norm0 if A.all else norm0[A.columns]
     nrm = norm0.copy()
     ref = norm0.copy()  # norm at the last exact recomputation (downdate safeguard)
     # All BLAS calls in the loop go to SciPy's BLAS: interleaving NumPy's and SciPy's
@@ -323,7 +328,8 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     g = np.ldexp(g_s, ey - e_sel)
     err_arr = np.array(err)
     sigma2_s = np.array(rss) / N
-    sigma2 = np.ldexp(sigma2_s, 2 * ey)
+    with np.errstate(over="ignore", under="ignore"):  # handled below
+        sigma2 = np.ldexp(sigma2_s, 2 * ey)
     if np.all((sigma2 > np.finfo(float).tiny) & np.isfinite(sigma2)) or not np.any(sigma2_s > 0):
         crits = {name: fn(sigma2, N) for name, fn in CRITERIA.items()}
     else:  # σ² under/overflows in physical units: N ln(σ²) = N ln(σ²_s) + 2·ey·N·ln 2
