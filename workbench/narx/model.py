@@ -19,6 +19,8 @@ from workbench.narx.terms import Cluster, Term
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
+#: Samples per call of the compiled free-run loop (its Python-float lists: 32 B per value).
+RUN_CHUNK = 1024
 
 
 @dataclass(frozen=True)
@@ -267,9 +269,10 @@ class PolynomialNARX:
         return self._loop
 
     def _block_size(self, N: int) -> int:
-        """Samples per free-run block: the block's Python lists (32 B per float) and
-        coefficient arrays stay below ~4 B per sample of the whole record, whatever the
-        number of time-varying monomials G (blocks of N / (16 G), at least 4096)."""
+        """Samples per block of vectorised input coefficients: the block's arrays stay
+        below ~0.5 B per sample of the whole record, whatever the number G of time-varying
+        monomials (blocks of N / (16 G), at least 4096); the loop itself converts them to
+        Python floats ``RUN_CHUNK`` samples at a time."""
         n_varying = sum(c is None for c in self._constant_groups())
         return max(4096, N // (16 * max(1, n_varying)))
 
@@ -309,18 +312,21 @@ class PolynomialNARX:
         with np.errstate(over="ignore", invalid="ignore"):
             for lo in range(L, N, block):
                 hi = min(N, lo + block)
-                arrays = [c.tolist() for c in self._input_coefficients(U, L, lo, hi) if isinstance(c, np.ndarray)]
-                buf = [float("nan")] * (hi - lo)
-                try:
-                    i = run(*arrays, state, buf, bnd)
-                except OverflowError:  # float overflow inside a power: the first sample not written
-                    vals = np.array(buf)
-                    i = int(np.argmax(~(np.abs(vals) <= bnd)))
-                out[lo:hi] = buf
-                if i >= 0:
-                    at = lo + i
+                coeffs = [c for c in self._input_coefficients(U, L, lo, hi) if isinstance(c, np.ndarray)]
+                for a in range(0, hi - lo, RUN_CHUNK):  # Python floats only for RUN_CHUNK samples at a time
+                    b = min(hi - lo, a + RUN_CHUNK)
+                    buf = [float("nan")] * (b - a)
+                    try:
+                        i = run(*[c[a:b].tolist() for c in coeffs], state, buf, bnd)
+                    except OverflowError:  # float overflow inside a power: the first sample not written
+                        i = int(np.argmax(~(np.abs(np.array(buf)) <= bnd)))
+                    out[lo + a: lo + b] = buf
+                    if i >= 0:
+                        at = lo + a + i
+                        break
+                    state = (state + buf)[-ny:]
+                if at >= 0:
                     break
-                state = buf[-ny:] if len(buf) >= ny else (state + buf)[-ny:]
         if at >= 0:
             out[at:] = np.nan
             return SimulationResult(out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
