@@ -270,11 +270,11 @@ class PolynomialNARX:
 
     def _block_size(self, N: int) -> int:
         """Samples per block of vectorised input coefficients: the block's arrays stay
-        below ~0.5 B per sample of the whole record, whatever the number G of time-varying
-        monomials (blocks of N / (16 G), at least 4096); the loop itself converts them to
+        below ~1 B per sample of the whole record, whatever the number G of time-varying
+        monomials (blocks of N / (64 G), at least 1024); the loop itself converts them to
         Python floats ``RUN_CHUNK`` samples at a time."""
         n_varying = sum(c is None for c in self._constant_groups())
-        return max(4096, N // (16 * max(1, n_varying)))
+        return max(RUN_CHUNK, N // (64 * max(1, n_varying)))
 
     def _bound(self, y0: np.ndarray, bound: float | None) -> float:
         if bound is None:
