@@ -190,10 +190,10 @@ def _peak_bytes(model, U, y0):
 
 
 def test_million_sample_free_run_memory_is_linear():
-    """Example 3.2 over 10^6 samples: bounded, and peak traced memory per sample is the same
-    at 10^5 and 10^6 (O(N)), below 90 B/sample beyond the inputs (measured: 80 = 8 B output
-    array + 8 B coefficient array + two Python-float lists of 32 B each, the output and the one
-    time-varying coefficient; see the README section on what this costs)."""
+    """Example 3.2 over 10^6 samples: bounded, and peak traced memory per sample stays within the 8 B
+    output array plus at most 24 B of working memory (the free run keeps its input coefficients in
+    blocks and Python floats for 1024 samples at a time), at 10^5 and at 10^6 samples (no hidden
+    O(N) list of Python objects: that would cost >= 32 B/sample)."""
     m = PolynomialNARX("y", ["x", "phi"], ["y(k-1)", "phi(k-1)", "x(k-1)^3", "1"], [0.9, 0.5, 0.25, 0.75])
     per_sample = {}
     for N in (10**5, 10**6):
@@ -202,5 +202,5 @@ def test_million_sample_free_run_memory_is_linear():
         sim, peak = _peak_bytes(m, U, [0.0])
         assert not sim.diverged and np.all(np.isfinite(sim.y))
         per_sample[N] = peak / N
-    assert per_sample[10**6] < 90, per_sample
-    assert per_sample[10**6] == pytest.approx(per_sample[10**5], rel=0.1), per_sample
+    assert per_sample[10**6] <= 8 + 24, per_sample
+    assert per_sample[10**5] <= 8 + 24 + 2, per_sample  # a fixed overhead weighs more at 10^5

@@ -7,8 +7,14 @@ import numpy as np
 import pytest
 
 from workbench.systems.signals import filtered_noise
-from workbench.systems import PARAMETER_SETS, MRDamperParams, resolve_params, simulate, z_max
-from workbench.systems.mr_damper import auto_substeps
+from workbench.systems import (
+    PARAMETER_SETS,
+    MRDamperParams,
+    resolve_params,
+    simulate,
+    z_max,
+)
+from workbench.systems.mr_damper import auto_substeps, interval_substeps
 
 DT = 0.002
 SETS = ["leva_piroddi_2002", "spencer_1997"]
@@ -193,3 +199,87 @@ def test_auto_substeps_scale_with_stiffness() -> None:
     assert auto_substeps(lp, DT, 20.0, 0.0, 2.25) == 4
     assert auto_substeps(sp, DT, 20.0, 0.0, 2.25) > 4 * auto_substeps(lp, DT, 20.0, 0.0, 2.25) - 4
     assert auto_substeps(lp, DT / 10, 20.0, 0.0, 2.25) == 4
+
+
+@pytest.mark.parametrize("name", SETS)
+def test_output_prefix_does_not_depend_on_record_length(name: str) -> None:
+    """Issue 16: sub-steps are chosen per interval from samples up to its end, so the first
+    4,000 samples of a 40,000-sample record are integrated exactly as the 4,000-sample record
+    (before, the whole record's maximum velocity set one sub-step count for every interval)."""
+    x, e = random_record(40_000, seed=7)
+    x[20_000:] *= 3.0  # faster strokes later on: a global choice would take more sub-steps
+    v = np.gradient(x, DT, edge_order=2)
+    long = simulate(x, e, dt=DT, params=name, velocity=v)
+    short = simulate(x[:4000], e[:4000], dt=DT, params=name, velocity=v[:4000])
+    for key in ("force", "y", "z", "u", "dy"):
+        np.testing.assert_array_equal(getattr(short, key), getattr(long, key)[:4000], err_msg=key)
+    np.testing.assert_array_equal(short.substeps_per_interval, long.substeps_per_interval[:3999])
+    assert long.substeps > short.substeps  # the test is not vacuous: the long record needs more
+    # with the default (central-difference) velocity only the last sample's one-sided
+    # difference differs, so only the last output sample may differ
+    d_long = simulate(x, e, dt=DT, params=name)
+    d_short = simulate(x[:4000], e[:4000], dt=DT, params=name)
+    np.testing.assert_array_equal(d_short.force[:-1], d_long.force[:3999])
+
+
+def test_interval_substeps_agree_with_the_global_bound_on_steady_data() -> None:
+    for name in SETS:
+        p = PARAMETER_SETS[name]
+        for v, volt in ((0.0, 0.0), (5.0, 1.0), (20.0, 2.25)):
+            counts = interval_substeps(p, DT, np.full(50, v), np.full(50, volt), volt)
+            assert counts.shape == (49,)
+            assert np.all(counts == auto_substeps(p, DT, v, volt, volt)), (name, v, volt)
+
+
+def test_per_interval_substeps_follow_the_local_velocity() -> None:
+    x, e = random_record(3000, seed=1)
+    x[1500:] *= 4.0
+    r = simulate(x, e, dt=DT, params="spencer_1997")
+    n = r.substeps_per_interval
+    assert n.shape == (2999,) and n.min() >= 4
+    assert n[1500:].mean() > 2 * n[:1499].mean()
+    assert r.substeps == n.max()
+    fixed = simulate(x, e, dt=DT, params="spencer_1997", substeps=9)
+    np.testing.assert_array_equal(fixed.substeps_per_interval, 9)
+    # converged against a run at least 4x finer on every interval
+    fine = simulate(x, e, dt=DT, params="spencer_1997", substeps=4 * r.substeps)
+    assert nrmse(r.force, fine.force) <= 1e-3
+
+
+def _reference_rk4(x, v, e, dt, counts, p):
+    """Straightforward RK4 of the Spencer model (module docstring) with linear interpolation
+    of x, v, E inside each interval and ``counts[k]`` sub-steps on interval k."""
+    def f(t_x, t_v, t_e, s):
+        y, z, u = s
+        c0, c1, alpha = p.c0a + p.c0b * u, p.c1a + p.c1b * u, p.alpha_a + p.alpha_b * u
+        dy = (alpha * z + c0 * t_v + p.k0 * (t_x - y)) / (c0 + c1)
+        r = t_v - dy
+        dz = -p.gamma * abs(r) * z * abs(z) ** (p.n - 1) - p.beta * r * abs(z) ** p.n + p.A * r
+        return np.array([dy, dz, -p.eta * (u - t_e)])
+
+    s = np.array([x[0], 0.0, e[0]])
+    force = [(p.c1a + p.c1b * s[2]) * f(x[0], v[0], e[0], s)[0] + p.k1 * (x[0] - p.x0)]
+    for k, m in enumerate(counts):
+        h = dt / m
+        for j in range(m):
+            ins = [tuple(a[k] + t * (a[k + 1] - a[k]) for a in (x, v, e))
+                   for t in ((j + 0.0) / m, (j + 0.5) / m, (j + 1.0) / m)]
+            k1 = f(*ins[0], s)
+            k2 = f(*ins[1], s + 0.5 * h * k1)
+            k3 = f(*ins[1], s + 0.5 * h * k2)
+            k4 = f(*ins[2], s + h * k3)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        force.append((p.c1a + p.c1b * s[2]) * f(x[k + 1], v[k + 1], e[k + 1], s)[0] + p.k1 * (x[k + 1] - p.x0))
+    return np.array(force)
+
+
+@pytest.mark.parametrize("n_exp", [2.0, 1.5])
+def test_integrator_equals_a_reference_rk4(n_exp: float) -> None:
+    p = MRDamperParams(**{**PARAMETER_SETS["spencer_1997"].to_dict(), "n": n_exp})
+    x, e = random_record(300, seed=4)
+    x = 2 * x
+    v = np.gradient(x, DT, edge_order=2)
+    r = simulate(x, e, dt=DT, params=p, velocity=v)  # per-interval sub-steps
+    ref = _reference_rk4(x, v, e, DT, r.substeps_per_interval.tolist(), p)
+    np.testing.assert_allclose(r.force, ref, rtol=1e-10, atol=1e-10 * np.max(np.abs(ref)))
+    assert len(set(r.substeps_per_interval.tolist())) > 1  # really varying sub-steps

@@ -7,7 +7,6 @@ and drops the noise part.
 """
 from __future__ import annotations
 
-import sys
 from collections import defaultdict
 from typing import Any, Mapping, Sequence
 
@@ -15,12 +14,15 @@ import numpy as np
 
 from workbench.core.io import check_document
 from workbench.core.results import SimulationResult
+from workbench.core.validation import simulation_bound
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
+#: Samples per call of the compiled free-run loop (its Python-float lists: 32 B per value).
+RUN_CHUNK = 1024
 
 
 def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
@@ -35,9 +37,8 @@ def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[1] != len(inputs):
         raise ValueError(f"inputs must have shape (N, {len(inputs)}) for {list(inputs)}, got {arr.shape}")
-    bad = np.argwhere(~np.isfinite(arr))
-    if bad.size:
-        r, c = bad[0]
+    if arr.size and not (np.isfinite(arr.max(axis=0)).all() and np.isfinite(arr.min(axis=0)).all()):
+        r, c = np.argwhere(~np.isfinite(arr))[0]  # (max/min propagate NaN and inf: no N-sized temporary)
         raise ValueError(f"input {inputs[c]!r} has a non-finite value at row {r}")
     return arr
 
@@ -162,10 +163,17 @@ class PolynomialNARX:
             groups[key].append(i)
         return sorted(groups.items())
 
-    def _input_coefficients(self, U: np.ndarray, L: int) -> list[np.ndarray | float]:
-        """For each output monomial, Σ θ_i·(input part of term i) over k (N,), or a float."""
-        N = U.shape[0]
-        sig = {name: U[:, i] for i, name in enumerate(self.inputs)}
+    def _input_coefficients(self, U: np.ndarray, L: int, lo: int | None = None,
+                            hi: int | None = None) -> list[np.ndarray | float]:
+        """For each output monomial, Σ θ_i·(input part of term i) at k = lo..hi-1, or a float.
+
+        ``lo`` defaults to ``L`` (>= the largest input lag), ``hi`` to N; arrays have shape
+        (hi - lo,). Input factors of any lag >= 0 are read as u(k - lag), so a direct
+        feedthrough u(k) works like any other lag.
+        """
+        lo = L if lo is None else lo
+        hi = U.shape[0] if hi is None else hi
+        sig = {name: U[lo - L: hi, i] for i, name in enumerate(self.inputs)}
         coeffs: list[np.ndarray | float] = []
         for _, idx in self._y_groups():
             xparts = [self.terms[i].without([self.output]) for i in idx]
@@ -173,9 +181,10 @@ class PolynomialNARX:
             if all(x.is_constant for x in xparts):
                 coeffs.append(float(th.sum()))
                 continue
-            col = np.zeros(N)
-            Px = regressor_matrix(xparts, sig, start=L, validate=False) if self.inputs else np.ones((N - L, len(idx)))
-            col[L:] = Px @ th
+            Px = regressor_matrix(xparts, sig, start=L, validate=False) if self.inputs else np.ones((hi - lo, len(idx)))
+            col = Px[:, 0] * th[0]  # sample by sample, the same bits whatever the block
+            for j in range(1, len(idx)):
+                col += Px[:, j] * th[j]
             coeffs.append(col)
         return coeffs
 
@@ -190,11 +199,13 @@ class PolynomialNARX:
         return out
 
     def _compiled_loop(self):
-        """Generated scalar recursion: y(k) = Σ_m c_m(k)·m(y(k-1), ..., y(k-ny)).
+        """Generated scalar recursion over one block: y(k) = Σ_m c_m(k)·m(y(k-1), ..., y(k-ny)).
 
-        Constant coefficients are inlined as literals; time-varying ones (input
-        parts, precomputed vectorised) are passed as lists. No per-step dispatch
-        over Term objects.
+        ``_run(c.., state, out, bound)``: ``state`` holds the last ``ny`` outputs (oldest
+        first), ``out`` a list that receives the block's outputs in place; returns the
+        block offset of the first sample that is non-finite or beyond ``bound``, else -1.
+        Constant coefficients are inlined as literals; time-varying ones (input parts,
+        vectorised per block) are lists of the block. No per-step dispatch over Terms.
         """
         if self._loop is not None:
             return self._loop
@@ -202,19 +213,19 @@ class PolynomialNARX:
         consts = self._constant_groups()
         ny = max(1, self.ylag)
         names = [f"c{m}" for m, c in enumerate(consts) if c is None]
-        lines = [f"def _run({', '.join(names + ['y', 'L', 'N', 'bound'])}):"]
+        lines = [f"def _run({', '.join(names + ['state', 'out', 'bound'])}):"]
         for lag in range(1, ny + 1):
-            lines.append(f"    y{lag} = y[L - {lag}]")
-        lines.append("    for k in range(L, N):")
+            lines.append(f"    y{lag} = state[{ny - lag}]")
+        lines.append("    for i in range(len(out)):")
         parts = []
         for m, (key, _) in enumerate(groups):
             mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
-            coef = f"c{m}[k]" if consts[m] is None else f"({consts[m]!r})"
+            coef = f"c{m}[i]" if consts[m] is None else f"({consts[m]!r})"
             parts.append(coef + (f"*{mono}" if mono else ""))
         lines.append("        v = " + (" + ".join(parts) if parts else "0.0"))
         lines.append("        if not (-bound <= v <= bound):")
-        lines.append("            return k")
-        lines.append("        y[k] = v")
+        lines.append("            return i")
+        lines.append("        out[i] = v")
         if ny > 1:
             lines.append("        " + ", ".join(f"y{lag}" for lag in range(ny, 0, -1)) + " = "
                          + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1)) + ", v")
@@ -226,15 +237,13 @@ class PolynomialNARX:
         self._loop = namespace["_run"]
         return self._loop
 
-    def _bound(self, y0: np.ndarray, bound: float | None) -> float:
-        if bound is None:
-            b = 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
-        else:
-            b = float(bound)
-            if not b > 0.0:
-                raise ValueError(f"bound must be positive, got {bound!r}")
-        # bound=inf means "no bound", but an infinite value is still a divergence
-        return min(b, sys.float_info.max)
+    def _block_size(self, N: int) -> int:
+        """Samples per block of vectorised input coefficients: the block's arrays stay
+        below ~1 B per sample of the whole record, whatever the number G of time-varying
+        monomials (blocks of N / (64 G), at least 1024); the loop itself converts them to
+        Python floats ``RUN_CHUNK`` samples at a time."""
+        n_varying = sum(c is None for c in self._constant_groups())
+        return max(RUN_CHUNK, N // (64 * max(1, n_varying)))
 
     def simulate(self, u: Any, y0: Sequence[float], *, bound: float | None = None) -> SimulationResult:
         """Free run over inputs ``u`` (N, n_inputs); ``y0`` gives y(0..max_lag-1).
@@ -251,18 +260,32 @@ class PolynomialNARX:
             raise ValueError("initial conditions y0 must be finite")
         if N < L:
             raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
-        bnd = self._bound(y0[:L], bound)
-        arrays = [c.tolist() for c in self._input_coefficients(U, L) if isinstance(c, np.ndarray)]
-        y = [float("nan")] * N  # samples the loop never reaches (overflow) stay NaN
-        y[:L] = y0[:L].tolist()
+        bnd = simulation_bound(y0[:L], bound)
+        ny = max(1, self.ylag)
+        out = np.full(N, np.nan)  # samples the loop never reaches (divergence) stay NaN
+        out[:L] = y0[:L]
+        run = self._compiled_loop()
+        state = out[L - ny: L].tolist()  # ylag <= max_lag
+        block = self._block_size(N)
+        at = -1
         with np.errstate(over="ignore", invalid="ignore"):
-            try:
-                at = self._compiled_loop()(*arrays, y, L, N, bnd)
-            except OverflowError:
-                at = -2
-        out = np.array(y, dtype=float)
-        if at == -2:  # float overflow inside a power: the first sample the loop did not write
-            at = L + int(np.argmax(~(np.abs(out[L:]) <= bnd)))
+            for lo in range(L, N, block):
+                hi = min(N, lo + block)
+                coeffs = [c for c in self._input_coefficients(U, L, lo, hi) if isinstance(c, np.ndarray)]
+                for a in range(0, hi - lo, RUN_CHUNK):  # Python floats only for RUN_CHUNK samples at a time
+                    b = min(hi - lo, a + RUN_CHUNK)
+                    buf = [float("nan")] * (b - a)
+                    try:
+                        i = run(*[c[a:b].tolist() for c in coeffs], state, buf, bnd)
+                    except OverflowError:  # float overflow inside a power: the first sample not written
+                        i = int(np.argmax(~(np.abs(np.array(buf)) <= bnd)))
+                    out[lo + a: lo + b] = buf
+                    if i >= 0:
+                        at = lo + a + i
+                        break
+                    state = (state + buf)[-ny:]
+                if at >= 0:
+                    break
         if at >= 0:
             out[at:] = np.nan
             return SimulationResult(out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
@@ -281,10 +304,12 @@ class PolynomialNARX:
         L = self.max_lag
         if y0.shape != (B, L):
             raise ValueError(f"y0 must have shape ({B}, {L}), got {y0.shape}")
-        bnd = self._bound(y0, bound)
+        bnd = simulation_bound(y0, bound)
         groups = self._y_groups()
-        coeffs = np.stack([np.broadcast_to(np.asarray(c, dtype=float), (N,)) if not isinstance(c, np.ndarray) else c
-                           for b in range(B) for c in self._input_coefficients(u[b], L)]).reshape(B, len(groups), N)
+        coeffs = np.empty((B, len(groups), max(N - L, 0)))  # c_m(k) at k = L..N-1
+        for b in range(B):
+            for m, c in enumerate(self._input_coefficients(u[b], L)):
+                coeffs[b, m] = c
         y = np.full((B, N), np.nan)
         y[:, :L] = y0
         alive = np.ones(B, dtype=bool)
@@ -293,7 +318,7 @@ class PolynomialNARX:
             for k in range(L, N):
                 v = np.zeros(B)
                 for m, (key, _) in enumerate(groups):
-                    term = coeffs[:, m, k].copy()
+                    term = coeffs[:, m, k - L].copy()
                     for lag, p in key:
                         term *= y[:, k - lag] ** p
                     v += term

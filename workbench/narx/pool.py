@@ -3,6 +3,7 @@ removed (e.g. those that sign² ≡ 1 makes equal), and the target."""
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Mapping, Sequence
 
 import numpy as np
@@ -16,22 +17,30 @@ OUTPUT = "y"
 
 @dataclass(frozen=True)
 class CandidatePool:
-    """Candidate terms (M,) after removing identical columns, with the matrix ``P`` (N - start, M) and
-    ``target`` (N - start,)."""
+    """Candidate terms after removing identical columns, with the matrix and ``target`` (N - start,).
+
+    ``matrix`` (N - start, n_generated) holds every generated term's column; ``columns`` (len(terms),) the
+    kept ones (dedupe's ``kept``), so no deduplicated copy is made (FROLS reads ``matrix`` and ``columns``).
+    """
 
     terms: tuple[Term, ...]
-    P: np.ndarray
+    matrix: np.ndarray
+    columns: tuple[int, ...]
     target: np.ndarray
     start: int
     dedupe: DedupeReport
     n_generated: int
 
+    @cached_property
+    def P(self) -> np.ndarray:
+        """The kept candidates' columns, (N - start, len(terms)): a copy made on first use."""
+        return np.asfortranarray(self.matrix[:, list(self.columns)])
+
 
 def build_pool(terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None = None) -> CandidatePool:
-    """Regressor matrix of ``terms`` with identical columns removed (first kept)."""
+    """Regressor matrix of ``terms`` with identical columns marked (first kept)."""
     start = max(t.max_lag for t in terms) if start is None else start
     P = regressor_matrix(terms, signals, start=start)
     rep = dedupe(terms, P)
-    kept = list(rep.kept)
-    return CandidatePool(tuple(terms[i] for i in kept), np.asfortranarray(P[:, kept]),
+    return CandidatePool(tuple(terms[i] for i in rep.kept), P, rep.kept,
                          np.asarray(signals[OUTPUT], dtype=float)[start:], start, rep, len(terms))

@@ -103,8 +103,8 @@ class PolynomialPipelineParams:
 
 
 def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
-    return frols(pool.P, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
-                 check_duplicates=False)
+    return frols(pool.matrix, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
+                 check_duplicates=False, columns=pool.columns)
 
 
 @dataclass
