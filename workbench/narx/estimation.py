@@ -13,13 +13,15 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg
 
+from workbench.core.lazy import lazy
 from workbench.narx.candidates import noise_candidate_terms
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
 from workbench.narx.terms import Term
+
+scipy_linalg = lazy("scipy.linalg")
 
 log = logging.getLogger(__name__)
 
@@ -64,7 +66,7 @@ def least_squares(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = N
         return np.zeros(0)
     ec = column_scales(P)
     ey = int(np.frexp(np.max(np.abs(y)))[1]) if y.size else 0
-    Q, R, piv = scipy.linalg.qr(np.ldexp(P, -ec), mode="economic", pivoting=True, check_finite=False)
+    Q, R, piv = scipy_linalg.qr(np.ldexp(P, -ec), mode="economic", pivoting=True, check_finite=False)
     d = np.abs(np.diag(R))
     rank = int(np.sum(d > rcond * d[0])) if d[0] > 0 else 0
     if rank < P.shape[1]:
@@ -74,7 +76,7 @@ def least_squares(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = N
                          f"dependent {', '.join(names)}")
     z = Q.T @ np.ldexp(y, -ey)
     theta = np.empty(P.shape[1])
-    theta[piv] = scipy.linalg.solve_triangular(R, z, check_finite=False)
+    theta[piv] = scipy_linalg.solve_triangular(R, z, check_finite=False)
     return np.ldexp(theta, ey - ec)
 
 

@@ -18,12 +18,14 @@ from dataclasses import dataclass, field
 from typing import Sequence
 
 import numpy as np
-import scipy.linalg
-from scipy.linalg import blas, solve_triangular
 
+from workbench.core.lazy import lazy
 from workbench.narx.criteria import CRITERIA, choose_size, criterion as _criterion
 from workbench.narx.regressors import dedupe
 from workbench.narx.terms import Term
+
+scipy_linalg = lazy("scipy.linalg")
+scipy_blas = lazy("scipy.linalg.blas")
 
 
 @dataclass(frozen=True)
@@ -67,7 +69,7 @@ class SelectionResult:
         """Least-squares parameters (n,) of the model made of the first ``n`` terms."""
         if not 1 <= n <= len(self.indices):
             raise ValueError(f"nested model size must be in 1..{len(self.indices)}, got {n}")
-        return solve_triangular(self.triangular[:n, :n], self.g[:n], lower=False, unit_diagonal=True)
+        return scipy_linalg.solve_triangular(self.triangular[:n, :n], self.g[:n], lower=False, unit_diagonal=True)
 
     def with_choice(self, criterion: str | None = None, rule: str | None = None,
                     P: np.ndarray | None = None, y: np.ndarray | None = None) -> "SelectionResult":
@@ -84,7 +86,7 @@ class SelectionResult:
 
 
 def _lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
-    theta, *_ = scipy.linalg.lstsq(A, y, lapack_driver="gelsy", check_finite=False)
+    theta, *_ = scipy_linalg.lstsq(A, y, lapack_driver="gelsy", check_finite=False)
     return theta
 
 
@@ -163,7 +165,7 @@ class _Columns:
 
     def rmatvec(self, v: np.ndarray) -> np.ndarray:
         """P[:, columns]ᵀ v, shape (M,): one BLAS dgemv on the unmodified matrix."""
-        out = blas.dgemv(1.0, self.mat, v, trans=self.trans)
+        out = scipy_blas.dgemv(1.0, self.mat, v, trans=self.trans)
         return out if self.all else out[self.columns]
 
     def column(self, j: int) -> np.ndarray:
@@ -184,15 +186,15 @@ def _orthogonalise(x: np.ndarray, Q: np.ndarray, qq: np.ndarray) -> tuple[np.nda
     if s == 0:
         return x, np.zeros((0,) + x.shape[1:])
     if x.ndim == 1:
-        coef = blas.dgemv(1.0, Q, x, trans=1) / qq
-        x = blas.dgemv(-1.0, Q, coef, beta=1.0, y=x, overwrite_y=True)
-        c2 = blas.dgemv(1.0, Q, x, trans=1) / qq
-        x = blas.dgemv(-1.0, Q, c2, beta=1.0, y=x, overwrite_y=True)
+        coef = scipy_blas.dgemv(1.0, Q, x, trans=1) / qq
+        x = scipy_blas.dgemv(-1.0, Q, coef, beta=1.0, y=x, overwrite_y=True)
+        c2 = scipy_blas.dgemv(1.0, Q, x, trans=1) / qq
+        x = scipy_blas.dgemv(-1.0, Q, c2, beta=1.0, y=x, overwrite_y=True)
     else:
-        coef = blas.dgemm(1.0, Q, x, trans_a=1) / qq[:, None]
-        x = blas.dgemm(-1.0, Q, coef, beta=1.0, c=x, overwrite_c=True)
-        c2 = blas.dgemm(1.0, Q, x, trans_a=1) / qq[:, None]
-        x = blas.dgemm(-1.0, Q, c2, beta=1.0, c=x, overwrite_c=True)
+        coef = scipy_blas.dgemm(1.0, Q, x, trans_a=1) / qq[:, None]
+        x = scipy_blas.dgemm(-1.0, Q, coef, beta=1.0, c=x, overwrite_c=True)
+        c2 = scipy_blas.dgemm(1.0, Q, x, trans_a=1) / qq[:, None]
+        x = scipy_blas.dgemm(-1.0, Q, c2, beta=1.0, c=x, overwrite_c=True)
     return x, coef + c2
 
 
@@ -294,10 +296,10 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
                 break
         q, coef = _orthogonalise(A.column(j), Q[:, :s], qqs[:s])
         tri[:s, s] = coef
-        qq = blas.ddot(q, q)
+        qq = scipy_blas.ddot(q, q)
         Q[:, s] = q
         qqs[s] = qq
-        gj = blas.ddot(q, r) / qq
+        gj = scipy_blas.ddot(q, r) / qq
         a = A.rmatvec(q) / qq  # projection of every candidate on q
         r -= gj * q
         c -= a * (gj * qq)
@@ -309,12 +311,12 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
             idx = np.flatnonzero(stale)
             sub, _ = _orthogonalise(A.block(idx), Q[:, :s + 1], qqs[:s + 1])
             nrm[idx] = np.einsum("ij,ij->j", sub, sub)
-            c[idx] = blas.dgemv(1.0, sub, r, trans=1)
+            c[idx] = scipy_blas.dgemv(1.0, sub, r, trans=1)
             ref[idx] = nrm[idx]
         sel.append(j)
         g.append(gj)
         err.append(gj * gj * qq / yy)
-        rss.append(blas.ddot(r, r))
+        rss.append(scipy_blas.ddot(r, r))
         if err_tol is not None and s >= len(preselect) and 1.0 - sum(err) < err_tol:
             stop = f"1 - sum(ERR) < err_tol={err_tol}"
             break
@@ -337,7 +339,7 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     lo_size = max(len(preselect), 1)
     size = lo_size - 1 + choose_size(crits[crit][lo_size - 1:], rule)
     # parameters by back-substitution in the equilibrated units (no overflow there), then rescaled
-    theta = np.ldexp(solve_triangular(tri_s[:size, :size], g_s[:size], lower=False, unit_diagonal=True),
+    theta = np.ldexp(scipy_linalg.solve_triangular(tri_s[:size, :size], g_s[:size], lower=False, unit_diagonal=True),
                      ey - e_sel[:size])
     return SelectionResult(
         indices=tuple(sel), terms=tuple(terms[i] for i in sel), err=err_arr,

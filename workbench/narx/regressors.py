@@ -10,9 +10,11 @@ from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np
-from scipy.linalg import blas
 
+from workbench.core.lazy import lazy
 from workbench.narx.terms import Term
+
+scipy_blas = lazy("scipy.linalg.blas")
 
 
 def check_signals(signals: Mapping[str, np.ndarray]) -> int:
@@ -128,9 +130,9 @@ def dedupe(terms: Sequence[Term], P: np.ndarray, columns: Sequence[int] | np.nda
         return DedupeReport((), ())
     z = np.random.default_rng(0x5EED).standard_normal(N)
     if P.flags.f_contiguous:  # SciPy's BLAS, like FROLS (see the note there)
-        h = blas.dgemv(1.0, P, z, trans=1)[cols]
+        h = scipy_blas.dgemv(1.0, P, z, trans=1)[cols]
     elif P.flags.c_contiguous:
-        h = blas.dgemv(1.0, P.T, z, trans=0)[cols]
+        h = scipy_blas.dgemv(1.0, P.T, z, trans=0)[cols]
     else:
         h = (P.T @ z)[cols]
     # |fl(Pⱼᵀz) - Pⱼᵀz| <= N·eps·Σ|P_ij z_i| <= N·eps·‖Pⱼ‖·‖z‖ (Higham 2002, eq. 3.5)

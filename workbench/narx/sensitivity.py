@@ -21,11 +21,13 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 import numpy as np
-from scipy.linalg import lapack
 
+from workbench.core.lazy import lazy
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Term
+
+scipy_lapack = lazy("scipy.linalg.lapack")
 
 YMono = tuple[tuple[int, int], ...]  # ((lag, power), ...) of the output factors of a term
 
@@ -221,7 +223,7 @@ class SensitivityKernel:
         ab[0] = 1.0
         for lag in range(1, ny + 1):
             ab[lag, : R - lag] = -a[lag, lag:]
-        sol, info = lapack.dtbtrs(ab, Phi, uplo="L", trans="N", diag="U")
+        sol, info = scipy_lapack.dtbtrs(ab, Phi, uplo="L", trans="N", diag="U")
         if info != 0:  # pragma: no cover - unit diagonal: LAPACK reports only argument errors
             raise ValueError(f"dtbtrs failed (info={info})")
         S[L:] = sol
