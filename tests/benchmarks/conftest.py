@@ -5,15 +5,17 @@ Running
 The benchmarks are *not* part of the default test run. Every test collected
 from this directory gets the ``bench`` marker; a plain ``pytest`` (or
 ``pytest tests``) deselects them unless the command line names this directory
-(or a file in it) or gives a ``-m`` expression. The CI entry point is::
+(or a file in it) or gives a ``-m`` expression. ``test_gate.py`` (tests of the
+gate itself) is the exception: it is an ordinary test and runs by default. The
+CI entry point is::
 
-    bash .ci/bench            # runs them once, writes JSON, runs the gate
+    bash .ci/bench                 # runs them, writes JSON, runs the gate (re-measuring suspects)
+    bash .ci/bench --refresh       # the same run, then rewrites baseline.json from it
 
 and by hand::
 
     pytest tests/benchmarks -m bench --benchmark-min-rounds=5 --benchmark-json=out.json
     python tests/benchmarks/gate.py out.json tests/benchmarks/baseline.json
-    python tests/benchmarks/gate.py --refresh out.json      # rewrite the committed baseline
 
 Threads
 -------
@@ -25,51 +27,55 @@ also faster single-threaded there. The limit covers both OpenBLAS copies and
 libgomp (hence torch's intra-op pool). NumPy, SciPy and torch are imported here
 first, because threadpoolctl only limits libraries that are already loaded.
 
-Reported numbers (``benchmark.extra_info``)
--------------------------------------------
-Absolute times depend on the machine, so each speed benchmark reports the
-ratio of its median to an in-run reference measured in the same session with
-the same pedantic settings: one ``numpy.linalg.lstsq`` of the 1497 x 455
-candidate matrix of the known-structure problem (the size of the paper's
-regression). Key conventions, read by ``gate.py``:
+Timing (``benchtools.py``)
+--------------------------
+Each speed benchmark times its target **interleaved** with references of the
+same kind of work (ref, target, ref, target, ... in the same rounds; the
+references run in ``benchmark.pedantic``'s ``setup``) and reports ratios of the
+**minimum** rounds: ``ratio_to_<ref> = min(target) / min(ref)``. Absolute times
+are reported too (``min_s``, ``median_s``, ``<ref>_min_s``, ``target_*``,
+``meets_target``) but never gated: machines differ.
 
-- ``ratio_to_*``: time ratio, lower is better (gated: fails above 1.5x baseline);
-- ``speedup_*``: higher is better (gated: fails below baseline / 1.5);
-- ``rrse_<set>``: free-run RRSE, lower is better (gated: fails above 1.5x
-  baseline, and when a finite baseline becomes non-finite);
-- ``diverged_<set>``: bool (gated: fails when a stable pipeline starts diverging);
-- anything else (``median_s``, ``target_s``, ``meets_target``, ``n_parameters``,
-  ...) is information only.
-
-Absolute targets are stored in ``extra_info`` (``target_*`` and
-``meets_target``) but asserted only very loosely, as ratios.
+Reported numbers (``benchmark.extra_info``), read by ``gate.py``
+-------------------------------------------------------------------
+- ``ratio_to_*``: time ratio, lower is better (timing: 50 % tolerance, re-measured before failing);
+- ``speedup_*``: higher is better (timing, likewise);
+- ``rrse_*``: free-run RRSE, lower is better (deterministic accuracy: gated to 1e-6 relative;
+  a finite baseline becoming non-finite fails);
+- ``diverged_*``: bool (a stable pipeline must not start diverging);
+- ``bytes_per_*``: memory per sample, lower is better (tracemalloc; 25 % tolerance);
+- anything else is information only.
 """
 from __future__ import annotations
 
-import statistics
-import time
-from dataclasses import dataclass
+import sys
 from importlib import metadata
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 # Load every BLAS/OpenMP runtime before threadpool_limits is applied (see docstring).
 import numpy as np
+import pytest
 import scipy.linalg  # noqa: F401  (loads SciPy's OpenBLAS)
 import torch  # noqa: F401  (loads libgomp)
-import pytest
 
 try:  # imported here, but a missing package must not break the default (non-benchmark) test run
     from threadpoolctl import threadpool_info, threadpool_limits
 except ImportError:  # pragma: no cover - reported by the session fixture below
     threadpool_info = threadpool_limits = None
 
-from workbench.narx.candidates import candidate_terms
-from workbench.narx.regressors import regressor_matrix
+# -- workbench names used here (public API; update here when modules move) -----------------
+from workbench.narx import candidate_terms, dedupe, regressor_matrix
 from workbench.systems.examples import known_structure_data
 
 HERE = Path(__file__).resolve().parent
-BLAS_THREADS = 1
+if str(HERE) not in sys.path:  # benchtools / gate are plain modules next to this file
+    sys.path.insert(0, str(HERE))
+from benchtools import BLAS_THREADS, Interleaved
+
+#: Files here that are ordinary tests (default run), not benchmarks.
+NOT_BENCHMARKS = ("test_gate.py",)
+KNOWN_INPUTS = ("x1", "x2", "x3")
 #: The known-structure problem of the benchmarks (and of the core tests).
 N_KNOWN = 1500
 KNOWN_SEED = 0
@@ -83,9 +89,9 @@ def pytest_configure(config: pytest.Config) -> None:
 def _in_here(path: Any) -> bool:
     try:
         Path(path).resolve().relative_to(HERE)
-        return True
     except (ValueError, OSError):
         return False
+    return Path(path).name not in NOT_BENCHMARKS
 
 
 def _explicitly_requested(config: pytest.Config) -> bool:
@@ -135,89 +141,27 @@ def _single_threaded_blas():
         yield info
 
 
-# -- timing helpers -----------------------------------------------------------------
-
-@dataclass(frozen=True)
-class Pedantic:
-    """Settings shared by the speed benchmarks and by the reference measurement."""
-
-    rounds: int
-    iterations: int = 1
-    warmup_rounds: int = 1
-
-    def kwargs(self) -> dict[str, int]:
-        return {"rounds": self.rounds, "iterations": self.iterations, "warmup_rounds": self.warmup_rounds}
-
-    def median(self, fn: Callable[[], Any]) -> float:
-        """Median seconds of ``fn()`` timed like ``benchmark.pedantic`` with these settings."""
-        for _ in range(self.warmup_rounds):
-            fn()
-        times = []
-        for _ in range(self.rounds):
-            t0 = time.perf_counter()
-            for _ in range(self.iterations):
-                fn()
-            times.append((time.perf_counter() - t0) / self.iterations)
-        return statistics.median(times)
-
+# -- fixtures ---------------------------------------------------------------------------
 
 @pytest.fixture(scope="session")
-def pedantic(request: pytest.FixtureRequest) -> Pedantic:
-    """``--benchmark-min-rounds`` rounds (default 5) of one iteration, one warm-up round."""
-    return Pedantic(rounds=max(1, int(request.config.getoption("benchmark_min_rounds"))))
+def rounds(request: pytest.FixtureRequest) -> int:
+    """Timed rounds of an ordinary benchmark: ``--benchmark-min-rounds`` (pytest-benchmark's default 5)."""
+    return max(1, int(request.config.getoption("benchmark_min_rounds")))
 
 
-@dataclass(frozen=True)
-class Reference:
-    seconds: float
-    label: str
-    rounds: int
+@pytest.fixture
+def interleaved(benchmark, _single_threaded_blas) -> Interleaved:
+    """An :class:`benchtools.Interleaved` bound to this test's ``benchmark``."""
+    return Interleaved(benchmark)
 
 
 @pytest.fixture(scope="session")
 def known_problem():
-    """Known-structure data (N = 1500), its signals and the 455-column candidate matrix."""
+    """Known-structure data (N = 1500), its signals, the 455-column candidate matrix and its deduplicated 416."""
     ds = known_structure_data(N_KNOWN, seed=KNOWN_SEED)
     signals = {**ds.inputs, "y": ds.output}
-    terms = candidate_terms("y", ["x1", "x2", "x3"], ylag=3, xlag=3, degree=3)
+    terms = candidate_terms("y", list(KNOWN_INPUTS), ylag=3, xlag=3, degree=3)
     P = regressor_matrix(terms, signals)
-    return {"dataset": ds, "signals": signals, "terms": terms, "P": P, "y": np.asarray(ds.output[3:])}
-
-
-@pytest.fixture(scope="session")
-def reference(known_problem, pedantic, _single_threaded_blas) -> Reference:
-    """One numpy.linalg.lstsq of the 1497 x 455 candidate matrix, median over the pedantic rounds."""
-    P, y = known_problem["P"], known_problem["y"]
-    seconds = pedantic.median(lambda: np.linalg.lstsq(P, y, rcond=None))
-    return Reference(seconds, f"numpy.linalg.lstsq {P.shape[0]}x{P.shape[1]} (known-structure candidates)",
-                     pedantic.rounds)
-
-
-def median_seconds(benchmark, fn: Callable[[], Any]) -> float:
-    """Median of the benchmark just run; with --benchmark-disable (no stats), time ``fn`` once."""
-    stats = getattr(benchmark, "stats", None)
-    if stats is not None:
-        return float(stats.stats.median)
-    t0 = time.perf_counter()
-    fn()
-    return time.perf_counter() - t0
-
-
-@pytest.fixture
-def record(benchmark, reference: Reference):
-    """``record(fn, **extra) -> median_s``: stores median, reference and ``ratio_to_lstsq``."""
-
-    def _record(fn: Callable[[], Any], **extra: Any) -> float:
-        med = median_seconds(benchmark, fn)
-        benchmark.extra_info.update(
-            median_s=med,
-            reference=reference.label,
-            reference_s=reference.seconds,
-            reference_rounds=reference.rounds,
-            ratio_to_lstsq=med / reference.seconds,
-            blas_threads=BLAS_THREADS,
-        )
-        benchmark.extra_info.update(extra)
-        return med
-
-    return _record
+    kept = list(dedupe(terms, P).kept)
+    return {"dataset": ds, "signals": signals, "terms": terms, "P": P, "y": np.asarray(ds.output[3:]),
+            "kept": kept, "P_kept": np.asfortranarray(P[:, kept]), "terms_kept": [terms[i] for i in kept]}

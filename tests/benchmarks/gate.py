@@ -174,7 +174,7 @@ def refresh(results_path: Path, baseline_path: Path) -> int:
         return 2
     doc = {
         "schema": BASELINE_SCHEMA,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "source": str(results_path),
         "machine_info": {k: data.get("machine_info", {}).get(k) for k in
                          ("node", "processor", "machine", "python_version", "cpu", "workbench_versions",

@@ -1,63 +1,67 @@
-"""Benchmark: 4000 samples of the MR damper at dt = 0.002 s (target <= 0.5 s).
+"""Benchmarks of the MR damper integration (``workbench.systems.mr_damper.simulate``).
 
-Machines are noisy, so the absolute assertion is loose (<= 1.5 s); ``extra_info``
-reports ratios to in-run references of known cost: a 1500 x 455 ``np.linalg.lstsq``
-(the size of the paper's candidate regression) and a plain Python loop of 4000 x
-(RK4 stages) scalar multiply-adds.
+The integrator is a CPython loop over scalar floats (RK4 sub-steps), so the
+reference is a plain CPython loop of ``16 x N`` scalar multiply-adds (16 = 4
+sub-steps x 4 RK4 stages per sample, the default parameters' count), timed in
+the same rounds; ratio = min / min (the same statistic for both).
+
+- ``leva_piroddi_2002`` (the paper's parameters), 4000 samples at dt = 0.002 s;
+- ``spencer_1997`` (stiffer: ~25-36 sub-steps) at 40 000 samples, the long-record
+  case of issue 16 (target: 400 000 samples <= 10 s, i.e. <= 25 us/sample),
+  with the per-sample cost in ``extra_info``.
 """
 from __future__ import annotations
 
-import time
-import timeit
-
 import numpy as np
+from benchtools import python_loop_ref
 
+# -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.signals import filtered_noise
-from workbench.systems import simulate
+from workbench.systems.mr_damper import simulate
 
 DT = 0.002
 N = 4000
+N_LONG = 40_000
+LONG_ROUNDS = 3
+LOOP_PER_SAMPLE = 16
 
 
-def _inputs() -> tuple[np.ndarray, np.ndarray]:
+def _inputs(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Displacement [cm] and voltage [V] records, (n,) each (the data recipe's filtered noise)."""
     g = np.random.default_rng(0)
-    x = filtered_noise(N, dt=DT, rng=g, std=0.35)
-    e = filtered_noise(N, dt=DT, rng=g, mean=1.1, std=0.4, clip=(0.0, 2.25))
+    x = filtered_noise(n, dt=DT, rng=g, std=0.35)
+    e = filtered_noise(n, dt=DT, rng=g, mean=1.1, std=0.4, clip=(0.0, 2.25))
     return x, e
 
 
-def _best(fn, repeat: int = 5) -> float:
-    return min(timeit.repeat(fn, number=1, repeat=repeat))
+def _substeps(result) -> float:
+    s = np.asarray(result.substeps, dtype=float)
+    return float(s.mean()) if s.size else float("nan")
 
 
-def test_bench_simulate_4000_samples(benchmark) -> None:
-    x, e = _inputs()
-    a = np.random.default_rng(1).standard_normal((1500, 455))
-    b = np.random.default_rng(2).standard_normal(1500)
-    t_lstsq = _best(lambda: np.linalg.lstsq(a, b, rcond=None))
+def _check(result, n: int) -> None:
+    assert result.force.shape == (n,)
+    assert np.all(np.isfinite(result.force))
 
-    def python_loop() -> float:
-        s = 0.0
-        for k in range(N * 16):  # 4 sub-steps x 4 RK4 stages per sample
-            s = s * 0.999 + 1.0
-        return s
 
-    t_loop = _best(python_loop)
-    result = benchmark.pedantic(simulate, args=(x, e), kwargs={"dt": DT}, rounds=5, iterations=1)
-    if benchmark.stats is not None:
-        median = float(benchmark.stats.stats.median)
-    else:  # --benchmark-disable: time it here
-        t0 = time.perf_counter()
-        simulate(x, e, dt=DT)
-        median = time.perf_counter() - t0
-    benchmark.extra_info.update(
-        median_s=median,
-        substeps=int(result.substeps),
-        per_sample_us=1e6 * median / N,
-        lstsq_1500x455_s=t_lstsq,
-        ratio_to_lstsq=median / t_lstsq,
-        python_loop_s=t_loop,
-        ratio_to_python_loop=median / t_loop,
-    )
-    assert result.force.shape == (N,)
-    assert median <= 1.5, benchmark.extra_info
+def test_bench_damper_4000_samples(benchmark, interleaved, rounds) -> None:
+    """leva_piroddi_2002, 4000 samples; ref: a Python loop of 16 x 4000 multiply-adds."""
+    x, e = _inputs(N)
+    res = interleaved.run(lambda: simulate(x, e, dt=DT), {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N)},
+                          rounds=rounds)
+    interleaved.report({"ratio_to_python_loop": "python_loop"}, n_samples=N, params="leva_piroddi_2002",
+                       substeps=_substeps(res), us_per_sample=1e6 * interleaved.target.best / N)
+    _check(res, N)
+
+
+def test_bench_damper_spencer_long(benchmark, interleaved, rounds) -> None:
+    """spencer_1997, 40 000 samples: per-sample cost; ref: a Python loop of 16 x 40 000 multiply-adds."""
+    x, e = _inputs(N_LONG)
+    res = interleaved.run(lambda: simulate(x, e, dt=DT, params="spencer_1997"),
+                          {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N_LONG)},
+                          rounds=min(rounds, LONG_ROUNDS), warmup_rounds=0)
+    us = 1e6 * interleaved.target.best / N_LONG
+    interleaved.report({"ratio_to_python_loop": "python_loop"}, n_samples=N_LONG, params="spencer_1997",
+                       substeps=_substeps(res), us_per_sample=us, target_us_per_sample=25.0,
+                       meets_target=us <= 25.0)
+    _check(res, N_LONG)

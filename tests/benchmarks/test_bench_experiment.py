@@ -38,7 +38,8 @@ DEFAULT = ["tracking=off"]
 
 
 def compose(overrides: list[str]):
-    from hydra import compose as _compose, initialize_config_dir
+    from hydra import compose as _compose
+    from hydra import initialize_config_dir
 
     try:
         from workbench.schema import register

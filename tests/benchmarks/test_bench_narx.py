@@ -1,49 +1,86 @@
-"""Speed of the polynomial NARX core on the paper-sized problem.
+"""Speed (and memory) of the polynomial NARX core, each benchmark interleaved with its reference.
 
-The known-structure system (``workbench.systems.examples.known_structure_data``,
-the form of the paper's model (19)), N = 1500, n_y = n_x = l = 3: 455
-candidate terms (39 of them duplicate columns, sign^2 = 1, removed by
-``dedupe`` before FROLS as the pipelines do), 40 terms tried.
+Problem: the known-structure system (``known_structure_data``, the form of the
+paper's model (19)), n_y = n_x = l = 3: 455 candidate terms, 39 of them
+duplicate columns (x3 = sign(.), x3^2 = 1) removed by ``dedupe`` -> 1497 x 416;
+40 terms tried. Degree 4 gives 1820 candidates, 1550 after ``dedupe``.
 
-Each benchmark stores its median and ``ratio_to_lstsq`` (median / one
-``numpy.linalg.lstsq`` of the 1497 x 455 candidate matrix, measured in the same
-session with the same pedantic settings; see ``conftest.py``), the absolute
-target of issue 8 (``target_*``, ``meets_target``) and asserts only a generous
-ratio. Everything runs under ``threadpoolctl.threadpool_limits(1)`` (two
-OpenBLAS runtimes, NumPy's and SciPy's, fight for the cores otherwise; see
-``conftest.py``).
+References (timed in the same rounds; ratio = min / min, see ``benchtools.py``):
 
-Targets (medians on the 2-core machines): FROLS + all criteria <= 40 ms,
-candidate matrix <= 10 ms, 4-term free run <= 2 us/sample (100 000 samples).
+- BLAS-bound code (FROLS, the whole selection path): one ``numpy.linalg.lstsq``
+  of the *same* matrix;
+- the candidate matrix (element-wise products): one ``numpy.multiply`` of a
+  matrix of the same shape;
+- ELS (small pivoted QRs + Python): pivoted-QR least squares of a 1497 x 9
+  matrix, as many as ELS solves;
+- the free run (a CPython loop): the hand-written 4-term recursion over Python
+  lists (its output is also the check of the model's);
+- ``simulate_batch`` (a loop of NumPy calls over time): the hand-written 4-term
+  recursion as a loop of NumPy operations on the batch.
+
+Targets of issue 16 (absolute, in ``extra_info`` only): FROLS + criteria on
+1497 x 416 <= 12 ms; the whole path <= 0.5 x one lstsq of the candidate matrix;
+N = 150 000 full path <= 2.5 s; degree 4 / lag 3 (1550 candidates) <= 60 ms;
+free run <= 0.3 us and <= 24 B per sample (4 terms).
 """
 from __future__ import annotations
 
 import numpy as np
 import pytest
+import scipy.linalg
+from benchtools import Ref, lstsq_ref, traced_peak_bytes
 
-from workbench.narx.candidates import candidate_terms
-from workbench.narx.estimation import extended_least_squares
-from workbench.narx.frols import frols
-from workbench.narx.model import PolynomialNARX
-from workbench.narx.regressors import dedupe, regressor_matrix
-from workbench.narx.terms import Term
+# -- workbench names used here (public API; update here when modules move) -----------------
+from workbench.narx import (
+    PolynomialNARX,
+    Term,
+    candidate_terms,
+    dedupe,
+    extended_least_squares,
+    frols,
+    regressor_matrix,
+)
 from workbench.systems.examples import KNOWN_TERMS, KNOWN_THETA, known_structure_data
 
 INPUTS = ["x1", "x2", "x3"]
+N_TRIED = 40
 N_FREE = 100_000
+N_LONG = 150_000
 BATCH, N_BATCH = 32, 3000
-
-# Generous ceilings on ratio_to_lstsq (measured here: ~0.15, ~0.6, ~0.05, ~0.4, ~0.8):
-# they catch order-of-magnitude breakage, the gate catches regressions.
-MAX_RATIO = {"candidates": 2.0, "frols": 5.0, "els": 1.0, "free_run": 5.0, "batch": 10.0}
+LONG_ROUNDS = 2  # the N = 150 000 path: ~seconds per round
 
 
-@pytest.fixture(scope="module")
-def pool(known_problem):
-    P, terms = known_problem["P"], known_problem["terms"]
-    rep = dedupe(terms, P)
-    kept = list(rep.kept)
-    return np.asfortranarray(P[:, kept]), [terms[i] for i in kept], known_problem["y"], len(rep.removed)
+def selection_path(signals, y, degree: int = 3):
+    """The whole selection: candidate terms, matrix, dedupe, kept columns, FROLS + criteria (40 terms)."""
+    terms = candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=degree)
+    P = regressor_matrix(terms, signals)
+    kept = list(dedupe(terms, P).kept)
+    return frols(P[:, kept], y, [terms[i] for i in kept], n_terms=N_TRIED, criterion="aic",
+                 check_duplicates=False)
+
+
+def known_recursion(x1: list, x2: list, x3: list, y0: float) -> list:
+    """Hand-written free run of the known model: y(k) = .85 y(k-1) + .04 x3(k-1) + .6 x1 x2 - .44 y x2 x3."""
+    a, b, c, d = KNOWN_THETA
+    y = [0.0] * len(x1)
+    y[0] = v = y0
+    for k in range(1, len(x1)):
+        v = a * v + b * x3[k - 1] + c * x1[k - 1] * x2[k - 1] + d * v * x2[k - 1] * x3[k - 1]
+        y[k] = v
+    return y
+
+
+def known_recursion_batch(U: np.ndarray, y0: np.ndarray) -> np.ndarray:
+    """The same recursion over a batch with NumPy operations per step: U (B, N, 3), y0 (B,) -> (B, N)."""
+    a, b, c, d = KNOWN_THETA
+    B, N, _ = U.shape
+    y = np.empty((B, N))
+    y[:, 0] = y0
+    for k in range(1, N):
+        u = U[:, k - 1]
+        y1 = y[:, k - 1]
+        y[:, k] = a * y1 + b * u[:, 2] + c * u[:, 0] * u[:, 1] + d * y1 * u[:, 1] * u[:, 2]
+    return y
 
 
 @pytest.fixture(scope="module")
@@ -56,79 +93,134 @@ def long_record():
     return known_structure_data(N_FREE, seed=1)
 
 
-def test_bench_candidate_matrix(benchmark, pedantic, record, known_problem) -> None:
-    """candidate_terms (455 terms) + regressor_matrix on N = 1500."""
+def test_bench_candidate_matrix(benchmark, interleaved, rounds, known_problem) -> None:
+    """candidate_terms (455 terms) + regressor_matrix on N = 1500; reference: one element-wise product."""
     sig = known_problem["signals"]
+    a = np.asfortranarray(known_problem["P"])
+    out = np.empty_like(a, order="F")
 
     def build():
         return regressor_matrix(candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=3), sig)
 
-    P = benchmark.pedantic(build, **pedantic.kwargs())
-    med = record(build, target_s=0.010, n_terms=P.shape[1], n_rows=P.shape[0])
-    benchmark.extra_info["meets_target"] = med <= 0.010
-    assert P.shape == (1497, 455)
-    assert benchmark.extra_info["ratio_to_lstsq"] < MAX_RATIO["candidates"], benchmark.extra_info
+    P = interleaved.run(build, {"multiply": Ref(f"numpy.multiply {a.shape[0]}x{a.shape[1]}",
+                                                lambda: np.multiply(a, a, out=out))}, rounds=rounds)
+    interleaved.report({"ratio_to_multiply": "multiply"}, n_terms=P.shape[1], n_rows=P.shape[0])
+    np.testing.assert_array_equal(P, known_problem["P"])
 
 
-def test_bench_frols_all_criteria(benchmark, pedantic, record, pool) -> None:
-    """One FROLS pass (40 terms tried) with AIC, AICc, BIC, FPE, LILC and the LS parameters."""
-    P, terms, y, n_dup = pool
+def test_bench_frols_all_criteria(benchmark, interleaved, rounds, known_problem) -> None:
+    """FROLS (40 terms) + AIC, AICc, BIC, FPE, LILC + LS parameters on 1497 x 416; ref: lstsq of that matrix."""
+    P, terms, y = known_problem["P_kept"], known_problem["terms_kept"], known_problem["y"]
 
     def run():
-        return frols(P, y, terms, n_terms=40, criterion="aic", check_duplicates=False)
+        return frols(P, y, terms, n_terms=N_TRIED, criterion="aic", check_duplicates=False)
 
-    res = benchmark.pedantic(run, **pedantic.kwargs())
-    med = record(run, target_s=0.040, n_candidates=P.shape[1], n_duplicates_removed=n_dup,
-                 n_terms_tried=len(res.terms), chosen_size_aic=res.chosen_size)
-    benchmark.extra_info["meets_target"] = med <= 0.040
+    res = interleaved.run(run, {"lstsq": lstsq_ref(P, y)}, rounds=rounds)
+    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1],
+                              n_terms_tried=len(res.terms), chosen_size_aic=res.chosen_size, target_s=0.012)
+    benchmark.extra_info["meets_target"] = info["min_s"] <= 0.012
+    assert P.shape == (1497, 416)
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
     assert set(res.criteria) >= {"aic", "aicc", "bic", "fpe", "lilc"}
-    assert benchmark.extra_info["ratio_to_lstsq"] < MAX_RATIO["frols"], benchmark.extra_info
 
 
-def test_bench_els(benchmark, pedantic, record, known_problem) -> None:
-    """Extended least squares of the 4 known terms (5 noise terms, degree 1, lags 3)."""
-    sig = known_problem["signals"]
-    terms = [Term.parse(t) for t in KNOWN_TERMS]
+def test_bench_selection_path(benchmark, interleaved, rounds, known_problem) -> None:
+    """Candidate matrix + dedupe + FROLS + criteria (N = 1500) vs one lstsq of the 1497 x 455 candidate matrix."""
+    sig, y, P = known_problem["signals"], known_problem["y"], known_problem["P"]
+    res = interleaved.run(lambda: selection_path(sig, y), {"lstsq": lstsq_ref(P, y)}, rounds=rounds)
+    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_candidates=P.shape[1], target_ratio=0.5)
+    benchmark.extra_info["meets_target"] = info["ratio_to_lstsq"] <= 0.5
+    assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
+
+
+@pytest.mark.slow
+def test_bench_selection_path_150k(benchmark, interleaved) -> None:
+    """The whole selection path on N = 150 000 (1497 -> 149 997 rows, 455 candidates); ref: lstsq of that matrix."""
+    ds = known_structure_data(N_LONG, seed=2)
+    sig, y = {**ds.inputs, "y": ds.output}, np.asarray(ds.output[3:])
+    P = regressor_matrix(candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=3), sig)
+    res = interleaved.run(lambda: selection_path(sig, y), {"lstsq": lstsq_ref(P, y)}, rounds=LONG_ROUNDS,
+                          warmup_rounds=0)
+    del P
+    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=N_LONG - 3, n_candidates=455, target_s=2.5)
+    benchmark.extra_info["meets_target"] = info["min_s"] <= 2.5
+    assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
+
+
+def test_bench_frols_degree4(benchmark, interleaved, rounds, known_problem) -> None:
+    """FROLS + criteria on degree 4 / lag 3 (1497 x 1550 after dedupe); ref: lstsq of that matrix."""
+    sig, y = known_problem["signals"], known_problem["y"]
+    terms = candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=4)
+    P0 = regressor_matrix(terms, sig)
+    kept = list(dedupe(terms, P0).kept)
+    P, terms = np.asfortranarray(P0[:, kept]), [terms[i] for i in kept]
 
     def run():
-        return extended_least_squares(terms, sig, "y", INPUTS)
+        return frols(P, y, terms, n_terms=N_TRIED, criterion="aic", check_duplicates=False)
 
-    res = benchmark.pedantic(run, **pedantic.kwargs())
-    record(run, iterations=res.iterations, converged=bool(res.converged), n_noise_terms=len(res.noise_terms))
+    res = interleaved.run(run, {"lstsq": lstsq_ref(P, y)}, rounds=max(3, rounds // 2))
+    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1],
+                              target_s=0.060)
+    benchmark.extra_info["meets_target"] = info["min_s"] <= 0.060
+    assert P.shape == (1497, 1550)
+    assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
+
+
+def test_bench_els(benchmark, interleaved, rounds, known_problem) -> None:
+    """ELS of the 4 known terms (5 noise terms); ref: as many pivoted-QR solves of a 1497 x 9 matrix."""
+    sig, y = known_problem["signals"], known_problem["y"]
+    terms = [Term.parse(t) for t in KNOWN_TERMS]
+    first = extended_least_squares(terms, sig, "y", INPUTS)
+    A = np.random.default_rng(3).standard_normal((y.shape[0], len(terms) + 5))
+    n_solves = first.iterations + 1
+
+    def qr_solves():
+        for _ in range(n_solves):
+            Q, R, _piv = scipy.linalg.qr(A, mode="economic", pivoting=True, check_finite=False)
+            scipy.linalg.solve_triangular(R, Q.T @ y, check_finite=False)
+
+    res = interleaved.run(lambda: extended_least_squares(terms, sig, "y", INPUTS),
+                          {"qr": Ref(f"{n_solves} x pivoted QR solve {A.shape[0]}x{A.shape[1]}", qr_solves)},
+                          rounds=rounds)
+    interleaved.report({"ratio_to_qr": "qr"}, iterations=res.iterations, converged=bool(res.converged),
+                       n_noise_terms=len(res.noise_terms))
     assert res.converged
     np.testing.assert_allclose(res.theta, KNOWN_THETA, rtol=0.02)
-    assert benchmark.extra_info["ratio_to_lstsq"] < MAX_RATIO["els"], benchmark.extra_info
 
 
-def test_bench_free_run_4_terms(benchmark, pedantic, record, known_model, long_record) -> None:
-    """Free run (output fed back) of the 4-term model over 100 000 samples."""
+def test_bench_free_run_4_terms(benchmark, interleaved, rounds, known_model, long_record) -> None:
+    """Free run of the 4-term model over 100 000 samples: us and bytes per sample; ref: the hand-written loop."""
     U, y0 = long_record.input_matrix, long_record.output[:1]
+    x1, x2, x3 = (long_record.inputs[n] for n in INPUTS)
 
-    def run():
-        return known_model.simulate(U, y0)
+    def hand():
+        return known_recursion(x1.tolist(), x2.tolist(), x3.tolist(), float(y0[0]))
 
-    res = benchmark.pedantic(run, **pedantic.kwargs())
-    med = record(run, n_samples=N_FREE, target_us_per_sample=2.0)
-    us = 1e6 * med / N_FREE
-    benchmark.extra_info.update(us_per_sample=us, meets_target=us <= 2.0)
+    res = interleaved.run(lambda: known_model.simulate(U, y0),
+                          {"loop": Ref(f"hand-written 4-term recursion, {N_FREE} samples (lists)", hand)},
+                          rounds=rounds)
+    sim, peak = traced_peak_bytes(lambda: known_model.simulate(U, y0))
+    working = peak - sim.y.nbytes
+    info = interleaved.report(
+        {"ratio_to_loop": "loop"}, n_samples=N_FREE, us_per_sample=1e6 * interleaved.target.best / N_FREE,
+        peak_bytes=peak, output_bytes=sim.y.nbytes, bytes_per_sample=working / N_FREE,  # gated (memory)
+        target_us_per_sample=0.3, target_bytes_per_sample=24.0)
+    benchmark.extra_info["meets_target"] = info["us_per_sample"] <= 0.3 and info["bytes_per_sample"] <= 24.0
     assert not res.diverged
-    assert benchmark.extra_info["ratio_to_lstsq"] < MAX_RATIO["free_run"], benchmark.extra_info
+    np.testing.assert_allclose(res.y, hand(), rtol=1e-12, atol=1e-12)
 
 
-def test_bench_simulate_batch(benchmark, pedantic, record, known_model, long_record) -> None:
-    """simulate_batch of 32 trajectories x 3000 samples (vectorised over the batch)."""
+def test_bench_simulate_batch(benchmark, interleaved, rounds, known_model, long_record) -> None:
+    """simulate_batch of 32 trajectories x 3000 samples; ref: the hand-written recursion as a NumPy loop."""
     U = long_record.input_matrix
     u = np.stack([U[b * N_BATCH:(b + 1) * N_BATCH] for b in range(BATCH)])
     y0 = np.array([[long_record.output[b * N_BATCH]] for b in range(BATCH)])
 
-    def run():
-        return known_model.simulate_batch(u, y0)
-
-    y, div = benchmark.pedantic(run, **pedantic.kwargs())
-    med = record(run, batch=BATCH, n_samples=N_BATCH)
-    benchmark.extra_info["us_per_trajectory_sample"] = 1e6 * med / (BATCH * N_BATCH)
+    y, div = interleaved.run(
+        lambda: known_model.simulate_batch(u, y0),
+        {"numpy_loop": Ref(f"hand-written recursion, NumPy loop over {N_BATCH} steps (batch {BATCH})",
+                           lambda: known_recursion_batch(u, y0[:, 0]))}, rounds=rounds)
+    interleaved.report({"ratio_to_numpy_loop": "numpy_loop"}, batch=BATCH, n_samples=N_BATCH,
+                       us_per_trajectory_sample=1e6 * interleaved.target.best / (BATCH * N_BATCH))
     assert y.shape == (BATCH, N_BATCH) and np.all(div == -1)
-    # the batch agrees with one-at-a-time free runs
-    np.testing.assert_allclose(y[3], known_model.simulate(u[3], y0[3]).y, rtol=1e-12, atol=1e-12)
-    assert benchmark.extra_info["ratio_to_lstsq"] < MAX_RATIO["batch"], benchmark.extra_info
+    np.testing.assert_allclose(y, known_recursion_batch(u, y0[:, 0]), rtol=1e-12, atol=1e-12)

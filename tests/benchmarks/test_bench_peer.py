@@ -5,12 +5,20 @@ info_criteria="aic", ylag=3, xlag=[[1, 2, 3]] * 3, basis_function=Polynomial(deg
 n_info_values=40)`` on the known-structure data (N = 1500, inputs x1, x2, x3,
 output y). It builds the same 455 candidates and the same 1497 target rows.
 
-Speed: ``speedup_over_sysidentpy`` = SysIdentPy's ``fit`` (candidate matrix,
-40 information-criterion values, final search and LS) / ours doing the same
-work (candidate terms + matrix + dedupe + one FROLS pass with every criterion +
-LS). SysIdentPy re-runs its Householder ERR search once per model size
-(``information_criterion`` calls ``error_reduction_ratio(psi, y, n)`` for
-n = 1..40), hence seconds; ours is one pass. Target: >= 50x.
+Speed, all four timed in the same rounds (peer fit, ours whole, peer ERR pass,
+ours FROLS; ratios of the minimum rounds):
+
+- ``speedup_whole_fit`` = SysIdentPy's ``fit`` (candidate matrix, 40
+  information-criterion values, final search and LS) / ours doing the same work
+  (candidate terms + matrix + dedupe + one FROLS pass with every criterion + LS).
+  SysIdentPy re-runs its Householder ERR search once per model size
+  (``information_criterion`` calls ``error_reduction_ratio(psi, y, n)`` for
+  n = 1..40), so most of this lead is algorithmic;
+- ``speedup_single_err_pass`` = one SysIdentPy ``error_reduction_ratio`` pass
+  (40 terms) on the deduplicated 1497 x 416 matrix / our FROLS (40 terms, every
+  criterion and the LS parameters) on the same matrix: the like-for-like ratio
+  (issue 16's target >= 12x; in ``extra_info`` with ``peer_fit_per_our_frols``,
+  target >= 300x).
 
 Agreement (checked): both select the same first four terms (the true ones) with
 ERR equal to 1e-6 -- in fact to ~3e-16: SysIdentPy adds ``eps`` =
@@ -41,31 +49,34 @@ Explained differences (checked here, and recorded in ``extra_info``):
 """
 from __future__ import annotations
 
-import dataclasses
-import time
-
 import numpy as np
 import pytest
+from benchtools import Ref
 
-from workbench.narx.candidates import candidate_terms
-from workbench.narx.frols import frols
-from workbench.narx.regressors import dedupe, regressor_matrix
-from workbench.narx.terms import Factor, Term
+# -- workbench names used here (public API; update here when modules move) -----------------
+from workbench.narx import (
+    Factor,
+    Term,
+    candidate_terms,
+    dedupe,
+    frols,
+    regressor_matrix,
+)
 from workbench.systems.examples import KNOWN_TERMS
 
 sysidentpy = pytest.importorskip("sysidentpy", reason="peer benchmark needs the `bench` extra (sysidentpy)")
-from sysidentpy.basis_function import Polynomial  # noqa: E402
-from sysidentpy.model_structure_selection import FROLS  # noqa: E402
-from sysidentpy.parameter_estimation import LeastSquares  # noqa: E402
-from sysidentpy.utils.information_matrix import build_lagged_matrix  # noqa: E402
+from sysidentpy.basis_function import Polynomial
+from sysidentpy.model_structure_selection import FROLS
+from sysidentpy.parameter_estimation import LeastSquares
+from sysidentpy.utils.information_matrix import build_lagged_matrix
 
 INPUTS = ("x1", "x2", "x3")
 SIGNAL_OF_CODE = {1: "y", 2: "x1", 3: "x2", 4: "x3"}  # SysIdentPy: 1 = output, 2.. = inputs in X order
 N_TRIED = 40
 ERR_TOL = 1e-6
-PEER_ROUNDS = 2
-OURS_MIN_ROUNDS = 15
-MIN_SPEEDUP = 10.0  # generous floor; the target (50x) is in extra_info and gated against the baseline
+PEER_ROUNDS = 3  # one SysIdentPy fit takes seconds
+SHORT_REPEAT = 3  # the three short computations run this many times per round
+MIN_SPEEDUP = 10.0  # generous floor; the targets are in extra_info and the gate compares with the baseline
 
 
 def code_to_term(row) -> Term:
@@ -95,29 +106,40 @@ def ours_full(signals, target):
 
 
 @pytest.mark.filterwarnings("ignore:Psi matrix might have linearly dependent rows")
-def test_bench_sysidentpy_frols(benchmark, pedantic, reference, known_problem, peer_data) -> None:
+def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data) -> None:
     X, Y = peer_data
     signals, target = known_problem["signals"], known_problem["y"]
+    P, terms = known_problem["P"], known_problem["terms"]
+    ours_kept = set(known_problem["kept"])
+    P416, terms416 = known_problem["P_kept"], known_problem["terms_kept"]
 
-    def fit_peer():
-        return make_peer().fit(X=X, y=Y)
+    # SysIdentPy's own candidate matrix and the columns our dedupe keeps, in its column order
+    peer_model = make_peer()
+    lagged = build_lagged_matrix(X, Y, peer_model.xlag, peer_model.ylag, "NARMAX")
+    psi = peer_model.basis_function.fit(lagged, peer_model.max_lag, peer_model.ylag, peer_model.xlag, "NARMAX")
+    peer_terms = [code_to_term(r) for r in peer_model.regressor_space(len(INPUTS))]
+    col = {t: j for j, t in enumerate(terms)}
+    kept_peer = [j for j, t in enumerate(peer_terms) if col[t] in ours_kept]
+    psi416 = np.asfortranarray(psi[:, kept_peer])
 
-    model = benchmark.pedantic(fit_peer, rounds=PEER_ROUNDS, iterations=1, warmup_rounds=0)
-    stats = getattr(benchmark, "stats", None)
-    if stats is not None:
-        peer_s = float(stats.stats.median)
-    else:
-        t0 = time.perf_counter()
-        fit_peer()
-        peer_s = time.perf_counter() - t0
-    # ours takes ~30 ms: more rounds than the peer's so a burst of machine load does not decide the ratio
-    ours_rounds = max(pedantic.rounds, OURS_MIN_ROUNDS)
-    ours_s = dataclasses.replace(pedantic, rounds=ours_rounds).median(lambda: ours_full(signals, target))
+    model = interleaved.run(lambda: make_peer().fit(X=X, y=Y), {
+        "ours_full": Ref("ours: candidate terms + matrix + dedupe + FROLS + criteria (N = 1500)",
+                         lambda: ours_full(signals, target), SHORT_REPEAT),
+        "peer_err": Ref(f"SysIdentPy error_reduction_ratio, {N_TRIED} terms, {psi416.shape[0]}x{psi416.shape[1]}",
+                        lambda: make_peer().error_reduction_ratio(psi416, Y, N_TRIED), SHORT_REPEAT),
+        "ours_frols": Ref(f"ours: frols, {N_TRIED} terms + criteria + LS, {P416.shape[0]}x{P416.shape[1]}",
+                          lambda: frols(P416, target, terms416, n_terms=N_TRIED, criterion="aic",
+                                        check_duplicates=False), SHORT_REPEAT),
+    }, rounds=PEER_ROUNDS, warmup_rounds=0)
+    peer_s = interleaved.target.best
+    ref = interleaved.refs
+    speedup = peer_s / ref["ours_full"].best
+    single = ref["peer_err"].best / ref["ours_frols"].best
+    per_frols = peer_s / ref["ours_frols"].best
     ours = ours_full(signals, target)
 
     # -- agreement on the known-structure system ---------------------------------
-    codes = model.regressor_code
-    peer_terms = [code_to_term(r) for r in codes]
+    assert [code_to_term(r) for r in model.regressor_code] == peer_terms
     chosen = [peer_terms[int(i)] for i in model.pivv]
     n_chosen = len(chosen)
     ours_terms = [str(t) for t in ours.terms]
@@ -128,19 +150,12 @@ def test_bench_sysidentpy_frols(benchmark, pedantic, reference, known_problem, p
     known = {str(Term.parse(t)) for t in KNOWN_TERMS}
 
     # column mapping: every SysIdentPy column is our Term's column (up to product-order rounding)
-    peer_model = make_peer()
-    lagged = build_lagged_matrix(X, Y, peer_model.xlag, peer_model.ylag, "NARMAX")
-    psi = peer_model.basis_function.fit(lagged, peer_model.max_lag, peer_model.ylag, peer_model.xlag, "NARMAX")
-    col = {t: j for j, t in enumerate(known_problem["terms"])}
-    P = known_problem["P"]
     assert psi.shape == P.shape and set(peer_terms) == set(col)
     np.testing.assert_allclose(psi, P[:, [col[t] for t in peer_terms]], rtol=1e-13, atol=0)
 
     # SysIdentPy's own ERR search on the deduplicated matrix reproduces all 40 of our terms
     # (the same twin of each duplicate pair as our dedupe keeps)
-    ours_kept = set(dedupe(known_problem["terms"], P).kept)
-    kept_peer = [j for j, t in enumerate(peer_terms) if col[t] in ours_kept]
-    err2, piv2, _ = make_peer().error_reduction_ratio(psi[:, kept_peer], Y, N_TRIED)
+    err2, piv2, _ = make_peer().error_reduction_ratio(psi416, Y, N_TRIED)
     peer_dedup = [str(peer_terms[kept_peer[int(p)]]) for p in piv2[:N_TRIED]]
     dedup_err_diff = float(np.max(np.abs(np.asarray(err2[:N_TRIED]) - ours.err[:N_TRIED])))
     # the full 455-column search over 40 terms: where (and why) the orderings split
@@ -151,20 +166,12 @@ def test_bench_sysidentpy_frols(benchmark, pedantic, reference, known_problem, p
     split_is_duplicate = split_term is not None and any(
         str(a) == split_term for a, _ in dedupe(known_problem["terms"], P).removed)
 
-    speedup = peer_s / ours_s
-    benchmark.extra_info.update(
-        median_s=peer_s,
-        sysidentpy_s=peer_s,
-        ours_full_s=ours_s,
-        ours_full_rounds=ours_rounds,
-        peer_rounds=PEER_ROUNDS,
-        speedup_over_sysidentpy=speedup,
-        target_speedup=50.0,
-        meets_target=speedup >= 50.0,
-        ours_full_ratio_to_lstsq=ours_s / reference.seconds,
-        sysidentpy_ratio_to_lstsq=peer_s / reference.seconds,
-        reference=reference.label,
-        reference_s=reference.seconds,
+    interleaved.report(
+        {}, sysidentpy_fit_s=peer_s, ours_full_s=ref["ours_full"].best, sysidentpy_err_pass_s=ref["peer_err"].best,
+        ours_frols_s=ref["ours_frols"].best, peer_rounds=PEER_ROUNDS, short_repeat=SHORT_REPEAT,
+        speedup_whole_fit=speedup, speedup_single_err_pass=single, peer_fit_per_our_frols=per_frols,
+        target_single_err_pass=12.0, target_peer_fit_per_our_frols=300.0,
+        meets_target=bool(single >= 12.0 and per_frols >= 300.0),
         sysidentpy_version=sysidentpy.__version__,
         first4_ours=ours_terms[:4],
         first4_sysidentpy=peer_first[:4],

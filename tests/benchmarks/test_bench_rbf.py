@@ -1,21 +1,47 @@
-"""Benchmarks of the RBF-NARX baseline: one training epoch and a 2500-sample free run.
+"""Benchmarks of the RBF-NARX baseline, each part timed on its own, interleaved with a torch reference.
 
-Each records in ``benchmark.extra_info`` the ratio of its mean time to an in-run
-reference (a float64 torch matmul of comparable size, timed in the same process),
-so numbers from different machines can be compared.
+Data: a damper-like record (three inputs E, v, sign(v); a hysteretic first-order
+output), 1500 identification samples, ylag = xlag = 1 (D = 4 regressors), 40
+centres, minibatches of 64, windows of 150 with TBPTT 50 (the defaults).
+
+- ``test_bench_rbf_kmeans``: the initialisation's k-means++ / Lloyd on the 1199
+  standardised training regressors; reference: a NumPy loop of 20 Lloyd steps
+  (distance matrix, argmin, means) of the same size.
+- ``test_bench_rbf_one_step_epoch``: the cost of one teacher-forced epoch
+  *without* the initialisation: ``fit(epochs=1 + K)`` and ``fit(epochs=1)`` are
+  timed in the same rounds and ``epoch = (min(long) - min(short)) / K``
+  (K = 10; early stopping cannot trigger, patience is 80). Reference: the same
+  epoch written by hand in torch (forward, backward, Adam on plain tensors of
+  the network's shapes).
+- ``test_bench_rbf_free_run_epoch``: likewise one free-run (TBPTT) epoch:
+  ``fit(epochs=1, free_run_epochs=1 + K)`` minus ``fit(epochs=1,
+  free_run_epochs=1)`` over K = 4 (the one-step part and the phase-2 set-up
+  cancel). Reference: a hand-written torch recursion over the same windows.
+- ``test_bench_rbf_simulation``: free run of a 2500-sample record; reference:
+  the hand-written torch recursion of 2500 steps (no grad).
 """
 from __future__ import annotations
 
-import time
+import math
 
 import numpy as np
 import pytest
-import torch
+from benchtools import Ref
+from torch_refs import (
+    N_TRAIN,
+    C,
+    D,
+    torch_free_run_epochs,
+    torch_one_step_epochs,
+    torch_simulation,
+)
 
+# -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import Dataset
-from workbench.pipelines.rbf import RBFPipeline
+from workbench.pipelines.rbf import RBFPipeline, kmeans
 
 N_ID, N_VAL = 1500, 2500
+K_ONE_STEP, K_FREE_RUN = 10, 4
 
 
 def _record(n: int, seed: int, name: str) -> Dataset:
@@ -34,52 +60,84 @@ def _record(n: int, seed: int, name: str) -> Dataset:
                    output_name="F")
 
 
-def _reference_seconds(repeats: int = 20) -> float:
-    """Mean time of a (1500 x 64) @ (64 x 64) float64 matmul chain, the in-run reference."""
-    a = torch.randn(1500, 64, dtype=torch.float64, generator=torch.Generator().manual_seed(0))
-    b = torch.randn(64, 64, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
-    for _ in range(3):
-        a @ b
-    t0 = time.perf_counter()
-    for _ in range(repeats):
-        for _ in range(10):
-            a @ b
-    return (time.perf_counter() - t0) / repeats
+def _standardised_regressors(ds: Dataset) -> np.ndarray:
+    """[y(k-1), E(k-1), v(k-1), sign(v)(k-1)] for k = 1..N-1, standardised on the training rows: (N_TRAIN, D)."""
+    X = np.column_stack([ds.output[:-1]] + [ds.inputs[n][:-1] for n in ("E", "v", "sign(v)")])[:N_TRAIN]
+    sd = X.std(axis=0)
+    return (X - X.mean(axis=0)) / np.where(sd > 0, sd, 1.0)
+
+
+def lloyd_reference(X: np.ndarray, k: int, n_iter: int = 20) -> np.ndarray:
+    """Plain NumPy Lloyd iterations from the first k points (no seeding, no convergence test): (k, D)."""
+    Cm = X[:k].copy()
+    for _ in range(n_iter):
+        lab = np.argmin(np.sum((X[:, None, :] - Cm[None]) ** 2, axis=2), axis=1)
+        for i in range(k):
+            m = lab == i
+            if m.any():
+                Cm[i] = X[m].mean(axis=0)
+    return Cm
 
 
 @pytest.fixture(scope="module")
-def fitted():
-    return RBFPipeline(epochs=5, free_run_epochs=1, log_every=0).fit(_record(N_ID, 0, "id"))
+def train() -> Dataset:
+    return _record(N_ID, 0, "id")
 
 
-def _ratio(benchmark) -> None:
-    ref = _reference_seconds()
-    benchmark.extra_info["reference_s"] = ref
-    benchmark.extra_info["reference"] = "10 x torch float64 matmul (1500x64)@(64x64)"
-    benchmark.extra_info["ratio_to_reference"] = benchmark.stats.stats.mean / ref
+@pytest.fixture(scope="module")
+def fitted(train):
+    return RBFPipeline(epochs=5, free_run_epochs=1, log_every=0).fit(train)
 
 
-def test_bench_one_step_epoch(benchmark) -> None:
-    """One teacher-forced epoch (plus its held-out evaluation) on 1500 identification samples."""
-    train = _record(N_ID, 0, "id")
-    pipe = RBFPipeline(epochs=1, free_run_epochs=0, log_every=0)
-    f = benchmark.pedantic(pipe.fit, args=(train,), rounds=5, iterations=1, warmup_rounds=1)
-    assert f.training_.epochs_one_step == 1
-    _ratio(benchmark)
+def test_bench_rbf_kmeans(benchmark, interleaved, rounds, train) -> None:
+    """k-means of the initialisation (40 centres, 1199 x 4); ref: 20 plain NumPy Lloyd steps of that size."""
+    Z = _standardised_regressors(train)
+    centres = interleaved.run(lambda: kmeans(Z, C, seed=0), {
+        "lloyd": Ref(f"20 NumPy Lloyd steps ({Z.shape[0]}x{Z.shape[1]}, k={C})", lambda: lloyd_reference(Z, C))},
+        rounds=rounds)
+    interleaved.report({"ratio_to_lloyd": "lloyd"}, n_points=Z.shape[0], n_centers=C)
+    assert centres.shape == (C, D) and np.all(np.isfinite(centres))
+    np.testing.assert_array_equal(centres, kmeans(Z, C, seed=0))  # deterministic
 
 
-def test_bench_free_run_epoch(benchmark) -> None:
-    """Initialisation + one teacher-forced + one free-run (TBPTT) epoch; minus the one-step benchmark: the free-run epoch."""
-    train = _record(N_ID, 0, "id")
-    pipe = RBFPipeline(epochs=1, free_run_epochs=1, log_every=0)
-    f = benchmark.pedantic(pipe.fit, args=(train,), rounds=3, iterations=1, warmup_rounds=1)
-    assert f.training_.epochs_free_run == 1
-    _ratio(benchmark)
+def _epoch_report(benchmark, interleaved, k: int, ref: str) -> float:
+    """Per-epoch seconds = (min(long fit) - min(short fit)) / k; stores it, init and the ratio to the torch epoch."""
+    epoch = (interleaved.target.best - interleaved.refs["short_fit"].best) / k
+    torch_epoch = interleaved.refs[ref].best / k
+    interleaved.report({}, epochs_differenced=k, epoch_s=epoch, torch_epoch_s=torch_epoch,
+                       ratio_to_torch_epoch=epoch / torch_epoch)
+    return epoch
 
 
-def test_bench_free_run_simulation(benchmark, fitted) -> None:
-    """Free-run simulation of a 2500-sample validation record."""
+def test_bench_rbf_one_step_epoch(benchmark, interleaved, rounds, train) -> None:
+    """One teacher-forced epoch (with its held-out evaluation), k-means and initialisation excluded."""
+    short = RBFPipeline(epochs=1, free_run_epochs=0, log_every=0)
+    long = RBFPipeline(epochs=1 + K_ONE_STEP, free_run_epochs=0, log_every=0)
+    f = interleaved.run(lambda: long.fit(train), {
+        "short_fit": Ref("fit(epochs=1, free_run_epochs=0)", lambda: short.fit(train)),
+        "torch": torch_one_step_epochs(K_ONE_STEP)}, rounds=rounds)
+    epoch = _epoch_report(benchmark, interleaved, K_ONE_STEP, "torch")
+    benchmark.extra_info["init_s"] = interleaved.refs["short_fit"].best - epoch  # k-means, ridge layer, set-up
+    assert f.training_.epochs_one_step == 1 + K_ONE_STEP and f.training_.success
+    assert epoch > 0, benchmark.extra_info
+
+
+def test_bench_rbf_free_run_epoch(benchmark, interleaved, rounds, train) -> None:
+    """One free-run (TBPTT) epoch with its held-out free run; the one-step part and the set-up cancel."""
+    short = RBFPipeline(epochs=1, free_run_epochs=1, log_every=0)
+    long = RBFPipeline(epochs=1, free_run_epochs=1 + K_FREE_RUN, log_every=0)
+    f = interleaved.run(lambda: long.fit(train), {
+        "short_fit": Ref("fit(epochs=1, free_run_epochs=1)", lambda: short.fit(train)),
+        "torch": torch_free_run_epochs(K_FREE_RUN)}, rounds=max(3, math.ceil(rounds / 2)))
+    epoch = _epoch_report(benchmark, interleaved, K_FREE_RUN, "torch")
+    assert f.training_.epochs_free_run == 1 + K_FREE_RUN and f.training_.success
+    assert epoch > 0, benchmark.extra_info
+
+
+def test_bench_rbf_simulation(benchmark, interleaved, rounds, fitted) -> None:
+    """Free-run simulation of a 2500-sample validation record; ref: the hand-written torch recursion."""
     val = _record(N_VAL, 1, "val")
-    r = benchmark(fitted.simulate, val)
+    r = interleaved.run(lambda: fitted.simulate(val), {"torch": torch_simulation(N_VAL)}, rounds=rounds)
+    interleaved.report({"ratio_to_torch": "torch"}, n_samples=N_VAL,
+                       us_per_sample=1e6 * interleaved.target.best / N_VAL)
     assert not r.diverged and r.y.shape == (N_VAL,)
-    _ratio(benchmark)
