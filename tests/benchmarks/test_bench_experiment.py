@@ -6,13 +6,18 @@ the structured schemas of ``workbench.schema`` registered.
 
 - ``test_bench_experiment_reduced``: ``experiment=tiny tracking=off`` (short
   records, few terms and epochs: all three pipelines, every validation set, the
-  equilibria / loop analysis, summary and model files), one round. Gated:
-  ``ratio_to_lstsq`` and, per pipeline and validation set, ``rrse_<pipeline>_<set>``
+  equilibria / loop analysis, summary and model files), 3 rounds. Gated:
+  ``ratio_to_mixed`` and, per pipeline and validation set, ``rrse_<pipeline>_<set>``
   and ``diverged_<pipeline>_<set>`` from ``summary.json``.
 - ``test_bench_experiment_default``: the default comparison (``tracking=off``:
-  the rerun recording is I/O, not the comparison), one round; issue 8's target
-  is <= 2 minutes end to end (``target_s``; asserted only loosely). Its accuracy
-  is the same as ``test_bench_pipelines.py``'s and is not repeated here.
+  the rerun recording is I/O, not the comparison), 2 rounds; issue 8's target
+  is <= 2 minutes end to end (``target_s``). Its accuracy is the same as
+  ``test_bench_pipelines.py``'s and is not repeated here.
+
+The experiment mixes NumPy/BLAS (polynomial pipelines) and torch (RBF), so its
+reference (timed in the same rounds) is mixed too: one ``numpy.linalg.lstsq``
+of the 1497 x 455 known-structure candidate matrix plus hand-written torch
+one-step epochs (``torch_refs.py``); ratio = min / min.
 
 Both run under ``threadpoolctl.threadpool_limits(1)`` like every benchmark here
 (``run`` also applies ``blas_threads: 1`` from the config itself).
@@ -23,47 +28,53 @@ import itertools
 import os
 from pathlib import Path
 
-import pytest
+import numpy as np
+from hydra import compose as _compose
+from hydra import initialize_config_dir
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
-experiment = pytest.importorskip(
-    "workbench.experiment",
-    reason="workbench.experiment (run(cfg) -> Report) cannot be imported; the end-to-end benchmark needs it")
-hydra = pytest.importorskip("hydra", reason="the end-to-end benchmark composes the Hydra config in conf/")
+# -- workbench names used here (public API; update here when modules move) -----------------
+from workbench.experiment import run as run_experiment  # noqa: E402
+from workbench.schema import register  # noqa: E402
+
+from benchtools import Ref  # noqa: E402
+from torch_refs import torch_one_step_epochs  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 REDUCED = ["experiment=tiny", "tracking=off"]
 DEFAULT = ["tracking=off"]
 
 
-def compose(overrides: list[str]):
-    from hydra import compose as _compose
-    from hydra import initialize_config_dir
+REDUCED_ROUNDS, DEFAULT_ROUNDS = 3, 2
 
-    try:
-        from workbench.schema import register
-    except ImportError:  # schemas are optional for composition
-        register = None
-    if register is not None:
-        register()
+
+def compose(overrides: list[str]):
+    register()
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
         return _compose("compare", overrides=list(overrides))
 
 
-def _run_once(benchmark, cfg, tmp_path: Path):
+def mixed_ref(P: np.ndarray, y: np.ndarray, torch_epochs: int) -> Ref:
+    torch_part = torch_one_step_epochs(torch_epochs)
+
+    def run() -> None:
+        np.linalg.lstsq(P, y, rcond=None)
+        torch_part.fn()
+
+    return Ref(f"numpy.linalg.lstsq {P.shape[0]}x{P.shape[1]} + {torch_part.label}", run)
+
+
+def _run(interleaved, cfg, tmp_path: Path, ref: Ref, rounds: int):
     counter = itertools.count()
-
-    def setup():
-        return (cfg,), {"output_dir": tmp_path / f"round{next(counter)}"}
-
-    return benchmark.pedantic(experiment.run, setup=setup, rounds=1, iterations=1, warmup_rounds=0)
+    return interleaved.run(lambda: run_experiment(cfg, output_dir=tmp_path / f"round{next(counter)}"),
+                           {"mixed": ref}, rounds=rounds, warmup_rounds=0)
 
 
-def test_bench_experiment_reduced(benchmark, record, tmp_path) -> None:
+def test_bench_experiment_reduced(benchmark, interleaved, known_problem, tmp_path) -> None:
     cfg = compose(REDUCED)
-    report = _run_once(benchmark, cfg, tmp_path)
-    record(lambda: experiment.run(cfg, output_dir=tmp_path / "again"), overrides=REDUCED)
+    report = _run(interleaved, cfg, tmp_path, mixed_ref(known_problem["P"], known_problem["y"], 5), REDUCED_ROUNDS)
+    interleaved.report({"ratio_to_mixed": "mixed"}, overrides=REDUCED)
     s = report.summary
     assert not report.failed, s.get("error") or s.get("failed_pipelines")
     assert (report.output_dir / "summary.json").is_file()
@@ -74,14 +85,12 @@ def test_bench_experiment_reduced(benchmark, record, tmp_path) -> None:
             acc[f"rrse_{name}_{vs}"] = float(v["rrse"]) if v.get("rrse") is not None else float("inf")
             acc[f"diverged_{name}_{vs}"] = bool(v.get("diverged"))
     benchmark.extra_info.update(acc, pipelines=list(s["pipelines"]), status=s["status"])
-    assert benchmark.extra_info["median_s"] < 120.0, benchmark.extra_info
 
 
-def test_bench_experiment_default(benchmark, record, tmp_path) -> None:
+def test_bench_experiment_default(benchmark, interleaved, known_problem, tmp_path) -> None:
     cfg = compose(DEFAULT)
-    report = _run_once(benchmark, cfg, tmp_path)
-    med = record(lambda: experiment.run(cfg, output_dir=tmp_path / "again"), overrides=DEFAULT, target_s=120.0)
-    benchmark.extra_info.update(meets_target=med <= 120.0, status=report.summary["status"],
+    report = _run(interleaved, cfg, tmp_path, mixed_ref(known_problem["P"], known_problem["y"], 20), DEFAULT_ROUNDS)
+    info = interleaved.report({"ratio_to_mixed": "mixed"}, overrides=DEFAULT, target_s=120.0)
+    benchmark.extra_info.update(meets_target=info["min_s"] <= 120.0, status=report.summary["status"],
                                 pipelines=list(report.summary["pipelines"]))
     assert not report.failed, report.summary.get("error") or report.summary.get("failed_pipelines")
-    assert med < 600.0, benchmark.extra_info

@@ -2,14 +2,21 @@
 
 Data: ``MRDamperData().build(0)`` (the paper's recipe, Leva & Piroddi parameters,
 1500 identification samples, validation sets random / sine_3hz / sine_1hz /
-loading_unloading). One benchmark per pipeline times its ``fit`` (the RBF
-network once, ``rounds=1``; the two polynomial pipelines, which take ~0.1 s,
-three rounds so that their ``ratio_to_lstsq`` is not a single noisy sample) and
-stores in ``extra_info``, for every validation set, the free-run RRSE
+loading_unloading). One benchmark per pipeline times its ``fit`` interleaved
+with a reference of the same kind of work (ratio of the minimum rounds):
+
+- classical, cluster (candidate matrix, FROLS, ELS: NumPy/BLAS): one
+  ``numpy.linalg.lstsq`` of the 1497 x 455 known-structure candidate matrix
+  (``ratio_to_lstsq``); the ``--benchmark-min-rounds`` rounds;
+- rbf (torch training, ~10 s): 20 hand-written torch one-step epochs and 5
+  free-run epochs (``torch_refs.py``; ``ratio_to_torch``); 2 rounds.
+
+``extra_info`` also holds, for every validation set, the free-run RRSE
 (``workbench.metrics.rrse`` with ``skip = fitted.max_lag``; ``inf`` once
 diverged) and the divergence flag, plus the number of parameters -- so the saved
-benchmark JSON is also the comparison table over time. ``gate.py`` fails CI
-when an RRSE grows by more than 50 % or a stable pipeline starts diverging.
+benchmark JSON is also the comparison table over time. The fits are
+deterministic, so ``gate.py`` holds the RRSEs to the baseline within 1e-6
+(relative) and fails when a stable pipeline starts diverging.
 
 Runs under ``threadpoolctl.threadpool_limits(1)`` like every benchmark here
 (NumPy's and SciPy's OpenBLAS runtimes fight otherwise; see ``conftest.py``).
@@ -20,18 +27,29 @@ import math
 
 import pytest
 
+# -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import MRDamperData
 from workbench.metrics import rrse
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
 
+from benchtools import Ref, lstsq_ref
+from torch_refs import torch_free_run_epochs, torch_one_step_epochs
+
 SEED = 0
-PIPELINES = {
-    "classical": (lambda: ClassicalPipeline(), 3),
-    "cluster": (lambda: ClusterPipeline(), 3),
-    "rbf": (lambda: RBFPipeline(log_every=0), 1),
-}
+RBF_ROUNDS = 2
+PIPELINES = {"classical": ClassicalPipeline, "cluster": ClusterPipeline, "rbf": lambda: RBFPipeline(log_every=0)}
+
+
+def torch_training_ref() -> Ref:
+    one, free = torch_one_step_epochs(20), torch_free_run_epochs(5)
+
+    def run() -> None:
+        one.fn()
+        free.fn()
+
+    return Ref(f"{one.label}; {free.label}", run)
 
 
 @pytest.fixture(scope="module")
@@ -51,11 +69,17 @@ def accuracy(fitted, bundle) -> dict:
 
 
 @pytest.mark.parametrize("name", list(PIPELINES))
-def test_bench_pipeline_fit(benchmark, record, bundle, name) -> None:
-    make, rounds = PIPELINES[name]
+def test_bench_pipeline_fit(benchmark, interleaved, rounds, known_problem, bundle, name) -> None:
+    make = PIPELINES[name]
     train = bundle.identification
-    fitted = benchmark.pedantic(lambda: make().fit(train), rounds=rounds, iterations=1, warmup_rounds=0)
-    record(lambda: make().fit(train), fit_rounds=rounds)
+    if name == "rbf":
+        fitted = interleaved.run(lambda: make().fit(train), {"torch": torch_training_ref()}, rounds=RBF_ROUNDS,
+                                 warmup_rounds=0)
+        interleaved.report({"ratio_to_torch": "torch"})
+    else:
+        fitted = interleaved.run(lambda: make().fit(train),
+                                 {"lstsq": lstsq_ref(known_problem["P"], known_problem["y"])}, rounds=rounds)
+        interleaved.report({"ratio_to_lstsq": "lstsq"})
     desc = fitted.describe()
     acc = accuracy(fitted, bundle)
     benchmark.extra_info.update(
