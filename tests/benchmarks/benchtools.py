@@ -14,6 +14,17 @@ pytest-benchmark stays the harness: the references run in ``benchmark.pedantic``
 are the target's. A ratio is ``min(target) / min(reference)``: the minimum is
 the round least disturbed by other work on the machine, and a burst of load
 that slows both equally (the references bracket the target) cancels.
+
+Two clocks are read around every call: wall time (``time.perf_counter``) and the
+CPU time of this process and its waited-for children (``time.process_time`` +
+``getrusage(RUSAGE_CHILDREN)``). The gated ``ratio_to_*`` use the CPU times: the
+work is single-threaded (BLAS and torch pinned to one thread), so its CPU time
+equals its wall time on a quiet machine, but time slices given to *other*
+processes are not counted -- on a 2-core machine at load 7 a 25 ms call is
+almost always pre-empted, and no round is undisturbed in wall time. What load
+can still change (shared caches, memory bandwidth) is left to the minimum,
+the same-kind reference and the gate's re-measurement. The wall-time ratios
+are reported as ``wall_ratio_to_*`` (information).
 """
 from __future__ import annotations
 
@@ -28,23 +39,48 @@ from typing import Any
 
 import numpy as np
 
+try:
+    import resource
+except ImportError:  # pragma: no cover - not on POSIX: own CPU time only
+    resource = None
+
 BLAS_THREADS = 1
+
+
+def cpu_clock() -> float:
+    """CPU seconds of this process plus its terminated, waited-for children."""
+    t = time.process_time()
+    if resource is not None:
+        ch = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t += ch.ru_utime + ch.ru_stime
+    return t
 
 
 @dataclass
 class Series:
-    """Seconds of one timed callable, one value per round."""
+    """Seconds of one timed callable, one value per call: wall time ``times`` and CPU time ``cpu``."""
 
     label: str
     times: list[float] = field(default_factory=list)
+    cpu: list[float] = field(default_factory=list)
 
     @property
     def best(self) -> float:
+        """Minimum wall time."""
         return min(self.times)
+
+    @property
+    def best_cpu(self) -> float:
+        """Minimum CPU time (what the gated ratios use)."""
+        return min(self.cpu)
 
     @property
     def median(self) -> float:
         return statistics.median(self.times)
+
+    def drop_first(self, n: int) -> None:
+        del self.times[:n]
+        del self.cpu[:n]
 
 
 @dataclass(frozen=True)
@@ -57,9 +93,12 @@ class Ref:
 
 
 def _timed(fn: Callable[[], Any], series: Series) -> Any:
+    c0 = cpu_clock()
     t0 = time.perf_counter()
     out = fn()
-    series.times.append(time.perf_counter() - t0)
+    t1 = time.perf_counter()
+    series.cpu.append(cpu_clock() - c0)
+    series.times.append(t1 - t0)
     return out
 
 
@@ -92,12 +131,16 @@ class Interleaved:
                                          warmup_rounds=warmup_rounds, iterations=1)
         done = len(self.target.times)  # rounds + warm-up; 1 with --benchmark-disable (no warm-up)
         drop = done - min(rounds, done)
-        del self.target.times[:drop]
+        self.target.drop_first(drop)
         for name, r in refs.items():
-            del self.refs[name].times[:drop * r.repeat]
+            self.refs[name].drop_first(drop * r.repeat)
         return result
 
     def ratio(self, ref: str) -> float:
+        """min CPU time of the target / min CPU time of reference ``ref``."""
+        return self.target.best_cpu / self.refs[ref].best_cpu
+
+    def wall_ratio(self, ref: str) -> float:
         return self.target.best / self.refs[ref].best
 
     def report(self, ratios: Mapping[str, str], **extra: Any) -> dict[str, Any]:
@@ -105,17 +148,21 @@ class Interleaved:
         info: dict[str, Any] = {
             "min_s": self.target.best,
             "median_s": self.target.median,
+            "cpu_min_s": self.target.best_cpu,
             "rounds": len(self.target.times),
             "blas_threads": BLAS_THREADS,
+            "ratio_clock": "cpu",
         }
         for name, s in self.refs.items():
             info[f"{name}_reference"] = s.label
             info[f"{name}_min_s"] = s.best
             info[f"{name}_median_s"] = s.median
+            info[f"{name}_cpu_min_s"] = s.best_cpu
         for metric, ref in ratios.items():
             if not metric.startswith("ratio_to_"):
                 raise ValueError(f"ratio metric {metric!r} must start with 'ratio_to_' (gated lower-is-better)")
             info[metric] = self.ratio(ref)
+            info[f"wall_{metric}"] = self.wall_ratio(ref)
         info.update(extra)
         self.benchmark.extra_info.update(info)
         return info
@@ -124,11 +171,11 @@ class Interleaved:
 def interleave_plain(fns: Mapping[str, Callable[[], Any]], *, rounds: int, warmup_rounds: int = 1) -> dict[str, Series]:
     """Time several callables in the same rounds without the harness (fn_1, fn_2, ..., fn_1, ...)."""
     out = {name: Series(name) for name in fns}
-    for r in range(warmup_rounds + rounds):
+    for _ in range(warmup_rounds + rounds):
         for name, fn in fns.items():
             _timed(fn, out[name])
     for s in out.values():
-        del s.times[:warmup_rounds]
+        s.drop_first(warmup_rounds)
     return out
 
 

@@ -32,9 +32,11 @@ Timing (``benchtools.py``)
 Each speed benchmark times its target **interleaved** with references of the
 same kind of work (ref, target, ref, target, ... in the same rounds; the
 references run in ``benchmark.pedantic``'s ``setup``) and reports ratios of the
-**minimum** rounds: ``ratio_to_<ref> = min(target) / min(ref)``. Absolute times
-are reported too (``min_s``, ``median_s``, ``<ref>_min_s``, ``target_*``,
-``meets_target``) but never gated: machines differ.
+**minimum** rounds: ``ratio_to_<ref> = min(target) / min(ref)``, in CPU time of
+the (single-threaded) process, so that time slices given to other processes do
+not count (``wall_ratio_to_<ref>``: the same in wall time, information).
+Absolute times are reported too (``min_s``, ``median_s``, ``cpu_min_s``,
+``<ref>_min_s``, ``target_*``, ``meets_target``) but never gated: machines differ.
 
 Reported numbers (``benchmark.extra_info``), read by ``gate.py``
 -------------------------------------------------------------------

@@ -131,11 +131,11 @@ def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data
                           lambda: frols(P416, target, terms416, n_terms=N_TRIED, criterion="aic",
                                         check_duplicates=False), SHORT_REPEAT),
     }, rounds=PEER_ROUNDS, warmup_rounds=0)
-    peer_s = interleaved.target.best
+    peer_s = interleaved.target.best_cpu  # CPU seconds, minimum rounds (see benchtools.py)
     ref = interleaved.refs
-    speedup = peer_s / ref["ours_full"].best
-    single = ref["peer_err"].best / ref["ours_frols"].best
-    per_frols = peer_s / ref["ours_frols"].best
+    speedup = peer_s / ref["ours_full"].best_cpu
+    single = ref["peer_err"].best_cpu / ref["ours_frols"].best_cpu
+    per_frols = peer_s / ref["ours_frols"].best_cpu
     ours = ours_full(signals, target)
 
     # -- agreement on the known-structure system ---------------------------------
@@ -167,8 +167,7 @@ def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data
         str(a) == split_term for a, _ in dedupe(known_problem["terms"], P).removed)
 
     interleaved.report(
-        {}, sysidentpy_fit_s=peer_s, ours_full_s=ref["ours_full"].best, sysidentpy_err_pass_s=ref["peer_err"].best,
-        ours_frols_s=ref["ours_frols"].best, peer_rounds=PEER_ROUNDS, short_repeat=SHORT_REPEAT,
+        {}, peer_rounds=PEER_ROUNDS, short_repeat=SHORT_REPEAT,
         speedup_whole_fit=speedup, speedup_single_err_pass=single, peer_fit_per_our_frols=per_frols,
         target_single_err_pass=12.0, target_peer_fit_per_our_frols=300.0,
         meets_target=bool(single >= 12.0 and per_frols >= 300.0),

@@ -101,11 +101,11 @@ def test_bench_rbf_kmeans(benchmark, interleaved, rounds, train) -> None:
 
 
 def _epoch_report(benchmark, interleaved, k: int, ref: str) -> float:
-    """Per-epoch seconds = (min(long fit) - min(short fit)) / k; stores it, init and the ratio to the torch epoch."""
-    epoch = (interleaved.target.best - interleaved.refs["short_fit"].best) / k
-    torch_epoch = interleaved.refs[ref].best / k
-    interleaved.report({}, epochs_differenced=k, epoch_s=epoch, torch_epoch_s=torch_epoch,
-                       ratio_to_torch_epoch=epoch / torch_epoch)
+    """Per-epoch seconds = (min(long fit) - min(short fit)) / k (wall and CPU); stores them, the ratio (CPU)."""
+    t, short, r = interleaved.target, interleaved.refs["short_fit"], interleaved.refs[ref]
+    epoch, epoch_cpu, torch_cpu = (t.best - short.best) / k, (t.best_cpu - short.best_cpu) / k, r.best_cpu / k
+    interleaved.report({}, epochs_differenced=k, epoch_s=epoch, epoch_cpu_s=epoch_cpu, torch_epoch_cpu_s=torch_cpu,
+                       ratio_to_torch_epoch=epoch_cpu / torch_cpu)
     return epoch
 
 
