@@ -19,13 +19,16 @@ and by hand::
 
 Threads
 -------
-Everything here runs under ``threadpoolctl.threadpool_limits(1)`` (one session
-fixture): NumPy and SciPy ship two separate OpenBLAS runtimes, and interleaving
-calls to both with two threads each makes their spinning thread pools fight for
-the two cores of the CI machines (measured 20x slowdowns); small BLAS calls are
-also faster single-threaded there. The limit covers both OpenBLAS copies and
-libgomp (hence torch's intra-op pool). NumPy, SciPy and torch are imported here
-first, because threadpoolctl only limits libraries that are already loaded.
+Every test here runs under ``threadpoolctl.threadpool_limits(1)`` (an autouse
+fixture, applied per test and checked): NumPy and SciPy ship two separate
+OpenBLAS runtimes, and interleaving calls to both with two threads each makes
+their spinning thread pools fight for the two cores of the CI machines
+(measured 20x slowdowns); small BLAS calls are also faster single-threaded
+there. The limit covers both OpenBLAS copies and libgomp (hence torch's
+intra-op pool). threadpoolctl only limits libraries already loaded: NumPy and
+SciPy are imported here, torch by the benchmark modules that use it at
+collection time (not here, so that a run of one NumPy benchmark -- the gate's
+re-measurements, ``test_gate.py`` -- does not pay torch's 1.3 s import).
 
 Timing (``benchtools.py``)
 --------------------------
@@ -55,11 +58,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-# Load every BLAS/OpenMP runtime before threadpool_limits is applied (see docstring).
+# Load both OpenBLAS runtimes before threadpool_limits is applied (see docstring).
 import numpy as np
 import pytest
 import scipy.linalg  # noqa: F401  (loads SciPy's OpenBLAS)
-import torch  # noqa: F401  (loads libgomp)
 
 try:  # imported here, but a missing package must not break the default (non-benchmark) test run
     from threadpoolctl import threadpool_info, threadpool_limits
@@ -130,9 +132,9 @@ def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: di
     machine_info["blas_threads"] = BLAS_THREADS
 
 
-@pytest.fixture(scope="session", autouse=True)
+@pytest.fixture(autouse=True)
 def _single_threaded_blas():
-    """All benchmarks under threadpool_limits(1) (both OpenBLAS runtimes and libgomp)."""
+    """Each test under threadpool_limits(1) (both OpenBLAS runtimes and libgomp; ~1 ms)."""
     if threadpool_limits is None:
         raise RuntimeError("the benchmarks need threadpoolctl (pinned 3.8.0) to run single-threaded BLAS; "
                            "install the project's test extra")
