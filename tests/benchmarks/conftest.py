@@ -25,7 +25,8 @@ OpenBLAS runtimes, and interleaving calls to both with two threads each makes
 their spinning thread pools fight for the two cores of the CI machines
 (measured 20x slowdowns); small BLAS calls are also faster single-threaded
 there. The limit covers both OpenBLAS copies and libgomp (hence torch's
-intra-op pool). threadpoolctl only limits libraries already loaded: NumPy and
+intra-op pool; torch's own count is set to 1 too). threadpoolctl only limits
+libraries already loaded: NumPy and
 SciPy are imported here, torch by the benchmark modules that use it at
 collection time (not here, so that a run of one NumPy benchmark -- the gate's
 re-measurements, ``test_gate.py`` -- does not pay torch's 1.3 s import).
@@ -134,15 +135,24 @@ def pytest_benchmark_update_machine_info(config: pytest.Config, machine_info: di
 
 @pytest.fixture(autouse=True)
 def _single_threaded_blas():
-    """Each test under threadpool_limits(1) (both OpenBLAS runtimes and libgomp; ~1 ms)."""
+    """Each test under threadpool_limits(1) (both OpenBLAS runtimes, libgomp) and, when torch is
+    loaded, ``torch.set_num_threads(1)`` (restored after); ~1 ms."""
     if threadpool_limits is None:
         raise RuntimeError("the benchmarks need threadpoolctl (pinned 3.8.0) to run single-threaded BLAS; "
                            "install the project's test extra")
+    torch = sys.modules.get("torch")
+    torch_threads = torch.get_num_threads() if torch is not None else None
     with threadpool_limits(limits=BLAS_THREADS):
         info = threadpool_info()
         bad = [i["filepath"] for i in info if i.get("num_threads") != BLAS_THREADS]
         assert not bad, f"thread pools not limited to {BLAS_THREADS}: {bad}"
-        yield info
+        if torch is not None:
+            torch.set_num_threads(BLAS_THREADS)
+        try:
+            yield info
+        finally:
+            if torch is not None:
+                torch.set_num_threads(torch_threads)
 
 
 # -- fixtures ---------------------------------------------------------------------------

@@ -54,9 +54,10 @@ import shlex
 import subprocess
 import sys
 import tempfile
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -325,7 +326,8 @@ def pytest_runner(pytest_args: list[str], timeout: float, python: str = sys.exec
             cmd = [python, "-m", "pytest", *node_ids, "-m", "bench", "-p", "no:cacheprovider", "-q",
                    "--benchmark-json", str(out), *pytest_args]
             try:
-                proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout)
+                proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout,
+                                      check=False)
             except subprocess.TimeoutExpired:
                 print(f"gate: re-measurement timed out after {timeout:g} s", file=sys.stderr)
                 return {}
@@ -361,7 +363,7 @@ def refresh(results_path: Path, baseline_path: Path) -> int:
               + ", ".join(absent), file=sys.stderr)
     doc = {
         "schema": BASELINE_SCHEMA,
-        "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+        "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "source": str(results_path),
         "command": "bash .ci/bench --refresh",
         "optional": optional,

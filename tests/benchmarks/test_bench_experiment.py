@@ -35,11 +35,11 @@ from hydra import initialize_config_dir
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 # -- workbench names used here (public API; update here when modules move) -----------------
-from workbench.experiment import run as run_experiment  # noqa: E402
-from workbench.schema import register  # noqa: E402
+from benchtools import Ref
+from torch_refs import torch_one_step_epochs
 
-from benchtools import Ref  # noqa: E402
-from torch_refs import torch_one_step_epochs  # noqa: E402
+from workbench.experiment import run as run_experiment
+from workbench.schema import register
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 REDUCED = ["experiment=tiny", "tracking=off"]

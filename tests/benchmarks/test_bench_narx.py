@@ -20,7 +20,8 @@ References (timed in the same rounds; ratio = min / min, see ``benchtools.py``):
 
 Targets of issue 16 (absolute, in ``extra_info`` only): FROLS + criteria on
 1497 x 416 <= 12 ms; the whole path <= 0.5 x one lstsq of the candidate matrix;
-N = 150 000 full path <= 2.5 s; degree 4 / lag 3 (1550 candidates) <= 60 ms;
+N = 150 000 full path <= 2.5 s (its reference: DGEMV passes over the same
+149 997 x 455 matrix, the memory-bound work of FROLS at N >> M); degree 4 / lag 3 (1550 candidates) <= 60 ms;
 free run <= 0.3 us and <= 24 B per sample (4 terms).
 """
 from __future__ import annotations
@@ -48,6 +49,7 @@ N_FREE = 100_000
 N_LONG = 150_000
 BATCH, N_BATCH = 32, 3000
 LONG_ROUNDS = 2  # the N = 150 000 path: ~seconds per round
+N_DGEMV = 10
 
 
 def selection_path(signals, y, degree: int = 3):
@@ -135,14 +137,24 @@ def test_bench_selection_path(benchmark, interleaved, rounds, known_problem) -> 
 
 @pytest.mark.slow
 def test_bench_selection_path_150k(benchmark, interleaved) -> None:
-    """The whole selection path on N = 150 000 (1497 -> 149 997 rows, 455 candidates); ref: lstsq of that matrix."""
+    """The whole selection path on N = 150 000 (149 997 x 455 candidates); ref: 10 DGEMV passes over that matrix.
+
+    At N >> M the path is memory-bound (every FROLS step streams the matrix), so
+    the reference streams it too: ``P.T @ v`` ten times (one lstsq would cost
+    ~4 s of compute-bound LAPACK per round).
+    """
     ds = known_structure_data(N_LONG, seed=2)
     sig, y = {**ds.inputs, "y": ds.output}, np.asarray(ds.output[3:])
     P = regressor_matrix(candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=3), sig)
-    res = interleaved.run(lambda: selection_path(sig, y), {"lstsq": lstsq_ref(P, y)}, rounds=LONG_ROUNDS,
-                          warmup_rounds=0)
-    del P
-    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=N_LONG - 3, n_candidates=455, target_s=2.5)
+
+    def dgemv10():
+        for _ in range(N_DGEMV):
+            P.T @ y
+
+    res = interleaved.run(lambda: selection_path(sig, y), {
+        "dgemv": Ref(f"{N_DGEMV} x P.T @ y, P {P.shape[0]}x{P.shape[1]} (DGEMV, memory-bound)", dgemv10)},
+        rounds=LONG_ROUNDS, warmup_rounds=0)
+    info = interleaved.report({"ratio_to_dgemv": "dgemv"}, n_rows=N_LONG - 3, n_candidates=455, target_s=2.5)
     benchmark.extra_info["meets_target"] = info["min_s"] <= 2.5
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
 

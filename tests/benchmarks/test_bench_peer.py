@@ -159,7 +159,7 @@ def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data
     peer_dedup = [str(peer_terms[kept_peer[int(p)]]) for p in piv2[:N_TRIED]]
     dedup_err_diff = float(np.max(np.abs(np.asarray(err2[:N_TRIED]) - ours.err[:N_TRIED])))
     # the full 455-column search over 40 terms: where (and why) the orderings split
-    err40, piv40, _ = make_peer().error_reduction_ratio(psi, Y, N_TRIED)
+    _err40, piv40, _ = make_peer().error_reduction_ratio(psi, Y, N_TRIED)
     peer40 = [str(peer_terms[int(p)]) for p in piv40[:N_TRIED]]
     split = next((k for k in range(N_TRIED) if peer40[k] != ours_terms[k]), N_TRIED)
     split_term = peer40[split] if split < N_TRIED else None

@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from benchtools import Ref, lstsq_ref
+from torch_refs import torch_free_run_epochs, torch_one_step_epochs
 
 # -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import MRDamperData
@@ -33,9 +35,6 @@ from workbench.metrics import rrse
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
-
-from benchtools import Ref, lstsq_ref
-from torch_refs import torch_free_run_epochs, torch_one_step_epochs
 
 SEED = 0
 RBF_ROUNDS = 2

@@ -22,9 +22,8 @@ import sys
 import textwrap
 from pathlib import Path
 
-import pytest
-
 import gate as G
+import pytest
 
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
@@ -189,13 +188,15 @@ def _env(extra_path: Path | None = None) -> dict[str, str]:
 def _measure(out: Path, env: dict[str, str]) -> None:
     cmd = [sys.executable, "-m", "pytest", NODE, "-m", "bench", "-p", "no:cacheprovider", "-q",
            "--benchmark-json", str(out), *TINY]
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
+                          check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
 
 
 def _gate(results: Path, baseline: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
     cmd = [sys.executable, str(HERE / "gate.py"), str(results), str(baseline), f"--pytest-args={' '.join(TINY)}"]
-    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600)
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+                          check=False)
 
 
 @pytest.fixture(scope="module")
