@@ -32,20 +32,18 @@ import numpy as np
 from hydra import compose as _compose
 from hydra import initialize_config_dir
 
-os.environ.setdefault("RERUN_ANALYTICS", "0")
-
-# -- workbench names used here (public API; update here when modules move) -----------------
 from benchtools import Ref
 from torch_refs import torch_one_step_epochs
 
-from workbench.experiment import run as run_experiment
-from workbench.schema import register
+os.environ.setdefault("RERUN_ANALYTICS", "0")
+
+# -- workbench names used here (public API; update here when modules move) -----------------
+from workbench.experiment import run as run_experiment  # noqa: E402
+from workbench.schema import register  # noqa: E402
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 REDUCED = ["experiment=tiny", "tracking=off"]
 DEFAULT = ["tracking=off"]
-
-
 REDUCED_ROUNDS, DEFAULT_ROUNDS = 3, 2
 
 
