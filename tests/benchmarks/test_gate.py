@@ -11,7 +11,8 @@ interleaved with its lstsq, 5 rounds): a baseline is measured, then
 - the unchanged tree passes the gate while two busy-loop processes occupy
   both cores during the measurement (and the gate's re-measurements);
 - a real 2x slowdown (``frols`` monkeypatched, by a pytest plugin loaded in
-  the subprocess, to run twice) fails the gate, after its re-measurements.
+  the subprocess, to run twice) fails the gate, after a re-measurement (one
+  here, to keep the test short; CI allows two).
 """
 from __future__ import annotations
 
@@ -193,8 +194,9 @@ def _measure(out: Path, env: dict[str, str]) -> None:
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
 
 
-def _gate(results: Path, baseline: Path, env: dict[str, str]) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, str(HERE / "gate.py"), str(results), str(baseline), f"--pytest-args={' '.join(TINY)}"]
+def _gate(results: Path, baseline: Path, env: dict[str, str], remeasure: int = 2) -> subprocess.CompletedProcess:
+    cmd = [sys.executable, str(HERE / "gate.py"), str(results), str(baseline), f"--pytest-args={' '.join(TINY)}",
+           f"--remeasure={remeasure}"]
     return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
                           check=False)
 
@@ -226,7 +228,7 @@ def test_gate_fails_a_real_2x_slowdown(measured_baseline, tmp_path) -> None:
     env = _env(tmp_path)
     env["PYTEST_ADDOPTS"] = "-p slowdown_plugin"  # the gate's re-measurements inherit it too
     _measure(tmp_path / "slow.json", env)
-    proc = _gate(tmp_path / "slow.json", measured_baseline, env)
+    proc = _gate(tmp_path / "slow.json", measured_baseline, env, remeasure=1)  # one re-run keeps the test short
     print(proc.stdout)
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "REGRESSED" in proc.stdout and "ratio_to_lstsq" in proc.stdout
