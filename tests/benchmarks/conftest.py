@@ -39,8 +39,10 @@ references run in ``benchmark.pedantic``'s ``setup``) and reports ratios of the
 **minimum** rounds: ``ratio_to_<ref> = min(target) / min(ref)``, in CPU time of
 the (single-threaded) process, so that time slices given to other processes do
 not count (``wall_ratio_to_<ref>``: the same in wall time, information).
-Absolute times are reported too (``min_s``, ``median_s``, ``cpu_min_s``,
-``<ref>_min_s``, ``target_*``, ``meets_target``) but never gated: machines differ.
+Absolute times are reported too (``min_s``, ``median_s``: wall; ``cpu_min_s``;
+``<ref>_min_s``) but never gated: machines differ. The per-sample figures and
+``meets_target`` (against issue 16's ``target_*``) use the CPU-time minimum,
+which for this single-threaded work is the wall time of a quiet machine.
 
 Reported numbers (``benchmark.extra_info``), read by ``gate.py``
 -------------------------------------------------------------------

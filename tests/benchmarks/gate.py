@@ -72,7 +72,8 @@ METRIC_KINDS: dict[str, tuple[str, int]] = {
     "diverged_": ("flag", 0),
     "bytes_per_": ("memory", -1),
 }
-INFO_KEYS = ("min_s", "median_s", "meets_target", "target_s", "us_per_sample", "import_s", "epoch_s")
+INFO_KEYS = ("min_s", "cpu_min_s", "median_s", "meets_target", "target_s", "us_per_sample", "import_s",
+             "epoch_cpu_s")
 #: benchmarks that may be absent when their optional packages are (kept by --refresh)
 DEFAULT_OPTIONAL = {
     "tests/benchmarks/test_bench_peer.py::test_bench_sysidentpy_frols": {

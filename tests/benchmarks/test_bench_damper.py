@@ -50,7 +50,7 @@ def test_bench_damper_4000_samples(benchmark, interleaved, rounds) -> None:
     res = interleaved.run(lambda: simulate(x, e, dt=DT), {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N)},
                           rounds=rounds)
     interleaved.report({"ratio_to_python_loop": "python_loop"}, n_samples=N, params="leva_piroddi_2002",
-                       substeps=_substeps(res), us_per_sample=1e6 * interleaved.target.best / N)
+                       substeps=_substeps(res), us_per_sample=1e6 * interleaved.target.best_cpu / N)
     _check(res, N)
 
 
@@ -60,7 +60,7 @@ def test_bench_damper_spencer_long(benchmark, interleaved, rounds) -> None:
     res = interleaved.run(lambda: simulate(x, e, dt=DT, params="spencer_1997"),
                           {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N_LONG)},
                           rounds=min(rounds, LONG_ROUNDS), warmup_rounds=0)
-    us = 1e6 * interleaved.target.best / N_LONG
+    us = 1e6 * interleaved.target.best_cpu / N_LONG
     interleaved.report({"ratio_to_python_loop": "python_loop"}, n_samples=N_LONG, params="spencer_1997",
                        substeps=_substeps(res), us_per_sample=us, target_us_per_sample=25.0,
                        meets_target=us <= 25.0)

@@ -89,6 +89,6 @@ def test_bench_experiment_default(benchmark, interleaved, known_problem, tmp_pat
     cfg = compose(DEFAULT)
     report = _run(interleaved, cfg, tmp_path, mixed_ref(known_problem["P"], known_problem["y"], 20), DEFAULT_ROUNDS)
     info = interleaved.report({"ratio_to_mixed": "mixed"}, overrides=DEFAULT, target_s=120.0)
-    benchmark.extra_info.update(meets_target=info["min_s"] <= 120.0, status=report.summary["status"],
+    benchmark.extra_info.update(meets_target=info["cpu_min_s"] <= 120.0, status=report.summary["status"],
                                 pipelines=list(report.summary["pipelines"]))
     assert not report.failed, report.summary.get("error") or report.summary.get("failed_pipelines")

@@ -21,6 +21,6 @@ def test_bench_import_narx(benchmark, interleaved) -> None:
     interleaved.run(target.fn, {"numpy_import": subprocess_ref("import numpy"),
                                 "bare": subprocess_ref("pass", "python -c pass (interpreter start-up)")},
                     rounds=ROUNDS)
-    net = interleaved.target.best - interleaved.refs["bare"].best
+    net = interleaved.target.best_cpu - interleaved.refs["bare"].best_cpu
     interleaved.report({"ratio_to_numpy_import": "numpy_import"}, statement=IMPORT, import_s=net, target_s=0.3,
                        meets_target=net <= 0.3)

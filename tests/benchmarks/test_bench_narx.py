@@ -120,7 +120,7 @@ def test_bench_frols_all_criteria(benchmark, interleaved, rounds, known_problem)
     res = interleaved.run(run, {"lstsq": lstsq_ref(P, y)}, rounds=rounds)
     info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1],
                               n_terms_tried=len(res.terms), chosen_size_aic=res.chosen_size, target_s=0.012)
-    benchmark.extra_info["meets_target"] = info["min_s"] <= 0.012
+    benchmark.extra_info["meets_target"] = info["cpu_min_s"] <= 0.012
     assert P.shape == (1497, 416)
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
     assert set(res.criteria) >= {"aic", "aicc", "bic", "fpe", "lilc"}
@@ -155,7 +155,7 @@ def test_bench_selection_path_150k(benchmark, interleaved) -> None:
         "dgemv": Ref(f"{N_DGEMV} x P.T @ y, P {P.shape[0]}x{P.shape[1]} (DGEMV, memory-bound)", dgemv10)},
         rounds=LONG_ROUNDS, warmup_rounds=0)
     info = interleaved.report({"ratio_to_dgemv": "dgemv"}, n_rows=N_LONG - 3, n_candidates=455, target_s=2.5)
-    benchmark.extra_info["meets_target"] = info["min_s"] <= 2.5
+    benchmark.extra_info["meets_target"] = info["cpu_min_s"] <= 2.5
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
 
 
@@ -173,7 +173,7 @@ def test_bench_frols_degree4(benchmark, interleaved, rounds, known_problem) -> N
     res = interleaved.run(run, {"lstsq": lstsq_ref(P, y)}, rounds=max(3, rounds // 2))
     info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1],
                               target_s=0.060)
-    benchmark.extra_info["meets_target"] = info["min_s"] <= 0.060
+    benchmark.extra_info["meets_target"] = info["cpu_min_s"] <= 0.060
     assert P.shape == (1497, 1550)
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
 
@@ -214,7 +214,7 @@ def test_bench_free_run_4_terms(benchmark, interleaved, rounds, known_model, lon
     sim, peak = traced_peak_bytes(lambda: known_model.simulate(U, y0))
     working = peak - sim.y.nbytes
     info = interleaved.report(
-        {"ratio_to_loop": "loop"}, n_samples=N_FREE, us_per_sample=1e6 * interleaved.target.best / N_FREE,
+        {"ratio_to_loop": "loop"}, n_samples=N_FREE, us_per_sample=1e6 * interleaved.target.best_cpu / N_FREE,
         peak_bytes=peak, output_bytes=sim.y.nbytes, bytes_per_sample=working / N_FREE,  # gated (memory)
         target_us_per_sample=0.3, target_bytes_per_sample=24.0)
     benchmark.extra_info["meets_target"] = info["us_per_sample"] <= 0.3 and info["bytes_per_sample"] <= 24.0
@@ -233,6 +233,6 @@ def test_bench_simulate_batch(benchmark, interleaved, rounds, known_model, long_
         {"numpy_loop": Ref(f"hand-written recursion, NumPy loop over {N_BATCH} steps (batch {BATCH})",
                            lambda: known_recursion_batch(u, y0[:, 0]))}, rounds=rounds)
     interleaved.report({"ratio_to_numpy_loop": "numpy_loop"}, batch=BATCH, n_samples=N_BATCH,
-                       us_per_trajectory_sample=1e6 * interleaved.target.best / (BATCH * N_BATCH))
+                       us_per_trajectory_sample=1e6 * interleaved.target.best_cpu / (BATCH * N_BATCH))
     assert y.shape == (BATCH, N_BATCH) and np.all(div == -1)
     np.testing.assert_allclose(y, known_recursion_batch(u, y0[:, 0]), rtol=1e-12, atol=1e-12)

@@ -101,11 +101,11 @@ def test_bench_rbf_kmeans(benchmark, interleaved, rounds, train) -> None:
 
 
 def _epoch_report(benchmark, interleaved, k: int, ref: str) -> float:
-    """Per-epoch seconds = (min(long fit) - min(short fit)) / k (wall and CPU); stores them, the ratio (CPU)."""
+    """CPU seconds per epoch = (min(long fit) - min(short fit)) / k; stores it, the wall-time one and the ratio."""
     t, short, r = interleaved.target, interleaved.refs["short_fit"], interleaved.refs[ref]
-    epoch, epoch_cpu, torch_cpu = (t.best - short.best) / k, (t.best_cpu - short.best_cpu) / k, r.best_cpu / k
-    interleaved.report({}, epochs_differenced=k, epoch_s=epoch, epoch_cpu_s=epoch_cpu, torch_epoch_cpu_s=torch_cpu,
-                       ratio_to_torch_epoch=epoch_cpu / torch_cpu)
+    epoch_wall, epoch, torch_cpu = (t.best - short.best) / k, (t.best_cpu - short.best_cpu) / k, r.best_cpu / k
+    interleaved.report({}, epochs_differenced=k, epoch_wall_s=epoch_wall, epoch_cpu_s=epoch,
+                       torch_epoch_cpu_s=torch_cpu, ratio_to_torch_epoch=epoch / torch_cpu)
     return epoch
 
 
@@ -117,7 +117,8 @@ def test_bench_rbf_one_step_epoch(benchmark, interleaved, rounds, train) -> None
         "short_fit": Ref("fit(epochs=1, free_run_epochs=0)", lambda: short.fit(train)),
         "torch": torch_one_step_epochs(K_ONE_STEP)}, rounds=rounds)
     epoch = _epoch_report(benchmark, interleaved, K_ONE_STEP, "torch")
-    benchmark.extra_info["init_s"] = interleaved.refs["short_fit"].best - epoch  # k-means, ridge layer, set-up
+    # k-means, ridge output layer, set-up: the short fit less its one epoch (CPU s)
+    benchmark.extra_info["init_cpu_s"] = interleaved.refs["short_fit"].best_cpu - epoch
     assert f.training_.epochs_one_step == 1 + K_ONE_STEP and f.training_.success
     assert epoch > 0, benchmark.extra_info
 
@@ -139,5 +140,5 @@ def test_bench_rbf_simulation(benchmark, interleaved, rounds, fitted) -> None:
     val = _record(N_VAL, 1, "val")
     r = interleaved.run(lambda: fitted.simulate(val), {"torch": torch_simulation(N_VAL)}, rounds=rounds)
     interleaved.report({"ratio_to_torch": "torch"}, n_samples=N_VAL,
-                       us_per_sample=1e6 * interleaved.target.best / N_VAL)
+                       us_per_sample=1e6 * interleaved.target.best_cpu / N_VAL)
     assert not r.diverged and r.y.shape == (N_VAL,)
