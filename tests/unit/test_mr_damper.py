@@ -283,3 +283,18 @@ def test_integrator_equals_a_reference_rk4(n_exp: float) -> None:
     ref = _reference_rk4(x, v, e, DT, r.substeps_per_interval.tolist(), p)
     np.testing.assert_allclose(r.force, ref, rtol=1e-10, atol=1e-10 * np.max(np.abs(ref)))
     assert len(set(r.substeps_per_interval.tolist())) > 1  # really varying sub-steps
+
+
+@pytest.mark.parametrize("name", ["c0a", "c0b", "k0", "c1a", "c1b", "k1", "alpha_a", "alpha_b", "A"])
+def test_negative_physical_parameters_are_refused_by_name(name):
+    p = {**PARAMETER_SETS["leva_piroddi_2002"].to_dict(), name: -1.0}
+    with pytest.raises(ValueError, match=rf"MR damper parameter '{name}' must be >= 0, got -1.0"):
+        resolve_params(p)
+
+
+def test_zero_total_damping_and_a_non_positive_filter_rate_are_refused():
+    base = PARAMETER_SETS["leva_piroddi_2002"].to_dict()
+    with pytest.raises(ValueError, match=r"c0a \+ c1a > 0 .*got c0a=0.0, c1a=0.0"):
+        resolve_params({**base, "c0a": 0.0, "c1a": 0.0})
+    with pytest.raises(ValueError, match=r"'eta' \(voltage filter rate\) must be > 0, got 0.0"):
+        resolve_params({**base, "eta": 0.0})

@@ -57,6 +57,10 @@ MIN_AUTO_SUBSTEPS = 4
 AUTO_LAMBDA_H = 2.0
 
 
+#: parameters that must not be negative (a negative damping or stiffness is not a damper)
+NONNEGATIVE = ("c0a", "c0b", "k0", "c1a", "c1b", "k1", "alpha_a", "alpha_b", "A")
+
+
 @dataclass(frozen=True)
 class MRDamperParams:
     """Parameters of the Spencer et al. (1997) model.
@@ -92,6 +96,14 @@ class MRDamperParams:
             object.__setattr__(self, f.name, fv)
         if self.n <= 0:
             raise ValueError(f"MR damper parameter 'n' must be > 0, got {self.n}")
+        for name in NONNEGATIVE:  # damping, stiffness and Bouc–Wen gains are physical magnitudes
+            if getattr(self, name) < 0:
+                raise ValueError(f"MR damper parameter {name!r} must be >= 0, got {getattr(self, name)}")
+        if self.eta <= 0:
+            raise ValueError(f"MR damper parameter 'eta' (voltage filter rate) must be > 0, got {self.eta}")
+        if self.c0a + self.c1a <= 0:  # c0 + c1 divides the internal velocity: zero at u = 0 is singular
+            raise ValueError(f"MR damper parameters need c0a + c1a > 0 (c0 + c1 divides the internal velocity), "
+                             f"got c0a={self.c0a}, c1a={self.c1a}")
         if self.beta + self.gamma <= 0:
             raise ValueError(
                 f"MR damper parameters need beta + gamma > 0, got beta={self.beta}, gamma={self.gamma}"
