@@ -13,7 +13,8 @@ from typing import Any, Mapping
 from workbench.analysis.paper import ExampleResult, Model19Result, analyse_model_19, check_propositions, example_results
 from workbench.app.config import build_data, plain, tracking_options
 from workbench.core.io import atomic_write, json_safe
-from workbench.experiment import ConfigError, environment
+from workbench.experiment import ConfigError
+from workbench.experiment.environment import environment
 from workbench.tracking import write_paper_recording
 
 log = logging.getLogger("workbench.reproduction")

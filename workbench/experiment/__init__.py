@@ -11,9 +11,10 @@ from importlib import import_module
 from typing import Any
 
 #: public name -> defining module; imported on first use, so that ``workbench.experiment.sweep`` (aggregation)
-#: does not pay for the runner's imports (data, analysis, pipelines)
+#: does not pay for the runner's imports (data, analysis, pipelines). ``environment()`` lives in
+#: ``workbench.experiment.environment`` (a package attribute of that name would be the submodule)
 _EXPORTS = {
-    "PACKAGES": "environment", "environment": "environment", "AnalysisSettings": "settings",
+    "PACKAGES": "environment", "AnalysisSettings": "settings",
     "EquilibriumAnalysis": "results", "PipelineRun": "results", "Report": "results", "SetResult": "results",
     "ConfigError": "runner", "PipelineSpec": "runner", "PipelineTimeout": "runner", "RunSpec": "runner",
     "config_hash": "runner", "run": "runner",
