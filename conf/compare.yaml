@@ -18,15 +18,16 @@ seed: 0
 pipelines: [classical, cluster, rbf]
 blas_threads: 1          # small LS problems run fastest single-threaded (and NumPy/SciPy BLAS pools don't fight)
 pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as failed ("timeout")
+overwrite: false         # true: replace an earlier run's outputs in output_dir / hydra.run.dir (else refused)
 
 hydra:
   job:
     name: compare   # the entry point lives in workbench.app.main
     chdir: false
-  run:
-    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  run:     # ${unique:}: this process's own suffix, so two runs started in the same second never share a directory
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}-${unique:}
   sweep:
-    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}-${unique:}
     subdir: ${hydra.job.num}
   callbacks:
     sweep:

@@ -4,6 +4,11 @@
 same directory aside (``superseded/<time>/``) so old and new jobs never mix;
 after it, aggregates the jobs into ``sweep.csv``, ``sweep.md`` and ``sweep.rrd``
 (see :mod:`workbench.app.sweep_outputs`).
+
+Hydra skips ``on_multirun_end`` when the sweep ends early (a job composition
+error, a launcher error, a joblib worker killed, Ctrl-C): the sweep started is
+remembered in this process, and :func:`finish_unfinished_sweep` (called by
+``workbench.app.main`` on its way out, whatever happened) aggregates it then.
 """
 from __future__ import annotations
 
@@ -37,6 +42,29 @@ def supersede(root: Path) -> Path | None:
     return dest
 
 
+#: the sweep this process started and has not aggregated: {"dir", "recording"}
+_PENDING: dict[str, Any] = {}
+
+
+def _aggregate(root: str, recording: bool) -> None:
+    try:
+        files = write_sweep_outputs(root, recording=recording)
+        log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
+    except Exception as exc:  # noqa: BLE001 - aggregation can be re-run with experiments/aggregate.py
+        log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)
+
+
+def finish_unfinished_sweep() -> Path | None:
+    """Aggregate the sweep this process started when Hydra never called ``on_multirun_end``."""
+    pending = dict(_PENDING)
+    _PENDING.clear()
+    if not pending or not Path(pending["dir"]).is_dir():
+        return None
+    log.warning("the sweep in %s ended early; aggregating the jobs it ran", pending["dir"])
+    _aggregate(pending["dir"], pending["recording"])
+    return Path(pending["dir"])
+
+
 class SweepCallback(Callback):
     def __init__(self, aggregate: bool = True, recording: bool = True) -> None:
         self.aggregate = aggregate
@@ -46,13 +74,13 @@ class SweepCallback(Callback):
         moved = supersede(Path(config.hydra.sweep.dir))
         if moved is not None:
             log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
+        if self.aggregate:
+            _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config))
+
+    def _recording(self, config: DictConfig) -> bool:
+        return bool(self.recording and config.tracking.enabled)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
-        if not self.aggregate:
-            return
-        try:
-            files = write_sweep_outputs(config.hydra.sweep.dir, recording=self.recording and bool(config.tracking.enabled))
-            log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
-        except Exception as exc:  # noqa: BLE001 - aggregation can be re-run with experiments/aggregate.py
-            log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s",
-                      exc, config.hydra.sweep.dir)
+        _PENDING.clear()
+        if self.aggregate:
+            _aggregate(str(config.hydra.sweep.dir), self._recording(config))

@@ -6,13 +6,20 @@ the constructors own every default, nothing is restated here.
 """
 from __future__ import annotations
 
+import dataclasses
+import inspect
 from typing import Any, Mapping
 
-from hydra.utils import instantiate
+from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from workbench.app.schema import CompareConf
 from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
 from workbench.tracking import TrackingOptions
+
+
+#: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
+TOP_LEVEL_KEYS = tuple(f.name for f in dataclasses.fields(CompareConf))
 
 
 def plain(cfg: Any) -> dict[str, Any]:
@@ -35,11 +42,45 @@ def _typed(node: Any, cls: type) -> Any:
     return cls(**dict(node))
 
 
+def check_keys(node: Any, where: str) -> None:
+    """ConfigError naming ``where.<key>`` and the allowed keys when ``node`` has a key that the constructor
+    of its ``_target_`` does not take (a key added with ``+`` bypasses the schema)."""
+    try:
+        cls = get_class(str(node["_target_"]))
+        params = inspect.signature(cls.__init__).parameters
+    except Exception:  # noqa: BLE001 - an unimportable target is reported by instantiate itself
+        return
+    if any(p.kind is p.VAR_KEYWORD for p in params.values()):
+        return
+    allowed = [k for k in params if k != "self"]
+    unknown = [str(k) for k in node if not str(k).startswith("_") and k not in allowed]
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; "
+                          f"allowed: {', '.join(allowed)}")
+
+
+def analysis_settings(cfg: Any) -> AnalysisSettings:
+    """``cfg.analysis`` as :class:`AnalysisSettings`; a bad value or key -> ConfigError naming it."""
+    node = _node(cfg, "analysis")
+    try:
+        return _typed(node, AnalysisSettings)
+    except TypeError as exc:  # an unknown key added with "+"
+        allowed = ", ".join(AnalysisSettings.__dataclass_fields__)
+        raise ConfigError(f"analysis: {exc}; allowed keys: {allowed}") from None
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    except Exception as exc:  # noqa: BLE001 - OmegaConf wraps the dataclass's ValueError in its own types
+        cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+        msg = str(cause).split("\n")[0]
+        raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
+
+
 def build_data(cfg: Any) -> Any:
     """The data builder of ``cfg.data`` (``_target_`` node); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
     if not data_cfg or "_target_" not in data_cfg:
         raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
+    check_keys(data_cfg, "data")
     try:
         return instantiate(data_cfg, _convert_="all")
     except Exception as exc:  # noqa: BLE001 - Hydra wraps constructor errors in its own types
@@ -62,6 +103,7 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
         node = OmegaConf.to_container(catalog[n], resolve=True) if OmegaConf.is_config(catalog[n]) else dict(catalog[n])
         node["name"] = n  # the catalog key names the run (two variants of one pipeline stay apart)
         target = node.get("_target_", "?")
+        check_keys(node, f"catalog.{n}")
         try:
             out.append(PipelineSpec(n, target, instantiate(node, _convert_="all")))
         except Exception as exc:  # noqa: BLE001 - a bad constructor argument fails this pipeline only
@@ -72,11 +114,19 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
 def to_run_spec(cfg: Any) -> RunSpec:
     """Everything ``workbench.experiment.run`` needs; a configuration mistake is kept in ``spec.error``."""
     record = plain(cfg)
-    analysis = _typed(_node(cfg, "analysis"), AnalysisSettings)
+    try:
+        analysis, error = analysis_settings(cfg), None
+    except ConfigError as exc:
+        analysis, error = AnalysisSettings(), str(exc)
     spec = RunSpec(data=None, pipelines=[], seed=int(record.get("seed", 0) or 0), analysis=analysis,
                    blas_threads=int(record.get("blas_threads", 1) or 1),
-                   pipeline_timeout_s=float(record.get("pipeline_timeout_s", 0) or 0), config=record)
+                   pipeline_timeout_s=float(record.get("pipeline_timeout_s", 0) or 0), config=record, error=error)
+    if error is not None:
+        return spec
     try:
+        unknown = sorted(set(record) - set(TOP_LEVEL_KEYS))
+        if unknown:
+            raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(TOP_LEVEL_KEYS)}")
         spec.pipelines = build_pipelines(cfg)
         spec.data = build_data(cfg)
     except ConfigError as exc:

@@ -7,6 +7,8 @@
 from __future__ import annotations
 
 import argparse
+import json
+import logging
 import os
 import sys
 from pathlib import Path
@@ -16,13 +18,17 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from workbench.app import reproduction
-from workbench.app.config import to_run_spec, tracking_options
-from workbench.app.outputs import write_outputs
+from workbench.app import callbacks, reproduction
+from workbench.app.config import plain, to_run_spec, tracking_options
+from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
-from workbench.experiment import Report
+from workbench.core.io import atomic_write
+from workbench.experiment import ConfigError, Report, config_hash, environment
 from workbench.experiment import run as run_experiment
+from workbench.experiment.summary import make_summary
+
+log = logging.getLogger("workbench.experiment")
 
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
@@ -36,36 +42,122 @@ def hydra_output_dir() -> str | None:
 
 
 def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
-    """Run the comparison described by ``cfg`` (the composed ``conf/compare.yaml``) and write its outputs."""
+    """Run the comparison described by ``cfg`` (the composed ``conf/compare.yaml``) and write its outputs.
+
+    The output directory is checked before anything is computed (``outputs.prepare_output_dir``: a
+    directory holding another run's outputs needs ``overwrite=true``; a blocked location raises
+    :class:`~workbench.app.outputs.OutputLocationError`). A KeyboardInterrupt during the fits is raised
+    again once the finished pipelines are written (``summary["interrupted"]``).
+    """
     spec = to_run_spec(cfg)
     out = Path(output_dir or spec.config.get("output_dir") or hydra_output_dir() or "outputs/run")
+    tracking = tracking_options(cfg)
+    prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
     report = run_experiment(spec)
-    return write_outputs(report, out, tracking_options(cfg))
+    write_outputs(report, out, tracking)
+    if report.summary.get("interrupted"):
+        raise KeyboardInterrupt(f"{report.summary['interrupted']}; finished results in {report.output_dir}")
+    return report
 
 
 _exit = {"code": 0}  # hydra.main discards the task's return value: keep the worst exit code here
 
 
+def failure_summary(cfg: Any, exc: BaseException) -> dict[str, Any]:
+    """A ``summary.json`` for a job that raised before producing a report (a sweep's failure row)."""
+    config = plain(cfg) if cfg is not None else {}
+    return make_summary(config, None, {}, f"{config_hash(config)}-s{config.get('seed', 0)}", environment(),
+                        f"{type(exc).__name__}: {exc}")
+
+
+def _error(message: str) -> None:
+    print(f"error: {message}", file=sys.stderr)
+
+
 def _compare(cfg: DictConfig) -> None:
-    report = run(cfg)
+    """The task of ``experiments/compare.py`` (one job of a sweep): never raises an Exception, so that a
+    sweep always reaches its aggregation; a job that fails leaves a summary with its message."""
+    out = None
+    try:
+        report = run(cfg)
+    except ConfigError as exc:  # before computing: bad setting or output location; one line
+        _error(str(exc))
+        _exit["code"] = max(_exit["code"], 2)
+        return
+    except Exception as exc:  # noqa: BLE001 - recorded as this job's failure; the sweep goes on
+        out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or "outputs/run")
+        log.error("run failed: %s: %s", type(exc).__name__, exc, exc_info=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            atomic_write(out / "summary.json", json.dumps(failure_summary(cfg, exc), indent=2))
+        except OSError as write_exc:
+            log.error("could not write a failure summary into %s: %s", out, write_exc)
+        _error(f"{type(exc).__name__}: {exc} (failure recorded in {out / 'summary.json'})")
+        _exit["code"] = max(_exit["code"], 1)
+        return
     print(report.summary_markdown)
     print(f"outputs: {report.output_dir}")
     if report.error:  # a configuration mistake: one line, no traceback
-        print(f"error: {report.error}", file=sys.stderr)
+        _error(report.error)
+    if report.summary.get("output_error"):
+        _error(report.summary["output_error"])
     _exit["code"] = max(_exit["code"], 2 if report.error else (1 if report.failed else 0))
+
+
+#: exception types that are a user's mistake wherever Hydra raises them (composition, overrides, the run
+#: directory): one line on stderr, exit 2
+def _user_error(exc: BaseException) -> str | None:
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    chain, e = [], exc
+    while e is not None and e not in chain:
+        chain.append(e)
+        e = e.__cause__ or e.__context__
+    root = chain[-1]
+    if isinstance(root, OSError):
+        return f"cannot write Hydra's run directory or log: {root}"
+    if isinstance(exc, (HydraException, OmegaConfBaseException, ConfigError)):
+        lines = [str(x).strip().splitlines()[0] for x in chain if str(x).strip()]
+        return "; ".join(dict.fromkeys(lines))
+    return None
+
+
+def _hydra_main(config_name: str, task: Any) -> None:
+    """``hydra.main`` with Hydra's own error printing replaced: a user mistake Hydra raises (composition,
+    an unwritable run directory) is one line on stderr and exit 2; Ctrl-C is one line and exit 130; a
+    sweep that ends early (a launcher error, a worker killed) still aggregates what its jobs left."""
+    full = os.environ.get("HYDRA_FULL_ERROR") == "1"
+    os.environ["HYDRA_FULL_ERROR"] = "1"  # let the exceptions reach us instead of Hydra's printer
+    try:
+        hydra.main(config_path=CONF, config_name=config_name, version_base="1.3")(task)()
+    except KeyboardInterrupt as exc:
+        print(f"interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
+        _exit["code"] = 130
+    except Exception as exc:  # noqa: BLE001 - decided below
+        message = None if full else _user_error(exc)
+        if message is None:
+            raise
+        _error(message)
+        _exit["code"] = max(_exit["code"], 2)
+    finally:
+        if not full:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        callbacks.finish_unfinished_sweep()
+
+
+def compare_main() -> None:
+    """``python experiments/compare.py [overrides]``: the side-by-side comparison (exit 2: config error,
+    1: a pipeline or a job failed, 130: interrupted)."""
+    register()
+    _hydra_main("compare", _compare)
+    sys.exit(_exit["code"])
 
 
 def _bounding_structure(cfg: DictConfig) -> None:
     summary = reproduction.run(cfg, hydra_output_dir())
     print(summary["markdown"])
     print(f"outputs: {summary['output_dir']}")
-
-
-def compare_main() -> None:
-    """``python experiments/compare.py [overrides]``: the side-by-side comparison (exit 2: config error)."""
-    register()
-    hydra.main(config_path=CONF, config_name="compare", version_base="1.3")(_compare)()
-    sys.exit(_exit["code"])
 
 
 def bounding_structure_main() -> None:

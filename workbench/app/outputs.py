@@ -1,67 +1,329 @@
-"""Writing a run's outputs: ``models/``, ``recording.rrd``, ``summary.md`` and ``summary.json``.
+"""A run's output set: ``summary.json``, ``summary.md``, ``models/<pipeline>.json`` and ``recording.rrd``.
 
-Every file is written atomically (``workbench.core.io.atomic_write``); the recording is written through
-``workbench.tracking``, which only receives the report.
+The life of an output directory (docs/design.md, "Outputs"):
+
+1. :func:`prepare_output_dir`, before anything is computed: removes the workbench's own temporary files
+   left by a killed run (:func:`clean_leftovers`), refuses a directory that holds another run's outputs
+   unless ``overwrite`` (:class:`OutputExistsError`), and probe-writes the directory, ``models/`` and the
+   recording's directory (:class:`OutputLocationError`), so that a blocked location is found before the
+   first fit.
+2. :func:`write_outputs`, after the computation: models, ``summary.md`` and ``summary.json`` are written
+   into a staging directory ``.wb-staging.*`` next to them and swapped in as one set (the earlier set is
+   moved to ``.wb-old.*`` and deleted), so no stale model of an earlier run stays beside the new summary.
+   ``summary.json`` is thus on disk (``outputs_complete: false``) before the recording is written; the
+   summary is updated after it. A run that failed does not replace an earlier run's good set: its set goes
+   to ``failed/<run id>-<time>/`` (``summary["written_to_failed"]`` says why). If a write fails anyway
+   (disk full, directory removed), the set is written into a rescue directory under the system temporary
+   directory and ``summary["output_error"]`` names both places.
+3. :func:`load_run` reads a run's outputs back as a set and checks that every model file belongs to the
+   summary (run id, data fingerprint, pipeline) and that no model is missing or stale.
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
+import re
+import secrets
+import shutil
 import tempfile
 import time
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Mapping
+from typing import Any, Mapping
 
-from workbench.core.io import atomic_write, json_safe
-from workbench.experiment import PipelineRun, Report
+from workbench.core.io import atomic_write, json_safe, probe_directory, read_json
+from workbench.experiment import ConfigError, PipelineRun, Report
+from workbench.pipelines.base import Fitted
+from workbench.pipelines.polynomial import FITTED_KIND, PolynomialFitted
+from workbench.pipelines.rbf import MODEL_KIND as RBF_KIND
+from workbench.pipelines.rbf import RBFFitted
 from workbench.tracking import TrackingOptions, write_recording
 
 log = logging.getLogger("workbench.experiment")
 
+SUMMARY, SUMMARY_MD, MODELS = "summary.json", "summary.md", "models"
+#: what a directory may hold besides a run's outputs without counting as "used": Hydra's own files
+_HYDRA_FILES = re.compile(r"^(\.hydra|.*\.log)$")
+_STAGING, _OLD = ".wb-staging.", ".wb-old."
+_MKSTEMP = r"[A-Za-z0-9_]{8}"
 
-def write_models(runs: Mapping[str, PipelineRun], out: Path) -> dict[str, str]:
-    """``models/<pipeline>.json`` for every fitted model (plus the RBF's ``.pt`` state)."""
+
+class OutputExistsError(ConfigError):
+    """The output directory holds another run's outputs and ``overwrite`` is false."""
+
+
+class OutputLocationError(ConfigError):
+    """The output directory, ``models/`` or the recording path cannot be written."""
+
+
+def _set_names(tracking: TrackingOptions | None) -> tuple[str, ...]:
+    rec = {"recording.rrd"} | ({tracking.recording} if tracking is not None else set())
+    return (SUMMARY, SUMMARY_MD, MODELS, *sorted(rec))
+
+
+def leftovers(out: Path, tracking: TrackingOptions | None = None) -> list[Path]:
+    """The workbench's own temporary files and directories in ``out`` (a killed run's remains):
+    ``.<output>.XXXXXXXX[.tmp]`` of atomic writes, ``models/.<model>.json.XXXXXXXX``, the staging and old
+    sets ``.wb-staging.*``/``.wb-old.*``, and ``tmpXXXXXXXX/`` directories holding only model files (the
+    RBF writer of earlier versions). Nothing else matches."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    names = "|".join(re.escape(n) for n in _set_names(tracking) if n != MODELS)
+    atomic = re.compile(rf"^\.({names})\.{_MKSTEMP}(\.tmp)?$")
+    found = []
+    for p in out.iterdir():
+        if p.is_file() and atomic.match(p.name):
+            found.append(p)
+        elif p.is_dir() and (p.name.startswith(_STAGING) or p.name.startswith(_OLD)):
+            found.append(p)
+        elif p.is_dir() and re.match(rf"^tmp[A-Za-z0-9_]{{8}}$", p.name):
+            inner = list(p.iterdir())
+            if all(q.is_file() and q.suffix in (".json", ".pt") for q in inner):
+                found.append(p)
+    models = out / MODELS
+    if models.is_dir():
+        model_tmp = re.compile(rf"^\.[^/]+\.json\.{_MKSTEMP}$")
+        found += [p for p in models.iterdir() if p.is_file() and model_tmp.match(p.name)]
+    return sorted(found)
+
+
+def clean_leftovers(out: Path, tracking: TrackingOptions | None = None) -> list[Path]:
+    """Remove :func:`leftovers` of ``out``; returns what was removed."""
+    removed = []
+    for p in leftovers(out, tracking):
+        with contextlib.suppress(FileNotFoundError):
+            shutil.rmtree(p) if p.is_dir() else p.unlink()
+            removed.append(p)
+    if removed:
+        log.warning("removed %d temporary file(s) of an interrupted run in %s", len(removed), out)
+    return removed
+
+
+def existing_outputs(out: Path) -> list[str]:
+    """Names in ``out`` other than Hydra's own files (``.hydra/``, ``*.log``)."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    return sorted(p.name for p in out.iterdir() if not _HYDRA_FILES.match(p.name))
+
+
+def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = False) -> Path:
+    """Check ``out`` before computing (see the module docstring); returns it, created."""
+    out = Path(out)
+    try:
+        probe_directory(out)
+    except OSError as exc:
+        raise OutputLocationError(f"output directory: {exc}") from None
+    clean_leftovers(out, tracking)
+    used = existing_outputs(out)
+    if used and not overwrite:
+        raise OutputExistsError(f"output directory {out} is not empty (holds {', '.join(used[:6])}"
+                                f"{', ...' if len(used) > 6 else ''}); choose another one or set overwrite=true "
+                                "to replace its run outputs")
+    models = out / MODELS
+    if models.exists() and not models.is_dir():
+        raise OutputLocationError(f"{models} is a file; the models are written into a directory of that name")
+    if models.is_dir():
+        try:
+            probe_directory(models)
+        except OSError as exc:
+            raise OutputLocationError(f"models: {exc}") from None
+    if tracking.enabled:
+        rec = out / tracking.recording
+        if rec.is_dir():
+            raise OutputLocationError(f"recording path {rec} is a directory; set tracking.recording to a file name")
+        try:
+            probe_directory(rec.parent)
+        except OSError as exc:
+            raise OutputLocationError(f"recording: {exc}") from None
+    return out
+
+
+# -- writing -------------------------------------------------------------------------------
+
+def model_metadata(report: Report, name: str) -> dict[str, Any]:
+    """What every model file records to be read back as part of its run's set."""
+    return {"run_id": report.run_id, "pipeline": name,
+            "data_fingerprint": report.data.fingerprint if report.data is not None else None}
+
+
+def write_models(runs: Mapping[str, PipelineRun], models: Path, report: Report) -> dict[str, Path]:
+    """``models/<pipeline>.json`` for every fitted model, each one file written atomically (the RBF model
+    embeds its weights, ``RBFFitted.save``); every document carries ``run`` (:func:`model_metadata`)."""
     files = {}
+    models.mkdir(parents=True, exist_ok=True)
     for name, r in runs.items():
         if r.fitted is None:
             continue
-        path = out / "models" / f"{name}.json"
-        doc = r.fitted.to_dict()
-        save = getattr(r.fitted, "save", None)
-        if callable(save):  # models with tensors (RBF) write their own state next to the JSON
-            with tempfile.TemporaryDirectory(dir=out) as tmp:
-                written = save(Path(tmp) / name)
-                for w in written:
-                    w = Path(w)
-                    dest = out / "models" / w.name
-                    dest.parent.mkdir(parents=True, exist_ok=True)
-                    os.replace(w, dest)
-                    files[f"models/{w.name}"] = str(dest)
-            continue
-        atomic_write(path, json.dumps(doc, indent=2, default=json_safe))
-        files[f"models/{name}.json"] = str(path)
+        path = models / f"{name}.json"
+        meta = model_metadata(report, name)
+        if isinstance(r.fitted, RBFFitted):
+            r.fitted.save(path, metadata=meta)
+        else:
+            doc = {**r.fitted.to_dict(), "run": meta}
+            atomic_write(path, json.dumps(doc, indent=2, default=json_safe))
+        files[name] = path
     return files
 
 
+def _write_set(report: Report, summary: Mapping[str, Any], where: Path) -> dict[str, Path]:
+    models = write_models(report.runs, where / MODELS, report)
+    atomic_write(where / SUMMARY_MD, report.summary_markdown)
+    atomic_write(where / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
+    return models
+
+
+def _status_of(path: Path) -> str | None:
+    try:
+        return json.loads(path.read_text()).get("status")
+    except (OSError, ValueError, AttributeError):
+        return None
+
+
+def _swap_in(stage: Path, target: Path, names: tuple[str, ...]) -> None:
+    """Replace ``target``'s output set by ``stage``'s: the old set to ``.wb-old.*``, then deleted."""
+    old = target / f"{_OLD}{secrets.token_hex(4)}"
+    for n in names:
+        if (target / n).exists() or (target / n).is_symlink():
+            old.mkdir(exist_ok=True)
+            os.replace(target / n, old / n)
+    for p in stage.iterdir():
+        os.replace(p, target / p.name)
+    stage.rmdir()
+    if old.exists():
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _record_files(report: Report, where: Path, models: Mapping[str, Path]) -> None:
+    report.output_dir = where
+    report.files.update({f"models/{n}.json": str(where / MODELS / p.name) for n, p in models.items()})
+    report.files[SUMMARY] = str(where / SUMMARY)
+    report.files[SUMMARY_MD] = str(where / SUMMARY_MD)
+
+
+def _rescue(report: Report, summary: dict[str, Any], out: Path, exc: BaseException) -> Path:
+    rescue = Path(tempfile.mkdtemp(prefix="workbench-rescue-"))
+    summary["output_error"] = (f"could not write the outputs to {out} ({type(exc).__name__}: {exc}); "
+                               f"they were written to {rescue}")
+    models = _write_set(report, summary, rescue)
+    _record_files(report, rescue, models)
+    log.error("%s", summary["output_error"])
+    return rescue
+
+
 def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Report:
-    """Write everything of ``report`` into ``out``; a recording failure is recorded in the summary."""
-    out.mkdir(parents=True, exist_ok=True)
-    report.output_dir = out
+    """Write everything of ``report`` into ``out`` as one set (see the module docstring).
+
+    A recording failure is recorded in the summary (``recording_error``); a KeyboardInterrupt during the
+    recording leaves the finished set on disk with ``interrupted`` in the summary, and propagates.
+    """
+    out = Path(out)
     summary = report.summary
-    report.files.update(write_models(report.runs, out))
     summary["recording_seconds"] = None
-    if tracking.enabled and report.data is not None:
-        t0 = time.perf_counter()
-        try:
-            path = write_recording(report, out / tracking.recording, tracking)
-            report.files["recording"] = str(path)
-        except Exception as exc:  # noqa: BLE001 - a logging failure must not lose the results
-            summary["recording_error"] = f"{type(exc).__name__}: {exc}"
-            log.error("recording failed: %s", summary["recording_error"])
-        summary["recording_seconds"] = time.perf_counter() - t0
-    atomic_write(out / "summary.md", report.summary_markdown)
-    atomic_write(out / "summary.json", json.dumps(summary, indent=2, sort_keys=False))
-    report.files["summary.json"] = str(out / "summary.json")
-    report.files["summary.md"] = str(out / "summary.md")
+    want_recording = bool(tracking.enabled and report.data is not None)
+    summary["outputs_complete"] = not want_recording
+    names = _set_names(tracking)
+    target = out
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        if summary.get("status") != "ok" and _status_of(out / SUMMARY) == "ok":
+            target = out / "failed" / f"{report.run_id}-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
+            target.mkdir(parents=True)
+            summary["written_to_failed"] = (f"this run failed and {out} holds a good run's outputs: they were "
+                                            f"kept, this run's outputs are in {target}")
+            log.warning("%s", summary["written_to_failed"])
+        stage = Path(tempfile.mkdtemp(prefix=_STAGING, dir=target))
+        models = _write_set(report, summary, stage)
+        _swap_in(stage, target, names)
+        models = {n: target / MODELS / p.name for n, p in models.items()}
+        _record_files(report, target, models)
+    except OSError as exc:
+        target = _rescue(report, summary, out, exc)
+        report.failed = True
+    if not want_recording:
+        return report
+    t0 = time.perf_counter()
+    try:
+        path = write_recording(report, target / tracking.recording, tracking)
+        report.files["recording"] = str(path)
+    except KeyboardInterrupt:
+        summary["interrupted"] = summary.get("interrupted") or "during the recording (the fits are complete)"
+        summary["status"] = "interrupted"
+        atomic_write(target / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
+        raise
+    except Exception as exc:  # noqa: BLE001 - a logging failure must not lose the results
+        summary["recording_error"] = f"{type(exc).__name__}: {exc}"
+        log.error("recording failed: %s", summary["recording_error"])
+    summary["recording_seconds"] = time.perf_counter() - t0
+    summary["outputs_complete"] = True
+    atomic_write(target / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
     return report
+
+
+# -- reading a run back ------------------------------------------------------------------------
+
+@dataclass
+class RunOutputs:
+    """A run's outputs read back as a set: its summary and its fitted models by pipeline name."""
+
+    path: Path
+    summary: dict[str, Any]
+    models: dict[str, Fitted] = field(default_factory=dict)
+
+
+def load_model(path: str | os.PathLike[str]) -> Fitted:
+    """One model file (``PolynomialFitted`` or ``RBFNARX`` document); errors are ValueErrors naming it."""
+    path = Path(path)
+    doc = read_json(path)
+    kind = doc.get("kind") if isinstance(doc, dict) else None
+    try:
+        if kind == FITTED_KIND:
+            return PolynomialFitted.from_dict(doc)
+        if kind == RBF_KIND:
+            return RBFFitted.load(path)
+    except ValueError as exc:
+        raise ValueError(exc if str(path) in str(exc) else f"{path}: {exc}") from None
+    raise ValueError(f"{path}: not a model file (kind={kind!r}; expected {FITTED_KIND} or {RBF_KIND})")
+
+
+def load_run(directory: str | os.PathLike[str]) -> RunOutputs:
+    """Read ``summary.json`` and every ``models/*.json`` of a run directory and check them as a set:
+    each model records the summary's run id and data fingerprint and names its own pipeline; every
+    pipeline that fitted has its model and no model belongs to a pipeline the summary lacks. ValueError
+    naming the file otherwise."""
+    root = Path(directory)
+    spath = root / SUMMARY
+    summary = read_json(spath)
+    if not isinstance(summary, dict) or str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
+        raise ValueError(f"{spath}: not a workbench summary")
+    run_id = summary.get("run_id")
+    fingerprint = (summary.get("data") or {}).get("fingerprint")
+    inputs = (summary.get("data") or {}).get("inputs")
+    pipelines = summary.get("pipelines") or {}
+    out = RunOutputs(root, summary)
+    mdir = root / MODELS
+    files = sorted(mdir.iterdir()) if mdir.is_dir() else []
+    for f in files:
+        if f.suffix != ".json" or not f.is_file():
+            raise ValueError(f"{f}: unexpected file in {mdir} (a model set holds <pipeline>.json files only)")
+        doc = read_json(f)
+        meta = doc.get("run") if isinstance(doc, dict) else None
+        if not isinstance(meta, dict):
+            raise ValueError(f"{f}: records no run id (written by another version, or not part of this run)")
+        if f.stem not in pipelines:
+            raise ValueError(f"{f}: stale model: pipeline {f.stem!r} is not in {spath} ({sorted(pipelines)})")
+        for key, want in (("run_id", run_id), ("data_fingerprint", fingerprint), ("pipeline", f.stem)):
+            if meta.get(key) != want:
+                raise ValueError(f"{f}: {key} {meta.get(key)!r} does not match {spath} ({want!r}): "
+                                 "the model belongs to another run")
+        model = load_model(f)
+        if inputs is not None and list(model.input_names) != list(inputs):
+            raise ValueError(f"{f}: model inputs {list(model.input_names)} differ from the run's data inputs {inputs}")
+        out.models[f.stem] = model
+    missing = [n for n, p in pipelines.items() if p.get("n_parameters") is not None and n not in out.models]
+    if missing:
+        raise ValueError(f"{mdir}: no model file for fitted pipeline(s) {missing} listed in {spath}")
+    return out

@@ -10,12 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
+import os
+import secrets
 import typing
 from dataclasses import field, make_dataclass
 from typing import Any, Optional
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 from workbench.data import CSVData, MRDamperData
 from workbench.experiment.settings import AnalysisSettings
@@ -94,10 +96,22 @@ class CompareConf:
     blas_threads: int = 1
     pipeline_timeout_s: float = 900.0
     output_dir: Optional[str] = None
+    overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
+
+
+#: this process's run-directory suffix: pid (unique among the machine's running processes) and 16 random
+#: bits (apart across machines sharing a file system); ``${unique:}`` in conf/compare.yaml
+UNIQUE = f"{os.getpid():x}{secrets.token_hex(2)}"
 
 
 def register(cs: ConfigStore | None = None) -> ConfigStore:
-    """Store every schema under ``schema/...`` (idempotent)."""
+    """Store every schema under ``schema/...`` and the ``unique`` resolver (idempotent).
+
+    ``${unique:}`` is cached per config (Hydra copies the cache into every job's config, so a job
+    resolves the sweep directory its launcher created) and constant within a process.
+    """
+    if not OmegaConf.has_resolver("unique"):
+        OmegaConf.register_new_resolver("unique", lambda: UNIQUE, use_cache=True)
     cs = cs or ConfigStore.instance()
     cs.store(name="compare_schema", node=CompareConf)
     cs.store(group="pipeline", name="classical_schema", node=ClassicalConf)

@@ -54,6 +54,25 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
     return path
 
 
+def probe_directory(path: str | os.PathLike[str]) -> Path:
+    """Make sure ``path`` is a directory this process can create files in (create it, write and delete
+    a probe file); any failure -> OSError naming the path and what blocks it."""
+    p = Path(path)
+    for parent in [p, *p.parents]:
+        if parent.exists() and not parent.is_dir():
+            raise NotADirectoryError(f"{p}: {parent} is a file, not a directory")
+        if parent.exists():
+            break
+    try:
+        p.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".probe.", dir=p)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise type(exc)(exc.errno, f"{p}: cannot write here ({exc.strerror or exc})") from None
+    return p
+
+
 def json_safe(v: Any, *, strict: bool = False) -> Any:
     """A JSON-safe copy: mappings -> dict (str keys), sequences/arrays -> list, numpy scalars -> Python,
     non-finite floats -> None. ``strict``: any other type raises ValueError (else it passes unchanged)."""

@@ -81,6 +81,22 @@ def channel_unit(expr: str, units: Mapping[str, str]) -> str:
     return ""
 
 
+def check_channel_lists(inputs: Sequence[str], output: str, aux: Sequence[str] = ()) -> None:
+    """Inputs must be distinct and differ from the output (a repeated input would be dropped by the
+    name-keyed dataset, silently changing the model): ValueError naming the repeated channel."""
+    names = [str(k).strip() for k in inputs]
+    seen: set[str] = set()
+    for n in names:
+        if n in seen:
+            raise ValueError(f"inputs: channel {n!r} appears more than once in {list(inputs)}; list each input once")
+        seen.add(n)
+    if str(output) in seen:
+        raise ValueError(f"inputs: {output!r} is the output channel; it cannot also be an input")
+    aux_names = [str(k).strip() for k in aux]
+    if len(set(aux_names)) != len(aux_names):
+        raise ValueError(f"aux: a channel appears more than once in {list(aux)}")
+
+
 def _check_finite(name: str, arr: np.ndarray, where: str) -> None:
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
@@ -110,6 +126,7 @@ def make_dataset(
     units = dict(units or {})
     if output not in measured:
         raise ValueError(f"output {output!r} is not a measured channel; available: {list(measured)}")
+    check_channel_lists(inputs, output, aux)
     ins = {str(k): derive_channel(k, measured, dt) for k in inputs}
     ax = {str(k): derive_channel(k, measured, dt) for k in aux}
     all_names = list(ins) + [output] + list(ax)

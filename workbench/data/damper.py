@@ -8,7 +8,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
-from workbench.data.channels import make_dataset
+from workbench.data.channels import check_channel_lists, make_dataset
 from workbench.core.dataset import Dataset
 from workbench.data.noise import _noise_fractions, add_noise
 from workbench.core.params import constructor_params
@@ -134,6 +134,7 @@ class MRDamperData:
         aux = _str_list(self.aux, "aux")
         if "x" not in aux:
             aux = ["x", *aux]
+        check_channel_lists(inputs, "F", aux)  # before simulating anything
         check_scaling_kind(self.scaling)
         if isinstance(self.n_samples, bool) or int(self.n_samples) != self.n_samples or int(self.n_samples) < 2:
             raise ValueError(f"n_samples must be an integer >= 2, got {self.n_samples!r}")

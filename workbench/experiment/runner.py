@@ -208,7 +208,12 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
 
 
 def run(spec: RunSpec) -> Report:
-    """Run the comparison described by ``spec``; returns the :class:`Report` (writes nothing)."""
+    """Run the comparison described by ``spec``; returns the :class:`Report` (writes nothing).
+
+    A KeyboardInterrupt while a pipeline runs does not propagate: the report keeps the pipelines finished
+    before it and ``summary["interrupted"]`` says where it came (the caller writes the outputs, then
+    re-raises; ``workbench.app.main.run`` does).
+    """
     config = dict(spec.config) or {"seed": spec.seed, "analysis": asdict(spec.analysis)}
     run_id = f"{config_hash(config)}-s{spec.seed}"
     env = environment()
@@ -222,11 +227,20 @@ def run(spec: RunSpec) -> Report:
             except ConfigError as exc:
                 error = str(exc)
                 log.error("%s", error)
+        interrupted = None
         if error is None:
             for entry in spec.pipelines:
+                if interrupted:  # Ctrl-C: the remaining pipelines are recorded as not run
+                    runs[entry.name] = PipelineRun(entry.name, entry.target, "not run", "run interrupted before it")
+                    continue
                 log.info("fitting %s", entry.name)
-                runs[entry.name] = run_pipeline(entry, bundle, spec.analysis, float(spec.pipeline_timeout_s or 0))
-    summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis)
+                try:
+                    runs[entry.name] = run_pipeline(entry, bundle, spec.analysis, float(spec.pipeline_timeout_s or 0))
+                except KeyboardInterrupt:  # keep what finished; the application writes it and re-raises
+                    interrupted = f"during pipeline {entry.name!r}"
+                    runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
+                    log.error("interrupted %s", interrupted)
+    summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis, interrupted)
     md = summary_markdown(summary)
     return Report(config, bundle, runs, summary, md, run_id, failed=summary["status"] != "ok",
                   analysis=spec.analysis, error=error)

@@ -1,7 +1,13 @@
 """Typed settings of a comparison run (the Hydra schemas are these dataclasses; docs/design.md, "Config")."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
+
+
+def _positive_int(name: str, value: object, minimum: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise ValueError(f"analysis.{name} must be an integer >= {minimum}, got {value!r}")
 
 
 @dataclass
@@ -14,6 +20,9 @@ class AnalysisSettings:
     ``local_memory_window``: samples after a reversal of x counted as "near" (local memory);
     ``equilibria``: run the equilibrium analysis at all;
     ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run.
+
+    Validated on construction (``ValueError`` naming ``analysis.<key>``): a grid of fewer than 2 points
+    would silently drop the analysis.
     """
 
     loop_set: str = "sine_1hz"
@@ -24,3 +33,17 @@ class AnalysisSettings:
     local_memory_window: int = 25
     equilibria: bool = True
     divergence_factor: float = 100.0
+
+    def __post_init__(self) -> None:
+        _positive_int("grid_points", self.grid_points, 2)
+        _positive_int("path_points", self.path_points, 2)
+        _positive_int("local_memory_window", self.local_memory_window, 1)
+        for key in ("loop_set", "phi_input", "velocity_input"):
+            v = getattr(self, key)
+            if not isinstance(v, str) or not v.strip():
+                raise ValueError(f"analysis.{key} must be a non-empty name, got {v!r}")
+        if not isinstance(self.equilibria, bool):
+            raise ValueError(f"analysis.equilibria must be true or false, got {self.equilibria!r}")
+        f = self.divergence_factor
+        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and f > 0):
+            raise ValueError(f"analysis.divergence_factor must be a positive finite number, got {f!r}")

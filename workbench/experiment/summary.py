@@ -82,8 +82,12 @@ def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None
 
 def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[str, PipelineRun],
                  run_id: str, env: Mapping[str, Any], error: str | None = None,
-                 analysis: AnalysisSettings | None = None) -> dict[str, Any]:
-    """The JSON document of a run (schema ``workbench.summary/1``); ``cfg`` is recorded as given."""
+                 analysis: AnalysisSettings | None = None, interrupted: str | None = None) -> dict[str, Any]:
+    """The JSON document of a run (schema ``workbench.summary/1``); ``cfg`` is recorded as given.
+
+    ``interrupted``: where a KeyboardInterrupt stopped the run (the pipelines finished before it are kept;
+    the one interrupted and those after it have status ``interrupted``/``not run``).
+    """
     analysis = analysis or AnalysisSettings()
     pipelines = {}
     for name, r in runs.items():
@@ -96,7 +100,10 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
                 "model": d.text if d else None,
                 "fit_seconds": r.fit_seconds,
                 "data_fingerprint": bundle.fingerprint if bundle else None,
-                "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values())),
+                # None = not evaluated (no validation set): never "stable" without a free run
+                "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values()))
+                if r.sets else None,
+                "validation_sets_evaluated": len(r.sets),
                 "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
                 "validation": {k: {**s.metrics, "diverged": s.simulation.diverged,
                                    "diverged_at": s.simulation.diverged_at,
@@ -121,8 +128,9 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
                 "scaling": bundle.scaling.to_dict(), "validation": measured}
     failed = [n for n, r in runs.items() if not r.ok]
     return json_safe({
-        "schema": SUMMARY_SCHEMA, "run_id": run_id, "status": "failed" if (failed or error) else "ok",
-        "error": error, "failed_pipelines": failed, "seed": cfg.get("seed"), "config": cfg, "data": data,
+        "schema": SUMMARY_SCHEMA, "run_id": run_id,
+        "status": "interrupted" if interrupted else ("failed" if (failed or error) else "ok"),
+        "error": error, "failed_pipelines": failed, "interrupted": interrupted, "seed": cfg.get("seed"), "config": cfg, "data": data,
         "pipelines": pipelines, "environment": dict(env),
     })
 
@@ -131,7 +139,10 @@ def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
     """The analysis settings recorded in a summary's config (defaults for keys it lacks)."""
     given = ((summary.get("config") or {}).get("analysis") or {})
     known = AnalysisSettings.__dataclass_fields__
-    return AnalysisSettings(**{k: v for k, v in given.items() if k in known})
+    try:
+        return AnalysisSettings(**{k: v for k, v in given.items() if k in known})
+    except (TypeError, ValueError):  # a run that failed on its analysis settings: describe it with defaults
+        return AnalysisSettings()
 
 
 def _fmt(v: Any, spec: str = ".4f") -> str:
@@ -177,6 +188,8 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
     lines = [f"# Comparison {summary['run_id']} (seed {summary.get('seed')})", ""]
     if summary.get("error"):
         lines += [f"**Run failed:** {summary['error']}", ""]
+    if summary.get("interrupted"):
+        lines += [f"**Run interrupted** {summary['interrupted']}: the table holds the pipelines finished before.", ""]
     if summary.get("data"):
         d = summary["data"]
         lines += [f"Data: {d['identification_samples']} identification samples, inputs {', '.join(d['inputs'])} "
@@ -187,7 +200,9 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
     for name, p in summary["pipelines"].items():
         val = p.get("validation") or {}
         first = "random" if "random" in val else (sets[0] if sets else None)
-        row = [name, p["status"], _fmt(p.get("n_parameters")), _fmt(p.get("stable_in_free_run"))]
+        stable = p.get("stable_in_free_run")
+        stable_cell = "not evaluated" if stable is None and p.get("n_parameters") is not None else _fmt(stable)
+        row = [name, p["status"], _fmt(p.get("n_parameters")), stable_cell]
         row += [_fmt(p.get("fit_seconds"), ".2f")] if timings else []
         for s in sets:
             v = val.get(s)

@@ -10,7 +10,7 @@ from typing import Any
 from workbench.data import Dataset
 from workbench.narx.steps import SelectionSteps
 from workbench.pipelines.polynomial import (
-    PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, select, validate_common,
+    MAX_CANDIDATE_BYTES, PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, select, validate_common,
 )
 
 
@@ -20,12 +20,13 @@ class ClassicalPipeline(PolynomialPipelineParams):
     def __init__(self, name: str = "classical", ylag: int = 3, xlag: Any = 3, degree: int = 3,
                  n_terms: int = 40, criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
-                 els_max_iter: int = 20, els_tol: float = 1e-6) -> None:
+                 els_max_iter: int = 20, els_tol: float = 1e-6,
+                 max_candidate_bytes: float = MAX_CANDIDATE_BYTES) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
         validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_terms, self.criterion, self.rule)
-        pool = full_pool(train, self.ylag, self.xlag, self.degree)
+        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
         sel = select(pool, self.n_terms, self.criterion, self.rule)
         model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
         steps = SelectionSteps(pool=pool, selection=sel, els=els)

@@ -18,7 +18,7 @@ from workbench.narx.pool import build_pool
 from workbench.narx.steps import SelectionSteps
 from workbench.narx.clusters import cluster_evolution, clusters_of, unit_delayed_terms
 from workbench.pipelines.polynomial import (
-    PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, narx_signals,
+    MAX_CANDIDATE_BYTES, PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, narx_signals,
     select, validate_common,
 )
 
@@ -30,7 +30,8 @@ class ClusterPipeline(PolynomialPipelineParams):
                  n_order: int = 30, zero_rtol: float = 0.1, sign_rtol: float = 0.05, zero_atol: float = 0.02,
                  criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
-                 els_max_iter: int = 20, els_tol: float = 1e-6) -> None:
+                 els_max_iter: int = 20, els_tol: float = 1e-6,
+                 max_candidate_bytes: float = MAX_CANDIDATE_BYTES) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
@@ -39,7 +40,7 @@ class ClusterPipeline(PolynomialPipelineParams):
             v = getattr(self, key)
             if not 0.0 <= v < 1.0:
                 raise ValueError(f"{self.name}: {key} must be in [0, 1), got {v!r}")
-        pool = full_pool(train, self.ylag, self.xlag, self.degree)
+        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
         ordering = select(pool, self.n_order, self.criterion, self.rule)
         signals = narx_signals(train)
         evolution_clusters = clusters_of(ordering.terms)

@@ -6,6 +6,7 @@ order -> ``x1, x2, …`` (for the damper: x1 = E, x2 = v, x3 = sign(v)).
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
@@ -15,7 +16,7 @@ from workbench.core.io import check_document
 from workbench.core.params import constructor_params, set_constructor_params
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.data import Dataset
-from workbench.narx.candidates import candidate_terms
+from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.criteria import CRITERIA, RULES
 from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.estimation import ELSResult, fit_narx
@@ -46,8 +47,48 @@ def multi_valued_channels(ds: Dataset, max_values: int = 3) -> tuple[str, ...]:
     return tuple(n for n in ds.input_names if np.unique(ds.inputs[n]).size <= max_values)
 
 
-def full_pool(train: Dataset, ylag: int, xlag: int | list, degree: int) -> CandidatePool:
-    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``."""
+#: default limit on the candidate matrix of the polynomial pipelines (``max_candidate_bytes``): 2 GB
+MAX_CANDIDATE_BYTES = 2_000_000_000
+
+
+def candidate_count(n_signals: int, degree: int, constant: bool = True) -> int:
+    """Number of monomials of degree 1..``degree`` in ``n_signals`` lagged signals, plus the constant:
+    C(n + d, d) (stars and bars; 12 signals, degree 3 -> 455)."""
+    return math.comb(n_signals + degree, degree) - (0 if constant else 1)
+
+
+def pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int) -> tuple[int, int, int]:
+    """(candidates, rows, bytes) of the candidate matrix of :func:`full_pool`, without building it:
+    rows = N - max lag, bytes = 8 · rows · candidates (float64)."""
+    base = lagged_signals(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag)
+    count = candidate_count(len(base), degree)
+    rows = max(len(train) - max((f.lag for f in base), default=0), 0)
+    return count, rows, 8 * rows * count
+
+
+def check_pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float,
+                    name: str = "polynomial") -> int:
+    """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
+    with the numbers and the setting to change); returns the candidate count."""
+    limit = max_candidate_bytes
+    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
+        raise ValueError(f"{name}: max_candidate_bytes must be a positive number, got {limit!r}")
+    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
+        raise ValueError(f"{name}: degree must be a positive integer, got {degree!r}")
+    count, rows, nbytes = pool_size(train, ylag, xlag, degree)
+    if nbytes > limit:
+        raise ValueError(
+            f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
+            f"{nbytes / 1e9:.3g} GB candidate matrix, above max_candidate_bytes = {limit / 1e9:.3g} GB; lower "
+            f"degree or the lags, or raise catalog.{name}.max_candidate_bytes")
+    return count
+
+
+def full_pool(train: Dataset, ylag: int, xlag: int | list, degree: int,
+              max_candidate_bytes: float = MAX_CANDIDATE_BYTES, name: str = "polynomial") -> CandidatePool:
+    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
+    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`)."""
+    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
     sig = narx_signals(train)
     terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
     return build_pool(terms, sig)
@@ -170,11 +211,23 @@ class PolynomialFitted:
             channels = d["channels"]
             if isinstance(channels, str) or not all(isinstance(c, str) for c in channels):
                 raise TypeError(f"channels must be a list of names, got {channels!r}")
-            return cls(str(d["pipeline"]), PolynomialNARX.from_dict(d["model"]), tuple(channels),
-                       str(d["output_name"]), tuple(d.get("multi_valued", ())))
+            if len(set(channels)) != len(channels):
+                raise ValueError(f"channels {list(channels)} repeat a channel")
+            model = PolynomialNARX.from_dict(d["model"])
+            if len(channels) != len(model.inputs):
+                raise ValueError(f"{len(channels)} channels {list(channels)} for a model of "
+                                 f"{len(model.inputs)} inputs {list(model.inputs)}")
+            multi = d.get("multi_valued", ())
+            if isinstance(multi, str) or not all(isinstance(c, str) and c in channels for c in multi):
+                raise ValueError(f"multi_valued {multi!r} must list some of the channels {list(channels)}")
+            if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
+                raise TypeError("pipeline and output_name must be names")
+            return cls(d["pipeline"], model, tuple(channels), d["output_name"], tuple(multi))
         except KeyError as exc:
             raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
         except TypeError as exc:
+            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
+        except ValueError as exc:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
 
 

@@ -11,6 +11,7 @@ Everything runs in float64. Training lives in :mod:`workbench.rbf.training`.
 """
 from __future__ import annotations
 
+import hashlib
 import json
 from pathlib import Path
 from typing import Any, Mapping, Sequence
@@ -18,7 +19,7 @@ from typing import Any, Mapping, Sequence
 import numpy as np
 import torch
 
-from workbench.core.io import check_document
+from workbench.core.io import atomic_write, check_document, read_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.validation import simulation_bound
 from workbench.core.dataset import Dataset
@@ -32,6 +33,29 @@ MODEL_KIND = "RBFNARX"
 MODEL_VERSION = 1
 #: default widening of the training output range for the equilibrium bracket (fraction of the span, each side)
 BRACKET_MARGIN = 0.5
+
+def parameter_checksum(parameters: Mapping[str, Any]) -> str:
+    """sha256 (hex) of the parameters' canonical JSON (sorted keys, floats by repr: exact round trip)."""
+    plain = {k: np.asarray(v, dtype=float).tolist() if not isinstance(v, list) else v for k, v in parameters.items()}
+    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
+
+
+def _array(value: Any, name: str) -> np.ndarray:
+    """A finite float64 array from a document or state-dict entry; ValueError naming ``name``."""
+    try:
+        a = value.detach().cpu().numpy().astype(float) if isinstance(value, torch.Tensor) else np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} is not an array of numbers") from None
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} holds non-finite values")
+    return a
+
+
+def _scalar(value: Any, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
 
 class RBFFitted:
     """A fitted RBF-NARX model honouring the ``Fitted`` protocol (docs/design.md, contracts).
@@ -295,51 +319,121 @@ class RBFFitted:
         """The network parameters (CPU copies): centers (C, D), log_width (C, D), weight (C,), bias ()."""
         return {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()}
 
-    def save(self, path_prefix: str | Path) -> tuple[Path, Path]:
-        """Write ``<prefix>.json`` (``to_dict``) and ``<prefix>.pt`` (``torch.save`` of the state dict)."""
-        p = Path(path_prefix)
-        pj, pt = p.with_name(p.name + ".json"), p.with_name(p.name + ".pt")
-        pj.write_text(json.dumps(self.to_dict(), indent=1))
-        torch.save(self.state_dict(), pt)
-        return pj, pt
+    def document(self, metadata: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The whole model as one JSON document: ``to_dict(include_parameters=True)``, the sha256
+        ``checksum`` of its parameters (:func:`parameter_checksum`) and ``run`` = ``metadata``."""
+        d = self.to_dict(include_parameters=True)
+        d["checksum"] = parameter_checksum(d["parameters"])
+        if metadata is not None:
+            d["run"] = dict(metadata)
+        return d
+
+    def save(self, path: str | Path, *, metadata: Mapping[str, Any] | None = None) -> tuple[Path]:
+        """Write the model as ONE file, ``path`` (``.json`` appended when missing): :meth:`document`,
+        weights included, written atomically (a crash leaves the old file or the new one, never a
+        mismatched pair). Pure JSON: loading runs no pickle. Returns ``(path,)``."""
+        p = Path(path)
+        pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
+        atomic_write(pj, json.dumps(self.document(metadata), indent=1))
+        return (pj,)
 
     @classmethod
-    def load(cls, path_prefix: str | Path, *, device: str = "cpu") -> "RBFFitted":
-        """Read a model written by :meth:`save` (``torch.load(..., weights_only=True)``)."""
-        p = Path(path_prefix)
-        d = json.loads(p.with_name(p.name + ".json").read_text())
-        pt = p.with_name(p.name + ".pt")
-        if not pt.is_file():
-            raise FileNotFoundError(f"RBF state file {pt} does not exist")
+    def load(cls, path: str | Path, *, device: str = "cpu") -> "RBFFitted":
+        """Read a model written by :meth:`save` (``path`` with or without ``.json``).
+
+        A document without embedded parameters is the two-file format of earlier versions: its weights
+        are read from ``<prefix>.pt`` with ``torch.load(..., weights_only=True)``. Every error is a
+        ValueError naming the file (FileNotFoundError for a missing one).
+        """
+        p = Path(path)
+        pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
+        if not pj.is_file():
+            raise FileNotFoundError(f"RBF model file {pj} does not exist")
+        d = read_json(pj)
+        state = None
+        if isinstance(d, Mapping) and "parameters" not in d:
+            pt = pj.with_suffix(".pt")
+            if not pt.is_file():
+                raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
+            try:
+                state = torch.load(pt, map_location="cpu", weights_only=True)
+            except Exception as exc:  # noqa: BLE001 - the weights-only unpickler raises many types on bad files
+                raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
+            if not isinstance(state, Mapping):
+                raise ValueError(f"{pt}: not an RBF state file (a {type(state).__name__}, not a state dict)")
         try:
-            state = torch.load(pt, map_location="cpu", weights_only=True)
-        except Exception as exc:  # noqa: BLE001 - the weights-only unpickler raises many types on bad files
-            raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
-        return cls.from_dict(d, state, device=device)
+            return cls.from_dict(d, state, device=device)
+        except ValueError as exc:
+            raise ValueError(f"{pj}: {exc}") from None
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], state: Mapping[str, Any] | None = None, *,
                   device: str = "cpu") -> "RBFFitted":
-        """Rebuild from ``to_dict`` output and a state dict (or ``d["parameters"]``)."""
+        """Rebuild from :meth:`document`/``to_dict`` output and a state dict (or ``d["parameters"]``).
+
+        Validated (ValueError naming the field): kind and version, the checksum when present, input names
+        (distinct strings), lags, every array's shape against C centres and D = ylag + n_inputs·xlag
+        regressors, finite values, and positive finite scalers ``x_std``, ``y_std``.
+        """
         check_document(d, MODEL_KIND, MODEL_VERSION)
         if state is None:
             if "parameters" not in d:
                 raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
             state = d["parameters"]
+            if "checksum" in d and parameter_checksum(state) != d["checksum"]:
+                raise ValueError(f"{MODEL_KIND} parameters do not match their checksum (corrupted file)")
+        if not isinstance(state, Mapping):
+            raise ValueError(f"{MODEL_KIND} parameters must be a mapping, got {type(state).__name__}")
         try:
-            t = {k: torch.as_tensor(np.asarray(state[k], dtype=float), dtype=DTYPE)
-                 for k in ("centers", "log_width", "weight", "bias")}
-            lin = torch.as_tensor(np.asarray(state["linear"], dtype=float), dtype=DTYPE) if "linear" in state else None
-            net = RBFNet(t["centers"], t["log_width"], t["weight"], t["bias"], lin)
+            names = d["input_names"]
+            if isinstance(names, str) or not isinstance(names, Sequence) or not all(isinstance(n, str) for n in names):
+                raise ValueError(f"input_names must be a list of names, got {names!r}")
+            if len(set(names)) != len(names):
+                raise ValueError(f"input_names {list(names)} repeat a channel")
+            ylag, xlag = d["ylag"], d["xlag"]
+            for key, v, lo in (("ylag", ylag, 1), ("xlag", xlag, 0 if not names else 1)):
+                if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+                    raise ValueError(f"{key} must be an integer >= {lo}, got {v!r}")
+            D = ylag + len(names) * xlag
+            arrays = {k: _array(state[k], k) for k in ("centers", "log_width", "weight", "bias")}
+            C = arrays["weight"].shape[0] if arrays["weight"].ndim == 1 else -1
+            want = {"centers": (C, D), "log_width": (C, D), "weight": (C,), "bias": ()}
+            if "linear" in state:
+                arrays["linear"] = _array(state["linear"], "linear")
+                want["linear"] = (D,)
+            for k, shape in want.items():
+                if arrays[k].shape != shape and not (k == "bias" and arrays[k].shape == (1,)):
+                    raise ValueError(f"parameter {k!r} has shape {arrays[k].shape}, expected {shape} "
+                                     f"({C} centres, D = ylag + {len(names)} inputs x xlag = {D} regressors)")
+            if C < 1:
+                raise ValueError("the network has no centres")
+            if "n_centers" in d and d["n_centers"] != C:
+                raise ValueError(f"n_centers = {d['n_centers']!r} but the parameters hold {C} centres")
+            x_mean, x_std = _array(d["x_mean"], "x_mean"), _array(d["x_std"], "x_std")
+            for k, a in (("x_mean", x_mean), ("x_std", x_std)):
+                if a.shape != (D,):
+                    raise ValueError(f"{k} has shape {a.shape}, expected ({D},) (one per regressor)")
+            if not np.all(x_std > 0):
+                raise ValueError(f"x_std must be positive, got {x_std.tolist()}")
+            y_mean, y_std = _scalar(d["y_mean"], "y_mean"), _scalar(d["y_std"], "y_std")
+            if not y_std > 0:
+                raise ValueError(f"y_std must be positive, got {y_std!r}")
+            y_range = _array(d["y_range"], "y_range")
+            if y_range.shape != (2,):
+                raise ValueError(f"y_range must be [low, high], got {d['y_range']!r}")
+            t = {k: torch.as_tensor(a.reshape(()) if k == "bias" else a, dtype=DTYPE) for k, a in arrays.items()}
+            net = RBFNet(t["centers"], t["log_width"], t["weight"], t["bias"], t.get("linear"))
             tr = d.get("training")
-            return cls(input_names=d["input_names"], output_name=d["output_name"], ylag=d["ylag"], xlag=d["xlag"],
-                       net=net, x_mean=np.asarray(d["x_mean"]), x_std=np.asarray(d["x_std"]), y_mean=d["y_mean"],
-                       y_std=d["y_std"], y_range=tuple(d["y_range"]), hyper=d.get("hyper"),
+            return cls(input_names=names, output_name=d["output_name"], ylag=ylag, xlag=xlag,
+                       net=net, x_mean=x_mean, x_std=x_std, y_mean=y_mean,
+                       y_std=y_std, y_range=tuple(y_range.tolist()), hyper=d.get("hyper"),
                        device=resolve_device(device), name=d.get("name", "rbf"),
                        loss_history={k: np.asarray(v) for k, v in d.get("loss_history", {}).items()},
                        training=TrainingReport(**tr) if tr else None)
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document or state dict lacks key {exc.args[0]!r}") from None
+        except TypeError as exc:
+            raise ValueError(f"malformed {MODEL_KIND} document: {exc}") from None
 
     def __repr__(self) -> str:
         return (f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, "
