@@ -32,7 +32,9 @@ def _digest(root: Path) -> dict[str, str]:
 
 
 def _temporaries(root: Path) -> list[Path]:
-    return [p for p in root.rglob(".*") if p.is_file() and not p.parent.name == ".hydra"]
+    """Hidden files and the staging/old sets of the output writer (Hydra's ``.hydra/`` excepted)."""
+    return [p for p in root.rglob(".*") if (p.is_file() and not p.parent.name == ".hydra")
+            or p.name.startswith((".wb-staging.", ".wb-old."))]
 
 
 @pytest.mark.parametrize("where", ["replace", "fsync"])
@@ -47,14 +49,14 @@ def test_interrupted_summary_write_keeps_the_previous_summary(compose_cfg, tmp_p
             raise Interrupted("killed while renaming summary.json")
         return real_replace(src, dst, *a, **k)
 
-    def fsync(fd):  # the temporary file holds a partial document at this point
-        if any(Path(p).name.startswith(".summary.json.") for p in tmp_path.iterdir()):
+    def fsync(fd):  # the temporary file (in the staging directory) holds a partial document at this point
+        if any(tmp_path.rglob(".summary.json.*")):
             raise Interrupted("killed while writing summary.json")
         return real_fsync(fd)
 
     monkeypatch.setattr(core_io.os, where, replace if where == "replace" else fsync)
     with pytest.raises(Interrupted):
-        run(compose_cfg(FAST + ["seed=7"]), output_dir=tmp_path)
+        run(compose_cfg(FAST + ["seed=7", "overwrite=true"]), output_dir=tmp_path)
     assert (tmp_path / "summary.json").read_bytes() == before  # the old, complete summary
     assert json.loads(before)["seed"] == 0
     assert not _temporaries(tmp_path), _temporaries(tmp_path)

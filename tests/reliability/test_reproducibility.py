@@ -13,6 +13,7 @@ from hydra.utils import instantiate
 from workbench.data import CSVData, MRDamperData, save_csv
 from workbench.app.main import run
 from workbench.experiment import PACKAGES
+from workbench.pipelines.rbf import RBFFitted
 
 from ..conftest import ROOT
 from ._helpers import differences, strip_volatile
@@ -48,14 +49,16 @@ def test_same_config_and_seed_give_identical_models(twin_runs):
     _, ra, rb = twin_runs
     files = sorted(p.name for p in (ra.output_dir / "models").iterdir())
     assert files == sorted(p.name for p in (rb.output_dir / "models").iterdir())
-    assert {"classical.json", "cluster.json", "rbf.json", "rbf.pt"} <= set(files)
+    assert files == ["classical.json", "cluster.json", "rbf.json"]  # one file per model, RBF weights embedded
     for name in files:
         pa, pb = ra.output_dir / "models" / name, rb.output_dir / "models" / name
-        if name.endswith(".json"):
-            assert differences(strip_volatile(json.loads(pa.read_text())), strip_volatile(json.loads(pb.read_text()))) == []
-        else:
-            sa, sb = torch.load(pa, weights_only=True), torch.load(pb, weights_only=True)
-            assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+        da, db = json.loads(pa.read_text()), json.loads(pb.read_text())
+        da.pop("checksum", None), db.pop("checksum", None)  # covers the training time too
+        assert differences(strip_volatile(da), strip_volatile(db)) == []
+        assert da["run"]["run_id"] == ra.run_id and da["run"]["data_fingerprint"] == ra.data.fingerprint
+    sa = RBFFitted.load(ra.output_dir / "models" / "rbf.json").state_dict()
+    sb = RBFFitted.load(rb.output_dir / "models" / "rbf.json").state_dict()
+    assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
 
 
 def test_summary_records_versions_commit_and_data_fingerprint(twin_runs):

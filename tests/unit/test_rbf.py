@@ -187,8 +187,8 @@ def test_fit_leaves_global_torch_state_alone() -> None:
 
 
 def test_save_load_round_trip(fitted: RBFFitted, tmp_path) -> None:
-    pj, pt = fitted.save(tmp_path / "m")
-    assert pj.name == "m.json" and pt.name == "m.pt"
+    (pj,) = fitted.save(tmp_path / "m")  # one file: the document with the weights embedded
+    assert pj.name == "m.json" and sorted(p.name for p in tmp_path.iterdir()) == ["m.json"]
     g = RBFFitted.load(tmp_path / "m")
     ds = dynamic_dataset(150, seed=4)
     np.testing.assert_array_equal(g.simulate(ds).y, fitted.simulate(ds).y)

@@ -13,7 +13,7 @@ from typing import Any, Mapping
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from workbench.app.schema import CompareConf
+from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
 from workbench.tracking import TrackingOptions
 
@@ -32,10 +32,22 @@ def _node(cfg: Any, key: str) -> Any:
     return cfg.get(key) if isinstance(cfg, (Mapping, DictConfig)) else None
 
 
-def _typed(node: Any, cls: type) -> Any:
+def check_fields(node: Any, cls: type, where: str) -> None:
+    """ConfigError naming ``where.<key>`` and the allowed keys for a key of ``node`` that the dataclass
+    ``cls`` lacks (``OmegaConf.to_object`` would drop a key added with ``+`` silently)."""
+    allowed = [f.name for f in dataclasses.fields(cls)]
+    unknown = [str(k) for k in (node or {}) if k not in allowed]
+    if unknown:
+        raise ConfigError(f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; "
+                          f"allowed: {', '.join(allowed)}")
+
+
+def _typed(node: Any, cls: type, where: str | None = None) -> Any:
     """A structured-config node as its dataclass (``OmegaConf.to_object``); a plain mapping via the constructor."""
     if node is None:
         return cls()
+    if where is not None:
+        check_fields(node, cls, where)
     if OmegaConf.is_config(node):
         obj = OmegaConf.to_object(node)
         return obj if isinstance(obj, cls) else cls(**obj)
@@ -62,6 +74,7 @@ def check_keys(node: Any, where: str) -> None:
 def analysis_settings(cfg: Any) -> AnalysisSettings:
     """``cfg.analysis`` as :class:`AnalysisSettings`; a bad value or key -> ConfigError naming it."""
     node = _node(cfg, "analysis")
+    check_fields(node, AnalysisSettings, "analysis")
     try:
         return _typed(node, AnalysisSettings)
     except TypeError as exc:  # an unknown key added with "+"
@@ -127,6 +140,8 @@ def to_run_spec(cfg: Any) -> RunSpec:
         unknown = sorted(set(record) - set(TOP_LEVEL_KEYS))
         if unknown:
             raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(TOP_LEVEL_KEYS)}")
+        check_fields(_node(cfg, "system"), SystemConf, "system")
+        tracking_options(cfg)
         spec.pipelines = build_pipelines(cfg)
         spec.data = build_data(cfg)
     except ConfigError as exc:
@@ -135,4 +150,5 @@ def to_run_spec(cfg: Any) -> RunSpec:
 
 
 def tracking_options(cfg: Any) -> TrackingOptions:
-    return _typed(_node(cfg, "tracking"), TrackingOptions)
+    """``cfg.tracking`` as :class:`TrackingOptions`; an unknown key -> ConfigError naming it."""
+    return _typed(_node(cfg, "tracking"), TrackingOptions, "tracking")

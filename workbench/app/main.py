@@ -27,6 +27,7 @@ from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError, Report, config_hash, environment
 from workbench.experiment import run as run_experiment
 from workbench.experiment.summary import make_summary
+from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
 
@@ -51,7 +52,10 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     """
     spec = to_run_spec(cfg)
     out = Path(output_dir or spec.config.get("output_dir") or hydra_output_dir() or "outputs/run")
-    tracking = tracking_options(cfg)
+    try:
+        tracking = tracking_options(cfg)
+    except ConfigError:  # already in spec.error: the run records it without computing
+        tracking = TrackingOptions(enabled=False)
     prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
     report = run_experiment(spec)
     write_outputs(report, out, tracking)

@@ -184,14 +184,29 @@ def _status_of(path: Path) -> str | None:
 
 
 def _swap_in(stage: Path, target: Path, names: tuple[str, ...]) -> None:
-    """Replace ``target``'s output set by ``stage``'s: the old set to ``.wb-old.*``, then deleted."""
+    """Replace ``target``'s output set by ``stage``'s: the old set to ``.wb-old.*`` (deleted after). An
+    exception or interrupt in between puts the old set back (a SIGKILL leaves ``.wb-old.*``, and the
+    next run's :func:`clean_leftovers` removes it)."""
     old = target / f"{_OLD}{secrets.token_hex(4)}"
-    for n in names:
-        if (target / n).exists() or (target / n).is_symlink():
-            old.mkdir(exist_ok=True)
-            os.replace(target / n, old / n)
-    for p in stage.iterdir():
-        os.replace(p, target / p.name)
+    moved_old: list[str] = []
+    moved_new: list[str] = []
+    try:
+        for n in names:
+            if (target / n).exists() or (target / n).is_symlink():
+                old.mkdir(exist_ok=True)
+                os.replace(target / n, old / n)
+                moved_old.append(n)
+        for p in sorted(stage.iterdir(), key=lambda q: q.name == SUMMARY):  # the summary last
+            os.replace(p, target / p.name)
+            moved_new.append(p.name)
+    except BaseException:
+        for n in moved_new:
+            with contextlib.suppress(OSError):
+                os.replace(target / n, stage / n)
+        for n in moved_old:
+            with contextlib.suppress(OSError):
+                os.replace(old / n, target / n)
+        raise
     stage.rmdir()
     if old.exists():
         shutil.rmtree(old, ignore_errors=True)
@@ -236,8 +251,12 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
                                             f"kept, this run's outputs are in {target}")
             log.warning("%s", summary["written_to_failed"])
         stage = Path(tempfile.mkdtemp(prefix=_STAGING, dir=target))
-        models = _write_set(report, summary, stage)
-        _swap_in(stage, target, names)
+        try:
+            models = _write_set(report, summary, stage)
+            _swap_in(stage, target, names)
+        finally:
+            if stage.exists():  # an error or interrupt before the swap completed: the old set stays
+                shutil.rmtree(stage, ignore_errors=True)
         models = {n: target / MODELS / p.name for n, p in models.items()}
         _record_files(report, target, models)
     except OSError as exc:

@@ -34,10 +34,17 @@ MODEL_VERSION = 1
 #: default widening of the training output range for the equilibrium bracket (fraction of the span, each side)
 BRACKET_MARGIN = 0.5
 
-def parameter_checksum(parameters: Mapping[str, Any]) -> str:
-    """sha256 (hex) of the parameters' canonical JSON (sorted keys, floats by repr: exact round trip)."""
-    plain = {k: np.asarray(v, dtype=float).tolist() if not isinstance(v, list) else v for k, v in parameters.items()}
-    return hashlib.sha256(json.dumps(plain, sort_keys=True).encode()).hexdigest()
+def document_checksum(d: Mapping[str, Any]) -> str:
+    """sha256 (hex) of a model document's canonical JSON without its ``checksum`` key (sorted keys; floats
+    by repr, so a parse/dump round trip gives the same text): any edit of the file changes it."""
+    body = {k: v for k, v in d.items() if k != "checksum"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, default=_plain).encode()).hexdigest()
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, (np.ndarray, np.generic)):
+        return v.tolist()
+    raise TypeError(f"{type(v).__name__} is not JSON-serialisable")
 
 
 def _array(value: Any, name: str) -> np.ndarray:
@@ -320,12 +327,12 @@ class RBFFitted:
         return {k: v.detach().cpu().clone() for k, v in self.net.state_dict().items()}
 
     def document(self, metadata: Mapping[str, Any] | None = None) -> dict[str, Any]:
-        """The whole model as one JSON document: ``to_dict(include_parameters=True)``, the sha256
-        ``checksum`` of its parameters (:func:`parameter_checksum`) and ``run`` = ``metadata``."""
+        """The whole model as one JSON document: ``to_dict(include_parameters=True)``, ``run`` =
+        ``metadata`` and the sha256 ``checksum`` of everything else (:func:`document_checksum`)."""
         d = self.to_dict(include_parameters=True)
-        d["checksum"] = parameter_checksum(d["parameters"])
         if metadata is not None:
             d["run"] = dict(metadata)
+        d["checksum"] = document_checksum(d)
         return d
 
     def save(self, path: str | Path, *, metadata: Mapping[str, Any] | None = None) -> tuple[Path]:
@@ -351,7 +358,7 @@ class RBFFitted:
             raise FileNotFoundError(f"RBF model file {pj} does not exist")
         d = read_json(pj)
         state = None
-        if isinstance(d, Mapping) and "parameters" not in d:
+        if isinstance(d, Mapping) and "parameters" not in d and "checksum" not in d:
             pt = pj.with_suffix(".pt")
             if not pt.is_file():
                 raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
@@ -380,8 +387,8 @@ class RBFFitted:
             if "parameters" not in d:
                 raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
             state = d["parameters"]
-            if "checksum" in d and parameter_checksum(state) != d["checksum"]:
-                raise ValueError(f"{MODEL_KIND} parameters do not match their checksum (corrupted file)")
+        if "checksum" in d and document_checksum(d) != d["checksum"]:
+            raise ValueError(f"{MODEL_KIND} document does not match its checksum (corrupted or edited)")
         if not isinstance(state, Mapping):
             raise ValueError(f"{MODEL_KIND} parameters must be a mapping, got {type(state).__name__}")
         try:
