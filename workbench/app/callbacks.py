@@ -44,6 +44,8 @@ def supersede(root: Path) -> Path | None:
 
 #: the sweep this process started and has not aggregated: {"dir", "recording"}
 _PENDING: dict[str, Any] = {}
+#: the directory of the last sweep this process started (its exit code is read from the jobs' summaries)
+LAST_SWEEP: list[str] = []
 
 
 def _aggregate(root: str, recording: bool) -> None:
@@ -74,6 +76,7 @@ class SweepCallback(Callback):
         moved = supersede(Path(config.hydra.sweep.dir))
         if moved is not None:
             log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
+        LAST_SWEEP[:] = [str(config.hydra.sweep.dir)]
         if self.aggregate:
             _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config))
 

@@ -12,7 +12,7 @@ import logging
 import os
 import sys
 from pathlib import Path
-from typing import Any
+from typing import Any, Mapping
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -27,6 +27,7 @@ from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError, Report, config_hash, environment
 from workbench.experiment import run as run_experiment
 from workbench.experiment.summary import make_summary
+from workbench.experiment.sweep import collect
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
@@ -70,8 +71,31 @@ _exit = {"code": 0}  # hydra.main discards the task's return value: keep the wor
 def failure_summary(cfg: Any, exc: BaseException) -> dict[str, Any]:
     """A ``summary.json`` for a job that raised before producing a report (a sweep's failure row)."""
     config = plain(cfg) if cfg is not None else {}
-    return make_summary(config, None, {}, f"{config_hash(config)}-s{config.get('seed', 0)}", environment(),
-                        f"{type(exc).__name__}: {exc}")
+    summary = make_summary(config, None, {}, f"{config_hash(config)}-s{config.get('seed', 0)}", environment(),
+                           f"{type(exc).__name__}: {exc}")
+    summary["exception"] = type(exc).__name__  # an error of the code or the system, not of the configuration
+    return summary
+
+
+def exit_code(summary: Mapping[str, Any] | None) -> int:
+    """The exit code a run's summary stands for: 0 ok, 2 configuration error, 130 interrupted, 1 other
+    failure (a pipeline, an exception; no summary at all)."""
+    if not summary:
+        return 1
+    if summary.get("status") == "ok":
+        return 0
+    if summary.get("status") == "interrupted":
+        return 130
+    return 2 if summary.get("error") and not summary.get("exception") else 1
+
+
+def sweep_exit_code(root: str | os.PathLike[str]) -> int:
+    """The worst :func:`exit_code` over a sweep's jobs (jobs run in other processes under joblib & co.)."""
+    try:
+        rows = collect(root).rows
+    except ValueError:
+        return 1
+    return max((exit_code(r.summary) for r in rows), default=1)
 
 
 def _error(message: str) -> None:
@@ -148,6 +172,8 @@ def _hydra_main(config_name: str, task: Any) -> None:
         if not full:
             os.environ.pop("HYDRA_FULL_ERROR", None)
         callbacks.finish_unfinished_sweep()
+        if callbacks.LAST_SWEEP and _exit["code"] != 130:
+            _exit["code"] = max(_exit["code"], sweep_exit_code(callbacks.LAST_SWEEP[0]))
 
 
 def compare_main() -> None:

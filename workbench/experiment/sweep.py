@@ -63,7 +63,7 @@ class SweepTable:
                 entry = pipes.get(p)
                 status = row.status if entry is None else entry.get("status", "failed")
                 error = row.error if entry is None else entry.get("error")
-                for s in self.sets:
+                for s in self.sets or ("",):  # no set evaluated by any job: one record per job and pipeline
                     v = ((entry or {}).get("validation") or {}).get(s) or {}
                     rec = {**base, "pipeline": p, "set": s, "status": status, "error": error,
                            "diverged": v.get("diverged"), "n_parameters": (entry or {}).get("n_parameters")}
@@ -101,10 +101,10 @@ def collect(root: str | Path) -> SweepTable:
     if not root.is_dir():
         raise ValueError(f"multirun directory {str(root)!r} does not exist")
     jobs = _job_dirs(root)
-    if not jobs:
+    expected = _expected_jobs(root)
+    if not jobs and not expected:
         raise ValueError(f"{str(root)!r} holds no job directories (0/, 1/, ...): is it a multirun directory?")
     rows, messages = [], []
-    expected = _expected_jobs(root)
     for job in jobs:
         ov = _read_overrides(job)
         path = job / SUMMARY
@@ -134,9 +134,12 @@ def collect(root: str | Path) -> SweepTable:
     pipes: list[str] = []
     sets: list[str] = []
     for r in rows:
-        for p, entry in ((r.summary or {}).get("pipelines") or {}).items():
+        # a job that failed before its pipelines ran still names them in its recorded config
+        configured = ((r.summary or {}).get("config") or {}).get("pipelines") or []
+        for p in [*((r.summary or {}).get("pipelines") or {}), *(c for c in configured if isinstance(c, str))]:
             if p not in pipes:
                 pipes.append(p)
+        for p, entry in ((r.summary or {}).get("pipelines") or {}).items():
             for s in (entry.get("validation") or {}):
                 if s not in sets:
                     sets.append(s)
