@@ -97,6 +97,9 @@ def clean_leftovers(out: Path, tracking: TrackingOptions | None = None) -> list[
         with contextlib.suppress(FileNotFoundError):
             shutil.rmtree(p) if p.is_dir() else p.unlink()
             removed.append(p)
+    models = Path(out) / MODELS
+    if any(p.parent == models for p in removed) and models.is_dir() and not any(models.iterdir()):
+        models.rmdir()  # it held only a killed run's temporary file
     if removed:
         log.warning("removed %d temporary file(s) of an interrupted run in %s", len(removed), out)
     return removed
