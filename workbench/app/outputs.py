@@ -79,7 +79,7 @@ def leftovers(out: Path, tracking: TrackingOptions | None = None) -> list[Path]:
             found.append(p)
         elif p.is_dir() and (p.name.startswith(_STAGING) or p.name.startswith(_OLD)):
             found.append(p)
-        elif p.is_dir() and re.match(rf"^tmp[A-Za-z0-9_]{{8}}$", p.name):
+        elif p.is_dir() and re.match(rf"^tmp{_MKSTEMP}$", p.name):
             inner = list(p.iterdir())
             if all(q.is_file() and q.suffix in (".json", ".pt") for q in inner):
                 found.append(p)

@@ -130,7 +130,8 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
     return json_safe({
         "schema": SUMMARY_SCHEMA, "run_id": run_id,
         "status": "interrupted" if interrupted else ("failed" if (failed or error) else "ok"),
-        "error": error, "failed_pipelines": failed, "interrupted": interrupted, "seed": cfg.get("seed"), "config": cfg, "data": data,
+        "error": error, "failed_pipelines": failed, "interrupted": interrupted, "seed": cfg.get("seed"),
+        "config": cfg, "data": data,
         "pipelines": pipelines, "environment": dict(env),
     })
 

@@ -10,7 +10,8 @@ from typing import Any
 from workbench.data import Dataset
 from workbench.narx.steps import SelectionSteps
 from workbench.pipelines.polynomial import (
-    MAX_CANDIDATE_BYTES, PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, select, validate_common,
+    MAX_CANDIDATE_BYTES, PolynomialFitted, PolynomialPipelineParams, full_pool, multi_valued_channels, select,
+    validate_common,
 )
 
 

@@ -50,7 +50,8 @@ def _plain(v: Any) -> Any:
 def _array(value: Any, name: str) -> np.ndarray:
     """A finite float64 array from a document or state-dict entry; ValueError naming ``name``."""
     try:
-        a = value.detach().cpu().numpy().astype(float) if isinstance(value, torch.Tensor) else np.asarray(value, dtype=float)
+        a = (value.detach().cpu().numpy().astype(float) if isinstance(value, torch.Tensor)
+             else np.asarray(value, dtype=float))
     except (TypeError, ValueError):
         raise ValueError(f"{name} is not an array of numbers") from None
     if not np.all(np.isfinite(a)):
