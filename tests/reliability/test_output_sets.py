@@ -227,6 +227,7 @@ def test_blocked_output_location_is_found_before_the_first_fit(compose_cfg, tmp_
         run(compose_cfg(FAST + extra), output_dir=out)
 
 
+@pytest.mark.slow
 def test_cli_blocked_output_is_one_line_and_exit_2(tmp_path):
     (tmp_path / "file").write_text("x")
     p = subprocess.run([sys.executable, "experiments/compare.py", *FAST, f"output_dir={tmp_path / 'file' / 'run'}",

@@ -53,6 +53,7 @@ def test_a_job_that_raises_is_a_failure_row(tmp_path, launcher):
     assert "job 1" in md and "ZeroDivisionError" in md
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("launcher", LAUNCHERS)
 def test_config_mistakes_in_jobs_are_failure_rows(tmp_path, launcher):
     """An unknown key added with + (both jobs) and a bad value (one job)."""

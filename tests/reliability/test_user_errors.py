@@ -144,13 +144,14 @@ def _cli(*args, **kw):
                             stderr=subprocess.PIPE, text=True, **kw)
 
 
+_SLOW = pytest.mark.slow  # each case starts a Python process (seconds); the in-process tests cover the rest
 CLI_MISTAKES = [
     (["+data.unknown=1"], "error: data: unknown key(s) data.unknown; allowed: params"),
-    (["analysis.grid_points=0"], "error: analysis.grid_points must be an integer >= 2, got 0"),
-    (["data.nope=1"], "Could not override 'data.nope'"),
-    (["hydra.run.dir={blocked}"], "error: cannot write Hydra's run directory or log"),
+    pytest.param(["analysis.grid_points=0"], "error: analysis.grid_points must be an integer >= 2, got 0", marks=_SLOW),
+    pytest.param(["data.nope=1"], "Could not override 'data.nope'", marks=_SLOW),
     (["hydra.run.dir={logdir}"], "error: cannot write Hydra's run directory or log: [Errno 21] Is a directory"),
-    (["output_dir={used}"], "is not empty"),
+    pytest.param(["hydra.run.dir={blocked}"], "error: cannot write Hydra's run directory or log", marks=_SLOW),
+    pytest.param(["output_dir={used}"], "is not empty", marks=_SLOW),
 ]
 
 

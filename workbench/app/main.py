@@ -10,7 +10,9 @@ import argparse
 import json
 import logging
 import os
+import secrets
 import sys
+import time
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -43,6 +45,11 @@ def hydra_output_dir() -> str | None:
         return None
 
 
+def default_output_dir() -> Path:
+    """``outputs/DATE/TIME-<random>``: a directory of its own for a run outside Hydra (like ``hydra.run.dir``)."""
+    return Path("outputs") / time.strftime("%Y-%m-%d") / f"{time.strftime('%H-%M-%S')}-{secrets.token_hex(3)}"
+
+
 def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     """Run the comparison described by ``cfg`` (the composed ``conf/compare.yaml``) and write its outputs.
 
@@ -52,7 +59,7 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     again once the finished pipelines are written (``summary["interrupted"]``).
     """
     spec = to_run_spec(cfg)
-    out = Path(output_dir or spec.config.get("output_dir") or hydra_output_dir() or "outputs/run")
+    out = Path(output_dir or spec.config.get("output_dir") or hydra_output_dir() or default_output_dir())
     try:
         tracking = tracking_options(cfg)
     except ConfigError:  # already in spec.error: the run records it without computing
@@ -113,7 +120,7 @@ def _compare(cfg: DictConfig) -> None:
         _exit["code"] = max(_exit["code"], 2)
         return
     except Exception as exc:  # noqa: BLE001 - recorded as this job's failure; the sweep goes on
-        out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or "outputs/run")
+        out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
         log.error("run failed: %s: %s", type(exc).__name__, exc, exc_info=True)
         try:
             out.mkdir(parents=True, exist_ok=True)
@@ -193,7 +200,8 @@ def _bounding_structure(cfg: DictConfig) -> None:
 def bounding_structure_main() -> None:
     """``python experiments/bounding_structure.py``: the paper's examples and its model (19)."""
     register()
-    hydra.main(config_path=CONF, config_name="bounding_structure", version_base="1.3")(_bounding_structure)()
+    _hydra_main("bounding_structure", _bounding_structure)
+    sys.exit(_exit["code"])
 
 
 def aggregate_main(argv: list[str] | None = None) -> int:
