@@ -13,6 +13,7 @@ import os
 import secrets
 import sys
 import time
+import traceback
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -81,6 +82,7 @@ def failure_summary(cfg: Any, exc: BaseException) -> dict[str, Any]:
     summary = make_summary(config, None, {}, f"{config_hash(config)}-s{config.get('seed', 0)}", environment(),
                            f"{type(exc).__name__}: {exc}")
     summary["exception"] = type(exc).__name__  # an error of the code or the system, not of the configuration
+    summary["traceback"] = "".join(traceback.format_exception(exc))  # for the developer; not printed
     return summary
 
 
@@ -121,7 +123,7 @@ def _compare(cfg: DictConfig) -> None:
         return
     except Exception as exc:  # noqa: BLE001 - recorded as this job's failure; the sweep goes on
         out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
-        log.error("run failed: %s: %s", type(exc).__name__, exc, exc_info=True)
+        log.error("run failed: %s: %s", type(exc).__name__, exc)
         try:
             out.mkdir(parents=True, exist_ok=True)
             atomic_write(out / "summary.json", json.dumps(failure_summary(cfg, exc), indent=2))
