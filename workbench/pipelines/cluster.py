@@ -24,7 +24,8 @@ from workbench.narx.steps import SelectionSteps
 from workbench.narx.clusters import (cluster_evolution, clusters_of, lagged_terms, plus_minus_one_signals,
                                      reduce_clusters, unit_delayed_terms)
 from workbench.pipelines.polynomial import (
-    PolynomialFitted, PolynomialPipelineParams, aliases, full_pool, multi_valued_channels, narx_signals,
+    MAX_CANDIDATE_BYTES, PolynomialFitted, PolynomialPipelineParams, aliases, full_pool, multi_valued_channels,
+    narx_signals,
     select, validate_common,
 )
 
@@ -49,7 +50,8 @@ class ClusterPipeline(PolynomialPipelineParams):
                  criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
                  els_max_iter: int = 20, els_tol: float = 1e-6, lags: str = "unit", refine: str = "none",
-                 refine_max_nfev: int = 100, refine_ridge: float = 0.0, refine_stress: float = 1.5) -> None:
+                 refine_max_nfev: int = 100, refine_ridge: float = 0.0, refine_stress: float = 1.5,
+                 max_candidate_bytes: float = MAX_CANDIDATE_BYTES) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
@@ -60,7 +62,7 @@ class ClusterPipeline(PolynomialPipelineParams):
                 raise ValueError(f"{self.name}: {key} must be in [0, 1), got {v!r}")
         if self.lags not in LAGS:
             raise ValueError(f"{self.name}: unknown lags {self.lags!r}; allowed: {list(LAGS)}")
-        pool = full_pool(train, self.ylag, self.xlag, self.degree)
+        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
         ordering = select(pool, self.n_order, self.criterion, self.rule)
         signals = narx_signals(train)
         multi = {aliases(train)[c] for c in multi_valued_channels(train)}
