@@ -7,7 +7,7 @@ the pipeline protocol (docs/design.md, contracts).
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import Any, Sequence
 
 import numpy as np
 
@@ -17,6 +17,7 @@ from workbench.data import Dataset
 from workbench.rbf.device import deterministic, resolve_device, torch_threads
 from workbench.rbf.fitted import MODEL_KIND, MODEL_VERSION, RBFFitted
 from workbench.rbf.kmeans import kmeans
+from workbench.rbf.network import input_lags
 from workbench.rbf.training import TrainingSettings
 from workbench.rbf.training import train as train_rbf
 
@@ -30,14 +31,28 @@ class RBFPipeline:
     ``_target_: workbench.pipelines.rbf.RBFPipeline``); ``fit`` validates them.
 
     Args:
-        ylag, xlag: output / input lags (regressors y(k-1..k-ylag), u_j(k-1..k-xlag)).
-        n_centers: Gaussian units C. epochs: max teacher-forced epochs (Adam, lr ``lr``,
-            minibatches of ``batch_size`` rows). width_init: initial widths in standardised units.
+        ylag, xlag: output / input lags (regressors y(k-1..k-ylag), u_j(k-1..k-xlag_j)); ``xlag`` is
+            one int for every input or a list with one int per input (in the dataset's input order).
+        n_centers: Gaussian units C. epochs: max teacher-forced epochs (Adam, lr ``lr``). An epoch
+            uses every training row once, in minibatches of ``batch_size`` rows, or of
+            ceil(n_train / ``max_batches``) rows where that is larger (None: no cap), so that an
+            epoch costs a bounded number of optimiser steps on long records.
+            width_init: initial widths in standardised units.
         free_run_epochs: max free-run fine-tuning epochs (0: none), over windows of
-            ``window`` samples tiling the training part (random offset per epoch),
-            back-propagating through ``tbptt`` steps at a time; lr ``free_run_lr`` (None: ``lr``/3).
+            ``window`` samples tiling the training part (random offset per epoch; at most
+            ``windows_per_epoch`` of them, drawn at random, None: all), back-propagating
+            through ``tbptt`` steps at a time; lr ``free_run_lr`` (None: ``lr``/3).
         validation_fraction: held-out tail of the record for early stopping (one-step
-            MSE in phase 1, free-run MSE in phase 2), with ``patience`` epochs.
+            MSE in phase 1, free-run MSE in phase 2), with ``patience`` epochs. The held-out free
+            run runs in segments of ``heldout_window`` samples (None: one), each started from the
+            measured outputs before it, batched.
+        kmeans_points: k-means for the initial centres on at most this many training rows (a seeded
+            random subsample; None: all).
+        time_budget_s: wall-clock budget of ``fit`` in seconds (None: none). When it is reached,
+            training stops at the end of the current epoch and returns the best parameters so far,
+            ``training_.success`` True, ``stopped_early`` True and the message saying so. The default
+            (600 s) leaves a third of the experiment's default ``pipeline_timeout_s`` (900 s) for
+            the evaluation.
         ridge: ridge of the initial least-squares output layer.
         seed: all randomness (k-means++, shuffling, offsets). device: ``cpu``, ``cuda``, ``auto``.
         log_every: INFO line on ``workbench.rbf`` every this many epochs (0: none).
@@ -49,11 +64,14 @@ class RBFPipeline:
             synchronisation cost; ``None`` keeps torch's setting.
     """
 
-    def __init__(self, name: str = "rbf", ylag: int = 1, xlag: int = 1, n_centers: int = 40, epochs: int = 600,
-                 lr: float = 0.003, batch_size: int = 64, width_init: float = 2.0, free_run_epochs: int = 200,
-                 window: int = 150, tbptt: int = 50, validation_fraction: float = 0.2, patience: int = 80,
-                 seed: int = 0, device: str = "cpu", log_every: int = 25, free_run_lr: float | None = 0.001,
-                 ridge: float = 1e-6, linear: bool = True, num_threads: int | None = 1) -> None:
+    def __init__(self, name: str = "rbf", ylag: int = 1, xlag: int | Sequence[int] = 1, n_centers: int = 40,
+                 epochs: int = 600, lr: float = 0.003, batch_size: int = 64, width_init: float = 2.0,
+                 free_run_epochs: int = 200, window: int = 150, tbptt: int = 50, validation_fraction: float = 0.2,
+                 patience: int = 80, seed: int = 0, device: str = "cpu", log_every: int = 25,
+                 free_run_lr: float | None = 0.001, ridge: float = 1e-6, linear: bool = True,
+                 num_threads: int | None = 1, max_batches: int | None = 64, windows_per_epoch: int | None = 64,
+                 heldout_window: int | None = 1000, kmeans_points: int | None = 10_000,
+                 time_budget_s: float | None = 600.0) -> None:
         self.name = name
         self.ylag = ylag
         self.xlag = xlag
@@ -74,6 +92,11 @@ class RBFPipeline:
         self.ridge = ridge
         self.linear = linear
         self.num_threads = num_threads
+        self.max_batches = max_batches
+        self.windows_per_epoch = windows_per_epoch
+        self.heldout_window = heldout_window
+        self.kmeans_points = kmeans_points
+        self.time_budget_s = time_budget_s
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:  # noqa: ARG002 - no nested estimators
         """Constructor parameters (scikit-learn convention)."""
@@ -86,7 +109,7 @@ class RBFPipeline:
     def _validated(self) -> dict[str, Any]:
         p: dict[str, Any] = {}
         p["ylag"] = integer(self.ylag, "ylag", 1)
-        p["xlag"] = integer(self.xlag, "xlag", 1)
+        p["xlag"] = self.xlag  # checked in fit, against the number of inputs
         p["n_centers"] = integer(self.n_centers, "n_centers", 1)
         p["epochs"] = integer(self.epochs, "epochs", 1)
         p["free_run_epochs"] = integer(self.free_run_epochs, "free_run_epochs", 0)
@@ -110,6 +133,12 @@ class RBFPipeline:
             raise ValueError(f"linear must be True or False, got {self.linear!r}")
         p["linear"] = bool(self.linear)
         p["num_threads"] = None if self.num_threads is None else integer(self.num_threads, "num_threads", 1)
+        for key in ("max_batches", "windows_per_epoch", "heldout_window", "kmeans_points"):
+            v = getattr(self, key)
+            p[key] = None if v is None else integer(v, key, 1)
+        if p["kmeans_points"] is not None and p["kmeans_points"] < p["n_centers"]:
+            raise ValueError(f"kmeans_points={p['kmeans_points']} must be at least n_centers={p['n_centers']}")
+        p["time_budget_s"] = None if self.time_budget_s is None else number(self.time_budget_s, "time_budget_s")
         p["device"] = resolve_device(self.device)
         return p
 
@@ -126,6 +155,8 @@ class RBFPipeline:
             raise ValueError(f"train must be a workbench.data.Dataset, got {type(train).__name__}")
         for col, arr in list(train.inputs.items()) + [(train.output_name, train.output)]:
             check_finite(arr, f"training dataset {train.name!r}: column {col!r}")
+        lags = input_lags(p["xlag"], len(train.input_names))  # ValueError naming xlag
+        p["xlag"] = int(p["xlag"]) if isinstance(p["xlag"], (int, np.integer)) else lags
         t0 = time.perf_counter()
         threads = p.pop("num_threads")
         settings = TrainingSettings(**p)
@@ -133,4 +164,5 @@ class RBFPipeline:
         U = train.input_matrix if train.input_names else np.empty((len(train), 0))
         with torch_threads(threads), deterministic(settings.seed):
             return train_rbf(y, U, input_names=train.input_names, output_name=train.output_name, s=settings,
-                             hyper={**self.get_params(), "device": str(settings.device)}, name=self.name, t0=t0)
+                             hyper={**self.get_params(), "device": str(settings.device),
+                                    "xlag": p["xlag"] if isinstance(p["xlag"], int) else list(p["xlag"])}, name=self.name, t0=t0)

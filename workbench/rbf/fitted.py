@@ -2,7 +2,7 @@
 
 One-step map (Du, Lam & Zhang 2006 used RBF networks for this MR damper)::
 
-    x(k)  = [y(k-1..k-ylag), u_1(k-1..k-xlag), ..., u_m(k-1..k-xlag)]      (D,)
+    x(k)  = [y(k-1..k-ylag), u_1(k-1..k-xlag_1), ..., u_m(k-1..k-xlag_m)]  (D,)
     z     = (x - x_mean) / x_std                                          standardised
     φ_i   = exp(-Σ_d ((z_d - c_id) / w_id)²),  i = 1..C                   Gaussian units
     ŷ(k)  = y_mean + y_std · (Σ_i a_i φ_i + lᵀz + b)                     linear layer, skip connection, bias
@@ -26,7 +26,7 @@ from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
 from workbench.narx.model import as_input_matrix
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
-from workbench.rbf.network import DTYPE, RBFNet, lagged_regressors
+from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
 
 MODEL_KIND = "RBFNARX"
 MODEL_VERSION = 1
@@ -36,11 +36,12 @@ BRACKET_MARGIN = 0.5
 class RBFFitted:
     """A fitted RBF-NARX model honouring the ``Fitted`` protocol (docs/design.md, contracts).
 
-    Regressor layout (D = ylag + n_inputs·xlag): y(k-1..k-ylag) then each input
-    channel at lags 1..xlag, in ``input_names`` order. ``max_lag = max(ylag, xlag)``.
+    Regressor layout (D = ylag + Σ_j xlag_j): y(k-1..k-ylag) then each input channel j at lags
+    1..xlag_j, in ``input_names`` order; ``xlag`` is one int for every input or one per input.
+    ``max_lag = max(ylag, max_j xlag_j)``.
     """
 
-    def __init__(self, *, input_names: Sequence[str], output_name: str, ylag: int, xlag: int,
+    def __init__(self, *, input_names: Sequence[str], output_name: str, ylag: int, xlag: int | Sequence[int],
                  net: RBFNet, x_mean: np.ndarray, x_std: np.ndarray, y_mean: float, y_std: float,
                  y_range: tuple[float, float], hyper: Mapping[str, Any] | None = None,
                  device: str | torch.device = "cpu", name: str = "rbf",
@@ -49,8 +50,10 @@ class RBFFitted:
         self.name = str(name)
         self.input_names: tuple[str, ...] = tuple(input_names)
         self.output_name = str(output_name)
-        self.ylag, self.xlag = int(ylag), int(xlag)
-        self.max_lag: int = max(self.ylag, self.xlag)
+        self.ylag = int(ylag)
+        self.xlags: tuple[int, ...] = input_lags(xlag, len(self.input_names))
+        self.xlag: int | list[int] = int(xlag) if isinstance(xlag, (int, np.integer)) else list(self.xlags)
+        self.max_lag: int = max((self.ylag, *self.xlags))
         self.device = torch.device(device) if not isinstance(device, torch.device) else device
         self.net = net.to(self.device)
         self.x_mean = np.asarray(x_mean, dtype=float).copy()
@@ -83,8 +86,8 @@ class RBFFitted:
 
     def regressor_names(self) -> list[str]:
         names = [f"{self.output_name}(k-{i})" for i in range(1, self.ylag + 1)]
-        for u in self.input_names:
-            names += [f"{u}(k-{i})" for i in range(1, self.xlag + 1)]
+        for u, xl in zip(self.input_names, self.xlags):
+            names += [f"{u}(k-{i})" for i in range(1, xl + 1)]
         return names
 
     # -- evaluation ----------------------------------------------------------
@@ -113,7 +116,7 @@ class RBFFitted:
         U = self._inputs_of(ds)
         y = np.asarray(ds.output, dtype=float)
         out = y.copy()
-        out[self.max_lag:] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlag))
+        out[self.max_lag:] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlags))
         return out
 
     def _input_part(self, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -125,7 +128,7 @@ class RBFFitted:
         li = torch.zeros(B, N, dtype=DTYPE, device=U.device)
         if m == 0:
             return d2, li
-        cols = [U[:, L - i:N - i, j] for j in range(m) for i in range(1, self.xlag + 1)]
+        cols = [U[:, L - i:N - i, j] for j, xl in enumerate(self.xlags) for i in range(1, xl + 1)]
         Xu = torch.stack(cols, dim=-1)  # (B, N-L, m*xlag)
         zu = (Xu - self._xm[self.ylag:]) / self._xs[self.ylag:]
         d2[:, L:] = self.net.sqdist(zu, slice(self.ylag, None))
@@ -138,23 +141,33 @@ class RBFFitted:
         ``part`` = (squared input distances (B, N, C), linear input part (B, N)) from
         ``_input_part``; ``ystd0`` (B, ylag) standardised y(start-1..start-ylag)
         (most recent first). Returns standardised ŷ (B, stop-start). Differentiable.
+
+        The output-lag part of the squared distances is the quadratic form of
+        :meth:`RBFNet.quadratic_form` (two (B, ylag) @ (ylag, C) products per step); everything that does
+        not depend on the fed-back output is computed for all steps at once before the loop.
         """
         d2u, liu = part
         ny = self.ylag
+        if stop <= start:
+            return ystd0.new_zeros(ystd0.shape[0], 0)
         # standardisation of the y regressor columns, in standardised-output units
         a = (self.y_std / self._xs[:ny])
         b = (self.y_mean - self._xm[:ny]) / self._xs[:ny]
-        c = self.net.centers[:, :ny]
-        iw = torch.exp(-self.net.log_width[:, :ny])
+        A, Bq, c0 = self.net.quadratic_form(slice(0, ny))
+        base = d2u[:, start:stop] + c0  # (B, n, C)
+        off = liu[:, start:stop] + self.net.bias  # (B, n)
+        w = self.net.weight
+        ly = None if self.net.linear is None else self.net.linear[:ny]
         hist = ystd0
         outs = []
-        for k in range(start, stop):
+        for j in range(stop - start):
             zy = hist * a + b  # (B, ny)
-            dy = (((zy.unsqueeze(-2) - c) * iw) ** 2).sum(-1)  # (B, C)
-            v = self.net.head(d2u[:, k] + dy) + liu[:, k] + self.net.lin(zy, slice(0, ny))
+            v = torch.exp(-(base[:, j] + (zy * zy) @ A + zy @ Bq)) @ w + off[:, j]
+            if ly is not None:
+                v = v + zy @ ly
             outs.append(v)
             hist = torch.cat([v.unsqueeze(-1), hist[:, :-1]], dim=1) if ny > 1 else v.unsqueeze(-1)
-        return torch.stack(outs, dim=1) if outs else ystd0.new_zeros(ystd0.shape[0], 0)
+        return torch.stack(outs, dim=1)
 
     def simulate_batch(self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Free run of B trajectories in torch: ``u`` (B, N, n_in), ``y0`` (B, max_lag) = y(0..L-1).
@@ -212,7 +225,7 @@ class RBFFitted:
         return self._static(np.asarray(y_bar, dtype=float).reshape(-1), u)
 
     def _static(self, yb: np.ndarray, u: np.ndarray) -> np.ndarray:
-        X = np.column_stack([np.repeat(yb[:, None], self.ylag, axis=1), np.tile(np.repeat(u, self.xlag), (yb.shape[0], 1))])
+        X = np.column_stack([np.repeat(yb[:, None], self.ylag, axis=1), np.tile(np.repeat(u, self.xlags), (yb.shape[0], 1))])
         return self.one_step(X)
 
     def lag_gradient(self, y_bar: float, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -220,7 +233,7 @@ class RBFFitted:
         return self._grad(float(y_bar), self._u_vector(u_bar))
 
     def _grad(self, yb: float, u: np.ndarray) -> np.ndarray:
-        x = np.concatenate([np.full(self.ylag, yb), np.repeat(u, self.xlag)])
+        x = np.concatenate([np.full(self.ylag, yb), np.repeat(u, self.xlags)])
         xt = self._t(x).requires_grad_(True)
         out = self.y_mean + self.y_std * self.net((xt - self._xm) / self._xs)
         (g,) = torch.autograd.grad(out, xt)

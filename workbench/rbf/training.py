@@ -1,15 +1,21 @@
-"""Training of the RBF-NARX network (docs/design.md, "RBF baseline").
+"""Training of the RBF-NARX network (docs/design.md, "Decisions on the numerics").
 
 1. standardise the regressors and the target on the training part of the record (a held-out tail of
    ``validation_fraction`` is kept for early stopping);
-2. initialise: k-means centres, constant widths, ridge least-squares output layer;
-3. phase 1: Adam on the teacher-forced one-step MSE (minibatches);
-4. phase 2 (optional): Adam on the free-run (simulation) MSE over windows of the record with truncated
-   back-propagation through time.
+2. initialise: k-means centres (on at most ``kmeans_points`` rows), constant widths, ridge least-squares
+   output layer;
+3. phase 1: Adam on the teacher-forced one-step MSE; an epoch is one pass over every training row in at
+   most ``max_batches`` minibatches (the batch grows beyond ``batch_size`` on long records);
+4. phase 2 (optional): Adam on the free-run (simulation) MSE with truncated back-propagation through time
+   over at most ``windows_per_epoch`` random windows per epoch (of the windows tiling the training part);
+   the held-out free run is scored in batched segments of ``heldout_window`` samples, each started from
+   the measured outputs before it.
 
 Both phases share one early-stopping rule (:class:`EarlyStopping`: keep the best parameters, stop after
-``patience`` epochs without improvement) and one divergence rule (:func:`diverged`); a diverging loss
-stops training with the best parameters kept and ``success=False`` in the report.
+``patience`` epochs without improvement), one divergence rule (:func:`diverged`) and one clock
+(:class:`Clock`: elapsed time, ETA, the ``time_budget_s``). A diverging loss stops training with the best
+parameters kept and ``success=False``; the time budget stops training with the best parameters kept,
+``success=True`` and ``stopped_early=True``, the message saying so.
 """
 from __future__ import annotations
 
@@ -25,13 +31,14 @@ import torch
 
 from workbench.core.results import TrainingReport
 from workbench.rbf.fitted import RBFFitted
-from workbench.rbf.kmeans import kmeans
-from workbench.rbf.network import DTYPE, RBFNet, lagged_regressors
+from workbench.rbf.kmeans import kmeans, sq_distances
+from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
 
 logger = logging.getLogger("workbench.rbf")
 
 #: standardised MSE above which a training loss counts as diverged
 DIVERGENCE_LOSS = 1e6
+PHASES = ("one-step", "free-run")
 
 
 @dataclass(frozen=True)
@@ -39,7 +46,7 @@ class TrainingSettings:
     """Validated hyper-parameters of one fit (see ``workbench.pipelines.rbf.RBFPipeline`` for their meaning)."""
 
     ylag: int
-    xlag: int
+    xlag: int | tuple[int, ...]
     n_centers: int
     epochs: int
     free_run_epochs: int
@@ -56,6 +63,11 @@ class TrainingSettings:
     validation_fraction: float
     linear: bool
     device: torch.device
+    max_batches: int | None = None
+    windows_per_epoch: int | None = None
+    heldout_window: int | None = None
+    kmeans_points: int | None = None
+    time_budget_s: float | None = None
 
 
 def mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -66,6 +78,37 @@ def mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 def diverged(loss: float) -> bool:
     """A training loss that is non-finite or above :data:`DIVERGENCE_LOSS`."""
     return not math.isfinite(loss) or loss > DIVERGENCE_LOSS
+
+
+class Clock:
+    """Wall time of one fit since ``t0`` (``time.perf_counter``), the ETA of a phase, and the time budget."""
+
+    def __init__(self, t0: float, budget_s: float | None) -> None:
+        self.t0, self.budget_s = t0, budget_s
+        self.phase_t0, self.phase_epochs = t0, 0
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def start_phase(self) -> None:
+        self.phase_t0, self.phase_epochs = time.perf_counter(), 0
+
+    def tick(self) -> None:
+        """One epoch of the current phase done."""
+        self.phase_epochs += 1
+
+    def eta(self, max_epochs: int) -> float:
+        """Seconds until the current phase has run ``max_epochs`` epochs at its mean epoch time so far,
+        capped by the time budget (early stopping may end it sooner)."""
+        done = self.phase_epochs
+        per = (time.perf_counter() - self.phase_t0) / done if done else math.nan
+        eta = max(max_epochs - done, 0) * per
+        if self.budget_s is not None:
+            eta = min(eta, max(self.budget_s - self.elapsed(), 0.0))
+        return eta
+
+    def exhausted(self) -> bool:
+        return self.budget_s is not None and self.elapsed() >= self.budget_s
 
 
 class History:
@@ -79,13 +122,16 @@ class History:
     def epoch(self) -> int:
         return len(self.rows["epoch"])
 
-    def record(self, phase: int, train: float, heldout: float) -> None:
+    def record(self, phase: int, train: float, heldout: float, clock: Clock, max_epochs: int) -> None:
+        """Append one epoch; every ``log_every`` epochs an INFO line with the losses, elapsed time and ETA."""
         e = self.epoch + 1
         for key, v in zip(self.rows, (e, phase, train, heldout)):
             self.rows[key].append(v)
+        clock.tick()
         if self.log_every and e % self.log_every == 0:
-            logger.info("rbf epoch %d (%s): train loss %.6g, held-out loss %.6g", e,
-                        "one-step" if phase == 0 else "free-run", train, heldout)
+            logger.info("rbf epoch %d (%s %d/%d): train loss %.6g, held-out loss %.6g, elapsed %.1f s, "
+                        "ETA %.1f s (phase, at most)", e, PHASES[phase], clock.phase_epochs, max_epochs, train,
+                        heldout, clock.elapsed(), clock.eta(max_epochs))
 
     def arrays(self) -> dict[str, np.ndarray]:
         r = self.rows
@@ -111,6 +157,7 @@ class EarlyStopping:
         """Start a new phase from the current parameters scored ``loss`` (best epoch kept)."""
         self.best = loss if math.isfinite(loss) else math.inf
         self.best_state = copy.deepcopy(self.net.state_dict())
+        self.since = 0
 
     def update(self, loss: float, epoch: int) -> bool:
         """Record the loss of ``epoch``; True once ``patience`` epochs brought no improvement."""
@@ -144,9 +191,13 @@ class Standardised:
     y_std: float
 
 
+def max_lag(s: TrainingSettings, n_inputs: int) -> int:
+    return max((s.ylag, *input_lags(s.xlag, n_inputs)))
+
+
 def standardise(y: np.ndarray, U: np.ndarray, s: TrainingSettings) -> Standardised:
     """Split off the held-out tail and standardise; ValueError when no training window remains."""
-    L, N = max(s.ylag, s.xlag), y.shape[0]
+    L, N = max_lag(s, U.shape[1]), y.shape[0]
     n_hold = int(round(s.validation_fraction * N))
     split = N - n_hold  # rows k < split train, k >= split held out
     if split - L < 1:
@@ -173,9 +224,9 @@ def _tensor(a: Any, device: torch.device) -> torch.Tensor:
 
 def initial_network(Z: np.ndarray, T: np.ndarray, s: TrainingSettings) -> RBFNet:
     """k-means++ centres on ``Z`` (n, D), widths ``width_init``, output layer by ridge least squares."""
-    C0 = kmeans(Z, s.n_centers, seed=s.seed)
+    C0 = kmeans(Z, s.n_centers, seed=s.seed, max_points=s.kmeans_points)
     lw0 = np.full_like(C0, math.log(s.width_init))
-    Phi = np.exp(-np.sum(((Z[:, None, :] - C0[None]) / s.width_init) ** 2, axis=2))
+    Phi = np.exp(-sq_distances(Z / s.width_init, C0 / s.width_init))
     C = s.n_centers
     A = np.column_stack([Phi] + ([Z] if s.linear else []) + [np.ones(Phi.shape[0])])
     reg = s.ridge * max(1.0, float(np.trace(A.T @ A)) / A.shape[1]) * np.eye(A.shape[1])
@@ -186,56 +237,120 @@ def initial_network(Z: np.ndarray, T: np.ndarray, s: TrainingSettings) -> RBFNet
                   _tensor(sol[C:-1], dev) if s.linear else None)
 
 
+def epoch_batches(n: int, batch_size: int, max_batches: int | None, gen: torch.Generator) -> list[torch.Tensor]:
+    """Row indices of one epoch: a random permutation of range(n) cut into minibatches of
+    max(batch_size, ceil(n / max_batches)) rows (the last one shorter), so every row is used once and an
+    epoch has at most ``max_batches`` batches (None: no cap)."""
+    bs = batch_size if max_batches is None else max(batch_size, -(-n // max_batches))
+    perm = torch.randperm(n, generator=gen)
+    return list(torch.split(perm, bs))
+
+
+def window_starts(split: int, lag: int, window: int, windows_per_epoch: int | None,
+                  gen: torch.Generator) -> tuple[torch.Tensor, int]:
+    """First predicted sample of each free-run training window and the window length W.
+
+    Windows of W = min(window, split - lag) samples tile k = lag..split-1 from a random offset; with more
+    than ``windows_per_epoch`` of them, that many are drawn at random without replacement (sorted)."""
+    W = min(window, split - lag)
+    off = int(torch.randint(0, W, (1,), generator=gen)) if split - lag > W else 0
+    starts = torch.arange(lag + off, split - W + 1, W)
+    if starts.numel() == 0:
+        starts = torch.tensor([lag])
+    if windows_per_epoch is not None and starts.numel() > windows_per_epoch:
+        pick = torch.randperm(starts.numel(), generator=gen)[:windows_per_epoch]
+        starts = starts[pick.sort().values]
+    return starts, W
+
+
+def heldout_segments(split: int, n: int, segment: int | None) -> tuple[torch.Tensor, int, int]:
+    """Segments covering the held-out samples k = split..n-1 once: (starts, length, first counted offset
+    of the last segment). Segments have equal length ceil(n_hold / ceil(n_hold / segment)); the last one
+    ends at n and overlaps the one before, its overlap (offsets < returned value) is not counted twice."""
+    n_hold = n - split
+    n_seg = 1 if segment is None else max(1, -(-n_hold // segment))
+    length = -(-n_hold // n_seg)
+    starts = [split + i * length for i in range(n_seg - 1)] + [n - length]
+    skip_last = (split + (n_seg - 1) * length) - (n - length)
+    return torch.tensor(starts), length, skip_last
+
+
+def _windows(t: torch.Tensor, starts: torch.Tensor, lag: int, length: int) -> torch.Tensor:
+    """Rows t[s - lag : s + length] for each start s: (B, lag + length, ...) from t (N, ...)."""
+    idx = starts[:, None] + torch.arange(-lag, length)[None]
+    return t[idx.to(t.device)]
+
+
 def _diverged_message(phase: str, epoch: int, best_epoch: int) -> str:
     return (f"{phase} training loss diverged (non-finite or > {DIVERGENCE_LOSS:g}) in epoch {epoch}; "
             f"kept the best parameters (epoch {best_epoch})")
 
 
 class Trainer:
-    """One fit: the network, its fitted-model wrapper, the data tensors, the history and the stopping rule."""
+    """One fit: the network, its fitted-model wrapper, the data tensors, the history, the stopping rule and
+    the clock. ``success`` false after a divergence; ``budget_hit`` true once the time budget stopped it."""
 
-    def __init__(self, fitted: RBFFitted, data: Standardised, y: np.ndarray, U: np.ndarray, s: TrainingSettings):
+    def __init__(self, fitted: RBFFitted, data: Standardised, y: np.ndarray, U: np.ndarray, s: TrainingSettings,
+                 clock: Clock | None = None):
         self.fitted, self.net, self.s = fitted, fitted.net, s
         self.data, self.y, self.U = data, y, U
+        self.L = fitted.max_lag
         self.gen = torch.Generator(device="cpu").manual_seed(s.seed)
         self.history = History(s.log_every)
         self.stopping = EarlyStopping(self.net, s.patience)
-        self.success, self.message, self.stopped_early = True, "", False
+        self.clock = clock or Clock(time.perf_counter(), s.time_budget_s)
+        self.success, self.message, self.stopped_early, self.budget_hit = True, "", False, False
 
     def _fail(self, phase: str) -> None:
         self.success = False
         self.message = _diverged_message(phase, self.history.epoch + 1, self.stopping.best_epoch)
         logger.warning("rbf: %s", self.message)
 
+    def _out_of_time(self) -> bool:
+        if self.clock.exhausted():
+            self.budget_hit = self.stopped_early = True
+            logger.info("rbf: time budget of %.3g s reached after %.1f s (epoch %d); keeping the best parameters",
+                        self.s.time_budget_s, self.clock.elapsed(), self.history.epoch)
+        return self.budget_hit
+
     def one_step_phase(self) -> int:
-        """Teacher-forced one-step MSE; returns the number of epochs run."""
+        """Teacher-forced one-step MSE; returns the number of epochs run.
+
+        The train loss of an epoch is the mean of its minibatch losses (each taken before its update)."""
         s, d, dev = self.s, self.data, self.s.device
         Zt, Tt = _tensor(d.Z, dev), _tensor(d.T, dev)
         Ztr, Ttr, Zho, Tho = Zt[: d.n_train], Tt[: d.n_train], Zt[d.n_train:], Tt[d.n_train:]
         opt = torch.optim.Adam(self.net.parameters(), lr=s.lr)
         n_tr, epochs = Ztr.shape[0], 0
+        if d.n_hold:  # the initial (least-squares) network is a candidate too: epoch 0
+            with torch.no_grad():
+                self.stopping.restart(float(mse(self.net(Zho), Tho)))
+        self.clock.start_phase()
         for _ in range(s.epochs):
+            if self._out_of_time():
+                break
             epochs += 1
-            perm = torch.randperm(n_tr, generator=self.gen).to(dev)
-            bad = False
-            for start in range(0, n_tr, s.batch_size):
-                idx = perm[start:start + s.batch_size]
+            bad, tot = False, 0.0
+            for idx in epoch_batches(n_tr, s.batch_size, s.max_batches, self.gen):
+                idx = idx.to(dev)
                 opt.zero_grad(set_to_none=True)
                 loss = mse(self.net(Ztr[idx]), Ttr[idx])
-                if diverged(float(loss.detach())):
+                lv = float(loss.detach())
+                if diverged(lv):
                     bad = True
                     break
                 loss.backward()
                 opt.step()
+                tot += lv * idx.numel()
             if not bad:
+                tr_loss = tot / n_tr
                 with torch.no_grad():
-                    tr_loss = float(mse(self.net(Ztr), Ttr))
                     ho_loss = float(mse(self.net(Zho), Tho)) if d.n_hold else tr_loss
-                bad = diverged(tr_loss) or not math.isfinite(ho_loss)
+                bad = not math.isfinite(ho_loss)
             if bad:
                 self._fail("one-step")
                 break
-            self.history.record(0, tr_loss, ho_loss)
+            self.history.record(0, tr_loss, ho_loss, self.clock, s.epochs)
             if self.stopping.update(ho_loss, self.history.epoch):
                 self.stopped_early = True
                 break
@@ -243,24 +358,25 @@ class Trainer:
         return epochs
 
     def _heldout_free_run(self, Ut: torch.Tensor, ys_all: torch.Tensor) -> float:
-        d = self.data
+        """Free-run MSE (standardised) on the held-out tail, in segments of ``heldout_window`` samples run as
+        one batch, each started from the measured outputs before it; NaN without a held-out tail."""
+        d, L = self.data, self.L
         if not d.n_hold:
             return math.nan
+        starts, length, skip = heldout_segments(d.split, ys_all.shape[0], self.s.heldout_window)
         with torch.no_grad():
-            part = self.fitted._input_part(Ut)
-            h0 = ys_all[d.split - self.s.ylag:d.split].flip(0)[None]
-            out = self.fitted._run(part, h0, d.split, ys_all.shape[0])
-            return float(mse(out[0], ys_all[d.split:]))
+            Uw, Yw = _windows(Ut[0], starts, L, length), _windows(ys_all, starts, L, length)
+            out = self.fitted._run(self.fitted._input_part(Uw), Yw[:, :L].flip(1)[:, :self.s.ylag], L, L + length)
+            err = (out - Yw[:, L:]) ** 2
+            total = err[:-1].sum() + err[-1, skip:].sum()
+            return float(total) / d.n_hold
 
     def _window_epoch(self, opt: torch.optim.Optimizer, Ut: torch.Tensor, ys_all: torch.Tensor) -> float | None:
-        """One pass of truncated BPTT over windows tiling the training part; mean loss, or None if it diverged."""
-        s, d, dev = self.s, self.data, self.s.device
-        L = max(s.ylag, s.xlag)
-        W = min(s.window, d.split - L)
-        off = int(torch.randint(0, W, (1,), generator=self.gen)) if d.split - L > W else 0
-        starts = torch.as_tensor(list(range(L + off, d.split - W + 1, W)) or [L], device=dev)
-        idx = starts[:, None] + torch.arange(-L, W, device=dev)[None]  # windows with their lag history
-        Uw, Yw = Ut[0][idx], ys_all[idx]  # (B, L+W, m), (B, L+W)
+        """One epoch of truncated BPTT over random windows of the training part; mean loss, or None if it
+        diverged."""
+        s, d, L = self.s, self.data, self.L
+        starts, W = window_starts(d.split, L, s.window, s.windows_per_epoch, self.gen)
+        Uw, Yw = _windows(Ut[0], starts, L, W), _windows(ys_all, starts, L, W)  # (B, L+W, m), (B, L+W)
         hist_y = Yw[:, :L].flip(1)[:, :s.ylag]
         tot, cnt = 0.0, 0
         for a in range(L, L + W, s.tbptt):
@@ -289,14 +405,17 @@ class Trainer:
         opt = torch.optim.Adam(self.net.parameters(), lr=s.free_run_lr)
         self.stopping.since = 0
         epochs = 0
+        self.clock.start_phase()
         for _ in range(s.free_run_epochs):
+            if self._out_of_time():
+                break
             epochs += 1
             tr_loss = self._window_epoch(opt, Ut, ys_all)
             ho_loss = self._heldout_free_run(Ut, ys_all) if tr_loss is not None else math.nan
             if tr_loss is None or (d.n_hold and not math.isfinite(ho_loss)):
                 self._fail("free-run")
                 break
-            self.history.record(1, tr_loss, ho_loss)
+            self.history.record(1, tr_loss, ho_loss, self.clock, s.free_run_epochs)
             if self.stopping.update(ho_loss if d.n_hold else tr_loss, self.history.epoch):
                 self.stopped_early = True
                 break
@@ -306,21 +425,30 @@ class Trainer:
 
 def train(y: np.ndarray, U: np.ndarray, *, input_names: Sequence[str], output_name: str, s: TrainingSettings,
           hyper: Mapping[str, Any], name: str, t0: float) -> RBFFitted:
-    """Fit an RBF-NARX model to output ``y`` (N,) and inputs ``U`` (N, m); the report goes to ``training_``."""
+    """Fit an RBF-NARX model to output ``y`` (N,) and inputs ``U`` (N, m); the report goes to ``training_``.
+
+    ``t0`` (``time.perf_counter``) starts the clock of ``s.time_budget_s`` and of ``fit_time_s``."""
+    clock = Clock(t0, s.time_budget_s)
     data = standardise(y, U, s)
     net = initial_network(data.Z[: data.n_train], data.T[: data.n_train], s)
     fitted = RBFFitted(input_names=input_names, output_name=output_name, ylag=s.ylag, xlag=s.xlag, net=net,
                        x_mean=data.x_mean, x_std=data.x_std, y_mean=data.y_mean, y_std=data.y_std,
                        y_range=(float(y.min()), float(y.max())), hyper=hyper, device=s.device, name=name)
-    trainer = Trainer(fitted, data, y, U, s)
+    logger.info("rbf: %d training and %d held-out samples, %d regressors, %d centres; initialised in %.2f s",
+                data.split, data.n_hold, data.Z.shape[1], s.n_centers, clock.elapsed())
+    trainer = Trainer(fitted, data, y, U, s, clock)
     ep1 = trainer.one_step_phase()
-    ep2 = trainer.free_run_phase() if trainer.success and s.free_run_epochs > 0 else 0
-    fit_time = time.perf_counter() - t0
+    run2 = trainer.success and s.free_run_epochs > 0 and not trainer.budget_hit
+    ep2 = trainer.free_run_phase() if run2 else 0
+    fit_time = clock.elapsed()
     st = trainer.stopping
     message = trainer.message
     if trainer.success:
         message = (f"trained {ep1} one-step + {ep2} free-run epochs; best held-out loss "
                    f"{st.best:.6g} at epoch {st.best_epoch}")
+        if trainer.budget_hit:
+            message = (f"stopped on the time budget (time_budget_s={s.time_budget_s:g}) after {fit_time:.1f} s: "
+                       + message)
     logger.info("rbf: %s (%.2f s)", message, fit_time)
     fitted.loss_history_ = trainer.history.arrays()
     fitted.training_ = TrainingReport(success=trainer.success, message=message, epochs_one_step=ep1,
