@@ -84,12 +84,14 @@ def main() -> None:
     train = record(a.n_id, 0, "identification")
     test = record(8192, 1, "test", noise=0.0)
     with threadpool_limits(limits=1):
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         f = RBFPipeline(**kw).fit(train)
-        fit_s = time.perf_counter() - t0
+        fit_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     sim = f.simulate(test)
     one = f.predict_one_step(test)
-    print(json.dumps({"n_id": a.n_id, "params": kw, "fit_s": round(fit_s, 1), "training": f.training_.__dict__,
+    hist = {k: v.tolist() for k, v in f.loss_history_.items()}
+    print(json.dumps({"history": hist}))
+    print(json.dumps({"n_id": a.n_id, "params": kw, "fit_s": round(fit_s, 1), "cpu_s": round(cpu_s, 1), "training": f.training_.__dict__,
                       "test_free_run_rrse": rrse(test.output, sim.y, f.max_lag),
                       "test_one_step_rrse": rrse(test.output, one, f.max_lag), "diverged": sim.diverged}))
 

@@ -43,7 +43,9 @@ class RBFPipeline:
             ``windows_per_epoch`` of them, drawn at random, None: all), back-propagating
             through ``tbptt`` steps at a time; lr ``free_run_lr`` (None: ``lr``/3).
         validation_fraction: held-out tail of the record for early stopping (one-step
-            MSE in phase 1, free-run MSE in phase 2), with ``patience`` epochs. The held-out free
+            MSE in phase 1, free-run MSE in phase 2): a phase stops after ``patience`` epochs without
+            a relative improvement of at least ``min_improvement`` (the best parameters are kept
+            whatever the improvement). The held-out free
             run runs in segments of ``heldout_window`` samples (None: one), each started from the
             measured outputs before it, batched.
         kmeans_points: k-means for the initial centres on at most this many training rows (a seeded
@@ -70,8 +72,8 @@ class RBFPipeline:
                  patience: int = 80, seed: int = 0, device: str = "cpu", log_every: int = 25,
                  free_run_lr: float | None = 0.001, ridge: float = 1e-6, linear: bool = True,
                  num_threads: int | None = 1, max_batches: int | None = 64, windows_per_epoch: int | None = 64,
-                 heldout_window: int | None = 1000, kmeans_points: int | None = 10_000,
-                 time_budget_s: float | None = 600.0) -> None:
+                 heldout_window: int | None = 500, kmeans_points: int | None = 10_000,
+                 time_budget_s: float | None = 600.0, min_improvement: float = 1e-3) -> None:
         self.name = name
         self.ylag = ylag
         self.xlag = xlag
@@ -97,6 +99,7 @@ class RBFPipeline:
         self.heldout_window = heldout_window
         self.kmeans_points = kmeans_points
         self.time_budget_s = time_budget_s
+        self.min_improvement = min_improvement
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:  # noqa: ARG002 - no nested estimators
         """Constructor parameters (scikit-learn convention)."""
@@ -139,6 +142,10 @@ class RBFPipeline:
         if p["kmeans_points"] is not None and p["kmeans_points"] < p["n_centers"]:
             raise ValueError(f"kmeans_points={p['kmeans_points']} must be at least n_centers={p['n_centers']}")
         p["time_budget_s"] = None if self.time_budget_s is None else number(self.time_budget_s, "time_budget_s")
+        mi = number(self.min_improvement, "min_improvement", positive=False)
+        if not 0.0 <= mi < 1.0:
+            raise ValueError(f"min_improvement must be in [0, 1), got {self.min_improvement!r}")
+        p["min_improvement"] = mi
         p["device"] = resolve_device(self.device)
         return p
 

@@ -68,6 +68,7 @@ class TrainingSettings:
     heldout_window: int | None = None
     kmeans_points: int | None = None
     time_budget_s: float | None = None
+    min_improvement: float = 0.0
 
 
 def mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -141,10 +142,13 @@ class History:
 
 @dataclass
 class EarlyStopping:
-    """Keeps the parameters of the lowest loss seen; ``exhausted`` after ``patience`` epochs without a new best."""
+    """Keeps the parameters of the lowest loss seen; ``update`` is True after ``patience`` epochs without an
+    improvement, an improvement being a loss below best·(1 − ``min_improvement``) (the best parameters
+    follow every lower loss; the relative threshold only decides when the phase has stalled)."""
 
     net: RBFNet
     patience: int
+    min_improvement: float = 0.0
     best: float = math.inf
     best_epoch: int = 0
     since: int = 0
@@ -161,11 +165,11 @@ class EarlyStopping:
 
     def update(self, loss: float, epoch: int) -> bool:
         """Record the loss of ``epoch``; True once ``patience`` epochs brought no improvement."""
+        significant = loss < self.best * (1.0 - self.min_improvement) if math.isfinite(self.best) else loss < self.best
         if loss < self.best:
-            self.best, self.best_epoch, self.since = loss, epoch, 0
+            self.best, self.best_epoch = loss, epoch
             self.best_state = copy.deepcopy(self.net.state_dict())
-            return False
-        self.since += 1
+        self.since = 0 if significant else self.since + 1
         return self.since >= self.patience
 
     def restore(self) -> None:
@@ -297,7 +301,7 @@ class Trainer:
         self.L = fitted.max_lag
         self.gen = torch.Generator(device="cpu").manual_seed(s.seed)
         self.history = History(s.log_every)
-        self.stopping = EarlyStopping(self.net, s.patience)
+        self.stopping = EarlyStopping(self.net, s.patience, s.min_improvement)
         self.clock = clock or Clock(time.perf_counter(), s.time_budget_s)
         self.success, self.message, self.stopped_early, self.budget_hit = True, "", False, False
 
