@@ -252,3 +252,15 @@ def test_bounded_epochs_are_deterministic() -> None:
 def test_bad_scale_parameters(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         RBFPipeline(**{**FAST, **kw}).fit(second_order(200, 0))
+
+
+def test_config_takes_per_input_lags_and_budget(compose_cfg) -> None:
+    from hydra.utils import instantiate
+
+    cfg = compose_cfg(["catalog.rbf.xlag=[1,2,1]", "catalog.rbf.time_budget_s=null", "catalog.rbf.max_batches=8"])
+    p = instantiate(cfg.catalog.rbf, _convert_="all")
+    assert isinstance(p, RBFPipeline) and p.xlag == [1, 2, 1] and p.time_budget_s is None and p.max_batches == 8
+    default = instantiate(compose_cfg([]).catalog.rbf, _convert_="all")
+    assert default.get_params() == {**RBFPipeline().get_params(), "seed": default.seed}  # the constructor's defaults
+    with pytest.raises(Exception, match="time_budget_s"):
+        compose_cfg(["catalog.rbf.time_budget_s=soon"])

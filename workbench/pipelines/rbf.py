@@ -73,7 +73,7 @@ class RBFPipeline:
                  free_run_lr: float | None = 0.001, ridge: float = 1e-6, linear: bool = True,
                  num_threads: int | None = 1, max_batches: int | None = 64, windows_per_epoch: int | None = 64,
                  heldout_window: int | None = 500, kmeans_points: int | None = 10_000,
-                 time_budget_s: float | None = 600.0, min_improvement: float = 1e-3) -> None:
+                 time_budget_s: float | None = 600.0, min_improvement: float = 0.0) -> None:
         self.name = name
         self.ylag = ylag
         self.xlag = xlag

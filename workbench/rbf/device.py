@@ -22,6 +22,17 @@ def resolve_device(device: str) -> torch.device:
     raise ValueError(f"device must be 'cpu', 'cuda' or 'auto', got {device!r}")
 
 
+def _set_deterministic_algorithms(mode: bool, warn_only: bool) -> None:
+    """The eager-mode flag of ``torch.use_deterministic_algorithms``. The public setter also imports
+    ``torch._inductor`` to set the compiler's flag (2 s on a quiet machine, 14 s measured on a busy one,
+    once per process); the workbench never compiles, so only the eager flag is set where torch allows."""
+    setter = getattr(torch._C, "_set_deterministic_algorithms", None)
+    if setter is None:  # pragma: no cover - other torch versions
+        torch.use_deterministic_algorithms(mode, warn_only=warn_only)
+    else:
+        setter(mode, warn_only=warn_only)
+
+
 @contextlib.contextmanager
 def deterministic(seed: int) -> Iterator[None]:
     """Scoped determinism: global torch RNG forked and seeded, deterministic algorithms on; restored after."""
@@ -29,11 +40,11 @@ def deterministic(seed: int) -> Iterator[None]:
     prev_warn = torch.is_deterministic_algorithms_warn_only_enabled()
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(seed)
-        torch.use_deterministic_algorithms(True, warn_only=True)
+        _set_deterministic_algorithms(True, warn_only=True)
         try:
             yield
         finally:
-            torch.use_deterministic_algorithms(prev, warn_only=prev_warn)
+            _set_deterministic_algorithms(prev, warn_only=prev_warn)
 
 
 
