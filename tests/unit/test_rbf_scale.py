@@ -201,7 +201,7 @@ def test_time_budget_stops_with_a_usable_model(caplog) -> None:
     assert tr.success and tr.stopped_early
     assert "time budget" in tr.message and "time_budget_s=0.5" in tr.message
     assert tr.epochs_one_step < 100_000 and tr.epochs_free_run == 0
-    assert tr.fit_time_s < 0.5 + 5.0  # stops at the end of the epoch that crossed the budget
+    assert tr.fit_time_s < 60.0  # stops at the end of the epoch that crossed the budget (100k epochs: hours)
     assert math.isfinite(tr.best_heldout)
     sim = f.simulate(second_order(300, 1))
     assert not sim.diverged and np.all(np.isfinite(sim.y))

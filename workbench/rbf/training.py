@@ -326,9 +326,6 @@ class Trainer:
         Ztr, Ttr, Zho, Tho = Zt[: d.n_train], Tt[: d.n_train], Zt[d.n_train:], Tt[d.n_train:]
         opt = torch.optim.Adam(self.net.parameters(), lr=s.lr)
         n_tr, epochs = Ztr.shape[0], 0
-        if d.n_hold:  # the initial (least-squares) network is a candidate too: epoch 0
-            with torch.no_grad():
-                self.stopping.restart(float(mse(self.net(Zho), Tho)))
         self.clock.start_phase()
         for _ in range(s.epochs):
             if self._out_of_time():
@@ -358,6 +355,9 @@ class Trainer:
             if self.stopping.update(ho_loss, self.history.epoch):
                 self.stopped_early = True
                 break
+        if epochs == 0 and d.n_hold:  # stopped before the first epoch: the initial network, scored
+            with torch.no_grad():
+                self.stopping.restart(float(mse(self.net(Zho), Tho)))
         self.stopping.restore()
         return epochs
 
