@@ -8,7 +8,7 @@ noise on the identification record. The test set is a fresh multisine realisatio
 
     PYTHONPATH=$PWD python experiments/rbf_scale.py --n-id 40960 [key=value ...]
 
-prints the fit time, the training report and the free-run RRSE on the test set.
+prints the fit time (wall and process CPU), the training report and the free-run RRSE on the test set.
 """
 from __future__ import annotations
 
@@ -74,7 +74,7 @@ def record(n: int, seed: int, name: str, noise: float = 0.01) -> Dataset:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--n-id", type=int, default=40960)
-    ap.add_argument("--baseline", action="store_true", help="omit parameters the old RBFPipeline lacks")
+    ap.add_argument("--history", action="store_true", help="also print the loss history (JSON)")
     ap.add_argument("params", nargs="*", help="RBFPipeline key=value (JSON values)")
     a = ap.parse_args()
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
@@ -89,8 +89,8 @@ def main() -> None:
         fit_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     sim = f.simulate(test)
     one = f.predict_one_step(test)
-    hist = {k: v.tolist() for k, v in f.loss_history_.items()}
-    print(json.dumps({"history": hist}))
+    if a.history:
+        print(json.dumps({"history": {k: v.tolist() for k, v in f.loss_history_.items()}}))
     print(json.dumps({"n_id": a.n_id, "params": kw, "fit_s": round(fit_s, 1), "cpu_s": round(cpu_s, 1), "training": f.training_.__dict__,
                       "test_free_run_rrse": rrse(test.output, sim.y, f.max_lag),
                       "test_one_step_rrse": rrse(test.output, one, f.max_lag), "diverged": sim.diverged}))

@@ -7,7 +7,8 @@ the pipeline protocol (docs/design.md, contracts).
 from __future__ import annotations
 
 import time
-from typing import Any, Sequence
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 

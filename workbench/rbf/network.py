@@ -1,7 +1,7 @@
 """The Gaussian RBF network on standardised NARX regressors, and the regressor rows it reads."""
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 import torch
