@@ -20,6 +20,8 @@ from workbench.tracking import TrackingOptions
 
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
 TOP_LEVEL_KEYS = tuple(f.name for f in dataclasses.fields(CompareConf))
+#: the schema's defaults of the top-level scalars (the one place they are defined is ``CompareConf``)
+TOP_LEVEL_DEFAULTS = {f.name: f.default for f in dataclasses.fields(CompareConf) if f.default is not dataclasses.MISSING}
 
 
 def plain(cfg: Any) -> dict[str, Any]:
@@ -131,9 +133,10 @@ def to_run_spec(cfg: Any) -> RunSpec:
         analysis, error = analysis_settings(cfg), None
     except ConfigError as exc:
         analysis, error = AnalysisSettings(), str(exc)
-    spec = RunSpec(data=None, pipelines=[], seed=int(record.get("seed", 0) or 0), analysis=analysis,
-                   blas_threads=int(record.get("blas_threads", 1) or 1),
-                   pipeline_timeout_s=float(record.get("pipeline_timeout_s", 0) or 0), config=record, error=error)
+    top = {**TOP_LEVEL_DEFAULTS, **{k: v for k, v in record.items() if v is not None}}
+    spec = RunSpec(data=None, pipelines=[], seed=int(top["seed"]), analysis=analysis,
+                   blas_threads=int(top["blas_threads"]), pipeline_timeout_s=float(top["pipeline_timeout_s"]),
+                   config=record, error=error)
     if error is not None:
         return spec
     try:
