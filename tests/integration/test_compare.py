@@ -50,7 +50,7 @@ def tiny_report(compose_cfg, tmp_path_factory):
 def test_end_to_end_summary(tiny_report):
     out = tiny_report.output_dir
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"] == "ok" and list(s["pipelines"]) == ["classical", "cluster", "rbf"]
+    assert s["status"] == "ok" and list(s["pipelines"]) == ["classical", "cluster", "sem", "rbf"]
     fps = {p["data_fingerprint"] for p in s["pipelines"].values()}
     assert fps == {s["data"]["fingerprint"]}  # every pipeline saw the same data
     for name, p in s["pipelines"].items():
@@ -118,7 +118,7 @@ def _cli(*args, cwd=ROOT):
 
 
 @pytest.mark.parametrize("override, message", [
-    ("pipelines=[classical,foo]", "unknown pipeline(s) ['foo']; allowed: ['classical', 'cluster', 'cluster_bic', 'rbf']"),
+    ("pipelines=[classical,foo]", "unknown pipeline(s) ['foo']; allowed: ['classical', 'cluster', 'cluster_bic', 'rbf', 'sem']"),
     ("data.output_noise=-0.1", "noise fraction for 'F' must be >= 0"),
 ])
 def test_config_mistakes_give_one_line_and_nonzero_exit(tmp_path, override, message):

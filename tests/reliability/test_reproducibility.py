@@ -49,7 +49,7 @@ def test_same_config_and_seed_give_identical_models(twin_runs):
     _, ra, rb = twin_runs
     files = sorted(p.name for p in (ra.output_dir / "models").iterdir())
     assert files == sorted(p.name for p in (rb.output_dir / "models").iterdir())
-    assert files == ["classical.json", "cluster.json", "rbf.json"]  # one file per model, RBF weights embedded
+    assert files == ["classical.json", "cluster.json", "rbf.json", "sem.json"]  # one file per model, RBF weights embedded
     for name in files:
         pa, pb = ra.output_dir / "models" / name, rb.output_dir / "models" / name
         da, db = json.loads(pa.read_text()), json.loads(pb.read_text())

@@ -170,7 +170,7 @@ def test_noise_terms_are_dropped_and_summary_is_plain():
     assert r.model.noise_terms == () and r.start.noise_terms == ()
     d = r.summary()
     assert set(d) >= {"free_run_rrse_before", "free_run_rrse_after", "one_step_rrse_before",
-                      "one_step_rrse_after", "nfev", "seconds", "success", "start_diverged"}
+                      "one_step_rrse_after", "nfev", "refine_seconds", "success", "start_diverged"}
     assert all(isinstance(v, (bool, int, float, str)) for v in d.values())
 
 

@@ -27,7 +27,8 @@ from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
 from workbench.core.io import atomic_write
-from workbench.experiment import ConfigError, Report, config_hash, environment
+from workbench.experiment import ConfigError, Report, config_hash
+from workbench.experiment.environment import environment
 from workbench.experiment import run as run_experiment
 from workbench.experiment.summary import make_summary
 from workbench.experiment.sweep import collect

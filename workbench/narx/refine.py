@@ -71,7 +71,7 @@ class RefineResult:
     def summary(self) -> dict[str, Any]:
         """JSON-friendly figures (for summary.json)."""
         return {"success": self.success, "message": self.message, "improved": self.improved,
-                "nfev": self.nfev, "njev": self.njev, "seconds": self.seconds,
+                "nfev": self.nfev, "njev": self.njev, "refine_seconds": self.seconds,
                 "free_run_rrse_before": self.free_run_rrse_before, "free_run_rrse_after": self.free_run_rrse_after,
                 "one_step_rrse_before": self.one_step_rrse_before, "one_step_rrse_after": self.one_step_rrse_after,
                 "start_diverged": self.start_diverged, "diverged_evaluations": self.diverged_evaluations,
