@@ -24,17 +24,8 @@ from workbench.tracking import paths as P
 from workbench.tracking.blueprint import _fix_ids, _panels
 from workbench.tracking.frame import BACKGROUND, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
-from workbench.tracking.recording import (
-    BRANCH_COLORS,
-    CLUSTER_PALETTE,
-    MEASURED_COLOR,
-    UNSTABLE_ALPHA,
-    _display_scale,
-    _rgba,
-    _strip,
-    branch_strips,
-    save_atomically,
-)
+from workbench.tracking.recording import _display_scale, _strip, branch_strips, save_atomically
+from workbench.tracking.style import BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR, UNSTABLE_ALPHA, _rgba
 
 ROOT = "/paper"
 

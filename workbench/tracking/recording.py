@@ -23,8 +23,7 @@ from __future__ import annotations
 
 import contextlib
 import os
-import re
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -33,82 +32,18 @@ import rerun as rr
 
 from workbench.core.io import publish, temporary_path
 from workbench.experiment.results import Report
-from workbench.experiment.summary import summary_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
 from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
-from workbench.tracking.tables import errors_markdown
-
-# Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
-# pipeline looks the same in every run and in a sweep.
-PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167),
-           (213, 94, 0), (240, 228, 66), (0, 114, 178))
-# 12 distinguishable hues for the cluster-coefficient histories (spurious clusters are grey)
-CLUSTER_PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (240, 228, 66), (0, 114, 178), (213, 94, 0),
-                   (204, 121, 167), (255, 255, 255), (160, 110, 235), (140, 220, 120), (255, 130, 130),
-                   (120, 240, 240))
-KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "cluster_bic": 3}
-MEASURED_COLOR = (235, 235, 235)
-UNSTABLE_ALPHA = 120
-BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}
-LOOP_RADIUS = 0.006
-
-
-def pipeline_colors(names: Iterable[str]) -> dict[str, tuple[int, int, int]]:
-    """Colour per pipeline: fixed for known names, then the free palette entries in order."""
-    names = list(names)
-    used = {KNOWN[n] for n in names if n in KNOWN}
-    free = [i for i in range(len(PALETTE)) if i not in used] or list(range(len(PALETTE)))
-    out, j = {}, 0
-    for n in names:
-        if n in KNOWN:
-            out[n] = PALETTE[KNOWN[n]]
-        else:
-            out[n] = PALETTE[free[j % len(free)]]
-            j += 1
-    return out
-
-
-def _dim(c: Sequence[int]) -> tuple[int, int, int]:
-    """The colour halfway to the background grey: the 'before' curve of a before/after pair."""
-    return tuple(int(round(0.5 * v + 0.5 * 90)) for v in c[:3])  # type: ignore[return-value]
-
-
-def _rgba(c: Sequence[int], a: int = 255) -> tuple[int, int, int, int]:
-    return (int(c[0]), int(c[1]), int(c[2]), a)
-
-
-# -- small helpers -------------------------------------------------------------------
-
-def _indexes(ds: Any, n: int | None = None) -> list[rr.TimeColumn]:
-    """``sample`` and ``time`` columns of the first ``n`` samples of ``ds`` (all by default)."""
-    n = len(ds) if n is None else int(n)
-    return [rr.TimeColumn(P.SAMPLE, sequence=np.arange(n, dtype=np.int64)),
-            rr.TimeColumn(P.TIME, duration=np.asarray(ds.t[:n], dtype=np.float64) - float(ds.t[0]))]
-
-
-def _series(rec: rr.RecordingStream, path: str, indexes: list, values: np.ndarray) -> None:
-    rec.send_columns(path, indexes=indexes, columns=rr.Scalars.columns(scalars=np.asarray(values, dtype=np.float64)))
-
-
-def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], width: float = 1.5) -> None:
-    rec.log(path, rr.SeriesLines(colors=[_rgba(color)], names=[name], widths=[width]), static=True)
-
-
-def log_marker(rec: rr.RecordingStream, path: str, sample: int, value: float, name: str,
-               color: Sequence[int], seconds: float | None = None) -> None:
-    """One cross at (``sample``, ``value``) named ``name`` in the legend (a divergence marker); also on the
-    ``time`` timeline when ``seconds`` (from the record's start) is given."""
-    rec.log(path, rr.SeriesPoints(colors=[_rgba(color)], names=[name], markers=["cross"], marker_sizes=[9.0]),
-            static=True)
-    idx = [rr.TimeColumn(P.SAMPLE, sequence=np.array([int(sample)], dtype=np.int64))]
-    if seconds is not None:
-        idx.append(rr.TimeColumn(P.TIME, duration=np.array([float(seconds)], dtype=np.float64)))
-    _series(rec, path, idx, np.array([value], dtype=np.float64))
-
+from workbench.tracking.documents import log_documents
+from workbench.tracking.selection import log_selection, log_sem, log_training
+from workbench.tracking.style import (
+    BRANCH_COLORS, LOOP_RADIUS, MEASURED_COLOR, PALETTE, UNSTABLE_ALPHA, _dim, _indexes, _rgba,
+    _series, _style, log_marker, pipeline_colors,
+)
 
 def _scale(report: Any, name: str) -> float:
     return C.scale(report.data, name)
@@ -374,143 +309,6 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
                                         radii=[(0.012 if stable else 0.004) * sy] * len(strips),
                                         draw_order=0.5 if stable else 0.2), static=True)
 
-
-def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
-    """ERR per selected term, the criterion curve with the chosen size, cluster coefficient histories."""
-    sel = fitted.steps.selection
-    if sel is None:
-        return False
-    err = np.asarray(sel.err, dtype=np.float64)
-    rec.log(P.selection_err(pipe), rr.BarChart(err, color=_rgba(color)), static=True)
-    with np.errstate(divide="ignore"):  # the first term takes ~99 %: the display shows log10 ERR
-        rec.log(P.selection_err_log10(pipe), rr.BarChart(np.log10(np.maximum(err, 1e-16)), color=_rgba(color)),
-                static=True)
-    crit = np.asarray(sel.criteria[sel.criterion], dtype=np.float64)
-    sizes = np.arange(1, crit.size + 1, dtype=np.int64)
-    idx = [rr.TimeColumn(P.N_TERMS, sequence=sizes), rr.TimeColumn(P.SAMPLE, sequence=sizes)]
-    _style(rec, P.selection_criterion(pipe), f"{pipe} {sel.criterion.upper()}", color, 2.0)
-    _series(rec, P.selection_criterion(pipe), idx, crit)
-    k = int(sel.chosen_size)
-    if 1 <= k <= crit.size:
-        rec.log(P.selection_chosen(pipe), rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], names=[f"chosen: {k} terms"],
-                                                          marker_sizes=[6.0]), static=True)
-        one = np.array([k], dtype=np.int64)
-        _series(rec, P.selection_chosen(pipe), [rr.TimeColumn(P.N_TERMS, sequence=one),
-                                                rr.TimeColumn(P.SAMPLE, sequence=one)], crit[k - 1:k])
-    ev = fitted.steps.evolution
-    if ev is not None:
-        hist = np.asarray(ev.history, dtype=np.float64)
-        sizes = np.asarray(ev.sizes, dtype=np.int64)
-        genuine = [c for c in ev.clusters if str(ev.verdicts.get(c, "")).startswith("genuine")]
-        for j, cl in enumerate(ev.clusters):
-            verdict = str(ev.verdicts.get(cl, ""))
-            path = P.cluster_coefficient(pipe, str(cl))
-            if verdict.startswith("genuine"):
-                c = CLUSTER_PALETTE[genuine.index(cl) % len(CLUSTER_PALETTE)]
-                rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"Σ {cl}"], widths=[2.0]), static=True)
-            else:
-                rec.log(path, rr.SeriesLines(colors=[_rgba(AXES_COLOR, 200)], names=[f"Σ {cl} ({verdict.split(':')[0] or 'not kept'})"],
-                                             widths=[1.0]), static=True)
-            ok = np.isfinite(hist[:, j])  # NaN before the cluster enters (and NaN != NaN for rrd compare)
-            if ok.any():
-                _series(rec, path, [rr.TimeColumn(P.N_TERMS, sequence=sizes[ok]),
-                                    rr.TimeColumn(P.SAMPLE, sequence=sizes[ok])], hist[ok, j])
-    return True
-
-
-def log_sem(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
-    """The simulation-error selection history: free-run MSE after every step, each step a marker named by
-    its action and term (``+ y(k-1)``, ``− x2(k-1)^3``), the chosen step marked."""
-    sem = fitted.steps.sem
-    if sem is None:
-        return False
-    steps = np.arange(len(sem.history), dtype=np.int64)
-    mse = np.array([h.mse for h in sem.history], dtype=np.float64)
-    ok = np.isfinite(mse)
-    idx = lambda k: [rr.TimeColumn(P.SEM_STEP, sequence=k), rr.TimeColumn(P.SAMPLE, sequence=k)]  # noqa: E731
-    _style(rec, P.sem_history(pipe, "mse"), f"{pipe}: free-run MSE after each step", color, 2.0)
-    if ok.any():
-        _series(rec, P.sem_history(pipe, "mse"), idx(steps[ok]), mse[ok])
-    for action, sign, c in (("added", "+", color), ("pruned", "−", AXES_COLOR)):
-        k = np.array([h.step for h in sem.history if h.action == action and np.isfinite(h.mse)], dtype=np.int64)
-        rec.log(P.sem_history(pipe, action), rr.SeriesPoints(colors=[_rgba(c)], names=[f"term {action}"],
-                                                             marker_sizes=[5.0]), static=True)
-        if k.size:
-            _series(rec, P.sem_history(pipe, action), idx(k), mse[k])
-    ch = int(sem.chosen_step)
-    rec.log(P.sem_history(pipe, "chosen"), rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], marker_sizes=[8.0],
-                                                           names=[f"chosen: step {ch}, {len(sem.terms)} terms"]),
-            static=True)
-    if 0 <= ch < mse.size and np.isfinite(mse[ch]):
-        _series(rec, P.sem_history(pipe, "chosen"), idx(np.array([ch], dtype=np.int64)), mse[ch:ch + 1])
-    lines = ["| step | action | term | free-run MSE | criterion |", "|---|---|---|---|---|"]
-    lines += [f"| {h.step} | {h.action} | {'' if h.term is None else f'`{h.term}`'} | {h.mse:.4g} | {h.criterion:.4g} |"
-              for h in sem.history]
-    rec.log(P.sem_history(pipe, "table"), rr.TextDocument(f"### {pipe}: simulation-error selection\n\n"
-                                                          + "\n".join(lines) + f"\n\n{sem.message}\n",
-                                                          media_type=rr.MediaType.MARKDOWN), static=True)
-    return True
-
-
-def log_training(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
-    hist = fitted.loss_history_
-    if not hist or "epoch" not in hist:
-        return False
-    epochs = np.asarray(hist["epoch"], dtype=np.int64)
-    idx = [rr.TimeColumn(P.EPOCH, sequence=epochs), rr.TimeColumn(P.SAMPLE, sequence=epochs)]
-    phase = np.asarray(hist.get("phase", np.zeros(epochs.size)))
-    free = epochs[phase > 0]
-    note = f" (free run from epoch {int(free[0])})" if free.size else ""
-    for which, c, w in (("train", color, 1.5), ("heldout", MEASURED_COLOR, 2.0)):
-        if which in hist:
-            _style(rec, P.training_loss(pipe, which), f"{pipe} {which} loss{note}", c, w)
-            _series(rec, P.training_loss(pipe, which), idx, np.asarray(hist[which], dtype=np.float64))
-    return True
-
-
-def model_markdown(run: Any) -> str:
-    """The model document. The viewer's markdown renders no LaTeX: a ``$$...$$`` block is shown as the
-    plain-text equation in a code block instead."""
-    if not run.ok:
-        return f"### {run.name}: **{run.status}**\n\n```\n{run.error}\n```\n"
-    if run.description is None:
-        return f"### {run.name}\n"
-    md = run.description.markdown
-    text = getattr(run.description, "text", "")
-    if text and "$$" in md:
-        md = re.sub(r"\$\$.*?\$\$", lambda _m: "```\n" + text.replace(" + ", "\n  + ").replace(" - ", "\n  - ") + "\n```",
-                    md, count=1, flags=re.S)
-    if run.analysis_error:
-        md += f"\n\n**Analysis error:** {run.analysis_error}\n"
-    return md
-
-
-def recorded_summary(report: Any) -> str:
-    """The comparison table without its wall-clock column (the same run must give the same recording,
-    ``rerun rrd compare``; timings stay in ``summary.json``), then the free-run errors in physical units."""
-    return _after_first_table(summary_markdown(report.summary, timings=False), errors_markdown(report)) + \
-        "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
-
-
-def _after_first_table(md: str, insert: str) -> str:
-    """``md`` with ``insert`` right after its first markdown table (appended when it has none)."""
-    lines = md.split("\n")
-    seen = False
-    for i, line in enumerate(lines):
-        if line.startswith("|"):
-            seen = True
-        elif seen:
-            return "\n".join(lines[:i] + ["", insert.rstrip("\n"), ""] + lines[i:])
-    return md + "\n" + insert
-
-
-def log_documents(rec: rr.RecordingStream, report: Any) -> None:
-    for pipe, run in report.runs.items():
-        rec.log(P.model(pipe), rr.TextDocument(model_markdown(run), media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log(P.SUMMARY, rr.TextDocument(recorded_summary(report), media_type=rr.MediaType.MARKDOWN), static=True)
-
-
-# -- entry point ---------------------------------------------------------------------
 
 def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[str, tuple[bp.PlaneView, ...]]:
     """Per set, the loop views in loop-pair order (plane, title, whose curves, frame bounds)."""

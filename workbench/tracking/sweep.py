@@ -37,14 +37,8 @@ from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
 from workbench.tracking.frame import frame_layout
 from workbench.tracking.options import APPLICATION_ID
-from workbench.tracking.recording import (
-    CLUSTER_PALETTE,
-    MEASURED_COLOR,
-    _rgba,
-    log_marker,
-    pipeline_colors,
-    save_atomically,
-)
+from workbench.tracking.recording import save_atomically
+from workbench.tracking.style import CLUSTER_PALETTE, MEASURED_COLOR, _rgba, log_marker, pipeline_colors
 from workbench.tracking.tables import runs_markdown
 
 SWEEP_METRICS = ("rrse", "one_step_rrse")
