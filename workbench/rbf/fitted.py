@@ -1,5 +1,8 @@
 """The fitted RBF-NARX model: one-step map, free run, equilibria, description and persistence.
 
+(Longer than most modules: persistence validates every field it reads — shapes, scalers, channels,
+checksum — next to the model it rebuilds.)
+
 One-step map (Du, Lam & Zhang 2006 used RBF networks for this MR damper)::
 
     x(k)  = [y(k-1..k-ylag), u_1(k-1..k-xlag_1), ..., u_m(k-1..k-xlag_m)]  (D,)

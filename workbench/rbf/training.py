@@ -1,4 +1,7 @@
-"""Training of the RBF-NARX network (docs/design.md, "Decisions on the numerics").
+"""Training of the RBF-NARX network (docs/design.md, "RBF at scale").
+
+(Longer than most modules: the two training phases share the trainer's state, stopping rule, clock and
+history; each piece is a small class or function here.)
 
 1. standardise the regressors and the target on the training part of the record (a held-out tail of
    ``validation_fraction`` is kept for early stopping);

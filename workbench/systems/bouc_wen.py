@@ -1,5 +1,9 @@
 """Bouc–Wen oscillator of the Noël & Schoukens (2016) hysteretic benchmark.
 
+(Longer than most modules: the parameter table, the Newmark/Newton integrator and the benchmark's
+interpolation/decimation chain belong together; splitting them would separate a simulator from its
+sampling contract.)
+
 A single-degree-of-freedom oscillator with a Bouc–Wen hysteretic force (input
 force u [N], output displacement y [m], hysteretic force z [N]; ``docs/design.md``)::
 

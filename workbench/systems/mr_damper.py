@@ -1,5 +1,8 @@
 """Bouc–Wen magnetorheological damper, phenomenological model of Spencer et al. (1997).
 
+(Longer than most modules: the parameter table with its checks, the sub-step rule and the generated RK4
+loop are one simulator.)
+
 Model (units cm, N, s, V); the two parameter sets are ``PARAMETER_SETS`` below::
 
     F   = c1*dy + k1*(x - x0)

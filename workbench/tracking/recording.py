@@ -1,5 +1,8 @@
 """The per-run recording: ``write_recording(report, path, options) -> Path``.
 
+(Longer than most modules: one ``log_*`` function per entity subtree of a run plus the layout the blueprint
+needs; selection views, documents and colours are in ``selection``, ``documents`` and ``style``.)
+
 One explicit :class:`rerun.RecordingStream` (application id fixed, recording id
 = ``report.run_id``, so the same configuration and seed give the same
 recording), saved to a temporary file next to ``path`` with the default

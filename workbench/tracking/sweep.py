@@ -1,5 +1,8 @@
 """The sweep comparison recording: ``write_sweep_recording(table, path) -> Path``.
 
+(Longer than most modules: it reads the jobs' own recordings back and lays out metrics, loops and errors
+of every run; the shared pieces live in ``style``, ``frame``, ``ranges`` and ``tables``.)
+
 One recording in which the runs of a multirun are compared:
 
 - ``/metrics/<metric>/<set>/<pipeline>/{runs,mean}``: each job's metric (from its
