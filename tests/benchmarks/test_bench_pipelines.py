@@ -35,10 +35,12 @@ from workbench.core.metrics import rrse
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
+from workbench.pipelines.sem import SEMPipeline
 
 SEED = 0
 RBF_ROUNDS = 2
-PIPELINES = {"classical": ClassicalPipeline, "cluster": ClusterPipeline, "rbf": lambda: RBFPipeline(log_every=0)}
+PIPELINES = {"classical": ClassicalPipeline, "cluster": ClusterPipeline, "sem": SEMPipeline,
+             "rbf": lambda: RBFPipeline(log_every=0)}
 
 
 def torch_training_ref() -> Ref:

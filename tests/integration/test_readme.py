@@ -15,3 +15,7 @@ def test_readme_python_example_runs(capsys):
     H = ns["H"]
     assert set(H.branches) == {"loading", "unloading"} and H.branches["loading"].y.shape[0] == 41
     assert ns["res"].chosen_size >= 4
+    ref = ns["ref"]
+    assert ref.free_run_rrse_after <= ref.free_run_rrse_before  # refinement never worse on its own record
+    sem = ns["sem"]
+    assert len(sem.model.terms) <= 8 and sem.steps.sem.history[0].action == "start"
