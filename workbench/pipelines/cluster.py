@@ -49,7 +49,7 @@ class ClusterPipeline(PolynomialPipelineParams):
                  n_order: int = 30, zero_rtol: float = 0.1, sign_rtol: float = 0.05, zero_atol: float = 0.02,
                  criterion: str = "aic", rule: str = "min", estimator: str = "els",
                  n_noise_terms: int = 5, noise_degree: int = 1, noise_lag: int = 3,
-                 els_max_iter: int = 20, els_tol: float = 1e-6, lags: str = "unit", refine: str = "none",
+                 els_max_iter: int = 20, els_tol: float = 1e-6, lags: str = "unit", refine: str = "simulation",
                  refine_max_nfev: int = 100, refine_ridge: float = 0.0, refine_stress: float = 1.5,
                  max_candidate_bytes: float = MAX_CANDIDATE_BYTES) -> None:
         self._store(locals())
