@@ -13,6 +13,7 @@ defaults:
   - tracking: rerun
   - _self_
   - optional experiment: null   # after _self_: a preset overrides this file's values
+  - optional preset@data: ${experiment}_${data}   # a preset's sizes for this data source (conf/preset/)
 
 seed: 0
 pipelines: [classical, cluster, rbf]

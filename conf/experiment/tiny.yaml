@@ -1,12 +1,7 @@
 # @package _global_
-# A seconds-long smoke run (tests, CI): short records, few terms, few epochs.
-data:
-  n_samples: 900
-  n_identification: 500
-  sine_3hz_duration: 1.0
-  sine_1hz_duration: 2.0
-  loading_unloading_period: 2.0
-  loading_unloading_cycles: 2.0
+# A seconds-long smoke run (tests, CI): few terms, few epochs; short records come from
+# conf/preset/tiny_<data>.yaml (one per data source that has sizes: the damper, the oscillator),
+# so the preset composes with every data source (data=csv: the file's own length).
 catalog:
   classical: {n_terms: 12, n_noise_terms: 2}
   cluster: {n_order: 12, n_noise_terms: 2}

@@ -17,7 +17,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from workbench.data import CSVData, MRDamperData
+from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
@@ -72,6 +72,7 @@ ClusterConf = schema_of(ClusterPipeline, "workbench.pipelines.cluster.ClusterPip
 RBFConf = schema_of(RBFPipeline, "workbench.pipelines.rbf.RBFPipeline")
 MRDamperDataConf = schema_of(MRDamperData, "workbench.data.MRDamperData")
 CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
+BoucWenDataConf = schema_of(BoucWenData, "workbench.data.BoucWenData")
 
 
 @dataclasses.dataclass
@@ -105,6 +106,7 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
     cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
     cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
     cs.store(group="data", name="csv_schema", node=CSVDataConf)
+    cs.store(group="data", name="bouc_wen_schema", node=BoucWenDataConf)
     cs.store(group="tracking", name="tracking_schema", node=TrackingOptions)
     cs.store(group="system", name="system_schema", node=SystemConf)
     return cs

@@ -10,7 +10,7 @@ recipe (scaling, noise, splits, CSV loading) lives in this module too:
 - ``DataBundle``: identification set + ordered validation sets + scaling + fingerprint;
 - builders with ``.build(seed) -> DataBundle``: ``MRDamperData`` (the recipe of
   Martins & Aguirre 2016, section 4, on the Spencer et al. 1997 damper) and
-  ``CSVData`` (recorded data);
+  ``CSVData`` (recorded data), ``BoucWenData`` (the Noël–Schoukens Bouc–Wen oscillator benchmark);
 - ``save_bundle`` / ``load_bundle`` (npz + JSON, no pickle), ``save_csv``.
 
 Order of operations (both builders): measured channels (simulated or read) ->
@@ -28,11 +28,12 @@ from workbench.data.channels import channel_unit, derive_channel, make_dataset
 from workbench.data.damper import DAMPER_UNITS, VALIDATION_SETS, MRDamperData
 from workbench.core.dataset import Dataset
 from workbench.data.noise import add_noise
+from workbench.data.oscillator import OSCILLATOR_UNITS, BoucWenData
 from workbench.data.recorded import CSVData, read_csv, save_csv
 from workbench.data.scaling import SCALING_KINDS, Scaling
 
 __all__ = [
-    "BUNDLE_KIND", "BUNDLE_VERSION", "CSVData", "DAMPER_UNITS", "DataBundle", "Dataset", "MRDamperData", "SCALING_KINDS",
+    "BUNDLE_KIND", "BUNDLE_VERSION", "BoucWenData", "CSVData", "DAMPER_UNITS", "DataBundle", "Dataset", "MRDamperData", "OSCILLATOR_UNITS", "SCALING_KINDS",
     "Scaling", "VALIDATION_SETS", "add_noise", "channel_unit", "derive_channel", "fingerprint", "load_bundle",
     "make_dataset", "read_csv", "save_bundle", "save_csv",
 ]

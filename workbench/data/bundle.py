@@ -46,6 +46,13 @@ class DataBundle:
     ``fingerprint`` is computed from the arrays when empty; a given one that does not
     match the arrays raises ``ValueError`` (e.g. a corrupted file). Two bundles are
     equal when their fingerprints are (same arrays, names and scaling).
+
+    The system's declarations for the hysteresis analysis (docs/design.md, "Contracts"):
+    ``loops`` the (x, y) channel-name pairs whose loops are analysed (the damper:
+    ``(("x", "F"), ("v", "F"))``; the Bouc–Wen oscillator: ``(("u", "y"), ("y", "z"))``),
+    each name a channel (input, output or aux) of every set; ``multi_valued`` the
+    multi-valued input φ of the bounding structure (the damper: ``"sign(v)"``), an input
+    of every set, or None. They describe the data, not its arrays: not in the fingerprint.
     """
 
     identification: Dataset
@@ -53,6 +60,8 @@ class DataBundle:
     scaling: Scaling
     fingerprint: str = ""
     metadata: Mapping[str, Any] = field(default_factory=dict)
+    loops: tuple[tuple[str, str], ...] = ()
+    multi_valued: str | None = None
 
     def __post_init__(self) -> None:
         val = dict(self.validation)
@@ -61,6 +70,9 @@ class DataBundle:
                 raise ValueError(f"validation set {k!r} is not a Dataset")
         object.__setattr__(self, "validation", MappingProxyType(val))
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
+        object.__setattr__(self, "loops", check_loops(self.loops, [self.identification, *val.values()]))
+        object.__setattr__(self, "multi_valued", check_multi_valued(self.multi_valued,
+                                                                    [self.identification, *val.values()]))
         fp = fingerprint([self.identification, *val.values()], self.scaling)
         if self.fingerprint and self.fingerprint != fp:
             raise ValueError(f"fingerprint mismatch: given {self.fingerprint}, arrays give {fp}")
@@ -89,6 +101,40 @@ class DataBundle:
         return save_bundle(self, path)
 
 
+def check_loops(loops: Any, datasets: Sequence[Dataset]) -> tuple[tuple[str, str], ...]:
+    """``loops`` as a tuple of (x, y) name pairs, each name a channel of every dataset; else ValueError."""
+    if isinstance(loops, str) or not isinstance(loops, Sequence):
+        raise ValueError(f"loops must be a list of [x, y] channel-name pairs, got {loops!r}")
+    out = []
+    for pair in loops:
+        if isinstance(pair, str) or not isinstance(pair, Sequence) or len(pair) != 2:
+            raise ValueError(f"loops: each entry must be an [x, y] pair of channel names, got {pair!r}")
+        x, y = (str(c) for c in pair)
+        if x == y:
+            raise ValueError(f"loops: pair {[x, y]} names one channel twice")
+        for ds in datasets:
+            missing = [c for c in (x, y) if c not in ds.channels]
+            if missing:
+                raise ValueError(f"loops: channel(s) {missing} of pair {[x, y]} not in dataset {ds.name!r}; "
+                                 f"channels: {list(ds.channels)}")
+        out.append((x, y))
+    if len(set(out)) != len(out):
+        raise ValueError(f"loops: repeated pairs in {[list(p) for p in out]}")
+    return tuple(out)
+
+
+def check_multi_valued(name: Any, datasets: Sequence[Dataset]) -> str | None:
+    """``name`` if it is an input of every dataset (or None); else ValueError naming the inputs."""
+    if name is None:
+        return None
+    name = str(name)
+    for ds in datasets:
+        if name not in ds.inputs:
+            raise ValueError(f"multi_valued: {name!r} is not an input of dataset {ds.name!r}; "
+                             f"inputs: {list(ds.input_names)}")
+    return name
+
+
 def _split_point(n_total: int, n_identification: int, need_rest: bool, what: str) -> int:
     n_id = int(n_identification)
     if n_id < 1:
@@ -102,12 +148,15 @@ def _split_point(n_total: int, n_identification: int, need_rest: bool, what: str
 
 
 def _finish(
-    ident: Dataset, validation: dict[str, Dataset], scaling_kind: str, metadata: dict[str, Any]
+    ident: Dataset, validation: dict[str, Dataset], scaling_kind: str, metadata: dict[str, Any],
+    loops: Sequence[Sequence[str]] = (), multi_valued: str | None = None,
 ) -> DataBundle:
+    """Scaling fitted on ``ident`` and applied to every set; the bundle with the system's declarations."""
     scaling = Scaling.fit(ident, scaling_kind)
     ident_s = scaling.apply(ident)
     val_s = {k: scaling.apply(v) for k, v in validation.items()}
-    return DataBundle(ident_s, val_s, scaling, metadata=metadata)
+    return DataBundle(ident_s, val_s, scaling, metadata=metadata, loops=tuple(tuple(p) for p in loops),
+                      multi_valued=multi_valued)
 
 
 def _plain(x: Any) -> Any:
@@ -139,6 +188,7 @@ def save_bundle(bundle: DataBundle, path: str | os.PathLike[str]) -> Path:
     header: dict[str, Any] = {
         "kind": BUNDLE_KIND, "version": BUNDLE_VERSION, "fingerprint": bundle.fingerprint,
         "scaling": bundle.scaling.to_dict(), "metadata": _plain(bundle.metadata), "datasets": [],
+        "loops": [list(p) for p in bundle.loops], "multi_valued": bundle.multi_valued,
     }
     arrays: dict[str, np.ndarray] = {}
     for i, ds in enumerate(bundle.datasets.values()):
@@ -195,9 +245,12 @@ def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
                 raise ValueError(f"{p}: bundle has no datasets")
             scaling = Scaling.from_dict(header["scaling"])
             fp = header["fingerprint"]
+            loops = [tuple(p) for p in header.get("loops", [])]
+            multi_valued = header.get("multi_valued")
         except (KeyError, TypeError, AttributeError) as exc:
             raise ValueError(f"{p}: corrupted data bundle ({type(exc).__name__}: {exc})") from None
     return DataBundle(
         identification=sets[0], validation={ds.name: ds for ds in sets[1:]},
-        scaling=scaling, fingerprint=fp, metadata=header.get("metadata", {}),
+        scaling=scaling, fingerprint=fp, metadata=header.get("metadata", {}), loops=tuple(loops),
+        multi_valued=multi_valued,
     )

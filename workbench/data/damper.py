@@ -215,4 +215,6 @@ class MRDamperData:
             how.update(transient_samples=n_tr, velocity="analytic")
             sets[name] = dataset(name, tt[n_tr:], simulate_record(xs, vs, es, n_tr), how, nov)
         meta = dict(base_meta, fingerprint_of="arrays of all sets and the scaling")
-        return _finish(ident, sets, self.scaling, meta)
+        # the damper's declarations (docs/design.md, "Contracts"): loops F–x and F–v, φ = sign(v)
+        loops = [("x", "F")] + ([("v", "F")] if "v" in inputs or "v" in aux else [])
+        return _finish(ident, sets, self.scaling, meta, loops, "sign(v)" if "sign(v)" in inputs else None)

@@ -1,4 +1,4 @@
-"""Recorded data: ``read_csv``/``save_csv`` and the ``CSVData`` builder."""
+"""Recorded data: ``read_csv``/``save_csv`` and the ``CSVData`` builder (docs/design.md, "Module map")."""
 from __future__ import annotations
 
 import csv
@@ -77,6 +77,7 @@ def read_csv(
     ``ValueError`` with the column and row. Blank lines are not allowed inside the data.
     """
     path_s = os.fspath(path)
+    check_delimiter(delimiter)
     try:  # utf-8-sig: a byte-order mark (spreadsheet exports) must not become part of the first name
         with open(path_s, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh, delimiter=delimiter))
@@ -106,6 +107,13 @@ def read_csv(
     return _Columns(header, data, path_s, 2)
 
 
+def check_delimiter(delimiter: Any) -> str:
+    """``delimiter`` if it is one character (what :mod:`csv` accepts); else ValueError."""
+    if not isinstance(delimiter, str) or len(delimiter) != 1 or delimiter in ('"', "\n", "\r"):
+        raise ValueError(f"delimiter must be a single character other than a quote or a newline, got {delimiter!r}")
+    return delimiter
+
+
 def save_csv(path: str | os.PathLike[str], columns: Mapping[str, Any], *, delimiter: str = ",") -> Path:
     """Write equal-length columns (header + rows, ``repr`` floats: exact round trip)."""
     names = [str(k) for k in columns]
@@ -113,6 +121,7 @@ def save_csv(path: str | os.PathLike[str], columns: Mapping[str, Any], *, delimi
     n = {a.shape for a in arrays}
     if len(n) != 1 or any(a.ndim != 1 for a in arrays):
         raise ValueError(f"columns must be one-dimensional of equal length, got shapes {[a.shape for a in arrays]}")
+    check_delimiter(delimiter)
     p = Path(path)
     with open(p, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh, delimiter=delimiter)
@@ -123,25 +132,39 @@ def save_csv(path: str | os.PathLike[str], columns: Mapping[str, Any], *, delimi
 
 
 class CSVData:
-    """Recorded data from a CSV file; ``build(seed) -> DataBundle``.
+    """Recorded data from CSV files; ``build(seed) -> DataBundle``.
 
-    The record is split into the identification set (first ``n_identification``
-    samples, or ``1 - validation_fraction`` of the record when ``n_identification`` is
-    None) and one validation set named ``"recorded"`` (the rest). The sampling step comes
-    from ``time_column`` (uniform steps required) or ``dt`` (both given: they must agree).
-    ``inputs``/``aux`` are channel expressions (``derive_channel``); noise and scaling as
-    in ``MRDamperData`` (noise fractions apply to the columns used, ``seed`` drives it).
+    Records: the identification file (``identification``, or ``path``: the same thing,
+    the older name) and any number of named validation files (``validation``:
+    ``{name: PATH}``). The first ``n_identification`` samples of the identification
+    file identify; the rest of it (if any) is the validation set ``"recorded"``, listed
+    before the files. ``n_identification`` defaults to the whole identification file
+    when validation files are given, else to ``1 - validation_fraction`` of it. Every
+    set is scaled with the identification set's scales.
+
+    ``inputs`` and ``output`` are required (channel expressions, ``derive_channel``);
+    a file lacking columns raises one ``ValueError`` listing every missing column and
+    the available ones. The sampling step comes from ``time_column`` (uniform steps
+    required) or ``dt`` (both given: they must agree), and must agree across files.
+    ``units`` (``{channel: unit}``) reaches every Dataset (``Dataset.units``) and the
+    summary. ``loops`` (``[[x, y], ...]``) and ``multi_valued`` declare the system's
+    loop pairs and its multi-valued input for the hysteresis analysis (``DataBundle``).
+    Noise and scaling as in ``MRDamperData`` (noise fractions apply to the columns used,
+    ``seed`` drives it; validation sets are noisy only with ``noise_on_validation``).
     """
 
     def __init__(
         self,
-        path: str,
+        path: str | None = None,
+        *,
+        inputs: Sequence[str],
+        output: str,
+        identification: str | None = None,
+        validation: Mapping[str, str] | None = None,
         time_column: str | None = None,
         dt: float | None = None,
         columns: Mapping[str, str] | None = None,
-        inputs: Sequence[str] = ("E", "v", "sign(v)"),
-        output: str = "F",
-        aux: Sequence[str] = ("x",),
+        aux: Sequence[str] = (),
         n_identification: int | None = None,
         validation_fraction: float = 0.5,
         scaling: str = "maxabs",
@@ -150,13 +173,17 @@ class CSVData:
         noise_on_validation: bool = False,
         units: Mapping[str, str] | None = None,
         delimiter: str = ",",
+        loops: Sequence[Sequence[str]] = (),
+        multi_valued: str | None = None,
     ) -> None:
         self.path = path
+        self.inputs = inputs
+        self.output = output
+        self.identification = identification
+        self.validation = validation
         self.time_column = time_column
         self.dt = dt
         self.columns = columns
-        self.inputs = inputs
-        self.output = output
         self.aux = aux
         self.n_identification = n_identification
         self.validation_fraction = validation_fraction
@@ -166,88 +193,162 @@ class CSVData:
         self.noise_on_validation = noise_on_validation
         self.units = units
         self.delimiter = delimiter
+        self.loops = loops
+        self.multi_valued = multi_valued
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters as a JSON-friendly dict."""
         return {k: _plain(v) for k, v in constructor_params(self).items()}
 
-    def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
-        """Read, validate, split, add noise, derive channels and scale."""
-        inputs = _str_list(self.inputs, "inputs")
-        aux = _str_list(self.aux, "aux")
-        check_scaling_kind(self.scaling)
-        cols = read_csv(self.path, columns=dict(self.columns) if self.columns else None, delimiter=self.delimiter)
+    def _files(self) -> tuple[str, dict[str, str]]:
+        """The identification file and the named validation files (validated)."""
+        if self.path is not None and self.identification is not None:
+            raise ValueError(f"give data.path or data.identification, not both (path={self.path!r}, "
+                             f"identification={self.identification!r})")
+        ident = self.identification if self.identification is not None else self.path
+        if ident is None:
+            raise ValueError("no data file: set data.path (one file, split at n_identification) or "
+                             "data.identification (with data.validation: {name: PATH, ...})")
+        val = self.validation if self.validation is not None else {}
+        if not isinstance(val, Mapping):
+            raise ValueError(f"validation must map set names to CSV paths ({{name: PATH}}), got {val!r}")
+        files = {str(k): str(v) for k, v in val.items()}
+        for bad in ("identification", "recorded"):
+            if bad in files:
+                raise ValueError(f"validation: the set name {bad!r} is reserved; choose another name")
+        return str(ident), files
+
+    def _read(self, path: str, needed: Sequence[str]) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
+        """The columns that ``needed`` uses, the time vector and the step of one file."""
+        cols = read_csv(path, columns=dict(self.columns) if self.columns else None, delimiter=self.delimiter)
         n = cols.n_rows
         if n < 2:
-            raise ValueError(f"{self.path}: the record has {n} data rows, need at least 2")
+            raise ValueError(f"{path}: the record has {n} data rows, need at least 2")
         names = list(cols)
-        needed = [self.output, *inputs, *aux]
-        if self.time_column is not None and self.time_column not in names:
-            raise ValueError(f"{self.path}: missing time column {self.time_column!r}; columns: {names}")
-        # measured channels: every column except time; resolve expressions against them
+        available = [k for k in names if k != self.time_column]
         used: list[str] = []
-        _collect_columns(needed, [k for k in names if k != self.time_column], used, self.path)
+        missing: list[str] = []
+        if self.time_column is not None and self.time_column not in names:
+            missing.append(f"{self.time_column!r} (time column)")
+        _collect_columns(needed, available, used, missing)
+        if missing:
+            raise ValueError(
+                f"{path}: missing column(s) {', '.join(missing)}; available columns: {names}; "
+                f"transforms: {', '.join(f + '(...)' for f in TRANSFORMS)}"
+            )
         measured = {k: np.asarray(cols[k]) for k in used}
-        # sampling
         if self.time_column is not None:
             t = np.array(cols[self.time_column], dtype=float)
             steps = np.diff(t)
             h = (t[-1] - t[0]) / (n - 1)
             if not h > 0:
-                raise ValueError(f"{self.path}: time column {self.time_column!r} is not increasing")
+                raise ValueError(f"{path}: time column {self.time_column!r} is not increasing")
             bad = np.flatnonzero(np.abs(steps - h) > 1e-6 * h)
             if bad.size:
                 r = int(bad[0])
                 raise ValueError(
-                    f"{self.path}: non-uniform time steps in column {self.time_column!r}: step {steps[r]!r} "
+                    f"{path}: non-uniform time steps in column {self.time_column!r}: step {steps[r]!r} "
                     f"between data rows {r} and {r + 1}, mean step {h!r}"
                 )
             if self.dt is not None:
-                dt = float(self.dt)
-                if not (dt > 0 and math.isfinite(dt)):
-                    raise ValueError(f"dt must be positive and finite, got {self.dt!r}")
+                dt = _positive_dt(self.dt)
                 if abs(dt - h) > 1e-6 * h:
-                    raise ValueError(f"dt={self.dt!r} disagrees with the time column step {h!r}")
+                    raise ValueError(f"{path}: dt={self.dt!r} disagrees with the time column step {h!r}")
         else:
             if self.dt is None:
                 raise ValueError("give time_column or dt: the sampling step is unknown")
-            dt = float(self.dt)
-            if not (dt > 0 and math.isfinite(dt)):
-                raise ValueError(f"dt must be positive and finite, got {self.dt!r}")
-            t = dt * np.arange(n, dtype=float)
+            h = _positive_dt(self.dt)
+            t = h * np.arange(n, dtype=float)
+        return measured, t, float(h)
+
+    def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
+        """Read, validate, split, add noise, derive channels and scale."""
+        ident_path, files = self._files()
+        inputs = _str_list(self.inputs, "inputs")
+        aux = _str_list(self.aux, "aux")
+        output = str(self.output)
+        check_scaling_kind(self.scaling)
+        check_delimiter(self.delimiter)
+        units = _units(self.units)
+        needed = [output, *inputs, *aux]
+        measured, t, h = self._read(ident_path, needed)
+        n = t.shape[0]
+        records: dict[str, tuple[dict[str, np.ndarray], np.ndarray, str]] = {}
+        for name, fpath in files.items():
+            m, tv, hv = self._read(fpath, needed)
+            if abs(hv - h) > 1e-6 * h:
+                raise ValueError(f"validation {name!r} ({fpath}): sampling step {hv!r} differs from the "
+                                 f"identification file's {h!r}")
+            records[name] = (m, tv, fpath)
         # split
         if self.n_identification is not None:
-            n_id = _split_point(n, self.n_identification, True, f"{self.path}")
+            n_id = _split_point(n, self.n_identification, not files, ident_path)
+        elif files:
+            n_id = n
         else:
             frac = float(self.validation_fraction)
             if not 0.0 < frac < 1.0:
                 raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
-            n_id = _split_point(n, n - int(round(frac * n)), True, f"{self.path}")
-        fractions = _noise_fractions(list(measured), self.output, self.output_noise, self.input_noise)
+            n_id = _split_point(n, n - int(round(frac * n)), True, ident_path)
+        fractions = _noise_fractions(list(measured), output, self.output_noise, self.input_noise)
         g = as_generator(seed)
-        g_id, g_val = g.spawn(2)
-        units = dict(self.units or {})
+        g_id, g_rec = g.spawn(2)
+        g_files = dict(zip(records, g.spawn(len(records)))) if records else {}
         base_meta = {"source": "CSVData", "seed": _seed_info(seed), "recipe": {"builder": self.get_params()}}
 
-        def dataset(name: str, sl: slice, gen: np.random.Generator, noisy: bool) -> Dataset:
-            part = {k: v[sl] for k, v in measured.items()}
+        def dataset(name: str, cols: dict[str, np.ndarray], tt: np.ndarray, sl: slice, gen: np.random.Generator,
+                    noisy: bool, fpath: str) -> Dataset:
+            part = {k: v[sl] for k, v in cols.items()}
             if noisy:
                 part, stds = add_noise(part, fractions, gen)
             else:
                 stds = {k: 0.0 for k in part}
-            meta = dict(base_meta, set=name, how={"kind": "recorded", "samples": [sl.start, sl.stop]},
+            meta = dict(base_meta, set=name,
+                        how={"kind": "recorded", "file": fpath, "samples": [sl.start, sl.stop]},
                         noise={"applied": noisy, "fractions": fractions, "std": stds,
                                "on_validation": bool(self.noise_on_validation)})
-            return make_dataset(name, t[sl], part, inputs=inputs, output=self.output, aux=aux,
+            return make_dataset(name, tt[sl], part, inputs=inputs, output=output, aux=aux,
                                 units=units, metadata=meta)
 
-        ident = dataset("identification", slice(0, n_id), g_id, True)
-        rec = dataset("recorded", slice(n_id, n), g_val, bool(self.noise_on_validation))
-        return _finish(ident, {"recorded": rec}, self.scaling, dict(base_meta))
+        nov = bool(self.noise_on_validation)
+        ident = dataset("identification", measured, t, slice(0, n_id), g_id, True, ident_path)
+        sets: dict[str, Dataset] = {}
+        if n_id < n:
+            sets["recorded"] = dataset("recorded", measured, t, slice(n_id, n), g_rec, nov, ident_path)
+        for name, (m, tv, fpath) in records.items():
+            sets[name] = dataset(name, m, tv, slice(0, tv.shape[0]), g_files[name], nov, fpath)
+        loops = self.loops if self.loops is not None else ()
+        return _finish(ident, sets, self.scaling, dict(base_meta), _loop_pairs(loops), self.multi_valued)
 
 
-def _collect_columns(exprs: Sequence[str], available: Sequence[str], used: list[str], where: str) -> None:
-    """Columns that the expressions need (in first-use order); missing ones -> ValueError."""
+def _positive_dt(dt: Any) -> float:
+    v = float(dt)
+    if not (v > 0 and math.isfinite(v)):
+        raise ValueError(f"dt must be positive and finite, got {dt!r}")
+    return v
+
+
+def _units(units: Any) -> dict[str, str]:
+    if units is None:
+        return {}
+    if not isinstance(units, Mapping):
+        raise ValueError(f"units must map channel names to units ({{channel: unit}}), got {units!r}")
+    return {str(k): str(v) for k, v in units.items()}
+
+
+def _loop_pairs(loops: Any) -> list[tuple[str, str]]:
+    if isinstance(loops, str) or not isinstance(loops, Sequence):
+        raise ValueError(f"loops must be a list of [x, y] channel-name pairs, got {loops!r}")
+    out = []
+    for pair in loops:
+        if isinstance(pair, str) or not isinstance(pair, Sequence) or len(pair) != 2:
+            raise ValueError(f"loops: each entry must be an [x, y] pair of channel names, got {pair!r}")
+        out.append((str(pair[0]), str(pair[1])))
+    return out
+
+
+def _collect_columns(exprs: Sequence[str], available: Sequence[str], used: list[str], missing: list[str]) -> None:
+    """Columns that the expressions need (in first-use order) -> ``used``; absent ones -> ``missing``."""
     for expr in exprs:
         e = str(expr).strip()
         if e in available:
@@ -255,13 +356,12 @@ def _collect_columns(exprs: Sequence[str], available: Sequence[str], used: list[
                 used.append(e)
             continue
         if e == "v" and "x" in available:
-            _collect_columns(["x"], available, used, where)
+            _collect_columns(["x"], available, used, missing)
             continue
         call = _is_call(e)
         if call is not None and call[0] in TRANSFORMS:
-            _collect_columns([call[1]], available, used, where)
+            _collect_columns([call[1]], available, used, missing)
             continue
-        raise ValueError(
-            f"{where}: missing column {e!r} (needed for channel {expr!r}); columns: {list(available)}; "
-            f"transforms: {', '.join(f + '(...)' for f in TRANSFORMS)}"
-        )
+        label = repr(e) if e == str(expr) else f"{e!r} (for {expr!r})"
+        if label not in missing:
+            missing.append(label)

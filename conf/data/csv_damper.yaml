@@ -1,0 +1,12 @@
+# A recorded MR damper (columns t, x, E, F): the paper's channels and split (Martins & Aguirre 2016, section 4).
+defaults:
+  - csv
+  - _self_
+time_column: t
+inputs: [E, v, sign(v)]
+output: F
+aux: [x]
+n_identification: 1500
+units: {x: cm, v: cm/s, E: V, F: N, t: s}
+loops: [[x, F], [v, F]]
+multi_valued: sign(v)
