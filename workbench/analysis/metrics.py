@@ -45,6 +45,12 @@ def rrse(y: np.ndarray, yhat: np.ndarray, skip: int = 0) -> float:
     return float(np.sqrt(np.sum((p[0] - p[1]) ** 2) / den)) if den > 0 else float("inf")
 
 
+def mae(y: np.ndarray, yhat: np.ndarray, skip: int = 0) -> float:
+    """Mean absolute error."""
+    p = _pair(y, yhat, skip)
+    return float("inf") if p is None else float(np.mean(np.abs(p[0] - p[1])))
+
+
 def fit_percent(y: np.ndarray, yhat: np.ndarray, skip: int = 0) -> float:
     """100·(1 - ||y-ŷ|| / ||y-ȳ||) (the 'fit' of MATLAB's compare); -inf when diverged."""
     r = rrse(y, yhat, skip)
@@ -55,4 +61,14 @@ METRICS = {"rmse": rmse, "nrmse": nrmse, "rrse": rrse, "fit_percent": fit_percen
 
 
 def all_metrics(y: np.ndarray, yhat: np.ndarray, skip: int = 0) -> dict[str, float]:
+    """Every metric of :data:`METRICS` (scale-free but RMSE, which is in y's units)."""
     return {name: fn(y, yhat, skip) for name, fn in METRICS.items()}
+
+
+def physical_metrics(y: np.ndarray, yhat: np.ndarray, skip: int = 0, scale: float = 1.0) -> dict[str, float]:
+    """``rmse_physical``, ``mae_physical``: RMSE and MAE of scaled y, ŷ (N,) times the output's ``scale``
+    (``physical = scale × scaled``), i.e. in the output's own unit; ``inf`` when diverged."""
+    s = float(scale)
+    if not (s > 0 and np.isfinite(s)):
+        raise ValueError(f"scale must be positive and finite, got {scale!r}")
+    return {"rmse_physical": s * rmse(y, yhat, skip), "mae_physical": s * mae(y, yhat, skip)}

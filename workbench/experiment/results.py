@@ -33,6 +33,7 @@ class SetResult:
     containment: float | None = None
     branch_distance: float | None = None  # RMS(ŷ - ȳ_active)/RMS(ŷ) along the loop record
     measured_branch_distance: float | None = None  # the same for the measured output
+    not_applicable: dict[str, str] = field(default_factory=dict)  # analysis -> why it does not apply here
 
 
 @dataclass

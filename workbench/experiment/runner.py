@@ -22,13 +22,13 @@ from threadpoolctl import threadpool_limits
 
 from workbench.analysis.hysteresis import (bounding_structure, branch_distance, containment, local_memory,
                                            operating_range)
-from workbench.analysis.metrics import all_metrics, rrse
+from workbench.analysis.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
-from workbench.data import DataBundle, Dataset
+from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import loop_areas, make_summary, summary_markdown
+from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, summary_markdown
 from workbench.pipelines.base import Fitted
 
 log = logging.getLogger("workbench.experiment")
@@ -117,8 +117,17 @@ def build_data(builder: DataBuilder | None, seed: int) -> DataBundle:
         raise ConfigError(f"data: {exc}") from exc
 
 
-def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: float | None = None) -> SetResult:
-    """Free run and one-step prediction of ``fitted`` on ``ds`` with their metrics, loop areas, local memory."""
+def output_scale(ds: Dataset) -> float:
+    """The scale of ``ds``'s output (physical = scale × scaled; 1 for unscaled data)."""
+    if not ds.metadata.get("scaled", False):
+        return 1.0
+    return Scaling.from_dict(ds.metadata["scaling"]).scale(ds.output_name)
+
+
+def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: float | None = None,
+             loops: Sequence[tuple[str, str]] = ()) -> SetResult:
+    """Free run and one-step prediction of ``fitted`` on ``ds`` with their metrics (and RMSE/MAE in the
+    output's unit), the areas of the declared ``loops`` and local memory (reversals of the first loop's x)."""
     t0 = time.perf_counter()
     sim = fitted.simulate(ds, bound=bound)
     dt = time.perf_counter() - t0
@@ -126,12 +135,28 @@ def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: flo
     one = fitted.predict_one_step(ds)
     metrics = all_metrics(ds.output, sim.y, skip)
     metrics["one_step_rrse"] = rrse(ds.output, one, skip)
-    lm = None
-    if "x" in ds.aux and not sim.diverged:
-        m = local_memory(ds.output, sim.y, ds.aux["x"], analysis.local_memory_window, skip)
-        lm = {"rmse_near_reversal": m.rmse_near, "rmse_elsewhere": m.rmse_far, "ratio": m.ratio}
-    areas = loop_areas(ds, sim.y, analysis.velocity_input) if not sim.diverged else {}
-    return SetResult(ds.name, sim, one, metrics, dt, areas, lm)
+    metrics.update(physical_metrics(ds.output, sim.y, skip, output_scale(ds)))
+    lm, areas, notes = None, {}, {}
+    if not sim.diverged:
+        areas, notes = loop_analysis(ds, sim.y, loops)
+        lm, why = _local_memory(ds, sim.y, loops, analysis.local_memory_window, skip)
+        if why:
+            notes["local_memory"] = why
+    return SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+
+
+def _local_memory(ds: Dataset, yhat: np.ndarray, loops: Sequence[tuple[str, str]], window: int,
+                  skip: int) -> tuple[dict[str, float] | None, str | None]:
+    """Remark 3.7's local memory around reversals of the first loop's x channel, or why it does not apply."""
+    if not loops:
+        return None, "no loop pair declared by the data: no reversals to measure local memory around"
+    ref = loops[0][0]
+    m = local_memory(ds.output, yhat, ds.channels[ref], window, skip)
+    if m.n_near == 0:
+        return None, f"{ref} has no reversal"
+    if m.n_far == 0:
+        return None, f"every sample lies within {window} samples after a reversal of {ref}"
+    return {"rmse_near_reversal": m.rmse_near, "rmse_elsewhere": m.rmse_far, "ratio": m.ratio}, None
 
 
 def _subsample(n: int, k: int) -> np.ndarray:
@@ -139,16 +164,19 @@ def _subsample(n: int, k: int) -> np.ndarray:
 
 
 def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSettings) -> EquilibriumAnalysis | None:
-    """Bounding structure over the velocity input (others at the loop set's means), and along the loop set."""
-    phi, vel = analysis.phi_input, analysis.velocity_input
+    """Bounding structure over the grid input (the first declared loop x channel that is a model input,
+    else the first input besides φ; others at the loop set's means), and along the loop set; None where the
+    data declare no multi-valued input φ (``bundle.multi_valued``) or the model lacks it."""
     names = tuple(fitted.input_names)
-    if phi not in names:
+    phi = bundle.multi_valued
+    if bounding_structure_reason(names, phi) is not None:
         return None
     set_name = analysis.loop_set
     ds = bundle.validation.get(set_name) or bundle.identification
-    fixed = {n: float(np.mean(ds.inputs[n])) for n in names if n not in (phi, vel)}
+    loop_inputs = [x for x, _ in bundle.loops if x in names and x != phi]
+    grid_input = loop_inputs[0] if loop_inputs else next(n for n in names if n != phi)
+    fixed = {n: float(np.mean(ds.inputs[n])) for n in names if n not in (phi, grid_input)}
     G = analysis.grid_points
-    grid_input = vel if vel in names else next(n for n in names if n != phi)
     lo, hi = float(np.min(ds.inputs[grid_input])), float(np.max(ds.inputs[grid_input]))
     path = {grid_input: np.linspace(lo, hi, G), **fixed}
     grid = bounding_structure(fitted, path, phi)
@@ -159,7 +187,7 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSet
 
 def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> None:
     """Operating range per set; containment of the loop in the bounding structure and its distance from
-    the branch that sign(v) selects, for the simulated and the measured output."""
+    the branch that φ selects, for the simulated and the measured output."""
     fitted = run.fitted
     for name, sr in run.sets.items():
         ds = bundle.validation[name]
@@ -192,7 +220,7 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
             run.description = run.fitted.describe()
             bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
             for set_name, ds in bundle.validation.items():
-                run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound)
+                run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
             if analysis.equilibria:
                 try:
                     run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)

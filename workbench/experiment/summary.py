@@ -4,7 +4,7 @@ Pure functions of the run's results (:mod:`workbench.experiment.results`).
 """
 from __future__ import annotations
 
-from typing import Any, Mapping
+from typing import Any, Mapping, Sequence
 
 import numpy as np
 
@@ -18,18 +18,46 @@ from workbench.pipelines.base import Fitted
 SUMMARY_SCHEMA = "workbench.summary/1"
 
 
-def loop_areas(ds: Dataset, y: np.ndarray, velocity: str) -> dict[str, float | None]:
-    """Loop areas over the last full cycle of x: force–displacement and force–velocity."""
-    if "x" not in ds.aux:
-        return {}
+def loop_key(pair: tuple[str, str]) -> str:
+    """The summary key of loop pair (x, y): ``f"{y}-{x}"`` (the damper: ``"F-x"``, ``"F-v"``)."""
+    return f"{pair[1]}-{pair[0]}"
+
+
+def loop_analysis(ds: Dataset, y: np.ndarray, loops: Sequence[tuple[str, str]]
+                  ) -> tuple[dict[str, float | None], dict[str, str]]:
+    """Loop areas |∮ b da| of every declared pair (a, b) over the last full cycle of the first pair's
+    x channel (the damper: x; the oscillator: u), with ``y`` (N,) in place of the output channel and the
+    recorded channels elsewhere; and why the loops do not apply, when they do not ({"loop_area": why})."""
+    if not loops:
+        return {}, {"loop_area": "no loop pair declared by the data"}
+    ref = loops[0][0]
+    chans = ds.channels
     try:
-        cyc = last_cycle(ds.aux["x"])
+        cyc = last_cycle(chans[ref])
     except ValueError:
-        return {}
-    out: dict[str, float | None] = {"F-x": loop_area(ds.aux["x"][cyc], y[cyc])}
-    if velocity in ds.inputs:
-        out["F-v"] = loop_area(ds.inputs[velocity][cyc], y[cyc])
-    return out
+        return {}, {"loop_area": f"{ref} holds no complete cycle (fewer than two maxima)"}
+
+    def values(name: str) -> np.ndarray:
+        return np.asarray(y if name == ds.output_name else chans[name])
+
+    return {loop_key(p): loop_area(values(p[0])[cyc], values(p[1])[cyc]) for p in loops}, {}
+
+
+def loop_areas(ds: Dataset, y: np.ndarray, loops: Sequence[tuple[str, str]]) -> dict[str, float | None]:
+    """The areas of :func:`loop_analysis` (empty where loops do not apply)."""
+    return loop_analysis(ds, y, loops)[0]
+
+
+def bounding_structure_reason(input_names: Sequence[str], multi_valued: str | None) -> str | None:
+    """Why a model with inputs ``input_names`` has no bounding structure on data declaring
+    ``multi_valued`` (None: it has one)."""
+    if multi_valued is None:
+        return "no multi-valued input declared: no bounding structure"
+    if multi_valued not in input_names:
+        return f"the model has no input {multi_valued!r} (the declared multi-valued input): no bounding structure"
+    if len(input_names) < 2:
+        return f"the model has no input besides {multi_valued!r} to run the bounding structure over"
+    return None
 
 
 def _selection_summary(fitted: Fitted) -> dict[str, Any]:
@@ -80,6 +108,21 @@ def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None
     return out
 
 
+def _set_summary(s: Any, bundle: DataBundle | None) -> dict[str, Any]:
+    """One pipeline on one validation set: metrics (``rmse_physical``/``mae_physical`` in ``unit``), loops,
+    local memory, equilibria-based measures, and ``not_applicable`` (analysis -> why) where some do not apply."""
+    ds = bundle.validation.get(s.name) if bundle is not None else None
+    out = {**s.metrics, "unit": ds.units.get(ds.output_name, "") if ds is not None else "",
+           "diverged": s.simulation.diverged, "diverged_at": s.simulation.diverged_at,
+           "simulate_seconds": s.simulate_seconds, "loop_area": s.loop_area,
+           "local_memory": s.local_memory, "operating_range": s.operating_range,
+           "containment": s.containment, "branch_distance": s.branch_distance,
+           "measured_branch_distance": s.measured_branch_distance}
+    if s.not_applicable:
+        out["not_applicable"] = dict(s.not_applicable)
+    return out
+
+
 def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[str, PipelineRun],
                  run_id: str, env: Mapping[str, Any], error: str | None = None,
                  analysis: AnalysisSettings | None = None) -> dict[str, Any]:
@@ -98,26 +141,25 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
                 "data_fingerprint": bundle.fingerprint if bundle else None,
                 "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values())),
                 "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
-                "validation": {k: {**s.metrics, "diverged": s.simulation.diverged,
-                                   "diverged_at": s.simulation.diverged_at,
-                                   "simulate_seconds": s.simulate_seconds, "loop_area": s.loop_area,
-                                   "local_memory": s.local_memory, "operating_range": s.operating_range,
-                                   "containment": s.containment, "branch_distance": s.branch_distance,
-                                   "measured_branch_distance": s.measured_branch_distance}
-                               for k, s in r.sets.items()},
+                "validation": {k: _set_summary(s, bundle) for k, s in r.sets.items()},
                 "selection": _selection_summary(r.fitted),
                 "equilibria": _equilibria_summary(r.equilibria),
                 "analysis_error": r.analysis_error,
             })
+            why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None
+            if why and analysis.equilibria:
+                entry["not_applicable"] = {"bounding_structure": why}
         pipelines[name] = entry
     data = None
     if bundle is not None:
         measured = {}
         for k, ds in bundle.validation.items():
-            measured[k] = {"n_samples": len(ds),
-                           "loop_area": loop_areas(ds, ds.output, analysis.velocity_input)}
+            areas, why = loop_analysis(ds, ds.output, bundle.loops)
+            measured[k] = {"n_samples": len(ds), "loop_area": areas, **({"not_applicable": why} if why else {})}
         data = {"fingerprint": bundle.fingerprint, "identification_samples": len(bundle.identification),
                 "inputs": list(bundle.identification.input_names), "output": bundle.identification.output_name,
+                "units": dict(bundle.identification.units), "loops": [list(p) for p in bundle.loops],
+                "multi_valued": bundle.multi_valued,
                 "scaling": bundle.scaling.to_dict(), "validation": measured}
     failed = [n for n, r in runs.items() if not r.ok]
     return json_safe({
@@ -144,11 +186,21 @@ def _fmt(v: Any, spec: str = ".4f") -> str:
     return str(v)
 
 
+def _loop_label(key: str) -> str:
+    return key.replace("-", "–", 1)
+
+
 def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
     """Loops and bounding structures on the loop set (the set with equilibria analysed)."""
     analysis = _analysis_of(summary)
     loop_set = analysis.loop_set
-    measured = (((summary.get("data") or {}).get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
+    data = summary.get("data") or {}
+    measured = ((data.get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
+    keys = list(measured) or next((list(((p.get("validation") or {}).get(loop_set) or {}).get("loop_area") or {})
+                                   for p in summary["pipelines"].values()), [])
+    loops = data.get("loops") or []
+    ref = loops[0][0] if loops else "x"
+    phi = data.get("multi_valued")
     rows = []
     for name, p in summary["pipelines"].items():
         v = (p.get("validation") or {}).get(loop_set)
@@ -156,18 +208,57 @@ def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
             continue
         lm = v.get("local_memory") or {}
         area = v.get("loop_area") or {}
-        rows.append(f"| {name} | {_fmt(area.get('F-x'), '.3f')} | {_fmt(area.get('F-v'), '.4f')} | "
+        rows.append("| " + " | ".join([name, *(_fmt(area.get(k), ".4g") for k in keys)]) + " | "
                     f"{_fmt(v.get('branch_distance'), '.3f')} / {_fmt(v.get('measured_branch_distance'), '.3f')} | "
                     f"{_fmt(v.get('containment'), '.0%')} | {_fmt(v.get('operating_range'), '.0%')} | "
                     f"{_fmt(lm.get('ratio'), '.2f')} |")
     if not rows:
         return []
-    return [f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: F–x {_fmt(measured.get('F-x'), '.3f')}, "
-            f"F–v {_fmt(measured.get('F-v'), '.4f')}). Distance to H: RMS(y − ȳ of the branch sign(v) selects) / RMS(y), "
-            "for the model's free run and for the measured force; inside H: share of the loop between the branches; "
-            f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of x / elsewhere.", "",
-            "| pipeline | F–x loop area | F–v loop area | distance to H (free run / measured) | inside H | "
-            "operating range | local memory |", "|---|---|---|---|---|---|---|", *rows, ""]
+    areas = ", ".join(f"{_loop_label(k)} {_fmt(measured.get(k), '.4g')}" for k in keys) or "none"
+    head = ["pipeline", *(f"{_loop_label(k)} loop area" for k in keys), "distance to H (free run / measured)",
+            "inside H", "operating range", "local memory"]
+    return [f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: {areas}). "
+            f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ'} selects) / RMS(y), "
+            "for the model's free run and for the measured output; inside H: share of the loop between the branches; "
+            f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of {ref} / elsewhere.",
+            "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head), *rows, ""]
+
+
+def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
+    """Free-run RMSE and MAE per validation set in the output's own unit (``rmse_physical``, ``mae_physical``)."""
+    data = summary.get("data") or {}
+    unit = (data.get("units") or {}).get(data.get("output"), "")
+    rows = []
+    for name, p in summary["pipelines"].items():
+        val = p.get("validation") or {}
+        if not val:
+            continue
+        cells = []
+        for s in sets:
+            v = val.get(s) or {}
+            cells += (["diverged"] * 2 if v.get("diverged") else
+                      [_fmt(v.get("rmse_physical"), ".4g"), _fmt(v.get("mae_physical"), ".4g")])
+        rows.append("| " + " | ".join([name, *cells]) + " |")
+    if not rows or not sets:
+        return []
+    head = ["pipeline", *(f"{m} {s}" for s in sets for m in ("RMSE", "MAE"))]
+    return [f"Free-run error in physical units (output {data.get('output')}{f' [{unit}]' if unit else ''}):", "",
+            "| " + " | ".join(head) + " |", "|" + "---|" * len(head), *rows, ""]
+
+
+def _not_applicable(summary: Mapping[str, Any]) -> list[str]:
+    """One line per (analysis, reason) that does not apply, with where."""
+    where: dict[tuple[str, str], list[str]] = {}
+    for k, v in ((summary.get("data") or {}).get("validation") or {}).items():
+        for a, why in (v.get("not_applicable") or {}).items():
+            where.setdefault((a, why), []).append(f"measured {k}")
+    for name, p in summary["pipelines"].items():
+        for a, why in (p.get("not_applicable") or {}).items():
+            where.setdefault((a, why), []).append(name)
+        for k, v in (p.get("validation") or {}).items():
+            for a, why in (v.get("not_applicable") or {}).items():
+                where.setdefault((a, why), []).append(f"{name} on {k}")
+    return [f"- not applicable: {a.replace('_', ' ')} ({', '.join(w)}): {why}" for (a, why), w in where.items()]
 
 
 def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
@@ -195,7 +286,10 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
         row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
+    lines += _physical_table(summary, sets)
     lines += _hysteresis_table(summary)
+    na = _not_applicable(summary)
+    lines += [*na, ""] if na else []
     for name, p in summary["pipelines"].items():
         if p.get("error"):
             lines.append(f"- **{name} failed**: {p['error']}")
