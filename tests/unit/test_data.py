@@ -23,6 +23,7 @@ from workbench.data import (
 from workbench.systems import PARAMETER_SETS, simulate
 
 DT = 0.002
+DAMPER_CSV = dict(inputs=["E", "v", "sign(v)"], output="F", aux=["x"])  # what data=csv_damper sets
 FAST = dict(sine_3hz_duration=1.0, sine_1hz_duration=1.0, loading_unloading_period=2.0,
             loading_unloading_cycles=1.0)
 
@@ -249,7 +250,7 @@ def _record_csv(clean: DataBundle, path: Path) -> Path:
 
 def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_path: Path) -> None:
     path = _record_csv(clean, tmp_path / "rec.csv")
-    b = CSVData(str(path), time_column="time", n_identification=1500, scaling="none").build(0)
+    b = CSVData(str(path), time_column="time", n_identification=1500, scaling="none", **DAMPER_CSV).build(0)
     assert list(b.validation) == ["recorded"]
     for mine, ref in [(b.identification, clean.identification), (b.validation["recorded"], clean.validation["random"])]:
         np.testing.assert_array_equal(mine.t, ref.t)
@@ -257,7 +258,7 @@ def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_p
         for k, arr in ref.channels.items():
             np.testing.assert_array_equal(mine.channel(k), arr, err_msg=k)
     # with max-abs scaling both builders give the same scales and arrays
-    bs = CSVData(str(path), time_column="time", n_identification=1500).build(0)
+    bs = CSVData(str(path), time_column="time", n_identification=1500, **DAMPER_CSV).build(0)
     ms = MRDamperData(output_noise=0.0, **FAST).build(0)
     assert bs.scaling == ms.scaling
     for k, arr in ms.identification.channels.items():
@@ -274,8 +275,8 @@ def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_p
 def test_csv_noise_uses_the_same_code(tmp_path: Path) -> None:
     t = DT * np.arange(400)
     path = save_csv(tmp_path / "r.csv", {"t": t, "x": np.sin(t * 9), "E": np.cos(t), "F": np.sin(t * 7)})
-    a = CSVData(str(path), time_column="t", n_identification=200, output_noise=0.05).build(3)
-    b = CSVData(str(path), time_column="t", n_identification=200, output_noise=0.05).build(3)
+    a = CSVData(str(path), time_column="t", n_identification=200, output_noise=0.05, **DAMPER_CSV).build(3)
+    b = CSVData(str(path), time_column="t", n_identification=200, output_noise=0.05, **DAMPER_CSV).build(3)
     assert a.fingerprint == b.fingerprint
     assert a.identification.metadata["noise"]["applied"] is True
     assert a.validation["recorded"].metadata["noise"]["applied"] is False
@@ -290,7 +291,7 @@ def _write(path: Path, text: str) -> str:
 @pytest.mark.parametrize(
     "text,kwargs,match",
     [
-        ("t,x,E\n0,0,1\n0.002,1,1\n", {}, r"missing column 'F'.*\['x', 'E'\]"),
+        ("t,x,E\n0,0,1\n0.002,1,1\n", {}, r"missing column\(s\) 'F'; available columns: \['t', 'x', 'E'\]"),
         ("t,x,E,F\n0,0,1,2\n0.002,abc,1,2\n0.004,1,1,1\n", {}, r"column 'x' has a non-numeric value 'abc' at data row 1 \(line 3\)"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,nan,1\n0.006,1,inf,1\n", {}, r"column 'E' has a non-finite value 'nan' at data row 2 \(line 4\)"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.005,1,1,1\n0.006,1,1,1\n", {}, r"non-uniform time steps in column 't'.*data rows 1 and 2"),
@@ -299,14 +300,14 @@ def _write(path: Path, text: str) -> str:
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": 0.0}, r"dt must be positive.*0.0"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": -1.0}, r"dt must be positive.*-1.0"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"dt": 0.001}, r"dt=0.001 disagrees"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": "time"}, r"missing time column 'time'"),
+        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": "time"}, r"missing column\(s\) 'time' \(time column\)"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1\n", {}, r"data row 1 \(line 3\) has 3 fields"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"columns": {"G": "F"}}, r"columns to rename \['G'\]"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"scaling": "std"}, r"unknown scaling 'std'"),
     ],
 )
 def test_csv_bad_input(tmp_path: Path, text: str, kwargs: dict, match: str) -> None:
-    args = {"time_column": "t", "n_identification": 2, **kwargs}
+    args = {"time_column": "t", "n_identification": 2, **DAMPER_CSV, **kwargs}
     with pytest.raises(ValueError, match=match):
         CSVData(_write(tmp_path / "bad.csv", text), **args).build(0)
 

@@ -1,0 +1,132 @@
+"""Recorded data as a first-class source: separate validation files, required channels, one
+missing-columns error, units, declarations (loops, multi-valued input), the damper preset."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.data import CSVData, DataBundle, load_bundle, read_csv, save_bundle, save_csv
+
+DT = 0.01
+
+
+def _record(path: Path, n: int, phase: float) -> Path:
+    t = DT * np.arange(n)
+    u = np.sin(2 * np.pi * 0.7 * t + phase) + 0.3 * np.cos(2 * np.pi * 2.1 * t)
+    y = np.convolve(u, [0.5, 0.3, 0.1])[:n] * 1e-3  # millimetre-sized output, as the oscillator's
+    return save_csv(path, {"t": t, "u": u, "y": y, "z": 40.0 * np.tanh(y * 800)})
+
+
+@pytest.fixture()
+def files(tmp_path: Path) -> dict[str, Path]:
+    return {"ident": _record(tmp_path / "train.csv", 300, 0.0), "test": _record(tmp_path / "test.csv", 120, 1.0),
+            "sweep": _record(tmp_path / "sweep.csv", 80, 2.0)}
+
+
+def _generic(files: dict[str, Path], **kw) -> CSVData:
+    args = dict(identification=str(files["ident"]), validation={"test": str(files["test"]), "sweep": str(files["sweep"])},
+                inputs=["u"], output="y", aux=["z"], time_column="t", units={"u": "N", "y": "m", "z": "N"})
+    return CSVData(**{**args, **kw})
+
+
+def test_separate_validation_files_are_named_ordered_and_scaled_with_the_identification_scales(files) -> None:
+    b = _generic(files).build(0)
+    assert list(b.validation) == ["test", "sweep"]
+    assert len(b.identification) == 300  # n_identification defaults to the whole identification file
+    raw = {k: read_csv(files[k]) for k in files}
+    for name, key in (("identification", "ident"), ("test", "test"), ("sweep", "sweep")):
+        ds = b.datasets[name]
+        for ch in ("u", "y", "z"):
+            scale = float(np.max(np.abs(raw["ident"][ch])))  # max-abs of the identification file
+            assert b.scaling.scale(ch) == scale
+            np.testing.assert_array_equal(ds.channel(ch), raw[key][ch] / scale)
+        np.testing.assert_allclose(b.unscaled(name).output, raw[key]["y"], rtol=1e-15, atol=0)
+        np.testing.assert_array_equal(ds.t, raw[key]["t"])
+        assert ds.metadata["how"]["file"] == str(files[key])
+
+
+def test_identification_file_split_and_extra_files(files) -> None:
+    b = _generic(files, n_identification=200).build(0)
+    assert list(b.validation) == ["recorded", "test", "sweep"]
+    assert len(b.identification) == 200 and len(b.validation["recorded"]) == 100
+    # the old single-file form: path + a split
+    one = CSVData(str(files["ident"]), inputs=["u"], output="y", time_column="t", n_identification=250).build(0)
+    assert list(one.validation) == ["recorded"] and len(one.validation["recorded"]) == 50
+
+
+def test_units_reach_every_dataset(files) -> None:
+    b = _generic(files).build(0)
+    for ds in b.datasets.values():
+        assert dict(ds.units) == {"u": "N", "y": "m", "z": "N"}
+    d = CSVData(str(files["ident"]), inputs=["u", "ddt(u)"], output="y", time_column="t", n_identification=250,
+                units={"u": "N", "y": "m"}).build(0)
+    assert d.identification.units["ddt(u)"] == "N/s"
+
+
+def test_one_error_lists_every_missing_column_with_the_available_ones(files) -> None:
+    c = CSVData(str(files["ident"]), inputs=["u", "E", "sign(v)"], output="F", aux=["x2"], time_column="time",
+                n_identification=200)
+    with pytest.raises(ValueError) as e:
+        c.build(0)
+    msg = str(e.value)
+    for col in ("'time' (time column)", "'F'", "'E'", "'v'", "'x2'"):  # sign(v) needs v (or x)
+        assert col in msg, (col, msg)
+    assert "available columns: ['t', 'u', 'y', 'z']" in msg
+    assert msg.count("missing column") == 1
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"identification": None}, r"no data file: set data.path .* or data.identification"),
+    ({"path": "x.csv"}, r"give data.path or data.identification, not both"),
+    ({"validation": ["a.csv"]}, r"validation must map set names to CSV paths"),
+    ({"validation": {"recorded": "a.csv"}}, r"set name 'recorded' is reserved"),
+    ({"delimiter": ";;"}, r"delimiter must be a single character.*';;'"),
+    ({"delimiter": ""}, r"delimiter must be a single character"),
+    ({"units": ["m"]}, r"units must map channel names to units"),
+    ({"loops": [["u", "q"]]}, r"loops: channel\(s\) \['q'\] of pair \['u', 'q'\] not in dataset 'identification'"),
+    ({"loops": [["u"]]}, r"loops: each entry must be an \[x, y\] pair"),
+    ({"multi_valued": "z"}, r"multi_valued: 'z' is not an input of dataset 'identification'; inputs: \['u'\]"),
+])
+def test_bad_settings_name_the_key(files, kw, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        _generic(files, **kw).build(0)
+
+
+def test_validation_files_must_share_the_sampling_step(files, tmp_path: Path) -> None:
+    cols = read_csv(files["test"])
+    p = save_csv(tmp_path / "slow.csv", {"t": 2 * np.asarray(cols["t"]), **{k: cols[k] for k in ("u", "y", "z")}})
+    with pytest.raises(ValueError, match=r"validation 'fast'.*sampling step 0.02.* differs from .*0.01"):
+        _generic(files, validation={"fast": str(p)}).build(0)
+
+
+def test_declarations_reach_the_bundle_and_survive_save_load(files, tmp_path: Path) -> None:
+    b = _generic(files, loops=[["u", "y"], ["y", "z"]]).build(0)
+    assert b.loops == (("u", "y"), ("y", "z")) and b.multi_valued is None
+    back = load_bundle(save_bundle(b, tmp_path / "b.npz"))
+    assert back.loops == b.loops and back.multi_valued is None and back.fingerprint == b.fingerprint
+    # declarations describe the data, not its arrays: not in the fingerprint
+    assert _generic(files).build(0).fingerprint == b.fingerprint
+
+
+def test_damper_preset_keeps_the_old_defaults(compose_cfg, tmp_path: Path) -> None:
+    t = 0.002 * np.arange(2000)
+    x = np.sin(2 * np.pi * t)
+    p = save_csv(tmp_path / "d.csv", {"t": t, "x": x, "E": 1 + 0 * t, "F": 50 * np.cos(2 * np.pi * t) + 10 * x})
+    from hydra.utils import instantiate
+
+    cfg = compose_cfg(["data=csv_damper", f"data.path={p}"])
+    b = instantiate(cfg.data, _convert_="all").build(0)
+    assert isinstance(b, DataBundle)
+    assert b.identification.input_names == ("E", "v", "sign(v)") and b.identification.output_name == "F"
+    assert len(b.identification) == 1500 and list(b.identification.aux) == ["x"]
+    assert b.loops == (("x", "F"), ("v", "F")) and b.multi_valued == "sign(v)"
+    assert b.identification.units["v"] == "cm/s"
+
+
+def test_generic_csv_config_has_no_damper_defaults(compose_cfg) -> None:
+    cfg = compose_cfg(["data=csv"])
+    for key in ("inputs", "output"):
+        assert cfg.data._get_node(key)._is_missing(), key  # "???": required, Hydra names the key
+    assert list(cfg.data.aux) == [] and cfg.data.n_identification is None and cfg.data.path is None
