@@ -1,0 +1,111 @@
+"""``BoucWenData`` (data=bouc_wen): records against the simulator, noise on training only, scaling,
+declarations, the config mirror, and the CSV round trip through ``CSVData``."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench.core.validation import as_generator
+from workbench.data import BoucWenData, CSVData, save_csv
+from workbench.systems import bouc_wen as bw
+from workbench.systems import excitations as ex
+
+SMALL = dict(samples_per_period=512, n_periods=3, sweep_rate=60.0, upsample=20)
+
+
+@pytest.fixture(scope="module")
+def small():
+    return BoucWenData(**SMALL).build(7)
+
+
+def test_records_are_the_simulator_s_with_noise_on_the_training_periods_only(small) -> None:
+    g_train, g_test, g_noise = as_generator(7).spawn(3)  # the builder's documented spawning order
+    train = bw.multisine_record(ex.multisine(g_train, n=512), 3, transient_periods=1,
+                                noise_std=bw.TRAINING_NOISE_STD, rng=g_noise)
+    test = bw.multisine_record(ex.multisine(g_test, n=512), 1, transient_periods=1)
+    sweep = bw.sweep_record(ex.sine_sweep(rate=60.0))
+    ident, val = small.unscaled("identification"), small.unscaled("validation")
+    assert len(ident) == 2 * 512 and len(val) == 512
+    y_train = np.r_[ident.output, val.output]
+    np.testing.assert_allclose(y_train, train.y, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(np.r_[ident.inputs["u"], val.inputs["u"]], train.u, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(np.r_[ident.aux["z"], val.aux["z"]], train.z, rtol=1e-15, atol=0)
+    noise = y_train - train.y_clean
+    assert abs(np.std(noise) / 8e-6 - 1) < 0.1 and abs(np.mean(noise)) < 1e-6  # 1536 samples of N(0, 8e-6²)
+    np.testing.assert_allclose(small.unscaled("multisine_test").output, test.y_clean, rtol=1e-15, atol=0)
+    np.testing.assert_allclose(small.unscaled("sine_sweep").output, sweep.y_clean, rtol=1e-15, atol=0)
+    assert len(small.validation["sine_sweep"]) == ex.sine_sweep(rate=60.0).n
+    # time axes at 750 Hz; the validation period continues the identification periods
+    np.testing.assert_allclose(np.r_[ident.t, val.t], np.arange(3 * 512) / 750.0, rtol=0, atol=1e-12)
+    assert small.validation["multisine_test"].metadata["noise"]["applied"] is False
+
+
+def test_scaling_units_and_declarations(small) -> None:
+    assert list(small.validation) == ["validation", "multisine_test", "sine_sweep"]
+    ident = small.unscaled("identification")
+    for ch in ("u", "y", "z"):
+        assert small.scaling.scale(ch) == float(np.max(np.abs(ident.channel(ch))))
+    for ds in small.datasets.values():
+        assert dict(ds.units) == {"u": "N", "y": "m", "z": "N"}
+        assert ds.input_names == ("u",) and ds.output_name == "y" and list(ds.aux) == ["z"]
+    assert small.loops == (("u", "y"), ("y", "z")) and small.multi_valued is None
+    assert 5e-4 < float(np.std(ident.output)) < 8e-4  # y std ≈ 6.6e-4 m (docs/design.md)
+
+
+def test_same_seed_same_fingerprint_and_other_seed_new_phases() -> None:
+    a, b = BoucWenData(**SMALL).build(3), BoucWenData(**SMALL).build(3)
+    assert a.fingerprint == b.fingerprint
+    assert BoucWenData(**SMALL).build(4).fingerprint != a.fingerprint
+
+
+@pytest.mark.parametrize("kw,match", [
+    ({"validation_periods": 3}, r"validation_periods=3 leaves no identification period"),
+    ({"validation": ["test"]}, r"validation: \['test'\] must be distinct names out of"),
+    ({"aux": ["w"]}, r"aux: unknown channel\(s\) \['w'\]"),
+    ({"noise_std": -1.0}, r"noise_std must be >= 0"),
+    ({"n_periods": 0}, r"n_periods must be an integer >= 1"),
+    ({"params": {"A": 1.0}}, r"params: unknown Bouc–Wen parameter.*system=noel_schoukens_2016"),
+    ({"scaling": "std"}, r"unknown scaling 'std'"),
+])
+def test_bad_settings(kw, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        BoucWenData(**{**SMALL, **kw}).build(0)
+
+
+def test_config_mirrors_the_builder_and_the_parameter_table(compose_cfg) -> None:
+    from hydra.utils import instantiate
+
+    cfg = compose_cfg(["data=bouc_wen", "system=noel_schoukens_2016"])
+    builder = instantiate(cfg.data, _convert_="all")
+    assert isinstance(builder, BoucWenData)
+    defaults = BoucWenData().get_params()
+    assert builder.get_params() == {**defaults, "params": bw.PARAMETER_SETS["noel_schoukens_2016"].to_dict()}
+    assert bw.resolve_params(dict(cfg.system.params)) == bw.PARAMETER_SETS["noel_schoukens_2016"]
+
+
+def write_csv_files(bundle, root: Path) -> dict[str, str]:
+    """Every set of ``bundle`` (physical units) as ``root/<name>.csv`` with columns t, u, y, z."""
+    out = {}
+    for name in bundle.datasets:
+        ds = bundle.unscaled(name)
+        out[name] = str(save_csv(root / f"{name}.csv", {"t": ds.t, "u": ds.inputs["u"], "y": ds.output,
+                                                         "z": ds.aux["z"]}))
+    return out
+
+
+def csv_builder(files: dict[str, str]) -> CSVData:
+    return CSVData(identification=files["identification"],
+                   validation={k: v for k, v in files.items() if k != "identification"},
+                   inputs=["u"], output="y", aux=["z"], time_column="t", units={"u": "N", "y": "m", "z": "N"},
+                   loops=[["u", "y"], ["y", "z"]])
+
+
+def test_csv_round_trip_gives_the_same_bundle(small, tmp_path: Path) -> None:
+    raw = BoucWenData(**SMALL, scaling="none").build(7)  # the physical arrays, before any scaling
+    back = csv_builder(write_csv_files(raw, tmp_path)).build(0)
+    assert back.fingerprint == small.fingerprint  # same names, arrays (repr floats are exact) and scales
+    assert back.loops == small.loops and back.multi_valued == small.multi_valued
+    for name, ds in small.datasets.items():
+        assert dict(back.datasets[name].units) == dict(ds.units)
