@@ -7,9 +7,10 @@ defaults:
   - override /system: noel_schoukens_2016
 pipelines: [classical, cluster, rbf]
 catalog:
-  classical: {ylag: 3, xlag: 3, degree: 3, n_terms: 40}
-  cluster: {ylag: 3, xlag: 3, degree: 3, n_order: 40}
-  cluster_bic: {ylag: 3, xlag: 3, degree: 3, n_order: 40}
-  rbf: {ylag: 4, xlag: 4}
+  # lags 0..6 of u (direct feedthrough u(k)) and 1..6 of y, degree 3: 560 candidates; AIC picks the size
+  classical: {ylag: 6, xlag: {min: 0, max: 6}, degree: 3, n_terms: 60}
+  cluster: {ylag: 6, xlag: 6, degree: 3, n_order: 40}
+  cluster_bic: {ylag: 6, xlag: 6, degree: 3, n_order: 40}
+  rbf: {ylag: 4, xlag: 4, epochs: 20, free_run_epochs: 5, batch_size: 512}
 analysis:
   loop_set: sine_sweep
