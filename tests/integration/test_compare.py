@@ -29,7 +29,7 @@ def test_every_config_composes_and_instantiates(compose_cfg, data, system):
 
 
 def test_csv_config_requires_a_path(compose_cfg, tmp_path):
-    cfg = compose_cfg(["data=csv", f"data.path={tmp_path / 'rec.csv'}"])
+    cfg = compose_cfg(["data=csv_damper", f"data.path={tmp_path / 'rec.csv'}"])
     assert instantiate(cfg.data, _convert_="all").path.endswith("rec.csv")
 
 
@@ -133,7 +133,7 @@ def test_unknown_key_fails_at_composition(tmp_path):
 
 
 def test_missing_csv_is_a_one_line_error(tmp_path):
-    p = _cli("tracking=off", f"output_dir={tmp_path}", "data=csv", f"data.path={tmp_path / 'missing.csv'}")
+    p = _cli("tracking=off", f"output_dir={tmp_path}", "data=csv_damper", f"data.path={tmp_path / 'missing.csv'}")
     assert p.returncode == 2 and "missing.csv" in p.stderr and "Traceback" not in p.stderr
 
 

@@ -72,7 +72,7 @@ def _load(path, **kw):
     cols = read_csv(path)
     for k in cols:
         cols[k]
-    return CSVData(str(path), time_column="t", inputs=["E", "v", "sign(v)"], aux=["x"], **kw).build(0)
+    return CSVData(str(path), time_column="t", inputs=["E", "v", "sign(v)"], output="F", aux=["x"], **kw).build(0)
 
 
 def test_good_file_loads(tmp_path):

@@ -94,6 +94,6 @@ def test_csv_bundle_fingerprint_same_seed_same_noise(tmp_path):
     b = MRDamperData(n_samples=400, n_identification=250, validation=["random"]).build(0)
     ds = b.unscaled("identification")
     path = save_csv(tmp_path / "rec.csv", {"t": ds.t, "x": ds.aux["x"], "E": ds.inputs["E"], "F": ds.output})
-    mk = lambda: CSVData(str(path), time_column="t", inputs=["E", "v"], output_noise=0.05)  # noqa: E731
+    mk = lambda: CSVData(str(path), time_column="t", inputs=["E", "v"], output="F", aux=["x"], output_noise=0.05)  # noqa: E731
     assert mk().build(1).fingerprint == mk().build(1).fingerprint
     assert mk().build(1).fingerprint != mk().build(2).fingerprint

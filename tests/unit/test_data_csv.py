@@ -6,23 +6,26 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.signal
 
 from workbench.data import CSVData, DataBundle, load_bundle, read_csv, save_bundle, save_csv
 
 DT = 0.01
 
 
-def _record(path: Path, n: int, phase: float) -> Path:
+def _record(path: Path, n: int, seed: int) -> Path:
+    """A recorded ARX system y(k) = 0.6 y(k-1) + 1e-3 (0.5 u(k-1) + 0.2 u(k-2)) (millimetre-sized, as the
+    oscillator's), with z = 40 tanh(800 y)."""
     t = DT * np.arange(n)
-    u = np.sin(2 * np.pi * 0.7 * t + phase) + 0.3 * np.cos(2 * np.pi * 2.1 * t)
-    y = np.convolve(u, [0.5, 0.3, 0.1])[:n] * 1e-3  # millimetre-sized output, as the oscillator's
+    u = np.random.default_rng(seed).standard_normal(n)
+    y = scipy.signal.lfilter([0.0, 0.5e-3, 0.2e-3], [1.0, -0.6], u)
     return save_csv(path, {"t": t, "u": u, "y": y, "z": 40.0 * np.tanh(y * 800)})
 
 
 @pytest.fixture()
 def files(tmp_path: Path) -> dict[str, Path]:
-    return {"ident": _record(tmp_path / "train.csv", 300, 0.0), "test": _record(tmp_path / "test.csv", 120, 1.0),
-            "sweep": _record(tmp_path / "sweep.csv", 80, 2.0)}
+    return {"ident": _record(tmp_path / "train.csv", 300, 0), "test": _record(tmp_path / "test.csv", 120, 1),
+            "sweep": _record(tmp_path / "sweep.csv", 80, 2)}
 
 
 def _generic(files: dict[str, Path], **kw) -> CSVData:
@@ -130,3 +133,39 @@ def test_generic_csv_config_has_no_damper_defaults(compose_cfg) -> None:
     for key in ("inputs", "output"):
         assert cfg.data._get_node(key)._is_missing(), key  # "???": required, Hydra names the key
     assert list(cfg.data.aux) == [] and cfg.data.n_identification is None and cfg.data.path is None
+
+
+# ------------------------------------------- through the application (issue 15: no tracebacks, presets compose)
+
+def _report(compose_cfg, overrides, out: Path):
+    from workbench.app.config import to_run_spec
+    from workbench.experiment import run
+
+    return run(to_run_spec(compose_cfg(["tracking=off", *overrides])))
+
+
+@pytest.mark.parametrize("overrides,match", [
+    ([], "data.inputs"),  # a required key, named by Hydra
+    (["data.inputs=[u]", "data.output=y"], "data: no data file: set data.path"),
+    (["data.path=rec.csv"], "data.inputs"),
+    (["data.path=rec.csv", "data.inputs=[u]"], "data.output"),
+    (["data.path=REC", "data.inputs=[u]", "data.output=y", "data.time_column=t", "data.delimiter=';;'"],
+     "delimiter must be a single character"),
+])
+def test_csv_config_mistakes_are_one_line_errors(compose_cfg, files, tmp_path: Path, overrides, match) -> None:
+    overrides = [o.replace("REC", str(files["ident"])) for o in overrides]
+    rep = _report(compose_cfg, ["data=csv", "pipelines=[classical]", *overrides], tmp_path)
+    assert rep.failed and rep.error is not None and match in rep.error, rep.error
+
+
+def test_tiny_preset_composes_with_data_csv(compose_cfg, files, tmp_path: Path) -> None:
+    rep = _report(compose_cfg, [
+        "experiment=tiny", "data=csv", f"data.identification={files['ident']}",
+        f"data.validation={{test: '{files['test']}'}}", "data.inputs=[u]", "data.output=y", "data.time_column=t",
+        "data.units={u: N, y: m}", "pipelines=[classical]"], tmp_path)
+    assert not rep.failed, rep.error
+    v = rep.summary["pipelines"]["classical"]["validation"]["test"]
+    assert v["unit"] == "m" and v["rmse_physical"] == pytest.approx(rep.data.scaling.scale("y") * v["rmse"], rel=1e-12)
+    assert rep.summary["data"]["units"] == {"u": "N", "y": "m"}
+    na = rep.summary["data"]["validation"]["test"]["not_applicable"]
+    assert na == {"loop_area": "no loop pair declared by the data"}

@@ -109,3 +109,12 @@ def test_csv_round_trip_gives_the_same_bundle(small, tmp_path: Path) -> None:
     assert back.loops == small.loops and back.multi_valued == small.multi_valued
     for name, ds in small.datasets.items():
         assert dict(back.datasets[name].units) == dict(ds.units)
+
+
+def test_tiny_preset_sizes_each_data_source(compose_cfg) -> None:
+    """experiment=tiny takes its record sizes from conf/preset/tiny_<data>.yaml (issue 15, item 9)."""
+    bwc = compose_cfg(["experiment=tiny", "data=bouc_wen", "system=noel_schoukens_2016"])
+    assert bwc.data.samples_per_period == 1024 and bwc.data.n_periods == 3
+    assert compose_cfg(["experiment=tiny"]).data.n_samples == 900
+    assert compose_cfg(["experiment=tiny", "data=mr_damper_sine"]).data.n_samples == 900
+    assert compose_cfg([]).data.n_samples == 4000 and compose_cfg(["data=bouc_wen"]).data.samples_per_period == 8192
