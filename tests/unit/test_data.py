@@ -291,7 +291,7 @@ def _write(path: Path, text: str) -> str:
 @pytest.mark.parametrize(
     "text,kwargs,match",
     [
-        ("t,x,E\n0,0,1\n0.002,1,1\n", {}, r"missing column\(s\) 'F'; available columns: \['t', 'x', 'E'\]"),
+        ("t,x,E\n0,0,1\n0.002,1,1\n", {}, r"missing column 'F'; available columns: \['t', 'x', 'E'\]"),
         ("t,x,E,F\n0,0,1,2\n0.002,abc,1,2\n0.004,1,1,1\n", {}, r"column 'x' has a non-numeric value 'abc' at data row 1 \(line 3\)"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,nan,1\n0.006,1,inf,1\n", {}, r"column 'E' has a non-finite value 'nan' at data row 2 \(line 4\)"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.005,1,1,1\n0.006,1,1,1\n", {}, r"non-uniform time steps in column 't'.*data rows 1 and 2"),
@@ -300,7 +300,7 @@ def _write(path: Path, text: str) -> str:
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": 0.0}, r"dt must be positive.*0.0"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": -1.0}, r"dt must be positive.*-1.0"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"dt": 0.001}, r"dt=0.001 disagrees"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": "time"}, r"missing column\(s\) 'time' \(time column\)"),
+        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": "time"}, r"missing column 'time' \(time column\)"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1\n", {}, r"data row 1 \(line 3\) has 3 fields"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"columns": {"G": "F"}}, r"columns to rename \['G'\]"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"scaling": "std"}, r"unknown scaling 'std'"),
