@@ -11,6 +11,6 @@ catalog:
   classical: {ylag: 6, xlag: {min: 0, max: 6}, degree: 3, n_terms: 60}
   cluster: {ylag: 6, xlag: 6, degree: 3, n_order: 40}
   cluster_bic: {ylag: 6, xlag: 6, degree: 3, n_order: 40}
-  rbf: {ylag: 4, xlag: 4, epochs: 20, free_run_epochs: 5, batch_size: 512}
+  rbf: {ylag: 6, xlag: 6, epochs: 20, free_run_epochs: 5, batch_size: 512}
 analysis:
   loop_set: sine_sweep
