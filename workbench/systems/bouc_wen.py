@@ -44,7 +44,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
-from workbench.systems.signals import positive
+from workbench.core.validation import positive
 
 __all__ = [
     "PARAMETER_SETS",

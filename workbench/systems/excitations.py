@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.systems.signals import positive
+from workbench.core.validation import positive
 
 __all__ = ["Multisine", "SineSweep", "as_generator", "multisine", "output_noise", "sine_sweep"]
 
