@@ -15,7 +15,8 @@ from workbench.app.main import run
 from workbench.data import BoucWenData, save_csv
 
 SIZES = dict(samples_per_period=1024, n_periods=3, sweep_rate=50.0)
-TINY = ["experiment=bouc_wen", "tracking=off", "pipelines=[classical,cluster,rbf]", *(f"data.{k}={v}" for k, v in SIZES.items()),
+TINY = ["experiment=bouc_wen", "tracking=off", "pipelines=[classical,cluster,rbf]",
+        *(f"data.{k}={v}" for k, v in SIZES.items()),
         "catalog.classical.n_terms=12", "catalog.classical.ylag=4", "catalog.classical.xlag=4",
         "catalog.cluster.n_order=12", "catalog.rbf.epochs=3", "catalog.rbf.free_run_epochs=1",
         "catalog.rbf.n_centers=6", "catalog.rbf.log_every=1000", "analysis.path_points=20"]

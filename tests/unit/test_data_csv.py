@@ -29,7 +29,8 @@ def files(tmp_path: Path) -> dict[str, Path]:
 
 
 def _generic(files: dict[str, Path], **kw) -> CSVData:
-    args = dict(identification=str(files["ident"]), validation={"test": str(files["test"]), "sweep": str(files["sweep"])},
+    args = dict(identification=str(files["ident"]),
+                validation={"test": str(files["test"]), "sweep": str(files["sweep"])},
                 inputs=["u"], output="y", aux=["z"], time_column="t", units={"u": "N", "y": "m", "z": "N"})
     return CSVData(**{**args, **kw})
 

@@ -153,7 +153,8 @@ class BoucWenData:
             measured = {"u": rec.u[sl], "y": rec.y[sl], "z": rec.z[sl], "velocity": rec.velocity[sl]}
             meta = dict(base_meta, set=name, how=dict(how, samples=[sl.start, sl.stop], description=rec.description),
                         noise={"applied": rec.noise_std > 0, "std": {"y": rec.noise_std}})
-            return make_dataset(name, (t0 + np.arange(sl.stop - sl.start)) / fs, measured, inputs=["u"], output="y", aux=aux,
+            t = (t0 + np.arange(sl.stop - sl.start)) / fs
+            return make_dataset(name, t, measured, inputs=["u"], output="y", aux=aux,
                                 units=OSCILLATOR_UNITS, metadata=meta)
 
         train = multisine_record(train_ms, n_periods, transient_periods=n_tr, noise_std=noise_std, rng=g_noise,

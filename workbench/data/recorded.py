@@ -233,7 +233,8 @@ class CSVData:
         _collect_columns(needed, available, used, missing)
         if missing:
             raise ValueError(
-                f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}; available columns: {names}; "
+                f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}; "
+                f"available columns: {names}; "
                 f"transforms: {', '.join(f + '(...)' for f in TRANSFORMS)}"
             )
         measured = {k: np.asarray(cols[k]) for k in used}
