@@ -94,15 +94,17 @@ def _ds(inputs, output="y", aux=None, units=None, n=50):
                    aux={k: np.sin(2 * t) for k in (aux or ())}, units=units or {})
 
 
-def test_loop_pairs_from_the_channels_and_from_the_bundle():
-    damper = SimpleNamespace(identification=_ds(["E", "v", "sign(v)"], "F", aux=["x"]))
-    assert C.loop_pairs(damper) == (("x", "F"), ("v", "F"))
+def test_loop_pairs_from_the_bundle_and_for_undeclared_data():
+    from workbench.data import MRDamperData
+
+    damper = MRDamperData(n_samples=600, n_identification=400, validation=["random"]).build(0)
+    assert C.loop_pairs(damper) == (("x", "F"), ("v", "F"))  # the damper's declaration
     assert C.multi_valued(damper) == "sign(v)"
-    csv = SimpleNamespace(identification=_ds(["u1", "u2", "u3"], "y"))
+    csv = SimpleNamespace(identification=_ds(["u1", "u2", "u3"], "y"), loops=(), multi_valued=None)
     assert C.loop_pairs(csv) == (("u1", "y"), ("u2", "y")) and C.multi_valued(csv) is None
     osc = SimpleNamespace(identification=_ds(["u"], "y", aux=["z"]), loops=(("u", "y"), ("y", "z")), multi_valued=None)
     assert C.loop_pairs(osc) == (("u", "y"), ("y", "z"))
-    bad = SimpleNamespace(identification=_ds(["u"], "y"), loops=(("u", "q"),))
+    bad = SimpleNamespace(identification=_ds(["u"], "y"), loops=(("u", "q"),), multi_valued=None)
     with pytest.raises(ValueError, match="'q'"):
         C.loop_pairs(bad)
     assert C.plane_name("x", "F") == "F-x"

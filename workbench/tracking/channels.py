@@ -1,9 +1,9 @@
 """Which channels a recording plots, read from the data (no system's names hard-coded elsewhere).
 
 ``loop_pairs(bundle)``: the (x, y) channel pairs of the loop views; ``multi_valued(bundle)``: the
-branch-selector input (the damper's ``sign(v)``). Both come from the ``DataBundle`` when it carries
-them (``bundle.loops`` / ``bundle.multi_valued``); until then they are derived here, in one place, from
-the channels present. ``plane_name(x, y)`` is the entity-path part of a loop plane (``"F-x"``).
+branch-selector input (the damper's ``sign(v)``). Both are the system's declarations in the ``DataBundle``
+(``bundle.loops`` / ``bundle.multi_valued``); recorded data that declares no loop gets the output against
+its first inputs. ``plane_name(x, y)`` is the entity-path part of a loop plane (``"F-x"``).
 """
 from __future__ import annotations
 
@@ -11,36 +11,25 @@ from typing import Any
 
 import numpy as np
 
-DAMPER_SELECTOR = "sign(v)"
-
-
 def multi_valued(bundle: Any) -> str | None:
-    """The input that selects a branch of a multi-valued map, or None (``bundle.multi_valued`` when given)."""
-    if hasattr(bundle, "multi_valued"):
-        return bundle.multi_valued
-    ds = bundle.identification
-    return DAMPER_SELECTOR if DAMPER_SELECTOR in ds.inputs else None
+    """The input that selects a branch of a multi-valued map (``bundle.multi_valued``), or None."""
+    return bundle.multi_valued
 
 
 def _default_pairs(bundle: Any) -> tuple[tuple[str, str], ...]:
-    """The damper's (("x", F), ("v", F)) when x and v are present; otherwise every input that is not the
-    branch selector against the output (at most two)."""
+    """For data that declares no loop: every input that is not the branch selector against the output
+    (at most two)."""
     ds = bundle.identification
     y = ds.output_name
-    chans = ds.channels
-    if "x" in chans and "v" in chans:
-        return (("x", y), ("v", y))
     sel = multi_valued(bundle)
     xs = [k for k in ds.inputs if k != sel][:2]
     return tuple((k, y) for k in xs)
 
 
 def loop_pairs(bundle: Any) -> tuple[tuple[str, str], ...]:
-    """(x, y) channel pairs of the loop views: ``bundle.loops`` when the bundle carries it, else derived
-    from the channels present (:func:`_default_pairs`). Pairs naming a channel the identification set
-    lacks raise ``ValueError``."""
-    pairs = getattr(bundle, "loops", None)
-    pairs = _default_pairs(bundle) if pairs is None else tuple((str(a), str(b)) for a, b in pairs)
+    """(x, y) channel pairs of the loop views: the bundle's declaration, or (none declared)
+    :func:`_default_pairs`. Pairs naming a channel the identification set lacks raise ``ValueError``."""
+    pairs = tuple((str(a), str(b)) for a, b in bundle.loops) or _default_pairs(bundle)
     chans = bundle.identification.channels
     for a, b in pairs:
         for c in (a, b):
