@@ -143,7 +143,7 @@ def test_stress_record_and_peak_by_hand():
 @pytest.fixture(scope="module")
 def damper_cluster():
     ident = MRDamperData(validation=["random"]).build(0).identification
-    return ident, ClusterPipeline().fit(ident).model
+    return ident, ClusterPipeline(refine="none").fit(ident).model
 
 
 def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_cluster):

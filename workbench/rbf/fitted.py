@@ -415,10 +415,17 @@ class RBFFitted:
             if len(set(names)) != len(names):
                 raise ValueError(f"input_names {list(names)} repeat a channel")
             ylag, xlag = d["ylag"], d["xlag"]
-            for key, v, lo in (("ylag", ylag, 1), ("xlag", xlag, 0 if not names else 1)):
-                if isinstance(v, bool) or not isinstance(v, int) or v < lo:
-                    raise ValueError(f"{key} must be an integer >= {lo}, got {v!r}")
-            D = ylag + len(names) * xlag
+            lo = 0 if not names else 1
+            if isinstance(xlag, list):  # per-input lags: one integer >= 1 per input channel
+                if len(xlag) != len(names) or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in xlag):
+                    raise ValueError(f"xlag must be an integer or {len(names)} integers >= 1 (one per input), "
+                                     f"got {xlag!r}")
+            for key, v in (("ylag", ylag), ("xlag", xlag)):
+                if isinstance(v, list):
+                    continue
+                if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "ylag" else lo):
+                    raise ValueError(f"{key} must be an integer >= {1 if key == 'ylag' else lo}, got {v!r}")
+            D = ylag + (sum(xlag) if isinstance(xlag, list) else len(names) * xlag)
             arrays = {k: _array(state[k], k) for k in ("centers", "log_width", "weight", "bias")}
             C = arrays["weight"].shape[0] if arrays["weight"].ndim == 1 else -1
             want = {"centers": (C, D), "log_width": (C, D), "weight": (C,), "bias": ()}
@@ -428,7 +435,7 @@ class RBFFitted:
             for k, shape in want.items():
                 if arrays[k].shape != shape and not (k == "bias" and arrays[k].shape == (1,)):
                     raise ValueError(f"parameter {k!r} has shape {arrays[k].shape}, expected {shape} "
-                                     f"({C} centres, D = ylag + {len(names)} inputs x xlag = {D} regressors)")
+                                     f"({C} centres, D = ylag + the input lags = {D} regressors)")
             if C < 1:
                 raise ValueError("the network has no centres")
             if "n_centers" in d and d["n_centers"] != C:
