@@ -3,6 +3,7 @@
 Writes sweep.csv (mean ± std per pipeline per swept value), sweep_runs.csv (every job), sweep.md and
 sweep.rrd into the directory; failed jobs appear as failures (``workbench.app.main``).
 """
+
 import sys
 
 from workbench.app.main import aggregate_main

@@ -1,9 +1,10 @@
 """Side-by-side comparison of the classical, cluster-based and RBF pipelines (``workbench.app.main``).
 
-    python experiments/compare.py                       # the default damper data, all three
-    python experiments/compare.py pipelines=[cluster,cluster_bic] data.output_noise=0.1
-    python experiments/compare.py -m seed=0,1,2 data.output_noise=0,0.05,0.1 hydra/launcher=joblib
+python experiments/compare.py                       # the default damper data, all three
+python experiments/compare.py pipelines=[cluster,cluster_bic] data.output_noise=0.1
+python experiments/compare.py -m seed=0,1,2 data.output_noise=0,0.05,0.1 hydra/launcher=joblib
 """
+
 from workbench.app.main import compare_main
 
 if __name__ == "__main__":

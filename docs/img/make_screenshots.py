@@ -11,6 +11,7 @@ writes each recording again with the tab to show active (``write_recording(..., 
 pipes each into ``rerun --headless --screenshot-to`` (stdin: a file argument goes through the
 viewer's catalog and is not shown in time). Screens are 1600×900 logical pixels, saved at that size.
 """
+
 from __future__ import annotations
 
 import os
@@ -33,9 +34,28 @@ def screenshot(rrd: Path, png: Path) -> None:
     xdg.mkdir(mode=0o700, exist_ok=True)
     env["XDG_RUNTIME_DIR"] = str(xdg)
     with open(rrd, "rb") as fh:
-        subprocess.run([str(VIEWER), "--bind", "127.0.0.1", "--port", "19877", "--headless", "--renderer", "vulkan",
-                        "--window-size", f"{SIZE[0]}x{SIZE[1]}", "--screenshot-to", str(png), "-"],
-                       stdin=fh, env=env, check=True, timeout=180, capture_output=True)
+        subprocess.run(
+            [
+                str(VIEWER),
+                "--bind",
+                "127.0.0.1",
+                "--port",
+                "19877",
+                "--headless",
+                "--renderer",
+                "vulkan",
+                "--window-size",
+                f"{SIZE[0]}x{SIZE[1]}",
+                "--screenshot-to",
+                str(png),
+                "-",
+            ],
+            stdin=fh,
+            env=env,
+            check=True,
+            timeout=180,
+            capture_output=True,
+        )
     try:  # the viewer writes at the display scale (2×): store the logical size (RGB: a palette merges the
         from PIL import Image  # pipeline colours)
 
@@ -63,22 +83,43 @@ def main(out: Path, img: Path = IMG) -> None:
         rrd = write_recording(report, out / f"{png}.rrd", tracking_options(cfg), active_tab=tab)
         screenshot(rrd, img / png)
     sweep = out / "sweep"
-    subprocess.run([sys.executable, str(ROOT / "experiments" / "compare.py"), *SWEEP, f"hydra.sweep.dir={sweep}"],
-                   check=True, cwd=ROOT, capture_output=True, env={**os.environ, "PYTHONPATH": str(ROOT)})
-    diverged = next(r for r in sorted(sweep.iterdir()) if r.is_dir() and (r / "recording.rrd").exists()
-                    and "data.output_noise=0\n" in (r / ".hydra" / "overrides.yaml").read_text())
+    subprocess.run(
+        [sys.executable, str(ROOT / "experiments" / "compare.py"), *SWEEP, f"hydra.sweep.dir={sweep}"],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
+    diverged = next(
+        r
+        for r in sorted(sweep.iterdir())
+        if r.is_dir()
+        and (r / "recording.rrd").exists()
+        and "data.output_noise=0\n" in (r / ".hydra" / "overrides.yaml").read_text()
+    )
     screenshot(diverged / "recording.rrd", img / "run_diverged.png")  # noise-free: classical diverges
     table = collect(sweep)
     for png, tab in SWEEP_TABS.items():
         rrd = write_sweep_recording(table, out / f"{png}.rrd", active_tab=tab)
         screenshot(rrd, img / png)
     paper = out / "bounding_structure"
-    subprocess.run([sys.executable, str(ROOT / "experiments" / "bounding_structure.py"), f"output_dir={paper}",
-                    f"hydra.run.dir={paper}"], check=True, cwd=ROOT, capture_output=True,
-                   env={**os.environ, "PYTHONPATH": str(ROOT)})
+    subprocess.run(
+        [
+            sys.executable,
+            str(ROOT / "experiments" / "bounding_structure.py"),
+            f"output_dir={paper}",
+            f"hydra.run.dir={paper}",
+        ],
+        check=True,
+        cwd=ROOT,
+        capture_output=True,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+    )
     screenshot(paper / "recording.rrd", img / "bounding_structure.png")  # its first tab: Example 3.1
     print("\n".join(str(img / p) for p in [*RUN_TABS, "run_diverged.png", *SWEEP_TABS, "bounding_structure.png"]))
 
 
 if __name__ == "__main__":
-    main(Path(sys.argv[1] if len(sys.argv) > 1 else "/tmp/screenshots"), Path(sys.argv[2]) if len(sys.argv) > 2 else IMG)
+    main(
+        Path(sys.argv[1] if len(sys.argv) > 1 else "/tmp/screenshots"), Path(sys.argv[2]) if len(sys.argv) > 2 else IMG
+    )

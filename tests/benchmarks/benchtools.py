@@ -26,6 +26,7 @@ can still change (shared caches, memory bandwidth) is left to the minimum,
 the same-kind reference and the gate's re-measurement. The wall-time ratios
 are reported as ``wall_ratio_to_*`` (information).
 """
+
 from __future__ import annotations
 
 import statistics
@@ -115,8 +116,7 @@ class Interleaved:
         self.target = Series("target")
         self.refs: dict[str, Series] = {}
 
-    def run(self, target: Callable[[], Any], refs: Mapping[str, Ref], *, rounds: int,
-            warmup_rounds: int = 1) -> Any:
+    def run(self, target: Callable[[], Any], refs: Mapping[str, Ref], *, rounds: int, warmup_rounds: int = 1) -> Any:
         if rounds < 1:
             raise ValueError(f"rounds must be >= 1, got {rounds}")
         self.target = Series("target")
@@ -127,8 +127,9 @@ class Interleaved:
                 for _ in range(r.repeat):
                     _timed(r.fn, self.refs[name])
 
-        result = self.benchmark.pedantic(lambda: _timed(target, self.target), setup=setup, rounds=rounds,
-                                         warmup_rounds=warmup_rounds, iterations=1)
+        result = self.benchmark.pedantic(
+            lambda: _timed(target, self.target), setup=setup, rounds=rounds, warmup_rounds=warmup_rounds, iterations=1
+        )
         done = len(self.target.times)  # rounds + warm-up; 1 with --benchmark-disable (no warm-up)
         drop = done - min(rounds, done)
         self.target.drop_first(drop)
@@ -181,6 +182,7 @@ def interleave_plain(fns: Mapping[str, Callable[[], Any]], *, rounds: int, warmu
 
 # -- references of known cost ----------------------------------------------------------
 
+
 def lstsq_ref(P: np.ndarray, y: np.ndarray) -> Ref:
     """One ``numpy.linalg.lstsq`` (LAPACK gelsd) of ``P`` (N, M), ``y`` (N,)."""
     return Ref(f"numpy.linalg.lstsq {P.shape[0]}x{P.shape[1]}", lambda: np.linalg.lstsq(P, y, rcond=None))
@@ -205,6 +207,7 @@ def subprocess_ref(code: str, label: str | None = None) -> Ref:
 
 
 # -- memory -----------------------------------------------------------------------------
+
 
 def traced_peak_bytes(fn: Callable[[], Any]) -> tuple[Any, int]:
     """(result, peak bytes allocated by ``fn()``) under ``tracemalloc`` (NumPy buffers included).

@@ -54,6 +54,7 @@ Reported numbers (``benchmark.extra_info``), read by ``gate.py``
 - ``bytes_per_*``: memory per sample, lower is better (tracemalloc; 25 % tolerance);
 - anything else is information only.
 """
+
 from __future__ import annotations
 
 import sys
@@ -89,8 +90,9 @@ KNOWN_SEED = 0
 
 
 def pytest_configure(config: pytest.Config) -> None:
-    config.addinivalue_line("markers", "bench: benchmarks in tests/benchmarks (run by .ci/bench; "
-                                       "`pytest tests/benchmarks` or `-m bench`)")
+    config.addinivalue_line(
+        "markers", "bench: benchmarks in tests/benchmarks (run by .ci/bench; `pytest tests/benchmarks` or `-m bench`)"
+    )
 
 
 def _in_here(path: Any) -> bool:
@@ -107,7 +109,7 @@ def _explicitly_requested(config: pytest.Config) -> bool:
         return True
     root = Path(config.invocation_params.dir)
     for arg in config.args:
-        p = (root / arg.split("::", 1)[0])
+        p = root / arg.split("::", 1)[0]
         if _in_here(p):
             return True
     return False
@@ -140,8 +142,10 @@ def _single_threaded_blas():
     """Each test under threadpool_limits(1) (both OpenBLAS runtimes, libgomp) and, when torch is
     loaded, ``torch.set_num_threads(1)`` (restored after); ~1 ms."""
     if threadpool_limits is None:
-        raise RuntimeError("the benchmarks need threadpoolctl (pinned 3.8.0) to run single-threaded BLAS; "
-                           "install the project's test extra")
+        raise RuntimeError(
+            "the benchmarks need threadpoolctl (pinned 3.8.0) to run single-threaded BLAS; "
+            "install the project's test extra"
+        )
     torch = sys.modules.get("torch")
     torch_threads = torch.get_num_threads() if torch is not None else None
     with threadpool_limits(limits=BLAS_THREADS):
@@ -158,6 +162,7 @@ def _single_threaded_blas():
 
 
 # -- fixtures ---------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="session")
 def rounds(request: pytest.FixtureRequest) -> int:
@@ -179,5 +184,13 @@ def known_problem():
     terms = candidate_terms("y", list(KNOWN_INPUTS), ylag=3, xlag=3, degree=3)
     P = regressor_matrix(terms, signals)
     kept = list(dedupe(terms, P).kept)
-    return {"dataset": ds, "signals": signals, "terms": terms, "P": P, "y": np.asarray(ds.output[3:]),
-            "kept": kept, "P_kept": np.asfortranarray(P[:, kept]), "terms_kept": [terms[i] for i in kept]}
+    return {
+        "dataset": ds,
+        "signals": signals,
+        "terms": terms,
+        "P": P,
+        "y": np.asarray(ds.output[3:]),
+        "kept": kept,
+        "P_kept": np.asfortranarray(P[:, kept]),
+        "terms_kept": [terms[i] for i in kept],
+    }

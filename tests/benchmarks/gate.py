@@ -43,6 +43,7 @@ reported as ``NEW`` and pass; a run that compares nothing at all fails.
 Exit status: 0 passed, 1 regression, missing metric or nothing compared, 2
 unusable input (results or baseline file missing or not a benchmark JSON).
 """
+
 from __future__ import annotations
 
 import argparse
@@ -72,12 +73,13 @@ METRIC_KINDS: dict[str, tuple[str, int]] = {
     "diverged_": ("flag", 0),
     "bytes_per_": ("memory", -1),
 }
-INFO_KEYS = ("min_s", "cpu_min_s", "median_s", "meets_target", "target_s", "us_per_sample", "import_s",
-             "epoch_cpu_s")
+INFO_KEYS = ("min_s", "cpu_min_s", "median_s", "meets_target", "target_s", "us_per_sample", "import_s", "epoch_cpu_s")
 #: benchmarks that may be absent when their optional packages are (kept by --refresh)
 DEFAULT_OPTIONAL = {
     "tests/benchmarks/test_bench_peer.py::test_bench_sysidentpy_frols": {
-        "requires": ["sysidentpy"], "reason": "the SysIdentPy peer needs the `bench` extra"},
+        "requires": ["sysidentpy"],
+        "reason": "the SysIdentPy peer needs the `bench` extra",
+    },
 }
 ACCURACY_ATOL = 1e-12
 
@@ -213,10 +215,20 @@ class Row:
 
     def cells(self) -> list[str]:
         bn, cn = _num(self.baseline), _num(self.current)
-        change = (f"{100.0 * (cn / bn - 1.0):+.0f}%" if bn not in (None, 0.0) and cn is not None
-                  and math.isfinite(bn) and math.isfinite(cn) else "-")
-        return [_short(self.benchmark), self.metric, _fmt(self.baseline), _fmt(self.current), change, self.limit,
-                self.status + (f" ({self.note})" if self.note else "")]
+        change = (
+            f"{100.0 * (cn / bn - 1.0):+.0f}%"
+            if bn not in (None, 0.0) and cn is not None and math.isfinite(bn) and math.isfinite(cn)
+            else "-"
+        )
+        return [
+            _short(self.benchmark),
+            self.metric,
+            _fmt(self.baseline),
+            _fmt(self.current),
+            change,
+            self.limit,
+            self.status + (f" ({self.note})" if self.note else ""),
+        ]
 
 
 @dataclass
@@ -240,8 +252,9 @@ class GateResult:
         return not self.failures and self.compared > 0
 
 
-def compare(results: Mapping[str, Any], baseline: Mapping[str, Any], tol: Tolerances,
-            optional: Mapping[str, Any] | None = None) -> list[Row]:
+def compare(
+    results: Mapping[str, Any], baseline: Mapping[str, Any], tol: Tolerances, optional: Mapping[str, Any] | None = None
+) -> list[Row]:
     """One row per (benchmark, metric) of the union of both; see the module docstring for the statuses."""
     optional = optional or {}
     rows: list[Row] = []
@@ -289,9 +302,16 @@ def _keep_best(current: dict[str, Any], fresh: dict[str, Any]) -> None:
 Runner = Callable[[list[str]], Mapping[str, Any]]
 
 
-def gate(results: dict[str, Any], baseline: Mapping[str, Any], tol: Tolerances, *,
-         optional: Mapping[str, Any] | None = None, remeasure: int = 2, runner: Runner | None = None,
-         log: Callable[[str], None] = print) -> GateResult:
+def gate(
+    results: dict[str, Any],
+    baseline: Mapping[str, Any],
+    tol: Tolerances,
+    *,
+    optional: Mapping[str, Any] | None = None,
+    remeasure: int = 2,
+    runner: Runner | None = None,
+    log: Callable[[str], None] = print,
+) -> GateResult:
     """Compare; re-run benchmarks whose timing looks regressed (``runner(node_ids) -> results``) and keep the best.
 
     ``results`` is updated in place with the best timing values.
@@ -302,8 +322,10 @@ def gate(results: dict[str, Any], baseline: Mapping[str, Any], tol: Tolerances, 
         suspects = sorted(_timing_suspects(rows))
         if not suspects or runner is None:
             break
-        log(f"gate: re-measuring {len(suspects)} benchmark(s) that look slower (attempt {attempt} of {remeasure}): "
-            + ", ".join(_short(s) for s in suspects))
+        log(
+            f"gate: re-measuring {len(suspects)} benchmark(s) that look slower (attempt {attempt} of {remeasure}): "
+            + ", ".join(_short(s) for s in suspects)
+        )
         fresh = runner(suspects)
         for name in suspects:
             got = fresh.get(name)
@@ -324,17 +346,30 @@ def pytest_runner(pytest_args: list[str], timeout: float, python: str = sys.exec
     def run(node_ids: list[str]) -> Mapping[str, Any]:
         with tempfile.TemporaryDirectory(prefix="bench-remeasure-") as tmp:
             out = Path(tmp) / "remeasure.json"
-            cmd = [python, "-m", "pytest", *node_ids, "-m", "bench", "-p", "no:cacheprovider", "-q",
-                   "--benchmark-json", str(out), *pytest_args]
+            cmd = [
+                python,
+                "-m",
+                "pytest",
+                *node_ids,
+                "-m",
+                "bench",
+                "-p",
+                "no:cacheprovider",
+                "-q",
+                "--benchmark-json",
+                str(out),
+                *pytest_args,
+            ]
             try:
-                proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout,
-                                      check=False)
+                proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=timeout, check=False)
             except subprocess.TimeoutExpired:
                 print(f"gate: re-measurement timed out after {timeout:g} s", file=sys.stderr)
                 return {}
             if proc.returncode != 0:
-                print(f"gate: re-measurement exited {proc.returncode}:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}",
-                      file=sys.stderr)
+                print(
+                    f"gate: re-measurement exited {proc.returncode}:\n{proc.stdout[-2000:]}{proc.stderr[-2000:]}",
+                    file=sys.stderr,
+                )
             return load_results(out) if out.is_file() else {}
 
     return run
@@ -360,17 +395,21 @@ def refresh(results_path: Path, baseline_path: Path) -> int:
         optional.update(load_optional(baseline_path))
     absent = sorted(n for n in optional if n not in results)
     if absent:
-        print("gate: WARNING optional benchmark(s) absent from the results, not in the new baseline: "
-              + ", ".join(absent), file=sys.stderr)
+        print(
+            "gate: WARNING optional benchmark(s) absent from the results, not in the new baseline: "
+            + ", ".join(absent),
+            file=sys.stderr,
+        )
     doc = {
         "schema": BASELINE_SCHEMA,
         "created": _dt.datetime.now(_dt.UTC).isoformat(timespec="seconds"),
         "source": str(results_path),
         "command": "bash .ci/bench --refresh",
         "optional": optional,
-        "machine_info": {k: data.get("machine_info", {}).get(k) for k in
-                         ("node", "processor", "machine", "python_version", "cpu", "workbench_versions",
-                          "blas_threads")},
+        "machine_info": {
+            k: data.get("machine_info", {}).get(k)
+            for k in ("node", "processor", "machine", "python_version", "cpu", "workbench_versions", "blas_threads")
+        },
         "commit_info": {k: data.get("commit_info", {}).get(k) for k in ("id", "branch", "dirty")},
         "benchmarks": results,
     }
@@ -403,8 +442,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.refresh:
         return refresh(args.results, args.baseline)
     if not args.baseline.is_file():
-        print(f"gate: ERROR no baseline at {args.baseline}; nothing compared. "
-              "Create it with: bash .ci/bench --refresh", file=sys.stderr)
+        print(
+            f"gate: ERROR no baseline at {args.baseline}; nothing compared. Create it with: bash .ci/bench --refresh",
+            file=sys.stderr,
+        )
         return 2
     try:
         results = load_results(args.results)
@@ -415,22 +456,29 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     runner = pytest_runner(shlex.split(args.pytest_args), args.remeasure_timeout)
     res = gate(results, baseline, tol, optional=optional, remeasure=args.remeasure, runner=runner)
-    print(f"benchmark gate: {args.results} vs {args.baseline} (timing tolerance {100 * tol.timing:.0f} %, "
-          f"accuracy {tol.accuracy:g} relative, memory {100 * tol.memory:.0f} %)")
+    print(
+        f"benchmark gate: {args.results} vs {args.baseline} (timing tolerance {100 * tol.timing:.0f} %, "
+        f"accuracy {tol.accuracy:g} relative, memory {100 * tol.memory:.0f} %)"
+    )
     print_table(res.rows)
     n_ok = res.count("OK", "IMPROVED")
-    print(f"gate: {n_ok} ok, {res.count('REGRESSED')} regressed, {res.count('MISSING')} missing, "
-          f"{res.count('SKIPPED')} skipped, {res.count('NEW')} new")
+    print(
+        f"gate: {n_ok} ok, {res.count('REGRESSED')} regressed, {res.count('MISSING')} missing, "
+        f"{res.count('SKIPPED')} skipped, {res.count('NEW')} new"
+    )
     for r in res.rows:
         if r.status == "SKIPPED":
             print(f"gate: SKIPPED {_short(r.benchmark)}: {r.note}")
-    if res.count("IMPROVED") and any(metric_kind(r.metric) and metric_kind(r.metric)[0] == "accuracy"
-                                     for r in res.rows if r.status == "IMPROVED"):
+    if res.count("IMPROVED") and any(
+        metric_kind(r.metric) and metric_kind(r.metric)[0] == "accuracy" for r in res.rows if r.status == "IMPROVED"
+    ):
         print("gate: note: an accuracy metric changed (improved); refresh the baseline if intended")
     if not res.passed:
         for r in res.failures:
-            print(f"gate: {r.status} {_short(r.benchmark)} {r.metric}: baseline {_fmt(r.baseline)}, "
-                  f"now {_fmt(r.current)} (limit {r.limit}){' - ' + r.note if r.note else ''}")
+            print(
+                f"gate: {r.status} {_short(r.benchmark)} {r.metric}: baseline {_fmt(r.baseline)}, "
+                f"now {_fmt(r.current)} (limit {r.limit}){' - ' + r.note if r.note else ''}"
+            )
         if res.compared == 0:
             print("gate: FAILED: nothing was compared with the baseline")
         else:

@@ -10,14 +10,16 @@ the same rounds; ratio = min / min (the same statistic for both).
   case of issue 16 (target: 400 000 samples <= 10 s, i.e. <= 25 us/sample),
   with the per-sample cost in ``extra_info``.
 """
+
 from __future__ import annotations
 
 import numpy as np
 from benchtools import python_loop_ref
 
+from workbench.systems.mr_damper import simulate
+
 # -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.systems.signals import filtered_noise
-from workbench.systems.mr_damper import simulate
 
 DT = 0.002
 N = 4000
@@ -47,21 +49,36 @@ def _check(result, n: int) -> None:
 def test_bench_damper_4000_samples(benchmark, interleaved, rounds) -> None:
     """leva_piroddi_2002, 4000 samples; ref: a Python loop of 16 x 4000 multiply-adds."""
     x, e = _inputs(N)
-    res = interleaved.run(lambda: simulate(x, e, dt=DT), {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N)},
-                          rounds=rounds)
-    interleaved.report({"ratio_to_python_loop": "python_loop"}, n_samples=N, params="leva_piroddi_2002",
-                       substeps=_substeps(res), us_per_sample=1e6 * interleaved.target.best_cpu / N)
+    res = interleaved.run(
+        lambda: simulate(x, e, dt=DT), {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N)}, rounds=rounds
+    )
+    interleaved.report(
+        {"ratio_to_python_loop": "python_loop"},
+        n_samples=N,
+        params="leva_piroddi_2002",
+        substeps=_substeps(res),
+        us_per_sample=1e6 * interleaved.target.best_cpu / N,
+    )
     _check(res, N)
 
 
 def test_bench_damper_spencer_long(benchmark, interleaved, rounds) -> None:
     """spencer_1997, 40 000 samples: per-sample cost; ref: a Python loop of 16 x 40 000 multiply-adds."""
     x, e = _inputs(N_LONG)
-    res = interleaved.run(lambda: simulate(x, e, dt=DT, params="spencer_1997"),
-                          {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N_LONG)},
-                          rounds=min(rounds, LONG_ROUNDS), warmup_rounds=0)
+    res = interleaved.run(
+        lambda: simulate(x, e, dt=DT, params="spencer_1997"),
+        {"python_loop": python_loop_ref(LOOP_PER_SAMPLE * N_LONG)},
+        rounds=min(rounds, LONG_ROUNDS),
+        warmup_rounds=0,
+    )
     us = 1e6 * interleaved.target.best_cpu / N_LONG
-    interleaved.report({"ratio_to_python_loop": "python_loop"}, n_samples=N_LONG, params="spencer_1997",
-                       substeps=_substeps(res), us_per_sample=us, target_us_per_sample=25.0,
-                       meets_target=us <= 25.0)
+    interleaved.report(
+        {"ratio_to_python_loop": "python_loop"},
+        n_samples=N_LONG,
+        params="spencer_1997",
+        substeps=_substeps(res),
+        us_per_sample=us,
+        target_us_per_sample=25.0,
+        meets_target=us <= 25.0,
+    )
     _check(res, N_LONG)

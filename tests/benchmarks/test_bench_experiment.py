@@ -22,6 +22,7 @@ one-step epochs (``torch_refs.py``); ratio = min / min.
 Both run under ``threadpoolctl.threadpool_limits(1)`` like every benchmark here
 (``run`` also applies ``blas_threads: 1`` from the config itself).
 """
+
 from __future__ import annotations
 
 import itertools
@@ -29,17 +30,16 @@ import os
 from pathlib import Path
 
 import numpy as np
+from benchtools import Ref
 from hydra import compose as _compose
 from hydra import initialize_config_dir
-
-from benchtools import Ref
 from torch_refs import torch_one_step_epochs
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
 
 # -- workbench names used here (public API; update here when modules move) -----------------
-from workbench.app.main import run as run_experiment  # noqa: E402
-from workbench.app.schema import register  # noqa: E402
+from workbench.app.main import run as run_experiment
+from workbench.app.schema import register
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 REDUCED = ["experiment=tiny", "tracking=off"]
@@ -65,8 +65,12 @@ def mixed_ref(P: np.ndarray, y: np.ndarray, torch_epochs: int) -> Ref:
 
 def _run(interleaved, cfg, tmp_path: Path, ref: Ref, rounds: int):
     counter = itertools.count()
-    return interleaved.run(lambda: run_experiment(cfg, output_dir=tmp_path / f"round{next(counter)}"),
-                           {"mixed": ref}, rounds=rounds, warmup_rounds=0)
+    return interleaved.run(
+        lambda: run_experiment(cfg, output_dir=tmp_path / f"round{next(counter)}"),
+        {"mixed": ref},
+        rounds=rounds,
+        warmup_rounds=0,
+    )
 
 
 def test_bench_experiment_reduced(benchmark, interleaved, known_problem, tmp_path) -> None:
@@ -89,6 +93,9 @@ def test_bench_experiment_default(benchmark, interleaved, known_problem, tmp_pat
     cfg = compose(DEFAULT)
     report = _run(interleaved, cfg, tmp_path, mixed_ref(known_problem["P"], known_problem["y"], 20), DEFAULT_ROUNDS)
     info = interleaved.report({"ratio_to_mixed": "mixed"}, overrides=DEFAULT, target_s=120.0)
-    benchmark.extra_info.update(meets_target=info["cpu_min_s"] <= 120.0, status=report.summary["status"],
-                                pipelines=list(report.summary["pipelines"]))
+    benchmark.extra_info.update(
+        meets_target=info["cpu_min_s"] <= 120.0,
+        status=report.summary["status"],
+        pipelines=list(report.summary["pipelines"]),
+    )
     assert not report.failed, report.summary.get("error") or report.summary.get("failed_pipelines")

@@ -8,6 +8,7 @@ interpreter (``pass``). ``ratio_to_numpy_import`` = min / min is gated;
 (compared with the target, information only). The subprocesses inherit this
 process's environment (``PYTHONPATH``), so they import the tree under test.
 """
+
 from __future__ import annotations
 
 from benchtools import subprocess_ref
@@ -18,9 +19,15 @@ ROUNDS = 7
 
 def test_bench_import_narx(benchmark, interleaved) -> None:
     target = subprocess_ref(IMPORT)
-    interleaved.run(target.fn, {"numpy_import": subprocess_ref("import numpy"),
-                                "bare": subprocess_ref("pass", "python -c pass (interpreter start-up)")},
-                    rounds=ROUNDS)
+    interleaved.run(
+        target.fn,
+        {
+            "numpy_import": subprocess_ref("import numpy"),
+            "bare": subprocess_ref("pass", "python -c pass (interpreter start-up)"),
+        },
+        rounds=ROUNDS,
+    )
     net = interleaved.target.best_cpu - interleaved.refs["bare"].best_cpu
-    interleaved.report({"ratio_to_numpy_import": "numpy_import"}, statement=IMPORT, import_s=net, target_s=0.3,
-                       meets_target=net <= 0.3)
+    interleaved.report(
+        {"ratio_to_numpy_import": "numpy_import"}, statement=IMPORT, import_s=net, target_s=0.3, meets_target=net <= 0.3
+    )

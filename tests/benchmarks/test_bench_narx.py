@@ -24,6 +24,7 @@ N = 150 000 full path <= 2.5 s (its reference: DGEMV passes over the same
 149 997 x 455 matrix, the memory-bound work of FROLS at N >> M); degree 4 / lag 3 (1550 candidates) <= 60 ms;
 free run <= 0.3 us and <= 24 B per sample (4 terms).
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -57,8 +58,7 @@ def selection_path(signals, y, degree: int = 3):
     terms = candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=degree)
     P = regressor_matrix(terms, signals)
     kept = list(dedupe(terms, P).kept)
-    return frols(P[:, kept], y, [terms[i] for i in kept], n_terms=N_TRIED, criterion="aic",
-                 check_duplicates=False)
+    return frols(P[:, kept], y, [terms[i] for i in kept], n_terms=N_TRIED, criterion="aic", check_duplicates=False)
 
 
 def known_recursion(x1: list, x2: list, x3: list, y0: float) -> list:
@@ -104,8 +104,11 @@ def test_bench_candidate_matrix(benchmark, interleaved, rounds, known_problem) -
     def build():
         return regressor_matrix(candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=3), sig)
 
-    P = interleaved.run(build, {"multiply": Ref(f"numpy.multiply {a.shape[0]}x{a.shape[1]}",
-                                                lambda: np.multiply(a, a, out=out))}, rounds=rounds)
+    P = interleaved.run(
+        build,
+        {"multiply": Ref(f"numpy.multiply {a.shape[0]}x{a.shape[1]}", lambda: np.multiply(a, a, out=out))},
+        rounds=rounds,
+    )
     interleaved.report({"ratio_to_multiply": "multiply"}, n_terms=P.shape[1], n_rows=P.shape[0])
     np.testing.assert_array_equal(P, known_problem["P"])
 
@@ -118,8 +121,14 @@ def test_bench_frols_all_criteria(benchmark, interleaved, rounds, known_problem)
         return frols(P, y, terms, n_terms=N_TRIED, criterion="aic", check_duplicates=False)
 
     res = interleaved.run(run, {"lstsq": lstsq_ref(P, y)}, rounds=rounds)
-    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1],
-                              n_terms_tried=len(res.terms), chosen_size_aic=res.chosen_size, target_s=0.012)
+    info = interleaved.report(
+        {"ratio_to_lstsq": "lstsq"},
+        n_rows=P.shape[0],
+        n_candidates=P.shape[1],
+        n_terms_tried=len(res.terms),
+        chosen_size_aic=res.chosen_size,
+        target_s=0.012,
+    )
     benchmark.extra_info["meets_target"] = info["cpu_min_s"] <= 0.012
     assert P.shape == (1497, 416)
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
@@ -151,9 +160,12 @@ def test_bench_selection_path_150k(benchmark, interleaved) -> None:
         for _ in range(N_DGEMV):
             P.T @ y
 
-    res = interleaved.run(lambda: selection_path(sig, y), {
-        "dgemv": Ref(f"{N_DGEMV} x P.T @ y, P {P.shape[0]}x{P.shape[1]} (DGEMV, memory-bound)", dgemv10)},
-        rounds=LONG_ROUNDS, warmup_rounds=0)
+    res = interleaved.run(
+        lambda: selection_path(sig, y),
+        {"dgemv": Ref(f"{N_DGEMV} x P.T @ y, P {P.shape[0]}x{P.shape[1]} (DGEMV, memory-bound)", dgemv10)},
+        rounds=LONG_ROUNDS,
+        warmup_rounds=0,
+    )
     info = interleaved.report({"ratio_to_dgemv": "dgemv"}, n_rows=N_LONG - 3, n_candidates=455, target_s=2.5)
     benchmark.extra_info["meets_target"] = info["cpu_min_s"] <= 2.5
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
@@ -171,8 +183,7 @@ def test_bench_frols_degree4(benchmark, interleaved, rounds, known_problem) -> N
         return frols(P, y, terms, n_terms=N_TRIED, criterion="aic", check_duplicates=False)
 
     res = interleaved.run(run, {"lstsq": lstsq_ref(P, y)}, rounds=max(3, rounds // 2))
-    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1],
-                              target_s=0.060)
+    info = interleaved.report({"ratio_to_lstsq": "lstsq"}, n_rows=P.shape[0], n_candidates=P.shape[1], target_s=0.060)
     benchmark.extra_info["meets_target"] = info["cpu_min_s"] <= 0.060
     assert P.shape == (1497, 1550)
     assert {str(t) for t in res.terms[:4]} == {str(Term.parse(t)) for t in KNOWN_TERMS}
@@ -191,11 +202,17 @@ def test_bench_els(benchmark, interleaved, rounds, known_problem) -> None:
             Q, R, _piv = scipy.linalg.qr(A, mode="economic", pivoting=True, check_finite=False)
             scipy.linalg.solve_triangular(R, Q.T @ y, check_finite=False)
 
-    res = interleaved.run(lambda: extended_least_squares(terms, sig, "y", INPUTS),
-                          {"qr": Ref(f"{n_solves} x pivoted QR solve {A.shape[0]}x{A.shape[1]}", qr_solves)},
-                          rounds=rounds)
-    interleaved.report({"ratio_to_qr": "qr"}, iterations=res.iterations, converged=bool(res.converged),
-                       n_noise_terms=len(res.noise_terms))
+    res = interleaved.run(
+        lambda: extended_least_squares(terms, sig, "y", INPUTS),
+        {"qr": Ref(f"{n_solves} x pivoted QR solve {A.shape[0]}x{A.shape[1]}", qr_solves)},
+        rounds=rounds,
+    )
+    interleaved.report(
+        {"ratio_to_qr": "qr"},
+        iterations=res.iterations,
+        converged=bool(res.converged),
+        n_noise_terms=len(res.noise_terms),
+    )
     assert res.converged
     np.testing.assert_allclose(res.theta, KNOWN_THETA, rtol=0.02)
 
@@ -208,15 +225,23 @@ def test_bench_free_run_4_terms(benchmark, interleaved, rounds, known_model, lon
     def hand():
         return known_recursion(x1.tolist(), x2.tolist(), x3.tolist(), float(y0[0]))
 
-    res = interleaved.run(lambda: known_model.simulate(U, y0),
-                          {"loop": Ref(f"hand-written 4-term recursion, {N_FREE} samples (lists)", hand)},
-                          rounds=rounds)
+    res = interleaved.run(
+        lambda: known_model.simulate(U, y0),
+        {"loop": Ref(f"hand-written 4-term recursion, {N_FREE} samples (lists)", hand)},
+        rounds=rounds,
+    )
     sim, peak = traced_peak_bytes(lambda: known_model.simulate(U, y0))
     working = peak - sim.y.nbytes
     info = interleaved.report(
-        {"ratio_to_loop": "loop"}, n_samples=N_FREE, us_per_sample=1e6 * interleaved.target.best_cpu / N_FREE,
-        peak_bytes=peak, output_bytes=sim.y.nbytes, bytes_per_sample=working / N_FREE,  # gated (memory)
-        target_us_per_sample=0.3, target_bytes_per_sample=24.0)
+        {"ratio_to_loop": "loop"},
+        n_samples=N_FREE,
+        us_per_sample=1e6 * interleaved.target.best_cpu / N_FREE,
+        peak_bytes=peak,
+        output_bytes=sim.y.nbytes,
+        bytes_per_sample=working / N_FREE,  # gated (memory)
+        target_us_per_sample=0.3,
+        target_bytes_per_sample=24.0,
+    )
     benchmark.extra_info["meets_target"] = info["us_per_sample"] <= 0.3 and info["bytes_per_sample"] <= 24.0
     assert not res.diverged
     np.testing.assert_allclose(res.y, hand(), rtol=1e-12, atol=1e-12)
@@ -225,14 +250,24 @@ def test_bench_free_run_4_terms(benchmark, interleaved, rounds, known_model, lon
 def test_bench_simulate_batch(benchmark, interleaved, rounds, known_model, long_record) -> None:
     """simulate_batch of 32 trajectories x 3000 samples; ref: the hand-written recursion as a NumPy loop."""
     U = long_record.input_matrix
-    u = np.stack([U[b * N_BATCH:(b + 1) * N_BATCH] for b in range(BATCH)])
+    u = np.stack([U[b * N_BATCH : (b + 1) * N_BATCH] for b in range(BATCH)])
     y0 = np.array([[long_record.output[b * N_BATCH]] for b in range(BATCH)])
 
     y, div = interleaved.run(
         lambda: known_model.simulate_batch(u, y0),
-        {"numpy_loop": Ref(f"hand-written recursion, NumPy loop over {N_BATCH} steps (batch {BATCH})",
-                           lambda: known_recursion_batch(u, y0[:, 0]))}, rounds=rounds)
-    interleaved.report({"ratio_to_numpy_loop": "numpy_loop"}, batch=BATCH, n_samples=N_BATCH,
-                       us_per_trajectory_sample=1e6 * interleaved.target.best_cpu / (BATCH * N_BATCH))
+        {
+            "numpy_loop": Ref(
+                f"hand-written recursion, NumPy loop over {N_BATCH} steps (batch {BATCH})",
+                lambda: known_recursion_batch(u, y0[:, 0]),
+            )
+        },
+        rounds=rounds,
+    )
+    interleaved.report(
+        {"ratio_to_numpy_loop": "numpy_loop"},
+        batch=BATCH,
+        n_samples=N_BATCH,
+        us_per_trajectory_sample=1e6 * interleaved.target.best_cpu / (BATCH * N_BATCH),
+    )
     assert y.shape == (BATCH, N_BATCH) and np.all(div == -1)
     np.testing.assert_allclose(y, known_recursion_batch(u, y0[:, 0]), rtol=1e-12, atol=1e-12)

@@ -47,6 +47,7 @@ Explained differences (checked here, and recorded in ``extra_info``):
    SysIdentPy's AIC rises there and it stops at 19 terms; on the deduplicated
    matrix its criterion (and ours, either rule) picks 38.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -85,8 +86,15 @@ def code_to_term(row) -> Term:
 
 
 def make_peer() -> FROLS:
-    return FROLS(order_selection=True, n_info_values=N_TRIED, info_criteria="aic", estimator=LeastSquares(),
-                 ylag=3, xlag=[[1, 2, 3]] * 3, basis_function=Polynomial(degree=3))
+    return FROLS(
+        order_selection=True,
+        n_info_values=N_TRIED,
+        info_criteria="aic",
+        estimator=LeastSquares(),
+        ylag=3,
+        xlag=[[1, 2, 3]] * 3,
+        basis_function=Polynomial(degree=3),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -101,8 +109,14 @@ def ours_full(signals, target):
     terms = candidate_terms("y", list(INPUTS), ylag=3, xlag=3, degree=3)
     P = regressor_matrix(terms, signals)
     kept = list(dedupe(terms, P).kept)
-    return frols(np.asfortranarray(P[:, kept]), target, [terms[i] for i in kept], n_terms=N_TRIED,
-                 criterion="aic", check_duplicates=False)
+    return frols(
+        np.asfortranarray(P[:, kept]),
+        target,
+        [terms[i] for i in kept],
+        n_terms=N_TRIED,
+        criterion="aic",
+        check_duplicates=False,
+    )
 
 
 @pytest.mark.filterwarnings("ignore:Psi matrix might have linearly dependent rows")
@@ -122,15 +136,28 @@ def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data
     kept_peer = [j for j, t in enumerate(peer_terms) if col[t] in ours_kept]
     psi416 = np.asfortranarray(psi[:, kept_peer])
 
-    model = interleaved.run(lambda: make_peer().fit(X=X, y=Y), {
-        "ours_full": Ref("ours: candidate terms + matrix + dedupe + FROLS + criteria (N = 1500)",
-                         lambda: ours_full(signals, target), SHORT_REPEAT),
-        "peer_err": Ref(f"SysIdentPy error_reduction_ratio, {N_TRIED} terms, {psi416.shape[0]}x{psi416.shape[1]}",
-                        lambda: make_peer().error_reduction_ratio(psi416, Y, N_TRIED), SHORT_REPEAT),
-        "ours_frols": Ref(f"ours: frols, {N_TRIED} terms + criteria + LS, {P416.shape[0]}x{P416.shape[1]}",
-                          lambda: frols(P416, target, terms416, n_terms=N_TRIED, criterion="aic",
-                                        check_duplicates=False), SHORT_REPEAT),
-    }, rounds=PEER_ROUNDS, warmup_rounds=0)
+    model = interleaved.run(
+        lambda: make_peer().fit(X=X, y=Y),
+        {
+            "ours_full": Ref(
+                "ours: candidate terms + matrix + dedupe + FROLS + criteria (N = 1500)",
+                lambda: ours_full(signals, target),
+                SHORT_REPEAT,
+            ),
+            "peer_err": Ref(
+                f"SysIdentPy error_reduction_ratio, {N_TRIED} terms, {psi416.shape[0]}x{psi416.shape[1]}",
+                lambda: make_peer().error_reduction_ratio(psi416, Y, N_TRIED),
+                SHORT_REPEAT,
+            ),
+            "ours_frols": Ref(
+                f"ours: frols, {N_TRIED} terms + criteria + LS, {P416.shape[0]}x{P416.shape[1]}",
+                lambda: frols(P416, target, terms416, n_terms=N_TRIED, criterion="aic", check_duplicates=False),
+                SHORT_REPEAT,
+            ),
+        },
+        rounds=PEER_ROUNDS,
+        warmup_rounds=0,
+    )
     peer_s = interleaved.target.best_cpu  # CPU seconds, minimum rounds (see benchtools.py)
     ref = interleaved.refs
     speedup = peer_s / ref["ours_full"].best_cpu
@@ -144,8 +171,7 @@ def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data
     n_chosen = len(chosen)
     ours_terms = [str(t) for t in ours.terms]
     peer_first = [str(t) for t in chosen]
-    agree = next((k for k in range(min(n_chosen, N_TRIED)) if peer_first[k] != ours_terms[k]),
-                 min(n_chosen, N_TRIED))
+    agree = next((k for k in range(min(n_chosen, N_TRIED)) if peer_first[k] != ours_terms[k]), min(n_chosen, N_TRIED))
     err_diff = np.abs(np.asarray(model.err[:4]) - ours.err[:4])
     known = {str(Term.parse(t)) for t in KNOWN_TERMS}
 
@@ -164,12 +190,18 @@ def test_bench_sysidentpy_frols(benchmark, interleaved, known_problem, peer_data
     split = next((k for k in range(N_TRIED) if peer40[k] != ours_terms[k]), N_TRIED)
     split_term = peer40[split] if split < N_TRIED else None
     split_is_duplicate = split_term is not None and any(
-        str(a) == split_term for a, _ in dedupe(known_problem["terms"], P).removed)
+        str(a) == split_term for a, _ in dedupe(known_problem["terms"], P).removed
+    )
 
     interleaved.report(
-        {}, peer_rounds=PEER_ROUNDS, short_repeat=SHORT_REPEAT,
-        speedup_whole_fit=speedup, speedup_single_err_pass=single, peer_fit_per_our_frols=per_frols,
-        target_single_err_pass=12.0, target_peer_fit_per_our_frols=300.0,
+        {},
+        peer_rounds=PEER_ROUNDS,
+        short_repeat=SHORT_REPEAT,
+        speedup_whole_fit=speedup,
+        speedup_single_err_pass=single,
+        peer_fit_per_our_frols=per_frols,
+        target_single_err_pass=12.0,
+        target_peer_fit_per_our_frols=300.0,
         meets_target=bool(single >= 12.0 and per_frols >= 300.0),
         sysidentpy_version=sysidentpy.__version__,
         first4_ours=ours_terms[:4],

@@ -21,6 +21,7 @@ deterministic, so ``gate.py`` holds the RRSEs to the baseline within 1e-6
 Runs under ``threadpoolctl.threadpool_limits(1)`` like every benchmark here
 (NumPy's and SciPy's OpenBLAS runtimes fight otherwise; see ``conftest.py``).
 """
+
 from __future__ import annotations
 
 import math
@@ -29,9 +30,10 @@ import pytest
 from benchtools import Ref, lstsq_ref
 from torch_refs import torch_free_run_epochs, torch_one_step_epochs
 
+from workbench.core.metrics import rrse
+
 # -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import MRDamperData
-from workbench.core.metrics import rrse
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
@@ -39,8 +41,12 @@ from workbench.pipelines.sem import SEMPipeline
 
 SEED = 0
 RBF_ROUNDS = 2
-PIPELINES = {"classical": ClassicalPipeline, "cluster": ClusterPipeline, "sem": SEMPipeline,
-             "rbf": lambda: RBFPipeline(log_every=0)}
+PIPELINES = {
+    "classical": ClassicalPipeline,
+    "cluster": ClusterPipeline,
+    "sem": SEMPipeline,
+    "rbf": lambda: RBFPipeline(log_every=0),
+}
 
 
 def torch_training_ref() -> Ref:
@@ -74,12 +80,14 @@ def test_bench_pipeline_fit(benchmark, interleaved, rounds, known_problem, bundl
     make = PIPELINES[name]
     train = bundle.identification
     if name == "rbf":
-        fitted = interleaved.run(lambda: make().fit(train), {"torch": torch_training_ref()}, rounds=RBF_ROUNDS,
-                                 warmup_rounds=0)
+        fitted = interleaved.run(
+            lambda: make().fit(train), {"torch": torch_training_ref()}, rounds=RBF_ROUNDS, warmup_rounds=0
+        )
         interleaved.report({"ratio_to_torch": "torch"})
     else:
-        fitted = interleaved.run(lambda: make().fit(train),
-                                 {"lstsq": lstsq_ref(known_problem["P"], known_problem["y"])}, rounds=rounds)
+        fitted = interleaved.run(
+            lambda: make().fit(train), {"lstsq": lstsq_ref(known_problem["P"], known_problem["y"])}, rounds=rounds
+        )
         interleaved.report({"ratio_to_lstsq": "lstsq"})
     desc = fitted.describe()
     acc = accuracy(fitted, bundle)

@@ -20,6 +20,7 @@ centres, minibatches of 64, windows of 150 with TBPTT 50 (the defaults).
 - ``test_bench_rbf_simulation``: free run of a 2500-sample record; reference:
   the hand-written torch recursion of 2500 steps (no grad).
 """
+
 from __future__ import annotations
 
 import math
@@ -56,8 +57,7 @@ def _record(n: int, seed: int, name: str) -> Dataset:
     y = np.zeros(n)
     for i in range(1, n):
         y[i] = 0.85 * y[i - 1] + 0.05 * s[i - 1] + 0.6 * v[i - 1] * E[i - 1] - 0.4 * s[i - 1] * v[i - 1] * y[i - 1]
-    return Dataset(name=name, t=np.arange(n) * 0.002, inputs={"E": E, "v": v, "sign(v)": s}, output=y,
-                   output_name="F")
+    return Dataset(name=name, t=np.arange(n) * 0.002, inputs={"E": E, "v": v, "sign(v)": s}, output=y, output_name="F")
 
 
 def _standardised_regressors(ds: Dataset) -> np.ndarray:
@@ -92,9 +92,11 @@ def fitted(train):
 def test_bench_rbf_kmeans(benchmark, interleaved, rounds, train) -> None:
     """k-means of the initialisation (40 centres, 1199 x 4); ref: 20 plain NumPy Lloyd steps of that size."""
     Z = _standardised_regressors(train)
-    centres = interleaved.run(lambda: kmeans(Z, C, seed=0), {
-        "lloyd": Ref(f"20 NumPy Lloyd steps ({Z.shape[0]}x{Z.shape[1]}, k={C})", lambda: lloyd_reference(Z, C))},
-        rounds=rounds)
+    centres = interleaved.run(
+        lambda: kmeans(Z, C, seed=0),
+        {"lloyd": Ref(f"20 NumPy Lloyd steps ({Z.shape[0]}x{Z.shape[1]}, k={C})", lambda: lloyd_reference(Z, C))},
+        rounds=rounds,
+    )
     interleaved.report({"ratio_to_lloyd": "lloyd"}, n_points=Z.shape[0], n_centers=C)
     assert centres.shape == (C, D) and np.all(np.isfinite(centres))
     np.testing.assert_array_equal(centres, kmeans(Z, C, seed=0))  # deterministic
@@ -104,8 +106,14 @@ def _epoch_report(benchmark, interleaved, k: int, ref: str) -> float:
     """CPU seconds per epoch = (min(long fit) - min(short fit)) / k; stores it, the wall-time one and the ratio."""
     t, short, r = interleaved.target, interleaved.refs["short_fit"], interleaved.refs[ref]
     epoch_wall, epoch, torch_cpu = (t.best - short.best) / k, (t.best_cpu - short.best_cpu) / k, r.best_cpu / k
-    interleaved.report({}, epochs_differenced=k, epoch_wall_s=epoch_wall, epoch_cpu_s=epoch,
-                       torch_epoch_cpu_s=torch_cpu, ratio_to_torch_epoch=epoch / torch_cpu)
+    interleaved.report(
+        {},
+        epochs_differenced=k,
+        epoch_wall_s=epoch_wall,
+        epoch_cpu_s=epoch,
+        torch_epoch_cpu_s=torch_cpu,
+        ratio_to_torch_epoch=epoch / torch_cpu,
+    )
     return epoch
 
 
@@ -113,9 +121,14 @@ def test_bench_rbf_one_step_epoch(benchmark, interleaved, rounds, train) -> None
     """One teacher-forced epoch (with its held-out evaluation), k-means and initialisation excluded."""
     short = RBFPipeline(epochs=1, free_run_epochs=0, log_every=0)
     long = RBFPipeline(epochs=1 + K_ONE_STEP, free_run_epochs=0, log_every=0)
-    f = interleaved.run(lambda: long.fit(train), {
-        "short_fit": Ref("fit(epochs=1, free_run_epochs=0)", lambda: short.fit(train)),
-        "torch": torch_one_step_epochs(K_ONE_STEP)}, rounds=rounds)
+    f = interleaved.run(
+        lambda: long.fit(train),
+        {
+            "short_fit": Ref("fit(epochs=1, free_run_epochs=0)", lambda: short.fit(train)),
+            "torch": torch_one_step_epochs(K_ONE_STEP),
+        },
+        rounds=rounds,
+    )
     epoch = _epoch_report(benchmark, interleaved, K_ONE_STEP, "torch")
     # k-means, ridge output layer, set-up: the short fit less its one epoch (CPU s)
     benchmark.extra_info["init_cpu_s"] = interleaved.refs["short_fit"].best_cpu - epoch
@@ -127,9 +140,14 @@ def test_bench_rbf_free_run_epoch(benchmark, interleaved, rounds, train) -> None
     """One free-run (TBPTT) epoch with its held-out free run; the one-step part and the set-up cancel."""
     short = RBFPipeline(epochs=1, free_run_epochs=1, log_every=0)
     long = RBFPipeline(epochs=1, free_run_epochs=1 + K_FREE_RUN, log_every=0)
-    f = interleaved.run(lambda: long.fit(train), {
-        "short_fit": Ref("fit(epochs=1, free_run_epochs=1)", lambda: short.fit(train)),
-        "torch": torch_free_run_epochs(K_FREE_RUN)}, rounds=max(3, math.ceil(rounds / 2)))
+    f = interleaved.run(
+        lambda: long.fit(train),
+        {
+            "short_fit": Ref("fit(epochs=1, free_run_epochs=1)", lambda: short.fit(train)),
+            "torch": torch_free_run_epochs(K_FREE_RUN),
+        },
+        rounds=max(3, math.ceil(rounds / 2)),
+    )
     epoch = _epoch_report(benchmark, interleaved, K_FREE_RUN, "torch")
     assert f.training_.epochs_free_run == 1 + K_FREE_RUN and f.training_.success
     assert epoch > 0, benchmark.extra_info
@@ -139,6 +157,7 @@ def test_bench_rbf_simulation(benchmark, interleaved, rounds, fitted) -> None:
     """Free-run simulation of a 2500-sample validation record; ref: the hand-written torch recursion."""
     val = _record(N_VAL, 1, "val")
     r = interleaved.run(lambda: fitted.simulate(val), {"torch": torch_simulation(N_VAL)}, rounds=rounds)
-    interleaved.report({"ratio_to_torch": "torch"}, n_samples=N_VAL,
-                       us_per_sample=1e6 * interleaved.target.best_cpu / N_VAL)
+    interleaved.report(
+        {"ratio_to_torch": "torch"}, n_samples=N_VAL, us_per_sample=1e6 * interleaved.target.best_cpu / N_VAL
+    )
     assert not r.diverged and r.y.shape == (N_VAL,)

@@ -14,6 +14,7 @@ interleaved with its lstsq, 5 rounds): a baseline is measured, then
   the subprocess, to run twice) fails the gate, after a re-measurement (one
   here, to keep the test short; CI allows two).
 """
+
 from __future__ import annotations
 
 import json
@@ -42,6 +43,7 @@ def statuses(rows):
 
 
 # -- statuses -----------------------------------------------------------------------------
+
 
 def test_renamed_benchmarks_fail_as_missing() -> None:
     """The issue's '0 ok, 0 regressed, 15 missing, 64 new -- PASSED' is a failure now."""
@@ -73,19 +75,35 @@ def test_optional_benchmark_is_skipped_only_when_its_requirement_is_absent() -> 
     assert not G.gate(cur, base, TOL, optional=present).passed  # installed but did not run: missing
 
 
-@pytest.mark.parametrize(("cur", "status"), [
-    (0.1, "OK"), (0.1 * (1 + 1e-8), "OK"), (0.1 * (1 + 1e-5), "REGRESSED"), (0.05, "IMPROVED"),
-    (float("inf"), "REGRESSED"), (float("nan"), "REGRESSED")])
+@pytest.mark.parametrize(
+    ("cur", "status"),
+    [
+        (0.1, "OK"),
+        (0.1 * (1 + 1e-8), "OK"),
+        (0.1 * (1 + 1e-5), "REGRESSED"),
+        (0.05, "IMPROVED"),
+        (float("inf"), "REGRESSED"),
+        (float("nan"), "REGRESSED"),
+    ],
+)
 def test_accuracy_is_held_tight(cur, status) -> None:
     assert G.compare_metric("rrse_val", 0.1, cur, TOL)[0] == status
 
 
-@pytest.mark.parametrize(("key", "base", "cur", "status"), [
-    ("ratio_to_lstsq", 1.0, 1.49, "OK"), ("ratio_to_lstsq", 1.0, 1.51, "REGRESSED"),
-    ("ratio_to_lstsq", 1.0, 0.6, "IMPROVED"), ("speedup_whole_fit", 100.0, 67.0, "OK"),
-    ("speedup_whole_fit", 100.0, 66.0, "REGRESSED"), ("bytes_per_sample", 96.0, 110.0, "OK"),
-    ("bytes_per_sample", 96.0, 121.0, "REGRESSED"), ("diverged_val", False, True, "REGRESSED"),
-    ("diverged_val", True, False, "IMPROVED")])
+@pytest.mark.parametrize(
+    ("key", "base", "cur", "status"),
+    [
+        ("ratio_to_lstsq", 1.0, 1.49, "OK"),
+        ("ratio_to_lstsq", 1.0, 1.51, "REGRESSED"),
+        ("ratio_to_lstsq", 1.0, 0.6, "IMPROVED"),
+        ("speedup_whole_fit", 100.0, 67.0, "OK"),
+        ("speedup_whole_fit", 100.0, 66.0, "REGRESSED"),
+        ("bytes_per_sample", 96.0, 110.0, "OK"),
+        ("bytes_per_sample", 96.0, 121.0, "REGRESSED"),
+        ("diverged_val", False, True, "REGRESSED"),
+        ("diverged_val", True, False, "IMPROVED"),
+    ],
+)
 def test_timing_memory_and_flags(key, base, cur, status) -> None:
     assert G.compare_metric(key, base, cur, TOL)[0] == status
 
@@ -95,6 +113,7 @@ def test_diverged_at_is_information() -> None:
 
 
 # -- re-measurement ------------------------------------------------------------------------
+
 
 class FakeRunner:
     def __init__(self, values):
@@ -128,17 +147,32 @@ def test_a_lasting_regression_fails_after_the_remeasurements() -> None:
 
 def test_accuracy_regressions_are_not_remeasured() -> None:
     run = FakeRunner([1.0])
-    res = G.gate({"t.py::a": entry(ratio_to_lstsq=1.0, rrse_val=0.3)},
-                 {"t.py::a": entry(ratio_to_lstsq=1.0, rrse_val=0.2)}, TOL, runner=run, log=lambda s: None)
+    res = G.gate(
+        {"t.py::a": entry(ratio_to_lstsq=1.0, rrse_val=0.3)},
+        {"t.py::a": entry(ratio_to_lstsq=1.0, rrse_val=0.2)},
+        TOL,
+        runner=run,
+        log=lambda s: None,
+    )
     assert run.calls == [] and not res.passed
 
 
 # -- command line --------------------------------------------------------------------------
 
+
 def _bench_json(path: Path, benchmarks: dict) -> Path:
-    path.write_text(json.dumps({"machine_info": {}, "commit_info": {}, "benchmarks": [
-        {"fullname": n, "name": n.split("::")[-1], "extra_info": m, "stats": {"median": 1.0}}
-        for n, m in benchmarks.items()]}))
+    path.write_text(
+        json.dumps(
+            {
+                "machine_info": {},
+                "commit_info": {},
+                "benchmarks": [
+                    {"fullname": n, "name": n.split("::")[-1], "extra_info": m, "stats": {"median": 1.0}}
+                    for n, m in benchmarks.items()
+                ],
+            }
+        )
+    )
     return path
 
 
@@ -187,18 +221,34 @@ def _env(extra_path: Path | None = None) -> dict[str, str]:
 
 
 def _measure(out: Path, env: dict[str, str]) -> None:
-    cmd = [sys.executable, "-m", "pytest", NODE, "-m", "bench", "-p", "no:cacheprovider", "-q",
-           "--benchmark-json", str(out), *TINY]
-    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300,
-                          check=False)
+    cmd = [
+        sys.executable,
+        "-m",
+        "pytest",
+        NODE,
+        "-m",
+        "bench",
+        "-p",
+        "no:cacheprovider",
+        "-q",
+        "--benchmark-json",
+        str(out),
+        *TINY,
+    ]
+    proc = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300, check=False)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
 
 
 def _gate(results: Path, baseline: Path, env: dict[str, str], remeasure: int = 2) -> subprocess.CompletedProcess:
-    cmd = [sys.executable, str(HERE / "gate.py"), str(results), str(baseline), f"--pytest-args={' '.join(TINY)}",
-           f"--remeasure={remeasure}"]
-    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
-                          check=False)
+    cmd = [
+        sys.executable,
+        str(HERE / "gate.py"),
+        str(results),
+        str(baseline),
+        f"--pytest-args={' '.join(TINY)}",
+        f"--remeasure={remeasure}",
+    ]
+    return subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=600, check=False)
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ code it normalises (small-tensor torch dispatch, autograd, Adam) without the
 workbench's code, so a change in the workbench moves the ratio and a busy
 machine moves both.
 """
+
 from __future__ import annotations
 
 import torch
@@ -43,7 +44,7 @@ def torch_one_step_epochs(n_epochs: int) -> Ref:
         for _ in range(n_epochs):
             perm = torch.randperm(N_TRAIN, generator=g)
             for s in range(0, N_TRAIN, BATCH):
-                idx = perm[s:s + BATCH]
+                idx = perm[s : s + BATCH]
                 opt.zero_grad(set_to_none=True)
                 loss = torch.mean((_rbf(Z[idx], p) - T[idx]) ** 2)
                 float(loss.detach())

@@ -3,6 +3,7 @@ loops, "not applicable" analyses, and the CSV round trip through data=csv giving
 
 The full-size experiment (the issue's targets) is ``slow``: ``pytest -m slow tests/integration/test_bouc_wen.py``.
 """
+
 from __future__ import annotations
 
 import time
@@ -15,11 +16,21 @@ from workbench.app.main import run
 from workbench.data import BoucWenData, save_csv
 
 SIZES = dict(samples_per_period=1024, n_periods=3, sweep_rate=50.0)
-TINY = ["experiment=bouc_wen", "tracking=off", "pipelines=[classical,cluster,rbf]",
-        *(f"data.{k}={v}" for k, v in SIZES.items()),
-        "catalog.classical.n_terms=12", "catalog.classical.ylag=4", "catalog.classical.xlag=4",
-        "catalog.cluster.n_order=12", "catalog.rbf.epochs=3", "catalog.rbf.free_run_epochs=1",
-        "catalog.rbf.n_centers=6", "catalog.rbf.log_every=1000", "analysis.path_points=20"]
+TINY = [
+    "experiment=bouc_wen",
+    "tracking=off",
+    "pipelines=[classical,cluster,rbf]",
+    *(f"data.{k}={v}" for k, v in SIZES.items()),
+    "catalog.classical.n_terms=12",
+    "catalog.classical.ylag=4",
+    "catalog.classical.xlag=4",
+    "catalog.cluster.n_order=12",
+    "catalog.rbf.epochs=3",
+    "catalog.rbf.free_run_epochs=1",
+    "catalog.rbf.n_centers=6",
+    "catalog.rbf.log_every=1000",
+    "analysis.path_points=20",
+]
 SETS = ["validation", "multisine_test", "sine_sweep"]
 
 
@@ -65,8 +76,9 @@ def test_tiny_experiment_reports_metres_and_the_oscillator_loops(tiny) -> None:
 def _write(bundle, root: Path) -> dict[str, str]:
     files = {}
     for name, ds in bundle.datasets.items():
-        files[name] = str(save_csv(root / f"{name}.csv", {"t": ds.t, "u": ds.inputs["u"], "y": ds.output,
-                                                           "z": ds.aux["z"]}))
+        files[name] = str(
+            save_csv(root / f"{name}.csv", {"t": ds.t, "u": ds.inputs["u"], "y": ds.output, "z": ds.aux["z"]})
+        )
     return files
 
 
@@ -75,9 +87,16 @@ def test_csv_round_trip_through_data_csv_gives_the_same_results(tiny, compose_cf
     files = _write(raw, tmp_path)
     val = ",".join(f"{k}:'{v}'" for k, v in files.items() if k != "identification")
     over = [o for o in TINY if not o.startswith("data.")] + [
-        "data=csv", f"data.identification='{files['identification']}'", f"data.validation={{{val}}}",
-        "data.inputs=[u]", "data.output=y", "data.aux=[z]", "data.time_column=t",
-        "data.units={u: N, y: m, z: N}", "data.loops=[[u, y], [y, z]]"]
+        "data=csv",
+        f"data.identification='{files['identification']}'",
+        f"data.validation={{{val}}}",
+        "data.inputs=[u]",
+        "data.output=y",
+        "data.aux=[z]",
+        "data.time_column=t",
+        "data.units={u: N, y: m, z: N}",
+        "data.loops=[[u, y], [y, z]]",
+    ]
     rep = run(compose_cfg(over), output_dir=tmp_path / "run")
     a, b = tiny.summary, rep.summary
     assert b["status"] == "ok", b["error"]

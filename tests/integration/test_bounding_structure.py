@@ -1,4 +1,5 @@
 """experiments/bounding_structure.py: the paper's examples and model (19), end to end."""
+
 import json
 
 import pytest
@@ -16,8 +17,9 @@ def result(tmp_path_factory):
     register()
     out = tmp_path_factory.mktemp("bs")
     with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-        cfg = compose("bounding_structure", overrides=["n_random_models=10",
-                                                       "data.n_samples=1500", "data.n_identification=500"])
+        cfg = compose(
+            "bounding_structure", overrides=["n_random_models=10", "data.n_samples=1500", "data.n_identification=500"]
+        )
     return run(cfg, output_dir=out), out
 
 
@@ -52,6 +54,12 @@ def test_recording_holds_the_structures(result):
 
     _, out = result
     entities = {ch.entity_path for ch in RrdReader(out / "recording.rrd").stream()}
-    for e in ("/paper/example_3_1/H/loading", "/paper/example_3_2/H/unloading", "/paper/example_3_1/loops/omega_0.1",
-              "/paper/model_19/H/loading/stable", "/paper/model_19/family/-0.4407", "/paper/summary"):
+    for e in (
+        "/paper/example_3_1/H/loading",
+        "/paper/example_3_2/H/unloading",
+        "/paper/example_3_1/loops/omega_0.1",
+        "/paper/model_19/H/loading/stable",
+        "/paper/model_19/family/-0.4407",
+        "/paper/summary",
+    ):
         assert e in entities, sorted(entities)

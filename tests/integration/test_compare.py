@@ -1,4 +1,5 @@
 """The side-by-side comparison end to end, at tiny sizes (experiment=tiny)."""
+
 import json
 import math
 import subprocess
@@ -33,9 +34,14 @@ def test_csv_config_requires_a_path(compose_cfg, tmp_path):
     assert instantiate(cfg.data, _convert_="all").path.endswith("rec.csv")
 
 
-@pytest.mark.parametrize("override, key", [("catalog.cluster.foo=1", "catalog.cluster.foo"),
-                                           ("data.nope=1", "data.nope"),
-                                           ("tracking.enabled=maybe", "tracking.enabled")])
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("catalog.cluster.foo=1", "catalog.cluster.foo"),
+        ("data.nope=1", "data.nope"),
+        ("tracking.enabled=maybe", "tracking.enabled"),
+    ],
+)
 def test_schema_rejects_unknown_keys_and_wrong_types(compose_cfg, override, key):
     with pytest.raises(ConfigCompositionException, match=key.split(".")[-1]):
         compose_cfg([override])
@@ -76,7 +82,7 @@ def test_metrics_match_an_independent_computation(tiny_report):
     sim = r.fitted.simulate(ds).y
     L = r.fitted.max_lag
     e = ds.output[L:] - sim[L:]
-    expect = np.sqrt(np.sum(e ** 2) / np.sum((ds.output[L:] - ds.output[L:].mean()) ** 2))
+    expect = np.sqrt(np.sum(e**2) / np.sum((ds.output[L:] - ds.output[L:].mean()) ** 2))
     assert r.sets["sine_1hz"].metrics["rrse"] == pytest.approx(expect, rel=1e-12)
 
 
@@ -113,14 +119,21 @@ def test_two_variants_side_by_side(compose_cfg, tmp_path):
 
 
 def _cli(*args, cwd=ROOT):
-    return subprocess.run([sys.executable, "experiments/compare.py", *args], cwd=cwd, capture_output=True,
-                          text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "experiments/compare.py", *args], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
 
 
-@pytest.mark.parametrize("override, message", [
-    ("pipelines=[classical,foo]", "unknown pipeline(s) ['foo']; allowed: ['classical', 'cluster', 'cluster_bic', 'rbf', 'sem']"),
-    ("data.output_noise=-0.1", "noise fraction for 'F' must be >= 0"),
-])
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        (
+            "pipelines=[classical,foo]",
+            "unknown pipeline(s) ['foo']; allowed: ['classical', 'cluster', 'cluster_bic', 'rbf', 'sem']",
+        ),
+        ("data.output_noise=-0.1", "noise fraction for 'F' must be >= 0"),
+    ],
+)
 def test_config_mistakes_give_one_line_and_nonzero_exit(tmp_path, override, message):
     p = _cli(*TINY, f"output_dir={tmp_path}", override)
     assert p.returncode == 2

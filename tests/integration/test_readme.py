@@ -1,4 +1,5 @@
 """The README's library example runs as written."""
+
 import re
 
 from ..conftest import ROOT
@@ -9,7 +10,7 @@ def test_readme_python_example_runs(capsys):
     blocks = re.findall(r"```python\n(.*?)```", text, flags=re.S)
     assert blocks, "README has no python example"
     ns: dict = {}
-    exec(compile(blocks[0], "README.md", "exec"), ns)  # noqa: S102 - our own documentation
+    exec(compile(blocks[0], "README.md", "exec"), ns)
     out = capsys.readouterr().out
     assert "x1 = E, x2 = v, x3 = sign(v)" in out
     H = ns["H"]

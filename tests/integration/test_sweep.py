@@ -1,4 +1,5 @@
 """Multirun sweeps (basic, joblib, submitit_local, Ray launchers) and their aggregation."""
+
 import csv
 import importlib.util
 import os
@@ -15,8 +16,14 @@ TINY = ["experiment=tiny", "tracking=off"]
 
 
 def _multirun(sweep_dir, *args, env=None, timeout=600, rc=0):
-    p = subprocess.run([sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={sweep_dir}", *args],
-                       cwd=ROOT, capture_output=True, text=True, timeout=timeout, env={**os.environ, **(env or {})})
+    p = subprocess.run(
+        [sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={sweep_dir}", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        env={**os.environ, **(env or {})},
+    )
     assert p.returncode == rc, p.stderr[-3000:]
     return p
 
@@ -33,14 +40,20 @@ def test_2x2_multirun_is_aggregated(sweep_2x2):
         assert (sweep_2x2 / name).exists()
     rows = list(csv.DictReader((sweep_2x2 / "sweep.csv").open()))
     assert {(r["data.output_noise"], r["pipeline"]) for r in rows} == {
-        (n, p) for n in ("0.02", "0.1") for p in ("classical", "cluster")}
+        (n, p) for n in ("0.02", "0.1") for p in ("classical", "cluster")
+    }
     per_job = list(csv.DictReader((sweep_2x2 / "sweep_runs.csv").open()))
     assert len({r["job"] for r in per_job}) == 4
     # the mean over seeds equals the mean of the two jobs' summaries
     table = collect(sweep_2x2)
-    vals = [r.summary["pipelines"]["cluster"]["validation"]["random"]["rrse"] for r in table.rows
-            if r.overrides["data.output_noise"] == "0.1"]
-    row = next(r for r in rows if r["data.output_noise"] == "0.1" and r["pipeline"] == "cluster" and r["set"] == "random")
+    vals = [
+        r.summary["pipelines"]["cluster"]["validation"]["random"]["rrse"]
+        for r in table.rows
+        if r.overrides["data.output_noise"] == "0.1"
+    ]
+    row = next(
+        r for r in rows if r["data.output_noise"] == "0.1" and r["pipeline"] == "cluster" and r["set"] == "random"
+    )
     assert float(row["rrse_mean"]) == pytest.approx(sum(vals) / 2, rel=1e-9)
     assert int(row["runs"]) == 2 and int(row["failed"]) == 0
 
@@ -98,12 +111,19 @@ def test_submitit_local_launcher(tmp_path):
     assert table.rows[0].summary["seed"] == 0 and table.rows[1].summary["seed"] == 1
 
 
-@pytest.mark.skipif(importlib.util.find_spec("ray") is None or importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
-                    reason="extra 'ray' not installed (pip install -e '.[ray]')")
+@pytest.mark.skipif(
+    importlib.util.find_spec("ray") is None or importlib.util.find_spec("hydra_plugins.hydra_ray_launcher") is None,
+    reason="extra 'ray' not installed (pip install -e '.[ray]')",
+)
 def test_ray_launcher_on_loopback(tmp_path):
     root = tmp_path / "ray"
-    _multirun(root, "seed=0,1", "pipelines=[cluster]", "hydra/launcher=ray_local",
-              env={"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"})
+    _multirun(
+        root,
+        "seed=0,1",
+        "pipelines=[cluster]",
+        "hydra/launcher=ray_local",
+        env={"RAY_USAGE_STATS_ENABLED": "0", "RAY_ENABLE_UV_RUN_RUNTIME_ENV": "0"},
+    )
     assert [r.status for r in collect(root).rows] == ["ok", "ok"]
 
 

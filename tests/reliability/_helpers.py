@@ -1,9 +1,11 @@
 """Shared helpers of the reliability tests."""
+
 from __future__ import annotations
 
 import contextlib
 import signal
-from typing import Any, Iterator
+from collections.abc import Iterator
+from typing import Any
 
 #: Keys whose values are wall-clock timings (never reproducible): ``*_seconds`` in the summary,
 #: ``fit_time_s`` in the RBF training report.
@@ -55,7 +57,8 @@ class Hang(Exception):
 @contextlib.contextmanager
 def no_hang(seconds: float) -> Iterator[None]:
     """Fail (raise Hang) if the block runs longer than ``seconds`` (SIGALRM, main thread)."""
-    def handler(signum, frame):  # noqa: ARG001
+
+    def handler(signum, frame):
         raise Hang(f"no answer within {seconds} s")
 
     old = signal.signal(signal.SIGALRM, handler)

@@ -1,4 +1,5 @@
 """Crash safety: atomic outputs, a job SIGKILLed mid-sweep, re-running into the same directory."""
+
 from __future__ import annotations
 
 import hashlib
@@ -12,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from workbench.core import io as core_io
 from workbench.app.main import run
+from workbench.core import io as core_io
 from workbench.experiment.sweep import aggregate, collect, to_markdown
 
 from ..conftest import ROOT
@@ -27,14 +28,20 @@ class Interrupted(BaseException):
 
 
 def _digest(root: Path) -> dict[str, str]:
-    return {str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
-            for p in sorted(root.rglob("*")) if p.is_file()}
+    return {
+        str(p.relative_to(root)): hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(root.rglob("*"))
+        if p.is_file()
+    }
 
 
 def _temporaries(root: Path) -> list[Path]:
     """Hidden files and the staging/old sets of the output writer (Hydra's ``.hydra/`` excepted)."""
-    return [p for p in root.rglob(".*") if (p.is_file() and not p.parent.name == ".hydra")
-            or p.name.startswith((".wb-staging.", ".wb-old."))]
+    return [
+        p
+        for p in root.rglob(".*")
+        if (p.is_file() and not p.parent.name == ".hydra") or p.name.startswith((".wb-staging.", ".wb-old."))
+    ]
 
 
 @pytest.mark.parametrize("where", ["replace", "fsync"])
@@ -104,17 +111,21 @@ def test_recording_failure_does_not_lose_the_summary(compose_cfg, tmp_path, monk
 
 # -- a real SIGKILL mid-sweep ------------------------------------------------------------
 
+
 def _sweep(root: Path, *args: str) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={root}",
-                             "pipelines=[rbf]", *args], cwd=ROOT, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={root}", "pipelines=[rbf]", *args],
+        cwd=ROOT,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def test_sigkill_mid_sweep_leaves_finished_jobs_intact_and_reports_the_killed_one(tmp_path):
     root = tmp_path / "killed"
     # job 0 trains 1 epoch (seconds); job 1 would train for ever: it is killed mid-run
-    p = _sweep(root, "catalog.rbf.epochs=1,1000000", "catalog.rbf.patience=1000000",
-               "catalog.rbf.free_run_epochs=0")
+    p = _sweep(root, "catalog.rbf.epochs=1,1000000", "catalog.rbf.patience=1000000", "catalog.rbf.free_run_epochs=0")
     deadline = time.monotonic() + 240
     try:
         while not (root / "1" / ".hydra" / "overrides.yaml").exists():
@@ -138,8 +149,21 @@ def test_sigkill_mid_sweep_leaves_finished_jobs_intact_and_reports_the_killed_on
     assert "job 1" in to_markdown(table, rows) and "no summary.json" in to_markdown(table, rows)
 
     # re-running a sweep into the same directory moves the partial one aside: nothing mixes
-    p2 = subprocess.run([sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={root}",
-                         "pipelines=[cluster]", "seed=3"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    p2 = subprocess.run(
+        [
+            sys.executable,
+            "experiments/compare.py",
+            "-m",
+            *TINY,
+            f"hydra.sweep.dir={root}",
+            "pipelines=[cluster]",
+            "seed=3",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p2.returncode == 0, p2.stderr[-2000:]
     table = collect(root)
     assert [(r.job, r.status, r.overrides.get("seed")) for r in table.rows] == [("0", "ok", "3")]
@@ -151,8 +175,9 @@ def test_job_directory_missing_according_to_multirun_yaml(tmp_path):
     """The launcher died before creating a job's directory: the row is 'missing', not a gap."""
     root = tmp_path / "gap"
     (root / "0").mkdir(parents=True)
-    (root / "0" / "summary.json").write_text(json.dumps({"schema": "workbench.summary/1", "status": "ok",
-                                                         "pipelines": {}}))
+    (root / "0" / "summary.json").write_text(
+        json.dumps({"schema": "workbench.summary/1", "status": "ok", "pipelines": {}})
+    )
     (root / "multirun.yaml").write_text("hydra:\n  overrides:\n    task:\n    - seed=0,1,2\n")
     table = collect(root)
     assert [(r.job, r.status) for r in table.rows] == [("0", "ok"), ("1", "missing"), ("2", "missing")]

@@ -1,5 +1,6 @@
 """Fuzz-style tests of the CSV loader and of term parsing: malformed input gives a clear
 ValueError (never another exception type, never a hang)."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -13,15 +14,19 @@ from workbench.narx.terms import Cluster
 
 from ._helpers import no_hang
 
-FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow,
-                                                                         HealthCheck.function_scoped_fixture])
+FUZZ = settings(
+    max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture]
+)
 
-GOOD = "t,x,E,F\n" + "".join(f"{0.01 * k!r},{float(np.sin(k / 5))!r},{float(1 + 0.1 * np.cos(k))!r},{float(np.sin(k / 5 - 0.3))!r}\n"
-                              for k in range(40))
+GOOD = "t,x,E,F\n" + "".join(
+    f"{0.01 * k!r},{float(np.sin(k / 5))!r},{float(1 + 0.1 * np.cos(k))!r},{float(np.sin(k / 5 - 0.3))!r}\n"
+    for k in range(40)
+)
 TERM_ALPHABET = "yx123e_k()-^* \t\n.+0A"
 
 
 # -- terms -----------------------------------------------------------------------------
+
 
 @FUZZ
 @given(st.one_of(st.text(max_size=40), st.text(TERM_ALPHABET, max_size=40)))
@@ -44,11 +49,32 @@ def test_cluster_parse_of_arbitrary_text(text):
     assert Cluster.parse(str(c)) == c
 
 
-@pytest.mark.parametrize("text", [
-    "", "*", "y(k-1)*", "*y(k-1)", "y(k-1)**x(k-1)", "y(k+1)", "y(k-1)^0", "y(k-1)^-1", "y(k--1)",
-    "y(k-1", "y k-1)", "1y(k-1)", "y(k-1)\n", "y(k-1)\n*x(k-2)", "y(k-\u0663)", "y(k-1)^\u0662",
-    "y(k-1)/x(k-1)", "2*y(k-1)", "y(j-1)", "ÿ(k-1)", "y(k-1)\x00",
-])
+@pytest.mark.parametrize(
+    "text",
+    [
+        "",
+        "*",
+        "y(k-1)*",
+        "*y(k-1)",
+        "y(k-1)**x(k-1)",
+        "y(k+1)",
+        "y(k-1)^0",
+        "y(k-1)^-1",
+        "y(k--1)",
+        "y(k-1",
+        "y k-1)",
+        "1y(k-1)",
+        "y(k-1)\n",
+        "y(k-1)\n*x(k-2)",
+        "y(k-\u0663)",
+        "y(k-1)^\u0662",
+        "y(k-1)/x(k-1)",
+        "2*y(k-1)",
+        "y(j-1)",
+        "ÿ(k-1)",
+        "y(k-1)\x00",
+    ],
+)
 def test_malformed_term_strings(text):
     with pytest.raises(ValueError):
         Term.parse(text)
@@ -66,6 +92,7 @@ def test_duplicate_terms_are_refused():
 
 
 # -- CSV ---------------------------------------------------------------------------------
+
 
 def _load(path, **kw):
     """Read every column and build a bundle: the two public entry points."""
@@ -98,7 +125,7 @@ def test_random_bytes(tmp_path, data):
 @given(st.integers(0, len(GOOD)), st.binary(max_size=12), st.integers(0, len(GOOD)))
 def test_mutated_good_file(tmp_path, cut, junk, at):
     """Truncations and byte insertions into a valid file."""
-    raw = GOOD.encode()[:max(cut, at)]
+    raw = GOOD.encode()[: max(cut, at)]
     raw = raw[:at] + junk + raw[at:]
     p = tmp_path / "mut.csv"
     p.write_bytes(raw)
@@ -115,8 +142,10 @@ MALFORMED = {
     "header only": ("t,x,E,F\n", "0 data rows"),
     "one row": ("t,x,E,F\n0,1,1,1\n", "1 data rows"),
     "truncated last line": (GOOD.rsplit(",", 2)[0] + "\n", "has 2 fields, the header has 4"),
-    "too many columns": (GOOD.replace("\n", ",7\n", 3).split("\n", 1)[0] + "\n" + GOOD.split("\n", 1)[1].replace("\n", ",7\n", 1),
-                         "fields, the header has"),
+    "too many columns": (
+        GOOD.replace("\n", ",7\n", 3).split("\n", 1)[0] + "\n" + GOOD.split("\n", 1)[1].replace("\n", ",7\n", 1),
+        "fields, the header has",
+    ),
     "too few columns": ("t,x,E,F\n0,1,1\n0.1,1,1\n", "has 3 fields, the header has 4"),
     "blank line inside": (GOOD.replace("\n", "\n\n", 5), "has 0 fields"),
     "non-numeric": (GOOD.replace("0.1,", "zero point one,", 1), "non-numeric value 'zero point one'"),
@@ -145,8 +174,12 @@ def test_malformed_csv_gives_a_clear_value_error(tmp_path, case):
         p.write_text(text, encoding="utf-8", newline="")
     with no_hang(5), pytest.raises(ValueError, match=match) as exc:
         _load(p)
-    assert type(exc.value) is ValueError and str(p) in str(exc.value) or "dt" in str(exc.value) or \
-        "split" in str(exc.value), f"message does not name the file: {exc.value}"
+    assert (
+        type(exc.value) is ValueError
+        and str(p) in str(exc.value)
+        or "dt" in str(exc.value)
+        or "split" in str(exc.value)
+    ), f"message does not name the file: {exc.value}"
 
 
 def test_byte_order_mark_is_not_part_of_the_first_name(tmp_path):

@@ -1,5 +1,6 @@
 """Numerical edge cases: constant/zero channels, collinear candidates, sign(0), a one-sample
 swing, extreme signal scales and very long records."""
+
 from __future__ import annotations
 
 import tracemalloc
@@ -27,8 +28,10 @@ def _hysteretic_dataset(n=600, seed=0, e_const=None, e_zero=False, scale=1.0):
     return Dataset("id", t, {"E": E * scale, "v": v * scale, "sign(v)": phi}, y * scale, "F")
 
 
-PIPES = [ClassicalPipeline(ylag=2, xlag=2, degree=2, n_terms=8, n_noise_terms=1),
-         ClusterPipeline(ylag=2, xlag=2, degree=2, n_order=10, n_noise_terms=1)]
+PIPES = [
+    ClassicalPipeline(ylag=2, xlag=2, degree=2, n_terms=8, n_noise_terms=1),
+    ClusterPipeline(ylag=2, xlag=2, degree=2, n_order=10, n_noise_terms=1),
+]
 
 
 def _check_fitted(fitted, ds):
@@ -41,6 +44,7 @@ def _check_fitted(fitted, ds):
 
 # -- constant / all-zero input channels -----------------------------------------------------
 
+
 @pytest.mark.parametrize("pipe", PIPES, ids=lambda p: p.name)
 def test_constant_input_channel_scaled_to_one_is_deduplicated(pipe):
     """maxabs scaling turns a constant channel into exactly 1.0: its terms duplicate the
@@ -48,7 +52,7 @@ def test_constant_input_channel_scaled_to_one_is_deduplicated(pipe):
     raw = _hysteretic_dataset(e_const=1.1)
     ds = Scaling.fit(raw).apply(raw)
     fitted = pipe.fit(ds)
-    m = _check_fitted(fitted, ds)
+    _check_fitted(fitted, ds)
     removed = {str(a) for a, _ in fitted.steps.pool.dedupe.removed}
     assert "x1(k-1)" in removed and "y(k-1)*x1(k-1)" in removed
 
@@ -91,6 +95,7 @@ def test_frols_with_constant_collinear_column_and_no_scaling():
 
 # -- collinear candidates: sign² ≡ 1, and sign(0) ---------------------------------------------
 
+
 def test_sign_squared_duplicates_are_detected_and_refused():
     ds = _hysteretic_dataset()
     assert not np.any(ds.inputs["sign(v)"] == 0)
@@ -123,8 +128,9 @@ def test_sign_of_zero_is_zero_and_keeps_sign_squared_distinct():
     assert not any(str(a) == "x(k-1)^2" for a, _ in dedupe(terms, P).removed)
     sel = frols(P, sim.y[1:], terms, n_terms=len(terms))
     assert [str(t) for t in sel.terms[:2]] in (["y(k-1)", "x(k-1)"], ["x(k-1)", "y(k-1)"])
-    np.testing.assert_allclose(sel.nested_parameters(2)[np.argsort([str(t) for t in sel.terms[:2]])],
-                               [0.5, 0.9], atol=1e-9)
+    np.testing.assert_allclose(
+        sel.nested_parameters(2)[np.argsort([str(t) for t in sel.terms[:2]])], [0.5, 0.9], atol=1e-9
+    )
 
 
 def test_single_sample_swing_in_the_input():
@@ -148,6 +154,7 @@ def test_single_sample_swing_in_the_input():
 
 
 # -- extreme scales ---------------------------------------------------------------------
+
 
 @pytest.mark.parametrize("scale", [1e-12, 1e12, 1e-100, 1e100])
 def test_frols_selects_the_same_terms_at_extreme_scales(scale):
@@ -177,6 +184,7 @@ def test_pipeline_result_is_scale_free_after_maxabs_scaling(scale):
 
 
 # -- very long records ------------------------------------------------------------------
+
 
 def _peak_bytes(model, U, y0):
     tracemalloc.start()

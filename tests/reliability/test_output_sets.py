@@ -1,5 +1,6 @@
 """Output isolation, check before computing, atomic model sets read back as sets, leftovers
 (issue 15, items 1, 3, 4 and 8)."""
+
 from __future__ import annotations
 
 import json
@@ -36,12 +37,15 @@ def _copy(src: Path, dst: Path) -> Path:
 
 # -- 1. every run its own directory; non-empty refused; overwrite replaces the whole set ---------------
 
+
 def test_two_runs_started_together_get_their_own_directories(tmp_path):
     """Two command-line runs started in the same second, default run directory."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), *FAST, "hydra.job.chdir=false"]
-    procs = [subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-             for _ in range(2)]
+    procs = [
+        subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        for _ in range(2)
+    ]
     for p in procs:
         p.wait(300)
         assert p.returncode == 0, p.stderr.read()[-2000:]
@@ -119,6 +123,7 @@ def test_failed_run_into_a_failed_set_replaces_it(compose_cfg, tmp_path):
 
 # -- 4. model files record their run; load_run checks the set -------------------------------------
 
+
 def _doc(path: Path) -> dict:
     return json.loads(path.read_text())
 
@@ -128,29 +133,45 @@ def _set_run(path: Path, key: str, value) -> None:
     d["run"][key] = value
     if "checksum" in d:  # a consistent RBF document of another run: recompute its checksum
         from workbench.rbf.fitted import document_checksum
+
         d["checksum"] = document_checksum(d)
     path.write_text(json.dumps(d))
 
 
 SET_DEFECTS = {
-    "polynomial model of another run": (lambda d: _set_run(d / "models/cluster.json", "run_id", "0" * 16 + "-s9"),
-                                        "cluster.json: run_id"),
+    "polynomial model of another run": (
+        lambda d: _set_run(d / "models/cluster.json", "run_id", "0" * 16 + "-s9"),
+        "cluster.json: run_id",
+    ),
     "RBF model of another run": (lambda d: _set_run(d / "models/rbf.json", "run_id", "x"), "rbf.json: run_id"),
-    "model fitted on other data": (lambda d: _set_run(d / "models/cluster.json", "data_fingerprint", "f" * 64),
-                                   "data_fingerprint"),
-    "model renamed to another pipeline": (lambda d: os.replace(d / "models/cluster.json", d / "models/rbf.json"),
-                                          "rbf.json: (run_id|pipeline)"),
+    "model fitted on other data": (
+        lambda d: _set_run(d / "models/cluster.json", "data_fingerprint", "f" * 64),
+        "data_fingerprint",
+    ),
+    "model renamed to another pipeline": (
+        lambda d: os.replace(d / "models/cluster.json", d / "models/rbf.json"),
+        "rbf.json: (run_id|pipeline)",
+    ),
     "stale model of a pipeline not in the run": (
-        lambda d: shutil.copy(d / "models/cluster.json", d / "models/classical.json"), "stale model"),
+        lambda d: shutil.copy(d / "models/cluster.json", d / "models/classical.json"),
+        "stale model",
+    ),
     "missing model": (lambda d: (d / "models/rbf.json").unlink(), r"no model file for fitted pipeline\(s\) \['rbf'\]"),
     "model without a run record": (
-        lambda d: (d / "models/cluster.json").write_text(json.dumps({k: v for k, v in _doc(d / "models/cluster.json").items()
-                                                                      if k != "run"})), "records no run id"),
+        lambda d: (d / "models/cluster.json").write_text(
+            json.dumps({k: v for k, v in _doc(d / "models/cluster.json").items() if k != "run"})
+        ),
+        "records no run id",
+    ),
     "a stray file in models/": (lambda d: (d / "models/rbf.pt").write_bytes(b"x"), "unexpected file"),
-    "truncated model": (lambda d: (d / "models/cluster.json").write_text(
-        (d / "models/cluster.json").read_text()[:200]), "cluster.json: unreadable JSON"),
-    "truncated summary": (lambda d: (d / "summary.json").write_text((d / "summary.json").read_text()[:300]),
-                          "summary.json: unreadable JSON"),
+    "truncated model": (
+        lambda d: (d / "models/cluster.json").write_text((d / "models/cluster.json").read_text()[:200]),
+        "cluster.json: unreadable JSON",
+    ),
+    "truncated summary": (
+        lambda d: (d / "summary.json").write_text((d / "summary.json").read_text()[:300]),
+        "summary.json: unreadable JSON",
+    ),
     "not a summary": (lambda d: (d / "summary.json").write_text("[1, 2]"), "not a workbench summary"),
     "model with other channels": (lambda d: _set_channels(d / "models/cluster.json"), "differ from the run's data"),
 }
@@ -167,8 +188,11 @@ def test_a_good_run_reads_back_as_a_set(good_run):
     assert sorted(got.models) == ["cluster", "rbf"]
     for name, m in got.models.items():
         meta = _doc(good_run / "models" / f"{name}.json")["run"]
-        assert meta == {"run_id": got.summary["run_id"], "pipeline": name,
-                        "data_fingerprint": got.summary["data"]["fingerprint"]}
+        assert meta == {
+            "run_id": got.summary["run_id"],
+            "pipeline": name,
+            "data_fingerprint": got.summary["data"]["fingerprint"],
+        }
         assert list(m.input_names) == got.summary["data"]["inputs"]
 
 
@@ -182,6 +206,7 @@ def test_load_run_refuses_a_mixed_or_incomplete_set(good_run, tmp_path, case):
 
 
 # -- 3. blocked output locations are found before the first fit; a late failure is rescued ----------
+
 
 def _block_parent(d: Path) -> Path:
     (d / "file").write_text("x")
@@ -213,8 +238,11 @@ BLOCKED = {
     "output directory is a file": (_file_at, [], "output directory: .*f"),
     "models is a file": (_models_file, ["overwrite=true"], "models is a file"),
     "recording path is a directory": (_recording_dir, ["tracking=rerun", "overwrite=true"], "is a directory"),
-    "recording directory below a file": (_sub_file, ["tracking=rerun", "tracking.recording=sub/rec.rrd",
-                                                     "overwrite=true"], "recording: .*sub is a file"),
+    "recording directory below a file": (
+        _sub_file,
+        ["tracking=rerun", "tracking.recording=sub/rec.rrd", "overwrite=true"],
+        "recording: .*sub is a file",
+    ),
 }
 
 
@@ -230,11 +258,23 @@ def test_blocked_output_location_is_found_before_the_first_fit(compose_cfg, tmp_
 @pytest.mark.slow
 def test_cli_blocked_output_is_one_line_and_exit_2(tmp_path):
     (tmp_path / "file").write_text("x")
-    p = subprocess.run([sys.executable, "experiments/compare.py", *FAST, f"output_dir={tmp_path / 'file' / 'run'}",
-                        f"hydra.run.dir={tmp_path / 'hydra'}"], cwd=ROOT, capture_output=True, text=True, timeout=300)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "experiments/compare.py",
+            *FAST,
+            f"output_dir={tmp_path / 'file' / 'run'}",
+            f"hydra.run.dir={tmp_path / 'hydra'}",
+        ],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert p.returncode == 2 and "Traceback" not in p.stderr
     assert [ln for ln in p.stderr.splitlines() if ln.startswith("error:")] == [
-        f"error: output directory: {tmp_path / 'file' / 'run'}: {tmp_path / 'file'} is a file, not a directory"]
+        f"error: output directory: {tmp_path / 'file' / 'run'}: {tmp_path / 'file'} is a file, not a directory"
+    ]
 
 
 @pytest.mark.parametrize("fail_on", ["summary.json", "models"])
@@ -260,6 +300,7 @@ def test_a_write_that_fails_anyway_lands_in_a_rescue_directory(compose_cfg, tmp_
 
 
 # -- 6. interrupts keep what finished --------------------------------------------------------------
+
 
 def test_interrupt_during_a_fit_keeps_the_finished_pipelines(compose_cfg, tmp_path, monkeypatch):
     from workbench.pipelines.rbf import RBFPipeline
@@ -306,8 +347,13 @@ LEFTOVERS = {
     "staging set": ".wb-staging.x1y2z3/models/cluster.json",
     "old set": ".wb-old.0011aabb/summary.json",
 }
-NOT_OURS = [".summary.json.backup", "tmp_notes/readme.txt", ".my-hidden-file", "models/.gitkeep",
-            "tmpab12cd34x/rbf.json"]
+NOT_OURS = [
+    ".summary.json.backup",
+    "tmp_notes/readme.txt",
+    ".my-hidden-file",
+    "models/.gitkeep",
+    "tmpab12cd34x/rbf.json",
+]
 
 
 def _touch(root: Path, rel: str) -> Path:

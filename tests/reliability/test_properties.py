@@ -3,13 +3,14 @@
 Each test draws a bounded number of examples (``deadline=None``: timings of the
 first call include compilation) so the folder stays fast.
 """
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from workbench.narx import Factor, PolynomialNARX, Term, candidate_terms, frols
@@ -23,6 +24,7 @@ terms = st.lists(factors, max_size=5).map(lambda fs: Term(tuple(fs)))
 
 
 # -- terms -----------------------------------------------------------------------------
+
 
 @FAST
 @given(terms)
@@ -44,6 +46,7 @@ def test_term_is_canonical_whatever_the_factor_order(fs, rnd):
 
 
 # -- equilibria ------------------------------------------------------------------------
+
 
 def _stable_coefficients(draw, n, radius):
     """n coefficients with sum |c| = radius * u, u in [0, 1): the companion matrix is stable."""
@@ -114,11 +117,18 @@ POOL = candidate_terms("y", ["x"], 2, 2, 3)
 @st.composite
 def polynomial_models(draw):
     lin = _stable_coefficients(draw, 2, 0.9)
-    extra = draw(st.lists(st.sampled_from([t for t in POOL if str(t) not in ("y(k-1)", "y(k-2)")]),
-                          min_size=1, max_size=5, unique=True))
+    extra = draw(
+        st.lists(
+            st.sampled_from([t for t in POOL if str(t) not in ("y(k-1)", "y(k-2)")]),
+            min_size=1,
+            max_size=5,
+            unique=True,
+        )
+    )
     theta = draw(st.lists(st.floats(-0.5, 0.5), min_size=len(extra), max_size=len(extra)))
-    return PolynomialNARX("y", ["x"], [Term.parse("y(k-1)"), Term.parse("y(k-2)"), *extra],
-                          np.concatenate([lin, theta]))
+    return PolynomialNARX(
+        "y", ["x"], [Term.parse("y(k-1)"), Term.parse("y(k-2)"), *extra], np.concatenate([lin, theta])
+    )
 
 
 @settings(max_examples=80, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -148,6 +158,7 @@ def test_equilibria_are_fixed_points_and_stability_is_right(model, u):
 
 # -- FROLS -----------------------------------------------------------------------------
 
+
 @st.composite
 def frols_problems(draw):
     N = draw(st.integers(5, 60))
@@ -174,9 +185,13 @@ def frols_problems(draw):
     P = np.column_stack(cols)
     how = draw(st.sampled_from(["noise", "combo", "exact"]))
     w = rng.standard_normal(M)
-    y = {"noise": rng.standard_normal(N), "combo": P @ w + 0.1 * rng.standard_normal(N),
-         "exact": P @ w}[how]
-    return P, y, draw(st.sampled_from(["aic", "aicc", "bic", "fpe", "lilc"])), draw(st.sampled_from(["min", "first_rise"]))
+    y = {"noise": rng.standard_normal(N), "combo": P @ w + 0.1 * rng.standard_normal(N), "exact": P @ w}[how]
+    return (
+        P,
+        y,
+        draw(st.sampled_from(["aic", "aicc", "bic", "fpe", "lilc"])),
+        draw(st.sampled_from(["min", "first_rise"])),
+    )
 
 
 @pytest.mark.filterwarnings("ignore:invalid value encountered in subtract:RuntimeWarning")  # AICc = inf rows
@@ -210,6 +225,7 @@ def test_frols_invariants_on_random_data(problem):
 
 # -- simulation never raises on divergence ----------------------------------------------
 
+
 @st.composite
 def wild_models(draw):
     pool = candidate_terms("y", ["x"], 2, 1, 3)
@@ -222,8 +238,7 @@ def wild_models(draw):
 
 
 @settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(wild_models(), st.integers(0, 2**32 - 1),
-       st.sampled_from([None, 1e3, 1e300, math.inf]), st.floats(-3, 3))
+@given(wild_models(), st.integers(0, 2**32 - 1), st.sampled_from([None, 1e3, 1e300, math.inf]), st.floats(-3, 3))
 def test_simulate_flags_divergence_instead_of_raising(model, seed, bound, y0):
     N = 60
     U = np.random.default_rng(seed).uniform(-2, 2, (N, 1))

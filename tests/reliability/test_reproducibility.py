@@ -1,5 +1,6 @@
 """Reproducibility: same config and seed -> bit-identical summary (timings excluded) and
 models; the summary records versions, commit and the data fingerprint."""
+
 from __future__ import annotations
 
 import json
@@ -10,8 +11,8 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
-from workbench.data import CSVData, MRDamperData, save_csv
 from workbench.app.main import run
+from workbench.data import CSVData, MRDamperData, save_csv
 from workbench.experiment import PACKAGES
 from workbench.pipelines.rbf import RBFFitted
 
@@ -29,8 +30,12 @@ def twin_runs(compose_cfg, tmp_path_factory):
 
 
 def test_strip_volatile_removes_only_timings_and_the_commit():
-    doc = {"fit_seconds": 1.0, "training": {"fit_time_s": 0.1}, "x": {"simulate_seconds": 2, "y": [{"recording_seconds": 3, "z": 4}]},
-           "environment": {"git_commit": "abc", "versions": {"numpy": "2"}}}
+    doc = {
+        "fit_seconds": 1.0,
+        "training": {"fit_time_s": 0.1},
+        "x": {"simulate_seconds": 2, "y": [{"recording_seconds": 3, "z": 4}]},
+        "environment": {"git_commit": "abc", "versions": {"numpy": "2"}},
+    }
     assert strip_volatile(doc) == {"training": {}, "x": {"y": [{"z": 4}]}, "environment": {"versions": {"numpy": "2"}}}
     assert differences({"a": [1.0, 2.0]}, {"a": [1.0, 2.0000000000000004]}) == ["a[1]: 2.0 != 2.0000000000000004"]
 
@@ -49,7 +54,12 @@ def test_same_config_and_seed_give_identical_models(twin_runs):
     _, ra, rb = twin_runs
     files = sorted(p.name for p in (ra.output_dir / "models").iterdir())
     assert files == sorted(p.name for p in (rb.output_dir / "models").iterdir())
-    assert files == ["classical.json", "cluster.json", "rbf.json", "sem.json"]  # one file per model, RBF weights embedded
+    assert files == [
+        "classical.json",
+        "cluster.json",
+        "rbf.json",
+        "sem.json",
+    ]  # one file per model, RBF weights embedded
     for name in files:
         pa, pb = ra.output_dir / "models" / name, rb.output_dir / "models" / name
         da, db = json.loads(pa.read_text()), json.loads(pb.read_text())
@@ -72,8 +82,10 @@ def test_summary_records_versions_commit_and_data_fingerprint(twin_runs):
     if head.returncode == 0:  # other sessions may commit meanwhile: a 40-hex commit, maybe +dirty
         commit = env["git_commit"]
         assert commit is not None and len(commit.split("+")[0]) == 40
-        assert commit.split("+")[0] == head.stdout.strip() or subprocess.run(
-            ["git", "cat-file", "-e", commit.split("+")[0]], cwd=ROOT).returncode == 0
+        assert (
+            commit.split("+")[0] == head.stdout.strip()
+            or subprocess.run(["git", "cat-file", "-e", commit.split("+")[0]], cwd=ROOT).returncode == 0
+        )
     fp = instantiate(cfg.data, _convert_="all").build(int(cfg.seed)).fingerprint
     assert s["data"]["fingerprint"] == fp
     assert {p["data_fingerprint"] for p in s["pipelines"].values()} == {fp}
@@ -86,8 +98,14 @@ def test_different_seed_changes_data_and_run_id(compose_cfg, tmp_path):
 
 
 def test_bundle_fingerprint_depends_on_the_seed_only():
-    kw = dict(n_samples=400, n_identification=250, sine_3hz_duration=0.2, sine_1hz_duration=0.2,
-              loading_unloading_period=0.5, loading_unloading_cycles=1.0)
+    kw = dict(
+        n_samples=400,
+        n_identification=250,
+        sine_3hz_duration=0.2,
+        sine_1hz_duration=0.2,
+        loading_unloading_period=0.5,
+        loading_unloading_cycles=1.0,
+    )
     a, b, c = (MRDamperData(**kw).build(s) for s in (5, 5, 6))
     assert a.fingerprint == b.fingerprint and a == b
     assert a.fingerprint != c.fingerprint
@@ -97,6 +115,6 @@ def test_csv_bundle_fingerprint_same_seed_same_noise(tmp_path):
     b = MRDamperData(n_samples=400, n_identification=250, validation=["random"]).build(0)
     ds = b.unscaled("identification")
     path = save_csv(tmp_path / "rec.csv", {"t": ds.t, "x": ds.aux["x"], "E": ds.inputs["E"], "F": ds.output})
-    mk = lambda: CSVData(str(path), time_column="t", inputs=["E", "v"], output="F", aux=["x"], output_noise=0.05)  # noqa: E731
+    mk = lambda: CSVData(str(path), time_column="t", inputs=["E", "v"], output="F", aux=["x"], output_noise=0.05)
     assert mk().build(1).fingerprint == mk().build(1).fingerprint
     assert mk().build(1).fingerprint != mk().build(2).fingerprint

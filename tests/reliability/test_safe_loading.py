@@ -1,5 +1,6 @@
 """Safe loading: JSON/npz/state dicts only (no pickle); wrong kind, version or a corrupted
 document gives a clear ValueError."""
+
 from __future__ import annotations
 
 import ast
@@ -13,8 +14,8 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from workbench.data import MRDamperData, load_bundle, save_bundle
 from workbench.app.main import run
+from workbench.data import MRDamperData, load_bundle, save_bundle
 from workbench.narx import PolynomialNARX
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted
@@ -26,8 +27,13 @@ SOURCES = sorted((ROOT / "workbench").rglob("*.py"))
 
 def _calls(tree, owner_names, attr):
     for node in ast.walk(tree):
-        if isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute) and node.func.attr == attr \
-                and isinstance(node.func.value, ast.Name) and node.func.value.id in owner_names:
+        if (
+            isinstance(node, ast.Call)
+            and isinstance(node.func, ast.Attribute)
+            and node.func.attr == attr
+            and isinstance(node.func.value, ast.Name)
+            and node.func.value.id in owner_names
+        ):
             yield node
 
 
@@ -41,14 +47,19 @@ def test_no_pickle_anywhere_in_the_library():
         for node in ast.walk(tree):
             if isinstance(node, (ast.Import, ast.ImportFrom)):
                 mods = [a.name for a in node.names] + ([node.module] if isinstance(node, ast.ImportFrom) else [])
-                assert not any(m and m.split(".")[0] in ("pickle", "cPickle", "dill", "joblib", "cloudpickle")
-                               for m in mods), f"{path}: imports a pickle module"
+                assert not any(
+                    m and m.split(".")[0] in ("pickle", "cPickle", "dill", "joblib", "cloudpickle") for m in mods
+                ), f"{path}: imports a pickle module"
         for call in _calls(tree, {"np", "numpy"}, "load"):
             v = _kw(call, "allow_pickle")
-            assert isinstance(v, ast.Constant) and v.value is False, f"{path}:{call.lineno}: np.load without allow_pickle=False"
+            assert isinstance(v, ast.Constant) and v.value is False, (
+                f"{path}:{call.lineno}: np.load without allow_pickle=False"
+            )
         for call in _calls(tree, {"torch"}, "load"):
             v = _kw(call, "weights_only")
-            assert isinstance(v, ast.Constant) and v.value is True, f"{path}:{call.lineno}: torch.load without weights_only=True"
+            assert isinstance(v, ast.Constant) and v.value is True, (
+                f"{path}:{call.lineno}: torch.load without weights_only=True"
+            )
         assert "allow_pickle=True" not in path.read_text(), path
 
 
@@ -61,26 +72,41 @@ def outputs(compose_cfg, tmp_path_factory):
 
 # -- polynomial models ---------------------------------------------------------------------
 
+
 def test_polynomial_model_round_trips_and_refuses_other_kinds(outputs):
     doc = json.loads((outputs / "cluster.json").read_text())
     fitted = PolynomialFitted.from_dict(doc)
     assert PolynomialNARX.from_dict(doc["model"]).to_dict() == doc["model"]
     rbf = json.loads((outputs / "rbf.json").read_text())
-    for bad, cls, msg in [(rbf, PolynomialFitted, "not a PolynomialFitted document"),
-                          (doc, PolynomialNARX, "not a PolynomialNARX document"),
-                          ({**doc, "version": 99}, PolynomialFitted, "unsupported PolynomialFitted version 99"),
-                          ({**doc["model"], "version": 2}, PolynomialNARX, "unsupported PolynomialNARX version 2"),
-                          ([1, 2], PolynomialNARX, "kind='list'"), ("text", PolynomialFitted, "kind='str'")]:
+    for bad, cls, msg in [
+        (rbf, PolynomialFitted, "not a PolynomialFitted document"),
+        (doc, PolynomialNARX, "not a PolynomialNARX document"),
+        ({**doc, "version": 99}, PolynomialFitted, "unsupported PolynomialFitted version 99"),
+        ({**doc["model"], "version": 2}, PolynomialNARX, "unsupported PolynomialNARX version 2"),
+        ([1, 2], PolynomialNARX, "kind='list'"),
+        ("text", PolynomialFitted, "kind='str'"),
+    ]:
         with pytest.raises(ValueError, match=msg):
             cls.from_dict(bad)
     assert fitted.model.n_parameters == len(doc["model"]["terms"])
 
 
-@pytest.mark.parametrize("mutation", [
-    {"inputs": 5}, {"terms": None}, {"theta": {"a": 1}}, {"theta": "abc"}, {"theta": [1.0]},
-    {"terms": ["y(k-1)", "y(k-1)"]}, {"terms": ["y(k-1", "x1(k-1)"]}, {"noise_terms": 7},
-    {"theta": [float("nan")] * 2}, {"output": "x1"}, {"terms": [1, 2]},
-])
+@pytest.mark.parametrize(
+    "mutation",
+    [
+        {"inputs": 5},
+        {"terms": None},
+        {"theta": {"a": 1}},
+        {"theta": "abc"},
+        {"theta": [1.0]},
+        {"terms": ["y(k-1)", "y(k-1)"]},
+        {"terms": ["y(k-1", "x1(k-1)"]},
+        {"noise_terms": 7},
+        {"theta": [float("nan")] * 2},
+        {"output": "x1"},
+        {"terms": [1, 2]},
+    ],
+)
 def test_corrupted_polynomial_model_document(mutation):
     doc = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)"], [0.5, 0.1]).to_dict()
     with pytest.raises(ValueError):
@@ -120,6 +146,7 @@ def test_corrupted_fitted_polynomial_document(outputs, mutation):
 
 # -- RBF -----------------------------------------------------------------------------------
 
+
 def _copy_rbf(outputs, tmp_path):
     (tmp_path / "m.json").write_bytes((outputs / "rbf.json").read_bytes())
     return tmp_path / "m.json"
@@ -138,8 +165,10 @@ def test_rbf_model_is_one_file_and_round_trips(outputs, tmp_path):
 def test_rbf_wrong_kind_version_or_invalid_json_names_the_file(outputs, tmp_path):
     path = _copy_rbf(outputs, tmp_path)
     d = json.loads(path.read_text())
-    for doc, msg in [({**d, "kind": "PolynomialNARX"}, "not a RBFNARX document"),
-                     ({**d, "version": 9}, "unsupported RBFNARX version 9")]:
+    for doc, msg in [
+        ({**d, "kind": "PolynomialNARX"}, "not a RBFNARX document"),
+        ({**d, "version": 9}, "unsupported RBFNARX version 9"),
+    ]:
         path.write_text(json.dumps(doc))
         with pytest.raises(ValueError, match=msg) as exc:
             RBFFitted.load(path)
@@ -170,13 +199,19 @@ RBF_MUTATIONS = {
     "y_std inf": (lambda d: d.__setitem__("y_std", float("inf")), "y_std must be a finite number"),
     "y_mean null": (lambda d: d.__setitem__("y_mean", None), "y_mean must be a finite number"),
     "y_range short": (lambda d: d.__setitem__("y_range", [0.0]), "y_range must be"),
-    "centres one short": (lambda d: d["parameters"].__setitem__("centers", d["parameters"]["centers"][:-1]),
-                          "'centers' has shape"),
+    "centres one short": (
+        lambda d: d["parameters"].__setitem__("centers", d["parameters"]["centers"][:-1]),
+        "'centers' has shape",
+    ),
     "centres wrong width": (lambda d: [r.pop() for r in d["parameters"]["centers"]], "'centers' has shape"),
-    "widths wrong": (lambda d: d["parameters"].__setitem__("log_width", d["parameters"]["log_width"][:-1]),
-                     "'log_width' has shape"),
+    "widths wrong": (
+        lambda d: d["parameters"].__setitem__("log_width", d["parameters"]["log_width"][:-1]),
+        "'log_width' has shape",
+    ),
     "weights longer (16-centre JSON, 8-centre weights)": (
-        lambda d: d["parameters"].__setitem__("weight", d["parameters"]["weight"] * 2), "has shape"),
+        lambda d: d["parameters"].__setitem__("weight", d["parameters"]["weight"] * 2),
+        "has shape",
+    ),
     "bias vector": (lambda d: d["parameters"].__setitem__("bias", [0.0, 1.0]), "'bias' has shape"),
     "linear short": (lambda d: d["parameters"]["linear"].pop(), "'linear' has shape"),
     "NaN centre": (lambda d: d["parameters"]["centers"][0].__setitem__(0, float("nan")), "non-finite"),
@@ -250,12 +285,13 @@ def test_byte_edits_of_an_rbf_file_never_load_silently(outputs, tmp_path, where,
     assert same or m.to_dict(include_parameters=True) == ORIGINAL(outputs).to_dict(include_parameters=True)
 
 
-def ORIGINAL(outputs):  # noqa: N802 - the model as saved
+def ORIGINAL(outputs):
     return RBFFitted.load(outputs / "rbf.json")
 
 
 # the two-file format of earlier versions (<name>.json without parameters + <name>.pt): still read,
 # through torch.load(weights_only=True), and checked the same way
+
 
 def _legacy_pair(outputs, tmp_path, state=None):
     m = RBFFitted.load(outputs / "rbf.json")
@@ -300,7 +336,7 @@ def test_malicious_state_file_is_never_executed(outputs, tmp_path):
     _, prefix = _legacy_pair(outputs, tmp_path)
     marker = tmp_path / "pwned"
     torch.save({"centers": _Payload(marker)}, tmp_path / "m.pt")
-    with pytest.raises(Exception):
+    with pytest.raises(ValueError, match="m.pt"):  # refused by the weights-only unpickler, naming the file
         RBFFitted.load(prefix)
     assert not marker.exists()
 
@@ -319,6 +355,7 @@ def test_wrong_state_file_gives_value_error(outputs, tmp_path, content):
 
 
 # -- data bundles ----------------------------------------------------------------------------
+
 
 @pytest.fixture(scope="module")
 def bundle_file(tmp_path_factory):
@@ -345,15 +382,25 @@ def test_bundle_round_trip(bundle_file):
     assert load_bundle(path) == b
 
 
-@pytest.mark.parametrize("case, match", [
-    ("kind", "file kind 'PolynomialNARX' is not"), ("version", "bundle version 2 is not supported"),
-    ("fingerprint", "fingerprint mismatch"), ("no_array", "corrupted data bundle"),
-    ("no_datasets", "corrupted data bundle"), ("scaling_type", "corrupted data bundle"),
-    ("datasets_type", "corrupted data bundle"), ("no_header", "no header"),
-    ("object_array", "allow_pickle=False"), ("short_array", "has 200 samples, time vector has 3"),
-    ("text", "not a data bundle file"), ("pickle", "not a data bundle file"), ("npy", "expected an .npz archive"),
-    ("missing", "not a data bundle file"),
-])
+@pytest.mark.parametrize(
+    "case, match",
+    [
+        ("kind", "file kind 'PolynomialNARX' is not"),
+        ("version", "bundle version 2 is not supported"),
+        ("fingerprint", "fingerprint mismatch"),
+        ("no_array", "corrupted data bundle"),
+        ("no_datasets", "corrupted data bundle"),
+        ("scaling_type", "corrupted data bundle"),
+        ("datasets_type", "corrupted data bundle"),
+        ("no_header", "no header"),
+        ("object_array", "allow_pickle=False"),
+        ("short_array", "has 200 samples, time vector has 3"),
+        ("text", "not a data bundle file"),
+        ("pickle", "not a data bundle file"),
+        ("npy", "expected an .npz archive"),
+        ("missing", "not a data bundle file"),
+    ],
+)
 def test_bad_bundle_files(bundle_file, tmp_path, case, match):
     _, src = bundle_file
     dst = tmp_path / "bad.npz"

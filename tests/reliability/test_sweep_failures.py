@@ -1,5 +1,6 @@
 """Sweeps always aggregate: a job that raises, fails at composition, or dies leaves a failure or a
 missing row in sweep.csv/sweep.md, with the basic and the joblib launcher (issue 15, item 2)."""
+
 from __future__ import annotations
 
 import csv
@@ -20,8 +21,14 @@ FAULTS = "tests.reliability.faults"
 
 def _multirun(root, *args):
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
-    return subprocess.run([sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={root}", *args],
-                          cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+    return subprocess.run(
+        [sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={root}", *args],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=300,
+        env=env,
+    )
 
 
 def _rows(root):

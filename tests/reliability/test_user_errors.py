@@ -1,5 +1,6 @@
 """No silently wrong results, no tracebacks for user mistakes, sizes guarded up front
 (issue 15, items 5, 6 and 7)."""
+
 from __future__ import annotations
 
 import json
@@ -30,6 +31,7 @@ FAST = TINY + ["pipelines=[cluster]"]
 
 # -- 5. no silently wrong results -----------------------------------------------------------------
 
+
 def test_no_validation_set_is_not_evaluated_rather_than_stable(compose_cfg, tmp_path):
     rep = run(compose_cfg(FAST + ["data.validation=[]"]), output_dir=tmp_path)
     p = rep.summary["pipelines"]["cluster"]
@@ -44,8 +46,14 @@ def test_a_free_run_done_still_says_yes_or_no(compose_cfg, tmp_path):
     assert rep.summary["pipelines"]["cluster"]["validation_sets_evaluated"] == 1
 
 
-DUPLICATE_INPUTS = [["E", "E", "v"], ["v", "E", "v"], ["sign(v)", "v", "sign(v)"], ["E", " E", "v"], ["F", "v"],
-                    ["E", "v", "F"]]
+DUPLICATE_INPUTS = [
+    ["E", "E", "v"],
+    ["v", "E", "v"],
+    ["sign(v)", "v", "sign(v)"],
+    ["E", " E", "v"],
+    ["F", "v"],
+    ["E", "v", "F"],
+]
 
 
 @pytest.mark.parametrize("inputs", DUPLICATE_INPUTS)
@@ -57,15 +65,27 @@ def test_repeated_or_output_input_channel_is_an_error(inputs):
         make_dataset("d", t, {"E": t, "v": t, "F": t}, inputs=inputs, output="F")
 
 
-@pytest.mark.parametrize("key, value, msg", [
-    ("grid_points", 0, "grid_points must be an integer >= 2"), ("grid_points", 1, "grid_points"),
-    ("grid_points", -5, "grid_points"), ("grid_points", 2.5, "grid_points"), ("grid_points", True, "grid_points"),
-    ("path_points", 0, "path_points"), ("path_points", 1, "path_points"), ("local_memory_window", 0, "local_memory_window"),
-    ("divergence_factor", 0.0, "divergence_factor"), ("divergence_factor", -1.0, "divergence_factor"),
-    ("divergence_factor", math.inf, "divergence_factor"), ("divergence_factor", math.nan, "divergence_factor"),
-    ("loop_set", "", "loop_set"), ("phi_input", 3, "phi_input"), ("velocity_input", " ", "velocity_input"),
-    ("equilibria", "yes", "equilibria"),
-])
+@pytest.mark.parametrize(
+    "key, value, msg",
+    [
+        ("grid_points", 0, "grid_points must be an integer >= 2"),
+        ("grid_points", 1, "grid_points"),
+        ("grid_points", -5, "grid_points"),
+        ("grid_points", 2.5, "grid_points"),
+        ("grid_points", True, "grid_points"),
+        ("path_points", 0, "path_points"),
+        ("path_points", 1, "path_points"),
+        ("local_memory_window", 0, "local_memory_window"),
+        ("divergence_factor", 0.0, "divergence_factor"),
+        ("divergence_factor", -1.0, "divergence_factor"),
+        ("divergence_factor", math.inf, "divergence_factor"),
+        ("divergence_factor", math.nan, "divergence_factor"),
+        ("loop_set", "", "loop_set"),
+        ("phi_input", 3, "phi_input"),
+        ("velocity_input", " ", "velocity_input"),
+        ("equilibria", "yes", "equilibria"),
+    ],
+)
 def test_analysis_settings_are_validated(key, value, msg):
     with pytest.raises(ValueError, match=f"analysis.{msg}"):
         AnalysisSettings(**{key: value})
@@ -140,8 +160,14 @@ def test_pipeline_mistakes_fail_that_pipeline_with_a_clear_message(compose_cfg, 
 
 
 def _cli(*args, **kw):
-    return subprocess.Popen([sys.executable, "experiments/compare.py", *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, **kw)
+    return subprocess.Popen(
+        [sys.executable, "experiments/compare.py", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        **kw,
+    )
 
 
 _SLOW = pytest.mark.slow  # each case starts a Python process (seconds); the in-process tests cover the rest
@@ -174,9 +200,16 @@ def test_command_line_mistakes_are_one_line_on_stderr_and_exit_2(tmp_path, args,
 def test_ctrl_c_is_one_line_exit_130_and_keeps_the_finished_fits(tmp_path):
     """SIGINT while the RBF trains (after the cluster pipeline finished)."""
     out = tmp_path / "run"
-    p = _cli(*TINY, "pipelines=[cluster,rbf]", f"output_dir={out}", f"hydra.run.dir={tmp_path / 'h'}",
-             "catalog.rbf.epochs=100000", "catalog.rbf.patience=100000", "catalog.rbf.free_run_epochs=0",
-             "catalog.rbf.log_every=1")
+    p = _cli(
+        *TINY,
+        "pipelines=[cluster,rbf]",
+        f"output_dir={out}",
+        f"hydra.run.dir={tmp_path / 'h'}",
+        "catalog.rbf.epochs=100000",
+        "catalog.rbf.patience=100000",
+        "catalog.rbf.free_run_epochs=0",
+        "catalog.rbf.log_every=1",
+    )
     deadline = time.monotonic() + 240
     log = tmp_path / "h" / "compare.log"
     while not (log.exists() and "fitting rbf" in log.read_text()):
@@ -195,20 +228,23 @@ def test_ctrl_c_is_one_line_exit_130_and_keeps_the_finished_fits(tmp_path):
 
 # -- 7. sizes guarded up front ------------------------------------------------------------------------
 
+
 @settings(max_examples=40, deadline=None)
 @given(st.integers(1, 3), st.integers(0, 3), st.integers(0, 3), st.integers(1, 3))
 def test_candidate_count_closed_form_matches_the_generated_pool(ylag, n_inputs, xlag, degree):
     inputs = [f"x{i + 1}" for i in range(n_inputs)]
     n = ylag + n_inputs * xlag
-    assert candidate_count(n, degree) == len(candidate_terms("y", inputs, ylag, xlag, degree)) == math.comb(n + degree,
-                                                                                                             degree)
+    assert (
+        candidate_count(n, degree)
+        == len(candidate_terms("y", inputs, ylag, xlag, degree))
+        == math.comb(n + degree, degree)
+    )
     assert candidate_count(n, degree, constant=False) == len(candidate_terms("y", inputs, ylag, xlag, degree, False))
 
 
 def _ds(n=600):
     t = np.arange(n) * 0.01
-    return make_dataset("d", t, {"E": np.sin(t), "v": np.cos(3 * t), "F": np.sin(2 * t)}, inputs=["E", "v"],
-                        output="F")
+    return make_dataset("d", t, {"E": np.sin(t), "v": np.cos(3 * t), "F": np.sin(2 * t)}, inputs=["E", "v"], output="F")
 
 
 def test_pool_size_estimate_is_the_matrix_that_would_be_built():

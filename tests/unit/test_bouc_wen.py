@@ -1,5 +1,6 @@
 """The Bouc–Wen benchmark oscillator, validated independently of its integrator:
 an adaptive ODE solver, the exact linear response for β = 0, and the energy balance."""
+
 import dataclasses
 
 import numpy as np
@@ -46,8 +47,16 @@ def rel(a, b):
 
 
 def test_parameters_and_validation():
-    assert P.to_dict() == {"m_L": 2.0, "c_L": 10.0, "k_L": 5e4, "alpha": 5e4, "beta": 1e3, "gamma": 0.8, "delta": -1.1,
-                          "nu": 1.0}
+    assert P.to_dict() == {
+        "m_L": 2.0,
+        "c_L": 10.0,
+        "k_L": 5e4,
+        "alpha": 5e4,
+        "beta": 1e3,
+        "gamma": 0.8,
+        "delta": -1.1,
+        "nu": 1.0,
+    }
     with pytest.raises(ValueError, match="'m_L' must be > 0"):
         bw.resolve_params({"m_L": 0})
     with pytest.raises(ValueError, match="'c_L' must be >= 0"):
@@ -132,7 +141,7 @@ def test_mechanical_energy_balance_holds_to_rounding_and_to_quadrature_accuracy(
     t = np.arange(4501) * H
     f = bw.integrate(u_of(t), H)
     y, v, z, u = f.y, f.velocity, f.z, f.u
-    stored = 0.5 * P.m_L * v ** 2 + 0.5 * P.k_L * y ** 2
+    stored = 0.5 * P.m_L * v**2 + 0.5 * P.k_L * y**2
 
     def mid(a):
         return 0.5 * (a[1:] + a[:-1])
@@ -192,7 +201,7 @@ def test_periodic_upsampling_is_exact_for_a_multisine():
 def test_multisine_excitation_spectrum_rms_and_seeds():
     ms = ex.multisine(0)
     u = ms.sample(1)
-    assert u.shape == (8192,) and np.sqrt(np.mean(u ** 2)) == pytest.approx(50.0, rel=1e-12)
+    assert u.shape == (8192,) and np.sqrt(np.mean(u**2)) == pytest.approx(50.0, rel=1e-12)
     spec = np.abs(np.fft.rfft(u)) / (8192 / 2)
     f = np.fft.rfftfreq(8192, 1 / 750)
     band = (f >= 5) & (f <= 150)

@@ -1,4 +1,5 @@
 """Cluster lags (every lag combination of the genuine clusters) and the sign² ≡ 1 reduction."""
+
 import numpy as np
 import pytest
 
@@ -44,8 +45,9 @@ def test_lagged_terms_counts_and_order():
     # per cluster, in the order given, the unit-delayed term first
     firsts = [next(t for t in got if t.cluster == c) for c in GENUINE]
     assert firsts == unit_delayed_terms(GENUINE)
-    assert lagged_terms([Cluster.parse("x1^2")], 1, 2) == [Term.parse(s) for s in
-                                                           ("x1(k-1)^2", "x1(k-1)*x1(k-2)", "x1(k-2)^2")]
+    assert lagged_terms([Cluster.parse("x1^2")], 1, 2) == [
+        Term.parse(s) for s in ("x1(k-1)^2", "x1(k-1)*x1(k-2)", "x1(k-2)^2")
+    ]
     assert lagged_terms(GENUINE, 1, 1) == unit_delayed_terms(GENUINE)  # lags: unit == lags: all at lag 1
 
 
@@ -62,14 +64,18 @@ def test_lagged_terms_per_input_lags_and_errors():
 
 # -- sign² ≡ 1 ------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("text, reduced", [
-    ("x2(k-1)*x3(k-1)^2", "x2(k-1)"),
-    ("x2*x3^2", None),  # cluster below
-    ("x3(k-1)^3", "x3(k-1)"),
-    ("x3(k-2)^2", "1"),
-    ("y(k-1)*x3(k-1)*x3(k-2)", "y(k-1)*x3(k-1)*x3(k-2)"),  # different lags: not reducible
-    ("x1(k-1)^2*x3(k-1)", "x1(k-1)^2*x3(k-1)"),  # only the ±1 signal is reduced
-])
+
+@pytest.mark.parametrize(
+    "text, reduced",
+    [
+        ("x2(k-1)*x3(k-1)^2", "x2(k-1)"),
+        ("x2*x3^2", None),  # cluster below
+        ("x3(k-1)^3", "x3(k-1)"),
+        ("x3(k-2)^2", "1"),
+        ("y(k-1)*x3(k-1)*x3(k-2)", "y(k-1)*x3(k-1)*x3(k-2)"),  # different lags: not reducible
+        ("x1(k-1)^2*x3(k-1)", "x1(k-1)^2*x3(k-1)"),  # only the ±1 signal is reduced
+    ],
+)
 def test_sign_reduce_term(text, reduced):
     if reduced is None:
         assert sign_reduce_cluster(Cluster.parse(text), ["x3"]) == Cluster.parse("x2")
@@ -110,8 +116,9 @@ def test_reduction_agrees_with_dedupe_on_plus_minus_one_data():
 def test_reduce_model_merges_parameters_and_simulates_identically():
     rng = np.random.default_rng(1)
     U = np.column_stack([rng.uniform(-1, 1, 400), np.sign(rng.standard_normal(400))])
-    m = PolynomialNARX("y", ["x2", "x3"], ["y(k-1)", "x2(k-1)", "x2(k-1)*x3(k-1)^2", "y(k-1)*x3(k-1)^3"],
-                       [0.5, 0.2, 0.3, -0.1])
+    m = PolynomialNARX(
+        "y", ["x2", "x3"], ["y(k-1)", "x2(k-1)", "x2(k-1)*x3(k-1)^2", "y(k-1)*x3(k-1)^3"], [0.5, 0.2, 0.3, -0.1]
+    )
     red, rep = reduce_model(m, ["x3"])
     assert [str(t) for t in red.terms] == ["y(k-1)", "x2(k-1)", "y(k-1)*x3(k-1)"]
     np.testing.assert_allclose(red.theta, [0.5, 0.5, -0.1])

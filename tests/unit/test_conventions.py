@@ -1,4 +1,5 @@
 """scikit-learn conventions of every estimator, the typed Fitted protocol, and one source per parameter table."""
+
 from __future__ import annotations
 
 from pathlib import Path

@@ -1,4 +1,5 @@
 """Datasets: transforms, scaling, noise, the MR damper recipe, CSV loading, save/load."""
+
 from __future__ import annotations
 
 import json
@@ -24,8 +25,7 @@ from workbench.systems import PARAMETER_SETS, simulate
 
 DT = 0.002
 DAMPER_CSV = dict(inputs=["E", "v", "sign(v)"], output="F", aux=["x"])  # what data=csv_damper sets
-FAST = dict(sine_3hz_duration=1.0, sine_1hz_duration=1.0, loading_unloading_period=2.0,
-            loading_unloading_cycles=1.0)
+FAST = dict(sine_3hz_duration=1.0, sine_1hz_duration=1.0, loading_unloading_period=2.0, loading_unloading_cycles=1.0)
 
 
 @pytest.fixture(scope="module")
@@ -39,6 +39,7 @@ def clean() -> DataBundle:
 
 
 # ---------------------------------------------------------------- transforms
+
 
 def test_derived_channels() -> None:
     t = DT * np.arange(200)
@@ -61,8 +62,9 @@ def test_derived_channels() -> None:
 def test_make_dataset_units_and_nan_row() -> None:
     t = DT * np.arange(10)
     m = {"x": np.arange(10.0), "E": np.ones(10), "F": np.zeros(10)}
-    ds = make_dataset("a", t, m, inputs=["E", "v", "sign(v)"], output="F", aux=["x"],
-                      units={"x": "cm", "E": "V", "F": "N"})
+    ds = make_dataset(
+        "a", t, m, inputs=["E", "v", "sign(v)"], output="F", aux=["x"], units={"x": "cm", "E": "V", "F": "N"}
+    )
     assert ds.input_names == ("E", "v", "sign(v)")
     assert dict(ds.units) == {"E": "V", "v": "cm/s", "sign(v)": "1", "F": "N", "x": "cm"}
     m["E"] = m["E"].copy()
@@ -72,6 +74,7 @@ def test_make_dataset_units_and_nan_row() -> None:
 
 
 # ---------------------------------------------------------------- scaling
+
 
 def test_scaling_round_trip_and_plain_dict(bundle: DataBundle) -> None:
     sc = bundle.scaling
@@ -106,6 +109,7 @@ def test_scaling_fitted_on_identification_applied_unchanged(clean: DataBundle) -
 
 
 # ---------------------------------------------------------------- noise
+
 
 def test_noise_std_is_the_fraction_of_the_signal_std() -> None:
     g = np.random.default_rng(0)
@@ -148,6 +152,7 @@ def test_input_noise_and_sign_of_noisy_velocity() -> None:
 
 # ---------------------------------------------------------------- the recipe
 
+
 def test_recipe_sets_and_shapes(bundle: DataBundle) -> None:
     assert list(bundle.validation) == ["random", "sine_3hz", "sine_1hz", "loading_unloading"]
     assert list(bundle.datasets) == ["identification", *bundle.validation]
@@ -180,15 +185,16 @@ def test_recipe_inputs_match_the_paper(bundle: DataBundle) -> None:
     lu = bundle.unscaled("loading_unloading")
     assert np.ptp(lu.inputs["E"]) == 0.0 and lu.inputs["E"][0] == pytest.approx(1.1)
     half = len(lu) // 4  # 2 cycles by default: first half period rises
-    assert np.all(np.diff(lu.aux["x"][: half]) > 0) and np.all(np.diff(lu.aux["x"][half: 2 * half]) < 0)
+    assert np.all(np.diff(lu.aux["x"][:half]) > 0) and np.all(np.diff(lu.aux["x"][half : 2 * half]) < 0)
 
 
 def test_force_is_the_damper_simulation(clean: DataBundle) -> None:
     """The sine_1hz force equals a direct simulation including the warm-up second."""
     s = clean.validation["sine_1hz"]
     tt = DT * np.arange(-500, len(s))
-    r = simulate(np.sin(2 * np.pi * tt), np.sin(2 * np.pi * tt) + 1.5, dt=DT,
-                 velocity=2 * np.pi * np.cos(2 * np.pi * tt))
+    r = simulate(
+        np.sin(2 * np.pi * tt), np.sin(2 * np.pi * tt) + 1.5, dt=DT, velocity=2 * np.pi * np.cos(2 * np.pi * tt)
+    )
     np.testing.assert_array_equal(s.output, r.force[500:])
 
 
@@ -206,8 +212,13 @@ def test_bit_identical_reproducibility(bundle: DataBundle) -> None:
 
 
 def test_config_friendly_constructor() -> None:
-    d = MRDamperData(params=PARAMETER_SETS["spencer_1997"].to_dict(),
-                     n_samples=600, n_identification=300, validation=["random"], inputs=["E", "v"])
+    d = MRDamperData(
+        params=PARAMETER_SETS["spencer_1997"].to_dict(),
+        n_samples=600,
+        n_identification=300,
+        validation=["random"],
+        inputs=["E", "v"],
+    )
     p = d.get_params()
     assert json.loads(json.dumps(p)) == p
     b = d.build(2)
@@ -235,6 +246,7 @@ def test_recipe_bad_input(kwargs: dict, match: str) -> None:
 
 
 # ---------------------------------------------------------------- CSV
+
 
 def _record_csv(clean: DataBundle, path: Path) -> Path:
     ident, rand = clean.identification, clean.validation["random"]
@@ -264,11 +276,21 @@ def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_p
     for k, arr in ms.identification.channels.items():
         np.testing.assert_array_equal(bs.identification.channel(k), arr)
     # renaming, a sampling step instead of a time column, a fraction split
-    r = CSVData(str(path), dt=DT, columns={"F": "force", "E": "volt"}, inputs=["volt", "sign(diff(x))"],
-                output="force", aux=["x"], validation_fraction=0.25, scaling="none").build(0)
+    r = CSVData(
+        str(path),
+        dt=DT,
+        columns={"F": "force", "E": "volt"},
+        inputs=["volt", "sign(diff(x))"],
+        output="force",
+        aux=["x"],
+        validation_fraction=0.25,
+        scaling="none",
+    ).build(0)
     assert len(r.identification) == 3000 and len(r.validation["recorded"]) == 1000
-    np.testing.assert_array_equal(r.identification.output, clean.identification.output[:1500].tolist()
-                                  + clean.validation["random"].output[:1500].tolist())
+    np.testing.assert_array_equal(
+        r.identification.output,
+        clean.identification.output[:1500].tolist() + clean.validation["random"].output[:1500].tolist(),
+    )
     np.testing.assert_allclose(r.identification.t, DT * np.arange(3000), rtol=0, atol=0)
 
 
@@ -292,15 +314,39 @@ def _write(path: Path, text: str) -> str:
     "text,kwargs,match",
     [
         ("t,x,E\n0,0,1\n0.002,1,1\n", {}, r"missing column 'F'; available columns: \['t', 'x', 'E'\]"),
-        ("t,x,E,F\n0,0,1,2\n0.002,abc,1,2\n0.004,1,1,1\n", {}, r"column 'x' has a non-numeric value 'abc' at data row 1 \(line 3\)"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,nan,1\n0.006,1,inf,1\n", {}, r"column 'E' has a non-finite value 'nan' at data row 2 \(line 4\)"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.005,1,1,1\n0.006,1,1,1\n", {}, r"non-uniform time steps in column 't'.*data rows 1 and 2"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"n_identification": 3}, r"split longer than the record: n_identification=3.*3 samples"),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,abc,1,2\n0.004,1,1,1\n",
+            {},
+            r"column 'x' has a non-numeric value 'abc' at data row 1 \(line 3\)",
+        ),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,nan,1\n0.006,1,inf,1\n",
+            {},
+            r"column 'E' has a non-finite value 'nan' at data row 2 \(line 4\)",
+        ),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.005,1,1,1\n0.006,1,1,1\n",
+            {},
+            r"non-uniform time steps in column 't'.*data rows 1 and 2",
+        ),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n",
+            {"n_identification": 3},
+            r"split longer than the record: n_identification=3.*3 samples",
+        ),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None}, r"give time_column or dt"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": 0.0}, r"dt must be positive.*0.0"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": -1.0}, r"dt must be positive.*-1.0"),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n",
+            {"time_column": None, "dt": -1.0},
+            r"dt must be positive.*-1.0",
+        ),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"dt": 0.001}, r"dt=0.001 disagrees"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": "time"}, r"missing column 'time' \(time column\)"),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n",
+            {"time_column": "time"},
+            r"missing column 'time' \(time column\)",
+        ),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1\n", {}, r"data row 1 \(line 3\) has 3 fields"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"columns": {"G": "F"}}, r"columns to rename \['G'\]"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"scaling": "std"}, r"unknown scaling 'std'"),
@@ -313,6 +359,7 @@ def test_csv_bad_input(tmp_path: Path, text: str, kwargs: dict, match: str) -> N
 
 
 # ---------------------------------------------------------------- save / load
+
 
 def test_save_load_round_trip(bundle: DataBundle, tmp_path: Path) -> None:
     path = save_bundle(bundle, tmp_path / "b.npz")

@@ -1,5 +1,6 @@
 """Recorded data as a first-class source: separate validation files, required channels, one
 missing-columns error, units, declarations (loops, multi-valued input), the damper preset."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -24,14 +25,23 @@ def _record(path: Path, n: int, seed: int) -> Path:
 
 @pytest.fixture()
 def files(tmp_path: Path) -> dict[str, Path]:
-    return {"ident": _record(tmp_path / "train.csv", 300, 0), "test": _record(tmp_path / "test.csv", 120, 1),
-            "sweep": _record(tmp_path / "sweep.csv", 80, 2)}
+    return {
+        "ident": _record(tmp_path / "train.csv", 300, 0),
+        "test": _record(tmp_path / "test.csv", 120, 1),
+        "sweep": _record(tmp_path / "sweep.csv", 80, 2),
+    }
 
 
 def _generic(files: dict[str, Path], **kw) -> CSVData:
-    args = dict(identification=str(files["ident"]),
-                validation={"test": str(files["test"]), "sweep": str(files["sweep"])},
-                inputs=["u"], output="y", aux=["z"], time_column="t", units={"u": "N", "y": "m", "z": "N"})
+    args = dict(
+        identification=str(files["ident"]),
+        validation={"test": str(files["test"]), "sweep": str(files["sweep"])},
+        inputs=["u"],
+        output="y",
+        aux=["z"],
+        time_column="t",
+        units={"u": "N", "y": "m", "z": "N"},
+    )
     return CSVData(**{**args, **kw})
 
 
@@ -64,14 +74,26 @@ def test_units_reach_every_dataset(files) -> None:
     b = _generic(files).build(0)
     for ds in b.datasets.values():
         assert dict(ds.units) == {"u": "N", "y": "m", "z": "N"}
-    d = CSVData(str(files["ident"]), inputs=["u", "ddt(u)"], output="y", time_column="t", n_identification=250,
-                units={"u": "N", "y": "m"}).build(0)
+    d = CSVData(
+        str(files["ident"]),
+        inputs=["u", "ddt(u)"],
+        output="y",
+        time_column="t",
+        n_identification=250,
+        units={"u": "N", "y": "m"},
+    ).build(0)
     assert d.identification.units["ddt(u)"] == "N/s"
 
 
 def test_one_error_lists_every_missing_column_with_the_available_ones(files) -> None:
-    c = CSVData(str(files["ident"]), inputs=["u", "E", "sign(v)"], output="F", aux=["x2"], time_column="time",
-                n_identification=200)
+    c = CSVData(
+        str(files["ident"]),
+        inputs=["u", "E", "sign(v)"],
+        output="F",
+        aux=["x2"],
+        time_column="time",
+        n_identification=200,
+    )
     with pytest.raises(ValueError) as e:
         c.build(0)
     msg = str(e.value)
@@ -81,18 +103,21 @@ def test_one_error_lists_every_missing_column_with_the_available_ones(files) -> 
     assert msg.count("missing column") == 1
 
 
-@pytest.mark.parametrize("kw,match", [
-    ({"identification": None}, r"no data file: set data.path .* or data.identification"),
-    ({"path": "x.csv"}, r"give data.path or data.identification, not both"),
-    ({"validation": ["a.csv"]}, r"validation must map set names to CSV paths"),
-    ({"validation": {"recorded": "a.csv"}}, r"set name 'recorded' is reserved"),
-    ({"delimiter": ";;"}, r"delimiter must be a single character.*';;'"),
-    ({"delimiter": ""}, r"delimiter must be a single character"),
-    ({"units": ["m"]}, r"units must map channel names to units"),
-    ({"loops": [["u", "q"]]}, r"loops: channel\(s\) \['q'\] of pair \['u', 'q'\] not in dataset 'identification'"),
-    ({"loops": [["u"]]}, r"loops: each entry must be an \[x, y\] pair"),
-    ({"multi_valued": "z"}, r"multi_valued: 'z' is not an input of dataset 'identification'; inputs: \['u'\]"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"identification": None}, r"no data file: set data.path .* or data.identification"),
+        ({"path": "x.csv"}, r"give data.path or data.identification, not both"),
+        ({"validation": ["a.csv"]}, r"validation must map set names to CSV paths"),
+        ({"validation": {"recorded": "a.csv"}}, r"set name 'recorded' is reserved"),
+        ({"delimiter": ";;"}, r"delimiter must be a single character.*';;'"),
+        ({"delimiter": ""}, r"delimiter must be a single character"),
+        ({"units": ["m"]}, r"units must map channel names to units"),
+        ({"loops": [["u", "q"]]}, r"loops: channel\(s\) \['q'\] of pair \['u', 'q'\] not in dataset 'identification'"),
+        ({"loops": [["u"]]}, r"loops: each entry must be an \[x, y\] pair"),
+        ({"multi_valued": "z"}, r"multi_valued: 'z' is not an input of dataset 'identification'; inputs: \['u'\]"),
+    ],
+)
 def test_bad_settings_name_the_key(files, kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         _generic(files, **kw).build(0)
@@ -138,6 +163,7 @@ def test_generic_csv_config_has_no_damper_defaults(compose_cfg) -> None:
 
 # ------------------------------------------- through the application (issue 15: no tracebacks, presets compose)
 
+
 def _report(compose_cfg, overrides, out: Path):
     from workbench.app.config import to_run_spec
     from workbench.experiment import run
@@ -145,14 +171,19 @@ def _report(compose_cfg, overrides, out: Path):
     return run(to_run_spec(compose_cfg(["tracking=off", *overrides])))
 
 
-@pytest.mark.parametrize("overrides,match", [
-    ([], "data.inputs"),  # a required key, named by Hydra
-    (["data.inputs=[u]", "data.output=y"], "data: no data file: set data.path"),
-    (["data.path=rec.csv"], "data.inputs"),
-    (["data.path=rec.csv", "data.inputs=[u]"], "data.output"),
-    (["data.path=REC", "data.inputs=[u]", "data.output=y", "data.time_column=t", "data.delimiter=';;'"],
-     "delimiter must be a single character"),
-])
+@pytest.mark.parametrize(
+    "overrides,match",
+    [
+        ([], "data.inputs"),  # a required key, named by Hydra
+        (["data.inputs=[u]", "data.output=y"], "data: no data file: set data.path"),
+        (["data.path=rec.csv"], "data.inputs"),
+        (["data.path=rec.csv", "data.inputs=[u]"], "data.output"),
+        (
+            ["data.path=REC", "data.inputs=[u]", "data.output=y", "data.time_column=t", "data.delimiter=';;'"],
+            "delimiter must be a single character",
+        ),
+    ],
+)
 def test_csv_config_mistakes_are_one_line_errors(compose_cfg, files, tmp_path: Path, overrides, match) -> None:
     overrides = [o.replace("REC", str(files["ident"])) for o in overrides]
     rep = _report(compose_cfg, ["data=csv", "pipelines=[classical]", *overrides], tmp_path)
@@ -160,10 +191,21 @@ def test_csv_config_mistakes_are_one_line_errors(compose_cfg, files, tmp_path: P
 
 
 def test_tiny_preset_composes_with_data_csv(compose_cfg, files, tmp_path: Path) -> None:
-    rep = _report(compose_cfg, [
-        "experiment=tiny", "data=csv", f"data.identification={files['ident']}",
-        f"data.validation={{test: '{files['test']}'}}", "data.inputs=[u]", "data.output=y", "data.time_column=t",
-        "data.units={u: N, y: m}", "pipelines=[classical]"], tmp_path)
+    rep = _report(
+        compose_cfg,
+        [
+            "experiment=tiny",
+            "data=csv",
+            f"data.identification={files['ident']}",
+            f"data.validation={{test: '{files['test']}'}}",
+            "data.inputs=[u]",
+            "data.output=y",
+            "data.time_column=t",
+            "data.units={u: N, y: m}",
+            "pipelines=[classical]",
+        ],
+        tmp_path,
+    )
     assert not rep.failed, rep.error
     v = rep.summary["pipelines"]["classical"]["validation"]["test"]
     assert v["unit"] == "m" and v["rmse_physical"] == pytest.approx(rep.data.scaling.scale("y") * v["rmse"], rel=1e-12)

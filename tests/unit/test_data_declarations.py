@@ -1,5 +1,6 @@
 """The systems' declarations (``DataBundle.loops``, ``DataBundle.multi_valued``) and the analyses computed
 from them: loop areas against known curves, local memory, bounding structure or why it does not apply."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -9,8 +10,14 @@ from workbench.core.dataset import Dataset
 from workbench.data import MRDamperData
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis
 
-FAST = dict(n_samples=600, n_identification=300, sine_3hz_duration=1.0, sine_1hz_duration=2.0,
-            loading_unloading_period=2.0, loading_unloading_cycles=2.0)
+FAST = dict(
+    n_samples=600,
+    n_identification=300,
+    sine_3hz_duration=1.0,
+    sine_1hz_duration=2.0,
+    loading_unloading_period=2.0,
+    loading_unloading_cycles=2.0,
+)
 
 
 def _ellipse(n_cycles: float = 3.0, n: int = 3000) -> Dataset:
@@ -32,8 +39,10 @@ def test_loop_areas_of_known_curves_use_the_free_run_for_the_output() -> None:
 
 def test_loops_that_do_not_apply_say_why() -> None:
     ds = _ellipse(n_cycles=0.9)  # no complete cycle of x
-    assert loop_analysis(ds, ds.output, (("x", "F"),)) == ({}, {"loop_area": "x holds no complete cycle "
-                                                                              "(fewer than two maxima)"})
+    assert loop_analysis(ds, ds.output, (("x", "F"),)) == (
+        {},
+        {"loop_area": "x holds no complete cycle (fewer than two maxima)"},
+    )
     assert loop_analysis(ds, ds.output, ()) == ({}, {"loop_area": "no loop pair declared by the data"})
 
 
@@ -60,7 +69,10 @@ def test_damper_run_keeps_its_analysis(compose_cfg) -> None:
     assert "not_applicable" not in p and p["equilibria"]["grid_input"] == "v"
     for k, v in p["validation"].items():
         assert list(v["loop_area"]) == ["F-x", "F-v"] and set(v["local_memory"]) == {
-            "rmse_near_reversal", "rmse_elsewhere", "ratio"}, k
+            "rmse_near_reversal",
+            "rmse_elsewhere",
+            "ratio",
+        }, k
         assert "not_applicable" not in v and v["unit"] == "N"
     # areas from the declarations equal the direct computation over the last cycle of x
     from workbench.analysis.hysteresis import last_cycle, loop_area

@@ -1,15 +1,27 @@
 import numpy as np
 import pytest
 
-from workbench.analysis.hysteresis import (bounding_structure, containment, last_cycle, local_memory, loop_area,
-                                  operating_range, parameter_family, rih_check, stability_interval)
+from workbench.analysis.hysteresis import (
+    bounding_structure,
+    containment,
+    last_cycle,
+    local_memory,
+    loop_area,
+    operating_range,
+    parameter_family,
+    rih_check,
+    stability_interval,
+)
 from workbench.narx import PolynomialNARX, fixed_points, polynomial_equilibria, static_polynomial
 from workbench.systems.examples import example_3_1, example_3_2, sine_drive
 
 # The paper's identified model (19) (data normalised): x1 = E, x2 = v, x3 = sign(v).
-MODEL_19 = PolynomialNARX("y", ["x1", "x2", "x3"],
-                          ["y(k-1)", "x3(k-1)", "x2(k-1)*x1(k-1)", "x3(k-1)*x2(k-1)*y(k-1)"],
-                          [0.8536, 0.0388, 0.6143, -0.4407])
+MODEL_19 = PolynomialNARX(
+    "y",
+    ["x1", "x2", "x3"],
+    ["y(k-1)", "x3(k-1)", "x2(k-1)*x1(k-1)", "x3(k-1)*x2(k-1)*y(k-1)"],
+    [0.8536, 0.0388, 0.6143, -0.4407],
+)
 
 
 def test_example_3_1_equilibria_and_loops():
@@ -30,8 +42,8 @@ def test_example_3_2_bounding_structure():
     m = example_3_2()
     xs = np.linspace(-1, 1, 21)
     H = bounding_structure(m, {"x": xs}, phi="phi")
-    np.testing.assert_allclose(H.branches["loading"].unique_stable, 12.5 + 2.5 * xs ** 3, atol=1e-10)
-    np.testing.assert_allclose(H.branches["unloading"].unique_stable, 2.5 + 2.5 * xs ** 3, atol=1e-10)
+    np.testing.assert_allclose(H.branches["loading"].unique_stable, 12.5 + 2.5 * xs**3, atol=1e-10)
+    np.testing.assert_allclose(H.branches["unloading"].unique_stable, 2.5 + 2.5 * xs**3, atol=1e-10)
     assert [e.y for e in m.equilibria([1.0, 1.0])] == pytest.approx([15.0])
     assert [e.y for e in m.equilibria([1.0, -1.0])] == pytest.approx([5.0])
     assert [e.y for e in m.equilibria([-1.0, 1.0])] == pytest.approx([10.0])
@@ -74,8 +86,12 @@ def test_prop_3_1_and_3_2_closed_forms(seed):
 @pytest.mark.parametrize("seed", range(5))
 def test_equilibria_satisfy_the_static_model(seed):
     rng = np.random.default_rng(100 + seed)
-    m = PolynomialNARX("y", ["x1", "x2"], ["y(k-1)", "y(k-2)^2", "y(k-1)^3", "x1(k-1)*y(k-1)", "x2(k-1)", "1"],
-                       rng.normal(scale=0.5, size=6))
+    m = PolynomialNARX(
+        "y",
+        ["x1", "x2"],
+        ["y(k-1)", "y(k-2)^2", "y(k-1)^3", "x1(k-1)*y(k-1)", "x2(k-1)", "1"],
+        rng.normal(scale=0.5, size=6),
+    )
     u = rng.normal(size=2)
     c = static_polynomial(m, u)
     for e in polynomial_equilibria(m, u):
@@ -118,7 +134,7 @@ def test_model_19_bounding_structure_and_stability_domain():
 
 def test_fixed_points_numeric_matches_polynomial():
     m = PolynomialNARX("y", ["x1"], ["y(k-1)^2", "1"], [1.0, 0.2])
-    step = lambda yb: yb ** 2 + 0.2  # noqa: E731
+    step = lambda yb: yb**2 + 0.2
     num = fixed_points(step, (-2, 2), lag_gradient=lambda yb: np.array([2 * yb]))
     poly = m.equilibria([0.0])
     assert [e.y for e in num] == pytest.approx([e.y for e in poly], abs=1e-10)
@@ -151,14 +167,15 @@ def test_loops_area_and_local_memory():
     from workbench.analysis.hysteresis import reversal_points
 
     for r in reversal_points(x):
-        yhat[r: r + 10] = 1.0
+        yhat[r : r + 10] = 1.0
     lm = local_memory(y, yhat, x, window=10)
     assert lm.rmse_far == 0.0 and lm.rmse_near == 1.0
 
 
 def test_parameter_family_changes_the_loop():
-    U = np.column_stack([0.8 * np.ones(1000), np.sin(np.linspace(0, 4 * np.pi, 1000)),
-                         np.sign(np.sin(np.linspace(0, 4 * np.pi, 1000)))])  # x3 = sign(x2)
+    U = np.column_stack(
+        [0.8 * np.ones(1000), np.sin(np.linspace(0, 4 * np.pi, 1000)), np.sign(np.sin(np.linspace(0, 4 * np.pi, 1000)))]
+    )  # x3 = sign(x2)
     fam = parameter_family(MODEL_19, "x3(k-1)", [0.0, 0.0388, 0.1], U, [0.0])
     assert fam.shape == (3, 1000)
     assert np.array_equal(fam[1], MODEL_19.simulate(U, [0.0]).y)
@@ -173,7 +190,7 @@ def test_branch_distance_zero_on_the_structure_and_shrinking_with_omega():
     phi = np.where(np.arange(9) % 2 == 0, 1.0, -1.0)
     H = bounding_structure(m, {"x": xs}, phi="phi")
     target = active_branch(H, phi)
-    np.testing.assert_allclose(target, np.where(phi > 0, 12.5, 2.5) + 2.5 * xs ** 3, atol=1e-12)
+    np.testing.assert_allclose(target, np.where(phi > 0, 12.5, 2.5) + 2.5 * xs**3, atol=1e-12)
     assert branch_distance(target, H, phi) == 0.0
     assert np.isnan(active_branch(H, np.zeros(9))).all()  # φ = 0 selects no branch
     dist = []

@@ -56,8 +56,15 @@ def _physical_narx(n: int, seed: int, noise: float = 0.0) -> dict[str, np.ndarra
     e = noise * rng.standard_normal(n)
     y = np.zeros(n)
     for k in range(2, n):
-        y[k] = (1.6 * y[k - 1] - 0.8 * y[k - 2] + 2e-6 * u[k - 1] - 3e3 * y[k - 1] ** 3 + 1e-12 * u[k - 1] ** 3
-                + e[k] + 0.5 * e[k - 1])
+        y[k] = (
+            1.6 * y[k - 1]
+            - 0.8 * y[k - 2]
+            + 2e-6 * u[k - 1]
+            - 3e3 * y[k - 1] ** 3
+            + 1e-12 * u[k - 1] ** 3
+            + e[k]
+            + 0.5 * e[k - 1]
+        )
     return {"y": y, "u": u}
 
 
@@ -68,7 +75,7 @@ PHYS_THETA = np.array([1.6, -0.8, 2e-6, -3e3, 1e-12])
 def test_least_squares_equilibrates_columns_spanning_1e_minus_9_to_1e6():
     sig = _physical_narx(4000, seed=1)
     P = regressor_matrix(PHYS_TERMS, sig, start=2)
-    sizes = np.sqrt(np.mean(P ** 2, axis=0))
+    sizes = np.sqrt(np.mean(P**2, axis=0))
     assert sizes[3] < 1e-8 and sizes[4] > 1e5  # y^3 and u^3: 14 orders of magnitude apart
     # the unequilibrated pivoted QR sees |R_ii|/|R_00| far below rcond=1e-12: the old rank test failed
     R = scipy.linalg.qr(P, mode="r", pivoting=True)[0]
@@ -77,8 +84,7 @@ def test_least_squares_equilibrates_columns_spanning_1e_minus_9_to_1e6():
     np.testing.assert_allclose(theta, PHYS_THETA, rtol=1e-7)
     # scaling a column by 2^k or 10^k rescales only its parameter
     P2 = P * np.array([1.0, 1.0, 1e3, 1.0, 1e-6])
-    np.testing.assert_allclose(least_squares(P2, sig["y"][2:]) * np.array([1.0, 1.0, 1e3, 1.0, 1e-6]),
-                               theta, rtol=1e-9)
+    np.testing.assert_allclose(least_squares(P2, sig["y"][2:]) * np.array([1.0, 1.0, 1e3, 1.0, 1e-6]), theta, rtol=1e-9)
 
 
 def test_fit_narx_on_unscaled_physical_data_ls_and_els():

@@ -215,7 +215,11 @@ def test_dedupe_exact_groups_without_hashing():
     rep = dedupe(terms, P)
     assert rep.kept == (0, 1, 3, 4)
     assert [(str(r), str(k)) for r, k in rep.removed] == [
-        ("c2(k)", "c0(k)"), ("c5(k)", "c4(k)"), ("c6(k)", "c1(k)"), ("c7(k)", "c0(k)")]
+        ("c2(k)", "c0(k)"),
+        ("c5(k)", "c4(k)"),
+        ("c6(k)", "c1(k)"),
+        ("c7(k)", "c0(k)"),
+    ]
     sub = dedupe([terms[i] for i in (3, 7, 0)], P, columns=[3, 7, 0])
     assert sub.kept == (0, 1) and str(sub.removed[0][0]) == "c0(k)"
 

@@ -8,8 +8,12 @@ from workbench.narx import model as model_module
 
 
 def _model():
-    return PolynomialNARX("y", ["x1", "x2"], ["y(k-1)", "y(k-2)", "x1(k-1)", "y(k-1)*x2(k-2)", "x1(k-3)^2", "1"],
-                          [1.2, -0.5, 0.3, -0.2, 0.1, 0.05])
+    return PolynomialNARX(
+        "y",
+        ["x1", "x2"],
+        ["y(k-1)", "y(k-2)", "x1(k-1)", "y(k-1)*x2(k-2)", "x1(k-3)^2", "1"],
+        [1.2, -0.5, 0.3, -0.2, 0.1, 0.05],
+    )
 
 
 def _inputs(n=300, seed=0):
@@ -23,8 +27,14 @@ def test_simulate_equals_hand_written_recursion():
     y = np.zeros(len(U))
     y[:3] = y0
     for k in range(3, len(U)):
-        y[k] = (1.2 * y[k - 1] - 0.5 * y[k - 2] + 0.3 * U[k - 1, 0] - 0.2 * y[k - 1] * U[k - 2, 1]
-                + 0.1 * U[k - 3, 0] ** 2 + 0.05)
+        y[k] = (
+            1.2 * y[k - 1]
+            - 0.5 * y[k - 2]
+            + 0.3 * U[k - 1, 0]
+            - 0.2 * y[k - 1] * U[k - 2, 1]
+            + 0.1 * U[k - 3, 0] ** 2
+            + 0.05
+        )
     res = m.simulate(U, y0)
     assert not res.diverged and res.diverged_at is None
     np.testing.assert_allclose(res.y, y, rtol=1e-13, atol=1e-13)

@@ -1,4 +1,5 @@
 """Spencer et al. (1997) MR damper: parameters, convergence, physics sanity checks."""
+
 from __future__ import annotations
 
 import math
@@ -6,7 +7,6 @@ import math
 import numpy as np
 import pytest
 
-from workbench.systems.signals import filtered_noise
 from workbench.systems import (
     PARAMETER_SETS,
     MRDamperParams,
@@ -15,6 +15,7 @@ from workbench.systems import (
     z_max,
 )
 from workbench.systems.mr_damper import auto_substeps, interval_substeps
+from workbench.systems.signals import filtered_noise
 
 DT = 0.002
 SETS = ["leva_piroddi_2002", "spencer_1997"]
@@ -34,10 +35,26 @@ def random_record(n: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
 def test_parameter_tables_match_design() -> None:
     lp = PARAMETER_SETS["leva_piroddi_2002"]
     assert (lp.c0a, lp.c0b, lp.k0, lp.c1a, lp.c1b, lp.k1, lp.x0) == (20.2, 2.68, 15.0, 350.0, 70.7, 5.37, 0.0)
-    assert (lp.alpha_a, lp.alpha_b, lp.gamma, lp.beta, lp.A, lp.n, lp.eta) == (44.9, 638.0, 39.3, 39.3, 47.2, 2.0, 251.0)
+    assert (lp.alpha_a, lp.alpha_b, lp.gamma, lp.beta, lp.A, lp.n, lp.eta) == (
+        44.9,
+        638.0,
+        39.3,
+        39.3,
+        47.2,
+        2.0,
+        251.0,
+    )
     sp = PARAMETER_SETS["spencer_1997"]
     assert (sp.c0a, sp.c0b, sp.k0, sp.c1a, sp.c1b, sp.k1, sp.x0) == (21.0, 3.50, 46.9, 283.0, 2.95, 5.00, 14.3)
-    assert (sp.alpha_a, sp.alpha_b, sp.gamma, sp.beta, sp.A, sp.n, sp.eta) == (140.0, 695.0, 363.0, 363.0, 301.0, 2.0, 190.0)
+    assert (sp.alpha_a, sp.alpha_b, sp.gamma, sp.beta, sp.A, sp.n, sp.eta) == (
+        140.0,
+        695.0,
+        363.0,
+        363.0,
+        301.0,
+        2.0,
+        190.0,
+    )
 
 
 def test_params_by_name_dataclass_and_mapping_agree() -> None:
@@ -134,7 +151,7 @@ def _last_cycle(voltage: float, name: str = "leva_piroddi_2002") -> tuple[np.nda
     v = 2 * np.pi * np.cos(2 * np.pi * t)
     r = simulate(x, np.full(t.shape, voltage), dt=DT, params=name, velocity=v)
     sl = slice(2 * n_per, 3 * n_per + 1)
-    a = -(2 * np.pi) ** 2 * np.sin(2 * np.pi * t)  # acceleration: its sign tells the branch
+    a = -((2 * np.pi) ** 2) * np.sin(2 * np.pi * t)  # acceleration: its sign tells the branch
     return v[sl], r.force[sl], a[sl]
 
 
@@ -249,6 +266,7 @@ def test_per_interval_substeps_follow_the_local_velocity() -> None:
 def _reference_rk4(x, v, e, dt, counts, p):
     """Straightforward RK4 of the Spencer model (module docstring) with linear interpolation
     of x, v, E inside each interval and ``counts[k]`` sub-steps on interval k."""
+
     def f(t_x, t_v, t_e, s):
         y, z, u = s
         c0, c1, alpha = p.c0a + p.c0b * u, p.c1a + p.c1b * u, p.alpha_a + p.alpha_b * u
@@ -262,8 +280,10 @@ def _reference_rk4(x, v, e, dt, counts, p):
     for k, m in enumerate(counts):
         h = dt / m
         for j in range(m):
-            ins = [tuple(a[k] + t * (a[k + 1] - a[k]) for a in (x, v, e))
-                   for t in ((j + 0.0) / m, (j + 0.5) / m, (j + 1.0) / m)]
+            ins = [
+                tuple(a[k] + t * (a[k + 1] - a[k]) for a in (x, v, e))
+                for t in ((j + 0.0) / m, (j + 0.5) / m, (j + 1.0) / m)
+            ]
             k1 = f(*ins[0], s)
             k2 = f(*ins[1], s + 0.5 * h * k1)
             k3 = f(*ins[1], s + 0.5 * h * k2)

@@ -1,5 +1,6 @@
 """``BoucWenData`` (data=bouc_wen): records against the simulator, noise on training only, scaling,
 declarations, the config mirror, and the CSV round trip through ``CSVData``."""
+
 from __future__ import annotations
 
 from pathlib import Path
@@ -22,8 +23,9 @@ def small():
 
 def test_records_are_the_simulator_s_with_noise_on_the_training_periods_only(small) -> None:
     g_train, g_test, g_noise = as_generator(7).spawn(3)  # the builder's documented spawning order
-    train = bw.multisine_record(ex.multisine(g_train, n=512), 3, transient_periods=1,
-                                noise_std=bw.TRAINING_NOISE_STD, rng=g_noise)
+    train = bw.multisine_record(
+        ex.multisine(g_train, n=512), 3, transient_periods=1, noise_std=bw.TRAINING_NOISE_STD, rng=g_noise
+    )
     test = bw.multisine_record(ex.multisine(g_test, n=512), 1, transient_periods=1)
     sweep = bw.sweep_record(ex.sine_sweep(rate=60.0))
     ident, val = small.unscaled("identification"), small.unscaled("validation")
@@ -60,15 +62,18 @@ def test_same_seed_same_fingerprint_and_other_seed_new_phases() -> None:
     assert BoucWenData(**SMALL).build(4).fingerprint != a.fingerprint
 
 
-@pytest.mark.parametrize("kw,match", [
-    ({"validation_periods": 3}, r"validation_periods=3 leaves no identification period"),
-    ({"validation": ["test"]}, r"validation: \['test'\] must be distinct names out of"),
-    ({"aux": ["w"]}, r"aux: unknown channel\(s\) \['w'\]"),
-    ({"noise_std": -1.0}, r"noise_std must be >= 0"),
-    ({"n_periods": 0}, r"n_periods must be an integer >= 1"),
-    ({"params": {"A": 1.0}}, r"params: unknown Bouc–Wen parameter.*system=noel_schoukens_2016"),
-    ({"scaling": "std"}, r"unknown scaling 'std'"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"validation_periods": 3}, r"validation_periods=3 leaves no identification period"),
+        ({"validation": ["test"]}, r"validation: \['test'\] must be distinct names out of"),
+        ({"aux": ["w"]}, r"aux: unknown channel\(s\) \['w'\]"),
+        ({"noise_std": -1.0}, r"noise_std must be >= 0"),
+        ({"n_periods": 0}, r"n_periods must be an integer >= 1"),
+        ({"params": {"A": 1.0}}, r"params: unknown Bouc–Wen parameter.*system=noel_schoukens_2016"),
+        ({"scaling": "std"}, r"unknown scaling 'std'"),
+    ],
+)
 def test_bad_settings(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         BoucWenData(**{**SMALL, **kw}).build(0)
@@ -90,16 +95,23 @@ def write_csv_files(bundle, root: Path) -> dict[str, str]:
     out = {}
     for name in bundle.datasets:
         ds = bundle.unscaled(name)
-        out[name] = str(save_csv(root / f"{name}.csv", {"t": ds.t, "u": ds.inputs["u"], "y": ds.output,
-                                                         "z": ds.aux["z"]}))
+        out[name] = str(
+            save_csv(root / f"{name}.csv", {"t": ds.t, "u": ds.inputs["u"], "y": ds.output, "z": ds.aux["z"]})
+        )
     return out
 
 
 def csv_builder(files: dict[str, str]) -> CSVData:
-    return CSVData(identification=files["identification"],
-                   validation={k: v for k, v in files.items() if k != "identification"},
-                   inputs=["u"], output="y", aux=["z"], time_column="t", units={"u": "N", "y": "m", "z": "N"},
-                   loops=[["u", "y"], ["y", "z"]])
+    return CSVData(
+        identification=files["identification"],
+        validation={k: v for k, v in files.items() if k != "identification"},
+        inputs=["u"],
+        output="y",
+        aux=["z"],
+        time_column="t",
+        units={"u": "N", "y": "m", "z": "N"},
+        loops=[["u", "y"], ["y", "z"]],
+    )
 
 
 def test_csv_round_trip_gives_the_same_bundle(small, tmp_path: Path) -> None:

@@ -1,5 +1,6 @@
 """The simulation-error methods wired into the pipelines (issue 13): the sem pipeline, ``refine``,
 cluster ``lags``, and the sign² ≡ 1 reduction of clusters."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -46,14 +47,17 @@ def test_sem_pipeline_recovers_the_known_structure():
     assert all(b < a for a, b in zip(mses, mses[1:]))  # every accepted addition lowers the simulation error
 
 
-@pytest.mark.parametrize("pipeline", [ClassicalPipeline(n_terms=6, n_noise_terms=0, estimator="ls", ylag=1, xlag=1),
-                                      SEMPipeline(n_max=6, srr_tol=1e-3)], ids=["classical", "sem"])
+@pytest.mark.parametrize(
+    "pipeline",
+    [ClassicalPipeline(n_terms=6, n_noise_terms=0, estimator="ls", ylag=1, xlag=1), SEMPipeline(n_max=6, srr_tol=1e-3)],
+    ids=["classical", "sem"],
+)
 def test_refinement_removes_the_output_error_bias(pipeline):
     ds, truth = _output_error_system(noise=0.3)
     base = pipeline.set_params(refine="none").fit(ds)
     refined = pipeline.set_params(refine="simulation").fit(ds)
     assert {str(t) for t in base.model.terms} >= set(truth)  # the structure is found in both
-    coef = lambda f: dict(zip(map(str, f.model.terms), f.model.theta))  # noqa: E731
+    coef = lambda f: dict(zip(map(str, f.model.terms), f.model.theta))
     err_ls = max(abs(coef(base)[t] - v) / abs(v) for t, v in truth.items())
     err_se = max(abs(coef(refined)[t] - v) / abs(v) for t, v in truth.items())
     assert err_ls > 0.08 and err_se < 0.5 * err_ls, (err_ls, err_se)

@@ -1,4 +1,5 @@
 """Tests of the RBF-NARX baseline (workbench.pipelines.rbf): numbers, not only that code runs."""
+
 from __future__ import annotations
 
 import logging
@@ -8,13 +9,13 @@ import numpy as np
 import pytest
 import torch
 
+from workbench.core.results import SimulationResult
 from workbench.data import Dataset
 from workbench.narx.equilibria import companion_eigenvalues
-from workbench.core.results import SimulationResult
 from workbench.pipelines import rbf as rbf_mod
-from workbench.rbf import training as rbf_training
 from workbench.pipelines.base import Fitted, ModelDescription, Pipeline
 from workbench.pipelines.rbf import MODEL_KIND, RBFFitted, RBFPipeline, kmeans
+from workbench.rbf import training as rbf_training
 
 DT = 0.01
 
@@ -65,15 +66,31 @@ def test_protocols_and_description(fitted: RBFFitted) -> None:
     assert np.all(np.isfinite(hist["train"])) and np.all(hist["train"] >= 0)
     assert fitted.training_.success and fitted.fit_time_s_ > 0
     import json
+
     json.dumps(fitted.to_dict(include_parameters=True))  # JSON-able
 
 
 def test_pipeline_init_stores_parameters_only() -> None:
     p = RBFPipeline(n_centers=-3, epochs="x", device="nonsense")  # type: ignore[arg-type]
     assert p.n_centers == -3 and p.epochs == "x" and p.device == "nonsense"
-    assert set(p.get_params()) >= {"name", "ylag", "xlag", "n_centers", "epochs", "lr", "batch_size", "width_init",
-                                   "free_run_epochs", "window", "tbptt", "validation_fraction", "patience", "seed",
-                                   "device", "log_every"}
+    assert set(p.get_params()) >= {
+        "name",
+        "ylag",
+        "xlag",
+        "n_centers",
+        "epochs",
+        "lr",
+        "batch_size",
+        "width_init",
+        "free_run_epochs",
+        "window",
+        "tbptt",
+        "validation_fraction",
+        "patience",
+        "seed",
+        "device",
+        "log_every",
+    }
 
 
 # ------------------------------------------------------------------ the network itself
@@ -88,8 +105,9 @@ def test_fits_known_static_nonlinearity() -> None:
         return Dataset(name=name, t=np.arange(u.size) * DT, inputs={"u": u}, output=y, output_name="y")
 
     train = ds(rng.uniform(-1, 1, n), "train")
-    f = RBFPipeline(n_centers=12, epochs=150, free_run_epochs=0, lr=0.02, log_every=0, patience=200, width_init=1.0,
-                    linear=False).fit(train)
+    f = RBFPipeline(
+        n_centers=12, epochs=150, free_run_epochs=0, lr=0.02, log_every=0, patience=200, width_init=1.0, linear=False
+    ).fit(train)
     test = ds(np.linspace(-0.95, 0.95, 300), "test")
     yh = f.predict_one_step(test)
     rmse = float(np.sqrt(np.mean((yh[1:] - test.output[1:]) ** 2)))
@@ -155,7 +173,7 @@ def test_divergence_is_flagged_not_raised(fitted: RBFFitted) -> None:
     ds = dynamic_dataset(2000, seed=2)
     r = bad.simulate(ds, bound=1e3)
     assert r.diverged and r.diverged_at is not None and 2 < r.diverged_at < 2000
-    assert np.all(np.isnan(r.y[r.diverged_at:])) and np.all(np.abs(r.y[: r.diverged_at]) <= 1e3)
+    assert np.all(np.isnan(r.y[r.diverged_at :])) and np.all(np.abs(r.y[: r.diverged_at]) <= 1e3)
     assert "diverged" in r.message
 
 
@@ -241,12 +259,22 @@ def test_equilibria_bad_inputs(fitted: RBFFitted) -> None:
 
 
 # ------------------------------------------------------------------ bad input
-@pytest.mark.parametrize("kw,match", [
-    ({"n_centers": 0}, "n_centers"), ({"n_centers": -2}, "n_centers"), ({"epochs": 0}, "epochs"),
-    ({"epochs": -1}, "epochs"), ({"lr": 0.0}, "lr"), ({"width_init": -1.0}, "width_init"),
-    ({"validation_fraction": 1.0}, "validation_fraction"), ({"ylag": 0}, "ylag"), ({"tbptt": 0}, "tbptt"),
-    ({"device": "tpu"}, "device"), ({"n_centers": 10_000}, "n_centers"),
-])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"n_centers": 0}, "n_centers"),
+        ({"n_centers": -2}, "n_centers"),
+        ({"epochs": 0}, "epochs"),
+        ({"epochs": -1}, "epochs"),
+        ({"lr": 0.0}, "lr"),
+        ({"width_init": -1.0}, "width_init"),
+        ({"validation_fraction": 1.0}, "validation_fraction"),
+        ({"ylag": 0}, "ylag"),
+        ({"tbptt": 0}, "tbptt"),
+        ({"device": "tpu"}, "device"),
+        ({"n_centers": 10_000}, "n_centers"),
+    ],
+)
 def test_bad_hyper_parameters(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         RBFPipeline(**{**SMALL, **kw}).fit(dynamic_dataset(200))

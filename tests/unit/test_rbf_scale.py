@@ -4,6 +4,7 @@ Behaviour, not only that it runs: epochs cover every row once, segments cover th
 give the free-run MSE of independent runs, a known NARX system is learnt one step ahead (and its lag
 order matters), the budget stops training with a usable model, the log carries elapsed time and ETA.
 """
+
 from __future__ import annotations
 
 import logging
@@ -37,12 +38,14 @@ def second_order(n: int, seed: int, name: str = "so") -> Dataset:
 
 def _rrse(y: np.ndarray, yh: np.ndarray, skip: int) -> float:
     e, d = y[skip:] - yh[skip:], y[skip:] - y[skip:].mean()
-    return float(np.sqrt(np.sum(e ** 2) / np.sum(d ** 2)))
+    return float(np.sqrt(np.sum(e**2) / np.sum(d**2)))
 
 
 # ------------------------------------------------------------------ epochs, windows, segments
-@pytest.mark.parametrize("n,bs,mb,n_batches,size", [(1000, 64, 8, 8, 125), (1000, 64, None, 16, 64),
-                                                     (1000, 64, 100, 16, 64), (7, 64, 4, 1, 7)])
+@pytest.mark.parametrize(
+    "n,bs,mb,n_batches,size",
+    [(1000, 64, 8, 8, 125), (1000, 64, None, 16, 64), (1000, 64, 100, 16, 64), (7, 64, 4, 1, 7)],
+)
 def test_epoch_batches_cover_every_row_once(n, bs, mb, n_batches, size) -> None:
     g = torch.Generator().manual_seed(0)
     batches = T.epoch_batches(n, bs, mb, g)
@@ -65,14 +68,15 @@ def test_window_starts_tile_the_training_part() -> None:
     assert short.tolist() == [3] and w == 17
 
 
-@pytest.mark.parametrize("split,n,seg", [(800, 1000, 50), (800, 1000, 70), (800, 1000, None), (800, 1000, 500),
-                                         (10, 11, 3)])
+@pytest.mark.parametrize(
+    "split,n,seg", [(800, 1000, 50), (800, 1000, 70), (800, 1000, None), (800, 1000, 500), (10, 11, 3)]
+)
 def test_heldout_segments_cover_the_tail_once(split, n, seg) -> None:
     starts, length, skip = T.heldout_segments(split, n, seg)
     count = np.zeros(n, dtype=int)
     for i, s in enumerate(starts.tolist()):
         lo = s + (skip if i == len(starts) - 1 else 0)
-        count[lo:s + length] += 1
+        count[lo : s + length] += 1
     assert count[:split].sum() == 0 and np.all(count[split:] == 1)
     assert seg is None or length <= seg
 
@@ -86,10 +90,27 @@ def test_segmented_heldout_free_run_equals_independent_runs() -> None:
     measured outputs before it) computed with the public ``simulate_batch``."""
     f = _small_fit(free_run_epochs=0)
     ds = second_order(600, 0)
-    s = T.TrainingSettings(ylag=2, xlag=2, n_centers=10, epochs=1, free_run_epochs=0, batch_size=64, window=40,
-                           tbptt=20, patience=1, log_every=0, seed=0, lr=0.01, free_run_lr=0.01, width_init=2.0,
-                           ridge=1e-6, validation_fraction=0.2, linear=True, device=torch.device("cpu"),
-                           heldout_window=35)
+    s = T.TrainingSettings(
+        ylag=2,
+        xlag=2,
+        n_centers=10,
+        epochs=1,
+        free_run_epochs=0,
+        batch_size=64,
+        window=40,
+        tbptt=20,
+        patience=1,
+        log_every=0,
+        seed=0,
+        lr=0.01,
+        free_run_lr=0.01,
+        width_init=2.0,
+        ridge=1e-6,
+        validation_fraction=0.2,
+        linear=True,
+        device=torch.device("cpu"),
+        heldout_window=35,
+    )
     data = T.standardise(ds.output, ds.input_matrix, s)
     tr = T.Trainer(f, data, ds.output, ds.input_matrix, s)
     Ut = T._tensor(ds.input_matrix, s.device)[None]
@@ -98,17 +119,17 @@ def test_segmented_heldout_free_run_equals_independent_runs() -> None:
     starts, length, skip = T.heldout_segments(data.split, len(ds), 35)
     sq = []
     for i, st in enumerate(starts.tolist()):
-        u = ds.input_matrix[st - 2:st + length][None]
-        y, _ = f.simulate_batch(u, ds.output[st - 2:st][None])
-        e = (y[0, 2:] - ds.output[st:st + length]) / data.y_std
+        u = ds.input_matrix[st - 2 : st + length][None]
+        y, _ = f.simulate_batch(u, ds.output[st - 2 : st][None])
+        e = (y[0, 2:] - ds.output[st : st + length]) / data.y_std
         sq.append(e[skip:] if i == len(starts) - 1 else e)
     want = float(np.mean(np.concatenate(sq) ** 2))
     assert math.isclose(got, want, rel_tol=1e-10)
     # one segment: the plain free run over the whole tail
     s1 = T.TrainingSettings(**{**s.__dict__, "heldout_window": None})
     one = T.Trainer(f, data, ds.output, ds.input_matrix, s1)._heldout_free_run(Ut, ys)
-    y, _ = f.simulate_batch(ds.input_matrix[data.split - 2:][None], ds.output[data.split - 2:data.split][None])
-    assert math.isclose(one, float(np.mean(((y[0, 2:] - ds.output[data.split:]) / data.y_std) ** 2)), rel_tol=1e-10)
+    y, _ = f.simulate_batch(ds.input_matrix[data.split - 2 :][None], ds.output[data.split - 2 : data.split][None])
+    assert math.isclose(one, float(np.mean(((y[0, 2:] - ds.output[data.split :]) / data.y_std) ** 2)), rel_tol=1e-10)
 
 
 # ------------------------------------------------------------------ the numbers
@@ -120,8 +141,12 @@ def test_gemm_distances_equal_the_broadcast_form() -> None:
     z = 2 * torch.randn(50, 4, generator=g, dtype=torch.float64)
     ref = (((z[:, None, :] - c) * torch.exp(-lw)) ** 2).sum(-1)
     torch.testing.assert_close(net.sqdist(z), ref, rtol=0, atol=1e-12)
-    torch.testing.assert_close(net.sqdist(z[:, 1:3], slice(1, 3)), (((z[:, None, 1:3] - c[:, 1:3]) *
-                               torch.exp(-lw[:, 1:3])) ** 2).sum(-1), rtol=0, atol=1e-12)
+    torch.testing.assert_close(
+        net.sqdist(z[:, 1:3], slice(1, 3)),
+        (((z[:, None, 1:3] - c[:, 1:3]) * torch.exp(-lw[:, 1:3])) ** 2).sum(-1),
+        rtol=0,
+        atol=1e-12,
+    )
     X, C = z.numpy(), c.numpy()
     np.testing.assert_allclose(sq_distances(X, C), ((X[:, None] - C[None]) ** 2).sum(-1), rtol=0, atol=1e-12)
 
@@ -173,8 +198,13 @@ def test_per_input_lags_layout_and_errors() -> None:
     np.testing.assert_allclose(sim.y, yl, rtol=0, atol=1e-12)
     g = type(f).from_dict(f.to_dict(include_parameters=True))
     assert g.xlag == [3, 1] and g.regressor_names() == f.regressor_names()
-    for bad, match in [([3], "2 lags for 2|1 lags for 2"), ([3, 0], "xlag"), (1.5, "xlag"), (True, "xlag"),
-                       ([2, "a"], "xlag")]:
+    for bad, match in [
+        ([3], "2 lags for 2|1 lags for 2"),
+        ([3, 0], "xlag"),
+        (1.5, "xlag"),
+        (True, "xlag"),
+        ([2, "a"], "xlag"),
+    ]:
         with pytest.raises(ValueError, match=match):
             RBFPipeline(xlag=bad, **FAST).fit(ds)
     assert input_lags(2, 3) == (2, 2, 2)
@@ -182,8 +212,12 @@ def test_per_input_lags_layout_and_errors() -> None:
 
 # ------------------------------------------------------------------ stopping, budget, log
 def test_min_improvement_stops_a_stalled_phase_but_keeps_the_lowest_loss() -> None:
-    net = RBFNet(torch.zeros(2, 1, dtype=torch.float64), torch.zeros(2, 1, dtype=torch.float64),
-                 torch.zeros(2, dtype=torch.float64), torch.tensor(0.0, dtype=torch.float64))
+    net = RBFNet(
+        torch.zeros(2, 1, dtype=torch.float64),
+        torch.zeros(2, 1, dtype=torch.float64),
+        torch.zeros(2, dtype=torch.float64),
+        torch.tensor(0.0, dtype=torch.float64),
+    )
     es = T.EarlyStopping(net, patience=3, min_improvement=1e-2)
     assert not es.update(1.0, 1)
     stops = [es.update(1.0 - 1e-4 * i, 1 + i) for i in range(1, 4)]  # tiny improvements: stalled
@@ -195,8 +229,7 @@ def test_min_improvement_stops_a_stalled_phase_but_keeps_the_lowest_loss() -> No
 def test_time_budget_stops_with_a_usable_model(caplog) -> None:
     ds = second_order(800, 0)
     with caplog.at_level(logging.INFO, logger="workbench.rbf"):
-        f = RBFPipeline(ylag=2, xlag=2, **{**FAST, "epochs": 100_000, "patience": 100_000},
-                        time_budget_s=0.5).fit(ds)
+        f = RBFPipeline(ylag=2, xlag=2, **{**FAST, "epochs": 100_000, "patience": 100_000}, time_budget_s=0.5).fit(ds)
     tr = f.training_
     assert tr.success and tr.stopped_early
     assert "time budget" in tr.message and "time_budget_s=0.5" in tr.message
@@ -216,17 +249,24 @@ def test_time_budget_stops_with_a_usable_model(caplog) -> None:
 
 def test_log_reports_progress_elapsed_and_eta(caplog) -> None:
     with caplog.at_level(logging.INFO, logger="workbench.rbf"):
-        RBFPipeline(ylag=2, xlag=2, **{**FAST, "epochs": 8, "free_run_epochs": 4, "log_every": 2,
-                                       "patience": 100}).fit(second_order(400, 0))
+        RBFPipeline(ylag=2, xlag=2, **{**FAST, "epochs": 8, "free_run_epochs": 4, "log_every": 2, "patience": 100}).fit(
+            second_order(400, 0)
+        )
     lines = [r.getMessage() for r in caplog.records if r.name == "workbench.rbf" and "rbf epoch" in r.getMessage()]
-    pat = re.compile(r"rbf epoch (\d+) \((one-step|free-run) (\d+)/(\d+)\): train loss \S+, held-out loss \S+, "
-                     r"elapsed ([\d.]+) s, ETA ([\d.]+) s")
+    pat = re.compile(
+        r"rbf epoch (\d+) \((one-step|free-run) (\d+)/(\d+)\): train loss \S+, held-out loss \S+, "
+        r"elapsed ([\d.]+) s, ETA ([\d.]+) s"
+    )
     parsed = [pat.match(m) for m in lines]
     assert all(parsed) and len(parsed) == 6, lines
     rows = [(int(m[1]), m[2], int(m[3]), int(m[4]), float(m[5]), float(m[6])) for m in parsed]
     assert [r[0] for r in rows] == [2, 4, 6, 8, 10, 12]
-    assert [(r[1], r[2], r[3]) for r in rows[:4]] == [("one-step", 2, 8), ("one-step", 4, 8), ("one-step", 6, 8),
-                                                      ("one-step", 8, 8)]
+    assert [(r[1], r[2], r[3]) for r in rows[:4]] == [
+        ("one-step", 2, 8),
+        ("one-step", 4, 8),
+        ("one-step", 6, 8),
+        ("one-step", 8, 8),
+    ]
     assert [(r[1], r[2], r[3]) for r in rows[4:]] == [("free-run", 2, 4), ("free-run", 4, 4)]
     elapsed = [r[4] for r in rows]
     assert elapsed == sorted(elapsed)
@@ -245,10 +285,17 @@ def test_bounded_epochs_are_deterministic() -> None:
         np.testing.assert_array_equal(a.loss_history_[k], b.loss_history_[k])
 
 
-@pytest.mark.parametrize("kw,match", [({"max_batches": 0}, "max_batches"), ({"windows_per_epoch": 0}, "windows_per"),
-                                      ({"heldout_window": -1}, "heldout_window"), ({"kmeans_points": 3}, "kmeans_points"),
-                                      ({"min_improvement": 1.0}, "min_improvement"),
-                                      ({"time_budget_s": "soon"}, "time_budget_s")])
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"max_batches": 0}, "max_batches"),
+        ({"windows_per_epoch": 0}, "windows_per"),
+        ({"heldout_window": -1}, "heldout_window"),
+        ({"kmeans_points": 3}, "kmeans_points"),
+        ({"min_improvement": 1.0}, "min_improvement"),
+        ({"time_budget_s": "soon"}, "time_budget_s"),
+    ],
+)
 def test_bad_scale_parameters(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         RBFPipeline(**{**FAST, **kw}).fit(second_order(200, 0))

@@ -1,5 +1,6 @@
 """Free-run sensitivities (against simulate, a hand recursion and finite differences) and
 simulation-error refinement (output-error bias, monotonicity, divergence guard, multiple shooting)."""
+
 import numpy as np
 import pytest
 
@@ -10,8 +11,18 @@ from workbench.narx.sensitivity import SensitivityKernel, free_run_sensitivity
 from workbench.narx.terms import parse_terms
 
 # lags up to 3 in y and inputs, powers up to 3, products of lagged outputs, a constant
-RICH_TERMS = ["y(k-1)", "y(k-2)", "x1(k-1)", "x2(k-2)", "y(k-1)^2", "y(k-1)*y(k-2)*x1(k-1)", "1",
-              "x1(k-3)^2", "y(k-3)*x2(k-1)", "y(k-2)^3"]
+RICH_TERMS = [
+    "y(k-1)",
+    "y(k-2)",
+    "x1(k-1)",
+    "x2(k-2)",
+    "y(k-1)^2",
+    "y(k-1)*y(k-2)*x1(k-1)",
+    "1",
+    "x1(k-3)^2",
+    "y(k-3)*x2(k-1)",
+    "y(k-2)^3",
+]
 RICH_THETA = [0.5, 0.2, 0.8, 0.1, -0.05, 0.1, 0.05, 0.2, -0.1, -0.02]
 
 
@@ -73,7 +84,7 @@ def test_divergence_reported_like_simulate():
     sim = m.simulate(u, [0.0], bound=50.0)
     fr = free_run_sensitivity(m, u, [0.0], bound=50.0)
     assert fr.diverged and fr.diverged_at == sim.diverged_at and fr.S is None
-    assert np.all(np.isnan(fr.y[fr.diverged_at:]))
+    assert np.all(np.isnan(fr.y[fr.diverged_at :]))
     np.testing.assert_array_equal(fr.y[: fr.diverged_at], sim.y[: sim.diverged_at])
 
 
@@ -169,8 +180,16 @@ def test_noise_terms_are_dropped_and_summary_is_plain():
     r = refine_simulation(start, u[:, None], y)
     assert r.model.noise_terms == () and r.start.noise_terms == ()
     d = r.summary()
-    assert set(d) >= {"free_run_rrse_before", "free_run_rrse_after", "one_step_rrse_before",
-                      "one_step_rrse_after", "nfev", "refine_seconds", "success", "start_diverged"}
+    assert set(d) >= {
+        "free_run_rrse_before",
+        "free_run_rrse_after",
+        "one_step_rrse_before",
+        "one_step_rrse_after",
+        "nfev",
+        "refine_seconds",
+        "success",
+        "start_diverged",
+    }
     assert all(isinstance(v, (bool, int, float, str)) for v in d.values())
 
 
@@ -183,16 +202,19 @@ def test_ridge_pulls_towards_the_start():
     assert free.free_run_rrse_after <= tied.free_run_rrse_after <= tied.free_run_rrse_before
 
 
-@pytest.mark.parametrize("kw, match", [
-    ({"method": "newton"}, "unknown method 'newton'"),
-    ({"max_nfev": 0}, "max_nfev must be a positive integer"),
-    ({"bound_factor": 0.5}, "bound_factor must be"),
-    ({"ridge": -1.0}, "ridge must be"),
-    ({"skip": 0}, "skip must be in"),
-    ({"segments": 0}, "segments must be >= 1"),
-    ({"segments": 400}, "fewer than"),
-    ({"segments": [(0, 2000)]}, "outside the record"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"method": "newton"}, "unknown method 'newton'"),
+        ({"max_nfev": 0}, "max_nfev must be a positive integer"),
+        ({"bound_factor": 0.5}, "bound_factor must be"),
+        ({"ridge": -1.0}, "ridge must be"),
+        ({"skip": 0}, "skip must be in"),
+        ({"segments": 0}, "segments must be >= 1"),
+        ({"segments": 400}, "fewer than"),
+        ({"segments": [(0, 2000)]}, "outside the record"),
+    ],
+)
 def test_bad_options_raise(kw, match):
     u, y = _cubic_record()
     start = PolynomialNARX("y", ["x1"], CUBIC_TERMS, [0.9, 0.5, -0.02])

@@ -1,5 +1,6 @@
 """Simulation-error selection (Piroddi & Spinelli 2003): structure recovery on the known system of
 the paper's eq. (19) form, a history that agrees with independent free runs, the criterion."""
+
 import numpy as np
 import pytest
 
@@ -76,8 +77,7 @@ def test_diverging_candidates_score_inf():
     u = rng.uniform(-1, 1, 600)
     y = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)"], [0.5, 1.0]).simulate(u[:, None], [0.0]).y
     y = y + 0.01 * rng.standard_normal(600)
-    res = sem_select(candidate_terms("y", ["x1"], 1, 1, 3), {"y": y, "x1": u}, "y", ["x1"], n_max=3,
-                     criterion="bic")
+    res = sem_select(candidate_terms("y", ["x1"], 1, 1, 3), {"y": y, "x1": u}, "y", ["x1"], n_max=3, criterion="bic")
     assert {Term.parse("y(k-1)"), Term.parse("x1(k-1)")} <= set(res.terms)
     assert all(np.isfinite(s.mse) for s in res.history)
     assert sim_criterion("bic", float("inf"), 2, 100) == float("inf")
@@ -90,14 +90,17 @@ def test_sim_criterion_formulas():
     assert set(SEM_CRITERIA) == {"aic", "bic", "aicc"}
 
 
-@pytest.mark.parametrize("kw, match", [
-    ({"criterion": "hqc"}, "unknown criterion 'hqc'"),
-    ({"estimate": "els"}, "unknown estimate 'els'"),
-    ({"n_max": 0}, "n_max must be a positive integer"),
-    ({"prerank": 1.5}, "prerank must be a positive integer"),
-    ({"srr_tol": -1}, "srr_tol must be"),
-    ({"start": 1}, "smaller than the pool's largest lag"),
-])
+@pytest.mark.parametrize(
+    "kw, match",
+    [
+        ({"criterion": "hqc"}, "unknown criterion 'hqc'"),
+        ({"estimate": "els"}, "unknown estimate 'els'"),
+        ({"n_max": 0}, "n_max must be a positive integer"),
+        ({"prerank": 1.5}, "prerank must be a positive integer"),
+        ({"srr_tol": -1}, "srr_tol must be"),
+        ({"start": 1}, "smaller than the pool's largest lag"),
+    ],
+)
 def test_bad_options_raise(kw, match):
     with pytest.raises(ValueError, match=match):
         sem_select(POOL, _signals(0), "y", ["x1", "x2", "x3"], **kw)

@@ -1,4 +1,5 @@
 """Input signals: filtered noise, sines, loading-unloading, phi functions."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -104,7 +105,7 @@ def test_loading_unloading_monotone_up_then_down(shape: str) -> None:
     assert np.all(np.diff(x[: half + 1]) > 0)
     assert np.all(np.diff(x[half:]) < 0)
     v = loading_unloading_rate(t, period=period, amplitude=1.5, shape=shape)
-    inner = np.r_[1:half - 1, half + 2:2000]
+    inner = np.r_[1 : half - 1, half + 2 : 2000]
     np.testing.assert_allclose(np.gradient(x, t)[inner], v[inner], atol=1e-3 * np.abs(v).max())
     with pytest.raises(ValueError, match="period"):
         loading_unloading(t, period=0.0)

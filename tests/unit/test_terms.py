@@ -63,33 +63,39 @@ def test_lag_zero_term_parses_and_round_trips():
     assert str(Term.parse("x1(k-0)")) == "x1(k)"  # explicit k-0 is the same factor
 
 
-@pytest.mark.parametrize("xlag, expected", [
-    (3, {"u": [1, 2, 3], "w": [1, 2, 3]}),
-    (0, {"u": [], "w": []}),
-    ([0, 1, 2], {"u": [0, 1, 2], "w": [0, 1, 2]}),  # a flat list whose length is not the number of inputs
-    ([[0, 1], 2], {"u": [0, 1], "w": [1, 2]}),
-    ([[3], {"min": 0, "max": 1}], {"u": [3], "w": [0, 1]}),
-    ({"u": [0], "w": {"min": 2, "max": 4}}, {"u": [0], "w": [2, 3, 4]}),
-    ({"min": 0, "max": 2}, {"u": [0, 1, 2], "w": [0, 1, 2]}),
-    ({"max": 2}, {"u": [1, 2], "w": [1, 2]}),
-    ([np.int64(2), 1, 0], {"u": [0, 1, 2], "w": [0, 1, 2]}),
-])
+@pytest.mark.parametrize(
+    "xlag, expected",
+    [
+        (3, {"u": [1, 2, 3], "w": [1, 2, 3]}),
+        (0, {"u": [], "w": []}),
+        ([0, 1, 2], {"u": [0, 1, 2], "w": [0, 1, 2]}),  # a flat list whose length is not the number of inputs
+        ([[0, 1], 2], {"u": [0, 1], "w": [1, 2]}),
+        ([[3], {"min": 0, "max": 1}], {"u": [3], "w": [0, 1]}),
+        ({"u": [0], "w": {"min": 2, "max": 4}}, {"u": [0], "w": [2, 3, 4]}),
+        ({"min": 0, "max": 2}, {"u": [0, 1, 2], "w": [0, 1, 2]}),
+        ({"max": 2}, {"u": [1, 2], "w": [1, 2]}),
+        ([np.int64(2), 1, 0], {"u": [0, 1, 2], "w": [0, 1, 2]}),
+    ],
+)
 def test_documented_lag_syntax(xlag, expected):
     assert input_lags(["u", "w"], xlag) == expected
 
 
-@pytest.mark.parametrize("xlag, match", [
-    ([0, 1], r"ambiguous xlag=\[0, 1\] for 2 input"),
-    ("3", "string '3'"),
-    ({"u": 1}, r"missing \['w'\]"),
-    ({"u": 1, "w": 1, "v": 2}, r"unknown \['v'\]"),
-    ([[-1, 0], 1], r"xlag of 'u': lags must be >= 0"),
-    ([[1, 1], 1], "lags must be distinct"),
-    ({"min": 3, "max": 1}, r"'max' \(1\) is smaller than 'min' \(3\)"),
-    ({"min": 0}, "a lag range is"),
-    ([1.5, [1]], "a lag spec is an int"),
-    (True, r"got True \(bool\)"),
-])
+@pytest.mark.parametrize(
+    "xlag, match",
+    [
+        ([0, 1], r"ambiguous xlag=\[0, 1\] for 2 input"),
+        ("3", "string '3'"),
+        ({"u": 1}, r"missing \['w'\]"),
+        ({"u": 1, "w": 1, "v": 2}, r"unknown \['v'\]"),
+        ([[-1, 0], 1], r"xlag of 'u': lags must be >= 0"),
+        ([[1, 1], 1], "lags must be distinct"),
+        ({"min": 3, "max": 1}, r"'max' \(1\) is smaller than 'min' \(3\)"),
+        ({"min": 0}, "a lag range is"),
+        ([1.5, [1]], "a lag spec is an int"),
+        (True, r"got True \(bool\)"),
+    ],
+)
 def test_bad_or_ambiguous_xlag_is_a_clear_error(xlag, match):
     with pytest.raises(ValueError, match=match):
         input_lags(["u", "w"], xlag)
@@ -102,8 +108,15 @@ def test_one_input_flat_list_of_one_is_ambiguous():
     assert [str(t) for t in candidate_terms("y", ["u"], 1, [[0]], 1)] == ["1", "y(k-1)", "u(k)"]
 
 
-@pytest.mark.parametrize("ylag, match", [("3", "got '3' \\(str\\)"), ([0, 1], "output lags start at 1"),
-                                         ({"min": 0, "max": 2}, "output lags start at 1"), (-1, ">= 0")])
+@pytest.mark.parametrize(
+    "ylag, match",
+    [
+        ("3", "got '3' \\(str\\)"),
+        ([0, 1], "output lags start at 1"),
+        ({"min": 0, "max": 2}, "output lags start at 1"),
+        (-1, ">= 0"),
+    ],
+)
 def test_bad_ylag_is_a_clear_error(ylag, match):
     with pytest.raises(ValueError, match=match):
         candidate_terms("y", ["u"], ylag, 1, 1)
@@ -113,16 +126,16 @@ def test_lag_zero_in_regressors_one_step_and_simulation_match_a_hand_recursion()
     """y(k) = 0.6 y(k-1) - 0.1 y(k-1)^2 + 0.5 u(k) + 0.2 u(k)*u(k-2) - 0.3 y(k-1)*u(k) + 0.05."""
     terms = [str(t) for t in candidate_terms("y", ["u"], 1, [[0, 2]], 2)]
     assert {"u(k)", "u(k)*u(k-2)", "y(k-1)*u(k)", "u(k)^2"} <= set(terms)
-    model = PolynomialNARX("y", ["u"], ["y(k-1)", "y(k-1)^2", "u(k)", "u(k)*u(k-2)", "y(k-1)*u(k)", "1"],
-                           [0.6, -0.1, 0.5, 0.2, -0.3, 0.05])
+    model = PolynomialNARX(
+        "y", ["u"], ["y(k-1)", "y(k-1)^2", "u(k)", "u(k)*u(k-2)", "y(k-1)*u(k)", "1"], [0.6, -0.1, 0.5, 0.2, -0.3, 0.05]
+    )
     assert model.max_lag == 2
     rng = np.random.default_rng(4)
     u = rng.uniform(-1, 1, 300)
     y = np.zeros(300)
     y[:2] = [0.1, -0.2]
     for k in range(2, 300):
-        y[k] = (0.6 * y[k - 1] - 0.1 * y[k - 1] ** 2 + 0.5 * u[k] + 0.2 * u[k] * u[k - 2]
-                - 0.3 * y[k - 1] * u[k] + 0.05)
+        y[k] = 0.6 * y[k - 1] - 0.1 * y[k - 1] ** 2 + 0.5 * u[k] + 0.2 * u[k] * u[k - 2] - 0.3 * y[k - 1] * u[k] + 0.05
     sim = model.simulate(u, y[:2])
     assert not sim.diverged
     np.testing.assert_allclose(sim.y, y, rtol=1e-13, atol=1e-15)
@@ -133,8 +146,14 @@ def test_lag_zero_in_regressors_one_step_and_simulation_match_a_hand_recursion()
     noisy = y + 1e-3 * rng.standard_normal(300)
     one = model.predict_one_step(u, noisy)
     k = np.arange(2, 300)
-    ref = (0.6 * noisy[k - 1] - 0.1 * noisy[k - 1] ** 2 + 0.5 * u[k] + 0.2 * u[k] * u[k - 2]
-           - 0.3 * noisy[k - 1] * u[k] + 0.05)
+    ref = (
+        0.6 * noisy[k - 1]
+        - 0.1 * noisy[k - 1] ** 2
+        + 0.5 * u[k]
+        + 0.2 * u[k] * u[k - 2]
+        - 0.3 * noisy[k - 1] * u[k]
+        + 0.05
+    )
     np.testing.assert_allclose(one[2:], ref, rtol=1e-13, atol=1e-15)
     batch, div = model.simulate_batch(np.stack([u, -u])[:, :, None], np.array([y[:2], y[:2]]))
     np.testing.assert_allclose(batch[0], y, rtol=1e-13, atol=1e-15)

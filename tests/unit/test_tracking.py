@@ -1,4 +1,5 @@
 """rerun recordings: read back with RrdReader and the rerun CLI; content, not only that they are written."""
+
 from __future__ import annotations
 
 import json
@@ -188,9 +189,15 @@ def test_failed_pipeline_is_recorded(compose_cfg, tmp_path, monkeypatch):
 
 
 def test_blueprint_is_pure_and_has_a_tab_per_set():
-    layout = bp.RunLayout(pipelines=("classical", "rbf"), sets=("a", "b"),
-                          ok={"classical": ("a", "b"), "rbf": ("a",)}, loop_set="b",
-                          equilibria=("classical",), selection=("classical",), training=("rbf",))
+    layout = bp.RunLayout(
+        pipelines=("classical", "rbf"),
+        sets=("a", "b"),
+        ok={"classical": ("a", "b"), "rbf": ("a",)},
+        loop_set="b",
+        equilibria=("classical",),
+        selection=("classical",),
+        training=("rbf",),
+    )
     b1, b2 = bp.run_blueprint(layout), bp.run_blueprint(layout)
     root1, root2 = b1.root_container, b2.root_container
     assert root1.id == root2.id
@@ -236,17 +243,20 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
             for set_name, sr in run.sets.items():
                 assert rows[P.run_error(rep.run_id, set_name, pipe)]["temporal"] == len(sr.simulation.y)
                 assert "LineStrips2D:strips" in rows[P.run_loop(rep.run_id, set_name, "F-x", pipe)]
-        names = [ch.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
-                 for ch in reader.stream().filter(content=P.run_error(rep.run_id, "sine_1hz", "cluster"),
-                                                  is_static=True)]
+        names = [
+            ch.to_record_batch().column("SeriesLines:names").to_pylist()[0][0]
+            for ch in reader.stream().filter(content=P.run_error(rep.run_id, "sine_1hz", "cluster"), is_static=True)
+        ]
         # labels lead with the swept values, then the pipeline; the run id is in the entity path only
         assert names and names[0].startswith(f"seed={rep.config['seed']} · cluster") and rep.run_id not in names[0]
     for pipe in a.runs:
         assert rows[P.metric("rrse", "sine_1hz", pipe, "runs")]["temporal"] == 2
     # metric values are the jobs' summary values
     vals = _scalars(path, P.metric("rrse", "sine_1hz", "cluster", "runs"))
-    expect = sorted(json.loads((multi / j / "summary.json").read_text())["pipelines"]["cluster"]["validation"]
-                    ["sine_1hz"]["rrse"] for j in ("0", "1"))
+    expect = sorted(
+        json.loads((multi / j / "summary.json").read_text())["pipelines"]["cluster"]["validation"]["sine_1hz"]["rrse"]
+        for j in ("0", "1")
+    )
     np.testing.assert_allclose(sorted(vals), expect)
     (doc,) = list(reader.stream().filter(content=P.SUMMARY))
     text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
@@ -271,9 +281,13 @@ def test_refined_model_overlays_its_free_run_before_refinement(runs):
         np.testing.assert_array_equal(sr.unrefined.y, expect)
         n = sr.unrefined.diverged_at if sr.unrefined.diverged else len(ds)
         k = a.data.scaling.scale(ds.output_name)
-        np.testing.assert_allclose(_scalars(Path(a.files["recording"]), P.unrefined("cluster", set_name)),
-                                   expect[:n] * k, rtol=1e-12)
-        assert a.summary["pipelines"]["cluster"]["validation"][set_name]["rrse_unrefined"] is not None or sr.unrefined.diverged
+        np.testing.assert_allclose(
+            _scalars(Path(a.files["recording"]), P.unrefined("cluster", set_name)), expect[:n] * k, rtol=1e-12
+        )
+        assert (
+            a.summary["pipelines"]["cluster"]["validation"][set_name]["rrse_unrefined"] is not None
+            or sr.unrefined.diverged
+        )
     assert all(sr.unrefined is None for sr in a.runs["classical"].sets.values())  # classical does not refine
 
 

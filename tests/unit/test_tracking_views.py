@@ -1,6 +1,7 @@
 """Readable recordings (issue 17): diverged runs stop at their divergence sample and are marked there,
 fixed y ranges come from the bounded runs, legends sit outside the data, labels lead with the swept
 values, layouts come from the data's channels, physical-unit errors beside RRSE."""
+
 from __future__ import annotations
 
 import copy
@@ -34,6 +35,7 @@ SET, PIPE, K = "sine_1hz", "classical", 300
 
 
 # -- pure pieces -----------------------------------------------------------------------
+
 
 def test_until_divergence_and_marker():
     v = np.arange(10.0)
@@ -88,10 +90,18 @@ def test_frame_keeps_labels_and_legend_off_the_data():
 
 # -- channels from the data ---------------------------------------------------------------
 
+
 def _ds(inputs, output="y", aux=None, units=None, n=50):
     t = np.arange(n) * 0.01
-    return Dataset("d", t, {k: np.sin(t * (i + 1)) for i, k in enumerate(inputs)}, np.cos(t), output,
-                   aux={k: np.sin(2 * t) for k in (aux or ())}, units=units or {})
+    return Dataset(
+        "d",
+        t,
+        {k: np.sin(t * (i + 1)) for i, k in enumerate(inputs)},
+        np.cos(t),
+        output,
+        aux={k: np.sin(2 * t) for k in (aux or ())},
+        units=units or {},
+    )
 
 
 def test_loop_pairs_from_the_bundle_and_for_undeclared_data():
@@ -114,6 +124,7 @@ def test_loop_pairs_from_the_bundle_and_for_undeclared_data():
 
 # -- a run with a diverged free run ---------------------------------------------------------
 
+
 def _rows(path: Path) -> dict[str, dict[str, int]]:
     out: dict[str, dict[str, int]] = {}
     for ch in RrdReader(path).stream():
@@ -133,9 +144,12 @@ def _samples(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _static_names(path: Path, entity: str, column: str) -> list[str]:
-    return [n for ch in RrdReader(path).stream().filter(content=entity, is_static=True)
-            if column in ch.to_record_batch().schema.names
-            for n in ch.to_record_batch().column(column).to_pylist()[0]]
+    return [
+        n
+        for ch in RrdReader(path).stream().filter(content=entity, is_static=True)
+        if column in ch.to_record_batch().schema.names
+        for n in ch.to_record_batch().column(column).to_pylist()[0]
+    ]
 
 
 def _diverge(report, pipe=PIPE, set_name=SET, k=K):
@@ -147,10 +161,13 @@ def _diverge(report, pipe=PIPE, set_name=SET, k=K):
     run = dataclasses.replace(report.runs[pipe], sets=dict(report.runs[pipe].sets))
     sr = run.sets[set_name]
     y = np.array(sr.simulation.y, dtype=float)
-    y[k - 20:k] = np.geomspace(10.0, 1e6, 20)
+    y[k - 20 : k] = np.geomspace(10.0, 1e6, 20)
     y[k:] = np.nan
-    run.sets[set_name] = dataclasses.replace(sr, simulation=SimulationResult(y, True, k, 1e6, "diverged"),
-                                             metrics={**sr.metrics, "rrse": math.inf, "rmse": math.inf})
+    run.sets[set_name] = dataclasses.replace(
+        sr,
+        simulation=SimulationResult(y, True, k, 1e6, "diverged"),
+        metrics={**sr.metrics, "rrse": math.inf, "rmse": math.inf},
+    )
     rep.runs[pipe] = run
     rep.summary = copy.deepcopy(report.summary)
     rep.summary["run_id"] = rep.run_id
@@ -194,7 +211,9 @@ def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_
     out_view, err_view = tab.contents[1].contents[:2]
     y = out_view.properties["ScalarAxis"].range.as_arrow_array().to_pylist()[0]
     assert y[0] == pytest.approx(lay.ranges[f"{SET}/output"][0]) and lay.ranges[f"{SET}/output"][1] < y[1] < 1e4 * s
-    assert P.diverged(P.simulated(PIPE, SET)) in out_view.contents and P.diverged(P.error(PIPE, SET)) in err_view.contents
+    assert (
+        P.diverged(P.simulated(PIPE, SET)) in out_view.contents and P.diverged(P.error(PIPE, SET)) in err_view.contents
+    )
     # the loop views show no curve of the diverged pipeline; their legends say why
     loops = tab.contents[0].contents[0]
     assert P.loop(SET, "F-x", PIPE) not in loops.contents and P.loop(SET, "F-x", "cluster") in loops.contents
@@ -226,13 +245,14 @@ def test_every_input_and_recorded_channel_has_a_view_with_its_unit(bounded):
     lay = _layout(bounded, TrackingOptions())
     ds = bounded.data.validation[SET]
     titles = [t for _, t in lay.channels[SET]]
-    assert titles[:len(ds.inputs)] == [C.with_unit(ds, k) for k in ds.inputs]
+    assert titles[: len(ds.inputs)] == [C.with_unit(ds, k) for k in ds.inputs]
     assert any(t.startswith("x [cm]") for t in titles)  # the damper's displacement (aux)
     assert [v.plane for v in lay.planes[SET]] == ["F-x", "F-v"]
     assert lay.output_label[SET] == "F [N]"
 
 
 # -- a sweep with a diverged run --------------------------------------------------------------
+
 
 def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_path):
     from workbench.experiment.sweep import collect
@@ -253,8 +273,13 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
     again = write_sweep_recording(collect(multi), tmp_path / "again.rrd")
     exe = Path(sys.executable).with_name("rerun")
     if exe.exists():  # the same jobs give the same sweep recording
-        c = subprocess.run([str(exe), "rrd", "compare", "--unordered", str(path), str(again)], capture_output=True,
-                           text=True, env={**os.environ, "RERUN_ANALYTICS": "0"}, timeout=120)
+        c = subprocess.run(
+            [str(exe), "rrd", "compare", "--unordered", str(path), str(again)],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "RERUN_ANALYTICS": "0"},
+            timeout=120,
+        )
         assert c.returncode == 0, (c.stdout + c.stderr)[-2000:]
     rid = bounded.run_id
     jobs = {r.job: JobRecording(Path(r.path) / "recording.rrd") for r in table.rows}
@@ -262,8 +287,9 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
     assert all(j.unit(SET) == " [N]" for j in jobs.values())
     ranges = error_ranges(table, jobs)
     lo, hi = ranges[f"error/{SET}/{PIPE}"]
-    bounded_err = (bounded.data.validation[SET].output - bounded.runs[PIPE].sets[SET].simulation.y) * \
-        bounded.data.scaling.scale("F")
+    bounded_err = (
+        bounded.data.validation[SET].output - bounded.runs[PIPE].sets[SET].simulation.y
+    ) * bounded.data.scaling.scale("F")
     assert lo <= bounded_err.min() and hi >= bounded_err.max() and hi < 10 * np.abs(bounded_err).max()
     for row in table.rows:
         ks, vals = _samples(path, P.run_error(row.run_id, SET, PIPE))
@@ -283,8 +309,10 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
     # each pipeline's loop view has its own key: the diverged run says it has no loop
     key = _static_names(path, P.loop_legend(SET, "F-x", PIPE), "Points2D:labels")
     assert key == ["measured (first run)", "output_noise=0.05", "output_noise=0 (diverged: no loop)"]
-    assert _static_names(path, P.loop_legend(SET, "F-x", "cluster"), "Points2D:labels")[1:] == \
-        ["output_noise=0.05", "output_noise=0"]
+    assert _static_names(path, P.loop_legend(SET, "F-x", "cluster"), "Points2D:labels")[1:] == [
+        "output_noise=0.05",
+        "output_noise=0",
+    ]
     # the metric views: the diverged run is a cross at the top of the axis, not a point
     rows = _rows(path)
     assert rows[P.metric("rrse", SET, PIPE, "runs")]["temporal"] == 1
@@ -319,16 +347,38 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
 
     n = 400
     t = np.arange(n) * 0.01
-    ds = Dataset("test_1", t, {"u": np.sin(2 * np.pi * t)}, 0.5 * np.sin(2 * np.pi * t - 0.4), "y",
-                 aux={"z": np.cos(2 * np.pi * t)}, units={"u": "N", "y": "m", "z": "1"})
-    bundle = SimpleNamespace(identification=ds, validation={"test_1": ds}, scaling=Scaling("none", {}),
-                             loops=(("u", "y"), ("y", "z")), multi_valued=None, fingerprint="0" * 64)
-    rep = Report(config={}, data=bundle, runs={}, summary={"run_id": "osc", "pipelines": {}, "data": None},
-                 summary_markdown="", run_id="osc", failed=False)
+    ds = Dataset(
+        "test_1",
+        t,
+        {"u": np.sin(2 * np.pi * t)},
+        0.5 * np.sin(2 * np.pi * t - 0.4),
+        "y",
+        aux={"z": np.cos(2 * np.pi * t)},
+        units={"u": "N", "y": "m", "z": "1"},
+    )
+    bundle = SimpleNamespace(
+        identification=ds,
+        validation={"test_1": ds},
+        scaling=Scaling("none", {}),
+        loops=(("u", "y"), ("y", "z")),
+        multi_valued=None,
+        fingerprint="0" * 64,
+    )
+    rep = Report(
+        config={},
+        data=bundle,
+        runs={},
+        summary={"run_id": "osc", "pipelines": {}, "data": None},
+        summary_markdown="",
+        run_id="osc",
+        failed=False,
+    )
     lay = _layout(rep, TrackingOptions())
     views = lay.planes["test_1"]
-    assert [v.plane for v in views] == ["y-u", "z-y"] and [v.title for v in views] == \
-        ["test_1: y–u loop (last cycle)", "test_1: z–y loop (last cycle)"]
+    assert [v.plane for v in views] == ["y-u", "z-y"] and [v.title for v in views] == [
+        "test_1: y–u loop (last cycle)",
+        "test_1: z–y loop (last cycle)",
+    ]
     assert lay.output_label["test_1"] == "y [m]"
     assert [t for _, t in lay.channels["test_1"]] == ["u [N]", "z (recorded)"]
     path = write_recording(rep, tmp_path / "osc.rrd")
@@ -337,4 +387,4 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
     assert rows[P.data_aux("test_1", "z")]["temporal"] == n
     labels = _static_names(path, f"{P.loop_plane('test_1', 'y-u')}/{P.AXES}/labels", "Points2D:labels")
     cyc = slice(*[int(i) for i in np.flatnonzero(np.isclose(ds.inputs["u"], 1.0))[-2:]])  # the last cycle of u
-    assert labels == ["u (1 = 1 N)", f"y (1 = {np.max(np.abs(ds.output[cyc.start:cyc.stop + 1])):.4g} m)"]
+    assert labels == ["u (1 = 1 N)", f"y (1 = {np.max(np.abs(ds.output[cyc.start : cyc.stop + 1])):.4g} m)"]

@@ -8,11 +8,13 @@ unloading φ = -1); as the input frequency ω -> 0 the loop converges to H
 Works with anything exposing ``equilibria(u_bar)`` and ``input_names`` (or
 ``inputs``): polynomial models, fitted pipelines, the RBF baseline.
 """
+
 from __future__ import annotations
 
 import warnings
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -79,8 +81,9 @@ class BoundingStructure:
             return np.nanmin(lows, axis=0), np.nanmax(highs, axis=0)
 
 
-def bounding_structure(model: Any, path: Mapping[str, Sequence[float]] | np.ndarray, phi: str,
-                       phi_values: Mapping[str, float] = PHI_VALUES) -> BoundingStructure:
+def bounding_structure(
+    model: Any, path: Mapping[str, Sequence[float]] | np.ndarray, phi: str, phi_values: Mapping[str, float] = PHI_VALUES
+) -> BoundingStructure:
     """Equilibria of ``model`` along a path of constant inputs, per value of φ.
 
     ``path``: a mapping input name -> (G,) values for every input except
@@ -89,8 +92,9 @@ def bounding_structure(model: Any, path: Mapping[str, Sequence[float]] | np.ndar
     """
     names = _input_names(model)
     if phi not in names:
-        raise ValueError(f"model has no multi-valued input {phi!r} (inputs: {list(names)}): "
-                         f"a bounding structure needs one")
+        raise ValueError(
+            f"model has no multi-valued input {phi!r} (inputs: {list(names)}): a bounding structure needs one"
+        )
     if isinstance(path, Mapping):
         unknown = [k for k in path if k not in names]
         if unknown:
@@ -126,6 +130,7 @@ def bounding_structure(model: Any, path: Mapping[str, Sequence[float]] | np.ndar
 
 
 # -- loops -------------------------------------------------------------------
+
 
 def reversal_points(x: np.ndarray) -> np.ndarray:
     """Indices where the direction of x changes (sign of Δx flips), ignoring flat steps."""
@@ -211,8 +216,16 @@ class RIHResult:
     area_persists: bool
 
 
-def rih_check(model: PolynomialNARX, omegas: Sequence[float], drive: Callable[[float], np.ndarray],
-              *, phi: str, x: str, y0: Sequence[float] | None = None, area_floor: float = 1e-6) -> RIHResult:
+def rih_check(
+    model: PolynomialNARX,
+    omegas: Sequence[float],
+    drive: Callable[[float], np.ndarray],
+    *,
+    phi: str,
+    x: str,
+    y0: Sequence[float] | None = None,
+    area_floor: float = 1e-6,
+) -> RIHResult:
     """Run ``model`` on ``drive(ω)`` (N, n_inputs) for decreasing ω and compare with H.
 
     Distance: mean |y(k) - ȳ_φ(k)(ū(k))| over the last cycle, with ȳ the
@@ -241,6 +254,7 @@ def rih_check(model: PolynomialNARX, omegas: Sequence[float], drive: Callable[[f
 
 
 # -- the paper's analysis of its identified model ----------------------------
+
 
 def stability_interval(model: PolynomialNARX, monomial: Sequence[str]) -> tuple[float, float]:
     """Interval of m = Π_{s∈monomial} x̄_s where the equilibria are stable.
@@ -315,7 +329,7 @@ def local_memory(y: np.ndarray, yhat: np.ndarray, x: np.ndarray, window: int = 2
         raise ValueError(f"window must be >= 1, got {window}")
     near = np.zeros(y.shape[0], dtype=bool)
     for r in reversal_points(x):
-        near[r: r + window] = True
+        near[r : r + window] = True
     valid = np.zeros_like(near)
     valid[skip:] = True
     valid &= np.isfinite(yhat)
@@ -326,8 +340,9 @@ def local_memory(y: np.ndarray, yhat: np.ndarray, x: np.ndarray, window: int = 2
     return LocalMemory(r1, r2, n1, n2)
 
 
-def parameter_family(model: PolynomialNARX, term: str, values: Sequence[float], U: np.ndarray,
-                     y0: Sequence[float]) -> np.ndarray:
+def parameter_family(
+    model: PolynomialNARX, term: str, values: Sequence[float], U: np.ndarray, y0: Sequence[float]
+) -> np.ndarray:
     """Free runs (len(values), N) with one parameter replaced by each value (the paper's Fig. 9(b))."""
     from workbench.narx.terms import Term
 

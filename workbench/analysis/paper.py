@@ -7,17 +7,29 @@
   range on data records, local-memory signature and the loop family obtained
   by varying one parameter (Fig. 9(b)).
 """
+
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Mapping, Sequence
 
 import numpy as np
 
-from workbench.data import Dataset
-from workbench.analysis.hysteresis import (BoundingStructure, RIHResult, bounding_structure, containment, last_cycle, local_memory,
-                                  loop_area, operating_range, parameter_family, rih_check, stability_interval)
+from workbench.analysis.hysteresis import (
+    BoundingStructure,
+    RIHResult,
+    bounding_structure,
+    containment,
+    last_cycle,
+    local_memory,
+    loop_area,
+    operating_range,
+    parameter_family,
+    rih_check,
+    stability_interval,
+)
 from workbench.core.metrics import rrse
+from workbench.data import Dataset
 from workbench.narx.model import PolynomialNARX
 from workbench.systems.examples import example_3_1, example_3_2, sine_drive
 
@@ -80,8 +92,15 @@ class Model19Result:
     family_areas: tuple[float, ...] = ()
 
 
-def _example(name: str, model: PolynomialNARX, closed: Mapping[str, callable], omegas: Sequence[float],
-             rih_omegas: Sequence[float], periods: float, y0: float) -> ExampleResult:
+def _example(
+    name: str,
+    model: PolynomialNARX,
+    closed: Mapping[str, callable],
+    omegas: Sequence[float],
+    rih_omegas: Sequence[float],
+    periods: float,
+    y0: float,
+) -> ExampleResult:
     xs = np.linspace(-1.0, 1.0, 81)
     H = bounding_structure(model, {"x": xs}, phi="phi")
     expected = {b: np.asarray(f(xs), dtype=float) for b, f in closed.items()}
@@ -99,15 +118,34 @@ def _example(name: str, model: PolynomialNARX, closed: Mapping[str, callable], o
     return ExampleResult(name, model, H, xs, expected, err, tuple(loops), rih)
 
 
-def example_results(omegas: Sequence[float] = (1.0, 0.1), rih_omegas: Sequence[float] = (0.5, 0.1, 0.02, 0.004),
-                    periods: float = 4.0) -> tuple[ExampleResult, ExampleResult]:
+def example_results(
+    omegas: Sequence[float] = (1.0, 0.1), rih_omegas: Sequence[float] = (0.5, 0.1, 0.02, 0.004), periods: float = 4.0
+) -> tuple[ExampleResult, ExampleResult]:
     """Examples 3.1 (ȳ = ±5) and 3.2 (ȳ = 12.5 + 2.5x̄³ / 2.5 + 2.5x̄³)."""
-    e31 = _example("example_3_1", example_3_1(),
-                   {"loading": lambda x: np.full_like(np.asarray(x, float), 5.0),
-                    "unloading": lambda x: np.full_like(np.asarray(x, float), -5.0)}, omegas, rih_omegas, periods, 0.0)
-    e32 = _example("example_3_2", example_3_2(),
-                   {"loading": lambda x: 12.5 + 2.5 * np.asarray(x, float) ** 3,
-                    "unloading": lambda x: 2.5 + 2.5 * np.asarray(x, float) ** 3}, omegas, rih_omegas, periods, 7.5)
+    e31 = _example(
+        "example_3_1",
+        example_3_1(),
+        {
+            "loading": lambda x: np.full_like(np.asarray(x, float), 5.0),
+            "unloading": lambda x: np.full_like(np.asarray(x, float), -5.0),
+        },
+        omegas,
+        rih_omegas,
+        periods,
+        0.0,
+    )
+    e32 = _example(
+        "example_3_2",
+        example_3_2(),
+        {
+            "loading": lambda x: 12.5 + 2.5 * np.asarray(x, float) ** 3,
+            "unloading": lambda x: 2.5 + 2.5 * np.asarray(x, float) ** 3,
+        },
+        omegas,
+        rih_omegas,
+        periods,
+        7.5,
+    )
     return e31, e32
 
 
@@ -136,11 +174,17 @@ def check_propositions(n_models: int = 50, seed: int | np.random.Generator = 0) 
     return PropositionCheck(n_models, e31, e32, bool(agree))
 
 
-def analyse_model_19(records: Mapping[str, Dataset], model: PolynomialNARX | None = None, *,
-                     e_fixed: float | None = None, grid_points: int = 61, window: int = 25,
-                     family_term: str = "y(k-1)*x2(k-1)*x3(k-1)",
-                     family_values: Sequence[float] = (-0.6, -0.4407, -0.3, -0.15),
-                     family_set: str = "sine_1hz") -> Model19Result:
+def analyse_model_19(
+    records: Mapping[str, Dataset],
+    model: PolynomialNARX | None = None,
+    *,
+    e_fixed: float | None = None,
+    grid_points: int = 61,
+    window: int = 25,
+    family_term: str = "y(k-1)*x2(k-1)*x3(k-1)",
+    family_values: Sequence[float] = (-0.6, -0.4407, -0.3, -0.15),
+    family_set: str = "sine_1hz",
+) -> Model19Result:
     """Model (19)'s bounding structure, stability domain and behaviour on data ``records``.
 
     ``records``: normalised datasets with inputs (E, v, sign(v)) and aux ``x``.
@@ -151,8 +195,9 @@ def analyse_model_19(records: Mapping[str, Dataset], model: PolynomialNARX | Non
     e = float(np.mean(any_ds.input_matrix[:, 0])) if e_fixed is None else float(e_fixed)
     v = np.linspace(-1.0, 1.0, grid_points)
     H = bounding_structure(m, {"x1": e, "x2": v}, phi="x3")
-    out = Model19Result(m, (lo, hi), H, v, e, family_term=family_term, family_values=tuple(family_values),
-                        family_set=family_set)
+    out = Model19Result(
+        m, (lo, hi), H, v, e, family_term=family_term, family_values=tuple(family_values), family_set=family_set
+    )
     for name, ds in records.items():
         U = ds.input_matrix
         out.operating_range[name] = float(np.mean(operating_range(m, U)))
@@ -160,8 +205,11 @@ def analyse_model_19(records: Mapping[str, Dataset], model: PolynomialNARX | Non
         out.rrse[name] = rrse(ds.output, sim.y, 1)
         if "x" in ds.aux and not sim.diverged:
             lm = local_memory(ds.output, sim.y, ds.aux["x"], window, 1)
-            out.local_memory[name] = {"rmse_near_reversal": lm.rmse_near, "rmse_elsewhere": lm.rmse_far,
-                                      "ratio": lm.ratio}
+            out.local_memory[name] = {
+                "rmse_near_reversal": lm.rmse_near,
+                "rmse_elsewhere": lm.rmse_far,
+                "ratio": lm.ratio,
+            }
     if family_set in records:
         ds = records[family_set]
         fam = parameter_family(m, family_term, family_values, ds.input_matrix, ds.output[:1])

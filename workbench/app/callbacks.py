@@ -10,6 +10,7 @@ error, a launcher error, a joblib worker killed, Ctrl-C): the sweep started is
 remembered in this process, and :func:`finish_unfinished_sweep` (called by
 ``workbench.app.main`` on its way out, whatever happened) aggregates it then.
 """
+
 from __future__ import annotations
 
 import logging
@@ -52,7 +53,7 @@ def _aggregate(root: str, recording: bool) -> None:
     try:
         files = write_sweep_outputs(root, recording=recording)
         log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
-    except Exception as exc:  # noqa: BLE001 - aggregation can be re-run with experiments/aggregate.py
+    except Exception as exc:
         log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)
 
 

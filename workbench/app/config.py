@@ -4,11 +4,13 @@
 ``catalog`` entry, and converts ``analysis``/``tracking`` to their dataclasses with ``OmegaConf.to_object``;
 the constructors own every default, nothing is restated here.
 """
+
 from __future__ import annotations
 
 import dataclasses
 import inspect
-from typing import Any, Mapping
+from collections.abc import Mapping
+from typing import Any
 
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
@@ -17,11 +19,12 @@ from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
 from workbench.tracking import TrackingOptions
 
-
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
 TOP_LEVEL_KEYS = tuple(f.name for f in dataclasses.fields(CompareConf))
 #: the schema's defaults of the top-level scalars (the one place they are defined is ``CompareConf``)
-TOP_LEVEL_DEFAULTS = {f.name: f.default for f in dataclasses.fields(CompareConf) if f.default is not dataclasses.MISSING}
+TOP_LEVEL_DEFAULTS = {
+    f.name: f.default for f in dataclasses.fields(CompareConf) if f.default is not dataclasses.MISSING
+}
 
 
 def plain(cfg: Any) -> dict[str, Any]:
@@ -40,8 +43,9 @@ def check_fields(node: Any, cls: type, where: str) -> None:
     allowed = [f.name for f in dataclasses.fields(cls)]
     unknown = [str(k) for k in (node or {}) if k not in allowed]
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; "
-                          f"allowed: {', '.join(allowed)}")
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; allowed: {', '.join(allowed)}"
+        )
 
 
 def _typed(node: Any, cls: type, where: str | None = None) -> Any:
@@ -62,15 +66,16 @@ def check_keys(node: Any, where: str) -> None:
     try:
         cls = get_class(str(node["_target_"]))
         params = inspect.signature(cls.__init__).parameters
-    except Exception:  # noqa: BLE001 - an unimportable target is reported by instantiate itself
+    except Exception:
         return
     if any(p.kind is p.VAR_KEYWORD for p in params.values()):
         return
     allowed = [k for k in params if k != "self"]
     unknown = [str(k) for k in node if not str(k).startswith("_") and k not in allowed]
     if unknown:
-        raise ConfigError(f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; "
-                          f"allowed: {', '.join(allowed)}")
+        raise ConfigError(
+            f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; allowed: {', '.join(allowed)}"
+        )
 
 
 def analysis_settings(cfg: Any) -> AnalysisSettings:
@@ -84,7 +89,7 @@ def analysis_settings(cfg: Any) -> AnalysisSettings:
         raise ConfigError(f"analysis: {exc}; allowed keys: {allowed}") from None
     except ValueError as exc:
         raise ConfigError(str(exc)) from None
-    except Exception as exc:  # noqa: BLE001 - OmegaConf wraps the dataclass's ValueError in its own types
+    except Exception as exc:
         cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
         msg = str(cause).split("\n")[0]
         raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
@@ -98,7 +103,7 @@ def build_data(cfg: Any) -> Any:
     check_keys(data_cfg, "data")
     try:
         return instantiate(data_cfg, _convert_="all")
-    except Exception as exc:  # noqa: BLE001 - Hydra wraps constructor errors in its own types
+    except Exception as exc:
         raise ConfigError(f"data: {exc}") from exc
 
 
@@ -121,7 +126,7 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
         check_keys(node, f"catalog.{n}")
         try:
             out.append(PipelineSpec(n, target, instantiate(node, _convert_="all")))
-        except Exception as exc:  # noqa: BLE001 - a bad constructor argument fails this pipeline only
+        except Exception as exc:
             out.append(PipelineSpec(n, target, exc))
     return out
 
@@ -134,9 +139,16 @@ def to_run_spec(cfg: Any) -> RunSpec:
     except ConfigError as exc:
         analysis, error = AnalysisSettings(), str(exc)
     top = {**TOP_LEVEL_DEFAULTS, **{k: v for k, v in record.items() if v is not None}}
-    spec = RunSpec(data=None, pipelines=[], seed=int(top["seed"]), analysis=analysis,
-                   blas_threads=int(top["blas_threads"]), pipeline_timeout_s=float(top["pipeline_timeout_s"]),
-                   config=record, error=error)
+    spec = RunSpec(
+        data=None,
+        pipelines=[],
+        seed=int(top["seed"]),
+        analysis=analysis,
+        blas_threads=int(top["blas_threads"]),
+        pipeline_timeout_s=float(top["pipeline_timeout_s"]),
+        config=record,
+        error=error,
+    )
     if error is not None:
         return spec
     try:

@@ -4,6 +4,7 @@
   -> ``summary.json``, ``summary.md``, ``models/``, ``recording.rrd`` in the run's output directory;
 - :func:`compare_main`, :func:`bounding_structure_main`, :func:`aggregate_main`: the command lines.
 """
+
 from __future__ import annotations
 
 import argparse
@@ -14,8 +15,9 @@ import secrets
 import sys
 import time
 import traceback
+from collections.abc import Mapping
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -28,8 +30,8 @@ from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError, Report, config_hash
-from workbench.experiment.environment import environment
 from workbench.experiment import run as run_experiment
+from workbench.experiment.environment import environment
 from workbench.experiment.summary import make_summary
 from workbench.experiment.sweep import collect
 from workbench.tracking import TrackingOptions
@@ -80,8 +82,14 @@ _exit = {"code": 0}  # hydra.main discards the task's return value: keep the wor
 def failure_summary(cfg: Any, exc: BaseException) -> dict[str, Any]:
     """A ``summary.json`` for a job that raised before producing a report (a sweep's failure row)."""
     config = plain(cfg) if cfg is not None else {}
-    summary = make_summary(config, None, {}, f"{config_hash(config)}-s{config.get('seed', 0)}", environment(),
-                           f"{type(exc).__name__}: {exc}")
+    summary = make_summary(
+        config,
+        None,
+        {},
+        f"{config_hash(config)}-s{config.get('seed', 0)}",
+        environment(),
+        f"{type(exc).__name__}: {exc}",
+    )
     summary["exception"] = type(exc).__name__  # an error of the code or the system, not of the configuration
     summary["traceback"] = "".join(traceback.format_exception(exc))  # for the developer; not printed
     return summary
@@ -122,7 +130,7 @@ def _compare(cfg: DictConfig) -> None:
         _error(str(exc))
         _exit["code"] = max(_exit["code"], 2)
         return
-    except Exception as exc:  # noqa: BLE001 - recorded as this job's failure; the sweep goes on
+    except Exception as exc:
         out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
         log.error("run failed: %s: %s", type(exc).__name__, exc)
         try:
@@ -172,7 +180,7 @@ def _hydra_main(config_name: str, task: Any) -> None:
     except KeyboardInterrupt as exc:
         print(f"interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         _exit["code"] = 130
-    except Exception as exc:  # noqa: BLE001 - decided below
+    except Exception as exc:
         message = None if full else _user_error(exc)
         if message is None:
             raise

@@ -18,6 +18,7 @@ The life of an output directory (docs/design.md, "Outputs"):
 3. :func:`load_run` reads a run's outputs back as a set and checks that every model file belongs to the
    summary (run id, data fingerprint, pipeline) and that no model is missing or stale.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -29,9 +30,10 @@ import secrets
 import shutil
 import tempfile
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping
+from typing import Any
 
 from workbench.core.io import atomic_write, json_safe, probe_directory, read_json
 from workbench.experiment import ConfigError, PipelineRun, Report
@@ -123,9 +125,11 @@ def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = F
     clean_leftovers(out, tracking)
     used = existing_outputs(out)
     if used and not overwrite:
-        raise OutputExistsError(f"output directory {out} is not empty (holds {', '.join(used[:6])}"
-                                f"{', ...' if len(used) > 6 else ''}); choose another one or set overwrite=true "
-                                "to replace its run outputs")
+        raise OutputExistsError(
+            f"output directory {out} is not empty (holds {', '.join(used[:6])}"
+            f"{', ...' if len(used) > 6 else ''}); choose another one or set overwrite=true "
+            "to replace its run outputs"
+        )
     models = out / MODELS
     if models.exists() and not models.is_dir():
         raise OutputLocationError(f"{models} is a file; the models are written into a directory of that name")
@@ -147,10 +151,14 @@ def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = F
 
 # -- writing -------------------------------------------------------------------------------
 
+
 def model_metadata(report: Report, name: str) -> dict[str, Any]:
     """What every model file records to be read back as part of its run's set."""
-    return {"run_id": report.run_id, "pipeline": name,
-            "data_fingerprint": report.data.fingerprint if report.data is not None else None}
+    return {
+        "run_id": report.run_id,
+        "pipeline": name,
+        "data_fingerprint": report.data.fingerprint if report.data is not None else None,
+    }
 
 
 def write_models(runs: Mapping[str, PipelineRun], models: Path, report: Report) -> dict[str, Path]:
@@ -224,8 +232,9 @@ def _record_files(report: Report, where: Path, models: Mapping[str, Path]) -> No
 
 def _rescue(report: Report, summary: dict[str, Any], out: Path, exc: BaseException) -> Path:
     rescue = Path(tempfile.mkdtemp(prefix="workbench-rescue-"))
-    summary["output_error"] = (f"could not write the outputs to {out} ({type(exc).__name__}: {exc}); "
-                               f"they were written to {rescue}")
+    summary["output_error"] = (
+        f"could not write the outputs to {out} ({type(exc).__name__}: {exc}); they were written to {rescue}"
+    )
     models = _write_set(report, summary, rescue)
     _record_files(report, rescue, models)
     log.error("%s", summary["output_error"])
@@ -250,8 +259,10 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
         if summary.get("status") != "ok" and _status_of(out / SUMMARY) == "ok":
             target = out / "failed" / f"{report.run_id}-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
             target.mkdir(parents=True)
-            summary["written_to_failed"] = (f"this run failed and {out} holds a good run's outputs: they were "
-                                            f"kept, this run's outputs are in {target}")
+            summary["written_to_failed"] = (
+                f"this run failed and {out} holds a good run's outputs: they were "
+                f"kept, this run's outputs are in {target}"
+            )
             log.warning("%s", summary["written_to_failed"])
         stage = Path(tempfile.mkdtemp(prefix=_STAGING, dir=target))
         try:
@@ -276,7 +287,7 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
         summary["status"] = "interrupted"
         atomic_write(target / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
         raise
-    except Exception as exc:  # noqa: BLE001 - a logging failure must not lose the results
+    except Exception as exc:
         summary["recording_error"] = f"{type(exc).__name__}: {exc}"
         log.error("recording failed: %s", summary["recording_error"])
     summary["recording_seconds"] = time.perf_counter() - t0
@@ -286,6 +297,7 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
 
 
 # -- reading a run back ------------------------------------------------------------------------
+
 
 @dataclass
 class RunOutputs:
@@ -339,8 +351,9 @@ def load_run(directory: str | os.PathLike[str]) -> RunOutputs:
             raise ValueError(f"{f}: stale model: pipeline {f.stem!r} is not in {spath} ({sorted(pipelines)})")
         for key, want in (("run_id", run_id), ("data_fingerprint", fingerprint), ("pipeline", f.stem)):
             if meta.get(key) != want:
-                raise ValueError(f"{f}: {key} {meta.get(key)!r} does not match {spath} ({want!r}): "
-                                 "the model belongs to another run")
+                raise ValueError(
+                    f"{f}: {key} {meta.get(key)!r} does not match {spath} ({want!r}): the model belongs to another run"
+                )
         model = load_model(f)
         if inputs is not None and list(model.input_names) != list(inputs):
             raise ValueError(f"{f}: model inputs {list(model.input_names)} differ from the run's data inputs {inputs}")

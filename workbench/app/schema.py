@@ -6,6 +6,7 @@ ConfigStore so that a YAML config extending it fails at composition on an
 unknown key or a wrong type, with Hydra's message naming the key. Generating
 them from ``inspect.signature`` keeps configs and constructors from drifting.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -38,7 +39,7 @@ def _field_type(annotation: Any) -> Any:
         return annotation
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
         if len(args) == 1 and args[0] in _SIMPLE:
-            return Optional[args[0]]
+            return Optional[args[0]]  # noqa: UP045 - OmegaConf's structured configs read typing.Optional
         if len(args) == 2 and set(args) == {int, float}:
             return float
         return Any
@@ -48,7 +49,7 @@ def _field_type(annotation: Any) -> Any:
 def _default(value: Any) -> Any:
     if isinstance(value, (list, tuple, dict)):
         frozen = list(value) if not isinstance(value, dict) else dict(value)
-        return field(default_factory=lambda v=frozen: (list(v) if isinstance(v, list) else dict(v)))
+        return field(default_factory=lambda v=frozen: list(v) if isinstance(v, list) else dict(v))
     return field(default=value)
 
 
@@ -98,7 +99,7 @@ class CompareConf:
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
     pipeline_timeout_s: float = 900.0
-    output_dir: Optional[str] = None
+    output_dir: str | None = None
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
 
 

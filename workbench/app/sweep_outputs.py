@@ -1,16 +1,18 @@
 """Writing a multirun's aggregate: ``sweep.csv``, ``sweep_runs.csv``, ``sweep.md`` and ``sweep.rrd``."""
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 from workbench.core.io import atomic_write
 from workbench.experiment.sweep import DEFAULT_METRICS, aggregate, collect, to_csv, to_markdown
 from workbench.tracking import write_sweep_recording
 
 
-def write_sweep_outputs(root: str | Path, *, recording: bool = True,
-                        metrics: Sequence[str] = DEFAULT_METRICS) -> dict[str, Path]:
+def write_sweep_outputs(
+    root: str | Path, *, recording: bool = True, metrics: Sequence[str] = DEFAULT_METRICS
+) -> dict[str, Path]:
     """Aggregate the multirun ``root`` and write its tables (and recording) into it; atomic writes."""
     table = collect(root)
     rows = aggregate(table, metrics)

@@ -1,13 +1,14 @@
 """The ``Dataset``: a frozen record of named input channels and one output (docs/design.md, contracts)."""
+
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
-
 
 
 def _frozen_array(a: Any, name: str) -> np.ndarray:
@@ -44,15 +45,11 @@ class Dataset:
         for key, value in dict(self.inputs).items():
             arr = _frozen_array(value, key)
             if arr.shape[0] != n:
-                raise ValueError(
-                    f"input channel {key!r} has {arr.shape[0]} samples, time vector has {n}"
-                )
+                raise ValueError(f"input channel {key!r} has {arr.shape[0]} samples, time vector has {n}")
             inputs[key] = arr
         out = _frozen_array(self.output, self.output_name)
         if out.shape[0] != n:
-            raise ValueError(
-                f"output {self.output_name!r} has {out.shape[0]} samples, time vector has {n}"
-            )
+            raise ValueError(f"output {self.output_name!r} has {out.shape[0]} samples, time vector has {n}")
         aux = {}
         for key, value in dict(self.aux).items():
             arr = _frozen_array(value, key)
@@ -100,11 +97,11 @@ class Dataset:
             raise ValueError(f"dataset {self.name!r} has no channel {name!r}; channels: {list(chans)}")
         return chans[name]
 
-    def replace(self, **changes: Any) -> "Dataset":
+    def replace(self, **changes: Any) -> Dataset:
         """A copy with some fields replaced (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
 
-    def slice(self, start: int | None = None, stop: int | None = None, *, name: str | None = None) -> "Dataset":
+    def slice(self, start: int | None = None, stop: int | None = None, *, name: str | None = None) -> Dataset:
         """Samples ``start:stop`` of every channel (time kept), optionally renamed."""
         sl = slice(start, stop)
         return Dataset(

@@ -3,6 +3,7 @@
 Every output file of the workbench is written with :func:`atomic_write` (temporary file in the same
 directory, fsync, rename), so a crash leaves the old file or the new one, never a torn one.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -10,8 +11,9 @@ import json
 import math
 import os
 import tempfile
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 

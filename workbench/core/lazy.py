@@ -1,5 +1,6 @@
 """Modules imported on first use: SciPy's linear algebra costs ~0.2 s to import, and ``import
 workbench.narx`` (or an aggregation, or a config error) should not pay for it before it is needed."""
+
 from __future__ import annotations
 
 import importlib

@@ -3,6 +3,7 @@
 Every metric skips the first ``skip`` samples (the initial-condition window).
 A non-finite ŷ (a diverged free run) gives ``inf``.
 """
+
 from __future__ import annotations
 
 import numpy as np

@@ -3,6 +3,7 @@
 ``__init__`` stores its arguments under their own names; :func:`constructor_params`
 reads them back in signature order, so a Hydra config and ``get_params()`` list the same keys.
 """
+
 from __future__ import annotations
 
 import inspect

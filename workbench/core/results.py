@@ -1,8 +1,10 @@
 """Result objects shared by every model kind (polynomial NARX, RBF-NARX)."""
+
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 

@@ -1,4 +1,5 @@
 """Argument checks with messages that name the offending key, column or value."""
+
 from __future__ import annotations
 
 import math

@@ -21,19 +21,38 @@ scaling fitted on the identification set and applied to every set.
 Only ``save_bundle``, ``load_bundle``, ``save_csv``, ``read_csv`` and
 ``CSVData.build`` touch files; nothing prints.
 """
+
 from __future__ import annotations
 
+from workbench.core.dataset import Dataset
 from workbench.data.bundle import BUNDLE_KIND, BUNDLE_VERSION, DataBundle, fingerprint, load_bundle, save_bundle
 from workbench.data.channels import channel_unit, derive_channel, make_dataset
 from workbench.data.damper import DAMPER_UNITS, VALIDATION_SETS, MRDamperData
-from workbench.core.dataset import Dataset
 from workbench.data.noise import add_noise
 from workbench.data.oscillator import OSCILLATOR_UNITS, BoucWenData
 from workbench.data.recorded import CSVData, read_csv, save_csv
 from workbench.data.scaling import SCALING_KINDS, Scaling
 
 __all__ = [
-    "BUNDLE_KIND", "BUNDLE_VERSION", "BoucWenData", "CSVData", "DAMPER_UNITS", "DataBundle", "Dataset", "MRDamperData", "OSCILLATOR_UNITS", "SCALING_KINDS",
-    "Scaling", "VALIDATION_SETS", "add_noise", "channel_unit", "derive_channel", "fingerprint", "load_bundle",
-    "make_dataset", "read_csv", "save_bundle", "save_csv",
+    "BUNDLE_KIND",
+    "BUNDLE_VERSION",
+    "BoucWenData",
+    "CSVData",
+    "DAMPER_UNITS",
+    "DataBundle",
+    "Dataset",
+    "MRDamperData",
+    "OSCILLATOR_UNITS",
+    "SCALING_KINDS",
+    "Scaling",
+    "VALIDATION_SETS",
+    "add_noise",
+    "channel_unit",
+    "derive_channel",
+    "fingerprint",
+    "load_bundle",
+    "make_dataset",
+    "read_csv",
+    "save_bundle",
+    "save_csv",
 ]

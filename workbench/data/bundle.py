@@ -1,24 +1,25 @@
 """``DataBundle`` (identification + validation sets + scaling + fingerprint), the builders' shared
 split/scale steps, and ``save_bundle``/``load_bundle`` (npz + JSON header, no pickle)."""
+
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
-from workbench.core.io import json_safe
 from workbench.core.dataset import Dataset
+from workbench.core.io import json_safe
 from workbench.data.scaling import Scaling
 
 
-
-def _hash_array(h: "hashlib._Hash", key: str, a: np.ndarray) -> None:
+def _hash_array(h: hashlib._Hash, key: str, a: np.ndarray) -> None:
     h.update(key.encode("utf-8") + b"\0")
     h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
 
@@ -71,8 +72,9 @@ class DataBundle:
         object.__setattr__(self, "validation", MappingProxyType(val))
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
         object.__setattr__(self, "loops", check_loops(self.loops, [self.identification, *val.values()]))
-        object.__setattr__(self, "multi_valued", check_multi_valued(self.multi_valued,
-                                                                    [self.identification, *val.values()]))
+        object.__setattr__(
+            self, "multi_valued", check_multi_valued(self.multi_valued, [self.identification, *val.values()])
+        )
         fp = fingerprint([self.identification, *val.values()], self.scaling)
         if self.fingerprint and self.fingerprint != fp:
             raise ValueError(f"fingerprint mismatch: given {self.fingerprint}, arrays give {fp}")
@@ -115,8 +117,10 @@ def check_loops(loops: Any, datasets: Sequence[Dataset]) -> tuple[tuple[str, str
         for ds in datasets:
             missing = [c for c in (x, y) if c not in ds.channels]
             if missing:
-                raise ValueError(f"loops: channel(s) {missing} of pair {[x, y]} not in dataset {ds.name!r}; "
-                                 f"channels: {list(ds.channels)}")
+                raise ValueError(
+                    f"loops: channel(s) {missing} of pair {[x, y]} not in dataset {ds.name!r}; "
+                    f"channels: {list(ds.channels)}"
+                )
         out.append((x, y))
     if len(set(out)) != len(out):
         raise ValueError(f"loops: repeated pairs in {[list(p) for p in out]}")
@@ -130,8 +134,9 @@ def check_multi_valued(name: Any, datasets: Sequence[Dataset]) -> str | None:
     name = str(name)
     for ds in datasets:
         if name not in ds.inputs:
-            raise ValueError(f"multi_valued: {name!r} is not an input of dataset {ds.name!r}; "
-                             f"inputs: {list(ds.input_names)}")
+            raise ValueError(
+                f"multi_valued: {name!r} is not an input of dataset {ds.name!r}; inputs: {list(ds.input_names)}"
+            )
     return name
 
 
@@ -148,15 +153,20 @@ def _split_point(n_total: int, n_identification: int, need_rest: bool, what: str
 
 
 def _finish(
-    ident: Dataset, validation: dict[str, Dataset], scaling_kind: str, metadata: dict[str, Any],
-    loops: Sequence[Sequence[str]] = (), multi_valued: str | None = None,
+    ident: Dataset,
+    validation: dict[str, Dataset],
+    scaling_kind: str,
+    metadata: dict[str, Any],
+    loops: Sequence[Sequence[str]] = (),
+    multi_valued: str | None = None,
 ) -> DataBundle:
     """Scaling fitted on ``ident`` and applied to every set; the bundle with the system's declarations."""
     scaling = Scaling.fit(ident, scaling_kind)
     ident_s = scaling.apply(ident)
     val_s = {k: scaling.apply(v) for k, v in validation.items()}
-    return DataBundle(ident_s, val_s, scaling, metadata=metadata, loops=tuple(tuple(p) for p in loops),
-                      multi_valued=multi_valued)
+    return DataBundle(
+        ident_s, val_s, scaling, metadata=metadata, loops=tuple(tuple(p) for p in loops), multi_valued=multi_valued
+    )
 
 
 def _plain(x: Any) -> Any:
@@ -174,7 +184,6 @@ def _seed_info(seed: Any) -> Any:
     return int(seed) if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else "generator"
 
 
-
 # ----------------------------------------------------------------------------
 # save / load
 # ----------------------------------------------------------------------------
@@ -186,16 +195,27 @@ BUNDLE_VERSION = 1
 def save_bundle(bundle: DataBundle, path: str | os.PathLike[str]) -> Path:
     """Write ``bundle`` as an ``.npz`` of float64 arrays plus a JSON header (no pickle)."""
     header: dict[str, Any] = {
-        "kind": BUNDLE_KIND, "version": BUNDLE_VERSION, "fingerprint": bundle.fingerprint,
-        "scaling": bundle.scaling.to_dict(), "metadata": _plain(bundle.metadata), "datasets": [],
-        "loops": [list(p) for p in bundle.loops], "multi_valued": bundle.multi_valued,
+        "kind": BUNDLE_KIND,
+        "version": BUNDLE_VERSION,
+        "fingerprint": bundle.fingerprint,
+        "scaling": bundle.scaling.to_dict(),
+        "metadata": _plain(bundle.metadata),
+        "datasets": [],
+        "loops": [list(p) for p in bundle.loops],
+        "multi_valued": bundle.multi_valued,
     }
     arrays: dict[str, np.ndarray] = {}
     for i, ds in enumerate(bundle.datasets.values()):
-        header["datasets"].append({
-            "name": ds.name, "output_name": ds.output_name, "inputs": list(ds.inputs), "aux": list(ds.aux),
-            "units": dict(ds.units), "metadata": _plain(ds.metadata),
-        })
+        header["datasets"].append(
+            {
+                "name": ds.name,
+                "output_name": ds.output_name,
+                "inputs": list(ds.inputs),
+                "aux": list(ds.aux),
+                "units": dict(ds.units),
+                "metadata": _plain(ds.metadata),
+            }
+        )
         arrays[f"d{i}_t"] = ds.t
         arrays[f"d{i}_out"] = ds.output
         for j, v in enumerate(ds.inputs.values()):
@@ -230,17 +250,24 @@ def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
             kind = header.get("kind") if isinstance(header, dict) else None
             raise ValueError(f"{p}: file kind {kind!r} is not {BUNDLE_KIND!r}")
         if header.get("version") != BUNDLE_VERSION:
-            raise ValueError(f"{p}: bundle version {header.get('version')!r} is not supported (expected {BUNDLE_VERSION})")
+            raise ValueError(
+                f"{p}: bundle version {header.get('version')!r} is not supported (expected {BUNDLE_VERSION})"
+            )
         sets = []
         try:  # a truncated or hand-edited archive: missing arrays/keys, wrong types
             for i, d in enumerate(header["datasets"]):
-                sets.append(Dataset(
-                    name=d["name"], t=npz[f"d{i}_t"],
-                    inputs={k: npz[f"d{i}_in{j}"] for j, k in enumerate(d["inputs"])},
-                    output=npz[f"d{i}_out"], output_name=d["output_name"],
-                    aux={k: npz[f"d{i}_aux{j}"] for j, k in enumerate(d["aux"])},
-                    units=d["units"], metadata=d["metadata"],
-                ))
+                sets.append(
+                    Dataset(
+                        name=d["name"],
+                        t=npz[f"d{i}_t"],
+                        inputs={k: npz[f"d{i}_in{j}"] for j, k in enumerate(d["inputs"])},
+                        output=npz[f"d{i}_out"],
+                        output_name=d["output_name"],
+                        aux={k: npz[f"d{i}_aux{j}"] for j, k in enumerate(d["aux"])},
+                        units=d["units"],
+                        metadata=d["metadata"],
+                    )
+                )
             if not sets:
                 raise ValueError(f"{p}: bundle has no datasets")
             scaling = Scaling.from_dict(header["scaling"])
@@ -250,7 +277,11 @@ def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
         except (KeyError, TypeError, AttributeError) as exc:
             raise ValueError(f"{p}: corrupted data bundle ({type(exc).__name__}: {exc})") from None
     return DataBundle(
-        identification=sets[0], validation={ds.name: ds for ds in sets[1:]},
-        scaling=scaling, fingerprint=fp, metadata=header.get("metadata", {}), loops=tuple(loops),
+        identification=sets[0],
+        validation={ds.name: ds for ds in sets[1:]},
+        scaling=scaling,
+        fingerprint=fp,
+        metadata=header.get("metadata", {}),
+        loops=tuple(loops),
         multi_valued=multi_valued,
     )

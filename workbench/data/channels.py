@@ -1,24 +1,26 @@
 """Channel expressions: derived channels (``v`` = d/dt of ``x``, ``sign(v)``, ...), their units, and
 ``make_dataset`` from measured channels."""
+
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping, Sequence
 from types import MappingProxyType
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
 from workbench.core.dataset import Dataset
 
-
-
 #: Transforms usable in channel expressions: ``name(expr)``.
-TRANSFORMS: Mapping[str, str] = MappingProxyType({
-    "sign": "sign with sign(0) = 0 (phi of Martins & Aguirre 2016, Definition 2.7)",
-    "diff": "backward difference a[k] - a[k-1]; no previous sample at k = 0, so diff[0] = 0",
-    "ddt": "time derivative, second-order central difference (numpy.gradient, edge_order=2)",
-    "abs": "absolute value",
-})
+TRANSFORMS: Mapping[str, str] = MappingProxyType(
+    {
+        "sign": "sign with sign(0) = 0 (phi of Martins & Aguirre 2016, Definition 2.7)",
+        "diff": "backward difference a[k] - a[k-1]; no previous sample at k = 0, so diff[0] = 0",
+        "ddt": "time derivative, second-order central difference (numpy.gradient, edge_order=2)",
+        "abs": "absolute value",
+    }
+)
 
 _CALL = re.compile(r"^\s*([A-Za-z_]\w*)\s*\((.*)\)\s*$")
 
@@ -100,7 +102,9 @@ def check_channel_lists(inputs: Sequence[str], output: str, aux: Sequence[str] =
 def _check_finite(name: str, arr: np.ndarray, where: str) -> None:
     bad = np.flatnonzero(~np.isfinite(arr))
     if bad.size:
-        raise ValueError(f"{where}: channel {name!r} has a non-finite value {float(arr[bad[0]])!r} at row {int(bad[0])}")
+        raise ValueError(
+            f"{where}: channel {name!r} has a non-finite value {float(arr[bad[0]])!r} at row {int(bad[0])}"
+        )
 
 
 def make_dataset(

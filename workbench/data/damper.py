@@ -1,24 +1,31 @@
 """``MRDamperData``: the data recipe of Martins & Aguirre (2016), section 4, on the Spencer et al. (1997) damper."""
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from types import MappingProxyType
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from workbench.core.dataset import Dataset
+from workbench.core.params import constructor_params
+from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
 from workbench.data.channels import check_channel_lists, make_dataset
-from workbench.core.dataset import Dataset
 from workbench.data.noise import _noise_fractions, add_noise
-from workbench.core.params import constructor_params
 from workbench.data.scaling import check_scaling_kind
-from workbench.core.validation import as_generator
-from workbench.systems.signals import filtered_noise, loading_unloading, loading_unloading_rate, lowpass_fir, sine, sine_rate
 from workbench.systems.mr_damper import resolve_params
 from workbench.systems.mr_damper import simulate as simulate_damper
-
-
+from workbench.systems.signals import (
+    filtered_noise,
+    loading_unloading,
+    loading_unloading_rate,
+    lowpass_fir,
+    sine,
+    sine_rate,
+)
 
 VALIDATION_SETS = ("random", "sine_3hz", "sine_1hz", "loading_unloading")
 DAMPER_UNITS: Mapping[str, str] = MappingProxyType({"x": "cm", "v": "cm/s", "E": "V", "F": "N", "t": "s"})
@@ -149,45 +156,93 @@ class MRDamperData:
         g_x, g_e, g_noise = g.spawn(3)
         noise_gens = dict(zip(["identification", *VALIDATION_SETS], g_noise.spawn(1 + len(VALIDATION_SETS))))
 
-        recipe = {"system": "mr_damper", "params_name": self.params if isinstance(self.params, str) else None,
-                  "params": p.to_dict(), "builder": self.get_params()}
+        recipe = {
+            "system": "mr_damper",
+            "params_name": self.params if isinstance(self.params, str) else None,
+            "params": p.to_dict(),
+            "builder": self.get_params(),
+        }
         base_meta = {"source": "MRDamperData", "seed": _seed_info(seed), "recipe": recipe}
 
         def simulate_record(x: np.ndarray, v: np.ndarray | None, e: np.ndarray, skip: int) -> dict[str, np.ndarray]:
             r = simulate_damper(x, e, dt=dt, params=p, velocity=v, substeps=self.substeps)
             return {"x": x[skip:], "v": r.velocity[skip:], "E": e[skip:], "F": r.force[skip:]}
 
-        def dataset(name: str, t: np.ndarray, measured: dict[str, np.ndarray], how: dict[str, Any],
-                    noisy: bool) -> Dataset:
+        def dataset(
+            name: str, t: np.ndarray, measured: dict[str, np.ndarray], how: dict[str, Any], noisy: bool
+        ) -> Dataset:
             if noisy:
                 measured, stds = add_noise(measured, fractions, noise_gens[name])
             else:
                 stds = {k: 0.0 for k in measured}
-            meta = dict(base_meta, set=name, how=how,
-                        noise={"applied": noisy, "fractions": fractions, "std": stds,
-                               "on_validation": bool(self.noise_on_validation)})
-            return make_dataset(name, t, measured, inputs=inputs, output="F", aux=aux,
-                                units=DAMPER_UNITS, metadata=meta)
+            meta = dict(
+                base_meta,
+                set=name,
+                how=how,
+                noise={
+                    "applied": noisy,
+                    "fractions": fractions,
+                    "std": stds,
+                    "on_validation": bool(self.noise_on_validation),
+                },
+            )
+            return make_dataset(
+                name, t, measured, inputs=inputs, output="F", aux=aux, units=DAMPER_UNITS, metadata=meta
+            )
 
         # random record
         n_rec = n_tr + n_samples
-        x = filtered_noise(n_rec, dt=dt, rng=g_x, cutoff_hz=self.cutoff_hz, mean=0.0, std=self.x_std,
-                           numtaps=self.numtaps, standardize_from=n_tr)
-        e = filtered_noise(n_rec, dt=dt, rng=g_e, cutoff_hz=self.cutoff_hz, mean=self.e_mean, std=self.e_std,
-                           clip=clip, numtaps=self.numtaps, standardize_from=n_tr)
+        x = filtered_noise(
+            n_rec,
+            dt=dt,
+            rng=g_x,
+            cutoff_hz=self.cutoff_hz,
+            mean=0.0,
+            std=self.x_std,
+            numtaps=self.numtaps,
+            standardize_from=n_tr,
+        )
+        e = filtered_noise(
+            n_rec,
+            dt=dt,
+            rng=g_e,
+            cutoff_hz=self.cutoff_hz,
+            mean=self.e_mean,
+            std=self.e_std,
+            clip=clip,
+            numtaps=self.numtaps,
+            standardize_from=n_tr,
+        )
         rec = simulate_record(x, np.gradient(x, dt, edge_order=2), e, n_tr)
         t_rec = dt * np.arange(n_samples, dtype=float)
-        how_rand = {"kind": "filtered_noise", "cutoff_hz": float(self.cutoff_hz), "transient_samples": n_tr,
-                    "x_std": float(self.x_std), "e_mean": float(self.e_mean), "e_std": float(self.e_std),
-                    "e_clip": clip, "velocity": "central difference of x"}
-        ident = dataset("identification", t_rec[:n_id], {k: v[:n_id] for k, v in rec.items()},
-                        dict(how_rand, samples=[0, n_id]), True)
+        how_rand = {
+            "kind": "filtered_noise",
+            "cutoff_hz": float(self.cutoff_hz),
+            "transient_samples": n_tr,
+            "x_std": float(self.x_std),
+            "e_mean": float(self.e_mean),
+            "e_std": float(self.e_std),
+            "e_clip": clip,
+            "velocity": "central difference of x",
+        }
+        ident = dataset(
+            "identification",
+            t_rec[:n_id],
+            {k: v[:n_id] for k, v in rec.items()},
+            dict(how_rand, samples=[0, n_id]),
+            True,
+        )
         sets: dict[str, Dataset] = {}
         nov = bool(self.noise_on_validation)
         for name in validation:
             if name == "random":
-                sets[name] = dataset(name, t_rec[n_id:], {k: v[n_id:] for k, v in rec.items()},
-                                     dict(how_rand, samples=[n_id, n_samples]), nov)
+                sets[name] = dataset(
+                    name,
+                    t_rec[n_id:],
+                    {k: v[n_id:] for k, v in rec.items()},
+                    dict(how_rand, samples=[n_id, n_samples]),
+                    nov,
+                )
                 continue
             if name == "sine_3hz":
                 n = self._n(self.sine_3hz_duration, "sine_3hz_duration", dt)
@@ -205,12 +260,17 @@ class MRDamperData:
                 period = float(self.loading_unloading_period)
                 n = self._n(period * float(self.loading_unloading_cycles), "loading_unloading duration", dt)
                 tt = dt * np.arange(-n_tr, n, dtype=float)
-                kw = dict(period=period, amplitude=float(self.loading_unloading_amplitude),
-                          shape=self.loading_unloading_shape)
+                kw = dict(
+                    period=period, amplitude=float(self.loading_unloading_amplitude), shape=self.loading_unloading_shape
+                )
                 xs, vs = loading_unloading(tt, **kw), loading_unloading_rate(tt, **kw)
                 es = np.full(tt.shape, float(self.loading_unloading_voltage))
-                how = {"kind": "loading_unloading", **kw, "cycles": float(self.loading_unloading_cycles),
-                       "E": float(self.loading_unloading_voltage)}
+                how = {
+                    "kind": "loading_unloading",
+                    **kw,
+                    "cycles": float(self.loading_unloading_cycles),
+                    "E": float(self.loading_unloading_voltage),
+                }
             if n < 2:
                 raise ValueError(f"validation set {name!r} would have {n} samples; make its duration longer")
             how.update(transient_samples=n_tr, velocity="analytic")

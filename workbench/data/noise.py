@@ -1,13 +1,13 @@
 """Additive Gaussian measurement noise, std a fraction of each channel's std."""
+
 from __future__ import annotations
 
 import math
-from typing import Mapping, Sequence
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 
 from workbench.core.validation import as_generator
-
 
 
 def add_noise(

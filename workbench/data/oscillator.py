@@ -1,5 +1,6 @@
 """``BoucWenData``: benchmark-like records of the Noël & Schoukens (2016) Bouc–Wen oscillator
 (``workbench.systems.bouc_wen``; docs/design.md, "Module map")."""
+
 from __future__ import annotations
 
 import math
@@ -113,8 +114,10 @@ class BoucWenData:
         try:
             p = resolve_params(dict(self.params) if isinstance(self.params, Mapping) else self.params)
         except ValueError as exc:
-            raise ValueError(f"params: {exc} (the oscillator's parameters: system=noel_schoukens_2016, "
-                             f"which experiment=bouc_wen selects)") from None
+            raise ValueError(
+                f"params: {exc} (the oscillator's parameters: system=noel_schoukens_2016, "
+                f"which experiment=bouc_wen selects)"
+            ) from None
         fs = _number(self.fs, "fs")
         upsample = _count(self.upsample, "upsample", 1)
         n = _count(self.samples_per_period, "samples_per_period", 2)
@@ -143,25 +146,41 @@ class BoucWenData:
         g_train, g_test, g_noise = g.spawn(3)
         train_ms = multisine(g_train, n=n, fs=fs, band=band, rms=_number(self.rms, "rms"))
         test_ms = multisine(g_test, n=n, fs=fs, band=band, rms=_number(self.rms, "rms"))
-        sweep = sine_sweep(f0=self.sweep_f0, f1=self.sweep_f1, rate=self.sweep_rate,
-                           amplitude=self.sweep_amplitude, fs=fs)
-        recipe = {"system": "bouc_wen", "params_name": self.params if isinstance(self.params, str) else None,
-                  "params": p.to_dict(), "builder": self.get_params()}
+        sweep = sine_sweep(
+            f0=self.sweep_f0, f1=self.sweep_f1, rate=self.sweep_rate, amplitude=self.sweep_amplitude, fs=fs
+        )
+        recipe = {
+            "system": "bouc_wen",
+            "params_name": self.params if isinstance(self.params, str) else None,
+            "params": p.to_dict(),
+            "builder": self.get_params(),
+        }
         base_meta = {"source": "BoucWenData", "seed": _seed_info(seed), "recipe": recipe}
 
         def dataset(name: str, rec: Any, sl: slice, t0: int, how: dict[str, Any]) -> Dataset:
             measured = {"u": rec.u[sl], "y": rec.y[sl], "z": rec.z[sl], "velocity": rec.velocity[sl]}
-            meta = dict(base_meta, set=name, how=dict(how, samples=[sl.start, sl.stop], description=rec.description),
-                        noise={"applied": rec.noise_std > 0, "std": {"y": rec.noise_std}})
+            meta = dict(
+                base_meta,
+                set=name,
+                how=dict(how, samples=[sl.start, sl.stop], description=rec.description),
+                noise={"applied": rec.noise_std > 0, "std": {"y": rec.noise_std}},
+            )
             t = (t0 + np.arange(sl.stop - sl.start)) / fs
-            return make_dataset(name, t, measured, inputs=["u"], output="y", aux=aux,
-                                units=OSCILLATOR_UNITS, metadata=meta)
+            return make_dataset(
+                name, t, measured, inputs=["u"], output="y", aux=aux, units=OSCILLATOR_UNITS, metadata=meta
+            )
 
-        train = multisine_record(train_ms, n_periods, transient_periods=n_tr, noise_std=noise_std, rng=g_noise,
-                                 params=p, upsample=upsample)
+        train = multisine_record(
+            train_ms, n_periods, transient_periods=n_tr, noise_std=noise_std, rng=g_noise, params=p, upsample=upsample
+        )
         n_id = (n_periods - n_val) * n
-        how_ms = {"kind": "multisine", "band_hz": list(band), "rms": float(self.rms), "samples_per_period": n,
-                  "transient_periods": n_tr}
+        how_ms = {
+            "kind": "multisine",
+            "band_hz": list(band),
+            "rms": float(self.rms),
+            "samples_per_period": n,
+            "transient_periods": n_tr,
+        }
         ident = dataset("identification", train, slice(0, n_id), 0, dict(how_ms, periods=n_periods - n_val))
         sets: dict[str, Dataset] = {}
         for name in validation:
@@ -172,8 +191,18 @@ class BoucWenData:
                 sets[name] = dataset(name, rec, slice(0, n_test * n), 0, dict(how_ms, periods=n_test))
             else:
                 rec = sweep_record(sweep, params=p, upsample=upsample)
-                sets[name] = dataset(name, rec, slice(0, sweep.n), 0,
-                                     {"kind": "sine_sweep", "f0": sweep.f0, "f1": sweep.f1, "rate": sweep.rate,
-                                      "amplitude": sweep.amplitude})
+                sets[name] = dataset(
+                    name,
+                    rec,
+                    slice(0, sweep.n),
+                    0,
+                    {
+                        "kind": "sine_sweep",
+                        "f0": sweep.f0,
+                        "f1": sweep.f1,
+                        "rate": sweep.rate,
+                        "amplitude": sweep.amplitude,
+                    },
+                )
         loops = [("u", "y")] + ([("y", "z")] if "z" in aux else [])
         return _finish(ident, sets, self.scaling, dict(base_meta), loops, None)

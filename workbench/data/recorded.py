@@ -1,22 +1,23 @@
 """Recorded data: ``read_csv``/``save_csv`` and the ``CSVData`` builder (docs/design.md, "Module map")."""
+
 from __future__ import annotations
 
 import csv
 import math
 import os
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
+from workbench.core.dataset import Dataset
+from workbench.core.params import constructor_params
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
 from workbench.data.channels import TRANSFORMS, _is_call, make_dataset
-from workbench.core.dataset import Dataset
 from workbench.data.noise import _noise_fractions, add_noise
-from workbench.core.params import constructor_params
 from workbench.data.scaling import check_scaling_kind
-
 
 
 class _Columns(Mapping):
@@ -69,7 +70,7 @@ class _Columns(Mapping):
 
 def read_csv(
     path: str | os.PathLike[str], *, columns: Mapping[str, str] | None = None, delimiter: str = ","
-) -> "_Columns":
+) -> _Columns:
     """Read a CSV with a header row of column names; returns a lazy column mapping.
 
     ``columns`` renames ``{file name: channel name}``. Rows with a wrong number of
@@ -203,12 +204,16 @@ class CSVData:
     def _files(self) -> tuple[str, dict[str, str]]:
         """The identification file and the named validation files (validated)."""
         if self.path is not None and self.identification is not None:
-            raise ValueError(f"give data.path or data.identification, not both (path={self.path!r}, "
-                             f"identification={self.identification!r})")
+            raise ValueError(
+                f"give data.path or data.identification, not both (path={self.path!r}, "
+                f"identification={self.identification!r})"
+            )
         ident = self.identification if self.identification is not None else self.path
         if ident is None:
-            raise ValueError("no data file: set data.path (one file, split at n_identification) or "
-                             "data.identification (with data.validation: {name: PATH, ...})")
+            raise ValueError(
+                "no data file: set data.path (one file, split at n_identification) or "
+                "data.identification (with data.validation: {name: PATH, ...})"
+            )
         val = self.validation if self.validation is not None else {}
         if not isinstance(val, Mapping):
             raise ValueError(f"validation must map set names to CSV paths ({{name: PATH}}), got {val!r}")
@@ -278,8 +283,9 @@ class CSVData:
         for name, fpath in files.items():
             m, tv, hv = self._read(fpath, needed)
             if abs(hv - h) > 1e-6 * h:
-                raise ValueError(f"validation {name!r} ({fpath}): sampling step {hv!r} differs from the "
-                                 f"identification file's {h!r}")
+                raise ValueError(
+                    f"validation {name!r} ({fpath}): sampling step {hv!r} differs from the identification file's {h!r}"
+                )
             records[name] = (m, tv, fpath)
         # split
         if self.n_identification is not None:
@@ -297,19 +303,32 @@ class CSVData:
         g_files = dict(zip(records, g.spawn(len(records)))) if records else {}
         base_meta = {"source": "CSVData", "seed": _seed_info(seed), "recipe": {"builder": self.get_params()}}
 
-        def dataset(name: str, cols: dict[str, np.ndarray], tt: np.ndarray, sl: slice, gen: np.random.Generator,
-                    noisy: bool, fpath: str) -> Dataset:
+        def dataset(
+            name: str,
+            cols: dict[str, np.ndarray],
+            tt: np.ndarray,
+            sl: slice,
+            gen: np.random.Generator,
+            noisy: bool,
+            fpath: str,
+        ) -> Dataset:
             part = {k: v[sl] for k, v in cols.items()}
             if noisy:
                 part, stds = add_noise(part, fractions, gen)
             else:
                 stds = {k: 0.0 for k in part}
-            meta = dict(base_meta, set=name,
-                        how={"kind": "recorded", "file": fpath, "samples": [sl.start, sl.stop]},
-                        noise={"applied": noisy, "fractions": fractions, "std": stds,
-                               "on_validation": bool(self.noise_on_validation)})
-            return make_dataset(name, tt[sl], part, inputs=inputs, output=output, aux=aux,
-                                units=units, metadata=meta)
+            meta = dict(
+                base_meta,
+                set=name,
+                how={"kind": "recorded", "file": fpath, "samples": [sl.start, sl.stop]},
+                noise={
+                    "applied": noisy,
+                    "fractions": fractions,
+                    "std": stds,
+                    "on_validation": bool(self.noise_on_validation),
+                },
+            )
+            return make_dataset(name, tt[sl], part, inputs=inputs, output=output, aux=aux, units=units, metadata=meta)
 
         nov = bool(self.noise_on_validation)
         ident = dataset("identification", measured, t, slice(0, n_id), g_id, True, ident_path)

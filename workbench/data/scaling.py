@@ -1,16 +1,16 @@
 """``Scaling``: per-channel max-abs (or identity) scaling fitted on the identification set."""
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from types import MappingProxyType
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
 from workbench.core.dataset import Dataset
-
-
 
 SCALING_KINDS = ("maxabs", "none")
 
@@ -48,7 +48,7 @@ class Scaling:
         object.__setattr__(self, "scales", MappingProxyType(scales))
 
     @classmethod
-    def fit(cls, ds: Dataset, kind: str = "maxabs") -> "Scaling":
+    def fit(cls, ds: Dataset, kind: str = "maxabs") -> Scaling:
         """Max-abs of every channel of ``ds`` (or identity for ``"none"``).
 
         A channel that is identically zero has no max-abs scale: ``ValueError``.
@@ -111,7 +111,7 @@ class Scaling:
         return {"kind": self.kind, "scales": dict(self.scales)}
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "Scaling":
+    def from_dict(cls, d: Mapping[str, Any]) -> Scaling:
         try:
             return cls(str(d["kind"]), dict(d.get("scales", {})))
         except KeyError:

@@ -7,6 +7,7 @@
 - :mod:`~workbench.experiment.sweep`: aggregation of a multirun directory (tables, no files written);
 - :mod:`~workbench.experiment.environment`: versions and git commit of a run.
 """
+
 from importlib import import_module
 from typing import Any
 
@@ -14,10 +15,18 @@ from typing import Any
 #: does not pay for the runner's imports (data, analysis, pipelines). ``environment()`` lives in
 #: ``workbench.experiment.environment`` (a package attribute of that name would be the submodule)
 _EXPORTS = {
-    "PACKAGES": "environment", "AnalysisSettings": "settings",
-    "EquilibriumAnalysis": "results", "PipelineRun": "results", "Report": "results", "SetResult": "results",
-    "ConfigError": "runner", "PipelineSpec": "runner", "PipelineTimeout": "runner", "RunSpec": "runner",
-    "config_hash": "runner", "run": "runner",
+    "PACKAGES": "environment",
+    "AnalysisSettings": "settings",
+    "EquilibriumAnalysis": "results",
+    "PipelineRun": "results",
+    "Report": "results",
+    "SetResult": "results",
+    "ConfigError": "runner",
+    "PipelineSpec": "runner",
+    "PipelineTimeout": "runner",
+    "RunSpec": "runner",
+    "config_hash": "runner",
+    "run": "runner",
 }
 __all__ = sorted(_EXPORTS)
 

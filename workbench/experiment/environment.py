@@ -1,11 +1,12 @@
 """What a run records about where it ran: package versions and the git commit (reproducibility)."""
+
 from __future__ import annotations
 
+import platform
 import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import Any
-import platform
 
 PACKAGES = ("numpy", "scipy", "torch", "rerun-sdk", "hydra-core", "omegaconf")
 
@@ -28,8 +29,13 @@ def environment() -> dict[str, Any]:
         out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=5)
         if out.returncode == 0:
             commit = out.stdout.strip()
-            dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
-                                   capture_output=True, text=True, timeout=5)
+            dirty = subprocess.run(
+                ["git", "status", "--porcelain", "--untracked-files=no"],
+                cwd=root,
+                capture_output=True,
+                text=True,
+                timeout=5,
+            )
             if dirty.returncode == 0 and dirty.stdout.strip():
                 commit += "+dirty"
     except (OSError, subprocess.SubprocessError):

@@ -3,6 +3,7 @@
 The runner (:mod:`workbench.experiment.runner`) produces them; the summary, the recording
 (:mod:`workbench.tracking`) and the application's writers only read them.
 """
+
 from __future__ import annotations
 
 from dataclasses import dataclass, field

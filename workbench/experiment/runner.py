@@ -5,6 +5,7 @@ validation set, and analyses equilibria / bounding structures / loops. One pipel
 timeout) is recorded with its message and does not stop the others. Writing the outputs (summary,
 models, recording) is the application's job (``workbench.app.outputs``).
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -14,21 +15,28 @@ import logging
 import signal
 import time
 import traceback
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any, Iterator, Mapping, Protocol, Sequence
+from typing import Any, Protocol
 
 import numpy as np
 from threadpoolctl import threadpool_limits
 
-from workbench.analysis.hysteresis import (bounding_structure, branch_distance, containment, local_memory,
-                                           operating_range)
+from workbench.analysis.hysteresis import (
+    bounding_structure,
+    branch_distance,
+    containment,
+    local_memory,
+    operating_range,
+)
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, summary_markdown
+from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
+from workbench.experiment.summary_markdown import summary_markdown
 from workbench.pipelines.base import Fitted
 
 log = logging.getLogger("workbench.experiment")
@@ -83,6 +91,7 @@ def config_hash(config: Mapping[str, Any]) -> str:
 
 # -- helpers -----------------------------------------------------------------------
 
+
 @contextlib.contextmanager
 def time_limit(seconds: float, what: str) -> Iterator[None]:
     """Raise PipelineTimeout in the main thread after ``seconds`` (SIGALRM; no-op elsewhere)."""
@@ -90,7 +99,8 @@ def time_limit(seconds: float, what: str) -> Iterator[None]:
     try:
         use = use and signal.getsignal(signal.SIGALRM) in (signal.SIG_DFL, None, signal.default_int_handler)
         if use:
-            def handler(signum, frame):  # noqa: ARG001
+
+            def handler(signum, frame):
                 raise PipelineTimeout(f"{what} exceeded pipeline_timeout_s={seconds:g}")
 
             signal.signal(signal.SIGALRM, handler)
@@ -106,6 +116,7 @@ def time_limit(seconds: float, what: str) -> Iterator[None]:
 
 
 # -- building blocks -----------------------------------------------------------------
+
 
 def build_data(builder: DataBuilder | None, seed: int) -> DataBundle:
     """``builder.build(seed)``; a missing builder or a bad data setting -> ConfigError."""
@@ -124,8 +135,13 @@ def output_scale(ds: Dataset) -> float:
     return Scaling.from_dict(ds.metadata["scaling"]).scale(ds.output_name)
 
 
-def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: float | None = None,
-             loops: Sequence[tuple[str, str]] = ()) -> SetResult:
+def evaluate(
+    fitted: Fitted,
+    ds: Dataset,
+    analysis: AnalysisSettings,
+    bound: float | None = None,
+    loops: Sequence[tuple[str, str]] = (),
+) -> SetResult:
     """Free run and one-step prediction of ``fitted`` on ``ds`` with their metrics (and RMSE/MAE in the
     output's unit), the areas of the declared ``loops`` and local memory (reversals of the first loop's x)."""
     t0 = time.perf_counter()
@@ -145,8 +161,9 @@ def evaluate(fitted: Fitted, ds: Dataset, analysis: AnalysisSettings, bound: flo
     return SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
 
 
-def _local_memory(ds: Dataset, yhat: np.ndarray, loops: Sequence[tuple[str, str]], window: int,
-                  skip: int) -> tuple[dict[str, float] | None, str | None]:
+def _local_memory(
+    ds: Dataset, yhat: np.ndarray, loops: Sequence[tuple[str, str]], window: int, skip: int
+) -> tuple[dict[str, float] | None, str | None]:
     """Remark 3.7's local memory around reversals of the first loop's x channel, or why it does not apply."""
     if not loops:
         return None, "no loop pair declared by the data: no reversals to measure local memory around"
@@ -239,7 +256,7 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
                     analyse_sets(run, bundle, analysis)
                 except (ValueError, ArithmeticError) as exc:
                     run.analysis_error = f"{type(exc).__name__}: {exc}"
-    except Exception as exc:  # noqa: BLE001 - one pipeline's failure is data, not a crash
+    except Exception as exc:
         run.status = "timeout" if isinstance(exc, PipelineTimeout) else "failed"
         run.error = f"{type(exc).__name__}: {exc}"
         run.traceback = traceback.format_exc()
@@ -282,5 +299,6 @@ def run(spec: RunSpec) -> Report:
                     log.error("interrupted %s", interrupted)
     summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis, interrupted)
     md = summary_markdown(summary)
-    return Report(config, bundle, runs, summary, md, run_id, failed=summary["status"] != "ok",
-                  analysis=spec.analysis, error=error)
+    return Report(
+        config, bundle, runs, summary, md, run_id, failed=summary["status"] != "ok", analysis=spec.analysis, error=error
+    )

@@ -1,4 +1,5 @@
 """Typed settings of a comparison run (the Hydra schemas are these dataclasses; docs/design.md, "Config")."""
+
 from __future__ import annotations
 
 import math

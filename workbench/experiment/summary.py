@@ -1,10 +1,13 @@
-"""The run summary: ``summary.json`` (JSON-safe, timings under ``*_seconds`` keys) and ``summary.md``.
+"""The run summary ``summary.json`` (JSON-safe, timings under ``*_seconds`` keys); its Markdown rendering is
+:mod:`workbench.experiment.summary_markdown`.
 
 Pure functions of the run's results (:mod:`workbench.experiment.results`).
 """
+
 from __future__ import annotations
 
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -23,8 +26,9 @@ def loop_key(pair: tuple[str, str]) -> str:
     return f"{pair[1]}-{pair[0]}"
 
 
-def loop_analysis(ds: Dataset, y: np.ndarray, loops: Sequence[tuple[str, str]]
-                  ) -> tuple[dict[str, float | None], dict[str, str]]:
+def loop_analysis(
+    ds: Dataset, y: np.ndarray, loops: Sequence[tuple[str, str]]
+) -> tuple[dict[str, float | None], dict[str, str]]:
     """Loop areas |∮ b da| of every declared pair (a, b) over the last full cycle of the first pair's
     x channel (the damper: x; the oscillator: u), with ``y`` (N,) in place of the output channel and the
     recorded channels elsewhere; and why the loops do not apply, when they do not ({"loop_area": why})."""
@@ -85,15 +89,24 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
         out["sign_reduction"] = steps.sign_reduction.to_dict()
     if steps.sem is not None:
         sem = steps.sem
-        out["sem"] = {"criterion": sem.criterion, "chosen_step": sem.chosen_step, "message": sem.message,
-                      "evaluations": sem.n_evaluations, "prerank": [str(t) for t in sem.ranked],
-                      "history": sem.history_table(), "selection_seconds": sem.seconds}
+        out["sem"] = {
+            "criterion": sem.criterion,
+            "chosen_step": sem.chosen_step,
+            "message": sem.message,
+            "evaluations": sem.n_evaluations,
+            "prerank": [str(t) for t in sem.ranked],
+            "history": sem.history_table(),
+            "selection_seconds": sem.seconds,
+        }
     if steps.refinement is not None:
         out["refinement"] = steps.refinement.summary()
     els = steps.els
     if els is not None:
-        out["els"] = {"iterations": els.iterations, "converged": els.converged,
-                      "noise_terms": [str(t) for t in els.noise_terms]}
+        out["els"] = {
+            "iterations": els.iterations,
+            "converged": els.converged,
+            "noise_terms": [str(t) for t in els.noise_terms],
+        }
     training = fitted.training_
     if training is not None:
         out["training"] = {k: v for k, v in vars(training).items() if isinstance(v, (int, float, str, bool))}
@@ -121,20 +134,34 @@ def _set_summary(s: Any, bundle: DataBundle | None) -> dict[str, Any]:
     """One pipeline on one validation set: metrics (``rmse_physical``/``mae_physical`` in ``unit``), loops,
     local memory, equilibria-based measures, and ``not_applicable`` (analysis -> why) where some do not apply."""
     ds = bundle.validation.get(s.name) if bundle is not None else None
-    out = {**s.metrics, "unit": ds.units.get(ds.output_name, "") if ds is not None else "",
-           "diverged": s.simulation.diverged, "diverged_at": s.simulation.diverged_at,
-           "simulate_seconds": s.simulate_seconds, "loop_area": s.loop_area,
-           "local_memory": s.local_memory, "operating_range": s.operating_range,
-           "containment": s.containment, "branch_distance": s.branch_distance,
-           "measured_branch_distance": s.measured_branch_distance}
+    out = {
+        **s.metrics,
+        "unit": ds.units.get(ds.output_name, "") if ds is not None else "",
+        "diverged": s.simulation.diverged,
+        "diverged_at": s.simulation.diverged_at,
+        "simulate_seconds": s.simulate_seconds,
+        "loop_area": s.loop_area,
+        "local_memory": s.local_memory,
+        "operating_range": s.operating_range,
+        "containment": s.containment,
+        "branch_distance": s.branch_distance,
+        "measured_branch_distance": s.measured_branch_distance,
+    }
     if s.not_applicable:
         out["not_applicable"] = dict(s.not_applicable)
     return out
 
 
-def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[str, PipelineRun],
-                 run_id: str, env: Mapping[str, Any], error: str | None = None,
-                 analysis: AnalysisSettings | None = None, interrupted: str | None = None) -> dict[str, Any]:
+def make_summary(
+    cfg: dict[str, Any],
+    bundle: DataBundle | None,
+    runs: Mapping[str, PipelineRun],
+    run_id: str,
+    env: Mapping[str, Any],
+    error: str | None = None,
+    analysis: AnalysisSettings | None = None,
+    interrupted: str | None = None,
+) -> dict[str, Any]:
     """The JSON document of a run (schema ``workbench.summary/1``); ``cfg`` is recorded as given.
 
     ``interrupted``: where a KeyboardInterrupt stopped the run (the pipelines finished before it are kept;
@@ -146,22 +173,25 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
         entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
         if r.fitted is not None:
             d = r.description
-            entry.update({
-                "n_parameters": d.n_parameters if d else None,
-                "n_terms": d.n_terms if d else None,
-                "model": d.text if d else None,
-                "fit_seconds": r.fit_seconds,
-                "data_fingerprint": bundle.fingerprint if bundle else None,
-                # None = not evaluated (no validation set): never "stable" without a free run
-                "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values()))
-                if r.sets else None,
-                "validation_sets_evaluated": len(r.sets),
-                "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
-                "validation": {k: _set_summary(s, bundle) for k, s in r.sets.items()},
-                "selection": _selection_summary(r.fitted),
-                "equilibria": _equilibria_summary(r.equilibria),
-                "analysis_error": r.analysis_error,
-            })
+            entry.update(
+                {
+                    "n_parameters": d.n_parameters if d else None,
+                    "n_terms": d.n_terms if d else None,
+                    "model": d.text if d else None,
+                    "fit_seconds": r.fit_seconds,
+                    "data_fingerprint": bundle.fingerprint if bundle else None,
+                    # None = not evaluated (no validation set): never "stable" without a free run
+                    "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values()))
+                    if r.sets
+                    else None,
+                    "validation_sets_evaluated": len(r.sets),
+                    "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
+                    "validation": {k: _set_summary(s, bundle) for k, s in r.sets.items()},
+                    "selection": _selection_summary(r.fitted),
+                    "equilibria": _equilibria_summary(r.equilibria),
+                    "analysis_error": r.analysis_error,
+                }
+            )
             why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None
             if why and analysis.equilibria:
                 entry["not_applicable"] = {"bounding_structure": why}
@@ -172,183 +202,30 @@ def make_summary(cfg: dict[str, Any], bundle: DataBundle | None, runs: Mapping[s
         for k, ds in bundle.validation.items():
             areas, why = loop_analysis(ds, ds.output, bundle.loops)
             measured[k] = {"n_samples": len(ds), "loop_area": areas, **({"not_applicable": why} if why else {})}
-        data = {"fingerprint": bundle.fingerprint, "identification_samples": len(bundle.identification),
-                "inputs": list(bundle.identification.input_names), "output": bundle.identification.output_name,
-                "units": dict(bundle.identification.units), "loops": [list(p) for p in bundle.loops],
-                "multi_valued": bundle.multi_valued,
-                "scaling": bundle.scaling.to_dict(), "validation": measured}
+        data = {
+            "fingerprint": bundle.fingerprint,
+            "identification_samples": len(bundle.identification),
+            "inputs": list(bundle.identification.input_names),
+            "output": bundle.identification.output_name,
+            "units": dict(bundle.identification.units),
+            "loops": [list(p) for p in bundle.loops],
+            "multi_valued": bundle.multi_valued,
+            "scaling": bundle.scaling.to_dict(),
+            "validation": measured,
+        }
     failed = [n for n, r in runs.items() if not r.ok]
-    return json_safe({
-        "schema": SUMMARY_SCHEMA, "run_id": run_id,
-        "status": "interrupted" if interrupted else ("failed" if (failed or error) else "ok"),
-        "error": error, "failed_pipelines": failed, "interrupted": interrupted, "seed": cfg.get("seed"),
-        "config": cfg, "data": data,
-        "pipelines": pipelines, "environment": dict(env),
-    })
-
-
-def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
-    """The analysis settings recorded in a summary's config (defaults for keys it lacks)."""
-    given = ((summary.get("config") or {}).get("analysis") or {})
-    known = AnalysisSettings.__dataclass_fields__
-    try:
-        return AnalysisSettings(**{k: v for k, v in given.items() if k in known})
-    except (TypeError, ValueError):  # a run that failed on its analysis settings: describe it with defaults
-        return AnalysisSettings()
-
-
-def _fmt(v: Any, spec: str = ".4f") -> str:
-    if v is None:
-        return "—"
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        return format(v, spec)
-    return str(v)
-
-
-def _loop_label(key: str) -> str:
-    return key.replace("-", "–", 1)
-
-
-def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
-    """Loops and bounding structures on the loop set (the set with equilibria analysed)."""
-    analysis = _analysis_of(summary)
-    loop_set = analysis.loop_set
-    data = summary.get("data") or {}
-    measured = ((data.get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
-    keys = list(measured) or next((list(((p.get("validation") or {}).get(loop_set) or {}).get("loop_area") or {})
-                                   for p in summary["pipelines"].values()), [])
-    loops = data.get("loops") or []
-    ref = loops[0][0] if loops else "x"
-    phi = data.get("multi_valued")
-    rows = []
-    for name, p in summary["pipelines"].items():
-        v = (p.get("validation") or {}).get(loop_set)
-        if not v:
-            continue
-        lm = v.get("local_memory") or {}
-        area = v.get("loop_area") or {}
-        rows.append("| " + " | ".join([name, *(_fmt(area.get(k), ".4g") for k in keys)]) + " | "
-                    f"{_fmt(v.get('branch_distance'), '.3f')} / {_fmt(v.get('measured_branch_distance'), '.3f')} | "
-                    f"{_fmt(v.get('containment'), '.0%')} | {_fmt(v.get('operating_range'), '.0%')} | "
-                    f"{_fmt(lm.get('ratio'), '.2f')} |")
-    if not rows:
-        return []
-    areas = ", ".join(f"{_loop_label(k)} {_fmt(measured.get(k), '.4g')}" for k in keys) or "none"
-    head = ["pipeline", *(f"{_loop_label(k)} loop area" for k in keys), "distance to H (free run / measured)",
-            "inside H", "operating range", "local memory"]
-    return [f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: {areas}). "
-            f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ'} selects) / RMS(y), "
-            "for the model's free run and for the measured output; inside H: share of the loop between the branches; "
-            f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of {ref} / elsewhere.",
-            "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head), *rows, ""]
-
-
-def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
-    """Free-run RMSE and MAE per validation set in the output's own unit (``rmse_physical``, ``mae_physical``)."""
-    data = summary.get("data") or {}
-    unit = (data.get("units") or {}).get(data.get("output"), "")
-    rows = []
-    for name, p in summary["pipelines"].items():
-        val = p.get("validation") or {}
-        if not val:
-            continue
-        cells = []
-        for s in sets:
-            v = val.get(s) or {}
-            cells += (["diverged"] * 2 if v.get("diverged") else
-                      [_fmt(v.get("rmse_physical"), ".4g"), _fmt(v.get("mae_physical"), ".4g")])
-        rows.append("| " + " | ".join([name, *cells]) + " |")
-    if not rows or not sets:
-        return []
-    head = ["pipeline", *(f"{m} {s}" for s in sets for m in ("RMSE", "MAE"))]
-    return [f"Free-run error in physical units (output {data.get('output')}{f' [{unit}]' if unit else ''}):", "",
-            "| " + " | ".join(head) + " |", "|" + "---|" * len(head), *rows, ""]
-
-
-def _not_applicable(summary: Mapping[str, Any]) -> list[str]:
-    """One line per (analysis, reason) that does not apply, with where."""
-    where: dict[tuple[str, str], list[str]] = {}
-    for k, v in ((summary.get("data") or {}).get("validation") or {}).items():
-        for a, why in (v.get("not_applicable") or {}).items():
-            where.setdefault((a, why), []).append(f"measured {k}")
-    for name, p in summary["pipelines"].items():
-        for a, why in (p.get("not_applicable") or {}).items():
-            where.setdefault((a, why), []).append(name)
-        for k, v in (p.get("validation") or {}).items():
-            for a, why in (v.get("not_applicable") or {}).items():
-                where.setdefault((a, why), []).append(f"{name} on {k}")
-    return [f"- not applicable: {a.replace('_', ' ')} ({', '.join(w)}): {why}" for (a, why), w in where.items()]
-
-
-def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
-    """The comparison table a person reads first (``timings=False``: without the wall-clock column,
-    for outputs that must be identical across identical runs, such as the recording)."""
-    sets = list((summary.get("data") or {}).get("validation", {}))
-    lines = [f"# Comparison {summary['run_id']} (seed {summary.get('seed')})", ""]
-    if summary.get("error"):
-        lines += [f"**Run failed:** {summary['error']}", ""]
-    if summary.get("interrupted"):
-        lines += [f"**Run interrupted** {summary['interrupted']}: the table holds the pipelines finished before.", ""]
-    if summary.get("data"):
-        d = summary["data"]
-        lines += [f"Data: {d['identification_samples']} identification samples, inputs {', '.join(d['inputs'])} "
-                  f"-> {d['output']}; fingerprint `{d['fingerprint'][:12]}`.", ""]
-    head = (["pipeline", "status", "params", "stable (free run)"] + (["fit s"] if timings else [])
-            + [f"RRSE {s}" for s in sets] + ["one-step RRSE (random)" if "random" in sets else "one-step RRSE"])
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for name, p in summary["pipelines"].items():
-        val = p.get("validation") or {}
-        first = "random" if "random" in val else (sets[0] if sets else None)
-        stable = p.get("stable_in_free_run")
-        stable_cell = "not evaluated" if stable is None and p.get("n_parameters") is not None else _fmt(stable)
-        row = [name, p["status"], _fmt(p.get("n_parameters")), stable_cell]
-        row += [_fmt(p.get("fit_seconds"), ".2f")] if timings else []
-        for s in sets:
-            v = val.get(s)
-            row.append("—" if v is None else ("diverged" if v.get("diverged") else _fmt(v.get("rrse"))))
-        row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
-        lines.append("| " + " | ".join(row) + " |")
-    lines.append("")
-    lines += _physical_table(summary, sets)
-    lines += _hysteresis_table(summary)
-    na = _not_applicable(summary)
-    lines += [*na, ""] if na else []
-    for name, p in summary["pipelines"].items():
-        if p.get("error"):
-            lines.append(f"- **{name} failed**: {p['error']}")
-        elif p.get("model"):
-            lines.append(f"- **{name}**: `{p['model']}`")
-            sel = p.get("selection") or {}
-            if sel.get("genuine_clusters") is not None:
-                lines.append(f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
-                             f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}")
-            red = sel.get("sign_reduction") or {}
-            if red.get("mapping"):
-                lines.append("  - clusters reduced under sign² ≡ 1: "
-                             + ", ".join(f"`{a}` → `{b}`" for a, b in red["mapping"]))
-            if sel.get("sem"):
-                sem = sel["sem"]
-                steps = [h for h in sem["history"] if h["action"] != "start"]
-                lines.append(f"  - simulation-error selection: {len(steps)} steps "
-                             f"({sum(h['action'] == 'added' for h in steps)} added, "
-                             f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
-                             f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}")
-            ref = sel.get("refinement")
-            if ref:
-                lines.append(f"  - simulation-error refinement: free-run RRSE on the identification record "
-                             f"{_fmt(ref['free_run_rrse_before'])} → {_fmt(ref['free_run_rrse_after'])}, one-step "
-                             f"{_fmt(ref['one_step_rrse_before'])} → {_fmt(ref['one_step_rrse_after'])}, "
-                             f"{ref['nfev']} evaluations; stability domain "
-                             f"{'changed' if ref['stability_domain_changed'] else 'unchanged'} "
-                             f"({_fmt(ref['stable_fraction_before'], '.0%')} → "
-                             f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)")
-            eq = p.get("equilibria")
-            if eq:
-                parts = [f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
-                         for b, v in eq["branches"].items()]
-                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
-    return "\n".join(lines) + "\n"
-
-
+    return json_safe(
+        {
+            "schema": SUMMARY_SCHEMA,
+            "run_id": run_id,
+            "status": "interrupted" if interrupted else ("failed" if (failed or error) else "ok"),
+            "error": error,
+            "failed_pipelines": failed,
+            "interrupted": interrupted,
+            "seed": cfg.get("seed"),
+            "config": cfg,
+            "data": data,
+            "pipelines": pipelines,
+            "environment": dict(env),
+        }
+    )

@@ -7,6 +7,7 @@ readable summary is a *failure* row (never a missing one). :func:`aggregate`
 groups rows by the swept parameters other than the seed and reports, per
 pipeline, mean ± std of each metric and the counts of diverged and failed runs.
 """
+
 from __future__ import annotations
 
 import csv
@@ -14,9 +15,10 @@ import io
 import json
 import math
 import re
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Iterable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import yaml
@@ -65,8 +67,15 @@ class SweepTable:
                 error = row.error if entry is None else entry.get("error")
                 for s in self.sets or ("",):  # no set evaluated by any job: one record per job and pipeline
                     v = ((entry or {}).get("validation") or {}).get(s) or {}
-                    rec = {**base, "pipeline": p, "set": s, "status": status, "error": error,
-                           "diverged": v.get("diverged"), "n_parameters": (entry or {}).get("n_parameters")}
+                    rec = {
+                        **base,
+                        "pipeline": p,
+                        "set": s,
+                        "status": status,
+                        "error": error,
+                        "diverged": v.get("diverged"),
+                        "n_parameters": (entry or {}).get("n_parameters"),
+                    }
                     for m in metrics:
                         rec[m] = v.get(m)
                     out.append(rec)
@@ -140,7 +149,7 @@ def collect(root: str | Path) -> SweepTable:
             if p not in pipes:
                 pipes.append(p)
         for p, entry in ((r.summary or {}).get("pipelines") or {}).items():
-            for s in (entry.get("validation") or {}):
+            for s in entry.get("validation") or {}:
                 if s not in sets:
                     sets.append(s)
     rows.sort(key=lambda r: int(r.job) if r.job.isdigit() else 1 << 30)
@@ -161,7 +170,7 @@ def _expected_jobs(root: Path) -> int | None:
             if m and "," in m.group(2) and not m.group(2).startswith("["):
                 n *= len(m.group(2).split(","))
         return n
-    except Exception:  # noqa: BLE001 - an odd multirun.yaml only costs the expected count
+    except Exception:
         return None
 
 
@@ -183,8 +192,15 @@ def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> li
     for key, recs in groups.items():
         ok = [r for r in recs if r["status"] == "ok"]
         row: dict[str, Any] = dict(zip(group_keys, key[:-2]))
-        row.update({"pipeline": key[-2], "set": key[-1], "runs": len(recs), "failed": len(recs) - len(ok),
-                    "diverged": sum(1 for r in ok if r.get("diverged"))})
+        row.update(
+            {
+                "pipeline": key[-2],
+                "set": key[-1],
+                "runs": len(recs),
+                "failed": len(recs) - len(ok),
+                "diverged": sum(1 for r in ok if r.get("diverged")),
+            }
+        )
         for m in metrics:
             mean, std, n = _mean_std(r.get(m) for r in ok if not r.get("diverged"))
             row[f"{m}_mean"], row[f"{m}_std"], row[f"{m}_n"] = mean, std, n
@@ -213,30 +229,41 @@ def _pm(mean: float | None, std: float | None) -> str:
 def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: str = "rrse") -> str:
     """Per swept setting and pipeline: free-run ``metric`` mean ± std per set, divergences, failures."""
     group_keys = [k for k in table.swept if k not in SEED_KEYS]
-    lines = [f"# Sweep {table.root}", "",
-             f"{len(table.rows)} jobs; swept: {', '.join(table.swept) or 'nothing'}; "
-             f"{sum(r.status != 'ok' for r in table.rows)} job(s) failed or missing.", ""]
+    lines = [
+        f"# Sweep {table.root}",
+        "",
+        f"{len(table.rows)} jobs; swept: {', '.join(table.swept) or 'nothing'}; "
+        f"{sum(r.status != 'ok' for r in table.rows)} job(s) failed or missing.",
+        "",
+    ]
     lines += [f"> {m}" for m in table.messages]
     head = group_keys + ["pipeline"] + [f"{metric} {s}" for s in table.sets] + ["params", "diverged", "failed"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     index = {}
     for r in rows:
         index[tuple(r.get(k) for k in group_keys) + (r["pipeline"],)] = index.get(
-            tuple(r.get(k) for k in group_keys) + (r["pipeline"],), []) + [r]
+            tuple(r.get(k) for k in group_keys) + (r["pipeline"],), []
+        ) + [r]
     for key, recs in index.items():
         by_set = {r["set"]: r for r in recs}
         cells = [str(v) for v in key[:-1]] + [key[-1]]
-        cells += [_pm(by_set[s].get(f"{metric}_mean"), by_set[s].get(f"{metric}_std")) if s in by_set else "—"
-                  for s in table.sets]
+        cells += [
+            _pm(by_set[s].get(f"{metric}_mean"), by_set[s].get(f"{metric}_std")) if s in by_set else "—"
+            for s in table.sets
+        ]
         first = recs[0]
         npar = first.get("n_parameters_mean")
-        cells += ["—" if npar is None else f"{npar:.1f}",
-                  f"{sum(r['diverged'] for r in recs)}/{sum(r['runs'] - r['failed'] for r in recs)}",
-                  f"{first['failed']}/{first['runs']}"]
+        cells += [
+            "—" if npar is None else f"{npar:.1f}",
+            f"{sum(r['diverged'] for r in recs)}/{sum(r['runs'] - r['failed'] for r in recs)}",
+            f"{first['failed']}/{first['runs']}",
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     bad = [r for r in table.rows if r.status != "ok"]
     if bad:
         lines += ["", "Failed or missing jobs:"]
-        lines += [f"- job {r.job} ({', '.join(f'{k}={v}' for k, v in r.overrides.items())}): {r.status}: {r.error}"
-                  for r in bad]
+        lines += [
+            f"- job {r.job} ({', '.join(f'{k}={v}' for k, v in r.overrides.items())}): {r.status}: {r.error}"
+            for r in bad
+        ]
     return "\n".join(lines) + "\n"

@@ -1,5 +1,6 @@
 """Polynomial NARX(MAX) identification: terms, candidate pools, FROLS/ERR,
 information criteria, LS/ELS estimation, simulation, clusters and equilibria."""
+
 from workbench.narx.candidates import candidate_terms, noise_candidate_terms
 from workbench.narx.clusters import ClusterEvolution, cluster_coefficients, cluster_evolution, unit_delayed_terms
 from workbench.narx.criteria import CRITERIA, choose_size
@@ -11,9 +12,31 @@ from workbench.narx.regressors import DedupeReport, dedupe, regressor_matrix
 from workbench.narx.terms import Cluster, Factor, Term, parse_terms
 
 __all__ = [
-    "CRITERIA", "Cluster", "ClusterEvolution", "DedupeReport", "ELSResult", "Equilibrium", "Factor",
-    "PolynomialNARX", "SelectionResult", "SimulationResult", "Term", "candidate_terms", "choose_size",
-    "cluster_coefficients", "cluster_evolution", "dedupe", "extended_least_squares", "fit_narx", "fixed_points",
-    "frols", "least_squares", "noise_candidate_terms", "parse_terms", "polynomial_equilibria", "regressor_matrix",
-    "static_polynomial", "unit_delayed_terms",
+    "CRITERIA",
+    "Cluster",
+    "ClusterEvolution",
+    "DedupeReport",
+    "ELSResult",
+    "Equilibrium",
+    "Factor",
+    "PolynomialNARX",
+    "SelectionResult",
+    "SimulationResult",
+    "Term",
+    "candidate_terms",
+    "choose_size",
+    "cluster_coefficients",
+    "cluster_evolution",
+    "dedupe",
+    "extended_least_squares",
+    "fit_narx",
+    "fixed_points",
+    "frols",
+    "least_squares",
+    "noise_candidate_terms",
+    "parse_terms",
+    "polynomial_equilibria",
+    "regressor_matrix",
+    "static_polynomial",
+    "unit_delayed_terms",
 ]

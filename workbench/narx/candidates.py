@@ -31,6 +31,7 @@ each input" or "maximum lags 0, 1, 2, one per input", so it is a ValueError
 that shows both unambiguous spellings (``[[0, 1, 2]] * 3``, or
 ``[[], [1], [1, 2]]``). Strings are never lag specs (``ylag="3"`` is an error).
 """
+
 from __future__ import annotations
 
 import operator
@@ -68,8 +69,9 @@ def _lags(spec: Any, what: str, min_lag: int = 0) -> list[int]:
     if isinstance(spec, Mapping):
         unknown = set(spec) - {"min", "max"}
         if unknown or "max" not in spec:
-            raise ValueError(f"{what}: a lag range is {{'min': a, 'max': b}} ('min' optional, default 1); "
-                             f"got {dict(spec)!r}")
+            raise ValueError(
+                f"{what}: a lag range is {{'min': a, 'max': b}} ('min' optional, default 1); got {dict(spec)!r}"
+            )
         lo, hi = spec.get("min", 1), spec["max"]
         if not (_is_int(lo) and _is_int(hi)):
             raise ValueError(f"{what}: 'min' and 'max' must be integers, got {dict(spec)!r}")
@@ -82,8 +84,10 @@ def _lags(spec: Any, what: str, min_lag: int = 0) -> list[int]:
         if len(set(lags)) != len(lags):
             raise ValueError(f"{what}: lags must be distinct, got {list(spec)!r}")
     else:
-        raise ValueError(f"{what}: a lag spec is an int, a list of ints or {{'min': a, 'max': b}}, "
-                         f"got {spec!r} ({type(spec).__name__})")
+        raise ValueError(
+            f"{what}: a lag spec is an int, a list of ints or {{'min': a, 'max': b}}, "
+            f"got {spec!r} ({type(spec).__name__})"
+        )
     if any(v < min_lag for v in lags):
         detail = " (output lags start at 1: y(k) is the predicted sample)" if min_lag == 1 else ""
         raise ValueError(f"{what}: lags must be >= {min_lag}{detail}, got {list(lags)!r}")
@@ -100,8 +104,9 @@ def input_lags(inputs: Sequence[str], xlag: Any) -> dict[str, list[int]]:
         missing = [name for name in inputs if name not in xlag]
         unknown = [str(k) for k in xlag if k not in inputs]
         if missing or unknown:
-            raise ValueError(f"xlag mapping must name every input exactly: missing {missing}, "
-                             f"unknown {unknown}; inputs {inputs}")
+            raise ValueError(
+                f"xlag mapping must name every input exactly: missing {missing}, unknown {unknown}; inputs {inputs}"
+            )
         return {name: _lags(xlag[name], f"xlag of {name!r}") for name in inputs}
     if _is_int(xlag) or isinstance(xlag, Mapping):
         return {name: _lags(xlag, f"xlag of {name!r}") for name in inputs}
@@ -113,15 +118,15 @@ def input_lags(inputs: Sequence[str], xlag: Any) -> dict[str, list[int]]:
             raise ValueError(
                 f"ambiguous xlag={per!r} for {n} input(s) {inputs}: a flat list of {n} ints could be one lag "
                 f"set for every input or one maximum lag per input; write the lag set per input, e.g. "
-                f"{[per] * n!r}, or the per-input maxima as {[[*range(1, v + 1)] for v in per]!r}")
+                f"{[per] * n!r}, or the per-input maxima as {[[*range(1, v + 1)] for v in per]!r}"
+            )
         return {name: _lags(per, f"xlag of {name!r}") for name in inputs}
     if len(per) != n:
         raise ValueError(f"xlag has {len(per)} entries for {n} inputs {inputs}")
     return {name: _lags(spec, f"xlag of {name!r}") for name, spec in zip(inputs, per)}
 
 
-def lagged_signals(output: str | None, inputs: Sequence[str], ylag: LagSpec,
-                   xlag: Any) -> list[Factor]:
+def lagged_signals(output: str | None, inputs: Sequence[str], ylag: LagSpec, xlag: Any) -> list[Factor]:
     """The base regressors, output lags first, then each input's lags (ascending).
 
     ``ylag``: one lag spec (lags >= 1); ``xlag``: see the module docstring.
@@ -134,9 +139,9 @@ def lagged_signals(output: str | None, inputs: Sequence[str], ylag: LagSpec,
     return base
 
 
-def candidate_terms(output: str, inputs: Sequence[str], ylag: LagSpec,
-                    xlag: Any, degree: int,
-                    constant: bool = True) -> list[Term]:
+def candidate_terms(
+    output: str, inputs: Sequence[str], ylag: LagSpec, xlag: Any, degree: int, constant: bool = True
+) -> list[Term]:
     """All monomials of degree 1..``degree`` of the lagged signals (plus ``1``).
 
     Deterministic order: constant, then by degree, then lexicographic in the
@@ -154,12 +159,13 @@ def candidate_terms(output: str, inputs: Sequence[str], ylag: LagSpec,
     return terms
 
 
-def noise_candidate_terms(output: str, inputs: Sequence[str], residual: str, ylag: LagSpec,
-                          xlag: Any, elag: LagSpec,
-                          degree: int) -> list[Term]:
+def noise_candidate_terms(
+    output: str, inputs: Sequence[str], residual: str, ylag: LagSpec, xlag: Any, elag: LagSpec, degree: int
+) -> list[Term]:
     """Moving-average (noise) candidates: monomials with at least one lagged residual (lags >= 1)."""
     base = lagged_signals(output, inputs, ylag, xlag) + [
-        Factor(residual, lag) for lag in _lags(elag, "elag", min_lag=1)]
+        Factor(residual, lag) for lag in _lags(elag, "elag", min_lag=1)
+    ]
     out = []
     for d in range(1, degree + 1):
         for combo in combinations_with_replacement(base, d):

@@ -7,12 +7,14 @@ and re-estimating every nested model gives each cluster's coefficient
 history; a cluster whose coefficient tends to zero or changes sign as terms
 are added is *spurious*.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from itertools import combinations_with_replacement, product
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -21,7 +23,9 @@ from workbench.narx.model import PolynomialNARX
 from workbench.narx.terms import Cluster, Factor, Term
 
 
-def cluster_coefficients(terms: Sequence[Term], theta: Sequence[float], pm1: Sequence[str] = ()) -> dict[Cluster, float]:
+def cluster_coefficients(
+    terms: Sequence[Term], theta: Sequence[float], pm1: Sequence[str] = ()
+) -> dict[Cluster, float]:
     """Σ_Ω for every cluster present in ``terms`` (parameters ``theta``).
 
     ``pm1``: ±1 signals whose powers are reduced mod 2 first (:func:`sign_reduce_cluster`).
@@ -34,8 +38,9 @@ def cluster_coefficients(terms: Sequence[Term], theta: Sequence[float], pm1: Seq
 
 def clusters_of(terms: Sequence[Term], pm1: Sequence[str] = ()) -> list[Cluster]:
     """Distinct clusters of ``terms`` (reduced for the ±1 signals ``pm1``), sorted by degree then name."""
-    return sorted({sign_reduce_cluster(t.cluster, pm1) if pm1 else t.cluster for t in terms},
-                  key=lambda c: (c.degree, str(c)))
+    return sorted(
+        {sign_reduce_cluster(t.cluster, pm1) if pm1 else t.cluster for t in terms}, key=lambda c: (c.degree, str(c))
+    )
 
 
 @dataclass(frozen=True)
@@ -66,8 +71,7 @@ class ClusterEvolution:
         return tuple(c for c in self.clusters if self.verdicts[c].startswith("spurious"))
 
 
-def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float,
-             scale: float = 1.0, zero_atol: float = 0.0) -> str:
+def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float, scale: float = 1.0, zero_atol: float = 0.0) -> str:
     """Verdict for one coefficient history (NaN before the cluster enters).
 
     Spurious if it tends to zero: the final |Σ| < ``zero_rtol``·max|Σ|, or
@@ -92,10 +96,17 @@ def classify(series: np.ndarray, zero_rtol: float, sign_rtol: float,
     return "genuine"
 
 
-def cluster_evolution(selection: SelectionResult, *, n_max: int | None = None,
-                      zero_rtol: float = 0.1, sign_rtol: float = 0.05, zero_atol: float = 0.0,
-                      scales: Mapping[Cluster, float] | None = None,
-                      pool: Sequence[Term] = (), pm1: Sequence[str] = ()) -> ClusterEvolution:
+def cluster_evolution(
+    selection: SelectionResult,
+    *,
+    n_max: int | None = None,
+    zero_rtol: float = 0.1,
+    sign_rtol: float = 0.05,
+    zero_atol: float = 0.0,
+    scales: Mapping[Cluster, float] | None = None,
+    pool: Sequence[Term] = (),
+    pm1: Sequence[str] = (),
+) -> ClusterEvolution:
     """Re-estimate the nested models 1..n_max of ``selection`` and classify clusters.
 
     Parameters of each nested model come from the FROLS triangular factor
@@ -116,13 +127,15 @@ def cluster_evolution(selection: SelectionResult, *, n_max: int | None = None,
         for c, v in cluster_coefficients(terms[:size], th, pm1).items():
             hist[size - 1, col[c]] = v
     sc = dict(scales or {})
-    verdicts = {c: classify(hist[:, col[c]], zero_rtol, sign_rtol, sc.get(c, 1.0), zero_atol if scales else 0.0)
-                for c in cl}
+    verdicts = {
+        c: classify(hist[:, col[c]], zero_rtol, sign_rtol, sc.get(c, 1.0), zero_atol if scales else 0.0) for c in cl
+    }
     everything = clusters_of(list(pool), pm1) if pool else cl
     for c in everything:
         verdicts.setdefault(c, "absent")
-    return ClusterEvolution(np.arange(1, n + 1), tuple(cl), hist, verdicts, zero_rtol, sign_rtol,
-                            zero_atol, tuple(everything))
+    return ClusterEvolution(
+        np.arange(1, n + 1), tuple(cl), hist, verdicts, zero_rtol, sign_rtol, zero_atol, tuple(everything)
+    )
 
 
 def unit_delayed_terms(clusters: Sequence[Cluster]) -> list[Term]:
@@ -144,8 +157,12 @@ def _lag_list(spec: int | Sequence[int], what: str) -> list[int]:
     return lags
 
 
-def lagged_terms(clusters: Sequence[Cluster], ylag: int | Sequence[int],
-                 xlag: int | Sequence[int] | Mapping[str, int | Sequence[int]], output: str = "y") -> list[Term]:
+def lagged_terms(
+    clusters: Sequence[Cluster],
+    ylag: int | Sequence[int],
+    xlag: int | Sequence[int] | Mapping[str, int | Sequence[int]],
+    output: str = "y",
+) -> list[Term]:
     """Every term of ``clusters`` with lags up to ``ylag`` (output) / ``xlag`` (inputs).
 
     For Ω_{y x2} and ylag = xlag = 2: y(k-1)x2(k-1), y(k-1)x2(k-2), y(k-2)x2(k-1), y(k-2)x2(k-2).
@@ -167,8 +184,9 @@ def lagged_terms(clusters: Sequence[Cluster], ylag: int | Sequence[int],
                 lags = _lag_list(xlag[s], f"xlag of {s!r}")
             else:
                 lags = _lag_list(xlag, f"xlag of {s!r}")
-            per_signal.append([tuple(Factor(s, lag) for lag in combo)
-                               for combo in combinations_with_replacement(lags, p)])
+            per_signal.append(
+                [tuple(Factor(s, lag) for lag in combo) for combo in combinations_with_replacement(lags, p)]
+            )
         combos = [Term(tuple(f for part in parts for f in part)) for parts in product(*per_signal)]
         combos.sort(key=lambda t: (not t.unit_delayed, tuple(f.lag for f in t.factors)))
         for t in combos:
@@ -179,6 +197,7 @@ def lagged_terms(clusters: Sequence[Cluster], ylag: int | Sequence[int],
 
 
 # -- multi-valued ±1 inputs: sign² ≡ 1 ----------------------------------------------------------
+
 
 def check_plus_minus_one(signals: Mapping[str, np.ndarray], names: Sequence[str]) -> None:
     """ValueError unless every signal in ``names`` takes only the values -1 and +1.
@@ -192,8 +211,10 @@ def check_plus_minus_one(signals: Mapping[str, np.ndarray], names: Sequence[str]
         v = np.asarray(signals[name], dtype=float)
         bad = np.flatnonzero(np.abs(v) != 1.0)
         if bad.size:
-            raise ValueError(f"signal {name!r} is declared ±1 but has the value {float(v[bad[0]])!r} at row {bad[0]} "
-                             f"({bad.size} such samples); sign² ≡ 1 does not hold")
+            raise ValueError(
+                f"signal {name!r} is declared ±1 but has the value {float(v[bad[0]])!r} at row {bad[0]} "
+                f"({bad.size} such samples); sign² ≡ 1 does not hold"
+            )
 
 
 def plus_minus_one_signals(signals: Mapping[str, np.ndarray]) -> tuple[str, ...]:
@@ -220,8 +241,7 @@ def sign_reduce_term(term: Term, pm1: Sequence[str]) -> Term:
 def sign_reduce_cluster(cluster: Cluster, pm1: Sequence[str]) -> Cluster:
     """Ω with every ±1 signal's power reduced mod 2 (steady state: s̄² = 1): Ω_{x2 x3^2} -> Ω_{x2}."""
     keep = set(pm1)
-    return Cluster(tuple((s, p if s not in keep else 1) for s, p in cluster.powers
-                         if s not in keep or p % 2))
+    return Cluster(tuple((s, p if s not in keep else 1) for s, p in cluster.powers if s not in keep or p % 2))
 
 
 @dataclass(frozen=True)
@@ -239,9 +259,12 @@ class SignReduction:
     merged: tuple[tuple[Any, Any], ...]
 
     def to_dict(self) -> dict[str, Any]:
-        return {"pm1": list(self.pm1), "kept": [str(k) for k in self.kept],
-                "mapping": [[str(a), str(b)] for a, b in self.mapping],
-                "merged": [[str(a), str(b)] for a, b in self.merged]}
+        return {
+            "pm1": list(self.pm1),
+            "kept": [str(k) for k in self.kept],
+            "mapping": [[str(a), str(b)] for a, b in self.mapping],
+            "merged": [[str(a), str(b)] for a, b in self.merged],
+        }
 
 
 def _reduce(items: Sequence[Any], pm1: Sequence[str], fn) -> SignReduction:
@@ -275,6 +298,7 @@ def reduce_model(model: PolynomialNARX, pm1: Sequence[str]) -> tuple[PolynomialN
 
     Exact on data where every signal of ``pm1`` is ±1 (check with :func:`check_plus_minus_one`).
     """
+
     def merge(terms: Sequence[Term], theta: Sequence[float]) -> tuple[list[Term], list[float]]:
         acc: dict[Term, float] = {}
         for t, v in zip(terms, theta):
@@ -288,6 +312,7 @@ def reduce_model(model: PolynomialNARX, pm1: Sequence[str]) -> tuple[PolynomialN
     t, th = merge(model.terms, model.theta)
     nt, nth = merge(model.noise_terms, model.noise_theta)
     keep = [i for i, x in enumerate(nt) if model.residual in x.signals]
-    reduced = PolynomialNARX(model.output, model.inputs, t, th, [nt[i] for i in keep], [nth[i] for i in keep],
-                             model.residual)
+    reduced = PolynomialNARX(
+        model.output, model.inputs, t, th, [nt[i] for i in keep], [nth[i] for i in keep], model.residual
+    )
     return reduced, reduce_terms(list(model.terms) + list(model.noise_terms), pm1)

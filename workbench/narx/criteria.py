@@ -5,9 +5,10 @@ variance of each nested model.
 All take ``sigma2`` (n,) = residual variance of the models with 1..n terms and
 the number of samples ``N``; sizes are ``1..n``.
 """
+
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
@@ -55,7 +56,11 @@ def lilc(sigma2: np.ndarray, n_samples: int) -> np.ndarray:
 
 
 CRITERIA: dict[str, Callable[[np.ndarray, int], np.ndarray]] = {
-    "aic": aic, "aicc": aicc, "bic": bic, "fpe": fpe, "lilc": lilc,
+    "aic": aic,
+    "aicc": aicc,
+    "bic": bic,
+    "fpe": fpe,
+    "lilc": lilc,
 }
 RULES = ("min", "first_rise")
 

@@ -12,10 +12,12 @@ loading, -1 for unloading).
 For non-polynomial one-step maps (the RBF baseline) :func:`fixed_points`
 searches a bracket numerically.
 """
+
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Mapping, Protocol, Sequence
+from typing import Protocol
 
 import numpy as np
 
@@ -119,8 +121,9 @@ def lag_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray) -> np.ndarr
     return grad
 
 
-def polynomial_equilibria(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float],
-                          *, imag_tol: float = 1e-8) -> list[Equilibrium]:
+def polynomial_equilibria(
+    model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float], *, imag_tol: float = 1e-8
+) -> list[Equilibrium]:
     """All real equilibria ȳ = F(ȳ, ū) of a polynomial model, sorted by ȳ.
 
     Roots of F(ȳ) - ȳ (companion-matrix root finder, then Newton polishing).
@@ -160,9 +163,15 @@ def polynomial_equilibria(model: PolynomialNARX, u_bar: Mapping[str, float] | Se
     return merged
 
 
-def fixed_points(step: Callable[[np.ndarray], np.ndarray], bracket: tuple[float, float], *,
-                 lag_gradient: Callable[[float], np.ndarray], n_grid: int = 2001,
-                 xtol: float = 1e-12, u: tuple[float, ...] = ()) -> list[Equilibrium]:
+def fixed_points(
+    step: Callable[[np.ndarray], np.ndarray],
+    bracket: tuple[float, float],
+    *,
+    lag_gradient: Callable[[float], np.ndarray],
+    n_grid: int = 2001,
+    xtol: float = 1e-12,
+    u: tuple[float, ...] = (),
+) -> list[Equilibrium]:
     """Numeric equilibria of a one-step map with every output lag set to ȳ.
 
     ``step(ybar)`` maps an array of candidate ȳ (G,) to the next output (G,);
@@ -188,7 +197,7 @@ def fixed_points(step: Callable[[np.ndarray], np.ndarray], bracket: tuple[float,
         if a == 0.0:
             roots.append(float(grid[i]))
         elif a * b < 0.0:
-            f = lambda s: float(np.asarray(step(np.array([s])), dtype=float)[0] - s)  # noqa: E731
+            f = lambda s: float(np.asarray(step(np.array([s])), dtype=float)[0] - s)
             roots.append(float(brentq(f, grid[i], grid[i + 1], xtol=xtol)))
     if h[-1] == 0.0:
         roots.append(float(grid[-1]))

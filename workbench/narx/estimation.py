@@ -6,6 +6,7 @@ terms (products with at least one lagged residual) are selected by ERR given
 the process terms, and process + noise parameters are re-estimated jointly,
 with the residuals recomputed, until the parameters settle.
 """
+
 from __future__ import annotations
 
 import logging
@@ -41,8 +42,9 @@ def column_scales(P: np.ndarray) -> np.ndarray:
     return (e0 + e1).astype(int)
 
 
-def least_squares(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None,
-                  rcond: float = 1e-12) -> np.ndarray:
+def least_squares(
+    P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, rcond: float = 1e-12
+) -> np.ndarray:
     """θ = argmin ||y - Pθ|| for P (N, n), y (N,), by equilibrated pivoted QR.
 
     Every column is scaled by a power of two to unit 2-norm (:func:`column_scales`),
@@ -72,8 +74,7 @@ def least_squares(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = N
     if rank < P.shape[1]:
         dep = [int(j) for j in piv[rank:]]
         names = [str(terms[j]) for j in dep] if terms is not None else [f"column {j}" for j in dep]
-        raise ValueError(f"rank-deficient regressor matrix (rank {rank} of {P.shape[1]}): "
-                         f"dependent {', '.join(names)}")
+        raise ValueError(f"rank-deficient regressor matrix (rank {rank} of {P.shape[1]}): dependent {', '.join(names)}")
     z = Q.T @ np.ldexp(y, -ey)
     theta = np.empty(P.shape[1])
     theta[piv] = scipy_linalg.solve_triangular(R, z, check_finite=False)
@@ -111,11 +112,21 @@ def _relative_change(new: np.ndarray, old: np.ndarray, ec: np.ndarray) -> float:
     return float(np.linalg.norm(a - b) / max(np.linalg.norm(a), 1e-300))
 
 
-def extended_least_squares(terms: Sequence[Term], signals: Mapping[str, np.ndarray], output: str,
-                           inputs: Sequence[str], *, n_noise_terms: int = 5, noise_degree: int = 1,
-                           noise_lag: int = 3, noise_cross_lag: int | None = None,
-                           residual: str = "e", max_iter: int = 20, tol: float = 1e-6,
-                           start: int | None = None) -> ELSResult:
+def extended_least_squares(
+    terms: Sequence[Term],
+    signals: Mapping[str, np.ndarray],
+    output: str,
+    inputs: Sequence[str],
+    *,
+    n_noise_terms: int = 5,
+    noise_degree: int = 1,
+    noise_lag: int = 3,
+    noise_cross_lag: int | None = None,
+    residual: str = "e",
+    max_iter: int = 20,
+    tol: float = 1e-6,
+    start: int | None = None,
+) -> ELSResult:
     """ELS for process ``terms`` on full-length ``signals`` (name -> (N,)).
 
     Noise candidates: monomials up to ``noise_degree`` of e(k-1..noise_lag)
@@ -136,8 +147,11 @@ def extended_least_squares(terms: Sequence[Term], signals: Mapping[str, np.ndarr
         raise ValueError(f"signal name {residual!r} is reserved for the residual")
     y = np.asarray(signals[output], dtype=float)
     cross = noise_lag if noise_cross_lag is None else noise_cross_lag
-    cand = (noise_candidate_terms(output, list(inputs), residual, cross, cross, noise_lag, noise_degree)
-            if n_noise_terms > 0 else [])
+    cand = (
+        noise_candidate_terms(output, list(inputs), residual, cross, cross, noise_lag, noise_degree)
+        if n_noise_terms > 0
+        else []
+    )
     L = max([t.max_lag for t in terms] + [t.max_lag for t in cand] + [0])
     L = L if start is None else max(L, start)
     if N - L <= len(terms) + n_noise_terms:
@@ -162,15 +176,23 @@ def extended_least_squares(terms: Sequence[Term], signals: Mapping[str, np.ndarr
     n_proc = len(terms)
     notes: list[str] = []
     if cand:
-        sel = frols(np.hstack([P, Pe]), target, list(terms) + cand, n_terms=n_proc + n_noise_terms,
-                    preselect=range(n_proc), check_duplicates=False)
+        sel = frols(
+            np.hstack([P, Pe]),
+            target,
+            list(terms) + cand,
+            n_terms=n_proc + n_noise_terms,
+            preselect=range(n_proc),
+            check_duplicates=False,
+        )
         noise = list(sel.terms[n_proc:])
         stop = sel.stop_reason
     else:
         noise, stop = [], "no usable noise candidate (zero residuals)"
     if len(noise) < n_noise_terms:
-        notes.append(f"{len(noise)} of {n_noise_terms} requested noise terms used "
-                     f"({len(cand)} distinct candidates; selection stopped: {stop})")
+        notes.append(
+            f"{len(noise)} of {n_noise_terms} requested noise terms used "
+            f"({len(cand)} distinct candidates; selection stopped: {stop})"
+        )
     ec = column_scales(P)
     converged = False
     it = 0
@@ -190,23 +212,34 @@ def extended_least_squares(terms: Sequence[Term], signals: Mapping[str, np.ndarr
             converged = True
             break
     if not converged:
-        notes.append(f"not converged after max_iter={max_iter} iterations "
-                     f"(last relative parameter change {change:.3g} >= tol={tol:g})")
+        notes.append(
+            f"not converged after max_iter={max_iter} iterations "
+            f"(last relative parameter change {change:.3g} >= tol={tol:g})"
+        )
     message = "; ".join(notes) if notes else f"converged after {it} iteration(s)"
     if notes:
         log.warning("extended least squares: %s", message)
-    return ELSResult(theta, tuple(noise), theta_e, e, np.array(history), converged, it,
-                     n_noise_terms, len(noise), message)
+    return ELSResult(
+        theta, tuple(noise), theta_e, e, np.array(history), converged, it, n_noise_terms, len(noise), message
+    )
 
 
-def fit_narx(terms: Sequence[Term], signals: Mapping[str, np.ndarray], output: str, inputs: Sequence[str],
-             *, estimator: str = "els", **els_options) -> tuple[PolynomialNARX, ELSResult]:
+def fit_narx(
+    terms: Sequence[Term],
+    signals: Mapping[str, np.ndarray],
+    output: str,
+    inputs: Sequence[str],
+    *,
+    estimator: str = "els",
+    **els_options,
+) -> tuple[PolynomialNARX, ELSResult]:
     """Estimate a PolynomialNARX with ``estimator`` "ls" or "els" (options of :func:`extended_least_squares`)."""
     if estimator not in ("ls", "els"):
         raise ValueError(f"unknown estimator {estimator!r}; allowed: ['ls', 'els']")
     if estimator == "ls":
         els_options = {**els_options, "n_noise_terms": 0}
     res = extended_least_squares(terms, signals, output, inputs, **els_options)
-    model = PolynomialNARX(output, inputs, terms, res.theta, res.noise_terms, res.noise_theta,
-                           els_options.get("residual", "e"))
+    model = PolynomialNARX(
+        output, inputs, terms, res.theta, res.noise_terms, res.noise_theta, els_options.get("residual", "e")
+    )
     return model, res

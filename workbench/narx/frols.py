@@ -12,15 +12,17 @@ i.e. linear in the number of terms tried; the search is never re-run per model
 size. Extra memory O(N·n_terms): the candidate matrix is never copied (except
 for columns of extreme magnitude, see ``SAFE_EXPONENT``).
 """
+
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Sequence
 
 import numpy as np
 
 from workbench.core.lazy import lazy
-from workbench.narx.criteria import CRITERIA, choose_size, criterion as _criterion
+from workbench.narx.criteria import CRITERIA, choose_size
+from workbench.narx.criteria import criterion as _criterion
 from workbench.narx.regressors import dedupe
 from workbench.narx.terms import Term
 
@@ -71,18 +73,40 @@ class SelectionResult:
             raise ValueError(f"nested model size must be in 1..{len(self.indices)}, got {n}")
         return scipy_linalg.solve_triangular(self.triangular[:n, :n], self.g[:n], lower=False, unit_diagonal=True)
 
-    def with_choice(self, criterion: str | None = None, rule: str | None = None,
-                    P: np.ndarray | None = None, y: np.ndarray | None = None) -> "SelectionResult":
+    def with_choice(
+        self,
+        criterion: str | None = None,
+        rule: str | None = None,
+        P: np.ndarray | None = None,
+        y: np.ndarray | None = None,
+    ) -> SelectionResult:
         """Same search, another criterion/rule (parameters by back-substitution, or lstsq if P, y given)."""
         crit = (criterion or self.criterion).lower()
         _criterion(crit)
         rule = rule or self.rule
         size = choose_size(self.criteria[crit], rule)
-        theta = (_lstsq(P[:, list(self.indices[:size])], y) if P is not None and y is not None
-                 else self.nested_parameters(size))
-        return SelectionResult(self.indices, self.terms, self.err, self.cumulative_err, self.sigma2,
-                               self.criteria, crit, rule, size, theta, self.n_samples,
-                               self.triangular, self.g, self.n_candidates, self.stop_reason)
+        theta = (
+            _lstsq(P[:, list(self.indices[:size])], y)
+            if P is not None and y is not None
+            else self.nested_parameters(size)
+        )
+        return SelectionResult(
+            self.indices,
+            self.terms,
+            self.err,
+            self.cumulative_err,
+            self.sigma2,
+            self.criteria,
+            crit,
+            rule,
+            size,
+            theta,
+            self.n_samples,
+            self.triangular,
+            self.g,
+            self.n_candidates,
+            self.stop_reason,
+        )
 
 
 def _lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -106,8 +130,9 @@ def _locate_non_finite(P: np.ndarray, columns: np.ndarray, terms: Sequence[Term]
             raise ValueError(f"candidate {name!r} has a non-finite value at row {bad[0]}")
 
 
-def _validate(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None,
-              columns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _validate(
+    P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None, columns: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """Check shapes and finiteness in one pass over P.
 
     Returns the candidates' norms² (M,) and binary exponents (M,) of their largest
@@ -122,7 +147,7 @@ def _validate(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None,
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
         norm0 = np.einsum("ij,ij->j", P, P)[columns]  # no N x M temporary; inf/NaN propagate
     ec = np.zeros(columns.shape[0], dtype=int)
-    odd = np.flatnonzero(~((norm0 >= 2.0 ** -400) & (norm0 <= 2.0 ** 400)))
+    odd = np.flatnonzero(~((norm0 >= 2.0**-400) & (norm0 <= 2.0**400)))
     if odd.size and P.shape[0]:
         sub = P[:, columns[odd]]
         hi, lo = sub.max(axis=0), sub.min(axis=0)
@@ -198,11 +223,20 @@ def _orthogonalise(x: np.ndarray, Q: np.ndarray, qq: np.ndarray) -> tuple[np.nda
     return x, coef + c2
 
 
-def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
-          n_terms: int = 40, criterion: str = "aic", rule: str = "min",
-          err_tol: float | None = None, preselect: Sequence[int] = (),
-          collinear_tol: float = 1e-10, check_duplicates: bool = True,
-          columns: Sequence[int] | np.ndarray | None = None) -> SelectionResult:
+def frols(
+    P: np.ndarray,
+    y: np.ndarray,
+    terms: Sequence[Term] | None = None,
+    *,
+    n_terms: int = 40,
+    criterion: str = "aic",
+    rule: str = "min",
+    err_tol: float | None = None,
+    preselect: Sequence[int] = (),
+    collinear_tol: float = 1e-10,
+    check_duplicates: bool = True,
+    columns: Sequence[int] | np.ndarray | None = None,
+) -> SelectionResult:
     """Select terms from the candidate matrix ``P[:, columns]`` (N, M) for output ``y`` (N,).
 
     ``columns``: indices (M,) or a boolean mask of P's columns forming the candidates
@@ -309,7 +343,7 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
         stale = available & (nrm < 1e-3 * ref)
         if stale.any():
             idx = np.flatnonzero(stale)
-            sub, _ = _orthogonalise(A.block(idx), Q[:, :s + 1], qqs[:s + 1])
+            sub, _ = _orthogonalise(A.block(idx), Q[:, : s + 1], qqs[: s + 1])
             nrm[idx] = np.einsum("ij,ij->j", sub, sub)
             c[idx] = scipy_blas.dgemv(1.0, sub, r, trans=1)
             ref[idx] = nrm[idx]
@@ -337,13 +371,26 @@ def frols(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, *,
     else:  # σ² under/overflows in physical units: N ln(σ²) = N ln(σ²_s) + 2·ey·N·ln 2
         crits = {name: fn(sigma2_s, N) + 2.0 * ey * N * np.log(2.0) for name, fn in CRITERIA.items()}
     lo_size = max(len(preselect), 1)
-    size = lo_size - 1 + choose_size(crits[crit][lo_size - 1:], rule)
+    size = lo_size - 1 + choose_size(crits[crit][lo_size - 1 :], rule)
     # parameters by back-substitution in the equilibrated units (no overflow there), then rescaled
-    theta = np.ldexp(scipy_linalg.solve_triangular(tri_s[:size, :size], g_s[:size], lower=False, unit_diagonal=True),
-                     ey - e_sel[:size])
+    theta = np.ldexp(
+        scipy_linalg.solve_triangular(tri_s[:size, :size], g_s[:size], lower=False, unit_diagonal=True),
+        ey - e_sel[:size],
+    )
     return SelectionResult(
-        indices=tuple(sel), terms=tuple(terms[i] for i in sel), err=err_arr,
-        cumulative_err=np.cumsum(err_arr), sigma2=sigma2, criteria=crits, criterion=crit,
-        rule=rule, chosen_size=size, theta=theta, n_samples=N, triangular=tri,
-        g=g, n_candidates=M, stop_reason=stop,
+        indices=tuple(sel),
+        terms=tuple(terms[i] for i in sel),
+        err=err_arr,
+        cumulative_err=np.cumsum(err_arr),
+        sigma2=sigma2,
+        criteria=crits,
+        criterion=crit,
+        rule=rule,
+        chosen_size=size,
+        theta=theta,
+        n_samples=N,
+        triangular=tri,
+        g=g,
+        n_candidates=M,
+        stop_reason=stop,
     )

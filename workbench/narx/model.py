@@ -1,14 +1,19 @@
 """Polynomial NARX(MAX) models: one-step prediction, free-run simulation, clusters.
 
+(About 400 lines: the free run is generated code with its block/chunk bookkeeping, kept beside the model
+whose terms it compiles.)
+
 y(k) = Σ_i θ_i p_i(k) + Σ_j θ^e_j p^e_j(k) + e(k), with process terms p_i of
 lagged output/inputs and noise terms p^e_j containing lagged residuals
 (Billings 2013, ch. 2). Simulation (free run) feeds the simulated output back
 and drops the noise part.
 """
+
 from __future__ import annotations
 
 from collections import defaultdict
-from typing import Any, Mapping, Sequence
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -51,9 +56,16 @@ class PolynomialNARX:
     one-step prediction with ``with_noise=True`` and dropped in simulation.
     """
 
-    def __init__(self, output: str, inputs: Sequence[str], terms: Sequence[Term | str],
-                 theta: Sequence[float], noise_terms: Sequence[Term | str] = (),
-                 noise_theta: Sequence[float] = (), residual: str = "e") -> None:
+    def __init__(
+        self,
+        output: str,
+        inputs: Sequence[str],
+        terms: Sequence[Term | str],
+        theta: Sequence[float],
+        noise_terms: Sequence[Term | str] = (),
+        noise_theta: Sequence[float] = (),
+        residual: str = "e",
+    ) -> None:
         self.output = str(output)
         self.inputs = tuple(str(s) for s in inputs)
         self.residual = str(residual)
@@ -82,7 +94,9 @@ class PolynomialNARX:
                 seen.add(t)
                 unknown = t.signals - allowed
                 if unknown:
-                    raise ValueError(f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(allowed)}")
+                    raise ValueError(
+                        f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(allowed)}"
+                    )
                 if any(f.signal == self.output and f.lag == 0 for f in t.factors):
                     raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
         for t in self.noise_terms:
@@ -149,8 +163,9 @@ class PolynomialNARX:
             sig = self._signals(U, y)
             sig[self.residual] = e
             for k in range(L, y.shape[0]):
-                row = regressor_matrix(self.noise_terms, {n: s[: k + 1] for n, s in sig.items()},
-                                       start=k, validate=False)
+                row = regressor_matrix(
+                    self.noise_terms, {n: s[: k + 1] for n, s in sig.items()}, start=k, validate=False
+                )
                 yhat[k] += float(row[0] @ self.noise_theta)
                 e[k] = y[k] - yhat[k]
         return yhat
@@ -163,8 +178,9 @@ class PolynomialNARX:
             groups[key].append(i)
         return sorted(groups.items())
 
-    def _input_coefficients(self, U: np.ndarray, L: int, lo: int | None = None,
-                            hi: int | None = None) -> list[np.ndarray | float]:
+    def _input_coefficients(
+        self, U: np.ndarray, L: int, lo: int | None = None, hi: int | None = None
+    ) -> list[np.ndarray | float]:
         """For each output monomial, Σ θ_i·(input part of term i) at k = lo..hi-1, or a float.
 
         ``lo`` defaults to ``L`` (>= the largest input lag), ``hi`` to N; arrays have shape
@@ -173,7 +189,7 @@ class PolynomialNARX:
         """
         lo = L if lo is None else lo
         hi = U.shape[0] if hi is None else hi
-        sig = {name: U[lo - L: hi, i] for i, name in enumerate(self.inputs)}
+        sig = {name: U[lo - L : hi, i] for i, name in enumerate(self.inputs)}
         coeffs: list[np.ndarray | float] = []
         for _, idx in self._y_groups():
             xparts = [self.terms[i].without([self.output]) for i in idx]
@@ -227,8 +243,13 @@ class PolynomialNARX:
         lines.append("            return i")
         lines.append("        out[i] = v")
         if ny > 1:
-            lines.append("        " + ", ".join(f"y{lag}" for lag in range(ny, 0, -1)) + " = "
-                         + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1)) + ", v")
+            lines.append(
+                "        "
+                + ", ".join(f"y{lag}" for lag in range(ny, 0, -1))
+                + " = "
+                + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1))
+                + ", v"
+            )
         else:
             lines.append("        y1 = v")
         lines.append("    return -1")
@@ -265,7 +286,7 @@ class PolynomialNARX:
         out = np.full(N, np.nan)  # samples the loop never reaches (divergence) stay NaN
         out[:L] = y0[:L]
         run = self._compiled_loop()
-        state = out[L - ny: L].tolist()  # ylag <= max_lag
+        state = out[L - ny : L].tolist()  # ylag <= max_lag
         block = self._block_size(N)
         at = -1
         with np.errstate(over="ignore", invalid="ignore"):
@@ -279,7 +300,7 @@ class PolynomialNARX:
                         i = run(*[c[a:b].tolist() for c in coeffs], state, buf, bnd)
                     except OverflowError:  # float overflow inside a power: the first sample not written
                         i = int(np.argmax(~(np.abs(np.array(buf)) <= bnd)))
-                    out[lo + a: lo + b] = buf
+                    out[lo + a : lo + b] = buf
                     if i >= 0:
                         at = lo + a + i
                         break
@@ -288,10 +309,14 @@ class PolynomialNARX:
                     break
         if at >= 0:
             out[at:] = np.nan
-            return SimulationResult(out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
+            return SimulationResult(
+                out, True, int(at), bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)"
+            )
         return SimulationResult(out, False, None, bnd)
 
-    def simulate_batch(self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def simulate_batch(
+        self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Free run of B trajectories at once: ``u`` (B, N, n_inputs), ``y0`` (B, max_lag).
 
         Returns ``y`` (B, N) (NaN after divergence) and ``diverged_at`` (B,) (-1 if bounded).
@@ -346,17 +371,30 @@ class PolynomialNARX:
 
     def to_dict(self) -> dict[str, Any]:
         return {
-            "kind": MODEL_KIND, "version": MODEL_VERSION, "output": self.output, "inputs": list(self.inputs),
-            "residual": self.residual, "terms": [str(t) for t in self.terms], "theta": self.theta.tolist(),
-            "noise_terms": [str(t) for t in self.noise_terms], "noise_theta": self.noise_theta.tolist(),
+            "kind": MODEL_KIND,
+            "version": MODEL_VERSION,
+            "output": self.output,
+            "inputs": list(self.inputs),
+            "residual": self.residual,
+            "terms": [str(t) for t in self.terms],
+            "theta": self.theta.tolist(),
+            "noise_terms": [str(t) for t in self.noise_terms],
+            "noise_theta": self.noise_theta.tolist(),
         }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialNARX":
+    def from_dict(cls, d: Mapping[str, Any]) -> PolynomialNARX:
         check_document(d, MODEL_KIND, MODEL_VERSION)
         try:
-            return cls(d["output"], d["inputs"], d["terms"], d["theta"], d.get("noise_terms", ()),
-                       d.get("noise_theta", ()), d.get("residual", "e"))
+            return cls(
+                d["output"],
+                d["inputs"],
+                d["terms"],
+                d["theta"],
+                d.get("noise_terms", ()),
+                d.get("noise_theta", ()),
+                d.get("residual", "e"),
+            )
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document lacks key {exc.args[0]!r}") from None
         except TypeError as exc:  # e.g. inputs: 5, theta: {...}: a corrupted document

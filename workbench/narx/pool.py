@@ -1,10 +1,11 @@
 """The candidate pool of a structure selection: terms, their regressor matrix with identical columns
 removed (e.g. those that sign² ≡ 1 makes equal), and the target."""
+
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -42,5 +43,12 @@ def build_pool(terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: 
     start = max(t.max_lag for t in terms) if start is None else start
     P = regressor_matrix(terms, signals, start=start)
     rep = dedupe(terms, P)
-    return CandidatePool(tuple(terms[i] for i in rep.kept), P, rep.kept,
-                         np.asarray(signals[OUTPUT], dtype=float)[start:], start, rep, len(terms))
+    return CandidatePool(
+        tuple(terms[i] for i in rep.kept),
+        P,
+        rep.kept,
+        np.asarray(signals[OUTPUT], dtype=float)[start:],
+        start,
+        rep,
+        len(terms),
+    )

@@ -14,12 +14,14 @@ start. Multiple shooting (``segments``): the record is split into segments that 
 from measured initial conditions, which keeps long or nearly unstable records tractable;
 the acceptance test is always on the single free run over the whole record.
 """
+
 from __future__ import annotations
 
 import time
-from itertools import pairwise
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Sequence
+from itertools import pairwise
+from typing import Any
 
 import numpy as np
 from scipy.optimize import least_squares
@@ -70,16 +72,27 @@ class RefineResult:
 
     def summary(self) -> dict[str, Any]:
         """JSON-friendly figures (for summary.json)."""
-        return {"success": self.success, "message": self.message, "improved": self.improved,
-                "nfev": self.nfev, "njev": self.njev, "refine_seconds": self.seconds,
-                "free_run_rrse_before": self.free_run_rrse_before, "free_run_rrse_after": self.free_run_rrse_after,
-                "one_step_rrse_before": self.one_step_rrse_before, "one_step_rrse_after": self.one_step_rrse_after,
-                "start_diverged": self.start_diverged, "diverged_evaluations": self.diverged_evaluations,
-                "segments": self.segments, "skip": self.skip}
+        return {
+            "success": self.success,
+            "message": self.message,
+            "improved": self.improved,
+            "nfev": self.nfev,
+            "njev": self.njev,
+            "refine_seconds": self.seconds,
+            "free_run_rrse_before": self.free_run_rrse_before,
+            "free_run_rrse_after": self.free_run_rrse_after,
+            "one_step_rrse_before": self.one_step_rrse_before,
+            "one_step_rrse_after": self.one_step_rrse_after,
+            "start_diverged": self.start_diverged,
+            "diverged_evaluations": self.diverged_evaluations,
+            "segments": self.segments,
+            "skip": self.skip,
+        }
 
 
-def segment_bounds(n_samples: int, segments: int | Sequence[tuple[int, int]] | None,
-                   min_length: int) -> list[tuple[int, int]]:
+def segment_bounds(
+    n_samples: int, segments: int | Sequence[tuple[int, int]] | None, min_length: int
+) -> list[tuple[int, int]]:
     """``[(start, stop), ...]`` sample ranges: None -> the whole record, int -> that many equal parts."""
     if segments is None:
         return [(0, n_samples)]
@@ -98,16 +111,29 @@ def segment_bounds(n_samples: int, segments: int | Sequence[tuple[int, int]] | N
         if not 0 <= a < b <= n_samples:
             raise ValueError(f"segment ({a}, {b}) is outside the record 0..{n_samples}")
         if b - a < min_length:
-            raise ValueError(f"segment ({a}, {b}) has {b - a} samples, fewer than {min_length} "
-                             f"(initial conditions plus one sample per parameter); use fewer segments")
+            raise ValueError(
+                f"segment ({a}, {b}) has {b - a} samples, fewer than {min_length} "
+                f"(initial conditions plus one sample per parameter); use fewer segments"
+            )
     return out
 
 
-def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int | None = None,
-                      max_nfev: int = 100, segments: int | Sequence[tuple[int, int]] | None = None,
-                      bound_factor: float = 100.0, method: str = "lm", ftol: float = 1e-8,
-                      xtol: float = 1e-8, gtol: float = 1e-8, ridge: float = 0.0,
-                      stress: Sequence[tuple[Any, Sequence[float]]] = ()) -> RefineResult:
+def refine_simulation(
+    model: PolynomialNARX,
+    u: Any,
+    y: np.ndarray,
+    *,
+    skip: int | None = None,
+    max_nfev: int = 100,
+    segments: int | Sequence[tuple[int, int]] | None = None,
+    bound_factor: float = 100.0,
+    method: str = "lm",
+    ftol: float = 1e-8,
+    xtol: float = 1e-8,
+    gtol: float = 1e-8,
+    ridge: float = 0.0,
+    stress: Sequence[tuple[Any, Sequence[float]]] = (),
+) -> RefineResult:
     """Refine ``model``'s parameters by simulation-error minimisation on ``u`` (N, n_inputs), ``y`` (N,).
 
     ``skip``: residuals from sample ``skip`` (default ``model.max_lag``, as the workbench's
@@ -167,7 +193,7 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
     plan = []
     for a, b in segs:
         first = max(a + L, skip)  # first residual sample
-        plan.append((X_full[a: b - L], y[a: a + L], a, b, first - a))
+        plan.append((X_full[a : b - L], y[a : a + L], a, b, first - a))
     n_res = sum(b - a - off for _, _, a, b, off in plan)
     if n_res <= n:
         raise ValueError(f"{n_res} residual samples for {n} parameters; lower skip or use fewer segments")
@@ -202,8 +228,8 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
             if fr.diverged:
                 ok = False
                 break
-            r[pos: pos + m] = fr.y[off:] - y[a + off: b]
-            J[pos: pos + m] = fr.S[off:]
+            r[pos : pos + m] = fr.y[off:] - y[a + off : b]
+            J[pos : pos + m] = fr.S[off:]
             pos += m
         if not ok:
             counters["diverged"] += 1
@@ -245,28 +271,52 @@ def refine_simulation(model: PolynomialNARX, u: Any, y: np.ndarray, *, skip: int
         _, yf = free_run_cost(theta)
         free1 = rrse(y, yf, skip) if yf is not None else float("inf")
         one1 = rrse(y, out.predict_one_step(U, y), skip)
-        return RefineResult(out, start, success, message, improved, nfev, counters["njev"],
-                            time.perf_counter() - t0, free0, free1, one0, one1, start_diverged,
-                            counters["diverged"], len(segs), skip, np.array(history))
+        return RefineResult(
+            out,
+            start,
+            success,
+            message,
+            improved,
+            nfev,
+            counters["njev"],
+            time.perf_counter() - t0,
+            free0,
+            free1,
+            one0,
+            one1,
+            start_diverged,
+            counters["diverged"],
+            len(segs),
+            skip,
+            np.array(history),
+        )
 
     _, J0 = evaluate(theta0)
     if J0 is not None:
-        weights = np.sqrt(ridge * n_res) * np.sqrt(np.mean(J0 ** 2, axis=0))
+        weights = np.sqrt(ridge * n_res) * np.sqrt(np.mean(J0**2, axis=0))
     if J0 is None:
         where = "over the whole record" if len(segs) == 1 else "on some segment"
-        return finish(theta0, False, False, f"the start's free run diverges {where} (|y| > {bound:.3g}); "
-                      f"nothing to refine" + (" (try segments)" if len(segs) == 1 else ""), 1)
+        return finish(
+            theta0,
+            False,
+            False,
+            f"the start's free run diverges {where} (|y| > {bound:.3g}); "
+            f"nothing to refine" + (" (try segments)" if len(segs) == 1 else ""),
+            1,
+        )
     if n == 0:
         return finish(theta0, False, True, "no parameters", 1)
     with np.errstate(over="ignore", invalid="ignore"):
-        sol = least_squares(fun, theta0, jac=jac, method=method, x_scale="jac", max_nfev=max_nfev,
-                            ftol=ftol, xtol=xtol, gtol=gtol)
+        sol = least_squares(
+            fun, theta0, jac=jac, method=method, x_scale="jac", max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol
+        )
     # candidates: the solver's final point and the best bounded point seen; accept on the full free run
     cands = [np.asarray(sol.x, dtype=float)]
     if best["theta"] is not None:
         cands.append(best["theta"])
-    scored = [(free_run_cost(c)[0] if not (stress_runs and stressed(c)) else float("inf"), i, c)
-              for i, c in enumerate(cands)]
+    scored = [
+        (free_run_cost(c)[0] if not (stress_runs and stressed(c)) else float("inf"), i, c) for i, c in enumerate(cands)
+    ]
     cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
     nfev = len(history)  # free runs with sensitivities (least_squares' first call is the cached start)
     msg = f"least_squares ({method}): {sol.message}"

@@ -4,10 +4,11 @@ Rows run over k = max_lag .. N-1 (the first ``max_lag`` samples only serve as
 initial conditions); every matrix built for one model uses the same ``start``
 so rows line up.
 """
+
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Mapping, Sequence
 
 import numpy as np
 
@@ -38,8 +39,9 @@ def check_signals(signals: Mapping[str, np.ndarray]) -> int:
     return n
 
 
-def regressor_matrix(terms: Sequence[Term], signals: Mapping[str, np.ndarray],
-                     start: int | None = None, validate: bool = True) -> np.ndarray:
+def regressor_matrix(
+    terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None = None, validate: bool = True
+) -> np.ndarray:
     """Evaluate ``terms`` on ``signals``: returns P, shape (N - start, len(terms)).
 
     ``start`` defaults to the largest lag of the terms. Lagged columns and
@@ -59,9 +61,7 @@ def regressor_matrix(terms: Sequence[Term], signals: Mapping[str, np.ndarray],
     for t in terms:
         for f in t.factors:
             if f.signal not in signals:
-                raise ValueError(
-                    f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}"
-                )
+                raise ValueError(f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}")
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
     cache: dict[tuple[str, int, int], np.ndarray] = {}
 
@@ -70,7 +70,7 @@ def regressor_matrix(terms: Sequence[Term], signals: Mapping[str, np.ndarray],
         col = cache.get(key)
         if col is None:
             if power == 1:
-                col = arrays[signal][start - lag: n - lag]
+                col = arrays[signal][start - lag : n - lag]
             else:
                 col = factor_column(signal, lag, 1) ** power
             cache[key] = col

@@ -10,11 +10,13 @@ model reached is scored by an information criterion on the simulation error,
 N·ln σ²_sim + penalty(n); the best one is chosen and its parameters refined by
 :func:`workbench.narx.refine.refine_simulation`. A model whose free run diverges scores +inf.
 """
+
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -58,8 +60,14 @@ class SEMStep:
     criterion: float
 
     def to_dict(self) -> dict[str, Any]:
-        return {"step": self.step, "action": self.action, "term": None if self.term is None else str(self.term),
-                "terms": [str(t) for t in self.terms], "mse": self.mse, "criterion": self.criterion}
+        return {
+            "step": self.step,
+            "action": self.action,
+            "term": None if self.term is None else str(self.term),
+            "terms": [str(t) for t in self.terms],
+            "mse": self.mse,
+            "criterion": self.criterion,
+        }
 
 
 @dataclass(frozen=True)
@@ -101,9 +109,20 @@ class SEMResult:
 class _Evaluator:
     """Scores a structure: one-step LS (or short refinement) parameters, free-run MSE from k >= start."""
 
-    def __init__(self, cand: Sequence[Term], P: np.ndarray, target: np.ndarray, U: np.ndarray, y: np.ndarray,
-                 output: str, inputs: Sequence[str], start: int, bound: float, estimate: str,
-                 estimate_nfev: int) -> None:
+    def __init__(
+        self,
+        cand: Sequence[Term],
+        P: np.ndarray,
+        target: np.ndarray,
+        U: np.ndarray,
+        y: np.ndarray,
+        output: str,
+        inputs: Sequence[str],
+        start: int,
+        bound: float,
+        estimate: str,
+        estimate_nfev: int,
+    ) -> None:
         self.cand, self.U, self.y, self.output, self.inputs = list(cand), U, y, output, tuple(inputs)
         self.start, self.bound, self.estimate, self.estimate_nfev = start, bound, estimate, estimate_nfev
         self.norms = np.sqrt(np.einsum("ij,ij->j", P, P))
@@ -134,7 +153,7 @@ class _Evaluator:
         self.count += 1
         terms = [self.cand[i] for i in key]
         if not key:
-            e = self.y[self.start:]
+            e = self.y[self.start :]
             out = (float(e @ e) / e.size, np.zeros(0))
             self.cache[key] = out
             return out
@@ -148,23 +167,35 @@ class _Evaluator:
             r = refine_simulation(m, self.U, self.y, skip=self.start, max_nfev=self.estimate_nfev)
             theta = np.array(r.model.theta)
         kernel = SensitivityKernel(terms, self.output, self.inputs)
-        fr = kernel.run(theta, kernel.input_parts(self.U), self.y[: kernel.max_lag], bound=self.bound,
-                        jacobian=False)
+        fr = kernel.run(theta, kernel.input_parts(self.U), self.y[: kernel.max_lag], bound=self.bound, jacobian=False)
         if fr.diverged:
             mse = float("inf")
         else:
-            e = fr.y[self.start:] - self.y[self.start:]
+            e = fr.y[self.start :] - self.y[self.start :]
             mse = float(e @ e) / e.size
         out = (mse, theta)
         self.cache[key] = out
         return out
 
 
-def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], output: str,
-               inputs: Sequence[str], *, n_max: int = 10, prerank: int = 30, criterion: str = "aic",
-               estimate: str = "ls", estimate_nfev: int = 10, refine: bool = True,
-               refine_options: Mapping[str, Any] | None = None, bound_factor: float = 100.0,
-               max_steps: int | None = None, start: int | None = None, srr_tol: float = 0.0) -> SEMResult:
+def sem_select(
+    terms: Sequence[Term | str],
+    signals: Mapping[str, np.ndarray],
+    output: str,
+    inputs: Sequence[str],
+    *,
+    n_max: int = 10,
+    prerank: int = 30,
+    criterion: str = "aic",
+    estimate: str = "ls",
+    estimate_nfev: int = 10,
+    refine: bool = True,
+    refine_options: Mapping[str, Any] | None = None,
+    bound_factor: float = 100.0,
+    max_steps: int | None = None,
+    start: int | None = None,
+    srr_tol: float = 0.0,
+) -> SEMResult:
     """Select terms from the pool ``terms`` by simulation error on ``signals`` (name -> (N,)).
 
     ``n_max``: largest model size; ``prerank``: candidates kept after ERR ranking (one-step
@@ -217,8 +248,9 @@ def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], o
     cols = list(order.indices)
     ranked = tuple(pool[j] for j in cols)
     bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
-    ev = _Evaluator(ranked, np.asfortranarray(P[:, cols]), target, U, y, output, inputs, start, bound,
-                    estimate, int(estimate_nfev))
+    ev = _Evaluator(
+        ranked, np.asfortranarray(P[:, cols]), target, U, y, output, inputs, start, bound, estimate, int(estimate_nfev)
+    )
     n_res = target.size
     power = max(float(target @ target) / n_res, np.finfo(float).tiny)
     max_steps = 4 * int(n_max) if max_steps is None else int(max_steps)
@@ -232,8 +264,17 @@ def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], o
 
     def record(action: str, term: int, idx: list[int], mse: float, theta: np.ndarray) -> None:
         key = tuple(sorted(idx))
-        history.append(SEMStep(len(history), action, ranked[term], tuple(ranked[i] for i in key), theta, mse,
-                               sim_criterion(crit, mse, len(key), n_res)))
+        history.append(
+            SEMStep(
+                len(history),
+                action,
+                ranked[term],
+                tuple(ranked[i] for i in key),
+                theta,
+                mse,
+                sim_criterion(crit, mse, len(key), n_res),
+            )
+        )
 
     while True:
         if len(current) >= n_max:
@@ -275,8 +316,11 @@ def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], o
             m_rm, i_rm = min(trials)
             n_rm = len(current) - 1
             worse = (m_rm - mse) / power  # SRR of the term: how much its removal raises the MSE
-            if not (m_rm <= mse or sim_criterion(crit, m_rm, n_rm, n_res) <= sim_criterion(crit, mse, n_rm + 1, n_res)
-                    or (srr_tol > 0.0 and worse < srr_tol)):
+            if not (
+                m_rm <= mse
+                or sim_criterion(crit, m_rm, n_rm, n_res) <= sim_criterion(crit, mse, n_rm + 1, n_res)
+                or (srr_tol > 0.0 and worse < srr_tol)
+            ):
                 break
             current = [c for c in current if c != i_rm]
             mse = m_rm
@@ -295,5 +339,18 @@ def sem_select(terms: Sequence[Term | str], signals: Mapping[str, np.ndarray], o
         opts = {"skip": start, "bound_factor": bound_factor, **dict(refine_options or {})}
         refinement = refine_simulation(ls_model, U, y, **opts)
         model = refinement.model
-    return SEMResult(model, ls_model, True, message, tuple(history), chosen, crit, ranked, refinement,
-                     ev.count, n_res, time.perf_counter() - t0, rep.removed)
+    return SEMResult(
+        model,
+        ls_model,
+        True,
+        message,
+        tuple(history),
+        chosen,
+        crit,
+        ranked,
+        refinement,
+        ev.count,
+        n_res,
+        time.perf_counter() - t0,
+        rep.removed,
+    )

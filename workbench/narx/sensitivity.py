@@ -13,12 +13,14 @@ in O(N·n·n_y). The free run itself is one generated scalar loop per model *str
 (parameters are arguments, so refinement never recompiles), the input-only parts of every
 term precomputed as arrays.
 """
+
 from __future__ import annotations
 
 import sys
 from collections import defaultdict
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -76,7 +78,8 @@ class SensitivityKernel:
                 raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
         self.max_lag = max([1] + [t.max_lag for t in self.terms])
         self.ymono: tuple[YMono, ...] = tuple(
-            tuple((f.lag, f.power) for f in t.factors if f.signal == self.output) for t in self.terms)
+            tuple((f.lag, f.power) for f in t.factors if f.signal == self.output) for t in self.terms
+        )
         self.xparts = tuple(t.without([self.output]) for t in self.terms)
         self.ylag = max([0] + [lag for key in self.ymono for lag, _ in key])
         groups: dict[YMono, list[int]] = defaultdict(list)
@@ -88,7 +91,7 @@ class SensitivityKernel:
         self._loop = self._compile()
 
     @classmethod
-    def from_model(cls, model: PolynomialNARX) -> "SensitivityKernel":
+    def from_model(cls, model: PolynomialNARX) -> SensitivityKernel:
         return cls(model.terms, model.output, model.inputs)
 
     # -- precomputation ---------------------------------------------------
@@ -123,8 +126,13 @@ class SensitivityKernel:
         lines.append("            return k")
         lines.append("        y[k] = v")
         if ny > 1:
-            lines.append("        " + ", ".join(f"y{lag}" for lag in range(ny, 0, -1)) + " = "
-                         + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1)) + ", v")
+            lines.append(
+                "        "
+                + ", ".join(f"y{lag}" for lag in range(ny, 0, -1))
+                + " = "
+                + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1))
+                + ", v"
+            )
         else:
             lines.append("        y1 = v")
         lines.append("    return -1")
@@ -133,8 +141,15 @@ class SensitivityKernel:
         return namespace["_run"]
 
     # -- evaluation -------------------------------------------------------
-    def run(self, theta: np.ndarray, X: np.ndarray, y0: Sequence[float], *, bound: float | None = None,
-            jacobian: bool = True) -> FreeRun:
+    def run(
+        self,
+        theta: np.ndarray,
+        X: np.ndarray,
+        y0: Sequence[float],
+        *,
+        bound: float | None = None,
+        jacobian: bool = True,
+    ) -> FreeRun:
         """Free run (and S if ``jacobian``) for parameters ``theta`` (n,) on input parts ``X``.
 
         ``X`` from :meth:`input_parts` (N - L, n); ``y0`` the first L = max_lag outputs.
@@ -185,7 +200,7 @@ class SensitivityKernel:
         n, L = len(self.terms), self.max_lag
         R = X.shape[0]
         N = R + L
-        lagged = {lag: y[L - lag: N - lag] for lag in range(1, self.ylag + 1)}  # ŷ(k-lag), k = L..N-1
+        lagged = {lag: y[L - lag : N - lag] for lag in range(1, self.ylag + 1)}  # ŷ(k-lag), k = L..N-1
         mono_cache: dict[YMono, np.ndarray] = {}
 
         def mono(key: YMono) -> np.ndarray | float:
@@ -230,8 +245,7 @@ class SensitivityKernel:
         return S
 
 
-def free_run_sensitivity(model: PolynomialNARX, u: Any, y0: Sequence[float], *,
-                         bound: float | None = None) -> FreeRun:
+def free_run_sensitivity(model: PolynomialNARX, u: Any, y0: Sequence[float], *, bound: float | None = None) -> FreeRun:
     """Free run of ``model`` over inputs ``u`` (N, n_inputs) from ``y0`` with S = ∂ŷ/∂θ (N, n).
 
     Matches ``model.simulate`` (noise terms dropped); see :class:`SensitivityKernel`.

@@ -1,9 +1,9 @@
 """The record of a structure-selection run: every intermediate result a pipeline produced, typed, so
 that the summary and the recording read them without probing (docs/design.md, the Fitted protocol)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
-
 from typing import Any
 
 import numpy as np
@@ -35,10 +35,13 @@ class RefinementRecord:
         return bool(np.any(self.stable_before != self.stable_after))
 
     def summary(self) -> dict[str, Any]:
-        return {**self.result.summary(), "stability_points": int(self.points.shape[0]),
-                "stable_fraction_before": float(np.mean(self.stable_before)) if self.points.size else None,
-                "stable_fraction_after": float(np.mean(self.stable_after)) if self.points.size else None,
-                "stability_domain_changed": self.stability_domain_changed}
+        return {
+            **self.result.summary(),
+            "stability_points": int(self.points.shape[0]),
+            "stable_fraction_before": float(np.mean(self.stable_before)) if self.points.size else None,
+            "stable_fraction_after": float(np.mean(self.stable_after)) if self.points.size else None,
+            "stability_domain_changed": self.stability_domain_changed,
+        }
 
 
 @dataclass(frozen=True)

@@ -5,11 +5,12 @@ A *term* is a product of lagged signals, e.g. ``y(k-1)*x2(k-1)`` or
 (Aguirre & Billings 1995) keeps the signals and their total powers and drops
 the lags: ``y(k-1)*y(k-2)*x3(k-1)`` belongs to Ω_{y^2 x3}.
 """
+
 from __future__ import annotations
 
 import re
+from collections.abc import Iterable
 from dataclasses import dataclass
-from typing import Iterable
 
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _FACTOR_RE = re.compile(rf"({_NAME})\(k(?:-([0-9]+))?\)(?:\^([0-9]+))?")
@@ -61,7 +62,7 @@ class Cluster:
         return "*".join(s if p == 1 else f"{s}^{p}" for s, p in self.powers)
 
     @classmethod
-    def parse(cls, text: str) -> "Cluster":
+    def parse(cls, text: str) -> Cluster:
         """Parse ``"y*x2*x3"``, ``"x1^2"`` or ``"1"``."""
         if not isinstance(text, str):
             raise ValueError(f"cluster must be a string, got {type(text).__name__}")
@@ -109,7 +110,7 @@ class Term:
 
     # -- construction -----------------------------------------------------
     @classmethod
-    def parse(cls, text: str) -> "Term":
+    def parse(cls, text: str) -> Term:
         """Parse ``"y(k-1)*x2(k-1)"``, ``"x1(k-2)^2"``, ``"1"``; malformed text -> ValueError."""
         if not isinstance(text, str):
             raise ValueError(f"term must be a string, got {type(text).__name__}")
@@ -122,9 +123,7 @@ class Term:
         for part in s.split("*"):
             m = _FACTOR_RE.fullmatch(part)
             if not m:
-                raise ValueError(
-                    f"malformed factor {part!r} in term {text!r} (expected e.g. 'y(k-1)' or 'x1(k-2)^2')"
-                )
+                raise ValueError(f"malformed factor {part!r} in term {text!r} (expected e.g. 'y(k-1)' or 'x1(k-2)^2')")
             power = int(m.group(3) or 1)
             if power < 1:
                 raise ValueError(f"power must be >= 1 in factor {part!r} of {text!r}")
@@ -132,7 +131,7 @@ class Term:
         return cls(tuple(factors))
 
     @classmethod
-    def of(cls, *pairs: tuple[str, int]) -> "Term":
+    def of(cls, *pairs: tuple[str, int]) -> Term:
         """``Term.of(("y", 1), ("x2", 1))`` -> ``y(k-1)*x2(k-1)``."""
         return cls(tuple(Factor(s, lag) for s, lag in pairs))
 
@@ -168,16 +167,16 @@ class Term:
     def power_of(self, signal: str) -> int:
         return sum(f.power for f in self.factors if f.signal == signal)
 
-    def without(self, signals: Iterable[str]) -> "Term":
+    def without(self, signals: Iterable[str]) -> Term:
         """The term with every factor of ``signals`` removed."""
         drop = set(signals)
         return Term(tuple(f for f in self.factors if f.signal not in drop))
 
-    def only(self, signals: Iterable[str]) -> "Term":
+    def only(self, signals: Iterable[str]) -> Term:
         keep = set(signals)
         return Term(tuple(f for f in self.factors if f.signal in keep))
 
-    def __mul__(self, other: "Term") -> "Term":
+    def __mul__(self, other: Term) -> Term:
         return Term(self.factors + other.factors)
 
     def __str__(self) -> str:
@@ -186,7 +185,7 @@ class Term:
     def __repr__(self) -> str:
         return f"Term.parse({str(self)!r})"
 
-    def __lt__(self, other: "Term") -> bool:
+    def __lt__(self, other: Term) -> bool:
         return (self.degree, str(self)) < (other.degree, str(other))
 
     def latex(self) -> str:

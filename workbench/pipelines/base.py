@@ -6,9 +6,11 @@ its selection record (``steps``) and training record (``training_``, ``loss_hist
 method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
 ``get_params``/``set_params``, ``fit`` validates and returns the fitted model.
 """
+
 from __future__ import annotations
 
-from typing import Any, Mapping, Protocol, Sequence, runtime_checkable
+from collections.abc import Mapping, Sequence
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -47,4 +49,4 @@ class Pipeline(Protocol):
 
     def get_params(self, deep: bool = True) -> dict[str, Any]: ...
 
-    def set_params(self, **params: Any) -> "Pipeline": ...
+    def set_params(self, **params: Any) -> Pipeline: ...

@@ -4,11 +4,13 @@ and the fitted polynomial model honouring the pipeline protocol (docs/design.md,
 Dataset channels map to the paper's notation: output -> ``y``, inputs in
 order -> ``x1, x2, …`` (for the damper: x1 = E, x2 = v, x3 = sign(v)).
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -67,8 +69,9 @@ def pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int) -> tuple
     return count, rows, 8 * rows * count
 
 
-def check_pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float,
-                    name: str = "polynomial") -> int:
+def check_pool_size(
+    train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float, name: str = "polynomial"
+) -> int:
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
@@ -81,12 +84,19 @@ def check_pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int, ma
         raise ValueError(
             f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
             f"{nbytes / 1e9:.3g} GB candidate matrix, above max_candidate_bytes = {limit / 1e9:.3g} GB; lower "
-            f"degree or the lags, or raise catalog.{name}.max_candidate_bytes")
+            f"degree or the lags, or raise catalog.{name}.max_candidate_bytes"
+        )
     return count
 
 
-def full_pool(train: Dataset, ylag: int, xlag: int | list, degree: int,
-              max_candidate_bytes: float = MAX_CANDIDATE_BYTES, name: str = "polynomial") -> CandidatePool:
+def full_pool(
+    train: Dataset,
+    ylag: int,
+    xlag: int | list,
+    degree: int,
+    max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
+    name: str = "polynomial",
+) -> CandidatePool:
     """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
     matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`)."""
     check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
@@ -108,9 +118,19 @@ class EstimatorOptions:
 
     def fit(self, terms: Sequence[Term], train: Dataset, start: int) -> tuple[PolynomialNARX, ELSResult]:
         inputs = [aliases(train)[n] for n in train.input_names]
-        return fit_narx(list(terms), narx_signals(train), OUTPUT, inputs, estimator=self.estimator,
-                        n_noise_terms=self.n_noise_terms, noise_degree=self.noise_degree,
-                        noise_lag=self.noise_lag, max_iter=self.max_iter, tol=self.tol, start=start)
+        return fit_narx(
+            list(terms),
+            narx_signals(train),
+            OUTPUT,
+            inputs,
+            estimator=self.estimator,
+            n_noise_terms=self.n_noise_terms,
+            noise_degree=self.noise_degree,
+            noise_lag=self.noise_lag,
+            max_iter=self.max_iter,
+            tol=self.tol,
+            start=start,
+        )
 
 
 class PolynomialPipelineParams:
@@ -127,25 +147,40 @@ class PolynomialPipelineParams:
         check_refine(self.name, self.refine, self.refine_max_nfev, self.refine_ridge)
         if self.refine == "none":
             return model, None
-        return refine_model(model, train, multi_valued_channels(train), max_nfev=self.refine_max_nfev,
-                            ridge=self.refine_ridge, stress_scale=self.refine_stress)
+        return refine_model(
+            model,
+            train,
+            multi_valued_channels(train),
+            max_nfev=self.refine_max_nfev,
+            ridge=self.refine_ridge,
+            stress_scale=self.refine_stress,
+        )
 
     def _estimator(self) -> EstimatorOptions:
-        return EstimatorOptions(self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag,
-                                self.els_max_iter, self.els_tol)
+        return EstimatorOptions(
+            self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag, self.els_max_iter, self.els_tol
+        )
 
-    def get_params(self, deep: bool = True) -> dict[str, Any]:  # noqa: ARG002 - no nested estimators
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Constructor parameters (scikit-learn convention)."""
         return constructor_params(self)
 
-    def set_params(self, **params: Any) -> "PolynomialPipelineParams":
+    def set_params(self, **params: Any) -> PolynomialPipelineParams:
         """Set constructor parameters by name (unknown names -> ValueError listing the allowed ones)."""
         return set_constructor_params(self, params)
 
 
 def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
-    return frols(pool.matrix, pool.target, pool.terms, n_terms=n_terms, criterion=criterion, rule=rule,
-                 check_duplicates=False, columns=pool.columns)
+    return frols(
+        pool.matrix,
+        pool.target,
+        pool.terms,
+        n_terms=n_terms,
+        criterion=criterion,
+        rule=rule,
+        check_duplicates=False,
+        columns=pool.columns,
+    )
 
 
 @dataclass
@@ -175,7 +210,9 @@ class PolynomialFitted:
 
     def _check(self, ds: Dataset) -> None:
         if ds.input_names != self.channels:
-            raise ValueError(f"dataset {ds.name!r} has inputs {list(ds.input_names)}, model expects {list(self.channels)}")
+            raise ValueError(
+                f"dataset {ds.name!r} has inputs {list(ds.input_names)}, model expects {list(self.channels)}"
+            )
 
     def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
         """Free run on ``ds`` from its first ``max_lag`` outputs; |y| > ``bound`` counts as divergence."""
@@ -198,23 +235,36 @@ class PolynomialFitted:
         noise = ""
         if m.noise_terms:
             noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
-                f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta))
+                f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta)
+            )
         clusters = ", ".join(f"`Σ_{c} = {v:+.4g}`" for c, v in m.clusters().items())
-        md = (f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
-              f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
-              f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n")
-        return ModelDescription("polynomial NARX", m.n_parameters, len(m.terms),
-                                f"{m.equation()}   [{self.legend()}]", md,
-                                {"clusters": {str(c): v for c, v in m.clusters().items()},
-                                 "noise_terms": [str(t) for t in m.noise_terms]})
+        md = (
+            f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
+            f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
+            f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n"
+        )
+        return ModelDescription(
+            "polynomial NARX",
+            m.n_parameters,
+            len(m.terms),
+            f"{m.equation()}   [{self.legend()}]",
+            md,
+            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
+        )
 
     def to_dict(self) -> dict[str, Any]:
-        return {"kind": FITTED_KIND, "version": FITTED_VERSION, "pipeline": self.pipeline,
-                "channels": list(self.channels), "output_name": self.output_name,
-                "multi_valued": list(self.multi_valued), "model": self.model.to_dict()}
+        return {
+            "kind": FITTED_KIND,
+            "version": FITTED_VERSION,
+            "pipeline": self.pipeline,
+            "channels": list(self.channels),
+            "output_name": self.output_name,
+            "multi_valued": list(self.multi_valued),
+            "model": self.model.to_dict(),
+        }
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> "PolynomialFitted":
+    def from_dict(cls, d: Mapping[str, Any]) -> PolynomialFitted:
         check_document(d, FITTED_KIND, FITTED_VERSION)
         try:
             channels = d["channels"]
@@ -224,8 +274,10 @@ class PolynomialFitted:
                 raise ValueError(f"channels {list(channels)} repeat a channel")
             model = PolynomialNARX.from_dict(d["model"])
             if len(channels) != len(model.inputs):
-                raise ValueError(f"{len(channels)} channels {list(channels)} for a model of "
-                                 f"{len(model.inputs)} inputs {list(model.inputs)}")
+                raise ValueError(
+                    f"{len(channels)} channels {list(channels)} for a model of "
+                    f"{len(model.inputs)} inputs {list(model.inputs)}"
+                )
             multi = d.get("multi_valued", ())
             if isinstance(multi, str) or not all(isinstance(c, str) and c in channels for c in multi):
                 raise ValueError(f"multi_valued {multi!r} must list some of the channels {list(channels)}")

@@ -4,6 +4,7 @@
 The network, its training and persistence live in :mod:`workbench.rbf`; this module only adapts them to
 the pipeline protocol (docs/design.md, contracts).
 """
+
 from __future__ import annotations
 
 import time
@@ -73,14 +74,35 @@ class RBFPipeline:
             synchronisation cost; ``None`` keeps torch's setting.
     """
 
-    def __init__(self, name: str = "rbf", ylag: int = 1, xlag: int | Sequence[int] = 1, n_centers: int = 40,
-                 epochs: int = 600, lr: float = 0.003, batch_size: int = 64, width_init: float = 2.0,
-                 free_run_epochs: int = 200, window: int = 150, tbptt: int = 50, validation_fraction: float = 0.2,
-                 patience: int = 80, seed: int = 0, device: str = "cpu", log_every: int = 25,
-                 free_run_lr: float | None = 0.001, ridge: float = 1e-6, linear: bool = True,
-                 num_threads: int | None = 1, max_batches: int | None = 64, windows_per_epoch: int | None = 64,
-                 heldout_window: int | None = 500, kmeans_points: int | None = 10_000,
-                 time_budget_s: float | None = 600.0, min_improvement: float = 0.0) -> None:
+    def __init__(
+        self,
+        name: str = "rbf",
+        ylag: int = 1,
+        xlag: int | Sequence[int] = 1,
+        n_centers: int = 40,
+        epochs: int = 600,
+        lr: float = 0.003,
+        batch_size: int = 64,
+        width_init: float = 2.0,
+        free_run_epochs: int = 200,
+        window: int = 150,
+        tbptt: int = 50,
+        validation_fraction: float = 0.2,
+        patience: int = 80,
+        seed: int = 0,
+        device: str = "cpu",
+        log_every: int = 25,
+        free_run_lr: float | None = 0.001,
+        ridge: float = 1e-6,
+        linear: bool = True,
+        num_threads: int | None = 1,
+        max_batches: int | None = 64,
+        windows_per_epoch: int | None = 64,
+        heldout_window: int | None = 500,
+        kmeans_points: int | None = 10_000,
+        time_budget_s: float | None = 600.0,
+        min_improvement: float = 0.0,
+    ) -> None:
         self.name = name
         self.ylag = ylag
         self.xlag = xlag
@@ -108,11 +130,11 @@ class RBFPipeline:
         self.time_budget_s = time_budget_s
         self.min_improvement = min_improvement
 
-    def get_params(self, deep: bool = True) -> dict[str, Any]:  # noqa: ARG002 - no nested estimators
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Constructor parameters (scikit-learn convention)."""
         return constructor_params(self)
 
-    def set_params(self, **params: Any) -> "RBFPipeline":
+    def set_params(self, **params: Any) -> RBFPipeline:
         """Set constructor parameters by name (unknown names -> ValueError listing the allowed ones)."""
         return set_constructor_params(self, params)
 
@@ -177,6 +199,17 @@ class RBFPipeline:
         y = np.asarray(train.output, dtype=float)
         U = train.input_matrix if train.input_names else np.empty((len(train), 0))
         with torch_threads(threads), deterministic(settings.seed):
-            return train_rbf(y, U, input_names=train.input_names, output_name=train.output_name, s=settings,
-                             hyper={**self.get_params(), "device": str(settings.device),
-                                    "xlag": p["xlag"] if isinstance(p["xlag"], int) else list(p["xlag"])}, name=self.name, t0=t0)
+            return train_rbf(
+                y,
+                U,
+                input_names=train.input_names,
+                output_name=train.output_name,
+                s=settings,
+                hyper={
+                    **self.get_params(),
+                    "device": str(settings.device),
+                    "xlag": p["xlag"] if isinstance(p["xlag"], int) else list(p["xlag"]),
+                },
+                name=self.name,
+                t0=t0,
+            )

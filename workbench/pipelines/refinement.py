@@ -9,6 +9,7 @@ record -- the identification inputs with every continuous (not multi-valued) inp
 ``STRESS_SCALE`` -- stays within ``STRESS_BOUND``·max|y|. The ridge towards the start (``refine_ridge``)
 is raised along ``RIDGE_LADDER`` until a refinement passes; when none does, the start is kept.
 """
+
 from __future__ import annotations
 
 import dataclasses
@@ -63,8 +64,9 @@ def stress_inputs(train: Dataset, multi_valued: tuple[str, ...], scale: float = 
     return U
 
 
-def stress_peak(model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: float,
-                bound: float = STRESS_BOUND) -> float:
+def stress_peak(
+    model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: float, bound: float = STRESS_BOUND
+) -> float:
     """max|ŷ| / ``y_max`` of the free run on the stress inputs ``U`` (N, n_inputs); inf beyond ``bound``·y_max."""
     run = model.simulate(U, y0[: model.max_lag], bound=bound * y_max)
     return float("inf") if run.diverged else float(np.max(np.abs(run.y))) / y_max
@@ -72,13 +74,26 @@ def stress_peak(model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: flo
 
 def _kept_start(res: RefineResult, why: str) -> RefineResult:
     """``res`` with the start as its model (nothing accepted), the after-figures set to the before-figures."""
-    return dataclasses.replace(res, model=res.start, improved=False, success=False,
-                               free_run_rrse_after=res.free_run_rrse_before,
-                               one_step_rrse_after=res.one_step_rrse_before, message=f"{res.message}; {why}")
+    return dataclasses.replace(
+        res,
+        model=res.start,
+        improved=False,
+        success=False,
+        free_run_rrse_after=res.free_run_rrse_before,
+        one_step_rrse_after=res.one_step_rrse_before,
+        message=f"{res.message}; {why}",
+    )
 
 
-def safeguarded_refinement(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *,
-                           max_nfev: int, ridge: float, stress_scale: float | None = None) -> RefineResult:
+def safeguarded_refinement(
+    model: PolynomialNARX,
+    train: Dataset,
+    multi_valued: tuple[str, ...],
+    *,
+    max_nfev: int,
+    ridge: float,
+    stress_scale: float | None = None,
+) -> RefineResult:
     """Refinement on ``train`` with the extrapolation safeguard (module docstring): the first ridge of
     ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test.
     ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress_scale``: the stress
@@ -104,15 +119,26 @@ def safeguarded_refinement(model: PolynomialNARX, train: Dataset, multi_valued: 
         peak = stress_peak(res.model, U_s, y, y_max, STRESS_BOUND)
         verdicts.append(f"ridge {r:g}: stress peak {peak:.3g}·max|y|")
         if np.isfinite(peak):
-            return dataclasses.replace(res, message=f"{res.message}; {head}{', '.join(verdicts)} -> accepted",
-                                       seconds=time.perf_counter() - t0, **totals)
+            return dataclasses.replace(
+                res,
+                message=f"{res.message}; {head}{', '.join(verdicts)} -> accepted",
+                seconds=time.perf_counter() - t0,
+                **totals,
+            )
     assert res is not None
     res = dataclasses.replace(res, seconds=time.perf_counter() - t0, **totals)
     return _kept_start(res, f"{head}{', '.join(verdicts)} -> no refinement passes, start kept")
 
 
-def refine_model(model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], *, max_nfev: int,
-                 ridge: float, stress_scale: float | None = None) -> tuple[PolynomialNARX, RefinementRecord]:
+def refine_model(
+    model: PolynomialNARX,
+    train: Dataset,
+    multi_valued: tuple[str, ...],
+    *,
+    max_nfev: int,
+    ridge: float,
+    stress_scale: float | None = None,
+) -> tuple[PolynomialNARX, RefinementRecord]:
     """Refine ``model`` on the identification record ``train`` by simulation-error minimisation, safeguarded
     (``stress_scale`` of :func:`safeguarded_refinement`)."""
     res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress_scale=stress_scale)

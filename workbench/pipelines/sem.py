@@ -10,6 +10,7 @@
 
 Every step is in ``steps.sem`` (its history: terms added/pruned with the simulation error of each step).
 """
+
 from __future__ import annotations
 
 from typing import Any
@@ -20,7 +21,12 @@ from workbench.narx.pool import OUTPUT
 from workbench.narx.sem import sem_select
 from workbench.narx.steps import SelectionSteps
 from workbench.pipelines.polynomial import (
-    PolynomialFitted, PolynomialPipelineParams, aliases, multi_valued_channels, narx_signals, validate_common,
+    PolynomialFitted,
+    PolynomialPipelineParams,
+    aliases,
+    multi_valued_channels,
+    narx_signals,
+    validate_common,
 )
 
 
@@ -38,9 +44,21 @@ class SEMPipeline(PolynomialPipelineParams):
             must stay bounded at, 0 switches the safeguard off).
     """
 
-    def __init__(self, name: str = "sem", ylag: int = 1, xlag: Any = 1, degree: int = 3, n_max: int = 10,
-                 prerank: int = 30, criterion: str = "aic", srr_tol: float = 0.0, refine: str = "none",
-                 refine_max_nfev: int = 100, refine_ridge: float = 0.0, refine_stress: float = 1.5) -> None:
+    def __init__(
+        self,
+        name: str = "sem",
+        ylag: int = 1,
+        xlag: Any = 1,
+        degree: int = 3,
+        n_max: int = 10,
+        prerank: int = 30,
+        criterion: str = "aic",
+        srr_tol: float = 0.0,
+        refine: str = "none",
+        refine_max_nfev: int = 100,
+        refine_ridge: float = 0.0,
+        refine_stress: float = 1.5,
+    ) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
@@ -48,8 +66,23 @@ class SEMPipeline(PolynomialPipelineParams):
         names = aliases(train)
         inputs = [names[n] for n in train.input_names]
         pool = candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
-        result = sem_select(pool, narx_signals(train), OUTPUT, inputs, n_max=self.n_max, prerank=self.prerank,
-                            criterion=self.criterion, srr_tol=self.srr_tol, refine=False)
+        result = sem_select(
+            pool,
+            narx_signals(train),
+            OUTPUT,
+            inputs,
+            n_max=self.n_max,
+            prerank=self.prerank,
+            criterion=self.criterion,
+            srr_tol=self.srr_tol,
+            refine=False,
+        )
         model, refinement = self._refined(result.model, train)
-        return PolynomialFitted(self.name, model, train.input_names, train.output_name, multi_valued_channels(train),
-                                SelectionSteps(sem=result, refinement=refinement))
+        return PolynomialFitted(
+            self.name,
+            model,
+            train.input_names,
+            train.output_name,
+            multi_valued_channels(train),
+            SelectionSteps(sem=result, refinement=refinement),
+        )

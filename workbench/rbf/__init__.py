@@ -2,6 +2,7 @@
 
 The only package that imports torch (with its pipeline adapter ``workbench.pipelines.rbf``).
 """
+
 from workbench.rbf.fitted import MODEL_KIND, MODEL_VERSION, RBFFitted
 from workbench.rbf.kmeans import kmeans
 from workbench.rbf.network import RBFNet

@@ -1,10 +1,12 @@
 """Where the RBF network runs: device selection and scoped, reproducible torch state."""
+
 from __future__ import annotations
 
 import contextlib
-from typing import Iterator
+from collections.abc import Iterator
 
 import torch
+
 
 def resolve_device(device: str) -> torch.device:
     """``"cpu"``, ``"cuda"`` (ValueError without a GPU), ``"cuda:N"`` or ``"auto"`` (cuda if present)."""
@@ -45,8 +47,6 @@ def deterministic(seed: int) -> Iterator[None]:
             yield
         finally:
             _set_deterministic_algorithms(prev, warn_only=prev_warn)
-
-
 
 
 @contextlib.contextmanager

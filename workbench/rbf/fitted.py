@@ -12,20 +12,22 @@ One-step map (Du, Lam & Zhang 2006 used RBF networks for this MR damper)::
 
 Everything runs in float64. Training lives in :mod:`workbench.rbf.training`.
 """
+
 from __future__ import annotations
 
 import hashlib
 import json
+from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import torch
 
+from workbench.core.dataset import Dataset
 from workbench.core.io import atomic_write, check_document, read_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.validation import simulation_bound
-from workbench.core.dataset import Dataset
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
 from workbench.narx.model import as_input_matrix
 from workbench.narx.steps import SelectionSteps
@@ -36,6 +38,7 @@ MODEL_KIND = "RBFNARX"
 MODEL_VERSION = 1
 #: default widening of the training output range for the equilibrium bracket (fraction of the span, each side)
 BRACKET_MARGIN = 0.5
+
 
 def document_checksum(d: Mapping[str, Any]) -> str:
     """sha256 (hex) of a model document's canonical JSON without its ``checksum`` key (sorted keys; floats
@@ -53,8 +56,11 @@ def _plain(v: Any) -> Any:
 def _array(value: Any, name: str) -> np.ndarray:
     """A finite float64 array from a document or state-dict entry; ValueError naming ``name``."""
     try:
-        a = (value.detach().cpu().numpy().astype(float) if isinstance(value, torch.Tensor)
-             else np.asarray(value, dtype=float))
+        a = (
+            value.detach().cpu().numpy().astype(float)
+            if isinstance(value, torch.Tensor)
+            else np.asarray(value, dtype=float)
+        )
     except (TypeError, ValueError):
         raise ValueError(f"{name} is not an array of numbers") from None
     if not np.all(np.isfinite(a)):
@@ -76,12 +82,25 @@ class RBFFitted:
     ``max_lag = max(ylag, max_j xlag_j)``.
     """
 
-    def __init__(self, *, input_names: Sequence[str], output_name: str, ylag: int, xlag: int | Sequence[int],
-                 net: RBFNet, x_mean: np.ndarray, x_std: np.ndarray, y_mean: float, y_std: float,
-                 y_range: tuple[float, float], hyper: Mapping[str, Any] | None = None,
-                 device: str | torch.device = "cpu", name: str = "rbf",
-                 loss_history: Mapping[str, np.ndarray] | None = None,
-                 training: TrainingReport | None = None) -> None:
+    def __init__(
+        self,
+        *,
+        input_names: Sequence[str],
+        output_name: str,
+        ylag: int,
+        xlag: int | Sequence[int],
+        net: RBFNet,
+        x_mean: np.ndarray,
+        x_std: np.ndarray,
+        y_mean: float,
+        y_std: float,
+        y_range: tuple[float, float],
+        hyper: Mapping[str, Any] | None = None,
+        device: str | torch.device = "cpu",
+        name: str = "rbf",
+        loss_history: Mapping[str, np.ndarray] | None = None,
+        training: TrainingReport | None = None,
+    ) -> None:
         self.name = str(name)
         self.input_names: tuple[str, ...] = tuple(input_names)
         self.output_name = str(output_name)
@@ -129,7 +148,9 @@ class RBFFitted:
     def _inputs_of(self, ds: Dataset) -> np.ndarray:
         missing = [c for c in self.input_names if c not in ds.inputs]
         if missing:
-            raise ValueError(f"dataset {ds.name!r} lacks input channel(s) {missing}; the model uses {list(self.input_names)}")
+            raise ValueError(
+                f"dataset {ds.name!r} lacks input channel(s) {missing}; the model uses {list(self.input_names)}"
+            )
         if len(ds) <= self.max_lag:
             raise ValueError(f"dataset {ds.name!r} has {len(ds)} samples; the model needs more than {self.max_lag}")
         try:
@@ -151,7 +172,7 @@ class RBFFitted:
         U = self._inputs_of(ds)
         y = np.asarray(ds.output, dtype=float)
         out = y.copy()
-        out[self.max_lag:] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlags))
+        out[self.max_lag :] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlags))
         return out
 
     def _input_part(self, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -163,9 +184,9 @@ class RBFFitted:
         li = torch.zeros(B, N, dtype=DTYPE, device=U.device)
         if m == 0:
             return d2, li
-        cols = [U[:, L - i:N - i, j] for j, xl in enumerate(self.xlags) for i in range(1, xl + 1)]
+        cols = [U[:, L - i : N - i, j] for j, xl in enumerate(self.xlags) for i in range(1, xl + 1)]
         Xu = torch.stack(cols, dim=-1)  # (B, N-L, m*xlag)
-        zu = (Xu - self._xm[self.ylag:]) / self._xs[self.ylag:]
+        zu = (Xu - self._xm[self.ylag :]) / self._xs[self.ylag :]
         d2[:, L:] = self.net.sqdist(zu, slice(self.ylag, None))
         li[:, L:] = self.net.lin(zu, slice(self.ylag, None))
         return d2, li
@@ -186,7 +207,7 @@ class RBFFitted:
         if stop <= start:
             return ystd0.new_zeros(ystd0.shape[0], 0)
         # standardisation of the y regressor columns, in standardised-output units
-        a = (self.y_std / self._xs[:ny])
+        a = self.y_std / self._xs[:ny]
         b = (self.y_mean - self._xm[:ny]) / self._xs[:ny]
         A, Bq, c0 = self.net.quadratic_form(slice(0, ny))
         base = d2u[:, start:stop] + c0  # (B, n, C)
@@ -204,7 +225,9 @@ class RBFFitted:
             hist = torch.cat([v.unsqueeze(-1), hist[:, :-1]], dim=1) if ny > 1 else v.unsqueeze(-1)
         return torch.stack(outs, dim=1)
 
-    def simulate_batch(self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def simulate_batch(
+        self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Free run of B trajectories in torch: ``u`` (B, N, n_in), ``y0`` (B, max_lag) = y(0..L-1).
 
         Returns ``y`` (B, N) (NaN from the first sample that is non-finite or beyond
@@ -225,7 +248,7 @@ class RBFFitted:
         bnd = simulation_bound(y0, bound)
         with torch.no_grad():
             d2u = self._input_part(self._t(u))
-            ys0 = (self._t(y0[:, ::-1][:, :self.ylag]) - self.y_mean) / self.y_std
+            ys0 = (self._t(y0[:, ::-1][:, : self.ylag]) - self.y_mean) / self.y_std
             ys = self._run(d2u, ys0, L, N)
             yk = (self.y_mean + self.y_std * ys).cpu().numpy()
         y = np.empty((B, N))
@@ -234,7 +257,7 @@ class RBFFitted:
         bad = ~(np.abs(y[:, L:]) <= bnd)
         div = np.where(bad.any(axis=1), L + np.argmax(bad, axis=1), -1)
         for i in np.flatnonzero(div >= 0):
-            y[i, div[i]:] = np.nan
+            y[i, div[i] :] = np.nan
         return y, div
 
     def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
@@ -242,12 +265,16 @@ class RBFFitted:
         U = self._inputs_of(ds)
         y0 = np.asarray(ds.output[: self.max_lag], dtype=float)
         if not np.all(np.isfinite(y0)):
-            raise ValueError(f"dataset {ds.name!r}: initial conditions {ds.output_name}[:{self.max_lag}] must be finite")
+            raise ValueError(
+                f"dataset {ds.name!r}: initial conditions {ds.output_name}[:{self.max_lag}] must be finite"
+            )
         y, div = self.simulate_batch(U[None], y0[None], bound=bound)
         bnd = simulation_bound(y0, bound)
         if div[0] >= 0:
             at = int(div[0])
-            return SimulationResult(y[0], True, at, bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)")
+            return SimulationResult(
+                y[0], True, at, bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)"
+            )
         return SimulationResult(y[0], False, None, bnd)
 
     # -- equilibria ----------------------------------------------------------
@@ -260,7 +287,9 @@ class RBFFitted:
         return self._static(np.asarray(y_bar, dtype=float).reshape(-1), u)
 
     def _static(self, yb: np.ndarray, u: np.ndarray) -> np.ndarray:
-        X = np.column_stack([np.repeat(yb[:, None], self.ylag, axis=1), np.tile(np.repeat(u, self.xlags), (yb.shape[0], 1))])
+        X = np.column_stack(
+            [np.repeat(yb[:, None], self.ylag, axis=1), np.tile(np.repeat(u, self.xlags), (yb.shape[0], 1))]
+        )
         return self.one_step(X)
 
     def lag_gradient(self, y_bar: float, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -274,8 +303,15 @@ class RBFFitted:
         (g,) = torch.autograd.grad(out, xt)
         return g[: self.ylag].detach().cpu().numpy()
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], *, bracket: tuple[float, float] | None = None,
-                   margin: float = BRACKET_MARGIN, n_grid: int = 401, xtol: float = 1e-13) -> list[Equilibrium]:
+    def equilibria(
+        self,
+        u_bar: Mapping[str, float] | Sequence[float],
+        *,
+        bracket: tuple[float, float] | None = None,
+        margin: float = BRACKET_MARGIN,
+        n_grid: int = 401,
+        xtol: float = 1e-13,
+    ) -> list[Equilibrium]:
         """Equilibria ȳ = F(ȳ, ū) for constant inputs, via ``workbench.narx.equilibria.fixed_points``.
 
         ``bracket`` defaults to the training output range [y_min, y_max] widened by
@@ -288,36 +324,55 @@ class RBFFitted:
             lo, hi = self.y_range
             span = max(hi - lo, 1e-12)
             bracket = (lo - margin * span, hi + margin * span)
-        return fixed_points(lambda g: self._static(np.asarray(g, dtype=float), u), bracket,
-                            lag_gradient=lambda r: self._grad(float(r), u), n_grid=n_grid, xtol=xtol,
-                            u=tuple(u.tolist()))
+        return fixed_points(
+            lambda g: self._static(np.asarray(g, dtype=float), u),
+            bracket,
+            lag_gradient=lambda r: self._grad(float(r), u),
+            n_grid=n_grid,
+            xtol=xtol,
+            u=tuple(u.tolist()),
+        )
 
     # -- presentation, persistence --------------------------------------------
     def describe(self) -> ModelDescription:
         C, D = self.n_centers, self.n_regressors
         regs = ", ".join(self.regressor_names())
         lin = self.net.linear is not None
-        text = (f"RBF-NARX: {self.output_name}(k) = {self.output_name}_mean + {self.output_name}_std * "
-                f"(sum_i a_i exp(-||(z - c_i)/w_i||^2) + {'l^T z + ' if lin else ''}b), z = standardised [{regs}]; "
-                f"{C} Gaussian units on {D} regressors, {self.n_parameters} parameters")
-        md = "\n".join([
-            "### RBF-NARX (Gaussian radial basis network)",
-            "",
-            f"- regressors (D = {D}): {', '.join('`' + r + '`' for r in self.regressor_names())}, standardised",
-            f"- hidden layer: {C} Gaussian units, φ_i = exp(-‖(z − c_i) ⊘ w_i‖²), learnable centres c (C×D) and widths w (C×D)",
-            ("- output: linear layer with bias and a direct linear connection from z, ŷ = μ_y + σ_y (aᵀφ + lᵀz + b)"
-             if lin else "- output: linear layer with bias, ŷ = μ_y + σ_y (aᵀφ + b)"),
-            f"- parameters: {self.n_parameters} (centres {C * D}, widths {C * D}, weights {C}, bias 1"
-            + (f", linear {D})" if lin else ")"),
-            "",
-            "Reference: Du, Lam & Zhang (2006), RBF networks for MR dampers.",
-        ])
-        details: dict[str, Any] = {"n_centers": C, "n_regressors": D, "regressors": self.regressor_names(),
-                                   "ylag": self.ylag, "xlag": self.xlag, "hyper": dict(self.hyper)}
+        text = (
+            f"RBF-NARX: {self.output_name}(k) = {self.output_name}_mean + {self.output_name}_std * "
+            f"(sum_i a_i exp(-||(z - c_i)/w_i||^2) + {'l^T z + ' if lin else ''}b), z = standardised [{regs}]; "
+            f"{C} Gaussian units on {D} regressors, {self.n_parameters} parameters"
+        )
+        md = "\n".join(
+            [
+                "### RBF-NARX (Gaussian radial basis network)",
+                "",
+                f"- regressors (D = {D}): {', '.join('`' + r + '`' for r in self.regressor_names())}, standardised",
+                f"- hidden layer: {C} Gaussian units, φ_i = exp(-‖(z − c_i) ⊘ w_i‖²), learnable centres c (C×D) and widths w (C×D)",
+                (
+                    "- output: linear layer with bias and a direct linear connection from z, ŷ = μ_y + σ_y (aᵀφ + lᵀz + b)"
+                    if lin
+                    else "- output: linear layer with bias, ŷ = μ_y + σ_y (aᵀφ + b)"
+                ),
+                f"- parameters: {self.n_parameters} (centres {C * D}, widths {C * D}, weights {C}, bias 1"
+                + (f", linear {D})" if lin else ")"),
+                "",
+                "Reference: Du, Lam & Zhang (2006), RBF networks for MR dampers.",
+            ]
+        )
+        details: dict[str, Any] = {
+            "n_centers": C,
+            "n_regressors": D,
+            "regressors": self.regressor_names(),
+            "ylag": self.ylag,
+            "xlag": self.xlag,
+            "hyper": dict(self.hyper),
+        }
         if self.training_ is not None:
             details["training"] = dict(self.training_.__dict__)
-        return ModelDescription(kind=MODEL_KIND, n_parameters=self.n_parameters, n_terms=C, text=text,
-                                markdown=md, details=details)
+        return ModelDescription(
+            kind=MODEL_KIND, n_parameters=self.n_parameters, n_terms=C, text=text, markdown=md, details=details
+        )
 
     def to_dict(self, *, include_parameters: bool = False) -> dict[str, Any]:
         """JSON-able description: kind/version, hyper-parameters, scalers, training summary.
@@ -326,12 +381,23 @@ class RBFFitted:
         (the state dict itself is saved by :meth:`save`).
         """
         d: dict[str, Any] = {
-            "kind": MODEL_KIND, "version": MODEL_VERSION, "name": self.name,
-            "input_names": list(self.input_names), "output_name": self.output_name,
-            "ylag": self.ylag, "xlag": self.xlag, "n_centers": self.n_centers, "n_regressors": self.n_regressors,
-            "n_parameters": self.n_parameters, "regressors": self.regressor_names(),
-            "x_mean": self.x_mean.tolist(), "x_std": self.x_std.tolist(), "y_mean": self.y_mean, "y_std": self.y_std,
-            "y_range": list(self.y_range), "hyper": dict(self.hyper),
+            "kind": MODEL_KIND,
+            "version": MODEL_VERSION,
+            "name": self.name,
+            "input_names": list(self.input_names),
+            "output_name": self.output_name,
+            "ylag": self.ylag,
+            "xlag": self.xlag,
+            "n_centers": self.n_centers,
+            "n_regressors": self.n_regressors,
+            "n_parameters": self.n_parameters,
+            "regressors": self.regressor_names(),
+            "x_mean": self.x_mean.tolist(),
+            "x_std": self.x_std.tolist(),
+            "y_mean": self.y_mean,
+            "y_std": self.y_std,
+            "y_range": list(self.y_range),
+            "hyper": dict(self.hyper),
             "training": None if self.training_ is None else dict(self.training_.__dict__),
             "loss_history": {k: np.asarray(v).tolist() for k, v in self.loss_history_.items()},
         }
@@ -362,7 +428,7 @@ class RBFFitted:
         return (pj,)
 
     @classmethod
-    def load(cls, path: str | Path, *, device: str = "cpu") -> "RBFFitted":
+    def load(cls, path: str | Path, *, device: str = "cpu") -> RBFFitted:
         """Read a model written by :meth:`save` (``path`` with or without ``.json``).
 
         A document without embedded parameters is the two-file format of earlier versions: its weights
@@ -381,7 +447,7 @@ class RBFFitted:
                 raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
             try:
                 state = torch.load(pt, map_location="cpu", weights_only=True)
-            except Exception as exc:  # noqa: BLE001 - the weights-only unpickler raises many types on bad files
+            except Exception as exc:
                 raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
             if not isinstance(state, Mapping):
                 raise ValueError(f"{pt}: not an RBF state file (a {type(state).__name__}, not a state dict)")
@@ -391,8 +457,9 @@ class RBFFitted:
             raise ValueError(f"{pj}: {exc}") from None
 
     @classmethod
-    def from_dict(cls, d: Mapping[str, Any], state: Mapping[str, Any] | None = None, *,
-                  device: str = "cpu") -> "RBFFitted":
+    def from_dict(
+        cls, d: Mapping[str, Any], state: Mapping[str, Any] | None = None, *, device: str = "cpu"
+    ) -> RBFFitted:
         """Rebuild from :meth:`document`/``to_dict`` output and a state dict (or ``d["parameters"]``).
 
         Validated (ValueError naming the field): kind and version, the checksum when present, input names
@@ -418,8 +485,9 @@ class RBFFitted:
             lo = 0 if not names else 1
             if isinstance(xlag, list):  # per-input lags: one integer >= 1 per input channel
                 if len(xlag) != len(names) or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in xlag):
-                    raise ValueError(f"xlag must be an integer or {len(names)} integers >= 1 (one per input), "
-                                     f"got {xlag!r}")
+                    raise ValueError(
+                        f"xlag must be an integer or {len(names)} integers >= 1 (one per input), got {xlag!r}"
+                    )
             for key, v in (("ylag", ylag), ("xlag", xlag)):
                 if isinstance(v, list):
                     continue
@@ -434,8 +502,10 @@ class RBFFitted:
                 want["linear"] = (D,)
             for k, shape in want.items():
                 if arrays[k].shape != shape and not (k == "bias" and arrays[k].shape == (1,)):
-                    raise ValueError(f"parameter {k!r} has shape {arrays[k].shape}, expected {shape} "
-                                     f"({C} centres, D = ylag + the input lags = {D} regressors)")
+                    raise ValueError(
+                        f"parameter {k!r} has shape {arrays[k].shape}, expected {shape} "
+                        f"({C} centres, D = ylag + the input lags = {D} regressors)"
+                    )
             if C < 1:
                 raise ValueError("the network has no centres")
             if "n_centers" in d and d["n_centers"] != C:
@@ -455,19 +525,29 @@ class RBFFitted:
             t = {k: torch.as_tensor(a.reshape(()) if k == "bias" else a, dtype=DTYPE) for k, a in arrays.items()}
             net = RBFNet(t["centers"], t["log_width"], t["weight"], t["bias"], t.get("linear"))
             tr = d.get("training")
-            return cls(input_names=names, output_name=d["output_name"], ylag=ylag, xlag=xlag,
-                       net=net, x_mean=x_mean, x_std=x_std, y_mean=y_mean,
-                       y_std=y_std, y_range=tuple(y_range.tolist()), hyper=d.get("hyper"),
-                       device=resolve_device(device), name=d.get("name", "rbf"),
-                       loss_history={k: np.asarray(v) for k, v in d.get("loss_history", {}).items()},
-                       training=TrainingReport(**tr) if tr else None)
+            return cls(
+                input_names=names,
+                output_name=d["output_name"],
+                ylag=ylag,
+                xlag=xlag,
+                net=net,
+                x_mean=x_mean,
+                x_std=x_std,
+                y_mean=y_mean,
+                y_std=y_std,
+                y_range=tuple(y_range.tolist()),
+                hyper=d.get("hyper"),
+                device=resolve_device(device),
+                name=d.get("name", "rbf"),
+                loss_history={k: np.asarray(v) for k, v in d.get("loss_history", {}).items()},
+                training=TrainingReport(**tr) if tr else None,
+            )
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document or state dict lacks key {exc.args[0]!r}") from None
         except TypeError as exc:
             raise ValueError(f"malformed {MODEL_KIND} document: {exc}") from None
 
     def __repr__(self) -> str:
-        return (f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, "
-                f"parameters={self.n_parameters})")
-
-
+        return (
+            f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, parameters={self.n_parameters})"
+        )

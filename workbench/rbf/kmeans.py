@@ -1,4 +1,5 @@
 """Deterministic k-means (k-means++ seeding, Lloyd iterations) for the RBF centres."""
+
 from __future__ import annotations
 
 import numpy as np
@@ -14,7 +15,9 @@ def sq_distances(X: np.ndarray, C: np.ndarray) -> np.ndarray:
     return np.maximum(d2, 0.0, out=d2)
 
 
-def kmeans(X: np.ndarray, k: int, *, seed: int = 0, n_iter: int = 100, max_points: int | None = MAX_POINTS) -> np.ndarray:
+def kmeans(
+    X: np.ndarray, k: int, *, seed: int = 0, n_iter: int = 100, max_points: int | None = MAX_POINTS
+) -> np.ndarray:
     """Deterministic k-means++ seeding then Lloyd iterations; ``X`` (n, D) -> centres (k, D).
 
     With more than ``max_points`` rows (None: no cap) the centres are fitted on a seeded random subsample

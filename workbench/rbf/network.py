@@ -1,4 +1,5 @@
 """The Gaussian RBF network on standardised NARX regressors, and the regressor rows it reads."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -35,22 +36,28 @@ def lagged_regressors(y: np.ndarray, U: np.ndarray, ylag: int, xlag: int | Seque
     """
     lags = input_lags(xlag, U.shape[1])
     N, L = y.shape[0], max((ylag, *lags))
-    cols = [y[L - i:N - i] for i in range(1, ylag + 1)]
+    cols = [y[L - i : N - i] for i in range(1, ylag + 1)]
     for j, xl in enumerate(lags):
-        cols += [U[L - i:N - i, j] for i in range(1, xl + 1)]
+        cols += [U[L - i : N - i, j] for i in range(1, xl + 1)]
     return np.column_stack(cols) if cols else np.empty((N - L, 0))
 
 
 class RBFNet(torch.nn.Module):
     """Gaussian RBF layer + linear output on standardised regressors z (…, D) -> standardised ŷ (…,)."""
 
-    def __init__(self, centers: torch.Tensor, log_width: torch.Tensor, weight: torch.Tensor, bias: torch.Tensor,
-                 linear: torch.Tensor | None = None):
+    def __init__(
+        self,
+        centers: torch.Tensor,
+        log_width: torch.Tensor,
+        weight: torch.Tensor,
+        bias: torch.Tensor,
+        linear: torch.Tensor | None = None,
+    ):
         super().__init__()
-        self.centers = torch.nn.Parameter(centers)       # (C, D)
-        self.log_width = torch.nn.Parameter(log_width)   # (C, D)
-        self.weight = torch.nn.Parameter(weight)         # (C,)
-        self.bias = torch.nn.Parameter(bias)             # ()
+        self.centers = torch.nn.Parameter(centers)  # (C, D)
+        self.log_width = torch.nn.Parameter(log_width)  # (C, D)
+        self.weight = torch.nn.Parameter(weight)  # (C,)
+        self.bias = torch.nn.Parameter(bias)  # ()
         # optional direct linear connection z -> output (D,): extrapolates like an ARX model
         self.linear = None if linear is None else torch.nn.Parameter(linear)
 

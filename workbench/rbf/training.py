@@ -20,14 +20,16 @@ Both phases share one early-stopping rule (:class:`EarlyStopping`: keep the best
 parameters kept and ``success=False``; the time budget stops training with the best parameters kept,
 ``success=True`` and ``stopped_early=True``, the message saying so.
 """
+
 from __future__ import annotations
 
 import copy
 import logging
 import math
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 import torch
@@ -133,14 +135,27 @@ class History:
             self.rows[key].append(v)
         clock.tick()
         if self.log_every and e % self.log_every == 0:
-            logger.info("rbf epoch %d (%s %d/%d): train loss %.6g, held-out loss %.6g, elapsed %.1f s, "
-                        "ETA %.1f s (phase, at most)", e, PHASES[phase], clock.phase_epochs, max_epochs, train,
-                        heldout, clock.elapsed(), clock.eta(max_epochs))
+            logger.info(
+                "rbf epoch %d (%s %d/%d): train loss %.6g, held-out loss %.6g, elapsed %.1f s, "
+                "ETA %.1f s (phase, at most)",
+                e,
+                PHASES[phase],
+                clock.phase_epochs,
+                max_epochs,
+                train,
+                heldout,
+                clock.elapsed(),
+                clock.eta(max_epochs),
+            )
 
     def arrays(self) -> dict[str, np.ndarray]:
         r = self.rows
-        return {"epoch": np.asarray(r["epoch"], dtype=int), "phase": np.asarray(r["phase"], dtype=int),
-                "train": np.asarray(r["train"], dtype=float), "heldout": np.asarray(r["heldout"], dtype=float)}
+        return {
+            "epoch": np.asarray(r["epoch"], dtype=int),
+            "phase": np.asarray(r["phase"], dtype=int),
+            "train": np.asarray(r["train"], dtype=float),
+            "heldout": np.asarray(r["heldout"], dtype=float),
+        }
 
 
 @dataclass
@@ -208,8 +223,10 @@ def standardise(y: np.ndarray, U: np.ndarray, s: TrainingSettings) -> Standardis
     n_hold = int(round(s.validation_fraction * N))
     split = N - n_hold  # rows k < split train, k >= split held out
     if split - L < 1:
-        raise ValueError(f"empty training window: {N} samples, max lag {L}, held-out tail {n_hold} "
-                         f"(validation_fraction={s.validation_fraction}) leave no training sample")
+        raise ValueError(
+            f"empty training window: {N} samples, max lag {L}, held-out tail {n_hold} "
+            f"(validation_fraction={s.validation_fraction}) leave no training sample"
+        )
     if 0 < n_hold < 2:
         n_hold, split = 0, N
     X = lagged_regressors(y, U, s.ylag, s.xlag)  # rows k = L..N-1
@@ -221,8 +238,9 @@ def standardise(y: np.ndarray, U: np.ndarray, s: TrainingSettings) -> Standardis
     x_std = np.where(x_std > 0, x_std, 1.0)  # constant column: unit scale
     y_mean, y_std = float(Ttr.mean()), float(Ttr.std())
     y_std = y_std if y_std > 0 else 1.0
-    return Standardised((X - x_mean) / x_std, (T - y_mean) / y_std, split - L, split, n_hold,
-                        x_mean, x_std, y_mean, y_std)
+    return Standardised(
+        (X - x_mean) / x_std, (T - y_mean) / y_std, split - L, split, n_hold, x_mean, x_std, y_mean, y_std
+    )
 
 
 def _tensor(a: Any, device: torch.device) -> torch.Tensor:
@@ -240,8 +258,13 @@ def initial_network(Z: np.ndarray, T: np.ndarray, s: TrainingSettings) -> RBFNet
     reg[-1, -1] = 0.0
     sol = np.linalg.solve(A.T @ A + reg, A.T @ T)
     dev = s.device
-    return RBFNet(_tensor(C0, dev), _tensor(lw0, dev), _tensor(sol[:C], dev), _tensor(sol[-1], dev),
-                  _tensor(sol[C:-1], dev) if s.linear else None)
+    return RBFNet(
+        _tensor(C0, dev),
+        _tensor(lw0, dev),
+        _tensor(sol[:C], dev),
+        _tensor(sol[-1], dev),
+        _tensor(sol[C:-1], dev) if s.linear else None,
+    )
 
 
 def epoch_batches(n: int, batch_size: int, max_batches: int | None, gen: torch.Generator) -> list[torch.Tensor]:
@@ -253,8 +276,9 @@ def epoch_batches(n: int, batch_size: int, max_batches: int | None, gen: torch.G
     return list(torch.split(perm, bs))
 
 
-def window_starts(split: int, lag: int, window: int, windows_per_epoch: int | None,
-                  gen: torch.Generator) -> tuple[torch.Tensor, int]:
+def window_starts(
+    split: int, lag: int, window: int, windows_per_epoch: int | None, gen: torch.Generator
+) -> tuple[torch.Tensor, int]:
     """First predicted sample of each free-run training window and the window length W.
 
     Windows of W = min(window, split - lag) samples tile k = lag..split-1 from a random offset; with more
@@ -289,16 +313,25 @@ def _windows(t: torch.Tensor, starts: torch.Tensor, lag: int, length: int) -> to
 
 
 def _diverged_message(phase: str, epoch: int, best_epoch: int) -> str:
-    return (f"{phase} training loss diverged (non-finite or > {DIVERGENCE_LOSS:g}) in epoch {epoch}; "
-            f"kept the best parameters (epoch {best_epoch})")
+    return (
+        f"{phase} training loss diverged (non-finite or > {DIVERGENCE_LOSS:g}) in epoch {epoch}; "
+        f"kept the best parameters (epoch {best_epoch})"
+    )
 
 
 class Trainer:
     """One fit: the network, its fitted-model wrapper, the data tensors, the history, the stopping rule and
     the clock. ``success`` false after a divergence; ``budget_hit`` true once the time budget stopped it."""
 
-    def __init__(self, fitted: RBFFitted, data: Standardised, y: np.ndarray, U: np.ndarray, s: TrainingSettings,
-                 clock: Clock | None = None):
+    def __init__(
+        self,
+        fitted: RBFFitted,
+        data: Standardised,
+        y: np.ndarray,
+        U: np.ndarray,
+        s: TrainingSettings,
+        clock: Clock | None = None,
+    ):
         self.fitted, self.net, self.s = fitted, fitted.net, s
         self.data, self.y, self.U = data, y, U
         self.L = fitted.max_lag
@@ -316,8 +349,12 @@ class Trainer:
     def _out_of_time(self) -> bool:
         if self.clock.exhausted():
             self.budget_hit = self.stopped_early = True
-            logger.info("rbf: time budget of %.3g s reached after %.1f s (epoch %d); keeping the best parameters",
-                        self.s.time_budget_s, self.clock.elapsed(), self.history.epoch)
+            logger.info(
+                "rbf: time budget of %.3g s reached after %.1f s (epoch %d); keeping the best parameters",
+                self.s.time_budget_s,
+                self.clock.elapsed(),
+                self.history.epoch,
+            )
         return self.budget_hit
 
     def one_step_phase(self) -> int:
@@ -326,7 +363,7 @@ class Trainer:
         The train loss of an epoch is the mean of its minibatch losses (each taken before its update)."""
         s, d, dev = self.s, self.data, self.s.device
         Zt, Tt = _tensor(d.Z, dev), _tensor(d.T, dev)
-        Ztr, Ttr, Zho, Tho = Zt[: d.n_train], Tt[: d.n_train], Zt[d.n_train:], Tt[d.n_train:]
+        Ztr, Ttr, Zho, Tho = Zt[: d.n_train], Tt[: d.n_train], Zt[d.n_train :], Tt[d.n_train :]
         opt = torch.optim.Adam(self.net.parameters(), lr=s.lr)
         n_tr, epochs = Ztr.shape[0], 0
         self.clock.start_phase()
@@ -373,7 +410,7 @@ class Trainer:
         starts, length, skip = heldout_segments(d.split, ys_all.shape[0], self.s.heldout_window)
         with torch.no_grad():
             Uw, Yw = _windows(Ut[0], starts, L, length), _windows(ys_all, starts, L, length)
-            out = self.fitted._run(self.fitted._input_part(Uw), Yw[:, :L].flip(1)[:, :self.s.ylag], L, L + length)
+            out = self.fitted._run(self.fitted._input_part(Uw), Yw[:, :L].flip(1)[:, : self.s.ylag], L, L + length)
             err = (out - Yw[:, L:]) ** 2
             total = err[:-1].sum() + err[-1, skip:].sum()
             return float(total) / d.n_hold
@@ -384,7 +421,7 @@ class Trainer:
         s, d, L = self.s, self.data, self.L
         starts, W = window_starts(d.split, L, s.window, s.windows_per_epoch, self.gen)
         Uw, Yw = _windows(Ut[0], starts, L, W), _windows(ys_all, starts, L, W)  # (B, L+W, m), (B, L+W)
-        hist_y = Yw[:, :L].flip(1)[:, :s.ylag]
+        hist_y = Yw[:, :L].flip(1)[:, : s.ylag]
         tot, cnt = 0.0, 0
         for a in range(L, L + W, s.tbptt):
             b = min(a + s.tbptt, L + W)
@@ -399,7 +436,7 @@ class Trainer:
             tot += lv * (b - a)
             cnt += b - a
             with torch.no_grad():
-                hist_y = torch.cat([out.detach().flip(1), hist_y], dim=1)[:, :s.ylag]
+                hist_y = torch.cat([out.detach().flip(1), hist_y], dim=1)[:, : s.ylag]
         return tot / max(cnt, 1)
 
     def free_run_phase(self) -> int:
@@ -430,19 +467,46 @@ class Trainer:
         return epochs
 
 
-def train(y: np.ndarray, U: np.ndarray, *, input_names: Sequence[str], output_name: str, s: TrainingSettings,
-          hyper: Mapping[str, Any], name: str, t0: float) -> RBFFitted:
+def train(
+    y: np.ndarray,
+    U: np.ndarray,
+    *,
+    input_names: Sequence[str],
+    output_name: str,
+    s: TrainingSettings,
+    hyper: Mapping[str, Any],
+    name: str,
+    t0: float,
+) -> RBFFitted:
     """Fit an RBF-NARX model to output ``y`` (N,) and inputs ``U`` (N, m); the report goes to ``training_``.
 
     ``t0`` (``time.perf_counter``) starts the clock of ``s.time_budget_s`` and of ``fit_time_s``."""
     clock = Clock(t0, s.time_budget_s)
     data = standardise(y, U, s)
     net = initial_network(data.Z[: data.n_train], data.T[: data.n_train], s)
-    fitted = RBFFitted(input_names=input_names, output_name=output_name, ylag=s.ylag, xlag=s.xlag, net=net,
-                       x_mean=data.x_mean, x_std=data.x_std, y_mean=data.y_mean, y_std=data.y_std,
-                       y_range=(float(y.min()), float(y.max())), hyper=hyper, device=s.device, name=name)
-    logger.info("rbf: %d training and %d held-out samples, %d regressors, %d centres; initialised in %.2f s",
-                data.split, data.n_hold, data.Z.shape[1], s.n_centers, clock.elapsed())
+    fitted = RBFFitted(
+        input_names=input_names,
+        output_name=output_name,
+        ylag=s.ylag,
+        xlag=s.xlag,
+        net=net,
+        x_mean=data.x_mean,
+        x_std=data.x_std,
+        y_mean=data.y_mean,
+        y_std=data.y_std,
+        y_range=(float(y.min()), float(y.max())),
+        hyper=hyper,
+        device=s.device,
+        name=name,
+    )
+    logger.info(
+        "rbf: %d training and %d held-out samples, %d regressors, %d centres; initialised in %.2f s",
+        data.split,
+        data.n_hold,
+        data.Z.shape[1],
+        s.n_centers,
+        clock.elapsed(),
+    )
     trainer = Trainer(fitted, data, y, U, s, clock)
     ep1 = trainer.one_step_phase()
     run2 = trainer.success and s.free_run_epochs > 0 and not trainer.budget_hit
@@ -451,16 +515,25 @@ def train(y: np.ndarray, U: np.ndarray, *, input_names: Sequence[str], output_na
     st = trainer.stopping
     message = trainer.message
     if trainer.success:
-        message = (f"trained {ep1} one-step + {ep2} free-run epochs; best held-out loss "
-                   f"{st.best:.6g} at epoch {st.best_epoch}")
+        message = (
+            f"trained {ep1} one-step + {ep2} free-run epochs; best held-out loss {st.best:.6g} at epoch {st.best_epoch}"
+        )
         if trainer.budget_hit:
-            message = (f"stopped on the time budget (time_budget_s={s.time_budget_s:g}) after {fit_time:.1f} s: "
-                       + message)
+            message = (
+                f"stopped on the time budget (time_budget_s={s.time_budget_s:g}) after {fit_time:.1f} s: " + message
+            )
     logger.info("rbf: %s (%.2f s)", message, fit_time)
     fitted.loss_history_ = trainer.history.arrays()
-    fitted.training_ = TrainingReport(success=trainer.success, message=message, epochs_one_step=ep1,
-                                      epochs_free_run=ep2, best_epoch=int(st.best_epoch),
-                                      best_heldout=float(st.best), stopped_early=trainer.stopped_early,
-                                      fit_time_s=float(fit_time), threads=int(torch.get_num_threads()),
-                                      device=str(s.device))
+    fitted.training_ = TrainingReport(
+        success=trainer.success,
+        message=message,
+        epochs_one_step=ep1,
+        epochs_free_run=ep2,
+        best_epoch=int(st.best_epoch),
+        best_heldout=float(st.best),
+        stopped_early=trainer.stopped_early,
+        fit_time_s=float(fit_time),
+        threads=int(torch.get_num_threads()),
+        device=str(s.device),
+    )
     return fitted

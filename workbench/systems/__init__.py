@@ -1,4 +1,5 @@
 """Data-generating systems: the Spencer et al. (1997) Bouc–Wen MR damper."""
+
 from workbench.systems.mr_damper import (
     PARAMETER_SETS,
     DamperResponse,

@@ -38,6 +38,7 @@ rule (A-stable, second order) for the state (y, ẏ, z). With v₁ eliminated
 (v₁ = A − B z₁, linear), each step solves one scalar equation
 z₁ − z₀ − h/2 (ż(v₀, z₀) + ż(v₁, z₁)) = 0 by Newton's method to rounding.
 """
+
 from __future__ import annotations
 
 import math
@@ -112,8 +113,7 @@ class BoucWenParams:
             if getattr(self, name) < 0:
                 raise ValueError(f"Bouc–Wen parameter {name!r} must be >= 0, got {getattr(self, name)}")
         if self.nu < 1:
-            raise ValueError(f"Bouc–Wen parameter 'nu' must be >= 1 (Newton step needs a smooth |z|^nu), "
-                             f"got {self.nu}")
+            raise ValueError(f"Bouc–Wen parameter 'nu' must be >= 1 (Newton step needs a smooth |z|^nu), got {self.nu}")
 
     def to_dict(self) -> dict[str, float]:
         """Plain ``{name: float}`` mapping (JSON friendly)."""
@@ -121,8 +121,9 @@ class BoucWenParams:
 
 
 PARAMETER_SETS: Mapping[str, BoucWenParams] = {
-    "noel_schoukens_2016": BoucWenParams(m_L=2.0, c_L=10.0, k_L=5e4, alpha=5e4, beta=1e3,
-                                         gamma=0.8, delta=-1.1, nu=1.0),
+    "noel_schoukens_2016": BoucWenParams(
+        m_L=2.0, c_L=10.0, k_L=5e4, alpha=5e4, beta=1e3, gamma=0.8, delta=-1.1, nu=1.0
+    ),
 }
 
 _PARAM_NAMES = tuple(f.name for f in fields(BoucWenParams))
@@ -147,8 +148,10 @@ def resolve_params(params: str | BoucWenParams | Mapping[str, Any]) -> BoucWenPa
         if unknown:
             raise ValueError(f"unknown Bouc–Wen parameter(s) {unknown}; allowed: {list(_PARAM_NAMES)}")
         return BoucWenParams(**{**PARAMETER_SETS["noel_schoukens_2016"].to_dict(), **given})
-    raise ValueError(f"params must be a parameter-set name {sorted(PARAMETER_SETS)}, a mapping or "
-                     f"BoucWenParams, got {type(params).__name__}")
+    raise ValueError(
+        f"params must be a parameter-set name {sorted(PARAMETER_SETS)}, a mapping or "
+        f"BoucWenParams, got {type(params).__name__}"
+    )
 
 
 @dataclass(frozen=True)
@@ -190,8 +193,15 @@ def _signal(a: Any, name: str) -> np.ndarray:
     return arr
 
 
-def integrate(u: Any, h: float, params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016", *,
-              y0: float = 0.0, v0: float = 0.0, z0: float = 0.0) -> FineResponse:
+def integrate(
+    u: Any,
+    h: float,
+    params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
+    *,
+    y0: float = 0.0,
+    v0: float = 0.0,
+    z0: float = 0.0,
+) -> FineResponse:
     """Newmark average-acceleration integration at step ``h`` [s] of input ``u`` (n,) [N].
 
     Returns the states at the input's sample times (see the module docstring for
@@ -219,7 +229,7 @@ def integrate(u: Any, h: float, params: str | BoucWenParams | Mapping[str, Any] 
     fabs, copysign = abs, math.copysign
     for i in range(1, n):
         az = fabs(z)
-        zn = az ** nu1 if nu1 else 1.0
+        zn = az**nu1 if nu1 else 1.0
         g0 = al * v - be * (ga * fabs(v) * zn * z + de * v * zn * az)
         A = (v + h2 * a + hm * (uu[i] - k * y - k * h2 * v)) / D
         rhs = z + h2 * g0
@@ -227,7 +237,7 @@ def integrate(u: Any, h: float, params: str | BoucWenParams | Mapping[str, Any] 
         for it in range(MAX_NEWTON):
             v1 = A - B * z1
             az1 = fabs(z1)
-            zn1 = az1 ** nu1 if nu1 else 1.0
+            zn1 = az1**nu1 if nu1 else 1.0
             av1 = fabs(v1)
             g1 = al * v1 - be * (ga * av1 * zn1 * z1 + de * v1 * zn1 * az1)
             dgv = al - be * (ga * copysign(1.0, v1) * zn1 * z1 + de * zn1 * az1)
@@ -314,8 +324,14 @@ def upsample_input(u: Any, factor: int, interpolation: str = "fir") -> np.ndarra
     raise ValueError(f"unknown interpolation {interpolation!r}; allowed: ['fir', 'periodic']")
 
 
-def simulate_fine(u_fine: Any, *, dt: float = 1 / 750, params: str | BoucWenParams | Mapping[str, Any]
-                  = "noel_schoukens_2016", upsample: int = 20, n_out: int | None = None) -> BoucWenResponse:
+def simulate_fine(
+    u_fine: Any,
+    *,
+    dt: float = 1 / 750,
+    params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
+    upsample: int = 20,
+    n_out: int | None = None,
+) -> BoucWenResponse:
     """Integrate a fine-rate input (step ``dt/upsample``) and decimate to ``dt``.
 
     ``n_out`` keeps the first ``n_out`` decimated samples (default all). The
@@ -334,8 +350,14 @@ def simulate_fine(u_fine: Any, *, dt: float = 1 / 750, params: str | BoucWenPara
     return BoucWenResponse(out[0], out[1], out[2], fine.u[::upsample][:n_out].copy(), dt, int(upsample), p)
 
 
-def simulate(u: Any, *, dt: float = 1 / 750, params: str | BoucWenParams | Mapping[str, Any]
-             = "noel_schoukens_2016", upsample: int = 20, interpolation: str = "fir") -> BoucWenResponse:
+def simulate(
+    u: Any,
+    *,
+    dt: float = 1 / 750,
+    params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
+    upsample: int = 20,
+    interpolation: str = "fir",
+) -> BoucWenResponse:
     """Simulate the benchmark oscillator for input force ``u`` (N,) [N] sampled at ``dt`` [s].
 
     Upsample by ``upsample`` (``interpolation``: see the module docstring),
@@ -374,13 +396,28 @@ def _noisy(res: BoucWenResponse, keep: slice, noise_std: float, rng: Any, descri
 
     y = res.y[keep]
     noise = output_noise(y.shape[0], noise_std, rng) if noise_std > 0 else np.zeros_like(y)
-    return BenchmarkRecord(res.u[keep].copy(), y + noise, y.copy(), res.velocity[keep].copy(), res.z[keep].copy(),
-                           res.dt, float(noise_std), description)
+    return BenchmarkRecord(
+        res.u[keep].copy(),
+        y + noise,
+        y.copy(),
+        res.velocity[keep].copy(),
+        res.z[keep].copy(),
+        res.dt,
+        float(noise_std),
+        description,
+    )
 
 
-def multisine_record(excitation: Any, n_periods: int, *, transient_periods: int = 1, noise_std: float = 0.0,
-                     rng: Any = None, params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
-                     upsample: int = 20) -> BenchmarkRecord:
+def multisine_record(
+    excitation: Any,
+    n_periods: int,
+    *,
+    transient_periods: int = 1,
+    noise_std: float = 0.0,
+    rng: Any = None,
+    params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
+    upsample: int = 20,
+) -> BenchmarkRecord:
     """Steady-state response to ``n_periods`` periods of a :class:`~workbench.systems.excitations.Multisine`.
 
     The exact fine-rate multisine is simulated from rest over ``transient_periods``
@@ -393,28 +430,47 @@ def multisine_record(excitation: Any, n_periods: int, *, transient_periods: int 
 
     if not isinstance(excitation, Multisine):
         raise ValueError(f"excitation must be a Multisine, got {type(excitation).__name__}")
-    if isinstance(transient_periods, bool) or not isinstance(transient_periods, (int, np.integer)) \
-            or transient_periods < 0:
+    if (
+        isinstance(transient_periods, bool)
+        or not isinstance(transient_periods, (int, np.integer))
+        or transient_periods < 0
+    ):
         raise ValueError(f"transient_periods must be an integer >= 0, got {transient_periods!r}")
     dt = 1.0 / excitation.fs
     total = transient_periods + n_periods
     fine = excitation.sample(total + 1, upsample)[: (total * excitation.n + GUARD) * upsample]
     res = simulate_fine(fine, dt=dt, params=params, upsample=upsample, n_out=total * excitation.n)
     keep = slice(transient_periods * excitation.n, total * excitation.n)
-    return _noisy(res, keep, noise_std, rng,
-                  f"multisine {n_periods} x {excitation.n} samples, {transient_periods} transient period(s) dropped")
+    return _noisy(
+        res,
+        keep,
+        noise_std,
+        rng,
+        f"multisine {n_periods} x {excitation.n} samples, {transient_periods} transient period(s) dropped",
+    )
 
 
-def sweep_record(sweep: Any, *, noise_std: float = 0.0, rng: Any = None,
-                 params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
-                 upsample: int = 20) -> BenchmarkRecord:
+def sweep_record(
+    sweep: Any,
+    *,
+    noise_std: float = 0.0,
+    rng: Any = None,
+    params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
+    upsample: int = 20,
+) -> BenchmarkRecord:
     """Response from rest to a :class:`~workbench.systems.excitations.SineSweep` (exact at the
     fine rate, continued for :data:`GUARD` samples past the end, which are dropped)."""
     from workbench.systems.excitations import SineSweep
 
     if not isinstance(sweep, SineSweep):
         raise ValueError(f"sweep must be a SineSweep, got {type(sweep).__name__}")
-    res = simulate_fine(sweep.sample(upsample, extra=GUARD), dt=1.0 / sweep.fs, params=params,
-                        upsample=upsample, n_out=sweep.n)
-    return _noisy(res, slice(0, sweep.n), noise_std, rng,
-                  f"sine sweep {sweep.f0:g}-{sweep.f1:g} Hz at {sweep.rate:g} Hz/s, {sweep.amplitude:g} N")
+    res = simulate_fine(
+        sweep.sample(upsample, extra=GUARD), dt=1.0 / sweep.fs, params=params, upsample=upsample, n_out=sweep.n
+    )
+    return _noisy(
+        res,
+        slice(0, sweep.n),
+        noise_std,
+        rng,
+        f"sine sweep {sweep.f0:g}-{sweep.f1:g} Hz at {sweep.rate:g} Hz/s, {sweep.amplitude:g} N",
+    )

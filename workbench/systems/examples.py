@@ -6,6 +6,7 @@
   Examples 3.1 and 3.2, with x = sin(ωk) and φ = sign(Δx);
 - :func:`narmax_coloured_noise`: a NARMAX system whose LS estimate is biased.
 """
+
 from __future__ import annotations
 
 import numpy as np
@@ -25,8 +26,9 @@ def _lowpass(rng: np.random.Generator, n: int, cutoff: float = 0.5, taps: int = 
     return x / np.max(np.abs(x))
 
 
-def known_structure_data(n: int = 1500, seed: int | np.random.Generator = 0, noise_std: float = 0.005,
-                         transient: int = 100) -> Dataset:
+def known_structure_data(
+    n: int = 1500, seed: int | np.random.Generator = 0, noise_std: float = 0.005, transient: int = 100
+) -> Dataset:
     """y(k) = 0.85 y(k-1) + 0.04 x3(k-1) + 0.6 x1(k-1)x2(k-1) - 0.44 x3(k-1)x2(k-1)y(k-1) + e(k).
 
     x1, x2: low-pass Gaussian (FIR, cut-off half the Nyquist frequency), max-abs 1;
@@ -41,11 +43,22 @@ def known_structure_data(n: int = 1500, seed: int | np.random.Generator = 0, noi
     e = noise_std * rng.standard_normal(m)
     y = np.zeros(m)  # equation error: e enters the recursion
     for k in range(1, m):
-        y[k] = (0.85 * y[k - 1] + 0.04 * x3[k - 1] + 0.6 * x1[k - 1] * x2[k - 1]
-                - 0.44 * x3[k - 1] * x2[k - 1] * y[k - 1] + e[k])
+        y[k] = (
+            0.85 * y[k - 1]
+            + 0.04 * x3[k - 1]
+            + 0.6 * x1[k - 1] * x2[k - 1]
+            - 0.44 * x3[k - 1] * x2[k - 1] * y[k - 1]
+            + e[k]
+        )
     s = slice(transient, None)
-    return Dataset("known_structure", np.arange(n, dtype=float), {"x1": x1[s], "x2": x2[s], "x3": x3[s]}, y[s],
-                   output_name="y", metadata={"system": "known_structure", "noise_std": noise_std})
+    return Dataset(
+        "known_structure",
+        np.arange(n, dtype=float),
+        {"x1": x1[s], "x2": x2[s], "x3": x3[s]},
+        y[s],
+        output_name="y",
+        metadata={"system": "known_structure", "noise_std": noise_std},
+    )
 
 
 def sign_phi_of(x: np.ndarray) -> np.ndarray:
@@ -78,5 +91,6 @@ def narmax_coloured_noise(n: int = 3000, seed: int | np.random.Generator = 0, no
     y = np.zeros(n)
     for k in range(1, n):
         y[k] = 0.5 * y[k - 1] + u[k - 1] + e[k] + 0.8 * e[k - 1]
-    return Dataset("narmax", np.arange(n, dtype=float), {"x1": u}, y, output_name="y",
-                   metadata={"system": "narmax_coloured_noise"})
+    return Dataset(
+        "narmax", np.arange(n, dtype=float), {"x1": u}, y, output_name="y", metadata={"system": "narmax_coloured_noise"}
+    )

@@ -13,6 +13,7 @@ Sine sweep (for testing): u(t) = A sin(2π (f0 t + r t²/2)), instantaneous
 frequency f0 + r·t from ``f0`` to ``f1`` at ``rate`` r [Hz/s], sampled at
 t = j/fs, j = 0..n-1 with n = floor((f1 - f0)/r · fs) + 1.
 """
+
 from __future__ import annotations
 
 import math
@@ -74,8 +75,9 @@ class Multisine:
         return self.amplitude * math.sqrt(len(self.lines) / 2.0)
 
 
-def multisine(rng: Any, *, n: int = 8192, fs: float = 750.0, band: tuple[float, float] = (5.0, 150.0),
-              rms: float = 50.0) -> Multisine:
+def multisine(
+    rng: Any, *, n: int = 8192, fs: float = 750.0, band: tuple[float, float] = (5.0, 150.0), rms: float = 50.0
+) -> Multisine:
     """Random-phase multisine with a flat amplitude spectrum over ``band`` [Hz], RMS ``rms``.
 
     ``rng``: Generator or seed (same seed -> bit-identical phases). Defaults: the
@@ -120,8 +122,9 @@ class SineSweep:
         return self.amplitude * np.sin(2.0 * math.pi * (self.f0 * t + 0.5 * self.rate * t * t))
 
 
-def sine_sweep(*, f0: float = 5.0, f1: float = 150.0, rate: float = 5.0, amplitude: float = 50.0,
-               fs: float = 750.0) -> SineSweep:
+def sine_sweep(
+    *, f0: float = 5.0, f1: float = 150.0, rate: float = 5.0, amplitude: float = 50.0, fs: float = 750.0
+) -> SineSweep:
     """Linear sine sweep from ``f0`` to ``f1`` [Hz] at ``rate`` [Hz/s], amplitude [N].
 
     Defaults: 5–150 Hz at 5 Hz/s (29 s, 21,751 samples at 750 Hz), 50 N peak.

@@ -32,12 +32,14 @@ Bound on z: for ``A > 0``, ``beta + gamma > 0`` and ``gamma >= 0`` the interval
 ``-z_max``. With ``|z(0)| <= z_max`` (default 0) the exact state stays inside, and
 z_max is reached under sustained motion in one direction (z_max is the fixed point).
 """
+
 from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, fields
-from typing import Any, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -105,12 +107,12 @@ class MRDamperParams:
         if self.eta <= 0:
             raise ValueError(f"MR damper parameter 'eta' (voltage filter rate) must be > 0, got {self.eta}")
         if self.c0a + self.c1a <= 0:  # c0 + c1 divides the internal velocity: zero at u = 0 is singular
-            raise ValueError(f"MR damper parameters need c0a + c1a > 0 (c0 + c1 divides the internal velocity), "
-                             f"got c0a={self.c0a}, c1a={self.c1a}")
-        if self.beta + self.gamma <= 0:
             raise ValueError(
-                f"MR damper parameters need beta + gamma > 0, got beta={self.beta}, gamma={self.gamma}"
+                f"MR damper parameters need c0a + c1a > 0 (c0 + c1 divides the internal velocity), "
+                f"got c0a={self.c0a}, c1a={self.c1a}"
             )
+        if self.beta + self.gamma <= 0:
+            raise ValueError(f"MR damper parameters need beta + gamma > 0, got beta={self.beta}, gamma={self.gamma}")
 
     def to_dict(self) -> dict[str, float]:
         """Plain ``{name: float}`` mapping (JSON friendly)."""
@@ -124,12 +126,36 @@ class MRDamperParams:
 
 PARAMETER_SETS: Mapping[str, MRDamperParams] = {
     "leva_piroddi_2002": MRDamperParams(
-        c0a=20.2, c0b=2.68, k0=15.0, c1a=350.0, c1b=70.7, k1=5.37, x0=0.0,
-        alpha_a=44.9, alpha_b=638.0, gamma=39.3, beta=39.3, A=47.2, n=2.0, eta=251.0,
+        c0a=20.2,
+        c0b=2.68,
+        k0=15.0,
+        c1a=350.0,
+        c1b=70.7,
+        k1=5.37,
+        x0=0.0,
+        alpha_a=44.9,
+        alpha_b=638.0,
+        gamma=39.3,
+        beta=39.3,
+        A=47.2,
+        n=2.0,
+        eta=251.0,
     ),
     "spencer_1997": MRDamperParams(
-        c0a=21.0, c0b=3.50, k0=46.9, c1a=283.0, c1b=2.95, k1=5.00, x0=14.3,
-        alpha_a=140.0, alpha_b=695.0, gamma=363.0, beta=363.0, A=301.0, n=2.0, eta=190.0,
+        c0a=21.0,
+        c0b=3.50,
+        k0=46.9,
+        c1a=283.0,
+        c1b=2.95,
+        k1=5.00,
+        x0=14.3,
+        alpha_a=140.0,
+        alpha_b=695.0,
+        gamma=363.0,
+        beta=363.0,
+        A=301.0,
+        n=2.0,
+        eta=190.0,
     ),
 }
 
@@ -148,16 +174,12 @@ def resolve_params(params: str | MRDamperParams | Mapping[str, Any]) -> MRDamper
         try:
             return PARAMETER_SETS[params]
         except KeyError:
-            raise ValueError(
-                f"unknown MR damper parameter set {params!r}; allowed: {sorted(PARAMETER_SETS)}"
-            ) from None
+            raise ValueError(f"unknown MR damper parameter set {params!r}; allowed: {sorted(PARAMETER_SETS)}") from None
     if isinstance(params, Mapping):
         given = {str(k): v for k, v in params.items()}
         unknown = sorted(set(given) - set(_PARAM_NAMES))
         if unknown:
-            raise ValueError(
-                f"unknown MR damper parameter(s) {unknown}; allowed: {list(_PARAM_NAMES)}"
-            )
+            raise ValueError(f"unknown MR damper parameter(s) {unknown}; allowed: {list(_PARAM_NAMES)}")
         missing = [k for k in _PARAM_NAMES if k not in given]
         if missing:
             raise ValueError(f"missing MR damper parameter(s) {missing}; required: {list(_PARAM_NAMES)}")
@@ -253,8 +275,10 @@ def simulate(
     if es.shape[0] != n_samples:
         raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
     if velocity is None:
-        vs = np.gradient(xs, dt_f, edge_order=2) if n_samples >= 3 else (
-            np.gradient(xs, dt_f) if n_samples == 2 else np.zeros(1)
+        vs = (
+            np.gradient(xs, dt_f, edge_order=2)
+            if n_samples >= 3
+            else (np.gradient(xs, dt_f) if n_samples == 2 else np.zeros(1))
         )
     else:
         vs = _as_signal(velocity, "velocity")
@@ -267,7 +291,12 @@ def simulate(
     else:
         counts = interval_substeps(p, dt_f, vs, es, u_init)
     y, dy, z, u = _integrate(
-        xs.tolist(), vs.tolist(), es.tolist(), counts.tolist(), dt_f, p,
+        xs.tolist(),
+        vs.tolist(),
+        es.tolist(),
+        counts.tolist(),
+        dt_f,
+        p,
         float(xs[0]) if y0 is None else float(y0),
         float(z0),
         u_init,
@@ -276,8 +305,15 @@ def simulate(
     dy_a = np.array(dy)
     u_a = np.array(u)
     force = (p.c1a + p.c1b * u_a) * dy_a + p.k1 * (xs - p.x0)
-    arrays = {"force": force, "y": y_a, "z": np.array(z), "u": u_a, "velocity": np.array(vs, dtype=float), "dy": dy_a,
-              "substeps_per_interval": counts}
+    arrays = {
+        "force": force,
+        "y": y_a,
+        "z": np.array(z),
+        "u": u_a,
+        "velocity": np.array(vs, dtype=float),
+        "dy": dy_a,
+        "substeps_per_interval": counts,
+    }
     for a in arrays.values():
         a.setflags(write=False)
     m = int(counts.max()) if counts.size else (int(substeps) if substeps is not None else MIN_AUTO_SUBSTEPS)
@@ -301,8 +337,7 @@ def auto_substeps(p: MRDamperParams, dt: float, v_max: float, u_min: float, u_ma
     return max(MIN_AUTO_SUBSTEPS, int(math.ceil(lam * dt / AUTO_LAMBDA_H)))
 
 
-def interval_substeps(p: MRDamperParams, dt: float, velocity: np.ndarray, voltage: np.ndarray,
-                      u0: float) -> np.ndarray:
+def interval_substeps(p: MRDamperParams, dt: float, velocity: np.ndarray, voltage: np.ndarray, u0: float) -> np.ndarray:
     """RK4 sub-steps (N-1,) of each sample interval [t_k, t_k+1], from local data only.
 
     The bound of :func:`auto_substeps` with v_max = max(|v_k|, |v_k+1|) and the filtered
@@ -404,24 +439,45 @@ def _kernel(n_is_2: bool):
             "S3": _stage("3", "x2", "v2", "e2", "ys3", "zs3", "us3", azn1),
             "S4": _stage("4", "x3", "v3", "e3", "ys4", "zs4", "us4", azn1),
             # dy at the new sample, from its inputs and state (an 8-space body)
-            "S5": "\n".join(line[4:] for line in _stage(
-                "5", "xs[k + 1]", "vs[k + 1]", "es[k + 1]", "y", "z", "u", azn1).splitlines()),
+            "S5": "\n".join(
+                line[4:]
+                for line in _stage("5", "xs[k + 1]", "vs[k + 1]", "es[k + 1]", "y", "z", "u", azn1).splitlines()
+            ),
         }
         _KERNELS[n_is_2] = _LOOP.format(**stages)
     return _KERNELS[n_is_2]
 
 
 def _integrate(
-    xs: list[float], vs: list[float], es: list[float], counts: list[int], dt: float,
-    p: MRDamperParams, y: float, z: float, u: float,
+    xs: list[float],
+    vs: list[float],
+    es: list[float],
+    counts: list[int],
+    dt: float,
+    p: MRDamperParams,
+    y: float,
+    z: float,
+    u: float,
 ) -> tuple[list[float], list[float], list[float], list[float]]:
     """RK4 over each sample interval k with ``counts[k]`` sub-steps; plain scalar floats (fast in CPython).
 
     Returns lists (N,) of y, dy, z, u at the samples.
     """
     # the parameters enter the generated loop as float literals (exact: repr round-trips)
-    consts = {"c0a": p.c0a, "c0b": p.c0b, "k0": p.k0, "c1a": p.c1a, "c1b": p.c1b, "aa": p.alpha_a,
-              "ab": p.alpha_b, "gam": p.gamma, "bet": p.beta, "A": p.A, "eta": p.eta, "nm1": p.n - 1.0}
+    consts = {
+        "c0a": p.c0a,
+        "c0b": p.c0b,
+        "k0": p.k0,
+        "c1a": p.c1a,
+        "c1b": p.c1b,
+        "aa": p.alpha_a,
+        "ab": p.alpha_b,
+        "gam": p.gamma,
+        "bet": p.beta,
+        "A": p.A,
+        "eta": p.eta,
+        "nm1": p.n - 1.0,
+    }
     src = _kernel(p.n == 2.0)
     for name, value in consts.items():
         src = re.sub(rf"\b{name}\b", f"({float(value)!r})", src)

@@ -12,11 +12,13 @@
 Every random generator takes a ``numpy.random.Generator`` or an int seed; the same
 seed gives a bit-identical signal. All arrays are float64 of shape (N,).
 """
+
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -35,6 +37,7 @@ __all__ = [
     "sign_phi",
     "MultiValued",
 ]
+
 
 def _count(value: Any, name: str, minimum: int = 1) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
@@ -98,8 +101,10 @@ def filtered_noise(
     ``clip = (low, high)`` if given (clipping moves the realised mean/std slightly).
     """
     n = _count(n, "n", 1)
-    if isinstance(standardize_from, bool) or not isinstance(standardize_from, (int, np.integer)) or not (
-        0 <= standardize_from < n - 1
+    if (
+        isinstance(standardize_from, bool)
+        or not isinstance(standardize_from, (int, np.integer))
+        or not (0 <= standardize_from < n - 1)
     ):
         raise ValueError(f"standardize_from must be an integer in [0, n-2] = [0, {n - 2}], got {standardize_from!r}")
     h = lowpass_fir(cutoff_hz, dt, numtaps)
@@ -120,7 +125,7 @@ def filtered_noise(
     g = as_generator(rng)
     white = g.standard_normal(n + h.shape[0] - 1)
     y = np.convolve(white, h, mode="valid")
-    ref = y[int(standardize_from):]
+    ref = y[int(standardize_from) :]
     s = ref.std()
     y = mean_f + std_f * (y - ref.mean()) / s if s > 0 else np.full(n, mean_f)
     if clip is not None:
@@ -166,9 +171,7 @@ def loading_unloading(
     raise ValueError(f"unknown loading-unloading shape {shape!r}; allowed: {list(_SHAPES)}")
 
 
-def loading_unloading_rate(
-    t: Any, *, period: float, amplitude: float = 1.0, shape: str = "cosine"
-) -> np.ndarray:
+def loading_unloading_rate(t: Any, *, period: float, amplitude: float = 1.0, shape: str = "cosine") -> np.ndarray:
     """Analytic time derivative of ``loading_unloading`` (triangle: +-4A/T, +4A/T at the turning points' left)."""
     T = positive(period, "period")
     t = np.asarray(t, dtype=float)

@@ -8,6 +8,7 @@
 Entity paths: :mod:`workbench.tracking.paths`; blueprints:
 :mod:`workbench.tracking.blueprint`.
 """
+
 from __future__ import annotations
 
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions

@@ -1,5 +1,7 @@
 """Default blueprints, built by pure functions from a small layout description.
 
+(About 400 lines: one pure function per tab of the run and sweep recordings, and the layout records they read.)
+
 ``run_blueprint(RunLayout)``: a tab per validation set (a loop view per loop
 pair of the data — the measured loop and every bounded pipeline's loop overlaid —,
 the measured and simulated output and the errors over time with fixed y ranges
@@ -18,6 +20,7 @@ the 2-D views' legends are logged right of the data (:mod:`workbench.tracking.fr
 View and container ids are derived from their place in the tree (not random),
 so the same inputs give the same blueprint, byte for byte.
 """
+
 from __future__ import annotations
 
 import uuid
@@ -36,9 +39,9 @@ Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 (display, y down)
 
 # nominal geometry (logical px) of the README's 1600×900 screenshots: what a legend's share of a plot is
 # estimated from (a bigger window leaves the legend more room, never less)
-CONTENT_PX = 810.0     # window minus the top bar, the tab bar and the collapsed time panel
+CONTENT_PX = 810.0  # window minus the top bar, the tab bar and the collapsed time panel
 VIEW_CHROME_PX = 46.0  # a view's title bar and its x-axis labels
-RUN_ROWS = (3, 2, 2)   # output, error, channels in a set tab's right column
+RUN_ROWS = (3, 2, 2)  # output, error, channels in a set tab's right column
 
 
 def bounds_of(frame: Any) -> Bounds:
@@ -127,8 +130,11 @@ def _fix_ids(node: Any, where: str = "root") -> Any:
 
 
 def _panels(timeline: str) -> tuple[Any, ...]:
-    return (rrb.BlueprintPanel(state="collapsed"), rrb.SelectionPanel(state="collapsed"),
-            rrb.TimePanel(state="collapsed", timeline=timeline))
+    return (
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(state="collapsed", timeline=timeline),
+    )
 
 
 def plot_px(share: float, total: float) -> float:
@@ -136,19 +142,30 @@ def plot_px(share: float, total: float) -> float:
     return max(60.0, CONTENT_PX * share / total - VIEW_CHROME_PX)
 
 
-def loop_view(set_name: str, plane: str, pipelines: Sequence[str], name: str | None = None,
-              bounds: Bounds | None = None) -> rrb.Spatial2DView:
+def loop_view(
+    set_name: str, plane: str, pipelines: Sequence[str], name: str | None = None, bounds: Bounds | None = None
+) -> rrb.Spatial2DView:
     who = [P.MEASURED, *pipelines]
     contents = [P.loop(set_name, plane, w) for w in who]
     contents += [f"{P.loop(set_name, plane, P.AXES)}/**", P.loop(set_name, plane, P.LEGEND)]
-    return rrb.Spatial2DView(origin="/", contents=contents,
-                             name=name or f"{set_name}: {plane.replace('-', '–')} loop (last cycle)",
-                             visual_bounds=_vb(bounds), background=BACKGROUND)
+    return rrb.Spatial2DView(
+        origin="/",
+        contents=contents,
+        name=name or f"{set_name}: {plane.replace('-', '–')} loop (last cycle)",
+        visual_bounds=_vb(bounds),
+        background=BACKGROUND,
+    )
 
 
-def time_series(name: str, contents: Sequence[str], y_range: tuple[float, float] | None = None,
-                px: float | None = None, legend: bool = True, x_range: tuple[int, int] | None = None,
-                rows: int | None = None) -> rrb.TimeSeriesView:
+def time_series(
+    name: str,
+    contents: Sequence[str],
+    y_range: tuple[float, float] | None = None,
+    px: float | None = None,
+    legend: bool = True,
+    x_range: tuple[int, int] | None = None,
+    rows: int | None = None,
+) -> rrb.TimeSeriesView:
     """A time-series view with its legend in the top-right corner. With ``y_range`` the y axis is fixed
     to it, extended at the top so that a legend of ``rows`` entries (default: one per content entry) in
     a plot ``px`` high sits above the data (:func:`workbench.tracking.ranges.with_legend_room`);
@@ -160,16 +177,23 @@ def time_series(name: str, contents: Sequence[str], y_range: tuple[float, float]
             lo, hi = R.with_legend_room(lo, hi, len(contents) if rows is None else rows, px)
         kw["axis_y"] = rrb.ScalarAxis(range=(float(lo), float(hi)), zoom_lock=False)
     if x_range is not None:
-        kw["axis_x"] = rrb.TimeAxis(view_range=rrb.TimeRange(start=rrb.TimeRangeBoundary.absolute(seq=x_range[0]),
-                                                             end=rrb.TimeRangeBoundary.absolute(seq=x_range[1])))
+        kw["axis_x"] = rrb.TimeAxis(
+            view_range=rrb.TimeRange(
+                start=rrb.TimeRangeBoundary.absolute(seq=x_range[0]), end=rrb.TimeRangeBoundary.absolute(seq=x_range[1])
+            )
+        )
     return rrb.TimeSeriesView(origin="/", contents=list(contents), name=name, **kw)
 
 
 def _planes_of(layout: RunLayout, set_name: str, pipes: Sequence[str]) -> tuple[PlaneView, ...]:
     if set_name in layout.planes:
-        return tuple(PlaneView(v.plane, v.title, tuple(p for p in v.curves if p in pipes), v.bounds)
-                     for v in layout.planes[set_name])
-    return tuple(PlaneView(pl, f"{set_name}: {pl.replace('-', '–')} loop (last cycle)", tuple(pipes)) for pl in P.PLANES)
+        return tuple(
+            PlaneView(v.plane, v.title, tuple(p for p in v.curves if p in pipes), v.bounds)
+            for v in layout.planes[set_name]
+        )
+    return tuple(
+        PlaneView(pl, f"{set_name}: {pl.replace('-', '–')} loop (last cycle)", tuple(pipes)) for pl in P.PLANES
+    )
 
 
 def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
@@ -182,16 +206,25 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
     out_contents += [P.unrefined(p, set_name) for p in layout.unrefined.get(set_name, ()) if p in pipes]
     err_contents = [P.error(p, set_name) for p in pipes] + [P.diverged(P.error(p, set_name)) for p in div]
     right: list[Any] = [
-        time_series(f"{set_name}: {out_label} measured and free run", out_contents,
-                    layout.ranges.get(f"{set_name}/output"), plot_px(RUN_ROWS[0], total)),
-        time_series(f"{set_name}: free-run error (measured − simulated), {out_label}", err_contents,
-                    layout.ranges.get(f"{set_name}/error"), plot_px(RUN_ROWS[1], total)),
+        time_series(
+            f"{set_name}: {out_label} measured and free run",
+            out_contents,
+            layout.ranges.get(f"{set_name}/output"),
+            plot_px(RUN_ROWS[0], total),
+        ),
+        time_series(
+            f"{set_name}: free-run error (measured − simulated), {out_label}",
+            err_contents,
+            layout.ranges.get(f"{set_name}/error"),
+            plot_px(RUN_ROWS[1], total),
+        ),
     ]
     if layout.data:
         chans = layout.channels.get(set_name)
         if chans:
-            right.append(rrb.Horizontal(*[time_series(f"{set_name}: {title}", [ent], legend=False)
-                                          for ent, title in chans]))
+            right.append(
+                rrb.Horizontal(*[time_series(f"{set_name}: {title}", [ent], legend=False) for ent, title in chans])
+            )
         else:
             right.append(time_series(f"{set_name}: inputs", [f"{P.data_set(set_name)}/input/**"]))
     cols: list[Any] = []
@@ -199,8 +232,8 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
         views = [loop_view(set_name, v.plane, v.curves, v.title, v.bounds) for v in _planes_of(layout, set_name, pipes)]
         if views:
             cols.append(rrb.Vertical(*views))
-    cols.append(rrb.Vertical(*right, row_shares=list(RUN_ROWS[:len(right)])))
-    return rrb.Horizontal(*cols, column_shares=[2, 3][:len(cols)] if len(cols) == 2 else None, name=set_name)
+    cols.append(rrb.Vertical(*right, row_shares=list(RUN_ROWS[: len(right)])))
+    return rrb.Horizontal(*cols, column_shares=[2, 3][: len(cols)] if len(cols) == 2 else None, name=set_name)
 
 
 def equilibria_tab(layout: RunLayout) -> rrb.Container:
@@ -212,41 +245,82 @@ def equilibria_tab(layout: RunLayout) -> rrb.Container:
         if s is not None and layout.loops:
             contents += [P.loop(s, plane, P.MEASURED)] + ([P.loop(s, plane, p)] if s in layout.ok.get(p, ()) else [])
         y, x = plane.split("-", 1) if "-" in plane else (plane, "")
-        views.append(rrb.Spatial2DView(origin="/", contents=contents, visual_bounds=_vb(layout.equilibria_bounds.get(p)),
-                                       background=BACKGROUND,
-                                       name=f"{p}: bounding structure H ({x}–{y}, thick = stable) and the {s} loop"))
+        views.append(
+            rrb.Spatial2DView(
+                origin="/",
+                contents=contents,
+                visual_bounds=_vb(layout.equilibria_bounds.get(p)),
+                background=BACKGROUND,
+                name=f"{p}: bounding structure H ({x}–{y}, thick = stable) and the {s} loop",
+            )
+        )
     return rrb.Grid(*views, grid_columns=min(3, max(1, len(views))), name="bounding structures")
 
 
 def selection_tab(layout: RunLayout) -> rrb.Container:
     cols: list[Any] = []
     for p in layout.selection:
-        cols.append(rrb.Vertical(
-            rrb.BarChartView(origin=P.selection_err_log10(p), name=f"{p}: log10 ERR per term, selection order",
-                             plot_legend=rrb.PlotLegend(visible=False)),
-            time_series(f"{p}: criterion vs number of terms", [P.selection_criterion(p), P.selection_chosen(p)],
-                        layout.ranges.get(f"selection/{p}"), plot_px(1, 2)),
-            name=p))
+        cols.append(
+            rrb.Vertical(
+                rrb.BarChartView(
+                    origin=P.selection_err_log10(p),
+                    name=f"{p}: log10 ERR per term, selection order",
+                    plot_legend=rrb.PlotLegend(visible=False),
+                ),
+                time_series(
+                    f"{p}: criterion vs number of terms",
+                    [P.selection_criterion(p), P.selection_chosen(p)],
+                    layout.ranges.get(f"selection/{p}"),
+                    plot_px(1, 2),
+                ),
+                name=p,
+            )
+        )
         if p in layout.clusters:
-            cols.append(time_series(f"{p}: Σ cluster coefficients vs model size (grey: spurious)",
-                                    [f"{P.cluster_coefficients(p)}/**"], layout.ranges.get(f"clusters/{p}"),
-                                    plot_px(1, 1), rows=layout.n_clusters.get(p, 1)))
+            cols.append(
+                time_series(
+                    f"{p}: Σ cluster coefficients vs model size (grey: spurious)",
+                    [f"{P.cluster_coefficients(p)}/**"],
+                    layout.ranges.get(f"clusters/{p}"),
+                    plot_px(1, 1),
+                    rows=layout.n_clusters.get(p, 1),
+                )
+            )
     for p in layout.sem:
-        cols.append(rrb.Vertical(
-            time_series(f"{p}: simulation-error selection, free-run MSE per step", [f"{P.sem_history(p)}/**"],
-                        None, plot_px(1, 2), rows=4),
-            rrb.TextDocumentView(origin=P.sem_history(p, "table"), name=f"{p}: terms added and pruned"), name=p))
+        cols.append(
+            rrb.Vertical(
+                time_series(
+                    f"{p}: simulation-error selection, free-run MSE per step",
+                    [f"{P.sem_history(p)}/**"],
+                    None,
+                    plot_px(1, 2),
+                    rows=4,
+                ),
+                rrb.TextDocumentView(origin=P.sem_history(p, "table"), name=f"{p}: terms added and pruned"),
+                name=p,
+            )
+        )
     for p in layout.training:
-        cols.append(time_series(f"{p}: training loss per epoch (MSE, normalised)", [f"{P.training_loss(p)}/**"],
-                                layout.ranges.get(f"training/{p}"), plot_px(1, 1), rows=2))
+        cols.append(
+            time_series(
+                f"{p}: training loss per epoch (MSE, normalised)",
+                [f"{P.training_loss(p)}/**"],
+                layout.ranges.get(f"training/{p}"),
+                plot_px(1, 1),
+                rows=2,
+            )
+        )
     return rrb.Horizontal(*cols, name="selection & training")
 
 
 def documents_tab(layout: RunLayout) -> rrb.Container:
     models = [rrb.TextDocumentView(origin=P.model(p), name=f"model: {p}") for p in layout.pipelines]
-    return rrb.Horizontal(rrb.TextDocumentView(origin=P.SUMMARY, name="summary"),
-                          rrb.Tabs(*models, name="models") if models else rrb.Vertical(),
-                          column_shares=[1, 1], name="summary & models")
+    return rrb.Horizontal(
+        rrb.TextDocumentView(origin=P.SUMMARY, name="summary"),
+        rrb.Tabs(*models, name="models") if models else rrb.Vertical(),
+        column_shares=[1, 1],
+        name="summary & models",
+    )
 
 
 def _tab_index(tabs: Sequence[Any], active: int | str | None, default: int) -> int:
@@ -286,9 +360,17 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
     per pipeline the loops of every run and their free-run errors."""
     rows = []
     for m in layout.metrics:
-        views = [time_series(f"{s}: {layout.metric_labels.get(m, m)}", [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
-                             layout.ranges.get(f"{m}/{s}"), plot_px(1, len(layout.metrics)),
-                             x_range=layout.x_range, rows=layout.metric_rows.get(f"{m}/{s}")) for s in layout.sets]
+        views = [
+            time_series(
+                f"{s}: {layout.metric_labels.get(m, m)}",
+                [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
+                layout.ranges.get(f"{m}/{s}"),
+                plot_px(1, len(layout.metrics)),
+                x_range=layout.x_range,
+                rows=layout.metric_rows.get(f"{m}/{s}"),
+            )
+            for s in layout.sets
+        ]
         rows.append(rrb.Horizontal(*views, name=m))
     tabs: list[Any] = [rrb.Vertical(*rows, name="metrics vs " + layout.x_label)]
     for s in layout.sets:
@@ -302,12 +384,25 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
             n = layout.error_rows.get(f"{s}/{p}", len(layout.runs))
             errs = [P.run_error(r, s, p) for r in layout.runs]
             errs += [P.diverged(P.run_error(r, s, p)) for r in layout.diverged.get(f"{s}/{p}", ())]
-            cols.append(rrb.Vertical(
-                rrb.Spatial2DView(origin="/", contents=loops, visual_bounds=_vb(layout.loop_bounds.get(f"{s}/{p}")),
-                                  background=BACKGROUND, name=f"{p} on {s}: {y}–{x} loops of every run"),
-                time_series(f"{p} on {s}: free-run error of every run{layout.metric_labels.get('error/' + s, '')}",
-                            errs, layout.ranges.get(f"error/{s}/{p}"), plot_px(1, 2), legend=n <= MAX_SWEEP_LEGEND),
-                name=p))
+            cols.append(
+                rrb.Vertical(
+                    rrb.Spatial2DView(
+                        origin="/",
+                        contents=loops,
+                        visual_bounds=_vb(layout.loop_bounds.get(f"{s}/{p}")),
+                        background=BACKGROUND,
+                        name=f"{p} on {s}: {y}–{x} loops of every run",
+                    ),
+                    time_series(
+                        f"{p} on {s}: free-run error of every run{layout.metric_labels.get('error/' + s, '')}",
+                        errs,
+                        layout.ranges.get(f"error/{s}/{p}"),
+                        plot_px(1, 2),
+                        legend=n <= MAX_SWEEP_LEGEND,
+                    ),
+                    name=p,
+                )
+            )
         tabs.append(rrb.Horizontal(*cols, name=f"runs on {s}"))
     tabs.append(rrb.TextDocumentView(origin=P.SUMMARY, name="sweep summary"))
     root = _fix_ids(rrb.Tabs(*tabs, active_tab=_tab_index(tabs, active_tab, 0)))

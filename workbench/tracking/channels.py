@@ -5,11 +5,13 @@ branch-selector input (the damper's ``sign(v)``). Both are the system's declarat
 (``bundle.loops`` / ``bundle.multi_valued``); recorded data that declares no loop gets the output against
 its first inputs. ``plane_name(x, y)`` is the entity-path part of a loop plane (``"F-x"``).
 """
+
 from __future__ import annotations
 
 from typing import Any
 
 import numpy as np
+
 
 def multi_valued(bundle: Any) -> str | None:
     """The input that selects a branch of a multi-valued map (``bundle.multi_valued``), or None."""

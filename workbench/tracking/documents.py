@@ -1,4 +1,5 @@
 """The text documents of a run recording: each model's description and the summary tables."""
+
 from __future__ import annotations
 
 import re
@@ -6,7 +7,7 @@ from typing import Any
 
 import rerun as rr
 
-from workbench.experiment.summary import summary_markdown
+from workbench.experiment.summary_markdown import summary_markdown
 from workbench.tracking import paths as P
 from workbench.tracking.tables import errors_markdown
 
@@ -21,8 +22,13 @@ def model_markdown(run: Any) -> str:
     md = run.description.markdown
     text = getattr(run.description, "text", "")
     if text and "$$" in md:
-        md = re.sub(r"\$\$.*?\$\$", lambda _m: "```\n" + text.replace(" + ", "\n  + ").replace(" - ", "\n  - ") + "\n```",
-                    md, count=1, flags=re.S)
+        md = re.sub(
+            r"\$\$.*?\$\$",
+            lambda _m: "```\n" + text.replace(" + ", "\n  + ").replace(" - ", "\n  - ") + "\n```",
+            md,
+            count=1,
+            flags=re.S,
+        )
     if run.analysis_error:
         md += f"\n\n**Analysis error:** {run.analysis_error}\n"
     return md
@@ -31,8 +37,10 @@ def model_markdown(run: Any) -> str:
 def recorded_summary(report: Any) -> str:
     """The comparison table without its wall-clock column (the same run must give the same recording,
     ``rerun rrd compare``; timings stay in ``summary.json``), then the free-run errors in physical units."""
-    return _after_first_table(summary_markdown(report.summary, timings=False), errors_markdown(report)) + \
-        "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
+    return (
+        _after_first_table(summary_markdown(report.summary, timings=False), errors_markdown(report))
+        + "\n_Timings (fit, simulation, recording) are in `summary.json`._\n"
+    )
 
 
 def _after_first_table(md: str, insert: str) -> str:

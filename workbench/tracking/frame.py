@@ -7,6 +7,7 @@ data fills about [-1, 1]² (y up). Around it: the x label under the data (y = -1
 row, each label centred under its point (how the viewer draws point labels). Nothing of the frame
 lies inside [-1.1, 1.1]², so it never covers the curves, and the view title sits outside the bounds.
 """
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -20,12 +21,12 @@ LEGEND = "legend"
 AXES_COLOR = (120, 120, 120)
 BACKGROUND = (24, 24, 28)
 
-DATA_EDGE = 1.1           # data (and axes) within ±DATA_EDGE
-X_LABEL_Y = -1.14        # a point label hangs below its point: the x label spans about [-1.3, -1.14]
+DATA_EDGE = 1.1  # data (and axes) within ±DATA_EDGE
+X_LABEL_Y = -1.14  # a point label hangs below its point: the x label spans about [-1.3, -1.14]
 Y_LABEL_Y = 1.27
 BOTTOM, TOP = -1.36, 1.36
 LEGEND_LEFT = 1.2
-ROW = 0.2                 # legend row pitch; a label is ~20 px high, a view ~350 px over ~2.7 units
+ROW = 0.2  # legend row pitch; a label is ~20 px high, a view ~350 px over ~2.7 units
 # label width estimate: ~6 logical px per character + 14 px frame, at ~130 px per display unit
 PX_PER_CHAR, LABEL_FRAME_PX, PX_PER_UNIT = 6.2, 14.0, 130.0
 
@@ -74,30 +75,65 @@ def frame_layout(legend: Sequence[str]) -> Frame:
     return Frame(x, ys, LEGEND_LEFT + w + 0.05)
 
 
-def log_plane_frame(rec: rr.RecordingStream, root: str, sx: float, sy: float, x_label: str, y_label: str,
-                    legend: Sequence[tuple[str, Sequence[int]]]) -> Frame:
+def log_plane_frame(
+    rec: rr.RecordingStream,
+    root: str,
+    sx: float,
+    sy: float,
+    x_label: str,
+    y_label: str,
+    legend: Sequence[tuple[str, Sequence[int]]],
+) -> Frame:
     """Axes through the origin, the axis labels outside the data and the legend column right of it,
     under ``root`` (whose transform is ``plane_transform(sx, sy)``: positions are pre-multiplied by the
     scale). Returns the :class:`Frame` (its ``bounds()`` go in the view's blueprint)."""
     fr = frame_layout([n for n, _ in legend])
     e = DATA_EDGE
     r = min(sx, sy)  # radii in data units: the smaller scale keeps dots and lines thin in a stretched plane
-    rec.log(f"{root}/{AXES}", rr.LineStrips2D([[[-e * sx, 0.0], [e * sx, 0.0]], [[0.0, -e * sy], [0.0, e * sy]]],
-                                              colors=[_rgba(AXES_COLOR)] * 2, radii=[0.003 * r] * 2,
-                                              draw_order=-10.0), static=True)
-    rec.log(f"{root}/{AXES}/labels", rr.Points2D([[0.0, X_LABEL_Y * sy], [0.0, Y_LABEL_Y * sy]], radii=[0.0, 0.0],
-                                                 labels=[x_label, y_label], colors=[_rgba(AXES_COLOR)] * 2,
-                                                 show_labels=True), static=True)
+    rec.log(
+        f"{root}/{AXES}",
+        rr.LineStrips2D(
+            [[[-e * sx, 0.0], [e * sx, 0.0]], [[0.0, -e * sy], [0.0, e * sy]]],
+            colors=[_rgba(AXES_COLOR)] * 2,
+            radii=[0.003 * r] * 2,
+            draw_order=-10.0,
+        ),
+        static=True,
+    )
+    rec.log(
+        f"{root}/{AXES}/labels",
+        rr.Points2D(
+            [[0.0, X_LABEL_Y * sy], [0.0, Y_LABEL_Y * sy]],
+            radii=[0.0, 0.0],
+            labels=[x_label, y_label],
+            colors=[_rgba(AXES_COLOR)] * 2,
+            show_labels=True,
+        ),
+        static=True,
+    )
     if legend:
         pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-        rec.log(f"{root}/{LEGEND}", rr.Points2D(pos, radii=[0.025 * r] * len(legend),
-                                                colors=[_rgba(c) for _, c in legend],
-                                                labels=[n for n, _ in legend], show_labels=True,
-                                                draw_order=20.0), static=True)
+        rec.log(
+            f"{root}/{LEGEND}",
+            rr.Points2D(
+                pos,
+                radii=[0.025 * r] * len(legend),
+                colors=[_rgba(c) for _, c in legend],
+                labels=[n for n, _ in legend],
+                show_labels=True,
+                draw_order=20.0,
+            ),
+            static=True,
+        )
     return fr
 
 
 def plane_view(name: str, contents: Sequence[str], bounds: rrb.VisualBounds2D | None = None) -> rrb.Spatial2DView:
     """A 2-D view of one plane with the frame's bounds (default: a legend column for short labels)."""
-    return rrb.Spatial2DView(origin="/", contents=list(contents), name=name,
-                             visual_bounds=bounds or frame_layout(["x" * 14]).bounds(), background=BACKGROUND)
+    return rrb.Spatial2DView(
+        origin="/",
+        contents=list(contents),
+        name=name,
+        visual_bounds=bounds or frame_layout(["x" * 14]).bounds(),
+        background=BACKGROUND,
+    )

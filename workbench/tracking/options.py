@@ -1,4 +1,5 @@
 """What goes into a recording (the Hydra ``tracking`` group mirrors this dataclass)."""
+
 from __future__ import annotations
 
 from dataclasses import dataclass

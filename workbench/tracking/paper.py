@@ -8,6 +8,7 @@ Entities::
     /paper/model_19/family/<value>         loops (x–F, last cycle) with one parameter varied (Fig. 9(b))
     /paper/summary                         the markdown report
 """
+
 from __future__ import annotations
 
 import os
@@ -32,8 +33,9 @@ ROOT = "/paper"
 
 def example_legend(ex: Any) -> list[tuple[str, Sequence[int]]]:
     colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(ex.loops))]
-    return ([(f"H {b}", BRANCH_COLORS[b]) for b in ex.structure.branches]
-            + [(f"loop ω = {lp.omega:g}", c) for lp, c in zip(ex.loops, colors)])
+    return [(f"H {b}", BRANCH_COLORS[b]) for b in ex.structure.branches] + [
+        (f"loop ω = {lp.omega:g}", c) for lp, c in zip(ex.loops, colors)
+    ]
 
 
 def model19_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
@@ -42,7 +44,9 @@ def model19_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
 
 def family_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
     colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(r.family_values))]
-    return [("measured", MEASURED_COLOR)] + [(f"θ[{r.family_term}] = {v:g}", c) for v, c in zip(r.family_values, colors)]
+    return [("measured", MEASURED_COLOR)] + [
+        (f"θ[{r.family_term}] = {v:g}", c) for v, c in zip(r.family_values, colors)
+    ]
 
 
 def _bounds(legend: Sequence[tuple[str, Sequence[int]]]) -> rrb.VisualBounds2D:
@@ -64,13 +68,22 @@ def log_example(rec: rr.RecordingStream, ex: Any) -> None:
     log_plane_frame(rec, root, 1.0, sy, "x̄", "ȳ", example_legend(ex))
     for name, br in H.branches.items():
         strips = branch_strips(ex.x_grid, br.y, br.stable, True, clip=np.inf)
-        rec.log(_e(ex.name, "H", name), rr.LineStrips2D(strips, colors=[_rgba(BRANCH_COLORS[name])] * len(strips),
-                                                        radii=[0.012 * min(1.0, sy)] * len(strips)), static=True)
+        rec.log(
+            _e(ex.name, "H", name),
+            rr.LineStrips2D(
+                strips, colors=[_rgba(BRANCH_COLORS[name])] * len(strips), radii=[0.012 * min(1.0, sy)] * len(strips)
+            ),
+            static=True,
+        )
     for lp in ex.loops:
         cyc = last_cycle(lp.u[:, 0])
-        rec.log(_e(ex.name, "loops", f"omega_{lp.omega:g}"),
-                rr.LineStrips2D([_strip(lp.u[cyc, 0], lp.y[cyc])], colors=[_rgba(colors[lp.omega])],
-                                radii=[0.006 * min(1.0, sy)]), static=True)
+        rec.log(
+            _e(ex.name, "loops", f"omega_{lp.omega:g}"),
+            rr.LineStrips2D(
+                [_strip(lp.u[cyc, 0], lp.y[cyc])], colors=[_rgba(colors[lp.omega])], radii=[0.006 * min(1.0, sy)]
+            ),
+            static=True,
+        )
 
 
 def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
@@ -86,10 +99,15 @@ def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
             strips = branch_strips(g, br.y, br.stable, part == "stable", clip=3.0 * sy)
             if strips:
                 c = _rgba(BRANCH_COLORS[name], 255 if part == "stable" else UNSTABLE_ALPHA)
-                rec.log(_e("model_19", "H", name, part),
-                        rr.LineStrips2D(strips, colors=[c] * len(strips),
-                                        radii=[(0.012 if part == "stable" else 0.004) * sy] * len(strips)),
-                        static=True)
+                rec.log(
+                    _e("model_19", "H", name, part),
+                    rr.LineStrips2D(
+                        strips,
+                        colors=[c] * len(strips),
+                        radii=[(0.012 if part == "stable" else 0.004) * sy] * len(strips),
+                    ),
+                    static=True,
+                )
     if r.family is None or r.family_set not in bundle.validation:
         return
     ds = bundle.validation[r.family_set]
@@ -100,33 +118,65 @@ def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
     rec.log(fam_root, plane_transform(sx, sy2), static=True)
     colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(r.family_values))]
     log_plane_frame(rec, fam_root, sx, sy2, "x (normalised)", "F (normalised)", family_legend(r))
-    rec.log(_e("model_19", "family", "measured"),
-            rr.LineStrips2D([_strip(x[cyc], ds.output[cyc])], colors=[_rgba(MEASURED_COLOR)], radii=[0.006 * sy2]),
-            static=True)
+    rec.log(
+        _e("model_19", "family", "measured"),
+        rr.LineStrips2D([_strip(x[cyc], ds.output[cyc])], colors=[_rgba(MEASURED_COLOR)], radii=[0.006 * sy2]),
+        static=True,
+    )
     for v, y, c in zip(r.family_values, r.family, colors):
-        rec.log(_e("model_19", "family", f"{v:g}"),
-                rr.LineStrips2D([_strip(x[cyc], y[cyc])], colors=[_rgba(c)], radii=[0.005 * sy2]), static=True)
+        rec.log(
+            _e("model_19", "family", f"{v:g}"),
+            rr.LineStrips2D([_strip(x[cyc], y[cyc])], colors=[_rgba(c)], radii=[0.005 * sy2]),
+            static=True,
+        )
 
 
 def paper_blueprint(examples: Sequence[Any], model19: Any = None, active_tab: int = 0) -> rrb.Blueprint:
-    tabs = [rrb.Spatial2DView(origin="/", contents=[f"{_e(ex.name)}/**"], name=f"{ex.name.replace('_', ' ')}: H and loops",
-                              visual_bounds=_bounds(example_legend(ex)), background=BACKGROUND) for ex in examples]
+    tabs = [
+        rrb.Spatial2DView(
+            origin="/",
+            contents=[f"{_e(ex.name)}/**"],
+            name=f"{ex.name.replace('_', ' ')}: H and loops",
+            visual_bounds=_bounds(example_legend(ex)),
+            background=BACKGROUND,
+        )
+        for ex in examples
+    ]
     h_legend = model19_legend(model19) if model19 is not None else []
     fam_legend = family_legend(model19) if model19 is not None and model19.family is not None else []
-    tabs.append(rrb.Horizontal(
-        rrb.Spatial2DView(origin="/", contents=[f"{_e('model_19', 'H')}/**"], name="model (19): H over v (E fixed)",
-                          visual_bounds=_bounds(h_legend), background=BACKGROUND),
-        rrb.Spatial2DView(origin="/", contents=[f"{_e('model_19', 'family')}/**"],
-                          name="model (19): loop family (Fig. 9(b))", visual_bounds=_bounds(fam_legend),
-                          background=BACKGROUND),
-        name="model (19)"))
+    tabs.append(
+        rrb.Horizontal(
+            rrb.Spatial2DView(
+                origin="/",
+                contents=[f"{_e('model_19', 'H')}/**"],
+                name="model (19): H over v (E fixed)",
+                visual_bounds=_bounds(h_legend),
+                background=BACKGROUND,
+            ),
+            rrb.Spatial2DView(
+                origin="/",
+                contents=[f"{_e('model_19', 'family')}/**"],
+                name="model (19): loop family (Fig. 9(b))",
+                visual_bounds=_bounds(fam_legend),
+                background=BACKGROUND,
+            ),
+            name="model (19)",
+        )
+    )
     tabs.append(rrb.TextDocumentView(origin=_e("summary"), name="report"))
-    return rrb.Blueprint(_fix_ids(rrb.Tabs(*tabs, name="bounding structures", active_tab=active_tab)),
-                         *_panels(P.SAMPLE))
+    return rrb.Blueprint(
+        _fix_ids(rrb.Tabs(*tabs, name="bounding structures", active_tab=active_tab)), *_panels(P.SAMPLE)
+    )
 
 
-def write_paper_recording(examples: Sequence[Any], model19: Any, bundle: Any, path: str | os.PathLike[str],
-                          markdown: str, options: TrackingOptions | None = None) -> Path:
+def write_paper_recording(
+    examples: Sequence[Any],
+    model19: Any,
+    bundle: Any,
+    path: str | os.PathLike[str],
+    markdown: str,
+    options: TrackingOptions | None = None,
+) -> Path:
     """Write the bounding-structure reproduction to ``path`` (atomically)."""
     opts = options or TrackingOptions()
 
@@ -136,8 +186,13 @@ def write_paper_recording(examples: Sequence[Any], model19: Any, bundle: Any, pa
         log_model_19(rec, model19, bundle)
         rec.log(_e("summary"), rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
 
-    return save_atomically(Path(path), opts.application_id or APPLICATION_ID, "bounding-structure",
-                           paper_blueprint(examples, model19), fill)
+    return save_atomically(
+        Path(path),
+        opts.application_id or APPLICATION_ID,
+        "bounding-structure",
+        paper_blueprint(examples, model19),
+        fill,
+    )
 
 
 __all__ = ["write_paper_recording"]

@@ -39,19 +39,20 @@ Every part that is not a fixed word is escaped with ``rr.escape_entity_path_part
 (cluster names such as ``x1^2*x2`` or inputs such as ``sign(v)`` contain characters
 that entity paths reserve).
 """
+
 from __future__ import annotations
 
 import rerun as rr
 
 # timelines
-SAMPLE = "sample"          # sample index k of a record
-TIME = "time"              # seconds from the start of the record (duration timeline)
-N_TERMS = "n_terms"        # size of a nested model in a selection
-EPOCH = "epoch"            # training epoch
-SEM_STEP = "sem_step"      # step of a simulation-error selection (a term added or pruned)
-JOB = "job"                # job number of a multirun
+SAMPLE = "sample"  # sample index k of a record
+TIME = "time"  # seconds from the start of the record (duration timeline)
+N_TERMS = "n_terms"  # size of a nested model in a selection
+EPOCH = "epoch"  # training epoch
+SEM_STEP = "sem_step"  # step of a simulation-error selection (a term added or pruned)
+JOB = "job"  # job number of a multirun
 
-PLANES = ("F-x", "F-v")   # the damper's planes (others come from the data's loop pairs)
+PLANES = ("F-x", "F-v")  # the damper's planes (others come from the data's loop pairs)
 LOOP_INDEX = "loop_index"  # AnyValues on /loops/<set>/<plane>: the loop pair's position in the data's order
 MEASURED = "measured"
 AXES = "axes"
@@ -64,6 +65,7 @@ def _p(part: str) -> str:
 
 
 # -- per run -------------------------------------------------------------------------
+
 
 def data_input(set_name: str, name: str) -> str:
     return f"/data/{_p(set_name)}/input/{_p(name)}"
@@ -173,6 +175,7 @@ SUMMARY = "/summary"
 
 
 # -- sweep ---------------------------------------------------------------------------
+
 
 def metric(metric_name: str, set_name: str, pipeline: str, part: str) -> str:
     """``part``: ``"runs"`` (one point per job) or ``"mean"`` (mean per setting)."""

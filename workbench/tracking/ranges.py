@@ -7,6 +7,7 @@ logged only up to its divergence sample (:func:`until_divergence`) and marked th
 range (:func:`marker_value`). Legends are drawn inside the plot by the viewer: the range is extended at
 the top so the legend sits above the data (:func:`with_legend_room`).
 """
+
 from __future__ import annotations
 
 import math
@@ -32,8 +33,9 @@ def until_divergence(values: np.ndarray, diverged_at: int | None) -> np.ndarray:
     return v[:k]
 
 
-def data_range(arrays: Iterable[np.ndarray], pad: float = 0.06,
-               fallback: tuple[float, float] = (-1.0, 1.0)) -> tuple[float, float]:
+def data_range(
+    arrays: Iterable[np.ndarray], pad: float = 0.06, fallback: tuple[float, float] = (-1.0, 1.0)
+) -> tuple[float, float]:
     """(lo, hi) over the finite values of ``arrays`` widened by ``pad`` of the span on each side
     (a constant curve gets ±(|value|·pad or 1)); ``fallback`` when there is no finite value."""
     lo, hi = math.inf, -math.inf

@@ -22,6 +22,7 @@ per loop pair, a time-series view per input and recorded channel, units from
 marked there; every time-series view has a fixed y range from the bounded runs
 (:mod:`workbench.tracking.ranges`), so one diverged run never squashes the others.
 """
+
 from __future__ import annotations
 
 import contextlib
@@ -39,14 +40,25 @@ from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
+from workbench.tracking.documents import log_documents
 from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
-from workbench.tracking.documents import log_documents
 from workbench.tracking.selection import log_selection, log_sem, log_training
 from workbench.tracking.style import (
-    BRANCH_COLORS, LOOP_RADIUS, MEASURED_COLOR, PALETTE, UNSTABLE_ALPHA, _dim, _indexes, _rgba,
-    _series, _style, log_marker, pipeline_colors,
+    BRANCH_COLORS,
+    LOOP_RADIUS,
+    MEASURED_COLOR,
+    PALETTE,
+    UNSTABLE_ALPHA,
+    _dim,
+    _indexes,
+    _rgba,
+    _series,
+    _style,
+    log_marker,
+    pipeline_colors,
 )
+
 
 def _scale(report: Any, name: str) -> float:
     return C.scale(report.data, name)
@@ -93,8 +105,9 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= 2]
 
 
-def branch_strips(g: np.ndarray, y: np.ndarray, stable: np.ndarray, want_stable: bool,
-                  clip: float = 3.0) -> list[np.ndarray]:
+def branch_strips(
+    g: np.ndarray, y: np.ndarray, stable: np.ndarray, want_stable: bool, clip: float = 3.0
+) -> list[np.ndarray]:
     """Line strips (k, 2) of one branch: each equilibrium column split where it stops being finite or
     (un)stable; points beyond ``clip`` (normalised units) are left out."""
     out = []
@@ -110,6 +123,7 @@ def branch_strips(g: np.ndarray, y: np.ndarray, stable: np.ndarray, want_stable:
 
 
 # -- what the views show (computed before logging: the blueprint needs it) ------------
+
 
 def shown(report: Any, set_name: str) -> tuple[list[str], list[str]]:
     """(pipelines with a bounded free run on ``set_name``, pipelines whose free run diverged there)."""
@@ -157,13 +171,15 @@ def selection_ranges(report: Any) -> dict[str, tuple[float, float]]:
             out[f"clusters/{p}"] = R.data_range([np.asarray(ev.history, dtype=float)])
         hist = r.fitted.loss_history_
         if hist and "epoch" in hist:
-            out[f"training/{p}"] = R.data_range([np.asarray(hist[w], dtype=float) for w in ("train", "heldout")
-                                                 if w in hist])
+            out[f"training/{p}"] = R.data_range(
+                [np.asarray(hist[w], dtype=float) for w in ("train", "heldout") if w in hist]
+            )
     return out
 
 
-def plane_legend(report: Any, set_name: str, x: str, y: str,
-                 colors: Mapping[str, Sequence[int]]) -> list[tuple[str, Sequence[int]]]:
+def plane_legend(
+    report: Any, set_name: str, x: str, y: str, colors: Mapping[str, Sequence[int]]
+) -> list[tuple[str, Sequence[int]]]:
     """Legend of a loop plane: measured, then each pipeline with a curve in it (only planes whose y is the
     output show the pipelines), then the diverged ones (no curve; named with the divergence sample)."""
     legend: list[tuple[str, Sequence[int]]] = [("measured", MEASURED_COLOR)]
@@ -183,6 +199,7 @@ def equilibria_legend(pipe: str, eq: Any, colors: Mapping[str, Sequence[int]]) -
 
 # -- one function per subtree --------------------------------------------------------
 
+
 def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
     """Legend names and colours of every series, static, once. Names lead with the pipeline."""
     for set_name, ds in report.data.validation.items():
@@ -190,7 +207,9 @@ def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequen
             _style(rec, P.data_input(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 4) % len(PALETTE)])
         for k, name in enumerate(ds.aux):
             _style(rec, P.data_aux(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 1) % len(PALETTE)])
-        _style(rec, P.data_output(set_name), f"measured {ds.output_name}{_unit(ds, ds.output_name)}", MEASURED_COLOR, 2.0)
+        _style(
+            rec, P.data_output(set_name), f"measured {ds.output_name}{_unit(ds, ds.output_name)}", MEASURED_COLOR, 2.0
+        )
         for pipe, run in report.runs.items():
             sr = run.sets.get(set_name)
             if sr is None:
@@ -212,8 +231,9 @@ def log_data(rec: rr.RecordingStream, report: Any) -> None:
         _series(rec, P.data_output(set_name), idx, ds.output * _scale(report, ds.output_name))
 
 
-def log_pipelines(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]],
-                  ranges: Mapping[str, tuple[float, float]]) -> None:
+def log_pipelines(
+    rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]], ranges: Mapping[str, tuple[float, float]]
+) -> None:
     """Free run and error of every pipeline; a diverged run only up to its divergence sample, with a
     cross at that sample (clipped into the view's range) named ``"<pipe>: diverged at sample k"``."""
     for pipe, run in report.runs.items():
@@ -229,17 +249,28 @@ def log_pipelines(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Seq
                 _series(rec, P.simulated(pipe, set_name), idx, sim_v)
                 _series(rec, P.error(pipe, set_name), idx, err_v)
             if sr.unrefined is not None:  # the before/after overlay of a refined model
-                u = R.until_divergence(np.asarray(sr.unrefined.y, dtype=np.float64),
-                                       sr.unrefined.diverged_at if sr.unrefined.diverged else None)
+                u = R.until_divergence(
+                    np.asarray(sr.unrefined.y, dtype=np.float64),
+                    sr.unrefined.diverged_at if sr.unrefined.diverged else None,
+                )
                 if u.size:
                     _series(rec, P.unrefined(pipe, set_name), _indexes(ds, u.size), u * s)
             if sim.diverged:
                 name = diverged_name(pipe, sr)
-                for path, v, key in ((P.simulated(pipe, set_name), sim_v, "output"),
-                                     (P.error(pipe, set_name), err_v, "error")):
+                for path, v, key in (
+                    (P.simulated(pipe, set_name), sim_v, "output"),
+                    (P.error(pipe, set_name), err_v, "error"),
+                ):
                     lo, hi = ranges[f"{set_name}/{key}"]
-                    log_marker(rec, P.diverged(path), n, R.marker_value(R.last_finite(v), lo, hi), name,
-                               colors[pipe], float(ds.t[n] - ds.t[0]) if n < len(ds) else None)
+                    log_marker(
+                        rec,
+                        P.diverged(path),
+                        n,
+                        R.marker_value(R.last_finite(v), lo, hi),
+                        name,
+                        colors[pipe],
+                        float(ds.t[n] - ds.t[0]) if n < len(ds) else None,
+                    )
 
 
 def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
@@ -259,19 +290,39 @@ def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequenc
             root = P.loop_plane(set_name, plane)
             rec.log(root, plane_transform(sx, sy), static=True)
             rec.log(root, rr.AnyValues(**{P.LOOP_INDEX: i}), static=True)  # the sweep shows the first pair
-            log_plane_frame(rec, root, sx, sy, _axis_label(x, ds, sx * _scale(report, x)),
-                            _axis_label(y, ds, sy * _scale(report, y)), plane_legend(report, set_name, x, y, colors))
-            rec.log(P.loop(set_name, plane, P.MEASURED),
-                    rr.LineStrips2D([_strip(xs[cyc], ys[cyc])], colors=[_rgba(MEASURED_COLOR)],
-                                    radii=[LOOP_RADIUS * 1.6 * sy], draw_order=1.0), static=True)
+            log_plane_frame(
+                rec,
+                root,
+                sx,
+                sy,
+                _axis_label(x, ds, sx * _scale(report, x)),
+                _axis_label(y, ds, sy * _scale(report, y)),
+                plane_legend(report, set_name, x, y, colors),
+            )
+            rec.log(
+                P.loop(set_name, plane, P.MEASURED),
+                rr.LineStrips2D(
+                    [_strip(xs[cyc], ys[cyc])],
+                    colors=[_rgba(MEASURED_COLOR)],
+                    radii=[LOOP_RADIUS * 1.6 * sy],
+                    draw_order=1.0,
+                ),
+                static=True,
+            )
             if y != ds.output_name:
                 continue
             for pipe in shown(report, set_name)[0]:
                 yhat = np.asarray(report.runs[pipe].sets[set_name].simulation.y)
-                rec.log(P.loop(set_name, plane, pipe),
-                        rr.LineStrips2D([_strip(xs[cyc], yhat[cyc])],
-                                        colors=[_rgba(colors[pipe])], radii=[LOOP_RADIUS * sy], draw_order=2.0),
-                        static=True)
+                rec.log(
+                    P.loop(set_name, plane, pipe),
+                    rr.LineStrips2D(
+                        [_strip(xs[cyc], yhat[cyc])],
+                        colors=[_rgba(colors[pipe])],
+                        radii=[LOOP_RADIUS * sy],
+                        draw_order=2.0,
+                    ),
+                    static=True,
+                )
 
 
 def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
@@ -295,9 +346,15 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
             sy = _display_scale(ds.output[cyc])
         rec.log(root, plane_transform(sx, sy), static=True)
         if ds is not None:
-            log_plane_frame(rec, root, sx, sy, _axis_label(eq.grid_input, ds, sx * _scale(report, eq.grid_input)),
-                            _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)),
-                            equilibria_legend(pipe, eq, colors))
+            log_plane_frame(
+                rec,
+                root,
+                sx,
+                sy,
+                _axis_label(eq.grid_input, ds, sx * _scale(report, eq.grid_input)),
+                _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)),
+                equilibria_legend(pipe, eq, colors),
+            )
         for bname, br in grid.branches.items():
             g = np.asarray(br.points[:, col], float)
             base = BRANCH_COLORS.get(bname, AXES_COLOR)
@@ -307,10 +364,16 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
                     continue
                 stable = part == "stable"
                 c = _rgba(base, 255 if stable else UNSTABLE_ALPHA)
-                rec.log(P.equilibria(pipe, bname, part),
-                        rr.LineStrips2D(strips, colors=[c] * len(strips),
-                                        radii=[(0.012 if stable else 0.004) * sy] * len(strips),
-                                        draw_order=0.5 if stable else 0.2), static=True)
+                rec.log(
+                    P.equilibria(pipe, bname, part),
+                    rr.LineStrips2D(
+                        strips,
+                        colors=[c] * len(strips),
+                        radii=[(0.012 if stable else 0.004) * sy] * len(strips),
+                        draw_order=0.5 if stable else 0.2,
+                    ),
+                    static=True,
+                )
 
 
 def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[str, tuple[bp.PlaneView, ...]]:
@@ -324,9 +387,14 @@ def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[st
             if x not in ds.channels or y not in ds.channels:
                 continue
             legend = plane_legend(report, s, x, y, colors)
-            views.append(bp.PlaneView(plane=C.plane_name(x, y), title=f"{s}: {y}–{x} loop (last cycle)",
-                                      curves=tuple(ok) if y == ds.output_name else (),
-                                      bounds=bp.bounds_of(frame_layout([n for n, _ in legend]))))
+            views.append(
+                bp.PlaneView(
+                    plane=C.plane_name(x, y),
+                    title=f"{s}: {y}–{x} loop (last cycle)",
+                    curves=tuple(ok) if y == ds.output_name else (),
+                    bounds=bp.bounds_of(frame_layout([n for n, _ in legend])),
+                )
+            )
         out[s] = tuple(views)
     return out
 
@@ -343,8 +411,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     clusters = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.evolution is not None]
     training = [n for n, r in runs.items() if r.fitted is not None and r.fitted.loss_history_]
     sem = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.sem is not None]
-    n_clusters = {n: len(r.fitted.steps.evolution.clusters) for n in clusters
-                  for r in [runs[n]]}
+    n_clusters = {n: len(r.fitted.steps.evolution.clusters) for n in clusters for r in [runs[n]]}
     colors = pipeline_colors(runs)
     data = report.data
     channels: dict[str, tuple[tuple[str, str], ...]] = {}
@@ -354,8 +421,9 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
     eq_bounds: dict[str, tuple[float, float, float, float]] = {}
     if data is not None:
         for s, ds in data.validation.items():
-            channels[s] = tuple((P.data_input(s, k), C.with_unit(ds, k)) for k in ds.inputs) + \
-                tuple((P.data_aux(s, k), C.with_unit(ds, k) + " (recorded)") for k in ds.aux)
+            channels[s] = tuple((P.data_input(s, k), C.with_unit(ds, k)) for k in ds.inputs) + tuple(
+                (P.data_aux(s, k), C.with_unit(ds, k) + " (recorded)") for k in ds.aux
+            )
             diverged[s] = tuple(shown(report, s)[1])
             units[s] = C.with_unit(ds, ds.output_name)
         for n, r in runs.items():
@@ -363,10 +431,12 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
                 eq_planes[n] = C.plane_name(r.equilibria.grid_input, data.identification.output_name)
                 eq_bounds[n] = bp.bounds_of(frame_layout([t for t, _ in equilibria_legend(n, r.equilibria, colors)]))
     return bp.RunLayout(
-        pipelines=tuple(runs), sets=tuple(sets),
+        pipelines=tuple(runs),
+        sets=tuple(sets),
         ok={n: tuple(r.sets) for n, r in runs.items()},
-        unrefined={s: tuple(n for n, r in runs.items() if s in r.sets and r.sets[s].unrefined is not None)
-                   for s in sets},
+        unrefined={
+            s: tuple(n for n, r in runs.items() if s in r.sets and r.sets[s].unrefined is not None) for s in sets
+        },
         loop_set=loop_set,
         equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.log_equilibria else (),
         selection=tuple(selection) if options.log_selection else (),
@@ -377,13 +447,21 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         data=options.log_data,
         planes=_plane_views(report, colors) if data is not None else {},
         ranges={**(series_ranges(report) if data is not None else {}), **selection_ranges(report)},
-        diverged=diverged, channels=channels, output_label=units,
-        equilibria_planes=eq_planes, equilibria_bounds=eq_bounds, n_clusters=n_clusters,
+        diverged=diverged,
+        channels=channels,
+        output_label=units,
+        equilibria_planes=eq_planes,
+        equilibria_bounds=eq_bounds,
+        n_clusters=n_clusters,
     )
 
 
-def record(rec: rr.RecordingStream, report: Report, options: TrackingOptions,
-           ranges: Mapping[str, tuple[float, float]] | None = None) -> None:
+def record(
+    rec: rr.RecordingStream,
+    report: Report,
+    options: TrackingOptions,
+    ranges: Mapping[str, tuple[float, float]] | None = None,
+) -> None:
     """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
     colors = pipeline_colors(report.runs)
     if report.data is not None:
@@ -426,12 +504,21 @@ def save_atomically(path: Path, application_id: str, recording_id: str, blueprin
     return path
 
 
-def write_recording(report: Report, path: str | os.PathLike[str], options: TrackingOptions | None = None,
-                    active_tab: int | str | None = None) -> Path:
+def write_recording(
+    report: Report,
+    path: str | os.PathLike[str],
+    options: TrackingOptions | None = None,
+    active_tab: int | str | None = None,
+) -> Path:
     """Write ``report`` as a rerun recording at ``path`` (atomically) and return the path.
     ``active_tab`` (index or tab name) picks the tab the viewer opens on (default: the loop set)."""
     opts = options or TrackingOptions()
     layout = _layout(report, opts)
     blueprint = bp.run_blueprint(layout, active_tab=active_tab)
-    return save_atomically(Path(path), opts.application_id or APPLICATION_ID, str(report.run_id),
-                           blueprint, lambda rec: record(rec, report, opts, layout.ranges or None))
+    return save_atomically(
+        Path(path),
+        opts.application_id or APPLICATION_ID,
+        str(report.run_id),
+        blueprint,
+        lambda rec: record(rec, report, opts, layout.ranges or None),
+    )

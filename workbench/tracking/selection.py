@@ -1,5 +1,6 @@
 """How a model was chosen: ERR per selected term, the criterion curve, cluster-coefficient histories, the
 simulation-error selection history (``sem``) and the training loss of a network."""
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -21,8 +22,9 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
     err = np.asarray(sel.err, dtype=np.float64)
     rec.log(P.selection_err(pipe), rr.BarChart(err, color=_rgba(color)), static=True)
     with np.errstate(divide="ignore"):  # the first term takes ~99 %: the display shows log10 ERR
-        rec.log(P.selection_err_log10(pipe), rr.BarChart(np.log10(np.maximum(err, 1e-16)), color=_rgba(color)),
-                static=True)
+        rec.log(
+            P.selection_err_log10(pipe), rr.BarChart(np.log10(np.maximum(err, 1e-16)), color=_rgba(color)), static=True
+        )
     crit = np.asarray(sel.criteria[sel.criterion], dtype=np.float64)
     sizes = np.arange(1, crit.size + 1, dtype=np.int64)
     idx = [rr.TimeColumn(P.N_TERMS, sequence=sizes), rr.TimeColumn(P.SAMPLE, sequence=sizes)]
@@ -30,11 +32,18 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
     _series(rec, P.selection_criterion(pipe), idx, crit)
     k = int(sel.chosen_size)
     if 1 <= k <= crit.size:
-        rec.log(P.selection_chosen(pipe), rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], names=[f"chosen: {k} terms"],
-                                                          marker_sizes=[6.0]), static=True)
+        rec.log(
+            P.selection_chosen(pipe),
+            rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], names=[f"chosen: {k} terms"], marker_sizes=[6.0]),
+            static=True,
+        )
         one = np.array([k], dtype=np.int64)
-        _series(rec, P.selection_chosen(pipe), [rr.TimeColumn(P.N_TERMS, sequence=one),
-                                                rr.TimeColumn(P.SAMPLE, sequence=one)], crit[k - 1:k])
+        _series(
+            rec,
+            P.selection_chosen(pipe),
+            [rr.TimeColumn(P.N_TERMS, sequence=one), rr.TimeColumn(P.SAMPLE, sequence=one)],
+            crit[k - 1 : k],
+        )
     ev = fitted.steps.evolution
     if ev is not None:
         hist = np.asarray(ev.history, dtype=np.float64)
@@ -47,12 +56,23 @@ def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequen
                 c = CLUSTER_PALETTE[genuine.index(cl) % len(CLUSTER_PALETTE)]
                 rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"Σ {cl}"], widths=[2.0]), static=True)
             else:
-                rec.log(path, rr.SeriesLines(colors=[_rgba(AXES_COLOR, 200)], names=[f"Σ {cl} ({verdict.split(':')[0] or 'not kept'})"],
-                                             widths=[1.0]), static=True)
+                rec.log(
+                    path,
+                    rr.SeriesLines(
+                        colors=[_rgba(AXES_COLOR, 200)],
+                        names=[f"Σ {cl} ({verdict.split(':')[0] or 'not kept'})"],
+                        widths=[1.0],
+                    ),
+                    static=True,
+                )
             ok = np.isfinite(hist[:, j])  # NaN before the cluster enters (and NaN != NaN for rrd compare)
             if ok.any():
-                _series(rec, path, [rr.TimeColumn(P.N_TERMS, sequence=sizes[ok]),
-                                    rr.TimeColumn(P.SAMPLE, sequence=sizes[ok])], hist[ok, j])
+                _series(
+                    rec,
+                    path,
+                    [rr.TimeColumn(P.N_TERMS, sequence=sizes[ok]), rr.TimeColumn(P.SAMPLE, sequence=sizes[ok])],
+                    hist[ok, j],
+                )
     return True
 
 
@@ -65,28 +85,42 @@ def log_sem(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int
     steps = np.arange(len(sem.history), dtype=np.int64)
     mse = np.array([h.mse for h in sem.history], dtype=np.float64)
     ok = np.isfinite(mse)
-    idx = lambda k: [rr.TimeColumn(P.SEM_STEP, sequence=k), rr.TimeColumn(P.SAMPLE, sequence=k)]  # noqa: E731
+    idx = lambda k: [rr.TimeColumn(P.SEM_STEP, sequence=k), rr.TimeColumn(P.SAMPLE, sequence=k)]
     _style(rec, P.sem_history(pipe, "mse"), f"{pipe}: free-run MSE after each step", color, 2.0)
     if ok.any():
         _series(rec, P.sem_history(pipe, "mse"), idx(steps[ok]), mse[ok])
     for action, sign, c in (("added", "+", color), ("pruned", "−", AXES_COLOR)):
         k = np.array([h.step for h in sem.history if h.action == action and np.isfinite(h.mse)], dtype=np.int64)
-        rec.log(P.sem_history(pipe, action), rr.SeriesPoints(colors=[_rgba(c)], names=[f"term {action}"],
-                                                             marker_sizes=[5.0]), static=True)
+        rec.log(
+            P.sem_history(pipe, action),
+            rr.SeriesPoints(colors=[_rgba(c)], names=[f"term {action}"], marker_sizes=[5.0]),
+            static=True,
+        )
         if k.size:
             _series(rec, P.sem_history(pipe, action), idx(k), mse[k])
     ch = int(sem.chosen_step)
-    rec.log(P.sem_history(pipe, "chosen"), rr.SeriesPoints(colors=[_rgba(MEASURED_COLOR)], marker_sizes=[8.0],
-                                                           names=[f"chosen: step {ch}, {len(sem.terms)} terms"]),
-            static=True)
+    rec.log(
+        P.sem_history(pipe, "chosen"),
+        rr.SeriesPoints(
+            colors=[_rgba(MEASURED_COLOR)], marker_sizes=[8.0], names=[f"chosen: step {ch}, {len(sem.terms)} terms"]
+        ),
+        static=True,
+    )
     if 0 <= ch < mse.size and np.isfinite(mse[ch]):
-        _series(rec, P.sem_history(pipe, "chosen"), idx(np.array([ch], dtype=np.int64)), mse[ch:ch + 1])
+        _series(rec, P.sem_history(pipe, "chosen"), idx(np.array([ch], dtype=np.int64)), mse[ch : ch + 1])
     lines = ["| step | action | term | free-run MSE | criterion |", "|---|---|---|---|---|"]
-    lines += [f"| {h.step} | {h.action} | {'' if h.term is None else f'`{h.term}`'} | {h.mse:.4g} | {h.criterion:.4g} |"
-              for h in sem.history]
-    rec.log(P.sem_history(pipe, "table"), rr.TextDocument(f"### {pipe}: simulation-error selection\n\n"
-                                                          + "\n".join(lines) + f"\n\n{sem.message}\n",
-                                                          media_type=rr.MediaType.MARKDOWN), static=True)
+    lines += [
+        f"| {h.step} | {h.action} | {'' if h.term is None else f'`{h.term}`'} | {h.mse:.4g} | {h.criterion:.4g} |"
+        for h in sem.history
+    ]
+    rec.log(
+        P.sem_history(pipe, "table"),
+        rr.TextDocument(
+            f"### {pipe}: simulation-error selection\n\n" + "\n".join(lines) + f"\n\n{sem.message}\n",
+            media_type=rr.MediaType.MARKDOWN,
+        ),
+        static=True,
+    )
     return True
 
 

@@ -1,5 +1,6 @@
 """Colours and the series primitives every recording shares: a fixed colour per known pipeline (the same in
 every run and in a sweep), the static series styles, whole series via ``send_columns``, markers."""
+
 from __future__ import annotations
 
 from collections.abc import Iterable, Sequence
@@ -12,12 +13,22 @@ from workbench.tracking import paths as P
 
 # Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
 # pipeline looks the same in every run and in a sweep.
-PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167),
-           (213, 94, 0), (240, 228, 66), (0, 114, 178))
+PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167), (213, 94, 0), (240, 228, 66), (0, 114, 178))
 # 12 distinguishable hues for the cluster-coefficient histories (spurious clusters are grey)
-CLUSTER_PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (240, 228, 66), (0, 114, 178), (213, 94, 0),
-                   (204, 121, 167), (255, 255, 255), (160, 110, 235), (140, 220, 120), (255, 130, 130),
-                   (120, 240, 240))
+CLUSTER_PALETTE = (
+    (230, 159, 0),
+    (86, 180, 233),
+    (0, 158, 115),
+    (240, 228, 66),
+    (0, 114, 178),
+    (213, 94, 0),
+    (204, 121, 167),
+    (255, 255, 255),
+    (160, 110, 235),
+    (140, 220, 120),
+    (255, 130, 130),
+    (120, 240, 240),
+)
 KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "cluster_bic": 3, "sem": 4}
 MEASURED_COLOR = (235, 235, 235)
 UNSTABLE_ALPHA = 120
@@ -51,11 +62,14 @@ def _rgba(c: Sequence[int], a: int = 255) -> tuple[int, int, int, int]:
 
 # -- small helpers -------------------------------------------------------------------
 
+
 def _indexes(ds: Any, n: int | None = None) -> list[rr.TimeColumn]:
     """``sample`` and ``time`` columns of the first ``n`` samples of ``ds`` (all by default)."""
     n = len(ds) if n is None else int(n)
-    return [rr.TimeColumn(P.SAMPLE, sequence=np.arange(n, dtype=np.int64)),
-            rr.TimeColumn(P.TIME, duration=np.asarray(ds.t[:n], dtype=np.float64) - float(ds.t[0]))]
+    return [
+        rr.TimeColumn(P.SAMPLE, sequence=np.arange(n, dtype=np.int64)),
+        rr.TimeColumn(P.TIME, duration=np.asarray(ds.t[:n], dtype=np.float64) - float(ds.t[0])),
+    ]
 
 
 def _series(rec: rr.RecordingStream, path: str, indexes: list, values: np.ndarray) -> None:
@@ -66,12 +80,20 @@ def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], 
     rec.log(path, rr.SeriesLines(colors=[_rgba(color)], names=[name], widths=[width]), static=True)
 
 
-def log_marker(rec: rr.RecordingStream, path: str, sample: int, value: float, name: str,
-               color: Sequence[int], seconds: float | None = None) -> None:
+def log_marker(
+    rec: rr.RecordingStream,
+    path: str,
+    sample: int,
+    value: float,
+    name: str,
+    color: Sequence[int],
+    seconds: float | None = None,
+) -> None:
     """One cross at (``sample``, ``value``) named ``name`` in the legend (a divergence marker); also on the
     ``time`` timeline when ``seconds`` (from the record's start) is given."""
-    rec.log(path, rr.SeriesPoints(colors=[_rgba(color)], names=[name], markers=["cross"], marker_sizes=[9.0]),
-            static=True)
+    rec.log(
+        path, rr.SeriesPoints(colors=[_rgba(color)], names=[name], markers=["cross"], marker_sizes=[9.0]), static=True
+    )
     idx = [rr.TimeColumn(P.SAMPLE, sequence=np.array([int(sample)], dtype=np.int64))]
     if seconds is not None:
         idx.append(rr.TimeColumn(P.TIME, duration=np.array([float(seconds)], dtype=np.float64)))

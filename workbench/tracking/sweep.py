@@ -22,6 +22,7 @@ costs no model code, needs nothing but the files the jobs wrote, and shows exact
 what each run's own recording shows. A job without a recording (failed, tracking
 off) contributes its metrics row only; the summary document lists it.
 """
+
 from __future__ import annotations
 
 import hashlib
@@ -49,6 +50,7 @@ RECORDING = "recording.rrd"
 
 
 # -- reading a job's recording back ------------------------------------------------
+
 
 def _last(rb: Any, column: str) -> Any:
     """The last non-null value of a record-batch column (static chunks may hold several components)."""
@@ -97,7 +99,8 @@ class JobRecording:
             rb = chunk.to_record_batch()
             if chunk.entity_path.endswith("/output") and "SeriesLines:names" in rb.schema.names:
                 self.output_names[chunk.entity_path.strip("/").split("/")[1]] = rb.column(
-                    "SeriesLines:names").to_pylist()[-1][0]
+                    "SeriesLines:names"
+                ).to_pylist()[-1][0]
         for ent, (k, v) in list(self.series.items()):
             o = np.argsort(k, kind="stable")
             self.series[ent] = (k[o], v[o])
@@ -118,6 +121,7 @@ class JobRecording:
 
 
 # -- the swept parameter as a timeline ---------------------------------------------
+
 
 def _as_float(v: Any) -> float | None:
     try:
@@ -148,17 +152,21 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
             name = f"log10({key}) ×100"
             return name, name, {j: int(round(100 * math.log10(v))) for j, v in nums.items()}
         for d in range(0, 7):
-            f = 10 ** d
+            f = 10**d
             ints = [round(v * f) for v in nums.values()]
             exact = all(abs(v * f - round(v * f)) < 1e-9 for v in nums.values())
-            if exact and (max(ints) - min(ints) >= 10 or d == 6 or (d == 0 and all(float(v).is_integer()
-                                                                                     for v in nums.values()))):
+            if exact and (
+                max(ints) - min(ints) >= 10 or d == 6 or (d == 0 and all(float(v).is_integer() for v in nums.values()))
+            ):
                 name = key if d == 0 else f"{key} ×{f}"
                 return name, name, {j: int(round(v * f)) for j, v in nums.items()}
     distinct = sorted({str(v) for v in raw.values()})
     name = f"{key} (index)"
-    return name, f"{key} ({', '.join(f'{i}: {v}' for i, v in enumerate(distinct))})", \
-        {j: distinct.index(str(v)) for j, v in raw.items()}
+    return (
+        name,
+        f"{key} ({', '.join(f'{i}: {v}' for i, v in enumerate(distinct))})",
+        {j: distinct.index(str(v)) for j, v in raw.items()},
+    )
 
 
 def run_label(row: Any, swept: Sequence[str]) -> str:
@@ -174,6 +182,7 @@ def _diverged_at(row: Any, pipeline: str, set_name: str) -> int | None:
 
 
 # -- logging -----------------------------------------------------------------------
+
 
 def metric_values(table: Any, metrics: Sequence[str], xs: Mapping[str, int]) -> dict[tuple[str, str, str], dict]:
     """Per (metric, set, pipeline): ``points`` [(x, job, value)] of the bounded runs and ``diverged``
@@ -197,14 +206,23 @@ def metric_values(table: Any, metrics: Sequence[str], xs: Mapping[str, int]) -> 
 
 def metric_scales(values: Mapping[tuple[str, str, str], dict], metrics: Sequence[str]) -> dict[str, bool]:
     """Per metric: log10 display when its bounded values span 1.5 decades or more (over every set)."""
-    return {m: R.spans_decades([p[2] for (mm, _, _), d in values.items() if mm == m for p in d["points"]], 1.5)
-            for m in metrics}
+    return {
+        m: R.spans_decades([p[2] for (mm, _, _), d in values.items() if mm == m for p in d["points"]], 1.5)
+        for m in metrics
+    }
 
 
-def log_metrics(rec: rr.RecordingStream, table: Any, metrics: Sequence[str], timeline: str,
-                xs: Mapping[str, int], colors: Mapping[str, Sequence[int]],
-                values: Mapping[tuple[str, str, str], dict], logs: Mapping[str, bool],
-                ranges: Mapping[str, tuple[float, float]]) -> dict[str, int]:
+def log_metrics(
+    rec: rr.RecordingStream,
+    table: Any,
+    metrics: Sequence[str],
+    timeline: str,
+    xs: Mapping[str, int],
+    colors: Mapping[str, Sequence[int]],
+    values: Mapping[tuple[str, str, str], dict],
+    logs: Mapping[str, bool],
+    ranges: Mapping[str, tuple[float, float]],
+) -> dict[str, int]:
     """Each job's metric against the swept parameter (points), the mean over seeds (a line, only where a
     setting has several runs), diverged runs as crosses at the top of the axis. Returns the number of
     legend entries per ``"<metric>/<set>"``."""
@@ -222,36 +240,68 @@ def log_metrics(rec: rr.RecordingStream, table: Any, metrics: Sequence[str], tim
                 if pts:
                     x = np.array([t[0] for t in pts], dtype=np.int64)
                     path = P.metric(m, s, p, "runs")
-                    rec.log(path, rr.SeriesPoints(colors=[_rgba(c)], names=[f"{p}: each run" if several else p],
-                                                  marker_sizes=[4.0]), static=True)
+                    rec.log(
+                        path,
+                        rr.SeriesPoints(
+                            colors=[_rgba(c)], names=[f"{p}: each run" if several else p], marker_sizes=[4.0]
+                        ),
+                        static=True,
+                    )
                     # also on `sample` (the x value), so the view shows without switching timelines
-                    rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=x), rr.TimeColumn(P.SAMPLE, sequence=x),
-                                                    rr.TimeColumn(P.JOB, sequence=np.array([t[1] for t in pts], np.int64))],
-                                     columns=rr.Scalars.columns(scalars=tf(np.array([t[2] for t in pts]))))
+                    rec.send_columns(
+                        path,
+                        indexes=[
+                            rr.TimeColumn(timeline, sequence=x),
+                            rr.TimeColumn(P.SAMPLE, sequence=x),
+                            rr.TimeColumn(P.JOB, sequence=np.array([t[1] for t in pts], np.int64)),
+                        ],
+                        columns=rr.Scalars.columns(scalars=tf(np.array([t[2] for t in pts]))),
+                    )
                     ux = np.unique(x)
                     mean = np.array([np.mean([t[2] for t in pts if t[0] == u]) for u in ux])
                     path = P.metric(m, s, p, "mean")
-                    rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{p}: mean over seeds"] if several else [p],
-                                                 widths=[2.0 if several else 1.2]), static=True)
-                    rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=ux), rr.TimeColumn(P.SAMPLE, sequence=ux)],
-                                     columns=rr.Scalars.columns(scalars=tf(mean)))
+                    rec.log(
+                        path,
+                        rr.SeriesLines(
+                            colors=[_rgba(c)],
+                            names=[f"{p}: mean over seeds"] if several else [p],
+                            widths=[2.0 if several else 1.2],
+                        ),
+                        static=True,
+                    )
+                    rec.send_columns(
+                        path,
+                        indexes=[rr.TimeColumn(timeline, sequence=ux), rr.TimeColumn(P.SAMPLE, sequence=ux)],
+                        columns=rr.Scalars.columns(scalars=tf(mean)),
+                    )
                     n += 2
                 if d["diverged"]:
                     dx = np.array(sorted({t[0] for t in d["diverged"]}), dtype=np.int64)
                     top = ranges[f"{m}/{s}"][1]
                     path = P.metric(m, s, p, P.DIVERGED)
-                    rec.log(path, rr.SeriesPoints(colors=[_rgba(c)], names=[f"{p}: diverged ({len(d['diverged'])} "
-                                                                            f"run{'s' if len(d['diverged']) > 1 else ''})"],
-                                                  markers=["cross"], marker_sizes=[9.0]), static=True)
-                    rec.send_columns(path, indexes=[rr.TimeColumn(timeline, sequence=dx), rr.TimeColumn(P.SAMPLE, sequence=dx)],
-                                     columns=rr.Scalars.columns(scalars=np.full(dx.size, top)))
+                    rec.log(
+                        path,
+                        rr.SeriesPoints(
+                            colors=[_rgba(c)],
+                            names=[f"{p}: diverged ({len(d['diverged'])} run{'s' if len(d['diverged']) > 1 else ''})"],
+                            markers=["cross"],
+                            marker_sizes=[9.0],
+                        ),
+                        static=True,
+                    )
+                    rec.send_columns(
+                        path,
+                        indexes=[rr.TimeColumn(timeline, sequence=dx), rr.TimeColumn(P.SAMPLE, sequence=dx)],
+                        columns=rr.Scalars.columns(scalars=np.full(dx.size, top)),
+                    )
                     n += 1
             rows[f"{m}/{s}"] = n
     return rows
 
 
-def metric_ranges(table: Any, metrics: Sequence[str], values: Mapping[tuple[str, str, str], dict],
-                  logs: Mapping[str, bool]) -> dict[str, tuple[float, float]]:
+def metric_ranges(
+    table: Any, metrics: Sequence[str], values: Mapping[tuple[str, str, str], dict], logs: Mapping[str, bool]
+) -> dict[str, tuple[float, float]]:
     """Fixed y range per ``"<metric>/<set>"`` from the bounded runs (log10 where ``logs`` says)."""
     out = {}
     for m in metrics:
@@ -288,9 +338,15 @@ def error_ranges(table: Any, jobs: Mapping[str, JobRecording]) -> dict[str, tupl
     return out
 
 
-def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecording], labels: Mapping[str, str],
-             run_colors: Mapping[str, Sequence[int]], planes: Mapping[str, str],
-             ranges: Mapping[str, tuple[float, float]]) -> tuple[dict[str, tuple[str, ...]], dict[Any, Any]]:
+def log_runs(
+    rec: rr.RecordingStream,
+    table: Any,
+    jobs: Mapping[str, JobRecording],
+    labels: Mapping[str, str],
+    run_colors: Mapping[str, Sequence[int]],
+    planes: Mapping[str, str],
+    ranges: Mapping[str, tuple[float, float]],
+) -> tuple[dict[str, tuple[str, ...]], dict[Any, Any]]:
     """Every run's loops (in the set's first plane) and free-run errors, each diverged run's error up to
     its divergence sample with a cross there. Returns (``"<set>/<pipeline>"`` -> diverged run ids,
     (set, pipeline) -> frame of the loop view)."""
@@ -307,8 +363,9 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
             if plane and s not in frame_done and root_src in jr.transforms:
                 # the first run's display frame (scale, axes) for every run's loops of this set
                 rec.log(root_src, rr.Transform3D(scale=jr.transforms[root_src]), static=True)
-                rr.send_chunks([ch for ch in jr.frame_chunks if ch.entity_path.startswith(root_src + "/")],
-                               recording=rec)
+                rr.send_chunks(
+                    [ch for ch in jr.frame_chunks if ch.entity_path.startswith(root_src + "/")], recording=rec
+                )
                 frame_done.add(s)
             if plane and root_src in jr.transforms:
                 rec.log(f"{P.run_root(rid)}{root_src}", rr.Transform3D(scale=jr.transforms[root_src]), static=True)
@@ -317,10 +374,16 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
                     if strip is None:
                         continue
                     color = MEASURED_COLOR if who == P.MEASURED else c
-                    rec.log(P.run_loop(rid, s, plane, who),
-                            rr.LineStrips2D([strip], colors=[_rgba(color)],
-                                            radii=[0.006 / abs(jr.transforms[root_src][1])],
-                                            draw_order=1.0 if who == P.MEASURED else 2.0), static=True)
+                    rec.log(
+                        P.run_loop(rid, s, plane, who),
+                        rr.LineStrips2D(
+                            [strip],
+                            colors=[_rgba(color)],
+                            radii=[0.006 / abs(jr.transforms[root_src][1])],
+                            draw_order=1.0 if who == P.MEASURED else 2.0,
+                        ),
+                        static=True,
+                    )
             for p in table.pipelines:
                 e = jr.error(p, s)
                 if e is None:
@@ -329,15 +392,23 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
                 keep = e[0] < k_div if k_div is not None else np.ones(e[0].size, bool)
                 k, v = e[0][keep], e[1][keep]
                 path = P.run_error(rid, s, p)
-                rec.log(path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{labels[rid]} · {p}"], widths=[1.2]),
-                        static=True)
+                rec.log(
+                    path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{labels[rid]} · {p}"], widths=[1.2]), static=True
+                )
                 if k.size:
-                    rec.send_columns(path, indexes=[rr.TimeColumn(P.SAMPLE, sequence=k)],
-                                     columns=rr.Scalars.columns(scalars=v))
+                    rec.send_columns(
+                        path, indexes=[rr.TimeColumn(P.SAMPLE, sequence=k)], columns=rr.Scalars.columns(scalars=v)
+                    )
                 if k_div is not None:
                     lo, hi = ranges[f"error/{s}/{p}"]
-                    log_marker(rec, P.diverged(path), k_div, R.marker_value(R.last_finite(v), lo, hi),
-                               f"{labels[rid]} · {p}: diverged at {k_div}", c)
+                    log_marker(
+                        rec,
+                        P.diverged(path),
+                        k_div,
+                        R.marker_value(R.last_finite(v), lo, hi),
+                        f"{labels[rid]} · {p}: diverged at {k_div}",
+                        c,
+                    )
                     diverged.setdefault(f"{s}/{p}", []).append(rid)
     # per pipeline a legend of the runs in the loop frame (display coordinates through the frame's transform)
     frames = {}
@@ -349,16 +420,30 @@ def log_runs(rec: rr.RecordingStream, table: Any, jobs: Mapping[str, JobRecordin
             items = loop_legend(table, jobs, labels, run_colors, s, p)
             fr = frame_layout([n for n, _ in items])
             pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-            rec.log(P.loop_legend(s, planes[s], p), rr.Points2D(pos, radii=[0.025 * min(sx, sy)] * len(items),
-                                                                colors=[_rgba(col) for _, col in items],
-                                                                labels=[n for n, _ in items], show_labels=True,
-                                                                draw_order=20.0), static=True)
+            rec.log(
+                P.loop_legend(s, planes[s], p),
+                rr.Points2D(
+                    pos,
+                    radii=[0.025 * min(sx, sy)] * len(items),
+                    colors=[_rgba(col) for _, col in items],
+                    labels=[n for n, _ in items],
+                    show_labels=True,
+                    draw_order=20.0,
+                ),
+                static=True,
+            )
             frames[(s, p)] = fr
     return {k: tuple(v) for k, v in diverged.items()}, frames
 
 
-def loop_legend(table: Any, jobs: Mapping[str, JobRecording], labels: Mapping[str, str],
-                run_colors: Mapping[str, Sequence[int]], set_name: str, pipeline: str) -> list[tuple[str, Sequence[int]]]:
+def loop_legend(
+    table: Any,
+    jobs: Mapping[str, JobRecording],
+    labels: Mapping[str, str],
+    run_colors: Mapping[str, Sequence[int]],
+    set_name: str,
+    pipeline: str,
+) -> list[tuple[str, Sequence[int]]]:
     """The loop view's key for one pipeline: the measured loop, then each run by its swept values (a run
     whose free run diverged on the set has no loop, and says so)."""
     items: list[tuple[str, Sequence[int]]] = [("measured (first run)", MEASURED_COLOR)]
@@ -377,12 +462,17 @@ def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, s
     return md + "\n" + runs_markdown(table.rows, dict(labels))
 
 
-METRIC_NAMES = {"rrse": "free-run RRSE", "one_step_rrse": "one-step RRSE", "nrmse": "free-run NRMSE",
-                "rmse": "free-run RMSE (normalised)"}
+METRIC_NAMES = {
+    "rrse": "free-run RRSE",
+    "one_step_rrse": "one-step RRSE",
+    "nrmse": "free-run NRMSE",
+    "rmse": "free-run RMSE (normalised)",
+}
 
 
-def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS,
-                          active_tab: int | str = 0) -> Path:
+def write_sweep_recording(
+    table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS, active_tab: int | str = 0
+) -> Path:
     """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) at ``path``
     (``active_tab``: the tab the viewer opens on, index or name)."""
     timeline, x_label, xs = x_axis(table)
@@ -423,25 +513,59 @@ def write_sweep_recording(table: Any, path: str | Path, metrics: Sequence[str] =
     runs = tuple(r.run_id for r in table.rows if r.job in jobs)
 
     # what the blueprint needs is known before logging: legend rows and diverged runs per view
-    metric_rows = {f"{m}/{s}": sum((2 if (values.get((m, s, p)) or {}).get("points") else 0)
-                                   + (1 if (values.get((m, s, p)) or {}).get("diverged") else 0)
-                                   for p in table.pipelines) for m in metrics for s in table.sets}
-    diverged = {f"{s}/{p}": tuple(r.run_id for r in table.rows if r.job in jobs and _diverged_at(r, p, s) is not None
-                                  and jobs[r.job].error(p, s) is not None)
-                for s in table.sets for p in table.pipelines}
-    error_rows = {f"{s}/{p}": sum(1 for r in table.rows if r.job in jobs and jobs[r.job].error(p, s) is not None)
-                  + len(diverged[f"{s}/{p}"]) for s in table.sets for p in table.pipelines}
-    loop_bounds = {f"{s}/{p}": bp.bounds_of(frame_layout([n for n, _ in loop_legend(table, jobs, labels, run_colors, s, p)]))
-                   for s in planes for p in table.pipelines}
-    layout = bp.SweepLayout(runs=runs, pipelines=tuple(table.pipelines), sets=tuple(table.sets),
-                            metrics=tuple(metrics), x_timeline=timeline, x_label=x_label, planes=planes,
-                            ranges=ranges, x_range=x_range, metric_labels=labels_m, metric_rows=metric_rows,
-                            error_rows=error_rows, loop_bounds=loop_bounds, diverged=diverged)
+    metric_rows = {
+        f"{m}/{s}": sum(
+            (2 if (values.get((m, s, p)) or {}).get("points") else 0)
+            + (1 if (values.get((m, s, p)) or {}).get("diverged") else 0)
+            for p in table.pipelines
+        )
+        for m in metrics
+        for s in table.sets
+    }
+    diverged = {
+        f"{s}/{p}": tuple(
+            r.run_id
+            for r in table.rows
+            if r.job in jobs and _diverged_at(r, p, s) is not None and jobs[r.job].error(p, s) is not None
+        )
+        for s in table.sets
+        for p in table.pipelines
+    }
+    error_rows = {
+        f"{s}/{p}": sum(1 for r in table.rows if r.job in jobs and jobs[r.job].error(p, s) is not None)
+        + len(diverged[f"{s}/{p}"])
+        for s in table.sets
+        for p in table.pipelines
+    }
+    loop_bounds = {
+        f"{s}/{p}": bp.bounds_of(frame_layout([n for n, _ in loop_legend(table, jobs, labels, run_colors, s, p)]))
+        for s in planes
+        for p in table.pipelines
+    }
+    layout = bp.SweepLayout(
+        runs=runs,
+        pipelines=tuple(table.pipelines),
+        sets=tuple(table.sets),
+        metrics=tuple(metrics),
+        x_timeline=timeline,
+        x_label=x_label,
+        planes=planes,
+        ranges=ranges,
+        x_range=x_range,
+        metric_labels=labels_m,
+        metric_rows=metric_rows,
+        error_rows=error_rows,
+        loop_bounds=loop_bounds,
+        diverged=diverged,
+    )
 
     def fill(rec: rr.RecordingStream) -> None:
         log_metrics(rec, table, metrics, timeline, xs, colors, values, logs, ranges)
         log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
-        rec.log(P.SUMMARY, rr.TextDocument(_summary_markdown(table, missing, labels), media_type=rr.MediaType.MARKDOWN),
-                static=True)
+        rec.log(
+            P.SUMMARY,
+            rr.TextDocument(_summary_markdown(table, missing, labels), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
 
     return save_atomically(Path(path), APPLICATION_ID, rec_id, bp.sweep_blueprint(layout, active_tab), fill)

@@ -1,5 +1,6 @@
 """Markdown tables of the recordings: free-run errors in physical units beside RRSE (per run), and the
 runs of a sweep with their swept values and ids."""
+
 from __future__ import annotations
 
 import math
@@ -36,9 +37,14 @@ def errors_markdown(report: Any) -> str:
     and where a free run diverged."""
     if report.data is None:
         return ""
-    lines = ["## Free-run errors", "",
-             "RRSE = ‖y − ŷ‖ / ‖y − ȳ‖ (dimensionless, 0 is perfect); RMSE in the output's physical unit.", "",
-             "| set | pipeline | RRSE | RMSE | one-step RRSE | free run |", "|---|---|---|---|---|---|"]
+    lines = [
+        "## Free-run errors",
+        "",
+        "RRSE = ‖y − ŷ‖ / ‖y − ȳ‖ (dimensionless, 0 is perfect); RMSE in the output's physical unit.",
+        "",
+        "| set | pipeline | RRSE | RMSE | one-step RRSE | free run |",
+        "|---|---|---|---|---|---|",
+    ]
     for s, ds in report.data.validation.items():
         u = C.unit(ds, ds.output_name)
         for p, run in report.runs.items():
@@ -50,9 +56,11 @@ def errors_markdown(report: Any) -> str:
             rmse = physical_rmse(report, p, s)
             free = f"diverged at sample {sim.diverged_at}" if sim.diverged else "bounded"
             rrse = None if sim.diverged else sr.metrics.get("rrse")
-            lines.append(f"| {s} | {p} | {_num(rrse, '.4f')} | "
-                         f"{'—' if sim.diverged else _num(rmse, '.4g') + (f' {u}' if u and rmse is not None else '')} | "
-                         f"{_num(sr.metrics.get('one_step_rrse'), '.4f')} | {free} |")
+            lines.append(
+                f"| {s} | {p} | {_num(rrse, '.4f')} | "
+                f"{'—' if sim.diverged else _num(rmse, '.4g') + (f' {u}' if u and rmse is not None else '')} | "
+                f"{_num(sr.metrics.get('one_step_rrse'), '.4f')} | {free} |"
+            )
     return "\n".join(lines) + "\n"
 
 

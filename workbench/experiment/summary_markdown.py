@@ -1,0 +1,218 @@
+"""``summary.md``: the comparison table a person reads first, the physical-unit errors, the hysteresis
+table of the loop set and each model's selection record, from a ``summary.json`` document."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+from workbench.experiment.settings import AnalysisSettings
+
+
+def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
+    """The analysis settings recorded in a summary's config (defaults for keys it lacks)."""
+    given = (summary.get("config") or {}).get("analysis") or {}
+    known = AnalysisSettings.__dataclass_fields__
+    try:
+        return AnalysisSettings(**{k: v for k, v in given.items() if k in known})
+    except (TypeError, ValueError):  # a run that failed on its analysis settings: describe it with defaults
+        return AnalysisSettings()
+
+
+def _fmt(v: Any, spec: str = ".4f") -> str:
+    if v is None:
+        return "—"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return format(v, spec)
+    return str(v)
+
+
+def _loop_label(key: str) -> str:
+    return key.replace("-", "–", 1)
+
+
+def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
+    """Loops and bounding structures on the loop set (the set with equilibria analysed)."""
+    analysis = _analysis_of(summary)
+    loop_set = analysis.loop_set
+    data = summary.get("data") or {}
+    measured = ((data.get("validation") or {}).get(loop_set) or {}).get("loop_area") or {}
+    keys = list(measured) or next(
+        (
+            list(((p.get("validation") or {}).get(loop_set) or {}).get("loop_area") or {})
+            for p in summary["pipelines"].values()
+        ),
+        [],
+    )
+    loops = data.get("loops") or []
+    ref = loops[0][0] if loops else "x"
+    phi = data.get("multi_valued")
+    rows = []
+    for name, p in summary["pipelines"].items():
+        v = (p.get("validation") or {}).get(loop_set)
+        if not v:
+            continue
+        lm = v.get("local_memory") or {}
+        area = v.get("loop_area") or {}
+        rows.append(
+            "| " + " | ".join([name, *(_fmt(area.get(k), ".4g") for k in keys)]) + " | "
+            f"{_fmt(v.get('branch_distance'), '.3f')} / {_fmt(v.get('measured_branch_distance'), '.3f')} | "
+            f"{_fmt(v.get('containment'), '.0%')} | {_fmt(v.get('operating_range'), '.0%')} | "
+            f"{_fmt(lm.get('ratio'), '.2f')} |"
+        )
+    if not rows:
+        return []
+    areas = ", ".join(f"{_loop_label(k)} {_fmt(measured.get(k), '.4g')}" for k in keys) or "none"
+    head = [
+        "pipeline",
+        *(f"{_loop_label(k)} loop area" for k in keys),
+        "distance to H (free run / measured)",
+        "inside H",
+        "operating range",
+        "local memory",
+    ]
+    return [
+        f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: {areas}). "
+        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ'} selects) / RMS(y), "
+        "for the model's free run and for the measured output; inside H: share of the loop between the branches; "
+        f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of {ref} / elsewhere.",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *rows,
+        "",
+    ]
+
+
+def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
+    """Free-run RMSE and MAE per validation set in the output's own unit (``rmse_physical``, ``mae_physical``)."""
+    data = summary.get("data") or {}
+    unit = (data.get("units") or {}).get(data.get("output"), "")
+    rows = []
+    for name, p in summary["pipelines"].items():
+        val = p.get("validation") or {}
+        if not val:
+            continue
+        cells = []
+        for s in sets:
+            v = val.get(s) or {}
+            cells += (
+                ["diverged"] * 2
+                if v.get("diverged")
+                else [_fmt(v.get("rmse_physical"), ".4g"), _fmt(v.get("mae_physical"), ".4g")]
+            )
+        rows.append("| " + " | ".join([name, *cells]) + " |")
+    if not rows or not sets:
+        return []
+    head = ["pipeline", *(f"{m} {s}" for s in sets for m in ("RMSE", "MAE"))]
+    return [
+        f"Free-run error in physical units (output {data.get('output')}{f' [{unit}]' if unit else ''}):",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *rows,
+        "",
+    ]
+
+
+def _not_applicable(summary: Mapping[str, Any]) -> list[str]:
+    """One line per (analysis, reason) that does not apply, with where."""
+    where: dict[tuple[str, str], list[str]] = {}
+    for k, v in ((summary.get("data") or {}).get("validation") or {}).items():
+        for a, why in (v.get("not_applicable") or {}).items():
+            where.setdefault((a, why), []).append(f"measured {k}")
+    for name, p in summary["pipelines"].items():
+        for a, why in (p.get("not_applicable") or {}).items():
+            where.setdefault((a, why), []).append(name)
+        for k, v in (p.get("validation") or {}).items():
+            for a, why in (v.get("not_applicable") or {}).items():
+                where.setdefault((a, why), []).append(f"{name} on {k}")
+    return [f"- not applicable: {a.replace('_', ' ')} ({', '.join(w)}): {why}" for (a, why), w in where.items()]
+
+
+def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
+    """The comparison table a person reads first (``timings=False``: without the wall-clock column,
+    for outputs that must be identical across identical runs, such as the recording)."""
+    sets = list((summary.get("data") or {}).get("validation", {}))
+    lines = [f"# Comparison {summary['run_id']} (seed {summary.get('seed')})", ""]
+    if summary.get("error"):
+        lines += [f"**Run failed:** {summary['error']}", ""]
+    if summary.get("interrupted"):
+        lines += [f"**Run interrupted** {summary['interrupted']}: the table holds the pipelines finished before.", ""]
+    if summary.get("data"):
+        d = summary["data"]
+        lines += [
+            f"Data: {d['identification_samples']} identification samples, inputs {', '.join(d['inputs'])} "
+            f"-> {d['output']}; fingerprint `{d['fingerprint'][:12]}`.",
+            "",
+        ]
+    head = (
+        ["pipeline", "status", "params", "stable (free run)"]
+        + (["fit s"] if timings else [])
+        + [f"RRSE {s}" for s in sets]
+        + ["one-step RRSE (random)" if "random" in sets else "one-step RRSE"]
+    )
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for name, p in summary["pipelines"].items():
+        val = p.get("validation") or {}
+        first = "random" if "random" in val else (sets[0] if sets else None)
+        stable = p.get("stable_in_free_run")
+        stable_cell = "not evaluated" if stable is None and p.get("n_parameters") is not None else _fmt(stable)
+        row = [name, p["status"], _fmt(p.get("n_parameters")), stable_cell]
+        row += [_fmt(p.get("fit_seconds"), ".2f")] if timings else []
+        for s in sets:
+            v = val.get(s)
+            row.append("—" if v is None else ("diverged" if v.get("diverged") else _fmt(v.get("rrse"))))
+        row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
+        lines.append("| " + " | ".join(row) + " |")
+    lines.append("")
+    lines += _physical_table(summary, sets)
+    lines += _hysteresis_table(summary)
+    na = _not_applicable(summary)
+    lines += [*na, ""] if na else []
+    for name, p in summary["pipelines"].items():
+        if p.get("error"):
+            lines.append(f"- **{name} failed**: {p['error']}")
+        elif p.get("model"):
+            lines.append(f"- **{name}**: `{p['model']}`")
+            sel = p.get("selection") or {}
+            if sel.get("genuine_clusters") is not None:
+                lines.append(
+                    f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
+                    f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}"
+                )
+            red = sel.get("sign_reduction") or {}
+            if red.get("mapping"):
+                lines.append(
+                    "  - clusters reduced under sign² ≡ 1: " + ", ".join(f"`{a}` → `{b}`" for a, b in red["mapping"])
+                )
+            if sel.get("sem"):
+                sem = sel["sem"]
+                steps = [h for h in sem["history"] if h["action"] != "start"]
+                lines.append(
+                    f"  - simulation-error selection: {len(steps)} steps "
+                    f"({sum(h['action'] == 'added' for h in steps)} added, "
+                    f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
+                    f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}"
+                )
+            ref = sel.get("refinement")
+            if ref:
+                lines.append(
+                    f"  - simulation-error refinement: free-run RRSE on the identification record "
+                    f"{_fmt(ref['free_run_rrse_before'])} → {_fmt(ref['free_run_rrse_after'])}, one-step "
+                    f"{_fmt(ref['one_step_rrse_before'])} → {_fmt(ref['one_step_rrse_after'])}, "
+                    f"{ref['nfev']} evaluations; stability domain "
+                    f"{'changed' if ref['stability_domain_changed'] else 'unchanged'} "
+                    f"({_fmt(ref['stable_fraction_before'], '.0%')} → "
+                    f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)"
+                )
+            eq = p.get("equilibria")
+            if eq:
+                parts = [
+                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
+                    for b, v in eq["branches"].items()
+                ]
+                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
+    return "\n".join(lines) + "\n"
