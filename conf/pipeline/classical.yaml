@@ -10,5 +10,5 @@ n_terms: 40
 criterion: aic
 rule: min
 estimator: els
-n_noise_terms: 5
+n_noise_terms: 3          # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
 refine: none             # none | simulation (simulation-error refinement of the final parameters)

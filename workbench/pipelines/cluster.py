@@ -70,7 +70,7 @@ class ClusterPipeline(PolynomialPipelineParams):
         criterion: str = "aic",
         rule: str = "min",
         estimator: str = "els",
-        n_noise_terms: int = 5,
+        n_noise_terms: int = 3,
         noise_degree: int = 1,
         noise_lag: int = 3,
         els_max_iter: int = 20,

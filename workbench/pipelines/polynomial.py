@@ -110,7 +110,7 @@ class EstimatorOptions:
     """Parameter estimation of the selected structure (ELS options of :func:`fit_narx`)."""
 
     estimator: str = "els"
-    n_noise_terms: int = 5
+    n_noise_terms: int = 3
     noise_degree: int = 1
     noise_lag: int = 3
     max_iter: int = 20
