@@ -5,7 +5,7 @@
 
 Runs the default comparison (``experiments/compare.py`` defaults), a two-job sweep in which the
 noise-free classical model diverges (``-m data.output_noise=0,0.05 pipelines=[classical,cluster]``) and
-``experiments/bounding_structure.py``,
+``experiments/bounding_structure.py`` and the oscillator experiment (``experiment=bouc_wen``),
 writes each recording again with the tab to show active (``write_recording(..., active_tab=)``,
 ``write_sweep_recording(..., active_tab=)``: a headless screenshot shows the active tab only), and
 pipes each into ``rerun --headless --screenshot-to`` (stdin: a file argument goes through the
@@ -23,9 +23,15 @@ ROOT = Path(__file__).resolve().parents[2]
 IMG = ROOT / "docs" / "img"
 VIEWER = Path(sys.executable).with_name("rerun")
 SIZE = (1600, 900)
-RUN_TABS = {"run.png": "sine_1hz", "run_summary.png": "summary & models", "run_selection.png": "selection & training"}
+RUN_TABS = {
+    "run.png": "sine_1hz",
+    "run_refined.png": "sine_3hz",
+    "run_summary.png": "summary & models",
+    "run_selection.png": "selection & training",
+}
 SWEEP = ["-m", "data.output_noise=0,0.05", "pipelines=[classical,cluster]"]
 SWEEP_TABS = {"sweep.png": "runs on sine_1hz", "sweep_metrics.png": 0}
+OSC_TABS = {"bouc_wen.png": "multisine_test", "bouc_wen_sweep.png": "sine_sweep"}
 
 
 def screenshot(rrd: Path, png: Path) -> None:
@@ -116,7 +122,14 @@ def main(out: Path, img: Path = IMG) -> None:
         env={**os.environ, "PYTHONPATH": str(ROOT)},
     )
     screenshot(paper / "recording.rrd", img / "bounding_structure.png")  # its first tab: Example 3.1
-    print("\n".join(str(img / p) for p in [*RUN_TABS, "run_diverged.png", *SWEEP_TABS, "bounding_structure.png"]))
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        osc_cfg = compose("compare", overrides=["experiment=bouc_wen"])
+    osc = run(osc_cfg, output_dir=out / "bouc_wen")
+    for png, tab in OSC_TABS.items():
+        rrd = write_recording(osc, out / f"{png}.rrd", tracking_options(osc_cfg), active_tab=tab)
+        screenshot(rrd, img / png)
+    shots = [*RUN_TABS, "run_diverged.png", *SWEEP_TABS, "bounding_structure.png", *OSC_TABS]
+    print("\n".join(str(img / p) for p in shots))
 
 
 if __name__ == "__main__":

@@ -257,3 +257,23 @@ def test_columns_whose_norm_under_or_overflows(tiny):
     assert res.chosen_size == 2
     assert est[0] == pytest.approx(0.5 * tiny, rel=1e-10)
     assert est[1] == pytest.approx(3.0, rel=1e-10)
+
+
+def test_a_tie_within_rounding_goes_to_the_first_candidate_not_to_a_denormal_multiple():
+    """Column 3 is 2.2e-311 × column 2 (a denormal multiple): both explain y equally; ERR ties up to
+    rounding, and the first candidate wins, so the parameters stay finite (hypothesis found the case
+    where rounding favoured the denormal column and θ overflowed to inf)."""
+    c2 = np.array([-1.0, 1.0, 1.0, -1.0, 0.0])
+    P = np.column_stack(
+        [
+            [0.1257, -0.1321, 0.6404, 0.1049, -0.5357],
+            [0.3616, 1.304, 0.9471, -0.7037, -1.2654],
+            c2,
+            2.22507386e-311 * c2,
+        ]
+    )
+    y = np.array([-0.3163, 0.4116, 1.0425, -0.1285, 1.3665])
+    sel = frols(P, y, n_terms=4, criterion="aic", check_duplicates=False)
+    idx = list(sel.indices)
+    assert 2 in idx and (3 not in idx or idx.index(2) < idx.index(3))  # the normal column first
+    assert np.all(np.isfinite(sel.theta))

@@ -29,6 +29,9 @@ from workbench.narx.terms import Term
 scipy_linalg = lazy("scipy.linalg")
 scipy_blas = lazy("scipy.linalg.blas")
 
+#: relative ERR-score difference below which two candidates count as tied (rounding, not data)
+TIE_RTOL = 1e-12
+
 
 @dataclass(frozen=True)
 class SelectionResult:
@@ -324,7 +327,9 @@ def frols(
                 stop = "no independent candidate left"
                 break
             score = np.where(ok, c * c / np.where(ok, nrm, 1.0), -1.0)
-            j = int(np.argmax(score))
+            # a tie within rounding (e.g. a column and a tiny multiple of it) goes to the first candidate,
+            # the pool's simpler term, never to whichever rounding favoured
+            j = int(np.flatnonzero(score >= score.max() * (1.0 - TIE_RTOL))[0])
             if score[j] <= 0.0:
                 stop = "remaining candidates orthogonal to the residual"
                 break
