@@ -20,6 +20,7 @@ import numpy as np
 from workbench.core.io import check_document
 from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
+from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
@@ -233,25 +234,9 @@ class PolynomialNARX:
         for lag in range(1, ny + 1):
             lines.append(f"    y{lag} = state[{ny - lag}]")
         lines.append("    for i in range(len(out)):")
-        parts = []
-        for m, (key, _) in enumerate(groups):
-            mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
-            coef = f"c{m}[i]" if consts[m] is None else f"({consts[m]!r})"
-            parts.append(coef + (f"*{mono}" if mono else ""))
-        lines.append("        v = " + (" + ".join(parts) if parts else "0.0"))
-        lines.append("        if not (-bound <= v <= bound):")
-        lines.append("            return i")
-        lines.append("        out[i] = v")
-        if ny > 1:
-            lines.append(
-                "        "
-                + ", ".join(f"y{lag}" for lag in range(ny, 0, -1))
-                + " = "
-                + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1))
-                + ", v"
-            )
-        else:
-            lines.append("        y1 = v")
+        lines += step_lines(
+            groups, lambda m: f"c{m}[i]" if consts[m] is None else f"({consts[m]!r})", "i", "out[i]", ny
+        )
         lines.append("    return -1")
         namespace: dict[str, Any] = {}
         exec(compile("\n".join(lines), f"<narx-loop {len(groups)} monomials>", "exec"), namespace)

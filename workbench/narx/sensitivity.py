@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.narx.codegen import step_lines
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Term
@@ -116,25 +117,7 @@ class SensitivityKernel:
         for lag in range(1, ny + 1):
             lines.append(f"    y{lag} = y[L - {lag}]")
         lines.append("    for k in range(L, N):")
-        parts = []
-        for m, (key, _) in enumerate(self.groups):
-            mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
-            coef = f"c{m}" if self.constant_group[m] else f"c{m}[k]"
-            parts.append(coef + (f"*{mono}" if mono else ""))
-        lines.append("        v = " + (" + ".join(parts) if parts else "0.0"))
-        lines.append("        if not (-bound <= v <= bound):")
-        lines.append("            return k")
-        lines.append("        y[k] = v")
-        if ny > 1:
-            lines.append(
-                "        "
-                + ", ".join(f"y{lag}" for lag in range(ny, 0, -1))
-                + " = "
-                + ", ".join(f"y{lag}" for lag in range(ny - 1, 0, -1))
-                + ", v"
-            )
-        else:
-            lines.append("        y1 = v")
+        lines += step_lines(self.groups, lambda m: f"c{m}" if self.constant_group[m] else f"c{m}[k]", "k", "y[k]", ny)
         lines.append("    return -1")
         namespace: dict[str, Any] = {}
         exec(compile("\n".join(lines), f"<narx-sensitivity {len(self.groups)} monomials>", "exec"), namespace)
