@@ -17,6 +17,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -34,7 +35,18 @@ SWEEP_TABS = {"sweep.png": "runs on sine_1hz", "sweep_metrics.png": 0}
 OSC_TABS = {"bouc_wen.png": "multisine_test", "bouc_wen_sweep.png": "sine_sweep"}
 
 
-def screenshot(rrd: Path, png: Path) -> None:
+def screenshot(rrd: Path, png: Path, attempts: int = 3) -> None:
+    """``_screenshot`` with retries: the headless viewer sometimes exits 102 when started right after another."""
+    for k in range(attempts):
+        try:
+            return _screenshot(rrd, png, 19877 + k)
+        except subprocess.CalledProcessError:
+            if k == attempts - 1:
+                raise
+            time.sleep(3.0)
+
+
+def _screenshot(rrd: Path, png: Path, port: int) -> None:
     env = {**os.environ, "RERUN_ANALYTICS": "0", "RUST_LOG": "error"}
     xdg = Path(env.get("XDG_RUNTIME_DIR") or (rrd.parent / "xdg"))
     xdg.mkdir(mode=0o700, exist_ok=True)
@@ -46,7 +58,7 @@ def screenshot(rrd: Path, png: Path) -> None:
                 "--bind",
                 "127.0.0.1",
                 "--port",
-                "19877",
+                str(port),
                 "--headless",
                 "--renderer",
                 "vulkan",

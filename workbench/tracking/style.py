@@ -29,7 +29,7 @@ CLUSTER_PALETTE = (
     (255, 130, 130),
     (120, 240, 240),
 )
-KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "cluster_bic": 3, "sem": 4}
+KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "sem": 3, "cluster_bic": 4}
 MEASURED_COLOR = (235, 235, 235)
 UNSTABLE_ALPHA = 120
 BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}
