@@ -388,3 +388,12 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
     labels = _static_names(path, f"{P.loop_plane('test_1', 'y-u')}/{P.AXES}/labels", "Points2D:labels")
     cyc = slice(*[int(i) for i in np.flatnonzero(np.isclose(ds.inputs["u"], 1.0))[-2:]])  # the last cycle of u
     assert labels == ["u (1 = 1 N)", f"y (1 = {np.max(np.abs(ds.output[cyc.start : cyc.stop + 1])):.4g} m)"]
+
+
+def test_documents_avoid_glyphs_the_viewer_cannot_draw():
+    """The viewer panics on a glyph its font lacks ("No glyph for '≡'"): every document goes through viewer_safe."""
+    from workbench.tracking.style import viewer_safe
+
+    assert viewer_safe("sign² ≡ 1, ‖z ⊘ w‖, aᵀφ") == "sign² = 1, ||z / w||, a^Tφ"
+    assert viewer_safe("x ≤ 1 − y ≥ 0 ≈ ∞ ±") == "x ≤ 1 − y ≥ 0 ≈ ∞ ±"  # the operators it has stay
+    assert viewer_safe("∫ f") == "? f"

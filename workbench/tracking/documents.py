@@ -9,6 +9,7 @@ import rerun as rr
 
 from workbench.experiment.summary_markdown import summary_markdown
 from workbench.tracking import paths as P
+from workbench.tracking.style import viewer_safe
 from workbench.tracking.tables import errors_markdown
 
 
@@ -57,8 +58,14 @@ def _after_first_table(md: str, insert: str) -> str:
 
 def log_documents(rec: rr.RecordingStream, report: Any) -> None:
     for pipe, run in report.runs.items():
-        rec.log(P.model(pipe), rr.TextDocument(model_markdown(run), media_type=rr.MediaType.MARKDOWN), static=True)
-    rec.log(P.SUMMARY, rr.TextDocument(recorded_summary(report), media_type=rr.MediaType.MARKDOWN), static=True)
+        rec.log(
+            P.model(pipe),
+            rr.TextDocument(viewer_safe(model_markdown(run)), media_type=rr.MediaType.MARKDOWN),
+            static=True,
+        )
+    rec.log(
+        P.SUMMARY, rr.TextDocument(viewer_safe(recorded_summary(report)), media_type=rr.MediaType.MARKDOWN), static=True
+    )
 
 
 # -- entry point ---------------------------------------------------------------------

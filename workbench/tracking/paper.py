@@ -26,7 +26,7 @@ from workbench.tracking.blueprint import _fix_ids, _panels
 from workbench.tracking.frame import BACKGROUND, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking.recording import _display_scale, _strip, branch_strips, save_atomically
-from workbench.tracking.style import BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR, UNSTABLE_ALPHA, _rgba
+from workbench.tracking.style import BRANCH_COLORS, CLUSTER_PALETTE, MEASURED_COLOR, UNSTABLE_ALPHA, _rgba, viewer_safe
 
 ROOT = "/paper"
 
@@ -184,7 +184,7 @@ def write_paper_recording(
         for ex in examples:
             log_example(rec, ex)
         log_model_19(rec, model19, bundle)
-        rec.log(_e("summary"), rr.TextDocument(markdown, media_type=rr.MediaType.MARKDOWN), static=True)
+        rec.log(_e("summary"), rr.TextDocument(viewer_safe(markdown), media_type=rr.MediaType.MARKDOWN), static=True)
 
     return save_atomically(
         Path(path),

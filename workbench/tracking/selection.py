@@ -11,7 +11,7 @@ import rerun as rr
 
 from workbench.tracking import paths as P
 from workbench.tracking.frame import AXES_COLOR
-from workbench.tracking.style import CLUSTER_PALETTE, MEASURED_COLOR, _rgba, _series, _style
+from workbench.tracking.style import CLUSTER_PALETTE, MEASURED_COLOR, _rgba, _series, _style, viewer_safe
 
 
 def log_selection(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
@@ -116,7 +116,7 @@ def log_sem(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int
     rec.log(
         P.sem_history(pipe, "table"),
         rr.TextDocument(
-            f"### {pipe}: simulation-error selection\n\n" + "\n".join(lines) + f"\n\n{sem.message}\n",
+            viewer_safe(f"### {pipe}: simulation-error selection\n\n" + "\n".join(lines) + f"\n\n{sem.message}\n"),
             media_type=rr.MediaType.MARKDOWN,
         ),
         static=True,

@@ -98,3 +98,16 @@ def log_marker(
     if seconds is not None:
         idx.append(rr.TimeColumn(P.TIME, duration=np.array([float(seconds)], dtype=np.float64)))
     _series(rec, path, idx, np.array([value], dtype=np.float64))
+
+
+#: glyphs the viewer's only font (Inter) lacks: the viewer panics on them ("No glyph for '≡'"), so every
+#: document is written with these spelled in characters it has
+VIEWER_GLYPHS = {"≡": "=", "⊘": "/", "‖": "||", "ᵀ": "^T", "∂": "d", "∑": "Σ", "⊗": "x", "∘": "o"}
+
+
+def viewer_safe(text: str) -> str:
+    """``text`` with the glyphs of :data:`VIEWER_GLYPHS` replaced, and any other mathematical operator
+    (U+2200–U+22FF) the viewer cannot be trusted to draw except − ≤ ≥ ≈ ≠ ∞ ± spelled as ``?``."""
+    out = text.translate(str.maketrans(VIEWER_GLYPHS))
+    keep = set("−≤≥≈≠∞±")
+    return "".join("?" if "\u2200" <= ch <= "\u22ff" and ch not in keep else ch for ch in out)

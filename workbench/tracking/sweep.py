@@ -42,7 +42,7 @@ from workbench.tracking import ranges as R
 from workbench.tracking.frame import frame_layout
 from workbench.tracking.options import APPLICATION_ID
 from workbench.tracking.recording import save_atomically
-from workbench.tracking.style import CLUSTER_PALETTE, MEASURED_COLOR, _rgba, log_marker, pipeline_colors
+from workbench.tracking.style import CLUSTER_PALETTE, MEASURED_COLOR, _rgba, log_marker, pipeline_colors, viewer_safe
 from workbench.tracking.tables import runs_markdown
 
 SWEEP_METRICS = ("rrse", "one_step_rrse")
@@ -564,7 +564,7 @@ def write_sweep_recording(
         log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
         rec.log(
             P.SUMMARY,
-            rr.TextDocument(_summary_markdown(table, missing, labels), media_type=rr.MediaType.MARKDOWN),
+            rr.TextDocument(viewer_safe(_summary_markdown(table, missing, labels)), media_type=rr.MediaType.MARKDOWN),
             static=True,
         )
 
