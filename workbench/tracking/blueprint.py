@@ -95,6 +95,7 @@ class RunLayout:
     equilibria_bounds: Mapping[str, Bounds] = field(default_factory=dict)
     n_clusters: Mapping[str, int] = field(default_factory=dict)
     unrefined: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # set -> refined pipelines (overlay)
+    lengths: Mapping[str, int] = field(default_factory=dict)  # set -> samples (the x range of its time series)
     sem: tuple[str, ...] = ()  # pipelines with a simulation-error selection history
 
 
@@ -205,28 +206,34 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
     out_contents += [P.diverged(P.simulated(p, set_name)) for p in div]
     out_contents += [P.unrefined(p, set_name) for p in layout.unrefined.get(set_name, ()) if p in pipes]
     err_contents = [P.error(p, set_name) for p in pipes] + [P.diverged(P.error(p, set_name)) for p in div]
+    n = layout.lengths.get(set_name)
+    xr = (0, n - 1) if n else None  # the whole record, not the window around the time cursor
     right: list[Any] = [
         time_series(
             f"{set_name}: {out_label} measured and free run",
             out_contents,
             layout.ranges.get(f"{set_name}/output"),
             plot_px(RUN_ROWS[0], total),
+            x_range=xr,
         ),
         time_series(
             f"{set_name}: free-run error (measured − simulated), {out_label}",
             err_contents,
             layout.ranges.get(f"{set_name}/error"),
             plot_px(RUN_ROWS[1], total),
+            x_range=xr,
         ),
     ]
     if layout.data:
         chans = layout.channels.get(set_name)
         if chans:
             right.append(
-                rrb.Horizontal(*[time_series(f"{set_name}: {title}", [ent], legend=False) for ent, title in chans])
+                rrb.Horizontal(
+                    *[time_series(f"{set_name}: {title}", [ent], legend=False, x_range=xr) for ent, title in chans]
+                )
             )
         else:
-            right.append(time_series(f"{set_name}: inputs", [f"{P.data_set(set_name)}/input/**"]))
+            right.append(time_series(f"{set_name}: inputs", [f"{P.data_set(set_name)}/input/**"], x_range=xr))
     cols: list[Any] = []
     if layout.loops:
         views = [loop_view(set_name, v.plane, v.curves, v.title, v.bounds) for v in _planes_of(layout, set_name, pipes)]

@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 import rerun as rr
 
+from workbench.analysis.hysteresis import last_cycle
 from workbench.core.io import publish, temporary_path
 from workbench.experiment.results import Report
 from workbench.tracking import blueprint as bp
@@ -69,18 +70,34 @@ def _unit(ds: Any, name: str) -> str:
     return f" [{u}]" if u else ""
 
 
+#: fewer samples than this in the last cycle (a broadband record: the last "cycle" of a multisine is a few
+#: samples) and the loop views show the last ``LOOP_WINDOW`` samples instead
+MIN_CYCLE = 100
+LOOP_WINDOW = 600
+
+
 def _loop_slice(ds: Any, channel: str | None = "x") -> slice:
     """The last full cycle of ``channel`` (the first loop pair's x: what ``loop_area`` measures for the
-    damper), else the whole record."""
-    from workbench.analysis.hysteresis import last_cycle
-
+    damper); the last ``LOOP_WINDOW`` samples when that cycle is shorter than ``MIN_CYCLE`` samples or there is
+    none (the loop of a broadband record)."""
+    n = len(ds)
     x = ds.channels.get(channel) if channel else None
+    window = slice(max(0, n - LOOP_WINDOW), n)
     if x is None:
-        return slice(0, len(ds))
+        return window
     try:
-        return last_cycle(x)
+        cyc = last_cycle(x)
     except ValueError:
-        return slice(0, len(ds))
+        return window
+    return cyc if (cyc.stop - cyc.start) >= MIN_CYCLE else window
+
+
+def loop_title(ds: Any, channel: str | None) -> str:
+    """How the loop views of ``ds`` are cut: "last cycle" or "last N samples" (see :func:`_loop_slice`)."""
+    cyc = _loop_slice(ds, channel)
+    n = len(ds)
+    full = channel is not None and cyc != slice(max(0, n - LOOP_WINDOW), n)
+    return "last cycle" if full else f"last {cyc.stop - cyc.start} samples"
 
 
 def _display_scale(v: np.ndarray) -> float:
@@ -390,7 +407,7 @@ def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[st
             views.append(
                 bp.PlaneView(
                     plane=C.plane_name(x, y),
-                    title=f"{s}: {y}–{x} loop (last cycle)",
+                    title=f"{s}: {y}–{x} loop ({loop_title(ds, C.cycle_channel(report.data))})",
                     curves=tuple(ok) if y == ds.output_name else (),
                     bounds=bp.bounds_of(frame_layout([n for n, _ in legend])),
                 )
@@ -437,6 +454,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         unrefined={
             s: tuple(n for n, r in runs.items() if s in r.sets and r.sets[s].unrefined is not None) for s in sets
         },
+        lengths={s: len(ds) for s, ds in data.validation.items()} if data is not None else {},
         loop_set=loop_set,
         equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.log_equilibria else (),
         selection=tuple(selection) if options.log_selection else (),
