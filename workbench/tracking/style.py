@@ -77,7 +77,19 @@ def _series(rec: rr.RecordingStream, path: str, indexes: list, values: np.ndarra
 
 
 def _style(rec: rr.RecordingStream, path: str, name: str, color: Sequence[int], width: float = 1.5) -> None:
-    rec.log(path, rr.SeriesLines(colors=[_rgba(color)], names=[name], widths=[width]), static=True)
+    """The static style of a series. Where a pixel covers many samples the viewer keeps each pixel's minimum and
+    maximum (``MinMax``): its default average washes a broadband or swept record (the oscillator's 150 Hz end of
+    the sweep) into a flat line, so the envelope a reader expects would vanish."""
+    rec.log(
+        path,
+        rr.SeriesLines(
+            colors=[_rgba(color)],
+            names=[name],
+            widths=[width],
+            aggregation_policy=rr.components.AggregationPolicy.MinMax,
+        ),
+        static=True,
+    )
 
 
 def log_marker(

@@ -393,7 +393,14 @@ def log_runs(
                 k, v = e[0][keep], e[1][keep]
                 path = P.run_error(rid, s, p)
                 rec.log(
-                    path, rr.SeriesLines(colors=[_rgba(c)], names=[f"{labels[rid]} · {p}"], widths=[1.2]), static=True
+                    path,
+                    rr.SeriesLines(
+                        colors=[_rgba(c)],
+                        names=[f"{labels[rid]} · {p}"],
+                        widths=[1.2],
+                        aggregation_policy=rr.components.AggregationPolicy.MinMax,
+                    ),
+                    static=True,
                 )
                 if k.size:
                     rec.send_columns(
