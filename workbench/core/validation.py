@@ -30,6 +30,20 @@ def check_finite(a: np.ndarray, what: str) -> None:
     raise ValueError(f"{what} has a non-finite value {float(a.ravel()[i])!r} at {where}")
 
 
+def signal_1d(a: Any, name: str, min_samples: int = 1) -> np.ndarray:
+    """``a`` as a finite float64 signal (N,) with N >= ``min_samples``, else ValueError naming ``name``, the bad
+    value and its sample."""
+    arr = np.asarray(a, dtype=float)
+    if arr.ndim != 1:
+        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
+    if arr.shape[0] < min_samples:
+        raise ValueError(f"{name} needs at least {min_samples} samples, got {arr.shape[0]}")
+    i = first_nonfinite(arr)
+    if i is not None:
+        raise ValueError(f"{name} has a non-finite value {float(arr[i])!r} at sample {i}")
+    return arr
+
+
 def as_generator(rng: np.random.Generator | int | np.integer) -> np.random.Generator:
     """A ``Generator`` as is, or ``numpy.random.default_rng(seed)`` for an int seed."""
     if isinstance(rng, np.random.Generator):

@@ -160,13 +160,12 @@ def _finish(
     loops: Sequence[Sequence[str]] = (),
     multi_valued: str | None = None,
 ) -> DataBundle:
-    """Scaling fitted on ``ident`` and applied to every set; the bundle with the system's declarations."""
+    """Scaling fitted on ``ident`` and applied to every set; the bundle with the system's declarations
+    (``loops`` checked by :func:`check_loops`)."""
     scaling = Scaling.fit(ident, scaling_kind)
     ident_s = scaling.apply(ident)
     val_s = {k: scaling.apply(v) for k, v in validation.items()}
-    return DataBundle(
-        ident_s, val_s, scaling, metadata=metadata, loops=tuple(tuple(p) for p in loops), multi_valued=multi_valued
-    )
+    return DataBundle(ident_s, val_s, scaling, metadata=metadata, loops=loops, multi_valued=multi_valued)
 
 
 def _plain(x: Any) -> Any:

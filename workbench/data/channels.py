@@ -11,6 +11,7 @@ from typing import Any
 import numpy as np
 
 from workbench.core.dataset import Dataset
+from workbench.core.validation import check_finite
 
 #: Transforms usable in channel expressions: ``name(expr)``.
 TRANSFORMS: Mapping[str, str] = MappingProxyType(
@@ -99,14 +100,6 @@ def check_channel_lists(inputs: Sequence[str], output: str, aux: Sequence[str] =
         raise ValueError(f"aux: a channel appears more than once in {list(aux)}")
 
 
-def _check_finite(name: str, arr: np.ndarray, where: str) -> None:
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise ValueError(
-            f"{where}: channel {name!r} has a non-finite value {float(arr[bad[0]])!r} at row {int(bad[0])}"
-        )
-
-
 def make_dataset(
     name: str,
     t: Any,
@@ -125,7 +118,7 @@ def make_dataset(
     """
     t = np.asarray(t, dtype=float)
     for key, arr in measured.items():
-        _check_finite(key, np.asarray(arr, dtype=float), f"dataset {name!r}")
+        check_finite(np.asarray(arr, dtype=float), f"dataset {name!r}: channel {key!r}")
     dt = float(t[1] - t[0]) if t.shape[0] >= 2 else 1.0
     units = dict(units or {})
     if output not in measured:

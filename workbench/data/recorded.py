@@ -338,7 +338,7 @@ class CSVData:
         for name, (m, tv, fpath) in records.items():
             sets[name] = dataset(name, m, tv, slice(0, tv.shape[0]), g_files[name], nov, fpath)
         loops = self.loops if self.loops is not None else ()
-        return _finish(ident, sets, self.scaling, dict(base_meta), _loop_pairs(loops), self.multi_valued)
+        return _finish(ident, sets, self.scaling, dict(base_meta), loops, self.multi_valued)
 
 
 def _positive_dt(dt: Any) -> float:
@@ -354,17 +354,6 @@ def _units(units: Any) -> dict[str, str]:
     if not isinstance(units, Mapping):
         raise ValueError(f"units must map channel names to units ({{channel: unit}}), got {units!r}")
     return {str(k): str(v) for k, v in units.items()}
-
-
-def _loop_pairs(loops: Any) -> list[tuple[str, str]]:
-    if isinstance(loops, str) or not isinstance(loops, Sequence):
-        raise ValueError(f"loops must be a list of [x, y] channel-name pairs, got {loops!r}")
-    out = []
-    for pair in loops:
-        if isinstance(pair, str) or not isinstance(pair, Sequence) or len(pair) != 2:
-            raise ValueError(f"loops: each entry must be an [x, y] pair of channel names, got {pair!r}")
-        out.append((str(pair[0]), str(pair[1])))
-    return out
 
 
 def _collect_columns(exprs: Sequence[str], available: Sequence[str], used: list[str], missing: list[str]) -> None:

@@ -49,7 +49,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
-from workbench.core.validation import positive
+from workbench.core.validation import positive, signal_1d
 
 __all__ = [
     "PARAMETER_SETS",
@@ -181,18 +181,6 @@ class BoucWenResponse:
     params: BoucWenParams
 
 
-def _signal(a: Any, name: str) -> np.ndarray:
-    arr = np.asarray(a, dtype=float)
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
-    if arr.shape[0] < 2:
-        raise ValueError(f"{name} needs at least 2 samples, got {arr.shape[0]}")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise ValueError(f"{name} has a non-finite value {float(arr[bad[0]])!r} at sample {int(bad[0])}")
-    return arr
-
-
 def integrate(
     u: Any,
     h: float,
@@ -207,7 +195,7 @@ def integrate(
     Returns the states at the input's sample times (see the module docstring for
     the scheme). Initial state (``y0``, ``v0``, ``z0``), at rest by default.
     """
-    u = _signal(u, "u")
+    u = signal_1d(u, "u", min_samples=2)
     h = positive(h, "h")
     p = resolve_params(params)
     m, c, k, al, be, ga, de, nu = p.m_L, p.c_L, p.k_L, p.alpha, p.beta, p.gamma, p.delta, p.nu
@@ -309,7 +297,7 @@ def upsample_input(u: Any, factor: int, interpolation: str = "fir") -> np.ndarra
     ``"periodic"``: FFT interpolation, exact for a whole number of periods of a
     band-limited periodic signal (u[j] preserved exactly up to rounding).
     """
-    u = _signal(u, "u")
+    u = signal_1d(u, "u", min_samples=2)
     prime_factors(factor)
     if factor == 1:
         return u.copy()
@@ -363,7 +351,7 @@ def simulate(
     Upsample by ``upsample`` (``interpolation``: see the module docstring),
     integrate at ``dt/upsample`` from rest, decimate back; returns y, velocity, z (N,).
     """
-    u = _signal(u, "u")
+    u = signal_1d(u, "u", min_samples=2)
     fine = upsample_input(u, upsample, interpolation)
     res = simulate_fine(fine, dt=dt, params=params, upsample=upsample, n_out=u.shape[0])
     return BoucWenResponse(res.y, res.velocity, res.z, u.copy(), res.dt, res.upsample, res.params)

@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.validation import positive
+from workbench.core.validation import positive, signal_1d
 
 __all__ = [
     "MRDamperParams",
@@ -218,16 +218,6 @@ class DamperResponse:
     substeps_per_interval: np.ndarray | None = None  # (N-1,) RK4 sub-steps on [t_k, t_k+1]
 
 
-def _as_signal(a: Any, name: str) -> np.ndarray:
-    arr = np.asarray(a, dtype=float)
-    if arr.ndim != 1:
-        raise ValueError(f"{name} must be one-dimensional, got shape {arr.shape}")
-    bad = np.flatnonzero(~np.isfinite(arr))
-    if bad.size:
-        raise ValueError(f"{name} has a non-finite value {float(arr[bad[0]])!r} at sample {int(bad[0])}")
-    return arr
-
-
 def simulate(
     x: Any,
     voltage: Any,
@@ -264,14 +254,14 @@ def simulate(
         isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1
     ):
         raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
-    xs = _as_signal(x, "x")
+    xs = signal_1d(x, "x")
     n_samples = xs.shape[0]
     if n_samples < 1:
         raise ValueError("x must have at least one sample")
     es = np.asarray(voltage, dtype=float)
     if es.ndim == 0:
         es = np.full(n_samples, float(es))
-    es = _as_signal(es, "voltage")
+    es = signal_1d(es, "voltage")
     if es.shape[0] != n_samples:
         raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
     if velocity is None:
@@ -281,7 +271,7 @@ def simulate(
             else (np.gradient(xs, dt_f) if n_samples == 2 else np.zeros(1))
         )
     else:
-        vs = _as_signal(velocity, "velocity")
+        vs = signal_1d(velocity, "velocity")
         if vs.shape[0] != n_samples:
             raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
 
