@@ -277,3 +277,13 @@ def test_a_tie_within_rounding_goes_to_the_first_candidate_not_to_a_denormal_mul
     idx = list(sel.indices)
     assert 2 in idx and (3 not in idx or idx.index(2) < idx.index(3))  # the normal column first
     assert np.all(np.isfinite(sel.theta))
+
+
+def test_a_subnormal_column_is_not_a_candidate():
+    """A column of ±4.9e-324 (the smallest subnormal) has no significant bits left and its least-squares
+    parameter would overflow: FROLS treats it as a zero column (hypothesis found θ = -inf here)."""
+    P = np.column_stack([[0.1257, -0.1321, 0.6404, 0.1049, -0.5357], [0.0, -0.0, 5e-324, 0.0, -5e-324]])
+    y = np.array([0.9471, -0.7037, -1.2654, -0.6233, 0.0413])
+    sel = frols(P, y, n_terms=2, criterion="aic", check_duplicates=False)
+    assert list(sel.indices) == [0] and np.all(np.isfinite(sel.theta))
+    np.testing.assert_allclose(sel.theta, [P[:, 0] @ y / (P[:, 0] @ P[:, 0])], rtol=1e-12)  # one-column LS

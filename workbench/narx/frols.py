@@ -141,7 +141,8 @@ def _validate(
     Returns the candidates' norms² (M,) and binary exponents (M,) of their largest
     magnitudes: exact (frexp) for the columns whose norm² is outside [2^-400, 2^400]
     (zero, tiny, huge or non-finite: only those are scanned again), 0 for the others
-    (whose exponents lie within ±(200 + log2(N)/2) < SAFE_EXPONENT).
+    (whose exponents lie within ±(200 + log2(N)/2) < SAFE_EXPONENT). Columns whose largest magnitude is
+    subnormal get norm² 0: they are not candidates.
     """
     if y.ndim != 1 or y.shape[0] != P.shape[0]:
         raise ValueError(f"output has shape {y.shape}, candidate matrix has {P.shape[0]} rows (mismatched lengths)")
@@ -157,7 +158,11 @@ def _validate(
         if not (np.isfinite(hi).all() and np.isfinite(lo).all()):
             _locate_non_finite(P, columns, terms)
         peak = np.maximum(hi, -lo)
-        ec[odd] = np.where(peak > 0.0, np.frexp(peak)[1], 0)
+        # a column whose largest magnitude is subnormal carries (almost) no significant bits, and its
+        # least-squares parameter would overflow: it counts as a zero column
+        subnormal = peak < np.finfo(float).tiny
+        norm0[odd[subnormal]] = 0.0
+        ec[odd] = np.where(subnormal, 0, np.frexp(peak)[1])
     if not np.isfinite(y).all():
         raise ValueError(f"output has a non-finite value at row {np.flatnonzero(~np.isfinite(y))[0]}")
     return norm0, ec
