@@ -12,7 +12,8 @@ from typing import Any
 TIMING_SUFFIXES = ("_seconds", "_time_s")
 #: Paths (dotted) excluded from the reproducibility comparison besides timings: the commit
 #: moves when anyone commits between two runs, and "+dirty" with the working tree.
-VOLATILE_PATHS = ("environment.git_commit",)
+#: The RBF model's checksum covers its training time.
+VOLATILE_PATHS = ("environment.git_commit", "model_checksums.rbf")
 
 
 def strip_volatile(doc: Any, path: str = "") -> Any:

@@ -16,6 +16,7 @@ import workbench.app.main as app_main
 from workbench.app import outputs as app_outputs
 from workbench.app.main import run
 from workbench.app.outputs import OutputExistsError, OutputLocationError, leftovers, load_run
+from workbench.core.io import with_checksum
 
 from ..conftest import ROOT
 
@@ -131,11 +132,7 @@ def _doc(path: Path) -> dict:
 def _set_run(path: Path, key: str, value) -> None:
     d = _doc(path)
     d["run"][key] = value
-    if "checksum" in d:  # a consistent RBF document of another run: recompute its checksum
-        from workbench.rbf.fitted import document_checksum
-
-        d["checksum"] = document_checksum(d)
-    path.write_text(json.dumps(d))
+    path.write_text(json.dumps(with_checksum(d)))  # a consistent document of another run
 
 
 SET_DEFECTS = {
@@ -180,7 +177,7 @@ SET_DEFECTS = {
 def _set_channels(path: Path) -> None:
     d = _doc(path)
     d["channels"] = ["E", "sign(v)", "v"]
-    path.write_text(json.dumps(d))
+    path.write_text(json.dumps(with_checksum(d)))
 
 
 def test_a_good_run_reads_back_as_a_set(good_run):

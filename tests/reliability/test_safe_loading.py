@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
+from workbench.core.io import with_checksum
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -184,7 +186,7 @@ def _drop_row(a):
 
 
 #: (mutation of the document, expected message): a consistent-looking but wrong document (checksum
-#: removed, so that the field checks themselves are exercised)
+#: recomputed after the edit, so that the field checks themselves are exercised)
 RBF_MUTATIONS = {
     "x_std zero": (lambda d: d["x_std"].__setitem__(0, 0.0), "x_std must be positive"),
     "x_std all zero": (lambda d: d.__setitem__("x_std", [0.0] * len(d["x_std"])), "x_std must be positive"),
@@ -236,9 +238,8 @@ def test_corrupted_rbf_document_is_refused_naming_the_file(outputs, tmp_path, ca
     mutate, msg = RBF_MUTATIONS[case]
     path = _copy_rbf(outputs, tmp_path)
     d = json.loads(path.read_text())
-    d.pop("checksum")
     mutate(d)
-    path.write_text(json.dumps(d))
+    path.write_text(json.dumps(with_checksum(d)))
     with pytest.raises(ValueError, match=msg) as exc:
         RBFFitted.load(path)
     assert str(path) in str(exc.value)

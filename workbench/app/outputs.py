@@ -35,7 +35,14 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.core.io import atomic_write, json_safe, probe_directory, read_json
+from workbench.core.io import (
+    atomic_write,
+    json_safe,
+    probe_directory,
+    read_json,
+    verify_checksum,
+    write_checked_json,
+)
 from workbench.experiment import ConfigError, PipelineRun, Report
 from workbench.pipelines.base import Fitted
 from workbench.pipelines.polynomial import FITTED_KIND, PolynomialFitted
@@ -161,22 +168,32 @@ def model_metadata(report: Report, name: str) -> dict[str, Any]:
     }
 
 
+def model_document(report: Report, name: str, fitted: Fitted) -> dict[str, Any]:
+    """The JSON document of one fitted model with its ``run`` record (:func:`model_metadata`)."""
+    meta = model_metadata(report, name)
+    if isinstance(fitted, RBFFitted):
+        return fitted.document(meta)  # embeds its weights
+    return json_safe({**fitted.to_dict(), "run": meta})
+
+
+def write_model(report: Report, name: str, fitted: Fitted, models: Path) -> tuple[Path, str]:
+    """``models/<name>.json`` written atomically with its required checksum (``core.io.write_checked_json``);
+    returns the path and the checksum (recorded in the summary's ``model_checksums``)."""
+    models.mkdir(parents=True, exist_ok=True)
+    path = models / f"{name}.json"
+    return path, write_checked_json(path, model_document(report, name, fitted), indent=1)
+
+
 def write_models(runs: Mapping[str, PipelineRun], models: Path, report: Report) -> dict[str, Path]:
-    """``models/<pipeline>.json`` for every fitted model, each one file written atomically (the RBF model
-    embeds its weights, ``RBFFitted.save``); every document carries ``run`` (:func:`model_metadata`)."""
-    files = {}
+    """``models/<pipeline>.json`` for every fitted model (:func:`write_model`); the checksums go into
+    ``report.summary["model_checksums"]``."""
+    files, checksums = {}, {}
     models.mkdir(parents=True, exist_ok=True)
     for name, r in runs.items():
         if r.fitted is None:
             continue
-        path = models / f"{name}.json"
-        meta = model_metadata(report, name)
-        if isinstance(r.fitted, RBFFitted):
-            r.fitted.save(path, metadata=meta)
-        else:
-            doc = {**r.fitted.to_dict(), "run": meta}
-            atomic_write(path, json.dumps(doc, indent=2, default=json_safe))
-        files[name] = path
+        files[name], checksums[name] = write_model(report, name, r.fitted, models)
+    report.summary["model_checksums"] = checksums
     return files
 
 
@@ -309,18 +326,33 @@ class RunOutputs:
 
 
 def load_model(path: str | os.PathLike[str]) -> Fitted:
-    """One model file (``PolynomialFitted`` or ``RBFNARX`` document); errors are ValueErrors naming it."""
+    """One model file (``PolynomialFitted`` or ``RBFNARX`` document) after checking its required checksum
+    (``core.io.read_checked_json``); errors are ValueErrors naming it."""
     path = Path(path)
     doc = read_json(path)
     kind = doc.get("kind") if isinstance(doc, dict) else None
     try:
         if kind == FITTED_KIND:
-            return PolynomialFitted.from_dict(doc)
+            model = PolynomialFitted.from_dict(doc)  # kind and version first, then the checksum
+            verify_checksum(doc)
+            return model
         if kind == RBF_KIND:
             return RBFFitted.load(path)
     except ValueError as exc:
         raise ValueError(exc if str(path) in str(exc) else f"{path}: {exc}") from None
     raise ValueError(f"{path}: not a model file (kind={kind!r}; expected {FITTED_KIND} or {RBF_KIND})")
+
+
+def _check_recorded_checksum(f: Path, doc: dict[str, Any], summary: Mapping[str, Any], spath: Path) -> None:
+    """The model file's checksum must be the one the summary recorded for its pipeline."""
+    recorded = summary.get("model_checksums")
+    if not isinstance(recorded, dict):
+        raise ValueError(f"{spath}: records no model checksums (written by an older version): cannot check {f}")
+    if doc.get("checksum") != recorded.get(f.stem):
+        raise ValueError(
+            f"{f}: checksum {str(doc.get('checksum'))[:12]}... differs from the one {spath} records "
+            f"({str(recorded.get(f.stem))[:12]}...): not the model this run wrote"
+        )
 
 
 def load_run(directory: str | os.PathLike[str]) -> RunOutputs:
@@ -357,6 +389,7 @@ def load_run(directory: str | os.PathLike[str]) -> RunOutputs:
         model = load_model(f)
         if inputs is not None and list(model.input_names) != list(inputs):
             raise ValueError(f"{f}: model inputs {list(model.input_names)} differ from the run's data inputs {inputs}")
+        _check_recorded_checksum(f, doc, summary, spath)
         out.models[f.stem] = model
     missing = [n for n, p in pipelines.items() if p.get("n_parameters") is not None and n not in out.models]
     if missing:

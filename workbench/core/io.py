@@ -1,15 +1,27 @@
-"""Files and documents: atomic writes, JSON-safe conversion, versioned JSON documents.
+"""Files and documents: atomic writes, JSON-safe conversion, versioned and checksummed JSON documents.
 
 Every output file of the workbench is written with :func:`atomic_write` (temporary file in the same
-directory, fsync, rename), so a crash leaves the old file or the new one, never a torn one.
+directory, fsync, rename), so a crash leaves the old file or the new one, never a torn one. A write that
+fails (a full disk: ``ENOSPC``) raises ``OSError`` at once and removes its temporary file; nothing waits.
+
+Every input file is read with :func:`check_input_file` first: a regular file (not a FIFO, a device such as
+``/dev/zero``, or a directory, which would block or never end) of at most a stated size.
+
+Model files are JSON documents with a REQUIRED ``checksum`` (sha256 of the canonical JSON of the rest of
+the document, :func:`document_checksum`): :func:`write_checked_json` adds it, :func:`read_checked_json`
+refuses a document without it or whose content does not match it. The envelope is independent of what
+the document holds.
 """
 
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import json
 import math
 import os
+import re
+import stat
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -95,14 +107,118 @@ def json_safe(v: Any, *, strict: bool = False) -> Any:
     return v
 
 
-def read_json(path: str | os.PathLike[str]) -> Any:
-    """Parse a JSON file; unreadable or malformed -> ValueError naming the file."""
+#: the largest JSON document read (bytes): a model or summary is at most a few MB
+MAX_JSON_BYTES = 256 * 2**20
+#: the deepest nesting of arrays and objects a JSON document read may have (the workbench writes <= 6)
+MAX_JSON_DEPTH = 64
+
+
+def check_input_file(path: str | os.PathLike[str], max_bytes: int, what: str = "file") -> int:
+    """The size of ``path`` after checking that it is a regular file of at most ``max_bytes`` bytes.
+
+    A FIFO blocks a reader forever, a character device such as ``/dev/zero`` never ends: both are refused
+    before anything is read. ``FileNotFoundError`` for a missing file; ``ValueError`` naming the file,
+    its kind or its size and the limit otherwise.
+    """
+    p = os.fspath(path)
+    st = os.stat(p)  # follows symlinks: a link to a regular file is that file
+    if not stat.S_ISREG(st.st_mode):
+        kind = (
+            "a FIFO (named pipe)"
+            if stat.S_ISFIFO(st.st_mode)
+            else "a directory"
+            if stat.S_ISDIR(st.st_mode)
+            else "a device"
+            if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
+            else "a socket"
+            if stat.S_ISSOCK(st.st_mode)
+            else "not a regular file"
+        )
+        raise ValueError(f"{p}: {what} must be a regular file, this is {kind}")
+    if st.st_size > max_bytes:
+        raise ValueError(f"{p}: {what} is {st.st_size} bytes, above the limit of {max_bytes} bytes")
+    return int(st.st_size)
+
+
+_STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
+
+
+def json_depth(text: str) -> int:
+    """The deepest nesting of arrays and objects in JSON text (brackets inside strings do not count);
+    vectorised, linear in the length (the parser itself would recurse once per level)."""
+    b = np.frombuffer(_STRING.sub("", text).encode("utf-8", "replace"), dtype=np.uint8)
+    if b.size == 0:
+        return 0
+    step = np.isin(b, (ord("["), ord("{"))).astype(np.int64) - np.isin(b, (ord("]"), ord("}")))
+    return int(max(0, np.cumsum(step).max()))
+
+
+def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> Any:
+    """Parse a JSON file (a regular file of at most ``max_bytes``, nested at most ``MAX_JSON_DEPTH``
+    deep); unreadable, too large, too deep or malformed -> ValueError naming the file."""
     p = os.fspath(path)
     try:
+        check_input_file(p, max_bytes, "a JSON document")
         with open(p, encoding="utf-8") as fh:
-            return json.load(fh)
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            text = fh.read()
+    except (OSError, UnicodeDecodeError) as exc:
         raise ValueError(f"{p}: unreadable JSON ({type(exc).__name__}: {exc})") from None
+    deepest = json_depth(text)
+    if deepest > MAX_JSON_DEPTH:
+        raise ValueError(f"{p}: JSON nested {deepest} levels deep, above the limit of {MAX_JSON_DEPTH}")
+    try:
+        return json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
+        raise ValueError(f"{p}: unreadable JSON ({type(exc).__name__}: {exc})") from None
+
+
+def _canonical_default(v: Any) -> Any:
+    if isinstance(v, (np.ndarray, np.generic)):
+        return v.tolist()
+    raise TypeError(f"{type(v).__name__} is not JSON-serialisable")
+
+
+def document_checksum(d: Mapping[str, Any]) -> str:
+    """sha256 (hex) of a document's canonical JSON without its ``checksum`` key (sorted keys; floats by
+    repr, so a parse/dump round trip gives the same text): any edit of the file changes it."""
+    body = {k: v for k, v in d.items() if k != "checksum"}
+    return hashlib.sha256(json.dumps(body, sort_keys=True, default=_canonical_default).encode()).hexdigest()
+
+
+def with_checksum(d: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of ``d`` carrying ``checksum`` = :func:`document_checksum` of the rest."""
+    out = {k: v for k, v in d.items() if k != "checksum"}
+    out["checksum"] = document_checksum(out)
+    return out
+
+
+def verify_checksum(d: Any) -> str:
+    """The checksum of ``d`` after checking it is present and matches; ValueError otherwise."""
+    if not isinstance(d, Mapping):
+        raise ValueError(f"not a JSON document (a {type(d).__name__})")
+    if "checksum" not in d:
+        raise ValueError("carries no checksum (written by an older version, or edited): refused")
+    if not isinstance(d["checksum"], str) or document_checksum(d) != d["checksum"]:
+        raise ValueError("does not match its checksum (corrupted or edited)")
+    return d["checksum"]
+
+
+def write_checked_json(path: str | os.PathLike[str], d: Mapping[str, Any], indent: int | None = 1) -> str:
+    """Write ``d`` with its checksum (:func:`with_checksum`) atomically to ``path``; returns the checksum."""
+    doc = with_checksum(d)
+    atomic_write(path, json.dumps(doc, indent=indent, default=_canonical_default))
+    return doc["checksum"]
+
+
+def read_checked_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> dict[str, Any]:
+    """:func:`read_json` of a document written by :func:`write_checked_json`; a missing or mismatching
+    checksum -> ValueError naming the file."""
+    d = read_json(path, max_bytes)
+    try:
+        verify_checksum(d)
+    except ValueError as exc:
+        raise ValueError(f"{os.fspath(path)}: {exc}") from None
+    return d
 
 
 def check_document(d: Any, kind: str, version: int) -> None:

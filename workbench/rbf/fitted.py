@@ -15,8 +15,6 @@ Everything runs in float64. Training lives in :mod:`workbench.rbf.training`.
 
 from __future__ import annotations
 
-import hashlib
-import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -25,7 +23,13 @@ import numpy as np
 import torch
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import atomic_write, check_document, read_json
+from workbench.core.io import (
+    check_document,
+    document_checksum,
+    read_json,
+    verify_checksum,
+    write_checked_json,
+)
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.validation import simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
@@ -38,13 +42,6 @@ MODEL_KIND = "RBFNARX"
 MODEL_VERSION = 1
 #: default widening of the training output range for the equilibrium bracket (fraction of the span, each side)
 BRACKET_MARGIN = 0.5
-
-
-def document_checksum(d: Mapping[str, Any]) -> str:
-    """sha256 (hex) of a model document's canonical JSON without its ``checksum`` key (sorted keys; floats
-    by repr, so a parse/dump round trip gives the same text): any edit of the file changes it."""
-    body = {k: v for k, v in d.items() if k != "checksum"}
-    return hashlib.sha256(json.dumps(body, sort_keys=True, default=_plain).encode()).hexdigest()
 
 
 def _plain(v: Any) -> Any:
@@ -424,7 +421,7 @@ class RBFFitted:
         mismatched pair). Pure JSON: loading runs no pickle. Returns ``(path,)``."""
         p = Path(path)
         pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
-        atomic_write(pj, json.dumps(self.document(metadata), indent=1))
+        write_checked_json(pj, self.document(metadata), indent=1)
         return (pj,)
 
     @classmethod
@@ -441,7 +438,9 @@ class RBFFitted:
             raise FileNotFoundError(f"RBF model file {pj} does not exist")
         d = read_json(pj)
         state = None
-        if isinstance(d, Mapping) and "parameters" not in d and "checksum" not in d:
+        if isinstance(d, Mapping) and "parameters" in d and "checksum" not in d:  # required in a file
+            raise ValueError(f"{pj}: carries no checksum (written by an older version, or edited): refused")
+        if isinstance(d, Mapping) and "checksum" not in d:
             pt = pj.with_suffix(".pt")
             if not pt.is_file():
                 raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
@@ -471,8 +470,8 @@ class RBFFitted:
             if "parameters" not in d:
                 raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
             state = d["parameters"]
-        if "checksum" in d and document_checksum(d) != d["checksum"]:
-            raise ValueError(f"{MODEL_KIND} document does not match its checksum (corrupted or edited)")
+        if "checksum" in d:  # an in-memory document may omit it; a file may not (load)
+            verify_checksum(d)
         if not isinstance(state, Mapping):
             raise ValueError(f"{MODEL_KIND} parameters must be a mapping, got {type(state).__name__}")
         try:
