@@ -32,6 +32,8 @@ hydra:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}-${unique:}
     subdir: ${hydra.job.num}
   callbacks:
+    run_dir:   # claims hydra.run.dir before Hydra writes into it; a re-run's .hydra record is kept aside
+      _target_: workbench.app.callbacks.RunDirectoryCallback
     sweep:
       _target_: workbench.app.callbacks.SweepCallback
       aggregate: true

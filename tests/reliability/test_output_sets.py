@@ -235,10 +235,10 @@ BLOCKED = {
     "output directory is a file": (_file_at, [], "output directory: .*f"),
     "models is a file": (_models_file, ["overwrite=true"], "models is a file"),
     "recording path is a directory": (_recording_dir, ["tracking=rerun", "overwrite=true"], "is a directory"),
-    "recording directory below a file": (
+    "recording in a subdirectory (a file)": (
         _sub_file,
         ["tracking=rerun", "tracking.recording=sub/rec.rrd", "overwrite=true"],
-        "recording: .*sub is a file",
+        "tracking.recording='sub/rec.rrd' must be a plain file name",
     ),
 }
 

@@ -10,13 +10,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-
-from workbench.core.io import with_checksum
 import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from workbench.app.main import run
+from workbench.core.io import with_checksum
 from workbench.data import MRDamperData, load_bundle, save_bundle
 from workbench.narx import PolynomialNARX
 from workbench.pipelines.polynomial import PolynomialFitted

@@ -81,8 +81,6 @@ def test_repeated_or_output_input_channel_is_an_error(inputs):
         ("divergence_factor", math.inf, "divergence_factor"),
         ("divergence_factor", math.nan, "divergence_factor"),
         ("loop_set", "", "loop_set"),
-        ("phi_input", 3, "phi_input"),
-        ("velocity_input", " ", "velocity_input"),
         ("equilibria", "yes", "equilibria"),
     ],
 )

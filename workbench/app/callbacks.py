@@ -1,5 +1,11 @@
 """Hydra callbacks of the workbench (the only Hydra-specific glue besides schema.py).
 
+``RunDirectoryCallback``: before a single run, before Hydra writes anything, claims the run directory
+(``claims.claim_directory``) and, where the directory already holds a run (or another live run holds
+it), points Hydra's own record of this run (``.hydra/``, the log) at ``.wb-hydra.<id>/`` instead, so a
+refused or failed re-run never rewrites the good run's ``.hydra/config.yaml``/``overrides.yaml``;
+:func:`settle_hydra_record` moves it where the run's outputs went once the outcome is known.
+
 ``SweepCallback``: before a multirun, moves results of an earlier sweep in the
 same directory aside (``superseded/<time>/``) so old and new jobs never mix;
 after it, aggregates the jobs into ``sweep.csv``, ``sweep.md`` and ``sweep.rrd``
@@ -13,16 +19,23 @@ remembered in this process, and :func:`finish_unfinished_sweep` (called by
 
 from __future__ import annotations
 
+import contextlib
 import logging
+import os
+import secrets
 import shutil
 import time
 from pathlib import Path
 from typing import Any
 
 from hydra.experimental.callback import Callback
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
+from workbench.app import claims
 from workbench.app.sweep_outputs import write_sweep_outputs
+from workbench.core.io import atomic_write
+from workbench.experiment import ConfigError
+from workbench.experiment.sweep import SWEEP_ID
 
 log = logging.getLogger("workbench.sweep")
 
@@ -78,6 +91,9 @@ class SweepCallback(Callback):
         if moved is not None:
             log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
         LAST_SWEEP[:] = [str(config.hydra.sweep.dir)]
+        root = Path(str(config.hydra.sweep.dir))
+        root.mkdir(parents=True, exist_ok=True)
+        atomic_write(root / SWEEP_ID, secrets.token_hex(8))  # each job records it (sweep_id)
         if self.aggregate:
             _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config))
 
@@ -88,3 +104,93 @@ class SweepCallback(Callback):
         _PENDING.clear()
         if self.aggregate:
             _aggregate(str(config.hydra.sweep.dir), self._recording(config))
+
+
+#: Hydra's record of the current single run, when written aside: {"out": run directory, "pending": dir}
+PENDING_RECORD: dict[str, Path] = {}
+
+
+#: optional config groups whose choice names an experiment the user asked for (``optional experiment``
+#: in conf/compare.yaml: Hydra skips a missing optional option silently)
+OPTIONAL_GROUPS = ("experiment",)
+
+
+def check_optional_choices(choices: Any) -> None:
+    """ConfigError naming ``<group>=<choice>`` and the available options when an optional default names
+    an option that does not exist (``experiment=tinyy`` would otherwise run the full-size comparison).
+    Called by the task first (Hydra turns an exception of a callback into a warning)."""
+    from hydra.core.global_hydra import GlobalHydra
+
+    choices = choices or {}
+    if not GlobalHydra.instance().is_initialized():
+        return
+    loader = GlobalHydra.instance().config_loader()
+    for group in OPTIONAL_GROUPS:
+        choice = choices.get(group)
+        if choice in (None, "null"):
+            continue
+        options = [o for o in loader.get_group_options(group) if not o.endswith("_schema")]
+        if choice not in options:
+            raise ConfigError(f"{group}={choice}: no such {group}; available: {', '.join(sorted(options))}")
+
+
+class RunDirectoryCallback(Callback):
+    """Claim ``hydra.run.dir`` before Hydra writes into it; keep Hydra's record of this run aside where
+    the directory already holds a run or another live run holds it (see the module docstring)."""
+
+    def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        PENDING_RECORD.clear()
+        out = Path(os.path.abspath(str(config.hydra.run.dir)))
+        try:
+            claims.claim_directory(out)
+            taken = (out / "summary.json").exists() or (out / ".hydra").exists()
+        except (claims.DirectoryInUseError, OSError):
+            taken = True  # the task reports it (prepare_output_dir), in one line
+        if not taken or config.hydra.output_subdir is None:
+            return
+        pending = out / f".wb-hydra.{os.getpid():x}{secrets.token_hex(2)}"
+        pending.mkdir(parents=True, exist_ok=True)
+        with read_write(config.hydra), open_dict(config.hydra):
+            config.hydra.output_subdir = pending.name
+            handlers = OmegaConf.select(config, "hydra.job_logging.handlers") or {}
+            if "file" in handlers and "filename" in handlers["file"]:
+                config.hydra.job_logging.handlers.file.filename = str(pending / f"{config.hydra.job.name}.log")
+        PENDING_RECORD.update(out=out, pending=pending)
+
+    def on_run_end(self, config: DictConfig, **kwargs: Any) -> None:
+        claims.release_directory(os.path.abspath(str(config.hydra.run.dir)))
+
+
+def settle_hydra_record(outputs_in: Path | None) -> Path | None:
+    """Move Hydra's record of this run (if it was written aside) to where this run's outputs went:
+    ``outputs_in`` the run directory itself -> it replaces ``.hydra/`` and the log; another directory
+    (``failed/<run>``, a rescue directory) -> ``<that>/.hydra``; None (refused before computing) ->
+    ``refused/<time>-<pid>/.hydra``. Returns the record's new place."""
+    if not PENDING_RECORD:
+        return None
+    out, pending = PENDING_RECORD.pop("out"), PENDING_RECORD.pop("pending")
+    if not pending.is_dir():
+        return None
+    logs = [p for p in pending.iterdir() if p.suffix == ".log"]
+    if outputs_in is not None and Path(outputs_in).resolve() == out.resolve():
+        for log_file in logs:
+            os.replace(log_file, out / log_file.name)
+        old = out / f".wb-old.hydra.{secrets.token_hex(3)}"
+        if (out / ".hydra").exists():
+            os.replace(out / ".hydra", old)
+        os.replace(pending, out / ".hydra")
+        shutil.rmtree(old, ignore_errors=True)
+        return out / ".hydra"
+    dest = (
+        Path(outputs_in)
+        if outputs_in is not None
+        else out / "refused" / f"{time.strftime('%Y%m%d-%H%M%S')}-{os.getpid()}"
+    )
+    dest.mkdir(parents=True, exist_ok=True)
+    for log_file in logs:
+        os.replace(log_file, dest / log_file.name)
+    with contextlib.suppress(OSError):
+        shutil.rmtree(dest / ".hydra")
+    os.replace(pending, dest / ".hydra")
+    log.warning("this run's Hydra record is in %s (the run directory's own record was kept)", dest / ".hydra")
+    return dest / ".hydra"

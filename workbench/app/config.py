@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
+from workbench.experiment.settings import check_run_limits
 from workbench.tracking import TrackingOptions
 
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
@@ -107,6 +108,15 @@ def build_data(cfg: Any) -> Any:
         raise ConfigError(f"data: {exc}") from exc
 
 
+def _default_name(node: Mapping[str, Any]) -> Any:
+    """The ``name`` default of the node's ``_target_`` constructor (a variant composed from a pipeline
+    file, ``pipeline@catalog.mine: cluster``, carries the file's name, not a setting of the user's)."""
+    try:
+        return inspect.signature(get_class(str(node["_target_"])).__init__).parameters["name"].default
+    except Exception:
+        return None
+
+
 def build_pipelines(cfg: Any) -> list[PipelineSpec]:
     """A :class:`PipelineSpec` for every name of ``cfg.pipelines``, in order (constructor errors kept per entry)."""
     catalog = _node(cfg, "catalog") or {}
@@ -121,6 +131,11 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
     out = []
     for n in names:
         node = OmegaConf.to_container(catalog[n], resolve=True) if OmegaConf.is_config(catalog[n]) else dict(catalog[n])
+        if "name" in node and node["name"] not in (None, n, _default_name(node)):
+            raise ConfigError(
+                f"catalog.{n}.name: {node['name']!r} is not used; the catalog key names the pipeline ({n!r}): "
+                f"to run a variant under another name, add it as its own catalog entry"
+            )
         node["name"] = n  # the catalog key names the run (two variants of one pipeline stay apart)
         target = node.get("_target_", "?")
         check_keys(node, f"catalog.{n}")
@@ -156,12 +171,42 @@ def to_run_spec(cfg: Any) -> RunSpec:
         if unknown:
             raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(TOP_LEVEL_KEYS)}")
         check_fields(_node(cfg, "system"), SystemConf, "system")
+        check_system_block(record)
+        try:
+            check_run_limits(top["blas_threads"], top["pipeline_timeout_s"])
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         tracking_options(cfg)
         spec.pipelines = build_pipelines(cfg)
         spec.data = build_data(cfg)
     except ConfigError as exc:
         spec.error = str(exc)
     return spec
+
+
+def check_system_block(record: Mapping[str, Any]) -> None:
+    """The data's parameter set must be the ``system`` the summary records (``data.params`` defaults to
+    ``${system.params}``): a set named or edited under ``data.params`` only -> ConfigError saying which
+    ``system`` override selects it."""
+    data, system = record.get("data") or {}, record.get("system") or {}
+    if not isinstance(data, Mapping) or "params" not in data or not isinstance(system, Mapping):
+        return
+    params = data["params"]
+    if isinstance(params, str) and params != system.get("name"):
+        raise ConfigError(
+            f"data.params={params!r} but system={system.get('name')!r}, which the summary records: select "
+            f"the parameter set with system={params} instead"
+        )
+    if isinstance(params, Mapping) and dict(params) != dict(system.get("params") or {}):
+        keys = sorted(
+            k
+            for k in set(params) | set(system.get("params") or {})
+            if params.get(k) != (system.get("params") or {}).get(k)
+        )
+        raise ConfigError(
+            f"data.params differs from system.params (the summary's system block) in {keys}: set "
+            f"{', '.join(f'system.params.{k}' for k in keys[:3])} instead"
+        )
 
 
 def tracking_options(cfg: Any) -> TrackingOptions:

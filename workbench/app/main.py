@@ -23,7 +23,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from workbench.app import callbacks, reproduction
+from workbench.app import callbacks, claims, outputs, reproduction
 from workbench.app.config import plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
@@ -33,7 +33,7 @@ from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
 from workbench.experiment.summary import make_summary
-from workbench.experiment.sweep import collect
+from workbench.experiment.sweep import collect, read_sweep_id
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
@@ -45,6 +45,16 @@ def hydra_output_dir() -> str | None:
     """Hydra's run directory when called under ``@hydra.main``, else None."""
     try:
         return HydraConfig.get().runtime.output_dir if HydraConfig.initialized() else None
+    except ValueError:
+        return None
+
+
+def _sweep_id() -> str | None:
+    """The id of the sweep this job belongs to (``experiment.sweep.SWEEP_ID`` in the sweep directory)."""
+    try:
+        if not HydraConfig.initialized() or str(HydraConfig.get().mode) != "RunMode.MULTIRUN":
+            return None
+        return read_sweep_id(HydraConfig.get().sweep.dir)
     except ValueError:
         return None
 
@@ -68,9 +78,18 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
         tracking = tracking_options(cfg)
     except ConfigError:  # already in spec.error: the run records it without computing
         tracking = TrackingOptions(enabled=False)
-    prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
-    report = run_experiment(spec)
-    write_outputs(report, out, tracking)
+    held_before = claims.holds(out)
+    try:
+        prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
+        spec.on_pipeline_done = lambda partial: outputs.write_partial(partial, out)
+        report = run_experiment(spec)
+        sweep_id = _sweep_id()
+        if sweep_id is not None:
+            report.summary["sweep_id"] = sweep_id
+        write_outputs(report, out, tracking)
+    finally:
+        if not held_before:  # claimed here (not by the Hydra callback): given up when the set is written
+            claims.release_directory(out)
     if report.summary.get("interrupted"):
         raise KeyboardInterrupt(f"{report.summary['interrupted']}; finished results in {report.output_dir}")
     return report
@@ -120,34 +139,81 @@ def _error(message: str) -> None:
     print(f"error: {message}", file=sys.stderr)
 
 
+def _failure_dir(out: Path) -> Path:
+    """Where a run that raised writes its failure summary: ``out``, or ``out/failed/<run>`` when ``out``
+    holds a good run's outputs (they are kept, as for a failed pipeline)."""
+    try:
+        good = json.loads((out / "summary.json").read_text()).get("status") == "ok"
+    except (OSError, ValueError, AttributeError):
+        good = False
+    if not good:
+        return out
+    return out / "failed" / f"exception-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
+
+
 def _compare(cfg: DictConfig) -> None:
     """The task of ``experiments/compare.py`` (one job of a sweep): never raises an Exception, so that a
-    sweep always reaches its aggregation; a job that fails leaves a summary with its message."""
+    sweep always reaches its aggregation; a job that fails leaves a summary with its message. Hydra's
+    record of a run written aside (``callbacks.RunDirectoryCallback``) goes where its outputs went."""
     out = None
     try:
+        if HydraConfig.initialized():
+            callbacks.check_optional_choices(HydraConfig.get().runtime.choices)
         report = run(cfg)
     except ConfigError as exc:  # before computing: bad setting or output location; one line
+        callbacks.settle_hydra_record(None)
         _error(str(exc))
         _exit["code"] = max(_exit["code"], 2)
         return
     except Exception as exc:
         out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
         log.error("run failed: %s: %s", type(exc).__name__, exc)
+        where = _failure_dir(out)
         try:
-            out.mkdir(parents=True, exist_ok=True)
-            atomic_write(out / "summary.json", json.dumps(failure_summary(cfg, exc), indent=2))
+            where.mkdir(parents=True, exist_ok=True)
+            atomic_write(where / "summary.json", json.dumps(failure_summary(cfg, exc), indent=2))
+            recorded = f"failure recorded in {where / 'summary.json'}"
         except OSError as write_exc:
-            log.error("could not write a failure summary into %s: %s", out, write_exc)
-        _error(f"{type(exc).__name__}: {exc} (failure recorded in {out / 'summary.json'})")
+            log.error("could not write a failure summary into %s: %s", where, write_exc)
+            recorded = f"no failure summary could be written into {where}: {write_exc}"
+        callbacks.settle_hydra_record(where)
+        _error(f"{type(exc).__name__}: {exc} ({recorded})")
         _exit["code"] = max(_exit["code"], 1)
         return
+    callbacks.settle_hydra_record(report.output_dir)
     print(report.summary_markdown)
     print(f"outputs: {report.output_dir}")
     if report.error:  # a configuration mistake: one line, no traceback
         _error(report.error)
     if report.summary.get("output_error"):
         _error(report.summary["output_error"])
+    if report.summary.get("recording_error"):
+        _error(f"recording: {report.summary['recording_error']}")
     _exit["code"] = max(_exit["code"], 2 if report.error else (1 if report.failed else 0))
+
+
+#: launchers whose Hydra plugin comes with an extra of this package (``pyproject.toml``)
+LAUNCHER_EXTRAS = {"joblib": "joblib", "submitit_local": "submitit", "submitit_slurm": "submitit", "slurm": "submitit",
+                   "ray": "ray", "ray_local": "ray"}  # fmt: skip
+
+
+def _one_line(text: str) -> str:
+    """Hydra's multi-line messages (a list of available options) on one line, schemas left out."""
+    lines = [x.strip() for x in text.strip().splitlines() if x.strip()]
+    if len(lines) > 1 and lines[1].startswith("Available options"):
+        opts = [
+            x for x in lines[2:] if not x.endswith("_schema") and "provider=" not in x and x != "Config search path:"
+        ]
+        return f"{lines[0]}; available options: {', '.join(opts)}"
+    return lines[0] if lines else ""
+
+
+def _launcher_hint(message: str) -> str:
+    """An install hint when the missing option is a launcher whose plugin comes with an extra."""
+    for name, extra in LAUNCHER_EXTRAS.items():
+        if f"hydra/launcher/{name}'" in message:
+            return f" (the {name} launcher needs its extra: pip install -e '.[{extra}]')"
+    return ""
 
 
 #: exception types that are a user's mistake wherever Hydra raises them (composition, overrides, the run
@@ -161,11 +227,13 @@ def _user_error(exc: BaseException) -> str | None:
         chain.append(e)
         e = e.__cause__ or e.__context__
     root = chain[-1]
+    if any(isinstance(x, (HydraException, OmegaConfBaseException, ConfigError)) for x in chain):
+        # before OSError: Hydra's MissingConfigException (an unknown group option) is an IOError too
+        lines = [_one_line(str(x)) for x in chain if str(x).strip()]
+        message = "; ".join(dict.fromkeys(lines))
+        return message + _launcher_hint(message)
     if isinstance(root, OSError):
         return f"cannot write Hydra's run directory or log: {root}"
-    if isinstance(exc, (HydraException, OmegaConfBaseException, ConfigError)):
-        lines = [str(x).strip().splitlines()[0] for x in chain if str(x).strip()]
-        return "; ".join(dict.fromkeys(lines))
     return None
 
 
@@ -223,7 +291,7 @@ def aggregate_main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     try:
         files = write_sweep_outputs(args.root, recording=not args.no_recording)
-    except ValueError as exc:
+    except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     print(Path(files["sweep.md"]).read_text())

@@ -35,6 +35,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from workbench.app.claims import OutputExistsError, claim_directory
 from workbench.core.io import (
     atomic_write,
     json_safe,
@@ -48,19 +49,19 @@ from workbench.pipelines.base import Fitted
 from workbench.pipelines.polynomial import FITTED_KIND, PolynomialFitted
 from workbench.pipelines.rbf import MODEL_KIND as RBF_KIND
 from workbench.pipelines.rbf import RBFFitted
-from workbench.tracking import TrackingOptions, write_recording
+from workbench.tracking import RecordingWriteError, TrackingOptions, write_recording
 
 log = logging.getLogger("workbench.experiment")
 
 SUMMARY, SUMMARY_MD, MODELS = "summary.json", "summary.md", "models"
 #: what a directory may hold besides a run's outputs without counting as "used": Hydra's own files
-_HYDRA_FILES = re.compile(r"^(\.hydra|.*\.log)$")
+#: and the run's claim (``claims.LOCK``), Hydra's records of runs kept aside (``.wb-hydra.*``: pending,
+#: ``refused/``: runs refused before computing)
+_HYDRA_FILES = re.compile(r"^(\.hydra|.*\.log|\.workbench\.lock|\.wb-hydra\..*|refused)$")
+#: the finished pipelines of a run still fitting (removed once its whole set is written)
+PARTIAL = "partial"
 _STAGING, _OLD = ".wb-staging.", ".wb-old."
 _MKSTEMP = r"[A-Za-z0-9_]{8}"
-
-
-class OutputExistsError(ConfigError):
-    """The output directory holds another run's outputs and ``overwrite`` is false."""
 
 
 class OutputLocationError(ConfigError):
@@ -69,7 +70,7 @@ class OutputLocationError(ConfigError):
 
 def _set_names(tracking: TrackingOptions | None) -> tuple[str, ...]:
     rec = {"recording.rrd"} | ({tracking.recording} if tracking is not None else set())
-    return (SUMMARY, SUMMARY_MD, MODELS, *sorted(rec))
+    return (SUMMARY, SUMMARY_MD, MODELS, PARTIAL, *sorted(rec))
 
 
 def leftovers(out: Path, tracking: TrackingOptions | None = None) -> list[Path]:
@@ -122,13 +123,47 @@ def existing_outputs(out: Path) -> list[str]:
     return sorted(p.name for p in out.iterdir() if not _HYDRA_FILES.match(p.name))
 
 
+def check_recording_name(name: Any) -> str:
+    """``tracking.recording`` must be a plain file name ending in ``.rrd`` (written inside the run
+    directory beside ``summary.json``): not a path (absolute or with a directory), not hidden, so it can
+    be neither outside the run directory nor one of its other outputs (``summary.json``, Hydra's log,
+    ``models/``). OutputLocationError naming the key otherwise; checked before computing."""
+    ok = isinstance(name, str) and name == Path(name).name and name.endswith(".rrd") and len(name) > 4
+    if not ok or name.startswith(".") or "\\" in name:
+        raise OutputLocationError(
+            f"tracking.recording={name!r} must be a plain file name ending in .rrd (it is written inside the "
+            f"run directory, next to {SUMMARY}), e.g. tracking.recording=recording.rrd"
+        )
+    return name
+
+
+def foreign_model_files(models: Path) -> list[str]:
+    """Entries of ``models/`` that are not the workbench's model files (``<pipeline>.json`` documents of a
+    model kind, the ``.pt`` weights of the old two-file RBF format beside their ``.json``)."""
+    if not models.is_dir():
+        return []
+    foreign = []
+    for p in sorted(models.iterdir()):
+        if p.is_file() and p.suffix == ".pt" and p.with_suffix(".json").is_file():
+            continue
+        try:
+            ours = p.is_file() and p.suffix == ".json" and read_json(p).get("kind") in (FITTED_KIND, RBF_KIND)
+        except (ValueError, AttributeError):
+            ours = False
+        if not ours:
+            foreign.append(f"{MODELS}/{p.name}")
+    return foreign
+
+
 def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = False) -> Path:
-    """Check ``out`` before computing (see the module docstring); returns it, created."""
+    """Check ``out`` before computing (see the module docstring) after claiming it for this process
+    (``claims.claim_directory``: another live run's directory is refused); returns it, created."""
     out = Path(out)
     try:
         probe_directory(out)
     except OSError as exc:
         raise OutputLocationError(f"output directory: {exc}") from None
+    claim_directory(out)
     clean_leftovers(out, tracking)
     used = existing_outputs(out)
     if used and not overwrite:
@@ -140,12 +175,20 @@ def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = F
     models = out / MODELS
     if models.exists() and not models.is_dir():
         raise OutputLocationError(f"{models} is a file; the models are written into a directory of that name")
+    foreign = foreign_model_files(models)
+    if foreign:
+        raise OutputExistsError(
+            f"{out / foreign[0]} is not a workbench file{f' (nor {len(foreign) - 1} more)' if len(foreign) > 1 else ''}"
+            f"; overwrite=true replaces only the workbench's own files: move {', '.join(foreign[:3])} out of "
+            f"{models} first"
+        )
     if models.is_dir():
         try:
             probe_directory(models)
         except OSError as exc:
             raise OutputLocationError(f"models: {exc}") from None
     if tracking.enabled:
+        check_recording_name(tracking.recording)
         rec = out / tracking.recording
         if rec.is_dir():
             raise OutputLocationError(f"recording path {rec} is a directory; set tracking.recording to a file name")
@@ -202,6 +245,23 @@ def _write_set(report: Report, summary: Mapping[str, Any], where: Path) -> dict[
     atomic_write(where / SUMMARY_MD, report.summary_markdown)
     atomic_write(where / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
     return models
+
+
+def write_partial(report: Report, out: Path) -> Path:
+    """The finished pipelines of a run still fitting, as a set in ``out/partial/`` (summary with
+    ``status: incomplete``, their models), replaced after every pipeline; a SIGKILL mid-fit leaves them.
+    :func:`write_outputs` removes it once the whole set is written."""
+    out = Path(out)
+    target = out / PARTIAL
+    target.mkdir(parents=True, exist_ok=True)
+    stage = Path(tempfile.mkdtemp(prefix=_STAGING, dir=target))
+    try:
+        _write_set(report, report.summary, stage)
+        _swap_in(stage, target, (SUMMARY, SUMMARY_MD, MODELS))
+    finally:
+        if stage.exists():
+            shutil.rmtree(stage, ignore_errors=True)
+    return target
 
 
 def _status_of(path: Path) -> str | None:
@@ -290,6 +350,7 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
                 shutil.rmtree(stage, ignore_errors=True)
         models = {n: target / MODELS / p.name for n, p in models.items()}
         _record_files(report, target, models)
+        shutil.rmtree(out / PARTIAL, ignore_errors=True)  # the whole set is written
     except OSError as exc:
         target = _rescue(report, summary, out, exc)
         report.failed = True
@@ -302,15 +363,47 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
     except KeyboardInterrupt:
         summary["interrupted"] = summary.get("interrupted") or "during the recording (the fits are complete)"
         summary["status"] = "interrupted"
-        atomic_write(target / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
+        _update_summary(report, target)
         raise
+    except RecordingWriteError as exc:  # a full disk: the encoded recording is saved elsewhere
+        _rescue_recording(report, exc)
     except Exception as exc:
         summary["recording_error"] = f"{type(exc).__name__}: {exc}"
         log.error("recording failed: %s", summary["recording_error"])
     summary["recording_seconds"] = time.perf_counter() - t0
     summary["outputs_complete"] = True
-    atomic_write(target / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
+    _update_summary(report, target)
     return report
+
+
+def _rescue_recording(report: Report, exc: RecordingWriteError) -> None:
+    """Write the recording that could not be written into a rescue directory under the system temporary
+    directory; ``recording_error`` says what happened and where it is (``recording_saved_to``)."""
+    summary = report.summary
+    report.failed = True  # an output is missing where it belongs: exit code 1
+    try:
+        rescue = Path(tempfile.mkdtemp(prefix="workbench-rescue-")) / exc.path.name
+        atomic_write(rescue, exc.data)
+        summary["recording_saved_to"] = str(rescue)
+        where = f"it was saved to {rescue}"
+    except OSError as exc2:
+        where = f"it could not be saved elsewhere either ({exc2})"
+    summary["recording_error"] = f"{exc}; {where}"
+    log.error("recording failed: %s", summary["recording_error"])
+
+
+def _update_summary(report: Report, target: Path) -> None:
+    """Rewrite ``summary.json`` after the recording; a write that fails (a full disk) leaves the summary
+    written before the recording (``outputs_complete: false``) and is recorded in the report."""
+    try:
+        atomic_write(target / SUMMARY, json.dumps(report.summary, indent=2, sort_keys=False))
+    except OSError as exc:
+        report.summary["output_error"] = (
+            f"could not update {target / SUMMARY} after the recording ({exc}); the summary on disk is the "
+            "one written before the recording"
+        )
+        report.failed = True
+        log.error("%s", report.summary["output_error"])
 
 
 # -- reading a run back ------------------------------------------------------------------------

@@ -14,10 +14,13 @@ def write_sweep_outputs(
     root: str | Path, *, recording: bool = True, metrics: Sequence[str] = DEFAULT_METRICS
 ) -> dict[str, Path]:
     """Aggregate the multirun ``root`` and write its tables (and recording) into it; atomic writes."""
-    table = collect(root)
-    rows = aggregate(table, metrics)
     root = Path(root)
     files = {"sweep.csv": root / "sweep.csv", "sweep.md": root / "sweep.md", "sweep_runs.csv": root / "sweep_runs.csv"}
+    for p in [*files.values(), root / "sweep.rrd"]:  # before reading any job
+        if p.is_dir() or (p.exists() and not p.is_file()):
+            raise ValueError(f"{p} is not a file (a directory?); the sweep's {p.name} is written there: move it away")
+    table = collect(root)
+    rows = aggregate(table, metrics)
     atomic_write(files["sweep.csv"], to_csv(rows))
     atomic_write(files["sweep_runs.csv"], to_csv(table.long_format(metrics)))
     atomic_write(files["sweep.md"], to_markdown(table, rows))

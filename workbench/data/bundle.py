@@ -128,7 +128,9 @@ def check_loops(loops: Any, datasets: Sequence[Dataset]) -> tuple[tuple[str, str
 
 
 def check_multi_valued(name: Any, datasets: Sequence[Dataset]) -> str | None:
-    """``name`` if it is an input of every dataset (or None); else ValueError naming the inputs."""
+    """``name`` if it is an input of every dataset taking only the values -1, 0 and +1 (φ of the paper's
+    bounding structure, one branch per sign; or None); else ValueError naming the channel. A continuous
+    channel declared multi-valued would give a bounding structure with no meaning."""
     if name is None:
         return None
     name = str(name)
@@ -137,7 +139,29 @@ def check_multi_valued(name: Any, datasets: Sequence[Dataset]) -> str | None:
             raise ValueError(
                 f"multi_valued: {name!r} is not an input of dataset {ds.name!r}; inputs: {list(ds.input_names)}"
             )
+        values = np.asarray(ds.inputs[name], dtype=float)
+        other = values[~np.isin(values, (-1.0, 0.0, 1.0))]
+        if other.size:
+            raise ValueError(
+                f"multi_valued: {name!r} must take only the values -1, 0 and +1 (a sign channel such as "
+                f"sign(v)); in dataset {ds.name!r} it takes {other.size} other value(s), e.g. {other[0]:.6g}"
+            )
     return name
+
+
+#: the most samples a simulated data source may produce in one build (all records, transients included):
+#: about 5 times the damper's full run; a record of 10^8 samples would hold GBs and simulate for hours
+MAX_SIMULATED_SAMPLES = 5_000_000
+
+
+def check_total_samples(total: int, detail: str) -> None:
+    """ValueError naming the settings (``detail``) when a build would simulate more than
+    :data:`MAX_SIMULATED_SAMPLES` samples; checked before anything is simulated."""
+    if total > MAX_SIMULATED_SAMPLES:
+        raise ValueError(
+            f"{detail} would simulate {total} samples, above the limit of {MAX_SIMULATED_SAMPLES} samples "
+            f"(about {8 * total / 2**20:.0f} MB per channel); use fewer samples or a larger dt"
+        )
 
 
 def _split_point(n_total: int, n_identification: int, need_rest: bool, what: str) -> int:

@@ -88,6 +88,8 @@ def check_channel_lists(inputs: Sequence[str], output: str, aux: Sequence[str] =
     """Inputs must be distinct and differ from the output (a repeated input would be dropped by the
     name-keyed dataset, silently changing the model): ValueError naming the repeated channel."""
     names = [str(k).strip() for k in inputs]
+    if not names:
+        raise ValueError("inputs: empty list; a NARX model needs at least one input channel")
     seen: set[str] = set()
     for n in names:
         if n in seen:

@@ -12,7 +12,7 @@ import numpy as np
 from workbench.core.dataset import Dataset
 from workbench.core.params import constructor_params
 from workbench.core.validation import as_generator
-from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
+from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list, check_total_samples
 from workbench.data.channels import check_channel_lists, make_dataset
 from workbench.data.noise import _noise_fractions, add_noise
 from workbench.data.scaling import check_scaling_kind
@@ -121,6 +121,16 @@ class MRDamperData:
             raise ValueError(f"{name} must be >= 0 seconds, got {seconds!r}")
         return int(round(s / dt))
 
+    def _check_size(self, n_samples: int, n_tr: int, dt: float, validation: Sequence[str]) -> None:
+        """The samples every record will have, checked before simulating (``bundle.check_total_samples``)."""
+        durations = {
+            "sine_3hz": self.sine_3hz_duration,
+            "sine_1hz": self.sine_1hz_duration,
+            "loading_unloading": float(self.loading_unloading_period) * float(self.loading_unloading_cycles),
+        }
+        total = n_tr + n_samples + sum(n_tr + self._n(durations[v], v, dt) for v in validation if v in durations)
+        check_total_samples(total, f"n_samples={n_samples} with dt={dt:g} and the validation records {validation}")
+
     def build(self, seed: int | np.random.Generator) -> DataBundle:
         """Simulate every record and return the scaled ``DataBundle``.
 
@@ -148,6 +158,7 @@ class MRDamperData:
         n_samples = int(self.n_samples)
         n_id = _split_point(n_samples, self.n_identification, "random" in validation, "the random record")
         n_tr = self._n(self.transient, "transient", dt)
+        self._check_size(n_samples, n_tr, dt, validation)
         measured_names = ["x", "v", "E", "F"]
         fractions = _noise_fractions(measured_names, "F", self.output_noise, self.input_noise)
         clip = None if self.e_clip is None else [float(c) for c in self.e_clip]

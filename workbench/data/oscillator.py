@@ -13,7 +13,7 @@ import numpy as np
 from workbench.core.dataset import Dataset
 from workbench.core.params import constructor_params
 from workbench.core.validation import as_generator
-from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list
+from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_total_samples
 from workbench.data.channels import make_dataset
 from workbench.data.scaling import check_scaling_kind
 from workbench.systems.bouc_wen import TRAINING_NOISE_STD, multisine_record, resolve_params, sweep_record
@@ -139,6 +139,10 @@ class BoucWenData:
         if "validation" in validation and n_val < 1:
             raise ValueError("validation set 'validation' needs validation_periods >= 1")
         n_val = n_val if "validation" in validation else 0
+        check_total_samples(
+            n * (2 * n_tr + n_periods + n_test),
+            f"samples_per_period={n} with n_periods={n_periods}, transient_periods={n_tr}, test_periods={n_test}",
+        )
         if n_val >= n_periods:
             raise ValueError(f"validation_periods={n_val} leaves no identification period of n_periods={n_periods}")
         band = tuple(float(b) for b in self.band) if isinstance(self.band, Sequence) else ()

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 
 from workbench.core.dataset import Dataset
+from workbench.core.io import check_input_file
 from workbench.core.params import constructor_params
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
@@ -68,6 +69,10 @@ class _Columns(Mapping):
         return len(self._index)
 
 
+#: the largest CSV file read (bytes): about 10^7 rows of a few columns (the rows are held as text first)
+MAX_CSV_BYTES = 512 * 2**20
+
+
 def read_csv(
     path: str | os.PathLike[str], *, columns: Mapping[str, str] | None = None, delimiter: str = ","
 ) -> _Columns:
@@ -79,6 +84,7 @@ def read_csv(
     """
     path_s = os.fspath(path)
     check_delimiter(delimiter)
+    check_input_file(path_s, MAX_CSV_BYTES, "CSV file")  # a FIFO or /dev/zero would block or never end
     try:  # utf-8-sig: a byte-order mark (spreadsheet exports) must not become part of the first name
         with open(path_s, newline="", encoding="utf-8-sig") as fh:
             rows = list(csv.reader(fh, delimiter=delimiter))

@@ -15,7 +15,7 @@ import logging
 import signal
 import time
 import traceback
-from collections.abc import Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
@@ -81,6 +81,10 @@ class RunSpec:
     pipeline_timeout_s: float = 900.0
     config: dict[str, Any] = field(default_factory=dict)
     error: str | None = None  # a configuration error found while building the spec
+    #: called with a partial :class:`Report` (``status: incomplete``) after every finished pipeline, so
+    #: that the application writes each result as soon as it exists (a SIGKILL then loses only the
+    #: pipeline running); an exception it raises is logged, never stops the run
+    on_pipeline_done: Callable[[Report], None] | None = None
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
@@ -264,6 +268,23 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
     return run
 
 
+def _report_progress(
+    spec: RunSpec, config: dict[str, Any], bundle: DataBundle, runs: dict[str, PipelineRun], run_id: str, env: Any
+) -> None:
+    """``spec.on_pipeline_done`` with the pipelines finished so far (``status: incomplete``)."""
+    if spec.on_pipeline_done is None:
+        return
+    summary = make_summary(config, bundle, runs, run_id, env, None, spec.analysis, None)
+    summary["status"] = "incomplete"
+    summary["incomplete"] = f"{len(runs)} of {len(spec.pipelines)} pipelines finished when this was written"
+    md = summary_markdown(summary)
+    partial = Report(config, bundle, dict(runs), summary, md, run_id, False, analysis=spec.analysis)
+    try:
+        spec.on_pipeline_done(partial)
+    except Exception as exc:  # writing progress must not cost the run
+        log.error("could not write the finished pipelines so far: %s: %s", type(exc).__name__, exc)
+
+
 def run(spec: RunSpec) -> Report:
     """Run the comparison described by ``spec``; returns the :class:`Report` (writes nothing).
 
@@ -297,6 +318,8 @@ def run(spec: RunSpec) -> Report:
                     interrupted = f"during pipeline {entry.name!r}"
                     runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
                     log.error("interrupted %s", interrupted)
+                    continue
+                _report_progress(spec, config, bundle, runs, run_id, env)
     summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis, interrupted)
     md = summary_markdown(summary)
     return Report(

@@ -5,10 +5,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+#: the largest grid of the bounding-structure analysis (each point solves for the equilibria of every
+#: branch; 10^4 points take minutes, 10^8 would run for days)
+MAX_GRID_POINTS = 10_000
 
-def _positive_int(name: str, value: object, minimum: int) -> None:
+
+def _positive_int(name: str, value: object, minimum: int, maximum: int | None = None) -> None:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"analysis.{name} must be an integer >= {minimum}, got {value!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"analysis.{name}={value} is above the limit of {maximum} (checked before computing)")
 
 
 @dataclass
@@ -17,29 +23,28 @@ class AnalysisSettings:
 
     ``loop_set``: validation set whose loop is analysed against the bounding structure;
     ``grid_points``/``path_points``: equilibria over a grid of the velocity input / along the loop record;
-    ``phi_input``/``velocity_input``: the multi-valued input φ and the input the grid runs over;
+    (the multi-valued input φ and the input the grid runs over are the data's declarations,
+    ``data.multi_valued`` and ``data.loops``);
     ``local_memory_window``: samples after a reversal of x counted as "near" (local memory);
     ``equilibria``: run the equilibrium analysis at all;
     ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run.
 
     Validated on construction (``ValueError`` naming ``analysis.<key>``): a grid of fewer than 2 points
-    would silently drop the analysis.
+    would silently drop the analysis, and one above ``MAX_GRID_POINTS`` would run for days.
     """
 
     loop_set: str = "sine_1hz"
     grid_points: int = 41
     path_points: int = 150
-    phi_input: str = "sign(v)"
-    velocity_input: str = "v"
     local_memory_window: int = 25
     equilibria: bool = True
     divergence_factor: float = 100.0
 
     def __post_init__(self) -> None:
-        _positive_int("grid_points", self.grid_points, 2)
+        _positive_int("grid_points", self.grid_points, 2, MAX_GRID_POINTS)
         _positive_int("path_points", self.path_points, 2)
         _positive_int("local_memory_window", self.local_memory_window, 1)
-        for key in ("loop_set", "phi_input", "velocity_input"):
+        for key in ("loop_set",):
             v = getattr(self, key)
             if not isinstance(v, str) or not v.strip():
                 raise ValueError(f"analysis.{key} must be a non-empty name, got {v!r}")
@@ -48,3 +53,18 @@ class AnalysisSettings:
         f = self.divergence_factor
         if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and f > 0):
             raise ValueError(f"analysis.divergence_factor must be a positive finite number, got {f!r}")
+        if f < 1:  # the bound would lie below the identification output's own peak
+            raise ValueError(
+                f"analysis.divergence_factor must be >= 1, got {f!r}: a bound below the largest |output| of "
+                "the identification data would mark a correct free run diverged"
+            )
+
+
+def check_run_limits(blas_threads: object, pipeline_timeout_s: object) -> None:
+    """``blas_threads`` an integer >= 1 and ``pipeline_timeout_s`` a number > 0 (``0``: no limit);
+    ValueError naming the key otherwise (a negative timeout or zero threads would be ignored)."""
+    if isinstance(blas_threads, bool) or not isinstance(blas_threads, int) or blas_threads < 1:
+        raise ValueError(f"blas_threads must be an integer >= 1, got {blas_threads!r}")
+    t = pipeline_timeout_s
+    if isinstance(t, bool) or not isinstance(t, (int, float)) or not (t >= 0 and math.isfinite(t)):
+        raise ValueError(f"pipeline_timeout_s must be a number of seconds > 0 (0: no limit), got {t!r}")

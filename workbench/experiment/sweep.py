@@ -99,6 +99,19 @@ def _read_overrides(job: Path) -> dict[str, str]:
     return out
 
 
+#: a file the sweep writes into its directory before its jobs run: a random id each job records in its
+#: summary (``sweep_id``), so that a job directory copied in from another sweep is not folded in
+SWEEP_ID = ".wb-sweep-id"
+
+
+def read_sweep_id(root: str | Path) -> str | None:
+    """The id of the sweep in ``root`` (None for a sweep written before ids, or no sweep)."""
+    try:
+        return (Path(root) / SWEEP_ID).read_text().strip() or None
+    except OSError:
+        return None
+
+
 def _job_dirs(root: Path) -> list[Path]:
     jobs = [p for p in root.iterdir() if p.is_dir() and p.name.isdigit()]
     return sorted(jobs, key=lambda p: int(p.name))
@@ -111,6 +124,7 @@ def collect(root: str | Path) -> SweepTable:
         raise ValueError(f"multirun directory {str(root)!r} does not exist")
     jobs = _job_dirs(root)
     expected = _expected_jobs(root)
+    sweep_id = read_sweep_id(root)
     if not jobs and not expected:
         raise ValueError(f"{str(root)!r} holds no job directories (0/, 1/, ...): is it a multirun directory?")
     rows, messages = [], []
@@ -122,10 +136,19 @@ def collect(root: str | Path) -> SweepTable:
             continue
         try:
             summary = json.loads(path.read_text())
-            if summary.get("schema", "").split("/")[0] != "workbench.summary":
+            if not isinstance(summary, dict):
+                raise ValueError(f"not a workbench summary (a JSON {type(summary).__name__}, not an object)")
+            if str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
                 raise ValueError(f"not a workbench summary (schema={summary.get('schema')!r})")
         except (ValueError, OSError) as exc:
             rows.append(SweepRow(job.name, job, ov, "failed", f"unreadable summary.json: {exc}", None))
+            continue
+        if sweep_id is not None and summary.get("sweep_id") != sweep_id:
+            why = (
+                f"belongs to another sweep (sweep id {summary.get('sweep_id')!r}, this sweep's {sweep_id!r}): left out"
+            )
+            rows.append(SweepRow(job.name, job, ov, "failed", why, None))
+            messages.append(f"job directory {job.name}/ {why}")
             continue
         status = "ok" if summary.get("status") == "ok" else "failed"
         err = summary.get("error") or (", ".join(summary.get("failed_pipelines") or []) or None)

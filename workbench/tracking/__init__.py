@@ -13,7 +13,14 @@ from __future__ import annotations
 
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking.paper import write_paper_recording
-from workbench.tracking.recording import write_recording
+from workbench.tracking.recording import RecordingWriteError, write_recording
 from workbench.tracking.sweep import write_sweep_recording
 
-__all__ = ["APPLICATION_ID", "TrackingOptions", "write_paper_recording", "write_recording", "write_sweep_recording"]
+__all__ = [
+    "APPLICATION_ID",
+    "RecordingWriteError",
+    "TrackingOptions",
+    "write_paper_recording",
+    "write_recording",
+    "write_sweep_recording",
+]

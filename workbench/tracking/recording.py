@@ -5,8 +5,12 @@ needs; selection views, documents and colours are in ``selection``, ``documents`
 
 One explicit :class:`rerun.RecordingStream` (application id fixed, recording id
 = ``report.run_id``, so the same configuration and seed give the same
-recording), saved to a temporary file next to ``path`` with the default
-blueprint, disconnected (which writes the footer) and renamed over ``path``.
+recording), encoded in memory (``rr.binary_stream``, every flush with a
+bounded wait of ``FLUSH_TIMEOUT_S``) with the default blueprint, then written
+with ``core.io.atomic_write`` (temporary file, fsync, rename). rerun's own file
+sink is not used: on a full disk it could publish a truncated file or wait on a
+lock; here a failed write raises ``OSError`` at once (``RecordingWriteError``,
+which carries the encoded bytes so the caller can save them elsewhere).
 Nothing connects to a viewer or the network. One ``log_*`` function per entity
 subtree (:mod:`workbench.tracking.paths`); whole series go in with
 ``send_columns``; styles (colour per pipeline, legend names) are static.
@@ -35,7 +39,7 @@ import numpy as np
 import rerun as rr
 
 from workbench.analysis.hysteresis import last_cycle
-from workbench.core.io import publish, temporary_path
+from workbench.core.io import atomic_write
 from workbench.experiment.results import Report
 from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
@@ -502,23 +506,44 @@ def record(
     log_documents(rec, report)
 
 
-def save_atomically(path: Path, application_id: str, recording_id: str, blueprint: Any, fill) -> Path:
-    """Open a stream saving to a temporary file next to ``path``, ``fill(stream)``, disconnect, rename."""
-    path = Path(path)
-    tmp = temporary_path(path, suffix=".tmp")
+#: the longest wait (seconds) for rerun to encode what was logged; a stuck encoder is an error, not a hang
+FLUSH_TIMEOUT_S = 120.0
+
+
+class RecordingWriteError(OSError):
+    """The recording was encoded but could not be written (``.data``: its bytes, ``.path``: the target)."""
+
+    def __init__(self, exc: OSError, path: Path, data: bytes) -> None:
+        super().__init__(exc.errno, f"cannot write the recording {path}: {exc.strerror or exc}")
+        self.path, self.data = path, data
+
+
+def encode(application_id: str, recording_id: str, blueprint: Any, fill) -> bytes:
+    """The ``.rrd`` bytes of a recording: a stream into memory, the default blueprint, ``fill(stream)``,
+    flushed with bounded waits (RuntimeError naming the timeout otherwise)."""
     rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=True)
+    stream = rr.binary_stream(rec)
     try:
-        rec.save(tmp, default_blueprint=blueprint)
+        if blueprint is not None:
+            rec.send_blueprint(blueprint, make_active=False, make_default=True)
         fill(rec)
-        rec.flush()
-        rec.disconnect()  # writes the footer and closes the file
-        publish(tmp, path)
-    except BaseException:
+        rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
+        data = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""
+    finally:
         with contextlib.suppress(Exception):
-            rec.disconnect()
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+            rec.disconnect()  # writes the footer into the stream
+    return data + (stream.read(flush=False) or b"")
+
+
+def save_atomically(path: Path, application_id: str, recording_id: str, blueprint: Any, fill) -> Path:
+    """:func:`encode`, then ``atomic_write`` to ``path``; a failed write -> :class:`RecordingWriteError`
+    (no temporary file left, no partial ``path``)."""
+    path = Path(path)
+    data = encode(application_id, recording_id, blueprint, fill)
+    try:
+        atomic_write(path, data)
+    except OSError as exc:
+        raise RecordingWriteError(exc, path, data) from exc
     return path
 
 
