@@ -20,7 +20,11 @@ prefix         kind                          fails when (baseline b, current c)
 ``ratio_to_``  timing, lower is better       c > b * (1 + tol), tol = 0.5
 ``speedup_``   timing, higher is better      c < b / (1 + tol)
 ``rrse_``      accuracy (deterministic)      c > b * (1 + acc_tol) + 1e-12, acc_tol =
-                                             1e-6; or b finite and c not (diverged)
+                                             1e-6 (float64 results); 1e-4 for the
+                                             metrics a benchmark lists in
+                                             ``float32_metrics`` (torch float32:
+                                             identical on one CPU, ~1e-6 apart on
+                                             another); or b finite and c not
 ``diverged_``  accuracy flag                 b False and c True
 ``bytes_per_`` memory (tracemalloc), lower   c > b * (1 + mem_tol), mem_tol = 0.25
 =============  ============================  ========================================
@@ -73,7 +77,17 @@ METRIC_KINDS: dict[str, tuple[str, int]] = {
     "diverged_": ("flag", 0),
     "bytes_per_": ("memory", -1),
 }
-INFO_KEYS = ("min_s", "cpu_min_s", "median_s", "meets_target", "target_s", "us_per_sample", "import_s", "epoch_cpu_s")
+INFO_KEYS = (
+    "min_s",
+    "cpu_min_s",
+    "median_s",
+    "meets_target",
+    "target_s",
+    "us_per_sample",
+    "import_s",
+    "epoch_cpu_s",
+    "float32_metrics",
+)
 #: benchmarks that may be absent when their optional packages are (kept by --refresh)
 DEFAULT_OPTIONAL = {
     "tests/benchmarks/test_bench_peer.py::test_bench_sysidentpy_frols": {
@@ -99,9 +113,13 @@ class Tolerances:
     timing: float = 0.5
     accuracy: float = 1e-6
     memory: float = 0.25
+    #: relative tolerance of float32 (torch) accuracy: training in float32 on another CPU (other SIMD
+    #: kernels, other summation order) moves an RRSE by ~1e-6 relative (1.4e-6 seen); 1e-4 is 70 times
+    #: that, and a real change of the model (a per cent) is 100 times larger still
+    accuracy_float32: float = 1e-4
 
     def __post_init__(self) -> None:
-        for name in ("timing", "accuracy", "memory"):
+        for name in ("timing", "accuracy", "memory", "accuracy_float32"):
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and math.isfinite(v) and v >= 0):
                 raise ValueError(f"tolerance {name}={v!r} must be a finite number >= 0")
@@ -157,8 +175,9 @@ def skip_reason(spec: Mapping[str, Any] | None) -> str | None:
     return f"{', '.join(missing)} not installed ({spec.get('reason', 'optional')})"
 
 
-def compare_metric(key: str, base: Any, cur: Any, tol: Tolerances) -> tuple[str, str]:
-    """(status, limit text) of one metric; status is OK, IMPROVED, REGRESSED or SKIP."""
+def compare_metric(key: str, base: Any, cur: Any, tol: Tolerances, float32: bool = False) -> tuple[str, str]:
+    """(status, limit text) of one metric; status is OK, IMPROVED, REGRESSED or SKIP. ``float32``: an
+    accuracy computed in float32 (held to ``tol.accuracy_float32``)."""
     kd = metric_kind(key)
     if kd is None:
         return "SKIP", "not gated"
@@ -174,10 +193,11 @@ def compare_metric(key: str, base: Any, cur: Any, tol: Tolerances) -> tuple[str,
     if kind == "accuracy":
         if not math.isfinite(b):
             return ("IMPROVED" if math.isfinite(c) else "OK"), "-"
-        limit = b * (1.0 + tol.accuracy) + ACCURACY_ATOL
+        rel = tol.accuracy_float32 if float32 else tol.accuracy
+        limit = b * (1.0 + rel) + ACCURACY_ATOL
         if math.isnan(c) or c > limit:
             return "REGRESSED", "diverged" if not math.isfinite(c) else f"<= {limit:.10g}"
-        return ("IMPROVED" if c < b * (1.0 - tol.accuracy) - ACCURACY_ATOL else "OK"), f"<= {limit:.10g}"
+        return ("IMPROVED" if c < b * (1.0 - rel) - ACCURACY_ATOL else "OK"), f"<= {limit:.10g}"
     t = tol.timing if kind == "timing" else tol.memory
     if direction > 0:
         limit = b / (1.0 + t)
@@ -271,13 +291,16 @@ def compare(
                 extra = " (listed as optional, but its requirements are installed)" if name in optional else ""
                 rows.append(Row(name, "*", None, None, "MISSING", note="benchmark did not run" + extra))
             continue
+        f32 = set((c.get("info") or {}).get("float32_metrics") or ()) | set(
+            (b.get("info") or {}).get("float32_metrics") or ()
+        )
         for k in sorted(set(b["metrics"]) | set(c["metrics"])):
             if k not in c["metrics"]:
                 rows.append(Row(name, k, b["metrics"][k], None, "MISSING", note="metric not reported"))
             elif k not in b["metrics"]:
                 rows.append(Row(name, k, None, c["metrics"][k], "NEW"))
             else:
-                status, limit = compare_metric(k, b["metrics"][k], c["metrics"][k], tol)
+                status, limit = compare_metric(k, b["metrics"][k], c["metrics"][k], tol, k in f32)
                 rows.append(Row(name, k, b["metrics"][k], c["metrics"][k], status, limit))
     return rows
 
@@ -424,6 +447,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("baseline", type=Path, nargs="?", default=DEFAULT_BASELINE)
     ap.add_argument("--tolerance", type=float, default=0.5, help="timing: allowed relative regression (0.5)")
     ap.add_argument("--accuracy-tolerance", type=float, default=1e-6, help="rrse_*: allowed relative growth (1e-6)")
+    ap.add_argument(
+        "--float32-tolerance", type=float, default=1e-4, help="rrse_* listed in float32_metrics: relative growth (1e-4)"
+    )
     ap.add_argument("--memory-tolerance", type=float, default=0.25, help="bytes_per_*: allowed relative growth")
     ap.add_argument("--remeasure", type=int, default=2, help="re-runs of a benchmark whose timing looks regressed")
     ap.add_argument("--remeasure-timeout", type=float, default=600.0, help="seconds per re-run (600)")
@@ -433,7 +459,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.remeasure < 0:
         ap.error(f"--remeasure must be >= 0, got {args.remeasure}")
     try:
-        tol = Tolerances(args.tolerance, args.accuracy_tolerance, args.memory_tolerance)
+        tol = Tolerances(args.tolerance, args.accuracy_tolerance, args.memory_tolerance, args.float32_tolerance)
     except ValueError as exc:
         ap.error(str(exc))
     if not args.results.is_file():

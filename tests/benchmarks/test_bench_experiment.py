@@ -87,6 +87,8 @@ def test_bench_experiment_reduced(benchmark, interleaved, known_problem, tmp_pat
             acc[f"rrse_{name}_{vs}"] = float(v["rrse"]) if v.get("rrse") is not None else float("inf")
             acc[f"diverged_{name}_{vs}"] = bool(v.get("diverged"))
     benchmark.extra_info.update(acc, pipelines=list(s["pipelines"]), status=s["status"])
+    # the RBF's metrics are torch float32: held to the gate's float32 tolerance
+    benchmark.extra_info["float32_metrics"] = sorted(k for k in acc if k.startswith("rrse_rbf_"))
 
 
 def test_bench_experiment_default(benchmark, interleaved, known_problem, tmp_path) -> None:

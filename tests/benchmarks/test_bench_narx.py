@@ -95,21 +95,38 @@ def long_record():
     return known_structure_data(N_FREE, seed=1)
 
 
+def naive_regressors(terms, sig, max_lag):
+    """The candidate matrix built the plain way: a Python loop over the terms, one lagged-column product
+    per factor (the same kind of work as ``regressor_matrix``: per-term Python and N-row products)."""
+    n = len(next(iter(sig.values())))
+    cols = []
+    for t in terms:
+        c = np.ones(n - max_lag)
+        for f in t.factors:
+            c = c * sig[f.signal][max_lag - f.lag : n - f.lag] ** f.power
+        cols.append(c)
+    return np.column_stack(cols)
+
+
 def test_bench_candidate_matrix(benchmark, interleaved, rounds, known_problem) -> None:
-    """candidate_terms (455 terms) + regressor_matrix on N = 1500; reference: one element-wise product."""
+    """candidate_terms (455 terms) + regressor_matrix on N = 1500; reference: the same matrix built by a
+    plain Python loop over the terms (:func:`naive_regressors`), the same kind of work: both are Python per
+    term plus N-row products, so a loaded or slower machine moves both alike (an element-wise multiply of
+    the whole matrix, the former reference, is one C call and is not)."""
     sig = known_problem["signals"]
-    a = np.asfortranarray(known_problem["P"])
-    out = np.empty_like(a, order="F")
+    terms = candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=3)
+    naive = naive_regressors(terms, sig, 3)
+    np.testing.assert_allclose(naive, known_problem["P"], rtol=1e-12, atol=0)
 
     def build():
         return regressor_matrix(candidate_terms("y", INPUTS, ylag=3, xlag=3, degree=3), sig)
 
     P = interleaved.run(
         build,
-        {"multiply": Ref(f"numpy.multiply {a.shape[0]}x{a.shape[1]}", lambda: np.multiply(a, a, out=out))},
+        {"python_terms": Ref(f"Python loop over {len(terms)} terms", lambda: naive_regressors(terms, sig, 3))},
         rounds=rounds,
     )
-    interleaved.report({"ratio_to_multiply": "multiply"}, n_terms=P.shape[1], n_rows=P.shape[0])
+    interleaved.report({"ratio_to_python_terms": "python_terms"}, n_terms=P.shape[1], n_rows=P.shape[0])
     np.testing.assert_array_equal(P, known_problem["P"])
 
 

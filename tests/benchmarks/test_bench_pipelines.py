@@ -100,6 +100,8 @@ def test_bench_pipeline_fit(benchmark, interleaved, rounds, known_problem, bundl
         max_lag=int(fitted.max_lag),
         **acc,
     )
+    if name == "rbf":  # torch float32: the gate holds these to its float32 tolerance (gate.py)
+        benchmark.extra_info["float32_metrics"] = sorted(k for k in acc if k.startswith("rrse_"))
     rr = [v for k, v in acc.items() if k.startswith("rrse_")]
     assert len(rr) == len(bundle.validation)
     assert all(v >= 0 or math.isnan(v) for v in rr)

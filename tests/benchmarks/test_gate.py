@@ -283,3 +283,77 @@ def test_gate_fails_a_real_2x_slowdown(measured_baseline, tmp_path) -> None:
     assert proc.returncode == 1, proc.stdout + proc.stderr
     assert "REGRESSED" in proc.stdout and "ratio_to_lstsq" in proc.stdout
     assert "re-measuring 1 benchmark" in proc.stdout  # it was re-measured before failing
+
+
+# -- float32 accuracy across CPUs; a reference of its own kind under load ---------------------------
+
+
+def test_float32_accuracy_tolerates_another_cpu_and_float64_stays_tight() -> None:
+    """The reported case: the RBF's rrse_loading_unloading read 0.17094771 on another CPU against
+    0.17094747 (1.4e-6 relative, float32 training); a float64 polynomial result moved by 1e-5 still fails."""
+    base = {"rbf": entry(rrse_loading_unloading=0.17094747, rrse_x=0.1), "poly": entry(rrse_x=0.1)}
+    cur = {
+        "rbf": {"metrics": {"rrse_loading_unloading": 0.17094771, "rrse_x": 0.1 * (1 + 1e-5)},
+                "info": {"float32_metrics": ["rrse_loading_unloading", "rrse_x"]}},
+        "poly": entry(rrse_x=0.1 * (1 + 1e-5)),
+    }  # fmt: skip
+    got = statuses(G.compare(cur, base, TOL))
+    assert got[("rbf", "rrse_loading_unloading")] == "OK" and got[("rbf", "rrse_x")] == "OK"
+    assert got[("poly", "rrse_x")] == "REGRESSED"
+
+
+@pytest.mark.parametrize("change", [1e-2, 1e-3])
+def test_a_real_float32_accuracy_change_still_fails(change) -> None:
+    base = {"rbf": entry(rrse_a=0.2)}
+    cur = {"rbf": {"metrics": {"rrse_a": 0.2 * (1 + change)}, "info": {"float32_metrics": ["rrse_a"]}}}
+    assert statuses(G.compare(cur, base, TOL))[("rbf", "rrse_a")] == "REGRESSED"
+
+
+def test_the_committed_baseline_perturbed_like_other_hardware_passes() -> None:
+    """Every float32 metric of the committed baseline moved by 1e-5 relative (another CPU) passes; the
+    same perturbation of a float64 metric fails."""
+    baseline = G.load_results(G.DEFAULT_BASELINE)
+    f32 = {
+        "tests/benchmarks/test_bench_pipelines.py::test_bench_pipeline_fit[rbf]": lambda k: k.startswith("rrse_"),
+        "tests/benchmarks/test_bench_experiment.py::test_bench_experiment_reduced": lambda k: k.startswith("rrse_rbf_"),
+    }
+    current = {}
+    for name, b in baseline.items():
+        pick = f32.get(name, lambda k: False)
+        keys = sorted(k for k in b["metrics"] if pick(k))
+        metrics = {k: (v * (1 + 1e-5) if k in keys else v) for k, v in b["metrics"].items()}
+        current[name] = {"metrics": metrics, "info": {"float32_metrics": keys}}
+    assert sum(len(c["info"]["float32_metrics"]) for c in current.values()) == 8
+    rows = G.compare(current, baseline, TOL)
+    assert not [r for r in rows if r.status == "REGRESSED"]
+    poly = "tests/benchmarks/test_bench_pipelines.py::test_bench_pipeline_fit[classical]"
+    current[poly]["metrics"]["rrse_random"] *= 1 + 1e-5
+    assert statuses(G.compare(current, baseline, TOL))[(poly, "rrse_random")] == "REGRESSED"
+
+
+def test_every_timing_benchmark_of_the_candidate_matrix_has_a_python_reference() -> None:
+    """The candidate matrix is timed against the same matrix built by a plain Python loop over the
+    terms (the same kind of work), not against one element-wise multiply (one C call)."""
+    baseline = G.load_results(G.DEFAULT_BASELINE)
+    name = "tests/benchmarks/test_bench_narx.py::test_bench_candidate_matrix"
+    assert set(baseline[name]["metrics"]) == {"ratio_to_python_terms"}
+
+
+@pytest.mark.slow
+def test_candidate_matrix_passes_the_committed_baseline_while_both_cores_are_busy(tmp_path) -> None:
+    """The way it failed: ratio_to_multiply read 15.4-19.7 against 9.5 with both cores busy."""
+    node = "tests/benchmarks/test_bench_narx.py::test_bench_candidate_matrix"
+    busy = [subprocess.Popen([sys.executable, "-c", "while True: pass"]) for _ in range(2)]
+    try:
+        cmd = [sys.executable, "-m", "pytest", node, "-m", "bench", "-p", "no:cacheprovider", "-q",
+               "--benchmark-json", str(tmp_path / "r.json"), *TINY]  # fmt: skip
+        proc = subprocess.run(cmd, cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=300, check=False)
+        assert proc.returncode == 0, proc.stdout[-3000:]
+    finally:
+        for p in busy:
+            p.kill()
+            p.wait()
+    results = G.load_results(tmp_path / "r.json")
+    baseline = {node: G.load_results(G.DEFAULT_BASELINE)[node]}
+    rows = G.compare(results, baseline, TOL)
+    assert [r.status for r in rows] in (["OK"], ["IMPROVED"]), [r.cells() for r in rows]
