@@ -1,4 +1,5 @@
 import os
+import tempfile
 from pathlib import Path
 
 import pytest
@@ -7,6 +8,10 @@ ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
+# the runs the tests make are recorded in a run index of the test session, never in the checkout's outputs/
+os.environ.setdefault(
+    "WORKBENCH_RUN_INDEX", str(Path(tempfile.mkdtemp(prefix="workbench-test-index-")) / "runs.sqlite")
+)
 
 
 @pytest.fixture(scope="session")

@@ -32,6 +32,7 @@ from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
+from workbench.experiment.index import record_run
 from workbench.experiment.summary import make_summary
 from workbench.experiment.sweep import collect
 from workbench.tracking import TrackingOptions
@@ -71,6 +72,7 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
     report = run_experiment(spec)
     write_outputs(report, out, tracking)
+    record_run(report.output_dir, spec.config.get("run_index"))  # never fails the run: logs why it could not
     if report.summary.get("interrupted"):
         raise KeyboardInterrupt(f"{report.summary['interrupted']}; finished results in {report.output_dir}")
     return report
@@ -136,6 +138,7 @@ def _compare(cfg: DictConfig) -> None:
         try:
             out.mkdir(parents=True, exist_ok=True)
             atomic_write(out / "summary.json", json.dumps(failure_summary(cfg, exc), indent=2))
+            record_run(out, plain(cfg).get("run_index"))
         except OSError as write_exc:
             log.error("could not write a failure summary into %s: %s", out, write_exc)
         _error(f"{type(exc).__name__}: {exc} (failure recorded in {out / 'summary.json'})")

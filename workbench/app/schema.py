@@ -101,6 +101,8 @@ class CompareConf:
     pipeline_timeout_s: float = 900.0
     output_dir: str | None = None
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
+    # the run index (workbench.experiment.index): None = $WORKBENCH_RUN_INDEX or outputs/runs.sqlite; "off": none
+    run_index: str | None = None
 
 
 #: this process's run-directory suffix: pid (unique among the machine's running processes) and 16 random

@@ -84,8 +84,8 @@ class RunSpec:
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
-    """sha256 (16 hex) of the resolved config, without output locations."""
-    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra")}
+    """sha256 (16 hex) of the resolved config, without output locations (and the run index's)."""
+    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra", "run_index")}
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 

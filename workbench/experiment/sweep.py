@@ -226,11 +226,14 @@ def _pm(mean: float | None, std: float | None) -> str:
     return "—" if mean is None else f"{mean:.4f} ± {std:.4f}"
 
 
-def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: str = "rrse") -> str:
-    """Per swept setting and pipeline: free-run ``metric`` mean ± std per set, divergences, failures."""
+def to_markdown(
+    table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: str = "rrse", title: str | None = None
+) -> str:
+    """Per swept setting and pipeline: free-run ``metric`` mean ± std per set, divergences, failures
+    (``title``: the heading, ``# Sweep <root>`` by default)."""
     group_keys = [k for k in table.swept if k not in SEED_KEYS]
     lines = [
-        f"# Sweep {table.root}",
+        title or f"# Sweep {table.root}",
         "",
         f"{len(table.rows)} jobs; swept: {', '.join(table.swept) or 'nothing'}; "
         f"{sum(r.status != 'ok' for r in table.rows)} job(s) failed or missing.",

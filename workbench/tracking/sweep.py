@@ -461,8 +461,8 @@ def loop_legend(
     return items
 
 
-def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, str]) -> str:
-    md = to_markdown(table, aggregate(table))
+def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, str], title: str | None = None) -> str:
+    md = to_markdown(table, aggregate(table), title=title)
     missing = list(missing)
     if missing:
         md += "\nJobs without a readable recording (metrics only): " + ", ".join(missing) + "\n"
@@ -478,10 +478,15 @@ METRIC_NAMES = {
 
 
 def write_sweep_recording(
-    table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS, active_tab: int | str = 0
+    table: Any,
+    path: str | Path,
+    metrics: Sequence[str] = SWEEP_METRICS,
+    active_tab: int | str = 0,
+    title: str | None = None,
 ) -> Path:
-    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) at ``path``
-    (``active_tab``: the tab the viewer opens on, index or name)."""
+    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) or of
+    any runs (``workbench.experiment.comparison.comparison_table``) at ``path`` (``active_tab``: the tab the
+    viewer opens on, index or name; ``title``: the summary document's heading)."""
     timeline, x_label, xs = x_axis(table)
     colors = pipeline_colors(table.pipelines)
     jobs: dict[str, JobRecording] = {}
@@ -571,7 +576,9 @@ def write_sweep_recording(
         log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
         rec.log(
             P.SUMMARY,
-            rr.TextDocument(viewer_safe(_summary_markdown(table, missing, labels)), media_type=rr.MediaType.MARKDOWN),
+            rr.TextDocument(
+                viewer_safe(_summary_markdown(table, missing, labels, title)), media_type=rr.MediaType.MARKDOWN
+            ),
             static=True,
         )
 
