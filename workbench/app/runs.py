@@ -250,7 +250,9 @@ def parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="command", required=True)
     p = sub.add_parser("list", help="runs as a table, filtered and sorted")
     p.add_argument("--where", action="append", default=[], metavar="KEY OP VALUE", help="e.g. cluster.random.rrse<0.05")
-    p.add_argument("--sort", action="append", metavar="[-]KEY", help="sort key (-KEY: descending); default -time")
+    p.add_argument(
+        "--sort", action="append", metavar="[-]KEY", help="sort key (--sort=-KEY: descending); default: newest first"
+    )
     p.add_argument("--columns", metavar="K,K,...", help="the columns (keys as in --where)")
     p.add_argument("--format", choices=("table", "csv", "json"), default="table")
     p.add_argument("--limit", type=int, default=0)

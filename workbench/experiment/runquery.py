@@ -11,8 +11,8 @@ with the keys it could have meant):
   (``data.output_noise``, ``catalog.cluster.n_order``, ``seed``).
 
 A filter is ``KEY OP VALUE`` with OP one of ``= != < <= > >=``; ``=`` compares numbers numerically and
-anything else as text (``*`` and ``?`` are wildcards: ``commit=8f43*``). A run without the value does not
-match.
+anything else as text (``*`` and ``?`` are wildcards: ``commit=8f43*``). A run without the value matches
+only ``KEY=null`` (``sweep=null``: single runs; ``sweep!=null``: sweep jobs).
 """
 
 from __future__ import annotations
@@ -93,9 +93,9 @@ def text_of(v: Any) -> str:
 
 
 def matches(value: Any, f: Filter) -> bool:
-    """Whether ``value`` satisfies ``f`` (a missing value never does)."""
-    if value is None:
-        return False
+    """Whether ``value`` satisfies ``f`` (a missing value only satisfies ``=null``; ``!=null``: present)."""
+    if value is None or f.value == "null":
+        return (value is None) == (f.op == "=") if f.value == "null" and f.op in ("=", "!=") else False
     x, t = number(value) if not isinstance(value, str) else _float(value), _float(f.value)
     if f.op in ("<", "<=", ">", ">="):
         if x is None or t is None or math.isnan(x):
@@ -105,7 +105,7 @@ def matches(value: Any, f: Filter) -> bool:
         equal = math.isclose(x, t, rel_tol=1e-9, abs_tol=1e-12) or x == t
     else:
         s = text_of(value)
-        equal = fnmatch.fnmatchcase(s, f.value) if any(c in f.value for c in "*?[") else s == f.value
+        equal = s == f.value or (any(c in f.value for c in "*?") and fnmatch.fnmatchcase(s, f.value))
     return equal if f.op == "=" else not equal
 
 
