@@ -13,7 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from workbench.experiment.records import LOCATION_KEYS, flatten, read_summary
+from workbench.experiment.records import LOCATION_KEYS, flatten, read_summary, run_record
 from workbench.experiment.runquery import config_differences, text_of
 from workbench.experiment.sweep import SweepRow, SweepTable
 
@@ -54,6 +54,11 @@ def comparison_table(runs: Sequence[Mapping[str, Any]]) -> SweepTable:
     messages = tuple(f"run {r.job}: {r.error}" for r in rows if r.status == "missing")
     root = Path(_common_root([r.path for r in rows]))
     return SweepTable(root, rows, tuple(sorted(keys)), tuple(pipes), tuple(sets), messages)
+
+
+def record_rows(directories: Sequence[str | Path]) -> list[dict[str, Any]]:
+    """Run directories as the rows :func:`comparison_table` takes, read from their files (no index needed)."""
+    return [vars(run_record(d)) for d in directories]
 
 
 def _common_root(paths: Sequence[Path]) -> str:

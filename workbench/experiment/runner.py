@@ -233,6 +233,23 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSetting
         sr.measured_branch_distance = branch_distance(ds.output[eq.path_index], eq.path, phi)
 
 
+def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> PipelineRun:
+    """Free run and one-step prediction of ``run.fitted`` on every validation set of ``bundle`` and the
+    equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``).
+    Also what re-evaluates a saved model on its run's data (``workbench.experiment.replay``)."""
+    bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
+    for set_name, ds in bundle.validation.items():
+        run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
+        compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
+    if analysis.equilibria:
+        try:
+            run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
+            analyse_sets(run, bundle, analysis)
+        except (ValueError, ArithmeticError) as exc:
+            run.analysis_error = f"{type(exc).__name__}: {exc}"
+    return run
+
+
 def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSettings, timeout: float) -> PipelineRun:
     """Fit, evaluate on every validation set and analyse one pipeline; failures are recorded, not raised."""
     name, pipeline = entry.name, entry.pipeline
@@ -246,16 +263,7 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
             run.fitted = pipeline.fit(bundle.identification)
             run.fit_seconds = time.perf_counter() - t0
             run.description = run.fitted.describe()
-            bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
-            for set_name, ds in bundle.validation.items():
-                run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
-                compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
-            if analysis.equilibria:
-                try:
-                    run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
-                    analyse_sets(run, bundle, analysis)
-                except (ValueError, ArithmeticError) as exc:
-                    run.analysis_error = f"{type(exc).__name__}: {exc}"
+            evaluate_fitted(run, bundle, analysis)
     except Exception as exc:
         run.status = "timeout" if isinstance(exc, PipelineTimeout) else "failed"
         run.error = f"{type(exc).__name__}: {exc}"

@@ -3,52 +3,26 @@ every run and in a sweep), the static series styles, whole series via ``send_col
 
 from __future__ import annotations
 
-from collections.abc import Iterable, Sequence
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
 import rerun as rr
 
+# the colour table lives below every renderer (workbench.core.palette: the figures use the same colours);
+# re-exported here, where the recordings' modules import them from
+from workbench.core.palette import (  # noqa: F401
+    BRANCH_COLORS,
+    CLUSTER_PALETTE,
+    KNOWN,
+    MEASURED_COLOR,
+    PALETTE,
+    pipeline_colors,
+)
 from workbench.tracking import paths as P
 
-# Okabe–Ito (colour-blind safe); fixed colours for the known pipelines so a
-# pipeline looks the same in every run and in a sweep.
-PALETTE = ((230, 159, 0), (86, 180, 233), (0, 158, 115), (204, 121, 167), (213, 94, 0), (240, 228, 66), (0, 114, 178))
-# 12 distinguishable hues for the cluster-coefficient histories (spurious clusters are grey)
-CLUSTER_PALETTE = (
-    (230, 159, 0),
-    (86, 180, 233),
-    (0, 158, 115),
-    (240, 228, 66),
-    (0, 114, 178),
-    (213, 94, 0),
-    (204, 121, 167),
-    (255, 255, 255),
-    (160, 110, 235),
-    (140, 220, 120),
-    (255, 130, 130),
-    (120, 240, 240),
-)
-KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "sem": 3, "cluster_bic": 4}
-MEASURED_COLOR = (235, 235, 235)
 UNSTABLE_ALPHA = 120
-BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}
 LOOP_RADIUS = 0.006
-
-
-def pipeline_colors(names: Iterable[str]) -> dict[str, tuple[int, int, int]]:
-    """Colour per pipeline: fixed for known names, then the free palette entries in order."""
-    names = list(names)
-    used = {KNOWN[n] for n in names if n in KNOWN}
-    free = [i for i in range(len(PALETTE)) if i not in used] or list(range(len(PALETTE)))
-    out, j = {}, 0
-    for n in names:
-        if n in KNOWN:
-            out[n] = PALETTE[KNOWN[n]]
-        else:
-            out[n] = PALETTE[free[j % len(free)]]
-            j += 1
-    return out
 
 
 def _dim(c: Sequence[int]) -> tuple[int, int, int]:

@@ -1,0 +1,105 @@
+"""The look of the figures: paper sizes and fonts, the recordings' colours (``workbench.core.palette``), axis
+labels with physical units, and writing one figure as PDF and PNG.
+
+Figures are made with ``matplotlib.figure.Figure`` (no pyplot, no GUI backend, no global state), so
+writing them is safe in any process or thread.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from workbench.core.io import publish, temporary_path
+from workbench.core.palette import BRANCH_COLORS, pipeline_colors
+
+#: a journal's column widths, inches (single column, double column)
+SINGLE, DOUBLE = 3.5, 7.16
+FORMATS = ("pdf", "png")
+PNG_DPI = 200
+MEASURED = "#000000"  # the measured record: black on paper (light grey on the viewer's dark background)
+RC = {
+    "font.size": 8.0,
+    "axes.titlesize": 8.0,
+    "axes.labelsize": 8.0,
+    "legend.fontsize": 7.0,
+    "xtick.labelsize": 7.0,
+    "ytick.labelsize": 7.0,
+    "axes.linewidth": 0.6,
+    "lines.linewidth": 1.0,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+    "legend.frameon": False,
+    "pdf.fonttype": 42,  # TrueType in the PDF: text stays text (editable, searchable)
+    "savefig.bbox": "tight",
+    "savefig.pad_inches": 0.02,
+}
+
+
+def styled(make: Callable[..., Any]) -> Callable[..., Any]:
+    """Run a figure-making function inside the paper style (matplotlib reads rc settings when each artist
+    is created, so the whole function runs in the context, not only the figure's creation)."""
+
+    @functools.wraps(make)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        import matplotlib
+
+        with matplotlib.rc_context(RC):
+            return make(*args, **kwargs)
+
+    return wrapper
+
+
+def hex_color(rgb: Sequence[int]) -> str:
+    return "#" + "".join(f"{int(c):02x}" for c in rgb[:3])
+
+
+def colors(pipelines: Sequence[str]) -> dict[str, str]:
+    """The recordings' colour of each pipeline (``core.palette.pipeline_colors``) as a matplotlib colour."""
+    return {p: hex_color(c) for p, c in pipeline_colors(pipelines).items()}
+
+
+def branch_color(name: str) -> str:
+    return hex_color(BRANCH_COLORS.get(name, (120, 120, 120)))
+
+
+def label(name: str, units: Mapping[str, str]) -> str:
+    """``"F [N]"``; a channel without a unit (or the unit ``1``) by its name alone."""
+    u = units.get(name) or ""
+    return f"{name} [{u}]" if u and u != "1" else name
+
+
+def new_figure(width: float, height: float, nrows: int = 1, ncols: int = 1, **kw: Any) -> tuple[Figure, np.ndarray]:
+    """A figure of ``width`` × ``height`` inches with an (nrows, ncols) array of axes (call it inside a
+    :func:`styled` function)."""
+    fig = Figure(figsize=(width, height), layout="constrained")
+    return fig, fig.subplots(nrows, ncols, squeeze=False, **kw)
+
+
+def save(fig: Figure, out: Path, stem: str, formats: Sequence[str] = FORMATS) -> list[Path]:
+    """Write ``fig`` as ``out/<stem>.<format>`` for each format, each atomically; returns the paths."""
+    import matplotlib
+
+    out.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for fmt in formats:
+        path = out / f"{stem}.{fmt}"
+        tmp = temporary_path(path, suffix=f".{fmt}")
+        try:
+            with matplotlib.rc_context(RC):
+                fig.savefig(tmp, format=fmt, dpi=PNG_DPI if fmt == "png" else None, metadata=_metadata(fmt))
+            publish(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
+        paths.append(path)
+    return paths
+
+
+def _metadata(fmt: str) -> dict[str, Any] | None:
+    """No creation date in PDFs (the same run gives the same file)."""
+    return {"CreationDate": None} if fmt == "pdf" else None

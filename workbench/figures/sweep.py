@@ -1,0 +1,125 @@
+"""The metric plots of a sweep (or of any runs compared): each run's metric against the real swept value,
+the mean ± standard deviation over seeds as a line, diverged runs marked at the top of the axis.
+
+Input: a :class:`~workbench.experiment.sweep.SweepTable` (``collect(multirun)`` or
+``comparison_table(runs)``), read through ``long_format``: the same numbers as ``sweep.csv``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from workbench.experiment.sweep import SEED_KEYS
+from workbench.figures.style import DOUBLE, colors, new_figure, save, styled
+
+METRIC_NAMES = {"rrse": "free-run RRSE", "nrmse": "free-run NRMSE", "one_step_rrse": "one-step RRSE"}
+
+
+def _value(v: Any) -> float | None:
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        return None
+    return f if math.isfinite(f) else None
+
+
+def x_values(table: Any) -> tuple[str, dict[str, float], list[str] | None]:
+    """(the swept key on the x axis, job -> x, tick labels or None): the first swept key that is not the
+    seed at its real values, or (not numeric) the index of its sorted distinct values, labelled."""
+    keys = [k for k in table.swept if k not in SEED_KEYS]
+    if not keys:
+        return "job", {r.job: float(i) for i, r in enumerate(table.rows)}, [r.job for r in table.rows]
+    key = keys[0]
+    raw = {r.job: r.overrides.get(key) for r in table.rows}
+    nums = {j: _value(v) for j, v in raw.items()}
+    if all(v is not None for v in nums.values()):
+        return key, {j: float(v) for j, v in nums.items()}, None
+    distinct = sorted({str(v) for v in raw.values()})
+    return key, {j: float(distinct.index(str(v))) for j, v in raw.items()}, distinct
+
+
+def _spans_decades(v: Sequence[float], decades: float) -> bool:
+    v = [x for x in v if x > 0]
+    return len(v) > 1 and math.log10(max(v) / min(v)) >= decades and min(v) > 0
+
+
+@styled
+def metric_figure(table: Any, metric: str = "rrse") -> Figure:
+    """One panel per validation set: ``metric`` of each run (points) and its mean ± std per swept value
+    (line, error bars) per pipeline, against the swept value; a log axis where the values span decades."""
+    key, xs, ticks = x_values(table)
+    sets = list(table.sets) or [""]
+    ncols = min(4, len(sets))
+    nrows = math.ceil(len(sets) / ncols)
+    fig, ax = new_figure(DOUBLE, 2.1 * nrows + 0.3, nrows, ncols, sharex=True)
+    col = colors(list(table.pipelines))
+    recs = [r for r in table.long_format([metric]) if r["status"] == "ok"]
+    all_x = sorted(set(xs.values()))
+    logx = ticks is None and all(x > 0 for x in all_x) and _spans_decades(all_x, 2.0)
+    values = [float(r[metric]) for r in recs if not r.get("diverged") and _value(r.get(metric)) is not None]
+    logy = _spans_decades(values, 1.5)
+    for i, s in enumerate(sets):
+        a = ax[i // ncols, i % ncols]
+        for p in table.pipelines:
+            mine = [r for r in recs if r["pipeline"] == p and r["set"] == s]
+            pts = [
+                (xs[r["job"]], float(r[metric]))
+                for r in mine
+                if not r.get("diverged") and _value(r.get(metric)) is not None
+            ]
+            div = sorted({xs[r["job"]] for r in mine if r.get("diverged")})
+            if pts:
+                x = np.array([q[0] for q in pts])
+                v = np.array([q[1] for q in pts])
+                a.plot(x, v, "o", ms=2.5, color=col[p], alpha=0.45, mec="none")
+                ux = np.unique(x)
+                mean = np.array([v[x == u].mean() for u in ux])
+                std = np.array([v[x == u].std(ddof=1) if (x == u).sum() > 1 else 0.0 for u in ux])
+                a.errorbar(ux, mean, yerr=std, color=col[p], lw=1.0, capsize=2, label=p)
+            if div:
+                a.plot(
+                    div,
+                    [1.0] * len(div),
+                    "x",
+                    color=col[p],
+                    ms=5,
+                    transform=a.get_xaxis_transform(),
+                    clip_on=False,
+                    label=f"{p}: diverged",
+                )
+        a.set_title(s or "(no validation set)")
+        if logx:
+            a.set_xscale("log")
+        if logy:
+            a.set_yscale("log")
+        if ticks is not None:
+            a.set_xticks(range(len(ticks)), ticks, rotation=20, ha="right")
+        if i // ncols == nrows - 1:
+            a.set_xlabel(key)
+        if i % ncols == 0:
+            a.set_ylabel(METRIC_NAMES.get(metric, metric))
+    for j in range(len(sets), nrows * ncols):
+        ax[j // ncols, j % ncols].set_visible(False)
+    ax[0, 0].legend(loc="best", fontsize=6)
+    n_seeds = len({r.overrides.get("seed") for r in table.rows})
+    fig.suptitle(
+        f"{METRIC_NAMES.get(metric, metric)} against {key} ({len(table.rows)} runs; mean ± std over {n_seeds} seed(s))",
+        fontsize=8,
+    )
+    return fig
+
+
+def write_sweep_figures(
+    table: Any, out: Path, metrics: Sequence[str] = ("rrse", "one_step_rrse"), formats: tuple[str, ...] = ("pdf", "png")
+) -> list[Path]:
+    """``sweep_<metric>`` for each metric into ``out``; returns the files."""
+    files: list[Path] = []
+    for m in metrics:
+        files += save(metric_figure(table, m), out, f"sweep_{m}", formats)
+    return files
