@@ -106,7 +106,11 @@ def metric_figure(table: Any, metric: str = "rrse") -> Figure:
             a.set_ylabel(METRIC_NAMES.get(metric, metric))
     for j in range(len(sets), nrows * ncols):
         ax[j // ncols, j % ncols].set_visible(False)
-    ax[0, 0].legend(loc="best", fontsize=6)
+    handles: dict[str, Any] = {}
+    for a in ax.flat:  # one key for every panel: the diverged markers of a pipeline may be in any of them
+        for h, lab in zip(*a.get_legend_handles_labels()):
+            handles.setdefault(lab, h)
+    fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=min(6, len(handles)))
     n_seeds = len({r.overrides.get("seed") for r in table.rows})
     fig.suptitle(
         f"{METRIC_NAMES.get(metric, metric)} against {key} ({len(table.rows)} runs; mean ± std over {n_seeds} seed(s))",

@@ -369,7 +369,7 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
     for m in layout.metrics:
         views = [
             time_series(
-                f"{s}: {layout.metric_labels.get(m, m)}",
+                f"{s}: {layout.metric_labels.get(m, m)} vs {layout.x_label}",
                 [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
                 layout.ranges.get(f"{m}/{s}"),
                 plot_px(1, len(layout.metrics)),
@@ -379,7 +379,7 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
             for s in layout.sets
         ]
         rows.append(rrb.Horizontal(*views, name=m))
-    tabs: list[Any] = [rrb.Vertical(*rows, name="metrics vs " + layout.x_label)]
+    tabs: list[Any] = [rrb.Vertical(*rows, name="metrics vs " + layout.x_timeline)]
     for s in layout.sets:
         plane = layout.planes.get(s, "F-x")
         y, x = plane.split("-", 1) if "-" in plane else (plane, "")

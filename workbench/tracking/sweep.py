@@ -136,9 +136,11 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
 
     A positive parameter spanning two decades or more is placed at round(100·log10(value)) (the label
     says ``log10(key) ×100``); other integer values are used as they are; decimals are multiplied by
-    the smallest power of ten that makes them integers and spreads them over at least 10 steps (the
-    label says so, e.g. ``data.output_noise ×100``); anything else becomes the index of the sorted
-    distinct values. Without a swept key: the job number.
+    the smallest power of ten that makes them integers and spreads them over at least 10 steps; anything
+    else becomes the index of the sorted distinct values. Without a swept key: the job number. The
+    viewer's timelines hold integers only (it draws them as ``#0…#50``), so the label, which every metric
+    view's title carries, states the factor with an example: ``data.output_noise ×1000: #200 is
+    data.output_noise=0.2``.
     """
 
     keys = [k for k in table.swept if k not in SEED_KEYS]
@@ -148,9 +150,12 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
     raw = {r.job: r.overrides.get(key) for r in table.rows}
     nums = {j: _as_float(v) for j, v in raw.items()}
     if all(v is not None for v in nums.values()):
+        example = max(nums.values(), key=abs)
         if R.spans_decades(nums.values()):
             name = f"log10({key}) ×100"
-            return name, name, {j: int(round(100 * math.log10(v))) for j, v in nums.items()}
+            return name, f"{name}: #{round(100 * math.log10(example))} is {key}={example:g}", {
+                j: int(round(100 * math.log10(v))) for j, v in nums.items()
+            }
         for d in range(0, 7):
             f = 10**d
             ints = [round(v * f) for v in nums.values()]
@@ -159,7 +164,8 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
                 max(ints) - min(ints) >= 10 or d == 6 or (d == 0 and all(float(v).is_integer() for v in nums.values()))
             ):
                 name = key if d == 0 else f"{key} ×{f}"
-                return name, name, {j: int(round(v * f)) for j, v in nums.items()}
+                text = name if d == 0 else f"{name}: #{round(example * f)} is {key}={example:g}"
+                return name, text, {j: int(round(v * f)) for j, v in nums.items()}
     distinct = sorted({str(v) for v in raw.values()})
     name = f"{key} (index)"
     return (
