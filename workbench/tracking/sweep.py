@@ -153,9 +153,11 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
         example = max(nums.values(), key=abs)
         if R.spans_decades(nums.values()):
             name = f"log10({key}) ×100"
-            return name, f"{name}: #{round(100 * math.log10(example))} is {key}={example:g}", {
-                j: int(round(100 * math.log10(v))) for j, v in nums.items()
-            }
+            return (
+                name,
+                f"{name}: #{round(100 * math.log10(example))} is {key}={example:g}",
+                {j: int(round(100 * math.log10(v))) for j, v in nums.items()},
+            )
         for d in range(0, 7):
             f = 10**d
             ints = [round(v * f) for v in nums.values()]
