@@ -140,18 +140,16 @@ def bounding_figure(bundle: DataBundle, run: PipelineRun) -> Figure | None:
     for name, br in eq.grid.branches.items():
         x = br.points[:, col] * sx
         c = branch_color(name)
+        stable_label, unstable_label = f"{name} (φ = {br.phi:+g}), stable", f"{name}, unstable"
         for r in range(br.y.shape[1]):
             stable = np.where(br.stable[:, r], br.y[:, r], np.nan) * sy
             unstable = np.where(~br.stable[:, r] & np.isfinite(br.y[:, r]), br.y[:, r], np.nan) * sy
-            a.plot(x, stable, color=c, lw=1.4, label=f"{name} (φ = {br.phi:+g}), stable" if r == 0 else None)
-            a.plot(
-                x,
-                unstable,
-                color=c,
-                lw=0.8,
-                ls=":",
-                label=f"{name}, unstable" if r == 0 and np.isfinite(unstable).any() else None,
-            )
+            if np.isfinite(stable).any():
+                a.plot(x, stable, color=c, lw=1.4, label=stable_label)
+                stable_label = None  # one legend entry per branch and kind
+            if np.isfinite(unstable).any():
+                a.plot(x, unstable, color=c, lw=0.8, ls=":", label=unstable_label)
+                unstable_label = None
     fixed = ", ".join(
         f"{k} = {v * _scale(bundle, k):.3g}" + (f" {ds.units.get(k)}" if ds.units.get(k) else "")
         for k, v in eq.fixed.items()
