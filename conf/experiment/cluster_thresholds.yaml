@@ -6,4 +6,4 @@ hydra:
   sweeper:
     params:
       seed: range(5)
-      catalog.cluster.zero_atol: 0.0,0.005,0.01,0.02,0.05
+      catalog.cluster.selection.zero_atol: 0.0,0.005,0.01,0.02,0.05

@@ -3,10 +3,10 @@
 # conf/preset/tiny_<data>.yaml (one per data source that has sizes: the damper, the oscillator),
 # so the preset composes with every data source (data=csv: the file's own length).
 catalog:
-  classical: {n_terms: 12, n_noise_terms: 2}
-  cluster: {n_order: 12, n_noise_terms: 2}
-  cluster_bic: {n_order: 12, n_noise_terms: 2}
-  sem: {n_max: 4, prerank: 10}
+  classical: {selection: {n_terms: 12}, estimator: {n_noise_terms: 2}}
+  cluster: {selection: {n_order: 12}, estimator: {n_noise_terms: 2}}
+  cluster_bic: {selection: {n_order: 12}, estimator: {n_noise_terms: 2}}
+  sem: {selection: {n_max: 4, prerank: 10}}
   rbf: {epochs: 8, free_run_epochs: 2, n_centers: 8, patience: 5, log_every: 100}
 analysis:
   path_points: 40

@@ -1,4 +1,8 @@
-# Section 4.1: ERR + AIC over the 455-term pool, ELS. Mirrors ClassicalPipeline.
+# Section 4.1: ERR + AIC over the 455-term pool, ELS. Mirrors ClassicalPipeline and its parts
+# (workbench.pipelines.parts); every value here equals the constructor's default (tests/unit/test_conventions.py),
+# the schema supplies the rest and each part's _target_. Examples:
+#   catalog.classical.selection.criterion=bic    catalog.classical.estimator.method=ls
+#   catalog.classical.refinement.mode=simulation catalog.classical.refinement.stress=0  (safeguard off)
 defaults:
   - classical_schema
   - _self_
@@ -6,9 +10,12 @@ name: classical
 ylag: 3
 xlag: 3
 degree: 3
-n_terms: 40
-criterion: aic
-rule: min
-estimator: els
-n_noise_terms: 3          # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
-refine: none             # none | simulation (simulation-error refinement of the final parameters)
+selection:               # FROLSSelection: ERR ordering of up to n_terms terms, sized by the criterion
+  n_terms: 40
+  criterion: aic
+  rule: min
+estimator:               # Estimator: extended least squares
+  method: els
+  n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
+refinement:              # Refinement: none | simulation (simulation-error refinement of the final parameters)
+  mode: none

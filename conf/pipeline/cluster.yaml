@@ -1,4 +1,6 @@
-# Section 4.2: term-cluster-based structure selection. Mirrors ClusterPipeline.
+# Section 4.2: term-cluster-based structure selection. Mirrors ClusterPipeline and its parts
+# (workbench.pipelines.parts); every value here equals the constructor's default (tests/unit/test_conventions.py),
+# the schema supplies the rest and each part's _target_.
 defaults:
   - cluster_schema
   - _self_
@@ -6,13 +8,19 @@ name: cluster
 ylag: 3
 xlag: 3
 degree: 3
-n_order: 30
-zero_rtol: 0.1
-sign_rtol: 0.05
-zero_atol: 0.02
-criterion: aic
-rule: min
-estimator: els
-n_noise_terms: 3          # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
-refine: simulation       # none | simulation: safeguarded simulation-error refinement (docs/design.md; 10-seed evidence in the README)
-lags: unit               # unit: the paper's unit-delayed regressors of the genuine clusters; all: every lag up to ylag/xlag
+selection:               # ClusterSelection: the term-cluster rule
+  n_order: 30
+  zero_rtol: 0.1
+  sign_rtol: 0.05
+  zero_atol: 0.02
+  criterion: aic
+  rule: min
+  lags: unit             # unit: the paper's unit-delayed regressors of the genuine clusters; all: every lag up to ylag/xlag
+estimator:               # Estimator: extended least squares
+  method: els
+  n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
+refinement:              # Refinement: safeguarded simulation-error refinement (docs/design.md; 10-seed evidence in docs/results.md)
+  mode: simulation
+  max_nfev: 100
+  ridge: 0.0
+  stress: 1.5            # a refined model must stay bounded with the continuous identification inputs x 1.5 (0: no safeguard)

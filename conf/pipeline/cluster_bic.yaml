@@ -3,4 +3,5 @@ defaults:
   - cluster
   - _self_
 name: cluster_bic
-criterion: bic
+selection:
+  criterion: bic

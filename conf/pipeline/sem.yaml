@@ -1,5 +1,6 @@
 # Simulation-error selection (Piroddi & Spinelli 2003): ERR pre-ranking, terms added/pruned by free-run error.
-# Mirrors workbench.pipelines.sem.SEMPipeline.
+# Mirrors workbench.pipelines.sem.SEMPipeline and its parts; every value here equals the constructor's default
+# (tests/unit/test_conventions.py).
 defaults:
   - sem_schema
   - _self_
@@ -7,8 +8,10 @@ name: sem
 ylag: 1
 xlag: 1
 degree: 3
-n_max: 10
-prerank: 30
-criterion: aic
-srr_tol: 0.0
-refine: none
+selection:               # SEMSelection
+  n_max: 10
+  prerank: 30
+  criterion: aic
+  srr_tol: 0.0
+refinement:
+  mode: none

@@ -125,10 +125,44 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
         target = node.get("_target_", "?")
         check_keys(node, f"catalog.{n}")
         try:
-            out.append(PipelineSpec(n, target, instantiate(node, _convert_="all")))
+            out.append(PipelineSpec(n, target, build_pipeline(node, f"catalog.{n}")))
         except Exception as exc:
             out.append(PipelineSpec(n, target, exc))
     return out
+
+
+def _named(exc: BaseException, where: str) -> ValueError:
+    """``exc`` (or the constructor error Hydra wrapped in it) as a ValueError prefixed with the config path:
+    a message starting with a key (``n_order must be …``) reads ``where.n_order must be …``."""
+    cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+    msg = str(cause).split("\n")[0]
+    first = msg.split(" ", 1)[0]
+    return ValueError(f"{where}.{msg}" if first.isidentifier() and " must " in msg else f"{where}: {msg}")
+
+
+def build_pipeline(node: dict[str, Any], where: str) -> Any:
+    """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
+    the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
+    parts = {}
+    for key, sub in node.items():
+        if isinstance(sub, Mapping) and "_target_" in sub:
+            check_keys(sub, f"{where}.{key}")
+            try:
+                parts[key] = instantiate(sub, _convert_="all")
+            except Exception as exc:
+                raise _named(exc, f"{where}.{key}") from None
+    kwargs = {k: v for k, v in node.items() if not str(k).startswith("_") and k not in parts}
+    try:
+        pipeline = get_class(str(node["_target_"]))(**kwargs, **parts)
+    except Exception as exc:
+        raise _named(exc, where) from None
+    check = getattr(pipeline, "check_params", None)
+    if check is not None:
+        try:
+            check()
+        except ValueError as exc:
+            raise _named(exc, where) from None
+    return pipeline
 
 
 def to_run_spec(cfg: Any) -> RunSpec:

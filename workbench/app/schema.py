@@ -23,6 +23,7 @@ from omegaconf import MISSING, OmegaConf
 from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
+from workbench.pipelines.parts import Part
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
@@ -37,6 +38,8 @@ def _field_type(annotation: Any) -> Any:
     args = [a for a in typing.get_args(annotation) if a is not type(None)]
     if annotation in _SIMPLE:
         return annotation
+    if origin is typing.Literal:  # OmegaConf has no Literal: a string here, the part checks its values
+        return str
     if origin in (typing.Union, getattr(__import__("types"), "UnionType", None)):
         if len(args) == 1 and args[0] in _SIMPLE:
             return Optional[args[0]]  # noqa: UP045 - OmegaConf's structured configs read typing.Optional
@@ -53,12 +56,21 @@ def _default(value: Any) -> Any:
     return field(default=value)
 
 
-def schema_of(cls: type, target: str, name: str | None = None) -> type:
-    """A dataclass mirroring ``cls.__init__`` with ``_target_`` = ``target``, the class's public import path."""
+def schema_of(cls: type, target: str | None = None, name: str | None = None) -> type:
+    """A dataclass mirroring ``cls.__init__`` with ``_target_`` = ``target`` (default: the class's import path).
+
+    A parameter whose default is a pipeline part (a :class:`workbench.pipelines.parts.Part` dataclass) becomes a
+    nested schema of that part's class with the default's values, so ``catalog.cluster.refinement.bogus=1`` fails
+    at composition like a top-level key, and the YAML files need not restate a part's defaults.
+    """
+    target = target or f"{cls.__module__}.{cls.__qualname__}"
     hints = typing.get_type_hints(cls.__init__)
     fields = [("_target_", str, field(default=target))]
     for pname, p in inspect.signature(cls.__init__).parameters.items():
         if pname == "self" or p.kind in (p.VAR_POSITIONAL, p.VAR_KEYWORD):
+            continue
+        if isinstance(p.default, Part):
+            fields.append((pname, *_part_field(p.default)))
             continue
         typ = _field_type(hints.get(pname, Any))
         if p.default is inspect.Parameter.empty:
@@ -69,6 +81,27 @@ def schema_of(cls: type, target: str, name: str | None = None) -> type:
                 typ = Any
             fields.append((pname, typ, _default(default)))
     return make_dataclass(name or f"{cls.__name__}Conf", fields)
+
+
+def part_schema(cls: type) -> type:
+    """The schema of a part class: its fields (Literal -> str), defaults and ``_target_`` (cached per class)."""
+    if cls not in _PART_SCHEMAS:
+        hints = typing.get_type_hints(cls)
+        fields = [("_target_", str, field(default=f"{cls.__module__}.{cls.__qualname__}"))]
+        for f in dataclasses.fields(cls):
+            fields.append((f.name, _field_type(hints.get(f.name, Any)), field(default=f.default)))
+        _PART_SCHEMAS[cls] = make_dataclass(f"{cls.__name__}Conf", fields)
+    return _PART_SCHEMAS[cls]
+
+
+def _part_field(default: Part) -> tuple[type, Any]:
+    """(type, field) of a part-valued constructor parameter: the part's schema filled with ``default``'s values."""
+    conf = part_schema(type(default))
+    values = default.get_params()
+    return conf, field(default_factory=lambda: conf(**values))
+
+
+_PART_SCHEMAS: dict[type, type] = {}
 
 
 ClassicalConf = schema_of(ClassicalPipeline, "workbench.pipelines.classical.ClassicalPipeline")

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
+import typing
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -103,3 +106,39 @@ def simulation_bound(y0: np.ndarray, bound: float | None) -> float:
         if not b > 0.0:
             raise ValueError(f"bound must be positive, got {bound!r}")
     return min(b, sys.float_info.max)
+
+
+def nonnegative(value: Any, name: str) -> float:
+    """``value`` as a finite float >= 0 (bools refused), else ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"{name} must be a finite number >= 0, got {value!r}")
+    return v
+
+
+def fraction(value: Any, name: str) -> float:
+    """``value`` as a float in [0, 1) (bools refused), else ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+    v = float(value)
+    if not 0.0 <= v < 1.0:
+        raise ValueError(f"{name} must be in [0, 1), got {value!r}")
+    return v
+
+
+def choice(value: Any, name: str, allowed: Sequence[Any]) -> Any:
+    """``value`` when it is one of ``allowed``, else ValueError naming ``name``, the value and the choices."""
+    if isinstance(value, bool) or value not in tuple(allowed):
+        raise ValueError(f"{name} must be one of {list(allowed)}, got {value!r}")
+    return value
+
+
+def literal_fields(obj: Any) -> None:
+    """Check every dataclass field of ``obj`` annotated ``typing.Literal[...]`` with :func:`choice`."""
+    hints = typing.get_type_hints(type(obj))
+    for f in dataclasses.fields(obj):
+        hint = hints.get(f.name)
+        if typing.get_origin(hint) is typing.Literal:
+            choice(getattr(obj, f.name), f.name, typing.get_args(hint))

@@ -1,7 +1,7 @@
 """Classical pipeline (Martins & Aguirre 2016, sec. 4.1): ERR ordering of the
 full candidate pool (n_y = n_x = ℓ = 3 -> 455 terms), size by an information
 criterion (AIC), parameters by extended least squares with noise terms that
-are dropped in simulation; optionally refined by simulation-error minimisation (``refine``).
+are dropped in simulation; optionally refined by simulation-error minimisation (``refinement``).
 """
 
 from __future__ import annotations
@@ -9,20 +9,43 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.data import Dataset
-from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.parts import Estimator, FROLSSelection, Refinement
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
-    PolynomialPipelineParams,
+    PolynomialPipeline,
     full_pool,
     multi_valued_channels,
-    select,
-    validate_common,
+    narx_inputs,
+    narx_signals,
 )
 
 
-class ClassicalPipeline(PolynomialPipelineParams):
-    """ERR + information criterion over the full pool; ELS estimation."""
+class ClassicalPipeline(PolynomialPipeline):
+    """ERR + information criterion over the full candidate pool; LS/ELS estimation; optional refinement.
+
+    Parameters
+    ----------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
+    degree : int
+        Largest polynomial degree of a candidate term.
+    selection : FROLSSelection
+        ERR ordering and the information criterion that sizes the model (``n_terms``, ``criterion``, ``rule``).
+    estimator : Estimator
+        Parameter estimation of the selected terms (``method`` ``els`` or ``ls`` and the ELS options).
+    refinement : Refinement
+        Simulation-error refinement of the final parameters (``mode`` ``none`` reproduces sec. 4.1).
+    max_candidate_bytes : float
+        Largest candidate matrix (float64 bytes) built; a larger pool is refused before it is built.
+    """
+
+    PARTS = {"selection": FROLSSelection, "estimator": Estimator, "refinement": Refinement}
 
     def __init__(
         self,
@@ -30,30 +53,18 @@ class ClassicalPipeline(PolynomialPipelineParams):
         ylag: int = 3,
         xlag: Any = 3,
         degree: int = 3,
-        n_terms: int = 40,
-        criterion: str = "aic",
-        rule: str = "min",
-        estimator: str = "els",
-        n_noise_terms: int = 3,
-        noise_degree: int = 1,
-        noise_lag: int = 3,
-        els_max_iter: int = 20,
-        els_tol: float = 1e-6,
-        refine: str = "none",
-        refine_max_nfev: int = 100,
-        refine_ridge: float = 0.0,
-        refine_stress: float = 1.5,
+        selection: FROLSSelection = FROLSSelection(),
+        estimator: Estimator = Estimator(),
+        refinement: Refinement = Refinement(),
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     ) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_terms, self.criterion, self.rule)
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
-        sel = select(pool, self.n_terms, self.criterion, self.rule)
-        model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
-        model, refinement = self._refined(model, train)
-        steps = SelectionSteps(pool=pool, selection=sel, els=els, refinement=refinement)
-        return PolynomialFitted(
-            self.name, model, train.input_names, train.output_name, multi_valued_channels(train), steps
-        )
+        """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``."""
+        self._checked()
+        signals = narx_signals(train)
+        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, signals)
+        sel = self.selection.select(pool)
+        model, els = self.estimator.fit(sel.chosen_terms, signals, narx_inputs(train), pool.start)
+        return self._finish(model, train, multi_valued_channels(train), pool=pool, selection=sel, els=els)

@@ -6,7 +6,7 @@
 4. the pool is restricted to the unit-delayed regressors of the genuine clusters (``lags: unit``, the
    paper's choice) or to every lag of them up to ylag/xlag (``lags: all``, for higher-order dynamics);
 5. the model size is chosen by an information criterion on that pool;
-6. parameters by extended least squares; optionally refined by simulation-error minimisation.
+6. parameters by extended least squares; optionally refined by simulation-error minimisation (``refinement``).
 
 A multi-valued input that is exactly ±1 on the identification record (sign(v) without zeros) obeys
 sign² ≡ 1, so Ω_{x2 x3²} is the cluster Ω_{x2}: clusters are reduced canonically before they are judged
@@ -21,6 +21,7 @@ import numpy as np
 
 from workbench.data import Dataset
 from workbench.narx.clusters import (
+    ClusterEvolution,
     cluster_evolution,
     clusters_of,
     lagged_terms,
@@ -28,21 +29,19 @@ from workbench.narx.clusters import (
     reduce_clusters,
     unit_delayed_terms,
 )
-from workbench.narx.pool import build_pool
-from workbench.narx.steps import SelectionSteps
+from workbench.narx.frols import SelectionResult
+from workbench.narx.pool import CandidatePool, build_pool
+from workbench.pipelines.parts import ClusterSelection, Estimator, Refinement, err_selection
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
-    PolynomialPipelineParams,
+    PolynomialPipeline,
     aliases,
     full_pool,
     multi_valued_channels,
+    narx_inputs,
     narx_signals,
-    select,
-    validate_common,
 )
-
-LAGS = ("unit", "all")
 
 
 def max_lag(spec: Any) -> int:
@@ -54,8 +53,51 @@ def max_lag(spec: Any) -> int:
     return int(spec)
 
 
-class ClusterPipeline(PolynomialPipelineParams):
-    """Cluster-based structure selection; every intermediate result is kept in ``steps``."""
+def evolve_clusters(
+    rule: ClusterSelection, ordering: SelectionResult, pool: CandidatePool, signals: dict, pm1: tuple[str, ...]
+) -> ClusterEvolution:
+    """Cluster-coefficient evolution over ``ordering`` (steps 2-3 of the module docstring); each cluster's
+    coefficient is scaled by the RMS of its unit-delayed regressor over the output's RMS (``zero_atol``)."""
+    evolution_clusters = clusters_of(ordering.terms, pm1)
+    units = build_pool(unit_delayed_terms(evolution_clusters), signals, start=pool.start)
+    rms_y = float(np.sqrt(np.mean(pool.target**2)))
+    scales = {t.cluster: float(np.sqrt(np.mean(units.P[:, j] ** 2))) / rms_y for j, t in enumerate(units.terms)}
+    return cluster_evolution(
+        ordering,
+        zero_rtol=rule.zero_rtol,
+        sign_rtol=rule.sign_rtol,
+        zero_atol=rule.zero_atol,
+        scales=scales,
+        pool=pool.terms,
+        pm1=pm1,
+    )
+
+
+class ClusterPipeline(PolynomialPipeline):
+    """Cluster-based structure selection; every intermediate result is kept in ``steps``.
+
+    Parameters
+    ----------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool (and of ``lags: all``).
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}``.
+    degree : int
+        Largest polynomial degree of a candidate term.
+    selection : ClusterSelection
+        The term-cluster rule: ordering length, spurious-cluster thresholds, criterion, ``lags``.
+    estimator : Estimator
+        Parameter estimation of the selected terms (``method`` ``els`` or ``ls`` and the ELS options).
+    refinement : Refinement
+        Simulation-error refinement of the final parameters (safeguarded, on by default).
+    max_candidate_bytes : float
+        Largest candidate matrix (float64 bytes) built; a larger pool is refused before it is built.
+    """
+
+    PARTS = {"selection": ClusterSelection, "estimator": Estimator, "refinement": Refinement}
 
     def __init__(
         self,
@@ -63,81 +105,49 @@ class ClusterPipeline(PolynomialPipelineParams):
         ylag: int = 3,
         xlag: Any = 3,
         degree: int = 3,
-        n_order: int = 30,
-        zero_rtol: float = 0.1,
-        sign_rtol: float = 0.05,
-        zero_atol: float = 0.02,
-        criterion: str = "aic",
-        rule: str = "min",
-        estimator: str = "els",
-        n_noise_terms: int = 3,
-        noise_degree: int = 1,
-        noise_lag: int = 3,
-        els_max_iter: int = 20,
-        els_tol: float = 1e-6,
-        lags: str = "unit",
-        refine: str = "simulation",
-        refine_max_nfev: int = 100,
-        refine_ridge: float = 0.0,
-        refine_stress: float = 1.5,
+        selection: ClusterSelection = ClusterSelection(),
+        estimator: Estimator = Estimator(),
+        refinement: Refinement = Refinement(mode="simulation"),
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     ) -> None:
         self._store(locals())
 
+    def _genuine_pool(self, genuine: list, signals: dict, start: int) -> CandidatePool:
+        """The pool of the genuine clusters' regressors: unit-delayed or every lag (``selection.lags``)."""
+        if self.selection.lags == "unit":
+            terms = unit_delayed_terms(genuine)
+        else:
+            xlag = self.xlag if not isinstance(self.xlag, (list, tuple, dict)) else max_lag(self.xlag)
+            terms = lagged_terms(genuine, self.ylag, xlag)
+        return build_pool(terms, signals, start=start)
+
     def fit(self, train: Dataset) -> PolynomialFitted:
-        validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_order, self.criterion, self.rule)
-        for key in ("zero_rtol", "sign_rtol", "zero_atol"):
-            v = getattr(self, key)
-            if not 0.0 <= v < 1.0:
-                raise ValueError(f"{self.name}: {key} must be in [0, 1), got {v!r}")
-        if self.lags not in LAGS:
-            raise ValueError(f"{self.name}: unknown lags {self.lags!r}; allowed: {list(LAGS)}")
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
-        ordering = select(pool, self.n_order, self.criterion, self.rule)
+        """The steps of the module docstring on the identification record ``train``."""
+        self._checked()
+        rule = self.selection
         signals = narx_signals(train)
+        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, signals)
+        ordering = err_selection(pool, rule.n_order, rule.criterion, rule.rule)
         multi = {aliases(train)[c] for c in multi_valued_channels(train)}
         pm1 = tuple(s for s in plus_minus_one_signals({k: v[pool.start :] for k, v in signals.items()}) if s in multi)
-        evolution_clusters = clusters_of(ordering.terms, pm1)
-        units = build_pool(unit_delayed_terms(evolution_clusters), signals, start=pool.start)
-        rms_y = float(np.sqrt(np.mean(pool.target**2)))
-        scales = {t.cluster: float(np.sqrt(np.mean(units.P[:, j] ** 2))) / rms_y for j, t in enumerate(units.terms)}
-        evolution = cluster_evolution(
-            ordering,
-            zero_rtol=self.zero_rtol,
-            sign_rtol=self.sign_rtol,
-            zero_atol=self.zero_atol,
-            scales=scales,
-            pool=pool.terms,
-            pm1=pm1,
-        )
-        reduction = reduce_clusters(clusters_of(ordering.terms), pm1) if pm1 else None
-        genuine = evolution.genuine
-        if not genuine:
+        evolution = evolve_clusters(rule, ordering, pool, signals, pm1)
+        if not evolution.genuine:
             raise ValueError(
                 f"{self.name}: no genuine cluster among {len(evolution.clusters)} evaluated; "
-                f"loosen zero_rtol/sign_rtol or raise n_order"
+                f"loosen selection.zero_rtol/sign_rtol or raise selection.n_order"
             )
-        terms = (
-            unit_delayed_terms(genuine)
-            if self.lags == "unit"
-            else lagged_terms(
-                genuine, self.ylag, self.xlag if not isinstance(self.xlag, (list, tuple, dict)) else max_lag(self.xlag)
-            )
-        )
-        reduced = build_pool(terms, signals, start=pool.start)
-        final = select(reduced, len(reduced.terms), self.criterion, self.rule)
-        model, els = self._estimator().fit(final.chosen_terms, train, pool.start)
-        model, refinement = self._refined(model, train)
-        steps = SelectionSteps(
+        reduced = self._genuine_pool(evolution.genuine, signals, pool.start)
+        final = err_selection(reduced, len(reduced.terms), rule.criterion, rule.rule)
+        model, els = self.estimator.fit(final.chosen_terms, signals, narx_inputs(train), pool.start)
+        return self._finish(
+            model,
+            train,
+            multi_valued_channels(train),
             pool=pool,
             ordering=ordering,
             evolution=evolution,
             reduced_pool=reduced,
             selection=final,
             els=els,
-            sign_reduction=reduction,
-            refinement=refinement,
-        )
-        return PolynomialFitted(
-            self.name, model, train.input_names, train.output_name, multi_valued_channels(train), steps
+            sign_reduction=reduce_clusters(clusters_of(ordering.terms), pm1) if pm1 else None,
         )

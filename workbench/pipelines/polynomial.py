@@ -10,24 +10,21 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
 from workbench.core.io import check_document
 from workbench.core.params import constructor_params, set_constructor_params
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.validation import integer
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
-from workbench.narx.criteria import CRITERIA, RULES
 from workbench.narx.equilibria import Equilibrium, constant_inputs
-from workbench.narx.estimation import ELSResult, fit_narx
-from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
-from workbench.narx.steps import RefinementRecord, SelectionSteps
-from workbench.narx.terms import Term
-from workbench.pipelines.refinement import check_refine, refine_model
+from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.parts import Part
 
 FITTED_KIND = "PolynomialFitted"
 FITTED_VERSION = 1
@@ -36,6 +33,11 @@ FITTED_VERSION = 1
 def aliases(ds: Dataset) -> dict[str, str]:
     """Channel name -> NARX signal name (``x1``, ``x2``, …)."""
     return {name: f"x{i + 1}" for i, name in enumerate(ds.input_names)}
+
+
+def narx_inputs(ds: Dataset) -> list[str]:
+    """The NARX input signal names ``["x1", "x2", …]`` in the dataset's input order."""
+    return [aliases(ds)[n] for n in ds.input_names]
 
 
 def narx_signals(ds: Dataset) -> dict[str, np.ndarray]:
@@ -96,91 +98,101 @@ def full_pool(
     degree: int,
     max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     name: str = "polynomial",
+    signals: Mapping[str, np.ndarray] | None = None,
 ) -> CandidatePool:
     """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
-    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`)."""
+    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
+    ``signals``: ``narx_signals(train)`` when the caller has them already."""
     check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
-    sig = narx_signals(train)
+    sig = narx_signals(train) if signals is None else signals
     terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
     return build_pool(terms, sig)
 
 
-@dataclass(frozen=True)
-class EstimatorOptions:
-    """Parameter estimation of the selected structure (ELS options of :func:`fit_narx`)."""
+class PolynomialPipeline:
+    """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
+    (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
 
-    estimator: str = "els"
-    n_noise_terms: int = 3
-    noise_degree: int = 1
-    noise_lag: int = 3
-    max_iter: int = 20
-    tol: float = 1e-6
+    ``get_params(deep=True)`` lists the parts' fields as ``part__field`` beside the parts;
+    ``set_params(part__field=value)`` replaces the part by a checked copy; ``type(p)(**p.get_params(deep=False))``
+    is an equal pipeline (scikit-learn's ``clone``).
+    """
 
-    def fit(self, terms: Sequence[Term], train: Dataset, start: int) -> tuple[PolynomialNARX, ELSResult]:
-        inputs = [aliases(train)[n] for n in train.input_names]
-        return fit_narx(
-            list(terms),
-            narx_signals(train),
-            OUTPUT,
-            inputs,
-            estimator=self.estimator,
-            n_noise_terms=self.n_noise_terms,
-            noise_degree=self.noise_degree,
-            noise_lag=self.noise_lag,
-            max_iter=self.max_iter,
-            tol=self.tol,
-            start=start,
-        )
-
-
-class PolynomialPipelineParams:
-    """What the polynomial pipelines share: constructor parameters stored as given
-    (scikit-learn style: ``__init__`` validates nothing), the ELS estimator built from them."""
+    #: the part parameters and the class each must be an instance of
+    PARTS: ClassVar[dict[str, type[Part]]] = {}
 
     def _store(self, params: Mapping[str, Any]) -> None:
         for key, value in params.items():
             if key not in ("self", "__class__"):
                 setattr(self, key, value)
 
-    def _refined(self, model: PolynomialNARX, train: Dataset) -> tuple[PolynomialNARX, RefinementRecord | None]:
-        """The final model after the optional simulation-error refinement (``refine``), with its record."""
-        check_refine(self.name, self.refine, self.refine_max_nfev, self.refine_ridge)
-        if self.refine == "none":
-            return model, None
-        return refine_model(
-            model,
-            train,
-            multi_valued_channels(train),
-            max_nfev=self.refine_max_nfev,
-            ridge=self.refine_ridge,
-            stress_scale=self.refine_stress,
-        )
-
-    def _estimator(self) -> EstimatorOptions:
-        return EstimatorOptions(
-            self.estimator, self.n_noise_terms, self.noise_degree, self.noise_lag, self.els_max_iter, self.els_tol
-        )
-
     def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """Constructor parameters (scikit-learn convention)."""
-        return constructor_params(self)
+        """Constructor parameters in signature order; ``deep``: also ``part__field`` for every part's field."""
+        params = constructor_params(self)
+        if deep:
+            for key, value in list(params.items()):
+                if isinstance(value, Part):
+                    params.update({f"{key}__{k}": v for k, v in value.get_params().items()})
+        return params
 
-    def set_params(self, **params: Any) -> PolynomialPipelineParams:
-        """Set constructor parameters by name (unknown names -> ValueError listing the allowed ones)."""
-        return set_constructor_params(self, params)
+    def set_params(self, **params: Any) -> PolynomialPipeline:
+        """Set constructor parameters by name and part fields as ``part__field`` (unknown names and bad values
+        -> ValueError naming them); returns ``self``."""
+        nested: dict[str, dict[str, Any]] = {}
+        flat = {}
+        for key, value in params.items():
+            part, sep, sub = key.partition("__")
+            if sep:
+                nested.setdefault(part, {})[sub] = value
+            else:
+                flat[key] = value
+        allowed = list(self.get_params(deep=True))
+        unknown = sorted(k for k in params if "__" in k and k not in allowed)
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: unknown parameter(s) {unknown}; allowed: {allowed}")
+        set_constructor_params(self, flat)
+        for part, sub in nested.items():
+            try:
+                setattr(self, part, getattr(self, part).replace(**sub))
+            except ValueError as exc:
+                raise ValueError(f"{part}__{exc}") from None
+        return self
 
+    def check_params(self) -> None:
+        """ValueError naming the parameter (``ylag``, ``selection``, …) for a bad value; runs first in ``fit``
+        and when a config is composed."""
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string, got {self.name!r}")
+        integer(self.ylag, "ylag", 1)
+        integer(self.degree, "degree", 1)
+        for key, cls in self.PARTS.items():
+            value = getattr(self, key)
+            if not isinstance(value, cls):
+                raise ValueError(f"{key} must be a {cls.__module__}.{cls.__name__}, got {value!r}")
+        limit = getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES)
+        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
+            raise ValueError(f"max_candidate_bytes must be a positive number, got {limit!r}")
 
-def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
-    return frols(
-        pool.matrix,
-        pool.target,
-        pool.terms,
-        n_terms=n_terms,
-        criterion=criterion,
-        rule=rule,
-        check_duplicates=False,
-        columns=pool.columns,
-    )
+    def _checked(self) -> None:
+        """:meth:`check_params` with the pipeline's name in the message."""
+        try:
+            self.check_params()
+        except ValueError as exc:
+            raise ValueError(f"{self.name}: {exc}") from None
+
+    def _finish(
+        self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], **steps: Any
+    ) -> PolynomialFitted:
+        """The refined (``refinement``) model on the dataset's channels with every step's record."""
+        model, refinement = self.refinement.apply(model, train, multi_valued)
+        return PolynomialFitted(
+            self.name,
+            model,
+            train.input_names,
+            train.output_name,
+            multi_valued,
+            SelectionSteps(**steps, refinement=refinement),
+        )
 
 
 @dataclass
@@ -290,13 +302,3 @@ class PolynomialFitted:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
         except ValueError as exc:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
-
-
-def validate_common(name: str, ylag: int, xlag: Any, degree: int, n_terms: int, criterion: str, rule: str) -> None:
-    for key, v in (("ylag", ylag), ("degree", degree), ("n_terms", n_terms)):
-        if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-            raise ValueError(f"{name}: {key} must be a positive integer, got {v!r}")
-    if criterion.lower() not in CRITERIA:
-        raise ValueError(f"{name}: unknown criterion {criterion!r}; allowed: {sorted(CRITERIA)}")
-    if rule not in RULES:
-        raise ValueError(f"{name}: unknown rule {rule!r}; allowed: {list(RULES)}")

@@ -1,12 +1,12 @@
 """The optional last step of every polynomial pipeline: simulation-error refinement of the parameters
-(``refine: none | simulation``; docs/design.md, "Simulation-error methods"), with the check of whether
+(the ``refinement`` part, ``workbench.pipelines.parts.Refinement``; docs/design.md, "Simulation-error methods"), with the check of whether
 the refined model's stability domain (constant inputs where it has a stable equilibrium) moved.
 
 Extrapolation safeguard (identification information only): simulation-error refinement raises the
 coefficients of cubic output/input terms, and a refined model can diverge on inputs slightly outside
 the identification range. A refined model is therefore accepted only if its free run on the stress
 record -- the identification inputs with every continuous (not multi-valued) input scaled by
-``STRESS_SCALE`` -- stays within ``STRESS_BOUND``·max|y|. The ridge towards the start (``refine_ridge``)
+``stress`` (default ``STRESS_SCALE``) -- stays within ``STRESS_BOUND``·max|y|. The ridge towards the start (``ridge``)
 is raised along ``RIDGE_LADDER`` until a refinement passes; when none does, the start is kept.
 """
 
@@ -18,30 +18,20 @@ import time
 import numpy as np
 
 from workbench.core.dataset import Dataset
+from workbench.core.validation import nonnegative
 from workbench.narx.equilibria import stability_domain
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import RefineResult, refine_simulation
 from workbench.narx.steps import RefinementRecord
 
-REFINE_MODES = ("none", "simulation")
 #: constant-input points (rows of the identification record) at which the stability domain is compared
 STABILITY_POINTS = 40
 #: the stress record scales every continuous identification input by this factor
 STRESS_SCALE = 1.5
 #: a free run on the stress record beyond this multiple of max|y| (identification) fails the safeguard
 STRESS_BOUND = 10.0
-#: ridges tried after ``refine_ridge`` (those above it), in order, until a refinement passes the stress test
+#: ridges tried after ``ridge`` (those above it), in order, until a refinement passes the stress test
 RIDGE_LADDER = (1e-3, 1e-2, 1e-1)
-
-
-def check_refine(name: str, refine: str, max_nfev: int, ridge: float) -> None:
-    """ValueError naming the pipeline and the key for a bad refinement setting."""
-    if refine not in REFINE_MODES:
-        raise ValueError(f"{name}: unknown refine {refine!r}; allowed: {list(REFINE_MODES)}")
-    if isinstance(max_nfev, bool) or not isinstance(max_nfev, int) or max_nfev < 1:
-        raise ValueError(f"{name}: refine_max_nfev must be a positive integer, got {max_nfev!r}")
-    if not (isinstance(ridge, (int, float)) and np.isfinite(ridge) and ridge >= 0):
-        raise ValueError(f"{name}: refine_ridge must be a finite number >= 0, got {ridge!r}")
 
 
 def stability_points(train: Dataset, multi_valued: tuple[str, ...], n: int = STABILITY_POINTS) -> np.ndarray:
@@ -92,15 +82,13 @@ def safeguarded_refinement(
     *,
     max_nfev: int,
     ridge: float,
-    stress_scale: float | None = None,
+    stress: float = STRESS_SCALE,
 ) -> RefineResult:
     """Refinement on ``train`` with the extrapolation safeguard (module docstring): the first ridge of
     ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test.
-    ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress_scale``: the stress
-    record's factor (None: ``STRESS_SCALE``); 0 turns the safeguard off (one refinement at ``ridge``)."""
-    scale = STRESS_SCALE if stress_scale is None else stress_scale
-    if not (isinstance(scale, (int, float)) and not isinstance(scale, bool) and np.isfinite(scale) and scale >= 0):
-        raise ValueError(f"stress_scale must be a finite number >= 0, got {stress_scale!r}")
+    ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress``: the stress record's
+    factor on every continuous input; 0 turns the safeguard off (one refinement at ``ridge``)."""
+    scale = nonnegative(stress, "stress")
     y = train.output
     if scale == 0:
         return refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=ridge)
@@ -137,11 +125,11 @@ def refine_model(
     *,
     max_nfev: int,
     ridge: float,
-    stress_scale: float | None = None,
+    stress: float = STRESS_SCALE,
 ) -> tuple[PolynomialNARX, RefinementRecord]:
     """Refine ``model`` on the identification record ``train`` by simulation-error minimisation, safeguarded
-    (``stress_scale`` of :func:`safeguarded_refinement`)."""
-    res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress_scale=stress_scale)
+    (``stress`` of :func:`safeguarded_refinement`), with the stability domain before and after."""
+    res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress=stress)
     pts = stability_points(train, multi_valued)
     record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))
     return res.model, record

@@ -6,7 +6,7 @@
    removal does not raise the criterion; sized by an information criterion on the simulation error (and
    ``srr_tol``: stop when the best addition lowers the simulation error by less than that share of the
    output power);
-4. optionally, the chosen model's parameters refined by simulation-error minimisation (``refine``).
+4. optionally, the chosen model's parameters refined by simulation-error minimisation (``refinement``).
 
 Every step is in ``steps.sem`` (its history: terms added/pruned with the simulation error of each step).
 """
@@ -19,30 +19,36 @@ from workbench.core.dataset import Dataset
 from workbench.narx.candidates import candidate_terms
 from workbench.narx.pool import OUTPUT
 from workbench.narx.sem import sem_select
-from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.parts import Refinement, SEMSelection
 from workbench.pipelines.polynomial import (
     PolynomialFitted,
-    PolynomialPipelineParams,
-    aliases,
+    PolynomialPipeline,
     multi_valued_channels,
+    narx_inputs,
     narx_signals,
-    validate_common,
 )
 
 
-class SEMPipeline(PolynomialPipelineParams):
+class SEMPipeline(PolynomialPipeline):
     """Simulation-error structure selection over the candidate pool; LS parameters, optional refinement.
 
-    Args:
-        ylag, xlag, degree: the candidate pool (as the other polynomial pipelines).
-        n_max: largest model size. prerank: candidates kept after the ERR ranking.
-        criterion: ``aic`` | ``bic`` | ``aicc`` on the simulation-error variance.
-        srr_tol: stop growing when the best addition's simulation-error reduction ratio is below it (0: grow
-            to ``n_max``, the criterion sizes the model).
-        refine / refine_max_nfev / refine_ridge / refine_stress: simulation-error refinement of the chosen model's
-            parameters (``workbench.pipelines.refinement``; stress: the identification inputs' scale a refined model
-            must stay bounded at, 0 switches the safeguard off).
+    Parameters
+    ----------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag (as the other polynomial pipelines).
+    degree : int
+        Largest polynomial degree of a candidate term.
+    selection : SEMSelection
+        The simulation-error selection: ``n_max``, ``prerank``, ``criterion``, ``srr_tol``.
+    refinement : Refinement
+        Simulation-error refinement of the chosen model's parameters (``workbench.pipelines.refinement``).
     """
+
+    PARTS = {"selection": SEMSelection, "refinement": Refinement}
 
     def __init__(
         self,
@@ -50,39 +56,25 @@ class SEMPipeline(PolynomialPipelineParams):
         ylag: int = 1,
         xlag: Any = 1,
         degree: int = 3,
-        n_max: int = 10,
-        prerank: int = 30,
-        criterion: str = "aic",
-        srr_tol: float = 0.0,
-        refine: str = "none",
-        refine_max_nfev: int = 100,
-        refine_ridge: float = 0.0,
-        refine_stress: float = 1.5,
+        selection: SEMSelection = SEMSelection(),
+        refinement: Refinement = Refinement(),
     ) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_max, "aic", "min")
-        names = aliases(train)
-        inputs = [names[n] for n in train.input_names]
-        pool = candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
+        """Select terms by free-run error on the identification record ``train``, then (optionally) refine."""
+        self._checked()
+        inputs = narx_inputs(train)
+        rule = self.selection
         result = sem_select(
-            pool,
+            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree),
             narx_signals(train),
             OUTPUT,
             inputs,
-            n_max=self.n_max,
-            prerank=self.prerank,
-            criterion=self.criterion,
-            srr_tol=self.srr_tol,
+            n_max=rule.n_max,
+            prerank=rule.prerank,
+            criterion=rule.criterion,
+            srr_tol=rule.srr_tol,
             refine=False,
         )
-        model, refinement = self._refined(result.model, train)
-        return PolynomialFitted(
-            self.name,
-            model,
-            train.input_names,
-            train.output_name,
-            multi_valued_channels(train),
-            SelectionSteps(sem=result, refinement=refinement),
-        )
+        return self._finish(result.model, train, multi_valued_channels(train), sem=result)

@@ -1,0 +1,267 @@
+"""The parts a polynomial pipeline is composed of (docs/design.md, "Pipelines"), as PySINDy composes a model
+from an optimizer, a feature library and a differentiation method:
+
+- an **estimator** part, :class:`Estimator`: least squares or extended least squares of the chosen structure;
+- a **selection** part: :class:`FROLSSelection` (ERR ordering + information criterion),
+  :class:`ClusterSelection` (the term-cluster rule of Martins & Aguirre 2016, sec. 4.2) or
+  :class:`SEMSelection` (simulation-error selection, Piroddi & Spinelli 2003);
+- a **refinement** part, :class:`Refinement`: the optional simulation-error refinement of the final parameters
+  with its extrapolation safeguard.
+
+Every part is a frozen dataclass checked when it is built (a Hydra config instantiates the parts when it is
+composed, before any data is built or model fitted): a ``Literal`` field accepts only its listed values, and a
+bad value raises ValueError whose message starts with the field's name (the application prefixes the config
+path, e.g. ``catalog.cluster.refinement.mode``). The field names are the names of the numerical core's
+arguments (:func:`workbench.narx.frols.frols`, :func:`workbench.narx.estimation.fit_narx`,
+:func:`workbench.narx.sem.sem_select`, :func:`workbench.pipelines.refinement.refine_model`), so a key is spelled
+the same from the YAML file to the function that uses it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from workbench.core.validation import fraction, integer, literal_fields, nonnegative, positive
+from workbench.data import Dataset
+from workbench.narx.estimation import ELSResult, fit_narx
+from workbench.narx.frols import SelectionResult, frols
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.pool import OUTPUT, CandidatePool
+from workbench.narx.steps import RefinementRecord
+from workbench.narx.terms import Term
+from workbench.pipelines.refinement import STRESS_SCALE, refine_model
+
+#: information criteria of the ERR-based selections (``workbench.narx.criteria.CRITERIA``)
+Criterion = Literal["aic", "aicc", "bic", "fpe", "lilc"]
+#: information criteria on the simulation-error variance (``workbench.narx.sem.SEM_CRITERIA``)
+SEMCriterion = Literal["aic", "bic", "aicc"]
+#: how the size is read off the criterion curve (``workbench.narx.criteria.RULES``)
+Rule = Literal["min", "first_rise"]
+#: least squares, or extended least squares with moving-average noise terms
+EstimatorMethod = Literal["ls", "els"]
+#: which lags of the genuine clusters' signals form the final pool
+Lags = Literal["unit", "all"]
+#: no refinement, or simulation-error refinement of the final parameters
+RefineMode = Literal["none", "simulation"]
+
+
+@dataclass(frozen=True)
+class Part:
+    """A typed, immutable pipeline part: ``Literal`` fields and :meth:`check` run when it is built."""
+
+    def __post_init__(self) -> None:
+        literal_fields(self)
+        self.check()
+
+    def check(self) -> None:
+        """Value checks beyond the ``Literal`` fields (ValueError starting with the field name)."""
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """``{field: value}`` in declaration order (scikit-learn's ``get_params``)."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def replace(self, **params: Any) -> Part:
+        """A copy with ``params`` changed and checked; an unknown name -> ValueError listing the fields."""
+        allowed = [f.name for f in dataclasses.fields(self)]
+        unknown = sorted(set(params) - set(allowed))
+        if unknown:
+            raise ValueError(f"{type(self).__name__}: unknown parameter(s) {unknown}; allowed: {allowed}")
+        return dataclasses.replace(self, **params)
+
+
+@dataclass(frozen=True)
+class Estimator(Part):
+    """Parameter estimation of a selected structure (:func:`workbench.narx.estimation.fit_narx`).
+
+    Parameters
+    ----------
+    method : {"els", "ls"}
+        ``els``: extended least squares with moving-average noise terms e(k-j), dropped in simulation (paper
+        sec. 4.1); ``ls``: ordinary least squares (``n_noise_terms`` is then ignored).
+    n_noise_terms : int
+        Noise terms chosen by ERR among the noise candidates (>= 0).
+    noise_degree : int
+        Largest degree of the noise candidates (monomials of e(k-1..noise_lag)).
+    noise_lag : int
+        Largest lag of the residual e in the noise candidates.
+    max_iter : int
+        ELS iterations at most.
+    tol : float
+        ELS stops when the relative change of the equilibrated process parameters falls below ``tol``.
+    """
+
+    method: EstimatorMethod = "els"
+    n_noise_terms: int = 3
+    noise_degree: int = 1
+    noise_lag: int = 3
+    max_iter: int = 20
+    tol: float = 1e-6
+
+    def check(self) -> None:
+        integer(self.n_noise_terms, "n_noise_terms", 0)
+        integer(self.noise_degree, "noise_degree", 1)
+        integer(self.noise_lag, "noise_lag", 1)
+        integer(self.max_iter, "max_iter", 1)
+        positive(self.tol, "tol")
+
+    def fit(
+        self, terms: Sequence[Term], signals: dict, inputs: Sequence[str], start: int
+    ) -> tuple[PolynomialNARX, ELSResult]:
+        """The model of ``terms`` on the NARX ``signals`` (name -> (N,)), residuals from sample ``start``."""
+        return fit_narx(
+            list(terms),
+            signals,
+            OUTPUT,
+            list(inputs),
+            estimator=self.method,
+            n_noise_terms=self.n_noise_terms,
+            noise_degree=self.noise_degree,
+            noise_lag=self.noise_lag,
+            max_iter=self.max_iter,
+            tol=self.tol,
+            start=start,
+        )
+
+
+def err_selection(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
+    """FROLS (ERR ordering) of ``pool`` up to ``n_terms`` terms, sized by ``criterion`` read with ``rule``."""
+    return frols(
+        pool.matrix,
+        pool.target,
+        pool.terms,
+        n_terms=n_terms,
+        criterion=criterion,
+        rule=rule,
+        check_duplicates=False,
+        columns=pool.columns,
+    )
+
+
+@dataclass(frozen=True)
+class FROLSSelection(Part):
+    """ERR ordering (forward orthogonal least squares) of the candidate pool, sized by an information criterion.
+
+    Parameters
+    ----------
+    n_terms : int
+        Terms ordered at most; the criterion picks the size among 1..n_terms.
+    criterion : {"aic", "aicc", "bic", "fpe", "lilc"}
+        Information criterion on the one-step residual variance (``workbench.narx.criteria``).
+    rule : {"min", "first_rise"}
+        ``min``: the criterion's minimum; ``first_rise``: the size before its first increase.
+    """
+
+    n_terms: int = 40
+    criterion: Criterion = "aic"
+    rule: Rule = "min"
+
+    def check(self) -> None:
+        integer(self.n_terms, "n_terms", 1)
+
+    def select(self, pool: CandidatePool) -> SelectionResult:
+        """The ERR ordering of ``pool`` with the chosen size."""
+        return err_selection(pool, self.n_terms, self.criterion, self.rule)
+
+
+@dataclass(frozen=True)
+class ClusterSelection(Part):
+    """The term-cluster rule (Martins & Aguirre 2016, sec. 4.2; docs/design.md, "Term clusters").
+
+    Parameters
+    ----------
+    n_order : int
+        Length of the ERR ordering over which the cluster coefficients evolve.
+    zero_rtol, sign_rtol : float
+        A cluster is spurious when its coefficient tends to zero (relative to its largest value, ``zero_rtol``)
+        or changes sign (beyond ``sign_rtol`` of it), both in [0, 1).
+    zero_atol : float
+        Absolute zero threshold of a coefficient scaled by its regressor's RMS over the output's RMS, in [0, 1).
+    criterion : {"aic", "aicc", "bic", "fpe", "lilc"}
+        Information criterion sizing the model on the genuine clusters' pool.
+    rule : {"min", "first_rise"}
+        How the size is read off the criterion.
+    lags : {"unit", "all"}
+        ``unit``: the unit-delayed regressors of the genuine clusters (the paper's choice); ``all``: every lag up
+        to the pipeline's ylag/xlag (higher-order dynamics).
+    """
+
+    n_order: int = 30
+    zero_rtol: float = 0.1
+    sign_rtol: float = 0.05
+    zero_atol: float = 0.02
+    criterion: Criterion = "aic"
+    rule: Rule = "min"
+    lags: Lags = "unit"
+
+    def check(self) -> None:
+        integer(self.n_order, "n_order", 1)
+        for key in ("zero_rtol", "sign_rtol", "zero_atol"):
+            fraction(getattr(self, key), key)
+
+
+@dataclass(frozen=True)
+class SEMSelection(Part):
+    """Simulation-error selection (Piroddi & Spinelli 2003; :func:`workbench.narx.sem.sem_select`).
+
+    Parameters
+    ----------
+    n_max : int
+        Largest model size.
+    prerank : int
+        Candidates kept after the ERR (one-step) ranking.
+    criterion : {"aic", "bic", "aicc"}
+        Information criterion on the simulation-error variance.
+    srr_tol : float
+        Stop growing when the best addition lowers the simulation error by less than this share of the output
+        power (>= 0; 0: grow to ``n_max`` and let the criterion size the model).
+    """
+
+    n_max: int = 10
+    prerank: int = 30
+    criterion: SEMCriterion = "aic"
+    srr_tol: float = 0.0
+
+    def check(self) -> None:
+        integer(self.n_max, "n_max", 1)
+        integer(self.prerank, "prerank", 1)
+        nonnegative(self.srr_tol, "srr_tol")
+
+
+@dataclass(frozen=True)
+class Refinement(Part):
+    """Simulation-error refinement of the final parameters, safeguarded (docs/design.md, "Simulation-error methods").
+
+    Parameters
+    ----------
+    mode : {"none", "simulation"}
+        ``none``: keep the estimator's parameters; ``simulation``: minimise the free-run error on the
+        identification record (``workbench.pipelines.refinement``).
+    max_nfev : int
+        Residual evaluations per refinement at most (``scipy.optimize.least_squares``).
+    ridge : float
+        Ridge towards the start (dimensionless, >= 0); the safeguard raises it along ``RIDGE_LADDER``.
+    stress : float
+        The safeguard's factor on every continuous identification input: a refined model must stay bounded on
+        that record (dimensionless, >= 0; 0 switches the safeguard off).
+    """
+
+    mode: RefineMode = "none"
+    max_nfev: int = 100
+    ridge: float = 0.0
+    stress: float = STRESS_SCALE
+
+    def check(self) -> None:
+        integer(self.max_nfev, "max_nfev", 1)
+        nonnegative(self.ridge, "ridge")
+        nonnegative(self.stress, "stress")
+
+    def apply(
+        self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...]
+    ) -> tuple[PolynomialNARX, RefinementRecord | None]:
+        """``model`` refined on ``train`` with its record, or ``model`` and None for ``mode="none"``."""
+        if self.mode == "none":
+            return model, None
+        return refine_model(model, train, multi_valued, max_nfev=self.max_nfev, ridge=self.ridge, stress=self.stress)
