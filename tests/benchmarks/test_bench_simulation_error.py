@@ -11,6 +11,7 @@ from benchtools import lstsq_ref
 from workbench.data import MRDamperData
 from workbench.narx.refine import refine_simulation
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.parts import Refinement
 from workbench.pipelines.sem import SEMPipeline
 
 pytestmark = pytest.mark.bench
@@ -19,7 +20,7 @@ pytestmark = pytest.mark.bench
 @pytest.fixture(scope="module")
 def damper():
     b = MRDamperData().build(0)
-    start = ClusterPipeline(refine="none").fit(b.identification)
+    start = ClusterPipeline(refinement=Refinement("none")).fit(b.identification)
     return b, start
 
 

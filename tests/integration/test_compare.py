@@ -96,11 +96,11 @@ def test_saved_models_reload_and_reproduce(tiny_report):
 
 
 def test_one_failing_pipeline_does_not_stop_the_others(compose_cfg, tmp_path):
-    cfg = compose_cfg(TINY + ["catalog.cluster.criterion=nonsense", "pipelines=[cluster,classical]"])
+    cfg = compose_cfg(TINY + ["catalog.cluster.selection.criterion=nonsense", "pipelines=[cluster,classical]"])
     rep = run(cfg, output_dir=tmp_path)
     s = json.loads((tmp_path / "summary.json").read_text())
     assert rep.failed and s["status"] == "failed" and s["failed_pipelines"] == ["cluster"]
-    assert "unknown criterion 'nonsense'" in s["pipelines"]["cluster"]["error"]
+    assert "catalog.cluster.selection.criterion must be one of" in s["pipelines"]["cluster"]["error"]
     assert s["pipelines"]["classical"]["status"] == "ok"
     assert s["pipelines"]["classical"]["validation"]["random"]["rrse"] is not None
 

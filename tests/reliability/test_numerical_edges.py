@@ -12,6 +12,7 @@ from workbench.data import Dataset, MRDamperData, Scaling, derive_channel
 from workbench.narx import PolynomialNARX, candidate_terms, dedupe, frols, regressor_matrix
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.parts import ClusterSelection, Estimator, FROLSSelection
 
 
 def _hysteretic_dataset(n=600, seed=0, e_const=None, e_zero=False, scale=1.0):
@@ -29,8 +30,12 @@ def _hysteretic_dataset(n=600, seed=0, e_const=None, e_zero=False, scale=1.0):
 
 
 PIPES = [
-    ClassicalPipeline(ylag=2, xlag=2, degree=2, n_terms=8, n_noise_terms=1),
-    ClusterPipeline(ylag=2, xlag=2, degree=2, n_order=10, n_noise_terms=1),
+    ClassicalPipeline(
+        ylag=2, xlag=2, degree=2, selection=FROLSSelection(n_terms=8), estimator=Estimator(n_noise_terms=1)
+    ),
+    ClusterPipeline(
+        ylag=2, xlag=2, degree=2, selection=ClusterSelection(n_order=10), estimator=Estimator(n_noise_terms=1)
+    ),
 ]
 
 

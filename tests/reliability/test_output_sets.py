@@ -107,7 +107,7 @@ def test_overwrite_replaces_the_whole_set(compose_cfg, good_run, tmp_path):
 def test_failed_rerun_does_not_replace_a_good_set(compose_cfg, good_run, tmp_path):
     out = _copy(good_run, tmp_path / "run")
     before = {p.name: p.read_bytes() for p in [out / "summary.json", out / "summary.md", *(out / "models").iterdir()]}
-    rep = run(compose_cfg(FAST + ["overwrite=true", "catalog.cluster.criterion=nonsense"]), output_dir=out)
+    rep = run(compose_cfg(FAST + ["overwrite=true", "catalog.cluster.selection.criterion=nonsense"]), output_dir=out)
     after = {p.name: p.read_bytes() for p in [out / "summary.json", out / "summary.md", *(out / "models").iterdir()]}
     assert after == before and load_run(out).summary["status"] == "ok"
     assert rep.output_dir.parent == out / "failed" and rep.summary["status"] == "failed"
@@ -116,8 +116,8 @@ def test_failed_rerun_does_not_replace_a_good_set(compose_cfg, good_run, tmp_pat
 
 
 def test_failed_run_into_a_failed_set_replaces_it(compose_cfg, tmp_path):
-    run(compose_cfg(FAST + ["catalog.cluster.criterion=nonsense"]), output_dir=tmp_path)
-    rep = run(compose_cfg(FAST + ["overwrite=true", "catalog.cluster.criterion=other"]), output_dir=tmp_path)
+    run(compose_cfg(FAST + ["catalog.cluster.selection.criterion=nonsense"]), output_dir=tmp_path)
+    rep = run(compose_cfg(FAST + ["overwrite=true", "catalog.cluster.selection.criterion=other"]), output_dir=tmp_path)
     assert rep.output_dir == tmp_path and "other" in load_run(tmp_path).summary["pipelines"]["cluster"]["error"]
 
 

@@ -140,13 +140,26 @@ def test_configuration_mistakes_are_one_clear_message(compose_cfg, tmp_path, ove
 
 
 PIPELINE_MISTAKES = [
-    ("catalog.cluster.criterion=nonsense", "unknown criterion 'nonsense'"),
-    ("catalog.cluster.rule=sometimes", "unknown rule 'sometimes'"),
-    ("catalog.cluster.degree=0", "degree must be a positive integer"),
-    ("catalog.cluster.ylag=0", "ylag must be a positive integer"),
-    ("catalog.cluster.n_order=0", "must be a positive integer, got 0"),
-    ("catalog.cluster.zero_rtol=2", "zero_rtol must be in [0, 1)"),
-    ("catalog.cluster.max_candidate_bytes=0", "max_candidate_bytes must be a positive number"),
+    ("catalog.cluster.selection.criterion=nonsense", "catalog.cluster.selection.criterion must be one of"),
+    ("catalog.cluster.selection.rule=sometimes", "catalog.cluster.selection.rule must be one of"),
+    ("catalog.cluster.degree=0", "catalog.cluster.degree must be an integer >= 1, got 0"),
+    ("catalog.cluster.ylag=0", "catalog.cluster.ylag must be an integer >= 1, got 0"),
+    ("catalog.cluster.selection.n_order=0", "catalog.cluster.selection.n_order must be an integer >= 1, got 0"),
+    ("catalog.cluster.selection.zero_rtol=2", "catalog.cluster.selection.zero_rtol must be in [0, 1)"),
+    (
+        "catalog.cluster.refinement.mode=yes",
+        "catalog.cluster.refinement.mode must be one of ['none', 'simulation'], got 'yes'",
+    ),
+    (
+        "catalog.cluster.estimator.method=gls",
+        "catalog.cluster.estimator.method must be one of ['ls', 'els'], got 'gls'",
+    ),
+    ("catalog.cluster.refinement.stress=-1", "catalog.cluster.refinement.stress must be a finite number >= 0"),
+    (
+        "+catalog.cluster.refinement.strss=1",
+        "catalog.cluster.refinement: unknown key(s) catalog.cluster.refinement.strss; allowed: mode",
+    ),
+    ("catalog.cluster.max_candidate_bytes=0", "catalog.cluster.max_candidate_bytes must be a positive number"),
     ("catalog.cluster.max_candidate_bytes=1000", "above max_candidate_bytes"),
     ("catalog.cluster.degree=10", "646,646 candidate terms"),
 ]

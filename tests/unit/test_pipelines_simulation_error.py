@@ -15,6 +15,7 @@ from workbench.narx.refine import refine_simulation
 from workbench.pipelines import refinement
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.parts import ClusterSelection, Estimator, FROLSSelection, Refinement, SEMSelection
 from workbench.pipelines.polynomial import multi_valued_channels
 from workbench.pipelines.refinement import safeguarded_refinement, stress_inputs, stress_peak
 from workbench.pipelines.sem import SEMPipeline
@@ -39,7 +40,7 @@ def _output_error_system(n: int = 1200, seed: int = 0, noise: float = 0.05) -> t
 
 def test_sem_pipeline_recovers_the_known_structure():
     ds = known_structure_data(1500, seed=0)
-    f = SEMPipeline(ylag=1, xlag=1, degree=3, n_max=8, srr_tol=1e-3).fit(ds)
+    f = SEMPipeline(ylag=1, xlag=1, degree=3, selection=SEMSelection(n_max=8, srr_tol=1e-3)).fit(ds)
     assert set(f.model.terms) == {Term.parse(t) for t in KNOWN_TERMS}
     hist = f.steps.sem.history
     assert [h.action for h in hist][0] == "start" and all(h.action in ("added", "pruned") for h in hist[1:])
@@ -49,13 +50,18 @@ def test_sem_pipeline_recovers_the_known_structure():
 
 @pytest.mark.parametrize(
     "pipeline",
-    [ClassicalPipeline(n_terms=6, n_noise_terms=0, estimator="ls", ylag=1, xlag=1), SEMPipeline(n_max=6, srr_tol=1e-3)],
+    [
+        ClassicalPipeline(
+            ylag=1, xlag=1, selection=FROLSSelection(n_terms=6), estimator=Estimator("ls", n_noise_terms=0)
+        ),
+        SEMPipeline(selection=SEMSelection(n_max=6, srr_tol=1e-3)),
+    ],
     ids=["classical", "sem"],
 )
 def test_refinement_removes_the_output_error_bias(pipeline):
     ds, truth = _output_error_system(noise=0.3)
-    base = pipeline.set_params(refine="none").fit(ds)
-    refined = pipeline.set_params(refine="simulation").fit(ds)
+    base = pipeline.set_params(refinement__mode="none").fit(ds)
+    refined = pipeline.set_params(refinement__mode="simulation").fit(ds)
     assert {str(t) for t in base.model.terms} >= set(truth)  # the structure is found in both
     coef = lambda f: dict(zip(map(str, f.model.terms), f.model.theta))
     err_ls = max(abs(coef(base)[t] - v) / abs(v) for t, v in truth.items())
@@ -68,7 +74,7 @@ def test_refinement_removes_the_output_error_bias(pipeline):
 
 def test_refinement_is_never_worse_on_the_identification_record_and_reports_the_stability_domain():
     b = MRDamperData(n_samples=2000, validation=["random"]).build(1)
-    f = ClusterPipeline(refine="simulation").fit(b.identification)
+    f = ClusterPipeline(refinement=Refinement("simulation")).fit(b.identification)
     rec = f.steps.refinement
     y = b.identification.output
     before = rrse(y, rec.result.start.simulate(b.identification.input_matrix, y[:3]).y, f.max_lag)
@@ -89,14 +95,16 @@ def test_cluster_lags_all_expresses_second_order_dynamics():
     for k in range(2, n):
         y[k] = 1.2 * y[k - 1] - 0.5 * y[k - 2] + 0.3 * u[k - 2] + 0.001 * rng.standard_normal()
     ds = Dataset("second_order", np.arange(n, dtype=float), {"u": u}, y, output_name="y")
-    unit = ClusterPipeline(ylag=2, xlag=2, degree=1, n_order=6, n_noise_terms=0, estimator="ls").fit(ds)
-    full = ClusterPipeline(ylag=2, xlag=2, degree=1, n_order=6, n_noise_terms=0, estimator="ls", lags="all").fit(ds)
+    ls = Estimator("ls", n_noise_terms=0)
+    unit = ClusterPipeline(ylag=2, xlag=2, degree=1, selection=ClusterSelection(n_order=6), estimator=ls).fit(ds)
+    full = ClusterPipeline(ylag=2, xlag=2, degree=1, selection=ClusterSelection(n_order=6, lags="all"), estimator=ls)
+    full = full.fit(ds)
     assert all(t.unit_delayed for t in unit.model.terms)
     assert {Term.parse("y(k-2)"), Term.parse("x1(k-2)")} <= set(full.model.terms)
     val = ds.slice(0, 600)
     assert rrse(val.output, full.simulate(val).y, 2) < 0.05 < rrse(val.output, unit.simulate(val).y, 2)
-    with pytest.raises(ValueError, match=r"unknown lags 'some'; allowed: \['unit', 'all'\]"):
-        ClusterPipeline(lags="some").fit(ds)
+    with pytest.raises(ValueError, match=r"lags must be one of \['unit', 'all'\], got 'some'"):
+        ClusterSelection(lags="some")
 
 
 def test_sign_squared_clusters_merge_into_the_simplest_representative():
@@ -113,10 +121,14 @@ def test_sign_squared_clusters_merge_into_the_simplest_representative():
 
 def test_bad_refine_settings_name_the_key():
     ds = known_structure_data(300)
-    with pytest.raises(ValueError, match=r"classical: unknown refine 'yes'; allowed: \['none', 'simulation'\]"):
-        ClassicalPipeline(refine="yes").fit(ds)
-    with pytest.raises(ValueError, match="refine_ridge must be a finite number >= 0"):
-        SEMPipeline(refine="simulation", refine_ridge=-1.0).fit(ds)
+    with pytest.raises(ValueError, match=r"mode must be one of \['none', 'simulation'\], got 'yes'"):
+        Refinement(mode="yes")
+    with pytest.raises(ValueError, match="ridge must be a finite number >= 0"):
+        Refinement(mode="simulation", ridge=-1.0)
+    with pytest.raises(ValueError, match="refinement__max_nfev must be an integer >= 1, got 0"):
+        SEMPipeline().set_params(refinement__max_nfev=0)
+    with pytest.raises(ValueError, match=r"classical: refinement must be a workbench.pipelines.parts.Refinement"):
+        ClassicalPipeline(refinement="simulation").fit(ds)  # checked before anything is computed
 
 
 def test_stress_record_and_peak_by_hand():
@@ -147,7 +159,7 @@ def test_stress_record_and_peak_by_hand():
 @pytest.fixture(scope="module")
 def damper_cluster():
     ident = MRDamperData(validation=["random"]).build(0).identification
-    return ident, ClusterPipeline(refine="none").fit(ident).model
+    return ident, ClusterPipeline(refinement=Refinement("none")).fit(ident).model
 
 
 def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_cluster):
@@ -179,9 +191,9 @@ def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, mon
 
 def test_safeguard_off_is_the_plain_refinement(damper_cluster):
     ident, start = damper_cluster
-    off = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=100, ridge=0.0, stress_scale=0)
+    off = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=100, ridge=0.0, stress=0)
     raw = refine_simulation(start, ident.input_matrix, ident.output)
     np.testing.assert_array_equal(off.model.theta, raw.model.theta)
     assert "safeguard" not in off.message
-    with pytest.raises(ValueError, match="stress_scale must be a finite number >= 0, got -1"):
-        safeguarded_refinement(start, ident, (), max_nfev=10, ridge=0.0, stress_scale=-1)
+    with pytest.raises(ValueError, match="stress must be a finite number >= 0, got -1"):
+        safeguarded_refinement(start, ident, (), max_nfev=10, ridge=0.0, stress=-1)

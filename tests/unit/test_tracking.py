@@ -293,7 +293,7 @@ def test_refined_model_overlays_its_free_run_before_refinement(runs):
 
 def test_sem_selection_history_is_recorded(compose_cfg, tmp_path):
     """Terms added/pruned and the free-run MSE of every step of the simulation-error selection."""
-    a = _run(compose_cfg, tmp_path / "sem", ["pipelines=[sem]", "catalog.sem.n_max=4"])
+    a = _run(compose_cfg, tmp_path / "sem", ["pipelines=[sem]", "catalog.sem.selection.n_max=4"])
     sem = a.runs["sem"].fitted.steps.sem
     path = Path(a.files["recording"])
     mse = np.array([h.mse for h in sem.history])

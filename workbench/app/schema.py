@@ -23,8 +23,8 @@ from omegaconf import MISSING, OmegaConf
 from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
-from workbench.pipelines.parts import Part
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.parts import Part
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
 from workbench.tracking.options import TrackingOptions
