@@ -10,15 +10,19 @@ from __future__ import annotations
 import dataclasses
 import inspect
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
-from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
+from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
+from workbench.experiment.errors import ConfigError
 from workbench.tracking import TrackingOptions
 
+#: the config directory of the entry points (``experiments/*.py``)
+CONF = str(Path(__file__).resolve().parents[2] / "conf")
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
 TOP_LEVEL_KEYS = tuple(f.name for f in dataclasses.fields(CompareConf))
 #: the schema's defaults of the top-level scalars (the one place they are defined is ``CompareConf``)
@@ -95,11 +99,17 @@ def analysis_settings(cfg: Any) -> AnalysisSettings:
         raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
 
 
-def build_data(cfg: Any) -> Any:
-    """The data builder of ``cfg.data`` (``_target_`` node); ConfigError when missing or malformed."""
+def data_choices() -> list[str]:
+    """The data sources of ``conf/data/`` (``data=<name>``)."""
+    return sorted(p.stem for p in (Path(CONF) / "data").glob("*.yaml"))
+
+
+def data_builder(cfg: Any) -> Any:
+    """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.experiment.runner.build_data``
+    builds it); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
     if not data_cfg or "_target_" not in data_cfg:
-        raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
+        raise ConfigError(f"data: no data config (choose one of {', '.join(f'data={c}' for c in data_choices())})")
     check_keys(data_cfg, "data")
     try:
         return instantiate(data_cfg, _convert_="all")
@@ -192,7 +202,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
         check_fields(_node(cfg, "system"), SystemConf, "system")
         tracking_options(cfg)
         spec.pipelines = build_pipelines(cfg)
-        spec.data = build_data(cfg)
+        spec.data = data_builder(cfg)
     except ConfigError as exc:
         spec.error = str(exc)
     return spec

@@ -24,7 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from workbench.app import callbacks, reproduction
-from workbench.app.config import plain, to_run_spec, tracking_options
+from workbench.app.config import CONF, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
@@ -37,8 +37,6 @@ from workbench.experiment.sweep import collect
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
-
-CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
 
 def hydra_output_dir() -> str | None:

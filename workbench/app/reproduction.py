@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.analysis.paper import ExampleResult, Model19Result, analyse_model_19, check_propositions, example_results
-from workbench.app.config import build_data, plain, tracking_options
+from workbench.app.config import data_builder, plain, tracking_options
 from workbench.core.io import atomic_write, json_safe
 from workbench.experiment import ConfigError
 from workbench.experiment.environment import environment
@@ -119,7 +119,7 @@ def run(cfg: Any, output_dir: str | None = None) -> dict[str, Any]:
     )
     props = check_propositions(int(record.get("n_random_models", 50)), int(record.get("seed", 0)))
     try:
-        bundle = build_data(cfg).build(int(record.get("seed", 0)))
+        bundle = data_builder(cfg).build(int(record.get("seed", 0)))
     except (ValueError, OSError) as exc:
         raise ConfigError(f"data: {exc}") from exc
     m19 = record.get("model_19", {})

@@ -5,7 +5,8 @@
 - :mod:`~workbench.experiment.settings`: ``AnalysisSettings``;
 - :mod:`~workbench.experiment.summary`: ``summary.json`` document and its Markdown table;
 - :mod:`~workbench.experiment.sweep`: aggregation of a multirun directory (tables, no files written);
-- :mod:`~workbench.experiment.environment`: versions and git commit of a run.
+- :mod:`~workbench.experiment.environment`: versions and git commit of a run;
+- :mod:`~workbench.experiment.errors`: ``ConfigError``, the user's mistakes (one line, exit code 2).
 """
 
 from importlib import import_module
@@ -21,7 +22,7 @@ _EXPORTS = {
     "PipelineRun": "results",
     "Report": "results",
     "SetResult": "results",
-    "ConfigError": "runner",
+    "ConfigError": "errors",
     "PipelineSpec": "runner",
     "PipelineTimeout": "runner",
     "RunSpec": "runner",

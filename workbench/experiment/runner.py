@@ -33,6 +33,7 @@ from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.environment import PACKAGES, environment
+from workbench.experiment.errors import ConfigError
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
@@ -42,10 +43,6 @@ from workbench.pipelines.base import Fitted
 log = logging.getLogger("workbench.experiment")
 
 __all__ = ["PACKAGES", "ConfigError", "PipelineSpec", "PipelineTimeout", "RunSpec", "config_hash", "run"]
-
-
-class ConfigError(ValueError):
-    """A configuration mistake (unknown pipeline, bad data key, ...): reported in one line."""
 
 
 class PipelineTimeout(Exception):
@@ -121,7 +118,7 @@ def time_limit(seconds: float, what: str) -> Iterator[None]:
 def build_data(builder: DataBuilder | None, seed: int) -> DataBundle:
     """``builder.build(seed)``; a missing builder or a bad data setting -> ConfigError."""
     if builder is None:
-        raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
+        raise ConfigError("data: no data builder (the config has no data node)")
     try:
         return builder.build(seed)
     except (ValueError, FileNotFoundError, OSError) as exc:
