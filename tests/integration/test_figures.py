@@ -8,7 +8,7 @@ import pytest
 
 pytest.importorskip("matplotlib", reason="extra 'figures' not installed (pip install -e '.[figures]')")
 
-from workbench.app.config import analysis_settings, build_data
+from workbench.app.config import analysis_settings, data_builder
 from workbench.app.figures import main as figures_main
 from workbench.app.main import run
 from workbench.app.outputs import load_run
@@ -35,7 +35,7 @@ def two_runs(compose_cfg, tmp_path_factory):
 def _replayed(d):
     r = load_run(d)
     config = r.summary["config"]
-    bundle = build_data(config).build(int(config["seed"]))
+    bundle = data_builder(config).build(int(config["seed"]))
     return r.summary, bundle, replay(bundle, r.models, analysis_settings(config))
 
 

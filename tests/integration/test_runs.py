@@ -218,3 +218,31 @@ def test_prune_is_a_dry_run_first(world, tmp_path, capsys):
     rc, out, _ = runs(w, "prune", "--failed", "--yes", capsys=capsys)
     assert rc == 0 and "removed 1 run(s)" in out and not bad.exists()
     assert json.loads(runs(w, "list", "--format", "json", capsys=capsys)[1]) == []
+
+
+@pytest.mark.slow
+@pytest.mark.launcher
+def test_a_joblib_sweep_and_two_runs_at_once_all_reach_the_index(tmp_path, capsys):
+    """The real thing: a joblib sweep (2 workers, 4 jobs) and two separate compare.py processes at the same
+    time, one index: every job and run is a row, none failed on a locked database."""
+    pytest.importorskip("hydra_plugins.hydra_joblib_launcher", reason="extra 'joblib' not installed")
+    index = tmp_path / "outputs" / "runs.sqlite"
+    env = {**os.environ, "WORKBENCH_RUN_INDEX": str(index)}
+    common = [sys.executable, "experiments/compare.py"]
+    tiny = ["experiment=tiny", "pipelines=[cluster]", "tracking=off"]
+    sweep = [*common, "-m", *tiny, f"hydra.sweep.dir={tmp_path / 'multirun' / 's'}", "seed=0,1,2,3"]
+    sweep += ["hydra/launcher=joblib", "hydra.launcher.n_jobs=2"]
+    singles = [
+        [*common, *tiny, f"hydra.run.dir={tmp_path / 'outputs' / f'single{k}'}", f"seed={10 + k}"] for k in range(2)
+    ]
+    procs = [
+        subprocess.Popen(c, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for c in (sweep, *singles)
+    ]
+    outs = [p.communicate(timeout=900)[0] for p in procs]
+    assert [p.returncode for p in procs] == [0, 0, 0], [o[-2000:] for o in outs]
+    assert not any("run index not updated" in o or "locked" in o for o in outs)
+    rc, out, _ = runs({"index": index}, "list", "--format", "json", "--columns", "seed,status,sweep", capsys=capsys)
+    rows = json.loads(out)
+    assert sorted(r["seed"] for r in rows) == [0, 1, 2, 3, 10, 11] and {r["status"] for r in rows} == {"ok"}
+    assert sum(1 for r in rows if r["sweep"]) == 4

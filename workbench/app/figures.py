@@ -18,7 +18,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from workbench.app.config import analysis_settings, build_data
+from workbench.app.config import analysis_settings, data_builder
 from workbench.app.outputs import load_run
 from workbench.experiment.index import index_location, open_index
 from workbench.experiment.records import SUMMARY
@@ -38,7 +38,7 @@ def run_figures(directory: Path, out: Path | None, formats: tuple[str, ...]) -> 
 
     run = load_run(directory)
     config = run.summary.get("config") or {}
-    bundle = build_data(config).build(int(config.get("seed", 0)))
+    bundle = data_builder(config).build(int(config.get("seed", 0)))
     check_same_data(bundle, run.summary, str(directory / SUMMARY))
     targets = {n: (e or {}).get("target", "") for n, e in (run.summary.get("pipelines") or {}).items()}
     runs = replay(bundle, run.models, analysis_settings(config), targets)
