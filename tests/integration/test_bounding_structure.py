@@ -63,3 +63,53 @@ def test_recording_holds_the_structures(result):
         "/paper/summary",
     ):
         assert e in entities, sorted(entities)
+
+
+BAD_INPUTS = [
+    ("model_19.family.term=bogus", "model_19.family.term: 'bogus' is not a term of model (19)"),
+    ("model_19.family.term='x1(k-1)'", "model_19.family.term: 'x1(k-1)' is not a term of model (19)"),
+    ("n_random_models=-1", "n_random_models must be an integer >= 1, got -1"),
+    ("n_random_models=0", "n_random_models must be an integer >= 1, got 0"),
+    ("+bogus=1", "unknown top-level key(s) ['bogus']; allowed: seed, output_dir, n_random_models"),
+    ("+model_19.bogus=1", "model_19: unknown key(s) model_19.bogus; allowed: local_memory_window, family"),
+    ("+model_19.family.sett=x", "model_19.family: unknown key(s) model_19.family.sett; allowed: term, values, set"),
+    ("+examples.omega=1", "examples: unknown key(s) examples.omega"),
+    ("examples.omegas=[0]", "examples.omegas must hold positive finite numbers, got 0.0"),
+    ("model_19.family.values=[]", "model_19.family.values must not be empty"),
+    ("model_19.local_memory_window=0", "model_19.local_memory_window must be an integer >= 1, got 0"),
+    ("model_19.family.set=nope", "model_19.family.set: 'nope' is not a validation record of the data"),
+    ("+data.nope=1", "data: unknown key(s) data.nope"),
+]
+
+
+@pytest.mark.parametrize("override, message", BAD_INPUTS)
+def test_bad_inputs_fail_by_name_before_computing(override, message, tmp_path, monkeypatch):
+    """Each mistake is a ConfigError naming the key; nothing is written (the examples are not computed)."""
+    from workbench.app.schema import register
+    from workbench.experiment import reproduction as experiment
+    from workbench.experiment.errors import ConfigError
+
+    register()
+    monkeypatch.setattr(experiment, "example_results", lambda *a: pytest.fail("computed before the check"))
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose(
+            "bounding_structure",
+            overrides=["tracking=off", "data.n_samples=600", "data.n_identification=300", override],
+        )
+    with pytest.raises(ConfigError) as err:
+        run(cfg, output_dir=tmp_path / "out")
+    assert message in str(err.value) and "\n" not in str(err.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_mistyped_key_fails_at_composition():
+    from hydra.errors import ConfigCompositionException
+
+    from workbench.app.schema import register
+
+    register()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        with pytest.raises(ConfigCompositionException, match="model_19.bogus"):
+            compose("bounding_structure", overrides=["model_19.bogus=1"])
+        with pytest.raises(ConfigCompositionException, match="n_random_models"):
+            compose("bounding_structure", overrides=["n_random_models=many"])

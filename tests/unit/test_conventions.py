@@ -196,3 +196,15 @@ def test_system_configs_restate_the_parameter_tables_exactly(name):
     assert cfg["name"] == name
     assert cfg["params"] == pytest.approx(PARAMETER_SETS[name].to_dict())
     assert set(cfg["params"]) == set(PARAMETER_SETS[name].to_dict())
+
+
+def test_bounding_structure_yaml_values_equal_the_schema_defaults():
+    """conf/bounding_structure.yaml restates the reproduction's settings exactly as their dataclasses default."""
+    from omegaconf import OmegaConf
+
+    from workbench.app.schema import BoundingStructureConf
+
+    values = yaml.safe_load((ROOT / "conf" / "bounding_structure.yaml").read_text())
+    defaults = OmegaConf.to_container(OmegaConf.structured(BoundingStructureConf))
+    for key in ("seed", "output_dir", "n_random_models", "examples", "model_19"):
+        assert values[key] == defaults[key], key

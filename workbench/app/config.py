@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -82,21 +82,38 @@ def check_keys(node: Any, where: str) -> None:
         )
 
 
-def analysis_settings(cfg: Any) -> AnalysisSettings:
-    """``cfg.analysis`` as :class:`AnalysisSettings`; a bad value or key -> ConfigError naming it."""
-    node = _node(cfg, "analysis")
-    check_fields(node, AnalysisSettings, "analysis")
+def settings(node: Any, cls: type, where: str) -> Any:
+    """A settings node as the dataclass ``cls`` (which checks its values); an unknown key or a bad value ->
+    ConfigError naming ``where.<key>``."""
+    check_fields(node, cls, where)
     try:
-        return _typed(node, AnalysisSettings)
+        return _typed(node, cls)
     except TypeError as exc:  # an unknown key added with "+"
-        allowed = ", ".join(AnalysisSettings.__dataclass_fields__)
-        raise ConfigError(f"analysis: {exc}; allowed keys: {allowed}") from None
+        raise ConfigError(
+            f"{where}: {exc}; allowed keys: {', '.join(f.name for f in dataclasses.fields(cls))}"
+        ) from None
     except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+        raise ConfigError(_where(str(exc), where)) from None
     except Exception as exc:
         cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
-        msg = str(cause).split("\n")[0]
-        raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
+        raise ConfigError(_where(str(cause).split("\n")[0], where)) from None
+
+
+def _where(msg: str, where: str) -> str:
+    """``msg`` prefixed with ``where`` unless it names a key of it already."""
+    return msg if msg.startswith(where.split(".")[0]) else f"{where}: {msg}"
+
+
+def analysis_settings(cfg: Any) -> AnalysisSettings:
+    """``cfg.analysis`` as :class:`AnalysisSettings`; a bad value or key -> ConfigError naming it."""
+    return settings(_node(cfg, "analysis"), AnalysisSettings, "analysis")
+
+
+def check_top_level(record: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    """ConfigError listing the top-level keys of ``record`` (added with ``+``) that the schema lacks."""
+    unknown = sorted(set(record) - set(allowed))
+    if unknown:
+        raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(allowed)}")
 
 
 def data_choices() -> list[str]:
@@ -196,9 +213,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
     if error is not None:
         return spec
     try:
-        unknown = sorted(set(record) - set(TOP_LEVEL_KEYS))
-        if unknown:
-            raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(TOP_LEVEL_KEYS)}")
+        check_top_level(record, TOP_LEVEL_KEYS)
         check_fields(_node(cfg, "system"), SystemConf, "system")
         tracking_options(cfg)
         spec.pipelines = build_pipelines(cfg)

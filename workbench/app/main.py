@@ -201,7 +201,13 @@ def compare_main() -> None:
 
 
 def _bounding_structure(cfg: DictConfig) -> None:
-    summary = reproduction.run(cfg, hydra_output_dir())
+    """The task of ``experiments/bounding_structure.py``: a configuration mistake is one line and exit 2."""
+    try:
+        summary = reproduction.run(cfg, hydra_output_dir())
+    except ConfigError as exc:
+        _error(str(exc))
+        _exit["code"] = max(_exit["code"], 2)
+        return
     print(summary["markdown"])
     print(f"outputs: {summary['output_dir']}")
 

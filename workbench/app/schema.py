@@ -21,6 +21,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from workbench.data import BoucWenData, CSVData, MRDamperData
+from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
@@ -136,6 +137,21 @@ class CompareConf:
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
 
 
+@dataclasses.dataclass
+class BoundingStructureConf:
+    """Top level of ``experiments/bounding_structure.py`` (the paper reproduction); the nested settings are the
+    experiment's own dataclasses, which check their values when the config is converted."""
+
+    seed: int = 0
+    output_dir: str | None = None
+    n_random_models: int = 50
+    examples: ExamplesSettings = field(default_factory=ExamplesSettings)
+    model_19: Model19Settings = field(default_factory=Model19Settings)
+    data: Any = None
+    system: SystemConf = field(default_factory=SystemConf)
+    tracking: TrackingOptions = field(default_factory=TrackingOptions)
+
+
 #: this process's run-directory suffix: pid (unique among the machine's running processes) and 16 random
 #: bits (apart across machines sharing a file system); ``${unique:}`` in conf/compare.yaml
 UNIQUE = f"{os.getpid():x}{secrets.token_hex(2)}"
@@ -151,6 +167,7 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
         OmegaConf.register_new_resolver("unique", lambda: UNIQUE, use_cache=True)
     cs = cs or ConfigStore.instance()
     cs.store(name="compare_schema", node=CompareConf)
+    cs.store(name="bounding_structure_schema", node=BoundingStructureConf)
     cs.store(group="pipeline", name="classical_schema", node=ClassicalConf)
     cs.store(group="pipeline", name="cluster_schema", node=ClusterConf)
     cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
