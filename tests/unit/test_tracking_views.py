@@ -325,11 +325,11 @@ def test_x_axis_goes_log_when_the_parameter_spans_decades():
     rows = [SimpleNamespace(job=str(i), overrides={"catalog.l2": v}) for i, v in enumerate(["0.001", "0.01", "0.1"])]
     name, label, xs = x_axis(SimpleNamespace(swept=("catalog.l2",), rows=rows))
     assert name == "log10(catalog.l2) ×100" and xs == {"0": -300, "1": -200, "2": -100}
-    assert label == "log10(catalog.l2) ×100: #-100 is catalog.l2=0.1"  # the viewer draws #-100: say what it is
+    assert label == "#-100=0.1"  # the viewer draws #-100: each metric view's title says what it is
     rows = [SimpleNamespace(job=str(i), overrides={"data.output_noise": v}) for i, v in enumerate(["0", "0.05"])]
     name, label, xs = x_axis(SimpleNamespace(swept=("data.output_noise",), rows=rows))
     assert name == "data.output_noise ×1000" and xs == {"0": 0, "1": 50}
-    assert label == "data.output_noise ×1000: #50 is data.output_noise=0.05"
+    assert label == "#50=0.05"
 
 
 def test_run_labels_lead_with_swept_values():

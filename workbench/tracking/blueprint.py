@@ -369,7 +369,8 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
     for m in layout.metrics:
         views = [
             time_series(
-                f"{s}: {layout.metric_labels.get(m, m)} vs {layout.x_label}",
+                f"{s}: {layout.metric_labels.get(m, m)}"
+                + (f" ({layout.x_label})" if layout.x_label != layout.x_timeline else ""),
                 [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
                 layout.ranges.get(f"{m}/{s}"),
                 plot_px(1, len(layout.metrics)),

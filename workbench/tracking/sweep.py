@@ -138,9 +138,9 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
     says ``log10(key) ×100``); other integer values are used as they are; decimals are multiplied by
     the smallest power of ten that makes them integers and spreads them over at least 10 steps; anything
     else becomes the index of the sorted distinct values. Without a swept key: the job number. The
-    viewer's timelines hold integers only (it draws them as ``#0…#50``), so the label, which every metric
-    view's title carries, states the factor with an example: ``data.output_noise ×1000: #200 is
-    data.output_noise=0.2``.
+    viewer's timelines hold integers only (it draws them as ``#0…#200``), so where the values are scaled the
+    timeline's name (the metrics tab's title) states the factor, ``data.output_noise ×1000``, and the label,
+    which every metric view's title carries, an example: ``#200=0.2`` (short: four views share a row).
     """
 
     keys = [k for k in table.swept if k not in SEED_KEYS]
@@ -155,7 +155,7 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
             name = f"log10({key}) ×100"
             return (
                 name,
-                f"{name}: #{round(100 * math.log10(example))} is {key}={example:g}",
+                f"#{round(100 * math.log10(example))}={example:g}",
                 {j: int(round(100 * math.log10(v))) for j, v in nums.items()},
             )
         for d in range(0, 7):
@@ -166,7 +166,7 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
                 max(ints) - min(ints) >= 10 or d == 6 or (d == 0 and all(float(v).is_integer() for v in nums.values()))
             ):
                 name = key if d == 0 else f"{key} ×{f}"
-                text = name if d == 0 else f"{name}: #{round(example * f)} is {key}={example:g}"
+                text = name if d == 0 else f"#{round(example * f)}={example:g}"
                 return name, text, {j: int(round(v * f)) for j, v in nums.items()}
     distinct = sorted({str(v) for v in raw.values()})
     name = f"{key} (index)"
