@@ -24,7 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from workbench.app import callbacks, claims, outputs, reproduction
-from workbench.app.config import plain, to_run_spec, tracking_options
+from workbench.app.config import CONF, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
@@ -32,13 +32,12 @@ from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
+from workbench.experiment.index import record_run
 from workbench.experiment.summary import make_summary
 from workbench.experiment.sweep import collect, read_sweep_id
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
-
-CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
 
 def hydra_output_dir() -> str | None:
@@ -90,6 +89,7 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     finally:
         if not held_before:  # claimed here (not by the Hydra callback): given up when the set is written
             claims.release_directory(out)
+    record_run(report.output_dir, spec.config.get("run_index"))  # never fails the run: logs why it could not
     if report.summary.get("interrupted"):
         raise KeyboardInterrupt(f"{report.summary['interrupted']}; finished results in {report.output_dir}")
     return report
@@ -173,6 +173,7 @@ def _compare(cfg: DictConfig) -> None:
             where.mkdir(parents=True, exist_ok=True)
             atomic_write(where / "summary.json", json.dumps(failure_summary(cfg, exc), indent=2))
             recorded = f"failure recorded in {where / 'summary.json'}"
+            record_run(where, plain(cfg).get("run_index"))
         except OSError as write_exc:
             log.error("could not write a failure summary into %s: %s", where, write_exc)
             recorded = f"no failure summary could be written into {where}: {write_exc}"
@@ -271,7 +272,13 @@ def compare_main() -> None:
 
 
 def _bounding_structure(cfg: DictConfig) -> None:
-    summary = reproduction.run(cfg, hydra_output_dir())
+    """The task of ``experiments/bounding_structure.py``: a configuration mistake is one line and exit 2."""
+    try:
+        summary = reproduction.run(cfg, hydra_output_dir())
+    except ConfigError as exc:
+        _error(str(exc))
+        _exit["code"] = max(_exit["code"], 2)
+        return
     print(summary["markdown"])
     print(f"outputs: {summary['output_dir']}")
 

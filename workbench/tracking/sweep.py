@@ -136,9 +136,11 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
 
     A positive parameter spanning two decades or more is placed at round(100·log10(value)) (the label
     says ``log10(key) ×100``); other integer values are used as they are; decimals are multiplied by
-    the smallest power of ten that makes them integers and spreads them over at least 10 steps (the
-    label says so, e.g. ``data.output_noise ×100``); anything else becomes the index of the sorted
-    distinct values. Without a swept key: the job number.
+    the smallest power of ten that makes them integers and spreads them over at least 10 steps; anything
+    else becomes the index of the sorted distinct values. Without a swept key: the job number. The
+    viewer's timelines hold integers only (it draws them as ``#0…#200``), so where the values are scaled the
+    timeline's name (the metrics tab's title) states the factor, ``data.output_noise ×1000``, and the label,
+    which every metric view's title carries, an example: ``#200=0.2`` (short: four views share a row).
     """
 
     keys = [k for k in table.swept if k not in SEED_KEYS]
@@ -148,9 +150,14 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
     raw = {r.job: r.overrides.get(key) for r in table.rows}
     nums = {j: _as_float(v) for j, v in raw.items()}
     if all(v is not None for v in nums.values()):
+        example = max(nums.values(), key=abs)
         if R.spans_decades(nums.values()):
             name = f"log10({key}) ×100"
-            return name, name, {j: int(round(100 * math.log10(v))) for j, v in nums.items()}
+            return (
+                name,
+                f"#{round(100 * math.log10(example))}={example:g}",
+                {j: int(round(100 * math.log10(v))) for j, v in nums.items()},
+            )
         for d in range(0, 7):
             f = 10**d
             ints = [round(v * f) for v in nums.values()]
@@ -159,7 +166,8 @@ def x_axis(table: Any) -> tuple[str, str, dict[str, int]]:
                 max(ints) - min(ints) >= 10 or d == 6 or (d == 0 and all(float(v).is_integer() for v in nums.values()))
             ):
                 name = key if d == 0 else f"{key} ×{f}"
-                return name, name, {j: int(round(v * f)) for j, v in nums.items()}
+                text = name if d == 0 else f"#{round(example * f)}={example:g}"
+                return name, text, {j: int(round(v * f)) for j, v in nums.items()}
     distinct = sorted({str(v) for v in raw.values()})
     name = f"{key} (index)"
     return (
@@ -461,8 +469,8 @@ def loop_legend(
     return items
 
 
-def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, str]) -> str:
-    md = to_markdown(table, aggregate(table))
+def _summary_markdown(table: Any, missing: Iterable[str], labels: Mapping[str, str], title: str | None = None) -> str:
+    md = to_markdown(table, aggregate(table), title=title)
     missing = list(missing)
     if missing:
         md += "\nJobs without a readable recording (metrics only): " + ", ".join(missing) + "\n"
@@ -478,10 +486,15 @@ METRIC_NAMES = {
 
 
 def write_sweep_recording(
-    table: Any, path: str | Path, metrics: Sequence[str] = SWEEP_METRICS, active_tab: int | str = 0
+    table: Any,
+    path: str | Path,
+    metrics: Sequence[str] = SWEEP_METRICS,
+    active_tab: int | str = 0,
+    title: str | None = None,
 ) -> Path:
-    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) at ``path``
-    (``active_tab``: the tab the viewer opens on, index or name)."""
+    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) or of
+    any runs (``workbench.experiment.comparison.comparison_table``) at ``path`` (``active_tab``: the tab the
+    viewer opens on, index or name; ``title``: the summary document's heading)."""
     timeline, x_label, xs = x_axis(table)
     colors = pipeline_colors(table.pipelines)
     jobs: dict[str, JobRecording] = {}
@@ -571,7 +584,9 @@ def write_sweep_recording(
         log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
         rec.log(
             P.SUMMARY,
-            rr.TextDocument(viewer_safe(_summary_markdown(table, missing, labels)), media_type=rr.MediaType.MARKDOWN),
+            rr.TextDocument(
+                viewer_safe(_summary_markdown(table, missing, labels, title)), media_type=rr.MediaType.MARKDOWN
+            ),
             static=True,
         )
 
