@@ -72,7 +72,7 @@ def test_a_failed_rerun_does_not_rewrite_the_good_runs_hydra_record(tmp_path):
     out = tmp_path / "run"
     assert _cli(out, "seed=1").returncode == 0
     before = {p.name: p.read_bytes() for p in (out / ".hydra").iterdir()}
-    r = _cli(out, "seed=2", "overwrite=true", "catalog.cluster.criterion=nonsense")
+    r = _cli(out, "seed=2", "overwrite=true", "catalog.cluster.selection.criterion=nonsense")
     assert r.returncode == 1, r.stderr[-2000:]
     assert {p.name: p.read_bytes() for p in (out / ".hydra").iterdir()} == before
     assert load_run(out).summary["seed"] == 1
@@ -89,12 +89,12 @@ def test_a_successful_overwrite_records_its_own_config(tmp_path):
 
 
 def test_a_directory_claimed_by_a_live_run_is_refused_in_process(compose_cfg, tmp_path):
-    from workbench.app.outputs import claim_directory, release_directory
+    from workbench.app.claims import claim_directory, release_directory
 
     out = tmp_path / "run"
     holder = subprocess.Popen(
         [sys.executable, "-c", f"import sys; sys.path.insert(0, {str(ROOT)!r})\n"
-         "from workbench.app.outputs import claim_directory\nimport time\n"
+         "from workbench.app.claims import claim_directory\nimport time\n"
          f"claim_directory({str(out)!r}); print('held', flush=True); time.sleep(60)"],
         stdout=subprocess.PIPE, text=True, env=ENV,
     )  # fmt: skip

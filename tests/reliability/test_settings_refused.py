@@ -177,6 +177,17 @@ def test_aggregate_with_sweep_csv_a_directory(sweep, tmp_path, capsys):
     assert "sweep.csv is not a file" in err and "Traceback" not in err
 
 
+@pytest.mark.parametrize(
+    "override, key",
+    [
+        ("data.e_std=-1", "data: e_std must be a non-negative finite number"),
+        ("data.x_std=-1", "data: x_std must be a non-negative finite number"),
+    ],
+)
+def test_messages_name_the_config_key(compose_cfg, tmp_path, override, key):
+    assert key in _refused(compose_cfg, [*FAST, override], tmp_path)
+
+
 def test_an_unknown_group_option_is_named_not_called_a_write_failure(tmp_path):
     r = _cli(tmp_path, "data=nonexistent")
     assert r.returncode == 2

@@ -137,6 +137,10 @@ class MRDamperData:
         Same seed (and parameters) -> bit-identical arrays and fingerprint.
         """
         p = resolve_params(dict(self.params) if isinstance(self.params, Mapping) else self.params)
+        for key in ("x_std", "e_std"):  # named here: the signal generator would only say "std"
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"{key} must be a non-negative finite number, got {v!r}")
         dt = float(self.dt)
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be positive and finite, got {self.dt!r}")
