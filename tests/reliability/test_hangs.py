@@ -79,7 +79,8 @@ def test_a_disk_that_fills_during_the_recording(compose_cfg, tmp_path, reference
         assert "No space left on device" in s["recording_error"], s["recording_error"]
         assert s["pipelines"]["cluster"]["status"] == "ok" and load_model(out / "models" / "cluster.json")
         assert not (out / "recording.rrd").exists(), "a truncated recording was published"
-        assert not [p.name for p in out.iterdir() if p.name.startswith(".")], "temporary files left behind"
+        hidden = [p.name for p in out.iterdir() if p.name.startswith(".") and p.name != ".workbench.lock"]
+        assert not hidden, "temporary files left behind"  # (the lock file is the run's claim, kept)
         saved = Path(rep.summary["recording_saved_to"])
         assert saved.is_file() and saved.stat().st_size > rec // 2
         assert str(saved) in s["recording_error"] or str(saved) in rep.summary["recording_error"]
@@ -91,11 +92,10 @@ def test_a_disk_full_before_the_final_summary_keeps_the_first_one(compose_cfg, t
     ``outputs_complete: false``), the error is in the report, nothing raises."""
     from workbench.app import outputs
 
-    real, calls = outputs.atomic_write, []
+    real = outputs.atomic_write
 
     def atomic_write(path, data):
-        calls.append(Path(path).name)
-        if calls.count("summary.json") == 2:  # the update after the recording
+        if Path(path) == tmp_path / "summary.json":  # the update after the recording (the set is staged)
             raise OSError(28, "No space left on device")
         return real(path, data)
 
