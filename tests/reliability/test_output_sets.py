@@ -85,7 +85,8 @@ def test_non_empty_directory_is_refused_before_computing(compose_cfg, tmp_path, 
     monkeypatch.setattr(app_main, "run_experiment", lambda spec: pytest.fail("computed before refusing"))
     with pytest.raises(OutputExistsError, match="overwrite=true"):
         run(compose_cfg(FAST), output_dir=tmp_path)
-    assert sorted(p.name for p in tmp_path.iterdir()) == before
+    # nothing written but the claim's lock file (app.claims: the directory is claimed before it is checked)
+    assert sorted(p.name for p in tmp_path.iterdir() if p.name != ".workbench.lock") == before
 
 
 @pytest.mark.parametrize("hydra_file", [".hydra", "compare.log"])
