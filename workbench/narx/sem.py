@@ -13,6 +13,7 @@ N·ln σ²_sim + penalty(n); the best one is chosen and its parameters refined b
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -20,15 +21,21 @@ from typing import Any
 
 import numpy as np
 
+from workbench.core.progress import Progress
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import RefineResult, refine_simulation
 from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
+from workbench.narx.screening import TRUST, FirstOrderScreen
 from workbench.narx.sensitivity import SensitivityKernel
 from workbench.narx.terms import Term
 
 SEM_CRITERIA = ("aic", "bic", "aicc")
 ESTIMATES = ("ls", "refine")
+#: bounded candidate models simulated exactly per step after the first-order screen (0: all)
+SCREEN = 8
+
+log = logging.getLogger(__name__)
 
 
 def sim_criterion(name: str, sigma2: float, n_terms: int, n_samples: int) -> float:
@@ -107,7 +114,11 @@ class SEMResult:
 
 
 class _Evaluator:
-    """Scores a structure: one-step LS (or short refinement) parameters, free-run MSE from k >= start."""
+    """Scores a structure: one-step LS (or short refinement) parameters, free-run MSE from k >= start.
+
+    ``score(idx, limit)`` stops a free run as soon as its MSE is certain to exceed ``limit`` (returns a value
+    above it, not cached as exact); the exact results are cached by structure.
+    """
 
     def __init__(
         self,
@@ -129,8 +140,11 @@ class _Evaluator:
         Pn = P / self.norms
         self.G = Pn.T @ Pn
         self.b = Pn.T @ target
+        self.n_res = target.size
         self.count = 0
+        self.stopped_early = 0
         self.cache: dict[tuple[int, ...], tuple[float, np.ndarray]] = {}
+        self.free_runs: dict[tuple[int, ...], np.ndarray] = {}  # of the cached structures, while needed
 
     def ls(self, idx: Sequence[int]) -> np.ndarray | None:
         """One-step LS parameters of candidates ``idx`` (normal equations on unit-norm columns)."""
@@ -145,37 +159,288 @@ class _Evaluator:
         z = np.linalg.solve(c.T, np.linalg.solve(c, self.b[idx]))
         return z / self.norms[idx]
 
+    def parameters(self, key: tuple[int, ...]) -> np.ndarray | None:
+        """The structure's parameters (``estimate``: one-step LS, or LS then a short refinement)."""
+        theta = self.ls(key)
+        if theta is None or self.estimate != "refine":
+            return theta
+        m = PolynomialNARX(self.output, self.inputs, [self.cand[i] for i in key], theta)
+        r = refine_simulation(m, self.U, self.y, skip=self.start, max_nfev=self.estimate_nfev)
+        return np.array(r.model.theta)
+
     def __call__(self, idx: Sequence[int]) -> tuple[float, np.ndarray]:
+        """(MSE, θ) of the structure ``idx`` (exact; inf if its free run diverges or LS is singular)."""
+        mse, theta = self.score(idx, float("inf"))
+        return float("inf") if mse is None else mse, theta
+
+    def score(self, idx: Sequence[int], limit: float) -> tuple[float | None, np.ndarray]:
+        """(MSE, θ), the free run stopped once the MSE is certain to exceed ``limit``: MSE None then (and
+        nothing cached). A structure simulated to the end keeps its free run in ``free_runs``."""
         key = tuple(sorted(idx))
         hit = self.cache.get(key)
         if hit is not None:
             return hit
         self.count += 1
-        terms = [self.cand[i] for i in key]
-        if not key:
-            e = self.y[self.start :]
-            out = (float(e @ e) / e.size, np.zeros(0))
-            self.cache[key] = out
-            return out
-        theta = self.ls(key)
+        theta = self.parameters(key) if key else np.zeros(0)
         if theta is None:
             out = (float("inf"), np.zeros(len(key)))
             self.cache[key] = out
             return out
-        if self.estimate == "refine":
-            m = PolynomialNARX(self.output, self.inputs, terms, theta)
-            r = refine_simulation(m, self.U, self.y, skip=self.start, max_nfev=self.estimate_nfev)
-            theta = np.array(r.model.theta)
-        kernel = SensitivityKernel(terms, self.output, self.inputs)
-        fr = kernel.run(theta, kernel.input_parts(self.U), self.y[: kernel.max_lag], bound=self.bound, jacobian=False)
-        if fr.diverged:
-            mse = float("inf")
-        else:
-            e = fr.y[self.start :] - self.y[self.start :]
-            mse = float(e @ e) / e.size
-        out = (mse, theta)
+        sse, y_free = self._free_run(key, theta, limit * self.n_res)
+        if np.isfinite(sse) and y_free is None:  # stopped early: only a lower bound
+            self.stopped_early += 1
+            return None, theta
+        out = (sse / self.n_res, theta)
         self.cache[key] = out
+        if y_free is not None:
+            self.free_runs[key] = y_free
         return out
+
+    def _free_run(self, key: tuple[int, ...], theta: np.ndarray, limit: float) -> tuple[float, np.ndarray | None]:
+        if not key:  # the empty model: ŷ = 0 after the initial conditions
+            e = self.y[self.start :]
+            return float(e @ e), np.concatenate([self.y[: self.start], np.zeros(e.size)])
+        kernel = SensitivityKernel([self.cand[i] for i in key], self.output, self.inputs)
+        X = kernel.input_parts(self.U)
+        return kernel.free_run_error(theta, X, self.y, self.start, self.bound, limit)
+
+    def free_run(self, idx: Sequence[int]) -> np.ndarray | None:
+        """The free run (N,) of the structure ``idx`` with its parameters (None if it diverges)."""
+        key = tuple(sorted(idx))
+        y_free = self.free_runs.get(key)
+        if y_free is None:
+            mse, theta = self(key)
+            if np.isfinite(mse):
+                y_free = self._free_run(key, theta, float("inf"))[1]
+        return y_free
+
+
+class _Search:
+    """The add/prune search of :func:`sem_select` over the pre-ranked candidates ``ranked``.
+
+    ``screen`` > 0: once the model has a term, only the ``screen`` candidate models (bounded ones; more
+    when some diverge) that the first-order estimate (:class:`~workbench.narx.screening.FirstOrderScreen`)
+    ranks best are simulated exactly, every step; 0 simulates all. Every exact free run stops once it
+    cannot beat the best of its step (or, pruning, pass the removal test).
+    """
+
+    def __init__(
+        self,
+        ev: _Evaluator,
+        screen: FirstOrderScreen | None,
+        n_screen: int,
+        ranked: Sequence[Term],
+        crit: str,
+        power: float,
+        srr_tol: float,
+    ) -> None:
+        self.ev, self.screener, self.n_screen, self.ranked = ev, screen, n_screen, tuple(ranked)
+        self.crit, self.power, self.srr_tol, self.n_res = crit, power, srr_tol, ev.n_res
+        self.current: list[int] = []
+        self.mse, theta = ev([])
+        self.history = [SEMStep(0, "start", None, (), theta, self.mse, self.criterion(self.mse, 0))]
+        self.visited: set[tuple[int, ...]] = {()}
+        self.steps = 0
+
+    def criterion(self, mse: float, n: int) -> float:
+        return sim_criterion(self.crit, mse, n, self.n_res)
+
+    def record(self, action: str, term: int, idx: list[int], mse: float) -> None:
+        key = tuple(sorted(idx))
+        self.current, self.mse = sorted(idx), mse
+        self.visited.add(key)
+        self.steps += 1
+        theta = self.ev(key)[1]
+        self.history.append(
+            SEMStep(
+                len(self.history),
+                action,
+                self.ranked[term],
+                tuple(self.ranked[i] for i in key),
+                theta,
+                mse,
+                self.criterion(mse, len(key)),
+            )
+        )
+
+    def _order(self, trials: list[tuple[tuple[int, ...], int]]) -> tuple[list[tuple[tuple[int, ...], int]], set[int]]:
+        """``trials`` (structure, term) in the order to simulate them, best first-order estimate first, and the
+        terms whose estimate is not to be trusted (too far from the current model: always simulated).
+
+        Also drops the free runs of earlier steps (only the current model's is needed: it is the screen's
+        expansion point)."""
+        key = tuple(self.current)
+        y_free = self.ev.free_run(key) if self.screener is not None else None
+        self.ev.free_runs = {} if y_free is None else {key: y_free}
+        if y_free is None or not self.current or len(trials) <= 1:
+            return trials, {term for _, term in trials}
+        self.screener.linearise(key, self.ev(key)[1], y_free)
+        models, usable = [], []
+        for trial, term in trials:
+            theta = self.ev.ls(trial)
+            if theta is not None:  # a singular one scores inf: not worth a free run
+                models.append((trial, theta))
+                usable.append((trial, term))
+        if not models:
+            return trials, set()
+        est, step = self.screener.predict(models)
+        order = np.argsort(est, kind="stable")
+        near = [i for i in order if step[i] <= TRUST]
+        far = [i for i in order if not step[i] <= TRUST]
+        # the best trusted estimate first (its exact error caps the others' free runs), then the far ones
+        ordered = [usable[i] for i in near[:1] + far + near[1:]]
+        return ordered, {usable[i][1] for i in far}
+
+    def best_of(
+        self, trials: list[tuple[tuple[int, ...], int]], limit: float = float("inf")
+    ) -> tuple[float, int] | None:
+        """The lowest (MSE, term) among ``trials`` with MSE <= ``limit`` (None if none): exact free runs in
+        screened order, each stopped once it cannot win. When screening: the ``n_screen`` bounded ones with the
+        best trusted estimates, and every one too far from the current model for the estimate."""
+        ordered, far = self._order(trials)
+        screening = self.screener is not None and bool(self.current) and self.n_screen > 0
+        best: tuple[float, int] | None = None
+        bounded = 0
+        for trial, term in ordered:
+            if screening and bounded >= self.n_screen and term not in far:
+                continue
+            cap = limit if best is None else min(limit, best[0])
+            mse = self.ev.score(trial, cap)[0]
+            if mse is not None and not np.isfinite(mse):
+                continue  # diverged (or singular)
+            bounded += term not in far
+            if mse is not None and mse <= cap and (best is None or (mse, term) < best):
+                best = (mse, term)
+        return best
+
+    def add(self) -> str | int:
+        """One addition (the best candidate): its index, or a message when the search must stop instead."""
+        trials = []
+        for j in range(len(self.ranked)):
+            trial = tuple(sorted([*self.current, j]))
+            if j not in self.current and trial not in self.visited:
+                trials.append((trial, j))
+        best = self.best_of(trials)
+        if best is None:
+            return "no candidate left whose model stays bounded in free run" if trials else "no candidate left"
+        new_mse, j = best
+        srr = (self.mse - new_mse) / self.power
+        if self.srr_tol > 0.0 and not srr >= self.srr_tol:
+            return f"best addition {str(self.ranked[j])!r} has SRR {srr:.3g} < srr_tol={self.srr_tol:g}"
+        self.record("added", j, [*self.current, j], new_mse)
+        return j
+
+    def removal_limit(self) -> float:
+        """The largest MSE after removing a term that the pruning test can accept (with a rounding margin)."""
+        n = len(self.current)
+        limit = self.mse
+        crit = self.criterion(self.mse, n)
+        if np.isfinite(crit):  # N ln m + pen(n-1) <= crit  <=>  m <= exp((crit - pen(n-1)) / N)
+            limit = max(limit, float(np.exp(min((crit - self.criterion(1.0, n - 1)) / self.n_res, 700.0))))
+        elif crit == float("inf") and np.isfinite(self.mse):
+            limit = float("inf")
+        if self.srr_tol > 0.0:
+            limit = max(limit, self.mse + self.srr_tol * self.power)
+        return limit * (1.0 + 1e-9)
+
+    def prune(self, added: int, max_steps: int) -> None:
+        """Remove, one at a time, terms (never ``added``) whose removal does not raise the MSE, or raises it by
+        less than the criterion's penalty of a term (or by an SRR below ``srr_tol``)."""
+        while len(self.current) > 1 and self.steps < max_steps:
+            trials = [(tuple(c for c in self.current if c != i), i) for i in self.current if i != added]
+            if not trials:
+                return
+            best = self.best_of(trials, self.removal_limit())
+            if best is None:
+                return
+            m_rm, i_rm = best
+            n_rm = len(self.current) - 1
+            worse = (m_rm - self.mse) / self.power  # SRR of the term: how much its removal raises the MSE
+            if not (
+                m_rm <= self.mse
+                or self.criterion(m_rm, n_rm) <= self.criterion(self.mse, n_rm + 1)
+                or (self.srr_tol > 0.0 and worse < self.srr_tol)
+            ):
+                return
+            self.record("pruned", i_rm, [c for c in self.current if c != i_rm], m_rm)
+
+    def run(self, n_max: int, max_steps: int, progress: Progress | None) -> str:
+        """Grow to ``n_max`` terms (pruning after every addition) or ``max_steps`` actions; the stop message."""
+        while True:
+            if len(self.current) >= n_max:
+                return f"reached n_max={n_max} terms"
+            if self.steps >= max_steps:
+                return f"stopped after max_steps={max_steps} add/prune actions"
+            size = len(self.current)
+            added = self.add()
+            if isinstance(added, str):
+                return added
+            self.prune(added, max_steps)
+            if progress is not None:
+                progress.advance(size + 1, detail=f"{len(self.current)} terms, simulation MSE {self.mse:.4g}")
+
+
+def _check_options(criterion: str, srr_tol: float, estimate: str, counts: Mapping[str, Any]) -> str:
+    crit = str(criterion).lower()
+    if crit not in SEM_CRITERIA:
+        raise ValueError(f"unknown criterion {criterion!r}; allowed: {list(SEM_CRITERIA)}")
+    if not (np.isfinite(srr_tol) and srr_tol >= 0.0):
+        raise ValueError(f"srr_tol must be a finite number >= 0, got {srr_tol!r}")
+    if estimate not in ESTIMATES:
+        raise ValueError(f"unknown estimate {estimate!r}; allowed: {list(ESTIMATES)}")
+    for key, v in counts.items():
+        low = 0 if key == "screen" else 1
+        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
+            what = "an integer >= 0" if low == 0 else "a positive integer"
+            raise ValueError(f"{key} must be {what}, got {v!r}")
+    return crit
+
+
+@dataclass(frozen=True)
+class _Problem:
+    """The search's data: signals as arrays, the ERR-ranked candidates and their regressor columns."""
+
+    y: np.ndarray
+    U: np.ndarray
+    start: int
+    pool: list[Term]
+    P: np.ndarray  # (N - start, M) columns of ``ranked``
+    ranked: tuple[Term, ...]
+    removed: tuple[tuple[Term, Term], ...]
+
+
+def _rank(
+    terms: Sequence[Term | str],
+    signals: Mapping[str, np.ndarray],
+    output: str,
+    inputs: Sequence[str],
+    prerank: int,
+    start: int | None,
+) -> _Problem:
+    """The pool deduplicated, its all-zero columns dropped, pre-ranked by ERR (one-step FROLS), top ``prerank``."""
+    pool = [t if isinstance(t, Term) else Term.parse(t) for t in terms]
+    if not pool:
+        raise ValueError("the candidate pool is empty")
+    N = check_signals(signals)
+    missing = [s for s in [output, *inputs] if s not in signals]
+    if missing:
+        raise ValueError(f"signals lack {missing}; given {sorted(signals)}")
+    y = np.asarray(signals[output], dtype=float)
+    U = np.column_stack([np.asarray(signals[s], dtype=float) for s in inputs]) if inputs else np.zeros((N, 0))
+    L = max([1] + [t.max_lag for t in pool])
+    start = L if start is None else int(start)
+    if start < L:
+        raise ValueError(f"start={start} is smaller than the pool's largest lag {L}")
+    P = regressor_matrix(pool, signals, start=start, validate=False)
+    rep = dedupe(pool, P)
+    kept = list(rep.kept)
+    P, pool = P[:, kept], [pool[i] for i in kept]
+    nz = np.flatnonzero(np.any(P, axis=0))
+    if nz.size < P.shape[1]:
+        P, pool = P[:, nz], [pool[j] for j in nz]
+    order = frols(P, y[start:], pool, n_terms=min(int(prerank), len(pool)), criterion="aic", check_duplicates=False)
+    cols = list(order.indices)
+    return _Problem(y, U, start, pool, np.asfortranarray(P[:, cols]), tuple(pool[j] for j in cols), rep.removed)
 
 
 def sem_select(
@@ -195,6 +460,7 @@ def sem_select(
     max_steps: int | None = None,
     start: int | None = None,
     srr_tol: float = 0.0,
+    screen: int = SCREEN,
 ) -> SEMResult:
     """Select terms from the pool ``terms`` by simulation error on ``signals`` (name -> (N,)).
 
@@ -206,128 +472,51 @@ def sem_select(
     ``bound_factor``·max|y|; ``max_steps``: add/prune actions at most (default 4·n_max);
     ``start``: first residual sample (default the pool's largest lag); ``srr_tol``: stop growing
     when the best addition's simulation error reduction ratio, SRR = (MSE_before - MSE_after) /
-    mean(y²) (Piroddi & Spinelli 2003), is below it (0: grow to ``n_max``).
+    mean(y²) (Piroddi & Spinelli 2003), is below it (0: grow to ``n_max``); ``screen``: once the model
+    has a term, simulate exactly only the ``screen`` candidate models of each step that the first-order
+    (sensitivity) estimate of their simulation error ranks best (:mod:`workbench.narx.screening`;
+    0: simulate every candidate). Every free run stops as soon as it cannot be the step's best.
 
     Under equation-error noise the simulation error is coloured, so N ln σ²_sim over-rewards
     spurious terms (every information criterion keeps growing); ``srr_tol`` then does the sizing.
+    Progress (steps done, ETA) is logged on ``workbench.narx.sem`` when the search takes more than ~2 s.
     """
     t0 = time.perf_counter()
-    crit = str(criterion).lower()
-    if crit not in SEM_CRITERIA:
-        raise ValueError(f"unknown criterion {criterion!r}; allowed: {list(SEM_CRITERIA)}")
-    if not (np.isfinite(srr_tol) and srr_tol >= 0.0):
-        raise ValueError(f"srr_tol must be a finite number >= 0, got {srr_tol!r}")
-    if estimate not in ESTIMATES:
-        raise ValueError(f"unknown estimate {estimate!r}; allowed: {list(ESTIMATES)}")
-    for key, v in (("n_max", n_max), ("prerank", prerank), ("estimate_nfev", estimate_nfev)):
-        if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < 1:
-            raise ValueError(f"{key} must be a positive integer, got {v!r}")
-    pool = [t if isinstance(t, Term) else Term.parse(t) for t in terms]
-    if not pool:
-        raise ValueError("the candidate pool is empty")
-    N = check_signals(signals)
-    missing = [s for s in [output, *inputs] if s not in signals]
-    if missing:
-        raise ValueError(f"signals lack {missing}; given {sorted(signals)}")
-    y = np.asarray(signals[output], dtype=float)
-    U = np.column_stack([np.asarray(signals[s], dtype=float) for s in inputs]) if inputs else np.zeros((N, 0))
-    L = max([1] + [t.max_lag for t in pool])
-    start = L if start is None else int(start)
-    if start < L:
-        raise ValueError(f"start={start} is smaller than the pool's largest lag {L}")
-    P = regressor_matrix(pool, signals, start=start, validate=False)
-    target = y[start:]
-    rep = dedupe(pool, P)
-    kept = list(rep.kept)
-    P, pool = P[:, kept], [pool[i] for i in kept]
-    zero = np.flatnonzero(~np.any(P, axis=0))
-    if zero.size:
-        nz = [j for j in range(P.shape[1]) if j not in set(zero.tolist())]
-        P, pool = P[:, nz], [pool[j] for j in nz]
-    order = frols(P, target, pool, n_terms=min(int(prerank), len(pool)), criterion="aic", check_duplicates=False)
-    cols = list(order.indices)
-    ranked = tuple(pool[j] for j in cols)
-    bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
-    ev = _Evaluator(
-        ranked, np.asfortranarray(P[:, cols]), target, U, y, output, inputs, start, bound, estimate, int(estimate_nfev)
+    crit = _check_options(
+        criterion,
+        srr_tol,
+        estimate,
+        {"n_max": n_max, "prerank": prerank, "estimate_nfev": estimate_nfev, "screen": screen},
     )
-    n_res = target.size
-    power = max(float(target @ target) / n_res, np.finfo(float).tiny)
+    prob = _rank(terms, signals, output, inputs, prerank, start)
+    y, U, start, ranked = prob.y, prob.U, prob.start, prob.ranked
+    target = y[start:]
+    bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
+    ev = _Evaluator(ranked, prob.P, target, U, y, output, inputs, start, bound, estimate, int(estimate_nfev))
+    power = max(float(target @ target) / target.size, np.finfo(float).tiny)
     max_steps = 4 * int(n_max) if max_steps is None else int(max_steps)
+    screener = FirstOrderScreen(ranked, output, inputs, U, y, start) if screen and len(ranked) > screen else None
+    search = _Search(ev, screener, int(screen), ranked, crit, power, srr_tol)
+    n_top = min(int(n_max), len(ranked))
+    progress = Progress("sem", n_top * (n_top + 1) / 2, log, unit="work units")
+    message = search.run(int(n_max), max_steps, progress)
+    progress.finish(f"{len(search.current)} terms, {ev.count} candidate models simulated; {message}")
+    return _choose(search, prob, output, inputs, refine, refine_options, bound_factor, message, t0)
 
-    current: list[int] = []
-    mse, th = ev(current)
-    history = [SEMStep(0, "start", None, (), th, mse, sim_criterion(crit, mse, 0, n_res))]
-    visited: set[tuple[int, ...]] = {()}
-    message = f"reached n_max={n_max} terms"
-    step = 0
 
-    def record(action: str, term: int, idx: list[int], mse: float, theta: np.ndarray) -> None:
-        key = tuple(sorted(idx))
-        history.append(
-            SEMStep(
-                len(history),
-                action,
-                ranked[term],
-                tuple(ranked[i] for i in key),
-                theta,
-                mse,
-                sim_criterion(crit, mse, len(key), n_res),
-            )
-        )
-
-    while True:
-        if len(current) >= n_max:
-            break
-        if step >= max_steps:
-            message = f"stopped after max_steps={max_steps} add/prune actions"
-            break
-        scores = []
-        for j in range(len(ranked)):
-            if j in current:
-                continue
-            trial = tuple(sorted(current + [j]))
-            if trial in visited:
-                continue
-            scores.append((ev(list(trial))[0], j))
-        finite = [s for s in scores if np.isfinite(s[0])]
-        if not finite:
-            message = "no candidate left whose model stays bounded in free run" if scores else "no candidate left"
-            break
-        new_mse, j = min(finite)
-        srr = (mse - new_mse) / power
-        if srr_tol > 0.0 and not srr >= srr_tol:
-            message = f"best addition {str(ranked[j])!r} has SRR {srr:.3g} < srr_tol={srr_tol:g}"
-            break
-        mse = new_mse
-        current = sorted(current + [j])
-        visited.add(tuple(current))
-        step += 1
-        record("added", j, current, mse, ev(current)[1])
-        while len(current) > 1 and step < max_steps:  # prune, never the term just added
-            trials = []
-            for i in current:
-                if i == j:
-                    continue
-                rest = [c for c in current if c != i]
-                trials.append((ev(rest)[0], i))
-            if not trials:
-                break
-            m_rm, i_rm = min(trials)
-            n_rm = len(current) - 1
-            worse = (m_rm - mse) / power  # SRR of the term: how much its removal raises the MSE
-            if not (
-                m_rm <= mse
-                or sim_criterion(crit, m_rm, n_rm, n_res) <= sim_criterion(crit, mse, n_rm + 1, n_res)
-                or (srr_tol > 0.0 and worse < srr_tol)
-            ):
-                break
-            current = [c for c in current if c != i_rm]
-            mse = m_rm
-            visited.add(tuple(current))
-            step += 1
-            record("pruned", i_rm, current, mse, ev(current)[1])
-
+def _choose(
+    search: _Search,
+    prob: _Problem,
+    output: str,
+    inputs: Sequence[str],
+    refine: bool,
+    refine_options: Mapping[str, Any] | None,
+    bound_factor: float,
+    message: str,
+    t0: float,
+) -> SEMResult:
+    """The model of the history's lowest criterion, refined if asked."""
+    history = search.history
     crits = np.array([s.criterion for s in history])
     chosen = int(np.argmin(crits)) if np.any(np.isfinite(crits[1:])) else 0
     best = history[chosen]
@@ -336,8 +525,8 @@ def sem_select(
     ls_model = PolynomialNARX(output, inputs, best.terms, best.theta)
     model, refinement = ls_model, None
     if refine:
-        opts = {"skip": start, "bound_factor": bound_factor, **dict(refine_options or {})}
-        refinement = refine_simulation(ls_model, U, y, **opts)
+        opts = {"skip": prob.start, "bound_factor": bound_factor, **dict(refine_options or {})}
+        refinement = refine_simulation(ls_model, prob.U, prob.y, **opts)
         model = refinement.model
     return SEMResult(
         model,
@@ -346,11 +535,11 @@ def sem_select(
         message,
         tuple(history),
         chosen,
-        crit,
-        ranked,
+        search.crit,
+        prob.ranked,
         refinement,
-        ev.count,
-        n_res,
+        search.ev.count,
+        search.n_res,
         time.perf_counter() - t0,
-        rep.removed,
+        prob.removed,
     )

@@ -152,14 +152,7 @@ class SensitivityKernel:
         if not bnd > 0.0:
             raise ValueError(f"bound must be positive, got {bound!r}")
         bnd = min(bnd, sys.float_info.max)
-        # coefficient of each output monomial: Σ_{i in group} θ_i X_i(k), as a list indexed by k
-        pad = [0.0] * L
-        coeffs: list[Any] = []
-        for m, (_, idx) in enumerate(self.groups):
-            if self.constant_group[m]:
-                coeffs.append(float(theta[idx].sum()))
-            else:
-                coeffs.append(pad + (X[:, idx] @ theta[idx]).tolist())
+        coeffs = self.coefficients(theta, X)
         y = [float("nan")] * N
         y[:L] = y0.tolist()
         with np.errstate(over="ignore", invalid="ignore"):
@@ -177,6 +170,64 @@ class SensitivityKernel:
         if S is not None and not np.all(np.isfinite(S)):
             return FreeRun(out, None, True, L + int(np.argmax(~np.all(np.isfinite(S[L:]), axis=1))), bnd)
         return FreeRun(out, S, False, None, bnd)
+
+    def coefficients(self, theta: np.ndarray, X: np.ndarray) -> list[Any]:
+        """Coefficient of each output monomial, Σ_{i in group} θ_i X_i(k): a float for a constant group,
+        else a list indexed by k = 0..N-1 (zeros over the initial-condition window), the loop's arguments."""
+        pad = [0.0] * self.max_lag
+        coeffs: list[Any] = []
+        for m, (_, idx) in enumerate(self.groups):
+            if self.constant_group[m]:
+                coeffs.append(float(theta[idx].sum()))
+            else:
+                coeffs.append(pad + (X[:, idx] @ theta[idx]).tolist())
+        return coeffs
+
+    def free_run_error(
+        self,
+        theta: np.ndarray,
+        X: np.ndarray,
+        y: np.ndarray,
+        start: int,
+        bound: float,
+        limit: float = float("inf"),
+        chunk: int = 4096,
+    ) -> tuple[float, np.ndarray | None]:
+        """Sum of squared free-run errors Σ_{k >= start} (ŷ(k) - y(k))² on the record ``y`` (N,), run in
+        chunks of ``chunk`` samples and stopped as soon as the partial sum exceeds ``limit``.
+
+        Returns (sse, ŷ): ``sse`` is exact when <= ``limit`` (ŷ the whole free run), a partial sum > ``limit``
+        when stopped early (ŷ None; the full sum is at least as large), inf on divergence (ŷ None).
+        Initial conditions: y(0..max_lag-1). ``start`` >= max_lag.
+        """
+        L = self.max_lag
+        N = X.shape[0] + L
+        coeffs = self.coefficients(np.asarray(theta, dtype=float), X)
+        out = [float("nan")] * N
+        out[:L] = np.asarray(y[:L], dtype=float).tolist()
+        bnd = min(float(bound), sys.float_info.max)
+        sse = 0.0
+        with np.errstate(over="ignore", invalid="ignore"):
+            for lo in range(L, N, chunk):
+                hi = min(N, lo + chunk)
+                try:
+                    at = self._loop(*coeffs, out, lo, hi, bnd)
+                except OverflowError:
+                    at = -2
+                if at != -1:
+                    return float("inf"), None
+                a = max(lo, start)
+                if a < hi:
+                    e = np.array(out[a:hi]) - y[a:hi]
+                    sse += float(e @ e)
+                    if sse > limit:
+                        return sse, None
+        return sse, np.array(out)
+
+    def jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """S = ∂ŷ/∂θ (N, n) at parameters ``theta`` along the bounded free run ``y`` (N,) (which need not be
+        this structure's own: terms with θ_i = 0 give the sensitivities of adding them)."""
+        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float))
 
     def _jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
         """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion."""

@@ -193,25 +193,36 @@ def integrate(
     """Newmark average-acceleration integration at step ``h`` [s] of input ``u`` (n,) [N].
 
     Returns the states at the input's sample times (see the module docstring for
-    the scheme). Initial state (``y0``, ``v0``, ``z0``), at rest by default.
+    the scheme). Initial state (``y0``, ``v0``, ``z0``), at rest by default. For ν = 1 (the
+    benchmark) each step's scalar equation is solved in closed form (:func:`_steps_nu1`), else by
+    Newton's method (:func:`_steps_newton`); both to rounding.
     """
     u = signal_1d(u, "u", min_samples=2)
     h = positive(h, "h")
     p = resolve_params(params)
+    steps = _steps_nu1 if p.nu == 1.0 else _steps_newton
+    ys, vs, zs, acc = steps(u.tolist(), h, p, float(y0), float(v0), float(z0))
+    return FineResponse(np.array(ys), np.array(vs), np.array(acc), np.array(zs), u, h)
+
+
+def _step_constants(h: float, p: BoucWenParams) -> tuple[float, float, float, float]:
+    """(h/2, h/(2m), D, B) of the step: v₁ = A - B z₁ with D = 1 + h c/(2m) + h² k/(4m), B = h/(2m D)."""
+    h2 = 0.5 * h
+    hm = h / (2.0 * p.m_L)
+    D = 1.0 + h * p.c_L / (2.0 * p.m_L) + h * h * p.k_L / (4.0 * p.m_L)
+    return h2, hm, D, hm / D
+
+
+def _steps_newton(
+    uu: list[float], h: float, p: BoucWenParams, y: float, v: float, z: float
+) -> tuple[list[float], list[float], list[float], list[float]]:
+    """The trapezoidal steps for any ν >= 1, z₁ by Newton's method (to :data:`NEWTON_TOL`)."""
     m, c, k, al, be, ga, de, nu = p.m_L, p.c_L, p.k_L, p.alpha, p.beta, p.gamma, p.delta, p.nu
-    n = u.shape[0]
-    uu = u.tolist()
-    ys = [0.0] * n
-    vs = [0.0] * n
-    zs = [0.0] * n
-    acc = [0.0] * n
-    y, v, z = float(y0), float(v0), float(z0)
+    n = len(uu)
+    ys, vs, zs, acc = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
     a = (uu[0] - c * v - k * y - z) / m
     ys[0], vs[0], zs[0], acc[0] = y, v, z, a
-    h2 = 0.5 * h
-    hm = h / (2.0 * m)
-    D = 1.0 + h * c / (2.0 * m) + h * h * k / (4.0 * m)
-    B = hm / D
+    h2, hm, D, B = _step_constants(h, p)
     nu1 = nu - 1.0
     eps = NEWTON_TOL
     fabs, copysign = abs, math.copysign
@@ -222,7 +233,7 @@ def integrate(
         A = (v + h2 * a + hm * (uu[i] - k * y - k * h2 * v)) / D
         rhs = z + h2 * g0
         z1 = z + h * g0  # explicit Euler predictor
-        for it in range(MAX_NEWTON):
+        for _ in range(MAX_NEWTON):
             v1 = A - B * z1
             az1 = fabs(z1)
             zn1 = az1**nu1 if nu1 else 1.0
@@ -242,7 +253,93 @@ def integrate(
         a = (uu[i] - c * v1 - k * y1 - z1) / m
         y, v, z = y1, v1, z1
         ys[i], vs[i], zs[i], acc[i] = y, v, z, a
-    return FineResponse(np.array(ys), np.array(vs), np.array(acc), np.array(zs), u, h)
+    return ys, vs, zs, acc
+
+
+def _steps_nu1(
+    uu: list[float], h: float, p: BoucWenParams, y: float, v: float, z: float
+) -> tuple[list[float], list[float], list[float], list[float]]:
+    """The trapezoidal steps for ν = 1, z₁ in closed form.
+
+    Within a sign region s_v = sgn v₁, s_z = sgn z₁, ż = v (α - κ z) with κ = β (γ s_v + δ s_z), so
+    F(z₁) = z₁ - z₀ - h/2 (ż₀ + (A - B z₁)(α - κ z₁)) is a quadratic q₂ z₁² + q₁ z₁ + q₀ with
+    q₂ = -h/2 B κ, q₁ = 1 + h/2 (A κ + B α), q₀ = -(z₀ + h/2 (ż₀ + A α)); its root near -q₀/q₁ is
+    -2 q₀ / (q₁ + sqrt(q₁² - 4 q₂ q₀)) (no cancellation). The region is guessed from the explicit Euler
+    predictor and checked; a step whose guess is inconsistent (a sign change of v or z within it) tries
+    the other regions, and falls back to Newton's method (:func:`_newton_z`) if none is consistent.
+    """
+    m, c, k, al, be, ga, de = p.m_L, p.c_L, p.k_L, p.alpha, p.beta, p.gamma, p.delta
+    n = len(uu)
+    ys, vs, zs, acc = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+    a = (uu[0] - c * v - k * y - z) / m
+    ys[0], vs[0], zs[0], acc[0] = y, v, z, a
+    h2, hm, D, B = _step_constants(h, p)
+    kappa = {(sv, sz): be * (ga * sv + de * sz) for sv in (1.0, -1.0) for sz in (1.0, -1.0)}
+    k_pp, k_pm, k_mp, k_mm = kappa[1.0, 1.0], kappa[1.0, -1.0], kappa[-1.0, 1.0], kappa[-1.0, -1.0]
+    # A = (v + h/2 a + h/(2m) (u - k y - k h/2 v)) / D, expanded
+    cv, ca, cu, cy = (1.0 - hm * k * h2) / D, h2 / D, hm / D, hm * k / D
+    h2B, h2al, Bal = h2 * B, h2 * al, B * al
+    sqrt, nan = math.sqrt, math.nan
+    for i in range(1, n):
+        g0 = al * v - be * (ga * (v if v >= 0.0 else -v) * z + de * v * (z if z >= 0.0 else -z))
+        ui = uu[i]
+        A = v * cv + a * ca + ui * cu - y * cy
+        q0 = -(z + h2 * g0 + h2al * A)
+        zp = z + h * g0
+        if zp >= 0.0:
+            sz, kp = 1.0, (k_pp if A - B * zp >= 0.0 else k_mp)
+        else:
+            sz, kp = -1.0, (k_pm if A - B * zp >= 0.0 else k_mm)
+        q1 = 1.0 + h2 * (A * kp + Bal)
+        disc = q1 * q1 + 4.0 * h2B * kp * q0
+        z1 = -2.0 * q0 / (q1 + sqrt(disc)) if disc >= 0.0 and q1 > 0.0 else nan
+        v1 = A - B * z1
+        if not (z1 * sz >= 0.0 and v1 * (1.0 if A - B * zp >= 0.0 else -1.0) >= 0.0):  # wrong region (or NaN)
+            tried = (1.0 if A - B * zp >= 0.0 else -1.0, sz)
+            z1 = _other_regions(A, B, q0, h2, al, kappa, tried)
+            if z1 is None:
+                z1 = _newton_z(A, B, z + h2 * g0, zp, h2, p, i)
+            v1 = A - B * z1
+        y1 = y + h2 * (v + v1)
+        a = (ui - c * v1 - k * y1 - z1) / m
+        y, v, z = y1, v1, z1
+        ys[i], vs[i], zs[i], acc[i] = y, v, z, a
+    return ys, vs, zs, acc
+
+
+def _other_regions(
+    A: float, B: float, q0: float, h2: float, al: float, kappa: Mapping[tuple[float, float], float], tried: tuple
+) -> float | None:
+    """The closed-form root in the first sign region (other than ``tried``) that is consistent, else None."""
+    for region, kp in kappa.items():
+        if region == tried:
+            continue
+        sv, sz = region
+        q2 = -h2 * B * kp
+        q1 = 1.0 + h2 * (A * kp + B * al)
+        disc = q1 * q1 - 4.0 * q2 * q0
+        if disc < 0.0 or q1 <= 0.0:
+            continue
+        z1 = -2.0 * q0 / (q1 + math.sqrt(disc))
+        if z1 * sz >= 0.0 and (A - B * z1) * sv >= 0.0:
+            return z1
+    return None
+
+
+def _newton_z(A: float, B: float, rhs: float, z1: float, h2: float, p: BoucWenParams, i: int) -> float:
+    """z₁ of one step by Newton's method from ``z1`` (ν = 1): F(z₁) = z₁ - rhs - h/2 ż(A - B z₁, z₁)."""
+    al, be, ga, de = p.alpha, p.beta, p.gamma, p.delta
+    fabs, copysign = abs, math.copysign
+    for _ in range(MAX_NEWTON):
+        v1 = A - B * z1
+        g1 = al * v1 - be * (ga * fabs(v1) * z1 + de * v1 * fabs(z1))
+        dgv = al - be * (ga * copysign(1.0, v1) * z1 + de * fabs(z1))
+        dgz = -be * (ga * fabs(v1) + de * v1 * copysign(1.0, z1))
+        dz = (z1 - rhs - h2 * g1) / (1.0 - h2 * (dgz - B * dgv))
+        z1 -= dz
+        if fabs(dz) <= NEWTON_TOL * fabs(z1) or dz == 0.0:
+            return z1
+    raise ArithmeticError(f"Bouc–Wen Newton step did not converge at sample {i} (|dz|={fabs(dz):.3g})")
 
 
 def prime_factors(n: int) -> list[int]:
