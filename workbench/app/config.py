@@ -146,6 +146,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
         analysis=analysis,
         blas_threads=int(top["blas_threads"]),
         pipeline_timeout_s=float(top["pipeline_timeout_s"]),
+        data_cache=record.get("data_cache", TOP_LEVEL_DEFAULTS["data_cache"]) or None,
         config=record,
         error=error,
     )

@@ -99,6 +99,7 @@ class CompareConf:
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
     pipeline_timeout_s: float = 900.0
+    data_cache: str | None = "outputs/.cache/data"  # simulated data cached by recipe hash ("" or null: off)
     output_dir: str | None = None
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
 

@@ -63,7 +63,12 @@ class BoucWenData:
     ``validation`` lists which of the three sets to build, in order. The system's
     declarations: loops u–y and y–z (when ``z`` is recorded), no multi-valued input.
     ``scaling``: ``"maxabs"`` (fitted on the identification set) or ``"none"``.
+
+    ``cacheable``: the bundle is a deterministic function of the parameters and the seed, so runs may
+    take it from the data cache (:mod:`workbench.data.cache`).
     """
+
+    cacheable = True
 
     def __init__(
         self,

@@ -32,6 +32,7 @@ from workbench.analysis.hysteresis import (
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
+from workbench.data.cache import cached_build
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
@@ -79,13 +80,14 @@ class RunSpec:
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
     pipeline_timeout_s: float = 900.0
+    data_cache: str | None = None  # directory of the data cache (workbench.data.cache); None: off
     config: dict[str, Any] = field(default_factory=dict)
     error: str | None = None  # a configuration error found while building the spec
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
     """sha256 (16 hex) of the resolved config, without output locations."""
-    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra")}
+    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra", "data_cache")}
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -118,11 +120,14 @@ def time_limit(seconds: float, what: str) -> Iterator[None]:
 # -- building blocks -----------------------------------------------------------------
 
 
-def build_data(builder: DataBuilder | None, seed: int) -> DataBundle:
-    """``builder.build(seed)``; a missing builder or a bad data setting -> ConfigError."""
+def build_data(builder: DataBuilder | None, seed: int, cache_dir: str | None = None) -> DataBundle:
+    """``builder.build(seed)`` (through the data cache in ``cache_dir`` for a cacheable builder, see
+    :mod:`workbench.data.cache`); a missing builder or a bad data setting -> ConfigError."""
     if builder is None:
         raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
     try:
+        if cache_dir:
+            return cached_build(builder, seed, cache_dir)[0]
         return builder.build(seed)
     except (ValueError, FileNotFoundError, OSError) as exc:
         raise ConfigError(f"data: {exc}") from exc
@@ -280,7 +285,7 @@ def run(spec: RunSpec) -> Report:
     with threadpool_limits(limits=int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch)
         if error is None:
             try:
-                bundle = build_data(spec.data, spec.seed)
+                bundle = build_data(spec.data, spec.seed, spec.data_cache)
             except ConfigError as exc:
                 error = str(exc)
                 log.error("%s", error)
