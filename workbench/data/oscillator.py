@@ -3,8 +3,10 @@
 
 from __future__ import annotations
 
+import logging
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from types import MappingProxyType
 from typing import Any
 
@@ -12,11 +14,19 @@ import numpy as np
 
 from workbench.core.dataset import Dataset
 from workbench.core.params import constructor_params
+from workbench.core.progress import Progress
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list
 from workbench.data.channels import make_dataset
 from workbench.data.scaling import check_scaling_kind
-from workbench.systems.bouc_wen import TRAINING_NOISE_STD, multisine_record, resolve_params, sweep_record
+from workbench.systems.bouc_wen import (
+    GUARD,
+    TRAINING_NOISE_STD,
+    BoucWenParams,
+    multisine_record,
+    resolve_params,
+    sweep_record,
+)
 from workbench.systems.excitations import multisine, sine_sweep
 
 #: Units of the oscillator's channels: force u, displacement y, velocity, hysteretic force z.
@@ -24,6 +34,8 @@ OSCILLATOR_UNITS: Mapping[str, str] = MappingProxyType({"u": "N", "y": "m", "vel
 #: The test sets (never used for a model choice).
 TEST_SETS = ("multisine_test", "sine_sweep")
 AUX_CHANNELS = ("z", "velocity")
+
+log = logging.getLogger("workbench.data")
 
 
 def _count(value: Any, name: str, low: int) -> int:
@@ -114,8 +126,8 @@ class BoucWenData:
         """The constructor parameters as a JSON-friendly dict."""
         return {k: _plain(v) for k, v in constructor_params(self).items()}
 
-    def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
-        """Simulate every record and return the scaled ``DataBundle`` (same seed -> same arrays)."""
+    def _checked(self) -> _Settings:
+        """The settings, checked (ValueError naming the offending one)."""
         try:
             p = resolve_params(dict(self.params) if isinstance(self.params, Mapping) else self.params)
         except ValueError as exc:
@@ -123,14 +135,8 @@ class BoucWenData:
                 f"params: {exc} (the oscillator's parameters: system=noel_schoukens_2016, "
                 f"which experiment=bouc_wen selects)"
             ) from None
-        fs = _number(self.fs, "fs")
-        upsample = _count(self.upsample, "upsample", 1)
-        n = _count(self.samples_per_period, "samples_per_period", 2)
         n_periods = _count(self.n_periods, "n_periods", 1)
         n_val = _count(self.validation_periods, "validation_periods", 0)
-        n_tr = _count(self.transient_periods, "transient_periods", 0)
-        n_test = _count(self.test_periods, "test_periods", 1)
-        noise_std = _number(self.noise_std, "noise_std", strict=False)
         check_scaling_kind(self.scaling)
         aux = _str_list(self.aux, "aux")
         bad = [a for a in aux if a not in AUX_CHANNELS]
@@ -146,68 +152,109 @@ class BoucWenData:
         n_val = n_val if "validation" in validation else 0
         if n_val >= n_periods:
             raise ValueError(f"validation_periods={n_val} leaves no identification period of n_periods={n_periods}")
-        band = tuple(float(b) for b in self.band) if isinstance(self.band, Sequence) else ()
-        g = as_generator(seed)
-        g_train, g_test, g_noise = g.spawn(3)
-        train_ms = multisine(g_train, n=n, fs=fs, band=band, rms=_number(self.rms, "rms"))
-        test_ms = multisine(g_test, n=n, fs=fs, band=band, rms=_number(self.rms, "rms"))
+        return _Settings(
+            params=p,
+            fs=_number(self.fs, "fs"),
+            upsample=_count(self.upsample, "upsample", 1),
+            n=_count(self.samples_per_period, "samples_per_period", 2),
+            n_periods=n_periods,
+            n_val=n_val,
+            n_tr=_count(self.transient_periods, "transient_periods", 0),
+            n_test=_count(self.test_periods, "test_periods", 1),
+            noise_std=_number(self.noise_std, "noise_std", strict=False),
+            rms=_number(self.rms, "rms"),
+            band=tuple(float(b) for b in self.band) if isinstance(self.band, Sequence) else (),
+            aux=aux,
+            validation=validation,
+        )
+
+    def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
+        """Simulate every record and return the scaled ``DataBundle`` (same seed -> same arrays).
+
+        Progress of the simulation (steps at the fine rate, ETA) is logged on ``workbench.data`` when it
+        takes more than ~2 s."""
+        st = self._checked()
+        g_train, g_test, g_noise = as_generator(seed).spawn(3)
+        train_ms = multisine(g_train, n=st.n, fs=st.fs, band=st.band, rms=st.rms)
+        test_ms = multisine(g_test, n=st.n, fs=st.fs, band=st.band, rms=st.rms)
         sweep = sine_sweep(
-            f0=self.sweep_f0, f1=self.sweep_f1, rate=self.sweep_rate, amplitude=self.sweep_amplitude, fs=fs
+            f0=self.sweep_f0, f1=self.sweep_f1, rate=self.sweep_rate, amplitude=self.sweep_amplitude, fs=st.fs
         )
         recipe = {
             "system": "bouc_wen",
             "params_name": self.params if isinstance(self.params, str) else None,
-            "params": p.to_dict(),
+            "params": st.params.to_dict(),
             "builder": self.get_params(),
         }
         base_meta = {"source": "BoucWenData", "seed": _seed_info(seed), "recipe": recipe}
-
-        def dataset(name: str, rec: Any, sl: slice, t0: int, how: dict[str, Any]) -> Dataset:
-            measured = {"u": rec.u[sl], "y": rec.y[sl], "z": rec.z[sl], "velocity": rec.velocity[sl]}
-            meta = dict(
-                base_meta,
-                set=name,
-                how=dict(how, samples=[sl.start, sl.stop], description=rec.description),
-                noise={"applied": rec.noise_std > 0, "std": {"y": rec.noise_std}},
-            )
-            t = (t0 + np.arange(sl.stop - sl.start)) / fs
-            return make_dataset(
-                name, t, measured, inputs=["u"], output="y", aux=aux, units=OSCILLATOR_UNITS, metadata=meta
-            )
-
+        steps = (st.n_tr + st.n_periods) * st.n + GUARD
+        steps += ((st.n_tr + st.n_test) * st.n + GUARD) if "multisine_test" in st.validation else 0
+        steps += (sweep.n + GUARD) if "sine_sweep" in st.validation else 0
+        progress = Progress("data: Bouc–Wen simulation", steps * st.upsample, log, unit="steps")
+        kw = {"params": st.params, "upsample": st.upsample, "progress": progress.advance}
         train = multisine_record(
-            train_ms, n_periods, transient_periods=n_tr, noise_std=noise_std, rng=g_noise, params=p, upsample=upsample
+            train_ms, st.n_periods, transient_periods=st.n_tr, noise_std=st.noise_std, rng=g_noise, **kw
         )
-        n_id = (n_periods - n_val) * n
         how_ms = {
             "kind": "multisine",
-            "band_hz": list(band),
+            "band_hz": list(st.band),
             "rms": float(self.rms),
-            "samples_per_period": n,
-            "transient_periods": n_tr,
+            "samples_per_period": st.n,
+            "transient_periods": st.n_tr,
         }
-        ident = dataset("identification", train, slice(0, n_id), 0, dict(how_ms, periods=n_periods - n_val))
+        n_id = (st.n_periods - st.n_val) * st.n
+        ident = _dataset(
+            base_meta, st, "identification", train, slice(0, n_id), 0, dict(how_ms, periods=st.n_periods - st.n_val)
+        )
         sets: dict[str, Dataset] = {}
-        for name in validation:
+        for name in st.validation:
             if name == "validation":
-                sets[name] = dataset(name, train, slice(n_id, n_periods * n), n_id, dict(how_ms, periods=n_val))
+                sl = slice(n_id, st.n_periods * st.n)
+                sets[name] = _dataset(base_meta, st, name, train, sl, n_id, dict(how_ms, periods=st.n_val))
             elif name == "multisine_test":
-                rec = multisine_record(test_ms, n_test, transient_periods=n_tr, params=p, upsample=upsample)
-                sets[name] = dataset(name, rec, slice(0, n_test * n), 0, dict(how_ms, periods=n_test))
+                rec = multisine_record(test_ms, st.n_test, transient_periods=st.n_tr, **kw)
+                sl = slice(0, st.n_test * st.n)
+                sets[name] = _dataset(base_meta, st, name, rec, sl, 0, dict(how_ms, periods=st.n_test))
             else:
-                rec = sweep_record(sweep, params=p, upsample=upsample)
-                sets[name] = dataset(
-                    name,
-                    rec,
-                    slice(0, sweep.n),
-                    0,
-                    {
-                        "kind": "sine_sweep",
-                        "f0": sweep.f0,
-                        "f1": sweep.f1,
-                        "rate": sweep.rate,
-                        "amplitude": sweep.amplitude,
-                    },
-                )
-        loops = [("u", "y")] + ([("y", "z")] if "z" in aux else [])
+                rec = sweep_record(sweep, **kw)
+                how = {"kind": "sine_sweep", "f0": sweep.f0, "f1": sweep.f1, "rate": sweep.rate}
+                how["amplitude"] = sweep.amplitude
+                sets[name] = _dataset(base_meta, st, name, rec, slice(0, sweep.n), 0, how)
+        progress.finish()
+        loops = [("u", "y")] + ([("y", "z")] if "z" in st.aux else [])
         return _finish(ident, sets, self.scaling, dict(base_meta), loops, None)
+
+
+@dataclass(frozen=True)
+class _Settings:
+    """:class:`BoucWenData`'s settings, checked: ``n`` samples per period, ``n_val`` validation,
+    ``n_tr`` transient and ``n_test`` test periods."""
+
+    params: BoucWenParams
+    fs: float
+    upsample: int
+    n: int
+    n_periods: int
+    n_val: int
+    n_tr: int
+    n_test: int
+    noise_std: float
+    rms: float
+    band: tuple[float, ...]
+    aux: list[str]
+    validation: list[str]
+
+
+def _dataset(
+    base_meta: Mapping[str, Any], st: _Settings, name: str, rec: Any, sl: slice, t0: int, how: dict[str, Any]
+) -> Dataset:
+    """Samples ``sl`` of the record ``rec`` as the dataset ``name`` (time from sample ``t0``)."""
+    measured = {"u": rec.u[sl], "y": rec.y[sl], "z": rec.z[sl], "velocity": rec.velocity[sl]}
+    meta = dict(
+        base_meta,
+        set=name,
+        how=dict(how, samples=[sl.start, sl.stop], description=rec.description),
+        noise={"applied": rec.noise_std > 0, "std": {"y": rec.noise_std}},
+    )
+    t = (t0 + np.arange(sl.stop - sl.start)) / st.fs
+    return make_dataset(name, t, measured, inputs=["u"], output="y", aux=st.aux, units=OSCILLATOR_UNITS, metadata=meta)

@@ -42,7 +42,7 @@ z₁ − z₀ − h/2 (ż(v₀, z₀) + ż(v₁, z₁)) = 0 by Newton's method t
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass, fields
 from typing import Any
 
@@ -75,6 +75,8 @@ MAX_NEWTON = 50
 #: piecewise quadratic in z₁ for ν = 1, F' ≈ 1), so the error left is ~|Δz|² ≪ rounding,
 #: and at most ~1e-3·|Δz| where an iterate crosses a kink of |ẏ| or |z|.
 NEWTON_TOL = 1e-9
+#: integration steps per chunk (between progress calls; the state carries over exactly)
+CHUNK = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -189,19 +191,33 @@ def integrate(
     y0: float = 0.0,
     v0: float = 0.0,
     z0: float = 0.0,
+    progress: Callable[[int], None] | None = None,
 ) -> FineResponse:
     """Newmark average-acceleration integration at step ``h`` [s] of input ``u`` (n,) [N].
 
     Returns the states at the input's sample times (see the module docstring for
     the scheme). Initial state (``y0``, ``v0``, ``z0``), at rest by default. For ν = 1 (the
     benchmark) each step's scalar equation is solved in closed form (:func:`_steps_nu1`), else by
-    Newton's method (:func:`_steps_newton`); both to rounding.
+    Newton's method (:func:`_steps_newton`); both to rounding. The steps run in chunks of
+    :data:`CHUNK`; ``progress(steps)`` is called after each (steps done in it).
     """
     u = signal_1d(u, "u", min_samples=2)
     h = positive(h, "h")
     p = resolve_params(params)
     steps = _steps_nu1 if p.nu == 1.0 else _steps_newton
-    ys, vs, zs, acc = steps(u.tolist(), h, p, float(y0), float(v0), float(z0))
+    uu = u.tolist()
+    n = len(uu)
+    out: tuple[list[float], ...] = ([], [], [], [])
+    state = (float(y0), float(v0), float(z0))
+    for lo in range(0, n - 1, CHUNK):  # chunks overlap by one sample: its state starts the next chunk
+        hi = min(n, lo + CHUNK + 1)
+        part = steps(uu[lo:hi], h, p, *state)
+        for acc_list, values in zip(out, part):
+            acc_list.extend(values if lo == 0 else values[1:])
+        state = (part[0][-1], part[1][-1], part[2][-1])
+        if progress is not None:
+            progress(hi - 1 - lo)
+    ys, vs, zs, acc = out
     return FineResponse(np.array(ys), np.array(vs), np.array(acc), np.array(zs), u, h)
 
 
@@ -286,17 +302,17 @@ def _steps_nu1(
         A = v * cv + a * ca + ui * cu - y * cy
         q0 = -(z + h2 * g0 + h2al * A)
         zp = z + h * g0
+        sv = 1.0 if A - B * zp >= 0.0 else -1.0
         if zp >= 0.0:
-            sz, kp = 1.0, (k_pp if A - B * zp >= 0.0 else k_mp)
+            sz, kp = 1.0, (k_pp if sv > 0.0 else k_mp)
         else:
-            sz, kp = -1.0, (k_pm if A - B * zp >= 0.0 else k_mm)
+            sz, kp = -1.0, (k_pm if sv > 0.0 else k_mm)
         q1 = 1.0 + h2 * (A * kp + Bal)
         disc = q1 * q1 + 4.0 * h2B * kp * q0
         z1 = -2.0 * q0 / (q1 + sqrt(disc)) if disc >= 0.0 and q1 > 0.0 else nan
         v1 = A - B * z1
-        if not (z1 * sz >= 0.0 and v1 * (1.0 if A - B * zp >= 0.0 else -1.0) >= 0.0):  # wrong region (or NaN)
-            tried = (1.0 if A - B * zp >= 0.0 else -1.0, sz)
-            z1 = _other_regions(A, B, q0, h2, al, kappa, tried)
+        if not (z1 * sz >= 0.0 and v1 * sv >= 0.0):  # the guessed region was wrong (or NaN)
+            z1 = _other_regions(A, B, q0, h2, al, kappa, (sv, sz))
             if z1 is None:
                 z1 = _newton_z(A, B, z + h2 * g0, zp, h2, p, i)
             v1 = A - B * z1
@@ -416,17 +432,19 @@ def simulate_fine(
     params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
     upsample: int = 20,
     n_out: int | None = None,
+    progress: Callable[[int], None] | None = None,
 ) -> BoucWenResponse:
     """Integrate a fine-rate input (step ``dt/upsample``) and decimate to ``dt``.
 
-    ``n_out`` keeps the first ``n_out`` decimated samples (default all). The
+    ``n_out`` keeps the first ``n_out`` decimated samples (default all); ``progress``: see
+    :func:`integrate`. The
     decimation filters see zeros beyond the record: the last ~20 samples at
     ``dt`` are filter transients unless the input was extended past ``n_out``.
     """
     dt = positive(dt, "dt")
     prime_factors(upsample)
     p = resolve_params(params)
-    fine = integrate(u_fine, dt / upsample, p)
+    fine = integrate(u_fine, dt / upsample, p, progress=progress)
     n = -(-fine.y.shape[0] // upsample)
     n_out = n if n_out is None else int(n_out)
     if not 1 <= n_out <= n:
@@ -502,6 +520,7 @@ def multisine_record(
     rng: Any = None,
     params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
     upsample: int = 20,
+    progress: Callable[[int], None] | None = None,
 ) -> BenchmarkRecord:
     """Steady-state response to ``n_periods`` periods of a :class:`~workbench.systems.excitations.Multisine`.
 
@@ -509,7 +528,7 @@ def multisine_record(
     + ``n_periods`` periods (+ :data:`GUARD` samples), decimated, and the transient
     periods and the guard are dropped: N = n_periods·excitation.n samples.
     Output noise of std ``noise_std`` (:data:`TRAINING_NOISE_STD` for training
-    data) needs an explicit ``rng`` (Generator or seed).
+    data) needs an explicit ``rng`` (Generator or seed). ``progress``: see :func:`integrate`.
     """
     from workbench.systems.excitations import Multisine
 
@@ -524,7 +543,7 @@ def multisine_record(
     dt = 1.0 / excitation.fs
     total = transient_periods + n_periods
     fine = excitation.sample(total + 1, upsample)[: (total * excitation.n + GUARD) * upsample]
-    res = simulate_fine(fine, dt=dt, params=params, upsample=upsample, n_out=total * excitation.n)
+    res = simulate_fine(fine, dt=dt, params=params, upsample=upsample, n_out=total * excitation.n, progress=progress)
     keep = slice(transient_periods * excitation.n, total * excitation.n)
     return _noisy(
         res,
@@ -542,15 +561,22 @@ def sweep_record(
     rng: Any = None,
     params: str | BoucWenParams | Mapping[str, Any] = "noel_schoukens_2016",
     upsample: int = 20,
+    progress: Callable[[int], None] | None = None,
 ) -> BenchmarkRecord:
     """Response from rest to a :class:`~workbench.systems.excitations.SineSweep` (exact at the
-    fine rate, continued for :data:`GUARD` samples past the end, which are dropped)."""
+    fine rate, continued for :data:`GUARD` samples past the end, which are dropped); ``progress``: see
+    :func:`integrate`."""
     from workbench.systems.excitations import SineSweep
 
     if not isinstance(sweep, SineSweep):
         raise ValueError(f"sweep must be a SineSweep, got {type(sweep).__name__}")
     res = simulate_fine(
-        sweep.sample(upsample, extra=GUARD), dt=1.0 / sweep.fs, params=params, upsample=upsample, n_out=sweep.n
+        sweep.sample(upsample, extra=GUARD),
+        dt=1.0 / sweep.fs,
+        params=params,
+        upsample=upsample,
+        n_out=sweep.n,
+        progress=progress,
     )
     return _noisy(
         res,
