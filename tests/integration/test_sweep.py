@@ -13,6 +13,8 @@ from workbench.experiment.sweep import aggregate, collect, to_markdown
 from ..conftest import ROOT
 
 TINY = ["experiment=tiny", "tracking=off"]
+#: stdout of the module's 2x2 sweep
+_STDOUT: dict[str, str] = {}
 
 
 def _multirun(sweep_dir, *args, env=None, timeout=600, rc=0):
@@ -31,8 +33,26 @@ def _multirun(sweep_dir, *args, env=None, timeout=600, rc=0):
 @pytest.fixture(scope="module")
 def sweep_2x2(tmp_path_factory):
     root = tmp_path_factory.mktemp("sweep") / "mr"
-    _multirun(root, "seed=0,1", "data.output_noise=0.02,0.1", "pipelines=[classical,cluster]")
+    p = _multirun(root, "seed=0,1", "data.output_noise=0.02,0.1", "pipelines=[classical,cluster]")
+    _STDOUT["2x2"] = p.stdout
     return root
+
+
+def test_a_sweep_prints_one_line_per_job_and_the_aggregate(sweep_2x2):
+    """Each job: its status and headline metric, in one line (the full summary stays in its summary.md);
+    then the aggregate table."""
+    out = _STDOUT["2x2"]
+    jobs = [line for line in out.splitlines() if line.startswith("job ")]
+    assert sorted(line.split(":")[0] for line in jobs) == ["job 0", "job 1", "job 2", "job 3"]
+    table = collect(sweep_2x2)
+    for line in jobs:
+        num = line.split(":")[0].split()[1]
+        row = next(r for r in table.rows if r.job == num)
+        rrse = row.summary["pipelines"]["cluster"]["validation"]["random"]["rrse"]
+        assert line.startswith(f"job {num}: ok; random: classical rrse ") and f"cluster rrse {rrse:.3g}" in line
+        assert (sweep_2x2 / num / "summary.md").exists()
+    assert out.count("## ") <= (sweep_2x2 / "sweep.md").read_text().count("## ")  # no per-job summary printed
+    assert (sweep_2x2 / "sweep.md").read_text().strip().splitlines()[0] in out
 
 
 def test_2x2_multirun_is_aggregated(sweep_2x2):

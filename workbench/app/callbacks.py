@@ -52,6 +52,7 @@ LAST_SWEEP: list[str] = []
 def _aggregate(root: str, recording: bool) -> None:
     try:
         files = write_sweep_outputs(root, recording=recording)
+        print(Path(files["sweep.md"]).read_text())  # the aggregate, after the jobs' one-line results
         log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
     except Exception as exc:
         log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)

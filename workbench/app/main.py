@@ -33,7 +33,7 @@ from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
 from workbench.experiment.summary import make_summary
-from workbench.experiment.sweep import collect
+from workbench.experiment.sweep import collect, job_line
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
@@ -116,6 +116,17 @@ def sweep_exit_code(root: str | os.PathLike[str]) -> int:
     return max((exit_code(r.summary) for r in rows), default=1)
 
 
+def _sweep_job() -> str | None:
+    """The job number when running as one job of a Hydra multirun, else None."""
+    try:
+        if not HydraConfig.initialized():
+            return None
+        hc = HydraConfig.get()
+        return str(hc.job.num) if str(hc.mode) == "RunMode.MULTIRUN" else None
+    except (ValueError, AttributeError):
+        return None
+
+
 def _error(message: str) -> None:
     print(f"error: {message}", file=sys.stderr)
 
@@ -141,8 +152,12 @@ def _compare(cfg: DictConfig) -> None:
         _error(f"{type(exc).__name__}: {exc} (failure recorded in {out / 'summary.json'})")
         _exit["code"] = max(_exit["code"], 1)
         return
-    print(report.summary_markdown)
-    print(f"outputs: {report.output_dir}")
+    job = _sweep_job()
+    if job is None:
+        print(report.summary_markdown)
+        print(f"outputs: {report.output_dir}")
+    else:  # a sweep: one line per job (the full summary is in the job's summary.md), the aggregate at the end
+        print(f"job {job}: {job_line(report.summary)}; outputs: {report.output_dir}")
     if report.error:  # a configuration mistake: one line, no traceback
         _error(report.error)
     if report.summary.get("output_error"):

@@ -267,3 +267,26 @@ def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: st
             for r in bad
         ]
     return "\n".join(lines) + "\n"
+
+
+def job_line(summary: Mapping[str, Any]) -> str:
+    """One line for a finished job of a sweep: its status and, per pipeline, the RRSE (free run) on the first
+    validation set, e.g. ``ok; random: classical rrse 0.0513, sem rrse 0.224, rbf failed``."""
+    status = str(summary.get("status", "failed"))
+    pipes = summary.get("pipelines") or {}
+    parts, first = [], None
+    for name, entry in pipes.items():
+        entry = entry or {}
+        if entry.get("status") != "ok":
+            parts.append(f"{name} {entry.get('status', 'failed')}")
+            continue
+        val = entry.get("validation") or {}
+        first = first or next(iter(val), None)
+        rrse = (val.get(first) or {}).get("rrse") if first else None
+        diverged = (val.get(first) or {}).get("diverged") if first else None
+        shown = "diverged" if diverged else (f"rrse {rrse:.3g}" if isinstance(rrse, (int, float)) else "no rrse")
+        parts.append(f"{name} {shown}")
+    head = status + (f" ({summary['error']})" if summary.get("error") else "")
+    if not parts:
+        return head
+    return head + (f"; {first}: " if first else "; ") + ", ".join(parts)
