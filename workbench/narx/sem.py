@@ -34,6 +34,10 @@ SEM_CRITERIA = ("aic", "bic", "aicc")
 ESTIMATES = ("ls", "refine")
 #: bounded candidate models simulated exactly per step after the first-order screen (0: all)
 SCREEN = 8
+#: smallest relative margin above the best exact MSE within which a trusted estimate gets a free run
+MARGIN = 1e-3
+#: the margin in units of the largest pessimism of a trusted estimate seen in the search
+SAFETY = 3.0
 
 log = logging.getLogger(__name__)
 
@@ -241,6 +245,8 @@ class _Search:
         self.history = [SEMStep(0, "start", None, (), theta, self.mse, self.criterion(self.mse, 0))]
         self.visited: set[tuple[int, ...]] = {()}
         self.steps = 0
+        self.counts = {"near": 0, "far": 0, "screened out": 0}  # candidate models by how they were scored
+        self.pessimism = 0.0  # largest (estimate - exact) / exact MSE of a trusted estimate seen
 
     def criterion(self, mse: float, n: int) -> float:
         return sim_criterion(self.crit, mse, n, self.n_res)
@@ -263,9 +269,12 @@ class _Search:
             )
         )
 
-    def _order(self, trials: list[tuple[tuple[int, ...], int]]) -> tuple[list[tuple[tuple[int, ...], int]], set[int]]:
-        """``trials`` (structure, term) in the order to simulate them, best first-order estimate first, and the
-        terms whose estimate is not to be trusted (too far from the current model: always simulated).
+    def _order(
+        self, trials: list[tuple[tuple[int, ...], int]]
+    ) -> tuple[list[tuple[tuple[int, ...], int]], set[int], dict[int, float]]:
+        """``trials`` (structure, term) in the order to simulate them, best first-order estimate first, the
+        terms whose estimate is not to be trusted (too far from the current model: always simulated) and
+        the estimated MSE of each term's model.
 
         Also drops the free runs of earlier steps (only the current model's is needed: it is the screen's
         expansion point)."""
@@ -273,7 +282,7 @@ class _Search:
         y_free = self.ev.free_run(key) if self.screener is not None else None
         self.ev.free_runs = {} if y_free is None else {key: y_free}
         if y_free is None or not self.current or len(trials) <= 1:
-            return trials, {term for _, term in trials}
+            return trials, {term for _, term in trials}, {}
         self.screener.linearise(key, self.ev(key)[1], y_free)
         models, usable = [], []
         for trial, term in trials:
@@ -282,36 +291,50 @@ class _Search:
                 models.append((trial, theta))
                 usable.append((trial, term))
         if not models:
-            return trials, set()
+            return trials, {term for _, term in trials}, {}
         est, step = self.screener.predict(models)
         order = np.argsort(est, kind="stable")
         near = [i for i in order if step[i] <= TRUST]
         far = [i for i in order if not step[i] <= TRUST]
         # the best trusted estimate first (its exact error caps the others' free runs), then the far ones
         ordered = [usable[i] for i in near[:1] + far + near[1:]]
-        return ordered, {usable[i][1] for i in far}
+        mse = {usable[i][1]: float(est[i]) / self.n_res for i in range(len(usable))}
+        return ordered, {usable[i][1] for i in far}, mse
 
     def best_of(
         self, trials: list[tuple[tuple[int, ...], int]], limit: float = float("inf")
     ) -> tuple[float, int] | None:
         """The lowest (MSE, term) among ``trials`` with MSE <= ``limit`` (None if none): exact free runs in
-        screened order, each stopped once it cannot win. When screening: the ``n_screen`` bounded ones with the
-        best trusted estimates, and every one too far from the current model for the estimate."""
-        ordered, far = self._order(trials)
+        screened order, each stopped once it cannot win. When screening: every candidate too far from the
+        current model for the estimate, and of the others those whose estimate is within the margin
+        (:meth:`margin`) of the best exact MSE so far, at most ``n_screen`` bounded ones."""
+        ordered, far, est = self._order(trials)
         screening = self.screener is not None and bool(self.current) and self.n_screen > 0
         best: tuple[float, int] | None = None
         bounded = 0
         for trial, term in ordered:
-            if screening and bounded >= self.n_screen and term not in far:
-                continue
+            near = term not in far
+            if screening and near and best is not None:
+                if bounded >= self.n_screen or est[term] > best[0] * (1.0 + self.margin()):
+                    self.counts["screened out"] += 1
+                    continue
+            self.counts["near" if near else "far"] += 1
             cap = limit if best is None else min(limit, best[0])
             mse = self.ev.score(trial, cap)[0]
             if mse is not None and not np.isfinite(mse):
                 continue  # diverged (or singular)
-            bounded += term not in far
+            bounded += near
+            if mse is not None and near and term in est and mse > 0.0:
+                self.pessimism = max(self.pessimism, (est[term] - mse) / mse)
             if mse is not None and mse <= cap and (best is None or (mse, term) < best):
                 best = (mse, term)
         return best
+
+    def margin(self) -> float:
+        """Relative margin above the best exact MSE within which a trusted estimate still gets a free run:
+        :data:`SAFETY` times the largest pessimism (estimate above the exact MSE, relative) seen so far,
+        at least :data:`MARGIN`."""
+        return max(MARGIN, SAFETY * self.pessimism)
 
     def add(self) -> str | int:
         """One addition (the best candidate): its index, or a message when the search must stop instead."""
