@@ -17,6 +17,7 @@ the acceptance test is always on the single free run over the whole record.
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -27,10 +28,13 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from workbench.core.metrics import rrse
+from workbench.core.progress import Progress
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.sensitivity import SensitivityKernel
 
 METHODS = ("trf", "lm", "dogbox")
+
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -118,6 +122,113 @@ def segment_bounds(
     return out
 
 
+def _check_options(method: str, max_nfev: Any, ridge: float, bound_factor: float) -> None:
+    if method not in METHODS:
+        raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
+    if not isinstance(max_nfev, (int, np.integer)) or isinstance(max_nfev, bool) or max_nfev < 1:
+        raise ValueError(f"max_nfev must be a positive integer, got {max_nfev!r}")
+    if not (np.isfinite(ridge) and ridge >= 0.0):
+        raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
+    if not (np.isfinite(bound_factor) and bound_factor > 1.0):
+        raise ValueError(f"bound_factor must be a finite number > 1, got {bound_factor!r}")
+
+
+class _Objective:
+    """The simulation-error residuals and Jacobian of one model structure on one record.
+
+    ``plan``: per segment (input-part rows, initial conditions, first sample, stop, offset of the first
+    residual); ``stress_runs``: (input parts, initial outputs) that every iterate's free run must survive.
+    ``evaluate`` caches the last point (least_squares asks for the Jacobian right after the residuals),
+    records the data objective of every evaluation (``history``, NaN when penalised) and the best
+    bounded point seen.
+    """
+
+    def __init__(
+        self,
+        kernel: SensitivityKernel,
+        U: np.ndarray,
+        y: np.ndarray,
+        skip: int,
+        bound: float,
+        segs: list[tuple[int, int]],
+        stress: Sequence[tuple[Any, Sequence[float]]],
+        progress: Progress,
+    ) -> None:
+        self.kernel, self.U, self.y, self.skip, self.bound = kernel, U, y, skip, bound
+        self.penalty = 10.0 * bound
+        L = kernel.max_lag
+        self.X_full = kernel.input_parts(U)  # rows k = L..N-1
+        self.stress_runs = []
+        for i, rec in enumerate(stress):
+            try:
+                su, sy0 = rec
+            except (TypeError, ValueError):
+                raise ValueError(f"stress[{i}] must be an (inputs, initial outputs) pair") from None
+            self.stress_runs.append((kernel.input_parts(su), np.asarray(sy0, dtype=float).reshape(-1)[:L]))
+        self.plan = []
+        for a, b in segs:
+            first = max(a + L, skip)  # first residual sample
+            self.plan.append((self.X_full[a : b - L], y[a : a + L], a, b, first - a))
+        self.n_res = sum(b - a - off for _, _, a, b, off in self.plan)
+        self.n = len(kernel.terms)
+        self.cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
+        self.history: list[float] = []
+        self.best_cost, self.best_theta = float("inf"), None
+        self.diverged, self.njev = 0, 0
+        self.progress = progress
+
+    def stressed(self, theta: np.ndarray) -> bool:
+        """True when some stress record's free run diverges."""
+        k, b = self.kernel, self.bound
+        return any(k.run(theta, Xs, y0s, bound=b, jacobian=False).diverged for Xs, y0s in self.stress_runs)
+
+    def free_run_cost(self, theta: np.ndarray) -> tuple[float, np.ndarray | None]:
+        """Half the sum of squared free-run errors over the whole record (inf if diverged), and the run."""
+        L = self.kernel.max_lag
+        fr = self.kernel.run(theta, self.X_full, self.y[:L], bound=self.bound, jacobian=False)
+        if fr.diverged:
+            return float("inf"), None
+        e = fr.y[self.skip :] - self.y[self.skip :]
+        return 0.5 * float(e @ e), fr.y
+
+    def _segments(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Residuals (n_res,) and Jacobian (n_res, n) over the segments, None if some free run diverges."""
+        r, J = np.empty(self.n_res), np.empty((self.n_res, self.n))
+        pos = 0
+        for X, y0, a, b, off in self.plan:
+            fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=True)
+            if fr.diverged:
+                return None
+            m = b - a - off
+            r[pos : pos + m] = fr.y[off:] - self.y[a + off : b]
+            J[pos : pos + m] = fr.S[off:]
+            pos += m
+        return r, J
+
+    def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """(residuals, Jacobian) at ``theta``; a diverged (or stressed) iterate: penalty residuals, no Jacobian."""
+        key = theta.tobytes()
+        hit = self.cache.get(key)
+        if hit is not None:
+            return hit
+        out = None if (self.stress_runs and self.stressed(theta)) else self._segments(theta)
+        if out is None:
+            self.diverged += 1
+            r, J = np.full(self.n_res, self.penalty), None
+            self.history.append(float("nan"))
+        else:
+            r, J = out
+            cost = 0.5 * float(r @ r)
+            self.history.append(cost)
+            if cost < self.best_cost:
+                self.best_cost, self.best_theta = cost, theta.copy()
+        self.cache.clear()
+        self.cache[key] = (r, J)
+        best = f"best objective {self.best_cost:.6g}" if self.best_theta is not None else "no bounded iterate yet"
+        self.progress.advance(1, detail=best)
+        return r, J
+
+
 def refine_simulation(
     model: PolynomialNARX,
     u: Any,
@@ -146,154 +257,44 @@ def refine_simulation(
     ``stress``: extra (inputs (M, n_inputs), initial outputs) records, e.g. the identification
     inputs over a wider range, on which every iterate's free run must stay within the bound
     (else it is penalised like a divergence); the start must pass them.
+    Progress (evaluations of at most ``max_nfev``, ETA) is logged on ``workbench.narx.refine`` when the
+    refinement takes more than ~2 s.
     """
     t0 = time.perf_counter()
-    if method not in METHODS:
-        raise ValueError(f"unknown method {method!r}; allowed: {list(METHODS)}")
-    if not isinstance(max_nfev, (int, np.integer)) or isinstance(max_nfev, bool) or max_nfev < 1:
-        raise ValueError(f"max_nfev must be a positive integer, got {max_nfev!r}")
-    if not (np.isfinite(ridge) and ridge >= 0.0):
-        raise ValueError(f"ridge must be a finite number >= 0, got {ridge!r}")
-    if not (np.isfinite(bound_factor) and bound_factor > 1.0):
-        raise ValueError(f"bound_factor must be a finite number > 1, got {bound_factor!r}")
+    _check_options(method, max_nfev, ridge, bound_factor)
     U = as_input_matrix(u, model.inputs)
     y = np.asarray(y, dtype=float)
     if y.shape != (U.shape[0],):
         raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
     if not np.all(np.isfinite(y)):
         raise ValueError(f"output has a non-finite value at row {int(np.flatnonzero(~np.isfinite(y))[0])}")
-    N = U.shape[0]
-    n = model.n_parameters
+    N, n = U.shape[0], model.n_parameters
     kernel = SensitivityKernel.from_model(model)
     L = kernel.max_lag
     skip = L if skip is None else int(skip)
     if not L <= skip < N - n:
         raise ValueError(f"skip must be in {L}..{N - n - 1} (max_lag..N-n_parameters-1), got {skip}")
     bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
-    penalty = 10.0 * bound
-    X_full = kernel.input_parts(U)  # rows k = L..N-1
-    start = PolynomialNARX(model.output, model.inputs, model.terms, model.theta, residual=model.residual)
-
-    stress_runs = []
-    for i, rec in enumerate(stress):
-        try:
-            su, sy0 = rec
-        except (TypeError, ValueError):
-            raise ValueError(f"stress[{i}] must be an (inputs, initial outputs) pair") from None
-        stress_runs.append((kernel.input_parts(su), np.asarray(sy0, dtype=float).reshape(-1)[:L]))
-
-    def stressed(theta: np.ndarray) -> bool:
-        """True when some stress record's free run diverges."""
-        return any(kernel.run(theta, Xs, y0s, bound=bound, jacobian=False).diverged for Xs, y0s in stress_runs)
-
-    if stress_runs and stressed(np.asarray(model.theta, dtype=float)):
-        raise ValueError("the start's free run diverges on a stress record; drop it or widen bound_factor")
+    progress = Progress("refine", int(max_nfev) + 1, log, unit="evaluations")
     segs = segment_bounds(N, segments, L + max(n, 1) + 1)
-    # per segment: input-part rows, initial conditions, residual rows (k >= skip within the record)
-    plan = []
-    for a, b in segs:
-        first = max(a + L, skip)  # first residual sample
-        plan.append((X_full[a : b - L], y[a : a + L], a, b, first - a))
-    n_res = sum(b - a - off for _, _, a, b, off in plan)
-    if n_res <= n:
-        raise ValueError(f"{n_res} residual samples for {n} parameters; lower skip or use fewer segments")
-
-    def free_run_cost(theta: np.ndarray) -> tuple[float, np.ndarray | None]:
-        """Half the sum of squared free-run errors over the whole record (inf if diverged)."""
-        fr = kernel.run(theta, X_full, y[:L], bound=bound, jacobian=False)
-        if fr.diverged:
-            return float("inf"), None
-        e = fr.y[skip:] - y[skip:]
-        return 0.5 * float(e @ e), fr.y
-
-    cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
-    history: list[float] = []
-    best = {"cost": float("inf"), "theta": None}
-    counters = {"diverged": 0, "njev": 0}
-
-    def evaluate(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        key = theta.tobytes()
-        hit = cache.get(key)
-        if hit is not None:
-            return hit
-        r = np.empty(n_res)
-        J: np.ndarray | None = np.empty((n_res, n))
-        pos = 0
-        ok = True
-        if stress_runs and stressed(theta):
-            ok = False
-        for X, y0, a, b, off in plan if ok else ():
-            fr = kernel.run(theta, X, y0, bound=bound, jacobian=True)
-            m = b - a - off
-            if fr.diverged:
-                ok = False
-                break
-            r[pos : pos + m] = fr.y[off:] - y[a + off : b]
-            J[pos : pos + m] = fr.S[off:]
-            pos += m
-        if not ok:
-            counters["diverged"] += 1
-            r = np.full(n_res, penalty)
-            J = None
-            history.append(float("nan"))
-        else:
-            cost = 0.5 * float(r @ r)
-            history.append(cost)
-            if cost < best["cost"]:
-                best["cost"], best["theta"] = cost, theta.copy()
-        cache.clear()  # least_squares asks for jac right after fun at the same point
-        cache[key] = (r, J)
-        return r, J
-
-    weights = np.zeros(n)  # ridge rows: sqrt(ridge·n_res)·d_j, set from the start's Jacobian below
-
-    def fun(theta: np.ndarray) -> np.ndarray:
-        r = evaluate(theta)[0]
-        if ridge == 0.0:
-            return r
-        extra = np.full(n, penalty) if evaluate(theta)[1] is None else weights * (theta - theta0)
-        return np.concatenate([r, extra])
-
-    def jac(theta: np.ndarray) -> np.ndarray:
-        counters["njev"] += 1
-        J = evaluate(theta)[1]
-        J = np.zeros((n_res, n)) if J is None else J
-        return J if ridge == 0.0 else np.vstack([J, np.diag(weights)])
-
+    obj = _Objective(kernel, U, y, skip, bound, segs, stress, progress)
     theta0 = np.array(model.theta, dtype=float)
-    cost0, y_free0 = free_run_cost(theta0)
-    start_diverged = not np.isfinite(cost0)
-    one0 = rrse(y, start.predict_one_step(U, y), skip)
-    free0 = rrse(y, y_free0, skip) if y_free0 is not None else float("inf")
+    if obj.stress_runs and obj.stressed(theta0):
+        raise ValueError("the start's free run diverges on a stress record; drop it or widen bound_factor")
+    if obj.n_res <= n:
+        raise ValueError(f"{obj.n_res} residual samples for {n} parameters; lower skip or use fewer segments")
+    start = PolynomialNARX(model.output, model.inputs, model.terms, model.theta, residual=model.residual)
+    cost0, y_free0 = obj.free_run_cost(theta0)
+    before = (
+        rrse(y, y_free0, skip) if y_free0 is not None else float("inf"),
+        rrse(y, start.predict_one_step(U, y), skip),
+    )
 
     def finish(theta: np.ndarray, improved: bool, success: bool, message: str, nfev: int) -> RefineResult:
-        out = PolynomialNARX(model.output, model.inputs, model.terms, theta, residual=model.residual)
-        _, yf = free_run_cost(theta)
-        free1 = rrse(y, yf, skip) if yf is not None else float("inf")
-        one1 = rrse(y, out.predict_one_step(U, y), skip)
-        return RefineResult(
-            out,
-            start,
-            success,
-            message,
-            improved,
-            nfev,
-            counters["njev"],
-            time.perf_counter() - t0,
-            free0,
-            free1,
-            one0,
-            one1,
-            start_diverged,
-            counters["diverged"],
-            len(segs),
-            skip,
-            np.array(history),
-        )
+        progress.finish(message)
+        return _result(obj, model, start, theta, before, not np.isfinite(cost0), improved, success, message, nfev, t0)
 
-    _, J0 = evaluate(theta0)
-    if J0 is not None:
-        weights = np.sqrt(ridge * n_res) * np.sqrt(np.mean(J0**2, axis=0))
+    _, J0 = obj.evaluate(theta0)
     if J0 is None:
         where = "over the whole record" if len(segs) == 1 else "on some segment"
         return finish(
@@ -306,22 +307,92 @@ def refine_simulation(
         )
     if n == 0:
         return finish(theta0, False, True, "no parameters", 1)
-    with np.errstate(over="ignore", invalid="ignore"):
-        sol = least_squares(
-            fun, theta0, jac=jac, method=method, x_scale="jac", max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol
-        )
+    weights = np.sqrt(ridge * obj.n_res) * np.sqrt(np.mean(J0**2, axis=0))
+    sol = _solve(obj, theta0, weights, ridge, method, int(max_nfev), ftol, xtol, gtol)
     # candidates: the solver's final point and the best bounded point seen; accept on the full free run
-    cands = [np.asarray(sol.x, dtype=float)]
-    if best["theta"] is not None:
-        cands.append(best["theta"])
+    cands = [np.asarray(sol.x, dtype=float)] + ([obj.best_theta] if obj.best_theta is not None else [])
     scored = [
-        (free_run_cost(c)[0] if not (stress_runs and stressed(c)) else float("inf"), i, c) for i, c in enumerate(cands)
+        (obj.free_run_cost(c)[0] if not (obj.stress_runs and obj.stressed(c)) else float("inf"), i, c)
+        for i, c in enumerate(cands)
     ]
     cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
-    nfev = len(history)  # free runs with sensitivities (least_squares' first call is the cached start)
+    nfev = len(obj.history)  # free runs with sensitivities (least_squares' first call is the cached start)
     msg = f"least_squares ({method}): {sol.message}"
-    if counters["diverged"]:
-        msg += f"; {counters['diverged']} diverged iterate(s) penalised"
-    if np.isfinite(cost1) and (start_diverged or cost1 <= cost0):
+    if obj.diverged:
+        msg += f"; {obj.diverged} diverged iterate(s) penalised"
+    if np.isfinite(cost1) and (not np.isfinite(cost0) or cost1 <= cost0):
         return finish(theta1, bool(cost1 < cost0), bool(sol.success), msg, nfev)
     return finish(theta0, False, False, msg + "; no bounded estimate better than the start, start kept", nfev)
+
+
+def _solve(
+    obj: _Objective,
+    theta0: np.ndarray,
+    weights: np.ndarray,
+    ridge: float,
+    method: str,
+    max_nfev: int,
+    ftol: float,
+    xtol: float,
+    gtol: float,
+) -> Any:
+    """``least_squares`` on the residuals (plus the ridge rows ``weights``·(θ - θ0) when ``ridge`` > 0)."""
+    n = theta0.shape[0]
+
+    def fun(theta: np.ndarray) -> np.ndarray:
+        r, J = obj.evaluate(theta)
+        if ridge == 0.0:
+            return r
+        extra = np.full(n, obj.penalty) if J is None else weights * (theta - theta0)
+        return np.concatenate([r, extra])
+
+    def jac(theta: np.ndarray) -> np.ndarray:
+        obj.njev += 1
+        J = obj.evaluate(theta)[1]
+        J = np.zeros((obj.n_res, n)) if J is None else J
+        return J if ridge == 0.0 else np.vstack([J, np.diag(weights)])
+
+    with np.errstate(over="ignore", invalid="ignore"):
+        return least_squares(
+            fun, theta0, jac=jac, method=method, x_scale="jac", max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol
+        )
+
+
+def _result(
+    obj: _Objective,
+    model: PolynomialNARX,
+    start: PolynomialNARX,
+    theta: np.ndarray,
+    before: tuple[float, float],
+    start_diverged: bool,
+    improved: bool,
+    success: bool,
+    message: str,
+    nfev: int,
+    t0: float,
+) -> RefineResult:
+    """The :class:`RefineResult` for the parameters ``theta`` (RRSEs after, on the same record)."""
+    out = PolynomialNARX(model.output, model.inputs, model.terms, theta, residual=model.residual)
+    _, yf = obj.free_run_cost(theta)
+    y, skip = obj.y, obj.skip
+    free1 = rrse(y, yf, skip) if yf is not None else float("inf")
+    one1 = rrse(y, out.predict_one_step(obj.U, y), skip)
+    return RefineResult(
+        out,
+        start,
+        success,
+        message,
+        improved,
+        nfev,
+        obj.njev,
+        time.perf_counter() - t0,
+        before[0],
+        free1,
+        before[1],
+        one1,
+        start_diverged,
+        obj.diverged,
+        len(obj.plan),
+        skip,
+        np.array(obj.history),
+    )
