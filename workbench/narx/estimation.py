@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.core.progress import Progress
 from workbench.narx.candidates import noise_candidate_terms
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
@@ -198,6 +199,7 @@ def extended_least_squares(
     it = 0
     change = float("nan")
     theta_e = np.zeros(len(noise))
+    progress = Progress("extended least squares", max_iter, log, unit="iterations")
     for it in range(1, max_iter + 1):
         sig[residual] = e
         Pn = regressor_matrix(noise, sig, start=L, validate=False) if noise else np.empty((N - L, 0))
@@ -208,6 +210,7 @@ def extended_least_squares(
         change = _relative_change(new_theta, theta, ec)
         theta = new_theta
         history.append(theta)
+        progress.advance(1, detail=f"relative parameter change {change:.3g} (tol {tol:g})")
         if change < tol:
             converged = True
             break
@@ -217,6 +220,7 @@ def extended_least_squares(
             f"(last relative parameter change {change:.3g} >= tol={tol:g})"
         )
     message = "; ".join(notes) if notes else f"converged after {it} iteration(s)"
+    progress.finish(message)
     if notes:
         log.warning("extended least squares: %s", message)
     return ELSResult(

@@ -15,17 +15,20 @@ for columns of extreme magnitude, see ``SAFE_EXPONENT``).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.core.progress import Progress
 from workbench.narx.criteria import CRITERIA, choose_size
 from workbench.narx.criteria import criterion as _criterion
 from workbench.narx.regressors import dedupe
 from workbench.narx.terms import Term
 
+log = logging.getLogger(__name__)
 scipy_linalg = lazy("scipy.linalg")
 scipy_blas = lazy("scipy.linalg.blas")
 
@@ -321,6 +324,7 @@ def frols(
     rss: list[float] = []
     g: list[float] = []
     stop = "n_terms reached"
+    progress = Progress("frols", n_max, log, unit="terms")
     for s in range(n_max):
         if s < len(preselect):
             j = preselect[s]
@@ -361,9 +365,11 @@ def frols(
         g.append(gj)
         err.append(gj * gj * qq / yy)
         rss.append(scipy_blas.ddot(r, r))
+        progress.advance(1, detail=f"{M} candidates, {N} samples")
         if err_tol is not None and s >= len(preselect) and 1.0 - sum(err) < err_tol:
             stop = f"1 - sum(ERR) < err_tol={err_tol}"
             break
+    progress.finish(stop)
     n = len(sel)
     if n == 0:
         raise ValueError("no term could be selected (all candidate columns are zero)")
