@@ -34,6 +34,10 @@ SEM_CRITERIA = ("aic", "bic", "aicc")
 ESTIMATES = ("ls", "refine")
 #: bounded candidate models simulated exactly per step after the first-order screen (0: all)
 SCREEN = 8
+#: the screen starts once the model has this many terms (before, every candidate is simulated: small models
+#: run fast, and their estimates are the least reliable: e.g. a first output term added to an input-only
+#: model, whose error no estimate seen so far measures)
+SCREEN_FROM = 3
 #: smallest relative margin above the best exact MSE within which a trusted estimate gets a free run
 MARGIN = 1e-3
 #: the margin in units of the largest pessimism of a trusted estimate seen in the search
@@ -309,7 +313,7 @@ class _Search:
         current model for the estimate, and of the others those whose estimate is within the margin
         (:meth:`margin`) of the best exact MSE so far, at most ``n_screen`` bounded ones."""
         ordered, far, est = self._order(trials)
-        screening = self.screener is not None and bool(self.current) and self.n_screen > 0
+        screening = self.screener is not None and len(self.current) >= SCREEN_FROM and self.n_screen > 0
         best: tuple[float, int] | None = None
         bounded = 0
         for trial, term in ordered:
