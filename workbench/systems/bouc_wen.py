@@ -36,7 +36,9 @@ acceleration) for the mechanical part is the trapezoidal rule for (y, ẏ); z is
 advanced by the trapezoidal rule too, so the step is the implicit trapezoidal
 rule (A-stable, second order) for the state (y, ẏ, z). With v₁ eliminated
 (v₁ = A − B z₁, linear), each step solves one scalar equation
-z₁ − z₀ − h/2 (ż(v₀, z₀) + ż(v₁, z₁)) = 0 by Newton's method to rounding.
+z₁ − z₀ − h/2 (ż(v₀, z₀) + ż(v₁, z₁)) = 0 to rounding: for ν = 1 (the benchmark) in closed form
+(a quadratic within each sign region of v₁ and z₁; about 1 µs per step, 2× the Newton loop), else by
+Newton's method.
 """
 
 from __future__ import annotations

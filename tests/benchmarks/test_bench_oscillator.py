@@ -1,0 +1,75 @@
+"""The oscillator's scale: its data generation and the simulation-error selection on its record.
+
+- the training record of ``data=bouc_wen``: 6 periods (1 transient + 5) of 8192 samples at 750 Hz,
+  integrated at 15 kHz (×20: 983,040 Newmark steps, closed-form z step for ν = 1) and decimated
+  (target <= 2 s on one core); reference: a CPython loop of 8 scalar multiply-adds per fine step;
+- ``sem`` on its identification record (32,768 samples, ylag 6, xlag 0..6, degree 3: 60 pre-ranked
+  candidates, up to 30 terms; target <= 10 s on one core), with the selection checked against the one
+  recorded before the first-order screen; reference: a CPython loop of 8 multiply-adds per sample per
+  term of the largest model over the record (about one of its free runs).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from benchtools import python_loop_ref
+
+# -- workbench names used here (public API; update here when modules move) -----------------
+from workbench.data import BoucWenData
+from workbench.narx.candidates import candidate_terms
+from workbench.narx.sem import sem_select
+from workbench.systems.bouc_wen import multisine_record
+from workbench.systems.excitations import multisine
+
+pytestmark = pytest.mark.bench
+
+SAMPLES, PERIODS, UPSAMPLE = 8192, 6, 20
+STEPS = PERIODS * SAMPLES * UPSAMPLE
+LOOP_PER_STEP = 8
+
+#: the selection recorded by the exhaustive search (tests/unit/test_sem_screening.py holds the same list)
+OSCILLATOR_TERMS = [
+    "y(k-1)", "x1(k-1)", "y(k-6)", "x1(k-4)", "y(k-3)^2*y(k-6)", "x1(k-5)", "y(k-4)", "y(k-5)",
+    "y(k-5)*y(k-6)*x1(k-3)", "y(k-1)*y(k-6)*x1(k-6)", "y(k-6)^2*x1(k-5)", "y(k-4)^2*y(k-5)",
+    "y(k-1)*x1(k-3)*x1(k-6)", "y(k-2)*x1(k-4)^2", "y(k-2)^2*y(k-4)", "y(k-1)^2*y(k-6)", "y(k-1)*y(k-2)*y(k-5)",
+    "y(k-4)*x1(k-2)*x1(k-4)", "y(k-3)^2*y(k-5)", "1", "y(k-1)*x1(k-2)*x1(k-3)", "y(k-1)^2*y(k-2)",
+    "y(k-6)*x1(k-4)*x1(k-6)", "y(k-3)*y(k-6)*x1(k)", "y(k-1)*x1(k)*x1(k-5)", "y(k-4)*y(k-5)*x1(k)",
+    "y(k-1)*y(k-2)", "y(k-1)*y(k-3)^2", "y(k-1)*y(k-6)*x1(k-5)", "y(k-5)^2*x1(k-3)",
+]  # fmt: skip
+
+
+def test_bench_oscillator_training_record(benchmark, interleaved) -> None:
+    ms = multisine(np.random.default_rng(0), n=SAMPLES, fs=750.0, band=(5.0, 150.0), rms=50.0)
+    rec = interleaved.run(
+        lambda: multisine_record(ms, PERIODS - 1, transient_periods=1, upsample=UPSAMPLE),
+        {"python_loop": python_loop_ref(LOOP_PER_STEP * STEPS)},
+        rounds=2,
+    )
+    info = interleaved.report({"ratio_to_python_loop": "python_loop"}, fine_steps=STEPS, target_s=2.0)
+    benchmark.extra_info["meets_target"] = bool(info["cpu_min_s"] <= 2.0)
+    assert rec.y.shape == ((PERIODS - 1) * SAMPLES,) and np.all(np.isfinite(rec.y))
+
+
+@pytest.fixture(scope="module")
+def oscillator():
+    ident = BoucWenData().build(0).identification
+    return {"y": ident.output, "x1": ident.inputs["u"]}
+
+
+def test_bench_sem_oscillator(benchmark, interleaved, oscillator) -> None:
+    pool = candidate_terms("y", ["x1"], 6, {"min": 0, "max": 6}, 3)
+    res = interleaved.run(
+        lambda: sem_select(pool, oscillator, "y", ["x1"], n_max=30, prerank=60, refine=False),
+        {"python_loop": python_loop_ref(8 * 30 * 32_768)},
+        rounds=1,
+        warmup_rounds=0,
+    )
+    info = interleaved.report(
+        {"ratio_to_python_loop": "python_loop"},
+        n_samples=res.n_samples,
+        evaluations=res.n_evaluations,
+        target_s=10.0,
+    )
+    benchmark.extra_info["meets_target"] = bool(info["cpu_min_s"] <= 10.0)
+    assert [str(t) for t in res.terms] == OSCILLATOR_TERMS
