@@ -267,120 +267,183 @@ def frols(
     """
     P = np.asarray(P, dtype=float)
     y = np.asarray(y, dtype=float)
+    cols, norm0, ec, terms, pre, n_max = _checked_inputs(
+        P, y, terms, criterion, rule, preselect, n_terms, columns, check_duplicates
+    )
+    A, ec, norm0 = _equilibrated(P, cols, norm0, ec)
+    run = _Orthogonalisation(A, y, norm0, n_max)
+    stop = run.select(pre, collinear_tol, err_tol)
+    return _result(run, terms, ec, criterion.lower(), rule, len(pre), stop)
+
+
+def _checked_inputs(
+    P: np.ndarray,
+    y: np.ndarray,
+    terms: Sequence[Term] | None,
+    criterion: str,
+    rule: str,
+    preselect: Sequence[int],
+    n_terms: int,
+    columns: Sequence[int] | np.ndarray | None,
+    check_duplicates: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, Sequence[Term], list[int], int]:
+    """:func:`frols`'s argument checks: (candidate columns, their norms², exponents, terms, preselect, n_max)."""
     if P.ndim != 2:
         raise ValueError(f"candidate matrix must be 2-D, got shape {P.shape}")
     cols = _columns(columns, P.shape[1])
     norm0, ec = _validate(P, y, terms, cols)
-    crit = criterion.lower()
-    _criterion(crit)
+    _criterion(criterion.lower())
     choose_size(np.zeros(1), rule)  # validates the rule name
     N, M = P.shape[0], cols.shape[0]
     if terms is None:
         terms = [Term.parse(f"c{j}(k)") for j in range(M)]
     if check_duplicates:
-        rep = dedupe(terms, P, columns=cols)
-        if rep.removed:
-            shown = ", ".join(f"{str(a)!r} == {str(b)!r}" for a, b in rep.removed[:3])
-            raise ValueError(
-                f"rank-deficient candidate matrix: {len(rep.removed)} identical columns ({shown}"
-                f"{', ...' if len(rep.removed) > 3 else ''}); remove them with dedupe() first"
-            )
+        _refuse_duplicates(terms, P, cols)
     if not np.any(y):
         raise ValueError("output is identically zero: ERR is undefined")
-    preselect = [int(i) for i in preselect]
-    if len(set(preselect)) != len(preselect) or any(not 0 <= i < M for i in preselect):
-        raise ValueError(f"preselect must hold distinct column indices in 0..{M - 1}, got {preselect}")
+    pre = [int(i) for i in preselect]
+    if len(set(pre)) != len(pre) or any(not 0 <= i < M for i in pre):
+        raise ValueError(f"preselect must hold distinct column indices in 0..{M - 1}, got {pre}")
     n_max = min(int(n_terms), M, N)
     if n_max < 1:
         raise ValueError(f"n_terms must be >= 1, got {n_terms}")
-    n_max = max(n_max, len(preselect))
+    return cols, norm0, ec, terms, pre, max(n_max, len(pre))
 
-    # y is rescaled by an exact power of two to unit size. Columns are used as given unless
-    # their size is extreme; then an exactly power-of-two equilibrated copy is used, so tiny
-    # (1e-150) or huge signals do not underflow/overflow (ERR is invariant to column scaling).
+
+def _refuse_duplicates(terms: Sequence[Term], P: np.ndarray, cols: np.ndarray) -> None:
+    """ValueError listing identical candidate columns (run :func:`dedupe` first)."""
+    rep = dedupe(terms, P, columns=cols)
+    if rep.removed:
+        shown = ", ".join(f"{str(a)!r} == {str(b)!r}" for a, b in rep.removed[:3])
+        raise ValueError(
+            f"rank-deficient candidate matrix: {len(rep.removed)} identical columns ({shown}"
+            f"{', ...' if len(rep.removed) > 3 else ''}); remove them with dedupe() first"
+        )
+
+
+def _equilibrated(
+    P: np.ndarray, cols: np.ndarray, norm0: np.ndarray, ec: np.ndarray
+) -> tuple[_Columns, np.ndarray, np.ndarray]:
+    """The candidates as used: as given unless their size is extreme; then an exactly power-of-two
+    equilibrated copy, so tiny (1e-150) or huge signals do not underflow/overflow (ERR is invariant to
+    column scaling). Returns (columns, exponents applied, norms²)."""
+    M = cols.shape[0]
     if np.any(np.abs(ec) > SAFE_EXPONENT):
         W = np.asfortranarray(P[:, cols])
         A = _Columns(np.ldexp(W, -ec, out=W), np.arange(M))
-        norm0 = np.einsum("ij,ij->j", W, W)
-    else:
-        A, ec = _Columns(P, cols), np.zeros(M, dtype=int)
-    ey = int(np.frexp(np.max(np.abs(y)))[1])
-    r = np.ldexp(y, -ey)
-    yy = float(r @ r)
-    nrm = norm0.copy()
-    ref = norm0.copy()  # norm at the last exact recomputation (downdate safeguard)
-    # All BLAS calls in the loop go to SciPy's BLAS: interleaving NumPy's and SciPy's
-    # OpenBLAS runtimes makes their spinning thread pools fight for the cores (20x slower).
-    c = A.rmatvec(r)
-    available = norm0 > 0.0
-    Q = np.zeros((N, n_max), order="F")  # orthogonal basis w_1..w_n
-    qqs = np.zeros(n_max)
-    tri = np.eye(n_max)
-    sel: list[int] = []
-    err: list[float] = []
-    rss: list[float] = []
-    g: list[float] = []
-    stop = "n_terms reached"
-    for s in range(n_max):
+        return A, ec, np.einsum("ij,ij->j", W, W)
+    return _Columns(P, cols), np.zeros(M, dtype=int), norm0
+
+
+class _Orthogonalisation:
+    """The forward selection's running state (modified Gram–Schmidt with downdated scores; :func:`frols`).
+
+    ``y`` is rescaled by an exact power of two (``ey``) to unit size. All BLAS calls in the loop go to SciPy's
+    BLAS: interleaving NumPy's and SciPy's OpenBLAS runtimes makes their spinning thread pools fight for the
+    cores (20x slower).
+    """
+
+    def __init__(self, A: _Columns, y: np.ndarray, norm0: np.ndarray, n_max: int) -> None:
+        N = y.shape[0]
+        self.A, self.norm0, self.N = A, norm0, N
+        self.ey = int(np.frexp(np.max(np.abs(y)))[1])
+        self.r = np.ldexp(y, -self.ey)
+        self.yy = float(self.r @ self.r)
+        self.nrm = norm0.copy()
+        self.ref = norm0.copy()  # norm at the last exact recomputation (downdate safeguard)
+        self.c = A.rmatvec(self.r)
+        self.available = norm0 > 0.0
+        self.Q = np.zeros((N, n_max), order="F")  # orthogonal basis w_1..w_n
+        self.qqs = np.zeros(n_max)
+        self.tri = np.eye(n_max)
+        self.n_max = n_max
+        self.sel: list[int] = []
+        self.err: list[float] = []
+        self.rss: list[float] = []
+        self.g: list[float] = []
+
+    def select(self, preselect: Sequence[int], collinear_tol: float, err_tol: float | None) -> str:
+        """Add terms until ``n_max``, no usable candidate or ``err_tol``; returns the stop reason."""
+        for s in range(self.n_max):
+            j, stop = self._next(s, preselect, collinear_tol)
+            if j is None:
+                return stop
+            self._take(j, s)
+            if err_tol is not None and s >= len(preselect) and 1.0 - sum(self.err) < err_tol:
+                return f"1 - sum(ERR) < err_tol={err_tol}"
+        return "n_terms reached"
+
+    def _next(self, s: int, preselect: Sequence[int], collinear_tol: float) -> tuple[int | None, str]:
+        """The candidate of step ``s`` (the preselected one, else the largest ERR), or None and why."""
+        nrm, norm0 = self.nrm, self.norm0
         if s < len(preselect):
             j = preselect[s]
-            if not available[j] or nrm[j] <= collinear_tol * norm0[j]:
+            if not self.available[j] or nrm[j] <= collinear_tol * norm0[j]:
                 raise ValueError(f"preselected column {j} is collinear with earlier ones")
-        else:
-            ok = available & (nrm > collinear_tol * norm0)
-            if not ok.any():
-                stop = "no independent candidate left"
-                break
-            score = np.where(ok, c * c / np.where(ok, nrm, 1.0), -1.0)
-            # a tie within rounding (e.g. a column and a tiny multiple of it) goes to the first candidate,
-            # the pool's simpler term, never to whichever rounding favoured
-            j = int(np.flatnonzero(score >= score.max() * (1.0 - TIE_RTOL))[0])
-            if score[j] <= 0.0:
-                stop = "remaining candidates orthogonal to the residual"
-                break
+            return j, ""
+        ok = self.available & (nrm > collinear_tol * norm0)
+        if not ok.any():
+            return None, "no independent candidate left"
+        score = np.where(ok, self.c * self.c / np.where(ok, nrm, 1.0), -1.0)
+        # a tie within rounding (e.g. a column and a tiny multiple of it) goes to the first candidate,
+        # the pool's simpler term, never to whichever rounding favoured
+        j = int(np.flatnonzero(score >= score.max() * (1.0 - TIE_RTOL))[0])
+        if score[j] <= 0.0:
+            return None, "remaining candidates orthogonal to the residual"
+        return j, ""
+
+    def _take(self, j: int, s: int) -> None:
+        """Orthogonalise candidate ``j`` as basis vector ``s``; downdate every candidate's norm² and score."""
+        A, Q, qqs = self.A, self.Q, self.qqs
         q, coef = _orthogonalise(A.column(j), Q[:, :s], qqs[:s])
-        tri[:s, s] = coef
+        self.tri[:s, s] = coef
         qq = scipy_blas.ddot(q, q)
         Q[:, s] = q
         qqs[s] = qq
-        gj = scipy_blas.ddot(q, r) / qq
+        gj = scipy_blas.ddot(q, self.r) / qq
         a = A.rmatvec(q) / qq  # projection of every candidate on q
-        r -= gj * q
-        c -= a * (gj * qq)
-        nrm -= a * a * qq
-        available[j] = False
+        self.r -= gj * q
+        self.c -= a * (gj * qq)
+        self.nrm -= a * a * qq
+        self.available[j] = False
         # Downdated norms lose accuracy after heavy cancellation: recompute those exactly.
-        stale = available & (nrm < 1e-3 * ref)
+        stale = self.available & (self.nrm < 1e-3 * self.ref)
         if stale.any():
             idx = np.flatnonzero(stale)
             sub, _ = _orthogonalise(A.block(idx), Q[:, : s + 1], qqs[: s + 1])
-            nrm[idx] = np.einsum("ij,ij->j", sub, sub)
-            c[idx] = scipy_blas.dgemv(1.0, sub, r, trans=1)
-            ref[idx] = nrm[idx]
-        sel.append(j)
-        g.append(gj)
-        err.append(gj * gj * qq / yy)
-        rss.append(scipy_blas.ddot(r, r))
-        if err_tol is not None and s >= len(preselect) and 1.0 - sum(err) < err_tol:
-            stop = f"1 - sum(ERR) < err_tol={err_tol}"
-            break
-    n = len(sel)
-    if n == 0:
-        raise ValueError("no term could be selected (all candidate columns are zero)")
-    tri_s, g_s = tri[:n, :n], np.array(g)
-    # back to the original columns and output: P_sel = (W_s D) (D^-1 T_s D), y = 2^ey W_s g_s
-    e_sel = ec[sel]
-    tri = np.ldexp(tri_s, e_sel[None, :] - e_sel[:, None])
-    g = np.ldexp(g_s, ey - e_sel)
-    err_arr = np.array(err)
-    sigma2_s = np.array(rss) / N
+            self.nrm[idx] = np.einsum("ij,ij->j", sub, sub)
+            self.c[idx] = scipy_blas.dgemv(1.0, sub, self.r, trans=1)
+            self.ref[idx] = self.nrm[idx]
+        self.sel.append(j)
+        self.g.append(gj)
+        self.err.append(gj * gj * qq / self.yy)
+        self.rss.append(scipy_blas.ddot(self.r, self.r))
+
+
+def _criteria(sigma2_s: np.ndarray, ey: int, N: int) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """σ² in the output's units and every criterion of it; when σ² under/overflows in physical units,
+    N ln(σ²) = N ln(σ²_s) + 2·ey·N·ln 2 from the unit-size σ²_s."""
     with np.errstate(over="ignore", under="ignore"):  # handled below
         sigma2 = np.ldexp(sigma2_s, 2 * ey)
     if np.all((sigma2 > np.finfo(float).tiny) & np.isfinite(sigma2)) or not np.any(sigma2_s > 0):
-        crits = {name: fn(sigma2, N) for name, fn in CRITERIA.items()}
-    else:  # σ² under/overflows in physical units: N ln(σ²) = N ln(σ²_s) + 2·ey·N·ln 2
-        crits = {name: fn(sigma2_s, N) + 2.0 * ey * N * np.log(2.0) for name, fn in CRITERIA.items()}
-    lo_size = max(len(preselect), 1)
+        return sigma2, {name: fn(sigma2, N) for name, fn in CRITERIA.items()}
+    return sigma2, {name: fn(sigma2_s, N) + 2.0 * ey * N * np.log(2.0) for name, fn in CRITERIA.items()}
+
+
+def _result(
+    run: _Orthogonalisation, terms: Sequence[Term], ec: np.ndarray, crit: str, rule: str, n_pre: int, stop: str
+) -> SelectionResult:
+    """The :class:`SelectionResult` of a finished selection, back in the original columns' and output's units."""
+    sel, N, ey = run.sel, run.N, run.ey
+    n = len(sel)
+    if n == 0:
+        raise ValueError("no term could be selected (all candidate columns are zero)")
+    tri_s, g_s = run.tri[:n, :n], np.array(run.g)
+    # back to the original columns and output: P_sel = (W_s D) (D^-1 T_s D), y = 2^ey W_s g_s
+    e_sel = ec[sel]
+    err_arr = np.array(run.err)
+    sigma2, crits = _criteria(np.array(run.rss) / N, ey, N)
+    lo_size = max(n_pre, 1)
     size = lo_size - 1 + choose_size(crits[crit][lo_size - 1 :], rule)
     # parameters by back-substitution in the equilibrated units (no overflow there), then rescaled
     theta = np.ldexp(
@@ -399,8 +462,8 @@ def frols(
         chosen_size=size,
         theta=theta,
         n_samples=N,
-        triangular=tri,
-        g=g,
-        n_candidates=M,
+        triangular=np.ldexp(tri_s, e_sel[None, :] - e_sel[:, None]),
+        g=np.ldexp(g_s, ey - e_sel),
+        n_candidates=len(ec),
         stop_reason=stop,
     )
