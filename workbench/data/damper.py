@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -124,8 +125,51 @@ class MRDamperData:
     def build(self, seed: int | np.random.Generator) -> DataBundle:
         """Simulate every record and return the scaled ``DataBundle``.
 
-        Same seed (and parameters) -> bit-identical arrays and fingerprint.
+        Same seed (and parameters) -> bit-identical arrays and fingerprint. Every setting is checked before
+        anything is simulated (:meth:`_plan`).
         """
+        plan = self._plan()
+        g = as_generator(seed)
+        g_x, g_e, g_noise = g.spawn(3)
+        plan.noise_gens = dict(zip(["identification", *VALIDATION_SETS], g_noise.spawn(1 + len(VALIDATION_SETS))))
+        recipe = {
+            "system": "mr_damper",
+            "params_name": self.params if isinstance(self.params, str) else None,
+            "params": plan.params.to_dict(),
+            "builder": self.get_params(),
+        }
+        plan.base_meta = {"source": "MRDamperData", "seed": _seed_info(seed), "recipe": recipe}
+        rec, t_rec, how_rand = self._random_record(plan, g_x, g_e)
+        n_id, n_samples = plan.n_identification, plan.n_samples
+        ident = self._dataset(
+            plan,
+            "identification",
+            t_rec[:n_id],
+            {k: v[:n_id] for k, v in rec.items()},
+            dict(how_rand, samples=[0, n_id]),
+            True,
+        )
+        sets: dict[str, Dataset] = {}
+        nov = bool(self.noise_on_validation)
+        for name in plan.validation:
+            if name == "random":
+                measured = {k: v[n_id:] for k, v in rec.items()}
+                sets[name] = self._dataset(
+                    plan, name, t_rec[n_id:], measured, dict(how_rand, samples=[n_id, n_samples]), nov
+                )
+                continue
+            tt, xs, vs, es, how = self._periodic_record(name, plan)
+            how.update(transient_samples=plan.n_transient, velocity="analytic")
+            measured = self._simulate_record(plan, xs, vs, es)
+            sets[name] = self._dataset(plan, name, tt[plan.n_transient :], measured, how, nov)
+        meta = dict(plan.base_meta, fingerprint_of="arrays of all sets and the scaling")
+        # the damper's declarations (docs/design.md, "Contracts"): loops F–x and F–v, φ = sign(v)
+        inputs = plan.inputs
+        loops = [("x", "F")] + ([("v", "F")] if "v" in inputs or "v" in plan.aux else [])
+        return _finish(ident, sets, self.scaling, meta, loops, "sign(v)" if "sign(v)" in inputs else None)
+
+    def _plan(self) -> _Plan:
+        """Every setting checked and converted, before anything is simulated."""
         p = resolve_params(dict(self.params) if isinstance(self.params, Mapping) else self.params)
         dt = float(self.dt)
         if not (dt > 0 and math.isfinite(dt)):
@@ -148,134 +192,107 @@ class MRDamperData:
         n_samples = int(self.n_samples)
         n_id = _split_point(n_samples, self.n_identification, "random" in validation, "the random record")
         n_tr = self._n(self.transient, "transient", dt)
-        measured_names = ["x", "v", "E", "F"]
-        fractions = _noise_fractions(measured_names, "F", self.output_noise, self.input_noise)
+        fractions = _noise_fractions(["x", "v", "E", "F"], "F", self.output_noise, self.input_noise)
         clip = None if self.e_clip is None else [float(c) for c in self.e_clip]
+        return _Plan(p, dt, validation, inputs, aux, n_samples, n_id, n_tr, fractions, clip)
 
-        g = as_generator(seed)
-        g_x, g_e, g_noise = g.spawn(3)
-        noise_gens = dict(zip(["identification", *VALIDATION_SETS], g_noise.spawn(1 + len(VALIDATION_SETS))))
+    def _simulate_record(
+        self, plan: _Plan, x: np.ndarray, v: np.ndarray | None, e: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """The damper driven by displacement ``x`` [cm] (velocity ``v`` [cm/s], None: from x) and voltage ``e``
+        [V], each (n_transient + n,); the measured channels without the transient."""
+        r = simulate_damper(x, e, dt=plan.dt, params=plan.params, velocity=v, substeps=self.substeps)
+        skip = plan.n_transient
+        return {"x": x[skip:], "v": r.velocity[skip:], "E": e[skip:], "F": r.force[skip:]}
 
-        recipe = {
-            "system": "mr_damper",
-            "params_name": self.params if isinstance(self.params, str) else None,
-            "params": p.to_dict(),
-            "builder": self.get_params(),
+    def _dataset(
+        self, plan: _Plan, name: str, t: np.ndarray, measured: dict[str, np.ndarray], how: dict[str, Any], noisy: bool
+    ) -> Dataset:
+        """The record ``name`` with its metadata, measurement noise added when ``noisy``."""
+        if noisy:
+            measured, stds = add_noise(measured, plan.fractions, plan.noise_gens[name])
+        else:
+            stds = {k: 0.0 for k in measured}
+        noise = {
+            "applied": noisy,
+            "fractions": plan.fractions,
+            "std": stds,
+            "on_validation": bool(self.noise_on_validation),
         }
-        base_meta = {"source": "MRDamperData", "seed": _seed_info(seed), "recipe": recipe}
-
-        def simulate_record(x: np.ndarray, v: np.ndarray | None, e: np.ndarray, skip: int) -> dict[str, np.ndarray]:
-            r = simulate_damper(x, e, dt=dt, params=p, velocity=v, substeps=self.substeps)
-            return {"x": x[skip:], "v": r.velocity[skip:], "E": e[skip:], "F": r.force[skip:]}
-
-        def dataset(
-            name: str, t: np.ndarray, measured: dict[str, np.ndarray], how: dict[str, Any], noisy: bool
-        ) -> Dataset:
-            if noisy:
-                measured, stds = add_noise(measured, fractions, noise_gens[name])
-            else:
-                stds = {k: 0.0 for k in measured}
-            meta = dict(
-                base_meta,
-                set=name,
-                how=how,
-                noise={
-                    "applied": noisy,
-                    "fractions": fractions,
-                    "std": stds,
-                    "on_validation": bool(self.noise_on_validation),
-                },
-            )
-            return make_dataset(
-                name, t, measured, inputs=inputs, output="F", aux=aux, units=DAMPER_UNITS, metadata=meta
-            )
-
-        # random record
-        n_rec = n_tr + n_samples
-        x = filtered_noise(
-            n_rec,
-            dt=dt,
-            rng=g_x,
-            cutoff_hz=self.cutoff_hz,
-            mean=0.0,
-            std=self.x_std,
-            numtaps=self.numtaps,
-            standardize_from=n_tr,
+        meta = dict(plan.base_meta, set=name, how=how, noise=noise)
+        return make_dataset(
+            name, t, measured, inputs=plan.inputs, output="F", aux=plan.aux, units=DAMPER_UNITS, metadata=meta
         )
-        e = filtered_noise(
-            n_rec,
-            dt=dt,
-            rng=g_e,
-            cutoff_hz=self.cutoff_hz,
-            mean=self.e_mean,
-            std=self.e_std,
-            clip=clip,
-            numtaps=self.numtaps,
-            standardize_from=n_tr,
-        )
-        rec = simulate_record(x, np.gradient(x, dt, edge_order=2), e, n_tr)
-        t_rec = dt * np.arange(n_samples, dtype=float)
-        how_rand = {
+
+    def _random_record(
+        self, plan: _Plan, g_x: np.random.Generator, g_e: np.random.Generator
+    ) -> tuple[dict[str, np.ndarray], np.ndarray, dict[str, Any]]:
+        """The random record (identification + the ``random`` validation set): (channels, time [s], recipe)."""
+        dt, n_tr = plan.dt, plan.n_transient
+        n_rec = n_tr + plan.n_samples
+        common = dict(dt=dt, cutoff_hz=self.cutoff_hz, numtaps=self.numtaps, standardize_from=n_tr)
+        x = filtered_noise(n_rec, rng=g_x, mean=0.0, std=self.x_std, **common)
+        e = filtered_noise(n_rec, rng=g_e, mean=self.e_mean, std=self.e_std, clip=plan.clip, **common)
+        rec = self._simulate_record(plan, x, np.gradient(x, dt, edge_order=2), e)
+        how = {
             "kind": "filtered_noise",
             "cutoff_hz": float(self.cutoff_hz),
             "transient_samples": n_tr,
             "x_std": float(self.x_std),
             "e_mean": float(self.e_mean),
             "e_std": float(self.e_std),
-            "e_clip": clip,
+            "e_clip": plan.clip,
             "velocity": "central difference of x",
         }
-        ident = dataset(
-            "identification",
-            t_rec[:n_id],
-            {k: v[:n_id] for k, v in rec.items()},
-            dict(how_rand, samples=[0, n_id]),
-            True,
-        )
-        sets: dict[str, Dataset] = {}
-        nov = bool(self.noise_on_validation)
-        for name in validation:
-            if name == "random":
-                sets[name] = dataset(
-                    name,
-                    t_rec[n_id:],
-                    {k: v[n_id:] for k, v in rec.items()},
-                    dict(how_rand, samples=[n_id, n_samples]),
-                    nov,
-                )
-                continue
-            if name == "sine_3hz":
-                n = self._n(self.sine_3hz_duration, "sine_3hz_duration", dt)
-                tt = dt * np.arange(-n_tr, n, dtype=float)
-                xs, vs = sine(tt, frequency_hz=3.0), sine_rate(tt, frequency_hz=3.0)
-                es = sine(tt, frequency_hz=0.5, amplitude=0.5, offset=1.6)
-                how = {"kind": "sine", "x": "sin(2*pi*3*t) cm", "E": "0.5*sin(2*pi*0.5*t) + 1.6 V"}
-            elif name == "sine_1hz":
-                n = self._n(self.sine_1hz_duration, "sine_1hz_duration", dt)
-                tt = dt * np.arange(-n_tr, n, dtype=float)
-                xs, vs = sine(tt, frequency_hz=1.0), sine_rate(tt, frequency_hz=1.0)
-                es = sine(tt, frequency_hz=1.0, offset=1.5)
-                how = {"kind": "sine", "x": "sin(2*pi*t) cm", "E": "sin(2*pi*t) + 1.5 V"}
-            else:
-                period = float(self.loading_unloading_period)
-                n = self._n(period * float(self.loading_unloading_cycles), "loading_unloading duration", dt)
-                tt = dt * np.arange(-n_tr, n, dtype=float)
-                kw = dict(
-                    period=period, amplitude=float(self.loading_unloading_amplitude), shape=self.loading_unloading_shape
-                )
-                xs, vs = loading_unloading(tt, **kw), loading_unloading_rate(tt, **kw)
-                es = np.full(tt.shape, float(self.loading_unloading_voltage))
-                how = {
-                    "kind": "loading_unloading",
-                    **kw,
-                    "cycles": float(self.loading_unloading_cycles),
-                    "E": float(self.loading_unloading_voltage),
-                }
-            if n < 2:
-                raise ValueError(f"validation set {name!r} would have {n} samples; make its duration longer")
-            how.update(transient_samples=n_tr, velocity="analytic")
-            sets[name] = dataset(name, tt[n_tr:], simulate_record(xs, vs, es, n_tr), how, nov)
-        meta = dict(base_meta, fingerprint_of="arrays of all sets and the scaling")
-        # the damper's declarations (docs/design.md, "Contracts"): loops F–x and F–v, φ = sign(v)
-        loops = [("x", "F")] + ([("v", "F")] if "v" in inputs or "v" in aux else [])
-        return _finish(ident, sets, self.scaling, meta, loops, "sign(v)" if "sign(v)" in inputs else None)
+        return rec, dt * np.arange(plan.n_samples, dtype=float), how
+
+    def _periodic_record(
+        self, name: str, plan: _Plan
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
+        """The drive of validation set ``name`` (a sine or loading–unloading): time from -transient [s], x [cm],
+        v [cm/s], E [V] and its recipe."""
+        dt, n_tr = plan.dt, plan.n_transient
+        if name == "sine_3hz":
+            n = self._n(self.sine_3hz_duration, "sine_3hz_duration", dt)
+            tt = dt * np.arange(-n_tr, n, dtype=float)
+            xs, vs = sine(tt, frequency_hz=3.0), sine_rate(tt, frequency_hz=3.0)
+            es = sine(tt, frequency_hz=0.5, amplitude=0.5, offset=1.6)
+            how = {"kind": "sine", "x": "sin(2*pi*3*t) cm", "E": "0.5*sin(2*pi*0.5*t) + 1.6 V"}
+        elif name == "sine_1hz":
+            n = self._n(self.sine_1hz_duration, "sine_1hz_duration", dt)
+            tt = dt * np.arange(-n_tr, n, dtype=float)
+            xs, vs = sine(tt, frequency_hz=1.0), sine_rate(tt, frequency_hz=1.0)
+            es = sine(tt, frequency_hz=1.0, offset=1.5)
+            how = {"kind": "sine", "x": "sin(2*pi*t) cm", "E": "sin(2*pi*t) + 1.5 V"}
+        else:
+            period = float(self.loading_unloading_period)
+            n = self._n(period * float(self.loading_unloading_cycles), "loading_unloading duration", dt)
+            tt = dt * np.arange(-n_tr, n, dtype=float)
+            kw = dict(
+                period=period, amplitude=float(self.loading_unloading_amplitude), shape=self.loading_unloading_shape
+            )
+            xs, vs = loading_unloading(tt, **kw), loading_unloading_rate(tt, **kw)
+            es = np.full(tt.shape, float(self.loading_unloading_voltage))
+            cycles = float(self.loading_unloading_cycles)
+            how = {"kind": "loading_unloading", **kw, "cycles": cycles, "E": float(self.loading_unloading_voltage)}
+        if n < 2:
+            raise ValueError(f"validation set {name!r} would have {n} samples; make its duration longer")
+        return tt, xs, vs, es, how
+
+
+@dataclass
+class _Plan:
+    """The checked settings of one :meth:`MRDamperData.build` (dt in s, sample counts, channel lists)."""
+
+    params: Any
+    dt: float
+    validation: list[str]
+    inputs: list[str]
+    aux: list[str]
+    n_samples: int
+    n_identification: int
+    n_transient: int
+    fractions: dict[str, float]
+    clip: list[float] | None
+    noise_gens: dict[str, np.random.Generator] = field(default_factory=dict)
+    base_meta: dict[str, Any] = field(default_factory=dict)
