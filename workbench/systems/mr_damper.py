@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.validation import positive, signal_1d
+from workbench.core.validation import integer, positive, signal_1d
 
 __all__ = [
     "MRDamperParams",
@@ -250,47 +250,16 @@ def simulate(
     """
     p = resolve_params(params)
     dt_f = positive(dt, "dt")
-    if substeps is not None and (
-        isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1
-    ):
-        raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
-    xs = signal_1d(x, "x")
-    n_samples = xs.shape[0]
-    if n_samples < 1:
-        raise ValueError("x must have at least one sample")
-    es = np.asarray(voltage, dtype=float)
-    if es.ndim == 0:
-        es = np.full(n_samples, float(es))
-    es = signal_1d(es, "voltage")
-    if es.shape[0] != n_samples:
-        raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
-    if velocity is None:
-        vs = (
-            np.gradient(xs, dt_f, edge_order=2)
-            if n_samples >= 3
-            else (np.gradient(xs, dt_f) if n_samples == 2 else np.zeros(1))
-        )
-    else:
-        vs = signal_1d(velocity, "velocity")
-        if vs.shape[0] != n_samples:
-            raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
-
+    if substeps is not None:
+        integer(substeps, "substeps", 1)
+    xs, es, vs = _drive(x, voltage, velocity, dt_f)
     u_init = float(es[0]) if u0 is None else float(u0)
     if substeps is not None:
-        counts = np.full(max(n_samples - 1, 0), int(substeps), dtype=np.int64)
+        counts = np.full(max(xs.shape[0] - 1, 0), int(substeps), dtype=np.int64)
     else:
         counts = interval_substeps(p, dt_f, vs, es, u_init)
-    y, dy, z, u = _integrate(
-        xs.tolist(),
-        vs.tolist(),
-        es.tolist(),
-        counts.tolist(),
-        dt_f,
-        p,
-        float(xs[0]) if y0 is None else float(y0),
-        float(z0),
-        u_init,
-    )
+    y0_f = float(xs[0]) if y0 is None else float(y0)
+    y, dy, z, u = _integrate(xs.tolist(), vs.tolist(), es.tolist(), counts.tolist(), dt_f, p, y0_f, float(z0), u_init)
     y_a = np.array(y)
     dy_a = np.array(dy)
     u_a = np.array(u)
@@ -308,6 +277,32 @@ def simulate(
         a.setflags(write=False)
     m = int(counts.max()) if counts.size else (int(substeps) if substeps is not None else MIN_AUTO_SUBSTEPS)
     return DamperResponse(**arrays, params=p, dt=dt_f, substeps=m)
+
+
+def _drive(x: Any, voltage: Any, velocity: Any | None, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checked drive of :func:`simulate`: displacement [cm], voltage [V] (a scalar broadcast) and velocity
+    [cm/s] (default: central difference of x), each (N,)."""
+    xs = signal_1d(x, "x")
+    n_samples = xs.shape[0]
+    if n_samples < 1:
+        raise ValueError("x must have at least one sample")
+    es = np.asarray(voltage, dtype=float)
+    if es.ndim == 0:
+        es = np.full(n_samples, float(es))
+    es = signal_1d(es, "voltage")
+    if es.shape[0] != n_samples:
+        raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
+    if velocity is None:
+        vs = (
+            np.gradient(xs, dt, edge_order=2)
+            if n_samples >= 3
+            else (np.gradient(xs, dt) if n_samples == 2 else np.zeros(1))
+        )
+    else:
+        vs = signal_1d(velocity, "velocity")
+        if vs.shape[0] != n_samples:
+            raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
+    return xs, es, vs
 
 
 def auto_substeps(p: MRDamperParams, dt: float, v_max: float, u_min: float, u_max: float) -> int:
