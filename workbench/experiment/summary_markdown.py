@@ -136,6 +136,30 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
     """The comparison table a person reads first (``timings=False``: without the wall-clock column,
     for outputs that must be identical across identical runs, such as the recording)."""
     sets = list((summary.get("data") or {}).get("validation", {}))
+    lines = _heading(summary)
+    lines += _comparison_table(summary, sets, timings)
+    lines += _physical_table(summary, sets)
+    lines += _hysteresis_table(summary)
+    na = _not_applicable(summary)
+    lines += [*na, ""] if na else []
+    for name, p in summary["pipelines"].items():
+        if p.get("error"):
+            lines.append(f"- **{name} failed**: {p['error']}")
+        elif p.get("model"):
+            lines.append(f"- **{name}**: `{p['model']}`")
+            lines += _selection_notes(p.get("selection") or {})
+            eq = p.get("equilibria")
+            if eq:
+                parts = [
+                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
+                    for b, v in eq["branches"].items()
+                ]
+                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
+    return "\n".join(lines) + "\n"
+
+
+def _heading(summary: Mapping[str, Any]) -> list[str]:
+    """Title, failure or interruption notice, and the data line."""
     lines = [f"# Comparison {summary['run_id']} (seed {summary.get('seed')})", ""]
     if summary.get("error"):
         lines += [f"**Run failed:** {summary['error']}", ""]
@@ -148,13 +172,18 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
             f"-> {d['output']}; fingerprint `{d['fingerprint'][:12]}`.",
             "",
         ]
+    return lines
+
+
+def _comparison_table(summary: Mapping[str, Any], sets: list[str], timings: bool) -> list[str]:
+    """One row per pipeline: status, parameters, stability, fit time, free-run RRSE per set, one-step RRSE."""
     head = (
         ["pipeline", "status", "params", "stable (free run)"]
         + (["fit s"] if timings else [])
         + [f"RRSE {s}" for s in sets]
         + ["one-step RRSE (random)" if "random" in sets else "one-step RRSE"]
     )
-    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for name, p in summary["pipelines"].items():
         val = p.get("validation") or {}
         first = "random" if "random" in val else (sets[0] if sets else None)
@@ -167,52 +196,38 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
             row.append("—" if v is None else ("diverged" if v.get("diverged") else _fmt(v.get("rrse"))))
         row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
         lines.append("| " + " | ".join(row) + " |")
-    lines.append("")
-    lines += _physical_table(summary, sets)
-    lines += _hysteresis_table(summary)
-    na = _not_applicable(summary)
-    lines += [*na, ""] if na else []
-    for name, p in summary["pipelines"].items():
-        if p.get("error"):
-            lines.append(f"- **{name} failed**: {p['error']}")
-        elif p.get("model"):
-            lines.append(f"- **{name}**: `{p['model']}`")
-            sel = p.get("selection") or {}
-            if sel.get("genuine_clusters") is not None:
-                lines.append(
-                    f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
-                    f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}"
-                )
-            red = sel.get("sign_reduction") or {}
-            if red.get("mapping"):
-                lines.append(
-                    "  - clusters reduced under sign² ≡ 1: " + ", ".join(f"`{a}` → `{b}`" for a, b in red["mapping"])
-                )
-            if sel.get("sem"):
-                sem = sel["sem"]
-                steps = [h for h in sem["history"] if h["action"] != "start"]
-                lines.append(
-                    f"  - simulation-error selection: {len(steps)} steps "
-                    f"({sum(h['action'] == 'added' for h in steps)} added, "
-                    f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
-                    f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}"
-                )
-            ref = sel.get("refinement")
-            if ref:
-                lines.append(
-                    f"  - simulation-error refinement: free-run RRSE on the identification record "
-                    f"{_fmt(ref['free_run_rrse_before'])} → {_fmt(ref['free_run_rrse_after'])}, one-step "
-                    f"{_fmt(ref['one_step_rrse_before'])} → {_fmt(ref['one_step_rrse_after'])}, "
-                    f"{ref['nfev']} evaluations; stability domain "
-                    f"{'changed' if ref['stability_domain_changed'] else 'unchanged'} "
-                    f"({_fmt(ref['stable_fraction_before'], '.0%')} → "
-                    f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)"
-                )
-            eq = p.get("equilibria")
-            if eq:
-                parts = [
-                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
-                    for b, v in eq["branches"].items()
-                ]
-                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
-    return "\n".join(lines) + "\n"
+    return [*lines, ""]
+
+
+def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
+    """The selection record of one pipeline as bullet lines: genuine clusters, sign reduction, sem, refinement."""
+    lines = []
+    if sel.get("genuine_clusters") is not None:
+        lines.append(
+            f"  - genuine clusters ({len(sel['genuine_clusters'])} of {sel.get('clusters_evaluated')} "
+            f"evaluated): {', '.join(f'`{c}`' for c in sel['genuine_clusters'])}"
+        )
+    red = sel.get("sign_reduction") or {}
+    if red.get("mapping"):
+        lines.append("  - clusters reduced under sign² ≡ 1: " + ", ".join(f"`{a}` → `{b}`" for a, b in red["mapping"]))
+    if sel.get("sem"):
+        sem = sel["sem"]
+        steps = [h for h in sem["history"] if h["action"] != "start"]
+        lines.append(
+            f"  - simulation-error selection: {len(steps)} steps "
+            f"({sum(h['action'] == 'added' for h in steps)} added, "
+            f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
+            f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}"
+        )
+    ref = sel.get("refinement")
+    if ref:
+        lines.append(
+            f"  - simulation-error refinement: free-run RRSE on the identification record "
+            f"{_fmt(ref['free_run_rrse_before'])} → {_fmt(ref['free_run_rrse_after'])}, one-step "
+            f"{_fmt(ref['one_step_rrse_before'])} → {_fmt(ref['one_step_rrse_after'])}, "
+            f"{ref['nfev']} evaluations; stability domain "
+            f"{'changed' if ref['stability_domain_changed'] else 'unchanged'} "
+            f"({_fmt(ref['stable_fraction_before'], '.0%')} → "
+            f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)"
+        )
+    return lines
