@@ -243,68 +243,79 @@ def log_metrics(
                 d = values.get((m, s, p))
                 if d is None:
                     continue
-                pts, c = d["points"], colors[p]
-                several = len({t[0] for t in pts}) < len(pts)
-                if pts:
-                    x = np.array([t[0] for t in pts], dtype=np.int64)
-                    path = P.metric(m, s, p, "runs")
-                    rec.log(
-                        path,
-                        rr.SeriesPoints(
-                            colors=[_rgba(c)], names=[f"{p}: each run" if several else p], marker_sizes=[4.0]
-                        ),
-                        static=True,
-                    )
-                    # also on `sample` (the x value), so the view shows without switching timelines
-                    rec.send_columns(
-                        path,
-                        indexes=[
-                            rr.TimeColumn(timeline, sequence=x),
-                            rr.TimeColumn(P.SAMPLE, sequence=x),
-                            rr.TimeColumn(P.JOB, sequence=np.array([t[1] for t in pts], np.int64)),
-                        ],
-                        columns=rr.Scalars.columns(scalars=tf(np.array([t[2] for t in pts]))),
-                    )
-                    ux = np.unique(x)
-                    mean = np.array([np.mean([t[2] for t in pts if t[0] == u]) for u in ux])
-                    path = P.metric(m, s, p, "mean")
-                    rec.log(
-                        path,
-                        rr.SeriesLines(
-                            colors=[_rgba(c)],
-                            names=[f"{p}: mean over seeds"] if several else [p],
-                            widths=[2.0 if several else 1.2],
-                        ),
-                        static=True,
-                    )
-                    rec.send_columns(
-                        path,
-                        indexes=[rr.TimeColumn(timeline, sequence=ux), rr.TimeColumn(P.SAMPLE, sequence=ux)],
-                        columns=rr.Scalars.columns(scalars=tf(mean)),
-                    )
-                    n += 2
+                if d["points"]:
+                    n += _log_metric_runs(rec, timeline, (m, s, p), d["points"], colors[p], tf)
                 if d["diverged"]:
-                    dx = np.array(sorted({t[0] for t in d["diverged"]}), dtype=np.int64)
                     top = ranges[f"{m}/{s}"][1]
-                    path = P.metric(m, s, p, P.DIVERGED)
-                    rec.log(
-                        path,
-                        rr.SeriesPoints(
-                            colors=[_rgba(c)],
-                            names=[f"{p}: diverged ({len(d['diverged'])} run{'s' if len(d['diverged']) > 1 else ''})"],
-                            markers=["cross"],
-                            marker_sizes=[9.0],
-                        ),
-                        static=True,
+                    n += _log_metric_diverged(
+                        rec, timeline, P.metric(m, s, p, P.DIVERGED), d["diverged"], colors[p], p, top
                     )
-                    rec.send_columns(
-                        path,
-                        indexes=[rr.TimeColumn(timeline, sequence=dx), rr.TimeColumn(P.SAMPLE, sequence=dx)],
-                        columns=rr.Scalars.columns(scalars=np.full(dx.size, top)),
-                    )
-                    n += 1
             rows[f"{m}/{s}"] = n
     return rows
+
+
+def _log_metric_runs(
+    rec: rr.RecordingStream, timeline: str, key: tuple[str, str, str], pts: Sequence[tuple], c: Sequence[int], tf: Any
+) -> int:
+    """Each run's value of ``key`` = (metric, set, pipeline) as a point (``pts``: (x, job, value)) and the mean
+    per x as a line; returns the legend entries logged (2)."""
+    p = key[2]
+    path, mean_path = P.metric(*key, "runs"), P.metric(*key, "mean")
+    several = len({t[0] for t in pts}) < len(pts)
+    x = np.array([t[0] for t in pts], dtype=np.int64)
+    rec.log(
+        path,
+        rr.SeriesPoints(colors=[_rgba(c)], names=[f"{p}: each run" if several else p], marker_sizes=[4.0]),
+        static=True,
+    )
+    # also on `sample` (the x value), so the view shows without switching timelines
+    rec.send_columns(
+        path,
+        indexes=[
+            rr.TimeColumn(timeline, sequence=x),
+            rr.TimeColumn(P.SAMPLE, sequence=x),
+            rr.TimeColumn(P.JOB, sequence=np.array([t[1] for t in pts], np.int64)),
+        ],
+        columns=rr.Scalars.columns(scalars=tf(np.array([t[2] for t in pts]))),
+    )
+    ux = np.unique(x)
+    mean = np.array([np.mean([t[2] for t in pts if t[0] == u]) for u in ux])
+    rec.log(
+        mean_path,
+        rr.SeriesLines(
+            colors=[_rgba(c)], names=[f"{p}: mean over seeds"] if several else [p], widths=[2.0 if several else 1.2]
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        mean_path,
+        indexes=[rr.TimeColumn(timeline, sequence=ux), rr.TimeColumn(P.SAMPLE, sequence=ux)],
+        columns=rr.Scalars.columns(scalars=tf(mean)),
+    )
+    return 2
+
+
+def _log_metric_diverged(
+    rec: rr.RecordingStream, timeline: str, path: str, diverged: Sequence[tuple], c: Sequence[int], p: str, top: float
+) -> int:
+    """Diverged runs as crosses at the top ``top`` of the axis; returns the legend entries logged (1)."""
+    dx = np.array(sorted({t[0] for t in diverged}), dtype=np.int64)
+    rec.log(
+        path,
+        rr.SeriesPoints(
+            colors=[_rgba(c)],
+            names=[f"{p}: diverged ({len(diverged)} run{'s' if len(diverged) > 1 else ''})"],
+            markers=["cross"],
+            marker_sizes=[9.0],
+        ),
+        static=True,
+    )
+    rec.send_columns(
+        path,
+        indexes=[rr.TimeColumn(timeline, sequence=dx), rr.TimeColumn(P.SAMPLE, sequence=dx)],
+        columns=rr.Scalars.columns(scalars=np.full(dx.size, top)),
+    )
+    return 1
 
 
 def metric_ranges(
@@ -376,58 +387,94 @@ def log_runs(
                 )
                 frame_done.add(s)
             if plane and root_src in jr.transforms:
-                rec.log(f"{P.run_root(rid)}{root_src}", rr.Transform3D(scale=jr.transforms[root_src]), static=True)
-                for who in (P.MEASURED, *table.pipelines):
-                    strip = jr.loop(s, plane, who)
-                    if strip is None:
-                        continue
-                    color = MEASURED_COLOR if who == P.MEASURED else c
-                    rec.log(
-                        P.run_loop(rid, s, plane, who),
-                        rr.LineStrips2D(
-                            [strip],
-                            colors=[_rgba(color)],
-                            radii=[0.006 / abs(jr.transforms[root_src][1])],
-                            draw_order=1.0 if who == P.MEASURED else 2.0,
-                        ),
-                        static=True,
-                    )
+                _log_run_loops(rec, table, jr, rid, c, s, plane)
             for p in table.pipelines:
-                e = jr.error(p, s)
-                if e is None:
-                    continue
-                k_div = _diverged_at(row, p, s)
-                keep = e[0] < k_div if k_div is not None else np.ones(e[0].size, bool)
-                k, v = e[0][keep], e[1][keep]
-                path = P.run_error(rid, s, p)
-                rec.log(
-                    path,
-                    rr.SeriesLines(
-                        colors=[_rgba(c)],
-                        names=[f"{labels[rid]} · {p}"],
-                        widths=[1.2],
-                        aggregation_policy=rr.components.AggregationPolicy.MinMax,
-                    ),
-                    static=True,
-                )
-                if k.size:
-                    rec.send_columns(
-                        path, indexes=[rr.TimeColumn(P.SAMPLE, sequence=k)], columns=rr.Scalars.columns(scalars=v)
-                    )
-                if k_div is not None:
-                    lo, hi = ranges[f"error/{s}/{p}"]
-                    log_marker(
-                        rec,
-                        P.diverged(path),
-                        k_div,
-                        R.marker_value(R.last_finite(v), lo, hi),
-                        f"{labels[rid]} · {p}: diverged at {k_div}",
-                        c,
-                    )
+                if _log_run_error(rec, row, jr, labels[rid], c, s, p, ranges):
                     diverged.setdefault(f"{s}/{p}", []).append(rid)
-    # per pipeline a legend of the runs in the loop frame (display coordinates through the frame's transform)
+    frames = _log_loop_legends(rec, table, jobs, labels, run_colors, planes, frame_done)
+    return {k: tuple(v) for k, v in diverged.items()}, frames
+
+
+def _log_run_loops(
+    rec: rr.RecordingStream, table: Any, jr: JobRecording, rid: str, color: Sequence[int], s: str, plane: str
+) -> None:
+    """Run ``rid``'s loops of set ``s`` (measured and every pipeline) in the set's first ``plane``."""
+    root_src = P.loop_plane(s, plane)
+    rec.log(f"{P.run_root(rid)}{root_src}", rr.Transform3D(scale=jr.transforms[root_src]), static=True)
+    for who in (P.MEASURED, *table.pipelines):
+        strip = jr.loop(s, plane, who)
+        if strip is None:
+            continue
+        rec.log(
+            P.run_loop(rid, s, plane, who),
+            rr.LineStrips2D(
+                [strip],
+                colors=[_rgba(MEASURED_COLOR if who == P.MEASURED else color)],
+                radii=[0.006 / abs(jr.transforms[root_src][1])],
+                draw_order=1.0 if who == P.MEASURED else 2.0,
+            ),
+            static=True,
+        )
+
+
+def _log_run_error(
+    rec: rr.RecordingStream,
+    row: Any,
+    jr: JobRecording,
+    label: str,
+    color: Sequence[int],
+    s: str,
+    p: str,
+    ranges: Mapping[str, tuple[float, float]],
+) -> bool:
+    """One run's free-run error of pipeline ``p`` on set ``s``, up to its divergence sample with a cross there;
+    True when the run diverged."""
+    e = jr.error(p, s)
+    if e is None:
+        return False
+    k_div = _diverged_at(row, p, s)
+    keep = e[0] < k_div if k_div is not None else np.ones(e[0].size, bool)
+    k, v = e[0][keep], e[1][keep]
+    path = P.run_error(row.run_id, s, p)
+    rec.log(
+        path,
+        rr.SeriesLines(
+            colors=[_rgba(color)],
+            names=[f"{label} · {p}"],
+            widths=[1.2],
+            aggregation_policy=rr.components.AggregationPolicy.MinMax,
+        ),
+        static=True,
+    )
+    if k.size:
+        rec.send_columns(path, indexes=[rr.TimeColumn(P.SAMPLE, sequence=k)], columns=rr.Scalars.columns(scalars=v))
+    if k_div is None:
+        return False
+    lo, hi = ranges[f"error/{s}/{p}"]
+    log_marker(
+        rec,
+        P.diverged(path),
+        k_div,
+        R.marker_value(R.last_finite(v), lo, hi),
+        f"{label} · {p}: diverged at {k_div}",
+        color,
+    )
+    return True
+
+
+def _log_loop_legends(
+    rec: rr.RecordingStream,
+    table: Any,
+    jobs: Mapping[str, JobRecording],
+    labels: Mapping[str, str],
+    run_colors: Mapping[str, Sequence[int]],
+    planes: Mapping[str, str],
+    frame_sets: Iterable[str],
+) -> dict[Any, Any]:
+    """Per set and pipeline a legend of the runs in the loop frame (display coordinates through the frame's
+    transform); returns (set, pipeline) -> frame layout."""
     frames = {}
-    for s in sorted(frame_done):
+    for s in sorted(frame_sets):
         root = P.loop_plane(s, planes[s])
         sc = next(jobs[r.job].transforms[root] for r in table.rows if r.job in jobs and root in jobs[r.job].transforms)
         sx, sy = 1.0 / sc[0], -1.0 / sc[1]
@@ -448,7 +495,7 @@ def log_runs(
                 static=True,
             )
             frames[(s, p)] = fr
-    return {k: tuple(v) for k, v in diverged.items()}, frames
+    return frames
 
 
 def loop_legend(
@@ -497,6 +544,50 @@ def write_sweep_recording(
     viewer opens on, index or name; ``title``: the summary document's heading)."""
     timeline, x_label, xs = x_axis(table)
     colors = pipeline_colors(table.pipelines)
+    jobs, missing = _job_recordings(table)
+    ids = [r.run_id for r in table.rows]
+    run_colors = {rid: CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i, rid in enumerate(dict.fromkeys(ids))}
+    labels = {r.run_id: run_label(r, table.swept) for r in table.rows}
+    planes, units = _planes_and_units(table, jobs)
+    values = metric_values(table, metrics, xs)
+    logs = metric_scales(values, metrics)
+    ranges = metric_ranges(table, metrics, values, logs)
+    ranges.update(error_ranges(table, jobs))
+    x_all = list(xs.values())
+    pad = max(1, int(round(0.06 * (max(x_all) - min(x_all))))) if x_all else 1
+    labels_m = {m: f"log10 {METRIC_NAMES.get(m, m)}" if logs[m] else METRIC_NAMES.get(m, m) for m in metrics}
+    labels_m.update({f"error/{s}": u for s, u in units.items()})
+    rec_id = "sweep-" + hashlib.sha256("\n".join(ids).encode()).hexdigest()[:16]
+    layout = bp.SweepLayout(
+        runs=tuple(r.run_id for r in table.rows if r.job in jobs),
+        pipelines=tuple(table.pipelines),
+        sets=tuple(table.sets),
+        metrics=tuple(metrics),
+        x_timeline=timeline,
+        x_label=x_label,
+        planes=planes,
+        ranges=ranges,
+        x_range=(min(x_all) - pad, max(x_all) + pad) if x_all else None,
+        metric_labels=labels_m,
+        **_view_rows(table, jobs, metrics, values, labels, run_colors, planes),
+    )
+
+    def fill(rec: rr.RecordingStream) -> None:
+        log_metrics(rec, table, metrics, timeline, xs, colors, values, logs, ranges)
+        log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
+        rec.log(
+            P.SUMMARY,
+            rr.TextDocument(
+                viewer_safe(_summary_markdown(table, missing, labels, title)), media_type=rr.MediaType.MARKDOWN
+            ),
+            static=True,
+        )
+
+    return save_atomically(Path(path), APPLICATION_ID, rec_id, bp.sweep_blueprint(layout, active_tab), fill)
+
+
+def _job_recordings(table: Any) -> tuple[dict[str, JobRecording], list[str]]:
+    """Each job's recording, read once; the jobs without one (or with an unreadable one) and why."""
     jobs: dict[str, JobRecording] = {}
     missing = []
     for row in table.rows:
@@ -508,9 +599,11 @@ def write_sweep_recording(
             jobs[row.job] = JobRecording(f)
         except Exception as exc:  # one unreadable recording costs that run's curves only
             missing.append(f"job {row.job} ({type(exc).__name__}: {exc})")
-    ids = [r.run_id for r in table.rows]
-    run_colors = {rid: CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i, rid in enumerate(dict.fromkeys(ids))}
-    labels = {r.run_id: run_label(r, table.swept) for r in table.rows}
+    return jobs, missing
+
+
+def _planes_and_units(table: Any, jobs: Mapping[str, JobRecording]) -> tuple[dict[str, str], dict[str, str]]:
+    """Per set the first loop plane any job recorded, and the output's unit."""
     planes: dict[str, str] = {}
     units: dict[str, str] = {}
     for jr in jobs.values():
@@ -520,19 +613,19 @@ def write_sweep_recording(
                 planes[s] = got[0]
             if s not in units and jr.unit(s):
                 units[s] = jr.unit(s)
-    values = metric_values(table, metrics, xs)
-    logs = metric_scales(values, metrics)
-    ranges = metric_ranges(table, metrics, values, logs)
-    ranges.update(error_ranges(table, jobs))
-    x_all = list(xs.values())
-    pad = max(1, int(round(0.06 * (max(x_all) - min(x_all))))) if x_all else 1
-    x_range = (min(x_all) - pad, max(x_all) + pad) if x_all else None
-    labels_m = {m: f"log10 {METRIC_NAMES.get(m, m)}" if logs[m] else METRIC_NAMES.get(m, m) for m in metrics}
-    labels_m.update({f"error/{s}": u for s, u in units.items()})
-    rec_id = "sweep-" + hashlib.sha256("\n".join(ids).encode()).hexdigest()[:16]
-    runs = tuple(r.run_id for r in table.rows if r.job in jobs)
+    return planes, units
 
-    # what the blueprint needs is known before logging: legend rows and diverged runs per view
+
+def _view_rows(
+    table: Any,
+    jobs: Mapping[str, JobRecording],
+    metrics: Sequence[str],
+    values: Mapping[tuple[str, str, str], dict],
+    labels: Mapping[str, str],
+    run_colors: Mapping[str, Sequence[int]],
+    planes: Mapping[str, str],
+) -> dict[str, Any]:
+    """What the blueprint needs before logging: legend rows and diverged runs per view, loop-frame bounds."""
     metric_rows = {
         f"{m}/{s}": sum(
             (2 if (values.get((m, s, p)) or {}).get("points") else 0)
@@ -562,32 +655,4 @@ def write_sweep_recording(
         for s in planes
         for p in table.pipelines
     }
-    layout = bp.SweepLayout(
-        runs=runs,
-        pipelines=tuple(table.pipelines),
-        sets=tuple(table.sets),
-        metrics=tuple(metrics),
-        x_timeline=timeline,
-        x_label=x_label,
-        planes=planes,
-        ranges=ranges,
-        x_range=x_range,
-        metric_labels=labels_m,
-        metric_rows=metric_rows,
-        error_rows=error_rows,
-        loop_bounds=loop_bounds,
-        diverged=diverged,
-    )
-
-    def fill(rec: rr.RecordingStream) -> None:
-        log_metrics(rec, table, metrics, timeline, xs, colors, values, logs, ranges)
-        log_runs(rec, table, jobs, labels, run_colors, planes, ranges)
-        rec.log(
-            P.SUMMARY,
-            rr.TextDocument(
-                viewer_safe(_summary_markdown(table, missing, labels, title)), media_type=rr.MediaType.MARKDOWN
-            ),
-            static=True,
-        )
-
-    return save_atomically(Path(path), APPLICATION_ID, rec_id, bp.sweep_blueprint(layout, active_tab), fill)
+    return {"metric_rows": metric_rows, "error_rows": error_rows, "loop_bounds": loop_bounds, "diverged": diverged}
