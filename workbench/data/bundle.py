@@ -100,6 +100,7 @@ class DataBundle:
         return self.scaling.invert(ds) if ds.metadata.get("scaled", False) else ds
 
     def save(self, path: str | os.PathLike[str]) -> Path:
+        """Write the bundle as ``.npz`` + JSON at ``path`` (``load_bundle`` reads it back with its fingerprint checked)."""
         return save_bundle(self, path)
 
 

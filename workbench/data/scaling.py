@@ -108,10 +108,12 @@ class Scaling:
         return self._map(ds, False)
 
     def to_dict(self) -> dict[str, Any]:
+        """``{kind, scales: {channel: scale}}`` (JSON-safe; physical value = scale × scaled value)."""
         return {"kind": self.kind, "scales": dict(self.scales)}
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> Scaling:
+        """The scaling written by :meth:`to_dict` (ValueError naming a malformed entry)."""
         try:
             return cls(str(d["kind"]), dict(d.get("scales", {})))
         except KeyError:

@@ -64,10 +64,12 @@ class ClusterEvolution:
 
     @property
     def genuine(self) -> tuple[Cluster, ...]:
+        """The clusters judged genuine, in evaluation order."""
         return tuple(c for c in self.clusters if self.verdicts[c] == "genuine")
 
     @property
     def spurious(self) -> tuple[Cluster, ...]:
+        """The clusters judged spurious, in evaluation order."""
         return tuple(c for c in self.clusters if self.verdicts[c].startswith("spurious"))
 
 
@@ -259,6 +261,7 @@ class SignReduction:
     merged: tuple[tuple[Any, Any], ...]
 
     def to_dict(self) -> dict[str, Any]:
+        """``{pm1, mapping: [[cluster, representative], ...]}`` (JSON-safe)."""
         return {
             "pm1": list(self.pm1),
             "kept": [str(k) for k in self.kept],

@@ -83,6 +83,7 @@ def choose_size(values: np.ndarray, rule: str = "min") -> int:
 
 
 def criterion(name: str) -> Callable[[np.ndarray, int], np.ndarray]:
+    """The information-criterion function ``name`` (case-insensitive; ValueError listing the allowed ones)."""
     try:
         return CRITERIA[name.lower()]
     except (KeyError, AttributeError):

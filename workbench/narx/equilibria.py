@@ -33,9 +33,13 @@ class PolynomialNARX(Protocol):
     theta: np.ndarray
 
     @property
-    def ylag(self) -> int: ...
+    def ylag(self) -> int:
+        """Largest output lag."""
+        ...
 
-    def clusters(self) -> dict[Cluster, float]: ...
+    def clusters(self) -> dict[Cluster, float]:
+        """Cluster -> coefficient sum Σ (the model's cluster coefficients)."""
+        ...
 
 
 @dataclass(frozen=True)
@@ -49,6 +53,7 @@ class Equilibrium:
 
     @property
     def spectral_radius(self) -> float:
+        """max |eigenvalue| of the companion Jacobian (< 1: locally stable)."""
         return float(np.max(np.abs(self.eigenvalues), initial=0.0))
 
 

@@ -64,10 +64,12 @@ class SelectionResult:
 
     @property
     def chosen_terms(self) -> tuple[Term, ...]:
+        """The first ``chosen_size`` terms of the ERR ordering (the selected model)."""
         return self.terms[: self.chosen_size]
 
     @property
     def criterion_values(self) -> np.ndarray:
+        """The chosen criterion's values for model sizes 1..n (n,)."""
         return self.criteria[self.criterion]
 
     def nested_parameters(self, n: int) -> np.ndarray:

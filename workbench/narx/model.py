@@ -116,10 +116,12 @@ class PolynomialNARX:
 
     @property
     def ylag(self) -> int:
+        """Largest output lag of the process terms (0 for a static model)."""
         return max([0] + [f.lag for t in self.terms for f in t.factors if f.signal == self.output])
 
     @property
     def n_parameters(self) -> int:
+        """Number of process parameters (the noise terms are not counted)."""
         return len(self.terms)
 
     def clusters(self) -> dict[Cluster, float]:
@@ -355,6 +357,7 @@ class PolynomialNARX:
         return f"{lhs} = {rhs}"
 
     def to_dict(self) -> dict[str, Any]:
+        """The model as a JSON-safe document (``from_dict`` reads it back exactly)."""
         return {
             "kind": MODEL_KIND,
             "version": MODEL_VERSION,
@@ -369,6 +372,7 @@ class PolynomialNARX:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PolynomialNARX:
+        """The model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, MODEL_KIND, MODEL_VERSION)
         try:
             return cls(

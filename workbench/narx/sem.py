@@ -60,6 +60,7 @@ class SEMStep:
     criterion: float
 
     def to_dict(self) -> dict[str, Any]:
+        """The step as a JSON-safe row (action, term, terms, simulation MSE, criterion)."""
         return {
             "step": self.step,
             "action": self.action,
@@ -100,9 +101,11 @@ class SEMResult:
 
     @property
     def terms(self) -> tuple[Term, ...]:
+        """The chosen model's terms."""
         return self.model.terms
 
     def history_table(self) -> list[dict[str, Any]]:
+        """Every step of the selection as JSON-safe rows (:meth:`SEMStep.to_dict`)."""
         return [s.to_dict() for s in self.history]
 
 

@@ -51,6 +51,7 @@ class FreeRun:
 
     @property
     def success(self) -> bool:
+        """True when the free run stayed within its bound."""
         return not self.diverged
 
 
@@ -93,6 +94,7 @@ class SensitivityKernel:
 
     @classmethod
     def from_model(cls, model: PolynomialNARX) -> SensitivityKernel:
+        """The kernel of ``model``'s structure (its terms, output and inputs)."""
         return cls(model.terms, model.output, model.inputs)
 
     # -- precomputation ---------------------------------------------------

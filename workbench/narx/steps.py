@@ -32,9 +32,11 @@ class RefinementRecord:
 
     @property
     def stability_domain_changed(self) -> bool:
+        """True when some constant-input point changed between stable and unstable."""
         return bool(np.any(self.stable_before != self.stable_after))
 
     def summary(self) -> dict[str, Any]:
+        """The refinement's figures and the stability fractions before/after (JSON-safe)."""
         return {
             **self.result.summary(),
             "stability_points": int(self.points.shape[0]),

@@ -47,13 +47,16 @@ class Cluster:
 
     @property
     def degree(self) -> int:
+        """Total degree of the cluster's monomial."""
         return sum(p for _, p in self.powers)
 
     @property
     def signals(self) -> tuple[str, ...]:
+        """The signals of the cluster, in canonical order."""
         return tuple(s for s, _ in self.powers)
 
     def power_of(self, signal: str) -> int:
+        """The power of ``signal`` in the cluster (0 when absent)."""
         return dict(self.powers).get(signal, 0)
 
     def __str__(self) -> str:
@@ -138,22 +141,27 @@ class Term:
     # -- properties -------------------------------------------------------
     @property
     def is_constant(self) -> bool:
+        """True for the constant term ``1``."""
         return not self.factors
 
     @property
     def degree(self) -> int:
+        """Total degree (sum of the factors' powers)."""
         return sum(f.power for f in self.factors)
 
     @property
     def max_lag(self) -> int:
+        """Largest lag of the term's factors (0 for the constant)."""
         return max((f.lag for f in self.factors), default=0)
 
     @property
     def signals(self) -> frozenset[str]:
+        """The signals the term contains."""
         return frozenset(f.signal for f in self.factors)
 
     @property
     def cluster(self) -> Cluster:
+        """The term's cluster: its signals with their powers, lags dropped (Martins & Aguirre 2016, sec. 2)."""
         acc: dict[str, int] = {}
         for f in self.factors:
             acc[f.signal] = acc.get(f.signal, 0) + f.power
@@ -165,6 +173,7 @@ class Term:
         return all(f.lag == 1 for f in self.factors)
 
     def power_of(self, signal: str) -> int:
+        """The total power of ``signal`` in the term (0 when absent)."""
         return sum(f.power for f in self.factors if f.signal == signal)
 
     def without(self, signals: Iterable[str]) -> Term:
@@ -173,6 +182,7 @@ class Term:
         return Term(tuple(f for f in self.factors if f.signal not in drop))
 
     def only(self, signals: Iterable[str]) -> Term:
+        """The term restricted to the factors of ``signals``."""
         keep = set(signals)
         return Term(tuple(f for f in self.factors if f.signal in keep))
 
@@ -189,6 +199,7 @@ class Term:
         return (self.degree, str(self)) < (other.degree, str(other))
 
     def latex(self) -> str:
+        """The term in LaTeX (``y(k-1)x_{2}(k-1)^{2}``)."""
         if not self.factors:
             return "1"
         parts = []

@@ -24,29 +24,49 @@ __all__ = ["Fitted", "ModelDescription", "Pipeline", "SelectionSteps", "Training
 
 @runtime_checkable
 class Fitted(Protocol):
+    """A fitted model: free run, one-step prediction, equilibria, description and its records."""
+
     input_names: tuple[str, ...]
     max_lag: int
     steps: SelectionSteps
     training_: TrainingReport | None
     loss_history_: Mapping[str, np.ndarray]
 
-    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult: ...
+    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
+        """Free run on ``ds`` from its first ``max_lag`` outputs; |y| > ``bound`` counts as divergence."""
+        ...
 
-    def predict_one_step(self, ds: Dataset) -> np.ndarray: ...
+    def predict_one_step(self, ds: Dataset) -> np.ndarray:
+        """One-step-ahead prediction on ``ds`` (N,)."""
+        ...
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]: ...
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar`` (by channel name or in input order)."""
+        ...
 
-    def describe(self) -> ModelDescription: ...
+    def describe(self) -> ModelDescription:
+        """The model as text and Markdown with its size."""
+        ...
 
-    def to_dict(self) -> dict[str, Any]: ...
+    def to_dict(self) -> dict[str, Any]:
+        """The model as a JSON-safe document (the model file)."""
+        ...
 
 
 @runtime_checkable
 class Pipeline(Protocol):
+    """An identification method: parameters in ``__init__``, ``fit(train) -> Fitted``."""
+
     name: str
 
-    def fit(self, train: Dataset) -> Fitted: ...
+    def fit(self, train: Dataset) -> Fitted:
+        """Identify a model on the identification record ``train``."""
+        ...
 
-    def get_params(self, deep: bool = True) -> dict[str, Any]: ...
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Constructor parameters (scikit-learn convention; ``deep``: nested parts as ``part__field``)."""
+        ...
 
-    def set_params(self, **params: Any) -> Pipeline: ...
+    def set_params(self, **params: Any) -> Pipeline:
+        """Set constructor parameters by name (``part__field`` for a part's field); returns the pipeline."""
+        ...

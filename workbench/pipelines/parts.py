@@ -101,6 +101,7 @@ class Estimator(Part):
     tol: float = 1e-6
 
     def check(self) -> None:
+        """ValueError naming the field for a bad value."""
         integer(self.n_noise_terms, "n_noise_terms", 0)
         integer(self.noise_degree, "noise_degree", 1)
         integer(self.noise_lag, "noise_lag", 1)
@@ -159,6 +160,7 @@ class FROLSSelection(Part):
     rule: Rule = "min"
 
     def check(self) -> None:
+        """ValueError naming the field for a bad value."""
         integer(self.n_terms, "n_terms", 1)
 
     def select(self, pool: CandidatePool) -> SelectionResult:
@@ -197,6 +199,7 @@ class ClusterSelection(Part):
     lags: Lags = "unit"
 
     def check(self) -> None:
+        """ValueError naming the field for a bad value."""
         integer(self.n_order, "n_order", 1)
         for key in ("zero_rtol", "sign_rtol", "zero_atol"):
             fraction(getattr(self, key), key)
@@ -225,6 +228,7 @@ class SEMSelection(Part):
     srr_tol: float = 0.0
 
     def check(self) -> None:
+        """ValueError naming the field for a bad value."""
         integer(self.n_max, "n_max", 1)
         integer(self.prerank, "prerank", 1)
         nonnegative(self.srr_tol, "srr_tol")
@@ -254,6 +258,7 @@ class Refinement(Part):
     stress: float = STRESS_SCALE
 
     def check(self) -> None:
+        """ValueError naming the field for a bad value."""
         integer(self.max_nfev, "max_nfev", 1)
         nonnegative(self.ridge, "ridge")
         nonnegative(self.stress, "stress")

@@ -214,10 +214,12 @@ class PolynomialFitted:
 
     @property
     def input_names(self) -> tuple[str, ...]:
+        """The dataset input channels the model reads, in order."""
         return self.channels
 
     @property
     def max_lag(self) -> int:
+        """Largest lag of the model (samples the free run starts from)."""
         return self.model.max_lag
 
     def _check(self, ds: Dataset) -> None:
@@ -232,16 +234,20 @@ class PolynomialFitted:
         return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag], bound=bound)
 
     def predict_one_step(self, ds: Dataset) -> np.ndarray:
+        """One-step-ahead prediction on ``ds`` (N,; the first ``max_lag`` samples as measured)."""
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar`` (by channel name or in input order)."""
         return self.model.equilibria(constant_inputs(self.channels, u_bar))
 
     def legend(self) -> str:
+        """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``)."""
         return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
 
     def describe(self) -> ModelDescription:
+        """The equation, its terms with clusters and parameters, and the noise terms."""
         m = self.model
         rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
         noise = ""
@@ -265,6 +271,7 @@ class PolynomialFitted:
         )
 
     def to_dict(self) -> dict[str, Any]:
+        """The model file document (``kind``, ``version``, channels, model)."""
         return {
             "kind": FITTED_KIND,
             "version": FITTED_VERSION,
@@ -277,6 +284,7 @@ class PolynomialFitted:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PolynomialFitted:
+        """The fitted model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, FITTED_KIND, FITTED_VERSION)
         try:
             channels = d["channels"]

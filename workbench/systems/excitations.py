@@ -110,6 +110,7 @@ class SineSweep:
 
     @property
     def n(self) -> int:
+        """Samples of the sweep at ``fs`` from ``f0`` to ``f1`` [Hz] at ``rate`` [Hz/s]."""
         return math.floor((self.f1 - self.f0) / self.rate * self.fs) + 1
 
     def sample(self, upsample: int = 1, extra: int = 0) -> np.ndarray:
