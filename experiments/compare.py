@@ -1,6 +1,6 @@
-"""Side-by-side comparison of the classical, cluster-based and RBF pipelines (``workbench.app.main``).
+"""Side-by-side comparison of the classical, cluster-based, simulation-error (sem) and RBF pipelines (``workbench.app.main``).
 
-python experiments/compare.py                       # the default damper data, all three
+python experiments/compare.py                       # the default damper data, all four
 python experiments/compare.py pipelines=[cluster,cluster_bic] data.output_noise=0.1
 python experiments/compare.py -m seed=0,1,2 data.output_noise=0,0.05,0.1 hydra/launcher=joblib
 """

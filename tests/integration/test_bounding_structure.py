@@ -113,3 +113,19 @@ def test_a_mistyped_key_fails_at_composition():
             compose("bounding_structure", overrides=["model_19.bogus=1"])
         with pytest.raises(ConfigCompositionException, match="n_random_models"):
             compose("bounding_structure", overrides=["n_random_models=many"])
+
+
+@pytest.mark.slow
+def test_results_doc_shows_what_the_default_config_prints(tmp_path):
+    """docs/results.md quotes ``bounding_structure.md`` of the default config: every line of it is there verbatim."""
+    from workbench.app.schema import register
+
+    register()
+    with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
+        cfg = compose("bounding_structure", overrides=["tracking=off"])
+    md = run(cfg, output_dir=tmp_path)["markdown"]
+    doc = (CONF.parent / "docs" / "results.md").read_text()
+    body = [ln for ln in md.splitlines() if ln.strip() and not ln.startswith("#")]
+    assert len(body) > 15
+    missing = [ln for ln in body if ln not in doc.splitlines()]
+    assert missing == [], missing

@@ -1,4 +1,4 @@
-"""The README's library example runs as written."""
+"""The README's library example runs as written and prints what its comments say."""
 
 import re
 
@@ -12,6 +12,15 @@ def test_readme_python_example_runs(capsys):
     ns: dict = {}
     exec(compile(blocks[0], "README.md", "exec"), ns)
     out = capsys.readouterr().out
+    # every number a `print(...)  # comment` promises is printed: the comment up to its first "..." is in the output
+    promised = [c.split("...")[0].strip() for c in re.findall(r"^print\(.*\)  # (.*)$", blocks[0], flags=re.M)]
+    checked = [p for p in promised if re.search(r"\d", p)]
+    assert checked, "no printed number to check"
+    for p in checked:
+        assert p in out, (p, out[:300])
+    assert "P = regressor_matrix(pool, signals)  # (1497, 455)" in blocks[0] and ns["P"].shape == (1497, 455)
+    assert "# 455 Terms, 35 clusters" in blocks[0] and len(ns["pool"]) == 455
+    assert len({t.cluster for t in ns["pool"]}) == 35
     assert "x1 = E, x2 = v, x3 = sign(v)" in out
     H = ns["H"]
     assert set(H.branches) == {"loading", "unloading"} and H.branches["loading"].y.shape[0] == 41

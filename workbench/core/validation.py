@@ -142,3 +142,14 @@ def literal_fields(obj: Any) -> None:
         hint = hints.get(f.name)
         if typing.get_origin(hint) is typing.Literal:
             choice(getattr(obj, f.name), f.name, typing.get_args(hint))
+
+
+def positive_number(value: Any, name: str, *, finite: bool = True) -> float:
+    """``value`` as a float > 0 (``finite``: and finite), refusing bools and non-numbers (``"3"``), else
+    ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a positive{' finite' if finite else ''} number, got {value!r}")
+    v = float(value)
+    if not (v > 0.0 and (math.isfinite(v) or not finite)):
+        raise ValueError(f"{name} must be a positive{' finite' if finite else ''} number, got {value!r}")
+    return v

@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+
+from workbench.core.validation import integer, positive_number
 
 
 def _positive_int(name: str, value: object, minimum: int) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"analysis.{name} must be an integer >= {minimum}, got {value!r}")
+    """ValueError naming ``analysis.<name>`` unless ``value`` is an int >= ``minimum``."""
+    integer(value, f"analysis.{name}", minimum)
 
 
 @dataclass
@@ -45,6 +46,4 @@ class AnalysisSettings:
                 raise ValueError(f"analysis.{key} must be a non-empty name, got {v!r}")
         if not isinstance(self.equilibria, bool):
             raise ValueError(f"analysis.equilibria must be true or false, got {self.equilibria!r}")
-        f = self.divergence_factor
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and f > 0):
-            raise ValueError(f"analysis.divergence_factor must be a positive finite number, got {f!r}")
+        positive_number(self.divergence_factor, "analysis.divergence_factor")

@@ -17,7 +17,7 @@ import numpy as np
 from workbench.core.io import check_document
 from workbench.core.params import constructor_params, set_constructor_params
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
-from workbench.core.validation import integer
+from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.equilibria import Equilibrium, constant_inputs
@@ -77,10 +77,8 @@ def check_pool_size(
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-        raise ValueError(f"{name}: max_candidate_bytes must be a positive number, got {limit!r}")
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
-        raise ValueError(f"{name}: degree must be a positive integer, got {degree!r}")
+    positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
+    integer(degree, f"{name}: degree", 1)
     count, rows, nbytes = pool_size(train, ylag, xlag, degree)
     if nbytes > limit:
         raise ValueError(
@@ -169,9 +167,7 @@ class PolynomialPipeline:
             value = getattr(self, key)
             if not isinstance(value, cls):
                 raise ValueError(f"{key} must be a {cls.__module__}.{cls.__name__}, got {value!r}")
-        limit = getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES)
-        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-            raise ValueError(f"max_candidate_bytes must be a positive number, got {limit!r}")
+        positive_number(getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES), "max_candidate_bytes", finite=False)
 
     def _checked(self) -> None:
         """:meth:`check_params` with the pipeline's name in the message."""

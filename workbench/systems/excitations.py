@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.validation import positive
+from workbench.core.validation import integer, positive
 
 __all__ = ["Multisine", "SineSweep", "as_generator", "multisine", "output_noise", "sine_sweep"]
 
@@ -37,9 +37,8 @@ def as_generator(rng: Any) -> np.random.Generator:
 
 
 def _count(v: Any, name: str) -> int:
-    if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
-        raise ValueError(f"{name} must be an integer >= 1, got {v!r}")
-    return int(v)
+    """``v`` as an int >= 1 (:func:`workbench.core.validation.integer`)."""
+    return integer(v, name, 1)
 
 
 @dataclass(frozen=True)
@@ -117,8 +116,7 @@ class SineSweep:
         """The sweep at ``fs·upsample`` over (n + ``extra``) samples of ``fs``, continued
         analytically past its end for ``extra`` > 0; shape ((n + extra)·upsample,)."""
         upsample = _count(upsample, "upsample")
-        if isinstance(extra, bool) or not isinstance(extra, (int, np.integer)) or extra < 0:
-            raise ValueError(f"extra must be an integer >= 0, got {extra!r}")
+        integer(extra, "extra", 0)
         t = np.arange((self.n + int(extra)) * upsample) / (self.fs * upsample)
         return self.amplitude * np.sin(2.0 * math.pi * (self.f0 * t + 0.5 * self.rate * t * t))
 

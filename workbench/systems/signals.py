@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.validation import as_generator, positive
+from workbench.core.validation import as_generator, integer, positive
 
 __all__ = [
     "as_generator",
@@ -40,9 +40,8 @@ __all__ = [
 
 
 def _count(value: Any, name: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}, got {value!r}")
-    return int(value)
+    """``value`` as an int >= ``minimum`` (:func:`workbench.core.validation.integer`)."""
+    return integer(value, name, minimum)
 
 
 def time_vector(n: int, dt: float, t0: float = 0.0) -> np.ndarray:
