@@ -279,24 +279,8 @@ class CSVData:
         needed = [output, *inputs, *aux]
         measured, t, h = self._read(ident_path, needed)
         n = t.shape[0]
-        records: dict[str, tuple[dict[str, np.ndarray], np.ndarray, str]] = {}
-        for name, fpath in files.items():
-            m, tv, hv = self._read(fpath, needed)
-            if abs(hv - h) > 1e-6 * h:
-                raise ValueError(
-                    f"validation {name!r} ({fpath}): sampling step {hv!r} differs from the identification file's {h!r}"
-                )
-            records[name] = (m, tv, fpath)
-        # split
-        if self.n_identification is not None:
-            n_id = _split_point(n, self.n_identification, not files, ident_path)
-        elif files:
-            n_id = n
-        else:
-            frac = float(self.validation_fraction)
-            if not 0.0 < frac < 1.0:
-                raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
-            n_id = _split_point(n, n - int(round(frac * n)), True, ident_path)
+        records = self._validation_records(files, needed, h)
+        n_id = self._split(n, bool(files), ident_path)
         fractions = _noise_fractions(list(measured), output, self.output_noise, self.input_noise)
         g = as_generator(seed)
         g_id, g_rec = g.spawn(2)
@@ -339,6 +323,33 @@ class CSVData:
             sets[name] = dataset(name, m, tv, slice(0, tv.shape[0]), g_files[name], nov, fpath)
         loops = self.loops if self.loops is not None else ()
         return _finish(ident, sets, self.scaling, dict(base_meta), loops, self.multi_valued)
+
+    def _validation_records(
+        self, files: Mapping[str, str], needed: list[str], h: float
+    ) -> dict[str, tuple[dict[str, np.ndarray], np.ndarray, str]]:
+        """Each validation file's columns, time [s] and path; a sampling step other than the identification
+        file's ``h`` [s] is refused."""
+        records: dict[str, tuple[dict[str, np.ndarray], np.ndarray, str]] = {}
+        for name, fpath in files.items():
+            m, tv, hv = self._read(fpath, needed)
+            if abs(hv - h) > 1e-6 * h:
+                raise ValueError(
+                    f"validation {name!r} ({fpath}): sampling step {hv!r} differs from the identification file's {h!r}"
+                )
+            records[name] = (m, tv, fpath)
+        return records
+
+    def _split(self, n: int, has_files: bool, ident_path: str) -> int:
+        """Identification samples of the identification file's ``n``: ``n_identification``, all of it when
+        validation files are given, else the rest after ``validation_fraction``."""
+        if self.n_identification is not None:
+            return _split_point(n, self.n_identification, not has_files, ident_path)
+        if has_files:
+            return n
+        frac = float(self.validation_fraction)
+        if not 0.0 < frac < 1.0:
+            raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
+        return _split_point(n, n - int(round(frac * n)), True, ident_path)
 
 
 def _positive_dt(dt: Any) -> float:

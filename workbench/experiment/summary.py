@@ -168,51 +168,7 @@ def make_summary(
     the one interrupted and those after it have status ``interrupted``/``not run``).
     """
     analysis = analysis or AnalysisSettings()
-    pipelines = {}
-    for name, r in runs.items():
-        entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
-        if r.fitted is not None:
-            d = r.description
-            entry.update(
-                {
-                    "n_parameters": d.n_parameters if d else None,
-                    "n_terms": d.n_terms if d else None,
-                    "model": d.text if d else None,
-                    "fit_seconds": r.fit_seconds,
-                    "data_fingerprint": bundle.fingerprint if bundle else None,
-                    # None = not evaluated (no validation set): never "stable" without a free run
-                    "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values()))
-                    if r.sets
-                    else None,
-                    "validation_sets_evaluated": len(r.sets),
-                    "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
-                    "validation": {k: _set_summary(s, bundle) for k, s in r.sets.items()},
-                    "selection": _selection_summary(r.fitted),
-                    "equilibria": _equilibria_summary(r.equilibria),
-                    "analysis_error": r.analysis_error,
-                }
-            )
-            why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None
-            if why and analysis.equilibria:
-                entry["not_applicable"] = {"bounding_structure": why}
-        pipelines[name] = entry
-    data = None
-    if bundle is not None:
-        measured = {}
-        for k, ds in bundle.validation.items():
-            areas, why = loop_analysis(ds, ds.output, bundle.loops)
-            measured[k] = {"n_samples": len(ds), "loop_area": areas, **({"not_applicable": why} if why else {})}
-        data = {
-            "fingerprint": bundle.fingerprint,
-            "identification_samples": len(bundle.identification),
-            "inputs": list(bundle.identification.input_names),
-            "output": bundle.identification.output_name,
-            "units": dict(bundle.identification.units),
-            "loops": [list(p) for p in bundle.loops],
-            "multi_valued": bundle.multi_valued,
-            "scaling": bundle.scaling.to_dict(),
-            "validation": measured,
-        }
+    pipelines = {name: _pipeline_summary(r, bundle, analysis) for name, r in runs.items()}
     failed = [n for n, r in runs.items() if not r.ok]
     return json_safe(
         {
@@ -224,8 +180,56 @@ def make_summary(
             "interrupted": interrupted,
             "seed": cfg.get("seed"),
             "config": cfg,
-            "data": data,
+            "data": _data_summary(bundle) if bundle is not None else None,
             "pipelines": pipelines,
             "environment": dict(env),
         }
     )
+
+
+def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: AnalysisSettings) -> dict[str, Any]:
+    """One pipeline's entry: status, model, stability, per-set metrics, selection record, equilibria."""
+    entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
+    if r.fitted is None:
+        return entry
+    d = r.description
+    entry.update(
+        {
+            "n_parameters": d.n_parameters if d else None,
+            "n_terms": d.n_terms if d else None,
+            "model": d.text if d else None,
+            "fit_seconds": r.fit_seconds,
+            "data_fingerprint": bundle.fingerprint if bundle else None,
+            # None = not evaluated (no validation set): never "stable" without a free run
+            "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values())) if r.sets else None,
+            "validation_sets_evaluated": len(r.sets),
+            "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
+            "validation": {k: _set_summary(s, bundle) for k, s in r.sets.items()},
+            "selection": _selection_summary(r.fitted),
+            "equilibria": _equilibria_summary(r.equilibria),
+            "analysis_error": r.analysis_error,
+        }
+    )
+    why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None
+    if why and analysis.equilibria:
+        entry["not_applicable"] = {"bounding_structure": why}
+    return entry
+
+
+def _data_summary(bundle: DataBundle) -> dict[str, Any]:
+    """The data's fingerprint, channels, units, declarations, scaling and each validation record's measured loops."""
+    measured = {}
+    for k, ds in bundle.validation.items():
+        areas, why = loop_analysis(ds, ds.output, bundle.loops)
+        measured[k] = {"n_samples": len(ds), "loop_area": areas, **({"not_applicable": why} if why else {})}
+    return {
+        "fingerprint": bundle.fingerprint,
+        "identification_samples": len(bundle.identification),
+        "inputs": list(bundle.identification.input_names),
+        "output": bundle.identification.output_name,
+        "units": dict(bundle.identification.units),
+        "loops": [list(p) for p in bundle.loops],
+        "multi_valued": bundle.multi_valued,
+        "scaling": bundle.scaling.to_dict(),
+        "validation": measured,
+    }

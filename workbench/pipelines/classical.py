@@ -26,15 +26,8 @@ class ClassicalPipeline(PolynomialPipeline):
 
     Parameters
     ----------
-    name : str
-        The run's name (the catalog key in a comparison).
-    ylag : int
-        Largest output lag of the candidate pool.
-    xlag : int, list or dict
-        Largest input lag: one for every input, one per input in the data's input order, or
-        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
-    degree : int
-        Largest polynomial degree of a candidate term.
+    name, ylag, xlag, degree
+        The run's name and the candidate pool (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : FROLSSelection
         ERR ordering and the information criterion that sizes the model (``n_terms``, ``criterion``, ``rule``).
     estimator : Estimator

@@ -78,15 +78,8 @@ class ClusterPipeline(PolynomialPipeline):
 
     Parameters
     ----------
-    name : str
-        The run's name (the catalog key in a comparison).
-    ylag : int
-        Largest output lag of the candidate pool (and of ``lags: all``).
-    xlag : int, list or dict
-        Largest input lag: one for every input, one per input in the data's input order, or
-        ``{"min": a, "max": b}``.
-    degree : int
-        Largest polynomial degree of a candidate term.
+    name, ylag, xlag, degree
+        The run's name and the candidate pool; ``lags: all`` uses ylag/xlag (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : ClusterSelection
         The term-cluster rule: ordering length, spurious-cluster thresholds, criterion, ``lags``.
     estimator : Estimator

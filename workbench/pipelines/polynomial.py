@@ -111,6 +111,18 @@ class PolynomialPipeline:
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
 
+    Parameters every polynomial pipeline takes
+    -------------------------------------------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
+    degree : int
+        Largest polynomial degree of a candidate term.
+
     ``get_params(deep=True)`` lists the parts' fields as ``part__field`` beside the parts;
     ``set_params(part__field=value)`` replaces the part by a checked copy; ``type(p)(**p.get_params(deep=False))``
     is an equal pipeline (scikit-learn's ``clone``).

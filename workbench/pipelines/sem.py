@@ -34,14 +34,8 @@ class SEMPipeline(PolynomialPipeline):
 
     Parameters
     ----------
-    name : str
-        The run's name (the catalog key in a comparison).
-    ylag : int
-        Largest output lag of the candidate pool.
-    xlag : int, list or dict
-        Largest input lag (as the other polynomial pipelines).
-    degree : int
-        Largest polynomial degree of a candidate term.
+    name, ylag, xlag, degree
+        The run's name and the candidate pool (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : SEMSelection
         The simulation-error selection: ``n_max``, ``prerank``, ``criterion``, ``srr_tol``.
     refinement : Refinement
