@@ -47,21 +47,7 @@ def regressor_matrix(
     ``start`` defaults to the largest lag of the terms. Lagged columns and
     powers are computed once and shared between terms.
     """
-    if validate:
-        n = check_signals(signals)
-    else:
-        n = len(next(iter(signals.values())))
-    max_lag = max((t.max_lag for t in terms), default=0)
-    start = max_lag if start is None else start
-    if start < max_lag:
-        raise ValueError(f"start={start} is smaller than the largest lag {max_lag}")
-    rows = n - start
-    if rows <= 0:
-        raise ValueError(f"too few samples: {n} samples for lags up to {start}")
-    for t in terms:
-        for f in t.factors:
-            if f.signal not in signals:
-                raise ValueError(f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}")
+    n, start = _rows(terms, signals, start, validate)
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
     cache: dict[tuple[str, int, int], np.ndarray] = {}
 
@@ -76,7 +62,7 @@ def regressor_matrix(
             cache[key] = col
         return col
 
-    P = np.empty((rows, len(terms)), order="F")
+    P = np.empty((n - start, len(terms)), order="F")
     prefix: dict[tuple, np.ndarray] = {}
     for j, t in enumerate(terms):
         if t.is_constant:
@@ -101,6 +87,28 @@ def regressor_matrix(
         else:
             np.multiply(head, last, out=P[:, j])
     return P
+
+
+def _rows(
+    terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None, validate: bool
+) -> tuple[int, int]:
+    """(samples N, first row ``start``) of :func:`regressor_matrix`, with its checks: ``start`` at least the
+    largest lag, at least one row, every signal a term uses present."""
+    if validate:
+        n = check_signals(signals)
+    else:
+        n = len(next(iter(signals.values())))
+    max_lag = max((t.max_lag for t in terms), default=0)
+    start = max_lag if start is None else start
+    if start < max_lag:
+        raise ValueError(f"start={start} is smaller than the largest lag {max_lag}")
+    if n - start <= 0:
+        raise ValueError(f"too few samples: {n} samples for lags up to {start}")
+    for t in terms:
+        for f in t.factors:
+            if f.signal not in signals:
+                raise ValueError(f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}")
+    return n, start
 
 
 @dataclass(frozen=True)
