@@ -74,6 +74,7 @@ class Progress:
         self.detail = ""
 
     def elapsed(self) -> float:
+        """Seconds since the work started."""
         return self.clock() - self.t0
 
     def eta(self) -> float:
@@ -83,6 +84,7 @@ class Progress:
         return max(self.total - self.done, 0.0) * self.elapsed() / self.done
 
     def set_total(self, total: float) -> None:
+        """Correct the total (never below the work done)."""
         self.total = max(float(total), self.done, 1e-300)
 
     def advance(self, units: float = 1.0, detail: str = "") -> None:

@@ -49,6 +49,7 @@ def recipe_key(rec: dict[str, Any]) -> str:
 
 
 def is_cacheable(builder: Any) -> bool:
+    """True for a builder that declares ``cacheable = True`` and has ``get_params`` (its recipe)."""
     return bool(getattr(builder, "cacheable", False)) and callable(getattr(builder, "get_params", None))
 
 
