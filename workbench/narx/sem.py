@@ -406,7 +406,9 @@ class _Search:
             if isinstance(added, str):
                 return added
             self.prune(added, max_steps)
-            if progress is not None:
+            if progress is not None:  # work: n + 1 units per addition to n terms; what is left to reach n_max
+                left = sum(range(len(self.current) + 1, n_max + 1))
+                progress.set_total(progress.done + size + 1 + left)
                 progress.advance(size + 1, detail=f"{len(self.current)} terms, simulation MSE {self.mse:.4g}")
 
 
