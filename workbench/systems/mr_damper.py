@@ -438,6 +438,46 @@ def _kernel(n_is_2: bool):
     return _KERNELS[n_is_2]
 
 
+_RUNNERS: dict[MRDamperParams, Any] = {}
+
+
+def compiled_runner(p: MRDamperParams):
+    """The generated RK4 loop for ``p`` (parameters inlined as float literals; compiled once per parameter set).
+
+    ``_run(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)`` integrates interval k of the sample lists with
+    ``counts[k]`` sub-steps and writes the states at sample k + 1 into ``ys, dys, zs, us``.
+    """
+    if p not in _RUNNERS:
+        # the parameters enter the generated loop as float literals (exact: repr round-trips)
+        consts = {
+            "c0a": p.c0a,
+            "c0b": p.c0b,
+            "k0": p.k0,
+            "c1a": p.c1a,
+            "c1b": p.c1b,
+            "aa": p.alpha_a,
+            "ab": p.alpha_b,
+            "gam": p.gamma,
+            "bet": p.beta,
+            "A": p.A,
+            "eta": p.eta,
+            "nm1": p.n - 1.0,
+        }
+        src = _kernel(p.n == 2.0)
+        for name, value in consts.items():
+            src = re.sub(rf"\b{name}\b", f"({float(value)!r})", src)
+        namespace: dict[str, Any] = {"fabs": math.fabs}
+        exec(compile(src, "<mr-damper rk4>", "exec"), namespace)
+        _RUNNERS[p] = namespace["_run"]
+    return _RUNNERS[p]
+
+
+def initial_dy(p: MRDamperParams, x: float, v: float, y: float, z: float, u: float) -> float:
+    """dy/dt at a sample from its inputs and state (the right-hand side's first component)."""
+    c0 = p.c0a + p.c0b * u
+    return ((p.alpha_a + p.alpha_b * u) * z + c0 * v + p.k0 * (x - y)) / (c0 + (p.c1a + p.c1b * u))
+
+
 def _integrate(
     xs: list[float],
     vs: list[float],
@@ -453,34 +493,12 @@ def _integrate(
 
     Returns lists (N,) of y, dy, z, u at the samples.
     """
-    # the parameters enter the generated loop as float literals (exact: repr round-trips)
-    consts = {
-        "c0a": p.c0a,
-        "c0b": p.c0b,
-        "k0": p.k0,
-        "c1a": p.c1a,
-        "c1b": p.c1b,
-        "aa": p.alpha_a,
-        "ab": p.alpha_b,
-        "gam": p.gamma,
-        "bet": p.beta,
-        "A": p.A,
-        "eta": p.eta,
-        "nm1": p.n - 1.0,
-    }
-    src = _kernel(p.n == 2.0)
-    for name, value in consts.items():
-        src = re.sub(rf"\b{name}\b", f"({float(value)!r})", src)
-    namespace: dict[str, Any] = {"fabs": math.fabs}
-    exec(compile(src, "<mr-damper rk4>", "exec"), namespace)
     n_samples = len(xs)
     ys = [0.0] * n_samples
     dys = [0.0] * n_samples
     zs = [0.0] * n_samples
     us = [0.0] * n_samples
     ys[0], zs[0], us[0] = y, z, u
-    # dy at the first sample: the right-hand side's first component
-    c0 = p.c0a + p.c0b * u
-    dys[0] = ((p.alpha_a + p.alpha_b * u) * z + c0 * vs[0] + p.k0 * (xs[0] - y)) / (c0 + (p.c1a + p.c1b * u))
-    namespace["_run"](xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)
+    dys[0] = initial_dy(p, xs[0], vs[0], y, z, u)
+    compiled_runner(p)(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)
     return ys, dys, zs, us

@@ -1,0 +1,44 @@
+"""Actuator limits: amplitude [lo, hi] and an optional rate limit, enforced by saturation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+#: status of a controlled step: the command reaches the target / it is held at an amplitude or rate limit
+#: because the exact solution lies beyond it / no admissible command reaches the target and the best one
+#: lies inside the limits (no real solution at all, or the command has no effect at this step)
+REACHED, SATURATED, UNREACHABLE = 0, 1, 2
+STATUS_NAMES = {REACHED: "reached", SATURATED: "saturated", UNREACHABLE: "unreachable"}
+
+
+@dataclass(frozen=True)
+class ActuatorLimits:
+    """Command limits in physical units: ``lo <= u <= hi`` and ``|u(k) - u(k-1)| <= rate * dt``.
+
+    ``rate`` (units of the command per second) is optional (None: no rate limit). ``ValueError`` names
+    the offending field.
+    """
+
+    lo: float
+    hi: float
+    rate: float | None = None
+
+    def __post_init__(self) -> None:
+        for name in ("lo", "hi"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValueError(f"limits.{name} must be a finite number, got {v!r}")
+        if not self.lo < self.hi:
+            raise ValueError(f"limits: lo must be below hi, got lo={self.lo!r}, hi={self.hi!r}")
+        r = self.rate
+        if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float)) or not (r > 0 and math.isfinite(r))):
+            raise ValueError(f"limits.rate must be a positive finite number or None, got {r!r}")
+
+    def interval(self, previous: float, dt: float) -> tuple[float, float]:
+        """The admissible commands of a step after ``previous``: [lo, hi] ∩ [prev - rate·dt, prev + rate·dt]."""
+        if self.rate is None:
+            return float(self.lo), float(self.hi)
+        d = self.rate * dt
+        prev = min(max(previous, self.lo), self.hi)
+        return max(self.lo, prev - d), min(self.hi, prev + d)
