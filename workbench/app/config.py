@@ -17,6 +17,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
+from workbench.experiment.compensation import CompensationSettings
 from workbench.tracking import TrackingOptions
 
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
@@ -95,6 +96,22 @@ def analysis_settings(cfg: Any) -> AnalysisSettings:
         raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
 
 
+def compensation_settings(cfg: Any) -> CompensationSettings | None:
+    """``cfg.compensation`` as :class:`CompensationSettings` (None: no compensation experiment); a bad value
+    or key -> ConfigError naming it."""
+    node = _node(cfg, "compensation")
+    if node is None:
+        return None
+    try:
+        return _typed(node, CompensationSettings, "compensation")
+    except ConfigError:
+        raise
+    except Exception as exc:
+        cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+        msg = str(cause).split("\n")[0]
+        raise ConfigError(msg if msg.startswith("compensation") else f"compensation: {msg}") from None
+
+
 def build_data(cfg: Any) -> Any:
     """The data builder of ``cfg.data`` (``_target_`` node); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
@@ -157,6 +174,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
             raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(TOP_LEVEL_KEYS)}")
         check_fields(_node(cfg, "system"), SystemConf, "system")
         tracking_options(cfg)
+        spec.compensation = compensation_settings(cfg)
         spec.pipelines = build_pipelines(cfg)
         spec.data = build_data(cfg)
     except ConfigError as exc:

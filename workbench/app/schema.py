@@ -21,6 +21,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from workbench.data import BoucWenData, CSVData, MRDamperData
+from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
@@ -101,6 +102,7 @@ class CompareConf:
     pipeline_timeout_s: float = 900.0
     output_dir: str | None = None
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
+    compensation: Optional[CompensationSettings] = None  # noqa: UP045 - experiment=compensation sets it
 
 
 #: this process's run-directory suffix: pid (unique among the machine's running processes) and 16 random

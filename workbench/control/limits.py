@@ -32,7 +32,9 @@ class ActuatorLimits:
         if not self.lo < self.hi:
             raise ValueError(f"limits: lo must be below hi, got lo={self.lo!r}, hi={self.hi!r}")
         r = self.rate
-        if r is not None and (isinstance(r, bool) or not isinstance(r, (int, float)) or not (r > 0 and math.isfinite(r))):
+        if r is not None and (
+            isinstance(r, bool) or not isinstance(r, (int, float)) or not (r > 0 and math.isfinite(r))
+        ):
             raise ValueError(f"limits.rate must be a positive finite number or None, got {r!r}")
 
     def interval(self, previous: float, dt: float) -> tuple[float, float]:

@@ -36,7 +36,9 @@ class CommandInverse(Protocol):
 
     def predict(self, k: int, y: Any, c: Any) -> float: ...
 
-    def solve(self, k: int, target: float, y: Any, c: Any, lo: float, hi: float, previous: float) -> tuple[float, int]: ...
+    def solve(
+        self, k: int, target: float, y: Any, c: Any, lo: float, hi: float, previous: float
+    ) -> tuple[float, int]: ...
 
 
 class Plant(Protocol):
@@ -85,7 +87,9 @@ class Tracking:
     diverged_at: int | None = None  # feedforward: the sample where the model's own run left the bound
 
 
-def tracking_metrics(target: np.ndarray, output: np.ndarray, command: np.ndarray, status: np.ndarray, first: int) -> dict[str, float]:
+def tracking_metrics(
+    target: np.ndarray, output: np.ndarray, command: np.ndarray, status: np.ndarray, first: int
+) -> dict[str, float]:
     """NRMSE = RMS(y − y_d)/RMS(y_d) over the controlled samples, shares of saturated / unreachable
     steps, RMS command (the command's unit), RMS error (the output's unit)."""
     e = output[first:] - target[first:]
@@ -169,4 +173,14 @@ def open_loop(plant: Plant, commands: Any) -> np.ndarray:
     return np.asarray([plant.step(float(v)) for v in np.asarray(commands, dtype=float)])
 
 
-__all__ = ["MODES", "REACHED", "CommandInverse", "ModelPlant", "Plant", "Tracking", "open_loop", "track", "tracking_metrics"]
+__all__ = [
+    "MODES",
+    "REACHED",
+    "CommandInverse",
+    "ModelPlant",
+    "Plant",
+    "Tracking",
+    "open_loop",
+    "track",
+    "tracking_metrics",
+]

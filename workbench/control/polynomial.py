@@ -70,7 +70,9 @@ def _factor_poly(kind: str, lag: int, power: int, d: int, scale: float) -> Poly:
         return {key: v / scale**power for key, v in _sample(lag, power, d).items()}
     out: Poly = {}
     for i in range(power + 1):  # binomial expansion of (c(k-lag) - c(k-lag-1))^p
-        part = _mul(_sample(lag, i, d) if i else {(0, ()): 1.0}, _sample(lag + 1, power - i, d) if power - i else {(0, ()): 1.0})
+        part = _mul(
+            _sample(lag, i, d) if i else {(0, ()): 1.0}, _sample(lag + 1, power - i, d) if power - i else {(0, ()): 1.0}
+        )
         coef = math.comb(power, i) * (-1.0) ** (power - i) / scale**power
         for key, v in part.items():
             out[key] = out.get(key, 0.0) + coef * v
@@ -169,7 +171,9 @@ class PolynomialInverse:
         lines = [f"def _make({', '.join(names)}):", "    def _coeffs(k, y, c):"]
         lines += [f"        y{lag} = y[k - {lag}] * {inv_sy!r}" for lag in ylags]
         lines += [f"        c{lag} = c[k - {lag}]" for lag in clags]
-        lines.append("        return (" + ", ".join(" + ".join(sums[p]) or "0.0" for p in range(self.degree + 1)) + ",)")
+        lines.append(
+            "        return (" + ", ".join(" + ".join(sums[p]) or "0.0" for p in range(self.degree + 1)) + ",)"
+        )
         lines.append("    return _coeffs")
         return "\n".join(lines)
 

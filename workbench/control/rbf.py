@@ -47,7 +47,9 @@ class RBFInverse:
         if missing:
             raise ValueError(f"inputs lack channel(s) {missing}; the model reads {others}")
         n = len(np.asarray(inputs[others[0]])) if others else 0
-        self._U = np.column_stack([np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.channels])
+        self._U = np.column_stack(
+            [np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.channels]
+        )
         return self
 
     def _row(self, k: int, y: Sequence[float], c: Sequence[float]) -> np.ndarray:

@@ -149,7 +149,12 @@ class Context:
     def e_ref(self, n: int, rng: np.random.Generator) -> np.ndarray:
         s = self.settings
         return filtered_noise(
-            n, dt=self.dt, rng=rng, cutoff_hz=s.reference_cutoff_hz, mean=s.reference_mean, std=s.reference_std,
+            n,
+            dt=self.dt,
+            rng=rng,
+            cutoff_hz=s.reference_cutoff_hz,
+            mean=s.reference_mean,
+            std=s.reference_std,
             clip=[0.0, float(s.e_max)],
         )
 
@@ -157,7 +162,9 @@ class Context:
         return ActuatorLimits(0.0, float(self.settings.e_max), None if rate is None else float(rate))
 
 
-def reference_demand(ctx: Context, name: str, x: np.ndarray, v: np.ndarray, rng: np.random.Generator, what: str) -> Demand:
+def reference_demand(
+    ctx: Context, name: str, x: np.ndarray, v: np.ndarray, rng: np.random.Generator, what: str
+) -> Demand:
     e = ctx.e_ref(x.shape[0], rng)
     t = ctx.dt * np.arange(x.shape[0])
     desc = f"the damper's force under a random reference voltage E_ref in [0, {ctx.settings.e_max:g}] V; {what}"
@@ -169,8 +176,14 @@ def new_motion(ctx: Context, n: int, rng: np.random.Generator) -> tuple[np.ndarr
     b = ctx.builder
     n_tr = int(round(float(b["transient"]) / ctx.dt))
     x = filtered_noise(
-        n_tr + n, dt=ctx.dt, rng=rng, cutoff_hz=float(b["cutoff_hz"]), mean=0.0, std=float(b["x_std"]),
-        numtaps=b.get("numtaps"), standardize_from=n_tr,
+        n_tr + n,
+        dt=ctx.dt,
+        rng=rng,
+        cutoff_hz=float(b["cutoff_hz"]),
+        mean=0.0,
+        std=float(b["x_std"]),
+        numtaps=b.get("numtaps"),
+        standardize_from=n_tr,
     )
     v = np.gradient(x, ctx.dt, edge_order=2)
     return x[n_tr:], v[n_tr:]
@@ -222,7 +235,11 @@ def select_rate(ctx: Context, inverse: Any, d: Demand, mode: str) -> dict[str, A
     """The candidate rate limit with the lowest tracking NRMSE on the validation demand ``d``."""
     scores = [run_model(ctx, inverse, d, mode, r).metrics["nrmse"] for r in ctx.settings.rate_limits]
     best = int(np.argmin([s if math.isfinite(s) else math.inf for s in scores]))
-    return {"candidates": list(ctx.settings.rate_limits), "validation_nrmse": scores, "chosen": ctx.settings.rate_limits[best]}
+    return {
+        "candidates": list(ctx.settings.rate_limits),
+        "validation_nrmse": scores,
+        "chosen": ctx.settings.rate_limits[best],
+    }
 
 
 def rescore(result: DemandResult) -> None:
@@ -246,9 +263,13 @@ def compensate(
     g_val, g_motion, g_test = np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(23,))).spawn(3)
     val = bundle.scaling.invert(bundle.validation["random"]) if "random" in bundle.validation else None
     if val is None:
-        raise ValueError("compensation chooses its rate limit on the data's 'random' validation record: keep it in data.validation")
+        raise ValueError(
+            "compensation chooses its rate limit on the data's 'random' validation record: keep it in data.validation"
+        )
     n = int(round(settings.duration / ctx.dt))
-    vdem = reference_demand(ctx, "validation", val.aux["x"], val.inputs["v"], g_val, "the data's random validation motion")
+    vdem = reference_demand(
+        ctx, "validation", val.aux["x"], val.inputs["v"], g_val, "the data's random validation motion"
+    )
     x, v = new_motion(ctx, n, g_motion)
     ref = reference_demand(ctx, "reference", x, v, g_test, "a new motion record of the recipe's kind")
     sine, band = sine_demand(ctx, n)
@@ -268,7 +289,9 @@ def compensate(
         kinds[name] = "polynomial" if isinstance(inverse, PolynomialInverse) else "rbf"
         selection[name] = {m: select_rate(ctx, inverse, vdem, m) for m in settings.modes}
         for r in results.values():
-            r.runs[name] = {m: run_model(ctx, inverse, r.demand, m, selection[name][m]["chosen"]) for m in settings.modes}
+            r.runs[name] = {
+                m: run_model(ctx, inverse, r.demand, m, selection[name][m]["chosen"]) for m in settings.modes
+            }
             r.rate_limits[name] = {m: selection[name][m]["chosen"] for m in settings.modes}
         log.info("compensation: %s done", name)
     for r in results.values():
@@ -304,7 +327,9 @@ def verdict(r: DemandResult, polynomial: Sequence[str]) -> dict[str, Any]:
     out["static_inverse_nrmse"] = r.baselines["static_inverse"].metrics["nrmse"]
     if fb:
         best = min(fb, key=lambda p: fb[p] if math.isfinite(fb[p]) else math.inf)
-        out.update(best_feedback=best, best_feedback_nrmse=fb[best], improvement_over_passive=passive[best_passive] / fb[best])
+        out.update(
+            best_feedback=best, best_feedback_nrmse=fb[best], improvement_over_passive=passive[best_passive] / fb[best]
+        )
     if ff:
         best = min(ff, key=lambda p: ff[p] if math.isfinite(ff[p]) else math.inf)
         out.update(best_feedforward=best, best_feedforward_nrmse=ff[best])
@@ -320,7 +345,10 @@ def compensation_summary(res: CompensationResult) -> dict[str, Any]:
             "samples": int(r.demand.t.shape[0]),
             "scored_from_sample": r.baselines["passive_off"].first,
             "target_inside_band_share": band_share(r),
-            "pipelines": {p: {m: {**_plain_metrics(t), "rate_limit": r.rate_limits[p][m]} for m, t in modes.items()} for p, modes in r.runs.items()},
+            "pipelines": {
+                p: {m: {**_plain_metrics(t), "rate_limit": r.rate_limits[p][m]} for m, t in modes.items()}
+                for p, modes in r.runs.items()
+            },
             "baselines": {b: _plain_metrics(t) for b, t in r.baselines.items()},
             "errors": dict(r.errors),
             "verdict": verdict(r, [p for p, k in res.kinds.items() if k == "polynomial"]),

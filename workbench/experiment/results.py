@@ -87,3 +87,4 @@ class Report:
     error: str | None = None
     output_dir: Path | None = None
     files: dict[str, str] = field(default_factory=dict)
+    compensation: Any = None  # experiment=compensation: an ``experiment.compensation.CompensationResult``

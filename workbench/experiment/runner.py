@@ -32,6 +32,7 @@ from workbench.analysis.hysteresis import (
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
+from workbench.experiment.compensation import CompensationResult, CompensationSettings, compensate
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
@@ -81,6 +82,7 @@ class RunSpec:
     pipeline_timeout_s: float = 900.0
     config: dict[str, Any] = field(default_factory=dict)
     error: str | None = None  # a configuration error found while building the spec
+    compensation: CompensationSettings | None = None  # experiment=compensation: invert the models (docs/design.md)
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
@@ -297,8 +299,30 @@ def run(spec: RunSpec) -> Report:
                     interrupted = f"during pipeline {entry.name!r}"
                     runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
                     log.error("interrupted %s", interrupted)
+        comp = None
+        if spec.compensation is not None and bundle is not None and not interrupted:
+            comp = run_compensation(spec, bundle, runs)
     summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis, interrupted)
+    if isinstance(comp, CompensationResult):
+        summary["compensation"] = comp.summary
+    elif comp is not None:
+        summary["compensation"] = {"error": comp}
     md = summary_markdown(summary)
-    return Report(
-        config, bundle, runs, summary, md, run_id, failed=summary["status"] != "ok", analysis=spec.analysis, error=error
+    failed = summary["status"] != "ok" or isinstance(comp, str)
+    report = Report(config, bundle, runs, summary, md, run_id, failed=failed, analysis=spec.analysis, error=error)
+    report.compensation = comp if isinstance(comp, CompensationResult) else None
+    return report
+
+
+def run_compensation(spec: RunSpec, bundle: DataBundle, runs: Mapping[str, PipelineRun]) -> CompensationResult | str:
+    """The compensation experiment on the fitted models (``experiment/compensation.py``), or its error message."""
+    fitted = {name: r.fitted for name, r in runs.items() if r.ok and r.fitted is not None}
+    bound = divergence_bound(bundle.identification.output, spec.analysis.divergence_factor) * output_scale(
+        bundle.identification
     )
+    log.info("compensation: inverting %s", ", ".join(fitted) or "no model")
+    try:
+        return compensate(bundle, fitted, spec.compensation, spec.seed, bound)
+    except (ValueError, ArithmeticError, KeyError) as exc:
+        log.error("compensation failed: %s", exc)
+        return f"{type(exc).__name__}: {exc}"

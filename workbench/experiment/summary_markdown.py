@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from workbench.experiment.compensation_markdown import compensation_markdown
 from workbench.experiment.settings import AnalysisSettings
 
 
@@ -215,4 +216,6 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
                     for b, v in eq["branches"].items()
                 ]
                 lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
+    if summary.get("compensation"):
+        lines += ["", *compensation_markdown(summary["compensation"])]
     return "\n".join(lines) + "\n"
