@@ -123,7 +123,9 @@ class PolynomialInverse:
         if not lags:
             raise ValueError(f"the model has no term of the command {self.command!r}: it cannot be inverted for it")
         self.delay = min(lags)
-        self.max_lag = self.model.max_lag
+        # diff(E)(k-l) reads E(k-l-1): one more sample of history than the model's terms say
+        extra = [f.lag + 1 for t in self.model.terms for f in t.factors if self._kind_of.get(f.signal) == "diff"]
+        self.max_lag = max([self.model.max_lag, *extra])
         self.groups = self._groups()
         self.degree = max(pw for (_, pw, _) in self.groups)
         self.source = self._source()

@@ -53,7 +53,7 @@ def newton_command(
             wt = torch.tensor(w, dtype=DTYPE, device=base.device, requires_grad=True)
             r = _output(fitted, base + (wt - base[column]) * onehot) - target
             (g,) = torch.autograd.grad(r, wt)
-            rv, gv = float(r), float(g)
+            rv, gv = float(r.detach()), float(g)
             if abs(rv) < abs(best[1]):
                 best = (w, rv)
             if abs(rv) <= tol or gv == 0.0 or not math.isfinite(gv):
