@@ -239,7 +239,7 @@ def test_rbf_newton_inverse_matches_a_grid_search():
             row_w[1] = w
             assert float(f.one_step(row_w[None, :])[0]) - target == pytest.approx(r, abs=1e-12)
             if best < 1e-4:
-                assert abs(r) <= 1e-10  # a reachable target is reached
+                assert abs(r) <= 1e-9  # a reachable target is reached (the default tolerance)
     inv = RBFInverse(f, "E", {"E": 2.0, "F": 100.0, "v": 1.0, "sign(v)": 1.0}).bind(
         {"v": np.ones(10), "sign(v)": np.ones(10)}
     )

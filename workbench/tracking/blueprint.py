@@ -344,13 +344,17 @@ def _tab_index(tabs: Sequence[Any], active: int | str | None, default: int) -> i
     return int(active)
 
 
-def run_blueprint(layout: RunLayout, active_tab: int | str | None = None) -> rrb.Blueprint:
-    """The default blueprint of a run recording (pure: same layout, same blueprint)."""
+def run_blueprint(
+    layout: RunLayout, active_tab: int | str | None = None, extra_tabs: Sequence[Any] = ()
+) -> rrb.Blueprint:
+    """The default blueprint of a run recording (pure: same layout, same blueprint); ``extra_tabs`` (the
+    compensation experiment's) go before the documents."""
     tabs: list[Any] = [set_tab(layout, s) for s in layout.sets]
     if layout.equilibria:
         tabs.append(equilibria_tab(layout))
     if layout.selection or layout.training or layout.sem:
         tabs.append(selection_tab(layout))
+    tabs += list(extra_tabs)
     tabs.append(documents_tab(layout))
     default = layout.sets.index(layout.loop_set) if layout.loop_set in layout.sets else 0
     root = _fix_ids(rrb.Tabs(*tabs, active_tab=_tab_index(tabs, active_tab, default)))

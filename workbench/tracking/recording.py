@@ -41,6 +41,7 @@ from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
+from workbench.tracking.compensation import compensation_tabs, log_compensation
 from workbench.tracking.documents import log_documents
 from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
@@ -491,6 +492,8 @@ def record(
             log_loops(rec, report, colors)
         if options.log_equilibria:
             log_equilibria(rec, report, colors)
+        if getattr(report, "compensation", None) is not None:
+            log_compensation(rec, report.compensation, colors)
     for pipe, run in report.runs.items():
         if run.fitted is None:
             continue
@@ -532,7 +535,9 @@ def write_recording(
     ``active_tab`` (index or tab name) picks the tab the viewer opens on (default: the loop set)."""
     opts = options or TrackingOptions()
     layout = _layout(report, opts)
-    blueprint = bp.run_blueprint(layout, active_tab=active_tab)
+    blueprint = bp.run_blueprint(
+        layout, active_tab=active_tab, extra_tabs=compensation_tabs(getattr(report, "compensation", None))
+    )
     return save_atomically(
         Path(path),
         opts.application_id or APPLICATION_ID,
