@@ -1,0 +1,60 @@
+"""experiment=compensation end to end at small sizes: the models inverted to command the damper simulator."""
+
+import json
+
+import pytest
+
+from workbench.app.config import to_run_spec
+from workbench.app.main import run
+from workbench.experiment.compensation import CompensationSettings, Context
+
+SMALL = [
+    "experiment=compensation",
+    "tracking=off",
+    "pipelines=[cluster,sem]",
+    "data.n_samples=1600",
+    "data.n_identification=1000",
+    "data.validation=[random]",
+    "compensation.duration=1.2",
+    "compensation.rate_limits=[null,50.0]",
+    "compensation.static_velocities=21",
+    "compensation.static_voltages=10",
+]
+
+
+def test_compensation_run_reports_every_controller_and_beats_the_passive_baselines(compose_cfg, tmp_path):
+    report = run(compose_cfg(SMALL), output_dir=tmp_path)
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    comp = summary["compensation"]
+    assert set(comp["demands"]) == {"reference", "sine"} and comp["models"] == {"cluster": "polynomial", "sem": "polynomial"}
+    ref = comp["demands"]["reference"]
+    for p in ("cluster", "sem"):
+        for mode in ("feedback", "feedforward"):
+            m = ref["pipelines"][p][mode]
+            assert 0.0 <= m["saturated_share"] <= 1.0 and m["rate_limit"] in (None, 50.0)
+            assert m["nrmse"] < ref["baselines"]["constant"]["nrmse"]  # a model-based command beats constant E
+    assert set(ref["baselines"]) == {"passive_off", "passive_on", "constant", "static_inverse"}
+    assert ref["baselines"]["passive_off"]["rms_command"] == 0.0
+    assert ref["baselines"]["passive_on"]["rms_command"] == pytest.approx(2.25)
+    v = ref["verdict"]
+    assert v["best_feedback"] in ("cluster", "sem") and v["improvement_over_passive"] > 1.0
+    assert comp["rate_limit_selection"]["cluster"]["feedback"]["candidates"] == [None, 50.0]
+    md = (tmp_path / "summary.md").read_text()
+    assert "## Compensation" in md and "static inverse" in md
+    assert report.compensation.demands["reference"].runs["cluster"]["feedback"].command.shape == (600,)
+
+
+def test_compensation_settings_errors_name_the_key(compose_cfg):
+    spec = to_run_spec(compose_cfg(["experiment=compensation", "compensation.e_max=-1"]))
+    assert spec.error is not None and "compensation.e_max" in spec.error
+    spec = to_run_spec(compose_cfg(["experiment=compensation", "compensation.modes=[sideways]"]))
+    assert "compensation.modes" in spec.error
+    assert to_run_spec(compose_cfg([])).compensation is None  # the plain comparison has none
+
+
+def test_compensation_needs_the_damper_data():
+    class Bundle:
+        metadata = {"recipe": {"system": "bouc_wen"}}
+
+    with pytest.raises(ValueError, match="data=mr_damper"):
+        Context(Bundle(), CompensationSettings(), 1e6)
