@@ -26,7 +26,10 @@ def test_compensation_run_reports_every_controller_and_beats_the_passive_baselin
     report = run(compose_cfg(SMALL), output_dir=tmp_path)
     summary = json.loads((tmp_path / "summary.json").read_text())
     comp = summary["compensation"]
-    assert set(comp["demands"]) == {"reference", "sine"} and comp["models"] == {"cluster": "polynomial", "sem": "polynomial"}
+    assert set(comp["demands"]) == {"reference", "sine"} and comp["models"] == {
+        "cluster": "polynomial",
+        "sem": "polynomial",
+    }
     ref = comp["demands"]["reference"]
     for p in ("cluster", "sem"):
         for mode in ("feedback", "feedforward"):
