@@ -10,7 +10,7 @@ import numpy as np
 from workbench.control.limits import REACHED, SATURATED, UNREACHABLE
 from workbench.control.polynomial import command_channels
 from workbench.rbf.fitted import RBFFitted
-from workbench.rbf.inverse import newton_command
+from workbench.rbf.inverse import CommandMap
 
 
 class RBFInverse:
@@ -38,6 +38,7 @@ class RBFInverse:
         self.tol = float(tol)
         j = self.channels.index(self.command)
         self.column = fitted.ylag + sum(fitted.xlags[:j])  # the command at lag 1
+        self.map = CommandMap(fitted, self.column)
         self._U: np.ndarray | None = None
 
     def bind(self, inputs: Mapping[str, Any]) -> RBFInverse:
@@ -63,7 +64,7 @@ class RBFInverse:
         return np.asarray(cols, dtype=float)
 
     def predict(self, k: int, y: Sequence[float], c: Sequence[float]) -> float:
-        return float(self.fitted.one_step(self._row(k, y, c)[None, :])[0]) * self.sy
+        return self.map.value(self._row(k, y, c)) * self.sy
 
     def solve(
         self, k: int, target: float, y: Sequence[float], c: Sequence[float], lo: float, hi: float, previous: float
@@ -72,9 +73,7 @@ class RBFInverse:
         s = self.scale[self.command]
         row = self._row(k, y, c)
         row[self.column] = 0.0  # the unknown (not yet chosen: NaN in the loop's buffer)
-        w, r = newton_command(
-            self.fitted, row, self.column, target / self.sy, lo / s, hi / s, previous / s, tol=self.tol
-        )
+        w, r = self.map.solve(row, target / self.sy, lo / s, hi / s, previous / s, tol=self.tol)
         if abs(r) <= self.tol:
             return w * s, REACHED
         return w * s, (SATURATED if w in (lo / s, hi / s) else UNREACHABLE)
