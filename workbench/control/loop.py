@@ -17,6 +17,7 @@ The first ``start`` = max_lag samples get the initial commands; the last d sampl
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 from typing import Any, Protocol
@@ -137,6 +138,13 @@ def track(
     n, d, start = yd.shape[0], int(inverse.delay), int(inverse.max_lag)
     if n <= start + d:
         raise ValueError(f"target has {n} samples; the loop needs more than max_lag + delay = {start + d}")
+    with getattr(inverse, "session", contextlib.nullcontext)():  # e.g. torch on one thread for the RBF inverse
+        return _track(inverse, plant, yd, limits, mode, initial_command, dt, bound)
+
+
+def _track(inverse, plant, yd, limits, mode, initial_command, dt, bound) -> Tracking:
+    """The loop of :func:`track` (module docstring: steps 1-3)."""
+    n, d, start = yd.shape[0], int(inverse.delay), int(inverse.max_lag)
     c = _initial(initial_command, n, start)
     y_meas = [plant.step(c[k]) for k in range(start)]
     y = list(y_meas) + [math.nan] * (n - start)  # the outputs the model reads

@@ -10,7 +10,7 @@ import numpy as np
 from workbench.control.limits import REACHED, SATURATED, UNREACHABLE
 from workbench.control.polynomial import command_channels
 from workbench.rbf.fitted import RBFFitted
-from workbench.rbf.inverse import CommandMap
+from workbench.rbf.inverse import CommandMap, single_thread
 
 
 class RBFInverse:
@@ -40,6 +40,10 @@ class RBFInverse:
         self.column = fitted.ylag + sum(fitted.xlags[:j])  # the command at lag 1
         self.map = CommandMap(fitted, self.column)
         self._U: np.ndarray | None = None
+
+    def session(self):
+        """The context a tracking run holds: torch on one thread."""
+        return single_thread()
 
     def bind(self, inputs: Mapping[str, Any]) -> RBFInverse:
         """The other input channels over a record (physical, (N,) each); returns self."""

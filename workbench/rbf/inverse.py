@@ -15,6 +15,7 @@ import math
 import numpy as np
 import torch
 
+from workbench.rbf.device import torch_threads
 from workbench.rbf.fitted import RBFFitted
 from workbench.rbf.network import DTYPE
 
@@ -93,6 +94,11 @@ class CommandMap:
         else:
             i = min(range(len(rs)), key=lambda j: abs(rs[j]))
         return ws[i], rs[i]
+
+
+def single_thread():
+    """torch on one intra-op thread for a tracking run (tensors of a few dozen values: more threads only wait)."""
+    return torch_threads(1)
 
 
 def newton_command(
