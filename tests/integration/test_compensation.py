@@ -7,10 +7,10 @@ import pytest
 from workbench.app.config import to_run_spec
 from workbench.app.main import run
 from workbench.experiment.compensation import CompensationSettings, Context
+from workbench.tracking.compensation import compensation_tabs
 
 SMALL = [
     "experiment=compensation",
-    "tracking=off",
     "pipelines=[cluster,sem]",
     "data.n_samples=1600",
     "data.n_identification=1000",
@@ -45,6 +45,11 @@ def test_compensation_run_reports_every_controller_and_beats_the_passive_baselin
     md = (tmp_path / "summary.md").read_text()
     assert "## Compensation" in md and "static inverse" in md
     assert report.compensation.demands["reference"].runs["cluster"]["feedback"].command.shape == (600,)
+    # the recording: one tab per demand, its entities written
+    assert [t.name for t in compensation_tabs(report.compensation)] == ["compensation: reference", "compensation: sine"]
+    rrd = (tmp_path / "recording.rrd").read_bytes()
+    for entity in ("/compensation/reference/force/target", "/compensation/sine/command/cluster_feedback"):
+        assert entity.encode() in rrd
 
 
 def test_compensation_settings_errors_name_the_key(compose_cfg):

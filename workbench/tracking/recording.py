@@ -484,6 +484,8 @@ def record(
     """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
     colors = pipeline_colors(report.runs)
     if report.data is not None:
+        if getattr(report, "compensation", None) is not None:
+            log_compensation(rec, report.compensation, colors)
         log_styles(rec, report, colors)
         if options.log_data:
             log_data(rec, report)
@@ -492,8 +494,6 @@ def record(
             log_loops(rec, report, colors)
         if options.log_equilibria:
             log_equilibria(rec, report, colors)
-        if getattr(report, "compensation", None) is not None:
-            log_compensation(rec, report.compensation, colors)
     for pipe, run in report.runs.items():
         if run.fitted is None:
             continue
