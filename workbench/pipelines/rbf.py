@@ -39,8 +39,8 @@ class RBFPipeline:
             sign(v) given as inputs): free-run RRSE on its four validation sets, seeds 0 and 1, was
             lowest with lag 1 on random, sine_3hz and sine_1hz (mean over the sets 0.20 / 0.24 against
             0.34 / 0.29 with lag 2 and 0.34 with lag 3; lag 2 won only on loading_unloading). A
-            second-order system needs ylag >= 2 (on a Bouc–Wen oscillator record, lag 1 left a free-run
-            RRSE of 0.88, lag 3 0.17; experiments/rbf_scale.py).
+            second-order system needs ylag >= 2 (the Bouc–Wen oscillator: ``experiment=bouc_wen`` sets lags 6,
+            chosen on its validation period; docs/design.md, "RBF at scale").
         n_centers: Gaussian units C. epochs: max teacher-forced epochs (Adam, lr ``lr``). An epoch
             uses every training row once, in minibatches of ``batch_size`` rows, or of
             ceil(n_train / ``max_batches``) rows where that is larger (None: no cap), so that an
