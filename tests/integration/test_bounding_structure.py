@@ -74,7 +74,7 @@ BAD_INPUTS = [
     ("+model_19.bogus=1", "model_19: unknown key(s) model_19.bogus; allowed: local_memory_window, family"),
     ("+model_19.family.sett=x", "model_19.family: unknown key(s) model_19.family.sett; allowed: term, values, set"),
     ("+examples.omega=1", "examples: unknown key(s) examples.omega"),
-    ("examples.omegas=[0]", "examples.omegas must hold positive finite numbers, got 0.0"),
+    ("examples.omegas=[0]", "examples.omegas[0] must be a positive finite number, got 0.0"),
     ("model_19.family.values=[]", "model_19.family.values must not be empty"),
     ("model_19.local_memory_window=0", "model_19.local_memory_window must be an integer >= 1, got 0"),
     ("model_19.family.set=nope", "model_19.family.set: 'nope' is not a validation record of the data"),

@@ -153,3 +153,19 @@ def positive_number(value: Any, name: str, *, finite: bool = True) -> float:
     if not (v > 0.0 and (math.isfinite(v) or not finite)):
         raise ValueError(f"{name} must be a positive{' finite' if finite else ''} number, got {value!r}")
     return v
+
+
+def finite_number(value: Any, name: str) -> float:
+    """``value`` as a finite float, refusing bools and non-numbers, else ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def boolean(value: Any, name: str) -> bool:
+    """``value`` when it is True or False (not 0/1 or "yes"), else ValueError naming ``name``."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)

@@ -11,7 +11,6 @@ values when built and names the config key of a bad one. Writing the outputs is 
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
@@ -25,7 +24,7 @@ from workbench.analysis.paper import (
     example_results,
 )
 from workbench.core.io import json_safe
-from workbench.core.validation import integer
+from workbench.core.validation import finite_number, integer, positive_number
 from workbench.data import DataBundle
 from workbench.experiment.environment import environment
 from workbench.experiment.errors import ConfigError
@@ -39,11 +38,9 @@ def _numbers(values: Any, key: str, *, positive: bool) -> list[float]:
     """``values`` as a non-empty list of finite floats (``positive``: each > 0), else ValueError naming ``key``."""
     if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
         raise ValueError(f"{key} must be a list of numbers, got {values!r}")
-    out = []
-    for v in values:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or (positive and v <= 0):
-            raise ValueError(f"{key} must hold {'positive ' if positive else ''}finite numbers, got {v!r}")
-        out.append(float(v))
+    out = [
+        positive_number(v, f"{key}[{i}]") if positive else finite_number(v, f"{key}[{i}]") for i, v in enumerate(values)
+    ]
     if not out:
         raise ValueError(f"{key} must not be empty")
     return out
@@ -70,7 +67,7 @@ class ExamplesSettings:
     def __post_init__(self) -> None:
         self.omegas = _numbers(self.omegas, "examples.omegas", positive=True)
         self.rih_omegas = _numbers(self.rih_omegas, "examples.rih_omegas", positive=True)
-        (self.periods,) = _numbers([self.periods], "examples.periods", positive=True)
+        self.periods = positive_number(self.periods, "examples.periods")
 
 
 @dataclass

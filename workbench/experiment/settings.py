@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from workbench.core.validation import integer, positive_number
+from workbench.core.validation import boolean, integer, positive_number
 
 
 def _positive_int(name: str, value: object, minimum: int) -> None:
@@ -44,6 +44,5 @@ class AnalysisSettings:
             v = getattr(self, key)
             if not isinstance(v, str) or not v.strip():
                 raise ValueError(f"analysis.{key} must be a non-empty name, got {v!r}")
-        if not isinstance(self.equilibria, bool):
-            raise ValueError(f"analysis.equilibria must be true or false, got {self.equilibria!r}")
+        boolean(self.equilibria, "analysis.equilibria")
         positive_number(self.divergence_factor, "analysis.divergence_factor")
