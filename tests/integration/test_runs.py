@@ -208,6 +208,15 @@ def test_a_corrupt_index_is_named_moved_aside_and_rebuilt(world, tmp_path, capsy
     assert len(aside) == 1 and aside[0].read_text().startswith("SQLite format 3")
 
 
+def test_an_index_that_cannot_be_written_is_reported_and_the_run_goes_on(tmp_path):
+    blocked = tmp_path / "runs.sqlite"
+    blocked.mkdir()  # a directory where the index file should be
+    out = tmp_path / "run"
+    p = _compare({**os.environ, "WORKBENCH_RUN_INDEX": str(blocked)}, "tracking=off", f"hydra.run.dir={out}")
+    assert "run index not updated" in p.stdout + p.stderr and str(blocked) in p.stdout + p.stderr
+    assert json.loads((out / "summary.json").read_text())["status"] == "ok"
+
+
 def test_prune_is_a_dry_run_first(world, tmp_path, capsys):
     env = {**os.environ, "WORKBENCH_RUN_INDEX": str(tmp_path / "runs.sqlite")}
     bad = tmp_path / "bad"

@@ -405,6 +405,9 @@ def record_run(directory: str | os.PathLike[str], setting: str | None = None) ->
             idx.record(directory)
         return None
     except Exception as exc:
-        why = f"run index not updated ({type(exc).__name__}: {exc}); the run's files are complete"
+        why = (
+            f"run index not updated ({type(exc).__name__}: {exc}); the run's files are complete "
+            "(`python experiments/runs.py index --rebuild` adds it later)"
+        )
         log.warning("%s", why)
         return why
