@@ -223,3 +223,28 @@ def test_equality_is_numeric_for_numbers_and_textual_otherwise():
     assert matches(["classical", "cluster"], parse_filter("x=[classical,cluster]"))
     assert matches("csv_damper", parse_filter("x=csv_*"))
     assert not matches(None, parse_filter("x!=3"))  # a run without the value matches no filter on it
+
+
+def test_prune_old_and_missing_runs_dry_run_first(tmp_path, capsys):
+    import shutil
+    import time
+
+    from workbench.app.runs import main
+
+    out = tmp_path / "outputs"
+    index = str(out / "runs.sqlite")
+    old = fake_run(out / "2020-01-01" / "00-00-00-old", 1)
+    new = fake_run(out / time.strftime("%Y-%m-%d") / "00-00-00-new", 2)
+    gone = fake_run(out / time.strftime("%Y-%m-%d") / "00-00-01-gone", 3)
+    for d in (old, new, gone):
+        assert record_run(d, index) is None
+    shutil.rmtree(gone)  # deleted by hand: its row stays until pruned
+    assert main(["--index", index, "prune", "--older-than", "30"]) == 0
+    out_text = capsys.readouterr().out
+    assert "would remove" in out_text and "2020-01-01" in out_text and "dry run: 1 run(s)" in out_text and old.exists()
+    assert main(["--index", index, "prune", "--older-than", "30", "--missing", "--yes"]) == 0
+    assert "removed 2 run(s)" in capsys.readouterr().out and not old.exists() and new.exists()
+    with open_index(index) as idx:
+        assert [r["path"] for r in idx.rows()] == [str(new.resolve())]
+    assert main(["--index", index, "prune"]) == 2
+    assert "choose what to prune" in capsys.readouterr().err

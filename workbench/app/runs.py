@@ -27,6 +27,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from workbench.core.io import json_safe
 from workbench.experiment.comparison import comparison_table, runs_markdown
 from workbench.experiment.index import RunIndex, default_roots, index_location, open_index
 from workbench.experiment.records import SUMMARY, flatten, run_ref
@@ -105,7 +106,8 @@ def csv_table(records: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> s
 
 
 def _json(obj: Any) -> str:
-    return json.dumps(obj, indent=2, default=str, allow_nan=True)
+    """Strict JSON (a non-finite number is null, as in ``summary.json``)."""
+    return json.dumps(json_safe(obj), indent=2, default=str, allow_nan=False)
 
 
 def show_markdown(row: Mapping[str, Any]) -> str:
