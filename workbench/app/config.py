@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
+from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.errors import ConfigError
 from workbench.tracking import TrackingOptions
 
@@ -114,6 +115,22 @@ def check_top_level(record: Mapping[str, Any], allowed: Sequence[str]) -> None:
     unknown = sorted(set(record) - set(allowed))
     if unknown:
         raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(allowed)}")
+
+
+def compensation_settings(cfg: Any) -> CompensationSettings | None:
+    """``cfg.compensation`` as :class:`CompensationSettings` (None: no compensation experiment); a bad value
+    or key -> ConfigError naming it."""
+    node = _node(cfg, "compensation")
+    if node is None:
+        return None
+    try:
+        return _typed(node, CompensationSettings, "compensation")
+    except ConfigError:
+        raise
+    except Exception as exc:
+        cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+        msg = str(cause).split("\n")[0]
+        raise ConfigError(msg if msg.startswith("compensation") else f"compensation: {msg}") from None
 
 
 def data_choices() -> list[str]:
@@ -217,6 +234,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
         check_top_level(record, TOP_LEVEL_KEYS)
         check_fields(_node(cfg, "system"), SystemConf, "system")
         tracking_options(cfg)
+        spec.compensation = compensation_settings(cfg)
         spec.pipelines = build_pipelines(cfg)
         spec.data = data_builder(cfg)
     except ConfigError as exc:
