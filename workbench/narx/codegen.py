@@ -9,6 +9,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+from workbench.narx.output_functions import entry_code, prelude_lines
+
 
 def step_lines(
     groups: Sequence[tuple[tuple[tuple[int, int], ...], object]],
@@ -20,14 +22,16 @@ def step_lines(
     """The body of one recursion step (8-space indent): ``v`` = the polynomial, a divergence check that
     returns ``index`` when |v| > bound or v is not finite, ``store = v``, and the history shift.
 
-    ``groups[m][0]``: the (lag, power) factors of monomial m; ``coefficient(m)``: its coefficient's
-    expression (a literal, ``c3``, ``c3[k]``); ``index``: the loop variable; ``store``: where v goes.
+    ``groups[m][0]``: the output key of monomial m, its (lag, power) factors of y and (lag, power, kind)
+    factors of sign(Δy) / |Δy| (:mod:`workbench.narx.output_functions`, which also writes the lines that
+    compute those from y1, y2, …); ``coefficient(m)``: its coefficient's expression (a literal, ``c3``,
+    ``c3[k]``); ``index``: the loop variable; ``store``: where v goes.
     """
     parts = []
     for m, (key, _) in enumerate(groups):
-        mono = "*".join(f"y{lag}" if p == 1 else f"y{lag}**{p}" for lag, p in key)
+        mono = "*".join(entry_code(e) for e in key)
         parts.append(coefficient(m) + (f"*{mono}" if mono else ""))
-    lines = [
+    lines = prelude_lines(key for key, _ in groups) + [
         "        v = " + (" + ".join(parts) if parts else "0.0"),
         "        if not (-bound <= v <= bound):",
         f"            return {index}",

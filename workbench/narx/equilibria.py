@@ -7,7 +7,9 @@ Martins & Aguirre 2016, Prop. 3.3). Its real roots are the equilibria; each is
 classified by the eigenvalues of the companion Jacobian of the map
 (y(k-1), …, y(k-n_y)) -> y(k) at (ȳ, ū) (eq. 7 of the paper): stable iff all
 |λ| < 1. A multi-valued input φ is given its constant value (e.g. +1 for
-loading, -1 for unloading).
+loading, -1 for unloading). A factor of the output's own increments (sign(Δy), |Δy|; docs/design.md,
+"Output-driven hysteresis") takes its quasi-static value on the branch ``direction``: sign(Δy) = ±1
+(0 at rest), |Δy| = 0; its linearisation along the branch enters the companion Jacobian.
 
 For non-polynomial one-step maps (the RBF baseline) :func:`fixed_points`
 searches a bracket numerically.
@@ -21,6 +23,7 @@ from typing import Protocol
 
 import numpy as np
 
+from workbench.narx.output_functions import names_of, output_key, static_factor, static_gradient
 from workbench.narx.terms import Cluster, Term
 
 
@@ -86,35 +89,54 @@ def _input_vector(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[f
     return constant_inputs(model.inputs, u_bar)
 
 
-def static_polynomial(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
+def _check_direction(direction: float) -> float:
+    if direction not in (-1.0, 0.0, 1.0):
+        raise ValueError(f"direction must be +1 (loading), -1 (unloading) or 0 (at rest), got {direction!r}")
+    return float(direction)
+
+
+def static_polynomial(
+    model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0
+) -> np.ndarray:
     """Coefficients c_p (low to high degree) of F(ȳ) = Σ_p c_p ȳ^p, the static model at ``u_bar``.
 
-    Built from the cluster coefficients (lags are irrelevant at steady state).
+    Built from the cluster coefficients (lags are irrelevant at steady state); clusters with sign(Δy)
+    take ``direction``^p, those with |Δy| vanish (quasi-static).
     """
     u = _input_vector(model, u_bar)
+    d = _check_direction(direction)
     values = dict(zip(model.inputs, u))
+    derived = set(names_of(model.output))
     coef = np.zeros(1 + max([0] + [c.power_of(model.output) for c in model.clusters()]))
     for cl, sigma in model.clusters().items():
         v = sigma
         for s, p in cl.powers:
-            if s != model.output:
+            if s in derived:
+                v *= static_factor(s, p, d)
+            elif s != model.output:
                 v *= values[s] ** p
         coef[cl.power_of(model.output)] += v
     return coef
 
 
-def lag_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray) -> np.ndarray:
-    """∂y(k)/∂y(k-i) for i = 1..n_y at the steady state (ȳ, ū), shape (n_y,)."""
+def lag_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray, direction: float = 0.0) -> np.ndarray:
+    """∂y(k)/∂y(k-i) for i = 1..n_y at the steady state (ȳ, ū), shape (n_y,); on the branch ``direction``
+    for sign(Δy)/|Δy| factors (see :func:`workbench.narx.output_functions.static_gradient`)."""
     values = dict(zip(model.inputs, u))
     grad = np.zeros(model.ylag)
+    derived = set(names_of(model.output))
     for t, th in zip(model.terms, model.theta):
         ys = [f for f in t.factors if f.signal == model.output]
-        if not ys:
+        ds = [f for f in t.factors if f.signal in derived]
+        if not ys and not ds:
             continue
         xpart = float(th)
         for f in t.factors:
-            if f.signal != model.output:
+            if f.signal != model.output and f.signal not in derived:
                 xpart *= values[f.signal] ** f.power
+        if ds:
+            grad += xpart * static_gradient(output_key(t.factors, model.output), y_bar, direction, model.ylag)
+            continue
         py = sum(f.power for f in ys)
         for f in ys:
             grad[f.lag - 1] += xpart * f.power * y_bar ** (py - 1)
@@ -122,16 +144,23 @@ def lag_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray) -> np.ndarr
 
 
 def polynomial_equilibria(
-    model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float], *, imag_tol: float = 1e-8
+    model: PolynomialNARX,
+    u_bar: Mapping[str, float] | Sequence[float],
+    *,
+    imag_tol: float = 1e-8,
+    direction: float = 0.0,
 ) -> list[Equilibrium]:
     """All real equilibria ȳ = F(ȳ, ū) of a polynomial model, sorted by ȳ.
 
+    ``direction``: the quasi-static branch for factors of the output's increments: +1 loading
+    (sign(Δy) = 1), -1 unloading, 0 at rest (sign(0) = 0); |Δy| = 0 on every branch. Inert for a
+    model without such factors.
     Roots of F(ȳ) - ȳ (companion-matrix root finder, then Newton polishing).
     A static model with F(ȳ) ≡ ȳ (every ȳ an equilibrium) raises ValueError;
     one with no real root returns an empty list.
     """
     u = _input_vector(model, u_bar)
-    coef = static_polynomial(model, u).copy()
+    coef = static_polynomial(model, u, direction).copy()
     if coef.shape[0] < 2:
         coef = np.append(coef, 0.0)
     coef[1] -= 1.0
@@ -152,7 +181,7 @@ def polynomial_equilibria(
             if d == 0:
                 break
             r = r - np.polynomial.polynomial.polyval(r, coef) / d
-        eig = companion_eigenvalues(lag_gradient(model, float(r), u))
+        eig = companion_eigenvalues(lag_gradient(model, float(r), u, direction))
         out.append(Equilibrium(float(r), bool(np.all(np.abs(eig) < 1.0)), eig, tuple(u.tolist())))
     out.sort(key=lambda e: e.y)
     merged: list[Equilibrium] = []

@@ -22,6 +22,7 @@ from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
 from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
+from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
 
@@ -87,7 +88,10 @@ class PolynomialNARX:
             raise ValueError(f"{len(self.terms)} terms but {self.theta.shape[0]} parameters")
         if len(self.noise_terms) != self.noise_theta.shape[0]:
             raise ValueError(f"{len(self.noise_terms)} noise terms but {self.noise_theta.shape[0]} noise parameters")
-        for group, allowed in ((self.terms, known), (self.noise_terms, known | {self.residual})):
+        if set(names_of(self.output)) & set(self.inputs):
+            raise ValueError(f"input names {list(names_of(self.output))} are reserved for the output's increments")
+        known_process = known | set(names_of(self.output))  # sign(Δy), |Δy| (docs/design.md)
+        for group, allowed in ((self.terms, known_process), (self.noise_terms, known_process | {self.residual})):
             seen = set()
             for t in group:
                 if t in seen:
@@ -98,7 +102,7 @@ class PolynomialNARX:
                     raise ValueError(
                         f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(allowed)}"
                     )
-                if any(f.signal == self.output and f.lag == 0 for f in t.factors):
+                if any(self._output_side(f.signal) and f.lag == 0 for f in t.factors):
                     raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
         for t in self.noise_terms:
             if self.residual not in t.signals:
@@ -108,6 +112,15 @@ class PolynomialNARX:
             if bad.size:
                 raise ValueError(f"{name}[{bad[0]}] is not finite ({v[bad[0]]})")
 
+    def _output_side(self, signal: str) -> bool:
+        """The output or one of its increments' functions sign(Δy), |Δy|."""
+        return signal == self.output or signal in names_of(self.output)
+
+    @property
+    def output_side(self) -> tuple[str, ...]:
+        """The signals the recursion computes from its own outputs: y, sign_dy, abs_dy."""
+        return (self.output, *names_of(self.output))
+
     # -- structure ---------------------------------------------------------
     @property
     def max_lag(self) -> int:
@@ -116,7 +129,14 @@ class PolynomialNARX:
 
     @property
     def ylag(self) -> int:
-        return max([0] + [f.lag for t in self.terms for f in t.factors if f.signal == self.output])
+        """Output history the one-step map reads: the largest output lag, one more for a factor of sign(Δy)
+        or |Δy| (sign_dy(k-i) reads y(k-i-1))."""
+        return max([0] + [key_reach(output_key(t.factors, self.output)) for t in self.terms])
+
+    @property
+    def output_driven(self) -> bool:
+        """Whether some process term has a factor of sign(Δy) or |Δy| (docs/design.md, "Output-driven hysteresis")."""
+        return any(f.signal in names_of(self.output) for t in self.terms for f in t.factors)
 
     @property
     def n_parameters(self) -> int:
@@ -129,13 +149,15 @@ class PolynomialNARX:
             out[t.cluster] += float(v)
         return dict(sorted(out.items(), key=lambda kv: (kv[0].degree, str(kv[0]))))
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
         """Real equilibria for constant inputs; see :func:`workbench.narx.equilibria.polynomial_equilibria`.
 
+        ``direction``: for a model with sign(Δy) or |Δy| factors, the quasi-static branch: +1 loading,
+        -1 unloading (sign(Δy) = ±1, |Δy| -> 0), 0 the fixed point at rest (sign(0) = 0).
         The bounding structure (equilibria over a grid of inputs, per value of a multi-valued input) is
         :func:`workbench.analysis.hysteresis.bounding_structure`.
         """
-        return polynomial_equilibria(self, u_bar)
+        return polynomial_equilibria(self, u_bar, direction=direction)
 
     # -- evaluation --------------------------------------------------------
     def _signals(self, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
@@ -175,8 +197,7 @@ class PolynomialNARX:
         """Process terms grouped by their output monomial ((lag, power), ...)."""
         groups: dict[tuple, list[int]] = defaultdict(list)
         for i, t in enumerate(self.terms):
-            key = tuple((f.lag, f.power) for f in t.factors if f.signal == self.output)
-            groups[key].append(i)
+            groups[output_key(t.factors, self.output)].append(i)
         return sorted(groups.items())
 
     def _input_coefficients(
@@ -193,7 +214,7 @@ class PolynomialNARX:
         sig = {name: U[lo - L : hi, i] for i, name in enumerate(self.inputs)}
         coeffs: list[np.ndarray | float] = []
         for _, idx in self._y_groups():
-            xparts = [self.terms[i].without([self.output]) for i in idx]
+            xparts = [self.terms[i].without(self.output_side) for i in idx]
             th = self.theta[idx]
             if all(x.is_constant for x in xparts):
                 coeffs.append(float(th.sum()))
@@ -209,7 +230,7 @@ class PolynomialNARX:
         """Per output monomial: the summed parameter if no term has an input factor, else None."""
         out: list[float | None] = []
         for _, idx in self._y_groups():
-            if all(not (self.terms[i].signals - {self.output}) for i in idx):
+            if all(not (self.terms[i].signals - set(self.output_side)) for i in idx):
                 out.append(float(self.theta[idx].sum()))
             else:
                 out.append(None)
@@ -327,10 +348,11 @@ class PolynomialNARX:
         with np.errstate(over="ignore", invalid="ignore"):
             for k in range(L, N):
                 v = np.zeros(B)
+                lagged = {lag: y[:, k - lag] for lag in range(1, self.ylag + 1)}
                 for m, (key, _) in enumerate(groups):
                     term = coeffs[:, m, k - L].copy()
-                    for lag, p in key:
-                        term *= y[:, k - lag] ** p
+                    for e in key:
+                        term *= entry_value(e, lagged)
                     v += term
                 bad = alive & ~(np.abs(v) <= bnd)
                 div[bad] = k

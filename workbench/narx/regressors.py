@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.narx.output_functions import with_derived
 from workbench.narx.terms import Term
 
 scipy_blas = lazy("scipy.linalg.blas")
@@ -45,7 +46,9 @@ def regressor_matrix(
     """Evaluate ``terms`` on ``signals``: returns P, shape (N - start, len(terms)).
 
     ``start`` defaults to the largest lag of the terms. Lagged columns and
-    powers are computed once and shared between terms.
+    powers are computed once and shared between terms. A factor of the increments of a given
+    signal (``sign_dy``, ``abs_dy``; :mod:`workbench.narx.output_functions`) is computed from it when
+    ``signals`` lacks it (for one-step prediction: from the measured output).
     """
     if validate:
         n = check_signals(signals)
@@ -58,6 +61,7 @@ def regressor_matrix(
     rows = n - start
     if rows <= 0:
         raise ValueError(f"too few samples: {n} samples for lags up to {start}")
+    signals = with_derived(signals, {f.signal for t in terms for f in t.factors})
     for t in terms:
         for f in t.factors:
             if f.signal not in signals:

@@ -27,12 +27,13 @@ import numpy as np
 from workbench.core.lazy import lazy
 from workbench.narx.codegen import step_lines
 from workbench.narx.model import PolynomialNARX, as_input_matrix
+from workbench.narx.output_functions import entry_partials, entry_value, key_reach, names_of, output_key
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Term
 
 scipy_lapack = lazy("scipy.linalg.lapack")
 
-YMono = tuple[tuple[int, int], ...]  # ((lag, power), ...) of the output factors of a term
+YMono = tuple[tuple, ...]  # output key: ((lag, power), ...) of y, (lag, power, kind) of sign(Δy)/|Δy|
 
 
 @dataclass(frozen=True)
@@ -70,19 +71,18 @@ class SensitivityKernel:
         self.terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in terms)
         self.output = str(output)
         self.inputs = tuple(str(s) for s in inputs)
-        known = {self.output, *self.inputs}
+        side = (self.output, *names_of(self.output))  # y and its increments' functions (docs/design.md)
+        known = {*side, *self.inputs}
         for t in self.terms:
             unknown = t.signals - known
             if unknown:
                 raise ValueError(f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(known)}")
-            if any(f.signal == self.output and f.lag == 0 for f in t.factors):
+            if any(f.signal in side and f.lag == 0 for f in t.factors):
                 raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
         self.max_lag = max([1] + [t.max_lag for t in self.terms])
-        self.ymono: tuple[YMono, ...] = tuple(
-            tuple((f.lag, f.power) for f in t.factors if f.signal == self.output) for t in self.terms
-        )
-        self.xparts = tuple(t.without([self.output]) for t in self.terms)
-        self.ylag = max([0] + [lag for key in self.ymono for lag, _ in key])
+        self.ymono: tuple[YMono, ...] = tuple(output_key(t.factors, self.output) for t in self.terms)
+        self.xparts = tuple(t.without(side) for t in self.terms)
+        self.ylag = max([0] + [key_reach(key) for key in self.ymono])
         groups: dict[YMono, list[int]] = defaultdict(list)
         for i, key in enumerate(self.ymono):
             groups[key].append(i)
@@ -192,8 +192,8 @@ class SensitivityKernel:
             v = mono_cache.get(key)
             if v is None:
                 v = np.ones(R)
-                for lag, p in key:
-                    v = v * (lagged[lag] if p == 1 else lagged[lag] ** p)
+                for e in key:
+                    v = v * entry_value(e, lagged)
                 mono_cache[key] = v
             return v
 
@@ -211,8 +211,13 @@ class SensitivityKernel:
             if not key:
                 continue
             c = float(theta[idx].sum()) if const else X[:, idx] @ theta[idx]
-            for j, (lag, p) in enumerate(key):
+            for j, e in enumerate(key):
                 rest = tuple(kp for jj, kp in enumerate(key) if jj != j)
+                if len(e) == 3:  # sign(Δy): piecewise constant; |Δy|: ±sign(Δy) at lags i, i + 1
+                    for lag, g in entry_partials(e, lagged):
+                        a[lag] += c * (mono(rest) * g)
+                    continue
+                lag, p = e
                 d = mono(rest)
                 if p > 1:
                     d = d * (p * (lagged[lag] if p == 2 else lagged[lag] ** (p - 1)))

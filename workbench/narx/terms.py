@@ -12,6 +12,8 @@ import re
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from workbench.narx.output_functions import derived, reach
+
 _NAME = r"[A-Za-z_][A-Za-z0-9_]*"
 _FACTOR_RE = re.compile(rf"({_NAME})\(k(?:-([0-9]+))?\)(?:\^([0-9]+))?")
 _CLUSTER_FACTOR_RE = re.compile(rf"({_NAME})(?:\^([0-9]+))?")
@@ -146,7 +148,9 @@ class Term:
 
     @property
     def max_lag(self) -> int:
-        return max((f.lag for f in self.factors), default=0)
+        """How far back the term reads its signals: the largest lag, plus one for a factor of the output's
+        increments (``sign_dy(k-i)`` reads y(k-i-1); docs/design.md, "Output-driven hysteresis")."""
+        return max((reach(f.signal, f.lag) for f in self.factors), default=0)
 
     @property
     def signals(self) -> frozenset[str]:
@@ -194,6 +198,12 @@ class Term:
         parts = []
         for f in self.factors:
             lag = "k" if f.lag == 0 else f"k-{f.lag}"
+            d = derived(f.signal)
+            if d is not None:  # sign(Δy_{k-1}), |Δy_{k-1}|
+                inc = f"\\Delta {d[1]}_{{{lag}}}"
+                s = f"\\operatorname{{sign}}({inc})" if d[0] == "sign" else f"|{inc}|"
+                parts.append(f"{s}^{{{f.power}}}" if f.power > 1 else s)
+                continue
             m = re.fullmatch(r"([A-Za-z_]+?)(\d+)", f.signal)
             s = f"{m.group(1)}_{{{m.group(2)},{lag}}}" if m else f"{f.signal}_{{{lag}}}"
             parts.append(f"{s}^{{{f.power}}}" if f.power > 1 else s)
