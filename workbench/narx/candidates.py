@@ -39,6 +39,7 @@ from collections.abc import Mapping, Sequence
 from itertools import combinations_with_replacement
 from typing import Any
 
+from workbench.narx.output_functions import check_functions
 from workbench.narx.terms import Factor, Term
 
 LagSpec = int | Sequence[int] | Mapping[str, int]
@@ -172,3 +173,36 @@ def noise_candidate_terms(
             if any(f.signal == residual for f in combo):
                 out.append(Term(combo))
     return out
+
+
+def output_function_terms(
+    output: str,
+    inputs: Sequence[str],
+    ylag: LagSpec,
+    xlag: Any,
+    functions: Sequence[str],
+    lags: LagSpec = 1,
+    degree: int = 2,
+) -> list[Term]:
+    """Candidates with one factor of the output's increments: ``sign_dy(k-i)`` or ``abs_dy(k-i)``
+    (``functions``, at the lags of ``lags``, >= 1) times every monomial of degree 0..``degree``-1 of the
+    base regressors (:func:`lagged_signals` of ``ylag``/``xlag``); docs/design.md, "Output-driven hysteresis".
+
+    ``degree`` is the total degree, the derived factor included (``degree=2``: sign_dy(k-1),
+    sign_dy(k-1)*y(k-2), abs_dy(k-1)*x1(k), …). One derived factor per term: sign(Δy)² ≡ 1 away from
+    Δy = 0 and |Δy|·sign(Δy) = Δy is linear in y. Order: by function, lag, then degree as
+    :func:`candidate_terms`. ``functions`` empty -> [].
+    """
+    fns = check_functions(functions, output)
+    if not fns:
+        return []
+    if not _is_int(degree) or degree < 1:
+        raise ValueError(f"output_function_degree must be an integer >= 1, got {degree!r}")
+    base = lagged_signals(output, inputs, ylag, xlag)
+    derived = [Factor(f, lag) for f in fns for lag in _lags(lags, "output_function_lags", min_lag=1)]
+    terms: list[Term] = []
+    for d in derived:
+        for extra in range(degree):
+            for combo in combinations_with_replacement(base, extra):
+                terms.append(Term((d, *combo)))
+    return terms

@@ -20,6 +20,7 @@ import numpy as np
 
 from workbench.narx.frols import SelectionResult
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import names_of
 from workbench.narx.terms import Cluster, Factor, Term
 
 
@@ -162,12 +163,14 @@ def lagged_terms(
     ylag: int | Sequence[int],
     xlag: int | Sequence[int] | Mapping[str, int | Sequence[int]],
     output: str = "y",
+    output_lags: int | Sequence[int] = 1,
 ) -> list[Term]:
     """Every term of ``clusters`` with lags up to ``ylag`` (output) / ``xlag`` (inputs).
 
     For Ω_{y x2} and ylag = xlag = 2: y(k-1)x2(k-1), y(k-1)x2(k-2), y(k-2)x2(k-1), y(k-2)x2(k-2).
     ``xlag``: one spec for every input or a mapping input -> spec; a spec is a maximum lag or a
-    list of lags. These are exactly the terms of the candidate pool
+    list of lags; ``output_lags``: the lags of the output's increments (sign_dy, abs_dy; docs/design.md,
+    "Output-driven hysteresis"). These are exactly the terms of the candidate pool
     (:func:`~workbench.narx.candidates.candidate_terms` with the same lags) whose cluster is in
     ``clusters``. Order: by cluster as given, the unit-delayed term first, then by lags.
     """
@@ -178,6 +181,8 @@ def lagged_terms(
         for s, p in c.powers:
             if s == output:
                 lags = _lag_list(ylag, f"ylag of {s!r}")
+            elif s in names_of(output):
+                lags = _lag_list(output_lags, f"output_function_lags of {s!r}")
             elif isinstance(xlag, Mapping):
                 if s not in xlag:
                     raise ValueError(f"xlag has no entry for input {s!r} of cluster {c}; given {sorted(xlag)}")

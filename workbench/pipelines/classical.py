@@ -2,10 +2,13 @@
 full candidate pool (n_y = n_x = ℓ = 3 -> 455 terms), size by an information
 criterion (AIC), parameters by extended least squares with noise terms that
 are dropped in simulation; optionally refined by simulation-error minimisation (``refine``).
+``output_functions`` adds candidates of the output's increments, sign(Δy) and |Δy| times monomials
+(docs/design.md, "Output-driven hysteresis").
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from workbench.data import Dataset
@@ -44,12 +47,17 @@ class ClassicalPipeline(PolynomialPipelineParams):
         refine_ridge: float = 0.0,
         refine_stress: float = 1.5,
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
+        output_functions: Sequence[str] = (),
+        output_function_lags: Any = 1,
+        output_function_degree: int = 2,
     ) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
         validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_terms, self.criterion, self.rule)
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
+        pool = full_pool(
+            train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, self._output_functions()
+        )
         sel = select(pool, self.n_terms, self.criterion, self.rule)
         model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
         model, refinement = self._refined(model, train)

@@ -11,10 +11,15 @@
 A multi-valued input that is exactly ±1 on the identification record (sign(v) without zeros) obeys
 sign² ≡ 1, so Ω_{x2 x3²} is the cluster Ω_{x2}: clusters are reduced canonically before they are judged
 and the reduction is kept in ``steps.sign_reduction``.
+
+With ``output_functions`` the pool holds terms of the output's increments, sign(Δy) and |Δy| (docs/design.md,
+"Output-driven hysteresis"): their clusters (Ω_{sign_dy}, Ω_{y abs_dy}, …) are judged like any other, and
+``lags: all`` gives them the lags ``output_function_lags``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
@@ -81,6 +86,9 @@ class ClusterPipeline(PolynomialPipelineParams):
         refine_ridge: float = 0.0,
         refine_stress: float = 1.5,
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
+        output_functions: Sequence[str] = (),
+        output_function_lags: Any = 1,
+        output_function_degree: int = 2,
     ) -> None:
         self._store(locals())
 
@@ -92,7 +100,8 @@ class ClusterPipeline(PolynomialPipelineParams):
                 raise ValueError(f"{self.name}: {key} must be in [0, 1), got {v!r}")
         if self.lags not in LAGS:
             raise ValueError(f"{self.name}: unknown lags {self.lags!r}; allowed: {list(LAGS)}")
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name)
+        output = self._output_functions()
+        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, output)
         ordering = select(pool, self.n_order, self.criterion, self.rule)
         signals = narx_signals(train)
         multi = {aliases(train)[c] for c in multi_valued_channels(train)}
@@ -121,7 +130,10 @@ class ClusterPipeline(PolynomialPipelineParams):
             unit_delayed_terms(genuine)
             if self.lags == "unit"
             else lagged_terms(
-                genuine, self.ylag, self.xlag if not isinstance(self.xlag, (list, tuple, dict)) else max_lag(self.xlag)
+                genuine,
+                self.ylag,
+                self.xlag if not isinstance(self.xlag, (list, tuple, dict)) else max_lag(self.xlag),
+                output_lags=output.lags,
             )
         )
         reduced = build_pool(terms, signals, start=pool.start)

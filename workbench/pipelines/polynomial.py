@@ -18,12 +18,13 @@ from workbench.core.io import check_document
 from workbench.core.params import constructor_params, set_constructor_params
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.data import Dataset
-from workbench.narx.candidates import candidate_terms, lagged_signals
+from workbench.narx.candidates import candidate_terms, lagged_signals, output_function_terms
 from workbench.narx.criteria import CRITERIA, RULES
 from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import check_functions
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import RefinementRecord, SelectionSteps
 from workbench.narx.terms import Term
@@ -60,17 +61,46 @@ def candidate_count(n_signals: int, degree: int, constant: bool = True) -> int:
     return math.comb(n_signals + degree, degree) - (0 if constant else 1)
 
 
-def pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int) -> tuple[int, int, int]:
+@dataclass(frozen=True)
+class OutputFunctions:
+    """Candidates of the output's increments (docs/design.md, "Output-driven hysteresis"): one factor of each
+    of ``functions`` (``sign_dy``, ``abs_dy``) at the lags ``lags`` times monomials of the base regressors,
+    total degree <= ``degree`` (:func:`~workbench.narx.candidates.output_function_terms`); empty: none."""
+
+    functions: tuple[str, ...] = ()
+    lags: Any = 1
+    degree: int = 2
+
+    def terms(self, train: Dataset, ylag: Any, xlag: Any) -> list[Term]:
+        inputs = [aliases(train)[n] for n in train.input_names]
+        return output_function_terms(OUTPUT, inputs, ylag, xlag, self.functions, self.lags, self.degree)
+
+
+NO_OUTPUT_FUNCTIONS = OutputFunctions()
+
+
+def pool_size(
+    train: Dataset, ylag: int, xlag: int | list, degree: int, output: OutputFunctions = NO_OUTPUT_FUNCTIONS
+) -> tuple[int, int, int]:
     """(candidates, rows, bytes) of the candidate matrix of :func:`full_pool`, without building it:
     rows = N - max lag, bytes = 8 · rows · candidates (float64)."""
     base = lagged_signals(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag)
     count = candidate_count(len(base), degree)
-    rows = max(len(train) - max((f.lag for f in base), default=0), 0)
+    extra = output.terms(train, ylag, xlag)
+    reach = max([f.lag for f in base] + [t.max_lag for t in extra] + [0])
+    rows = max(len(train) - reach, 0)
+    count += len(extra)
     return count, rows, 8 * rows * count
 
 
 def check_pool_size(
-    train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float, name: str = "polynomial"
+    train: Dataset,
+    ylag: int,
+    xlag: int | list,
+    degree: int,
+    max_candidate_bytes: float,
+    name: str = "polynomial",
+    output: OutputFunctions = NO_OUTPUT_FUNCTIONS,
 ) -> int:
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
@@ -79,7 +109,7 @@ def check_pool_size(
         raise ValueError(f"{name}: max_candidate_bytes must be a positive number, got {limit!r}")
     if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
         raise ValueError(f"{name}: degree must be a positive integer, got {degree!r}")
-    count, rows, nbytes = pool_size(train, ylag, xlag, degree)
+    count, rows, nbytes = pool_size(train, ylag, xlag, degree, output)
     if nbytes > limit:
         raise ValueError(
             f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
@@ -96,13 +126,15 @@ def full_pool(
     degree: int,
     max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     name: str = "polynomial",
+    output: OutputFunctions = NO_OUTPUT_FUNCTIONS,
 ) -> CandidatePool:
-    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
-    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`)."""
-    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
+    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``, plus the
+    ``output`` functions' candidates (none by default); a pool whose matrix would exceed
+    ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`)."""
+    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name, output)
     sig = narx_signals(train)
     terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
-    return build_pool(terms, sig)
+    return build_pool(terms + output.terms(train, ylag, xlag), sig)
 
 
 @dataclass(frozen=True)
@@ -155,6 +187,11 @@ class PolynomialPipelineParams:
             ridge=self.refine_ridge,
             stress_scale=self.refine_stress,
         )
+
+    def _output_functions(self) -> OutputFunctions:
+        """The output-increment candidates of ``output_functions`` / ``output_function_lags`` / ``_degree``."""
+        fns = check_functions(self.output_functions, OUTPUT, f"{self.name}: output_functions")
+        return OutputFunctions(fns, self.output_function_lags, self.output_function_degree)
 
     def _estimator(self) -> EstimatorOptions:
         return EstimatorOptions(

@@ -13,6 +13,7 @@ Every step is in ``steps.sem`` (its history: terms added/pruned with the simulat
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from typing import Any
 
 from workbench.core.dataset import Dataset
@@ -39,6 +40,8 @@ class SEMPipeline(PolynomialPipelineParams):
         criterion: ``aic`` | ``bic`` | ``aicc`` on the simulation-error variance.
         srr_tol: stop growing when the best addition's simulation-error reduction ratio is below it (0: grow
             to ``n_max``, the criterion sizes the model).
+        output_functions / output_function_lags / output_function_degree: candidates of the output's increments,
+            sign(Δy) and |Δy| times monomials (docs/design.md, "Output-driven hysteresis"); empty: none.
         refine / refine_max_nfev / refine_ridge / refine_stress: simulation-error refinement of the chosen model's
             parameters (``workbench.pipelines.refinement``; stress: the identification inputs' scale a refined model
             must stay bounded at, 0 switches the safeguard off).
@@ -58,6 +61,9 @@ class SEMPipeline(PolynomialPipelineParams):
         refine_max_nfev: int = 100,
         refine_ridge: float = 0.0,
         refine_stress: float = 1.5,
+        output_functions: Sequence[str] = (),
+        output_function_lags: Any = 1,
+        output_function_degree: int = 2,
     ) -> None:
         self._store(locals())
 
@@ -66,6 +72,7 @@ class SEMPipeline(PolynomialPipelineParams):
         names = aliases(train)
         inputs = [names[n] for n in train.input_names]
         pool = candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
+        pool += self._output_functions().terms(train, self.ylag, self.xlag)
         result = sem_select(
             pool,
             narx_signals(train),

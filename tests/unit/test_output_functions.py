@@ -1,0 +1,231 @@
+"""Regressors of the output's own increments, sign(Δy) and |Δy| (docs/design.md, "Output-driven hysteresis"):
+structure recovery, the free run against a hand-written recursion, the sensitivity Jacobian against finite
+differences, equilibria per quasi-static branch against the closed form, persistence and printing."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from workbench.core.dataset import Dataset
+from workbench.narx import Term, dedupe, frols, regressor_matrix
+from workbench.narx.candidates import candidate_terms, output_function_terms
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import derived_signal, reach
+from workbench.narx.sensitivity import free_run_sensitivity
+from workbench.pipelines.classical import ClassicalPipeline
+from workbench.pipelines.cluster import ClusterPipeline
+
+TRUE_TERMS = ["y(k-1)", "y(k-2)", "x1(k-1)", "sign_dy(k-1)", "abs_dy(k-1)*y(k-1)"]
+TRUE_THETA = [1.1, -0.3, 0.4, 0.05, -0.5]
+
+
+def _drive(n: int, seed: int) -> np.ndarray:
+    """A smooth random input (moving average of white noise), (n,)."""
+    rng = np.random.default_rng(seed)
+    w = rng.standard_normal(n + 20)
+    return np.convolve(w, np.ones(20) / 20, mode="valid")[:n] * 3.0
+
+
+def _hand_recursion(u: np.ndarray, y0: list[float]) -> np.ndarray:
+    """TRUE_TERMS written out by hand from y(0), y(1), sign(0) = 0."""
+    y = np.zeros(u.shape[0])
+    y[:2] = y0
+    for k in range(2, u.shape[0]):
+        d1 = y[k - 1] - y[k - 2]
+        s1 = 1.0 if d1 > 0 else (-1.0 if d1 < 0 else 0.0)
+        y[k] = 1.1 * y[k - 1] - 0.3 * y[k - 2] + 0.4 * u[k - 1] + 0.05 * s1 - 0.5 * abs(d1) * y[k - 1]
+    return y
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return PolynomialNARX("y", ["x1"], TRUE_TERMS, TRUE_THETA)
+
+
+def test_reach_and_max_lag_count_the_extra_sample():
+    assert reach("sign_dy", 1) == 2 and reach("y", 1) == 1
+    assert Term.parse("sign_dy(k-2)*x1(k-1)").max_lag == 3
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)", "abs_dy(k-1)"], [0.5, 0.1])
+    assert (m.max_lag, m.ylag) == (2, 2)
+    with pytest.raises(ValueError, match="current output"):
+        PolynomialNARX("y", ["x1"], ["sign_dy(k)"], [0.1])
+    with pytest.raises(ValueError, match="unknown signal"):
+        PolynomialNARX("y", ["x1"], ["sign_dx1(k-1)"], [0.1])
+
+
+def test_derived_signal_sign_of_zero_is_zero():
+    b = np.array([0.0, 1.0, 1.0, 0.5])
+    assert derived_signal("sign", b).tolist() == [0.0, 1.0, 0.0, -1.0]
+    assert derived_signal("abs", b).tolist() == [0.0, 1.0, 0.0, 0.5]
+
+
+def test_free_run_matches_a_hand_written_recursion(truth):
+    u = _drive(3000, 1)
+    y0 = [0.0, 0.01]
+    ref = _hand_recursion(u, y0)
+    sim = truth.simulate(u[:, None], y0)
+    assert not sim.diverged
+    np.testing.assert_allclose(sim.y, ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    batch, div = truth.simulate_batch(np.stack([u[:, None], u[:, None]]), np.array([y0, y0]))
+    assert div.tolist() == [-1, -1]
+    np.testing.assert_allclose(batch[0], ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
+    fr = free_run_sensitivity(truth, u[:, None], y0)
+    np.testing.assert_array_equal(fr.y, sim.y)  # the kernel runs the same generated step
+
+
+def test_one_step_prediction_reads_the_measured_output(truth):
+    u = _drive(500, 2)
+    y = _hand_recursion(u, [0.0, 0.01]) + np.random.default_rng(3).normal(0, 1e-3, 500)
+    yhat = truth.predict_one_step(u[:, None], y)
+    k = np.arange(2, 500)
+    d1 = y[k - 1] - y[k - 2]
+    ref = 1.1 * y[k - 1] - 0.3 * y[k - 2] + 0.4 * u[k - 1] + 0.05 * np.sign(d1) - 0.5 * np.abs(d1) * y[k - 1]
+    np.testing.assert_allclose(yhat[2:], ref, rtol=1e-13, atol=1e-15)
+    np.testing.assert_array_equal(yhat[:2], y[:2])  # max_lag = 2: sign_dy(k-1) reads y(k-2)
+
+
+def test_exact_structure_recovery_by_err(truth):
+    u = _drive(3000, 4)
+    y = truth.simulate(u[:, None], [0.0, 0.0]).y
+    sig = {"y": y, "x1": u}
+    pool = candidate_terms("y", ["x1"], 2, 2, 2) + output_function_terms(
+        "y", ["x1"], 2, 2, ["sign_dy", "abs_dy"], lags=2, degree=2
+    )
+    P = regressor_matrix(pool, sig)
+    rep = dedupe(pool, P)
+    terms = [pool[i] for i in rep.kept]
+    start = max(t.max_lag for t in pool)
+    res = frols(P[:, list(rep.kept)], y[start:], terms, n_terms=5, criterion="aic")
+    assert set(res.terms[:5]) == {Term.parse(t) for t in TRUE_TERMS}
+    assert 1.0 - float(np.sum(res.err[:5])) < 1e-12  # the five terms explain the noise-free output
+    fit = np.linalg.lstsq(regressor_matrix(list(res.terms[:5]), sig, start=start), y[start:], rcond=None)[0]
+    true = dict(zip(map(Term.parse, TRUE_TERMS), TRUE_THETA))
+    for t, v in zip(res.terms[:5], fit):
+        assert v == pytest.approx(true[t], rel=1e-8)
+
+
+def test_classical_pipeline_recovers_the_structure_with_the_pool_declared():
+    u = _drive(2000, 5)
+    truth = PolynomialNARX("y", ["x1"], TRUE_TERMS, TRUE_THETA)
+    y = truth.simulate(u[:, None], [0.0, 0.0]).y + np.random.default_rng(6).normal(0, 1e-6, 2000)
+    ds = Dataset("synthetic", np.arange(2000.0), {"u": u}, y, "y")
+    pipe = ClassicalPipeline(
+        ylag=2,
+        xlag=2,
+        degree=2,
+        n_terms=8,
+        criterion="bic",
+        estimator="ls",
+        output_functions=["sign_dy", "abs_dy"],
+        output_function_lags=2,
+        output_function_degree=2,
+    )
+    fitted = pipe.fit(ds)
+    assert set(fitted.model.terms) == {Term.parse(t) for t in TRUE_TERMS}
+    est = dict(zip(fitted.model.terms, fitted.model.theta))
+    for t, v in zip(TRUE_TERMS, TRUE_THETA):
+        assert est[Term.parse(t)] == pytest.approx(v, rel=1e-3)
+    back = type(fitted).from_dict(fitted.to_dict())
+    np.testing.assert_array_equal(back.simulate(ds).y, fitted.simulate(ds).y)
+
+
+def test_unknown_output_function_is_named():
+    ds = Dataset("d", np.arange(50.0), {"u": np.arange(50.0)}, np.zeros(50), "y")
+    with pytest.raises(ValueError, match="'sign_y'.*allowed"):
+        ClassicalPipeline(ylag=1, xlag=1, degree=1, output_functions=["sign_y"]).fit(ds)
+
+
+def test_cluster_pipeline_keeps_the_sign_cluster_as_genuine(truth):
+    u = _drive(3000, 7)
+    y = truth.simulate(u[:, None], [0.0, 0.0]).y + np.random.default_rng(8).normal(0, 1e-5, 3000)
+    ds = Dataset("synthetic", np.arange(3000.0), {"u": u}, y, "y")
+    pipe = ClusterPipeline(
+        ylag=2,
+        xlag=2,
+        degree=2,
+        n_order=10,
+        lags="all",
+        refine="none",
+        estimator="ls",
+        output_functions=["sign_dy", "abs_dy"],
+        output_function_lags=2,
+    )
+    fitted = pipe.fit(ds)
+    genuine = {str(c) for c in fitted.steps.evolution.genuine}
+    assert {"sign_dy", "y*abs_dy"} <= genuine
+
+
+def test_sensitivity_jacobian_matches_finite_differences_away_from_sign_changes(truth):
+    u = _drive(800, 9)
+    y0 = [0.0, 0.01]
+    fr = free_run_sensitivity(truth, u[:, None], y0)
+    theta = np.array(TRUE_THETA)
+    h = 1e-7
+    for j in range(theta.size):
+        hi, lo = theta.copy(), theta.copy()
+        hi[j] += h
+        lo[j] -= h
+        y_hi = PolynomialNARX("y", ["x1"], TRUE_TERMS, hi).simulate(u[:, None], y0).y
+        y_lo = PolynomialNARX("y", ["x1"], TRUE_TERMS, lo).simulate(u[:, None], y0).y
+        assert np.array_equal(np.sign(np.diff(y_hi)), np.sign(np.diff(y_lo)))  # no sign change in between
+        fd = (y_hi - y_lo) / (2 * h)
+        scale = np.max(np.abs(fr.S[:, j]))
+        assert scale > 0
+        np.testing.assert_allclose(fr.S[:, j], fd, rtol=0, atol=1e-6 * scale)
+
+
+def test_equilibria_per_branch_match_the_closed_form():
+    # y(k) = a y(k-1) + b u(k-1) + c sign(Δy(k-1)) + d y(k-1) sign(Δy(k-1)) + g |Δy(k-1)| y(k-1):
+    # ȳ± = (b ū ± c) / (1 - a ∓ d); |Δy| vanishes from ȳ but enters the Jacobian along the branch
+    a, b, c, d, g = 0.6, 0.5, 0.2, 0.1, -0.4
+    m = PolynomialNARX(
+        "y",
+        ["x1"],
+        ["y(k-1)", "x1(k-1)", "sign_dy(k-1)", "y(k-1)*sign_dy(k-1)", "abs_dy(k-1)*y(k-1)"],
+        [a, b, c, d, g],
+    )
+    for u_bar in (-1.0, 0.0, 0.7):
+        for s in (1.0, -1.0):
+            (eq,) = m.equilibria([u_bar], direction=s)
+            y_bar = (b * u_bar + s * c) / (1 - a - s * d)
+            assert eq.y == pytest.approx(y_bar, rel=1e-12, abs=1e-12)
+            # companion matrix of (y(k-1), y(k-2)): first row (a + d s + g ȳ s, -g ȳ s)
+            first = np.array([a + d * s + g * y_bar * s, -g * y_bar * s])
+            ref = np.linalg.eigvals(np.array([first, [1.0, 0.0]]))
+            np.testing.assert_allclose(np.sort_complex(eq.eigenvalues), np.sort_complex(ref), atol=1e-12)
+            assert eq.stable == bool(np.all(np.abs(ref) < 1))
+        (rest,) = m.equilibria([u_bar], direction=0.0)  # at rest sign(0) = 0
+        assert rest.y == pytest.approx(b * u_bar / (1 - a), abs=1e-12)
+    with pytest.raises(ValueError, match="direction"):
+        m.equilibria([0.0], direction=0.5)
+
+
+def test_save_load_and_printing_keep_the_derived_factors(truth):
+    back = PolynomialNARX.from_dict(truth.to_dict())
+    assert back.terms == truth.terms
+    np.testing.assert_array_equal(back.theta, truth.theta)
+    assert "sign_dy(k-1)" in truth.equation()
+    tex = truth.equation(latex=True)
+    assert r"\operatorname{sign}(\Delta y_{k-1})" in tex and r"|\Delta y_{k-1}|" in tex
+
+
+# -- the damper with the new pools off: bit-identical to the tree before them ---------------------------------
+#: sha256 (first 16 hex digits) of θ bytes + free run on the "random" set + term list, computed with the
+#: tree before output-derived regressors existed; a deliberate numerical change elsewhere regenerates them
+DAMPER_FINGERPRINTS = {"classical": "32d7e0cbc1420ed4", "cluster": "c16d59b3a71914c0"}
+
+
+def test_damper_results_are_bit_identical_with_the_pools_off():
+    import hashlib
+
+    from workbench.data import MRDamperData
+
+    b = MRDamperData(n_samples=900, n_identification=500, validation=["random"]).build(0)
+    ds = b.validation["random"]
+    for pipe in (ClassicalPipeline(), ClusterPipeline(), ClassicalPipeline(output_functions=[])):
+        f = pipe.fit(b.identification)
+        y = f.simulate(ds).y
+        blob = np.asarray(f.model.theta).tobytes() + np.nan_to_num(y, nan=7.0).tobytes()
+        digest = hashlib.sha256(blob + str([str(t) for t in f.model.terms]).encode()).hexdigest()[:16]
+        assert digest == DAMPER_FINGERPRINTS[pipe.name], pipe.name
