@@ -229,3 +229,41 @@ def test_damper_results_are_bit_identical_with_the_pools_off():
         blob = np.asarray(f.model.theta).tobytes() + np.nan_to_num(y, nan=7.0).tobytes()
         digest = hashlib.sha256(blob + str([str(t) for t in f.model.terms]).encode()).hexdigest()[:16]
         assert digest == DAMPER_FINGERPRINTS[pipe.name], pipe.name
+
+
+# -- Property 3.1 with an output-driven ϕ ----------------------------------------------------------------
+
+
+def _sine(w: float) -> np.ndarray:
+    return np.sin(w * np.arange(int(3 * 2 * np.pi / w)))[:, None]
+
+
+def test_output_driven_loop_converges_to_its_bounding_structure():
+    # y(k) = a y(k-1) + b u(k-1) + c sign(Δy(k-1)) + g |Δy(k-1)|: H = two lines ȳ± = (b ū ± c)/(1 - a)
+    from workbench.analysis.hysteresis import output_bounding_structure, output_rih_check
+
+    a, b, c, g = 0.8, 0.2, 0.05, 0.3
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)", "sign_dy(k-1)", "abs_dy(k-1)"], [a, b, c, g])
+    grid = np.linspace(-1, 1, 9)
+    H = output_bounding_structure(m, {"x1": grid})
+    np.testing.assert_allclose(H.branches["loading"].y[:, 0], (b * grid + c) / (1 - a), atol=1e-12)
+    np.testing.assert_allclose(H.branches["unloading"].y[:, 0], (b * grid - c) / (1 - a), atol=1e-12)
+    assert H.phi_input == "sign_dy"
+    r = output_rih_check(m, [0.03, 0.01, 0.003], _sine, x="x1")
+    assert r.converges and r.distances[-1] < 0.02
+    # the enclosed area tends to H's: branches 2c/(1-a) apart over ū in [-1, 1]
+    assert r.areas[-1] == pytest.approx(2 * 2 * c / (1 - a), rel=0.1)
+
+
+def test_an_overshooting_approach_breaks_the_branch_consistency():
+    # g < 0 accelerates a descent: ŷ overshoots the unloading branch, sign(Δŷ) flips, and the free run chatters
+    # between the branches instead of following them (a stable equilibrium is not enough, docs/design.md)
+    from workbench.analysis.hysteresis import output_rih_check
+
+    m = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)", "sign_dy(k-1)", "abs_dy(k-1)"], [0.8, 0.2, 0.05, -0.5])
+    assert all(e.stable for s in (1.0, -1.0) for e in m.equilibria([0.3], direction=s))
+    r = output_rih_check(m, [0.01, 0.003], _sine, x="x1")
+    assert not r.converges and r.distances[-1] > 0.05
+    y = m.simulate(_sine(0.003), [0.0, 0.0]).y
+    s = np.sign(np.diff(y))
+    assert np.sum(s[1:] != s[:-1]) > 50  # 6 reversals of the input, far more of the output

@@ -129,6 +129,81 @@ def bounding_structure(
     return BoundingStructure(phi, names, branches)
 
 
+def output_bounding_structure(
+    model: Any, path: Mapping[str, Sequence[float]] | np.ndarray, phi_values: Mapping[str, float] = PHI_VALUES
+) -> BoundingStructure:
+    """H of a model whose multi-valued ϕ is a function of its own output's increments (docs/design.md,
+    "Output-driven hysteresis"): per branch, the equilibria at sign(Δy) = ``phi_values[name]`` (loading +1,
+    unloading -1) and |Δy| = 0 (quasi-static), along ``path`` (mapping input -> (G,) values, scalars
+    broadcast, or an array (G, n_inputs)). ``model.equilibria(u_bar, direction=...)``; ``phi_input`` is
+    the derived signal's name (``sign_dy``), not an input.
+    """
+    names = _input_names(model)
+    inner = getattr(model, "model", model)
+    if not getattr(inner, "output_driven", False):
+        raise ValueError("the model has no factor of sign(Δy) or |Δy|: no output-driven bounding structure")
+    if isinstance(path, Mapping):
+        unknown = [k for k in path if k not in names]
+        missing = [k for k in names if k not in path]
+        if unknown or missing:
+            raise ValueError(f"the path must give every input {list(names)}; missing {missing}, unknown {unknown}")
+        cols = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in path.items()}
+        G = max([c.shape[0] for c in cols.values()] + [1])
+        pts = np.column_stack([np.broadcast_to(cols[k], (G,)) for k in names]) if names else np.zeros((G, 0))
+    else:
+        pts = np.array(path, dtype=float, ndmin=2)
+        if pts.shape[1] != len(names):
+            raise ValueError(f"path must have {len(names)} columns {list(names)}, got {pts.shape}")
+    if not np.all(np.isfinite(pts)):
+        raise ValueError(f"the path has a non-finite value at point {int(np.argwhere(~np.isfinite(pts))[0][0])}")
+    branches = {}
+    for name, val in phi_values.items():
+        eqs = [model.equilibria(dict(zip(names, row)), direction=float(val)) for row in pts]
+        R = max([len(e) for e in eqs] + [1])
+        Y = np.full((len(eqs), R), np.nan)
+        S = np.zeros((len(eqs), R), dtype=bool)
+        for g, e in enumerate(eqs):
+            for r, q in enumerate(e):
+                Y[g, r], S[g, r] = q.y, q.stable
+        branches[name] = Branch(name, float(val), pts.copy(), Y, S)
+    return BoundingStructure(f"sign_d{inner.output}", names, branches)
+
+
+def output_rih_check(
+    model: PolynomialNARX,
+    omegas: Sequence[float],
+    drive: Callable[[float], np.ndarray],
+    *,
+    x: str,
+    y0: Sequence[float] | None = None,
+    area_floor: float = 1e-6,
+) -> RIHResult:
+    """Property 3.1 for an output-driven ϕ: run ``model`` on ``drive(ω)`` (N, n_inputs) for decreasing ω; per
+    sample of the last cycle of input ``x``, the distance of ŷ(k) to the stable equilibrium of the branch that
+    the free run's own sign(Δŷ(k)) selects at the inputs ū = u(k) (|Δy| = 0); and the x–ŷ loop's area."""
+    names = _input_names(model)
+    ix = names.index(x)
+    om = np.sort(np.asarray(omegas, dtype=float))[::-1]
+    dist, area = [], []
+    for w in om:
+        U = drive(float(w))
+        ic = np.zeros(model.max_lag) if y0 is None else np.asarray(y0, dtype=float)
+        y = model.simulate(U, ic).y
+        cyc = last_cycle(U[:, ix])
+        phi = np.sign(np.diff(y, prepend=y[0]))[cyc]
+        Uc, yc = U[cyc], y[cyc]
+        target = np.full(yc.shape, np.nan)
+        for k, (row, s) in enumerate(zip(Uc, phi)):
+            st = [e.y for e in model.equilibria(row, direction=float(s)) if e.stable] if s != 0 else []
+            if len(st) == 1:
+                target[k] = st[0]
+        ok = np.isfinite(target)
+        dist.append(float(np.mean(np.abs(yc[ok] - target[ok]))) if ok.any() else float("nan"))
+        area.append(loop_area(Uc[:, ix], yc))
+    d, a = np.array(dist), np.array(area)
+    return RIHResult(om, d, a, bool(np.all(np.diff(d) < 0)), bool(a[-1] >= area_floor))
+
+
 # -- loops -------------------------------------------------------------------
 
 

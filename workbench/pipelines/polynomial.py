@@ -260,8 +260,9 @@ class PolynomialFitted:
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
-        return self.model.equilibria(constant_inputs(self.channels, u_bar))
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
+        """Equilibria at constant inputs; ``direction``: the quasi-static branch of sign(Δy) (+1, -1, 0 at rest)."""
+        return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
 
     def legend(self) -> str:
         return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
