@@ -28,6 +28,7 @@ from workbench.analysis.hysteresis import (
     containment,
     local_memory,
     operating_range,
+    output_bounding_structure,
 )
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
@@ -35,7 +36,7 @@ from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
+from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, output_driven
 from workbench.experiment.summary_markdown import summary_markdown
 from workbench.pipelines.base import Fitted
 
@@ -197,8 +198,10 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSet
     data declare no multi-valued input φ (``bundle.multi_valued``) or the model lacks it."""
     names = tuple(fitted.input_names)
     phi = bundle.multi_valued
-    if bounding_structure_reason(names, phi) is not None:
+    if bounding_structure_reason(names, phi, output_driven(fitted)) is not None:
         return None
+    if phi is None:
+        return analyse_output_branches(fitted, bundle, analysis)
     set_name = analysis.loop_set
     ds = bundle.validation.get(set_name) or bundle.identification
     loop_inputs = [x for x, _ in bundle.loops if x in names and x != phi]
@@ -211,6 +214,29 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSet
     idx = _subsample(len(ds), analysis.path_points)
     along = bounding_structure(fitted, {n: ds.inputs[n][idx] for n in names if n != phi}, phi)
     return EquilibriumAnalysis(grid, grid_input, along, idx, ds.name, fixed)
+
+
+def analyse_output_branches(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSettings) -> EquilibriumAnalysis:
+    """H of a model driven by sign(Δy)/|Δy| (docs/design.md, "Output-driven hysteresis"): loading and unloading
+    equilibria (sign(Δy) = ±1, |Δy| = 0) over the first declared loop's x input (else the first input), the
+    other inputs at the loop set's means, and along the loop set."""
+    names = tuple(fitted.input_names)
+    ds = bundle.validation.get(analysis.loop_set) or bundle.identification
+    loop_inputs = [x for x, _ in bundle.loops if x in names]
+    grid_input = loop_inputs[0] if loop_inputs else names[0]
+    fixed = {n: float(np.mean(ds.inputs[n])) for n in names if n != grid_input}
+    lo, hi = float(np.min(ds.inputs[grid_input])), float(np.max(ds.inputs[grid_input]))
+    grid = output_bounding_structure(fitted, {grid_input: np.linspace(lo, hi, analysis.grid_points), **fixed})
+    idx = _subsample(len(ds), analysis.path_points)
+    along = output_bounding_structure(fitted, {n: ds.inputs[n][idx] for n in names})
+    return EquilibriumAnalysis(grid, grid_input, along, idx, ds.name, fixed)
+
+
+def _branch_selector(eq: EquilibriumAnalysis, ds: Dataset, y: np.ndarray) -> np.ndarray:
+    """φ at the path points: the declared multi-valued input, or sign(Δy) of ``y`` (N,) for an output-driven H."""
+    if eq.path.phi_input in ds.inputs:
+        return np.asarray(ds.inputs[eq.path.phi_input])[eq.path_index]
+    return np.sign(np.diff(np.asarray(y, dtype=float), prepend=np.nan))[eq.path_index]
 
 
 def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> None:
@@ -228,9 +254,11 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSetting
         sr = run.sets[eq.path_set]
         sr.containment = containment(sim, lo, hi, tol=1e-6)
         ds = bundle.validation[eq.path_set]
-        phi = ds.inputs[eq.path.phi_input][eq.path_index]
+        phi = _branch_selector(eq, ds, run.sets[eq.path_set].simulation.y)
         sr.branch_distance = branch_distance(sim, eq.path, phi)
-        sr.measured_branch_distance = branch_distance(ds.output[eq.path_index], eq.path, phi)
+        sr.measured_branch_distance = branch_distance(
+            ds.output[eq.path_index], eq.path, _branch_selector(eq, ds, ds.output)
+        )
 
 
 def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSettings, timeout: float) -> PipelineRun:

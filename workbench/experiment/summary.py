@@ -52,9 +52,14 @@ def loop_areas(ds: Dataset, y: np.ndarray, loops: Sequence[tuple[str, str]]) -> 
     return loop_analysis(ds, y, loops)[0]
 
 
-def bounding_structure_reason(input_names: Sequence[str], multi_valued: str | None) -> str | None:
+def bounding_structure_reason(
+    input_names: Sequence[str], multi_valued: str | None, output_driven: bool = False
+) -> str | None:
     """Why a model with inputs ``input_names`` has no bounding structure on data declaring
-    ``multi_valued`` (None: it has one)."""
+    ``multi_valued`` (None: it has one). ``output_driven``: the model has factors of sign(Δy)/|Δy|, whose
+    branches need no multi-valued input (docs/design.md, "Output-driven hysteresis")."""
+    if output_driven and multi_valued is None:
+        return None if input_names else "the model has no input to run the bounding structure over"
     if multi_valued is None:
         return "no multi-valued input declared: no bounding structure"
     if multi_valued not in input_names:
@@ -62,6 +67,11 @@ def bounding_structure_reason(input_names: Sequence[str], multi_valued: str | No
     if len(input_names) < 2:
         return f"the model has no input besides {multi_valued!r} to run the bounding structure over"
     return None
+
+
+def output_driven(fitted: Any) -> bool:
+    """Whether a fitted model's recursion has factors of its output's increments, sign(Δy) or |Δy|."""
+    return bool(getattr(getattr(fitted, "model", None), "output_driven", False))
 
 
 def _selection_summary(fitted: Fitted) -> dict[str, Any]:
@@ -117,9 +127,12 @@ def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None
     if eq is None:
         return None
     out = {"grid_input": eq.grid_input, "fixed_inputs": eq.fixed, "path_set": eq.path_set, "branches": {}}
+    out["phi"] = eq.grid.phi_input
     for name, br in eq.grid.branches.items():
         g = br.points[:, eq.grid.input_names.index(eq.grid_input)]
         reach = g > 0 if br.phi > 0 else g < 0  # the half of the grid where φ = sign(v) is consistent
+        if eq.grid.phi_input not in eq.grid.input_names:  # φ = sign(Δy): every grid point can be on either branch
+            reach = np.ones_like(g, dtype=bool)
         has = br.stable.any(axis=1)
         out["branches"][name] = {
             "phi": br.phi,
@@ -192,7 +205,11 @@ def make_summary(
                     "analysis_error": r.analysis_error,
                 }
             )
-            why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None
+            why = (
+                bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued, output_driven(r.fitted))
+                if bundle
+                else None
+            )
             if why and analysis.equilibria:
                 entry["not_applicable"] = {"bounding_structure": why}
         pipelines[name] = entry

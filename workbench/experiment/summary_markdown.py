@@ -75,7 +75,8 @@ def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
     ]
     return [
         f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: {areas}). "
-        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ'} selects) / RMS(y), "
+        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ (sign(Δy) of the output itself, where H is output-driven)'} "
+        "selects) / RMS(y), "
         "for the model's free run and for the measured output; inside H: share of the loop between the branches; "
         f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of {ref} / elsewhere.",
         "",
@@ -136,6 +137,7 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
     """The comparison table a person reads first (``timings=False``: without the wall-clock column,
     for outputs that must be identical across identical runs, such as the recording)."""
     sets = list((summary.get("data") or {}).get("validation", {}))
+    data_phi = (summary.get("data") or {}).get("multi_valued")
     lines = [f"# Comparison {summary['run_id']} (seed {summary.get('seed')})", ""]
     if summary.get("error"):
         lines += [f"**Run failed:** {summary['error']}", ""]
@@ -210,9 +212,12 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
                 )
             eq = p.get("equilibria")
             if eq:
+                driven = eq.get("phi") not in (None, data_phi)  # φ = sign(Δy): the model's own output
+                half = "of the grid" if driven else "of the consistent half"
                 parts = [
-                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
+                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} {half}"
                     for b, v in eq["branches"].items()
                 ]
-                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
+                via = f", branches of {eq['phi']} = ±1, |Δy| = 0" if driven else ""
+                lines.append(f"  - bounding structure over {eq['grid_input']}{via} ({'; '.join(parts)})")
     return "\n".join(lines) + "\n"
