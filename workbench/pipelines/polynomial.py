@@ -265,7 +265,10 @@ class PolynomialFitted:
         return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
 
     def legend(self) -> str:
-        return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
+        text = ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
+        if self.model.output_driven:  # docs/design.md, "Output-driven hysteresis"
+            text += ", sign_dy(k-i) = sign(y(k-i) - y(k-i-1)), abs_dy(k-i) = |y(k-i) - y(k-i-1)|"
+        return text
 
     def describe(self) -> ModelDescription:
         m = self.model
