@@ -15,6 +15,7 @@ from workbench.narx.output_functions import derived_signal, reach
 from workbench.narx.sensitivity import free_run_sensitivity
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.parts import ClusterSelection, Estimator, FROLSSelection, OutputFunctions, Refinement
 
 TRUE_TERMS = ["y(k-1)", "y(k-2)", "x1(k-1)", "sign_dy(k-1)", "abs_dy(k-1)*y(k-1)"]
 TRUE_THETA = [1.1, -0.3, 0.4, 0.05, -0.5]
@@ -114,12 +115,9 @@ def test_classical_pipeline_recovers_the_structure_with_the_pool_declared():
         ylag=2,
         xlag=2,
         degree=2,
-        n_terms=8,
-        criterion="bic",
-        estimator="ls",
-        output_functions=["sign_dy", "abs_dy"],
-        output_function_lags=2,
-        output_function_degree=2,
+        selection=FROLSSelection(n_terms=8, criterion="bic"),
+        estimator=Estimator(method="ls"),
+        output_functions=OutputFunctions(["sign_dy", "abs_dy"], lags=2, degree=2),
     )
     fitted = pipe.fit(ds)
     assert set(fitted.model.terms) == {Term.parse(t) for t in TRUE_TERMS}
@@ -131,9 +129,11 @@ def test_classical_pipeline_recovers_the_structure_with_the_pool_declared():
 
 
 def test_unknown_output_function_is_named():
-    ds = Dataset("d", np.arange(50.0), {"u": np.arange(50.0)}, np.zeros(50), "y")
-    with pytest.raises(ValueError, match="'sign_y'.*allowed"):
-        ClassicalPipeline(ylag=1, xlag=1, degree=1, output_functions=["sign_y"]).fit(ds)
+    with pytest.raises(ValueError, match="functions: unknown output function 'sign_y'.*allowed"):
+        OutputFunctions(["sign_y"])
+    with pytest.raises(ValueError, match="lags"):
+        OutputFunctions(["sign_dy"], lags=0)
+    assert OutputFunctions(["abs_dy"], lags=2).lag_list == [1, 2]
 
 
 def test_cluster_pipeline_keeps_the_sign_cluster_as_genuine(truth):
@@ -144,12 +144,10 @@ def test_cluster_pipeline_keeps_the_sign_cluster_as_genuine(truth):
         ylag=2,
         xlag=2,
         degree=2,
-        n_order=10,
-        lags="all",
-        refine="none",
-        estimator="ls",
-        output_functions=["sign_dy", "abs_dy"],
-        output_function_lags=2,
+        selection=ClusterSelection(n_order=10, lags="all"),
+        estimator=Estimator(method="ls"),
+        refinement=Refinement(),
+        output_functions=OutputFunctions(["sign_dy", "abs_dy"], lags=2),
     )
     fitted = pipe.fit(ds)
     genuine = {str(c) for c in fitted.steps.evolution.genuine}
@@ -223,7 +221,7 @@ def test_damper_results_are_bit_identical_with_the_pools_off():
 
     b = MRDamperData(n_samples=900, n_identification=500, validation=["random"]).build(0)
     ds = b.validation["random"]
-    for pipe in (ClassicalPipeline(), ClusterPipeline(), ClassicalPipeline(output_functions=[])):
+    for pipe in (ClassicalPipeline(), ClusterPipeline(), ClassicalPipeline(output_functions=OutputFunctions())):
         f = pipe.fit(b.identification)
         y = f.simulate(ds).y
         blob = np.asarray(f.model.theta).tobytes() + np.nan_to_num(y, nan=7.0).tobytes()

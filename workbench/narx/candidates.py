@@ -175,6 +175,11 @@ def noise_candidate_terms(
     return out
 
 
+def output_function_lags(spec: Any, what: str = "output_function_lags") -> list[int]:
+    """The lags (>= 1) of the output-increment factors from a lag spec: ``2`` -> [1, 2]; ``[1, 3]``; ``{"max": 2}``."""
+    return _lags(spec, what, min_lag=1)
+
+
 def output_function_terms(
     output: str,
     inputs: Sequence[str],
@@ -199,7 +204,7 @@ def output_function_terms(
     if not _is_int(degree) or degree < 1:
         raise ValueError(f"output_function_degree must be an integer >= 1, got {degree!r}")
     base = lagged_signals(output, inputs, ylag, xlag)
-    derived = [Factor(f, lag) for f in fns for lag in _lags(lags, "output_function_lags", min_lag=1)]
+    derived = [Factor(f, lag) for f in fns for lag in output_function_lags(lags)]
     terms: list[Term] = []
     for d in derived:
         for extra in range(degree):

@@ -1,31 +1,59 @@
 """Classical pipeline (Martins & Aguirre 2016, sec. 4.1): ERR ordering of the
 full candidate pool (n_y = n_x = ℓ = 3 -> 455 terms), size by an information
 criterion (AIC), parameters by extended least squares with noise terms that
-are dropped in simulation; optionally refined by simulation-error minimisation (``refine``).
-``output_functions`` adds candidates of the output's increments, sign(Δy) and |Δy| times monomials
-(docs/design.md, "Output-driven hysteresis").
+are dropped in simulation; optionally refined by simulation-error minimisation (``refinement``).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 from workbench.data import Dataset
-from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.parts import Estimator, FROLSSelection, OutputFunctions, Refinement
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
-    PolynomialPipelineParams,
+    PolynomialPipeline,
     full_pool,
     multi_valued_channels,
-    select,
-    validate_common,
+    narx_inputs,
+    narx_signals,
 )
 
 
-class ClassicalPipeline(PolynomialPipelineParams):
-    """ERR + information criterion over the full pool; ELS estimation."""
+class ClassicalPipeline(PolynomialPipeline):
+    """ERR + information criterion over the full candidate pool; LS/ELS estimation; optional refinement.
+
+    Parameters
+    ----------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
+    degree : int
+        Largest polynomial degree of a candidate term.
+    selection : FROLSSelection
+        ERR ordering and the information criterion that sizes the model (``n_terms``, ``criterion``, ``rule``).
+    estimator : Estimator
+        Parameter estimation of the selected terms (``method`` ``els`` or ``ls`` and the ELS options).
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
+    refinement : Refinement
+        Simulation-error refinement of the final parameters (``mode`` ``none`` reproduces sec. 4.1).
+    max_candidate_bytes : float
+        Largest candidate matrix (float64 bytes) built; a larger pool is refused before it is built.
+    """
+
+    PARTS = {
+        "selection": FROLSSelection,
+        "estimator": Estimator,
+        "refinement": Refinement,
+        "output_functions": OutputFunctions,
+    }
 
     def __init__(
         self,
@@ -33,35 +61,28 @@ class ClassicalPipeline(PolynomialPipelineParams):
         ylag: int = 3,
         xlag: Any = 3,
         degree: int = 3,
-        n_terms: int = 40,
-        criterion: str = "aic",
-        rule: str = "min",
-        estimator: str = "els",
-        n_noise_terms: int = 3,
-        noise_degree: int = 1,
-        noise_lag: int = 3,
-        els_max_iter: int = 20,
-        els_tol: float = 1e-6,
-        refine: str = "none",
-        refine_max_nfev: int = 100,
-        refine_ridge: float = 0.0,
-        refine_stress: float = 1.5,
+        selection: FROLSSelection = FROLSSelection(),
+        estimator: Estimator = Estimator(),
+        refinement: Refinement = Refinement(),
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
-        output_functions: Sequence[str] = (),
-        output_function_lags: Any = 1,
-        output_function_degree: int = 2,
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_terms, self.criterion, self.rule)
+        """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``."""
+        self._checked()
+        signals = narx_signals(train)
         pool = full_pool(
-            train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, self._output_functions()
+            train,
+            self.ylag,
+            self.xlag,
+            self.degree,
+            self.max_candidate_bytes,
+            self.name,
+            signals,
+            self.output_functions,
         )
-        sel = select(pool, self.n_terms, self.criterion, self.rule)
-        model, els = self._estimator().fit(sel.chosen_terms, train, pool.start)
-        model, refinement = self._refined(model, train)
-        steps = SelectionSteps(pool=pool, selection=sel, els=els, refinement=refinement)
-        return PolynomialFitted(
-            self.name, model, train.input_names, train.output_name, multi_valued_channels(train), steps
-        )
+        sel = self.selection.select(pool)
+        model, els = self.estimator.fit(sel.chosen_terms, signals, narx_inputs(train), pool.start)
+        return self._finish(model, train, multi_valued_channels(train), pool=pool, selection=sel, els=els)

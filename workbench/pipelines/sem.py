@@ -6,46 +6,52 @@
    removal does not raise the criterion; sized by an information criterion on the simulation error (and
    ``srr_tol``: stop when the best addition lowers the simulation error by less than that share of the
    output power);
-4. optionally, the chosen model's parameters refined by simulation-error minimisation (``refine``).
+4. optionally, the chosen model's parameters refined by simulation-error minimisation (``refinement``).
 
 Every step is in ``steps.sem`` (its history: terms added/pruned with the simulation error of each step).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
 from typing import Any
 
 from workbench.core.dataset import Dataset
 from workbench.narx.candidates import candidate_terms
 from workbench.narx.pool import OUTPUT
 from workbench.narx.sem import sem_select
-from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.parts import OutputFunctions, Refinement, SEMSelection
 from workbench.pipelines.polynomial import (
     PolynomialFitted,
-    PolynomialPipelineParams,
-    aliases,
+    PolynomialPipeline,
     multi_valued_channels,
+    narx_inputs,
     narx_signals,
-    validate_common,
 )
 
 
-class SEMPipeline(PolynomialPipelineParams):
+class SEMPipeline(PolynomialPipeline):
     """Simulation-error structure selection over the candidate pool; LS parameters, optional refinement.
 
-    Args:
-        ylag, xlag, degree: the candidate pool (as the other polynomial pipelines).
-        n_max: largest model size. prerank: candidates kept after the ERR ranking.
-        criterion: ``aic`` | ``bic`` | ``aicc`` on the simulation-error variance.
-        srr_tol: stop growing when the best addition's simulation-error reduction ratio is below it (0: grow
-            to ``n_max``, the criterion sizes the model).
-        output_functions / output_function_lags / output_function_degree: candidates of the output's increments,
-            sign(Δy) and |Δy| times monomials (docs/design.md, "Output-driven hysteresis"); empty: none.
-        refine / refine_max_nfev / refine_ridge / refine_stress: simulation-error refinement of the chosen model's
-            parameters (``workbench.pipelines.refinement``; stress: the identification inputs' scale a refined model
-            must stay bounded at, 0 switches the safeguard off).
+    Parameters
+    ----------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag (as the other polynomial pipelines).
+    degree : int
+        Largest polynomial degree of a candidate term.
+    selection : SEMSelection
+        The simulation-error selection: ``n_max``, ``prerank``, ``criterion``, ``srr_tol``.
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
+    refinement : Refinement
+        Simulation-error refinement of the chosen model's parameters (``workbench.pipelines.refinement``).
     """
+
+    PARTS = {"selection": SEMSelection, "refinement": Refinement, "output_functions": OutputFunctions}
 
     def __init__(
         self,
@@ -53,43 +59,27 @@ class SEMPipeline(PolynomialPipelineParams):
         ylag: int = 1,
         xlag: Any = 1,
         degree: int = 3,
-        n_max: int = 10,
-        prerank: int = 30,
-        criterion: str = "aic",
-        srr_tol: float = 0.0,
-        refine: str = "none",
-        refine_max_nfev: int = 100,
-        refine_ridge: float = 0.0,
-        refine_stress: float = 1.5,
-        output_functions: Sequence[str] = (),
-        output_function_lags: Any = 1,
-        output_function_degree: int = 2,
+        selection: SEMSelection = SEMSelection(),
+        refinement: Refinement = Refinement(),
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        validate_common(self.name, self.ylag, self.xlag, self.degree, self.n_max, "aic", "min")
-        names = aliases(train)
-        inputs = [names[n] for n in train.input_names]
-        pool = candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
-        pool += self._output_functions().terms(train, self.ylag, self.xlag)
+        """Select terms by free-run error on the identification record ``train``, then (optionally) refine."""
+        self._checked()
+        inputs = narx_inputs(train)
+        rule = self.selection
         result = sem_select(
-            pool,
+            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
+            + self.output_functions.terms(inputs, self.ylag, self.xlag),
             narx_signals(train),
             OUTPUT,
             inputs,
-            n_max=self.n_max,
-            prerank=self.prerank,
-            criterion=self.criterion,
-            srr_tol=self.srr_tol,
+            n_max=rule.n_max,
+            prerank=rule.prerank,
+            criterion=rule.criterion,
+            srr_tol=rule.srr_tol,
             refine=False,
         )
-        model, refinement = self._refined(result.model, train)
-        return PolynomialFitted(
-            self.name,
-            model,
-            train.input_names,
-            train.output_name,
-            multi_valued_channels(train),
-            SelectionSteps(sem=result, refinement=refinement),
-        )
+        return self._finish(result.model, train, multi_valued_channels(train), sem=result)
