@@ -7,10 +7,26 @@ defaults:
   - override /system: noel_schoukens_2016
 catalog:
   # lags 0..6 of u (direct feedthrough u(k)) and 1..6 of y, degree 3: 560 candidates; AIC picks the size
-  classical: {ylag: 6, xlag: {min: 0, max: 6}, degree: 3, selection: {n_terms: 60}}
+  # with the output's increments (sign(Δy), |Δy| at lag 1 times monomials up to degree 3; docs/design.md,
+  # "Output-driven hysteresis") and simulation-error refinement: 40 terms, validation RMSE 3.24e-5 m against 3.87e-5
+  # without them (same size, refined) and 4.07e-5 for the 60-term model of the paper's pool
+  classical:
+    ylag: 6
+    xlag: {min: 0, max: 6}
+    degree: 3
+    selection: {n_terms: 40}
+    output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
+    refinement: {mode: simulation}
   # lags: all — the unit-delayed pool cannot hold a second-order model (2 terms, validation RMSE 5.7e-4 m
   # against 1.6e-4 m with every lag of the genuine clusters, on the validation period)
-  cluster: {ylag: 6, xlag: 6, degree: 3, selection: {n_order: 40, lags: all}}
+  # output functions as for classical: the cluster y*abs_dy is genuine (validation RMSE 7.2e-5 m; the linear
+  # clusters alone gave 1.6e-4 m)
+  cluster:
+    ylag: 6
+    xlag: 6
+    degree: 3
+    selection: {n_order: 40, lags: all}
+    output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
   cluster_bic: {ylag: 6, xlag: 6, degree: 3, selection: {n_order: 40}}
   rbf: {ylag: 6, xlag: 6, epochs: 20, free_run_epochs: 5, batch_size: 512}
   # the simulation-error pipeline, where the catalog has it (merged from main); inert otherwise

@@ -52,10 +52,18 @@ def test_tiny_experiment_reports_metres_and_the_oscillator_loops(tiny) -> None:
         assert list(area) == ["y-u", "z-y"] and all(np.isfinite(v) and v > 0 for v in area.values())
     bundle = tiny.data
     scale = bundle.scaling.scale("y")
+    driven = []  # models with sign(Δy)/|Δy| terms: their own bounding structure (docs/design.md)
     for name, p in s["pipelines"].items():
-        assert p["not_applicable"] == {"bounding_structure": "no multi-valued input declared: no bounding structure"}
-        assert p["equilibria"] is None
         run_ = tiny.runs[name]
+        if getattr(getattr(run_.fitted, "model", None), "output_driven", False):
+            driven.append(name)
+            assert "not_applicable" not in p
+            eq = p["equilibria"]
+            assert eq["phi"] == "sign_dy" and eq["grid_input"] == "u" and set(eq["branches"]) == {"loading", "unloading"}
+            assert np.isfinite(p["validation"]["sine_sweep"]["branch_distance"])
+        else:
+            assert p["not_applicable"] == {"bounding_structure": "no multi-valued input declared: no bounding structure"}
+            assert p["equilibria"] is None
         for k in SETS:
             v = p["validation"][k]
             assert v["unit"] == "m"
@@ -69,7 +77,9 @@ def test_tiny_experiment_reports_metres_and_the_oscillator_loops(tiny) -> None:
             assert (v["local_memory"] is None) == ("local_memory" in (v.get("not_applicable") or {}))
     md = tiny.summary_markdown
     assert "Free-run error in physical units (output y [m])" in md
-    assert "not applicable: bounding structure (classical, cluster, rbf): no multi-valued input declared" in md
+    assert driven and "rbf" not in driven  # the oscillator's pools hold sign(Δy), |Δy|; ERR picks some
+    rest = ", ".join(n for n in s["pipelines"] if n not in driven)
+    assert f"not applicable: bounding structure ({rest}): no multi-valued input declared" in md
     assert "| pipeline | y–u loop area | z–y loop area |" in md
 
 

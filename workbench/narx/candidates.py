@@ -177,7 +177,10 @@ def noise_candidate_terms(
 
 def output_function_lags(spec: Any, what: str = "output_function_lags") -> list[int]:
     """The lags (>= 1) of the output-increment factors from a lag spec: ``2`` -> [1, 2]; ``[1, 3]``; ``{"max": 2}``."""
-    return _lags(spec, what, min_lag=1)
+    lags = _lags(spec, what, min_lag=1)
+    if not lags:
+        raise ValueError(f"{what}: at least one lag >= 1 is needed, got {spec!r}")
+    return lags
 
 
 def output_function_terms(
