@@ -59,10 +59,14 @@ def test_tiny_experiment_reports_metres_and_the_oscillator_loops(tiny) -> None:
             driven.append(name)
             assert "not_applicable" not in p
             eq = p["equilibria"]
-            assert eq["phi"] == "sign_dy" and eq["grid_input"] == "u" and set(eq["branches"]) == {"loading", "unloading"}
+            assert (
+                eq["phi"] == "sign_dy" and eq["grid_input"] == "u" and set(eq["branches"]) == {"loading", "unloading"}
+            )
             assert np.isfinite(p["validation"]["sine_sweep"]["branch_distance"])
         else:
-            assert p["not_applicable"] == {"bounding_structure": "no multi-valued input declared: no bounding structure"}
+            assert p["not_applicable"] == {
+                "bounding_structure": "no multi-valued input declared: no bounding structure"
+            }
             assert p["equilibria"] is None
         for k in SETS:
             v = p["validation"][k]
