@@ -6,13 +6,13 @@ defaults:
   - override /data: bouc_wen
   - override /system: noel_schoukens_2016
 catalog:
-  # lags 0..6 of u (direct feedthrough u(k)) and 1..6 of y, degree 3: 560 candidates; AIC picks the size
-  # with the output's increments (sign(Δy), |Δy| at lag 1 times monomials up to degree 3; docs/design.md,
-  # "Output-driven hysteresis") and simulation-error refinement: 40 terms, validation RMSE 3.24e-5 m against 3.87e-5
-  # without them (same size, refined) and 4.07e-5 for the 60-term model of the paper's pool
+  # lags 0..4 of u (direct feedthrough u(k)) and 1..4 of y, degree 3, AIC picks the size; with the output's increments (sign(Δy), |Δy| at lag 1 times monomials up to degree 3; docs/design.md,
+  # "Output-driven hysteresis") and simulation-error refinement, ≤ 40 terms; validation RMSE (m) by lags:
+  # ylag/u lags 3: 3.12e-5, 4: 2.75e-5, 5: 3.62e-5, 6: 3.24e-5 (6 without the new pool, refined: 3.87e-5;
+  # the former 60-term model of the paper's pool: 4.07e-5); output lags 2 instead of 1 (ylag 6): 3.42e-5
   classical:
-    ylag: 6
-    xlag: {min: 0, max: 6}
+    ylag: 4
+    xlag: {min: 0, max: 4}
     degree: 3
     selection: {n_terms: 40}
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
@@ -29,7 +29,13 @@ catalog:
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
   cluster_bic: {ylag: 6, xlag: 6, degree: 3, selection: {n_order: 40}}
   rbf: {ylag: 6, xlag: 6, epochs: 20, free_run_epochs: 5, batch_size: 512}
-  # the simulation-error pipeline, where the catalog has it (merged from main); inert otherwise
-  sem: {ylag: 6, xlag: {min: 0, max: 6}, degree: 3, selection: {n_max: 30, prerank: 60}}
+  # with the output functions as for classical and refinement: validation RMSE 3.75e-5 m (6.00e-5 without both)
+  sem:
+    ylag: 6
+    xlag: {min: 0, max: 6}
+    degree: 3
+    selection: {n_max: 30, prerank: 60}
+    output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
+    refinement: {mode: simulation}
 analysis:
   loop_set: sine_sweep
