@@ -140,6 +140,7 @@ class PolynomialNARX:
 
     @property
     def n_parameters(self) -> int:
+        """Number of process parameters (the noise terms are not counted)."""
         return len(self.terms)
 
     def clusters(self) -> dict[Cluster, float]:
@@ -377,6 +378,7 @@ class PolynomialNARX:
         return f"{lhs} = {rhs}"
 
     def to_dict(self) -> dict[str, Any]:
+        """The model as a JSON-safe document (``from_dict`` reads it back exactly)."""
         return {
             "kind": MODEL_KIND,
             "version": MODEL_VERSION,
@@ -391,6 +393,7 @@ class PolynomialNARX:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PolynomialNARX:
+        """The model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, MODEL_KIND, MODEL_VERSION)
         try:
             return cls(

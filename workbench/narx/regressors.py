@@ -50,22 +50,8 @@ def regressor_matrix(
     signal (``sign_dy``, ``abs_dy``; :mod:`workbench.narx.output_functions`) is computed from it when
     ``signals`` lacks it (for one-step prediction: from the measured output).
     """
-    if validate:
-        n = check_signals(signals)
-    else:
-        n = len(next(iter(signals.values())))
-    max_lag = max((t.max_lag for t in terms), default=0)
-    start = max_lag if start is None else start
-    if start < max_lag:
-        raise ValueError(f"start={start} is smaller than the largest lag {max_lag}")
-    rows = n - start
-    if rows <= 0:
-        raise ValueError(f"too few samples: {n} samples for lags up to {start}")
+    n, start = _rows(terms, signals, start, validate)
     signals = with_derived(signals, {f.signal for t in terms for f in t.factors})
-    for t in terms:
-        for f in t.factors:
-            if f.signal not in signals:
-                raise ValueError(f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}")
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
     cache: dict[tuple[str, int, int], np.ndarray] = {}
 
@@ -80,7 +66,7 @@ def regressor_matrix(
             cache[key] = col
         return col
 
-    P = np.empty((rows, len(terms)), order="F")
+    P = np.empty((n - start, len(terms)), order="F")
     prefix: dict[tuple, np.ndarray] = {}
     for j, t in enumerate(terms):
         if t.is_constant:
@@ -105,6 +91,29 @@ def regressor_matrix(
         else:
             np.multiply(head, last, out=P[:, j])
     return P
+
+
+def _rows(
+    terms: Sequence[Term], signals: Mapping[str, np.ndarray], start: int | None, validate: bool
+) -> tuple[int, int]:
+    """(samples N, first row ``start``) of :func:`regressor_matrix`, with its checks: ``start`` at least the
+    largest lag, at least one row, every signal a term uses present."""
+    if validate:
+        n = check_signals(signals)
+    else:
+        n = len(next(iter(signals.values())))
+    max_lag = max((t.max_lag for t in terms), default=0)
+    start = max_lag if start is None else start
+    if start < max_lag:
+        raise ValueError(f"start={start} is smaller than the largest lag {max_lag}")
+    if n - start <= 0:
+        raise ValueError(f"too few samples: {n} samples for lags up to {start}")
+    derivable = with_derived({k: np.zeros(0) for k in signals}, {f.signal for t in terms for f in t.factors})
+    for t in terms:
+        for f in t.factors:
+            if f.signal not in derivable:  # sign_dy/abs_dy are derived from y when absent
+                raise ValueError(f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}")
+    return n, start
 
 
 @dataclass(frozen=True)

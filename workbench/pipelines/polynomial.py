@@ -17,7 +17,7 @@ import numpy as np
 from workbench.core.io import check_document
 from workbench.core.params import constructor_params, set_constructor_params
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
-from workbench.core.validation import integer
+from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.equilibria import Equilibrium, constant_inputs
@@ -86,10 +86,8 @@ def check_pool_size(
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-        raise ValueError(f"{name}: max_candidate_bytes must be a positive number, got {limit!r}")
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
-        raise ValueError(f"{name}: degree must be a positive integer, got {degree!r}")
+    positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
+    integer(degree, f"{name}: degree", 1)
     count, rows, nbytes = pool_size(train, ylag, xlag, degree, output)
     if nbytes > limit:
         raise ValueError(
@@ -125,6 +123,18 @@ def full_pool(
 class PolynomialPipeline:
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
+
+    Parameters every polynomial pipeline takes
+    -------------------------------------------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
+    degree : int
+        Largest polynomial degree of a candidate term.
 
     ``get_params(deep=True)`` lists the parts' fields as ``part__field`` beside the parts;
     ``set_params(part__field=value)`` replaces the part by a checked copy; ``type(p)(**p.get_params(deep=False))``
@@ -182,9 +192,7 @@ class PolynomialPipeline:
             value = getattr(self, key)
             if not isinstance(value, cls):
                 raise ValueError(f"{key} must be a {cls.__module__}.{cls.__name__}, got {value!r}")
-        limit = getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES)
-        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-            raise ValueError(f"max_candidate_bytes must be a positive number, got {limit!r}")
+        positive_number(getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES), "max_candidate_bytes", finite=False)
 
     def _checked(self) -> None:
         """:meth:`check_params` with the pipeline's name in the message."""
@@ -227,10 +235,12 @@ class PolynomialFitted:
 
     @property
     def input_names(self) -> tuple[str, ...]:
+        """The dataset input channels the model reads, in order."""
         return self.channels
 
     @property
     def max_lag(self) -> int:
+        """Largest lag of the model (samples the free run starts from)."""
         return self.model.max_lag
 
     def _check(self, ds: Dataset) -> None:
@@ -245,20 +255,24 @@ class PolynomialFitted:
         return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag], bound=bound)
 
     def predict_one_step(self, ds: Dataset) -> np.ndarray:
+        """One-step-ahead prediction on ``ds`` (N,; the first ``max_lag`` samples as measured)."""
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
-        """Equilibria at constant inputs; ``direction``: the quasi-static branch of sign(Δy) (+1, -1, 0 at rest)."""
+        """Equilibria for constant inputs ``u_bar`` (by channel name or in input order); ``direction``: the
+        quasi-static branch of sign(Δy) for an output-driven model (+1 loading, -1 unloading, 0 at rest)."""
         return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
 
     def legend(self) -> str:
+        """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``), and sign_dy/abs_dy."""
         text = ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
         if self.model.output_driven:  # docs/design.md, "Output-driven hysteresis"
             text += ", sign_dy(k-i) = sign(y(k-i) - y(k-i-1)), abs_dy(k-i) = |y(k-i) - y(k-i-1)|"
         return text
 
     def describe(self) -> ModelDescription:
+        """The equation, its terms with clusters and parameters, and the noise terms."""
         m = self.model
         rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
         noise = ""
@@ -282,6 +296,7 @@ class PolynomialFitted:
         )
 
     def to_dict(self) -> dict[str, Any]:
+        """The model file document (``kind``, ``version``, channels, model)."""
         return {
             "kind": FITTED_KIND,
             "version": FITTED_VERSION,
@@ -294,6 +309,7 @@ class PolynomialFitted:
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PolynomialFitted:
+        """The fitted model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, FITTED_KIND, FITTED_VERSION)
         try:
             channels = d["channels"]
