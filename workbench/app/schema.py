@@ -21,6 +21,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
 from workbench.data import BoucWenData, CSVData, MRDamperData
+from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
@@ -137,6 +138,7 @@ class CompareConf:
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
     # the run index (workbench.experiment.index): None = $WORKBENCH_RUN_INDEX or outputs/runs.sqlite; "off": none
     run_index: str | None = None
+    compensation: Optional[CompensationSettings] = None  # noqa: UP045 - experiment=compensation sets it
 
 
 @dataclasses.dataclass

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from workbench.experiment.compensation_markdown import compensation_markdown
 from workbench.experiment.settings import AnalysisSettings
 
 
@@ -152,6 +153,8 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
             eq = p.get("equilibria")
             if eq:
                 lines.append(_bounding_structure_note(eq, (summary.get("data") or {}).get("multi_valued")))
+    if summary.get("compensation"):
+        lines += ["", *compensation_markdown(summary["compensation"])]
     return "\n".join(lines) + "\n"
 
 
