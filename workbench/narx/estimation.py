@@ -21,41 +21,24 @@ from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
 from workbench.narx.terms import Term
+from workbench.narx.uncertainty import column_scales, covariance_from_qr, equilibrated_qr, residual_variance
+
+__all__ = [
+    "ELSResult",
+    "LSFit",
+    "column_scales",
+    "extended_least_squares",
+    "fit_narx",
+    "least_squares",
+    "least_squares_fit",
+]
 
 scipy_linalg = lazy("scipy.linalg")
 
 log = logging.getLogger(__name__)
 
 
-def column_scales(P: np.ndarray) -> np.ndarray:
-    """Power-of-two equilibration exponents (n,): ``ldexp(P, -e)`` has column 2-norms in [0.5, 1).
-
-    Powers of two scale exactly (no rounding), so equilibrating and unscaling
-    change nothing but the conditioning. Zero columns get exponent 0.
-    """
-    P = np.asarray(P, dtype=float)
-    # norms of pre-scaled columns (by their max) so that 1e-200 or 1e200 columns do not under/overflow
-    cmax = np.max(np.abs(P), axis=0) if P.shape[0] else np.zeros(P.shape[1])
-    e0 = np.where(cmax > 0.0, np.frexp(cmax)[1], 0)
-    norms = np.linalg.norm(np.ldexp(P, -e0), axis=0)
-    e1 = np.where(norms > 0.0, np.frexp(norms)[1], 0)
-    return (e0 + e1).astype(int)
-
-
-def least_squares(
-    P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, rcond: float = 1e-12
-) -> np.ndarray:
-    """θ = argmin ||y - Pθ|| for P (N, n), y (N,), by equilibrated pivoted QR.
-
-    Every column is scaled by a power of two to unit 2-norm (:func:`column_scales`),
-    the scaled matrix is factorised by column-pivoted (rank-revealing) QR, and the
-    parameters are unscaled. The numerical rank counts |R_ii| > ``rcond``·|R_00| of
-    the *equilibrated* factor, so columns of very different size (y(k-1)^3 ≈ 1e-9
-    beside u(k-1)^3 ≈ 1e6 on unscaled data) are not mistaken for dependent ones.
-    A rank-deficient P raises ValueError naming the dependent column(s).
-    """
-    P = np.asarray(P, dtype=float)
-    y = np.asarray(y, dtype=float)
+def _check_problem(P: np.ndarray, y: np.ndarray) -> None:
     if P.ndim != 2 or y.shape != (P.shape[0],):
         raise ValueError(f"shapes do not match: P {P.shape}, y {y.shape} (mismatched lengths)")
     if P.shape[0] < P.shape[1]:
@@ -64,21 +47,59 @@ def least_squares(
         bad = np.argwhere(~np.isfinite(arr))
         if bad.size:
             raise ValueError(f"{name} has a non-finite value at {tuple(int(v) for v in bad[0])}")
+
+
+@dataclass(frozen=True)
+class LSFit:
+    """A least-squares estimate ``theta`` (n,) with its covariance σ̂²(PᵀP)⁻¹ (n, n) (None when N = n: no
+    degrees of freedom), σ̂² = RSS/(N − n) (``sigma2``, NaN when N = n) and ``residuals`` (N,)."""
+
+    theta: np.ndarray
+    covariance: np.ndarray | None
+    sigma2: float
+    residuals: np.ndarray
+
+
+def least_squares_fit(P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, rcond: float = 1e-12) -> LSFit:
+    """θ = argmin ||y - Pθ|| for P (N, n), y (N,), by equilibrated pivoted QR, with its covariance.
+
+    Every column is scaled by a power of two to unit 2-norm (:func:`column_scales`),
+    the scaled matrix is factorised by column-pivoted (rank-revealing) QR, and the
+    parameters are unscaled. The numerical rank counts |R_ii| > ``rcond``·|R_00| of
+    the *equilibrated* factor, so columns of very different size (y(k-1)^3 ≈ 1e-9
+    beside u(k-1)^3 ≈ 1e6 on unscaled data) are not mistaken for dependent ones.
+    A rank-deficient P raises ValueError naming the dependent column(s). The covariance
+    σ̂²(PᵀP)⁻¹ comes from the same factor (:func:`workbench.narx.uncertainty.covariance_from_qr`).
+    """
+    P = np.asarray(P, dtype=float)
+    y = np.asarray(y, dtype=float)
+    _check_problem(P, y)
     if P.shape[1] == 0:
-        return np.zeros(0)
-    ec = column_scales(P)
-    ey = int(np.frexp(np.max(np.abs(y)))[1]) if y.size else 0
-    Q, R, piv = scipy_linalg.qr(np.ldexp(P, -ec), mode="economic", pivoting=True, check_finite=False)
-    d = np.abs(np.diag(R))
-    rank = int(np.sum(d > rcond * d[0])) if d[0] > 0 else 0
-    if rank < P.shape[1]:
-        dep = [int(j) for j in piv[rank:]]
+        return LSFit(np.zeros(0), np.zeros((0, 0)), float(y @ y) / max(y.shape[0], 1), y.copy())
+    f = equilibrated_qr(P, rcond)
+    if f.rank < P.shape[1]:
+        dep = [int(j) for j in f.piv[f.rank :]]
         names = [str(terms[j]) for j in dep] if terms is not None else [f"column {j}" for j in dep]
-        raise ValueError(f"rank-deficient regressor matrix (rank {rank} of {P.shape[1]}): dependent {', '.join(names)}")
-    z = Q.T @ np.ldexp(y, -ey)
+        raise ValueError(
+            f"rank-deficient regressor matrix (rank {f.rank} of {P.shape[1]}): dependent {', '.join(names)}"
+        )
+    ey = int(np.frexp(np.max(np.abs(y)))[1]) if y.size else 0
+    z = f.Q.T @ np.ldexp(y, -ey)
     theta = np.empty(P.shape[1])
-    theta[piv] = scipy_linalg.solve_triangular(R, z, check_finite=False)
-    return np.ldexp(theta, ey - ec)
+    theta[f.piv] = scipy_linalg.solve_triangular(f.R, z, check_finite=False)
+    theta = np.ldexp(theta, ey - f.ec)
+    r = y - P @ theta
+    if P.shape[0] == P.shape[1]:
+        return LSFit(theta, None, float("nan"), r)
+    s2 = residual_variance(r, P.shape[1])
+    return LSFit(theta, covariance_from_qr(f, s2), s2, r)
+
+
+def least_squares(
+    P: np.ndarray, y: np.ndarray, terms: Sequence[Term] | None = None, rcond: float = 1e-12
+) -> np.ndarray:
+    """θ = argmin ||y - Pθ|| for P (N, n), y (N,): the estimate of :func:`least_squares_fit`."""
+    return least_squares_fit(P, y, terms, rcond).theta
 
 
 @dataclass(frozen=True)
@@ -92,6 +113,9 @@ class ELSResult:
     and ``n_noise_terms_used`` (fewer when the noise candidates are exhausted or
     collinear), and ``message`` saying why it stopped (also logged as a warning
     when it did not converge or used fewer noise terms than requested).
+    ``covariance`` (n+m, n+m): σ̂²(PᵀP)⁻¹ of the final iteration's joint regression
+    [process | noise] (process parameters first), ``sigma2`` its residual variance
+    (docs/design.md, "Model validation: uncertainty").
     """
 
     theta: np.ndarray
@@ -104,12 +128,117 @@ class ELSResult:
     n_noise_terms_requested: int = 0
     n_noise_terms_used: int = 0
     message: str = ""
+    covariance: np.ndarray | None = None
+    sigma2: float = float("nan")
+
+    @property
+    def process_covariance(self) -> np.ndarray | None:
+        """The (n, n) block of ``covariance`` for the process parameters."""
+        n = self.theta.shape[0]
+        return None if self.covariance is None else self.covariance[:n, :n]
 
 
 def _relative_change(new: np.ndarray, old: np.ndarray, ec: np.ndarray) -> float:
     """||D(θ_new - θ_old)|| / ||D θ_new|| with D the column equilibration (scale-free)."""
     a, b = np.ldexp(new, ec), np.ldexp(old, ec)
     return float(np.linalg.norm(a - b) / max(np.linalg.norm(a), 1e-300))
+
+
+def _check_els_options(n_noise_terms: int, max_iter: int, tol: float) -> None:
+    if isinstance(n_noise_terms, bool) or not isinstance(n_noise_terms, (int, np.integer)) or n_noise_terms < 0:
+        raise ValueError(f"n_noise_terms must be an integer >= 0, got {n_noise_terms!r}")
+    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
+        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    if not tol > 0:
+        raise ValueError(f"tol must be positive, got {tol!r}")
+
+
+def _usable_noise_candidates(cand: list[Term], sig: Mapping[str, np.ndarray], L: int) -> tuple[list[Term], np.ndarray]:
+    """Noise candidates with distinct, not identically zero columns on ``sig`` (rows from ``L``)."""
+    Pe = regressor_matrix(cand, sig, start=L, validate=False)
+    rep = dedupe(cand, Pe)
+    cand = [cand[i] for i in rep.kept]
+    Pe = Pe[:, list(rep.kept)]
+    nonzero = np.any(Pe != 0.0, axis=0)
+    return [t for t, keep in zip(cand, nonzero) if keep], Pe[:, nonzero]
+
+
+def _select_noise_terms(
+    P: np.ndarray,
+    target: np.ndarray,
+    terms: Sequence[Term],
+    sig: Mapping[str, np.ndarray],
+    cand: list[Term],
+    L: int,
+    n_noise_terms: int,
+) -> tuple[list[Term], list[str]]:
+    """ERR selection of ``n_noise_terms`` noise terms after the process ``terms``; notes when fewer."""
+    cand, Pe = _usable_noise_candidates(cand, sig, L)
+    n_proc = len(terms)
+    if cand:
+        sel = frols(
+            np.hstack([P, Pe]),
+            target,
+            list(terms) + cand,
+            n_terms=n_proc + n_noise_terms,
+            preselect=range(n_proc),
+            check_duplicates=False,
+        )
+        noise, stop = list(sel.terms[n_proc:]), sel.stop_reason
+    else:
+        noise, stop = [], "no usable noise candidate (zero residuals)"
+    notes = []
+    if len(noise) < n_noise_terms:
+        notes.append(
+            f"{len(noise)} of {n_noise_terms} requested noise terms used "
+            f"({len(cand)} distinct candidates; selection stopped: {stop})"
+        )
+    return noise, notes
+
+
+@dataclass
+class _Iterate:
+    """The state of the ELS iteration: process estimate, last joint fit, residuals, history."""
+
+    theta: np.ndarray
+    fit: LSFit
+    e: np.ndarray
+    history: list[np.ndarray]
+    converged: bool = False
+    iterations: int = 0
+    change: float = float("nan")
+
+
+def _els_iterations(
+    P: np.ndarray,
+    target: np.ndarray,
+    terms: Sequence[Term],
+    noise: list[Term],
+    sig: dict[str, np.ndarray],
+    residual: str,
+    L: int,
+    state: _Iterate,
+    max_iter: int,
+    tol: float,
+) -> _Iterate:
+    """Joint LS of process + noise terms with the residuals recomputed, until the equilibrated process
+    parameters change by less than ``tol`` (at most ``max_iter`` times)."""
+    N, n_proc = state.e.shape[0], len(terms)
+    ec = column_scales(P)
+    for it in range(1, max_iter + 1):
+        sig[residual] = state.e
+        Pn = regressor_matrix(noise, sig, start=L, validate=False) if noise else np.empty((N - L, 0))
+        state.fit = least_squares_fit(np.hstack([P, Pn]), target, list(terms) + noise)
+        new_theta = state.fit.theta[:n_proc]
+        state.e = np.zeros(N)
+        state.e[L:] = state.fit.residuals
+        state.change = _relative_change(new_theta, state.theta, ec)
+        state.theta, state.iterations = new_theta, it
+        state.history.append(new_theta)
+        if state.change < tol:
+            state.converged = True
+            break
+    return state
 
 
 def extended_least_squares(
@@ -136,16 +265,10 @@ def extended_least_squares(
     the equilibrated process parameters (θ_j·||p_j||, so the test does not
     depend on the signals' units) is below ``tol``, at most ``max_iter`` times.
     """
-    if isinstance(n_noise_terms, bool) or not isinstance(n_noise_terms, (int, np.integer)) or n_noise_terms < 0:
-        raise ValueError(f"n_noise_terms must be an integer >= 0, got {n_noise_terms!r}")
-    if isinstance(max_iter, bool) or not isinstance(max_iter, (int, np.integer)) or max_iter < 1:
-        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
-    if not tol > 0:
-        raise ValueError(f"tol must be positive, got {tol!r}")
+    _check_els_options(n_noise_terms, max_iter, tol)
     N = check_signals(signals)
     if residual in signals:
         raise ValueError(f"signal name {residual!r} is reserved for the residual")
-    y = np.asarray(signals[output], dtype=float)
     cross = noise_lag if noise_cross_lag is None else noise_cross_lag
     cand = (
         noise_candidate_terms(output, list(inputs), residual, cross, cross, noise_lag, noise_degree)
@@ -157,70 +280,51 @@ def extended_least_squares(
     if N - L <= len(terms) + n_noise_terms:
         raise ValueError(f"too few samples: {N} for lags up to {L} and {len(terms) + n_noise_terms} parameters")
     P = regressor_matrix(terms, signals, start=L, validate=False)
-    target = y[L:]
-    theta = least_squares(P, target, terms)
-    history = [theta]
+    target = np.asarray(signals[output], dtype=float)[L:]
+    fit = least_squares_fit(P, target, terms)
     e = np.zeros(N)
-    e[L:] = target - P @ theta
+    e[L:] = fit.residuals
     if not cand:
-        return ELSResult(theta, (), np.zeros(0), e, np.array(history), True, 0, 0, 0, "least squares (no noise terms)")
-    sig = dict(signals)
-    sig[residual] = e
-    Pe = regressor_matrix(cand, sig, start=L, validate=False)
-    rep = dedupe(cand, Pe)
-    cand = [cand[i] for i in rep.kept]
-    Pe = Pe[:, list(rep.kept)]
-    nonzero = np.any(Pe != 0.0, axis=0)
-    cand = [t for t, keep in zip(cand, nonzero) if keep]
-    Pe = Pe[:, nonzero]
-    n_proc = len(terms)
-    notes: list[str] = []
-    if cand:
-        sel = frols(
-            np.hstack([P, Pe]),
-            target,
-            list(terms) + cand,
-            n_terms=n_proc + n_noise_terms,
-            preselect=range(n_proc),
-            check_duplicates=False,
+        return ELSResult(
+            fit.theta,
+            (),
+            np.zeros(0),
+            e,
+            np.array([fit.theta]),
+            True,
+            0,
+            0,
+            0,
+            "least squares (no noise terms)",
+            fit.covariance,
+            fit.sigma2,
         )
-        noise = list(sel.terms[n_proc:])
-        stop = sel.stop_reason
-    else:
-        noise, stop = [], "no usable noise candidate (zero residuals)"
-    if len(noise) < n_noise_terms:
-        notes.append(
-            f"{len(noise)} of {n_noise_terms} requested noise terms used "
-            f"({len(cand)} distinct candidates; selection stopped: {stop})"
-        )
-    ec = column_scales(P)
-    converged = False
-    it = 0
-    change = float("nan")
-    theta_e = np.zeros(len(noise))
-    for it in range(1, max_iter + 1):
-        sig[residual] = e
-        Pn = regressor_matrix(noise, sig, start=L, validate=False) if noise else np.empty((N - L, 0))
-        full = least_squares(np.hstack([P, Pn]), target, list(terms) + noise)
-        new_theta, theta_e = full[:n_proc], full[n_proc:]
-        e = np.zeros(N)
-        e[L:] = target - np.hstack([P, Pn]) @ full
-        change = _relative_change(new_theta, theta, ec)
-        theta = new_theta
-        history.append(theta)
-        if change < tol:
-            converged = True
-            break
-    if not converged:
+    sig = {**signals, residual: e}
+    noise, notes = _select_noise_terms(P, target, terms, sig, cand, L, n_noise_terms)
+    state = _els_iterations(
+        P, target, terms, noise, sig, residual, L, _Iterate(fit.theta, fit, e, [fit.theta]), max_iter, tol
+    )
+    if not state.converged:
         notes.append(
             f"not converged after max_iter={max_iter} iterations "
-            f"(last relative parameter change {change:.3g} >= tol={tol:g})"
+            f"(last relative parameter change {state.change:.3g} >= tol={tol:g})"
         )
-    message = "; ".join(notes) if notes else f"converged after {it} iteration(s)"
+    message = "; ".join(notes) if notes else f"converged after {state.iterations} iteration(s)"
     if notes:
         log.warning("extended least squares: %s", message)
     return ELSResult(
-        theta, tuple(noise), theta_e, e, np.array(history), converged, it, n_noise_terms, len(noise), message
+        state.theta,
+        tuple(noise),
+        state.fit.theta[len(terms) :],
+        state.e,
+        np.array(state.history),
+        state.converged,
+        state.iterations,
+        n_noise_terms,
+        len(noise),
+        message,
+        state.fit.covariance,
+        state.fit.sigma2,
     )
 
 
@@ -240,6 +344,13 @@ def fit_narx(
         els_options = {**els_options, "n_noise_terms": 0}
     res = extended_least_squares(terms, signals, output, inputs, **els_options)
     model = PolynomialNARX(
-        output, inputs, terms, res.theta, res.noise_terms, res.noise_theta, els_options.get("residual", "e")
+        output,
+        inputs,
+        terms,
+        res.theta,
+        res.noise_terms,
+        res.noise_theta,
+        els_options.get("residual", "e"),
+        covariance=res.process_covariance,
     )
     return model, res

@@ -24,6 +24,7 @@ from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
+from workbench.narx.uncertainty import check_covariance, standard_errors
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
@@ -55,6 +56,8 @@ class PolynomialNARX:
     ``terms`` (n,) with ``theta`` (n,) form the process part; ``noise_terms``
     with ``noise_theta`` the moving-average part (signal ``residual``), used by
     one-step prediction with ``with_noise=True`` and dropped in simulation.
+    ``covariance`` (n, n): the estimate's covariance of ``theta`` (None when unknown; docs/design.md,
+    "Model validation: uncertainty"), saved with the model.
     """
 
     def __init__(
@@ -66,6 +69,8 @@ class PolynomialNARX:
         noise_terms: Sequence[Term | str] = (),
         noise_theta: Sequence[float] = (),
         residual: str = "e",
+        *,
+        covariance: np.ndarray | None = None,
     ) -> None:
         self.output = str(output)
         self.inputs = tuple(str(s) for s in inputs)
@@ -75,8 +80,11 @@ class PolynomialNARX:
         self.noise_terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in noise_terms)
         self.noise_theta = np.array(noise_theta, dtype=float).reshape(-1)
         self._validate()
+        self.covariance = check_covariance(covariance, self.theta.shape[0], "covariance of theta")
         self.theta.setflags(write=False)
         self.noise_theta.setflags(write=False)
+        if self.covariance is not None:
+            self.covariance.setflags(write=False)
         self._loop = None
 
     def _validate(self) -> None:
@@ -121,6 +129,24 @@ class PolynomialNARX:
     @property
     def n_parameters(self) -> int:
         return len(self.terms)
+
+    @property
+    def standard_errors(self) -> np.ndarray | None:
+        """√diag(covariance) (n,), None without a covariance."""
+        return None if self.covariance is None else standard_errors(self.covariance)
+
+    def with_covariance(self, covariance: np.ndarray | None) -> PolynomialNARX:
+        """The same model with another covariance of ``theta``."""
+        return PolynomialNARX(
+            self.output,
+            self.inputs,
+            self.terms,
+            self.theta,
+            self.noise_terms,
+            self.noise_theta,
+            self.residual,
+            covariance=covariance,
+        )
 
     def clusters(self) -> dict[Cluster, float]:
         """Cluster coefficients Σ_Ω: the sum of the parameters of each cluster's terms."""
@@ -365,6 +391,7 @@ class PolynomialNARX:
             "theta": self.theta.tolist(),
             "noise_terms": [str(t) for t in self.noise_terms],
             "noise_theta": self.noise_theta.tolist(),
+            **({"covariance": self.covariance.tolist()} if self.covariance is not None else {}),
         }
 
     @classmethod
@@ -379,6 +406,7 @@ class PolynomialNARX:
                 d.get("noise_terms", ()),
                 d.get("noise_theta", ()),
                 d.get("residual", "e"),
+                covariance=d.get("covariance"),
             )
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document lacks key {exc.args[0]!r}") from None

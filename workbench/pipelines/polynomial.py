@@ -27,6 +27,7 @@ from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import RefinementRecord, SelectionSteps
 from workbench.narx.terms import Term
+from workbench.narx.uncertainty import Z95, one_step_covariance
 from workbench.pipelines.refinement import check_refine, refine_model
 
 FITTED_KIND = "PolynomialFitted"
@@ -145,6 +146,9 @@ class PolynomialPipelineParams:
     def _refined(self, model: PolynomialNARX, train: Dataset) -> tuple[PolynomialNARX, RefinementRecord | None]:
         """The final model after the optional simulation-error refinement (``refine``), with its record."""
         check_refine(self.name, self.refine, self.refine_max_nfev, self.refine_ridge)
+        if model.covariance is None:  # an estimate without one (simulation-error selection's LS fits)
+            cov = one_step_covariance(model.terms, model.theta, narx_signals(train), OUTPUT, model.max_lag)
+            model = model.with_covariance(cov)
         if self.refine == "none":
             return model, None
         return refine_model(
@@ -231,7 +235,13 @@ class PolynomialFitted:
 
     def describe(self) -> ModelDescription:
         m = self.model
-        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        se = m.standard_errors
+        rows = "\n".join(
+            f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} | "
+            + ("— | —" if se is None else f"{se[i]:.3g} | [{v - Z95 * se[i]:+.4g}, {v + Z95 * se[i]:+.4g}]")
+            + " |"
+            for i, (t, v) in enumerate(zip(m.terms, m.theta))
+        )
         noise = ""
         if m.noise_terms:
             noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
@@ -241,7 +251,8 @@ class PolynomialFitted:
         md = (
             f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
             f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
-            f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n"
+            f"| term | cluster | θ | s.e. | 95 % interval |\n|---|---|---|---|---|\n{rows}\n\n"
+            f"{covariance_source(self)}\n\nCluster coefficients: {clusters}{noise}\n"
         )
         return ModelDescription(
             "polynomial NARX",
@@ -249,7 +260,12 @@ class PolynomialFitted:
             len(m.terms),
             f"{m.equation()}   [{self.legend()}]",
             md,
-            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
+            {
+                "clusters": {str(c): v for c, v in m.clusters().items()},
+                "noise_terms": [str(t) for t in m.noise_terms],
+                "standard_errors": None if se is None else dict(zip(map(str, m.terms), se.tolist())),
+                "covariance_source": covariance_source(self),
+            },
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -290,6 +306,19 @@ class PolynomialFitted:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
         except ValueError as exc:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
+
+
+def covariance_source(fitted: PolynomialFitted) -> str:
+    """Which estimate the parameter covariance belongs to (docs/design.md, "Model validation: uncertainty")."""
+    m, steps = fitted.model, fitted.steps
+    if m.covariance is None:
+        return "No parameter covariance (rank-deficient Jacobian or diverged free run)."
+    ref = steps.refinement
+    if ref is not None and ref.result.improved:
+        return "Standard errors: Gauss–Newton σ̂²(JᵀJ)⁻¹ with J the free-run sensitivities (simulation-error fit)."
+    if steps.els is not None and steps.els.noise_terms:
+        return "Standard errors: σ̂²(PᵀP)⁻¹ of the final extended-least-squares iteration (process block)."
+    return "Standard errors: least squares σ̂²(PᵀP)⁻¹."
 
 
 def validate_common(name: str, ylag: int, xlag: Any, degree: int, n_terms: int, criterion: str, rule: str) -> None:

@@ -21,7 +21,9 @@ from workbench.core.dataset import Dataset
 from workbench.narx.equilibria import stability_domain
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import RefineResult, refine_simulation
+from workbench.narx.sensitivity import free_run_sensitivity
 from workbench.narx.steps import RefinementRecord
+from workbench.narx.uncertainty import jacobian_covariance
 
 REFINE_MODES = ("none", "simulation")
 #: constant-input points (rows of the identification record) at which the stability domain is compared
@@ -144,4 +146,21 @@ def refine_model(
     res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress_scale=stress_scale)
     pts = stability_points(train, multi_valued)
     record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))
-    return res.model, record
+    # refined: the Gauss–Newton covariance at the new θ; kept start (same θ): the one-step estimate's
+    cov = simulation_error_covariance(res.model, train) if res.improved else model.covariance
+    return res.model.with_covariance(cov), record
+
+
+def simulation_error_covariance(model: PolynomialNARX, train: Dataset) -> np.ndarray | None:
+    """Gauss–Newton covariance σ̂²(JᵀJ)⁻¹ of a simulation-error estimate, J = ∂ŷ_s/∂θ the free-run
+    sensitivities on ``train`` from sample ``max_lag`` (docs/design.md, "Model validation: uncertainty");
+    None where the free run diverges or J is rank-deficient (no covariance is better than a wrong one).
+    A ridge towards the start is not part of it (the covariance of the unregularised fit at this θ)."""
+    L = model.max_lag
+    run = free_run_sensitivity(model, train.input_matrix, train.output[:L])
+    if run.diverged or run.S is None:
+        return None
+    try:
+        return jacobian_covariance(run.S[L:], train.output[L:] - run.y[L:], [str(t) for t in model.terms])
+    except ValueError:
+        return None
