@@ -22,6 +22,7 @@ from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
 from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
+from workbench.narx.prediction import check_steps, k_step_ahead
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
 from workbench.narx.uncertainty import check_covariance, standard_errors
@@ -196,6 +197,39 @@ class PolynomialNARX:
                 yhat[k] += float(row[0] @ self.noise_theta)
                 e[k] = y[k] - yhat[k]
         return yhat
+
+    def predict(
+        self, u: Any, y: np.ndarray, steps: int | float | None = 1, *, bound: float | None = None
+    ) -> np.ndarray:
+        """k-step-ahead prediction (N,) of the process part (:mod:`workbench.narx.prediction`): ``steps`` = 1
+        is :meth:`predict_one_step`, None / inf / ≥ N − max_lag the free run :meth:`simulate` from y(0..L−1);
+        in between, every start point at once (N·k vectorised work). Predictions beyond ``bound`` (default
+        as :meth:`simulate`) are NaN."""
+        U = as_input_matrix(u, self.inputs)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (U.shape[0],):
+            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        L = self.max_lag
+        if U.shape[0] <= L:
+            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {L}")
+        k = check_steps(steps, U.shape[0], L)
+        if k is None:
+            return self.simulate(U, y[:L], bound=bound).y
+        if k == 1:
+            return self.predict_one_step(U, y)
+        groups = [key for key, _ in self._y_groups()]
+        coeffs = self._input_coefficients(U, L)
+
+        def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
+            v = np.zeros(U.shape[0] - L - j)
+            for key, c in zip(groups, coeffs):
+                term = np.array(c[j:], dtype=float) if isinstance(c, np.ndarray) else np.full(v.shape, c)
+                for lag, p in key:
+                    term *= lagged[lag - 1] ** p
+                v += term
+            return v
+
+        return k_step_ahead(step, y, L, self.ylag, k, simulation_bound(y[:L], bound))
 
     def _y_groups(self) -> list[tuple[tuple[tuple[int, int], ...], list[int]]]:
         """Process terms grouped by their output monomial ((lag, power), ...)."""

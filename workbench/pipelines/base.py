@@ -1,7 +1,8 @@
 """The pipeline protocol: every identification method is fitted and judged alike (docs/design.md, contracts).
 
-``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run) and predicts one step ahead on any
-``Dataset`` with the same channels, reports equilibria for constant inputs, describes itself, and carries
+``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run), predicts one step and k steps ahead
+(``predict(ds, steps=k)``) on any ``Dataset`` with the same channels, gives its one-step residuals (per
+predictor: the full NARMAX model and its NARX part for a polynomial model with noise terms), reports equilibria for constant inputs, describes itself, and carries
 its selection record (``steps``) and training record (``training_``, ``loss_history_``) — None/empty where a
 method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
 ``get_params``/``set_params``, ``fit`` validates and returns the fitted model.
@@ -33,6 +34,10 @@ class Fitted(Protocol):
     def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult: ...
 
     def predict_one_step(self, ds: Dataset) -> np.ndarray: ...
+
+    def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray: ...
+
+    def one_step_residuals(self, ds: Dataset) -> Mapping[str, np.ndarray]: ...
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]: ...
 

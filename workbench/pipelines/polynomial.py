@@ -227,6 +227,22 @@ class PolynomialFitted:
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
+    def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray:
+        """k-step-ahead prediction on ``ds`` (:meth:`PolynomialNARX.predict`): 1 = one-step, None = free run."""
+        self._check(ds)
+        return self.model.predict(ds.input_matrix, ds.output, steps, bound=bound)
+
+    def one_step_residuals(self, ds: Dataset) -> dict[str, np.ndarray]:
+        """One-step residuals (N − max_lag,) on ``ds`` for the correlation tests: of the full NARMAX model
+        (noise terms on the residuals computed recursively) where it has noise terms, and of its NARX part."""
+        self._check(ds)
+        U, y, L = ds.input_matrix, ds.output, self.max_lag
+        out = {}
+        if self.model.noise_terms:
+            out["NARMAX"] = (y - self.model.predict_one_step(U, y, with_noise=True))[L:]
+        out["NARX part" if self.model.noise_terms else "NARX"] = (y - self.model.predict_one_step(U, y))[L:]
+        return out
+
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
         return self.model.equilibria(constant_inputs(self.channels, u_bar))
 

@@ -30,6 +30,7 @@ from workbench.core.results import ModelDescription, SimulationResult, TrainingR
 from workbench.core.validation import simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
 from workbench.narx.model import as_input_matrix
+from workbench.narx.prediction import check_steps, k_step_ahead
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
@@ -174,6 +175,30 @@ class RBFFitted:
         out = y.copy()
         out[self.max_lag :] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlags))
         return out
+
+    def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray:
+        """k-step-ahead prediction (N,) (:mod:`workbench.narx.prediction`): 1 = :meth:`predict_one_step`,
+        None / inf / ≥ N − max_lag = :meth:`simulate`; in between the one-step map on all start points at once."""
+        U = self._inputs_of(ds)
+        y = np.asarray(ds.output, dtype=float)
+        k = check_steps(steps, len(y), self.max_lag)
+        if k is None:
+            return self.simulate(ds, bound=bound).y
+        if k == 1:
+            return self.predict_one_step(ds)
+        X = lagged_regressors(y, U, self.ylag, self.xlags)  # rows t = L..N-1, the first ylag columns y(t-i)
+
+        def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
+            Xj = X[j:].copy()
+            if self.ylag:
+                Xj[:, : self.ylag] = np.column_stack(lagged)
+            return self.one_step(Xj)
+
+        return k_step_ahead(step, y, self.max_lag, self.ylag, k, simulation_bound(y[: self.max_lag], bound))
+
+    def one_step_residuals(self, ds: Dataset) -> dict[str, np.ndarray]:
+        """{"one-step": y − ŷ (N − max_lag,)}: the residuals the correlation tests read."""
+        return {"one-step": (np.asarray(ds.output, dtype=float) - self.predict_one_step(ds))[self.max_lag :]}
 
     def _input_part(self, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input part of the map for every k, U (B, N, n_in) -> squared distances (B, N, C)

@@ -1,0 +1,92 @@
+"""k-step-ahead prediction (docs/design.md, "Model validation: k-step-ahead prediction"): the vectorised
+recursion over all start points against N separate free runs, and its two ends (one-step, free run)."""
+
+import numpy as np
+import pytest
+
+from workbench.narx import PolynomialNARX
+from workbench.narx.prediction import check_steps, k_step_ahead
+
+TERMS = ["y(k-1)", "y(k-2)", "x1(k-1)", "y(k-1)*x2(k-2)", "1", "x1(k-3)^2*y(k-2)", "y(k-1)^3", "x2(k)"]
+THETA = [0.5, -0.2, 1.0, 0.3, 0.1, -0.05, -0.02, 0.4]
+
+
+@pytest.fixture(scope="module")
+def record():
+    m = PolynomialNARX("y", ["x1", "x2"], TERMS, THETA)
+    rng = np.random.default_rng(0)
+    U = 0.5 * rng.standard_normal((240, 2))
+    y = m.simulate(U, [0.0, 0.0, 0.0]).y + 0.05 * rng.standard_normal(240)
+    return m, U, y
+
+
+def reference(m: PolynomialNARX, U: np.ndarray, y: np.ndarray, k: int) -> np.ndarray:
+    """One free run per start point s = t - k + 1 from the measured y(s-L..s-1), read at t."""
+    L, N = m.max_lag, len(y)
+    out = y.copy()
+    for t in range(L, N):
+        s = max(L, t - k + 1)
+        run = m.simulate(U[s - L : t + 1], y[s - L : s]).y
+        out[t] = run[-1]
+    return out
+
+
+@pytest.mark.parametrize("k", [2, 3, 5, 20, 100])
+def test_k_step_equals_one_free_run_per_start_point(record, k):
+    m, U, y = record
+    np.testing.assert_allclose(m.predict(U, y, steps=k), reference(m, U, y, k), rtol=1e-12, atol=1e-12)
+
+
+def test_the_ends_are_one_step_and_free_run_exactly(record):
+    m, U, y = record
+    N, L = len(y), m.max_lag
+    np.testing.assert_array_equal(m.predict(U, y, steps=1), m.predict_one_step(U, y))
+    free = m.simulate(U, y[:L]).y
+    for k in (N - L, N, 10 * N, None, float("inf")):
+        np.testing.assert_array_equal(m.predict(U, y, steps=k), free)
+    # the vectorised recursion itself agrees with both ends (not only the dispatch)
+    step_one = k_step_ahead(_step(m, U), y, L, m.ylag, 1, 1e9)
+    np.testing.assert_allclose(step_one, m.predict_one_step(U, y), rtol=1e-12, atol=1e-12)
+    last = k_step_ahead(_step(m, U), y, L, m.ylag, N - L, 1e9)
+    np.testing.assert_allclose(last, free, rtol=1e-11, atol=1e-12)
+
+
+def _step(m, U):
+    groups = [key for key, _ in m._y_groups()]
+    coeffs = m._input_coefficients(U, m.max_lag)
+
+    def step(j, lagged):
+        v = np.zeros(U.shape[0] - m.max_lag - j)
+        for key, c in zip(groups, coeffs):
+            term = np.array(c[j:]) if isinstance(c, np.ndarray) else np.full(v.shape, c)
+            for lag, p in key:
+                term = term * lagged[lag - 1] ** p
+            v += term
+        return v
+
+    return step
+
+
+def test_which_horizon_is_best_depends_on_where_the_noise_enters(record):
+    """Output error (noise on the measured output): the true model's free run errs by the noise alone and
+    feeding noisy outputs back (one-step) is worse; equation error: the one-step predictor is the best."""
+    m, U, y = record
+
+    def rms(pred, ref):
+        return np.sqrt(np.mean((pred - ref)[3:] ** 2))
+
+    oe = [rms(m.predict(U, y, steps=k), y) for k in (1, 5, None)]
+    assert oe[2] == pytest.approx(0.05, rel=0.15) and oe[0] > oe[2]
+    rng = np.random.default_rng(1)
+    ye = np.zeros(len(y))
+    for t in range(3, len(y)):  # equation error: y(k) = F(y(k-1), ..., u) + e(k)
+        ye[t] = m.predict_one_step(U[t - 3 : t + 1], np.r_[ye[t - 3 : t], 0.0])[-1] + 0.05 * rng.standard_normal()
+    ee = [rms(m.predict(U, ye, steps=k), ye) for k in (1, 5, None)]
+    assert ee[0] == pytest.approx(0.05, rel=0.15) and ee[0] < ee[1] <= ee[2] * 1.05
+
+
+def test_bad_steps_are_refused_by_name():
+    for bad in (0, -1, 2.5, "3", True):
+        with pytest.raises(ValueError, match="steps must be a positive integer"):
+            check_steps(bad, 100, 3)
+    assert check_steps(97, 100, 3) is None and check_steps(96, 100, 3) == 96
