@@ -158,7 +158,9 @@ def _not_applicable(function: str, name: str, L: int, N: int, why: str) -> Corre
     q, z = verdict_limits(len(vl))
     nan = np.full(2 * L + 1, np.nan)
     band = 1.959963984540054 / np.sqrt(N)
-    return CorrelationTest(function, name, np.arange(-L, L + 1), nan, vl, band, 0, q, float("nan"), z / np.sqrt(N), None, why)
+    return CorrelationTest(
+        function, name, np.arange(-L, L + 1), nan, vl, band, 0, q, float("nan"), z / np.sqrt(N), None, why
+    )
 
 
 def correlation_tests(
