@@ -85,7 +85,9 @@ def test_equilibrium_and_cluster_standard_errors_agree_with_the_bootstrap(identi
     H = bounding_structure(model, {"x1": 0.5, "x2": np.array([-0.5, 0.2, 0.8])}, "x3")
     se = equilibrium_standard_errors(model, H)
     for name, br in H.branches.items():
-        ys = np.array([bounding_structure(m, {"x1": 0.5, "x2": br.points[:, 1]}, "x3").branches[name].y[:, 0] for m in boot])
+        ys = np.array(
+            [bounding_structure(m, {"x1": 0.5, "x2": br.points[:, 1]}, "x3").branches[name].y[:, 0] for m in boot]
+        )
         np.testing.assert_allclose(se[name][:, 0], np.std(ys, axis=0, ddof=1), rtol=0.2)
     cu = cluster_uncertainty(model)
     vals = np.array([cluster_uncertainty(m).values for m in boot])

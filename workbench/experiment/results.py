@@ -36,6 +36,7 @@ class SetResult:
     measured_branch_distance: float | None = None  # the same for the measured output
     not_applicable: dict[str, str] = field(default_factory=dict)  # analysis -> why it does not apply here
     unrefined: SimulationResult | None = None  # free run of the model before simulation-error refinement
+    k_step_rrse: dict[str, float] = field(default_factory=dict)  # "1", "2", ..., "free" -> RRSE of ŷ_k
 
 
 @dataclass
@@ -65,6 +66,9 @@ class PipelineRun:
     sets: dict[str, SetResult] = field(default_factory=dict)
     equilibria: EquilibriumAnalysis | None = None
     analysis_error: str | None = None
+    residual_tests: list[Any] = field(default_factory=list)  # ResidualAnalysis per one-step predictor
+    residual_error: str | None = None  # why the correlation tests could not be computed
+    uncertainty: Any = None  # experiment.validation.UncertaintyAnalysis (polynomial models with a covariance)
 
     @property
     def ok(self) -> bool:

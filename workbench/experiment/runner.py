@@ -37,6 +37,7 @@ from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Repor
 from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
 from workbench.experiment.summary_markdown import summary_markdown
+from workbench.experiment.validation import k_step_rrse, residual_tests, uncertainty_analysis
 from workbench.pipelines.base import Fitted
 
 log = logging.getLogger("workbench.experiment")
@@ -158,7 +159,9 @@ def evaluate(
         lm, why = _local_memory(ds, sim.y, loops, analysis.local_memory_window, skip)
         if why:
             notes["local_memory"] = why
-    return SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    out = SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    out.k_step_rrse = k_step_rrse(fitted, ds, bound=bound)
+    return out
 
 
 def _local_memory(
@@ -250,12 +253,20 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
             for set_name, ds in bundle.validation.items():
                 run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
                 compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
+            run.residual_tests, run.residual_error = residual_tests(
+                run.fitted, bundle.identification, analysis.residual_max_lag, bundle.multi_valued
+            )
             if analysis.equilibria:
                 try:
                     run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
                     analyse_sets(run, bundle, analysis)
                 except (ValueError, ArithmeticError) as exc:
                     run.analysis_error = f"{type(exc).__name__}: {exc}"
+            source = (run.description.details or {}).get("covariance_source", "")
+            try:
+                run.uncertainty = uncertainty_analysis(run.fitted, run.equilibria, source)
+            except (ValueError, ArithmeticError) as exc:
+                run.analysis_error = f"uncertainty: {type(exc).__name__}: {exc}"
     except Exception as exc:
         run.status = "timeout" if isinstance(exc, PipelineTimeout) else "failed"
         run.error = f"{type(exc).__name__}: {exc}"

@@ -20,7 +20,8 @@ class AnalysisSettings:
     ``phi_input``/``velocity_input``: the multi-valued input φ and the input the grid runs over;
     ``local_memory_window``: samples after a reversal of x counted as "near" (local memory);
     ``equilibria``: run the equilibrium analysis at all;
-    ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run.
+    ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run;
+    ``residual_max_lag``: lags −L..L of the residual correlation tests (docs/design.md, "Model validation").
 
     Validated on construction (``ValueError`` naming ``analysis.<key>``): a grid of fewer than 2 points
     would silently drop the analysis.
@@ -34,11 +35,13 @@ class AnalysisSettings:
     local_memory_window: int = 25
     equilibria: bool = True
     divergence_factor: float = 100.0
+    residual_max_lag: int = 20
 
     def __post_init__(self) -> None:
         _positive_int("grid_points", self.grid_points, 2)
         _positive_int("path_points", self.path_points, 2)
         _positive_int("local_memory_window", self.local_memory_window, 1)
+        _positive_int("residual_max_lag", self.residual_max_lag, 1)
         for key in ("loop_set", "phi_input", "velocity_input"):
             v = getattr(self, key)
             if not isinstance(v, str) or not v.strip():

@@ -146,6 +146,7 @@ def _set_summary(s: Any, bundle: DataBundle | None) -> dict[str, Any]:
         "containment": s.containment,
         "branch_distance": s.branch_distance,
         "measured_branch_distance": s.measured_branch_distance,
+        "k_step_rrse": dict(s.k_step_rrse),
     }
     if s.not_applicable:
         out["not_applicable"] = dict(s.not_applicable)
@@ -190,6 +191,9 @@ def make_summary(
                     "selection": _selection_summary(r.fitted),
                     "equilibria": _equilibria_summary(r.equilibria),
                     "analysis_error": r.analysis_error,
+                    "residual_tests": [a.to_dict() for a in r.residual_tests],
+                    "residual_tests_error": r.residual_error,
+                    "uncertainty": r.uncertainty.to_dict() if r.uncertainty is not None else None,
                 }
             )
             why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None

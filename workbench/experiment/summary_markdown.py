@@ -7,6 +7,7 @@ from collections.abc import Mapping
 from typing import Any
 
 from workbench.experiment.settings import AnalysisSettings
+from workbench.narx.uncertainty import Z95
 
 
 def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
@@ -117,6 +118,91 @@ def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
     ]
 
 
+K_COLUMNS = ("1", "5", "20", "free")
+TEST_COLUMNS = (
+    ("xi_xi", "φ_ξξ"),
+    ("u_xi", "φ_uξ"),
+    ("xi_xiu", "φ_ξ(ξu)"),
+    ("u2_xi", "φ_(u²)'ξ"),
+    ("u2_xi2", "φ_(u²)'ξ²"),
+)
+
+
+def _k_step_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
+    """RRSE of the k-step-ahead prediction, k = 1 / 5 / 20 / free run, per validation set."""
+    rows = []
+    for name, p in summary["pipelines"].items():
+        val = p.get("validation") or {}
+        if not val:
+            continue
+        cells = []
+        for s in sets:
+            ks = (val.get(s) or {}).get("k_step_rrse") or {}
+            cells.append(" / ".join(_fmt(ks.get(k), ".3f").replace("inf", "∞") for k in K_COLUMNS))
+        rows.append("| " + " | ".join([name, *cells]) + " |")
+    if not rows or not sets:
+        return []
+    return [
+        "k-step-ahead prediction RRSE, k = 1 / 5 / 20 / free run (∞: diverged; one-step uses measured outputs, "
+        "the free run none):",
+        "",
+        "| pipeline | " + " | ".join(sets) + " |",
+        "|" + "---|" * (len(sets) + 1),
+        *rows,
+        "",
+    ]
+
+
+def _test_cell(tests: list[Mapping[str, Any]], function: str) -> str:
+    """One function over every input: pass/fail (all inputs must pass) and the largest share outside the band."""
+    mine = [t for t in tests if t["function"] == function and t.get("passed") is not None]
+    if not mine:
+        return "n/a"
+    worst = max(mine, key=lambda t: (not t["passed"], t["share_outside"]))
+    ok = all(t["passed"] for t in mine)
+    where = f" [{worst['input']}]" if worst.get("input") and not ok else ""
+    return ("pass" if ok else "**fail**") + f" {worst['share_outside']:.0%}{where}"
+
+
+def _residual_table(summary: Mapping[str, Any]) -> list[str]:
+    """Billings–Voon verdicts on the identification record, per pipeline and one-step predictor."""
+    rows = []
+    lags = None
+    for name, p in summary["pipelines"].items():
+        for a in p.get("residual_tests") or []:
+            cells = [_test_cell(a["tests"], f) for f, _ in TEST_COLUMNS]
+            verdict = {True: "adequate", False: "**inadequate**", None: "—"}[a.get("passed")]
+            rows.append("| " + " | ".join([name, a["predictor"], *cells, verdict]) + " |")
+            lags = lags or next((t["lags_tested"] for t in a["tests"] if t["function"] == "u_xi"), None)
+    if not rows:
+        return []
+    head = ["pipeline", "residuals", *(label for _, label in TEST_COLUMNS), "all five"]
+    return [
+        "Residual correlation tests (Billings & Voon) on the identification record: share of lags outside the "
+        f"95 % band ±1.96/√N ({lags or '2L+1'} lags for φ_uξ; worst input). A function fails when more lags lie "
+        "outside than white residuals would give at the 1 % level, or one lag lies beyond the Bonferroni bound "
+        '(docs/design.md, "Model validation").',
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *rows,
+        "",
+    ]
+
+
+def _uncertainty_lines(p: Mapping[str, Any]) -> list[str]:
+    """Parameters ± 1.96 s.e. and the stability statement of one pipeline."""
+    unc = p.get("uncertainty")
+    if not unc:
+        return []
+    pars = ", ".join(f"`{t}` {v['value']:+.4g} ± {Z95 * v['se']:.2g}" for t, v in unc["parameters"].items())
+    out = [f"  - parameters (± 95 %): {pars}"]
+    sb = unc.get("stability_bounds")
+    if sb:
+        out.append(f"  - {sb['statement']} ({' × '.join(sb['channels'])}; eq. (22) form)")
+    return out
+
+
 def _not_applicable(summary: Mapping[str, Any]) -> list[str]:
     """One line per (analysis, reason) that does not apply, with where."""
     where: dict[tuple[str, str], list[str]] = {}
@@ -169,6 +255,8 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
     lines += _physical_table(summary, sets)
+    lines += _k_step_table(summary, sets)
+    lines += _residual_table(summary)
     lines += _hysteresis_table(summary)
     na = _not_applicable(summary)
     lines += [*na, ""] if na else []
@@ -197,6 +285,7 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
                     f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
                     f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}"
                 )
+            lines += _uncertainty_lines(p)
             ref = sel.get("refinement")
             if ref:
                 lines.append(

@@ -3,7 +3,8 @@
 ``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run), predicts one step and k steps ahead
 (``predict(ds, steps=k)``) on any ``Dataset`` with the same channels, gives its one-step residuals (per
 predictor: the full NARMAX model and its NARX part for a polynomial model with noise terms), reports equilibria for constant inputs, describes itself, and carries
-its selection record (``steps``) and training record (``training_``, ``loss_history_``) — None/empty where a
+its polynomial form (``polynomial()``: the NARX model on the signals y, x1, …, with its parameter
+covariance; None for a network), its selection record (``steps``) and training record (``training_``, ``loss_history_``) — None/empty where a
 method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
 ``get_params``/``set_params``, ``fit`` validates and returns the fitted model.
 """
@@ -18,6 +19,7 @@ import numpy as np
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.data import Dataset
 from workbench.narx.equilibria import Equilibrium
+from workbench.narx.model import PolynomialNARX
 from workbench.narx.steps import SelectionSteps
 
 __all__ = ["Fitted", "ModelDescription", "Pipeline", "SelectionSteps", "TrainingReport"]
@@ -38,6 +40,8 @@ class Fitted(Protocol):
     def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray: ...
 
     def one_step_residuals(self, ds: Dataset) -> Mapping[str, np.ndarray]: ...
+
+    def polynomial(self) -> PolynomialNARX | None: ...
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]: ...
 

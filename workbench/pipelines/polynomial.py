@@ -246,6 +246,10 @@ class PolynomialFitted:
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
         return self.model.equilibria(constant_inputs(self.channels, u_bar))
 
+    def polynomial(self) -> PolynomialNARX:
+        """The model on the signals y, x1, … (inputs in ``channels`` order), with its covariance."""
+        return self.model
+
     def legend(self) -> str:
         return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
 

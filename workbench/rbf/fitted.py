@@ -196,6 +196,10 @@ class RBFFitted:
 
         return k_step_ahead(step, y, self.max_lag, self.ylag, k, simulation_bound(y[: self.max_lag], bound))
 
+    def polynomial(self) -> None:
+        """No polynomial form (the Fitted protocol's hook for parameter-covariance analyses)."""
+        return None
+
     def one_step_residuals(self, ds: Dataset) -> dict[str, np.ndarray]:
         """{"one-step": y − ŷ (N − max_lag,)}: the residuals the correlation tests read."""
         return {"one-step": (np.asarray(ds.output, dtype=float) - self.predict_one_step(ds))[self.max_lag :]}

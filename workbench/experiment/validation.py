@@ -1,0 +1,124 @@
+"""Model validation as the field does it, for every fitted model of a run (docs/design.md, "Model
+validation"): residual correlation tests on the identification record, k-step-ahead prediction errors
+per validation record, and the uncertainty of the parameters, cluster coefficients, equilibria and
+stability bounds. Pure functions of a fitted model and the data; the runner stores what they return.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from workbench.analysis.residuals import ResidualAnalysis, residual_analysis
+from workbench.analysis.uncertainty import (
+    ClusterUncertainty,
+    StabilityBounds,
+    cluster_uncertainty,
+    equilibrium_standard_errors,
+    stability_bounds,
+)
+from workbench.core.metrics import rrse
+from workbench.data import Dataset
+from workbench.experiment.results import EquilibriumAnalysis
+from workbench.narx.uncertainty import Z95
+from workbench.pipelines.base import Fitted
+
+#: horizons k of the RRSE-against-k curve (plus the free run); the summary table reports SUMMARY_STEPS
+PREDICTION_STEPS = (1, 2, 3, 5, 10, 20, 50, 100)
+SUMMARY_STEPS = (1, 5, 20)
+FREE = "free"
+
+
+def k_step_rrse(fitted: Fitted, ds: Dataset, steps: Sequence[int] = PREDICTION_STEPS, bound: float | None = None):
+    """RRSE of the k-step-ahead prediction on ``ds`` for each k in ``steps`` and the free run (key "free"):
+    {"1": ..., "2": ..., "free": ...}; inf where a prediction diverged. Horizons at or beyond N − max_lag are
+    the free run and are left out."""
+    out: dict[str, float] = {}
+    n = len(ds) - fitted.max_lag
+    for k in steps:
+        if k < n:
+            out[str(k)] = rrse(ds.output, fitted.predict(ds, steps=k, bound=bound), fitted.max_lag)
+    out[FREE] = rrse(ds.output, fitted.predict(ds, steps=None, bound=bound), fitted.max_lag)
+    return out
+
+
+def residual_tests(
+    fitted: Fitted, ds: Dataset, max_lag: int, multi_valued: str | None
+) -> tuple[list[ResidualAnalysis], str | None]:
+    """The correlation tests of each one-step predictor's residuals on ``ds`` (the identification record),
+    against every input; with why they could not be computed (None when they were)."""
+    L = fitted.max_lag
+    inputs = {n: np.asarray(ds.inputs[n], dtype=float)[L:] for n in fitted.input_names}
+    out = []
+    for predictor, xi in fitted.one_step_residuals(ds).items():
+        if not np.all(np.isfinite(xi)):
+            return out, f"the {predictor} residuals are not finite on {ds.name}"
+        lag = min(max_lag, len(xi) // 2 - 1)
+        out.append(residual_analysis(predictor, ds.name, xi, inputs, lag, [multi_valued] if multi_valued else []))
+    return out, None
+
+
+@dataclass
+class UncertaintyAnalysis:
+    """Parameter standard errors and their consequences for one polynomial model.
+
+    ``parameters``: term -> (θ, s.e.); ``clusters``; ``equilibria_se``: per branch of the grid bounding
+    structure (G, R) standard errors (the band is ȳ ± 1.96 s.e.); ``stability``: the ends of the stability
+    domain in the grid-input × φ monomial, where the model has the paper's form; ``not_applicable``:
+    analysis -> why not.
+    """
+
+    parameters: dict[str, tuple[float, float]]
+    source: str
+    clusters: ClusterUncertainty | None = None
+    equilibria_se: dict[str, np.ndarray] = field(default_factory=dict)
+    stability: StabilityBounds | None = None
+    stability_names: tuple[str, ...] = ()
+    not_applicable: dict[str, str] = field(default_factory=dict)
+
+    def to_dict(self) -> dict:
+        out: dict = {
+            "source": self.source,
+            "parameters": {
+                t: {"value": v, "se": s, "ci95": [v - Z95 * s, v + Z95 * s]} for t, (v, s) in self.parameters.items()
+            },
+            "clusters": self.clusters.to_dict() if self.clusters is not None else None,
+            "stability_bounds": None,
+            "equilibria_max_se": {
+                b: float(np.nanmax(se)) if np.isfinite(se).any() else None for b, se in self.equilibria_se.items()
+            },
+        }
+        if self.stability is not None:
+            out["stability_bounds"] = {
+                **self.stability.to_dict(),
+                "channels": list(self.stability_names),
+                "statement": self.stability.statement(),
+            }
+        if self.not_applicable:
+            out["not_applicable"] = dict(self.not_applicable)
+        return out
+
+
+def uncertainty_analysis(fitted: Fitted, eq: EquilibriumAnalysis | None, source: str) -> UncertaintyAnalysis | None:
+    """The delta-method consequences of ``fitted``'s parameter covariance (None for a model without a
+    polynomial form or without a covariance: nothing to carry)."""
+    model = fitted.polynomial()
+    if model is None or model.covariance is None:
+        return None
+    se = model.standard_errors
+    out = UncertaintyAnalysis({str(t): (float(v), float(s)) for t, v, s in zip(model.terms, model.theta, se)}, source)
+    out.clusters = cluster_uncertainty(model)
+    if eq is None:
+        out.not_applicable["equilibria"] = "no bounding structure analysed"
+        return out
+    out.equilibria_se = equilibrium_standard_errors(model, eq.grid)
+    names = list(eq.grid.input_names)
+    mono = [model.inputs[names.index(eq.grid_input)], model.inputs[names.index(eq.grid.phi_input)]]
+    try:
+        out.stability = stability_bounds(model, mono)
+        out.stability_names = (eq.grid_input, eq.grid.phi_input)
+    except ValueError as exc:
+        out.not_applicable["stability_bounds"] = f"the model is not of the form of eq. (22): {exc}"
+    return out
