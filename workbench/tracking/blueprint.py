@@ -33,6 +33,7 @@ import rerun.blueprint as rrb
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
 from workbench.tracking.frame import BACKGROUND, frame_layout
+from workbench.tracking.validation import validation_tab
 
 _NS = uuid.UUID("6b1f7e2c-3a51-4c1e-9a0e-6a1c2f0b9d11")
 Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 (display, y down)
@@ -97,6 +98,9 @@ class RunLayout:
     unrefined: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # set -> refined pipelines (overlay)
     lengths: Mapping[str, int] = field(default_factory=dict)  # set -> samples (the x range of its time series)
     sem: tuple[str, ...] = ()  # pipelines with a simulation-error selection history
+    residual_views: Mapping[str, tuple[tuple[str, str], ...]] = field(default_factory=dict)  # "<pipe>: <pred>"
+    k_step_sets: tuple[str, ...] = ()  # sets with an RRSE-against-k curve
+    k_step_ranges: Mapping[str, tuple[float, float]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -349,6 +353,9 @@ def run_blueprint(layout: RunLayout, active_tab: int | str | None = None) -> rrb
     tabs: list[Any] = [set_tab(layout, s) for s in layout.sets]
     if layout.equilibria:
         tabs.append(equilibria_tab(layout))
+    validation = validation_tab(layout.residual_views, layout.k_step_sets, layout.k_step_ranges)
+    if validation is not None:
+        tabs.append(validation)
     if layout.selection or layout.training or layout.sem:
         tabs.append(selection_tab(layout))
     tabs.append(documents_tab(layout))

@@ -21,6 +21,10 @@ Per run (``recording.rrd``)::
     /selection/<name>/chosen                 the chosen size (one point on the criterion curve)
     /selection/<name>/cluster_coefficients/<cluster>   cluster coefficient over the nested models
     /training/<name>/loss/{train,heldout}    RBF loss per epoch
+    /equilibria/<name>/<branch>/band         ȳ ± 1.96 s.e. along the stable parts (delta method)
+    /validation/residuals/<name>/<predictor>/<function[_input]>/{inside,outside,untested,band,bound,axes,legend}
+                                             a Billings–Voon correlation function: bars per lag, 95 % band
+    /validation/k_step/<set>/<name>          RRSE of the k-step prediction against k (last point: free run)
     /models/<name>                           equation / architecture (markdown)
     /summary                                 the comparison table (markdown)
 
@@ -51,6 +55,7 @@ N_TERMS = "n_terms"  # size of a nested model in a selection
 EPOCH = "epoch"  # training epoch
 SEM_STEP = "sem_step"  # step of a simulation-error selection (a term added or pruned)
 JOB = "job"  # job number of a multirun
+STEPS_AHEAD = "steps_ahead"  # prediction horizon k of a k-step-ahead prediction
 
 PLANES = ("F-x", "F-v")  # the damper's planes (others come from the data's loop pairs)
 LOOP_INDEX = "loop_index"  # AnyValues on /loops/<set>/<plane>: the loop pair's position in the data's order
@@ -192,3 +197,15 @@ def run_loop(run_id: str, set_name: str, plane: str, pipeline: str) -> str:
 
 def run_error(run_id: str, set_name: str, pipeline: str) -> str:
     return f"{run_root(run_id)}{error(pipeline, set_name)}"
+
+
+def residual_test(pipeline: str, predictor: str, key: str) -> str:
+    return f"/validation/residuals/{_p(pipeline)}/{_p(predictor)}/{_p(key)}"
+
+
+def k_step_root(set_name: str) -> str:
+    return f"/validation/k_step/{_p(set_name)}"
+
+
+def k_step(set_name: str, pipeline: str) -> str:
+    return f"{k_step_root(set_name)}/{_p(pipeline)}"

@@ -59,6 +59,15 @@ from workbench.tracking.style import (
     log_marker,
     pipeline_colors,
 )
+from workbench.tracking.validation import (
+    band_color,
+    has_band,
+    k_step_range,
+    log_equilibrium_band,
+    log_k_step,
+    log_residual_tests,
+    residual_views,
+)
 
 
 def _scale(report: Any, name: str) -> float:
@@ -209,9 +218,13 @@ def plane_legend(
     return legend
 
 
-def equilibria_legend(pipe: str, eq: Any, colors: Mapping[str, Sequence[int]]) -> list[tuple[str, Sequence[int]]]:
+def equilibria_legend(
+    pipe: str, eq: Any, colors: Mapping[str, Sequence[int]], band: bool = False
+) -> list[tuple[str, Sequence[int]]]:
+    """Legend of a bounding-structure view; ``band``: the model's ȳ ± 1.96 s.e. lines are drawn too."""
     legend = [("measured loop", MEASURED_COLOR), (f"{pipe} loop", colors[pipe])]
-    return legend + [(f"H {b} (thin: unstable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in eq.grid.branches]
+    legend += [(f"H {b} (thin: unstable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in eq.grid.branches]
+    return legend + ([("pale: ȳ ± 1.96 s.e.", band_color(BRANCH_COLORS["loading"]))] if band else [])
 
 
 # -- one function per subtree --------------------------------------------------------
@@ -370,10 +383,12 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
                 sy,
                 _axis_label(eq.grid_input, ds, sx * _scale(report, eq.grid_input)),
                 _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)),
-                equilibria_legend(pipe, eq, colors),
+                equilibria_legend(pipe, eq, colors, band=has_band(run)),
             )
+        bands = run.uncertainty.equilibria_se if run.uncertainty is not None else {}
         for bname, br in grid.branches.items():
             g = np.asarray(br.points[:, col], float)
+            log_equilibrium_band(rec, pipe, br, g, bands.get(bname), sy, 3.0 * sy)
             base = BRANCH_COLORS.get(bname, AXES_COLOR)
             for part in P.BRANCH_PARTS:
                 strips = branch_strips(g, br.y, br.stable, part == "stable", clip=3.0 * sy)
@@ -446,7 +461,8 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         for n, r in runs.items():
             if r.equilibria is not None:
                 eq_planes[n] = C.plane_name(r.equilibria.grid_input, data.identification.output_name)
-                eq_bounds[n] = bp.bounds_of(frame_layout([t for t, _ in equilibria_legend(n, r.equilibria, colors)]))
+                legend = equilibria_legend(n, r.equilibria, colors, band=has_band(r))
+                eq_bounds[n] = bp.bounds_of(frame_layout([t for t, _ in legend]))
     return bp.RunLayout(
         pipelines=tuple(runs),
         sets=tuple(sets),
@@ -471,6 +487,9 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         equilibria_planes=eq_planes,
         equilibria_bounds=eq_bounds,
         n_clusters=n_clusters,
+        residual_views=residual_views(report),
+        k_step_sets=tuple(s for s in sets if any(s in r.sets and r.sets[s].k_step_rrse for r in runs.values())),
+        k_step_ranges={s: rng for s in sets if (rng := k_step_range(report, s)) is not None},
     )
 
 
@@ -482,8 +501,10 @@ def record(
 ) -> None:
     """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
     colors = pipeline_colors(report.runs)
+    log_residual_tests(rec, report)  # small and static: first, so a viewer shows them while the series stream in
     if report.data is not None:
         log_styles(rec, report, colors)
+        log_k_step(rec, report, colors)
         if options.log_data:
             log_data(rec, report)
         log_pipelines(rec, report, colors, series_ranges(report) if ranges is None else ranges)

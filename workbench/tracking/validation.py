@@ -1,0 +1,261 @@
+"""Model validation in the run recording (docs/design.md, "Model validation"): the Billings–Voon
+correlation functions as bars with their 95 % band, the k-step-ahead RRSE against k, and the band
+ȳ ± 1.96 s.e. around each bounding structure.
+
+Each correlation function is one 2-D view in display units: x = τ/L ∈ [−1, 1], y = φ/s with s the view's
+scale (1 = s, printed on the axis), bars of the tested lags in blue (red outside the band), the lags a
+function does not test (φ_ξξ at τ < 0 mirrors τ > 0; φ_ξ(ξu) at τ < 0) in grey, the band ±1.96/√N as two
+yellow lines and the Bonferroni bound of the verdict as two faint grey ones (the title gives the verdict).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from workbench.narx.uncertainty import Z95
+from workbench.tracking import paths as P
+from workbench.tracking.frame import AXES_COLOR, BACKGROUND, plane_transform
+from workbench.tracking.style import BRANCH_COLORS, _rgba, _series, _style
+
+INSIDE_COLOR = (86, 180, 233)
+OUTSIDE_COLOR = (230, 60, 50)
+BAND_COLOR = (240, 228, 66)
+UNTESTED_COLOR = (110, 110, 110)
+#: display geometry of a correlation view: x = τ/L in [-1, 1], y = HEIGHT·φ/s in [-HEIGHT, HEIGHT]
+HEIGHT = 0.6
+BOUNDS = rrb.VisualBounds2D(x_range=[-1.12, 1.12], y_range=[-0.8, 0.72])  # y down: the x label sits below
+#: the free run's point on the RRSE-against-k axis: this many times the largest k shown
+FREE_AT = 1.5
+
+
+def test_key(test: Any) -> str:
+    """The entity name of one correlation test: function, and input where there is one."""
+    return test.function + (f"_{test.input}" if test.input else "")
+
+
+def test_title(test: Any) -> str:
+    """E.g. "φ_uξ [v]: FAIL 9/41" (lags outside the band of those tested)."""
+    verdict = "pass" if test.passed else "FAIL"
+    return f"{test.label}: {verdict} {test.outside}/{len(test.verdict_lags)}"
+
+
+def _scale(test: Any) -> float:
+    """The view's y scale: the largest |φ| of the tested lags, at least three bands and the peak bound
+    (an untested lag, e.g. φ_ξ(ξu) at τ = −1 where (ξu)(k+1) = ξ(k)u(k), may be clipped)."""
+    show = np.abs(np.nan_to_num(test.values[np.isin(test.lags, test.verdict_lags)]))
+    return 1.05 * float(max(np.max(show, initial=0.0), 3.0 * test.band, test.peak_bound))
+
+
+def _bars(x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
+    return [np.array([[a, 0.0], [a, b]], dtype=np.float32) for a, b in zip(x, y)]
+
+
+def _log_axes(rec: rr.RecordingStream, root: str, L: int, s: float) -> None:
+    rec.log(
+        f"{root}/axes",
+        rr.LineStrips2D(
+            [[[-1.05, 0.0], [1.05, 0.0]], [[0.0, -HEIGHT * 1.05], [0.0, HEIGHT * 1.05]]],
+            colors=[_rgba(AXES_COLOR)] * 2,
+            radii=[0.003] * 2,
+            draw_order=-10.0,
+        ),
+        static=True,
+    )
+    rec.log(
+        f"{root}/axes/labels",
+        rr.Points2D(
+            [[0.0, -0.7], [-0.78, 0.66]],  # display y points down: the root's transform flips y
+            radii=[0.0, 0.0],
+            labels=[f"lag τ from −{L} to {L}", f"φ, top = {s:.3g}"],
+            colors=[_rgba(AXES_COLOR)] * 2,
+            show_labels=True,
+        ),
+        static=True,
+    )
+
+
+def log_correlation_test(rec: rr.RecordingStream, root: str, test: Any) -> None:
+    """One function's bars, band, bound and axes under ``root`` (module docstring)."""
+    L = int(np.max(test.lags))
+    s = _scale(test)
+    rec.log(root, plane_transform(1.0, 1.0), static=True)
+    _log_axes(rec, root, L, s)
+    if test.passed is None:
+        return
+    x, y = test.lags / L, HEIGHT * np.clip(test.values / s, -1.1, 1.1)
+    tested = np.isin(test.lags, test.verdict_lags)
+    out = tested & (np.abs(test.values) > test.band)
+    drawn = ~((test.function == "xi_xi") & (test.lags == 0))
+    r = 0.3 / L
+    for part, mask, color in (
+        ("inside", tested & ~out, INSIDE_COLOR),
+        ("outside", out, OUTSIDE_COLOR),
+        ("untested", ~tested & drawn, UNTESTED_COLOR),
+    ):
+        strips = _bars(x[mask], y[mask])
+        if strips:
+            rec.log(
+                f"{root}/{part}",
+                rr.LineStrips2D(strips, colors=[_rgba(color)] * len(strips), radii=[r] * len(strips)),
+                static=True,
+            )
+    for part, level, color, width in (
+        ("band", test.band, BAND_COLOR, 0.006),
+        ("bound", test.peak_bound, AXES_COLOR, 0.003),
+    ):
+        h = HEIGHT * level / s
+        rec.log(
+            f"{root}/{part}",
+            rr.LineStrips2D(
+                [[[-1.05, h], [1.05, h]], [[-1.05, -h], [1.05, -h]]],
+                colors=[_rgba(color, 220)] * 2,
+                radii=[width] * 2,
+                draw_order=5.0,
+            ),
+            static=True,
+        )
+
+
+def log_residual_tests(rec: rr.RecordingStream, report: Any) -> None:
+    """Every pipeline's correlation tests (one subtree per one-step predictor)."""
+    for pipe, run in report.runs.items():
+        for a in run.residual_tests:
+            for t in a.tests:
+                if t.passed is not None:  # a test that does not apply has no view (summary.md says why)
+                    log_correlation_test(rec, P.residual_test(pipe, a.predictor, test_key(t)), t)
+
+
+def _finite_k(values: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    ks = np.array([int(k) for k in values if k != "free"], dtype=np.int64)
+    v = np.array([values[str(k)] for k in ks], dtype=np.float64)
+    ok = np.isfinite(v)
+    return ks[ok], v[ok]
+
+
+def log_k_step(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequence[int]]) -> None:
+    """RRSE of ŷ_k against k per validation set and pipeline, the free run as the curve's last point (at
+    ``FREE_AT`` × the largest k; a diverged k-step prediction is left out)."""
+    for pipe, run in report.runs.items():
+        for set_name, sr in run.sets.items():
+            if not sr.k_step_rrse:
+                continue
+            ks, v = _finite_k(sr.k_step_rrse)
+            free = sr.k_step_rrse.get("free", float("inf"))
+            if np.isfinite(free):
+                ks = np.append(ks, int(FREE_AT * max(int(ks.max(initial=1)), 1)))
+                v = np.append(v, free)
+            path = P.k_step(set_name, pipe)
+            _style(rec, path, f"{pipe}", colors[pipe], 2.0)
+            if ks.size:
+                _series(rec, path, [rr.TimeColumn(P.STEPS_AHEAD, sequence=ks), rr.TimeColumn(P.SAMPLE, sequence=ks)], v)
+
+
+def k_step_range(report: Any, set_name: str) -> tuple[float, float] | None:
+    vals = [
+        v
+        for run in report.runs.values()
+        if set_name in run.sets
+        for v in run.sets[set_name].k_step_rrse.values()
+        if np.isfinite(v)
+    ]
+    return (0.0, 1.1 * max(vals)) if vals else None
+
+
+def _stable_runs(g: np.ndarray, y: np.ndarray, keep: np.ndarray) -> list[np.ndarray]:
+    """Strips (k, 2) of each column of ``y`` (G, R) over the runs of ``keep`` with at least two points;
+    y points down in rerun's 2-D space, the root's transform flips it."""
+    out = []
+    for r in range(y.shape[1]):
+        m = np.concatenate([[False], keep[:, r], [False]]).astype(np.int8)
+        d = np.diff(m)
+        for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
+            if b - a >= 2:
+                out.append(np.column_stack([g[a:b], y[a:b, r]]).astype(np.float32))
+    return out
+
+
+def band_color(c: Sequence[int]) -> tuple[int, int, int, int]:
+    """A branch colour halfway to white: the band around the branch."""
+    return (*(int(round(0.5 * v + 0.5 * 255)) for v in c[:3]), 200)  # type: ignore[return-value]
+
+
+def has_band(run: Any) -> bool:
+    """Whether a pipeline run has equilibrium standard errors to draw."""
+    return run.uncertainty is not None and bool(run.uncertainty.equilibria_se) and run.equilibria is not None
+
+
+def log_equilibrium_band(
+    rec: rr.RecordingStream, pipe: str, branch: Any, g: np.ndarray, se: np.ndarray | None, sy: float, clip: float
+) -> None:
+    """ȳ ± 1.96 s.e. (``se`` (G, R)) along the stable parts of one branch of the bounding structure, in the
+    branch's colour, under the branch's entity (the root's display transform applies); ``sy`` the plane's
+    y scale, ``clip`` the |ȳ| beyond which nothing is drawn."""
+    if se is None:
+        return
+    keep = np.asarray(branch.stable, bool) & np.isfinite(se) & (np.abs(np.nan_to_num(branch.y, nan=np.inf)) <= clip)
+    strips = []
+    for sign in (-1.0, 1.0):
+        strips += _stable_runs(np.asarray(g, float), np.asarray(branch.y, float) + sign * Z95 * se, keep)
+    if strips:
+        c = band_color(BRANCH_COLORS.get(branch.name, AXES_COLOR))
+        rec.log(
+            P.equilibria(pipe, branch.name, "band"),
+            rr.LineStrips2D(strips, colors=[c] * len(strips), radii=[0.004 * sy] * len(strips), draw_order=0.4),
+            static=True,
+        )
+
+
+# -- blueprint ------------------------------------------------------------------------
+
+
+def residual_views(report: Any) -> dict[str, tuple[tuple[str, str], ...]]:
+    """Per "<pipeline>: <predictor>" the (entity root, title) of each correlation view."""
+    out = {}
+    for pipe, run in report.runs.items():
+        for a in run.residual_tests:
+            out[f"{pipe}: {a.predictor}"] = tuple(
+                (P.residual_test(pipe, a.predictor, test_key(t)), test_title(t))
+                for t in a.tests
+                if t.passed is not None
+            )
+    return out
+
+
+def validation_tab(
+    residuals: Mapping[str, tuple[tuple[str, str], ...]],
+    k_sets: Sequence[str],
+    k_ranges: Mapping[str, tuple[float, float]],
+) -> rrb.Container | None:
+    """The "model validation" tab: RRSE against k per set (left), the correlation views per pipeline and
+    predictor (a tab each, right)."""
+    tabs = []
+    for name, views in residuals.items():
+        v = [
+            rrb.Spatial2DView(
+                origin="/", contents=[f"{root}/**"], name=title, visual_bounds=BOUNDS, background=BACKGROUND
+            )
+            for root, title in views
+        ]
+        tabs.append(rrb.Grid(*v, grid_columns=min(4, len(v)), name=name))
+    ks = []
+    for s in k_sets:
+        kw: dict[str, Any] = {"plot_legend": rrb.PlotLegend(corner="RightBottom")}
+        if s in k_ranges:
+            kw["axis_y"] = rrb.ScalarAxis(range=k_ranges[s], zoom_lock=False)
+        ks.append(
+            rrb.TimeSeriesView(
+                origin="/",
+                contents=[f"{P.k_step_root(s)}/**"],
+                name=f"{s}: RRSE of ŷ_k vs k (last point: free run)",
+                **kw,
+            )
+        )
+    if not tabs and not ks:
+        return None
+    cols = ([rrb.Vertical(*ks)] if ks else []) + ([rrb.Tabs(*tabs)] if tabs else [])
+    return rrb.Horizontal(*cols, column_shares=[1, 3] if len(cols) == 2 else None, name="model validation")
