@@ -5,7 +5,8 @@ A multirun writes one job directory per parameter combination
 finished, ``summary.json``. :func:`collect` reads them all; a job without a
 readable summary is a *failure* row (never a missing one). :func:`aggregate`
 groups rows by the swept parameters other than the seed and reports, per
-pipeline, mean ± std of each metric and the counts of diverged and failed runs.
+pipeline, mean ± std of each metric and the counts of diverged and failed runs, and beside them the share
+of runs whose residuals pass each Billings–Voon correlation test (:func:`residual_pass_counts`).
 """
 
 from __future__ import annotations
@@ -184,6 +185,7 @@ def _mean_std(values: Iterable[Any]) -> tuple[float | None, float | None, int]:
 def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> list[dict[str, Any]]:
     """Mean ± std over seeds per (swept values except seed, pipeline, set); failure and divergence counts."""
     group_keys = [k for k in table.swept if k not in SEED_KEYS]
+    passes = residual_pass_counts(table)
     groups: dict[tuple, list[dict[str, Any]]] = {}
     for rec in table.long_format(metrics):
         key = tuple(rec.get(k) for k in group_keys) + (rec["pipeline"], rec["set"])
@@ -206,14 +208,55 @@ def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> li
             row[f"{m}_mean"], row[f"{m}_std"], row[f"{m}_n"] = mean, std, n
         params = _mean_std(r.get("n_parameters") for r in ok)
         row["n_parameters_mean"] = params[0]
+        for predictor, fs in passes.get(key[:-1], {}).items():
+            for f, (n_pass, n) in fs.items():
+                row[f"residuals_{predictor}_{f}_pass_share"] = n_pass / n if n else None
         out.append(row)
     return out
+
+
+#: the correlation functions in the order the field lists them (workbench.analysis.residuals.FUNCTIONS)
+RESIDUAL_FUNCTIONS = ("xi_xi", "u_xi", "xi_xiu", "u2_xi", "u2_xi2")
+RESIDUAL_SHORT = {"xi_xi": "ξξ", "u_xi": "uξ", "xi_xiu": "ξ(ξu)", "u2_xi": "(u²)'ξ", "u2_xi2": "(u²)'ξ²", "all": "all"}
+
+
+def residual_pass_counts(table: SweepTable) -> dict[tuple, dict[str, dict[str, tuple[int, int]]]]:
+    """Per (swept values except seed, pipeline): per one-step predictor, per correlation function and
+    "all", (runs passing, runs where it applies) over the finished runs (docs/design.md, "Model validation")."""
+    group_keys = [k for k in table.swept if k not in SEED_KEYS]
+    out: dict[tuple, dict[str, dict[str, list[int]]]] = {}
+    for row in table.rows:
+        pipes = (row.summary or {}).get("pipelines") or {}
+        for p, entry in pipes.items():
+            key = tuple(row.overrides.get(k) for k in group_keys) + (p,)
+            for a in entry.get("residual_tests") or []:
+                counts = out.setdefault(key, {}).setdefault(a["predictor"], {})
+                verdicts = {**(a.get("functions") or {}), "all": a.get("passed")}
+                for f, v in verdicts.items():
+                    c = counts.setdefault(f, [0, 0])
+                    if v is not None:
+                        c[0] += bool(v)
+                        c[1] += 1
+    return {k: {pr: {f: (c[0], c[1]) for f, c in fs.items()} for pr, fs in v.items()} for k, v in out.items()}
+
+
+def _residual_cell(counts: Mapping[str, Mapping[str, tuple[int, int]]] | None) -> str:
+    """ "NARX: ξξ 4/5 · uξ 5/5 · … · all 3/5" per predictor (runs passing / runs tested)."""
+    if not counts:
+        return "—"
+    parts = []
+    for predictor, fs in counts.items():
+        cells = [
+            f"{RESIDUAL_SHORT[f]} {fs[f][0]}/{fs[f][1]}" for f in (*RESIDUAL_FUNCTIONS, "all") if fs.get(f, (0, 0))[1]
+        ]
+        parts.append(f"{predictor}: " + " · ".join(cells))
+    return "<br>".join(parts)
 
 
 def to_csv(rows: Sequence[Mapping[str, Any]]) -> str:
     if not rows:
         return ""
-    cols = list(rows[0])
+    cols = list(dict.fromkeys(k for r in rows for k in r))  # rows may differ (a network has other predictors)
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=cols, lineterminator="\n")
     w.writeheader()
@@ -237,7 +280,9 @@ def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: st
         "",
     ]
     lines += [f"> {m}" for m in table.messages]
-    head = group_keys + ["pipeline"] + [f"{metric} {s}" for s in table.sets] + ["params", "diverged", "failed"]
+    head = group_keys + ["pipeline"] + [f"{metric} {s}" for s in table.sets]
+    head += ["params", "diverged", "failed", "correlation tests passed (runs)"]
+    passes = residual_pass_counts(table)
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     index = {}
     for r in rows:
@@ -257,6 +302,7 @@ def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: st
             "—" if npar is None else f"{npar:.1f}",
             f"{sum(r['diverged'] for r in recs)}/{sum(r['runs'] - r['failed'] for r in recs)}",
             f"{first['failed']}/{first['runs']}",
+            _residual_cell(passes.get(key)),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     bad = [r for r in table.rows if r.status != "ok"]
