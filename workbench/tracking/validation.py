@@ -19,7 +19,7 @@ import rerun.blueprint as rrb
 
 from workbench.narx.uncertainty import Z95
 from workbench.tracking import paths as P
-from workbench.tracking.frame import AXES_COLOR, BACKGROUND, plane_transform
+from workbench.tracking.frame import AXES_COLOR, BACKGROUND
 from workbench.tracking.style import BRANCH_COLORS, _rgba, _series, _style
 
 INSIDE_COLOR = (86, 180, 233)
@@ -28,7 +28,7 @@ BAND_COLOR = (240, 228, 66)
 UNTESTED_COLOR = (110, 110, 110)
 #: display geometry of a correlation view: x = τ/L in [-1, 1], y = HEIGHT·φ/s in [-HEIGHT, HEIGHT]
 HEIGHT = 0.6
-BOUNDS = rrb.VisualBounds2D(x_range=[-1.12, 1.12], y_range=[-0.8, 0.72])  # y down: the x label sits below
+BOUNDS = rrb.VisualBounds2D(x_range=[-1.12, 1.12], y_range=[-0.72, 0.8])  # y down: the x label sits below
 #: the free run's point on the RRSE-against-k axis: this many times the largest k shown
 FREE_AT = 1.5
 
@@ -51,74 +51,50 @@ def _scale(test: Any) -> float:
     return 1.05 * float(max(np.max(show, initial=0.0), 3.0 * test.band, test.peak_bound))
 
 
-def _bars(x: np.ndarray, y: np.ndarray) -> list[np.ndarray]:
-    return [np.array([[a, 0.0], [a, b]], dtype=np.float32) for a, b in zip(x, y)]
+def _labels(L: int, s: float) -> rr.Points2D:
+    return rr.Points2D(
+        [[0.0, 0.7], [-0.78, -0.66]],  # display coordinates: y points down
+        radii=[0.0, 0.0],
+        labels=[f"lag τ from −{L} to {L}", f"φ, top = {s:.3g}"],
+        colors=[_rgba(AXES_COLOR)] * 2,
+        show_labels=True,
+    )
 
 
-def _log_axes(rec: rr.RecordingStream, root: str, L: int, s: float) -> None:
-    rec.log(
-        f"{root}/axes",
-        rr.LineStrips2D(
-            [[[-1.05, 0.0], [1.05, 0.0]], [[0.0, -HEIGHT * 1.05], [0.0, HEIGHT * 1.05]]],
-            colors=[_rgba(AXES_COLOR)] * 2,
-            radii=[0.003] * 2,
-            draw_order=-10.0,
-        ),
-        static=True,
-    )
-    rec.log(
-        f"{root}/axes/labels",
-        rr.Points2D(
-            [[0.0, -0.7], [-0.78, 0.66]],  # display y points down: the root's transform flips y
-            radii=[0.0, 0.0],
-            labels=[f"lag τ from −{L} to {L}", f"φ, top = {s:.3g}"],
-            colors=[_rgba(AXES_COLOR)] * 2,
-            show_labels=True,
-        ),
-        static=True,
-    )
+def correlation_strips(test: Any) -> tuple[list[np.ndarray], list[tuple[int, int, int, int]], list[float]]:
+    """Every line of one function's view (axes, band, bound, one bar per lag) with colours and radii, in
+    display coordinates (y down: φ > 0 drawn up)."""
+    L = int(np.max(test.lags))
+    s = _scale(test)
+    e, h = 1.05, HEIGHT * 1.05
+    strips = [np.array([[-e, 0.0], [e, 0.0]]), np.array([[0.0, -h], [0.0, h]])]
+    colors = [_rgba(AXES_COLOR)] * 2
+    radii = [0.003, 0.003]
+    for level, color, width in ((test.band, BAND_COLOR, 0.006), (test.peak_bound, AXES_COLOR, 0.003)):
+        y = HEIGHT * level / s
+        strips += [np.array([[-e, -y], [e, -y]]), np.array([[-e, y], [e, y]])]
+        colors += [_rgba(color, 220)] * 2
+        radii += [width] * 2
+    tested = np.isin(test.lags, test.verdict_lags)
+    outside = tested & (np.abs(test.values) > test.band)
+    drawn = tested | ~((test.function == "xi_xi") & (test.lags == 0))  # φ_ξξ(0) = 1 is not drawn
+    y = -HEIGHT * np.clip(test.values / s, -1.1, 1.1)
+    for tau, v, t, o in zip(test.lags[drawn], y[drawn], tested[drawn], outside[drawn]):
+        strips.append(np.array([[tau / L, 0.0], [tau / L, v]]))
+        colors.append(_rgba(OUTSIDE_COLOR if o else INSIDE_COLOR if t else UNTESTED_COLOR))
+        radii.append(0.3 / L)
+    return strips, colors, radii
 
 
 def log_correlation_test(rec: rr.RecordingStream, root: str, test: Any) -> None:
-    """One function's bars, band, bound and axes under ``root`` (module docstring)."""
-    L = int(np.max(test.lags))
-    s = _scale(test)
-    rec.log(root, plane_transform(1.0, 1.0), static=True)
-    _log_axes(rec, root, L, s)
-    if test.passed is None:
-        return
-    x, y = test.lags / L, HEIGHT * np.clip(test.values / s, -1.1, 1.1)
-    tested = np.isin(test.lags, test.verdict_lags)
-    out = tested & (np.abs(test.values) > test.band)
-    drawn = ~((test.function == "xi_xi") & (test.lags == 0))
-    r = 0.3 / L
-    for part, mask, color in (
-        ("inside", tested & ~out, INSIDE_COLOR),
-        ("outside", out, OUTSIDE_COLOR),
-        ("untested", ~tested & drawn, UNTESTED_COLOR),
-    ):
-        strips = _bars(x[mask], y[mask])
-        if strips:
-            rec.log(
-                f"{root}/{part}",
-                rr.LineStrips2D(strips, colors=[_rgba(color)] * len(strips), radii=[r] * len(strips)),
-                static=True,
-            )
-    for part, level, color, width in (
-        ("band", test.band, BAND_COLOR, 0.006),
-        ("bound", test.peak_bound, AXES_COLOR, 0.003),
-    ):
-        h = HEIGHT * level / s
-        rec.log(
-            f"{root}/{part}",
-            rr.LineStrips2D(
-                [[[-1.05, h], [1.05, h]], [[-1.05, -h], [1.05, -h]]],
-                colors=[_rgba(color, 220)] * 2,
-                radii=[width] * 2,
-                draw_order=5.0,
-            ),
-            static=True,
-        )
+    """One function's view under ``root`` (module docstring): two logged entities, the lines and the labels."""
+    strips, colors, radii = correlation_strips(test)
+    rec.log(
+        f"{root}/lines",
+        rr.LineStrips2D(np.array(strips, dtype=np.float32), colors=np.array(colors, dtype=np.uint8), radii=radii),
+        static=True,
+    )
+    rec.log(f"{root}/labels", _labels(int(np.max(test.lags)), _scale(test)), static=True)
 
 
 def log_residual_tests(rec: rr.RecordingStream, report: Any) -> None:
