@@ -90,3 +90,46 @@ def test_bad_steps_are_refused_by_name():
         with pytest.raises(ValueError, match="steps must be a positive integer"):
             check_steps(bad, 100, 3)
     assert check_steps(97, 100, 3) is None and check_steps(96, 100, 3) == 96
+
+
+def test_narmax_one_step_equals_the_sample_by_sample_recursion():
+    """The noise part (vectorised factors, scalar recursion in e) against a per-sample evaluation."""
+    from workbench.narx.regressors import regressor_matrix
+
+    m = PolynomialNARX(
+        "y",
+        ["x1"],
+        ["y(k-1)", "x1(k-1)", "y(k-2)"],
+        [0.5, 1.0, 0.1],
+        ["e(k-1)", "e(k-2)*x1(k-1)", "e(k-1)^2"],
+        [0.6, -0.2, 0.1],
+    )
+    rng = np.random.default_rng(0)
+    u, y = rng.standard_normal(400), 0.1 * np.cumsum(rng.standard_normal(400))
+    expect = m.predict_one_step(u, y)
+    e = np.zeros(400)
+    sig = {"x1": u, "y": y, "e": e}
+    for k in range(2, 400):
+        row = regressor_matrix(m.noise_terms, {n: s[: k + 1] for n, s in sig.items()}, start=k, validate=False)
+        expect[k] += float(row[0] @ m.noise_theta)
+        e[k] = y[k] - expect[k]
+    np.testing.assert_allclose(m.predict_one_step(u, y, with_noise=True), expect, rtol=1e-12, atol=1e-13)
+
+
+def test_narmax_residuals_are_white_where_the_narx_part_is_not():
+    """ELS on y(k) = 0.5 y(k-1) + u(k-1) + e(k) + 0.8 e(k-1): the full predictor's residuals pass φ_ξξ,
+    the process part's (coloured by 0.8 e(k-1)) fail it."""
+    from workbench.analysis.residuals import correlation_tests
+    from workbench.narx import Term, fit_narx
+    from workbench.systems.examples import narmax_coloured_noise
+
+    ds = narmax_coloured_noise(2000, seed=4)
+    sig = {"y": ds.output, "x1": ds.inputs["x1"]}
+    m, _ = fit_narx([Term.parse("y(k-1)"), Term.parse("x1(k-1)")], sig, "y", ["x1"], n_noise_terms=2, max_iter=50)
+    u, y = ds.inputs["x1"], ds.output
+    full = (y - m.predict_one_step(u, y, with_noise=True))[1:]
+    narx = (y - m.predict_one_step(u, y))[1:]
+    xi_full = correlation_tests(full, {"x1": u[1:]}, 20)[0]
+    xi_narx = correlation_tests(narx, {"x1": u[1:]}, 20)[0]
+    assert xi_full.function == "xi_xi" and xi_full.passed and not xi_narx.passed
+    assert xi_narx.values[20 + 1] > 0.3  # the MA(1) shows at lag 1

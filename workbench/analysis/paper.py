@@ -28,14 +28,28 @@ from workbench.analysis.hysteresis import (
     rih_check,
     stability_interval,
 )
+from workbench.analysis.uncertainty import StabilityBounds, stability_bounds
 from workbench.core.metrics import rrse
 from workbench.data import Dataset
+from workbench.narx.estimation import fit_narx
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.terms import Term
 from workbench.systems.examples import example_3_1, example_3_2, sine_drive
 
 #: The paper's identified model, eq. (19) (normalised data; x1 = E, x2 = v, x3 = sign(v)).
 MODEL_19_TERMS = ("y(k-1)", "x3(k-1)", "x1(k-1)*x2(k-1)", "y(k-1)*x2(k-1)*x3(k-1)")
 MODEL_19_THETA = (0.8536, 0.0388, 0.6143, -0.4407)
+
+
+def model_19_reestimated(ds: Dataset, estimator: str = "ls") -> tuple[PolynomialNARX, StabilityBounds]:
+    """Model (19)'s structure re-estimated on the record ``ds`` (inputs E, v, sign(v), normalised) with its
+    parameter covariance, and the ends of its stability domain in x̄2·x̄3 with their delta-method standard
+    errors (docs/design.md, "Model validation: uncertainty")."""
+    if ds.input_matrix.shape[1] != 3:
+        raise ValueError(f"model (19) needs the inputs (E, v, sign(v)); {ds.name!r} has {list(ds.input_names)}")
+    sig = {"y": ds.output, **{f"x{i + 1}": ds.input_matrix[:, i] for i in range(3)}}
+    m, _ = fit_narx([Term.parse(t) for t in MODEL_19_TERMS], sig, "y", ["x1", "x2", "x3"], estimator=estimator)
+    return m, stability_bounds(m, ["x2", "x3"])
 
 
 def model_19(terms: Sequence[str] = MODEL_19_TERMS, theta: Sequence[float] = MODEL_19_THETA) -> PolynomialNARX:

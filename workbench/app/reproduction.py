@@ -11,7 +11,14 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from workbench.analysis.paper import ExampleResult, Model19Result, analyse_model_19, check_propositions, example_results
+from workbench.analysis.paper import (
+    ExampleResult,
+    Model19Result,
+    analyse_model_19,
+    check_propositions,
+    example_results,
+    model_19_reestimated,
+)
 from workbench.app.config import build_data, plain, tracking_options
 from workbench.core.io import atomic_write, json_safe
 from workbench.experiment import ConfigError
@@ -48,6 +55,19 @@ def _model19_summary(r: Model19Result) -> dict[str, Any]:
         "local_memory": r.local_memory,
         "family": {"term": r.family_term, "values": r.family_values, "set": r.family_set, "loop_areas": r.family_areas},
     }
+
+
+def _reestimated_lines(r: Mapping[str, Any]) -> list[str]:
+    """Model (19)'s structure re-estimated on this identification record, with 95 % intervals."""
+    if not r or "not_applicable" in r:
+        return [f"Re-estimation of model (19)'s structure: not applicable ({r.get('not_applicable')})", ""] if r else []
+    pars = ", ".join(f"`{t}` {v['value']:+.4f} ± {1.96 * v['se']:.4f}" for t, v in r["parameters"].items())
+    return [
+        f"Model (19)'s structure re-estimated by least squares on `{r['record']}` (± 95 %): {pars}; "
+        f'{r["stability_bounds"]["statement"]} (delta method, docs/design.md "Model validation: uncertainty"; '
+        "conditional on this input record and on the structure being right).",
+        "",
+    ]
 
 
 def markdown(s: Mapping[str, Any]) -> str:
@@ -90,6 +110,7 @@ def markdown(s: Mapping[str, Any]) -> str:
         "",
         f"Stable where x̄2·x̄3 ∈ ({lo:.4f}, {hi:.4f}).",
         "",
+        *_reestimated_lines(m.get("reestimated") or {}),
         "| record | operating range (inside) | free-run RRSE | RMSE near reversals / elsewhere |",
         "|---|---|---|---|",
     ]
@@ -131,6 +152,20 @@ def run(cfg: Any, output_dir: str | None = None) -> dict[str, Any]:
         family_values=fam.get("values", (-0.6, -0.4407, -0.3, -0.15)),
         family_set=fam.get("set", "sine_1hz"),
     )
+    m19_summary = _model19_summary(r19)
+    try:
+        refit, bounds = model_19_reestimated(bundle.identification)
+        m19_summary["reestimated"] = {
+            "record": bundle.identification.name,
+            "model": refit.equation(),
+            "parameters": {
+                str(t): {"value": float(v), "se": float(se)}
+                for t, v, se in zip(refit.terms, refit.theta, refit.standard_errors)
+            },
+            "stability_bounds": {**bounds.to_dict(), "statement": bounds.statement()},
+        }
+    except ValueError as exc:
+        m19_summary["reestimated"] = {"not_applicable": str(exc)}
     summary = json_safe(
         {
             "schema": "workbench.bounding_structure/1",
@@ -140,7 +175,7 @@ def run(cfg: Any, output_dir: str | None = None) -> dict[str, Any]:
             "example_3_1": _example_summary(e31),
             "example_3_2": _example_summary(e32),
             "propositions": vars(props),
-            "model_19": _model19_summary(r19),
+            "model_19": m19_summary,
         }
     )
     md = markdown(summary)

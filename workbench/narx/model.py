@@ -187,16 +187,32 @@ class PolynomialNARX:
         yhat = y.copy()
         yhat[L:] = P @ self.theta
         if with_noise and self.noise_terms:
-            e = np.zeros_like(y)
-            sig = self._signals(U, y)
-            sig[self.residual] = e
-            for k in range(L, y.shape[0]):
-                row = regressor_matrix(
-                    self.noise_terms, {n: s[: k + 1] for n, s in sig.items()}, start=k, validate=False
-                )
-                yhat[k] += float(row[0] @ self.noise_theta)
-                e[k] = y[k] - yhat[k]
+            yhat[L:] += self._noise_part(U, y, yhat, L)
         return yhat
+
+    def _noise_part(self, U: np.ndarray, y: np.ndarray, narx: np.ndarray, L: int) -> np.ndarray:
+        """Σ_j θ^e_j p^e_j(k) for k = L..N-1 with the residuals e(k) = y(k) − ŷ(k) computed recursively
+        (e = 0 before L): each noise term's factors without e are vectorised, the recursion in e is a
+        scalar loop over Python floats."""
+        parts = [t.without([self.residual]) for t in self.noise_terms]
+        pad = max([0] + [t.max_lag - L for t in parts])  # signals before sample 0 read as 0 (as e before L)
+        sig = {n: np.concatenate([np.zeros(pad), v]) for n, v in self._signals(U, y).items()}
+        C = regressor_matrix(parts, sig, start=L + pad, validate=False) * self.noise_theta  # (N - L, m)
+        elags = [[(f.lag, f.power) for f in t.factors if f.signal == self.residual] for t in self.noise_terms]
+        e = [0.0] * y.shape[0]
+        gap = (y[L:] - narx[L:]).tolist()
+        rows = C.tolist()
+        out = [0.0] * len(gap)
+        for i, (g, c) in enumerate(zip(gap, rows)):
+            k = L + i
+            v = 0.0
+            for cj, lags in zip(c, elags):
+                for lag, p in lags:
+                    cj *= e[k - lag] ** p if k - lag >= L else 0.0
+                v += cj
+            out[i] = v
+            e[k] = g - v
+        return np.array(out)
 
     def predict(
         self, u: Any, y: np.ndarray, steps: int | float | None = 1, *, bound: float | None = None

@@ -114,7 +114,7 @@ def log_marker(
 
 #: glyphs the viewer's only font (Inter) lacks: the viewer panics on them ("No glyph for '≡'"), so every
 #: document is written with these spelled in characters it has
-VIEWER_GLYPHS = {"≡": "=", "⊘": "/", "‖": "||", "ᵀ": "^T", "∂": "d", "∑": "Σ", "⊗": "x", "∘": "o"}
+VIEWER_GLYPHS = {"≡": "=", "⊘": "/", "‖": "||", "ᵀ": "^T", "∂": "d", "∑": "Σ", "⊗": "x", "∘": "o", "√": "sqrt "}
 
 
 def viewer_safe(text: str) -> str:
