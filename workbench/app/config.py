@@ -9,16 +9,20 @@ from __future__ import annotations
 
 import dataclasses
 import inspect
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
-from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
+from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
+from workbench.experiment.errors import ConfigError
 from workbench.tracking import TrackingOptions
 
+#: the config directory of the entry points (``experiments/*.py``)
+CONF = str(Path(__file__).resolve().parents[2] / "conf")
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
 TOP_LEVEL_KEYS = tuple(f.name for f in dataclasses.fields(CompareConf))
 #: the schema's defaults of the top-level scalars (the one place they are defined is ``CompareConf``)
@@ -78,28 +82,51 @@ def check_keys(node: Any, where: str) -> None:
         )
 
 
-def analysis_settings(cfg: Any) -> AnalysisSettings:
-    """``cfg.analysis`` as :class:`AnalysisSettings`; a bad value or key -> ConfigError naming it."""
-    node = _node(cfg, "analysis")
-    check_fields(node, AnalysisSettings, "analysis")
+def settings(node: Any, cls: type, where: str) -> Any:
+    """A settings node as the dataclass ``cls`` (which checks its values); an unknown key or a bad value ->
+    ConfigError naming ``where.<key>``."""
+    check_fields(node, cls, where)
     try:
-        return _typed(node, AnalysisSettings)
+        return _typed(node, cls)
     except TypeError as exc:  # an unknown key added with "+"
-        allowed = ", ".join(AnalysisSettings.__dataclass_fields__)
-        raise ConfigError(f"analysis: {exc}; allowed keys: {allowed}") from None
+        raise ConfigError(
+            f"{where}: {exc}; allowed keys: {', '.join(f.name for f in dataclasses.fields(cls))}"
+        ) from None
     except ValueError as exc:
-        raise ConfigError(str(exc)) from None
+        raise ConfigError(_where(str(exc), where)) from None
     except Exception as exc:
         cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
-        msg = str(cause).split("\n")[0]
-        raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
+        raise ConfigError(_where(str(cause).split("\n")[0], where)) from None
 
 
-def build_data(cfg: Any) -> Any:
-    """The data builder of ``cfg.data`` (``_target_`` node); ConfigError when missing or malformed."""
+def _where(msg: str, where: str) -> str:
+    """``msg`` prefixed with ``where`` unless it names a key of it already."""
+    return msg if msg.startswith(where.split(".")[0]) else f"{where}: {msg}"
+
+
+def analysis_settings(cfg: Any) -> AnalysisSettings:
+    """``cfg.analysis`` as :class:`AnalysisSettings`; a bad value or key -> ConfigError naming it."""
+    return settings(_node(cfg, "analysis"), AnalysisSettings, "analysis")
+
+
+def check_top_level(record: Mapping[str, Any], allowed: Sequence[str]) -> None:
+    """ConfigError listing the top-level keys of ``record`` (added with ``+``) that the schema lacks."""
+    unknown = sorted(set(record) - set(allowed))
+    if unknown:
+        raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(allowed)}")
+
+
+def data_choices() -> list[str]:
+    """The data sources of ``conf/data/`` (``data=<name>``)."""
+    return sorted(p.stem for p in (Path(CONF) / "data").glob("*.yaml"))
+
+
+def data_builder(cfg: Any) -> Any:
+    """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.experiment.runner.build_data``
+    builds it); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
     if not data_cfg or "_target_" not in data_cfg:
-        raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
+        raise ConfigError(f"data: no data config (choose one of {', '.join(f'data={c}' for c in data_choices())})")
     check_keys(data_cfg, "data")
     try:
         return instantiate(data_cfg, _convert_="all")
@@ -125,10 +152,44 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
         target = node.get("_target_", "?")
         check_keys(node, f"catalog.{n}")
         try:
-            out.append(PipelineSpec(n, target, instantiate(node, _convert_="all")))
+            out.append(PipelineSpec(n, target, build_pipeline(node, f"catalog.{n}")))
         except Exception as exc:
             out.append(PipelineSpec(n, target, exc))
     return out
+
+
+def _named(exc: BaseException, where: str) -> ValueError:
+    """``exc`` (or the constructor error Hydra wrapped in it) as a ValueError prefixed with the config path:
+    a message starting with a key (``n_order must be …``) reads ``where.n_order must be …``."""
+    cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+    msg = str(cause).split("\n")[0]
+    first = msg.split(" ", 1)[0]
+    return ValueError(f"{where}.{msg}" if first.isidentifier() and " must " in msg else f"{where}: {msg}")
+
+
+def build_pipeline(node: dict[str, Any], where: str) -> Any:
+    """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
+    the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
+    parts = {}
+    for key, sub in node.items():
+        if isinstance(sub, Mapping) and "_target_" in sub:
+            check_keys(sub, f"{where}.{key}")
+            try:
+                parts[key] = instantiate(sub, _convert_="all")
+            except Exception as exc:
+                raise _named(exc, f"{where}.{key}") from None
+    kwargs = {k: v for k, v in node.items() if not str(k).startswith("_") and k not in parts}
+    try:
+        pipeline = get_class(str(node["_target_"]))(**kwargs, **parts)
+    except Exception as exc:
+        raise _named(exc, where) from None
+    check = getattr(pipeline, "check_params", None)
+    if check is not None:
+        try:
+            check()
+        except ValueError as exc:
+            raise _named(exc, where) from None
+    return pipeline
 
 
 def to_run_spec(cfg: Any) -> RunSpec:
@@ -152,13 +213,11 @@ def to_run_spec(cfg: Any) -> RunSpec:
     if error is not None:
         return spec
     try:
-        unknown = sorted(set(record) - set(TOP_LEVEL_KEYS))
-        if unknown:
-            raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(TOP_LEVEL_KEYS)}")
+        check_top_level(record, TOP_LEVEL_KEYS)
         check_fields(_node(cfg, "system"), SystemConf, "system")
         tracking_options(cfg)
         spec.pipelines = build_pipelines(cfg)
-        spec.data = build_data(cfg)
+        spec.data = data_builder(cfg)
     except ConfigError as exc:
         spec.error = str(exc)
     return spec

@@ -24,7 +24,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from workbench.app import callbacks, reproduction
-from workbench.app.config import plain, to_run_spec, tracking_options
+from workbench.app.config import CONF, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
@@ -37,8 +37,6 @@ from workbench.experiment.sweep import collect
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
-
-CONF = str(Path(__file__).resolve().parents[2] / "conf")
 
 
 def hydra_output_dir() -> str | None:
@@ -203,7 +201,13 @@ def compare_main() -> None:
 
 
 def _bounding_structure(cfg: DictConfig) -> None:
-    summary = reproduction.run(cfg, hydra_output_dir())
+    """The task of ``experiments/bounding_structure.py``: a configuration mistake is one line and exit 2."""
+    try:
+        summary = reproduction.run(cfg, hydra_output_dir())
+    except ConfigError as exc:
+        _error(str(exc))
+        _exit["code"] = max(_exit["code"], 2)
+        return
     print(summary["markdown"])
     print(f"outputs: {summary['output_dir']}")
 
