@@ -128,6 +128,15 @@ TEST_COLUMNS = (
 )
 
 
+def _k_cell(ks: Mapping[str, Any], k: str) -> str:
+    """One horizon's RRSE; "∞" where the prediction diverged (inf, written as null in JSON), "—" where the
+    record is too short for that horizon."""
+    if k not in ks:
+        return "—"
+    v = ks[k]
+    return "∞" if v is None or (isinstance(v, float) and v == float("inf")) else _fmt(v, ".3f")
+
+
 def _k_step_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
     """RRSE of the k-step-ahead prediction, k = 1 / 5 / 20 / free run, per validation set."""
     rows = []
@@ -138,13 +147,13 @@ def _k_step_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
         cells = []
         for s in sets:
             ks = (val.get(s) or {}).get("k_step_rrse") or {}
-            cells.append(" / ".join(_fmt(ks.get(k), ".3f").replace("inf", "∞") for k in K_COLUMNS))
+            cells.append(" / ".join(_k_cell(ks, k) for k in K_COLUMNS))
         rows.append("| " + " | ".join([name, *cells]) + " |")
     if not rows or not sets:
         return []
     return [
-        "k-step-ahead prediction RRSE, k = 1 / 5 / 20 / free run (∞: diverged; one-step uses measured outputs, "
-        "the free run none):",
+        "k-step-ahead prediction RRSE, k = 1 / 5 / 20 / free run (∞: some k-step run diverged; ŷ_k(t) is the "
+        "free run started k − 1 samples earlier from the measured outputs, so k = 1 is the one-step predictor):",
         "",
         "| pipeline | " + " | ".join(sets) + " |",
         "|" + "---|" * (len(sets) + 1),

@@ -1,0 +1,68 @@
+"""Model validation end to end (experiment=tiny): residual tests, k-step RRSE and uncertainty land in
+summary.json, summary.md, the saved models and the recording, consistent with the run's own metrics."""
+
+import json
+
+import numpy as np
+import pytest
+
+rr = pytest.importorskip("rerun")
+from rerun.chunk import RrdReader  # noqa: E402
+
+from workbench.app.main import run  # noqa: E402
+from workbench.narx import PolynomialNARX  # noqa: E402
+from workbench.tracking import paths as P  # noqa: E402
+
+
+@pytest.fixture(scope="module")
+def tiny(compose_cfg, tmp_path_factory):
+    out = tmp_path_factory.mktemp("validation")
+    return run(compose_cfg(["experiment=tiny", f"output_dir={out}"]))
+
+
+def test_summary_holds_every_validation_result(tiny):
+    s = json.loads((tiny.output_dir / "summary.json").read_text())
+    for name, p in s["pipelines"].items():
+        for set_name, v in p["validation"].items():
+            ks = v["k_step_rrse"]
+            assert {"1", "5", "20", "free"} <= set(ks)
+            assert ks["1"] == pytest.approx(v["one_step_rrse"], rel=1e-12)  # k = 1 is the one-step predictor
+            assert ks["free"] == pytest.approx(v["rrse"], rel=1e-12)  # k = ∞ the free run
+        preds = [a["predictor"] for a in p["residual_tests"]]
+        assert preds == (["one-step"] if name == "rbf" else preds) and preds
+        for a in p["residual_tests"]:
+            assert set(a["functions"]) == {"xi_xi", "u_xi", "xi_xiu", "u2_xi", "u2_xi2"}
+            assert a["functions"]["u2_xi"] is not None  # E and v are not multi-valued
+            na = [t for t in a["tests"] if t["passed"] is None]
+            assert {t["input"] for t in na} == {"sign(v)"}  # sign(v)² = 1: the (u²)' tests do not apply
+        if name == "rbf":
+            assert p["uncertainty"] is None
+        else:
+            unc = p["uncertainty"]
+            assert list(unc["parameters"]) == [str(t) for t in tiny.runs[name].fitted.model.terms]
+            assert all(v["se"] > 0 for v in unc["parameters"].values())
+    md = (tiny.output_dir / "summary.md").read_text()
+    assert "k-step-ahead prediction RRSE" in md and "Residual correlation tests" in md and "parameters (± 95 %)" in md
+
+
+def test_saved_models_carry_their_covariance(tiny):
+    doc = json.loads((tiny.output_dir / "models" / "cluster.json").read_text())
+    model = PolynomialNARX.from_dict(doc["model"])
+    fitted = tiny.runs["cluster"].fitted
+    np.testing.assert_array_equal(model.covariance, fitted.model.covariance)
+    assert model.standard_errors.shape == (len(model.terms),)
+
+
+def test_recording_draws_the_correlation_bars_and_the_band(tiny):
+    path = tiny.files["recording"]
+    a = tiny.runs["cluster"].residual_tests[0]
+    t = next(t for t in a.tests if t.function == "u_xi")
+    from workbench.tracking.validation import test_key
+
+    ent = f"{P.residual_test('cluster', a.predictor, test_key(t))}/lines"
+    (ch,) = list(RrdReader(path).stream().filter(content=ent))
+    strips = ch.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]
+    assert len(strips) == 6 + len(t.lags)  # two axes, band and bound (two lines each), one bar per lag
+    assert list(RrdReader(path).stream().filter(content=P.k_step("sine_1hz", "cluster")))
+    if tiny.runs["cluster"].equilibria is not None:
+        assert list(RrdReader(path).stream().filter(content=P.equilibria("cluster", "loading", "band")))
