@@ -26,8 +26,9 @@ family would be rejected at the 1 % level under white residuals independent of t
 - one large exceedance: a lag outside ±z/√N with z the Bonferroni bound Φ⁻¹(1 − 0.005/(2M)) (M = 41: 3.84; M = 20: 3.66).
 
 The first catches broad misfit (coloured residuals), the second a single strong lag (a missing term at one
-delay). Each function has a false-rejection probability ≤ 1 %, so an adequate one-input model passes all
-five in ≥ 95 % of records.
+delay). Each function has a false-rejection probability ≤ 1 % (asymptotically, for white residuals), so an
+adequate one-input model passes all five in about 95 % of records (union bound; estimated parameters and
+correlated lags move it a little: 47 of 50 seeds in the tests).
 """
 
 from __future__ import annotations

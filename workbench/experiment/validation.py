@@ -74,9 +74,17 @@ class UncertaintyAnalysis:
     source: str
     clusters: ClusterUncertainty | None = None
     equilibria_se: dict[str, np.ndarray] = field(default_factory=dict)
+    equilibria_stable: dict[str, np.ndarray] = field(default_factory=dict)  # per branch (G, R): stable
     stability: StabilityBounds | None = None
     stability_names: tuple[str, ...] = ()
     not_applicable: dict[str, str] = field(default_factory=dict)
+
+    def _stable_se(self, branch: str) -> dict[str, float] | None:
+        """Median and largest s.e. of the stable equilibria of ``branch`` (an unstable one near a fold has a
+        s.e. without bound: 1 − ∂F/∂ȳ → 0), None without any."""
+        se = self.equilibria_se[branch]
+        v = se[self.equilibria_stable.get(branch, np.zeros(se.shape, bool)) & np.isfinite(se)]
+        return {"median": float(np.median(v)), "max": float(np.max(v))} if v.size else None
 
     def to_dict(self) -> dict:
         out: dict = {
@@ -86,9 +94,7 @@ class UncertaintyAnalysis:
             },
             "clusters": self.clusters.to_dict() if self.clusters is not None else None,
             "stability_bounds": None,
-            "equilibria_max_se": {
-                b: float(np.nanmax(se)) if np.isfinite(se).any() else None for b, se in self.equilibria_se.items()
-            },
+            "equilibria_se_stable": {b: self._stable_se(b) for b in self.equilibria_se},
         }
         if self.stability is not None:
             out["stability_bounds"] = {
@@ -114,6 +120,7 @@ def uncertainty_analysis(fitted: Fitted, eq: EquilibriumAnalysis | None, source:
         out.not_applicable["equilibria"] = "no bounding structure analysed"
         return out
     out.equilibria_se = equilibrium_standard_errors(model, eq.grid)
+    out.equilibria_stable = {b: np.asarray(br.stable, bool) for b, br in eq.grid.branches.items()}
     names = list(eq.grid.input_names)
     mono = [model.inputs[names.index(eq.grid_input)], model.inputs[names.index(eq.grid.phi_input)]]
     try:
