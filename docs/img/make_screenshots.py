@@ -90,7 +90,7 @@ def main(out: Path, img: Path = IMG) -> None:
     from workbench.app.main import run
     from workbench.app.schema import register
     from workbench.experiment.sweep import collect
-    from workbench.tracking import write_recording, write_sweep_recording
+    from workbench.tracking import TrackingOptions, write_recording, write_sweep_recording
 
     out.mkdir(parents=True, exist_ok=True)
     register()
@@ -100,6 +100,13 @@ def main(out: Path, img: Path = IMG) -> None:
     for png, tab in RUN_TABS.items():
         rrd = write_recording(report, out / f"{png}.rrd", tracking_options(cfg), active_tab=tab)
         screenshot(rrd, img / png)
+    # the model-validation tab holds ~60 small 2-D views: the headless viewer shoots the full 8 MB recording
+    # before it has drawn them all, so this one recording leaves out the subtrees that tab does not show
+    lean = TrackingOptions(
+        log_data=False, log_loops=False, log_equilibria=False, log_selection=False, log_training=False
+    )
+    rrd = write_recording(report, out / "run_validation.png.rrd", lean, active_tab="model validation")
+    screenshot(rrd, img / "run_validation.png")
     sweep = out / "sweep"
     subprocess.run(
         [sys.executable, str(ROOT / "experiments" / "compare.py"), *SWEEP, f"hydra.sweep.dir={sweep}"],
@@ -140,7 +147,7 @@ def main(out: Path, img: Path = IMG) -> None:
     for png, tab in OSC_TABS.items():
         rrd = write_recording(osc, out / f"{png}.rrd", tracking_options(osc_cfg), active_tab=tab)
         screenshot(rrd, img / png)
-    shots = [*RUN_TABS, "run_diverged.png", *SWEEP_TABS, "bounding_structure.png", *OSC_TABS]
+    shots = [*RUN_TABS, "run_validation.png", "run_diverged.png", *SWEEP_TABS, "bounding_structure.png", *OSC_TABS]
     print("\n".join(str(img / p) for p in shots))
 
 

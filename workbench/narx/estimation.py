@@ -275,8 +275,7 @@ def extended_least_squares(
         if n_noise_terms > 0
         else []
     )
-    L = max([t.max_lag for t in terms] + [t.max_lag for t in cand] + [0])
-    L = L if start is None else max(L, start)
+    L = max([t.max_lag for t in terms] + [t.max_lag for t in cand] + [0, start or 0])
     if N - L <= len(terms) + n_noise_terms:
         raise ValueError(f"too few samples: {N} for lags up to {L} and {len(terms) + n_noise_terms} parameters")
     P = regressor_matrix(terms, signals, start=L, validate=False)
@@ -284,43 +283,36 @@ def extended_least_squares(
     fit = least_squares_fit(P, target, terms)
     e = np.zeros(N)
     e[L:] = fit.residuals
+    state = _Iterate(fit.theta, fit, e, [fit.theta], converged=True)
     if not cand:
-        return ELSResult(
-            fit.theta,
-            (),
-            np.zeros(0),
-            e,
-            np.array([fit.theta]),
-            True,
-            0,
-            0,
-            0,
-            "least squares (no noise terms)",
-            fit.covariance,
-            fit.sigma2,
-        )
+        return _els_result(state, (), 0, [], "least squares (no noise terms)")
     sig = {**signals, residual: e}
     noise, notes = _select_noise_terms(P, target, terms, sig, cand, L, n_noise_terms)
-    state = _els_iterations(
-        P, target, terms, noise, sig, residual, L, _Iterate(fit.theta, fit, e, [fit.theta]), max_iter, tol
-    )
+    state.converged = False
+    state = _els_iterations(P, target, terms, noise, sig, residual, L, state, max_iter, tol)
     if not state.converged:
         notes.append(
             f"not converged after max_iter={max_iter} iterations "
             f"(last relative parameter change {state.change:.3g} >= tol={tol:g})"
         )
-    message = "; ".join(notes) if notes else f"converged after {state.iterations} iteration(s)"
+    return _els_result(state, tuple(noise), n_noise_terms, notes, f"converged after {state.iterations} iteration(s)")
+
+
+def _els_result(state: _Iterate, noise: tuple[Term, ...], requested: int, notes: list[str], done: str) -> ELSResult:
+    """The :class:`ELSResult` of the final iterate; ``notes`` (logged as a warning) or ``done`` as its message."""
+    message = "; ".join(notes) if notes else done
     if notes:
         log.warning("extended least squares: %s", message)
+    n = state.theta.shape[0]
     return ELSResult(
         state.theta,
-        tuple(noise),
-        state.fit.theta[len(terms) :],
+        noise,
+        state.fit.theta[n:],
         state.e,
         np.array(state.history),
         state.converged,
         state.iterations,
-        n_noise_terms,
+        requested,
         len(noise),
         message,
         state.fit.covariance,
