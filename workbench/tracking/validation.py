@@ -61,29 +61,30 @@ def _labels(L: int, s: float) -> rr.Points2D:
     )
 
 
-def correlation_strips(test: Any) -> tuple[list[np.ndarray], list[tuple[int, int, int, int]], list[float]]:
-    """Every line of one function's view (axes, band, bound, one bar per lag) with colours and radii, in
-    display coordinates (y down: φ > 0 drawn up)."""
+def correlation_strips(test: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every line of one function's view — two axes, the band and the peak bound (two lines each), one bar per
+    drawn lag — as strips (n, 2, 2), colours (n, 4) and radii (n,), in display coordinates (y down: φ > 0 up)."""
     L = int(np.max(test.lags))
     s = _scale(test)
     e, h = 1.05, HEIGHT * 1.05
-    strips = [np.array([[-e, 0.0], [e, 0.0]]), np.array([[0.0, -h], [0.0, h]])]
-    colors = [_rgba(AXES_COLOR)] * 2
-    radii = [0.003, 0.003]
-    for level, color, width in ((test.band, BAND_COLOR, 0.006), (test.peak_bound, AXES_COLOR, 0.003)):
-        y = HEIGHT * level / s
-        strips += [np.array([[-e, -y], [e, -y]]), np.array([[-e, y], [e, y]])]
-        colors += [_rgba(color, 220)] * 2
-        radii += [width] * 2
+    yb, yp = HEIGHT * test.band / s, HEIGHT * test.peak_bound / s
+    frame = np.array(
+        [[[-e, 0.0], [e, 0.0]], [[0.0, -h], [0.0, h]], [[-e, -yb], [e, -yb]], [[-e, yb], [e, yb]]]
+        + [[[-e, -yp], [e, -yp]], [[-e, yp], [e, yp]]]
+    )
+    frame_colors = [_rgba(AXES_COLOR)] * 2 + [_rgba(BAND_COLOR, 220)] * 2 + [_rgba(AXES_COLOR, 220)] * 2
     tested = np.isin(test.lags, test.verdict_lags)
     outside = tested & (np.abs(test.values) > test.band)
     drawn = tested | ~((test.function == "xi_xi") & (test.lags == 0))  # φ_ξξ(0) = 1 is not drawn
-    y = -HEIGHT * np.clip(test.values / s, -1.1, 1.1)
-    for tau, v, t, o in zip(test.lags[drawn], y[drawn], tested[drawn], outside[drawn]):
-        strips.append(np.array([[tau / L, 0.0], [tau / L, v]]))
-        colors.append(_rgba(OUTSIDE_COLOR if o else INSIDE_COLOR if t else UNTESTED_COLOR))
-        radii.append(0.3 / L)
-    return strips, colors, radii
+    x = test.lags[drawn] / L
+    bars = np.zeros((x.size, 2, 2))
+    bars[:, :, 0] = x[:, None]
+    bars[:, 1, 1] = -HEIGHT * np.clip(test.values[drawn] / s, -1.1, 1.1)
+    palette = np.array([_rgba(UNTESTED_COLOR), _rgba(INSIDE_COLOR), _rgba(OUTSIDE_COLOR)], dtype=np.uint8)
+    kind = np.where(outside[drawn], 2, np.where(tested[drawn], 1, 0))
+    colors = np.concatenate([np.array(frame_colors, dtype=np.uint8), palette[kind]])
+    radii = np.concatenate([[0.003, 0.003, 0.006, 0.006, 0.003, 0.003], np.full(x.size, 0.3 / L)])
+    return np.concatenate([frame, bars]).astype(np.float32), colors, radii.astype(np.float32)
 
 
 def log_correlation_test(rec: rr.RecordingStream, root: str, test: Any) -> None:
@@ -91,7 +92,7 @@ def log_correlation_test(rec: rr.RecordingStream, root: str, test: Any) -> None:
     strips, colors, radii = correlation_strips(test)
     rec.log(
         f"{root}/lines",
-        rr.LineStrips2D(np.array(strips, dtype=np.float32), colors=np.array(colors, dtype=np.uint8), radii=radii),
+        rr.LineStrips2D(strips, colors=colors, radii=radii),
         static=True,
     )
     rec.log(f"{root}/labels", _labels(int(np.max(test.lags)), _scale(test)), static=True)
