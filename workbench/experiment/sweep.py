@@ -241,7 +241,7 @@ def residual_pass_counts(table: SweepTable) -> dict[tuple, dict[str, dict[str, t
 
 
 def _residual_cell(counts: Mapping[str, Mapping[str, tuple[int, int]]] | None) -> str:
-    """ "NARX: ξξ 4/5 · uξ 5/5 · … · all 3/5" per predictor (runs passing / runs tested)."""
+    """E.g. ``NARX: ξξ 4/5 · uξ 5/5 · … · all 3/5`` (runs passing of runs tested), predictors joined by " / "."""
     if not counts:
         return "—"
     parts = []
@@ -250,7 +250,7 @@ def _residual_cell(counts: Mapping[str, Mapping[str, tuple[int, int]]] | None) -
             f"{RESIDUAL_SHORT[f]} {fs[f][0]}/{fs[f][1]}" for f in (*RESIDUAL_FUNCTIONS, "all") if fs.get(f, (0, 0))[1]
         ]
         parts.append(f"{predictor}: " + " · ".join(cells))
-    return "<br>".join(parts)
+    return " / ".join(parts)
 
 
 def to_csv(rows: Sequence[Mapping[str, Any]]) -> str:
