@@ -20,3 +20,6 @@ def test_readme_python_example_runs(capsys):
     assert ref.free_run_rrse_after <= ref.free_run_rrse_before  # refinement never worse on its own record
     sem = ns["sem"]
     assert len(sem.model.terms) <= 8 and sem.steps.sem.history[0].action == "start"
+    exec(compile(blocks[1], "README.md (validation)", "exec"), ns)  # the validation example continues the first
+    assert ns["y20"].shape == (len(ns["val"]),) and ns["m"].covariance is not None
+    assert "stable for -0.33 ± 0.00 < x̄2x̄3 < 4.21 ± 0.02" in capsys.readouterr().out
