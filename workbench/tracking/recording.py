@@ -41,6 +41,7 @@ from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
+from workbench.tracking.compensation import compensation_tabs, log_compensation
 from workbench.tracking.documents import log_documents
 from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
@@ -503,6 +504,8 @@ def record(
     colors = pipeline_colors(report.runs)
     log_residual_tests(rec, report)  # small and static: first, so a viewer shows them while the series stream in
     if report.data is not None:
+        if getattr(report, "compensation", None) is not None:
+            log_compensation(rec, report.compensation, colors)
         log_styles(rec, report, colors)
         log_k_step(rec, report, colors)
         if options.log_data:
@@ -553,7 +556,9 @@ def write_recording(
     ``active_tab`` (index or tab name) picks the tab the viewer opens on (default: the loop set)."""
     opts = options or TrackingOptions()
     layout = _layout(report, opts)
-    blueprint = bp.run_blueprint(layout, active_tab=active_tab)
+    blueprint = bp.run_blueprint(
+        layout, active_tab=active_tab, extra_tabs=compensation_tabs(getattr(report, "compensation", None))
+    )
     return save_atomically(
         Path(path),
         opts.application_id or APPLICATION_ID,
