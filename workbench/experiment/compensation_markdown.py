@@ -75,7 +75,7 @@ def compensation_markdown(comp: Mapping[str, Any]) -> list[str]:
                 lines.append(_row(f"{p} ({m})", met, met.get("rate_limit"), has_ref))
         for b, met in d["baselines"].items():
             lines.append(_row(BASELINE_LABELS.get(b, b), met, "—", has_ref))
-        for p, err in d.get("errors", {}).items():
-            lines.append(f"\n- **{p}**: not inverted: {err}")
-        lines += ["", *_verdict(d.get("verdict") or {})]
+        lines.append("")
+        lines += [f"- **{p}**: not inverted: {err}" for p, err in d.get("errors", {}).items()]
+        lines += ([""] if d.get("errors") else []) + _verdict(d.get("verdict") or {})
     return lines
