@@ -16,7 +16,7 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from workbench.tracking import blueprint as bp
-from workbench.tracking.frame import log_plane_frame, plane_transform
+from workbench.tracking.frame import frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.style import LOOP_RADIUS, MEASURED_COLOR, _rgba, _series, _style
 
 ROOT = "/compensation"
@@ -52,6 +52,7 @@ def _loop(rec: rr.RecordingStream, name: str, r: Any, who: list, colors_target: 
     sx = float(np.max(np.abs(d.v[s]))) or 1.0
     sy = float(np.max(np.abs(d.target[s]))) or 1.0
     root = f"{ROOT}/{name}/loop"
+    r = min(sx, sy)  # radii in data units: the smaller scale keeps the lines thin in the stretched plane
     rec.log(root, plane_transform(sx, sy), static=True)
     legend = [("F_d (target)", colors_target)] + [(lab, c) for lab, _, c in who]
     log_plane_frame(rec, root, sx, sy, "v [cm/s]", "F [N]", legend)
@@ -60,7 +61,7 @@ def _loop(rec: rr.RecordingStream, name: str, r: Any, who: list, colors_target: 
         rr.LineStrips2D(
             [np.column_stack([d.v[s], d.target[s]])],
             colors=[_rgba(colors_target)],
-            radii=[LOOP_RADIUS * 1.6 * sy],
+            radii=[LOOP_RADIUS * 1.6 * r],
             draw_order=1.0,
         ),
         static=True,
@@ -69,7 +70,7 @@ def _loop(rec: rr.RecordingStream, name: str, r: Any, who: list, colors_target: 
         rec.log(
             f"{root}/{_key(lab)}",
             rr.LineStrips2D(
-                [np.column_stack([d.v[s], t.output[s]])], colors=[_rgba(c)], radii=[LOOP_RADIUS * sy], draw_order=2.0
+                [np.column_stack([d.v[s], t.output[s]])], colors=[_rgba(c)], radii=[LOOP_RADIUS * r], draw_order=2.0
             ),
             static=True,
         )
@@ -107,8 +108,10 @@ def compensation_tabs(comp: Any) -> list[rrb.Container]:
             bp.time_series(f"compensation {name}: F_d and achieved F [N]", [f"{ROOT}/{name}/force/**"]),
             bp.time_series(f"compensation {name}: commands [V]", [f"{ROOT}/{name}/command/**"]),
         )
+        legend = ["F_d (target)"] + [lab for lab, _, _ in _controllers(comp.demands[name], {})]
         loop = rrb.Spatial2DView(
             origin="/",
+            visual_bounds=frame_layout(legend).bounds(),
             contents=[f"{ROOT}/{name}/loop/**"],
             name=f"compensation {name}: F–v loop (last {LOOP_SAMPLES} samples)",
             background=bp.BACKGROUND,
