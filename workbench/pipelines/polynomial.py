@@ -24,6 +24,7 @@ from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
+from workbench.narx.uncertainty import Z95, one_step_covariance
 from workbench.pipelines.parts import OutputFunctions, Part
 
 FITTED_KIND = "PolynomialFitted"
@@ -204,7 +205,12 @@ class PolynomialPipeline:
     def _finish(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], **steps: Any
     ) -> PolynomialFitted:
-        """The refined (``refinement``) model on the dataset's channels with every step's record."""
+        """The refined (``refinement``) model on the dataset's channels with every step's record; a model
+        whose estimate carries no covariance (simulation-error selection's LS fits) gets the LS covariance at
+        its parameters first (docs/design.md, "Model validation: uncertainty")."""
+        if model.covariance is None:
+            cov = one_step_covariance(model.terms, model.theta, narx_signals(train), OUTPUT, model.max_lag)
+            model = model.with_covariance(cov)
         model, refinement = self.refinement.apply(model, train, multi_valued)
         return PolynomialFitted(
             self.name,
@@ -259,10 +265,30 @@ class PolynomialFitted:
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
+    def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray:
+        """k-step-ahead prediction on ``ds`` (:meth:`PolynomialNARX.predict`): 1 = one-step, None = free run."""
+        self._check(ds)
+        return self.model.predict(ds.input_matrix, ds.output, steps, bound=bound)
+
+    def one_step_residuals(self, ds: Dataset) -> dict[str, np.ndarray]:
+        """One-step residuals (N − max_lag,) on ``ds`` for the correlation tests: of the full NARMAX model
+        (noise terms on the residuals computed recursively) where it has noise terms, and of its NARX part."""
+        self._check(ds)
+        U, y, L = ds.input_matrix, ds.output, self.max_lag
+        out = {}
+        if self.model.noise_terms:
+            out["NARMAX"] = (y - self.model.predict_one_step(U, y, with_noise=True))[L:]
+        out["NARX part" if self.model.noise_terms else "NARX"] = (y - self.model.predict_one_step(U, y))[L:]
+        return out
+
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
         """Equilibria for constant inputs ``u_bar`` (by channel name or in input order); ``direction``: the
         quasi-static branch of sign(Δy) for an output-driven model (+1 loading, -1 unloading, 0 at rest)."""
         return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
+
+    def polynomial(self) -> PolynomialNARX:
+        """The model on the signals y, x1, … (inputs in ``channels`` order), with its covariance."""
+        return self.model
 
     def legend(self) -> str:
         """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``), and sign_dy/abs_dy."""
@@ -274,7 +300,13 @@ class PolynomialFitted:
     def describe(self) -> ModelDescription:
         """The equation, its terms with clusters and parameters, and the noise terms."""
         m = self.model
-        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        se = m.standard_errors
+        rows = "\n".join(
+            f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} | "
+            + ("— | —" if se is None else f"{se[i]:.3g} | [{v - Z95 * se[i]:+.4g}, {v + Z95 * se[i]:+.4g}]")
+            + " |"
+            for i, (t, v) in enumerate(zip(m.terms, m.theta))
+        )
         noise = ""
         if m.noise_terms:
             noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
@@ -284,7 +316,8 @@ class PolynomialFitted:
         md = (
             f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
             f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
-            f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n"
+            f"| term | cluster | θ | s.e. | 95 % interval |\n|---|---|---|---|---|\n{rows}\n\n"
+            f"{covariance_source(self)}\n\nCluster coefficients: {clusters}{noise}\n"
         )
         return ModelDescription(
             "polynomial NARX",
@@ -292,7 +325,12 @@ class PolynomialFitted:
             len(m.terms),
             f"{m.equation()}   [{self.legend()}]",
             md,
-            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
+            {
+                "clusters": {str(c): v for c, v in m.clusters().items()},
+                "noise_terms": [str(t) for t in m.noise_terms],
+                "standard_errors": None if se is None else dict(zip(map(str, m.terms), se.tolist())),
+                "covariance_source": covariance_source(self),
+            },
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -335,3 +373,16 @@ class PolynomialFitted:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
         except ValueError as exc:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
+
+
+def covariance_source(fitted: PolynomialFitted) -> str:
+    """Which estimate the parameter covariance belongs to (docs/design.md, "Model validation: uncertainty")."""
+    m, steps = fitted.model, fitted.steps
+    if m.covariance is None:
+        return "No parameter covariance (rank-deficient Jacobian or diverged free run)."
+    ref = steps.refinement
+    if ref is not None and ref.result.improved:
+        return "Standard errors: Gauss–Newton σ̂²(JᵀJ)⁻¹ with J the free-run sensitivities (simulation-error fit)."
+    if steps.els is not None and steps.els.noise_terms:
+        return "Standard errors: σ̂²(PᵀP)⁻¹ of the final extended-least-squares iteration (process block)."
+    return "Standard errors: least squares σ̂²(PᵀP)⁻¹."
