@@ -265,3 +265,14 @@ def test_an_overshooting_approach_breaks_the_branch_consistency():
     y = m.simulate(_sine(0.003), [0.0, 0.0]).y
     s = np.sign(np.diff(y))
     assert np.sum(s[1:] != s[:-1]) > 50  # 6 reversals of the input, far more of the output
+
+
+def test_k_step_prediction_runs_the_derived_factors_from_its_own_outputs(truth):
+    u = _drive(300, 11)
+    y = _hand_recursion(u, [0.0, 0.01]) + np.random.default_rng(12).normal(0, 1e-3, 300)
+    k, L = 3, truth.max_lag
+    pred = truth.predict(u[:, None], y, steps=k)
+    for t in (L + k - 1, 50, 123, 299):  # the free run started at t - k + 1 from the measured outputs before it
+        s = t - k + 1
+        ref = truth.simulate(u[s - L : t + 1, None], y[s - L : s]).y[-1]
+        assert pred[t] == pytest.approx(ref, rel=1e-12, abs=1e-14)
