@@ -22,6 +22,7 @@ from workbench.analysis.paper import (
     analyse_model_19,
     check_propositions,
     example_results,
+    model_19_reestimated,
 )
 from workbench.core.io import json_safe
 from workbench.core.validation import finite_number, integer, positive_number
@@ -185,6 +186,39 @@ def _model19_summary(r: Model19Result) -> dict[str, Any]:
     }
 
 
+def _reestimated_summary(bundle: DataBundle) -> dict[str, Any]:
+    """Model (19)'s structure re-estimated by LS on the identification record, with the delta-method ends of
+    its stability domain (docs/design.md, "Model validation: uncertainty")."""
+    ds = bundle.identification
+    try:
+        refit, bounds = model_19_reestimated(ds)
+    except ValueError as exc:
+        return {"not_applicable": str(exc)}
+    return {
+        "record": ds.name,
+        "model": refit.equation(),
+        "parameters": {
+            str(t): {"value": float(v), "se": float(se)}
+            for t, v, se in zip(refit.terms, refit.theta, refit.standard_errors)
+        },
+        "stability_bounds": {**bounds.to_dict(), "statement": bounds.statement()},
+    }
+
+
+def _reestimated_lines(r: Mapping[str, Any]) -> list[str]:
+    if not r:
+        return []
+    if "not_applicable" in r:
+        return [f"Re-estimation of model (19)'s structure: not applicable ({r['not_applicable']}).", ""]
+    pars = ", ".join(f"`{t}` {v['value']:+.4f} ± {1.96 * v['se']:.4f}" for t, v in r["parameters"].items())
+    return [
+        f"Model (19)'s structure re-estimated by least squares on `{r['record']}` (± 95 %): {pars}; "
+        f'{r["stability_bounds"]["statement"]} (delta method, docs/design.md "Model validation: uncertainty"; '
+        "conditional on this input record and on the structure being right).",
+        "",
+    ]
+
+
 def _examples_markdown(s: Mapping[str, Any]) -> list[str]:
     lines = []
     for name in ("example_3_1", "example_3_2"):
@@ -219,6 +253,7 @@ def _model19_markdown(m: Mapping[str, Any]) -> list[str]:
         "",
         f"Stable where x̄2·x̄3 ∈ ({lo:.4f}, {hi:.4f}).",
         "",
+        *_reestimated_lines(m.get("reestimated") or {}),
         "| record | operating range (inside) | free-run RRSE | RMSE near reversals / elsewhere |",
         "|---|---|---|---|",
     ]
@@ -284,7 +319,7 @@ def run_reproduction(spec: ReproductionSpec) -> ReproductionReport:
             "example_3_1": _example_summary(e31),
             "example_3_2": _example_summary(e32),
             "propositions": vars(props),
-            "model_19": _model19_summary(r19),
+            "model_19": {**_model19_summary(r19), "reestimated": _reestimated_summary(bundle)},
         }
     )
     return ReproductionReport((e31, e32), r19, bundle, summary, markdown(summary))

@@ -8,6 +8,7 @@ from typing import Any
 
 from workbench.experiment.compensation_markdown import compensation_markdown
 from workbench.experiment.settings import AnalysisSettings
+from workbench.narx.uncertainty import Z95
 
 
 def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
@@ -76,7 +77,8 @@ def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
     ]
     return [
         f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: {areas}). "
-        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ'} selects) / RMS(y), "
+        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ (sign(Δy) of the output itself, where H is output-driven)'} "
+        "selects) / RMS(y), "
         "for the model's free run and for the measured output; inside H: share of the loop between the branches; "
         f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of {ref} / elsewhere.",
         "",
@@ -118,6 +120,100 @@ def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
     ]
 
 
+K_COLUMNS = ("1", "5", "20", "free")
+TEST_COLUMNS = (
+    ("xi_xi", "φ_ξξ"),
+    ("u_xi", "φ_uξ"),
+    ("xi_xiu", "φ_ξ(ξu)"),
+    ("u2_xi", "φ_(u²)'ξ"),
+    ("u2_xi2", "φ_(u²)'ξ²"),
+)
+
+
+def _k_cell(ks: Mapping[str, Any], k: str) -> str:
+    """One horizon's RRSE; "∞" where the prediction diverged (inf, written as null in JSON), "—" where the
+    record is too short for that horizon."""
+    if k not in ks:
+        return "—"
+    v = ks[k]
+    return "∞" if v is None or (isinstance(v, float) and v == float("inf")) else _fmt(v, ".3f")
+
+
+def _k_step_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
+    """RRSE of the k-step-ahead prediction, k = 1 / 5 / 20 / free run, per validation set."""
+    rows = []
+    for name, p in summary["pipelines"].items():
+        val = p.get("validation") or {}
+        if not val:
+            continue
+        cells = []
+        for s in sets:
+            ks = (val.get(s) or {}).get("k_step_rrse") or {}
+            cells.append(" / ".join(_k_cell(ks, k) for k in K_COLUMNS))
+        rows.append("| " + " | ".join([name, *cells]) + " |")
+    if not rows or not sets:
+        return []
+    return [
+        "k-step-ahead prediction RRSE, k = 1 / 5 / 20 / free run (∞: some k-step run diverged; ŷ_k(t) is the "
+        "free run started k − 1 samples earlier from the measured outputs, so k = 1 is the one-step predictor):",
+        "",
+        "| pipeline | " + " | ".join(sets) + " |",
+        "|" + "---|" * (len(sets) + 1),
+        *rows,
+        "",
+    ]
+
+
+def _test_cell(tests: list[Mapping[str, Any]], function: str) -> str:
+    """One function over every input: pass/fail (all inputs must pass) and the largest share outside the band."""
+    mine = [t for t in tests if t["function"] == function and t.get("passed") is not None]
+    if not mine:
+        return "n/a"
+    worst = max(mine, key=lambda t: (not t["passed"], t["share_outside"]))
+    ok = all(t["passed"] for t in mine)
+    where = f" [{worst['input']}]" if worst.get("input") and not ok else ""
+    return ("pass" if ok else "**fail**") + f" {worst['share_outside']:.0%}{where}"
+
+
+def _residual_table(summary: Mapping[str, Any]) -> list[str]:
+    """Billings–Voon verdicts on the identification record, per pipeline and one-step predictor."""
+    rows = []
+    lags = None
+    for name, p in summary["pipelines"].items():
+        for a in p.get("residual_tests") or []:
+            cells = [_test_cell(a["tests"], f) for f, _ in TEST_COLUMNS]
+            verdict = {True: "adequate", False: "**inadequate**", None: "—"}[a.get("passed")]
+            rows.append("| " + " | ".join([name, a["predictor"], *cells, verdict]) + " |")
+            lags = lags or next((t["lags_tested"] for t in a["tests"] if t["function"] == "u_xi"), None)
+    if not rows:
+        return []
+    head = ["pipeline", "residuals", *(label for _, label in TEST_COLUMNS), "all five"]
+    return [
+        "Residual correlation tests (Billings & Voon) on the identification record: share of lags outside the "
+        f"95 % band ±1.96/√N ({lags or '2L+1'} lags for φ_uξ; worst input). A function fails when more lags lie "
+        "outside than white residuals would give at the 1 % level, or one lag lies beyond the Bonferroni bound "
+        '(docs/design.md, "Model validation").',
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *rows,
+        "",
+    ]
+
+
+def _uncertainty_lines(p: Mapping[str, Any]) -> list[str]:
+    """Parameters ± 1.96 s.e. and the stability statement of one pipeline."""
+    unc = p.get("uncertainty")
+    if not unc:
+        return []
+    pars = ", ".join(f"`{t}` {v['value']:+.4g} ± {Z95 * v['se']:.2g}" for t, v in unc["parameters"].items())
+    out = [f"  - parameters (± 95 %): {pars}"]
+    sb = unc.get("stability_bounds")
+    if sb:
+        out.append(f"  - {sb['statement']} ({' × '.join(sb['channels'])}; eq. (22) form)")
+    return out
+
+
 def _not_applicable(summary: Mapping[str, Any]) -> list[str]:
     """One line per (analysis, reason) that does not apply, with where."""
     where: dict[tuple[str, str], list[str]] = {}
@@ -140,6 +236,8 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
     lines = _heading(summary)
     lines += _comparison_table(summary, sets, timings)
     lines += _physical_table(summary, sets)
+    lines += _k_step_table(summary, sets)
+    lines += _residual_table(summary)
     lines += _hysteresis_table(summary)
     na = _not_applicable(summary)
     lines += [*na, ""] if na else []
@@ -149,13 +247,10 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
         elif p.get("model"):
             lines.append(f"- **{name}**: `{p['model']}`")
             lines += _selection_notes(p.get("selection") or {})
+            lines += _uncertainty_lines(p)
             eq = p.get("equilibria")
             if eq:
-                parts = [
-                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
-                    for b, v in eq["branches"].items()
-                ]
-                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
+                lines.append(_bounding_structure_note(eq, (summary.get("data") or {}).get("multi_valued")))
     if summary.get("compensation"):
         lines += ["", *compensation_markdown(summary["compensation"])]
     return "\n".join(lines) + "\n"
@@ -234,3 +329,15 @@ def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
             f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)"
         )
     return lines
+
+
+def _bounding_structure_note(eq: Mapping[str, Any], data_phi: str | None) -> str:
+    """One bullet line on a pipeline's bounding structure: per branch, the share of the grid with a stable
+    equilibrium (of the consistent half for an input φ; of the whole grid for φ = sign(Δy) of the output)."""
+    driven = eq.get("phi") not in (None, data_phi)  # docs/design.md, "Output-driven hysteresis"
+    half = "of the grid" if driven else "of the consistent half"
+    parts = [
+        f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} {half}" for b, v in eq["branches"].items()
+    ]
+    via = f", branches of {eq['phi']} = ±1, |Δy| = 0" if driven else ""
+    return f"  - bounding structure over {eq['grid_input']}{via} ({'; '.join(parts)})"

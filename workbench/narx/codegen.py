@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 
+from workbench.narx.output_functions import entry_code, prelude_lines
+
 
 def step_lines(
     groups: Sequence[tuple[tuple[tuple[int, int], ...], object]],
@@ -21,11 +23,17 @@ def step_lines(
     """The body of one recursion step (8-space indent): ``v`` = the polynomial, a divergence check that
     returns ``index`` when |v| > bound or v is not finite, ``store = v``, and the history shift.
 
-    ``groups[m][0]``: the (lag, power) factors of monomial m; ``coefficient(m)``: its coefficient's
-    expression (a literal, ``c3``, ``c3[k]``); ``index``: the loop variable; ``store``: where v goes.
+    ``groups[m][0]``: the output key of monomial m, its (lag, power) factors of y and (lag, power, kind)
+    factors of sign(Δy) / |Δy| (:mod:`workbench.narx.output_functions`, which also writes the lines that
+    compute those from y1, y2, …); ``coefficient(m)``: its coefficient's expression (a literal, ``c3``,
+    ``c3[k]``); ``index``: the loop variable; ``store``: where v goes.
     """
-    factored = [([lag for lag, p in key for _ in range(p)], coefficient(m)) for m, (key, _) in enumerate(groups)]
-    lines = [
+    # each monomial as its factors' local names, a power p as p factors (y1*y1, not y1**2: a third of the cost)
+    factored = [
+        ([entry_code((e[0], 1, *e[2:])) for e in key for _ in range(e[1])], coefficient(m))
+        for m, (key, _) in enumerate(groups)
+    ]
+    lines = prelude_lines(key for key, _ in groups) + [
         "        v = " + (horner(factored) if factored else "0.0"),
         "        if not (-bound <= v <= bound):",
         f"            return {index}",
@@ -44,17 +52,17 @@ def step_lines(
     return lines
 
 
-def horner(monomials: Sequence[tuple[list[int], str]]) -> str:
-    """Σ coefficient·Π y_lag as a nested (Horner-like) expression: monomials sharing their first factor share
-    its multiplication, e.g. c0 + y1*(c1 + c2*y2 + y1*(c3)) for c0 + c1 y1 + c2 y1 y2 + c3 y1²; each monomial is
-    given by its factors' lags in ascending order (y1² -> [1, 1]) and its coefficient's expression."""
-    const = [c for lags, c in monomials if not lags]
-    groups: dict[int, list[tuple[list[int], str]]] = {}
-    for lags, c in monomials:
-        if lags:
-            groups.setdefault(lags[0], []).append((lags[1:], c))
+def horner(monomials: Sequence[tuple[list[str], str]]) -> str:
+    """Σ coefficient·Π factors as a nested (Horner-like) expression: monomials sharing their first factor share
+    its multiplication, e.g. c0 + y1*(c1 + y2*c2 + y1*c3) for c0 + c1 y1 + c2 y1 y2 + c3 y1²; each monomial is
+    given by its factors' local names (y1² -> ["y1", "y1"]) and its coefficient's expression."""
+    const = [c for names, c in monomials if not names]
+    groups: dict[str, list[tuple[list[str], str]]] = {}
+    for names, c in monomials:
+        if names:
+            groups.setdefault(names[0], []).append((names[1:], c))
     parts = list(const)
-    for lag, rest in sorted(groups.items()):
+    for name, rest in groups.items():
         inner = horner(rest)
-        parts.append(f"y{lag}*{inner}" if len(rest) == 1 and rest[0][0] == [] else f"y{lag}*({inner})")
+        parts.append(f"{name}*{inner}" if len(rest) == 1 and not rest[0][0] else f"{name}*({inner})")
     return " + ".join(parts)

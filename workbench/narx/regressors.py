@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.narx.output_functions import with_derived
 from workbench.narx.terms import Term
 
 scipy_blas = lazy("scipy.linalg.blas")
@@ -45,9 +46,12 @@ def regressor_matrix(
     """Evaluate ``terms`` on ``signals``: returns P, shape (N - start, len(terms)).
 
     ``start`` defaults to the largest lag of the terms. Lagged columns and
-    powers are computed once and shared between terms.
+    powers are computed once and shared between terms. A factor of the increments of a given
+    signal (``sign_dy``, ``abs_dy``; :mod:`workbench.narx.output_functions`) is computed from it when
+    ``signals`` lacks it (for one-step prediction: from the measured output).
     """
     n, start = _rows(terms, signals, start, validate)
+    signals = with_derived(signals, {f.signal for t in terms for f in t.factors})
     arrays = {k: np.asarray(v, dtype=float) for k, v in signals.items()}
     cache: dict[tuple[str, int, int], np.ndarray] = {}
 
@@ -104,9 +108,10 @@ def _rows(
         raise ValueError(f"start={start} is smaller than the largest lag {max_lag}")
     if n - start <= 0:
         raise ValueError(f"too few samples: {n} samples for lags up to {start}")
+    derivable = with_derived({k: np.zeros(0) for k in signals}, {f.signal for t in terms for f in t.factors})
     for t in terms:
         for f in t.factors:
-            if f.signal not in signals:
+            if f.signal not in derivable:  # sign_dy/abs_dy are derived from y when absent
                 raise ValueError(f"term {str(t)!r} uses unknown signal {f.signal!r}; known: {sorted(signals)}")
     return n, start
 

@@ -24,7 +24,8 @@ from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
-from workbench.pipelines.parts import Part
+from workbench.narx.uncertainty import Z95, one_step_covariance
+from workbench.pipelines.parts import OutputFunctions, Part
 
 FITTED_KIND = "PolynomialFitted"
 FITTED_VERSION = 1
@@ -62,24 +63,33 @@ def candidate_count(n_signals: int, degree: int, constant: bool = True) -> int:
     return math.comb(n_signals + degree, degree) - (0 if constant else 1)
 
 
-def pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int) -> tuple[int, int, int]:
+def pool_size(
+    train: Dataset, ylag: int, xlag: int | list, degree: int, output: OutputFunctions | None = None
+) -> tuple[int, int, int]:
     """(candidates, rows, bytes) of the candidate matrix of :func:`full_pool`, without building it:
-    rows = N - max lag, bytes = 8 · rows · candidates (float64)."""
-    base = lagged_signals(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag)
-    count = candidate_count(len(base), degree)
-    rows = max(len(train) - max((f.lag for f in base), default=0), 0)
+    rows = N - max reach (a sign(Δy)/|Δy| factor reads one sample further), bytes = 8 · rows · candidates."""
+    base = lagged_signals(OUTPUT, narx_inputs(train), ylag, xlag)
+    extra = output.terms(narx_inputs(train), ylag, xlag) if output is not None else []
+    count = candidate_count(len(base), degree) + len(extra)
+    rows = max(len(train) - max([f.lag for f in base] + [t.max_lag for t in extra] + [0]), 0)
     return count, rows, 8 * rows * count
 
 
 def check_pool_size(
-    train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float, name: str = "polynomial"
+    train: Dataset,
+    ylag: int,
+    xlag: int | list,
+    degree: int,
+    max_candidate_bytes: float,
+    name: str = "polynomial",
+    output: OutputFunctions | None = None,
 ) -> int:
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
     positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
     integer(degree, f"{name}: degree", 1)
-    count, rows, nbytes = pool_size(train, ylag, xlag, degree)
+    count, rows, nbytes = pool_size(train, ylag, xlag, degree, output)
     if nbytes > limit:
         raise ValueError(
             f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
@@ -97,13 +107,17 @@ def full_pool(
     max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     name: str = "polynomial",
     signals: Mapping[str, np.ndarray] | None = None,
+    output: OutputFunctions | None = None,
 ) -> CandidatePool:
-    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
-    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
+    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``, plus the candidates
+    of the ``output`` part (sign(Δy), |Δy| times monomials; none by default); a pool whose matrix would exceed
+    ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
     ``signals``: ``narx_signals(train)`` when the caller has them already."""
-    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
+    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name, output)
     sig = narx_signals(train) if signals is None else signals
-    terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
+    terms = candidate_terms(OUTPUT, narx_inputs(train), ylag, xlag, degree)
+    if output is not None:
+        terms += output.terms(narx_inputs(train), ylag, xlag)
     return build_pool(terms, sig)
 
 
@@ -191,7 +205,12 @@ class PolynomialPipeline:
     def _finish(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], **steps: Any
     ) -> PolynomialFitted:
-        """The refined (``refinement``) model on the dataset's channels with every step's record."""
+        """The refined (``refinement``) model on the dataset's channels with every step's record; a model
+        whose estimate carries no covariance (simulation-error selection's LS fits) gets the LS covariance at
+        its parameters first (docs/design.md, "Model validation: uncertainty")."""
+        if model.covariance is None:
+            cov = one_step_covariance(model.terms, model.theta, narx_signals(train), OUTPUT, model.max_lag)
+            model = model.with_covariance(cov)
         model, refinement = self.refinement.apply(model, train, multi_valued)
         return PolynomialFitted(
             self.name,
@@ -246,18 +265,48 @@ class PolynomialFitted:
         self._check(ds)
         return self.model.predict_one_step(ds.input_matrix, ds.output)
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
-        """Equilibria for constant inputs ``u_bar`` (by channel name or in input order)."""
-        return self.model.equilibria(constant_inputs(self.channels, u_bar))
+    def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray:
+        """k-step-ahead prediction on ``ds`` (:meth:`PolynomialNARX.predict`): 1 = one-step, None = free run."""
+        self._check(ds)
+        return self.model.predict(ds.input_matrix, ds.output, steps, bound=bound)
+
+    def one_step_residuals(self, ds: Dataset) -> dict[str, np.ndarray]:
+        """One-step residuals (N − max_lag,) on ``ds`` for the correlation tests: of the full NARMAX model
+        (noise terms on the residuals computed recursively) where it has noise terms, and of its NARX part."""
+        self._check(ds)
+        U, y, L = ds.input_matrix, ds.output, self.max_lag
+        out = {}
+        if self.model.noise_terms:
+            out["NARMAX"] = (y - self.model.predict_one_step(U, y, with_noise=True))[L:]
+        out["NARX part" if self.model.noise_terms else "NARX"] = (y - self.model.predict_one_step(U, y))[L:]
+        return out
+
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar`` (by channel name or in input order); ``direction``: the
+        quasi-static branch of sign(Δy) for an output-driven model (+1 loading, -1 unloading, 0 at rest)."""
+        return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
+
+    def polynomial(self) -> PolynomialNARX:
+        """The model on the signals y, x1, … (inputs in ``channels`` order), with its covariance."""
+        return self.model
 
     def legend(self) -> str:
-        """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``)."""
-        return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
+        """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``), and sign_dy/abs_dy."""
+        text = ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
+        if self.model.output_driven:  # docs/design.md, "Output-driven hysteresis"
+            text += ", sign_dy(k-i) = sign(y(k-i) - y(k-i-1)), abs_dy(k-i) = |y(k-i) - y(k-i-1)|"
+        return text
 
     def describe(self) -> ModelDescription:
         """The equation, its terms with clusters and parameters, and the noise terms."""
         m = self.model
-        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        se = m.standard_errors
+        rows = "\n".join(
+            f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} | "
+            + ("— | —" if se is None else f"{se[i]:.3g} | [{v - Z95 * se[i]:+.4g}, {v + Z95 * se[i]:+.4g}]")
+            + " |"
+            for i, (t, v) in enumerate(zip(m.terms, m.theta))
+        )
         noise = ""
         if m.noise_terms:
             noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
@@ -267,7 +316,8 @@ class PolynomialFitted:
         md = (
             f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
             f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
-            f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n"
+            f"| term | cluster | θ | s.e. | 95 % interval |\n|---|---|---|---|---|\n{rows}\n\n"
+            f"{covariance_source(self)}\n\nCluster coefficients: {clusters}{noise}\n"
         )
         return ModelDescription(
             "polynomial NARX",
@@ -275,7 +325,12 @@ class PolynomialFitted:
             len(m.terms),
             f"{m.equation()}   [{self.legend()}]",
             md,
-            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
+            {
+                "clusters": {str(c): v for c, v in m.clusters().items()},
+                "noise_terms": [str(t) for t in m.noise_terms],
+                "standard_errors": None if se is None else dict(zip(map(str, m.terms), se.tolist())),
+                "covariance_source": covariance_source(self),
+            },
         )
 
     def to_dict(self) -> dict[str, Any]:
@@ -318,3 +373,16 @@ class PolynomialFitted:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
         except ValueError as exc:
             raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
+
+
+def covariance_source(fitted: PolynomialFitted) -> str:
+    """Which estimate the parameter covariance belongs to (docs/design.md, "Model validation: uncertainty")."""
+    m, steps = fitted.model, fitted.steps
+    if m.covariance is None:
+        return "No parameter covariance (rank-deficient Jacobian or diverged free run)."
+    ref = steps.refinement
+    if ref is not None and ref.result.improved:
+        return "Standard errors: Gauss–Newton σ̂²(JᵀJ)⁻¹ with J the free-run sensitivities (simulation-error fit)."
+    if steps.els is not None and steps.els.noise_terms:
+        return "Standard errors: σ̂²(PᵀP)⁻¹ of the final extended-least-squares iteration (process block)."
+    return "Standard errors: least squares σ̂²(PᵀP)⁻¹."

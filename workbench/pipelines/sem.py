@@ -19,7 +19,7 @@ from workbench.core.dataset import Dataset
 from workbench.narx.candidates import candidate_terms
 from workbench.narx.pool import OUTPUT
 from workbench.narx.sem import sem_select
-from workbench.pipelines.parts import Refinement, SEMSelection
+from workbench.pipelines.parts import OutputFunctions, Refinement, SEMSelection
 from workbench.pipelines.polynomial import (
     PolynomialFitted,
     PolynomialPipeline,
@@ -38,11 +38,14 @@ class SEMPipeline(PolynomialPipeline):
         The run's name and the candidate pool (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : SEMSelection
         The simulation-error selection: ``n_max``, ``prerank``, ``criterion``, ``srr_tol``.
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
     refinement : Refinement
         Simulation-error refinement of the chosen model's parameters (``workbench.pipelines.refinement``).
     """
 
-    PARTS = {"selection": SEMSelection, "refinement": Refinement}
+    PARTS = {"selection": SEMSelection, "refinement": Refinement, "output_functions": OutputFunctions}
 
     def __init__(
         self,
@@ -52,6 +55,7 @@ class SEMPipeline(PolynomialPipeline):
         degree: int = 3,
         selection: SEMSelection = SEMSelection(),
         refinement: Refinement = Refinement(),
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
@@ -61,7 +65,8 @@ class SEMPipeline(PolynomialPipeline):
         inputs = narx_inputs(train)
         rule = self.selection
         result = sem_select(
-            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree),
+            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
+            + self.output_functions.terms(inputs, self.ylag, self.xlag),
             narx_signals(train),
             OUTPUT,
             inputs,
