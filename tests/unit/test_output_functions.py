@@ -211,7 +211,9 @@ def test_save_load_and_printing_keep_the_derived_factors(truth):
 # -- the damper with the new pools off: bit-identical to the tree before them ---------------------------------
 #: sha256 (first 16 hex digits) of θ bytes + free run on the "random" set + term list, computed with the
 #: tree before output-derived regressors existed; a deliberate numerical change elsewhere regenerates them
-DAMPER_FINGERPRINTS = {"classical": "32d7e0cbc1420ed4", "cluster": "c16d59b3a71914c0"}
+#: (regenerated once: the generated free-run step nests the polynomial by shared factors, which rounds the
+#: classical model's free run differently in the last bits)
+DAMPER_FINGERPRINTS = {"classical": "1246c950acf26086", "cluster": "c16d59b3a71914c0"}
 
 
 def test_damper_results_are_bit_identical_with_the_pools_off():
