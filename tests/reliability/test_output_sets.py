@@ -180,6 +180,7 @@ SET_DEFECTS = {
 def _set_channels(path: Path) -> None:
     d = _doc(path)
     d["channels"] = ["E", "sign(v)", "v"]
+    d["scaling"]["inputs"] = {c: d["scaling"]["inputs"][c] for c in d["channels"]}  # a consistent model file
     path.write_text(json.dumps(d))
 
 

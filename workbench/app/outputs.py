@@ -15,8 +15,9 @@ The life of an output directory (docs/design.md, "Outputs"):
    to ``failed/<run id>-<time>/`` (``summary["written_to_failed"]`` says why). If a write fails anyway
    (disk full, directory removed), the set is written into a rescue directory under the system temporary
    directory and ``summary["output_error"]`` names both places.
-3. :func:`load_run` reads a run's outputs back as a set and checks that every model file belongs to the
-   summary (run id, data fingerprint, pipeline) and that no model is missing or stale.
+3. :func:`~workbench.experiment.loading.load_run` (re-exported here) reads a run's outputs back as a set and
+   checks that every model file belongs to the summary (run id, data fingerprint, pipeline) and that no
+   model is missing or stale.
 """
 
 from __future__ import annotations
@@ -31,21 +32,18 @@ import shutil
 import tempfile
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from workbench.core.io import atomic_write, json_safe, probe_directory, read_json
+from workbench.core.io import atomic_write, probe_directory
 from workbench.experiment import ConfigError, PipelineRun, Report
-from workbench.pipelines.base import Fitted
-from workbench.pipelines.polynomial import FITTED_KIND, PolynomialFitted
-from workbench.pipelines.rbf import MODEL_KIND as RBF_KIND
-from workbench.pipelines.rbf import RBFFitted
+from workbench.experiment.loading import MODELS_DIR, SUMMARY_FILE, RunOutputs, load_run  # noqa: F401 (re-exported)
+from workbench.pipelines.io import load_model, save_model  # noqa: F401 (load_model re-exported)
 from workbench.tracking import TrackingOptions, write_recording
 
 log = logging.getLogger("workbench.experiment")
 
-SUMMARY, SUMMARY_MD, MODELS = "summary.json", "summary.md", "models"
+SUMMARY, SUMMARY_MD, MODELS = SUMMARY_FILE, "summary.md", MODELS_DIR
 #: what a directory may hold besides a run's outputs without counting as "used": Hydra's own files
 _HYDRA_FILES = re.compile(r"^(\.hydra|.*\.log)$")
 _STAGING, _OLD = ".wb-staging.", ".wb-old."
@@ -162,21 +160,16 @@ def model_metadata(report: Report, name: str) -> dict[str, Any]:
 
 
 def write_models(runs: Mapping[str, PipelineRun], models: Path, report: Report) -> dict[str, Path]:
-    """``models/<pipeline>.json`` for every fitted model, each one file written atomically (the RBF model
-    embeds its weights, ``RBFFitted.save``); every document carries ``run`` (:func:`model_metadata`)."""
+    """``models/<pipeline>.json`` for every fitted model, each one file written atomically
+    (:func:`workbench.pipelines.io.save_model`; the RBF model embeds its weights); every document carries
+    ``run`` (:func:`model_metadata`)."""
     files = {}
     models.mkdir(parents=True, exist_ok=True)
     for name, r in runs.items():
         if r.fitted is None:
             continue
         path = models / f"{name}.json"
-        meta = model_metadata(report, name)
-        if isinstance(r.fitted, RBFFitted):
-            r.fitted.save(path, metadata=meta)
-        else:
-            doc = {**r.fitted.to_dict(), "run": meta}
-            atomic_write(path, json.dumps(doc, indent=2, default=json_safe))
-        files[name] = path
+        files[name] = save_model(r.fitted, path, metadata=model_metadata(report, name))
     return files
 
 
@@ -294,71 +287,3 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
     summary["outputs_complete"] = True
     atomic_write(target / SUMMARY, json.dumps(summary, indent=2, sort_keys=False))
     return report
-
-
-# -- reading a run back ------------------------------------------------------------------------
-
-
-@dataclass
-class RunOutputs:
-    """A run's outputs read back as a set: its summary and its fitted models by pipeline name."""
-
-    path: Path
-    summary: dict[str, Any]
-    models: dict[str, Fitted] = field(default_factory=dict)
-
-
-def load_model(path: str | os.PathLike[str]) -> Fitted:
-    """One model file (``PolynomialFitted`` or ``RBFNARX`` document); errors are ValueErrors naming it."""
-    path = Path(path)
-    doc = read_json(path)
-    kind = doc.get("kind") if isinstance(doc, dict) else None
-    try:
-        if kind == FITTED_KIND:
-            return PolynomialFitted.from_dict(doc)
-        if kind == RBF_KIND:
-            return RBFFitted.load(path)
-    except ValueError as exc:
-        raise ValueError(exc if str(path) in str(exc) else f"{path}: {exc}") from None
-    raise ValueError(f"{path}: not a model file (kind={kind!r}; expected {FITTED_KIND} or {RBF_KIND})")
-
-
-def load_run(directory: str | os.PathLike[str]) -> RunOutputs:
-    """Read ``summary.json`` and every ``models/*.json`` of a run directory and check them as a set:
-    each model records the summary's run id and data fingerprint and names its own pipeline; every
-    pipeline that fitted has its model and no model belongs to a pipeline the summary lacks. ValueError
-    naming the file otherwise."""
-    root = Path(directory)
-    spath = root / SUMMARY
-    summary = read_json(spath)
-    if not isinstance(summary, dict) or str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
-        raise ValueError(f"{spath}: not a workbench summary")
-    run_id = summary.get("run_id")
-    fingerprint = (summary.get("data") or {}).get("fingerprint")
-    inputs = (summary.get("data") or {}).get("inputs")
-    pipelines = summary.get("pipelines") or {}
-    out = RunOutputs(root, summary)
-    mdir = root / MODELS
-    files = sorted(mdir.iterdir()) if mdir.is_dir() else []
-    for f in files:
-        if f.suffix != ".json" or not f.is_file():
-            raise ValueError(f"{f}: unexpected file in {mdir} (a model set holds <pipeline>.json files only)")
-        doc = read_json(f)
-        meta = doc.get("run") if isinstance(doc, dict) else None
-        if not isinstance(meta, dict):
-            raise ValueError(f"{f}: records no run id (written by another version, or not part of this run)")
-        if f.stem not in pipelines:
-            raise ValueError(f"{f}: stale model: pipeline {f.stem!r} is not in {spath} ({sorted(pipelines)})")
-        for key, want in (("run_id", run_id), ("data_fingerprint", fingerprint), ("pipeline", f.stem)):
-            if meta.get(key) != want:
-                raise ValueError(
-                    f"{f}: {key} {meta.get(key)!r} does not match {spath} ({want!r}): the model belongs to another run"
-                )
-        model = load_model(f)
-        if inputs is not None and list(model.input_names) != list(inputs):
-            raise ValueError(f"{f}: model inputs {list(model.input_names)} differ from the run's data inputs {inputs}")
-        out.models[f.stem] = model
-    missing = [n for n, p in pipelines.items() if p.get("n_parameters") is not None and n not in out.models]
-    if missing:
-        raise ValueError(f"{mdir}: no model file for fitted pipeline(s) {missing} listed in {spath}")
-    return out

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
 import numpy as np
+
+from workbench.core.validation import check_finite, input_array, numeric_array, positive
 
 
 def _frozen_array(a: Any, name: str) -> np.ndarray:
@@ -78,6 +80,14 @@ class Dataset:
             raise ValueError(f"dataset {self.name!r} has fewer than 2 samples: no sampling step")
         return float(self.t[1] - self.t[0])
 
+    def __repr__(self) -> str:
+        dt = f"{self.dt:g} s" if len(self) > 1 else "—"
+        units = f", units={dict(self.units)}" if self.units else ""
+        return (
+            f"Dataset({self.name!r}, N={len(self)}, dt={dt}, inputs={list(self.input_names)} -> "
+            f"{self.output_name!r}{units}, scaled={bool(self.metadata.get('scaled', False))})"
+        )
+
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
@@ -97,6 +107,53 @@ class Dataset:
             raise ValueError(f"dataset {self.name!r} has no channel {name!r}; channels: {list(chans)}")
         return chans[name]
 
+    @classmethod
+    def from_arrays(
+        cls,
+        u: Any,
+        y: Any,
+        *,
+        dt: float,
+        inputs: Sequence[str] | None = None,
+        output: str = "y",
+        units: Mapping[str, str] | None = None,
+        name: str = "arrays",
+    ) -> Dataset:
+        """A record from NumPy arrays: inputs ``u`` (N, n_inputs) (or (N,) for one input), output ``y``
+        (N,), sampling step ``dt`` (s; ``t = dt·arange(N)``).
+
+        ``inputs`` names the columns of ``u`` (default ``u1, u2, …``; ``u`` for one), ``output`` the output;
+        ``units`` maps channel names to units (e.g. ``{"F": "N", "v": "m/s"}``). Values are physical: the
+        record is not scaled (``metadata["scaled"]`` is False). Bad input -> one ValueError naming the
+        argument: a non-numeric dtype, a wrong shape or length, a NaN/inf (with its row), repeated or
+        unknown channel names.
+        """
+        yv = numeric_array(y, "y")
+        if yv.ndim != 1:
+            raise ValueError(f"y must be one-dimensional (N,), got shape {yv.shape}")
+        check_finite(yv, "y")
+        uv = numeric_array(u, "u")
+        if uv.ndim not in (1, 2):
+            raise ValueError(f"u must be (N,) or (N, n_inputs), got shape {uv.shape}")
+        U = input_array(uv, uv.shape[1] if uv.ndim == 2 else 1, "u")
+        if U.shape[0] != yv.shape[0]:
+            raise ValueError(f"u has {U.shape[0]} samples but y has {yv.shape[0]} (their lengths must match)")
+        names = _channel_names(inputs, U.shape[1], output)
+        unit_map = dict(units or {})
+        unknown = sorted(set(unit_map) - {*names, output})
+        if unknown:
+            raise ValueError(f"units: unknown channel(s) {unknown}; channels: {[*names, output]}")
+        step = positive(dt, "dt")
+        return cls(
+            name=str(name),
+            t=step * np.arange(yv.shape[0]),
+            inputs={n: U[:, j] for j, n in enumerate(names)},
+            output=yv,
+            output_name=output,
+            units={k: str(v) for k, v in unit_map.items()},
+            metadata={"source": "arrays", "scaled": False},
+        )
+
     def replace(self, **changes: Any) -> Dataset:
         """A copy with some fields replaced (``dataclasses.replace``)."""
         return dataclasses.replace(self, **changes)
@@ -114,3 +171,20 @@ class Dataset:
             units=self.units,
             metadata=self.metadata,
         )
+
+
+def _channel_names(inputs: Sequence[str] | None, n_inputs: int, output: str) -> list[str]:
+    """The input channel names of :meth:`Dataset.from_arrays`, checked (ValueError naming ``inputs``)."""
+    if not isinstance(output, str) or not output:
+        raise ValueError(f"output must be a channel name, got {output!r}")
+    if inputs is None:
+        names = ["u"] if n_inputs == 1 else [f"u{j + 1}" for j in range(n_inputs)]
+    elif isinstance(inputs, str):
+        names = [inputs]
+    else:
+        names = list(inputs)
+    if len(names) != n_inputs or not all(isinstance(n, str) and n for n in names):
+        raise ValueError(f"inputs must name the {n_inputs} column(s) of u, got {inputs!r}")
+    if len(set(names)) != len(names) or output in names:
+        raise ValueError(f"inputs {names} and output {output!r} must be distinct channel names")
+    return names

@@ -25,3 +25,35 @@ def set_constructor_params(obj: Any, params: dict[str, Any]) -> Any:
     for k, v in params.items():
         setattr(obj, k, v)
     return obj
+
+
+def params_repr(obj: Any) -> str:
+    """scikit-learn's estimator repr: ``ClassName(key=value, ...)`` with the parameters that differ from
+    the constructor's defaults (all defaults: ``ClassName()``)."""
+    sig = inspect.signature(type(obj).__init__).parameters
+    changed = []
+    for name, value in constructor_params(obj).items():
+        default = sig[name].default
+        try:
+            same = default is not inspect.Parameter.empty and bool(default == value)
+        except (TypeError, ValueError):  # arrays and other values without a truth value
+            same = False
+        if not same:
+            changed.append(f"{name}={value!r}")
+    return f"{type(obj).__name__}({', '.join(changed)})"
+
+
+class ConstructorParams:
+    """``get_params``/``set_params``/``__repr__`` from the constructor's signature (scikit-learn style:
+    ``__init__`` stores its arguments under their own names)."""
+
+    def get_params(self, deep: bool = True) -> dict[str, Any]:
+        """Constructor parameters (scikit-learn convention)."""
+        return constructor_params(self)
+
+    def set_params(self, **params: Any) -> Any:
+        """Set constructor parameters by name (unknown names -> ValueError listing the allowed ones)."""
+        return set_constructor_params(self, params)
+
+    def __repr__(self) -> str:
+        return params_repr(self)

@@ -103,3 +103,24 @@ def simulation_bound(y0: np.ndarray, bound: float | None) -> float:
         if not b > 0.0:
             raise ValueError(f"bound must be positive, got {bound!r}")
     return min(b, sys.float_info.max)
+
+
+def numeric_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as a float64 array when it holds real numbers (ints or floats), else ValueError naming
+    ``name`` and the dtype (strings, objects, complex and booleans are refused, not coerced)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got an array of dtype {arr.dtype} ({arr.dtype.kind!r})")
+    return arr.astype(float, copy=False)
+
+
+def input_array(u: Any, n_inputs: int, name: str = "u") -> np.ndarray:
+    """Inputs as a finite float64 (N, n_inputs) array: a (N,) vector is one input. ValueError naming
+    ``name`` for a wrong dtype, shape or a non-finite value (with its row and column)."""
+    arr = numeric_array(u, name)
+    if arr.ndim == 1 and n_inputs == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[1] != n_inputs:
+        raise ValueError(f"{name} must have shape (N, {n_inputs}) (one column per input), got {arr.shape}")
+    check_finite(arr, name)
+    return arr

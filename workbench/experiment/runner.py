@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from workbench.analysis.hysteresis import (
     bounding_structure,
@@ -30,6 +29,7 @@ from workbench.analysis.hysteresis import (
     operating_range,
 )
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
+from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.environment import PACKAGES, environment
@@ -277,7 +277,7 @@ def run(spec: RunSpec) -> Report:
     runs: dict[str, PipelineRun] = {}
     bundle: DataBundle | None = None
     error = spec.error
-    with threadpool_limits(limits=int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch)
+    with blas_threads(int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch); the fits inside keep it
         if error is None:
             try:
                 bundle = build_data(spec.data, spec.seed)

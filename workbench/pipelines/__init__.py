@@ -1,0 +1,29 @@
+"""The identification pipelines, each ``fit(train: Dataset)`` or ``fit(U, y)`` -> a fitted model
+(docs/design.md, "Contracts"): classical (ERR + AIC), cluster (term clusters), sem (simulation-error
+selection), rbf (torch RBF-NARX). Imported on first use: the RBF pipeline imports torch."""
+
+from importlib import import_module
+from typing import Any
+
+#: public name -> defining module
+_EXPORTS = {
+    "ClassicalPipeline": "classical",
+    "ClusterPipeline": "cluster",
+    "SEMPipeline": "sem",
+    "RBFPipeline": "rbf",
+    "PolynomialFitted": "polynomial_fitted",
+    "RBFFitted": "rbf",
+    "Fitted": "base",
+    "Pipeline": "base",
+    "load_model": "io",
+    "save_model": "io",
+}
+#: the pipelines by their config name (``conf/pipeline/<name>.yaml``)
+PIPELINES = {"classical": "ClassicalPipeline", "cluster": "ClusterPipeline", "sem": "SEMPipeline", "rbf": "RBFPipeline"}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _EXPORTS:
+        raise AttributeError(f"module 'workbench.pipelines' has no attribute {name!r}")
+    return getattr(import_module(f"workbench.pipelines.{_EXPORTS[name]}"), name)

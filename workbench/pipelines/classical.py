@@ -10,6 +10,7 @@ from typing import Any
 
 from workbench.data import Dataset
 from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.arrays import ArrayFit
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
@@ -21,7 +22,7 @@ from workbench.pipelines.polynomial import (
 )
 
 
-class ClassicalPipeline(PolynomialPipelineParams):
+class ClassicalPipeline(ArrayFit, PolynomialPipelineParams):
     """ERR + information criterion over the full pool; ELS estimation."""
 
     def __init__(

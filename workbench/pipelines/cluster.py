@@ -30,6 +30,7 @@ from workbench.narx.clusters import (
 )
 from workbench.narx.pool import build_pool
 from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.arrays import ArrayFit
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
@@ -54,7 +55,7 @@ def max_lag(spec: Any) -> int:
     return int(spec)
 
 
-class ClusterPipeline(PolynomialPipelineParams):
+class ClusterPipeline(ArrayFit, PolynomialPipelineParams):
     """Cluster-based structure selection; every intermediate result is kept in ``steps``."""
 
     def __init__(

@@ -9,28 +9,23 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from workbench.core.io import check_document
-from workbench.core.params import constructor_params, set_constructor_params
-from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.params import ConstructorParams, constructor_params, set_constructor_params
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.criteria import CRITERIA, RULES
-from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
-from workbench.narx.steps import RefinementRecord, SelectionSteps
+from workbench.narx.steps import RefinementRecord
 from workbench.narx.terms import Term
+from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
 from workbench.pipelines.refinement import check_refine, refine_model
-
-FITTED_KIND = "PolynomialFitted"
-FITTED_VERSION = 1
 
 
 def aliases(ds: Dataset) -> dict[str, str]:
@@ -133,7 +128,7 @@ class EstimatorOptions:
         )
 
 
-class PolynomialPipelineParams:
+class PolynomialPipelineParams(ConstructorParams):
     """What the polynomial pipelines share: constructor parameters stored as given
     (scikit-learn style: ``__init__`` validates nothing), the ELS estimator built from them."""
 
@@ -181,115 +176,6 @@ def select(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> Sele
         check_duplicates=False,
         columns=pool.columns,
     )
-
-
-@dataclass
-class PolynomialFitted:
-    """A fitted polynomial NARX model on dataset channels (protocol ``Fitted``).
-
-    ``model`` uses the signals y, x1, …; ``channels`` are the dataset input
-    names in order; ``steps`` holds every intermediate result of the pipeline.
-    """
-
-    pipeline: str
-    model: PolynomialNARX
-    channels: tuple[str, ...]
-    output_name: str
-    multi_valued: tuple[str, ...] = ()
-    steps: SelectionSteps = field(default_factory=SelectionSteps)
-    training_: TrainingReport | None = None  # no iterative training: least squares
-    loss_history_: Mapping[str, np.ndarray] = field(default_factory=dict)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        return self.channels
-
-    @property
-    def max_lag(self) -> int:
-        return self.model.max_lag
-
-    def _check(self, ds: Dataset) -> None:
-        if ds.input_names != self.channels:
-            raise ValueError(
-                f"dataset {ds.name!r} has inputs {list(ds.input_names)}, model expects {list(self.channels)}"
-            )
-
-    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
-        """Free run on ``ds`` from its first ``max_lag`` outputs; |y| > ``bound`` counts as divergence."""
-        self._check(ds)
-        return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag], bound=bound)
-
-    def predict_one_step(self, ds: Dataset) -> np.ndarray:
-        self._check(ds)
-        return self.model.predict_one_step(ds.input_matrix, ds.output)
-
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
-        return self.model.equilibria(constant_inputs(self.channels, u_bar))
-
-    def legend(self) -> str:
-        return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
-
-    def describe(self) -> ModelDescription:
-        m = self.model
-        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
-        noise = ""
-        if m.noise_terms:
-            noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
-                f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta)
-            )
-        clusters = ", ".join(f"`Σ_{c} = {v:+.4g}`" for c, v in m.clusters().items())
-        md = (
-            f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
-            f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
-            f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n"
-        )
-        return ModelDescription(
-            "polynomial NARX",
-            m.n_parameters,
-            len(m.terms),
-            f"{m.equation()}   [{self.legend()}]",
-            md,
-            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": FITTED_KIND,
-            "version": FITTED_VERSION,
-            "pipeline": self.pipeline,
-            "channels": list(self.channels),
-            "output_name": self.output_name,
-            "multi_valued": list(self.multi_valued),
-            "model": self.model.to_dict(),
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> PolynomialFitted:
-        check_document(d, FITTED_KIND, FITTED_VERSION)
-        try:
-            channels = d["channels"]
-            if isinstance(channels, str) or not all(isinstance(c, str) for c in channels):
-                raise TypeError(f"channels must be a list of names, got {channels!r}")
-            if len(set(channels)) != len(channels):
-                raise ValueError(f"channels {list(channels)} repeat a channel")
-            model = PolynomialNARX.from_dict(d["model"])
-            if len(channels) != len(model.inputs):
-                raise ValueError(
-                    f"{len(channels)} channels {list(channels)} for a model of "
-                    f"{len(model.inputs)} inputs {list(model.inputs)}"
-                )
-            multi = d.get("multi_valued", ())
-            if isinstance(multi, str) or not all(isinstance(c, str) and c in channels for c in multi):
-                raise ValueError(f"multi_valued {multi!r} must list some of the channels {list(channels)}")
-            if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
-                raise TypeError("pipeline and output_name must be names")
-            return cls(d["pipeline"], model, tuple(channels), d["output_name"], tuple(multi))
-        except KeyError as exc:
-            raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
-        except TypeError as exc:
-            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
-        except ValueError as exc:
-            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
 
 
 def validate_common(name: str, ylag: int, xlag: Any, degree: int, n_terms: int, criterion: str, rule: str) -> None:

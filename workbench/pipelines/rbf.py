@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.params import constructor_params, set_constructor_params
+from workbench.core.params import ConstructorParams, constructor_params, set_constructor_params
 from workbench.core.validation import check_finite, integer, number
 from workbench.data import Dataset
+from workbench.pipelines.arrays import ArrayFit
 from workbench.rbf.device import deterministic, resolve_device, torch_threads
 from workbench.rbf.fitted import MODEL_KIND, MODEL_VERSION, RBFFitted
 from workbench.rbf.kmeans import kmeans
@@ -26,7 +27,7 @@ from workbench.rbf.training import train as train_rbf
 __all__ = ["MODEL_KIND", "MODEL_VERSION", "RBFFitted", "RBFPipeline", "kmeans", "resolve_device"]
 
 
-class RBFPipeline:
+class RBFPipeline(ArrayFit, ConstructorParams):
     """RBF-NARX pipeline: ``fit(train: Dataset) -> RBFFitted`` (Du, Lam & Zhang 2006).
 
     ``__init__`` stores plain parameters only (mirrored by the Hydra config

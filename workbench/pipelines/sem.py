@@ -20,6 +20,7 @@ from workbench.narx.candidates import candidate_terms
 from workbench.narx.pool import OUTPUT
 from workbench.narx.sem import sem_select
 from workbench.narx.steps import SelectionSteps
+from workbench.pipelines.arrays import ArrayFit
 from workbench.pipelines.polynomial import (
     PolynomialFitted,
     PolynomialPipelineParams,
@@ -30,7 +31,7 @@ from workbench.pipelines.polynomial import (
 )
 
 
-class SEMPipeline(PolynomialPipelineParams):
+class SEMPipeline(ArrayFit, PolynomialPipelineParams):
     """Simulation-error structure selection over the candidate pool; LS parameters, optional refinement.
 
     Args:

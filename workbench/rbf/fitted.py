@@ -25,17 +25,18 @@ import numpy as np
 import torch
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import atomic_write, check_document, read_json
+from workbench.core.io import atomic_write, read_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
+from workbench.core.threads import blas_threads
 from workbench.core.validation import simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
-from workbench.narx.model import as_input_matrix
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
 
 MODEL_KIND = "RBFNARX"
-MODEL_VERSION = 1
+MODEL_VERSION = 2
 #: default widening of the training output range for the equilibrium bracket (fraction of the span, each side)
 BRACKET_MARGIN = 0.5
 
@@ -100,6 +101,7 @@ class RBFFitted:
         name: str = "rbf",
         loss_history: Mapping[str, np.ndarray] | None = None,
         training: TrainingReport | None = None,
+        scales: ChannelScales | None = None,
     ) -> None:
         self.name = str(name)
         self.input_names: tuple[str, ...] = tuple(input_names)
@@ -120,6 +122,11 @@ class RBFFitted:
         self.steps = SelectionSteps()  # no structure selection: the architecture is fixed by the hyper-parameters
         self._xm = torch.as_tensor(self.x_mean, dtype=DTYPE, device=self.device)
         self._xs = torch.as_tensor(self.x_std, dtype=DTYPE, device=self.device)
+        self.scales = scales if scales is not None else ChannelScales.identity(self.input_names, self.output_name)
+
+    def record_identification(self, train: Dataset) -> None:
+        """Keep the identification record's channel units and scales (called by the pipeline's ``fit``)."""
+        self.scales = ChannelScales.from_dataset(train)
 
     # -- sizes ---------------------------------------------------------------
     @property
@@ -145,19 +152,6 @@ class RBFFitted:
         return names
 
     # -- evaluation ----------------------------------------------------------
-    def _inputs_of(self, ds: Dataset) -> np.ndarray:
-        missing = [c for c in self.input_names if c not in ds.inputs]
-        if missing:
-            raise ValueError(
-                f"dataset {ds.name!r} lacks input channel(s) {missing}; the model uses {list(self.input_names)}"
-            )
-        if len(ds) <= self.max_lag:
-            raise ValueError(f"dataset {ds.name!r} has {len(ds)} samples; the model needs more than {self.max_lag}")
-        try:
-            return as_input_matrix(ds.inputs, self.input_names) if self.input_names else np.empty((len(ds), 0))
-        except ValueError as exc:
-            raise ValueError(f"dataset {ds.name!r}: {exc}") from None
-
     def _t(self, a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.array(a, dtype=float, copy=True), dtype=DTYPE, device=self.device)
 
@@ -167,13 +161,36 @@ class RBFFitted:
             z = (self._t(np.atleast_2d(X)) - self._xm) / self._xs
             return (self.y_mean + self.y_std * self.net(z)).cpu().numpy()
 
-    def predict_one_step(self, ds: Dataset) -> np.ndarray:
-        """One-step-ahead prediction (N,); the first ``max_lag`` samples are the measured output."""
-        U = self._inputs_of(ds)
-        y = np.asarray(ds.output, dtype=float)
-        out = y.copy()
-        out[self.max_lag :] = self.one_step(lagged_regressors(y, U, self.ylag, self.xlags))
-        return out
+    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction (N,) from the inputs of ``data`` and the measured output ``y`` (a
+        Dataset's own by default); the first ``max_lag`` samples are the measured output. Physical values
+        unless ``scaled=True`` or a scaled Dataset (as :meth:`simulate`)."""
+        native, U = self._model_inputs(data, scaled)
+        if y is None:
+            if not isinstance(data, Dataset):
+                raise ValueError("y: the measured output is needed when u is an array")
+            y = data.output
+        ym = model_units_output(self.scales, y, native, "y")
+        if ym.shape[0] != U.shape[0]:
+            raise ValueError(f"y has {ym.shape[0]} samples but u has {U.shape[0]} (their lengths must match)")
+        out = ym.copy()
+        with blas_threads():
+            out[self.max_lag :] = self.one_step(lagged_regressors(ym, U, self.ylag, self.xlags))
+        return out if native else self.scales.physical(out)
+
+    def predict(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction: :meth:`predict_one_step`."""
+        return self.predict_one_step(data, y, scaled=scaled)
+
+    def _model_inputs(self, data: Any, scaled: bool | None) -> tuple[bool, np.ndarray]:
+        """(whether ``data`` is in model units, its inputs (N, n_in) in model units); ValueError for too few
+        samples or a missing channel."""
+        native = self.scales.in_model_units(data, scaled)
+        U = model_units_inputs(self.scales, data, native, len(self.input_names))
+        if U.shape[0] <= self.max_lag:
+            where = f"dataset {data.name!r}" if isinstance(data, Dataset) else "u"
+            raise ValueError(f"{where} has {U.shape[0]} samples; the model needs more than {self.max_lag}")
+        return native, U
 
     def _input_part(self, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input part of the map for every k, U (B, N, n_in) -> squared distances (B, N, C)
@@ -260,22 +277,34 @@ class RBFFitted:
             y[i, div[i] :] = np.nan
         return y, div
 
-    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
-        """Free run on ``ds`` from y(0..max_lag-1) = ``ds.output[:max_lag]``; never raises on divergence."""
-        U = self._inputs_of(ds)
-        y0 = np.asarray(ds.output[: self.max_lag], dtype=float)
-        if not np.all(np.isfinite(y0)):
-            raise ValueError(
-                f"dataset {ds.name!r}: initial conditions {ds.output_name}[:{self.max_lag}] must be finite"
-            )
-        y, div = self.simulate_batch(U[None], y0[None], bound=bound)
-        bnd = simulation_bound(y0, bound)
+    def simulate(
+        self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None
+    ) -> SimulationResult:
+        """Free run over the inputs of ``data`` from y(0..max_lag-1) = ``y0`` (a Dataset's first outputs by
+        default); never raises on divergence.
+
+        ``data``: a Dataset, an (N, n_inputs) array or a mapping channel -> (N,), in physical units (the
+        result too) unless ``scaled=True``; a scaled Dataset is taken and answered in its normalised units.
+        ``bound`` is in the units of the data.
+        """
+        native, U = self._model_inputs(data, scaled)
+        if y0 is None:
+            if not isinstance(data, Dataset):
+                raise ValueError("y0: the initial outputs are needed when u is an array")
+            y0 = data.output[: self.max_lag]
+        y0m = model_units_output(self.scales, y0, native, "y0")
+        if y0m.shape[0] < self.max_lag:
+            raise ValueError(f"y0 has {y0m.shape[0]} values, the model needs {self.max_lag} initial conditions")
+        y0m = y0m[: self.max_lag]
+        s = 1.0 if native else self.scales.output_scale
+        bnd = simulation_bound(y0m, None if bound is None else bound / s)
+        with blas_threads():
+            y, div = self.simulate_batch(U[None], y0m[None], bound=bnd)
         if div[0] >= 0:
             at = int(div[0])
-            return SimulationResult(
-                y[0], True, at, bnd, f"free run diverged at sample {at} (|y| > {bnd:.3g} or non-finite)"
-            )
-        return SimulationResult(y[0], False, None, bnd)
+            msg = f"free run diverged at sample {at} (|y| > {bnd * s:.3g} or non-finite)"
+            return SimulationResult(y[0] * s, True, at, bnd * s, msg)
+        return SimulationResult(y[0] * s if s != 1.0 else y[0], False, None, bnd * s)
 
     # -- equilibria ----------------------------------------------------------
     def _u_vector(self, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -400,6 +429,7 @@ class RBFFitted:
             "hyper": dict(self.hyper),
             "training": None if self.training_ is None else dict(self.training_.__dict__),
             "loss_history": {k: np.asarray(v).tolist() for k, v in self.loss_history_.items()},
+            "scaling": self.scales.to_dict(),
         }
         if include_parameters:
             d["parameters"] = {k: v.detach().cpu().numpy().tolist() for k, v in self.net.state_dict().items()}
@@ -428,106 +458,61 @@ class RBFFitted:
         return (pj,)
 
     @classmethod
-    def load(cls, path: str | Path, *, device: str = "cpu") -> RBFFitted:
+    def load(cls, path: str | Path, *, device: str = "cpu", scales: Mapping[str, Any] | None = None) -> RBFFitted:
         """Read a model written by :meth:`save` (``path`` with or without ``.json``).
 
         A document without embedded parameters is the two-file format of earlier versions: its weights
-        are read from ``<prefix>.pt`` with ``torch.load(..., weights_only=True)``. Every error is a
-        ValueError naming the file (FileNotFoundError for a missing one).
+        are read from ``<prefix>.pt`` with ``torch.load(..., weights_only=True)``. ``scales``: as in
+        :meth:`from_dict` (for version-1 files). Every error is a ValueError naming the file
+        (FileNotFoundError for a missing one).
         """
         p = Path(path)
         pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
         if not pj.is_file():
             raise FileNotFoundError(f"RBF model file {pj} does not exist")
         d = read_json(pj)
-        state = None
-        if isinstance(d, Mapping) and "parameters" not in d and "checksum" not in d:
-            pt = pj.with_suffix(".pt")
-            if not pt.is_file():
-                raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
-            try:
-                state = torch.load(pt, map_location="cpu", weights_only=True)
-            except Exception as exc:
-                raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
-            if not isinstance(state, Mapping):
-                raise ValueError(f"{pt}: not an RBF state file (a {type(state).__name__}, not a state dict)")
+        state = (
+            _two_file_state(pj) if isinstance(d, Mapping) and "parameters" not in d and "checksum" not in d else None
+        )
         try:
-            return cls.from_dict(d, state, device=device)
+            return cls.from_dict(d, state, device=device, scales=scales)
         except ValueError as exc:
             raise ValueError(f"{pj}: {exc}") from None
 
     @classmethod
     def from_dict(
-        cls, d: Mapping[str, Any], state: Mapping[str, Any] | None = None, *, device: str = "cpu"
+        cls,
+        d: Mapping[str, Any],
+        state: Mapping[str, Any] | None = None,
+        *,
+        device: str = "cpu",
+        scales: Mapping[str, Any] | None = None,
     ) -> RBFFitted:
         """Rebuild from :meth:`document`/``to_dict`` output and a state dict (or ``d["parameters"]``).
 
         Validated (ValueError naming the field): kind and version, the checksum when present, input names
         (distinct strings), lags, every array's shape against C centres and D = ylag + n_inputs·xlag
-        regressors, finite values, and positive finite scalers ``x_std``, ``y_std``.
+        regressors, finite values, positive finite scalers ``x_std``, ``y_std``, and the channel scales.
+        A version-1 document (no channel scales) is migrated with ``scales``, the data block of its run's
+        summary (``{"scaling": ..., "units": ...}``), and refused without.
         """
-        check_document(d, MODEL_KIND, MODEL_VERSION)
-        if state is None:
-            if "parameters" not in d:
-                raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
-            state = d["parameters"]
-        if "checksum" in d and document_checksum(d) != d["checksum"]:
-            raise ValueError(f"{MODEL_KIND} document does not match its checksum (corrupted or edited)")
-        if not isinstance(state, Mapping):
-            raise ValueError(f"{MODEL_KIND} parameters must be a mapping, got {type(state).__name__}")
+        version = _check_version(d)
+        state = _state_of(d, state)
         try:
-            names = d["input_names"]
-            if isinstance(names, str) or not isinstance(names, Sequence) or not all(isinstance(n, str) for n in names):
-                raise ValueError(f"input_names must be a list of names, got {names!r}")
-            if len(set(names)) != len(names):
-                raise ValueError(f"input_names {list(names)} repeat a channel")
-            ylag, xlag = d["ylag"], d["xlag"]
-            lo = 0 if not names else 1
-            if isinstance(xlag, list):  # per-input lags: one integer >= 1 per input channel
-                if len(xlag) != len(names) or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in xlag):
-                    raise ValueError(
-                        f"xlag must be an integer or {len(names)} integers >= 1 (one per input), got {xlag!r}"
-                    )
-            for key, v in (("ylag", ylag), ("xlag", xlag)):
-                if isinstance(v, list):
-                    continue
-                if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "ylag" else lo):
-                    raise ValueError(f"{key} must be an integer >= {1 if key == 'ylag' else lo}, got {v!r}")
+            names, ylag, xlag = _names_and_lags(d)
             D = ylag + (sum(xlag) if isinstance(xlag, list) else len(names) * xlag)
-            arrays = {k: _array(state[k], k) for k in ("centers", "log_width", "weight", "bias")}
-            C = arrays["weight"].shape[0] if arrays["weight"].ndim == 1 else -1
-            want = {"centers": (C, D), "log_width": (C, D), "weight": (C,), "bias": ()}
-            if "linear" in state:
-                arrays["linear"] = _array(state["linear"], "linear")
-                want["linear"] = (D,)
-            for k, shape in want.items():
-                if arrays[k].shape != shape and not (k == "bias" and arrays[k].shape == (1,)):
-                    raise ValueError(
-                        f"parameter {k!r} has shape {arrays[k].shape}, expected {shape} "
-                        f"({C} centres, D = ylag + the input lags = {D} regressors)"
-                    )
-            if C < 1:
-                raise ValueError("the network has no centres")
-            if "n_centers" in d and d["n_centers"] != C:
-                raise ValueError(f"n_centers = {d['n_centers']!r} but the parameters hold {C} centres")
-            x_mean, x_std = _array(d["x_mean"], "x_mean"), _array(d["x_std"], "x_std")
-            for k, a in (("x_mean", x_mean), ("x_std", x_std)):
-                if a.shape != (D,):
-                    raise ValueError(f"{k} has shape {a.shape}, expected ({D},) (one per regressor)")
-            if not np.all(x_std > 0):
-                raise ValueError(f"x_std must be positive, got {x_std.tolist()}")
-            y_mean, y_std = _scalar(d["y_mean"], "y_mean"), _scalar(d["y_std"], "y_std")
-            if not y_std > 0:
-                raise ValueError(f"y_std must be positive, got {y_std!r}")
-            y_range = _array(d["y_range"], "y_range")
-            if y_range.shape != (2,):
-                raise ValueError(f"y_range must be [low, high], got {d['y_range']!r}")
-            t = {k: torch.as_tensor(a.reshape(()) if k == "bias" else a, dtype=DTYPE) for k, a in arrays.items()}
-            net = RBFNet(t["centers"], t["log_width"], t["weight"], t["bias"], t.get("linear"))
+            net = _network(state, D, d.get("n_centers"))
+            x_mean, x_std, y_mean, y_std, y_range = _scalers(d, D)
+            output = d["output_name"]
+            sc = (
+                ChannelScales.from_dict(d.get("scaling"), names, output)
+                if version == MODEL_VERSION
+                else ChannelScales.from_run_data(scales, names, output)
+            )
             tr = d.get("training")
             return cls(
                 input_names=names,
-                output_name=d["output_name"],
+                output_name=output,
                 ylag=ylag,
                 xlag=xlag,
                 net=net,
@@ -535,12 +520,13 @@ class RBFFitted:
                 x_std=x_std,
                 y_mean=y_mean,
                 y_std=y_std,
-                y_range=tuple(y_range.tolist()),
+                y_range=y_range,
                 hyper=d.get("hyper"),
                 device=resolve_device(device),
                 name=d.get("name", "rbf"),
                 loss_history={k: np.asarray(v) for k, v in d.get("loss_history", {}).items()},
                 training=TrainingReport(**tr) if tr else None,
+                scales=sc,
             )
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document or state dict lacks key {exc.args[0]!r}") from None
@@ -551,3 +537,102 @@ class RBFFitted:
         return (
             f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, parameters={self.n_parameters})"
         )
+
+
+# -- reading a document back (RBFFitted.from_dict) ---------------------------------------------------
+
+
+def _two_file_state(pj: Path) -> Mapping[str, Any]:
+    """The weights of the two-file format of earlier versions, ``<prefix>.pt`` (no pickle: weights only)."""
+    pt = pj.with_suffix(".pt")
+    if not pt.is_file():
+        raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
+    try:
+        state = torch.load(pt, map_location="cpu", weights_only=True)
+    except Exception as exc:
+        raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
+    if not isinstance(state, Mapping):
+        raise ValueError(f"{pt}: not an RBF state file (a {type(state).__name__}, not a state dict)")
+    return state
+
+
+def _check_version(d: Any) -> int:
+    """The format version of a document this build reads (1: migrated, 2: current), else ValueError."""
+    if not isinstance(d, Mapping) or d.get("kind") != MODEL_KIND:
+        got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
+        raise ValueError(f"not a {MODEL_KIND} document (kind={got!r})")
+    if d.get("version") not in (1, MODEL_VERSION):
+        raise ValueError(
+            f"unsupported {MODEL_KIND} version {d.get('version')!r}; this build reads 1 and {MODEL_VERSION}"
+        )
+    return int(d["version"])
+
+
+def _state_of(d: Mapping[str, Any], state: Mapping[str, Any] | None) -> Mapping[str, Any]:
+    """The parameters: ``state`` or the document's own, after the checksum check."""
+    if state is None:
+        if "parameters" not in d:
+            raise ValueError(f"{MODEL_KIND} document has no parameters and no state dict was given")
+        state = d["parameters"]
+    if "checksum" in d and document_checksum(d) != d["checksum"]:
+        raise ValueError(f"{MODEL_KIND} document does not match its checksum (corrupted or edited)")
+    if not isinstance(state, Mapping):
+        raise ValueError(f"{MODEL_KIND} parameters must be a mapping, got {type(state).__name__}")
+    return state
+
+
+def _names_and_lags(d: Mapping[str, Any]) -> tuple[list[str], int, int | list[int]]:
+    """Input names (distinct strings), ``ylag`` (>= 1) and ``xlag`` (an int, or one int >= 1 per input)."""
+    names = d["input_names"]
+    if isinstance(names, str) or not isinstance(names, Sequence) or not all(isinstance(n, str) for n in names):
+        raise ValueError(f"input_names must be a list of names, got {names!r}")
+    if len(set(names)) != len(names):
+        raise ValueError(f"input_names {list(names)} repeat a channel")
+    ylag, xlag = d["ylag"], d["xlag"]
+    lo = 0 if not names else 1
+    if isinstance(xlag, list):  # per-input lags: one integer >= 1 per input channel
+        if len(xlag) != len(names) or any(isinstance(v, bool) or not isinstance(v, int) or v < 1 for v in xlag):
+            raise ValueError(f"xlag must be an integer or {len(names)} integers >= 1 (one per input), got {xlag!r}")
+    for key, v, least in (("ylag", ylag, 1), ("xlag", xlag, lo)):
+        if not isinstance(v, list) and (isinstance(v, bool) or not isinstance(v, int) or v < least):
+            raise ValueError(f"{key} must be an integer >= {least}, got {v!r}")
+    return list(names), ylag, xlag
+
+
+def _network(state: Mapping[str, Any], D: int, n_centers: Any) -> RBFNet:
+    """The network from its state dict, every array's shape checked against C centres and D regressors."""
+    arrays = {k: _array(state[k], k) for k in ("centers", "log_width", "weight", "bias")}
+    C = arrays["weight"].shape[0] if arrays["weight"].ndim == 1 else -1
+    want = {"centers": (C, D), "log_width": (C, D), "weight": (C,), "bias": ()}
+    if "linear" in state:
+        arrays["linear"] = _array(state["linear"], "linear")
+        want["linear"] = (D,)
+    for k, shape in want.items():
+        if arrays[k].shape != shape and not (k == "bias" and arrays[k].shape == (1,)):
+            raise ValueError(
+                f"parameter {k!r} has shape {arrays[k].shape}, expected {shape} "
+                f"({C} centres, D = ylag + the input lags = {D} regressors)"
+            )
+    if C < 1:
+        raise ValueError("the network has no centres")
+    if n_centers is not None and n_centers != C:
+        raise ValueError(f"n_centers = {n_centers!r} but the parameters hold {C} centres")
+    t = {k: torch.as_tensor(a.reshape(()) if k == "bias" else a, dtype=DTYPE) for k, a in arrays.items()}
+    return RBFNet(t["centers"], t["log_width"], t["weight"], t["bias"], t.get("linear"))
+
+
+def _scalers(d: Mapping[str, Any], D: int) -> tuple[np.ndarray, np.ndarray, float, float, tuple[float, float]]:
+    """The standardisation (x_mean, x_std (D,), y_mean, y_std) and the training output range, checked."""
+    x_mean, x_std = _array(d["x_mean"], "x_mean"), _array(d["x_std"], "x_std")
+    for k, a in (("x_mean", x_mean), ("x_std", x_std)):
+        if a.shape != (D,):
+            raise ValueError(f"{k} has shape {a.shape}, expected ({D},) (one per regressor)")
+    if not np.all(x_std > 0):
+        raise ValueError(f"x_std must be positive, got {x_std.tolist()}")
+    y_mean, y_std = _scalar(d["y_mean"], "y_mean"), _scalar(d["y_std"], "y_std")
+    if not y_std > 0:
+        raise ValueError(f"y_std must be positive, got {y_std!r}")
+    y_range = _array(d["y_range"], "y_range")
+    if y_range.shape != (2,):
+        raise ValueError(f"y_range must be [low, high], got {d['y_range']!r}")
+    return x_mean, x_std, y_mean, y_std, (float(y_range[0]), float(y_range[1]))

@@ -1,0 +1,56 @@
+"""BLAS/OpenMP thread limits as a context (docs/design.md, "Layers"): what the CLI does for a whole run,
+the library does around each ``fit`` and ``simulate``.
+
+The workbench's linear algebra is matrix-vector work on tall, thin matrices and tiny torch tensors: extra
+BLAS threads only add synchronisation, and on a busy machine they fight other processes for the cores (a
+library fit took 1.2–4.7 s with the default threads and 0.24 s with one on a loaded two-core machine).
+:func:`blas_threads` limits the threads of every loaded BLAS and OpenMP library (threadpoolctl) for the
+duration of a ``with`` block and restores them after: no global side effect. Inside an outer
+:func:`blas_threads` block (the CLI's run, or a user's own choice) inner blocks change nothing, so the
+outermost setting wins.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import contextvars
+import sys
+from collections.abc import Iterator
+from typing import Any
+
+from threadpoolctl import ThreadpoolController
+
+#: BLAS/OpenMP threads inside the library's fits and simulations, and the CLI's ``blas_threads`` default
+DEFAULT_BLAS_THREADS = 1
+
+_active: contextvars.ContextVar[int | None] = contextvars.ContextVar("workbench_blas_threads", default=None)
+_controller: dict[str, Any] = {}
+
+
+def _thread_controller() -> ThreadpoolController:
+    """A cached ThreadpoolController (building one inspects every loaded library: ~1 ms), rebuilt when
+    modules were imported since (a library loaded later, e.g. torch's OpenMP, is then seen)."""
+    n = len(sys.modules)
+    if _controller.get("n_modules") != n:
+        _controller["controller"] = ThreadpoolController()
+        _controller["n_modules"] = n
+    return _controller["controller"]
+
+
+@contextlib.contextmanager
+def blas_threads(limit: int | None = DEFAULT_BLAS_THREADS) -> Iterator[None]:
+    """Limit BLAS and OpenMP threads to ``limit`` inside the block (None: leave them as they are).
+
+    Nested blocks keep the outermost limit. ``limit`` must be a positive integer (ValueError naming it).
+    """
+    if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
+        raise ValueError(f"blas_threads: limit must be a positive integer or None, got {limit!r}")
+    if limit is None or _active.get() is not None:
+        yield
+        return
+    token = _active.set(limit)
+    try:
+        with _thread_controller().limit(limits=limit):
+            yield
+    finally:
+        _active.reset(token)

@@ -1,0 +1,285 @@
+"""The fitted polynomial NARX model of the classical, cluster and sem pipelines (protocol ``Fitted``;
+docs/design.md, "Contracts" and "Model files").
+
+The model (:class:`~workbench.narx.model.PolynomialNARX`) uses the signals ``y, x1, x2, …`` in the
+normalised units it was identified in; :class:`PolynomialFitted` adds the dataset's channel names, units
+and scales (:class:`~workbench.core.scales.ChannelScales`), so that ``simulate``/``predict_one_step`` take
+and return physical values and ``equation()`` prints in physical units.
+
+File format (``to_dict``; ``version`` is the format version): ``kind``, ``version`` (2), ``pipeline``,
+``channels`` (inputs, in order), ``output_name``, ``multi_valued``, ``signals`` (model signal -> channel),
+``scaling`` (:meth:`ChannelScales.to_dict`: kind, the scale of every input and of the output, units),
+``contributions`` (RMS of each process term's contribution on the identification record, normalised units,
+or null), ``covariance`` (of the process parameters, or null) and ``model`` (the ``PolynomialNARX``
+document: lags and powers in its terms, ``theta``, the ELS noise terms). Version 1 (no scales) is migrated
+when the scales are given (``load_run`` takes them from the run's ``summary.json``), refused otherwise with
+how to re-create the file.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from workbench.core.dataset import Dataset
+from workbench.core.io import atomic_write, json_safe
+from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
+from workbench.core.threads import blas_threads
+from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms
+from workbench.narx.equilibria import Equilibrium, constant_inputs
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.regressors import regressor_matrix
+from workbench.narx.steps import SelectionSteps
+
+FITTED_KIND = "PolynomialFitted"
+FITTED_VERSION = 2
+
+
+def rescaled(res: SimulationResult, factor: float) -> SimulationResult:
+    """A free run with its output (and bound) multiplied by ``factor`` (model units -> physical)."""
+    if factor == 1.0:
+        return res
+    return SimulationResult(res.y * factor, res.diverged, res.diverged_at, res.bound * factor, res.message)
+
+
+@dataclass
+class PolynomialFitted:
+    """A fitted polynomial NARX model on dataset channels (protocol ``Fitted``).
+
+    ``model`` uses the signals y, x1, … in normalised units; ``channels`` are the dataset input names in
+    order; ``scales`` their units and scales (identity when None); ``steps`` holds every intermediate result
+    of the pipeline; ``contributions`` the RMS of each term's contribution θ_i·p_i(k) on the identification
+    record (normalised units; orders the printed equation).
+    """
+
+    pipeline: str
+    model: PolynomialNARX
+    channels: tuple[str, ...]
+    output_name: str
+    multi_valued: tuple[str, ...] = ()
+    steps: SelectionSteps = field(default_factory=SelectionSteps)
+    training_: TrainingReport | None = None  # no iterative training: least squares
+    loss_history_: Mapping[str, np.ndarray] = field(default_factory=dict)
+    scales: ChannelScales | None = None
+    contributions: tuple[float, ...] | None = None
+
+    def __post_init__(self) -> None:
+        self.channels = tuple(self.channels)
+        if self.scales is None:
+            self.scales = ChannelScales.identity(self.channels, self.output_name)
+
+    @property
+    def input_names(self) -> tuple[str, ...]:
+        return self.channels
+
+    @property
+    def max_lag(self) -> int:
+        return self.model.max_lag
+
+    def record_identification(self, train: Dataset) -> None:
+        """Keep what the identification record says about the model: its channels' units and scales, and
+        the RMS of each term's contribution (called by every pipeline's ``fit``)."""
+        self.scales = ChannelScales.from_dataset(train)
+        m = self.model
+        sig = {a: np.asarray(train.inputs[c]) for a, c in zip(m.inputs, self.channels)}
+        sig[m.output] = np.asarray(train.output)
+        if len(train) > m.max_lag and m.terms:
+            P = regressor_matrix(m.terms, sig, start=m.max_lag)
+            self.contributions = tuple(float(v) for v in np.sqrt(np.mean((P * m.theta) ** 2, axis=0)))
+
+    # -- evaluation ------------------------------------------------------------------------------
+    def simulate(
+        self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None
+    ) -> SimulationResult:
+        """Free run over the inputs of ``data`` from the initial outputs ``y0`` (the first ``max_lag`` values).
+
+        ``data``: a Dataset (``y0`` defaults to its first outputs), an (N, n_inputs) array or a mapping
+        channel -> (N,). Values are physical, the result too, unless ``scaled=True`` (normalised units); a
+        scaled Dataset (``metadata["scaled"]``) is taken and answered in its normalised units. ``bound``
+        (units of the data) as in :meth:`PolynomialNARX.simulate`.
+        """
+        native = self.scales.in_model_units(data, scaled)
+        U = model_units_inputs(self.scales, data, native, len(self.channels))
+        if y0 is None:
+            if not isinstance(data, Dataset):
+                raise ValueError("y0: the initial outputs are needed when u is an array")
+            y0 = data.output[: self.max_lag]
+        y0m = model_units_output(self.scales, y0, native, "y0")
+        s = 1.0 if native else self.scales.output_scale
+        with blas_threads():
+            res = self.model.simulate(U, y0m, bound=None if bound is None else bound / s)
+        return rescaled(res, s)
+
+    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction (N,) from the inputs of ``data`` and the measured output ``y``
+        (a Dataset's own output by default); units as in :meth:`simulate`."""
+        native = self.scales.in_model_units(data, scaled)
+        U = model_units_inputs(self.scales, data, native, len(self.channels))
+        if y is None:
+            if not isinstance(data, Dataset):
+                raise ValueError("y: the measured output is needed when u is an array")
+            y = data.output
+        ym = model_units_output(self.scales, y, native, "y")
+        if ym.shape[0] != U.shape[0]:
+            raise ValueError(f"y has {ym.shape[0]} samples but u has {U.shape[0]} (their lengths must match)")
+        with blas_threads():
+            out = self.model.predict_one_step(U, ym)
+        return out if native else self.scales.physical(out)
+
+    def predict(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction: :meth:`predict_one_step`."""
+        return self.predict_one_step(data, y, scaled=scaled)
+
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar``, in normalised units (inputs and ȳ)."""
+        return self.model.equilibria(constant_inputs(self.channels, u_bar))
+
+    # -- presentation ----------------------------------------------------------------------------
+    def signal_names(self) -> dict[str, str]:
+        """Model signal -> channel name (``{"y": "F", "x1": "E", …}``)."""
+        return {**dict(zip(self.model.inputs, self.channels)), self.model.output: self.output_name}
+
+    def legend(self) -> str:
+        return ", ".join(f"{a} = {c}" for a, c in self.signal_names().items() if a != self.model.output) + (
+            f", {self.model.output} = {self.output_name}"
+        )
+
+    def equation(self, *, latex: bool = False, scaled: bool = False, digits: int = 4, width: int = LINE_WIDTH) -> str:
+        """The model's equation with the channel names, in physical units (coefficients with their units)
+        or, ``scaled=True``, in the normalised units it was identified in; terms ordered by the RMS of their
+        contribution on the identification record (|θ| when unknown), one per line when long."""
+        names = self.signal_names()
+        sc = self.scales
+        scales = {a: (1.0 if scaled else sc.scale_of(c)) for a, c in names.items()}
+        units = {} if scaled else {a: sc.unit_of(c) for a, c in names.items()}
+        terms = physical_terms(
+            self.model.terms, self.model.theta, names, scales, units, self.model.output, self.contributions
+        )
+        return format_equation(self.output_name, terms, latex=latex, digits=digits, width=width)
+
+    def _scales_table(self) -> str:
+        sc = self.scales
+        rows = [f"| {c} | {sc.unit_of(c) or '—'} | {sc.scale_of(c):.6g} |" for c in (*self.channels, self.output_name)]
+        return (
+            f"Scaling ({sc.kind}: value = scale × normalised value):\n\n| channel | unit | scale |\n|---|---|---|\n"
+            + "\n".join(rows)
+        )
+
+    def describe(self) -> ModelDescription:
+        m = self.model
+        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        noise = ""
+        if m.noise_terms:
+            noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
+                f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta)
+            )
+        clusters = ", ".join(f"`Σ_{c} = {v:+.4g}`" for c, v in m.clusters().items())
+        md = (
+            f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
+            f"In physical units:\n\n```\n{self.equation()}\n```\n\n$${self.equation(latex=True)}$$\n\n"
+            f"In normalised units:\n\n```\n{self.equation(scaled=True)}\n```\n\n{self._scales_table()}\n\n"
+            f"| term ({self.legend()}) | cluster | θ (normalised) |\n|---|---|---|\n{rows}\n\n"
+            f"Cluster coefficients: {clusters}{noise}\n"
+        )
+        return ModelDescription(
+            "polynomial NARX",
+            m.n_parameters,
+            len(m.terms),
+            self.equation(width=10**9),
+            md,
+            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
+        )
+
+    def __repr__(self) -> str:
+        return (
+            f"PolynomialFitted({self.pipeline!r}, {len(self.model.terms)} terms, {list(self.channels)} -> "
+            f"{self.output_name!r}, scaling {self.scales.kind}: {self.equation(width=10**9)!r})"
+        )
+
+    # -- persistence -----------------------------------------------------------------------------
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "kind": FITTED_KIND,
+            "version": FITTED_VERSION,
+            "pipeline": self.pipeline,
+            "channels": list(self.channels),
+            "output_name": self.output_name,
+            "multi_valued": list(self.multi_valued),
+            "signals": self.signal_names(),
+            "scaling": self.scales.to_dict(),
+            "contributions": None if self.contributions is None else list(self.contributions),
+            "covariance": None,
+            "model": self.model.to_dict(),
+        }
+
+    def save(self, path: str | Path, *, metadata: Mapping[str, Any] | None = None) -> Path:
+        """Write :meth:`to_dict` (with ``run`` = ``metadata`` when given) to ``path`` atomically; returns it."""
+        doc = {**self.to_dict(), **({"run": dict(metadata)} if metadata is not None else {})}
+        return atomic_write(Path(path), json.dumps(doc, indent=2, default=json_safe))
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any], *, scales: Mapping[str, Any] | None = None) -> PolynomialFitted:
+        """Rebuild from :meth:`to_dict`. A version-1 document (no scales) is migrated with ``scales``, the data
+        block of its run's summary (``{"scaling": Scaling.to_dict(), "units": {...}}``), and refused
+        without. ValueError naming the field otherwise."""
+        if not isinstance(d, Mapping) or d.get("kind") != FITTED_KIND:
+            got = d.get("kind") if isinstance(d, Mapping) else type(d).__name__
+            raise ValueError(f"not a {FITTED_KIND} document (kind={got!r})")
+        version = d.get("version")
+        if version not in (1, FITTED_VERSION):
+            raise ValueError(f"unsupported {FITTED_KIND} version {version!r}; this build reads 1 and {FITTED_VERSION}")
+        try:
+            channels, output = _channels(d)
+            model = PolynomialNARX.from_dict(d["model"])
+            if len(channels) != len(model.inputs):
+                raise ValueError(
+                    f"{len(channels)} channels {list(channels)} for a model of {len(model.inputs)} inputs "
+                    f"{list(model.inputs)}"
+                )
+            multi = d.get("multi_valued", ())
+            if isinstance(multi, str) or not all(isinstance(c, str) and c in channels for c in multi):
+                raise ValueError(f"multi_valued {multi!r} must list some of the channels {list(channels)}")
+            sc = (
+                ChannelScales.from_run_data(scales, channels, output)
+                if version == 1
+                else _v2_scales(d, channels, output)
+            )
+            contrib = _contributions(d.get("contributions"), len(model.terms))
+            return cls(d["pipeline"], model, channels, output, tuple(multi), scales=sc, contributions=contrib)
+        except KeyError as exc:
+            raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
+
+
+def _channels(d: Mapping[str, Any]) -> tuple[tuple[str, ...], str]:
+    """(inputs, output) of a document, checked."""
+    channels = d["channels"]
+    if isinstance(channels, str) or not all(isinstance(c, str) for c in channels):
+        raise TypeError(f"channels must be a list of names, got {channels!r}")
+    if len(set(channels)) != len(channels):
+        raise ValueError(f"channels {list(channels)} repeat a channel")
+    if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
+        raise TypeError("pipeline and output_name must be names")
+    return tuple(channels), d["output_name"]
+
+
+def _v2_scales(d: Mapping[str, Any], channels: tuple[str, ...], output: str) -> ChannelScales:
+    if "scaling" not in d:
+        raise ValueError("the document has no 'scaling' (the channel scales)")
+    return ChannelScales.from_dict(d["scaling"], channels, output)
+
+
+def _contributions(value: Any, n_terms: int) -> tuple[float, ...] | None:
+    if value is None:
+        return None
+    v = np.asarray(value, dtype=float)
+    if v.shape != (n_terms,) or not np.all(np.isfinite(v)):
+        raise ValueError(f"contributions must be {n_terms} finite numbers (one per term), got {value!r}")
+    return tuple(v.tolist())
