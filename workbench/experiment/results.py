@@ -52,7 +52,8 @@ class EquilibriumAnalysis:
 
 @dataclass
 class PipelineRun:
-    """One pipeline of a run: status (ok | failed | timeout), the fitted model and its evaluation."""
+    """One pipeline of a run: status (ok | poor | failed | timeout), the fitted model and its evaluation;
+    ``poor``: why the model is useless as a simulator (:mod:`workbench.experiment.quality`), else None."""
 
     name: str
     target: str
@@ -65,10 +66,12 @@ class PipelineRun:
     sets: dict[str, SetResult] = field(default_factory=dict)
     equilibria: EquilibriumAnalysis | None = None
     analysis_error: str | None = None
+    poor: str | None = None
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        """Fitted and evaluated (a poor model is a result, not a failure)."""
+        return self.status in ("ok", "poor")
 
 
 @dataclass

@@ -33,6 +33,7 @@ from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.environment import PACKAGES, environment
+from workbench.experiment.quality import poor_reason
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
@@ -250,6 +251,10 @@ def run_pipeline(entry: PipelineSpec, bundle: DataBundle, analysis: AnalysisSett
             for set_name, ds in bundle.validation.items():
                 run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
                 compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
+            run.poor = poor_reason(run.fitted, {k: sr.metrics["rrse"] for k, sr in run.sets.items()})
+            if run.poor:
+                run.status = "poor"
+                log.warning("pipeline %s: poor model: %s", name, run.poor)
             if analysis.equilibria:
                 try:
                     run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)

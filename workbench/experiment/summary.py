@@ -113,6 +113,14 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
     return out
 
 
+def _equations(fitted: Fitted) -> dict[str, str] | None:
+    """The model's equation in physical and in normalised units (polynomial models; None otherwise)."""
+    equation = getattr(fitted, "equation", None)
+    if equation is None:
+        return None
+    return {"physical": equation(), "normalised": equation(scaled=True), "latex": equation(latex=True)}
+
+
 def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None:
     if eq is None:
         return None
@@ -170,7 +178,7 @@ def make_summary(
     analysis = analysis or AnalysisSettings()
     pipelines = {}
     for name, r in runs.items():
-        entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
+        entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error, "poor": r.poor}
         if r.fitted is not None:
             d = r.description
             entry.update(
@@ -178,6 +186,7 @@ def make_summary(
                     "n_parameters": d.n_parameters if d else None,
                     "n_terms": d.n_terms if d else None,
                     "model": d.text if d else None,
+                    "equations": _equations(r.fitted),
                     "fit_seconds": r.fit_seconds,
                     "data_fingerprint": bundle.fingerprint if bundle else None,
                     # None = not evaluated (no validation set): never "stable" without a free run

@@ -117,6 +117,51 @@ def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
     ]
 
 
+def _poor_lines(summary: Mapping[str, Any]) -> list[str]:
+    """Why each poor model is poor (``workbench.experiment.quality``)."""
+    poor = [f"- **{n} is poor**: {p['poor']}" for n, p in summary["pipelines"].items() if p.get("poor")]
+    return [*poor, ""] if poor else []
+
+
+def _scaling_table(summary: Mapping[str, Any]) -> list[str]:
+    """The channels' units and scales (models live in the normalised units: value / scale)."""
+    data = summary.get("data") or {}
+    scaling = data.get("scaling") or {}
+    if not data:
+        return []
+    units = data.get("units") or {}
+    chans = [*data.get("inputs", []), data.get("output")]
+    if scaling.get("kind", "none") == "none":
+        return ["Scaling: none (the models are in physical units).", ""]
+    scales = scaling.get("scales") or {}
+    rows = [
+        f"| {c} | {'output' if c == data.get('output') else 'input'} | {units.get(c) or '—'} | {_fmt(scales.get(c), '.6g')} |"
+        for c in chans
+    ]
+    return [
+        f"Scaling ({scaling['kind']}, fitted on the identification set): normalised value = value / scale.",
+        "",
+        "| channel | role | unit | scale |",
+        "|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def _equation_lines(name: str, eq: Mapping[str, str]) -> list[str]:
+    """A polynomial model's equation in physical units (coefficients with their units) and normalised."""
+
+    def block(text: str) -> list[str]:
+        return ["", "  ```", *(f"  {line}" for line in text.splitlines()), "  ```", ""]
+
+    return [
+        f"- **{name}**, in physical units:",
+        *block(eq["physical"]),
+        "  in normalised units (value / scale):",
+        *block(eq["normalised"]),
+    ]
+
+
 def _not_applicable(summary: Mapping[str, Any]) -> list[str]:
     """One line per (analysis, reason) that does not apply, with where."""
     where: dict[tuple[str, str], list[str]] = {}
@@ -168,13 +213,17 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
         row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
         lines.append("| " + " | ".join(row) + " |")
     lines.append("")
+    lines += _poor_lines(summary)
     lines += _physical_table(summary, sets)
+    lines += _scaling_table(summary)
     lines += _hysteresis_table(summary)
     na = _not_applicable(summary)
     lines += [*na, ""] if na else []
     for name, p in summary["pipelines"].items():
         if p.get("error"):
             lines.append(f"- **{name} failed**: {p['error']}")
+        elif p.get("equations"):
+            lines += _equation_lines(name, p["equations"])
         elif p.get("model"):
             lines.append(f"- **{name}**: `{p['model']}`")
             sel = p.get("selection") or {}

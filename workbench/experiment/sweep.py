@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 import yaml
 
+from workbench.experiment.quality import EVALUATED
+
 SUMMARY = "summary.json"
 DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse")
 SEED_KEYS = ("seed",)
@@ -190,7 +192,7 @@ def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> li
         groups.setdefault(key, []).append(rec)
     out = []
     for key, recs in groups.items():
-        ok = [r for r in recs if r["status"] == "ok"]
+        ok = [r for r in recs if r["status"] in EVALUATED]  # poor models are results too
         row: dict[str, Any] = dict(zip(group_keys, key[:-2]))
         row.update(
             {
@@ -198,6 +200,7 @@ def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> li
                 "set": key[-1],
                 "runs": len(recs),
                 "failed": len(recs) - len(ok),
+                "poor": sum(1 for r in ok if r["status"] == "poor"),
                 "diverged": sum(1 for r in ok if r.get("diverged")),
             }
         )
@@ -237,7 +240,7 @@ def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: st
         "",
     ]
     lines += [f"> {m}" for m in table.messages]
-    head = group_keys + ["pipeline"] + [f"{metric} {s}" for s in table.sets] + ["params", "diverged", "failed"]
+    head = group_keys + ["pipeline"] + [f"{metric} {s}" for s in table.sets] + ["params", "diverged", "poor", "failed"]
     lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     index = {}
     for r in rows:
@@ -256,6 +259,7 @@ def to_markdown(table: SweepTable, rows: Sequence[Mapping[str, Any]], metric: st
         cells += [
             "—" if npar is None else f"{npar:.1f}",
             f"{sum(r['diverged'] for r in recs)}/{sum(r['runs'] - r['failed'] for r in recs)}",
+            f"{first['poor']}/{first['runs'] - first['failed']}",
             f"{first['failed']}/{first['runs']}",
         ]
         lines.append("| " + " | ".join(cells) + " |")

@@ -46,8 +46,10 @@ def coefficient_unit(output_unit: str, factor_units: Sequence[tuple[str, int]]) 
         if unit in ("", "1", "-"):
             continue
         exps[unit] = exps.get(unit, 0) - power
-    num = [_unit_power(u, e) for u, e in exps.items() if e > 0]
-    den = [_unit_power(u, -e) for u, e in exps.items() if e < 0]
+    pos = [(u, e) for u, e in exps.items() if e > 0]
+    neg = [(u, -e) for u, e in exps.items() if e < 0]
+    num = [_unit_power(u, e, len(pos) > 1) for u, e in pos]
+    den = [_unit_power(u, e, len(neg) > 1) for u, e in neg]
     if not den:
         return "·".join(num)
     d = den[0] if len(den) == 1 and not _compound(den[0]) else f"({'·'.join(den)})"
@@ -58,8 +60,8 @@ def _compound(unit: str) -> bool:
     return bool(re.search(r"[/·* ]", unit))
 
 
-def _unit_power(unit: str, e: int) -> str:
-    u = f"({unit})" if _compound(unit) and e != 1 else unit
+def _unit_power(unit: str, e: int, in_product: bool = False) -> str:
+    u = f"({unit})" if _compound(unit) and (e != 1 or in_product) else unit
     return u if e == 1 else f"{u}^{e}"
 
 

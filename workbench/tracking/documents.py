@@ -21,8 +21,12 @@ def model_markdown(run: Any) -> str:
     if run.description is None:
         return f"### {run.name}\n"
     md = run.description.markdown
+    if run.poor:
+        md = f"**poor model**: {run.poor}\n\n{md}"
     text = getattr(run.description, "text", "")
-    if text and "$$" in md:
+    if "```" in md:  # the equation is there as plain text already
+        md = re.sub(r"\$\$.*?\$\$\n*", "", md, count=1, flags=re.S)
+    elif text and "$$" in md:
         md = re.sub(
             r"\$\$.*?\$\$",
             lambda _m: "```\n" + text.replace(" + ", "\n  + ").replace(" - ", "\n  - ") + "\n```",

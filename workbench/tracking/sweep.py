@@ -35,6 +35,7 @@ import numpy as np
 import rerun as rr
 from rerun.chunk import RrdReader
 
+from workbench.experiment.quality import EVALUATED
 from workbench.experiment.sweep import SEED_KEYS, aggregate, to_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
@@ -189,7 +190,7 @@ def metric_values(table: Any, metrics: Sequence[str], xs: Mapping[str, int]) -> 
     [(x, job)]."""
     out: dict[tuple[str, str, str], dict] = {}
     for r in table.long_format(metrics):
-        if r["status"] != "ok":
+        if r["status"] not in EVALUATED:  # poor models are results: plotted like the others
             continue
         for m in metrics:
             d = out.setdefault((m, r["set"], r["pipeline"]), {"points": [], "diverged": []})

@@ -1,0 +1,48 @@
+"""Honest status of a fitted model (docs/design.md, "Model quality"): ``poor`` where the model is useless
+as a simulator, with the reason. A poor model is a result, not an error: the run's status and exit code do
+not change, and its numbers are reported like any other's.
+
+A model is **poor** when
+
+1. its free-run RRSE on some validation set is at least :data:`POOR_RRSE` (1: no better than predicting
+   that set's mean output; a diverged free run counts as infinite), or
+2. it is bounded but useless: its free run does not depend on its inputs (no process term holds an input,
+   e.g. ``y(k) = -0.14 y(k-1)``), so it can only decay to its equilibrium whatever the excitation.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+#: free-run RRSE at or above which a model is no better than the mean of the validation output
+POOR_RRSE = 1.0
+#: pipeline statuses whose model was fitted and evaluated (their metrics are reported)
+EVALUATED = ("ok", "poor")
+
+
+def input_free(fitted: Any) -> bool:
+    """Whether ``fitted``'s free run ignores its inputs: a polynomial model without an input factor in
+    any process term (RBF models always read their inputs)."""
+    model = getattr(fitted, "model", None)
+    terms = getattr(model, "terms", None)
+    if terms is None:
+        return False
+    inputs = set(getattr(model, "inputs", ()))
+    return not any(t.signals & inputs for t in terms)
+
+
+def poor_reason(fitted: Any, rrse_by_set: Mapping[str, float]) -> str | None:
+    """Why the model is poor (module docstring), or None; ``rrse_by_set``: free-run RRSE per validation set
+    (inf for a diverged run)."""
+    reasons = []
+    bad = {k: v for k, v in rrse_by_set.items() if not (v is not None and math.isfinite(v) and v < POOR_RRSE)}
+    if bad:
+        cells = ", ".join(
+            f"{k} {'diverged' if v is None or not math.isfinite(v) else f'{v:.4g}'}" for k, v in bad.items()
+        )
+        reasons.append(f"free-run RRSE >= {POOR_RRSE:g} (no better than the mean output) on {cells}")
+    if input_free(fitted):
+        reasons.append("no term holds an input: the free run ignores the excitation")
+    return "; ".join(reasons) or None
