@@ -10,15 +10,19 @@ from __future__ import annotations
 import dataclasses
 import inspect
 from collections.abc import Mapping
+from pathlib import Path
 from typing import Any
 
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
-from workbench.experiment import AnalysisSettings, ConfigError, PipelineSpec, RunSpec
+from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
+from workbench.experiment.errors import ConfigError
 from workbench.tracking import TrackingOptions
 
+#: the config directory of the entry points (``experiments/*.py``)
+CONF = str(Path(__file__).resolve().parents[2] / "conf")
 #: keys of conf/compare.yaml (``app.schema.CompareConf``); ``+foo=1`` adds one the schema does not know
 TOP_LEVEL_KEYS = tuple(f.name for f in dataclasses.fields(CompareConf))
 #: the schema's defaults of the top-level scalars (the one place they are defined is ``CompareConf``)
@@ -95,11 +99,17 @@ def analysis_settings(cfg: Any) -> AnalysisSettings:
         raise ConfigError(msg if msg.startswith("analysis") else f"analysis: {msg}") from None
 
 
-def build_data(cfg: Any) -> Any:
-    """The data builder of ``cfg.data`` (``_target_`` node); ConfigError when missing or malformed."""
+def data_choices() -> list[str]:
+    """The data sources of ``conf/data/`` (``data=<name>``)."""
+    return sorted(p.stem for p in (Path(CONF) / "data").glob("*.yaml"))
+
+
+def data_builder(cfg: Any) -> Any:
+    """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.experiment.runner.build_data``
+    builds it); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
     if not data_cfg or "_target_" not in data_cfg:
-        raise ConfigError("data: no data config (choose one of data=mr_damper, mr_damper_sine, csv)")
+        raise ConfigError(f"data: no data config (choose one of {', '.join(f'data={c}' for c in data_choices())})")
     check_keys(data_cfg, "data")
     try:
         return instantiate(data_cfg, _convert_="all")
@@ -125,10 +135,44 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
         target = node.get("_target_", "?")
         check_keys(node, f"catalog.{n}")
         try:
-            out.append(PipelineSpec(n, target, instantiate(node, _convert_="all")))
+            out.append(PipelineSpec(n, target, build_pipeline(node, f"catalog.{n}")))
         except Exception as exc:
             out.append(PipelineSpec(n, target, exc))
     return out
+
+
+def _named(exc: BaseException, where: str) -> ValueError:
+    """``exc`` (or the constructor error Hydra wrapped in it) as a ValueError prefixed with the config path:
+    a message starting with a key (``n_order must be …``) reads ``where.n_order must be …``."""
+    cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+    msg = str(cause).split("\n")[0]
+    first = msg.split(" ", 1)[0]
+    return ValueError(f"{where}.{msg}" if first.isidentifier() and " must " in msg else f"{where}: {msg}")
+
+
+def build_pipeline(node: dict[str, Any], where: str) -> Any:
+    """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
+    the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
+    parts = {}
+    for key, sub in node.items():
+        if isinstance(sub, Mapping) and "_target_" in sub:
+            check_keys(sub, f"{where}.{key}")
+            try:
+                parts[key] = instantiate(sub, _convert_="all")
+            except Exception as exc:
+                raise _named(exc, f"{where}.{key}") from None
+    kwargs = {k: v for k, v in node.items() if not str(k).startswith("_") and k not in parts}
+    try:
+        pipeline = get_class(str(node["_target_"]))(**kwargs, **parts)
+    except Exception as exc:
+        raise _named(exc, where) from None
+    check = getattr(pipeline, "check_params", None)
+    if check is not None:
+        try:
+            check()
+        except ValueError as exc:
+            raise _named(exc, where) from None
+    return pipeline
 
 
 def to_run_spec(cfg: Any) -> RunSpec:
@@ -158,7 +202,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
         check_fields(_node(cfg, "system"), SystemConf, "system")
         tracking_options(cfg)
         spec.pipelines = build_pipelines(cfg)
-        spec.data = build_data(cfg)
+        spec.data = data_builder(cfg)
     except ConfigError as exc:
         spec.error = str(exc)
     return spec
