@@ -12,7 +12,7 @@ def test_readme_python_example_runs(capsys):
     ns: dict = {}
     exec(compile(blocks[0], "README.md", "exec"), ns)
     out = capsys.readouterr().out
-    assert "x1 = E, x2 = v, x3 = sign(v)" in out
+    assert "F(k) = " in out and "[N/(V·(cm/s))] E(k-1)·v(k-1)" in out  # physical units, channel names
     H = ns["H"]
     assert set(H.branches) == {"loading", "unloading"} and H.branches["loading"].y.shape[0] == 41
     assert ns["res"].chosen_size >= 4
@@ -20,3 +20,25 @@ def test_readme_python_example_runs(capsys):
     assert ref.free_run_rrse_after <= ref.free_run_rrse_before  # refinement never worse on its own record
     sem = ns["sem"]
     assert len(sem.model.terms) <= 8 and sem.steps.sem.history[0].action == "start"
+
+
+def test_readme_model_outside_the_workbench_runs(capsys, tmp_path, monkeypatch):
+    """The section "Using a model outside the workbench": arrays in, a file, a loaded model that simulates raw
+    data in newtons, and its equation; the loaded model is the fitted one and its RMSE the one printed."""
+    import numpy as np
+
+    text = (ROOT / "README.md").read_text()
+    section = text.split("### Using a model outside the workbench", 1)[1]
+    block = re.search(r"```python\n(.*?)```", section, flags=re.S).group(1)
+    assert len(block.strip().splitlines()) <= 16
+    monkeypatch.chdir(tmp_path)
+    ns: dict = {}
+    exec(compile(block, "README.md", "exec"), ns)
+    out = capsys.readouterr().out
+    model, fitted, test = ns["model"], ns["fitted"], ns["test"]
+    assert (tmp_path / "classical.json").is_file()
+    assert model.model.terms == fitted.model.terms and np.array_equal(model.model.theta, fitted.model.theta)
+    L = model.max_lag
+    rmse = float(np.sqrt(np.mean((ns["sim"].y - test.output)[L:] ** 2)))
+    assert f"free-run RMSE {rmse:.3g} N" in out and rmse < 0.2 * float(np.std(test.output))
+    assert out.count("\n") > 5 and "F(k) = " in out and "[N/V]" in out  # one term per line, coefficient units
