@@ -6,8 +6,12 @@ A model is **poor** when
 
 1. its free-run RRSE on some validation set is at least :data:`POOR_RRSE` (1: no better than predicting
    that set's mean output; a diverged free run counts as infinite), or
-2. it is bounded but useless: its free run does not depend on its inputs (no process term holds an input,
-   e.g. ``y(k) = -0.14 y(k-1)``), so it can only decay to its equilibrium whatever the excitation.
+2. it is bounded but useless:
+
+   - its free-run RRSE exceeds :data:`USELESS_RRSE` (0.95) on every validation set: it explains less than
+     10 % of the output's variance anywhere (1 - 0.95² ≈ 0.1), e.g. a near-constant free run; or
+   - its free run does not depend on its inputs (no process term holds an input, e.g. ``y(k) = -0.14 y(k-1)``),
+     so it can only decay to its equilibrium whatever the excitation.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ from typing import Any
 
 #: free-run RRSE at or above which a model is no better than the mean of the validation output
 POOR_RRSE = 1.0
+#: free-run RRSE above which, on every validation set, a bounded model explains < 10 % of the output variance
+USELESS_RRSE = 0.95
 #: pipeline statuses whose model was fitted and evaluated (their metrics are reported)
 EVALUATED = ("ok", "poor")
 
@@ -43,6 +49,12 @@ def poor_reason(fitted: Any, rrse_by_set: Mapping[str, float]) -> str | None:
             f"{k} {'diverged' if v is None or not math.isfinite(v) else f'{v:.4g}'}" for k, v in bad.items()
         )
         reasons.append(f"free-run RRSE >= {POOR_RRSE:g} (no better than the mean output) on {cells}")
+    finite = [v for v in rrse_by_set.values() if v is not None and math.isfinite(v)]
+    if not bad and finite and all(v > USELESS_RRSE for v in finite):
+        cells = ", ".join(f"{k} {v:.4g}" for k, v in rrse_by_set.items())
+        reasons.append(
+            f"free-run RRSE > {USELESS_RRSE:g} on every validation set ({cells}): explains < 10 % of the output"
+        )
     if input_free(fitted):
         reasons.append("no term holds an input: the free run ignores the excitation")
     return "; ".join(reasons) or None

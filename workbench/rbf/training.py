@@ -285,7 +285,8 @@ def window_starts(
     than ``windows_per_epoch`` of them, that many are drawn at random without replacement (sorted)."""
     W = min(window, split - lag)
     off = int(torch.randint(0, W, (1,), generator=gen)) if split - lag > W else 0
-    starts = torch.arange(lag + off, split - W + 1, W)
+    stop = split - W + 1  # an offset past it leaves no whole window after it (torch.arange refuses lo > hi)
+    starts = torch.arange(lag + off, stop, W) if lag + off < stop else torch.empty(0, dtype=torch.long)
     if starts.numel() == 0:
         starts = torch.tensor([lag])
     if windows_per_epoch is not None and starts.numel() > windows_per_epoch:
