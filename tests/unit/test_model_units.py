@@ -82,7 +82,7 @@ def test_model_files_round_trip_units_scales_and_order(fitted, tmp_path):
     path = fitted.save(tmp_path / "m.json")
     back = workbench.load_model(path)
     assert back.equation() == fitted.equation() and back.scales == fitted.scales
-    assert back.to_dict()["version"] == 2 and back.to_dict()["covariance"] is None
+    assert back.to_dict()["version"] == 2 and back.to_dict()["signals"] == {"x1": "E", "x2": "v", "y": "F"}
 
 
 def test_coefficient_units_cancel_and_group():

@@ -55,6 +55,8 @@ def accepting_arrays(fit_dataset: Callable[[Any, Dataset], Any]) -> Callable[...
 
     @functools.wraps(fit_dataset)
     def fit(self: Any, data: Any, y: Any = None, **options: Any) -> Any:
+        if isinstance(data, Dataset) and options:
+            raise ValueError(f"{sorted(options)}: options of fit(U, y) from arrays; a Dataset carries its own")
         train = training_dataset(data, y, **options)
         with blas_threads():
             fitted = fit_dataset(self, train)

@@ -1,9 +1,10 @@
 """The pipeline protocol: every identification method is fitted and judged alike (docs/design.md, contracts).
 
-``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run) and predicts one step ahead on any
-``Dataset`` with the same channels, reports equilibria for constant inputs, describes itself, and carries
-its selection record (``steps``) and training record (``training_``, ``loss_history_``) — None/empty where a
-method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
+``Pipeline.fit(train) -> Fitted`` (or ``fit(U, y)`` from arrays, :mod:`workbench.pipelines.arrays`); a
+``Fitted`` simulates (free run) and predicts one step ahead on any ``Dataset`` with the same channels or on
+arrays, in physical units unless told ``scaled=True`` (its ``scales``: channel names, units, scales), reports
+equilibria for constant inputs, describes itself, and carries its selection record (``steps``) and training
+record (``training_``, ``loss_history_``) — None/empty where a method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
 ``get_params``/``set_params``, ``fit`` validates and returns the fitted model.
 """
 
@@ -15,6 +16,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.scales import ChannelScales
 from workbench.data import Dataset
 from workbench.narx.equilibria import Equilibrium
 from workbench.narx.steps import SelectionSteps
@@ -30,9 +32,13 @@ class Fitted(Protocol):
     training_: TrainingReport | None
     loss_history_: Mapping[str, np.ndarray]
 
-    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult: ...
+    scales: ChannelScales
 
-    def predict_one_step(self, ds: Dataset) -> np.ndarray: ...
+    def simulate(
+        self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None
+    ) -> SimulationResult: ...
+
+    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray: ...
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]: ...
 

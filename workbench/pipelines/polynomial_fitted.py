@@ -10,8 +10,8 @@ File format (``to_dict``; ``version`` is the format version): ``kind``, ``versio
 ``channels`` (inputs, in order), ``output_name``, ``multi_valued``, ``signals`` (model signal -> channel),
 ``scaling`` (:meth:`ChannelScales.to_dict`: kind, the scale of every input and of the output, units),
 ``contributions`` (RMS of each process term's contribution on the identification record, normalised units,
-or null), ``covariance`` (of the process parameters, or null) and ``model`` (the ``PolynomialNARX``
-document: lags and powers in its terms, ``theta``, the ELS noise terms). Version 1 (no scales) is migrated
+or null) and ``model`` (the ``PolynomialNARX`` document: lags and powers in its terms, ``theta``, the ELS
+noise terms; what the model estimates about its parameters belongs there). Version 1 (no scales) is migrated
 when the scales are given (``load_run`` takes them from the run's ``summary.json``), refused otherwise with
 how to re-create the file.
 """
@@ -214,7 +214,6 @@ class PolynomialFitted:
             "signals": self.signal_names(),
             "scaling": self.scales.to_dict(),
             "contributions": None if self.contributions is None else list(self.contributions),
-            "covariance": None,
             "model": self.model.to_dict(),
         }
 

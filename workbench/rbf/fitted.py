@@ -385,6 +385,11 @@ class RBFFitted:
                 ),
                 f"- parameters: {self.n_parameters} (centres {C * D}, widths {C * D}, weights {C}, bias 1"
                 + (f", linear {D})" if lin else ")"),
+                f"- channel scales ({self.scales.kind}; the network sees value / scale, then standardised): "
+                + ", ".join(
+                    f"{c} {self.scales.scale_of(c):.6g}{' ' + self.scales.unit_of(c) if self.scales.unit_of(c) else ''}"
+                    for c in (*self.input_names, self.output_name)
+                ),
                 "",
                 "Reference: Du, Lam & Zhang (2006), RBF networks for MR dampers.",
             ]
@@ -535,7 +540,8 @@ class RBFFitted:
 
     def __repr__(self) -> str:
         return (
-            f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, parameters={self.n_parameters})"
+            f"RBFFitted(centers={self.n_centers}, regressors={self.regressor_names()}, parameters={self.n_parameters}, "
+            f"scaling {self.scales.kind})"
         )
 
 
