@@ -135,6 +135,8 @@ class CompareConf:
     pipeline_timeout_s: float = 900.0
     output_dir: str | None = None
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
+    # the run index (workbench.experiment.index): None = $WORKBENCH_RUN_INDEX or outputs/runs.sqlite; "off": none
+    run_index: str | None = None
 
 
 @dataclasses.dataclass

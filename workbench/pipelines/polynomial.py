@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from workbench.core.params import constructor_params, params_repr, set_constructor_params
-from workbench.core.validation import integer
+from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.model import PolynomialNARX
@@ -72,10 +72,8 @@ def check_pool_size(
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-        raise ValueError(f"{name}: max_candidate_bytes must be a positive number, got {limit!r}")
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
-        raise ValueError(f"{name}: degree must be a positive integer, got {degree!r}")
+    positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
+    integer(degree, f"{name}: degree", 1)
     count, rows, nbytes = pool_size(train, ylag, xlag, degree)
     if nbytes > limit:
         raise ValueError(
@@ -107,6 +105,18 @@ def full_pool(
 class PolynomialPipeline(ArrayFit):
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
+
+    Parameters every polynomial pipeline takes
+    -------------------------------------------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
+    degree : int
+        Largest polynomial degree of a candidate term.
 
     ``get_params(deep=True)`` lists the parts' fields as ``part__field`` beside the parts;
     ``set_params(part__field=value)`` replaces the part by a checked copy; ``type(p)(**p.get_params(deep=False))``
@@ -167,9 +177,7 @@ class PolynomialPipeline(ArrayFit):
             value = getattr(self, key)
             if not isinstance(value, cls):
                 raise ValueError(f"{key} must be a {cls.__module__}.{cls.__name__}, got {value!r}")
-        limit = getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES)
-        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-            raise ValueError(f"max_candidate_bytes must be a positive number, got {limit!r}")
+        positive_number(getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES), "max_candidate_bytes", finite=False)
 
     def _checked(self) -> None:
         """:meth:`check_params` with the pipeline's name in the message."""
