@@ -40,6 +40,7 @@ from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Repor
 from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
 from workbench.experiment.summary_markdown import summary_markdown
+from workbench.experiment.validation import k_step_rrse, residual_tests, uncertainty_analysis
 from workbench.pipelines.base import Fitted
 
 log = logging.getLogger("workbench.experiment")
@@ -158,7 +159,9 @@ def evaluate(
         lm, why = _local_memory(ds, sim.y, loops, analysis.local_memory_window, skip)
         if why:
             notes["local_memory"] = why
-    return SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    out = SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    out.k_step_rrse = k_step_rrse(fitted, ds, bound=bound)
+    return out
 
 
 def _local_memory(
@@ -235,13 +238,17 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSetting
 
 def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> PipelineRun:
     """Free run and one-step prediction of ``run.fitted`` on every validation set of ``bundle`` and the
-    equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``); a
-    model no better than useless gets status ``poor`` with the reason in ``run.poor`` (``experiment.quality``).
+    equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``), the
+    residual correlation tests on the identification record and the parameter-uncertainty analysis; a model no
+    better than useless gets status ``poor`` with the reason in ``run.poor`` (``experiment.quality``).
     Also what re-evaluates a saved model on its run's data (``workbench.experiment.replay``)."""
     bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
     for set_name, ds in bundle.validation.items():
         run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
         compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
+    run.residual_tests, run.residual_error = residual_tests(
+        run.fitted, bundle.identification, analysis.residual_max_lag, bundle.multi_valued
+    )
     run.poor = poor_reason(run.fitted, {k: sr.metrics["rrse"] for k, sr in run.sets.items()})
     if run.poor and run.status == "ok":
         run.status = "poor"
@@ -252,6 +259,11 @@ def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSett
             analyse_sets(run, bundle, analysis)
         except (ValueError, ArithmeticError) as exc:
             run.analysis_error = f"{type(exc).__name__}: {exc}"
+    source = ((run.description.details if run.description else None) or {}).get("covariance_source", "")
+    try:
+        run.uncertainty = uncertainty_analysis(run.fitted, run.equilibria, source)
+    except (ValueError, ArithmeticError) as exc:
+        run.analysis_error = f"uncertainty: {type(exc).__name__}: {exc}"
     return run
 
 

@@ -22,8 +22,10 @@ from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
 from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
+from workbench.narx.prediction import check_steps, k_step_ahead
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
+from workbench.narx.uncertainty import check_covariance, standard_errors
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
@@ -55,6 +57,8 @@ class PolynomialNARX:
     ``terms`` (n,) with ``theta`` (n,) form the process part; ``noise_terms``
     with ``noise_theta`` the moving-average part (signal ``residual``), used by
     one-step prediction with ``with_noise=True`` and dropped in simulation.
+    ``covariance`` (n, n): the estimate's covariance of ``theta`` (None when unknown; docs/design.md,
+    "Model validation: uncertainty"), saved with the model.
     """
 
     def __init__(
@@ -66,6 +70,8 @@ class PolynomialNARX:
         noise_terms: Sequence[Term | str] = (),
         noise_theta: Sequence[float] = (),
         residual: str = "e",
+        *,
+        covariance: np.ndarray | None = None,
     ) -> None:
         self.output = str(output)
         self.inputs = tuple(str(s) for s in inputs)
@@ -75,8 +81,11 @@ class PolynomialNARX:
         self.noise_terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in noise_terms)
         self.noise_theta = np.array(noise_theta, dtype=float).reshape(-1)
         self._validate()
+        self.covariance = check_covariance(covariance, self.theta.shape[0], "covariance of theta")
         self.theta.setflags(write=False)
         self.noise_theta.setflags(write=False)
+        if self.covariance is not None:
+            self.covariance.setflags(write=False)
         self._loop = None
 
     def _validate(self) -> None:
@@ -124,6 +133,24 @@ class PolynomialNARX:
         """Number of process parameters (the noise terms are not counted)."""
         return len(self.terms)
 
+    @property
+    def standard_errors(self) -> np.ndarray | None:
+        """√diag(covariance) (n,), None without a covariance."""
+        return None if self.covariance is None else standard_errors(self.covariance)
+
+    def with_covariance(self, covariance: np.ndarray | None) -> PolynomialNARX:
+        """The same model with another covariance of ``theta``."""
+        return PolynomialNARX(
+            self.output,
+            self.inputs,
+            self.terms,
+            self.theta,
+            self.noise_terms,
+            self.noise_theta,
+            self.residual,
+            covariance=covariance,
+        )
+
     def clusters(self) -> dict[Cluster, float]:
         """Cluster coefficients Σ_Ω: the sum of the parameters of each cluster's terms."""
         out: dict[Cluster, float] = defaultdict(float)
@@ -162,16 +189,65 @@ class PolynomialNARX:
         yhat = y.copy()
         yhat[L:] = P @ self.theta
         if with_noise and self.noise_terms:
-            e = np.zeros_like(y)
-            sig = self._signals(U, y)
-            sig[self.residual] = e
-            for k in range(L, y.shape[0]):
-                row = regressor_matrix(
-                    self.noise_terms, {n: s[: k + 1] for n, s in sig.items()}, start=k, validate=False
-                )
-                yhat[k] += float(row[0] @ self.noise_theta)
-                e[k] = y[k] - yhat[k]
+            yhat[L:] += self._noise_part(U, y, yhat, L)
         return yhat
+
+    def _noise_part(self, U: np.ndarray, y: np.ndarray, narx: np.ndarray, L: int) -> np.ndarray:
+        """Σ_j θ^e_j p^e_j(k) for k = L..N-1 with the residuals e(k) = y(k) − ŷ(k) computed recursively
+        (e = 0 before L): each noise term's factors without e are vectorised, the recursion in e is a
+        scalar loop over Python floats."""
+        parts = [t.without([self.residual]) for t in self.noise_terms]
+        pad = max([0] + [t.max_lag - L for t in parts])  # signals before sample 0 read as 0 (as e before L)
+        sig = {n: np.concatenate([np.zeros(pad), v]) for n, v in self._signals(U, y).items()}
+        C = regressor_matrix(parts, sig, start=L + pad, validate=False) * self.noise_theta  # (N - L, m)
+        elags = [[(f.lag, f.power) for f in t.factors if f.signal == self.residual] for t in self.noise_terms]
+        e = [0.0] * y.shape[0]
+        gap = (y[L:] - narx[L:]).tolist()
+        rows = C.tolist()
+        out = [0.0] * len(gap)
+        for i, (g, c) in enumerate(zip(gap, rows)):
+            k = L + i
+            v = 0.0
+            for cj, lags in zip(c, elags):
+                for lag, p in lags:
+                    cj *= e[k - lag] ** p if k - lag >= L else 0.0
+                v += cj
+            out[i] = v
+            e[k] = g - v
+        return np.array(out)
+
+    def predict(
+        self, u: Any, y: np.ndarray, steps: int | float | None = 1, *, bound: float | None = None
+    ) -> np.ndarray:
+        """k-step-ahead prediction (N,) of the process part (:mod:`workbench.narx.prediction`): ``steps`` = 1
+        is :meth:`predict_one_step`, None / inf / ≥ N − max_lag the free run :meth:`simulate` from y(0..L−1);
+        in between, every start point at once (N·k vectorised work). Predictions beyond ``bound`` (default
+        as :meth:`simulate`) are NaN."""
+        U = as_input_matrix(u, self.inputs)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (U.shape[0],):
+            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        L = self.max_lag
+        if U.shape[0] <= L:
+            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {L}")
+        k = check_steps(steps, U.shape[0], L)
+        if k is None:
+            return self.simulate(U, y[:L], bound=bound).y
+        if k == 1:
+            return self.predict_one_step(U, y)
+        groups = [key for key, _ in self._y_groups()]
+        coeffs = self._input_coefficients(U, L)
+
+        def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
+            v = np.zeros(U.shape[0] - L - j)
+            for key, c in zip(groups, coeffs):
+                term = np.array(c[j:], dtype=float) if isinstance(c, np.ndarray) else np.full(v.shape, c)
+                for lag, p in key:
+                    term *= lagged[lag - 1] ** p
+                v += term
+            return v
+
+        return k_step_ahead(step, y, L, self.ylag, k, simulation_bound(y[:L], bound))
 
     def _y_groups(self) -> list[tuple[tuple[tuple[int, int], ...], list[int]]]:
         """Process terms grouped by their output monomial ((lag, power), ...)."""
@@ -368,6 +444,7 @@ class PolynomialNARX:
             "theta": self.theta.tolist(),
             "noise_terms": [str(t) for t in self.noise_terms],
             "noise_theta": self.noise_theta.tolist(),
+            **({"covariance": self.covariance.tolist()} if self.covariance is not None else {}),
         }
 
     @classmethod
@@ -383,6 +460,7 @@ class PolynomialNARX:
                 d.get("noise_terms", ()),
                 d.get("noise_theta", ()),
                 d.get("residual", "e"),
+                covariance=d.get("covariance"),
             )
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document lacks key {exc.args[0]!r}") from None

@@ -20,6 +20,7 @@ from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
+from workbench.narx.uncertainty import one_step_covariance
 from workbench.pipelines.arrays import ArrayFit
 from workbench.pipelines.parts import Part
 from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
@@ -189,7 +190,12 @@ class PolynomialPipeline(ArrayFit):
     def _finish(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], **steps: Any
     ) -> PolynomialFitted:
-        """The refined (``refinement``) model on the dataset's channels with every step's record."""
+        """The refined (``refinement``) model on the dataset's channels with every step's record; a model
+        whose estimate carries no covariance (simulation-error selection's LS fits) gets the LS covariance at
+        its parameters first (docs/design.md, "Model validation: uncertainty")."""
+        if model.covariance is None:
+            cov = one_step_covariance(model.terms, model.theta, narx_signals(train), OUTPUT, model.max_lag)
+            model = model.with_covariance(cov)
         model, refinement = self.refinement.apply(model, train, multi_valued)
         return PolynomialFitted(
             self.name,

@@ -36,6 +36,7 @@ from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.steps import SelectionSteps
+from workbench.narx.uncertainty import Z95
 
 FITTED_KIND = "PolynomialFitted"
 FITTED_VERSION = 2
@@ -116,9 +117,9 @@ class PolynomialFitted:
             res = self.model.simulate(U, y0m, bound=None if bound is None else bound / s)
         return rescaled(res, s)
 
-    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
-        """One-step-ahead prediction (N,) from the inputs of ``data`` and the measured output ``y``
-        (a Dataset's own output by default); units as in :meth:`simulate`."""
+    def _record(self, data: Any, y: Any, scaled: bool | None) -> tuple[bool, np.ndarray, np.ndarray]:
+        """(whether ``data`` is in model units, its inputs (N, n_inputs) and measured output ``y`` (N,) in
+        model units); ``y`` defaults to a Dataset's own output. ValueError naming the argument."""
         native = self.scales.in_model_units(data, scaled)
         U = model_units_inputs(self.scales, data, native, len(self.channels))
         if y is None:
@@ -128,17 +129,54 @@ class PolynomialFitted:
         ym = model_units_output(self.scales, y, native, "y")
         if ym.shape[0] != U.shape[0]:
             raise ValueError(f"y has {ym.shape[0]} samples but u has {U.shape[0]} (their lengths must match)")
-        with blas_threads():
-            out = self.model.predict_one_step(U, ym)
-        return out if native else self.scales.physical(out)
+        return native, U, ym
 
-    def predict(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
-        """One-step-ahead prediction: :meth:`predict_one_step`."""
-        return self.predict_one_step(data, y, scaled=scaled)
+    def _in_data_units(self, native: bool, values: np.ndarray) -> np.ndarray:
+        return values if native else self.scales.physical(values)
+
+    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction (N,) from the inputs of ``data`` and the measured output ``y``
+        (a Dataset's own output by default); units as in :meth:`simulate`."""
+        native, U, ym = self._record(data, y, scaled)
+        with blas_threads():
+            return self._in_data_units(native, self.model.predict_one_step(U, ym))
+
+    def predict(
+        self,
+        data: Any,
+        steps: int | float | None = 1,
+        *,
+        y: Any = None,
+        bound: float | None = None,
+        scaled: bool | None = None,
+    ) -> np.ndarray:
+        """k-step-ahead prediction (:meth:`PolynomialNARX.predict`): 1 = one-step, None = free run; ``data``
+        and ``y`` as in :meth:`predict_one_step`, units as in :meth:`simulate` (``bound`` too)."""
+        native, U, ym = self._record(data, y, scaled)
+        s = 1.0 if native else self.scales.output_scale
+        with blas_threads():
+            out = self.model.predict(U, ym, steps, bound=None if bound is None else bound / s)
+        return self._in_data_units(native, out)
+
+    def one_step_residuals(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> dict[str, np.ndarray]:
+        """One-step residuals (N − max_lag,) on ``data`` for the correlation tests: of the full NARMAX model
+        (noise terms on the residuals computed recursively) where it has noise terms, and of its NARX part
+        (units of the data)."""
+        native, U, ym = self._record(data, y, scaled)
+        L, out = self.max_lag, {}
+        if self.model.noise_terms:
+            out["NARMAX"] = (ym - self.model.predict_one_step(U, ym, with_noise=True))[L:]
+        out["NARX part" if self.model.noise_terms else "NARX"] = (ym - self.model.predict_one_step(U, ym))[L:]
+        return {k: self._in_data_units(native, v) for k, v in out.items()}
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
         """Equilibria for constant inputs ``u_bar``, in normalised units (inputs and ȳ)."""
         return self.model.equilibria(constant_inputs(self.channels, u_bar))
+
+    def polynomial(self) -> PolynomialNARX:
+        """The model on the signals y, x1, … (inputs in ``channels`` order, normalised units), with its
+        covariance."""
+        return self.model
 
     # -- presentation ----------------------------------------------------------------------------
     def signal_names(self) -> dict[str, str]:
@@ -173,7 +211,13 @@ class PolynomialFitted:
 
     def describe(self) -> ModelDescription:
         m = self.model
-        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
+        se = m.standard_errors
+        rows = "\n".join(
+            f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} | "
+            + ("— | —" if se is None else f"{se[i]:.3g} | [{v - Z95 * se[i]:+.4g}, {v + Z95 * se[i]:+.4g}]")
+            + " |"
+            for i, (t, v) in enumerate(zip(m.terms, m.theta))
+        )
         noise = ""
         if m.noise_terms:
             noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
@@ -184,8 +228,8 @@ class PolynomialFitted:
             f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
             f"In physical units:\n\n```\n{self.equation()}\n```\n\n$${self.equation(latex=True)}$$\n\n"
             f"In normalised units:\n\n```\n{self.equation(scaled=True)}\n```\n\n{self._scales_table()}\n\n"
-            f"| term ({self.legend()}) | cluster | θ (normalised) |\n|---|---|---|\n{rows}\n\n"
-            f"Cluster coefficients: {clusters}{noise}\n"
+            f"| term ({self.legend()}) | cluster | θ (normalised) | s.e. | 95 % interval |\n|---|---|---|---|---|\n"
+            f"{rows}\n\n{covariance_source(self)}\n\nCluster coefficients: {clusters}{noise}\n"
         )
         return ModelDescription(
             "polynomial NARX",
@@ -193,7 +237,12 @@ class PolynomialFitted:
             len(m.terms),
             self.equation(width=10**9),
             md,
-            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
+            {
+                "clusters": {str(c): v for c, v in m.clusters().items()},
+                "noise_terms": [str(t) for t in m.noise_terms],
+                "standard_errors": None if se is None else dict(zip(map(str, m.terms), se.tolist())),
+                "covariance_source": covariance_source(self),
+            },
         )
 
     def __repr__(self) -> str:
@@ -282,3 +331,16 @@ def _contributions(value: Any, n_terms: int) -> tuple[float, ...] | None:
     if v.shape != (n_terms,) or not np.all(np.isfinite(v)):
         raise ValueError(f"contributions must be {n_terms} finite numbers (one per term), got {value!r}")
     return tuple(v.tolist())
+
+
+def covariance_source(fitted: PolynomialFitted) -> str:
+    """Which estimate the parameter covariance belongs to (docs/design.md, "Model validation: uncertainty")."""
+    m, steps = fitted.model, fitted.steps
+    if m.covariance is None:
+        return "No parameter covariance (rank-deficient Jacobian or diverged free run)."
+    ref = steps.refinement
+    if ref is not None and ref.result.improved:
+        return "Standard errors: Gauss–Newton σ̂²(JᵀJ)⁻¹ with J the free-run sensitivities (simulation-error fit)."
+    if steps.els is not None and steps.els.noise_terms:
+        return "Standard errors: σ̂²(PᵀP)⁻¹ of the final extended-least-squares iteration (process block)."
+    return "Standard errors: least squares σ̂²(PᵀP)⁻¹."

@@ -31,6 +31,7 @@ from workbench.core.scales import ChannelScales, model_units_inputs, model_units
 from workbench.core.threads import blas_threads
 from workbench.core.validation import simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
+from workbench.narx.prediction import check_steps, k_step_ahead
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
@@ -166,21 +167,22 @@ class RBFFitted:
         Dataset's own by default); the first ``max_lag`` samples are the measured output. Physical values
         unless ``scaled=True`` or a scaled Dataset (as :meth:`simulate`)."""
         native, U = self._model_inputs(data, scaled)
-        if y is None:
-            if not isinstance(data, Dataset):
-                raise ValueError("y: the measured output is needed when u is an array")
-            y = data.output
-        ym = model_units_output(self.scales, y, native, "y")
-        if ym.shape[0] != U.shape[0]:
-            raise ValueError(f"y has {ym.shape[0]} samples but u has {U.shape[0]} (their lengths must match)")
+        ym = self._measured(data, y, native, U.shape[0])
         out = ym.copy()
         with blas_threads():
             out[self.max_lag :] = self.one_step(lagged_regressors(ym, U, self.ylag, self.xlags))
         return out if native else self.scales.physical(out)
 
-    def predict(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
-        """One-step-ahead prediction: :meth:`predict_one_step`."""
-        return self.predict_one_step(data, y, scaled=scaled)
+    def _measured(self, data: Any, y: Any, native: bool, n: int) -> np.ndarray:
+        """The measured output (``y``, or a Dataset's own) in model units, (n,); ValueError naming ``y``."""
+        if y is None:
+            if not isinstance(data, Dataset):
+                raise ValueError("y: the measured output is needed when u is an array")
+            y = data.output
+        ym = model_units_output(self.scales, y, native, "y")
+        if ym.shape[0] != n:
+            raise ValueError(f"y has {ym.shape[0]} samples but u has {n} (their lengths must match)")
+        return ym
 
     def _model_inputs(self, data: Any, scaled: bool | None) -> tuple[bool, np.ndarray]:
         """(whether ``data`` is in model units, its inputs (N, n_in) in model units); ValueError for too few
@@ -191,6 +193,49 @@ class RBFFitted:
             where = f"dataset {data.name!r}" if isinstance(data, Dataset) else "u"
             raise ValueError(f"{where} has {U.shape[0]} samples; the model needs more than {self.max_lag}")
         return native, U
+
+    def predict(
+        self,
+        data: Any,
+        steps: int | float | None = 1,
+        *,
+        y: Any = None,
+        bound: float | None = None,
+        scaled: bool | None = None,
+    ) -> np.ndarray:
+        """k-step-ahead prediction (N,) (:mod:`workbench.narx.prediction`): 1 = :meth:`predict_one_step`,
+        None / inf / ≥ N − max_lag = :meth:`simulate`; in between the one-step map on all start points at once.
+        ``data``/``y`` and units as in :meth:`predict_one_step` (``bound`` in the units of the data)."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        s = 1.0 if native else self.scales.output_scale
+        k = check_steps(steps, len(ym), self.max_lag)
+        if k is None:
+            return self.simulate(U, ym[: self.max_lag], bound=None if bound is None else bound / s, scaled=True).y * s
+        if k == 1:
+            return self.predict_one_step(U, ym, scaled=True) * s
+        X = lagged_regressors(ym, U, self.ylag, self.xlags)  # rows t = L..N-1, the first ylag columns y(t-i)
+
+        def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
+            Xj = X[j:].copy()
+            if self.ylag:
+                Xj[:, : self.ylag] = np.column_stack(lagged)
+            return self.one_step(Xj)
+
+        bnd = simulation_bound(ym[: self.max_lag], None if bound is None else bound / s)
+        with blas_threads():
+            return k_step_ahead(step, ym, self.max_lag, self.ylag, k, bnd) * s
+
+    def polynomial(self) -> None:
+        """No polynomial form (the Fitted protocol's hook for parameter-covariance analyses)."""
+        return None
+
+    def one_step_residuals(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> dict[str, np.ndarray]:
+        """{"one-step": y − ŷ (N − max_lag,)}: the residuals the correlation tests read (units of the data)."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        r = (ym - self.predict_one_step(U, ym, scaled=True))[self.max_lag :]
+        return {"one-step": r if native else self.scales.physical(r)}
 
     def _input_part(self, U: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Input part of the map for every k, U (B, N, n_in) -> squared distances (B, N, C)
