@@ -210,3 +210,11 @@ def test_free_run_windows_of_a_short_record_never_fail():
     for _ in range(200):
         starts, W = window_starts(240, 1, 150, 64, gen)
         assert W == 150 and starts.numel() >= 1 and int(starts.max()) + W <= 240
+
+
+def test_output_increment_factors_print_in_physical_units():
+    """sign(ΔF) is dimensionless; |ΔF| carries the output's scale and unit (10 N here)."""
+    model = PolynomialNARX("y", ["x1"], ["y(k-1)", "abs_dy(k-1)", "sign_dy(k-1)*x1(k-1)"], [0.5, 0.2, 0.1])
+    sc = ChannelScales(("E",), "F", (2.0,), 10.0, "maxabs", {"E": "V", "F": "N"})
+    fitted = PolynomialFitted("od", model, ("E",), "F", scales=sc, contributions=(3.0, 2.0, 1.0))
+    assert fitted.equation(width=10**9) == "F(k) = 0.5 F(k-1) + 0.2 |ΔF|(k-1) + 0.5 [N/V] sign(ΔF)(k-1)·E(k-1)"

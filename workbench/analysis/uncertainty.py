@@ -20,6 +20,7 @@ import numpy as np
 
 from workbench.analysis.hysteresis import BoundingStructure
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import names_of
 from workbench.narx.terms import Cluster
 from workbench.narx.uncertainty import Z95, delta_method, standard_errors
 
@@ -75,10 +76,13 @@ def _static_value(cluster: Cluster, values: dict[str, float]) -> float:
     return v
 
 
-def equilibrium_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray) -> np.ndarray:
+def equilibrium_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray, direction: float = 0.0) -> np.ndarray:
     """∂ȳ/∂θ (n,) of the equilibrium ȳ at constant inputs ``u`` (n_inputs,) (implicit function theorem);
-    NaN where 1 − ∂F/∂ȳ = 0 (a fold: the equilibrium is not a smooth function of θ there)."""
+    NaN where 1 − ∂F/∂ȳ = 0 (a fold: the equilibrium is not a smooth function of θ there). ``direction``: the
+    quasi-static branch of an output-driven model (sign(Δy) = direction, |Δy| = 0; docs/design.md)."""
     values = {**dict(zip(model.inputs, np.asarray(u, dtype=float))), model.output: float(y_bar)}
+    sign_name, abs_name = names_of(model.output)
+    values.update({sign_name: float(direction), abs_name: 0.0})
     p = np.array([_static_value(t.cluster, values) for t in model.terms])
     dF = 0.0
     for t, th in zip(model.terms, model.theta):
@@ -98,11 +102,12 @@ def equilibrium_standard_errors(model: PolynomialNARX, H: BoundingStructure) -> 
     """
     C = _covariance(model)
     out = {}
+    driven = H.phi_input not in H.input_names  # φ = sign(Δy) of the output: the branch's direction
     for name, br in H.branches.items():
         se = np.full(br.y.shape, np.nan)
         for g, row in enumerate(br.points):
             for r in np.flatnonzero(np.isfinite(br.y[g])):
-                grad = equilibrium_gradient(model, br.y[g, r], row)
+                grad = equilibrium_gradient(model, br.y[g, r], row, br.phi if driven else 0.0)
                 se[g, r] = float(np.sqrt(max(delta_method(grad, C)[0, 0], 0.0)))
         out[name] = se
     return out

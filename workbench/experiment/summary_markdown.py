@@ -77,7 +77,8 @@ def _hysteresis_table(summary: Mapping[str, Any]) -> list[str]:
     ]
     return [
         f"Hysteresis on `{loop_set}` (normalised units; measured loop areas: {areas}). "
-        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ'} selects) / RMS(y), "
+        f"Distance to H: RMS(y − ȳ of the branch {phi or 'φ (sign(Δy) of the output itself, where H is output-driven)'} "
+        "selects) / RMS(y), "
         "for the model's free run and for the measured output; inside H: share of the loop between the branches; "
         f"local memory: RMSE within {analysis.local_memory_window} samples after a reversal of {ref} / elsewhere.",
         "",
@@ -297,11 +298,7 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
             lines += _uncertainty_lines(p)
             eq = p.get("equilibria")
             if eq:
-                parts = [
-                    f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} of the consistent half"
-                    for b, v in eq["branches"].items()
-                ]
-                lines.append(f"  - bounding structure over {eq['grid_input']} ({'; '.join(parts)})")
+                lines.append(_bounding_structure_note(eq, (summary.get("data") or {}).get("multi_valued")))
     if summary.get("compensation"):
         lines += ["", *compensation_markdown(summary["compensation"])]
     return "\n".join(lines) + "\n"
@@ -380,3 +377,15 @@ def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
             f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)"
         )
     return lines
+
+
+def _bounding_structure_note(eq: Mapping[str, Any], data_phi: str | None) -> str:
+    """One bullet line on a pipeline's bounding structure: per branch, the share of the grid with a stable
+    equilibrium (of the consistent half for an input φ; of the whole grid for φ = sign(Δy) of the output)."""
+    driven = eq.get("phi") not in (None, data_phi)  # docs/design.md, "Output-driven hysteresis"
+    half = "of the grid" if driven else "of the consistent half"
+    parts = [
+        f"{b}: stable on {_fmt(v['stable_fraction_consistent_half'], '.0%')} {half}" for b, v in eq["branches"].items()
+    ]
+    via = f", branches of {eq['phi']} = ±1, |Δy| = 0" if driven else ""
+    return f"  - bounding structure over {eq['grid_input']}{via} ({'; '.join(parts)})"

@@ -122,6 +122,9 @@ def uncertainty_analysis(fitted: Fitted, eq: EquilibriumAnalysis | None, source:
     out.equilibria_se = equilibrium_standard_errors(model, eq.grid)
     out.equilibria_stable = {b: np.asarray(br.stable, bool) for b, br in eq.grid.branches.items()}
     names = list(eq.grid.input_names)
+    if eq.grid.phi_input not in names:  # φ = sign(Δy) of the output: eq. (22)'s form has an input φ
+        out.not_applicable["stability_bounds"] = "the bounding structure's φ is the output's sign(Δy), not an input"
+        return out
     mono = [model.inputs[names.index(eq.grid_input)], model.inputs[names.index(eq.grid.phi_input)]]
     try:
         out.stability = stability_bounds(model, mono)

@@ -22,7 +22,7 @@ from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
 from workbench.narx.uncertainty import one_step_covariance
 from workbench.pipelines.arrays import ArrayFit
-from workbench.pipelines.parts import Part
+from workbench.pipelines.parts import OutputFunctions, Part
 from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
 
 
@@ -58,24 +58,33 @@ def candidate_count(n_signals: int, degree: int, constant: bool = True) -> int:
     return math.comb(n_signals + degree, degree) - (0 if constant else 1)
 
 
-def pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int) -> tuple[int, int, int]:
+def pool_size(
+    train: Dataset, ylag: int, xlag: int | list, degree: int, output: OutputFunctions | None = None
+) -> tuple[int, int, int]:
     """(candidates, rows, bytes) of the candidate matrix of :func:`full_pool`, without building it:
-    rows = N - max lag, bytes = 8 · rows · candidates (float64)."""
-    base = lagged_signals(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag)
-    count = candidate_count(len(base), degree)
-    rows = max(len(train) - max((f.lag for f in base), default=0), 0)
+    rows = N - max reach (a sign(Δy)/|Δy| factor reads one sample further), bytes = 8 · rows · candidates."""
+    base = lagged_signals(OUTPUT, narx_inputs(train), ylag, xlag)
+    extra = output.terms(narx_inputs(train), ylag, xlag) if output is not None else []
+    count = candidate_count(len(base), degree) + len(extra)
+    rows = max(len(train) - max([f.lag for f in base] + [t.max_lag for t in extra] + [0]), 0)
     return count, rows, 8 * rows * count
 
 
 def check_pool_size(
-    train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float, name: str = "polynomial"
+    train: Dataset,
+    ylag: int,
+    xlag: int | list,
+    degree: int,
+    max_candidate_bytes: float,
+    name: str = "polynomial",
+    output: OutputFunctions | None = None,
 ) -> int:
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
     positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
     integer(degree, f"{name}: degree", 1)
-    count, rows, nbytes = pool_size(train, ylag, xlag, degree)
+    count, rows, nbytes = pool_size(train, ylag, xlag, degree, output)
     if nbytes > limit:
         raise ValueError(
             f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
@@ -93,13 +102,17 @@ def full_pool(
     max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     name: str = "polynomial",
     signals: Mapping[str, np.ndarray] | None = None,
+    output: OutputFunctions | None = None,
 ) -> CandidatePool:
-    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
-    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
+    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``, plus the candidates
+    of the ``output`` part (sign(Δy), |Δy| times monomials; none by default); a pool whose matrix would exceed
+    ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
     ``signals``: ``narx_signals(train)`` when the caller has them already."""
-    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
+    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name, output)
     sig = narx_signals(train) if signals is None else signals
-    terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
+    terms = candidate_terms(OUTPUT, narx_inputs(train), ylag, xlag, degree)
+    if output is not None:
+        terms += output.terms(narx_inputs(train), ylag, xlag)
     return build_pool(terms, sig)
 
 

@@ -34,6 +34,7 @@ from workbench.core.threads import blas_threads
 from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms
 from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import derived, names_of
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.steps import SelectionSteps
 from workbench.narx.uncertainty import Z95
@@ -169,9 +170,10 @@ class PolynomialFitted:
         out["NARX part" if self.model.noise_terms else "NARX"] = (ym - self.model.predict_one_step(U, ym))[L:]
         return {k: self._in_data_units(native, v) for k, v in out.items()}
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
-        """Equilibria for constant inputs ``u_bar``, in normalised units (inputs and ȳ)."""
-        return self.model.equilibria(constant_inputs(self.channels, u_bar))
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar``, in normalised units (inputs and ȳ); ``direction``: the
+        quasi-static branch of sign(Δy) for an output-driven model (+1 loading, -1 unloading, 0 at rest)."""
+        return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
 
     def polynomial(self) -> PolynomialNARX:
         """The model on the signals y, x1, … (inputs in ``channels`` order, normalised units), with its
@@ -184,18 +186,33 @@ class PolynomialFitted:
         return {**dict(zip(self.model.inputs, self.channels)), self.model.output: self.output_name}
 
     def legend(self) -> str:
-        return ", ".join(f"{a} = {c}" for a, c in self.signal_names().items() if a != self.model.output) + (
+        """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``), and sign_dy/abs_dy."""
+        text = ", ".join(f"{a} = {c}" for a, c in self.signal_names().items() if a != self.model.output) + (
             f", {self.model.output} = {self.output_name}"
         )
+        if self.model.output_driven:  # docs/design.md, "Output-driven hysteresis"
+            text += ", sign_dy(k-i) = sign(y(k-i) - y(k-i-1)), abs_dy(k-i) = |y(k-i) - y(k-i-1)|"
+        return text
+
+    def _printed_signals(self, scaled: bool) -> tuple[dict[str, str], dict[str, float], dict[str, str]]:
+        """Printed name, scale and unit of every model signal, the output's increment functions included:
+        sign(Δy) is dimensionless, |Δy| has the output's scale and unit."""
+        names, sc = self.signal_names(), self.scales
+        scales = {a: (1.0 if scaled else sc.scale_of(c)) for a, c in names.items()}
+        units = {} if scaled else {a: sc.unit_of(c) for a, c in names.items()}
+        out = self.model.output
+        for fn in names_of(out):
+            kind = derived(fn)[0]
+            names[fn] = f"sign(Δ{self.output_name})" if kind == "sign" else f"|Δ{self.output_name}|"
+            scales[fn] = 1.0 if kind == "sign" else scales[out]
+            units[fn] = "" if kind == "sign" else units.get(out, "")
+        return names, scales, units
 
     def equation(self, *, latex: bool = False, scaled: bool = False, digits: int = 4, width: int = LINE_WIDTH) -> str:
         """The model's equation with the channel names, in physical units (coefficients with their units)
         or, ``scaled=True``, in the normalised units it was identified in; terms ordered by the RMS of their
         contribution on the identification record (|θ| when unknown), one per line when long."""
-        names = self.signal_names()
-        sc = self.scales
-        scales = {a: (1.0 if scaled else sc.scale_of(c)) for a, c in names.items()}
-        units = {} if scaled else {a: sc.unit_of(c) for a, c in names.items()}
+        names, scales, units = self._printed_signals(scaled)
         terms = physical_terms(
             self.model.terms, self.model.theta, names, scales, units, self.model.output, self.contributions
         )
