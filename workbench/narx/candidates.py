@@ -205,7 +205,7 @@ def output_function_terms(
     if not fns:
         return []
     if not _is_int(degree) or degree < 1:
-        raise ValueError(f"output_function_degree must be an integer >= 1, got {degree!r}")
+        raise ValueError(f"degree of the output-function terms must be an integer >= 1, got {degree!r}")
     base = lagged_signals(output, inputs, ylag, xlag)
     derived = [Factor(f, lag) for f in fns for lag in output_function_lags(lags)]
     terms: list[Term] = []

@@ -184,7 +184,7 @@ def lagged_terms(
             if s == output:
                 lags = _lag_list(ylag, f"ylag of {s!r}")
             elif s in names_of(output):
-                lags = _lag_list(output_lags, f"output_function_lags of {s!r}")
+                lags = _lag_list(output_lags, f"output_functions.lags of {s!r}")
             elif isinstance(xlag, Mapping):
                 if s not in xlag:
                     raise ValueError(f"xlag has no entry for input {s!r} of cluster {c}; given {sorted(xlag)}")
