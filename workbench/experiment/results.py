@@ -53,7 +53,8 @@ class EquilibriumAnalysis:
 
 @dataclass
 class PipelineRun:
-    """One pipeline of a run: status (ok | failed | timeout), the fitted model and its evaluation."""
+    """One pipeline of a run: status (ok | poor | failed | timeout), the fitted model and its evaluation;
+    ``poor``: why the model is useless as a simulator (:mod:`workbench.experiment.quality`), else None."""
 
     name: str
     target: str
@@ -69,10 +70,12 @@ class PipelineRun:
     residual_tests: list[Any] = field(default_factory=list)  # ResidualAnalysis per one-step predictor
     residual_error: str | None = None  # why the correlation tests could not be computed
     uncertainty: Any = None  # experiment.validation.UncertaintyAnalysis (polynomial models with a covariance)
+    poor: str | None = None
 
     @property
     def ok(self) -> bool:
-        return self.status == "ok"
+        """Fitted and evaluated (a poor model is a result, not a failure)."""
+        return self.status in ("ok", "poor")
 
 
 @dataclass

@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from workbench.analysis.hysteresis import (
     bounding_structure,
@@ -31,12 +30,14 @@ from workbench.analysis.hysteresis import (
     output_bounding_structure,
 )
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
+from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
 from workbench.data.cache import cached_build
 from workbench.experiment.compensation import CompensationResult, CompensationSettings, compensate
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.errors import ConfigError
+from workbench.experiment.quality import poor_reason
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, output_driven
@@ -271,7 +272,8 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSetting
 def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> PipelineRun:
     """Free run and one-step prediction of ``run.fitted`` on every validation set of ``bundle`` and the
     equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``), the
-    residual correlation tests on the identification record and the parameter-uncertainty analysis.
+    residual correlation tests on the identification record and the parameter-uncertainty analysis; a model no
+    better than useless gets status ``poor`` with the reason in ``run.poor`` (``experiment.quality``).
     Also what re-evaluates a saved model on its run's data (``workbench.experiment.replay``)."""
     bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
     for set_name, ds in bundle.validation.items():
@@ -280,6 +282,10 @@ def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSett
     run.residual_tests, run.residual_error = residual_tests(
         run.fitted, bundle.identification, analysis.residual_max_lag, bundle.multi_valued
     )
+    run.poor = poor_reason(run.fitted, {k: sr.metrics["rrse"] for k, sr in run.sets.items()})
+    if run.poor and run.status == "ok":
+        run.status = "poor"
+        log.warning("pipeline %s: poor model: %s", run.name, run.poor)
     if analysis.equilibria:
         try:
             run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
@@ -329,7 +335,7 @@ def run(spec: RunSpec) -> Report:
     runs: dict[str, PipelineRun] = {}
     bundle: DataBundle | None = None
     error = spec.error
-    with threadpool_limits(limits=int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch)
+    with blas_threads(int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch); the fits inside keep it
         if error is None:
             try:
                 bundle = build_data(spec.data, spec.seed, spec.data_cache)

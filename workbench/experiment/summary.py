@@ -123,6 +123,14 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
     return out
 
 
+def _equations(fitted: Fitted) -> dict[str, str] | None:
+    """The model's equation in physical and in normalised units (polynomial models; None otherwise)."""
+    equation = getattr(fitted, "equation", None)
+    if equation is None:
+        return None
+    return {"physical": equation(), "normalised": equation(scaled=True), "latex": equation(latex=True)}
+
+
 def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None:
     if eq is None:
         return None
@@ -203,7 +211,7 @@ def make_summary(
 
 def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: AnalysisSettings) -> dict[str, Any]:
     """One pipeline's entry: status, model, stability, per-set metrics, selection record, equilibria."""
-    entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
+    entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error, "poor": r.poor}
     if r.fitted is None:
         return entry
     d = r.description
@@ -212,6 +220,7 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
             "n_parameters": d.n_parameters if d else None,
             "n_terms": d.n_terms if d else None,
             "model": d.text if d else None,
+            "equations": _equations(r.fitted),
             "fit_seconds": r.fit_seconds,
             "data_fingerprint": bundle.fingerprint if bundle else None,
             # None = not evaluated (no validation set): never "stable" without a free run

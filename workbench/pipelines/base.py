@@ -1,11 +1,13 @@
 """The pipeline protocol: every identification method is fitted and judged alike (docs/design.md, contracts).
 
-``Pipeline.fit(train) -> Fitted``; a ``Fitted`` simulates (free run), predicts one step and k steps ahead
-(``predict(ds, steps=k)``) on any ``Dataset`` with the same channels, gives its one-step residuals (per
-predictor: the full NARMAX model and its NARX part for a polynomial model with noise terms), reports equilibria for constant inputs, describes itself, and carries
-its polynomial form (``polynomial()``: the NARX model on the signals y, x1, …, with its parameter
-covariance; None for a network), its selection record (``steps``) and training record (``training_``, ``loss_history_``) — None/empty where a
-method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
+``Pipeline.fit(train) -> Fitted`` (or ``fit(U, y)`` from arrays, :mod:`workbench.pipelines.arrays`); a
+``Fitted`` simulates (free run), predicts one step and k steps ahead (``predict(ds, steps=k)``) on any
+``Dataset`` with the same channels or on arrays, in physical units unless told ``scaled=True`` (its
+``scales``: channel names, units, scales), gives its one-step residuals (per predictor: the full NARMAX model
+and its NARX part for a polynomial model with noise terms), reports equilibria for constant inputs, describes
+itself, and carries its polynomial form (``polynomial()``: the NARX model on the signals y, x1, …, with its
+parameter covariance; None for a network), its selection record (``steps``) and training record (``training_``,
+``loss_history_``) — None/empty where a method has no such stage. Estimators follow scikit-learn: ``__init__`` stores parameters,
 ``get_params``/``set_params``, ``fit`` validates and returns the fitted model.
 """
 
@@ -17,6 +19,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.scales import ChannelScales
 from workbench.data import Dataset
 from workbench.narx.equilibria import Equilibrium
 from workbench.narx.model import PolynomialNARX
@@ -35,12 +38,18 @@ class Fitted(Protocol):
     training_: TrainingReport | None
     loss_history_: Mapping[str, np.ndarray]
 
-    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
-        """Free run on ``ds`` from its first ``max_lag`` outputs; |y| > ``bound`` counts as divergence."""
+    scales: ChannelScales
+
+    def simulate(
+        self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None
+    ) -> SimulationResult:
+        """Free run over the inputs of ``data`` (a Dataset, or arrays with ``y0``) from its first ``max_lag``
+        outputs, physical values unless ``scaled`` (a scaled Dataset: its own units); |y| > ``bound`` counts as
+        divergence."""
         ...
 
-    def predict_one_step(self, ds: Dataset) -> np.ndarray:
-        """One-step-ahead prediction on ``ds`` (N,)."""
+    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction (N,) on ``data`` (a Dataset, or arrays with ``y``), units as ``simulate``."""
         ...
 
     def predict(self, ds: Dataset, steps: int | float | None = 1, *, bound: float | None = None) -> np.ndarray:
