@@ -81,6 +81,19 @@ def test_command_channels_refuse_non_polynomial_dependence():
         PolynomialInverse(fitted(["y(k-1)", "x2(k-1)"], [0.5, 1.0]), "E")
 
 
+def test_the_inverse_reads_the_models_own_record_of_its_units():
+    from workbench.control.inverse import inverse_for, model_scales
+
+    f = affine_model()
+    f.scales = SimpleNamespace(inputs=("E", "v"), input_scales=(2.0, 10.0), output="F", output_scale=100.0)
+    assert model_scales(f) == {"E": 2.0, "v": 10.0, "F": 100.0}
+    inv = inverse_for(f, "E")
+    assert inv.scale == {"E": 2.0, "v": 10.0, "F": 100.0}
+    assert inverse_for(affine_model(), "E").scale == {"E": 1.0, "v": 1.0, "F": 1.0}  # no record: physical
+    with pytest.raises(ValueError, match="no inverse for a model of kind"):
+        inverse_for(object(), "E")
+
+
 def test_delay_is_the_smallest_command_lag():
     f = fitted(["y(k-1)", "x1(k-2)", "x1(k-3)*x2(k-1)"], [0.5, 1.0, 0.1])
     inv = PolynomialInverse(f, "E", SCALES)
