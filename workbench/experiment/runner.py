@@ -20,7 +20,6 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Protocol
 
 import numpy as np
-from threadpoolctl import threadpool_limits
 
 from workbench.analysis.hysteresis import (
     bounding_structure,
@@ -28,17 +27,21 @@ from workbench.analysis.hysteresis import (
     containment,
     local_memory,
     operating_range,
+    output_bounding_structure,
 )
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
+from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
 from workbench.experiment.compensation import CompensationResult, CompensationSettings, compensate
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.errors import ConfigError
+from workbench.experiment.quality import poor_reason
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Report, SetResult
 from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary
+from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, output_driven
 from workbench.experiment.summary_markdown import summary_markdown
+from workbench.experiment.validation import k_step_rrse, residual_tests, uncertainty_analysis
 from workbench.pipelines.base import Fitted
 
 log = logging.getLogger("workbench.experiment")
@@ -157,7 +160,9 @@ def evaluate(
         lm, why = _local_memory(ds, sim.y, loops, analysis.local_memory_window, skip)
         if why:
             notes["local_memory"] = why
-    return SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    out = SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    out.k_step_rrse = k_step_rrse(fitted, ds, bound=bound)
+    return out
 
 
 def _local_memory(
@@ -196,8 +201,10 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSet
     data declare no multi-valued input φ (``bundle.multi_valued``) or the model lacks it."""
     names = tuple(fitted.input_names)
     phi = bundle.multi_valued
-    if bounding_structure_reason(names, phi) is not None:
+    if bounding_structure_reason(names, phi, output_driven(fitted)) is not None:
         return None
+    if phi is None:
+        return analyse_output_branches(fitted, bundle, analysis)
     set_name = analysis.loop_set
     ds = bundle.validation.get(set_name) or bundle.identification
     loop_inputs = [x for x, _ in bundle.loops if x in names and x != phi]
@@ -210,6 +217,29 @@ def analyse_equilibria(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSet
     idx = _subsample(len(ds), analysis.path_points)
     along = bounding_structure(fitted, {n: ds.inputs[n][idx] for n in names if n != phi}, phi)
     return EquilibriumAnalysis(grid, grid_input, along, idx, ds.name, fixed)
+
+
+def analyse_output_branches(fitted: Fitted, bundle: DataBundle, analysis: AnalysisSettings) -> EquilibriumAnalysis:
+    """H of a model driven by sign(Δy)/|Δy| (docs/design.md, "Output-driven hysteresis"): loading and unloading
+    equilibria (sign(Δy) = ±1, |Δy| = 0) over the first declared loop's x input (else the first input), the
+    other inputs at the loop set's means, and along the loop set."""
+    names = tuple(fitted.input_names)
+    ds = bundle.validation.get(analysis.loop_set) or bundle.identification
+    loop_inputs = [x for x, _ in bundle.loops if x in names]
+    grid_input = loop_inputs[0] if loop_inputs else names[0]
+    fixed = {n: float(np.mean(ds.inputs[n])) for n in names if n != grid_input}
+    lo, hi = float(np.min(ds.inputs[grid_input])), float(np.max(ds.inputs[grid_input]))
+    grid = output_bounding_structure(fitted, {grid_input: np.linspace(lo, hi, analysis.grid_points), **fixed})
+    idx = _subsample(len(ds), analysis.path_points)
+    along = output_bounding_structure(fitted, {n: ds.inputs[n][idx] for n in names})
+    return EquilibriumAnalysis(grid, grid_input, along, idx, ds.name, fixed)
+
+
+def _branch_selector(eq: EquilibriumAnalysis, ds: Dataset, y: np.ndarray) -> np.ndarray:
+    """φ at the path points: the declared multi-valued input, or sign(Δy) of ``y`` (N,) for an output-driven H."""
+    if eq.path.phi_input in ds.inputs:
+        return np.asarray(ds.inputs[eq.path.phi_input])[eq.path_index]
+    return np.sign(np.diff(np.asarray(y, dtype=float), prepend=np.nan))[eq.path_index]
 
 
 def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> None:
@@ -227,25 +257,41 @@ def analyse_sets(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSetting
         sr = run.sets[eq.path_set]
         sr.containment = containment(sim, lo, hi, tol=1e-6)
         ds = bundle.validation[eq.path_set]
-        phi = ds.inputs[eq.path.phi_input][eq.path_index]
+        phi = _branch_selector(eq, ds, run.sets[eq.path_set].simulation.y)
         sr.branch_distance = branch_distance(sim, eq.path, phi)
-        sr.measured_branch_distance = branch_distance(ds.output[eq.path_index], eq.path, phi)
+        sr.measured_branch_distance = branch_distance(
+            ds.output[eq.path_index], eq.path, _branch_selector(eq, ds, ds.output)
+        )
 
 
 def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSettings) -> PipelineRun:
     """Free run and one-step prediction of ``run.fitted`` on every validation set of ``bundle`` and the
-    equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``).
+    equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``), the
+    residual correlation tests on the identification record and the parameter-uncertainty analysis; a model no
+    better than useless gets status ``poor`` with the reason in ``run.poor`` (``experiment.quality``).
     Also what re-evaluates a saved model on its run's data (``workbench.experiment.replay``)."""
     bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
     for set_name, ds in bundle.validation.items():
         run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
         compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
+    run.residual_tests, run.residual_error = residual_tests(
+        run.fitted, bundle.identification, analysis.residual_max_lag, bundle.multi_valued
+    )
+    run.poor = poor_reason(run.fitted, {k: sr.metrics["rrse"] for k, sr in run.sets.items()})
+    if run.poor and run.status == "ok":
+        run.status = "poor"
+        log.warning("pipeline %s: poor model: %s", run.name, run.poor)
     if analysis.equilibria:
         try:
             run.equilibria = analyse_equilibria(run.fitted, bundle, analysis)
             analyse_sets(run, bundle, analysis)
         except (ValueError, ArithmeticError) as exc:
             run.analysis_error = f"{type(exc).__name__}: {exc}"
+    source = ((run.description.details if run.description else None) or {}).get("covariance_source", "")
+    try:
+        run.uncertainty = uncertainty_analysis(run.fitted, run.equilibria, source)
+    except (ValueError, ArithmeticError) as exc:
+        run.analysis_error = f"uncertainty: {type(exc).__name__}: {exc}"
     return run
 
 
@@ -284,7 +330,7 @@ def run(spec: RunSpec) -> Report:
     runs: dict[str, PipelineRun] = {}
     bundle: DataBundle | None = None
     error = spec.error
-    with threadpool_limits(limits=int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch)
+    with blas_threads(int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch); the fits inside keep it
         if error is None:
             try:
                 bundle = build_data(spec.data, spec.seed)

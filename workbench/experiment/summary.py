@@ -52,9 +52,14 @@ def loop_areas(ds: Dataset, y: np.ndarray, loops: Sequence[tuple[str, str]]) -> 
     return loop_analysis(ds, y, loops)[0]
 
 
-def bounding_structure_reason(input_names: Sequence[str], multi_valued: str | None) -> str | None:
+def bounding_structure_reason(
+    input_names: Sequence[str], multi_valued: str | None, output_driven: bool = False
+) -> str | None:
     """Why a model with inputs ``input_names`` has no bounding structure on data declaring
-    ``multi_valued`` (None: it has one)."""
+    ``multi_valued`` (None: it has one). ``output_driven``: the model has factors of sign(Δy)/|Δy|, whose
+    branches need no multi-valued input (docs/design.md, "Output-driven hysteresis")."""
+    if output_driven and multi_valued is None:
+        return None if input_names else "the model has no input to run the bounding structure over"
     if multi_valued is None:
         return "no multi-valued input declared: no bounding structure"
     if multi_valued not in input_names:
@@ -62,6 +67,11 @@ def bounding_structure_reason(input_names: Sequence[str], multi_valued: str | No
     if len(input_names) < 2:
         return f"the model has no input besides {multi_valued!r} to run the bounding structure over"
     return None
+
+
+def output_driven(fitted: Any) -> bool:
+    """Whether a fitted model's recursion has factors of its output's increments, sign(Δy) or |Δy|."""
+    return bool(getattr(getattr(fitted, "model", None), "output_driven", False))
 
 
 def _selection_summary(fitted: Fitted) -> dict[str, Any]:
@@ -113,13 +123,24 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
     return out
 
 
+def _equations(fitted: Fitted) -> dict[str, str] | None:
+    """The model's equation in physical and in normalised units (polynomial models; None otherwise)."""
+    equation = getattr(fitted, "equation", None)
+    if equation is None:
+        return None
+    return {"physical": equation(), "normalised": equation(scaled=True), "latex": equation(latex=True)}
+
+
 def _equilibria_summary(eq: EquilibriumAnalysis | None) -> dict[str, Any] | None:
     if eq is None:
         return None
     out = {"grid_input": eq.grid_input, "fixed_inputs": eq.fixed, "path_set": eq.path_set, "branches": {}}
+    out["phi"] = eq.grid.phi_input
     for name, br in eq.grid.branches.items():
         g = br.points[:, eq.grid.input_names.index(eq.grid_input)]
         reach = g > 0 if br.phi > 0 else g < 0  # the half of the grid where φ = sign(v) is consistent
+        if eq.grid.phi_input not in eq.grid.input_names:  # φ = sign(Δy): every grid point can be on either branch
+            reach = np.ones_like(g, dtype=bool)
         has = br.stable.any(axis=1)
         out["branches"][name] = {
             "phi": br.phi,
@@ -146,6 +167,7 @@ def _set_summary(s: Any, bundle: DataBundle | None) -> dict[str, Any]:
         "containment": s.containment,
         "branch_distance": s.branch_distance,
         "measured_branch_distance": s.measured_branch_distance,
+        "k_step_rrse": dict(s.k_step_rrse),
     }
     if s.not_applicable:
         out["not_applicable"] = dict(s.not_applicable)
@@ -189,7 +211,7 @@ def make_summary(
 
 def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: AnalysisSettings) -> dict[str, Any]:
     """One pipeline's entry: status, model, stability, per-set metrics, selection record, equilibria."""
-    entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error}
+    entry: dict[str, Any] = {"target": r.target, "status": r.status, "error": r.error, "poor": r.poor}
     if r.fitted is None:
         return entry
     d = r.description
@@ -198,6 +220,7 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
             "n_parameters": d.n_parameters if d else None,
             "n_terms": d.n_terms if d else None,
             "model": d.text if d else None,
+            "equations": _equations(r.fitted),
             "fit_seconds": r.fit_seconds,
             "data_fingerprint": bundle.fingerprint if bundle else None,
             # None = not evaluated (no validation set): never "stable" without a free run
@@ -208,9 +231,13 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
             "selection": _selection_summary(r.fitted),
             "equilibria": _equilibria_summary(r.equilibria),
             "analysis_error": r.analysis_error,
+            "residual_tests": [a.to_dict() for a in r.residual_tests],
+            "residual_tests_error": r.residual_error,
+            "uncertainty": r.uncertainty.to_dict() if r.uncertainty is not None else None,
         }
     )
-    why = bounding_structure_reason(tuple(r.fitted.input_names), bundle.multi_valued) if bundle else None
+    names = tuple(r.fitted.input_names)
+    why = bounding_structure_reason(names, bundle.multi_valued, output_driven(r.fitted)) if bundle else None
     if why and analysis.equilibria:
         entry["not_applicable"] = {"bounding_structure": why}
     return entry

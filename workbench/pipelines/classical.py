@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.data import Dataset
-from workbench.pipelines.parts import Estimator, FROLSSelection, Refinement
+from workbench.pipelines.parts import Estimator, FROLSSelection, OutputFunctions, Refinement
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
@@ -32,13 +32,21 @@ class ClassicalPipeline(PolynomialPipeline):
         ERR ordering and the information criterion that sizes the model (``n_terms``, ``criterion``, ``rule``).
     estimator : Estimator
         Parameter estimation of the selected terms (``method`` ``els`` or ``ls`` and the ELS options).
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
     refinement : Refinement
         Simulation-error refinement of the final parameters (``mode`` ``none`` reproduces sec. 4.1).
     max_candidate_bytes : float
         Largest candidate matrix (float64 bytes) built; a larger pool is refused before it is built.
     """
 
-    PARTS = {"selection": FROLSSelection, "estimator": Estimator, "refinement": Refinement}
+    PARTS = {
+        "selection": FROLSSelection,
+        "estimator": Estimator,
+        "refinement": Refinement,
+        "output_functions": OutputFunctions,
+    }
 
     def __init__(
         self,
@@ -50,6 +58,7 @@ class ClassicalPipeline(PolynomialPipeline):
         estimator: Estimator = Estimator(),
         refinement: Refinement = Refinement(),
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
@@ -57,7 +66,16 @@ class ClassicalPipeline(PolynomialPipeline):
         """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``."""
         self._checked()
         signals = narx_signals(train)
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, signals)
+        pool = full_pool(
+            train,
+            self.ylag,
+            self.xlag,
+            self.degree,
+            self.max_candidate_bytes,
+            self.name,
+            signals,
+            self.output_functions,
+        )
         sel = self.selection.select(pool)
         model, els = self.estimator.fit(sel.chosen_terms, signals, narx_inputs(train), pool.start)
         return self._finish(model, train, multi_valued_channels(train), pool=pool, selection=sel, els=els)

@@ -6,7 +6,9 @@ from an optimizer, a feature library and a differentiation method:
   :class:`ClusterSelection` (the term-cluster rule of Martins & Aguirre 2016, sec. 4.2) or
   :class:`SEMSelection` (simulation-error selection, Piroddi & Spinelli 2003);
 - a **refinement** part, :class:`Refinement`: the optional simulation-error refinement of the final parameters
-  with its extrapolation safeguard.
+  with its extrapolation safeguard;
+- an **output-functions** part, :class:`OutputFunctions`: candidates of the output's own increments, sign(Δy)
+  and |Δy| times monomials (docs/design.md, "Output-driven hysteresis"), added to the candidate pool.
 
 Every part is a frozen dataclass checked when it is built (a Hydra config instantiates the parts when it is
 composed, before any data is built or model fitted): a ``Literal`` field accepts only its listed values, and a
@@ -26,9 +28,11 @@ from typing import Any, Literal
 
 from workbench.core.validation import fraction, integer, literal_fields, nonnegative, positive
 from workbench.data import Dataset
+from workbench.narx.candidates import output_function_lags, output_function_terms
 from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import check_functions
 from workbench.narx.pool import OUTPUT, CandidatePool
 from workbench.narx.steps import RefinementRecord
 from workbench.narx.terms import Term
@@ -270,3 +274,38 @@ class Refinement(Part):
         if self.mode == "none":
             return model, None
         return refine_model(model, train, multi_valued, max_nfev=self.max_nfev, ridge=self.ridge, stress=self.stress)
+
+
+@dataclass(frozen=True)
+class OutputFunctions(Part):
+    """Candidates of the output's own increments (docs/design.md, "Output-driven hysteresis"), added to the pool:
+    one factor ``sign_dy(k-i)`` = sign(y(k-i) - y(k-i-1)) or ``abs_dy(k-i)`` = |y(k-i) - y(k-i-1)| times every
+    monomial of the pool's lagged signals (:func:`workbench.narx.candidates.output_function_terms`).
+
+    Parameters
+    ----------
+    functions : list of {"sign_dy", "abs_dy"}
+        Which functions (empty: none, the pool is the paper's).
+    lags : int, list or {"min": a, "max": b}
+        Lags i >= 1 of the derived factor (``1``: lag 1; ``2``: lags 1, 2); a factor at lag i reads y(k-i-1).
+    degree : int
+        Largest total degree of such a term, the derived factor included (``2``: sign_dy(k-1)*y(k-2), …).
+    """
+
+    functions: Sequence[str] = ()
+    lags: Any = 1
+    degree: int = 2
+
+    def check(self) -> None:
+        object.__setattr__(self, "functions", check_functions(self.functions, OUTPUT, "functions"))
+        output_function_lags(self.lags, "lags")
+        integer(self.degree, "degree", 1)
+
+    @property
+    def lag_list(self) -> list[int]:
+        """The lags of the derived factors, ascending."""
+        return output_function_lags(self.lags, "lags")
+
+    def terms(self, inputs: Sequence[str], ylag: Any, xlag: Any) -> list[Term]:
+        """The candidates for the NARX ``inputs`` with the pool's ``ylag``/``xlag`` (empty without functions)."""
+        return output_function_terms(OUTPUT, list(inputs), ylag, xlag, self.functions, self.lags, self.degree)
