@@ -18,6 +18,7 @@ from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
+from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.errors import ConfigError
 from workbench.experiment.settings import check_run_limits
 from workbench.tracking import TrackingOptions
@@ -115,6 +116,22 @@ def check_top_level(record: Mapping[str, Any], allowed: Sequence[str]) -> None:
     unknown = sorted(set(record) - set(allowed))
     if unknown:
         raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(allowed)}")
+
+
+def compensation_settings(cfg: Any) -> CompensationSettings | None:
+    """``cfg.compensation`` as :class:`CompensationSettings` (None: no compensation experiment); a bad value
+    or key -> ConfigError naming it."""
+    node = _node(cfg, "compensation")
+    if node is None:
+        return None
+    try:
+        return _typed(node, CompensationSettings, "compensation")
+    except ConfigError:
+        raise
+    except Exception as exc:
+        cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
+        msg = str(cause).split("\n")[0]
+        raise ConfigError(msg if msg.startswith("compensation") else f"compensation: {msg}") from None
 
 
 def data_choices() -> list[str]:
@@ -222,6 +239,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
         analysis=analysis,
         blas_threads=int(top["blas_threads"]),
         pipeline_timeout_s=float(top["pipeline_timeout_s"]),
+        data_cache=record.get("data_cache", TOP_LEVEL_DEFAULTS["data_cache"]) or None,
         config=record,
         error=error,
     )
@@ -236,6 +254,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
         except ValueError as exc:
             raise ConfigError(str(exc)) from None
         tracking_options(cfg)
+        spec.compensation = compensation_settings(cfg)
         spec.pipelines = build_pipelines(cfg)
         spec.data = data_builder(cfg)
     except ConfigError as exc:

@@ -108,6 +108,27 @@ def simulation_bound(y0: np.ndarray, bound: float | None) -> float:
     return min(b, sys.float_info.max)
 
 
+def numeric_array(value: Any, name: str) -> np.ndarray:
+    """``value`` as a float64 array when it holds real numbers (ints or floats), else ValueError naming
+    ``name`` and the dtype (strings, objects, complex and booleans are refused, not coerced)."""
+    arr = np.asarray(value)
+    if arr.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must hold real numbers, got an array of dtype {arr.dtype} ({arr.dtype.kind!r})")
+    return arr.astype(float, copy=False)
+
+
+def input_array(u: Any, n_inputs: int, name: str = "u") -> np.ndarray:
+    """Inputs as a finite float64 (N, n_inputs) array: a (N,) vector is one input. ValueError naming
+    ``name`` for a wrong dtype, shape or a non-finite value (with its row and column)."""
+    arr = numeric_array(u, name)
+    if arr.ndim == 1 and n_inputs == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[1] != n_inputs:
+        raise ValueError(f"{name} must have shape (N, {n_inputs}) (one column per input), got {arr.shape}")
+    check_finite(arr, name)
+    return arr
+
+
 def nonnegative(value: Any, name: str) -> float:
     """``value`` as a finite float >= 0 (bools refused), else ValueError naming ``name``."""
     if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
@@ -142,3 +163,30 @@ def literal_fields(obj: Any) -> None:
         hint = hints.get(f.name)
         if typing.get_origin(hint) is typing.Literal:
             choice(getattr(obj, f.name), f.name, typing.get_args(hint))
+
+
+def positive_number(value: Any, name: str, *, finite: bool = True) -> float:
+    """``value`` as a float > 0 (``finite``: and finite), refusing bools and non-numbers (``"3"``), else
+    ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a positive{' finite' if finite else ''} number, got {value!r}")
+    v = float(value)
+    if not (v > 0.0 and (math.isfinite(v) or not finite)):
+        raise ValueError(f"{name} must be a positive{' finite' if finite else ''} number, got {value!r}")
+    return v
+
+
+def finite_number(value: Any, name: str) -> float:
+    """``value`` as a finite float, refusing bools and non-numbers, else ValueError naming ``name``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    if not math.isfinite(float(value)):
+        raise ValueError(f"{name} must be a finite number, got {value!r}")
+    return float(value)
+
+
+def boolean(value: Any, name: str) -> bool:
+    """``value`` when it is True or False (not 0/1 or "yes"), else ValueError naming ``name``."""
+    if not isinstance(value, (bool, np.bool_)):
+        raise ValueError(f"{name} must be true or false, got {value!r}")
+    return bool(value)

@@ -5,14 +5,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from workbench.core.validation import boolean, integer, positive_number
+
 #: the largest grid of the bounding-structure analysis (each point solves for the equilibria of every
 #: branch; 10^4 points take minutes, 10^8 would run for days)
 MAX_GRID_POINTS = 10_000
 
 
 def _positive_int(name: str, value: object, minimum: int, maximum: int | None = None) -> None:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"analysis.{name} must be an integer >= {minimum}, got {value!r}")
+    """ValueError naming ``analysis.<name>`` unless ``value`` is an int >= ``minimum`` (and <= ``maximum``)."""
+    integer(value, f"analysis.{name}", minimum)
     if maximum is not None and value > maximum:
         raise ValueError(f"analysis.{name}={value} is above the limit of {maximum} (checked before computing)")
 
@@ -27,7 +29,8 @@ class AnalysisSettings:
     ``data.multi_valued`` and ``data.loops``);
     ``local_memory_window``: samples after a reversal of x counted as "near" (local memory);
     ``equilibria``: run the equilibrium analysis at all;
-    ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run.
+    ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run;
+    ``residual_max_lag``: lags −L..L of the residual correlation tests (docs/design.md, "Model validation").
 
     Validated on construction (``ValueError`` naming ``analysis.<key>``): a grid of fewer than 2 points
     would silently drop the analysis, and one above ``MAX_GRID_POINTS`` would run for days.
@@ -39,24 +42,23 @@ class AnalysisSettings:
     local_memory_window: int = 25
     equilibria: bool = True
     divergence_factor: float = 100.0
+    residual_max_lag: int = 20
 
     def __post_init__(self) -> None:
         _positive_int("grid_points", self.grid_points, 2, MAX_GRID_POINTS)
         _positive_int("path_points", self.path_points, 2)
         _positive_int("local_memory_window", self.local_memory_window, 1)
+        _positive_int("residual_max_lag", self.residual_max_lag, 1)
         for key in ("loop_set",):
             v = getattr(self, key)
             if not isinstance(v, str) or not v.strip():
                 raise ValueError(f"analysis.{key} must be a non-empty name, got {v!r}")
-        if not isinstance(self.equilibria, bool):
-            raise ValueError(f"analysis.equilibria must be true or false, got {self.equilibria!r}")
-        f = self.divergence_factor
-        if isinstance(f, bool) or not isinstance(f, (int, float)) or not (math.isfinite(f) and f > 0):
-            raise ValueError(f"analysis.divergence_factor must be a positive finite number, got {f!r}")
-        if f < 1:  # the bound would lie below the identification output's own peak
+        boolean(self.equilibria, "analysis.equilibria")
+        positive_number(self.divergence_factor, "analysis.divergence_factor")
+        if self.divergence_factor < 1:  # the bound would lie below the identification output's own peak
             raise ValueError(
-                f"analysis.divergence_factor must be >= 1, got {f!r}: a bound below the largest |output| of "
-                "the identification data would mark a correct free run diverged"
+                f"analysis.divergence_factor must be >= 1, got {self.divergence_factor!r}: a bound below the "
+                "largest |output| of the identification data would mark a correct free run diverged"
             )
 
 

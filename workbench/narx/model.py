@@ -22,8 +22,11 @@ from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
 from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
+from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
+from workbench.narx.prediction import check_steps, k_step_ahead
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
+from workbench.narx.uncertainty import check_covariance, standard_errors
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
@@ -55,6 +58,8 @@ class PolynomialNARX:
     ``terms`` (n,) with ``theta`` (n,) form the process part; ``noise_terms``
     with ``noise_theta`` the moving-average part (signal ``residual``), used by
     one-step prediction with ``with_noise=True`` and dropped in simulation.
+    ``covariance`` (n, n): the estimate's covariance of ``theta`` (None when unknown; docs/design.md,
+    "Model validation: uncertainty"), saved with the model.
     """
 
     def __init__(
@@ -66,6 +71,8 @@ class PolynomialNARX:
         noise_terms: Sequence[Term | str] = (),
         noise_theta: Sequence[float] = (),
         residual: str = "e",
+        *,
+        covariance: np.ndarray | None = None,
     ) -> None:
         self.output = str(output)
         self.inputs = tuple(str(s) for s in inputs)
@@ -75,8 +82,11 @@ class PolynomialNARX:
         self.noise_terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in noise_terms)
         self.noise_theta = np.array(noise_theta, dtype=float).reshape(-1)
         self._validate()
+        self.covariance = check_covariance(covariance, self.theta.shape[0], "covariance of theta")
         self.theta.setflags(write=False)
         self.noise_theta.setflags(write=False)
+        if self.covariance is not None:
+            self.covariance.setflags(write=False)
         self._loop = None
 
     def _validate(self) -> None:
@@ -87,7 +97,10 @@ class PolynomialNARX:
             raise ValueError(f"{len(self.terms)} terms but {self.theta.shape[0]} parameters")
         if len(self.noise_terms) != self.noise_theta.shape[0]:
             raise ValueError(f"{len(self.noise_terms)} noise terms but {self.noise_theta.shape[0]} noise parameters")
-        for group, allowed in ((self.terms, known), (self.noise_terms, known | {self.residual})):
+        if set(names_of(self.output)) & set(self.inputs):
+            raise ValueError(f"input names {list(names_of(self.output))} are reserved for the output's increments")
+        known_process = known | set(names_of(self.output))  # sign(Δy), |Δy| (docs/design.md)
+        for group, allowed in ((self.terms, known_process), (self.noise_terms, known_process | {self.residual})):
             seen = set()
             for t in group:
                 if t in seen:
@@ -98,7 +111,7 @@ class PolynomialNARX:
                     raise ValueError(
                         f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(allowed)}"
                     )
-                if any(f.signal == self.output and f.lag == 0 for f in t.factors):
+                if any(self._output_side(f.signal) and f.lag == 0 for f in t.factors):
                     raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
         for t in self.noise_terms:
             if self.residual not in t.signals:
@@ -108,6 +121,15 @@ class PolynomialNARX:
             if bad.size:
                 raise ValueError(f"{name}[{bad[0]}] is not finite ({v[bad[0]]})")
 
+    def _output_side(self, signal: str) -> bool:
+        """The output or one of its increments' functions sign(Δy), |Δy|."""
+        return signal == self.output or signal in names_of(self.output)
+
+    @property
+    def output_side(self) -> tuple[str, ...]:
+        """The signals the recursion computes from its own outputs: y, sign_dy, abs_dy."""
+        return (self.output, *names_of(self.output))
+
     # -- structure ---------------------------------------------------------
     @property
     def max_lag(self) -> int:
@@ -116,11 +138,37 @@ class PolynomialNARX:
 
     @property
     def ylag(self) -> int:
-        return max([0] + [f.lag for t in self.terms for f in t.factors if f.signal == self.output])
+        """Output history the one-step map reads: the largest output lag, one more for a factor of sign(Δy)
+        or |Δy| (sign_dy(k-i) reads y(k-i-1))."""
+        return max([0] + [key_reach(output_key(t.factors, self.output)) for t in self.terms])
+
+    @property
+    def output_driven(self) -> bool:
+        """Whether some process term has a factor of sign(Δy) or |Δy| (docs/design.md, "Output-driven hysteresis")."""
+        return any(f.signal in names_of(self.output) for t in self.terms for f in t.factors)
 
     @property
     def n_parameters(self) -> int:
+        """Number of process parameters (the noise terms are not counted)."""
         return len(self.terms)
+
+    @property
+    def standard_errors(self) -> np.ndarray | None:
+        """√diag(covariance) (n,), None without a covariance."""
+        return None if self.covariance is None else standard_errors(self.covariance)
+
+    def with_covariance(self, covariance: np.ndarray | None) -> PolynomialNARX:
+        """The same model with another covariance of ``theta``."""
+        return PolynomialNARX(
+            self.output,
+            self.inputs,
+            self.terms,
+            self.theta,
+            self.noise_terms,
+            self.noise_theta,
+            self.residual,
+            covariance=covariance,
+        )
 
     def clusters(self) -> dict[Cluster, float]:
         """Cluster coefficients Σ_Ω: the sum of the parameters of each cluster's terms."""
@@ -129,13 +177,15 @@ class PolynomialNARX:
             out[t.cluster] += float(v)
         return dict(sorted(out.items(), key=lambda kv: (kv[0].degree, str(kv[0]))))
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
         """Real equilibria for constant inputs; see :func:`workbench.narx.equilibria.polynomial_equilibria`.
 
+        ``direction``: for a model with sign(Δy) or |Δy| factors, the quasi-static branch: +1 loading,
+        -1 unloading (sign(Δy) = ±1, |Δy| -> 0), 0 the fixed point at rest (sign(0) = 0).
         The bounding structure (equilibria over a grid of inputs, per value of a multi-valued input) is
         :func:`workbench.analysis.hysteresis.bounding_structure`.
         """
-        return polynomial_equilibria(self, u_bar)
+        return polynomial_equilibria(self, u_bar, direction=direction)
 
     # -- evaluation --------------------------------------------------------
     def _signals(self, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:
@@ -160,23 +210,72 @@ class PolynomialNARX:
         yhat = y.copy()
         yhat[L:] = P @ self.theta
         if with_noise and self.noise_terms:
-            e = np.zeros_like(y)
-            sig = self._signals(U, y)
-            sig[self.residual] = e
-            for k in range(L, y.shape[0]):
-                row = regressor_matrix(
-                    self.noise_terms, {n: s[: k + 1] for n, s in sig.items()}, start=k, validate=False
-                )
-                yhat[k] += float(row[0] @ self.noise_theta)
-                e[k] = y[k] - yhat[k]
+            yhat[L:] += self._noise_part(U, y, yhat, L)
         return yhat
+
+    def _noise_part(self, U: np.ndarray, y: np.ndarray, narx: np.ndarray, L: int) -> np.ndarray:
+        """Σ_j θ^e_j p^e_j(k) for k = L..N-1 with the residuals e(k) = y(k) − ŷ(k) computed recursively
+        (e = 0 before L): each noise term's factors without e are vectorised, the recursion in e is a
+        scalar loop over Python floats."""
+        parts = [t.without([self.residual]) for t in self.noise_terms]
+        pad = max([0] + [t.max_lag - L for t in parts])  # signals before sample 0 read as 0 (as e before L)
+        sig = {n: np.concatenate([np.zeros(pad), v]) for n, v in self._signals(U, y).items()}
+        C = regressor_matrix(parts, sig, start=L + pad, validate=False) * self.noise_theta  # (N - L, m)
+        elags = [[(f.lag, f.power) for f in t.factors if f.signal == self.residual] for t in self.noise_terms]
+        e = [0.0] * y.shape[0]
+        gap = (y[L:] - narx[L:]).tolist()
+        rows = C.tolist()
+        out = [0.0] * len(gap)
+        for i, (g, c) in enumerate(zip(gap, rows)):
+            k = L + i
+            v = 0.0
+            for cj, lags in zip(c, elags):
+                for lag, p in lags:
+                    cj *= e[k - lag] ** p if k - lag >= L else 0.0
+                v += cj
+            out[i] = v
+            e[k] = g - v
+        return np.array(out)
+
+    def predict(
+        self, u: Any, y: np.ndarray, steps: int | float | None = 1, *, bound: float | None = None
+    ) -> np.ndarray:
+        """k-step-ahead prediction (N,) of the process part (:mod:`workbench.narx.prediction`): ``steps`` = 1
+        is :meth:`predict_one_step`, None / inf / ≥ N − max_lag the free run :meth:`simulate` from y(0..L−1);
+        in between, every start point at once (N·k vectorised work). Predictions beyond ``bound`` (default
+        as :meth:`simulate`) are NaN."""
+        U = as_input_matrix(u, self.inputs)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (U.shape[0],):
+            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        L = self.max_lag
+        if U.shape[0] <= L:
+            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {L}")
+        k = check_steps(steps, U.shape[0], L)
+        if k is None:
+            return self.simulate(U, y[:L], bound=bound).y
+        if k == 1:
+            return self.predict_one_step(U, y)
+        groups = [key for key, _ in self._y_groups()]
+        coeffs = self._input_coefficients(U, L)
+
+        def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
+            v = np.zeros(U.shape[0] - L - j)
+            by_lag = {i + 1: a for i, a in enumerate(lagged)}  # sign(Δy)/|Δy| entries read two lags
+            for key, c in zip(groups, coeffs):
+                term = np.array(c[j:], dtype=float) if isinstance(c, np.ndarray) else np.full(v.shape, c)
+                for e in key:
+                    term *= entry_value(e, by_lag)
+                v += term
+            return v
+
+        return k_step_ahead(step, y, L, self.ylag, k, simulation_bound(y[:L], bound))
 
     def _y_groups(self) -> list[tuple[tuple[tuple[int, int], ...], list[int]]]:
         """Process terms grouped by their output monomial ((lag, power), ...)."""
         groups: dict[tuple, list[int]] = defaultdict(list)
         for i, t in enumerate(self.terms):
-            key = tuple((f.lag, f.power) for f in t.factors if f.signal == self.output)
-            groups[key].append(i)
+            groups[output_key(t.factors, self.output)].append(i)
         return sorted(groups.items())
 
     def _input_coefficients(
@@ -193,7 +292,7 @@ class PolynomialNARX:
         sig = {name: U[lo - L : hi, i] for i, name in enumerate(self.inputs)}
         coeffs: list[np.ndarray | float] = []
         for _, idx in self._y_groups():
-            xparts = [self.terms[i].without([self.output]) for i in idx]
+            xparts = [self.terms[i].without(self.output_side) for i in idx]
             th = self.theta[idx]
             if all(x.is_constant for x in xparts):
                 coeffs.append(float(th.sum()))
@@ -209,7 +308,7 @@ class PolynomialNARX:
         """Per output monomial: the summed parameter if no term has an input factor, else None."""
         out: list[float | None] = []
         for _, idx in self._y_groups():
-            if all(not (self.terms[i].signals - {self.output}) for i in idx):
+            if all(not (self.terms[i].signals - set(self.output_side)) for i in idx):
                 out.append(float(self.theta[idx].sum()))
             else:
                 out.append(None)
@@ -327,10 +426,11 @@ class PolynomialNARX:
         with np.errstate(over="ignore", invalid="ignore"):
             for k in range(L, N):
                 v = np.zeros(B)
+                lagged = {lag: y[:, k - lag] for lag in range(1, self.ylag + 1)}
                 for m, (key, _) in enumerate(groups):
                     term = coeffs[:, m, k - L].copy()
-                    for lag, p in key:
-                        term *= y[:, k - lag] ** p
+                    for e in key:
+                        term *= entry_value(e, lagged)
                     v += term
                 bad = alive & ~(np.abs(v) <= bnd)
                 div[bad] = k
@@ -355,6 +455,7 @@ class PolynomialNARX:
         return f"{lhs} = {rhs}"
 
     def to_dict(self) -> dict[str, Any]:
+        """The model as a JSON-safe document (``from_dict`` reads it back exactly)."""
         return {
             "kind": MODEL_KIND,
             "version": MODEL_VERSION,
@@ -365,10 +466,12 @@ class PolynomialNARX:
             "theta": self.theta.tolist(),
             "noise_terms": [str(t) for t in self.noise_terms],
             "noise_theta": self.noise_theta.tolist(),
+            **({"covariance": self.covariance.tolist()} if self.covariance is not None else {}),
         }
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> PolynomialNARX:
+        """The model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, MODEL_KIND, MODEL_VERSION)
         try:
             return cls(
@@ -379,6 +482,7 @@ class PolynomialNARX:
                 d.get("noise_terms", ()),
                 d.get("noise_theta", ()),
                 d.get("residual", "e"),
+                covariance=d.get("covariance"),
             )
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document lacks key {exc.args[0]!r}") from None

@@ -27,12 +27,13 @@ import numpy as np
 from workbench.core.lazy import lazy
 from workbench.narx.codegen import step_lines
 from workbench.narx.model import PolynomialNARX, as_input_matrix
+from workbench.narx.output_functions import entry_partials, entry_value, key_reach, names_of, output_key
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Term
 
 scipy_lapack = lazy("scipy.linalg.lapack")
 
-YMono = tuple[tuple[int, int], ...]  # ((lag, power), ...) of the output factors of a term
+YMono = tuple[tuple, ...]  # output key: ((lag, power), ...) of y, (lag, power, kind) of sign(Δy)/|Δy|
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,7 @@ class FreeRun:
 
     @property
     def success(self) -> bool:
+        """True when the free run stayed within its bound."""
         return not self.diverged
 
 
@@ -70,19 +72,18 @@ class SensitivityKernel:
         self.terms = tuple(t if isinstance(t, Term) else Term.parse(t) for t in terms)
         self.output = str(output)
         self.inputs = tuple(str(s) for s in inputs)
-        known = {self.output, *self.inputs}
+        side = (self.output, *names_of(self.output))  # y and its increments' functions (docs/design.md)
+        known = {*side, *self.inputs}
         for t in self.terms:
             unknown = t.signals - known
             if unknown:
                 raise ValueError(f"term {str(t)!r} uses unknown signal(s) {sorted(unknown)}; known: {sorted(known)}")
-            if any(f.signal == self.output and f.lag == 0 for f in t.factors):
+            if any(f.signal in side and f.lag == 0 for f in t.factors):
                 raise ValueError(f"term {str(t)!r} uses the current output {self.output}(k)")
         self.max_lag = max([1] + [t.max_lag for t in self.terms])
-        self.ymono: tuple[YMono, ...] = tuple(
-            tuple((f.lag, f.power) for f in t.factors if f.signal == self.output) for t in self.terms
-        )
-        self.xparts = tuple(t.without([self.output]) for t in self.terms)
-        self.ylag = max([0] + [lag for key in self.ymono for lag, _ in key])
+        self.ymono: tuple[YMono, ...] = tuple(output_key(t.factors, self.output) for t in self.terms)
+        self.xparts = tuple(t.without(side) for t in self.terms)
+        self.ylag = max([0] + [key_reach(key) for key in self.ymono])
         groups: dict[YMono, list[int]] = defaultdict(list)
         for i, key in enumerate(self.ymono):
             groups[key].append(i)
@@ -93,6 +94,7 @@ class SensitivityKernel:
 
     @classmethod
     def from_model(cls, model: PolynomialNARX) -> SensitivityKernel:
+        """The kernel of ``model``'s structure (its terms, output and inputs)."""
         return cls(model.terms, model.output, model.inputs)
 
     # -- precomputation ---------------------------------------------------
@@ -152,14 +154,7 @@ class SensitivityKernel:
         if not bnd > 0.0:
             raise ValueError(f"bound must be positive, got {bound!r}")
         bnd = min(bnd, sys.float_info.max)
-        # coefficient of each output monomial: Σ_{i in group} θ_i X_i(k), as a list indexed by k
-        pad = [0.0] * L
-        coeffs: list[Any] = []
-        for m, (_, idx) in enumerate(self.groups):
-            if self.constant_group[m]:
-                coeffs.append(float(theta[idx].sum()))
-            else:
-                coeffs.append(pad + (X[:, idx] @ theta[idx]).tolist())
+        coeffs = self.coefficients(theta, X)
         y = [float("nan")] * N
         y[:L] = y0.tolist()
         with np.errstate(over="ignore", invalid="ignore"):
@@ -178,6 +173,64 @@ class SensitivityKernel:
             return FreeRun(out, None, True, L + int(np.argmax(~np.all(np.isfinite(S[L:]), axis=1))), bnd)
         return FreeRun(out, S, False, None, bnd)
 
+    def coefficients(self, theta: np.ndarray, X: np.ndarray) -> list[Any]:
+        """Coefficient of each output monomial, Σ_{i in group} θ_i X_i(k): a float for a constant group,
+        else a list indexed by k = 0..N-1 (zeros over the initial-condition window), the loop's arguments."""
+        pad = [0.0] * self.max_lag
+        coeffs: list[Any] = []
+        for m, (_, idx) in enumerate(self.groups):
+            if self.constant_group[m]:
+                coeffs.append(float(theta[idx].sum()))
+            else:
+                coeffs.append(pad + (X[:, idx] @ theta[idx]).tolist())
+        return coeffs
+
+    def free_run_error(
+        self,
+        theta: np.ndarray,
+        X: np.ndarray,
+        y: np.ndarray,
+        start: int,
+        bound: float,
+        limit: float = float("inf"),
+        chunk: int = 4096,
+    ) -> tuple[float, np.ndarray | None]:
+        """Sum of squared free-run errors Σ_{k >= start} (ŷ(k) - y(k))² on the record ``y`` (N,), run in
+        chunks of ``chunk`` samples and stopped as soon as the partial sum exceeds ``limit``.
+
+        Returns (sse, ŷ): ``sse`` is exact when <= ``limit`` (ŷ the whole free run), a partial sum > ``limit``
+        when stopped early (ŷ None; the full sum is at least as large), inf on divergence (ŷ None).
+        Initial conditions: y(0..max_lag-1). ``start`` >= max_lag.
+        """
+        L = self.max_lag
+        N = X.shape[0] + L
+        coeffs = self.coefficients(np.asarray(theta, dtype=float), X)
+        out = [float("nan")] * N
+        out[:L] = np.asarray(y[:L], dtype=float).tolist()
+        bnd = min(float(bound), sys.float_info.max)
+        sse = 0.0
+        with np.errstate(over="ignore", invalid="ignore"):
+            for lo in range(L, N, chunk):
+                hi = min(N, lo + chunk)
+                try:
+                    at = self._loop(*coeffs, out, lo, hi, bnd)
+                except OverflowError:
+                    at = -2
+                if at != -1:
+                    return float("inf"), None
+                a = max(lo, start)
+                if a < hi:
+                    e = np.array(out[a:hi]) - y[a:hi]
+                    sse += float(e @ e)
+                    if sse > limit:
+                        return sse, None
+        return sse, np.array(out)
+
+    def jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """S = ∂ŷ/∂θ (N, n) at parameters ``theta`` along the bounded free run ``y`` (N,) (which need not be
+        this structure's own: terms with θ_i = 0 give the sensitivities of adding them)."""
+        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float))
+
     def _jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
         """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion."""
         n, L = len(self.terms), self.max_lag
@@ -192,8 +245,8 @@ class SensitivityKernel:
             v = mono_cache.get(key)
             if v is None:
                 v = np.ones(R)
-                for lag, p in key:
-                    v = v * (lagged[lag] if p == 1 else lagged[lag] ** p)
+                for e in key:
+                    v = v * entry_value(e, lagged)
                 mono_cache[key] = v
             return v
 
@@ -211,8 +264,13 @@ class SensitivityKernel:
             if not key:
                 continue
             c = float(theta[idx].sum()) if const else X[:, idx] @ theta[idx]
-            for j, (lag, p) in enumerate(key):
+            for j, e in enumerate(key):
                 rest = tuple(kp for jj, kp in enumerate(key) if jj != j)
+                if len(e) == 3:  # sign(Δy): piecewise constant; |Δy|: ±sign(Δy) at lags i, i + 1
+                    for lag, g in entry_partials(e, lagged):
+                        a[lag] += c * (mono(rest) * g)
+                    continue
+                lag, p = e
                 d = mono(rest)
                 if p > 1:
                     d = d * (p * (lagged[lag] if p == 2 else lagged[lag] ** (p - 1)))

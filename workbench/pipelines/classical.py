@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.data import Dataset
-from workbench.pipelines.parts import Estimator, FROLSSelection, Refinement
+from workbench.pipelines.parts import Estimator, FROLSSelection, OutputFunctions, Refinement
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
@@ -26,26 +26,27 @@ class ClassicalPipeline(PolynomialPipeline):
 
     Parameters
     ----------
-    name : str
-        The run's name (the catalog key in a comparison).
-    ylag : int
-        Largest output lag of the candidate pool.
-    xlag : int, list or dict
-        Largest input lag: one for every input, one per input in the data's input order, or
-        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
-    degree : int
-        Largest polynomial degree of a candidate term.
+    name, ylag, xlag, degree
+        The run's name and the candidate pool (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : FROLSSelection
         ERR ordering and the information criterion that sizes the model (``n_terms``, ``criterion``, ``rule``).
     estimator : Estimator
         Parameter estimation of the selected terms (``method`` ``els`` or ``ls`` and the ELS options).
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
     refinement : Refinement
         Simulation-error refinement of the final parameters (``mode`` ``none`` reproduces sec. 4.1).
     max_candidate_bytes : float
         Largest candidate matrix (float64 bytes) built; a larger pool is refused before it is built.
     """
 
-    PARTS = {"selection": FROLSSelection, "estimator": Estimator, "refinement": Refinement}
+    PARTS = {
+        "selection": FROLSSelection,
+        "estimator": Estimator,
+        "refinement": Refinement,
+        "output_functions": OutputFunctions,
+    }
 
     def __init__(
         self,
@@ -57,6 +58,7 @@ class ClassicalPipeline(PolynomialPipeline):
         estimator: Estimator = Estimator(),
         refinement: Refinement = Refinement(),
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
@@ -64,7 +66,16 @@ class ClassicalPipeline(PolynomialPipeline):
         """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``."""
         self._checked()
         signals = narx_signals(train)
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, signals)
+        pool = full_pool(
+            train,
+            self.ylag,
+            self.xlag,
+            self.degree,
+            self.max_candidate_bytes,
+            self.name,
+            signals,
+            self.output_functions,
+        )
         sel = self.selection.select(pool)
         model, els = self.estimator.fit(sel.chosen_terms, signals, narx_inputs(train), pool.start)
         return self._finish(model, train, multi_valued_channels(train), pool=pool, selection=sel, els=els)

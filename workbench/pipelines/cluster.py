@@ -31,7 +31,7 @@ from workbench.narx.clusters import (
 )
 from workbench.narx.frols import SelectionResult
 from workbench.narx.pool import CandidatePool, build_pool
-from workbench.pipelines.parts import ClusterSelection, Estimator, Refinement, err_selection
+from workbench.pipelines.parts import ClusterSelection, Estimator, OutputFunctions, Refinement, err_selection
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
@@ -78,26 +78,27 @@ class ClusterPipeline(PolynomialPipeline):
 
     Parameters
     ----------
-    name : str
-        The run's name (the catalog key in a comparison).
-    ylag : int
-        Largest output lag of the candidate pool (and of ``lags: all``).
-    xlag : int, list or dict
-        Largest input lag: one for every input, one per input in the data's input order, or
-        ``{"min": a, "max": b}``.
-    degree : int
-        Largest polynomial degree of a candidate term.
+    name, ylag, xlag, degree
+        The run's name and the candidate pool; ``lags: all`` uses ylag/xlag (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : ClusterSelection
         The term-cluster rule: ordering length, spurious-cluster thresholds, criterion, ``lags``.
     estimator : Estimator
         Parameter estimation of the selected terms (``method`` ``els`` or ``ls`` and the ELS options).
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
     refinement : Refinement
         Simulation-error refinement of the final parameters (safeguarded, on by default).
     max_candidate_bytes : float
         Largest candidate matrix (float64 bytes) built; a larger pool is refused before it is built.
     """
 
-    PARTS = {"selection": ClusterSelection, "estimator": Estimator, "refinement": Refinement}
+    PARTS = {
+        "selection": ClusterSelection,
+        "estimator": Estimator,
+        "refinement": Refinement,
+        "output_functions": OutputFunctions,
+    }
 
     def __init__(
         self,
@@ -109,6 +110,7 @@ class ClusterPipeline(PolynomialPipeline):
         estimator: Estimator = Estimator(),
         refinement: Refinement = Refinement(mode="simulation"),
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
@@ -118,7 +120,7 @@ class ClusterPipeline(PolynomialPipeline):
             terms = unit_delayed_terms(genuine)
         else:
             xlag = self.xlag if not isinstance(self.xlag, (list, tuple, dict)) else max_lag(self.xlag)
-            terms = lagged_terms(genuine, self.ylag, xlag)
+            terms = lagged_terms(genuine, self.ylag, xlag, output_lags=self.output_functions.lag_list)
         return build_pool(terms, signals, start=start)
 
     def fit(self, train: Dataset) -> PolynomialFitted:
@@ -126,7 +128,16 @@ class ClusterPipeline(PolynomialPipeline):
         self._checked()
         rule = self.selection
         signals = narx_signals(train)
-        pool = full_pool(train, self.ylag, self.xlag, self.degree, self.max_candidate_bytes, self.name, signals)
+        pool = full_pool(
+            train,
+            self.ylag,
+            self.xlag,
+            self.degree,
+            self.max_candidate_bytes,
+            self.name,
+            signals,
+            self.output_functions,
+        )
         ordering = err_selection(pool, rule.n_order, rule.criterion, rule.rule)
         multi = {aliases(train)[c] for c in multi_valued_channels(train)}
         pm1 = tuple(s for s in plus_minus_one_signals({k: v[pool.start :] for k, v in signals.items()}) if s in multi)

@@ -8,26 +8,22 @@ order -> ``x1, x2, …`` (for the damper: x1 = E, x2 = v, x3 = sign(v)).
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 
-from workbench.core.io import check_document
-from workbench.core.params import constructor_params, set_constructor_params
-from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
-from workbench.core.validation import integer
+from workbench.core.params import constructor_params, params_repr, set_constructor_params
+from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
-from workbench.narx.equilibria import Equilibrium, constant_inputs
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
-from workbench.pipelines.parts import Part
-
-FITTED_KIND = "PolynomialFitted"
-FITTED_VERSION = 1
+from workbench.narx.uncertainty import one_step_covariance
+from workbench.pipelines.arrays import ArrayFit
+from workbench.pipelines.parts import OutputFunctions, Part
+from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
 
 
 def aliases(ds: Dataset) -> dict[str, str]:
@@ -62,26 +58,33 @@ def candidate_count(n_signals: int, degree: int, constant: bool = True) -> int:
     return math.comb(n_signals + degree, degree) - (0 if constant else 1)
 
 
-def pool_size(train: Dataset, ylag: int, xlag: int | list, degree: int) -> tuple[int, int, int]:
+def pool_size(
+    train: Dataset, ylag: int, xlag: int | list, degree: int, output: OutputFunctions | None = None
+) -> tuple[int, int, int]:
     """(candidates, rows, bytes) of the candidate matrix of :func:`full_pool`, without building it:
-    rows = N - max lag, bytes = 8 · rows · candidates (float64)."""
-    base = lagged_signals(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag)
-    count = candidate_count(len(base), degree)
-    rows = max(len(train) - max((f.lag for f in base), default=0), 0)
+    rows = N - max reach (a sign(Δy)/|Δy| factor reads one sample further), bytes = 8 · rows · candidates."""
+    base = lagged_signals(OUTPUT, narx_inputs(train), ylag, xlag)
+    extra = output.terms(narx_inputs(train), ylag, xlag) if output is not None else []
+    count = candidate_count(len(base), degree) + len(extra)
+    rows = max(len(train) - max([f.lag for f in base] + [t.max_lag for t in extra] + [0]), 0)
     return count, rows, 8 * rows * count
 
 
 def check_pool_size(
-    train: Dataset, ylag: int, xlag: int | list, degree: int, max_candidate_bytes: float, name: str = "polynomial"
+    train: Dataset,
+    ylag: int,
+    xlag: int | list,
+    degree: int,
+    max_candidate_bytes: float,
+    name: str = "polynomial",
+    output: OutputFunctions | None = None,
 ) -> int:
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
     with the numbers and the setting to change); returns the candidate count."""
     limit = max_candidate_bytes
-    if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-        raise ValueError(f"{name}: max_candidate_bytes must be a positive number, got {limit!r}")
-    if isinstance(degree, bool) or not isinstance(degree, int) or degree < 1:
-        raise ValueError(f"{name}: degree must be a positive integer, got {degree!r}")
-    count, rows, nbytes = pool_size(train, ylag, xlag, degree)
+    positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
+    integer(degree, f"{name}: degree", 1)
+    count, rows, nbytes = pool_size(train, ylag, xlag, degree, output)
     if nbytes > limit:
         raise ValueError(
             f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
@@ -99,19 +102,35 @@ def full_pool(
     max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
     name: str = "polynomial",
     signals: Mapping[str, np.ndarray] | None = None,
+    output: OutputFunctions | None = None,
 ) -> CandidatePool:
-    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``; a pool whose
-    matrix would exceed ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
+    """The paper's pool (455 terms for 3 inputs, lags 3, degree 3), deduplicated on ``train``, plus the candidates
+    of the ``output`` part (sign(Δy), |Δy| times monomials; none by default); a pool whose matrix would exceed
+    ``max_candidate_bytes`` is refused before it is built (:func:`check_pool_size`).
     ``signals``: ``narx_signals(train)`` when the caller has them already."""
-    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name)
+    check_pool_size(train, ylag, xlag, degree, max_candidate_bytes, name, output)
     sig = narx_signals(train) if signals is None else signals
-    terms = candidate_terms(OUTPUT, [aliases(train)[n] for n in train.input_names], ylag, xlag, degree)
+    terms = candidate_terms(OUTPUT, narx_inputs(train), ylag, xlag, degree)
+    if output is not None:
+        terms += output.terms(narx_inputs(train), ylag, xlag)
     return build_pool(terms, sig)
 
 
-class PolynomialPipeline:
+class PolynomialPipeline(ArrayFit):
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
+
+    Parameters every polynomial pipeline takes
+    -------------------------------------------
+    name : str
+        The run's name (the catalog key in a comparison).
+    ylag : int
+        Largest output lag of the candidate pool.
+    xlag : int, list or dict
+        Largest input lag: one for every input, one per input in the data's input order, or
+        ``{"min": a, "max": b}`` (``min: 0``: direct feedthrough x(k)).
+    degree : int
+        Largest polynomial degree of a candidate term.
 
     ``get_params(deep=True)`` lists the parts' fields as ``part__field`` beside the parts;
     ``set_params(part__field=value)`` replaces the part by a checked copy; ``type(p)(**p.get_params(deep=False))``
@@ -158,6 +177,9 @@ class PolynomialPipeline:
                 raise ValueError(f"{part}__{exc}") from None
         return self
 
+    def __repr__(self) -> str:
+        return params_repr(self)
+
     def check_params(self) -> None:
         """ValueError naming the parameter (``ylag``, ``selection``, …) for a bad value; runs first in ``fit``
         and when a config is composed."""
@@ -169,9 +191,7 @@ class PolynomialPipeline:
             value = getattr(self, key)
             if not isinstance(value, cls):
                 raise ValueError(f"{key} must be a {cls.__module__}.{cls.__name__}, got {value!r}")
-        limit = getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES)
-        if isinstance(limit, bool) or not isinstance(limit, (int, float)) or not limit > 0:
-            raise ValueError(f"max_candidate_bytes must be a positive number, got {limit!r}")
+        positive_number(getattr(self, "max_candidate_bytes", MAX_CANDIDATE_BYTES), "max_candidate_bytes", finite=False)
 
     def _checked(self) -> None:
         """:meth:`check_params` with the pipeline's name in the message."""
@@ -183,7 +203,12 @@ class PolynomialPipeline:
     def _finish(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], **steps: Any
     ) -> PolynomialFitted:
-        """The refined (``refinement``) model on the dataset's channels with every step's record."""
+        """The refined (``refinement``) model on the dataset's channels with every step's record; a model
+        whose estimate carries no covariance (simulation-error selection's LS fits) gets the LS covariance at
+        its parameters first (docs/design.md, "Model validation: uncertainty")."""
+        if model.covariance is None:
+            cov = one_step_covariance(model.terms, model.theta, narx_signals(train), OUTPUT, model.max_lag)
+            model = model.with_covariance(cov)
         model, refinement = self.refinement.apply(model, train, multi_valued)
         return PolynomialFitted(
             self.name,
@@ -193,112 +218,3 @@ class PolynomialPipeline:
             multi_valued,
             SelectionSteps(**steps, refinement=refinement),
         )
-
-
-@dataclass
-class PolynomialFitted:
-    """A fitted polynomial NARX model on dataset channels (protocol ``Fitted``).
-
-    ``model`` uses the signals y, x1, …; ``channels`` are the dataset input
-    names in order; ``steps`` holds every intermediate result of the pipeline.
-    """
-
-    pipeline: str
-    model: PolynomialNARX
-    channels: tuple[str, ...]
-    output_name: str
-    multi_valued: tuple[str, ...] = ()
-    steps: SelectionSteps = field(default_factory=SelectionSteps)
-    training_: TrainingReport | None = None  # no iterative training: least squares
-    loss_history_: Mapping[str, np.ndarray] = field(default_factory=dict)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        return self.channels
-
-    @property
-    def max_lag(self) -> int:
-        return self.model.max_lag
-
-    def _check(self, ds: Dataset) -> None:
-        if ds.input_names != self.channels:
-            raise ValueError(
-                f"dataset {ds.name!r} has inputs {list(ds.input_names)}, model expects {list(self.channels)}"
-            )
-
-    def simulate(self, ds: Dataset, *, bound: float | None = None) -> SimulationResult:
-        """Free run on ``ds`` from its first ``max_lag`` outputs; |y| > ``bound`` counts as divergence."""
-        self._check(ds)
-        return self.model.simulate(ds.input_matrix, ds.output[: self.max_lag], bound=bound)
-
-    def predict_one_step(self, ds: Dataset) -> np.ndarray:
-        self._check(ds)
-        return self.model.predict_one_step(ds.input_matrix, ds.output)
-
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float]) -> list[Equilibrium]:
-        return self.model.equilibria(constant_inputs(self.channels, u_bar))
-
-    def legend(self) -> str:
-        return ", ".join(f"x{i + 1} = {c}" for i, c in enumerate(self.channels)) + f", y = {self.output_name}"
-
-    def describe(self) -> ModelDescription:
-        m = self.model
-        rows = "\n".join(f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} |" for t, v in zip(m.terms, m.theta))
-        noise = ""
-        if m.noise_terms:
-            noise = "\n\nNoise terms (ELS, dropped in simulation): " + ", ".join(
-                f"`{t}` ({v:+.4g})" for t, v in zip(m.noise_terms, m.noise_theta)
-            )
-        clusters = ", ".join(f"`Σ_{c} = {v:+.4g}`" for c, v in m.clusters().items())
-        md = (
-            f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
-            f"```\n{m.equation()}\n```\n\n$${m.equation(latex=True)}$$\n\n{self.legend()}\n\n"
-            f"| term | cluster | θ |\n|---|---|---|\n{rows}\n\nCluster coefficients: {clusters}{noise}\n"
-        )
-        return ModelDescription(
-            "polynomial NARX",
-            m.n_parameters,
-            len(m.terms),
-            f"{m.equation()}   [{self.legend()}]",
-            md,
-            {"clusters": {str(c): v for c, v in m.clusters().items()}, "noise_terms": [str(t) for t in m.noise_terms]},
-        )
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "kind": FITTED_KIND,
-            "version": FITTED_VERSION,
-            "pipeline": self.pipeline,
-            "channels": list(self.channels),
-            "output_name": self.output_name,
-            "multi_valued": list(self.multi_valued),
-            "model": self.model.to_dict(),
-        }
-
-    @classmethod
-    def from_dict(cls, d: Mapping[str, Any]) -> PolynomialFitted:
-        check_document(d, FITTED_KIND, FITTED_VERSION)
-        try:
-            channels = d["channels"]
-            if isinstance(channels, str) or not all(isinstance(c, str) for c in channels):
-                raise TypeError(f"channels must be a list of names, got {channels!r}")
-            if len(set(channels)) != len(channels):
-                raise ValueError(f"channels {list(channels)} repeat a channel")
-            model = PolynomialNARX.from_dict(d["model"])
-            if len(channels) != len(model.inputs):
-                raise ValueError(
-                    f"{len(channels)} channels {list(channels)} for a model of "
-                    f"{len(model.inputs)} inputs {list(model.inputs)}"
-                )
-            multi = d.get("multi_valued", ())
-            if isinstance(multi, str) or not all(isinstance(c, str) and c in channels for c in multi):
-                raise ValueError(f"multi_valued {multi!r} must list some of the channels {list(channels)}")
-            if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
-                raise TypeError("pipeline and output_name must be names")
-            return cls(d["pipeline"], model, tuple(channels), d["output_name"], tuple(multi))
-        except KeyError as exc:
-            raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
-        except TypeError as exc:
-            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None
-        except ValueError as exc:
-            raise ValueError(f"malformed {FITTED_KIND} document: {exc}") from None

@@ -13,9 +13,10 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.params import constructor_params, set_constructor_params
+from workbench.core.params import ConstructorParams, constructor_params, set_constructor_params
 from workbench.core.validation import check_finite, integer, number
 from workbench.data import Dataset
+from workbench.pipelines.arrays import ArrayFit
 from workbench.rbf.device import deterministic, resolve_device, torch_threads
 from workbench.rbf.fitted import MODEL_KIND, MODEL_VERSION, RBFFitted
 from workbench.rbf.kmeans import kmeans
@@ -26,7 +27,7 @@ from workbench.rbf.training import train as train_rbf
 __all__ = ["MODEL_KIND", "MODEL_VERSION", "RBFFitted", "RBFPipeline", "kmeans", "resolve_device"]
 
 
-class RBFPipeline:
+class RBFPipeline(ArrayFit, ConstructorParams):
     """RBF-NARX pipeline: ``fit(train: Dataset) -> RBFFitted`` (Du, Lam & Zhang 2006).
 
     ``__init__`` stores plain parameters only (mirrored by the Hydra config
@@ -39,8 +40,8 @@ class RBFPipeline:
             sign(v) given as inputs): free-run RRSE on its four validation sets, seeds 0 and 1, was
             lowest with lag 1 on random, sine_3hz and sine_1hz (mean over the sets 0.20 / 0.24 against
             0.34 / 0.29 with lag 2 and 0.34 with lag 3; lag 2 won only on loading_unloading). A
-            second-order system needs ylag >= 2 (on a Bouc–Wen oscillator record, lag 1 left a free-run
-            RRSE of 0.88, lag 3 0.17; experiments/rbf_scale.py).
+            second-order system needs ylag >= 2 (the Bouc–Wen oscillator: ``experiment=bouc_wen`` sets lags 6,
+            chosen on its validation period; docs/design.md, "RBF at scale").
         n_centers: Gaussian units C. epochs: max teacher-forced epochs (Adam, lr ``lr``). An epoch
             uses every training row once, in minibatches of ``batch_size`` rows, or of
             ceil(n_train / ``max_batches``) rows where that is larger (None: no cap), so that an

@@ -19,7 +19,7 @@ from workbench.core.dataset import Dataset
 from workbench.narx.candidates import candidate_terms
 from workbench.narx.pool import OUTPUT
 from workbench.narx.sem import sem_select
-from workbench.pipelines.parts import Refinement, SEMSelection
+from workbench.pipelines.parts import OutputFunctions, Refinement, SEMSelection
 from workbench.pipelines.polynomial import (
     PolynomialFitted,
     PolynomialPipeline,
@@ -34,21 +34,18 @@ class SEMPipeline(PolynomialPipeline):
 
     Parameters
     ----------
-    name : str
-        The run's name (the catalog key in a comparison).
-    ylag : int
-        Largest output lag of the candidate pool.
-    xlag : int, list or dict
-        Largest input lag (as the other polynomial pipelines).
-    degree : int
-        Largest polynomial degree of a candidate term.
+    name, ylag, xlag, degree
+        The run's name and the candidate pool (documented at :class:`~workbench.pipelines.polynomial.PolynomialPipeline`).
     selection : SEMSelection
         The simulation-error selection: ``n_max``, ``prerank``, ``criterion``, ``srr_tol``.
+    output_functions : OutputFunctions
+        Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
+        default; docs/design.md, "Output-driven hysteresis").
     refinement : Refinement
         Simulation-error refinement of the chosen model's parameters (``workbench.pipelines.refinement``).
     """
 
-    PARTS = {"selection": SEMSelection, "refinement": Refinement}
+    PARTS = {"selection": SEMSelection, "refinement": Refinement, "output_functions": OutputFunctions}
 
     def __init__(
         self,
@@ -58,6 +55,7 @@ class SEMPipeline(PolynomialPipeline):
         degree: int = 3,
         selection: SEMSelection = SEMSelection(),
         refinement: Refinement = Refinement(),
+        output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
         self._store(locals())
 
@@ -67,7 +65,8 @@ class SEMPipeline(PolynomialPipeline):
         inputs = narx_inputs(train)
         rule = self.selection
         result = sem_select(
-            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree),
+            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
+            + self.output_functions.terms(inputs, self.ylag, self.xlag),
             narx_signals(train),
             OUTPUT,
             inputs,

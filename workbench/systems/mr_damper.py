@@ -43,7 +43,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.validation import positive, signal_1d
+from workbench.core.validation import integer, positive, signal_1d
 
 __all__ = [
     "MRDamperParams",
@@ -250,47 +250,16 @@ def simulate(
     """
     p = resolve_params(params)
     dt_f = positive(dt, "dt")
-    if substeps is not None and (
-        isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1
-    ):
-        raise ValueError(f"substeps must be an integer >= 1 or None, got {substeps!r}")
-    xs = signal_1d(x, "x")
-    n_samples = xs.shape[0]
-    if n_samples < 1:
-        raise ValueError("x must have at least one sample")
-    es = np.asarray(voltage, dtype=float)
-    if es.ndim == 0:
-        es = np.full(n_samples, float(es))
-    es = signal_1d(es, "voltage")
-    if es.shape[0] != n_samples:
-        raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
-    if velocity is None:
-        vs = (
-            np.gradient(xs, dt_f, edge_order=2)
-            if n_samples >= 3
-            else (np.gradient(xs, dt_f) if n_samples == 2 else np.zeros(1))
-        )
-    else:
-        vs = signal_1d(velocity, "velocity")
-        if vs.shape[0] != n_samples:
-            raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
-
+    if substeps is not None:
+        integer(substeps, "substeps", 1)
+    xs, es, vs = _drive(x, voltage, velocity, dt_f)
     u_init = float(es[0]) if u0 is None else float(u0)
     if substeps is not None:
-        counts = np.full(max(n_samples - 1, 0), int(substeps), dtype=np.int64)
+        counts = np.full(max(xs.shape[0] - 1, 0), int(substeps), dtype=np.int64)
     else:
         counts = interval_substeps(p, dt_f, vs, es, u_init)
-    y, dy, z, u = _integrate(
-        xs.tolist(),
-        vs.tolist(),
-        es.tolist(),
-        counts.tolist(),
-        dt_f,
-        p,
-        float(xs[0]) if y0 is None else float(y0),
-        float(z0),
-        u_init,
-    )
+    y0_f = float(xs[0]) if y0 is None else float(y0)
+    y, dy, z, u = _integrate(xs.tolist(), vs.tolist(), es.tolist(), counts.tolist(), dt_f, p, y0_f, float(z0), u_init)
     y_a = np.array(y)
     dy_a = np.array(dy)
     u_a = np.array(u)
@@ -308,6 +277,32 @@ def simulate(
         a.setflags(write=False)
     m = int(counts.max()) if counts.size else (int(substeps) if substeps is not None else MIN_AUTO_SUBSTEPS)
     return DamperResponse(**arrays, params=p, dt=dt_f, substeps=m)
+
+
+def _drive(x: Any, voltage: Any, velocity: Any | None, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The checked drive of :func:`simulate`: displacement [cm], voltage [V] (a scalar broadcast) and velocity
+    [cm/s] (default: central difference of x), each (N,)."""
+    xs = signal_1d(x, "x")
+    n_samples = xs.shape[0]
+    if n_samples < 1:
+        raise ValueError("x must have at least one sample")
+    es = np.asarray(voltage, dtype=float)
+    if es.ndim == 0:
+        es = np.full(n_samples, float(es))
+    es = signal_1d(es, "voltage")
+    if es.shape[0] != n_samples:
+        raise ValueError(f"voltage has {es.shape[0]} samples, x has {n_samples}")
+    if velocity is None:
+        vs = (
+            np.gradient(xs, dt, edge_order=2)
+            if n_samples >= 3
+            else (np.gradient(xs, dt) if n_samples == 2 else np.zeros(1))
+        )
+    else:
+        vs = signal_1d(velocity, "velocity")
+        if vs.shape[0] != n_samples:
+            raise ValueError(f"velocity has {vs.shape[0]} samples, x has {n_samples}")
+    return xs, es, vs
 
 
 def auto_substeps(p: MRDamperParams, dt: float, v_max: float, u_min: float, u_max: float) -> int:
@@ -438,6 +433,46 @@ def _kernel(n_is_2: bool):
     return _KERNELS[n_is_2]
 
 
+_RUNNERS: dict[MRDamperParams, Any] = {}
+
+
+def compiled_runner(p: MRDamperParams):
+    """The generated RK4 loop for ``p`` (parameters inlined as float literals; compiled once per parameter set).
+
+    ``_run(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)`` integrates interval k of the sample lists with
+    ``counts[k]`` sub-steps and writes the states at sample k + 1 into ``ys, dys, zs, us``.
+    """
+    if p not in _RUNNERS:
+        # the parameters enter the generated loop as float literals (exact: repr round-trips)
+        consts = {
+            "c0a": p.c0a,
+            "c0b": p.c0b,
+            "k0": p.k0,
+            "c1a": p.c1a,
+            "c1b": p.c1b,
+            "aa": p.alpha_a,
+            "ab": p.alpha_b,
+            "gam": p.gamma,
+            "bet": p.beta,
+            "A": p.A,
+            "eta": p.eta,
+            "nm1": p.n - 1.0,
+        }
+        src = _kernel(p.n == 2.0)
+        for name, value in consts.items():
+            src = re.sub(rf"\b{name}\b", f"({float(value)!r})", src)
+        namespace: dict[str, Any] = {"fabs": math.fabs}
+        exec(compile(src, "<mr-damper rk4>", "exec"), namespace)
+        _RUNNERS[p] = namespace["_run"]
+    return _RUNNERS[p]
+
+
+def initial_dy(p: MRDamperParams, x: float, v: float, y: float, z: float, u: float) -> float:
+    """dy/dt at a sample from its inputs and state (the right-hand side's first component)."""
+    c0 = p.c0a + p.c0b * u
+    return ((p.alpha_a + p.alpha_b * u) * z + c0 * v + p.k0 * (x - y)) / (c0 + (p.c1a + p.c1b * u))
+
+
 def _integrate(
     xs: list[float],
     vs: list[float],
@@ -453,34 +488,12 @@ def _integrate(
 
     Returns lists (N,) of y, dy, z, u at the samples.
     """
-    # the parameters enter the generated loop as float literals (exact: repr round-trips)
-    consts = {
-        "c0a": p.c0a,
-        "c0b": p.c0b,
-        "k0": p.k0,
-        "c1a": p.c1a,
-        "c1b": p.c1b,
-        "aa": p.alpha_a,
-        "ab": p.alpha_b,
-        "gam": p.gamma,
-        "bet": p.beta,
-        "A": p.A,
-        "eta": p.eta,
-        "nm1": p.n - 1.0,
-    }
-    src = _kernel(p.n == 2.0)
-    for name, value in consts.items():
-        src = re.sub(rf"\b{name}\b", f"({float(value)!r})", src)
-    namespace: dict[str, Any] = {"fabs": math.fabs}
-    exec(compile(src, "<mr-damper rk4>", "exec"), namespace)
     n_samples = len(xs)
     ys = [0.0] * n_samples
     dys = [0.0] * n_samples
     zs = [0.0] * n_samples
     us = [0.0] * n_samples
     ys[0], zs[0], us[0] = y, z, u
-    # dy at the first sample: the right-hand side's first component
-    c0 = p.c0a + p.c0b * u
-    dys[0] = ((p.alpha_a + p.alpha_b * u) * z + c0 * vs[0] + p.k0 * (xs[0] - y)) / (c0 + (p.c1a + p.c1b * u))
-    namespace["_run"](xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)
+    dys[0] = initial_dy(p, xs[0], vs[0], y, z, u)
+    compiled_runner(p)(xs, vs, es, counts, dt, y, z, u, ys, dys, zs, us)
     return ys, dys, zs, us
