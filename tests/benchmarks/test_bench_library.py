@@ -12,7 +12,8 @@ ELS), the same model both ways (``tests/integration/test_model_deliverable.py`` 
   record inside the run's ``blas_threads(1)`` block: ``ratio_to_cli`` = min CPU(target) / min CPU(cli) is
   gated, ``meets_target`` says whether it is at most 1.2;
 - information: ``unlimited``, the same fit without any limit (BLAS at ``os.cpu_count()`` threads: what a
-  library fit did before), its wall time over the target's (``unlimited_over_library_wall``).
+  library fit did before), timed after the gated rounds (its spinning BLAS threads would otherwise bill the
+  next call's CPU time), its wall time over the target's (``unlimited_over_library_wall``).
 
 ``load``: ``quiet`` as the machine is; ``busy``: two background processes spin on both cores during the rounds
 (the condition in which unlimited BLAS threads fight).
@@ -56,7 +57,7 @@ def load(request):
 
 @pytest.mark.parametrize("load", ["quiet", "busy"], indirect=True)
 def test_bench_library_fit_from_arrays(benchmark, interleaved, rounds, records, load) -> None:
-    from benchtools import Ref
+    from benchtools import Ref, interleave_plain
 
     scaled, raw = records
     U, y = raw.input_matrix, raw.output
@@ -71,12 +72,11 @@ def test_bench_library_fit_from_arrays(benchmark, interleaved, rounds, records, 
 
     threads = os.cpu_count() or 1
     with threadpool_limits(limits=threads):  # a library user's process: the default thread pools
-        fitted = interleaved.run(
-            library,
-            {"cli": Ref("ClassicalPipeline().fit(Dataset) in the run's blas_threads(1)", cli),
-             "unlimited": Ref(f"the fit without a limit ({threads} BLAS threads)", lambda: unwrapped(ClassicalPipeline(), scaled))},
-            rounds=rounds,
-        )  # fmt: skip
+        ref = Ref("ClassicalPipeline().fit(Dataset) in the run's blas_threads(1)", cli)
+        fitted = interleaved.run(library, {"cli": ref}, rounds=rounds)
+        # after the gated rounds: OpenBLAS threads spin on after a multi-threaded call, and their CPU time
+        # would count in whatever runs next in this process
+        unlimited = interleave_plain({"unlimited": lambda: unwrapped(ClassicalPipeline(), scaled)}, rounds=rounds)
     ratio = interleaved.ratio("cli")
     interleaved.report(
         {"ratio_to_cli": "cli"},
@@ -84,7 +84,8 @@ def test_bench_library_fit_from_arrays(benchmark, interleaved, rounds, records, 
         default_threads=threads,
         target_ratio=TARGET_RATIO,
         meets_target=ratio <= TARGET_RATIO,
-        unlimited_over_library_wall=interleaved.refs["unlimited"].best / interleaved.target.best,
+        unlimited_min_s=unlimited["unlimited"].best,
+        unlimited_over_library_wall=unlimited["unlimited"].best / interleaved.target.best,
         n_terms=len(fitted.model.terms),
     )
     assert fitted.model.terms == cli().model.terms
