@@ -33,6 +33,7 @@ from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
+from workbench.data.cache import cached_build
 from workbench.experiment.compensation import CompensationResult, CompensationSettings, compensate
 from workbench.experiment.environment import PACKAGES, environment
 from workbench.experiment.errors import ConfigError
@@ -80,14 +81,15 @@ class RunSpec:
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
     pipeline_timeout_s: float = 900.0
+    data_cache: str | None = None  # directory of the data cache (workbench.data.cache); None: off
     config: dict[str, Any] = field(default_factory=dict)
     error: str | None = None  # a configuration error found while building the spec
     compensation: CompensationSettings | None = None  # experiment=compensation: invert the models (docs/design.md)
 
 
 def config_hash(config: Mapping[str, Any]) -> str:
-    """sha256 (16 hex) of the resolved config, without output locations (and the run index's)."""
-    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra", "run_index")}
+    """sha256 (16 hex) of the resolved config, without output locations (and the run index's, the data cache's)."""
+    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra", "run_index", "data_cache")}
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -120,11 +122,14 @@ def time_limit(seconds: float, what: str) -> Iterator[None]:
 # -- building blocks -----------------------------------------------------------------
 
 
-def build_data(builder: DataBuilder | None, seed: int) -> DataBundle:
-    """``builder.build(seed)``; a missing builder or a bad data setting -> ConfigError."""
+def build_data(builder: DataBuilder | None, seed: int, cache_dir: str | None = None) -> DataBundle:
+    """``builder.build(seed)`` (through the data cache in ``cache_dir`` for a cacheable builder, see
+    :mod:`workbench.data.cache`); a missing builder or a bad data setting -> ConfigError."""
     if builder is None:
         raise ConfigError("data: no data builder (the config has no data node)")
     try:
+        if cache_dir:
+            return cached_build(builder, seed, cache_dir)[0]
         return builder.build(seed)
     except (ValueError, FileNotFoundError, OSError) as exc:
         raise ConfigError(f"data: {exc}") from exc
@@ -333,7 +338,7 @@ def run(spec: RunSpec) -> Report:
     with blas_threads(int(spec.blas_threads or 1)):  # BLAS and OpenMP (torch); the fits inside keep it
         if error is None:
             try:
-                bundle = build_data(spec.data, spec.seed)
+                bundle = build_data(spec.data, spec.seed, spec.data_cache)
             except ConfigError as exc:
                 error = str(exc)
                 log.error("%s", error)

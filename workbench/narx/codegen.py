@@ -2,7 +2,8 @@
 (``narx.model``) and the sensitivity kernel (``narx.sensitivity``).
 
 y(k) = Σ_m c_m(k) · Π_lag y(k-lag)^p over monomial groups m of the lagged output; one step is emitted as
-plain Python over floats (about 0.2 µs per sample), with the output history kept in locals y1..y_ny.
+plain Python over floats (about 0.2 µs per sample), with the output history kept in locals y1..y_ny and the
+polynomial nested by shared factors (:func:`horner`: a third fewer multiplications on the oscillator's models).
 """
 
 from __future__ import annotations
@@ -27,12 +28,13 @@ def step_lines(
     compute those from y1, y2, …); ``coefficient(m)``: its coefficient's expression (a literal, ``c3``,
     ``c3[k]``); ``index``: the loop variable; ``store``: where v goes.
     """
-    parts = []
-    for m, (key, _) in enumerate(groups):
-        mono = "*".join(entry_code(e) for e in key)
-        parts.append(coefficient(m) + (f"*{mono}" if mono else ""))
+    # each monomial as its factors' local names, a power p as p factors (y1*y1, not y1**2: a third of the cost)
+    factored = [
+        ([entry_code((e[0], 1, *e[2:])) for e in key for _ in range(e[1])], coefficient(m))
+        for m, (key, _) in enumerate(groups)
+    ]
     lines = prelude_lines(key for key, _ in groups) + [
-        "        v = " + (" + ".join(parts) if parts else "0.0"),
+        "        v = " + (horner(factored) if factored else "0.0"),
         "        if not (-bound <= v <= bound):",
         f"            return {index}",
         f"        {store} = v",
@@ -48,3 +50,19 @@ def step_lines(
     else:
         lines.append("        y1 = v")
     return lines
+
+
+def horner(monomials: Sequence[tuple[list[str], str]]) -> str:
+    """Σ coefficient·Π factors as a nested (Horner-like) expression: monomials sharing their first factor share
+    its multiplication, e.g. c0 + y1*(c1 + y2*c2 + y1*c3) for c0 + c1 y1 + c2 y1 y2 + c3 y1²; each monomial is
+    given by its factors' local names (y1² -> ["y1", "y1"]) and its coefficient's expression."""
+    const = [c for names, c in monomials if not names]
+    groups: dict[str, list[tuple[list[str], str]]] = {}
+    for names, c in monomials:
+        if names:
+            groups.setdefault(names[0], []).append((names[1:], c))
+    parts = list(const)
+    for name, rest in groups.items():
+        inner = horner(rest)
+        parts.append(f"{name}*{inner}" if len(rest) == 1 and not rest[0][0] else f"{name}*({inner})")
+    return " + ".join(parts)

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.core.progress import Progress
 from workbench.narx.candidates import noise_candidate_terms
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
@@ -225,6 +226,7 @@ def _els_iterations(
     parameters change by less than ``tol`` (at most ``max_iter`` times)."""
     N, n_proc = state.e.shape[0], len(terms)
     ec = column_scales(P)
+    progress = Progress("extended least squares", max_iter, log, unit="iterations")
     for it in range(1, max_iter + 1):
         sig[residual] = state.e
         Pn = regressor_matrix(noise, sig, start=L, validate=False) if noise else np.empty((N - L, 0))
@@ -235,9 +237,11 @@ def _els_iterations(
         state.change = _relative_change(new_theta, state.theta, ec)
         state.theta, state.iterations = new_theta, it
         state.history.append(new_theta)
+        progress.advance(1, detail=f"relative parameter change {state.change:.3g} (tol {tol:g})")
         if state.change < tol:
             state.converged = True
             break
+    progress.finish("converged" if state.converged else "max_iter reached")
     return state
 
 

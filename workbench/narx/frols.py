@@ -15,17 +15,20 @@ for columns of extreme magnitude, see ``SAFE_EXPONENT``).
 
 from __future__ import annotations
 
+import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from workbench.core.lazy import lazy
+from workbench.core.progress import Progress
 from workbench.narx.criteria import CRITERIA, choose_size
 from workbench.narx.criteria import criterion as _criterion
 from workbench.narx.regressors import dedupe
 from workbench.narx.terms import Term
 
+log = logging.getLogger(__name__)
 scipy_linalg = lazy("scipy.linalg")
 scipy_blas = lazy("scipy.linalg.blas")
 
@@ -365,15 +368,22 @@ class _Orthogonalisation:
         self.g: list[float] = []
 
     def select(self, preselect: Sequence[int], collinear_tol: float, err_tol: float | None) -> str:
-        """Add terms until ``n_max``, no usable candidate or ``err_tol``; returns the stop reason."""
+        """Add terms until ``n_max``, no usable candidate or ``err_tol``; returns the stop reason (progress on
+        ``workbench.narx.frols`` when it takes more than ~2 s: a large pool or record)."""
+        progress = Progress("frols", self.n_max, log, unit="terms")
+        stop = "n_terms reached"
         for s in range(self.n_max):
-            j, stop = self._next(s, preselect, collinear_tol)
+            j, why = self._next(s, preselect, collinear_tol)
             if j is None:
-                return stop
+                stop = why
+                break
             self._take(j, s)
+            progress.advance(1, detail=f"{self.norm0.shape[0]} candidates, {self.N} samples")
             if err_tol is not None and s >= len(preselect) and 1.0 - sum(self.err) < err_tol:
-                return f"1 - sum(ERR) < err_tol={err_tol}"
-        return "n_terms reached"
+                stop = f"1 - sum(ERR) < err_tol={err_tol}"
+                break
+        progress.finish(stop)
+        return stop
 
     def _next(self, s: int, preselect: Sequence[int], collinear_tol: float) -> tuple[int | None, str]:
         """The candidate of step ``s`` (the preselected one, else the largest ERR), or None and why."""
