@@ -235,18 +235,13 @@ def test_segment_bounds():
     assert segment_bounds(10, [(0, 4), (6, 10)], 2) == [(0, 4), (6, 10)]
 
 
-def test_stress_records_keep_the_result_bounded_there():
-    """A stress record (the inputs at 3x their range) on which every accepted iterate must stay
-    bounded; a start that already diverges there is refused."""
+def test_one_stress_mechanism():
+    """Robustness beyond the identification range has one mechanism, the safeguard after the fit
+    (pipelines.refinement); the core refinement takes no stress records of its own."""
+    import inspect
+
+    assert "stress" not in inspect.signature(refine_simulation).parameters
     u, y = _cubic_record()
     start = PolynomialNARX("y", ["x1"], CUBIC_TERMS, [0.9, 0.2, 0.0])
-    big = 3.0 * u[:, None]
-    r = refine_simulation(start, u[:, None], y, stress=[(big, [0.0])])
-    assert r.free_run_rrse_after <= r.free_run_rrse_before
-    assert not r.model.simulate(big, [0.0], bound=100 * np.max(np.abs(y))).diverged
-    unstable = PolynomialNARX("y", ["x1"], CUBIC_TERMS, [0.9, 0.2, 0.05])
-    assert unstable.simulate(big, [0.0], bound=100 * np.max(np.abs(y))).diverged
-    with pytest.raises(ValueError, match="diverges on a stress record"):
-        refine_simulation(unstable, u[:, None], y, stress=[(big, [0.0])])
-    with pytest.raises(ValueError, match=r"stress\[0\] must be"):
-        refine_simulation(start, u[:, None], y, stress=[big])
+    with pytest.raises(TypeError, match="stress"):
+        refine_simulation(start, u[:, None], y, stress=[(3.0 * u[:, None], [0.0])])

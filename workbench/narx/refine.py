@@ -137,7 +137,7 @@ class _Objective:
     """The simulation-error residuals and Jacobian of one model structure on one record.
 
     ``plan``: per segment (input-part rows, initial conditions, first sample, stop, offset of the first
-    residual); ``stress_runs``: (input parts, initial outputs) that every iterate's free run must survive.
+    residual).
     ``evaluate`` caches the last point (least_squares asks for the Jacobian right after the residuals),
     records the data objective of every evaluation (``history``, NaN when penalised) and the best
     bounded point seen.
@@ -151,20 +151,12 @@ class _Objective:
         skip: int,
         bound: float,
         segs: list[tuple[int, int]],
-        stress: Sequence[tuple[Any, Sequence[float]]],
         progress: Progress,
     ) -> None:
         self.kernel, self.U, self.y, self.skip, self.bound = kernel, U, y, skip, bound
         self.penalty = 10.0 * bound
         L = kernel.max_lag
         self.X_full = kernel.input_parts(U)  # rows k = L..N-1
-        self.stress_runs = []
-        for i, rec in enumerate(stress):
-            try:
-                su, sy0 = rec
-            except (TypeError, ValueError):
-                raise ValueError(f"stress[{i}] must be an (inputs, initial outputs) pair") from None
-            self.stress_runs.append((kernel.input_parts(su), np.asarray(sy0, dtype=float).reshape(-1)[:L]))
         self.plan = []
         for a, b in segs:
             first = max(a + L, skip)  # first residual sample
@@ -176,11 +168,6 @@ class _Objective:
         self.best_cost, self.best_theta = float("inf"), None
         self.diverged, self.njev = 0, 0
         self.progress = progress
-
-    def stressed(self, theta: np.ndarray) -> bool:
-        """True when some stress record's free run diverges."""
-        k, b = self.kernel, self.bound
-        return any(k.run(theta, Xs, y0s, bound=b, jacobian=False).diverged for Xs, y0s in self.stress_runs)
 
     def free_run_cost(self, theta: np.ndarray) -> tuple[float, np.ndarray | None]:
         """Half the sum of squared free-run errors over the whole record (inf if diverged), and the run."""
@@ -206,12 +193,12 @@ class _Objective:
         return r, J
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """(residuals, Jacobian) at ``theta``; a diverged (or stressed) iterate: penalty residuals, no Jacobian."""
+        """(residuals, Jacobian) at ``theta``; a diverged iterate: penalty residuals, no Jacobian."""
         key = theta.tobytes()
         hit = self.cache.get(key)
         if hit is not None:
             return hit
-        out = None if (self.stress_runs and self.stressed(theta)) else self._segments(theta)
+        out = self._segments(theta)
         if out is None:
             self.diverged += 1
             r, J = np.full(self.n_res, self.penalty), None
@@ -243,7 +230,6 @@ def refine_simulation(
     xtol: float = 1e-8,
     gtol: float = 1e-8,
     ridge: float = 0.0,
-    stress: Sequence[tuple[Any, Sequence[float]]] = (),
 ) -> RefineResult:
     """Refine ``model``'s parameters by simulation-error minimisation on ``u`` (N, n_inputs), ``y`` (N,).
 
@@ -253,10 +239,9 @@ def refine_simulation(
     ``method``/``ftol``/``xtol``/``gtol``/``max_nfev``: of ``scipy.optimize.least_squares``;
     ``ridge`` (>= 0): adds ``ridge``·n_res·Σ_j (d_j (θ_j - θ0_j))² to the objective, d_j the RMS of
     the start's sensitivity column j (so ridge is dimensionless: a parameter change that moves ŷ by
-    its RMS costs as much as an RMS error of sqrt(ridge)·that in every sample);
-    ``stress``: extra (inputs (M, n_inputs), initial outputs) records, e.g. the identification
-    inputs over a wider range, on which every iterate's free run must stay within the bound
-    (else it is penalised like a divergence); the start must pass them.
+    its RMS costs as much as an RMS error of sqrt(ridge)·that in every sample).
+    Robustness beyond the identification range is checked after the fit, not inside it (one stress
+    mechanism: ``workbench.pipelines.refinement.safeguarded_refinement``).
     Progress (evaluations of at most ``max_nfev``, ETA) is logged on ``workbench.narx.refine`` when the
     refinement takes more than ~2 s.
     """
@@ -277,10 +262,8 @@ def refine_simulation(
     bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
     progress = Progress("refine", int(max_nfev) + 1, log, unit="evaluations")
     segs = segment_bounds(N, segments, L + max(n, 1) + 1)
-    obj = _Objective(kernel, U, y, skip, bound, segs, stress, progress)
+    obj = _Objective(kernel, U, y, skip, bound, segs, progress)
     theta0 = np.array(model.theta, dtype=float)
-    if obj.stress_runs and obj.stressed(theta0):
-        raise ValueError("the start's free run diverges on a stress record; drop it or widen bound_factor")
     if obj.n_res <= n:
         raise ValueError(f"{obj.n_res} residual samples for {n} parameters; lower skip or use fewer segments")
     start = PolynomialNARX(model.output, model.inputs, model.terms, model.theta, residual=model.residual)
@@ -311,10 +294,7 @@ def refine_simulation(
     sol = _solve(obj, theta0, weights, ridge, method, int(max_nfev), ftol, xtol, gtol)
     # candidates: the solver's final point and the best bounded point seen; accept on the full free run
     cands = [np.asarray(sol.x, dtype=float)] + ([obj.best_theta] if obj.best_theta is not None else [])
-    scored = [
-        (obj.free_run_cost(c)[0] if not (obj.stress_runs and obj.stressed(c)) else float("inf"), i, c)
-        for i, c in enumerate(cands)
-    ]
+    scored = [(obj.free_run_cost(c)[0], i, c) for i, c in enumerate(cands)]
     cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
     nfev = len(obj.history)  # free runs with sensitivities (least_squares' first call is the cached start)
     msg = f"least_squares ({method}): {sol.message}"
