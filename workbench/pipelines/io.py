@@ -28,7 +28,7 @@ def load_model(path: str | os.PathLike[str], *, scales: Mapping[str, Any] | None
     file (FileNotFoundError for a missing one).
     """
     path = Path(path)
-    if not path.is_file():
+    if not path.exists():  # a FIFO or device exists: read_json names what it is
         raise FileNotFoundError(f"model file {path} does not exist")
     doc = read_json(path)
     kind = doc.get("kind") if isinstance(doc, dict) else None
