@@ -150,7 +150,10 @@ class RunDirectoryCallback(Callback):
         if not taken or config.hydra.output_subdir is None:
             return
         pending = out / f".wb-hydra.{os.getpid():x}{secrets.token_hex(2)}"
-        pending.mkdir(parents=True, exist_ok=True)
+        try:
+            pending.mkdir(parents=True, exist_ok=True)
+        except OSError:  # the directory cannot be written: Hydra fails on it, reported in one line
+            return
         with read_write(config.hydra), open_dict(config.hydra):
             config.hydra.output_subdir = pending.name
             handlers = OmegaConf.select(config, "hydra.job_logging.handlers") or {}

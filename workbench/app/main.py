@@ -111,6 +111,9 @@ def failure_summary(cfg: Any, exc: BaseException) -> dict[str, Any]:
     )
     summary["exception"] = type(exc).__name__  # an error of the code or the system, not of the configuration
     summary["traceback"] = "".join(traceback.format_exception(exc))  # for the developer; not printed
+    sweep_id = _sweep_id()
+    if sweep_id is not None:  # as for a job's report (run): the sweep collects only its own jobs
+        summary["sweep_id"] = sweep_id
     return summary
 
 
