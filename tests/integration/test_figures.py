@@ -12,6 +12,7 @@ from workbench.app.config import analysis_settings, data_builder
 from workbench.app.figures import main as figures_main
 from workbench.app.main import run
 from workbench.app.outputs import load_run
+from workbench.core.io import with_checksum
 from workbench.experiment.comparison import comparison_table, record_rows
 from workbench.experiment.replay import replay
 from workbench.figures.run import bounding_figure, loops_figure, output_figure
@@ -96,6 +97,8 @@ def test_changed_data_are_refused_by_name(two_runs, tmp_path, capsys):
     for m in (d / "models").iterdir():  # keep the set consistent: only the data differ
         doc = json.loads(m.read_text())
         doc["run"]["data_fingerprint"] = "0" * 64
+        doc = with_checksum(doc)  # re-checksummed the official way, and recorded in the summary
+        s["model_checksums"][m.stem] = doc["checksum"]
         m.write_text(json.dumps(doc))
     s["pipelines"] = {k: {**v, "data_fingerprint": "0" * 64} for k, v in s["pipelines"].items()}
     (d / "summary.json").write_text(json.dumps(s))

@@ -148,16 +148,20 @@ def test_a_library_fit_from_arrays_is_the_clis_model(cli_run):
 
 
 def _as_version_1(path: Path) -> None:
-    """Rewrite a model file in the format of the earlier version: no scales (and no later keys)."""
-    from workbench.rbf.fitted import document_checksum
+    """Rewrite a model file in the format of the earlier version: no scales (and no later keys), carrying
+    its checksum (computed the official way) and recorded as such in its run's summary."""
+    from workbench.core.io import with_checksum
 
     d = json.loads(path.read_text())
     for key in ("scaling", "signals", "contributions", "covariance"):
         d.pop(key, None)
     d["version"] = 1
-    if "checksum" in d:
-        d["checksum"] = document_checksum(d)
+    d = with_checksum(d)
     path.write_text(json.dumps(d))
+    spath = path.parent.parent / "summary.json"
+    s = json.loads(spath.read_text())
+    s["model_checksums"][path.stem] = d["checksum"]
+    spath.write_text(json.dumps(s))
 
 
 def test_old_model_files_migrate_through_their_run_or_are_refused_with_how_to_recreate(cli_run, tmp_path):

@@ -79,7 +79,7 @@ def test_a_dataset_says_its_own_units(fitted):
 
 
 def test_model_files_round_trip_units_scales_and_order(fitted, tmp_path):
-    path = fitted.save(tmp_path / "m.json")
+    path = workbench.save_model(fitted, tmp_path / "m.json")
     back = workbench.load_model(path)
     assert back.equation() == fitted.equation() and back.scales == fitted.scales
     assert back.to_dict()["version"] == 2 and back.to_dict()["signals"] == {"x1": "E", "x2": "v", "y": "F"}
@@ -165,7 +165,7 @@ def test_package_exports_version_and_type_marker():
 
 
 def test_import_workbench_and_reading_a_polynomial_model_stay_light(fitted, tmp_path):
-    path = fitted.save(tmp_path / "m.json")
+    path = workbench.save_model(fitted, tmp_path / "m.json")
     code = f"import sys, workbench; m = workbench.load_model({str(path)!r}); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "False"

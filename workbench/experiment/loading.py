@@ -33,11 +33,14 @@ def _check_recorded_checksum(f: Path, doc: dict[str, Any], summary: Mapping[str,
     """The model file's checksum must be the one the summary recorded for its pipeline."""
     recorded = summary.get("model_checksums")
     if not isinstance(recorded, dict):
-        raise ValueError(f"{spath}: records no model checksums (written by an older version): cannot check {f}")
+        raise ValueError(
+            f"{spath}: records no model checksums (written by an older version): cannot check {f}; "
+            "re-create the run by re-running it"
+        )
     if doc.get("checksum") != recorded.get(f.stem):
         raise ValueError(
             f"{f}: checksum {str(doc.get('checksum'))[:12]}... differs from the one {spath} records "
-            f"({str(recorded.get(f.stem))[:12]}...): not the model this run wrote"
+            f"({str(recorded.get(f.stem))[:12]}...): not the model this run wrote; re-create it by re-running the run"
         )
 
 
