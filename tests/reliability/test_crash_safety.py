@@ -36,11 +36,13 @@ def _digest(root: Path) -> dict[str, str]:
 
 
 def _temporaries(root: Path) -> list[Path]:
-    """Hidden files and the staging/old sets of the output writer (Hydra's ``.hydra/`` excepted)."""
+    """Hidden files and the staging/old sets of the output writer (Hydra's ``.hydra/`` and the run's
+    directory claim ``.workbench.lock``, which stays by design, excepted)."""
     return [
         p
         for p in root.rglob(".*")
-        if (p.is_file() and not p.parent.name == ".hydra") or p.name.startswith((".wb-staging.", ".wb-old."))
+        if (p.is_file() and p.parent.name != ".hydra" and p.name != ".workbench.lock")
+        or p.name.startswith((".wb-staging.", ".wb-old."))
     ]
 
 

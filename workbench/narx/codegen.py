@@ -28,13 +28,10 @@ def step_lines(
     compute those from y1, y2, …); ``coefficient(m)``: its coefficient's expression (a literal, ``c3``,
     ``c3[k]``); ``index``: the loop variable; ``store``: where v goes.
     """
-    # each monomial as its factors' local names, a power p as p factors (y1*y1, not y1**2: a third of the cost)
-    factored = [
-        ([entry_code((e[0], 1, *e[2:])) for e in key for _ in range(e[1])], coefficient(m))
-        for m, (key, _) in enumerate(groups)
-    ]
+    factored = [(_factor_names(key), coefficient(m)) for m, (key, _) in enumerate(groups)]
+    nested = max((len(names) for names, _ in factored), default=0) <= MAX_NESTING
     lines = prelude_lines(key for key, _ in groups) + [
-        "        v = " + (horner(factored) if factored else "0.0"),
+        "        v = " + ((horner(factored) if nested else _flat(factored)) if factored else "0.0"),
         "        if not (-bound <= v <= bound):",
         f"            return {index}",
         f"        {store} = v",
@@ -50,6 +47,27 @@ def step_lines(
     else:
         lines.append("        y1 = v")
     return lines
+
+
+#: a power up to this is written as repeated factors (y1*y1, not y1**2: a third of the cost); above, as **p
+MAX_REPEATED_POWER = 4
+#: monomials with more factors than this are summed flat, not nested (Python's parser allows 200 nested
+#: parentheses; a pathological y(k-1)^201 would not compile)
+MAX_NESTING = 64
+
+
+def _factor_names(key: Sequence[tuple]) -> list[str]:
+    """A monomial's factors as local names: a power p ≤ MAX_REPEATED_POWER as p factors, above as one ``**p``."""
+    names: list[str] = []
+    for e in key:
+        base = entry_code((e[0], 1, *e[2:]))
+        names += [base] * e[1] if e[1] <= MAX_REPEATED_POWER else [f"{base}**{int(e[1])}"]
+    return names
+
+
+def _flat(monomials: Sequence[tuple[list[str], str]]) -> str:
+    """Σ coefficient·Π factors with no nesting (the fallback for monomials too long to nest)."""
+    return " + ".join("*".join([f"({c})", *names]) for names, c in monomials)
 
 
 def horner(monomials: Sequence[tuple[list[str], str]]) -> str:
