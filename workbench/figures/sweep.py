@@ -52,7 +52,8 @@ def _spans_decades(v: Sequence[float], decades: float) -> bool:
 @styled
 def metric_figure(table: Any, metric: str = "rrse") -> Figure:
     """One panel per validation set: ``metric`` of each run (points) and its mean ± std per swept value
-    (line, error bars) per pipeline, against the swept value; a log axis where the values span decades."""
+    (line, error bars) per pipeline, against the swept value; a log axis where the values span decades.
+    Longer than the usual 60 lines: one figure's layout, axes and legend read best in one place."""
     key, xs, ticks = x_values(table)
     sets = list(table.sets) or [""]
     ncols = min(4, len(sets))

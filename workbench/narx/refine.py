@@ -243,7 +243,9 @@ def refine_simulation(
     Robustness beyond the identification range is checked after the fit, not inside it (one stress
     mechanism: ``workbench.pipelines.refinement.safeguarded_refinement``).
     Progress (evaluations of at most ``max_nfev``, ETA) is logged on ``workbench.narx.refine`` when the
-    refinement takes more than ~2 s.
+    refinement takes more than ~2 s. Longer than the usual 60 lines because it is one sequential recipe
+    (check, set up the objective, evaluate the start, solve, accept); its steps are ``_check_options``,
+    ``_Objective``, ``_solve`` and ``_result``.
     """
     t0 = time.perf_counter()
     _check_options(method, max_nfev, ridge, bound_factor)

@@ -481,7 +481,9 @@ def train(
 ) -> RBFFitted:
     """Fit an RBF-NARX model to output ``y`` (N,) and inputs ``U`` (N, m); the report goes to ``training_``.
 
-    ``t0`` (``time.perf_counter``) starts the clock of ``s.time_budget_s`` and of ``fit_time_s``."""
+    ``t0`` (``time.perf_counter``) starts the clock of ``s.time_budget_s`` and of ``fit_time_s``.
+    Longer than the usual 60 lines because a third of it is the fitted model's keyword list; the steps
+    themselves are helpers (``standardise``, ``initial_network``, the training phases)."""
     clock = Clock(t0, s.time_budget_s)
     data = standardise(y, U, s)
     net = initial_network(data.Z[: data.n_train], data.T[: data.n_train], s)
