@@ -423,14 +423,19 @@ class PolynomialNARX:
         y[:, :L] = y0
         alive = np.ones(B, dtype=bool)
         div = np.full(B, -1)
+        derived = any(len(e) > 2 for key, _ in groups for e in key)  # sign(Δy)/|Δy| factors need the history
         with np.errstate(over="ignore", invalid="ignore"):
             for k in range(L, N):
                 v = np.zeros(B)
-                lagged = {lag: y[:, k - lag] for lag in range(1, self.ylag + 1)}
+                lagged = {lag: y[:, k - lag] for lag in range(1, self.ylag + 1)} if derived else None
                 for m, (key, _) in enumerate(groups):
                     term = coeffs[:, m, k - L].copy()
                     for e in key:
-                        term *= entry_value(e, lagged)
+                        if len(e) == 2:  # a plain lagged output: no dict, no call (the per-step cost)
+                            f = y[:, k - e[0]]
+                            term *= f if e[1] == 1 else f ** e[1]
+                        else:
+                            term *= entry_value(e, lagged)
                     v += term
                 bad = alive & ~(np.abs(v) <= bnd)
                 div[bad] = k
