@@ -14,7 +14,6 @@ from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
     PolynomialFitted,
     PolynomialPipeline,
-    full_pool,
     multi_valued_channels,
     narx_inputs,
     narx_signals,
@@ -66,16 +65,7 @@ class ClassicalPipeline(PolynomialPipeline):
         """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``."""
         self._checked()
         signals = narx_signals(train)
-        pool = full_pool(
-            train,
-            self.ylag,
-            self.xlag,
-            self.degree,
-            self.max_candidate_bytes,
-            self.name,
-            signals,
-            self.output_functions,
-        )
+        pool = self._full_pool(train, signals)
         sel = self.selection.select(pool)
         model, els = self.estimator.fit(sel.chosen_terms, signals, narx_inputs(train), pool.start)
         return self._finish(model, train, multi_valued_channels(train), pool=pool, selection=sel, els=els)

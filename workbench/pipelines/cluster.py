@@ -37,7 +37,6 @@ from workbench.pipelines.polynomial import (
     PolynomialFitted,
     PolynomialPipeline,
     aliases,
-    full_pool,
     multi_valued_channels,
     narx_inputs,
     narx_signals,
@@ -128,16 +127,7 @@ class ClusterPipeline(PolynomialPipeline):
         self._checked()
         rule = self.selection
         signals = narx_signals(train)
-        pool = full_pool(
-            train,
-            self.ylag,
-            self.xlag,
-            self.degree,
-            self.max_candidate_bytes,
-            self.name,
-            signals,
-            self.output_functions,
-        )
+        pool = self._full_pool(train, signals)
         ordering = err_selection(pool, rule.n_order, rule.criterion, rule.rule)
         multi = {aliases(train)[c] for c in multi_valued_channels(train)}
         pm1 = tuple(s for s in plus_minus_one_signals({k: v[pool.start :] for k, v in signals.items()}) if s in multi)

@@ -140,6 +140,20 @@ class PolynomialPipeline(ArrayFit):
     #: the part parameters and the class each must be an instance of
     PARTS: ClassVar[dict[str, type[Part]]] = {}
 
+    def _full_pool(self, train: Dataset, signals: Mapping[str, np.ndarray]) -> CandidatePool:
+        """The full candidate pool of this pipeline's ``ylag``, ``xlag``, ``degree``, ``max_candidate_bytes`` and
+        ``output_functions`` on ``train`` (its NARX ``signals`` computed once by the caller)."""
+        return full_pool(
+            train,
+            self.ylag,
+            self.xlag,
+            self.degree,
+            self.max_candidate_bytes,
+            self.name,
+            signals,
+            self.output_functions,
+        )
+
     def _store(self, params: Mapping[str, Any]) -> None:
         for key, value in params.items():
             if key not in ("self", "__class__"):
