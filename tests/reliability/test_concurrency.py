@@ -172,9 +172,11 @@ def test_partial_summary_is_written_after_every_pipeline(compose_cfg, tmp_path, 
     seen = []
     real = outputs.write_partial
 
-    def spy(report, out):
-        real(report, out)
+    def spy(report, out, written):
+        real(report, out, written)
         seen.append(sorted(json.loads((out / "partial" / "summary.json").read_text())["pipelines"]))
+        assert sorted(written) == seen[-1]  # each finished model written once, the summary names their checksums
+        assert sorted(p.stem for p in (out / "partial" / "models").iterdir()) == seen[-1]
 
     monkeypatch.setattr(outputs, "write_partial", spy)
     run(compose_cfg(["experiment=tiny", "tracking=off", "pipelines=[cluster,sem]"]), output_dir=tmp_path)

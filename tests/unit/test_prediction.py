@@ -37,6 +37,38 @@ def test_k_step_equals_one_free_run_per_start_point(record, k):
     np.testing.assert_allclose(m.predict(U, y, steps=k), reference(m, U, y, k), rtol=1e-12, atol=1e-12)
 
 
+def test_horizons_from_one_recursion_equal_the_free_runs_per_start_point(record):
+    m, U, y = record
+    ks = (2, 3, 5, 20, 100)
+    got = m.predict_horizons(U, y, ks)
+    assert sorted(got) == list(ks)
+    for k in ks:
+        np.testing.assert_allclose(got[k], reference(m, U, y, k), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="horizon 500 exceeds"):
+        m.predict_horizons(U, y, (2, 500))
+    with pytest.raises(ValueError, match="positive integers"):
+        m.predict_horizons(U, y, (0, 2))
+
+
+def test_rbf_horizons_equal_one_horizon_at_a_time():
+    from workbench.data import Dataset
+    from workbench.pipelines import RBFPipeline
+
+    rng = np.random.default_rng(1)
+    u = rng.uniform(-1, 1, 400)
+    y = np.zeros(400)
+    for t in range(2, 400):
+        y[t] = 0.6 * y[t - 1] - 0.1 * y[t - 2] + 0.8 * np.tanh(u[t - 1])
+    ds = Dataset.from_arrays(u, y, dt=1.0, inputs=["u"])
+    fitted = RBFPipeline(ylag=2, xlag=2, n_centers=6, epochs=3, free_run_epochs=0, seed=0).fit(ds)
+    got = fitted.predict_horizons(ds, (2, 7, 30))
+    for k in (2, 7, 30):
+        np.testing.assert_allclose(got[k], fitted.predict(ds, steps=k), rtol=1e-6, atol=1e-9)
+    # and k steps ahead is k - 1 network evaluations after the one-step map, from the measured outputs
+    one = fitted.predict(ds, steps=1)
+    assert not np.allclose(got[2], one)
+
+
 def test_the_ends_are_one_step_and_free_run_exactly(record):
     m, U, y = record
     N, L = len(y), m.max_lag

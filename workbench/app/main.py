@@ -80,7 +80,8 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     held_before = claims.holds(out)
     try:
         prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
-        spec.on_pipeline_done = lambda partial: outputs.write_partial(partial, out)
+        written: dict[str, str] = {}  # the models already in out/partial/ (each written once)
+        spec.on_pipeline_done = lambda partial: outputs.write_partial(partial, out, written)
         report = run_experiment(spec)
         sweep_id = _sweep_id()
         if sweep_id is not None:

@@ -226,20 +226,24 @@ def _write_set(report: Report, summary: Mapping[str, Any], where: Path) -> dict[
     return models
 
 
-def write_partial(report: Report, out: Path) -> Path:
-    """The finished pipelines of a run still fitting, as a set in ``out/partial/`` (summary with
-    ``status: incomplete``, their models), replaced after every pipeline; a SIGKILL mid-fit leaves them.
-    :func:`write_outputs` removes it once the whole set is written."""
-    out = Path(out)
-    target = out / PARTIAL
-    target.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=_STAGING, dir=target))
-    try:
-        _write_set(report, report.summary, stage)
-        _swap_in(stage, target, (SUMMARY, SUMMARY_MD, MODELS))
-    finally:
-        if stage.exists():
-            shutil.rmtree(stage, ignore_errors=True)
+def write_partial(report: Report, out: Path, written: dict[str, str]) -> Path:
+    """The finished pipelines of a run still fitting, as a set in ``out/partial/``: each finished pipeline's
+    model written once, atomically, when it finishes (``written``: pipeline -> checksum, the models this run
+    already wrote there, updated here; empty at the first call, which clears what an earlier killed run
+    left), then the summary (``status: incomplete``, the checksums of every model in ``models/``) replaced
+    atomically. A SIGKILL mid-fit leaves them; :func:`write_outputs` removes the directory once the whole
+    set is written."""
+    target = Path(out) / PARTIAL
+    if not written:
+        shutil.rmtree(target, ignore_errors=True)
+    (target / MODELS).mkdir(parents=True, exist_ok=True)
+    for name, r in report.runs.items():
+        if r.fitted is not None and name not in written:
+            path = save_model(r.fitted, target / MODELS / f"{name}.json", metadata=model_metadata(report, name))
+            written[name] = read_json(path)["checksum"]
+    report.summary["model_checksums"] = dict(written)
+    atomic_write(target / SUMMARY_MD, report.summary_markdown)
+    atomic_write(target / SUMMARY, json.dumps(report.summary, indent=2, sort_keys=False))
     return target
 
 

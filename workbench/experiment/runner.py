@@ -170,7 +170,7 @@ def evaluate(
         if why:
             notes["local_memory"] = why
     out = SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
-    out.k_step_rrse = k_step_rrse(fitted, ds, bound=bound)
+    out.k_step_rrse = k_step_rrse(fitted, ds, bound=bound, one_step=one, free_run=sim.y)
     return out
 
 

@@ -31,16 +31,29 @@ SUMMARY_STEPS = (1, 5, 20)
 FREE = "free"
 
 
-def k_step_rrse(fitted: Fitted, ds: Dataset, steps: Sequence[int] = PREDICTION_STEPS, bound: float | None = None):
+def k_step_rrse(
+    fitted: Fitted,
+    ds: Dataset,
+    steps: Sequence[int] = PREDICTION_STEPS,
+    bound: float | None = None,
+    *,
+    one_step: np.ndarray | None = None,
+    free_run: np.ndarray | None = None,
+) -> dict[str, float]:
     """RRSE of the k-step-ahead prediction on ``ds`` for each k in ``steps`` and the free run (key "free"):
     {"1": ..., "2": ..., "free": ...}; inf where a prediction diverged. Horizons at or beyond N − max_lag are
-    the free run and are left out."""
-    out: dict[str, float] = {}
-    n = len(ds) - fitted.max_lag
-    for k in steps:
-        if k < n:
-            out[str(k)] = rrse(ds.output, fitted.predict(ds, steps=k, bound=bound), fitted.max_lag)
-    out[FREE] = rrse(ds.output, fitted.predict(ds, steps=None, bound=bound), fitted.max_lag)
+    the free run and are left out. The horizons k > 1 come from one recursion of max(k) steps
+    (``fitted.predict_horizons``); ``one_step`` / ``free_run`` (N,), where the caller already has them, are
+    used for k = 1 and "free" instead of being computed again."""
+    n, L = len(ds) - fitted.max_lag, fitted.max_lag
+    ks = [int(k) for k in steps if k < n]
+    longer = [k for k in ks if k > 1]
+    pred: dict[int, np.ndarray] = dict(fitted.predict_horizons(ds, longer, bound=bound)) if longer else {}
+    if 1 in ks:
+        pred[1] = fitted.predict_one_step(ds) if one_step is None else one_step
+    free = fitted.predict(ds, steps=None, bound=bound) if free_run is None else free_run
+    out = {str(k): rrse(ds.output, pred[k], L) for k in ks}
+    out[FREE] = rrse(ds.output, free, L)
     return out
 
 

@@ -112,8 +112,9 @@ def static_polynomial(
     d = _check_direction(direction)
     values = dict(zip(model.inputs, u))
     derived = set(names_of(model.output))
-    coef = np.zeros(1 + max([0] + [c.power_of(model.output) for c in model.clusters()]))
-    for cl, sigma in model.clusters().items():
+    clusters = model.clusters()
+    coef = np.zeros(1 + max([0] + [c.power_of(model.output) for c in clusters]))
+    for cl, sigma in clusters.items():
         v = sigma
         for s, p in cl.powers:
             if s in derived:
@@ -223,16 +224,14 @@ def fixed_points(
         raise ValueError(f"n_grid must be >= 3, got {n_grid}")
     grid = np.linspace(lo, hi, n_grid)
     h = np.asarray(step(grid), dtype=float) - grid
+    a, b = h[:-1], h[1:]
+    finite = np.isfinite(a) & np.isfinite(b)
+    exact = finite & (a == 0.0)
+    crossing = finite & (a * b < 0.0)
+    f = lambda s: float(np.asarray(step(np.array([s])), dtype=float)[0] - s)
     roots: list[float] = []
-    for i in range(n_grid - 1):
-        a, b = h[i], h[i + 1]
-        if not (np.isfinite(a) and np.isfinite(b)):
-            continue
-        if a == 0.0:
-            roots.append(float(grid[i]))
-        elif a * b < 0.0:
-            f = lambda s: float(np.asarray(step(np.array([s])), dtype=float)[0] - s)
-            roots.append(float(brentq(f, grid[i], grid[i + 1], xtol=xtol)))
+    for i in np.flatnonzero(exact | crossing):  # grid order, as the roots are reported
+        roots.append(float(grid[i]) if exact[i] else float(brentq(f, grid[i], grid[i + 1], xtol=xtol)))
     if h[-1] == 0.0:
         roots.append(float(grid[-1]))
     out = []

@@ -23,7 +23,7 @@ from workbench.core.validation import simulation_bound
 from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
 from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
-from workbench.narx.prediction import check_steps, k_step_ahead
+from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Cluster, Term
 from workbench.narx.uncertainty import check_covariance, standard_errors
@@ -88,6 +88,7 @@ class PolynomialNARX:
         if self.covariance is not None:
             self.covariance.setflags(write=False)
         self._loop = None
+        self._clusters: dict[Cluster, float] | None = None
 
     def _validate(self) -> None:
         known = {self.output, *self.inputs}
@@ -171,11 +172,14 @@ class PolynomialNARX:
         )
 
     def clusters(self) -> dict[Cluster, float]:
-        """Cluster coefficients Σ_Ω: the sum of the parameters of each cluster's terms."""
-        out: dict[Cluster, float] = defaultdict(float)
-        for t, v in zip(self.terms, self.theta):
-            out[t.cluster] += float(v)
-        return dict(sorted(out.items(), key=lambda kv: (kv[0].degree, str(kv[0]))))
+        """Cluster coefficients Σ_Ω: the sum of the parameters of each cluster's terms (computed once: terms
+        and θ are read-only; the equilibria of a bounding structure read them at every grid point)."""
+        if self._clusters is None:
+            out: dict[Cluster, float] = defaultdict(float)
+            for t, v in zip(self.terms, self.theta):
+                out[t.cluster] += float(v)
+            self._clusters = dict(sorted(out.items(), key=lambda kv: (kv[0].degree, str(kv[0]))))
+        return dict(self._clusters)
 
     def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
         """Real equilibria for constant inputs; see :func:`workbench.narx.equilibria.polynomial_equilibria`.
@@ -256,6 +260,18 @@ class PolynomialNARX:
             return self.simulate(U, y[:L], bound=bound).y
         if k == 1:
             return self.predict_one_step(U, y)
+        return self.predict_horizons(U, y, (k,), bound=bound)[k]
+
+    def predict_horizons(
+        self, u: Any, y: np.ndarray, horizons: Sequence[int], *, bound: float | None = None
+    ) -> dict[int, np.ndarray]:
+        """{k: k-step-ahead prediction (N,)} for several horizons 1 ≤ k < N − max_lag from one recursion of
+        max(k) steps (:func:`~workbench.narx.prediction.k_step_ahead_horizons`); ``bound`` as :meth:`predict`."""
+        U = as_input_matrix(u, self.inputs)
+        y = np.asarray(y, dtype=float)
+        if y.shape != (U.shape[0],):
+            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        L = self.max_lag
         groups = [key for key, _ in self._y_groups()]
         coeffs = self._input_coefficients(U, L)
 
@@ -269,7 +285,7 @@ class PolynomialNARX:
                 v += term
             return v
 
-        return k_step_ahead(step, y, L, self.ylag, k, simulation_bound(y[:L], bound))
+        return k_step_ahead_horizons(step, y, L, self.ylag, horizons, simulation_bound(y[:L], bound))
 
     def _y_groups(self) -> list[tuple[tuple[tuple[int, int], ...], list[int]]]:
         """Process terms grouped by their output monomial ((lag, power), ...)."""

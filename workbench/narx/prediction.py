@@ -15,7 +15,7 @@ the one-step map on N rows: N·k work in numpy, no loop over samples.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -40,23 +40,39 @@ def k_step_ahead(step: StepMap, y: np.ndarray, max_lag: int, ny: int, k: int, bo
     """ŷ_k (N,) of the module docstring; ``step`` evaluates the one-step map for all active start points
     (times t = L + j .. N − 1 at step j), ``ny`` its number of output lags (≤ L). The first L samples are
     the measured outputs; a prediction beyond ``bound`` or non-finite is NaN (that start diverged)."""
+    return k_step_ahead_horizons(step, y, max_lag, ny, (k,), bound)[k]
+
+
+def k_step_ahead_horizons(
+    step: StepMap, y: np.ndarray, max_lag: int, ny: int, horizons: Sequence[int], bound: float
+) -> dict[int, np.ndarray]:
+    """{k: ŷ_k (N,)} for every k in ``horizons`` (positive ints) from **one** recursion of max(k) steps:
+    ŷ_k(t) for t ≥ L + k − 1 is Z_{k−1} (the runs read k − 1 steps after their start), and the samples
+    L .. L + k − 2 are the run from s = L, i.e. Z_0[0], Z_1[0], ... -- the same head for every k. The
+    horizons 1, 2, 3, 5, ..., 100 cost 100 evaluations of the one-step map instead of 191 run one by one.
+    Arguments and NaN convention as :func:`k_step_ahead`."""
+    ks = sorted({int(k) for k in horizons})
+    if not ks or ks[0] < 1:
+        raise ValueError(f"horizons must be positive integers, got {list(horizons)!r}")
     y = np.asarray(y, dtype=float)
     N, L = y.shape[0], int(max_lag)
-    out = y.copy()
+    if ks[-1] > N - L:
+        raise ValueError(f"horizon {ks[-1]} exceeds the {N - L} predictable samples (N = {N}, max_lag = {L})")
+    head = np.empty(ks[-1])  # head[j] = Z_j[0]: the run from s = L
     history: list[np.ndarray] = []  # Z_{j-1}, Z_{j-2}, ... (most recent first), each aligned with starts s = L..
+    out: dict[int, np.ndarray] = {}
     with np.errstate(over="ignore", invalid="ignore"):
-        for j in range(k):
+        for j in range(ks[-1]):
             M = N - L - j
-            lagged = []
-            for i in range(1, ny + 1):
-                if i <= j:
-                    lagged.append(history[i - 1][:M])
-                else:
-                    lagged.append(y[L + j - i : N - i])
+            lagged = [history[i - 1][:M] if i <= j else y[L + j - i : N - i] for i in range(1, ny + 1)]
             z = np.asarray(step(j, lagged), dtype=float)
             z = np.where(np.abs(z) <= bound, z, np.nan)
-            out[L + j] = z[0]  # t = L + j < L + k - 1: the run from s = L (overwritten for j = k - 1 below)
+            head[j] = z[0]
+            if j + 1 in ks:
+                yk = y.copy()
+                yk[L : L + j] = head[:j]
+                yk[L + j :] = z
+                out[j + 1] = yk
             history.insert(0, z)
             del history[max(ny, 1) :]
-    out[L + k - 1 :] = history[0]
     return out

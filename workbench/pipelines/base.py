@@ -57,6 +57,13 @@ class Fitted(Protocol):
         "Model validation: k-step-ahead prediction")."""
         ...
 
+    def predict_horizons(
+        self, ds: Dataset, horizons: Sequence[int], *, bound: float | None = None
+    ) -> Mapping[int, np.ndarray]:
+        """{k: k-step-ahead prediction (N,)} on ``ds`` for several horizons 1 ≤ k < N − max_lag, from one
+        recursion of max(k) steps (cheaper than one ``predict`` per k)."""
+        ...
+
     def one_step_residuals(self, ds: Dataset) -> Mapping[str, np.ndarray]:
         """One-step residuals (N - max_lag,) per predictor ("NARMAX" and "NARX part", "NARX", "one-step")."""
         ...

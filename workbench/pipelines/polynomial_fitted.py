@@ -159,6 +159,23 @@ class PolynomialFitted:
             out = self.model.predict(U, ym, steps, bound=None if bound is None else bound / s)
         return self._in_data_units(native, out)
 
+    def predict_horizons(
+        self,
+        data: Any,
+        horizons: Sequence[int],
+        *,
+        y: Any = None,
+        bound: float | None = None,
+        scaled: bool | None = None,
+    ) -> dict[int, np.ndarray]:
+        """{k: k-step-ahead prediction (N,)} for several horizons 1 ≤ k < N − max_lag in one recursion
+        (:meth:`PolynomialNARX.predict_horizons`); ``data``, ``y``, ``bound`` and units as :meth:`predict`."""
+        native, U, ym = self._record(data, y, scaled)
+        s = 1.0 if native else self.scales.output_scale
+        with blas_threads():
+            out = self.model.predict_horizons(U, ym, horizons, bound=None if bound is None else bound / s)
+        return {k: self._in_data_units(native, v) for k, v in out.items()}
+
     def one_step_residuals(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> dict[str, np.ndarray]:
         """One-step residuals (N − max_lag,) on ``data`` for the correlation tests: of the full NARMAX model
         (noise terms on the residuals computed recursively) where it has noise terms, and of its NARX part

@@ -29,7 +29,7 @@ from workbench.core.scales import ChannelScales, model_units_inputs, model_units
 from workbench.core.threads import blas_threads
 from workbench.core.validation import simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
-from workbench.narx.prediction import check_steps, k_step_ahead
+from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
@@ -205,6 +205,23 @@ class RBFFitted:
             return self.simulate(U, ym[: self.max_lag], bound=None if bound is None else bound / s, scaled=True).y * s
         if k == 1:
             return self.predict_one_step(U, ym, scaled=True) * s
+        return self.predict_horizons(U, (k,), y=ym, bound=None if bound is None else bound / s, scaled=True)[k] * s
+
+    def predict_horizons(
+        self,
+        data: Any,
+        horizons: Sequence[int],
+        *,
+        y: Any = None,
+        bound: float | None = None,
+        scaled: bool | None = None,
+    ) -> dict[int, np.ndarray]:
+        """{k: k-step-ahead prediction (N,)} for several horizons 1 ≤ k < N − max_lag from one recursion of
+        max(k) network evaluations (:func:`~workbench.narx.prediction.k_step_ahead_horizons`); ``data``, ``y``,
+        ``bound`` and units as :meth:`predict`."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        s = 1.0 if native else self.scales.output_scale
         X = lagged_regressors(ym, U, self.ylag, self.xlags)  # rows t = L..N-1, the first ylag columns y(t-i)
 
         def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
@@ -215,7 +232,8 @@ class RBFFitted:
 
         bnd = simulation_bound(ym[: self.max_lag], None if bound is None else bound / s)
         with blas_threads():
-            return k_step_ahead(step, ym, self.max_lag, self.ylag, k, bnd) * s
+            out = k_step_ahead_horizons(step, ym, self.max_lag, self.ylag, horizons, bnd)
+        return {k: v * s for k, v in out.items()}
 
     def polynomial(self) -> None:
         """No polynomial form (the Fitted protocol's hook for parameter-covariance analyses)."""
