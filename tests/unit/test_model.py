@@ -4,7 +4,6 @@ import numpy as np
 import pytest
 
 from workbench.narx import PolynomialNARX, regressor_matrix
-from workbench.narx import model as model_module
 
 
 def _model():
@@ -112,17 +111,16 @@ def test_direct_feedthrough_input_reads_u_k():
     np.testing.assert_allclose(yb[0], y, rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("block,chunk", [(1, 1024), (2, 1), (5, 3), (64, 7), (64, 1024)])
-def test_free_run_blocks_do_not_change_the_result(block, chunk, monkeypatch):
-    """The loop runs in blocks carrying y(k-1..k-ny) across: any block size gives the
-    same bits, and a divergence inside a later block is located exactly."""
+@pytest.mark.parametrize("block", [1, 2, 5, 64, 1024])
+def test_free_run_blocks_do_not_change_the_result(block, monkeypatch):
+    """The recursion runs over blocks of input parts, reading y(k-1..k-ny) across them: any block size
+    gives the same bits, and a divergence inside a later block is located exactly."""
     m, U = _model(), _inputs(300)
     y0 = [0.1, -0.2, 0.05]
     ref = m.simulate(U, y0)
     div = PolynomialNARX("y", ["x1"], ["y(k-1)^2", "1"], [2.0, 1.0])
     ref_div = div.simulate(np.zeros((50, 1)), [1.0])
     monkeypatch.setattr(PolynomialNARX, "_block_size", lambda self, N: block)
-    monkeypatch.setattr(model_module, "RUN_CHUNK", chunk)
     np.testing.assert_array_equal(_model().simulate(U, y0).y, ref.y)
     d = PolynomialNARX("y", ["x1"], ["y(k-1)^2", "1"], [2.0, 1.0]).simulate(np.zeros((50, 1)), [1.0])
     assert d.diverged_at == ref_div.diverged_at == 4

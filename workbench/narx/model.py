@@ -1,8 +1,5 @@
 """Polynomial NARX(MAX) models: one-step prediction, free-run simulation, clusters.
 
-(About 400 lines: the free run is generated code with its block/chunk bookkeeping, kept beside the model
-whose terms it compiles.)
-
 y(k) = Σ_i θ_i p_i(k) + Σ_j θ^e_j p^e_j(k) + e(k), with process terms p_i of
 lagged output/inputs and noise terms p^e_j containing lagged residuals
 (Billings 2013, ch. 2). Simulation (free run) feeds the simulated output back
@@ -20,8 +17,8 @@ import numpy as np
 from workbench.core.io import check_document
 from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
-from workbench.narx.codegen import step_lines
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
+from workbench.narx.freerun import RecursionTables, recursion_tables, run_recursion
 from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.regressors import regressor_matrix
@@ -30,8 +27,8 @@ from workbench.narx.uncertainty import check_covariance, standard_errors
 
 MODEL_KIND = "PolynomialNARX"
 MODEL_VERSION = 1
-#: Samples per call of the compiled free-run loop (its Python-float lists: 32 B per value).
-RUN_CHUNK = 1024
+#: Fewest samples per block of input parts in the free run (:meth:`PolynomialNARX._block_size`).
+BLOCK_MIN = 1024
 
 
 def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
@@ -87,7 +84,7 @@ class PolynomialNARX:
         self.noise_theta.setflags(write=False)
         if self.covariance is not None:
             self.covariance.setflags(write=False)
-        self._loop = None
+        self._recursion: RecursionTables | None = None
         self._clusters: dict[Cluster, float] | None = None
 
     def _validate(self) -> None:
@@ -320,57 +317,36 @@ class PolynomialNARX:
             coeffs.append(col)
         return coeffs
 
-    def _constant_groups(self) -> list[float | None]:
-        """Per output monomial: the summed parameter if no term has an input factor, else None."""
-        out: list[float | None] = []
-        for _, idx in self._y_groups():
-            if all(not (self.terms[i].signals - set(self.output_side)) for i in idx):
-                out.append(float(self.theta[idx].sum()))
-            else:
-                out.append(None)
-        return out
+    def _tables(self) -> RecursionTables:
+        """The process terms as the compiled recursion's tables (docs/design.md, "The compiled free run"):
+        term i reads column i of :meth:`_input_parts`. Built once (terms are read-only)."""
+        if self._recursion is None:
+            keys = [output_key(t.factors, self.output) for t in self.terms]
+            self._recursion = recursion_tables(keys, range(len(self.terms)))
+        return self._recursion
 
-    def _compiled_loop(self):
-        """Generated scalar recursion over one block: y(k) = Σ_m c_m(k)·m(y(k-1), ..., y(k-ny)).
-
-        ``_run(c.., state, out, bound)``: ``state`` holds the last ``ny`` outputs (oldest
-        first), ``out`` a list that receives the block's outputs in place; returns the
-        block offset of the first sample that is non-finite or beyond ``bound``, else -1.
-        Constant coefficients are inlined as literals; time-varying ones (input parts,
-        vectorised per block) are lists of the block. No per-step dispatch over Terms.
-        """
-        if self._loop is not None:
-            return self._loop
-        groups = self._y_groups()
-        consts = self._constant_groups()
-        ny = max(1, self.ylag)
-        names = [f"c{m}" for m, c in enumerate(consts) if c is None]
-        lines = [f"def _run({', '.join(names + ['state', 'out', 'bound'])}):"]
-        for lag in range(1, ny + 1):
-            lines.append(f"    y{lag} = state[{ny - lag}]")
-        lines.append("    for i in range(len(out)):")
-        lines += step_lines(
-            groups, lambda m: f"c{m}[i]" if consts[m] is None else f"({consts[m]!r})", "i", "out[i]", ny
-        )
-        lines.append("    return -1")
-        namespace: dict[str, Any] = {}
-        exec(compile("\n".join(lines), f"<narx-loop {len(groups)} monomials>", "exec"), namespace)
-        self._loop = namespace["_run"]
-        return self._loop
+    def _input_parts(self, U: np.ndarray, lo: int, hi: int) -> np.ndarray:
+        """Input part of every process term (its factors of the inputs; 1 for none) at k = lo..hi-1,
+        C-contiguous (hi - lo, n); ``lo`` >= max_lag (>= the largest input lag)."""
+        L = self.max_lag
+        parts = [t.without(self.output_side) for t in self.terms]
+        if not self.inputs:
+            return np.ones((hi - lo, len(parts)))
+        sig = {name: U[lo - L : hi, i] for i, name in enumerate(self.inputs)}
+        return np.ascontiguousarray(regressor_matrix(parts, sig, start=L, validate=False))
 
     def _block_size(self, N: int) -> int:
-        """Samples per block of vectorised input coefficients: the block's arrays stay
-        below ~1 B per sample of the whole record, whatever the number G of time-varying
-        monomials (blocks of N / (64 G), at least 1024); the loop itself converts them to
-        Python floats ``RUN_CHUNK`` samples at a time."""
-        n_varying = sum(c is None for c in self._constant_groups())
-        return max(RUN_CHUNK, N // (64 * max(1, n_varying)))
+        """Samples per block of input parts: the block's (C-order copy of the) regressors stay below
+        ~1.5 B per sample of the whole record whatever the number n of terms (blocks of N / (16 n),
+        at least :data:`BLOCK_MIN`)."""
+        return max(BLOCK_MIN, N // (16 * max(1, len(self.terms))))
 
     def simulate(self, u: Any, y0: Sequence[float], *, bound: float | None = None) -> SimulationResult:
         """Free run over inputs ``u`` (N, n_inputs); ``y0`` gives y(0..max_lag-1).
 
         Never raises on divergence: the first sample that is non-finite or
         exceeds ``bound`` (default 1e6·max(1, |y0|)) is reported and the rest is NaN.
+        The recursion is compiled (:mod:`workbench.narx.freerun`), run over blocks of precomputed input parts.
         """
         U = as_input_matrix(u, self.inputs)
         N, L = U.shape[0], self.max_lag
@@ -382,31 +358,14 @@ class PolynomialNARX:
         if N < L:
             raise ValueError(f"too few samples: {N} for a model with lags up to {L}")
         bnd = simulation_bound(y0[:L], bound)
-        ny = max(1, self.ylag)
         out = np.full(N, np.nan)  # samples the loop never reaches (divergence) stay NaN
         out[:L] = y0[:L]
-        run = self._compiled_loop()
-        state = out[L - ny : L].tolist()  # ylag <= max_lag
-        block = self._block_size(N)
-        at = -1
-        with np.errstate(over="ignore", invalid="ignore"):
-            for lo in range(L, N, block):
-                hi = min(N, lo + block)
-                coeffs = [c for c in self._input_coefficients(U, L, lo, hi) if isinstance(c, np.ndarray)]
-                for a in range(0, hi - lo, RUN_CHUNK):  # Python floats only for RUN_CHUNK samples at a time
-                    b = min(hi - lo, a + RUN_CHUNK)
-                    buf = [float("nan")] * (b - a)
-                    try:
-                        i = run(*[c[a:b].tolist() for c in coeffs], state, buf, bnd)
-                    except OverflowError:  # float overflow inside a power: the first sample not written
-                        i = int(np.argmax(~(np.abs(np.array(buf)) <= bnd)))
-                    out[lo + a : lo + b] = buf
-                    if i >= 0:
-                        at = lo + a + i
-                        break
-                    state = (state + buf)[-ny:]
-                if at >= 0:
-                    break
+        tables, block, at = self._tables(), self._block_size(N), -1
+        for lo in range(L, N, block):
+            hi = min(N, lo + block)
+            at = run_recursion(tables, self._input_parts(U, lo, hi), lo, self.theta, out, lo, hi, bnd)
+            if at >= 0:
+                break
         if at >= 0:
             out[at:] = np.nan
             return SimulationResult(
@@ -417,9 +376,11 @@ class PolynomialNARX:
     def simulate_batch(
         self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Free run of B trajectories at once: ``u`` (B, N, n_inputs), ``y0`` (B, max_lag).
+        """Free run of B trajectories: ``u`` (B, N, n_inputs), ``y0`` (B, max_lag), one compiled recursion
+        (:mod:`workbench.narx.freerun`) per trajectory.
 
-        Returns ``y`` (B, N) (NaN after divergence) and ``diverged_at`` (B,) (-1 if bounded).
+        Returns ``y`` (B, N) (NaN after divergence) and ``diverged_at`` (B,) (-1 if bounded); ``bound`` (default
+        1e6·max(1, |y0|) over the whole batch) as :meth:`simulate`.
         """
         u = np.asarray(u, dtype=float)
         y0 = np.asarray(y0, dtype=float)
@@ -430,34 +391,15 @@ class PolynomialNARX:
         if y0.shape != (B, L):
             raise ValueError(f"y0 must have shape ({B}, {L}), got {y0.shape}")
         bnd = simulation_bound(y0, bound)
-        groups = self._y_groups()
-        coeffs = np.empty((B, len(groups), max(N - L, 0)))  # c_m(k) at k = L..N-1
-        for b in range(B):
-            for m, c in enumerate(self._input_coefficients(u[b], L)):
-                coeffs[b, m] = c
         y = np.full((B, N), np.nan)
         y[:, :L] = y0
-        alive = np.ones(B, dtype=bool)
         div = np.full(B, -1)
-        derived = any(len(e) > 2 for key, _ in groups for e in key)  # sign(Δy)/|Δy| factors need the history
-        with np.errstate(over="ignore", invalid="ignore"):
-            for k in range(L, N):
-                v = np.zeros(B)
-                lagged = {lag: y[:, k - lag] for lag in range(1, self.ylag + 1)} if derived else None
-                for m, (key, _) in enumerate(groups):
-                    term = coeffs[:, m, k - L].copy()
-                    for e in key:
-                        if len(e) == 2:  # a plain lagged output: no dict, no call (the per-step cost)
-                            f = y[:, k - e[0]]
-                            term *= f if e[1] == 1 else f ** e[1]
-                        else:
-                            term *= entry_value(e, lagged)
-                    v += term
-                bad = alive & ~(np.abs(v) <= bnd)
-                div[bad] = k
-                alive &= ~bad
-                v[~alive] = np.nan
-                y[:, k] = v
+        tables = self._tables()
+        for b in range(B):
+            if N > L:
+                div[b] = run_recursion(tables, self._input_parts(u[b], L, N), L, self.theta, y[b], L, N, bnd)
+            if div[b] >= 0:
+                y[b, div[b] :] = np.nan
         return y, div
 
     # -- presentation, persistence ----------------------------------------

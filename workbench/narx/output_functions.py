@@ -197,26 +197,3 @@ def entry_partials(e: Entry, lagged: Mapping[int, np.ndarray]) -> list[tuple[int
     d = lagged[lag] - lagged[lag + 1]
     g = np.sign(d) if p == 1 else p * np.abs(d) ** (p - 1) * np.sign(d)
     return [(lag, g), (lag + 1, -g)]
-
-
-# -- generated code (free run) ------------------------------------------------------------------
-
-
-def entry_code(e: Entry) -> str:
-    """The local-variable expression of an entry: y3, y3**2, s1, a2**2."""
-    var = f"y{e[0]}" if len(e) == 2 else f"{e[2][0]}{e[0]}"
-    return var if e[1] == 1 else f"{var}**{e[1]}"
-
-
-def prelude_lines(keys: Iterable[Sequence[Entry]], indent: str = "        ") -> list[str]:
-    """Lines computing the derived locals a step reads, from the output history y1, y2, …:
-    ``s1 = (y1 > y2) - (y1 < y2)`` (sign, with sign(0) = 0) and ``a1 = abs(y1 - y2)``."""
-    needed = sorted({(e[2], e[0]) for key in keys for e in key if len(e) == 3})
-    lines = []
-    for kind, lag in needed:
-        a, b = f"y{lag}", f"y{lag + 1}"
-        if kind == "sign":
-            lines.append(f"{indent}s{lag} = ({a} > {b}) - ({a} < {b})")
-        else:
-            lines.append(f"{indent}a{lag} = abs({a} - {b})")
-    return lines

@@ -14,6 +14,7 @@ N·ln σ²_sim + penalty(n); the best one is chosen and its parameters refined b
 from __future__ import annotations
 
 import logging
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -22,12 +23,13 @@ from typing import Any
 import numpy as np
 
 from workbench.core.progress import Progress
+from workbench.narx.freerun import recursion_tables, run_recursion_error
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import RefineResult, refine_simulation
 from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
 from workbench.narx.screening import TRUST, FirstOrderScreen
-from workbench.narx.sensitivity import SensitivityKernel
+from workbench.narx.output_functions import names_of, output_key
 from workbench.narx.terms import Term
 
 SEM_CRITERIA = ("aic", "bic", "aicc")
@@ -42,6 +44,8 @@ SCREEN_FROM = 3
 MARGIN = 1e-3
 #: the margin in units of the largest pessimism of a trusted estimate seen in the search
 SAFETY = 3.0
+#: samples per chunk of a candidate's free run; its SSE is compared with the step's best after each chunk
+CHUNK = 4096
 
 log = logging.getLogger(__name__)
 
@@ -124,6 +128,18 @@ class SEMResult:
         return [s.to_dict() for s in self.history]
 
 
+def candidate_input_parts(cand: Sequence[Term], output: str, inputs: Sequence[str], U: np.ndarray) -> np.ndarray:
+    """The input part of every candidate (its factors of the inputs; 1 for none) at every sample k = 0..N-1,
+    C-contiguous (N, M): row k is valid for a term from k >= its largest input lag (inputs before sample 0 read
+    as 0), so any structure's free run from its own max_lag reads valid rows."""
+    parts = [t.without((output, *names_of(output))) for t in cand]
+    pad = max([0] + [t.max_lag for t in parts])
+    sig = {name: np.concatenate([np.zeros(pad), U[:, i]]) for i, name in enumerate(inputs)}
+    if not inputs:
+        return np.ones((U.shape[0], len(parts)))
+    return np.ascontiguousarray(regressor_matrix(parts, sig, start=pad, validate=False))
+
+
 class _Evaluator:
     """Scores a structure: one-step LS (or short refinement) parameters, free-run MSE from k >= start.
 
@@ -145,7 +161,8 @@ class _Evaluator:
         estimate: str,
         estimate_nfev: int,
     ) -> None:
-        self.cand, self.U, self.y, self.output, self.inputs = list(cand), U, y, output, tuple(inputs)
+        self.cand, self.U, self.output, self.inputs = list(cand), U, output, tuple(inputs)
+        self.y = np.ascontiguousarray(y, dtype=float)
         self.start, self.bound, self.estimate, self.estimate_nfev = start, bound, estimate, estimate_nfev
         self.norms = np.sqrt(np.einsum("ij,ij->j", P, P))
         Pn = P / self.norms
@@ -156,6 +173,8 @@ class _Evaluator:
         self.stopped_early = 0
         self.cache: dict[tuple[int, ...], tuple[float, np.ndarray]] = {}
         self.free_runs: dict[tuple[int, ...], np.ndarray] = {}  # of the cached structures, while needed
+        self.X = candidate_input_parts(self.cand, output, self.inputs, U)
+        self.keys = [output_key(t.factors, output) for t in self.cand]
 
     def ls(self, idx: Sequence[int]) -> np.ndarray | None:
         """One-step LS parameters of candidates ``idx`` (normal equations on unit-norm columns)."""
@@ -208,12 +227,21 @@ class _Evaluator:
         return out
 
     def _free_run(self, key: tuple[int, ...], theta: np.ndarray, limit: float) -> tuple[float, np.ndarray | None]:
+        """(SSE, ŷ) of the structure ``key``: the compiled free run (docs/design.md, "The compiled free run")
+        from its own max_lag, stopped after the chunk of :data:`CHUNK` samples that takes the SSE beyond ``limit``
+        (ŷ None, SSE a lower bound); (inf, None) if it diverges."""
         if not key:  # the empty model: ŷ = 0 after the initial conditions
             e = self.y[self.start :]
             return float(e @ e), np.concatenate([self.y[: self.start], np.zeros(e.size)])
-        kernel = SensitivityKernel([self.cand[i] for i in key], self.output, self.inputs)
-        X = kernel.input_parts(self.U)
-        return kernel.free_run_error(theta, X, self.y, self.start, self.bound, limit)
+        tables = recursion_tables([self.keys[i] for i in key], key)
+        L = max([1] + [self.cand[i].max_lag for i in key])
+        out = np.full(self.y.shape[0], np.nan)
+        out[:L] = self.y[:L]
+        bound = min(self.bound, sys.float_info.max)
+        status, sse = run_recursion_error(tables, self.X, 0, theta, out, self.y, L, self.start, CHUNK, bound, limit)
+        if status >= 0:
+            return float("inf"), None
+        return (sse, None) if status == -2 else (sse, out)
 
     def free_run(self, idx: Sequence[int]) -> np.ndarray | None:
         """The free run (N,) of the structure ``idx`` with its parameters (None if it diverges)."""

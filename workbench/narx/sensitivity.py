@@ -9,23 +9,23 @@ simulated output back. Its sensitivities s_j(k) = ∂ŷ(k)/∂θ_j obey the forw
 with s_j = 0 over the initial-condition window (measured outputs). Once ŷ is known, p_j(k)
 and a_l(k) are vectorised over k, and the recursion for all parameters at once is the unit
 lower-triangular banded system (I - A) S = Φ (bandwidth n_y), solved by LAPACK ``dtbtrs``
-in O(N·n·n_y). The free run itself is one generated scalar loop per model *structure*
-(parameters are arguments, so refinement never recompiles), the input-only parts of every
-term precomputed as arrays.
+in O(N·n·n_y). The free run itself is the compiled recursion of :mod:`workbench.narx.freerun`
+(docs/design.md, "The compiled free run": one kernel for every structure, the parameters are
+arguments), the input-only parts of every term precomputed as arrays.
 """
 
 from __future__ import annotations
 
 import sys
 from collections import defaultdict
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from workbench.core.lazy import lazy
-from workbench.narx.codegen import step_lines
+from workbench.narx.freerun import recursion_tables, run_recursion, run_recursion_error
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.output_functions import entry_partials, entry_value, key_reach, names_of, output_key
 from workbench.narx.regressors import regressor_matrix
@@ -90,7 +90,7 @@ class SensitivityKernel:
         self.groups = sorted(groups.items())
         #: per group: True when no term of it has an input factor (coefficient is a scalar)
         self.constant_group = tuple(all(self.xparts[i].is_constant for i in idx) for _, idx in self.groups)
-        self._loop = self._compile()
+        self.tables = recursion_tables(self.ymono, range(len(self.terms)))  # term i: column i of input_parts
 
     @classmethod
     def from_model(cls, model: PolynomialNARX) -> SensitivityKernel:
@@ -99,7 +99,7 @@ class SensitivityKernel:
 
     # -- precomputation ---------------------------------------------------
     def input_parts(self, u: Any) -> np.ndarray:
-        """Input-only factor of every term, X (N - max_lag, n); rows are k = max_lag..N-1."""
+        """Input-only factor of every term, X (N - max_lag, n), C-contiguous; rows are k = max_lag..N-1."""
         U = as_input_matrix(u, self.inputs)
         N, L = U.shape[0], self.max_lag
         if N <= L:
@@ -109,21 +109,7 @@ class SensitivityKernel:
         if not self.inputs:
             return np.ones((N - L, len(self.terms)))
         sig = {name: U[:, i] for i, name in enumerate(self.inputs)}
-        return regressor_matrix(list(self.xparts), sig, start=L, validate=False)
-
-    def _compile(self) -> Callable[..., int]:
-        """Generated scalar loop y(k) = Σ_m c_m(k)·m(y(k-1..k-n_y)); c_m are arguments."""
-        ny = max(1, self.ylag)
-        names = [f"c{m}" for m in range(len(self.groups))]
-        lines = [f"def _run({', '.join(names + ['y', 'L', 'N', 'bound'])}):"]
-        for lag in range(1, ny + 1):
-            lines.append(f"    y{lag} = y[L - {lag}]")
-        lines.append("    for k in range(L, N):")
-        lines += step_lines(self.groups, lambda m: f"c{m}" if self.constant_group[m] else f"c{m}[k]", "k", "y[k]", ny)
-        lines.append("    return -1")
-        namespace: dict[str, Any] = {}
-        exec(compile("\n".join(lines), f"<narx-sensitivity {len(self.groups)} monomials>", "exec"), namespace)
-        return namespace["_run"]
+        return np.ascontiguousarray(regressor_matrix(list(self.xparts), sig, start=L, validate=False))
 
     # -- evaluation -------------------------------------------------------
     def run(
@@ -137,9 +123,10 @@ class SensitivityKernel:
     ) -> FreeRun:
         """Free run (and S if ``jacobian``) for parameters ``theta`` (n,) on input parts ``X``.
 
-        ``X`` from :meth:`input_parts` (N - L, n); ``y0`` the first L = max_lag outputs.
+        ``X`` from :meth:`input_parts` (N - L, n), C-contiguous; ``y0`` the first L = max_lag outputs.
         """
         theta = np.asarray(theta, dtype=float).reshape(-1)
+        X = np.ascontiguousarray(X, dtype=float)  # (no copy of input_parts' matrix)
         n, L = len(self.terms), self.max_lag
         if theta.shape[0] != n:
             raise ValueError(f"{n} terms but {theta.shape[0]} parameters")
@@ -154,17 +141,9 @@ class SensitivityKernel:
         if not bnd > 0.0:
             raise ValueError(f"bound must be positive, got {bound!r}")
         bnd = min(bnd, sys.float_info.max)
-        coeffs = self.coefficients(theta, X)
-        y = [float("nan")] * N
-        y[:L] = y0.tolist()
-        with np.errstate(over="ignore", invalid="ignore"):
-            try:
-                at = self._loop(*coeffs, y, L, N, bnd)
-            except OverflowError:
-                at = -2
-        out = np.array(y, dtype=float)
-        if at == -2:
-            at = L + int(np.argmax(~(np.abs(out[L:]) <= bnd)))
+        out = np.full(N, np.nan)
+        out[:L] = y0
+        at = run_recursion(self.tables, X, L, theta, out, L, N, bnd)
         if at >= 0:
             out[at:] = np.nan
             return FreeRun(out, None, True, int(at), bnd)
@@ -172,18 +151,6 @@ class SensitivityKernel:
         if S is not None and not np.all(np.isfinite(S)):
             return FreeRun(out, None, True, L + int(np.argmax(~np.all(np.isfinite(S[L:]), axis=1))), bnd)
         return FreeRun(out, S, False, None, bnd)
-
-    def coefficients(self, theta: np.ndarray, X: np.ndarray) -> list[Any]:
-        """Coefficient of each output monomial, Σ_{i in group} θ_i X_i(k): a float for a constant group,
-        else a list indexed by k = 0..N-1 (zeros over the initial-condition window), the loop's arguments."""
-        pad = [0.0] * self.max_lag
-        coeffs: list[Any] = []
-        for m, (_, idx) in enumerate(self.groups):
-            if self.constant_group[m]:
-                coeffs.append(float(theta[idx].sum()))
-            else:
-                coeffs.append(pad + (X[:, idx] @ theta[idx]).tolist())
-        return coeffs
 
     def free_run_error(
         self,
@@ -204,27 +171,15 @@ class SensitivityKernel:
         """
         L = self.max_lag
         N = X.shape[0] + L
-        coeffs = self.coefficients(np.asarray(theta, dtype=float), X)
-        out = [float("nan")] * N
-        out[:L] = np.asarray(y[:L], dtype=float).tolist()
+        target = np.ascontiguousarray(y, dtype=float)
+        out = np.full(N, np.nan)
+        out[:L] = target[:L]
         bnd = min(float(bound), sys.float_info.max)
-        sse = 0.0
-        with np.errstate(over="ignore", invalid="ignore"):
-            for lo in range(L, N, chunk):
-                hi = min(N, lo + chunk)
-                try:
-                    at = self._loop(*coeffs, out, lo, hi, bnd)
-                except OverflowError:
-                    at = -2
-                if at != -1:
-                    return float("inf"), None
-                a = max(lo, start)
-                if a < hi:
-                    e = np.array(out[a:hi]) - y[a:hi]
-                    sse += float(e @ e)
-                    if sse > limit:
-                        return sse, None
-        return sse, np.array(out)
+        X = np.ascontiguousarray(X, dtype=float)
+        status, sse = run_recursion_error(self.tables, X, L, theta, out, target, L, start, chunk, bnd, limit)
+        if status >= 0:
+            return float("inf"), None
+        return (sse, None) if status == -2 else (sse, out)
 
     def jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
         """S = ∂ŷ/∂θ (N, n) at parameters ``theta`` along the bounded free run ``y`` (N,) (which need not be

@@ -1,0 +1,135 @@
+"""The compiled free run of a polynomial NARX recursion: the model structure as arrays, one compiled kernel.
+
+docs/design.md, "The compiled free run". A structure is its terms' output keys (:mod:`workbench.narx.
+output_functions`: y(k-l)^p, sign(Δy(k-l))^p, |Δy(k-l)|^p) and the columns of their input parts in a matrix
+X; :class:`RecursionTables` encodes it as integer arrays, grouped by output monomial (sorted, as the
+regressors are), and the kernels of :mod:`workbench.narx._compiled` (numba, compiled once for every
+structure, imported on first use) run y(k) = Σ_m (Σ_{j in m} θ_j X_j(k)) · m(y(k-1), …) over it. Divergence:
+the first sample that is non-finite or beyond the bound, as every free run of the package reports it.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from workbench.core.lazy import lazy
+
+compiled = lazy("workbench.narx._compiled")
+
+#: entry kind -> its block of the kernel's per-sample history H (0: y(k-l), 1: sign(Δy(k-l)), 2: |Δy(k-l)|)
+KIND_BLOCK = {"sign": 1, "abs": 2}
+
+
+@dataclass(frozen=True)
+class RecursionTables:
+    """A polynomial recursion's structure as the compiled kernel reads it (n terms, G monomials, E factors).
+
+    ``order`` (n,): the terms in table order (grouped by output monomial), indices into the caller's terms
+    (θ is passed as ``theta[order]``); ``term_col`` (n,): each table term's column of X, its input part (a
+    column of ones for a term without input factors); ``group_start`` (G + 1,), ``entry_start`` (G + 1,):
+    the terms and factors of monomial m; ``entry_code`` (E,): each factor's slot in the kernel's history
+    (block·(reach + 1) + lag, a power p as p factors); ``reach``: how far back the recursion reads the output
+    (a factor of sign(Δy) or |Δy| at lag l reads y(k-l-1)); ``derived``: some factor is one of those.
+    """
+
+    order: np.ndarray
+    term_col: np.ndarray
+    group_start: np.ndarray
+    entry_start: np.ndarray
+    entry_code: np.ndarray
+    reach: int
+    derived: bool
+
+    @property
+    def arguments(self) -> tuple:
+        """The structure in the kernels' argument order."""
+        return (self.term_col, self.group_start, self.entry_start, self.entry_code, self.reach, self.derived)
+
+
+def recursion_tables(keys: Sequence[tuple], columns: Sequence[int]) -> RecursionTables:
+    """The tables of n terms with output keys ``keys`` (n,) (entries (lag, power) or (lag, power, kind)) and
+    input parts in columns ``columns`` (n,) of X; terms of one key share their monomial."""
+    if len(keys) != len(columns):
+        raise ValueError(f"{len(keys)} output keys but {len(columns)} columns")
+    if any(int(c) < 0 for c in columns):
+        raise ValueError("every term needs a column of X (ones for a term without input factors)")
+    groups: dict[tuple, list[int]] = defaultdict(list)
+    for i, key in enumerate(keys):
+        groups[tuple(key)].append(i)
+    reach = max([0] + [e[0] + (len(e) == 3) for key in groups for e in key])
+    order: list[int] = []
+    group_start, entry_start, codes = [0], [0], []
+    for key, idx in sorted(groups.items()):
+        order += idx
+        group_start.append(len(order))
+        for e in key:
+            block = 0 if len(e) == 2 else KIND_BLOCK[e[2]]
+            codes += [block * (reach + 1) + int(e[0])] * int(e[1])
+        entry_start.append(len(codes))
+
+    def ints(values: Sequence[int]) -> np.ndarray:
+        return np.array(values, dtype=np.int64)
+
+    derived = any(len(e) == 3 for key in groups for e in key)
+    cols = ints([int(columns[i]) for i in order])
+    return RecursionTables(ints(order), cols, ints(group_start), ints(entry_start), ints(codes), int(reach), derived)
+
+
+def run_recursion(
+    tables: RecursionTables, X: np.ndarray, x_row0: int, theta: np.ndarray, y: np.ndarray, lo: int, hi: int, bound: float
+) -> int:
+    """Write ``y[lo:hi]`` (float64 (N,), y[:lo] the history) by the recursion with parameters ``theta`` (n,)
+    and input parts ``X`` (C-contiguous float64, row ``k - x_row0`` at sample k); returns the first sample
+    that is non-finite or has |y| > ``bound`` (not written), else -1. ``lo`` >= ``tables.reach``."""
+    _check(tables, X, x_row0, y, lo, hi)
+    coef = np.asarray(theta, dtype=float)[tables.order]
+    return int(compiled.recursion(X, int(x_row0), coef, *tables.arguments, y, int(lo), int(hi), float(bound)))
+
+
+def run_recursion_error(
+    tables: RecursionTables,
+    X: np.ndarray,
+    x_row0: int,
+    theta: np.ndarray,
+    y: np.ndarray,
+    target: np.ndarray,
+    lo: int,
+    start: int,
+    chunk: int,
+    bound: float,
+    limit: float,
+) -> tuple[int, float]:
+    """The recursion over ``y[lo:]`` in chunks of ``chunk`` samples with the sum of squared errors against
+    ``target`` (N,) from sample ``start``, stopped after the first chunk that takes it beyond ``limit``.
+
+    Returns (status, sse): (-1, exact sse) at the end of the record, (-2, partial sse > ``limit``) when
+    stopped, (k, inf) when the run diverged at sample k (non-finite or |y| > ``bound``)."""
+    _check(tables, X, x_row0, y, lo, y.shape[0])
+    if target.shape != y.shape or target.dtype != np.float64 or not target.flags.c_contiguous:
+        raise ValueError(f"target must be a contiguous float64 array of shape {y.shape}")
+    if chunk < 1:
+        raise ValueError(f"chunk must be a positive number of samples, got {chunk}")
+    coef = np.asarray(theta, dtype=float)[tables.order]
+    status, sse = compiled.recursion_error(
+        X, int(x_row0), coef, *tables.arguments, y, target, int(lo), int(start), int(chunk), float(bound), float(limit)
+    )
+    return int(status), float(sse)
+
+
+def _check(tables: RecursionTables, X: np.ndarray, x_row0: int, y: np.ndarray, lo: int, hi: int) -> None:
+    """The kernels index without bounds checks: the arrays' layout and the rows they read are checked here."""
+    if X.ndim != 2 or X.dtype != np.float64 or not X.flags.c_contiguous:
+        raise ValueError(f"input parts must be a C-contiguous float64 matrix, got {X.dtype} {X.shape}")
+    if y.ndim != 1 or y.dtype != np.float64 or not y.flags.c_contiguous or not y.flags.writeable:
+        raise ValueError("the output must be a writeable contiguous float64 vector")
+    if not (tables.reach <= lo and hi <= y.shape[0]):
+        raise ValueError(f"samples {lo}..{hi - 1} of {y.shape[0]}: the recursion reads {tables.reach} past outputs")
+    if tables.term_col.size and lo < hi:
+        if int(tables.term_col.max()) >= X.shape[1]:
+            raise ValueError(f"the tables read column {int(tables.term_col.max())} of {X.shape[1]}")
+        if not 0 <= lo - x_row0 <= hi - x_row0 <= X.shape[0]:
+            raise ValueError(f"input parts hold samples {x_row0}..{x_row0 + X.shape[0] - 1}, not {lo}..{hi - 1}")
