@@ -116,3 +116,23 @@ def recursion_error(
             if sse > limit:
                 return -2, sse
     return -1, sse
+
+
+_BANDED = types.void(_MATRIX, types.Array(float64, 2, "F", readonly=True), float64[:, ::1])
+
+
+@njit(_BANDED, cache=True, nogil=True)
+def sensitivity_solve(a, Phi, S):
+    """Solve (I - A) S = Φ: the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l),
+    s_j = 0 before row 0, with ``a`` (n_y + 1, R) (row 0 unused), ``Phi`` (R, n) and the result written to
+    ``S`` (R, n). The terms are added from l = n_y down to 1 (the order of a column-oriented banded solve),
+    every parameter j at once (independent: vectorised)."""
+    ny = a.shape[0] - 1
+    R, n = Phi.shape
+    for k in range(R):
+        for j in range(n):
+            S[k, j] = Phi[k, j]
+        for lag in range(min(ny, k), 0, -1):
+            c = a[lag, k]
+            for j in range(n):
+                S[k, j] += c * S[k - lag, j]

@@ -8,8 +8,8 @@ simulated output back. Its sensitivities s_j(k) = ∂ŷ(k)/∂θ_j obey the forw
 
 with s_j = 0 over the initial-condition window (measured outputs). Once ŷ is known, p_j(k)
 and a_l(k) are vectorised over k, and the recursion for all parameters at once is the unit
-lower-triangular banded system (I - A) S = Φ (bandwidth n_y), solved by LAPACK ``dtbtrs``
-in O(N·n·n_y). The free run itself is the compiled recursion of :mod:`workbench.narx.freerun`
+lower-triangular banded system (I - A) S = Φ (bandwidth n_y), solved by forward substitution
+(compiled, :func:`workbench.narx.freerun.solve_sensitivities`) in O(N·n·n_y). The free run itself is the compiled recursion of :mod:`workbench.narx.freerun`
 (docs/design.md, "The compiled free run": one kernel for every structure, the parameters are
 arguments), the input-only parts of every term precomputed as arrays.
 """
@@ -24,14 +24,12 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.lazy import lazy
-from workbench.narx.freerun import recursion_tables, run_recursion, run_recursion_error
+from workbench.narx.freerun import recursion_tables, run_recursion, run_recursion_error, solve_sensitivities
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.output_functions import entry_partials, entry_value, key_reach, names_of, output_key
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Term
 
-scipy_lapack = lazy("scipy.linalg.lapack")
 
 YMono = tuple[tuple, ...]  # output key: ((lag, power), ...) of y, (lag, power, kind) of sign(Δy)/|Δy|
 
@@ -99,7 +97,8 @@ class SensitivityKernel:
 
     # -- precomputation ---------------------------------------------------
     def input_parts(self, u: Any) -> np.ndarray:
-        """Input-only factor of every term, X (N - max_lag, n), C-contiguous; rows are k = max_lag..N-1."""
+        """Input-only factor of every term, X (N - max_lag, n) (Fortran order: the Jacobian reads columns);
+        rows are k = max_lag..N-1."""
         U = as_input_matrix(u, self.inputs)
         N, L = U.shape[0], self.max_lag
         if N <= L:
@@ -109,7 +108,7 @@ class SensitivityKernel:
         if not self.inputs:
             return np.ones((N - L, len(self.terms)))
         sig = {name: U[:, i] for i, name in enumerate(self.inputs)}
-        return np.ascontiguousarray(regressor_matrix(list(self.xparts), sig, start=L, validate=False))
+        return regressor_matrix(list(self.xparts), sig, start=L, validate=False)
 
     # -- evaluation -------------------------------------------------------
     def run(
@@ -123,10 +122,11 @@ class SensitivityKernel:
     ) -> FreeRun:
         """Free run (and S if ``jacobian``) for parameters ``theta`` (n,) on input parts ``X``.
 
-        ``X`` from :meth:`input_parts` (N - L, n), C-contiguous; ``y0`` the first L = max_lag outputs.
+        ``X`` from :meth:`input_parts` (N - L, n) (the compiled recursion reads a C-order copy); ``y0`` the
+        first L = max_lag outputs.
         """
         theta = np.asarray(theta, dtype=float).reshape(-1)
-        X = np.ascontiguousarray(X, dtype=float)  # (no copy of input_parts' matrix)
+        Xc = np.ascontiguousarray(X, dtype=float)  # the recursion reads rows, the Jacobian columns
         n, L = len(self.terms), self.max_lag
         if theta.shape[0] != n:
             raise ValueError(f"{n} terms but {theta.shape[0]} parameters")
@@ -143,7 +143,7 @@ class SensitivityKernel:
         bnd = min(bnd, sys.float_info.max)
         out = np.full(N, np.nan)
         out[:L] = y0
-        at = run_recursion(self.tables, X, L, theta, out, L, N, bnd)
+        at = run_recursion(self.tables, Xc, L, theta, out, L, N, bnd)
         if at >= 0:
             out[at:] = np.nan
             return FreeRun(out, None, True, int(at), bnd)
@@ -230,14 +230,7 @@ class SensitivityKernel:
                 if p > 1:
                     d = d * (p * (lagged[lag] if p == 2 else lagged[lag] ** (p - 1)))
                 a[lag] += c * d
-        ab = np.zeros((ny + 1, R), order="F")
-        ab[0] = 1.0
-        for lag in range(1, ny + 1):
-            ab[lag, : R - lag] = -a[lag, lag:]
-        sol, info = scipy_lapack.dtbtrs(ab, Phi, uplo="L", trans="N", diag="U")
-        if info != 0:  # pragma: no cover - unit diagonal: LAPACK reports only argument errors
-            raise ValueError(f"dtbtrs failed (info={info})")
-        S[L:] = sol
+        solve_sensitivities(a, Phi, S[L:])  # (I - A) S = Φ (docs/design.md, "The compiled free run")
         return S
 
 
