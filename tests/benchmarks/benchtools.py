@@ -200,6 +200,22 @@ def python_loop_ref(n: int) -> Ref:
     return Ref(f"python loop of {n} scalar multiply-adds", loop)
 
 
+def compiled_loop_ref(n: int) -> Ref:
+    """A numba-compiled loop of ``n`` scalar multiply-adds (compiled code with a serial dependency, as the
+    compiled free run's; compiled here, before any round, so that no round times the compilation)."""
+    from numba import njit
+
+    @njit
+    def multiply_adds(count: int) -> float:
+        s = 0.0
+        for _ in range(count):
+            s = s * 0.999 + 1.0
+        return s
+
+    multiply_adds(1)
+    return Ref(f"numba loop of {n} scalar multiply-adds", lambda: multiply_adds(n))
+
+
 def subprocess_ref(code: str, label: str | None = None) -> Ref:
     """``python -c code`` in a fresh interpreter (start-up and imports)."""
     cmd = [sys.executable, "-c", code]

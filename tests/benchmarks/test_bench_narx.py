@@ -13,8 +13,9 @@ References (timed in the same rounds; ratio = min / min, see ``benchtools.py``):
   matrix of the same shape;
 - ELS (small pivoted QRs + Python): pivoted-QR least squares of a 1497 x 9
   matrix, as many as ELS solves;
-- the free run (a CPython loop): the hand-written 4-term recursion over Python
-  lists (its output is also the check of the model's);
+- the free run (compiled code: docs/design.md, "The compiled free run"): the hand-written 4-term
+  recursion compiled by numba (until the free run was compiled, the same recursion over Python lists,
+  which stays the check of the model's output);
 - ``simulate_batch`` (a loop of NumPy calls over time): the hand-written 4-term
   recursion as a loop of NumPy operations on the batch.
 
@@ -70,6 +71,26 @@ def known_recursion(x1: list, x2: list, x3: list, y0: float) -> list:
         v = a * v + b * x3[k - 1] + c * x1[k - 1] * x2[k - 1] + d * v * x2[k - 1] * x3[k - 1]
         y[k] = v
     return y
+
+
+def compiled_known_recursion():
+    """The hand-written recursion of :func:`known_recursion` compiled by numba over arrays (x1, x2, x3, y0) ->
+    y (N,); compiled (one warm-up call) before it is returned, so that no timed round compiles."""
+    from numba import njit
+
+    a, b, c, d = KNOWN_THETA
+
+    @njit
+    def run(x1, x2, x3, y0):
+        y = np.empty(x1.shape[0])
+        y[0] = v = y0
+        for k in range(1, x1.shape[0]):
+            v = a * v + b * x3[k - 1] + c * x1[k - 1] * x2[k - 1] + d * v * x2[k - 1] * x3[k - 1]
+            y[k] = v
+        return y
+
+    run(np.zeros(2), np.zeros(2), np.zeros(2), 0.0)
+    return run
 
 
 def known_recursion_batch(U: np.ndarray, y0: np.ndarray) -> np.ndarray:
@@ -235,22 +256,25 @@ def test_bench_els(benchmark, interleaved, rounds, known_problem) -> None:
 
 
 def test_bench_free_run_4_terms(benchmark, interleaved, rounds, known_model, long_record) -> None:
-    """Free run of the 4-term model over 100 000 samples: us and bytes per sample; ref: the hand-written loop."""
+    """Free run of the 4-term model over 100 000 samples: us and bytes per sample; ref: the hand-written
+    recursion compiled by numba (checked against the same recursion in plain Python)."""
     U, y0 = long_record.input_matrix, long_record.output[:1]
-    x1, x2, x3 = (long_record.inputs[n] for n in INPUTS)
-
-    def hand():
-        return known_recursion(x1.tolist(), x2.tolist(), x3.tolist(), float(y0[0]))
+    x1, x2, x3 = (np.ascontiguousarray(long_record.inputs[n], dtype=float) for n in INPUTS)
+    compiled = compiled_known_recursion()
 
     res = interleaved.run(
         lambda: known_model.simulate(U, y0),
-        {"loop": Ref(f"hand-written 4-term recursion, {N_FREE} samples (lists)", hand)},
+        {
+            "compiled_loop": Ref(
+                f"hand-written 4-term recursion, {N_FREE} samples (numba)", lambda: compiled(x1, x2, x3, float(y0[0]))
+            )
+        },
         rounds=rounds,
     )
     sim, peak = traced_peak_bytes(lambda: known_model.simulate(U, y0))
     working = peak - sim.y.nbytes
     info = interleaved.report(
-        {"ratio_to_loop": "loop"},
+        {"ratio_to_compiled_loop": "compiled_loop"},
         n_samples=N_FREE,
         us_per_sample=1e6 * interleaved.target.best_cpu / N_FREE,
         peak_bytes=peak,
@@ -261,7 +285,9 @@ def test_bench_free_run_4_terms(benchmark, interleaved, rounds, known_model, lon
     )
     benchmark.extra_info["meets_target"] = info["us_per_sample"] <= 0.3 and info["bytes_per_sample"] <= 24.0
     assert not res.diverged
-    np.testing.assert_allclose(res.y, hand(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(
+        res.y, known_recursion(x1.tolist(), x2.tolist(), x3.tolist(), float(y0[0])), rtol=1e-12, atol=1e-12
+    )
 
 
 def test_bench_simulate_batch(benchmark, interleaved, rounds, known_model, long_record) -> None:

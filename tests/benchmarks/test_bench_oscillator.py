@@ -5,15 +5,16 @@
   (target <= 2 s on one core); reference: a CPython loop of 8 scalar multiply-adds per fine step;
 - ``sem`` on its identification record (32,768 samples, ylag 6, xlag 0..6, degree 3: 60 pre-ranked
   candidates, up to 30 terms; target <= 10 s on one core), with the selection checked against the one
-  recorded before the first-order screen; reference: a CPython loop of 8 multiply-adds per sample per
-  term of the largest model over the record (about one of its free runs).
+  recorded before the first-order screen; reference: a numba-compiled loop of 8 multiply-adds per sample
+  per term of the largest model over the record (the free runs are compiled code: docs/design.md, "The
+  compiled free run"; until they were, the reference was the same loop in CPython).
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from benchtools import python_loop_ref
+from benchtools import compiled_loop_ref, python_loop_ref
 
 # -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import BoucWenData
@@ -61,12 +62,12 @@ def test_bench_sem_oscillator(benchmark, interleaved, oscillator) -> None:
     pool = candidate_terms("y", ["x1"], 6, {"min": 0, "max": 6}, 3)
     res = interleaved.run(
         lambda: sem_select(pool, oscillator, "y", ["x1"], n_max=30, prerank=60, refine=False),
-        {"python_loop": python_loop_ref(8 * 30 * 32_768)},
+        {"compiled_loop": compiled_loop_ref(8 * 30 * 32_768)},
         rounds=1,
         warmup_rounds=0,
     )
     info = interleaved.report(
-        {"ratio_to_python_loop": "python_loop"},
+        {"ratio_to_compiled_loop": "compiled_loop"},
         n_samples=res.n_samples,
         evaluations=res.n_evaluations,
         target_s=10.0,

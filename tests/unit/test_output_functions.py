@@ -72,7 +72,7 @@ def test_free_run_matches_a_hand_written_recursion(truth):
     assert div.tolist() == [-1, -1]
     np.testing.assert_allclose(batch[0], ref, rtol=0, atol=1e-12 * np.max(np.abs(ref)))
     fr = free_run_sensitivity(truth, u[:, None], y0)
-    np.testing.assert_array_equal(fr.y, sim.y)  # the kernel runs the same generated step
+    np.testing.assert_array_equal(fr.y, sim.y)  # the same compiled recursion (docs/design.md)
 
 
 def test_one_step_prediction_reads_the_measured_output(truth):

@@ -118,7 +118,8 @@ def recursion_error(
     return -1, sse
 
 
-_BANDED = types.void(_MATRIX, types.Array(float64, 2, "F", readonly=True), float64[:, ::1])
+#: Φ in any layout (built by columns, Fortran order; an (R, 1) one is C-contiguous too, and typed so)
+_BANDED = types.void(_MATRIX, types.Array(float64, 2, "A", readonly=True), float64[:, ::1])
 
 
 @njit(_BANDED, cache=True, nogil=True)

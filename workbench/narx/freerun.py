@@ -43,6 +43,7 @@ class RecursionTables:
     entry_code: np.ndarray
     reach: int
     derived: bool
+    n_columns: int  # 1 + the largest column of X read (0: none)
 
     @property
     def arguments(self) -> tuple:
@@ -76,11 +77,21 @@ def recursion_tables(keys: Sequence[tuple], columns: Sequence[int]) -> Recursion
 
     derived = any(len(e) == 3 for key in groups for e in key)
     cols = ints([int(columns[i]) for i in order])
-    return RecursionTables(ints(order), cols, ints(group_start), ints(entry_start), ints(codes), int(reach), derived)
+    n_columns = 1 + max([-1] + [int(c) for c in columns])
+    return RecursionTables(
+        ints(order), cols, ints(group_start), ints(entry_start), ints(codes), int(reach), derived, n_columns
+    )
 
 
 def run_recursion(
-    tables: RecursionTables, X: np.ndarray, x_row0: int, theta: np.ndarray, y: np.ndarray, lo: int, hi: int, bound: float
+    tables: RecursionTables,
+    X: np.ndarray,
+    x_row0: int,
+    theta: np.ndarray,
+    y: np.ndarray,
+    lo: int,
+    hi: int,
+    bound: float,
 ) -> int:
     """Write ``y[lo:hi]`` (float64 (N,), y[:lo] the history) by the recursion with parameters ``theta`` (n,)
     and input parts ``X`` (C-contiguous float64, row ``k - x_row0`` at sample k); returns the first sample
@@ -128,22 +139,22 @@ def _check(tables: RecursionTables, X: np.ndarray, x_row0: int, y: np.ndarray, l
         raise ValueError("the output must be a writeable contiguous float64 vector")
     if not (tables.reach <= lo and hi <= y.shape[0]):
         raise ValueError(f"samples {lo}..{hi - 1} of {y.shape[0]}: the recursion reads {tables.reach} past outputs")
-    if tables.term_col.size and lo < hi:
-        if int(tables.term_col.max()) >= X.shape[1]:
-            raise ValueError(f"the tables read column {int(tables.term_col.max())} of {X.shape[1]}")
+    if tables.n_columns and lo < hi:
+        if tables.n_columns > X.shape[1]:
+            raise ValueError(f"the tables read column {tables.n_columns - 1} of {X.shape[1]}")
         if not 0 <= lo - x_row0 <= hi - x_row0 <= X.shape[0]:
             raise ValueError(f"input parts hold samples {x_row0}..{x_row0 + X.shape[0] - 1}, not {lo}..{hi - 1}")
 
 
 def solve_sensitivities(a: np.ndarray, Phi: np.ndarray, S: np.ndarray) -> None:
     """Solve the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l) into ``S`` (R, n)
-    (C-contiguous float64, written); ``Phi`` (R, n) float64 in Fortran order; ``a`` (n_y + 1, R)
+    (C-contiguous float64, written); ``Phi`` (R, n) float64 (any layout; Fortran order is read fastest); ``a`` (n_y + 1, R)
     C-contiguous, a_l(k) in row l (row 0 unused); s_j = 0 before row 0 (the initial-condition window)."""
     R = Phi.shape[0]
     if a.ndim != 2 or a.dtype != np.float64 or not a.flags.c_contiguous or a.shape[1] != R:
         raise ValueError(f"a must be a C-contiguous float64 (n_y + 1, {R}) matrix, got {a.dtype} {a.shape}")
-    if Phi.ndim != 2 or Phi.dtype != np.float64 or not Phi.flags.f_contiguous:
-        raise ValueError("Phi must be a float64 matrix in Fortran order")
+    if Phi.ndim != 2 or Phi.dtype != np.float64:
+        raise ValueError(f"Phi must be a float64 matrix, got {Phi.dtype} {Phi.shape}")
     if S.shape != Phi.shape or S.dtype != np.float64 or not S.flags.c_contiguous or not S.flags.writeable:
         raise ValueError(f"S must be a writeable C-contiguous float64 matrix of shape {Phi.shape}")
     compiled.sensitivity_solve(a, Phi, S)

@@ -43,8 +43,9 @@ def as_input_matrix(u: Any, inputs: Sequence[str]) -> np.ndarray:
         arr = arr[:, None]
     if arr.ndim != 2 or arr.shape[1] != len(inputs):
         raise ValueError(f"inputs must have shape (N, {len(inputs)}) for {list(inputs)}, got {arr.shape}")
-    if arr.size and not (np.isfinite(arr.max(axis=0)).all() and np.isfinite(arr.min(axis=0)).all()):
-        r, c = np.argwhere(~np.isfinite(arr))[0]  # (max/min propagate NaN and inf: no N-sized temporary)
+    if arr.size and not (np.isfinite(arr.max()) and np.isfinite(arr.min())):
+        r, c = np.argwhere(~np.isfinite(arr))[0]  # (max/min propagate NaN and inf: no N-sized temporary; the
+        # whole-array reductions, not per column: axis=0 of a (N, 3) C-order array is 60x slower)
         raise ValueError(f"input {inputs[c]!r} has a non-finite value at row {r}")
     return arr
 
@@ -85,6 +86,7 @@ class PolynomialNARX:
         if self.covariance is not None:
             self.covariance.setflags(write=False)
         self._recursion: RecursionTables | None = None
+        self._parts: list[Term] | None = None  # the terms' input parts (free run)
         self._clusters: dict[Cluster, float] | None = None
 
     def _validate(self) -> None:
@@ -329,7 +331,9 @@ class PolynomialNARX:
         """Input part of every process term (its factors of the inputs; 1 for none) at k = lo..hi-1,
         C-contiguous (hi - lo, n); ``lo`` >= max_lag (>= the largest input lag)."""
         L = self.max_lag
-        parts = [t.without(self.output_side) for t in self.terms]
+        if self._parts is None:
+            self._parts = [t.without(self.output_side) for t in self.terms]
+        parts = self._parts
         if not self.inputs:
             return np.ones((hi - lo, len(parts)))
         sig = {name: U[lo - L : hi, i] for i, name in enumerate(self.inputs)}

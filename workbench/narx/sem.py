@@ -26,10 +26,10 @@ from workbench.core.progress import Progress
 from workbench.narx.freerun import recursion_tables, run_recursion_error
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.output_functions import names_of, output_key
 from workbench.narx.refine import RefineResult, refine_simulation
 from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
 from workbench.narx.screening import TRUST, FirstOrderScreen
-from workbench.narx.output_functions import names_of, output_key
 from workbench.narx.terms import Term
 
 SEM_CRITERIA = ("aic", "bic", "aicc")

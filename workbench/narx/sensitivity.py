@@ -30,7 +30,6 @@ from workbench.narx.output_functions import entry_partials, entry_value, key_rea
 from workbench.narx.regressors import regressor_matrix
 from workbench.narx.terms import Term
 
-
 YMono = tuple[tuple, ...]  # output key: ((lag, power), ...) of y, (lag, power, kind) of sign(Δy)/|Δy|
 
 
