@@ -179,7 +179,7 @@ def test_sensitivity_solve_equals_its_recursion():
     rng = np.random.default_rng(3)
     R, n, ny = 300, 4, 3
     a = np.ascontiguousarray(rng.uniform(-0.4, 0.4, (ny + 1, R)))
-    Phi = np.asfortranarray(rng.standard_normal((R, n)))
+    Phi = rng.standard_normal((R, n))
     S = np.empty((R, n))
     solve_sensitivities(a, Phi, S)
     ref = np.zeros((R, n))

@@ -212,9 +212,10 @@ def test_save_load_and_printing_keep_the_derived_factors(truth):
 #: sha256 (first 16 hex digits) of θ bytes + free run on the "random" set + term list, computed with the
 #: tree before output-derived regressors existed; a deliberate numerical change elsewhere regenerates them
 #: (regenerated twice: the generated free-run step nested the polynomial by shared factors, then the compiled
-#: free run (docs/design.md, "The compiled free run") sums it monomial by monomial: the free runs moved by
-#: 5.5e-16 (classical) and 7.5e-16 (cluster) of their largest value, the cluster θ by 6e-17; terms unchanged)
-DAMPER_FINGERPRINTS = {"classical": "abe41f7a1116dae3", "cluster": "0accd4c2171fef65"}
+#: free run (docs/design.md, "The compiled free run") sums it term by term in four partial sums: the free runs
+#: moved by 2.7e-15 (classical) and 7.5e-16 (cluster) of their largest value, the cluster θ by 2.4e-16 of its
+#: largest; terms unchanged)
+DAMPER_FINGERPRINTS = {"classical": "aad04ee21303e920", "cluster": "096f690a4764ad1b"}
 
 
 def test_damper_results_are_bit_identical_with_the_pools_off():

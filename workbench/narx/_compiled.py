@@ -7,14 +7,15 @@ Imported on first use only (:mod:`workbench.narx.freerun` loads it lazily: numba
 
 The recursion, for k = lo..hi-1::
 
-    y(k) = Σ_m c_m(k) · Π_{e in m} H_k[code_e],   c_m(k) = Σ_{j in m} θ_j X_j(k)
+    y(k) = Σ_j θ_j X_j(k) · Π_{e < E} H_k[codes[e, j]]
 
-over the monomials m of the lagged output (monomial ``m``: terms ``group_start[m]..group_start[m+1]-1``
-and factors ``entry_start[m]..entry_start[m+1]-1``, a power p written as p factors); ``X_j(k)`` is the input
-part of term j, row ``k - x_row0`` of ``X``, column ``term_col[j]``. H_k holds the output history at sample
-k, computed once per sample from the output array being written: H_k[l] = y(k-l), and when ``derived``
-H_k[(R+1) + l] = sign(y(k-l) - y(k-l-1)) (sign(0) = 0) and H_k[2(R+1) + l] = |y(k-l) - y(k-l-1)|,
-l = 1..R, R = ``reach`` (a derived factor at lag l reads y(k-l-1): l <= R - 1).
+over the n terms j; ``X_j(k)`` is the input part of term j (row ``k - x_row0`` of ``X``, column
+``term_col[j]``), and its output factors are slots of H_k, the output history at sample k computed once
+per sample from the output array being written: H_k[0] = 1 (the padding of a term with fewer than E output
+factors), H_k[l] = y(k-l), and when ``derived`` H_k[(R+1) + l] = sign(y(k-l) - y(k-l-1)) (sign(0) = 0) and
+H_k[2(R+1) + l] = |y(k-l) - y(k-l-1)|, l = 1..R, R = ``reach``; a power p is p factors. The products are
+formed a factor at a time over all terms (passes without branches) and summed in four interleaved partial
+sums (terms j ≡ 0, 1, 2, 3 mod 4), added pairwise.
 """
 
 from __future__ import annotations
@@ -26,7 +27,7 @@ from numba import boolean, float64, int64, njit, types
 #: model's θ or a record's output, would not convert to a writeable type)
 _MATRIX = types.Array(float64, 2, "C", readonly=True)
 _VECTOR = types.Array(float64, 1, "C", readonly=True)
-_TABLES = (types.Array(int64, 1, "C", readonly=True),) * 4  # term_col, group_start, entry_start, entry_code
+_TABLES = (types.Array(int64, 1, "C", readonly=True), types.Array(int64, 2, "C", readonly=True))  # term_col, codes
 _RECURSION = int64(_MATRIX, int64, _VECTOR, *_TABLES, int64, boolean, float64[::1], int64, int64, float64)
 _RECURSION_ERROR = types.Tuple((int64, float64))(
     _MATRIX,
@@ -46,12 +47,14 @@ _RECURSION_ERROR = types.Tuple((int64, float64))(
 
 
 @njit(_RECURSION, cache=True, nogil=True)
-def recursion(X, x_row0, coef, term_col, group_start, entry_start, entry_code, reach, derived, y, lo, hi, bound):
+def recursion(X, x_row0, coef, term_col, codes, reach, derived, y, lo, hi, bound):
     """Write y[lo:hi] by the recursion; returns the first k whose value is non-finite or has |y(k)| > ``bound``
-    (y[k] is then left as it was), else -1. ``coef`` (n,): θ in the tables' term order."""
-    n_groups = group_start.shape[0] - 1
+    (y[k] is then left as it was), else -1. ``coef`` (n,): θ."""
+    n = coef.shape[0]
     width = reach + 1
     H = np.zeros(3 * width)
+    H[0] = 1.0
+    P = np.zeros(n + 3)  # the terms' products, padded to a multiple of 4 with zeros
     for k in range(lo, hi):
         for lag in range(1, width):
             H[lag] = y[k - lag]
@@ -61,14 +64,21 @@ def recursion(X, x_row0, coef, term_col, group_start, entry_start, entry_code, r
                 H[width + lag] = 1.0 if d > 0.0 else (-1.0 if d < 0.0 else 0.0)
                 H[2 * width + lag] = abs(d)
         row = k - x_row0
-        v = 0.0
-        for m in range(n_groups):
-            c = 0.0
-            for j in range(group_start[m], group_start[m + 1]):
-                c += coef[j] * X[row, term_col[j]]
-            for e in range(entry_start[m], entry_start[m + 1]):
-                c *= H[entry_code[e]]
-            v += c
+        for j in range(n):
+            P[j] = coef[j] * X[row, term_col[j]]
+        for e in range(codes.shape[0]):
+            for j in range(n):
+                P[j] *= H[codes[e, j]]
+        v0 = 0.0
+        v1 = 0.0
+        v2 = 0.0
+        v3 = 0.0
+        for j in range(0, n, 4):
+            v0 += P[j]
+            v1 += P[j + 1]
+            v2 += P[j + 2]
+            v3 += P[j + 3]
+        v = (v0 + v1) + (v2 + v3)
         if not abs(v) <= bound:
             return k
         y[k] = v
@@ -76,24 +86,7 @@ def recursion(X, x_row0, coef, term_col, group_start, entry_start, entry_code, r
 
 
 @njit(_RECURSION_ERROR, cache=True, nogil=True)
-def recursion_error(
-    X,
-    x_row0,
-    coef,
-    term_col,
-    group_start,
-    entry_start,
-    entry_code,
-    reach,
-    derived,
-    y,
-    target,
-    lo,
-    start,
-    chunk,
-    bound,
-    limit,
-):
+def recursion_error(X, x_row0, coef, term_col, codes, reach, derived, y, target, lo, start, chunk, bound, limit):
     """The recursion over y[lo:] in chunks of ``chunk`` samples (from ``lo``), with the sum of squared errors
     Σ_{k >= start} (y(k) - target(k))² checked against ``limit`` after each chunk that holds residuals.
 
@@ -103,9 +96,7 @@ def recursion_error(
     sse = 0.0
     for c_lo in range(lo, n, chunk):
         c_hi = min(n, c_lo + chunk)
-        at = recursion(
-            X, x_row0, coef, term_col, group_start, entry_start, entry_code, reach, derived, y, c_lo, c_hi, bound
-        )
+        at = recursion(X, x_row0, coef, term_col, codes, reach, derived, y, c_lo, c_hi, bound)
         if at >= 0:
             return at, np.inf
         a = max(c_lo, start)
@@ -118,22 +109,24 @@ def recursion_error(
     return -1, sse
 
 
-#: Φ in any layout (built by columns, Fortran order; an (R, 1) one is C-contiguous too, and typed so)
-_BANDED = types.void(_MATRIX, types.Array(float64, 2, "A", readonly=True), float64[:, ::1])
+_BANDED = types.void(_MATRIX, _MATRIX, float64[:, ::1])
 
 
 @njit(_BANDED, cache=True, nogil=True)
 def sensitivity_solve(a, Phi, S):
     """Solve (I - A) S = Φ: the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l),
     s_j = 0 before row 0, with ``a`` (n_y + 1, R) (row 0 unused), ``Phi`` (R, n) and the result written to
-    ``S`` (R, n). The terms are added from l = n_y down to 1 (the order of a column-oriented banded solve),
-    every parameter j at once (independent: vectorised)."""
+    ``S`` (R, n), both C-contiguous. The terms are added from l = n_y down to 1 (the order of a
+    column-oriented banded solve), a row of every parameter at once (vectorised)."""
     ny = a.shape[0] - 1
     R, n = Phi.shape
     for k in range(R):
+        row = S[k]
+        src = Phi[k]
         for j in range(n):
-            S[k, j] = Phi[k, j]
+            row[j] = src[j]
         for lag in range(min(ny, k), 0, -1):
             c = a[lag, k]
+            prev = S[k - lag]
             for j in range(n):
-                S[k, j] += c * S[k - lag, j]
+                row[j] += c * prev[j]

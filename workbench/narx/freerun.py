@@ -2,15 +2,14 @@
 
 docs/design.md, "The compiled free run". A structure is its terms' output keys (:mod:`workbench.narx.
 output_functions`: y(k-l)^p, sign(Δy(k-l))^p, |Δy(k-l)|^p) and the columns of their input parts in a matrix
-X; :class:`RecursionTables` encodes it as integer arrays, grouped by output monomial (sorted, as the
-regressors are), and the kernels of :mod:`workbench.narx._compiled` (numba, compiled once for every
-structure, imported on first use) run y(k) = Σ_m (Σ_{j in m} θ_j X_j(k)) · m(y(k-1), …) over it. Divergence:
-the first sample that is non-finite or beyond the bound, as every free run of the package reports it.
+X; :class:`RecursionTables` encodes it as integer arrays and the kernels of :mod:`workbench.narx._compiled`
+(numba, compiled once for every structure, imported on first use) run y(k) = Σ_j θ_j X_j(k) · m_j(y(k-1), …)
+over it, sign(Δy) and |Δy| computed from the run's own past outputs. Divergence: the first sample that is
+non-finite or beyond the bound, as every free run of the package reports it.
 """
 
 from __future__ import annotations
 
-from collections import defaultdict
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -26,61 +25,45 @@ KIND_BLOCK = {"sign": 1, "abs": 2}
 
 @dataclass(frozen=True)
 class RecursionTables:
-    """A polynomial recursion's structure as the compiled kernel reads it (n terms, G monomials, E factors).
+    """A polynomial recursion's structure as the compiled kernel reads it (n terms, at most E output factors).
 
-    ``order`` (n,): the terms in table order (grouped by output monomial), indices into the caller's terms
-    (θ is passed as ``theta[order]``); ``term_col`` (n,): each table term's column of X, its input part (a
-    column of ones for a term without input factors); ``group_start`` (G + 1,), ``entry_start`` (G + 1,):
-    the terms and factors of monomial m; ``entry_code`` (E,): each factor's slot in the kernel's history
-    (block·(reach + 1) + lag, a power p as p factors); ``reach``: how far back the recursion reads the output
-    (a factor of sign(Δy) or |Δy| at lag l reads y(k-l-1)); ``derived``: some factor is one of those.
+    ``term_col`` (n,): each term's column of X, its input part (a column of ones for a term without input
+    factors); ``codes`` (E, n): each term's output factors as slots of the kernel's per-sample history,
+    block·(reach + 1) + lag (a power p as p factors; slot 0, the constant 1, pads a term with fewer);
+    ``reach``: how far back the recursion reads the output (a factor of sign(Δy) or |Δy| at lag l reads
+    y(k-l-1)); ``derived``: some factor is one of those; ``n_columns``: 1 + the largest column read.
     """
 
-    order: np.ndarray
     term_col: np.ndarray
-    group_start: np.ndarray
-    entry_start: np.ndarray
-    entry_code: np.ndarray
+    codes: np.ndarray
     reach: int
     derived: bool
-    n_columns: int  # 1 + the largest column of X read (0: none)
+    n_columns: int
 
     @property
     def arguments(self) -> tuple:
         """The structure in the kernels' argument order."""
-        return (self.term_col, self.group_start, self.entry_start, self.entry_code, self.reach, self.derived)
+        return (self.term_col, self.codes, self.reach, self.derived)
 
 
 def recursion_tables(keys: Sequence[tuple], columns: Sequence[int]) -> RecursionTables:
     """The tables of n terms with output keys ``keys`` (n,) (entries (lag, power) or (lag, power, kind)) and
-    input parts in columns ``columns`` (n,) of X; terms of one key share their monomial."""
+    input parts in columns ``columns`` (n,) of X."""
+    columns = [int(c) for c in columns]
     if len(keys) != len(columns):
         raise ValueError(f"{len(keys)} output keys but {len(columns)} columns")
-    if any(int(c) < 0 for c in columns):
+    if any(c < 0 for c in columns):
         raise ValueError("every term needs a column of X (ones for a term without input factors)")
-    groups: dict[tuple, list[int]] = defaultdict(list)
-    for i, key in enumerate(keys):
-        groups[tuple(key)].append(i)
-    reach = max([0] + [e[0] + (len(e) == 3) for key in groups for e in key])
-    order: list[int] = []
-    group_start, entry_start, codes = [0], [0], []
-    for key, idx in sorted(groups.items()):
-        order += idx
-        group_start.append(len(order))
-        for e in key:
-            block = 0 if len(e) == 2 else KIND_BLOCK[e[2]]
-            codes += [block * (reach + 1) + int(e[0])] * int(e[1])
-        entry_start.append(len(codes))
-
-    def ints(values: Sequence[int]) -> np.ndarray:
-        return np.array(values, dtype=np.int64)
-
-    derived = any(len(e) == 3 for key in groups for e in key)
-    cols = ints([int(columns[i]) for i in order])
-    n_columns = 1 + max([-1] + [int(c) for c in columns])
-    return RecursionTables(
-        ints(order), cols, ints(group_start), ints(entry_start), ints(codes), int(reach), derived, n_columns
-    )
+    reach = max([0] + [e[0] + (len(e) == 3) for key in keys for e in key])
+    slots = [
+        [(0 if len(e) == 2 else KIND_BLOCK[e[2]]) * (reach + 1) + int(e[0]) for e in key for _ in range(int(e[1]))]
+        for key in keys
+    ]
+    codes = np.zeros((max([1] + [len(c) for c in slots]), len(keys)), dtype=np.int64)
+    for j, c in enumerate(slots):
+        codes[: len(c), j] = c
+    derived = any(len(e) == 3 for key in keys for e in key)
+    return RecursionTables(np.array(columns, dtype=np.int64), codes, int(reach), derived, 1 + max([-1] + columns))
 
 
 def run_recursion(
@@ -97,7 +80,7 @@ def run_recursion(
     and input parts ``X`` (C-contiguous float64, row ``k - x_row0`` at sample k); returns the first sample
     that is non-finite or has |y| > ``bound`` (not written), else -1. ``lo`` >= ``tables.reach``."""
     _check(tables, X, x_row0, y, lo, hi)
-    coef = np.asarray(theta, dtype=float)[tables.order]
+    coef = _coefficients(tables, theta)
     return int(compiled.recursion(X, int(x_row0), coef, *tables.arguments, y, int(lo), int(hi), float(bound)))
 
 
@@ -124,11 +107,19 @@ def run_recursion_error(
         raise ValueError(f"target must be a contiguous float64 array of shape {y.shape}")
     if chunk < 1:
         raise ValueError(f"chunk must be a positive number of samples, got {chunk}")
-    coef = np.asarray(theta, dtype=float)[tables.order]
+    coef = _coefficients(tables, theta)
     status, sse = compiled.recursion_error(
         X, int(x_row0), coef, *tables.arguments, y, target, int(lo), int(start), int(chunk), float(bound), float(limit)
     )
     return int(status), float(sse)
+
+
+def _coefficients(tables: RecursionTables, theta: np.ndarray) -> np.ndarray:
+    """θ as the kernels read it: a contiguous float64 vector, one value per term of the tables."""
+    coef = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+    if coef.shape[0] != tables.term_col.shape[0]:
+        raise ValueError(f"{tables.term_col.shape[0]} terms but {coef.shape[0]} parameters")
+    return coef
 
 
 def _check(tables: RecursionTables, X: np.ndarray, x_row0: int, y: np.ndarray, lo: int, hi: int) -> None:
@@ -148,13 +139,13 @@ def _check(tables: RecursionTables, X: np.ndarray, x_row0: int, y: np.ndarray, l
 
 def solve_sensitivities(a: np.ndarray, Phi: np.ndarray, S: np.ndarray) -> None:
     """Solve the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l) into ``S`` (R, n)
-    (C-contiguous float64, written); ``Phi`` (R, n) float64 (any layout; Fortran order is read fastest); ``a`` (n_y + 1, R)
+    (C-contiguous float64, written); ``Phi`` (R, n) C-contiguous float64; ``a`` (n_y + 1, R)
     C-contiguous, a_l(k) in row l (row 0 unused); s_j = 0 before row 0 (the initial-condition window)."""
     R = Phi.shape[0]
     if a.ndim != 2 or a.dtype != np.float64 or not a.flags.c_contiguous or a.shape[1] != R:
         raise ValueError(f"a must be a C-contiguous float64 (n_y + 1, {R}) matrix, got {a.dtype} {a.shape}")
-    if Phi.ndim != 2 or Phi.dtype != np.float64:
-        raise ValueError(f"Phi must be a float64 matrix, got {Phi.dtype} {Phi.shape}")
+    if Phi.ndim != 2 or Phi.dtype != np.float64 or not Phi.flags.c_contiguous:
+        raise ValueError(f"Phi must be a C-contiguous float64 matrix, got {Phi.dtype} {Phi.shape}")
     if S.shape != Phi.shape or S.dtype != np.float64 or not S.flags.c_contiguous or not S.flags.writeable:
         raise ValueError(f"S must be a writeable C-contiguous float64 matrix of shape {Phi.shape}")
     compiled.sensitivity_solve(a, Phi, S)
