@@ -3,15 +3,18 @@
 Problem: the classical pipeline's model on the default damper data (seed 0: ≤ 40 terms, affine in the
 command E(k−1)), inverted at every sample of the ``random`` validation record (2500 steps) on the
 recorded forces and voltages: the cost of one ``PolynomialInverse.solve`` (generated coefficient code +
-closed-form root + limits). Reference (the same kind of work, a CPython loop over generated code): the
-model's own free run (``PolynomialNARX.simulate``) over the same record, i.e. one ``simulate`` step per
-sample. Target (absolute, ``extra_info`` only): ≤ 5 µs per inverted step.
+closed-form root + limits). Reference (the same kind of work, CPython): a plain loop of one scalar
+multiply-add per model term per sample over the record, the size of the generated CPython free-run step
+that was the reference until the free run was compiled (docs/design.md, "The compiled free run"; the free
+run, now ~100x faster, is no longer work of the same kind). Target (absolute, ``extra_info`` only):
+≤ 5 µs per inverted step.
 """
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
+from benchtools import Ref, python_loop_ref
 
 from workbench.control.polynomial import PolynomialInverse
 from workbench.data import MRDamperData
@@ -33,7 +36,7 @@ def inversion_problem():
 
 
 def test_bench_inverse_step(benchmark, interleaved, rounds, inversion_problem) -> None:
-    """One inverted step of a ≤ 40-term polynomial model vs one free-run step of the same model."""
+    """One inverted step of a ≤ 40-term polynomial model vs a CPython loop of one multiply-add per term and sample."""
     fitted, ds, inv, y, c = inversion_problem
     n, d = len(y), inv.delay
     steps = range(inv.max_lag, n - d)
@@ -45,12 +48,17 @@ def test_bench_inverse_step(benchmark, interleaved, rounds, inversion_problem) -
 
     out = interleaved.run(
         invert,
-        {"simulate": _ref(lambda: fitted.model.simulate(U, y0), n)},
+        {
+            "python_loop": python_loop_ref(fitted.model.n_parameters * n),
+            "simulate": Ref(
+                f"PolynomialNARX.simulate, {n} samples (compiled; information)", lambda: fitted.model.simulate(U, y0)
+            ),
+        },
         rounds=rounds,
     )
     per_step = interleaved.target.best_cpu / len(steps)
     info = interleaved.report(
-        {"ratio_to_simulate": "simulate"},
+        {"ratio_to_python_loop": "python_loop"},
         n_terms=fitted.model.n_parameters,
         n_steps=len(steps),
         us_per_step=1e6 * per_step,
@@ -62,9 +70,3 @@ def test_bench_inverse_step(benchmark, interleaved, rounds, inversion_problem) -
     # the recorded voltage is recovered where it is within the limits (the model is not the plant: to its error)
     e = np.asarray(c[inv.max_lag : n - d])
     assert np.sqrt(np.mean((np.asarray(out) - e) ** 2)) < 0.5
-
-
-def _ref(fn, n):
-    from benchtools import Ref
-
-    return Ref(f"PolynomialNARX.simulate, {n} samples (one free-run step per sample)", fn)
