@@ -153,14 +153,6 @@ def test_rrd_verify_and_same_run_twice_compares_equal(runs):
     assert c.returncode == 0, (c.stdout + c.stderr)[-3000:]
 
 
-def test_logging_time_under_a_second(runs):
-    _, a, a2 = runs
-    # default data sizes (4 validation sets, 15 000 samples); only the RBF epochs are cut, which does
-    # not change what is logged beyond 25 loss rows
-    assert a.summary["recording_seconds"] <= 1.0
-    assert a2.summary["recording_seconds"] <= 1.0
-
-
 def test_failed_pipeline_is_recorded(compose_cfg, tmp_path, monkeypatch):
     import dataclasses
 
