@@ -28,3 +28,14 @@ def compose_cfg():
             return compose("compare", overrides=list(overrides))
 
     return _compose
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The default run (no ``-m``) leaves out the tests marked ``slow`` (each over ~20 s, named in
+    docs/reliability.md's test-time note); ``-m slow`` runs them, ``-m "slow or not slow"`` everything."""
+    if config.option.markexpr:
+        return
+    slow = [it for it in items if it.get_closest_marker("slow") is not None]
+    if slow:
+        config.hook.pytest_deselected(items=slow)
+        items[:] = [it for it in items if it.get_closest_marker("slow") is None]

@@ -273,6 +273,9 @@ def test_log_reports_progress_elapsed_and_eta(caplog) -> None:
     assert rows[3][5] == 0.0 and rows[5][5] == 0.0  # nothing left at the last epoch of a phase
     # ETA = remaining epochs x the phase's mean epoch time so far: bounded by the phase's elapsed time so far
     assert rows[0][5] <= 3 * elapsed[0] + 0.2
+    # the one-step phase's ETA says that the free-run phase follows and is not in it; the last phase says nothing
+    assert all("then up to 4 free-run epochs, timed once they start" in m for m in lines[:4]), lines[:4]
+    assert not any("then" in m for m in lines[4:]), lines[4:]
 
 
 def test_bounded_epochs_are_deterministic() -> None:

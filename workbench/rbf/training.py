@@ -128,8 +128,10 @@ class History:
     def epoch(self) -> int:
         return len(self.rows["epoch"])
 
-    def record(self, phase: int, train: float, heldout: float, clock: Clock, max_epochs: int) -> None:
-        """Append one epoch; every ``log_every`` epochs an INFO line with the losses, elapsed time and ETA."""
+    def record(self, phase: int, train: float, heldout: float, clock: Clock, max_epochs: int, then: str = "") -> None:
+        """Append one epoch; every ``log_every`` epochs an INFO line with the losses, elapsed time and the ETA
+        of the phase (an upper bound: early stopping may end it sooner), and ``then``: the work that follows
+        the phase and is not in that ETA (its epochs cost differently and are timed once they start)."""
         e = self.epoch + 1
         for key, v in zip(self.rows, (e, phase, train, heldout)):
             self.rows[key].append(v)
@@ -137,7 +139,7 @@ class History:
         if self.log_every and e % self.log_every == 0:
             logger.info(
                 "rbf epoch %d (%s %d/%d): train loss %.6g, held-out loss %.6g, elapsed %.1f s, "
-                "ETA %.1f s (phase, at most)",
+                "ETA %.1f s (this phase, at most%s)",
                 e,
                 PHASES[phase],
                 clock.phase_epochs,
@@ -146,6 +148,7 @@ class History:
                 heldout,
                 clock.elapsed(),
                 clock.eta(max_epochs),
+                f"; then {then}" if then else "",
             )
 
     def arrays(self) -> dict[str, np.ndarray]:
@@ -342,6 +345,12 @@ class Trainer:
         self.clock = clock or Clock(time.perf_counter(), s.time_budget_s)
         self.success, self.message, self.stopped_early, self.budget_hit = True, "", False, False
 
+    @property
+    def _after_one_step(self) -> str:
+        """What follows the one-step phase (for its ETA line): the free-run phase, if any."""
+        n = self.s.free_run_epochs
+        return f"up to {n} free-run epochs, timed once they start" if n > 0 else ""
+
     def _fail(self, phase: str) -> None:
         self.success = False
         self.message = _diverged_message(phase, self.history.epoch + 1, self.stopping.best_epoch)
@@ -392,7 +401,7 @@ class Trainer:
             if bad:
                 self._fail("one-step")
                 break
-            self.history.record(0, tr_loss, ho_loss, self.clock, s.epochs)
+            self.history.record(0, tr_loss, ho_loss, self.clock, s.epochs, self._after_one_step)
             if self.stopping.update(ho_loss, self.history.epoch):
                 self.stopped_early = True
                 break
