@@ -3,6 +3,7 @@ the library API (arrays, repr, exports, version) and the BLAS thread limit as a 
 
 from __future__ import annotations
 
+import os
 import subprocess
 import sys
 
@@ -169,6 +170,22 @@ def test_import_workbench_and_reading_a_polynomial_model_stay_light(fitted, tmp_
     code = f"import sys, workbench; m = workbench.load_model({str(path)!r}); print('torch' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=ROOT)
     assert out.stdout.strip() == "False"
+
+
+def test_a_config_error_on_the_command_line_imports_neither_torch_nor_scipy_signal(tmp_path):
+    """The app composes and validates the whole config (the RBF schema included) without the ~2 s torch
+    and ~1 s scipy.signal imports: a mistake is reported before they would be needed."""
+    code = (
+        "import sys, runpy; sys.argv = ['compare.py', 'analysis.grid_points=0', f'hydra.run.dir={sys.argv[1]}']\n"
+        "try:\n    runpy.run_path('experiments/compare.py', run_name='__main__')\n"
+        "except SystemExit as e:\n    print(e.code, 'torch' in sys.modules, 'scipy.signal' in sys.modules)"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "RERUN_ANALYTICS": "0"}
+    out = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "run")], capture_output=True, text=True, cwd=ROOT, env=env
+    )
+    assert "analysis.grid_points must be an integer >= 2" in out.stderr, out.stderr[-2000:]
+    assert out.stdout.split()[-3:] == ["2", "False", "False"], (out.stdout, out.stderr[-2000:])
 
 
 def _threads() -> set[int]:

@@ -25,12 +25,14 @@ from itertools import pairwise
 from typing import Any
 
 import numpy as np
-from scipy.optimize import least_squares
 
+from workbench.core.lazy import lazy
 from workbench.core.metrics import rrse
 from workbench.core.progress import Progress
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.sensitivity import SensitivityKernel
+
+scipy_optimize = lazy("scipy.optimize")  # imported on the first refinement, not with the package
 
 METHODS = ("trf", "lm", "dogbox")
 
@@ -335,7 +337,7 @@ def _solve(
         return J if ridge == 0.0 else np.vstack([J, np.diag(weights)])
 
     with np.errstate(over="ignore", invalid="ignore"):
-        return least_squares(
+        return scipy_optimize.least_squares(
             fun, theta0, jac=jac, method=method, x_scale="jac", max_nfev=max_nfev, ftol=ftol, xtol=xtol, gtol=gtol
         )
 

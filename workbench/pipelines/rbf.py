@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import Any
+from importlib import import_module
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,14 +18,29 @@ from workbench.core.params import ConstructorParams, constructor_params, set_con
 from workbench.core.validation import check_finite, integer, number
 from workbench.data import Dataset
 from workbench.pipelines.arrays import ArrayFit
-from workbench.rbf.device import deterministic, resolve_device, torch_threads
-from workbench.rbf.fitted import MODEL_KIND, MODEL_VERSION, RBFFitted
-from workbench.rbf.kmeans import kmeans
-from workbench.rbf.network import input_lags
-from workbench.rbf.training import TrainingSettings
-from workbench.rbf.training import train as train_rbf
+
+if TYPE_CHECKING:
+    from workbench.rbf.device import resolve_device
+    from workbench.rbf.fitted import MODEL_KIND, MODEL_VERSION, RBFFitted
+    from workbench.rbf.kmeans import kmeans
 
 __all__ = ["MODEL_KIND", "MODEL_VERSION", "RBFFitted", "RBFPipeline", "kmeans", "resolve_device"]
+
+#: names of the torch-backed modules re-exported here, imported on first use: building or validating a
+#: configuration (``workbench.app.schema`` reads this constructor) must not pay torch's ~2 s import
+_LAZY = {
+    "MODEL_KIND": "workbench.rbf.fitted",
+    "MODEL_VERSION": "workbench.rbf.fitted",
+    "RBFFitted": "workbench.rbf.fitted",
+    "kmeans": "workbench.rbf.kmeans",
+    "resolve_device": "workbench.rbf.device",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _LAZY:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return getattr(import_module(_LAZY[name]), name)
 
 
 class RBFPipeline(ArrayFit, ConstructorParams):
@@ -176,6 +192,8 @@ class RBFPipeline(ArrayFit, ConstructorParams):
         if not 0.0 <= mi < 1.0:
             raise ValueError(f"min_improvement must be in [0, 1), got {self.min_improvement!r}")
         p["min_improvement"] = mi
+        from workbench.rbf.device import resolve_device
+
         p["device"] = resolve_device(self.device)
         return p
 
@@ -187,6 +205,11 @@ class RBFPipeline(ArrayFit, ConstructorParams):
         raise: training stops, the best parameters are kept and
         ``fitted.training_.success`` is False with the reason in ``message``.
         """
+        from workbench.rbf.device import deterministic, torch_threads
+        from workbench.rbf.network import input_lags
+        from workbench.rbf.training import TrainingSettings
+        from workbench.rbf.training import train as train_rbf
+
         p = self._validated()
         if not isinstance(train, Dataset):
             raise ValueError(f"train must be a workbench.data.Dataset, got {type(train).__name__}")

@@ -49,9 +49,11 @@ from dataclasses import asdict, dataclass, fields
 from typing import Any
 
 import numpy as np
-import scipy.signal
 
+from workbench.core.lazy import lazy
 from workbench.core.validation import positive, signal_1d
+
+scipy_signal = lazy("scipy.signal")  # ~1.1 s to import: only the decimation needs it
 
 __all__ = [
     "PARAMETER_SETS",
@@ -385,7 +387,7 @@ HALF_LENGTH = 20
 
 def _lowpass(q: int) -> np.ndarray:
     """Linear-phase low-pass FIR (2·HALF_LENGTH·q + 1 taps), cutoff at 1/q of the Nyquist frequency."""
-    return scipy.signal.firwin(2 * HALF_LENGTH * q + 1, 1.0 / q, window=("kaiser", KAISER_BETA))
+    return scipy_signal.firwin(2 * HALF_LENGTH * q + 1, 1.0 / q, window=("kaiser", KAISER_BETA))
 
 
 def decimate(x: Any, factor: int) -> np.ndarray:
@@ -400,7 +402,7 @@ def decimate(x: Any, factor: int) -> np.ndarray:
     """
     out = np.asarray(x, dtype=float)
     for q in sorted(prime_factors(factor)):
-        out = scipy.signal.resample_poly(out, 1, q, window=_lowpass(q))
+        out = scipy_signal.resample_poly(out, 1, q, window=_lowpass(q))
     return out
 
 
@@ -417,7 +419,7 @@ def upsample_input(u: Any, factor: int, interpolation: str = "fir") -> np.ndarra
     if factor == 1:
         return u.copy()
     if interpolation == "fir":
-        return scipy.signal.resample_poly(u, factor, 1, window=_lowpass(factor))
+        return scipy_signal.resample_poly(u, factor, 1, window=_lowpass(factor))
     if interpolation == "periodic":
         n = u.shape[0]
         U = np.fft.rfft(u)
