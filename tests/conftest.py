@@ -31,8 +31,9 @@ def compose_cfg():
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The default run (no ``-m``) leaves out the tests marked ``slow`` (each over ~20 s, named in
-    docs/reliability.md's test-time note); ``-m slow`` runs them, ``-m "slow or not slow"`` everything."""
+    """The default run (no ``-m``) leaves out the tests marked ``slow`` (the README says which); ``-m slow``
+    runs them, ``-m "slow or not slow"`` everything (the benchmarks' own conftest keeps them out of a run that
+    does not name ``tests/benchmarks`` or ``-m bench``)."""
     if config.option.markexpr:
         return
     slow = [it for it in items if it.get_closest_marker("slow") is not None]

@@ -5,7 +5,7 @@ Running
 The benchmarks are *not* part of the default test run. Every test collected
 from this directory gets the ``bench`` marker; a plain ``pytest`` (or
 ``pytest tests``) deselects them unless the command line names this directory
-(or a file in it) or gives a ``-m`` expression. ``test_gate.py`` (tests of the
+(or a file in it) or gives a ``-m`` expression that names ``bench``. ``test_gate.py`` (tests of the
 gate itself) is the exception: it is an ordinary test and runs by default. The
 CI entry point is::
 
@@ -104,8 +104,9 @@ def _in_here(path: Any) -> bool:
 
 
 def _explicitly_requested(config: pytest.Config) -> bool:
-    """True when a command-line argument points into this directory (or a -m is given)."""
-    if config.option.markexpr:
+    """True when a command-line argument points into this directory, or a ``-m`` expression names ``bench``
+    (``-m slow`` selects the slow tests, not the benchmarks)."""
+    if "bench" in (config.option.markexpr or ""):
         return True
     root = Path(config.invocation_params.dir)
     for arg in config.args:

@@ -122,6 +122,7 @@ def test_joblib_launcher(tmp_path):
     assert [r.status for r in collect(root).rows] == ["ok", "ok"]
 
 
+@pytest.mark.slow
 def test_submitit_local_launcher(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_submitit_launcher", reason="extra 'submitit' not installed")
     root = tmp_path / "submitit"
