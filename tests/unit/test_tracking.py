@@ -78,6 +78,11 @@ def test_recording_identity_blueprint_and_atomic_write(runs):
     assert store.recording_id == a.run_id
     assert reader.blueprints(), "the default blueprint is saved in the file"
     assert a.summary.get("recording_error") is None
+    # the blueprint is activated, not only offered as the default: in the file the recording's store comes
+    # first, and the viewer keeps the heuristic layout it built for it over a default blueprint
+    printed = _cli("rrd", "print", str(path)).stdout
+    (command,) = [ln for ln in printed.splitlines() if ln.startswith("BlueprintActivationCommand(")]
+    assert "make_active: true" in command and "make_default: true" in command, command
 
 
 def test_entity_layout_and_row_counts(runs):

@@ -543,13 +543,19 @@ class RecordingWriteError(OSError):
 
 
 def encode(application_id: str, recording_id: str, blueprint: Any, fill) -> bytes:
-    """The ``.rrd`` bytes of a recording: a stream into memory, the default blueprint, ``fill(stream)``,
-    flushed with bounded waits (RuntimeError naming the timeout otherwise)."""
+    """The ``.rrd`` bytes of a recording: a stream into memory, the blueprint, ``fill(stream)``, flushed
+    with bounded waits (RuntimeError naming the timeout otherwise).
+
+    The blueprint is sent as the *active* one (and the default, which "reset blueprint" returns to): in a
+    stream the recording's own store comes before the blueprint's, and a viewer that has already built its
+    heuristic layout for the recording keeps it over a merely default blueprint (``FileSink``'s
+    ``default_blueprint`` writes the blueprint first; a binary stream cannot).
+    """
     rec = rr.RecordingStream(application_id, recording_id=recording_id, send_properties=True)
     stream = rr.binary_stream(rec)
     try:
         if blueprint is not None:
-            rec.send_blueprint(blueprint, make_active=False, make_default=True)
+            rec.send_blueprint(blueprint, make_active=True, make_default=True)
         fill(rec)
         rec.flush(timeout_sec=FLUSH_TIMEOUT_S)
         data = stream.read(flush=True, flush_timeout_sec=FLUSH_TIMEOUT_S) or b""
