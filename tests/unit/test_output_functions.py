@@ -213,9 +213,9 @@ def test_save_load_and_printing_keep_the_derived_factors(truth):
 #: tree before output-derived regressors existed; a deliberate numerical change elsewhere regenerates them
 #: (regenerated twice: the generated free-run step nested the polynomial by shared factors, then the compiled
 #: free run (docs/design.md, "The compiled free run") sums it term by term in four partial sums: the free runs
-#: moved by 2.7e-15 (classical) and 7.5e-16 (cluster) of their largest value, the cluster θ by 2.4e-16 of its
+#: moved by 3.3e-15 (classical) and 5.6e-16 (cluster) of their largest value, the cluster θ by 9e-17 of its
 #: largest; terms unchanged)
-DAMPER_FINGERPRINTS = {"classical": "aad04ee21303e920", "cluster": "096f690a4764ad1b"}
+DAMPER_FINGERPRINTS = {"classical": "2d8e3980b996ebaf", "cluster": "a9c4c7d5c348aef4"}
 
 
 def test_damper_results_are_bit_identical_with_the_pools_off():

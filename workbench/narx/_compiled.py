@@ -9,13 +9,14 @@ The recursion, for k = lo..hi-1::
 
     y(k) = Σ_j θ_j X_j(k) · Π_{e < E} H_k[codes[e, j]]
 
-over the n terms j; ``X_j(k)`` is the input part of term j (row ``k - x_row0`` of ``X``, column
+over the n terms j (ordered by their number of output factors, most first: factor e of the first
+``pass_len[e]`` terms); ``X_j(k)`` is the input part of term j (row ``k - x_row0`` of ``X``, column
 ``term_col[j]``), and its output factors are slots of H_k, the output history at sample k computed once
 per sample from the output array being written: H_k[0] = 1 (the padding of a term with fewer than E output
 factors), H_k[l] = y(k-l), and when ``derived`` H_k[(R+1) + l] = sign(y(k-l) - y(k-l-1)) (sign(0) = 0) and
 H_k[2(R+1) + l] = |y(k-l) - y(k-l-1)|, l = 1..R, R = ``reach``; a power p is p factors. The products are
-formed a factor at a time over all terms (passes without branches) and summed in four interleaved partial
-sums (terms j ≡ 0, 1, 2, 3 mod 4), added pairwise.
+formed a factor at a time over the terms that have it (passes without branches) and summed in four
+interleaved partial sums (terms j ≡ 0, 1, 2, 3 mod 4), added pairwise.
 """
 
 from __future__ import annotations
@@ -27,7 +28,8 @@ from numba import boolean, float64, int64, njit, types
 #: model's θ or a record's output, would not convert to a writeable type)
 _MATRIX = types.Array(float64, 2, "C", readonly=True)
 _VECTOR = types.Array(float64, 1, "C", readonly=True)
-_TABLES = (types.Array(int64, 1, "C", readonly=True), types.Array(int64, 2, "C", readonly=True))  # term_col, codes
+_INTS = types.Array(int64, 1, "C", readonly=True)
+_TABLES = (_INTS, types.Array(int64, 2, "C", readonly=True), _INTS)  # term_col, codes, pass_len
 _RECURSION = int64(_MATRIX, int64, _VECTOR, *_TABLES, int64, boolean, float64[::1], int64, int64, float64)
 _RECURSION_ERROR = types.Tuple((int64, float64))(
     _MATRIX,
@@ -47,7 +49,7 @@ _RECURSION_ERROR = types.Tuple((int64, float64))(
 
 
 @njit(_RECURSION, cache=True, nogil=True)
-def recursion(X, x_row0, coef, term_col, codes, reach, derived, y, lo, hi, bound):
+def recursion(X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, lo, hi, bound):
     """Write y[lo:hi] by the recursion; returns the first k whose value is non-finite or has |y(k)| > ``bound``
     (y[k] is then left as it was), else -1. ``coef`` (n,): θ."""
     n = coef.shape[0]
@@ -67,7 +69,7 @@ def recursion(X, x_row0, coef, term_col, codes, reach, derived, y, lo, hi, bound
         for j in range(n):
             P[j] = coef[j] * X[row, term_col[j]]
         for e in range(codes.shape[0]):
-            for j in range(n):
+            for j in range(pass_len[e]):
                 P[j] *= H[codes[e, j]]
         v0 = 0.0
         v1 = 0.0
@@ -86,7 +88,9 @@ def recursion(X, x_row0, coef, term_col, codes, reach, derived, y, lo, hi, bound
 
 
 @njit(_RECURSION_ERROR, cache=True, nogil=True)
-def recursion_error(X, x_row0, coef, term_col, codes, reach, derived, y, target, lo, start, chunk, bound, limit):
+def recursion_error(
+    X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, target, lo, start, chunk, bound, limit
+):
     """The recursion over y[lo:] in chunks of ``chunk`` samples (from ``lo``), with the sum of squared errors
     Σ_{k >= start} (y(k) - target(k))² checked against ``limit`` after each chunk that holds residuals.
 
@@ -96,7 +100,7 @@ def recursion_error(X, x_row0, coef, term_col, codes, reach, derived, y, target,
     sse = 0.0
     for c_lo in range(lo, n, chunk):
         c_hi = min(n, c_lo + chunk)
-        at = recursion(X, x_row0, coef, term_col, codes, reach, derived, y, c_lo, c_hi, bound)
+        at = recursion(X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, c_lo, c_hi, bound)
         if at >= 0:
             return at, np.inf
         a = max(c_lo, start)

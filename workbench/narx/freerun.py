@@ -27,15 +27,18 @@ KIND_BLOCK = {"sign": 1, "abs": 2}
 class RecursionTables:
     """A polynomial recursion's structure as the compiled kernel reads it (n terms, at most E output factors).
 
-    ``term_col`` (n,): each term's column of X, its input part (a column of ones for a term without input
+    ``order`` (n,): the terms in table order, most output factors first (indices into the caller's terms;
+    θ is passed as ``theta[order]``); ``term_col`` (n,): each table term's column of X, its input part (a column of ones for a term without input
     factors); ``codes`` (E, n): each term's output factors as slots of the kernel's per-sample history,
     block·(reach + 1) + lag (a power p as p factors; slot 0, the constant 1, pads a term with fewer);
-    ``reach``: how far back the recursion reads the output (a factor of sign(Δy) or |Δy| at lag l reads
+    ``pass_len`` (E,): how many terms have a factor e (the kernel's pass e covers only them); ``reach``: how far back the recursion reads the output (a factor of sign(Δy) or |Δy| at lag l reads
     y(k-l-1)); ``derived``: some factor is one of those; ``n_columns``: 1 + the largest column read.
     """
 
+    order: np.ndarray
     term_col: np.ndarray
     codes: np.ndarray
+    pass_len: np.ndarray
     reach: int
     derived: bool
     n_columns: int
@@ -43,7 +46,7 @@ class RecursionTables:
     @property
     def arguments(self) -> tuple:
         """The structure in the kernels' argument order."""
-        return (self.term_col, self.codes, self.reach, self.derived)
+        return (self.term_col, self.codes, self.pass_len, self.reach, self.derived)
 
 
 def recursion_tables(keys: Sequence[tuple], columns: Sequence[int]) -> RecursionTables:
@@ -59,11 +62,17 @@ def recursion_tables(keys: Sequence[tuple], columns: Sequence[int]) -> Recursion
         [(0 if len(e) == 2 else KIND_BLOCK[e[2]]) * (reach + 1) + int(e[0]) for e in key for _ in range(int(e[1]))]
         for key in keys
     ]
-    codes = np.zeros((max([1] + [len(c) for c in slots]), len(keys)), dtype=np.int64)
-    for j, c in enumerate(slots):
-        codes[: len(c), j] = c
+    order = sorted(range(len(keys)), key=lambda j: -len(slots[j]))  # stable: ties keep the caller's order
+    E = max([1] + [len(c) for c in slots])
+    codes = np.zeros((E, len(keys)), dtype=np.int64)
+    for j, i in enumerate(order):
+        codes[: len(slots[i]), j] = slots[i]
+    pass_len = np.array([sum(len(c) > e for c in slots) for e in range(E)], dtype=np.int64)
     derived = any(len(e) == 3 for key in keys for e in key)
-    return RecursionTables(np.array(columns, dtype=np.int64), codes, int(reach), derived, 1 + max([-1] + columns))
+    cols = np.array([columns[i] for i in order], dtype=np.int64)
+    return RecursionTables(
+        np.array(order, dtype=np.int64), cols, codes, pass_len, int(reach), derived, 1 + max([-1] + columns)
+    )
 
 
 def run_recursion(
@@ -115,11 +124,11 @@ def run_recursion_error(
 
 
 def _coefficients(tables: RecursionTables, theta: np.ndarray) -> np.ndarray:
-    """θ as the kernels read it: a contiguous float64 vector, one value per term of the tables."""
-    coef = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+    """θ as the kernels read it: a contiguous float64 vector in the tables' term order."""
+    coef = np.asarray(theta, dtype=float).reshape(-1)
     if coef.shape[0] != tables.term_col.shape[0]:
         raise ValueError(f"{tables.term_col.shape[0]} terms but {coef.shape[0]} parameters")
-    return coef
+    return coef[tables.order]
 
 
 def _check(tables: RecursionTables, X: np.ndarray, x_row0: int, y: np.ndarray, lo: int, hi: int) -> None:
