@@ -215,7 +215,7 @@ class SensitivityKernel:
         ny = self.ylag
         a = np.zeros((ny + 1, R))
         for (key, idx), const in zip(self.groups, self.constant_group):
-            if not key:
+            if not key or not np.any(theta[idx]):  # θ = 0 (a candidate the model lacks): adds exact zeros
                 continue
             c = float(theta[idx].sum()) if const else X[:, idx] @ theta[idx]
             for j, e in enumerate(key):
