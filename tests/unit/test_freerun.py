@@ -179,9 +179,12 @@ def test_sensitivity_solve_equals_its_recursion():
     rng = np.random.default_rng(3)
     R, n, ny = 300, 4, 3
     a = np.ascontiguousarray(rng.uniform(-0.4, 0.4, (ny + 1, R)))
-    Phi = rng.standard_normal((R, n))
+    Phi = np.asfortranarray(rng.standard_normal((R, n)))  # R not a multiple of the kernel's row block
     S = np.empty((R, n))
     solve_sensitivities(a, Phi, S)
+    S_c = np.empty((R, n))
+    solve_sensitivities(a, np.ascontiguousarray(Phi), S_c)
+    np.testing.assert_array_equal(S_c, S)
     ref = np.zeros((R, n))
     for k in range(R):
         ref[k] = Phi[k] + sum(a[lag, k] * ref[k - lag] for lag in range(1, ny + 1) if k - lag >= 0)

@@ -113,24 +113,33 @@ def recursion_error(
     return -1, sse
 
 
-_BANDED = types.void(_MATRIX, _MATRIX, float64[:, ::1])
+#: Φ in any layout (built column by column, Fortran order; an (R, 1) one is C-contiguous too, and typed so)
+_BANDED = types.void(_MATRIX, types.Array(float64, 2, "A", readonly=True), float64[:, ::1])
+#: rows of Φ copied to a row-major buffer at a time (its columns are read contiguously, the buffer stays in L1)
+_BLOCK = 64
 
 
 @njit(_BANDED, cache=True, nogil=True)
 def sensitivity_solve(a, Phi, S):
     """Solve (I - A) S = Φ: the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l),
     s_j = 0 before row 0, with ``a`` (n_y + 1, R) (row 0 unused), ``Phi`` (R, n) and the result written to
-    ``S`` (R, n), both C-contiguous. The terms are added from l = n_y down to 1 (the order of a
-    column-oriented banded solve), a row of every parameter at once (vectorised)."""
+    ``S`` (R, n, C-contiguous). The terms are added from l = n_y down to 1 (the order of a column-oriented
+    banded solve), a row of every parameter at once (vectorised); Φ is read in blocks of rows."""
     ny = a.shape[0] - 1
     R, n = Phi.shape
-    for k in range(R):
-        row = S[k]
-        src = Phi[k]
+    buf = np.empty((_BLOCK, n))
+    for b0 in range(0, R, _BLOCK):
+        b1 = min(R, b0 + _BLOCK)
         for j in range(n):
-            row[j] = src[j]
-        for lag in range(min(ny, k), 0, -1):
-            c = a[lag, k]
-            prev = S[k - lag]
+            for k in range(b0, b1):
+                buf[k - b0, j] = Phi[k, j]
+        for k in range(b0, b1):
+            row = S[k]
+            src = buf[k - b0]
             for j in range(n):
-                row[j] += c * prev[j]
+                row[j] = src[j]
+            for lag in range(min(ny, k), 0, -1):
+                c = a[lag, k]
+                prev = S[k - lag]
+                for j in range(n):
+                    row[j] += c * prev[j]

@@ -148,13 +148,14 @@ def _check(tables: RecursionTables, X: np.ndarray, x_row0: int, y: np.ndarray, l
 
 def solve_sensitivities(a: np.ndarray, Phi: np.ndarray, S: np.ndarray) -> None:
     """Solve the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l) into ``S`` (R, n)
-    (C-contiguous float64, written); ``Phi`` (R, n) C-contiguous float64; ``a`` (n_y + 1, R)
+    (C-contiguous float64, written); ``Phi`` (R, n) float64 (any layout; Fortran order is what the kernel
+    reads fastest); ``a`` (n_y + 1, R)
     C-contiguous, a_l(k) in row l (row 0 unused); s_j = 0 before row 0 (the initial-condition window)."""
     R = Phi.shape[0]
     if a.ndim != 2 or a.dtype != np.float64 or not a.flags.c_contiguous or a.shape[1] != R:
         raise ValueError(f"a must be a C-contiguous float64 (n_y + 1, {R}) matrix, got {a.dtype} {a.shape}")
-    if Phi.ndim != 2 or Phi.dtype != np.float64 or not Phi.flags.c_contiguous:
-        raise ValueError(f"Phi must be a C-contiguous float64 matrix, got {Phi.dtype} {Phi.shape}")
+    if Phi.ndim != 2 or Phi.dtype != np.float64:
+        raise ValueError(f"Phi must be a float64 matrix, got {Phi.dtype} {Phi.shape}")
     if S.shape != Phi.shape or S.dtype != np.float64 or not S.flags.c_contiguous or not S.flags.writeable:
         raise ValueError(f"S must be a writeable C-contiguous float64 matrix of shape {Phi.shape}")
     compiled.sensitivity_solve(a, Phi, S)

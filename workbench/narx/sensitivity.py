@@ -204,7 +204,7 @@ class SensitivityKernel:
                 mono_cache[key] = v
             return v
 
-        Phi = np.empty((R, n))  # C order: the compiled solve reads rows
+        Phi = np.empty((R, n), order="F")  # built by columns; the compiled solve reads it in blocks of rows
         for i, key in enumerate(self.ymono):
             np.multiply(X[:, i], mono(key), out=Phi[:, i])
         S = np.zeros((N, n))
