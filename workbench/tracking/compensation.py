@@ -103,12 +103,13 @@ def compensation_tabs(comp: Any) -> list[rrb.Container]:
     if comp is None:
         return []
     tabs = []
-    for name in comp.demands:
+    for name, r in comp.demands.items():
+        xr = (0, int(r.demand.t.size) - 1)  # the demand's own samples: the timeline runs on to the longest record
         series = rrb.Vertical(
-            bp.time_series(f"compensation {name}: F_d and achieved F [N]", [f"{ROOT}/{name}/force/**"]),
-            bp.time_series(f"compensation {name}: commands [V]", [f"{ROOT}/{name}/command/**"]),
+            bp.time_series(f"compensation {name}: F_d and achieved F [N]", [f"{ROOT}/{name}/force/**"], x_range=xr),
+            bp.time_series(f"compensation {name}: commands [V]", [f"{ROOT}/{name}/command/**"], x_range=xr),
         )
-        legend = ["F_d (target)"] + [lab for lab, _, _ in _controllers(comp.demands[name], {})]
+        legend = ["F_d (target)"] + [lab for lab, _, _ in _controllers(r, {})]
         loop = rrb.Spatial2DView(
             origin="/",
             visual_bounds=frame_layout(legend).bounds(),
