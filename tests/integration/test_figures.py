@@ -77,6 +77,7 @@ def test_sweep_figure_is_drawn_at_the_real_swept_values(two_runs):
     assert {a.get_xlabel() for a in fig.axes} == {"data.output_noise"}  # one row of four sets
 
 
+@pytest.mark.slow
 def test_figures_command_writes_pdf_and_png(two_runs, tmp_path, capsys):
     out = tmp_path / "figs"
     assert figures_main([str(two_runs[0]), "--out", str(out)]) == 0

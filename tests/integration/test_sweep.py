@@ -105,6 +105,7 @@ def test_failing_job_is_recorded_and_the_rest_completes(tmp_path):
     assert "failed" in (root / "sweep.md").read_text()
 
 
+@pytest.mark.slow
 def test_rerun_into_same_directory_supersedes_old_results(tmp_path):
     root = tmp_path / "again"
     _multirun(root, "seed=0,1", "pipelines=[cluster]")

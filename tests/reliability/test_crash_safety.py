@@ -124,6 +124,7 @@ def _sweep(root: Path, *args: str) -> subprocess.Popen:
     )
 
 
+@pytest.mark.slow
 def test_sigkill_mid_sweep_leaves_finished_jobs_intact_and_reports_the_killed_one(tmp_path):
     root = tmp_path / "killed"
     # job 0 trains 1 epoch (seconds); job 1 would train for ever: it is killed mid-run
