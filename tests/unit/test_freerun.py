@@ -1,8 +1,8 @@
 """The compiled free run (docs/design.md, "The compiled free run") against plain sample-by-sample Python
 recursions written from the terms: models with sign(Δy), |Δy|, powers, a direct feedthrough and an
 input-only part; the divergence index located by hand; noise-free data reproduced exactly and its
-structure recovered by ``sem``; the sensitivity recursion against its own loop; one compilation for
-every structure; ``import workbench.narx`` without numba."""
+structure recovered by ``sem``; the sensitivity recursion against its own loop; sem's subset LS against
+numpy's; one compilation for every structure; ``import workbench.narx`` without numba."""
 
 from __future__ import annotations
 
@@ -219,3 +219,20 @@ def test_the_tables_refuse_what_the_kernel_would_read_out_of_bounds():
 def test_importing_the_package_does_not_import_numba():
     code = "import sys, workbench.narx; assert 'numba' not in sys.modules, 'numba imported'"
     subprocess.run([sys.executable, "-c", code], check=True)
+
+
+def test_subset_cholesky_solve_equals_least_squares_and_refuses_collinear_terms():
+    """sem's one-step LS of a subset of candidates: the compiled Cholesky solve of the normal equations equals
+    numpy's least squares, and a subset with a column that is a combination of the others is refused."""
+    from workbench.narx import _compiled
+
+    rng = np.random.default_rng(6)
+    P = rng.standard_normal((200, 6))
+    P[:, 5] = P[:, 0] - 2.0 * P[:, 3]
+    target = P[:, :3] @ [0.5, -1.0, 2.0] + 0.1 * rng.standard_normal(200)
+    G, b = P.T @ P, P.T @ target
+    idx = np.array([4, 0, 2], dtype=np.int64)
+    z = np.empty(3)
+    assert _compiled.subset_cholesky_solve(G, idx, b, 1e-10, z)
+    np.testing.assert_allclose(z, np.linalg.lstsq(P[:, idx], target, rcond=None)[0], rtol=1e-10)
+    assert not _compiled.subset_cholesky_solve(G, np.array([0, 3, 5], dtype=np.int64), b, 1e-10, np.empty(3))

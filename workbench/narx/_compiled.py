@@ -143,3 +143,39 @@ def sensitivity_solve(a, Phi, S):
                 prev = S[k - lag]
                 for j in range(n):
                     row[j] += c * prev[j]
+
+
+_SUBSET_SOLVE = boolean(_MATRIX, _INTS, _VECTOR, float64, float64[::1])
+
+
+@njit(_SUBSET_SOLVE, cache=True, nogil=True)
+def subset_cholesky_solve(G, idx, b, min_pivot, z):
+    """Solve G[idx, idx] z = b[idx] by Cholesky (G symmetric, the lower triangle read): False, z unset, when a
+    pivot (the squared diagonal of the factor) is not above ``min_pivot`` (not positive definite, or nearly
+    singular), else True with the solution in ``z`` (len(idx),)."""
+    n = idx.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        s = G[idx[j], idx[j]]
+        for k in range(j):
+            s -= L[j, k] * L[j, k]
+        if not s > min_pivot:
+            return False
+        d = np.sqrt(s)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            t = G[idx[i], idx[j]]
+            for k in range(j):
+                t -= L[i, k] * L[j, k]
+            L[i, j] = t / d
+    for i in range(n):  # L w = b
+        t = b[idx[i]]
+        for k in range(i):
+            t -= L[i, k] * z[k]
+        z[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):  # L' z = w
+        t = z[i]
+        for k in range(i + 1, n):
+            t -= L[k, i] * z[k]
+        z[i] = t / L[i, i]
+    return True

@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.core.lazy import lazy
 from workbench.core.progress import Progress
 from workbench.narx.freerun import recursion_tables, run_recursion_error
 from workbench.narx.frols import frols
@@ -44,10 +45,13 @@ SCREEN_FROM = 3
 MARGIN = 1e-3
 #: the margin in units of the largest pessimism of a trusted estimate seen in the search
 SAFETY = 3.0
+#: smallest squared pivot of the Cholesky factor of a candidate model's Gram matrix (unit-norm columns)
+MIN_PIVOT = 1e-10
 #: samples per chunk of a candidate's free run; its SSE is compared with the step's best after each chunk
 CHUNK = 4096
 
 log = logging.getLogger(__name__)
+compiled = lazy("workbench.narx._compiled")
 
 
 def sim_criterion(name: str, sigma2: float, n_terms: int, n_samples: int) -> float:
@@ -166,8 +170,8 @@ class _Evaluator:
         self.start, self.bound, self.estimate, self.estimate_nfev = start, bound, estimate, estimate_nfev
         self.norms = np.sqrt(np.einsum("ij,ij->j", P, P))
         Pn = P / self.norms
-        self.G = Pn.T @ Pn
-        self.b = Pn.T @ target
+        self.G = np.ascontiguousarray(Pn.T @ Pn)
+        self.b = np.ascontiguousarray(Pn.T @ target)
         self.n_res = target.size
         self.count = 0
         self.stopped_early = 0
@@ -177,17 +181,14 @@ class _Evaluator:
         self.keys = [output_key(t.factors, output) for t in self.cand]
 
     def ls(self, idx: Sequence[int]) -> np.ndarray | None:
-        """One-step LS parameters of candidates ``idx`` (normal equations on unit-norm columns)."""
-        idx = list(idx)
-        G = self.G[np.ix_(idx, idx)]
-        try:
-            c = np.linalg.cholesky(G)
-        except np.linalg.LinAlgError:
+        """One-step LS parameters of candidates ``idx`` (normal equations on unit-norm columns, a compiled
+        Cholesky solve: thousands of them per search); None when the Gram matrix of ``idx`` is not positive
+        definite or a pivot is below 1e-10 (a term nearly collinear with the others)."""
+        cols = np.asarray(idx, dtype=np.int64)
+        z = np.empty(cols.shape[0])
+        if not compiled.subset_cholesky_solve(self.G, cols, self.b, MIN_PIVOT, z):
             return None
-        if np.min(np.diag(c)) ** 2 < 1e-10:  # nearly collinear with the other terms
-            return None
-        z = np.linalg.solve(c.T, np.linalg.solve(c, self.b[idx]))
-        return z / self.norms[idx]
+        return z / self.norms[cols]
 
     def parameters(self, key: tuple[int, ...]) -> np.ndarray | None:
         """The structure's parameters (``estimate``: one-step LS, or LS then a short refinement)."""
