@@ -202,13 +202,8 @@ class PolynomialNARX:
         Process part only (the NARX predictor) unless ``with_noise``, which adds
         the noise terms with residuals e(k) = y(k) - ŷ(k) computed recursively.
         """
-        U = as_input_matrix(u, self.inputs)
-        y = np.asarray(y, dtype=float)
-        if y.shape != (U.shape[0],):
-            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        U, y = self._prediction_record(u, y)
         L = self.max_lag
-        if U.shape[0] <= L:
-            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {L}")
         P = regressor_matrix(self.terms, self._signals(U, y), start=L)
         yhat = y.copy()
         yhat[L:] = P @ self.theta
@@ -247,29 +242,37 @@ class PolynomialNARX:
         is :meth:`predict_one_step`, None / inf / ≥ N − max_lag the free run :meth:`simulate` from y(0..L−1);
         in between, every start point at once (N·k vectorised work). Predictions beyond ``bound`` (default
         as :meth:`simulate`) are NaN."""
-        U = as_input_matrix(u, self.inputs)
-        y = np.asarray(y, dtype=float)
-        if y.shape != (U.shape[0],):
-            raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        U, y = self._prediction_record(u, y)
         L = self.max_lag
-        if U.shape[0] <= L:
-            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {L}")
         k = check_steps(steps, U.shape[0], L)
         if k is None:
             return self.simulate(U, y[:L], bound=bound).y
         if k == 1:
             return self.predict_one_step(U, y)
-        return self.predict_horizons(U, y, (k,), bound=bound)[k]
+        return self._horizons(U, y, (k,), bound)[k]
 
     def predict_horizons(
         self, u: Any, y: np.ndarray, horizons: Sequence[int], *, bound: float | None = None
     ) -> dict[int, np.ndarray]:
         """{k: k-step-ahead prediction (N,)} for several horizons 1 ≤ k < N − max_lag from one recursion of
         max(k) steps (:func:`~workbench.narx.prediction.k_step_ahead_horizons`); ``bound`` as :meth:`predict`."""
+        U, y = self._prediction_record(u, y)
+        return self._horizons(U, y, horizons, bound)
+
+    def _prediction_record(self, u: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+        """Inputs (N, n_in) and measured output (N,) checked: matching lengths, more than max_lag samples."""
         U = as_input_matrix(u, self.inputs)
         y = np.asarray(y, dtype=float)
         if y.shape != (U.shape[0],):
             raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+        if U.shape[0] <= self.max_lag:
+            raise ValueError(f"too few samples: {U.shape[0]} for a model with lags up to {self.max_lag}")
+        return U, y
+
+    def _horizons(
+        self, U: np.ndarray, y: np.ndarray, horizons: Sequence[int], bound: float | None
+    ) -> dict[int, np.ndarray]:
+        """:meth:`predict_horizons` on a checked record."""
         L = self.max_lag
         groups = [key for key, _ in self._y_groups()]
         coeffs = self._input_coefficients(U, L)
