@@ -86,6 +86,7 @@ class PolynomialNARX:
         if self.covariance is not None:
             self.covariance.setflags(write=False)
         self._recursion: RecursionTables | None = None
+        self._ylag: int | None = None
         self._parts: list[Term] | None = None  # the terms' input parts (free run)
         self._clusters: dict[Cluster, float] | None = None
 
@@ -140,7 +141,9 @@ class PolynomialNARX:
     def ylag(self) -> int:
         """Output history the one-step map reads: the largest output lag, one more for a factor of sign(Δy)
         or |Δy| (sign_dy(k-i) reads y(k-i-1))."""
-        return max([0] + [key_reach(output_key(t.factors, self.output)) for t in self.terms])
+        if self._ylag is None:  # computed once (terms are read-only): the equilibria's gradients read it per term
+            self._ylag = max([0] + [key_reach(output_key(t.factors, self.output)) for t in self.terms])
+        return self._ylag
 
     @property
     def output_driven(self) -> bool:
