@@ -6,7 +6,7 @@ the structured schemas of ``workbench.app.schema`` registered.
 
 - ``test_bench_experiment_reduced``: ``experiment=tiny tracking=off`` (short
   records, few terms and epochs: all three pipelines, every validation set, the
-  equilibria / loop analysis, summary and model files), 3 rounds. Gated:
+  equilibria / loop analysis, summary and model files), 5 rounds (the minimum of five holds on a busy machine, where three gave 13.4 against 9.4). Gated:
   ``ratio_to_mixed`` and, per pipeline and validation set, ``rrse_<pipeline>_<set>``
   and ``diverged_<pipeline>_<set>`` from ``summary.json``.
 - ``test_bench_experiment_default``: the default comparison (``tracking=off``:
@@ -44,7 +44,7 @@ from workbench.app.schema import register
 CONF = Path(__file__).resolve().parents[2] / "conf"
 REDUCED = ["experiment=tiny", "tracking=off"]
 DEFAULT = ["tracking=off"]
-REDUCED_ROUNDS, DEFAULT_ROUNDS = 3, 2
+REDUCED_ROUNDS, DEFAULT_ROUNDS = 5, 2
 
 
 def compose(overrides: list[str]):
