@@ -54,3 +54,8 @@ def test_readme_model_outside_the_workbench_runs(capsys, tmp_path, monkeypatch):
     rmse = float(np.sqrt(np.mean((ns["sim"].y - test.output)[L:] ** 2)))
     assert f"free-run RMSE {rmse:.3g} N" in out and rmse < 0.2 * float(np.std(test.output))
     assert out.count("\n") > 5 and "F(k) = " in out and "[N/V]" in out  # one term per line, coefficient units
+    # the steady force in newtons at 1 V, 5 cm/s: the normalised equilibria times the output's scale
+    s = model.scales
+    norm = model.equilibria([1.0 / s.input_scales[0], 5.0 / s.input_scales[1], 1.0 / s.input_scales[2]])
+    phys = model.equilibria({"E": 1.0, "v": 5.0, "sign(v)": 1.0}, scaled=False)
+    assert phys and [e.y for e in phys] == [e.y * s.output_scale for e in norm] and "Equilibrium(y=" in out

@@ -65,6 +65,19 @@ def test_the_physical_equation_is_the_model_on_raw_values(fitted):
     np.testing.assert_allclose(sim_n.y * 10.0, y, rtol=1e-12)
 
 
+def test_equilibria_in_physical_units_are_the_closed_form_and_the_free_runs_limit(fitted):
+    """F̄ = (2.5 Ē v̄ − 0.15625 v̄² + 1) / (1 − 0.5) from the physical equation; the free run on constant raw
+    inputs settles there; ``scaled=True`` is the same point in normalised units."""
+    E, v = 1.0, 2.0
+    (eq,) = fitted.equilibria({"E": E, "v": v}, scaled=False)
+    assert eq.y == pytest.approx(2 * (2.5 * E * v - 0.15625 * v**2 + 1.0), rel=1e-12) and eq.stable
+    assert eq.u == pytest.approx((E, v)) and eq.spectral_radius == pytest.approx(0.5)
+    run = fitted.simulate(np.tile([E, v], (200, 1)), [0.0, 0.0]).y
+    assert run[-1] == pytest.approx(eq.y, rel=1e-12)
+    (norm,) = fitted.equilibria({"E": E / 2.0, "v": v / 4.0})
+    assert norm.y * 10.0 == pytest.approx(eq.y, rel=1e-12) and norm.u == pytest.approx((0.5, 0.5))
+
+
 def test_a_dataset_says_its_own_units(fitted):
     U = np.ones((20, 2))
     phys = Dataset.from_arrays(U, np.ones(20), dt=0.01, inputs=["E", "v"], output="F")

@@ -248,6 +248,22 @@ def test_equilibria_are_fixed_points_with_consistent_stability(fitted: RBFFitted
     assert [e.y for e in fitted.equilibria([0.3 * phi, phi])] == [e.y for e in eqs]
 
 
+def test_equilibria_in_physical_units_are_fixed_points_of_the_physical_map(fitted: RBFFitted, monkeypatch) -> None:
+    """With scales (u: 2, s: 1, y: 5) the physical equilibria are the model-unit ones times the scales, and
+    F(ȳ/5, ū/2)·5 = ȳ holds for each (``scaled=False``); a physical bracket is converted too."""
+    from workbench.core.scales import ChannelScales
+
+    monkeypatch.setattr(fitted, "scales", ChannelScales(("u", "s"), "y", (2.0, 1.0), 5.0, "maxabs"))
+    model_units = fitted.equilibria({"u": 0.3, "s": 1.0})
+    physical = fitted.equilibria({"u": 0.6, "s": 1.0}, scaled=False)
+    assert [e.y for e in physical] == pytest.approx([5.0 * e.y for e in model_units], rel=1e-12)
+    assert [e.stable for e in physical] == [e.stable for e in model_units]
+    for e in physical:
+        assert e.u == pytest.approx((0.6, 1.0))
+        assert fitted.static_map(np.array([e.y / 5.0]), {"u": 0.3, "s": 1.0})[0] * 5.0 == pytest.approx(e.y, abs=1e-8)
+    assert fitted.equilibria({"u": 0.6, "s": 1.0}, scaled=False, bracket=(250.0, 300.0)) == []
+
+
 def test_equilibria_bad_inputs(fitted: RBFFitted) -> None:
     with pytest.raises(ValueError, match="missing"):
         fitted.equilibria({"u": 0.1})

@@ -72,6 +72,16 @@ def companion_eigenvalues(lag_gradient: Sequence[float]) -> np.ndarray:
     return np.linalg.eigvals(C).astype(complex)
 
 
+def equilibria_rescaled(eqs: Sequence[Equilibrium], y_scale: float, u_scales: Sequence[float]) -> list[Equilibrium]:
+    """``eqs`` with ȳ × ``y_scale`` and ū × ``u_scales`` (n_inputs,): model units -> physical for a model
+    identified on data scaled by them. Stability and eigenvalues are unchanged: ∂y(k)/∂y(k−i) is a ratio
+    of two quantities in the output's unit."""
+    return [
+        Equilibrium(e.y * float(y_scale), e.stable, e.eigenvalues, tuple(float(u) * s for u, s in zip(e.u, u_scales)))
+        for e in eqs
+    ]
+
+
 def constant_inputs(names: Sequence[str], u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
     """Constant inputs ū (n_inputs,) in ``names`` order, from a mapping name -> value or a sequence."""
     names = list(names)

@@ -32,7 +32,7 @@ from workbench.core.results import ModelDescription, SimulationResult, TrainingR
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
 from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms
-from workbench.narx.equilibria import Equilibrium, constant_inputs
+from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import derived, names_of
 from workbench.narx.regressors import regressor_matrix
@@ -187,10 +187,19 @@ class PolynomialFitted:
         out["NARX part" if self.model.noise_terms else "NARX"] = (ym - self.model.predict_one_step(U, ym))[L:]
         return {k: self._in_data_units(native, v) for k, v in out.items()}
 
-    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0) -> list[Equilibrium]:
-        """Equilibria for constant inputs ``u_bar``, in normalised units (inputs and ȳ); ``direction``: the
-        quasi-static branch of sign(Δy) for an output-driven model (+1 loading, -1 unloading, 0 at rest)."""
-        return self.model.equilibria(constant_inputs(self.channels, u_bar), direction)
+    def equilibria(
+        self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0, *, scaled: bool = True
+    ) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar`` (a mapping channel -> value, or values in ``channels``
+        order); ``direction``: the quasi-static branch of sign(Δy) for an output-driven model (+1 loading,
+        -1 unloading, 0 at rest). ``scaled=True`` (the analyses' units): ``u_bar``, ȳ and ū normalised;
+        ``scaled=False``: in physical units (the raw data's), converted with the model's scales."""
+        u = constant_inputs(self.channels, u_bar)
+        if scaled:
+            return self.model.equilibria(u, direction)
+        s = self.scales
+        eqs = self.model.equilibria(s.model_inputs(u[None])[0], direction)
+        return equilibria_rescaled(eqs, s.output_scale, s.input_scales)
 
     def polynomial(self) -> PolynomialNARX:
         """The model on the signals y, x1, … (inputs in ``channels`` order, normalised units), with its

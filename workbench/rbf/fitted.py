@@ -28,7 +28,7 @@ from workbench.core.results import ModelDescription, SimulationResult, TrainingR
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
 from workbench.core.validation import simulation_bound
-from workbench.narx.equilibria import Equilibrium, constant_inputs, fixed_points
+from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
@@ -405,14 +405,22 @@ class RBFFitted:
         margin: float = BRACKET_MARGIN,
         n_grid: int = 401,
         xtol: float = 1e-13,
+        scaled: bool = True,
     ) -> list[Equilibrium]:
         """Equilibria ȳ = F(ȳ, ū) for constant inputs, via ``workbench.narx.equilibria.fixed_points``.
 
         ``bracket`` defaults to the training output range [y_min, y_max] widened by
         ``margin``·(y_max - y_min) on each side (an RBF map is bounded, so fixed points
         far outside the data are artefacts of the basis). Stability from the
-        companion matrix of the autograd lag gradient.
+        companion matrix of the autograd lag gradient. ``scaled=True`` (the analyses' units): ``u_bar``,
+        ``bracket``, ȳ and ū in model units; ``scaled=False``: in physical units (the raw data's).
         """
+        if not scaled:
+            s = self.scales
+            um = s.model_inputs(self._u_vector(u_bar)[None])[0]
+            b = None if bracket is None else (bracket[0] / s.output_scale, bracket[1] / s.output_scale)
+            eqs = self.equilibria(um, bracket=b, margin=margin, n_grid=n_grid, xtol=xtol)
+            return equilibria_rescaled(eqs, s.output_scale, s.input_scales)
         u = self._u_vector(u_bar)
         if bracket is None:
             lo, hi = self.y_range
