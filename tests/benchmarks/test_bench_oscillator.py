@@ -2,7 +2,8 @@
 
 - the training record of ``data=bouc_wen``: 6 periods (1 transient + 5) of 8192 samples at 750 Hz,
   integrated at 15 kHz (×20: 983,040 Newmark steps, closed-form z step for ν = 1) and decimated
-  (target <= 2 s on one core); reference: a CPython loop of 8 scalar multiply-adds per fine step;
+  (target <= 2 s on one core); reference: a numba-compiled loop of 8 scalar multiply-adds per fine step
+  (the steps are compiled: ``workbench.systems._newmark``; until they were, the same loop in CPython);
 - ``sem`` on its identification record (32,768 samples, ylag 6, xlag 0..6, degree 3: 60 pre-ranked
   candidates, up to 30 terms; target <= 10 s on one core), with the selection checked against the one
   recorded before the first-order screen; reference: a numba-compiled loop of 8 multiply-adds per sample
@@ -14,7 +15,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from benchtools import compiled_loop_ref, python_loop_ref
+from benchtools import compiled_loop_ref
 
 # -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import BoucWenData
@@ -44,10 +45,10 @@ def test_bench_oscillator_training_record(benchmark, interleaved) -> None:
     ms = multisine(np.random.default_rng(0), n=SAMPLES, fs=750.0, band=(5.0, 150.0), rms=50.0)
     rec = interleaved.run(
         lambda: multisine_record(ms, PERIODS - 1, transient_periods=1, upsample=UPSAMPLE),
-        {"python_loop": python_loop_ref(LOOP_PER_STEP * STEPS)},
-        rounds=2,
+        {"compiled_loop": compiled_loop_ref(LOOP_PER_STEP * STEPS)},
+        rounds=3,
     )
-    info = interleaved.report({"ratio_to_python_loop": "python_loop"}, fine_steps=STEPS, target_s=2.0)
+    info = interleaved.report({"ratio_to_compiled_loop": "compiled_loop"}, fine_steps=STEPS, target_s=2.0)
     benchmark.extra_info["meets_target"] = bool(info["cpu_min_s"] <= 2.0)
     assert rec.y.shape == ((PERIODS - 1) * SAMPLES,) and np.all(np.isfinite(rec.y))
 

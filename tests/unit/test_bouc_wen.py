@@ -2,6 +2,7 @@
 an adaptive ODE solver, the exact linear response for β = 0, and the energy balance."""
 
 import dataclasses
+import math
 
 import numpy as np
 import pytest
@@ -253,3 +254,119 @@ def test_sweep_record_starts_at_rest():
     assert rec.y.shape == (sw.n,) and np.array_equal(rec.y, rec.y_clean)
     direct = bw.simulate(sw.sample(), interpolation="fir")
     assert rel(rec.y[:-30], direct.y[:-30]) < 1e-3  # FIR-upsampled samples vs the exact fine sweep
+
+
+@pytest.mark.parametrize(("h", "scale"), [(1e-5, 1e4), (1e-3, 100.0), (5e-3, 1.0), (5e-3, 100.0), (1e-3, 1e4)])
+def test_compiled_nu1_steps_equal_the_cpython_steps_bit_for_bit(h, scale):
+    """Every state of the compiled steps equals the CPython steps' exactly, including steps through the other
+    sign regions and Newton's fallback (coarse h, large forces), and a non-converging step is named alike."""
+    p = bw.resolve_params("noel_schoukens_2016")
+    u = np.random.default_rng(1).standard_normal(20000) * scale
+    try:
+        ref = np.array(cpython_steps_nu1(u.tolist(), h, p, 0.0, 0.0, 0.0))
+    except ArithmeticError as exc:
+        at = str(exc).split("sample ")[1].split(" ")[0]
+        with pytest.raises(ArithmeticError, match=f"did not converge at sample {at}$"):
+            bw._steps_nu1(u, h, p, 0.0, 0.0, 0.0)
+        return
+    np.testing.assert_array_equal(bw._steps_nu1(u, h, p, 0.0, 0.0, 0.0), ref)
+
+
+def test_closed_form_nu1_equals_newtons_method_to_its_tolerance():
+    """The compiled closed form and the general Newton path (ν = 1 given to it) integrate the same record."""
+    p = bw.resolve_params("noel_schoukens_2016")
+    u = 40.0 * np.sin(np.linspace(0.0, 60.0, 30001)) + np.random.default_rng(2).standard_normal(30001)
+    h = 1.0 / 15000.0
+    closed = bw._steps_nu1(u, h, p, 0.0, 0.0, 0.0)
+    newton = np.array(bw._steps_newton(u.tolist(), h, p, 0.0, 0.0, 0.0))
+    np.testing.assert_allclose(closed, newton, rtol=1e-7, atol=1e-12 * np.abs(newton).max())
+
+
+# -- the ν = 1 steps as they were written in CPython before they were compiled: the reference of the
+# -- compiled kernel (workbench.systems._newmark), which must reproduce them bit for bit
+
+
+def cpython_steps_nu1(
+    uu: list[float], h: float, p: bw.BoucWenParams, y: float, v: float, z: float
+) -> tuple[list[float], list[float], list[float], list[float]]:
+    """The trapezoidal steps for ν = 1, z₁ in closed form.
+
+    Within a sign region s_v = sgn v₁, s_z = sgn z₁, ż = v (α - κ z) with κ = β (γ s_v + δ s_z), so
+    F(z₁) = z₁ - z₀ - h/2 (ż₀ + (A - B z₁)(α - κ z₁)) is a quadratic q₂ z₁² + q₁ z₁ + q₀ with
+    q₂ = -h/2 B κ, q₁ = 1 + h/2 (A κ + B α), q₀ = -(z₀ + h/2 (ż₀ + A α)); its root near -q₀/q₁ is
+    -2 q₀ / (q₁ + sqrt(q₁² - 4 q₂ q₀)) (no cancellation). The region is guessed from the explicit Euler
+    predictor and checked; a step whose guess is inconsistent (a sign change of v or z within it) tries
+    the other regions, and falls back to Newton's method (:func:`_newton_z`) if none is consistent.
+    """
+    m, c, k, al, be, ga, de = p.m_L, p.c_L, p.k_L, p.alpha, p.beta, p.gamma, p.delta
+    n = len(uu)
+    ys, vs, zs, acc = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
+    a = (uu[0] - c * v - k * y - z) / m
+    ys[0], vs[0], zs[0], acc[0] = y, v, z, a
+    h2, hm, D, B = bw._step_constants(h, p)
+    kappa = {(sv, sz): be * (ga * sv + de * sz) for sv in (1.0, -1.0) for sz in (1.0, -1.0)}
+    k_pp, k_pm, k_mp, k_mm = kappa[1.0, 1.0], kappa[1.0, -1.0], kappa[-1.0, 1.0], kappa[-1.0, -1.0]
+    # A = (v + h/2 a + h/(2m) (u - k y - k h/2 v)) / D, expanded
+    cv, ca, cu, cy = (1.0 - hm * k * h2) / D, h2 / D, hm / D, hm * k / D
+    h2B, h2al, Bal = h2 * B, h2 * al, B * al
+    sqrt, nan = math.sqrt, math.nan
+    for i in range(1, n):
+        g0 = al * v - be * (ga * (v if v >= 0.0 else -v) * z + de * v * (z if z >= 0.0 else -z))
+        ui = uu[i]
+        A = v * cv + a * ca + ui * cu - y * cy
+        q0 = -(z + h2 * g0 + h2al * A)
+        zp = z + h * g0
+        sv = 1.0 if A - B * zp >= 0.0 else -1.0
+        if zp >= 0.0:
+            sz, kp = 1.0, (k_pp if sv > 0.0 else k_mp)
+        else:
+            sz, kp = -1.0, (k_pm if sv > 0.0 else k_mm)
+        q1 = 1.0 + h2 * (A * kp + Bal)
+        disc = q1 * q1 + 4.0 * h2B * kp * q0
+        z1 = -2.0 * q0 / (q1 + sqrt(disc)) if disc >= 0.0 and q1 > 0.0 else nan
+        v1 = A - B * z1
+        if not (z1 * sz >= 0.0 and v1 * sv >= 0.0):  # the guessed region was wrong (or NaN)
+            z1 = cpython_other_regions(A, B, q0, h2, al, kappa, (sv, sz))
+            if z1 is None:
+                z1 = cpython_newton_z(A, B, z + h2 * g0, zp, h2, p, i)
+            v1 = A - B * z1
+        y1 = y + h2 * (v + v1)
+        a = (ui - c * v1 - k * y1 - z1) / m
+        y, v, z = y1, v1, z1
+        ys[i], vs[i], zs[i], acc[i] = y, v, z, a
+    return ys, vs, zs, acc
+
+
+def cpython_other_regions(
+    A: float, B: float, q0: float, h2: float, al: float, kappa: dict, tried: tuple
+) -> float | None:
+    """The closed-form root in the first sign region (other than ``tried``) that is consistent, else None."""
+    for region, kp in kappa.items():
+        if region == tried:
+            continue
+        sv, sz = region
+        q2 = -h2 * B * kp
+        q1 = 1.0 + h2 * (A * kp + B * al)
+        disc = q1 * q1 - 4.0 * q2 * q0
+        if disc < 0.0 or q1 <= 0.0:
+            continue
+        z1 = -2.0 * q0 / (q1 + math.sqrt(disc))
+        if z1 * sz >= 0.0 and (A - B * z1) * sv >= 0.0:
+            return z1
+    return None
+
+
+def cpython_newton_z(A: float, B: float, rhs: float, z1: float, h2: float, p: bw.BoucWenParams, i: int) -> float:
+    """z₁ of one step by Newton's method from ``z1`` (ν = 1): F(z₁) = z₁ - rhs - h/2 ż(A - B z₁, z₁)."""
+    al, be, ga, de = p.alpha, p.beta, p.gamma, p.delta
+    fabs, copysign = abs, math.copysign
+    for _ in range(bw.MAX_NEWTON):
+        v1 = A - B * z1
+        g1 = al * v1 - be * (ga * fabs(v1) * z1 + de * v1 * fabs(z1))
+        dgv = al - be * (ga * copysign(1.0, v1) * z1 + de * fabs(z1))
+        dgz = -be * (ga * fabs(v1) + de * v1 * copysign(1.0, z1))
+        dz = (z1 - rhs - h2 * g1) / (1.0 - h2 * (dgz - B * dgv))
+        z1 -= dz
+        if fabs(dz) <= bw.NEWTON_TOL * fabs(z1) or dz == 0.0:
+            return z1
+    raise ArithmeticError(f"Bouc–Wen Newton step did not converge at sample {i} (|dz|={fabs(dz):.3g})")

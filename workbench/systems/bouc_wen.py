@@ -201,28 +201,28 @@ def integrate(
 
     Returns the states at the input's sample times (see the module docstring for
     the scheme). Initial state (``y0``, ``v0``, ``z0``), at rest by default. For ν = 1 (the
-    benchmark) each step's scalar equation is solved in closed form (:func:`_steps_nu1`), else by
-    Newton's method (:func:`_steps_newton`); both to rounding. The steps run in chunks of
+    benchmark) each step's scalar equation is solved in closed form (:func:`_steps_nu1`, compiled), else
+    by Newton's method (:func:`_steps_newton`); both to rounding. The steps run in chunks of
     :data:`CHUNK`; ``progress(steps)`` is called after each (steps done in it).
     """
     u = signal_1d(u, "u", min_samples=2)
     h = positive(h, "h")
     p = resolve_params(params)
-    steps = _steps_nu1 if p.nu == 1.0 else _steps_newton
-    uu = u.tolist()
-    n = len(uu)
-    out: tuple[list[float], ...] = ([], [], [], [])
+    n = u.shape[0]
+    out = np.empty((4, n))  # y, v, z, acceleration
     state = (float(y0), float(v0), float(z0))
     for lo in range(0, n - 1, CHUNK):  # chunks overlap by one sample: its state starts the next chunk
         hi = min(n, lo + CHUNK + 1)
-        part = steps(uu[lo:hi], h, p, *state)
-        for acc_list, values in zip(out, part):
-            acc_list.extend(values if lo == 0 else values[1:])
-        state = (part[0][-1], part[1][-1], part[2][-1])
+        if p.nu == 1.0:
+            part = _steps_nu1(u[lo:hi], h, p, *state)
+        else:
+            part = np.array(_steps_newton(u[lo:hi].tolist(), h, p, *state))
+        first = 0 if lo == 0 else 1
+        out[:, lo + first : hi] = part[:, first:]
+        state = (float(out[0, hi - 1]), float(out[1, hi - 1]), float(out[2, hi - 1]))
         if progress is not None:
             progress(hi - 1 - lo)
-    ys, vs, zs, acc = out
-    return FineResponse(np.array(ys), np.array(vs), np.array(acc), np.array(zs), u, h)
+    return FineResponse(out[0].copy(), out[1].copy(), out[3].copy(), out[2].copy(), u, h)
 
 
 def _step_constants(h: float, p: BoucWenParams) -> tuple[float, float, float, float]:
@@ -276,90 +276,28 @@ def _steps_newton(
     return ys, vs, zs, acc
 
 
-def _steps_nu1(
-    uu: list[float], h: float, p: BoucWenParams, y: float, v: float, z: float
-) -> tuple[list[float], list[float], list[float], list[float]]:
-    """The trapezoidal steps for ν = 1, z₁ in closed form.
+def _steps_nu1(u: np.ndarray, h: float, p: BoucWenParams, y: float, v: float, z: float) -> np.ndarray:
+    """The trapezoidal steps for ν = 1, z₁ in closed form, compiled (:mod:`workbench.systems._newmark`):
+    the states (4, n) y, v, z and the acceleration from (y, v, z) at u[0].
 
     Within a sign region s_v = sgn v₁, s_z = sgn z₁, ż = v (α - κ z) with κ = β (γ s_v + δ s_z), so
     F(z₁) = z₁ - z₀ - h/2 (ż₀ + (A - B z₁)(α - κ z₁)) is a quadratic q₂ z₁² + q₁ z₁ + q₀ with
     q₂ = -h/2 B κ, q₁ = 1 + h/2 (A κ + B α), q₀ = -(z₀ + h/2 (ż₀ + A α)); its root near -q₀/q₁ is
     -2 q₀ / (q₁ + sqrt(q₁² - 4 q₂ q₀)) (no cancellation). The region is guessed from the explicit Euler
     predictor and checked; a step whose guess is inconsistent (a sign change of v or z within it) tries
-    the other regions, and falls back to Newton's method (:func:`_newton_z`) if none is consistent.
+    the other regions, and falls back to Newton's method if none is consistent (ArithmeticError naming the
+    sample if that does not converge either).
     """
-    m, c, k, al, be, ga, de = p.m_L, p.c_L, p.k_L, p.alpha, p.beta, p.gamma, p.delta
-    n = len(uu)
-    ys, vs, zs, acc = [0.0] * n, [0.0] * n, [0.0] * n, [0.0] * n
-    a = (uu[0] - c * v - k * y - z) / m
-    ys[0], vs[0], zs[0], acc[0] = y, v, z, a
+    from workbench.systems._newmark import steps_nu1  # numba: imported with the first oscillator record
+
     h2, hm, D, B = _step_constants(h, p)
-    kappa = {(sv, sz): be * (ga * sv + de * sz) for sv in (1.0, -1.0) for sz in (1.0, -1.0)}
-    k_pp, k_pm, k_mp, k_mm = kappa[1.0, 1.0], kappa[1.0, -1.0], kappa[-1.0, 1.0], kappa[-1.0, -1.0]
-    # A = (v + h/2 a + h/(2m) (u - k y - k h/2 v)) / D, expanded
-    cv, ca, cu, cy = (1.0 - hm * k * h2) / D, h2 / D, hm / D, hm * k / D
-    h2B, h2al, Bal = h2 * B, h2 * al, B * al
-    sqrt, nan = math.sqrt, math.nan
-    for i in range(1, n):
-        g0 = al * v - be * (ga * (v if v >= 0.0 else -v) * z + de * v * (z if z >= 0.0 else -z))
-        ui = uu[i]
-        A = v * cv + a * ca + ui * cu - y * cy
-        q0 = -(z + h2 * g0 + h2al * A)
-        zp = z + h * g0
-        sv = 1.0 if A - B * zp >= 0.0 else -1.0
-        if zp >= 0.0:
-            sz, kp = 1.0, (k_pp if sv > 0.0 else k_mp)
-        else:
-            sz, kp = -1.0, (k_pm if sv > 0.0 else k_mm)
-        q1 = 1.0 + h2 * (A * kp + Bal)
-        disc = q1 * q1 + 4.0 * h2B * kp * q0
-        z1 = -2.0 * q0 / (q1 + sqrt(disc)) if disc >= 0.0 and q1 > 0.0 else nan
-        v1 = A - B * z1
-        if not (z1 * sz >= 0.0 and v1 * sv >= 0.0):  # the guessed region was wrong (or NaN)
-            z1 = _other_regions(A, B, q0, h2, al, kappa, (sv, sz))
-            if z1 is None:
-                z1 = _newton_z(A, B, z + h2 * g0, zp, h2, p, i)
-            v1 = A - B * z1
-        y1 = y + h2 * (v + v1)
-        a = (ui - c * v1 - k * y1 - z1) / m
-        y, v, z = y1, v1, z1
-        ys[i], vs[i], zs[i], acc[i] = y, v, z, a
-    return ys, vs, zs, acc
-
-
-def _other_regions(
-    A: float, B: float, q0: float, h2: float, al: float, kappa: Mapping[tuple[float, float], float], tried: tuple
-) -> float | None:
-    """The closed-form root in the first sign region (other than ``tried``) that is consistent, else None."""
-    for region, kp in kappa.items():
-        if region == tried:
-            continue
-        sv, sz = region
-        q2 = -h2 * B * kp
-        q1 = 1.0 + h2 * (A * kp + B * al)
-        disc = q1 * q1 - 4.0 * q2 * q0
-        if disc < 0.0 or q1 <= 0.0:
-            continue
-        z1 = -2.0 * q0 / (q1 + math.sqrt(disc))
-        if z1 * sz >= 0.0 and (A - B * z1) * sv >= 0.0:
-            return z1
-    return None
-
-
-def _newton_z(A: float, B: float, rhs: float, z1: float, h2: float, p: BoucWenParams, i: int) -> float:
-    """z₁ of one step by Newton's method from ``z1`` (ν = 1): F(z₁) = z₁ - rhs - h/2 ż(A - B z₁, z₁)."""
-    al, be, ga, de = p.alpha, p.beta, p.gamma, p.delta
-    fabs, copysign = abs, math.copysign
-    for _ in range(MAX_NEWTON):
-        v1 = A - B * z1
-        g1 = al * v1 - be * (ga * fabs(v1) * z1 + de * v1 * fabs(z1))
-        dgv = al - be * (ga * copysign(1.0, v1) * z1 + de * fabs(z1))
-        dgz = -be * (ga * fabs(v1) + de * v1 * copysign(1.0, z1))
-        dz = (z1 - rhs - h2 * g1) / (1.0 - h2 * (dgz - B * dgv))
-        z1 -= dz
-        if fabs(dz) <= NEWTON_TOL * fabs(z1) or dz == 0.0:
-            return z1
-    raise ArithmeticError(f"Bouc–Wen Newton step did not converge at sample {i} (|dz|={fabs(dz):.3g})")
+    out = np.empty((4, u.shape[0]))
+    consts = (p.m_L, p.c_L, p.k_L, p.alpha, p.beta, p.gamma, p.delta)
+    uc = np.ascontiguousarray(u, dtype=float)
+    at = steps_nu1(uc, h2, hm, D, B, *consts, y, v, z, NEWTON_TOL, MAX_NEWTON, out[0], out[1], out[2], out[3])
+    if at >= 0:
+        raise ArithmeticError(f"Bouc–Wen Newton step did not converge at sample {at}")
+    return out
 
 
 def prime_factors(n: int) -> list[int]:
