@@ -13,6 +13,9 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 from benchtools import compiled_loop_ref
@@ -30,15 +33,11 @@ SAMPLES, PERIODS, UPSAMPLE = 8192, 6, 20
 STEPS = PERIODS * SAMPLES * UPSAMPLE
 LOOP_PER_STEP = 8
 
-#: the selection recorded by the exhaustive search (tests/unit/test_sem_screening.py holds the same list)
-OSCILLATOR_TERMS = [
-    "y(k-1)", "x1(k-1)", "y(k-6)", "x1(k-4)", "y(k-3)^2*y(k-6)", "x1(k-5)", "y(k-4)", "y(k-5)",
-    "y(k-5)*y(k-6)*x1(k-3)", "y(k-1)*y(k-6)*x1(k-6)", "y(k-6)^2*x1(k-5)", "y(k-4)^2*y(k-5)",
-    "y(k-1)*x1(k-3)*x1(k-6)", "y(k-2)*x1(k-4)^2", "y(k-2)^2*y(k-4)", "y(k-1)^2*y(k-6)", "y(k-1)*y(k-2)*y(k-5)",
-    "y(k-4)*x1(k-2)*x1(k-4)", "y(k-3)^2*y(k-5)", "1", "y(k-1)*x1(k-2)*x1(k-3)", "y(k-1)^2*y(k-2)",
-    "y(k-6)*x1(k-4)*x1(k-6)", "y(k-3)*y(k-6)*x1(k)", "y(k-1)*x1(k)*x1(k-5)", "y(k-4)*y(k-5)*x1(k)",
-    "y(k-1)*y(k-2)", "y(k-1)*y(k-3)^2", "y(k-1)*y(k-6)*x1(k-5)", "y(k-5)^2*x1(k-3)",
-]  # fmt: skip
+#: the selection recorded by the exhaustive search (tests/data/oscillator_sem_selection.json, shared with
+#: tests/unit/test_sem_screening.py)
+OSCILLATOR_TERMS = json.loads((Path(__file__).parents[1] / "data" / "oscillator_sem_selection.json").read_text())[
+    "terms"
+]
 
 
 def test_bench_oscillator_training_record(benchmark, interleaved) -> None:

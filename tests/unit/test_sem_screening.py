@@ -5,6 +5,9 @@ and the known system; the oscillator's selection against the one recorded before
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -18,14 +21,9 @@ from workbench.systems.examples import known_structure_data
 
 #: the oscillator's sem selection (ylag 6, xlag 0..6, degree 3, prerank 60, n_max 30) before the screen
 #: and the stopped free runs, recorded by the exhaustive search on data=bouc_wen seed 0
-OSCILLATOR_TERMS = [
-    "y(k-1)", "x1(k-1)", "y(k-6)", "x1(k-4)", "y(k-3)^2*y(k-6)", "x1(k-5)", "y(k-4)", "y(k-5)",
-    "y(k-5)*y(k-6)*x1(k-3)", "y(k-1)*y(k-6)*x1(k-6)", "y(k-6)^2*x1(k-5)", "y(k-4)^2*y(k-5)",
-    "y(k-1)*x1(k-3)*x1(k-6)", "y(k-2)*x1(k-4)^2", "y(k-2)^2*y(k-4)", "y(k-1)^2*y(k-6)", "y(k-1)*y(k-2)*y(k-5)",
-    "y(k-4)*x1(k-2)*x1(k-4)", "y(k-3)^2*y(k-5)", "1", "y(k-1)*x1(k-2)*x1(k-3)", "y(k-1)^2*y(k-2)",
-    "y(k-6)*x1(k-4)*x1(k-6)", "y(k-3)*y(k-6)*x1(k)", "y(k-1)*x1(k)*x1(k-5)", "y(k-4)*y(k-5)*x1(k)",
-    "y(k-1)*y(k-2)", "y(k-1)*y(k-3)^2", "y(k-1)*y(k-6)*x1(k-5)", "y(k-5)^2*x1(k-3)",
-]  # fmt: skip
+OSCILLATOR_TERMS = json.loads((Path(__file__).parents[1] / "data" / "oscillator_sem_selection.json").read_text())[
+    "terms"
+]
 
 
 def _history(res):

@@ -81,6 +81,18 @@ class BoundingStructure:
             return np.nanmin(lows, axis=0), np.nanmax(highs, axis=0)
 
 
+def equilibrium_table(eqs: Sequence[Sequence[Equilibrium]]) -> tuple[np.ndarray, np.ndarray]:
+    """The equilibria of G points as (Y, S), each (G, R) with R the most roots at any point (at least 1):
+    ȳ sorted as returned, NaN where a point has fewer; S whether each is stable."""
+    R = max([len(e) for e in eqs] + [1])
+    Y = np.full((len(eqs), R), np.nan)
+    S = np.zeros((len(eqs), R), dtype=bool)
+    for g, e in enumerate(eqs):
+        for r, q in enumerate(e):
+            Y[g, r], S[g, r] = q.y, q.stable
+    return Y, S
+
+
 def bounding_structure(
     model: Any, path: Mapping[str, Sequence[float]] | np.ndarray, phi: str, phi_values: Mapping[str, float] = PHI_VALUES
 ) -> BoundingStructure:
@@ -118,13 +130,7 @@ def bounding_structure(
     for name, val in phi_values.items():
         p = pts.copy()
         p[:, j] = val
-        eqs = [model.equilibria(dict(zip(names, row))) for row in p]
-        R = max([len(e) for e in eqs] + [1])
-        Y = np.full((len(eqs), R), np.nan)
-        S = np.zeros((len(eqs), R), dtype=bool)
-        for g, e in enumerate(eqs):
-            for r, q in enumerate(e):
-                Y[g, r], S[g, r] = q.y, q.stable
+        Y, S = equilibrium_table([model.equilibria(dict(zip(names, row))) for row in p])
         branches[name] = Branch(name, float(val), p, Y, S)
     return BoundingStructure(phi, names, branches)
 
@@ -158,13 +164,7 @@ def output_bounding_structure(
         raise ValueError(f"the path has a non-finite value at point {int(np.argwhere(~np.isfinite(pts))[0][0])}")
     branches = {}
     for name, val in phi_values.items():
-        eqs = [model.equilibria(dict(zip(names, row)), direction=float(val)) for row in pts]
-        R = max([len(e) for e in eqs] + [1])
-        Y = np.full((len(eqs), R), np.nan)
-        S = np.zeros((len(eqs), R), dtype=bool)
-        for g, e in enumerate(eqs):
-            for r, q in enumerate(e):
-                Y[g, r], S[g, r] = q.y, q.stable
+        Y, S = equilibrium_table([model.equilibria(dict(zip(names, row)), direction=float(val)) for row in pts])
         branches[name] = Branch(name, float(val), pts.copy(), Y, S)
     return BoundingStructure(f"sign_d{inner.output}", names, branches)
 
