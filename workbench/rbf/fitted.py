@@ -216,7 +216,7 @@ class RBFFitted:
             return self.simulate(U, ym[: self.max_lag], bound=None if bound is None else bound / s, scaled=True).y * s
         if k == 1:
             return self.predict_one_step(U, ym, scaled=True) * s
-        return self.predict_horizons(U, (k,), y=ym, bound=None if bound is None else bound / s, scaled=True)[k] * s
+        return self._horizons(U, ym, (k,), None if bound is None else bound / s)[k] * s
 
     def predict_horizons(
         self,
@@ -233,6 +233,13 @@ class RBFFitted:
         native, U = self._model_inputs(data, scaled)
         ym = self._measured(data, y, native, U.shape[0])
         s = 1.0 if native else self.scales.output_scale
+        out = self._horizons(U, ym, horizons, None if bound is None else bound / s)
+        return {k: v * s for k, v in out.items()}
+
+    def _horizons(
+        self, U: np.ndarray, ym: np.ndarray, horizons: Sequence[int], bound: float | None
+    ) -> dict[int, np.ndarray]:
+        """:meth:`predict_horizons` on a record in model units (``bound`` too)."""
         X = lagged_regressors(ym, U, self.ylag, self.xlags)  # rows t = L..N-1, the first ylag columns y(t-i)
 
         def step(j: int, lagged: list[np.ndarray]) -> np.ndarray:
@@ -241,10 +248,9 @@ class RBFFitted:
                 Xj[:, : self.ylag] = np.column_stack(lagged)
             return self.one_step(Xj)
 
-        bnd = simulation_bound(ym[: self.max_lag], None if bound is None else bound / s)
+        bnd = simulation_bound(ym[: self.max_lag], bound)
         with blas_threads():
-            out = k_step_ahead_horizons(step, ym, self.max_lag, self.ylag, horizons, bnd)
-        return {k: v * s for k, v in out.items()}
+            return k_step_ahead_horizons(step, ym, self.max_lag, self.ylag, horizons, bnd)
 
     def polynomial(self) -> None:
         """No polynomial form (the Fitted protocol's hook for parameter-covariance analyses)."""
