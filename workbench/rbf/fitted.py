@@ -33,6 +33,7 @@ from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
+from workbench.rbf.recursion import free_run
 
 MODEL_KIND = "RBFNARX"
 MODEL_VERSION = 2
@@ -288,30 +289,21 @@ class RBFFitted:
 
         The output-lag part of the squared distances is the quadratic form of
         :meth:`RBFNet.quadratic_form` (two (B, ylag) @ (ylag, C) products per step); everything that does
-        not depend on the fed-back output is computed for all steps at once before the loop.
+        not depend on the fed-back output is computed for all steps at once, and the recursion itself is
+        one compiled, differentiable operation (:func:`workbench.rbf.recursion.free_run`).
         """
         d2u, liu = part
         ny = self.ylag
         if stop <= start:
             return ystd0.new_zeros(ystd0.shape[0], 0)
-        # standardisation of the y regressor columns, in standardised-output units
+        # standardisation of the y regressor columns, in standardised-output units (constants)
         a = self.y_std / self._xs[:ny]
         b = (self.y_mean - self._xm[:ny]) / self._xs[:ny]
         A, Bq, c0 = self.net.quadratic_form(slice(0, ny))
         base = d2u[:, start:stop] + c0  # (B, n, C)
         off = liu[:, start:stop] + self.net.bias  # (B, n)
-        w = self.net.weight
         ly = None if self.net.linear is None else self.net.linear[:ny]
-        hist = ystd0
-        outs = []
-        for j in range(stop - start):
-            zy = hist * a + b  # (B, ny)
-            v = torch.exp(-(base[:, j] + (zy * zy) @ A + zy @ Bq)) @ w + off[:, j]
-            if ly is not None:
-                v = v + zy @ ly
-            outs.append(v)
-            hist = torch.cat([v.unsqueeze(-1), hist[:, :-1]], dim=1) if ny > 1 else v.unsqueeze(-1)
-        return torch.stack(outs, dim=1)
+        return free_run(base, A, Bq, self.net.weight, off, ly, ystd0, a, b)
 
     def simulate_batch(
         self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None

@@ -35,6 +35,7 @@ import numpy as np
 import torch
 
 from workbench.core.results import TrainingReport
+from workbench.rbf.adam import Adam
 from workbench.rbf.fitted import RBFFitted
 from workbench.rbf.kmeans import kmeans, sq_distances
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
@@ -374,7 +375,7 @@ class Trainer:
         s, d, dev = self.s, self.data, self.s.device
         Zt, Tt = _tensor(d.Z, dev), _tensor(d.T, dev)
         Ztr, Ttr, Zho, Tho = Zt[: d.n_train], Tt[: d.n_train], Zt[d.n_train :], Tt[d.n_train :]
-        opt = torch.optim.Adam(self.net.parameters(), lr=s.lr)
+        opt = Adam(self.net.parameters(), lr=s.lr)
         n_tr, epochs = Ztr.shape[0], 0
         self.clock.start_phase()
         for _ in range(s.epochs):
@@ -425,7 +426,7 @@ class Trainer:
             total = err[:-1].sum() + err[-1, skip:].sum()
             return float(total) / d.n_hold
 
-    def _window_epoch(self, opt: torch.optim.Optimizer, Ut: torch.Tensor, ys_all: torch.Tensor) -> float | None:
+    def _window_epoch(self, opt: Adam, Ut: torch.Tensor, ys_all: torch.Tensor) -> float | None:
         """One epoch of truncated BPTT over random windows of the training part; mean loss, or None if it
         diverged."""
         s, d, L = self.s, self.data, self.L
@@ -456,7 +457,7 @@ class Trainer:
         ys_all = _tensor((self.y - d.y_mean) / d.y_std, s.device)
         if d.n_hold:
             self.stopping.restart(self._heldout_free_run(Ut, ys_all))
-        opt = torch.optim.Adam(self.net.parameters(), lr=s.free_run_lr)
+        opt = Adam(self.net.parameters(), lr=s.free_run_lr)
         self.stopping.since = 0
         epochs = 0
         self.clock.start_phase()
