@@ -8,8 +8,10 @@ with a reference of the same kind of work (ratio of the minimum rounds):
 - classical, cluster (candidate matrix, FROLS, ELS: NumPy/BLAS): one
   ``numpy.linalg.lstsq`` of the 1497 x 455 known-structure candidate matrix
   (``ratio_to_lstsq``); the ``--benchmark-min-rounds`` rounds;
-- rbf (torch training, ~10 s): 20 hand-written torch one-step epochs and 5
-  free-run epochs (``torch_refs.py``; ``ratio_to_torch``); 2 rounds.
+- rbf (torch training with the compiled free-run recursion, ~3 s): 20
+  hand-written torch one-step epochs and 5 free-run epochs whose recursion is
+  compiled by numba as the workbench's is (``torch_refs.py``; ``ratio_to_torch``;
+  until the recursion was compiled, a torch loop); 2 rounds.
 
 ``extra_info`` also holds, for every validation set, the free-run RRSE
 (``workbench.core.metrics.rrse`` with ``skip = fitted.max_lag``; ``inf`` once
@@ -28,7 +30,7 @@ import math
 
 import pytest
 from benchtools import Ref, lstsq_ref
-from torch_refs import torch_free_run_epochs, torch_one_step_epochs
+from torch_refs import compiled_free_run_epochs, torch_one_step_epochs
 
 from workbench.core.metrics import rrse
 
@@ -50,7 +52,7 @@ PIPELINES = {
 
 
 def torch_training_ref() -> Ref:
-    one, free = torch_one_step_epochs(20), torch_free_run_epochs(5)
+    one, free = torch_one_step_epochs(20), compiled_free_run_epochs(5)
 
     def run() -> None:
         one.fn()

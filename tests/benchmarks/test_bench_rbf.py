@@ -16,9 +16,15 @@ centres, minibatches of 64, windows of 150 with TBPTT 50 (the defaults).
 - ``test_bench_rbf_free_run_epoch``: likewise one free-run (TBPTT) epoch:
   ``fit(epochs=1, free_run_epochs=1 + K)`` minus ``fit(epochs=1,
   free_run_epochs=1)`` over K = 4 (the one-step part and the phase-2 set-up
-  cancel). Reference: a hand-written torch recursion over the same windows.
+  cancel). Reference: the same epochs written by hand, the recursion as numba
+  forward and adjoint kernels behind a torch autograd Function (as the
+  workbench's, ``workbench.rbf.recursion``), loss, autograd and Adam in torch
+  (``torch_refs.py``; checked against the torch loop of the recursion);
+  ``ratio_to_compiled_epoch``. Until the recursion was compiled the reference
+  was that torch loop (``ratio_to_torch_epoch``).
 - ``test_bench_rbf_simulation``: free run of a 2500-sample record; reference:
-  the hand-written torch recursion of 2500 steps (no grad).
+  the hand-written recursion of 2500 steps compiled by numba (no grad;
+  ``ratio_to_compiled``, formerly the torch loop, ``ratio_to_torch``).
 """
 
 from __future__ import annotations
@@ -32,9 +38,10 @@ from torch_refs import (
     N_TRAIN,
     C,
     D,
-    torch_free_run_epochs,
+    check_compiled_recursion,
+    compiled_free_run_epochs,
+    compiled_simulation,
     torch_one_step_epochs,
-    torch_simulation,
 )
 
 # -- workbench names used here (public API; update here when modules move) -----------------
@@ -103,16 +110,16 @@ def test_bench_rbf_kmeans(benchmark, interleaved, rounds, train) -> None:
 
 
 def _epoch_report(benchmark, interleaved, k: int, ref: str) -> float:
-    """CPU seconds per epoch = (min(long fit) - min(short fit)) / k; stores it, the wall-time one and the ratio."""
+    """CPU seconds per epoch = (min(long fit) - min(short fit)) / k; stores it, the wall-time one and the ratio
+    to the reference ``ref``'s epoch (``ratio_to_<ref>_epoch``)."""
     t, short, r = interleaved.target, interleaved.refs["short_fit"], interleaved.refs[ref]
-    epoch_wall, epoch, torch_cpu = (t.best - short.best) / k, (t.best_cpu - short.best_cpu) / k, r.best_cpu / k
+    epoch_wall, epoch, ref_cpu = (t.best - short.best) / k, (t.best_cpu - short.best_cpu) / k, r.best_cpu / k
     interleaved.report(
         {},
         epochs_differenced=k,
         epoch_wall_s=epoch_wall,
         epoch_cpu_s=epoch,
-        torch_epoch_cpu_s=torch_cpu,
-        ratio_to_torch_epoch=epoch / torch_cpu,
+        **{f"{ref}_epoch_cpu_s": ref_cpu, f"ratio_to_{ref}_epoch": epoch / ref_cpu},
     )
     return epoch
 
@@ -138,26 +145,27 @@ def test_bench_rbf_one_step_epoch(benchmark, interleaved, rounds, train) -> None
 
 def test_bench_rbf_free_run_epoch(benchmark, interleaved, rounds, train) -> None:
     """One free-run (TBPTT) epoch with its held-out free run; the one-step part and the set-up cancel."""
+    check_compiled_recursion()
     short = RBFPipeline(epochs=1, free_run_epochs=1, log_every=0)
     long = RBFPipeline(epochs=1, free_run_epochs=1 + K_FREE_RUN, log_every=0)
     f = interleaved.run(
         lambda: long.fit(train),
         {
             "short_fit": Ref("fit(epochs=1, free_run_epochs=1)", lambda: short.fit(train)),
-            "torch": torch_free_run_epochs(K_FREE_RUN),
+            "compiled": compiled_free_run_epochs(K_FREE_RUN),
         },
         rounds=max(3, math.ceil(rounds / 2)),
     )
-    epoch = _epoch_report(benchmark, interleaved, K_FREE_RUN, "torch")
+    epoch = _epoch_report(benchmark, interleaved, K_FREE_RUN, "compiled")
     assert f.training_.epochs_free_run == 1 + K_FREE_RUN and f.training_.success
     assert epoch > 0, benchmark.extra_info
 
 
 def test_bench_rbf_simulation(benchmark, interleaved, rounds, fitted) -> None:
-    """Free-run simulation of a 2500-sample validation record; ref: the hand-written torch recursion."""
+    """Free-run simulation of a 2500-sample validation record; ref: the hand-written recursion (numba)."""
     val = _record(N_VAL, 1, "val")
-    r = interleaved.run(lambda: fitted.simulate(val), {"torch": torch_simulation(N_VAL)}, rounds=rounds)
+    r = interleaved.run(lambda: fitted.simulate(val), {"compiled": compiled_simulation(N_VAL)}, rounds=rounds)
     interleaved.report(
-        {"ratio_to_torch": "torch"}, n_samples=N_VAL, us_per_sample=1e6 * interleaved.target.best_cpu / N_VAL
+        {"ratio_to_compiled": "compiled"}, n_samples=N_VAL, us_per_sample=1e6 * interleaved.target.best_cpu / N_VAL
     )
     assert not r.diverged and r.y.shape == (N_VAL,)
