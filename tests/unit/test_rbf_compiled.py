@@ -141,7 +141,7 @@ def test_adam_is_bit_identical_to_torch_adam() -> None:
         )
     ours, theirs = Adam(nets[0].parameters(), lr=0.01), torch.optim.Adam(nets[1].parameters(), lr=0.01)
     z = torch.randn(50, 4, generator=torch.Generator().manual_seed(6), dtype=F64)
-    for step in range(12):
+    for step in range(40):
         for net, opt in ((nets[0], ours), (nets[1], theirs)):
             opt.zero_grad(set_to_none=True)
             loss = ((net(z) - z[:, 0]) ** 2).mean()
