@@ -288,9 +288,10 @@ class RBFFitted:
         (most recent first). Returns standardised ŷ (B, stop-start). Differentiable.
 
         The output-lag part of the squared distances is the quadratic form of
-        :meth:`RBFNet.quadratic_form` (two (B, ylag) @ (ylag, C) products per step); everything that does
-        not depend on the fed-back output is computed for all steps at once, and the recursion itself is
-        one compiled, differentiable operation (:func:`workbench.rbf.recursion.free_run`).
+        :meth:`RBFNet.quadratic_form` (A, Bq (ylag, C), evaluated at the fed-back outputs each step);
+        everything that does not depend on the fed-back output is computed for all steps at once in torch,
+        and the recursion itself is one compiled, differentiable operation
+        (:func:`workbench.rbf.recursion.free_run`, numba forward and adjoint kernels).
         """
         d2u, liu = part
         ny = self.ylag
