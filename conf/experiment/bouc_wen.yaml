@@ -39,3 +39,7 @@ catalog:
     refinement: {mode: simulation}
 analysis:
   loop_set: sine_sweep
+# the pipelines side by side on the usable cores (1 in a multirun job): on the 2-core machine the run's
+# fits take 24.9 s instead of 30.6 s (docs/benchmarks.md); the damper's default run gains nothing (its RBF
+# takes most of the time) and stays with one process
+pipeline_jobs: auto

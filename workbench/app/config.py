@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from hydra.core.hydra_config import HydraConfig
 from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
@@ -20,7 +21,8 @@ from workbench.app.schema import CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
 from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.errors import ConfigError
-from workbench.experiment.settings import check_run_limits
+from workbench.experiment.settings import check_run_limits, pipeline_jobs
+from workbench.experiment.workers import usable_cores
 from workbench.tracking import TrackingOptions
 
 #: the config directory of the entry points (``experiments/*.py``)
@@ -224,6 +226,14 @@ def build_pipeline(node: dict[str, Any], where: str) -> Any:
     return pipeline
 
 
+def _multirun() -> bool:
+    """Whether this process runs a job of a Hydra multirun (``-m``)."""
+    try:
+        return HydraConfig.initialized() and str(HydraConfig.get().mode) == "RunMode.MULTIRUN"
+    except ValueError:
+        return False
+
+
 def to_run_spec(cfg: Any) -> RunSpec:
     """Everything ``workbench.experiment.run`` needs; a configuration mistake is kept in ``spec.error``."""
     record = plain(cfg)
@@ -256,6 +266,10 @@ def to_run_spec(cfg: Any) -> RunSpec:
         tracking_options(cfg)
         spec.compensation = compensation_settings(cfg)
         spec.pipelines = build_pipelines(cfg)
+        try:
+            spec.pipeline_jobs = pipeline_jobs(top["pipeline_jobs"], len(spec.pipelines), usable_cores(), _multirun())
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
         spec.data = data_builder(cfg)
     except ConfigError as exc:
         spec.error = str(exc)

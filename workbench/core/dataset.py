@@ -65,6 +65,22 @@ class Dataset:
         object.__setattr__(self, "units", MappingProxyType(dict(self.units)))
         object.__setattr__(self, "metadata", MappingProxyType(dict(self.metadata)))
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickled as its constructor's arguments (the read-only mappings as dicts; e.g. for a worker process)."""
+        return (
+            Dataset,
+            (
+                self.name,
+                self.t,
+                dict(self.inputs),
+                self.output,
+                self.output_name,
+                dict(self.aux),
+                dict(self.units),
+                dict(self.metadata),
+            ),
+        )
+
     @property
     def input_names(self) -> tuple[str, ...]:
         return tuple(self.inputs)

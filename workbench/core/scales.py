@@ -59,6 +59,13 @@ class ChannelScales:
         object.__setattr__(self, "output_scale", _scale(self.output_scale, self.output))
         object.__setattr__(self, "units", MappingProxyType({str(k): str(v) for k, v in dict(self.units).items()}))
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickled as its constructor's arguments (the read-only units as a dict)."""
+        return (
+            ChannelScales,
+            (self.inputs, self.output, self.input_scales, self.output_scale, self.kind, dict(self.units)),
+        )
+
     # -- construction ----------------------------------------------------------------------------
     @classmethod
     def identity(cls, inputs: Sequence[str], output: str, units: Mapping[str, str] | None = None) -> ChannelScales:

@@ -23,8 +23,17 @@ from threadpoolctl import ThreadpoolController
 #: BLAS/OpenMP threads inside the library's fits and simulations, and the CLI's ``blas_threads`` default
 DEFAULT_BLAS_THREADS = 1
 
-_active: contextvars.ContextVar[int | None] = contextvars.ContextVar("workbench_blas_threads", default=None)
+#: the outermost block's state: its limit, the module count when its limits were last applied, and the
+#: ExitStack that restores them when it ends
+_active: contextvars.ContextVar[_Outer | None] = contextvars.ContextVar("workbench_blas_threads", default=None)
 _controller: dict[str, Any] = {}
+
+
+class _Outer:
+    """State of the outermost :func:`blas_threads` block."""
+
+    def __init__(self, limit: int, stack: contextlib.ExitStack) -> None:
+        self.limit, self.stack, self.n_modules = limit, stack, len(sys.modules)
 
 
 def _thread_controller() -> ThreadpoolController:
@@ -41,16 +50,28 @@ def _thread_controller() -> ThreadpoolController:
 def blas_threads(limit: int | None = DEFAULT_BLAS_THREADS) -> Iterator[None]:
     """Limit BLAS and OpenMP threads to ``limit`` inside the block (None: leave them as they are).
 
-    Nested blocks keep the outermost limit. ``limit`` must be a positive integer (ValueError naming it).
+    Nested blocks keep the outermost limit, and extend it to the libraries loaded since it began (torch
+    imported on first use inside a run: its OpenMP pool would otherwise keep one thread per core, and two
+    threads of tiny torch operations on a busy two-core machine made an RBF evaluation 5× slower); the
+    outermost block restores every library it limited when it ends. ``limit`` must be a positive integer
+    (ValueError naming it).
     """
     if limit is not None and (isinstance(limit, bool) or not isinstance(limit, int) or limit < 1):
         raise ValueError(f"blas_threads: limit must be a positive integer or None, got {limit!r}")
-    if limit is None or _active.get() is not None:
+    outer = _active.get()
+    if outer is not None:
+        if outer.n_modules != len(sys.modules):  # libraries loaded since: limited until the outer block ends
+            outer.stack.enter_context(_thread_controller().limit(limits=outer.limit))
+            outer.n_modules = len(sys.modules)
         yield
         return
-    token = _active.set(limit)
-    try:
-        with _thread_controller().limit(limits=limit):
+    if limit is None:
+        yield
+        return
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(_thread_controller().limit(limits=limit))
+        token = _active.set(_Outer(limit, stack))
+        try:
             yield
-    finally:
-        _active.reset(token)
+        finally:
+            _active.reset(token)

@@ -83,6 +83,22 @@ class DataBundle:
     def __eq__(self, other: object) -> bool:
         return isinstance(other, DataBundle) and other.fingerprint == self.fingerprint
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickled as its constructor's arguments (the read-only mappings as dicts): unpickling checks the
+        arrays against the fingerprint again (a bundle sent to a worker process arrives verified)."""
+        return (
+            DataBundle,
+            (
+                self.identification,
+                dict(self.validation),
+                self.scaling,
+                self.fingerprint,
+                dict(self.metadata),
+                self.loops,
+                self.multi_valued,
+            ),
+        )
+
     def __hash__(self) -> int:
         return hash(self.fingerprint)
 

@@ -47,6 +47,10 @@ class Scaling:
             raise ValueError("scaling 'none' takes no scales")
         object.__setattr__(self, "scales", MappingProxyType(scales))
 
+    def __reduce__(self) -> tuple[Any, tuple[Any, ...]]:
+        """Pickled as its constructor's arguments (the read-only scales as a dict)."""
+        return (Scaling, (self.kind, dict(self.scales)))
+
     @classmethod
     def fit(cls, ds: Dataset, kind: str = "maxabs") -> Scaling:
         """Max-abs of every channel of ``ds`` (or identity for ``"none"``).

@@ -43,6 +43,7 @@ from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, output_driven
 from workbench.experiment.summary_markdown import summary_markdown
 from workbench.experiment.validation import k_step_rrse, residual_tests, uncertainty_analysis
+from workbench.experiment.workers import DataNotSendable, RunInterrupted, run_parallel
 from workbench.pipelines.base import Fitted
 
 log = logging.getLogger("workbench.experiment")
@@ -80,6 +81,9 @@ class RunSpec:
     seed: int = 0
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
+    #: worker processes fitting the pipelines side by side (1: in this process, one after another;
+    #: ``workbench.experiment.workers``); the results do not depend on it
+    pipeline_jobs: int = 1
     pipeline_timeout_s: float = 900.0
     data_cache: str | None = None  # directory of the data cache (workbench.data.cache); None: off
     config: dict[str, Any] = field(default_factory=dict)
@@ -91,9 +95,14 @@ class RunSpec:
     compensation: CompensationSettings | None = None  # experiment=compensation: invert the models (docs/design.md)
 
 
+#: config keys that say where and how fast a run goes, not what it computes: left out of the run id
+NOT_HASHED = ("output_dir", "hydra", "run_index", "data_cache", "pipeline_jobs")
+
+
 def config_hash(config: Mapping[str, Any]) -> str:
-    """sha256 (16 hex) of the resolved config, without output locations (and the run index's, the data cache's)."""
-    c = {k: v for k, v in config.items() if k not in ("output_dir", "hydra", "run_index", "data_cache")}
+    """sha256 (16 hex) of the resolved config without the keys of :data:`NOT_HASHED` (output locations, the
+    run index's and the data cache's, the number of pipeline workers)."""
+    c = {k: v for k, v in config.items() if k not in NOT_HASHED}
     return hashlib.sha256(json.dumps(c, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -343,6 +352,58 @@ def _report_progress(
         log.error("could not write the finished pipelines so far: %s: %s", type(exc).__name__, exc)
 
 
+def fit_pipelines(
+    spec: RunSpec, bundle: DataBundle, on_done: Callable[[dict[str, PipelineRun]], None]
+) -> tuple[dict[str, PipelineRun], str | None]:
+    """Every pipeline of ``spec`` fitted and evaluated (``spec.pipeline_jobs`` worker processes, or in this
+    process for 1), ``on_done`` called with the finished ones (in ``spec`` order) after each; returns the
+    runs in ``spec`` order and where a Ctrl-C came (None without one)."""
+    order = [e.name for e in spec.pipelines]
+    runs: dict[str, PipelineRun] = {}
+
+    def finished(r: PipelineRun) -> None:
+        runs[r.name] = r
+        on_done({n: runs[n] for n in order if n in runs})
+
+    timeout = float(spec.pipeline_timeout_s or 0)
+    jobs = min(int(spec.pipeline_jobs or 1), len(spec.pipelines))
+    if jobs > 1:
+        try:
+            return _fit_parallel(spec, bundle, timeout, jobs, finished, order, runs)
+        except DataNotSendable as exc:
+            log.warning("%s: the pipelines are fitted in this process, one after another", exc)
+    for i, entry in enumerate(spec.pipelines):
+        log.info("fitting %s", entry.name)
+        try:
+            finished(run_pipeline(entry, bundle, spec.analysis, timeout))
+        except KeyboardInterrupt:  # keep what finished; the application writes it and re-raises
+            where = f"during pipeline {entry.name!r}"
+            log.error("interrupted %s", where)
+            runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
+            for rest in spec.pipelines[i + 1 :]:  # recorded as not run
+                runs[rest.name] = PipelineRun(rest.name, rest.target, "not run", "run interrupted before it")
+            return runs, where
+    return runs, None
+
+
+def _fit_parallel(
+    spec: RunSpec,
+    bundle: DataBundle,
+    timeout: float,
+    jobs: int,
+    finished: Callable[[PipelineRun], None],
+    order: list[str],
+    runs: dict[str, PipelineRun],
+) -> tuple[dict[str, PipelineRun], str | None]:
+    """The pipelines in ``jobs`` processes (``workers.run_parallel``), ``finished`` called on each."""
+    try:
+        run_parallel(spec.pipelines, bundle, spec.analysis, timeout, jobs, int(spec.blas_threads or 1), finished)
+    except RunInterrupted as exc:
+        log.error("interrupted %s", exc.where)
+        return exc.runs, exc.where
+    return {n: runs[n] for n in order}, None
+
+
 def run(spec: RunSpec) -> Report:
     """Run the comparison described by ``spec``; returns the :class:`Report` (writes nothing).
 
@@ -365,19 +426,9 @@ def run(spec: RunSpec) -> Report:
                 log.error("%s", error)
         interrupted = None
         if error is None:
-            for entry in spec.pipelines:
-                if interrupted:  # Ctrl-C: the remaining pipelines are recorded as not run
-                    runs[entry.name] = PipelineRun(entry.name, entry.target, "not run", "run interrupted before it")
-                    continue
-                log.info("fitting %s", entry.name)
-                try:
-                    runs[entry.name] = run_pipeline(entry, bundle, spec.analysis, float(spec.pipeline_timeout_s or 0))
-                except KeyboardInterrupt:  # keep what finished; the application writes it and re-raises
-                    interrupted = f"during pipeline {entry.name!r}"
-                    runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
-                    log.error("interrupted %s", interrupted)
-                    continue
-                _report_progress(spec, config, bundle, runs, run_id, env)
+            runs, interrupted = fit_pipelines(
+                spec, bundle, lambda done: _report_progress(spec, config, bundle, done, run_id, env)
+            )
         comp = None
         if spec.compensation is not None and bundle is not None and not interrupted:
             comp = run_compensation(spec, bundle, runs)

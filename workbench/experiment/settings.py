@@ -62,6 +62,17 @@ class AnalysisSettings:
             )
 
 
+def pipeline_jobs(value: object, n_pipelines: int, cores: int, multirun: bool) -> int:
+    """Worker processes for ``n_pipelines`` pipelines from the ``pipeline_jobs`` setting: an integer >= 1
+    (at most one per pipeline), or ``"auto"``: ``min(cores, n_pipelines)``, and 1 in a multirun job (its
+    launcher runs jobs side by side already); ValueError naming the key for anything else."""
+    if value == "auto":
+        return 1 if multirun else max(1, min(cores, n_pipelines))
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise ValueError(f"pipeline_jobs must be an integer >= 1 or 'auto', got {value!r}")
+    return max(1, min(value, n_pipelines))
+
+
 def check_run_limits(blas_threads: object, pipeline_timeout_s: object) -> None:
     """``blas_threads`` an integer >= 1 and ``pipeline_timeout_s`` a number > 0 (``0``: no limit);
     ValueError naming the key otherwise (a negative timeout or zero threads would be ignored)."""

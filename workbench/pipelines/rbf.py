@@ -91,6 +91,10 @@ class RBFPipeline(ArrayFit, ConstructorParams):
             synchronisation cost; ``None`` keeps torch's setting.
     """
 
+    #: relative cost for the order in which parallel workers take pipelines (longest first; wall time only;
+    #: ``workbench.experiment.workers``): gradient training over many epochs
+    SCHEDULE_WEIGHT = 2
+
     def __init__(
         self,
         name: str = "rbf",

@@ -46,6 +46,9 @@ class SEMPipeline(PolynomialPipeline):
     """
 
     PARTS = {"selection": SEMSelection, "refinement": Refinement, "output_functions": OutputFunctions}
+    #: relative cost for the order in which parallel workers take pipelines (longest first; wall time only,
+    #: never results; ``workbench.experiment.workers``): the search simulates thousands of candidate models
+    SCHEDULE_WEIGHT = 3
 
     def __init__(
         self,

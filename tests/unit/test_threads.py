@@ -1,0 +1,45 @@
+"""``core.threads.blas_threads``: a library loaded inside a run is limited too (docs/design.md, "Layers")."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import textwrap
+
+SCRIPT = textwrap.dedent(
+    """
+    import sys
+    import numpy  # noqa: F401
+    from threadpoolctl import threadpool_info
+    from workbench.core.threads import blas_threads
+
+    def openmp():
+        return sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "openmp"})
+
+    assert "torch" not in sys.modules
+    with blas_threads(1):
+        import torch  # loaded inside the run, as the RBF pipeline does on first use
+        before = openmp()
+        with blas_threads():  # what every fit and evaluation enters
+            inner = openmp()
+            inner_torch = torch.get_num_threads()
+        after_inner = openmp()
+    print(before, inner, inner_torch, after_inner, openmp())
+    """
+)
+
+
+def test_a_library_loaded_inside_the_outer_block_is_limited_by_the_next_inner_block():
+    """torch's OpenMP pool, loaded after the run's outer limit began, runs one thread inside the next
+    nested block and for the rest of the outer one; the outer block's end restores the machine's count."""
+    out = subprocess.run(
+        [sys.executable, "-c", SCRIPT],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "OMP_NUM_THREADS": "2"},
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    # torch's pool before the inner block, inside it, torch's own count, after it, after the outer block
+    assert out.stdout.strip() == "[2] [1] 1 [1] [2]", out.stdout
