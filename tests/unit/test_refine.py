@@ -1,6 +1,8 @@
 """Free-run sensitivities (against simulate, a hand recursion and finite differences) and
 simulation-error refinement (output-error bias, monotonicity, divergence guard, multiple shooting)."""
 
+import logging
+
 import numpy as np
 import pytest
 
@@ -245,3 +247,33 @@ def test_one_stress_mechanism():
     start = PolynomialNARX("y", ["x1"], CUBIC_TERMS, [0.9, 0.2, 0.0])
     with pytest.raises(TypeError, match="stress"):
         refine_simulation(start, u[:, None], y, stress=[(3.0 * u[:, None], [0.0])])
+
+
+def _per_segment_reference(obj, theta):
+    """Residuals and Jacobian of multiple shooting, one kernel run per segment (the stitched path's reference)."""
+    r, J = [], []
+    for X, y0, a, b, off in obj.plan:
+        fr = obj.kernel.run(theta, X, y0, bound=obj.bound, jacobian=True)
+        r.append(fr.y[off:] - obj.y[a + off : b])
+        J.append(fr.S[off:])
+    return np.concatenate(r), np.vstack(J)
+
+
+@pytest.mark.parametrize("segments", [3, 7, [(0, 400), (300, 900), (1000, 1500)]])
+def test_stitched_segments_equal_one_run_per_segment_bit_for_bit(rich, segments):
+    """The segments' Jacobian assembled once over the stitched record (restart rows at each later segment's
+    initial conditions) equals the per-segment runs exactly, overlapping and gapped segments included."""
+    from workbench.core.progress import Progress
+    from workbench.narx.refine import _Objective
+
+    m, U, y0 = rich
+    y = m.simulate(U, y0).y + 0.01 * np.random.default_rng(3).standard_normal(U.shape[0])
+    kernel = SensitivityKernel.from_model(m)
+    segs = segment_bounds(U.shape[0], segments, kernel.max_lag + len(m.terms) + 1)
+    obj = _Objective(kernel, U, y, kernel.max_lag, 1e3, segs, Progress("t", 1, logging.getLogger("t")))
+    theta = np.asarray(m.theta) * 1.01
+    r, J = obj._segments(theta)
+    r_ref, J_ref = _per_segment_reference(obj, theta)
+    assert r.shape == (obj.n_res,) and J.shape == (obj.n_res, len(m.terms)) and len(segs) > 1
+    np.testing.assert_array_equal(r, r_ref)
+    np.testing.assert_array_equal(J, J_ref)

@@ -165,6 +165,8 @@ class _Objective:
             self.plan.append((self.X_full[a : b - L], y[a : a + L], a, b, first - a))
         self.n_res = sum(b - a - off for _, _, a, b, off in self.plan)
         self.n = len(kernel.terms)
+        if len(self.plan) > 1:
+            self._stitch()
         self.cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
         self.history: list[float] = []
         self.best_cost, self.best_theta = float("inf"), None
@@ -181,18 +183,45 @@ class _Objective:
         return 0.5 * float(e @ e), fr.y
 
     def _segments(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Residuals (n_res,) and Jacobian (n_res, n) over the segments, None if some free run diverges."""
-        r, J = np.empty(self.n_res), np.empty((self.n_res, self.n))
-        pos = 0
-        for X, y0, a, b, off in self.plan:
+        """Residuals (n_res,) and Jacobian (n_res, n) over the segments, None if some free run diverges.
+
+        One segment: the kernel's run. Several (multiple shooting): each segment's compiled free run, then
+        one Jacobian over the segments stitched end to end (:meth:`_stitched_jacobian`): the NumPy assembly
+        and the banded solve run once over the record instead of once per segment."""
+        if len(self.plan) == 1:
+            X, y0, a, b, off = self.plan[0]
             fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=True)
             if fr.diverged:
                 return None
-            m = b - a - off
-            r[pos : pos + m] = fr.y[off:] - self.y[a + off : b]
-            J[pos : pos + m] = fr.S[off:]
-            pos += m
-        return r, J
+            return fr.y[off:] - self.y[a + off : b], fr.S[off:]
+        Y = np.empty(self.stitched.shape[0] + self.kernel.max_lag)
+        for (X, y0, a, b, _), p in zip(self.plan, self.starts):
+            fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=False)
+            if fr.diverged:
+                return None
+            Y[p : p + b - a] = fr.y
+        S = self.kernel.jacobian(theta, self.stitched, Y, restart=self.restart)
+        if not np.all(np.isfinite(S)):
+            return None
+        rows = np.concatenate([np.arange(p + off, p + b - a) for (_, _, a, b, off), p in zip(self.plan, self.starts)])
+        return Y[rows] - self.y_rows, S[rows]
+
+    def _stitch(self) -> None:
+        """The segments end to end: input parts ``stitched`` (Σ(b - a) - L, n) with zero rows, marked in
+        ``restart``, where a later segment's L initial conditions stand; ``starts`` each segment's first
+        sample in the stitched record; ``y_rows`` the measured outputs of the residual rows."""
+        L, n = self.kernel.max_lag, self.n
+        total = sum(b - a for _, _, a, b, _ in self.plan)
+        self.stitched = np.zeros((total - L, n), order="F")
+        self.restart = np.zeros(total - L, dtype=bool)
+        self.starts, pos = [], 0
+        for X, _, a, b, _ in self.plan:
+            self.starts.append(pos)
+            self.stitched[pos : pos + b - a - L] = X
+            if pos:
+                self.restart[pos - L : pos] = True
+            pos += b - a
+        self.y_rows = np.concatenate([self.y[a + off : b] for _, _, a, b, off in self.plan])
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
         """(residuals, Jacobian) at ``theta``; a diverged iterate: penalty residuals, no Jacobian."""

@@ -180,13 +180,24 @@ class SensitivityKernel:
             return float("inf"), None
         return (sse, None) if status == -2 else (sse, out)
 
-    def jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+    def jacobian(
+        self, theta: np.ndarray, X: np.ndarray, y: np.ndarray, restart: np.ndarray | None = None
+    ) -> np.ndarray:
         """S = ∂ŷ/∂θ (N, n) at parameters ``theta`` along the bounded free run ``y`` (N,) (which need not be
-        this structure's own: terms with θ_i = 0 give the sensitivities of adding them)."""
-        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float))
+        this structure's own: terms with θ_i = 0 give the sensitivities of adding them).
 
-    def _jacobian(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
-        """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion."""
+        ``restart`` (N - max_lag,) bool, optional: rows of ``X`` (samples k = max_lag..N-1) that are initial
+        conditions of a later segment of stitched segments (multiple shooting: ``y`` the segments' free
+        runs one after another, each from its own measured outputs): S = 0 there, so every segment's
+        sensitivities start from zero as in a run of its own (bit for bit: only exact zeros are added).
+        """
+        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float), restart)
+
+    def _jacobian(
+        self, theta: np.ndarray, X: np.ndarray, y: np.ndarray, restart: np.ndarray | None = None
+    ) -> np.ndarray:
+        """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion (``restart``: rows
+        held at S = 0, see :meth:`jacobian`)."""
         n, L = len(self.terms), self.max_lag
         R = X.shape[0]
         N = R + L
@@ -207,6 +218,8 @@ class SensitivityKernel:
         Phi = np.empty((R, n), order="F")  # built by columns; the compiled solve reads it in blocks of rows
         for i, key in enumerate(self.ymono):
             np.multiply(X[:, i], mono(key), out=Phi[:, i])
+        if restart is not None:  # initial conditions of a later segment: no sensitivity there
+            Phi[restart] = 0.0
         S = np.zeros((N, n))
         if self.ylag == 0 or n == 0:
             S[L:] = Phi
@@ -229,6 +242,8 @@ class SensitivityKernel:
                 if p > 1:
                     d = d * (p * (lagged[lag] if p == 2 else lagged[lag] ** (p - 1)))
                 a[lag] += c * d
+        if restart is not None:  # initial conditions of a later segment: none carried over
+            a[:, restart] = 0.0
         solve_sensitivities(a, Phi, S[L:])  # (I - A) S = Φ (docs/design.md, "The compiled free run")
         return S
 
