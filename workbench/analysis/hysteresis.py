@@ -81,6 +81,18 @@ class BoundingStructure:
             return np.nanmin(lows, axis=0), np.nanmax(highs, axis=0)
 
 
+def equilibria_at(model: Any, points: np.ndarray, direction: float | None = None) -> list[list[Equilibrium]]:
+    """``model``'s equilibria at every row of ``points`` (G, n_inputs), one list per row: in one batch where
+    the model has ``equilibria_many`` (docs/design.md, "Batched equilibria"), else point by point through
+    ``equilibria(u_bar[, direction=...])``. ``direction`` None: the model's default branch."""
+    names = _input_names(model)
+    kw = {} if direction is None else {"direction": float(direction)}
+    many = getattr(model, "equilibria_many", None)
+    if callable(many):
+        return many(np.asarray(points, dtype=float).reshape(-1, len(names)), **kw)
+    return [model.equilibria(dict(zip(names, row)), **kw) for row in points]
+
+
 def equilibrium_table(eqs: Sequence[Sequence[Equilibrium]]) -> tuple[np.ndarray, np.ndarray]:
     """The equilibria of G points as (Y, S), each (G, R) with R the most roots at any point (at least 1):
     ȳ sorted as returned, NaN where a point has fewer; S whether each is stable."""
@@ -130,7 +142,7 @@ def bounding_structure(
     for name, val in phi_values.items():
         p = pts.copy()
         p[:, j] = val
-        Y, S = equilibrium_table([model.equilibria(dict(zip(names, row))) for row in p])
+        Y, S = equilibrium_table(equilibria_at(model, p))
         branches[name] = Branch(name, float(val), p, Y, S)
     return BoundingStructure(phi, names, branches)
 
@@ -164,7 +176,7 @@ def output_bounding_structure(
         raise ValueError(f"the path has a non-finite value at point {int(np.argwhere(~np.isfinite(pts))[0][0])}")
     branches = {}
     for name, val in phi_values.items():
-        Y, S = equilibrium_table([model.equilibria(dict(zip(names, row)), direction=float(val)) for row in pts])
+        Y, S = equilibrium_table(equilibria_at(model, pts, float(val)))
         branches[name] = Branch(name, float(val), pts.copy(), Y, S)
     return BoundingStructure(f"sign_d{inner.output}", names, branches)
 
@@ -370,15 +382,11 @@ def operating_range(model: Any, U: np.ndarray) -> np.ndarray:
     U = np.asarray(U, dtype=float)
     if U.ndim != 2 or U.shape[1] != len(names):
         raise ValueError(f"U must be (N, {len(names)}) for {list(names)}, got {U.shape}")
-    out = np.zeros(U.shape[0], dtype=bool)
-    cache: dict[bytes, bool] = {}
-    for k, row in enumerate(U):
-        key = row.tobytes()
-        if key not in cache:
-            eqs: list[Equilibrium] = model.equilibria(dict(zip(names, row)))
-            cache[key] = any(e.stable for e in eqs)
-        out[k] = cache[key]
-    return out
+    first: dict[bytes, int] = {}  # row -> its first sample: identical rows are evaluated once, in one batch
+    at = np.array([first.setdefault(row.tobytes(), k) for k, row in enumerate(U)], dtype=np.intp)
+    firsts = np.array(list(first.values()), dtype=np.intp)  # increasing: the distinct rows in order of appearance
+    stable = np.array([any(e.stable for e in eqs) for eqs in equilibria_at(model, U[firsts])], dtype=bool)
+    return stable[np.searchsorted(firsts, at)]
 
 
 @dataclass(frozen=True)

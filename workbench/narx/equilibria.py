@@ -23,7 +23,15 @@ from typing import Protocol
 
 import numpy as np
 
-from workbench.narx.output_functions import names_of, output_key, static_factor, static_gradient
+from workbench.narx.static_tables import (
+    EquilibriumTables,
+    companion_eigenvalues_many,
+    equilibrium_tables,
+    lag_gradients,
+    newton_polish,
+    polyroots_many,
+    static_coefficients,
+)
 from workbench.narx.terms import Cluster, Term
 
 
@@ -110,6 +118,13 @@ def _check_direction(direction: float) -> float:
     return float(direction)
 
 
+def _tables(model: PolynomialNARX) -> EquilibriumTables:
+    """The model's :class:`~workbench.narx.static_tables.EquilibriumTables`, cached where the model caches
+    them (``PolynomialNARX.equilibrium_tables``), else built."""
+    cached = getattr(model, "equilibrium_tables", None)
+    return cached() if callable(cached) else equilibrium_tables(model)
+
+
 def static_polynomial(
     model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0
 ) -> np.ndarray:
@@ -119,44 +134,14 @@ def static_polynomial(
     take ``direction``^p, those with |Δy| vanish (quasi-static).
     """
     u = _input_vector(model, u_bar)
-    d = _check_direction(direction)
-    values = dict(zip(model.inputs, u))
-    derived = set(names_of(model.output))
-    clusters = model.clusters()
-    coef = np.zeros(1 + max([0] + [c.power_of(model.output) for c in clusters]))
-    for cl, sigma in clusters.items():
-        v = sigma
-        for s, p in cl.powers:
-            if s in derived:
-                v *= static_factor(s, p, d)
-            elif s != model.output:
-                v *= values[s] ** p
-        coef[cl.power_of(model.output)] += v
-    return coef
+    return static_coefficients(_tables(model), u[None], _check_direction(direction))[0]
 
 
 def lag_gradient(model: PolynomialNARX, y_bar: float, u: np.ndarray, direction: float = 0.0) -> np.ndarray:
     """∂y(k)/∂y(k-i) for i = 1..n_y at the steady state (ȳ, ū), shape (n_y,); on the branch ``direction``
     for sign(Δy)/|Δy| factors (see :func:`workbench.narx.output_functions.static_gradient`)."""
-    values = dict(zip(model.inputs, u))
-    grad = np.zeros(model.ylag)
-    derived = set(names_of(model.output))
-    for t, th in zip(model.terms, model.theta):
-        ys = [f for f in t.factors if f.signal == model.output]
-        ds = [f for f in t.factors if f.signal in derived]
-        if not ys and not ds:
-            continue
-        xpart = float(th)
-        for f in t.factors:
-            if f.signal != model.output and f.signal not in derived:
-                xpart *= values[f.signal] ** f.power
-        if ds:
-            grad += xpart * static_gradient(output_key(t.factors, model.output), y_bar, direction, model.ylag)
-            continue
-        py = sum(f.power for f in ys)
-        for f in ys:
-            grad[f.lag - 1] += xpart * f.power * y_bar ** (py - 1)
-    return grad
+    U = np.asarray(u, dtype=float).reshape(1, -1)
+    return lag_gradients(_tables(model), np.array([float(y_bar)]), U, float(direction))[0]
 
 
 def polynomial_equilibria(
@@ -173,35 +158,98 @@ def polynomial_equilibria(
     model without such factors.
     Roots of F(ȳ) - ȳ (companion-matrix root finder, then Newton polishing).
     A static model with F(ȳ) ≡ ȳ (every ȳ an equilibrium) raises ValueError;
-    one with no real root returns an empty list.
+    one with no real root returns an empty list. One point of :func:`polynomial_equilibria_many`.
     """
     u = _input_vector(model, u_bar)
-    coef = static_polynomial(model, u, direction).copy()
-    if coef.shape[0] < 2:
-        coef = np.append(coef, 0.0)
-    coef[1] -= 1.0
-    scale = np.max(np.abs(coef))
-    nz = np.flatnonzero(np.abs(coef) > 1e-14 * max(scale, 1e-300))
-    if scale == 0.0 or nz.size == 0:
-        raise ValueError(f"degenerate static model at u={u.tolist()}: every ȳ is an equilibrium")
-    coef = coef[: nz[-1] + 1]
-    if coef.shape[0] == 1:
-        return []  # a nonzero constant: no equilibrium
-    roots = np.polynomial.polynomial.polyroots(coef)
-    real = roots[np.abs(roots.imag) <= imag_tol * np.maximum(1.0, np.abs(roots))].real
-    dcoef = np.polynomial.polynomial.polyder(coef)
-    out: list[Equilibrium] = []
-    for r in np.unique(real):
-        for _ in range(3):
-            d = np.polynomial.polynomial.polyval(r, dcoef)
-            if d == 0:
-                break
-            r = r - np.polynomial.polynomial.polyval(r, coef) / d
-        eig = companion_eigenvalues(lag_gradient(model, float(r), u, direction))
-        out.append(Equilibrium(float(r), bool(np.all(np.abs(eig) < 1.0)), eig, tuple(u.tolist())))
-    out.sort(key=lambda e: e.y)
+    return polynomial_equilibria_many(model, u[None], imag_tol=imag_tol, direction=direction)[0]
+
+
+def polynomial_equilibria_many(
+    model: PolynomialNARX, U: np.ndarray, *, imag_tol: float = 1e-8, direction: float = 0.0
+) -> list[list[Equilibrium]]:
+    """:func:`polynomial_equilibria` at every row of ``U`` (G, n_inputs), evaluated together (docs/design.md,
+    "Batched equilibria"): one list per row, as the per-point function returns it; the first degenerate row
+    (F(ȳ) ≡ ȳ) raises its ValueError."""
+    out = _equilibria_rows(model, U, imag_tol, direction)
+    for e in out:
+        if isinstance(e, ValueError):
+            raise e
+    return out  # type: ignore[return-value]
+
+
+def _equilibria_rows(
+    model: PolynomialNARX, U: np.ndarray, imag_tol: float, direction: float
+) -> list[list[Equilibrium] | ValueError]:
+    """Per row of ``U`` (G, n_inputs) its equilibria, or the ValueError of a degenerate static model."""
+    U = np.asarray(U, dtype=float).reshape(-1, len(model.inputs))
+    d = _check_direction(direction)
+    tables = _tables(model)
+    finite = np.all(np.isfinite(U), axis=1)
+    C = _shifted(static_coefficients(tables, np.where(finite[:, None], U, 0.0), d))
+    top, degenerate = _leading(C)
+    degenerate |= ~finite
+    C = np.where(np.arange(C.shape[1]) <= top[:, None], C, 0.0)
+    row, y = _real_roots(C, top, degenerate, imag_tol)
+    y = newton_polish(C[row], y)
+    eig = companion_eigenvalues_many(lag_gradients(tables, y, U[row], d))
+    stable = np.all(np.abs(eig) < 1.0, axis=1)
+    found: list[list[Equilibrium]] = [[] for _ in range(U.shape[0])]
+    for k, (g, r) in enumerate(zip(row.tolist(), y.tolist())):
+        found[g].append(Equilibrium(r, bool(stable[k]), eig[k], tuple(U[g].tolist())))
+    out: list[list[Equilibrium] | ValueError] = []
+    for g, eqs in enumerate(found):
+        if not finite[g]:
+            out.append(ValueError(f"constant inputs must be finite, got {U[g].tolist()}"))
+        elif degenerate[g]:
+            out.append(ValueError(f"degenerate static model at u={U[g].tolist()}: every ȳ is an equilibrium"))
+        else:
+            out.append(_merged(eqs))
+    return out
+
+
+def _shifted(coef: np.ndarray) -> np.ndarray:
+    """F(ȳ) - ȳ: the static coefficients (G, P) with at least two columns and 1 subtracted at degree 1."""
+    C = coef if coef.shape[1] >= 2 else np.concatenate([coef, np.zeros((coef.shape[0], 1))], axis=1)
+    C = C.copy()
+    C[:, 1] -= 1.0
+    return C
+
+
+def _leading(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of ``C`` (G, P): the index of the highest coefficient above 1e-14 of the largest (G,), and
+    whether the row is degenerate (all zero, F(ȳ) ≡ ȳ) (G,)."""
+    scale = np.max(np.abs(C), axis=1)
+    nz = np.abs(C) > 1e-14 * np.maximum(scale, 1e-300)[:, None]
+    degenerate = (scale == 0.0) | ~nz.any(axis=1)
+    top = C.shape[1] - 1 - np.argmax(nz[:, ::-1], axis=1)
+    return np.where(degenerate, 0, top), degenerate
+
+
+def _real_roots(C: np.ndarray, top: np.ndarray, skip: np.ndarray, imag_tol: float) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct real roots of every row of ``C`` (G, P) of degree ``top`` (G,), rows ``skip`` (G,) left
+    out: as flat arrays (row (R,), root (R,)), sorted by row then root (np.unique per row)."""
+    rows, roots = [], []
+    for n in np.unique(top[~skip]).tolist():
+        if n < 1:
+            continue  # a nonzero constant: no equilibrium
+        g = np.flatnonzero((top == n) & ~skip)
+        r = polyroots_many(C[g, : n + 1])
+        real = np.abs(r.imag) <= imag_tol * np.maximum(1.0, np.abs(r))
+        for i, gi in enumerate(g.tolist()):
+            u = np.unique(r[i][real[i]].real)
+            rows.append(np.full(u.shape[0], gi)), roots.append(u)
+    if not rows:
+        return np.zeros(0, dtype=np.intp), np.zeros(0)
+    row, y = np.concatenate(rows), np.concatenate(roots)
+    order = np.argsort(row, kind="stable")
+    return row[order], y[order]
+
+
+def _merged(eqs: list[Equilibrium]) -> list[Equilibrium]:
+    """``eqs`` sorted by ȳ, roots that polishing made coincide (within 1e-12 relative) merged."""
+    eqs = sorted(eqs, key=lambda e: e.y)
     merged: list[Equilibrium] = []
-    for e in out:  # merge roots that polishing made coincide
+    for e in eqs:
         if merged and abs(e.y - merged[-1].y) <= 1e-12 * max(1.0, abs(e.y)):
             continue
         merged.append(e)
@@ -224,31 +272,153 @@ def fixed_points(
     ``bracket`` and refined with Brent's method; ``lag_gradient(ȳ)`` gives
     ∂y(k)/∂y(k-i) (n_y,) for the stability test. Roots without a sign change
     (tangencies) are not found; an empty list means none in the bracket.
+    One point of :func:`fixed_points_many`.
     """
-    from scipy.optimize import brentq  # imported here: the polynomial path never needs scipy.optimize
+    return fixed_points_many(
+        lambda y, _: step(y),
+        bracket,
+        np.asarray(u, dtype=float).reshape(1, -1),
+        lag_gradients=lambda r, _: np.array([lag_gradient(float(v)) for v in r]).reshape(r.shape[0], -1),
+        n_grid=n_grid,
+        xtol=xtol,
+    )[0]
 
+
+def fixed_points_many(
+    step: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    bracket: tuple[float, float],
+    U: np.ndarray,
+    *,
+    lag_gradients: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    n_grid: int = 2001,
+    xtol: float = 1e-12,
+) -> list[list[Equilibrium]]:
+    """:func:`fixed_points` at every row of ``U`` (G, n_inputs) together (docs/design.md, "Batched equilibria").
+
+    ``step(ybar, rows)`` maps candidates ȳ (M,) at the points ``rows`` (M,) (indices into ``U``) to the next
+    output (M,): the grids of all points are one call, and each iteration of Brent's method one call over
+    every bracket still open (:func:`brentq_many`, scipy's brentq step by step); ``lag_gradients(ȳ, rows)``
+    gives ∂y(k)/∂y(k-i) (R, n_y) at the roots. One list of equilibria per row, in grid order.
+    """
     lo, hi = float(bracket[0]), float(bracket[1])
     if not (np.isfinite(lo) and np.isfinite(hi)) or not lo < hi:
         raise ValueError(f"bracket must be finite with lo < hi, got {bracket}")
     if n_grid < 3:
         raise ValueError(f"n_grid must be >= 3, got {n_grid}")
+    U = np.asarray(U, dtype=float).reshape(len(U), -1)
+    G = U.shape[0]
     grid = np.linspace(lo, hi, n_grid)
-    h = np.asarray(step(grid), dtype=float) - grid
-    a, b = h[:-1], h[1:]
+    yg = np.tile(grid, G)
+    h = (np.asarray(step(yg, np.repeat(np.arange(G), n_grid)), dtype=float) - yg).reshape(G, n_grid)
+    a, b = h[:, :-1], h[:, 1:]
     finite = np.isfinite(a) & np.isfinite(b)
     exact = finite & (a == 0.0)
     crossing = finite & (a * b < 0.0)
-    f = lambda s: float(np.asarray(step(np.array([s])), dtype=float)[0] - s)
-    roots: list[float] = []
-    for i in np.flatnonzero(exact | crossing):  # grid order, as the roots are reported
-        roots.append(float(grid[i]) if exact[i] else float(brentq(f, grid[i], grid[i + 1], xtol=xtol)))
-    if h[-1] == 0.0:
-        roots.append(float(grid[-1]))
-    out = []
-    for r in roots:
-        eig = companion_eigenvalues(lag_gradient(r))
-        out.append(Equilibrium(r, bool(np.all(np.abs(eig) < 1.0)), eig, tuple(u)))
+    g, i = np.nonzero(crossing)  # row-major: per point in grid order
+    h_at = lambda x, lane: np.asarray(step(x, g[lane]), dtype=float) - x
+    refined = brentq_many(h_at, grid[i], grid[i + 1], a[g, i], b[g, i], xtol=xtol)
+    roots = np.where(exact, grid[:-1], np.nan)
+    roots[g, i] = refined
+    roots = np.concatenate([roots, np.where(h[:, -1:] == 0.0, grid[-1], np.nan)], axis=1)
+    row, col = np.nonzero(np.isfinite(roots))
+    r = roots[row, col]
+    grads = np.asarray(lag_gradients(r, row), dtype=float).reshape(r.shape[0], -1) if r.size else np.zeros((0, 0))
+    eig = companion_eigenvalues_many(grads)
+    stable = np.all(np.abs(eig) < 1.0, axis=1)
+    out: list[list[Equilibrium]] = [[] for _ in range(G)]
+    for k, (p, y) in enumerate(zip(row.tolist(), r.tolist())):
+        out[p].append(Equilibrium(y, bool(stable[k]), eig[k], tuple(U[p].tolist())))
     return out
+
+
+#: scipy.optimize.brentq's default (and smallest) relative tolerance, 4 ε
+BRENT_RTOL = 4 * np.finfo(float).eps
+
+
+def brentq_many(
+    f: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    a: np.ndarray,
+    b: np.ndarray,
+    fa: np.ndarray,
+    fb: np.ndarray,
+    *,
+    xtol: float = 2e-12,
+    rtol: float = BRENT_RTOL,
+    maxiter: int = 100,
+) -> np.ndarray:
+    """Roots (K,) of K bracketed scalar equations by Brent's method, every bracket [a, b] (K,) with f(a) = ``fa``,
+    f(b) = ``fb`` (K,) of opposite signs; ``f(x, lanes)`` evaluates x (M,) for the equations ``lanes`` (M,), one
+    call per iteration over the brackets not yet converged. The iteration of scipy's brentq
+    (scipy/optimize/Zeros/brentq.c) lane by lane: the same roots where f gives the same values."""
+    x = _BrentLanes(np.asarray(a, dtype=float), np.asarray(b, dtype=float), fa, fb)
+    if np.any((np.signbit(x.fpre) == np.signbit(x.fcur)) & (x.fpre != 0) & (x.fcur != 0)):
+        raise ValueError("f(a) and f(b) must have different signs")
+    x.finish((x.fpre == 0) | (x.fcur == 0), np.where(x.fpre == 0, x.xpre, x.xcur))
+    for _ in range(maxiter):
+        lanes = x.step(xtol, rtol)
+        if lanes.size == 0:
+            return x.root
+        fx = np.asarray(f(x.xcur[lanes], lanes), dtype=float)
+        if np.any(np.isnan(fx)):
+            raise ValueError(
+                f"The function value at x={x.xcur[lanes][np.isnan(fx)][0]:f} is NaN; solver cannot continue."
+            )
+        x.fcur[lanes] = fx
+    if x.open.any():
+        raise RuntimeError(f"Failed to converge after {maxiter} iterations, value is {x.xcur[x.open][0]}")
+    return x.root
+
+
+class _BrentLanes:
+    """The state of :func:`brentq_many`: per lane brentq.c's xpre, xcur, xblk, fpre, fcur, fblk, spre, scur."""
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, fa: np.ndarray, fb: np.ndarray) -> None:
+        self.xpre, self.xcur = a.copy(), b.copy()
+        self.fpre, self.fcur = np.array(fa, dtype=float), np.array(fb, dtype=float)
+        self.xblk, self.fblk = np.zeros_like(a), np.zeros_like(a)
+        self.spre, self.scur = np.zeros_like(a), np.zeros_like(a)
+        self.root = np.full(a.shape, np.nan)
+        self.open = np.ones(a.shape, dtype=bool)
+
+    def finish(self, done: np.ndarray, at: np.ndarray) -> None:
+        """Lanes ``done`` (K,) converged to ``at`` (K,)."""
+        done = done & self.open
+        self.root[done] = at[done]
+        self.open &= ~done
+
+    def step(self, xtol: float, rtol: float) -> np.ndarray:
+        """One iteration on the open lanes (the evaluation left to the caller): the lanes needing f(xcur)."""
+        k = np.flatnonzero(self.open)
+        xpre, xcur, xblk = self.xpre[k], self.xcur[k], self.xblk[k]
+        fpre, fcur, fblk = self.fpre[k], self.fcur[k], self.fblk[k]
+        spre, scur = self.spre[k], self.scur[k]
+        new = (fpre != 0) & (fcur != 0) & (np.signbit(fpre) != np.signbit(fcur))
+        xblk, fblk = np.where(new, xpre, xblk), np.where(new, fpre, fblk)
+        spre, scur = np.where(new, xcur - xpre, spre), np.where(new, xcur - xpre, scur)
+        swap = np.abs(fblk) < np.abs(fcur)
+        xpre, xcur, xblk = np.where(swap, xcur, xpre), np.where(swap, xblk, xcur), np.where(swap, xcur, xblk)
+        fpre, fcur, fblk = np.where(swap, fcur, fpre), np.where(swap, fblk, fcur), np.where(swap, fcur, fblk)
+        delta = (xtol + rtol * np.abs(xcur)) / 2
+        sbis = (xblk - xcur) / 2
+        conv = (fcur == 0) | (np.abs(sbis) < delta)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            interp = -fcur * (xcur - xpre) / (fcur - fpre)
+            dpre = (fpre - fcur) / (xpre - xcur)
+            dblk = (fblk - fcur) / (xblk - xcur)
+            extrap = -fcur * (fblk * dblk - fpre * dpre) / (dblk * dpre * (fblk - fpre))
+        stry = np.where(xpre == xblk, interp, extrap)
+        tried = (np.abs(spre) > delta) & (np.abs(fcur) < np.abs(fpre))
+        bound = np.abs(spre)
+        bound = np.where(bound < 3 * np.abs(sbis) - delta, bound, 3 * np.abs(sbis) - delta)
+        good = tried & (2 * np.abs(stry) < bound)
+        spre, scur = np.where(good, scur, sbis), np.where(good, stry, sbis)
+        xnext = np.where(np.abs(scur) > delta, xcur + scur, xcur + np.where(sbis > 0, delta, -delta))
+        self.root[k[conv]] = xcur[conv]
+        self.open[k[conv]] = False
+        self.xpre[k], self.fpre[k] = xcur, fcur  # (converged lanes are closed: their state no longer matters)
+        self.xcur[k], self.xblk[k], self.fblk[k] = xnext, xblk, fblk
+        self.spre[k], self.scur[k] = spre, scur
+        return k[~conv]
 
 
 def stability_domain(model: PolynomialNARX, points: np.ndarray) -> np.ndarray:
@@ -256,12 +426,8 @@ def stability_domain(model: PolynomialNARX, points: np.ndarray) -> np.ndarray:
 
     Comparing the domains of two models on the same points says whether a change of parameters
     (e.g. simulation-error refinement) moved the region where the model has a stable steady state.
+    A degenerate static model at a point (no isolated equilibrium) counts as not stable there.
     """
-    pts = np.asarray(points, dtype=float)
-    out = np.zeros(pts.shape[0], dtype=bool)
-    for i, row in enumerate(pts):
-        try:
-            out[i] = any(e.stable for e in polynomial_equilibria(model, row))
-        except ValueError:  # degenerate static model at this point: no isolated equilibrium
-            out[i] = False
-    return out
+    pts = np.asarray(points, dtype=float).reshape(-1, len(model.inputs))
+    rows = _equilibria_rows(model, pts, 1e-8, 0.0)
+    return np.array([not isinstance(e, ValueError) and any(q.stable for q in e) for e in rows], dtype=bool)

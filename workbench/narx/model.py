@@ -17,11 +17,12 @@ import numpy as np
 from workbench.core.io import check_document
 from workbench.core.results import SimulationResult
 from workbench.core.validation import simulation_bound
-from workbench.narx.equilibria import Equilibrium, polynomial_equilibria
+from workbench.narx.equilibria import Equilibrium, polynomial_equilibria, polynomial_equilibria_many
 from workbench.narx.freerun import RecursionTables, recursion_tables, run_recursion
 from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.regressors import regressor_matrix
+from workbench.narx.static_tables import EquilibriumTables, equilibrium_tables
 from workbench.narx.terms import Cluster, Term
 from workbench.narx.uncertainty import check_covariance, standard_errors
 
@@ -89,6 +90,7 @@ class PolynomialNARX:
         self._ylag: int | None = None
         self._parts: list[Term] | None = None  # the terms' input parts (free run)
         self._clusters: dict[Cluster, float] | None = None
+        self._equilibrium_tables: EquilibriumTables | None = None
 
     def _validate(self) -> None:
         known = {self.output, *self.inputs}
@@ -192,6 +194,18 @@ class PolynomialNARX:
         :func:`workbench.analysis.hysteresis.bounding_structure`.
         """
         return polynomial_equilibria(self, u_bar, direction=direction)
+
+    def equilibria_many(self, U: np.ndarray, direction: float = 0.0) -> list[list[Equilibrium]]:
+        """:meth:`equilibria` at every row of ``U`` (G, n_inputs) at once (one list per row; see
+        :func:`workbench.narx.equilibria.polynomial_equilibria_many`)."""
+        return polynomial_equilibria_many(self, U, direction=direction)
+
+    def equilibrium_tables(self) -> EquilibriumTables:
+        """The steady-state algebra as arrays (:mod:`workbench.narx.static_tables`), built once: terms and θ
+        are read-only, and a bounding structure evaluates it at every grid point."""
+        if self._equilibrium_tables is None:
+            self._equilibrium_tables = equilibrium_tables(self)
+        return self._equilibrium_tables
 
     # -- evaluation --------------------------------------------------------
     def _signals(self, u: np.ndarray, y: np.ndarray) -> dict[str, np.ndarray]:

@@ -201,6 +201,16 @@ class PolynomialFitted:
         eqs = self.model.equilibria(s.model_inputs(u[None])[0], direction)
         return equilibria_rescaled(eqs, s.output_scale, s.input_scales)
 
+    def equilibria_many(self, U: np.ndarray, direction: float = 0.0, *, scaled: bool = True) -> list[list[Equilibrium]]:
+        """:meth:`equilibria` at every row of ``U`` (G, n_channels), in ``channels`` order, evaluated together
+        (:meth:`PolynomialNARX.equilibria_many`); one list per row."""
+        U = np.asarray(U, dtype=float).reshape(-1, len(self.channels))
+        if scaled:
+            return self.model.equilibria_many(U, direction)
+        s = self.scales
+        rows = self.model.equilibria_many(s.model_inputs(U), direction)
+        return [equilibria_rescaled(eqs, s.output_scale, s.input_scales) for eqs in rows]
+
     def polynomial(self) -> PolynomialNARX:
         """The model on the signals y, x1, … (inputs in ``channels`` order, normalised units), with its
         covariance."""

@@ -28,7 +28,7 @@ from workbench.core.results import ModelDescription, SimulationResult, TrainingR
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
 from workbench.core.validation import simulation_bound
-from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points
+from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points_many
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
@@ -396,6 +396,21 @@ class RBFFitted:
         (g,) = torch.autograd.grad(out, xt)
         return g[: self.ylag].detach().cpu().numpy()
 
+    def _static_rows(self, yb: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """F(ȳ[m], U[m]) (M,): the one-step map at every output lag ȳ (M,) with inputs held at the rows U (M, n)."""
+        return self.one_step(self._steady_rows(yb, U))
+
+    def _steady_rows(self, yb: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """Regressor rows (M, D) of the steady states (ȳ (M,), ū (M, n)): ȳ at every output lag, ū at every input lag."""
+        return np.column_stack([np.repeat(yb[:, None], self.ylag, axis=1), np.repeat(U, self.xlags, axis=1)])
+
+    def _grads(self, yb: np.ndarray, U: np.ndarray) -> np.ndarray:
+        """∂y(k)/∂y(k-i) (M, ylag) at the steady states (ȳ (M,), ū (M, n)): one autograd pass over the rows."""
+        xt = self._t(self._steady_rows(yb, U)).requires_grad_(True)
+        out = self.y_mean + self.y_std * self.net((xt - self._xm) / self._xs)
+        (g,) = torch.autograd.grad(out.sum(), xt)
+        return g[:, : self.ylag].detach().cpu().numpy()
+
     def equilibria(
         self,
         u_bar: Mapping[str, float] | Sequence[float],
@@ -413,25 +428,43 @@ class RBFFitted:
         far outside the data are artefacts of the basis). Stability from the
         companion matrix of the autograd lag gradient. ``scaled=True`` (the analyses' units): ``u_bar``,
         ``bracket``, ȳ and ū in model units; ``scaled=False``: in physical units (the raw data's).
+        One point of :meth:`equilibria_many`.
         """
+        u = self._u_vector(u_bar)
+        return self.equilibria_many(u[None], bracket=bracket, margin=margin, n_grid=n_grid, xtol=xtol, scaled=scaled)[0]
+
+    def equilibria_many(
+        self,
+        U: np.ndarray,
+        *,
+        bracket: tuple[float, float] | None = None,
+        margin: float = BRACKET_MARGIN,
+        n_grid: int = 401,
+        xtol: float = 1e-13,
+        scaled: bool = True,
+    ) -> list[list[Equilibrium]]:
+        """:meth:`equilibria` at every row of ``U`` (G, n_inputs) together (``fixed_points_many``: the grids of
+        all rows in one pass of the network, each Brent iteration one pass over the open brackets, the lag
+        gradients one autograd pass); one list per row."""
+        U = np.asarray(U, dtype=float).reshape(-1, len(self.input_names))
+        for row in U:
+            constant_inputs(self.input_names, row)  # finite, as the per-point check
         if not scaled:
             s = self.scales
-            um = s.model_inputs(self._u_vector(u_bar)[None])[0]
             b = None if bracket is None else (bracket[0] / s.output_scale, bracket[1] / s.output_scale)
-            eqs = self.equilibria(um, bracket=b, margin=margin, n_grid=n_grid, xtol=xtol)
-            return equilibria_rescaled(eqs, s.output_scale, s.input_scales)
-        u = self._u_vector(u_bar)
+            rows = self.equilibria_many(s.model_inputs(U), bracket=b, margin=margin, n_grid=n_grid, xtol=xtol)
+            return [equilibria_rescaled(eqs, s.output_scale, s.input_scales) for eqs in rows]
         if bracket is None:
             lo, hi = self.y_range
             span = max(hi - lo, 1e-12)
             bracket = (lo - margin * span, hi + margin * span)
-        return fixed_points(
-            lambda g: self._static(np.asarray(g, dtype=float), u),
+        return fixed_points_many(
+            lambda y, rows: self._static_rows(np.asarray(y, dtype=float), U[rows]),
             bracket,
-            lag_gradient=lambda r: self._grad(float(r), u),
+            U,
+            lag_gradients=lambda r, rows: self._grads(r, U[rows]),
             n_grid=n_grid,
             xtol=xtol,
-            u=tuple(u.tolist()),
         )
 
     # -- presentation, persistence --------------------------------------------
