@@ -265,3 +265,39 @@ def test_rbf_newton_inverse_matches_a_grid_search():
     assert status == REACHED
     c[4] = w
     assert inv.predict(5, y, c) == pytest.approx(target, abs=1e-7)
+
+
+def test_rbf_command_map_value_and_derivative_equal_the_network_and_autograd():
+    """The Newton iteration's hand-written f(w) − target and df/dw equal the network's forward pass and
+    torch autograd of it, for several commands at once, with and without the linear part."""
+    torch = pytest.importorskip("torch")
+    from workbench.rbf.fitted import RBFFitted
+    from workbench.rbf.inverse import CommandMap
+    from workbench.rbf.network import RBFNet
+
+    g = torch.Generator().manual_seed(1)
+    D, C = 4, 7
+    for linear in (True, False):
+        net = RBFNet(
+            torch.randn(C, D, generator=g, dtype=torch.float64),
+            0.3 * torch.randn(C, D, generator=g, dtype=torch.float64),
+            torch.randn(C, generator=g, dtype=torch.float64),
+            torch.tensor(0.2, dtype=torch.float64),
+            torch.randn(D, generator=g, dtype=torch.float64) if linear else None,
+        )
+        x_mean, x_std = np.array([0.1, -0.2, 0.3, 0.0]), np.array([1.5, 0.7, 2.0, 1.0])
+        f = RBFFitted(
+            input_names=("E", "v", "sign(v)"), output_name="F", ylag=1, xlag=1, net=net,
+            x_mean=x_mean, x_std=x_std, y_mean=3.0, y_std=2.5, y_range=(-9.0, 9.0),
+        )  # fmt: skip
+        cm = CommandMap(f, 1)
+        row = np.array([0.4, 0.0, -0.8, 1.0])
+        w = np.linspace(-1.0, 2.0, 9)
+        r, dr = cm.residual(*cm._split(row), 1.25, w)
+        wt = torch.tensor(w, requires_grad=True)
+        z = (torch.tensor(np.repeat(row[None], w.size, 0)) - torch.tensor(x_mean)) / torch.tensor(x_std)
+        z = torch.cat([z[:, :1], ((wt - x_mean[1]) / x_std[1])[:, None], z[:, 2:]], dim=1)
+        out = 3.0 + 2.5 * net(z)
+        (grad,) = torch.autograd.grad(out.sum(), wt)
+        np.testing.assert_allclose(r, out.detach().numpy() - 1.25, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(dr, grad.numpy(), rtol=1e-12, atol=1e-13)

@@ -1,11 +1,12 @@
-"""The RBF-NARX one-step map solved for one regressor (the command) by Newton steps, torch autograd.
+"""The RBF-NARX one-step map solved for one regressor (the command) by Newton steps.
 
 Used by ``workbench.control.rbf`` (the control layer imports no torch). Only one regressor varies while a
 step is solved, so the map is split once per step: the Gaussian units' squared distances over the other
-regressors and the linear part over them are constants (NumPy), and the Newton iteration runs torch
-autograd on the one-variable remainder, f(w) = ȳ + s_y (Σ_i a_i exp(−(d_i + ((z(w) − c_i)/w_i)²)) + b +
-l_rest + l_c z(w)), z(w) = (w − x̄_c)/s_c: the same function as the network's forward pass
-(``rbf.network.RBFNet``), a few tiny tensor operations per step instead of the whole network's.
+regressors and the linear part over them are constants, and the Newton iteration runs on the one-variable
+remainder, f(w) = ȳ + s_y (Σ_i a_i exp(−(d_i + ((z(w) − c_i)/w_i)²)) + b + l_rest + l_c z(w)),
+z(w) = (w − x̄_c)/s_c: the same function as the network's forward pass (``rbf.network.RBFNet``), with its
+derivative written out (NumPy on (starts, units) arrays: 0.6 ms a solve where torch autograd on the same
+few values took 2.4 ms; the tests compare it with autograd).
 """
 
 from __future__ import annotations
@@ -17,7 +18,6 @@ import torch
 
 from workbench.rbf.device import torch_threads
 from workbench.rbf.fitted import RBFFitted
-from workbench.rbf.network import DTYPE
 
 #: starting points of the batched Newton iteration when the start from the previous command fails
 SCAN_POINTS = 8
@@ -38,8 +38,7 @@ class CommandMap:
         self.ym, self.ys = float(fitted.y_mean), float(fitted.y_std)
         self.col = int(column)
         self.others = np.array([d for d in range(self.centers.shape[1]) if d != self.col], dtype=int)
-        t = lambda v: torch.as_tensor(np.ascontiguousarray(v), dtype=DTYPE)
-        self.t_c, self.t_iw, self.t_a = t(self.centers[:, self.col]), t(self.iw[:, self.col]), t(self.a)
+        self.c_col, self.iw_col = self.centers[:, self.col].copy(), self.iw[:, self.col].copy()
         self.l_c = 0.0 if self.lin is None else float(self.lin[self.col])
 
     def value(self, row: np.ndarray) -> float:
@@ -49,30 +48,39 @@ class CommandMap:
         out = float(np.exp(-d2) @ self.a) + self.b + (0.0 if self.lin is None else float(z @ self.lin))
         return self.ym + self.ys * out
 
-    def _split(self, row: np.ndarray) -> tuple[torch.Tensor, float]:
+    def _split(self, row: np.ndarray) -> tuple[np.ndarray, float]:
         z = (np.asarray(row, float) - self.xm) / self.xs
         o = self.others
         d_rest = (((z[o] - self.centers[:, o]) * self.iw[:, o]) ** 2).sum(axis=1)
         lin_rest = self.b + (0.0 if self.lin is None else float(z[o] @ self.lin[o]))
-        return torch.as_tensor(d_rest, dtype=DTYPE), lin_rest
+        return d_rest, lin_rest
+
+    def residual(
+        self, d_rest: np.ndarray, lin_rest: float, target: float, w: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """f(w) − target and its derivative df/dw at the commands ``w`` (B,), each (B,): the one-variable
+        remainder of the map (module docstring), differentiated by hand,
+        df/dw = s_y (Σ_i a_i e_i (−2 (z − c_i) / w_i²) + l_c) / s_c, e_i = exp(−(d_i + ((z − c_i)/w_i)²))."""
+        xs = float(self.xs[self.col])
+        zc = (w - float(self.xm[self.col])) / xs
+        q = (zc[:, None] - self.c_col) * self.iw_col  # (B, C)
+        e = np.exp(-(d_rest + q * q)) * self.a  # (B, C)
+        r = self.ym + self.ys * (e.sum(axis=1) + lin_rest + self.l_c * zc) - target
+        g = self.ys * ((e * (-2.0 * q * self.iw_col)).sum(axis=1) + self.l_c) / xs
+        return r, g
 
     def _newton(self, d_rest, lin_rest, target, w0, lo, hi, iterations, tol):
         """Batched projected Newton from the starts ``w0``: the best (w, residual) of each start."""
-        xm, xs = float(self.xm[self.col]), float(self.xs[self.col])
-        w = torch.tensor(w0, dtype=DTYPE)
-        best_w, best_r = w.clone(), torch.full_like(w, math.inf)
+        w = np.asarray(w0, dtype=float)
+        best_w, best_r = w.copy(), np.full(w.shape, math.inf)
         for _ in range(iterations):
-            wt = w.detach().requires_grad_(True)
-            zc = (wt - xm) / xs
-            d2 = d_rest + ((zc[:, None] - self.t_c) * self.t_iw) ** 2  # (B, C)
-            r = self.ym + self.ys * (torch.exp(-d2) @ self.t_a + lin_rest + self.l_c * zc) - target
-            (g,) = torch.autograd.grad(r.sum(), wt)  # the starts are independent: d r_i / d w_i
-            r, g = r.detach(), g.detach()
-            better = r.abs() < best_r.abs()
-            best_w, best_r = torch.where(better, wt.detach(), best_w), torch.where(better, r, best_r)
-            if bool((best_r.abs() <= tol).any()):
+            r, g = self.residual(d_rest, lin_rest, target, w)
+            better = np.abs(r) < np.abs(best_r)
+            best_w, best_r = np.where(better, w, best_w), np.where(better, r, best_r)
+            if bool((np.abs(best_r) <= tol).any()):
                 break
-            w = (wt.detach() - torch.where(g != 0, r / g, torch.zeros_like(r))).clamp(lo, hi)
+            step = np.divide(r, g, out=np.zeros_like(r), where=g != 0)
+            w = np.clip(w - step, lo, hi)
         return best_w.tolist(), best_r.tolist()
 
     def solve(self, row, target, lo, hi, start, *, iterations: int = 8, tol: float = 1e-9) -> tuple[float, float]:
