@@ -72,7 +72,7 @@ def test_the_workers_log_lines_reach_this_processs_log(compose_cfg, caplog):
     assert ("workbench.experiment", "fitting talking (in a worker process)") in msgs
     talk = [r for r in caplog.records if r.name == "workbench.pipelines.talking"]
     assert len(talk) == 1 and talk[0].process != os.getpid()
-    assert talk[0].getMessage() == f"fitting in process {talk[0].process}"
+    assert talk[0].getMessage() == f"talking: fitting in process {talk[0].process}"  # named: lines interleave
     assert multiprocessing.active_children() == []
 
 

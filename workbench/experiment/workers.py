@@ -11,8 +11,8 @@ run (each fit draws from its own seeded generators, never from global state; tes
 changes.
 
 - Logging: a worker's records go through a queue to this process, which hands each to its own logger of
-  the same name (its handlers, levels and files: the run's log reads as a serial run's, the lines of two
-  pipelines interleaved).
+  the same name (its handlers, levels and files); a worker's lines start with its pipeline's name, as the
+  lines of pipelines fitted side by side interleave in the run's log.
 - Timeouts: ``pipeline_timeout_s`` is enforced where the pipeline runs (SIGALRM of that process's main
   thread, as in the serial run).
 - Ctrl-C: workers ignore SIGINT; this process stops them, keeps the finished pipelines, marks the running
@@ -75,8 +75,19 @@ def usable_cores() -> int:
 
 #: environment variables that BLAS and OpenMP libraries read when they load
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
-#: a worker process's settings (set once by :func:`_init_worker`)
-_worker_state: dict[str, int] = {"threads": 1}
+#: a worker process's settings (set once by :func:`_init_worker`) and the pipeline it fits
+_worker_state: dict[str, Any] = {"threads": 1, "pipeline": None}
+
+
+def _name_the_pipeline(record: logging.LogRecord) -> bool:
+    """Prefix a worker's log line with its pipeline's name (``classical: extended least squares: ...``): the
+    lines of pipelines fitted side by side interleave in the run's log. Lines that start with it stay."""
+    name = _worker_state["pipeline"]
+    if name:
+        msg = record.getMessage()
+        if not msg.startswith(f"{name}:") and not msg.startswith(f"{name} "):
+            record.msg, record.args = f"{name}: {msg}", None
+    return True
 
 
 def _init_worker(queue: Any, level: int, threads: int) -> None:
@@ -87,7 +98,9 @@ def _init_worker(queue: Any, level: int, threads: int) -> None:
     on two cores made a 0.2 s fit take 14 s (OpenBLAS threads spinning against the other worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     root = logging.getLogger()
-    root.handlers[:] = [logging.handlers.QueueHandler(queue)]
+    handler = logging.handlers.QueueHandler(queue)
+    handler.addFilter(_name_the_pipeline)
+    root.handlers[:] = [handler]
     root.setLevel(level)
     os.environ.update(dict.fromkeys(THREAD_VARIABLES, str(threads)))
     threadpool_limits(limits=threads)
@@ -97,6 +110,7 @@ def _init_worker(queue: Any, level: int, threads: int) -> None:
 def _fit_in_worker(entry: bytes, bundle: bytes, analysis: AnalysisSettings, timeout: float) -> PipelineRun:
     """``runner.run_pipeline`` of the pickled ``entry`` on the pickled ``bundle`` under the run's thread limit."""
     pipeline, data = pickle.loads(entry), pickle.loads(bundle)
+    _worker_state["pipeline"] = pipeline.name
     with blas_threads(_worker_state["threads"]):
         return _run_pipeline(pipeline, data, analysis, timeout)
 
