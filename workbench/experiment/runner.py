@@ -81,7 +81,7 @@ class RunSpec:
     seed: int = 0
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
-    #: worker processes fitting the pipelines side by side (1: in this process, one after another;
+    #: processes fitting the pipelines side by side, this one included (1: here, one after another;
     #: ``workbench.experiment.workers``); the results do not depend on it
     pipeline_jobs: int = 1
     pipeline_timeout_s: float = 900.0
@@ -355,8 +355,8 @@ def _report_progress(
 def fit_pipelines(
     spec: RunSpec, bundle: DataBundle, on_done: Callable[[dict[str, PipelineRun]], None]
 ) -> tuple[dict[str, PipelineRun], str | None]:
-    """Every pipeline of ``spec`` fitted and evaluated (``spec.pipeline_jobs`` worker processes, or in this
-    process for 1), ``on_done`` called with the finished ones (in ``spec`` order) after each; returns the
+    """Every pipeline of ``spec`` fitted and evaluated (in ``spec.pipeline_jobs`` processes, this one included;
+    one after another here for 1), ``on_done`` called with the finished ones (in ``spec`` order) after each; returns the
     runs in ``spec`` order and where a Ctrl-C came (None without one)."""
     order = [e.name for e in spec.pipelines]
     runs: dict[str, PipelineRun] = {}
