@@ -369,7 +369,11 @@ def fit_pipelines(
     jobs = min(int(spec.pipeline_jobs or 1), len(spec.pipelines))
     if jobs > 1:
         try:
-            return _fit_parallel(spec, bundle, timeout, jobs, finished, order, runs)
+            run_parallel(spec.pipelines, bundle, spec.analysis, timeout, jobs, int(spec.blas_threads or 1), finished)
+            return {n: runs[n] for n in order}, None
+        except RunInterrupted as exc:
+            log.error("interrupted %s", exc.where)
+            return exc.runs, exc.where
         except DataNotSendable as exc:
             log.warning("%s: the pipelines are fitted in this process, one after another", exc)
     for i, entry in enumerate(spec.pipelines):
@@ -384,24 +388,6 @@ def fit_pipelines(
                 runs[rest.name] = PipelineRun(rest.name, rest.target, "not run", "run interrupted before it")
             return runs, where
     return runs, None
-
-
-def _fit_parallel(
-    spec: RunSpec,
-    bundle: DataBundle,
-    timeout: float,
-    jobs: int,
-    finished: Callable[[PipelineRun], None],
-    order: list[str],
-    runs: dict[str, PipelineRun],
-) -> tuple[dict[str, PipelineRun], str | None]:
-    """The pipelines in ``jobs`` processes (``workers.run_parallel``), ``finished`` called on each."""
-    try:
-        run_parallel(spec.pipelines, bundle, spec.analysis, timeout, jobs, int(spec.blas_threads or 1), finished)
-    except RunInterrupted as exc:
-        log.error("interrupted %s", exc.where)
-        return exc.runs, exc.where
-    return {n: runs[n] for n in order}, None
 
 
 def run(spec: RunSpec) -> Report:

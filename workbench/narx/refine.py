@@ -186,7 +186,7 @@ class _Objective:
         """Residuals (n_res,) and Jacobian (n_res, n) over the segments, None if some free run diverges.
 
         One segment: the kernel's run. Several (multiple shooting): each segment's compiled free run, then
-        one Jacobian over the segments stitched end to end (:meth:`_stitched_jacobian`): the NumPy assembly
+        one Jacobian over the segments stitched end to end (:meth:`_stitch`): the NumPy assembly
         and the banded solve run once over the record instead of once per segment."""
         if len(self.plan) == 1:
             X, y0, a, b, off = self.plan[0]
@@ -203,13 +203,12 @@ class _Objective:
         S = self.kernel.jacobian(theta, self.stitched, Y, restart=self.restart)
         if not np.all(np.isfinite(S)):
             return None
-        rows = np.concatenate([np.arange(p + off, p + b - a) for (_, _, a, b, off), p in zip(self.plan, self.starts)])
-        return Y[rows] - self.y_rows, S[rows]
+        return Y[self.rows] - self.y_rows, S[self.rows]
 
     def _stitch(self) -> None:
         """The segments end to end: input parts ``stitched`` (Σ(b - a) - L, n) with zero rows, marked in
         ``restart``, where a later segment's L initial conditions stand; ``starts`` each segment's first
-        sample in the stitched record; ``y_rows`` the measured outputs of the residual rows."""
+        sample in the stitched record; ``rows`` the residual rows in it and ``y_rows`` their measured outputs."""
         L, n = self.kernel.max_lag, self.n
         total = sum(b - a for _, _, a, b, _ in self.plan)
         self.stitched = np.zeros((total - L, n), order="F")
@@ -221,6 +220,9 @@ class _Objective:
             if pos:
                 self.restart[pos - L : pos] = True
             pos += b - a
+        self.rows = np.concatenate(
+            [np.arange(p + off, p + b - a) for (_, _, a, b, off), p in zip(self.plan, self.starts)]
+        )
         self.y_rows = np.concatenate([self.y[a + off : b] for _, _, a, b, off in self.plan])
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
