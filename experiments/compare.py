@@ -5,7 +5,9 @@ python experiments/compare.py pipelines=[cluster,cluster_bic] data.output_noise=
 python experiments/compare.py -m seed=0,1,2 data.output_noise=0,0.05,0.1 hydra/launcher=joblib
 """
 
-from workbench.app.main import compare_main
-
 if __name__ == "__main__":
+    # imported here: a worker process of ``pipeline_jobs`` (spawn) runs this file as its main module under
+    # another name and needs none of the application (Hydra, rerun: ~1.7 s of imports on its critical path)
+    from workbench.app.main import compare_main
+
     compare_main()

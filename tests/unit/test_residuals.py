@@ -67,6 +67,16 @@ def test_a_missing_nonlinear_term_is_caught_by_the_nonlinear_functions():
     assert np.mean([r.by_function()["u2_xi2"] is False for r in runs]) >= 0.9
 
 
+def test_verdict_limits_equal_the_binomial_and_normal_quantiles_of_scipy_stats():
+    """q: the smallest count with P(X > q) <= 0.5 % for X ~ B(m, 0.05); z: the normal's upper 0.25 %/m quantile
+    (computed with scipy.special, whose import is ~1 s cheaper; the reference is scipy.stats)."""
+    stats = pytest.importorskip("scipy.stats")
+    for m in range(1, 250):
+        q, z = verdict_limits(m)
+        assert stats.binom.sf(q, m, 0.05) <= 0.005 < stats.binom.sf(q - 1, m, 0.05)
+        assert z == pytest.approx(stats.norm.isf(0.005 / (2 * m)), rel=1e-13)
+
+
 def test_verdict_limits_and_not_applicable_inputs():
     q, z = verdict_limits(41)
     assert (q, round(z, 2)) == (6, 3.84)

@@ -74,6 +74,35 @@ def test_first_order_estimate_is_exact_for_a_model_linear_in_its_parameters() ->
     assert np.all(step > 0)
 
 
+def test_an_expansion_point_met_before_is_not_linearised_again_and_gives_the_same_estimates() -> None:
+    """The search expands at the same model after every pruning attempt that removes nothing: the second
+    call takes S'S and S'r from the points met (no Jacobian), and they equal a fresh screen's bit for bit;
+    another θ at the same structure is a new point."""
+    rng = np.random.default_rng(1)
+    u = rng.standard_normal(300)
+    y = np.zeros(300)
+    for k in range(1, 300):
+        y[k] = 0.6 * y[k - 1] + 0.5 * u[k - 1] - 0.1 * y[k - 1] ** 2 + 0.01 * rng.standard_normal()
+    ranked = [Term.parse(t) for t in ("y(k-1)", "x1(k-1)", "y(k-1)^2", "x1(k-2)")]
+    k = SensitivityKernel(ranked[:2], "y", ["x1"])
+    runs = {}
+    for theta in (np.array([0.6, 0.5]), np.array([0.55, 0.5])):
+        runs[theta.tobytes()] = (theta, k.run(theta, k.input_parts(u[:, None]), y[:1]).y)
+    screen, fresh = (FirstOrderScreen(ranked, "y", ["x1"], u[:, None], y, 2) for _ in range(2))
+    calls = []
+    jacobian = screen.kernel.jacobian
+    screen.kernel.jacobian = lambda *a, **kw: calls.append(1) or jacobian(*a, **kw)
+    models = [((0, 1, 2), np.array([0.6, 0.5, -0.1])), ((0, 1, 3), np.array([0.6, 0.5, 0.01]))]
+    (theta, y_free), (theta2, y_free2) = runs.values()
+    screen.linearise((0, 1), theta, y_free)
+    screen.linearise((0, 1), theta2, y_free2)
+    screen.linearise((0, 1), theta.copy(), y_free.copy())
+    assert len(calls) == 2 and len(screen.points) == 2
+    fresh.linearise((0, 1), theta, y_free)
+    for a, b in zip(screen.predict(models), fresh.predict(models)):
+        np.testing.assert_array_equal(a, b)
+
+
 def test_a_stopped_free_run_is_a_lower_bound_and_an_unstopped_one_exact() -> None:
     rng = np.random.default_rng(1)
     u = rng.uniform(-1, 1, 3000)

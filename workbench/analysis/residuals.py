@@ -41,7 +41,7 @@ import numpy as np
 
 from workbench.core.lazy import lazy
 
-scipy_stats = lazy("scipy.stats")
+special = lazy("scipy.special")  # not scipy.stats: its import takes ~1.4 s, on every run's critical path
 
 #: function key -> its label as the field writes it
 FUNCTIONS = {
@@ -77,10 +77,10 @@ def correlation(a: np.ndarray, b: np.ndarray, max_lag: int) -> np.ndarray:
 def verdict_limits(m: int) -> tuple[int, float]:
     """(q, z): the most lags allowed outside the 95 % band, and the Bonferroni peak bound (× 1/√N), for a
     family of ``m`` lags (module docstring)."""
-    q = int(scipy_stats.binom.isf(COUNT_LEVEL, m, LAG_LEVEL))
-    while scipy_stats.binom.sf(q, m, LAG_LEVEL) > COUNT_LEVEL:  # isf is the boundary; make P(X > q) <= level
+    q = 0
+    while special.bdtrc(q, m, LAG_LEVEL) > COUNT_LEVEL:  # the smallest q with P(X > q) <= level, X ~ B(m, p)
         q += 1
-    z = float(scipy_stats.norm.isf(PEAK_LEVEL / (2 * m)))
+    z = -float(special.ndtri(PEAK_LEVEL / (2 * m)))  # the normal's upper PEAK_LEVEL / 2m quantile
     return q, z
 
 

@@ -55,14 +55,26 @@ class FirstOrderScreen:
         self.gram = np.zeros((self.M, self.M))
         self.rhs = np.zeros(self.M)
         self.rr = 0.0
+        #: S'S, S'r and r'r of every expansion point met, by (idx, theta bytes): 60 terms take 29 KB a point
+        self.points: dict[tuple[tuple[int, ...], bytes], tuple[np.ndarray, np.ndarray, np.ndarray, float]] = {}
 
     def linearise(self, idx: Sequence[int], theta: np.ndarray, y_free: np.ndarray) -> None:
-        """Expand around the model of candidates ``idx`` with parameters ``theta`` and free run ``y_free`` (N,)."""
-        th = np.zeros(self.M)
-        th[list(idx)] = theta
-        S = self.kernel.jacobian(th, self.X, y_free)[self.start :]
-        r = self.y[self.start :] - y_free[self.start :]
-        self.theta, self.gram, self.rhs, self.rr = th, S.T @ S, S.T @ r, float(r @ r)
+        """Expand around the model of candidates ``idx`` with parameters ``theta`` and free run ``y_free`` (N,).
+
+        A point met before (the same ``idx`` and ``theta``; ``y_free`` is their free run on the same record)
+        takes its S'S and S'r from :attr:`points`: the search expands at the same model again after every
+        pruning attempt that removes nothing, and pruning can return to an earlier model (84 distinct points
+        of 187 expansions on the oscillator).
+        """
+        at = (tuple(int(i) for i in idx), np.asarray(theta, dtype=float).tobytes())
+        point = self.points.get(at)
+        if point is None:
+            th = np.zeros(self.M)
+            th[list(idx)] = theta
+            S = self.kernel.jacobian(th, self.X, y_free)[self.start :]
+            r = self.y[self.start :] - y_free[self.start :]
+            point = self.points[at] = (th, S.T @ S, S.T @ r, float(r @ r))  # S.T @ S: one syrk
+        self.theta, self.gram, self.rhs, self.rr = point
 
     def predict(self, models: Sequence[tuple[Sequence[int], np.ndarray]]) -> tuple[np.ndarray, np.ndarray]:
         """For the models ``(idx, theta)`` (C of them): the estimated sum of squared simulation errors (C,) and
