@@ -191,6 +191,22 @@ def test_sensitivity_solve_equals_its_recursion():
     np.testing.assert_allclose(S, ref, rtol=1e-13, atol=1e-13)
 
 
+def test_a_jacobian_written_to_a_reused_workspace_equals_a_fresh_one(model):
+    """The screen's workspace: every call overwrites it with what a call without it returns, bit for bit
+    (the initial-condition rows stay zero, the coefficients of ∂F/∂ŷ are cleared between calls)."""
+    u = _inputs(400, 4)
+    k = SensitivityKernel.from_model(model)
+    X = k.input_parts(u)
+    work = k.workspace(400)
+    for theta in (np.asarray(THETA), 0.5 * np.asarray(THETA), np.asarray(THETA)):
+        y = k.run(theta, X, [0.1, -0.05, 0.02], jacobian=False).y
+        S = k.jacobian(theta, X, y, work=work)
+        assert S is work.S
+        np.testing.assert_array_equal(S, k.jacobian(theta, X, y))
+    with pytest.raises(ValueError, match="workspace for 300 samples"):
+        k.jacobian(theta, X, y, work=k.workspace(300))
+
+
 def test_one_compilation_serves_every_structure(model):
     """The structure is data: many structures, one compiled signature of each kernel."""
     from workbench.narx import _compiled

@@ -49,6 +49,7 @@ class FirstOrderScreen:
     ) -> None:
         self.kernel = SensitivityKernel(ranked, output, inputs)
         self.X = self.kernel.input_parts(U)
+        self.work = self.kernel.workspace(np.shape(y)[0])  # every expansion's Jacobian is written here
         self.y, self.start = np.asarray(y, dtype=float), int(start)
         self.M = len(ranked)
         self.theta = np.zeros(self.M)
@@ -71,7 +72,7 @@ class FirstOrderScreen:
         if point is None:
             th = np.zeros(self.M)
             th[list(idx)] = theta
-            S = self.kernel.jacobian(th, self.X, y_free)[self.start :]
+            S = self.kernel.jacobian(th, self.X, y_free, work=self.work)[self.start :]
             r = self.y[self.start :] - y_free[self.start :]
             point = self.points[at] = (th, S.T @ S, S.T @ r, float(r @ r))  # S.T @ S: one syrk
         self.theta, self.gram, self.rhs, self.rr = point

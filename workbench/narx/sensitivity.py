@@ -34,6 +34,19 @@ YMono = tuple[tuple, ...]  # output key: ((lag, power), ...) of y, (lag, power, 
 
 
 @dataclass(frozen=True)
+class JacobianWork:
+    """Arrays that :meth:`SensitivityKernel.jacobian` writes instead of allocating them, for a caller that
+    takes many Jacobians of one structure over one record and keeps none (the sem screen: 15.7 MB each for
+    60 candidates over 32,768 samples, which the allocator maps and the kernel faults in afresh on every call
+    otherwise: 360,000 page faults in one oscillator search). ``phi`` (R, n) Fortran order, ``a``
+    (ylag + 1, R) and ``S`` (N, n) C order, R = N - max_lag; the Jacobian returned is ``S`` itself."""
+
+    phi: np.ndarray
+    a: np.ndarray
+    S: np.ndarray
+
+
+@dataclass(frozen=True)
 class FreeRun:
     """Free run ``y`` (N,) and sensitivities ``S`` = ∂y/∂θ (N, n) (None if not asked or diverged).
 
@@ -180,8 +193,18 @@ class SensitivityKernel:
             return float("inf"), None
         return (sse, None) if status == -2 else (sse, out)
 
+    def workspace(self, n_samples: int) -> JacobianWork:
+        """The arrays of :meth:`jacobian` over a record of ``n_samples`` samples (:class:`JacobianWork`)."""
+        R, n = int(n_samples) - self.max_lag, len(self.terms)
+        return JacobianWork(np.empty((R, n), order="F"), np.empty((self.ylag + 1, R)), np.zeros((R + self.max_lag, n)))
+
     def jacobian(
-        self, theta: np.ndarray, X: np.ndarray, y: np.ndarray, restart: np.ndarray | None = None
+        self,
+        theta: np.ndarray,
+        X: np.ndarray,
+        y: np.ndarray,
+        restart: np.ndarray | None = None,
+        work: JacobianWork | None = None,
     ) -> np.ndarray:
         """S = ∂ŷ/∂θ (N, n) at parameters ``theta`` along the bounded free run ``y`` (N,) (which need not be
         this structure's own: terms with θ_i = 0 give the sensitivities of adding them).
@@ -190,17 +213,29 @@ class SensitivityKernel:
         conditions of a later segment of stitched segments (multiple shooting: ``y`` the segments' free
         runs one after another, each from its own measured outputs): S = 0 there, so every segment's
         sensitivities start from zero as in a run of its own (bit for bit: only exact zeros are added).
+
+        ``work``, optional: :meth:`workspace` of this record, written instead of new arrays; the result is its
+        ``S``, overwritten by the next call (the same values as without it, bit for bit).
         """
-        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float), restart)
+        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float), restart, work)
 
     def _jacobian(
-        self, theta: np.ndarray, X: np.ndarray, y: np.ndarray, restart: np.ndarray | None = None
+        self,
+        theta: np.ndarray,
+        X: np.ndarray,
+        y: np.ndarray,
+        restart: np.ndarray | None = None,
+        work: JacobianWork | None = None,
     ) -> np.ndarray:
         """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion (``restart``: rows
-        held at S = 0, see :meth:`jacobian`)."""
+        held at S = 0, ``work``: the arrays to write; see :meth:`jacobian`)."""
         n, L = len(self.terms), self.max_lag
         R = X.shape[0]
         N = R + L
+        if work is None:
+            work = self.workspace(N)
+        elif work.S.shape != (N, n) or work.phi.shape != (R, n):
+            raise ValueError(f"workspace for {work.S.shape[0]} samples and {work.S.shape[1]} terms, not {N} and {n}")
         lagged = {lag: y[L - lag : N - lag] for lag in range(1, self.ylag + 1)}  # ŷ(k-lag), k = L..N-1
         mono_cache: dict[YMono, np.ndarray] = {}
 
@@ -215,18 +250,18 @@ class SensitivityKernel:
                 mono_cache[key] = v
             return v
 
-        Phi = np.empty((R, n), order="F")  # built by columns; the compiled solve reads it in blocks of rows
+        Phi = work.phi  # built by columns; the compiled solve reads it in blocks of rows
         for i, key in enumerate(self.ymono):
             np.multiply(X[:, i], mono(key), out=Phi[:, i])
         if restart is not None:  # initial conditions of a later segment: no sensitivity there
             Phi[restart] = 0.0
-        S = np.zeros((N, n))
+        S = work.S  # rows 0..L-1 stay 0 (the initial conditions); the rest is written below
         if self.ylag == 0 or n == 0:
             S[L:] = Phi
             return S
         # a_l(k) = ∂F/∂ŷ(k-l) = Σ_i θ_i X_i(k) ∂m_i/∂ŷ(k-l)
-        ny = self.ylag
-        a = np.zeros((ny + 1, R))
+        a = work.a
+        a.fill(0.0)
         for (key, idx), const in zip(self.groups, self.constant_group):
             if not key or not np.any(theta[idx]):  # θ = 0 (a candidate the model lacks): adds exact zeros
                 continue
