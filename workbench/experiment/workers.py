@@ -25,12 +25,15 @@ changes.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import logging
 import logging.handlers
 import multiprocessing
 import os
 import pickle
 import signal
+import sys
 import threading
 from collections.abc import Callable, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -105,6 +108,22 @@ def _init_worker(queue: Any, level: int, threads: int) -> None:
     os.environ.update(dict.fromkeys(THREAD_VARIABLES, str(threads)))
     threadpool_limits(limits=threads)
     _worker_state["threads"] = threads
+    atexit.register(_end_without_teardown)
+
+
+def _end_without_teardown() -> None:
+    """The worker's last act, once the pool has told it to stop: its standard streams flushed, then
+    ``os._exit(0)``. Its records and results have been sent by then (multiprocessing flushes and joins its
+    queues before the interpreter exits), and what is skipped -- the interpreter's teardown of torch, numba
+    and the worker's arrays, 0.7 s of CPU -- is time the parent spends waiting in the pool's shutdown, after
+    the last pipeline and before it writes the run's outputs. ``atexit`` runs its handlers in reverse order:
+    those registered after it (a library imported during a fit) still run; those registered before it, at
+    import, are skipped with the teardown (``logging.shutdown``: the worker's one handler puts records on the
+    queue and holds nothing to flush). The exit status is 0 (a worker only exits when the pool tells it to)."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(Exception):
+            stream.flush()
+    os._exit(0)
 
 
 def _fit_in_worker(entry: bytes, bundle: bytes, analysis: AnalysisSettings, timeout: float) -> PipelineRun:
