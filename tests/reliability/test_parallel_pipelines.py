@@ -136,3 +136,22 @@ def test_pipeline_jobs_resolves_auto_to_the_cores_and_one_in_a_multirun(value, n
 def test_a_bad_pipeline_jobs_value_is_refused_naming_the_key(compose_cfg, bad):
     spec = to_run_spec(compose_cfg([*TINY, f"pipeline_jobs={bad}"]))
     assert spec.error is not None and "pipeline_jobs" in spec.error, spec.error
+
+
+def test_a_worker_ends_without_the_interpreter_teardown_and_keeps_its_output(tmp_path):
+    """A worker's exit skips the teardown (an ``atexit`` handler registered before the worker started does not
+    run) but still flushes what it wrote, and exits with status 0."""
+    import subprocess
+    import sys
+
+    script = (
+        "import atexit, multiprocessing, sys\n"
+        "atexit.register(lambda: print('teardown ran', flush=True))\n"
+        "from workbench.experiment.workers import _init_worker\n"
+        "_init_worker(multiprocessing.get_context('spawn').Queue(), 20, 1)\n"
+        "print('written, not flushed', end='')\n"
+        "sys.exit(0)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout == "written, not flushed"
