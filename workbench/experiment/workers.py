@@ -42,6 +42,7 @@ from typing import Any
 
 from threadpoolctl import threadpool_limits
 
+from workbench.core.allocator import keep_freed_memory
 from workbench.core.threads import blas_threads
 from workbench.data import DataBundle
 from workbench.experiment.results import PipelineRun
@@ -100,6 +101,7 @@ def _init_worker(queue: Any, level: int, threads: int) -> None:
     worker's life; numpy's OpenBLAS came with this module's imports). A library at two threads per worker
     on two cores made a 0.2 s fit take 14 s (OpenBLAS threads spinning against the other worker)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    keep_freed_memory()  # as the command lines do (workbench.core.allocator)
     root = logging.getLogger()
     handler = logging.handlers.QueueHandler(queue)
     handler.addFilter(_name_the_pipeline)
