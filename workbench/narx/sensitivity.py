@@ -159,7 +159,7 @@ class SensitivityKernel:
         if at >= 0:
             out[at:] = np.nan
             return FreeRun(out, None, True, int(at), bnd)
-        S = self._jacobian(theta, X, out) if jacobian else None
+        S = self.jacobian(theta, X, out) if jacobian else None
         if S is not None and not np.all(np.isfinite(S)):
             return FreeRun(out, None, True, L + int(np.argmax(~np.all(np.isfinite(S[L:]), axis=1))), bnd)
         return FreeRun(out, S, False, None, bnd)
@@ -217,18 +217,7 @@ class SensitivityKernel:
         ``work``, optional: :meth:`workspace` of this record, written instead of new arrays; the result is its
         ``S``, overwritten by the next call (the same values as without it, bit for bit).
         """
-        return self._jacobian(np.asarray(theta, dtype=float), X, np.asarray(y, dtype=float), restart, work)
-
-    def _jacobian(
-        self,
-        theta: np.ndarray,
-        X: np.ndarray,
-        y: np.ndarray,
-        restart: np.ndarray | None = None,
-        work: JacobianWork | None = None,
-    ) -> np.ndarray:
-        """S (N, n) from the bounded free run ``y`` (N,) by the banded sensitivity recursion (``restart``: rows
-        held at S = 0, ``work``: the arrays to write; see :meth:`jacobian`)."""
+        theta, y = np.asarray(theta, dtype=float), np.asarray(y, dtype=float)
         n, L = len(self.terms), self.max_lag
         R = X.shape[0]
         N = R + L
