@@ -209,28 +209,140 @@ def test_save_load_and_printing_keep_the_derived_factors(truth):
 
 
 # -- the damper with the new pools off: bit-identical to the tree before them ---------------------------------
-#: sha256 (first 16 hex digits) of θ bytes + free run on the "random" set + term list, computed with the
-#: tree before output-derived regressors existed; a deliberate numerical change elsewhere regenerates them
-#: (regenerated twice: the generated free-run step nested the polynomial by shared factors, then the compiled
-#: free run (docs/design.md, "The compiled free run") sums it term by term in four partial sums: the free runs
-#: moved by 3.3e-15 (classical) and 5.6e-16 (cluster) of their largest value, the cluster θ by 9e-17 of its
-#: largest; terms unchanged)
-DAMPER_FINGERPRINTS = {"classical": "2d8e3980b996ebaf", "cluster": "a9c4c7d5c348aef4"}
+#: the pools-off fits of the damper's default data (900 samples, 500 for identification, seed 0): terms exactly,
+#: θ (model units) to 12 significant digits and the free-run RRSE on the "random" set, recorded on one machine.
+#: Compared within a tolerance, never bit for bit: BLAS and numba kernels differ by CPU in the last bits
+#: (docs/reliability.md, "Tests that hold on any CPU"); the bit-for-bit check compares two paths of this process.
+DAMPER_REFERENCE = {
+    "classical": {
+        "terms": [
+            "y(k-1)",
+            "x1(k-1)*x3(k-1)",
+            "x2(k-1)*x3(k-1)*x3(k-3)",
+            "x2(k-3)*x3(k-1)*x3(k-3)",
+            "y(k-2)",
+            "x1(k-3)*x3(k-1)",
+            "x2(k-1)^2*x3(k-3)",
+            "x1(k-3)*x2(k-1)",
+            "y(k-1)*x2(k-1)*x3(k-1)",
+            "x2(k-1)^2*x2(k-2)",
+            "y(k-2)*x2(k-1)^2",
+            "y(k-1)*x3(k-1)*x3(k-3)",
+            "y(k-1)*x2(k-3)^2",
+            "y(k-3)*x2(k-1)*x2(k-2)",
+            "y(k-3)",
+            "x2(k-1)*x3(k-2)*x3(k-3)",
+            "y(k-3)^2*x3(k-2)",
+            "y(k-1)*y(k-3)*x3(k-2)",
+            "y(k-1)*x2(k-2)*x3(k-3)",
+            "y(k-2)*x2(k-3)*x3(k-2)",
+            "y(k-2)*x2(k-1)*x2(k-3)",
+            "x2(k-3)^3",
+            "y(k-3)*x1(k-3)",
+            "y(k-3)*x1(k-2)",
+            "x1(k-1)^3",
+            "y(k-3)^3",
+            "y(k-1)*y(k-3)^2",
+            "x2(k-3)^2",
+            "y(k-1)*x2(k-1)",
+            "y(k-2)*x2(k-1)",
+            "x3(k-2)",
+            "x1(k-1)^2*x1(k-3)",
+            "y(k-1)*x2(k-1)*x2(k-3)",
+        ],
+        "theta": [
+            0.467033846282,
+            -0.148494898553,
+            1.65099421335,
+            -0.510136496186,
+            0.289059395991,
+            0.138653663367,
+            0.0604459410018,
+            2.06108745973,
+            -5.92737971951,
+            0.853946294532,
+            -5.29112071326,
+            0.103555692803,
+            -4.45987530349,
+            -0.425053103576,
+            0.119027655473,
+            -0.803179831372,
+            -0.38392731885,
+            0.490799220304,
+            5.06807891671,
+            -1.63211393392,
+            6.59270204416,
+            -0.666689114652,
+            -2.62841525071,
+            2.49449791699,
+            -0.448791237369,
+            0.322350572549,
+            -0.301129447397,
+            -0.143370681428,
+            0.272103641051,
+            -0.165865123264,
+            -0.015154499884,
+            0.424784805056,
+            4.04115545106,
+        ],
+        "rrse": 0.09269980610952619,
+    },
+    "cluster": {
+        "terms": [
+            "y(k-1)",
+            "x1(k-1)*x2(k-1)",
+            "y(k-1)*x2(k-1)*x3(k-1)",
+            "x2(k-1)",
+            "x2(k-1)^3",
+            "x2(k-1)^2",
+            "y(k-1)*x2(k-1)",
+        ],
+        "theta": [
+            0.885877013284,
+            1.81606028875,
+            -1.75642473667,
+            0.237928335335,
+            0.323726726606,
+            -0.109609546179,
+            0.0651846589155,
+        ],
+        "rrse": 0.06341753714464934,
+    },
+}
 
 
-def test_damper_results_are_bit_identical_with_the_pools_off():
-    import hashlib
+def _rrse(y: np.ndarray, ref: np.ndarray) -> float:
+    return float(np.sqrt(np.sum((y - ref) ** 2) / np.sum((ref - ref.mean()) ** 2)))
 
+
+def test_damper_results_with_the_pools_off_match_the_reference():
+    """The paper's pipelines with no output-derived candidates select the recorded terms, and θ and the free-run
+    RRSE agree with the recorded values to 1e-8 and 1e-6 (relative): a change of selection or estimation fails,
+    the last-bit differences of another CPU's kernels do not."""
     from workbench.data import MRDamperData
 
     b = MRDamperData(n_samples=900, n_identification=500, validation=["random"]).build(0)
     ds = b.validation["random"]
-    for pipe in (ClassicalPipeline(), ClusterPipeline(), ClassicalPipeline(output_functions=OutputFunctions())):
+    for pipe in (ClassicalPipeline(), ClusterPipeline()):
         f = pipe.fit(b.identification)
-        y = f.simulate(ds).y
-        blob = np.asarray(f.model.theta).tobytes() + np.nan_to_num(y, nan=7.0).tobytes()
-        digest = hashlib.sha256(blob + str([str(t) for t in f.model.terms]).encode()).hexdigest()[:16]
-        assert digest == DAMPER_FINGERPRINTS[pipe.name], pipe.name
+        ref = DAMPER_REFERENCE[pipe.name]
+        assert [str(t) for t in f.model.terms] == ref["terms"], pipe.name
+        np.testing.assert_allclose(np.asarray(f.model.theta), ref["theta"], rtol=1e-8, atol=1e-12, err_msg=pipe.name)
+        assert _rrse(f.simulate(ds).y, ds.output) == pytest.approx(ref["rrse"], rel=1e-6), pipe.name
+
+
+def test_an_output_functions_part_without_functions_is_bit_identical_to_the_default():
+    """Two paths in one process: the default pipeline and one given an explicit output-functions part with no
+    functions (other lags and degree) select the same terms with the same θ and free run, bit for bit."""
+    from workbench.data import MRDamperData
+
+    b = MRDamperData(n_samples=900, n_identification=500, validation=["random"]).build(0)
+    ds = b.validation["random"]
+    default = ClassicalPipeline().fit(b.identification)
+    off = ClassicalPipeline(output_functions=OutputFunctions(functions=[], lags=2, degree=3)).fit(b.identification)
+    assert [str(t) for t in off.model.terms] == [str(t) for t in default.model.terms]
+    np.testing.assert_array_equal(np.asarray(off.model.theta), np.asarray(default.model.theta))
+    np.testing.assert_array_equal(off.simulate(ds).y, default.simulate(ds).y)
 
 
 # -- Property 3.1 with an output-driven ϕ ----------------------------------------------------------------
