@@ -24,6 +24,7 @@ import logging
 import os
 import secrets
 import shutil
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -33,6 +34,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from workbench.app import claims
 from workbench.app.sweep_outputs import write_sweep_outputs
+from workbench.app.tuning import write_tuning_outputs
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError
 from workbench.experiment.sweep import SWEEP_ID
@@ -62,11 +64,24 @@ _PENDING: dict[str, Any] = {}
 LAST_SWEEP: list[str] = []
 
 
-def _aggregate(root: str, recording: bool) -> None:
+#: the message of a settings search that found no valid point (the command exits 2), else empty
+SEARCH_ERRORS: list[str] = []
+
+
+def _aggregate(root: str, recording: bool, search: DictConfig | None = None) -> None:
+    """The sweep's outputs (``sweep.csv``, ``sweep.md``, ``sweep.rrd``), or a settings search's (``tuning.md``,
+    the tuned experiment file: ``workbench.app.tuning``) when ``search`` is its config."""
     try:
-        files = write_sweep_outputs(root, recording=recording)
-        print(Path(files["sweep.md"]).read_text())  # the aggregate, after the jobs' one-line results
+        if search is not None:
+            files = write_tuning_outputs(root, search)
+            print(Path(files["tuning.md"]).read_text())
+        else:
+            files = write_sweep_outputs(root, recording=recording)
+            print(Path(files["sweep.md"]).read_text())  # the aggregate, after the jobs' one-line results
         log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
+    except ConfigError as exc:  # a search without a valid point: one line, exit 2 (workbench.app.main)
+        SEARCH_ERRORS.append(str(exc))
+        print(f"error: {exc}", file=sys.stderr)
     except Exception as exc:
         log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)
 
@@ -78,7 +93,7 @@ def finish_unfinished_sweep() -> Path | None:
     if not pending or not Path(pending["dir"]).is_dir():
         return None
     log.warning("the sweep in %s ended early; aggregating the jobs it ran", pending["dir"])
-    _aggregate(pending["dir"], pending["recording"])
+    _aggregate(pending["dir"], pending["recording"], pending.get("search"))
     return Path(pending["dir"])
 
 
@@ -96,7 +111,8 @@ class SweepCallback(Callback):
         root.mkdir(parents=True, exist_ok=True)
         atomic_write(root / SWEEP_ID, secrets.token_hex(8))  # each job records it (sweep_id)
         if self.aggregate:
-            _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config))
+            search = config if config.get("tune") is not None else None
+            _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config), search=search)
 
     def _recording(self, config: DictConfig) -> bool:
         return bool(self.recording and config.tracking.enabled)
@@ -104,7 +120,8 @@ class SweepCallback(Callback):
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _PENDING.clear()
         if self.aggregate:
-            _aggregate(str(config.hydra.sweep.dir), self._recording(config))
+            search = config if config.get("tune") is not None else None
+            _aggregate(str(config.hydra.sweep.dir), self._recording(config), search)
 
 
 #: Hydra's record of the current single run, when written aside: {"out": run directory, "pending": dir}
@@ -114,6 +131,17 @@ PENDING_RECORD: dict[str, Path] = {}
 #: optional config groups whose choice names an experiment the user asked for (``optional experiment``
 #: in conf/compare.yaml: Hydra skips a missing optional option silently)
 OPTIONAL_GROUPS = ("experiment",)
+
+
+def searchpath_dirs() -> list[Path]:
+    """The directories of ``hydra.searchpath`` (``file://`` entries, e.g. a settings search's ``tuned/``): the
+    config loader's own list of group options is built before that override applies."""
+    from hydra.core.hydra_config import HydraConfig
+
+    if not HydraConfig.initialized():
+        return []
+    paths = list(HydraConfig.get().get("searchpath") or [])
+    return [Path(str(p)[len("file://") :]) for p in paths if str(p).startswith("file://")]
 
 
 def check_optional_choices(choices: Any) -> None:
@@ -131,6 +159,7 @@ def check_optional_choices(choices: Any) -> None:
         if choice in (None, "null"):
             continue
         options = [o for o in loader.get_group_options(group) if not o.endswith("_schema")]
+        options += [p.stem for d in searchpath_dirs() for p in (d / group).glob("*.yaml")]
         if choice not in options:
             raise ConfigError(f"{group}={choice}: no such {group}; available: {', '.join(sorted(options))}")
 

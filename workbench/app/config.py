@@ -22,6 +22,7 @@ from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
 from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.errors import ConfigError
 from workbench.experiment.settings import check_run_limits, pipeline_jobs
+from workbench.experiment.tuning import TuneSettings
 from workbench.experiment.workers import usable_cores
 from workbench.tracking import TrackingOptions
 
@@ -120,20 +121,32 @@ def check_top_level(record: Mapping[str, Any], allowed: Sequence[str]) -> None:
         raise ConfigError(f"unknown top-level key(s) {unknown}; allowed: {', '.join(allowed)}")
 
 
-def compensation_settings(cfg: Any) -> CompensationSettings | None:
-    """``cfg.compensation`` as :class:`CompensationSettings` (None: no compensation experiment); a bad value
-    or key -> ConfigError naming it."""
-    node = _node(cfg, "compensation")
+def _optional_settings(cfg: Any, key: str, cls: type) -> Any:
+    """``cfg.<key>`` as a ``cls`` dataclass (None when the key is unset); a bad value or key -> ConfigError
+    naming ``<key>``."""
+    node = _node(cfg, key)
     if node is None:
         return None
     try:
-        return _typed(node, CompensationSettings, "compensation")
+        return _typed(node, cls, key)
     except ConfigError:
         raise
     except Exception as exc:
         cause = exc.__cause__ if isinstance(exc.__cause__, (TypeError, ValueError)) else exc
         msg = str(cause).split("\n")[0]
-        raise ConfigError(msg if msg.startswith("compensation") else f"compensation: {msg}") from None
+        raise ConfigError(msg if msg.startswith(key) else f"{key}: {msg}") from None
+
+
+def compensation_settings(cfg: Any) -> CompensationSettings | None:
+    """``cfg.compensation`` as :class:`CompensationSettings` (None: no compensation experiment); a bad value
+    or key -> ConfigError naming it."""
+    return _optional_settings(cfg, "compensation", CompensationSettings)
+
+
+def tune_settings(cfg: Any) -> TuneSettings | None:
+    """``cfg.tune`` as :class:`~workbench.experiment.tuning.TuneSettings` (None: not a settings search); a bad
+    value or key -> ConfigError naming it."""
+    return _optional_settings(cfg, "tune", TuneSettings)
 
 
 def data_choices() -> list[str]:
@@ -265,6 +278,7 @@ def to_run_spec(cfg: Any) -> RunSpec:
             raise ConfigError(str(exc)) from None
         tracking_options(cfg)
         spec.compensation = compensation_settings(cfg)
+        tune_settings(cfg)
         spec.pipelines = build_pipelines(cfg)
         try:
             spec.pipeline_jobs = pipeline_jobs(top["pipeline_jobs"], len(spec.pipelines), usable_cores(), _multirun())

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import math
 import os
 import secrets
 import sys
@@ -23,7 +24,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from workbench.app import callbacks, claims, outputs, reproduction
+from workbench.app import callbacks, claims, outputs, reproduction, tuning
 from workbench.app.config import CONF, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
@@ -167,14 +168,38 @@ def _failure_dir(out: Path) -> Path:
     return out / "failed" / f"exception-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
 
 
-def _compare(cfg: DictConfig) -> None:
+def _search_trial(cfg: DictConfig) -> float:
+    """One trial of a settings search (``experiment=tune``): its objective for Optuna, ``inf`` when it failed
+    (a failed trial is a bad point of the search space, never a reason to stop the search)."""
+    job, out = _sweep_job(), hydra_output_dir()
+    if job is None or out is None:
+        _error("tune: a settings search runs as a multirun: python experiments/compare.py -m experiment=tune")
+        _exit["code"] = max(_exit["code"], 2)
+        return math.inf
+    try:
+        value = tuning.run_trial(cfg, Path(out), run)
+    except ConfigError as exc:
+        _error(str(exc))
+        _exit["code"] = max(_exit["code"], 2)
+        return math.inf
+    except Exception as exc:
+        log.error("trial %s failed: %s: %s", job, type(exc).__name__, exc)
+        return math.inf
+    print(f"job {job}: validation free-run RRSE {value:.4g} (mean over the realizations); outputs: {out}")
+    return value
+
+
+def _compare(cfg: DictConfig) -> float | None:
     """The task of ``experiments/compare.py`` (one job of a sweep): never raises an Exception, so that a
     sweep always reaches its aggregation; a job that fails leaves a summary with its message. Hydra's
-    record of a run written aside (``callbacks.RunDirectoryCallback``) goes where its outputs went."""
+    record of a run written aside (``callbacks.RunDirectoryCallback``) goes where its outputs went.
+    A trial of a settings search returns its objective (:func:`_search_trial`)."""
     out = None
     try:
         if HydraConfig.initialized():
             callbacks.check_optional_choices(HydraConfig.get().runtime.choices)
+        if cfg.get("tune") is not None:
+            return _search_trial(cfg)
         report = run(cfg)
     except ConfigError as exc:  # before computing: bad setting or output location; one line
         callbacks.settle_hydra_record(None)
@@ -211,6 +236,7 @@ def _compare(cfg: DictConfig) -> None:
     if report.summary.get("recording_error"):
         _error(f"recording: {report.summary['recording_error']}")
     _exit["code"] = max(_exit["code"], 2 if report.error else (1 if report.failed else 0))
+    return None
 
 
 #: launchers whose Hydra plugin comes with an extra of this package (``pyproject.toml``)
@@ -229,11 +255,16 @@ def _one_line(text: str) -> str:
     return lines[0] if lines else ""
 
 
+#: sweepers whose Hydra plugin comes with an extra of this package
+SWEEPER_EXTRAS = {"optuna": "tune"}
+
+
 def _launcher_hint(message: str) -> str:
-    """An install hint when the missing option is a launcher whose plugin comes with an extra."""
-    for name, extra in LAUNCHER_EXTRAS.items():
-        if f"hydra/launcher/{name}'" in message:
-            return f" (the {name} launcher needs its extra: pip install -e '.[{extra}]')"
+    """An install hint when the missing option is a launcher or sweeper whose plugin comes with an extra."""
+    for kind, extras in (("launcher", LAUNCHER_EXTRAS), ("sweeper", SWEEPER_EXTRAS)):
+        for name, extra in extras.items():
+            if f"hydra/{kind}/{name}'" in message:
+                return f" (the {name} {kind} needs its extra: pip install -e '.[{extra}]')"
     return ""
 
 
@@ -280,7 +311,11 @@ def _hydra_main(config_name: str, task: Any) -> None:
         if not full:
             os.environ.pop("HYDRA_FULL_ERROR", None)
         callbacks.finish_unfinished_sweep()
-        if callbacks.LAST_SWEEP and _exit["code"] != 130:
+        if callbacks.SEARCH_ERRORS:
+            _exit["code"] = max(_exit["code"], 2)
+        elif (
+            callbacks.LAST_SWEEP and _exit["code"] != 130 and not (Path(callbacks.LAST_SWEEP[0]) / "tuning.md").exists()
+        ):
             _exit["code"] = max(_exit["code"], sweep_exit_code(callbacks.LAST_SWEEP[0]))
 
 

@@ -24,6 +24,7 @@ from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
 from workbench.experiment.settings import AnalysisSettings
+from workbench.experiment.tuning import TuneSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.parts import Part
@@ -143,6 +144,7 @@ class CompareConf:
     # the run index (workbench.experiment.index): None = $WORKBENCH_RUN_INDEX or outputs/runs.sqlite; "off": none
     run_index: str | None = None
     compensation: Optional[CompensationSettings] = None  # noqa: UP045 - experiment=compensation sets it
+    tune: Optional[TuneSettings] = None  # noqa: UP045 - experiment=tune / bouc_wen_tune set it (a settings search)
 
 
 @dataclasses.dataclass
