@@ -18,3 +18,4 @@ noise_std: 8.0e-6
 aux: [z]
 scaling: maxabs
 validation: [validation, multisine_test, sine_sweep]
+training_record: null   # null: simulated; benchmark: the measured training record (workbench/data/records); or a CSV path (u, y)

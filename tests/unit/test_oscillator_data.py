@@ -130,3 +130,57 @@ def test_tiny_preset_sizes_each_data_source(compose_cfg) -> None:
     assert compose_cfg(["experiment=tiny"]).data.n_samples == 900
     assert compose_cfg(["experiment=tiny", "data=mr_damper_sine"]).data.n_samples == 900
     assert compose_cfg([]).data.n_samples == 4000 and compose_cfg(["data=bouc_wen"]).data.samples_per_period == 8192
+
+
+# -- the benchmark's measured training record (workbench/data/records) ---------------------------------------------
+
+
+def _record_columns() -> np.ndarray:
+    """The shipped record's u and y columns read by NumPy (an independent parser), (40960, 2)."""
+    from workbench.data.oscillator import BENCHMARK_TRAINING_RECORD
+
+    return np.loadtxt(BENCHMARK_TRAINING_RECORD, delimiter=",", skiprows=1, usecols=(1, 2))
+
+
+SHORT = {"samples_per_period": 1024, "n_periods": 3, "sweep_f1": 20.0, "sweep_rate": 40.0}
+
+
+def test_the_measured_record_gives_the_training_periods_and_the_test_sets_stay_simulated():
+    from workbench.data import BoucWenData
+
+    rec = BoucWenData(training_record="benchmark", aux=[], **SHORT).build(0)
+    sim = BoucWenData(aux=[], **SHORT).build(0)
+    raw = _record_columns()
+    n = 1024  # transient period 1 dropped; periods 2-3 identify, period 4 validates (scaling round trip: 1 ulp)
+    ident, val = rec.unscaled("identification"), rec.unscaled("validation")
+    np.testing.assert_allclose(ident.inputs["u"], raw[n : 3 * n, 0], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(ident.output, raw[n : 3 * n, 1], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(val.output, raw[3 * n : 4 * n, 1], rtol=1e-15, atol=0)
+    for name in ("multisine_test", "sine_sweep"):  # the same seed simulates the same test records
+        ratio = rec.scaling.scales["y"] / sim.scaling.scales["y"]  # each bundle scaled by its own identification
+        np.testing.assert_allclose(rec.validation[name].output * ratio, sim.validation[name].output, rtol=1e-14)
+    recipe = rec.metadata["recipe"]
+    assert recipe["builder"]["training_record"] == "benchmark" and len(recipe["training_record_sha256"]) == 64
+    assert rec.fingerprint != sim.fingerprint
+    assert not BoucWenData(training_record="benchmark").cacheable and BoucWenData().cacheable
+
+
+def test_a_training_record_that_cannot_serve_is_refused_by_name(tmp_path, monkeypatch):
+    from workbench.data import BoucWenData, oscillator
+
+    with pytest.raises(ValueError, match=r"aux: \['z'\] with training_record='benchmark'"):
+        BoucWenData(training_record="benchmark", **SHORT).build(0)
+    with pytest.raises(ValueError, match=r"has 40960 rows; transient_periods=1 \+ n_periods=5 .* need 49152"):
+        BoucWenData(training_record="benchmark", aux=[]).build(0)
+    other = tmp_path / "rec.csv"
+    other.write_text("t,u,x\n" + "".join(f"{i},{i * 0.1},{i}\n" for i in range(5000)))
+    with pytest.raises(ValueError, match=r"lacks column\(s\) \['y'\]"):
+        BoucWenData(training_record=str(other), aux=[], **SHORT).build(0)
+    changed = tmp_path / "changed.csv"
+    data = oscillator.BENCHMARK_TRAINING_RECORD.read_bytes()
+    changed.write_bytes(data[:-2] + (b"9" if data[-2:-1] != b"9" else b"8") + data[-1:])
+    monkeypatch.setattr(oscillator, "BENCHMARK_TRAINING_RECORD", changed)
+    with pytest.raises(ValueError, match="is not the benchmark's record"):
+        BoucWenData(training_record="benchmark", aux=[], **SHORT).build(0)
+    with pytest.raises(ValueError, match="training_record must be null, 'benchmark' or a CSV path"):
+        BoucWenData(training_record=3, aux=[], **SHORT).build(0)

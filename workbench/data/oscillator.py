@@ -3,10 +3,13 @@
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
+import os
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
@@ -18,10 +21,12 @@ from workbench.core.progress import Progress
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_total_samples
 from workbench.data.channels import make_dataset
+from workbench.data.recorded import read_csv
 from workbench.data.scaling import check_scaling_kind
 from workbench.systems.bouc_wen import (
     GUARD,
     TRAINING_NOISE_STD,
+    BenchmarkRecord,
     BoucWenParams,
     multisine_record,
     resolve_params,
@@ -34,6 +39,10 @@ OSCILLATOR_UNITS: Mapping[str, str] = MappingProxyType({"u": "N", "y": "m", "vel
 #: The test sets (never used for a model choice).
 TEST_SETS = ("multisine_test", "sine_sweep")
 AUX_CHANNELS = ("z", "velocity")
+#: the benchmark's measured training record shipped with the workbench (workbench/data/records/README.md):
+#: ``training_record="benchmark"``; its md5 is checked on every use
+BENCHMARK_TRAINING_RECORD = Path(__file__).parent / "records" / "bouc_wen_benchmark_train.csv"
+BENCHMARK_TRAINING_MD5 = "29af46c1da85efb445f3e20dbb6a7f98"
 
 log = logging.getLogger("workbench.data")
 
@@ -76,11 +85,17 @@ class BoucWenData:
     declarations: loops u–y and y–z (when ``z`` is recorded), no multi-valued input.
     ``scaling``: ``"maxabs"`` (fitted on the identification set) or ``"none"``.
 
-    ``cacheable``: the bundle is a deterministic function of the parameters and the seed, so runs may
-    take it from the data cache (:mod:`workbench.data.cache`).
-    """
+    ``training_record``: None (simulate the training multisine), ``"benchmark"`` (the benchmark's measured
+    training record, :data:`BENCHMARK_TRAINING_RECORD`) or the path of a CSV file with columns ``u`` [N] and
+    ``y`` [m] sampled at ``fs``: its first ``transient_periods`` periods are dropped, the next ``n_periods``
+    are the training periods (the last ``validation_periods`` validate), with the file's own measurement noise
+    (``noise_std`` is not added); the test sets are still simulated from ``seed``. It has no ``z``: ``aux``
+    must be empty.
 
-    cacheable = True
+    ``cacheable``: without a training record the bundle is a deterministic function of the parameters and the
+    seed, so runs may take it from the data cache (:mod:`workbench.data.cache`); a file's contents are not part
+    of the recipe, so a bundle with one is always built afresh.
+    """
 
     def __init__(
         self,
@@ -102,6 +117,7 @@ class BoucWenData:
         aux: Sequence[str] = ("z",),
         scaling: str = "maxabs",
         validation: Sequence[str] = ("validation", *TEST_SETS),
+        training_record: str | None = None,
     ) -> None:
         self.params = params
         self.fs = fs
@@ -121,6 +137,12 @@ class BoucWenData:
         self.aux = aux
         self.scaling = scaling
         self.validation = validation
+        self.training_record = training_record
+
+    @property
+    def cacheable(self) -> bool:
+        """Whether the bundle may come from the data cache (no training record file)."""
+        return self.training_record is None
 
     def get_params(self) -> dict[str, Any]:
         """The constructor parameters as a JSON-friendly dict."""
@@ -159,6 +181,9 @@ class BoucWenData:
         )
         if n_val >= n_periods:
             raise ValueError(f"validation_periods={n_val} leaves no identification period of n_periods={n_periods}")
+        record = self._training_path()
+        if record is not None and aux:
+            raise ValueError(f"aux: {aux} with training_record={self.training_record!r}: the record holds u and y only")
         return _Settings(
             params=p,
             fs=_number(self.fs, "fs"),
@@ -173,7 +198,18 @@ class BoucWenData:
             band=tuple(float(b) for b in self.band) if isinstance(self.band, Sequence) else (),
             aux=aux,
             validation=validation,
+            training_record=record,
         )
+
+    def _training_path(self) -> Path | None:
+        """The training record's file (None: simulated); ValueError naming ``training_record``."""
+        if self.training_record is None:
+            return None
+        if not isinstance(self.training_record, (str, os.PathLike)) or not str(self.training_record).strip():
+            raise ValueError(f"training_record must be null, 'benchmark' or a CSV path, got {self.training_record!r}")
+        if str(self.training_record) == "benchmark":
+            return BENCHMARK_TRAINING_RECORD
+        return Path(self.training_record)
 
     def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
         """Simulate every record and return the scaled ``DataBundle`` (same seed -> same arrays).
@@ -199,9 +235,14 @@ class BoucWenData:
         steps += (sweep.n + GUARD) if "sine_sweep" in st.validation else 0
         progress = Progress("data: Bouc–Wen simulation", steps * st.upsample, log, unit="steps")
         kw = {"params": st.params, "upsample": st.upsample, "progress": progress.advance}
-        train = multisine_record(
-            train_ms, st.n_periods, transient_periods=st.n_tr, noise_std=st.noise_std, rng=g_noise, **kw
-        )
+        if st.training_record is None:
+            train = multisine_record(
+                train_ms, st.n_periods, transient_periods=st.n_tr, noise_std=st.noise_std, rng=g_noise, **kw
+            )
+        else:
+            train, recipe["training_record_sha256"] = recorded_training(
+                st.training_record, st, self.training_record == "benchmark"
+            )
         how_ms = {
             "kind": "multisine",
             "band_hz": list(st.band),
@@ -250,13 +291,44 @@ class _Settings:
     band: tuple[float, ...]
     aux: list[str]
     validation: list[str]
+    training_record: Path | None = None
+
+
+def recorded_training(path: Path, st: _Settings, shipped: bool) -> tuple[BenchmarkRecord, str]:
+    """The training periods of a measured record (CSV columns ``u`` [N], ``y`` [m]): the first ``st.n_tr``
+    periods of ``st.n`` samples dropped, the next ``st.n_periods`` kept, arrays (st.n_periods * st.n,); and the
+    file's sha256 (hex, recorded in the bundle's recipe).
+
+    ``shipped``: the benchmark's record shipped with the workbench, whose md5 is checked. ValueError naming the
+    file for a missing column, too few rows, a changed shipped file."""
+    try:
+        cols = read_csv(path)  # first: the regular-file and size checks before any byte is read
+    except (OSError, ValueError) as exc:
+        raise ValueError(f"training_record: {exc}") from None
+    raw = path.read_bytes()
+    if shipped and hashlib.md5(raw).hexdigest() != BENCHMARK_TRAINING_MD5:
+        raise ValueError(f"training_record: {path} is not the benchmark's record (md5 differs)")
+    missing = [c for c in ("u", "y") if c not in cols]
+    if missing:
+        raise ValueError(f"training_record: {path} lacks column(s) {missing}; has {list(cols)}")
+    need = (st.n_tr + st.n_periods) * st.n
+    if cols.n_rows < need:
+        raise ValueError(
+            f"training_record: {path} has {cols.n_rows} rows; transient_periods={st.n_tr} + n_periods={st.n_periods} "
+            f"periods of samples_per_period={st.n} need {need}"
+        )
+    keep = slice(st.n_tr * st.n, need)
+    u, y = np.asarray(cols["u"], float)[keep], np.asarray(cols["y"], float)[keep]
+    nan = np.full_like(y, np.nan)  # not measured: the record holds u and y only (aux must be empty)
+    desc = f"measured record {path.name}, periods {st.n_tr + 1}-{st.n_tr + st.n_periods} (its own noise)"
+    return BenchmarkRecord(u, y, y, nan, nan, 1.0 / st.fs, 0.0, desc), hashlib.sha256(raw).hexdigest()
 
 
 def _dataset(
     base_meta: Mapping[str, Any], st: _Settings, name: str, rec: Any, sl: slice, t0: int, how: dict[str, Any]
 ) -> Dataset:
     """Samples ``sl`` of the record ``rec`` as the dataset ``name`` (time from sample ``t0``)."""
-    measured = {"u": rec.u[sl], "y": rec.y[sl], "z": rec.z[sl], "velocity": rec.velocity[sl]}
+    measured = {"u": rec.u[sl], "y": rec.y[sl], **{a: getattr(rec, a)[sl] for a in st.aux}}
     meta = dict(
         base_meta,
         set=name,
