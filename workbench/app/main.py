@@ -27,6 +27,7 @@ from omegaconf import DictConfig
 from workbench.app import callbacks, claims, outputs, reproduction, tuning
 from workbench.app.config import CONF, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
+from workbench.app.overrides import quote_channel_expressions
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
 from workbench.core.allocator import keep_freed_memory
@@ -294,6 +295,7 @@ def _hydra_main(config_name: str, task: Any) -> None:
     an unwritable run directory) is one line on stderr and exit 2; Ctrl-C is one line and exit 130; a
     sweep that ends early (a launcher error, a worker killed) still aggregates what its jobs left."""
     keep_freed_memory()  # large temporary arrays from the C heap, not a fresh mmap each (workbench.core.allocator)
+    sys.argv[1:] = quote_channel_expressions(sys.argv[1:])  # data.inputs=[E,v,sign(v)] as a user writes it
     full = os.environ.get("HYDRA_FULL_ERROR") == "1"
     os.environ["HYDRA_FULL_ERROR"] = "1"  # let the exceptions reach us instead of Hydra's printer
     try:
