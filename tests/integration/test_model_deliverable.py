@@ -239,3 +239,20 @@ def test_bad_input_to_a_loaded_model_gives_one_error_and_loses_nothing(fitted_an
     np.testing.assert_array_equal(m.simulate(U, y[: m.max_lag]).y, before)  # the model is untouched
     by_name = {c: U[:, j] for j, c in enumerate(INPUTS)}
     np.testing.assert_array_equal(m.simulate(by_name, y[: m.max_lag]).y, before)  # channels by name work
+
+
+def test_fit_shows_its_array_signature_to_help_and_ides():
+    """``inspect.signature`` (what ``help()`` and IDEs read) of every pipeline's ``fit`` is the array form, not
+    the wrapped ``(train)``; and the keyword options it shows are the ones ``fit`` accepts."""
+    import inspect
+
+    from workbench.pipelines.classical import ClassicalPipeline
+    from workbench.pipelines.cluster import ClusterPipeline
+    from workbench.pipelines.rbf import RBFPipeline
+    from workbench.pipelines.sem import SEMPipeline
+
+    for cls in (ClassicalPipeline, ClusterPipeline, SEMPipeline, RBFPipeline):
+        params = inspect.signature(cls.fit).parameters
+        assert list(params) == ["self", "data", "y", "dt", "inputs", "output", "units", "scaling"], cls.__name__
+        assert params["scaling"].default == "maxabs" and params["dt"].kind is inspect.Parameter.KEYWORD_ONLY
+        assert "fit(U, y, *, dt=1.0" in (cls.fit.__doc__ or "")

@@ -16,6 +16,7 @@ gains, around it:
 from __future__ import annotations
 
 import functools
+import inspect
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
@@ -50,6 +51,20 @@ def training_dataset(
     return Scaling.fit(ds, kind).apply(ds)
 
 
+def _array_fit_signature() -> inspect.Signature:
+    """``(self, data, y=None, *, dt=1.0, inputs=None, output='y', units=None, scaling='maxabs')``: the wrapped
+    ``fit``'s own (``functools.wraps`` would show the pipeline's ``(self, train)``)."""
+    p = inspect.Parameter
+    options = inspect.signature(training_dataset).parameters
+    params = [p("self", p.POSITIONAL_OR_KEYWORD)] + [
+        v.replace(annotation=inspect.Parameter.empty) if k in ("data", "y") else v for k, v in options.items()
+    ]
+    return inspect.Signature(params, return_annotation="Fitted")
+
+
+ARRAY_FIT_SIGNATURE = _array_fit_signature()
+
+
 def accepting_arrays(fit_dataset: Callable[[Any, Dataset], Any]) -> Callable[..., Any]:
     """``fit(train: Dataset)`` -> ``fit(train | U, y=None, **array_options)`` (module docstring)."""
 
@@ -69,6 +84,7 @@ def accepting_arrays(fit_dataset: Callable[[Any, Dataset], Any]) -> Callable[...
         "\n\n        Also ``fit(U, y, *, dt=1.0, inputs=None, output='y', units=None, scaling='maxabs')`` with "
         "U (N, n_inputs), y (N,)\n        in physical units (``workbench.pipelines.arrays``).\n"
     )
+    fit.__signature__ = ARRAY_FIT_SIGNATURE  # type: ignore[attr-defined]  # help() and IDEs, not (train)
     fit._accepts_arrays = True  # type: ignore[attr-defined]
     return fit
 
