@@ -369,3 +369,26 @@ def test_kmeans_is_deterministic_and_finds_clusters() -> None:
     np.testing.assert_allclose(found, true[np.lexsort(true.T[::-1])], atol=0.05)
     with pytest.raises(ValueError, match="n_centers"):
         kmeans(X, 0)
+
+
+def test_equation_prints_the_networks_form_with_its_output_statistics_in_physical_units(tmp_path) -> None:
+    """``equation()`` exists for the RBF as for every fitted model (the README lists it): μ and σ are the
+    identification output's mean and standard deviation in physical units (scale × normalised), the regressors
+    are named and the sizes are the network's; it survives a save/load round trip."""
+    U = np.column_stack(
+        [_smooth_noise(400, np.random.default_rng(1)), np.sign(_smooth_noise(400, np.random.default_rng(1)))]
+    )
+    y = 40.0 * dynamic_dataset().output
+    f = RBFPipeline(ylag=2, xlag=2, seed=3, **SMALL).fit(U, y, inputs=["u", "s"], output="F", units={"F": "N"})
+    text = f.equation()
+    mu_text, sigma_text = text.split(" = ", 1)[1].replace(" [N]", "").split(" + ")[:2]
+    mu, sigma = float(mu_text), float(sigma_text.split("·")[0])
+    scale = f.scales.scale_of("F")
+    assert mu == pytest.approx(f.y_mean * scale, rel=1e-3) and sigma == pytest.approx(f.y_std * scale, rel=1e-3)
+    assert "[F(k-1), F(k-2), u(k-1), u(k-2), s(k-1), s(k-2)]" in text and f"{f.n_parameters} parameters" in text
+    assert "Σ_{i=1..8}" in text and " + lᵀz" in text
+    scaled = f.equation(scaled=True)
+    assert scaled.startswith(f"F(k) = {f.y_mean:.4g} + ") and "[N]" not in scaled
+    assert r"\sum_{i=1}^{8}" in f.equation(latex=True)
+    (path,) = f.save(tmp_path / "rbf.json")
+    assert RBFFitted.load(path).equation() == text

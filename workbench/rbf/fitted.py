@@ -468,6 +468,32 @@ class RBFFitted:
         )
 
     # -- presentation, persistence --------------------------------------------
+    def equation(self, *, latex: bool = False, scaled: bool = False, digits: int = 4) -> str:
+        """The network's printable form (its structure and sizes; the C·(2D+1)+1 weights are in
+        ``to_dict(include_parameters=True)``): ``F(k) = μ + σ·(Σ_{i=1}^{C} a_i exp(−‖(z − c_i) ⊘ w_i‖²) + lᵀz + b)``
+        with the output's mean μ and standard deviation σ over the identification record in physical units
+        (with the output's unit; ``scaled=True``: the normalised units it was trained in) and z the D standardised
+        regressors, named. ``latex``: the same as a LaTeX expression."""
+        scale = 1.0 if scaled else self.scales.scale_of(self.output_name)
+        unit = "" if scaled else (self.scales.unit_of(self.output_name) or "")
+        mu, sigma = f"{self.y_mean * scale:.{digits}g}", f"{self.y_std * scale:.{digits}g}"
+        lin = self.net.linear is not None
+        regs = ", ".join(self.regressor_names())
+        if latex:
+            u = rf"\,\mathrm{{[{unit}]}}" if unit else ""
+            body = rf"\sum_{{i=1}}^{{{self.n_centers}}} a_i e^{{-\lVert (z - c_i) \oslash w_i \rVert^2}}"
+            linear = r" + l^\top z" if lin else ""
+            return (
+                rf"{self.output_name}_{{k}} = {mu}{u} + {sigma}{u}\left({body}{linear} + b\right),"
+                rf"\quad z = \mathrm{{standardised}}\,[\mathrm{{{regs}}}]"
+            )
+        u = f" [{unit}]" if unit else ""
+        return (
+            f"{self.output_name}(k) = {mu}{u} + {sigma}{u}·(Σ_{{i=1..{self.n_centers}}} a_i·exp(−‖(z − c_i) ⊘ w_i‖²)"
+            f"{' + lᵀz' if lin else ''} + b), z = standardised [{regs}] ({self.n_regressors} regressors, "
+            f"{self.n_centers} Gaussian units, {self.n_parameters} parameters)"
+        )
+
     def describe(self) -> ModelDescription:
         C, D = self.n_centers, self.n_regressors
         regs = ", ".join(self.regressor_names())
