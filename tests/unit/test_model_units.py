@@ -248,3 +248,22 @@ def test_output_increment_factors_print_in_physical_units():
     sc = ChannelScales(("E",), "F", (2.0,), 10.0, "maxabs", {"E": "V", "F": "N"})
     fitted = PolynomialFitted("od", model, ("E",), "F", scales=sc, contributions=(3.0, 2.0, 1.0))
     assert fitted.equation(width=10**9) == "F(k) = 0.5 F(k-1) + 0.2 |ΔF|(k-1) + 0.5 [N/V] sign(ΔF)(k-1)·E(k-1)"
+
+
+def test_printed_terms_use_the_channel_names_and_reduce_odd_powers_of_a_sign():
+    """The parameter tables and the equation name E, v, sign(v), F (not x1, x2, x3, y); sign(v)³ is printed
+    sign(v) (it takes only −1, 0, +1), sign(v)² and v³ keep their powers; the values are the model's."""
+    model = PolynomialNARX(
+        "y", ["x1", "x2", "x3"], ["y(k-1)", "x1(k-1)*x3(k-1)^3", "x2(k-1)^3", "x3(k-2)^2*x2(k-1)"], [0.8, 0.5, 0.1, 0.2]
+    )
+    fitted = PolynomialFitted("c", model, ("E", "v", "sign(v)"), "F", multi_valued=("sign(v)",))
+    assert fitted.term_labels() == {
+        "y(k-1)": "F(k-1)",
+        "x1(k-1)*x3(k-1)^3": "E(k-1)·sign(v)(k-1)",
+        "x2(k-1)^3": "v(k-1)^3",
+        "x2(k-1)*x3(k-2)^2": "v(k-1)·sign(v)(k-2)^2",
+    }
+    eq = fitted.equation()
+    assert "0.5 E(k-1)·sign(v)(k-1)" in eq and "sign(v)(k-1)^3" not in eq and "0.1 v(k-1)^3" in eq
+    table = fitted.describe().markdown
+    assert "| `E(k-1)·sign(v)(k-1)` | `x1(k-1)*x3(k-1)^3` |" in table

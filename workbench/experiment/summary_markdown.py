@@ -206,7 +206,9 @@ def _uncertainty_lines(p: Mapping[str, Any]) -> list[str]:
     unc = p.get("uncertainty")
     if not unc:
         return []
-    pars = ", ".join(f"`{t}` {v['value']:+.4g} ± {Z95 * v['se']:.2g}" for t, v in unc["parameters"].items())
+    pars = ", ".join(
+        f"`{v.get('label', t)}` {v['value']:+.4g} ± {Z95 * v['se']:.2g}" for t, v in unc["parameters"].items()
+    )
     out = [f"  - parameters (± 95 %): {pars}"]
     sb = unc.get("stability_bounds")
     if sb:

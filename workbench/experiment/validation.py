@@ -85,6 +85,7 @@ class UncertaintyAnalysis:
 
     parameters: dict[str, tuple[float, float]]
     source: str
+    labels: dict[str, str] = field(default_factory=dict)  # term -> its printed form with the channel names
     clusters: ClusterUncertainty | None = None
     equilibria_se: dict[str, np.ndarray] = field(default_factory=dict)
     equilibria_stable: dict[str, np.ndarray] = field(default_factory=dict)  # per branch (G, R): stable
@@ -103,7 +104,8 @@ class UncertaintyAnalysis:
         out: dict = {
             "source": self.source,
             "parameters": {
-                t: {"value": v, "se": s, "ci95": [v - Z95 * s, v + Z95 * s]} for t, (v, s) in self.parameters.items()
+                t: {"value": v, "se": s, "ci95": [v - Z95 * s, v + Z95 * s], "label": self.labels.get(t, t)}
+                for t, (v, s) in self.parameters.items()
             },
             "clusters": self.clusters.to_dict() if self.clusters is not None else None,
             "stability_bounds": None,
@@ -128,6 +130,8 @@ def uncertainty_analysis(fitted: Fitted, eq: EquilibriumAnalysis | None, source:
         return None
     se = model.standard_errors
     out = UncertaintyAnalysis({str(t): (float(v), float(s)) for t, v, s in zip(model.terms, model.theta, se)}, source)
+    labels = getattr(fitted, "term_labels", None)
+    out.labels = labels() if labels is not None else {}
     out.clusters = cluster_uncertainty(model)
     if eq is None:
         out.not_applicable["equilibria"] = "no bounding structure analysed"

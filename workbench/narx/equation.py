@@ -103,6 +103,11 @@ def _factor_text(name: str, lag: int, power: int, latex: bool) -> str:
     return f"{base}_{{{k}}}" + (f"^{{{power}}}" if power > 1 else "")
 
 
+def term_text(factors: Sequence[tuple[str, int, int]]) -> str:
+    """A term's printed form from its (name, lag, power) factors: ``E(k-1)·sign(v)(k-1)`` (``1``: the constant)."""
+    return "·".join(_factor_text(n, lag, p, False) for n, lag, p in factors) or "1"
+
+
 def _latex_escape(text: str) -> str:
     return re.sub(r"([_%&#$])", r"\\\1", text)
 
@@ -119,7 +124,7 @@ def _term_text(e: EquationTerm, digits: int, latex: bool, first: bool) -> str:
         text = coef + unit + (r"\," + body if body else "")
     else:
         unit = f" [{e.unit}]" if e.unit else ""
-        body = "·".join(_factor_text(n, lag, p, False) for n, lag, p in e.factors)
+        body = term_text(e.factors) if e.factors else ""
         text = coef + unit + (" " + body if body else "")
     if first:
         return text if sign == "+" else f"-{text}" if latex else f"- {text}"

@@ -18,6 +18,7 @@ how to re-create the file.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,7 +32,7 @@ from workbench.core.io import atomic_write, json_safe
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms
+from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms, term_text
 from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import derived, names_of
@@ -244,6 +245,29 @@ class PolynomialFitted:
             units[fn] = "" if kind == "sign" else units.get(out, "")
         return names, scales, units
 
+    def _three_valued(self) -> set[str]:
+        """Printed names of the signals that take only the values −1, 0, +1 (the multi-valued channels and
+        sign(Δy)): an odd power of one is the signal itself, and is printed so."""
+        names = self._printed_signals(scaled=True)[0]
+        sign_dy = {names[fn] for fn in names_of(self.model.output) if derived(fn)[0] == "sign"}
+        return {*self.multi_valued, *sign_dy}
+
+    def _printed_factors(self, factors: Sequence[tuple[str, int, int]]) -> tuple[tuple[str, int, int], ...]:
+        """``factors`` with odd powers of a three-valued signal reduced to 1 (sign(v)³ = sign(v))."""
+        three = self._three_valued()
+        return tuple((n, lag, 1 if n in three and p % 2 else p) for n, lag, p in factors)
+
+    def term_labels(self) -> dict[str, str]:
+        """Each model term (``x1(k-1)*x3(k-1)``) printed with the channel names of the equation
+        (``E(k-1)·sign(v)(k-1)``), in the model's term order."""
+        names = self._printed_signals(scaled=True)[0]
+        return {
+            str(t): term_text(
+                self._printed_factors([(names.get(f.signal, f.signal), f.lag, f.power) for f in t.factors])
+            )
+            for t in self.model.terms
+        }
+
     def equation(self, *, latex: bool = False, scaled: bool = False, digits: int = 4, width: int = LINE_WIDTH) -> str:
         """The model's equation with the channel names, in physical units (coefficients with their units)
         or, ``scaled=True``, in the normalised units it was identified in; terms ordered by the RMS of their
@@ -252,6 +276,7 @@ class PolynomialFitted:
         terms = physical_terms(
             self.model.terms, self.model.theta, names, scales, units, self.model.output, self.contributions
         )
+        terms = [dataclasses.replace(e, factors=self._printed_factors(e.factors)) for e in terms]
         return format_equation(self.output_name, terms, latex=latex, digits=digits, width=width)
 
     def _scales_table(self) -> str:
@@ -265,8 +290,9 @@ class PolynomialFitted:
     def describe(self) -> ModelDescription:
         m = self.model
         se = m.standard_errors
+        labels = self.term_labels()
         rows = "\n".join(
-            f"| `{t}` | `Ω_{t.cluster}` | {v:+.6g} | "
+            f"| `{labels[str(t)]}` | `{t}` | `Ω_{t.cluster}` | {v:+.6g} | "
             + ("— | —" if se is None else f"{se[i]:.3g} | [{v - Z95 * se[i]:+.4g}, {v + Z95 * se[i]:+.4g}]")
             + " |"
             for i, (t, v) in enumerate(zip(m.terms, m.theta))
@@ -281,7 +307,8 @@ class PolynomialFitted:
             f"### {self.pipeline}: polynomial NARX, {m.n_parameters} terms\n\n"
             f"In physical units:\n\n```\n{self.equation()}\n```\n\n$${self.equation(latex=True)}$$\n\n"
             f"In normalised units:\n\n```\n{self.equation(scaled=True)}\n```\n\n{self._scales_table()}\n\n"
-            f"| term ({self.legend()}) | cluster | θ (normalised) | s.e. | 95 % interval |\n|---|---|---|---|---|\n"
+            f"| term | model term ({self.legend()}) | cluster | θ (normalised) | s.e. | 95 % interval |\n"
+            f"|---|---|---|---|---|---|\n"
             f"{rows}\n\n{covariance_source(self)}\n\nCluster coefficients: {clusters}{noise}\n"
         )
         return ModelDescription(
