@@ -113,7 +113,9 @@ def test_coefficient_units_cancel_and_group():
 def test_poor_is_no_better_than_the_mean_or_blind_to_the_inputs(fitted):
     assert poor_reason(fitted, {"a": 0.3, "b": 0.99}) is None
     why = poor_reason(fitted, {"a": 0.3, "b": POOR_RRSE, "c": float("inf")})
-    assert "free-run RRSE >= 1" in why and "b 1" in why and "c diverged" in why
+    assert why.startswith("free run diverged on c; free-run RRSE >= 1 (no better than the mean output) on b (1)")
+    two = poor_reason(fitted, {"other": float("inf"), "x": None})  # a set named "other" reads as a set
+    assert two == "free run diverged on other, x"
     assert "explains < 10 % of the output" in poor_reason(fitted, {"a": 0.96, "b": 0.999})
     assert poor_reason(fitted, {"a": 0.96, "b": 0.5}) is None  # useful somewhere
     blind = PolynomialFitted("c", PolynomialNARX("y", ["x1"], ["y(k-1)"], [-0.1436]), ("u",), "y")

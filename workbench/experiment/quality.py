@@ -43,12 +43,14 @@ def poor_reason(fitted: Any, rrse_by_set: Mapping[str, float]) -> str | None:
     """Why the model is poor (module docstring), or None; ``rrse_by_set``: free-run RRSE per validation set
     (inf for a diverged run)."""
     reasons = []
-    bad = {k: v for k, v in rrse_by_set.items() if not (v is not None and math.isfinite(v) and v < POOR_RRSE)}
-    if bad:
-        cells = ", ".join(
-            f"{k} {'diverged' if v is None or not math.isfinite(v) else f'{v:.4g}'}" for k, v in bad.items()
-        )
+    diverged = [k for k, v in rrse_by_set.items() if v is None or not math.isfinite(v)]
+    if diverged:
+        reasons.append(f"free run diverged on {', '.join(diverged)}")
+    high = {k: v for k, v in rrse_by_set.items() if k not in diverged and v >= POOR_RRSE}
+    if high:
+        cells = ", ".join(f"{k} ({v:.4g})" for k, v in high.items())
         reasons.append(f"free-run RRSE >= {POOR_RRSE:g} (no better than the mean output) on {cells}")
+    bad = [*diverged, *high]
     finite = [v for v in rrse_by_set.values() if v is not None and math.isfinite(v)]
     if not bad and finite and all(v > USELESS_RRSE for v in finite):
         cells = ", ".join(f"{k} {v:.4g}" for k, v in rrse_by_set.items())
