@@ -82,12 +82,31 @@ def finish_unfinished_sweep() -> Path | None:
     return Path(pending["dir"])
 
 
+class SweepRefused(BaseException):
+    """A sweep directory Hydra and the workbench cannot write safely (a ``multirun.yaml`` that is a link...):
+    raised by :meth:`SweepCallback.on_multirun_start` before anything is written. A BaseException, because
+    Hydra turns an Exception of a callback into a warning and goes on; ``workbench.app.main`` reports it in
+    one line, exit 2."""
+
+
+def check_sweep_directory(root: Path) -> None:
+    """:class:`SweepRefused` naming the entries of ``root`` that Hydra or the workbench would write through
+    a link or into a shared file (``claims.unsafe_entries`` with ``claims.SWEEP_WRITTEN``)."""
+    found = claims.unsafe_entries(root, claims.SWEEP_WRITTEN)
+    if found:
+        raise SweepRefused(
+            f"sweep directory {root}: {'; '.join(found[:3])}: the workbench does not write through links or "
+            "into shared files: remove them or choose another hydra.sweep.dir"
+        )
+
+
 class SweepCallback(Callback):
     def __init__(self, aggregate: bool = True, recording: bool = True) -> None:
         self.aggregate = aggregate
         self.recording = recording
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        check_sweep_directory(Path(str(config.hydra.sweep.dir)))
         moved = supersede(Path(config.hydra.sweep.dir))
         if moved is not None:
             log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
@@ -144,8 +163,8 @@ class RunDirectoryCallback(Callback):
         out = Path(os.path.abspath(str(config.hydra.run.dir)))
         try:
             claims.claim_directory(out)
-            taken = (out / "summary.json").exists() or (out / ".hydra").exists()
-        except (claims.DirectoryInUseError, OSError):
+            taken = (out / "summary.json").exists() or (out / ".hydra").exists() or bool(claims.unsafe_entries(out))
+        except (claims.OutputExistsError, OSError):
             taken = True  # the task reports it (prepare_output_dir), in one line
         if not taken or config.hydra.output_subdir is None:
             return

@@ -5,7 +5,9 @@ A run takes an exclusive, non-blocking ``flock`` on ``<dir>/.workbench.lock`` be
 A second run into the same directory while the first lives fails at once (:class:`DirectoryInUseError`,
 naming the holder's pid); nothing waits. The lock dies with its process (a SIGKILL releases it), so a
 directory is never left claimed by a dead run. The lock file itself stays (empty but for the pid) and is
-not an output.
+not an output. The lock file is opened without following links and refused unless it is a regular file
+with one link holding nothing but a pid (``core.files.open_private_file``): a ``.workbench.lock`` that is a
+symbolic link, a hard link or a user's file is never emptied (:class:`UnsafeLockError`, naming it).
 """
 
 from __future__ import annotations
@@ -13,8 +15,11 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
+import re
+import stat
 from pathlib import Path
 
+from workbench.core.files import UnsafePathError, file_kind, open_private_file
 from workbench.experiment import ConfigError
 
 LOCK = ".workbench.lock"
@@ -30,6 +35,27 @@ class OutputExistsError(ConfigError):
 
 class DirectoryInUseError(OutputExistsError):
     """Another live run holds the output directory."""
+
+
+class UnsafeLockError(OutputExistsError):
+    """``<dir>/.workbench.lock`` is not the workbench's lock file (a link, a FIFO, a user's file)."""
+
+
+def _open_lock(key: str, out: str | os.PathLike[str]) -> int:
+    """The lock file's descriptor (see the module docstring); :class:`UnsafeLockError` naming it."""
+    path = os.path.join(key, LOCK)
+    try:
+        fd = open_private_file(path, "run directory's lock file")
+    except UnsafePathError as exc:
+        raise UnsafeLockError(f"{exc} (output directory {out})") from None
+    content = os.pread(fd, 64, 0).strip()
+    if content and not content.isdigit():
+        os.close(fd)
+        raise UnsafeLockError(
+            f"{path}: is not the workbench's lock file (it holds {content[:20]!r}..., not a pid); it is not "
+            f"overwritten: move it out of {out}"
+        )
+    return fd
 
 
 def _key(out: str | os.PathLike[str]) -> str:
@@ -48,7 +74,7 @@ def claim_directory(out: str | os.PathLike[str]) -> bool:
     if key in _HELD:
         return False
     Path(key).mkdir(parents=True, exist_ok=True)
-    fd = os.open(os.path.join(key, LOCK), os.O_RDWR | os.O_CREAT, 0o644)
+    fd = _open_lock(key, out)
     try:
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except BlockingIOError:
@@ -71,3 +97,61 @@ def release_directory(out: str | os.PathLike[str]) -> None:
         with contextlib.suppress(OSError):
             os.ftruncate(fd, 0)
         os.close(fd)  # closing the descriptor releases the flock
+
+
+#: entries of a run directory the workbench or Hydra writes into (besides the lock): Hydra's record and log,
+#: the run's output set, the sets it moves aside
+_WRITTEN = re.compile(r"^(\.hydra|.*\.log|summary\.json|summary\.md|models|partial|failed|refused|.*\.rrd)$")
+
+
+def _unsafe(path: Path, directory: bool) -> str | None:
+    """Why ``path`` cannot be written by the workbench or Hydra (None: it can, or it is absent)."""
+    try:
+        st = os.lstat(path)
+    except FileNotFoundError:
+        return None
+    if stat.S_ISLNK(st.st_mode):
+        return f"{path} is a symbolic link (to {os.readlink(path)})"
+    if directory and stat.S_ISDIR(st.st_mode):
+        return None
+    if not stat.S_ISREG(st.st_mode):
+        return f"{path} is {file_kind(st.st_mode)}"
+    if st.st_nlink != 1:
+        return f"{path} has {st.st_nlink} hard links (its other names would be overwritten)"
+    return None
+
+
+#: entries of a sweep directory the workbench or Hydra writes (before its jobs): Hydra's ``multirun.yaml``,
+#: the sweep id, the aggregate, ``superseded/``
+SWEEP_WRITTEN = re.compile(
+    r"^(multirun\.yaml|\.wb-sweep-id|sweep\.csv|sweep\.md|sweep_runs\.csv|sweep\.rrd|superseded)$"
+)
+_DIRECTORIES = ("models", "partial", "failed", "refused", ".hydra", "superseded")
+
+
+def unsafe_entries(out: str | os.PathLike[str], names: re.Pattern[str] = _WRITTEN) -> list[str]:
+    """Why each entry of the run directory ``out`` that the workbench or Hydra writes (``.hydra/`` and its
+    files, the log, the output set, ``failed/``, ``refused/``) cannot be written without following a link
+    or overwriting another name's content; empty when every one is absent, a plain file or a directory."""
+    out = Path(out)
+    if not out.is_dir():
+        return []
+    found = []
+    for p in sorted(out.iterdir()):
+        if names.match(p.name):
+            why = _unsafe(p, directory=p.name in _DIRECTORIES)
+            found += [why] if why else []
+    hydra = out / ".hydra"
+    if hydra.is_dir() and not hydra.is_symlink():
+        found += [w for q in sorted(hydra.iterdir()) if (w := _unsafe(q, directory=False))]
+    return found
+
+
+def check_writable_entries(out: str | os.PathLike[str]) -> None:
+    """:class:`UnsafeLockError` naming every entry of :func:`unsafe_entries` (refused before computing)."""
+    found = unsafe_entries(out)
+    if found:
+        raise UnsafeLockError(
+            f"output directory {out}: {'; '.join(found[:3])}{'; ...' if len(found) > 3 else ''}: the workbench "
+            "does not write through links or into shared files (not even with overwrite=true): remove them"
+        )

@@ -3,6 +3,12 @@
 ``to_run_spec(cfg)`` instantiates the data builder and every pipeline of ``cfg.pipelines`` from its
 ``catalog`` entry, and converts ``analysis``/``tracking`` to their dataclasses with ``OmegaConf.to_object``;
 the constructors own every default, nothing is restated here.
+
+No ``_target_`` string is imported or called: each names a class of the closed list
+``app.schema.TARGETS`` (the data builders, pipelines and parts of the registered ``conf/`` groups), which is
+called with the node's plain values. A config read back from a run directory (``experiments/figures.py``
+rebuilds the data from ``summary.json``) is data: ``builtins.open``, ``torch.load`` or a nested
+``_target_`` in it is a ConfigError naming the key, and nothing runs.
 """
 
 from __future__ import annotations
@@ -14,10 +20,9 @@ from pathlib import Path
 from typing import Any
 
 from hydra.core.hydra_config import HydraConfig
-from hydra.utils import get_class, instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from workbench.app.schema import CompareConf, SystemConf
+from workbench.app.schema import DATA_TARGETS, PART_TARGETS, PIPELINE_TARGETS, TARGETS, CompareConf, SystemConf
 from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
 from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.errors import ConfigError
@@ -68,14 +73,56 @@ def _typed(node: Any, cls: type, where: str | None = None) -> Any:
     return cls(**dict(node))
 
 
-def check_keys(node: Any, where: str) -> None:
+#: the keys a config node may carry besides its constructor's parameters
+_META_KEYS = ("_target_",)
+
+
+def target_class(node: Mapping[str, Any], where: str, allowed: Sequence[str] = tuple(TARGETS)) -> type:
+    """The class ``node["_target_"]`` names, looked up in the closed list ``allowed`` (never imported);
+    ConfigError naming ``where._target_`` and the allowed classes otherwise."""
+    target = node.get("_target_")
+    if not isinstance(target, str) or target not in allowed:
+        raise ConfigError(
+            f"{where}._target_={target!r} is not one of the workbench's classes for {where} (allowed: "
+            f"{', '.join(sorted({t for t in allowed if t.count('.') == 2} or set(allowed)))}); a config names a "
+            "class of the conf/ groups, nothing else is built"
+        )
+    return TARGETS[target]
+
+
+def _no_targets(value: Any, where: str) -> None:
+    """ConfigError naming the first ``_target_`` (or other ``_``-key) nested in ``value``: a plain value
+    is passed to a constructor as it is, never built."""
+    if isinstance(value, Mapping):
+        for k, v in value.items():
+            if str(k).startswith("_"):
+                raise ConfigError(f"{where}.{k}: a nested {k} is not allowed here (values are data, not objects)")
+            _no_targets(v, f"{where}.{k}")
+    elif isinstance(value, (list, tuple)):
+        for i, v in enumerate(value):
+            _no_targets(v, f"{where}[{i}]")
+
+
+def _kwargs(node: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """The constructor arguments of ``node``: every key but ``_target_``, each a plain value (no nested
+    ``_target_``); an unknown ``_``-key (``_partial_``, ``_args_``) -> ConfigError naming it."""
+    out = {}
+    for k, v in node.items():
+        if k in _META_KEYS:
+            continue
+        if str(k).startswith("_"):
+            raise ConfigError(f"{where}.{k}: not allowed (only _target_ names a class; nothing else is built)")
+        _no_targets(v, f"{where}.{k}")
+        out[str(k)] = v
+    return out
+
+
+def check_keys(node: Any, where: str, allowed: Sequence[str] = tuple(TARGETS)) -> None:
     """ConfigError naming ``where.<key>`` and the allowed keys when ``node`` has a key that the constructor
-    of its ``_target_`` does not take (a key added with ``+`` bypasses the schema)."""
-    try:
-        cls = get_class(str(node["_target_"]))
-        params = inspect.signature(cls.__init__).parameters
-    except Exception:
-        return
+    of its ``_target_`` does not take (a key added with ``+`` bypasses the schema), or when its ``_target_``
+    is not one of ``allowed`` (:func:`target_class`)."""
+    cls = target_class(node, where, allowed)
+    params = inspect.signature(cls.__init__).parameters
     if any(p.kind is p.VAR_KEYWORD for p in params.values()):
         return
     allowed = [k for k in params if k != "self"]
@@ -145,11 +192,13 @@ def data_builder(cfg: Any) -> Any:
     """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.experiment.runner.build_data``
     builds it); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
-    if not data_cfg or "_target_" not in data_cfg:
+    if not isinstance(data_cfg, (Mapping, DictConfig)) or "_target_" not in data_cfg:
         raise ConfigError(f"data: no data config (choose one of {', '.join(f'data={c}' for c in data_choices())})")
-    check_keys(data_cfg, "data")
+    node = OmegaConf.to_container(data_cfg, resolve=True) if OmegaConf.is_config(data_cfg) else dict(data_cfg)
+    check_keys(node, "data", DATA_TARGETS)
+    cls, kwargs = TARGETS[node["_target_"]], _kwargs(node, "data")
     try:
-        return instantiate(data_cfg, _convert_="all")
+        return cls(**kwargs)
     except Exception as exc:
         raise ConfigError(f"data: {exc}") from exc
 
@@ -157,9 +206,10 @@ def data_builder(cfg: Any) -> Any:
 def _default_name(node: Mapping[str, Any]) -> Any:
     """The ``name`` default of the node's ``_target_`` constructor (a variant composed from a pipeline
     file, ``pipeline@catalog.mine: cluster``, carries the file's name, not a setting of the user's)."""
+    cls = TARGETS.get(str(node.get("_target_")))
     try:
-        return inspect.signature(get_class(str(node["_target_"])).__init__).parameters["name"].default
-    except Exception:
+        return inspect.signature(cls.__init__).parameters["name"].default if cls is not None else None
+    except KeyError:
         return None
 
 
@@ -184,7 +234,7 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
             )
         node["name"] = n  # the catalog key names the run (two variants of one pipeline stay apart)
         target = node.get("_target_", "?")
-        check_keys(node, f"catalog.{n}")
+        check_keys(node, f"catalog.{n}", PIPELINE_TARGETS)
         try:
             out.append(PipelineSpec(n, target, build_pipeline(node, f"catalog.{n}")))
         except Exception as exc:
@@ -205,16 +255,18 @@ def build_pipeline(node: dict[str, Any], where: str) -> Any:
     """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
     the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
     parts = {}
+    cls = target_class(node, where, PIPELINE_TARGETS)
     for key, sub in node.items():
         if isinstance(sub, Mapping) and "_target_" in sub:
-            check_keys(sub, f"{where}.{key}")
+            check_keys(sub, f"{where}.{key}", PART_TARGETS)
+            part_kwargs = _kwargs(sub, f"{where}.{key}")
             try:
-                parts[key] = instantiate(sub, _convert_="all")
+                parts[key] = TARGETS[sub["_target_"]](**part_kwargs)
             except Exception as exc:
                 raise _named(exc, f"{where}.{key}") from None
-    kwargs = {k: v for k, v in node.items() if not str(k).startswith("_") and k not in parts}
+    kwargs = _kwargs({k: v for k, v in node.items() if k not in parts}, where)
     try:
-        pipeline = get_class(str(node["_target_"]))(**kwargs, **parts)
+        pipeline = cls(**kwargs, **parts)
     except Exception as exc:
         raise _named(exc, where) from None
     check = getattr(pipeline, "check_params", None)

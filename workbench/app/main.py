@@ -29,7 +29,7 @@ from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
 from workbench.core.allocator import keep_freed_memory
-from workbench.core.io import atomic_write
+from workbench.core.io import atomic_write, read_json
 from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
@@ -159,7 +159,7 @@ def _failure_dir(out: Path) -> Path:
     """Where a run that raised writes its failure summary: ``out``, or ``out/failed/<run>`` when ``out``
     holds a good run's outputs (they are kept, as for a failed pipeline)."""
     try:
-        good = json.loads((out / "summary.json").read_text()).get("status") == "ok"
+        good = read_json(out / "summary.json").get("status") == "ok"
     except (OSError, ValueError, AttributeError):
         good = False
     if not good:
@@ -270,6 +270,9 @@ def _hydra_main(config_name: str, task: Any) -> None:
     except KeyboardInterrupt as exc:
         print(f"interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
         _exit["code"] = 130
+    except callbacks.SweepRefused as exc:  # before Hydra wrote into the sweep directory
+        _error(str(exc))
+        _exit["code"] = max(_exit["code"], 2)
     except Exception as exc:
         message = None if full else _user_error(exc)
         if message is None:

@@ -35,7 +35,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from workbench.app.claims import OutputExistsError, claim_directory
+from workbench.app.claims import OutputExistsError, check_writable_entries, claim_directory
 from workbench.core.io import atomic_write, probe_directory, read_json
 from workbench.experiment import ConfigError, PipelineRun, Report
 from workbench.experiment.loading import MODELS_DIR, SUMMARY_FILE, RunOutputs, load_run  # noqa: F401 (re-exported)
@@ -136,6 +136,9 @@ def foreign_model_files(models: Path) -> list[str]:
         return []
     foreign = []
     for p in sorted(models.iterdir()):
+        if p.is_symlink():  # never followed, never replaced: a link is not the workbench's file
+            foreign.append(f"{MODELS}/{p.name}")
+            continue
         if p.is_file() and p.suffix == ".pt" and p.with_suffix(".json").is_file():
             continue
         try:
@@ -156,6 +159,7 @@ def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = F
     except OSError as exc:
         raise OutputLocationError(f"output directory: {exc}") from None
     claim_directory(out)
+    check_writable_entries(out)
     clean_leftovers(out, tracking)
     used = existing_outputs(out)
     if used and not overwrite:
@@ -249,7 +253,7 @@ def write_partial(report: Report, out: Path, written: dict[str, str]) -> Path:
 
 def _status_of(path: Path) -> str | None:
     try:
-        return json.loads(path.read_text()).get("status")
+        return read_json(path).get("status")
     except (OSError, ValueError, AttributeError):
         return None
 

@@ -115,6 +115,38 @@ CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 BoucWenDataConf = schema_of(BoucWenData, "workbench.data.BoucWenData")
 
 
+def _parts() -> list[type]:
+    """Every pipeline part class (the subclasses of :class:`Part`, recursively)."""
+    out, todo = [], list(Part.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        out.append(cls)
+        todo += cls.__subclasses__()
+    return out
+
+
+#: The closed list of classes a config may build (``_target_`` -> class): the data builders, the pipelines
+#: and their parts of the registered ``conf/`` groups. ``_target_`` strings are looked up here, never
+#: imported: a ``_target_`` read from a run's ``summary.json`` (``experiments/figures.py``) or typed on the
+#: command line cannot name ``builtins.open``, ``torch.load`` or any other callable (docs/reliability.md).
+TARGETS: dict[str, type] = {
+    "workbench.data.MRDamperData": MRDamperData,
+    "workbench.data.CSVData": CSVData,
+    "workbench.data.BoucWenData": BoucWenData,
+    "workbench.pipelines.classical.ClassicalPipeline": ClassicalPipeline,
+    "workbench.pipelines.cluster.ClusterPipeline": ClusterPipeline,
+    "workbench.pipelines.rbf.RBFPipeline": RBFPipeline,
+    "workbench.pipelines.sem.SEMPipeline": SEMPipeline,
+    **{f"{c.__module__}.{c.__qualname__}": c for c in (MRDamperData, CSVData, BoucWenData, *_parts())},
+}
+#: the data builders among :data:`TARGETS`
+DATA_TARGETS = tuple(t for t, c in TARGETS.items() if c in (MRDamperData, CSVData, BoucWenData))
+#: the pipeline classes among :data:`TARGETS`
+PIPELINE_TARGETS = tuple(t for t, c in TARGETS.items() if c in (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline))
+#: the part classes among :data:`TARGETS`
+PART_TARGETS = tuple(t for t, c in TARGETS.items() if isinstance(c, type) and issubclass(c, Part))
+
+
 @dataclasses.dataclass
 class SystemConf:
     name: str = "leva_piroddi_2002"

@@ -5,6 +5,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
+from workbench.core.files import UnsafePathError, check_output_path
 from workbench.core.io import atomic_write
 from workbench.experiment.sweep import DEFAULT_METRICS, aggregate, collect, to_csv, to_markdown
 from workbench.tracking import write_sweep_recording
@@ -16,9 +17,11 @@ def write_sweep_outputs(
     """Aggregate the multirun ``root`` and write its tables (and recording) into it; atomic writes."""
     root = Path(root)
     files = {"sweep.csv": root / "sweep.csv", "sweep.md": root / "sweep.md", "sweep_runs.csv": root / "sweep_runs.csv"}
-    for p in [*files.values(), root / "sweep.rrd"]:  # before reading any job
-        if p.is_dir() or (p.exists() and not p.is_file()):
-            raise ValueError(f"{p} is not a file (a directory?); the sweep's {p.name} is written there: move it away")
+    for p in [*files.values(), root / "sweep.rrd"]:  # before reading any job: no link, no FIFO, no directory
+        try:
+            check_output_path(p, f"sweep's {p.name}")
+        except UnsafePathError as exc:
+            raise UnsafePathError(f"{exc}; the sweep's {p.name} is written there: move it away") from None
     table = collect(root)
     rows = aggregate(table, metrics)
     atomic_write(files["sweep.csv"], to_csv(rows))

@@ -4,8 +4,11 @@ Every output file of the workbench is written with :func:`atomic_write` (tempora
 directory, fsync, rename), so a crash leaves the old file or the new one, never a torn one. A write that
 fails (a full disk: ``ENOSPC``) raises ``OSError`` at once and removes its temporary file; nothing waits.
 
-Every input file is read with :func:`check_input_file` first: a regular file (not a FIFO, a device such as
-``/dev/zero``, or a directory, which would block or never end) of at most a stated size.
+Every input file is read through :mod:`workbench.core.files` (:func:`check_input_file`, :func:`read_json`):
+a regular file (not a FIFO, a device such as ``/dev/zero``, or a directory, which would block or never end)
+of at most a stated size, checked on the open descriptor. :func:`atomic_write` refuses a path where a
+symbolic link, a FIFO, a directory or a device stands (``files.check_output_path``): it never writes through
+a link and never replaces something that is not a file.
 
 Model files are JSON documents with a REQUIRED ``checksum`` (sha256 of the canonical JSON of the rest of
 the document, :func:`document_checksum`): :func:`write_checked_json` adds it, :func:`read_checked_json`
@@ -21,13 +24,14 @@ import json
 import math
 import os
 import re
-import stat
 import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from workbench.core.files import UnsafePathError, check_output_path, open_input, read_input_text
 
 
 def _make_ordinary(path: str) -> None:
@@ -52,8 +56,10 @@ def publish(tmp: str, path: Path) -> None:
 
 
 def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
-    """Write ``data`` to a temporary file next to ``path``, fsync, then rename over ``path``."""
+    """Write ``data`` to a temporary file next to ``path``, fsync, then rename over ``path``; a symbolic link
+    or anything but a regular file at ``path`` -> :class:`~workbench.core.files.UnsafePathError` naming it."""
     path = Path(path)
+    check_output_path(path)
     tmp = temporary_path(path)
     try:
         with open(tmp, "wb") as fh:
@@ -114,30 +120,12 @@ MAX_JSON_DEPTH = 64
 
 
 def check_input_file(path: str | os.PathLike[str], max_bytes: int, what: str = "file") -> int:
-    """The size of ``path`` after checking that it is a regular file of at most ``max_bytes`` bytes.
-
-    A FIFO blocks a reader forever, a character device such as ``/dev/zero`` never ends: both are refused
-    before anything is read. ``FileNotFoundError`` for a missing file; ``ValueError`` naming the file,
-    its kind or its size and the limit otherwise.
-    """
-    p = os.fspath(path)
-    st = os.stat(p)  # follows symlinks: a link to a regular file is that file
-    if not stat.S_ISREG(st.st_mode):
-        kind = (
-            "a FIFO (named pipe)"
-            if stat.S_ISFIFO(st.st_mode)
-            else "a directory"
-            if stat.S_ISDIR(st.st_mode)
-            else "a device"
-            if stat.S_ISCHR(st.st_mode) or stat.S_ISBLK(st.st_mode)
-            else "a socket"
-            if stat.S_ISSOCK(st.st_mode)
-            else "not a regular file"
-        )
-        raise ValueError(f"{p}: {what} must be a regular file, this is {kind}")
-    if st.st_size > max_bytes:
-        raise ValueError(f"{p}: {what} is {st.st_size} bytes, above the limit of {max_bytes} bytes")
-    return int(st.st_size)
+    """The size of ``path`` after checking that it is a regular file of at most ``max_bytes`` bytes
+    (``files.open_input``: a FIFO or a device such as ``/dev/zero`` is refused before anything is read).
+    ``FileNotFoundError`` for a missing file; ``ValueError`` naming the file, its kind or its size and the
+    limit otherwise."""
+    with open_input(path, max_bytes, what) as fh:
+        return int(os.fstat(fh.fileno()).st_size)
 
 
 _STRING = re.compile(r'"(?:[^"\\]|\\.)*"')
@@ -158,10 +146,10 @@ def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> 
     deep); unreadable, too large, too deep or malformed -> ValueError naming the file."""
     p = os.fspath(path)
     try:
-        check_input_file(p, max_bytes, "a JSON document")
-        with open(p, encoding="utf-8") as fh:
-            text = fh.read()
-    except (OSError, UnicodeDecodeError) as exc:
+        text = read_input_text(p, max_bytes, "a JSON document")
+    except UnsafePathError:
+        raise
+    except (OSError, ValueError) as exc:
         raise ValueError(f"{p}: unreadable JSON ({type(exc).__name__}: {exc})") from None
     deepest = json_depth(text)
     if deepest > MAX_JSON_DEPTH:

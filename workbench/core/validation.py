@@ -11,6 +11,21 @@ from typing import Any
 
 import numpy as np
 
+#: The largest lag a model file may declare (a term ``y(k-1001)``, an RBF ``ylag``/``xlag`` above it is
+#: refused when the file is read; docs/reliability.md, "Reliability 4"). The workbench's models use lags of
+#: at most a few tens of samples; a lag of 20000 makes ``equilibria()`` run for minutes and one of 10^9
+#: asks for gigabytes, so such a file is damaged or hostile, never a model to evaluate.
+MAX_MODEL_LAG = 1000
+
+
+def check_model_lag(lag: int, what: str) -> None:
+    """ValueError naming ``what`` (a term, ``ylag``) when ``lag`` exceeds :data:`MAX_MODEL_LAG`."""
+    if lag > MAX_MODEL_LAG:
+        raise ValueError(
+            f"{what} reaches {lag} samples back, above the limit of {MAX_MODEL_LAG} for a model file "
+            "(workbench.core.validation.MAX_MODEL_LAG): refused"
+        )
+
 
 def first_nonfinite(a: np.ndarray) -> int | None:
     """Flat index of the first NaN/inf of ``a``, or None; one pass when all values are finite."""

@@ -4,6 +4,7 @@ split/scale steps, and ``save_bundle``/``load_bundle`` (npz + JSON header, no pi
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -15,7 +16,8 @@ from typing import Any
 import numpy as np
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import json_safe
+from workbench.core.files import read_input_bytes
+from workbench.core.io import atomic_write, json_safe
 from workbench.data.scaling import Scaling
 
 
@@ -230,10 +232,17 @@ def _seed_info(seed: Any) -> Any:
 
 BUNDLE_KIND = "workbench.DataBundle"
 BUNDLE_VERSION = 1
+#: the largest data bundle read (bytes; a cache entry): far above the 10^7-sample records the workbench handles
+MAX_BUNDLE_BYTES = 4 * 2**30
 
 
 def save_bundle(bundle: DataBundle, path: str | os.PathLike[str]) -> Path:
-    """Write ``bundle`` as an ``.npz`` of float64 arrays plus a JSON header (no pickle)."""
+    """Write ``bundle`` (:func:`bundle_bytes`) to ``path`` atomically, never through a link."""
+    return atomic_write(path, bundle_bytes(bundle))
+
+
+def bundle_bytes(bundle: DataBundle) -> bytes:
+    """``bundle`` as the bytes of an ``.npz`` of float64 arrays plus a JSON header (no pickle)."""
     header: dict[str, Any] = {
         "kind": BUNDLE_KIND,
         "version": BUNDLE_VERSION,
@@ -263,18 +272,19 @@ def save_bundle(bundle: DataBundle, path: str | os.PathLike[str]) -> Path:
         for j, v in enumerate(ds.aux.values()):
             arrays[f"d{i}_aux{j}"] = v
     arrays["header"] = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    p = Path(path)
-    with open(p, "wb") as fh:
-        np.savez(fh, **arrays)
-    return p
+    buf = io.BytesIO()
+    np.savez(buf, **arrays)
+    return buf.getvalue()
 
 
-def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
-    """Read a file written by ``save_bundle``; wrong kind/version or a fingerprint that
-    does not match the arrays -> ``ValueError``."""
+def load_bundle(path: str | os.PathLike[str], data: bytes | None = None) -> DataBundle:
+    """Read a file written by ``save_bundle`` (``data``: its bytes, already read by the caller), through
+    ``core.files.read_input_bytes`` (a FIFO, a device or a file above :data:`MAX_BUNDLE_BYTES` is refused);
+    wrong kind/version or a fingerprint that does not match the arrays -> ``ValueError``."""
     p = os.fspath(path)
     try:
-        npz = np.load(p, allow_pickle=False)
+        raw = data if data is not None else read_input_bytes(p, MAX_BUNDLE_BYTES, "data bundle")
+        npz = np.load(io.BytesIO(raw), allow_pickle=False)
     except (OSError, ValueError) as exc:
         raise ValueError(f"{p}: not a data bundle file ({exc})") from None
     if not isinstance(npz, np.lib.npyio.NpzFile):

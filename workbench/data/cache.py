@@ -15,7 +15,6 @@ never read a half-written archive.
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import json
 import logging
@@ -23,8 +22,9 @@ import os
 from pathlib import Path
 from typing import Any
 
-from workbench.core.io import atomic_write, publish, temporary_path
-from workbench.data.bundle import DataBundle, load_bundle, save_bundle
+from workbench.core.files import read_input_bytes
+from workbench.core.io import atomic_write, read_json
+from workbench.data.bundle import MAX_BUNDLE_BYTES, DataBundle, bundle_bytes, load_bundle
 
 log = logging.getLogger("workbench.data")
 
@@ -58,8 +58,8 @@ def _verified(path: Path, record_path: Path, rec: dict[str, Any]) -> tuple[DataB
     if not path.exists() and not record_path.exists():
         return None, ""
     try:
-        record = json.loads(record_path.read_text())
-        data = path.read_bytes()
+        record = read_json(record_path)  # a FIFO or a link to /dev/zero: refused, not read
+        data = read_input_bytes(path, MAX_BUNDLE_BYTES, "cached data bundle")
     except (OSError, ValueError) as exc:
         return None, f"unreadable ({type(exc).__name__}: {exc})"
     if not isinstance(record, dict) or record.get("recipe") != json.loads(json.dumps(rec, default=str)):
@@ -67,7 +67,7 @@ def _verified(path: Path, record_path: Path, rec: dict[str, Any]) -> tuple[DataB
     if hashlib.sha256(data).hexdigest() != record.get("sha256"):
         return None, "the archive's sha256 does not match its record (truncated or modified)"
     try:
-        bundle = load_bundle(path)
+        bundle = load_bundle(path, data)
     except ValueError as exc:
         return None, f"the archive does not load ({exc})"
     if bundle.fingerprint != record.get("fingerprint"):
@@ -99,18 +99,10 @@ def cached_build(builder: Any, seed: int, cache_dir: str | os.PathLike[str]) -> 
 
 def _store(bundle: DataBundle, rec: dict[str, Any], path: Path, record_path: Path) -> None:
     """Write the archive, then its record (a reader checks the record's sha256 against the archive)."""
-    tmp = None
     try:
-        tmp = temporary_path(path, ".npz")
-        save_bundle(bundle, tmp)
-        digest = hashlib.sha256(Path(tmp).read_bytes()).hexdigest()
-        publish(tmp, path)
-        tmp = None
-        record = {"recipe": rec, "sha256": digest, "fingerprint": bundle.fingerprint}
+        data = bundle_bytes(bundle)
+        atomic_write(path, data)  # a link, a FIFO or a directory in its place: refused (UnsafePathError)
+        record = {"recipe": rec, "sha256": hashlib.sha256(data).hexdigest(), "fingerprint": bundle.fingerprint}
         atomic_write(record_path, json.dumps(record, indent=1, default=str))
-    except OSError as exc:  # a read-only or full disk: the run goes on without the cache
+    except (OSError, ValueError) as exc:  # a read-only or full disk, a link: the run goes on without the cache
         log.warning("data: could not store the bundle in the cache %s (%s)", path.parent, exc)
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import io
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -12,7 +13,8 @@ from typing import Any
 import numpy as np
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import check_input_file
+from workbench.core.files import open_input
+from workbench.core.io import atomic_write
 from workbench.core.params import constructor_params
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
@@ -84,9 +86,9 @@ def read_csv(
     """
     path_s = os.fspath(path)
     check_delimiter(delimiter)
-    check_input_file(path_s, MAX_CSV_BYTES, "CSV file")  # a FIFO or /dev/zero would block or never end
     try:  # utf-8-sig: a byte-order mark (spreadsheet exports) must not become part of the first name
-        with open(path_s, newline="", encoding="utf-8-sig") as fh:
+        with open_input(path_s, MAX_CSV_BYTES, "CSV file") as raw:  # a FIFO or /dev/zero: refused, not read
+            fh = io.TextIOWrapper(raw, newline="", encoding="utf-8-sig")
             rows = list(csv.reader(fh, delimiter=delimiter))
     except UnicodeDecodeError as exc:
         raise ValueError(f"{path_s}: not a UTF-8 text file ({exc})") from None
@@ -129,13 +131,12 @@ def save_csv(path: str | os.PathLike[str], columns: Mapping[str, Any], *, delimi
     if len(n) != 1 or any(a.ndim != 1 for a in arrays):
         raise ValueError(f"columns must be one-dimensional of equal length, got shapes {[a.shape for a in arrays]}")
     check_delimiter(delimiter)
-    p = Path(path)
-    with open(p, "w", newline="", encoding="utf-8") as fh:
-        w = csv.writer(fh, delimiter=delimiter)
-        w.writerow(names)
-        for row in zip(*(a.tolist() for a in arrays)):
-            w.writerow([repr(v) for v in row])
-    return p
+    buf = io.StringIO(newline="")
+    w = csv.writer(buf, delimiter=delimiter)
+    w.writerow(names)
+    for row in zip(*(a.tolist() for a in arrays)):
+        w.writerow([repr(v) for v in row])
+    return atomic_write(path, buf.getvalue())  # never through a link (core.files.check_output_path)
 
 
 class CSVData:

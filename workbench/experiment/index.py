@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, TypeVar
 
+from workbench.core.files import UnsafePathError, check_output_path, open_private_file
 from workbench.experiment.records import SUMMARY, RunRecord, run_record
 
 log = logging.getLogger("workbench.index")
@@ -147,12 +148,18 @@ class Recovery:
 def _file_lock(path: Path) -> Iterator[None]:
     """An exclusive advisory lock on ``<index>.lock`` (recovering a corrupt index)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    with open(f"{path}.lock", "a") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
+    try:
+        fd = open_private_file(f"{path}.lock", "run index lock file")  # never through a link
+    except UnsafePathError as exc:
+        raise RunIndexError(str(exc)) from None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
         try:
             yield
         finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
+            fcntl.flock(fd, fcntl.LOCK_UN)
+    finally:
+        os.close(fd)
 
 
 class RunIndex:
@@ -296,7 +303,18 @@ def find_run_dirs(roots: Iterable[Path]) -> list[Path]:
 # -- opening ---------------------------------------------------------------------------
 
 
+def check_index_files(path: Path) -> None:
+    """RunIndexError naming the index file, its journal or lock when one is a symbolic link, a FIFO, a
+    directory or a device (SQLite would write through the link or block on the FIFO)."""
+    for suffix in ("", "-wal", "-shm", "-journal", ".lock"):
+        try:
+            check_output_path(f"{path}{suffix}", "run index")
+        except UnsafePathError as exc:
+            raise RunIndexError(f"run index: {exc}") from None
+
+
 def _connect(path: Path) -> sqlite3.Connection:
+    check_index_files(path)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         con = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S, isolation_level=None)

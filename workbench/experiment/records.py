@@ -14,7 +14,6 @@ index can always be rebuilt from the run directories (the files are the source o
 from __future__ import annotations
 
 import hashlib
-import json
 import math
 import os
 import re
@@ -25,6 +24,9 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+
+from workbench.core.files import MAX_TEXT_BYTES, read_input_text
+from workbench.core.io import read_json
 
 SUMMARY = "summary.json"
 #: pipeline-level scalars of a summary entry (indexed with an empty set name)
@@ -109,9 +111,9 @@ def _choices(directory: Path) -> dict[str, Any]:
     if not path.is_file():
         return {}
     try:
-        doc = yaml.safe_load(path.read_text()) or {}
+        doc = yaml.safe_load(read_input_text(path, MAX_TEXT_BYTES, "Hydra record")) or {}
         choices = ((doc.get("hydra") or {}).get("runtime") or {}).get("choices") or {}
-    except (OSError, yaml.YAMLError, AttributeError):
+    except (OSError, ValueError, yaml.YAMLError, AttributeError):
         return {}
     return {str(k): v for k, v in choices.items() if not str(k).startswith("hydra/")}
 
@@ -152,10 +154,10 @@ def _files(directory: Path) -> list[str]:
 def read_summary(directory: Path) -> dict[str, Any]:
     """The run's ``summary.json``; ValueError naming the file when it is missing, torn or not a summary."""
     path = directory / SUMMARY
+    if not os.path.lexists(path):
+        raise ValueError(f"{path}: no summary.json (not a run directory, or the run has not finished)")
     try:
-        doc = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise ValueError(f"{path}: no summary.json (not a run directory, or the run has not finished)") from None
+        doc = read_json(path)  # a regular file of bounded size: a FIFO or /dev/zero is refused, not read
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: unreadable summary: {exc}") from None
     if not isinstance(doc, dict) or str(doc.get("schema", "")).split("/")[0] != "workbench.summary":

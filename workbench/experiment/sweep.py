@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import csv
 import io
-import json
+import logging
 import math
 import re
 from collections.abc import Iterable, Mapping, Sequence
@@ -24,7 +24,11 @@ from typing import Any
 import numpy as np
 import yaml
 
+from workbench.core.files import MAX_TEXT_BYTES, read_input_text
+from workbench.core.io import read_json
 from workbench.experiment.quality import EVALUATED
+
+log = logging.getLogger("workbench.sweep")
 
 SUMMARY = "summary.json"
 DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse")
@@ -93,7 +97,12 @@ def _read_overrides(job: Path) -> dict[str, str]:
     if not path.exists():
         return {}
     out = {}
-    for line in path.read_text().splitlines():
+    try:
+        text = read_input_text(path, MAX_TEXT_BYTES, "Hydra overrides record")
+    except (OSError, ValueError) as exc:
+        log.warning("%s: not read (%s)", path, exc)
+        return {}
+    for line in text.splitlines():
         line = line.strip()
         if line.startswith("- "):
             m = _OVERRIDE.match(line[2:].strip().strip("'\""))
@@ -110,8 +119,8 @@ SWEEP_ID = ".wb-sweep-id"
 def read_sweep_id(root: str | Path) -> str | None:
     """The id of the sweep in ``root`` (None for a sweep written before ids, or no sweep)."""
     try:
-        return (Path(root) / SWEEP_ID).read_text().strip() or None
-    except OSError:
+        return read_input_text(Path(root) / SWEEP_ID, MAX_TEXT_BYTES, "sweep id").strip() or None
+    except (OSError, ValueError):
         return None
 
 
@@ -138,7 +147,7 @@ def collect(root: str | Path) -> SweepTable:
             rows.append(SweepRow(job.name, job, ov, "missing", "no summary.json (job crashed or still running)", None))
             continue
         try:
-            summary = json.loads(path.read_text())
+            summary = read_json(path)  # a FIFO or a link to /dev/zero is refused, not read
             if not isinstance(summary, dict):
                 raise ValueError(f"not a workbench summary (a JSON {type(summary).__name__}, not an object)")
             if str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
@@ -188,7 +197,7 @@ def _expected_jobs(root: Path) -> int | None:
     if not path.exists():
         return None
     try:
-        cfg = yaml.safe_load(path.read_text()) or {}
+        cfg = yaml.safe_load(read_input_text(path, MAX_TEXT_BYTES, "Hydra sweep record")) or {}
         params = ((cfg.get("hydra") or {}).get("overrides") or {}).get("task") or []
         n = 1
         for o in params:

@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
+from workbench.core.files import check_output_path, has_prefix
 from workbench.core.io import publish, temporary_path
 from workbench.core.palette import BRANCH_COLORS, pipeline_colors
 
@@ -81,6 +82,17 @@ def new_figure(width: float, height: float, nrows: int = 1, ncols: int = 1, **kw
     return fig, fig.subplots(nrows, ncols, squeeze=False, **kw)
 
 
+#: the first bytes of the figure files the workbench writes: an existing file of another kind at a figure's
+#: path is refused, not replaced
+FIGURE_MAGIC = {
+    "pdf": (b"%PDF",),
+    "png": (b"\x89PNG",),
+    "svg": (b"<?xml", b"<svg"),
+    "eps": (b"%!PS",),
+    "ps": (b"%!PS",),
+}
+
+
 def save(fig: Figure, out: Path, stem: str, formats: Sequence[str] = FORMATS) -> list[Path]:
     """Write ``fig`` as ``out/<stem>.<format>`` for each format, each atomically; returns the paths."""
     import matplotlib
@@ -89,6 +101,8 @@ def save(fig: Figure, out: Path, stem: str, formats: Sequence[str] = FORMATS) ->
     paths = []
     for fmt in formats:
         path = out / f"{stem}.{fmt}"
+        magic = FIGURE_MAGIC.get(fmt.lower())
+        check_output_path(path, f"{fmt} figure", ours=None if magic is None else lambda p, m=magic: has_prefix(p, m))
         tmp = temporary_path(path, suffix=f".{fmt}")
         try:
             with matplotlib.rc_context(RC):

@@ -16,7 +16,7 @@ import numpy as np
 
 from workbench.core.io import check_document
 from workbench.core.results import SimulationResult
-from workbench.core.validation import simulation_bound
+from workbench.core.validation import check_model_lag, simulation_bound
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria, polynomial_equilibria_many
 from workbench.narx.freerun import RecursionTables, recursion_tables, run_recursion
 from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
@@ -460,6 +460,7 @@ class PolynomialNARX:
     def from_dict(cls, d: Mapping[str, Any]) -> PolynomialNARX:
         """The model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, MODEL_KIND, MODEL_VERSION)
+        _check_document_lags(d)
         try:
             return cls(
                 d["output"],
@@ -478,3 +479,13 @@ class PolynomialNARX:
 
     def __repr__(self) -> str:
         return f"PolynomialNARX({self.equation()!r})"
+
+
+def _check_document_lags(d: Mapping[str, Any]) -> None:
+    """ValueError naming the first term of a model document whose lag exceeds ``MAX_MODEL_LAG`` (checked
+    before the model is built: a term ``y(k-1000000000)`` would ask for gigabytes)."""
+    for key in ("terms", "noise_terms"):
+        terms = d.get(key) or ()
+        for t in terms if isinstance(terms, (list, tuple)) else ():
+            if isinstance(t, str):
+                check_model_lag(Term.parse(t).max_lag, f"{key[:-1].replace('_', ' ')} {t!r}")

@@ -15,6 +15,8 @@ Everything runs in float64. Training lives in :mod:`workbench.rbf.training`.
 
 from __future__ import annotations
 
+import io
+import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -23,11 +25,12 @@ import numpy as np
 import torch
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import document_checksum, read_json, write_checked_json
+from workbench.core.files import read_input_bytes
+from workbench.core.io import MAX_JSON_BYTES, document_checksum, read_json, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.core.validation import simulation_bound
+from workbench.core.validation import check_model_lag, simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points_many
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
@@ -578,7 +581,7 @@ class RBFFitted:
         """
         p = Path(path)
         pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
-        if not pj.is_file():
+        if not os.path.lexists(pj):  # a FIFO or a device exists: read_json names what it is
             raise FileNotFoundError(f"RBF model file {pj} does not exist")
         d = read_json(pj)
         if isinstance(d, Mapping) and "parameters" in d and "checksum" not in d:  # required in a file
@@ -658,10 +661,11 @@ class RBFFitted:
 def _two_file_state(pj: Path) -> Mapping[str, Any]:
     """The weights of the two-file format of earlier versions, ``<prefix>.pt`` (no pickle: weights only)."""
     pt = pj.with_suffix(".pt")
-    if not pt.is_file():
+    if not os.path.lexists(pt):
         raise FileNotFoundError(f"{pj}: holds no parameters and the state file {pt} does not exist")
+    raw = read_input_bytes(pt, MAX_JSON_BYTES, "RBF state file")  # a FIFO or /dev/zero: refused, not read
     try:
-        state = torch.load(pt, map_location="cpu", weights_only=True)
+        state = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
     except Exception as exc:
         raise ValueError(f"{pt}: not an RBF state file ({type(exc).__name__}: {exc})") from None
     if not isinstance(state, Mapping):
@@ -709,6 +713,7 @@ def _names_and_lags(d: Mapping[str, Any]) -> tuple[list[str], int, int | list[in
     for key, v, least in (("ylag", ylag, 1), ("xlag", xlag, lo)):
         if not isinstance(v, list) and (isinstance(v, bool) or not isinstance(v, int) or v < least):
             raise ValueError(f"{key} must be an integer >= {least}, got {v!r}")
+        check_model_lag(max(v) if isinstance(v, list) and v else v if isinstance(v, int) else 0, f"{key}={v!r}")
     return list(names), ylag, xlag
 
 

@@ -39,6 +39,7 @@ import numpy as np
 import rerun as rr
 
 from workbench.analysis.hysteresis import last_cycle
+from workbench.core.files import check_output_path, has_prefix
 from workbench.core.io import atomic_write
 from workbench.experiment.results import Report
 from workbench.tracking import blueprint as bp
@@ -565,10 +566,22 @@ def encode(application_id: str, recording_id: str, blueprint: Any, fill) -> byte
     return data + (stream.read(flush=False) or b"")
 
 
+#: the first bytes of a rerun recording file (``.rrd``: "RRF" and the format's version digit)
+RRD_MAGIC = (b"RRF",)
+
+
+def check_recording_path(path: Path) -> None:
+    """Before encoding: :class:`~workbench.core.files.UnsafePathError` naming ``path`` when it is a link,
+    not a regular file, or an existing file that is not a rerun recording (a user's notes, the run index):
+    such a file is never replaced."""
+    check_output_path(path, "rerun recording (.rrd)", ours=lambda p: has_prefix(p, RRD_MAGIC))
+
+
 def save_atomically(path: Path, application_id: str, recording_id: str, blueprint: Any, fill) -> Path:
     """:func:`encode`, then ``atomic_write`` to ``path``; a failed write -> :class:`RecordingWriteError`
     (no temporary file left, no partial ``path``)."""
     path = Path(path)
+    check_recording_path(path)
     data = encode(application_id, recording_id, blueprint, fill)
     try:
         atomic_write(path, data)
