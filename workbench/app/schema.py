@@ -142,7 +142,9 @@ TARGETS: dict[str, type] = {
 #: the data builders among :data:`TARGETS`
 DATA_TARGETS = tuple(t for t, c in TARGETS.items() if c in (MRDamperData, CSVData, BoucWenData))
 #: the pipeline classes among :data:`TARGETS`
-PIPELINE_TARGETS = tuple(t for t, c in TARGETS.items() if c in (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline))
+PIPELINE_TARGETS = tuple(
+    t for t, c in TARGETS.items() if c in (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline)
+)
 #: the part classes among :data:`TARGETS`
 PART_TARGETS = tuple(t for t, c in TARGETS.items() if isinstance(c, type) and issubclass(c, Part))
 
