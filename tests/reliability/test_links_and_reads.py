@@ -20,7 +20,6 @@ import pytest
 
 from workbench.app import claims
 from workbench.app.outputs import OutputExistsError, prepare_output_dir
-from workbench.core.files import UnsafePathError
 from workbench.core.io import atomic_write, with_checksum
 from workbench.narx import PolynomialNARX
 from workbench.pipelines.io import load_model, save_model
@@ -90,7 +89,7 @@ def test_the_lock_file_is_never_followed_emptied_or_shared(tmp_path, plant):
         os.mkfifo(lock)
     else:
         lock.mkdir()
-    with no_hang(10), pytest.raises(claims.UnsafeLockError, match=claims.LOCK):
+    with no_hang(10), pytest.raises(claims.OutputExistsError, match=claims.LOCK):
         claims.claim_directory(out)
     assert notes.read_bytes() == NOTES
     assert not (tmp_path / "created-through-the-link").exists()
@@ -209,7 +208,7 @@ def test_atomic_write_refuses_a_link_or_a_fifo_by_name(tmp_path):
     (tmp_path / "summary.md").symlink_to(notes)
     os.mkfifo(tmp_path / "fifo")
     for name in ("summary.md", "fifo"):
-        with no_hang(10), pytest.raises(UnsafePathError, match=name):
+        with no_hang(10), pytest.raises(ValueError, match=name):
             atomic_write(tmp_path / name, "new")
     assert notes.read_bytes() == NOTES and (tmp_path / "summary.md").is_symlink()
 
@@ -220,11 +219,11 @@ def test_a_figure_never_replaces_a_users_file_of_another_kind(tmp_path):
 
     notes = _notes(tmp_path, "outputs.pdf")
     fig, _ = new_figure(1, 1)
-    with pytest.raises(UnsafePathError, match="outputs.pdf"):
+    with pytest.raises(ValueError, match="outputs.pdf"):
         save(fig, tmp_path, "outputs", ("pdf",))
     assert notes.read_bytes() == NOTES
     (tmp_path / "linked.png").symlink_to(_notes(tmp_path))
-    with pytest.raises(UnsafePathError, match="linked.png"):
+    with pytest.raises(ValueError, match="linked.png"):
         save(fig, tmp_path, "linked", ("png",))
     assert save(fig, tmp_path, "fresh", ("png",)) == [tmp_path / "fresh.png"]
     assert save(fig, tmp_path, "fresh", ("png",)) == [tmp_path / "fresh.png"]  # its own figure: replaced
@@ -235,7 +234,7 @@ def test_save_csv_never_writes_through_a_link(tmp_path):
 
     notes = _notes(tmp_path)
     (tmp_path / "rec.csv").symlink_to(notes)
-    with pytest.raises(UnsafePathError, match="rec.csv"):
+    with pytest.raises(ValueError, match="rec.csv"):
         save_csv(tmp_path / "rec.csv", {"t": [0.0, 1.0]})
     assert notes.read_bytes() == NOTES
 
@@ -294,6 +293,7 @@ def test_index_rebuild_skips_a_summary_that_would_never_end(tmp_path, kind):
 def test_a_data_cache_entry_that_would_block_is_regenerated(tmp_path, entry):
     r = _guarded(
         f"""
+        import json
         import os
         from pathlib import Path
         from workbench.data import BoucWenData
@@ -302,6 +302,9 @@ def test_a_data_cache_entry_that_would_block_is_regenerated(tmp_path, entry):
         key = recipe_key(recipe(b, 0))
         p = Path("cache") / (key + {".json" if entry.startswith("json") else ".npz"!r})
         p.parent.mkdir()
+        if p.suffix == ".npz":  # a record that matches the recipe: the archive itself is read
+            rec = {{"recipe": json.loads(json.dumps(recipe(b, 0), default=str)), "sha256": "0", "fingerprint": "0"}}
+            p.with_suffix(".json").write_text(json.dumps(rec))
         if {entry.endswith("fifo")!r}:
             os.mkfifo(p)
         else:

@@ -104,8 +104,10 @@ def release_directory(out: str | os.PathLike[str]) -> None:
 _WRITTEN = re.compile(r"^(\.hydra|.*\.log|summary\.json|summary\.md|models|partial|failed|refused|.*\.rrd)$")
 
 
-def _unsafe(path: Path, directory: bool) -> str | None:
-    """Why ``path`` cannot be written by the workbench or Hydra (None: it can, or it is absent)."""
+def _unsafe(path: Path, directory: bool, in_place: bool) -> str | None:
+    """Why ``path`` cannot be written by the workbench or Hydra (None: it can, or it is absent); a file
+    written ``in_place`` (Hydra's log and records, ``multirun.yaml``) must have no other hard link (a file
+    replaced by rename may: its other names keep their content)."""
     try:
         st = os.lstat(path)
     except FileNotFoundError:
@@ -116,7 +118,7 @@ def _unsafe(path: Path, directory: bool) -> str | None:
         return None
     if not stat.S_ISREG(st.st_mode):
         return f"{path} is {file_kind(st.st_mode)}"
-    if st.st_nlink != 1:
+    if in_place and st.st_nlink != 1:
         return f"{path} has {st.st_nlink} hard links (its other names would be overwritten)"
     return None
 
@@ -127,6 +129,8 @@ SWEEP_WRITTEN = re.compile(
     r"^(multirun\.yaml|\.wb-sweep-id|sweep\.csv|sweep\.md|sweep_runs\.csv|sweep\.rrd|superseded)$"
 )
 _DIRECTORIES = ("models", "partial", "failed", "refused", ".hydra", "superseded")
+#: the files Hydra writes in place (``open(..., "w")``, a log opened for appending)
+_IN_PLACE = (".log", ".yaml")
 
 
 def unsafe_entries(out: str | os.PathLike[str], names: re.Pattern[str] = _WRITTEN) -> list[str]:
@@ -139,11 +143,11 @@ def unsafe_entries(out: str | os.PathLike[str], names: re.Pattern[str] = _WRITTE
     found = []
     for p in sorted(out.iterdir()):
         if names.match(p.name):
-            why = _unsafe(p, directory=p.name in _DIRECTORIES)
+            why = _unsafe(p, directory=p.name in _DIRECTORIES, in_place=p.name.endswith(_IN_PLACE))
             found += [why] if why else []
     hydra = out / ".hydra"
     if hydra.is_dir() and not hydra.is_symlink():
-        found += [w for q in sorted(hydra.iterdir()) if (w := _unsafe(q, directory=False))]
+        found += [w for q in sorted(hydra.iterdir()) if (w := _unsafe(q, directory=False, in_place=True))]
     return found
 
 

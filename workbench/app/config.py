@@ -194,7 +194,15 @@ def data_builder(cfg: Any) -> Any:
     data_cfg = _node(cfg, "data")
     if not isinstance(data_cfg, (Mapping, DictConfig)) or "_target_" not in data_cfg:
         raise ConfigError(f"data: no data config (choose one of {', '.join(f'data={c}' for c in data_choices())})")
-    node = OmegaConf.to_container(data_cfg, resolve=True) if OmegaConf.is_config(data_cfg) else dict(data_cfg)
+    try:  # a required key left "???" is named (data.inputs)
+        node = (
+            OmegaConf.to_container(data_cfg, resolve=True, throw_on_missing=True)
+            if OmegaConf.is_config(data_cfg)
+            else dict(data_cfg)
+        )
+    except Exception as exc:
+        key = getattr(exc, "full_key", None)
+        raise ConfigError(f"{key or 'data'}: {str(exc).splitlines()[0]}") from None
     check_keys(node, "data", DATA_TARGETS)
     cls, kwargs = TARGETS[node["_target_"]], _kwargs(node, "data")
     try:
