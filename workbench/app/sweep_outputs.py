@@ -21,7 +21,10 @@ def write_sweep_outputs(
         try:
             check_output_path(p, f"sweep's {p.name}")
         except UnsafePathError as exc:
-            raise UnsafePathError(f"{exc}; the sweep's {p.name} is written there: move it away") from None
+            why = str(exc).split(": ", 1)[-1]
+            raise UnsafePathError(
+                f"{p} is not a file ({why}); the sweep's {p.name} is written there: move it away"
+            ) from None
     table = collect(root)
     rows = aggregate(table, metrics)
     atomic_write(files["sweep.csv"], to_csv(rows))
