@@ -33,6 +33,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from workbench.app import claims
 from workbench.app.sweep_outputs import write_sweep_outputs
+from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError
 from workbench.experiment.sweep import SWEEP_ID
@@ -65,7 +66,9 @@ LAST_SWEEP: list[str] = []
 def _aggregate(root: str, recording: bool) -> None:
     try:
         files = write_sweep_outputs(root, recording=recording)
-        print(Path(files["sweep.md"]).read_text())  # the aggregate, after the jobs' one-line results
+        print(
+            read_input_text(files["sweep.md"], MAX_TEXT_BYTES, "sweep table")
+        )  # the aggregate, after the jobs' one-line results
         log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
     except Exception as exc:
         log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)

@@ -29,6 +29,7 @@ from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
 from workbench.app.sweep_outputs import write_sweep_outputs
 from workbench.core.allocator import keep_freed_memory
+from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import atomic_write, read_json
 from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
@@ -325,7 +326,7 @@ def aggregate_main(argv: list[str] | None = None) -> int:
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    print(Path(files["sweep.md"]).read_text())
+    print(read_input_text(files["sweep.md"], MAX_TEXT_BYTES, "sweep table"))
     for name, path in files.items():
         print(f"{name}: {path}")
     return 0

@@ -65,7 +65,13 @@ def open_input(path: str | os.PathLike[str], max_bytes: int, what: str = "file")
     most ``max_bytes`` bytes (see the module docstring). ``FileNotFoundError`` for a missing file,
     :class:`UnsafePathError` (a ValueError) naming the file, what it is or its size and the limit."""
     p = os.fspath(path)
-    fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError:
+        st = os.stat(p) if os.path.exists(p) else None  # a socket cannot be opened: say what it is
+        if st is not None and not stat.S_ISREG(st.st_mode):
+            raise UnsafePathError(f"{p}: {what} must be a regular file, this is {file_kind(st.st_mode)}") from None
+        raise
     try:
         _check_regular(fd, p, max_bytes, what)
         flags = fcntl.fcntl(fd, fcntl.F_GETFL)
