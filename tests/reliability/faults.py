@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import logging
 import os
+import sys
 from typing import Any
 
+from workbench.app.schema import register_target
 from workbench.data import MRDamperData
 from workbench.pipelines import ClassicalPipeline
 
@@ -38,3 +40,33 @@ class TalkingPipeline(ClassicalPipeline):
     def fit(self, train: Any) -> Any:
         logging.getLogger("workbench.pipelines.talking").info("fitting in process %d", os.getpid())
         return super().fit(train)
+
+
+# A config names only classes of the closed list (workbench.app.schema.TARGETS): these two are added from code,
+# so that ``python -m tests.reliability.faults -m data._target_=tests.reliability.faults.DividingByZero`` builds
+# them (a joblib worker imports this module through ``compare_task`` and registers them too).
+register_target(DividingByZero)
+register_target(HardCrash)
+
+
+def compare_task(cfg: Any) -> None:
+    """The comparison's task (``workbench.app.main._compare``), by way of this module."""
+    from workbench.app.main import _compare
+
+    _compare(cfg)
+
+
+def main() -> None:
+    """``experiments/compare.py`` with this module's fault classes in the closed list."""
+    from workbench.app import main as app
+    from workbench.app.schema import register
+
+    register()
+    app._hydra_main("compare", compare_task)
+    sys.exit(app._exit["code"])
+
+
+if __name__ == "__main__":
+    from tests.reliability import faults as _module  # registered under its importable name
+
+    _module.main()

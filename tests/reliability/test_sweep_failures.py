@@ -19,10 +19,13 @@ GOOD = "workbench.data.MRDamperData"
 FAULTS = "tests.reliability.faults"
 
 
-def _multirun(root, *args):
+def _multirun(root, *args, faults=False):
+    """``experiments/compare.py -m``; ``faults``: by way of ``tests.reliability.faults``, which adds its fault
+    classes to the closed list of config classes (a ``_target_`` names nothing else)."""
     env = {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+    entry = ["-m", FAULTS] if faults else ["experiments/compare.py"]
     return subprocess.run(
-        [sys.executable, "experiments/compare.py", "-m", *TINY, f"hydra.sweep.dir={root}", *args],
+        [sys.executable, *entry, "-m", *TINY, f"hydra.sweep.dir={root}", *args],
         cwd=ROOT,
         capture_output=True,
         text=True,
@@ -49,7 +52,7 @@ def _launcher(name):
 @pytest.mark.parametrize("launcher", LAUNCHERS)
 def test_a_job_that_raises_is_a_failure_row(tmp_path, launcher):
     root = tmp_path / "raise"
-    p = _multirun(root, f"data._target_={GOOD},{FAULTS}.DividingByZero", *_launcher(launcher))
+    p = _multirun(root, f"data._target_={GOOD},{FAULTS}.DividingByZero", *_launcher(launcher), faults=True)
     assert p.returncode == 1, p.stderr[-3000:]
     assert "ZeroDivisionError" in p.stderr and "Traceback" not in p.stderr
     assert (root / "sweep.csv").exists() and (root / "sweep.md").exists()
@@ -90,7 +93,13 @@ def test_composition_error_of_one_job_still_aggregates(tmp_path):
 def test_joblib_worker_that_dies_still_aggregates(tmp_path):
     pytest.importorskip("hydra_plugins.hydra_joblib_launcher")
     root = tmp_path / "crash"
-    p = _multirun(root, f"data._target_={GOOD},{FAULTS}.HardCrash", "hydra/launcher=joblib", "hydra.launcher.n_jobs=2")
+    p = _multirun(
+        root,
+        f"data._target_={GOOD},{FAULTS}.HardCrash",
+        "hydra/launcher=joblib",
+        "hydra.launcher.n_jobs=2",
+        faults=True,
+    )
     assert p.returncode != 0
     assert (root / "sweep.csv").exists(), p.stderr[-3000:]
     status = {r.job: r.status for r in collect(root).rows}

@@ -104,7 +104,7 @@ def release_directory(out: str | os.PathLike[str]) -> None:
 _WRITTEN = re.compile(r"^(\.hydra|.*\.log|summary\.json|summary\.md|models|partial|failed|refused|.*\.rrd)$")
 
 
-def _unsafe(path: Path, directory: bool, in_place: bool) -> str | None:
+def _unsafe(path: Path, in_place: bool) -> str | None:
     """Why ``path`` cannot be written by the workbench or Hydra (None: it can, or it is absent); a file
     written ``in_place`` (Hydra's log and records, ``multirun.yaml``) must have no other hard link (a file
     replaced by rename may: its other names keep their content)."""
@@ -114,7 +114,7 @@ def _unsafe(path: Path, directory: bool, in_place: bool) -> str | None:
         return None
     if stat.S_ISLNK(st.st_mode):
         return f"{path} is a symbolic link (to {os.readlink(path)})"
-    if directory and stat.S_ISDIR(st.st_mode):
+    if stat.S_ISDIR(st.st_mode):  # a directory where a file goes: the output checks name it (no link followed)
         return None
     if not stat.S_ISREG(st.st_mode):
         return f"{path} is {file_kind(st.st_mode)}"
@@ -128,7 +128,6 @@ def _unsafe(path: Path, directory: bool, in_place: bool) -> str | None:
 SWEEP_WRITTEN = re.compile(
     r"^(multirun\.yaml|\.wb-sweep-id|sweep\.csv|sweep\.md|sweep_runs\.csv|sweep\.rrd|superseded)$"
 )
-_DIRECTORIES = ("models", "partial", "failed", "refused", ".hydra", "superseded")
 #: the files Hydra writes in place (``open(..., "w")``, a log opened for appending)
 _IN_PLACE = (".log", ".yaml")
 
@@ -143,11 +142,11 @@ def unsafe_entries(out: str | os.PathLike[str], names: re.Pattern[str] = _WRITTE
     found = []
     for p in sorted(out.iterdir()):
         if names.match(p.name):
-            why = _unsafe(p, directory=p.name in _DIRECTORIES, in_place=p.name.endswith(_IN_PLACE))
+            why = _unsafe(p, in_place=p.name.endswith(_IN_PLACE))
             found += [why] if why else []
     hydra = out / ".hydra"
     if hydra.is_dir() and not hydra.is_symlink():
-        found += [w for q in sorted(hydra.iterdir()) if (w := _unsafe(q, directory=False, in_place=True))]
+        found += [w for q in sorted(hydra.iterdir()) if (w := _unsafe(q, in_place=True))]
     return found
 
 

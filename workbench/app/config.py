@@ -22,7 +22,7 @@ from typing import Any
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from workbench.app.schema import DATA_TARGETS, PART_TARGETS, PIPELINE_TARGETS, TARGETS, CompareConf, SystemConf
+from workbench.app.schema import TARGETS, CompareConf, SystemConf, targets
 from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
 from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.errors import ConfigError
@@ -77,9 +77,10 @@ def _typed(node: Any, cls: type, where: str | None = None) -> Any:
 _META_KEYS = ("_target_",)
 
 
-def target_class(node: Mapping[str, Any], where: str, allowed: Sequence[str] = tuple(TARGETS)) -> type:
+def target_class(node: Mapping[str, Any], where: str, allowed: Sequence[str] | None = None) -> type:
     """The class ``node["_target_"]`` names, looked up in the closed list ``allowed`` (never imported);
     ConfigError naming ``where._target_`` and the allowed classes otherwise."""
+    allowed = tuple(TARGETS) if allowed is None else allowed
     target = node.get("_target_")
     if not isinstance(target, str) or target not in allowed:
         raise ConfigError(
@@ -117,7 +118,7 @@ def _kwargs(node: Mapping[str, Any], where: str) -> dict[str, Any]:
     return out
 
 
-def check_keys(node: Any, where: str, allowed: Sequence[str] = tuple(TARGETS)) -> None:
+def check_keys(node: Any, where: str, allowed: Sequence[str] | None = None) -> None:
     """ConfigError naming ``where.<key>`` and the allowed keys when ``node`` has a key that the constructor
     of its ``_target_`` does not take (a key added with ``+`` bypasses the schema), or when its ``_target_``
     is not one of ``allowed`` (:func:`target_class`)."""
@@ -203,7 +204,7 @@ def data_builder(cfg: Any) -> Any:
     except Exception as exc:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"{key or 'data'}: {str(exc).splitlines()[0]}") from None
-    check_keys(node, "data", DATA_TARGETS)
+    check_keys(node, "data", targets("data"))
     cls, kwargs = TARGETS[node["_target_"]], _kwargs(node, "data")
     try:
         return cls(**kwargs)
@@ -242,7 +243,7 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
             )
         node["name"] = n  # the catalog key names the run (two variants of one pipeline stay apart)
         target = node.get("_target_", "?")
-        check_keys(node, f"catalog.{n}", PIPELINE_TARGETS)
+        check_keys(node, f"catalog.{n}", targets("pipeline"))
         try:
             out.append(PipelineSpec(n, target, build_pipeline(node, f"catalog.{n}")))
         except Exception as exc:
@@ -263,10 +264,10 @@ def build_pipeline(node: dict[str, Any], where: str) -> Any:
     """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
     the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
     parts = {}
-    cls = target_class(node, where, PIPELINE_TARGETS)
+    cls = target_class(node, where, targets("pipeline"))
     for key, sub in node.items():
         if isinstance(sub, Mapping) and "_target_" in sub:
-            check_keys(sub, f"{where}.{key}", PART_TARGETS)
+            check_keys(sub, f"{where}.{key}", targets("part"))
             part_kwargs = _kwargs(sub, f"{where}.{key}")
             try:
                 parts[key] = TARGETS[sub["_target_"]](**part_kwargs)

@@ -139,14 +139,25 @@ TARGETS: dict[str, type] = {
     "workbench.pipelines.sem.SEMPipeline": SEMPipeline,
     **{f"{c.__module__}.{c.__qualname__}": c for c in (MRDamperData, CSVData, BoucWenData, *_parts())},
 }
-#: the data builders among :data:`TARGETS`
-DATA_TARGETS = tuple(t for t, c in TARGETS.items() if c in (MRDamperData, CSVData, BoucWenData))
-#: the pipeline classes among :data:`TARGETS`
-PIPELINE_TARGETS = tuple(
-    t for t, c in TARGETS.items() if c in (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline)
-)
-#: the part classes among :data:`TARGETS`
-PART_TARGETS = tuple(t for t, c in TARGETS.items() if isinstance(c, type) and issubclass(c, Part))
+_DATA_BASES = (MRDamperData, CSVData, BoucWenData)
+_PIPELINE_BASES = (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline)
+
+
+def targets(role: str) -> tuple[str, ...]:
+    """The names in :data:`TARGETS` of one ``role``: ``"data"`` (data builders), ``"pipeline"`` or ``"part"``."""
+    bases = {"data": _DATA_BASES, "pipeline": _PIPELINE_BASES, "part": (Part,)}[role]
+    return tuple(t for t, c in TARGETS.items() if issubclass(c, bases))
+
+
+def register_target(cls: type) -> str:
+    """Add ``cls`` (a subclass of a data builder, a pipeline or a part of :data:`TARGETS`) to the closed list
+    under ``module.qualname``, and return that name. For code that imports the workbench (a test's fault
+    injection, a user's own data builder in a script); no file or config can add a class."""
+    if not isinstance(cls, type) or not issubclass(cls, (*_DATA_BASES, *_PIPELINE_BASES, Part)):
+        raise TypeError(f"{cls!r} is not a data builder, pipeline or part class of the workbench")
+    name = f"{cls.__module__}.{cls.__qualname__}"
+    TARGETS[name] = cls
+    return name
 
 
 @dataclasses.dataclass
