@@ -35,6 +35,7 @@ from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 from workbench.app import claims
 from workbench.app.sweep_outputs import write_sweep_outputs
 from workbench.app.tuning import write_tuning_outputs
+from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError
 from workbench.experiment.sweep import SWEEP_ID
@@ -74,10 +75,11 @@ def _aggregate(root: str, recording: bool, search: DictConfig | None = None) -> 
     try:
         if search is not None:
             files = write_tuning_outputs(root, search)
-            print(Path(files["tuning.md"]).read_text())
+            print(read_input_text(files["tuning.md"], MAX_TEXT_BYTES, "settings search table"))
         else:
             files = write_sweep_outputs(root, recording=recording)
-            print(Path(files["sweep.md"]).read_text())  # the aggregate, after the jobs' one-line results
+            # the aggregate, after the jobs' one-line results
+            print(read_input_text(files["sweep.md"], MAX_TEXT_BYTES, "sweep table"))
         log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
     except ConfigError as exc:  # a search without a valid point: one line, exit 2 (workbench.app.main)
         SEARCH_ERRORS.append(str(exc))
@@ -97,12 +99,31 @@ def finish_unfinished_sweep() -> Path | None:
     return Path(pending["dir"])
 
 
+class SweepRefused(BaseException):
+    """A sweep directory Hydra and the workbench cannot write safely (a ``multirun.yaml`` that is a link...):
+    raised by :meth:`SweepCallback.on_multirun_start` before anything is written. A BaseException, because
+    Hydra turns an Exception of a callback into a warning and goes on; ``workbench.app.main`` reports it in
+    one line, exit 2."""
+
+
+def check_sweep_directory(root: Path) -> None:
+    """:class:`SweepRefused` naming the entries of ``root`` that Hydra or the workbench would write through
+    a link or into a shared file (``claims.unsafe_entries`` with ``claims.SWEEP_WRITTEN``)."""
+    found = claims.unsafe_entries(root, claims.SWEEP_WRITTEN)
+    if found:
+        raise SweepRefused(
+            f"sweep directory {root}: {'; '.join(found[:3])}: the workbench does not write through links or "
+            "into shared files: remove them or choose another hydra.sweep.dir"
+        )
+
+
 class SweepCallback(Callback):
     def __init__(self, aggregate: bool = True, recording: bool = True) -> None:
         self.aggregate = aggregate
         self.recording = recording
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        check_sweep_directory(Path(str(config.hydra.sweep.dir)))
         moved = supersede(Path(config.hydra.sweep.dir))
         if moved is not None:
             log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
@@ -173,8 +194,8 @@ class RunDirectoryCallback(Callback):
         out = Path(os.path.abspath(str(config.hydra.run.dir)))
         try:
             claims.claim_directory(out)
-            taken = (out / "summary.json").exists() or (out / ".hydra").exists()
-        except (claims.DirectoryInUseError, OSError):
+            taken = (out / "summary.json").exists() or (out / ".hydra").exists() or bool(claims.unsafe_entries(out))
+        except (claims.OutputExistsError, OSError):
             taken = True  # the task reports it (prepare_output_dir), in one line
         if not taken or config.hydra.output_subdir is None:
             return

@@ -116,6 +116,51 @@ CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 BoucWenDataConf = schema_of(BoucWenData, "workbench.data.BoucWenData")
 
 
+def _parts() -> list[type]:
+    """Every pipeline part class (the subclasses of :class:`Part`, recursively)."""
+    out, todo = [], list(Part.__subclasses__())
+    while todo:
+        cls = todo.pop()
+        out.append(cls)
+        todo += cls.__subclasses__()
+    return out
+
+
+#: The closed list of classes a config may build (``_target_`` -> class): the data builders, the pipelines
+#: and their parts of the registered ``conf/`` groups. ``_target_`` strings are looked up here, never
+#: imported: a ``_target_`` read from a run's ``summary.json`` (``experiments/figures.py``) or typed on the
+#: command line cannot name ``builtins.open``, ``torch.load`` or any other callable (docs/reliability.md).
+TARGETS: dict[str, type] = {
+    "workbench.data.MRDamperData": MRDamperData,
+    "workbench.data.CSVData": CSVData,
+    "workbench.data.BoucWenData": BoucWenData,
+    "workbench.pipelines.classical.ClassicalPipeline": ClassicalPipeline,
+    "workbench.pipelines.cluster.ClusterPipeline": ClusterPipeline,
+    "workbench.pipelines.rbf.RBFPipeline": RBFPipeline,
+    "workbench.pipelines.sem.SEMPipeline": SEMPipeline,
+    **{f"{c.__module__}.{c.__qualname__}": c for c in (MRDamperData, CSVData, BoucWenData, *_parts())},
+}
+_DATA_BASES = (MRDamperData, CSVData, BoucWenData)
+_PIPELINE_BASES = (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline)
+
+
+def targets(role: str) -> tuple[str, ...]:
+    """The names in :data:`TARGETS` of one ``role``: ``"data"`` (data builders), ``"pipeline"`` or ``"part"``."""
+    bases = {"data": _DATA_BASES, "pipeline": _PIPELINE_BASES, "part": (Part,)}[role]
+    return tuple(t for t, c in TARGETS.items() if issubclass(c, bases))
+
+
+def register_target(cls: type) -> str:
+    """Add ``cls`` (a subclass of a data builder, a pipeline or a part of :data:`TARGETS`) to the closed list
+    under ``module.qualname``, and return that name. For code that imports the workbench (a test's fault
+    injection, a user's own data builder in a script); no file or config can add a class."""
+    if not isinstance(cls, type) or not issubclass(cls, (*_DATA_BASES, *_PIPELINE_BASES, Part)):
+        raise TypeError(f"{cls!r} is not a data builder, pipeline or part class of the workbench")
+    name = f"{cls.__module__}.{cls.__qualname__}"
+    TARGETS[name] = cls
+    return name
+
+
 @dataclasses.dataclass
 class SystemConf:
     name: str = "leva_piroddi_2002"
