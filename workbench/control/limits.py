@@ -39,6 +39,8 @@ class ActuatorLimits:
 
     def interval(self, previous: float, dt: float) -> tuple[float, float]:
         """The admissible commands of a step after ``previous``: [lo, hi] ∩ [prev - rate·dt, prev + rate·dt]."""
+        if isinstance(dt, bool) or not isinstance(dt, (int, float)) or not (math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive finite sample interval (s), got {dt!r}")
         if self.rate is None:
             return float(self.lo), float(self.hi)
         d = self.rate * dt

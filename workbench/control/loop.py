@@ -25,6 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from workbench.control.limits import REACHED, SATURATED, UNREACHABLE, ActuatorLimits
+from workbench.core.validation import check_finite, numeric_array, positive
 
 MODES = ("feedback", "feedforward")
 
@@ -107,12 +108,37 @@ def tracking_metrics(
     }
 
 
-def _initial(initial_command: Any, n: int, start: int) -> list[float]:
-    c0 = np.asarray(initial_command, dtype=float)
+def _initial(initial_command: Any, n: int, start: int, limits: ActuatorLimits) -> list[float]:
+    """The first ``start`` commands, finite and within ``limits`` (ValueError naming the value, in volts or
+    the command's unit: the plant is never sent a command beyond the actuator's range)."""
+    c0 = numeric_array(initial_command, "initial_command")
     c0 = np.full(start, float(c0)) if c0.ndim == 0 else c0
-    if c0.shape[0] < start or not np.all(np.isfinite(c0[:start])):
+    if c0.ndim != 1 or c0.shape[0] < start or not np.all(np.isfinite(c0[:start])):
         raise ValueError(f"initial_command must give {start} finite commands (the model's max_lag), got {c0.shape}")
+    outside = [float(v) for v in c0[:start] if not limits.lo <= v <= limits.hi]
+    if outside:
+        raise ValueError(
+            f"initial_command {outside[0]!r} is outside the actuator limits [{limits.lo!r}, {limits.hi!r}]"
+        )
     return [float(v) for v in c0[:start]] + [math.nan] * (n - start)
+
+
+def _target(target: Any, inverse: CommandInverse) -> np.ndarray:
+    """The target (N,) checked: finite (a NaN would make every error metric meaningless), longer than
+    max_lag + delay, and no longer than the record the inverse was bound to (``record_length``)."""
+    yd = numeric_array(target, "target")
+    if yd.ndim != 1:
+        raise ValueError(f"target must be one-dimensional (N,), got shape {yd.shape}")
+    check_finite(yd, "target")
+    n, need = yd.shape[0], int(inverse.max_lag) + int(inverse.delay)
+    if n <= need:
+        raise ValueError(f"target has {n} samples; the loop needs more than max_lag + delay = {need}")
+    length = getattr(inverse, "record_length", None)
+    if length is not None and n > length:
+        raise ValueError(
+            f"target has {n} samples but the inverse was bound to a record of {length} (bind() a record as long)"
+        )
+    return yd
 
 
 def track(
@@ -134,10 +160,8 @@ def track(
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
-    yd = np.asarray(target, dtype=float)
-    n, d, start = yd.shape[0], int(inverse.delay), int(inverse.max_lag)
-    if n <= start + d:
-        raise ValueError(f"target has {n} samples; the loop needs more than max_lag + delay = {start + d}")
+    yd = _target(target, inverse)
+    positive(dt, "dt")
     with getattr(inverse, "session", contextlib.nullcontext)():  # e.g. torch on one thread for the RBF inverse
         return _track(inverse, plant, yd, limits, mode, initial_command, dt, bound)
 
@@ -145,7 +169,7 @@ def track(
 def _track(inverse, plant, yd, limits, mode, initial_command, dt, bound) -> Tracking:
     """The loop of :func:`track` (module docstring: steps 1-3)."""
     n, d, start = yd.shape[0], int(inverse.delay), int(inverse.max_lag)
-    c = _initial(initial_command, n, start)
+    c = _initial(initial_command, n, start, limits)
     y_meas = [plant.step(c[k]) for k in range(start)]
     y = list(y_meas) + [math.nan] * (n - start)  # the outputs the model reads
     model_y = list(y)

@@ -217,6 +217,11 @@ class PolynomialInverse:
             out += col
         return out
 
+    @property
+    def record_length(self) -> int | None:
+        """The samples of the record bound by :meth:`bind` (None before): a target may be no longer."""
+        return None if self._coeffs is None else int(self.n)
+
     def coefficients(self, k: int, y: Sequence[float], c: Sequence[float]) -> tuple[float, ...]:
         """(a_0, ..., a_P) of y(k) = Σ a_p w^p, w = c(k - d), in the model's output units."""
         if self._coeffs is None:

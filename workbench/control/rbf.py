@@ -57,6 +57,12 @@ class RBFInverse:
         )
         return self
 
+    @property
+    def record_length(self) -> int | None:
+        """The samples of the record bound by :meth:`bind` (None before, or without other inputs)."""
+        others = [ch for ch in self.channels if ch != self.command]
+        return None if self._U is None or not others else int(self._U.shape[0])
+
     def _row(self, k: int, y: Sequence[float], c: Sequence[float]) -> np.ndarray:
         f = self.fitted
         cols = [y[k - i] / self.sy for i in range(1, f.ylag + 1)]

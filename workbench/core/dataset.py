@@ -148,6 +148,7 @@ class Dataset:
         if yv.ndim != 1:
             raise ValueError(f"y must be one-dimensional (N,), got shape {yv.shape}")
         check_finite(yv, "y")
+        u, inputs = _labelled_columns(u, inputs)
         uv = numeric_array(u, "u")
         if uv.ndim not in (1, 2):
             raise ValueError(f"u must be (N,) or (N, n_inputs), got shape {uv.shape}")
@@ -187,6 +188,25 @@ class Dataset:
             units=self.units,
             metadata=self.metadata,
         )
+
+
+def _labelled_columns(u: Any, inputs: Sequence[str] | None) -> tuple[Any, Sequence[str] | None]:
+    """A data frame's columns by label: (``u``, ``inputs``) unchanged for an array or a frame whose labels
+    are not all strings; else ``inputs`` defaults to the labels, and named ``inputs`` select and order the
+    frame's columns by label (never by position). ValueError naming a label the frame lacks."""
+    columns = getattr(u, "columns", None)
+    if columns is None or isinstance(u, np.ndarray):
+        return u, inputs
+    labels = list(columns)
+    if not labels or not all(isinstance(c, str) for c in labels):
+        return u, inputs
+    if inputs is None:
+        return u, labels
+    names = [inputs] if isinstance(inputs, str) else list(inputs)
+    missing = [n for n in names if n not in labels]
+    if missing:
+        raise ValueError(f"inputs: column(s) {missing} not in the data frame's columns {labels}")
+    return np.column_stack([numeric_array(u[n], f"u[{n!r}]") for n in names]), names
 
 
 def _channel_names(inputs: Sequence[str] | None, n_inputs: int, output: str) -> list[str]:

@@ -102,10 +102,20 @@ def simulation_bound(y0: np.ndarray, bound: float | None) -> float:
     if bound is None:
         b = 1e6 * max(1.0, float(np.max(np.abs(y0), initial=0.0)))
     else:
-        b = float(bound)
-        if not b > 0.0:
-            raise ValueError(f"bound must be positive, got {bound!r}")
+        b = check_bound(bound)
     return min(b, sys.float_info.max)
+
+
+def check_bound(bound: Any) -> float:
+    """A free run's ``bound`` as given by the user (units of the data): a number > 0 (``inf`` for none), else
+    ValueError quoting the value as given -- checked before any conversion to the model's units, so that the
+    message shows the user's value, not the value divided by the output scale."""
+    if isinstance(bound, bool) or not isinstance(bound, (int, float, np.integer, np.floating)):
+        raise ValueError(f"bound must be a number > 0 (inf for none, None for the default), got {bound!r}")
+    b = float(bound)
+    if not b > 0.0:
+        raise ValueError(f"bound must be a number > 0 (inf for none, None for the default), got {bound!r}")
+    return b
 
 
 def numeric_array(value: Any, name: str) -> np.ndarray:

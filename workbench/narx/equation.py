@@ -12,7 +12,9 @@ models use the RMS of each term's contribution over the identification record).
 
 from __future__ import annotations
 
+import math
 import re
+import sys
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
@@ -32,6 +34,8 @@ class EquationTerm:
     coefficient: float
     unit: str = ""
     weight: float = 0.0
+    #: the printed value is ``coefficient`` × 10^``exponent`` (nonzero only beyond the float range)
+    exponent: int = 0
 
 
 def coefficient_unit(output_unit: str, factor_units: Sequence[tuple[str, int]]) -> str:
@@ -87,12 +91,28 @@ def physical_terms(
     s_y = scales.get(output, 1.0)
     w = np.abs(np.asarray(theta, dtype=float)) if weights is None else np.asarray(weights, dtype=float)
     for t, th, wt in zip(terms, np.asarray(theta, dtype=float), w):
-        c = float(th) * s_y
-        for f in t.factors:
-            c /= scales.get(f.signal, 1.0) ** f.power
+        c, e = _physical_coefficient(float(th), s_y, [(scales.get(f.signal, 1.0), f.power) for f in t.factors])
         unit = coefficient_unit(units.get(output, ""), [(units.get(f.signal, ""), f.power) for f in t.factors])
-        out.append(EquationTerm(tuple((name_of(f, names), f.lag, f.power) for f in t.factors), c, unit, float(wt)))
+        factors = tuple((name_of(f, names), f.lag, f.power) for f in t.factors)
+        out.append(EquationTerm(factors, c, unit, float(wt), e))
     return sorted(out, key=lambda e: -e.weight)
+
+
+def _physical_coefficient(theta: float, s_y: float, factors: Sequence[tuple[float, int]]) -> tuple[float, int]:
+    """θ·s_y/Π s_f^{p_f} as (mantissa, decimal exponent): the float itself with exponent 0 where it is a
+    normal float, else computed from logarithms (a model fitted on inputs of 1e299 has a coefficient of
+    1e-598 for u², which no float holds: it is printed as such, not as 0 nor an OverflowError)."""
+    try:
+        c = theta * s_y
+        for s, p in factors:
+            c /= s**p
+    except OverflowError:
+        c = math.inf
+    if theta == 0.0 or (math.isfinite(c) and abs(c) >= sys.float_info.min):
+        return c, 0
+    log10 = math.log10(abs(theta)) + math.log10(s_y) - sum(p * math.log10(s) for s, p in factors)
+    e = math.floor(log10)
+    return math.copysign(10.0 ** (log10 - e), theta), e
 
 
 def _factor_text(name: str, lag: int, power: int, latex: bool) -> str:
@@ -109,7 +129,7 @@ def _latex_escape(text: str) -> str:
 
 def _term_text(e: EquationTerm, digits: int, latex: bool, first: bool) -> str:
     sign = "-" if e.coefficient < 0 else "+"
-    coef = f"{abs(e.coefficient):.{digits}g}"
+    coef = f"{abs(e.coefficient):.{digits}g}" + (f"e{e.exponent:+03d}" if e.exponent else "")
     if latex:
         coef = re.sub(
             r"e([+-])0*(\d+)", lambda m: rf"\times 10^{{{'-' if m.group(1) == '-' else ''}{m.group(2)}}}", coef

@@ -18,7 +18,7 @@ searches a bracket numerically.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
@@ -98,14 +98,28 @@ def constant_inputs(names: Sequence[str], u_bar: Mapping[str, float] | Sequence[
         extra = [k for k in u_bar if k not in names]
         if missing or extra:
             raise ValueError(f"constant inputs must name exactly {names}; missing {missing}, unknown {extra}")
-        u = np.array([float(u_bar[k]) for k in names])
+        u = np.array([_constant(u_bar[k], k) for k in names])
     else:
-        u = np.asarray(u_bar, dtype=float).reshape(-1)
-        if u.shape[0] != len(names):
-            raise ValueError(f"expected {len(names)} constant inputs {names}, got {u.shape[0]}")
+        values = np.asarray(u_bar, dtype=object)
+        if values.ndim > 1:
+            raise ValueError(f"constant inputs must be one number per input {names}, got shape {values.shape}")
+        values = values.reshape(-1)
+        if values.shape[0] != len(names):
+            raise ValueError(f"expected {len(names)} constant inputs {names}, got {values.shape[0]}")
+        u = np.array([_constant(v, n) for v, n in zip(values.tolist(), names)], dtype=float)
     if not np.all(np.isfinite(u)):
         raise ValueError(f"constant inputs must be finite, got {u.tolist()}")
     return u
+
+
+def _constant(value: object, name: str) -> float:
+    """One constant input ``value`` of channel ``name`` as a float, else ValueError naming the channel (an
+    array for one channel, a string, a bool)."""
+    if isinstance(value, np.ndarray) and value.ndim == 0 and value.dtype.kind in "iuf":
+        value = value.item()
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"constant input {name!r} must be one number, got {value!r}")
+    return float(value)
 
 
 def _input_vector(model: PolynomialNARX, u_bar: Mapping[str, float] | Sequence[float]) -> np.ndarray:
@@ -185,12 +199,16 @@ def _equilibria_rows(
     d = _check_direction(direction)
     tables = _tables(model)
     finite = np.all(np.isfinite(U), axis=1)
-    C = _shifted(static_coefficients(tables, np.where(finite[:, None], U, 0.0), d))
+    U0 = np.where(finite[:, None], U, 0.0)
+    C = _shifted(static_coefficients(tables, U0, d))
+    C = np.where(_cancelled(C, tables, U0, d), 0.0, C)
+    s = _balancing_scale(C)
+    C = C * np.exp2(np.log2(s)[:, None] * np.arange(C.shape[1]))  # ȳ = s·z: coefficients of z, exact powers of 2
     top, degenerate = _leading(C)
     degenerate |= ~finite
     C = np.where(np.arange(C.shape[1]) <= top[:, None], C, 0.0)
-    row, y = _real_roots(C, top, degenerate, imag_tol)
-    y = newton_polish(C[row], y)
+    row, z = _real_roots(C, top, degenerate, imag_tol)
+    y = newton_polish(C[row], z) * s[row]
     eig = companion_eigenvalues_many(lag_gradients(tables, y, U[row], d))
     stable = np.all(np.abs(eig) < 1.0, axis=1)
     found: list[list[Equilibrium]] = [[] for _ in range(U.shape[0])]
@@ -213,6 +231,34 @@ def _shifted(coef: np.ndarray) -> np.ndarray:
     C = C.copy()
     C[:, 1] -= 1.0
     return C
+
+
+def _cancelled(C: np.ndarray, tables: EquilibriumTables, U: np.ndarray, direction: float) -> np.ndarray:
+    """Which coefficients of F(ȳ) - ȳ (G, P) are zero up to rounding: at most 64 ε of the sum of the absolute
+    values of the cluster contributions (and the 1 at degree 1) that made them (G, P) bool."""
+    magnitude = static_coefficients(replace(tables, sigma=np.abs(tables.sigma)), np.abs(U), abs(direction))
+    magnitude = np.concatenate([magnitude, np.zeros((C.shape[0], C.shape[1] - magnitude.shape[1]))], axis=1)
+    magnitude[:, 1] += 1.0
+    return np.abs(C) <= 64 * np.finfo(float).eps * magnitude
+
+
+def _balancing_scale(C: np.ndarray) -> np.ndarray:
+    """Per row of ``C`` (G, P) a power of two s (G,) for which ȳ = s·z balances the lowest and the highest
+    nonzero coefficients of the polynomial in z (|c_m| s^m ≈ |c_n| s^n): the root finder and the negligible-
+    coefficient test of :func:`_leading` then see every coefficient at the scale of the roots, not of ȳ = 1
+    (``equilibria([1e14])`` of y(k) = 0.5 y(k-1) + u(k-1): ȳ = 2e14). 1 where it would overflow."""
+    nz = C != 0.0
+    P = C.shape[1]
+    any_nz = nz.any(axis=1)
+    low = np.argmax(nz, axis=1)
+    high = P - 1 - np.argmax(nz[:, ::-1], axis=1)
+    rows = np.arange(C.shape[0])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        ratio = np.log2(np.abs(C[rows, low])) - np.log2(np.abs(C[rows, high]))
+        k = np.round(ratio / np.maximum(high - low, 1))
+        k = np.where(any_nz & (high > low) & np.isfinite(k), k, 0.0)
+        fits = np.all(np.isfinite(C * np.exp2(k[:, None] * np.arange(P))), axis=1)
+    return np.exp2(np.where(fits, k, 0.0))
 
 
 def _leading(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -29,7 +29,7 @@ def check_steps(steps: int | float | None, n: int, max_lag: int) -> int | None:
         return None
     if isinstance(steps, bool) or not isinstance(steps, (int, float, np.integer, np.floating)):
         raise ValueError(f"steps must be a positive integer, inf or None (free run), got {steps!r}")
-    if np.isposinf(steps):
+    if isinstance(steps, (float, np.floating)) and np.isposinf(steps):
         return None
     if not float(steps).is_integer() or steps < 1:
         raise ValueError(f"steps must be a positive integer, inf or None (free run), got {steps!r}")

@@ -31,6 +31,7 @@ from workbench.core.io import atomic_write, json_safe
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
+from workbench.core.validation import check_bound
 from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms
 from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
 from workbench.narx.model import PolynomialNARX
@@ -115,7 +116,7 @@ class PolynomialFitted:
         y0m = model_units_output(self.scales, y0, native, "y0")
         s = 1.0 if native else self.scales.output_scale
         with blas_threads():
-            res = self.model.simulate(U, y0m, bound=None if bound is None else bound / s)
+            res = self.model.simulate(U, y0m, bound=None if bound is None else check_bound(bound) / s)
         return rescaled(res, s)
 
     def _record(self, data: Any, y: Any, scaled: bool | None) -> tuple[bool, np.ndarray, np.ndarray]:
@@ -156,7 +157,7 @@ class PolynomialFitted:
         native, U, ym = self._record(data, y, scaled)
         s = 1.0 if native else self.scales.output_scale
         with blas_threads():
-            out = self.model.predict(U, ym, steps, bound=None if bound is None else bound / s)
+            out = self.model.predict(U, ym, steps, bound=None if bound is None else check_bound(bound) / s)
         return self._in_data_units(native, out)
 
     def predict_horizons(
@@ -173,7 +174,7 @@ class PolynomialFitted:
         native, U, ym = self._record(data, y, scaled)
         s = 1.0 if native else self.scales.output_scale
         with blas_threads():
-            out = self.model.predict_horizons(U, ym, horizons, bound=None if bound is None else bound / s)
+            out = self.model.predict_horizons(U, ym, horizons, bound=None if bound is None else check_bound(bound) / s)
         return {k: self._in_data_units(native, v) for k, v in out.items()}
 
     def one_step_residuals(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> dict[str, np.ndarray]:

@@ -27,7 +27,7 @@ from workbench.core.io import document_checksum, read_json, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.core.validation import simulation_bound
+from workbench.core.validation import check_bound, simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points_many
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
@@ -214,10 +214,15 @@ class RBFFitted:
         s = 1.0 if native else self.scales.output_scale
         k = check_steps(steps, len(ym), self.max_lag)
         if k is None:
-            return self.simulate(U, ym[: self.max_lag], bound=None if bound is None else bound / s, scaled=True).y * s
+            return (
+                self.simulate(
+                    U, ym[: self.max_lag], bound=None if bound is None else check_bound(bound) / s, scaled=True
+                ).y
+                * s
+            )
         if k == 1:
             return self.predict_one_step(U, ym, scaled=True) * s
-        return self._horizons(U, ym, (k,), None if bound is None else bound / s)[k] * s
+        return self._horizons(U, ym, (k,), None if bound is None else check_bound(bound) / s)[k] * s
 
     def predict_horizons(
         self,
@@ -234,7 +239,7 @@ class RBFFitted:
         native, U = self._model_inputs(data, scaled)
         ym = self._measured(data, y, native, U.shape[0])
         s = 1.0 if native else self.scales.output_scale
-        out = self._horizons(U, ym, horizons, None if bound is None else bound / s)
+        out = self._horizons(U, ym, horizons, None if bound is None else check_bound(bound) / s)
         return {k: v * s for k, v in out.items()}
 
     def _horizons(
@@ -361,7 +366,7 @@ class RBFFitted:
             raise ValueError(f"y0 has {y0m.shape[0]} values, the model needs {self.max_lag} initial conditions")
         y0m = y0m[: self.max_lag]
         s = 1.0 if native else self.scales.output_scale
-        bnd = simulation_bound(y0m, None if bound is None else bound / s)
+        bnd = simulation_bound(y0m, None if bound is None else check_bound(bound) / s)
         with blas_threads():
             y, div = self.simulate_batch(U[None], y0m[None], bound=bnd)
         if div[0] >= 0:
