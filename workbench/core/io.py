@@ -167,9 +167,34 @@ def read_json(path: str | os.PathLike[str], max_bytes: int = MAX_JSON_BYTES) -> 
     if deepest > MAX_JSON_DEPTH:
         raise ValueError(f"{p}: JSON nested {deepest} levels deep, above the limit of {MAX_JSON_DEPTH}")
     try:
-        return json.loads(text)
+        return json.loads(text, object_pairs_hook=unique_keys)
     except (json.JSONDecodeError, RecursionError) as exc:
         raise ValueError(f"{p}: unreadable JSON ({type(exc).__name__}: {exc})") from None
+    except DuplicateKeyError as exc:
+        raise ValueError(f"{p}: {exc}") from None
+
+
+class DuplicateKeyError(ValueError):
+    """A JSON object names one key twice (``json`` keeps the last silently)."""
+
+
+def unique_keys(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    """``object_pairs_hook`` of every JSON document the workbench reads: an object that names a key twice
+    is refused (:class:`DuplicateKeyError` naming the key), never resolved to its last value."""
+    out: dict[str, Any] = {}
+    for k, v in pairs:
+        if k in out:
+            raise DuplicateKeyError(f"JSON object names the key {k!r} twice: refused (which one was meant?)")
+        out[k] = v
+    return out
+
+
+def loads_json(text: str, what: str) -> Any:
+    """``json.loads`` of ``text`` with duplicate keys refused; ValueError naming ``what`` (a file, a field)."""
+    try:
+        return json.loads(text, object_pairs_hook=unique_keys)
+    except (json.JSONDecodeError, RecursionError, DuplicateKeyError) as exc:
+        raise ValueError(f"{what}: unreadable JSON ({exc})") from None
 
 
 def _canonical_default(v: Any) -> Any:

@@ -167,7 +167,13 @@ class ChannelScales:
         kind = d.get("kind")
         if kind not in ("maxabs", "none"):
             raise ValueError(f"scaling.kind must be 'maxabs' or 'none', got {kind!r}")
-        return cls(tuple(inputs), output, tuple(ins[n] for n in inputs), out[output], kind, units)
+        if output in inputs:
+            raise ValueError(f"the output {output!r} is named like an input {list(inputs)}")
+        sc = cls(tuple(inputs), output, tuple(ins[n] for n in inputs), out[output], kind, units)
+        off = {c: v for c, v in zip((*sc.inputs, output), (*sc.input_scales, sc.output_scale)) if v != 1.0}
+        if kind == "none" and off:
+            raise ValueError(f"scaling.kind is 'none' (every scale 1) but the scales of {off} are not 1: which holds?")
+        return sc
 
     @classmethod
     def from_run_data(cls, data: Mapping[str, Any] | None, inputs: Sequence[str], output: str) -> ChannelScales:

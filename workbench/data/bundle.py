@@ -15,7 +15,7 @@ from typing import Any
 import numpy as np
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import json_safe
+from workbench.core.io import json_safe, unique_keys
 from workbench.data.scaling import Scaling
 
 
@@ -283,8 +283,8 @@ def load_bundle(path: str | os.PathLike[str]) -> DataBundle:
         if "header" not in npz.files:
             raise ValueError(f"{p}: not a data bundle file (no header)")
         try:
-            header = json.loads(npz["header"].tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            header = json.loads(npz["header"].tobytes().decode("utf-8"), object_pairs_hook=unique_keys)
+        except (UnicodeDecodeError, ValueError) as exc:
             raise ValueError(f"{p}: unreadable bundle header ({exc})") from None
         if not isinstance(header, dict) or header.get("kind") != BUNDLE_KIND:
             kind = header.get("kind") if isinstance(header, dict) else None

@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.core.io import read_json
+from workbench.experiment.records import check_summary_document
 from workbench.pipelines.base import Fitted
 from workbench.pipelines.io import load_model
 
@@ -52,8 +53,7 @@ def load_run(directory: str | os.PathLike[str]) -> RunOutputs:
     root = Path(directory)
     spath = root / SUMMARY_FILE
     summary = read_json(spath)
-    if not isinstance(summary, dict) or str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
-        raise ValueError(f"{spath}: not a workbench summary")
+    check_summary_document(summary, str(spath))
     run_id = summary.get("run_id")
     fingerprint = (summary.get("data") or {}).get("fingerprint")
     inputs = (summary.get("data") or {}).get("inputs")

@@ -26,6 +26,8 @@ from typing import Any
 
 import yaml
 
+from workbench.core.io import unique_keys
+
 SUMMARY = "summary.json"
 #: pipeline-level scalars of a summary entry (indexed with an empty set name)
 PIPELINE_SCALARS = ("n_parameters", "n_terms", "fit_seconds", "stable_in_free_run", "validation_sets_evaluated")
@@ -153,15 +155,34 @@ def read_summary(directory: Path) -> dict[str, Any]:
     """The run's ``summary.json``; ValueError naming the file when it is missing, torn or not a summary."""
     path = directory / SUMMARY
     try:
-        doc = json.loads(path.read_text())
+        doc = json.loads(path.read_text(), object_pairs_hook=unique_keys)
     except FileNotFoundError:
         raise ValueError(f"{path}: no summary.json (not a run directory, or the run has not finished)") from None
     except (OSError, ValueError) as exc:
         raise ValueError(f"{path}: unreadable summary: {exc}") from None
-    if not isinstance(doc, dict) or str(doc.get("schema", "")).split("/")[0] != "workbench.summary":
-        schema = doc.get("schema") if isinstance(doc, dict) else None
-        raise ValueError(f"{path}: not a workbench run summary (schema={schema!r})")
+    check_summary_document(doc, str(path))
     return doc
+
+
+#: the summary schemas this build reads (``workbench.experiment.summary.SUMMARY_SCHEMA`` writes the first)
+SUMMARY_SCHEMAS = ("workbench.summary/1",)
+#: a summary's keys that must be JSON objects where present (a list would be read as no pipeline at all)
+SUMMARY_OBJECTS = ("pipelines", "config", "data", "environment", "model_checksums")
+
+
+def check_summary_document(doc: Any, where: str) -> None:
+    """``doc`` must be a run summary this build reads: a JSON object, a known schema and version, and the
+    sections of :data:`SUMMARY_OBJECTS` objects where present. ValueError naming ``where`` and the key."""
+    if not isinstance(doc, dict):
+        raise ValueError(f"{where}: not a workbench run summary (a JSON {type(doc).__name__}, not an object)")
+    schema = doc.get("schema")
+    if str(schema).split("/")[0] != "workbench.summary":
+        raise ValueError(f"{where}: not a workbench run summary (schema={schema!r})")
+    if schema not in SUMMARY_SCHEMAS:
+        raise ValueError(f"{where}: unsupported summary schema {schema!r}; this build reads {list(SUMMARY_SCHEMAS)}")
+    for key in SUMMARY_OBJECTS:
+        if key in doc and doc[key] is not None and not isinstance(doc[key], dict):
+            raise ValueError(f"{where}: {key!r} must be a JSON object, got a {type(doc[key]).__name__}")
 
 
 def run_record(directory: str | os.PathLike[str]) -> RunRecord:

@@ -24,7 +24,9 @@ from typing import Any
 import numpy as np
 import yaml
 
+from workbench.core.io import unique_keys
 from workbench.experiment.quality import EVALUATED
+from workbench.experiment.records import check_summary_document
 
 SUMMARY = "summary.json"
 DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse")
@@ -138,11 +140,10 @@ def collect(root: str | Path) -> SweepTable:
             rows.append(SweepRow(job.name, job, ov, "missing", "no summary.json (job crashed or still running)", None))
             continue
         try:
-            summary = json.loads(path.read_text())
+            summary = json.loads(path.read_text(), object_pairs_hook=unique_keys)
             if not isinstance(summary, dict):
                 raise ValueError(f"not a workbench summary (a JSON {type(summary).__name__}, not an object)")
-            if str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
-                raise ValueError(f"not a workbench summary (schema={summary.get('schema')!r})")
+            check_summary_document(summary, "summary.json")
         except (ValueError, OSError) as exc:
             rows.append(SweepRow(job.name, job, ov, "failed", f"unreadable summary.json: {exc}", None))
             continue

@@ -353,7 +353,9 @@ class PolynomialFitted:
                 else _v2_scales(d, channels, output)
             )
             contrib = _contributions(d.get("contributions"), len(model.terms))
-            return cls(d["pipeline"], model, channels, output, tuple(multi), scales=sc, contributions=contrib)
+            fitted = cls(d["pipeline"], model, channels, output, tuple(multi), scales=sc, contributions=contrib)
+            _check_signals(d.get("signals"), fitted.signal_names())
+            return fitted
         except KeyError as exc:
             raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -369,7 +371,26 @@ def _channels(d: Mapping[str, Any]) -> tuple[tuple[str, ...], str]:
         raise ValueError(f"channels {list(channels)} repeat a channel")
     if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
         raise TypeError("pipeline and output_name must be names")
+    if d["output_name"] in channels:
+        raise ValueError(f"output_name {d['output_name']!r} is named like an input channel {list(channels)}")
     return tuple(channels), d["output_name"]
+
+
+def _check_signals(recorded: Any, actual: Mapping[str, str]) -> None:
+    """A document's ``signals`` map (model signal -> channel; optional) must be the one its ``model`` and
+    ``channels`` give: a file that says ``x1 = v`` over a model whose x1 is E would be printed and read
+    with the wrong names. ValueError naming the signal."""
+    if recorded is None:
+        return
+    if not isinstance(recorded, Mapping):
+        raise ValueError(f"signals must map model signals to channels, got {recorded!r}")
+    wrong = {k: v for k, v in recorded.items() if actual.get(k) != v}
+    missing = sorted(set(actual) - set(recorded))
+    if wrong or missing:
+        raise ValueError(
+            f"signals {dict(recorded)} contradict the model and its channels ({dict(actual)}): "
+            f"wrong {wrong}, missing {missing}"
+        )
 
 
 def _v2_scales(d: Mapping[str, Any], channels: tuple[str, ...], output: str) -> ChannelScales:

@@ -627,7 +627,7 @@ class RBFFitted:
                 else ChannelScales.from_run_data(scales, names, output)
             )
             tr = d.get("training")
-            return cls(
+            fitted = cls(
                 input_names=names,
                 output_name=output,
                 ylag=ylag,
@@ -645,6 +645,8 @@ class RBFFitted:
                 training=TrainingReport(**tr) if tr else None,
                 scales=sc,
             )
+            _check_regressors(d.get("regressors"), fitted.regressor_names())
+            return fitted
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document or state dict lacks key {exc.args[0]!r}") from None
         except TypeError as exc:
@@ -658,6 +660,14 @@ class RBFFitted:
 
 
 # -- reading a document back (RBFFitted.from_dict) ---------------------------------------------------
+
+
+def _check_regressors(recorded: Any, actual: list[str]) -> None:
+    """A document's ``regressors`` list (optional) must name the regressors its input names and lags give, in
+    order; ValueError otherwise (a list that says ``v(k-1)`` where the lags give ``E(k-1)`` mislabels every
+    column of the network)."""
+    if recorded is not None and list(recorded) != list(actual):
+        raise ValueError(f"regressors {recorded!r} contradict the input names and lags, which give {actual}")
 
 
 def _two_file_state(pj: Path) -> Mapping[str, Any]:
