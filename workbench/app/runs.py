@@ -20,6 +20,8 @@ import argparse
 import csv
 import io
 import json
+import math
+import re
 import shutil
 import sys
 import time
@@ -29,7 +31,7 @@ from typing import Any
 
 from workbench.core.io import json_safe
 from workbench.experiment.comparison import comparison_table, runs_markdown
-from workbench.experiment.index import RunIndex, default_roots, index_location, open_index
+from workbench.experiment.index import RunIndex, default_roots, find_run_dirs, index_location, open_index
 from workbench.experiment.records import SUMMARY, flatten, run_ref
 from workbench.experiment.runquery import Keys, default_columns, select, sort_rows, table_rows, text_of
 from workbench.experiment.sweep import DEFAULT_METRICS, aggregate, to_csv, to_markdown
@@ -153,19 +155,50 @@ def row_json(row: Mapping[str, Any]) -> dict[str, Any]:
 # -- commands -----------------------------------------------------------------------------
 
 
+def _columns(text: str | None) -> list[str] | None:
+    """The ``--columns`` keys (None: the default columns); ValueError for a list that names none."""
+    if text is None:
+        return None
+    columns = [c.strip() for c in text.split(",") if c.strip()]
+    if not columns:
+        raise ValueError(f"--columns {text!r} names no column: give keys as in --where, e.g. ref,status")
+    return columns
+
+
+def _limit(value: int) -> int:
+    """``--limit`` N >= 0 (0: every run); ValueError otherwise (a negative slice would drop the last runs)."""
+    if value < 0:
+        raise ValueError(f"--limit must be 0 (every run) or a positive number of runs, got {value}")
+    return value
+
+
+def _unindexed_hint(idx: RunIndex) -> str:
+    """For an empty index: a line saying that run directories exist beside it and how to index them."""
+    roots = default_roots(idx.path)
+    found = find_run_dirs(roots)
+    if not found:
+        return ""
+    return (
+        f"note: the index is empty but {len(found)} run director{'y' if len(found) == 1 else 'ies'} lie under "
+        f"{', '.join(str(r) for r in roots if r.is_dir())}: `runs index --rebuild` indexes them\n"
+    )
+
+
 def cmd_list(idx: RunIndex, args: argparse.Namespace) -> str:
     rows = idx.rows()
     keys = Keys(rows)
+    limit, columns = _limit(args.limit), _columns(args.columns)
     chosen = sort_rows(select(rows, args.where, keys), args.sort or ["-time"], keys)
-    if args.limit:
-        chosen = chosen[: args.limit]
-    columns = [c.strip() for c in args.columns.split(",") if c.strip()] if args.columns else default_columns(chosen)
+    if limit:
+        chosen = chosen[:limit]
+    columns = columns or default_columns(chosen)
     records = table_rows(chosen, columns, keys)
     if args.format == "json":
         return _json(records) + "\n"
     if args.format == "csv":
         return csv_table(records, columns)
-    return text_table(records, columns) + f"{len(chosen)} of {len(rows)} runs ({idx.path})\n"
+    hint = _unindexed_hint(idx) if not rows else ""
+    return text_table(records, columns) + f"{len(chosen)} of {len(rows)} runs ({idx.path})\n" + hint
 
 
 def cmd_show(idx: RunIndex, args: argparse.Namespace) -> str:
@@ -210,6 +243,8 @@ def _age_days(row: Mapping[str, Any]) -> float | None:
 def cmd_prune(idx: RunIndex, args: argparse.Namespace) -> str:
     if not (args.failed or args.missing or args.older_than is not None):
         raise ValueError("prune: choose what to prune: --failed, --missing and/or --older-than DAYS")
+    if args.older_than is not None and not (math.isfinite(args.older_than) and args.older_than >= 0):
+        raise ValueError(f"prune: --older-than must be a finite number of days >= 0, got {args.older_than!r}")
     rows = select(idx.rows(), args.where)
     picked = []
     for r in rows:
@@ -292,11 +327,20 @@ def main(argv: list[str] | None = None) -> int:
         with open_index(path, roots) as idx:
             if idx.recovery is not None:
                 print(f"error: {idx.recovery.message(path)}", file=sys.stderr)
-            sys.stdout.write(COMMANDS[args.command](idx, args))
+            sys.stdout.write(printable(COMMANDS[args.command](idx, args)))
     except (ValueError, OSError) as exc:  # RunIndexError is a ValueError
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"error: {printable(str(exc))}", file=sys.stderr)
         return 2
     return 0
+
+
+_CONTROL = re.compile(r"[\x00-\x08\x0b-\x1f\x7f-\x9f\u2028\u2029\u202a-\u202e\u2066-\u2069]")
+
+
+def printable(text: str) -> str:
+    """``text`` with every control character but newline and tab written as an escape (``\\x1b``): a summary's
+    error message or config value cannot move the cursor, recolour or retitle the user's terminal."""
+    return _CONTROL.sub(lambda m: m.group().encode("unicode_escape").decode("ascii"), text)
 
 
 if __name__ == "__main__":

@@ -158,10 +158,14 @@ def _file_lock(path: Path) -> Iterator[None]:
 class RunIndex:
     """An open run index (:func:`open_index`); a context manager that closes the connection."""
 
-    def __init__(self, path: Path, con: sqlite3.Connection, recovery: Recovery | None = None):
+    def __init__(
+        self, path: Path, con: sqlite3.Connection, recovery: Recovery | None = None, *, read_only: bool = False
+    ):
         self.path = path
         self.con = con
         self.recovery = recovery
+        #: opened read-only (its directory is not writable: a read-only file system): every write is refused
+        self.read_only = read_only
 
     def __enter__(self) -> RunIndex:
         return self
@@ -175,6 +179,12 @@ class RunIndex:
     # -- writing ------------------------------------------------------------------------
 
     def _write(self, work: Callable[[sqlite3.Connection], T], what: str) -> T:
+        if self.read_only:
+            raise RunIndexError(
+                f"run index {self.path} is read-only (its directory {self.path.parent} cannot be written: a "
+                f"read-only file system?): cannot do {what}; give --index PATH (or $WORKBENCH_RUN_INDEX) elsewhere"
+            )
+
         def attempt() -> T:
             self.con.execute("BEGIN IMMEDIATE")
             try:
@@ -367,11 +377,43 @@ def _open_checked(path: Path) -> RunIndex:
     return RunIndex(path, con)
 
 
+def _writable(path: Path) -> bool:
+    """Whether the index at ``path`` can be written: its directory (for the journal and the lock file) and
+    the file itself where it exists. A directory that does not exist yet counts as writable (it is created)."""
+    parent = next((p for p in (path.parent, *path.parent.parents) if p.exists()), None)
+    if parent is None or not os.access(parent, os.W_OK):
+        return False
+    return not path.exists() or os.access(path, os.W_OK)
+
+
+def _open_read_only(path: Path) -> RunIndex:
+    """The index at ``path`` opened read-only and immutable (no journal, no lock file: nothing is written
+    beside it); RunIndexError saying why when it is missing, empty or corrupt -- it cannot be rebuilt here."""
+    where = f"run index {path} is on a read-only file system (or in a directory that cannot be written)"
+    if not path.is_file():
+        raise RunIndexError(f"{where} and does not exist: give --index PATH (or $WORKBENCH_RUN_INDEX) elsewhere")
+    try:
+        con = sqlite3.connect(f"{path.resolve().as_uri()}?mode=ro&immutable=1", uri=True, isolation_level=None)
+        tables = {n for (n,) in con.execute("SELECT name FROM sqlite_master WHERE type = 'table'")}
+        version = con.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone() if tables else None
+    except sqlite3.Error as exc:
+        raise RunIndexError(f"{where} and cannot be read ({exc}): it cannot be rebuilt here") from exc
+    if not set(TABLES) <= tables or version is None or version[0] != SCHEMA_VERSION:
+        con.close()
+        raise RunIndexError(
+            f"{where} and is not a run index of this version (empty, or written by another version): "
+            "it cannot be rebuilt here; `runs index --rebuild --index PATH` writes one elsewhere"
+        )
+    return RunIndex(path, con, read_only=True)
+
+
 def open_index(path: str | os.PathLike[str], roots: Iterable[str | os.PathLike[str]] | None = None) -> RunIndex:
     """Open (create) the index at ``path``. A corrupt file is moved aside and the index rebuilt from
     ``roots`` (default :func:`default_roots`); ``RunIndex.recovery`` then says so (the caller reports it).
     RunIndexError when the file cannot be opened or written at all."""
     path = Path(path)
+    if not _writable(path):
+        return _open_read_only(path)
     try:
         return _open_checked(path)
     except CorruptIndexError as first:

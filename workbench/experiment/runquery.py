@@ -187,7 +187,38 @@ def select(rows: Sequence[Mapping[str, Any]], filters: Sequence[str], keys: Keys
     keys = keys or Keys(rows)
     parsed = [parse_filter(f) for f in filters]
     getters = [keys.getter(f.key) for f in parsed]
+    for f, g in zip(parsed, getters):
+        check_ordered(f, g, rows)
     return [r for r in rows if all(matches(g(r), f) for g, f in zip(getters, parsed))]
+
+
+#: run fields that hold text: ``<``, ``<=``, ``>``, ``>=`` on them are refused (they would match no row)
+TEXT_FIELDS = tuple(f for f in FIELDS if f not in ("job", "dirty"))
+
+
+def check_ordered(f: Filter, getter: Callable[[Mapping[str, Any]], Any], rows: Sequence[Mapping[str, Any]]) -> None:
+    """An ordering filter (``<``, ``<=``, ``>``, ``>=``) needs a numeric key: ValueError naming the key and
+    the type of value it holds (``status<5``: text such as 'ok'), where today it would silently match no row."""
+    if f.op not in ("<", "<=", ">", ">="):
+        return
+    name = ALIASES.get(f.key, f.key)
+    sample = next((v for v in map(getter, rows) if v is not None and _numeric(v) is None), None)
+    if name in TEXT_FIELDS or sample is not None:
+        example = f" (e.g. {text_of(sample)!r})" if sample is not None else ""
+        raise ValueError(
+            f"filter {f.text!r}: {f.key!r} holds {_kind(sample)}{example}, not numbers: {f.op} compares numbers; "
+            "use = or != (with * and ? as wildcards)"
+        )
+
+
+def _numeric(v: Any) -> float | None:
+    return number(v) if not isinstance(v, str) else _float(v)
+
+
+def _kind(v: Any) -> str:
+    if v is None or isinstance(v, str):
+        return "text"
+    return {list: "lists", tuple: "lists", dict: "mappings"}.get(type(v), type(v).__name__)
 
 
 def sort_rows(rows: Sequence[Mapping[str, Any]], sort: Sequence[str], keys: Keys) -> list[Mapping]:
