@@ -11,13 +11,19 @@ import subprocess
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
+import numpy as np
 import pytest
 
-from workbench.app.main import run
+from workbench.app.main import exit_code, run
 from workbench.app.outputs import load_model, load_run
 from workbench.core.io import read_json, with_checksum
+from workbench.data import CSVData, save_csv
+from workbench.experiment.compensation import CompensationSettings
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted
+
+
+FAST = ["experiment=tiny", "tracking=off", "pipelines=[cluster]"]
 
 
 @pytest.fixture(scope="module")
@@ -210,3 +216,117 @@ def test_an_index_on_a_read_only_file_system_is_read_and_writes_are_refused_by_n
         assert rc == 2 and f"run index {ro / 'runs.sqlite'} is read-only" in err and "Errno" not in err
         rc, out, err = _runs(capsys, "--index", ro / "other.sqlite", "list")
         assert rc == 2 and "read-only file system" in err and "does not exist" in err
+
+
+# -- configuration ----------------------------------------------------------------------------------
+
+
+def _refused(compose_cfg, overrides, tmp_path):
+    """The error a run records before fitting anything (exit 2 on the command line)."""
+    rep = run(compose_cfg(overrides), output_dir=tmp_path / "run")
+    assert rep.error and rep.summary["status"] != "ok" and not rep.runs
+    assert exit_code(rep.summary) == 2
+    return rep.error
+
+
+def test_a_loop_set_that_names_no_validation_set_is_refused(compose_cfg, tmp_path):
+    err = _refused(compose_cfg, [*FAST, "analysis.loop_set=sine_2hz"], tmp_path)
+    assert "analysis.loop_set 'sine_2hz' names no validation set" in err and "sine_1hz" in err
+
+
+@pytest.mark.parametrize("key, value", [("sine_frequency_hz", 250.0), ("reference_cutoff_hz", 400.0)])
+def test_a_demand_frequency_above_nyquist_is_refused(compose_cfg, tmp_path, key, value):
+    overrides = ["experiment=compensation", "tracking=off", "pipelines=[cluster]", f"compensation.{key}={value}"]
+    err = _refused(compose_cfg, overrides, tmp_path)
+    assert f"compensation.{key} = {value} Hz is at or above the data's Nyquist frequency 250 Hz" in err
+
+
+@pytest.mark.parametrize("mean", [-0.1, 2.5, float("nan")])
+def test_a_reference_mean_outside_the_actuators_range_is_refused(mean):
+    with pytest.raises(ValueError, match=r"compensation.reference_mean must lie in the actuator's range \[0, e_max"):
+        CompensationSettings(reference_mean=mean)
+
+
+def _csv(tmp_path, name="a.csv", n=400):
+    rng = np.random.default_rng(0)
+    e = rng.uniform(0, 2, n)
+    f = np.convolve(e, [0.5, 0.3], mode="same")
+    return save_csv(tmp_path / name, {"t": 0.01 * np.arange(n), "E": e, "F": f})
+
+
+def test_an_identification_file_also_given_as_a_validation_file_is_refused(tmp_path):
+    ident = _csv(tmp_path)
+    for other in (str(ident), str(tmp_path / "." / "a.csv")):
+        data = CSVData(
+            identification=str(ident), validation={"check": other}, inputs=["E"], output="F", time_column="t"
+        )
+        with pytest.raises(ValueError, match=r"validation.check: .* is the identification file .* too"):
+            data.build(0)
+    second = _csv(tmp_path, "b.csv")
+    data = CSVData(
+        identification=str(ident),
+        validation={"b": str(second), "c": str(second)},
+        inputs=["E"],
+        output="F",
+        time_column="t",
+    )
+    with pytest.raises(ValueError, match="validation.c: .* is the file of validation set 'b' too"):
+        data.build(0)
+
+
+def test_units_for_an_unknown_channel_are_refused(tmp_path):
+    ident = _csv(tmp_path)
+    data = CSVData(path=str(ident), inputs=["E"], output="F", time_column="t", units={"E": "V", "Fx": "N"})
+    with pytest.raises(ValueError, match=r"units: unknown channel\(s\) \['Fx'\]"):
+        data.build(0)
+    ok = CSVData(path=str(ident), inputs=["E"], output="F", time_column="t", units={"E": "V", "F": "N", "t": "s"})
+    assert ok.build(0).identification.units["F"] == "N"
+
+
+def test_overwrite_replaces_the_previous_runs_figures(compose_cfg, tmp_path):
+    out = tmp_path / "run"
+    run(compose_cfg(FAST), output_dir=out)
+    (out / "figures").mkdir()
+    (out / "figures" / "free_run.png").write_bytes(b"old figure")
+    rep = run(compose_cfg([*FAST, "overwrite=true", "seed=1"]), output_dir=out)
+    assert rep.summary["status"] == "ok" and not (out / "figures").exists()
+
+
+@pytest.mark.parametrize("fmt, msg", [("", "names no format"), (",", "names no format"), ("pdf,jpgx", "'jpgx'")])
+def test_figures_format_that_writes_nothing_is_refused(good_run, tmp_path, capsys, fmt, msg):
+    pytest.importorskip("matplotlib")
+    from workbench.app.figures import main
+
+    d = _copy(good_run, tmp_path)
+    assert main([str(d), "--format", fmt]) == 2
+    err = capsys.readouterr().err
+    assert f"--format {fmt!r}" in err and msg in err and len(err.strip().splitlines()) == 1
+    assert not (d / "figures").exists()
+
+
+def test_figures_of_a_summary_whose_pipelines_is_a_list(good_run, tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    from workbench.app.figures import main
+
+    d = _copy(good_run, tmp_path)
+    summary = json.loads((d / "summary.json").read_text())
+    summary["pipelines"] = list(summary["pipelines"])
+    (d / "summary.json").write_text(json.dumps(summary))
+    assert main([str(d), "--format", "png"]) == 2
+    assert "'pipelines' must be a JSON object, got a list" in capsys.readouterr().err
+
+
+def test_a_sweep_figures_title_counts_the_runs_it_draws():
+    pytest.importorskip("matplotlib")
+    from types import SimpleNamespace
+
+    from workbench.figures.sweep import drawn_runs
+
+    rows = [SimpleNamespace(job=str(j), overrides={"seed": j}) for j in range(4)]
+    recs = [
+        {"job": "0", "rrse": 0.1, "diverged": False},
+        {"job": "1", "rrse": None, "diverged": True},
+        {"job": "2", "rrse": None, "diverged": False},
+    ]
+    assert drawn_runs(SimpleNamespace(rows=rows), recs, "rrse") == "2 of 4 runs drawn; mean ± std over 2 seed(s)"
+    assert drawn_runs(SimpleNamespace(rows=rows[:1]), recs[:1], "rrse") == "1 runs drawn; mean ± std over 1 seed(s)"

@@ -52,6 +52,9 @@ SUMMARY, SUMMARY_MD, MODELS = SUMMARY_FILE, "summary.md", MODELS_DIR
 _HYDRA_FILES = re.compile(r"^(\.hydra|.*\.log|\.workbench\.lock|\.wb-hydra\..*|refused)$")
 #: the finished pipelines of a run still fitting (removed once its whole set is written)
 PARTIAL = "partial"
+#: the figures ``experiments/figures.py RUN`` draws from a run's set: part of the set, replaced with it (an
+#: ``overwrite=true`` re-run would otherwise leave the previous run's figures beside the new summary)
+FIGURES = "figures"
 _STAGING, _OLD = ".wb-staging.", ".wb-old."
 _MKSTEMP = r"[A-Za-z0-9_]{8}"
 
@@ -62,7 +65,7 @@ class OutputLocationError(ConfigError):
 
 def _set_names(tracking: TrackingOptions | None) -> tuple[str, ...]:
     rec = {"recording.rrd"} | ({tracking.recording} if tracking is not None else set())
-    return (SUMMARY, SUMMARY_MD, MODELS, PARTIAL, *sorted(rec))
+    return (SUMMARY, SUMMARY_MD, MODELS, PARTIAL, FIGURES, *sorted(rec))
 
 
 def leftovers(out: Path, tracking: TrackingOptions | None = None) -> list[Path]:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import math
 import os
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -227,6 +228,7 @@ class CSVData:
         for bad in ("identification", "recorded"):
             if bad in files:
                 raise ValueError(f"validation: the set name {bad!r} is reserved; choose another name")
+        _distinct_files(str(ident), files)
         return str(ident), files
 
     def _read(self, path: str, needed: Sequence[str]) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
@@ -283,6 +285,7 @@ class CSVData:
         check_delimiter(self.delimiter)
         units = _units(self.units)
         needed = [output, *inputs, *aux]
+        _check_unit_channels(units, [*needed, *([str(self.time_column)] if self.time_column else [])])
         measured, t, h = self._read(ident_path, needed)
         n = t.shape[0]
         records = self._validation_records(files, needed, h)
@@ -356,6 +359,28 @@ class CSVData:
         if not 0.0 < frac < 1.0:
             raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
         return _split_point(n, n - int(round(frac * n)), True, ident_path)
+
+
+def _check_unit_channels(units: Mapping[str, str], channels: Sequence[str]) -> None:
+    """``units`` may name only the record's channels (the output, inputs, aux) or the columns their
+    expressions read (``v`` of ``sign(v)``): a unit for an unknown channel would be dropped silently, as
+    :meth:`Dataset.from_arrays` refuses it. ValueError naming the channel."""
+    known = set(channels) | {w for c in channels for w in re.findall(r"[A-Za-z_][A-Za-z0-9_]*", c)}
+    unknown = sorted(set(units) - known)
+    if unknown:
+        raise ValueError(f"units: unknown channel(s) {unknown}; the record's channels: {list(channels)}")
+
+
+def _distinct_files(ident: str, files: Mapping[str, str]) -> None:
+    """No validation file may be the identification file or another set's file (the same file by its
+    resolved path): a model validated on its own identification record would look better than it is.
+    ValueError naming the set and the file."""
+    seen = {os.path.realpath(ident): "the identification file (data.identification / data.path)"}
+    for name, path in files.items():
+        real = os.path.realpath(path)
+        if real in seen:
+            raise ValueError(f"validation.{name}: {path!r} is {seen[real]} too: give each set its own record")
+        seen[real] = f"the file of validation set {name!r}"
 
 
 def _positive_dt(dt: Any) -> float:

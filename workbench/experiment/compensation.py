@@ -84,6 +84,24 @@ class CompensationSettings:
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, int) or v < 2:
                 raise ValueError(f"compensation.{key} must be an integer >= 2, got {v!r}")
+        m = self.reference_mean
+        if isinstance(m, bool) or not isinstance(m, (int, float)) or not 0.0 <= m <= self.e_max:
+            raise ValueError(
+                f"compensation.reference_mean must lie in the actuator's range [0, e_max = {self.e_max!r}] V, "
+                f"got {m!r}: a reference the actuator cannot follow is clipped into another one"
+            )
+
+    def check_sampling(self, dt: float) -> None:
+        """The demand frequencies must lie below the data's Nyquist frequency 1/(2 dt): above it the sine
+        demand and the reference's cut-off alias into other, slower signals. ValueError naming the key."""
+        nyquist = 0.5 / float(dt)
+        for key in ("sine_frequency_hz", "reference_cutoff_hz"):
+            v = getattr(self, key)
+            if v >= nyquist:
+                raise ValueError(
+                    f"compensation.{key} = {v!r} Hz is at or above the data's Nyquist frequency {nyquist:g} Hz "
+                    f"(dt = {dt:g} s): it would alias"
+                )
 
 
 @dataclass

@@ -390,6 +390,22 @@ def fit_pipelines(
     return runs, None
 
 
+def check_settings_against_data(spec: RunSpec, bundle: DataBundle) -> None:
+    """Settings whose meaning depends on the data, checked once it is built and before anything is fitted
+    (ConfigError naming the key): ``analysis.loop_set`` set to a name that is no validation set (the analysis
+    would silently run on the identification set), compensation demands at or above the Nyquist frequency."""
+    sets = sorted(bundle.validation)
+    name = spec.analysis.loop_set
+    if name not in bundle.validation and name != AnalysisSettings().loop_set:
+        raise ConfigError(f"analysis.loop_set {name!r} names no validation set of the data; its sets: {sets}")
+    t = bundle.identification.t
+    if spec.compensation is not None and t.shape[0] > 1:
+        try:
+            spec.compensation.check_sampling(float(t[1] - t[0]))
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
+
+
 def run(spec: RunSpec) -> Report:
     """Run the comparison described by ``spec``; returns the :class:`Report` (writes nothing).
 
@@ -407,6 +423,7 @@ def run(spec: RunSpec) -> Report:
         if error is None:
             try:
                 bundle = build_data(spec.data, spec.seed, spec.data_cache)
+                check_settings_against_data(spec, bundle)
             except ConfigError as exc:
                 error = str(exc)
                 log.error("%s", error)
@@ -416,7 +433,7 @@ def run(spec: RunSpec) -> Report:
                 spec, bundle, lambda done: _report_progress(spec, config, bundle, done, run_id, env)
             )
         comp = None
-        if spec.compensation is not None and bundle is not None and not interrupted:
+        if spec.compensation is not None and bundle is not None and not interrupted and error is None:
             comp = run_compensation(spec, bundle, runs)
     summary = make_summary(config, bundle, runs, run_id, env, error, spec.analysis, interrupted)
     if isinstance(comp, CompensationResult):

@@ -112,12 +112,17 @@ def metric_figure(table: Any, metric: str = "rrse") -> Figure:
         for h, lab in zip(*a.get_legend_handles_labels()):
             handles.setdefault(lab, h)
     fig.legend(list(handles.values()), list(handles), loc="outside lower center", ncols=min(6, len(handles)))
-    n_seeds = len({r.overrides.get("seed") for r in table.rows})
-    fig.suptitle(
-        f"{METRIC_NAMES.get(metric, metric)} against {key} ({len(table.rows)} runs; mean ± std over {n_seeds} seed(s))",
-        fontsize=8,
-    )
+    fig.suptitle(f"{METRIC_NAMES.get(metric, metric)} against {key} ({drawn_runs(table, recs, metric)})", fontsize=8)
     return fig
+
+
+def drawn_runs(table: Any, recs: Sequence[dict[str, Any]], metric: str) -> str:
+    """The title's count: the runs the figure draws (a value or a diverged marker of ``metric``), out of
+    the table's runs when some are not drawn (failed, missing, without the metric), and their seeds."""
+    jobs = {r["job"] for r in recs if r.get("diverged") or _value(r.get(metric)) is not None}
+    seeds = {r.overrides.get("seed") for r in table.rows if r.job in jobs}
+    of = f" of {len(table.rows)}" if len(jobs) < len(table.rows) else ""
+    return f"{len(jobs)}{of} runs drawn; mean ± std over {len(seeds)} seed(s)"
 
 
 def write_sweep_figures(
