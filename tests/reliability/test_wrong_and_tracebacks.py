@@ -22,7 +22,6 @@ from workbench.experiment.compensation import CompensationSettings
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted
 
-
 FAST = ["experiment=tiny", "tracking=off", "pipelines=[cluster]"]
 
 
