@@ -4,9 +4,10 @@ Writes sweep.csv (mean ± std per pipeline per swept value), sweep_runs.csv (eve
 sweep.rrd into the directory; failed jobs appear as failures (``workbench.app.main``).
 """
 
-import sys
-
-from workbench.app.main import aggregate_main
-
 if __name__ == "__main__":
-    sys.exit(aggregate_main())
+    # imported in the entry point (a light module): a worker process of ``pipeline_jobs`` (spawn) runs this
+    # file as its main module under another name and needs none of the application; a Ctrl-C during the
+    # imports is one line and exit 130 (workbench.app.entry)
+    from workbench.app.entry import launch
+
+    launch("workbench.app.main", "aggregate_main")

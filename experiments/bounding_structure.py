@@ -3,7 +3,10 @@
 python experiments/bounding_structure.py [model_19.family.values=[-0.6,-0.3]]
 """
 
-from workbench.app.main import bounding_structure_main
-
 if __name__ == "__main__":
-    bounding_structure_main()
+    # imported in the entry point (a light module): a worker process of ``pipeline_jobs`` (spawn) runs this
+    # file as its main module under another name and needs none of the application; a Ctrl-C during the
+    # imports is one line and exit 130 (workbench.app.entry)
+    from workbench.app.entry import launch
+
+    launch("workbench.app.main", "bounding_structure_main")

@@ -6,8 +6,9 @@ python experiments/compare.py -m seed=0,1,2 data.output_noise=0,0.05,0.1 hydra/l
 """
 
 if __name__ == "__main__":
-    # imported here: a worker process of ``pipeline_jobs`` (spawn) runs this file as its main module under
-    # another name and needs none of the application (Hydra, rerun: ~1.7 s of imports on its critical path)
-    from workbench.app.main import compare_main
+    # imported in the entry point (a light module): a worker process of ``pipeline_jobs`` (spawn) runs this
+    # file as its main module under another name and needs none of the application; a Ctrl-C during the
+    # imports is one line and exit 130 (workbench.app.entry)
+    from workbench.app.entry import launch
 
-    compare_main()
+    launch("workbench.app.main", "compare_main")

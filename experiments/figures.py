@@ -5,9 +5,10 @@ python experiments/figures.py multirun/DATE/TIME   # the sweep's metric plots ag
 python experiments/figures.py RUN RUN ... --out figures/   # the metric plots of runs compared
 """
 
-import sys
-
-from workbench.app.figures import main
-
 if __name__ == "__main__":
-    sys.exit(main())
+    # imported in the entry point (a light module): a worker process of ``pipeline_jobs`` (spawn) runs this
+    # file as its main module under another name and needs none of the application; a Ctrl-C during the
+    # imports is one line and exit 130 (workbench.app.entry)
+    from workbench.app.entry import launch
+
+    launch("workbench.app.figures", "main")

@@ -7,9 +7,10 @@ python experiments/runs.py prune --failed            # a dry run; --yes removes
 python experiments/runs.py index --rebuild           # from the run directories (the source of truth)
 """
 
-import sys
-
-from workbench.app.runs import main
-
 if __name__ == "__main__":
-    sys.exit(main())
+    # imported in the entry point (a light module): a worker process of ``pipeline_jobs`` (spawn) runs this
+    # file as its main module under another name and needs none of the application; a Ctrl-C during the
+    # imports is one line and exit 130 (workbench.app.entry)
+    from workbench.app.entry import launch
+
+    launch("workbench.app.runs", "main")

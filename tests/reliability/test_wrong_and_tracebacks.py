@@ -6,8 +6,13 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
+import resource
 import shutil
+import signal
 import subprocess
+import sys
+import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -21,6 +26,8 @@ from workbench.data import CSVData, save_csv
 from workbench.experiment.compensation import CompensationSettings
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted
+
+from ..conftest import ROOT
 
 FAST = ["experiment=tiny", "tracking=off", "pipelines=[cluster]"]
 
@@ -329,3 +336,42 @@ def test_a_sweep_figures_title_counts_the_runs_it_draws():
     ]
     assert drawn_runs(SimpleNamespace(rows=rows), recs, "rrse") == "2 of 4 runs drawn; mean ± std over 2 seed(s)"
     assert drawn_runs(SimpleNamespace(rows=rows[:1]), recs[:1], "rrse") == "1 runs drawn; mean ± std over 1 seed(s)"
+
+
+# -- tracebacks of the command line -------------------------------------------------------------------
+
+ENV = {**os.environ, "PYTHONPATH": str(ROOT), "WORKBENCH_RUN_INDEX": "off"}
+
+
+@pytest.mark.parametrize("delay", [0.2, 0.7])
+def test_ctrl_c_during_the_first_imports_is_one_line_and_exit_130(tmp_path, delay):
+    cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), *FAST, f"hydra.run.dir={tmp_path / 'run'}"]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    time.sleep(delay)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 130, err[-2000:]
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("interrupted")
+
+
+def test_a_read_only_working_directory_is_reported_as_read_only(tmp_path):
+    with read_only_disk(tmp_path / "ro", lambda w: None) as ro:
+        cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), *FAST]
+        r = subprocess.run(cmd, capture_output=True, text=True, env=ENV, cwd=ro, timeout=120)
+    assert r.returncode == 2
+    assert "Read-only file system: 'outputs'" in r.stderr and f"in the working directory {ro}" in r.stderr
+    assert "No such file" not in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_memory_limit_is_reported_as_one_and_not_as_a_missing_library():
+    code = "from workbench.core.lazy import import_module\nimport_module('workbench.narx._compiled')\n"
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_AS, (1_500_000_000, resource.RLIM_INFINITY))
+
+    r = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, env=ENV, preexec_fn=limit, timeout=120
+    )
+    if r.returncode == 0:
+        pytest.skip("numba loads within 1.5 GB of address space on this machine")
+    assert "MemoryError" in r.stderr and "ulimit -v 1464843 kB" in r.stderr, r.stderr[-2000:]

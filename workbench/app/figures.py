@@ -59,19 +59,6 @@ def _resolve(targets: list[str], index: str | None) -> list[Path]:
         return [Path(t) if (Path(t) / SUMMARY).is_file() else Path(find_run(idx, rows, t)["path"]) for t in targets]
 
 
-def check_formats(text: str, formats: tuple[str, ...]) -> None:
-    """``--format`` must name at least one format matplotlib writes (ValueError naming the value): an empty
-    list wrote nothing and exited 0, an unknown one failed only after the run had been replayed."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    supported = sorted(FigureCanvasAgg.get_supported_filetypes())
-    if not formats:
-        raise ValueError(f"--format {text!r} names no format; give some of {', '.join(supported)}")
-    unknown = [f for f in formats if f not in supported]
-    if unknown:
-        raise ValueError(f"--format {text!r}: unknown format(s) {unknown}; matplotlib writes {', '.join(supported)}")
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="figures", description="PDF/PNG figures of a run, a sweep or runs compared")
     ap.add_argument(
@@ -92,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {MISSING}", file=sys.stderr)
         return 2
     try:
+        from workbench.figures.style import check_formats
+
         check_formats(args.format, formats)
         dirs = _resolve(args.targets, args.index)
         if len(dirs) == 1 and _is_sweep(dirs[0]):

@@ -253,9 +253,20 @@ def _user_error(exc: BaseException) -> str | None:
         lines = [_one_line(str(x)) for x in chain if str(x).strip()]
         message = "; ".join(dict.fromkeys(lines))
         return message + _launcher_hint(message)
-    if isinstance(root, OSError):
-        return f"cannot write Hydra's run directory or log: {root}"
+    first_os_error = next((x for x in chain if isinstance(x, OSError)), None)
+    if first_os_error is not None and isinstance(root, OSError):
+        return f"cannot write Hydra's run directory or log: {_os_error_text(first_os_error)}"
     return None
+
+
+def _os_error_text(exc: OSError) -> str:
+    """The OSError that stopped the write (the outermost: ``mkdir(parents=True)`` raises "Read-only file
+    system" for the first directory it could not create while handling the "No such file" of the deeper
+    ones), with the working directory for a relative path."""
+    name = exc.filename
+    if isinstance(name, str) and not os.path.isabs(name):
+        return f"{exc} (in the working directory {os.getcwd()})"
+    return str(exc)
 
 
 def _hydra_main(config_name: str, task: Any) -> None:

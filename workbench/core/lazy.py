@@ -4,6 +4,7 @@ workbench.narx`` (or an aggregation, or a config error) should not pay for it be
 from __future__ import annotations
 
 import importlib
+import resource
 from types import ModuleType
 from typing import Any
 
@@ -17,7 +18,7 @@ class LazyModule:
 
     def __getattr__(self, attr: str) -> Any:
         if self._module is None:
-            self._module = importlib.import_module(self._name)
+            self._module = import_module(self._name)
         return getattr(self._module, attr)
 
     def __repr__(self) -> str:
@@ -27,3 +28,20 @@ class LazyModule:
 def lazy(name: str) -> LazyModule:
     """``lazy("scipy.linalg")`` behaves like the module, imported when first used."""
     return LazyModule(name)
+
+
+def import_module(name: str) -> ModuleType:
+    """``importlib.import_module(name)``; a shared library that fails to load (numba's ``libllvmlite.so``:
+    "Could not find/load shared object file") under an address-space limit (``ulimit -v``) is a MemoryError
+    saying so, with the limit, instead of a message about a missing file."""
+    try:
+        return importlib.import_module(name)
+    except OSError as exc:
+        limit = resource.getrlimit(resource.RLIMIT_AS)[0]
+        if limit == resource.RLIM_INFINITY or "shared object" not in str(exc):
+            raise
+        raise MemoryError(
+            f"{name}: a compiled library could not be loaded within the process's memory limit "
+            f"(ulimit -v {limit // 1024} kB; numba's compiler needs several GB of address space): raise the "
+            f"limit (ulimit -v unlimited) ({exc})"
+        ) from exc

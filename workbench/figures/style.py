@@ -103,3 +103,24 @@ def save(fig: Figure, out: Path, stem: str, formats: Sequence[str] = FORMATS) ->
 def _metadata(fmt: str) -> dict[str, Any] | None:
     """No creation date in PDFs (the same run gives the same file)."""
     return {"CreationDate": None} if fmt == "pdf" else None
+
+
+def check_formats(text: str, formats: tuple[str, ...]) -> None:
+    """``--format`` must name at least one format matplotlib writes (ValueError naming the value): an empty
+    list wrote nothing and exited 0, an unknown one failed only after the run had been replayed.
+
+    Parameters
+    ----------
+    text : str
+        The option as the user wrote it (quoted in the message).
+    formats : tuple of str
+        The formats parsed from it (file extensions, e.g. ``("pdf", "png")``).
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    supported = sorted(FigureCanvasAgg.get_supported_filetypes())
+    if not formats:
+        raise ValueError(f"--format {text!r} names no format; give some of {', '.join(supported)}")
+    unknown = [f for f in formats if f not in supported]
+    if unknown:
+        raise ValueError(f"--format {text!r}: unknown format(s) {unknown}; matplotlib writes {', '.join(supported)}")

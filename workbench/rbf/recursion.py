@@ -18,6 +18,8 @@ from typing import Any
 import numpy as np
 import torch
 
+from workbench.core.lazy import import_module
+
 _KERNELS: ModuleType | None = None
 
 
@@ -25,9 +27,7 @@ def _kernels() -> ModuleType:
     """:mod:`workbench.rbf._recursion`, imported (and its kernels loaded from numba's cache) once."""
     global _KERNELS
     if _KERNELS is None:
-        from workbench.rbf import _recursion
-
-        _KERNELS = _recursion
+        _KERNELS = import_module("workbench.rbf._recursion")
     return _KERNELS
 
 

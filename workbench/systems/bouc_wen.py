@@ -50,7 +50,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.core.lazy import lazy
+from workbench.core.lazy import import_module, lazy
 from workbench.core.validation import positive, signal_1d
 
 scipy_signal = lazy("scipy.signal")  # ~1.1 s to import: only the decimation needs it
@@ -288,7 +288,7 @@ def _steps_nu1(u: np.ndarray, h: float, p: BoucWenParams, y: float, v: float, z:
     the other regions, and falls back to Newton's method if none is consistent (ArithmeticError naming the
     sample if that does not converge either).
     """
-    from workbench.systems._newmark import steps_nu1  # numba: imported with the first oscillator record
+    steps_nu1 = import_module("workbench.systems._newmark").steps_nu1  # numba: with the first oscillator record
 
     h2, hm, D, B = _step_constants(h, p)
     out = np.empty((4, u.shape[0]))
