@@ -64,7 +64,7 @@ def _notes(tmp_path: Path, name: str = "notes.txt") -> Path:
 
 
 def _summary(run_id: str, **extra) -> str:
-    doc = {"schema": "workbench.summary/3", "run_id": run_id, "status": "ok", "config": {"seed": 0}, "pipelines": {}}
+    doc = {"schema": "workbench.summary/1", "run_id": run_id, "status": "ok", "config": {"seed": 0}, "pipelines": {}}
     return json.dumps({**doc, **extra})
 
 

@@ -31,7 +31,7 @@ def _summary_run(tmp_path, data: dict) -> str:
     run = tmp_path / "run"
     run.mkdir()
     summary = {
-        "schema": "workbench.summary/3",
+        "schema": "workbench.summary/1",
         "run_id": "x",
         "status": "ok",
         "config": {"seed": 0, "data": data},

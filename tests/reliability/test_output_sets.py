@@ -170,7 +170,7 @@ SET_DEFECTS = {
         lambda d: (d / "summary.json").write_text((d / "summary.json").read_text()[:300]),
         "summary.json: unreadable JSON",
     ),
-    "not a summary": (lambda d: (d / "summary.json").write_text("[1, 2]"), "not a workbench summary"),
+    "not a summary": (lambda d: (d / "summary.json").write_text("[1, 2]"), "not a workbench (run )?summary"),
     "model with other channels": (lambda d: _set_channels(d / "models/cluster.json"), "differ from the run's data"),
 }
 
@@ -179,6 +179,8 @@ def _set_channels(path: Path) -> None:
     d = _doc(path)
     d["channels"] = ["E", "sign(v)", "v"]
     d["scaling"]["inputs"] = {c: d["scaling"]["inputs"][c] for c in d["channels"]}  # a consistent model file
+    if "signals" in d:  # the regressor names follow the channels (x1.. the inputs in order, y the output)
+        d["signals"] = {**{f"x{i + 1}": c for i, c in enumerate(d["channels"])}, "y": d["signals"]["y"]}
     path.write_text(json.dumps(with_checksum(d)))
 
 

@@ -79,6 +79,9 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: {MISSING}", file=sys.stderr)
         return 2
     try:
+        from workbench.figures.style import check_formats
+
+        check_formats(args.format, formats)
         dirs = _resolve(args.targets, args.index)
         if len(dirs) == 1 and _is_sweep(dirs[0]):
             from workbench.figures import write_sweep_figures

@@ -17,7 +17,7 @@ import numpy as np
 
 from workbench.core.dataset import Dataset
 from workbench.core.files import read_input_bytes
-from workbench.core.io import atomic_write, json_safe
+from workbench.core.io import atomic_write, json_safe, unique_keys
 from workbench.data.scaling import Scaling
 
 
@@ -293,8 +293,8 @@ def load_bundle(path: str | os.PathLike[str], data: bytes | None = None) -> Data
         if "header" not in npz.files:
             raise ValueError(f"{p}: not a data bundle file (no header)")
         try:
-            header = json.loads(npz["header"].tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            header = json.loads(npz["header"].tobytes().decode("utf-8"), object_pairs_hook=unique_keys)
+        except (UnicodeDecodeError, ValueError) as exc:
             raise ValueError(f"{p}: unreadable bundle header ({exc})") from None
         if not isinstance(header, dict) or header.get("kind") != BUNDLE_KIND:
             kind = header.get("kind") if isinstance(header, dict) else None

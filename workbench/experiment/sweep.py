@@ -27,6 +27,7 @@ import yaml
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import read_json
 from workbench.experiment.quality import EVALUATED
+from workbench.experiment.records import check_summary_document
 
 log = logging.getLogger("workbench.sweep")
 
@@ -150,8 +151,7 @@ def collect(root: str | Path) -> SweepTable:
             summary = read_json(path)  # a FIFO or a link to /dev/zero is refused, not read
             if not isinstance(summary, dict):
                 raise ValueError(f"not a workbench summary (a JSON {type(summary).__name__}, not an object)")
-            if str(summary.get("schema", "")).split("/")[0] != "workbench.summary":
-                raise ValueError(f"not a workbench summary (schema={summary.get('schema')!r})")
+            check_summary_document(summary, "summary.json")
         except (ValueError, OSError) as exc:
             rows.append(SweepRow(job.name, job, ov, "failed", f"unreadable summary.json: {exc}", None))
             continue

@@ -32,6 +32,7 @@ from workbench.core.io import atomic_write, json_safe
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
+from workbench.core.validation import check_bound
 from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms, term_text
 from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
 from workbench.narx.model import PolynomialNARX
@@ -116,7 +117,7 @@ class PolynomialFitted:
         y0m = model_units_output(self.scales, y0, native, "y0")
         s = 1.0 if native else self.scales.output_scale
         with blas_threads():
-            res = self.model.simulate(U, y0m, bound=None if bound is None else bound / s)
+            res = self.model.simulate(U, y0m, bound=None if bound is None else check_bound(bound) / s)
         return rescaled(res, s)
 
     def _record(self, data: Any, y: Any, scaled: bool | None) -> tuple[bool, np.ndarray, np.ndarray]:
@@ -157,7 +158,7 @@ class PolynomialFitted:
         native, U, ym = self._record(data, y, scaled)
         s = 1.0 if native else self.scales.output_scale
         with blas_threads():
-            out = self.model.predict(U, ym, steps, bound=None if bound is None else bound / s)
+            out = self.model.predict(U, ym, steps, bound=None if bound is None else check_bound(bound) / s)
         return self._in_data_units(native, out)
 
     def predict_horizons(
@@ -174,7 +175,7 @@ class PolynomialFitted:
         native, U, ym = self._record(data, y, scaled)
         s = 1.0 if native else self.scales.output_scale
         with blas_threads():
-            out = self.model.predict_horizons(U, ym, horizons, bound=None if bound is None else bound / s)
+            out = self.model.predict_horizons(U, ym, horizons, bound=None if bound is None else check_bound(bound) / s)
         return {k: self._in_data_units(native, v) for k, v in out.items()}
 
     def one_step_residuals(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> dict[str, np.ndarray]:
@@ -379,7 +380,9 @@ class PolynomialFitted:
                 else _v2_scales(d, channels, output)
             )
             contrib = _contributions(d.get("contributions"), len(model.terms))
-            return cls(d["pipeline"], model, channels, output, tuple(multi), scales=sc, contributions=contrib)
+            fitted = cls(d["pipeline"], model, channels, output, tuple(multi), scales=sc, contributions=contrib)
+            _check_signals(d.get("signals"), fitted.signal_names())
+            return fitted
         except KeyError as exc:
             raise ValueError(f"{FITTED_KIND} document lacks key {exc.args[0]!r}") from None
         except (TypeError, ValueError) as exc:
@@ -395,7 +398,26 @@ def _channels(d: Mapping[str, Any]) -> tuple[tuple[str, ...], str]:
         raise ValueError(f"channels {list(channels)} repeat a channel")
     if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
         raise TypeError("pipeline and output_name must be names")
+    if d["output_name"] in channels:
+        raise ValueError(f"output_name {d['output_name']!r} is named like an input channel {list(channels)}")
     return tuple(channels), d["output_name"]
+
+
+def _check_signals(recorded: Any, actual: Mapping[str, str]) -> None:
+    """A document's ``signals`` map (model signal -> channel; optional) must be the one its ``model`` and
+    ``channels`` give: a file that says ``x1 = v`` over a model whose x1 is E would be printed and read
+    with the wrong names. ValueError naming the signal."""
+    if recorded is None:
+        return
+    if not isinstance(recorded, Mapping):
+        raise ValueError(f"signals must map model signals to channels, got {recorded!r}")
+    wrong = {k: v for k, v in recorded.items() if actual.get(k) != v}
+    missing = sorted(set(actual) - set(recorded))
+    if wrong or missing:
+        raise ValueError(
+            f"signals {dict(recorded)} contradict the model and its channels ({dict(actual)}): "
+            f"wrong {wrong}, missing {missing}"
+        )
 
 
 def _v2_scales(d: Mapping[str, Any], channels: tuple[str, ...], output: str) -> ChannelScales:

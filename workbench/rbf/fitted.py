@@ -30,7 +30,7 @@ from workbench.core.io import MAX_JSON_BYTES, document_checksum, read_json, writ
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.core.validation import check_model_lag, simulation_bound
+from workbench.core.validation import check_bound, check_model_lag, simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points_many
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
@@ -217,10 +217,15 @@ class RBFFitted:
         s = 1.0 if native else self.scales.output_scale
         k = check_steps(steps, len(ym), self.max_lag)
         if k is None:
-            return self.simulate(U, ym[: self.max_lag], bound=None if bound is None else bound / s, scaled=True).y * s
+            return (
+                self.simulate(
+                    U, ym[: self.max_lag], bound=None if bound is None else check_bound(bound) / s, scaled=True
+                ).y
+                * s
+            )
         if k == 1:
             return self.predict_one_step(U, ym, scaled=True) * s
-        return self._horizons(U, ym, (k,), None if bound is None else bound / s)[k] * s
+        return self._horizons(U, ym, (k,), None if bound is None else check_bound(bound) / s)[k] * s
 
     def predict_horizons(
         self,
@@ -237,7 +242,7 @@ class RBFFitted:
         native, U = self._model_inputs(data, scaled)
         ym = self._measured(data, y, native, U.shape[0])
         s = 1.0 if native else self.scales.output_scale
-        out = self._horizons(U, ym, horizons, None if bound is None else bound / s)
+        out = self._horizons(U, ym, horizons, None if bound is None else check_bound(bound) / s)
         return {k: v * s for k, v in out.items()}
 
     def _horizons(
@@ -364,7 +369,7 @@ class RBFFitted:
             raise ValueError(f"y0 has {y0m.shape[0]} values, the model needs {self.max_lag} initial conditions")
         y0m = y0m[: self.max_lag]
         s = 1.0 if native else self.scales.output_scale
-        bnd = simulation_bound(y0m, None if bound is None else bound / s)
+        bnd = simulation_bound(y0m, None if bound is None else check_bound(bound) / s)
         with blas_threads():
             y, div = self.simulate_batch(U[None], y0m[None], bound=bnd)
         if div[0] >= 0:
@@ -651,7 +656,7 @@ class RBFFitted:
                 else ChannelScales.from_run_data(scales, names, output)
             )
             tr = d.get("training")
-            return cls(
+            fitted = cls(
                 input_names=names,
                 output_name=output,
                 ylag=ylag,
@@ -669,6 +674,8 @@ class RBFFitted:
                 training=TrainingReport(**tr) if tr else None,
                 scales=sc,
             )
+            _check_regressors(d.get("regressors"), fitted.regressor_names())
+            return fitted
         except KeyError as exc:
             raise ValueError(f"{MODEL_KIND} document or state dict lacks key {exc.args[0]!r}") from None
         except TypeError as exc:
@@ -682,6 +689,14 @@ class RBFFitted:
 
 
 # -- reading a document back (RBFFitted.from_dict) ---------------------------------------------------
+
+
+def _check_regressors(recorded: Any, actual: list[str]) -> None:
+    """A document's ``regressors`` list (optional) must name the regressors its input names and lags give, in
+    order; ValueError otherwise (a list that says ``v(k-1)`` where the lags give ``E(k-1)`` mislabels every
+    column of the network)."""
+    if recorded is not None and list(recorded) != list(actual):
+        raise ValueError(f"regressors {recorded!r} contradict the input names and lags, which give {actual}")
 
 
 def _two_file_state(pj: Path) -> Mapping[str, Any]:
