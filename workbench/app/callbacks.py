@@ -32,27 +32,44 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from workbench.app import claims
-from workbench.app.sweep_outputs import write_sweep_outputs
+from workbench.app.sweep_outputs import record_planned_jobs, write_sweep_outputs
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError
-from workbench.experiment.sweep import SWEEP_ID
+from workbench.experiment.sweep import JOBS_FILE, SWEEP_ID
 
 log = logging.getLogger("workbench.sweep")
 
 _OUTPUTS = ("sweep.csv", "sweep.md", "sweep_runs.csv", "sweep.rrd")
+#: what an earlier sweep leaves beside its job directories besides its outputs: Hydra's record of the
+#: sweep and the sweep's id (moved with its jobs, so the superseded sweep stays one readable sweep)
+_RECORDS = ("multirun.yaml", SWEEP_ID, JOBS_FILE)
+
+
+def _superseded_dir(root: Path) -> Path:
+    """A new ``root/superseded/<time>[-n]`` (two re-runs in one second get two directories)."""
+    base = root / "superseded" / time.strftime("%Y%m%d-%H%M%S")
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for n in range(1000):
+        dest = base if n == 0 else base.with_name(f"{base.name}-{n}")
+        try:
+            dest.mkdir()
+            return dest
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{base}: 1000 superseded sweeps in one second")
 
 
 def supersede(root: Path) -> Path | None:
-    """Move numbered job directories and sweep outputs of ``root`` into ``root/superseded/<time>``."""
+    """Move an earlier sweep of ``root`` (its numbered job directories, sweep outputs, ``multirun.yaml`` and
+    sweep id) into a new ``root/superseded/<time>``; None when there is none."""
     if not root.is_dir():
         return None
-    old = [p for p in root.iterdir() if (p.is_dir() and p.name.isdigit()) or p.name in _OUTPUTS]
+    old = [p for p in root.iterdir() if (p.is_dir() and p.name.isdigit()) or p.name in (*_OUTPUTS, *_RECORDS)]
     if not old:
         return None
-    dest = root / "superseded" / time.strftime("%Y%m%d-%H%M%S")
-    dest.mkdir(parents=True, exist_ok=True)
+    dest = _superseded_dir(root)
     for p in old:
-        shutil.move(str(p), dest / p.name)
+        os.replace(p, dest / p.name)  # the same file system: a rename, nothing copied
     return dest
 
 
@@ -69,17 +86,44 @@ def _aggregate(root: str, recording: bool) -> None:
         log.info("sweep aggregated: %s", ", ".join(str(p) for p in files.values()))
     except Exception as exc:
         log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: each table is whole (atomic), the set may not be
+        log.error("sweep aggregation interrupted; re-run: python experiments/aggregate.py %s", root)
+        raise
 
 
 def finish_unfinished_sweep() -> Path | None:
-    """Aggregate the sweep this process started when Hydra never called ``on_multirun_end``."""
+    """Aggregate the sweep this process started when Hydra never called ``on_multirun_end``; give up the
+    sweep directory's claim."""
     pending = dict(_PENDING)
     _PENDING.clear()
-    if not pending or not Path(pending["dir"]).is_dir():
-        return None
-    log.warning("the sweep in %s ended early; aggregating the jobs it ran", pending["dir"])
-    _aggregate(pending["dir"], pending["recording"])
-    return Path(pending["dir"])
+    try:
+        if not pending or not Path(pending["dir"]).is_dir():
+            return None
+        log.warning("the sweep in %s ended early; aggregating the jobs it ran", pending["dir"])
+        _aggregate(pending["dir"], pending["recording"])
+        return Path(pending["dir"])
+    finally:
+        for root in LAST_SWEEP:
+            claims.release_directory(root)
+
+
+class SweepRefused(BaseException):
+    """Another live sweep (or run) holds the sweep directory: this sweep starts nothing.
+
+    A BaseException: Hydra turns an ``Exception`` raised by a callback into a warning and goes on, and the
+    second sweep would then move the first one's jobs aside and overwrite its id; ``workbench.app.main``
+    reports it in one line (exit 2)."""
+
+
+def _claim_sweep_dir(root: Path) -> None:
+    """Claim ``root`` for this sweep's process (``claims.claim_directory``; held until the sweep ends or the
+    process does, a SIGKILL included), :class:`SweepRefused` when another live process holds it."""
+    try:
+        claims.claim_directory(root)
+    except claims.DirectoryInUseError as exc:
+        raise SweepRefused(
+            f"hydra.sweep.dir={root} is in use by another sweep ({exc}); nothing of this sweep was started"
+        ) from None
 
 
 class SweepCallback(Callback):
@@ -88,23 +132,34 @@ class SweepCallback(Callback):
         self.recording = recording
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        moved = supersede(Path(config.hydra.sweep.dir))
-        if moved is not None:
-            log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
-        LAST_SWEEP[:] = [str(config.hydra.sweep.dir)]
+        from hydra.core.global_hydra import GlobalHydra
+
         root = Path(str(config.hydra.sweep.dir))
+        _claim_sweep_dir(root)  # before anything is moved or written: a live sweep's files stay its own
+        LAST_SWEEP[:] = [str(root)]
+        moved = supersede(root)
+        if moved is not None:
+            log.warning("an earlier sweep's results in %s were moved to %s", root, moved)
         root.mkdir(parents=True, exist_ok=True)
         atomic_write(root / SWEEP_ID, secrets.token_hex(8))  # each job records it (sweep_id)
+        loader = GlobalHydra.instance().config_loader() if GlobalHydra.instance().is_initialized() else None
+        try:  # the jobs it should have: a killed sweep's missing ones are counted
+            record_planned_jobs(root, config, loader)
+        except Exception as exc:  # Hydra's sweeper refuses the same overrides in a moment, in its words
+            log.warning("the sweep's jobs could not be listed (%s: %s)", type(exc).__name__, exc)
         if self.aggregate:
-            _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config))
+            _PENDING.update(dir=str(root), recording=self._recording(config))
 
     def _recording(self, config: DictConfig) -> bool:
         return bool(self.recording and config.tracking.enabled)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _PENDING.clear()
-        if self.aggregate:
-            _aggregate(str(config.hydra.sweep.dir), self._recording(config))
+        try:
+            if self.aggregate:
+                _aggregate(str(config.hydra.sweep.dir), self._recording(config))
+        finally:
+            claims.release_directory(str(config.hydra.sweep.dir))
 
 
 #: Hydra's record of the current single run, when written aside: {"out": run directory, "pending": dir}

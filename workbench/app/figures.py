@@ -20,10 +20,10 @@ from pathlib import Path
 
 from workbench.app.config import analysis_settings, data_builder
 from workbench.app.outputs import load_run
+from workbench.app.sweep_outputs import sweep_table
 from workbench.experiment.index import index_location, open_index
 from workbench.experiment.records import SUMMARY
 from workbench.experiment.replay import check_same_data, replay
-from workbench.experiment.sweep import collect
 
 MISSING = "figures need matplotlib, the optional extra 'figures': pip install -e '.[figures]'"
 
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         if len(dirs) == 1 and _is_sweep(dirs[0]):
             from workbench.figures import write_sweep_figures
 
-            files = write_sweep_figures(collect(dirs[0]), out or dirs[0] / "figures", formats=formats)
+            files = write_sweep_figures(sweep_table(dirs[0]), out or dirs[0] / "figures", formats=formats)
         elif len(dirs) == 1:
             files = run_figures(dirs[0], out, formats)
         else:

@@ -27,15 +27,16 @@ from workbench.app import callbacks, claims, outputs, reproduction
 from workbench.app.config import CONF, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.schema import register
-from workbench.app.sweep_outputs import write_sweep_outputs
+from workbench.app.sweep_outputs import sweep_table, write_sweep_outputs
 from workbench.core.allocator import keep_freed_memory
+from workbench.core.interrupts import EXIT_TERMINATED, sigterm_as_interrupt, terminated
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
 from workbench.experiment.index import record_run
 from workbench.experiment.summary import make_summary
-from workbench.experiment.sweep import collect, job_line, read_sweep_id
+from workbench.experiment.sweep import job_line, read_sweep_id
 from workbench.tracking import TrackingOptions
 
 log = logging.getLogger("workbench.experiment")
@@ -91,9 +92,11 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     finally:
         if not held_before:  # claimed here (not by the Hydra callback): given up when the set is written
             claims.release_directory(out)
-    record_run(report.output_dir, spec.config.get("run_index"))  # never fails the run: logs why it could not
+    if report.output_dir is not None:  # None: no set could be written anywhere (summary["output_error"])
+        record_run(report.output_dir, spec.config.get("run_index"))  # never fails the run: logs why it could not
     if report.summary.get("interrupted"):
-        raise KeyboardInterrupt(f"{report.summary['interrupted']}; finished results in {report.output_dir}")
+        where = report.output_dir or f"no directory ({report.summary.get('output_error')})"
+        raise KeyboardInterrupt(f"{report.summary['interrupted']}; finished results in {where}")
     return report
 
 
@@ -134,7 +137,7 @@ def exit_code(summary: Mapping[str, Any] | None) -> int:
 def sweep_exit_code(root: str | os.PathLike[str]) -> int:
     """The worst :func:`exit_code` over a sweep's jobs (jobs run in other processes under joblib & co.)."""
     try:
-        rows = collect(root).rows
+        rows = sweep_table(root).rows
     except ValueError:
         return 1
     return max((exit_code(r.summary) for r in rows), default=1)
@@ -167,6 +170,11 @@ def _failure_dir(out: Path) -> Path:
     return out / "failed" / f"exception-{time.strftime('%Y%m%d-%H%M%S')}-{secrets.token_hex(2)}"
 
 
+def _run_dir(cfg: DictConfig) -> Path:
+    """The run directory of the command line's run (``output_dir``, else Hydra's)."""
+    return Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
+
+
 def _compare(cfg: DictConfig) -> None:
     """The task of ``experiments/compare.py`` (one job of a sweep): never raises an Exception, so that a
     sweep always reaches its aggregation; a job that fails leaves a summary with its message. Hydra's
@@ -182,7 +190,7 @@ def _compare(cfg: DictConfig) -> None:
         _exit["code"] = max(_exit["code"], 2)
         return
     except Exception as exc:
-        out = Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
+        out = _run_dir(cfg)
         log.error("run failed: %s: %s", type(exc).__name__, exc)
         where = _failure_dir(out)
         try:
@@ -197,13 +205,15 @@ def _compare(cfg: DictConfig) -> None:
         _error(f"{type(exc).__name__}: {exc} ({recorded})")
         _exit["code"] = max(_exit["code"], 1)
         return
-    callbacks.settle_hydra_record(report.output_dir)
+    written = report.output_dir is not None  # else no set could be written anywhere: output_error says why
+    callbacks.settle_hydra_record(report.output_dir if written else _failure_dir(_run_dir(cfg)))
     job = _sweep_job()
+    shown = report.output_dir if written else "none written (see the error below)"
     if job is None:
         print(report.summary_markdown)
-        print(f"outputs: {report.output_dir}")
+        print(f"outputs: {shown}")
     else:  # a sweep: one line per job (the full summary is in the job's summary.md), the aggregate at the end
-        print(f"job {job}: {job_line(report.summary)}; outputs: {report.output_dir}")
+        print(f"job {job}: {job_line(report.summary)}; outputs: {shown}")
     if report.error:  # a configuration mistake: one line, no traceback
         _error(report.error)
     if report.summary.get("output_error"):
@@ -258,30 +268,51 @@ def _user_error(exc: BaseException) -> str | None:
     return None
 
 
+def _interrupted(exc: BaseException) -> None:
+    """One line for Ctrl-C or SIGTERM and its exit code (130, 143)."""
+    how = "terminated (SIGTERM)" if terminated() else "interrupted"
+    print(f"{how}{': ' + str(exc) if str(exc) and str(exc) != 'terminated by SIGTERM' else ''}", file=sys.stderr)
+    _exit["code"] = EXIT_TERMINATED if terminated() else 130
+
+
+def _finish(full: bool) -> None:
+    """What ``_hydra_main`` does on its way out, whatever happened: a sweep that ended early is aggregated
+    (a Ctrl-C or SIGTERM there stops only the aggregation, reported in one line)."""
+    if not full:
+        os.environ.pop("HYDRA_FULL_ERROR", None)
+    try:
+        callbacks.finish_unfinished_sweep()
+    except KeyboardInterrupt as exc:
+        _interrupted(exc)
+    if callbacks.LAST_SWEEP and _exit["code"] not in (130, EXIT_TERMINATED):
+        _exit["code"] = max(_exit["code"], sweep_exit_code(callbacks.LAST_SWEEP[0]))
+
+
 def _hydra_main(config_name: str, task: Any) -> None:
     """``hydra.main`` with Hydra's own error printing replaced: a user mistake Hydra raises (composition,
-    an unwritable run directory) is one line on stderr and exit 2; Ctrl-C is one line and exit 130; a
-    sweep that ends early (a launcher error, a worker killed) still aggregates what its jobs left."""
+    an unwritable run directory) is one line on stderr and exit 2; Ctrl-C is one line and exit 130, SIGTERM
+    the same path (``workbench.core.interrupts``: every process the run started is ended) and exit 143; a
+    sweep into a directory another live sweep holds is refused in one line (exit 2); a sweep that ends
+    early (a launcher error, a worker killed) still aggregates what its jobs left."""
     keep_freed_memory()  # large temporary arrays from the C heap, not a fresh mmap each (workbench.core.allocator)
     full = os.environ.get("HYDRA_FULL_ERROR") == "1"
     os.environ["HYDRA_FULL_ERROR"] = "1"  # let the exceptions reach us instead of Hydra's printer
-    try:
-        hydra.main(config_path=CONF, config_name=config_name, version_base="1.3")(task)()
-    except KeyboardInterrupt as exc:
-        print(f"interrupted{': ' + str(exc) if str(exc) else ''}", file=sys.stderr)
-        _exit["code"] = 130
-    except Exception as exc:
-        message = None if full else _user_error(exc)
-        if message is None:
-            raise
-        _error(message)
-        _exit["code"] = max(_exit["code"], 2)
-    finally:
-        if not full:
-            os.environ.pop("HYDRA_FULL_ERROR", None)
-        callbacks.finish_unfinished_sweep()
-        if callbacks.LAST_SWEEP and _exit["code"] != 130:
-            _exit["code"] = max(_exit["code"], sweep_exit_code(callbacks.LAST_SWEEP[0]))
+    with sigterm_as_interrupt():
+        try:
+            hydra.main(config_path=CONF, config_name=config_name, version_base="1.3")(task)()
+        except KeyboardInterrupt as exc:
+            _interrupted(exc)
+        except callbacks.SweepRefused as exc:
+            _error(str(exc))
+            _exit["code"] = max(_exit["code"], 2)
+        except Exception as exc:
+            message = None if full else _user_error(exc)
+            if message is None:
+                raise
+            _error(message)
+            _exit["code"] = max(_exit["code"], 2)
+        finally:
+            _finish(full)
 
 
 def compare_main() -> None:

@@ -36,7 +36,7 @@ from pathlib import Path
 from typing import Any
 
 from workbench.app.claims import OutputExistsError, claim_directory
-from workbench.core.io import atomic_write, probe_directory, read_json
+from workbench.core.io import atomic_write, file_size_limit, probe_directory, read_json
 from workbench.experiment import ConfigError, PipelineRun, Report
 from workbench.experiment.loading import MODELS_DIR, SUMMARY_FILE, RunOutputs, load_run  # noqa: F401 (re-exported)
 from workbench.pipelines.io import RBF_KIND, load_model, save_model  # noqa: F401 (load_model re-exported)
@@ -157,6 +157,13 @@ def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = F
         raise OutputLocationError(f"output directory: {exc}") from None
     claim_directory(out)
     clean_leftovers(out, tracking)
+    limit = file_size_limit()
+    if limit is not None:  # found before computing: a larger output is rescued or reported (write_outputs)
+        log.warning(
+            "this process may write files of at most %d bytes (ulimit -f): a larger summary, model or "
+            "recording cannot be written",
+            limit,
+        )
     used = existing_outputs(out)
     if used and not overwrite:
         raise OutputExistsError(
@@ -231,19 +238,29 @@ def write_partial(report: Report, out: Path, written: dict[str, str]) -> Path:
     model written once, atomically, when it finishes (``written``: pipeline -> checksum, the models this run
     already wrote there, updated here; empty at the first call, which clears what an earlier killed run
     left), then the summary (``status: incomplete``, the checksums of every model in ``models/``) replaced
-    atomically. A SIGKILL mid-fit leaves them; :func:`write_outputs` removes the directory once the whole
-    set is written."""
+    atomically. A write that fails (a full disk, a file too large) removes the models this call wrote, so
+    ``partial/`` stays the set of its last summary (no model the summary does not list), and raises. A
+    SIGKILL mid-fit leaves them; :func:`write_outputs` removes the directory once the whole set is written."""
     target = Path(out) / PARTIAL
     if not written:
         shutil.rmtree(target, ignore_errors=True)
-    (target / MODELS).mkdir(parents=True, exist_ok=True)
-    for name, r in report.runs.items():
-        if r.fitted is not None and name not in written:
-            path = save_model(r.fitted, target / MODELS / f"{name}.json", metadata=model_metadata(report, name))
-            written[name] = read_json(path)["checksum"]
-    report.summary["model_checksums"] = dict(written)
-    atomic_write(target / SUMMARY_MD, report.summary_markdown)
-    atomic_write(target / SUMMARY, json.dumps(report.summary, indent=2, sort_keys=False))
+    new: dict[str, str] = {}
+    try:
+        (target / MODELS).mkdir(parents=True, exist_ok=True)
+        for name, r in report.runs.items():
+            if r.fitted is not None and name not in written:
+                path = target / MODELS / f"{name}.json"
+                save_model(r.fitted, path, metadata=model_metadata(report, name))
+                new[name] = read_json(path)["checksum"]
+        report.summary["model_checksums"] = {**written, **new}
+        atomic_write(target / SUMMARY_MD, report.summary_markdown)
+        atomic_write(target / SUMMARY, json.dumps(report.summary, indent=2, sort_keys=False))
+    except BaseException:
+        for name in new:  # not listed by the summary on disk: they would be stale models of the set
+            with contextlib.suppress(OSError):
+                (target / MODELS / f"{name}.json").unlink()
+        raise
+    written.update(new)
     return target
 
 
@@ -290,12 +307,47 @@ def _record_files(report: Report, where: Path, models: Mapping[str, Path]) -> No
     report.files[SUMMARY_MD] = str(where / SUMMARY_MD)
 
 
-def _rescue(report: Report, summary: dict[str, Any], out: Path, exc: BaseException) -> Path:
-    rescue = Path(tempfile.mkdtemp(prefix="workbench-rescue-"))
-    summary["output_error"] = (
-        f"could not write the outputs to {out} ({type(exc).__name__}: {exc}); they were written to {rescue}"
-    )
-    models = _write_set(report, summary, rescue)
+def _kept(out: Path) -> list[str]:
+    """What a run whose set could not be written leaves in ``out``: an earlier run's set, the pipelines
+    finished while fitting (``partial/``, a set of its own)."""
+    kept = []
+    status = _status_of(out / SUMMARY)
+    if status is not None:
+        kept.append(f"{out} still holds the earlier run's set (status {status})")
+    try:
+        partial = json.loads((out / PARTIAL / SUMMARY).read_text())
+        names = ", ".join(partial.get("model_checksums") or {}) or "none"
+        kept.append(f"{out / PARTIAL} holds the pipelines finished while fitting (models: {names})")
+    except (OSError, ValueError, AttributeError):
+        pass
+    return kept
+
+
+def _rescue(report: Report, summary: dict[str, Any], out: Path, exc: BaseException) -> Path | None:
+    """Write the set that could not be written into ``out`` into a new rescue directory under the system
+    temporary directory (the summary last: the set is complete once it is there); returns it, with
+    ``summary["output_error"]`` naming both places. When that fails too (the same full disk, a file-size
+    limit), returns None: ``output_error`` says both errors, what the rescue directory holds (the files
+    that could be written, or nothing: then it is removed) and what ``out`` kept (:func:`_kept`)."""
+    where = f"could not write the outputs to {out} ({type(exc).__name__}: {exc})"
+    rescue = None
+    try:
+        rescue = Path(tempfile.mkdtemp(prefix="workbench-rescue-"))
+        summary["output_error"] = f"{where}; they were written to {rescue}"
+        models = _write_set(report, summary, rescue)
+    except OSError as exc2:
+        held = sorted(str(p.relative_to(rescue)) for p in rescue.rglob("*") if p.is_file()) if rescue else []
+        if rescue is not None and not held:
+            shutil.rmtree(rescue, ignore_errors=True)
+        again = f"nor to a rescue directory ({type(exc2).__name__}: {exc2})"
+        parts = [f"{where} {again}"]
+        if held:
+            parts.append(f"{rescue} holds what could be written ({', '.join(held)}; no {SUMMARY})")
+        parts += _kept(out) or [f"nothing of this run is on disk in {out}"]
+        summary["output_error"] = "; ".join(parts)
+        report.output_dir = None
+        log.error("%s", summary["output_error"])
+        return None
     _record_files(report, rescue, models)
     log.error("%s", summary["output_error"])
     return rescue
@@ -337,6 +389,9 @@ def write_outputs(report: Report, out: Path, tracking: TrackingOptions) -> Repor
     except OSError as exc:
         target = _rescue(report, summary, out, exc)
         report.failed = True
+        if target is None:  # no set written anywhere: no recording to go with it (output_error says so)
+            summary["output_error"] += "; the recording was not written"
+            return report
     if not want_recording:
         return report
     t0 = time.perf_counter()

@@ -16,6 +16,7 @@ the document holds.
 from __future__ import annotations
 
 import contextlib
+import errno
 import hashlib
 import json
 import math
@@ -51,19 +52,49 @@ def publish(tmp: str, path: Path) -> None:
     os.replace(tmp, path)
 
 
+def file_size_limit() -> int | None:
+    """The largest file this process may write (bytes; the soft ``RLIMIT_FSIZE``, ``ulimit -f``), None if
+    unlimited or unknown."""
+    try:
+        import resource
+    except ImportError:  # not on a POSIX system
+        return None
+    soft = resource.getrlimit(resource.RLIMIT_FSIZE)[0]
+    return None if soft == resource.RLIM_INFINITY else int(soft)
+
+
+def _named(exc: OSError, path: Path, tmp: str, size: int) -> OSError:
+    """``exc`` naming ``path`` (the file meant, not its temporary); a file too large (``EFBIG``) also says
+    how large it was and the process's file-size limit, where one is set."""
+    if exc.errno != errno.EFBIG:
+        if exc.filename in (None, tmp):
+            exc.filename = str(path)
+        return exc
+    limit = file_size_limit()
+    why = f"{exc.strerror or exc}: {size} bytes"
+    if limit is not None and size > limit:
+        why += f", above this process's file-size limit of {limit} bytes (ulimit -f)"
+    return type(exc)(exc.errno, why, str(path))
+
+
 def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
-    """Write ``data`` to a temporary file next to ``path``, fsync, then rename over ``path``."""
+    """Write ``data`` to a temporary file next to ``path``, fsync, then rename over ``path``. A failed
+    write (a full disk ``ENOSPC``, a file too large ``EFBIG``) removes the temporary file and raises the
+    OSError naming ``path`` (:func:`_named`)."""
     path = Path(path)
+    raw = data.encode() if isinstance(data, str) else data
     tmp = temporary_path(path)
     try:
         with open(tmp, "wb") as fh:
-            fh.write(data.encode() if isinstance(data, str) else data)
+            fh.write(raw)
             fh.flush()
             os.fsync(fh.fileno())
         publish(tmp, path)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             os.unlink(tmp)
+        if isinstance(exc, OSError):
+            raise _named(exc, path, tmp, len(raw)) from None
         raise
     return path
 

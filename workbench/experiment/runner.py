@@ -29,6 +29,7 @@ from workbench.analysis.hysteresis import (
     operating_range,
     output_bounding_structure,
 )
+from workbench.core.interrupts import Terminated
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
@@ -380,8 +381,8 @@ def fit_pipelines(
         log.info("fitting %s", entry.name)
         try:
             finished(run_pipeline(entry, bundle, spec.analysis, timeout))
-        except KeyboardInterrupt:  # keep what finished; the application writes it and re-raises
-            where = f"during pipeline {entry.name!r}"
+        except KeyboardInterrupt as exc:  # keep what finished; the application writes it and re-raises
+            where = f"during pipeline {entry.name!r}" + (" (SIGTERM)" if isinstance(exc, Terminated) else "")
             log.error("interrupted %s", where)
             runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
             for rest in spec.pipelines[i + 1 :]:  # recorded as not run

@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from workbench.experiment.quality import EVALUATED
 
@@ -88,23 +87,50 @@ class SweepTable:
 _OVERRIDE = re.compile(r"^([^=]+)=(.*)$")
 
 
+def override_dict(overrides: Iterable[str]) -> dict[str, str]:
+    """``["seed=1", "+data.x=2"]`` -> ``{"seed": "1", "data.x": "2"}`` (the ``+``/``~``/``++`` prefixes dropped)."""
+    out = {}
+    for o in overrides:
+        m = _OVERRIDE.match(str(o).strip().strip("'\""))
+        if m:
+            out[m.group(1).lstrip("+~")] = m.group(2)
+    return out
+
+
 def _read_overrides(job: Path) -> dict[str, str]:
     path = job / ".hydra" / "overrides.yaml"
     if not path.exists():
         return {}
-    out = {}
-    for line in path.read_text().splitlines():
-        line = line.strip()
-        if line.startswith("- "):
-            m = _OVERRIDE.match(line[2:].strip().strip("'\""))
-            if m:
-                out[m.group(1).lstrip("+~")] = m.group(2)
-    return out
+    lines = [ln.strip()[2:] for ln in path.read_text().splitlines() if ln.strip().startswith("- ")]
+    return override_dict(lines)
 
 
 #: a file the sweep writes into its directory before its jobs run: a random id each job records in its
 #: summary (``sweep_id``), so that a job directory copied in from another sweep is not folded in
 SWEEP_ID = ".wb-sweep-id"
+
+
+#: a file the sweep writes into its directory before its jobs run: every job's overrides, in job order, as
+#: Hydra's sweeper expands the sweep (``workbench.app.callbacks``): the jobs a sweep should have
+JOBS_FILE = ".wb-sweep-jobs.json"
+#: the most jobs a sweep's record may list (a larger record is refused, not read)
+MAX_RECORDED_JOBS = 1_000_000
+
+
+def read_expected_jobs(root: str | Path) -> list[dict[str, str]] | None:
+    """Every job's overrides of the sweep in ``root`` (:data:`JOBS_FILE`), None where no sweep recorded
+    them (a sweep of an earlier version, a directory made by hand) or the record is not a list of lists of
+    strings."""
+    path = Path(root) / JOBS_FILE
+    try:
+        if not path.is_file() or path.stat().st_size > 64 * MAX_RECORDED_JOBS:
+            return None
+        jobs = json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+    if not isinstance(jobs, list) or not all(isinstance(j, list) and all(isinstance(o, str) for o in j) for j in jobs):
+        return None
+    return [override_dict(j) for j in jobs]
 
 
 def read_sweep_id(root: str | Path) -> str | None:
@@ -120,13 +146,18 @@ def _job_dirs(root: Path) -> list[Path]:
     return sorted(jobs, key=lambda p: int(p.name))
 
 
-def collect(root: str | Path) -> SweepTable:
-    """Read every job directory under a multirun ``root``; unreadable summaries become failures."""
+def collect(root: str | Path, expected: Sequence[Mapping[str, str]] | None = None) -> SweepTable:
+    """Read every job directory under a multirun ``root``; unreadable summaries become failures.
+
+    ``expected``: every job's overrides in job order (default: the sweep's own record,
+    :func:`read_expected_jobs`); a job of it without a directory is a ``missing`` row with its overrides.
+    Without either, only the job directories found are counted."""
     root = Path(root)
     if not root.is_dir():
         raise ValueError(f"multirun directory {str(root)!r} does not exist")
     jobs = _job_dirs(root)
-    expected = _expected_jobs(root)
+    planned = list(expected) if expected is not None else read_expected_jobs(root)
+    expected = None if planned is None else len(planned)
     sweep_id = read_sweep_id(root)
     if not jobs and not expected:
         raise ValueError(f"{str(root)!r} holds no job directories (0/, 1/, ...): is it a multirun directory?")
@@ -160,7 +191,8 @@ def collect(root: str | Path) -> SweepTable:
         messages.append(f"{expected - len(jobs)} job(s) of the sweep have no directory (launcher died?)")
         for n in range(expected):
             if not (root / str(n)).exists():
-                rows.append(SweepRow(str(n), root / str(n), {}, "missing", "job directory missing", None))
+                ov = dict(planned[n])
+                rows.append(SweepRow(str(n), root / str(n), ov, "missing", "job directory missing", None))
     keys: dict[str, set] = {}
     for r in rows:
         for k, v in r.overrides.items():
@@ -180,24 +212,6 @@ def collect(root: str | Path) -> SweepTable:
                     sets.append(s)
     rows.sort(key=lambda r: int(r.job) if r.job.isdigit() else 1 << 30)
     return SweepTable(root, tuple(rows), swept, tuple(pipes), tuple(sets), tuple(messages))
-
-
-def _expected_jobs(root: Path) -> int | None:
-    """Number of jobs the sweep launched, from ``multirun.yaml`` when Hydra wrote one."""
-    path = root / "multirun.yaml"
-    if not path.exists():
-        return None
-    try:
-        cfg = yaml.safe_load(path.read_text()) or {}
-        params = ((cfg.get("hydra") or {}).get("overrides") or {}).get("task") or []
-        n = 1
-        for o in params:
-            m = _OVERRIDE.match(str(o))
-            if m and "," in m.group(2) and not m.group(2).startswith("["):
-                n *= len(m.group(2).split(","))
-        return n
-    except Exception:
-        return None
 
 
 def _mean_std(values: Iterable[Any]) -> tuple[float | None, float | None, int]:

@@ -22,7 +22,9 @@ interleaved partial sums (terms j ≡ 0, 1, 2, 3 mod 4), added pairwise.
 from __future__ import annotations
 
 import numpy as np
-from numba import boolean, float64, int64, njit, types
+from numba import boolean, float64, int64, types
+
+from workbench.core.jit import cached_njit
 
 #: read-only arguments are typed as such (a writeable array converts to them; a read-only one, e.g. a
 #: model's θ or a record's output, would not convert to a writeable type)
@@ -48,7 +50,7 @@ _RECURSION_ERROR = types.Tuple((int64, float64))(
 )
 
 
-@njit(_RECURSION, cache=True, nogil=True)
+@cached_njit(_RECURSION, nogil=True)
 def recursion(X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, lo, hi, bound):
     """Write y[lo:hi] by the recursion; returns the first k whose value is non-finite or has |y(k)| > ``bound``
     (y[k] is then left as it was), else -1. ``coef`` (n,): θ."""
@@ -87,7 +89,7 @@ def recursion(X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, lo,
     return -1
 
 
-@njit(_RECURSION_ERROR, cache=True, nogil=True)
+@cached_njit(_RECURSION_ERROR, nogil=True)
 def recursion_error(
     X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, target, lo, start, chunk, bound, limit
 ):
@@ -119,7 +121,7 @@ _BANDED = types.void(_MATRIX, types.Array(float64, 2, "A", readonly=True), float
 _BLOCK = 64
 
 
-@njit(_BANDED, cache=True, nogil=True)
+@cached_njit(_BANDED, nogil=True)
 def sensitivity_solve(a, Phi, S):
     """Solve (I - A) S = Φ: the sensitivity recursion s_j(k) = Φ_j(k) + Σ_{l=1..n_y} a_l(k) s_j(k-l),
     s_j = 0 before row 0, with ``a`` (n_y + 1, R) (row 0 unused), ``Phi`` (R, n) and the result written to
@@ -148,7 +150,7 @@ def sensitivity_solve(a, Phi, S):
 _SUBSET_SOLVE = boolean(_MATRIX, _INTS, _VECTOR, float64, float64[::1])
 
 
-@njit(_SUBSET_SOLVE, cache=True, nogil=True)
+@cached_njit(_SUBSET_SOLVE, nogil=True)
 def subset_cholesky_solve(G, idx, b, min_pivot, z):
     """Solve G[idx, idx] z = b[idx] by Cholesky (G symmetric, the lower triangle read): False, z unset, when a
     pivot (the squared diagonal of the factor) is not above ``min_pivot`` (not positive definite, or nearly

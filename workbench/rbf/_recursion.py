@@ -20,7 +20,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import float64, njit, types
+from numba import float64, types
+
+from workbench.core.jit import cached_njit
 
 _R1 = types.Array(float64, 1, "C", readonly=True)
 _R2 = types.Array(float64, 2, "C", readonly=True)
@@ -32,7 +34,7 @@ _FORWARD = types.void(_R3, _R2, _R2, _R1, _R2, _R1, _R2, _R1, _R1, _W2, _W3, _W3
 _BACKWARD = types.void(_R2, _R3, _R3, _R2, _R2, _R1, _R1, _R1, _W3, _W2, _W2, _W1, _W2, _W1, _W2)
 
 
-@njit(_FORWARD, cache=True, nogil=True)
+@cached_njit(_FORWARD, nogil=True)
 def forward(base, A, Bq, w, off, ly, hist0, a, b, out, E, ZY):  # pragma: no cover - compiled
     """Write ``out`` (B, n) by the recursion; with ``E`` (B, n, C) and ``ZY`` (B, n, ny) of full size also
     the exponentials and the output-lag regressors of every step (for :func:`backward`)."""
@@ -74,7 +76,7 @@ def forward(base, A, Bq, w, off, ly, hist0, a, b, out, E, ZY):  # pragma: no cov
             h[0] = v
 
 
-@njit(_BACKWARD, cache=True, nogil=True)
+@cached_njit(_BACKWARD, nogil=True)
 def backward(gout, E, ZY, A, Bq, w, ly, a, g_base, g_A, g_Bq, g_w, g_off, g_ly, g_hist0):  # pragma: no cover - compiled
     """Gradients of Σ gout·out with respect to base, A, Bq, w, off, ly and hist0, written into the zeroed
     ``g_*`` arrays (``g_ly`` empty without the linear part).

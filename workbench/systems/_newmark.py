@@ -13,7 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import float64, int64, njit, types
+from numba import float64, int64, types
+
+from workbench.core.jit import cached_njit
 
 _VECTOR = types.Array(float64, 1, "C", readonly=True)
 _OUT = float64[::1]
@@ -21,7 +23,7 @@ _OUT = float64[::1]
 _SIGNATURE = int64(_VECTOR, *([float64] * 14), float64, int64, _OUT, _OUT, _OUT, _OUT)
 
 
-@njit(cache=True, nogil=True)
+@cached_njit(nogil=True)
 def _other_regions(A, B, q0, h2, al, kappa, tried):  # pragma: no cover - compiled
     """The closed-form root in the first consistent sign region other than ``tried``, else NaN."""
     for region in range(4):
@@ -41,7 +43,7 @@ def _other_regions(A, B, q0, h2, al, kappa, tried):  # pragma: no cover - compil
     return math.nan
 
 
-@njit(cache=True, nogil=True)
+@cached_njit(nogil=True)
 def _newton_z(A, B, rhs, z1, h2, al, be, ga, de, tol, max_newton):  # pragma: no cover - compiled
     """z₁ of one step by Newton's method from ``z1``; NaN when it does not converge."""
     for _ in range(max_newton):
@@ -56,7 +58,7 @@ def _newton_z(A, B, rhs, z1, h2, al, be, ga, de, tol, max_newton):  # pragma: no
     return math.nan
 
 
-@njit(_SIGNATURE, cache=True, nogil=True)
+@cached_njit(_SIGNATURE, nogil=True)
 def steps_nu1(u, h2, hm, D, B, m, c, k, al, be, ga, de, y, v, z, tol, max_newton, ys, vs, zs, acc):
     """The states (n,) into ``ys``, ``vs``, ``zs``, ``acc`` from the initial (y, v, z) at u[0]; returns -1,
     or the sample index where Newton's method did not converge (the caller raises)."""
