@@ -120,9 +120,14 @@ def _claim_sweep_dir(root: Path) -> None:
     process does, a SIGKILL included), :class:`SweepRefused` when another live process holds it."""
     try:
         claims.claim_directory(root)
-    except claims.DirectoryInUseError as exc:
+    except claims.DirectoryInUseError:
+        try:
+            holder = (root / claims.LOCK).read_text()[:32].strip() or "?"
+        except OSError:
+            holder = "?"
         raise SweepRefused(
-            f"hydra.sweep.dir={root} is in use by another sweep ({exc}); nothing of this sweep was started"
+            f"hydra.sweep.dir={root} is in use by another sweep (pid {holder}): nothing of this sweep was "
+            "started; wait for it to finish or choose another hydra.sweep.dir"
         ) from None
 
 

@@ -1,0 +1,241 @@
+"""Nothing lost on a failed write or a re-run (issue 32, class 4): a file-size limit (``EFBIG``) is handled
+like a full disk, ``partial/`` stays a set, the rescue never raises and one message names every place; a
+superseded sweep keeps its own ``multirun.yaml`` and id; a live sweep's directory is refused; a killed
+sweep counts the jobs Hydra's sweeper expands (``range()``, ``choice()``)."""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import fcntl
+import json
+import os
+import re
+import resource
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from workbench.app import callbacks
+from workbench.app.main import run
+from workbench.app.outputs import load_run
+from workbench.app.sweep_outputs import BASIC_SWEEPER, sweep_table, write_sweep_outputs
+from workbench.core.io import atomic_write
+from workbench.experiment.sweep import JOBS_FILE, SWEEP_ID
+
+from ..conftest import ROOT
+
+FAST = ["experiment=tiny", "tracking=off", "pipelines=[cluster,rbf]"]
+ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
+
+
+@contextlib.contextmanager
+def file_size_limit(limit: int):
+    """This process may write files of at most ``limit`` bytes (the soft ``RLIMIT_FSIZE``; Python ignores
+    SIGXFSZ, so a larger write raises ``EFBIG``), restored after the block."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (limit, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+
+
+def _rescues(message: str) -> list[Path]:
+    """The rescue directories a message names."""
+    return sorted({Path(m) for m in re.findall(r"/[^\s'()]*workbench-rescue-[A-Za-z0-9_]+", message)})
+
+
+# -- a failed write ------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def good_run(compose_cfg, tmp_path_factory):
+    """A complete set (and numba's cache written: compiling under a file-size limit is slow, not wrong)."""
+    out = tmp_path_factory.mktemp("good") / "run"
+    run(compose_cfg(FAST), output_dir=out)
+    return out
+
+
+def test_efbig_names_the_file_its_size_and_the_limit(tmp_path):
+    with file_size_limit(1000), pytest.raises(OSError) as info:
+        atomic_write(tmp_path / "summary.json", "x" * 5000)
+    assert info.value.errno == errno.EFBIG and info.value.filename == str(tmp_path / "summary.json")
+    assert "5000 bytes, above this process's file-size limit of 1000 bytes (ulimit -f)" in str(info.value)
+    assert list(tmp_path.iterdir()) == []  # no temporary file left
+
+
+def test_a_file_size_limit_leaves_partial_a_set_and_one_message_names_every_place(compose_cfg, good_run, tmp_path):
+    """The first pipeline's partial set fits under the limit, nothing later does: the run returns (exit 1),
+    ``partial/`` holds exactly the models its summary lists, and the message names the rescue directory
+    and what it holds."""
+    out = tmp_path / "run"
+    with file_size_limit(40_000):  # cluster's partial summary is ~33 kB, cluster's and rbf's ~47 kB
+        rep = run(compose_cfg(FAST), output_dir=out)
+    msg = rep.summary["output_error"]
+    assert rep.failed and rep.output_dir is None and not (out / "summary.json").exists()
+    assert f"could not write the outputs to {out}" in msg and "File too large" in msg and "ulimit -f" in msg
+    partial = load_run(out / "partial")  # a set: no stale model ("stale model" before)
+    assert sorted(partial.models) == sorted(partial.summary["model_checksums"]) == ["cluster"]
+    assert f"{out / 'partial'} holds the pipelines finished while fitting (models: cluster)" in msg
+    (rescue,) = _rescues(msg)
+    held = sorted(str(p.relative_to(rescue)) for p in rescue.rglob("*") if p.is_file())
+    assert held and f"{rescue} holds what could be written ({', '.join(held)}; no summary.json)" in msg
+    shutil.rmtree(rescue)
+
+
+def test_a_rerun_that_cannot_write_keeps_the_earlier_set(compose_cfg, good_run, tmp_path):
+    out = shutil.copytree(good_run, tmp_path / "run")
+    before = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != ".workbench.lock"}
+    with file_size_limit(4_000):
+        rep = run(compose_cfg([*FAST, "overwrite=true", "seed=1"]), output_dir=out)
+    after = {p.relative_to(out): p.read_bytes() for p in out.rglob("*") if p.is_file() and p.name != ".workbench.lock"}
+    assert after == before, "the earlier complete set changed"
+    assert rep.failed and f"{out} still holds the earlier run's set (status ok)" in rep.summary["output_error"]
+    for rescue in _rescues(rep.summary["output_error"]):
+        shutil.rmtree(rescue, ignore_errors=True)
+
+
+def test_a_numba_cache_that_cannot_be_written_does_not_fail_the_compiled_code(tmp_path):
+    """numba writes its cache while compiling; under a file-size limit that write raised out of the import
+    of the compiled free run, and every pipeline failed with "File too large"."""
+    code = (
+        "import resource, numpy as np\n"
+        "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))\n"
+        "from workbench.narx import _compiled\n"
+        "print('compiled', sorted(n for n in vars(_compiled) if not n.startswith('_') and "
+        "hasattr(getattr(_compiled, n), 'signatures'))[:1])\n"
+    )
+    env = {**ENV, "NUMBA_CACHE_DIR": str(tmp_path / "numba")}
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0 and "compiled" in p.stdout, p.stderr[-2000:]
+    assert "numba could not write its cache" in p.stderr
+
+
+@pytest.mark.slow
+def test_the_command_line_under_ulimit_f_exits_1_with_one_message(tmp_path):
+    out = tmp_path / "run"
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (50 * 1024, 50 * 1024))
+
+    cmd = [sys.executable, "experiments/compare.py", "experiment=tiny", "pipelines=[cluster,sem]", f"output_dir={out}"]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=ENV, timeout=600, preexec_fn=limit)
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("error:")]
+    assert p.returncode == 1 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr[-3000:]
+    assert "outputs: none written (see the error below)" in p.stdout or "could not write" not in errors[0]
+    if "nor to a rescue directory" in errors[0]:  # the summary is above the limit: no complete set anywhere
+        partial = load_run(out / "partial")
+        assert sorted(partial.models) == sorted(partial.summary["model_checksums"])
+        assert not (out / "summary.json").exists()
+    else:  # the recording is the only file above the limit: the set is whole, the recording's error named
+        assert load_run(out).summary["status"] == "ok"
+    for rescue in _rescues(errors[0]):
+        shutil.rmtree(rescue, ignore_errors=True)
+
+
+# -- re-runs and concurrent sweeps -------------------------------------------------------------------------
+
+
+def _old_sweep(root: Path) -> dict[str, bytes]:
+    (root / "0").mkdir(parents=True)
+    (root / "0" / "summary.json").write_text('{"schema": "workbench.summary/1", "status": "ok"}')
+    (root / "multirun.yaml").write_text("hydra:\n  overrides:\n    task:\n    - seed=0\n")
+    (root / SWEEP_ID).write_text("0123456789abcdef")
+    (root / "sweep.md").write_text("# Sweep\n")
+    return {n: (root / n).read_bytes() for n in ("multirun.yaml", SWEEP_ID, "sweep.md")}
+
+
+def test_a_superseded_sweep_keeps_its_multirun_yaml_and_id(tmp_path):
+    root = tmp_path / "sweep"
+    old = _old_sweep(root)
+    dest = callbacks.supersede(root)
+    assert {n: (dest / n).read_bytes() for n in old} == old and (dest / "0" / "summary.json").is_file()
+    assert not (root / "multirun.yaml").exists() and not (root / SWEEP_ID).exists()
+
+
+def test_two_supersedes_in_one_second_keep_two_sweeps(tmp_path, monkeypatch):
+    monkeypatch.setattr(time, "strftime", lambda fmt, *a: "20261224-220000")
+    root = tmp_path / "sweep"
+    first = callbacks.supersede(root) if _old_sweep(root) else None
+    (root / SWEEP_ID).write_text("fedcba9876543210")
+    (root / "0").mkdir()
+    second = callbacks.supersede(root)
+    assert first != second and (first / SWEEP_ID).read_text() == "0123456789abcdef"
+    assert (second / SWEEP_ID).read_text() == "fedcba9876543210" and not (first / "0" / "0").exists()
+
+
+def _sweep_config(root: Path, *task: str):
+    return OmegaConf.create(
+        {
+            "hydra": {
+                "sweep": {"dir": str(root)},
+                "overrides": {"task": list(task)},
+                "sweeper": {"_target_": BASIC_SWEEPER},
+            },
+            "tracking": {"enabled": False},
+        }
+    )
+
+
+def test_a_sweep_into_a_live_sweeps_directory_is_refused_before_it_touches_anything(tmp_path):
+    root = tmp_path / "sweep"
+    old = _old_sweep(root)
+    fd = os.open(root / ".workbench.lock", os.O_RDWR | os.O_CREAT)  # the live sweep's claim
+    fcntl.flock(fd, fcntl.LOCK_EX)
+    try:
+        with pytest.raises(callbacks.SweepRefused, match=rf"hydra.sweep.dir={root} is in use by another sweep"):
+            callbacks.SweepCallback(aggregate=False).on_multirun_start(_sweep_config(root, "seed=0,1"))
+    finally:
+        os.close(fd)
+    assert {n: (root / n).read_bytes() for n in old} == old and (root / "0" / "summary.json").is_file()
+    assert not (root / "superseded").exists() and not (root / JOBS_FILE).exists()
+
+
+def _jobs(root: Path, n: int, key: str, values: list[str]) -> None:
+    for i in range(n):
+        (root / str(i) / ".hydra").mkdir(parents=True)
+        (root / str(i) / ".hydra" / "overrides.yaml").write_text(f"- tracking=off\n- {key}={values[i]}\n")
+        summary = {"schema": "workbench.summary/1", "status": "ok", "run_id": f"r{i}", "pipelines": {}}
+        (root / str(i) / "summary.json").write_text(json.dumps(summary))
+
+
+@pytest.mark.parametrize(
+    "override, values",
+    [
+        ("seed=range(0,16)", [str(i) for i in range(16)]),
+        ("seed=choice(3,5,7,11)", ["3", "5", "7", "11"]),
+        ("data.output_noise=range(0,0.5,0.05)", None),
+    ],
+)
+def test_a_killed_sweep_counts_the_jobs_hydra_expands(tmp_path, override, values):
+    """The sweep was killed after its first jobs: the missing ones are counted and named with their settings,
+    from Hydra's own expansion of multirun.yaml's overrides (a sweep of an earlier version) and of the
+    sweep's record (this version's)."""
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    key = override.split("=")[0]
+    expanded = BasicSweeper.split_arguments(OverridesParser.create().parse_overrides(["tracking=off", override]), None)
+    values = values or [job[-1].split("=", 1)[1] for job in expanded[0]]
+    n, done = len(values), len(values) // 2 + 1
+    for recorded in (False, True):
+        root = tmp_path / f"sweep-{recorded}"
+        root.mkdir()
+        (root / "multirun.yaml").write_text(
+            f"hydra:\n  sweeper:\n    _target_: {BASIC_SWEEPER}\n  overrides:\n    task:\n    - tracking=off\n    - {override}\n"
+        )
+        if recorded:
+            (root / "multirun.yaml").write_text("hydra: {}\n")  # the record alone tells the jobs
+            callbacks.record_planned_jobs(root, _sweep_config(root, "tracking=off", override))
+        _jobs(root, done, key, values)
+        rows = sweep_table(root).rows
+        assert [(r.job, r.status) for r in rows] == [(str(i), "ok" if i < done else "missing") for i in range(n)]
+        assert [r.overrides.get(key) for r in rows] == values
+        md = Path(write_sweep_outputs(root, recording=False)["sweep.md"]).read_text()
+        assert f"{n} jobs; swept: " in md and f"; {n - done} job(s) failed or missing." in md
