@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 
 from workbench.app.main import run
+from workbench.app.sweep_outputs import sweep_table
 from workbench.core import io as core_io
 from workbench.experiment.sweep import aggregate, collect, to_markdown
 
@@ -171,7 +172,8 @@ def test_sigkill_mid_sweep_leaves_finished_jobs_intact_and_reports_the_killed_on
     table = collect(root)
     assert [(r.job, r.status, r.overrides.get("seed")) for r in table.rows] == [("0", "ok", "3")]
     (old,) = (root / "superseded").iterdir()
-    assert {q.name for q in old.iterdir()} == {"0", "1"} and _digest(old / "0") == done0
+    assert {q.name for q in old.iterdir()} == {"0", "1", "multirun.yaml", ".wb-sweep-id", ".wb-sweep-jobs.json"}
+    assert _digest(old / "0") == done0
 
 
 def test_job_directory_missing_according_to_multirun_yaml(tmp_path):
@@ -182,6 +184,6 @@ def test_job_directory_missing_according_to_multirun_yaml(tmp_path):
         json.dumps({"schema": "workbench.summary/1", "status": "ok", "pipelines": {}})
     )
     (root / "multirun.yaml").write_text("hydra:\n  overrides:\n    task:\n    - seed=0,1,2\n")
-    table = collect(root)
+    table = sweep_table(root)  # Hydra's expansion of multirun.yaml's overrides (a sweep of an earlier version)
     assert [(r.job, r.status) for r in table.rows] == [("0", "ok"), ("1", "missing"), ("2", "missing")]
     assert any("2 job(s)" in m for m in table.messages)

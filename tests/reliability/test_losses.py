@@ -239,3 +239,78 @@ def test_a_killed_sweep_counts_the_jobs_hydra_expands(tmp_path, override, values
         assert [r.overrides.get(key) for r in rows] == values
         md = Path(write_sweep_outputs(root, recording=False)["sweep.md"]).read_text()
         assert f"{n} jobs; swept: " in md and f"; {n - done} job(s) failed or missing." in md
+
+
+# -- the command line ----------------------------------------------------------------------------------------
+
+TINY_SWEEP = ["experiment=tiny", "tracking=off", "pipelines=[cluster]"]
+
+
+def _sweep_cmd(root: Path, *args: str) -> list[str]:
+    return [sys.executable, "experiments/compare.py", "-m", *TINY_SWEEP, f"hydra.sweep.dir={root}", *args]
+
+
+@pytest.mark.slow
+def test_a_rerun_sweep_moves_the_old_multirun_yaml_and_id_with_its_jobs(tmp_path):
+    root = tmp_path / "sweep"
+    for seeds in ("0,1", "5"):
+        p = subprocess.run(
+            _sweep_cmd(root, f"seed={seeds}"), cwd=ROOT, capture_output=True, text=True, env=ENV, timeout=600
+        )
+        assert p.returncode == 0, p.stderr[-3000:]
+        if seeds == "0,1":
+            old = {n: (root / n).read_bytes() for n in ("multirun.yaml", SWEEP_ID, JOBS_FILE)}
+    (dest,) = (root / "superseded").iterdir()
+    assert {n: (dest / n).read_bytes() for n in old} == old and {"0", "1"} <= {q.name for q in dest.iterdir()}
+    assert b"seed=0,1" in (dest / "multirun.yaml").read_bytes() and b"seed=5" in (root / "multirun.yaml").read_bytes()
+    assert [(r.job, r.overrides["seed"]) for r in sweep_table(root).rows] == [("0", "5")]
+
+
+@pytest.mark.slow
+def test_two_sweeps_started_together_into_one_directory_one_is_refused(tmp_path):
+    root = tmp_path / "sweep"
+    first = subprocess.Popen(
+        _sweep_cmd(root, "seed=0,1"), cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    time.sleep(0.3)
+    second = subprocess.Popen(
+        _sweep_cmd(root, "seed=5,6,7"), cwd=ROOT, env=ENV, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
+    )
+    results = {s: (p.wait(600), p.stderr.read()) for s, p in (("0,1", first), ("5,6,7", second))}
+    codes = sorted(c for c, _ in results.values())
+    assert codes == [0, 2], {s: (c, e[-2000:]) for s, (c, e) in results.items()}
+    won = next(s for s, (c, _) in results.items() if c == 0)
+    lost_err = next(e for c, e in results.values() if c == 2)
+    assert [ln for ln in lost_err.splitlines() if ln.startswith("error:")] == [
+        next(
+            ln
+            for ln in lost_err.splitlines()
+            if ln.startswith(f"error: hydra.sweep.dir={root} is in use by another sweep")
+        )
+    ]
+    seeds = won.split(",")
+    rows = sweep_table(root).rows
+    assert [(r.status, r.overrides["seed"], r.summary["seed"]) for r in rows] == [("ok", s, int(s)) for s in seeds]
+    assert f"{len(seeds)} jobs; swept: seed; 0 job(s) failed or missing." in (root / "sweep.md").read_text()
+    assert not (root / "superseded").exists()
+
+
+@pytest.mark.slow
+def test_a_range_sweep_killed_early_counts_every_job_it_should_have(tmp_path):
+    root = tmp_path / "sweep"
+    p = subprocess.Popen(
+        _sweep_cmd(root, "seed=range(0,16)"), cwd=ROOT, env=ENV, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL
+    )
+    try:
+        deadline = time.monotonic() + 300
+        while not (root / "1" / "summary.json").exists():
+            assert p.poll() is None and time.monotonic() < deadline
+            time.sleep(0.2)
+    finally:
+        p.kill()
+        p.wait(30)
+    files = write_sweep_outputs(root, recording=False)
+    done = sum((root / str(i) / "summary.json").exists() for i in range(16))
+    md = Path(files["sweep.md"]).read_text()
+    assert f"16 jobs; swept: seed; {16 - done} job(s) failed or missing." in md
+    assert "job 15 (experiment=tiny, tracking=off, pipelines=[cluster], seed=15): missing" in md
