@@ -67,7 +67,7 @@ def _named(exc: OSError, path: Path, tmp: str, size: int) -> OSError:
     """``exc`` naming ``path`` (the file meant, not its temporary); a file too large (``EFBIG``) also says
     how large it was and the process's file-size limit, where one is set."""
     if exc.errno != errno.EFBIG:
-        if exc.filename in (None, tmp):
+        if exc.filename in (None, tmp) and exc.errno is not None and exc.strerror:  # else str() would lose it
             exc.filename = str(path)
         return exc
     limit = file_size_limit()
