@@ -6,8 +6,10 @@ it), points Hydra's own record of this run (``.hydra/``, the log) at ``.wb-hydra
 refused or failed re-run never rewrites the good run's ``.hydra/config.yaml``/``overrides.yaml``;
 :func:`settle_hydra_record` moves it where the run's outputs went once the outcome is known.
 
-``SweepCallback``: before a multirun, moves results of an earlier sweep in the
-same directory aside (``superseded/<time>/``) so old and new jobs never mix;
+``SweepCallback``: before a multirun, claims the sweep directory for this process (a second sweep into
+it while the first lives is refused, :class:`SweepRefused`), moves results of an earlier sweep in the
+same directory aside (``superseded/<time>/``: its jobs, outputs, ``multirun.yaml`` and id) so old and new
+jobs never mix, and records the jobs Hydra's sweeper expands (so a killed sweep counts its missing jobs);
 after it, aggregates the jobs into ``sweep.csv``, ``sweep.md`` and ``sweep.rrd``
 (see :mod:`workbench.app.sweep_outputs`).
 

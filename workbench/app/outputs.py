@@ -13,8 +13,12 @@ The life of an output directory (docs/design.md, "Outputs"):
    ``summary.json`` is thus on disk (``outputs_complete: false``) before the recording is written; the
    summary is updated after it. A run that failed does not replace an earlier run's good set: its set goes
    to ``failed/<run id>-<time>/`` (``summary["written_to_failed"]`` says why). If a write fails anyway
-   (disk full, directory removed), the set is written into a rescue directory under the system temporary
-   directory and ``summary["output_error"]`` names both places.
+   (a full disk ``ENOSPC``, a file too large ``EFBIG`` under ``ulimit -f``, an I/O error, the directory
+   removed), the earlier set stays and this run's set is written into a rescue directory under the system
+   temporary directory, ``summary["output_error"]`` naming both places; where the rescue fails too (the
+   same limit), ``output_error`` says, in one message, both errors, what the rescue directory holds and
+   what ``out`` kept (the earlier set, ``partial/``), and ``report.output_dir`` is None. ``partial/`` is
+   always a set: models its summary does not list are removed when its summary cannot be written.
 3. :func:`~workbench.experiment.loading.load_run` (re-exported here) reads a run's outputs back as a set and
    checks that every model file belongs to the summary (run id, data fingerprint, pipeline) and that no
    model is missing or stale.
