@@ -6,8 +6,10 @@ it), points Hydra's own record of this run (``.hydra/``, the log) at ``.wb-hydra
 refused or failed re-run never rewrites the good run's ``.hydra/config.yaml``/``overrides.yaml``;
 :func:`settle_hydra_record` moves it where the run's outputs went once the outcome is known.
 
-``SweepCallback``: before a multirun, moves results of an earlier sweep in the
-same directory aside (``superseded/<time>/``) so old and new jobs never mix;
+``SweepCallback``: before a multirun, claims the sweep directory for this process (a second sweep into
+it while the first lives is refused, :class:`SweepRefused`), moves results of an earlier sweep in the
+same directory aside (``superseded/<time>/``: its jobs, outputs, ``multirun.yaml`` and id) so old and new
+jobs never mix, and records the jobs Hydra's sweeper expands (so a killed sweep counts its missing jobs);
 after it, aggregates the jobs into ``sweep.csv``, ``sweep.md`` and ``sweep.rrd``
 (see :mod:`workbench.app.sweep_outputs`).
 
@@ -33,29 +35,46 @@ from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf, open_dict, read_write
 
 from workbench.app import claims
-from workbench.app.sweep_outputs import write_sweep_outputs
+from workbench.app.sweep_outputs import record_planned_jobs, write_sweep_outputs
 from workbench.app.tuning import write_tuning_outputs
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import atomic_write
 from workbench.experiment import ConfigError
-from workbench.experiment.sweep import SWEEP_ID
+from workbench.experiment.sweep import JOBS_FILE, SWEEP_ID
 
 log = logging.getLogger("workbench.sweep")
 
 _OUTPUTS = ("sweep.csv", "sweep.md", "sweep_runs.csv", "sweep.rrd")
+#: what an earlier sweep leaves beside its job directories besides its outputs: Hydra's record of the
+#: sweep and the sweep's id (moved with its jobs, so the superseded sweep stays one readable sweep)
+_RECORDS = ("multirun.yaml", SWEEP_ID, JOBS_FILE)
+
+
+def _superseded_dir(root: Path) -> Path:
+    """A new ``root/superseded/<time>[-n]`` (two re-runs in one second get two directories)."""
+    base = root / "superseded" / time.strftime("%Y%m%d-%H%M%S")
+    base.parent.mkdir(parents=True, exist_ok=True)
+    for n in range(1000):
+        dest = base if n == 0 else base.with_name(f"{base.name}-{n}")
+        try:
+            dest.mkdir()
+            return dest
+        except FileExistsError:
+            continue
+    raise FileExistsError(f"{base}: 1000 superseded sweeps in one second")
 
 
 def supersede(root: Path) -> Path | None:
-    """Move numbered job directories and sweep outputs of ``root`` into ``root/superseded/<time>``."""
+    """Move an earlier sweep of ``root`` (its numbered job directories, sweep outputs, ``multirun.yaml`` and
+    sweep id) into a new ``root/superseded/<time>``; None when there is none."""
     if not root.is_dir():
         return None
-    old = [p for p in root.iterdir() if (p.is_dir() and p.name.isdigit()) or p.name in _OUTPUTS]
+    old = [p for p in root.iterdir() if (p.is_dir() and p.name.isdigit()) or p.name in (*_OUTPUTS, *_RECORDS)]
     if not old:
         return None
-    dest = root / "superseded" / time.strftime("%Y%m%d-%H%M%S")
-    dest.mkdir(parents=True, exist_ok=True)
+    dest = _superseded_dir(root)
     for p in old:
-        shutil.move(str(p), dest / p.name)
+        os.replace(p, dest / p.name)  # the same file system: a rename, nothing copied
     return dest
 
 
@@ -86,24 +105,49 @@ def _aggregate(root: str, recording: bool, search: DictConfig | None = None) -> 
         print(f"error: {exc}", file=sys.stderr)
     except Exception as exc:
         log.error("sweep aggregation failed (%s); re-run: python experiments/aggregate.py %s", exc, root)
+    except KeyboardInterrupt:  # Ctrl-C or SIGTERM: each table is whole (atomic), the set may not be
+        log.error("sweep aggregation interrupted; re-run: python experiments/aggregate.py %s", root)
+        raise
 
 
 def finish_unfinished_sweep() -> Path | None:
-    """Aggregate the sweep this process started when Hydra never called ``on_multirun_end``."""
+    """Aggregate the sweep this process started when Hydra never called ``on_multirun_end``; give up the
+    sweep directory's claim."""
     pending = dict(_PENDING)
     _PENDING.clear()
-    if not pending or not Path(pending["dir"]).is_dir():
-        return None
-    log.warning("the sweep in %s ended early; aggregating the jobs it ran", pending["dir"])
-    _aggregate(pending["dir"], pending["recording"], pending.get("search"))
-    return Path(pending["dir"])
+    try:
+        if not pending or not Path(pending["dir"]).is_dir():
+            return None
+        log.warning("the sweep in %s ended early; aggregating the jobs it ran", pending["dir"])
+        _aggregate(pending["dir"], pending["recording"], pending.get("search"))
+        return Path(pending["dir"])
+    finally:
+        for root in LAST_SWEEP:
+            claims.release_directory(root)
 
 
 class SweepRefused(BaseException):
-    """A sweep directory Hydra and the workbench cannot write safely (a ``multirun.yaml`` that is a link...):
-    raised by :meth:`SweepCallback.on_multirun_start` before anything is written. A BaseException, because
-    Hydra turns an Exception of a callback into a warning and goes on; ``workbench.app.main`` reports it in
-    one line, exit 2."""
+    """A sweep that must not start: another live sweep (or run) holds its directory, or the directory holds
+    entries Hydra and the workbench cannot write safely (a ``multirun.yaml`` that is a link...). Raised by
+    :meth:`SweepCallback.on_multirun_start` before anything is moved or written. A BaseException: Hydra turns
+    an ``Exception`` raised by a callback into a warning and goes on (the second sweep would then move the
+    first one's jobs aside and overwrite its id); ``workbench.app.main`` reports it in one line (exit 2)."""
+
+
+def _claim_sweep_dir(root: Path) -> None:
+    """Claim ``root`` for this sweep's process (``claims.claim_directory``; held until the sweep ends or the
+    process does, a SIGKILL included), :class:`SweepRefused` when another live process holds it."""
+    try:
+        claims.claim_directory(root)
+    except claims.DirectoryInUseError:
+        try:
+            holder = (root / claims.LOCK).read_text()[:32].strip() or "?"
+        except OSError:
+            holder = "?"
+        raise SweepRefused(
+            f"hydra.sweep.dir={root} is in use by another sweep (pid {holder}): nothing of this sweep was "
+            "started; wait for it to finish or choose another hydra.sweep.dir"
+        ) from None
 
 
 def check_sweep_directory(root: Path) -> None:
@@ -123,26 +167,37 @@ class SweepCallback(Callback):
         self.recording = recording
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
-        check_sweep_directory(Path(str(config.hydra.sweep.dir)))
-        moved = supersede(Path(config.hydra.sweep.dir))
-        if moved is not None:
-            log.warning("an earlier sweep's results in %s were moved to %s", config.hydra.sweep.dir, moved)
-        LAST_SWEEP[:] = [str(config.hydra.sweep.dir)]
+        from hydra.core.global_hydra import GlobalHydra
+
         root = Path(str(config.hydra.sweep.dir))
+        check_sweep_directory(root)  # no link or shared file where Hydra and the workbench write
+        _claim_sweep_dir(root)  # before anything is moved or written: a live sweep's files stay its own
+        LAST_SWEEP[:] = [str(root)]
+        moved = supersede(root)
+        if moved is not None:
+            log.warning("an earlier sweep's results in %s were moved to %s", root, moved)
         root.mkdir(parents=True, exist_ok=True)
         atomic_write(root / SWEEP_ID, secrets.token_hex(8))  # each job records it (sweep_id)
+        loader = GlobalHydra.instance().config_loader() if GlobalHydra.instance().is_initialized() else None
+        try:  # the jobs it should have: a killed sweep's missing ones are counted
+            record_planned_jobs(root, config, loader)
+        except Exception as exc:  # Hydra's sweeper refuses the same overrides in a moment, in its words
+            log.warning("the sweep's jobs could not be listed (%s: %s)", type(exc).__name__, exc)
         if self.aggregate:
             search = config if config.get("tune") is not None else None
-            _PENDING.update(dir=str(config.hydra.sweep.dir), recording=self._recording(config), search=search)
+            _PENDING.update(dir=str(root), recording=self._recording(config), search=search)
 
     def _recording(self, config: DictConfig) -> bool:
         return bool(self.recording and config.tracking.enabled)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         _PENDING.clear()
-        if self.aggregate:
-            search = config if config.get("tune") is not None else None
-            _aggregate(str(config.hydra.sweep.dir), self._recording(config), search)
+        try:
+            if self.aggregate:
+                search = config if config.get("tune") is not None else None
+                _aggregate(str(config.hydra.sweep.dir), self._recording(config), search)
+        finally:
+            claims.release_directory(str(config.hydra.sweep.dir))
 
 
 #: Hydra's record of the current single run, when written aside: {"out": run directory, "pending": dir}
