@@ -1,5 +1,6 @@
 # Main experiment: the classical, cluster-based, simulation-error (sem) and RBF pipelines side by side
-# on the same Bouc–Wen MR damper data (Martins & Aguirre 2016).
+# on the same Bouc–Wen MR damper data (Martins & Aguirre 2016), beside the linear baselines arx and oe
+# (every free-run error is also given as a ratio to the better of the two).
 # `pipelines` lists the entries of `catalog` to run, in order: any subset, or two
 # variants of one (e.g. pipelines=[cluster,cluster_bic]).
 defaults:
@@ -11,13 +12,15 @@ defaults:
   - pipeline@catalog.cluster_bic: cluster_bic
   - pipeline@catalog.sem: sem
   - pipeline@catalog.rbf: rbf
+  - pipeline@catalog.arx: arx
+  - pipeline@catalog.oe: oe
   - tracking: rerun
   - _self_
   - optional experiment: null   # after _self_: a preset overrides this file's values
   - optional preset@data: ${experiment}_${data}   # a preset's sizes for this data source (conf/preset/)
 
 seed: 0
-pipelines: [classical, cluster, sem, rbf]
+pipelines: [arx, oe, classical, cluster, sem, rbf]   # arx, oe: the linear baselines every error is compared with
 blas_threads: 1          # small LS problems run fastest single-threaded (and NumPy/SciPy BLAS pools don't fight)
 pipeline_jobs: 1         # processes fitting the pipelines side by side, this one included (1: one after another here); auto: the usable cores, at most one per pipeline, in a single run, 1 in a multirun job
 pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as failed ("timeout")

@@ -37,6 +37,9 @@ catalog:
     selection: {n_max: 30, prerank: 60}
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
     refinement: {mode: simulation}
+  # the linear baselines on the lags the others search: 1..6 of y, 0..6 of u (direct feedthrough u(k))
+  arx: {ylag: 6, xlag: {min: 0, max: 6}}
+  oe: {ylag: 6, xlag: {min: 0, max: 6}}
 analysis:
   loop_set: sine_sweep
 # the pipelines side by side on the usable cores (1 in a multirun job): on the 2-core machine the run's

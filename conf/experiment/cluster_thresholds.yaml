@@ -1,7 +1,7 @@
 # @package _global_
 # How the cluster pipeline's "tends to zero" threshold shapes the model (5 seeds x 5 thresholds):
 #   python experiments/compare.py -m experiment=cluster_thresholds
-pipelines: [cluster]
+pipelines: [arx, oe, cluster]   # the linear baselines beside it (fractions of a second)
 hydra:
   sweeper:
     params:

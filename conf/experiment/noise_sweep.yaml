@@ -1,6 +1,6 @@
 # @package _global_
 # Noise sweep: python experiments/compare.py -m experiment=noise_sweep
-pipelines: [classical, cluster, sem, rbf]
+pipelines: [arx, oe, classical, cluster, sem, rbf]
 hydra:
   sweeper:
     params:

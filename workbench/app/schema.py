@@ -26,6 +26,7 @@ from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.linear import ARXPipeline, OEPipeline
 from workbench.pipelines.parts import Part
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
@@ -110,6 +111,8 @@ ClassicalConf = schema_of(ClassicalPipeline, "workbench.pipelines.classical.Clas
 ClusterConf = schema_of(ClusterPipeline, "workbench.pipelines.cluster.ClusterPipeline")
 RBFConf = schema_of(RBFPipeline, "workbench.pipelines.rbf.RBFPipeline")
 SEMConf = schema_of(SEMPipeline, "workbench.pipelines.sem.SEMPipeline")
+ARXConf = schema_of(ARXPipeline, "workbench.pipelines.linear.ARXPipeline")
+OEConf = schema_of(OEPipeline, "workbench.pipelines.linear.OEPipeline")
 MRDamperDataConf = schema_of(MRDamperData, "workbench.data.MRDamperData")
 CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 BoucWenDataConf = schema_of(BoucWenData, "workbench.data.BoucWenData")
@@ -126,7 +129,7 @@ class CompareConf:
     """Top level of ``experiments/compare.py``."""
 
     seed: int = 0
-    pipelines: list = field(default_factory=lambda: ["classical", "cluster", "sem", "rbf"])
+    pipelines: list = field(default_factory=lambda: ["arx", "oe", "classical", "cluster", "sem", "rbf"])
     catalog: dict = field(default_factory=dict)
     data: Any = None
     system: SystemConf = field(default_factory=SystemConf)
@@ -180,6 +183,8 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
     cs.store(group="pipeline", name="cluster_schema", node=ClusterConf)
     cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
     cs.store(group="pipeline", name="sem_schema", node=SEMConf)
+    cs.store(group="pipeline", name="arx_schema", node=ARXConf)
+    cs.store(group="pipeline", name="oe_schema", node=OEConf)
     cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
     cs.store(group="data", name="csv_schema", node=CSVDataConf)
     cs.store(group="data", name="bouc_wen_schema", node=BoucWenDataConf)

@@ -24,7 +24,7 @@ CLUSTER_PALETTE = (
     (255, 130, 130),
     (120, 240, 240),
 )
-KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "sem": 3, "cluster_bic": 4}
+KNOWN = {"classical": 0, "cluster": 1, "rbf": 2, "sem": 3, "cluster_bic": 4, "arx": 5, "oe": 6}
 #: the measured record on the viewer's dark background (figures on paper draw it black)
 MEASURED_COLOR = (235, 235, 235)
 BRANCH_COLORS = {"loading": (220, 60, 60), "unloading": (160, 110, 235)}

@@ -217,15 +217,21 @@ def config_differences(rows: Sequence[Mapping[str, Any]]) -> list[str]:
 
 def default_columns(rows: Sequence[Mapping[str, Any]], max_config: int = 6) -> list[str]:
     """``ref time status data commit``, the config keys that differ among ``rows`` (at most
-    ``max_config``), and per pipeline its free-run RRSE on the first validation set."""
+    ``max_config``), per pipeline its free-run RRSE on the first validation set, and for every pipeline that is not
+    a linear baseline its ratio to the best one there (``ratio_to_linear``)."""
     cols = ["ref", "time", "status", "data", "commit"]
     cols += [k for k in config_differences(rows) if not k.startswith("catalog.")][:max_config]
     seen: dict[str, str] = {}
+    ratios: dict[str, str] = {}
     for r in rows:
         for p, s, m in r["metrics"]:
             if s and m == "rrse" and p not in seen:
                 seen[p] = s
-    return cols + [f"{p}.{s}.rrse" for p, s in seen.items()]
+    for r in rows:
+        for p, s, m in r["metrics"]:
+            if s == seen.get(p) and m == "ratio_to_linear" and not r["metrics"].get((p, "", "linear_baseline")):
+                ratios.setdefault(p, s)
+    return cols + [f"{p}.{s}.rrse" for p, s in seen.items()] + [f"{p}.{s}.ratio_to_linear" for p, s in ratios.items()]
 
 
 def table_rows(rows: Sequence[Mapping[str, Any]], columns: Sequence[str], keys: Keys) -> list[dict[str, Any]]:

@@ -14,6 +14,7 @@ import numpy as np
 from workbench.analysis.hysteresis import last_cycle, loop_area
 from workbench.core.io import json_safe
 from workbench.data import DataBundle, Dataset
+from workbench.experiment.baselines import add_linear_ratios
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.base import Fitted
@@ -110,6 +111,8 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
         }
     if steps.refinement is not None:
         out["refinement"] = steps.refinement.summary()
+    if steps.orders is not None:
+        out["orders"] = steps.orders.summary()
     els = steps.els
     if els is not None:
         out["els"] = {
@@ -191,6 +194,7 @@ def make_summary(
     """
     analysis = analysis or AnalysisSettings()
     pipelines = {name: _pipeline_summary(r, bundle, analysis) for name, r in runs.items()}
+    linear = add_linear_ratios(pipelines)  # per set: the best linear baseline; each model's ratio to it
     failed = [n for n, r in runs.items() if not r.ok]
     return json_safe(
         {
@@ -204,6 +208,7 @@ def make_summary(
             "config": cfg,
             "data": _data_summary(bundle) if bundle is not None else None,
             "pipelines": pipelines,
+            "linear_baselines": linear,
             "environment": dict(env),
         }
     )

@@ -6,6 +6,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
+from workbench.experiment.baselines import NO_BETTER, set_ratio_text
 from workbench.experiment.compensation_markdown import compensation_markdown
 from workbench.experiment.settings import AnalysisSettings
 from workbench.narx.uncertainty import Z95
@@ -337,12 +338,44 @@ def _comparison_table(summary: Mapping[str, Any], sets: list[str], timings: bool
         stable_cell = "not evaluated" if stable is None and p.get("n_parameters") is not None else _fmt(stable)
         row = [name, p["status"], _fmt(p.get("n_parameters")), stable_cell]
         row += [_fmt(p.get("fit_seconds"), ".2f")] if timings else []
-        for s in sets:
-            v = val.get(s)
-            row.append("—" if v is None else ("diverged" if v.get("diverged") else _fmt(v.get("rrse"))))
+        row += [_rrse_cell(p, val.get(s), s) for s in sets]
         row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
         lines.append("| " + " | ".join(row) + " |")
-    return [*lines, ""]
+    return [*lines, "", *_linear_lines(summary)]
+
+
+def _rrse_cell(p: Mapping[str, Any], v: Mapping[str, Any] | None, set_name: str) -> str:
+    """Free-run RRSE and its ratio to the best linear baseline ("0.0513 (0.14× OE)"), flagged where a model that is
+    not a baseline does not beat it."""
+    if v is None:
+        return "—"
+    text = "diverged" if v.get("diverged") else _fmt(v.get("rrse"))
+    ratio = set_ratio_text(v)
+    if ratio != "—" and not v.get("diverged"):
+        text += f" ({ratio})"
+    if set_name in (p.get("no_better_than_linear") or []):
+        text += f" **{NO_BETTER}**"
+    return text
+
+
+def _linear_lines(summary: Mapping[str, Any]) -> list[str]:
+    """What the ratios mean, which baseline is best per set, and every model that does not beat it."""
+    best = summary.get("linear_baselines") or {}
+    if not best:
+        has = any(p.get("linear_baseline") for p in summary["pipelines"].values())
+        return [] if not has else ["No linear baseline is bounded on any validation set: no ratios.", ""]
+    per_set = ", ".join(f"{s}: {b['pipeline']} {b['rrse']:.4f}" for s, b in best.items())
+    lines = [
+        "In brackets: the free-run RRSE as a ratio to the best linear baseline on that set (the smaller of `arx`, "
+        f"least squares, and `oe`, output error; below 1 beats it). Best linear baseline per set: {per_set}.",
+        "",
+    ]
+    for name, p in summary["pipelines"].items():
+        worse = p.get("no_better_than_linear") or []
+        if worse:
+            where = ", ".join(f"{s} ({set_ratio_text((p.get('validation') or {}).get(s))})" for s in worse)
+            lines.append(f"- **{name} is {NO_BETTER}** on {where}")
+    return [*lines, ""] if len(lines) > 2 else lines
 
 
 def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
@@ -364,6 +397,13 @@ def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
             f"({sum(h['action'] == 'added' for h in steps)} added, "
             f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
             f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}"
+        )
+    orders = sel.get("orders")
+    if orders:
+        ch = orders["chosen"]
+        lines.append(
+            f"  - orders ylag {ch['ylag']}, xlag {ch['xlag']['min']}..{ch['xlag']['max']} chosen among "
+            f"{len(orders['grid'])} by free-run RRSE {_fmt(orders['selection_rrse'])} on {orders['selection_on']}"
         )
     ref = sel.get("refinement")
     if ref:

@@ -24,10 +24,13 @@ from typing import Any
 import numpy as np
 import yaml
 
+from workbench.experiment.baselines import NO_BETTER, set_ratio_text
 from workbench.experiment.quality import EVALUATED
 
 SUMMARY = "summary.json"
-DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse")
+#: ``ratio_to_linear``: the free-run RRSE over the best linear baseline's of the same run and set
+#: (:mod:`workbench.experiment.baselines`)
+DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse", "ratio_to_linear")
 SEED_KEYS = ("seed",)
 
 
@@ -78,11 +81,21 @@ class SweepTable:
                         "error": error,
                         "diverged": v.get("diverged"),
                         "n_parameters": (entry or {}).get("n_parameters"),
+                        "linear_baseline": v.get("linear_baseline"),
+                        "no_better_than_linear": _no_better(entry, s, v),
                     }
                     for m in metrics:
                         rec[m] = v.get(m)
                     out.append(rec)
         return out
+
+
+def _no_better(entry: Mapping[str, Any] | None, set_name: str, v: Mapping[str, Any]) -> bool | None:
+    """Whether a model that is not a linear baseline was no better than it on ``set_name`` (None: a baseline, or
+    no ratio)."""
+    if not entry or entry.get("linear_baseline") is not False or not v.get("linear_label"):
+        return None
+    return set_name in (entry.get("no_better_than_linear") or [])
 
 
 _OVERRIDE = re.compile(r"^([^=]+)=(.*)$")
@@ -227,6 +240,8 @@ def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> li
                 "failed": len(recs) - len(ok),
                 "poor": sum(1 for r in ok if r["status"] == "poor"),
                 "diverged": sum(1 for r in ok if r.get("diverged")),
+                "no_better_than_linear": sum(1 for r in ok if r.get("no_better_than_linear")),
+                "compared_with_linear": sum(1 for r in ok if r.get("no_better_than_linear") is not None),
             }
         )
         for m in metrics:
@@ -335,6 +350,7 @@ def to_markdown(
             _residual_cell(passes.get(key)),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += _linear_table(table, rows, index)
     bad = [r for r in table.rows if r.status != "ok"]
     if bad:
         lines += ["", "Failed or missing jobs:"]
@@ -345,9 +361,43 @@ def to_markdown(
     return "\n".join(lines) + "\n"
 
 
+def _linear_table(
+    table: SweepTable, rows: Sequence[Mapping[str, Any]], index: Mapping[tuple, list[Mapping[str, Any]]]
+) -> list[str]:
+    """Per swept setting and pipeline: the free-run RRSE over the best linear baseline's of the same run (mean ± std
+    per set, bounded runs) and the runs in which a model that is not a baseline was no better than it."""
+    if not any(r.get("ratio_to_linear_n") for r in rows):
+        return []
+    group_keys = [k for k in table.swept if k not in SEED_KEYS]
+    head = group_keys + ["pipeline"] + [f"× linear {s}" for s in table.sets] + [f"{NO_BETTER} (runs)"]
+    lines = [
+        "",
+        "Free-run RRSE as a ratio to the best linear baseline of the same run (the smaller of arx and oe; below 1 "
+        "beats it), mean ± std over the bounded runs:",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for key, recs in index.items():
+        by_set = {r["set"]: r for r in recs}
+        cells = [str(v) for v in key[:-1]] + [key[-1]]
+        cells += [_ratio_cell(by_set.get(s)) for s in table.sets]
+        worse, n = sum(r["no_better_than_linear"] for r in recs), sum(r["compared_with_linear"] for r in recs)
+        cells.append(f"{worse}/{n} set-runs" if n else "— (baseline)")
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _ratio_cell(r: Mapping[str, Any] | None) -> str:
+    if r is None or r.get("ratio_to_linear_mean") is None:
+        return "—"
+    return f"{r['ratio_to_linear_mean']:.2f} ± {r['ratio_to_linear_std']:.2f}"
+
+
 def job_line(summary: Mapping[str, Any]) -> str:
     """One line for a finished job of a sweep: its status and, per pipeline, the RRSE (free run) on the first
-    validation set, e.g. ``ok; random: classical rrse 0.0513, sem rrse 0.224, rbf failed``."""
+    validation set with its ratio to the best linear baseline, e.g. ``ok; random: classical rrse 0.0513 (0.14× OE), rbf
+    failed``."""
     status = str(summary.get("status", "failed"))
     pipes = summary.get("pipelines") or {}
     parts, first = [], None
@@ -361,6 +411,8 @@ def job_line(summary: Mapping[str, Any]) -> str:
         rrse = (val.get(first) or {}).get("rrse") if first else None
         diverged = (val.get(first) or {}).get("diverged") if first else None
         shown = "diverged" if diverged else (f"rrse {rrse:.3g}" if isinstance(rrse, (int, float)) else "no rrse")
+        ratio = set_ratio_text(val.get(first)) if first and not diverged else "—"
+        shown += f" ({ratio})" if ratio != "—" else ""
         parts.append(f"{name} {shown}")
     head = status + (f" ({summary['error']})" if summary.get("error") else "")
     if not parts:

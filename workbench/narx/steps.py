@@ -11,6 +11,7 @@ import numpy as np
 from workbench.narx.clusters import ClusterEvolution, SignReduction
 from workbench.narx.estimation import ELSResult
 from workbench.narx.frols import SelectionResult
+from workbench.narx.orders import OrderSearch
 from workbench.narx.pool import CandidatePool
 from workbench.narx.refine import RefineResult
 from workbench.narx.sem import SEMResult
@@ -58,7 +59,9 @@ class SelectionSteps:
     - ``els``: the parameter estimate (LS/ELS) of the chosen structure;
     - ``sign_reduction``: clusters merged under s² ≡ 1 for the ±1 inputs (cluster pipeline);
     - ``sem``: the simulation-error selection history (sem pipeline);
-    - ``refinement``: the simulation-error refinement of the final parameters, when enabled.
+    - ``refinement``: the simulation-error refinement of the final parameters, when enabled;
+    - ``orders``: the order search of a linear baseline (``arx``, ``oe``): every order's free-run RRSE on the
+      selection record and the one chosen.
     """
 
     pool: CandidatePool | None = None
@@ -70,3 +73,4 @@ class SelectionSteps:
     sign_reduction: SignReduction | None = None
     sem: SEMResult | None = None
     refinement: RefinementRecord | None = None
+    orders: OrderSearch | None = None

@@ -1,6 +1,6 @@
 """The identification pipelines, each ``fit(train: Dataset)`` or ``fit(U, y)`` -> a fitted model
 (docs/design.md, "Contracts"): classical (ERR + AIC), cluster (term clusters), sem (simulation-error
-selection), rbf (torch RBF-NARX). Imported on first use: the RBF pipeline imports torch."""
+selection), rbf (torch RBF-NARX), and the linear baselines arx (least squares) and oe (output error). Imported on first use: the RBF pipeline imports torch."""
 
 from importlib import import_module
 from typing import Any
@@ -11,6 +11,8 @@ _EXPORTS = {
     "ClusterPipeline": "cluster",
     "SEMPipeline": "sem",
     "RBFPipeline": "rbf",
+    "ARXPipeline": "linear",
+    "OEPipeline": "linear",
     "PolynomialFitted": "polynomial_fitted",
     "RBFFitted": "rbf",
     "Fitted": "base",
@@ -19,7 +21,14 @@ _EXPORTS = {
     "save_model": "io",
 }
 #: the pipelines by their config name (``conf/pipeline/<name>.yaml``)
-PIPELINES = {"classical": "ClassicalPipeline", "cluster": "ClusterPipeline", "sem": "SEMPipeline", "rbf": "RBFPipeline"}
+PIPELINES = {
+    "classical": "ClassicalPipeline",
+    "cluster": "ClusterPipeline",
+    "sem": "SEMPipeline",
+    "rbf": "RBFPipeline",
+    "arx": "ARXPipeline",
+    "oe": "OEPipeline",
+}
 __all__ = sorted(_EXPORTS)
 
 

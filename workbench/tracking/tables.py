@@ -7,6 +7,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
+from workbench.experiment.baselines import NO_BETTER, set_ratio_text
 from workbench.tracking import channels as C
 
 
@@ -33,31 +34,37 @@ def _num(v: float | None, spec: str) -> str:
 
 
 def errors_markdown(report: Any) -> str:
-    """Per validation set and pipeline: free-run RRSE, free-run RMSE in the output's unit, one-step RRSE
-    and where a free run diverged."""
+    """Per validation set and pipeline: free-run RRSE, its ratio to the best linear baseline (the summary's
+    ``ratio_to_linear``), free-run RMSE in the output's unit, one-step RRSE and where a free run diverged."""
     if report.data is None:
         return ""
     lines = [
         "## Free-run errors",
         "",
-        "RRSE = ‖y − ŷ‖ / ‖y − ȳ‖ (dimensionless, 0 is perfect); RMSE in the output's physical unit.",
+        "RRSE = ‖y − ŷ‖ / ‖y − ȳ‖ (dimensionless, 0 is perfect); × linear: the RRSE over the best linear baseline's "
+        f"on that set (arx or oe; ≥ 1 for a model that is not one: {NO_BETTER}); RMSE in the output's physical unit.",
         "",
-        "| set | pipeline | RRSE | RMSE | one-step RRSE | free run |",
-        "|---|---|---|---|---|---|",
+        "| set | pipeline | RRSE | × linear | RMSE | one-step RRSE | free run |",
+        "|---|---|---|---|---|---|---|",
     ]
+    entries = (report.summary or {}).get("pipelines") or {}
     for s, ds in report.data.validation.items():
         u = C.unit(ds, ds.output_name)
         for p, run in report.runs.items():
             sr = run.sets.get(s)
             if sr is None:
-                lines.append(f"| {s} | {p} | — | — | — | {run.status} |")
+                lines.append(f"| {s} | {p} | — | — | — | — | {run.status} |")
                 continue
+            entry = entries.get(p) or {}
+            ratio = set_ratio_text((entry.get("validation") or {}).get(s))
+            if s in (entry.get("no_better_than_linear") or []):
+                ratio += f" ({NO_BETTER})"
             sim = sr.simulation
             rmse = physical_rmse(report, p, s)
             free = f"diverged at sample {sim.diverged_at}" if sim.diverged else "bounded"
             rrse = None if sim.diverged else sr.metrics.get("rrse")
             lines.append(
-                f"| {s} | {p} | {_num(rrse, '.4f')} | "
+                f"| {s} | {p} | {_num(rrse, '.4f')} | {ratio} | "
                 f"{'—' if sim.diverged else _num(rmse, '.4g') + (f' {u}' if u and rmse is not None else '')} | "
                 f"{_num(sr.metrics.get('one_step_rrse'), '.4f')} | {free} |"
             )
