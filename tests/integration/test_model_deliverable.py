@@ -26,7 +26,7 @@ TINY = ["experiment=tiny", "tracking=off"]
 INPUTS, OUTPUT = ["E", "v", "sign(v)"], "F"
 UNITS = {"E": "V", "v": "cm/s", "F": "N"}
 N_ID = 500
-PIPELINES = ("classical", "cluster", "sem", "rbf")
+PIPELINES = ("arx", "oe", "classical", "cluster", "sem", "rbf")
 
 
 def _csv_overrides(path: Path) -> list[str]:

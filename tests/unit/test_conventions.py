@@ -41,6 +41,8 @@ SMALL = {
     "ClusterPipeline": {"selection": ClusterSelection(n_order=8), "estimator": Estimator(n_noise_terms=2)},
     "SEMPipeline": {"selection": SEMSelection(n_max=4, prerank=10)},
     "RBFPipeline": {"n_centers": 6, "epochs": 4, "free_run_epochs": 1, "patience": 3, "log_every": 0},
+    "ARXPipeline": {"ylag": 2, "xlag": 2},
+    "OEPipeline": {"ylag": 2, "xlag": 2},
 }
 
 
@@ -66,7 +68,7 @@ ESTIMATORS = discover_estimators()
 
 def test_discovery_finds_every_estimator_and_each_has_small_settings():
     names = {c.__name__ for c in ESTIMATORS}
-    assert {"ClassicalPipeline", "ClusterPipeline", "SEMPipeline", "RBFPipeline"} <= names
+    assert {"ClassicalPipeline", "ClusterPipeline", "SEMPipeline", "RBFPipeline", "ARXPipeline", "OEPipeline"} <= names
     assert names == set(SMALL), "give a new estimator small settings in SMALL"
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -208,3 +209,35 @@ def test_the_default_pipeline_list_of_every_experiment_holds_both_baselines():
     from workbench.app.schema import CompareConf
 
     assert CompareConf().pipelines == compare["pipelines"]
+
+
+def test_the_recording_s_error_table_and_the_sweep_tables_read_the_ratio(small_report, tmp_path):
+    from workbench.experiment.records import run_record
+    from workbench.experiment.runquery import default_columns
+    from workbench.experiment.sweep import aggregate, collect, job_line, to_markdown
+    from workbench.tracking.tables import errors_markdown
+
+    v = small_report.summary["pipelines"]["classical"]["validation"]["random"]
+    text = set_ratio_text(v)
+    assert f"| random | classical | {v['rrse']:.4f} | {text} |" in errors_markdown(small_report)
+    assert f"classical rrse {v['rrse']:.3g} ({text})" in job_line(small_report.summary)
+    # a sweep of two jobs holding this summary: the mean ratio and the "no better than linear" counts
+    for job in ("0", "1"):
+        (tmp_path / job).mkdir()
+        (tmp_path / job / "summary.json").write_text(json.dumps(small_report.summary))
+    table = collect(tmp_path)
+    rows = {(r["pipeline"], r["set"]): r for r in aggregate(table)}
+    assert rows[("classical", "random")]["ratio_to_linear_mean"] == pytest.approx(v["ratio_to_linear"], rel=1e-12)
+    assert rows[("classical", "random")]["no_better_than_linear"] == 0
+    assert rows[("classical", "random")]["compared_with_linear"] == 2
+    assert rows[("arx", "random")]["compared_with_linear"] == 0
+    md = to_markdown(table, list(rows.values()))
+    assert f"| classical | {v['ratio_to_linear']:.2f} ± 0.00 |" in md and "| arx |" in md
+    # the run index: the ratio is a metric of every set, and a default column for the models that are not baselines
+    rec = run_record(tmp_path / "0")
+    metrics = {(p, s, m): x for p, s, m, x in rec.metrics}
+    assert metrics[("classical", "random", "ratio_to_linear")] == pytest.approx(v["ratio_to_linear"], rel=1e-12)
+    assert metrics[("arx", "", "linear_baseline")] == 1.0 and metrics[("classical", "", "linear_baseline")] == 0.0
+    row = {"metrics": {k: x for k, x in metrics.items()}, "config": {}, "choices": {}, "pipelines": rec.pipelines}
+    cols = default_columns([row])
+    assert "classical.random.ratio_to_linear" in cols and "arx.random.ratio_to_linear" not in cols

@@ -231,7 +231,8 @@ def test_summary_shows_physical_errors_beside_rrse(bounded, tmp_path):
     direct = float(np.sqrt(np.mean(((ds.output - sr.simulation.y) * s)[skip:] ** 2)))  # by hand, in N
     assert physical_rmse(bounded, "cluster", SET) == pytest.approx(direct, rel=1e-12)
     md = errors_markdown(bounded)
-    assert f"| {SET} | cluster | {sr.metrics['rrse']:.4f} | {direct:.4g} N |" in md
+    # no linear baseline in this run: the ratio column is empty ("—")
+    assert f"| {SET} | cluster | {sr.metrics['rrse']:.4f} | — | {direct:.4g} N |" in md
     md = errors_markdown(_diverge(bounded))
     assert f"| {SET} | {PIPE} | — | — |" in md and f"diverged at sample {K}" in md
     path = write_recording(bounded, tmp_path / "r.rrd")
