@@ -129,7 +129,7 @@ def _cli(*args, cwd=ROOT):
     [
         (
             "pipelines=[classical,foo]",
-            "unknown pipeline(s) ['foo']; allowed: ['classical', 'cluster', 'cluster_bic', 'rbf', 'sem']",
+            "unknown pipeline(s) ['foo']; allowed: ['arx', 'classical', 'cluster', 'cluster_bic', 'oe', 'rbf', 'sem']",
         ),
         ("data.output_noise=-0.1", "noise fraction for 'F' must be >= 0"),
     ],
@@ -152,7 +152,7 @@ def test_missing_csv_is_a_one_line_error(tmp_path):
 
 def test_experiment_presets_override_the_primary_config(compose_cfg):
     cfg = compose_cfg(["experiment=cluster_thresholds"])
-    assert list(cfg.pipelines) == ["cluster"]
+    assert list(cfg.pipelines) == ["arx", "oe", "cluster"]  # the linear baselines beside it
     assert compose_cfg(["experiment=cluster_thresholds", "pipelines=[rbf]"]).pipelines == ["rbf"]  # CLI wins
     tiny = compose_cfg(["experiment=tiny"])
     assert tiny.data.n_samples == 900 and tiny.catalog.rbf.epochs == 8

@@ -254,6 +254,12 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
         json.loads((multi / j / "summary.json").read_text())["pipelines"]["cluster"]["validation"]["sine_1hz"]["rrse"]
         for j in ("0", "1")
     )
+    # drawn on a log10 axis where a metric's values span 1.5 decades (the linear baselines' RRSE of ~2 on
+    # loading_unloading beside the nonlinear models' ~0.03 do)
+    from workbench.tracking.sweep import metric_scales, metric_values, x_axis
+
+    if metric_scales(metric_values(table, ["rrse"], x_axis(table)[2]), ["rrse"])["rrse"]:
+        expect = list(np.log10(expect))
     np.testing.assert_allclose(sorted(vals), expect)
     (doc,) = list(reader.stream().filter(content=P.SUMMARY))
     text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
