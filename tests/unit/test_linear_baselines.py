@@ -195,6 +195,11 @@ def test_summary_md_flags_a_model_no_better_than_linear(small_report):
     row = next(line for line in md.splitlines() if line.startswith("| classical |"))
     assert "**no better than linear**" in row.split("|")[6]  # the random column only
     assert "- **classical is no better than linear** on random (" in md
+    assert small_report.summary["pipelines"]["classical"]["polynomial_degree"] == 3
+    assert small_report.summary["pipelines"]["arx"]["polynomial_degree"] == 1
+    assert "itself linear" not in md
+    s["pipelines"]["classical"]["polynomial_degree"] = 1  # e.g. a cluster model whose genuine clusters are y and u
+    assert "- **classical's model is itself linear** (every term of degree 1)" in summary_markdown(s)
 
 
 def test_the_default_pipeline_list_of_every_experiment_holds_both_baselines():

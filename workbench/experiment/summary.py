@@ -126,6 +126,12 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
     return out
 
 
+def _degree(fitted: Fitted) -> int | None:
+    """The largest total degree of a polynomial model's process terms (1: a linear model); None for a network."""
+    model = fitted.polynomial()
+    return None if model is None else max((t.degree for t in model.terms), default=0)
+
+
 def _equations(fitted: Fitted) -> dict[str, str] | None:
     """The model's equation in physical and in normalised units (polynomial models; None otherwise)."""
     equation = getattr(fitted, "equation", None)
@@ -226,6 +232,7 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
             "n_terms": d.n_terms if d else None,
             "model": d.text if d else None,
             "equations": _equations(r.fitted),
+            "polynomial_degree": _degree(r.fitted),
             "fit_seconds": r.fit_seconds,
             "data_fingerprint": bundle.fingerprint if bundle else None,
             # None = not evaluated (no validation set): never "stable" without a free run

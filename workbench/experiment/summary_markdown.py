@@ -375,6 +375,8 @@ def _linear_lines(summary: Mapping[str, Any]) -> list[str]:
         if worse:
             where = ", ".join(f"{s} ({set_ratio_text((p.get('validation') or {}).get(s))})" for s in worse)
             lines.append(f"- **{name} is {NO_BETTER}** on {where}")
+        if p.get("linear_baseline") is False and p.get("polynomial_degree") == 1:
+            lines.append(f"- **{name}'s model is itself linear** (every term of degree 1): a linear baseline in effect")
     return [*lines, ""] if len(lines) > 2 else lines
 
 
