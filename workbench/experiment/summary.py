@@ -14,6 +14,7 @@ import numpy as np
 from workbench.analysis.hysteresis import last_cycle, loop_area
 from workbench.core.io import json_safe
 from workbench.data import DataBundle, Dataset
+from workbench.experiment.baselines import add_linear_ratios
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.base import Fitted
@@ -110,6 +111,8 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
         }
     if steps.refinement is not None:
         out["refinement"] = steps.refinement.summary()
+    if steps.orders is not None:
+        out["orders"] = steps.orders.summary()
     els = steps.els
     if els is not None:
         out["els"] = {
@@ -121,6 +124,12 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
     if training is not None:
         out["training"] = {k: v for k, v in vars(training).items() if isinstance(v, (int, float, str, bool))}
     return out
+
+
+def _degree(fitted: Fitted) -> int | None:
+    """The largest total degree of a polynomial model's process terms (1: a linear model); None for a network."""
+    model = fitted.polynomial()
+    return None if model is None else max((t.degree for t in model.terms), default=0)
 
 
 def _equations(fitted: Fitted) -> dict[str, str] | None:
@@ -191,6 +200,7 @@ def make_summary(
     """
     analysis = analysis or AnalysisSettings()
     pipelines = {name: _pipeline_summary(r, bundle, analysis) for name, r in runs.items()}
+    linear = add_linear_ratios(pipelines)  # per set: the best linear baseline; each model's ratio to it
     failed = [n for n, r in runs.items() if not r.ok]
     return json_safe(
         {
@@ -204,6 +214,7 @@ def make_summary(
             "config": cfg,
             "data": _data_summary(bundle) if bundle is not None else None,
             "pipelines": pipelines,
+            "linear_baselines": linear,
             "environment": dict(env),
         }
     )
@@ -221,6 +232,7 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
             "n_terms": d.n_terms if d else None,
             "model": d.text if d else None,
             "equations": _equations(r.fitted),
+            "polynomial_degree": _degree(r.fitted),
             "fit_seconds": r.fit_seconds,
             "data_fingerprint": bundle.fingerprint if bundle else None,
             # None = not evaluated (no validation set): never "stable" without a free run
