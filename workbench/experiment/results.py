@@ -16,6 +16,7 @@ from workbench.analysis.hysteresis import BoundingStructure
 from workbench.core.results import ModelDescription, SimulationResult
 from workbench.data import DataBundle
 from workbench.experiment.settings import AnalysisSettings
+from workbench.narx.stability import KStepProfile
 from workbench.pipelines.base import Fitted
 
 
@@ -37,6 +38,7 @@ class SetResult:
     not_applicable: dict[str, str] = field(default_factory=dict)  # analysis -> why it does not apply here
     unrefined: SimulationResult | None = None  # free run of the model before simulation-error refinement
     k_step_rrse: dict[str, float] = field(default_factory=dict)  # "1", "2", ..., "free" -> RRSE of ŷ_k
+    k_step_profile: KStepProfile | None = None  # every k = 1..horizon: RRSE and excursion (stability verdict)
 
 
 @dataclass

@@ -42,7 +42,7 @@ from workbench.experiment.results import EquilibriumAnalysis, PipelineRun, Repor
 from workbench.experiment.settings import AnalysisSettings
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis, make_summary, output_driven
 from workbench.experiment.summary_markdown import summary_markdown
-from workbench.experiment.validation import k_step_rrse, residual_tests, uncertainty_analysis
+from workbench.experiment.validation import k_step_validation, residual_tests, uncertainty_analysis
 from workbench.experiment.workers import DataNotSendable, RunInterrupted, run_parallel
 from workbench.pipelines.base import Fitted
 
@@ -179,7 +179,15 @@ def evaluate(
         if why:
             notes["local_memory"] = why
     out = SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
-    out.k_step_rrse = k_step_rrse(fitted, ds, bound=bound, one_step=one, free_run=sim.y)
+    out.k_step_rrse, out.k_step_profile = k_step_validation(
+        fitted,
+        ds,
+        bound=bound,
+        horizon=analysis.kstep_horizon,
+        excursion_limit=analysis.kstep_excursion_limit,
+        one_step=one,
+        free_run=sim.y,
+    )
     return out
 
 

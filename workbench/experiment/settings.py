@@ -30,7 +30,10 @@ class AnalysisSettings:
     ``local_memory_window``: samples after a reversal of x counted as "near" (local memory);
     ``equilibria``: run the equilibrium analysis at all;
     ``divergence_factor``: |y| > factor × max |identification output| counts as a diverged free run;
-    ``residual_max_lag``: lags −L..L of the residual correlation tests (docs/design.md, "Model validation").
+    ``residual_max_lag``: lags −L..L of the residual correlation tests (docs/design.md, "Model validation");
+    ``kstep_horizon``: the stability verdict's horizon H: k-step predictions for every k = 1..H from every
+    measured start (capped at a record's length); ``kstep_excursion_limit``: their span over the measured
+    output's span above which they count as unbounded (docs/design.md, "Stability as a verdict").
 
     Validated on construction (``ValueError`` naming ``analysis.<key>``): a grid of fewer than 2 points
     would silently drop the analysis, and one above ``MAX_GRID_POINTS`` would run for days.
@@ -43,12 +46,21 @@ class AnalysisSettings:
     equilibria: bool = True
     divergence_factor: float = 100.0
     residual_max_lag: int = 20
+    kstep_horizon: int = 100
+    kstep_excursion_limit: float = 2.0
 
     def __post_init__(self) -> None:
         _positive_int("grid_points", self.grid_points, 2, MAX_GRID_POINTS)
         _positive_int("path_points", self.path_points, 2)
         _positive_int("local_memory_window", self.local_memory_window, 1)
         _positive_int("residual_max_lag", self.residual_max_lag, 1)
+        _positive_int("kstep_horizon", self.kstep_horizon, 1)
+        positive_number(self.kstep_excursion_limit, "analysis.kstep_excursion_limit")
+        if self.kstep_excursion_limit < 1:  # the measured output's own span is 1
+            raise ValueError(
+                f"analysis.kstep_excursion_limit must be >= 1 (the measured output's span), got "
+                f"{self.kstep_excursion_limit!r}"
+            )
         for key in ("loop_set",):
             v = getattr(self, key)
             if not isinstance(v, str) or not v.strip():

@@ -16,6 +16,7 @@ from workbench.core.io import json_safe
 from workbench.data import DataBundle, Dataset
 from workbench.experiment.results import EquilibriumAnalysis, PipelineRun
 from workbench.experiment.settings import AnalysisSettings
+from workbench.narx.stability import lag_part
 from workbench.pipelines.base import Fitted
 
 SUMMARY_SCHEMA = "workbench.summary/1"
@@ -168,6 +169,7 @@ def _set_summary(s: Any, bundle: DataBundle | None) -> dict[str, Any]:
         "branch_distance": s.branch_distance,
         "measured_branch_distance": s.measured_branch_distance,
         "k_step_rrse": dict(s.k_step_rrse),
+        "k_step_stability": s.k_step_profile.to_dict() if s.k_step_profile is not None else None,
     }
     if s.not_applicable:
         out["not_applicable"] = dict(s.not_applicable)
@@ -225,6 +227,7 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
             "data_fingerprint": bundle.fingerprint if bundle else None,
             # None = not evaluated (no validation set): never "stable" without a free run
             "stable_in_free_run": bool(all(not s.simulation.diverged for s in r.sets.values())) if r.sets else None,
+            **stability_verdict(r, analysis),
             "validation_sets_evaluated": len(r.sets),
             "diverged_sets": [k for k, s in r.sets.items() if s.simulation.diverged],
             "validation": {k: _set_summary(s, bundle) for k, s in r.sets.items()},
@@ -241,6 +244,31 @@ def _pipeline_summary(r: PipelineRun, bundle: DataBundle | None, analysis: Analy
     if why and analysis.equilibria:
         entry["not_applicable"] = {"bounding_structure": why}
     return entry
+
+
+def stability_verdict(r: PipelineRun, analysis: AnalysisSettings) -> dict[str, Any]:
+    """``stable``: the free run bounded on every set **and** the k-step predictions (k = 1..horizon, every
+    measured start) bounded on every set (docs/design.md, "Stability as a verdict"); None without a set.
+    ``stability``: the horizon, the largest excursion (span of the predictions over the measured output's
+    span) with its set, the largest k-step RRSE with its k and set, and the lag part of an output polynomial."""
+    profiles = {k: s.k_step_profile for k, s in r.sets.items() if s.k_step_profile is not None}
+    free_ok = all(not s.simulation.diverged for s in r.sets.values())
+    stable = bool(free_ok and len(profiles) == len(r.sets) and all(p.bounded for p in profiles.values()))
+    info: dict[str, Any] = {"horizon": analysis.kstep_horizon, "excursion_limit": analysis.kstep_excursion_limit}
+    if profiles:
+        ex = max(profiles, key=lambda k: profiles[k].excursion)
+        worst = max(profiles, key=lambda k: profiles[k].max_rrse)
+        info.update(
+            largest_excursion=profiles[ex].excursion,
+            largest_excursion_set=ex,
+            max_k_step_rrse=profiles[worst].max_rrse,
+            max_k_step_rrse_k=profiles[worst].worst_k,
+            max_k_step_rrse_set=worst,
+            unbounded_sets=[k for k, p in profiles.items() if not p.bounded],
+        )
+    model = r.fitted.polynomial() if r.fitted is not None else None
+    info["lag_part"] = lag_part(model.output, model.terms, model.theta).to_dict() if model is not None else None
+    return {"stable": stable if r.sets else None, "stability": info}
 
 
 def _data_summary(bundle: DataBundle) -> dict[str, Any]:

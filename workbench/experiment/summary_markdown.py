@@ -149,13 +149,16 @@ def _k_step_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
         cells = []
         for s in sets:
             ks = (val.get(s) or {}).get("k_step_rrse") or {}
-            cells.append(" / ".join(_k_cell(ks, k) for k in K_COLUMNS))
+            prof = (val.get(s) or {}).get("k_step_stability") or {}
+            worst = f" · max {_k_cell(prof, 'max_rrse')} (k={prof['worst_k']})" if prof else ""
+            cells.append(" / ".join(_k_cell(ks, k) for k in K_COLUMNS) + worst)
         rows.append("| " + " | ".join([name, *cells]) + " |")
     if not rows or not sets:
         return []
     return [
         "k-step-ahead prediction RRSE, k = 1 / 5 / 20 / free run (∞: some k-step run diverged; ŷ_k(t) is the "
-        "free run started k − 1 samples earlier from the measured outputs, so k = 1 is the one-step predictor):",
+        "free run started k − 1 samples earlier from the measured outputs, so k = 1 is the one-step predictor); "
+        f"max: the largest over k = 1..{_analysis_of(summary).kstep_horizon} and the k where it is:",
         "",
         "| pipeline | " + " | ".join(sets) + " |",
         "|" + "---|" * (len(sets) + 1),
@@ -212,6 +215,22 @@ def _uncertainty_lines(p: Mapping[str, Any]) -> list[str]:
     if sb:
         out.append(f"  - {sb['statement']} ({' × '.join(sb['channels'])}; eq. (22) form)")
     return out
+
+
+def _lag_part_lines(p: Mapping[str, Any]) -> list[str]:
+    """The output polynomial's linear lag part y(k) = Σ a_i y(k−i): its spectral radius; flagged when unstable."""
+    lag = (p.get("stability") or {}).get("lag_part")
+    if not lag or not lag.get("coefficients"):
+        return []
+    a = ", ".join(f"{v:+.4g}" for v in lag["coefficients"])
+    head = (
+        "  - lag part stable"
+        if lag["stable"]
+        else "  - **the output polynomial's lag part alone is unstable** (held bounded only by its nonlinear terms)"
+    )
+    return [
+        f"{head}: y(k) = Σ a_i y(k−i), a = [{a}], Σ a = {lag['sum']:.4g}, spectral radius {lag['spectral_radius']:.4g}"
+    ]
 
 
 def _poor_lines(summary: Mapping[str, Any]) -> list[str]:
@@ -296,6 +315,7 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
             lines += _equation_lines(name, eqs) if eqs else [f"- **{name}**: `{p['model']}`"]
             lines += _selection_notes(p.get("selection") or {})
             lines += _uncertainty_lines(p)
+            lines += _lag_part_lines(p)
             eq = p.get("equilibria")
             if eq:
                 lines.append(_bounding_structure_note(eq, (summary.get("data") or {}).get("multi_valued")))
@@ -321,10 +341,24 @@ def _heading(summary: Mapping[str, Any]) -> list[str]:
     return lines
 
 
+def _stable_cell(p: Mapping[str, Any]) -> str:
+    """The stability verdict (free run and k-step predictions bounded) with the largest k-step excursion."""
+    stable = p.get("stable")
+    if stable is None:
+        return "not evaluated" if p.get("n_parameters") is not None else "—"
+    st = p.get("stability") or {}
+    if "largest_excursion" not in st:  # no k-step profile (records too short)
+        return _fmt(stable)
+    ex = st["largest_excursion"]  # None in JSON: inf (a k-step prediction diverged)
+    where = f" ({st.get('largest_excursion_set')})" if not stable else ""
+    return f"{_fmt(stable)}, {'∞' if ex is None else _fmt(ex, '.3g')}×{where}"
+
+
 def _comparison_table(summary: Mapping[str, Any], sets: list[str], timings: bool) -> list[str]:
-    """One row per pipeline: status, parameters, stability, fit time, free-run RRSE per set, one-step RRSE."""
+    """One row per pipeline: status, parameters, stability verdict, fit time, free-run RRSE per set, one-step RRSE;
+    under it, what the verdict means (horizon, excursion limit)."""
     head = (
-        ["pipeline", "status", "params", "stable (free run)"]
+        ["pipeline", "status", "params", "stable, k-step excursion"]
         + (["fit s"] if timings else [])
         + [f"RRSE {s}" for s in sets]
         + ["one-step RRSE (random)" if "random" in sets else "one-step RRSE"]
@@ -333,16 +367,21 @@ def _comparison_table(summary: Mapping[str, Any], sets: list[str], timings: bool
     for name, p in summary["pipelines"].items():
         val = p.get("validation") or {}
         first = "random" if "random" in val else (sets[0] if sets else None)
-        stable = p.get("stable_in_free_run")
-        stable_cell = "not evaluated" if stable is None and p.get("n_parameters") is not None else _fmt(stable)
-        row = [name, p["status"], _fmt(p.get("n_parameters")), stable_cell]
+        row = [name, p["status"], _fmt(p.get("n_parameters")), _stable_cell(p)]
         row += [_fmt(p.get("fit_seconds"), ".2f")] if timings else []
         for s in sets:
             v = val.get(s)
             row.append("—" if v is None else ("diverged" if v.get("diverged") else _fmt(v.get("rrse"))))
         row.append(_fmt((val.get(first) or {}).get("one_step_rrse")) if first else "—")
         lines.append("| " + " | ".join(row) + " |")
-    return [*lines, ""]
+    analysis = _analysis_of(summary)
+    note = (
+        f"Stable: the free run bounded on every set and the k-step predictions for every k = 1..{analysis.kstep_horizon} "
+        "from every measured start bounded on every set; k-step excursion: the span of those predictions over the "
+        f"measured output's span, largest over the sets (bounded: ≤ {analysis.kstep_excursion_limit:g}×; "
+        'docs/design.md, "Stability as a verdict").'
+    )
+    return [*lines, "", note, ""]
 
 
 def _selection_notes(sel: Mapping[str, Any]) -> list[str]:

@@ -22,6 +22,7 @@ from workbench.analysis.uncertainty import (
 from workbench.core.metrics import rrse
 from workbench.data import Dataset
 from workbench.experiment.results import EquilibriumAnalysis
+from workbench.narx.stability import KStepProfile, k_step_profile
 from workbench.narx.uncertainty import Z95
 from workbench.pipelines.base import Fitted
 
@@ -45,16 +46,37 @@ def k_step_rrse(
     the free run and are left out. The horizons k > 1 come from one recursion of max(k) steps
     (``fitted.predict_horizons``); ``one_step`` / ``free_run`` (N,), where the caller already has them, are
     used for k = 1 and "free" instead of being computed again."""
+    return k_step_validation(fitted, ds, steps, bound, one_step=one_step, free_run=free_run)[0]
+
+
+def k_step_validation(
+    fitted: Fitted,
+    ds: Dataset,
+    steps: Sequence[int] = PREDICTION_STEPS,
+    bound: float | None = None,
+    *,
+    horizon: int = 0,
+    excursion_limit: float = 2.0,
+    one_step: np.ndarray | None = None,
+    free_run: np.ndarray | None = None,
+) -> tuple[dict[str, float], KStepProfile | None]:
+    """:func:`k_step_rrse`'s figures and, for ``horizon`` H > 0, the :class:`~workbench.narx.stability.KStepProfile`
+    of every k = 1..H (capped at N − max_lag − 1) with the excursion ``excursion_limit`` (docs/design.md,
+    "Stability as a verdict"), all from **one** recursion of max(H, max(steps)) steps; ``(rrse, None)`` for
+    H = 0 or a record too short for any k."""
     n, L = len(ds) - fitted.max_lag, fitted.max_lag
     ks = [int(k) for k in steps if k < n]
-    longer = [k for k in ks if k > 1]
+    H = min(int(horizon), n - 1)
+    every = list(range(2, H + 1)) if H > 0 else []
+    longer = sorted({k for k in ks if k > 1} | set(every))
     pred: dict[int, np.ndarray] = dict(fitted.predict_horizons(ds, longer, bound=bound)) if longer else {}
-    if 1 in ks:
+    if 1 in ks or H > 0:
         pred[1] = fitted.predict_one_step(ds) if one_step is None else one_step
     free = fitted.predict(ds, steps=None, bound=bound) if free_run is None else free_run
     out = {str(k): rrse(ds.output, pred[k], L) for k in ks}
     out[FREE] = rrse(ds.output, free, L)
-    return out
+    profile = k_step_profile({k: pred[k] for k in range(1, H + 1)}, ds.output, L, excursion_limit) if H > 0 else None
+    return out, profile
 
 
 def residual_tests(
