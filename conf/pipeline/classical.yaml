@@ -14,6 +14,8 @@ selection:               # FROLSSelection: ERR ordering of up to n_terms terms, 
   n_terms: 40
   criterion: aic
   rule: min
+  choice: validation     # validation: size by free-run error on the held-out last 20 % (criterion reported beside); criterion: AIC alone
+  holdout: 0.2
 estimator:               # Estimator: extended least squares
   method: els
   n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow

@@ -16,6 +16,8 @@ selection:               # ClusterSelection: the term-cluster rule
   criterion: aic
   rule: min
   lags: unit             # unit: the paper's unit-delayed regressors of the genuine clusters; all: every lag up to ylag/xlag
+  choice: validation     # validation: size by free-run error on the held-out last 20 % (criterion reported beside); criterion: AIC alone
+  holdout: 0.2
 estimator:               # Estimator: extended least squares
   method: els
   n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
@@ -24,3 +26,4 @@ refinement:              # Refinement: safeguarded simulation-error refinement (
   max_nfev: 100
   ridge: 0.0
   stress: 1.5            # a refined model must stay bounded with the continuous identification inputs x 1.5 (0: no safeguard)
+  shooting: 100          # multi-step objective: plus free runs of 100-sample segments from measured outputs (0: free run alone)

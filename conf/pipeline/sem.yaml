@@ -13,5 +13,7 @@ selection:               # SEMSelection
   prerank: 30
   criterion: aic
   srr_tol: 0.0
+  choice: validation     # validation: the search's model with the best free run on the held-out last 20 %; criterion: AIC alone
+  holdout: 0.2
 refinement:
   mode: none

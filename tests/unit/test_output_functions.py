@@ -323,7 +323,10 @@ def test_damper_results_with_the_pools_off_match_the_reference():
 
     b = MRDamperData(n_samples=900, n_identification=500, validation=["random"]).build(0)
     ds = b.validation["random"]
-    for pipe in (ClassicalPipeline(), ClusterPipeline()):
+    # the reference was recorded with the size chosen by the criterion (issue 31 made the held-out choice the
+    # default): this test holds the pools-off selection and estimation to it, so it keeps that choice
+    criterion = {"selection__choice": "criterion"}
+    for pipe in (ClassicalPipeline().set_params(**criterion), ClusterPipeline().set_params(**criterion)):
         f = pipe.fit(b.identification)
         ref = DAMPER_REFERENCE[pipe.name]
         assert [str(t) for t in f.model.terms] == ref["terms"], pipe.name

@@ -159,7 +159,9 @@ def test_stress_record_and_peak_by_hand():
 @pytest.fixture(scope="module")
 def damper_cluster():
     ident = MRDamperData(validation=["random"]).build(0).identification
-    return ident, ClusterPipeline(refinement=Refinement("none")).fit(ident).model
+    # the scenario was recorded on the criterion-sized model (issue 31 made the held-out choice the default)
+    pipe = ClusterPipeline(refinement=Refinement("none")).set_params(selection__choice="criterion")
+    return ident, pipe.fit(ident).model
 
 
 def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_cluster):

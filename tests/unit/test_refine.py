@@ -277,3 +277,57 @@ def test_stitched_segments_equal_one_run_per_segment_bit_for_bit(rich, segments)
     assert r.shape == (obj.n_res,) and J.shape == (obj.n_res, len(m.terms)) and len(segs) > 1
     np.testing.assert_array_equal(r, r_ref)
     np.testing.assert_array_equal(J, J_ref)
+
+
+# -- the multi-step objective (docs/design.md, "Stability as a verdict") -------------------------------------
+
+
+def _shooting_objective(rich, length: int):
+    from workbench.core.progress import Progress
+    from workbench.narx.refine import _Objective, shooting_segments
+
+    m, U, y0 = rich
+    y = m.simulate(U, y0).y + 0.01 * np.random.default_rng(4).standard_normal(U.shape[0])
+    kernel = SensitivityKernel.from_model(m)
+    segs = shooting_segments(U.shape[0], length, kernel.max_lag + len(m.terms) + 1)
+    obj = _Objective(kernel, U, y, kernel.max_lag, 1e3, segs, Progress("t", 1, logging.getLogger("t")))
+    return m, obj, segs
+
+
+def test_shooting_plan_is_the_record_and_overlapping_segments_from_measured_outputs(rich):
+    m, obj, segs = _shooting_objective(rich, 100)
+    assert segs[0] == (0, 1500) and segs[1:4] == [(0, 100), (25, 125), (50, 150)] and segs[-1] == (1400, 1500)
+    # residuals: the whole free run from max_lag plus each segment's from its own initial conditions
+    L = m.max_lag
+    assert obj.n_res == (1500 - L) + (len(segs) - 1) * (100 - L)
+    r, _ = obj._segments(np.asarray(m.theta))
+    r_ref, _ = _per_segment_reference(obj, np.asarray(m.theta))
+    np.testing.assert_array_equal(r, r_ref)
+
+
+def test_multi_step_objective_gradient_equals_finite_differences(rich):
+    """The Jacobian of the stitched multi-step residuals against central differences of the residuals."""
+    m, obj, _ = _shooting_objective(rich, 60)
+    th = np.asarray(m.theta) * 1.02
+    _, J = obj._segments(th)
+    for j in range(th.size):
+        h = 1e-6 * max(1.0, abs(th[j]))
+        tp, tm = th.copy(), th.copy()
+        tp[j] += h
+        tm[j] -= h
+        fd = (obj._segments(tp)[0] - obj._segments(tm)[0]) / (2 * h)
+        rel = np.max(np.abs(fd - J[:, j])) / np.max(np.abs(J[:, j]))
+        assert rel <= 1e-6, (RICH_TERMS[j], rel)
+
+
+def test_refinement_with_shooting_never_worse_on_its_objective_and_bad_lengths_named(rich):
+    m, obj, _ = _shooting_objective(rich, 100)
+    start = PolynomialNARX("y", ["x1", "x2"], RICH_TERMS, np.asarray(RICH_THETA) * 1.05)
+    res = refine_simulation(start, obj.U, obj.y, shooting=100, max_nfev=20)
+    assert res.shooting == 100 and res.segments == 1 + (1500 - 100) // 25 + 1
+    assert obj.objective(np.asarray(res.model.theta)) <= obj.objective(np.asarray(start.theta))
+    assert res.improved and res.free_run_rrse_after < res.free_run_rrse_before
+    with pytest.raises(ValueError, match="shooting=5: a segment needs"):
+        refine_simulation(start, obj.U, obj.y, shooting=5)
+    with pytest.raises(ValueError, match="segments or shooting"):
+        refine_simulation(start, obj.U, obj.y, shooting=100, segments=3)

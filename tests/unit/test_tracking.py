@@ -254,7 +254,18 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
         json.loads((multi / j / "summary.json").read_text())["pipelines"]["cluster"]["validation"]["sine_1hz"]["rrse"]
         for j in ("0", "1")
     )
-    np.testing.assert_allclose(sorted(vals), expect)
+    # the metric is shown as log10 where its bounded values span 1.5 decades over every pipeline and set
+    # (tracking.sweep.metric_scales): since issue 31's held-out choice the jobs' RRSEs do
+    from workbench.tracking.ranges import spans_decades
+
+    every = [
+        v["rrse"]
+        for j in ("0", "1")
+        for p in json.loads((multi / j / "summary.json").read_text())["pipelines"].values()
+        for v in (p.get("validation") or {}).values()
+        if v.get("rrse") is not None
+    ]
+    np.testing.assert_allclose(sorted(vals), np.log10(expect) if spans_decades(every, 1.5) else expect)
     (doc,) = list(reader.stream().filter(content=P.SUMMARY))
     text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
     assert "job 2" in text

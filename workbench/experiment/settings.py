@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 from workbench.core.validation import boolean, integer, positive_number
+from workbench.narx.stability import EXCURSION_LIMIT, KSTEP_HORIZON
 
 #: the largest grid of the bounding-structure analysis (each point solves for the equilibria of every
 #: branch; 10^4 points take minutes, 10^8 would run for days)
@@ -46,8 +47,8 @@ class AnalysisSettings:
     equilibria: bool = True
     divergence_factor: float = 100.0
     residual_max_lag: int = 20
-    kstep_horizon: int = 100
-    kstep_excursion_limit: float = 2.0
+    kstep_horizon: int = KSTEP_HORIZON
+    kstep_excursion_limit: float = EXCURSION_LIMIT
 
     def __post_init__(self) -> None:
         _positive_int("grid_points", self.grid_points, 2, MAX_GRID_POINTS)

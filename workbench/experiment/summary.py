@@ -109,6 +109,9 @@ def _selection_summary(fitted: Fitted) -> dict[str, Any]:
             "history": sem.history_table(),
             "selection_seconds": sem.seconds,
         }
+    if steps.choice is not None:
+        out["choice"] = steps.choice.to_dict()
+    out["chosen_by"] = "validation free-run RRSE" if steps.choice is not None else out.get("criterion")
     if steps.refinement is not None:
         out["refinement"] = steps.refinement.summary()
     els = steps.els

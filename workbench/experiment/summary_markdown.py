@@ -404,6 +404,17 @@ def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
             f"{sum(h['action'] == 'pruned' for h in steps)} pruned), chosen at step "
             f"{sem['chosen_step']} by {sem['criterion']}; {sem['message']}"
         )
+    ch = sel.get("choice")
+    if ch:
+        lines.append(
+            f"  - size chosen by validation free-run RRSE on {ch['record']}: {ch['chosen_size']} terms (RRSE "
+            f"{_fmt(ch['chosen_free_run_rrse'], '.4g')}); {ch['criterion'].upper()} would choose "
+            f"{ch['criterion_size']} (RRSE {_fmt(ch['criterion_free_run_rrse'], '.4g')}); candidates "
+            f"bounded (k-step ≤ {ch['horizon']} within {ch['excursion_limit']:g}× the span, stress run): "
+            f"{sum(ch['bounded'])} of {len(ch['bounded'])}"
+        )
+    elif sel.get("criterion"):
+        lines.append(f"  - size chosen by {sel['criterion'].upper()} ({sel.get('rule')}) on the one-step residuals")
     ref = sel.get("refinement")
     if ref:
         lines.append(

@@ -22,7 +22,7 @@ from workbench.analysis.uncertainty import (
 from workbench.core.metrics import rrse
 from workbench.data import Dataset
 from workbench.experiment.results import EquilibriumAnalysis
-from workbench.narx.stability import KStepProfile, k_step_profile
+from workbench.narx.stability import EXCURSION_LIMIT, KStepProfile, k_step_profile
 from workbench.narx.uncertainty import Z95
 from workbench.pipelines.base import Fitted
 
@@ -56,7 +56,7 @@ def k_step_validation(
     bound: float | None = None,
     *,
     horizon: int = 0,
-    excursion_limit: float = 2.0,
+    excursion_limit: float = EXCURSION_LIMIT,
     one_step: np.ndarray | None = None,
     free_run: np.ndarray | None = None,
 ) -> tuple[dict[str, float], KStepProfile | None]:

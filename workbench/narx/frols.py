@@ -15,6 +15,7 @@ for columns of extreme magnitude, see ``SAFE_EXPONENT``).
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -25,6 +26,7 @@ from workbench.core.lazy import lazy
 from workbench.core.progress import Progress
 from workbench.narx.criteria import CRITERIA, choose_size
 from workbench.narx.criteria import criterion as _criterion
+from workbench.narx.model import PolynomialNARX
 from workbench.narx.regressors import dedupe
 from workbench.narx.terms import Term
 
@@ -115,6 +117,20 @@ class SelectionResult:
             self.n_candidates,
             self.stop_reason,
         )
+
+    def with_size(self, size: int) -> SelectionResult:
+        """Same search, the first ``size`` terms chosen (e.g. by validation), parameters by back-substitution."""
+        if not 1 <= size <= len(self.indices):
+            raise ValueError(f"nested model size must be in 1..{len(self.indices)}, got {size}")
+        return dataclasses.replace(self, chosen_size=int(size), theta=self.nested_parameters(size))
+
+    def nested_models(self, output: str, inputs: Sequence[str]) -> list[PolynomialNARX]:
+        """The nested models 1..n as :class:`~workbench.narx.model.PolynomialNARX` (least squares on the
+        selection's record), for a choice by free run."""
+        return [
+            PolynomialNARX(output, inputs, self.terms[:n], self.nested_parameters(n))
+            for n in range(1, len(self.indices) + 1)
+        ]
 
 
 def _lstsq(A: np.ndarray, y: np.ndarray) -> np.ndarray:

@@ -17,6 +17,7 @@ the acceptance test is always on the single free run over the whole record.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import time
 from collections.abc import Sequence
@@ -35,6 +36,8 @@ from workbench.narx.sensitivity import SensitivityKernel
 scipy_optimize = lazy("scipy.optimize")  # imported on the first refinement, not with the package
 
 METHODS = ("trf", "lm", "dogbox")
+#: segments of the multi-step objective start every length // SHOOTING_STRIDE samples
+SHOOTING_STRIDE = 4
 
 log = logging.getLogger(__name__)
 
@@ -69,6 +72,7 @@ class RefineResult:
     segments: int
     skip: int
     history: np.ndarray = field(repr=False)
+    shooting: int = 0
 
     @property
     def theta_change(self) -> np.ndarray:
@@ -93,6 +97,7 @@ class RefineResult:
             "diverged_evaluations": self.diverged_evaluations,
             "segments": self.segments,
             "skip": self.skip,
+            "shooting": self.shooting,
         }
 
 
@@ -122,6 +127,20 @@ def segment_bounds(
                 f"(initial conditions plus one sample per parameter); use fewer segments"
             )
     return out
+
+
+def shooting_segments(n_samples: int, length: int, min_length: int) -> list[tuple[int, int]]:
+    """The multi-step objective's plan: the whole record, then short segments of ``length`` samples started
+    every ``length // SHOOTING_STRIDE`` samples (overlapping), each from the measured outputs before it."""
+    if isinstance(length, bool) or not isinstance(length, (int, np.integer)) or length < 1:
+        raise ValueError(f"shooting must be a positive number of samples, got {length!r}")
+    if length < min_length or length >= n_samples:
+        raise ValueError(
+            f"shooting={length}: a segment needs {min_length}..{n_samples - 1} samples (initial conditions plus one "
+            f"sample per parameter, shorter than the record of {n_samples})"
+        )
+    step = max(1, int(length) // SHOOTING_STRIDE)
+    return [(0, n_samples)] + [(a, a + int(length)) for a in range(0, n_samples - int(length) + 1, step)]
 
 
 def _check_options(method: str, max_nfev: Any, ridge: float, bound_factor: float) -> None:
@@ -181,6 +200,12 @@ class _Objective:
             return float("inf"), None
         e = fr.y[self.skip :] - self.y[self.skip :]
         return 0.5 * float(e @ e), fr.y
+
+    def objective(self, theta: np.ndarray) -> float:
+        """Half the sum of squared residuals over the whole plan (inf if some run diverges): with a multi-step
+        plan the free-run error over the record plus every short segment's."""
+        out = self._segments(theta)
+        return float("inf") if out is None else 0.5 * float(out[0] @ out[0])
 
     def _segments(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
         """Residuals (n_res,) and Jacobian (n_res, n) over the segments, None if some free run diverges.
@@ -263,6 +288,7 @@ def refine_simulation(
     xtol: float = 1e-8,
     gtol: float = 1e-8,
     ridge: float = 0.0,
+    shooting: int | None = None,
 ) -> RefineResult:
     """Refine ``model``'s parameters by simulation-error minimisation on ``u`` (N, n_inputs), ``y`` (N,).
 
@@ -273,6 +299,11 @@ def refine_simulation(
     ``ridge`` (>= 0): adds ``ridge``·n_res·Σ_j (d_j (θ_j - θ0_j))² to the objective, d_j the RMS of
     the start's sensitivity column j (so ridge is dimensionless: a parameter change that moves ŷ by
     its RMS costs as much as an RMS error of sqrt(ridge)·that in every sample).
+    ``shooting`` (samples): the multi-step objective (docs/design.md, "Stability as a verdict"): the free-run
+    error over the record **plus** that of short overlapping segments of ``shooting`` samples, each started from
+    the measured outputs before it (:func:`shooting_segments`; the k-step errors of every k ≤ ``shooting`` from
+    starts every ``shooting // SHOOTING_STRIDE`` samples); the candidates are then compared and accepted on that
+    objective (not ``segments`` at the same time).
     Robustness beyond the identification range is checked after the fit, not inside it (one stress
     mechanism: ``workbench.pipelines.refinement.safeguarded_refinement``).
     Progress (evaluations of at most ``max_nfev``, ETA) is logged on ``workbench.narx.refine`` when the
@@ -296,7 +327,10 @@ def refine_simulation(
         raise ValueError(f"skip must be in {L}..{N - n - 1} (max_lag..N-n_parameters-1), got {skip}")
     bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
     progress = Progress("refine", int(max_nfev) + 1, log, unit="evaluations")
-    segs = segment_bounds(N, segments, L + max(n, 1) + 1)
+    if shooting is not None and segments is not None:
+        raise ValueError("give segments or shooting, not both")
+    min_len = L + max(n, 1) + 1
+    segs = segment_bounds(N, segments, min_len) if shooting is None else shooting_segments(N, shooting, min_len)
     obj = _Objective(kernel, U, y, skip, bound, segs, progress)
     theta0 = np.array(model.theta, dtype=float)
     if obj.n_res <= n:
@@ -310,7 +344,8 @@ def refine_simulation(
 
     def finish(theta: np.ndarray, improved: bool, success: bool, message: str, nfev: int) -> RefineResult:
         progress.finish(message)
-        return _result(obj, model, start, theta, before, not np.isfinite(cost0), improved, success, message, nfev, t0)
+        res = _result(obj, model, start, theta, before, not np.isfinite(cost0), improved, success, message, nfev, t0)
+        return dataclasses.replace(res, shooting=int(shooting or 0))
 
     _, J0 = obj.evaluate(theta0)
     if J0 is None:
@@ -329,14 +364,16 @@ def refine_simulation(
     sol = _solve(obj, theta0, weights, ridge, method, int(max_nfev), ftol, xtol, gtol)
     # candidates: the solver's final point and the best bounded point seen; accept on the full free run
     cands = [np.asarray(sol.x, dtype=float)] + ([obj.best_theta] if obj.best_theta is not None else [])
-    scored = [(obj.free_run_cost(c)[0], i, c) for i, c in enumerate(cands)]
+    judge = obj.objective if shooting is not None else (lambda c: obj.free_run_cost(c)[0])
+    scored = [(judge(c), i, c) for i, c in enumerate(cands)]
     cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
+    ref0 = judge(theta0) if shooting is not None else cost0
     nfev = len(obj.history)  # free runs with sensitivities (least_squares' first call is the cached start)
     msg = f"least_squares ({method}): {sol.message}"
     if obj.diverged:
         msg += f"; {obj.diverged} diverged iterate(s) penalised"
-    if np.isfinite(cost1) and (not np.isfinite(cost0) or cost1 <= cost0):
-        return finish(theta1, bool(cost1 < cost0), bool(sol.success), msg, nfev)
+    if np.isfinite(cost1) and (not np.isfinite(ref0) or cost1 <= ref0):
+        return finish(theta1, bool(cost1 < ref0), bool(sol.success), msg, nfev)
     return finish(theta0, False, False, msg + "; no bounded estimate better than the start, start kept", nfev)
 
 

@@ -26,6 +26,11 @@ from workbench.core.metrics import rrse
 from workbench.narx.equilibria import companion_eigenvalues
 from workbench.narx.terms import Term
 
+#: the stability verdict's horizon: k-step predictions for every k = 1..KSTEP_HORIZON (samples)
+KSTEP_HORIZON = 100
+#: the largest excursion (span of the k-step predictions / span of the measured output) counted as bounded
+EXCURSION_LIMIT = 2.0
+
 
 @dataclass(frozen=True)
 class KStepProfile:

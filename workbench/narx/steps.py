@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.narx.choice import ValidationChoice
 from workbench.narx.clusters import ClusterEvolution, SignReduction
 from workbench.narx.estimation import ELSResult
 from workbench.narx.frols import SelectionResult
@@ -58,7 +59,9 @@ class SelectionSteps:
     - ``els``: the parameter estimate (LS/ELS) of the chosen structure;
     - ``sign_reduction``: clusters merged under s² ≡ 1 for the ±1 inputs (cluster pipeline);
     - ``sem``: the simulation-error selection history (sem pipeline);
-    - ``refinement``: the simulation-error refinement of the final parameters, when enabled.
+    - ``refinement``: the simulation-error refinement of the final parameters, when enabled;
+    - ``choice``: the size chosen by free-run error on the held-out record, the criterion's beside (when
+      the pipeline's ``selection.choice`` is ``validation``).
     """
 
     pool: CandidatePool | None = None
@@ -70,3 +73,4 @@ class SelectionSteps:
     sign_reduction: SignReduction | None = None
     sem: SEMResult | None = None
     refinement: RefinementRecord | None = None
+    choice: ValidationChoice | None = None

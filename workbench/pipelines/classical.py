@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.data import Dataset
+from workbench.narx.pool import OUTPUT
 from workbench.pipelines.parts import Estimator, FROLSSelection, OutputFunctions, Refinement
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
@@ -17,6 +18,7 @@ from workbench.pipelines.polynomial import (
     multi_valued_channels,
     narx_inputs,
     narx_signals,
+    validation_choice,
 )
 
 
@@ -62,10 +64,21 @@ class ClassicalPipeline(PolynomialPipeline):
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``."""
+        """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``.
+
+        ``selection.choice: validation``: the ERR ordering on ``train`` without its last ``selection.holdout``
+        share, the size by the nested models' free-run error on that held-out part (docs/design.md, "Choices on
+        validation free-run error"); the chosen terms are then estimated on the whole of ``train``."""
         self._checked()
-        signals = narx_signals(train)
-        pool = self._full_pool(train, signals)
+        split = self._split(train)
+        fit_on = train if split is None else split.estimation
+        pool = self._full_pool(fit_on, narx_signals(fit_on))
         sel = self.selection.select(pool)
-        model, els = self.estimator.fit(sel.chosen_terms, signals, narx_inputs(train), pool.start)
-        return self._finish(model, train, multi_valued_channels(train), pool=pool, selection=sel, els=els)
+        choice = None
+        if split is not None:
+            models = sel.nested_models(OUTPUT, narx_inputs(train))
+            choice = validation_choice(models, split, sel.criterion, sel.chosen_size - 1, train)
+            sel = sel.with_size(int(choice.sizes[choice.chosen]))
+        model, els = self.estimator.fit(sel.chosen_terms, narx_signals(train), narx_inputs(train), pool.start)
+        steps = {"pool": pool, "selection": sel, "els": els, "choice": choice}
+        return self._finish(model, train, multi_valued_channels(train), **steps)

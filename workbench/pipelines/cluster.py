@@ -30,7 +30,7 @@ from workbench.narx.clusters import (
     unit_delayed_terms,
 )
 from workbench.narx.frols import SelectionResult
-from workbench.narx.pool import CandidatePool, build_pool
+from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.pipelines.parts import ClusterSelection, Estimator, OutputFunctions, Refinement, err_selection
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
@@ -40,6 +40,7 @@ from workbench.pipelines.polynomial import (
     multi_valued_channels,
     narx_inputs,
     narx_signals,
+    validation_choice,
 )
 
 
@@ -123,13 +124,20 @@ class ClusterPipeline(PolynomialPipeline):
         return build_pool(terms, signals, start=start)
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        """The steps of the module docstring on the identification record ``train``."""
+        """The steps of the module docstring on the identification record ``train``.
+
+        ``selection.choice: validation``: steps 1-5 on ``train`` without its last ``selection.holdout`` share,
+        the size on the genuine clusters' pool by the nested models' free-run error on that held-out part
+        (docs/design.md, "Choices on validation free-run error"); the chosen terms are then estimated (and
+        refined) on the whole of ``train``."""
         self._checked()
         rule = self.selection
-        signals = narx_signals(train)
-        pool = self._full_pool(train, signals)
+        split = self._split(train)
+        fit_on = train if split is None else split.estimation
+        signals = narx_signals(fit_on)
+        pool = self._full_pool(fit_on, signals)
         ordering = err_selection(pool, rule.n_order, rule.criterion, rule.rule)
-        multi = {aliases(train)[c] for c in multi_valued_channels(train)}
+        multi = {aliases(fit_on)[c] for c in multi_valued_channels(fit_on)}
         pm1 = tuple(s for s in plus_minus_one_signals({k: v[pool.start :] for k, v in signals.items()}) if s in multi)
         evolution = evolve_clusters(rule, ordering, pool, signals, pm1)
         if not evolution.genuine:
@@ -139,7 +147,12 @@ class ClusterPipeline(PolynomialPipeline):
             )
         reduced = self._genuine_pool(evolution.genuine, signals, pool.start)
         final = err_selection(reduced, len(reduced.terms), rule.criterion, rule.rule)
-        model, els = self.estimator.fit(final.chosen_terms, signals, narx_inputs(train), pool.start)
+        choice = None
+        if split is not None:
+            models = final.nested_models(OUTPUT, narx_inputs(train))
+            choice = validation_choice(models, split, final.criterion, final.chosen_size - 1, train)
+            final = final.with_size(int(choice.sizes[choice.chosen]))
+        model, els = self.estimator.fit(final.chosen_terms, narx_signals(train), narx_inputs(train), pool.start)
         return self._finish(
             model,
             train,
@@ -151,4 +164,5 @@ class ClusterPipeline(PolynomialPipeline):
             selection=final,
             els=els,
             sign_reduction=reduce_clusters(clusters_of(ordering.terms), pm1) if pm1 else None,
+            choice=choice,
         )

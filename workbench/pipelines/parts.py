@@ -34,6 +34,7 @@ from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import check_functions
 from workbench.narx.pool import OUTPUT, CandidatePool
+from workbench.narx.stability import KSTEP_HORIZON
 from workbench.narx.steps import RefinementRecord
 from workbench.narx.terms import Term
 from workbench.pipelines.refinement import STRESS_SCALE, refine_model
@@ -50,6 +51,17 @@ EstimatorMethod = Literal["ls", "els"]
 Lags = Literal["unit", "all"]
 #: no refinement, or simulation-error refinement of the final parameters
 RefineMode = Literal["none", "simulation"]
+#: how the model size is chosen: free-run error on a held-out record, or the information criterion alone
+ChoiceMode = Literal["validation", "criterion"]
+#: the share of the identification record held out (its last samples) for ``choice: validation``
+HOLDOUT = 0.2
+
+
+def check_choice(part: Any) -> None:
+    """``holdout`` in (0, 1) where ``choice`` is ``validation`` (ValueError naming the field)."""
+    fraction(part.holdout, "holdout")
+    if part.choice == "validation" and part.holdout <= 0:
+        raise ValueError(f"holdout must be in (0, 1) with choice 'validation', got {part.holdout!r}")
 
 
 @dataclass(frozen=True)
@@ -157,15 +169,24 @@ class FROLSSelection(Part):
         Information criterion on the one-step residual variance (``workbench.narx.criteria``).
     rule : {"min", "first_rise"}
         ``min``: the criterion's minimum; ``first_rise``: the size before its first increase.
+    choice : {"validation", "criterion"}
+        ``validation``: the ERR ordering on the identification record without its last ``holdout`` share, the
+        size by the nested models' free-run error on that held-out part (docs/design.md, "Choices on validation
+        free-run error"; the criterion's size reported beside); ``criterion``: the size by the criterion alone.
+    holdout : float
+        Share of the identification record (its last samples) held out for ``choice: validation``, in (0, 1).
     """
 
     n_terms: int = 40
     criterion: Criterion = "aic"
     rule: Rule = "min"
+    choice: ChoiceMode = "validation"
+    holdout: float = HOLDOUT
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
         integer(self.n_terms, "n_terms", 1)
+        check_choice(self)
 
     def select(self, pool: CandidatePool) -> SelectionResult:
         """The ERR ordering of ``pool`` with the chosen size."""
@@ -192,6 +213,12 @@ class ClusterSelection(Part):
     lags : {"unit", "all"}
         ``unit``: the unit-delayed regressors of the genuine clusters (the paper's choice); ``all``: every lag up
         to the pipeline's ylag/xlag (higher-order dynamics).
+    choice : {"validation", "criterion"}
+        ``validation``: every step on the identification record without its last ``holdout`` share, the size on
+        the genuine clusters' pool by the nested models' free-run error on that part (the criterion's beside);
+        ``criterion``: by the criterion alone.
+    holdout : float
+        Share of the identification record (its last samples) held out for ``choice: validation``, in (0, 1).
     """
 
     n_order: int = 30
@@ -201,12 +228,15 @@ class ClusterSelection(Part):
     criterion: Criterion = "aic"
     rule: Rule = "min"
     lags: Lags = "unit"
+    choice: ChoiceMode = "validation"
+    holdout: float = HOLDOUT
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
         integer(self.n_order, "n_order", 1)
         for key in ("zero_rtol", "sign_rtol", "zero_atol"):
             fraction(getattr(self, key), key)
+        check_choice(self)
 
 
 @dataclass(frozen=True)
@@ -224,18 +254,27 @@ class SEMSelection(Part):
     srr_tol : float
         Stop growing when the best addition lowers the simulation error by less than this share of the output
         power (>= 0; 0: grow to ``n_max`` and let the criterion size the model).
+    choice : {"validation", "criterion"}
+        ``validation``: the search on the identification record without its last ``holdout`` share, the model
+        among the search's steps by free-run error on that part (the criterion's step reported beside);
+        ``criterion``: the step of the lowest criterion.
+    holdout : float
+        Share of the identification record (its last samples) held out for ``choice: validation``, in (0, 1).
     """
 
     n_max: int = 10
     prerank: int = 30
     criterion: SEMCriterion = "aic"
     srr_tol: float = 0.0
+    choice: ChoiceMode = "validation"
+    holdout: float = HOLDOUT
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
         integer(self.n_max, "n_max", 1)
         integer(self.prerank, "prerank", 1)
         nonnegative(self.srr_tol, "srr_tol")
+        check_choice(self)
 
 
 @dataclass(frozen=True)
@@ -254,18 +293,24 @@ class Refinement(Part):
     stress : float
         The safeguard's factor on every continuous identification input: a refined model must stay bounded on
         that record (dimensionless, >= 0; 0 switches the safeguard off).
+    shooting : int
+        The multi-step objective: besides the free run over the record, the free runs of overlapping segments of
+        ``shooting`` samples, each started from the measured outputs before it (multiple shooting; samples,
+        >= 0; 0: the free run alone; docs/design.md, "Stability as a verdict").
     """
 
     mode: RefineMode = "none"
     max_nfev: int = 100
     ridge: float = 0.0
     stress: float = STRESS_SCALE
+    shooting: int = KSTEP_HORIZON
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
         integer(self.max_nfev, "max_nfev", 1)
         nonnegative(self.ridge, "ridge")
         nonnegative(self.stress, "stress")
+        integer(self.shooting, "shooting", 0)
 
     def apply(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...]
@@ -273,7 +318,15 @@ class Refinement(Part):
         """``model`` refined on ``train`` with its record, or ``model`` and None for ``mode="none"``."""
         if self.mode == "none":
             return model, None
-        return refine_model(model, train, multi_valued, max_nfev=self.max_nfev, ridge=self.ridge, stress=self.stress)
+        return refine_model(
+            model,
+            train,
+            multi_valued,
+            max_nfev=self.max_nfev,
+            ridge=self.ridge,
+            stress=self.stress,
+            shooting=self.shooting,
+        )
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
+from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
@@ -17,6 +18,7 @@ from workbench.core.params import constructor_params, params_repr, set_construct
 from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
+from workbench.narx.choice import ValidationChoice, choose_on_record
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
@@ -24,6 +26,7 @@ from workbench.narx.uncertainty import one_step_covariance
 from workbench.pipelines.arrays import ArrayFit
 from workbench.pipelines.parts import OutputFunctions, Part
 from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
+from workbench.pipelines.refinement import STRESS_BOUND, STRESS_SCALE, stress_inputs
 
 
 def aliases(ds: Dataset) -> dict[str, str]:
@@ -116,6 +119,54 @@ def full_pool(
     return build_pool(terms, sig)
 
 
+@dataclass(frozen=True)
+class HeldOut:
+    """The identification record split for a choice by validation: ``estimation`` (its first samples, what the
+    selection is fitted on), ``record`` (the held-out last samples), ``samples`` (first, stop) of the
+    held-out part in the identification record and ``description`` (which part, in words)."""
+
+    estimation: Dataset
+    record: Dataset
+    samples: tuple[int, int]
+    description: str
+
+
+def held_out(train: Dataset, holdout: float, min_samples: int, key: str) -> HeldOut:
+    """The last ``holdout`` share of ``train`` held out (docs/design.md, "Choices on validation free-run error");
+    a held-out part of at most ``min_samples`` samples (the largest lag + 1) -> ValueError naming ``key``."""
+    N = len(train)
+    n_val = int(round(float(holdout) * N))
+    if n_val <= min_samples or N - n_val <= min_samples:
+        raise ValueError(
+            f"{key}={holdout:g} holds out {n_val} of the identification record's {N} samples and keeps "
+            f"{N - n_val}; each part needs more than {min_samples} (the largest lag + 1): change {key} "
+            f"or lengthen the record"
+        )
+    a = N - n_val
+    text = f"the last {holdout:.0%} of the identification record (samples {a}..{N - 1})"
+    return HeldOut(train.slice(0, a, name="estimation"), train.slice(a, N, name="held-out"), (a, N), text)
+
+
+def validation_choice(
+    models: list[PolynomialNARX], part: HeldOut, criterion: str, criterion_index: int, train: Dataset
+) -> ValidationChoice:
+    """:func:`~workbench.narx.choice.choose_on_record` of ``models`` on the held-out part ``part``, with the
+    stress record of the identification record ``train`` (its continuous inputs × ``STRESS_SCALE``, as the
+    refinement's safeguard; docs/design.md, "Choices on validation free-run error")."""
+    stress = (stress_inputs(train, multi_valued_channels(train), STRESS_SCALE), np.asarray(train.output))
+    return choose_on_record(
+        models,
+        part.record.input_matrix,
+        part.record.output,
+        criterion=criterion,
+        criterion_index=criterion_index,
+        record=part.description,
+        samples=part.samples,
+        stress=stress,
+        stress_bound=STRESS_BOUND,
+    )
+
+
 class PolynomialPipeline(ArrayFit):
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
@@ -153,6 +204,15 @@ class PolynomialPipeline(ArrayFit):
             signals,
             self.output_functions,
         )
+
+    def _split(self, train: Dataset) -> HeldOut | None:
+        """The held-out split of ``train`` for ``selection.choice: validation`` (None for ``criterion``); the
+        parts must each be longer than the pool's largest lag + 1 (ValueError naming ``selection.holdout``)."""
+        sel = self.selection
+        if sel.choice != "validation":
+            return None
+        lag = len(train) - pool_size(train, self.ylag, self.xlag, 1, self.output_functions)[1]
+        return held_out(train, sel.holdout, lag + 1, f"{self.name}: selection.holdout")
 
     def _store(self, params: Mapping[str, Any]) -> None:
         for key, value in params.items():

@@ -85,15 +85,19 @@ def safeguarded_refinement(
     max_nfev: int,
     ridge: float,
     stress: float = STRESS_SCALE,
+    shooting: int = 0,
 ) -> RefineResult:
     """Refinement on ``train`` with the extrapolation safeguard (module docstring): the first ridge of
     ``ridge`` followed by the larger ``RIDGE_LADDER`` entries whose refined model passes the stress test.
     ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress``: the stress record's
-    factor on every continuous input; 0 turns the safeguard off (one refinement at ``ridge``)."""
+    factor on every continuous input; 0 turns the safeguard off (one refinement at ``ridge``). ``shooting`` > 0:
+    the multi-step objective over segments of that many samples (``refine_simulation(shooting=)``; 0: the free
+    run alone)."""
+    opts = {"max_nfev": max_nfev, "shooting": int(shooting) if shooting else None}
     scale = nonnegative(stress, "stress")
     y = train.output
     if scale == 0:
-        return refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=ridge)
+        return refine_simulation(model, train.input_matrix, y, ridge=ridge, **opts)
     U_s = stress_inputs(train, multi_valued, scale)
     y_max = max(float(np.max(np.abs(y))), 1e-300)
     ladder = [float(ridge)] + [r for r in RIDGE_LADDER if r > ridge]
@@ -103,7 +107,7 @@ def safeguarded_refinement(
     head = f"safeguard ({scale:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
     res = None
     for r in ladder:
-        res = refine_simulation(model, train.input_matrix, y, max_nfev=max_nfev, ridge=r)
+        res = refine_simulation(model, train.input_matrix, y, ridge=r, **opts)
         totals["nfev"] += res.nfev
         totals["njev"] += res.njev
         peak = stress_peak(res.model, U_s, y, y_max, STRESS_BOUND)
@@ -128,10 +132,13 @@ def refine_model(
     max_nfev: int,
     ridge: float,
     stress: float = STRESS_SCALE,
+    shooting: int = 0,
 ) -> tuple[PolynomialNARX, RefinementRecord]:
     """Refine ``model`` on the identification record ``train`` by simulation-error minimisation, safeguarded
-    (``stress`` of :func:`safeguarded_refinement`), with the stability domain before and after."""
-    res = safeguarded_refinement(model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress=stress)
+    (``stress``, ``shooting`` of :func:`safeguarded_refinement`), with the stability domain before and after."""
+    res = safeguarded_refinement(
+        model, train, multi_valued, max_nfev=max_nfev, ridge=ridge, stress=stress, shooting=shooting
+    )
     pts = stability_points(train, multi_valued)
     record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))
     # refined: the Gauss–Newton covariance at the new θ; kept start (same θ): the one-step estimate's

@@ -13,19 +13,24 @@ Every step is in ``steps.sem`` (its history: terms added/pruned with the simulat
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 from workbench.core.dataset import Dataset
 from workbench.narx.candidates import candidate_terms
+from workbench.narx.choice import ValidationChoice
+from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT
-from workbench.narx.sem import sem_select
-from workbench.pipelines.parts import OutputFunctions, Refinement, SEMSelection
+from workbench.narx.sem import SEMResult, sem_select
+from workbench.pipelines.parts import Estimator, OutputFunctions, Refinement, SEMSelection
 from workbench.pipelines.polynomial import (
+    HeldOut,
     PolynomialFitted,
     PolynomialPipeline,
     multi_valued_channels,
     narx_inputs,
     narx_signals,
+    validation_choice,
 )
 
 
@@ -63,14 +68,21 @@ class SEMPipeline(PolynomialPipeline):
         self._store(locals())
 
     def fit(self, train: Dataset) -> PolynomialFitted:
-        """Select terms by free-run error on the identification record ``train``, then (optionally) refine."""
+        """Select terms by free-run error on the identification record ``train``, then (optionally) refine.
+
+        ``selection.choice: validation``: the search on ``train`` without its last ``selection.holdout`` share,
+        the model among the search's steps by free-run error on that held-out part (docs/design.md, "Choices on
+        validation free-run error"; the criterion's step reported beside); its terms are then estimated by least
+        squares on the whole of ``train``."""
         self._checked()
+        split = self._split(train)
+        fit_on = train if split is None else split.estimation
         inputs = narx_inputs(train)
         rule = self.selection
         result = sem_select(
             candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
             + self.output_functions.terms(inputs, self.ylag, self.xlag),
-            narx_signals(train),
+            narx_signals(fit_on),
             OUTPUT,
             inputs,
             n_max=rule.n_max,
@@ -79,4 +91,23 @@ class SEMPipeline(PolynomialPipeline):
             srr_tol=rule.srr_tol,
             refine=False,
         )
-        return self._finish(result.model, train, multi_valued_channels(train), sem=result)
+        if split is None:
+            return self._finish(result.model, train, multi_valued_channels(train), sem=result)
+        result, choice = self._choose(result, split, train)
+        return self._finish(result.model, train, multi_valued_channels(train), sem=result, choice=choice)
+
+    def _choose(self, result: SEMResult, split: HeldOut, train: Dataset) -> tuple[SEMResult, ValidationChoice]:
+        """The search step whose model does best on the held-out part, re-estimated (LS) on all of ``train``."""
+        steps = [i for i, s in enumerate(result.history) if s.terms]
+        models = [
+            PolynomialNARX(OUTPUT, result.model.inputs, result.history[i].terms, result.history[i].theta) for i in steps
+        ]
+        crit = steps.index(result.chosen_step) if result.chosen_step in steps else len(steps) - 1
+        choice = validation_choice(models, split, result.criterion, crit, train)
+        step = steps[choice.chosen]
+        start = max(t.max_lag for t in result.history[step].terms)
+        model, _ = Estimator(method="ls").fit(
+            result.history[step].terms, narx_signals(train), narx_inputs(train), start
+        )
+        msg = f"{result.message}; step {step} chosen by validation free-run RRSE ({result.criterion}: step {result.chosen_step})"
+        return dataclasses.replace(result, model=model, ls_model=model, chosen_step=step, message=msg), choice

@@ -1,0 +1,173 @@
+"""Model choice by free-run error on a held-out record (docs/design.md, "Choices on validation free-run error").
+
+A one-step criterion (AIC, BIC, …) judges a model by its one-step residual variance, which keeps falling as
+terms are added; the cap on the size, not the criterion, then stops the growth, and the models are judged
+afterwards by a free run. Here the candidates (the nested FROLS models 1..n, the cluster pipeline's nested
+models on its genuine pool, the models along a simulation-error search) are each run once, freely, on a
+record none of them was fitted on, from its first measured outputs. Among the *bounded* candidates the
+smallest model whose free-run RRSE is within ``CHOICE_RTOL`` (5 %) of the best one's is chosen (parsimony: a
+few hundred held-out samples do not resolve smaller differences). Bounded:
+
+- the k-step predictions (every k = 1..H from every measured start of the held-out record,
+  :mod:`workbench.narx.stability`) stay within the excursion limit;
+- where a stress record is given (the identification inputs with the continuous ones scaled, as the
+  refinement's safeguard builds it), the free run on it stays within ``stress_bound``·max|y|.
+
+Without a bounded candidate the smallest free-run RRSE is taken.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from workbench.core.metrics import rrse
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.stability import EXCURSION_LIMIT, KSTEP_HORIZON, excursion
+
+#: the chosen model is the smallest whose held-out free-run RRSE is at most (1 + CHOICE_RTOL) × the best one's
+CHOICE_RTOL = 0.05
+
+
+@dataclass(frozen=True)
+class ValidationChoice:
+    """The candidates' scores on the held-out record and the choice.
+
+    ``sizes`` (n,): each candidate's number of terms; ``free_run_rrse`` (n,): its free-run RRSE on the record
+    (inf: diverged); ``excursion`` (n,): the span of its k-step predictions (k = 1..``horizon``) over the
+    measured span; ``stress_peak`` (n,): max|ŷ|/max|y| of its free run on the stress record (inf beyond the
+    bound; 0 without a stress record); ``chosen``: the index chosen; ``criterion_index``: the index an information criterion
+    chose (``criterion``), reported beside; ``record``: which record was held out, in words.
+    """
+
+    sizes: np.ndarray
+    free_run_rrse: np.ndarray
+    excursion: np.ndarray
+    stress_peak: np.ndarray
+    chosen: int
+    criterion: str
+    criterion_index: int
+    record: str
+    horizon: int
+    limit: float
+    samples: tuple[int, int] = field(default=(0, 0))
+
+    @property
+    def bounded(self) -> np.ndarray:
+        """(n,) the candidate's free run and k-step predictions stay bounded on the record."""
+        return np.isfinite(self.free_run_rrse) & (self.excursion <= self.limit) & np.isfinite(self.stress_peak)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-safe record (summary.json ``selection.choice``)."""
+        return {
+            "chosen_by": "validation free-run RRSE",
+            "record": self.record,
+            "samples": list(self.samples),
+            "horizon": self.horizon,
+            "excursion_limit": self.limit,
+            "chosen_size": int(self.sizes[self.chosen]),
+            "chosen_free_run_rrse": float(self.free_run_rrse[self.chosen]),
+            "criterion": self.criterion,
+            "criterion_size": int(self.sizes[self.criterion_index]),
+            "criterion_free_run_rrse": float(self.free_run_rrse[self.criterion_index]),
+            "sizes": [int(s) for s in self.sizes],
+            "free_run_rrse": [float(v) for v in self.free_run_rrse],
+            "excursion": [float(v) for v in self.excursion],
+            "stress_peak": [float(v) for v in self.stress_peak],
+            "bounded": [bool(v) for v in self.bounded],
+        }
+
+
+def score(
+    model: PolynomialNARX, U: np.ndarray, y: np.ndarray, skip: int, horizon: int, bound: float
+) -> tuple[float, float]:
+    """(free-run RRSE, k-step excursion) of ``model`` on inputs ``U`` (N, n_inputs), output ``y`` (N,), the RRSE
+    from sample ``skip`` (≥ the model's max_lag); the free run starts from y(0..max_lag−1), the k-step
+    predictions (k = 1..min(``horizon``, N − max_lag − 1)) from every measured start; |ŷ| > ``bound``: diverged."""
+    run = model.simulate(U, y[: model.max_lag], bound=bound)
+    if run.diverged:
+        return float("inf"), float("inf")
+    return rrse(y, run.y, skip), kstep_excursion(model, U, y, horizon, bound)
+
+
+def kstep_excursion(model: PolynomialNARX, U: np.ndarray, y: np.ndarray, horizon: int, bound: float) -> float:
+    """The excursion of ``model``'s k-step predictions (k = 1..min(``horizon``, N − max_lag − 1)) from every
+    start of the output ``y`` (N,) on inputs ``U`` (N, n_inputs) (:func:`~workbench.narx.stability.excursion`)."""
+    L = model.max_lag
+    H = min(int(horizon), U.shape[0] - L - 1)
+    if H < 1:
+        return 1.0
+    pred = model.predict_horizons(U, y, range(2, H + 1), bound=bound) if H > 1 else {}
+    pred[1] = model.predict_one_step(U, y)
+    return excursion(pred, y, L)
+
+
+def stress_peak(model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: float, bound: float) -> float:
+    """max|ŷ| / ``y_max`` of ``model``'s free run on the stress inputs ``U`` (N, n_inputs) from ``y0``; inf
+    beyond ``bound``·y_max."""
+    run = model.simulate(U, y0[: model.max_lag], bound=bound * y_max)
+    return float("inf") if run.diverged else float(np.max(np.abs(run.y))) / y_max
+
+
+def choose_on_record(
+    models: Sequence[PolynomialNARX],
+    U: np.ndarray,
+    y: np.ndarray,
+    *,
+    criterion: str,
+    criterion_index: int,
+    record: str,
+    samples: tuple[int, int] = (0, 0),
+    stress: tuple[np.ndarray, np.ndarray] | None = None,
+    stress_bound: float = 10.0,
+    horizon: int = KSTEP_HORIZON,
+    limit: float = EXCURSION_LIMIT,
+    bound_factor: float = 100.0,
+) -> ValidationChoice:
+    """The :class:`ValidationChoice` among ``models`` (n ≥ 1) on the held-out inputs ``U`` (N, n_inputs) and
+    output ``y`` (N,) (module docstring); every candidate is scored from the same sample, the largest max_lag;
+    a free run beyond ``bound_factor``·max|y| counts as diverged. ``stress``: (inputs (M, n_inputs), measured
+    output (M,)) of the stress record, its initial conditions and max|y| from the output; ``stress_bound``
+    its bound. ``criterion``/``criterion_index``: the information criterion's choice among the same models,
+    reported beside; ``record``/``samples``: which record (in words) and its samples in the identification
+    record."""
+    if not models:
+        raise ValueError("no candidate model to choose from")
+    U = np.asarray(U, dtype=float)
+    y = np.asarray(y, dtype=float)
+    skip = max(m.max_lag for m in models)
+    if y.shape[0] <= skip + 1:
+        raise ValueError(f"the held-out record has {y.shape[0]} samples, not more than the largest lag {skip} + 1")
+    bound = bound_factor * max(float(np.max(np.abs(y))), 1e-300)
+    scores = np.array([score(m, U, y, skip, horizon, bound) for m in models])
+    peaks = np.zeros(len(models))
+    if stress is not None:
+        Us, ys = stress
+        y_max = max(float(np.max(np.abs(ys))), 1e-300)
+        peaks = np.array([stress_peak(m, Us, ys, y_max, stress_bound) for m in models])
+    sizes = np.array([len(m.terms) for m in models])
+    out = ValidationChoice(
+        sizes,
+        scores[:, 0],
+        scores[:, 1],
+        peaks,
+        0,
+        criterion,
+        int(criterion_index),
+        record,
+        int(horizon),
+        float(limit),
+        samples,
+    )
+    ok = out.bounded
+    pool = np.flatnonzero(ok) if ok.any() else np.arange(len(models))
+    free = out.free_run_rrse[pool]
+    best = float(np.min(free))
+    if not np.isfinite(best):
+        return dataclasses.replace(out, chosen=int(pool[0]))
+    near = pool[free <= best * (1.0 + CHOICE_RTOL)]
+    return dataclasses.replace(out, chosen=int(near[np.argmin(sizes[near])]))  # the smallest; ties: the first
