@@ -66,3 +66,33 @@ def test_recording_draws_the_correlation_bars_and_the_band(tiny):
     assert list(RrdReader(path).stream().filter(content=P.k_step("sine_1hz", "cluster")))
     if tiny.runs["cluster"].equilibria is not None:
         assert list(RrdReader(path).stream().filter(content=P.equilibria("cluster", "loading", "band")))
+
+
+def test_summary_states_the_stability_verdict_and_the_held_out_choice(tiny):
+    """Issue 31: `stable` is the free run and the k-step predictions (every k ≤ the horizon) bounded on every set,
+    with the largest excursion; each polynomial pipeline says which part it held out and both sizes."""
+    s = json.loads((tiny.output_dir / "summary.json").read_text())
+    md = (tiny.output_dir / "summary.md").read_text()
+    for name, p in s["pipelines"].items():
+        st = p["stability"]
+        assert st["horizon"] == 100 and st["excursion_limit"] == 2.0
+        sets = p["validation"].values()
+        bounded = all(v["k_step_stability"]["bounded"] for v in sets)
+        assert p["stable"] == (p["stable_in_free_run"] and bounded)
+        worst = max(v["k_step_stability"]["excursion"] or float("inf") for v in sets)
+        assert (st["largest_excursion"] or float("inf")) == worst
+        for v in sets:  # the reported horizons are a subset of the profile's every k
+            assert v["k_step_stability"]["max_rrse"] is None or v["k_step_stability"]["max_rrse"] >= max(
+                x for k, x in v["k_step_rrse"].items() if k != "free" and x is not None
+            )
+        if name == "rbf":
+            assert st["lag_part"] is None and "choice" not in p["selection"]
+            continue
+        assert st["lag_part"]["spectral_radius"] >= 0
+        ch = p["selection"]["choice"]
+        assert ch["record"] == "the last 20% of the identification record (samples 400..499)"
+        assert ch["samples"] == [400, 500] and ch["chosen_size"] == p["n_terms"]
+        assert "criterion_size" in ch and p["selection"]["chosen_by"] == "validation free-run RRSE"
+        assert f"size chosen by validation free-run RRSE on {ch['record']}: {ch['chosen_size']} terms" in md
+    assert "Stable: the free run bounded on every set and the k-step predictions for every k = 1..100" in md
+    assert "| stable, k-step excursion |" in md

@@ -28,7 +28,14 @@ import yaml
 
 SUMMARY = "summary.json"
 #: pipeline-level scalars of a summary entry (indexed with an empty set name)
-PIPELINE_SCALARS = ("n_parameters", "n_terms", "fit_seconds", "stable_in_free_run", "validation_sets_evaluated")
+PIPELINE_SCALARS = (
+    "n_parameters",
+    "n_terms",
+    "fit_seconds",
+    "stable_in_free_run",
+    "stable",
+    "validation_sets_evaluated",
+)
 #: config keys that say where a run wrote, not what it computed (never a difference between runs)
 LOCATION_KEYS = ("output_dir", "overwrite", "run_index", "hydra")
 _HYDRA_TIME = re.compile(r"(\d{4}-\d{2}-\d{2})[/\\](\d{2})-(\d{2})-(\d{2})")
