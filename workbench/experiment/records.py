@@ -36,6 +36,7 @@ PIPELINE_SCALARS = (
     "n_terms",
     "fit_seconds",
     "stable_in_free_run",
+    "stable",
     "validation_sets_evaluated",
     "linear_baseline",
 )

@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from workbench.narx.choice import ValidationChoice
 from workbench.narx.clusters import ClusterEvolution, SignReduction
 from workbench.narx.estimation import ELSResult
 from workbench.narx.frols import SelectionResult
@@ -62,6 +63,8 @@ class SelectionSteps:
     - ``refinement``: the simulation-error refinement of the final parameters, when enabled;
     - ``orders``: the order search of a linear baseline (``arx``, ``oe``): every order's free-run RRSE on the
       selection record and the one chosen.
+    - ``choice``: the size chosen by free-run error on the held-out record, the criterion's beside (when
+      the pipeline's ``selection.choice`` is ``validation``).
     """
 
     pool: CandidatePool | None = None
@@ -74,3 +77,4 @@ class SelectionSteps:
     sem: SEMResult | None = None
     refinement: RefinementRecord | None = None
     orders: OrderSearch | None = None
+    choice: ValidationChoice | None = None
