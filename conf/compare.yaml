@@ -11,6 +11,7 @@ defaults:
   - pipeline@catalog.cluster_bic: cluster_bic
   - pipeline@catalog.sem: sem
   - pipeline@catalog.rbf: rbf
+  - pipeline@catalog.neural_ss: neural_ss   # not in the default list: pipelines=[neural_ss] or experiment=bouc_wen_neural
   - tracking: rerun
   - _self_
   - optional experiment: null   # after _self_: a preset overrides this file's values

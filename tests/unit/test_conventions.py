@@ -19,6 +19,7 @@ from workbench.narx.sem import SEM_CRITERIA
 from workbench.narx.steps import SelectionSteps
 from workbench.pipelines.base import Fitted, Pipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.neural_ss import LinearInit, Networks, SimulationTraining
 from workbench.pipelines.parts import (
     ClusterSelection,
     Criterion,
@@ -41,6 +42,11 @@ SMALL = {
     "ClusterPipeline": {"selection": ClusterSelection(n_order=8), "estimator": Estimator(n_noise_terms=2)},
     "SEMPipeline": {"selection": SEMSelection(n_max=4, prerank=10)},
     "RBFPipeline": {"n_centers": 6, "epochs": 4, "free_run_epochs": 1, "patience": 3, "log_every": 0},
+    "NeuralSSPipeline": {
+        "linear": LinearInit(orders=(2,)),
+        "networks": Networks(hidden=4, na=2, nb=2, encoder_hidden=0),
+        "training": SimulationTraining(horizon=20, batch_size=16, batches_per_epoch=4, epochs=2),
+    },
 }
 
 

@@ -39,8 +39,7 @@ from workbench.app.claims import OutputExistsError, claim_directory
 from workbench.core.io import atomic_write, probe_directory, read_json
 from workbench.experiment import ConfigError, PipelineRun, Report
 from workbench.experiment.loading import MODELS_DIR, SUMMARY_FILE, RunOutputs, load_run  # noqa: F401 (re-exported)
-from workbench.pipelines.io import RBF_KIND, load_model, save_model  # noqa: F401 (load_model re-exported)
-from workbench.pipelines.polynomial_fitted import FITTED_KIND
+from workbench.pipelines.io import MODEL_KINDS, RBF_KIND, load_model, save_model  # noqa: F401 (load_model re-exported)
 from workbench.tracking import RecordingWriteError, TrackingOptions, write_recording
 
 log = logging.getLogger("workbench.experiment")
@@ -139,7 +138,7 @@ def foreign_model_files(models: Path) -> list[str]:
         if p.is_file() and p.suffix == ".pt" and p.with_suffix(".json").is_file():
             continue
         try:
-            ours = p.is_file() and p.suffix == ".json" and read_json(p).get("kind") in (FITTED_KIND, RBF_KIND)
+            ours = p.is_file() and p.suffix == ".json" and read_json(p).get("kind") in MODEL_KINDS
         except (ValueError, AttributeError):
             ours = False
         if not ours:

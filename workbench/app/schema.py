@@ -26,6 +26,7 @@ from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
+from workbench.pipelines.neural_ss import NeuralSSPipeline
 from workbench.pipelines.parts import Part
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
@@ -110,6 +111,7 @@ ClassicalConf = schema_of(ClassicalPipeline, "workbench.pipelines.classical.Clas
 ClusterConf = schema_of(ClusterPipeline, "workbench.pipelines.cluster.ClusterPipeline")
 RBFConf = schema_of(RBFPipeline, "workbench.pipelines.rbf.RBFPipeline")
 SEMConf = schema_of(SEMPipeline, "workbench.pipelines.sem.SEMPipeline")
+NeuralSSConf = schema_of(NeuralSSPipeline, "workbench.pipelines.neural_ss.NeuralSSPipeline")
 MRDamperDataConf = schema_of(MRDamperData, "workbench.data.MRDamperData")
 CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 BoucWenDataConf = schema_of(BoucWenData, "workbench.data.BoucWenData")
@@ -180,6 +182,7 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
     cs.store(group="pipeline", name="cluster_schema", node=ClusterConf)
     cs.store(group="pipeline", name="rbf_schema", node=RBFConf)
     cs.store(group="pipeline", name="sem_schema", node=SEMConf)
+    cs.store(group="pipeline", name="neural_ss_schema", node=NeuralSSConf)
     cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
     cs.store(group="data", name="csv_schema", node=CSVDataConf)
     cs.store(group="data", name="bouc_wen_schema", node=BoucWenDataConf)

@@ -1,6 +1,7 @@
 """The identification pipelines, each ``fit(train: Dataset)`` or ``fit(U, y)`` -> a fitted model
 (docs/design.md, "Contracts"): classical (ERR + AIC), cluster (term clusters), sem (simulation-error
-selection), rbf (torch RBF-NARX). Imported on first use: the RBF pipeline imports torch."""
+selection), rbf (torch RBF-NARX), neural_ss (torch neural state-space model). Imported on first use: the RBF and
+neural state-space pipelines import torch when they fit."""
 
 from importlib import import_module
 from typing import Any
@@ -11,6 +12,7 @@ _EXPORTS = {
     "ClusterPipeline": "cluster",
     "SEMPipeline": "sem",
     "RBFPipeline": "rbf",
+    "NeuralSSPipeline": "neural_ss",
     "PolynomialFitted": "polynomial_fitted",
     "RBFFitted": "rbf",
     "Fitted": "base",
@@ -19,7 +21,13 @@ _EXPORTS = {
     "save_model": "io",
 }
 #: the pipelines by their config name (``conf/pipeline/<name>.yaml``)
-PIPELINES = {"classical": "ClassicalPipeline", "cluster": "ClusterPipeline", "sem": "SEMPipeline", "rbf": "RBFPipeline"}
+PIPELINES = {
+    "classical": "ClassicalPipeline",
+    "cluster": "ClusterPipeline",
+    "sem": "SEMPipeline",
+    "rbf": "RBFPipeline",
+    "neural_ss": "NeuralSSPipeline",
+}
 __all__ = sorted(_EXPORTS)
 
 

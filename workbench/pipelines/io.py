@@ -16,10 +16,14 @@ from workbench.pipelines.polynomial_fitted import FITTED_KIND, PolynomialFitted
 #: ``kind`` of the RBF-NARX model document (``workbench.rbf.fitted.MODEL_KIND``, kept here so that reading
 #: a polynomial model imports no torch)
 RBF_KIND = "RBFNARX"
+#: ``kind`` of the neural state-space model document (``workbench.neural.fitted.MODEL_KIND``; torch imported on use)
+NEURAL_SS_KIND = "NeuralSS"
+#: every model kind a model file may hold
+MODEL_KINDS = (FITTED_KIND, RBF_KIND, NEURAL_SS_KIND)
 
 
 def load_model(path: str | os.PathLike[str], *, scales: Mapping[str, Any] | None = None, device: str = "cpu") -> Fitted:
-    """One model file (a ``PolynomialFitted`` or ``RBFNARX`` document) as a fitted model that takes and
+    """One model file (a ``PolynomialFitted``, ``RBFNARX`` or ``NeuralSS`` document) as a fitted model that takes and
     returns physical values.
 
     ``scales``: for a file of format version 1 (which holds no channel scales), the data block of its run's
@@ -41,9 +45,13 @@ def load_model(path: str | os.PathLike[str], *, scales: Mapping[str, Any] | None
             from workbench.rbf.fitted import RBFFitted
 
             return RBFFitted.load(path, device=device, scales=scales)  # checks its required checksum
+        if kind == NEURAL_SS_KIND:
+            from workbench.neural.fitted import NeuralSSFitted
+
+            return NeuralSSFitted.load(path)  # checks its required checksum
     except ValueError as exc:
         raise ValueError(exc if str(path) in str(exc) else f"{path}: {exc}") from None
-    raise ValueError(f"{path}: not a model file (kind={kind!r}; expected {FITTED_KIND} or {RBF_KIND})")
+    raise ValueError(f"{path}: not a model file (kind={kind!r}; expected one of {list(MODEL_KINDS)})")
 
 
 def save_model(fitted: Fitted, path: str | os.PathLike[str], *, metadata: Mapping[str, Any] | None = None) -> Path:

@@ -1,0 +1,31 @@
+# Neural state-space model trained on the simulation error, with an encoder of the initial state (torch;
+# Beintema, Schoukens & Tóth 2021). Mirrors workbench.pipelines.neural_ss.NeuralSSPipeline and its parts (their
+# docstrings document every key; every value here equals the constructor's default, tests/unit/test_conventions.py).
+# Examples:
+#   catalog.neural_ss.linear.orders=[3]                  the state order fixed at 3 (default: 1..4, chosen on the held-out tail)
+#   catalog.neural_ss.networks.hidden=32                 32 tanh units in f and in h
+#   catalog.neural_ss.training.time_budget_s=120         stop training after 120 s, keep the best model (null: none)
+defaults:
+  - neural_ss_schema
+  - _self_
+name: neural_ss
+seed: ${seed}
+device: cpu
+linear:                  # LinearInit (orders: 1..4 by default)
+  max_nfev: 100
+networks:                # Networks
+  hidden: 16
+  na: 10
+  nb: 10
+  encoder_hidden: 16
+training:                # SimulationTraining
+  horizon: 100
+  batch_size: 128
+  batches_per_epoch: 50
+  epochs: 40
+  lr: 0.001
+  lr_final: 1.0e-05
+  clip: 1.0
+  patience: 10
+  validation_fraction: 0.2
+  time_budget_s: 600.0

@@ -1,0 +1,243 @@
+"""The neural state-space model (workbench.neural, pipeline neural_ss): exact linear recovery, the encoder's state,
+gradients of the truncated-simulation loss, persistence, predictions, equilibria, and a tiny training run."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+import workbench  # noqa: E402
+from workbench.neural.fitted import NeuralSSFitted  # noqa: E402
+from workbench.neural.network import DTYPE, Encoder, StateSpaceNet  # noqa: E402
+from workbench.neural.training import (  # noqa: E402
+    TrainingSettings,
+    initial_model,
+    prepare,
+    simulation_loss,
+    subsections,
+)
+from workbench.pipelines.neural_ss import LinearInit, Networks, NeuralSSPipeline, SimulationTraining  # noqa: E402
+from workbench.rbf.adam import Adam  # noqa: E402
+
+#: a known second-order system: x(k+1) = A x + B u, y = C x + D u (poles 0.6 ± 0.5j, |p| = 0.78)
+A0 = np.array([[1.2, -0.61], [1.0, 0.0]])
+B0 = np.array([[1.0], [0.0]])
+C0 = np.array([[0.5, 0.3]])
+D0 = np.array([[0.2]])
+
+
+def linear_record(n: int = 2000, seed: int = 0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(u (n, 1) with a nonzero mean, y (n,), true states x (n, 2)) of the known system from rest."""
+    u = 0.7 + np.random.default_rng(seed).standard_normal((n, 1))
+    x = np.zeros((n, 2))
+    for k in range(n - 1):
+        x[k + 1] = A0 @ x[k] + B0 @ u[k]
+    return u, (x @ C0.T + u @ D0.T)[:, 0], x
+
+
+def nonlinear_record(n: int = 3000, seed: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """A second-order system with a cubic stiffness and a saturating output (u (n, 1), y (n,))."""
+    u = np.random.default_rng(seed).standard_normal((n, 1))
+    x1 = x2 = 0.0
+    y = np.zeros(n)
+    for k in range(n):
+        y[k] = x1 + 0.3 * np.tanh(2.0 * x1)
+        x1, x2 = 1.4 * x1 - 0.6 * x2 + 0.4 * u[k, 0] - 0.15 * x1**3, x1
+    return u, y
+
+
+def settings(**kw) -> TrainingSettings:
+    base = dict(
+        orders=(2,), oe_max_nfev=50, hidden=0, na=2, nb=2, encoder_hidden=0, horizon=20, batch_size=16,
+        batches_per_epoch=5, epochs=2, lr=1e-3, lr_final=1e-5, clip=1.0, patience=5, validation_fraction=0.2,
+        time_budget_s=None, seed=0, device=torch.device("cpu"),
+    )  # fmt: skip
+    return TrainingSettings(**{**base, **kw})
+
+
+def fitted_from(net: StateSpaceNet, enc: Encoder, rec) -> NeuralSSFitted:
+    return NeuralSSFitted(net=net, encoder=enc, scaler=rec.scaler, input_names=["u"], output_name="y", y_range=(0, 1))
+
+
+def test_linear_system_is_recovered_exactly_by_the_linear_part_and_the_encoder():
+    u, y, _ = linear_record()
+    rec = prepare(y, u, settings())
+    net, enc, lin, _ = initial_model(rec, settings())
+    assert lin.order == 2 and net.f.hidden == 0 and net.h.hidden == 0
+    sc = rec.scaler  # the model's map in physical units: Markov parameters C A^k B σ_u/σ_y ... back to the data's
+    A, B, C, D = (p.detach().numpy() for p in (net.A, net.B, net.C, net.D))
+    markov = [D[0, 0]] + [(C @ np.linalg.matrix_power(A, k) @ B)[0, 0] for k in range(10)]
+    true = [D0[0, 0]] + [(C0 @ np.linalg.matrix_power(A0, k) @ B0)[0, 0] for k in range(10)]
+    np.testing.assert_allclose(np.array(markov) * sc.y_std / sc.u_std[0], true, rtol=0, atol=1e-8)
+    np.testing.assert_allclose(np.sort_complex(np.linalg.eigvals(A)), np.sort_complex(np.linalg.eigvals(A0)), atol=1e-8)
+    sim = fitted_from(net, enc, rec).simulate(u, y[:2]).y  # started by the encoder from y(0..1), u(0..1)
+    np.testing.assert_allclose(sim[500:], y[500:], rtol=0, atol=1e-8 * np.std(y))
+
+
+def test_encoder_trained_on_a_linear_system_reproduces_its_state():
+    u, y, x_true = linear_record(3000)
+    s = settings(na=3, nb=3)
+    rec = prepare(y, u, s)
+    net, _, _, _ = initial_model(rec, s)
+    for p in net.parameters():
+        p.requires_grad_(False)
+    torch.manual_seed(0)
+    enc = Encoder(3, 3, 1, 2, hidden=0)  # zero linear map: it must learn the state from the output error alone
+    opt, gen = Adam(enc.parameters(), lr=0.05), torch.Generator().manual_seed(0)
+    for i in range(300):
+        opt.lr = 0.05 * (1.0 - i / 300) + 1e-4  # decaying: Adam's steps settle
+        starts = torch.randint(3, rec.split - 10, (16,), generator=gen)
+        loss = simulation_loss(net, enc, subsections(rec, starts, 3, 10))
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    k = np.arange(600, 2400)
+    idx = k[:, None] + np.arange(-3, 0)[None, :]
+    with torch.no_grad():
+        x_hat = enc(rec.y[idx], rec.u[idx]).numpy()
+    # the model's state basis is its own: the true state must be an affine image of the encoded one
+    M = np.column_stack([x_hat, np.ones(len(k))])
+    fit = M @ np.linalg.lstsq(M, x_true[k], rcond=None)[0]
+    assert np.sqrt(np.mean((fit - x_true[k]) ** 2)) < 1e-3 * np.std(x_true)
+
+
+def _flat_loss(net: StateSpaceNet, enc: Encoder, parts, theta: torch.Tensor) -> torch.Tensor:
+    params = [*net.parameters(), *enc.parameters()]
+    sizes = [p.numel() for p in params]
+    for p, chunk in zip(params, torch.split(theta, sizes)):
+        p.data.copy_(chunk.view_as(p))
+    return simulation_loss(net, enc, parts)
+
+
+def test_truncated_simulation_loss_gradient_equals_finite_differences():
+    torch.manual_seed(3)
+    u, y = nonlinear_record(400)
+    rec = prepare(y, u, settings())
+    net = StateSpaceNet(torch.eye(2) * 0.5, torch.ones(2, 1), torch.ones(1, 2), torch.zeros(1, 1), hidden=3)
+    enc = Encoder(2, 2, 1, 2, hidden=2)
+    with torch.no_grad():  # nonzero residual output layers, so every parameter has a gradient
+        for m in (net.f.outer, net.h.outer, enc.residual.outer):
+            m.weight.normal_(0.0, 0.5)
+    parts = subsections(rec, torch.tensor([5, 40, 120, 250]), 2, 15)
+    loss = simulation_loss(net, enc, parts)
+    params = [*net.parameters(), *enc.parameters()]
+    grad = torch.cat([g.reshape(-1) for g in torch.autograd.grad(loss, params)])
+    theta = torch.cat([p.detach().reshape(-1) for p in params]).clone()
+    eps, fd = 1e-6, torch.empty_like(theta)
+    with torch.no_grad():
+        for i in range(theta.numel()):
+            e = torch.zeros_like(theta)
+            e[i] = eps
+            fd[i] = (_flat_loss(net, enc, parts, theta + e) - _flat_loss(net, enc, parts, theta - e)) / (2 * eps)
+    # A, B, C, D, b_x, b_y; f: 3 -> 3 -> 2, h: 3 -> 3 -> 1 (output layers without bias); encoder: linear 4 -> 2, residual 4 -> 2 -> 2
+    assert theta.numel() == (4 + 2 + 2 + 1 + 2 + 1) + (12 + 6) + (12 + 3) + 10 + (10 + 4)
+    np.testing.assert_allclose(grad.numpy(), fd.numpy(), rtol=1e-6, atol=1e-9)
+
+
+def test_rollout_equals_the_reference_step_map():
+    torch.manual_seed(0)
+    net = StateSpaceNet(torch.eye(3) * 0.3, torch.randn(3, 2), torch.randn(1, 3), torch.randn(1, 2), hidden=5)
+    with torch.no_grad():
+        net.f.outer.weight.normal_()
+        net.h.outer.weight.normal_()
+    x0, u = torch.randn(4, 3, dtype=DTYPE), torch.randn(4, 30, 2, dtype=DTYPE)
+    with torch.no_grad():
+        y, xT = net.rollout(x0, u)
+        x, ys = x0, []
+        for k in range(30):
+            x, yk = net.step(x, u[:, k])
+            ys.append(yk)
+    np.testing.assert_allclose(y.numpy(), torch.stack(ys, 1).numpy(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(xT.numpy(), x.numpy(), rtol=1e-12, atol=1e-12)
+
+
+TINY = dict(
+    linear=LinearInit(orders=(2,)),
+    networks=Networks(hidden=8, na=4, nb=4, encoder_hidden=4),
+    training=SimulationTraining(horizon=30, batch_size=32, batches_per_epoch=20, epochs=8, lr=5e-3, patience=8),
+)
+
+
+@pytest.fixture(scope="module")
+def tiny():
+    u, y = nonlinear_record()
+    return NeuralSSPipeline(**TINY).fit(u, y, scaling="none"), u, y
+
+
+def test_tiny_training_beats_its_linear_initialisation(tiny):
+    fitted, u, y = tiny
+    assert fitted.training_.success and fitted.training_.epochs_free_run >= 1
+    assert fitted.training_.best_heldout < 0.5 * fitted.linear["heldout_mse"]
+    assert fitted.n_parameters == 4 + 2 + 2 + 1 + 2 + 1 + (3 * 8 + 8) + 8 * 2 + (3 * 8 + 8) + 8
+    assert fitted.n_encoder_parameters == (8 * 2 + 2) + (8 * 4 + 4) + 4 * 2
+
+
+def test_save_load_simulates_bit_for_bit_and_refuses_an_edited_file(tiny, tmp_path):
+    fitted, u, y = tiny
+    path = workbench.save_model(fitted, tmp_path / "nss.json")
+    back = workbench.load_model(path)
+    assert isinstance(back, NeuralSSFitted) and repr(back) == repr(fitted)
+    np.testing.assert_array_equal(back.simulate(u, y[:4]).y, fitted.simulate(u, y[:4]).y)
+    np.testing.assert_array_equal(back.predict(u, 5, y=y), fitted.predict(u, 5, y=y))
+    doc = json.loads(path.read_text())
+    doc["parameters"]["model"]["A"][0][0] += 1e-12
+    path.write_text(json.dumps(doc))
+    with pytest.raises(ValueError, match="checksum"):
+        workbench.load_model(path)
+
+
+def test_k_step_predictions_agree_with_free_runs_from_the_measured_window(tiny):
+    fitted, u, y = tiny
+    L, k, t = fitted.max_lag, 7, 1500
+    hz = fitted.predict_horizons(u, [1, k], y=y)
+    np.testing.assert_array_equal(hz[1], fitted.predict_one_step(u, y))
+    np.testing.assert_allclose(hz[k], fitted.predict(u, k, y=y), rtol=1e-12)
+    s = t - k + 1  # the run started at s from the window y(s-L..s-1) reads y(t) k - 1 steps later
+    run = fitted.simulate(u[s - L : t + 1], y[s - L : s]).y
+    assert hz[k][t] == pytest.approx(run[-1], rel=1e-12)
+    np.testing.assert_array_equal(hz[k][:L], y[:L])
+    np.testing.assert_allclose(fitted.predict(u, None, y=y), fitted.simulate(u, y[:L]).y, rtol=1e-12)
+    r = fitted.one_step_residuals(u, y)["one-step"]
+    assert r.shape == (len(y) - L,) and np.sqrt(np.mean(r**2)) < 0.5 * np.std(y)
+
+
+def test_equilibria_are_fixed_points_of_the_map_and_linear_ones_have_the_static_gain(tiny):
+    fitted, _, _ = tiny
+    (eq,) = [e for e in fitted.equilibria([0.3]) if e.stable][:1]
+    sc, net = fitted.scaler, fitted.net
+    ut = torch.as_tensor(sc.inputs(np.array([[0.3]])), dtype=DTYPE)
+    # the model's constant response from rest to u = 0.3 settles on the stable equilibrium
+    sim = fitted.simulate(np.full((400, 1), 0.3), np.full(4, eq.y)).y
+    assert sim[-1] == pytest.approx(eq.y, abs=1e-8)
+    u, y, _ = linear_record()
+    rec = prepare(y, u, settings())
+    lnet, enc, _, _ = initial_model(rec, settings())
+    (leq,) = fitted_from(lnet, enc, rec).equilibria([0.5])
+    gain = (C0 @ np.linalg.solve(np.eye(2) - A0, B0) + D0)[0, 0]
+    assert leq.stable and leq.y == pytest.approx(0.5 * gain, rel=1e-9)
+    np.testing.assert_allclose(np.sort(np.abs(leq.eigenvalues)), np.abs(np.linalg.eigvals(A0)), rtol=1e-9)
+    assert ut.shape == (1, 1) and net.n_states == 2
+
+
+def test_describe_and_repr_report_the_sizes(tiny):
+    fitted, _, _ = tiny
+    d = fitted.describe()
+    assert d.kind == "NeuralSS" and d.n_parameters == fitted.n_parameters
+    assert "2 states" in d.text and d.details["n_encoder_parameters"] == fitted.n_encoder_parameters
+    assert repr(fitted).startswith("NeuralSSFitted(states=2, hidden=8, parameters=")
+
+
+def test_bad_settings_are_refused_naming_the_field():
+    with pytest.raises(ValueError, match="^orders must be"):
+        LinearInit(orders=[])
+    with pytest.raises(ValueError, match="^horizon must be"):
+        SimulationTraining(horizon=0)
+    with pytest.raises(ValueError, match=r"networks__na must be"):
+        NeuralSSPipeline().set_params(networks__na=0)
+    u, y = nonlinear_record(100)
+    with pytest.raises(ValueError, match="no training subsection"):
+        NeuralSSPipeline(**TINY).set_params(training__horizon=90).fit(u, y, scaling="none")

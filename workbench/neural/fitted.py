@@ -1,0 +1,428 @@
+"""The fitted neural state-space model: free run, k-step and one-step prediction, equilibria, description and
+persistence (Beintema, Schoukens & Tóth 2021; docs/design.md, "Neural state-space baseline").
+
+In model units (the data's scaled units, :class:`~workbench.core.scales.ChannelScales`), with the model's own
+standardisation ũ = (u − μ_u)/σ_u, ỹ = (y − μ_y)/σ_y (:class:`Standardisation`)::
+
+    x(L)   = E(ỹ(L−n_a..L−1), ũ(L−n_b..L−1))              encoder, L = max(n_a, n_b) = ``max_lag``
+    x(k+1) = A x(k) + B ũ(k) + f(x(k), ũ(k))
+    ỹ(k)   = C x(k) + D ũ(k) + h(x(k), ũ(k)),  k ≥ L
+
+so that, like a NARX model, a free run starts from the first ``max_lag`` measured outputs. The k-step-ahead
+prediction of y(t) starts the encoder at t − k + 1 from the measured window before it (k = 1: the one-step
+predictor). Everything runs in float64 on the CPU.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from workbench.core.dataset import Dataset
+from workbench.core.io import document_checksum, read_json, write_checked_json
+from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
+from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
+from workbench.core.threads import blas_threads
+from workbench.core.validation import simulation_bound
+from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
+from workbench.narx.prediction import check_steps
+from workbench.narx.steps import SelectionSteps
+from workbench.neural.equilibria import state_fixed_points
+from workbench.neural.network import DTYPE, Encoder, StateSpaceNet
+
+MODEL_KIND = "NeuralSS"
+MODEL_VERSION = 1
+#: start points per block of the k-step prediction (memory: block × k × n_x floats)
+START_BLOCK = 4096
+
+
+@dataclass(frozen=True)
+class Standardisation:
+    """ũ = (u − ``u_mean``)/``u_std`` (n_u,), ỹ = (y − ``y_mean``)/``y_std``, fitted on the training part."""
+
+    u_mean: np.ndarray
+    u_std: np.ndarray
+    y_mean: float
+    y_std: float
+
+    @classmethod
+    def fit(cls, y: np.ndarray, U: np.ndarray) -> Standardisation:
+        su, sy = U.std(axis=0), float(np.std(y))
+        return cls(U.mean(axis=0), np.where(su > 0, su, 1.0), float(np.mean(y)), sy if sy > 0 else 1.0)
+
+    def inputs(self, U: np.ndarray) -> np.ndarray:
+        return (np.asarray(U, dtype=float) - self.u_mean) / self.u_std
+
+    def outputs(self, y: np.ndarray) -> np.ndarray:
+        return (np.asarray(y, dtype=float) - self.y_mean) / self.y_std
+
+    def output_values(self, yt: np.ndarray) -> np.ndarray:
+        """Standardised outputs -> model units."""
+        return self.y_mean + self.y_std * np.asarray(yt, dtype=float)
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "u_mean": self.u_mean.tolist(),
+            "u_std": self.u_std.tolist(),
+            "y_mean": self.y_mean,
+            "y_std": self.y_std,
+        }
+
+
+class NeuralSSFitted:
+    """A fitted neural state-space model honouring the ``Fitted`` protocol (docs/design.md, contracts).
+
+    ``n_parameters`` counts the model (A, B, C, D, f, h); the encoder, used only to estimate initial states,
+    is counted apart (``n_encoder_parameters``).
+    """
+
+    def __init__(
+        self,
+        *,
+        net: StateSpaceNet,
+        encoder: Encoder,
+        scaler: Standardisation,
+        input_names: Sequence[str],
+        output_name: str,
+        y_range: tuple[float, float],
+        hyper: Mapping[str, Any] | None = None,
+        name: str = "neural_ss",
+        linear: Mapping[str, Any] | None = None,
+        loss_history: Mapping[str, np.ndarray] | None = None,
+        training: TrainingReport | None = None,
+        scales: ChannelScales | None = None,
+    ) -> None:
+        self.name = str(name)
+        self.net, self.encoder, self.scaler = net.cpu(), encoder.cpu(), scaler
+        self.input_names: tuple[str, ...] = tuple(input_names)
+        self.output_name = str(output_name)
+        self.max_lag: int = encoder.window
+        self.y_range = (float(y_range[0]), float(y_range[1]))
+        self.hyper = dict(hyper or {})
+        self.linear = dict(linear or {})
+        self.loss_history_: dict[str, np.ndarray] = {k: np.asarray(v) for k, v in (loss_history or {}).items()}
+        self.training_ = training
+        self.steps = SelectionSteps()  # no structure selection
+        self.scales = scales if scales is not None else ChannelScales.identity(self.input_names, self.output_name)
+
+    def record_identification(self, train: Dataset) -> None:
+        """Keep the identification record's channel units and scales (called by the pipeline's ``fit``)."""
+        self.scales = ChannelScales.from_dataset(train)
+
+    # -- sizes ---------------------------------------------------------------
+    @property
+    def n_states(self) -> int:
+        return self.net.n_states
+
+    @property
+    def n_parameters(self) -> int:
+        return int(sum(p.numel() for p in self.net.parameters()))
+
+    @property
+    def n_encoder_parameters(self) -> int:
+        return int(sum(p.numel() for p in self.encoder.parameters()))
+
+    @property
+    def fit_time_s_(self) -> float | None:
+        return None if self.training_ is None else self.training_.fit_time_s
+
+    # -- units ---------------------------------------------------------------
+    def _model_inputs(self, data: Any, scaled: bool | None) -> tuple[bool, np.ndarray]:
+        """(whether ``data`` is in model units, its inputs (N, n_u) in model units); ValueError for too few samples."""
+        native = self.scales.in_model_units(data, scaled)
+        U = model_units_inputs(self.scales, data, native, len(self.input_names))
+        if U.shape[0] <= self.max_lag:
+            where = f"dataset {data.name!r}" if isinstance(data, Dataset) else "u"
+            raise ValueError(f"{where} has {U.shape[0]} samples; the model needs more than {self.max_lag}")
+        return native, U
+
+    def _measured(self, data: Any, y: Any, native: bool, n: int, name: str = "y") -> np.ndarray:
+        """The measured output (``y``, or a Dataset's own) in model units (n,); ValueError naming ``name``."""
+        if y is None:
+            if not isinstance(data, Dataset):
+                raise ValueError(f"{name}: the measured output is needed when u is an array")
+            y = data.output
+        ym = model_units_output(self.scales, y, native, name)
+        if ym.shape[0] != n:
+            raise ValueError(f"{name} has {ym.shape[0]} samples but u has {n} (their lengths must match)")
+        return ym
+
+    def _t(self, a: np.ndarray) -> torch.Tensor:
+        return torch.as_tensor(np.array(a, dtype=float, copy=True), dtype=DTYPE)
+
+    # -- free run ----------------------------------------------------------------
+    def simulate_batch(
+        self, u: np.ndarray, y0: np.ndarray, *, bound: float | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Free run of B records in model units: ``u`` (B, N, n_u), ``y0`` (B, L) = y(0..L−1) -> (y (B, N), NaN from
+        the first sample non-finite or beyond ``bound`` (default 1e6·max(1, |y0|)); ``diverged_at`` (B,), −1 if
+        bounded)."""
+        u, y0 = np.asarray(u, dtype=float), np.asarray(y0, dtype=float)
+        m, L = len(self.input_names), self.max_lag
+        if u.ndim != 3 or u.shape[2] != m or y0.shape != (u.shape[0], L) or u.shape[1] <= L:
+            raise ValueError(f"u must be (B, N > {L}, {m}) and y0 (B, {L}), got {u.shape} and {y0.shape}")
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y0))):
+            raise ValueError("inputs and initial conditions must be finite")
+        bnd = simulation_bound(y0, bound)
+        ut, yt0 = self._t(self.scaler.inputs(u)), self._t(self.scaler.outputs(y0))
+        with torch.no_grad(), np.errstate(over="ignore", invalid="ignore"):
+            ys, _ = self.net.rollout(self.encoder(yt0, ut[:, :L]), ut[:, L:])
+            y = np.concatenate([y0, self.scaler.output_values(ys.numpy())], axis=1)
+        bad = ~(np.abs(y[:, L:]) <= bnd)
+        div = np.where(bad.any(axis=1), L + np.argmax(bad, axis=1), -1)
+        for i in np.flatnonzero(div >= 0):
+            y[i, div[i] :] = np.nan
+        return y, div
+
+    def simulate(
+        self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None
+    ) -> SimulationResult:
+        """Free run over the inputs of ``data`` (a Dataset, an (N, n_u) array or a mapping channel -> (N,)) from
+        y(0..max_lag−1) = ``y0`` (a Dataset's first outputs by default); physical units unless ``scaled`` (a
+        scaled Dataset: its own units); ``bound`` in the units of the data. Never raises on divergence."""
+        native, U = self._model_inputs(data, scaled)
+        if y0 is None:
+            if not isinstance(data, Dataset):
+                raise ValueError("y0: the initial outputs are needed when u is an array")
+            y0 = data.output[: self.max_lag]
+        y0m = model_units_output(self.scales, y0, native, "y0")
+        if y0m.shape[0] < self.max_lag:
+            raise ValueError(f"y0 has {y0m.shape[0]} values, the model needs {self.max_lag} initial conditions")
+        s = 1.0 if native else self.scales.output_scale
+        bnd = simulation_bound(y0m[: self.max_lag], None if bound is None else bound / s)
+        with blas_threads():
+            y, div = self.simulate_batch(U[None], y0m[None, : self.max_lag], bound=bnd)
+        if div[0] >= 0:
+            msg = f"free run diverged at sample {int(div[0])} (|y| > {bnd * s:.3g} or non-finite)"
+            return SimulationResult(y[0] * s, True, int(div[0]), bnd * s, msg)
+        return SimulationResult(y[0] * s if s != 1.0 else y[0], False, None, bnd * s)
+
+    # -- k-step prediction ------------------------------------------------------
+    def _runs(self, U: np.ndarray, ym: np.ndarray, k: int) -> np.ndarray:
+        """Z (N − L, k): Z[i, j] = ŷ(L + i + j) (model units) of the run started by the encoder at s = L + i from the
+        measured window before s (NaN where s + j ≥ N)."""
+        L, N = self.max_lag, U.shape[0]
+        ut, yt = self._t(self.scaler.inputs(U)), self._t(self.scaler.outputs(ym))
+        pad = torch.cat([ut, ut[-1:].expand(k, -1)], dim=0)  # inputs past the end: never read into kept samples
+        starts = np.arange(L, N)
+        Z = np.empty((N - L, k))
+        with torch.no_grad():
+            for b in range(0, N - L, START_BLOCK):
+                s = torch.as_tensor(starts[b : b + START_BLOCK])
+                past = s[:, None] + torch.arange(-L, 0)[None, :]
+                ahead = s[:, None] + torch.arange(0, k)[None, :]
+                x0 = self.encoder(yt[past], ut[past])
+                ys, _ = self.net.rollout(x0, pad[ahead])
+                Z[b : b + len(s)] = self.scaler.output_values(ys.numpy())
+        Z[starts[:, None] + np.arange(k)[None, :] >= N] = np.nan
+        return Z
+
+    def _horizons(self, U: np.ndarray, ym: np.ndarray, horizons: Sequence[int], bound: float | None) -> dict:
+        """{k: ŷ_k (N,)} in model units from one batch of runs of max(k) steps (``workbench.narx.prediction``'s
+        convention: samples L..L+k−2 from the run started at L, the first L samples measured)."""
+        ks = sorted({int(k) for k in horizons})
+        L, N = self.max_lag, U.shape[0]
+        if not ks or ks[0] < 1 or ks[-1] > N - L:
+            raise ValueError(f"horizons must be integers in 1..{N - L}, got {list(horizons)!r}")
+        bnd = simulation_bound(ym[:L], bound)
+        with blas_threads(), np.errstate(invalid="ignore"):
+            Z = self._runs(U, ym, ks[-1])
+            Z = np.where(np.abs(Z) <= bnd, Z, np.nan)
+        out = {}
+        for k in ks:
+            yk = ym.copy()
+            yk[L : L + k - 1] = Z[0, : k - 1]
+            yk[L + k - 1 :] = Z[: N - L - k + 1, k - 1]
+            out[k] = yk
+        return out
+
+    def predict_one_step(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> np.ndarray:
+        """One-step-ahead prediction (N,) from the inputs of ``data`` and the measured output ``y`` (a Dataset's own
+        by default); the first ``max_lag`` samples are the measured output. Units as :meth:`simulate`."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        out = self._horizons(U, ym, (1,), None)[1]
+        return out if native else self.scales.physical(out)
+
+    def predict(
+        self,
+        data: Any,
+        steps: int | float | None = 1,
+        *,
+        y: Any = None,
+        bound: float | None = None,
+        scaled: bool | None = None,
+    ) -> np.ndarray:
+        """k-step-ahead prediction (N,): 1 = one-step, None / inf / ≥ N − max_lag = :meth:`simulate`; ``data``, ``y``
+        and units as :meth:`predict_one_step` (``bound`` in the units of the data)."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        s = 1.0 if native else self.scales.output_scale
+        k = check_steps(steps, len(ym), self.max_lag)
+        b = None if bound is None else bound / s
+        if k is None:
+            return self.simulate(U, ym[: self.max_lag], bound=b, scaled=True).y * s
+        return self._horizons(U, ym, (k,), b)[k] * s
+
+    def predict_horizons(
+        self,
+        data: Any,
+        horizons: Sequence[int],
+        *,
+        y: Any = None,
+        bound: float | None = None,
+        scaled: bool | None = None,
+    ) -> dict[int, np.ndarray]:
+        """{k: k-step-ahead prediction (N,)} for several horizons 1 ≤ k < N − max_lag from one batch of runs."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        s = 1.0 if native else self.scales.output_scale
+        out = self._horizons(U, ym, horizons, None if bound is None else bound / s)
+        return {k: v * s for k, v in out.items()}
+
+    def one_step_residuals(self, data: Any, y: Any = None, *, scaled: bool | None = None) -> dict[str, np.ndarray]:
+        """{"one-step": y − ŷ (N − max_lag,)}: the residuals the correlation tests read (units of the data)."""
+        native, U = self._model_inputs(data, scaled)
+        ym = self._measured(data, y, native, U.shape[0])
+        r = (ym - self._horizons(U, ym, (1,), None)[1])[self.max_lag :]
+        return {"one-step": r if native else self.scales.physical(r)}
+
+    def polynomial(self) -> None:
+        """No polynomial form (the Fitted protocol's hook for parameter-covariance analyses)."""
+        return None
+
+    # -- equilibria ----------------------------------------------------------------
+    def equilibria(self, u_bar: Mapping[str, float] | Sequence[float], *, scaled: bool = True) -> list[Equilibrium]:
+        """Equilibria for constant inputs ``u_bar`` (by name or in input order): the fixed points x̄ = A x̄ + B ũ +
+        f(x̄, ũ) with ȳ = C x̄ + D ũ + h(x̄, ũ), stable when every eigenvalue of the state Jacobian A + ∂f/∂x lies in
+        the unit disc (:func:`workbench.neural.equilibria.state_fixed_points`). ``scaled``: ū and ȳ in model
+        units (the analyses' units), else physical. One row of :meth:`equilibria_many`."""
+        u = constant_inputs(self.input_names, u_bar)
+        return self.equilibria_many(u[None], scaled=scaled)[0]
+
+    def equilibria_many(self, U: np.ndarray, *, scaled: bool = True) -> list[list[Equilibrium]]:
+        """:meth:`equilibria` at every row of ``U`` (G, n_u), one list per row (all rows' Newton iterations batched)."""
+        U = np.asarray(U, dtype=float).reshape(-1, len(self.input_names))
+        for row in U:
+            constant_inputs(self.input_names, row)
+        if not scaled:
+            s = self.scales
+            rows = self.equilibria_many(s.model_inputs(U))
+            return [equilibria_rescaled(eqs, s.output_scale, s.input_scales) for eqs in rows]
+        with blas_threads():
+            found = state_fixed_points(self.net, self.scaler.inputs(U))
+        return [
+            [Equilibrium(float(self.scaler.output_values(yt)), bool(st), ev, tuple(map(float, u))) for yt, st, ev in f]
+            for f, u in zip(found, U)
+        ]
+
+    # -- presentation, persistence --------------------------------------------
+    def describe(self) -> ModelDescription:
+        nx, H = self.n_states, self.net.f.hidden
+        text = (
+            f"neural state-space model: x(k+1) = A x + B u + f(x, u), {self.output_name}(k) = C x + D u + h(x, u); "
+            f"{nx} states, {H} tanh units in f and in h, {self.n_parameters} parameters (encoder {self.n_encoder_parameters}"
+            f" from the past {self.encoder.na} outputs and {self.encoder.nb} inputs)"
+        )
+        md = "\n".join(
+            [
+                "### Neural state-space model (simulation-error training, encoder)",
+                "",
+                f"- state: {nx} states; linear part initialised by an output-error model of order {self.linear.get('order', nx)}",
+                f"- residual networks f (→ {nx}) and h (→ 1): one layer of {H} tanh units each, on [x, ũ]",
+                f"- inputs {', '.join('`' + n + '`' for n in self.input_names)} and output standardised inside the model",
+                f"- encoder: x(k) from {self.output_name}(k−{self.encoder.na}..k−1) and the inputs (k−{self.encoder.nb}..k−1), "
+                f"{self.encoder.residual.hidden} tanh units, {self.n_encoder_parameters} parameters (initial states only)",
+                f"- parameters: {self.n_parameters} (model), channel scales {self.scales.kind}",
+                "",
+                "Reference: Beintema, Schoukens & Tóth (2021), nonlinear state-space identification using deep encoder networks.",
+            ]
+        )
+        details: dict[str, Any] = {
+            "n_states": nx,
+            "hidden": H,
+            "n_encoder_parameters": self.n_encoder_parameters,
+            "linear": dict(self.linear),
+            "hyper": dict(self.hyper),
+        }
+        if self.training_ is not None:
+            details["training"] = dict(self.training_.__dict__)
+        return ModelDescription(MODEL_KIND, self.n_parameters, None, text, md, details)
+
+    def to_dict(self, *, include_parameters: bool = False) -> dict[str, Any]:
+        """JSON-able description; with ``include_parameters`` the weights of both networks as nested lists."""
+        d: dict[str, Any] = {
+            "kind": MODEL_KIND,
+            "version": MODEL_VERSION,
+            "name": self.name,
+            "input_names": list(self.input_names),
+            "output_name": self.output_name,
+            "n_states": self.n_states,
+            "hidden": self.net.f.hidden,
+            "encoder": {"na": self.encoder.na, "nb": self.encoder.nb, "hidden": self.encoder.residual.hidden},
+            "n_parameters": self.n_parameters,
+            "n_encoder_parameters": self.n_encoder_parameters,
+            "standardisation": self.scaler.to_dict(),
+            "y_range": list(self.y_range),
+            "linear": dict(self.linear),
+            "hyper": dict(self.hyper),
+            "training": None if self.training_ is None else dict(self.training_.__dict__),
+            "loss_history": {k: np.asarray(v).tolist() for k, v in self.loss_history_.items()},
+            "scaling": self.scales.to_dict(),
+        }
+        if include_parameters:
+            d["parameters"] = {
+                part: {k: v.detach().cpu().numpy().tolist() for k, v in m.state_dict().items()}
+                for part, m in (("model", self.net), ("encoder", self.encoder))
+            }
+        return d
+
+    def document(self, metadata: Mapping[str, Any] | None = None) -> dict[str, Any]:
+        """The whole model as one JSON document, weights included, ``run`` = ``metadata``, and the sha256
+        ``checksum`` of everything else (:func:`~workbench.core.io.document_checksum`)."""
+        d = self.to_dict(include_parameters=True)
+        if metadata is not None:
+            d["run"] = dict(metadata)
+        d["checksum"] = document_checksum(d)
+        return d
+
+    def save(self, path: str | Path, *, metadata: Mapping[str, Any] | None = None) -> tuple[Path]:
+        """Write the model as ONE JSON file (``.json`` appended when missing), atomically; no pickle. Returns ``(path,)``."""
+        p = Path(path)
+        pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
+        write_checked_json(pj, self.document(metadata), indent=1)
+        return (pj,)
+
+    @classmethod
+    def load(cls, path: str | Path, **_: Any) -> NeuralSSFitted:
+        """Read a model written by :meth:`save`; every error is a ValueError naming the file (FileNotFoundError
+        for a missing one)."""
+        from workbench.neural.persistence import from_document
+
+        p = Path(path)
+        pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
+        if not pj.is_file():
+            raise FileNotFoundError(f"neural state-space model file {pj} does not exist")
+        try:
+            return from_document(read_json(pj))
+        except ValueError as exc:
+            raise ValueError(f"{pj}: {exc}") from None
+
+    @classmethod
+    def from_dict(cls, d: Mapping[str, Any]) -> NeuralSSFitted:
+        """Rebuild from :meth:`document` (ValueError naming the bad field)."""
+        from workbench.neural.persistence import from_document
+
+        return from_document(d)
+
+    def __repr__(self) -> str:
+        return (
+            f"NeuralSSFitted(states={self.n_states}, hidden={self.net.f.hidden}, parameters={self.n_parameters}, "
+            f"encoder={self.n_encoder_parameters} from {self.encoder.na}/{self.encoder.nb} past outputs/inputs, "
+            f"scaling {self.scales.kind})"
+        )
