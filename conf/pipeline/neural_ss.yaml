@@ -19,11 +19,11 @@ networks:                # Networks
   nb: 10
   encoder_hidden: 16
 training:                # SimulationTraining
-  horizon: 100
-  batch_size: 128
-  batches_per_epoch: 50
-  epochs: 40
-  lr: 0.001
+  horizon: 50
+  batch_size: 32
+  batches_per_epoch: 20
+  epochs: 30
+  lr: 0.003
   lr_final: 1.0e-05
   clip: 1.0
   patience: 10

@@ -21,6 +21,10 @@ from scipy.signal import lfilter
 
 #: most samples a free run from rest is given to forget its initial state before its error counts
 MAX_BURN_IN = 1000
+#: the order chosen is the lowest whose held-out RMSE is within this share of the best order's: an order that gains
+#: less is a near pole-zero cancellation, a barely excited mode that makes the realisation ill-conditioned (the
+#: damper: orders 1..4 within 0.7 %, order 4's poles moved by 0.35 in one Adam step of 3e-3)
+ORDER_TOLERANCE = 0.02
 #: spectral radius above which a fitted denominator counts as unstable (the OE refinement is then refused)
 MAX_RADIUS = 0.9999
 
@@ -109,14 +113,17 @@ def choose_order(
     y: np.ndarray, u: np.ndarray, n_fit: int, orders: Sequence[int], max_nfev: int
 ) -> tuple[LinearModel, list[LinearModel]]:
     """The OE model of each order fitted on samples 0..n_fit−1 of (y (N,), u (N, n_u)), its free run over the whole
-    record scored on samples n_fit.. (all of them when n_fit = N); returns (best, every candidate)."""
+    record scored on samples n_fit.. (all of them when n_fit = N); returns (the chosen one: the lowest order within
+    :data:`ORDER_TOLERANCE` of the best RMSE, every candidate)."""
     cands = []
     for n in orders:
         m = output_error(y[:n_fit], u[:n_fit], arx(y[:n_fit], u[:n_fit], n), max_nfev)
         part = slice(n_fit, None) if n_fit < len(y) else slice(None)
         e = m.simulate(u)[part] - y[part]
         cands.append(LinearModel(m.a, m.b, m.c, float(np.sqrt(np.mean(e**2)))))
-    best = min(cands, key=lambda c: (not np.isfinite(c.rmse), c.rmse))
+    finite = [c for c in cands if np.isfinite(c.rmse)] or cands
+    low = min(c.rmse for c in finite)
+    best = min((c for c in finite if not c.rmse > (1.0 + ORDER_TOLERANCE) * low), key=lambda c: c.order)
     return best, cands
 
 
@@ -127,3 +134,18 @@ def simulated_states(A: np.ndarray, B: np.ndarray, bx: np.ndarray, u: np.ndarray
     for k in range(u.shape[0] - 1):
         x[k + 1] = A @ x[k] + bu[k]
     return x
+
+
+def whitened(ss: tuple[np.ndarray, ...], x: np.ndarray, k0: int) -> tuple[tuple[np.ndarray, ...], np.ndarray]:
+    """The realisation ``ss`` = (A, B, C, D, b_x) in the basis where its states x (N, n) have unit covariance over
+    samples k0..: x' = T x with T = L⁻¹, P = L Lᵀ the states' covariance (A' = T A T⁻¹, B' = T B, C' = C T⁻¹,
+    b_x' = T b_x). The companion form's coefficients are ill-conditioned for lightly damped poles (a step of
+    1e-3 on a_i can move a pole out of the unit disc); in this basis every entry is O(1) and so are the states
+    the residual networks read. Returns (the realisation, the transformed states (N, n))."""
+    A, B, C, D, bx = ss
+    P = np.cov(x[k0:].T).reshape(A.shape)
+    scale = float(np.trace(P)) / A.shape[0]
+    P = P + 1e-12 * max(scale, 1e-300) * np.eye(A.shape[0])
+    Lc = np.linalg.cholesky(P)
+    T = np.linalg.inv(Lc)
+    return (T @ A @ Lc, T @ B, C @ Lc, D, T @ bx), x @ T.T

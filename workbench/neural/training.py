@@ -3,11 +3,12 @@
 1. standardise inputs and output on the training part of the record (a held-out tail of ``validation_fraction``
    is kept for early stopping);
 2. linear part: an output-error model of each order in ``orders`` (:mod:`workbench.neural.linear`), the best on
-   the held-out tail, as its observer canonical realisation; residual networks f, h zero;
+   the held-out tail, realised in the basis where its simulated states are white (unit covariance); residual
+   networks f, h zero;
 3. encoder: its linear map by least squares from the past windows to the linear model's states, residual zero;
 4. Adam on the truncated simulation error: per batch, ``batch_size`` subsections of ``horizon`` samples drawn
-   across the training part, each started from the encoder's state; gradient-norm clipping, cosine decay of
-   the learning rate over all ``epochs × batches_per_epoch`` steps;
+   across the training part, each started from the encoder's state; gradient-norm clipping, a short linear
+   warm-up, then cosine decay of the learning rate over all ``epochs × batches_per_epoch`` steps;
 5. after every epoch, the full free run of the held-out tail (started by the encoder from its first samples):
    the best parameters are kept and training stops after ``patience`` epochs without improvement, at the time
    budget, or when the loss diverges (best parameters kept, ``success`` False).
@@ -29,7 +30,7 @@ import torch
 from workbench.core.progress import Progress
 from workbench.core.results import TrainingReport
 from workbench.neural.fitted import NeuralSSFitted, Standardisation
-from workbench.neural.linear import LinearModel, burn_in, choose_order, simulated_states
+from workbench.neural.linear import LinearModel, burn_in, choose_order, simulated_states, whitened
 from workbench.neural.network import DTYPE, Encoder, StateSpaceNet
 from workbench.rbf.adam import Adam
 
@@ -37,6 +38,12 @@ logger = logging.getLogger("workbench.neural")
 
 #: standardised MSE above which a training loss counts as diverged
 DIVERGENCE_LOSS = 1e6
+#: ridge of the encoder's least-squares initialisation, relative to the rows' count (the rows are standardised):
+#: the past windows of a smooth record are nearly collinear (15 + 15 lags of the oscillator: weights up to 1e4
+#: without it, 21 with it, the same held-out free-run error)
+ENCODER_RIDGE = 1e-6
+#: most steps of learning-rate warm-up (:func:`warmup_steps`)
+MAX_WARMUP = 200
 
 
 @dataclass(frozen=True)
@@ -93,15 +100,17 @@ def initial_model(rec: Record, s: TrainingSettings) -> tuple[StateSpaceNet, Enco
     """The network with its linear part from the best OE model, the encoder fitted to that model's states."""
     y, u = rec.y.cpu().numpy(), rec.u.cpu().numpy()
     best, cands = choose_order(y, u, rec.split, s.orders, s.oe_max_nfev)
-    A, B, C, D, bx = (torch.as_tensor(a) for a in best.state_space())
+    ss = best.state_space()
+    x_lin = simulated_states(ss[0], ss[1], ss[4], u[: rec.split])
+    ss, x_lin = whitened(ss, x_lin, burn_in(rec.split))
+    A, B, C, D, bx = (torch.as_tensor(a) for a in ss)
     net = StateSpaceNet(A, B, C, D, s.hidden, bx=bx)
     enc = Encoder(s.na, s.nb, u.shape[1], best.order, s.encoder_hidden)
-    x_lin = simulated_states(A.numpy(), B.numpy(), bx.numpy(), u[: rec.split])
     fit_encoder_linear(enc, y[: rec.split], u[: rec.split], x_lin)
     return net.to(s.device), enc.to(s.device), best, cands
 
 
-def fit_encoder_linear(enc: Encoder, y: np.ndarray, u: np.ndarray, x: np.ndarray, ridge: float = 1e-12) -> None:
+def fit_encoder_linear(enc: Encoder, y: np.ndarray, u: np.ndarray, x: np.ndarray, ridge: float = ENCODER_RIDGE) -> None:
     """The encoder's linear map by ridge least squares of the states x (N, n_x) on the past windows of
     ỹ (N,) and ũ (N, n_u) (rows k ≥ max(window, burn_in(N)): x is a free run from rest)."""
     L, N = enc.window, y.shape[0]
@@ -167,8 +176,18 @@ class Stopper:
 
 
 def cosine_lr(step: int, total: int, lr: float, lr_final: float) -> float:
-    """Cosine decay from ``lr`` at step 0 to ``lr_final`` at step ``total``."""
+    """Linear warm-up over the first :func:`warmup_steps` steps, then cosine decay from ``lr`` to ``lr_final`` at
+    step ``total``. Adam's first steps move every parameter by about the learning rate whatever its gradient;
+    the warm-up keeps them from throwing the linear part's poles out of the unit disc."""
+    w = warmup_steps(total)
+    if step < w:
+        return lr * (step + 1) / (w + 1)
     return lr_final + 0.5 * (lr - lr_final) * (1.0 + math.cos(math.pi * min(step, total) / max(total, 1)))
+
+
+def warmup_steps(total: int) -> int:
+    """Steps of linear warm-up: 5 % of all, at most :data:`MAX_WARMUP`."""
+    return min(MAX_WARMUP, total // 20)
 
 
 def run_epoch(net: StateSpaceNet, enc: Encoder, rec: Record, opt: Adam, s: TrainingSettings, state: dict) -> float:

@@ -86,7 +86,9 @@ class Networks(Part):
 
 @dataclass(frozen=True)
 class SimulationTraining(Part):
-    """Training on the truncated simulation error (:mod:`workbench.neural.training`).
+    """Training on the truncated simulation error (:mod:`workbench.neural.training`). The defaults are a small
+    size for the default damper record (1,500 samples: 600 Adam steps); ``experiment=bouc_wen_neural`` sets the
+    full size (T = 100, batches of 128, 10,000 steps).
 
     Parameters
     ----------
@@ -110,11 +112,11 @@ class SimulationTraining(Part):
         Wall-clock budget of the fit, s: training stops after the epoch that reaches it (None: none).
     """
 
-    horizon: int = 100
-    batch_size: int = 128
-    batches_per_epoch: int = 50
-    epochs: int = 40
-    lr: float = 1e-3
+    horizon: int = 50
+    batch_size: int = 32
+    batches_per_epoch: int = 20
+    epochs: int = 30
+    lr: float = 3e-3
     lr_final: float = 1e-5
     clip: float = 1.0
     patience: int = 10
