@@ -241,3 +241,16 @@ def test_bad_settings_are_refused_naming_the_field():
     u, y = nonlinear_record(100)
     with pytest.raises(ValueError, match="no training subsection"):
         NeuralSSPipeline(**TINY).set_params(training__horizon=90).fit(u, y, scaling="none")
+
+
+def test_experiment_bouc_wen_neural_composes_the_full_size_pipeline(compose_cfg):
+    from hydra.utils import instantiate
+
+    cfg = compose_cfg(["experiment=bouc_wen_neural", "tracking=off"])
+    assert list(cfg.pipelines) == ["neural_ss"] and cfg.data._target_.endswith("BoucWenData")
+    p = instantiate(cfg.catalog.neural_ss)
+    assert isinstance(p, NeuralSSPipeline) and p.linear.orders == (3,)
+    assert (p.networks.hidden, p.networks.na, p.networks.nb) == (16, 15, 15)
+    assert (p.training.horizon, p.training.batch_size, p.training.lr) == (100, 128, 1e-3)
+    default = instantiate(compose_cfg(["tracking=off"]).catalog.neural_ss)
+    assert default.get_params() == NeuralSSPipeline().get_params()
