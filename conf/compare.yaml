@@ -14,6 +14,7 @@ defaults:
   - pipeline@catalog.rbf: rbf
   - pipeline@catalog.arx: arx
   - pipeline@catalog.oe: oe
+  - pipeline@catalog.neural_ss: neural_ss   # not in the default list: pipelines=[neural_ss] or experiment=bouc_wen_neural
   - tracking: rerun
   - _self_
   - optional experiment: null   # after _self_: a preset overrides this file's values

@@ -28,6 +28,7 @@ from workbench.experiment.tuning import TuneSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.linear import ARXPipeline, OEPipeline
+from workbench.pipelines.neural_ss import NeuralSSPipeline
 from workbench.pipelines.parts import Part
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
@@ -114,6 +115,7 @@ RBFConf = schema_of(RBFPipeline, "workbench.pipelines.rbf.RBFPipeline")
 SEMConf = schema_of(SEMPipeline, "workbench.pipelines.sem.SEMPipeline")
 ARXConf = schema_of(ARXPipeline, "workbench.pipelines.linear.ARXPipeline")
 OEConf = schema_of(OEPipeline, "workbench.pipelines.linear.OEPipeline")
+NeuralSSConf = schema_of(NeuralSSPipeline, "workbench.pipelines.neural_ss.NeuralSSPipeline")
 MRDamperDataConf = schema_of(MRDamperData, "workbench.data.MRDamperData")
 CSVDataConf = schema_of(CSVData, "workbench.data.CSVData")
 BoucWenDataConf = schema_of(BoucWenData, "workbench.data.BoucWenData")
@@ -141,10 +143,21 @@ TARGETS: dict[str, type] = {
     "workbench.pipelines.cluster.ClusterPipeline": ClusterPipeline,
     "workbench.pipelines.rbf.RBFPipeline": RBFPipeline,
     "workbench.pipelines.sem.SEMPipeline": SEMPipeline,
+    "workbench.pipelines.linear.ARXPipeline": ARXPipeline,
+    "workbench.pipelines.linear.OEPipeline": OEPipeline,
+    "workbench.pipelines.neural_ss.NeuralSSPipeline": NeuralSSPipeline,
     **{f"{c.__module__}.{c.__qualname__}": c for c in (MRDamperData, CSVData, BoucWenData, *_parts())},
 }
 _DATA_BASES = (MRDamperData, CSVData, BoucWenData)
-_PIPELINE_BASES = (ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline)
+_PIPELINE_BASES = (
+    ClassicalPipeline,
+    ClusterPipeline,
+    RBFPipeline,
+    SEMPipeline,
+    ARXPipeline,
+    OEPipeline,
+    NeuralSSPipeline,
+)
 
 
 def targets(role: str) -> tuple[str, ...]:
@@ -232,6 +245,7 @@ def register(cs: ConfigStore | None = None) -> ConfigStore:
     cs.store(group="pipeline", name="sem_schema", node=SEMConf)
     cs.store(group="pipeline", name="arx_schema", node=ARXConf)
     cs.store(group="pipeline", name="oe_schema", node=OEConf)
+    cs.store(group="pipeline", name="neural_ss_schema", node=NeuralSSConf)
     cs.store(group="data", name="mr_damper_schema", node=MRDamperDataConf)
     cs.store(group="data", name="csv_schema", node=CSVDataConf)
     cs.store(group="data", name="bouc_wen_schema", node=BoucWenDataConf)

@@ -1,6 +1,8 @@
 """The identification pipelines, each ``fit(train: Dataset)`` or ``fit(U, y)`` -> a fitted model
 (docs/design.md, "Contracts"): classical (ERR + AIC), cluster (term clusters), sem (simulation-error
-selection), rbf (torch RBF-NARX), and the linear baselines arx (least squares) and oe (output error). Imported on first use: the RBF pipeline imports torch."""
+selection), rbf (torch RBF-NARX), neural_ss (torch neural state-space model), and the linear baselines arx
+(least squares) and oe (output error). Imported on first use: the RBF and neural state-space pipelines import
+torch when they fit."""
 
 from importlib import import_module
 from typing import Any
@@ -13,6 +15,7 @@ _EXPORTS = {
     "RBFPipeline": "rbf",
     "ARXPipeline": "linear",
     "OEPipeline": "linear",
+    "NeuralSSPipeline": "neural_ss",
     "PolynomialFitted": "polynomial_fitted",
     "RBFFitted": "rbf",
     "Fitted": "base",
@@ -28,6 +31,7 @@ PIPELINES = {
     "rbf": "RBFPipeline",
     "arx": "ARXPipeline",
     "oe": "OEPipeline",
+    "neural_ss": "NeuralSSPipeline",
 }
 __all__ = sorted(_EXPORTS)
 
