@@ -9,7 +9,7 @@
 defaults:
   - override /data: bouc_wen
   - override /system: noel_schoukens_2016
-pipelines: [neural_ss]
+pipelines: [arx, oe, neural_ss]   # the linear baselines beside it (issue 31: in every comparison)
 catalog:
   neural_ss:
     linear: {orders: [3]}

@@ -22,6 +22,9 @@ TINY = [
     "pipelines=[classical,cluster,rbf]",
     *(f"data.{k}={v}" for k, v in SIZES.items()),
     "catalog.classical.selection.n_terms=12",
+    # the 12 terms the criterion takes (the held-out choice keeps fewer, none of them sign(Δy)/|Δy| on this
+    # short record): the output-driven model whose bounding structure this test checks
+    "catalog.classical.selection.choice=criterion",
     "catalog.classical.ylag=4",
     "catalog.classical.xlag=4",
     "catalog.cluster.selection.n_order=12",

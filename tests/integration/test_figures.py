@@ -46,6 +46,10 @@ def test_replay_gives_the_runs_own_metrics(two_runs):
     for p, pr in runs.items():
         for s, sr in pr.sets.items():
             want = summary["pipelines"][p]["validation"][s]
+            if want["rrse"] is None:  # a diverged free run: no RRSE in the summary, none in the replay
+                got = sr.metrics["rrse"]  # inf in memory, null in JSON
+                assert (got is None or got == float("inf")) and want["diverged"], (p, s)
+                continue
             assert sr.metrics["rrse"] == pytest.approx(want["rrse"], rel=1e-12, abs=0)
             assert sr.metrics["one_step_rrse"] == pytest.approx(want["one_step_rrse"], rel=1e-12, abs=0)
 

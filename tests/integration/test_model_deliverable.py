@@ -232,7 +232,7 @@ def test_bad_arrays_for_fit_give_one_error_naming_the_argument(fitted_and_data, 
             r"^u: channels .* the model's inputs are",
         ),
         (lambda m, U, y: m.predict_one_step(U, y[:-1]), r"^y has \d+ samples but u has \d+"),
-        (lambda m, U, y: m.simulate(U, y[:3], scaled=True, bound=-1.0), r"bound must be positive"),
+        (lambda m, U, y: m.simulate(U, y[:3], scaled=True, bound=-1.0), r"bound must be a number > 0"),
     ],
 )
 def test_bad_input_to_a_loaded_model_gives_one_error_and_loses_nothing(fitted_and_data, call, match):

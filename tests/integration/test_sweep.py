@@ -3,6 +3,7 @@
 import csv
 import importlib.util
 import os
+import re
 import subprocess
 import sys
 
@@ -49,7 +50,9 @@ def test_a_sweep_prints_one_line_per_job_and_the_aggregate(sweep_2x2):
         num = line.split(":")[0].split()[1]
         row = next(r for r in table.rows if r.job == num)
         rrse = row.summary["pipelines"]["cluster"]["validation"]["random"]["rrse"]
-        assert line.startswith(f"job {num}: ok; random: classical rrse ") and f"cluster rrse {rrse:.3g}" in line
+        # a model with free-run RRSE >= 1 or a diverged one reads "poor" / "diverged" in place of its RRSE
+        assert re.match(rf"job {num}: ok; random: classical (rrse [0-9.e+-]+|poor|diverged), ", line), line
+        assert f"cluster rrse {rrse:.3g}" in line
         assert (sweep_2x2 / num / "summary.md").exists()
     assert out.count("## ") <= (sweep_2x2 / "sweep.md").read_text().count("## ")  # no per-job summary printed
     assert (sweep_2x2 / "sweep.md").read_text().strip().splitlines()[0] in out

@@ -89,6 +89,9 @@ def test_summary_states_the_stability_verdict_and_the_held_out_choice(tiny):
             assert st["lag_part"] is None and "choice" not in p["selection"]
             continue
         assert st["lag_part"]["spectral_radius"] >= 0
+        if name in ("arx", "oe"):  # the linear baselines choose their orders (not a size) on the same part
+            assert p["selection"]["orders"]["chosen"] and "choice" not in p["selection"]
+            continue
         ch = p["selection"]["choice"]
         assert ch["record"] == "the last 20% of the identification record (samples 400..499)"
         assert ch["samples"] == [400, 500] and ch["chosen_size"] == p["n_terms"]

@@ -55,8 +55,10 @@ def test_same_config_and_seed_give_identical_models(twin_runs):
     files = sorted(p.name for p in (ra.output_dir / "models").iterdir())
     assert files == sorted(p.name for p in (rb.output_dir / "models").iterdir())
     assert files == [
+        "arx.json",
         "classical.json",
         "cluster.json",
+        "oe.json",
         "rbf.json",
         "sem.json",
     ]  # one file per model, RBF weights embedded
