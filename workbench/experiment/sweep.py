@@ -242,8 +242,32 @@ def _mean_std(values: Iterable[Any]) -> tuple[float | None, float | None, int]:
     return float(v.mean()), float(v.std(ddof=1)) if v.size > 1 else 0.0, int(v.size)
 
 
+def median_worst(values: Iterable[Any], n_diverged: int) -> tuple[float | None, float | None]:
+    """Median and worst (largest) of an error metric over the realizations, a diverged run counted as ``inf``.
+
+    Parameters
+    ----------
+    values : iterable
+        The metric of each bounded run (None or non-finite values are skipped).
+    n_diverged : int
+        Runs whose free run diverged: each counts as ``inf`` (so the worst is ``inf`` when any diverged, and
+        the median is ``inf`` when half or more did).
+
+    Returns
+    -------
+    (median, worst) : tuple of float or None
+        None, None when there is no run at all.
+    """
+    v = [float(x) for x in values if isinstance(x, (int, float)) and x is not None and math.isfinite(x)]
+    v += [math.inf] * n_diverged
+    if not v:
+        return None, None
+    return float(np.median(v)), max(v)
+
+
 def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> list[dict[str, Any]]:
-    """Mean ± std over seeds per (swept values except seed, pipeline, set); failure and divergence counts."""
+    """Mean ± std over seeds per (swept values except seed, pipeline, set), beside the median and the worst
+    (:func:`median_worst`: a diverged run counts as ``inf``); failure and divergence counts."""
     group_keys = [k for k in table.swept if k not in SEED_KEYS]
     passes = residual_pass_counts(table)
     groups: dict[tuple, list[dict[str, Any]]] = {}
@@ -269,6 +293,10 @@ def aggregate(table: SweepTable, metrics: Sequence[str] = DEFAULT_METRICS) -> li
         for m in metrics:
             mean, std, n = _mean_std(r.get(m) for r in ok if not r.get("diverged"))
             row[f"{m}_mean"], row[f"{m}_std"], row[f"{m}_n"] = mean, std, n
+            diverged = sum(1 for r in ok if r.get("diverged")) if m != "one_step_rrse" else 0
+            row[f"{m}_median"], row[f"{m}_worst"] = median_worst(
+                (r.get(m) for r in ok if not r.get("diverged")), diverged
+            )
         params = _mean_std(r.get("n_parameters") for r in ok)
         row["n_parameters_mean"] = params[0]
         for predictor, fs in passes.get(key[:-1], {}).items():
@@ -372,6 +400,7 @@ def to_markdown(
             _residual_cell(passes.get(key)),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    lines += _median_worst_table(table, index, metric)
     lines += _linear_table(table, rows, index)
     bad = [r for r in table.rows if r.status != "ok"]
     if bad:
@@ -381,6 +410,32 @@ def to_markdown(
             for r in bad
         ]
     return "\n".join(lines) + "\n"
+
+
+def _median_worst_table(table: SweepTable, index: Mapping[tuple, list[Mapping[str, Any]]], metric: str) -> list[str]:
+    """Per swept setting and pipeline: ``metric`` as median / worst over the realizations per set (a diverged
+    run counts as infinite: "∞")."""
+    group_keys = [k for k in table.swept if k not in SEED_KEYS]
+    head = group_keys + ["pipeline"] + [f"{metric} {s} median / worst" for s in table.sets]
+    lines = [
+        "",
+        f"Free-run {metric}, median / worst over the runs of each setting (a diverged run counts as ∞):",
+        "",
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+    ]
+    for key, recs in index.items():
+        by_set = {r["set"]: r for r in recs}
+        cells = [str(v) for v in key[:-1]] + [key[-1]]
+        cells += [_median_worst_cell(by_set.get(s), metric) for s in table.sets]
+        lines.append("| " + " | ".join(cells) + " |")
+    return lines
+
+
+def _median_worst_cell(r: Mapping[str, Any] | None, metric: str) -> str:
+    if r is None or r.get(f"{metric}_median") is None:
+        return "—"
+    return " / ".join("∞" if math.isinf(x) else f"{x:.4f}" for x in (r[f"{metric}_median"], r[f"{metric}_worst"]))
 
 
 def _linear_table(
