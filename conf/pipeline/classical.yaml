@@ -16,6 +16,7 @@ selection:               # FROLSSelection: ERR ordering of up to n_terms terms, 
   rule: min
   choice: validation     # validation: size by free-run error on the held-out last 20 % (criterion reported beside); criterion: AIC alone
   holdout: 0.2
+  choice_rtol: 0.05       # the smallest bounded model within 5 % of the best held-out free-run RRSE (0: the best)
 estimator:               # Estimator: extended least squares
   method: els
   n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow

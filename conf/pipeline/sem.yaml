@@ -15,5 +15,6 @@ selection:               # SEMSelection
   srr_tol: 0.0
   choice: validation     # validation: the search's model with the best free run on the held-out last 20 %; criterion: AIC alone
   holdout: 0.2
+  choice_rtol: 0.05       # the smallest bounded model within 5 % of the best held-out free-run RRSE (0: the best)
 refinement:
   mode: none

@@ -45,6 +45,29 @@ def test_validation_stops_earlier_than_aic_where_the_one_step_criterion_over_fit
     assert choice.free_run_rrse[choice.chosen] <= (1 + CHOICE_RTOL) * np.min(choice.free_run_rrse)
 
 
+def test_choice_rtol_zero_takes_the_best_held_out_model_and_a_larger_one_a_smaller_model():
+    """selection.choice_rtol: 0 takes the bounded candidate of least held-out free-run RRSE; a tolerance
+    takes the smallest within (1 + tol) × that; the summary records the tolerance."""
+    ds = _output_noise_record(0)
+    fits = {
+        tol: ClassicalPipeline(selection=FROLSSelection(n_terms=30, choice_rtol=tol), estimator=Estimator(method="ls"))
+        .fit(ds)
+        .steps.choice
+        for tol in (0.0, 0.05, 0.5)
+    }
+    best = fits[0.0]
+    ok = best.bounded
+    assert best.chosen == int(np.flatnonzero(ok)[np.argmin(best.free_run_rrse[ok])])
+    sizes = [int(c.sizes[c.chosen]) for c in fits.values()]
+    assert sizes[0] >= sizes[1] >= sizes[2] and sizes[2] < sizes[0]
+    for tol, c in fits.items():  # the same candidates, scored the same way: only the rule differs
+        np.testing.assert_array_equal(c.free_run_rrse, best.free_run_rrse)
+        assert c.free_run_rrse[c.chosen] <= (1 + tol) * np.min(c.free_run_rrse[c.bounded])
+        assert c.to_dict()["rtol"] == tol
+    with pytest.raises(ValueError, match="choice_rtol"):
+        FROLSSelection(choice_rtol=-0.1)
+
+
 def test_criterion_choice_is_unchanged_by_the_validation_machinery():
     ds = known_structure_data(800, seed=3)
     sel = FROLSSelection(n_terms=8, choice="criterion")

@@ -41,7 +41,8 @@ class ValidationChoice:
     (inf: diverged); ``excursion`` (n,): the span of its k-step predictions (k = 1..``horizon``) over the
     measured span; ``stress_peak`` (n,): max|ŷ|/max|y| of its free run on the stress record (inf beyond the
     bound; 0 without a stress record); ``chosen``: the index chosen; ``criterion_index``: the index an information criterion
-    chose (``criterion``), reported beside; ``record``: which record was held out, in words.
+    chose (``criterion``), reported beside; ``record``: which record was held out, in words; ``rtol``: the
+    chosen model is the smallest bounded one within (1 + rtol) × the best free-run RRSE.
     """
 
     sizes: np.ndarray
@@ -55,6 +56,7 @@ class ValidationChoice:
     horizon: int
     limit: float
     samples: tuple[int, int] = field(default=(0, 0))
+    rtol: float = CHOICE_RTOL
 
     @property
     def bounded(self) -> np.ndarray:
@@ -69,6 +71,7 @@ class ValidationChoice:
             "samples": list(self.samples),
             "horizon": self.horizon,
             "excursion_limit": self.limit,
+            "rtol": self.rtol,
             "chosen_size": int(self.sizes[self.chosen]),
             "chosen_free_run_rrse": float(self.free_run_rrse[self.chosen]),
             "criterion": self.criterion,
@@ -126,6 +129,7 @@ def choose_on_record(
     stress_bound: float = 10.0,
     horizon: int = KSTEP_HORIZON,
     limit: float = EXCURSION_LIMIT,
+    rtol: float = CHOICE_RTOL,
     bound_factor: float = 100.0,
 ) -> ValidationChoice:
     """The :class:`ValidationChoice` among ``models`` (n ≥ 1) on the held-out inputs ``U`` (N, n_inputs) and
@@ -162,6 +166,7 @@ def choose_on_record(
         int(horizon),
         float(limit),
         samples,
+        float(rtol),
     )
     ok = out.bounded
     pool = np.flatnonzero(ok) if ok.any() else np.arange(len(models))
@@ -169,5 +174,5 @@ def choose_on_record(
     best = float(np.min(free))
     if not np.isfinite(best):
         return dataclasses.replace(out, chosen=int(pool[0]))
-    near = pool[free <= best * (1.0 + CHOICE_RTOL)]
+    near = pool[free <= best * (1.0 + out.rtol)]
     return dataclasses.replace(out, chosen=int(near[np.argmin(sizes[near])]))  # the smallest; ties: the first

@@ -77,7 +77,9 @@ class ClassicalPipeline(PolynomialPipeline):
         choice = None
         if split is not None:
             models = sel.nested_models(OUTPUT, narx_inputs(train))
-            choice = validation_choice(models, split, sel.criterion, sel.chosen_size - 1, train)
+            choice = validation_choice(
+                models, split, sel.criterion, sel.chosen_size - 1, train, self.selection.choice_rtol
+            )
             sel = sel.with_size(int(choice.sizes[choice.chosen]))
         model, els = self.estimator.fit(sel.chosen_terms, narx_signals(train), narx_inputs(train), pool.start)
         steps = {"pool": pool, "selection": sel, "els": els, "choice": choice}

@@ -150,7 +150,9 @@ class ClusterPipeline(PolynomialPipeline):
         choice = None
         if split is not None:
             models = final.nested_models(OUTPUT, narx_inputs(train))
-            choice = validation_choice(models, split, final.criterion, final.chosen_size - 1, train)
+            choice = validation_choice(
+                models, split, final.criterion, final.chosen_size - 1, train, self.selection.choice_rtol
+            )
             final = final.with_size(int(choice.sizes[choice.chosen]))
         model, els = self.estimator.fit(final.chosen_terms, narx_signals(train), narx_inputs(train), pool.start)
         return self._finish(

@@ -29,6 +29,7 @@ from typing import Any, Literal
 from workbench.core.validation import fraction, integer, literal_fields, nonnegative, positive
 from workbench.data import Dataset
 from workbench.narx.candidates import output_function_lags, output_function_terms
+from workbench.narx.choice import CHOICE_RTOL as DEFAULT_CHOICE_RTOL
 from workbench.narx.estimation import ELSResult, fit_narx
 from workbench.narx.frols import SelectionResult, frols
 from workbench.narx.model import PolynomialNARX
@@ -53,6 +54,8 @@ Lags = Literal["unit", "all"]
 RefineMode = Literal["none", "simulation"]
 #: how the model size is chosen: free-run error on a held-out record, or the information criterion alone
 ChoiceMode = Literal["validation", "criterion"]
+#: ``choice_rtol``'s default: the held-out choice's tolerance (``workbench.narx.choice``)
+CHOICE_RTOL = DEFAULT_CHOICE_RTOL
 #: the share of the identification record held out (its last samples) for ``choice: validation``
 HOLDOUT = 0.2
 
@@ -60,6 +63,7 @@ HOLDOUT = 0.2
 def check_choice(part: Any) -> None:
     """``holdout`` in (0, 1) where ``choice`` is ``validation`` (ValueError naming the field)."""
     fraction(part.holdout, "holdout")
+    nonnegative(part.choice_rtol, "choice_rtol")
     if part.choice == "validation" and part.holdout <= 0:
         raise ValueError(f"holdout must be in (0, 1) with choice 'validation', got {part.holdout!r}")
 
@@ -175,6 +179,9 @@ class FROLSSelection(Part):
         free-run error"; the criterion's size reported beside); ``criterion``: the size by the criterion alone.
     holdout : float
         Share of the identification record (its last samples) held out for ``choice: validation``, in (0, 1).
+    choice_rtol : float
+        ``choice: validation`` takes the smallest bounded candidate whose held-out free-run RRSE is at most
+        (1 + choice_rtol) × the best one's (>= 0; 0: the best one).
     """
 
     n_terms: int = 40
@@ -182,6 +189,7 @@ class FROLSSelection(Part):
     rule: Rule = "min"
     choice: ChoiceMode = "validation"
     holdout: float = HOLDOUT
+    choice_rtol: float = CHOICE_RTOL
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -219,6 +227,9 @@ class ClusterSelection(Part):
         ``criterion``: by the criterion alone.
     holdout : float
         Share of the identification record (its last samples) held out for ``choice: validation``, in (0, 1).
+    choice_rtol : float
+        ``choice: validation`` takes the smallest bounded candidate whose held-out free-run RRSE is at most
+        (1 + choice_rtol) × the best one's (>= 0; 0: the best one).
     """
 
     n_order: int = 30
@@ -230,6 +241,7 @@ class ClusterSelection(Part):
     lags: Lags = "unit"
     choice: ChoiceMode = "validation"
     holdout: float = HOLDOUT
+    choice_rtol: float = CHOICE_RTOL
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -260,6 +272,9 @@ class SEMSelection(Part):
         ``criterion``: the step of the lowest criterion.
     holdout : float
         Share of the identification record (its last samples) held out for ``choice: validation``, in (0, 1).
+    choice_rtol : float
+        ``choice: validation`` takes the smallest bounded candidate whose held-out free-run RRSE is at most
+        (1 + choice_rtol) × the best one's (>= 0; 0: the best one).
     """
 
     n_max: int = 10
@@ -268,6 +283,7 @@ class SEMSelection(Part):
     srr_tol: float = 0.0
     choice: ChoiceMode = "validation"
     holdout: float = HOLDOUT
+    choice_rtol: float = CHOICE_RTOL
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""

@@ -18,7 +18,7 @@ from workbench.core.params import constructor_params, params_repr, set_construct
 from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
-from workbench.narx.choice import ValidationChoice, choose_on_record
+from workbench.narx.choice import CHOICE_RTOL, ValidationChoice, choose_on_record
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
 from workbench.narx.steps import SelectionSteps
@@ -148,7 +148,12 @@ def held_out(train: Dataset, holdout: float, min_samples: int, key: str) -> Held
 
 
 def validation_choice(
-    models: list[PolynomialNARX], part: HeldOut, criterion: str, criterion_index: int, train: Dataset
+    models: list[PolynomialNARX],
+    part: HeldOut,
+    criterion: str,
+    criterion_index: int,
+    train: Dataset,
+    rtol: float = CHOICE_RTOL,
 ) -> ValidationChoice:
     """:func:`~workbench.narx.choice.choose_on_record` of ``models`` on the held-out part ``part``, with the
     stress record of the identification record ``train`` (its continuous inputs × ``STRESS_SCALE``, as the
@@ -164,6 +169,7 @@ def validation_choice(
         samples=part.samples,
         stress=stress,
         stress_bound=STRESS_BOUND,
+        rtol=rtol,
     )
 
 
