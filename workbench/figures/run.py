@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -42,34 +43,86 @@ def _cycle(bundle: DataBundle, ds: Dataset) -> slice:
         return slice(None)
 
 
+#: the share of the measured output's range added above and below it on the output figure's axes
+Y_MARGIN = 0.1
+
+
+def measured_limits(y: np.ndarray, margin: float = Y_MARGIN) -> tuple[float, float]:
+    """The y limits of an output axis: the measured output's finite range, widened by ``margin`` of it on
+    each side (a constant record by ``margin`` of its magnitude, or ±1): a model's trace never sets them."""
+    v = np.asarray(y, dtype=float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return -1.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    pad = margin * (hi - lo) or margin * max(abs(lo), abs(hi)) or 1.0
+    return lo - pad, hi + pad
+
+
+def error_limits(y: np.ndarray, errors: list[np.ndarray], margin: float = Y_MARGIN) -> tuple[float, float]:
+    """Symmetric limits of the error axis: the largest finite error of the bounded free runs, at most the
+    measured output's peak-to-peak range (a worse error is off the axis, as a diverged run's is), widened
+    by ``margin``; the measured range where no run is bounded."""
+    lo, hi = measured_limits(y, 0.0)
+    span = (hi - lo) or 1.0
+    finite = [float(np.nanmax(np.abs(e))) for e in errors if np.isfinite(e).any()]
+    top = min(max(finite), span) if finite else span
+    top = top or span
+    return -(1 + margin) * top, (1 + margin) * top
+
+
+def _diverged_mark(a: Any, t: np.ndarray, yhat: np.ndarray, stop: int, color: str) -> None:
+    """A cross where the clipped trace of a diverged free run ends (on the axis edge when its last bounded
+    sample is off the axis) and the text ``diverged at sample N``."""
+    lo, hi = a.get_ylim()
+    tk = float(t[min(max(stop - 1, 0), len(t) - 1)])
+    yk = float(np.clip(yhat[stop - 1], lo, hi)) if stop > 0 and np.isfinite(yhat[stop - 1]) else hi
+    a.plot(tk, yk, "x", color=color, ms=6, clip_on=False)
+    a.annotate(
+        f"diverged at sample {stop}",
+        (tk, yk),
+        xytext=(3, -8 if yk >= (lo + hi) / 2 else 3),
+        textcoords="offset points",
+        color=color,
+        fontsize=6,
+        annotation_clip=False,
+    )
+
+
 @styled
 def output_figure(bundle: DataBundle, runs: Mapping[str, PipelineRun], set_name: str) -> Figure:
-    """Measured and free-run output against time (top) and the free-run error ``y − ŷ`` (bottom); a
-    diverged free run is drawn up to its divergence and marked there."""
+    """Measured and free-run output against time (top) and the free-run error ``y − ŷ`` (bottom).
+
+    The output axis spans the measured output (:func:`measured_limits`), the error axis the bounded runs'
+    errors (:func:`error_limits`): a diverged free run, drawn up to its divergence, is clipped at the axes,
+    marked where it left them and labelled ``diverged at sample N``."""
     ds = bundle.validation[set_name]
     t = np.asarray(ds.t, dtype=float) - float(ds.t[0])
     y = physical(bundle, ds, ds.output_name)
     fig, ax = new_figure(DOUBLE, 3.3, 2, 1, sharex=True, height_ratios=[2.0, 1.0])
     top, bottom = ax[0, 0], ax[1, 0]
     top.plot(t, y, color=MEASURED, lw=0.9, label="measured")
+    top.set_ylim(*measured_limits(y))
     col = colors(list(runs))
+    bounded_errors, ends = [], []
     for name, run in runs.items():
         sr = run.sets.get(set_name)
         if sr is None:
             continue
         yhat = physical(bundle, ds, ds.output_name, sr.simulation.y)
         k = sr.simulation.diverged_at if sr.simulation.diverged else None
-        stop = len(t) if k is None else int(k)
-        rrse = sr.metrics.get("rrse")
-        text = (
-            f"{name} (diverged at t = {t[min(stop, len(t) - 1)]:.2f} s)"
-            if k is not None
-            else f"{name} (RRSE {rrse:.3f})"
-        )
+        stop = len(t) if k is None else min(int(k), len(t))
+        if k is None:
+            text = f"{name} (RRSE {sr.metrics.get('rrse', float('nan')):.3f})"
+            bounded_errors.append(y - yhat)
+        else:
+            text = f"{name} (diverged at sample {stop}, t = {t[min(stop, len(t) - 1)]:.2f} s)"
+            ends.append((yhat, stop, col[name]))
         top.plot(t[:stop], yhat[:stop], color=col[name], lw=0.8, label=text)
         bottom.plot(t[:stop], (y - yhat)[:stop], color=col[name], lw=0.7)
-        if k is not None and stop > 0:
-            top.plot(t[stop - 1], yhat[stop - 1], "x", color=col[name], ms=6)
+    for yhat, stop, c in ends:
+        _diverged_mark(top, t, yhat, stop, c)
+    bottom.set_ylim(*error_limits(y, bounded_errors))
     top.set_ylabel(label(ds.output_name, ds.units))
     top.set_title(f"{set_name}: measured and free-run output")
     fig.legend(loc="outside lower center", ncols=min(4, len(runs) + 1))
