@@ -5,7 +5,8 @@ Commands (the index: ``--index PATH``, else ``$WORKBENCH_RUN_INDEX``, else ``out
 - ``list [--where KEY OP VALUE]... [--sort [-]KEY]... [--columns K,K,...] [--format table|csv|json]``
 - ``show RUN [--format md|json]``
 - ``compare RUN RUN... [--format md|csv|json] [--recording PATH]``: the tables of a sweep's ``sweep.md``
-  with the config differences as columns; ``--recording``: one comparison ``.rrd`` (the sweep views)
+  with the keys that tell the runs apart as columns (``runquery.varying_keys``); a sweep directory stands for
+  its jobs; ``--recording``: one comparison ``.rrd`` (the sweep views)
 - ``prune [--failed] [--missing] [--older-than DAYS] [--where ...] [--yes]``: a dry run unless ``--yes``
 - ``index [--rebuild] [--root DIR]...``
 
@@ -32,7 +33,7 @@ from typing import Any
 from workbench.core.io import json_safe
 from workbench.experiment.comparison import comparison_table, runs_markdown
 from workbench.experiment.index import RunIndex, default_roots, find_run_dirs, index_location, open_index
-from workbench.experiment.records import SUMMARY, flatten, run_ref
+from workbench.experiment.records import SUMMARY, flatten, run_ref, sweep_job_dirs
 from workbench.experiment.runquery import Keys, default_columns, select, sort_rows, table_rows, text_of
 from workbench.experiment.sweep import DEFAULT_METRICS, aggregate, to_csv, to_markdown
 
@@ -206,9 +207,24 @@ def cmd_show(idx: RunIndex, args: argparse.Namespace) -> str:
     return _json(row_json(row)) + "\n" if args.format == "json" else show_markdown(row)
 
 
-def cmd_compare(idx: RunIndex, args: argparse.Namespace) -> str:
+def compared_runs(idx: RunIndex, targets: Sequence[str]) -> list[Mapping[str, Any]]:
+    """The rows ``targets`` name, a sweep directory standing for its jobs in job order (ValueError naming a
+    sweep that holds no finished job)."""
     rows = idx.rows()
-    runs = [find_run(idx, rows, r) for r in args.runs]
+    out: list[Mapping[str, Any]] = []
+    for t in targets:
+        jobs = sweep_job_dirs(t)
+        if jobs is None:
+            out.append(find_run(idx, rows, t))
+        elif not jobs:
+            raise ValueError(f"compare: the sweep {t} holds no finished job (no N/summary.json)")
+        else:
+            out += [find_run(idx, rows, str(j)) for j in jobs]
+    return out
+
+
+def cmd_compare(idx: RunIndex, args: argparse.Namespace) -> str:
+    runs = compared_runs(idx, args.runs)
     refs = [r["ref"] for r in runs]
     if len(set(refs)) < len(refs):
         raise ValueError(f"compare: a run is named twice ({', '.join(args.runs)} -> refs {', '.join(refs)})")
@@ -297,7 +313,7 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("run")
     p.add_argument("--format", choices=("md", "json"), default="md")
     p = sub.add_parser("compare", help="runs side by side (sweep tables; config differences as columns)")
-    p.add_argument("runs", nargs="+")
+    p.add_argument("runs", nargs="+", help="runs (as `show` takes them) or sweep directories (their jobs)")
     p.add_argument("--format", choices=("md", "csv", "json"), default="md")
     p.add_argument("--recording", metavar="PATH", help="also write one comparison .rrd here")
     p = sub.add_parser("prune", help="remove failed/old runs (a dry run unless --yes)")

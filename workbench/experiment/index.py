@@ -32,7 +32,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from workbench.core.files import UnsafePathError, check_output_path, open_private_file
-from workbench.experiment.records import SUMMARY, RunRecord, run_record
+from workbench.experiment.records import SUMMARY, RunRecord, hydra_keys, run_record
 
 log = logging.getLogger("workbench.index")
 
@@ -53,7 +53,7 @@ _DDL = (
     """CREATE TABLE IF NOT EXISTS runs (
         ref TEXT PRIMARY KEY, path TEXT UNIQUE NOT NULL, run_id TEXT, time TEXT, status TEXT, error TEXT,
         git_commit TEXT, dirty INTEGER, data TEXT, data_file TEXT, data_fingerprint TEXT, sweep TEXT, job TEXT,
-        choices TEXT, config TEXT, files TEXT, summary_mtime REAL, indexed_at TEXT)""",
+        choices TEXT, config TEXT, files TEXT, summary_mtime REAL, indexed_at TEXT, hydra TEXT)""",
     """CREATE TABLE IF NOT EXISTS pipelines (
         ref TEXT NOT NULL, pipeline TEXT NOT NULL, status TEXT, error TEXT, PRIMARY KEY (ref, pipeline))""",
     """CREATE TABLE IF NOT EXISTS metrics (
@@ -82,6 +82,10 @@ RUN_COLUMNS = (
     "files",
     "summary_mtime",
 )
+#: a column added to ``runs`` after schema version 1 was written (``ALTER TABLE ... ADD COLUMN`` on opening an
+#: earlier file: older builds read and write the table as before): the run's Hydra overrides and interpolated
+#: keys (``RunRecord.overrides``, ``.derived``) as JSON; NULL in a row an earlier build wrote (read from its files)
+HYDRA_COLUMN = "hydra"
 
 
 class RunIndexError(ValueError):
@@ -252,16 +256,18 @@ class RunIndex:
     # -- reading ------------------------------------------------------------------------
 
     def rows(self) -> list[dict[str, Any]]:
-        """Every run as a dict: the ``runs`` columns (choices, config, files decoded), ``pipelines``
-        {name: {status, error}} and ``metrics`` {(pipeline, set, metric): value}; newest first."""
+        """Every run as a dict: the ``runs`` columns (choices, config, files decoded), ``overrides`` and
+        ``derived`` (:class:`~workbench.experiment.records.RunRecord`), ``pipelines`` {name: {status, error}}
+        and ``metrics`` {(pipeline, set, metric): value}; newest first."""
         con = self.con
         out: dict[str, dict[str, Any]] = {}
-        cols = ", ".join(RUN_COLUMNS)
-        for r in con.execute(f"SELECT {cols} FROM runs ORDER BY time DESC, path"):
-            row = dict(zip(RUN_COLUMNS, r))
+        names = [*RUN_COLUMNS, HYDRA_COLUMN] if _has_hydra_column(con) else list(RUN_COLUMNS)
+        for r in con.execute(f"SELECT {', '.join(names)} FROM runs ORDER BY time DESC, path"):
+            row = dict(zip(names, r))
             for k in ("choices", "config", "files"):
                 row[k] = json.loads(row[k]) if row[k] else ({} if k != "files" else [])
             row["dirty"] = None if row["dirty"] is None else bool(row["dirty"])
+            row.update(_hydra_fields(row.pop(HYDRA_COLUMN, None), row["path"]))
             row["pipelines"], row["metrics"] = {}, {}
             out[row["ref"]] = row
         for ref, p, status, error in con.execute("SELECT ref, pipeline, status, error FROM pipelines"):
@@ -271,6 +277,20 @@ class RunIndex:
             if ref in out:
                 out[ref]["metrics"][(p, s, m)] = v
         return list(out.values())
+
+
+def _has_hydra_column(con: sqlite3.Connection) -> bool:
+    return any(c[1] == HYDRA_COLUMN for c in con.execute("PRAGMA table_info(runs)"))
+
+
+def _hydra_fields(text: str | None, path: str) -> dict[str, Any]:
+    """``overrides`` and ``derived`` of a row from its :data:`HYDRA_COLUMN` (read from the run's Hydra
+    record where an earlier build left the column empty)."""
+    doc = json.loads(text) if text else None
+    if not isinstance(doc, dict):
+        overrides, derived = hydra_keys(path)
+        return {"overrides": overrides, "derived": derived}
+    return {"overrides": doc.get("overrides"), "derived": list(doc.get("derived") or [])}
 
 
 def _upsert(con: sqlite3.Connection, rec: RunRecord) -> None:
@@ -283,10 +303,11 @@ def _upsert(con: sqlite3.Connection, rec: RunRecord) -> None:
             values[i] = json.dumps(values[i], sort_keys=True, default=str)
         elif c == "dirty" and values[i] is not None:
             values[i] = int(values[i])
-    marks = ", ".join("?" for _ in (*RUN_COLUMNS, 0))
+    marks = ", ".join("?" for _ in (*RUN_COLUMNS, 0, 0))
+    hydra = json.dumps({"overrides": rec.overrides, "derived": rec.derived}, sort_keys=True)
     con.execute(
-        f"INSERT INTO runs ({', '.join(RUN_COLUMNS)}, indexed_at) VALUES ({marks})",
-        [*values, time.strftime("%Y-%m-%d %H:%M:%S")],
+        f"INSERT INTO runs ({', '.join(RUN_COLUMNS)}, indexed_at, {HYDRA_COLUMN}) VALUES ({marks})",
+        [*values, time.strftime("%Y-%m-%d %H:%M:%S"), hydra],
     )
     con.executemany(
         "INSERT INTO pipelines VALUES (?, ?, ?, ?)",
@@ -369,6 +390,20 @@ def _prepare(con: sqlite3.Connection) -> None:
     version = con.execute("SELECT value FROM meta WHERE key = 'schema_version'").fetchone()
     if version is None or version[0] != SCHEMA_VERSION:
         raise CorruptIndexError(f"schema version {version[0] if version else None!r}, expected {SCHEMA_VERSION}")
+    if not _has_hydra_column(con):
+        retrying(lambda: _add_hydra_column(con), "adding the hydra column")
+
+
+def _add_hydra_column(con: sqlite3.Connection) -> None:
+    """Add :data:`HYDRA_COLUMN` to an index an earlier build wrote (another process may have just done it)."""
+    con.execute("BEGIN IMMEDIATE")
+    try:
+        if not _has_hydra_column(con):
+            con.execute(f"ALTER TABLE runs ADD COLUMN {HYDRA_COLUMN} TEXT")
+    except BaseException:
+        con.execute("ROLLBACK")
+        raise
+    con.execute("COMMIT")
 
 
 def _move_aside(path: Path) -> Path | None:

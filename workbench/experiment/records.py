@@ -7,6 +7,10 @@ index can always be rebuilt from the run directories (the files are the source o
   the resolved config, per pipeline its status and scalars, per pipeline and validation set every numeric
   metric of the summary (nested ones flattened with dots: ``loop_area.F-x``, ``local_memory.ratio``);
 - ``.hydra/hydra.yaml`` (when Hydra ran it): the config-group choices (``data: csv_damper``);
+- ``.hydra/overrides.yaml`` and ``.hydra/config.yaml`` (when Hydra ran it): the keys the user set on the
+  command line (``seed=1``, ``data=csv_damper``) and the keys whose value follows another's (an interpolation
+  such as ``catalog.rbf.seed: ${seed}``, kept unresolved in Hydra's record): what tells runs apart
+  (:func:`workbench.experiment.runquery.varying_keys`);
 - the directory itself: its time (Hydra's ``DATE/TIME-*`` layout, else the summary's modification time),
   the sweep it belongs to (a numbered job directory beside a ``multirun.yaml``) and its files.
 """
@@ -18,7 +22,7 @@ import math
 import os
 import re
 import time
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterable, Iterator, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,6 +76,10 @@ class RunRecord:
     pipelines: dict[str, dict[str, Any]] = field(default_factory=dict)
     metrics: list[tuple[str, str, str, float]] = field(default_factory=list)
     summary_mtime: float = 0.0
+    #: the command line's overrides (key -> value as written; None: no Hydra record, e.g. a library run)
+    overrides: dict[str, str] | None = None
+    #: dotted config keys whose recorded value is an interpolation of others (``catalog.rbf.seed``)
+    derived: list[str] = field(default_factory=list)
 
 
 def run_ref(path: str | os.PathLike[str]) -> str:
@@ -125,6 +133,62 @@ def _choices(directory: Path) -> dict[str, Any]:
     except (OSError, ValueError, yaml.YAMLError, AttributeError):
         return {}
     return {str(k): v for k, v in choices.items() if not str(k).startswith("hydra/")}
+
+
+_OVERRIDE = re.compile(r"^([^=]+)=(.*)$")
+
+
+def override_dict(overrides: Iterable[str]) -> dict[str, str]:
+    """``["seed=1", "+data.x=2"]`` -> ``{"seed": "1", "data.x": "2"}`` (the ``+``/``~``/``++`` prefixes dropped)."""
+    out = {}
+    for o in overrides:
+        m = _OVERRIDE.match(str(o).strip().strip("'\""))
+        if m:
+            out[m.group(1).lstrip("+~")] = m.group(2)
+    return out
+
+
+def _hydra_yaml(directory: Path, name: str) -> Any:
+    """The parsed ``.hydra/<name>`` of a run, None where it is missing or unreadable."""
+    path = directory / ".hydra" / name
+    if not path.is_file():
+        return None
+    try:
+        return yaml.safe_load(read_input_text(path, MAX_TEXT_BYTES, "Hydra record"))
+    except (OSError, ValueError, yaml.YAMLError):
+        return None
+
+
+def interpolated_keys(config: Any, prefix: str = "") -> list[str]:
+    """The dotted keys of an unresolved config whose value is (or holds) an interpolation ``${...}``: they
+    follow other keys (``catalog.rbf.seed: ${seed}``, ``data.params: ${system.params}``)."""
+    if isinstance(config, Mapping):
+        return [k for key, v in config.items() for k in interpolated_keys(v, f"{prefix}{key}.")]
+    if isinstance(config, list):
+        return [prefix[:-1]] if any(interpolated_keys(v, prefix) for v in config) else []
+    return [prefix[:-1]] if isinstance(config, str) and "${" in config else []
+
+
+def hydra_keys(directory: str | os.PathLike[str]) -> tuple[dict[str, str] | None, list[str]]:
+    """(the command line's overrides, the interpolated config keys) of the run in ``directory`` from
+    Hydra's record; (None, []) for a run Hydra did not record."""
+    directory = Path(directory)
+    task = _hydra_yaml(directory, "overrides.yaml")
+    overrides = override_dict(str(o) for o in task) if isinstance(task, list) else None
+    config = _hydra_yaml(directory, "config.yaml")
+    return overrides, sorted(interpolated_keys(config)) if isinstance(config, Mapping) else []
+
+
+def sweep_job_dirs(directory: str | os.PathLike[str]) -> list[Path] | None:
+    """The job directories of the sweep in ``directory`` (numbered subdirectories holding a summary, in job
+    order); None when ``directory`` is no sweep (a run itself, or without numbered jobs)."""
+    directory = Path(directory)
+    if not directory.is_dir() or (directory / SUMMARY).exists():
+        return None
+    jobs = [d for d in directory.iterdir() if d.name.isdigit() and (d / SUMMARY).is_file()]
+    if not jobs and not (directory / "multirun.yaml").is_file():
+        return None
+    return sorted(jobs, key=lambda d: int(d.name))
 
 
 def _run_time(directory: Path, mtime: float) -> str:
@@ -204,6 +268,7 @@ def run_record(directory: str | os.PathLike[str]) -> RunRecord:
     commit = (summary.get("environment") or {}).get("git_commit")
     data, data_file = _data_source(config, choices)
     sweep, job = _sweep_of(directory)
+    overrides, derived = hydra_keys(directory)
     mtime = (directory / SUMMARY).stat().st_mtime
     rec = RunRecord(
         path=str(directory),
@@ -223,6 +288,8 @@ def run_record(directory: str | os.PathLike[str]) -> RunRecord:
         config=config,
         files=_files(directory),
         summary_mtime=mtime,
+        overrides=overrides,
+        derived=derived,
     )
     for name, entry in (summary.get("pipelines") or {}).items():
         entry = entry or {}

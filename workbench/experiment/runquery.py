@@ -246,12 +246,64 @@ def config_differences(rows: Sequence[Mapping[str, Any]]) -> list[str]:
     return [k for k in keys if len({text_of(f.get(k)) for f in flats}) > 1]
 
 
+def run_value(row: Mapping[str, Any], key: str) -> Any:
+    """The value of ``key`` in a run: a config-group choice (``data`` -> ``csv_damper``), else the dotted
+    config key's value (a mapping for a key above the leaves), None where the run has none."""
+    if key in (row.get("choices") or {}):
+        return row["choices"][key]
+    node: Any = row.get("config") or {}
+    for part in key.split("."):
+        if not isinstance(node, Mapping) or part not in node:
+            return None
+        node = node[part]
+    return node
+
+
+def _under(key: str, prefixes: Sequence[str]) -> bool:
+    return any(key == p or key.startswith(p + ".") for p in prefixes)
+
+
+def overridden_keys(rows: Sequence[Mapping[str, Any]]) -> list[str] | None:
+    """The keys the command lines of ``rows`` set (config keys and config groups, locations excluded), in the
+    order first given; None when a run has no Hydra record of its command line."""
+    if not rows or any(r.get("overrides") is None for r in rows):
+        return None
+    keys = dict.fromkeys(k for r in rows for k in r["overrides"] if not _under(k, LOCATION_KEYS))
+    return list(keys)
+
+
+def varying_keys(rows: Sequence[Mapping[str, Any]]) -> list[str]:
+    """The keys that tell ``rows`` apart: what a comparison groups by and a listing shows.
+
+    - A key whose value follows another's (an interpolation in Hydra's record, ``catalog.rbf.seed: ${seed}``)
+      is no axis of its own, unless a command line set it.
+    - Where every run recorded its command line, the keys it set whose values differ come first (a swept
+      ``seed``, ``data.output_noise``, a group such as ``data``). When a group's choice differs, the keys it
+      brought are its consequences and not listed; otherwise every other differing config key is (a default
+      that changed between commits, say).
+    - Without a record of the command lines: the config keys that differ, less the interpolated ones.
+    """
+    set_by_user = overridden_keys(rows)
+    derived = sorted({k for r in rows for k in r.get("derived") or []} - set(set_by_user or ()))
+    differ = [k for k in config_differences(rows) if not _under(k, derived)]
+    if not set_by_user:
+        return differ
+    swept = [k for k in set_by_user if len({text_of(run_value(r, k)) for r in rows}) > 1]
+    groups = [k for k in swept if any(k in (r.get("choices") or {}) for r in rows)]
+    if groups:
+        return sorted(swept)
+    return sorted(swept) + [k for k in differ if not _under(k, swept)]
+
+
 def default_columns(rows: Sequence[Mapping[str, Any]], max_config: int = 6) -> list[str]:
-    """``ref time status data commit``, the config keys that differ among ``rows`` (at most
-    ``max_config``), per pipeline its free-run RRSE on the first validation set, and for every pipeline that is not
-    a linear baseline its ratio to the best one there (``ratio_to_linear``)."""
+    """``ref time status data commit``, the keys that tell ``rows`` apart (:func:`varying_keys`, at most
+    ``max_config``; a ``catalog.*`` key only where a command line set it, the ``data`` choice is a column of
+    its own), per pipeline its free-run RRSE on the first validation set, and for every pipeline that is not a
+    linear baseline its ratio to the best one there (``ratio_to_linear``)."""
     cols = ["ref", "time", "status", "data", "commit"]
-    cols += [k for k in config_differences(rows) if not k.startswith("catalog.")][:max_config]
+    set_by_user = set(overridden_keys(rows) or ())
+    varying = [k for k in varying_keys(rows) if k != "data" and (k in set_by_user or not k.startswith("catalog."))]
+    cols += varying[:max_config]
     seen: dict[str, str] = {}
     ratios: dict[str, str] = {}
     for r in rows:

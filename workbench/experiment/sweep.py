@@ -15,7 +15,6 @@ import csv
 import io
 import logging
 import math
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +26,7 @@ from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import read_json
 from workbench.experiment.baselines import NO_BETTER, set_ratio_text
 from workbench.experiment.quality import EVALUATED
-from workbench.experiment.records import check_summary_document
+from workbench.experiment.records import check_summary_document, override_dict
 
 log = logging.getLogger("workbench.sweep")
 
@@ -100,19 +99,6 @@ def _no_better(entry: Mapping[str, Any] | None, set_name: str, v: Mapping[str, A
     if not entry or entry.get("linear_baseline") is not False or not v.get("linear_label"):
         return None
     return set_name in (entry.get("no_better_than_linear") or [])
-
-
-_OVERRIDE = re.compile(r"^([^=]+)=(.*)$")
-
-
-def override_dict(overrides: Iterable[str]) -> dict[str, str]:
-    """``["seed=1", "+data.x=2"]`` -> ``{"seed": "1", "data.x": "2"}`` (the ``+``/``~``/``++`` prefixes dropped)."""
-    out = {}
-    for o in overrides:
-        m = _OVERRIDE.match(str(o).strip().strip("'\""))
-        if m:
-            out[m.group(1).lstrip("+~")] = m.group(2)
-    return out
 
 
 def _read_overrides(job: Path) -> dict[str, str]:
