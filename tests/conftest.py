@@ -12,6 +12,35 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 os.environ.setdefault(
     "WORKBENCH_RUN_INDEX", str(Path(tempfile.mkdtemp(prefix="workbench-test-index-")) / "runs.sqlite")
 )
+#: the simulated data the tests' runs cache (``data_cache``, default ``outputs/.cache/data`` of the working
+#: directory): one cache for the session, outside the checkout
+DATA_CACHE = Path(tempfile.mkdtemp(prefix="workbench-test-data-cache-"))
+#: where runs land by default in the checkout: a test leaves nothing there (its runs go to tmp_path, through
+#: ``output_dir``, ``hydra.run.dir`` or ``hydra.sweep.dir``)
+RUN_ROOTS = (ROOT / "outputs", ROOT / "multirun")
+
+
+def run_root_entries() -> set[str]:
+    """The entries of the checkout's run roots, two levels deep (``outputs/DATE/TIME-x``, ``outputs/.cache``)."""
+    out = set()
+    for root in RUN_ROOTS:
+        if root.is_dir():
+            for p in root.iterdir():
+                out.add(str(p.relative_to(ROOT)))
+                if p.is_dir():
+                    out.update(str(q.relative_to(ROOT)) for q in p.iterdir())
+    return out
+
+
+@pytest.fixture(autouse=True)
+def _no_run_left_in_the_checkout():
+    """Fail a test that leaves a run directory (or the data cache) in the checkout's ``outputs/`` or
+    ``multirun/`` (issue 34: one test run left six)."""
+    before = run_root_entries()
+    yield
+    new = sorted(run_root_entries() - before)
+    if new:
+        pytest.fail(f"the test left {new} in the checkout: give its runs tmp_path (output_dir, hydra.run.dir)")
 
 
 @pytest.fixture(scope="session")
@@ -24,8 +53,11 @@ def compose_cfg():
     register()
 
     def _compose(overrides=()):
+        overrides = list(overrides)
+        if not any(o.startswith("data_cache=") for o in overrides):
+            overrides.insert(0, f"data_cache={DATA_CACHE}")
         with initialize_config_dir(config_dir=str(CONF), version_base="1.3"):
-            return compose("compare", overrides=list(overrides))
+            return compose("compare", overrides=overrides)
 
     return _compose
 

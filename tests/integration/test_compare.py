@@ -129,7 +129,7 @@ def _cli(*args, cwd=ROOT):
     [
         (
             "pipelines=[classical,foo]",
-            "unknown pipeline(s) ['foo']; allowed: ['arx', 'classical', 'cluster', 'cluster_bic', 'oe', 'rbf', 'sem']",
+            "unknown pipeline(s) ['foo']; allowed: ['arx', 'classical', 'cluster', 'cluster_bic', 'neural_ss', 'oe', 'rbf', 'sem']",
         ),
         ("data.output_noise=-0.1", "noise fraction for 'F' must be >= 0"),
     ],

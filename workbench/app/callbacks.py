@@ -1,7 +1,7 @@
 """Hydra callbacks of the workbench (the only Hydra-specific glue besides schema.py).
 
-``RunDirectoryCallback``: before a single run, before Hydra writes anything, claims the run directory
-(``claims.claim_directory``) and, where the directory already holds a run (or another live run holds
+``RunDirectoryCallback``: before a single run, before Hydra writes anything, makes ``output_dir`` (when
+given) Hydra's run directory, claims the run directory (``claims.claim_directory``) and, where the directory already holds a run (or another live run holds
 it), points Hydra's own record of this run (``.hydra/``, the log) at ``.wb-hydra.<id>/`` instead, so a
 refused or failed re-run never rewrites the good run's ``.hydra/config.yaml``/``overrides.yaml``;
 :func:`settle_hydra_record` moves it where the run's outputs went once the outcome is known.
@@ -202,6 +202,10 @@ class SweepCallback(Callback):
 
 #: Hydra's record of the current single run, when written aside: {"out": run directory, "pending": dir}
 PENDING_RECORD: dict[str, Path] = {}
+#: the current single run's directory and the ancestors this process created for it, deepest first
+#: (``claims.missing_directories``), when it claimed a directory that did not exist: removed again by
+#: :func:`discard_run_directory` when a configuration error refuses the run before computing
+CREATED_RUN_DIRS: list[Path] = []
 
 
 #: optional config groups whose choice names an experiment the user asked for (``optional experiment``
@@ -240,15 +244,30 @@ def check_optional_choices(choices: Any) -> None:
             raise ConfigError(f"{group}={choice}: no such {group}; available: {', '.join(sorted(options))}")
 
 
+def follow_output_dir(config: DictConfig) -> None:
+    """Point ``hydra.run.dir`` at the task's ``output_dir`` when one is given (Hydra makes the run directory
+    after ``on_run_start``): Hydra's record of the run (``.hydra/``, the log) lies beside its outputs, where
+    the run index reads it, instead of in an ``outputs/DATE/TIME`` directory of its own."""
+    output_dir = OmegaConf.select(config, "output_dir", default=None)
+    if not output_dir:
+        return
+    with read_write(config.hydra), open_dict(config.hydra):
+        config.hydra.run.dir = str(output_dir)
+
+
 class RunDirectoryCallback(Callback):
     """Claim ``hydra.run.dir`` before Hydra writes into it; keep Hydra's record of this run aside where
     the directory already holds a run or another live run holds it (see the module docstring)."""
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
         PENDING_RECORD.clear()
+        CREATED_RUN_DIRS.clear()
+        follow_output_dir(config)
         out = Path(os.path.abspath(str(config.hydra.run.dir)))
+        created = claims.missing_directories(out)
         try:
-            claims.claim_directory(out)
+            if claims.claim_directory(out) and created:
+                CREATED_RUN_DIRS[:] = created
             taken = (out / "summary.json").exists() or (out / ".hydra").exists() or bool(claims.unsafe_entries(out))
         except (claims.OutputExistsError, OSError):
             taken = True  # the task reports it (prepare_output_dir), in one line
@@ -268,6 +287,26 @@ class RunDirectoryCallback(Callback):
 
     def on_run_end(self, config: DictConfig, **kwargs: Any) -> None:
         claims.release_directory(os.path.abspath(str(config.hydra.run.dir)))
+
+
+def discard_run_directory() -> bool:
+    """Remove the current single run's directory when this process created it (:data:`CREATED_RUN_DIRS`) and
+    the run was refused before computing: Hydra's record (``.hydra/``), its log (the file handler closed
+    first), the lock, then the directory and the ancestors created with it while they are empty (a directory
+    something else was written into stays). Returns whether it was removed."""
+    created = list(CREATED_RUN_DIRS)
+    CREATED_RUN_DIRS.clear()
+    if not created:
+        return False
+    top = created[0]
+    logs = []
+    for logger in (logging.getLogger(), *(logging.getLogger(n) for n in logging.root.manager.loggerDict)):
+        for h in list(getattr(logger, "handlers", ())):
+            if isinstance(h, logging.FileHandler) and Path(h.baseFilename).parent == top:
+                logger.removeHandler(h)
+                h.close()
+                logs.append(Path(h.baseFilename).name)
+    return claims.remove_created(created, (".hydra", *dict.fromkeys(logs)))
 
 
 def settle_hydra_record(outputs_in: Path | None) -> Path | None:

@@ -16,6 +16,7 @@ import contextlib
 import fcntl
 import os
 import re
+import shutil
 import stat
 from pathlib import Path
 
@@ -97,6 +98,41 @@ def release_directory(out: str | os.PathLike[str]) -> None:
         with contextlib.suppress(OSError):
             os.ftruncate(fd, 0)
         os.close(fd)  # closing the descriptor releases the flock
+
+
+def missing_directories(path: str | os.PathLike[str]) -> list[Path]:
+    """``path`` and each of its ancestors that does not exist yet, deepest first: what creating ``path``
+    creates (``outputs/DATE/TIME-x``, ``outputs/DATE`` and ``outputs`` in a fresh working directory)."""
+    p, out = Path(os.path.abspath(path)), []
+    while not os.path.lexists(p) and p != p.parent:
+        out.append(p)
+        p = p.parent
+    return out
+
+
+def remove_created(created: list[Path], entries: tuple[str, ...] = ()) -> bool:
+    """Undo the creation of ``created`` (:func:`missing_directories` of a directory this process then claimed
+    and created) after a run was refused before computing: the ``entries`` this process wrote into the deepest
+    (Hydra's record, its log) and the lock file are removed, the claim given up, then each directory while it
+    is empty. A directory holding anything else stays, with its contents. Returns whether all are gone."""
+    if not created:
+        return True
+    top = created[0]
+    if holds(top):
+        for name in (*entries, LOCK):
+            entry = top / name
+            if entry.is_dir() and not entry.is_symlink():
+                shutil.rmtree(entry, ignore_errors=True)
+            else:
+                with contextlib.suppress(FileNotFoundError, IsADirectoryError):
+                    entry.unlink()
+        release_directory(top)
+    for d in created:
+        try:
+            d.rmdir()
+        except OSError:  # not empty (another run's), or not ours to remove
+            return False
+    return True
 
 
 #: entries of a run directory the workbench or Hydra writes into (besides the lock): Hydra's record and log,

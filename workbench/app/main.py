@@ -8,6 +8,7 @@
 from __future__ import annotations
 
 import argparse
+import difflib
 import json
 import logging
 import math
@@ -68,13 +69,18 @@ def default_output_dir() -> Path:
     return Path("outputs") / time.strftime("%Y-%m-%d") / f"{time.strftime('%H-%M-%S')}-{secrets.token_hex(3)}"
 
 
-def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
+def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None, *, refuse_config_errors: bool = False) -> Report:
     """Run the comparison described by ``cfg`` (the composed ``conf/compare.yaml``) and write its outputs.
 
     The output directory is checked before anything is computed (``outputs.prepare_output_dir``: a
     directory holding another run's outputs needs ``overwrite=true``; a blocked location raises
     :class:`~workbench.app.outputs.OutputLocationError`). A KeyboardInterrupt during the fits is raised
     again once the finished pipelines are written (``summary["interrupted"]``).
+
+    A configuration mistake found before computing (``report.error``: a setting, an unknown pipeline, a data
+    key or CSV column) is written as a failed run's summary; with ``refuse_config_errors`` (the command line's
+    single run) it is a :class:`~workbench.experiment.ConfigError` instead, and the output directory is left
+    as it was (one this call created is removed again, nothing is indexed).
     """
     spec = to_run_spec(cfg)
     out = Path(output_dir or spec.config.get("output_dir") or hydra_output_dir() or default_output_dir())
@@ -83,15 +89,22 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None) -> Report:
     except ConfigError:  # already in spec.error: the run records it without computing
         tracking = TrackingOptions(enabled=False)
     held_before = claims.holds(out)
+    created = claims.missing_directories(out)
     try:
         prepare_output_dir(out, tracking, overwrite=bool(spec.config.get("overwrite", False)))
         written: dict[str, str] = {}  # the models already in out/partial/ (each written once)
         spec.on_pipeline_done = lambda partial: outputs.write_partial(partial, out, written)
         report = run_experiment(spec)
+        if refuse_config_errors and report.error is not None and not report.runs:
+            raise ConfigError(report.error)
         sweep_id = _sweep_id()
         if sweep_id is not None:
             report.summary["sweep_id"] = sweep_id
         write_outputs(report, out, tracking)
+    except ConfigError:
+        if refuse_config_errors and not held_before:  # this call's directories only (Hydra's: its callback's)
+            claims.remove_created(created)
+        raise
     finally:
         if not held_before:  # claimed here (not by the Hydra callback): given up when the set is written
             claims.release_directory(out)
@@ -210,9 +223,10 @@ def _compare(cfg: DictConfig) -> float | None:
             callbacks.check_optional_choices(HydraConfig.get().runtime.choices)
         if cfg.get("tune") is not None:
             return _search_trial(cfg)
-        report = run(cfg)
-    except ConfigError as exc:  # before computing: bad setting or output location; one line
+        report = run(cfg, refuse_config_errors=_sweep_job() is None)  # a sweep's failed job stays a row
+    except ConfigError as exc:  # before computing: bad setting or output location; one line, no directory left
         callbacks.settle_hydra_record(None)
+        callbacks.discard_run_directory()
         _error(str(exc))
         _exit["code"] = max(_exit["code"], 2)
         return
@@ -293,6 +307,10 @@ def _user_error(exc: BaseException) -> str | None:
     root = chain[-1]
     if any(isinstance(x, (HydraException, OmegaConfBaseException, ConfigError)) for x in chain):
         # before OSError: Hydra's MissingConfigException (an unknown group option) is an IOError too
+        overriding = any(str(x).startswith("Could not override") for x in chain)
+        unknown = next((m for m in map(_unknown_key, chain) if m), None) if overriding else None
+        if unknown is not None:
+            return unknown
         lines = [_one_line(str(x)) for x in chain if str(x).strip()]
         message = "; ".join(dict.fromkeys(lines))
         return message + _launcher_hint(message)
@@ -300,6 +318,29 @@ def _user_error(exc: BaseException) -> str | None:
     if first_os_error is not None and isinstance(root, OSError):
         return f"cannot write Hydra's run directory or log: {_os_error_text(first_os_error)}"
     return None
+
+
+def _unknown_key(exc: BaseException) -> str | None:
+    """For an override of a key the schema lacks (OmegaConf's ``ConfigAttributeError``/``ConfigKeyError``
+    at composition: ``data.output_nosie=0.1``): one line naming the key and the keys its group allows, the
+    closest matches first; None for any other error."""
+    from omegaconf.errors import ConfigAttributeError, ConfigKeyError
+
+    if not isinstance(exc, (ConfigAttributeError, ConfigKeyError)) or not getattr(exc, "full_key", None):
+        return None
+    key, full = str(exc.key), str(exc.full_key)
+    parent = exc.parent_node
+    allowed = [str(k) for k in parent.keys()] if parent is not None and hasattr(parent, "keys") else []
+    allowed = [k for k in allowed if not k.startswith("_")]
+    if not allowed:
+        return None
+    close = difflib.get_close_matches(key, allowed, n=3, cutoff=0.6)
+    group = full.rsplit(".", 1)[0] if "." in full else "the config"
+    hint = f" (did you mean {' or '.join(close)}?)" if close else ""
+    ordered = [*close, *sorted(k for k in allowed if k not in close)]
+    return (
+        f"Could not override '{full}': {group} has no key '{key}'{hint}; allowed keys of {group}: {', '.join(ordered)}"
+    )
 
 
 def _os_error_text(exc: OSError) -> str:

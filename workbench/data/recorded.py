@@ -232,8 +232,10 @@ class CSVData:
         _distinct_files(str(ident), files)
         return str(ident), files
 
-    def _read(self, path: str, needed: Sequence[str]) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
-        """The columns that ``needed`` uses, the time vector and the step of one file."""
+    def _read(self, path: str, needed: Mapping[str, Sequence[str]]) -> tuple[dict[str, np.ndarray], np.ndarray, float]:
+        """The columns that ``needed`` (setting -> channel expressions: ``{"inputs": [...], ...}``) uses, the
+        time vector and the step of one file. A missing column -> ValueError starting with the settings that
+        name it (``inputs: PATH: missing column 'nope'; available columns: [...]``)."""
         cols = read_csv(path, columns=dict(self.columns) if self.columns else None, delimiter=self.delimiter)
         n = cols.n_rows
         if n < 2:
@@ -242,12 +244,17 @@ class CSVData:
         available = [k for k in names if k != self.time_column]
         used: list[str] = []
         missing: list[str] = []
+        keys: list[str] = []
         if self.time_column is not None and self.time_column not in names:
             missing.append(f"{self.time_column!r} (time column)")
-        _collect_columns(needed, available, used, missing)
+            keys.append("time_column")
+        for key, exprs in needed.items():
+            before = len(missing)
+            _collect_columns(exprs, available, used, missing)
+            keys += [key] if len(missing) > before else []
         if missing:
             raise ValueError(
-                f"{path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}; "
+                f"{', '.join(keys)}: {path}: missing column{'s' if len(missing) > 1 else ''} {', '.join(missing)}; "
                 f"available columns: {names}; "
                 f"transforms: {', '.join(f + '(...)' for f in TRANSFORMS)}"
             )
@@ -285,9 +292,10 @@ class CSVData:
         check_scaling_kind(self.scaling)
         check_delimiter(self.delimiter)
         units = _units(self.units)
-        needed = [output, *inputs, *aux]
-        _check_unit_channels(units, [*needed, *([str(self.time_column)] if self.time_column else [])])
-        measured, t, h = self._read(ident_path, needed)
+        needed = {"output": [output], "inputs": inputs, "aux": aux}
+        measured, t, h = self._read(ident_path, needed)  # a missing column first: it explains a unit's channel
+        channels = [output, *inputs, *aux]
+        _check_unit_channels(units, [*channels, *([str(self.time_column)] if self.time_column else [])])
         n = t.shape[0]
         records = self._validation_records(files, needed, h)
         n_id = self._split(n, bool(files), ident_path)
@@ -335,7 +343,7 @@ class CSVData:
         return _finish(ident, sets, self.scaling, dict(base_meta), loops, self.multi_valued)
 
     def _validation_records(
-        self, files: Mapping[str, str], needed: list[str], h: float
+        self, files: Mapping[str, str], needed: Mapping[str, Sequence[str]], h: float
     ) -> dict[str, tuple[dict[str, np.ndarray], np.ndarray, str]]:
         """Each validation file's columns, time [s] and path; a sampling step other than the identification
         file's ``h`` [s] is refused."""

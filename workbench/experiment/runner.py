@@ -146,7 +146,22 @@ def build_data(builder: DataBuilder | None, seed: int, cache_dir: str | None = N
             return cached_build(builder, seed, cache_dir)[0]
         return builder.build(seed)
     except (ValueError, FileNotFoundError, OSError) as exc:
-        raise ConfigError(f"data: {exc}") from exc
+        raise ConfigError(data_error(builder, exc)) from exc
+
+
+def data_error(builder: DataBuilder, exc: BaseException) -> str:
+    """A data builder's error as the config names it: ``data.inputs: ...`` where the message starts with one
+    or more of the builder's settings (``inputs: ...``, ``time_column, inputs: ...``), else ``data: ...``."""
+    msg = str(exc)
+    head, sep, rest = msg.partition(": ")
+    try:
+        params = builder.get_params()
+    except Exception:  # a builder without constructor parameters: the message as it is
+        params = {}
+    keys = [k.strip() for k in head.split(",")] if sep else []
+    if keys and all(k in params for k in keys):
+        return f"{', '.join(f'data.{k}' for k in keys)}: {rest}"
+    return f"data: {msg}"
 
 
 def output_scale(ds: Dataset) -> float:
@@ -433,9 +448,9 @@ def run(spec: RunSpec) -> Report:
             try:
                 bundle = build_data(spec.data, spec.seed, spec.data_cache)
                 check_settings_against_data(spec, bundle)
-            except ConfigError as exc:
+            except ConfigError as exc:  # in the report: each caller says it once (the command line on stderr)
                 error = str(exc)
-                log.error("%s", error)
+                log.debug("%s", error)
         interrupted = None
         if error is None:
             runs, interrupted = fit_pipelines(
