@@ -60,3 +60,19 @@ def test_a_configuration_mistake_is_one_line_and_leaves_nothing(tmp_path, overri
     assert p.stdout.strip() == "", p.stdout  # no summary, no log line: the one line on stderr is all
     assert _tree(tmp_path) == before  # no outputs/DATE/TIME, no output_dir, no run index
     assert _tree(ROOT / "outputs") == repo_before
+
+
+def test_output_dir_is_hydras_run_directory(tmp_path):
+    """A run into ``output_dir`` keeps Hydra's record (``.hydra/``, the log) beside its outputs, where the run
+    index reads the command line from, and leaves no ``outputs/DATE/TIME`` of its own in the working directory."""
+    work = tmp_path / "work"
+    work.mkdir()
+    env = {**os.environ, "PYTHONPATH": str(ROOT), "WORKBENCH_RUN_INDEX": str(tmp_path / "runs.sqlite")}
+    cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), "tracking=off", "experiment=tiny"]
+    cmd += ["pipelines=[classical]", "seed=3", "output_dir=elsewhere"]
+    p = subprocess.run(cmd, cwd=work, capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == 0, p.stderr[-2000:]
+    assert [q.name for q in work.iterdir()] == ["elsewhere"]
+    run = work / "elsewhere"
+    assert "- seed=3" in (run / ".hydra" / "overrides.yaml").read_text()
+    assert (run / "summary.json").is_file() and (run / "compare.log").is_file()
