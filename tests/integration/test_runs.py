@@ -219,8 +219,9 @@ def test_an_index_that_cannot_be_written_is_reported_and_the_run_goes_on(tmp_pat
 
 def test_prune_is_a_dry_run_first(world, tmp_path, capsys):
     env = {**os.environ, "WORKBENCH_RUN_INDEX": str(tmp_path / "runs.sqlite")}
-    bad = tmp_path / "bad"
-    _compare(env, f"hydra.run.dir={bad}", "data.output_noise=-1", rc=2)  # a configuration error: a failed run
+    sweep = tmp_path / "bad"
+    bad = sweep / "0"  # a sweep's job refused by a configuration error: a failed run, a row of its sweep
+    _compare(env, "-m", "tracking=off", f"hydra.sweep.dir={sweep}", "data.output_noise=-1", rc=2)
     w = {"index": tmp_path / "runs.sqlite"}
     rc, out, _ = runs(w, "prune", "--failed", capsys=capsys)
     assert rc == 0 and "would remove" in out and "dry run: 1 run(s)" in out and (bad / "summary.json").exists()

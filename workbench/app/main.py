@@ -196,6 +196,7 @@ def _search_trial(cfg: DictConfig) -> float:
     (a failed trial is a bad point of the search space, never a reason to stop the search)."""
     job, out = _sweep_job(), hydra_output_dir()
     if job is None or out is None:
+        callbacks.discard_run_directory()  # refused before computing: no run directory left
         _error("tune: a settings search runs as a multirun: python experiments/compare.py -m experiment=tune")
         _exit["code"] = max(_exit["code"], 2)
         return math.inf
