@@ -120,6 +120,9 @@ def test_without_a_hydra_record_the_differing_config_keys_less_the_interpolated_
     rows = [row(0, 0.0, ["catalog.rbf.seed"]), row(1, 0.05, [])]
     assert varying_keys(rows) == ["data.output_noise", "seed"]
     assert default_columns(rows)[5:] == ["data.output_noise", "seed"]
+    # one run from the command line (seed=1), one from the library (no record): the set key, not what follows it
+    mixed = [rows[0], {**rows[1], "overrides": {"seed": "1"}}]
+    assert varying_keys(mixed) == ["seed", "data.output_noise"]
     # a user who set the followed key on the command line made it an axis of its own
     rows = [{**r, "overrides": {"catalog.rbf.seed": str(r["config"]["seed"])}} for r in rows]
     assert varying_keys(rows) == ["catalog.rbf.seed"] + ["data.output_noise", "seed"]

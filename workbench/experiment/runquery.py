@@ -265,10 +265,11 @@ def _under(key: str, prefixes: Sequence[str]) -> bool:
 
 def overridden_keys(rows: Sequence[Mapping[str, Any]]) -> list[str] | None:
     """The keys the command lines of ``rows`` set (config keys and config groups, locations excluded), in the
-    order first given; None when a run has no Hydra record of its command line."""
-    if not rows or any(r.get("overrides") is None for r in rows):
+    order first given; None when no run has a Hydra record of its command line (a run without one, made by
+    the library, set nothing: its values are its config's)."""
+    if not any(r.get("overrides") is not None for r in rows):
         return None
-    keys = dict.fromkeys(k for r in rows for k in r["overrides"] if not _under(k, LOCATION_KEYS))
+    keys = dict.fromkeys(k for r in rows for k in r.get("overrides") or {} if not _under(k, LOCATION_KEYS))
     return list(keys)
 
 
@@ -281,7 +282,7 @@ def varying_keys(rows: Sequence[Mapping[str, Any]]) -> list[str]:
       ``seed``, ``data.output_noise``, a group such as ``data``). When a group's choice differs, the keys it
       brought are its consequences and not listed; otherwise every other differing config key is (a default
       that changed between commits, say).
-    - Without a record of the command lines: the config keys that differ, less the interpolated ones.
+    - Without any record of the command lines: the config keys that differ, less the interpolated ones.
     """
     set_by_user = overridden_keys(rows)
     derived = sorted({k for r in rows for k in r.get("derived") or []} - set(set_by_user or ()))
