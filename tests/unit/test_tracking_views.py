@@ -19,6 +19,7 @@ import numpy as np
 import pytest
 
 rr = pytest.importorskip("rerun")
+import rerun.blueprint as rrb  # noqa: E402
 from rerun.chunk import RrdReader  # noqa: E402
 
 from workbench.core.dataset import Dataset  # noqa: E402
@@ -29,6 +30,7 @@ from workbench.tracking import channels as C  # noqa: E402
 from workbench.tracking import frame as F  # noqa: E402
 from workbench.tracking import paths as P  # noqa: E402
 from workbench.tracking import ranges as R  # noqa: E402
+from workbench.tracking.recording import OUTPUT_PAD  # noqa: E402
 
 FAST = ["catalog.rbf.epochs=20", "catalog.rbf.free_run_epochs=5", "pipelines=[classical,cluster]"]
 SET, PIPE, K = "sine_1hz", "classical", 300
@@ -206,11 +208,16 @@ def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_
         assert mk.tolist() == [K] and lo <= mv[0] <= hi  # the marker: at the sample, inside the view
         (name,) = _static_names(path, P.diverged(which), "SeriesPoints:names")
         assert name == f"{PIPE}: diverged at sample {K}"
-    # the blueprint's fixed y axis is that range (plus the legend's room on top), and shows the marker
+    # the blueprint's fixed y axis is the measured output's range with OUTPUT_PAD of its span each side (the
+    # loop views' legends key the colours: no legend, no room for one), and it shows the marker
     tab = bp.set_tab(lay, SET)
     out_view, err_view = tab.contents[1].contents[:2]
     y = out_view.properties["ScalarAxis"].range.as_arrow_array().to_pylist()[0]
-    assert y[0] == pytest.approx(lay.ranges[f"{SET}/output"][0]) and lay.ranges[f"{SET}/output"][1] < y[1] < 1e4 * s
+    span = float(measured.max() - measured.min())
+    margin = OUTPUT_PAD * span
+    assert y == pytest.approx([float(measured.min()) - margin, float(measured.max()) + margin], rel=1e-9)
+    assert 0.0 < OUTPUT_PAD <= 0.1  # a margin, not room for a legend
+    assert out_view.properties["PlotLegend"].visible.as_arrow_array().to_pylist() == [False]
     assert (
         P.diverged(P.simulated(PIPE, SET)) in out_view.contents and P.diverged(P.error(PIPE, SET)) in err_view.contents
     )
@@ -379,8 +386,8 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
     lay = _layout(rep, TrackingOptions())
     views = lay.planes["test_1"]
     assert [v.plane for v in views] == ["y-u", "z-y"] and [v.title for v in views] == [
-        "test_1: y–u loop (last cycle)",
-        "test_1: z–y loop (last cycle)",
+        "y–u loop (last cycle)",
+        "z–y loop (last cycle)",
     ]
     assert lay.output_label["test_1"] == "y [m]"
     assert [t for _, t in lay.channels["test_1"]] == ["u [N]", "z (recorded)"]
@@ -390,7 +397,14 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
     assert rows[P.data_aux("test_1", "z")]["temporal"] == n
     labels = _static_names(path, f"{P.loop_plane('test_1', 'y-u')}/{P.AXES}/labels", "Points2D:labels")
     cyc = slice(*[int(i) for i in np.flatnonzero(np.isclose(ds.inputs["u"], 1.0))[-2:]])  # the last cycle of u
-    assert labels == ["u (1 = 1 N)", f"y (1 = {np.max(np.abs(ds.output[cyc.start : cyc.stop + 1])):.4g} m)"]
+    assert labels == ["u [N]", "y [m]"]  # the tick values beside the box are in those units
+    ticks = [
+        float(t)
+        for t in _static_names(path, f"{P.loop_plane('test_1', 'y-u')}/{P.AXES}/{F.TICK_VALUES}", "Points2D:labels")
+    ]
+    ext = float(np.max(np.abs(ds.output[cyc.start : cyc.stop + 1])))
+    y_ticks = ticks[len(F.ticks(1.0)) :]  # x's first (u spans ±1 N over the cycle), then y's
+    assert 0.0 in y_ticks and 0.4 * ext <= max(y_ticks) <= F.DATA_EDGE * ext and min(y_ticks) == -max(y_ticks)
 
 
 def test_documents_avoid_glyphs_the_viewer_cannot_draw():
@@ -400,3 +414,109 @@ def test_documents_avoid_glyphs_the_viewer_cannot_draw():
     assert viewer_safe("sign² ≡ 1, ‖z ⊘ w‖, aᵀφ") == "sign² = 1, ||z / w||, a^Tφ"
     assert viewer_safe("x ≤ 1 − y ≥ 0 ≈ ∞ ±") == "x ≤ 1 − y ≥ 0 ≈ ∞ ±"  # the operators it has stay
     assert viewer_safe("∫ f") == "? f"
+
+
+# -- views a reviewer can read (issue 34 item 7) -------------------------------------------
+
+
+def _saved_blueprint(path: Path) -> tuple[dict[str, str], dict[str, list[str]], str]:
+    """From the blueprint stored in an .rrd: entity -> display name (views and containers), the root
+    container's tabs (entity ids), and the entity of the active tab."""
+    reader = RrdReader(path)
+    (store,) = reader.blueprints()
+    names: dict[str, str] = {}
+    root: dict[str, list[str]] = {}
+    active = ""
+    for ch in reader.stream(store=store):
+        rb = ch.to_record_batch()
+        ent = ch.entity_path.strip("/")
+        for col in ("ViewBlueprint:display_name", "ContainerBlueprint:display_name"):
+            if col in rb.schema.names:
+                names[ent] = rb.column(col).to_pylist()[-1][0]
+        if "ContainerBlueprint:active_tab" in rb.schema.names:
+            active = rb.column("ContainerBlueprint:active_tab").to_pylist()[-1][0]
+            root["tabs"] = list(rb.column("ContainerBlueprint:contents").to_pylist()[-1])
+    return names, root, active
+
+
+def _views(node):
+    """Every view (not container) of a blueprint tree."""
+    if isinstance(node, rrb.Container):
+        for child in node.contents or ():
+            yield from _views(child)
+    else:
+        yield node
+
+
+def test_ticks_are_nice_values_inside_the_box():
+    for unit in (1242.0, 6.283, 1.0, 0.0021, 1.5e-5, 35.0, 1e5):
+        ts = F.ticks(unit)
+        vals = [float(t) for _, t in ts]
+        assert 3 <= len(ts) <= 7 and 0.0 in vals and vals == sorted(vals) and vals[0] == -vals[-1]
+        assert all(abs(pos) <= F.DATA_EDGE + 1e-12 for pos, _ in ts)  # inside the box, in display units
+        assert all(len(t) <= F.TICK_CHARS for _, t in ts)  # the room the frame leaves left of the box
+        for pos, t in ts:  # the label is the value at that position (display 1 = unit)
+            assert float(t) == pytest.approx(pos * unit, rel=0.05, abs=1e-12)
+        step = vals[1] - vals[0]
+        assert round(step / 10 ** math.floor(math.log10(step)), 6) in (1.0, 2.0, 2.5, 5.0)
+    assert [t for _, t in F.ticks(1242.0)] == ["-1000", "-500", "0", "500", "1000"]
+    assert F.LEFT < -(F.DATA_EDGE + F.TICK + F.label_width("-" * F.TICK_CHARS))  # y tick values fit
+
+
+def test_run_tabs_short_titles_and_the_active_tab(bounded, tmp_path):
+    """The tab names, every view title within TITLE_MAX, ``active_tab`` choosing the tab the viewer opens on
+    (read back from the saved file), an unknown name refused with the tab names."""
+    sets = list(bounded.data.validation)
+    path = write_recording(bounded, tmp_path / "r.rrd", TrackingOptions(active_tab=bp.BOUNDING_TAB))
+    names, root, active = _saved_blueprint(path)
+    tabs = [names[t] for t in root["tabs"]]
+    assert tabs == [*sets, bp.BOUNDING_TAB, bp.VALIDATION_TAB, bp.SELECTION_TAB, bp.DOCUMENTS_TAB]
+    assert names[active] == bp.BOUNDING_TAB
+    long = [n for n in names.values() if len(n) > bp.TITLE_MAX]
+    assert not long, long
+    default = _saved_blueprint(write_recording(bounded, tmp_path / "d.rrd"))
+    loop_set = bounded.runs["cluster"].equilibria.path_set
+    assert default[0][default[2]] == loop_set  # no active_tab: the loop set's tab
+    explicit = _saved_blueprint(
+        write_recording(bounded, tmp_path / "e.rrd", TrackingOptions(active_tab="x"), active_tab=sets[0])
+    )
+    assert explicit[0][explicit[2]] == sets[0]  # the argument wins over the options
+    with pytest.raises(ValueError, match=r"tracking.active_tab='nope' is not a tab of this recording") as e:
+        write_recording(bounded, tmp_path / "n.rrd", TrackingOptions(active_tab="nope"))
+    assert all(t in str(e.value) for t in tabs)
+    assert not (tmp_path / "n.rrd").exists()
+
+
+def test_the_bounding_view_shows_the_measured_loop_ticks_and_a_legend(bounded, tmp_path):
+    from workbench.tracking.recording import _layout
+
+    path = write_recording(bounded, tmp_path / "r.rrd")
+    lay = _layout(bounded, TrackingOptions())
+    tab = bp.equilibria_tab(lay)
+    s = lay.loop_set
+    rows = _rows(path)
+    assert [v.name for v in _views(tab)] == [f"{p}: bounding structure H" for p in lay.equilibria]
+    for view, p in zip(_views(tab), lay.equilibria):
+        plane = lay.equilibria_planes[p]
+        assert P.loop(s, plane, P.MEASURED) in view.contents and f"{P.equilibria_root(p)}/**" in view.contents
+        assert P.loop(s, plane, P.MEASURED) in rows  # the measured loop is logged in that plane
+        legend = _static_names(path, f"{P.equilibria_root(p)}/{P.LEGEND}", "Points2D:labels")
+        assert legend[:2] == [f"measured loop ({s})", f"{p} loop"] and any("thick: stable" in t for t in legend)
+        ticks = _static_names(path, f"{P.equilibria_root(p)}/{P.AXES}/{F.TICK_VALUES}", "Points2D:labels")
+        assert "0" in ticks and len(ticks) >= 6  # both axes carry values
+        axis = _static_names(path, f"{P.equilibria_root(p)}/{P.AXES}/labels", "Points2D:labels")
+        assert axis == ["v [cm/s]", "F [N]"]
+    # the loop views have tick values too, in newtons on y
+    ticks = _static_names(path, f"{P.loop_plane(SET, 'F-x')}/{P.AXES}/{F.TICK_VALUES}", "Points2D:labels")
+    assert "1000" in ticks and "0" in ticks
+
+
+def test_active_tab_from_the_config(compose_cfg):
+    from workbench.app.config import tracking_options
+    from workbench.experiment.errors import ConfigError
+
+    assert tracking_options(compose_cfg(["tracking.active_tab=bounding structures"])).active_tab == bp.BOUNDING_TAB
+    assert tracking_options(compose_cfg(["tracking.active_tab=sine_3hz"])).active_tab == "sine_3hz"
+    with pytest.raises(ConfigError, match=r"tracking.active_tab='sine_2hz' is not a tab") as e:
+        tracking_options(compose_cfg(["tracking.active_tab=sine_2hz"]))
+    assert "random, sine_3hz, sine_1hz, loading_unloading, bounding structures" in str(e.value)

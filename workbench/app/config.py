@@ -30,6 +30,7 @@ from workbench.experiment.settings import check_run_limits, pipeline_jobs
 from workbench.experiment.tuning import TuneSettings
 from workbench.experiment.workers import usable_cores
 from workbench.tracking import TrackingOptions
+from workbench.tracking import blueprint as tracking_blueprint
 
 #: the config directory of the entry points (``experiments/*.py``)
 CONF = str(Path(__file__).resolve().parents[2] / "conf")
@@ -377,5 +378,30 @@ def check_system_block(record: Mapping[str, Any]) -> None:
 
 
 def tracking_options(cfg: Any) -> TrackingOptions:
-    """``cfg.tracking`` as :class:`TrackingOptions`; an unknown key -> ConfigError naming it."""
-    return _typed(_node(cfg, "tracking"), TrackingOptions, "tracking")
+    """``cfg.tracking`` as :class:`TrackingOptions`; an unknown key, or a ``tracking.active_tab`` that no
+    tab of the run can have (the data's validation sets and the fixed tabs), -> ConfigError naming it."""
+    opts = _typed(_node(cfg, "tracking"), TrackingOptions, "tracking")
+    if opts.active_tab is not None:
+        check_active_tab(opts.active_tab, _validation_names(cfg))
+    return opts
+
+
+def _validation_names(cfg: Any) -> list[str] | None:
+    """The validation sets' names as the data config lists them (a list or a map); None: not in the config."""
+    val = (_node(cfg, "data") or {}).get("validation")
+    if OmegaConf.is_config(val):
+        val = OmegaConf.to_container(val, resolve=True)
+    if isinstance(val, Mapping):
+        return [str(k) for k in val]
+    if isinstance(val, (list, tuple)):
+        return [str(k) for k in val]
+    return None
+
+
+def check_active_tab(name: str, sets: Sequence[str] | None) -> None:
+    """ConfigError naming ``tracking.active_tab`` and the tab names when ``name`` cannot be a tab of a run
+    with these validation sets (``sets`` None: not known before the data is read, the recording checks)."""
+    if sets is None or tracking_blueprint.known_tab(name, sets):
+        return
+    tabs = [*sets, *tracking_blueprint.RUN_TABS, f"{tracking_blueprint.COMPENSATION_TAB_PREFIX}<demand>"]
+    raise ConfigError(f"tracking.active_tab={name!r} is not a tab of the recording; tabs: {', '.join(tabs)}")

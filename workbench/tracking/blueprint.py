@@ -43,6 +43,25 @@ Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 (display, y down)
 CONTENT_PX = 810.0  # window minus the top bar, the tab bar and the collapsed time panel
 VIEW_CHROME_PX = 46.0  # a view's title bar and its x-axis labels
 RUN_ROWS = (3, 2, 2)  # output, error, channels in a set tab's right column
+#: the longest view title that the 1600×900 screens show whole in a view a third of the window wide; what
+#: does not fit (the plane, "thick = stable", the loop's set) is said by the legend and the series names
+TITLE_MAX = 40
+#: a run recording's tabs besides one per validation set (each present when the run has its content) and
+#: the compensation experiment's ``"compensation: <demand>"`` tabs
+BOUNDING_TAB, VALIDATION_TAB, SELECTION_TAB, DOCUMENTS_TAB = (
+    "bounding structures",
+    "model validation",
+    "selection & training",
+    "summary & models",
+)
+RUN_TABS = (BOUNDING_TAB, VALIDATION_TAB, SELECTION_TAB, DOCUMENTS_TAB)
+COMPENSATION_TAB_PREFIX = "compensation: "
+
+
+def known_tab(name: str, sets: Sequence[str]) -> bool:
+    """Whether a run with validation sets ``sets`` can have a tab called ``name`` (before it is computed:
+    which tabs it has depends on its results, :func:`run_blueprint` checks the name against them)."""
+    return name in sets or name in RUN_TABS or name.startswith(COMPENSATION_TAB_PREFIX)
 
 
 def bounds_of(frame: Any) -> Bounds:
@@ -156,7 +175,7 @@ def loop_view(
     return rrb.Spatial2DView(
         origin="/",
         contents=contents,
-        name=name or f"{set_name}: {plane.replace('-', '–')} loop (last cycle)",
+        name=name or f"{plane.replace('-', '–')} loop (last cycle)",
         visual_bounds=_vb(bounds),
         background=BACKGROUND,
     )
@@ -196,12 +215,15 @@ def _planes_of(layout: RunLayout, set_name: str, pipes: Sequence[str]) -> tuple[
             PlaneView(v.plane, v.title, tuple(p for p in v.curves if p in pipes), v.bounds)
             for v in layout.planes[set_name]
         )
-    return tuple(
-        PlaneView(pl, f"{set_name}: {pl.replace('-', '–')} loop (last cycle)", tuple(pipes)) for pl in P.PLANES
-    )
+    return tuple(PlaneView(pl, f"{pl.replace('-', '–')} loop (last cycle)", tuple(pipes)) for pl in P.PLANES)
 
 
 def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
+    """One validation set: its loop views (left; their legends key every curve's colour), the measured
+    output and the free runs, the free-run errors and the channels (right). The tab's name is the set, so
+    the views' titles leave it out. The output and error views hide their own legends where a loop view
+    keys the pipelines (a legend of up to nine entries would need half of a 300 px plot), and keep them,
+    with room above the data, where there is no loop view."""
     pipes = [p for p in layout.pipelines if set_name in layout.ok.get(p, ())]
     div = [p for p in layout.diverged.get(set_name, ()) if p in pipes]
     out_label = layout.output_label.get(set_name, "output")
@@ -212,35 +234,35 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
     err_contents = [P.error(p, set_name) for p in pipes] + [P.diverged(P.error(p, set_name)) for p in div]
     n = layout.lengths.get(set_name)
     xr = (0, n - 1) if n else None  # the whole record, not the window around the time cursor
+    planes = _planes_of(layout, set_name, pipes) if layout.loops else ()
+    keyed = any(v.curves for v in planes)  # a loop view's legend names every pipeline in its colour
     right: list[Any] = [
         time_series(
-            f"{set_name}: {out_label} measured and free run",
+            f"{out_label}: measured and free run",
             out_contents,
             layout.ranges.get(f"{set_name}/output"),
             plot_px(RUN_ROWS[0], total),
+            legend=not keyed,
             x_range=xr,
         ),
         time_series(
-            f"{set_name}: free-run error (measured − simulated), {out_label}",
+            f"{out_label}: free-run error",
             err_contents,
             layout.ranges.get(f"{set_name}/error"),
             plot_px(RUN_ROWS[1], total),
+            legend=not keyed,
             x_range=xr,
         ),
     ]
     if layout.data:
         chans = layout.channels.get(set_name)
         if chans:
-            right.append(
-                rrb.Horizontal(
-                    *[time_series(f"{set_name}: {title}", [ent], legend=False, x_range=xr) for ent, title in chans]
-                )
-            )
+            right.append(rrb.Horizontal(*[time_series(title, [ent], legend=False, x_range=xr) for ent, title in chans]))
         else:
-            right.append(time_series(f"{set_name}: inputs", [f"{P.data_set(set_name)}/input/**"], x_range=xr))
+            right.append(time_series("inputs", [f"{P.data_set(set_name)}/input/**"], x_range=xr))
     cols: list[Any] = []
     if layout.loops:
-        views = [loop_view(set_name, v.plane, v.curves, v.title, v.bounds) for v in _planes_of(layout, set_name, pipes)]
+        views = [loop_view(set_name, v.plane, v.curves, v.title, v.bounds) for v in planes]
         if views:
             cols.append(rrb.Vertical(*views))
     cols.append(rrb.Vertical(*right, row_shares=list(RUN_ROWS[: len(right)])))
@@ -248,6 +270,8 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
 
 
 def equilibria_tab(layout: RunLayout) -> rrb.Container:
+    """Per pipeline its bounding structure H with the measured loop of the loop set and the model's own
+    loop in the same plane (scales, ticks and the legend logged under the pipeline's equilibria root)."""
     s = layout.loop_set
     views = []
     for p in layout.equilibria:
@@ -255,17 +279,16 @@ def equilibria_tab(layout: RunLayout) -> rrb.Container:
         contents = [f"{P.equilibria_root(p)}/**"]  # branches, axes and legend
         if s is not None and layout.loops:
             contents += [P.loop(s, plane, P.MEASURED)] + ([P.loop(s, plane, p)] if s in layout.ok.get(p, ()) else [])
-        y, x = plane.split("-", 1) if "-" in plane else (plane, "")
         views.append(
             rrb.Spatial2DView(
                 origin="/",
                 contents=contents,
                 visual_bounds=_vb(layout.equilibria_bounds.get(p)),
                 background=BACKGROUND,
-                name=f"{p}: bounding structure H ({x}–{y}, thick = stable) and the {s} loop",
+                name=f"{p}: bounding structure H",
             )
         )
-    return rrb.Grid(*views, grid_columns=min(3, max(1, len(views))), name="bounding structures")
+    return rrb.Grid(*views, grid_columns=min(3, max(1, len(views))), name=BOUNDING_TAB)
 
 
 def selection_tab(layout: RunLayout) -> rrb.Container:
@@ -275,11 +298,11 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
             rrb.Vertical(
                 rrb.BarChartView(
                     origin=P.selection_err_log10(p),
-                    name=f"{p}: log10 ERR per term, selection order",
+                    name=f"{p}: log10 ERR per term",
                     plot_legend=rrb.PlotLegend(visible=False),
                 ),
                 time_series(
-                    f"{p}: criterion vs number of terms",
+                    f"{p}: criterion vs terms",
                     [P.selection_criterion(p), P.selection_chosen(p)],
                     layout.ranges.get(f"selection/{p}"),
                     plot_px(1, 2),
@@ -290,7 +313,7 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
         if p in layout.clusters:
             cols.append(
                 time_series(
-                    f"{p}: Σ cluster coefficients vs model size (grey: spurious)",
+                    f"{p}: Σ cluster coefficients",
                     [f"{P.cluster_coefficients(p)}/**"],
                     layout.ranges.get(f"clusters/{p}"),
                     plot_px(1, 1),
@@ -301,7 +324,7 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
         cols.append(
             rrb.Vertical(
                 time_series(
-                    f"{p}: simulation-error selection, free-run MSE per step",
+                    f"{p}: free-run MSE per sem step",
                     [f"{P.sem_history(p)}/**"],
                     None,
                     plot_px(1, 2),
@@ -314,14 +337,14 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
     for p in layout.training:
         cols.append(
             time_series(
-                f"{p}: training loss per epoch (MSE, normalised)",
+                f"{p}: training loss (MSE)",
                 [f"{P.training_loss(p)}/**"],
                 layout.ranges.get(f"training/{p}"),
                 plot_px(1, 1),
                 rows=2,
             )
         )
-    return rrb.Horizontal(*cols, name="selection & training")
+    return rrb.Horizontal(*cols, name=SELECTION_TAB)
 
 
 def documents_tab(layout: RunLayout) -> rrb.Container:
@@ -330,7 +353,7 @@ def documents_tab(layout: RunLayout) -> rrb.Container:
         rrb.TextDocumentView(origin=P.SUMMARY, name="summary"),
         rrb.Tabs(*models, name="models") if models else rrb.Vertical(),
         column_shares=[1, 1],
-        name="summary & models",
+        name=DOCUMENTS_TAB,
     )
 
 
@@ -341,10 +364,10 @@ def _tab_index(tabs: Sequence[Any], active: int | str | None, default: int) -> i
     names = [t.name for t in tabs]
     if isinstance(active, str):
         if active not in names:
-            raise ValueError(f"active_tab {active!r} is not a tab; tabs: {names}")
+            raise ValueError(f"tracking.active_tab={active!r} is not a tab of this recording; tabs: {names}")
         return names.index(active)
     if not 0 <= int(active) < len(tabs):
-        raise ValueError(f"active_tab {active!r} out of range: {len(tabs)} tabs {names}")
+        raise ValueError(f"tracking.active_tab={active!r} out of range: {len(tabs)} tabs {names}")
     return int(active)
 
 
@@ -410,10 +433,10 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
                         contents=loops,
                         visual_bounds=_vb(layout.loop_bounds.get(f"{s}/{p}")),
                         background=BACKGROUND,
-                        name=f"{p} on {s}: {y}–{x} loops of every run",
+                        name=f"{p}: {y}–{x} loops",
                     ),
                     time_series(
-                        f"{p} on {s}: free-run error of every run{layout.metric_labels.get('error/' + s, '')}",
+                        f"{p}: free-run error{layout.metric_labels.get('error/' + s, '')}",
                         errs,
                         layout.ranges.get(f"error/{s}/{p}"),
                         plot_px(1, 2),

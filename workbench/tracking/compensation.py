@@ -106,15 +106,15 @@ def compensation_tabs(comp: Any) -> list[rrb.Container]:
     for name, r in comp.demands.items():
         xr = (0, int(r.demand.t.size) - 1)  # the demand's own samples: the timeline runs on to the longest record
         series = rrb.Vertical(
-            bp.time_series(f"compensation {name}: F_d and achieved F [N]", [f"{ROOT}/{name}/force/**"], x_range=xr),
-            bp.time_series(f"compensation {name}: commands [V]", [f"{ROOT}/{name}/command/**"], x_range=xr),
+            bp.time_series("F_d and achieved F [N]", [f"{ROOT}/{name}/force/**"], x_range=xr),
+            bp.time_series("commands [V]", [f"{ROOT}/{name}/command/**"], x_range=xr),
         )
         legend = ["F_d (target)"] + [lab for lab, _, _ in _controllers(r, {})]
         loop = rrb.Spatial2DView(
             origin="/",
             visual_bounds=frame_layout(legend).bounds(),
             contents=[f"{ROOT}/{name}/loop/**"],
-            name=f"compensation {name}: F–v loop (last {LOOP_SAMPLES} samples)",
+            name=f"F–v loop (last {LOOP_SAMPLES} samples)",
             background=bp.BACKGROUND,
         )
         tabs.append(rrb.Horizontal(series, loop, column_shares=[3, 2], name=f"compensation: {name}"))

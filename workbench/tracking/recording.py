@@ -48,7 +48,7 @@ from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
 from workbench.tracking.compensation import compensation_tabs, log_compensation
 from workbench.tracking.documents import log_documents
-from workbench.tracking.frame import AXES_COLOR, frame_layout, log_plane_frame, plane_transform
+from workbench.tracking.frame import AXES_COLOR, DATA_EDGE, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking.selection import log_selection, log_sem, log_training
 from workbench.tracking.style import (
@@ -119,9 +119,9 @@ def _display_scale(v: np.ndarray) -> float:
     return C.finite_extent(v)
 
 
-def _axis_label(name: str, ds: Any, scale: float) -> str:
-    u = C.unit(ds, name)
-    return f"{name} (1 = {scale:.4g} {u})" if u else f"{name} (normalised)"
+def _axis_label(name: str, ds: Any) -> str:
+    """``"F [N]"``: the tick values beside the axis are physical (the logged curves stay normalised)."""
+    return C.with_unit(ds, name)
 
 
 def _strip(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -172,14 +172,15 @@ def diverged_name(pipe: str, sr: Any) -> str:
 
 
 def series_ranges(report: Any) -> dict[str, tuple[float, float]]:
-    """Fixed y ranges of the time-series views, from the measured output and the *bounded* free runs
-    only (physical units): ``"<set>/output"`` and ``"<set>/error"``."""
+    """Fixed y ranges of the time-series views (physical units): ``"<set>/output"`` the measured output's
+    range with a margin (:data:`OUTPUT_PAD` of its span each side; a model that leaves it, bounded or
+    diverged, is cut at the edge of the view, the data stays readable); ``"<set>/error"`` from the
+    errors of the *bounded* free runs."""
     out: dict[str, tuple[float, float]] = {}
     for s, ds in report.data.validation.items():
         k = _scale(report, ds.output_name)
         ok, _ = shown(report, s)
-        sims = [np.asarray(report.runs[p].sets[s].simulation.y) * k for p in ok]
-        out[f"{s}/output"] = R.data_range([ds.output * k, *sims])
+        out[f"{s}/output"] = R.data_range([ds.output * k], pad=OUTPUT_PAD)
         errs = [(ds.output - np.asarray(report.runs[p].sets[s].simulation.y)) * k for p in ok]
         if not errs:  # nothing bounded: the spread of the measured output around its mean
             errs = [(ds.output - ds.output.mean()) * k]
@@ -209,6 +210,10 @@ def selection_ranges(report: Any) -> dict[str, tuple[float, float]]:
     return out
 
 
+#: the margin of the output view's y range: this share of the measured output's span above and below it
+OUTPUT_PAD = 0.08
+
+
 def plane_legend(
     report: Any, set_name: str, x: str, y: str, colors: Mapping[str, Sequence[int]]
 ) -> list[tuple[str, Sequence[int]]]:
@@ -221,6 +226,8 @@ def plane_legend(
     ok, div = shown(report, set_name)
     legend += [(p, colors[p]) for p in ok]
     legend += [(f"{diverged_name(p, report.runs[p].sets[set_name])} (no loop)", AXES_COLOR) for p in div]
+    # the time series beside the loops show each refined model's free run before refinement, dimmed
+    legend += [(f"{p} before refinement (dim)", _dim(colors[p])) for p in ok if report.runs[p].sets[set_name].unrefined]
     return legend
 
 
@@ -228,8 +235,8 @@ def equilibria_legend(
     pipe: str, eq: Any, colors: Mapping[str, Sequence[int]], band: bool = False
 ) -> list[tuple[str, Sequence[int]]]:
     """Legend of a bounding-structure view; ``band``: the model's ȳ ± 1.96 s.e. lines are drawn too."""
-    legend = [("measured loop", MEASURED_COLOR), (f"{pipe} loop", colors[pipe])]
-    legend += [(f"H {b} (thin: unstable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in eq.grid.branches]
+    legend = [(f"measured loop ({eq.path_set})", MEASURED_COLOR), (f"{pipe} loop", colors[pipe])]
+    legend += [(f"H {b} (thick: stable)", BRANCH_COLORS.get(b, AXES_COLOR)) for b in eq.grid.branches]
     return legend + ([("pale: ȳ ± 1.96 s.e.", band_color(BRANCH_COLORS["loading"]))] if band else [])
 
 
@@ -331,9 +338,10 @@ def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequenc
                 root,
                 sx,
                 sy,
-                _axis_label(x, ds, sx * _scale(report, x)),
-                _axis_label(y, ds, sy * _scale(report, y)),
+                _axis_label(x, ds),
+                _axis_label(y, ds),
                 plane_legend(report, set_name, x, y, colors),
+                units=(_scale(report, x), _scale(report, y)),
             )
             rec.log(
                 P.loop(set_name, plane, P.MEASURED),
@@ -387,17 +395,18 @@ def log_equilibria(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Se
                 root,
                 sx,
                 sy,
-                _axis_label(eq.grid_input, ds, sx * _scale(report, eq.grid_input)),
-                _axis_label(ds.output_name, ds, sy * _scale(report, ds.output_name)),
+                _axis_label(eq.grid_input, ds),
+                _axis_label(ds.output_name, ds),
                 equilibria_legend(pipe, eq, colors, band=has_band(run)),
+                units=(_scale(report, eq.grid_input), _scale(report, ds.output_name)),
             )
         bands = run.uncertainty.equilibria_se if run.uncertainty is not None else {}
         for bname, br in grid.branches.items():
             g = np.asarray(br.points[:, col], float)
-            log_equilibrium_band(rec, pipe, br, g, bands.get(bname), sy, 3.0 * sy)
+            log_equilibrium_band(rec, pipe, br, g, bands.get(bname), sy, DATA_EDGE * sy)
             base = BRANCH_COLORS.get(bname, AXES_COLOR)
             for part in P.BRANCH_PARTS:
-                strips = branch_strips(g, br.y, br.stable, part == "stable", clip=3.0 * sy)
+                strips = branch_strips(g, br.y, br.stable, part == "stable", clip=DATA_EDGE * sy)  # in the box
                 if not strips:
                     continue
                 stable = part == "stable"
@@ -428,7 +437,7 @@ def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[st
             views.append(
                 bp.PlaneView(
                     plane=C.plane_name(x, y),
-                    title=f"{s}: {y}–{x} loop ({loop_title(ds, C.cycle_channel(report.data))})",
+                    title=f"{y}–{x} loop ({loop_title(ds, C.cycle_channel(report.data))})",
                     curves=tuple(ok) if y == ds.output_name else (),
                     bounds=bp.bounds_of(frame_layout([n for n, _ in legend])),
                 )
@@ -597,11 +606,14 @@ def write_recording(
     active_tab: int | str | None = None,
 ) -> Path:
     """Write ``report`` as a rerun recording at ``path`` (atomically) and return the path.
-    ``active_tab`` (index or tab name) picks the tab the viewer opens on (default: the loop set)."""
+    ``active_tab`` (index or tab name; default ``options.active_tab``, then the loop set's tab) picks the
+    tab the viewer opens on; a name that is not a tab of this recording is a ValueError listing them."""
     opts = options or TrackingOptions()
     layout = _layout(report, opts)
     blueprint = bp.run_blueprint(
-        layout, active_tab=active_tab, extra_tabs=compensation_tabs(getattr(report, "compensation", None))
+        layout,
+        active_tab=opts.active_tab if active_tab is None else active_tab,
+        extra_tabs=compensation_tabs(getattr(report, "compensation", None)),
     )
     return save_atomically(
         Path(path),

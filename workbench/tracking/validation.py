@@ -171,13 +171,15 @@ def log_equilibrium_band(
 ) -> None:
     """ȳ ± 1.96 s.e. (``se`` (G, R)) along the stable parts of one branch of the bounding structure, in the
     branch's colour, under the branch's entity (the root's display transform applies); ``sy`` the plane's
-    y scale, ``clip`` the |ȳ| beyond which nothing is drawn."""
+    y scale, ``clip`` the |ȳ ± 1.96 s.e.| beyond which nothing is drawn."""
     if se is None:
         return
-    keep = np.asarray(branch.stable, bool) & np.isfinite(se) & (np.abs(np.nan_to_num(branch.y, nan=np.inf)) <= clip)
+    stable = np.asarray(branch.stable, bool) & np.isfinite(se)
     strips = []
     for sign in (-1.0, 1.0):
-        strips += _stable_runs(np.asarray(g, float), np.asarray(branch.y, float) + sign * Z95 * se, keep)
+        edge = np.asarray(branch.y, float) + sign * Z95 * se
+        keep = stable & (np.abs(np.nan_to_num(edge, nan=np.inf)) <= clip)
+        strips += _stable_runs(np.asarray(g, float), edge, keep)
     if strips:
         c = band_color(BRANCH_COLORS.get(branch.name, AXES_COLOR))
         rec.log(
@@ -228,7 +230,7 @@ def validation_tab(
             rrb.TimeSeriesView(
                 origin="/",
                 contents=[f"{P.k_step_root(s)}/**"],
-                name=f"{s}: RRSE of ŷ_k vs k (last point: free run)",
+                name=f"{s}: RRSE of ŷ_k vs k",  # the last point of each curve: the free run
                 **kw,
             )
         )
