@@ -377,11 +377,12 @@ def check_system_block(record: Mapping[str, Any]) -> None:
         )
 
 
-def tracking_options(cfg: Any) -> TrackingOptions:
-    """``cfg.tracking`` as :class:`TrackingOptions`; an unknown key, or a ``tracking.active_tab`` that no
-    tab of the run can have (the data's validation sets and the fixed tabs), -> ConfigError naming it."""
+def tracking_options(cfg: Any, run: bool = True) -> TrackingOptions:
+    """``cfg.tracking`` as :class:`TrackingOptions`; an unknown key, or (``run``: a comparison's recording) a
+    ``tracking.active_tab`` that no tab of the run can have (the data's validation sets and the fixed tabs),
+    -> ConfigError naming it. The paper's recording (``run=False``) checks its own tab names when written."""
     opts = _typed(_node(cfg, "tracking"), TrackingOptions, "tracking")
-    if opts.active_tab is not None:
+    if run and opts.active_tab is not None:
         check_active_tab(opts.active_tab, _validation_names(cfg))
     return opts
 

@@ -4,7 +4,8 @@ Hydra's override grammar reads ``name(...)`` as a call of one of its functions (
 ``data.inputs=[E,v,sign(v)]`` fails with ``Unknown function 'sign'``. A channel expression of the data
 (``sign(v)``, ``abs(v)``, ``diff(x)``) is never one of those functions: :func:`quote_channel_expressions` quotes
 each outermost ``name(...)`` whose name is not a Hydra function before Hydra parses the command line, so the
-natural spelling and the quoted one (``"data.inputs=[E,v,'sign(v)']"``) mean the same.
+natural spelling and the quoted one (``"data.inputs=[E,v,'sign(v)']"``) mean the same. A tab name given to
+``tracking.active_tab`` (``"selection & training"``: ``&`` is not in the grammar's unquoted strings) is quoted whole.
 """
 
 from __future__ import annotations
@@ -52,11 +53,19 @@ def _quote_value(value: str) -> str:
     return "".join(out)
 
 
+#: keys whose value is a plain name (a recording's tab) that may hold characters Hydra's grammar reads otherwise
+NAME_KEYS = frozenset({"tracking.active_tab"})
+
+
 def quote_channel_expressions(argv: Sequence[str]) -> list[str]:
     """The command line's ``key=value`` overrides with channel expressions quoted (options and
-    ``hydra/...=choice`` group selections untouched); an already quoted expression is kept as it is."""
+    ``hydra/...=choice`` group selections untouched); an already quoted expression is kept as it is; the
+    value of a :data:`NAME_KEYS` key is quoted whole unless it is quoted already or ``null``."""
     quoted = []
     for arg in argv:
         key, sep, value = arg.partition("=")
+        if sep and key.lstrip("+~") in NAME_KEYS and value and value[0] not in "'\"" and value != "null":
+            quoted.append(f"{key}='{value}'")
+            continue
         quoted.append(arg if not sep or arg.startswith("-") or "(" not in value else f"{key}={_quote_value(value)}")
     return quoted

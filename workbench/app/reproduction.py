@@ -36,7 +36,7 @@ def to_reproduction_spec(cfg: Any) -> ReproductionSpec:
     record = plain(cfg)
     check_top_level(record, TOP_LEVEL_KEYS)
     check_fields(_node(cfg, "system"), SystemConf, "system")
-    tracking_options(cfg)
+    tracking_options(cfg, run=False)
     examples = settings(_node(cfg, "examples"), ExamplesSettings, "examples")
     check_fields(_node(_node(cfg, "model_19"), "family"), FamilySettings, "model_19.family")
     model_19 = settings(_node(cfg, "model_19"), Model19Settings, "model_19")
@@ -60,7 +60,7 @@ def run(cfg: Any, output_dir: str | None = None) -> dict[str, Any]:
     out = Path(output_dir or spec.config.get("output_dir") or "outputs/bounding_structure")
     report = run_reproduction(spec)
     out.mkdir(parents=True, exist_ok=True)
-    tracking = tracking_options(cfg)
+    tracking = tracking_options(cfg, run=False)
     if tracking.enabled:
         write_paper_recording(
             report.examples, report.model_19, report.bundle, out / tracking.recording, report.markdown, tracking

@@ -22,7 +22,7 @@ import rerun.blueprint as rrb
 
 from workbench.analysis.hysteresis import last_cycle
 from workbench.tracking import paths as P
-from workbench.tracking.blueprint import _fix_ids, _panels
+from workbench.tracking.blueprint import _fix_ids, _panels, _tab_index
 from workbench.tracking.frame import BACKGROUND, frame_layout, log_plane_frame, plane_transform
 from workbench.tracking.options import APPLICATION_ID, TrackingOptions
 from workbench.tracking.recording import _display_scale, _strip, branch_strips, save_atomically
@@ -131,7 +131,9 @@ def log_model_19(rec: rr.RecordingStream, r: Any, bundle: Any) -> None:
         )
 
 
-def paper_blueprint(examples: Sequence[Any], model19: Any = None, active_tab: int = 0) -> rrb.Blueprint:
+def paper_blueprint(examples: Sequence[Any], model19: Any = None, active_tab: int | str | None = None) -> rrb.Blueprint:
+    """A tab per example, model (19)'s tab and the report; ``active_tab`` (index or name; ValueError listing
+    the names otherwise) the one the viewer opens on (default: the first)."""
     tabs = [
         rrb.Spatial2DView(
             origin="/",
@@ -165,7 +167,8 @@ def paper_blueprint(examples: Sequence[Any], model19: Any = None, active_tab: in
     )
     tabs.append(rrb.TextDocumentView(origin=_e("summary"), name="report"))
     return rrb.Blueprint(
-        _fix_ids(rrb.Tabs(*tabs, name="bounding structures", active_tab=active_tab)), *_panels(P.SAMPLE)
+        _fix_ids(rrb.Tabs(*tabs, name="bounding structures", active_tab=_tab_index(tabs, active_tab, 0))),
+        *_panels(P.SAMPLE),
     )
 
 
@@ -190,7 +193,7 @@ def write_paper_recording(
         Path(path),
         opts.application_id or APPLICATION_ID,
         "bounding-structure",
-        paper_blueprint(examples, model19),
+        paper_blueprint(examples, model19, opts.active_tab),
         fill,
     )
 
