@@ -31,7 +31,7 @@ def compose_cfg():
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
-    """The default run (no ``-m``) leaves out the tests marked ``slow`` (the README says which); ``-m slow``
+    """The default run (no ``-m``) leaves out the tests marked ``slow`` (docs/usage.md says which); ``-m slow``
     runs them, ``-m "slow or not slow"`` everything (the benchmarks' own conftest keeps them out of a run that
     does not name ``tests/benchmarks`` or ``-m bench``)."""
     if config.option.markexpr:

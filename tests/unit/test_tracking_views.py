@@ -289,6 +289,10 @@ def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_pat
             timeout=120,
         )
         assert c.returncode == 0, (c.stdout + c.stderr)[-2000:]
+    names, root, _ = _saved_blueprint(path)
+    long = [n for n in names.values() if len(n) > bp.TITLE_MAX]  # the sweep's titles fit too
+    assert not long and [names[t] for t in root["tabs"]][0] == "metrics vs data.output_noise ×1000", long
+    assert f"{SET}: free-run RRSE (#50=0.05)" in names.values()  # the x example where it fits
     rid = bounded.run_id
     jobs = {r.job: JobRecording(Path(r.path) / "recording.rrd") for r in table.rows}
     assert all(j.planes[SET] == ["F-x", "F-v"] for j in jobs.values())  # the data's loop-pair order
@@ -461,6 +465,19 @@ def test_ticks_are_nice_values_inside_the_box():
         assert round(step / 10 ** math.floor(math.log10(step)), 6) in (1.0, 2.0, 2.5, 5.0)
     assert [t for _, t in F.ticks(1242.0)] == ["-1000", "-500", "0", "500", "1000"]
     assert F.LEFT < -(F.DATA_EDGE + F.TICK + F.label_width("-" * F.TICK_CHARS))  # y tick values fit
+
+
+def test_a_model_loop_leaving_the_box_is_cut_at_it():
+    from workbench.tracking.recording import box_strips
+
+    t = np.linspace(0, 2 * np.pi, 200)
+    x, y = np.sin(t), 1.6 * np.cos(t)  # y leaves the box |y| <= 1.1 around t = 0, π and 2π
+    strips = box_strips(x, y, 1.1, 1.1)
+    assert len(strips) == 2 and all(np.all(np.abs(s_[:, 1]) <= 1.1) for s_ in strips)
+    assert sum(len(s_) for s_ in strips) == int(np.sum(np.abs(y) <= 1.1))
+    y[50] = np.nan  # a gap splits the strip there
+    assert len(box_strips(x, y, 1.1, 1.1)) == 3
+    assert len(box_strips(x, 0.5 * np.cos(t), 1.1, 1.1)) == 1  # inside: one strip, every sample
 
 
 def test_run_tabs_short_titles_and_the_active_tab(bounded, tmp_path):

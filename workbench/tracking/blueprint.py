@@ -396,6 +396,15 @@ def run_blueprint(
 MAX_SWEEP_LEGEND = 8  # more runs than this: the error views hide their legend (the loop view above keys them)
 
 
+def _metric_title(title: str, layout: SweepLayout) -> str:
+    """A metric view's title with the x axis's example (``#200=0.2``) where it fits in :data:`TITLE_MAX`
+    (the tab's name states the factor in any case)."""
+    if layout.x_label == layout.x_timeline:
+        return title
+    full = f"{title} ({layout.x_label})"
+    return full if len(full) <= TITLE_MAX else title
+
+
 def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Blueprint:
     """Metrics vs the swept parameter (a row per metric, a view per set), then per set the runs overlaid:
     per pipeline the loops of every run and their free-run errors."""
@@ -403,8 +412,7 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
     for m in layout.metrics:
         views = [
             time_series(
-                f"{s}: {layout.metric_labels.get(m, m)}"
-                + (f" ({layout.x_label})" if layout.x_label != layout.x_timeline else ""),
+                _metric_title(f"{s}: {layout.metric_labels.get(m, m)}", layout),
                 [f"/metrics/{P._p(m)}/{P._p(s)}/**"],
                 layout.ranges.get(f"{m}/{s}"),
                 plot_px(1, len(layout.metrics)),

@@ -137,6 +137,14 @@ def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     return [(int(a), int(b)) for a, b in zip(starts, stops) if b - a >= 2]
 
 
+def box_strips(x: np.ndarray, y: np.ndarray, x_edge: float, y_edge: float) -> list[np.ndarray]:
+    """Line strips (k, 2) of the curve (x, y) inside the frame's box |x| <= x_edge, |y| <= y_edge (a model's
+    loop that leaves the measured loop's range is cut there rather than drawn over the tick values)."""
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    inside = np.isfinite(x) & np.isfinite(y) & (np.abs(x) <= x_edge) & (np.abs(y) <= y_edge)
+    return [_strip(x[a:b], y[a:b]) for a, b in _runs(inside)]
+
+
 def branch_strips(
     g: np.ndarray, y: np.ndarray, stable: np.ndarray, want_stable: bool, clip: float = 3.0
 ) -> list[np.ndarray]:
@@ -357,12 +365,13 @@ def log_loops(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequenc
                 continue
             for pipe in shown(report, set_name)[0]:
                 yhat = np.asarray(report.runs[pipe].sets[set_name].simulation.y)
+                strips = box_strips(xs[cyc], yhat[cyc], DATA_EDGE * sx, DATA_EDGE * sy)
                 rec.log(
                     P.loop(set_name, plane, pipe),
                     rr.LineStrips2D(
-                        [_strip(xs[cyc], yhat[cyc])],
-                        colors=[_rgba(colors[pipe])],
-                        radii=[LOOP_RADIUS * sy],
+                        strips,
+                        colors=[_rgba(colors[pipe])] * len(strips),
+                        radii=[LOOP_RADIUS * sy] * len(strips),
                         draw_order=2.0,
                     ),
                     static=True,
@@ -514,17 +523,13 @@ def record(
     options: TrackingOptions,
     ranges: Mapping[str, tuple[float, float]] | None = None,
 ) -> None:
-    """Log everything of ``report`` into ``rec`` (already connected to its sink)."""
+    """Log everything of ``report`` into ``rec`` (already connected to its sink): the small static subtrees
+    first (tests, loops, bounding structures, selection, documents), the long time series last, so a viewer
+    (and a headless screenshot) shows every 2-D view and document while the series stream in."""
     colors = pipeline_colors(report.runs)
-    log_residual_tests(rec, report)  # small and static: first, so a viewer shows them while the series stream in
+    log_residual_tests(rec, report)
     if report.data is not None:
-        if getattr(report, "compensation", None) is not None:
-            log_compensation(rec, report.compensation, colors)
         log_styles(rec, report, colors)
-        log_k_step(rec, report, colors)
-        if options.log_data:
-            log_data(rec, report)
-        log_pipelines(rec, report, colors, series_ranges(report) if ranges is None else ranges)
         if options.log_loops:
             log_loops(rec, report, colors)
         if options.log_equilibria:
@@ -538,6 +543,13 @@ def record(
         if options.log_training:
             log_training(rec, pipe, run.fitted, colors[pipe])
     log_documents(rec, report)
+    if report.data is not None:
+        log_k_step(rec, report, colors)
+        if getattr(report, "compensation", None) is not None:
+            log_compensation(rec, report.compensation, colors)
+        if options.log_data:
+            log_data(rec, report)
+        log_pipelines(rec, report, colors, series_ranges(report) if ranges is None else ranges)
 
 
 #: the longest wait (seconds) for rerun to encode what was logged; a stuck encoder is an error, not a hang

@@ -64,7 +64,7 @@ class JobRecording:
 
     def __init__(self, path: Path):
         self.path = Path(path)
-        self.strips: dict[str, np.ndarray] = {}
+        self.strips: dict[str, list[np.ndarray]] = {}
         self.series: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         self.transforms: dict[str, list[float]] = {}
         self.frame_chunks: list[Any] = []
@@ -79,8 +79,8 @@ class JobRecording:
             parts = ent.strip("/").split("/")
             if "LineStrips2D:strips" in names and len(parts) == 4 and parts[-1] not in (P.AXES, P.LEGEND):
                 strips = rb.column("LineStrips2D:strips").to_pylist()[-1]
-                if strips:
-                    self.strips[ent] = np.asarray(strips[0], dtype=np.float32)
+                if strips:  # a model's loop cut at the frame's box is several strips
+                    self.strips[ent] = [np.asarray(st, dtype=np.float32) for st in strips]
             elif "Scalars:scalars" in names and ent.endswith("/error") and P.SAMPLE in names:
                 k = np.asarray(rb.column(P.SAMPLE).to_numpy(), dtype=np.int64)
                 v = np.array([x[0] if x else np.nan for x in rb.column("Scalars:scalars").to_pylist()], dtype=float)
@@ -108,7 +108,8 @@ class JobRecording:
         for s, planes in self.planes.items():  # the data's loop-pair order (chunks come in any order)
             planes.sort(key=lambda pl: (order.get((s, pl), 1 << 30), pl))
 
-    def loop(self, set_name: str, plane: str, who: str) -> np.ndarray | None:
+    def loop(self, set_name: str, plane: str, who: str) -> list[np.ndarray] | None:
+        """The strips of one loop (None: not in the job's recording)."""
         return self.strips.get(P.loop(set_name, plane, who))
 
     def error(self, pipeline: str, set_name: str) -> tuple[np.ndarray, np.ndarray] | None:
@@ -403,15 +404,15 @@ def _log_run_loops(
     root_src = P.loop_plane(s, plane)
     rec.log(f"{P.run_root(rid)}{root_src}", rr.Transform3D(scale=jr.transforms[root_src]), static=True)
     for who in (P.MEASURED, *table.pipelines):
-        strip = jr.loop(s, plane, who)
-        if strip is None:
+        strips = jr.loop(s, plane, who)
+        if not strips:
             continue
         rec.log(
             P.run_loop(rid, s, plane, who),
             rr.LineStrips2D(
-                [strip],
-                colors=[_rgba(MEASURED_COLOR if who == P.MEASURED else color)],
-                radii=[0.006 / abs(jr.transforms[root_src][1])],
+                strips,
+                colors=[_rgba(MEASURED_COLOR if who == P.MEASURED else color)] * len(strips),
+                radii=[0.006 / abs(jr.transforms[root_src][1])] * len(strips),
                 draw_order=1.0 if who == P.MEASURED else 2.0,
             ),
             static=True,
