@@ -1,0 +1,73 @@
+"""The README's headline table is the output of the command named beside it (issue 31, item 5).
+
+Reruns ``experiments/compare.py -m 'seed=range(5)' tracking=off`` (the default damper comparison over seeds 0–4) and
+compares every median / worst RRSE of the README's table with the sweep's ``sweep.csv`` (the figures are printed
+to three significant digits: 1 % relative, which also covers BLAS differences between CPUs of the kind), and the
+count of stable models with the jobs' summaries exactly. Slow: five full default runs (~2 min on a quiet 2-core
+machine).
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+#: the README's row labels -> pipeline names
+LABELS = {
+    "`arx`": "arx",
+    "`oe`": "oe",
+    "classical": "classical",
+    "cluster-based": "cluster",
+    "`sem`": "sem",
+    "RBF-NARX": "rbf",
+}
+SETS = ["random", "sine_3hz", "sine_1hz", "loading_unloading"]
+
+
+def readme_headline() -> dict[str, dict[str, object]]:
+    """pipeline -> {set: (median, worst), "stable": n} from the README's headline table."""
+    text = (ROOT / "README.md").read_text()
+    rows = re.findall(r"^\| (.+?) \| [^|]+ \| (.+?) \| (.+?) \| (.+?) \| (.+?) \| [^|]+ \| (\d) of 5 \|$", text, re.M)
+    out: dict[str, dict[str, object]] = {}
+    for label, *cells, stable in rows:
+        name = next((p for k, p in LABELS.items() if k in label), None)
+        if name is None:
+            continue
+        out[name] = {s: tuple(float(x) for x in c.split(" / ")) for s, c in zip(SETS, cells)} | {"stable": int(stable)}
+    return out
+
+
+def test_the_readme_headline_table_is_parsed_whole():
+    table = readme_headline()
+    assert sorted(table) == sorted(LABELS.values())
+    assert all(len(v) == len(SETS) + 1 for v in table.values())
+
+
+@pytest.mark.slow
+def test_the_readme_headline_table_is_what_its_command_gives(tmp_path):
+    env = {**os.environ, "RERUN_ANALYTICS": "0", "WORKBENCH_RUN_INDEX": "off"}
+    cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), "-m", "seed=range(5)", "tracking=off"]
+    cmd += [f"hydra.sweep.dir={tmp_path / 'sweep'}", f"data_cache={tmp_path / 'cache'}"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=1800)
+    assert r.returncode == 0, r.stderr[-3000:]
+    with open(tmp_path / "sweep" / "sweep.csv") as fh:
+        got = {(row["pipeline"], row["set"]): row for row in csv.DictReader(fh)}
+    for name, want in readme_headline().items():
+        for s in SETS:
+            row = got[(name, s)]
+            median, worst = float(row["rrse_median"]), float(row["rrse_worst"])
+            assert median == pytest.approx(want[s][0], rel=0.01), (name, s, "median")
+            assert worst == pytest.approx(want[s][1], rel=0.01), (name, s, "worst")
+        stable = sum(
+            bool(json.loads((tmp_path / "sweep" / str(j) / "summary.json").read_text())["pipelines"][name]["stable"])
+            for j in range(5)
+        )
+        assert stable == want["stable"], name
