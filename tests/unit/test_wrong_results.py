@@ -3,6 +3,7 @@ a correct result or one clear ValueError (docs/reliability.md, "Reliability 4: s
 
 from __future__ import annotations
 
+import json
 import math
 from types import SimpleNamespace
 
@@ -149,3 +150,107 @@ def test_track_refuses_a_target_longer_than_the_inverses_record():
     longer = np.concatenate([target, target])
     with pytest.raises(ValueError, match="target has 120 samples but the inverse was bound to a record of 60"):
         track(inv, ModelPlant(inv, 120, [0.0]), longer, ActuatorLimits(0.0, 2.25), initial_command=1.0)
+
+
+# -- a second round (docs/reliability.md, "Reliability 4: ... classes 1, 4, 6, 7, 8", the new cases) --------
+
+
+def test_a_model_saved_by_its_own_save_loads_back(tmp_path):
+    """``fitted.save(path)`` then ``workbench.load_model(path)`` (the package's own example): the file
+    carried no checksum and was refused ("carries no checksum ... refused")."""
+    from workbench import load_model
+
+    f, u = _line_fit()
+    path = f.save(tmp_path / "m.json", metadata={"note": "by hand", "value": math.nan, "n": np.int64(3)})
+    back = load_model(path)
+    np.testing.assert_array_equal(back.model.theta, f.model.theta)
+    assert back.simulate(u[:, None], [0.0]).y.tolist() == f.simulate(u[:, None], [0.0]).y.tolist()
+    assert json.loads(path.read_text())["run"] == {"note": "by hand", "value": None, "n": 3}
+
+
+def test_metadata_that_is_not_json_is_named_by_its_key(tmp_path):
+    f, _ = _line_fit()
+    with pytest.raises(ValueError, match=r"metadata\['when'\]: value .* of type object is not JSON-serialisable"):
+        f.save(tmp_path / "m.json", metadata={"when": object()})
+    assert not (tmp_path / "m.json").exists()
+
+
+def test_inputs_of_unequal_lengths_are_named_with_their_shapes():
+    """Two channels of 300 and 299 samples given as a mapping: NumPy's concatenation message before."""
+    rng = np.random.default_rng(2)
+    a, b = rng.standard_normal(300), rng.standard_normal(300)
+    y = np.zeros(300)
+    for k in range(1, 300):
+        y[k] = 0.5 * y[k - 1] + a[k - 1] - b[k - 1]
+    pipe = ClassicalPipeline(ylag=1, xlag=1, degree=1, selection=FROLSSelection(n_terms=3))
+    f = pipe.fit(np.c_[a, b], y, inputs=["a", "b"])
+    with pytest.raises(
+        ValueError, match=r"u: every channel must be one-dimensional .* \{'a': \(300,\), 'b': \(299,\)\}"
+    ):
+        f.simulate({"a": a, "b": b[:-1]}, [0.0])
+    assert f.simulate({"a": a, "b": b}, [0.0]).y.shape == (300,)
+
+
+@pytest.mark.parametrize("horizons", [[1.5], [2, "3"], [True]])
+def test_a_horizon_that_is_not_an_integer_is_refused(horizons):
+    f, u = _line_fit()
+    y = f.simulate(u[:, None], [0.0]).y
+    with pytest.raises(ValueError, match="horizons must be positive integers"):
+        f.predict_horizons(u[:, None], horizons, y=y)
+    assert list(f.predict_horizons(u[:, None], [2.0, 1], y=y)) == [1, 2]
+
+
+def test_equilibria_many_refuses_rows_of_another_width():
+    """(3, 2) points for a one-input model were reshaped into six one-input points."""
+    m = first_order()
+    with pytest.raises(ValueError, match=r"U must have shape \(G, 1\) .* got \(3, 2\)"):
+        m.equilibria_many(np.ones((3, 2)))
+    assert [e[0].y for e in m.equilibria_many(np.array([1.0, 2.0]))] == pytest.approx([2.0, 4.0])
+    assert m.equilibria_many(np.ones((0, 1))) == []
+
+
+def test_equilibria_where_the_static_polynomial_overflows_say_so():
+    """u = 1e200 in y(k) = 0.5 y(k-1) + u(k-1)^2: the coefficient 1e400 overflows; it was reported as a
+    degenerate model ('every ȳ is an equilibrium')."""
+    m = PolynomialNARX("y", ["u"], ["y(k-1)", "u(k-1)^2"], [0.5, 1.0])
+    with pytest.raises(ValueError, match="too large: a coefficient of the static polynomial overflows float64"):
+        m.equilibria([1e200])
+    assert m.equilibria([1e100])[0].y == pytest.approx(2e200, rel=1e-9)
+
+
+@pytest.mark.parametrize("digits", [-1, 0, 2.5, "4"])
+def test_equation_digits_must_be_a_positive_integer(digits):
+    f, _ = _line_fit()
+    with pytest.raises(ValueError, match=f"digits must be an integer >= 1, got {digits!r}"):
+        f.equation(digits=digits)
+
+
+@pytest.mark.parametrize("bound", [math.nan, -1.0, 0, "big"])
+def test_track_refuses_a_bound_that_is_not_positive(bound):
+    """A NaN, zero or negative bound stopped the loop at its first step as 'diverged'; a text one raised a
+    TypeError from the loop."""
+    inv, target = _loop()
+    with pytest.raises(ValueError, match=f"bound must be a number > 0 .* got {bound!r}"):
+        track(inv, ModelPlant(inv, 60, [0.0]), target, ActuatorLimits(0.0, 2.25), initial_command=1.0, bound=bound)
+
+
+def test_actuator_limits_take_numpy_numbers():
+    lim = ActuatorLimits(np.float32(0.0), np.int64(2), rate=np.float64(5.0))
+    assert lim.interval(1.0, np.float32(0.1)) == pytest.approx((0.5, 1.5))
+    with pytest.raises(ValueError, match="limits.lo must be a finite number, got np.True_"):
+        ActuatorLimits(np.bool_(True), 2.0)
+
+
+def test_an_inverse_with_a_zero_scale_is_refused_naming_the_channel():
+    f = SimpleNamespace(model=first_order(), channels=("E",), output_name="F")
+    with pytest.raises(ValueError, match=r"scales\['E'\] must be a positive finite number .* got 0.0"):
+        PolynomialInverse(f, "E", {"E": 0.0, "F": 1.0})
+    inv = PolynomialInverse(f, "E", {"E": 1.0, "F": 1.0})
+    with pytest.raises(ValueError, match="n must be the record's length, an integer >= 1, got -5"):
+        inv.bind({}, n=-5)
+
+
+def test_a_fit_on_no_samples_says_so():
+    pipe = ClassicalPipeline(ylag=1, xlag=1, degree=1)
+    with pytest.raises(ValueError, match="u and y hold no samples"):
+        pipe.fit(np.zeros(0), np.zeros(0), inputs=["u"])

@@ -25,7 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from workbench.control.limits import REACHED, SATURATED, UNREACHABLE, ActuatorLimits
-from workbench.core.validation import check_finite, numeric_array, positive
+from workbench.core.validation import check_bound, check_finite, numeric_array, positive
 
 MODES = ("feedback", "feedforward")
 
@@ -155,13 +155,14 @@ def track(
     """Drive ``plant`` with the commands of ``inverse`` so that its output follows ``target`` (N,).
 
     ``initial_command``: a scalar or the first max_lag commands; ``dt``: the sample interval (for the rate
-    limit). A model output that is non-finite or beyond ``bound`` (a diverged feedforward run) stops the
-    control: the command is held from there and ``diverged_at`` says where. Returns :class:`Tracking`.
+    limit). A model output that is non-finite or beyond ``bound`` (a number > 0, ``inf`` for none; ValueError
+    otherwise) (a diverged feedforward run) stops the control: the command is held from there and ``diverged_at`` says where. Returns :class:`Tracking`.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
     yd = _target(target, inverse)
     positive(dt, "dt")
+    bound = check_bound(bound)  # a NaN, 0 or negative bound would stop the loop at its first step
     with getattr(inverse, "session", contextlib.nullcontext)():  # e.g. torch on one thread for the RBF inverse
         return _track(inverse, plant, yd, limits, mode, initial_command, dt, bound)
 

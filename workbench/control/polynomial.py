@@ -32,7 +32,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
-from workbench.control.limits import REACHED, SATURATED, UNREACHABLE
+from workbench.control.limits import REACHED, SATURATED, UNREACHABLE, channel_scales
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.terms import Term
 
@@ -113,8 +113,7 @@ class PolynomialInverse:
         self.channels = tuple(fitted.channels)
         self.command = str(command)
         self.output_name = str(fitted.output_name)
-        scales = dict(scales or {})
-        self.scale = {ch: float(scales.get(ch, 1.0)) for ch in (*self.channels, self.output_name)}
+        self.scale = channel_scales(scales, (*self.channels, self.output_name))
         self.kinds = command_channels(self.channels, self.command)
         alias = dict(zip(self.model.inputs, self.channels))
         self._kind_of = {a: self.kinds[ch] for a, ch in alias.items() if ch in self.kinds}
@@ -198,6 +197,8 @@ class PolynomialInverse:
             n = next(iter(lengths.values()))
         elif n is None:
             raise ValueError("the model has no input besides the command: give the record's length n")
+        elif isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"n must be the record's length, an integer >= 1, got {n!r}")
         arrays = [self._group_array(self.groups[key], sig, n).tolist() for key in self._time_varying()]
         namespace: dict[str, Any] = {}
         exec(compile(self.source, f"<narx-inverse {len(self.groups)} groups>", "exec"), namespace)

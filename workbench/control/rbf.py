@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.control.limits import REACHED, SATURATED, UNREACHABLE
+from workbench.control.limits import REACHED, SATURATED, UNREACHABLE, channel_scales
 from workbench.control.polynomial import command_channels
 from workbench.rbf.fitted import RBFFitted
 from workbench.rbf.inverse import CommandMap, single_thread
@@ -30,8 +30,7 @@ class RBFInverse:
         kinds = command_channels(self.channels, self.command)
         if len(kinds) > 1:
             raise ValueError(f"RBF inverse: input channel(s) {sorted(set(kinds) - {command})} derive from the command")
-        scales = dict(scales or {})
-        self.scale = {ch: float(scales.get(ch, 1.0)) for ch in (*self.channels, fitted.output_name)}
+        self.scale = channel_scales(scales, (*self.channels, fitted.output_name))
         self.sy = self.scale[fitted.output_name]
         self.delay = 1
         self.max_lag = int(fitted.max_lag)

@@ -155,6 +155,8 @@ class Dataset:
         U = input_array(uv, uv.shape[1] if uv.ndim == 2 else 1, "u")
         if U.shape[0] != yv.shape[0]:
             raise ValueError(f"u has {U.shape[0]} samples but y has {yv.shape[0]} (their lengths must match)")
+        if yv.shape[0] == 0:  # else the first check to fail is a scaling's "max |value| = 0"
+            raise ValueError("u and y hold no samples: a record needs at least one")
         names = _channel_names(inputs, U.shape[1], output)
         unit_map = dict(units or {})
         unknown = sorted(set(unit_map) - {*names, output})

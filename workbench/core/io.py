@@ -106,8 +106,9 @@ def atomic_write(path: str | os.PathLike[str], data: str | bytes) -> Path:
 
 
 def probe_directory(path: str | os.PathLike[str]) -> Path:
-    """Make sure ``path`` is a directory this process can create files in (create it, write and delete
-    a probe file); any failure -> OSError naming the path and what blocks it."""
+    """Make sure ``path`` is a directory this process can create files in (create it, write one byte into a
+    probe file and delete it: a full disk lets a file be created but not written); any failure -> OSError
+    naming the path and what blocks it."""
     p = Path(path)
     for parent in [p, *p.parents]:
         if parent.exists() and not parent.is_dir():
@@ -117,8 +118,12 @@ def probe_directory(path: str | os.PathLike[str]) -> Path:
     try:
         p.mkdir(parents=True, exist_ok=True)
         fd, probe = tempfile.mkstemp(prefix=".probe.", dir=p)
-        os.close(fd)
-        os.unlink(probe)
+        try:  # one byte: a full disk still creates an empty file, it refuses the first block
+            os.write(fd, b"\n")
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+            os.unlink(probe)
     except OSError as exc:
         raise type(exc)(exc.errno, f"{p}: cannot write here ({exc.strerror or exc})") from None
     return p
@@ -214,6 +219,37 @@ def loads_json(text: str, what: str) -> Any:
         return json.loads(text, object_pairs_hook=unique_keys)
     except (json.JSONDecodeError, RecursionError, DuplicateKeyError) as exc:
         raise ValueError(f"{what}: unreadable JSON ({exc})") from None
+
+
+def run_metadata(metadata: Mapping[str, Any]) -> dict[str, Any]:
+    """The ``run`` block a model file carries (``save(path, metadata=...)``) as plain JSON values
+    (:func:`json_safe`: numpy values as Python ones, non-finite floats as null, so the file reads back).
+
+    Parameters
+    ----------
+    metadata
+        The caller's mapping (string keys; values of JSON types or numpy values).
+
+    Returns
+    -------
+    dict
+        The JSON-safe copy.
+
+    Raises
+    ------
+    ValueError
+        Naming the key whose value is of no JSON type (an object, a set, ...), or when ``metadata`` is not
+        a mapping.
+    """
+    if not isinstance(metadata, Mapping):
+        raise ValueError(f"metadata must be a mapping of names to JSON values, got {type(metadata).__name__}")
+    out = {}
+    for k, v in metadata.items():
+        try:
+            out[str(k)] = json_safe(v, strict=True)
+        except ValueError as exc:
+            raise ValueError(f"metadata[{k!r}]: {exc}") from None
+    return out
 
 
 def _canonical_default(v: Any) -> Any:

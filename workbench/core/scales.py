@@ -216,7 +216,11 @@ def model_units_inputs(scales: ChannelScales, data: Any, native: bool, n_inputs:
         missing = [c for c in scales.inputs if c not in data]
         if unknown or missing:
             raise ValueError(f"u: channels {sorted(data)} given, the model's inputs are {list(scales.inputs)}")
-        U = np.column_stack([numeric_array(data[c], f"u[{c!r}]") for c in scales.inputs])
+        columns = [numeric_array(data[c], f"u[{c!r}]") for c in scales.inputs]
+        shapes = {c: a.shape for c, a in zip(scales.inputs, columns)}
+        if any(len(sh) != 1 for sh in shapes.values()) or len({sh[0] for sh in shapes.values()}) > 1:
+            raise ValueError(f"u: every channel must be one-dimensional (N,) of one length N, got shapes {shapes}")
+        U = np.column_stack(columns)
     else:
         U = input_array(data, n_inputs, "u")
     check_finite(U, "u")

@@ -215,3 +215,34 @@ def boolean(value: Any, name: str) -> bool:
     if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be true or false, got {value!r}")
     return bool(value)
+
+
+def json_numbers(value: Any, name: str) -> Any:
+    """``value`` as read from a JSON document, checked to be a number or a (nested) list of numbers: a
+    string (``"0.5"``), a bool (``true``, read as 1.0) or an object among them is refused, not converted.
+
+    Parameters
+    ----------
+    value
+        The document's entry.
+    name
+        Its key, for the message.
+
+    Returns
+    -------
+    Any
+        ``value`` unchanged.
+
+    Raises
+    ------
+    ValueError
+        Naming ``name`` and the first entry that is not a number.
+    """
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, (list, tuple)):
+            stack.extend(v)
+        elif isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{name} must hold JSON numbers, got {v!r} (of type {type(v).__name__})")
+    return value

@@ -177,6 +177,16 @@ def read_summary(directory: Path) -> dict[str, Any]:
 SUMMARY_SCHEMAS = ("workbench.summary/1",)
 #: a summary's keys that must be JSON objects where present (a list would be read as no pipeline at all)
 SUMMARY_OBJECTS = ("pipelines", "config", "data", "environment", "model_checksums")
+#: the statuses a run's summary may have (``workbench.experiment.summary`` and the outputs write them)
+RUN_STATUSES = ("ok", "failed", "interrupted", "incomplete")
+#: a summary's scalar keys and their JSON types where present and not null (an int ``run_id`` failed the
+#: index's lookups, a text ``seed`` was indexed as the seed): (key, types, what the message says)
+SUMMARY_FIELDS = (
+    ("run_id", (str,), "a string"),
+    ("error", (str,), "a string (or null)"),
+    ("interrupted", (str,), "a string (or null)"),
+    ("seed", (int,), "an integer"),
+)
 
 
 def check_summary_document(doc: Any, where: str) -> None:
@@ -192,6 +202,22 @@ def check_summary_document(doc: Any, where: str) -> None:
     for key in SUMMARY_OBJECTS:
         if key in doc and doc[key] is not None and not isinstance(doc[key], dict):
             raise ValueError(f"{where}: {key!r} must be a JSON object, got a {type(doc[key]).__name__}")
+    status = doc.get("status")
+    if status is not None and status not in RUN_STATUSES:
+        raise ValueError(f"{where}: status {status!r} is not a run status (one of {list(RUN_STATUSES)})")
+    for key, kinds, what in SUMMARY_FIELDS:
+        v = doc.get(key)
+        if v is not None and (isinstance(v, bool) and bool not in kinds or not isinstance(v, kinds)):
+            raise ValueError(f"{where}: {key!r} must be {what}, got {v!r}")
+    failed = doc.get("failed_pipelines")
+    if failed is not None and not (isinstance(failed, list) and all(isinstance(n, str) for n in failed)):
+        raise ValueError(f"{where}: 'failed_pipelines' must be a list of pipeline names, got {failed!r}")
+    for name, entry in (doc.get("pipelines") or {}).items():
+        if not isinstance(entry, dict):
+            raise ValueError(f"{where}: pipelines[{name!r}] must be a JSON object, got a {type(entry).__name__}")
+    commit = (doc.get("environment") or {}).get("git_commit")
+    if commit is not None and not isinstance(commit, str):
+        raise ValueError(f"{where}: environment.git_commit must be a string, got {commit!r}")
 
 
 def run_record(directory: str | os.PathLike[str]) -> RunRecord:

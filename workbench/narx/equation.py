@@ -20,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.core.validation import integer
 from workbench.narx.terms import Factor, Term
 
 #: an equation longer than this (characters) is printed one term per line
@@ -160,7 +161,9 @@ def format_equation(
     width: int = LINE_WIDTH,
 ) -> str:
     """``output(k) = c_1 [unit] term_1 + …`` in the order given; one term per line (aligned under the
-    first) when the one-line form is longer than ``width``. LaTeX: ``aligned`` for the multi-line form."""
+    first) when the one-line form is longer than ``width``. LaTeX: ``aligned`` for the multi-line form.
+    ``digits``: significant digits of each coefficient, an integer >= 1 (ValueError naming ``digits``)."""
+    digits = integer(digits, "digits", 1)
     lhs = _factor_text(output_name, 0, 1, latex)
     parts = [_term_text(e, digits, latex, i == 0) for i, e in enumerate(terms)] or ["0"]
     line = f"{lhs} = {' '.join(parts)}"

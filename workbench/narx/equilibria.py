@@ -112,6 +112,42 @@ def constant_inputs(names: Sequence[str], u_bar: Mapping[str, float] | Sequence[
     return u
 
 
+def constant_input_rows(names: Sequence[str], U: object) -> np.ndarray:
+    """Rows of constant inputs (G, n_inputs) in ``names`` order, checked: a 2-D array of numbers with one
+    column per input (one input: (G,) too; one point: (n_inputs,) too). An array of another width is
+    refused, never reshaped into rows of other inputs.
+
+    Parameters
+    ----------
+    names
+        The input channels, in column order.
+    U
+        The points.
+
+    Returns
+    -------
+    numpy.ndarray
+        (G, n_inputs) float64.
+
+    Raises
+    ------
+    ValueError
+        Naming the shape given and the one expected, or a value that is not a number.
+    """
+    names = list(names)
+    A = np.asarray(U)
+    if A.dtype.kind not in "iuf":
+        raise ValueError(f"constant inputs U must hold numbers, got an array of dtype {A.dtype}")
+    A = A.astype(float)
+    if A.ndim == 1 and (len(names) == 1 or A.shape[0] == len(names)):
+        A = A[:, None] if len(names) == 1 else A[None, :]
+    if A.ndim != 2 or A.shape[1] != len(names):
+        raise ValueError(
+            f"constant inputs U must have shape (G, {len(names)}) (one column per input {names}), got {A.shape}"
+        )
+    return A
+
+
 def _constant(value: object, name: str) -> float:
     """One constant input ``value`` of channel ``name`` as a float, else ValueError naming the channel (an
     array for one channel, a string, a bool)."""
@@ -184,7 +220,7 @@ def polynomial_equilibria_many(
     """:func:`polynomial_equilibria` at every row of ``U`` (G, n_inputs), evaluated together (docs/design.md,
     "Batched equilibria"): one list per row, as the per-point function returns it; the first degenerate row
     (F(ȳ) ≡ ȳ) raises its ValueError."""
-    out = _equilibria_rows(model, U, imag_tol, direction)
+    out = _equilibria_rows(model, constant_input_rows(model.inputs, U), imag_tol, direction)
     for e in out:
         if isinstance(e, ValueError):
             raise e
@@ -200,12 +236,15 @@ def _equilibria_rows(
     tables = _tables(model)
     finite = np.all(np.isfinite(U), axis=1)
     U0 = np.where(finite[:, None], U, 0.0)
-    C = _shifted(static_coefficients(tables, U0, d))
-    C = np.where(_cancelled(C, tables, U0, d), 0.0, C)
+    with np.errstate(over="ignore", invalid="ignore"):
+        C = _shifted(static_coefficients(tables, U0, d))
+        overflow = finite & ~np.all(np.isfinite(C), axis=1)  # u so large that a coefficient leaves float64
+        C = np.where(overflow[:, None], 0.0, C)  # (before the cancellation test, which reads inf as cancelled)
+        C = np.where(_cancelled(C, tables, U0, d), 0.0, C)
     s = _balancing_scale(C)
     C = C * np.exp2(np.log2(s)[:, None] * np.arange(C.shape[1]))  # ȳ = s·z: coefficients of z, exact powers of 2
     top, degenerate = _leading(C)
-    degenerate |= ~finite
+    degenerate |= ~finite | overflow
     C = np.where(np.arange(C.shape[1]) <= top[:, None], C, 0.0)
     row, z = _real_roots(C, top, degenerate, imag_tol)
     y = newton_polish(C[row], z) * s[row]
@@ -218,6 +257,13 @@ def _equilibria_rows(
     for g, eqs in enumerate(found):
         if not finite[g]:
             out.append(ValueError(f"constant inputs must be finite, got {U[g].tolist()}"))
+        elif overflow[g]:
+            out.append(
+                ValueError(
+                    f"constant inputs u={U[g].tolist()} (model units) are too large: a coefficient of the static "
+                    "polynomial overflows float64 there, its equilibria cannot be computed"
+                )
+            )
         elif degenerate[g]:
             out.append(ValueError(f"degenerate static model at u={U[g].tolist()}: every ȳ is an equilibrium"))
         else:

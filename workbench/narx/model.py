@@ -16,7 +16,7 @@ import numpy as np
 
 from workbench.core.io import check_document
 from workbench.core.results import SimulationResult
-from workbench.core.validation import check_model_lag, simulation_bound
+from workbench.core.validation import check_model_lag, json_numbers, simulation_bound
 from workbench.narx.equilibria import Equilibrium, polynomial_equilibria, polynomial_equilibria_many
 from workbench.narx.freerun import RecursionTables, recursion_tables, run_recursion
 from workbench.narx.output_functions import entry_value, key_reach, names_of, output_key
@@ -461,6 +461,13 @@ class PolynomialNARX:
         """The model of a :meth:`to_dict` document (ValueError naming a malformed entry)."""
         check_document(d, MODEL_KIND, MODEL_VERSION)
         _check_document_lags(d)
+        for key in ("theta", "noise_theta"):  # one number per term: a string, a bool or a nested list refused
+            v = d.get(key, [])
+            if not isinstance(v, list) or any(isinstance(x, list) for x in v):
+                raise ValueError(f"malformed {MODEL_KIND} document: {key} must be a list of numbers, got {v!r}")
+            json_numbers(v, key)
+        if d.get("covariance") is not None:
+            json_numbers(d["covariance"], "covariance")
         try:
             return cls(
                 d["output"],

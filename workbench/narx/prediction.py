@@ -51,9 +51,16 @@ def k_step_ahead_horizons(
     L .. L + k − 2 are the run from s = L, i.e. Z_0[0], Z_1[0], ... -- the same head for every k. The
     horizons 1, 2, 3, 5, ..., 100 cost 100 evaluations of the one-step map instead of 191 run one by one.
     Arguments and NaN convention as :func:`k_step_ahead`."""
-    ks = sorted({int(k) for k in horizons})
-    if not ks or ks[0] < 1:
-        raise ValueError(f"horizons must be positive integers, got {list(horizons)!r}")
+    given = list(horizons)
+    integral = all(
+        not isinstance(k, (bool, np.bool_))
+        and isinstance(k, (int, float, np.integer, np.floating))
+        and float(k).is_integer()
+        for k in given
+    )
+    ks = sorted({int(k) for k in given}) if integral else []
+    if not ks or ks[0] < 1:  # 1.5 would be read as horizon 1, "3" as 3: refused, not guessed
+        raise ValueError(f"horizons must be positive integers, got {given!r}")
     y = np.asarray(y, dtype=float)
     N, L = y.shape[0], int(max_lag)
     if ks[-1] > N - L:

@@ -24,12 +24,12 @@ import numpy as np
 import torch
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import document_checksum, read_json, write_checked_json
+from workbench.core.io import document_checksum, read_json, run_metadata, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
 from workbench.core.validation import simulation_bound
-from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
+from workbench.narx.equilibria import Equilibrium, constant_input_rows, constant_inputs, equilibria_rescaled
 from workbench.narx.prediction import check_steps
 from workbench.narx.steps import SelectionSteps
 from workbench.neural.equilibria import state_fixed_points
@@ -307,7 +307,7 @@ class NeuralSSFitted:
 
     def equilibria_many(self, U: np.ndarray, *, scaled: bool = True) -> list[list[Equilibrium]]:
         """:meth:`equilibria` at every row of ``U`` (G, n_u), one list per row (all rows' Newton iterations batched)."""
-        U = np.asarray(U, dtype=float).reshape(-1, len(self.input_names))
+        U = constant_input_rows(self.input_names, U)
         for row in U:
             constant_inputs(self.input_names, row)
         if not scaled:
@@ -387,7 +387,7 @@ class NeuralSSFitted:
         ``checksum`` of everything else (:func:`~workbench.core.io.document_checksum`)."""
         d = self.to_dict(include_parameters=True)
         if metadata is not None:
-            d["run"] = dict(metadata)
+            d["run"] = run_metadata(metadata)
         d["checksum"] = document_checksum(d)
         return d
 

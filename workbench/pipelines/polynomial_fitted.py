@@ -28,13 +28,13 @@ from typing import Any
 import numpy as np
 
 from workbench.core.dataset import Dataset
-from workbench.core.io import atomic_write, json_safe
+from workbench.core.io import json_safe, run_metadata, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
 from workbench.core.validation import check_bound
 from workbench.narx.equation import LINE_WIDTH, format_equation, physical_terms, term_text
-from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled
+from workbench.narx.equilibria import Equilibrium, constant_input_rows, constant_inputs, equilibria_rescaled
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import derived, names_of
 from workbench.narx.regressors import regressor_matrix
@@ -206,7 +206,7 @@ class PolynomialFitted:
     def equilibria_many(self, U: np.ndarray, direction: float = 0.0, *, scaled: bool = True) -> list[list[Equilibrium]]:
         """:meth:`equilibria` at every row of ``U`` (G, n_channels), in ``channels`` order, evaluated together
         (:meth:`PolynomialNARX.equilibria_many`); one list per row."""
-        U = np.asarray(U, dtype=float).reshape(-1, len(self.channels))
+        U = constant_input_rows(self.channels, U)
         if scaled:
             return self.model.equilibria_many(U, direction)
         s = self.scales
@@ -348,9 +348,25 @@ class PolynomialFitted:
         }
 
     def save(self, path: str | Path, *, metadata: Mapping[str, Any] | None = None) -> Path:
-        """Write :meth:`to_dict` (with ``run`` = ``metadata`` when given) to ``path`` atomically; returns it."""
-        doc = {**self.to_dict(), **({"run": dict(metadata)} if metadata is not None else {})}
-        return atomic_write(Path(path), json.dumps(doc, indent=2, default=json_safe))
+        """Write :meth:`to_dict` (with ``run`` = ``metadata`` when given) to ``path`` atomically, with the
+        checksum :func:`workbench.load_model` requires (``core.io.write_checked_json``); returns the path.
+
+        Parameters
+        ----------
+        path
+            The file to write.
+        metadata
+            Written as the document's ``run`` block (:func:`workbench.core.io.run_metadata`: ValueError
+            naming a key whose value is of no JSON type).
+
+        Returns
+        -------
+        Path
+            ``path``.
+        """
+        doc = {**self.to_dict(), **({"run": run_metadata(metadata)} if metadata is not None else {})}
+        write_checked_json(Path(path), json.loads(json.dumps(doc, default=json_safe)), indent=2)
+        return Path(path)
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any], *, scales: Mapping[str, Any] | None = None) -> PolynomialFitted:
@@ -396,8 +412,9 @@ def _channels(d: Mapping[str, Any]) -> tuple[tuple[str, ...], str]:
         raise TypeError(f"channels must be a list of names, got {channels!r}")
     if len(set(channels)) != len(channels):
         raise ValueError(f"channels {list(channels)} repeat a channel")
-    if not isinstance(d["output_name"], str) or not isinstance(d["pipeline"], str):
-        raise TypeError("pipeline and output_name must be names")
+    for key in ("pipeline", "output_name"):
+        if not isinstance(d[key], str) or not d[key]:
+            raise TypeError(f"pipeline and output_name must be names (non-empty strings), got {key}={d[key]!r}")
     if d["output_name"] in channels:
         raise ValueError(f"output_name {d['output_name']!r} is named like an input channel {list(channels)}")
     return tuple(channels), d["output_name"]
@@ -427,8 +444,11 @@ def _v2_scales(d: Mapping[str, Any], channels: tuple[str, ...], output: str) -> 
 
 
 def _contributions(value: Any, n_terms: int) -> tuple[float, ...] | None:
+    """A document's ``contributions``: null, or one finite number per term (ValueError naming the key)."""
     if value is None:
         return None
+    if not isinstance(value, list) or any(isinstance(x, bool) or not isinstance(x, (int, float)) for x in value):
+        raise ValueError(f"contributions must be {n_terms} finite numbers (one per term), got {value!r}")
     v = np.asarray(value, dtype=float)
     if v.shape != (n_terms,) or not np.all(np.isfinite(v)):
         raise ValueError(f"contributions must be {n_terms} finite numbers (one per term), got {value!r}")

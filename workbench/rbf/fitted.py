@@ -26,12 +26,18 @@ import torch
 
 from workbench.core.dataset import Dataset
 from workbench.core.files import read_input_bytes
-from workbench.core.io import MAX_JSON_BYTES, document_checksum, read_json, write_checked_json
+from workbench.core.io import MAX_JSON_BYTES, document_checksum, read_json, run_metadata, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.core.validation import check_bound, check_model_lag, simulation_bound
-from workbench.narx.equilibria import Equilibrium, constant_inputs, equilibria_rescaled, fixed_points_many
+from workbench.core.validation import check_bound, check_model_lag, integer, json_numbers, simulation_bound
+from workbench.narx.equilibria import (
+    Equilibrium,
+    constant_input_rows,
+    constant_inputs,
+    equilibria_rescaled,
+    fixed_points_many,
+)
 from workbench.narx.prediction import check_steps, k_step_ahead_horizons
 from workbench.narx.steps import SelectionSteps
 from workbench.rbf.device import resolve_device
@@ -53,7 +59,13 @@ def _plain(v: Any) -> Any:
 
 
 def _array(value: Any, name: str) -> np.ndarray:
-    """A finite float64 array from a document or state-dict entry; ValueError naming ``name``."""
+    """A finite float64 array from a document or state-dict entry; ValueError naming ``name`` (a document's
+    strings or bools among the numbers are refused, not converted)."""
+    if isinstance(value, (list, tuple)):
+        try:
+            json_numbers(value, name)
+        except ValueError:
+            raise ValueError(f"{name} is not an array of numbers") from None
     try:
         a = (
             value.detach().cpu().numpy().astype(float)
@@ -454,7 +466,7 @@ class RBFFitted:
         """:meth:`equilibria` at every row of ``U`` (G, n_inputs) together (``fixed_points_many``: the grids of
         all rows in one pass of the network, each Brent iteration one pass over the open brackets, the lag
         gradients one autograd pass); one list per row."""
-        U = np.asarray(U, dtype=float).reshape(-1, len(self.input_names))
+        U = constant_input_rows(self.input_names, U)
         for row in U:
             constant_inputs(self.input_names, row)  # finite, as the per-point check
         if not scaled:
@@ -482,6 +494,7 @@ class RBFFitted:
         with the output's mean μ and standard deviation σ over the identification record in physical units
         (with the output's unit; ``scaled=True``: the normalised units it was trained in) and z the D standardised
         regressors, named. ``latex``: the same as a LaTeX expression."""
+        digits = integer(digits, "digits", 1)
         scale = 1.0 if scaled else self.scales.scale_of(self.output_name)
         unit = "" if scaled else (self.scales.unit_of(self.output_name) or "")
         mu, sigma = f"{self.y_mean * scale:.{digits}g}", f"{self.y_std * scale:.{digits}g}"
@@ -588,7 +601,7 @@ class RBFFitted:
         ``metadata`` and the sha256 ``checksum`` of everything else (:func:`document_checksum`)."""
         d = self.to_dict(include_parameters=True)
         if metadata is not None:
-            d["run"] = dict(metadata)
+            d["run"] = run_metadata(metadata)
         d["checksum"] = document_checksum(d)
         return d
 
@@ -667,9 +680,9 @@ class RBFFitted:
                 y_mean=y_mean,
                 y_std=y_std,
                 y_range=y_range,
-                hyper=d.get("hyper"),
+                hyper=_mapping(d.get("hyper"), "hyper"),
                 device=resolve_device(device),
-                name=d.get("name", "rbf"),
+                name=_name(d.get("name", "rbf")),
                 loss_history={k: np.asarray(v) for k, v in d.get("loss_history", {}).items()},
                 training=TrainingReport(**tr) if tr else None,
                 scales=sc,
@@ -689,6 +702,20 @@ class RBFFitted:
 
 
 # -- reading a document back (RBFFitted.from_dict) ---------------------------------------------------
+
+
+def _mapping(value: Any, key: str) -> dict[str, Any] | None:
+    """A document's optional object entry (``hyper``): a JSON object or null; ValueError naming ``key``."""
+    if value is not None and not isinstance(value, Mapping):
+        raise ValueError(f"{key} must be a JSON object, got {type(value).__name__} {value!r}")
+    return None if value is None else dict(value)
+
+
+def _name(value: Any) -> str:
+    """The model's pipeline name: a non-empty string (it names the model in summaries and figures)."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"name must be the pipeline's name (a non-empty string), got {value!r}")
+    return value
 
 
 def _check_regressors(recorded: Any, actual: list[str]) -> None:
