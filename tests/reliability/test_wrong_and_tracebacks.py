@@ -120,6 +120,94 @@ def test_a_summary_of_another_schema_or_shape_is_refused(good_run, tmp_path, edi
         load_run(d)
 
 
+@pytest.mark.parametrize(
+    "key, value, msg",
+    [
+        ("theta", lambda t: [str(x) for x in t], "theta must hold JSON numbers, got '"),
+        ("theta", lambda t: [True] * len(t), "theta must hold JSON numbers, got True"),
+        ("theta", lambda t: [[x] for x in t], "theta must be a list of numbers"),
+    ],
+    ids=["text", "bools", "nested"],
+)
+def test_a_model_files_parameters_must_be_numbers(good_run, key, value, msg):
+    """Text, true/false or nested lists as θ were converted (true read as 1.0) and the model loaded."""
+    doc = _doc(good_run, "cluster")
+    doc["model"][key] = value(doc["model"][key])
+    with pytest.raises(ValueError, match=msg):
+        PolynomialFitted.from_dict(doc)
+
+
+@pytest.mark.parametrize(
+    "edit, msg",
+    [
+        (lambda d: d.__setitem__("pipeline", ""), "must be names .* got pipeline=''"),
+        (lambda d: d.__setitem__("contributions", "x"), r"contributions must be \d+ finite numbers .* got 'x'"),
+        (lambda d: d.__setitem__("contributions", [True] * len(d["model"]["theta"])), "contributions must be"),
+    ],
+    ids=["empty pipeline", "contributions text", "contributions bools"],
+)
+def test_a_model_files_names_and_contributions_are_checked(good_run, edit, msg):
+    doc = _doc(good_run, "cluster")
+    edit(doc)
+    with pytest.raises(ValueError, match=msg):
+        PolynomialFitted.from_dict(doc)
+
+
+@pytest.mark.parametrize(
+    "edit, msg",
+    [
+        (lambda d: d.__setitem__("x_mean", [str(v) for v in d["x_mean"]]), "x_mean is not an array of numbers"),
+        (lambda d: d.__setitem__("x_mean", [True for _ in d["x_mean"]]), "x_mean is not an array of numbers"),
+        (lambda d: d["parameters"].__setitem__("weight", [True] * len(d["parameters"]["weight"])), "weight is not"),
+        (lambda d: d.__setitem__("name", 7), "name must be the pipeline's name .* got 7"),
+        (lambda d: d.__setitem__("hyper", [1, 2]), r"hyper must be a JSON object, got list \[1, 2\]"),
+    ],
+    ids=["x_mean text", "x_mean bools", "weights bools", "name a number", "hyper a list"],
+)
+def test_an_rbf_model_files_fields_are_checked(good_run, edit, msg):
+    rbf = _doc(good_run, "rbf")
+    edit(rbf)
+    with pytest.raises(ValueError, match=msg):
+        RBFFitted.from_dict(with_checksum(rbf))
+
+
+@pytest.mark.parametrize(
+    "edit, msg",
+    [
+        (lambda s: s.__setitem__("status", 5), r"status 5 is not a run status \(one of \['ok', 'failed'"),
+        (lambda s: s.__setitem__("status", "weird"), "status 'weird' is not a run status"),
+        (lambda s: s.__setitem__("run_id", 12345), "'run_id' must be a string, got 12345"),
+        (lambda s: s.__setitem__("error", {"a": 1}), "'error' must be a string"),
+        (lambda s: s.__setitem__("seed", "zero"), "'seed' must be an integer, got 'zero'"),
+        (lambda s: s.__setitem__("failed_pipelines", "cluster"), "'failed_pipelines' must be a list of pipeline names"),
+        (lambda s: s["pipelines"].__setitem__("cluster", [1, 2]), r"pipelines\['cluster'\] must be a JSON object"),
+        (lambda s: s["environment"].__setitem__("git_commit", 5), "environment.git_commit must be a string, got 5"),
+    ],
+    ids=[
+        "status int",
+        "status unknown",
+        "run_id int",
+        "error object",
+        "seed text",
+        "failed text",
+        "entry list",
+        "commit",
+    ],
+)
+def test_a_summarys_fields_of_the_wrong_type_are_refused(good_run, tmp_path, edit, msg):
+    """Each was read as is: the index showed status '5', compared a text seed, or raised AttributeError
+    ('list' object has no attribute 'get'; 'int' object has no attribute 'removesuffix')."""
+    from workbench.experiment.records import run_record
+
+    d = _copy(good_run, tmp_path)
+    summary = json.loads((d / "summary.json").read_text())
+    edit(summary)
+    (d / "summary.json").write_text(json.dumps(summary))
+    for read in (load_run, run_record):
+        with pytest.raises(ValueError, match=msg):
+            read(d)
+
+
 # -- the run index (runs.py) -------------------------------------------------------------------------
 
 
@@ -161,6 +249,15 @@ def test_run_index_arguments_that_selected_wrong_rows_are_refused(indexed, capsy
     index, _ = indexed
     rc, out, err = _runs(capsys, "--index", index, *argv)
     assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1 and re.search(msg, err), err
+
+
+@pytest.mark.parametrize("what", ["", "/", "  "])
+def test_an_empty_run_name_names_no_run(indexed, capsys, what):
+    """``runs show ''`` said the empty name 'is ambiguous: it matches 1 runs' (every ref starts with '')."""
+    index, d = indexed
+    for argv in (["show", what], ["compare", what, d]):
+        rc, out, err = _runs(capsys, "--index", index, *argv)
+        assert rc == 2 and f"run {what!r} names no run" in err, err
 
 
 def test_a_numeric_filter_still_selects(indexed, capsys):
@@ -352,6 +449,23 @@ def test_ctrl_c_during_the_first_imports_is_one_line_and_exit_130(tmp_path, dela
     _, err = p.communicate(timeout=120)
     assert p.returncode == 130, err[-2000:]
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("interrupted")
+
+
+@pytest.mark.parametrize(
+    "override, msg",
+    [
+        ("seed=1.5", "Error merging override seed=1.5; Value '1.5' of type 'float' could not be converted to Integer"),
+        ("overwrite=maybe", "Value 'maybe' is not a valid bool"),
+    ],
+)
+def test_a_value_of_the_wrong_type_is_one_line_without_omegaconfs_template(tmp_path, override, msg):
+    """The line repeated OmegaConf's unfilled template: "...; Value '$VALUE' of type '$VALUE_TYPE' could not
+    be converted to Integer"."""
+    cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), *FAST, override, f"output_dir={tmp_path / 'r'}"]
+    r = subprocess.run(cmd, capture_output=True, text=True, env=ENV, timeout=300)
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("error:")]
+    assert r.returncode == 2 and len(errors) == 1 and msg in errors[0], r.stderr[-2000:]
+    assert "$VALUE" not in r.stderr and "Traceback" not in r.stderr
 
 
 def test_a_read_only_working_directory_is_reported_as_read_only(tmp_path):

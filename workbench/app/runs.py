@@ -44,7 +44,9 @@ TITLE = "# Comparison of {n} runs"
 
 def find_run(idx: RunIndex, rows: Sequence[Mapping[str, Any]], what: str) -> Mapping[str, Any]:
     """The row ``what`` names (see the module docstring); a run directory not yet indexed is recorded.
-    ValueError naming ``what`` when no run or several match."""
+    ValueError naming ``what`` when no run or several match, or when it is empty (every ref starts with '')."""
+    if not what.strip().strip("/"):
+        raise ValueError(f"run {what!r} names no run: give a ref, a run id or a run directory (see `runs list`)")
     p = Path(what)
     if (p / SUMMARY).is_file():
         ref = run_ref(p)
