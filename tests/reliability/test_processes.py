@@ -147,3 +147,62 @@ def test_sigterm_to_a_joblib_multirun_ends_its_workers_and_trackers(tmp_path):
     rows = sweep_table(root).rows  # aggregated on the way out: the jobs that never ran are missing rows
     assert len(rows) == 6 and (root / "sweep.md").is_file()
     assert "6 jobs; swept: seed;" in (root / "sweep.md").read_text()
+
+
+def test_sighup_is_handled_like_sigterm():
+    """SIGHUP (the terminal closed) ended the run at once, as SIGTERM did before: no ``finally``, the
+    workers of ``pipeline_jobs`` and their resource tracker left running."""
+    from workbench.core.interrupts import exit_status, terminated_by
+
+    before = signal.getsignal(signal.SIGHUP)
+    with sigterm_as_interrupt():
+        with pytest.raises(KeyboardInterrupt) as info:
+            os.kill(os.getpid(), signal.SIGHUP)
+            time.sleep(5)
+        assert isinstance(info.value, Terminated) and info.value.signal_name == "SIGHUP"
+        assert terminated_by() == "SIGHUP" and exit_status() == 129
+        os.kill(os.getpid(), signal.SIGTERM)  # while stopping: ignored
+        time.sleep(0.1)
+    assert signal.getsignal(signal.SIGHUP) == before
+
+
+def test_a_worker_ends_when_its_parent_is_killed(tmp_path):
+    """SIGKILL (the OOM killer) of a run with ``pipeline_jobs`` left its workers computing, orphaned:
+    ``end_with_parent`` has the kernel end them with it."""
+    pidfile = tmp_path / "worker.pid"
+    worker = (
+        "import os, time; from workbench.experiment.workers import end_with_parent\n"
+        f"assert end_with_parent(os.getppid()); open({str(pidfile)!r}, 'w').write(str(os.getpid())); time.sleep(120)\n"
+    )
+    parent = f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {worker!r}]); time.sleep(120)\n"
+    p = subprocess.Popen([sys.executable, "-c", parent], env=ENV)
+    try:
+        deadline = time.monotonic() + 60
+        while not (pidfile.exists() and pidfile.read_text()):
+            assert time.monotonic() < deadline and p.poll() is None, "the worker never started"
+            time.sleep(0.1)
+        child = psutil.Process(int(pidfile.read_text()))
+        p.kill()
+        p.wait(30)
+        assert not _survivors([child], within=10), "the worker outlived its killed parent"
+    finally:
+        if p.poll() is None:
+            p.kill()
+
+
+@pytest.mark.slow
+def test_sighup_to_a_run_with_pipeline_workers_ends_them_and_keeps_what_finished(tmp_path):
+    out, log = tmp_path / "run", tmp_path / "run.log"
+    p = _start(["pipelines=[cluster,rbf]", "pipeline_jobs=2", *LONG_RBF, f"output_dir={out}"], log)
+    procs = _wait_for(p, lambda cs: any(_is_python_worker(c) for c in cs) and (out / "partial").exists())
+    p.send_signal(signal.SIGHUP)
+    try:
+        p.wait(240)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert not _survivors(procs), "still running after SIGHUP"
+    text = log.read_text()
+    assert p.returncode == 129 and "terminated (SIGHUP)" in text and "Traceback" not in text, text[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "interrupted" and summary["pipelines"]["cluster"]["status"] == "ok"

@@ -8,10 +8,12 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import json
 import logging
 import math
 import os
+import re
 import secrets
 import sys
 import time
@@ -32,8 +34,8 @@ from workbench.app.schema import register
 from workbench.app.sweep_outputs import sweep_table, write_sweep_outputs
 from workbench.core.allocator import keep_freed_memory
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
-from workbench.core.interrupts import EXIT_TERMINATED, sigterm_as_interrupt, terminated
-from workbench.core.io import atomic_write, read_json
+from workbench.core.interrupts import EXIT_STATUSES, exit_status, sigterm_as_interrupt, terminated, terminated_by
+from workbench.core.io import atomic_write, file_size_limit, read_json
 from workbench.experiment import ConfigError, Report, config_hash
 from workbench.experiment import run as run_experiment
 from workbench.experiment.environment import environment
@@ -280,6 +282,10 @@ def _launcher_hint(message: str) -> str:
     return ""
 
 
+#: a placeholder of OmegaConf's message templates ($VALUE, $VALUE_TYPE, $KEY, $FULL_KEY, ...)
+_TEMPLATE = re.compile(r"\$[A-Z][A-Z_]+")
+
+
 #: exception types that are a user's mistake wherever Hydra raises them (composition, overrides, the run
 #: directory): one line on stderr, exit 2
 def _user_error(exc: BaseException) -> str | None:
@@ -293,7 +299,10 @@ def _user_error(exc: BaseException) -> str | None:
     root = chain[-1]
     if any(isinstance(x, (HydraException, OmegaConfBaseException, ConfigError)) for x in chain):
         # before OSError: Hydra's MissingConfigException (an unknown group option) is an IOError too
-        lines = [_one_line(str(x)) for x in chain if str(x).strip()]
+        # OmegaConf's chain repeats its message as the unfilled template ("Value '$VALUE' of type
+        # '$VALUE_TYPE' ..."): left out, the filled one names the value
+        every = [_one_line(str(x)) for x in chain if str(x).strip()]
+        lines = [ln for ln in every if not _TEMPLATE.search(ln)] or every
         message = "; ".join(dict.fromkeys(lines))
         return message + _launcher_hint(message)
     first_os_error = next((x for x in chain if isinstance(x, OSError)), None)
@@ -307,16 +316,21 @@ def _os_error_text(exc: OSError) -> str:
     system" for the first directory it could not create while handling the "No such file" of the deeper
     ones), with the working directory for a relative path."""
     name = exc.filename
+    text = str(exc)
+    if exc.errno == errno.EFBIG:  # Hydra's log or record: the limit is this process's, not the disk's
+        limit = file_size_limit()
+        text += f" (this process may write files of at most {limit} bytes: ulimit -f)" if limit is not None else ""
     if isinstance(name, str) and not os.path.isabs(name):
-        return f"{exc} (in the working directory {os.getcwd()})"
-    return str(exc)
+        return f"{text} (in the working directory {os.getcwd()})"
+    return text
 
 
 def _interrupted(exc: BaseException) -> None:
-    """One line for Ctrl-C or SIGTERM and its exit code (130, 143)."""
-    how = "terminated (SIGTERM)" if terminated() else "interrupted"
-    print(f"{how}{': ' + str(exc) if str(exc) and str(exc) != 'terminated by SIGTERM' else ''}", file=sys.stderr)
-    _exit["code"] = EXIT_TERMINATED if terminated() else 130
+    """One line for Ctrl-C, SIGTERM or SIGHUP and its exit code (130, 143, 129)."""
+    how = f"terminated ({terminated_by()})" if terminated() else "interrupted"
+    own = f"terminated by {terminated_by()}"  # the signal's own message: said already
+    print(f"{how}{': ' + str(exc) if str(exc) and str(exc) != own else ''}", file=sys.stderr)
+    _exit["code"] = exit_status() if terminated() else 130
 
 
 def _finish(full: bool) -> None:
@@ -332,7 +346,7 @@ def _finish(full: bool) -> None:
         _exit["code"] = max(_exit["code"], 2)
     elif (
         callbacks.LAST_SWEEP
-        and _exit["code"] not in (130, EXIT_TERMINATED)
+        and _exit["code"] not in (130, *EXIT_STATUSES)
         and not (Path(callbacks.LAST_SWEEP[0]) / "tuning.md").exists()
     ):
         _exit["code"] = max(_exit["code"], sweep_exit_code(callbacks.LAST_SWEEP[0]))

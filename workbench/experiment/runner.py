@@ -390,7 +390,7 @@ def fit_pipelines(
         try:
             finished(run_pipeline(entry, bundle, spec.analysis, timeout))
         except KeyboardInterrupt as exc:  # keep what finished; the application writes it and re-raises
-            where = f"during pipeline {entry.name!r}" + (" (SIGTERM)" if isinstance(exc, Terminated) else "")
+            where = f"during pipeline {entry.name!r}" + (f" ({exc.signal_name})" if isinstance(exc, Terminated) else "")
             log.error("interrupted %s", where)
             runs[entry.name] = PipelineRun(entry.name, entry.target, "interrupted", "KeyboardInterrupt")
             for rest in spec.pipelines[i + 1 :]:  # recorded as not run

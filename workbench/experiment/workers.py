@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import ctypes
 import logging
 import logging.handlers
 import multiprocessing
@@ -94,12 +95,48 @@ def _name_the_pipeline(record: logging.LogRecord) -> bool:
     return True
 
 
-def _init_worker(queue: Any, level: int, threads: int) -> None:
+#: prctl(2) option: the signal the kernel sends this process when the thread that started it ends
+PR_SET_PDEATHSIG = 1
+
+
+def end_with_parent(parent: int) -> bool:
+    """Have the kernel end this process (SIGKILL) when ``parent`` ends, however it ends: a parent killed
+    with SIGKILL (the OOM killer, ``kill -9``) runs no clean-up, and its workers would compute on, orphaned,
+    holding a core and memory. Linux only (``prctl(PR_SET_PDEATHSIG)``); elsewhere nothing is set.
+
+    Parameters
+    ----------
+    parent
+        The pid of the process that started this one (checked after the call: a parent already gone ends
+        this process at once).
+
+    Returns
+    -------
+    bool
+        Whether the kernel will end this process with its parent.
+    """
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        if libc.prctl(PR_SET_PDEATHSIG, int(signal.SIGKILL), 0, 0, 0) != 0:
+            return False
+    except (OSError, AttributeError):
+        return False
+    if os.getppid() != parent:  # the parent ended before the call: nobody waits for this worker
+        os._exit(1)
+    return True
+
+
+def _init_worker(queue: Any, level: int, threads: int, parent: int | None = None) -> None:
     """Worker start: SIGINT ignored (the parent stops the pool), every log record sent to ``queue``, and
     ``threads`` BLAS/OpenMP threads for every library this process loads (the environment, read by a library
     when it loads: torch's OpenMP, scipy's own OpenBLAS) or has loaded (threadpoolctl, for the rest of the
     worker's life; numpy's OpenBLAS came with this module's imports). A library at two threads per worker
-    on two cores made a 0.2 s fit take 14 s (OpenBLAS threads spinning against the other worker)."""
+    on two cores made a 0.2 s fit take 14 s (OpenBLAS threads spinning against the other worker). With
+    ``parent``, the worker ends when that process does (:func:`end_with_parent`)."""
+    if parent is not None:
+        end_with_parent(parent)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     keep_freed_memory()  # as the command lines do (workbench.core.allocator)
     root = logging.getLogger()
@@ -242,7 +279,7 @@ class _Workers:
         self.queue = ctx.Queue()
         level = logging.getLogger("workbench").getEffectiveLevel()
         self.pool = ProcessPoolExecutor(
-            n, mp_context=ctx, initializer=_init_worker, initargs=(self.queue, level, threads)
+            n, mp_context=ctx, initializer=_init_worker, initargs=(self.queue, level, threads, os.getpid())
         )
         self.finished, self.lock, self.stopped = finished, threading.Lock(), threading.Event()
         self.futures: dict[Future[PipelineRun], Any] = {}
