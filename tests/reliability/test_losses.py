@@ -82,6 +82,9 @@ def test_a_file_size_limit_leaves_partial_a_set_and_one_message_names_every_plac
     assert f"could not write the outputs to {out}" in msg and "File too large" in msg and "ulimit -f" in msg
     partial = load_run(out / "partial")  # a set: no stale model ("stale model" before)
     assert sorted(partial.models) == sorted(partial.summary["model_checksums"]) == ["cluster"]
+    # the summary.md of the failed write (describing rbf's results) is not left beside cluster's summary.json
+    md = out / "partial" / "summary.md"
+    assert not md.exists() or "rbf" not in md.read_text()
     assert f"{out / 'partial'} holds the pipelines finished while fitting (models: cluster)" in msg
     (rescue,) = _rescues(msg)
     held = sorted(str(p.relative_to(rescue)) for p in rescue.rglob("*") if p.is_file())
@@ -314,3 +317,59 @@ def test_a_range_sweep_killed_early_counts_every_job_it_should_have(tmp_path):
     md = Path(files["sweep.md"]).read_text()
     assert f"16 jobs; swept: seed; {16 - done} job(s) failed or missing." in md
     assert "job 15 (experiment=tiny, tracking=off, pipelines=[cluster], seed=15): missing" in md
+
+
+# -- a second round (docs/reliability.md, "Reliability 4: ... classes 1, 4, 6, 7, 8", the new cases) --------
+
+
+@contextlib.contextmanager
+def full_disk(where: Path):
+    """A 64 kB tmpfs at ``where``, filled to the last byte (root only; skips where mounting is not allowed)."""
+    where.mkdir(parents=True, exist_ok=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(where)], capture_output=True, text=True)
+    if r.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({r.stderr.strip() or r.returncode})")
+    try:
+        with contextlib.suppress(OSError), open(where / "fill", "wb") as f:
+            while True:
+                f.write(b"\0" * 4096)
+                f.flush()
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+def test_a_disk_full_from_the_start_is_found_before_computing(compose_cfg, tmp_path):
+    """An empty probe file could still be created on the full disk: the run went on to its lock file's pid
+    and failed there with a bare "OSError: [Errno 28] No space left on device" (exit 1)."""
+    from workbench.app.outputs import OutputLocationError
+
+    with full_disk(tmp_path / "disk") as disk:
+        msg = f"output directory: [Errno 28] {disk / 'run'}: cannot write here (No space left on device)"
+        with pytest.raises(OutputLocationError, match=re.escape(msg)):  # a ConfigError: exit 2 on the command line
+            run(compose_cfg(FAST), output_dir=disk / "run")
+
+
+def test_a_lock_file_that_cannot_take_the_pid_is_named_and_not_held(tmp_path, monkeypatch):
+    from workbench.app import claims
+
+    def full(fd, data, offset):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(claims.os, "pwrite", full)
+    with pytest.raises(OSError, match=r"\.workbench\.lock: cannot write this run's pid into the lock file"):
+        claims.claim_directory(tmp_path / "run")
+    assert not claims.holds(tmp_path / "run")
+
+
+def test_a_file_size_limit_on_hydras_log_names_the_limit(tmp_path):
+    """``ulimit -f 1``: Hydra's log is the first file above it; the line said only "[Errno 27] File too large"."""
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (1024, 1024))
+
+    cmd = [sys.executable, "experiments/compare.py", *FAST, f"hydra.run.dir={tmp_path / 'run'}"]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=ENV, timeout=300, preexec_fn=limit)
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("error:")]
+    assert p.returncode == 2 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert "File too large (this process may write files of at most 1024 bytes: ulimit -f)" in errors[0]

@@ -69,7 +69,8 @@ def holds(out: str | os.PathLike[str]) -> bool:
 
 def claim_directory(out: str | os.PathLike[str]) -> bool:
     """Claim ``out`` (created if needed) for this process; True if this call claimed it, False if this
-    process held it already. :class:`DirectoryInUseError` when another live process holds it."""
+    process held it already. :class:`DirectoryInUseError` when another live process holds it; an OSError
+    naming the lock file when the pid cannot be written into it (a full disk)."""
     key = _key(out)
     if key in _HELD:
         return False
@@ -84,8 +85,14 @@ def claim_directory(out: str | os.PathLike[str]) -> bool:
             f"output directory {out} is in use by another run (pid {holder}); wait for it to finish or "
             "choose another directory"
         ) from None
-    os.ftruncate(fd, 0)
-    os.pwrite(fd, str(os.getpid()).encode(), 0)
+    try:
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, str(os.getpid()).encode(), 0)
+    except OSError as exc:  # a full disk, a file-size limit: named, and the claim given up
+        os.close(fd)
+        raise OSError(
+            exc.errno, f"{os.path.join(key, LOCK)}: cannot write this run's pid into the lock file ({exc.strerror})"
+        ) from None
     _HELD[key] = fd
     return True
 

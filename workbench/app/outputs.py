@@ -164,7 +164,12 @@ def prepare_output_dir(out: Path, tracking: TrackingOptions, overwrite: bool = F
         probe_directory(out)
     except OSError as exc:
         raise OutputLocationError(f"output directory: {exc}") from None
-    claim_directory(out)
+    try:
+        claim_directory(out)
+    except OutputExistsError:
+        raise
+    except OSError as exc:
+        raise OutputLocationError(f"output directory: {exc}") from None
     check_writable_entries(out)
     clean_leftovers(out, tracking)
     limit = file_size_limit()
@@ -248,13 +253,15 @@ def write_partial(report: Report, out: Path, written: dict[str, str]) -> Path:
     model written once, atomically, when it finishes (``written``: pipeline -> checksum, the models this run
     already wrote there, updated here; empty at the first call, which clears what an earlier killed run
     left), then the summary (``status: incomplete``, the checksums of every model in ``models/``) replaced
-    atomically. A write that fails (a full disk, a file too large) removes the models this call wrote, so
-    ``partial/`` stays the set of its last summary (no model the summary does not list), and raises. A
+    atomically. A write that fails (a full disk, a file too large) removes the models this call wrote and
+    the ``summary.md`` it replaced, so ``partial/`` stays the set of its last summary (no model, no
+    description of a pipeline the summary does not list), and raises. A
     SIGKILL mid-fit leaves them; :func:`write_outputs` removes the directory once the whole set is written."""
     target = Path(out) / PARTIAL
     if not written:
         shutil.rmtree(target, ignore_errors=True)
     new: dict[str, str] = {}
+    described = False  # whether this call replaced summary.md
     try:
         (target / MODELS).mkdir(parents=True, exist_ok=True)
         for name, r in report.runs.items():
@@ -264,11 +271,15 @@ def write_partial(report: Report, out: Path, written: dict[str, str]) -> Path:
                 new[name] = read_json(path)["checksum"]
         report.summary["model_checksums"] = {**written, **new}
         atomic_write(target / SUMMARY_MD, report.summary_markdown)
+        described = True
         atomic_write(target / SUMMARY, json.dumps(report.summary, indent=2, sort_keys=False))
     except BaseException:
         for name in new:  # not listed by the summary on disk: they would be stale models of the set
             with contextlib.suppress(OSError):
                 (target / MODELS / f"{name}.json").unlink()
+        if described:  # it describes pipelines the summary on disk does not list
+            with contextlib.suppress(OSError):
+                (target / SUMMARY_MD).unlink()
         raise
     written.update(new)
     return target
