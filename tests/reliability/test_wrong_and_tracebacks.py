@@ -283,10 +283,10 @@ def test_show_and_list_escape_a_summarys_control_characters(indexed, capsys):
     index, d = indexed
     summary = json.loads((d / "summary.json").read_text())
     summary["error"] = "boom \x1b]0;owned\x07\x1b[2J"
-    summary["status"] = "failed\x1b[31m"
+    summary["run_id"] += "\x1b[31m"  # (a status is one of the run statuses: refused by name)
     (d / "summary.json").write_text(json.dumps(summary))
     assert _runs(capsys, "--index", index, "index", "--rebuild")[0] == 0
-    for argv in (["show", d], ["list", "--columns", "ref,status,error"], ["list", "--format", "csv"]):
+    for argv in (["show", d], ["list", "--columns", "ref,run_id,status,error"], ["list", "--format", "csv"]):
         rc, out, err = _runs(capsys, "--index", index, *argv)
         assert rc == 0, err
         assert "\x1b" not in out and "\x07" not in out
