@@ -373,3 +373,66 @@ def test_a_file_size_limit_on_hydras_log_names_the_limit(tmp_path):
     errors = [ln for ln in p.stderr.splitlines() if ln.startswith("error:")]
     assert p.returncode == 2 and len(errors) == 1 and "Traceback" not in p.stderr, p.stderr[-2000:]
     assert "File too large (this process may write files of at most 1024 bytes: ulimit -f)" in errors[0]
+
+
+def test_a_file_that_cannot_be_created_is_named_not_its_temporary(tmp_path, monkeypatch):
+    """A read-only sweep directory: ``aggregate.py`` said "Read-only file system: '.../.sweep.csv.7y9dopvu'"."""
+    import tempfile
+
+    def read_only(prefix, suffix, dir):
+        raise OSError(errno.EROFS, "Read-only file system", os.path.join(dir, f"{prefix}x1y2z3{suffix}"))
+
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)
+    with pytest.raises(OSError) as info:
+        atomic_write(tmp_path / "sweep.csv", "a,b\n")
+    assert str(info.value) == f"[Errno 30] Read-only file system: '{tmp_path / 'sweep.csv'}'"
+
+
+def test_a_figure_that_fills_the_disk_is_named_and_leaves_no_temporary(tmp_path, monkeypatch):
+    """``figures.py`` on a full disk said only "[Errno 28] No space left on device"."""
+    pytest.importorskip("matplotlib")
+    import matplotlib.figure
+
+    from workbench.figures.style import save
+
+    def full(self, fname, **kw):
+        Path(fname).write_bytes(b"\x89PNG half")
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", full)
+    with pytest.raises(OSError) as info:
+        save(matplotlib.figure.Figure(), tmp_path, "free_run", ("png",))
+    assert str(info.value) == f"[Errno 28] No space left on device: '{tmp_path / 'free_run.png'}'"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_the_run_index_under_a_file_size_limit_names_the_limit(tmp_path):
+    """SQLite reports a write above ``ulimit -f`` as "disk I/O error" and nothing more."""
+
+    def limit() -> None:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (8192, 8192))
+
+    cmd = [sys.executable, "experiments/runs.py", "--index", str(tmp_path / "runs.sqlite"), "index", "--rebuild"]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=ENV, timeout=300, preexec_fn=limit)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr[-2000:]
+    assert "disk I/O error (this process may write files of at most 8192 bytes: ulimit -f)" in p.stderr
+
+
+def test_the_terminated_line_names_the_signal_once(capsys):
+    """'terminated (SIGTERM): during pipeline 'rbf' (SIGTERM); ...': the signal said twice."""
+    import signal as signals
+
+    from workbench.app import main as app_main
+    from workbench.core import interrupts
+    from workbench.core.interrupts import sigterm_as_interrupt
+
+    with sigterm_as_interrupt():
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signals.SIGTERM)
+            time.sleep(5)
+        app_main._interrupted(KeyboardInterrupt("during pipeline 'rbf' (SIGTERM); finished results in /r"))
+    err = capsys.readouterr().err.strip()
+    assert err == "terminated (SIGTERM): during pipeline 'rbf'; finished results in /r"
+    assert app_main._exit["code"] == 143
+    app_main._exit["code"] = 0
+    interrupts._state["received"] = 0  # this process was not terminated: later tests see no signal

@@ -328,8 +328,9 @@ def _os_error_text(exc: OSError) -> str:
 def _interrupted(exc: BaseException) -> None:
     """One line for Ctrl-C, SIGTERM or SIGHUP and its exit code (130, 143, 129)."""
     how = f"terminated ({terminated_by()})" if terminated() else "interrupted"
+    text = str(exc).replace(f" ({terminated_by()})", "") if terminated() else str(exc)  # said once, in front
     own = f"terminated by {terminated_by()}"  # the signal's own message: said already
-    print(f"{how}{': ' + str(exc) if str(exc) and str(exc) != own else ''}", file=sys.stderr)
+    print(f"{how}{': ' + text if text and text != own else ''}", file=sys.stderr)
     _exit["code"] = exit_status() if terminated() else 130
 
 

@@ -43,9 +43,15 @@ def _make_ordinary(path: str) -> None:
 
 
 def temporary_path(path: Path, suffix: str = "") -> str:
-    """A new empty file ``.<name>.XXXX<suffix>`` next to ``path`` (same file system, so rename is atomic)."""
+    """A new empty file ``.<name>.XXXX<suffix>`` next to ``path`` (same file system, so rename is atomic); an
+    OSError that stops it names ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    except OSError as exc:  # named by the file meant, not by the temporary name that could not be created
+        if exc.errno is None or not exc.strerror:
+            raise
+        raise type(exc)(exc.errno, exc.strerror, str(path)) from None
     os.close(fd)
     return tmp
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any, TypeVar
 
 from workbench.core.files import UnsafePathError, check_output_path, open_private_file
+from workbench.core.io import file_size_limit
 from workbench.experiment.records import SUMMARY, RunRecord, run_record
 
 log = logging.getLogger("workbench.index")
@@ -106,6 +107,16 @@ def default_roots(index: Path) -> list[Path]:
     ``multirun`` directory beside it (Hydra's two default roots)."""
     index = Path(index).resolve()
     return [index.parent, index.parent.parent / "multirun"]
+
+
+def _why(exc: BaseException) -> str:
+    """SQLite's message, with the file-size limit where one is set and SQLite reports a failed write: under
+    ``ulimit -f`` it says only "disk I/O error" (the write's EFBIG is not passed on)."""
+    text = str(exc)
+    limit = file_size_limit()
+    if limit is not None and ("disk I/O error" in text or "disk is full" in text):
+        text += f" (this process may write files of at most {limit} bytes: ulimit -f)"
+    return text
 
 
 def _busy(exc: sqlite3.OperationalError) -> bool:
@@ -211,7 +222,7 @@ class RunIndex:
         try:
             self._write(lambda con: _upsert(con, rec), f"recording {rec.path}")
         except sqlite3.Error as exc:
-            raise RunIndexError(f"run index {self.path}: cannot record {rec.path}: {exc}") from exc
+            raise RunIndexError(f"run index {self.path}: cannot record {rec.path}: {_why(exc)}") from exc
         return rec
 
     def rebuild(self, roots: Iterable[str | os.PathLike[str]] | None = None) -> tuple[int, list[str]]:
@@ -237,7 +248,7 @@ class RunIndex:
         try:
             return self._write(work, "rebuilding")
         except sqlite3.Error as exc:
-            raise RunIndexError(f"run index {self.path}: cannot rebuild: {exc}") from exc
+            raise RunIndexError(f"run index {self.path}: cannot rebuild: {_why(exc)}") from exc
 
     def remove(self, refs: Sequence[str]) -> int:
         """Delete the rows of ``refs`` (the run directories are the caller's business)."""
@@ -329,7 +340,7 @@ def _connect(path: Path) -> sqlite3.Connection:
         path.parent.mkdir(parents=True, exist_ok=True)
         con = sqlite3.connect(str(path), timeout=BUSY_TIMEOUT_S, isolation_level=None)
     except (OSError, sqlite3.Error) as exc:
-        raise RunIndexError(f"run index {path}: cannot open: {exc}") from exc
+        raise RunIndexError(f"run index {path}: cannot open: {_why(exc)}") from exc
     con.execute(f"PRAGMA busy_timeout = {int(BUSY_TIMEOUT_S * 1000)}")
     return con
 
@@ -437,7 +448,7 @@ def open_index(path: str | os.PathLike[str], roots: Iterable[str | os.PathLike[s
     except CorruptIndexError as first:
         reason = str(first)
     except sqlite3.Error as exc:
-        raise RunIndexError(f"run index {path}: {exc}") from exc
+        raise RunIndexError(f"run index {path}: {_why(exc)}") from exc
     with _file_lock(path):
         try:  # another process may have recovered it meanwhile
             return _open_checked(path)

@@ -94,7 +94,8 @@ FIGURE_MAGIC = {
 
 
 def save(fig: Figure, out: Path, stem: str, formats: Sequence[str] = FORMATS) -> list[Path]:
-    """Write ``fig`` as ``out/<stem>.<format>`` for each format, each atomically; returns the paths."""
+    """Write ``fig`` as ``out/<stem>.<format>`` for each format, each atomically; returns the paths. An
+    OSError while writing (a full disk) names the figure's path; no temporary file is left."""
     import matplotlib
 
     out.mkdir(parents=True, exist_ok=True)
@@ -108,6 +109,10 @@ def save(fig: Figure, out: Path, stem: str, formats: Sequence[str] = FORMATS) ->
             with matplotlib.rc_context(RC):
                 fig.savefig(tmp, format=fmt, dpi=PNG_DPI if fmt == "png" else None, metadata=_metadata(fmt))
             publish(tmp, path)
+        except OSError as exc:  # a full disk while matplotlib writes: the figure meant is named
+            if exc.errno is None or not exc.strerror or exc.filename not in (None, tmp):
+                raise
+            raise type(exc)(exc.errno, exc.strerror, str(path)) from None
         finally:
             Path(tmp).unlink(missing_ok=True)
         paths.append(path)
