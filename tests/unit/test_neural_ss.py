@@ -247,7 +247,7 @@ def test_experiment_bouc_wen_neural_composes_the_full_size_pipeline(compose_cfg)
     from hydra.utils import instantiate
 
     cfg = compose_cfg(["experiment=bouc_wen_neural", "tracking=off"])
-    assert list(cfg.pipelines) == ["neural_ss"] and cfg.data._target_.endswith("BoucWenData")
+    assert list(cfg.pipelines) == ["arx", "oe", "neural_ss"] and cfg.data._target_.endswith("BoucWenData")
     p = instantiate(cfg.catalog.neural_ss)
     assert isinstance(p, NeuralSSPipeline) and p.linear.orders == (3,)
     assert (p.networks.hidden, p.networks.na, p.networks.nb) == (16, 15, 15)
