@@ -206,3 +206,17 @@ def test_sighup_to_a_run_with_pipeline_workers_ends_them_and_keeps_what_finished
     assert p.returncode == 129 and "terminated (SIGHUP)" in text and "Traceback" not in text, text[-3000:]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["status"] == "interrupted" and summary["pipelines"]["cluster"]["status"] == "ok"
+
+
+def test_a_run_started_with_nohup_still_ignores_sighup():
+    """``nohup`` starts the run with SIGHUP ignored: it must go on when the terminal closes."""
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with sigterm_as_interrupt():
+            assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+            os.kill(os.getpid(), signal.SIGHUP)
+            time.sleep(0.1)
+            assert not terminated()
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)

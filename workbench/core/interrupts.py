@@ -63,7 +63,8 @@ def exit_status() -> int:
 @contextlib.contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
     """Within the block, SIGTERM and SIGHUP raise :class:`Terminated` in the main thread (a no-op elsewhere:
-    signal handlers belong to the main thread); the previous handlers are restored after it.
+    signal handlers belong to the main thread); the previous handlers are restored after it. A signal this
+    process ignores (``nohup`` ignores SIGHUP) stays ignored.
 
     Yields
     ------
@@ -73,7 +74,8 @@ def sigterm_as_interrupt() -> Iterator[None]:
         yield
         return
     _state["received"] = 0
-    previous = {s: signal.signal(s, _on_sigterm) for s in SIGNALS}
+    # a signal the process was started ignoring stays ignored (``nohup`` ignores SIGHUP: the run goes on)
+    previous = {s: signal.signal(s, _on_sigterm) for s in SIGNALS if signal.getsignal(s) is not signal.SIG_IGN}
     try:
         yield
     finally:
