@@ -14,7 +14,11 @@ catalog:
     ylag: 4
     xlag: {min: 0, max: 4}
     degree: 3
-    selection: {n_terms: 40}
+    # size by AIC, not by the held-out tail (selection.choice: criterion). Chosen on the `validation` period over
+    # realizations 0-4 (docs/results.md): validation RMSE median / worst, criterion 3.35 / 7.31e-5 m, held-out
+    # choice (the default elsewhere) 4.94 / 7.01e-5 m -- the held-out choice scores the candidates before the
+    # refinement, which helps the larger models most; the same for cluster and sem below
+    selection: {n_terms: 40, choice: criterion}
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
     refinement: {mode: simulation}
   # lags: all — the unit-delayed pool cannot hold a second-order model (2 terms, validation RMSE 5.7e-4 m
@@ -25,7 +29,7 @@ catalog:
     ylag: 6
     xlag: 6
     degree: 3
-    selection: {n_order: 40, lags: all}
+    selection: {n_order: 40, lags: all, choice: criterion}   # validation median 7.68e-5 m (held-out: 10.8e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
   cluster_bic: {ylag: 6, xlag: 6, degree: 3, selection: {n_order: 40}}
   rbf: {ylag: 6, xlag: 6, epochs: 20, free_run_epochs: 5, batch_size: 512}
@@ -34,7 +38,7 @@ catalog:
     ylag: 6
     xlag: {min: 0, max: 6}
     degree: 3
-    selection: {n_max: 30, prerank: 60}
+    selection: {n_max: 30, prerank: 60, choice: criterion}   # validation median / worst 3.42 / 9.05e-5 m (held-out: 4.34 / 52.6e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
     refinement: {mode: simulation}
   # the linear baselines on the lags the others search: 1..6 of y, 0..6 of u (direct feedthrough u(k))
