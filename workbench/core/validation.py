@@ -121,6 +121,22 @@ def simulation_bound(y0: np.ndarray, bound: float | None) -> float:
     return min(b, sys.float_info.max)
 
 
+def cut_at_divergence(y: np.ndarray, start: int, bound: float) -> np.ndarray:
+    """Mark the free runs ``y`` (B, N) as diverged from their first sample at or after ``start`` whose magnitude
+    exceeds ``bound`` or is not finite: that sample and the rest of the row become NaN, in place.
+
+    Returns
+    -------
+    numpy.ndarray
+        (B,) the index of that first sample per row, -1 where the run stayed bounded.
+    """
+    bad = ~(np.abs(y[:, start:]) <= bound)
+    div = np.where(bad.any(axis=1), start + np.argmax(bad, axis=1), -1)
+    for i in np.flatnonzero(div >= 0):
+        y[i, div[i] :] = np.nan
+    return div
+
+
 def check_bound(bound: Any) -> float:
     """A free run's ``bound`` as given by the user (units of the data): a number > 0 (``inf`` for none), else
     ValueError quoting the value as given -- checked before any conversion to the model's units, so that the

@@ -28,7 +28,7 @@ from workbench.core.io import document_checksum, read_json, run_metadata, write_
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.core.validation import simulation_bound
+from workbench.core.validation import cut_at_divergence, simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_input_rows, constant_inputs, equilibria_rescaled
 from workbench.narx.prediction import check_steps
 from workbench.narx.steps import SelectionSteps
@@ -173,11 +173,7 @@ class NeuralSSFitted:
         with torch.no_grad(), np.errstate(over="ignore", invalid="ignore"):
             ys, _ = self.net.rollout(self.encoder(yt0, ut[:, :L]), ut[:, L:])
             y = np.concatenate([y0, self.scaler.output_values(ys.numpy())], axis=1)
-        bad = ~(np.abs(y[:, L:]) <= bnd)
-        div = np.where(bad.any(axis=1), L + np.argmax(bad, axis=1), -1)
-        for i in np.flatnonzero(div >= 0):
-            y[i, div[i] :] = np.nan
-        return y, div
+        return y, cut_at_divergence(y, L, bnd)
 
     def simulate(
         self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None

@@ -30,7 +30,14 @@ from workbench.core.io import MAX_JSON_BYTES, document_checksum, read_json, run_
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
 from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
 from workbench.core.threads import blas_threads
-from workbench.core.validation import check_bound, check_model_lag, integer, json_numbers, simulation_bound
+from workbench.core.validation import (
+    check_bound,
+    check_model_lag,
+    cut_at_divergence,
+    integer,
+    json_numbers,
+    simulation_bound,
+)
 from workbench.narx.equilibria import (
     Equilibrium,
     constant_input_rows,
@@ -355,11 +362,7 @@ class RBFFitted:
         y = np.empty((B, N))
         y[:, :L] = y0
         y[:, L:] = yk
-        bad = ~(np.abs(y[:, L:]) <= bnd)
-        div = np.where(bad.any(axis=1), L + np.argmax(bad, axis=1), -1)
-        for i in np.flatnonzero(div >= 0):
-            y[i, div[i] :] = np.nan
-        return y, div
+        return y, cut_at_divergence(y, L, bnd)
 
     def simulate(
         self, data: Any, y0: Any = None, *, bound: float | None = None, scaled: bool | None = None
