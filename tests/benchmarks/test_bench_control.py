@@ -1,7 +1,8 @@
 """Speed of the model inversion for a command (``workbench.control``), interleaved with its reference.
 
-Problem: the classical pipeline's model on the default damper data (seed 0: ≤ 40 terms, affine in the
-command E(k−1)), inverted at every sample of the ``random`` validation record (2500 steps) on the
+Problem: the classical pipeline's model on the default damper data sized by AIC (seed 0: ≤ 40 terms, affine in
+the command E(k−1); ``selection.choice: criterion``, the default before issue 31: the held-out choice's 24-term model
+has E(k−1)² terms, a quadratic inverse, another kind of work than the baseline's), inverted at every sample of the ``random`` validation record (2500 steps) on the
 recorded forces and voltages: the cost of one ``PolynomialInverse.solve`` (generated coefficient code +
 closed-form root + limits). Reference (the same kind of work, CPython): a plain loop of one scalar
 multiply-add per model term per sample over the record, the size of the generated CPython free-run step
@@ -26,7 +27,7 @@ TARGET_US = 5.0
 @pytest.fixture(scope="module")
 def inversion_problem():
     bundle = MRDamperData().build(0)
-    fitted = ClassicalPipeline().fit(bundle.identification)
+    fitted = ClassicalPipeline().set_params(selection__choice="criterion").fit(bundle.identification)
     ds = bundle.validation["random"]
     val = bundle.scaling.invert(ds)
     inv = PolynomialInverse(fitted, "E", bundle.scaling.scales).bind(
