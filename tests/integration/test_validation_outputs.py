@@ -62,7 +62,14 @@ def test_recording_draws_the_correlation_bars_and_the_band(tiny):
     ent = f"{P.residual_test('cluster', a.predictor, test_key(t))}/lines"
     (ch,) = list(RrdReader(path).stream().filter(content=ent))
     strips = ch.to_record_batch().column("LineStrips2D:strips").to_pylist()[0]
-    assert len(strips) == 6 + len(t.lags)  # two axes, band and bound (two lines each), one bar per lag
+    # two axes, band, bound and the grid at φ = ±s (two lines each), one bar per lag
+    assert len(strips) == 8 + len(t.lags)
+    # the tick values: the lags under the axis, φ = s, 0, −s on the left (issue 34 item 7)
+    (lab,) = list(RrdReader(path).stream().filter(content=ent.replace("/lines", "/labels")))
+    texts = lab.to_record_batch().column("Points2D:labels").to_pylist()[0]
+    L = int(max(t.lags))
+    assert texts[:5] == [f"−{L}", f"−{L / 2:g}", "τ = 0", f"{L / 2:g}", f"{L}"] and texts[-1] == "φ"
+    assert {"0"} <= set(texts[5:-1]) and len(texts[5:-1]) in (3, 5)
     assert list(RrdReader(path).stream().filter(content=P.k_step("sine_1hz", "cluster")))
     if tiny.runs["cluster"].equilibria is not None:
         assert list(RrdReader(path).stream().filter(content=P.equilibria("cluster", "loading", "band")))

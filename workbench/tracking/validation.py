@@ -3,7 +3,7 @@ correlation functions as bars with their 95 % band, the k-step-ahead RRSE agains
 ȳ ± 1.96 s.e. around each bounding structure.
 
 Each correlation function is one 2-D view in display units: x = τ/L ∈ [−1, 1], y = φ/s with s the view's
-scale (1 = s, printed on the axis), bars of the tested lags in blue (red outside the band), the lags a
+scale (the tick values on the left: φ = s, 0, −s and the band; under the axis the lags −L..L), bars of the tested lags in blue (red outside the band), the lags a
 function does not test (φ_ξξ at τ < 0 mirrors τ > 0; φ_ξ(ξu) at τ < 0) in grey, the band ±1.96/√N as two
 yellow lines and the Bonferroni bound of the verdict as two faint grey ones (the title gives the verdict).
 """
@@ -19,7 +19,7 @@ import rerun.blueprint as rrb
 
 from workbench.narx.uncertainty import Z95
 from workbench.tracking import paths as P
-from workbench.tracking.frame import AXES_COLOR, BACKGROUND
+from workbench.tracking.frame import AXES_COLOR, BACKGROUND, GRID_COLOR
 from workbench.tracking.style import BRANCH_COLORS, _rgba, _series, _style
 
 INSIDE_COLOR = (86, 180, 233)
@@ -28,7 +28,12 @@ BAND_COLOR = (240, 228, 66)
 UNTESTED_COLOR = (110, 110, 110)
 #: display geometry of a correlation view: x = τ/L in [-1, 1], y = HEIGHT·φ/s in [-HEIGHT, HEIGHT]
 HEIGHT = 0.6
-BOUNDS = rrb.VisualBounds2D(x_range=[-1.12, 1.12], y_range=[-0.72, 0.8])  # y down: the x label sits below
+#: room on the left for the φ tick values (x = Y_TICK_X), below for the τ ones (y down: the x labels sit below)
+BOUNDS = rrb.VisualBounds2D(x_range=[-1.42, 1.12], y_range=[-0.76, 0.8])
+#: display x of the φ tick values and display y of the τ tick values
+Y_TICK_X, X_TICK_Y = -1.24, 0.71
+#: the band's tick value is drawn only this far (display units) from the 0 and the top values
+TICK_GAP = 0.12
 #: the free run's point on the RRSE-against-k axis: this many times the largest k shown
 FREE_AT = 1.5
 
@@ -51,13 +56,29 @@ def _scale(test: Any) -> float:
     return 1.05 * float(max(np.max(show, initial=0.0), 3.0 * test.band, test.peak_bound))
 
 
-def _labels(L: int, s: float) -> rr.Points2D:
+def correlation_ticks(L: int, s: float, band: float) -> tuple[list[list[float]], list[str]]:
+    """Tick values of a correlation view (display coordinates, y down): the lags −L, −L/2, 0, L/2, L under the
+    axis ("τ = 0" at the middle) and, on the left, φ = s, 0 and −s (the view's scale, its top and bottom) with
+    the band ±1.96/√N where it does not crowd them, and the axis name "φ" above them."""
+    xs = (-1.0, -0.5, 0.0, 0.5, 1.0)
+    pos = [[x, X_TICK_Y] for x in xs]
+    labels = [("τ = 0" if x == 0 else f"{x * L:g}".replace("-", "−")) for x in xs]
+    yb = HEIGHT * band / s
+    phis = [(s, -HEIGHT), (0.0, 0.0), (-s, HEIGHT)]
+    if TICK_GAP < yb < HEIGHT - TICK_GAP:
+        phis += [(band, -yb), (-band, yb)]
+    for value, y in phis:
+        pos.append([Y_TICK_X, y])
+        labels.append("0" if value == 0 else f"{value:.2g}".replace("-", "−"))
+    pos.append([Y_TICK_X, -HEIGHT - 0.09])
+    labels.append("φ")
+    return pos, labels
+
+
+def _labels(L: int, s: float, band: float) -> rr.Points2D:
+    pos, labels = correlation_ticks(L, s, band)
     return rr.Points2D(
-        [[0.0, 0.7], [-0.78, -0.66]],  # display coordinates: y points down
-        radii=[0.0, 0.0],
-        labels=[f"lag τ from −{L} to {L}", f"φ, top = {s:.3g}"],
-        colors=[_rgba(AXES_COLOR)] * 2,
-        show_labels=True,
+        pos, radii=[0.0] * len(pos), labels=labels, colors=[_rgba(AXES_COLOR)] * len(pos), show_labels=True
     )
 
 
@@ -71,8 +92,10 @@ def correlation_strips(test: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     frame = np.array(
         [[[-e, 0.0], [e, 0.0]], [[0.0, -h], [0.0, h]], [[-e, -yb], [e, -yb]], [[-e, yb], [e, yb]]]
         + [[[-e, -yp], [e, -yp]], [[-e, yp], [e, yp]]]
+        + [[[-e, -HEIGHT], [e, -HEIGHT]], [[-e, HEIGHT], [e, HEIGHT]]]  # grid lines at φ = ±s (the tick values)
     )
     frame_colors = [_rgba(AXES_COLOR)] * 2 + [_rgba(BAND_COLOR, 220)] * 2 + [_rgba(AXES_COLOR, 220)] * 2
+    frame_colors += [_rgba(GRID_COLOR)] * 2
     tested = np.isin(test.lags, test.verdict_lags)
     outside = tested & (np.abs(test.values) > test.band)
     drawn = tested | ~((test.function == "xi_xi") & (test.lags == 0))  # φ_ξξ(0) = 1 is not drawn
@@ -83,7 +106,7 @@ def correlation_strips(test: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     palette = np.array([_rgba(UNTESTED_COLOR), _rgba(INSIDE_COLOR), _rgba(OUTSIDE_COLOR)], dtype=np.uint8)
     kind = np.where(outside[drawn], 2, np.where(tested[drawn], 1, 0))
     colors = np.concatenate([np.array(frame_colors, dtype=np.uint8), palette[kind]])
-    radii = np.concatenate([[0.003, 0.003, 0.006, 0.006, 0.003, 0.003], np.full(x.size, 0.3 / L)])
+    radii = np.concatenate([[0.003, 0.003, 0.006, 0.006, 0.003, 0.003, 0.002, 0.002], np.full(x.size, 0.3 / L)])
     return np.concatenate([frame, bars]).astype(np.float32), colors, radii.astype(np.float32)
 
 
@@ -95,7 +118,7 @@ def log_correlation_test(rec: rr.RecordingStream, root: str, test: Any) -> None:
         rr.LineStrips2D(strips, colors=colors, radii=radii),
         static=True,
     )
-    rec.log(f"{root}/labels", _labels(int(np.max(test.lags)), _scale(test)), static=True)
+    rec.log(f"{root}/labels", _labels(int(np.max(test.lags)), _scale(test), test.band), static=True)
 
 
 def log_residual_tests(rec: rr.RecordingStream, report: Any) -> None:
