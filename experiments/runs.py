@@ -8,9 +8,18 @@ python experiments/runs.py index --rebuild           # from the run directories 
 """
 
 if __name__ == "__main__":
-    # imported here: a worker process of ``pipeline_jobs`` (spawn) runs this file as its main module under another
-    # name and needs none of the application; a Ctrl-C during the imports is one line and exit 130, a Python
-    # without the workbench one line saying what to run (experiments/_launch.py)
-    from _launch import launch
+    # imported in the entry point (a light module): a worker process of ``pipeline_jobs`` (spawn) runs this
+    # file as its main module under another name and needs none of the application; a Ctrl-C during the
+    # imports is one line and exit 130; a Python without the workbench gets one line saying what to run
+    # instead (the text of workbench.app.entry.not_installed)
+    import sys
+
+    try:
+        from workbench.app.entry import launch
+    except ModuleNotFoundError as exc:
+        sys.exit(
+            f"{exc}: this Python ({sys.executable}) lacks the workbench; run .venv/bin/python {sys.argv[0]} "
+            "(Python 3.11), or set it up first: python3 -m venv .venv && .venv/bin/pip install -e ."
+        )
 
     launch("workbench.app.runs", "main")

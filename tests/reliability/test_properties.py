@@ -269,3 +269,13 @@ def test_simulate_flags_divergence_instead_of_raising(model, seed, bound, y0):
         with np.errstate(all="ignore"):
             v = model.predict_one_step(U[: at + 1], nxt)[at] if at >= L else np.nan
         assert not np.isfinite(v) or abs(v) >= sim.bound * (1 - 1e-9), (at, v, sim.bound)
+
+
+def test_an_equilibrium_at_the_smallest_subnormal_is_found():
+    """The case hypothesis found (a fresh clone's CI run): y(k) = 5e-324, every other coefficient 0. The balancing
+    scale makes every coefficient subnormal; the negligible-coefficient test is relative, so ȳ = 5e-324 is found
+    (it was reported as "degenerate static model: every ȳ is an equilibrium")."""
+    m = PolynomialNARX("y", ["x"], ["y(k-1)", "x(k-1)", "y(k-1)*x(k-1)", "1"], [0.0, 0.0, 0.0, 5e-324])
+    for phi in (1.0, -1.0, 0.0):
+        (e,) = m.equilibria([phi])
+        assert e.y == 5e-324 and e.stable

@@ -311,7 +311,7 @@ def _leading(C: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Per row of ``C`` (G, P): the index of the highest coefficient above 1e-14 of the largest (G,), and
     whether the row is degenerate (all zero, F(ȳ) ≡ ȳ) (G,)."""
     scale = np.max(np.abs(C), axis=1)
-    nz = np.abs(C) > 1e-14 * np.maximum(scale, 1e-300)[:, None]
+    nz = np.abs(C) > 1e-14 * scale[:, None]  # relative only: a balanced row may be all subnormal (ȳ = 5e-324)
     degenerate = (scale == 0.0) | ~nz.any(axis=1)
     top = C.shape[1] - 1 - np.argmax(nz[:, ::-1], axis=1)
     return np.where(degenerate, 0, top), degenerate
