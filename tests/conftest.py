@@ -3,6 +3,7 @@ import tempfile
 from pathlib import Path
 
 import pytest
+from hypothesis import settings as hypothesis_settings
 
 ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"
@@ -12,6 +13,12 @@ os.environ.setdefault("RERUN_ANALYTICS", "0")
 os.environ.setdefault(
     "WORKBENCH_RUN_INDEX", str(Path(tempfile.mkdtemp(prefix="workbench-test-index-")) / "runs.sqlite")
 )
+# The property tests draw the same examples on every run and machine (CI runs a fresh clone, with no example
+# database), so an unchanged tree passes or fails alike everywhere; HYPOTHESIS_PROFILE=explore draws new examples
+# (how y(k) = 5e-324's equilibrium was found, tests/reliability/test_properties.py).
+hypothesis_settings.register_profile("deterministic", derandomize=True, database=None)
+hypothesis_settings.register_profile("explore", derandomize=False)
+hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 #: the simulated data the tests' runs cache (``data_cache``, default ``outputs/.cache/data`` of the working
 #: directory): one cache for the session, outside the checkout
 DATA_CACHE = Path(tempfile.mkdtemp(prefix="workbench-test-data-cache-"))
