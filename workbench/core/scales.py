@@ -234,3 +234,29 @@ def model_units_output(scales: ChannelScales, y: Any, native: bool, name: str) -
         raise ValueError(f"{name} must be one-dimensional, got shape {np.shape(y)}")
     check_finite(v, name)
     return v if native else scales.model_output(v)
+
+
+def record_inputs(
+    scales: ChannelScales, data: Any, scaled: bool | None, n_inputs: int, max_lag: int
+) -> tuple[bool, np.ndarray]:
+    """(whether ``data`` is in model units, its inputs (N, n_inputs) in model units) for a fitted model of
+    ``max_lag``; ValueError for too few samples (N ≤ max_lag) or a missing channel."""
+    native = scales.in_model_units(data, scaled)
+    U = model_units_inputs(scales, data, native, n_inputs)
+    if U.shape[0] <= max_lag:
+        where = f"dataset {data.name!r}" if isinstance(data, Dataset) else "u"
+        raise ValueError(f"{where} has {U.shape[0]} samples; the model needs more than {max_lag}")
+    return native, U
+
+
+def measured_output(scales: ChannelScales, data: Any, y: Any, native: bool, n: int, name: str = "y") -> np.ndarray:
+    """The measured output (``y``, or a Dataset's own) in model units (n,) beside inputs of n samples;
+    ValueError naming ``name``."""
+    if y is None:
+        if not isinstance(data, Dataset):
+            raise ValueError(f"{name}: the measured output is needed when u is an array")
+        y = data.output
+    ym = model_units_output(scales, y, native, name)
+    if ym.shape[0] != n:
+        raise ValueError(f"{name} has {ym.shape[0]} samples but u has {n} (their lengths must match)")
+    return ym

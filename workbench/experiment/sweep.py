@@ -398,18 +398,18 @@ def to_markdown(
     return "\n".join(lines) + "\n"
 
 
+def _table_start(caption: str, head: Sequence[str]) -> list[str]:
+    """A secondary table of ``sweep.md``: a blank line, its caption, and the markdown head of columns ``head``."""
+    return ["", caption, "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+
+
 def _median_worst_table(table: SweepTable, index: Mapping[tuple, list[Mapping[str, Any]]], metric: str) -> list[str]:
     """Per swept setting and pipeline: ``metric`` as median / worst over the realizations per set (a diverged
     run counts as infinite: "∞")."""
     group_keys = [k for k in table.swept if k not in SEED_KEYS]
     head = group_keys + ["pipeline"] + [f"{metric} {s} median / worst" for s in table.sets]
-    lines = [
-        "",
-        f"Free-run {metric}, median / worst over the runs of each setting (a diverged run counts as ∞):",
-        "",
-        "| " + " | ".join(head) + " |",
-        "|" + "---|" * len(head),
-    ]
+    caption = f"Free-run {metric}, median / worst over the runs of each setting (a diverged run counts as ∞):"
+    lines = _table_start(caption, head)
     for key, recs in index.items():
         by_set = {r["set"]: r for r in recs}
         cells = [str(v) for v in key[:-1]] + [key[-1]]
@@ -433,14 +433,11 @@ def _linear_table(
         return []
     group_keys = [k for k in table.swept if k not in SEED_KEYS]
     head = group_keys + ["pipeline"] + [f"× linear {s}" for s in table.sets] + [f"{NO_BETTER} (runs)"]
-    lines = [
-        "",
+    caption = (
         "Free-run RRSE as a ratio to the best linear baseline of the same run (the smaller of arx and oe; below 1 "
-        "beats it), mean ± std over the bounded runs:",
-        "",
-        "| " + " | ".join(head) + " |",
-        "|" + "---|" * len(head),
-    ]
+        "beats it), mean ± std over the bounded runs:"
+    )
+    lines = _table_start(caption, head)
     for key, recs in index.items():
         by_set = {r["set"]: r for r in recs}
         cells = [str(v) for v in key[:-1]] + [key[-1]]

@@ -26,7 +26,7 @@ import torch
 from workbench.core.dataset import Dataset
 from workbench.core.io import document_checksum, read_json, run_metadata, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
-from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
+from workbench.core.scales import ChannelScales, measured_output, model_units_output, record_inputs
 from workbench.core.threads import blas_threads
 from workbench.core.validation import cut_at_divergence, simulation_bound
 from workbench.narx.equilibria import Equilibrium, constant_input_rows, constant_inputs, equilibria_rescaled
@@ -133,24 +133,13 @@ class NeuralSSFitted:
 
     # -- units ---------------------------------------------------------------
     def _model_inputs(self, data: Any, scaled: bool | None) -> tuple[bool, np.ndarray]:
-        """(whether ``data`` is in model units, its inputs (N, n_u) in model units); ValueError for too few samples."""
-        native = self.scales.in_model_units(data, scaled)
-        U = model_units_inputs(self.scales, data, native, len(self.input_names))
-        if U.shape[0] <= self.max_lag:
-            where = f"dataset {data.name!r}" if isinstance(data, Dataset) else "u"
-            raise ValueError(f"{where} has {U.shape[0]} samples; the model needs more than {self.max_lag}")
-        return native, U
+        """(whether ``data`` is in model units, its inputs in model units); ValueError for too few samples or a
+        missing channel (:func:`~workbench.core.scales.record_inputs`)."""
+        return record_inputs(self.scales, data, scaled, len(self.input_names), self.max_lag)
 
     def _measured(self, data: Any, y: Any, native: bool, n: int, name: str = "y") -> np.ndarray:
         """The measured output (``y``, or a Dataset's own) in model units (n,); ValueError naming ``name``."""
-        if y is None:
-            if not isinstance(data, Dataset):
-                raise ValueError(f"{name}: the measured output is needed when u is an array")
-            y = data.output
-        ym = model_units_output(self.scales, y, native, name)
-        if ym.shape[0] != n:
-            raise ValueError(f"{name} has {ym.shape[0]} samples but u has {n} (their lengths must match)")
-        return ym
+        return measured_output(self.scales, data, y, native, n, name)
 
     def _t(self, a: np.ndarray) -> torch.Tensor:
         return torch.as_tensor(np.array(a, dtype=float, copy=True), dtype=DTYPE)

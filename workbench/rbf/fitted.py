@@ -28,7 +28,7 @@ from workbench.core.dataset import Dataset
 from workbench.core.files import read_input_bytes
 from workbench.core.io import MAX_JSON_BYTES, document_checksum, read_json, run_metadata, write_checked_json
 from workbench.core.results import ModelDescription, SimulationResult, TrainingReport
-from workbench.core.scales import ChannelScales, model_units_inputs, model_units_output
+from workbench.core.scales import ChannelScales, measured_output, model_units_output, record_inputs
 from workbench.core.threads import blas_threads
 from workbench.core.validation import (
     check_bound,
@@ -200,24 +200,12 @@ class RBFFitted:
 
     def _measured(self, data: Any, y: Any, native: bool, n: int) -> np.ndarray:
         """The measured output (``y``, or a Dataset's own) in model units, (n,); ValueError naming ``y``."""
-        if y is None:
-            if not isinstance(data, Dataset):
-                raise ValueError("y: the measured output is needed when u is an array")
-            y = data.output
-        ym = model_units_output(self.scales, y, native, "y")
-        if ym.shape[0] != n:
-            raise ValueError(f"y has {ym.shape[0]} samples but u has {n} (their lengths must match)")
-        return ym
+        return measured_output(self.scales, data, y, native, n)
 
     def _model_inputs(self, data: Any, scaled: bool | None) -> tuple[bool, np.ndarray]:
-        """(whether ``data`` is in model units, its inputs (N, n_in) in model units); ValueError for too few
-        samples or a missing channel."""
-        native = self.scales.in_model_units(data, scaled)
-        U = model_units_inputs(self.scales, data, native, len(self.input_names))
-        if U.shape[0] <= self.max_lag:
-            where = f"dataset {data.name!r}" if isinstance(data, Dataset) else "u"
-            raise ValueError(f"{where} has {U.shape[0]} samples; the model needs more than {self.max_lag}")
-        return native, U
+        """(whether ``data`` is in model units, its inputs in model units); ValueError for too few samples or a
+        missing channel (:func:`~workbench.core.scales.record_inputs`)."""
+        return record_inputs(self.scales, data, scaled, len(self.input_names), self.max_lag)
 
     def predict(
         self,
