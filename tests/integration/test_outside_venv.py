@@ -13,7 +13,7 @@ import pytest
 
 from ..conftest import ROOT
 
-SCRIPTS = ["compare", "aggregate", "bounding_structure", "figures", "runs"]
+SCRIPTS = ["compare", "aggregate", "bounding_structure", "figures", "runs", "kstep_measure"]
 
 
 def _bare_python() -> str:
@@ -59,3 +59,10 @@ def test_the_entry_point_lets_other_missing_modules_through(monkeypatch):
     with pytest.raises(SystemExit) as e:  # a required one: the line, exit status 1 (the message)
         entry.launch("numpy.no_such_submodule", "main")
     assert "lacks the workbench; run .venv/bin/python experiments/compare.py (Python 3.11)" in str(e.value.code)
+
+
+def test_kstep_measure_refuses_a_seed_that_is_not_an_integer(capsys):
+    from workbench.app import kstep_measure
+
+    assert kstep_measure.main(["0x"]) == 2
+    assert capsys.readouterr().err.strip() == "kstep_measure: SEED must be an integer, got '0x'"

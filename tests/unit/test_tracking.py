@@ -270,6 +270,11 @@ def test_sweep_recording(runs, compose_cfg, tmp_path):
     text = doc.to_record_batch().column("TextDocument:text").to_pylist()[0][0]
     assert "job 2" in text
     assert f"| seed=1 | ok | `{b.run_id}` |" in text  # the run table maps labels to run ids
+    # the error views' fixed x range ends at the records' last sample (every run here is bounded)
+    from workbench.tracking.sweep import _job_recordings, record_ends
+
+    jobs, _ = _job_recordings(table)
+    assert record_ends(table, jobs) == {s: len(ds) - 1 for s, ds in a.data.validation.items()}
 
 
 def test_refined_model_overlays_its_free_run_before_refinement(runs):

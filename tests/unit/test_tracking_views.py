@@ -70,6 +70,17 @@ def test_legend_room_leaves_the_data_the_bottom_share(rows, px):
     assert R.with_legend_room(lo, hi, 0, px) == (lo, hi)
 
 
+@pytest.mark.parametrize("chars, px", [(14, 900.0), (38, 900.0), (38, 300.0), (200, 900.0)])
+def test_legend_room_at_the_right_leaves_the_data_the_left_share(chars, px):
+    f = R.legend_width_share(chars, px)
+    assert f == pytest.approx(min(R.MAX_LEGEND_WIDTH_SHARE, (chars * R.LEGEND_CHAR_PX + R.LEGEND_SWATCH_PX) / px))
+    end = R.with_legend_room_right(9999, chars, px)
+    assert 9999 / end <= 1.0 - f and 9999 / (end - 1) > 1.0 - f  # the smallest such end: samples fill the rest
+    assert R.with_legend_room_right(9999, 0, px) == 9999 and R.legend_width_share(0, px) == 0.0
+    with pytest.raises(ValueError, match="plot_width_px"):
+        R.legend_width_share(5, 0.0)
+
+
 def test_spans_decades():
     assert R.spans_decades([1e-3, 1e-2, 1e-1])
     assert not R.spans_decades([0.0, 0.05, 0.1])  # a zero: no log axis
@@ -209,7 +220,7 @@ def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_
         (name,) = _static_names(path, P.diverged(which), "SeriesPoints:names")
         assert name == f"{PIPE}: diverged at sample {K}"
     # the blueprint's fixed y axis is the measured output's range with OUTPUT_PAD of its span each side (the
-    # loop views' legends key the colours: no legend, no room for one), and it shows the marker
+    # legend's room is at the right, not above the data), and it shows the marker
     tab = bp.set_tab(lay, SET)
     out_view, err_view = tab.contents[1].contents[:2]
     y = out_view.properties["ScalarAxis"].range.as_arrow_array().to_pylist()[0]
@@ -217,7 +228,25 @@ def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_
     margin = OUTPUT_PAD * span
     assert y == pytest.approx([float(measured.min()) - margin, float(measured.max()) + margin], rel=1e-9)
     assert 0.0 < OUTPUT_PAD <= 0.1  # a margin, not room for a legend
-    assert out_view.properties["PlotLegend"].visible.as_arrow_array().to_pylist() == [False]
+    # both views show their legend (more than one series each) in the top-right corner, and the x axis runs
+    # past the record's end so that the legend's width (its longest entry, here the divergence marker's
+    # name or a free run "(until sample K)") sits beside the data, not on it
+    n = len(rep.data.validation[SET])
+    longest = len(f"{PIPE} free run (until sample {K})")
+    assert lay.legend_chars[SET] >= max(longest, len(f"{PIPE}: diverged at sample {K}"), len("measured F [N]"))
+    width = bp.WINDOW_PX * 0.6 - bp.Y_AXIS_PX
+    f = R.legend_width_share(lay.legend_chars[SET], width)
+    assert 0.2 < f <= R.MAX_LEGEND_WIDTH_SHARE
+    for view in (out_view, err_view):
+        assert view.properties["PlotLegend"].visible.as_arrow_array().to_pylist() == [True]
+        assert view.properties["PlotLegend"].corner.as_arrow_array().to_pylist() == [2]  # RightTop
+        (xr,) = view.properties["TimeAxis"].view_range.as_arrow_array().to_pylist()
+        assert xr["start"] == 0 and (n - 1) / xr["end"] <= 1.0 - f + 1e-9 and xr["end"] > n - 1
+    # the legends' nominal height fits their plots (one entry a series: the default run's nine in the output
+    # view, measured and six free runs and two overlays, need 223 of its 314 px)
+    total = sum(bp.RUN_ROWS)
+    assert R.legend_share(9, bp.plot_px(bp.RUN_ROWS[0], total)) < 0.75
+    assert R.legend_share(7, bp.plot_px(bp.RUN_ROWS[1], total)) < 0.85
     assert (
         P.diverged(P.simulated(PIPE, SET)) in out_view.contents and P.diverged(P.error(PIPE, SET)) in err_view.contents
     )

@@ -42,7 +42,9 @@ Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 (display, y down)
 # estimated from (a bigger window leaves the legend more room, never less)
 CONTENT_PX = 810.0  # window minus the top bar, the tab bar and the collapsed time panel
 VIEW_CHROME_PX = 46.0  # a view's title bar and its x-axis labels
-RUN_ROWS = (3, 2, 2)  # output, error, channels in a set tab's right column
+RUN_ROWS = (4, 3, 2)  # output, error, channels in a set tab's right column (legends of ~10 and ~8 entries)
+WINDOW_PX = 1600.0  # the screenshots' window width
+Y_AXIS_PX = 60.0  # a time-series view's y-axis labels and frame
 #: the longest view title that the 1600×900 screens show whole in a view a third of the window wide; what
 #: does not fit (the plane, "thick = stable", the loop's set) is said by the legend and the series names
 TITLE_MAX = 40
@@ -116,6 +118,7 @@ class RunLayout:
     n_clusters: Mapping[str, int] = field(default_factory=dict)
     unrefined: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # set -> refined pipelines (overlay)
     lengths: Mapping[str, int] = field(default_factory=dict)  # set -> samples (the x range of its time series)
+    legend_chars: Mapping[str, int] = field(default_factory=dict)  # set -> longest legend entry of its series
     sem: tuple[str, ...] = ()  # pipelines with a simulation-error selection history
     residual_views: Mapping[str, tuple[tuple[str, str], ...]] = field(default_factory=dict)  # "<pipe>: <pred>"
     k_step_sets: tuple[str, ...] = ()  # sets with an RRSE-against-k curve
@@ -126,7 +129,8 @@ class RunLayout:
 class SweepLayout:
     """What a sweep recording holds: run ids, pipelines, sets, metrics; the x timeline and its label;
     per set the loop plane shown; fixed ranges (``"<metric>/<set>"``, ``"error/<set>/<pipeline>"``);
-    the number of legend entries of each error view; the loop views' bounds per ``"<set>/<pipeline>"``."""
+    the number of legend entries of each error view; the loop views' bounds per ``"<set>/<pipeline>"``; per
+    set the last sample of its records (the error views' x range)."""
 
     runs: tuple[str, ...]
     pipelines: tuple[str, ...]
@@ -140,6 +144,7 @@ class SweepLayout:
     metric_labels: Mapping[str, str] = field(default_factory=dict)
     metric_rows: Mapping[str, int] = field(default_factory=dict)
     error_rows: Mapping[str, int] = field(default_factory=dict)
+    record_ends: Mapping[str, int] = field(default_factory=dict)  # set -> last sample (its error views' x range)
     loop_bounds: Mapping[str, Bounds] = field(default_factory=dict)
     diverged: Mapping[str, tuple[str, ...]] = field(default_factory=dict)  # "<set>/<pipeline>" -> run ids
 
@@ -221,43 +226,34 @@ def _planes_of(layout: RunLayout, set_name: str, pipes: Sequence[str]) -> tuple[
 def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
     """One validation set: its loop views (left; their legends key every curve's colour), the measured
     output and the free runs, the free-run errors and the channels (right). The tab's name is the set, so
-    the views' titles leave it out. The output and error views hide their own legends where a loop view
-    keys the pipelines (a legend of up to nine entries would need half of a 300 px plot), and keep them,
-    with room above the data, where there is no loop view."""
+    the views' titles leave it out. The output and error views keep their legends in the top-right corner,
+    the x axis extended past the record's end so that they sit beside the data, not on it
+    (:func:`workbench.tracking.ranges.with_legend_room_right`)."""
     pipes = [p for p in layout.pipelines if set_name in layout.ok.get(p, ())]
     div = [p for p in layout.diverged.get(set_name, ()) if p in pipes]
     out_label = layout.output_label.get(set_name, "output")
-    total = sum(RUN_ROWS) if layout.data else sum(RUN_ROWS[:2])
     out_contents = ([P.data_output(set_name)] if layout.data else []) + [P.simulated(p, set_name) for p in pipes]
     out_contents += [P.diverged(P.simulated(p, set_name)) for p in div]
     out_contents += [P.unrefined(p, set_name) for p in layout.unrefined.get(set_name, ()) if p in pipes]
     err_contents = [P.error(p, set_name) for p in pipes] + [P.diverged(P.error(p, set_name)) for p in div]
-    n = layout.lengths.get(set_name)
-    xr = (0, n - 1) if n else None  # the whole record, not the window around the time cursor
     planes = _planes_of(layout, set_name, pipes) if layout.loops else ()
-    keyed = any(v.curves for v in planes)  # a loop view's legend names every pipeline in its colour
+    n = layout.lengths.get(set_name)
+    width = WINDOW_PX * (0.6 if planes else 1.0) - Y_AXIS_PX  # the right column: 3 of 5 shares beside loops
+    # the whole record, not the window around the time cursor, and room at its right for the legend
+    xr = (0, R.with_legend_room_right(n - 1, layout.legend_chars.get(set_name, 0), width)) if n else None
+    record = (0, n - 1) if n else None  # the channels' views: no legend, the record alone
     right: list[Any] = [
         time_series(
-            f"{out_label}: measured and free run",
-            out_contents,
-            layout.ranges.get(f"{set_name}/output"),
-            plot_px(RUN_ROWS[0], total),
-            legend=not keyed,
-            x_range=xr,
+            f"{out_label}: measured and free run", out_contents, layout.ranges.get(f"{set_name}/output"), x_range=xr
         ),
-        time_series(
-            f"{out_label}: free-run error",
-            err_contents,
-            layout.ranges.get(f"{set_name}/error"),
-            plot_px(RUN_ROWS[1], total),
-            legend=not keyed,
-            x_range=xr,
-        ),
+        time_series(f"{out_label}: free-run error", err_contents, layout.ranges.get(f"{set_name}/error"), x_range=xr),
     ]
     if layout.data:
         chans = layout.channels.get(set_name)
         if chans:
-            right.append(rrb.Horizontal(*[time_series(title, [ent], legend=False, x_range=xr) for ent, title in chans]))
+            right.append(
+                rrb.Horizontal(*[time_series(title, [ent], legend=False, x_range=record) for ent, title in chans])
+            )
         else:
             right.append(time_series("inputs", [f"{P.data_set(set_name)}/input/**"], x_range=xr))
     cols: list[Any] = []
@@ -449,6 +445,7 @@ def sweep_blueprint(layout: SweepLayout, active_tab: int | str = 0) -> rrb.Bluep
                         layout.ranges.get(f"error/{s}/{p}"),
                         plot_px(1, 2),
                         legend=n <= MAX_SWEEP_LEGEND,
+                        x_range=(0, layout.record_ends[s]) if s in layout.record_ends else None,
                     ),
                     name=p,
                 )

@@ -5,7 +5,8 @@ to the viewer's automatic range it flattens every other curve to a line at 0. Ev
 therefore gets a fixed y range from the *bounded* curves only (:func:`data_range`), a diverged curve is
 logged only up to its divergence sample (:func:`until_divergence`) and marked there at the edge of that
 range (:func:`marker_value`). Legends are drawn inside the plot by the viewer: the range is extended at
-the top so the legend sits above the data (:func:`with_legend_room`).
+the top so the legend sits above the data (:func:`with_legend_room`), or, for the long records of a set tab,
+at the right so it sits beside the data's end (:func:`with_legend_room_right`).
 """
 
 from __future__ import annotations
@@ -20,6 +21,11 @@ import numpy as np
 LEGEND_ROW_PX = 23.0
 LEGEND_PAD_PX = 16.0
 MAX_LEGEND_SHARE = 0.55
+# a legend's width: ~6.5 px per character of its longest entry plus the colour swatch and the frame
+# (measured on the 1600x900 screenshots); at most 40 % of a plot's width goes to it
+LEGEND_CHAR_PX = 6.5
+LEGEND_SWATCH_PX = 40.0
+MAX_LEGEND_WIDTH_SHARE = 0.4
 
 
 def until_divergence(values: np.ndarray, diverged_at: int | None) -> np.ndarray:
@@ -67,6 +73,23 @@ def with_legend_room(lo: float, hi: float, rows: int, plot_px: float) -> tuple[f
     bottom ``1 - share`` of a view ``plot_px`` high, the legend (in a top corner) the rest."""
     f = legend_share(rows, plot_px)
     return (lo, hi + (hi - lo) * f / (1.0 - f))
+
+
+def legend_width_share(chars: int, plot_width_px: float) -> float:
+    """Fraction of a plot's width that a legend whose longest entry has ``chars`` characters takes (capped
+    at :data:`MAX_LEGEND_WIDTH_SHARE`; 0 for an empty legend)."""
+    if chars <= 0:
+        return 0.0
+    if plot_width_px <= 0:
+        raise ValueError(f"plot_width_px must be positive, got {plot_width_px!r}")
+    return min(MAX_LEGEND_WIDTH_SHARE, (chars * LEGEND_CHAR_PX + LEGEND_SWATCH_PX) / plot_width_px)
+
+
+def with_legend_room_right(last: int, chars: int, plot_width_px: float) -> int:
+    """The x axis' end (a sample index) that leaves the right :func:`legend_width_share` of a plot
+    ``plot_width_px`` wide free for a legend in a right corner, the samples 0..``last`` filling the rest."""
+    f = legend_width_share(chars, plot_width_px)
+    return int(math.ceil(last / (1.0 - f)))
 
 
 def marker_value(last: float, lo: float, hi: float) -> float:

@@ -179,6 +179,38 @@ def diverged_name(pipe: str, sr: Any) -> str:
     return f"{pipe}: diverged at sample {sr.simulation.diverged_at}"
 
 
+def measured_label(ds: Any) -> str:
+    """The measured output's legend entry: ``"measured F [N]"``."""
+    return f"measured {ds.output_name}{_unit(ds, ds.output_name)}"
+
+
+def series_labels(pipe: str, sr: Any) -> dict[str, str]:
+    """Legend entries of one pipeline's series on one set (``sr``: its set result): ``free_run``, ``error``,
+    ``unrefined`` (the free run before refinement), ``diverged`` (the divergence marker)."""
+    note = f" (until sample {sr.simulation.diverged_at})" if sr.simulation.diverged else ""
+    return {
+        "free_run": f"{pipe} free run{note}",
+        "error": f"{pipe} error{note}",
+        "unrefined": f"{pipe} before refinement",
+        "diverged": diverged_name(pipe, sr),
+    }
+
+
+def legend_chars(report: Any, set_name: str) -> int:
+    """Characters of the longest legend entry of ``set_name``'s output and error views (the measured output,
+    every pipeline's free run, error, overlay and divergence marker that the views show)."""
+    ds = report.data.validation[set_name]
+    ok, div = shown(report, set_name)
+    longest = len(measured_label(ds))
+    for p in (*ok, *div):
+        sr = report.runs[p].sets[set_name]
+        labels = series_labels(p, sr)
+        keys = ["free_run", "error"] + (["unrefined"] if sr.unrefined is not None else [])
+        keys += ["diverged"] if p in div else []
+        longest = max([longest, *(len(labels[k]) for k in keys)])
+    return longest
+
+
 def series_ranges(report: Any) -> dict[str, tuple[float, float]]:
     """Fixed y ranges of the time-series views (physical units): ``"<set>/output"`` the measured output's
     range with a margin (:data:`OUTPUT_PAD` of its span each side; a model that leaves it, bounded or
@@ -258,18 +290,16 @@ def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequen
             _style(rec, P.data_input(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 4) % len(PALETTE)])
         for k, name in enumerate(ds.aux):
             _style(rec, P.data_aux(set_name, name), f"{name}{_unit(ds, name)}", PALETTE[(k + 1) % len(PALETTE)])
-        _style(
-            rec, P.data_output(set_name), f"measured {ds.output_name}{_unit(ds, ds.output_name)}", MEASURED_COLOR, 2.0
-        )
+        _style(rec, P.data_output(set_name), measured_label(ds), MEASURED_COLOR, 2.0)
         for pipe, run in report.runs.items():
             sr = run.sets.get(set_name)
             if sr is None:
                 continue
-            note = f" (until sample {sr.simulation.diverged_at})" if sr.simulation.diverged else ""
-            _style(rec, P.simulated(pipe, set_name), f"{pipe} free run{note}", colors[pipe])
+            labels = series_labels(pipe, sr)
+            _style(rec, P.simulated(pipe, set_name), labels["free_run"], colors[pipe])
             if sr.unrefined is not None:
-                _style(rec, P.unrefined(pipe, set_name), f"{pipe} before refinement", _dim(colors[pipe]), 1.0)
-            _style(rec, P.error(pipe, set_name), f"{pipe} error{note}", colors[pipe])
+                _style(rec, P.unrefined(pipe, set_name), labels["unrefined"], _dim(colors[pipe]), 1.0)
+            _style(rec, P.error(pipe, set_name), labels["error"], colors[pipe])
 
 
 def log_data(rec: rr.RecordingStream, report: Any) -> None:
@@ -495,6 +525,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
             s: tuple(n for n, r in runs.items() if s in r.sets and r.sets[s].unrefined is not None) for s in sets
         },
         lengths={s: len(ds) for s, ds in data.validation.items()} if data is not None else {},
+        legend_chars={s: legend_chars(report, s) for s in data.validation} if data is not None else {},
         loop_set=loop_set,
         equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.log_equilibria else (),
         selection=tuple(selection) if options.log_selection else (),

@@ -627,7 +627,8 @@ def _view_rows(
     run_colors: Mapping[str, Sequence[int]],
     planes: Mapping[str, str],
 ) -> dict[str, Any]:
-    """What the blueprint needs before logging: legend rows and diverged runs per view, loop-frame bounds."""
+    """What the blueprint needs before logging: legend rows and diverged runs per view, loop-frame bounds,
+    the records' ends (:func:`record_ends`)."""
     metric_rows = {
         f"{m}/{s}": sum(
             (2 if (values.get((m, s, p)) or {}).get("points") else 0)
@@ -657,4 +658,23 @@ def _view_rows(
         for s in planes
         for p in table.pipelines
     }
-    return {"metric_rows": metric_rows, "error_rows": error_rows, "loop_bounds": loop_bounds, "diverged": diverged}
+    return {
+        "metric_rows": metric_rows,
+        "error_rows": error_rows,
+        "loop_bounds": loop_bounds,
+        "diverged": diverged,
+        "record_ends": record_ends(table, jobs),
+    }
+
+
+def record_ends(table: Any, jobs: Mapping[str, JobRecording]) -> dict[str, int]:
+    """Per set the last sample index any job's error series reaches (the record's end: a bounded free run
+    covers the whole record), the fixed x range's end of the sets' error views; sets without one left out."""
+    ends: dict[str, int] = {}
+    for s in table.sets:
+        for r in table.rows:
+            for p in table.pipelines:
+                e = jobs[r.job].error(p, s) if r.job in jobs else None
+                if e is not None and e[0].size:
+                    ends[s] = max(ends.get(s, 0), int(e[0][-1]))
+    return ends
