@@ -3,7 +3,7 @@
 # voltage E and drive the Spencer damper simulator with its commands and the measured motion, in feedback
 # mode (the model's past outputs are the plant's measured forces) and pure feedforward; baselines passive-off,
 # passive-on, constant E and the static inverse. Every key mirrors workbench.experiment.compensation.CompensationSettings.
-pipelines: [arx, oe, classical, cluster, sem, rbf]
+pipelines: [arx, oe, classical, cluster, sem, rbf, neural_ss]
 compensation:
   command: E
   e_max: 2.25                          # V: the actuator's range [0, e_max] (the recipe's e_clip)

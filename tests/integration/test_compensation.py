@@ -66,3 +66,23 @@ def test_compensation_needs_the_damper_data():
 
     with pytest.raises(ValueError, match="data=mr_damper"):
         Context(Bundle(), CompensationSettings(), 1e6)
+
+
+def test_the_neural_state_space_model_commands_the_damper_through_its_inverse(compose_cfg, tmp_path):
+    """``neural_ss`` in the compensation experiment: inverted (kind ``neural_ss``), its commands within the
+    actuator's range, its own model output the two-step predictor of the plant's measured forces."""
+    tiny = [
+        "catalog.neural_ss.training.epochs=2",
+        "catalog.neural_ss.training.batches_per_epoch=5",
+        "catalog.neural_ss.linear.orders=[2]",
+    ]
+    over = [o if not o.startswith("pipelines=") else "pipelines=[arx,neural_ss]" for o in SMALL]
+    report = run(compose_cfg([*over, *tiny, "tracking=off"]), output_dir=tmp_path)
+    comp = json.loads((tmp_path / "summary.json").read_text())["compensation"]
+    assert comp["models"] == {"arx": "polynomial", "neural_ss": "neural_ss"}
+    run_fb = report.compensation.demands["reference"].runs["neural_ss"]["feedback"]
+    first = run_fb.first
+    assert ((run_fb.command[first:] >= 0.0) & (run_fb.command[first:] <= 2.25)).all()
+    assert first == report.runs["neural_ss"].fitted.max_lag + 2  # the inverse's max_lag (window + 1) + delay 1
+    for mode in ("feedback", "feedforward"):
+        assert comp["demands"]["reference"]["pipelines"]["neural_ss"][mode]["nrmse"] > 0.0

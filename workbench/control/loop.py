@@ -31,8 +31,10 @@ MODES = ("feedback", "feedforward")
 
 
 class CommandInverse(Protocol):
-    """A model solved for its command (``PolynomialInverse``, ``RBFInverse``); values physical, indices absolute."""
+    """A model solved for its command (``PolynomialInverse``, ``RBFInverse``, ``NeuralSSInverse``); values
+    physical, indices absolute; ``kind`` names the model's kind in reports."""
 
+    kind: str
     delay: int
     max_lag: int
 

@@ -108,6 +108,8 @@ class PolynomialInverse:
     input channels over a record (physical, (N,) each) before ``predict``/``solve``.
     """
 
+    kind = "polynomial"
+
     def __init__(self, fitted: PolynomialModelLike, command: str, scales: Mapping[str, float] | None = None) -> None:
         self.model = fitted.model
         self.channels = tuple(fitted.channels)

@@ -21,6 +21,8 @@ class RBFInverse:
     Derived channels of the command are refused (the network reads each channel as a separate input).
     """
 
+    kind = "rbf"
+
     def __init__(
         self, fitted: RBFFitted, command: str, scales: Mapping[str, float] | None = None, *, tol: float = 1e-9
     ) -> None:

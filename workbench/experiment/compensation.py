@@ -33,7 +33,6 @@ import numpy as np
 from workbench.control.inverse import inverse_for
 from workbench.control.limits import ActuatorLimits
 from workbench.control.loop import MODES, Tracking, open_loop, track, tracking_metrics
-from workbench.control.polynomial import PolynomialInverse
 from workbench.control.static import StaticInverse
 from workbench.data import DataBundle
 from workbench.systems.damper_plant import DamperPlant, constant_velocity_force
@@ -135,7 +134,7 @@ class CompensationResult:
     settings: CompensationSettings
     demands: dict[str, DemandResult]
     selection: dict[str, dict[str, dict[str, Any]]]
-    kinds: dict[str, str] = field(default_factory=dict)  # pipeline -> "polynomial" | "rbf"
+    kinds: dict[str, str] = field(default_factory=dict)  # pipeline -> "polynomial" | "rbf" | "neural_ss"
     seconds: float = 0.0
     summary: dict[str, Any] = field(default_factory=dict)
 
@@ -304,7 +303,7 @@ def compensate(
             for r in results.values():
                 r.errors[name] = str(exc)
             continue
-        kinds[name] = "polynomial" if isinstance(inverse, PolynomialInverse) else "rbf"
+        kinds[name] = inverse.kind
         selection[name] = {m: select_rate(ctx, inverse, vdem, m) for m in settings.modes}
         for r in results.values():
             r.runs[name] = {

@@ -81,6 +81,9 @@ class NeuralSSFitted:
     is counted apart (``n_encoder_parameters``).
     """
 
+    #: the model document's ``kind`` (what ``workbench.control.inverse.inverse_for`` dispatches on)
+    kind = MODEL_KIND
+
     def __init__(
         self,
         *,

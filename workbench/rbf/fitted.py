@@ -100,6 +100,9 @@ class RBFFitted:
     ``max_lag = max(ylag, max_j xlag_j)``.
     """
 
+    #: the model document's ``kind`` (what ``workbench.control.inverse.inverse_for`` dispatches on)
+    kind = MODEL_KIND
+
     def __init__(
         self,
         *,

@@ -11,16 +11,12 @@ few values took 2.4 ms; the tests compare it with autograd).
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 
+from workbench.core.newton import solve_scalar
 from workbench.rbf.device import torch_threads
 from workbench.rbf.fitted import RBFFitted
-
-#: starting points of the batched Newton iteration when the start from the previous command fails
-SCAN_POINTS = 8
 
 
 class CommandMap:
@@ -69,39 +65,14 @@ class CommandMap:
         g = self.ys * ((e * (-2.0 * q * self.iw_col)).sum(axis=1) + self.l_c) / xs
         return r, g
 
-    def _newton(self, d_rest, lin_rest, target, w0, lo, hi, iterations, tol):
-        """Batched projected Newton from the starts ``w0``: the best (w, residual) of each start."""
-        w = np.asarray(w0, dtype=float)
-        best_w, best_r = w.copy(), np.full(w.shape, math.inf)
-        for _ in range(iterations):
-            r, g = self.residual(d_rest, lin_rest, target, w)
-            better = np.abs(r) < np.abs(best_r)
-            best_w, best_r = np.where(better, w, best_w), np.where(better, r, best_r)
-            if bool((np.abs(best_r) <= tol).any()):
-                break
-            step = np.divide(r, g, out=np.zeros_like(r), where=g != 0)
-            w = np.clip(w - step, lo, hi)
-        return best_w.tolist(), best_r.tolist()
-
     def solve(self, row, target, lo, hi, start, *, iterations: int = 8, tol: float = 1e-9) -> tuple[float, float]:
-        """w in [lo, hi] with f(row with w) = ``target``: Newton from ``start`` (the previous command: its branch
-        is kept), then, if it does not reach |residual| <= ``tol``, from ``SCAN_POINTS`` evenly spaced commands
-        at once. Returns (w, f(w) − target): a start that reaches the target (the one nearest ``start``), else
-        the smallest residual found."""
+        """w in [lo, hi] with f(row with w) = ``target`` (:func:`workbench.core.newton.solve_scalar`: Newton from
+        ``start``, the previous command, whose branch is kept, then from evenly spaced commands). Returns
+        (w, f(w) − target)."""
         d_rest, lin_rest = self._split(row)
-        w0 = min(max(float(start), lo), hi)
-        ws, rs = self._newton(d_rest, lin_rest, target, [w0], lo, hi, iterations, tol)
-        if abs(rs[0]) > tol:
-            w2, r2 = self._newton(
-                d_rest, lin_rest, target, np.linspace(lo, hi, SCAN_POINTS).tolist(), lo, hi, iterations, tol
-            )
-            ws, rs = ws + w2, rs + r2
-        reached = [i for i, v in enumerate(rs) if abs(v) <= tol]
-        if reached:
-            i = min(reached, key=lambda j: abs(ws[j] - start))
-        else:
-            i = min(range(len(rs)), key=lambda j: abs(rs[j]))
-        return ws[i], rs[i]
+        return solve_scalar(
+            lambda w: self.residual(d_rest, lin_rest, target, w), lo, hi, start, iterations=iterations, tol=tol
+        )
 
 
 def single_thread():
