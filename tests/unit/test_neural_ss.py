@@ -254,3 +254,39 @@ def test_experiment_bouc_wen_neural_composes_the_full_size_pipeline(compose_cfg)
     assert (p.training.horizon, p.training.batch_size, p.training.lr) == (100, 128, 1e-3)
     default = instantiate(compose_cfg(["tracking=off"]).catalog.neural_ss)
     assert default.get_params() == NeuralSSPipeline().get_params()
+
+
+def test_cancellation_measures_an_output_made_of_large_opposite_parts():
+    """cancellation = max(RMS(D u), RMS(ŷ − D u)) / RMS(ŷ) after the burn-in: exactly 1 without feedthrough; for
+    (100 − 99.5 q⁻¹)/(1 − 0.5 q⁻¹), static gain 1 and feedthrough 100, driven by a slow input (period 1500
+    samples), the output ≈ u is the small difference of the feedthrough 100 u and a state part ≈ −99 u (the
+    formula, and > 10)."""
+    from workbench.neural.linear import LinearModel, burn_in, cancellation
+
+    u = np.random.default_rng(0).standard_normal((3000, 1))
+    assert cancellation(LinearModel(np.array([-0.8]), np.array([[0.0, 1.0]])), u) == pytest.approx(1.0, rel=1e-12)
+    m = LinearModel(np.array([-0.5]), np.array([[100.0, -99.5]]))
+    u = np.sin(2 * np.pi * np.arange(3000) / 1500.0)[:, None]
+    y, du = m.simulate(u)[burn_in(3000) :], 100.0 * u[burn_in(3000) :, 0]
+    direct = max(np.std(du), np.std(y - du)) / np.std(y)
+    assert cancellation(m, u) == pytest.approx(direct, rel=1e-12) and direct > 10.0
+
+
+def test_the_damper_order_choice_refuses_the_ill_conditioned_orders():
+    """On the default damper record (seed 0, standardised, last 20 % held out) the order-4 OE model is 3 % better
+    on held-out data than order 1 but its output is the difference of a feedthrough and a state part ~400x larger;
+    the choice takes order 1 (cancellation < 1) instead of it."""
+    from workbench.data import MRDamperData
+    from workbench.neural.fitted import Standardisation
+    from workbench.neural.linear import MAX_CANCELLATION, cancellation, choose_order
+
+    ds = MRDamperData().build(0).identification
+    U, y = np.column_stack([ds.inputs[n] for n in ds.input_names]), ds.output
+    split = len(y) - int(round(0.2 * len(y)))
+    sc = Standardisation.fit(y[:split], U[:split])
+    yt, ut = sc.outputs(y), sc.inputs(U)
+    best, cands = choose_order(yt, ut, split, (1, 2, 3, 4), 100)
+    by_order = {c.order: c for c in cands}
+    assert by_order[4].rmse < 0.98 * by_order[1].rmse  # order 4 would win on held-out error alone
+    assert cancellation(by_order[4], ut[:split]) > 30 * MAX_CANCELLATION
+    assert best.order == 1 and cancellation(best, ut[:split]) < 1.0

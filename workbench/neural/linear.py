@@ -25,6 +25,11 @@ MAX_BURN_IN = 1000
 #: less is a near pole-zero cancellation, a barely excited mode that makes the realisation ill-conditioned (the
 #: damper: orders 1..4 within 0.7 %, order 4's poles moved by 0.35 in one Adam step of 3e-3)
 ORDER_TOLERANCE = 0.02
+#: most cancellation (:func:`cancellation`) a candidate may have to be chosen: an output that is the small
+#: difference of a direct feedthrough and a state part each this many times larger is a near pole-zero
+#: cancellation fitted to noise (the damper, 5 % noise: orders 3 and 4 have feedthroughs −160 and 404 in
+#: standardised units, cancellations ~300, for 3 % less held-out error than order 1 with 0.5)
+MAX_CANCELLATION = 10.0
 #: spectral radius above which a fitted denominator counts as unstable (the OE refinement is then refused)
 MAX_RADIUS = 0.9999
 
@@ -109,12 +114,26 @@ def output_error(y: np.ndarray, u: np.ndarray, start: LinearModel, max_nfev: int
     return best
 
 
+def cancellation(model: LinearModel, u: np.ndarray) -> float:
+    """How much larger than the free run ŷ (N,) over u (N, n_u) its two parts are, the direct feedthrough D u and
+    the states' part ŷ − D u: max(RMS(D u), RMS(ŷ − D u)) / RMS(ŷ) (about their means; ∞ for a constant
+    output), after the :func:`burn_in` of the free run from rest. About 1 for a well-conditioned model; large
+    where the output is the small difference of large terms."""
+    k0 = burn_in(u.shape[0])
+    y = model.simulate(u)[k0:]
+    du = u[k0:] @ model.b[:, 0]
+    rms = float(np.sqrt(np.mean((y - np.mean(y)) ** 2)))
+    parts = max(float(np.std(du)), float(np.std(y - du)))
+    return parts / rms if rms > 0 else float("inf")
+
+
 def choose_order(
     y: np.ndarray, u: np.ndarray, n_fit: int, orders: Sequence[int], max_nfev: int
 ) -> tuple[LinearModel, list[LinearModel]]:
     """The OE model of each order fitted on samples 0..n_fit−1 of (y (N,), u (N, n_u)), its free run over the whole
-    record scored on samples n_fit.. (all of them when n_fit = N); returns (the chosen one: the lowest order within
-    :data:`ORDER_TOLERANCE` of the best RMSE, every candidate)."""
+    record scored on samples n_fit.. (all of them when n_fit = N); returns (the chosen one: among the candidates
+    whose :func:`cancellation` is at most :data:`MAX_CANCELLATION` (all, when none is), the lowest order within
+    :data:`ORDER_TOLERANCE` of their best RMSE; every candidate)."""
     cands = []
     for n in orders:
         m = output_error(y[:n_fit], u[:n_fit], arx(y[:n_fit], u[:n_fit], n), max_nfev)
@@ -122,6 +141,7 @@ def choose_order(
         e = m.simulate(u)[part] - y[part]
         cands.append(LinearModel(m.a, m.b, m.c, float(np.sqrt(np.mean(e**2)))))
     finite = [c for c in cands if np.isfinite(c.rmse)] or cands
+    finite = [c for c in finite if cancellation(c, u[:n_fit]) <= MAX_CANCELLATION] or finite
     low = min(c.rmse for c in finite)
     best = min((c for c in finite if not c.rmse > (1.0 + ORDER_TOLERANCE) * low), key=lambda c: c.order)
     return best, cands
