@@ -61,7 +61,7 @@ def oscillator():
 def test_bench_sem_oscillator(benchmark, interleaved, oscillator) -> None:
     pool = candidate_terms("y", ["x1"], 6, {"min": 0, "max": 6}, 3)
     res = interleaved.run(
-        lambda: sem_select(pool, oscillator, "y", ["x1"], n_max=30, prerank=60, refine=False),
+        lambda: sem_select(pool, oscillator, "y", ["x1"], n_max=30, prerank=60),
         {"compiled_loop": compiled_loop_ref(8 * 30 * 32_768)},
         rounds=1,
         warmup_rounds=0,

@@ -147,7 +147,7 @@ def test_noise_free_data_are_reproduced_and_their_structure_recovered():
     truth = PolynomialNARX("y", ["x1"], terms, theta)
     np.testing.assert_allclose(truth.simulate(u[:, None], y[:2]).y, y, rtol=0, atol=1e-12 * np.max(np.abs(y)))
     pool = candidate_terms("y", ["x1"], 2, 2, 2) + [Term.parse(t) for t in ("sign_dy(k-1)", "abs_dy(k-1)*y(k-1)")]
-    res = sem_select(pool, {"y": y, "x1": u}, "y", ["x1"], n_max=5, prerank=20, srr_tol=1e-6, refine=False)
+    res = sem_select(pool, {"y": y, "x1": u}, "y", ["x1"], n_max=5, prerank=20, srr_tol=1e-6)
     assert set(res.terms) == {Term.parse(t) for t in terms}
     est = dict(zip(res.model.terms, res.model.theta))
     np.testing.assert_allclose([est[Term.parse(t)] for t in terms], theta, rtol=1e-8)

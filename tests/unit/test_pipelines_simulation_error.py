@@ -10,14 +10,13 @@ from workbench.core.dataset import Dataset
 from workbench.core.metrics import rrse
 from workbench.data import MRDamperData
 from workbench.narx import Term
+from workbench.narx import refine as refinement
 from workbench.narx.model import PolynomialNARX
-from workbench.narx.refine import refine_simulation
-from workbench.pipelines import refinement
+from workbench.narx.refine import refine_simulation, safeguarded_refinement, stress_inputs, stress_peak
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.parts import ClusterSelection, Estimator, FROLSSelection, Refinement, SEMSelection
 from workbench.pipelines.polynomial import multi_valued_channels
-from workbench.pipelines.refinement import safeguarded_refinement, stress_inputs, stress_peak
 from workbench.pipelines.sem import SEMPipeline
 from workbench.systems.examples import KNOWN_TERMS, known_structure_data
 
@@ -143,7 +142,7 @@ def test_stress_record_and_peak_by_hand():
     ds = Dataset("lin", k.astype(float), {"u": u, "s": s}, y, output_name="y")
     multi = multi_valued_channels(ds)
     assert multi == ("s",)
-    U_s = stress_inputs(ds, multi)
+    U_s = stress_inputs(ds.input_matrix, _flags(ds, multi))
     np.testing.assert_array_equal(U_s[:, 0], 1.5 * u)
     np.testing.assert_array_equal(U_s[:, 1], s)  # a multi-valued input is never scaled
     model = PolynomialNARX("y", ("x1", "x2"), [Term.parse("y(k-1)"), Term.parse("x1(k-1)")], [0.5, 1.0])
@@ -154,6 +153,16 @@ def test_stress_record_and_peak_by_hand():
     assert peak == pytest.approx(np.max(np.abs(ys)) / np.max(np.abs(y)), rel=1e-12)
     assert peak == pytest.approx(1.5, rel=1e-3)  # a linear model scales with its input
     assert stress_peak(model, U_s, y, float(np.max(np.abs(y))), bound=1.2) == float("inf")
+
+
+def _flags(ds: Dataset, multi: tuple[str, ...]) -> list[bool]:
+    """(n_inputs,) flags: which of ``ds``'s input channels are among ``multi``."""
+    return [name in multi for name in ds.input_names]
+
+
+def _record(ds: Dataset) -> tuple[np.ndarray, np.ndarray, list[bool]]:
+    """The arrays the refinement reads: inputs (N, n_inputs), output (N,), multi-valued flags (n_inputs,)."""
+    return ds.input_matrix, ds.output, _flags(ds, multi_valued_channels(ds))
 
 
 @pytest.fixture(scope="module")
@@ -170,11 +179,11 @@ def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_c
     ident, start = damper_cluster
     multi = multi_valued_channels(ident)
     U, y = ident.input_matrix, ident.output
-    U_s, y_max = stress_inputs(ident, multi), float(np.max(np.abs(y)))
+    U_s, y_max = stress_inputs(U, _flags(ident, multi)), float(np.max(np.abs(y)))
     raw = refine_simulation(start, U, y)
     assert raw.improved and stress_peak(raw.model, U_s, y, y_max) == float("inf")
     assert np.isfinite(stress_peak(start, U_s, y, y_max))
-    safe = safeguarded_refinement(start, ident, multi, max_nfev=100, ridge=0.0)
+    safe = safeguarded_refinement(start, U, y, _flags(ident, multi), max_nfev=100, ridge=0.0)
     assert safe.improved and "-> accepted" in safe.message and "ridge 0: stress peak inf" in safe.message
     assert np.isfinite(stress_peak(safe.model, U_s, y, y_max))
     assert raw.free_run_rrse_after <= safe.free_run_rrse_after < safe.free_run_rrse_before
@@ -183,7 +192,7 @@ def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_c
 def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, monkeypatch):
     ident, start = damper_cluster
     monkeypatch.setattr(refinement, "STRESS_BOUND", 1.0)  # no model stays within max|y| at 1.5x inputs
-    res = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=20, ridge=0.0)
+    res = safeguarded_refinement(start, *_record(ident), max_nfev=20, ridge=0.0)
     assert not res.improved and not res.success and "start kept" in res.message
     assert res.message.count("stress peak inf") == 1 + len(refinement.RIDGE_LADDER)
     assert res.nfev >= 1 + len(refinement.RIDGE_LADDER)  # the evaluations of every rung tried
@@ -193,9 +202,9 @@ def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, mon
 
 def test_safeguard_off_is_the_plain_refinement(damper_cluster):
     ident, start = damper_cluster
-    off = safeguarded_refinement(start, ident, multi_valued_channels(ident), max_nfev=100, ridge=0.0, stress=0)
+    off = safeguarded_refinement(start, *_record(ident), max_nfev=100, ridge=0.0, stress=0)
     raw = refine_simulation(start, ident.input_matrix, ident.output)
     np.testing.assert_array_equal(off.model.theta, raw.model.theta)
     assert "safeguard" not in off.message
     with pytest.raises(ValueError, match="stress must be a finite number >= 0, got -1"):
-        safeguarded_refinement(start, ident, (), max_nfev=10, ridge=0.0, stress=-1)
+        safeguarded_refinement(start, *_record(ident), max_nfev=10, ridge=0.0, stress=-1)

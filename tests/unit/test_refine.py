@@ -239,7 +239,7 @@ def test_segment_bounds():
 
 def test_one_stress_mechanism():
     """Robustness beyond the identification range has one mechanism, the safeguard after the fit
-    (pipelines.refinement); the core refinement takes no stress records of its own."""
+    (narx.refine.safeguarded_refinement); the core refinement takes no stress records of its own."""
     import inspect
 
     assert "stress" not in inspect.signature(refine_simulation).parameters

@@ -11,6 +11,7 @@ from workbench.narx import (
     least_squares,
     regressor_matrix,
 )
+from workbench.narx.refine import refine_simulation
 from workbench.narx.sem import SEM_CRITERIA, sem_select, sim_criterion
 from workbench.systems.examples import KNOWN_TERMS, KNOWN_THETA, known_structure_data
 
@@ -27,27 +28,31 @@ def _signals(seed: int):
 def test_recovers_the_known_structure(seed):
     """Equation-error noise (std 0.005): the greedy simulation-error search adds the four true terms
     first (SRR 0.13-0.82 each), the best fifth term has SRR < 1e-4, so srr_tol = 1e-3 stops at
-    the truth (seeds 0-5 checked; 1e-4 gives the same). Refined parameters within 2 %."""
-    res = sem_select(POOL, _signals(seed), "y", ["x1", "x2", "x3"], prerank=30, srr_tol=1e-3)
+    the truth (seeds 0-5 checked; 1e-4 gives the same). The chosen model refined afterwards (as a pipeline's
+    ``refinement`` part does): parameters within 2 %."""
+    sig = _signals(seed)
+    res = sem_select(POOL, sig, "y", ["x1", "x2", "x3"], prerank=30, srr_tol=1e-3)
     assert set(res.terms) == TRUTH
     assert "SRR" in res.message
-    est = dict(zip(res.model.terms, res.model.theta))
+    U = np.column_stack([sig["x1"], sig["x2"], sig["x3"]])
+    refined = refine_simulation(res.model, U, sig["y"], skip=3)
+    est = dict(zip(refined.model.terms, refined.model.theta))
     for t, v in zip(KNOWN_TERMS, KNOWN_THETA):
         assert est[Term.parse(t)] == pytest.approx(v, rel=0.02)
-    assert res.refinement is not None and res.refinement.free_run_rrse_after <= res.refinement.free_run_rrse_before
+    assert refined.free_run_rrse_after <= refined.free_run_rrse_before
     assert res.seconds < 30
 
 
 def test_criterion_alone_overfits_coloured_simulation_error():
     """Documented limitation: with equation-error noise the simulation error is coloured and
     N ln σ²_sim keeps falling faster than the AIC penalty, so AIC alone grows past the truth."""
-    res = sem_select(POOL, _signals(0), "y", ["x1", "x2", "x3"], prerank=30, criterion="aic", refine=False)
+    res = sem_select(POOL, _signals(0), "y", ["x1", "x2", "x3"], prerank=30, criterion="aic")
     assert TRUTH <= set(res.terms) and len(res.terms) > 4
 
 
 def test_history_agrees_with_independent_free_runs():
     sig = _signals(1)
-    res = sem_select(POOL, sig, "y", ["x1", "x2", "x3"], prerank=20, n_max=6, refine=False)
+    res = sem_select(POOL, sig, "y", ["x1", "x2", "x3"], prerank=20, n_max=6)
     start = 3  # the pool's largest lag
     y = sig["y"]
     U = np.column_stack([sig["x1"], sig["x2"], sig["x3"]])
@@ -65,8 +70,8 @@ def test_history_agrees_with_independent_free_runs():
         assert s.criterion == pytest.approx(sim_criterion("aic", s.mse, len(s.terms), y.size - start))
     crit = [s.criterion for s in res.history]
     assert res.chosen_step == int(np.argmin(crit))
-    assert set(res.ls_model.terms) == set(res.history[res.chosen_step].terms)
-    assert res.model is res.ls_model  # refine=False
+    assert set(res.model.terms) == set(res.history[res.chosen_step].terms)
+    np.testing.assert_array_equal(res.model.theta, res.history[res.chosen_step].theta)  # least squares
     assert len(res.ranked) == 20 and res.n_evaluations > 0
     assert all(isinstance(d["mse"], float) for d in res.history_table())
 
@@ -94,7 +99,6 @@ def test_sim_criterion_formulas():
     "kw, match",
     [
         ({"criterion": "hqc"}, "unknown criterion 'hqc'"),
-        ({"estimate": "els"}, "unknown estimate 'els'"),
         ({"n_max": 0}, "n_max must be a positive integer"),
         ({"prerank": 1.5}, "prerank must be a positive integer"),
         ({"srr_tol": -1}, "srr_tol must be"),

@@ -34,8 +34,8 @@ def test_screened_search_equals_the_exhaustive_one_on_the_damper_default() -> No
     sig = narx_signals(MRDamperData().build(0).identification)
     inputs = ["x1", "x2", "x3"]
     pool = candidate_terms("y", inputs, 1, 1, 3)
-    full = sem_select(pool, sig, "y", inputs, refine=False, screen=0)
-    fast = sem_select(pool, sig, "y", inputs, refine=False)
+    full = sem_select(pool, sig, "y", inputs, screen=0)
+    fast = sem_select(pool, sig, "y", inputs)
     assert _history(fast) == _history(full)
     np.testing.assert_array_equal(fast.model.theta, full.model.theta)
     assert [s.mse for s in fast.history] == [s.mse for s in full.history]
@@ -48,8 +48,8 @@ def test_screened_search_equals_the_exhaustive_one_on_the_known_system(seed) -> 
     sig = {"y": ds.output, **ds.inputs}
     inputs = ["x1", "x2", "x3"]
     pool = candidate_terms("y", inputs, 3, 3, 3)
-    full = sem_select(pool, sig, "y", inputs, prerank=30, n_max=8, refine=False, screen=0)
-    fast = sem_select(pool, sig, "y", inputs, prerank=30, n_max=8, refine=False, screen=3)
+    full = sem_select(pool, sig, "y", inputs, prerank=30, n_max=8, screen=0)
+    fast = sem_select(pool, sig, "y", inputs, prerank=30, n_max=8, screen=3)
     assert _history(fast) == _history(full)
 
 
@@ -125,5 +125,5 @@ def test_oscillator_selection_is_the_one_recorded_before_the_speed_up() -> None:
     ident = BoucWenData().build(0).identification
     sig = {"y": ident.output, "x1": ident.inputs["u"]}
     pool = candidate_terms("y", ["x1"], 6, {"min": 0, "max": 6}, 3)
-    res = sem_select(pool, sig, "y", ["x1"], n_max=30, prerank=60, refine=False)
+    res = sem_select(pool, sig, "y", ["x1"], n_max=30, prerank=60)
     assert [str(t) for t in res.terms] == OSCILLATOR_TERMS

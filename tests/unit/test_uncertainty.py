@@ -7,9 +7,8 @@ import pytest
 from workbench.core.dataset import Dataset
 from workbench.narx import PolynomialNARX, Term, fit_narx
 from workbench.narx.estimation import least_squares_fit
-from workbench.narx.refine import refine_simulation
+from workbench.narx.refine import refine_simulation, simulation_error_covariance
 from workbench.narx.uncertainty import delta_method, jacobian_covariance, standard_errors
-from workbench.pipelines.refinement import simulation_error_covariance
 
 ARX = [Term.parse("y(k-1)"), Term.parse("x1(k-1)"), Term.parse("x1(k-2)*y(k-1)")]
 ARX_THETA = np.array([0.6, 1.0, -0.3])
@@ -91,7 +90,7 @@ def test_gauss_newton_standard_errors_match_the_spread_of_simulation_error_fits(
         ds = _output_error_record(seed)
         res = refine_simulation(start, ds.input_matrix, ds.output)
         est.append(res.model.theta)
-        se.append(standard_errors(simulation_error_covariance(res.model, ds)))
+        se.append(standard_errors(simulation_error_covariance(res.model, ds.input_matrix, ds.output)))
     spread = np.std(est, axis=0, ddof=1)
     reported = np.mean(se, axis=0)
     assert np.all(np.abs(reported / spread - 1) < 0.15), (reported, spread)

@@ -11,7 +11,8 @@ few hundred held-out samples do not resolve smaller differences). Bounded:
 - the k-step predictions (every k = 1..H from every measured start of the held-out record,
   :mod:`workbench.narx.stability`) stay within the excursion limit;
 - where a stress record is given (the identification inputs with the continuous ones scaled, as the
-  refinement's safeguard builds it), the free run on it stays within ``stress_bound``·max|y|.
+  refinement's safeguard builds it: :func:`workbench.narx.refine.stress_inputs`), the free run on it stays
+  within ``stress_bound``·max|y|.
 
 Without a bounded candidate the smallest free-run RRSE is taken.
 """
@@ -27,6 +28,7 @@ import numpy as np
 
 from workbench.core.metrics import rrse
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.refine import STRESS_BOUND, stress_peak
 from workbench.narx.stability import EXCURSION_LIMIT, KSTEP_HORIZON, excursion
 
 #: the chosen model is the smallest whose held-out free-run RRSE is at most (1 + CHOICE_RTOL) × the best one's
@@ -109,13 +111,6 @@ def kstep_excursion(model: PolynomialNARX, U: np.ndarray, y: np.ndarray, horizon
     return excursion(pred, y, L)
 
 
-def stress_peak(model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: float, bound: float) -> float:
-    """max|ŷ| / ``y_max`` of ``model``'s free run on the stress inputs ``U`` (N, n_inputs) from ``y0``; inf
-    beyond ``bound``·y_max."""
-    run = model.simulate(U, y0[: model.max_lag], bound=bound * y_max)
-    return float("inf") if run.diverged else float(np.max(np.abs(run.y))) / y_max
-
-
 def choose_on_record(
     models: Sequence[PolynomialNARX],
     U: np.ndarray,
@@ -126,7 +121,7 @@ def choose_on_record(
     record: str,
     samples: tuple[int, int] = (0, 0),
     stress: tuple[np.ndarray, np.ndarray] | None = None,
-    stress_bound: float = 10.0,
+    stress_bound: float = STRESS_BOUND,
     horizon: int = KSTEP_HORIZON,
     limit: float = EXCURSION_LIMIT,
     rtol: float = CHOICE_RTOL,

@@ -6,6 +6,20 @@ coefficient Σ_Ω is the sum of their parameters. Inserting terms in ERR order
 and re-estimating every nested model gives each cluster's coefficient
 history; a cluster whose coefficient tends to zero or changes sign as terms
 are added is *spurious*.
+
+The term-cluster rule as a structure selection (:func:`cluster_selection`, the cluster pipeline's
+``selection`` part, ``workbench.pipelines.parts.ClusterSelection``):
+
+1. ERR ordering of the full candidate pool;
+2. cluster-coefficient evolution over the nested models 1..n_order;
+3. spurious clusters (coefficient tends to zero or changes sign) are removed;
+4. the pool is restricted to the unit-delayed regressors of the genuine clusters (``lags: unit``, the
+   paper's choice) or to every lag of them up to ylag/xlag (``lags: all``, for higher-order dynamics);
+5. the model size is chosen by an information criterion on that pool.
+
+A multi-valued input that is exactly ±1 on the record (sign(v) without zeros) obeys sign² ≡ 1, so
+Ω_{x2 x3²} is the cluster Ω_{x2}: clusters are reduced canonically before they are judged and the
+reduction is kept (``sign_reduction``).
 """
 
 from __future__ import annotations
@@ -18,9 +32,10 @@ from typing import Any
 
 import numpy as np
 
-from workbench.narx.frols import SelectionResult
+from workbench.narx.frols import SelectionResult, err_ordering
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import names_of
+from workbench.narx.pool import CandidatePool, PoolSpec, build_pool
 from workbench.narx.terms import Cluster, Factor, Term
 
 
@@ -324,3 +339,119 @@ def reduce_model(model: PolynomialNARX, pm1: Sequence[str]) -> tuple[PolynomialN
         model.output, model.inputs, t, th, [nt[i] for i in keep], [nth[i] for i in keep], model.residual
     )
     return reduced, reduce_terms(list(model.terms) + list(model.noise_terms), pm1)
+
+
+# -- the term-cluster rule as a structure selection (module docstring, steps 1-5) -------------------------------
+
+
+class NoGenuineCluster(ValueError):
+    """The cluster rule judged every evaluated cluster spurious: there is no pool to size a model on."""
+
+
+@dataclass(frozen=True)
+class ClusterSelectionResult:
+    """Outcome of :func:`cluster_selection`, every step's record.
+
+    ``ordering``: the ERR ordering of the full pool over which the cluster coefficients evolve; ``evolution``:
+    the clusters' coefficients and verdicts along it; ``reduced_pool``: the genuine clusters' regressors;
+    ``selection``: the ERR ordering of that pool, sized by the criterion; ``sign_reduction``: the clusters of
+    ``ordering`` merged under s² ≡ 1 for the ±1 inputs (None without such an input).
+    """
+
+    ordering: SelectionResult
+    evolution: ClusterEvolution
+    reduced_pool: CandidatePool
+    selection: SelectionResult
+    sign_reduction: SignReduction | None
+
+
+def largest_lag(spec: Any) -> int:
+    """The largest lag of a per-input lag specification: an int, a list (one per input) or a mapping
+    (``{"min": a, "max": b}``, or input -> spec); an empty list counts as 1."""
+    if isinstance(spec, Mapping):
+        return max(largest_lag(v) for v in spec.values())
+    if isinstance(spec, (list, tuple)):
+        return max(largest_lag(v) for v in spec) if spec else 1
+    return int(spec)
+
+
+def plus_minus_one_inputs(
+    pool: CandidatePool, signals: Mapping[str, np.ndarray], multi_valued: Sequence[str]
+) -> tuple[str, ...]:
+    """The inputs among ``multi_valued`` that are exactly ±1 on the pool's rows (``signals`` from ``pool.start``)."""
+    rows = {name: np.asarray(v)[pool.start :] for name, v in signals.items()}
+    return tuple(name for name in plus_minus_one_signals(rows) if name in multi_valued)
+
+
+def scaled_cluster_evolution(
+    ordering: SelectionResult,
+    pool: CandidatePool,
+    signals: Mapping[str, np.ndarray],
+    pm1: Sequence[str],
+    *,
+    zero_rtol: float,
+    sign_rtol: float,
+    zero_atol: float,
+) -> ClusterEvolution:
+    """:func:`cluster_evolution` over ``ordering`` (steps 2-3), each cluster's coefficient scaled by the RMS of
+    its unit-delayed regressor on ``signals`` over the RMS of the pool's target (for ``zero_atol``)."""
+    evolution_clusters = clusters_of(ordering.terms, pm1)
+    units = build_pool(unit_delayed_terms(evolution_clusters), signals, start=pool.start)
+    rms_y = float(np.sqrt(np.mean(pool.target**2)))
+    scales = {t.cluster: float(np.sqrt(np.mean(units.P[:, j] ** 2))) / rms_y for j, t in enumerate(units.terms)}
+    return cluster_evolution(
+        ordering,
+        zero_rtol=zero_rtol,
+        sign_rtol=sign_rtol,
+        zero_atol=zero_atol,
+        scales=scales,
+        pool=pool.terms,
+        pm1=pm1,
+    )
+
+
+def genuine_pool(
+    genuine: Sequence[Cluster], signals: Mapping[str, np.ndarray], start: int, lags: str, spec: PoolSpec
+) -> CandidatePool:
+    """The pool of the ``genuine`` clusters' regressors from sample ``start`` (step 4): ``lags`` ``unit``, their
+    unit-delayed terms; ``all``, every lag up to the pool's ``spec.ylag`` and (the largest of) ``spec.xlag``."""
+    if lags == "unit":
+        terms = unit_delayed_terms(genuine)
+    else:
+        xlag = spec.xlag if not isinstance(spec.xlag, (list, tuple, dict)) else largest_lag(spec.xlag)
+        terms = lagged_terms(genuine, spec.ylag, xlag, output_lags=list(spec.output_lags))
+    return build_pool(terms, signals, start=start)
+
+
+def cluster_selection(
+    pool: CandidatePool,
+    signals: Mapping[str, np.ndarray],
+    spec: PoolSpec,
+    *,
+    n_order: int,
+    zero_rtol: float,
+    sign_rtol: float,
+    zero_atol: float,
+    criterion: str,
+    rule: str,
+    lags: str,
+) -> ClusterSelectionResult:
+    """The term-cluster rule (module docstring, steps 1-5) on the candidate ``pool`` built on ``signals``
+    (name -> (N,)) as ``spec`` says: the ERR ordering of ``n_order`` terms, the clusters judged along it
+    (``zero_rtol``, ``sign_rtol``, ``zero_atol`` of :func:`classify`), the genuine ones' pool (``lags``
+    ``unit`` or ``all``) ordered by ERR and sized by ``criterion`` read with ``rule``. No genuine cluster ->
+    :class:`NoGenuineCluster`."""
+    ordering = err_ordering(pool, n_order, criterion, rule)
+    pm1 = plus_minus_one_inputs(pool, signals, spec.multi_valued)
+    evolution = scaled_cluster_evolution(
+        ordering, pool, signals, pm1, zero_rtol=zero_rtol, sign_rtol=sign_rtol, zero_atol=zero_atol
+    )
+    if not evolution.genuine:
+        raise NoGenuineCluster(
+            f"no genuine cluster among {len(evolution.clusters)} evaluated; "
+            f"loosen selection.zero_rtol/sign_rtol or raise selection.n_order"
+        )
+    reduced = genuine_pool(evolution.genuine, signals, pool.start, lags, spec)
+    final = err_ordering(reduced, len(reduced.terms), criterion, rule)
+    reduction = reduce_clusters(clusters_of(ordering.terms), pm1) if pm1 else None
+    return ClusterSelectionResult(ordering, evolution, reduced, final, reduction)

@@ -27,6 +27,7 @@ from workbench.core.progress import Progress
 from workbench.narx.criteria import CRITERIA, choose_size
 from workbench.narx.criteria import criterion as _criterion
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.pool import CandidatePool
 from workbench.narx.regressors import dedupe
 from workbench.narx.terms import Term
 
@@ -295,6 +296,21 @@ def frols(
     run = _Orthogonalisation(A, y, norm0, n_max)
     stop = run.select(pre, collinear_tol, err_tol)
     return _result(run, terms, ec, criterion.lower(), rule, len(pre), stop)
+
+
+def err_ordering(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
+    """:func:`frols` of the candidate ``pool`` (its kept columns, no copy; duplicates removed already) up to
+    ``n_terms`` terms, the size by ``criterion`` read with ``rule`` (``workbench.narx.criteria``)."""
+    return frols(
+        pool.matrix,
+        pool.target,
+        pool.terms,
+        n_terms=n_terms,
+        criterion=criterion,
+        rule=rule,
+        check_duplicates=False,
+        columns=pool.columns,
+    )
 
 
 def _checked_inputs(

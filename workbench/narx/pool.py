@@ -1,11 +1,14 @@
 """The candidate pool of a structure selection: terms, their regressor matrix with identical columns
-removed (e.g. those that sign² ≡ 1 makes equal), and the target."""
+removed (e.g. those that sign² ≡ 1 makes equal), and the target; and :class:`PoolSpec`, how the pool's
+candidates were generated, which every selection (``select(pool, signals, spec)`` of the pipelines' selection
+parts, ``workbench.pipelines.parts``) is given beside it."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cached_property
+from typing import Any
 
 import numpy as np
 
@@ -14,6 +17,23 @@ from workbench.narx.terms import Term
 
 #: the NARX name of the output signal (inputs are x1, x2, ... in dataset order)
 OUTPUT = "y"
+
+
+@dataclass(frozen=True)
+class PoolSpec:
+    """How a candidate pool's terms were generated, and which of its inputs are multi-valued.
+
+    ``inputs``: the NARX input names (``x1, x2, …``); ``ylag``: the output's largest lag; ``xlag``: the inputs'
+    lags (one largest lag, one per input, or ``{"min": a, "max": b}``); ``output_lags``: the lags of the output's
+    increments (sign_dy, abs_dy; read only where the pool has such candidates); ``multi_valued``: the NARX names of the inputs
+    that take few distinct values (e.g. sign(v), ``workbench.pipelines.polynomial.multi_valued_channels``).
+    """
+
+    inputs: tuple[str, ...]
+    ylag: int
+    xlag: Any
+    output_lags: tuple[int, ...] = (1,)
+    multi_valued: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,18 @@ estimate seen is kept, and the result is never worse in free run on the given da
 start. Multiple shooting (``segments``): the record is split into segments that each restart
 from measured initial conditions, which keeps long or nearly unstable records tractable;
 the acceptance test is always on the single free run over the whole record.
+
+The one home of refinement (docs/design.md, "Simulation-error methods"): besides the numerics
+(:func:`refine_simulation`), the pipelines' refinement step (:func:`refine_model`, run by the ``refinement``
+part, ``workbench.pipelines.parts.Refinement``), its record (:class:`RefinementRecord`: the stability domain
+before and after) and the Gauss–Newton covariance of the refined parameters.
+
+Extrapolation safeguard (identification information only): simulation-error refinement raises the
+coefficients of cubic output/input terms, and a refined model can diverge on inputs slightly outside
+the identification range. A refined model is therefore accepted only if its free run on the stress
+record -- the identification inputs with every continuous (not multi-valued) input scaled by
+``stress`` (default ``STRESS_SCALE``) -- stays within ``STRESS_BOUND``·max|y|. The ridge towards the start
+(``ridge``) is raised along ``RIDGE_LADDER`` until a refinement passes; when none does, the start is kept.
 """
 
 from __future__ import annotations
@@ -30,14 +42,25 @@ import numpy as np
 from workbench.core.lazy import lazy
 from workbench.core.metrics import rrse
 from workbench.core.progress import Progress
+from workbench.core.validation import nonnegative
+from workbench.narx.equilibria import stability_domain
 from workbench.narx.model import PolynomialNARX, as_input_matrix
-from workbench.narx.sensitivity import SensitivityKernel
+from workbench.narx.sensitivity import SensitivityKernel, free_run_sensitivity
+from workbench.narx.uncertainty import jacobian_covariance
 
 scipy_optimize = lazy("scipy.optimize")  # imported on the first refinement, not with the package
 
 METHODS = ("trf", "lm", "dogbox")
 #: segments of the multi-step objective start every length // SHOOTING_STRIDE samples
 SHOOTING_STRIDE = 4
+#: constant-input points (rows of the identification record) at which the stability domain is compared
+STABILITY_POINTS = 40
+#: the stress record scales every continuous identification input by this factor
+STRESS_SCALE = 1.5
+#: a free run on the stress record beyond this multiple of max|y| (identification) fails the safeguard
+STRESS_BOUND = 10.0
+#: ridges tried after ``ridge`` (those above it), in order, until a refinement passes the stress test
+RIDGE_LADDER = (1e-3, 1e-2, 1e-1)
 
 log = logging.getLogger(__name__)
 
@@ -305,7 +328,7 @@ def refine_simulation(
     starts every ``shooting // SHOOTING_STRIDE`` samples); the candidates are then compared and accepted on that
     objective (not ``segments`` at the same time).
     Robustness beyond the identification range is checked after the fit, not inside it (one stress
-    mechanism: ``workbench.pipelines.refinement.safeguarded_refinement``).
+    mechanism: :func:`safeguarded_refinement`).
     Progress (evaluations of at most ``max_nfev``, ETA) is logged on ``workbench.narx.refine`` when the
     refinement takes more than ~2 s. Longer than the usual 60 lines because it is one sequential recipe
     (check, set up the objective, evaluate the start, solve, accept); its steps are ``_check_options``,
@@ -448,3 +471,166 @@ def _result(
         skip,
         np.array(obj.history),
     )
+
+
+# -- the pipelines' refinement step: safeguard, stability domain, covariance ------------------------------------
+
+
+@dataclass(frozen=True)
+class RefinementRecord:
+    """Simulation-error refinement of a pipeline's model (docs/design.md, "Simulation-error methods").
+
+    ``result``: the :class:`RefineResult` (RRSE before/after, evaluations, time); ``points`` (G, n_inputs):
+    constant inputs drawn from the identification record (multi-valued inputs at each of their values)
+    where the equilibria were checked; ``stable_before``/``stable_after`` (G,): a stable equilibrium exists.
+    """
+
+    result: RefineResult
+    points: np.ndarray
+    stable_before: np.ndarray
+    stable_after: np.ndarray
+
+    @property
+    def stability_domain_changed(self) -> bool:
+        """True when some constant-input point changed between stable and unstable."""
+        return bool(np.any(self.stable_before != self.stable_after))
+
+    def summary(self) -> dict[str, Any]:
+        """The refinement's figures and the stability fractions before/after (JSON-safe)."""
+        return {
+            **self.result.summary(),
+            "stability_points": int(self.points.shape[0]),
+            "stable_fraction_before": float(np.mean(self.stable_before)) if self.points.size else None,
+            "stable_fraction_after": float(np.mean(self.stable_after)) if self.points.size else None,
+            "stability_domain_changed": self.stability_domain_changed,
+        }
+
+
+def stability_points(U: np.ndarray, multi_valued: Sequence[bool], n: int = STABILITY_POINTS) -> np.ndarray:
+    """(G, n_inputs) constant inputs: ``n`` rows spread over the identification inputs ``U`` (N, n_inputs), every
+    multi-valued input (``multi_valued`` (n_inputs,) flags) at each of its non-zero values."""
+    U = np.asarray(U, dtype=float)
+    rows = U[np.unique(np.linspace(0, len(U) - 1, min(n, len(U))).round().astype(int))]
+    for j in np.flatnonzero(np.asarray(multi_valued, dtype=bool)):
+        values = [v for v in np.unique(U[:, j]) if v != 0.0] or [0.0]
+        rows = np.concatenate([np.where(np.arange(U.shape[1]) == j, v, rows) for v in values])
+    return rows
+
+
+def stress_inputs(U: np.ndarray, multi_valued: Sequence[bool], scale: float = STRESS_SCALE) -> np.ndarray:
+    """(N, n_inputs) identification inputs ``U`` with every continuous input (``multi_valued`` (n_inputs,) False)
+    times ``scale``."""
+    U = np.array(U, dtype=float)
+    U[:, ~np.asarray(multi_valued, dtype=bool).reshape(U.shape[1])] *= scale
+    return U
+
+
+def stress_peak(
+    model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, y_max: float, bound: float = STRESS_BOUND
+) -> float:
+    """max|ŷ| / ``y_max`` of ``model``'s free run on the stress inputs ``U`` (N, n_inputs) from the measured
+    outputs ``y0`` (its first max_lag samples are read); inf beyond ``bound``·y_max."""
+    run = model.simulate(U, y0[: model.max_lag], bound=bound * y_max)
+    return float("inf") if run.diverged else float(np.max(np.abs(run.y))) / y_max
+
+
+def _kept_start(res: RefineResult, why: str) -> RefineResult:
+    """``res`` with the start as its model (nothing accepted), the after-figures set to the before-figures."""
+    return dataclasses.replace(
+        res,
+        model=res.start,
+        improved=False,
+        success=False,
+        free_run_rrse_after=res.free_run_rrse_before,
+        one_step_rrse_after=res.one_step_rrse_before,
+        message=f"{res.message}; {why}",
+    )
+
+
+def safeguarded_refinement(
+    model: PolynomialNARX,
+    U: np.ndarray,
+    y: np.ndarray,
+    multi_valued: Sequence[bool],
+    *,
+    max_nfev: int,
+    ridge: float,
+    stress: float = STRESS_SCALE,
+    shooting: int = 0,
+) -> RefineResult:
+    """Refinement on the identification inputs ``U`` (N, n_inputs) and output ``y`` (N,) with the extrapolation
+    safeguard (module docstring): the first ridge of ``ridge`` followed by the larger ``RIDGE_LADDER`` entries
+    whose refined model passes the stress test. ``multi_valued`` (n_inputs,): the inputs the stress record leaves
+    as they are. ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress``: the stress
+    record's factor on every continuous input; 0 turns the safeguard off (one refinement at ``ridge``).
+    ``shooting`` > 0: the multi-step objective over segments of that many samples (``refine_simulation(shooting=)``;
+    0: the free run alone)."""
+    opts = {"max_nfev": max_nfev, "shooting": int(shooting) if shooting else None}
+    scale = nonnegative(stress, "stress")
+    if scale == 0:
+        return refine_simulation(model, U, y, ridge=ridge, **opts)
+    U_s = stress_inputs(U, multi_valued, scale)
+    y_max = max(float(np.max(np.abs(y))), 1e-300)
+    ladder = [float(ridge)] + [r for r in RIDGE_LADDER if r > ridge]
+    verdicts: list[str] = []
+    totals = {"nfev": 0, "njev": 0}
+    t0 = time.perf_counter()
+    head = f"safeguard ({scale:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
+    res = None
+    for r in ladder:
+        res = refine_simulation(model, U, y, ridge=r, **opts)
+        totals["nfev"] += res.nfev
+        totals["njev"] += res.njev
+        peak = stress_peak(res.model, U_s, y, y_max, STRESS_BOUND)
+        verdicts.append(f"ridge {r:g}: stress peak {peak:.3g}·max|y|")
+        if np.isfinite(peak):
+            return dataclasses.replace(
+                res,
+                message=f"{res.message}; {head}{', '.join(verdicts)} -> accepted",
+                seconds=time.perf_counter() - t0,
+                **totals,
+            )
+    assert res is not None
+    res = dataclasses.replace(res, seconds=time.perf_counter() - t0, **totals)
+    return _kept_start(res, f"{head}{', '.join(verdicts)} -> no refinement passes, start kept")
+
+
+def refine_model(
+    model: PolynomialNARX,
+    U: np.ndarray,
+    y: np.ndarray,
+    multi_valued: Sequence[bool],
+    *,
+    max_nfev: int,
+    ridge: float,
+    stress: float = STRESS_SCALE,
+    shooting: int = 0,
+) -> tuple[PolynomialNARX, RefinementRecord]:
+    """Refine ``model`` on the identification inputs ``U`` (N, n_inputs) and output ``y`` (N,) by simulation-error
+    minimisation, safeguarded (``multi_valued``, ``stress``, ``shooting`` of :func:`safeguarded_refinement`), with
+    the stability domain before and after and the covariance at the refined parameters."""
+    res = safeguarded_refinement(
+        model, U, y, multi_valued, max_nfev=max_nfev, ridge=ridge, stress=stress, shooting=shooting
+    )
+    pts = stability_points(U, multi_valued)
+    record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))
+    # refined: the Gauss–Newton covariance at the new θ; kept start (same θ): the one-step estimate's
+    cov = simulation_error_covariance(res.model, U, y) if res.improved else model.covariance
+    return res.model.with_covariance(cov), record
+
+
+def simulation_error_covariance(model: PolynomialNARX, U: np.ndarray, y: np.ndarray) -> np.ndarray | None:
+    """Gauss–Newton covariance σ̂²(JᵀJ)⁻¹ (n, n) of a simulation-error estimate on the inputs ``U`` (N, n_inputs)
+    and output ``y`` (N,), J = ∂ŷ_s/∂θ the free-run sensitivities from sample ``max_lag`` (docs/design.md, "Model
+    validation: uncertainty"); None where the free run diverges or J is rank-deficient (no covariance is better
+    than a wrong one). A ridge towards the start is not part of it (the covariance of the unregularised fit at
+    this θ)."""
+    L = model.max_lag
+    y = np.asarray(y, dtype=float)
+    run = free_run_sensitivity(model, U, y[:L])
+    if run.diverged or run.S is None:
+        return None
+    try:
+        return jacobian_covariance(run.S[L:], y[L:] - run.y[L:], [str(t) for t in model.terms])
+    except ValueError:
+        return None

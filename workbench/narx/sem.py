@@ -3,12 +3,12 @@
 docs/design.md, "Simulation-error methods". The candidates are pre-ranked by ERR on the
 one-step problem (FROLS, :mod:`workbench.narx.frols`) and the top ``prerank`` kept. Starting
 from the empty model, each step adds the candidate whose model (parameters by one-step least
-squares, or a short simulation-error refinement) has the lowest free-run (simulation) MSE on the
-identification data, then prunes, one at a time, terms whose removal does not raise it, or raises
+squares) has the lowest free-run (simulation) MSE on the identification data, then prunes, one at a time, terms whose removal does not raise it, or raises
 it by less than the criterion's penalty of a term (or by an SRR below ``srr_tol``). Every
 model reached is scored by an information criterion on the simulation error,
-N·ln σ²_sim + penalty(n); the best one is chosen and its parameters refined by
-:func:`workbench.narx.refine.refine_simulation`. A model whose free run diverges scores +inf.
+N·ln σ²_sim + penalty(n); the best one is chosen, with its least-squares parameters (a pipeline refines them
+afterwards in its ``refinement`` part, :func:`workbench.narx.refine.refine_model`). A model whose free run
+diverges scores +inf.
 """
 
 from __future__ import annotations
@@ -28,13 +28,12 @@ from workbench.narx.freerun import recursion_tables, run_recursion_error
 from workbench.narx.frols import frols
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import names_of, output_key
-from workbench.narx.refine import RefineResult, refine_simulation
-from workbench.narx.regressors import check_signals, dedupe, regressor_matrix
+from workbench.narx.pool import CandidatePool, build_pool
+from workbench.narx.regressors import check_signals, regressor_matrix
 from workbench.narx.screening import TRUST, FirstOrderScreen
 from workbench.narx.terms import Term
 
 SEM_CRITERIA = ("aic", "bic", "aicc")
-ESTIMATES = ("ls", "refine")
 #: bounded candidate models simulated exactly per step after the first-order screen (0: all)
 SCREEN = 8
 #: the screen starts once the model has this many terms (before, every candidate is simulated: small models
@@ -98,25 +97,20 @@ class SEMStep:
 class SEMResult:
     """Outcome of :func:`sem_select`.
 
-    ``model``: the chosen structure with refined parameters (or the one-step LS ones when
-    ``refine`` was off or did not improve); ``ls_model``: the same structure with its LS
-    parameters; ``history``: every step; ``chosen_step``: index into ``history``;
-    ``ranked``: the pre-ranked candidates (ERR order); ``refinement``: the final
-    :class:`~workbench.narx.refine.RefineResult` (None if not refined); ``n_evaluations``:
-    candidate models simulated; ``n_samples``: residual samples of the MSE; ``success`` is True
+    ``model``: the chosen structure with its one-step least-squares parameters; ``history``: every
+    step; ``chosen_step``: index into ``history``; ``ranked``: the pre-ranked candidates (ERR order);
+    ``n_evaluations``: candidate models simulated; ``n_samples``: residual samples of the MSE; ``success`` is True
     whenever a result is returned (no bounded model raises ValueError), ``message`` says why the
     search stopped.
     """
 
     model: PolynomialNARX
-    ls_model: PolynomialNARX
     success: bool
     message: str
     history: tuple[SEMStep, ...]
     chosen_step: int
     criterion: str
     ranked: tuple[Term, ...]
-    refinement: RefineResult | None
     n_evaluations: int
     n_samples: int
     seconds: float
@@ -145,7 +139,7 @@ def candidate_input_parts(cand: Sequence[Term], output: str, inputs: Sequence[st
 
 
 class _Evaluator:
-    """Scores a structure: one-step LS (or short refinement) parameters, free-run MSE from k >= start.
+    """Scores a structure: one-step LS parameters, free-run MSE from k >= start.
 
     ``score(idx, limit)`` stops a free run as soon as its MSE is certain to exceed ``limit`` (returns a value
     above it, not cached as exact); the exact results are cached by structure.
@@ -162,12 +156,10 @@ class _Evaluator:
         inputs: Sequence[str],
         start: int,
         bound: float,
-        estimate: str,
-        estimate_nfev: int,
     ) -> None:
         self.cand, self.U, self.output, self.inputs = list(cand), U, output, tuple(inputs)
         self.y = np.ascontiguousarray(y, dtype=float)
-        self.start, self.bound, self.estimate, self.estimate_nfev = start, bound, estimate, estimate_nfev
+        self.start, self.bound = start, bound
         self.norms = np.sqrt(np.einsum("ij,ij->j", P, P))
         Pn = P / self.norms
         self.G = np.ascontiguousarray(Pn.T @ Pn)
@@ -190,15 +182,6 @@ class _Evaluator:
             return None
         return z / self.norms[cols]
 
-    def parameters(self, key: tuple[int, ...]) -> np.ndarray | None:
-        """The structure's parameters (``estimate``: one-step LS, or LS then a short refinement)."""
-        theta = self.ls(key)
-        if theta is None or self.estimate != "refine":
-            return theta
-        m = PolynomialNARX(self.output, self.inputs, [self.cand[i] for i in key], theta)
-        r = refine_simulation(m, self.U, self.y, skip=self.start, max_nfev=self.estimate_nfev)
-        return np.array(r.model.theta)
-
     def __call__(self, idx: Sequence[int]) -> tuple[float, np.ndarray]:
         """(MSE, θ) of the structure ``idx`` (exact; inf if its free run diverges or LS is singular)."""
         mse, theta = self.score(idx, float("inf"))
@@ -212,7 +195,7 @@ class _Evaluator:
         if hit is not None:
             return hit
         self.count += 1
-        theta = self.parameters(key) if key else np.zeros(0)
+        theta = self.ls(key) if key else np.zeros(0)
         if theta is None:
             out = (float("inf"), np.zeros(len(key)))
             self.cache[key] = out
@@ -441,14 +424,12 @@ class _Search:
                 progress.advance(size + 1, detail=f"{len(self.current)} terms, simulation MSE {self.mse:.4g}")
 
 
-def _check_options(criterion: str, srr_tol: float, estimate: str, counts: Mapping[str, Any]) -> str:
+def _check_options(criterion: str, srr_tol: float, counts: Mapping[str, Any]) -> str:
     crit = str(criterion).lower()
     if crit not in SEM_CRITERIA:
         raise ValueError(f"unknown criterion {criterion!r}; allowed: {list(SEM_CRITERIA)}")
     if not (np.isfinite(srr_tol) and srr_tol >= 0.0):
         raise ValueError(f"srr_tol must be a finite number >= 0, got {srr_tol!r}")
-    if estimate not in ESTIMATES:
-        raise ValueError(f"unknown estimate {estimate!r}; allowed: {list(ESTIMATES)}")
     for key, v in counts.items():
         low = 0 if key == "screen" else 1
         if not isinstance(v, (int, np.integer)) or isinstance(v, bool) or v < low:
@@ -470,8 +451,27 @@ class _Problem:
     removed: tuple[tuple[Term, Term], ...]
 
 
+def _candidate_pool(
+    terms: Sequence[Term | str] | CandidatePool, signals: Mapping[str, np.ndarray], start: int | None
+) -> CandidatePool:
+    """``terms`` as a deduplicated :class:`CandidatePool` on ``signals`` from sample ``start`` (default the largest
+    lag, at least 1); a pool given is used as it is (``start`` None or its own)."""
+    if isinstance(terms, CandidatePool):
+        if start is not None and int(start) != terms.start:
+            raise ValueError(f"start={start} differs from the candidate pool's start {terms.start}")
+        return terms
+    pool = [t if isinstance(t, Term) else Term.parse(t) for t in terms]
+    if not pool:
+        raise ValueError("the candidate pool is empty")
+    L = max([1] + [t.max_lag for t in pool])
+    start = L if start is None else int(start)
+    if start < L:
+        raise ValueError(f"start={start} is smaller than the pool's largest lag {L}")
+    return build_pool(pool, signals, start=start)
+
+
 def _rank(
-    terms: Sequence[Term | str],
+    terms: Sequence[Term | str] | CandidatePool,
     signals: Mapping[str, np.ndarray],
     output: str,
     inputs: Sequence[str],
@@ -479,33 +479,27 @@ def _rank(
     start: int | None,
 ) -> _Problem:
     """The pool deduplicated, its all-zero columns dropped, pre-ranked by ERR (one-step FROLS), top ``prerank``."""
-    pool = [t if isinstance(t, Term) else Term.parse(t) for t in terms]
-    if not pool:
-        raise ValueError("the candidate pool is empty")
     N = check_signals(signals)
     missing = [s for s in [output, *inputs] if s not in signals]
     if missing:
         raise ValueError(f"signals lack {missing}; given {sorted(signals)}")
     y = np.asarray(signals[output], dtype=float)
     U = np.column_stack([np.asarray(signals[s], dtype=float) for s in inputs]) if inputs else np.zeros((N, 0))
-    L = max([1] + [t.max_lag for t in pool])
-    start = L if start is None else int(start)
-    if start < L:
-        raise ValueError(f"start={start} is smaller than the pool's largest lag {L}")
-    P = regressor_matrix(pool, signals, start=start, validate=False)
-    rep = dedupe(pool, P)
-    kept = list(rep.kept)
-    P, pool = P[:, kept], [pool[i] for i in kept]
+    cands = _candidate_pool(terms, signals, start)
+    start = cands.start
+    P, pool = cands.matrix[:, list(cands.columns)], list(cands.terms)
     nz = np.flatnonzero(np.any(P, axis=0))
     if nz.size < P.shape[1]:
         P, pool = P[:, nz], [pool[j] for j in nz]
     order = frols(P, y[start:], pool, n_terms=min(int(prerank), len(pool)), criterion="aic", check_duplicates=False)
     cols = list(order.indices)
-    return _Problem(y, U, start, pool, np.asfortranarray(P[:, cols]), tuple(pool[j] for j in cols), rep.removed)
+    return _Problem(
+        y, U, start, pool, np.asfortranarray(P[:, cols]), tuple(pool[j] for j in cols), cands.dedupe.removed
+    )
 
 
 def sem_select(
-    terms: Sequence[Term | str],
+    terms: Sequence[Term | str] | CandidatePool,
     signals: Mapping[str, np.ndarray],
     output: str,
     inputs: Sequence[str],
@@ -513,10 +507,6 @@ def sem_select(
     n_max: int = 10,
     prerank: int = 30,
     criterion: str = "aic",
-    estimate: str = "ls",
-    estimate_nfev: int = 10,
-    refine: bool = True,
-    refine_options: Mapping[str, Any] | None = None,
     bound_factor: float = 100.0,
     max_steps: int | None = None,
     start: int | None = None,
@@ -525,16 +515,14 @@ def sem_select(
 ) -> SEMResult:
     """Select terms from the pool ``terms`` by simulation error on ``signals`` (name -> (N,)).
 
-    ``n_max``: largest model size; ``prerank``: candidates kept after ERR ranking (one-step
-    FROLS); ``criterion``: "aic" | "bic" | "aicc" on the simulation MSE; ``estimate``: candidate
-    parameters by one-step "ls" or "refine" (``estimate_nfev`` simulation-error evaluations);
-    ``refine``: refine the chosen model (``refine_options`` of
-    :func:`~workbench.narx.refine.refine_simulation`); ``bound_factor``: divergence at
-    ``bound_factor``·max|y|; ``max_steps``: add/prune actions at most (default 4·n_max);
-    ``start``: first residual sample (default the pool's largest lag); ``srr_tol``: stop growing
-    when the best addition's simulation error reduction ratio, SRR = (MSE_before - MSE_after) /
-    mean(y²) (Piroddi & Spinelli 2003), is below it (0: grow to ``n_max``); ``screen``: once the model
-    has a term, simulate exactly only the ``screen`` candidate models of each step that the first-order
+    ``terms``: the candidate terms, or a :class:`~workbench.narx.pool.CandidatePool` built on ``signals`` (its
+    deduplication and start kept); ``n_max``: largest model size; ``prerank``: candidates kept after ERR ranking
+    (one-step FROLS); ``criterion``: "aic" | "bic" | "aicc" on the simulation MSE; the candidates' parameters by
+    one-step least squares; ``bound_factor``: divergence at ``bound_factor``·max|y|; ``max_steps``: add/prune
+    actions at most (default 4·n_max); ``start``: first residual sample (default the pool's largest lag);
+    ``srr_tol``: stop growing when the best addition's simulation error reduction ratio, SRR = (MSE_before -
+    MSE_after) / mean(y²) (Piroddi & Spinelli 2003), is below it (0: grow to ``n_max``); ``screen``: once the
+    model has a term, simulate exactly only the ``screen`` candidate models of each step that the first-order
     (sensitivity) estimate of their simulation error ranks best (:mod:`workbench.narx.screening`;
     0: simulate every candidate). Every free run stops as soon as it cannot be the step's best.
 
@@ -543,17 +531,12 @@ def sem_select(
     Progress (steps done, ETA) is logged on ``workbench.narx.sem`` when the search takes more than ~2 s.
     """
     t0 = time.perf_counter()
-    crit = _check_options(
-        criterion,
-        srr_tol,
-        estimate,
-        {"n_max": n_max, "prerank": prerank, "estimate_nfev": estimate_nfev, "screen": screen},
-    )
+    crit = _check_options(criterion, srr_tol, {"n_max": n_max, "prerank": prerank, "screen": screen})
     prob = _rank(terms, signals, output, inputs, prerank, start)
     y, U, start, ranked = prob.y, prob.U, prob.start, prob.ranked
     target = y[start:]
     bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
-    ev = _Evaluator(ranked, prob.P, target, U, y, output, inputs, start, bound, estimate, int(estimate_nfev))
+    ev = _Evaluator(ranked, prob.P, target, U, y, output, inputs, start, bound)
     power = max(float(target @ target) / target.size, np.finfo(float).tiny)
     max_steps = 4 * int(n_max) if max_steps is None else int(max_steps)
     screener = FirstOrderScreen(ranked, output, inputs, U, y, start) if screen and len(ranked) > screen else None
@@ -562,43 +545,25 @@ def sem_select(
     progress = Progress("sem", n_top * (n_top + 1) / 2, log, unit="work units")
     message = search.run(int(n_max), max_steps, progress)
     progress.finish(f"{len(search.current)} terms, {ev.count} candidate models simulated; {message}")
-    return _choose(search, prob, output, inputs, refine, refine_options, bound_factor, message, t0)
+    return _choose(search, prob, output, inputs, message, t0)
 
 
-def _choose(
-    search: _Search,
-    prob: _Problem,
-    output: str,
-    inputs: Sequence[str],
-    refine: bool,
-    refine_options: Mapping[str, Any] | None,
-    bound_factor: float,
-    message: str,
-    t0: float,
-) -> SEMResult:
-    """The model of the history's lowest criterion, refined if asked."""
+def _choose(search: _Search, prob: _Problem, output: str, inputs: Sequence[str], message: str, t0: float) -> SEMResult:
+    """The model of the history's lowest criterion, with its least-squares parameters."""
     history = search.history
     crits = np.array([s.criterion for s in history])
     chosen = int(np.argmin(crits)) if np.any(np.isfinite(crits[1:])) else 0
     best = history[chosen]
     if not best.terms:
         raise ValueError("simulation-error selection found no bounded model with at least one term")
-    ls_model = PolynomialNARX(output, inputs, best.terms, best.theta)
-    model, refinement = ls_model, None
-    if refine:
-        opts = {"skip": prob.start, "bound_factor": bound_factor, **dict(refine_options or {})}
-        refinement = refine_simulation(ls_model, prob.U, prob.y, **opts)
-        model = refinement.model
     return SEMResult(
-        model,
-        ls_model,
+        PolynomialNARX(output, inputs, best.terms, best.theta),
         True,
         message,
         tuple(history),
         chosen,
         search.crit,
         prob.ranked,
-        refinement,
         search.ev.count,
         search.n_res,
         time.perf_counter() - t0,

@@ -4,9 +4,6 @@ that the summary and the recording read them without probing (docs/design.md, th
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
-
-import numpy as np
 
 from workbench.narx.choice import ValidationChoice
 from workbench.narx.clusters import ClusterEvolution, SignReduction
@@ -14,38 +11,8 @@ from workbench.narx.estimation import ELSResult
 from workbench.narx.frols import SelectionResult
 from workbench.narx.orders import OrderSearch
 from workbench.narx.pool import CandidatePool
-from workbench.narx.refine import RefineResult
+from workbench.narx.refine import RefinementRecord
 from workbench.narx.sem import SEMResult
-
-
-@dataclass(frozen=True)
-class RefinementRecord:
-    """Simulation-error refinement of a pipeline's model (docs/design.md, "Simulation-error methods").
-
-    ``result``: the :class:`RefineResult` (RRSE before/after, evaluations, time); ``points`` (G, n_inputs):
-    constant inputs drawn from the identification record (multi-valued inputs at each of their values)
-    where the equilibria were checked; ``stable_before``/``stable_after`` (G,): a stable equilibrium exists.
-    """
-
-    result: RefineResult
-    points: np.ndarray
-    stable_before: np.ndarray
-    stable_after: np.ndarray
-
-    @property
-    def stability_domain_changed(self) -> bool:
-        """True when some constant-input point changed between stable and unstable."""
-        return bool(np.any(self.stable_before != self.stable_after))
-
-    def summary(self) -> dict[str, Any]:
-        """The refinement's figures and the stability fractions before/after (JSON-safe)."""
-        return {
-            **self.result.summary(),
-            "stability_points": int(self.points.shape[0]),
-            "stable_fraction_before": float(np.mean(self.stable_before)) if self.points.size else None,
-            "stable_fraction_after": float(np.mean(self.stable_after)) if self.points.size else None,
-            "stability_domain_changed": self.stability_domain_changed,
-        }
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,6 @@ from __future__ import annotations
 from typing import Any
 
 from workbench.data import Dataset
-from workbench.narx.pool import OUTPUT
 from workbench.pipelines.parts import Estimator, FROLSSelection, OutputFunctions, Refinement
 from workbench.pipelines.polynomial import (
     MAX_CANDIDATE_BYTES,
@@ -18,7 +17,6 @@ from workbench.pipelines.polynomial import (
     multi_valued_channels,
     narx_inputs,
     narx_signals,
-    validation_choice,
 )
 
 
@@ -72,15 +70,9 @@ class ClassicalPipeline(PolynomialPipeline):
         self._checked()
         split = self._split(train)
         fit_on = train if split is None else split.estimation
-        pool = self._full_pool(fit_on, narx_signals(fit_on))
-        sel = self.selection.select(pool)
-        choice = None
-        if split is not None:
-            models = sel.nested_models(OUTPUT, narx_inputs(train))
-            choice = validation_choice(
-                models, split, sel.criterion, sel.chosen_size - 1, train, self.selection.choice_rtol
-            )
-            sel = sel.with_size(int(choice.sizes[choice.chosen]))
+        signals = narx_signals(fit_on)
+        pool = self._full_pool(fit_on, signals)
+        sel, choice = self._nested_choice(self.selection.select(pool, signals, self._pool_spec(fit_on)), split, train)
         model, els = self.estimator.fit(sel.chosen_terms, narx_signals(train), narx_inputs(train), pool.start)
         steps = {"pool": pool, "selection": sel, "els": els, "choice": choice}
         return self._finish(model, train, multi_valued_channels(train), **steps)

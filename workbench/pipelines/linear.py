@@ -5,7 +5,7 @@
   (ylag na, xlag nb) chosen on a grid by free-run error on a selection record (:mod:`workbench.narx.orders`), then
   refitted on the whole identification record.
 - ``oe``: the linear output-error model, the ARX of the chosen orders refined by simulation-error minimisation (the
-  ``refinement`` part in mode ``simulation``, with its safeguard; :mod:`workbench.pipelines.refinement`).
+  ``refinement`` part in mode ``simulation``, with its safeguard; :mod:`workbench.narx.refine`).
 
 The selection record: a pipeline is fitted on the identification record alone, so the last ``holdout`` share of it
 (20 % by default) is held out: the orders are fitted on the part before it and judged by their free run on it. The

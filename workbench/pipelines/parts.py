@@ -4,9 +4,10 @@ from an optimizer, a feature library and a differentiation method:
 - an **estimator** part, :class:`Estimator`: least squares or extended least squares of the chosen structure;
 - a **selection** part: :class:`FROLSSelection` (ERR ordering + information criterion),
   :class:`ClusterSelection` (the term-cluster rule of Martins & Aguirre 2016, sec. 4.2) or
-  :class:`SEMSelection` (simulation-error selection, Piroddi & Spinelli 2003);
+  :class:`SEMSelection` (simulation-error selection, Piroddi & Spinelli 2003); each does its work in
+  ``select(pool, signals, spec)``, the same call in every pipeline, on the numerics of ``workbench.narx``;
 - a **refinement** part, :class:`Refinement`: the optional simulation-error refinement of the final parameters
-  with its extrapolation safeguard;
+  with its extrapolation safeguard (``apply``; all of it in :mod:`workbench.narx.refine`);
 - an **output-functions** part, :class:`OutputFunctions`: candidates of the output's own increments, sign(Δy)
   and |Δy| times monomials (docs/design.md, "Output-driven hysteresis"), added to the candidate pool.
 
@@ -15,30 +16,34 @@ composed, before any data is built or model fitted): a ``Literal`` field accepts
 bad value raises ValueError whose message starts with the field's name (the application prefixes the config
 path, e.g. ``catalog.cluster.refinement.mode``). The field names are the names of the numerical core's
 arguments (:func:`workbench.narx.frols.frols`, :func:`workbench.narx.estimation.fit_narx`,
-:func:`workbench.narx.sem.sem_select`, :func:`workbench.pipelines.refinement.refine_model`), so a key is spelled
+:func:`workbench.narx.sem.sem_select`, :func:`workbench.narx.clusters.cluster_selection`,
+:func:`workbench.narx.refine.refine_model`), so a key is spelled
 the same from the YAML file to the function that uses it.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
+
+import numpy as np
 
 from workbench.core.validation import fraction, integer, literal_fields, nonnegative, positive
 from workbench.data import Dataset
 from workbench.narx.candidates import output_function_lags, output_function_terms
 from workbench.narx.choice import CHOICE_RTOL as DEFAULT_CHOICE_RTOL
+from workbench.narx.clusters import ClusterSelectionResult, cluster_selection
 from workbench.narx.estimation import ELSResult, fit_narx
-from workbench.narx.frols import SelectionResult, frols
+from workbench.narx.frols import SelectionResult, err_ordering
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import check_functions
-from workbench.narx.pool import OUTPUT, CandidatePool
+from workbench.narx.pool import OUTPUT, CandidatePool, PoolSpec
+from workbench.narx.refine import STRESS_SCALE, RefinementRecord, refine_model
+from workbench.narx.sem import SEMResult, sem_select
 from workbench.narx.stability import KSTEP_HORIZON
-from workbench.narx.steps import RefinementRecord
 from workbench.narx.terms import Term
-from workbench.pipelines.refinement import STRESS_SCALE, refine_model
 
 #: information criteria of the ERR-based selections (``workbench.narx.criteria.CRITERIA``)
 Criterion = Literal["aic", "aicc", "bic", "fpe", "lilc"]
@@ -147,20 +152,6 @@ class Estimator(Part):
         )
 
 
-def err_selection(pool: CandidatePool, n_terms: int, criterion: str, rule: str) -> SelectionResult:
-    """FROLS (ERR ordering) of ``pool`` up to ``n_terms`` terms, sized by ``criterion`` read with ``rule``."""
-    return frols(
-        pool.matrix,
-        pool.target,
-        pool.terms,
-        n_terms=n_terms,
-        criterion=criterion,
-        rule=rule,
-        check_duplicates=False,
-        columns=pool.columns,
-    )
-
-
 @dataclass(frozen=True)
 class FROLSSelection(Part):
     """ERR ordering (forward orthogonal least squares) of the candidate pool, sized by an information criterion.
@@ -196,9 +187,10 @@ class FROLSSelection(Part):
         integer(self.n_terms, "n_terms", 1)
         check_choice(self)
 
-    def select(self, pool: CandidatePool) -> SelectionResult:
-        """The ERR ordering of ``pool`` with the chosen size."""
-        return err_selection(pool, self.n_terms, self.criterion, self.rule)
+    def select(self, pool: CandidatePool, signals: Mapping[str, np.ndarray], spec: PoolSpec) -> SelectionResult:
+        """The ERR ordering of ``pool`` with the criterion's size (:func:`workbench.narx.frols.err_ordering`;
+        ``signals`` and ``spec``, which the other selections read, are not needed)."""
+        return err_ordering(pool, self.n_terms, self.criterion, self.rule)
 
 
 @dataclass(frozen=True)
@@ -250,6 +242,22 @@ class ClusterSelection(Part):
             fraction(getattr(self, key), key)
         check_choice(self)
 
+    def select(self, pool: CandidatePool, signals: Mapping[str, np.ndarray], spec: PoolSpec) -> ClusterSelectionResult:
+        """The term-cluster rule on ``pool``, built on the NARX ``signals`` (name -> (N,)) as ``spec`` says
+        (:func:`workbench.narx.clusters.cluster_selection`; no genuine cluster -> ``NoGenuineCluster``)."""
+        return cluster_selection(
+            pool,
+            signals,
+            spec,
+            n_order=self.n_order,
+            zero_rtol=self.zero_rtol,
+            sign_rtol=self.sign_rtol,
+            zero_atol=self.zero_atol,
+            criterion=self.criterion,
+            rule=self.rule,
+            lags=self.lags,
+        )
+
 
 @dataclass(frozen=True)
 class SEMSelection(Part):
@@ -292,6 +300,20 @@ class SEMSelection(Part):
         nonnegative(self.srr_tol, "srr_tol")
         check_choice(self)
 
+    def select(self, pool: CandidatePool, signals: Mapping[str, np.ndarray], spec: PoolSpec) -> SEMResult:
+        """The simulation-error search over ``pool``, built on the NARX ``signals`` (name -> (N,)), for the inputs
+        ``spec.inputs`` (:func:`workbench.narx.sem.sem_select`): the chosen model with least-squares parameters."""
+        return sem_select(
+            pool,
+            signals,
+            OUTPUT,
+            spec.inputs,
+            n_max=self.n_max,
+            prerank=self.prerank,
+            criterion=self.criterion,
+            srr_tol=self.srr_tol,
+        )
+
 
 @dataclass(frozen=True)
 class Refinement(Part):
@@ -301,7 +323,7 @@ class Refinement(Part):
     ----------
     mode : {"none", "simulation"}
         ``none``: keep the estimator's parameters; ``simulation``: minimise the free-run error on the
-        identification record (``workbench.pipelines.refinement``).
+        identification record (:func:`workbench.narx.refine.refine_model`).
     max_nfev : int
         Residual evaluations per refinement at most (``scipy.optimize.least_squares``).
     ridge : float
@@ -331,13 +353,15 @@ class Refinement(Part):
     def apply(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...]
     ) -> tuple[PolynomialNARX, RefinementRecord | None]:
-        """``model`` refined on ``train`` with its record, or ``model`` and None for ``mode="none"``."""
+        """``model`` refined on the identification record ``train`` (``multi_valued``: its channels the safeguard's
+        stress record leaves as they are) with its record, or ``model`` and None for ``mode="none"``."""
         if self.mode == "none":
             return model, None
         return refine_model(
             model,
-            train,
-            multi_valued,
+            train.input_matrix,
+            train.output,
+            [name in multi_valued for name in train.input_names],
             max_nfev=self.max_nfev,
             ridge=self.ridge,
             stress=self.stress,

@@ -19,14 +19,15 @@ from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
 from workbench.narx.choice import CHOICE_RTOL, ValidationChoice, choose_on_record
+from workbench.narx.frols import SelectionResult
 from workbench.narx.model import PolynomialNARX
-from workbench.narx.pool import OUTPUT, CandidatePool, build_pool
+from workbench.narx.pool import OUTPUT, CandidatePool, PoolSpec, build_pool
+from workbench.narx.refine import STRESS_BOUND, STRESS_SCALE, stress_inputs
 from workbench.narx.steps import SelectionSteps
 from workbench.narx.uncertainty import one_step_covariance
 from workbench.pipelines.arrays import ArrayFit
 from workbench.pipelines.parts import OutputFunctions, Part
 from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
-from workbench.pipelines.refinement import STRESS_BOUND, STRESS_SCALE, stress_inputs
 
 
 def aliases(ds: Dataset) -> dict[str, str]:
@@ -158,7 +159,9 @@ def validation_choice(
     """:func:`~workbench.narx.choice.choose_on_record` of ``models`` on the held-out part ``part``, with the
     stress record of the identification record ``train`` (its continuous inputs × ``STRESS_SCALE``, as the
     refinement's safeguard; docs/design.md, "Choices on validation free-run error")."""
-    stress = (stress_inputs(train, multi_valued_channels(train), STRESS_SCALE), np.asarray(train.output))
+    multi = multi_valued_channels(train)
+    flags = [name in multi for name in train.input_names]
+    stress = (stress_inputs(train.input_matrix, flags, STRESS_SCALE), np.asarray(train.output))
     return choose_on_record(
         models,
         part.record.input_matrix,
@@ -211,6 +214,18 @@ class PolynomialPipeline(ArrayFit):
             self.output_functions,
         )
 
+    def _pool_spec(self, train: Dataset) -> PoolSpec:
+        """How this pipeline's candidate pool on ``train`` is generated (its NARX inputs, ``ylag``, ``xlag``, the
+        ``output_functions`` part's lags) and ``train``'s multi-valued inputs: the selection part's ``spec``."""
+        multi = multi_valued_channels(train)
+        return PoolSpec(
+            tuple(narx_inputs(train)),
+            self.ylag,
+            self.xlag,
+            tuple(self.output_functions.lag_list),
+            tuple(alias for name, alias in aliases(train).items() if name in multi),
+        )
+
     def _split(self, train: Dataset) -> HeldOut | None:
         """The held-out split of ``train`` for ``selection.choice: validation`` (None for ``criterion``); the
         parts must each be longer than the pool's largest lag + 1 (ValueError naming ``selection.holdout``)."""
@@ -219,6 +234,19 @@ class PolynomialPipeline(ArrayFit):
             return None
         lag = len(train) - pool_size(train, self.ylag, self.xlag, 1, self.output_functions)[1]
         return held_out(train, sel.holdout, lag + 1, f"{self.name}: selection.holdout")
+
+    def _nested_choice(
+        self, selection: SelectionResult, split: HeldOut | None, train: Dataset
+    ) -> tuple[SelectionResult, ValidationChoice | None]:
+        """``selection`` (an ERR ordering fitted on ``split.estimation``) resized to the nested model of the best
+        held-out free run (:func:`validation_choice`, with the choice beside); unchanged, None without ``split``."""
+        if split is None:
+            return selection, None
+        models = selection.nested_models(OUTPUT, narx_inputs(train))
+        choice = validation_choice(
+            models, split, selection.criterion, selection.chosen_size - 1, train, self.selection.choice_rtol
+        )
+        return selection.with_size(int(choice.sizes[choice.chosen])), choice
 
     def _store(self, params: Mapping[str, Any]) -> None:
         for key, value in params.items():

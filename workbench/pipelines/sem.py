@@ -6,6 +6,8 @@
    removal does not raise the criterion; sized by an information criterion on the simulation error (and
    ``srr_tol``: stop when the best addition lowers the simulation error by less than that share of the
    output power);
+   (steps 2-3: the ``selection`` part, :class:`~workbench.pipelines.parts.SEMSelection`, on
+   :func:`workbench.narx.sem.sem_select`);
 4. optionally, the chosen model's parameters refined by simulation-error minimisation (``refinement``).
 
 Every step is in ``steps.sem`` (its history: terms added/pruned with the simulation error of each step).
@@ -14,19 +16,20 @@ Every step is in ``steps.sem`` (its history: terms added/pruned with the simulat
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any
 
 from workbench.core.dataset import Dataset
-from workbench.narx.candidates import candidate_terms
 from workbench.narx.choice import ValidationChoice
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT
-from workbench.narx.sem import SEMResult, sem_select
+from workbench.narx.sem import SEMResult
 from workbench.pipelines.parts import Estimator, OutputFunctions, Refinement, SEMSelection
 from workbench.pipelines.polynomial import (
     HeldOut,
     PolynomialFitted,
     PolynomialPipeline,
+    full_pool,
     multi_valued_channels,
     narx_inputs,
     narx_signals,
@@ -47,7 +50,7 @@ class SEMPipeline(PolynomialPipeline):
         Candidates of the output's own increments, sign(Δy) and |Δy| times monomials, added to the pool (none by
         default; docs/design.md, "Output-driven hysteresis").
     refinement : Refinement
-        Simulation-error refinement of the chosen model's parameters (``workbench.pipelines.refinement``).
+        Simulation-error refinement of the chosen model's parameters (:func:`workbench.narx.refine.refine_model`).
     """
 
     PARTS = {"selection": SEMSelection, "refinement": Refinement, "output_functions": OutputFunctions}
@@ -77,20 +80,10 @@ class SEMPipeline(PolynomialPipeline):
         self._checked()
         split = self._split(train)
         fit_on = train if split is None else split.estimation
-        inputs = narx_inputs(train)
-        rule = self.selection
-        result = sem_select(
-            candidate_terms(OUTPUT, inputs, self.ylag, self.xlag, self.degree)
-            + self.output_functions.terms(inputs, self.ylag, self.xlag),
-            narx_signals(fit_on),
-            OUTPUT,
-            inputs,
-            n_max=rule.n_max,
-            prerank=rule.prerank,
-            criterion=rule.criterion,
-            srr_tol=rule.srr_tol,
-            refine=False,
-        )
+        signals = narx_signals(fit_on)
+        # the candidate pool of ylag, xlag, degree and output_functions; the sem pipeline sets no size limit
+        pool = full_pool(fit_on, self.ylag, self.xlag, self.degree, math.inf, self.name, signals, self.output_functions)
+        result = self.selection.select(pool, signals, self._pool_spec(fit_on))
         if split is None:
             return self._finish(result.model, train, multi_valued_channels(train), sem=result)
         result, choice = self._choose(result, split, train)
@@ -110,4 +103,4 @@ class SEMPipeline(PolynomialPipeline):
             result.history[step].terms, narx_signals(train), narx_inputs(train), start
         )
         msg = f"{result.message}; step {step} chosen by validation free-run RRSE ({result.criterion}: step {result.chosen_step})"
-        return dataclasses.replace(result, model=model, ls_model=model, chosen_step=step, message=msg), choice
+        return dataclasses.replace(result, model=model, chosen_step=step, message=msg), choice
