@@ -147,6 +147,13 @@ def test_parts_refuse_a_bad_value_when_built_naming_the_field(part, key, bad):
         part(**{key: bad})
 
 
+@pytest.mark.parametrize("part", [FROLSSelection, ClusterSelection, SEMSelection], ids=lambda c: c.__name__)
+def test_every_selection_part_selects_with_the_same_call(part):
+    """A selection part does its work (PySINDy's parts each fit): ``select(pool, signals, spec)`` in every one,
+    the call the polynomial pipelines make."""
+    assert list(inspect.signature(part.select).parameters) == ["self", "pool", "signals", "spec"]
+
+
 def test_literal_modes_are_the_core_s_own_lists():
     assert set(typing.get_args(Criterion)) == set(CRITERIA)
     assert typing.get_args(Rule) == RULES

@@ -11,6 +11,7 @@ from workbench.narx import (
     least_squares,
     regressor_matrix,
 )
+from workbench.narx.pool import build_pool
 from workbench.narx.refine import refine_simulation
 from workbench.narx.sem import SEM_CRITERIA, sem_select, sim_criterion
 from workbench.systems.examples import KNOWN_TERMS, KNOWN_THETA, known_structure_data
@@ -74,6 +75,18 @@ def test_history_agrees_with_independent_free_runs():
     np.testing.assert_array_equal(res.model.theta, res.history[res.chosen_step].theta)  # least squares
     assert len(res.ranked) == 20 and res.n_evaluations > 0
     assert all(isinstance(d["mse"], float) for d in res.history_table())
+
+
+def test_a_built_candidate_pool_selects_as_its_terms():
+    """``sem_select`` of a :class:`CandidatePool` (what the pipeline's part passes) is the search of its terms."""
+    sig = _signals(2)
+    pool = build_pool(POOL, sig)
+    a = sem_select(POOL, sig, "y", ["x1", "x2", "x3"], prerank=20, n_max=5)
+    b = sem_select(pool, sig, "y", ["x1", "x2", "x3"], prerank=20, n_max=5)
+    assert a.history_table() == b.history_table() and a.dedupe_removed == b.dedupe_removed
+    np.testing.assert_array_equal(a.model.theta, b.model.theta)
+    with pytest.raises(ValueError, match="start=4 differs from the candidate pool's start 3"):
+        sem_select(pool, sig, "y", ["x1", "x2", "x3"], start=4)
 
 
 def test_diverging_candidates_score_inf():
