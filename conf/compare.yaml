@@ -14,14 +14,14 @@ defaults:
   - pipeline@catalog.rbf: rbf
   - pipeline@catalog.arx: arx
   - pipeline@catalog.oe: oe
-  - pipeline@catalog.neural_ss: neural_ss   # not in the default list: pipelines=[neural_ss] or experiment=bouc_wen_neural
+  - pipeline@catalog.neural_ss: neural_ss   # at a small size here (~10 s on the damper); full size: experiment=bouc_wen_neural
   - tracking: rerun
   - _self_
   - optional experiment: null   # after _self_: a preset overrides this file's values
   - optional preset@data: ${experiment}_${data}   # a preset's sizes for this data source (conf/preset/)
 
 seed: 0
-pipelines: [arx, oe, classical, cluster, sem, rbf]   # arx, oe: the linear baselines every error is compared with
+pipelines: [arx, oe, classical, cluster, sem, rbf, neural_ss]   # arx, oe: the linear baselines every error is compared with
 blas_threads: 1          # small LS problems run fastest single-threaded (and NumPy/SciPy BLAS pools don't fight)
 pipeline_jobs: 1         # processes fitting the pipelines side by side, this one included (1: one after another here); auto: the usable cores, at most one per pipeline, in a single run, 1 in a multirun job
 pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as failed ("timeout")

@@ -28,6 +28,7 @@ LABELS = {
     "cluster-based": "cluster",
     "`sem`": "sem",
     "RBF-NARX": "rbf",
+    "`neural_ss`": "neural_ss",
 }
 SETS = ["random", "sine_3hz", "sine_1hz", "loading_unloading"]
 
