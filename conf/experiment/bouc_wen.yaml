@@ -32,7 +32,7 @@ catalog:
     selection: {n_order: 40, lags: all, choice: criterion}   # validation median 7.68e-5 m (held-out: 10.8e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
   cluster_bic: {ylag: 6, xlag: 6, degree: 3, selection: {n_order: 40}}
-  rbf: {ylag: 6, xlag: 6, epochs: 20, free_run_epochs: 5, batch_size: 512}
+  rbf: {ylag: 6, xlag: 6, one_step: {epochs: 20, batch_size: 512}, free_run: {epochs: 5}}
   # with the output functions as for classical and refinement: validation RMSE 3.75e-5 m (6.00e-5 without both)
   sem:
     ylag: 6

@@ -7,7 +7,7 @@ catalog:
   cluster: {selection: {n_order: 12}, estimator: {n_noise_terms: 2}}
   cluster_bic: {selection: {n_order: 12}, estimator: {n_noise_terms: 2}}
   sem: {selection: {n_max: 4, prerank: 10}}
-  rbf: {epochs: 8, free_run_epochs: 2, n_centers: 8, patience: 5, log_every: 100}
+  rbf: {network: {n_centers: 8}, one_step: {epochs: 8}, free_run: {epochs: 2}, stopping: {patience: 5}, runtime: {log_every: 100}}
 analysis:
   path_points: 40
   grid_points: 11

@@ -40,6 +40,7 @@ from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
+from workbench.rbf.parts import Runtime
 
 SEED = 0
 RBF_ROUNDS = 2
@@ -47,7 +48,7 @@ PIPELINES = {
     "classical": ClassicalPipeline,
     "cluster": ClusterPipeline,
     "sem": SEMPipeline,
-    "rbf": lambda: RBFPipeline(log_every=0),
+    "rbf": lambda: RBFPipeline(runtime=Runtime(log_every=0)),
 }
 
 

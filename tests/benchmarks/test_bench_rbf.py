@@ -47,6 +47,7 @@ from torch_refs import (
 # -- workbench names used here (public API; update here when modules move) -----------------
 from workbench.data import Dataset
 from workbench.pipelines.rbf import RBFPipeline, kmeans
+from workbench.rbf.parts import FreeRun, OneStep, Runtime
 
 N_ID, N_VAL = 1500, 2500
 K_ONE_STEP, K_FREE_RUN = 10, 4
@@ -93,7 +94,7 @@ def train() -> Dataset:
 
 @pytest.fixture(scope="module")
 def fitted(train):
-    return RBFPipeline(epochs=5, free_run_epochs=1, log_every=0).fit(train)
+    return RBFPipeline(one_step=OneStep(epochs=5), free_run=FreeRun(epochs=1), runtime=Runtime(log_every=0)).fit(train)
 
 
 def test_bench_rbf_kmeans(benchmark, interleaved, rounds, train) -> None:
@@ -126,8 +127,10 @@ def _epoch_report(benchmark, interleaved, k: int, ref: str) -> float:
 
 def test_bench_rbf_one_step_epoch(benchmark, interleaved, rounds, train) -> None:
     """One teacher-forced epoch (with its held-out evaluation), k-means and initialisation excluded."""
-    short = RBFPipeline(epochs=1, free_run_epochs=0, log_every=0)
-    long = RBFPipeline(epochs=1 + K_ONE_STEP, free_run_epochs=0, log_every=0)
+    short = RBFPipeline(one_step=OneStep(epochs=1), free_run=FreeRun(epochs=0), runtime=Runtime(log_every=0))
+    long = RBFPipeline(
+        one_step=OneStep(epochs=1 + K_ONE_STEP), free_run=FreeRun(epochs=0), runtime=Runtime(log_every=0)
+    )
     f = interleaved.run(
         lambda: long.fit(train),
         {
@@ -146,8 +149,10 @@ def test_bench_rbf_one_step_epoch(benchmark, interleaved, rounds, train) -> None
 def test_bench_rbf_free_run_epoch(benchmark, interleaved, rounds, train) -> None:
     """One free-run (TBPTT) epoch with its held-out free run; the one-step part and the set-up cancel."""
     check_compiled_recursion()
-    short = RBFPipeline(epochs=1, free_run_epochs=1, log_every=0)
-    long = RBFPipeline(epochs=1, free_run_epochs=1 + K_FREE_RUN, log_every=0)
+    short = RBFPipeline(one_step=OneStep(epochs=1), free_run=FreeRun(epochs=1), runtime=Runtime(log_every=0))
+    long = RBFPipeline(
+        one_step=OneStep(epochs=1), free_run=FreeRun(epochs=1 + K_FREE_RUN), runtime=Runtime(log_every=0)
+    )
     f = interleaved.run(
         lambda: long.fit(train),
         {

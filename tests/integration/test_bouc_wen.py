@@ -28,10 +28,10 @@ TINY = [
     "catalog.classical.ylag=4",
     "catalog.classical.xlag=4",
     "catalog.cluster.selection.n_order=12",
-    "catalog.rbf.epochs=3",
-    "catalog.rbf.free_run_epochs=1",
-    "catalog.rbf.n_centers=6",
-    "catalog.rbf.log_every=1000",
+    "catalog.rbf.one_step.epochs=3",
+    "catalog.rbf.free_run.epochs=1",
+    "catalog.rbf.network.n_centers=6",
+    "catalog.rbf.runtime.log_every=1000",
     "analysis.path_points=20",
 ]
 SETS = ["validation", "multisine_test", "sine_sweep"]

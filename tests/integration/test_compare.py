@@ -155,4 +155,4 @@ def test_experiment_presets_override_the_primary_config(compose_cfg):
     assert list(cfg.pipelines) == ["arx", "oe", "cluster"]  # the linear baselines beside it
     assert compose_cfg(["experiment=cluster_thresholds", "pipelines=[rbf]"]).pipelines == ["rbf"]  # CLI wins
     tiny = compose_cfg(["experiment=tiny"])
-    assert tiny.data.n_samples == 900 and tiny.catalog.rbf.epochs == 8
+    assert tiny.data.n_samples == 900 and tiny.catalog.rbf.one_step.epochs == 8

@@ -166,7 +166,7 @@ def test_readme_single_runs_compose_and_run_small(compose_cfg, tmp_path):
         assert spec.error is None, (args, spec.error)
         if not any(a.startswith("experiment=") for a in args) or args == ["experiment=tiny"]:
             extra = [] if "experiment=tiny" in args else ["experiment=tiny"]
-            cfg = compose_cfg([*args, *extra, "tracking=off", "run_index=off", "catalog.rbf.epochs=4"])
+            cfg = compose_cfg([*args, *extra, "tracking=off", "run_index=off", "catalog.rbf.one_step.epochs=4"])
             report = run(cfg, output_dir=tmp_path / str(i))
             assert not report.failed and report.summary["status"] == "ok", (args, report.summary.get("error"))
             ran += 1

@@ -139,8 +139,8 @@ def test_sigkill_mid_fit_keeps_the_finished_pipelines(tmp_path):
         "experiment=tiny",
         "tracking=off",
         "pipelines=[cluster,rbf]",
-        "catalog.rbf.epochs=100000",
-        "catalog.rbf.patience=100000",
+        "catalog.rbf.one_step.epochs=100000",
+        "catalog.rbf.stopping.patience=100000",
         f"hydra.run.dir={out}",
     ]
     p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)

@@ -129,7 +129,12 @@ def _sweep(root: Path, *args: str) -> subprocess.Popen:
 def test_sigkill_mid_sweep_leaves_finished_jobs_intact_and_reports_the_killed_one(tmp_path):
     root = tmp_path / "killed"
     # job 0 trains 1 epoch (seconds); job 1 would train for ever: it is killed mid-run
-    p = _sweep(root, "catalog.rbf.epochs=1,1000000", "catalog.rbf.patience=1000000", "catalog.rbf.free_run_epochs=0")
+    p = _sweep(
+        root,
+        "catalog.rbf.one_step.epochs=1,1000000",
+        "catalog.rbf.stopping.patience=1000000",
+        "catalog.rbf.free_run.epochs=0",
+    )
     deadline = time.monotonic() + 240
     try:
         while not (root / "1" / ".hydra" / "overrides.yaml").exists():
@@ -148,7 +153,7 @@ def test_sigkill_mid_sweep_leaves_finished_jobs_intact_and_reports_the_killed_on
     table = collect(root)
     assert {r.job: r.status for r in table.rows} == {"0": "ok", "1": "missing"}
     rows = aggregate(table)
-    by_epochs = {r["catalog.rbf.epochs"]: r for r in rows if r["set"] == "random"}
+    by_epochs = {r["catalog.rbf.one_step.epochs"]: r for r in rows if r["set"] == "random"}
     assert by_epochs["1"]["failed"] == 0 and by_epochs["1000000"]["failed"] == 1
     assert "job 1" in to_markdown(table, rows) and "no summary.json" in to_markdown(table, rows)
 

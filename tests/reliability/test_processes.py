@@ -21,7 +21,11 @@ from ..conftest import ROOT
 
 ENV = {**os.environ, "PYTHONPATH": str(ROOT)}
 #: an RBF network that trains until it is stopped
-LONG_RBF = ["catalog.rbf.epochs=1000000", "catalog.rbf.patience=1000000", "catalog.rbf.free_run_epochs=0"]
+LONG_RBF = [
+    "catalog.rbf.one_step.epochs=1000000",
+    "catalog.rbf.stopping.patience=1000000",
+    "catalog.rbf.free_run.epochs=0",
+]
 
 
 def _start(args: list[str], log: Path) -> subprocess.Popen:

@@ -216,10 +216,10 @@ def test_ctrl_c_is_one_line_exit_130_and_keeps_the_finished_fits(tmp_path):
         "pipelines=[cluster,rbf]",
         f"output_dir={out}",
         f"hydra.run.dir={tmp_path / 'h'}",
-        "catalog.rbf.epochs=100000",
-        "catalog.rbf.patience=100000",
-        "catalog.rbf.free_run_epochs=0",
-        "catalog.rbf.log_every=1",
+        "catalog.rbf.one_step.epochs=100000",
+        "catalog.rbf.stopping.patience=100000",
+        "catalog.rbf.free_run.epochs=0",
+        "catalog.rbf.runtime.log_every=1",
     )
     deadline = time.monotonic() + 240
     log = tmp_path / "h" / "compare.log"

@@ -33,6 +33,7 @@ from workbench.pipelines.parts import (
 )
 from workbench.pipelines.polynomial import PolynomialPipeline
 from workbench.pipelines.rbf import RBFPipeline
+from workbench.rbf.parts import FreeRun, Network, OneStep, Runtime, Stopping
 from workbench.systems.mr_damper import PARAMETER_SETS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,7 +42,13 @@ SMALL = {
     "ClassicalPipeline": {"selection": FROLSSelection(n_terms=8), "estimator": Estimator(n_noise_terms=2)},
     "ClusterPipeline": {"selection": ClusterSelection(n_order=8), "estimator": Estimator(n_noise_terms=2)},
     "SEMPipeline": {"selection": SEMSelection(n_max=4, prerank=10)},
-    "RBFPipeline": {"n_centers": 6, "epochs": 4, "free_run_epochs": 1, "patience": 3, "log_every": 0},
+    "RBFPipeline": {
+        "network": Network(n_centers=6),
+        "one_step": OneStep(epochs=4),
+        "free_run": FreeRun(epochs=1),
+        "stopping": Stopping(patience=3),
+        "runtime": Runtime(log_every=0),
+    },
     "ARXPipeline": {"ylag": 2, "xlag": 2},
     "OEPipeline": {"ylag": 2, "xlag": 2},
     "NeuralSSPipeline": {
@@ -140,6 +147,12 @@ def test_nested_parts_follow_get_params_deep_and_set_params(cls):
         (Refinement, "mode", "yes"),
         (Refinement, "max_nfev", 0),
         (Refinement, "stress", float("nan")),
+        (Network, "n_centers", 0),
+        (Network, "kmeans_points", 3),
+        (OneStep, "lr", 0.0),
+        (FreeRun, "epochs", -1),
+        (Stopping, "validation_fraction", 1.0),
+        (Runtime, "device", "tpu"),
     ],
 )
 def test_parts_refuse_a_bad_value_when_built_naming_the_field(part, key, bad):

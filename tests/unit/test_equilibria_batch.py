@@ -282,7 +282,7 @@ def rbf():
 
     from .test_rbf import SMALL, dynamic_dataset
 
-    return RBFPipeline(ylag=2, xlag=2, seed=3, **SMALL).fit(dynamic_dataset())
+    return RBFPipeline(ylag=2, xlag=2, seed=3).set_params(**SMALL).fit(dynamic_dataset())
 
 
 def test_rbf_equilibria_many_match_the_per_point_search(rbf) -> None:

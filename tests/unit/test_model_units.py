@@ -156,10 +156,13 @@ def test_a_poor_model_is_reported_as_poor_and_the_run_stays_ok(compose_cfg, tmp_
 
 def test_estimators_and_models_print_readably(fitted):
     from workbench.pipelines import ClassicalPipeline, ClusterPipeline, RBFPipeline, SEMPipeline
+    from workbench.rbf.parts import Network
 
     assert repr(ClassicalPipeline()) == "ClassicalPipeline()"
     assert repr(SEMPipeline(ylag=2)) == "SEMPipeline(ylag=2)"
-    assert repr(RBFPipeline(n_centers=8, seed=3)) == "RBFPipeline(n_centers=8, seed=3)"
+    assert repr(RBFPipeline(network=Network(n_centers=8), seed=3)) == (
+        "RBFPipeline(network=Network(n_centers=8, width_init=2.0, linear=True, ridge=1e-06, kmeans_points=10000), seed=3)"
+    )
     assert repr(ClusterPipeline(name="c2")).startswith("ClusterPipeline(name='c2'")
     r = repr(fitted)
     assert r.startswith("PolynomialFitted('test', 4 terms, ['E', 'v'] -> 'F'") and "2.5 [N/(V·(cm/s))]" in r

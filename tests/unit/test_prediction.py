@@ -53,6 +53,7 @@ def test_horizons_from_one_recursion_equal_the_free_runs_per_start_point(record)
 def test_rbf_horizons_equal_one_horizon_at_a_time():
     from workbench.data import Dataset
     from workbench.pipelines import RBFPipeline
+    from workbench.rbf.parts import FreeRun, Network, OneStep
 
     rng = np.random.default_rng(1)
     u = rng.uniform(-1, 1, 400)
@@ -60,7 +61,9 @@ def test_rbf_horizons_equal_one_horizon_at_a_time():
     for t in range(2, 400):
         y[t] = 0.6 * y[t - 1] - 0.1 * y[t - 2] + 0.8 * np.tanh(u[t - 1])
     ds = Dataset.from_arrays(u, y, dt=1.0, inputs=["u"])
-    fitted = RBFPipeline(ylag=2, xlag=2, n_centers=6, epochs=3, free_run_epochs=0, seed=0).fit(ds)
+    fitted = RBFPipeline(
+        ylag=2, xlag=2, network=Network(n_centers=6), one_step=OneStep(epochs=3), free_run=FreeRun(epochs=0), seed=0
+    ).fit(ds)
     got = fitted.predict_horizons(ds, (2, 7, 30))
     for k in (2, 7, 30):
         np.testing.assert_allclose(got[k], fitted.predict(ds, steps=k), rtol=1e-6, atol=1e-9)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 
@@ -9,6 +10,7 @@ import numpy as np
 import pytest
 import torch
 
+from workbench.core.io import document_checksum
 from workbench.core.results import SimulationResult
 from workbench.data import Dataset
 from workbench.narx.equilibria import companion_eigenvalues
@@ -16,6 +18,7 @@ from workbench.pipelines import rbf as rbf_mod
 from workbench.pipelines.base import Fitted, ModelDescription, Pipeline
 from workbench.pipelines.rbf import MODEL_KIND, RBFFitted, RBFPipeline, kmeans
 from workbench.rbf import training as rbf_training
+from workbench.rbf.parts import FreeRun, Network, OneStep, Runtime
 
 DT = 0.01
 
@@ -37,12 +40,26 @@ def dynamic_dataset(n: int = 400, seed: int = 0, name: str = "dyn") -> Dataset:
     return Dataset(name=name, t=np.arange(n) * DT, inputs={"u": u, "s": s}, output=y, output_name="y")
 
 
-SMALL = dict(n_centers=8, epochs=40, free_run_epochs=4, window=40, tbptt=20, patience=50, log_every=0, lr=0.02)
+def rbf(**params: object) -> RBFPipeline:
+    """An RBF pipeline with constructor parameters and part fields (``part__field``) set by name."""
+    return RBFPipeline().set_params(**params)
+
+
+SMALL = dict(
+    network__n_centers=8,
+    one_step__epochs=40,
+    free_run__epochs=4,
+    free_run__window=40,
+    free_run__tbptt=20,
+    stopping__patience=50,
+    runtime__log_every=0,
+    one_step__lr=0.02,
+)
 
 
 @pytest.fixture(scope="module")
 def fitted() -> RBFFitted:
-    return RBFPipeline(ylag=2, xlag=2, seed=3, **SMALL).fit(dynamic_dataset())
+    return rbf(ylag=2, xlag=2, seed=3, **SMALL).fit(dynamic_dataset())
 
 
 # ------------------------------------------------------------------ protocol and description
@@ -70,27 +87,34 @@ def test_protocols_and_description(fitted: RBFFitted) -> None:
     json.dumps(fitted.to_dict(include_parameters=True))  # JSON-able
 
 
-def test_pipeline_init_stores_parameters_only() -> None:
-    p = RBFPipeline(n_centers=-3, epochs="x", device="nonsense")  # type: ignore[arg-type]
-    assert p.n_centers == -3 and p.epochs == "x" and p.device == "nonsense"
-    assert set(p.get_params()) >= {
+def test_pipeline_init_stores_parameters_only_and_parts_check_themselves() -> None:
+    p = RBFPipeline(ylag=0, name="", seed=-1)  # type: ignore[arg-type]
+    assert p.ylag == 0 and p.name == "" and p.seed == -1  # checked in fit
+    assert list(p.get_params(deep=False)) == [
         "name",
         "ylag",
         "xlag",
-        "n_centers",
-        "epochs",
-        "lr",
-        "batch_size",
-        "width_init",
-        "free_run_epochs",
-        "window",
-        "tbptt",
-        "validation_fraction",
-        "patience",
+        "network",
+        "one_step",
+        "free_run",
+        "stopping",
+        "runtime",
         "seed",
-        "device",
-        "log_every",
-    }
+    ]
+    deep = RBFPipeline().get_params(deep=True)
+    assert deep["network__n_centers"] == 40 and deep["free_run__epochs"] == 200 and deep["runtime__device"] == "cpu"
+    with pytest.raises(ValueError, match="^n_centers must be"):
+        Network(n_centers=-3)
+    with pytest.raises(ValueError, match="^epochs must be"):
+        OneStep(epochs="x")  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="^device must be 'cpu', 'cuda' or 'auto', got 'nonsense'"):
+        Runtime(device="nonsense")
+    with pytest.raises(ValueError, match=r"^network__n_centers must be an integer >= 1, got 0"):
+        RBFPipeline().set_params(network__n_centers=0)
+    with pytest.raises(ValueError, match=r"unknown parameter\(s\) \['n_centers'\]"):
+        RBFPipeline().set_params(n_centers=8)  # the flat name of earlier versions
+    p = RBFPipeline().set_params(free_run__epochs=0, seed=4)
+    assert p.free_run == FreeRun(epochs=0) and p.seed == 4 and RBFPipeline().free_run.epochs == 200
 
 
 # ------------------------------------------------------------------ the network itself
@@ -105,8 +129,15 @@ def test_fits_known_static_nonlinearity() -> None:
         return Dataset(name=name, t=np.arange(u.size) * DT, inputs={"u": u}, output=y, output_name="y")
 
     train = ds(rng.uniform(-1, 1, n), "train")
-    f = RBFPipeline(
-        n_centers=12, epochs=150, free_run_epochs=0, lr=0.02, log_every=0, patience=200, width_init=1.0, linear=False
+    f = rbf(
+        network__n_centers=12,
+        one_step__epochs=150,
+        free_run__epochs=0,
+        one_step__lr=0.02,
+        runtime__log_every=0,
+        stopping__patience=200,
+        network__width_init=1.0,
+        network__linear=False,
     ).fit(train)
     test = ds(np.linspace(-0.95, 0.95, 300), "test")
     yh = f.predict_one_step(test)
@@ -180,10 +211,10 @@ def test_divergence_is_flagged_not_raised(fitted: RBFFitted) -> None:
 # ------------------------------------------------------------------ reproducibility, persistence
 def test_same_seed_identical_different_seed_differs() -> None:
     ds = dynamic_dataset(300)
-    kw = dict(SMALL, epochs=10, free_run_epochs=2)
-    a = RBFPipeline(seed=11, **kw).fit(ds)
-    b = RBFPipeline(seed=11, **kw).fit(ds)
-    c = RBFPipeline(seed=12, **kw).fit(ds)
+    kw = dict(SMALL, one_step__epochs=10, free_run__epochs=2)
+    a = rbf(seed=11, **kw).fit(ds)
+    b = rbf(seed=11, **kw).fit(ds)
+    c = rbf(seed=12, **kw).fit(ds)
     sa, sb, sc = a.state_dict(), b.state_dict(), c.state_dict()
     assert sa.keys() == sb.keys()
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
@@ -199,7 +230,7 @@ def test_fit_leaves_global_torch_state_alone() -> None:
     expected = torch.rand(3)
     torch.manual_seed(1234)
     before_det = torch.are_deterministic_algorithms_enabled()
-    RBFPipeline(seed=0, **dict(SMALL, epochs=2, free_run_epochs=1)).fit(dynamic_dataset(200))
+    rbf(seed=0, **dict(SMALL, one_step__epochs=2, free_run__epochs=1)).fit(dynamic_dataset(200))
     assert torch.are_deterministic_algorithms_enabled() == before_det
     assert torch.equal(torch.rand(3), expected)
 
@@ -220,6 +251,24 @@ def test_save_load_round_trip(fitted: RBFFitted, tmp_path) -> None:
         RBFFitted.from_dict({**d, "kind": "PolynomialNARX"})
     with pytest.raises(ValueError, match="version"):
         RBFFitted.from_dict({**d, "version": 99})
+
+
+def test_hyper_records_the_parts_nested_and_a_flat_hyper_of_earlier_files_still_loads(fitted, tmp_path) -> None:
+    hyper = fitted.to_dict()["hyper"]
+    assert set(hyper) == {"name", "ylag", "xlag", "network", "one_step", "free_run", "stopping", "runtime", "seed"}
+    assert hyper["network"]["n_centers"] == 8 and hyper["free_run"]["epochs"] == 4
+    assert hyper["runtime"]["device"] == "cpu" and hyper["xlag"] == 2
+    (pj,) = fitted.save(tmp_path / "m")
+    d = json.loads(pj.read_text())
+    flat = {"name": "rbf", "ylag": 2, "xlag": 2, "n_centers": 8, "epochs": 40, "free_run_epochs": 4, "device": "cpu"}
+    d["hyper"] = flat  # the layout before the parts
+    del d["checksum"]
+    d["checksum"] = document_checksum(d)
+    pj.write_text(json.dumps(d))
+    old = RBFFitted.load(pj)
+    assert old.hyper == flat
+    ds = dynamic_dataset(150, seed=4)
+    np.testing.assert_array_equal(old.simulate(ds).y, fitted.simulate(ds).y)
 
 
 # ------------------------------------------------------------------ equilibria
@@ -278,35 +327,35 @@ def test_equilibria_bad_inputs(fitted: RBFFitted) -> None:
 @pytest.mark.parametrize(
     "kw,match",
     [
-        ({"n_centers": 0}, "n_centers"),
-        ({"n_centers": -2}, "n_centers"),
-        ({"epochs": 0}, "epochs"),
-        ({"epochs": -1}, "epochs"),
-        ({"lr": 0.0}, "lr"),
-        ({"width_init": -1.0}, "width_init"),
-        ({"validation_fraction": 1.0}, "validation_fraction"),
+        ({"network__n_centers": 0}, "n_centers"),
+        ({"network__n_centers": -2}, "n_centers"),
+        ({"one_step__epochs": 0}, "epochs"),
+        ({"one_step__epochs": -1}, "epochs"),
+        ({"one_step__lr": 0.0}, "lr"),
+        ({"network__width_init": -1.0}, "width_init"),
+        ({"stopping__validation_fraction": 1.0}, "validation_fraction"),
         ({"ylag": 0}, "ylag"),
-        ({"tbptt": 0}, "tbptt"),
-        ({"device": "tpu"}, "device"),
-        ({"n_centers": 10_000}, "n_centers"),
+        ({"free_run__tbptt": 0}, "tbptt"),
+        ({"runtime__device": "tpu"}, "device"),
+        ({"network__n_centers": 10_000}, "n_centers"),
     ],
 )
 def test_bad_hyper_parameters(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
-        RBFPipeline(**{**SMALL, **kw}).fit(dynamic_dataset(200))
+        rbf(**{**SMALL, **kw}).fit(dynamic_dataset(200))
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="a GPU is present")
 def test_cuda_without_gpu_is_a_clear_error() -> None:
     with pytest.raises(ValueError, match="no CUDA GPU"):
-        RBFPipeline(device="cuda", **SMALL).fit(dynamic_dataset(200))
+        rbf(runtime__device="cuda", **SMALL).fit(dynamic_dataset(200))
     assert rbf_mod.resolve_device("auto") == torch.device("cpu")
 
 
 def test_empty_training_window() -> None:
     ds = dynamic_dataset(6)
     with pytest.raises(ValueError, match="empty training window"):
-        RBFPipeline(**{**SMALL, "ylag": 3, "n_centers": 1, "validation_fraction": 0.5}).fit(ds)
+        rbf(**{**SMALL, "ylag": 3, "network__n_centers": 1, "stopping__validation_fraction": 0.5}).fit(ds)
 
 
 @pytest.mark.parametrize("column", ["y", "u"])
@@ -321,7 +370,7 @@ def test_nan_in_training_data_names_column_and_row(column: str) -> None:
         u[17] = np.nan
         ds = ds.replace(inputs={"u": u, "s": ds.inputs["s"]})
     with pytest.raises(ValueError, match=rf"'{column}'.*row 17"):
-        RBFPipeline(**SMALL).fit(ds)
+        rbf(**SMALL).fit(ds)
 
 
 def test_diverging_loss_stops_and_keeps_best(monkeypatch) -> None:
@@ -334,7 +383,7 @@ def test_diverging_loss_stops_and_keeps_best(monkeypatch) -> None:
         return out * float("nan") if calls["n"] > 60 else out
 
     monkeypatch.setattr(rbf_training, "mse", flaky)
-    f = RBFPipeline(**SMALL).fit(dynamic_dataset(300))
+    f = rbf(**SMALL).fit(dynamic_dataset(300))
     assert not f.training_.success
     assert "diverged" in f.training_.message and "kept the best parameters" in f.training_.message
     assert all(torch.isfinite(v).all() for v in f.state_dict().values())
@@ -353,7 +402,9 @@ def test_simulate_needs_the_model_channels(fitted: RBFFitted) -> None:
 
 def test_progress_is_logged(caplog) -> None:
     with caplog.at_level(logging.INFO, logger="workbench.rbf"):
-        RBFPipeline(**{**SMALL, "epochs": 6, "free_run_epochs": 0, "log_every": 3}).fit(dynamic_dataset(200))
+        rbf(**{**SMALL, "one_step__epochs": 6, "free_run__epochs": 0, "runtime__log_every": 3}).fit(
+            dynamic_dataset(200)
+        )
     lines = [r.getMessage() for r in caplog.records if r.name == "workbench.rbf"]
     assert [m.split(" (")[0] for m in lines if m.startswith("rbf epoch")] == ["rbf epoch 3", "rbf epoch 6"]
     assert any("held-out loss" in m for m in lines)
@@ -379,7 +430,7 @@ def test_equation_prints_the_networks_form_with_its_output_statistics_in_physica
         [_smooth_noise(400, np.random.default_rng(1)), np.sign(_smooth_noise(400, np.random.default_rng(1)))]
     )
     y = 40.0 * dynamic_dataset().output
-    f = RBFPipeline(ylag=2, xlag=2, seed=3, **SMALL).fit(U, y, inputs=["u", "s"], output="F", units={"F": "N"})
+    f = rbf(ylag=2, xlag=2, seed=3, **SMALL).fit(U, y, inputs=["u", "s"], output="F", units={"F": "N"})
     text = f.equation()
     mu_text, sigma_text = text.split(" = ", 1)[1].replace(" [N]", "").split(" + ")[:2]
     mu, sigma = float(mu_text), float(sigma_text.split("·")[0])

@@ -17,6 +17,7 @@ from workbench.data import Dataset
 from workbench.pipelines.rbf import RBFFitted, RBFPipeline
 from workbench.rbf.adam import Adam
 from workbench.rbf.network import RBFNet
+from workbench.rbf.parts import FreeRun, Network, OneStep, Runtime
 from workbench.rbf.recursion import free_run
 
 F64 = torch.float64
@@ -161,14 +162,19 @@ def test_training_does_not_import_dynamo() -> None:
         import sys
         import numpy as np
         from workbench.data import Dataset
-        from workbench.pipelines.rbf import RBFPipeline
+        from workbench.pipelines.rbf import FreeRun, Network, OneStep, RBFPipeline, Runtime
         n = 200
         u = np.sin(np.arange(n) * 0.1)
         y = np.zeros(n)
         for k in range(1, n):
             y[k] = 0.5 * y[k - 1] + u[k - 1]
         ds = Dataset(name="d", t=np.arange(n) * 0.01, inputs={"u": u}, output=y, output_name="y")
-        RBFPipeline(n_centers=4, epochs=2, free_run_epochs=2, window=30, tbptt=10, log_every=0).fit(ds)
+        RBFPipeline(
+            network=Network(n_centers=4),
+            one_step=OneStep(epochs=2),
+            free_run=FreeRun(epochs=2, window=30, tbptt=10),
+            runtime=Runtime(log_every=0),
+        ).fit(ds)
         assert "torch._dynamo" not in sys.modules, "torch._dynamo was imported"
         print("ok")
         """
@@ -191,8 +197,14 @@ def _second_order(n: int = 500, seed: int = 0) -> Dataset:
 @pytest.mark.parametrize("linear", [True, False])
 def test_fit_loss_history_equals_the_reference_path(monkeypatch, linear: bool) -> None:
     ds = _second_order()
-    kw = dict(ylag=2, xlag=2, n_centers=8, epochs=3, free_run_epochs=4, window=40, tbptt=15, log_every=0)
-    kw.update(linear=linear, lr=0.02)
+    kw = dict(
+        ylag=2,
+        xlag=2,
+        network=Network(n_centers=8, linear=linear),
+        one_step=OneStep(epochs=3, lr=0.02),
+        free_run=FreeRun(epochs=4, window=40, tbptt=15),
+        runtime=Runtime(log_every=0),
+    )
     got = RBFPipeline(**kw).fit(ds)
     monkeypatch.setattr(RBFFitted, "_run", reference_run)
     want = RBFPipeline(**kw).fit(ds)

@@ -20,9 +20,24 @@ from workbench.pipelines.rbf import RBFPipeline
 from workbench.rbf import training as T
 from workbench.rbf.kmeans import kmeans, sq_distances
 from workbench.rbf.network import RBFNet, input_lags, lagged_regressors
+from workbench.rbf.parts import FreeRun, Network, OneStep, Stopping
 
 DT = 0.01
-FAST = dict(n_centers=10, epochs=60, free_run_epochs=5, window=40, tbptt=20, patience=60, log_every=0, lr=0.02)
+FAST = dict(
+    network__n_centers=10,
+    one_step__epochs=60,
+    free_run__epochs=5,
+    free_run__window=40,
+    free_run__tbptt=20,
+    stopping__patience=60,
+    runtime__log_every=0,
+    one_step__lr=0.02,
+)
+
+
+def rbf(**params: object) -> RBFPipeline:
+    """An RBF pipeline with constructor parameters and part fields (``part__field``) set by name."""
+    return RBFPipeline().set_params(**params)
 
 
 def second_order(n: int, seed: int, name: str = "so") -> Dataset:
@@ -82,34 +97,24 @@ def test_heldout_segments_cover_the_tail_once(split, n, seg) -> None:
 
 
 def _small_fit(**kw):
-    return RBFPipeline(ylag=2, xlag=2, seed=0, **{**FAST, **kw}).fit(second_order(600, 0))
+    return rbf(ylag=2, xlag=2, seed=0, **{**FAST, **kw}).fit(second_order(600, 0))
 
 
 def test_segmented_heldout_free_run_equals_independent_runs() -> None:
     """The batched held-out score equals the MSE of separate free runs (one per segment, each from the
     measured outputs before it) computed with the public ``simulate_batch``."""
-    f = _small_fit(free_run_epochs=0)
+    f = _small_fit(free_run__epochs=0)
     ds = second_order(600, 0)
     s = T.TrainingSettings(
         ylag=2,
         xlag=2,
-        n_centers=10,
-        epochs=1,
-        free_run_epochs=0,
-        batch_size=64,
-        window=40,
-        tbptt=20,
-        patience=1,
-        log_every=0,
+        network=Network(n_centers=10, width_init=2.0, linear=True, ridge=1e-6),
+        one_step=OneStep(epochs=1, lr=0.01, batch_size=64),
+        free_run=FreeRun(epochs=0, lr=0.01, window=40, tbptt=20, heldout_window=35),
+        stopping=Stopping(validation_fraction=0.2, patience=1),
         seed=0,
-        lr=0.01,
-        free_run_lr=0.01,
-        width_init=2.0,
-        ridge=1e-6,
-        validation_fraction=0.2,
-        linear=True,
+        log_every=0,
         device=torch.device("cpu"),
-        heldout_window=35,
     )
     data = T.standardise(ds.output, ds.input_matrix, s)
     tr = T.Trainer(f, data, ds.output, ds.input_matrix, s)
@@ -126,7 +131,7 @@ def test_segmented_heldout_free_run_equals_independent_runs() -> None:
     want = float(np.mean(np.concatenate(sq) ** 2))
     assert math.isclose(got, want, rel_tol=1e-10)
     # one segment: the plain free run over the whole tail
-    s1 = T.TrainingSettings(**{**s.__dict__, "heldout_window": None})
+    s1 = T.TrainingSettings(**{**s.__dict__, "free_run": s.free_run.replace(heldout_window=None)})
     one = T.Trainer(f, data, ds.output, ds.input_matrix, s1)._heldout_free_run(Ut, ys)
     y, _ = f.simulate_batch(ds.input_matrix[data.split - 2 :][None], ds.output[data.split - 2 : data.split][None])
     assert math.isclose(one, float(np.mean(((y[0, 2:] - ds.output[data.split :]) / data.y_std) ** 2)), rel_tol=1e-10)
@@ -168,9 +173,9 @@ def test_kmeans_is_a_lloyd_fixed_point_and_subsample_is_deterministic() -> None:
 def test_known_second_order_narx_is_learnt_and_its_lag_order_matters() -> None:
     """One-step RRSE on fresh data: < 0.05 with the true lags (2, 2); lag 1 cannot represent the system."""
     train, test = second_order(2000, 0, "train"), second_order(800, 1, "test")
-    kw = {**FAST, "epochs": 150, "free_run_epochs": 0, "patience": 150, "n_centers": 12}
-    good = RBFPipeline(ylag=2, xlag=2, **kw).fit(train)
-    bad = RBFPipeline(ylag=1, xlag=1, **kw).fit(train)
+    kw = {**FAST, "one_step__epochs": 150, "free_run__epochs": 0, "stopping__patience": 150, "network__n_centers": 12}
+    good = rbf(ylag=2, xlag=2, **kw).fit(train)
+    bad = rbf(ylag=1, xlag=1, **kw).fit(train)
     e_good = _rrse(test.output, good.predict_one_step(test), 2)
     e_bad = _rrse(test.output, bad.predict_one_step(test), 2)
     assert e_good < 0.05, e_good
@@ -185,7 +190,7 @@ def test_per_input_lags_layout_and_errors() -> None:
     for k in range(3, n):
         y[k] = 0.5 * y[k - 1] + np.tanh(u[k - 3]) + 0.3 * v[k - 1]
     ds = Dataset(name="d", t=np.arange(n) * DT, inputs={"u": u, "v": v}, output=y, output_name="y")
-    f = RBFPipeline(ylag=1, xlag=[3, 1], **{**FAST, "epochs": 5, "free_run_epochs": 1}).fit(ds)
+    f = rbf(ylag=1, xlag=[3, 1], **{**FAST, "one_step__epochs": 5, "free_run__epochs": 1}).fit(ds)
     assert f.regressor_names() == ["y(k-1)", "u(k-1)", "u(k-2)", "u(k-3)", "v(k-1)"]
     assert f.max_lag == 3 and f.n_regressors == 5 and f.xlag == [3, 1]
     X = lagged_regressors(y, np.column_stack([u, v]), 1, (3, 1))
@@ -206,7 +211,7 @@ def test_per_input_lags_layout_and_errors() -> None:
         ([2, "a"], "xlag"),
     ]:
         with pytest.raises(ValueError, match=match):
-            RBFPipeline(xlag=bad, **FAST).fit(ds)
+            rbf(xlag=bad, **FAST).fit(ds)
     assert input_lags(2, 3) == (2, 2, 2)
 
 
@@ -229,7 +234,12 @@ def test_min_improvement_stops_a_stalled_phase_but_keeps_the_lowest_loss() -> No
 def test_time_budget_stops_with_a_usable_model(caplog) -> None:
     ds = second_order(800, 0)
     with caplog.at_level(logging.INFO, logger="workbench.rbf"):
-        f = RBFPipeline(ylag=2, xlag=2, **{**FAST, "epochs": 100_000, "patience": 100_000}, time_budget_s=0.5).fit(ds)
+        f = rbf(
+            ylag=2,
+            xlag=2,
+            **{**FAST, "one_step__epochs": 100_000, "stopping__patience": 100_000},
+            stopping__time_budget_s=0.5,
+        ).fit(ds)
     tr = f.training_
     assert tr.success and tr.stopped_early
     assert "time budget" in tr.message and "time_budget_s=0.5" in tr.message
@@ -240,18 +250,26 @@ def test_time_budget_stops_with_a_usable_model(caplog) -> None:
     assert not sim.diverged and np.all(np.isfinite(sim.y))
     assert any("time budget" in r.getMessage() for r in caplog.records if r.name == "workbench.rbf")
     # a budget smaller than the initialisation: no epoch at all, the least-squares initial network
-    g = RBFPipeline(ylag=2, xlag=2, **FAST, time_budget_s=1e-9).fit(ds)
+    g = rbf(ylag=2, xlag=2, **FAST, stopping__time_budget_s=1e-9).fit(ds)
     assert g.training_.success and g.training_.epochs_one_step == 0 and g.training_.best_epoch == 0
     assert np.all(np.isfinite(g.simulate(second_order(300, 1)).y))
     with pytest.raises(ValueError, match="time_budget_s"):
-        RBFPipeline(**FAST, time_budget_s=0).fit(ds)
+        rbf(**FAST, stopping__time_budget_s=0).fit(ds)
 
 
 def test_log_reports_progress_elapsed_and_eta(caplog) -> None:
     with caplog.at_level(logging.INFO, logger="workbench.rbf"):
-        RBFPipeline(ylag=2, xlag=2, **{**FAST, "epochs": 8, "free_run_epochs": 4, "log_every": 2, "patience": 100}).fit(
-            second_order(400, 0)
-        )
+        rbf(
+            ylag=2,
+            xlag=2,
+            **{
+                **FAST,
+                "one_step__epochs": 8,
+                "free_run__epochs": 4,
+                "runtime__log_every": 2,
+                "stopping__patience": 100,
+            },
+        ).fit(second_order(400, 0))
     lines = [r.getMessage() for r in caplog.records if r.name == "workbench.rbf" and "rbf epoch" in r.getMessage()]
     pat = re.compile(
         r"rbf epoch (\d+) \((one-step|free-run) (\d+)/(\d+)\): train loss \S+, held-out loss \S+, "
@@ -280,8 +298,15 @@ def test_log_reports_progress_elapsed_and_eta(caplog) -> None:
 
 def test_bounded_epochs_are_deterministic() -> None:
     ds = second_order(900, 2)
-    kw = dict(FAST, epochs=6, free_run_epochs=3, max_batches=3, windows_per_epoch=4, heldout_window=25)
-    a, b = RBFPipeline(ylag=2, xlag=2, **kw).fit(ds), RBFPipeline(ylag=2, xlag=2, **kw).fit(ds)
+    kw = dict(
+        FAST,
+        one_step__epochs=6,
+        free_run__epochs=3,
+        one_step__max_batches=3,
+        free_run__windows_per_epoch=4,
+        free_run__heldout_window=25,
+    )
+    a, b = rbf(ylag=2, xlag=2, **kw).fit(ds), rbf(ylag=2, xlag=2, **kw).fit(ds)
     sa, sb = a.state_dict(), b.state_dict()
     assert all(torch.equal(sa[k], sb[k]) for k in sa)
     for k in a.loss_history_:
@@ -291,26 +316,33 @@ def test_bounded_epochs_are_deterministic() -> None:
 @pytest.mark.parametrize(
     "kw,match",
     [
-        ({"max_batches": 0}, "max_batches"),
-        ({"windows_per_epoch": 0}, "windows_per"),
-        ({"heldout_window": -1}, "heldout_window"),
-        ({"kmeans_points": 3}, "kmeans_points"),
-        ({"min_improvement": 1.0}, "min_improvement"),
-        ({"time_budget_s": "soon"}, "time_budget_s"),
+        ({"one_step__max_batches": 0}, "max_batches"),
+        ({"free_run__windows_per_epoch": 0}, "windows_per"),
+        ({"free_run__heldout_window": -1}, "heldout_window"),
+        ({"network__kmeans_points": 3}, "kmeans_points"),
+        ({"stopping__min_improvement": 1.0}, "min_improvement"),
+        ({"stopping__time_budget_s": "soon"}, "time_budget_s"),
     ],
 )
 def test_bad_scale_parameters(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
-        RBFPipeline(**{**FAST, **kw}).fit(second_order(200, 0))
+        rbf(**{**FAST, **kw}).fit(second_order(200, 0))
 
 
 def test_config_takes_per_input_lags_and_budget(compose_cfg) -> None:
     from hydra.utils import instantiate
 
-    cfg = compose_cfg(["catalog.rbf.xlag=[1,2,1]", "catalog.rbf.time_budget_s=null", "catalog.rbf.max_batches=8"])
-    p = instantiate(cfg.catalog.rbf, _convert_="all")
-    assert isinstance(p, RBFPipeline) and p.xlag == [1, 2, 1] and p.time_budget_s is None and p.max_batches == 8
+    overrides = [
+        "catalog.rbf.xlag=[1,2,1]",
+        "catalog.rbf.stopping.time_budget_s=null",
+        "catalog.rbf.one_step.max_batches=8",
+    ]
+    p = instantiate(compose_cfg(overrides).catalog.rbf, _convert_="all")
+    assert isinstance(p, RBFPipeline) and p.xlag == [1, 2, 1]
+    assert p.stopping.time_budget_s is None and p.one_step.max_batches == 8
     default = instantiate(compose_cfg([]).catalog.rbf, _convert_="all")
     assert default.get_params() == {**RBFPipeline().get_params(), "seed": default.seed}  # the constructor's defaults
     with pytest.raises(Exception, match="time_budget_s"):
-        compose_cfg(["catalog.rbf.time_budget_s=soon"])
+        compose_cfg(["catalog.rbf.stopping.time_budget_s=soon"])
+    with pytest.raises(Exception, match="time_budget_s"):
+        compose_cfg(["catalog.rbf.time_budget_s=120"])  # the flat key of earlier versions: unknown

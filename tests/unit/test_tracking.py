@@ -19,7 +19,7 @@ from workbench.tracking import APPLICATION_ID, TrackingOptions, write_recording 
 from workbench.tracking import blueprint as bp  # noqa: E402
 from workbench.tracking import paths as P  # noqa: E402
 
-FAST = ["catalog.rbf.epochs=20", "catalog.rbf.free_run_epochs=5"]
+FAST = ["catalog.rbf.one_step.epochs=20", "catalog.rbf.free_run.epochs=5"]
 RERUN = Path(sys.executable).with_name("rerun")
 
 

@@ -32,7 +32,7 @@ from workbench.tracking import paths as P  # noqa: E402
 from workbench.tracking import ranges as R  # noqa: E402
 from workbench.tracking.recording import OUTPUT_PAD  # noqa: E402
 
-FAST = ["catalog.rbf.epochs=20", "catalog.rbf.free_run_epochs=5", "pipelines=[classical,cluster]"]
+FAST = ["catalog.rbf.one_step.epochs=20", "catalog.rbf.free_run.epochs=5", "pipelines=[classical,cluster]"]
 SET, PIPE, K = "sine_1hz", "classical", 300
 
 

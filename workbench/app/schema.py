@@ -20,6 +20,7 @@ from typing import Any, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, OmegaConf
 
+from workbench.core.parts import Part
 from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.experiment.compensation import CompensationSettings
 from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
@@ -29,7 +30,6 @@ from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.linear import ARXPipeline, OEPipeline
 from workbench.pipelines.neural_ss import NeuralSSPipeline
-from workbench.pipelines.parts import Part
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
 from workbench.tracking.options import TrackingOptions
@@ -64,7 +64,7 @@ def _default(value: Any) -> Any:
 def schema_of(cls: type, target: str | None = None, name: str | None = None) -> type:
     """A dataclass mirroring ``cls.__init__`` with ``_target_`` = ``target`` (default: the class's import path).
 
-    A parameter whose default is a pipeline part (a :class:`workbench.pipelines.parts.Part` dataclass) becomes a
+    A parameter whose default is a pipeline part (a :class:`workbench.core.parts.Part` dataclass) becomes a
     nested schema of that part's class with the default's values, so ``catalog.cluster.refinement.bogus=1`` fails
     at composition like a top-level key, and the YAML files need not restate a part's defaults.
     """

@@ -23,11 +23,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from workbench.core.params import constructor_params, params_repr, set_constructor_params
+from workbench.core.parts import ComposedParams, Part
 from workbench.core.validation import check_finite, fraction, integer, positive
 from workbench.data import Dataset
 from workbench.pipelines.arrays import ArrayFit
-from workbench.pipelines.parts import Part
 
 if TYPE_CHECKING:
     from workbench.neural.fitted import NeuralSSFitted
@@ -135,7 +134,7 @@ class SimulationTraining(Part):
             positive(self.time_budget_s, "time_budget_s")
 
 
-class NeuralSSPipeline(ArrayFit):
+class NeuralSSPipeline(ArrayFit, ComposedParams):
     """Neural state-space model trained on the simulation error: ``fit(train: Dataset) -> NeuralSSFitted``.
 
     Parameters
@@ -177,38 +176,6 @@ class NeuralSSPipeline(ArrayFit):
         self.seed = seed
         self.device = device
         self.num_threads = num_threads
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """Constructor parameters in signature order; ``deep``: also ``part__field`` for every part's field."""
-        params = constructor_params(self)
-        if deep:
-            for key, value in list(params.items()):
-                if isinstance(value, Part):
-                    params.update({f"{key}__{k}": v for k, v in value.get_params().items()})
-        return params
-
-    def set_params(self, **params: Any) -> NeuralSSPipeline:
-        """Set constructor parameters by name and part fields as ``part__field``; returns ``self``."""
-        nested: dict[str, dict[str, Any]] = {}
-        unknown = sorted(k for k in params if "__" in k and k not in self.get_params(deep=True))
-        if unknown:
-            raise ValueError(
-                f"{type(self).__name__}: unknown parameter(s) {unknown}; allowed: {list(self.get_params())}"
-            )
-        for key, value in params.items():
-            part, sep, sub = key.partition("__")
-            if sep:
-                nested.setdefault(part, {})[sub] = value
-        set_constructor_params(self, {k: v for k, v in params.items() if "__" not in k})
-        for part, sub in nested.items():
-            try:
-                setattr(self, part, getattr(self, part).replace(**sub))
-            except ValueError as exc:
-                raise ValueError(f"{part}__{exc}") from None
-        return self
-
-    def __repr__(self) -> str:
-        return params_repr(self)
 
     def check_params(self) -> None:
         """ValueError naming the parameter for a bad value (runs first in ``fit``)."""
@@ -263,17 +230,7 @@ class NeuralSSPipeline(ArrayFit):
                 input_names=train.input_names,
                 output_name=train.output_name,
                 s=s,
-                hyper=_plain_params(self),
+                hyper=self.plain_params(),
                 name=self.name,
                 t0=t0,
             )
-
-
-def _plain_params(p: NeuralSSPipeline) -> dict[str, Any]:
-    """The pipeline's parameters as JSON values (parts as dicts)."""
-    out = {}
-    for k, v in p.get_params(deep=False).items():
-        out[k] = (
-            {a: list(b) if isinstance(b, tuple) else b for a, b in v.get_params().items()} if isinstance(v, Part) else v
-        )
-    return out

@@ -16,17 +16,18 @@ bad value raises ValueError whose message starts with the field's name (the appl
 path, e.g. ``catalog.cluster.refinement.mode``). The field names are the names of the numerical core's
 arguments (:func:`workbench.narx.frols.frols`, :func:`workbench.narx.estimation.fit_narx`,
 :func:`workbench.narx.sem.sem_select`, :func:`workbench.pipelines.refinement.refine_model`), so a key is spelled
-the same from the YAML file to the function that uses it.
+the same from the YAML file to the function that uses it. The base, :class:`Part`, lives in :mod:`workbench.core.parts`
+(the RBF network's parts share it) and is imported here under its former name.
 """
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
 
-from workbench.core.validation import fraction, integer, literal_fields, nonnegative, positive
+from workbench.core.parts import Part
+from workbench.core.validation import fraction, integer, nonnegative, positive
 from workbench.data import Dataset
 from workbench.narx.candidates import output_function_lags, output_function_terms
 from workbench.narx.choice import CHOICE_RTOL as DEFAULT_CHOICE_RTOL
@@ -66,30 +67,6 @@ def check_choice(part: Any) -> None:
     nonnegative(part.choice_rtol, "choice_rtol")
     if part.choice == "validation" and part.holdout <= 0:
         raise ValueError(f"holdout must be in (0, 1) with choice 'validation', got {part.holdout!r}")
-
-
-@dataclass(frozen=True)
-class Part:
-    """A typed, immutable pipeline part: ``Literal`` fields and :meth:`check` run when it is built."""
-
-    def __post_init__(self) -> None:
-        literal_fields(self)
-        self.check()
-
-    def check(self) -> None:
-        """Value checks beyond the ``Literal`` fields (ValueError starting with the field name)."""
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """``{field: value}`` in declaration order (scikit-learn's ``get_params``)."""
-        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
-
-    def replace(self, **params: Any) -> Part:
-        """A copy with ``params`` changed and checked; an unknown name -> ValueError listing the fields."""
-        allowed = [f.name for f in dataclasses.fields(self)]
-        unknown = sorted(set(params) - set(allowed))
-        if unknown:
-            raise ValueError(f"{type(self).__name__}: unknown parameter(s) {unknown}; allowed: {allowed}")
-        return dataclasses.replace(self, **params)
 
 
 @dataclass(frozen=True)

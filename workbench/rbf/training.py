@@ -39,6 +39,7 @@ from workbench.rbf.adam import Adam
 from workbench.rbf.fitted import RBFFitted
 from workbench.rbf.kmeans import kmeans, sq_distances
 from workbench.rbf.network import DTYPE, RBFNet, input_lags, lagged_regressors
+from workbench.rbf.parts import FreeRun, Network, OneStep, Stopping
 
 logger = logging.getLogger("workbench.rbf")
 
@@ -49,32 +50,18 @@ PHASES = ("one-step", "free-run")
 
 @dataclass(frozen=True)
 class TrainingSettings:
-    """Validated hyper-parameters of one fit (see ``workbench.pipelines.rbf.RBFPipeline`` for their meaning)."""
+    """The checked settings of one fit (``workbench.pipelines.rbf.RBFPipeline`` documents them): the lags, the
+    parts (:mod:`workbench.rbf.parts`; ``free_run.lr`` resolved), the seed, the progress interval and the device."""
 
     ylag: int
     xlag: int | tuple[int, ...]
-    n_centers: int
-    epochs: int
-    free_run_epochs: int
-    batch_size: int
-    window: int
-    tbptt: int
-    patience: int
-    log_every: int
+    network: Network
+    one_step: OneStep
+    free_run: FreeRun
+    stopping: Stopping
     seed: int
-    lr: float
-    free_run_lr: float
-    width_init: float
-    ridge: float
-    validation_fraction: float
-    linear: bool
+    log_every: int
     device: torch.device
-    max_batches: int | None = None
-    windows_per_epoch: int | None = None
-    heldout_window: int | None = None
-    kmeans_points: int | None = None
-    time_budget_s: float | None = None
-    min_improvement: float = 0.0
 
 
 def mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
@@ -224,20 +211,20 @@ def max_lag(s: TrainingSettings, n_inputs: int) -> int:
 def standardise(y: np.ndarray, U: np.ndarray, s: TrainingSettings) -> Standardised:
     """Split off the held-out tail and standardise; ValueError when no training window remains."""
     L, N = max_lag(s, U.shape[1]), y.shape[0]
-    n_hold = int(round(s.validation_fraction * N))
+    n_hold = int(round(s.stopping.validation_fraction * N))
     split = N - n_hold  # rows k < split train, k >= split held out
     if split - L < 1:
         raise ValueError(
             f"empty training window: {N} samples, max lag {L}, held-out tail {n_hold} "
-            f"(validation_fraction={s.validation_fraction}) leave no training sample"
+            f"(validation_fraction={s.stopping.validation_fraction}) leave no training sample"
         )
     if 0 < n_hold < 2:
         n_hold, split = 0, N
     X = lagged_regressors(y, U, s.ylag, s.xlag)  # rows k = L..N-1
     T = y[L:]
     Xtr, Ttr = X[: split - L], T[: split - L]
-    if Xtr.shape[0] < s.n_centers:
-        raise ValueError(f"n_centers={s.n_centers} exceeds the {Xtr.shape[0]} training regressors")
+    if Xtr.shape[0] < s.network.n_centers:
+        raise ValueError(f"n_centers={s.network.n_centers} exceeds the {Xtr.shape[0]} training regressors")
     x_mean, x_std = Xtr.mean(axis=0), Xtr.std(axis=0)
     x_std = np.where(x_std > 0, x_std, 1.0)  # constant column: unit scale
     y_mean, y_std = float(Ttr.mean()), float(Ttr.std())
@@ -253,12 +240,12 @@ def _tensor(a: Any, device: torch.device) -> torch.Tensor:
 
 def initial_network(Z: np.ndarray, T: np.ndarray, s: TrainingSettings) -> RBFNet:
     """k-means++ centres on ``Z`` (n, D), widths ``width_init``, output layer by ridge least squares."""
-    C0 = kmeans(Z, s.n_centers, seed=s.seed, max_points=s.kmeans_points)
-    lw0 = np.full_like(C0, math.log(s.width_init))
-    Phi = np.exp(-sq_distances(Z / s.width_init, C0 / s.width_init))
-    C = s.n_centers
-    A = np.column_stack([Phi] + ([Z] if s.linear else []) + [np.ones(Phi.shape[0])])
-    reg = s.ridge * max(1.0, float(np.trace(A.T @ A)) / A.shape[1]) * np.eye(A.shape[1])
+    C0 = kmeans(Z, s.network.n_centers, seed=s.seed, max_points=s.network.kmeans_points)
+    lw0 = np.full_like(C0, math.log(s.network.width_init))
+    Phi = np.exp(-sq_distances(Z / s.network.width_init, C0 / s.network.width_init))
+    C = s.network.n_centers
+    A = np.column_stack([Phi] + ([Z] if s.network.linear else []) + [np.ones(Phi.shape[0])])
+    reg = s.network.ridge * max(1.0, float(np.trace(A.T @ A)) / A.shape[1]) * np.eye(A.shape[1])
     reg[-1, -1] = 0.0
     sol = np.linalg.solve(A.T @ A + reg, A.T @ T)
     dev = s.device
@@ -267,7 +254,7 @@ def initial_network(Z: np.ndarray, T: np.ndarray, s: TrainingSettings) -> RBFNet
         _tensor(lw0, dev),
         _tensor(sol[:C], dev),
         _tensor(sol[-1], dev),
-        _tensor(sol[C:-1], dev) if s.linear else None,
+        _tensor(sol[C:-1], dev) if s.network.linear else None,
     )
 
 
@@ -342,14 +329,14 @@ class Trainer:
         self.L = fitted.max_lag
         self.gen = torch.Generator(device="cpu").manual_seed(s.seed)
         self.history = History(s.log_every)
-        self.stopping = EarlyStopping(self.net, s.patience, s.min_improvement)
-        self.clock = clock or Clock(time.perf_counter(), s.time_budget_s)
+        self.stopping = EarlyStopping(self.net, s.stopping.patience, s.stopping.min_improvement)
+        self.clock = clock or Clock(time.perf_counter(), s.stopping.time_budget_s)
         self.success, self.message, self.stopped_early, self.budget_hit = True, "", False, False
 
     @property
     def _after_one_step(self) -> str:
         """What follows the one-step phase (for its ETA line): the free-run phase, if any."""
-        n = self.s.free_run_epochs
+        n = self.s.free_run.epochs
         return f"up to {n} free-run epochs, timed once they start" if n > 0 else ""
 
     def _fail(self, phase: str) -> None:
@@ -362,7 +349,7 @@ class Trainer:
             self.budget_hit = self.stopped_early = True
             logger.info(
                 "rbf: time budget of %.3g s reached after %.1f s (epoch %d); keeping the best parameters",
-                self.s.time_budget_s,
+                self.s.stopping.time_budget_s,
                 self.clock.elapsed(),
                 self.history.epoch,
             )
@@ -375,15 +362,15 @@ class Trainer:
         s, d, dev = self.s, self.data, self.s.device
         Zt, Tt = _tensor(d.Z, dev), _tensor(d.T, dev)
         Ztr, Ttr, Zho, Tho = Zt[: d.n_train], Tt[: d.n_train], Zt[d.n_train :], Tt[d.n_train :]
-        opt = Adam(self.net.parameters(), lr=s.lr)
+        opt = Adam(self.net.parameters(), lr=s.one_step.lr)
         n_tr, epochs = Ztr.shape[0], 0
         self.clock.start_phase()
-        for _ in range(s.epochs):
+        for _ in range(s.one_step.epochs):
             if self._out_of_time():
                 break
             epochs += 1
             bad, tot = False, 0.0
-            for idx in epoch_batches(n_tr, s.batch_size, s.max_batches, self.gen):
+            for idx in epoch_batches(n_tr, s.one_step.batch_size, s.one_step.max_batches, self.gen):
                 idx = idx.to(dev)
                 opt.zero_grad(set_to_none=True)
                 loss = mse(self.net(Ztr[idx]), Ttr[idx])
@@ -402,7 +389,7 @@ class Trainer:
             if bad:
                 self._fail("one-step")
                 break
-            self.history.record(0, tr_loss, ho_loss, self.clock, s.epochs, self._after_one_step)
+            self.history.record(0, tr_loss, ho_loss, self.clock, s.one_step.epochs, self._after_one_step)
             if self.stopping.update(ho_loss, self.history.epoch):
                 self.stopped_early = True
                 break
@@ -418,7 +405,7 @@ class Trainer:
         d, L = self.data, self.L
         if not d.n_hold:
             return math.nan
-        starts, length, skip = heldout_segments(d.split, ys_all.shape[0], self.s.heldout_window)
+        starts, length, skip = heldout_segments(d.split, ys_all.shape[0], self.s.free_run.heldout_window)
         with torch.no_grad():
             Uw, Yw = _windows(Ut[0], starts, L, length), _windows(ys_all, starts, L, length)
             out = self.fitted._run(self.fitted._input_part(Uw), Yw[:, :L].flip(1)[:, : self.s.ylag], L, L + length)
@@ -430,12 +417,12 @@ class Trainer:
         """One epoch of truncated BPTT over random windows of the training part; mean loss, or None if it
         diverged."""
         s, d, L = self.s, self.data, self.L
-        starts, W = window_starts(d.split, L, s.window, s.windows_per_epoch, self.gen)
+        starts, W = window_starts(d.split, L, s.free_run.window, s.free_run.windows_per_epoch, self.gen)
         Uw, Yw = _windows(Ut[0], starts, L, W), _windows(ys_all, starts, L, W)  # (B, L+W, m), (B, L+W)
         hist_y = Yw[:, :L].flip(1)[:, : s.ylag]
         tot, cnt = 0.0, 0
-        for a in range(L, L + W, s.tbptt):
-            b = min(a + s.tbptt, L + W)
+        for a in range(L, L + W, s.free_run.tbptt):
+            b = min(a + s.free_run.tbptt, L + W)
             opt.zero_grad(set_to_none=True)
             out = self.fitted._run(self.fitted._input_part(Uw), hist_y, a, b)
             loss = mse(out, Yw[:, a:b])
@@ -457,11 +444,11 @@ class Trainer:
         ys_all = _tensor((self.y - d.y_mean) / d.y_std, s.device)
         if d.n_hold:
             self.stopping.restart(self._heldout_free_run(Ut, ys_all))
-        opt = Adam(self.net.parameters(), lr=s.free_run_lr)
+        opt = Adam(self.net.parameters(), lr=s.free_run.lr)
         self.stopping.since = 0
         epochs = 0
         self.clock.start_phase()
-        for _ in range(s.free_run_epochs):
+        for _ in range(s.free_run.epochs):
             if self._out_of_time():
                 break
             epochs += 1
@@ -470,7 +457,7 @@ class Trainer:
             if tr_loss is None or (d.n_hold and not math.isfinite(ho_loss)):
                 self._fail("free-run")
                 break
-            self.history.record(1, tr_loss, ho_loss, self.clock, s.free_run_epochs)
+            self.history.record(1, tr_loss, ho_loss, self.clock, s.free_run.epochs)
             if self.stopping.update(ho_loss if d.n_hold else tr_loss, self.history.epoch):
                 self.stopped_early = True
                 break
@@ -491,10 +478,10 @@ def train(
 ) -> RBFFitted:
     """Fit an RBF-NARX model to output ``y`` (N,) and inputs ``U`` (N, m); the report goes to ``training_``.
 
-    ``t0`` (``time.perf_counter``) starts the clock of ``s.time_budget_s`` and of ``fit_time_s``.
+    ``t0`` (``time.perf_counter``) starts the clock of ``s.stopping.time_budget_s`` and of ``fit_time_s``.
     Longer than the usual 60 lines because a third of it is the fitted model's keyword list; the steps
     themselves are helpers (``standardise``, ``initial_network``, the training phases)."""
-    clock = Clock(t0, s.time_budget_s)
+    clock = Clock(t0, s.stopping.time_budget_s)
     data = standardise(y, U, s)
     net = initial_network(data.Z[: data.n_train], data.T[: data.n_train], s)
     fitted = RBFFitted(
@@ -517,12 +504,12 @@ def train(
         data.split,
         data.n_hold,
         data.Z.shape[1],
-        s.n_centers,
+        s.network.n_centers,
         clock.elapsed(),
     )
     trainer = Trainer(fitted, data, y, U, s, clock)
     ep1 = trainer.one_step_phase()
-    run2 = trainer.success and s.free_run_epochs > 0 and not trainer.budget_hit
+    run2 = trainer.success and s.free_run.epochs > 0 and not trainer.budget_hit
     ep2 = trainer.free_run_phase() if run2 else 0
     fit_time = clock.elapsed()
     st = trainer.stopping
@@ -533,7 +520,8 @@ def train(
         )
         if trainer.budget_hit:
             message = (
-                f"stopped on the time budget (time_budget_s={s.time_budget_s:g}) after {fit_time:.1f} s: " + message
+                f"stopped on the time budget (time_budget_s={s.stopping.time_budget_s:g}) after {fit_time:.1f} s: "
+                + message
             )
     logger.info("rbf: %s (%.2f s)", message, fit_time)
     fitted.loss_history_ = trainer.history.arrays()
