@@ -9,5 +9,5 @@ defaults:
   - _self_
 data:
   training_record: benchmark
-  n_periods: 4
+  multisine: {n_periods: 4}
   aux: []

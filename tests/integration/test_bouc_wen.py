@@ -13,14 +13,14 @@ import numpy as np
 import pytest
 
 from workbench.app.main import run
-from workbench.data import BoucWenData, save_csv
+from workbench.data import BoucWenData, Multisine, Sweep, save_csv
 
-SIZES = dict(samples_per_period=1024, n_periods=3, sweep_rate=50.0)
+SIZES = {"multisine": {"samples_per_period": 1024, "n_periods": 3}, "sweep": {"rate": 50.0}}
 TINY = [
     "experiment=bouc_wen",
     "tracking=off",
     "pipelines=[classical,cluster,rbf]",
-    *(f"data.{k}={v}" for k, v in SIZES.items()),
+    *(f"data.{part}.{k}={v}" for part, values in SIZES.items() for k, v in values.items()),
     "catalog.classical.selection.n_terms=12",
     # the 12 terms the criterion takes (the held-out choice keeps fewer, none of them sign(Δy)/|Δy| on this
     # short record): the output-driven model whose bounding structure this test checks
@@ -100,7 +100,9 @@ def _write(bundle, root: Path) -> dict[str, str]:
 
 
 def test_csv_round_trip_through_data_csv_gives_the_same_results(tiny, compose_cfg, tmp_path: Path) -> None:
-    raw = BoucWenData(**SIZES, scaling="none").build(0)  # the physical records of seed 0
+    raw = BoucWenData(multisine=Multisine(**SIZES["multisine"]), sweep=Sweep(**SIZES["sweep"]), scaling="none").build(
+        0
+    )  # the physical records of seed 0
     files = _write(raw, tmp_path)
     val = ",".join(f"{k}:'{v}'" for k, v in files.items() if k != "identification")
     over = [o for o in TINY if not o.startswith("data.")] + [

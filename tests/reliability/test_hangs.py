@@ -192,10 +192,10 @@ def test_a_tiny_dt_is_guarded_like_n_samples():
 
 
 def test_oscillator_sizes_are_guarded_up_front():
-    from workbench.data import BoucWenData
+    from workbench.data import BoucWenData, Multisine
 
     with no_hang(20), pytest.raises(ValueError, match=r"limit of 5000000 samples"):
-        BoucWenData(samples_per_period=100_000, n_periods=1000).build(0)
+        BoucWenData(multisine=Multisine(samples_per_period=100_000, n_periods=1000)).build(0)
 
 
 @pytest.mark.parametrize(

@@ -296,9 +296,9 @@ def test_a_data_cache_entry_that_would_block_is_regenerated(tmp_path, entry):
         import json
         import os
         from pathlib import Path
-        from workbench.data import BoucWenData
+        from workbench.data import BoucWenData, Multisine, Sweep
         from workbench.data.cache import cached_build, recipe, recipe_key
-        b = BoucWenData(samples_per_period=512, n_periods=3, sweep_rate=60.0, upsample=20)
+        b = BoucWenData(multisine=Multisine(samples_per_period=512, n_periods=3), sweep=Sweep(rate=60.0), upsample=20)
         key = recipe_key(recipe(b, 0))
         p = Path("cache") / (key + {".json" if entry.startswith("json") else ".npz"!r})
         p.parent.mkdir()

@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from workbench import pipelines
+from workbench.core.parts import plain_part
 from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.narx.criteria import CRITERIA, RULES
 from workbench.narx.sem import SEM_CRITERIA
@@ -176,7 +177,7 @@ def _yaml_defaults_differ(values: dict, defaults: dict, where: str) -> list[str]
         assert key in defaults, f"{where}.{key} is not a constructor parameter"
         default = defaults[key]
         if isinstance(default, Part):
-            out += _yaml_defaults_differ(value, default.get_params(), f"{where}.{key}")
+            out += _yaml_defaults_differ(value, plain_part(default), f"{where}.{key}")
         elif value != default:
             out.append(f"{where}.{key}: {value!r} != {default!r}")
     return out

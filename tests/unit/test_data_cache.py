@@ -9,10 +9,10 @@ import logging
 import numpy as np
 import pytest
 
-from workbench.data import BoucWenData, MRDamperData
+from workbench.data import BoucWenData, MRDamperData, Multisine, Sweep
 from workbench.data.cache import cached_build, recipe, recipe_key
 
-SMALL = dict(samples_per_period=256, n_periods=2, sweep_rate=150.0, upsample=4)
+SMALL = dict(multisine=Multisine(samples_per_period=256, n_periods=2), sweep=Sweep(rate=150.0), upsample=4)
 
 
 class Counting(BoucWenData):
@@ -44,13 +44,19 @@ def test_second_build_is_a_verified_hit_with_the_same_arrays(builder, tmp_path) 
     assert again.fingerprint == first.fingerprint
     np.testing.assert_array_equal(again.identification.output, first.identification.output)
     record = json.loads(_paths(tmp_path, builder, 3)[1].read_text())
-    assert record["recipe"]["params"]["samples_per_period"] == 256 and record["fingerprint"] == first.fingerprint
+    assert (
+        record["recipe"]["params"]["multisine"]["samples_per_period"] == 256
+        and record["fingerprint"] == first.fingerprint
+    )
 
 
 def test_other_settings_or_seed_are_other_recipes(builder, tmp_path) -> None:
     cached_build(builder, 3, tmp_path)
     assert cached_build(builder, 4, tmp_path)[1] == "stored"
-    assert cached_build(Counting(**{**SMALL, "rms": 40.0}), 3, tmp_path)[1] == "stored"
+    assert (
+        cached_build(Counting(**{**SMALL, "multisine": SMALL["multisine"].replace(rms=40.0)}), 3, tmp_path)[1]
+        == "stored"
+    )
     assert Counting.builds == 3
     assert len(list(tmp_path.glob("*.npz"))) == 3
 

@@ -9,11 +9,11 @@ import numpy as np
 import pytest
 
 from workbench.core.validation import as_generator
-from workbench.data import BoucWenData, CSVData, save_csv
+from workbench.data import BoucWenData, CSVData, Multisine, Sweep, save_csv
 from workbench.systems import bouc_wen as bw
 from workbench.systems import excitations as ex
 
-SMALL = dict(samples_per_period=512, n_periods=3, sweep_rate=60.0, upsample=20)
+SMALL = dict(multisine=Multisine(samples_per_period=512, n_periods=3), sweep=Sweep(rate=60.0), upsample=20)
 
 
 @pytest.fixture(scope="module")
@@ -65,17 +65,19 @@ def test_same_seed_same_fingerprint_and_other_seed_new_phases() -> None:
 @pytest.mark.parametrize(
     "kw,match",
     [
-        ({"validation_periods": 3}, r"validation_periods=3 leaves no identification period"),
+        ({"multisine": {"validation_periods": 3}}, r"validation_periods=3 leaves no identification period"),
         ({"validation": ["test"]}, r"validation: \['test'\] must be distinct names out of"),
         ({"aux": ["w"]}, r"aux: unknown channel\(s\) \['w'\]"),
         ({"noise_std": -1.0}, r"noise_std must be >= 0"),
-        ({"n_periods": 0}, r"n_periods must be an integer >= 1"),
+        ({"multisine": {"n_periods": 0}}, r"n_periods must be an integer >= 1"),
         ({"params": {"A": 1.0}}, r"params: unknown Bouc–Wen parameter.*system=noel_schoukens_2016"),
         ({"scaling": "std"}, r"unknown scaling 'std'"),
     ],
 )
 def test_bad_settings(kw, match) -> None:
     with pytest.raises(ValueError, match=match):
+        if "multisine" in kw:  # a bad part field is refused when the part is built
+            kw = {"multisine": SMALL["multisine"].replace(**kw["multisine"])}
         BoucWenData(**{**SMALL, **kw}).build(0)
 
 
@@ -126,10 +128,13 @@ def test_csv_round_trip_gives_the_same_bundle(small, tmp_path: Path) -> None:
 def test_tiny_preset_sizes_each_data_source(compose_cfg) -> None:
     """experiment=tiny takes its record sizes from conf/preset/tiny_<data>.yaml (issue 15, item 9)."""
     bwc = compose_cfg(["experiment=tiny", "data=bouc_wen", "system=noel_schoukens_2016"])
-    assert bwc.data.samples_per_period == 1024 and bwc.data.n_periods == 3
+    assert bwc.data.multisine.samples_per_period == 1024 and bwc.data.multisine.n_periods == 3
     assert compose_cfg(["experiment=tiny"]).data.n_samples == 900
     assert compose_cfg(["experiment=tiny", "data=mr_damper_sine"]).data.n_samples == 900
-    assert compose_cfg([]).data.n_samples == 4000 and compose_cfg(["data=bouc_wen"]).data.samples_per_period == 8192
+    assert (
+        compose_cfg([]).data.n_samples == 4000
+        and compose_cfg(["data=bouc_wen"]).data.multisine.samples_per_period == 8192
+    )
 
 
 # -- the benchmark's measured training record (workbench/data/records) ---------------------------------------------
@@ -142,7 +147,7 @@ def _record_columns() -> np.ndarray:
     return np.loadtxt(BENCHMARK_TRAINING_RECORD, delimiter=",", skiprows=1, usecols=(1, 2))
 
 
-SHORT = {"samples_per_period": 1024, "n_periods": 3, "sweep_f1": 20.0, "sweep_rate": 40.0}
+SHORT = {"multisine": Multisine(samples_per_period=1024, n_periods=3), "sweep": Sweep(f1=20.0, rate=40.0)}
 
 
 def test_the_measured_record_gives_the_training_periods_and_the_test_sets_stay_simulated():

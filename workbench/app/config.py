@@ -219,9 +219,14 @@ def data_builder(cfg: Any) -> Any:
         key = getattr(exc, "full_key", None)
         raise ConfigError(f"{key or 'data'}: {str(exc).splitlines()[0]}") from None
     check_keys(node, "data", targets("data"))
-    cls, kwargs = TARGETS[node["_target_"]], _kwargs(node, "data")
+    cls = TARGETS[node["_target_"]]
     try:
-        return cls(**kwargs)
+        parts = build_parts(node, "data")
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    kwargs = _kwargs({k: v for k, v in node.items() if k not in parts}, "data")
+    try:
+        return cls(**kwargs, **parts)
     except Exception as exc:
         raise ConfigError(f"data: {exc}") from exc
 
@@ -274,11 +279,10 @@ def _named(exc: BaseException, where: str) -> ValueError:
     return ValueError(f"{where}.{msg}" if first.isidentifier() and " must " in msg else f"{where}: {msg}")
 
 
-def build_pipeline(node: dict[str, Any], where: str) -> Any:
-    """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
-    the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
+def build_parts(node: Mapping[str, Any], where: str) -> dict[str, Any]:
+    """Every part of a pipeline's or data builder's node (a nested ``_target_`` node of a part class), built and
+    checked; ValueError naming the config key (``where.refinement.mode must be …``)."""
     parts = {}
-    cls = target_class(node, where, targets("pipeline"))
     for key, sub in node.items():
         if isinstance(sub, Mapping) and "_target_" in sub:
             check_keys(sub, f"{where}.{key}", targets("part"))
@@ -287,6 +291,14 @@ def build_pipeline(node: dict[str, Any], where: str) -> Any:
                 parts[key] = TARGETS[sub["_target_"]](**part_kwargs)
             except Exception as exc:
                 raise _named(exc, f"{where}.{key}") from None
+    return parts
+
+
+def build_pipeline(node: dict[str, Any], where: str) -> Any:
+    """The pipeline of one catalog entry: each part (a nested ``_target_`` node) built and checked first, then
+    the pipeline and its :meth:`check_params`; every error names the config key (``where.refinement.mode``)."""
+    cls = target_class(node, where, targets("pipeline"))
+    parts = build_parts(node, where)
     kwargs = _kwargs({k: v for k, v in node.items() if k not in parts}, where)
     try:
         pipeline = cls(**kwargs, **parts)

@@ -29,7 +29,7 @@ from workbench.data.bundle import BUNDLE_KIND, BUNDLE_VERSION, DataBundle, finge
 from workbench.data.channels import channel_unit, derive_channel, make_dataset
 from workbench.data.damper import DAMPER_UNITS, VALIDATION_SETS, MRDamperData
 from workbench.data.noise import add_noise
-from workbench.data.oscillator import OSCILLATOR_UNITS, BoucWenData
+from workbench.data.oscillator import OSCILLATOR_UNITS, BoucWenData, Multisine, Sweep
 from workbench.data.recorded import CSVData, read_csv, save_csv
 from workbench.data.scaling import SCALING_KINDS, Scaling
 
@@ -42,9 +42,11 @@ __all__ = [
     "DataBundle",
     "Dataset",
     "MRDamperData",
+    "Multisine",
     "OSCILLATOR_UNITS",
     "SCALING_KINDS",
     "Scaling",
+    "Sweep",
     "VALIDATION_SETS",
     "add_noise",
     "channel_unit",

@@ -17,6 +17,7 @@ import numpy as np
 
 from workbench.core.dataset import Dataset
 from workbench.core.params import constructor_params
+from workbench.core.parts import Part, plain_part
 from workbench.core.progress import Progress
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_total_samples
@@ -63,6 +64,68 @@ def _number(value: Any, name: str, low: float = 0.0, strict: bool = True) -> flo
     return v
 
 
+@dataclass(frozen=True)
+class Multisine(Part):
+    """The random-phase multisines of the training record and of the ``multisine_test`` set.
+
+    Parameters
+    ----------
+    samples_per_period : int
+        Samples per period (>= 2), at ``fs``.
+    n_periods : int
+        Training periods after the transient (>= 1); the last ``validation_periods`` of them form the validation set
+        ``"validation"``, the others the identification set.
+    validation_periods : int
+        Training periods held out as the set ``"validation"`` (>= 0; >= 1 when that set is listed).
+    transient_periods : int
+        Periods dropped before the training and test periods (>= 0).
+    test_periods : int
+        Periods of ``"multisine_test"`` (>= 1), new phases.
+    band : (float, float)
+        Excited band, Hz.
+    rms : float
+        RMS of the force u, N (> 0).
+    """
+
+    samples_per_period: int = 8192
+    n_periods: int = 5
+    validation_periods: int = 1
+    transient_periods: int = 1
+    test_periods: int = 1
+    band: Sequence[float] = (5.0, 150.0)
+    rms: float = 50.0
+
+    def check(self) -> None:
+        """ValueError naming the field for a bad value."""
+        _count(self.samples_per_period, "samples_per_period", 2)
+        _count(self.n_periods, "n_periods", 1)
+        _count(self.validation_periods, "validation_periods", 0)
+        _count(self.transient_periods, "transient_periods", 0)
+        _count(self.test_periods, "test_periods", 1)
+        _number(self.rms, "rms")
+
+
+@dataclass(frozen=True)
+class Sweep(Part):
+    """The ``sine_sweep`` test set: a linear sweep from rest (:func:`workbench.systems.excitations.sine_sweep`
+    checks the values when the data are built).
+
+    Parameters
+    ----------
+    f0, f1 : float
+        First and last frequency, Hz.
+    rate : float
+        Sweep rate, Hz/s.
+    amplitude : float
+        Amplitude of the force u, N.
+    """
+
+    f0: float = 5.0
+    f1: float = 150.0
+    rate: float = 5.0
+    amplitude: float = 50.0
+
+
 class BoucWenData:
     """Benchmark-like data of the Bouc–Wen oscillator; ``build(seed) -> DataBundle``.
 
@@ -71,15 +134,15 @@ class BoucWenData:
     :func:`workbench.systems.bouc_wen.multisine_record` / ``sweep_record`` (Newmark at
     ``upsample`` × ``fs``, FIR decimation). Records:
 
-    - training: a random-phase multisine (``band`` Hz, RMS ``rms`` N, ``samples_per_period``
-      samples per period), ``transient_periods`` dropped, then ``n_periods`` periods; the
-      last ``validation_periods`` of them form the validation set ``"validation"`` (for
+    - training: a random-phase multisine (part ``multisine``: ``band`` Hz, RMS ``rms`` N,
+      ``samples_per_period`` samples per period), ``transient_periods`` dropped, then ``n_periods``
+      periods; the last ``validation_periods`` of them form the validation set ``"validation"`` (for
       model choices), the others the identification set. Output noise of std
       ``noise_std`` [m] on the training periods only.
-    - ``"multisine_test"``: ``test_periods`` periods of a multisine with new phases
+    - ``"multisine_test"``: ``multisine.test_periods`` periods of a multisine with new phases
       (same transient handling), noise-free;
-    - ``"sine_sweep"``: a linear sweep ``sweep_f0``–``sweep_f1`` Hz at ``sweep_rate`` Hz/s,
-      amplitude ``sweep_amplitude`` N, from rest, noise-free.
+    - ``"sine_sweep"``: a linear sweep (part ``sweep``) ``f0``–``f1`` Hz at ``rate`` Hz/s,
+      amplitude ``amplitude`` N, from rest, noise-free.
 
     ``validation`` lists which of the three sets to build, in order. The system's
     declarations: loops u–y and y–z (when ``z`` is recorded), no multi-valued input.
@@ -102,17 +165,8 @@ class BoucWenData:
         params: str | Mapping[str, float] = "noel_schoukens_2016",
         fs: float = 750.0,
         upsample: int = 20,
-        samples_per_period: int = 8192,
-        n_periods: int = 5,
-        validation_periods: int = 1,
-        transient_periods: int = 1,
-        test_periods: int = 1,
-        band: Sequence[float] = (5.0, 150.0),
-        rms: float = 50.0,
-        sweep_f0: float = 5.0,
-        sweep_f1: float = 150.0,
-        sweep_rate: float = 5.0,
-        sweep_amplitude: float = 50.0,
+        multisine: Multisine = Multisine(),
+        sweep: Sweep = Sweep(),
         noise_std: float = TRAINING_NOISE_STD,
         aux: Sequence[str] = ("z",),
         scaling: str = "maxabs",
@@ -122,17 +176,8 @@ class BoucWenData:
         self.params = params
         self.fs = fs
         self.upsample = upsample
-        self.samples_per_period = samples_per_period
-        self.n_periods = n_periods
-        self.validation_periods = validation_periods
-        self.transient_periods = transient_periods
-        self.test_periods = test_periods
-        self.band = band
-        self.rms = rms
-        self.sweep_f0 = sweep_f0
-        self.sweep_f1 = sweep_f1
-        self.sweep_rate = sweep_rate
-        self.sweep_amplitude = sweep_amplitude
+        self.multisine = multisine
+        self.sweep = sweep
         self.noise_std = noise_std
         self.aux = aux
         self.scaling = scaling
@@ -145,8 +190,8 @@ class BoucWenData:
         return self.training_record is None
 
     def get_params(self) -> dict[str, Any]:
-        """The constructor parameters as a JSON-friendly dict."""
-        return {k: _plain(v) for k, v in constructor_params(self).items()}
+        """The constructor parameters as a JSON-friendly dict (each part as a ``{field: value}`` object)."""
+        return {k: _plain(plain_part(v) if isinstance(v, Part) else v) for k, v in constructor_params(self).items()}
 
     def _checked(self) -> _Settings:
         """The settings, checked (ValueError naming the offending one)."""
@@ -157,8 +202,12 @@ class BoucWenData:
                 f"params: {exc} (the oscillator's parameters: system=noel_schoukens_2016, "
                 f"which experiment=bouc_wen selects)"
             ) from None
-        n_periods = _count(self.n_periods, "n_periods", 1)
-        n_val = _count(self.validation_periods, "validation_periods", 0)
+        ms = self.multisine
+        for key, cls in (("multisine", Multisine), ("sweep", Sweep)):
+            if not isinstance(getattr(self, key), cls):
+                raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {getattr(self, key)!r}")
+        n_periods = _count(ms.n_periods, "n_periods", 1)
+        n_val = _count(ms.validation_periods, "validation_periods", 0)
         check_scaling_kind(self.scaling)
         aux = _str_list(self.aux, "aux")
         bad = [a for a in aux if a not in AUX_CHANNELS]
@@ -172,9 +221,9 @@ class BoucWenData:
         if "validation" in validation and n_val < 1:
             raise ValueError("validation set 'validation' needs validation_periods >= 1")
         n_val = n_val if "validation" in validation else 0
-        n = _count(self.samples_per_period, "samples_per_period", 2)
-        n_tr = _count(self.transient_periods, "transient_periods", 0)
-        n_test = _count(self.test_periods, "test_periods", 1)
+        n = _count(ms.samples_per_period, "samples_per_period", 2)
+        n_tr = _count(ms.transient_periods, "transient_periods", 0)
+        n_test = _count(ms.test_periods, "test_periods", 1)
         check_total_samples(
             n * (2 * n_tr + n_periods + n_test),
             f"samples_per_period={n} with n_periods={n_periods}, transient_periods={n_tr}, test_periods={n_test}",
@@ -194,8 +243,8 @@ class BoucWenData:
             n_tr=n_tr,
             n_test=n_test,
             noise_std=_number(self.noise_std, "noise_std", strict=False),
-            rms=_number(self.rms, "rms"),
-            band=tuple(float(b) for b in self.band) if isinstance(self.band, Sequence) else (),
+            rms=_number(ms.rms, "rms"),
+            band=tuple(float(b) for b in ms.band) if isinstance(ms.band, Sequence) else (),
             aux=aux,
             validation=validation,
             training_record=record,
@@ -220,9 +269,8 @@ class BoucWenData:
         g_train, g_test, g_noise = as_generator(seed).spawn(3)
         train_ms = multisine(g_train, n=st.n, fs=st.fs, band=st.band, rms=st.rms)
         test_ms = multisine(g_test, n=st.n, fs=st.fs, band=st.band, rms=st.rms)
-        sweep = sine_sweep(
-            f0=self.sweep_f0, f1=self.sweep_f1, rate=self.sweep_rate, amplitude=self.sweep_amplitude, fs=st.fs
-        )
+        sw = self.sweep
+        sweep = sine_sweep(f0=sw.f0, f1=sw.f1, rate=sw.rate, amplitude=sw.amplitude, fs=st.fs)
         recipe = {
             "system": "bouc_wen",
             "params_name": self.params if isinstance(self.params, str) else None,
@@ -246,7 +294,7 @@ class BoucWenData:
         how_ms = {
             "kind": "multisine",
             "band_hz": list(st.band),
-            "rms": float(self.rms),
+            "rms": float(st.rms),
             "samples_per_period": st.n,
             "transient_periods": st.n_tr,
         }
