@@ -13,6 +13,7 @@ import pytest
 import yaml
 
 from workbench import pipelines
+from workbench.core.parts import plain_part
 from workbench.data import BoucWenData, CSVData, MRDamperData
 from workbench.narx.criteria import CRITERIA, RULES
 from workbench.narx.sem import SEM_CRITERIA
@@ -33,6 +34,7 @@ from workbench.pipelines.parts import (
 )
 from workbench.pipelines.polynomial import PolynomialPipeline
 from workbench.pipelines.rbf import RBFPipeline
+from workbench.rbf.parts import FreeRun, Network, OneStep, Runtime, Stopping
 from workbench.systems.mr_damper import PARAMETER_SETS
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -41,7 +43,13 @@ SMALL = {
     "ClassicalPipeline": {"selection": FROLSSelection(n_terms=8), "estimator": Estimator(n_noise_terms=2)},
     "ClusterPipeline": {"selection": ClusterSelection(n_order=8), "estimator": Estimator(n_noise_terms=2)},
     "SEMPipeline": {"selection": SEMSelection(n_max=4, prerank=10)},
-    "RBFPipeline": {"n_centers": 6, "epochs": 4, "free_run_epochs": 1, "patience": 3, "log_every": 0},
+    "RBFPipeline": {
+        "network": Network(n_centers=6),
+        "one_step": OneStep(epochs=4),
+        "free_run": FreeRun(epochs=1),
+        "stopping": Stopping(patience=3),
+        "runtime": Runtime(log_every=0),
+    },
     "ARXPipeline": {"ylag": 2, "xlag": 2},
     "OEPipeline": {"ylag": 2, "xlag": 2},
     "NeuralSSPipeline": {
@@ -140,6 +148,12 @@ def test_nested_parts_follow_get_params_deep_and_set_params(cls):
         (Refinement, "mode", "yes"),
         (Refinement, "max_nfev", 0),
         (Refinement, "stress", float("nan")),
+        (Network, "n_centers", 0),
+        (Network, "kmeans_points", 3),
+        (OneStep, "lr", 0.0),
+        (FreeRun, "epochs", -1),
+        (Stopping, "validation_fraction", 1.0),
+        (Runtime, "device", "tpu"),
     ],
 )
 def test_parts_refuse_a_bad_value_when_built_naming_the_field(part, key, bad):
@@ -170,7 +184,7 @@ def _yaml_defaults_differ(values: dict, defaults: dict, where: str) -> list[str]
         assert key in defaults, f"{where}.{key} is not a constructor parameter"
         default = defaults[key]
         if isinstance(default, Part):
-            out += _yaml_defaults_differ(value, default.get_params(), f"{where}.{key}")
+            out += _yaml_defaults_differ(value, plain_part(default), f"{where}.{key}")
         elif value != default:
             out.append(f"{where}.{key}: {value!r} != {default!r}")
     return out
