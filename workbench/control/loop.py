@@ -38,17 +38,43 @@ class CommandInverse(Protocol):
     delay: int
     max_lag: int
 
-    def predict(self, k: int, y: Any, c: Any) -> float: ...
+    def predict(self, k: int, y: Any, c: Any) -> float:
+        """The model's output y(k) (physical units) from the outputs ``y`` and commands ``c`` before it (both
+        indexable by absolute sample, length N)."""
+        ...
 
-    def solve(
-        self, k: int, target: float, y: Any, c: Any, lo: float, hi: float, previous: float
-    ) -> tuple[float, int]: ...
+    def solve(self, k: int, target: float, y: Any, c: Any, lo: float, hi: float, previous: float) -> tuple[float, int]:
+        """The command c(k − delay) in [``lo``, ``hi``] that makes y(k) = ``target``, and its status.
+
+        Parameters
+        ----------
+        k : int
+            The absolute sample whose output is targeted.
+        target : float
+            y_d(k), in the output's unit.
+        y, c : sequence of float
+            The outputs and commands so far (length N, absolute indices; NaN where not yet known).
+        lo, hi : float
+            The admissible command interval of this step (actuator range and rate limit), the command's unit.
+        previous : float
+            The last command c(k − delay − 1), the tie-break where several commands reach the target.
+
+        Returns
+        -------
+        command : float
+            The command chosen.
+        status : int
+            ``limits.REACHED``, ``SATURATED`` (no admissible command reaches it: the nearest end) or ``UNREACHABLE``.
+        """
+        ...
 
 
 class Plant(Protocol):
     """``step(c_k) -> y(k)``: apply the command at the next sample and return the output there."""
 
-    def step(self, command: float) -> float: ...
+    def step(self, command: float) -> float:
+        """Apply ``command`` (the command's unit) over the next sample interval; the output y(k) there."""
+        ...
 
 
 class ModelPlant:
@@ -63,6 +89,8 @@ class ModelPlant:
         self.k = -1
 
     def step(self, command: float) -> float:
+        """Record ``command`` as c(k) of the next sample k; y(k) is the initial output there, else the model's
+        prediction from its own past."""
         self.k += 1
         k = self.k
         self.c[k] = float(command)
@@ -71,8 +99,9 @@ class ModelPlant:
 
 
 @dataclass
-class Tracking:
-    """One tracking run, arrays (N,) in physical units.
+class ControlRun:
+    """One run of the control loop (reference tracking: not a recording of :mod:`workbench.tracking`), arrays
+    (N,) in physical units.
 
     ``target`` y_d, ``output`` the plant's y, ``command`` c, ``model_output`` the model's y (its one-step
     prediction from measured outputs in feedback mode, its own free run in feedforward mode), ``status``
@@ -153,12 +182,12 @@ def track(
     initial_command: Any,
     dt: float = 1.0,
     bound: float = math.inf,
-) -> Tracking:
+) -> ControlRun:
     """Drive ``plant`` with the commands of ``inverse`` so that its output follows ``target`` (N,).
 
     ``initial_command``: a scalar or the first max_lag commands; ``dt``: the sample interval (for the rate
     limit). A model output that is non-finite or beyond ``bound`` (a number > 0, ``inf`` for none; ValueError
-    otherwise) (a diverged feedforward run) stops the control: the command is held from there and ``diverged_at`` says where. Returns :class:`Tracking`.
+    otherwise) (a diverged feedforward run) stops the control: the command is held from there and ``diverged_at`` says where. Returns :class:`ControlRun`.
     """
     if mode not in MODES:
         raise ValueError(f"mode must be one of {list(MODES)}, got {mode!r}")
@@ -169,7 +198,7 @@ def track(
         return _track(inverse, plant, yd, limits, mode, initial_command, dt, bound)
 
 
-def _track(inverse, plant, yd, limits, mode, initial_command, dt, bound) -> Tracking:
+def _track(inverse, plant, yd, limits, mode, initial_command, dt, bound) -> ControlRun:
     """The loop of :func:`track` (module docstring: steps 1-3)."""
     n, d, start = yd.shape[0], int(inverse.delay), int(inverse.max_lag)
     c = _initial(initial_command, n, start, limits)
@@ -200,7 +229,7 @@ def _track(inverse, plant, yd, limits, mode, initial_command, dt, bound) -> Trac
     cmd, st = np.asarray(c), np.asarray(status, dtype=np.int8)
     first = start + d
     metrics = tracking_metrics(yd, out, cmd, st, first)
-    return Tracking(mode, yd, out, cmd, np.asarray(model_y), st, first, metrics, diverged)
+    return ControlRun(mode, yd, out, cmd, np.asarray(model_y), st, first, metrics, diverged)
 
 
 def open_loop(plant: Plant, commands: Any) -> np.ndarray:
@@ -212,9 +241,9 @@ __all__ = [
     "MODES",
     "REACHED",
     "CommandInverse",
+    "ControlRun",
     "ModelPlant",
     "Plant",
-    "Tracking",
     "open_loop",
     "track",
     "tracking_metrics",

@@ -32,7 +32,7 @@ import numpy as np
 
 from workbench.control.inverse import inverse_for
 from workbench.control.limits import ActuatorLimits
-from workbench.control.loop import MODES, Tracking, open_loop, track, tracking_metrics
+from workbench.control.loop import MODES, ControlRun, open_loop, track, tracking_metrics
 from workbench.control.static import StaticInverse
 from workbench.data import DataBundle
 from workbench.systems.damper_plant import DamperPlant, constant_velocity_force
@@ -122,8 +122,8 @@ class DemandResult:
     """Every model and baseline on one demand; ``band``: (F at E = 0, F at E = E_max)."""
 
     demand: Demand
-    runs: dict[str, dict[str, Tracking]] = field(default_factory=dict)
-    baselines: dict[str, Tracking] = field(default_factory=dict)
+    runs: dict[str, dict[str, ControlRun]] = field(default_factory=dict)
+    baselines: dict[str, ControlRun] = field(default_factory=dict)
     band: tuple[np.ndarray, np.ndarray] | None = None
     rate_limits: dict[str, dict[str, float | None]] = field(default_factory=dict)
     errors: dict[str, str] = field(default_factory=dict)
@@ -227,7 +227,7 @@ def static_inverse(ctx: Context, v_max: float) -> StaticInverse:
     return StaticInverse(vs, es, constant_velocity_force(vs, es, dt=ctx.dt, params=ctx.params))
 
 
-def baselines(ctx: Context, d: Demand, static: StaticInverse) -> dict[str, Tracking]:
+def baselines(ctx: Context, d: Demand, static: StaticInverse) -> dict[str, ControlRun]:
     n, e_max = d.t.shape[0], float(ctx.settings.e_max)
     const = float(np.mean(d.e_ref)) if d.e_ref is not None else 0.5 * e_max
     out = {}
@@ -236,11 +236,11 @@ def baselines(ctx: Context, d: Demand, static: StaticInverse) -> dict[str, Track
     commands["static_inverse"], status["static_inverse"] = static.commands(d.v, d.target)
     for name, c in commands.items():
         y = open_loop(ctx.plant(d), c)
-        out[name] = Tracking("open loop", d.target, y, c, np.full(n, np.nan), status[name], 0)
+        out[name] = ControlRun("open loop", d.target, y, c, np.full(n, np.nan), status[name], 0)
     return out
 
 
-def run_model(ctx: Context, inverse: Any, d: Demand, mode: str, rate: float | None) -> Tracking:
+def run_model(ctx: Context, inverse: Any, d: Demand, mode: str, rate: float | None) -> ControlRun:
     inverse.bind({"v": d.v, "sign(v)": np.sign(d.v), "x": d.x})
     init = d.e_ref[: inverse.max_lag] if d.e_ref is not None else d.initial_command
     return track(
@@ -321,7 +321,7 @@ def compensate(
     return out
 
 
-def _plain_metrics(t: Tracking) -> dict[str, Any]:
+def _plain_metrics(t: ControlRun) -> dict[str, Any]:
     m = {k: (None if not math.isfinite(v) else float(v)) for k, v in t.metrics.items()}
     m["diverged_at"] = t.diverged_at
     return m

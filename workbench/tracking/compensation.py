@@ -36,7 +36,7 @@ def _key(name: str) -> str:
 
 
 def _controllers(r: Any, colors: Mapping[str, Sequence[int]]) -> list[tuple[str, Any, tuple[int, int, int]]]:
-    """(label, Tracking, colour): every model and mode (feedforward dimmed), then the shown baselines."""
+    """(label, ControlRun, colour): every model and mode (feedforward dimmed), then the shown baselines."""
     out = []
     for p, modes in r.runs.items():
         for m, t in modes.items():
