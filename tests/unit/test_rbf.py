@@ -17,7 +17,7 @@ from workbench.narx.equilibria import companion_eigenvalues
 from workbench.pipelines import rbf as rbf_mod
 from workbench.pipelines.base import Fitted, ModelDescription, Pipeline
 from workbench.pipelines.rbf import MODEL_KIND, RBFFitted, RBFPipeline, kmeans
-from workbench.rbf import training as rbf_training
+from workbench.rbf.network import RBFNet
 from workbench.rbf.parts import FreeRun, Network, OneStep, Runtime
 
 DT = 0.01
@@ -374,21 +374,23 @@ def test_nan_in_training_data_names_column_and_row(column: str) -> None:
 
 
 def test_diverging_loss_stops_and_keeps_best(monkeypatch) -> None:
+    """The network's one-step output turns NaN after 60 evaluations (a diverged update): training stops there
+    and keeps the best parameters, which simulate finitely."""
     calls = {"n": 0}
-    real = rbf_training.mse
+    real = RBFNet.forward
 
-    def flaky(pred, target):
+    def flaky(self, z):
         calls["n"] += 1
-        out = real(pred, target)
+        out = real(self, z)
         return out * float("nan") if calls["n"] > 60 else out
 
-    monkeypatch.setattr(rbf_training, "mse", flaky)
+    monkeypatch.setattr(RBFNet, "forward", flaky)
     f = rbf(**SMALL).fit(dynamic_dataset(300))
     assert not f.training_.success
     assert "diverged" in f.training_.message and "kept the best parameters" in f.training_.message
     assert all(torch.isfinite(v).all() for v in f.state_dict().values())
     assert f.training_.best_epoch >= 1
-    monkeypatch.setattr(rbf_training, "mse", real)
+    monkeypatch.setattr(RBFNet, "forward", real)
     r = f.simulate(dynamic_dataset(100, seed=3))
     assert not r.diverged and np.all(np.isfinite(r.y))
 

@@ -298,8 +298,30 @@ class RBFFitted:
         li[:, L:] = self.net.lin(zu, slice(self.ylag, None))
         return d2, li
 
+    def standardised_free_run(self, U: torch.Tensor, ystd0: torch.Tensor, start: int, stop: int) -> torch.Tensor:
+        """The network's free run in standardised output units from k = ``start`` to ``stop`` - 1, differentiable
+        in the network's parameters (the free-run training phase's loss and its held-out score,
+        :mod:`workbench.rbf.training`, run it in batches of windows).
+
+        Parameters
+        ----------
+        U : torch.Tensor
+            Inputs (B, N, n_in) in the model's units (those :meth:`simulate_batch` takes), on the network's
+            device and dtype.
+        ystd0 : torch.Tensor
+            (B, ylag) standardised outputs y(start - 1), ..., y(start - ylag), most recent first.
+        start, stop : int
+            The samples run, ``max_lag <= start``, ``stop <= N``.
+
+        Returns
+        -------
+        torch.Tensor
+            The standardised ŷ (B, stop - start) (empty where ``stop <= start``).
+        """
+        return self._run(self._input_part(U), ystd0, start, stop)
+
     def _run(self, part: tuple[torch.Tensor, torch.Tensor], ystd0: torch.Tensor, start: int, stop: int) -> torch.Tensor:
-        """Free run in standardised output units from k = start to stop-1.
+        """Free run in standardised output units from k = start to stop-1 (:meth:`standardised_free_run`).
 
         ``part`` = (squared input distances (B, N, C), linear input part (B, N)) from
         ``_input_part``; ``ystd0`` (B, ylag) standardised y(start-1..start-ylag)
@@ -346,9 +368,8 @@ class RBFFitted:
             raise ValueError("inputs and initial conditions must be finite")
         bnd = simulation_bound(y0, bound)
         with torch.no_grad():
-            d2u = self._input_part(self._t(u))
             ys0 = (self._t(y0[:, ::-1][:, : self.ylag]) - self.y_mean) / self.y_std
-            ys = self._run(d2u, ys0, L, N)
+            ys = self.standardised_free_run(self._t(u), ys0, L, N)
             yk = (self.y_mean + self.y_std * ys).cpu().numpy()
         y = np.empty((B, N))
         y[:, :L] = y0

@@ -65,7 +65,8 @@ class TrainingSettings:
 
 
 def mse(pred: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-    """Mean squared error (module-level so tests can inject a failing loss)."""
+    """Mean squared error of ``pred`` and ``target`` (same shape, standardised output units): the loss of both
+    training phases and their held-out score."""
     return torch.mean((pred - target) ** 2)
 
 
@@ -408,7 +409,7 @@ class Trainer:
         starts, length, skip = heldout_segments(d.split, ys_all.shape[0], self.s.free_run.heldout_window)
         with torch.no_grad():
             Uw, Yw = _windows(Ut[0], starts, L, length), _windows(ys_all, starts, L, length)
-            out = self.fitted._run(self.fitted._input_part(Uw), Yw[:, :L].flip(1)[:, : self.s.ylag], L, L + length)
+            out = self.fitted.standardised_free_run(Uw, Yw[:, :L].flip(1)[:, : self.s.ylag], L, L + length)
             err = (out - Yw[:, L:]) ** 2
             total = err[:-1].sum() + err[-1, skip:].sum()
             return float(total) / d.n_hold
@@ -424,7 +425,7 @@ class Trainer:
         for a in range(L, L + W, s.free_run.tbptt):
             b = min(a + s.free_run.tbptt, L + W)
             opt.zero_grad(set_to_none=True)
-            out = self.fitted._run(self.fitted._input_part(Uw), hist_y, a, b)
+            out = self.fitted.standardised_free_run(Uw, hist_y, a, b)
             loss = mse(out, Yw[:, a:b])
             lv = float(loss.detach())
             if diverged(lv):
