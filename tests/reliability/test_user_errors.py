@@ -279,7 +279,8 @@ def test_oversized_pool_is_refused_before_it_is_built(cls, degree, limit, monkey
         cls(degree=degree, max_candidate_bytes=limit).fit(ds)
     msg = str(exc.value)
     count = math.comb(3 + 2 * 3 + degree, degree)  # ylag 3, two inputs with lags 3
-    assert f"{count:,} candidate terms" in msg and f"catalog.{cls().name}.max_candidate_bytes" in msg
+    assert f"{count:,} candidate terms" in msg and msg.startswith(f"{cls().name}: ")
+    assert msg.endswith("or raise max_candidate_bytes") and "catalog." not in msg  # no Hydra path in a pipeline
 
 
 def test_size_check_passes_the_paper_pool():

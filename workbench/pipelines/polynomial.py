@@ -84,7 +84,8 @@ def check_pool_size(
     output: OutputFunctions | None = None,
 ) -> int:
     """Refuse, before building anything, a candidate matrix above ``max_candidate_bytes`` (ValueError
-    with the numbers and the setting to change); returns the candidate count."""
+    with the numbers and the parameter to change, prefixed ``name:``; the configuration path of the parameter
+    is the application's to name); returns the candidate count."""
     limit = max_candidate_bytes
     positive_number(limit, f"{name}: max_candidate_bytes", finite=False)
     integer(degree, f"{name}: degree", 1)
@@ -93,7 +94,7 @@ def check_pool_size(
         raise ValueError(
             f"{name}: {count:,} candidate terms (degree {degree}, ylag {ylag}, xlag {xlag}) on {rows:,} rows need a "
             f"{nbytes / 1e9:.3g} GB candidate matrix, above max_candidate_bytes = {limit / 1e9:.3g} GB; lower "
-            f"degree or the lags, or raise catalog.{name}.max_candidate_bytes"
+            f"degree or the lags, or raise max_candidate_bytes"
         )
     return count
 
