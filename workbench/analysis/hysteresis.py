@@ -400,6 +400,9 @@ class LocalMemory:
 
     @property
     def ratio(self) -> float:
+        """``rmse_near / rmse_far``: above 1 where the error concentrates after the input's reversals (inf where
+        the far RMSE is 0).
+        """
         return self.rmse_near / self.rmse_far if self.rmse_far > 0 else float("inf")
 
 

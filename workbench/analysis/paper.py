@@ -53,6 +53,9 @@ def model_19_reestimated(ds: Dataset, estimator: str = "ls") -> tuple[Polynomial
 
 
 def model_19(terms: Sequence[str] = MODEL_19_TERMS, theta: Sequence[float] = MODEL_19_THETA) -> PolynomialNARX:
+    """The paper's identified model (19) of Martins & Aguirre (2016), sec. 4.3: a polynomial NARX of y on the
+    inputs x1, x2, x3 with the given ``terms`` and parameters ``theta`` (defaults: the published values).
+    """
     return PolynomialNARX("y", ["x1", "x2", "x3"], terms, theta)
 
 
@@ -69,6 +72,11 @@ class LoopRun:
 
 @dataclass(frozen=True)
 class ExampleResult:
+    """One of the paper's examples 3.1/3.2 (Martins & Aguirre 2016, sec. 3) checked: its bounding structure
+    H against the closed form per branch on ``x_grid`` (``max_error``: the largest deviation), and the free runs
+    ``loops`` on x = sin(ωk) with the rate-independence check ``rih``.
+    """
+
     name: str
     model: PolynomialNARX
     structure: BoundingStructure
@@ -91,6 +99,12 @@ class PropositionCheck:
 
 @dataclass(frozen=True)
 class Model19Result:
+    """Model (19)'s analyses (Martins & Aguirre 2016, sec. 4.3): its stability interval of m = x2·x3, the
+    bounding structure on ``v_grid`` at e = ``e_fixed``, the operating range and local-memory RMSEs per data
+    record, the free-run RRSE per record, and the loop family of Fig. 9(b) (``family``: free runs (n_values, N)
+    on ``family_set`` for each value of θ[``family_term``], with their loop areas).
+    """
+
     model: PolynomialNARX
     stability_interval: tuple[float, float]
     structure: BoundingStructure

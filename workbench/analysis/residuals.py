@@ -107,13 +107,18 @@ class CorrelationTest:
 
     @property
     def label(self) -> str:
+        """The function's label with its input, e.g. ``"φ_uξ [v]"``."""
         return FUNCTIONS[self.function] + (f" [{self.input}]" if self.input else "")
 
     @property
     def share_outside(self) -> float | None:
+        """The share of the verdict lags outside the band (None where the test does not apply)."""
         return None if self.passed is None else self.outside / len(self.verdict_lags)
 
     def to_dict(self) -> dict:
+        """The verdict as JSON-ready values (the summary's): function, label, input, passed, the lags outside, tested
+        and allowed, the peak and its bound, the band (not the per-lag values).
+        """
         return {
             "function": self.function,
             "label": FUNCTIONS[self.function],
@@ -223,6 +228,9 @@ class ResidualAnalysis:
         return out
 
     def to_dict(self) -> dict:
+        """The analysis as JSON-ready values: predictor, record, residual count, verdicts (overall and
+        per function) and every test's :meth:`CorrelationTest.to_dict`.
+        """
         return {
             "predictor": self.predictor,
             "record": self.record,

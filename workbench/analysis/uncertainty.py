@@ -52,9 +52,11 @@ class ClusterUncertainty:
 
     @property
     def standard_errors(self) -> np.ndarray:
+        """The standard errors (c,) of the cluster coefficients: the square roots of the covariance's diagonal."""
         return standard_errors(self.covariance)
 
     def to_dict(self) -> dict:
+        """Per cluster (its name): value, standard error and 95 % interval value ± 1.96 s.e."""
         se = self.standard_errors
         return {
             str(c): {"value": float(v), "se": float(s), "ci95": [float(v - Z95 * s), float(v + Z95 * s)]}
@@ -146,6 +148,7 @@ class StabilityBounds:
 
     @property
     def se(self) -> tuple[float, float]:
+        """The standard errors of the lower and upper end (delta method)."""
         s = standard_errors(self.covariance)
         return float(s[0]), float(s[1])
 
@@ -164,6 +167,7 @@ class StabilityBounds:
         )
 
     def to_dict(self) -> dict:
+        """The bounds as JSON-ready values: monomial, ends, their standard errors, 95 % intervals and covariance."""
         return {
             "monomial": list(self.monomial),
             "lower": self.lower,

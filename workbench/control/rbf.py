@@ -75,6 +75,9 @@ class RBFInverse:
         return np.asarray(cols, dtype=float)
 
     def predict(self, k: int, y: Sequence[float], c: Sequence[float]) -> float:
+        """The network's one-step output y(k) in physical units, from the outputs ``y`` and commands ``c``
+        before k (absolute indices) and the bound record's other inputs.
+        """
         return self.map.value(self._row(k, y, c)) * self.sy
 
     def solve(

@@ -83,6 +83,7 @@ class Dataset:
 
     @property
     def input_names(self) -> tuple[str, ...]:
+        """The input channels' names, in the order of ``inputs`` (the columns of :attr:`input_matrix`)."""
         return tuple(self.inputs)
 
     @property
@@ -92,6 +93,7 @@ class Dataset:
 
     @property
     def dt(self) -> float:
+        """The sampling step t[1] − t[0] in seconds (ValueError for a record of fewer than 2 samples)."""
         if self.t.shape[0] < 2:
             raise ValueError(f"dataset {self.name!r} has fewer than 2 samples: no sampling step")
         return float(self.t[1] - self.t[0])

@@ -25,6 +25,7 @@ class SimulationResult:
 
     @property
     def success(self) -> bool:
+        """Whether the free run stayed finite and within its bound over the whole record (not ``diverged``)."""
         return not self.diverged
 
 

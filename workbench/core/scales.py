@@ -100,6 +100,7 @@ class ChannelScales:
         return self.input_scales[self.inputs.index(channel)]
 
     def unit_of(self, channel: str) -> str:
+        """The physical unit of ``channel`` (e.g. ``"N"``; ``""`` where unknown)."""
         return self.units.get(channel, "")
 
     def matches(self, ds: Dataset) -> bool:
@@ -143,6 +144,9 @@ class ChannelScales:
 
     # -- persistence ----------------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
+        """The scales as JSON-ready values (``kind``, the scale of each input and of the output, the units),
+        read back by :meth:`from_dict`.
+        """
         return {
             "kind": self.kind,
             "inputs": {n: s for n, s in zip(self.inputs, self.input_scales)},

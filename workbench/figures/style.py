@@ -57,6 +57,7 @@ def styled(make: Callable[..., Any]) -> Callable[..., Any]:
 
 
 def hex_color(rgb: Sequence[int]) -> str:
+    """An RGB triple (0–255; an alpha channel ignored) as a matplotlib hex colour ``"#rrggbb"``."""
     return "#" + "".join(f"{int(c):02x}" for c in rgb[:3])
 
 
@@ -66,6 +67,7 @@ def colors(pipelines: Sequence[str]) -> dict[str, str]:
 
 
 def branch_color(name: str) -> str:
+    """The hex colour of a bounding-structure branch, as the recordings draw it (grey for an unknown name)."""
     return hex_color(BRANCH_COLORS.get(name, (120, 120, 120)))
 
 

@@ -123,6 +123,7 @@ def key_reach(key: Sequence[Entry]) -> int:
 
 
 def has_derived(keys: Iterable[Sequence[Entry]]) -> bool:
+    """Whether any of the output keys has a derived entry (a sign(Δy) or |Δy| factor)."""
     return any(len(e) == 3 for key in keys for e in key)
 
 
@@ -163,6 +164,11 @@ def static_gradient(key: Sequence[Entry], y_bar: float, direction: float, n_lags
 
 
 def entry_partials_static(e: Entry, y_bar: float, direction: float) -> list[tuple[int, float]]:
+    """The partial derivatives of one output-key entry at a quasi-static state (y = ȳ, sign(Δy) =
+    ``direction``, |Δy| = 0), as (lag, ∂/∂y(k − lag)) pairs: a power p of y gives p·ȳ^(p−1) at its lag;
+    |Δy(k − lag)| = |y(k − lag) − y(k − lag − 1)| gives +``direction`` at its lag and −``direction`` at the
+    next; sign(Δy) and higher powers of |Δy| give none (piecewise constant, or a zero derivative at |Δy| = 0).
+    """
     lag, p = e[0], e[1]
     if len(e) == 2:
         return [(lag, p * y_bar ** (p - 1))]

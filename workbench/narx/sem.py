@@ -513,22 +513,55 @@ def sem_select(
     srr_tol: float = 0.0,
     screen: int = SCREEN,
 ) -> SEMResult:
-    """Select terms from the pool ``terms`` by simulation error on ``signals`` (name -> (N,)).
+    """Select terms from the pool ``terms`` by simulation error on ``signals`` (docs/design.md, "Simulation-error
+    methods"; Piroddi & Spinelli 2003).
 
-    ``terms``: the candidate terms, or a :class:`~workbench.narx.pool.CandidatePool` built on ``signals`` (its
-    deduplication and start kept); ``n_max``: largest model size; ``prerank``: candidates kept after ERR ranking
-    (one-step FROLS); ``criterion``: "aic" | "bic" | "aicc" on the simulation MSE; the candidates' parameters by
-    one-step least squares; ``bound_factor``: divergence at ``bound_factor``·max|y|; ``max_steps``: add/prune
-    actions at most (default 4·n_max); ``start``: first residual sample (default the pool's largest lag);
-    ``srr_tol``: stop growing when the best addition's simulation error reduction ratio, SRR = (MSE_before -
-    MSE_after) / mean(y²) (Piroddi & Spinelli 2003), is below it (0: grow to ``n_max``); ``screen``: once the
-    model has a term, simulate exactly only the ``screen`` candidate models of each step that the first-order
-    (sensitivity) estimate of their simulation error ranks best (:mod:`workbench.narx.screening`;
-    0: simulate every candidate). Every free run stops as soon as it cannot be the step's best.
-
-    Under equation-error noise the simulation error is coloured, so N ln σ²_sim over-rewards
-    spurious terms (every information criterion keeps growing); ``srr_tol`` then does the sizing.
+    The candidates' parameters are estimated by one-step least squares; every free run stops as soon as it
+    cannot be the step's best. Under equation-error noise the simulation error is coloured, so N ln σ²_sim
+    over-rewards spurious terms (every information criterion keeps growing); ``srr_tol`` then does the sizing.
     Progress (steps done, ETA) is logged on ``workbench.narx.sem`` when the search takes more than ~2 s.
+
+    Parameters
+    ----------
+    terms : sequence of Term or str, or CandidatePool
+        The candidate terms, or a :class:`~workbench.narx.pool.CandidatePool` built on ``signals`` (its
+        deduplication and start kept).
+    signals : mapping of str to ndarray
+        The NARX signals, name -> (N,): the output and the inputs (and derived signals the terms use).
+    output : str
+        The output signal's name.
+    inputs : sequence of str
+        The input signals' names.
+    n_max : int
+        Largest model size (>= 1).
+    prerank : int
+        Candidates kept after ERR ranking on the one-step problem (FROLS, :mod:`workbench.narx.frols`; >= 1).
+    criterion : {"aic", "bic", "aicc"}
+        The information criterion on the simulation MSE, N ln σ²_sim + penalty(n) (:func:`sim_criterion`).
+    bound_factor : float
+        A free run diverges beyond ``bound_factor`` · max|y| (it then scores +inf).
+    max_steps : int, optional
+        Add/prune actions at most (default 4 · ``n_max``).
+    start : int, optional
+        First residual sample (default the pool's largest lag).
+    srr_tol : float
+        Stop growing when the best addition's simulation error reduction ratio, SRR = (MSE_before −
+        MSE_after) / mean(y²), is below it (0: grow to ``n_max``; finite, >= 0).
+    screen : int
+        Once the model has :data:`SCREEN_FROM` terms, simulate exactly only the ``screen`` candidate models of
+        each step that the first-order (sensitivity) estimate of their simulation error ranks best
+        (:mod:`workbench.narx.screening`; 0: simulate every candidate).
+
+    Returns
+    -------
+    SEMResult
+        The chosen model (the history's lowest criterion) with its least-squares parameters, and every step.
+
+    Raises
+    ------
+    ValueError
+        For a bad option (naming it), signals lacking a term's signal, or when no bounded model with at least
+        one term is found.
     """
     t0 = time.perf_counter()
     crit = _check_options(criterion, srr_tol, {"n_max": n_max, "prerank": prerank, "screen": screen})

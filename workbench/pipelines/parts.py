@@ -367,6 +367,7 @@ class OutputFunctions(Part):
     degree: int = 2
 
     def check(self) -> None:
+        """ValueError naming the field for a bad value; ``functions`` is normalised to the checked tuple."""
         object.__setattr__(self, "functions", check_functions(self.functions, OUTPUT, "functions"))
         output_function_lags(self.lags, "lags")
         integer(self.degree, "degree", 1)

@@ -80,10 +80,12 @@ class PolynomialFitted:
 
     @property
     def input_names(self) -> tuple[str, ...]:
+        """The dataset's input channels the model reads, in the model's order x1, x2, … (= ``channels``)."""
         return self.channels
 
     @property
     def max_lag(self) -> int:
+        """The largest lag of any term of the model: the samples a simulation needs before its first prediction."""
         return self.model.max_lag
 
     def record_identification(self, train: Dataset) -> None:
@@ -289,6 +291,10 @@ class PolynomialFitted:
         )
 
     def describe(self) -> ModelDescription:
+        """The model's description: its equation in physical and normalised units, the channel scales, and per
+        term θ (normalised) with its standard error and 95 % interval, the cluster coefficients and the ELS noise
+        terms (markdown for the summary and the recording).
+        """
         m = self.model
         se = m.standard_errors
         labels = self.term_labels()
@@ -334,6 +340,10 @@ class PolynomialFitted:
 
     # -- persistence -----------------------------------------------------------------------------
     def to_dict(self) -> dict[str, Any]:
+        """The model as a JSON-ready document of kind :data:`FITTED_KIND`: format version, pipeline, channels,
+        scales, the terms' RMS contributions and the NARX model (terms and parameters), read back by
+        :meth:`from_dict`.
+        """
         return {
             "kind": FITTED_KIND,
             "version": FITTED_VERSION,

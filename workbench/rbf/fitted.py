@@ -151,21 +151,30 @@ class RBFFitted:
     # -- sizes ---------------------------------------------------------------
     @property
     def n_centers(self) -> int:
+        """The number C of Gaussian units."""
         return int(self.net.centers.shape[0])
 
     @property
     def n_regressors(self) -> int:
+        """The number D of regressors: ylag output lags plus each input's lags (:meth:`regressor_names`)."""
         return int(self.net.centers.shape[1])
 
     @property
     def n_parameters(self) -> int:
+        """The network's trainable parameters: centres and widths (C, D), weights (C,), bias and the
+        optional linear connection (D,).
+        """
         return int(sum(p.numel() for p in self.net.parameters()))
 
     @property
     def fit_time_s_(self) -> float | None:
+        """Wall time of the fit in seconds (None for a model that was not trained here, e.g. one loaded)."""
         return None if self.training_ is None else self.training_.fit_time_s
 
     def regressor_names(self) -> list[str]:
+        """The regressors in the network's column order, e.g. ``["F(k-1)", "F(k-2)", "v(k-1)"]``: the
+        output's lags 1..ylag, then each input's lags 1..xlag.
+        """
         names = [f"{self.output_name}(k-{i})" for i in range(1, self.ylag + 1)]
         for u, xl in zip(self.input_names, self.xlags):
             names += [f"{u}(k-{i})" for i in range(1, xl + 1)]
@@ -531,6 +540,10 @@ class RBFFitted:
         )
 
     def describe(self) -> ModelDescription:
+        """The model's description: the network's equation y(k) = μ + σ·(Σ_i a_i exp(−‖(z − c_i)/w_i‖²) [+ lᵀz]
+        + b) on the standardised regressors z, its regressors, sizes and channel scales (markdown for the summary and the
+        recording; Du, Lam & Zhang 2006).
+        """
         C, D = self.n_centers, self.n_regressors
         regs = ", ".join(self.regressor_names())
         lin = self.net.linear is not None

@@ -79,6 +79,7 @@ class RBFNet(torch.nn.Module):
         return (z * z) @ A + z @ B + c0
 
     def head(self, d2: torch.Tensor) -> torch.Tensor:
+        """The network's output Σ_i a_i exp(−d2_i) + b from the squared scaled distances ``d2`` (…, C) -> (…,)."""
         return torch.exp(-d2) @ self.weight + self.bias
 
     def lin(self, z: torch.Tensor, dims: slice | None = None) -> torch.Tensor | float:
@@ -88,4 +89,7 @@ class RBFNet(torch.nn.Module):
         return z @ (self.linear if dims is None else self.linear[dims])
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:
+        """The network's one-step output on standardised regressor rows ``z`` (…, D) -> (…,): the Gaussian
+        units' :meth:`head` plus the optional linear part.
+        """
         return self.head(self.sqdist(z)) + self.lin(z)

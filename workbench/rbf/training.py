@@ -83,9 +83,11 @@ class Clock:
         self.phase_t0, self.phase_epochs = t0, 0
 
     def elapsed(self) -> float:
+        """Seconds since the fit started."""
         return time.perf_counter() - self.t0
 
     def start_phase(self) -> None:
+        """Start timing a new training phase (its epoch count back to 0)."""
         self.phase_t0, self.phase_epochs = time.perf_counter(), 0
 
     def tick(self) -> None:
@@ -103,6 +105,7 @@ class Clock:
         return eta
 
     def exhausted(self) -> bool:
+        """Whether the time budget is spent (never without one)."""
         return self.budget_s is not None and self.elapsed() >= self.budget_s
 
 
@@ -115,6 +118,7 @@ class History:
 
     @property
     def epoch(self) -> int:
+        """The number of epochs recorded so far, over both phases."""
         return len(self.rows["epoch"])
 
     def record(self, phase: int, train: float, heldout: float, clock: Clock, max_epochs: int, then: str = "") -> None:
@@ -141,6 +145,9 @@ class History:
             )
 
     def arrays(self) -> dict[str, np.ndarray]:
+        """The loss history as arrays (n_epochs,): ``epoch`` (1-based), ``phase`` (0 one-step, 1 free run),
+        ``train`` and ``heldout`` losses (standardised MSE).
+        """
         r = self.rows
         return {
             "epoch": np.asarray(r["epoch"], dtype=int),
@@ -183,6 +190,7 @@ class EarlyStopping:
         return self.since >= self.patience
 
     def restore(self) -> None:
+        """Load the best parameters seen (those of ``best_epoch``, or of the phase's start) into the network."""
         self.net.load_state_dict(self.best_state)
 
 
@@ -206,6 +214,9 @@ class Standardised:
 
 
 def max_lag(s: TrainingSettings, n_inputs: int) -> int:
+    """The largest lag L of the settings' regressors (ylag and each of the ``n_inputs`` input lags): the
+    samples before the first row of the regressor matrix.
+    """
     return max((s.ylag, *input_lags(s.xlag, n_inputs)))
 
 

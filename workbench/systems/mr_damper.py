@@ -232,21 +232,29 @@ def simulate(
 ) -> DamperResponse:
     """Simulate the Spencer et al. (1997) MR damper.
 
-    Args:
-        x: displacement [cm], shape (N,), sampled every ``dt``.
-        voltage: command voltage E [V], shape (N,) or a scalar.
-        dt: sampling step [s], > 0.
-        params: parameter-set name, ``MRDamperParams`` or full mapping.
-        velocity: dx/dt [cm/s], shape (N,); default: central difference of ``x``.
-        substeps: RK4 steps per sample interval (>= 1); ``None`` picks them per
-            interval with ``interval_substeps`` from the local stiffness bound (4 for
-            the default parameters and the paper's random record, up to about 25-36
-            for ``spencer_1997``); the same input prefix gives the same output prefix.
-        y0, z0, u0: initial state; defaults y0 = x[0] (no initial spring force),
-            z0 = 0, u0 = E[0] (filter at rest).
+    Parameters
+    ----------
+    x : array_like
+        Displacement [cm], shape (N,), sampled every ``dt``.
+    voltage : array_like or float
+        Command voltage E [V], shape (N,) or a scalar.
+    dt : float
+        Sampling step [s], > 0.
+    params : str, MRDamperParams or mapping
+        Parameter-set name, ``MRDamperParams`` or full mapping.
+    velocity : array_like, optional
+        dx/dt [cm/s], shape (N,); default: central difference of ``x``.
+    substeps : int, optional
+        RK4 steps per sample interval (>= 1); ``None`` picks them per interval with ``interval_substeps`` from
+        the local stiffness bound (4 for the default parameters and the paper's random record, up to about
+        25-36 for ``spencer_1997``); the same input prefix gives the same output prefix.
+    y0, z0, u0 : float, optional
+        Initial state; defaults y0 = x[0] (no initial spring force), z0 = 0, u0 = E[0] (filter at rest).
 
-    Returns:
-        ``DamperResponse`` with arrays of shape (N,); ``force[k]`` is F(t_k).
+    Returns
+    -------
+    DamperResponse
+        Arrays of shape (N,); ``force[k]`` is F(t_k).
     """
     p = resolve_params(params)
     dt_f = positive(dt, "dt")

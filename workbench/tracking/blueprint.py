@@ -174,6 +174,9 @@ def plot_px(share: float, total: float) -> float:
 def loop_view(
     set_name: str, plane: str, pipelines: Sequence[str], name: str | None = None, bounds: Bounds | None = None
 ) -> rrb.Spatial2DView:
+    """The 2-D view of one loop plane: the measured loop, each of ``pipelines``' loops, the axes and the
+    legend, within ``bounds`` (display units; None: rerun's own fit).
+    """
     who = [P.MEASURED, *pipelines]
     contents = [P.loop(set_name, plane, w) for w in who]
     contents += [f"{P.loop(set_name, plane, P.AXES)}/**", P.loop(set_name, plane, P.LEGEND)]
@@ -288,6 +291,9 @@ def equilibria_tab(layout: RunLayout) -> rrb.Container:
 
 
 def selection_tab(layout: RunLayout) -> rrb.Container:
+    """The structure-selection tab: per selecting pipeline of ``layout`` its log10 ERR per term and its
+    criterion curve with the chosen size (and the SEM history or cluster coefficients where recorded).
+    """
     cols: list[Any] = []
     for p in layout.selection:
         cols.append(
@@ -344,6 +350,7 @@ def selection_tab(layout: RunLayout) -> rrb.Container:
 
 
 def documents_tab(layout: RunLayout) -> rrb.Container:
+    """The documents tab: the comparison summary beside a tab of each pipeline's model equation."""
     models = [rrb.TextDocumentView(origin=P.model(p), name=f"model: {p}") for p in layout.pipelines]
     return rrb.Horizontal(
         rrb.TextDocumentView(origin=P.SUMMARY, name="summary"),

@@ -61,6 +61,9 @@ def _after_first_table(md: str, insert: str) -> str:
 
 
 def log_documents(rec: rr.RecordingStream, report: Any) -> None:
+    """Log each pipeline's model (equation or architecture) and the comparison summary as markdown text
+    documents (static) into ``rec``.
+    """
     for pipe, run in report.runs.items():
         rec.log(
             P.model(pipe),

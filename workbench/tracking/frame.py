@@ -101,6 +101,7 @@ class Frame:
         return (LEFT, float(self.right), -TOP, -BOTTOM)
 
     def bounds(self) -> rrb.VisualBounds2D:
+        """The view bounds of :meth:`extent` as rerun's ``VisualBounds2D``."""
         x0, x1, y0, y1 = self.extent()
         return rrb.VisualBounds2D(x_range=[x0, x1], y_range=[y0, y1])
 

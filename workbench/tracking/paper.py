@@ -32,6 +32,9 @@ ROOT = "/paper"
 
 
 def example_legend(ex: Any) -> list[tuple[str, Sequence[int]]]:
+    """Legend entries (label, RGB) of a paper example's view: the bounding structure's branches, then each
+    loop by its frequency ω (rad/s).
+    """
     colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(ex.loops))]
     return [(f"H {b}", BRANCH_COLORS[b]) for b in ex.structure.branches] + [
         (f"loop ω = {lp.omega:g}", c) for lp, c in zip(ex.loops, colors)
@@ -39,10 +42,14 @@ def example_legend(ex: Any) -> list[tuple[str, Sequence[int]]]:
 
 
 def model19_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
+    """Legend entries (label, RGB) of model (19)'s bounding-structure view: one per branch."""
     return [(f"H {b} (thin: unstable)", BRANCH_COLORS[b]) for b in r.structure.branches]
 
 
 def family_legend(r: Any) -> list[tuple[str, Sequence[int]]]:
+    """Legend entries (label, RGB) of the parameter-family view: the measured loop, then one per value of
+    the varied parameter θ[``family_term``].
+    """
     colors = [CLUSTER_PALETTE[i % len(CLUSTER_PALETTE)] for i in range(len(r.family_values))]
     return [("measured", MEASURED_COLOR)] + [
         (f"θ[{r.family_term}] = {v:g}", c) for v, c in zip(r.family_values, colors)

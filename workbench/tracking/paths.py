@@ -73,22 +73,27 @@ def _p(part: str) -> str:
 
 
 def data_input(set_name: str, name: str) -> str:
+    """``/data/<set>/input/<name>``: a measured input of a record (physical units)."""
     return f"/data/{_p(set_name)}/input/{_p(name)}"
 
 
 def data_aux(set_name: str, name: str) -> str:
+    """``/data/<set>/aux/<name>``: a recorded channel that is not a model input (e.g. the damper's x, z)."""
     return f"/data/{_p(set_name)}/aux/{_p(name)}"
 
 
 def data_output(set_name: str) -> str:
+    """``/data/<set>/output``: the measured output of a record (physical units)."""
     return f"/data/{_p(set_name)}/output"
 
 
 def data_set(set_name: str) -> str:
+    """``/data/<set>``: the root of one record's measured channels."""
     return f"/data/{_p(set_name)}"
 
 
 def simulated(pipeline: str, set_name: str) -> str:
+    """``/pipelines/<name>/<set>/simulated``: a pipeline's free-run simulation of a record, physical units."""
     return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/simulated"
 
 
@@ -98,6 +103,7 @@ def unrefined(pipeline: str, set_name: str) -> str:
 
 
 def error(pipeline: str, set_name: str) -> str:
+    """``/pipelines/<name>/<set>/error``: measured − simulated output of a pipeline on a record, physical units."""
     return f"/pipelines/{_p(pipeline)}/{_p(set_name)}/error"
 
 
@@ -110,6 +116,7 @@ def diverged(series: str) -> str:
 
 
 def loop_plane(set_name: str, plane: str) -> str:
+    """``/loops/<set>/<plane>``: the root of one loop plane (``plane`` "<y>-<x>", e.g. ``"F-v"``)."""
     return f"/loops/{_p(set_name)}/{_p(plane)}"
 
 
@@ -125,31 +132,40 @@ def loop_legend(set_name: str, plane: str, who: str | None = None) -> str:
 
 
 def equilibria_root(pipeline: str) -> str:
+    """``/equilibria/<name>``: the root of a pipeline's bounding structure H (v–F plane)."""
     return f"/equilibria/{_p(pipeline)}"
 
 
 def equilibria(pipeline: str, branch: str, part: str | None = None) -> str:
+    """``/equilibria/<name>/<branch>[/<part>]``: a branch of the bounding structure, ``part`` ``stable``,
+    ``unstable`` or ``band`` (the ±1.96 s.e. band), or the branch's root without one.
+    """
     base = f"{equilibria_root(pipeline)}/{_p(branch)}"
     return base if part is None else f"{base}/{_p(part)}"
 
 
 def selection_root(pipeline: str) -> str:
+    """``/selection/<name>``: the root of a pipeline's structure-selection views."""
     return f"/selection/{_p(pipeline)}"
 
 
 def selection_err(pipeline: str) -> str:
+    """``/selection/<name>/err``: ERR of each selected term, in selection order (bar chart)."""
     return f"{selection_root(pipeline)}/err"
 
 
 def selection_err_log10(pipeline: str) -> str:
+    """``/selection/<name>/err_log10``: log10 of the ERR per term (what the view shows)."""
     return f"{selection_root(pipeline)}/err_log10"
 
 
 def selection_criterion(pipeline: str) -> str:
+    """``/selection/<name>/criterion``: the information criterion against the number of terms."""
     return f"{selection_root(pipeline)}/criterion"
 
 
 def selection_chosen(pipeline: str) -> str:
+    """``/selection/<name>/chosen``: the chosen model size, one point on the criterion curve."""
     return f"{selection_root(pipeline)}/chosen"
 
 
@@ -160,19 +176,27 @@ def sem_history(pipeline: str, which: str | None = None) -> str:
 
 
 def cluster_coefficients(pipeline: str) -> str:
+    """``/selection/<name>/cluster_coefficients``: the root of the cluster coefficients' series."""
     return f"{selection_root(pipeline)}/cluster_coefficients"
 
 
 def cluster_coefficient(pipeline: str, cluster: str) -> str:
+    """``/selection/<name>/cluster_coefficients/<cluster>``: one cluster coefficient over the nested
+    models (timeline :data:`N_TERMS`).
+    """
     return f"{cluster_coefficients(pipeline)}/{_p(cluster)}"
 
 
 def training_loss(pipeline: str, which: str | None = None) -> str:
+    """``/training/<name>/loss[/<which>]``: a trained network's loss per epoch, ``which`` ``train`` or
+    ``heldout`` (standardised MSE), or the root without one.
+    """
     base = f"/training/{_p(pipeline)}/loss"
     return base if which is None else f"{base}/{_p(which)}"
 
 
 def model(pipeline: str) -> str:
+    """``/models/<name>``: a pipeline's equation or architecture (markdown)."""
     return f"/models/{_p(pipeline)}"
 
 
@@ -188,24 +212,33 @@ def metric(metric_name: str, set_name: str, pipeline: str, part: str) -> str:
 
 
 def run_root(run_id: str) -> str:
+    """``/runs/<run id>`` of a sweep recording: the root of one job's series."""
     return f"/runs/{_p(run_id)}"
 
 
 def run_loop(run_id: str, set_name: str, plane: str, pipeline: str) -> str:
+    """``/runs/<run id>/loops/<set>/<plane>/<pipeline>``: one job's loop of a pipeline in a sweep recording."""
     return f"{run_root(run_id)}{loop(set_name, plane, pipeline)}"
 
 
 def run_error(run_id: str, set_name: str, pipeline: str) -> str:
+    """``/runs/<run id>/pipelines/<pipeline>/<set>/error``: one job's simulation error in a sweep recording."""
     return f"{run_root(run_id)}{error(pipeline, set_name)}"
 
 
 def residual_test(pipeline: str, predictor: str, key: str) -> str:
+    """``/validation/residuals/<name>/<predictor>/<key>``: one correlation test of the residuals (``key``:
+    the function and its input, e.g. ``xi_xi`` or ``u_xi_v``; docs/design.md, "Model validation: residual
+    correlation tests").
+    """
     return f"/validation/residuals/{_p(pipeline)}/{_p(predictor)}/{_p(key)}"
 
 
 def k_step_root(set_name: str) -> str:
+    """``/validation/k_step/<set>``: the root of a record's k-step-ahead RRSE curves."""
     return f"/validation/k_step/{_p(set_name)}"
 
 
 def k_step(set_name: str, pipeline: str) -> str:
+    """``/validation/k_step/<set>/<name>``: a pipeline's RRSE against the horizon k (last point: free run)."""
     return f"{k_step_root(set_name)}/{_p(pipeline)}"

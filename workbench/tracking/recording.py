@@ -176,6 +176,7 @@ def shown(report: Any, set_name: str) -> tuple[list[str], list[str]]:
 
 
 def diverged_name(pipe: str, sr: Any) -> str:
+    """The divergence marker's label: ``"<pipe>: diverged at sample k"`` (``sr``: the pipeline's set result)."""
     return f"{pipe}: diverged at sample {sr.simulation.diverged_at}"
 
 
@@ -303,6 +304,9 @@ def log_styles(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequen
 
 
 def log_data(rec: rr.RecordingStream, report: Any) -> None:
+    """Log every validation record's inputs, auxiliary channels and output as scalar series against sample
+    and time, in physical units (the run's channel scales).
+    """
     for set_name, ds in report.data.validation.items():
         idx = _indexes(ds)
         for name in ds.input_names:

@@ -125,6 +125,9 @@ def log_sem(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int
 
 
 def log_training(rec: rr.RecordingStream, pipe: str, fitted: Any, color: Sequence[int]) -> bool:
+    """Log a network's train and held-out loss per epoch (``fitted.loss_history_``; the legend notes where
+    the free-run phase starts); False when the model has no loss history.
+    """
     hist = fitted.loss_history_
     if not hist or "epoch" not in hist:
         return False

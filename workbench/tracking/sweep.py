@@ -113,6 +113,9 @@ class JobRecording:
         return self.strips.get(P.loop(set_name, plane, who))
 
     def error(self, pipeline: str, set_name: str) -> tuple[np.ndarray, np.ndarray] | None:
+        """The (sample indices, error) series of one pipeline's simulation error on ``set_name`` (None: not
+        in the job's recording).
+        """
         return self.series.get(P.error(pipeline, set_name))
 
     def unit(self, set_name: str) -> str:

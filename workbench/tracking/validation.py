@@ -156,6 +156,9 @@ def log_k_step(rec: rr.RecordingStream, report: Any, colors: Mapping[str, Sequen
 
 
 def k_step_range(report: Any, set_name: str) -> tuple[float, float] | None:
+    """The y range (0, 1.1 × the largest finite k-step RRSE of any pipeline) of a record's k-step view;
+    None where no RRSE is finite.
+    """
     vals = [
         v
         for run in report.runs.values()
