@@ -489,38 +489,47 @@ def _plane_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[st
     return out
 
 
+def _set_views(report: Report, colors: Mapping[str, Sequence[int]]) -> dict[str, Any]:
+    """The layout's fields that come from the data's validation sets and the bounding structures (empty
+    without data): per set its channels' views, diverged pipelines, output label, length, longest legend
+    entry, loop planes and ranges; per pipeline with equilibria their plane and frame bounds."""
+    data = report.data
+    if data is None:
+        return {"ranges": selection_ranges(report)}
+    val = data.validation
+    eq = {n: r.equilibria for n, r in report.runs.items() if r.equilibria is not None}
+    return {
+        "channels": {
+            s: tuple((P.data_input(s, k), C.with_unit(ds, k)) for k in ds.inputs)
+            + tuple((P.data_aux(s, k), C.with_unit(ds, k) + " (recorded)") for k in ds.aux)
+            for s, ds in val.items()
+        },
+        "diverged": {s: tuple(shown(report, s)[1]) for s in val},
+        "output_label": {s: C.with_unit(ds, ds.output_name) for s, ds in val.items()},
+        "lengths": {s: len(ds) for s, ds in val.items()},
+        "legend_chars": {s: legend_chars(report, s) for s in val},
+        "planes": _plane_views(report, colors),
+        "ranges": {**series_ranges(report), **selection_ranges(report)},
+        "equilibria_planes": {n: C.plane_name(e.grid_input, data.identification.output_name) for n, e in eq.items()},
+        "equilibria_bounds": {
+            n: bp.bounds_of(
+                frame_layout([t for t, _ in equilibria_legend(n, e, colors, band=has_band(report.runs[n]))])
+            )
+            for n, e in eq.items()
+        },
+    }
+
+
 def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
+    """What the recording's blueprint shows (:class:`workbench.tracking.blueprint.RunLayout`), from the report
+    and the options' switches."""
     runs = report.runs
     sets = list(report.data.validation) if report.data is not None else []
-    loop_set = None
-    for r in runs.values():
-        if r.equilibria is not None:
-            loop_set = r.equilibria.path_set
-            break
-    selection = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.selection is not None]
-    clusters = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.evolution is not None]
-    training = [n for n, r in runs.items() if r.fitted is not None and r.fitted.loss_history_]
-    sem = [n for n, r in runs.items() if r.fitted is not None and r.fitted.steps.sem is not None]
-    n_clusters = {n: len(r.fitted.steps.evolution.clusters) for n in clusters for r in [runs[n]]}
-    colors = pipeline_colors(runs)
-    data = report.data
-    channels: dict[str, tuple[tuple[str, str], ...]] = {}
-    diverged: dict[str, tuple[str, ...]] = {}
-    units: dict[str, str] = {}
-    eq_planes: dict[str, str] = {}
-    eq_bounds: dict[str, tuple[float, float, float, float]] = {}
-    if data is not None:
-        for s, ds in data.validation.items():
-            channels[s] = tuple((P.data_input(s, k), C.with_unit(ds, k)) for k in ds.inputs) + tuple(
-                (P.data_aux(s, k), C.with_unit(ds, k) + " (recorded)") for k in ds.aux
-            )
-            diverged[s] = tuple(shown(report, s)[1])
-            units[s] = C.with_unit(ds, ds.output_name)
-        for n, r in runs.items():
-            if r.equilibria is not None:
-                eq_planes[n] = C.plane_name(r.equilibria.grid_input, data.identification.output_name)
-                legend = equilibria_legend(n, r.equilibria, colors, band=has_band(r))
-                eq_bounds[n] = bp.bounds_of(frame_layout([t for t, _ in legend]))
+    fitted = {n: r.fitted for n, r in runs.items() if r.fitted is not None}
+    selection = [n for n, f in fitted.items() if f.steps.selection is not None]
+    clusters = [n for n, f in fitted.items() if f.steps.evolution is not None]
+    training = [n for n, f in fitted.items() if f.loss_history_]
+    sem = [n for n, f in fitted.items() if f.steps.sem is not None]
     return bp.RunLayout(
         pipelines=tuple(runs),
         sets=tuple(sets),
@@ -528,9 +537,7 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         unrefined={
             s: tuple(n for n, r in runs.items() if s in r.sets and r.sets[s].unrefined is not None) for s in sets
         },
-        lengths={s: len(ds) for s, ds in data.validation.items()} if data is not None else {},
-        legend_chars={s: legend_chars(report, s) for s in data.validation} if data is not None else {},
-        loop_set=loop_set,
+        loop_set=next((r.equilibria.path_set for r in runs.values() if r.equilibria is not None), None),
         equilibria=tuple(n for n, r in runs.items() if r.equilibria is not None) if options.log_equilibria else (),
         selection=tuple(selection) if options.log_selection else (),
         clusters=tuple(clusters) if options.log_selection else (),
@@ -538,17 +545,11 @@ def _layout(report: Report, options: TrackingOptions) -> bp.RunLayout:
         sem=tuple(sem) if options.log_selection else (),
         loops=options.log_loops,
         data=options.log_data,
-        planes=_plane_views(report, colors) if data is not None else {},
-        ranges={**(series_ranges(report) if data is not None else {}), **selection_ranges(report)},
-        diverged=diverged,
-        channels=channels,
-        output_label=units,
-        equilibria_planes=eq_planes,
-        equilibria_bounds=eq_bounds,
-        n_clusters=n_clusters,
+        n_clusters={n: len(fitted[n].steps.evolution.clusters) for n in clusters},
         residual_views=residual_views(report),
         k_step_sets=tuple(s for s in sets if any(s in r.sets and r.sets[s].k_step_rrse for r in runs.values())),
         k_step_ranges={s: rng for s in sets if (rng := k_step_range(report, s)) is not None},
+        **_set_views(report, pipeline_colors(runs)),
     )
 
 
