@@ -226,18 +226,7 @@ class SensitivityKernel:
         elif work.S.shape != (N, n) or work.phi.shape != (R, n):
             raise ValueError(f"workspace for {work.S.shape[0]} samples and {work.S.shape[1]} terms, not {N} and {n}")
         lagged = {lag: y[L - lag : N - lag] for lag in range(1, self.ylag + 1)}  # ŷ(k-lag), k = L..N-1
-        mono_cache: dict[YMono, np.ndarray] = {}
-
-        def mono(key: YMono) -> np.ndarray | float:
-            if not key:
-                return 1.0
-            v = mono_cache.get(key)
-            if v is None:
-                v = np.ones(R)
-                for e in key:
-                    v = v * entry_value(e, lagged)
-                mono_cache[key] = v
-            return v
+        mono = MonomialValues(lagged, R)
 
         Phi = work.phi  # built by columns; the compiled solve reads it in blocks of rows
         for i, key in enumerate(self.ymono):
@@ -248,8 +237,18 @@ class SensitivityKernel:
         if self.ylag == 0 or n == 0:
             S[L:] = Phi
             return S
-        # a_l(k) = ∂F/∂ŷ(k-l) = Σ_i θ_i X_i(k) ∂m_i/∂ŷ(k-l)
         a = work.a
+        self._lag_partials(a, theta, X, lagged, mono)
+        if restart is not None:  # initial conditions of a later segment: none carried over
+            a[:, restart] = 0.0
+        solve_sensitivities(a, Phi, S[L:])  # (I - A) S = Φ (docs/design.md, "The compiled free run")
+        return S
+
+    def _lag_partials(
+        self, a: np.ndarray, theta: np.ndarray, X: np.ndarray, lagged: dict[int, np.ndarray], mono: MonomialValues
+    ) -> None:
+        """a_l(k) = ∂F/∂ŷ(k−l) = Σ_i θ_i X_i(k) ∂m_i/∂ŷ(k−l) into ``a`` (ylag + 1, N − max_lag; row 0 unused),
+        from the input parts ``X`` (N − max_lag, n) and the lagged outputs ``lagged`` (lag -> (N − max_lag,))."""
         a.fill(0.0)
         for (key, idx), const in zip(self.groups, self.constant_group):
             if not key or not np.any(theta[idx]):  # θ = 0 (a candidate the model lacks): adds exact zeros
@@ -266,10 +265,26 @@ class SensitivityKernel:
                 if p > 1:
                     d = d * (p * (lagged[lag] if p == 2 else lagged[lag] ** (p - 1)))
                 a[lag] += c * d
-        if restart is not None:  # initial conditions of a later segment: none carried over
-            a[:, restart] = 0.0
-        solve_sensitivities(a, Phi, S[L:])  # (I - A) S = Φ (docs/design.md, "The compiled free run")
-        return S
+
+
+class MonomialValues:
+    """The values (R,) of output monomials over the lagged outputs ``lagged`` (lag -> (R,)), each computed once
+    (the empty monomial is 1.0): products of :func:`entry_value` in the key's order."""
+
+    def __init__(self, lagged: dict[int, np.ndarray], rows: int) -> None:
+        self.lagged, self.rows = lagged, rows
+        self.cache: dict[YMono, np.ndarray] = {}
+
+    def __call__(self, key: YMono) -> np.ndarray | float:
+        if not key:
+            return 1.0
+        v = self.cache.get(key)
+        if v is None:
+            v = np.ones(self.rows)
+            for e in key:
+                v = v * entry_value(e, self.lagged)
+            self.cache[key] = v
+        return v
 
 
 def free_run_sensitivity(model: PolynomialNARX, u: Any, y0: Sequence[float], *, bound: float | None = None) -> FreeRun:

@@ -138,9 +138,31 @@ def log_plane_frame(
     logged in normalised units and labelled in newtons: the output's scale; default: the logged units).
     Returns the :class:`Frame` (its ``bounds()`` go in the view's blueprint)."""
     fr = frame_layout([n for n, _ in legend])
-    e = DATA_EDGE
-    r = min(sx, sy)  # radii in data units: the smaller scale keeps dots and lines thin in a stretched plane
     xt, yt = ticks(sx * units[0]), ticks(sy * units[1])
+    _log_box_and_grid(rec, root, sx, sy, xt, yt)
+    _log_tick_values(rec, root, sx, sy, xt, yt)
+    _log_axes_and_labels(rec, root, sx, sy, x_label, y_label)
+    if legend:
+        pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
+        rec.log(
+            f"{root}/{LEGEND}",
+            rr.Points2D(
+                pos,
+                radii=[0.025 * min(sx, sy)] * len(legend),
+                colors=[_rgba(c) for _, c in legend],
+                labels=[n for n, _ in legend],
+                show_labels=True,
+                draw_order=20.0,
+            ),
+            static=True,
+        )
+    return fr
+
+
+def _log_box_and_grid(rec: rr.RecordingStream, root: str, sx: float, sy: float, xt: list, yt: list) -> None:
+    """The grid lines at the ticks (behind everything), the box's left and bottom edges and the tick marks.
+    Radii in data units of the smaller scale: dots and lines stay thin in a stretched plane."""
+    e, r = DATA_EDGE, min(sx, sy)
     box = [[[-e * sx, -e * sy], [e * sx, -e * sy]], [[-e * sx, -e * sy], [-e * sx, e * sy]]]
     marks = [[[x * sx, -e * sy], [x * sx, -(e + TICK) * sy]] for x, _ in xt]
     marks += [[[-e * sx, y * sy], [-(e + TICK) * sx, y * sy]] for y, _ in yt]
@@ -160,7 +182,11 @@ def log_plane_frame(
         ),
         static=True,
     )
-    x_right = -(e + TICK + 0.02)  # y tick values end here (a label is centred under its point)
+
+
+def _log_tick_values(rec: rr.RecordingStream, root: str, sx: float, sy: float, xt: list, yt: list) -> None:
+    """The tick values: x's under the box, y's right-aligned left of it (a label is centred on its point)."""
+    x_right = -(DATA_EDGE + TICK + 0.02)  # y tick values end here
     rec.log(
         f"{root}/{AXES}/{TICK_VALUES}",
         rr.Points2D(
@@ -173,6 +199,11 @@ def log_plane_frame(
         ),
         static=True,
     )
+
+
+def _log_axes_and_labels(rec: rr.RecordingStream, root: str, sx: float, sy: float, x_label: str, y_label: str) -> None:
+    """The axes through the origin and the axis labels outside the data."""
+    e, r = DATA_EDGE, min(sx, sy)
     rec.log(
         f"{root}/{AXES}",
         rr.LineStrips2D(
@@ -194,21 +225,6 @@ def log_plane_frame(
         ),
         static=True,
     )
-    if legend:
-        pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-        rec.log(
-            f"{root}/{LEGEND}",
-            rr.Points2D(
-                pos,
-                radii=[0.025 * r] * len(legend),
-                colors=[_rgba(c) for _, c in legend],
-                labels=[n for n, _ in legend],
-                show_labels=True,
-                draw_order=20.0,
-            ),
-            static=True,
-        )
-    return fr
 
 
 def plane_view(name: str, contents: Sequence[str], bounds: rrb.VisualBounds2D | None = None) -> rrb.Spatial2DView:
