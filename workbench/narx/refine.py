@@ -330,18 +330,13 @@ def refine_simulation(
     Robustness beyond the identification range is checked after the fit, not inside it (one stress
     mechanism: :func:`safeguarded_refinement`).
     Progress (evaluations of at most ``max_nfev``, ETA) is logged on ``workbench.narx.refine`` when the
-    refinement takes more than ~2 s. Longer than the usual 60 lines because it is one sequential recipe
-    (check, set up the objective, evaluate the start, solve, accept); its steps are ``_check_options``,
-    ``_Objective``, ``_solve`` and ``_result``.
+    refinement takes more than ~2 s. One sequential recipe: check (:func:`_checked_record`), set up the
+    objective (:class:`_Objective`), evaluate the start, solve and accept (:func:`_fit_and_accept`), report
+    (:func:`_result`).
     """
     t0 = time.perf_counter()
     _check_options(method, max_nfev, ridge, bound_factor)
-    U = as_input_matrix(u, model.inputs)
-    y = np.asarray(y, dtype=float)
-    if y.shape != (U.shape[0],):
-        raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
-    if not np.all(np.isfinite(y)):
-        raise ValueError(f"output has a non-finite value at row {int(np.flatnonzero(~np.isfinite(y))[0])}")
+    U, y = _checked_record(model, u, y)
     N, n = U.shape[0], model.n_parameters
     kernel = SensitivityKernel.from_model(model)
     L = kernel.max_lag
@@ -373,31 +368,54 @@ def refine_simulation(
     _, J0 = obj.evaluate(theta0)
     if J0 is None:
         where = "over the whole record" if len(segs) == 1 else "on some segment"
-        return finish(
-            theta0,
-            False,
-            False,
-            f"the start's free run diverges {where} (|y| > {bound:.3g}); "
-            f"nothing to refine" + (" (try segments)" if len(segs) == 1 else ""),
-            1,
-        )
+        hint = " (try segments)" if len(segs) == 1 else ""
+        msg = f"the start's free run diverges {where} (|y| > {bound:.3g}); nothing to refine{hint}"
+        return finish(theta0, False, False, msg, 1)
     if n == 0:
         return finish(theta0, False, True, "no parameters", 1)
+    solver = {"method": method, "max_nfev": int(max_nfev), "ftol": ftol, "xtol": xtol, "gtol": gtol}
+    return finish(*_fit_and_accept(obj, theta0, cost0, J0, ridge, solver, shooting is not None))
+
+
+def _checked_record(model: PolynomialNARX, u: Any, y: Any) -> tuple[np.ndarray, np.ndarray]:
+    """(U (N, n_inputs), y (N,)) as float arrays; ValueError for mismatched lengths or a non-finite output."""
+    U = as_input_matrix(u, model.inputs)
+    y = np.asarray(y, dtype=float)
+    if y.shape != (U.shape[0],):
+        raise ValueError(f"output has shape {y.shape}, inputs have {U.shape[0]} samples (mismatched lengths)")
+    if not np.all(np.isfinite(y)):
+        raise ValueError(f"output has a non-finite value at row {int(np.flatnonzero(~np.isfinite(y))[0])}")
+    return U, y
+
+
+def _fit_and_accept(
+    obj: _Objective,
+    theta0: np.ndarray,
+    cost0: float,
+    J0: np.ndarray,
+    ridge: float,
+    solver: dict[str, Any],
+    on_shooting: bool,
+) -> tuple[np.ndarray, bool, bool, str, int]:
+    """Solve from ``theta0`` (``solver``: method, max_nfev, ftol, xtol, gtol of ``least_squares``; the ridge's
+    weights from the start's Jacobian ``J0``), then accept the better of the solver's final point and the best
+    bounded point seen, on the full free run (or the shooting objective when ``on_shooting``), only if it is no
+    worse than the start. Returns (θ, improved, success, message, free runs evaluated)."""
     weights = np.sqrt(ridge * obj.n_res) * np.sqrt(np.mean(J0**2, axis=0))
-    sol = _solve(obj, theta0, weights, ridge, method, int(max_nfev), ftol, xtol, gtol)
-    # candidates: the solver's final point and the best bounded point seen; accept on the full free run
+    s = solver
+    sol = _solve(obj, theta0, weights, ridge, s["method"], s["max_nfev"], s["ftol"], s["xtol"], s["gtol"])
     cands = [np.asarray(sol.x, dtype=float)] + ([obj.best_theta] if obj.best_theta is not None else [])
-    judge = obj.objective if shooting is not None else (lambda c: obj.free_run_cost(c)[0])
+    judge = obj.objective if on_shooting else (lambda c: obj.free_run_cost(c)[0])
     scored = [(judge(c), i, c) for i, c in enumerate(cands)]
-    cost1, _, theta1 = min(scored, key=lambda s: (s[0], s[1]))
-    ref0 = judge(theta0) if shooting is not None else cost0
+    cost1, _, theta1 = min(scored, key=lambda x: (x[0], x[1]))
+    ref0 = judge(theta0) if on_shooting else cost0
     nfev = len(obj.history)  # free runs with sensitivities (least_squares' first call is the cached start)
-    msg = f"least_squares ({method}): {sol.message}"
+    msg = f"least_squares ({s['method']}): {sol.message}"
     if obj.diverged:
         msg += f"; {obj.diverged} diverged iterate(s) penalised"
     if np.isfinite(cost1) and (not np.isfinite(ref0) or cost1 <= ref0):
-        return finish(theta1, bool(cost1 < ref0), bool(sol.success), msg, nfev)
-    return finish(theta0, False, False, msg + "; no bounded estimate better than the start, start kept", nfev)
+        return theta1, bool(cost1 < ref0), bool(sol.success), msg, nfev
+    return theta0, False, False, msg + "; no bounded estimate better than the start, start kept", nfev
 
 
 def _solve(
