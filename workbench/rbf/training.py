@@ -491,8 +491,8 @@ def train(
     """Fit an RBF-NARX model to output ``y`` (N,) and inputs ``U`` (N, m); the report goes to ``training_``.
 
     ``t0`` (``time.perf_counter``) starts the clock of ``s.stopping.time_budget_s`` and of ``fit_time_s``.
-    Longer than the usual 60 lines because a third of it is the fitted model's keyword list; the steps
-    themselves are helpers (``standardise``, ``initial_network``, the training phases)."""
+    The steps are helpers: ``standardise``, ``initial_network``, the two training phases of :class:`Trainer`,
+    :func:`training_report`."""
     clock = Clock(t0, s.stopping.time_budget_s)
     data = standardise(y, U, s)
     net = initial_network(data.Z[: data.n_train], data.T[: data.n_train], s)
@@ -523,7 +523,15 @@ def train(
     ep1 = trainer.one_step_phase()
     run2 = trainer.success and s.free_run.epochs > 0 and not trainer.budget_hit
     ep2 = trainer.free_run_phase() if run2 else 0
-    fit_time = clock.elapsed()
+    fitted.loss_history_ = trainer.history.arrays()
+    fitted.training_ = training_report(trainer, ep1, ep2, clock.elapsed(), s)
+    logger.info("rbf: %s (%.2f s)", fitted.training_.message, fitted.training_.fit_time_s)
+    return fitted
+
+
+def training_report(trainer: Trainer, ep1: int, ep2: int, fit_time: float, s: TrainingSettings) -> TrainingReport:
+    """The fit's :class:`~workbench.core.results.TrainingReport`: epochs of each phase, the best held-out loss and
+    its epoch, the time budget's stop, ``fit_time`` (s), threads and device."""
     st = trainer.stopping
     message = trainer.message
     if trainer.success:
@@ -535,9 +543,7 @@ def train(
                 f"stopped on the time budget (time_budget_s={s.stopping.time_budget_s:g}) after {fit_time:.1f} s: "
                 + message
             )
-    logger.info("rbf: %s (%.2f s)", message, fit_time)
-    fitted.loss_history_ = trainer.history.arrays()
-    fitted.training_ = TrainingReport(
+    return TrainingReport(
         success=trainer.success,
         message=message,
         epochs_one_step=ep1,
@@ -549,4 +555,3 @@ def train(
         threads=int(torch.get_num_threads()),
         device=str(s.device),
     )
-    return fitted
