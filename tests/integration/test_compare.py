@@ -56,7 +56,15 @@ def tiny_report(compose_cfg, tmp_path_factory):
 def test_end_to_end_summary(tiny_report):
     out = tiny_report.output_dir
     s = json.loads((out / "summary.json").read_text())
-    assert s["status"] == "ok" and list(s["pipelines"]) == ["arx", "oe", "classical", "cluster", "sem", "rbf"]
+    assert s["status"] == "ok" and list(s["pipelines"]) == [
+        "arx",
+        "oe",
+        "classical",
+        "cluster",
+        "sem",
+        "rbf",
+        "neural_ss",
+    ]
     fps = {p["data_fingerprint"] for p in s["pipelines"].values()}
     assert fps == {s["data"]["fingerprint"]}  # every pipeline saw the same data
     for name, p in s["pipelines"].items():

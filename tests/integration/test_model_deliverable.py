@@ -26,7 +26,7 @@ TINY = ["experiment=tiny", "tracking=off"]
 INPUTS, OUTPUT = ["E", "v", "sign(v)"], "F"
 UNITS = {"E": "V", "v": "cm/s", "F": "N"}
 N_ID = 500
-PIPELINES = ("arx", "oe", "classical", "cluster", "sem", "rbf")
+PIPELINES = ("arx", "oe", "classical", "cluster", "sem", "rbf", "neural_ss")
 
 
 def _csv_overrides(path: Path) -> list[str]:
@@ -132,11 +132,13 @@ def _same_model(a, b) -> None:
         assert a.model.terms == b.model.terms
         np.testing.assert_allclose(a.model.theta, b.model.theta, rtol=1e-12, atol=1e-12)
         assert a.scales.input_scales == pytest.approx(b.scales.input_scales, rel=1e-15)
-    else:
-        sa, sb = a.state_dict(), b.state_dict()
-        assert sorted(sa) == sorted(sb)
-        for k in sa:
-            np.testing.assert_allclose(sa[k].numpy(), sb[k].numpy(), rtol=1e-12, atol=1e-12, err_msg=k)
+    else:  # the networks: the RBF's state, the neural state-space model's network and encoder
+        pairs = [(a.net, b.net), (a.encoder, b.encoder)] if hasattr(a, "encoder") else [(a, b)]
+        for ma, mb in pairs:
+            sa, sb = ma.state_dict(), mb.state_dict()
+            assert sorted(sa) == sorted(sb)
+            for k in sa:
+                np.testing.assert_allclose(sa[k].numpy(), sb[k].numpy(), rtol=1e-12, atol=1e-12, err_msg=k)
 
 
 def test_a_library_fit_from_arrays_is_the_clis_model(cli_run):
@@ -172,7 +174,7 @@ def test_old_model_files_migrate_through_their_run_or_are_refused_with_how_to_re
     _, out, summary, sets, _ = cli_run
     old = tmp_path / "old"
     shutil.copytree(out, old)
-    for p in PIPELINES:
+    for p in (p for p in PIPELINES if p != "neural_ss"):  # its format began with the scales: no version 1 of it
         _as_version_1(old / "models" / f"{p}.json")
         with pytest.raises(ValueError, match=r"version 1 .*re-create it by re-running .*workbench\.load_run"):
             workbench.load_model(old / "models" / f"{p}.json")

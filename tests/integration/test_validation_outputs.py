@@ -35,7 +35,7 @@ def test_summary_holds_every_validation_result(tiny):
             assert a["functions"]["u2_xi"] is not None  # E and v are not multi-valued
             na = [t for t in a["tests"] if t["passed"] is None]
             assert {t["input"] for t in na} == {"sign(v)"}  # sign(v)² = 1: the (u²)' tests do not apply
-        if name == "rbf":
+        if name in ("rbf", "neural_ss"):  # no parameter covariance for the networks
             assert p["uncertainty"] is None
         else:
             unc = p["uncertainty"]
@@ -92,7 +92,7 @@ def test_summary_states_the_stability_verdict_and_the_held_out_choice(tiny):
             assert v["k_step_stability"]["max_rrse"] is None or v["k_step_stability"]["max_rrse"] >= max(
                 x for k, x in v["k_step_rrse"].items() if k != "free" and x is not None
             )
-        if name == "rbf":
+        if name in ("rbf", "neural_ss"):
             assert st["lag_part"] is None and "choice" not in p["selection"]
             continue
         assert st["lag_part"]["spectral_radius"] >= 0

@@ -13,7 +13,7 @@ TIMING_SUFFIXES = ("_seconds", "_time_s")
 #: Paths (dotted) excluded from the reproducibility comparison besides timings: the commit
 #: moves when anyone commits between two runs, and "+dirty" with the working tree.
 #: The RBF model's checksum covers its training time.
-VOLATILE_PATHS = ("environment.git_commit", "model_checksums.rbf")
+VOLATILE_PATHS = ("environment.git_commit", "model_checksums.rbf", "model_checksums.neural_ss")
 
 
 def strip_volatile(doc: Any, path: str = "") -> Any:

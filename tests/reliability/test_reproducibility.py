@@ -11,6 +11,7 @@ import pytest
 import torch
 from hydra.utils import instantiate
 
+import workbench
 from workbench.app.main import run
 from workbench.data import CSVData, MRDamperData, save_csv
 from workbench.experiment import PACKAGES
@@ -58,10 +59,11 @@ def test_same_config_and_seed_give_identical_models(twin_runs):
         "arx.json",
         "classical.json",
         "cluster.json",
+        "neural_ss.json",
         "oe.json",
         "rbf.json",
         "sem.json",
-    ]  # one file per model, RBF weights embedded
+    ]  # one file per model, the networks' weights embedded
     for name in files:
         pa, pb = ra.output_dir / "models" / name, rb.output_dir / "models" / name
         da, db = json.loads(pa.read_text()), json.loads(pb.read_text())
@@ -71,6 +73,10 @@ def test_same_config_and_seed_give_identical_models(twin_runs):
     sa = RBFFitted.load(ra.output_dir / "models" / "rbf.json").state_dict()
     sb = RBFFitted.load(rb.output_dir / "models" / "rbf.json").state_dict()
     assert sa.keys() == sb.keys() and all(torch.equal(sa[k], sb[k]) for k in sa)
+    na, nb = (workbench.load_model(r.output_dir / "models" / "neural_ss.json") for r in (ra, rb))
+    for m in ("net", "encoder"):  # the neural state-space model: the same weights to the bit
+        wa, wb = getattr(na, m).state_dict(), getattr(nb, m).state_dict()
+        assert wa.keys() == wb.keys() and all(torch.equal(wa[k], wb[k]) for k in wa)
 
 
 def test_summary_records_versions_commit_and_data_fingerprint(twin_runs):

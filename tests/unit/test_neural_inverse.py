@@ -29,7 +29,9 @@ def model(seed: int = 0, feedthrough: bool = True) -> NeuralSSFitted:
     ``feedthrough`` the output reads neither input at the same sample (D = 0, h's input weights 0)."""
     g = torch.Generator().manual_seed(seed)
     A = 0.5 * torch.linalg.qr(torch.randn(3, 3, generator=g, dtype=DTYPE))[0]  # |eig| = 0.5
-    net = StateSpaceNet(A, torch.randn(3, 2, generator=g), torch.randn(1, 3, generator=g), torch.randn(1, 2), 6)
+    net = StateSpaceNet(
+        A, torch.randn(3, 2, generator=g), torch.randn(1, 3, generator=g), torch.randn(1, 2, generator=g), 6
+    )
     enc = Encoder(4, 3, 2, 3, 5)
     with torch.no_grad():
         for p in [*net.f.parameters(), *net.h.parameters(), *enc.parameters()]:

@@ -188,7 +188,7 @@ class CompareConf:
     """Top level of ``experiments/compare.py``."""
 
     seed: int = 0
-    pipelines: list = field(default_factory=lambda: ["arx", "oe", "classical", "cluster", "sem", "rbf"])
+    pipelines: list = field(default_factory=lambda: ["arx", "oe", "classical", "cluster", "sem", "rbf", "neural_ss"])
     catalog: dict = field(default_factory=dict)
     data: Any = None
     system: SystemConf = field(default_factory=SystemConf)
