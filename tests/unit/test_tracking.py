@@ -167,7 +167,7 @@ def test_failed_pipeline_is_recorded(compose_cfg, tmp_path, monkeypatch):
 
     def failing(entry, bundle, analysis, timeout):
         if entry.name == "cluster":
-            entry = dataclasses.replace(entry, pipeline=RuntimeError("injected failure"))
+            entry = dataclasses.replace(entry, pipeline=None, error="injected failure")
         return real(entry, bundle, analysis, timeout)
 
     monkeypatch.setattr(ex, "run_pipeline", failing)

@@ -261,7 +261,7 @@ def build_pipelines(cfg: Any) -> list[PipelineSpec]:
         try:
             out.append(PipelineSpec(n, target, build_pipeline(node, f"catalog.{n}")))
         except Exception as exc:
-            out.append(PipelineSpec(n, target, exc))
+            out.append(PipelineSpec.failed(n, target, exc))
     return out
 
 

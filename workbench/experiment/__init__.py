@@ -1,6 +1,9 @@
 """A comparison run as computation: typed settings in, result objects out (docs/design.md, "Layers").
 
-- :mod:`~workbench.experiment.runner`: ``run(RunSpec) -> Report`` (fits, evaluates, analyses; writes nothing);
+- :mod:`~workbench.experiment.runner`: ``run(RunSpec) -> Report`` (orchestrates the run; writes nothing);
+- :mod:`~workbench.experiment.evaluation`: ``run_pipeline``, one pipeline fitted, evaluated and analysed
+  (``PipelineSpec``, ``PipelineTimeout``); its bounding-structure analyses in :mod:`~workbench.experiment.equilibria`;
+- :mod:`~workbench.experiment.workers`: the pipelines of a run fitted side by side in processes;
 - :mod:`~workbench.experiment.results`: ``SetResult``, ``PipelineRun``, ``EquilibriumAnalysis``, ``Report``;
 - :mod:`~workbench.experiment.settings`: ``AnalysisSettings``;
 - :mod:`~workbench.experiment.summary`: ``summary.json`` document and its Markdown table;
@@ -23,8 +26,8 @@ _EXPORTS = {
     "Report": "results",
     "SetResult": "results",
     "ConfigError": "errors",
-    "PipelineSpec": "runner",
-    "PipelineTimeout": "runner",
+    "PipelineSpec": "evaluation",
+    "PipelineTimeout": "evaluation",
     "RunSpec": "runner",
     "config_hash": "runner",
     "run": "runner",

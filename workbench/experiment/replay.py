@@ -2,7 +2,7 @@
 
 The figures of a run (``experiments/figures.py``) need the free runs, loops and bounding structures as
 arrays; the run wrote metrics and models, not arrays. :func:`replay` re-runs the evaluation (not the fits)
-with the same code as the run (``runner.evaluate_fitted``), after :func:`check_same_data` has made sure
+with the same code as the run (``evaluation.evaluate_fitted``), after :func:`check_same_data` has made sure
 that the data built from the recorded config are the run's own (same fingerprint).
 """
 
@@ -14,8 +14,8 @@ from typing import Any
 from threadpoolctl import threadpool_limits
 
 from workbench.data import DataBundle
+from workbench.experiment.evaluation import evaluate_fitted
 from workbench.experiment.results import PipelineRun
-from workbench.experiment.runner import evaluate_fitted
 from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.base import Fitted
 

@@ -1,7 +1,7 @@
 """The pipelines of one run fitted side by side in processes (docs/design.md, "Parallel pipelines").
 
 The pipelines of a comparison are independent given the data: each is fitted, evaluated and analysed on
-its own (``runner.run_pipeline``). :func:`run_parallel` fits them in ``jobs`` processes, this one
+its own (``evaluation.run_pipeline``). :func:`run_parallel` fits them in ``jobs`` processes, this one
 included: the pipeline expected to take longest (:func:`longest_first`) in this process, the others in
 ``jobs - 1`` worker processes started with ``spawn`` (no inherited threads or locks: torch, BLAS and the
 parent's logging handlers are not forked), each under the run's BLAS/OpenMP thread limit. Every
@@ -46,6 +46,7 @@ from threadpoolctl import threadpool_limits
 from workbench.core.allocator import keep_freed_memory
 from workbench.core.threads import blas_threads
 from workbench.data import DataBundle
+from workbench.experiment.evaluation import PipelineSpec, run_pipeline
 from workbench.experiment.results import PipelineRun
 from workbench.experiment.settings import AnalysisSettings
 
@@ -166,18 +167,11 @@ def _end_without_teardown() -> None:
 
 
 def _fit_in_worker(entry: bytes, bundle: bytes, analysis: AnalysisSettings, timeout: float) -> PipelineRun:
-    """``runner.run_pipeline`` of the pickled ``entry`` on the pickled ``bundle`` under the run's thread limit."""
+    """``evaluation.run_pipeline`` of the pickled ``entry`` on the pickled ``bundle`` under the run's thread limit."""
     pipeline, data = pickle.loads(entry), pickle.loads(bundle)
     _worker_state["pipeline"] = pipeline.name
     with blas_threads(_worker_state["threads"]):
-        return _run_pipeline(pipeline, data, analysis, timeout)
-
-
-def _run_pipeline(entry: Any, bundle: DataBundle, analysis: AnalysisSettings, timeout: float) -> PipelineRun:
-    """``runner.run_pipeline`` (imported on use: ``runner`` imports this module)."""
-    from workbench.experiment.runner import run_pipeline
-
-    return run_pipeline(entry, bundle, analysis, timeout)
+        return run_pipeline(pipeline, data, analysis, timeout)
 
 
 def _pickled(obj: Any) -> tuple[bytes | None, str | None]:
@@ -228,7 +222,7 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
 
 
 def run_parallel(
-    entries: Sequence[Any],
+    entries: Sequence[PipelineSpec],
     bundle: DataBundle,
     analysis: AnalysisSettings,
     timeout: float,
@@ -236,7 +230,7 @@ def run_parallel(
     threads: int,
     finished: Callable[[PipelineRun], None],
 ) -> None:
-    """Fit ``entries`` (``runner.PipelineSpec``) in ``jobs`` processes, this one included: the longest
+    """Fit ``entries`` (:class:`~workbench.experiment.evaluation.PipelineSpec`) in ``jobs`` processes, this one included: the longest
     (:func:`longest_first`) here, the others in ``jobs - 1`` worker processes under ``threads`` BLAS/OpenMP
     threads; ``finished`` is called with each :class:`PipelineRun` as it ends (one call at a time, from this
     thread or a collector thread). A pipeline that cannot be pickled (a user's object holding a lambda,
@@ -263,7 +257,7 @@ def run_parallel(
             for entry in local:
                 workers.running_here = entry.name
                 log.info("fitting %s", entry.name)
-                workers.record(_run_pipeline(entry, bundle, analysis, timeout))
+                workers.record(run_pipeline(entry, bundle, analysis, timeout))
             workers.running_here = None
             workers.wait()
         except KeyboardInterrupt:
@@ -282,7 +276,7 @@ class _Workers:
             n, mp_context=ctx, initializer=_init_worker, initargs=(self.queue, level, threads, os.getpid())
         )
         self.finished, self.lock, self.stopped = finished, threading.Lock(), threading.Event()
-        self.futures: dict[Future[PipelineRun], Any] = {}
+        self.futures: dict[Future[PipelineRun], PipelineSpec] = {}
         self.done: dict[str, PipelineRun] = {}
         self.running_here: str | None = None
         self.collector = threading.Thread(target=self._collect, name="workbench-results", daemon=True)
@@ -295,7 +289,7 @@ class _Workers:
         self.pool.shutdown(wait=True, cancel_futures=True)
         self.relay.stop()
 
-    def submit(self, entry: Any, blob: bytes, data: bytes, analysis: AnalysisSettings, timeout: float) -> None:
+    def submit(self, entry: PipelineSpec, blob: bytes, data: bytes, analysis: AnalysisSettings, timeout: float) -> None:
         log.info("fitting %s (in a worker process)", entry.name)
         self.futures[self.pool.submit(_fit_in_worker, blob, data, analysis, timeout)] = entry
 
@@ -320,7 +314,7 @@ class _Workers:
         while self.collector.is_alive():
             self.collector.join(timeout=0.2)
 
-    def stop(self, entries: Sequence[Any]) -> tuple[dict[str, PipelineRun], list[str]]:
+    def stop(self, entries: Sequence[PipelineSpec]) -> tuple[dict[str, PipelineRun], list[str]]:
         """After Ctrl-C: the workers ended; every entry's record (:func:`_interrupted`) and the names of
         the pipelines that were running (in ``entries`` order)."""
         with self.lock:
@@ -332,13 +326,13 @@ class _Workers:
         return records, running
 
 
-def longest_first(entries: Sequence[Any]) -> list[Any]:
+def longest_first(entries: Sequence[PipelineSpec]) -> list[PipelineSpec]:
     """``entries`` by their pipeline's ``SCHEDULE_WEIGHT`` (default 1), largest first, else in the order given:
     the longest pipeline starts first, so the run ends when the longest does (the rest fit beside it)."""
     return sorted(entries, key=lambda e: -float(getattr(e.pipeline, "SCHEDULE_WEIGHT", 1)))
 
 
-def _result(fut: Future[PipelineRun], entry: Any) -> PipelineRun:
+def _result(fut: Future[PipelineRun], entry: PipelineSpec) -> PipelineRun:
     """The worker's record, or a failed one when the worker died (every pipeline not finished by then fails:
     which one killed the pool cannot be told, and running it again could kill the next)."""
     try:
@@ -356,7 +350,9 @@ def _where(running: Sequence[str]) -> str:
     return f"during pipeline {names}" if len(running) == 1 else f"during pipelines {names}"
 
 
-def _interrupted(entries: Sequence[Any], done: dict[str, PipelineRun], running: set[str]) -> dict[str, PipelineRun]:
+def _interrupted(
+    entries: Sequence[PipelineSpec], done: dict[str, PipelineRun], running: set[str]
+) -> dict[str, PipelineRun]:
     """Every entry's record after Ctrl-C, in ``entries`` order: finished ones as they are, the ``running``
     ones ``interrupted``, the others ``not run``."""
     out: dict[str, PipelineRun] = {}
