@@ -247,9 +247,11 @@ def test_bad_input_to_a_loaded_model_gives_one_error_and_loses_nothing(fitted_an
 
 def test_fit_shows_its_array_signature_to_help_and_ides():
     """``inspect.signature`` (what ``help()`` and IDEs read) of every pipeline's ``fit`` is the array form, not
-    the wrapped ``(train)``; and the keyword options it shows are the ones ``fit`` accepts."""
+    ``(train)``: the base class's own method for the polynomial pipelines (no ``__signature__`` set), the same
+    signature for the RBF pipeline's wrapped ``fit``; and the keyword options it shows are the ones ``fit`` accepts."""
     import inspect
 
+    from workbench.pipelines.arrays import ArrayPipeline
     from workbench.pipelines.classical import ClassicalPipeline
     from workbench.pipelines.cluster import ClusterPipeline
     from workbench.pipelines.rbf import RBFPipeline
@@ -257,6 +259,8 @@ def test_fit_shows_its_array_signature_to_help_and_ides():
 
     for cls in (ClassicalPipeline, ClusterPipeline, SEMPipeline, RBFPipeline):
         params = inspect.signature(cls.fit).parameters
-        assert list(params) == ["self", "data", "y", "dt", "inputs", "output", "units", "scaling"], cls.__name__
+        assert list(params) == ["self", "U", "y", "dt", "inputs", "output", "units", "scaling"], cls.__name__
         assert params["scaling"].default == "maxabs" and params["dt"].kind is inspect.Parameter.KEYWORD_ONLY
-        assert "fit(U, y, *, dt=1.0" in (cls.fit.__doc__ or "")
+        assert "U : Dataset or array_like, shape (N, n_inputs)" in (cls.fit.__doc__ or "")
+    for cls in (ClassicalPipeline, ClusterPipeline, SEMPipeline):
+        assert not hasattr(cls.fit, "__signature__") and cls.fit is ArrayPipeline.fit, cls.__name__

@@ -53,7 +53,8 @@ SMALL = {
 
 
 def discover_estimators() -> list[type]:
-    """Every class of ``workbench.pipelines`` with ``fit``, ``get_params`` and ``set_params`` (the estimators)."""
+    """Every class of ``workbench.pipelines`` with its own ``fit`` (or ``fit_dataset``, under the base class's
+    ``fit``), ``get_params`` and ``set_params`` (the estimators)."""
     found = {}
     for info in pkgutil.iter_modules(pipelines.__path__):
         module = importlib.import_module(f"{pipelines.__name__}.{info.name}")
@@ -63,7 +64,7 @@ def discover_estimators() -> list[type]:
                 and obj.__module__ == module.__name__
                 and not getattr(obj, "_is_protocol", False)  # the Pipeline protocol itself
                 and all(callable(getattr(obj, m, None)) for m in ("fit", "get_params", "set_params"))
-                and "fit" in vars(obj)
+                and ("fit" in vars(obj) or "fit_dataset" in vars(obj))  # its own fit, or the base class's over it
             ):
                 found[obj.__name__] = obj
     return [found[k] for k in sorted(found)]

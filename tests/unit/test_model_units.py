@@ -212,10 +212,10 @@ def test_fit_and_simulate_limit_blas_threads_as_a_context(fitted):
 
     seen = []
 
-    class Probe(SEMPipeline):
-        def fit(self, train):
+    class Probe(SEMPipeline):  # a subclass implements fit_dataset; the base class's fit limits the threads
+        def fit_dataset(self, train):
             seen.append(_threads())
-            return super().fit(train)
+            return super().fit_dataset(train)
 
     rng = np.random.default_rng(1)
     u = rng.uniform(-1, 1, 300)

@@ -1,16 +1,20 @@
 """``fit`` from NumPy arrays, scikit-learn style, for every pipeline (docs/design.md, "Library use").
 
-A pipeline class that lists :class:`ArrayFit` among its bases keeps its own ``fit(train: Dataset)`` and
-gains, around it:
+A pipeline derives from :class:`ArrayPipeline` and implements ``fit_dataset(train: Dataset) -> Fitted``, which
+builds the fitted model complete (its channels' units and scales from ``train`` included). The base class's
+``fit`` is the one entry point users call:
 
-- ``fit(U, y, *, dt=1.0, inputs=None, output="y", units=None, scaling="maxabs")``: U (N, n_inputs) and
-  y (N,) in physical units become a record (:meth:`Dataset.from_arrays`), scaled as the data sources scale
+- ``fit(U, y=None, *, dt=1.0, inputs=None, output="y", units=None, scaling="maxabs")``: ``U`` a
+  :class:`Dataset` (``y`` None, the options left at their defaults), or U (N, n_inputs) and y (N,) in
+  physical units that become a record (:meth:`Dataset.from_arrays`), scaled as the data sources scale
   the identification set (max-abs by default, ``scaling="none"`` for none), so that the model equals the
   one the CLI identifies from the same record;
 - BLAS/OpenMP threads limited while it runs (:func:`workbench.core.threads.blas_threads`, as the CLI
-  does), so a library fit is as fast as the CLI's on a busy machine;
-- the fitted model's record of its identification data: channel names, units and scales
-  (``fitted.record_identification(train)``), so that it takes and returns physical values.
+  does), so a library fit is as fast as the CLI's on a busy machine.
+
+:class:`ArrayFit` is the older form, kept for the RBF pipeline until it derives from :class:`ArrayPipeline`:
+a subclass that defines ``fit(train)`` itself has that method wrapped (:func:`accepting_arrays`) when the
+class is created, and its fitted model's ``record_identification(train)`` called after the fit.
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ from typing import Any
 from workbench.core.threads import blas_threads
 from workbench.data import Dataset, Scaling
 from workbench.data.scaling import check_scaling_kind
+from workbench.pipelines.base import Fitted
 
 #: the scaling of a record given as arrays (the data sources' default, ``scaling: maxabs``)
 DEFAULT_SCALING = "maxabs"
@@ -51,47 +56,88 @@ def training_dataset(
     return Scaling.fit(ds, kind).apply(ds)
 
 
-def _array_fit_signature() -> inspect.Signature:
-    """``(self, data, y=None, *, dt=1.0, inputs=None, output='y', units=None, scaling='maxabs')``: the wrapped
-    ``fit``'s own (``functools.wraps`` would show the pipeline's ``(self, train)``)."""
-    p = inspect.Parameter
-    options = inspect.signature(training_dataset).parameters
-    params = [p("self", p.POSITIONAL_OR_KEYWORD)] + [
-        v.replace(annotation=inspect.Parameter.empty) if k in ("data", "y") else v for k, v in options.items()
-    ]
-    return inspect.Signature(params, return_annotation="Fitted")
+class ArrayPipeline:
+    """Base of the pipelines: :meth:`fit` from a Dataset or from arrays (module docstring); a subclass
+    implements :meth:`fit_dataset`."""
+
+    def fit(
+        self,
+        U: Any,
+        y: Any = None,
+        *,
+        dt: float = 1.0,
+        inputs: Sequence[str] | None = None,
+        output: str = "y",
+        units: Mapping[str, str] | None = None,
+        scaling: str = DEFAULT_SCALING,
+    ) -> Fitted:
+        """Identify a model on the identification record; returns the fitted model (protocol ``Fitted``).
+
+        Parameters
+        ----------
+        U : Dataset or array_like, shape (N, n_inputs)
+            The identification record (a :class:`~workbench.data.Dataset`, scaled or not, used as it is), or
+            its inputs in physical units, one column per input channel (N samples).
+        y : array_like, shape (N,), optional
+            The measured output in physical units; needed with arrays, None with a Dataset.
+        dt : float
+            Sampling interval of the arrays (s).
+        inputs : sequence of str, optional
+            The input channels' names in column order (default ``u1, u2, …``).
+        output : str
+            The output channel's name.
+        units : mapping of str to str, optional
+            Channel name -> unit, recorded in the model (its equation and files print them).
+        scaling : str
+            ``maxabs`` (the data sources' default: every channel divided by its largest magnitude) or ``none``.
+
+        The options (``dt`` … ``scaling``) describe arrays: with a Dataset they must keep their defaults (it
+        carries its own; ValueError naming the ones given).
+        """
+        options = {"dt": dt, "inputs": inputs, "output": output, "units": units, "scaling": scaling}
+        if isinstance(U, Dataset):
+            given = sorted(k for k, v in options.items() if v != ARRAY_OPTION_DEFAULTS[k])
+            if given:
+                raise ValueError(f"{given}: options of fit(U, y) from arrays; a Dataset carries its own")
+        train = training_dataset(U, y, **options)
+        with blas_threads():
+            return self.fit_dataset(train)
+
+    def fit_dataset(self, train: Dataset) -> Fitted:
+        """Identify a model on the identification record ``train`` (the pipeline's own method)."""
+        raise NotImplementedError(f"{type(self).__name__} implements no fit_dataset(train)")
 
 
-ARRAY_FIT_SIGNATURE = _array_fit_signature()
+#: the defaults of :meth:`ArrayPipeline.fit`'s array options (``dt``, ``inputs``, ``output``, ``units``, ``scaling``)
+ARRAY_OPTION_DEFAULTS = {
+    k: v.default for k, v in inspect.signature(ArrayPipeline.fit).parameters.items() if v.kind is v.KEYWORD_ONLY
+}
+#: :meth:`ArrayPipeline.fit`'s signature, shown by the ``fit`` that :func:`accepting_arrays` wraps
+ARRAY_FIT_SIGNATURE = inspect.signature(ArrayPipeline.fit)
 
 
 def accepting_arrays(fit_dataset: Callable[[Any, Dataset], Any]) -> Callable[..., Any]:
     """``fit(train: Dataset)`` -> ``fit(train | U, y=None, **array_options)`` (module docstring)."""
 
     @functools.wraps(fit_dataset)
-    def fit(self: Any, data: Any, y: Any = None, **options: Any) -> Any:
-        if isinstance(data, Dataset) and options:
+    def fit(self: Any, U: Any, y: Any = None, **options: Any) -> Any:
+        if isinstance(U, Dataset) and options:
             raise ValueError(f"{sorted(options)}: options of fit(U, y) from arrays; a Dataset carries its own")
-        train = training_dataset(data, y, **options)
+        train = training_dataset(U, y, **options)
         with blas_threads():
             fitted = fit_dataset(self, train)
-        record = getattr(fitted, "record_identification", None)
-        if record is not None:
-            record(train)
+        fitted.record_identification(train)  # the older form's fitted models get their scales afterwards
         return fitted
 
-    fit.__doc__ = (fit_dataset.__doc__ or "").rstrip() + (
-        "\n\n        Also ``fit(U, y, *, dt=1.0, inputs=None, output='y', units=None, scaling='maxabs')`` with "
-        "U (N, n_inputs), y (N,)\n        in physical units (``workbench.pipelines.arrays``).\n"
-    )
+    fit.__doc__ = (fit_dataset.__doc__ or "").rstrip() + "\n\n" + (ArrayPipeline.fit.__doc__ or "")
     fit.__signature__ = ARRAY_FIT_SIGNATURE  # type: ignore[attr-defined]  # help() and IDEs, not (train)
     fit._accepts_arrays = True  # type: ignore[attr-defined]
     return fit
 
 
 class ArrayFit:
-    """Mixin: the subclass's ``fit(train)`` also takes arrays, limits BLAS threads and records the
-    identification scales in the fitted model (:func:`accepting_arrays`)."""
+    """Mixin (the older form, module docstring): the subclass's own ``fit(train)`` is wrapped by
+    :func:`accepting_arrays` when the class is created. New pipelines derive from :class:`ArrayPipeline`."""
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)

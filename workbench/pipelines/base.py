@@ -1,6 +1,7 @@
 """The pipeline protocol: every identification method is fitted and judged alike (docs/design.md, contracts).
 
-``Pipeline.fit(train) -> Fitted`` (or ``fit(U, y)`` from arrays, :mod:`workbench.pipelines.arrays`); a
+``Pipeline.fit(train) -> Fitted`` (or ``fit(U, y)`` from arrays; the base class
+:class:`~workbench.pipelines.arrays.ArrayPipeline` has it, a pipeline implements ``fit_dataset(train)``); a
 ``Fitted`` simulates (free run), predicts one step and k steps ahead (``predict(ds, steps=k)``) on any
 ``Dataset`` with the same channels or on arrays, in physical units unless told ``scaled=True`` (its
 ``scales``: channel names, units, scales), gives its one-step residuals (per predictor: the full NARMAX model
@@ -87,12 +88,13 @@ class Fitted(Protocol):
 
 @runtime_checkable
 class Pipeline(Protocol):
-    """An identification method: parameters in ``__init__``, ``fit(train) -> Fitted``."""
+    """An identification method: parameters in ``__init__``, ``fit(train) -> Fitted`` (or ``fit(U, y)``)."""
 
     name: str
 
-    def fit(self, train: Dataset) -> Fitted:
-        """Identify a model on the identification record ``train``."""
+    def fit(self, U: Any, y: Any = None, **options: Any) -> Fitted:
+        """Identify a model on the identification record ``U`` (a Dataset), or on the arrays U (N, n_inputs) and
+        y (N,) with the array options of :meth:`~workbench.pipelines.arrays.ArrayPipeline.fit`."""
         ...
 
     def get_params(self, deep: bool = True) -> dict[str, Any]:

@@ -59,9 +59,17 @@ class ClassicalPipeline(PolynomialPipeline):
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
         output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
-        self._store(locals())
+        self.name = name
+        self.ylag = ylag
+        self.xlag = xlag
+        self.degree = degree
+        self.selection = selection
+        self.estimator = estimator
+        self.refinement = refinement
+        self.max_candidate_bytes = max_candidate_bytes
+        self.output_functions = output_functions
 
-    def fit(self, train: Dataset) -> PolynomialFitted:
+    def fit_dataset(self, train: Dataset) -> PolynomialFitted:
         """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``.
 
         ``selection.choice: validation``: the ERR ordering on ``train`` without its last ``selection.holdout``

@@ -67,9 +67,17 @@ class ClusterPipeline(PolynomialPipeline):
         max_candidate_bytes: float = MAX_CANDIDATE_BYTES,
         output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
-        self._store(locals())
+        self.name = name
+        self.ylag = ylag
+        self.xlag = xlag
+        self.degree = degree
+        self.selection = selection
+        self.estimator = estimator
+        self.refinement = refinement
+        self.max_candidate_bytes = max_candidate_bytes
+        self.output_functions = output_functions
 
-    def fit(self, train: Dataset) -> PolynomialFitted:
+    def fit_dataset(self, train: Dataset) -> PolynomialFitted:
         """The steps of the module docstring on the identification record ``train``.
 
         ``selection.choice: validation``: steps 1-5 on ``train`` without its last ``selection.holdout`` share,

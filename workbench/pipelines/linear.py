@@ -105,7 +105,13 @@ class ARXPipeline(PolynomialPipeline):
         tol: float = 0.01,
         refinement: Refinement = Refinement(),
     ) -> None:
-        self._store(locals())
+        self.name = name
+        self.ylag = ylag
+        self.xlag = xlag
+        self.constant = constant
+        self.holdout = holdout
+        self.tol = tol
+        self.refinement = refinement
 
     def check_params(self) -> None:
         """ValueError naming the parameter for a bad value; runs first in ``fit`` and when a config is composed."""
@@ -142,7 +148,7 @@ class ARXPipeline(PolynomialPipeline):
         model = fit_linear(terms, signals, OUTPUT, inputs, max(self.ylag, hi))
         return self._finish(model, train, multi_valued_channels(train), orders=search)
 
-    def fit(self, train: Dataset) -> PolynomialFitted:
+    def fit_dataset(self, train: Dataset) -> PolynomialFitted:
         """The least-squares ARX of the orders chosen by held-out free-run error, on the identification record ``train``."""
         return self._fit_linear(train)
 
@@ -164,7 +170,13 @@ class OEPipeline(ARXPipeline):
         tol: float = 0.01,
         refinement: Refinement = Refinement(mode="simulation"),
     ) -> None:
-        self._store(locals())
+        self.name = name
+        self.ylag = ylag
+        self.xlag = xlag
+        self.constant = constant
+        self.holdout = holdout
+        self.tol = tol
+        self.refinement = refinement
 
     def check_params(self) -> None:
         """As :meth:`ARXPipeline.check_params`, and ``refinement.mode`` must be ``simulation``."""
@@ -175,7 +187,7 @@ class OEPipeline(ARXPipeline):
                 "mode 'none' is the arx pipeline)"
             )
 
-    def fit(self, train: Dataset) -> PolynomialFitted:
+    def fit_dataset(self, train: Dataset) -> PolynomialFitted:
         """The ARX of the chosen orders refined by free-run (simulation) error on the identification record ``train``;
         a refinement the safeguard refuses keeps the ARX (recorded in ``steps.refinement``)."""
         return self._fit_linear(train)

@@ -26,7 +26,7 @@ import numpy as np
 from workbench.core.params import constructor_params, params_repr, set_constructor_params
 from workbench.core.validation import check_finite, fraction, integer, positive
 from workbench.data import Dataset
-from workbench.pipelines.arrays import ArrayFit
+from workbench.pipelines.arrays import ArrayPipeline
 from workbench.pipelines.parts import Part
 
 if TYPE_CHECKING:
@@ -135,7 +135,7 @@ class SimulationTraining(Part):
             positive(self.time_budget_s, "time_budget_s")
 
 
-class NeuralSSPipeline(ArrayFit):
+class NeuralSSPipeline(ArrayPipeline):
     """Neural state-space model trained on the simulation error: ``fit(train: Dataset) -> NeuralSSFitted``.
 
     Parameters
@@ -238,7 +238,7 @@ class NeuralSSPipeline(ArrayFit):
             device=resolve_device(self.device),
         )
 
-    def fit(self, train: Dataset) -> NeuralSSFitted:
+    def fit_dataset(self, train: Dataset) -> NeuralSSFitted:
         """Fit on the identification record ``train``; a diverging loss keeps the best parameters with
         ``training_.success`` False. ValueError for bad parameters, NaN in the data or too short a record."""
         try:
@@ -257,7 +257,7 @@ class NeuralSSPipeline(ArrayFit):
         t0 = time.perf_counter()
         s = self._settings()
         with torch_threads(self.num_threads), deterministic(self.seed):
-            return train_nss(
+            fitted = train_nss(
                 np.asarray(train.output, dtype=float),
                 np.asarray(train.input_matrix, dtype=float),
                 input_names=train.input_names,
@@ -267,6 +267,8 @@ class NeuralSSPipeline(ArrayFit):
                 name=self.name,
                 t0=t0,
             )
+        fitted.record_identification(train)  # the channels' units and scales (the trainer builds it without)
+        return fitted
 
 
 def _plain_params(p: NeuralSSPipeline) -> dict[str, Any]:

@@ -15,6 +15,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from workbench.core.params import constructor_params, params_repr, set_constructor_params
+from workbench.core.scales import ChannelScales
 from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
 from workbench.narx.candidates import candidate_terms, lagged_signals
@@ -25,9 +26,14 @@ from workbench.narx.pool import OUTPUT, CandidatePool, PoolSpec, build_pool
 from workbench.narx.refine import STRESS_BOUND, STRESS_SCALE, stress_inputs
 from workbench.narx.steps import SelectionSteps
 from workbench.narx.uncertainty import one_step_covariance
-from workbench.pipelines.arrays import ArrayFit
+from workbench.pipelines.arrays import ArrayPipeline
 from workbench.pipelines.parts import OutputFunctions, Part
-from workbench.pipelines.polynomial_fitted import FITTED_KIND, FITTED_VERSION, PolynomialFitted  # noqa: F401 (its home)
+from workbench.pipelines.polynomial_fitted import (  # noqa: F401 (FITTED_KIND, FITTED_VERSION: their home)
+    FITTED_KIND,
+    FITTED_VERSION,
+    PolynomialFitted,
+    term_contributions,
+)
 
 
 def aliases(ds: Dataset) -> dict[str, str]:
@@ -176,7 +182,7 @@ def validation_choice(
     )
 
 
-class PolynomialPipeline(ArrayFit):
+class PolynomialPipeline(ArrayPipeline):
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
 
@@ -248,11 +254,6 @@ class PolynomialPipeline(ArrayFit):
         )
         return selection.with_size(int(choice.sizes[choice.chosen])), choice
 
-    def _store(self, params: Mapping[str, Any]) -> None:
-        for key, value in params.items():
-            if key not in ("self", "__class__"):
-                setattr(self, key, value)
-
     def get_params(self, deep: bool = True) -> dict[str, Any]:
         """Constructor parameters in signature order; ``deep``: also ``part__field`` for every part's field."""
         params = constructor_params(self)
@@ -311,18 +312,21 @@ class PolynomialPipeline(ArrayFit):
     def _finish(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...], **steps: Any
     ) -> PolynomialFitted:
-        """The refined (``refinement``) model on the dataset's channels with every step's record; a model
-        whose estimate carries no covariance (simulation-error selection's LS fits) gets the LS covariance at
-        its parameters first (docs/design.md, "Model validation: uncertainty")."""
+        """The refined (``refinement``) model on the dataset's channels with every step's record, the channels'
+        units and scales and the terms' contributions on ``train``; a model whose estimate carries no covariance
+        (simulation-error selection's LS fits) gets the LS covariance at its parameters first (docs/design.md,
+        "Model validation: uncertainty")."""
         if model.covariance is None:
             cov = one_step_covariance(model.terms, model.theta, narx_signals(train), OUTPUT, model.max_lag)
             model = model.with_covariance(cov)
         model, refinement = self.refinement.apply(model, train, multi_valued)
         return PolynomialFitted(
-            self.name,
-            model,
-            train.input_names,
-            train.output_name,
-            multi_valued,
-            SelectionSteps(**steps, refinement=refinement),
+            pipeline=self.name,
+            model=model,
+            channels=train.input_names,
+            output_name=train.output_name,
+            multi_valued=multi_valued,
+            steps=SelectionSteps(**steps, refinement=refinement),
+            scales=ChannelScales.from_dataset(train),
+            contributions=term_contributions(model, train.input_names, train),
         )

@@ -52,6 +52,18 @@ def rescaled(res: SimulationResult, factor: float) -> SimulationResult:
     return SimulationResult(res.y * factor, res.diverged, res.diverged_at, res.bound * factor, res.message)
 
 
+def term_contributions(model: PolynomialNARX, channels: Sequence[str], train: Dataset) -> tuple[float, ...] | None:
+    """RMS of each process term's contribution θ_i·p_i(k) on the identification record ``train`` (n_terms,), in
+    the record's (normalised) units; ``channels`` are the dataset inputs behind the model's signals x1, x2, … in
+    order. None for a record no longer than the model's largest lag or a model without terms."""
+    sig = {a: np.asarray(train.inputs[c]) for a, c in zip(model.inputs, channels)}
+    sig[model.output] = np.asarray(train.output)
+    if len(train) <= model.max_lag or not model.terms:
+        return None
+    P = regressor_matrix(model.terms, sig, start=model.max_lag)
+    return tuple(float(v) for v in np.sqrt(np.mean((P * model.theta) ** 2, axis=0)))
+
+
 @dataclass
 class PolynomialFitted:
     """A fitted polynomial NARX model on dataset channels (protocol ``Fitted``).
@@ -85,17 +97,6 @@ class PolynomialFitted:
     @property
     def max_lag(self) -> int:
         return self.model.max_lag
-
-    def record_identification(self, train: Dataset) -> None:
-        """Keep what the identification record says about the model: its channels' units and scales, and
-        the RMS of each term's contribution (called by every pipeline's ``fit``)."""
-        self.scales = ChannelScales.from_dataset(train)
-        m = self.model
-        sig = {a: np.asarray(train.inputs[c]) for a, c in zip(m.inputs, self.channels)}
-        sig[m.output] = np.asarray(train.output)
-        if len(train) > m.max_lag and m.terms:
-            P = regressor_matrix(m.terms, sig, start=m.max_lag)
-            self.contributions = tuple(float(v) for v in np.sqrt(np.mean((P * m.theta) ** 2, axis=0)))
 
     # -- evaluation ------------------------------------------------------------------------------
     def simulate(

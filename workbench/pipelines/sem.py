@@ -68,9 +68,15 @@ class SEMPipeline(PolynomialPipeline):
         refinement: Refinement = Refinement(),
         output_functions: OutputFunctions = OutputFunctions(),
     ) -> None:
-        self._store(locals())
+        self.name = name
+        self.ylag = ylag
+        self.xlag = xlag
+        self.degree = degree
+        self.selection = selection
+        self.refinement = refinement
+        self.output_functions = output_functions
 
-    def fit(self, train: Dataset) -> PolynomialFitted:
+    def fit_dataset(self, train: Dataset) -> PolynomialFitted:
         """Select terms by free-run error on the identification record ``train``, then (optionally) refine.
 
         ``selection.choice: validation``: the search on ``train`` without its last ``selection.holdout`` share,
