@@ -454,4 +454,6 @@ def cluster_selection(
     reduced = genuine_pool(evolution.genuine, signals, pool.start, lags, spec)
     final = err_ordering(reduced, len(reduced.terms), criterion, rule)
     reduction = reduce_clusters(clusters_of(ordering.terms), pm1) if pm1 else None
-    return ClusterSelectionResult(ordering, evolution, reduced, final, reduction)
+    return ClusterSelectionResult(
+        ordering=ordering, evolution=evolution, reduced_pool=reduced, selection=final, sign_reduction=reduction
+    )

@@ -12,6 +12,8 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
 
 import numpy as np
 
@@ -93,6 +95,32 @@ def run_recursion(
     return int(compiled.recursion(X, int(x_row0), coef, *tables.arguments, y, int(lo), int(hi), float(bound)))
 
 
+class RecursionEnd(IntEnum):
+    """How the recursion of :func:`run_recursion_error` ended, as the compiled kernel reports it (a status
+    >= 0 is not one of these: the sample where the run diverged)."""
+
+    COMPLETE = -1  #: reached the end of the record: the SSE is exact
+    STOPPED = -2  #: stopped after the chunk that took the SSE beyond the limit: the SSE is a lower bound
+
+
+class ErrorRun(NamedTuple):
+    """The outcome of :func:`run_recursion_error`: ``status`` (a :class:`RecursionEnd`, or the sample >= 0 where
+    the run diverged) and ``sse``, the sum of squared errors (exact, partial, or inf when diverged)."""
+
+    status: int
+    sse: float
+
+    @property
+    def diverged(self) -> bool:
+        """Whether the run diverged (non-finite or beyond the bound)."""
+        return self.status >= 0
+
+    @property
+    def stopped(self) -> bool:
+        """Whether the run stopped early past the limit (``sse`` a lower bound, the free run incomplete)."""
+        return self.status == RecursionEnd.STOPPED
+
+
 def run_recursion_error(
     tables: RecursionTables,
     X: np.ndarray,
@@ -105,12 +133,13 @@ def run_recursion_error(
     chunk: int,
     bound: float,
     limit: float,
-) -> tuple[int, float]:
+) -> ErrorRun:
     """The recursion over ``y[lo:]`` in chunks of ``chunk`` samples with the sum of squared errors against
     ``target`` (N,) from sample ``start``, stopped after the first chunk that takes it beyond ``limit``.
 
-    Returns (status, sse): (-1, exact sse) at the end of the record, (-2, partial sse > ``limit``) when
-    stopped, (k, inf) when the run diverged at sample k (non-finite or |y| > ``bound``)."""
+    Returns the :class:`ErrorRun` (status, sse): (``RecursionEnd.COMPLETE``, exact sse) at the end of the record,
+    (``RecursionEnd.STOPPED``, partial sse > ``limit``) when stopped, (k, inf) when the run diverged at sample k
+    (non-finite or |y| > ``bound``)."""
     _check(tables, X, x_row0, y, lo, y.shape[0])
     if target.shape != y.shape or target.dtype != np.float64 or not target.flags.c_contiguous:
         raise ValueError(f"target must be a contiguous float64 array of shape {y.shape}")
@@ -120,7 +149,7 @@ def run_recursion_error(
     status, sse = compiled.recursion_error(
         X, int(x_row0), coef, *tables.arguments, y, target, int(lo), int(start), int(chunk), float(bound), float(limit)
     )
-    return int(status), float(sse)
+    return ErrorRun(int(status), float(sse))
 
 
 def _coefficients(tables: RecursionTables, theta: np.ndarray) -> np.ndarray:

@@ -101,23 +101,7 @@ class SelectionResult:
             if P is not None and y is not None
             else self.nested_parameters(size)
         )
-        return SelectionResult(
-            self.indices,
-            self.terms,
-            self.err,
-            self.cumulative_err,
-            self.sigma2,
-            self.criteria,
-            crit,
-            rule,
-            size,
-            theta,
-            self.n_samples,
-            self.triangular,
-            self.g,
-            self.n_candidates,
-            self.stop_reason,
-        )
+        return dataclasses.replace(self, criterion=crit, rule=rule, chosen_size=size, theta=theta)
 
     def with_size(self, size: int) -> SelectionResult:
         """Same search, the first ``size`` terms chosen (e.g. by validation), parameters by back-substitution."""

@@ -94,6 +94,13 @@ class SEMStep:
 
 
 @dataclass(frozen=True)
+class SearchStop:
+    """Why the search stops instead of adding a term (the message of :attr:`SEMResult.message`)."""
+
+    reason: str
+
+
+@dataclass(frozen=True)
 class SEMResult:
     """Outcome of :func:`sem_select`.
 
@@ -222,10 +229,10 @@ class _Evaluator:
         out = np.full(self.y.shape[0], np.nan)
         out[:L] = self.y[:L]
         bound = min(self.bound, sys.float_info.max)
-        status, sse = run_recursion_error(tables, self.X, 0, theta, out, self.y, L, self.start, CHUNK, bound, limit)
-        if status >= 0:
+        run = run_recursion_error(tables, self.X, 0, theta, out, self.y, L, self.start, CHUNK, bound, limit)
+        if run.diverged:
             return float("inf"), None
-        return (sse, None) if status == -2 else (sse, out)
+        return (run.sse, None) if run.stopped else (run.sse, out)
 
     def free_run(self, idx: Sequence[int]) -> np.ndarray | None:
         """The free run (N,) of the structure ``idx`` with its parameters (None if it diverges)."""
@@ -355,8 +362,9 @@ class _Search:
         at least :data:`MARGIN`."""
         return max(MARGIN, SAFETY * self.pessimism)
 
-    def add(self) -> str | int:
-        """One addition (the best candidate): its index, or a message when the search must stop instead."""
+    def add(self) -> int | SearchStop:
+        """One addition (the best candidate): its index into ``ranked``, or the :class:`SearchStop` saying why the
+        search must stop instead."""
         trials = []
         for j in range(len(self.ranked)):
             trial = tuple(sorted([*self.current, j]))
@@ -364,11 +372,13 @@ class _Search:
                 trials.append((trial, j))
         best = self.best_of(trials)
         if best is None:
-            return "no candidate left whose model stays bounded in free run" if trials else "no candidate left"
+            return SearchStop(
+                "no candidate left whose model stays bounded in free run" if trials else "no candidate left"
+            )
         new_mse, j = best
         srr = (self.mse - new_mse) / self.power
         if self.srr_tol > 0.0 and not srr >= self.srr_tol:
-            return f"best addition {str(self.ranked[j])!r} has SRR {srr:.3g} < srr_tol={self.srr_tol:g}"
+            return SearchStop(f"best addition {str(self.ranked[j])!r} has SRR {srr:.3g} < srr_tol={self.srr_tol:g}")
         self.record("added", j, [*self.current, j], new_mse)
         return j
 
@@ -415,8 +425,8 @@ class _Search:
                 return f"stopped after max_steps={max_steps} add/prune actions"
             size = len(self.current)
             added = self.add()
-            if isinstance(added, str):
-                return added
+            if isinstance(added, SearchStop):
+                return added.reason
             self.prune(added, max_steps)
             if progress is not None:  # work: n + 1 units per addition to n terms; what is left to reach n_max
                 left = sum(range(len(self.current) + 1, n_max + 1))
@@ -557,15 +567,15 @@ def _choose(search: _Search, prob: _Problem, output: str, inputs: Sequence[str],
     if not best.terms:
         raise ValueError("simulation-error selection found no bounded model with at least one term")
     return SEMResult(
-        PolynomialNARX(output, inputs, best.terms, best.theta),
-        True,
-        message,
-        tuple(history),
-        chosen,
-        search.crit,
-        prob.ranked,
-        search.ev.count,
-        search.n_res,
-        time.perf_counter() - t0,
-        prob.removed,
+        model=PolynomialNARX(output, inputs, best.terms, best.theta),
+        success=True,
+        message=message,
+        history=tuple(history),
+        chosen_step=chosen,
+        criterion=search.crit,
+        ranked=prob.ranked,
+        n_evaluations=search.ev.count,
+        n_samples=search.n_res,
+        seconds=time.perf_counter() - t0,
+        dedupe_removed=prob.removed,
     )

@@ -188,10 +188,10 @@ class SensitivityKernel:
         out[:L] = target[:L]
         bnd = min(float(bound), sys.float_info.max)
         X = np.ascontiguousarray(X, dtype=float)
-        status, sse = run_recursion_error(self.tables, X, L, theta, out, target, L, start, chunk, bnd, limit)
-        if status >= 0:
+        run = run_recursion_error(self.tables, X, L, theta, out, target, L, start, chunk, bnd, limit)
+        if run.diverged:
             return float("inf"), None
-        return (sse, None) if status == -2 else (sse, out)
+        return (run.sse, None) if run.stopped else (run.sse, out)
 
     def workspace(self, n_samples: int) -> JacobianWork:
         """The arrays of :meth:`jacobian` over a record of ``n_samples`` samples (:class:`JacobianWork`)."""
