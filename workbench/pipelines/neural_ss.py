@@ -26,7 +26,7 @@ import numpy as np
 from workbench.core.parts import ComposedParams, Part
 from workbench.core.validation import check_finite, fraction, integer, positive
 from workbench.data import Dataset
-from workbench.pipelines.arrays import ArrayFit
+from workbench.pipelines.arrays import ArrayPipeline
 
 if TYPE_CHECKING:
     from workbench.neural.fitted import NeuralSSFitted
@@ -134,7 +134,7 @@ class SimulationTraining(Part):
             positive(self.time_budget_s, "time_budget_s")
 
 
-class NeuralSSPipeline(ArrayFit, ComposedParams):
+class NeuralSSPipeline(ArrayPipeline, ComposedParams):
     """Neural state-space model trained on the simulation error: ``fit(train: Dataset) -> NeuralSSFitted``.
 
     Parameters
@@ -205,7 +205,7 @@ class NeuralSSPipeline(ArrayFit, ComposedParams):
             device=resolve_device(self.device),
         )
 
-    def fit(self, train: Dataset) -> NeuralSSFitted:
+    def fit_dataset(self, train: Dataset) -> NeuralSSFitted:
         """Fit on the identification record ``train``; a diverging loss keeps the best parameters with
         ``training_.success`` False. ValueError for bad parameters, NaN in the data or too short a record."""
         try:
@@ -224,7 +224,7 @@ class NeuralSSPipeline(ArrayFit, ComposedParams):
         t0 = time.perf_counter()
         s = self._settings()
         with torch_threads(self.num_threads), deterministic(self.seed):
-            return train_nss(
+            fitted = train_nss(
                 np.asarray(train.output, dtype=float),
                 np.asarray(train.input_matrix, dtype=float),
                 input_names=train.input_names,
@@ -234,3 +234,5 @@ class NeuralSSPipeline(ArrayFit, ComposedParams):
                 name=self.name,
                 t0=t0,
             )
+        fitted.record_identification(train)  # the channels' units and scales (the trainer builds it without)
+        return fitted

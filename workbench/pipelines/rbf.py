@@ -17,7 +17,7 @@ import numpy as np
 from workbench.core.parts import ComposedParams, Part
 from workbench.core.validation import check_finite, integer
 from workbench.data import Dataset
-from workbench.pipelines.arrays import ArrayFit
+from workbench.pipelines.arrays import ArrayPipeline
 from workbench.rbf.parts import FreeRun, Network, OneStep, Runtime, Stopping
 
 if TYPE_CHECKING:
@@ -57,7 +57,7 @@ def __getattr__(name: str) -> Any:
     return getattr(import_module(_LAZY[name]), name)
 
 
-class RBFPipeline(ArrayFit, ComposedParams):
+class RBFPipeline(ArrayPipeline, ComposedParams):
     """RBF-NARX pipeline: ``fit(train: Dataset) -> RBFFitted`` (Du, Lam & Zhang 2006), composed of parts like the
     polynomial pipelines (:mod:`workbench.rbf.parts`; docs/design.md, "RBF at scale").
 
@@ -159,8 +159,9 @@ class RBFPipeline(ArrayFit, ComposedParams):
             device=resolve_device(self.runtime.device),
         )
 
-    def fit(self, train: Dataset) -> RBFFitted:
-        """Fit on ``train`` (the identification record); returns an :class:`RBFFitted`.
+    def fit_dataset(self, train: Dataset) -> RBFFitted:
+        """Fit on ``train`` (the identification record); returns an :class:`RBFFitted` with the record's channel
+        units and scales.
 
         Raises ValueError for bad parameters, NaN in the data (naming the column and row) or an empty training
         window. A diverging loss does not raise: training stops, the best parameters are kept and
@@ -187,7 +188,7 @@ class RBFPipeline(ArrayFit, ComposedParams):
         hyper.update(xlag=xlag if isinstance(xlag, int) else list(xlag))
         hyper["runtime"]["device"] = str(settings.device)
         with torch_threads(self.runtime.num_threads), deterministic(settings.seed):
-            return train_rbf(
+            fitted = train_rbf(
                 y,
                 U,
                 input_names=train.input_names,
@@ -197,3 +198,5 @@ class RBFPipeline(ArrayFit, ComposedParams):
                 name=self.name,
                 t0=t0,
             )
+        fitted.record_identification(train)  # the channels' units and scales (the trainer builds it without)
+        return fitted
