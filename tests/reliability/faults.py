@@ -49,11 +49,11 @@ register_target(DividingByZero)
 register_target(HardCrash)
 
 
-def compare_task(cfg: Any) -> None:
+def compare_task(cfg: Any, status: Any) -> None:
     """The comparison's task (``workbench.app.main._compare``), by way of this module."""
     from workbench.app.main import _compare
 
-    _compare(cfg)
+    _compare(cfg, status)
 
 
 def main() -> None:
@@ -62,8 +62,7 @@ def main() -> None:
     from workbench.app.schema import register
 
     register()
-    app._hydra_main("compare", compare_task)
-    sys.exit(app._exit["code"])
+    sys.exit(app._hydra_main("compare", compare_task))
 
 
 if __name__ == "__main__":

@@ -430,9 +430,10 @@ def test_the_terminated_line_names_the_signal_once(capsys):
         with pytest.raises(KeyboardInterrupt):
             os.kill(os.getpid(), signals.SIGTERM)
             time.sleep(5)
-        app_main._interrupted(KeyboardInterrupt("during pipeline 'rbf' (SIGTERM); finished results in /r"))
+        status = app_main.ExitStatus()
+        status.report(2)
+        app_main._interrupted(KeyboardInterrupt("during pipeline 'rbf' (SIGTERM); finished results in /r"), status)
     err = capsys.readouterr().err.strip()
     assert err == "terminated (SIGTERM): during pipeline 'rbf'; finished results in /r"
-    assert app_main._exit["code"] == 143
-    app_main._exit["code"] = 0
+    assert status.code == 143  # the interruption's code replaces what was reported before it
     interrupts._state["received"] = 0  # this process was not terminated: later tests see no signal

@@ -8,8 +8,10 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
 import errno
+import functools
 import json
 import logging
 import math
@@ -19,7 +21,7 @@ import secrets
 import sys
 import time
 import traceback
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -118,7 +120,20 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None, *, refuse_co
     return report
 
 
-_exit = {"code": 0}  # hydra.main discards the task's return value: keep the worst exit code here
+class ExitStatus:
+    """The exit code of one command, reported by its tasks: ``hydra.main`` discards a task's return value,
+    so :func:`_hydra_main` hands each task this object and exits with :attr:`code` (the worst reported)."""
+
+    def __init__(self) -> None:
+        self.code = 0
+
+    def report(self, code: int) -> None:
+        """Keep the worse of ``code`` and the code so far (0 ok, 1 a failed pipeline or job, 2 a mistake)."""
+        self.code = max(self.code, int(code))
+
+    def interrupted(self, code: int) -> None:
+        """An interruption's code (130, or 128 + the signal) replaces whatever was reported before it."""
+        self.code = int(code)
 
 
 def failure_summary(cfg: Any, exc: BaseException) -> dict[str, Any]:
@@ -193,20 +208,20 @@ def _run_dir(cfg: DictConfig) -> Path:
     return Path(plain(cfg).get("output_dir") or hydra_output_dir() or default_output_dir())
 
 
-def _search_trial(cfg: DictConfig) -> float:
+def _search_trial(cfg: DictConfig, status: ExitStatus) -> float:
     """One trial of a settings search (``experiment=tune``): its objective for Optuna, ``inf`` when it failed
     (a failed trial is a bad point of the search space, never a reason to stop the search)."""
     job, out = _sweep_job(), hydra_output_dir()
     if job is None or out is None:
         callbacks.discard_run_directory()  # refused before computing: no run directory left
         _error("tune: a settings search runs as a multirun: python experiments/compare.py -m experiment=tune")
-        _exit["code"] = max(_exit["code"], 2)
+        status.report(2)
         return math.inf
     try:
         value = tuning.run_trial(cfg, Path(out), run)
     except ConfigError as exc:
         _error(str(exc))
-        _exit["code"] = max(_exit["code"], 2)
+        status.report(2)
         return math.inf
     except Exception as exc:
         log.error("trial %s failed: %s: %s", job, type(exc).__name__, exc)
@@ -215,7 +230,7 @@ def _search_trial(cfg: DictConfig) -> float:
     return value
 
 
-def _compare(cfg: DictConfig) -> float | None:
+def _compare(cfg: DictConfig, status: ExitStatus) -> float | None:
     """The task of ``experiments/compare.py`` (one job of a sweep): never raises an Exception, so that a
     sweep always reaches its aggregation; a job that fails leaves a summary with its message. Hydra's
     record of a run written aside (``callbacks.RunDirectoryCallback``) goes where its outputs went.
@@ -225,13 +240,13 @@ def _compare(cfg: DictConfig) -> float | None:
         if HydraConfig.initialized():
             callbacks.check_optional_choices(HydraConfig.get().runtime.choices)
         if cfg.get("tune") is not None:
-            return _search_trial(cfg)
+            return _search_trial(cfg, status)
         report = run(cfg, refuse_config_errors=_sweep_job() is None)  # a sweep's failed job stays a row
     except ConfigError as exc:  # before computing: bad setting or output location; one line, no directory left
         callbacks.settle_hydra_record(None)
         callbacks.discard_run_directory()
         _error(str(exc))
-        _exit["code"] = max(_exit["code"], 2)
+        status.report(2)
         return
     except Exception as exc:
         out = _run_dir(cfg)
@@ -247,7 +262,7 @@ def _compare(cfg: DictConfig) -> float | None:
             recorded = f"no failure summary could be written into {where}: {write_exc}"
         callbacks.settle_hydra_record(where)
         _error(f"{type(exc).__name__}: {exc} ({recorded})")
-        _exit["code"] = max(_exit["code"], 1)
+        status.report(1)
         return
     written = report.output_dir is not None  # else no set could be written anywhere: output_error says why
     callbacks.settle_hydra_record(report.output_dir if written else _failure_dir(_run_dir(cfg)))
@@ -264,7 +279,7 @@ def _compare(cfg: DictConfig) -> float | None:
         _error(report.summary["output_error"])
     if report.summary.get("recording_error"):
         _error(f"recording: {report.summary['recording_error']}")
-    _exit["code"] = max(_exit["code"], 2 if report.error else (1 if report.failed else 0))
+    status.report(2 if report.error else (1 if report.failed else 0))
     return None
 
 
@@ -367,77 +382,97 @@ def _os_error_text(exc: OSError) -> str:
     return text
 
 
-def _interrupted(exc: BaseException) -> None:
+def _interrupted(exc: BaseException, status: ExitStatus) -> None:
     """One line for Ctrl-C, SIGTERM or SIGHUP and its exit code (130, 143, 129)."""
     how = f"terminated ({terminated_by()})" if terminated() else "interrupted"
     text = str(exc).replace(f" ({terminated_by()})", "") if terminated() else str(exc)  # said once, in front
     own = f"terminated by {terminated_by()}"  # the signal's own message: said already
     print(f"{how}{': ' + text if text and text != own else ''}", file=sys.stderr)
-    _exit["code"] = exit_status() if terminated() else 130
+    status.interrupted(exit_status() if terminated() else 130)
 
 
-def _finish(full: bool) -> None:
+def _finish(status: ExitStatus) -> None:
     """What ``_hydra_main`` does on its way out, whatever happened: a sweep that ended early is aggregated
     (a Ctrl-C or SIGTERM there stops only the aggregation, reported in one line)."""
-    if not full:
-        os.environ.pop("HYDRA_FULL_ERROR", None)
     try:
         callbacks.finish_unfinished_sweep()
     except KeyboardInterrupt as exc:
-        _interrupted(exc)
+        _interrupted(exc, status)
     if callbacks.SEARCH_ERRORS:  # a settings search without a valid point
-        _exit["code"] = max(_exit["code"], 2)
+        status.report(2)
     elif (
         callbacks.LAST_SWEEP
-        and _exit["code"] not in (130, *EXIT_STATUSES)
+        and status.code not in (130, *EXIT_STATUSES)
         and not (Path(callbacks.LAST_SWEEP[0]) / "tuning.md").exists()
     ):
-        _exit["code"] = max(_exit["code"], sweep_exit_code(callbacks.LAST_SWEEP[0]))
+        status.report(sweep_exit_code(callbacks.LAST_SWEEP[0]))
 
 
-def _hydra_main(config_name: str, task: Any) -> None:
+def _hydra_main(config_name: str, task: Any) -> int:
     """``hydra.main`` with Hydra's own error printing replaced: a user mistake Hydra raises (composition,
     an unwritable run directory) is one line on stderr and exit 2; Ctrl-C is one line and exit 130, SIGTERM
     the same path (``workbench.core.interrupts``: every process the run started is ended) and exit 143; a
     sweep into a directory another live sweep holds is refused in one line (exit 2); a sweep that ends
-    early (a launcher error, a worker killed) still aggregates what its jobs left."""
+    early (a launcher error, a worker killed) still aggregates what its jobs left. ``task(cfg, status)``
+    reports its exit code to ``status`` (:class:`ExitStatus`); returns the command's exit code."""
     keep_freed_memory()  # large temporary arrays from the C heap, not a fresh mmap each (workbench.core.allocator)
     sys.argv[1:] = quote_channel_expressions(sys.argv[1:])  # data.inputs=[E,v,sign(v)] as a user writes it
-    full = os.environ.get("HYDRA_FULL_ERROR") == "1"
-    os.environ["HYDRA_FULL_ERROR"] = "1"  # let the exceptions reach us instead of Hydra's printer
+    status = ExitStatus()
+
+    @functools.wraps(task)
+    def job(cfg: DictConfig) -> Any:
+        return task(cfg, status)
+
+    full = os.environ.get("HYDRA_FULL_ERROR") == "1"  # the user asked for Hydra's full tracebacks
     with sigterm_as_interrupt():
         try:
-            hydra.main(config_path=CONF, config_name=config_name, version_base="1.3")(task)()
+            with hydra_full_error():  # the exceptions reach us instead of Hydra's printer
+                hydra.main(config_path=CONF, config_name=config_name, version_base="1.3")(job)()
         except KeyboardInterrupt as exc:
-            _interrupted(exc)
+            _interrupted(exc, status)
         except callbacks.SweepRefused as exc:
             _error(str(exc))
-            _exit["code"] = max(_exit["code"], 2)
+            status.report(2)
         except Exception as exc:
             message = None if full else _user_error(exc)
             if message is None:
                 raise
             _error(message)
-            _exit["code"] = max(_exit["code"], 2)
+            status.report(2)
         finally:
-            _finish(full)
+            _finish(status)
+    return status.code
+
+
+@contextlib.contextmanager
+def hydra_full_error() -> Iterator[None]:
+    """``HYDRA_FULL_ERROR=1`` while Hydra runs (its ``run_and_report`` then raises instead of printing), the
+    variable's former value (or its absence) restored afterwards."""
+    before = os.environ.get("HYDRA_FULL_ERROR")
+    os.environ["HYDRA_FULL_ERROR"] = "1"
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("HYDRA_FULL_ERROR", None)
+        else:
+            os.environ["HYDRA_FULL_ERROR"] = before
 
 
 def compare_main() -> None:
     """``python experiments/compare.py [overrides]``: the side-by-side comparison (exit 2: config error,
     1: a pipeline or a job failed, 130: interrupted)."""
     register()
-    _hydra_main("compare", _compare)
-    sys.exit(_exit["code"])
+    sys.exit(_hydra_main("compare", _compare))
 
 
-def _bounding_structure(cfg: DictConfig) -> None:
+def _bounding_structure(cfg: DictConfig, status: ExitStatus) -> None:
     """The task of ``experiments/bounding_structure.py``: a configuration mistake is one line and exit 2."""
     try:
         summary = reproduction.run(cfg, hydra_output_dir())
     except ConfigError as exc:
         _error(str(exc))
-        _exit["code"] = max(_exit["code"], 2)
+        status.report(2)
         return
     print(summary["markdown"])
     print(f"outputs: {summary['output_dir']}")
@@ -446,8 +481,7 @@ def _bounding_structure(cfg: DictConfig) -> None:
 def bounding_structure_main() -> None:
     """``python experiments/bounding_structure.py``: the paper's examples and its model (19)."""
     register()
-    _hydra_main("bounding_structure", _bounding_structure)
-    sys.exit(_exit["code"])
+    sys.exit(_hydra_main("bounding_structure", _bounding_structure))
 
 
 def aggregate_main(argv: list[str] | None = None) -> int:
