@@ -22,7 +22,7 @@ SCALES = {"E": 2.0, "v": 10.0, "F": 100.0, "diff(E)": 0.25}
 
 def fitted(terms, theta, channels=("E", "v")):
     model = PolynomialNARX("y", [f"x{i + 1}" for i in range(len(channels))], terms, theta)
-    return SimpleNamespace(model=model, channels=tuple(channels), output_name="F")
+    return SimpleNamespace(model=model, input_names=tuple(channels), output_name="F")
 
 
 def affine_model():
@@ -41,7 +41,7 @@ def record(n=400, seed=0):
 
 def simulate_physical(f, e_model, v_model, y0):
     """The model's free run in physical units (its inputs scaled as the identification data were)."""
-    cols = [e_model if ch == "E" else v_model for ch in f.channels]
+    cols = [e_model if ch == "E" else v_model for ch in f.input_names]
     return f.model.simulate(np.column_stack(cols), y0).y * SCALES["F"]
 
 

@@ -115,7 +115,7 @@ def test_predict_with_a_huge_integer_horizon_is_the_free_run():
 
 def _loop(n=60):
     model = PolynomialNARX("y", ["x1"], ["y(k-1)", "x1(k-1)"], [0.5, 1.0])
-    f = SimpleNamespace(model=model, channels=("E",), output_name="F")
+    f = SimpleNamespace(model=model, input_names=("E",), output_name="F")
     inv = PolynomialInverse(f, "E", {"E": 1.0, "F": 1.0}).bind({}, n=n)
     target = 1.0 + 0.2 * np.sin(np.arange(n) / 5.0)
     return inv, target
@@ -242,7 +242,7 @@ def test_actuator_limits_take_numpy_numbers():
 
 
 def test_an_inverse_with_a_zero_scale_is_refused_naming_the_channel():
-    f = SimpleNamespace(model=first_order(), channels=("E",), output_name="F")
+    f = SimpleNamespace(model=first_order(), input_names=("E",), output_name="F")
     with pytest.raises(ValueError, match=r"scales\['E'\] must be a positive finite number .* got 0.0"):
         PolynomialInverse(f, "E", {"E": 0.0, "F": 1.0})
     inv = PolynomialInverse(f, "E", {"E": 1.0, "F": 1.0})

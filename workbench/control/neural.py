@@ -53,16 +53,16 @@ class NeuralSSInverse:
         self, fitted: NeuralSSFitted, command: str, scales: Mapping[str, float] | None = None, *, tol: float = 1e-9
     ) -> None:
         self.fitted, self.command = fitted, str(command)
-        self.channels = tuple(fitted.input_names)
-        kinds = command_channels(self.channels, self.command)
+        self.input_names = tuple(fitted.input_names)
+        kinds = command_channels(self.input_names, self.command)
         if len(kinds) > 1:
             raise ValueError(
                 f"neural_ss inverse: input channel(s) {sorted(set(kinds) - {command})} derive from the command"
             )
-        self.scale = channel_scales(scales, (*self.channels, fitted.output_name))
+        self.scale = channel_scales(scales, (*self.input_names, fitted.output_name))
         self.sy = self.scale[fitted.output_name]
         self.map = StateSpaceMap(fitted)
-        self.j = self.channels.index(self.command)
+        self.j = self.input_names.index(self.command)
         self.window = int(fitted.max_lag)
         self.delay, self.max_lag, self.tol = 1, self.window + 1, float(tol)
         self._Ut: np.ndarray | None = None  # (N, n_u) standardised, the command's column unused
@@ -71,13 +71,13 @@ class NeuralSSInverse:
 
     def bind(self, inputs: Mapping[str, Any]) -> NeuralSSInverse:
         """The other input channels over a record (physical, (N,) each); returns self."""
-        others = [ch for ch in self.channels if ch != self.command]
+        others = [ch for ch in self.input_names if ch != self.command]
         missing = [ch for ch in others if ch not in inputs]
         if missing:
             raise ValueError(f"inputs lack channel(s) {missing}; the model reads {others}")
         n = len(np.asarray(inputs[others[0]])) if others else 0
         U = np.column_stack(
-            [np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.channels]
+            [np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.input_names]
         )
         self._Ut = self.map.scaler.inputs(U)
         return self
@@ -85,14 +85,14 @@ class NeuralSSInverse:
     @property
     def record_length(self) -> int | None:
         """The samples of the record bound by :meth:`bind` (None before, or without other inputs)."""
-        others = [ch for ch in self.channels if ch != self.command]
+        others = [ch for ch in self.input_names if ch != self.command]
         return None if self._Ut is None or not others else int(self._Ut.shape[0])
 
     def _inputs(self, k: int, commands: Any) -> np.ndarray:
         """Standardised inputs ũ (len(commands), n_u) at sample ``k`` with the command column set to
         ``commands`` (model units)."""
         w = np.atleast_1d(np.asarray(commands, dtype=float))
-        row = self._Ut[k] if self._Ut is not None else np.zeros(len(self.channels))
+        row = self._Ut[k] if self._Ut is not None else np.zeros(len(self.input_names))
         U = np.repeat(row[None, :], w.size, axis=0)
         U[:, self.j] = (w - self._mu) / self._sigma
         return U
@@ -105,7 +105,7 @@ class NeuralSSInverse:
         if self._Ut is not None:
             U = self._Ut[a:b].copy()
         else:
-            U = np.zeros((b - a, len(self.channels)))
+            U = np.zeros((b - a, len(self.input_names)))
         U[:, self.j] = (np.asarray(c[a:b], dtype=float) / s - self._mu) / self._sigma
         return self.map.encode(yt, U)
 

@@ -44,7 +44,7 @@ class PolynomialModelLike(Protocol):
     """What the inverse reads of a fitted polynomial model (``pipelines.polynomial.PolynomialFitted``)."""
 
     model: PolynomialNARX
-    channels: tuple[str, ...]
+    input_names: tuple[str, ...]
     output_name: str
 
 
@@ -112,12 +112,12 @@ class PolynomialInverse:
 
     def __init__(self, fitted: PolynomialModelLike, command: str, scales: Mapping[str, float] | None = None) -> None:
         self.model = fitted.model
-        self.channels = tuple(fitted.channels)
+        self.input_names = tuple(fitted.input_names)
         self.command = str(command)
         self.output_name = str(fitted.output_name)
-        self.scale = channel_scales(scales, (*self.channels, self.output_name))
-        self.kinds = command_channels(self.channels, self.command)
-        alias = dict(zip(self.model.inputs, self.channels))
+        self.scale = channel_scales(scales, (*self.input_names, self.output_name))
+        self.kinds = command_channels(self.input_names, self.command)
+        alias = dict(zip(self.model.inputs, self.input_names))
         self._kind_of = {a: self.kinds[ch] for a, ch in alias.items() if ch in self.kinds}
         self._other = {a: ch for a, ch in alias.items() if ch not in self.kinds}
         lags = [f.lag for t in self.model.terms for f in t.factors if f.signal in self._kind_of]
@@ -134,7 +134,7 @@ class PolynomialInverse:
         self.n = 0
 
     def _term_poly(self, t: Term) -> Poly:
-        alias = dict(zip(self.model.inputs, self.channels))
+        alias = dict(zip(self.model.inputs, self.input_names))
         poly: Poly = {(0, ()): 1.0}
         for f in t.factors:
             if f.signal in self._kind_of:

@@ -28,16 +28,16 @@ class RBFInverse:
     ) -> None:
         self.fitted = fitted
         self.command = str(command)
-        self.channels = tuple(fitted.input_names)
-        kinds = command_channels(self.channels, self.command)
+        self.input_names = tuple(fitted.input_names)
+        kinds = command_channels(self.input_names, self.command)
         if len(kinds) > 1:
             raise ValueError(f"RBF inverse: input channel(s) {sorted(set(kinds) - {command})} derive from the command")
-        self.scale = channel_scales(scales, (*self.channels, fitted.output_name))
+        self.scale = channel_scales(scales, (*self.input_names, fitted.output_name))
         self.sy = self.scale[fitted.output_name]
         self.delay = 1
         self.max_lag = int(fitted.max_lag)
         self.tol = float(tol)
-        j = self.channels.index(self.command)
+        j = self.input_names.index(self.command)
         self.column = fitted.ylag + sum(fitted.xlags[:j])  # the command at lag 1
         self.map = CommandMap(fitted, self.column)
         self._U: np.ndarray | None = None
@@ -48,26 +48,26 @@ class RBFInverse:
 
     def bind(self, inputs: Mapping[str, Any]) -> RBFInverse:
         """The other input channels over a record (physical, (N,) each); returns self."""
-        others = [ch for ch in self.channels if ch != self.command]
+        others = [ch for ch in self.input_names if ch != self.command]
         missing = [ch for ch in others if ch not in inputs]
         if missing:
             raise ValueError(f"inputs lack channel(s) {missing}; the model reads {others}")
         n = len(np.asarray(inputs[others[0]])) if others else 0
         self._U = np.column_stack(
-            [np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.channels]
+            [np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.input_names]
         )
         return self
 
     @property
     def record_length(self) -> int | None:
         """The samples of the record bound by :meth:`bind` (None before, or without other inputs)."""
-        others = [ch for ch in self.channels if ch != self.command]
+        others = [ch for ch in self.input_names if ch != self.command]
         return None if self._U is None or not others else int(self._U.shape[0])
 
     def _row(self, k: int, y: Sequence[float], c: Sequence[float]) -> np.ndarray:
         f = self.fitted
         cols = [y[k - i] / self.sy for i in range(1, f.ylag + 1)]
-        for j, (ch, xl) in enumerate(zip(self.channels, f.xlags)):
+        for j, (ch, xl) in enumerate(zip(self.input_names, f.xlags)):
             if ch == self.command:
                 cols += [c[k - i] / self.scale[ch] for i in range(1, xl + 1)]
             else:

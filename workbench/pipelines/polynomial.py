@@ -324,7 +324,7 @@ class PolynomialPipeline(ArrayPipeline):
         return PolynomialFitted(
             pipeline=self.name,
             model=model,
-            channels=train.input_names,
+            input_names=train.input_names,
             output_name=train.output_name,
             multi_valued=multi_valued,
             steps=SelectionSteps(**steps, refinement=refinement),

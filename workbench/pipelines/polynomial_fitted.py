@@ -7,7 +7,7 @@ and scales (:class:`~workbench.core.scales.ChannelScales`), so that ``simulate``
 and return physical values and ``equation()`` prints in physical units.
 
 File format (``to_dict``; ``version`` is the format version): ``kind``, ``version`` (2), ``pipeline``,
-``channels`` (inputs, in order), ``output_name``, ``multi_valued``, ``signals`` (model signal -> channel),
+``channels`` (the input names, in order; the file's key), ``output_name``, ``multi_valued``, ``signals`` (model signal -> channel),
 ``scaling`` (:meth:`ChannelScales.to_dict`: kind, the scale of every input and of the output, units),
 ``contributions`` (RMS of each process term's contribution on the identification record, normalised units,
 or null) and ``model`` (the ``PolynomialNARX`` document: lags and powers in its terms, ``theta``, the ELS
@@ -68,7 +68,7 @@ def term_contributions(model: PolynomialNARX, channels: Sequence[str], train: Da
 class PolynomialFitted:
     """A fitted polynomial NARX model on dataset channels (protocol ``Fitted``).
 
-    ``model`` uses the signals y, x1, … in normalised units; ``channels`` are the dataset input names in
+    ``model`` uses the signals y, x1, … in normalised units; ``input_names`` are the dataset input names in
     order; ``scales`` their units and scales (identity when None); ``steps`` holds every intermediate result
     of the pipeline; ``contributions`` the RMS of each term's contribution θ_i·p_i(k) on the identification
     record (normalised units; orders the printed equation).
@@ -76,7 +76,7 @@ class PolynomialFitted:
 
     pipeline: str
     model: PolynomialNARX
-    channels: tuple[str, ...]
+    input_names: tuple[str, ...]
     output_name: str
     multi_valued: tuple[str, ...] = ()
     steps: SelectionSteps = field(default_factory=SelectionSteps)
@@ -86,14 +86,9 @@ class PolynomialFitted:
     contributions: tuple[float, ...] | None = None
 
     def __post_init__(self) -> None:
-        self.channels = tuple(self.channels)
+        self.input_names = tuple(self.input_names)
         if self.scales is None:
-            self.scales = ChannelScales.identity(self.channels, self.output_name)
-
-    @property
-    def input_names(self) -> tuple[str, ...]:
-        """The dataset's input channels the model reads, in the model's order x1, x2, … (= ``channels``)."""
-        return self.channels
+            self.scales = ChannelScales.identity(self.input_names, self.output_name)
 
     @property
     def max_lag(self) -> int:
@@ -112,7 +107,7 @@ class PolynomialFitted:
         (units of the data) as in :meth:`PolynomialNARX.simulate`.
         """
         native = self.scales.in_model_units(data, scaled)
-        U = model_units_inputs(self.scales, data, native, len(self.channels))
+        U = model_units_inputs(self.scales, data, native, len(self.input_names))
         if y0 is None:
             if not isinstance(data, Dataset):
                 raise ValueError("y0: the initial outputs are needed when u is an array")
@@ -127,7 +122,7 @@ class PolynomialFitted:
         """(whether ``data`` is in model units, its inputs (N, n_inputs) and measured output ``y`` (N,) in
         model units); ``y`` defaults to a Dataset's own output. ValueError naming the argument."""
         native = self.scales.in_model_units(data, scaled)
-        U = model_units_inputs(self.scales, data, native, len(self.channels))
+        U = model_units_inputs(self.scales, data, native, len(self.input_names))
         if y is None:
             if not isinstance(data, Dataset):
                 raise ValueError("y: the measured output is needed when u is an array")
@@ -195,11 +190,11 @@ class PolynomialFitted:
     def equilibria(
         self, u_bar: Mapping[str, float] | Sequence[float], direction: float = 0.0, *, scaled: bool = True
     ) -> list[Equilibrium]:
-        """Equilibria for constant inputs ``u_bar`` (a mapping channel -> value, or values in ``channels``
+        """Equilibria for constant inputs ``u_bar`` (a mapping channel -> value, or values in ``input_names``
         order); ``direction``: the quasi-static branch of sign(Δy) for an output-driven model (+1 loading,
         -1 unloading, 0 at rest). ``scaled=True`` (the analyses' units): ``u_bar``, ȳ and ū normalised;
         ``scaled=False``: in physical units (the raw data's), converted with the model's scales."""
-        u = constant_inputs(self.channels, u_bar)
+        u = constant_inputs(self.input_names, u_bar)
         if scaled:
             return self.model.equilibria(u, direction)
         s = self.scales
@@ -207,9 +202,9 @@ class PolynomialFitted:
         return equilibria_rescaled(eqs, s.output_scale, s.input_scales)
 
     def equilibria_many(self, U: np.ndarray, direction: float = 0.0, *, scaled: bool = True) -> list[list[Equilibrium]]:
-        """:meth:`equilibria` at every row of ``U`` (G, n_channels), in ``channels`` order, evaluated together
+        """:meth:`equilibria` at every row of ``U`` (G, n_channels), in ``input_names`` order, evaluated together
         (:meth:`PolynomialNARX.equilibria_many`); one list per row."""
-        U = constant_input_rows(self.channels, U)
+        U = constant_input_rows(self.input_names, U)
         if scaled:
             return self.model.equilibria_many(U, direction)
         s = self.scales
@@ -217,14 +212,14 @@ class PolynomialFitted:
         return [equilibria_rescaled(eqs, s.output_scale, s.input_scales) for eqs in rows]
 
     def polynomial(self) -> PolynomialNARX:
-        """The model on the signals y, x1, … (inputs in ``channels`` order, normalised units), with its
+        """The model on the signals y, x1, … (inputs in ``input_names`` order, normalised units), with its
         covariance."""
         return self.model
 
     # -- presentation ----------------------------------------------------------------------------
     def signal_names(self) -> dict[str, str]:
         """Model signal -> channel name (``{"y": "F", "x1": "E", …}``)."""
-        return {**dict(zip(self.model.inputs, self.channels)), self.model.output: self.output_name}
+        return {**dict(zip(self.model.inputs, self.input_names)), self.model.output: self.output_name}
 
     def legend(self) -> str:
         """How the model's signals map to the dataset's channels (``x1 = E, ..., y = F``), and sign_dy/abs_dy."""
@@ -285,7 +280,9 @@ class PolynomialFitted:
 
     def _scales_table(self) -> str:
         sc = self.scales
-        rows = [f"| {c} | {sc.unit_of(c) or '—'} | {sc.scale_of(c):.6g} |" for c in (*self.channels, self.output_name)]
+        rows = [
+            f"| {c} | {sc.unit_of(c) or '—'} | {sc.scale_of(c):.6g} |" for c in (*self.input_names, self.output_name)
+        ]
         return (
             f"Scaling ({sc.kind}: value = scale × normalised value):\n\n| channel | unit | scale |\n|---|---|---|\n"
             + "\n".join(rows)
@@ -335,7 +332,7 @@ class PolynomialFitted:
 
     def __repr__(self) -> str:
         return (
-            f"PolynomialFitted({self.pipeline!r}, {len(self.model.terms)} terms, {list(self.channels)} -> "
+            f"PolynomialFitted({self.pipeline!r}, {len(self.model.terms)} terms, {list(self.input_names)} -> "
             f"{self.output_name!r}, scaling {self.scales.kind}: {self.equation(width=10**9)!r})"
         )
 
@@ -349,7 +346,7 @@ class PolynomialFitted:
             "kind": FITTED_KIND,
             "version": FITTED_VERSION,
             "pipeline": self.pipeline,
-            "channels": list(self.channels),
+            "channels": list(self.input_names),
             "output_name": self.output_name,
             "multi_valued": list(self.multi_valued),
             "signals": self.signal_names(),
