@@ -26,7 +26,19 @@ import pytest
 
 WORKBENCH = Path(__file__).resolve().parents[2] / "workbench"
 #: the packages whose public definitions must all have a docstring (extend to every package as they are done)
-DOCUMENTED = ["analysis", "control", "core", "figures", "narx", "pipelines", "rbf", "systems", "tracking"]
+DOCUMENTED = [
+    "analysis",
+    "app",
+    "control",
+    "core",
+    "experiment",
+    "figures",
+    "narx",
+    "pipelines",
+    "rbf",
+    "systems",
+    "tracking",
+]
 #: a Google-style section heading on a line of its own
 GOOGLE_SECTION = re.compile(
     r"^\s*(Args|Arguments|Returns|Raises|Yields|Attributes|Examples?|Notes|Keyword Args):\s*$", re.MULTILINE

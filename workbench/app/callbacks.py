@@ -162,11 +162,25 @@ def check_sweep_directory(root: Path) -> None:
 
 
 class SweepCallback(Callback):
+    """Claim, prepare and aggregate a multirun's sweep directory (``hydra.callbacks.sweep``; see the module
+    docstring).
+
+    Parameters
+    ----------
+    aggregate : bool
+        Write the sweep's tables (or a settings search's outputs) when the sweep ends.
+    recording : bool
+        Also write ``sweep.rrd``, where ``tracking.enabled`` is set too.
+    """
+
     def __init__(self, aggregate: bool = True, recording: bool = True) -> None:
         self.aggregate = aggregate
         self.recording = recording
 
     def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """Before the jobs: refuse an unsafe or claimed sweep directory (:class:`SweepRefused`), claim it, move
+        an earlier sweep aside, write a new sweep id, record the planned jobs and (when ``aggregate``)
+        remember the sweep for :func:`finish_unfinished_sweep`."""
         from hydra.core.global_hydra import GlobalHydra
 
         root = Path(str(config.hydra.sweep.dir))
@@ -191,6 +205,7 @@ class SweepCallback(Callback):
         return bool(self.recording and config.tracking.enabled)
 
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
+        """After the jobs: aggregate the sweep (when ``aggregate``) and give up the directory's claim."""
         _PENDING.clear()
         try:
             if self.aggregate:
@@ -260,6 +275,9 @@ class RunDirectoryCallback(Callback):
     the directory already holds a run or another live run holds it (see the module docstring)."""
 
     def on_run_start(self, config: DictConfig, **kwargs: Any) -> None:
+        """Before Hydra writes: follow ``output_dir``, claim the run directory (remembering the directories it
+        created, :data:`CREATED_RUN_DIRS`) and, where it is taken, send Hydra's ``.hydra/`` and log to a
+        ``.wb-hydra.<id>/`` directory instead (:data:`PENDING_RECORD`)."""
         PENDING_RECORD.clear()
         CREATED_RUN_DIRS.clear()
         follow_output_dir(config)
@@ -286,6 +304,7 @@ class RunDirectoryCallback(Callback):
         PENDING_RECORD.update(out=out, pending=pending)
 
     def on_run_end(self, config: DictConfig, **kwargs: Any) -> None:
+        """Give up the run directory's claim."""
         claims.release_directory(os.path.abspath(str(config.hydra.run.dir)))
 
 

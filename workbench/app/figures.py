@@ -60,6 +60,8 @@ def _resolve(targets: list[str], index: str | None) -> list[Path]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The command line (module docstring); prints the files written and returns the exit code: 0, or 2
+    with one line on stderr (matplotlib missing, a bad format, a target not found, data changed)."""
     ap = argparse.ArgumentParser(prog="figures", description="PDF/PNG figures of a run, a sweep or runs compared")
     ap.add_argument(
         "targets",

@@ -97,6 +97,8 @@ def text_table(records: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> 
 
 
 def csv_table(records: Sequence[Mapping[str, Any]], columns: Sequence[str]) -> str:
+    """CSV text: a header of ``columns``, one line per record; None is an empty cell, a float its ``repr``
+    (every digit), anything else its text."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(columns)
@@ -188,6 +190,8 @@ def _unindexed_hint(idx: RunIndex) -> str:
 
 
 def cmd_list(idx: RunIndex, args: argparse.Namespace) -> str:
+    """``runs list``: the runs ``--where`` selects, sorted (newest first by default), at most ``--limit``,
+    in ``--columns``, as a table (with a count line and, for an empty index, a hint), CSV or JSON."""
     rows = idx.rows()
     keys = Keys(rows)
     limit, columns = _limit(args.limit), _columns(args.columns)
@@ -205,6 +209,7 @@ def cmd_list(idx: RunIndex, args: argparse.Namespace) -> str:
 
 
 def cmd_show(idx: RunIndex, args: argparse.Namespace) -> str:
+    """``runs show RUN``: one run as Markdown (:func:`show_markdown`) or JSON (:func:`row_json`)."""
     row = find_run(idx, idx.rows(), args.run)
     return _json(row_json(row)) + "\n" if args.format == "json" else show_markdown(row)
 
@@ -226,6 +231,8 @@ def compared_runs(idx: RunIndex, targets: Sequence[str]) -> list[Mapping[str, An
 
 
 def cmd_compare(idx: RunIndex, args: argparse.Namespace) -> str:
+    """``runs compare RUN RUN...``: the runs' sweep tables (Markdown with the per-run table, CSV or JSON),
+    optionally a comparison recording (``--recording``); ValueError when a run is named twice."""
     runs = compared_runs(idx, args.runs)
     refs = [r["ref"] for r in runs]
     if len(set(refs)) < len(refs):
@@ -259,6 +266,9 @@ def _age_days(row: Mapping[str, Any]) -> float | None:
 
 
 def cmd_prune(idx: RunIndex, args: argparse.Namespace) -> str:
+    """``runs prune``: the runs ``--failed`` / ``--missing`` / ``--older-than`` DAYS pick (within ``--where``),
+    listed; with ``--yes`` their directories and index rows are removed, else it is a dry run. ValueError
+    when no criterion is given or ``--older-than`` is not a finite number >= 0."""
     if not (args.failed or args.missing or args.older_than is not None):
         raise ValueError("prune: choose what to prune: --failed, --missing and/or --older-than DAYS")
     if args.older_than is not None and not (math.isfinite(args.older_than) and args.older_than >= 0):
@@ -290,6 +300,8 @@ def cmd_prune(idx: RunIndex, args: argparse.Namespace) -> str:
 
 
 def cmd_index(idx: RunIndex, args: argparse.Namespace) -> str:
+    """``runs index``: where the index is and how many runs it holds; ``--rebuild`` it from the run
+    directories under ``--root`` (default: the roots beside the index), listing what was skipped."""
     if args.rebuild:
         roots = [Path(r) for r in args.root] if args.root else default_roots(idx.path)
         n, skipped = idx.rebuild(roots)
@@ -300,6 +312,7 @@ def cmd_index(idx: RunIndex, args: argparse.Namespace) -> str:
 
 
 def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``runs`` and its subcommands (module docstring)."""
     ap = argparse.ArgumentParser(prog="runs", description="Find and compare runs across days (the run index).")
     ap.add_argument("--index", help="the index file (default: $WORKBENCH_RUN_INDEX or outputs/runs.sqlite)")
     sub = ap.add_subparsers(dest="command", required=True)

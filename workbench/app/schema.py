@@ -179,6 +179,12 @@ def register_target(cls: type) -> str:
 
 @dataclasses.dataclass
 class SystemConf:
+    """The ``system`` group: the damper's (or oscillator's) parameter set, recorded in the summary.
+
+    ``name``: the set's name (``conf/system/<name>.yaml``); ``params``: its parameters, which the data's
+    ``params`` default to (``${system.params}``).
+    """
+
     name: str = "leva_piroddi_2002"
     params: dict = field(default_factory=dict)
 

@@ -131,6 +131,14 @@ class DemandResult:
 
 @dataclass
 class CompensationResult:
+    """The compensation experiment's outcome (:func:`compensate`).
+
+    ``demands``: demand name (``reference``, ``sine``) -> :class:`DemandResult`; ``selection``: pipeline ->
+    mode -> the rate-limit choice of :func:`select_rate`; ``kinds``: pipeline -> the inverse's kind
+    (``polynomial``, ``rbf``, ``neural_ss``), only for the models that could be inverted; ``seconds``: wall
+    time [s]; ``summary``: the JSON document of :func:`compensation_summary`.
+    """
+
     settings: CompensationSettings
     demands: dict[str, DemandResult]
     selection: dict[str, dict[str, dict[str, Any]]]
@@ -158,12 +166,16 @@ class Context:
         self.bound = bound
 
     def plant(self, d: Demand) -> DamperPlant:
+        """A fresh damper plant on the motion (x, v) of ``d``, to be stepped by commands E [V]."""
         return DamperPlant(d.x, d.v, dt=self.dt, params=self.params, substeps=self.substeps)
 
     def force(self, x: np.ndarray, v: np.ndarray, e: np.ndarray) -> np.ndarray:
+        """The damper's force F [N] on the motion x [cm], v [cm/s] under the voltage e [V], all of shape (N,)."""
         return simulate_damper(x, e, dt=self.dt, params=self.params, velocity=v, substeps=self.substeps).force
 
     def e_ref(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """A reference voltage E_ref [V], shape (n,): filtered noise with the settings' ``reference_mean``,
+        ``reference_std`` and ``reference_cutoff_hz``, clipped to [0, e_max]."""
         s = self.settings
         return filtered_noise(
             n,
@@ -176,12 +188,33 @@ class Context:
         )
 
     def limits(self, rate: float | None) -> ActuatorLimits:
+        """The actuator's limits: E in [0, e_max] [V], rate limit ``rate`` [V/s] (None: none)."""
         return ActuatorLimits(0.0, float(self.settings.e_max), None if rate is None else float(rate))
 
 
 def reference_demand(
     ctx: Context, name: str, x: np.ndarray, v: np.ndarray, rng: np.random.Generator, what: str
 ) -> Demand:
+    """The damper's own force under a random reference voltage, as a demand an ideal inverse follows exactly.
+
+    Parameters
+    ----------
+    ctx : Context
+        The damper's recipe and the settings.
+    name : str
+        The demand's name (``validation``, ``reference``).
+    x, v : numpy.ndarray
+        The motion, displacement [cm] and velocity [cm/s], shape (N,).
+    rng : numpy.random.Generator
+        Draws E_ref (:meth:`Context.e_ref`).
+    what : str
+        Which motion this is, appended to the demand's description.
+
+    Returns
+    -------
+    Demand
+        Target F_d = F(x, v, E_ref) [N] and ``e_ref`` E_ref [V], both (N,); the initial command is E_ref(0).
+    """
     e = ctx.e_ref(x.shape[0], rng)
     t = ctx.dt * np.arange(x.shape[0])
     desc = f"the damper's force under a random reference voltage E_ref in [0, {ctx.settings.e_max:g}] V; {what}"
@@ -207,6 +240,17 @@ def new_motion(ctx: Context, n: int, rng: np.random.Generator) -> tuple[np.ndarr
 
 
 def sine_demand(ctx: Context, n: int) -> tuple[Demand, tuple[np.ndarray, np.ndarray]]:
+    """The sine demand of ``n`` samples (module docstring) and the achievable band on its motion.
+
+    Returns
+    -------
+    Demand
+        F_d = A cos(2π f t) [N] on x = sin(2π f t) [cm], v = dx/dt [cm/s], all (n,); no E_ref; the initial
+        command is e_max/2.
+    band : tuple of numpy.ndarray
+        (f_off, f_on): the passive-off (E = 0) and passive-on (E = e_max) forces [N], each (n,); A is the midpoint of
+        their amplitudes.
+    """
     s = ctx.settings
     t = ctx.dt * np.arange(n)
     w = 2.0 * np.pi * s.sine_frequency_hz
@@ -221,6 +265,9 @@ def sine_demand(ctx: Context, n: int) -> tuple[Demand, tuple[np.ndarray, np.ndar
 
 
 def static_inverse(ctx: Context, v_max: float) -> StaticInverse:
+    """The static inverse of the damper's constant-velocity force map F_s(v, E) on the grid of
+    ``static_velocities`` velocities in [-v_max, v_max] [cm/s] by ``static_voltages`` voltages in
+    [0, e_max] [V]."""
     s = ctx.settings
     vs = np.linspace(-v_max, v_max, s.static_velocities)
     es = np.linspace(0.0, float(s.e_max), s.static_voltages)
@@ -228,6 +275,9 @@ def static_inverse(ctx: Context, v_max: float) -> StaticInverse:
 
 
 def baselines(ctx: Context, d: Demand, static: StaticInverse) -> dict[str, ControlRun]:
+    """The open-loop baselines on ``d``, name (:data:`BASELINES`) -> run: E = 0, E = e_max, the constant
+    E (mean of E_ref, e_max/2 without a reference) and the static inverse's commands at the measured
+    velocity; their ``model_output`` is NaN, their ``status`` 0 except the static inverse's."""
     n, e_max = d.t.shape[0], float(ctx.settings.e_max)
     const = float(np.mean(d.e_ref)) if d.e_ref is not None else 0.5 * e_max
     out = {}
@@ -241,6 +291,27 @@ def baselines(ctx: Context, d: Demand, static: StaticInverse) -> dict[str, Contr
 
 
 def run_model(ctx: Context, inverse: Any, d: Demand, mode: str, rate: float | None) -> ControlRun:
+    """One model's inverse driving the damper to follow ``d`` (:func:`workbench.control.loop.track`).
+
+    Parameters
+    ----------
+    ctx : Context
+        The damper's recipe, the limits and the divergence bound.
+    inverse : CommandInverse
+        The model's inverse (:func:`workbench.control.inverse.inverse_for`); bound here to the demand's
+        other inputs (v, sign(v), x).
+    d : Demand
+        The demand; its first max_lag E_ref values (or its initial command without E_ref) start the loop.
+    mode : str
+        ``feedback`` or ``feedforward``.
+    rate : float or None
+        The rate limit [V/s] (None: none).
+
+    Returns
+    -------
+    ControlRun
+        Target, output, command and model output, each (N,).
+    """
     inverse.bind({"v": d.v, "sign(v)": np.sign(d.v), "x": d.x})
     init = d.e_ref[: inverse.max_lag] if d.e_ref is not None else d.initial_command
     return track(
@@ -328,6 +399,8 @@ def _plain_metrics(t: ControlRun) -> dict[str, Any]:
 
 
 def band_share(r: DemandResult) -> float:
+    """The share in [0, 1] of the scored samples (from the common first controlled sample, :func:`rescore`) whose target
+    lies between the passive-off and passive-on forces of ``r.band``."""
     lo, hi = np.minimum(*r.band), np.maximum(*r.band)
     f = r.demand.target[r.baselines["passive_off"].first :]
     s = slice(r.baselines["passive_off"].first, None)

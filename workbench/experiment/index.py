@@ -154,6 +154,8 @@ class Recovery:
     roots: tuple[Path, ...]
 
     def message(self, path: Path) -> str:
+        """One line for the log or the terminal: the index at ``path`` was corrupt, why, where it went and
+        how many runs were rebuilt from which roots."""
         where = f"moved aside to {self.moved_to}" if self.moved_to else "removed"
         roots = ", ".join(str(r) for r in self.roots)
         return f"run index {path} was corrupt ({self.reason}): {where}; rebuilt from {roots} ({self.rebuilt} runs)"
@@ -196,6 +198,7 @@ class RunIndex:
         self.close()
 
     def close(self) -> None:
+        """Close the SQLite connection (the index is unusable afterwards)."""
         self.con.close()
 
     # -- writing ------------------------------------------------------------------------

@@ -41,7 +41,11 @@ __all__ = ["PACKAGES", "ConfigError", "PipelineSpec", "PipelineTimeout", "RunSpe
 
 
 class DataBuilder(Protocol):
-    def build(self, seed: int) -> DataBundle: ...
+    """What builds the data of a run (a data recipe of :mod:`workbench.data`, e.g. the damper's)."""
+
+    def build(self, seed: int) -> DataBundle:
+        """The identification and validation records drawn with ``seed`` (the same seed, the same data)."""
+        ...
 
 
 @dataclass

@@ -50,6 +50,7 @@ class SweepRow:
 
     @property
     def run_id(self) -> str:
+        """The run id of the job's summary, ``job<N>`` where the job has none (failed or missing)."""
         return (self.summary or {}).get("run_id") or f"job{self.job}"
 
 
@@ -331,6 +332,8 @@ def _residual_cell(counts: Mapping[str, Mapping[str, tuple[int, int]]] | None) -
 
 
 def to_csv(rows: Sequence[Mapping[str, Any]]) -> str:
+    """CSV text of ``rows`` (a header line, then one line per row; "" without rows): the columns are every
+    key of any row, in first-seen order; a missing or None value is an empty cell."""
     if not rows:
         return ""
     cols = list(dict.fromkeys(k for r in rows for k in r))  # rows may differ (a network has other predictors)

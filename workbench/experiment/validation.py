@@ -123,6 +123,10 @@ class UncertaintyAnalysis:
         return {"median": float(np.median(v)), "max": float(np.max(v))} if v.size else None
 
     def to_dict(self) -> dict:
+        """The summary's JSON form: per term its value, s.e. and 95 % interval θ ± 1.96 s.e. and printed
+        label; the clusters' uncertainty; the stability bounds with their channels and statement (None
+        without); per branch the median and largest s.e. of the stable equilibria; ``not_applicable``
+        when some analysis was not."""
         out: dict = {
             "source": self.source,
             "parameters": {
