@@ -2,11 +2,13 @@
 defaults:
   - csv
   - _self_
-time_column: t
 inputs: [E, v, sign(v)]
 output: F
 aux: [x]
-n_identification: 1500
-units: {x: cm, v: cm/s, E: V, F: N, t: s}
 loops: [[x, F], [v, F]]
 multi_valued: sign(v)
+file:
+  time_column: t
+  units: {x: cm, v: cm/s, E: V, F: N, t: s}
+sets:
+  n_identification: 1500

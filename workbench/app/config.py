@@ -132,8 +132,16 @@ def check_keys(node: Any, where: str, allowed: Sequence[str] | None = None) -> N
     unknown = [str(k) for k in node if not str(k).startswith("_") and k not in allowed]
     if unknown:
         raise ConfigError(
-            f"{where}: unknown key(s) {', '.join(f'{where}.{k}' for k in unknown)}; allowed: {', '.join(allowed)}"
+            f"{where}: unknown key(s) {', '.join(f'{where}.{k}{moved_to(cls, k, where)}' for k in unknown)}; "
+            f"allowed: {', '.join(allowed)}"
         )
+
+
+def moved_to(cls: type, key: str, where: str) -> str:
+    """`` (moved to WHERE.PART.FIELD)`` for a setting of ``cls`` that moved into a part (the class's
+    ``moved_keys``, e.g. ``MRDamperData``: ``transient`` -> ``simulation.transient``), else ``""``."""
+    new = dict(getattr(cls, "moved_keys", None) or {}).get(key)
+    return f" (moved to {where}.{new})" if new else ""
 
 
 def settings(node: Any, cls: type, where: str) -> Any:

@@ -347,10 +347,27 @@ def _unknown_key(exc: BaseException) -> str | None:
     close = difflib.get_close_matches(key, allowed, n=3, cutoff=0.6)
     group = full.rsplit(".", 1)[0] if "." in full else "the config"
     hint = f" (did you mean {' or '.join(close)}?)" if close else ""
+    moved = _moved_key(parent, key, group)
+    if moved:
+        return f"Could not override '{full}': {group} has no key '{key}'{moved}; allowed keys of {group}: {', '.join(allowed)}"
     ordered = [*close, *sorted(k for k in allowed if k not in close)]
     return (
         f"Could not override '{full}': {group} has no key '{key}'{hint}; allowed keys of {group}: {', '.join(ordered)}"
     )
+
+
+def _moved_key(parent: Any, key: str, group: str) -> str:
+    """`` (moved to GROUP.PART.FIELD)`` when ``parent`` is a node whose ``_target_`` class moved ``key`` into a part
+    (``data.transient`` -> ``data.simulation.transient``, :func:`workbench.app.config.moved_to`), else ``""``."""
+    from workbench.app.config import moved_to
+    from workbench.app.schema import TARGETS
+
+    try:
+        target = parent.get("_target_") if parent is not None and hasattr(parent, "get") else None
+    except Exception:  # an OmegaConf node that cannot answer: no hint
+        return ""
+    cls = TARGETS.get(str(target)) if isinstance(target, str) else None
+    return moved_to(cls, key, group) if cls is not None else ""
 
 
 def _os_error_text(exc: OSError) -> str:

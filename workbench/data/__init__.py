@@ -27,10 +27,10 @@ from __future__ import annotations
 from workbench.core.dataset import Dataset
 from workbench.data.bundle import BUNDLE_KIND, BUNDLE_VERSION, DataBundle, fingerprint, load_bundle, save_bundle
 from workbench.data.channels import channel_unit, derive_channel, make_dataset
-from workbench.data.damper import DAMPER_UNITS, VALIDATION_SETS, MRDamperData
+from workbench.data.damper import DAMPER_UNITS, VALIDATION_SETS, DamperSets, MRDamperData, Simulation
 from workbench.data.noise import add_noise
 from workbench.data.oscillator import OSCILLATOR_UNITS, BoucWenData, Multisine, Sweep
-from workbench.data.recorded import CSVData, read_csv, save_csv
+from workbench.data.recorded import CSVData, CSVFile, CSVSets, read_csv, save_csv
 from workbench.data.scaling import SCALING_KINDS, Scaling
 
 __all__ = [
@@ -38,7 +38,10 @@ __all__ = [
     "BUNDLE_VERSION",
     "BoucWenData",
     "CSVData",
+    "CSVFile",
+    "CSVSets",
     "DAMPER_UNITS",
+    "DamperSets",
     "DataBundle",
     "Dataset",
     "MRDamperData",
@@ -46,6 +49,7 @@ __all__ = [
     "OSCILLATOR_UNITS",
     "SCALING_KINDS",
     "Scaling",
+    "Simulation",
     "Sweep",
     "VALIDATION_SETS",
     "add_noise",

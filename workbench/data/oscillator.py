@@ -126,6 +126,15 @@ class Sweep(Part):
     amplitude: float = 50.0
 
 
+#: the settings that moved into a part (issue 35): ``data.<old>`` -> ``data.<part>.<field>``
+MOVED_KEYS: Mapping[str, str] = MappingProxyType(
+    {
+        **{f: f"multisine.{f}" for f in Multisine.__dataclass_fields__},
+        **{f"sweep_{f}": f"sweep.{f}" for f in Sweep.__dataclass_fields__},
+    }
+)
+
+
 class BoucWenData:
     """Benchmark-like data of the Bouc–Wen oscillator; ``build(seed) -> DataBundle``.
 
@@ -159,6 +168,9 @@ class BoucWenData:
     seed, so runs may take it from the data cache (:mod:`workbench.data.cache`); a file's contents are not part
     of the recipe, so a bundle with one is always built afresh.
     """
+
+    #: the settings that moved into a part (``n_periods`` -> ``multisine.n_periods``), named by a config error
+    moved_keys: Mapping[str, str] = MOVED_KEYS
 
     def __init__(
         self,

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import os
 import re
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -17,11 +20,12 @@ from workbench.core.dataset import Dataset
 from workbench.core.files import open_input
 from workbench.core.io import atomic_write
 from workbench.core.params import constructor_params
+from workbench.core.parts import Part, plain_part
 from workbench.core.validation import as_generator
 from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
 from workbench.data.channels import TRANSFORMS, _is_call, make_dataset
 from workbench.data.noise import _noise_fractions, add_noise
-from workbench.data.scaling import check_scaling_kind
+from workbench.data.scaling import SCALING_KINDS, check_scaling_kind
 
 
 class _Columns(Mapping):
@@ -140,27 +144,111 @@ def save_csv(path: str | os.PathLike[str], columns: Mapping[str, Any], *, delimi
     return atomic_write(path, buf.getvalue())  # never through a link (core.files.check_output_path)
 
 
+@dataclass(frozen=True)
+class CSVFile(Part):
+    """How :class:`CSVData` reads every file (identification and validation alike).
+
+    Parameters
+    ----------
+    time_column : str or None
+        The column of sample times, s (uniform steps required; excluded from the channels). None: ``dt`` gives the
+        step, the time starts at 0.
+    dt : float or None
+        Sampling step, s (> 0). With ``time_column`` both must agree; one of them is required.
+    delimiter : str
+        The field delimiter, one character (not a quote or a newline).
+    columns : {str: str} or None
+        Renames ``{file column: channel name}`` applied when reading.
+    units : {str: str} or None
+        ``{channel: unit}`` of the record's channels (or the columns their expressions read): reaches every Dataset
+        (``Dataset.units``) and the summary.
+    """
+
+    time_column: str | None = None
+    dt: float | None = None
+    delimiter: str = ","
+    columns: Mapping[str, str] | None = None
+    units: Mapping[str, str] | None = None
+
+    def check(self) -> None:
+        """ValueError naming the field for a bad value."""
+        check_delimiter(self.delimiter)
+        if self.dt is not None:
+            _positive_dt(self.dt)
+        for key in ("columns", "units"):
+            value = getattr(self, key)
+            if value is not None and not isinstance(value, Mapping):
+                raise ValueError(f"{key} must map names to names ({{name: name}}), got {value!r}")
+
+
+@dataclass(frozen=True)
+class CSVSets(Part):
+    """How :class:`CSVData` makes the identification and validation sets of the records.
+
+    Parameters
+    ----------
+    n_identification : int or None
+        Samples of the identification file that identify (>= 1); the rest of it is the validation set
+        ``"recorded"``. None: the whole file when validation files are given, else ``1 - validation_fraction``
+        of it.
+    validation_fraction : float
+        Share of the identification file held out as ``"recorded"`` when ``n_identification`` is None and no
+        validation file is given, in (0, 1).
+    noise_on_validation : bool
+        Add the measurement noise (``output_noise``, ``input_noise``) to the validation sets too.
+    scaling : {"maxabs", "none"}
+        Max-abs per channel fitted on the identification set and applied to every set, or none.
+    """
+
+    n_identification: int | None = None
+    validation_fraction: float = 0.5
+    noise_on_validation: bool = False
+    scaling: str = "maxabs"
+
+    def check(self) -> None:
+        """ValueError naming the field for a bad value (``n_identification`` against the file when built)."""
+        frac = self.validation_fraction
+        if isinstance(frac, bool) or not isinstance(frac, (int, float)) or not 0.0 < float(frac) < 1.0:
+            raise ValueError(f"validation_fraction must be in (0, 1), got {frac!r}")
+        if not isinstance(self.noise_on_validation, bool):
+            raise ValueError(f"noise_on_validation must be true or false, got {self.noise_on_validation!r}")
+        try:
+            check_scaling_kind(self.scaling)
+        except ValueError:
+            raise ValueError(f"scaling must be one of {list(SCALING_KINDS)}, got {self.scaling!r}") from None
+
+
+#: the keys that moved into a part (issue 35): ``data.<old>`` -> ``data.<part>.<old>``
+MOVED_KEYS: Mapping[str, str] = MappingProxyType(
+    {
+        **{f.name: f"file.{f.name}" for f in dataclasses.fields(CSVFile)},
+        **{f.name: f"sets.{f.name}" for f in dataclasses.fields(CSVSets)},
+    }
+)
+
+
 class CSVData:
     """Recorded data from CSV files; ``build(seed) -> DataBundle``.
 
     Records: the identification file (``identification``, or ``path``: the same thing,
     the older name) and any number of named validation files (``validation``:
-    ``{name: PATH}``). The first ``n_identification`` samples of the identification
+    ``{name: PATH}``). The first ``sets.n_identification`` samples of the identification
     file identify; the rest of it (if any) is the validation set ``"recorded"``, listed
-    before the files. ``n_identification`` defaults to the whole identification file
-    when validation files are given, else to ``1 - validation_fraction`` of it. Every
-    set is scaled with the identification set's scales.
+    before the files (part :class:`CSVSets`). Every set is scaled with the identification set's scales.
 
     ``inputs`` and ``output`` are required (channel expressions, ``derive_channel``);
     a file lacking columns raises one ``ValueError`` listing every missing column and
-    the available ones. The sampling step comes from ``time_column`` (uniform steps
-    required) or ``dt`` (both given: they must agree), and must agree across files.
-    ``units`` (``{channel: unit}``) reaches every Dataset (``Dataset.units``) and the
-    summary. ``loops`` (``[[x, y], ...]``) and ``multi_valued`` declare the system's
-    loop pairs and its multi-valued input for the hysteresis analysis (``DataBundle``).
-    Noise and scaling as in ``MRDamperData`` (noise fractions apply to the columns used,
-    ``seed`` drives it; validation sets are noisy only with ``noise_on_validation``).
+    the available ones. How the files are read (part :class:`CSVFile`): the sampling step
+    comes from ``file.time_column`` (uniform steps required) or ``file.dt`` (both given: they
+    must agree), and must agree across files; ``file.units`` (``{channel: unit}``) reaches every
+    Dataset (``Dataset.units``) and the summary. ``loops`` (``[[x, y], ...]``) and ``multi_valued``
+    declare the system's loop pairs and its multi-valued input for the hysteresis analysis (``DataBundle``).
+    Noise as in ``MRDamperData`` (noise fractions apply to the columns used, ``seed`` drives it;
+    validation sets are noisy only with ``sets.noise_on_validation``).
     """
+
+    #: the settings that moved into a part (``time_column`` -> ``file.time_column``), named by a config error
+    moved_keys: Mapping[str, str] = MOVED_KEYS
 
     def __init__(
         self,
@@ -170,44 +258,30 @@ class CSVData:
         output: str,
         identification: str | None = None,
         validation: Mapping[str, str] | None = None,
-        time_column: str | None = None,
-        dt: float | None = None,
-        columns: Mapping[str, str] | None = None,
         aux: Sequence[str] = (),
-        n_identification: int | None = None,
-        validation_fraction: float = 0.5,
-        scaling: str = "maxabs",
-        output_noise: float = 0.0,
-        input_noise: float | Mapping[str, float] = 0.0,
-        noise_on_validation: bool = False,
-        units: Mapping[str, str] | None = None,
-        delimiter: str = ",",
         loops: Sequence[Sequence[str]] = (),
         multi_valued: str | None = None,
+        output_noise: float = 0.0,
+        input_noise: float | Mapping[str, float] = 0.0,
+        file: CSVFile = CSVFile(),
+        sets: CSVSets = CSVSets(),
     ) -> None:
         self.path = path
         self.inputs = inputs
         self.output = output
         self.identification = identification
         self.validation = validation
-        self.time_column = time_column
-        self.dt = dt
-        self.columns = columns
         self.aux = aux
-        self.n_identification = n_identification
-        self.validation_fraction = validation_fraction
-        self.scaling = scaling
-        self.output_noise = output_noise
-        self.input_noise = input_noise
-        self.noise_on_validation = noise_on_validation
-        self.units = units
-        self.delimiter = delimiter
         self.loops = loops
         self.multi_valued = multi_valued
+        self.output_noise = output_noise
+        self.input_noise = input_noise
+        self.file = file
+        self.sets = sets
 
     def get_params(self) -> dict[str, Any]:
-        """The constructor parameters as a JSON-friendly dict."""
-        return {k: _plain(v) for k, v in constructor_params(self).items()}
+        """The constructor parameters as a JSON-friendly dict (each part as a ``{field: value}`` object)."""
+        return {k: _plain(plain_part(v) if isinstance(v, Part) else v) for k, v in constructor_params(self).items()}
 
     def _files(self) -> tuple[str, dict[str, str]]:
         """The identification file and the named validation files (validated)."""
@@ -219,7 +293,7 @@ class CSVData:
         ident = self.identification if self.identification is not None else self.path
         if ident is None:
             raise ValueError(
-                "no data file: set data.path (one file, split at n_identification) or "
+                "no data file: set data.path (one file, split at sets.n_identification) or "
                 "data.identification (with data.validation: {name: PATH, ...})"
             )
         val = self.validation if self.validation is not None else {}
@@ -236,17 +310,19 @@ class CSVData:
         """The columns that ``needed`` (setting -> channel expressions: ``{"inputs": [...], ...}``) uses, the
         time vector and the step of one file. A missing column -> ValueError starting with the settings that
         name it (``inputs: PATH: missing column 'nope'; available columns: [...]``)."""
-        cols = read_csv(path, columns=dict(self.columns) if self.columns else None, delimiter=self.delimiter)
+        cols = read_csv(
+            path, columns=dict(self.file.columns) if self.file.columns else None, delimiter=self.file.delimiter
+        )
         n = cols.n_rows
         if n < 2:
             raise ValueError(f"{path}: the record has {n} data rows, need at least 2")
         names = list(cols)
-        available = [k for k in names if k != self.time_column]
+        available = [k for k in names if k != self.file.time_column]
         used: list[str] = []
         missing: list[str] = []
         keys: list[str] = []
-        if self.time_column is not None and self.time_column not in names:
-            missing.append(f"{self.time_column!r} (time column)")
+        if self.file.time_column is not None and self.file.time_column not in names:
+            missing.append(f"{self.file.time_column!r} (time column)")
             keys.append("time_column")
         for key, exprs in needed.items():
             before = len(missing)
@@ -259,43 +335,46 @@ class CSVData:
                 f"transforms: {', '.join(f + '(...)' for f in TRANSFORMS)}"
             )
         measured = {k: np.asarray(cols[k]) for k in used}
-        if self.time_column is not None:
-            t = np.array(cols[self.time_column], dtype=float)
+        if self.file.time_column is not None:
+            t = np.array(cols[self.file.time_column], dtype=float)
             steps = np.diff(t)
             h = (t[-1] - t[0]) / (n - 1)
             if not h > 0:
-                raise ValueError(f"{path}: time column {self.time_column!r} is not increasing")
+                raise ValueError(f"{path}: time column {self.file.time_column!r} is not increasing")
             bad = np.flatnonzero(np.abs(steps - h) > 1e-6 * h)
             if bad.size:
                 r = int(bad[0])
                 raise ValueError(
-                    f"{path}: non-uniform time steps in column {self.time_column!r}: step {steps[r]!r} "
+                    f"{path}: non-uniform time steps in column {self.file.time_column!r}: step {steps[r]!r} "
                     f"between data rows {r} and {r + 1}, mean step {h!r}"
                 )
-            if self.dt is not None:
-                dt = _positive_dt(self.dt)
+            if self.file.dt is not None:
+                dt = _positive_dt(self.file.dt)
                 if abs(dt - h) > 1e-6 * h:
-                    raise ValueError(f"{path}: dt={self.dt!r} disagrees with the time column step {h!r}")
+                    raise ValueError(f"{path}: dt={self.file.dt!r} disagrees with the time column step {h!r}")
         else:
-            if self.dt is None:
-                raise ValueError("give time_column or dt: the sampling step is unknown")
-            h = _positive_dt(self.dt)
+            if self.file.dt is None:
+                raise ValueError("give file.time_column or file.dt: the sampling step is unknown")
+            h = _positive_dt(self.file.dt)
             t = h * np.arange(n, dtype=float)
         return measured, t, float(h)
 
     def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
         """Read, validate, split, add noise, derive channels and scale."""
+        for key, cls in (("file", CSVFile), ("sets", CSVSets)):
+            if not isinstance(getattr(self, key), cls):
+                raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {getattr(self, key)!r}")
         ident_path, files = self._files()
         inputs = _str_list(self.inputs, "inputs")
         aux = _str_list(self.aux, "aux")
         output = str(self.output)
-        check_scaling_kind(self.scaling)
-        check_delimiter(self.delimiter)
-        units = _units(self.units)
+        check_scaling_kind(self.sets.scaling)
+        check_delimiter(self.file.delimiter)
+        units = _units(self.file.units)
         needed = {"output": [output], "inputs": inputs, "aux": aux}
         measured, t, h = self._read(ident_path, needed)  # a missing column first: it explains a unit's channel
         channels = [output, *inputs, *aux]
-        _check_unit_channels(units, [*channels, *([str(self.time_column)] if self.time_column else [])])
+        _check_unit_channels(units, [*channels, *([str(self.file.time_column)] if self.file.time_column else [])])
         n = t.shape[0]
         records = self._validation_records(files, needed, h)
         n_id = self._split(n, bool(files), ident_path)
@@ -327,12 +406,12 @@ class CSVData:
                     "applied": noisy,
                     "fractions": fractions,
                     "std": stds,
-                    "on_validation": bool(self.noise_on_validation),
+                    "on_validation": bool(self.sets.noise_on_validation),
                 },
             )
             return make_dataset(name, tt[sl], part, inputs=inputs, output=output, aux=aux, units=units, metadata=meta)
 
-        nov = bool(self.noise_on_validation)
+        nov = bool(self.sets.noise_on_validation)
         ident = dataset("identification", measured, t, slice(0, n_id), g_id, True, ident_path)
         sets: dict[str, Dataset] = {}
         if n_id < n:
@@ -340,7 +419,7 @@ class CSVData:
         for name, (m, tv, fpath) in records.items():
             sets[name] = dataset(name, m, tv, slice(0, tv.shape[0]), g_files[name], nov, fpath)
         loops = self.loops if self.loops is not None else ()
-        return _finish(ident, sets, self.scaling, dict(base_meta), loops, self.multi_valued)
+        return _finish(ident, sets, self.sets.scaling, dict(base_meta), loops, self.multi_valued)
 
     def _validation_records(
         self, files: Mapping[str, str], needed: Mapping[str, Sequence[str]], h: float
@@ -360,13 +439,11 @@ class CSVData:
     def _split(self, n: int, has_files: bool, ident_path: str) -> int:
         """Identification samples of the identification file's ``n``: ``n_identification``, all of it when
         validation files are given, else the rest after ``validation_fraction``."""
-        if self.n_identification is not None:
-            return _split_point(n, self.n_identification, not has_files, ident_path)
+        if self.sets.n_identification is not None:
+            return _split_point(n, self.sets.n_identification, not has_files, ident_path)
         if has_files:
             return n
-        frac = float(self.validation_fraction)
-        if not 0.0 < frac < 1.0:
-            raise ValueError(f"validation_fraction must be in (0, 1), got {self.validation_fraction!r}")
+        frac = float(self.sets.validation_fraction)  # in (0, 1): CSVSets checks it
         return _split_point(n, n - int(round(frac * n)), True, ident_path)
 
 
@@ -377,7 +454,7 @@ def _check_unit_channels(units: Mapping[str, str], channels: Sequence[str]) -> N
     known = set(channels) | {w for c in channels for w in re.findall(r"[A-Za-z_][A-Za-z0-9_]*", c)}
     unknown = sorted(set(units) - known)
     if unknown:
-        raise ValueError(f"units: unknown channel(s) {unknown}; the record's channels: {list(channels)}")
+        raise ValueError(f"file.units: unknown channel(s) {unknown}; the record's channels: {list(channels)}")
 
 
 def _distinct_files(ident: str, files: Mapping[str, str]) -> None:
@@ -403,7 +480,7 @@ def _units(units: Any) -> dict[str, str]:
     if units is None:
         return {}
     if not isinstance(units, Mapping):
-        raise ValueError(f"units must map channel names to units ({{channel: unit}}), got {units!r}")
+        raise ValueError(f"file.units must map channel names to units ({{channel: unit}}), got {units!r}")
     return {str(k): str(v) for k, v in units.items()}
 
 
