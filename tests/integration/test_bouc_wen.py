@@ -112,8 +112,8 @@ def test_csv_round_trip_through_data_csv_gives_the_same_results(tiny, compose_cf
         "data.inputs=[u]",
         "data.output=y",
         "data.aux=[z]",
-        "data.time_column=t",
-        "data.units={u: N, y: m, z: N}",
+        "data.file.time_column=t",
+        "data.file.units={u: N, y: m, z: N}",
         "data.loops=[[u, y], [y, z]]",
     ]
     rep = run(compose_cfg(over), output_dir=tmp_path / "run")

@@ -35,9 +35,9 @@ def _csv_overrides(path: Path) -> list[str]:
         f"data.path={path}",
         "data.inputs=[E,v,'sign(v)']",
         "data.output=F",
-        "data.time_column=t",
-        f"data.n_identification={N_ID}",
-        "data.units={E: V, v: cm/s, F: N}",
+        "data.file.time_column=t",
+        f"data.sets.n_identification={N_ID}",
+        "data.file.units={E: V, v: cm/s, F: N}",
         "data.multi_valued='sign(v)'",
     ]
 

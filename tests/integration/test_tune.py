@@ -18,8 +18,9 @@ pytest.importorskip("hydra_plugins.hydra_optuna_sweeper", reason="the tune extra
 
 #: short damper records (conf/preset/tiny_mr_damper.yaml's sizes) and no run index
 SHORT = [
-    "data.n_samples=900", "data.n_identification=500", "data.sine_3hz_duration=1.0", "data.sine_1hz_duration=2.0",
-    "data.loading_unloading_period=2.0", "data.loading_unloading_cycles=2.0", "run_index=off",
+    "data.n_samples=900", "data.n_identification=500", "data.sets.sine_3hz_duration=1.0",
+    "data.sets.sine_1hz_duration=2.0", "data.sets.loading_unloading_period=2.0",
+    "data.sets.loading_unloading_cycles=2.0", "run_index=off",
 ]  # fmt: skip
 
 

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from workbench.data import CSVData, read_csv
+from workbench.data import CSVData, CSVFile, read_csv
 from workbench.narx import Term, parse_terms
 from workbench.narx.terms import Cluster
 
@@ -99,7 +99,8 @@ def _load(path, **kw):
     cols = read_csv(path)
     for k in cols:
         cols[k]
-    return CSVData(str(path), time_column="t", inputs=["E", "v", "sign(v)"], output="F", aux=["x"], **kw).build(0)
+    file = CSVFile(time_column="t")
+    return CSVData(str(path), file=file, inputs=["E", "v", "sign(v)"], output="F", aux=["x"], **kw).build(0)
 
 
 def test_good_file_loads(tmp_path):

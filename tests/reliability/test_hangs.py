@@ -17,7 +17,7 @@ import pytest
 from workbench.app.main import run
 from workbench.app.outputs import load_model
 from workbench.core.io import read_json
-from workbench.data import CSVData, MRDamperData, read_csv
+from workbench.data import CSVData, CSVFile, MRDamperData, Simulation, read_csv
 from workbench.experiment import AnalysisSettings
 
 from ..conftest import ROOT
@@ -166,7 +166,9 @@ def test_the_command_line_refuses_a_fifo_in_one_line(tmp_path, fifo):
 def test_csv_data_with_a_fifo_validation_file_is_refused(tmp_path, fifo):
     good = tmp_path / "id.csv"
     good.write_text("u,y\n" + "".join(f"{i % 7},{i % 5}\n" for i in range(50)))
-    data = CSVData(identification=str(good), validation={"v": str(fifo)}, inputs=["u"], output="y", dt=0.01)
+    data = CSVData(
+        identification=str(good), validation={"v": str(fifo)}, inputs=["u"], output="y", file=CSVFile(dt=0.01)
+    )
     with no_hang(20), pytest.raises(ValueError, match="this is a FIFO"):
         data.build(0)
 
@@ -188,7 +190,7 @@ def test_n_samples_is_guarded_up_front():
 def test_a_tiny_dt_is_guarded_like_n_samples():
     """dt drives the number of samples of every record (transient and validation records too)."""
     with no_hang(20), pytest.raises(ValueError, match=r"limit of 5000000 samples"):
-        MRDamperData(dt=1e-7, cutoff_hz=6.0).build(0)
+        MRDamperData(dt=1e-7, simulation=Simulation(cutoff_hz=6.0)).build(0)
 
 
 def test_oscillator_sizes_are_guarded_up_front():

@@ -8,7 +8,7 @@ import tracemalloc
 import numpy as np
 import pytest
 
-from workbench.data import Dataset, MRDamperData, Scaling, derive_channel
+from workbench.data import Dataset, MRDamperData, Scaling, Simulation, derive_channel
 from workbench.narx import PolynomialNARX, candidate_terms, dedupe, frols, regressor_matrix
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
@@ -79,8 +79,12 @@ def test_zero_channel_scaling_is_a_clear_error_and_none_is_identity():
 
 def test_damper_recipe_with_a_zero_or_constant_channel():
     with pytest.raises(ValueError, match="channel 'v'.*max \\|value\\| = 0.0"):
-        MRDamperData(n_samples=300, n_identification=200, validation=["random"], x_std=0.0).build(0)
-    b = MRDamperData(n_samples=300, n_identification=200, validation=["random"], e_std=0.0).build(0)
+        MRDamperData(
+            n_samples=300, n_identification=200, validation=["random"], simulation=Simulation(x_std=0.0)
+        ).build(0)
+    b = MRDamperData(
+        n_samples=300, n_identification=200, validation=["random"], simulation=Simulation(e_std=0.0)
+    ).build(0)
     assert np.all(b.identification.inputs["E"] == 1.0)  # constant E, scaled to exactly 1
 
 

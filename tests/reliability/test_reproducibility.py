@@ -12,7 +12,7 @@ import torch
 from hydra.utils import instantiate
 
 from workbench.app.main import run
-from workbench.data import CSVData, MRDamperData, save_csv
+from workbench.data import CSVData, CSVFile, DamperSets, MRDamperData, save_csv
 from workbench.experiment import PACKAGES
 from workbench.pipelines.rbf import RBFFitted
 
@@ -103,10 +103,9 @@ def test_bundle_fingerprint_depends_on_the_seed_only():
     kw = dict(
         n_samples=400,
         n_identification=250,
-        sine_3hz_duration=0.2,
-        sine_1hz_duration=0.2,
-        loading_unloading_period=0.5,
-        loading_unloading_cycles=1.0,
+        sets=DamperSets(
+            sine_3hz_duration=0.2, sine_1hz_duration=0.2, loading_unloading_period=0.5, loading_unloading_cycles=1.0
+        ),
     )
     a, b, c = (MRDamperData(**kw).build(s) for s in (5, 5, 6))
     assert a.fingerprint == b.fingerprint and a == b
@@ -117,6 +116,7 @@ def test_csv_bundle_fingerprint_same_seed_same_noise(tmp_path):
     b = MRDamperData(n_samples=400, n_identification=250, validation=["random"]).build(0)
     ds = b.unscaled("identification")
     path = save_csv(tmp_path / "rec.csv", {"t": ds.t, "x": ds.aux["x"], "E": ds.inputs["E"], "F": ds.output})
-    mk = lambda: CSVData(str(path), time_column="t", inputs=["E", "v"], output="F", aux=["x"], output_noise=0.05)
+    T = CSVFile(time_column="t")
+    mk = lambda: CSVData(str(path), file=T, inputs=["E", "v"], output="F", aux=["x"], output_noise=0.05)
     assert mk().build(1).fingerprint == mk().build(1).fingerprint
     assert mk().build(1).fingerprint != mk().build(2).fingerprint

@@ -16,7 +16,7 @@ import pytest
 import workbench.app.main as app_main
 from workbench.app.main import aggregate_main, run
 from workbench.app.outputs import OutputLocationError
-from workbench.data import CSVData, save_csv
+from workbench.data import CSVData, CSVFile, save_csv
 from workbench.experiment.sweep import SWEEP_ID, collect
 
 from ..conftest import ROOT
@@ -68,10 +68,12 @@ def _sign_csv(tmp_path: Path) -> Path:
 
 def test_a_continuous_multi_valued_channel_is_refused(tmp_path):
     path = _sign_csv(tmp_path)
-    data = CSVData(str(path), inputs=["u", "s"], output="y", time_column="t", multi_valued="u")
+    data = CSVData(str(path), inputs=["u", "s"], output="y", file=CSVFile(time_column="t"), multi_valued="u")
     with pytest.raises(ValueError, match=r"multi_valued: 'u' must take only the values -1, 0 and \+1"):
         data.build(0)
-    CSVData(str(path), inputs=["u", "s"], output="y", time_column="t", multi_valued="s").build(0)  # a sign: fine
+    CSVData(str(path), inputs=["u", "s"], output="y", file=CSVFile(time_column="t"), multi_valued="s").build(
+        0
+    )  # a sign: fine
 
 
 def test_no_inputs_is_refused(compose_cfg, tmp_path):
@@ -180,8 +182,9 @@ def test_aggregate_with_sweep_csv_a_directory(sweep, tmp_path, capsys):
 @pytest.mark.parametrize(
     "override, key",
     [
-        ("data.e_std=-1", "data: e_std must be a non-negative finite number"),
-        ("data.x_std=-1", "data: x_std must be a non-negative finite number"),
+        ("data.simulation.e_std=-1", "data.simulation.e_std must be a non-negative finite number"),
+        ("data.simulation.x_std=-1", "data.simulation.x_std must be a non-negative finite number"),
+        ("+data.x_std=1", "data.x_std (moved to data.simulation.x_std)"),
     ],
 )
 def test_messages_name_the_config_key(compose_cfg, tmp_path, override, key):

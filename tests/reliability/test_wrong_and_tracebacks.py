@@ -22,7 +22,7 @@ import pytest
 from workbench.app.main import exit_code, run
 from workbench.app.outputs import load_model, load_run
 from workbench.core.io import read_json, with_checksum
-from workbench.data import CSVData, save_csv
+from workbench.data import CSVData, CSVFile, save_csv
 from workbench.experiment.compensation import CompensationSettings
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted
@@ -361,7 +361,11 @@ def test_an_identification_file_also_given_as_a_validation_file_is_refused(tmp_p
     ident = _csv(tmp_path)
     for other in (str(ident), str(tmp_path / "." / "a.csv")):
         data = CSVData(
-            identification=str(ident), validation={"check": other}, inputs=["E"], output="F", time_column="t"
+            identification=str(ident),
+            validation={"check": other},
+            inputs=["E"],
+            output="F",
+            file=CSVFile(time_column="t"),
         )
         with pytest.raises(ValueError, match=r"validation.check: .* is the identification file .* too"):
             data.build(0)
@@ -371,7 +375,7 @@ def test_an_identification_file_also_given_as_a_validation_file_is_refused(tmp_p
         validation={"b": str(second), "c": str(second)},
         inputs=["E"],
         output="F",
-        time_column="t",
+        file=CSVFile(time_column="t"),
     )
     with pytest.raises(ValueError, match="validation.c: .* is the file of validation set 'b' too"):
         data.build(0)
@@ -379,10 +383,14 @@ def test_an_identification_file_also_given_as_a_validation_file_is_refused(tmp_p
 
 def test_units_for_an_unknown_channel_are_refused(tmp_path):
     ident = _csv(tmp_path)
-    data = CSVData(path=str(ident), inputs=["E"], output="F", time_column="t", units={"E": "V", "Fx": "N"})
-    with pytest.raises(ValueError, match=r"units: unknown channel\(s\) \['Fx'\]"):
+    data = CSVData(
+        path=str(ident), inputs=["E"], output="F", file=CSVFile(time_column="t", units={"E": "V", "Fx": "N"})
+    )
+    with pytest.raises(ValueError, match=r"file.units: unknown channel\(s\) \['Fx'\]"):
         data.build(0)
-    ok = CSVData(path=str(ident), inputs=["E"], output="F", time_column="t", units={"E": "V", "F": "N", "t": "s"})
+    ok = CSVData(
+        path=str(ident), inputs=["E"], output="F", file=CSVFile(time_column="t", units={"E": "V", "F": "N", "t": "s"})
+    )
     assert ok.build(0).identification.units["F"] == "N"
 
 

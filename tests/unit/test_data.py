@@ -10,10 +10,14 @@ import pytest
 
 from workbench.data import (
     CSVData,
+    CSVFile,
+    CSVSets,
+    DamperSets,
     DataBundle,
     Dataset,
     MRDamperData,
     Scaling,
+    Simulation,
     add_noise,
     derive_channel,
     load_bundle,
@@ -24,8 +28,13 @@ from workbench.data import (
 from workbench.systems import PARAMETER_SETS, simulate
 
 DT = 0.002
+T_COLUMN = CSVFile(time_column="t")
 DAMPER_CSV = dict(inputs=["E", "v", "sign(v)"], output="F", aux=["x"])  # what data=csv_damper sets
-FAST = dict(sine_3hz_duration=1.0, sine_1hz_duration=1.0, loading_unloading_period=2.0, loading_unloading_cycles=1.0)
+FAST = dict(
+    sets=DamperSets(
+        sine_3hz_duration=1.0, sine_1hz_duration=1.0, loading_unloading_period=2.0, loading_unloading_cycles=1.0
+    )
+)
 
 
 @pytest.fixture(scope="module")
@@ -137,7 +146,9 @@ def test_output_noise_on_identification_only_by_default(bundle: DataBundle, clea
 
 
 def test_input_noise_and_sign_of_noisy_velocity() -> None:
-    b = MRDamperData(input_noise={"v": 0.1}, noise_on_validation=True, scaling="none", **FAST).build(4)
+    b = MRDamperData(input_noise={"v": 0.1}, scaling="none", sets=FAST["sets"].replace(noise_on_validation=True)).build(
+        4
+    )
     c = MRDamperData(output_noise=0.0, scaling="none", **FAST).build(4)
     for ds in b.datasets.values():
         # sign(v) is the sign of the (noisy) velocity input, sample by sample
@@ -234,15 +245,47 @@ def test_config_friendly_constructor() -> None:
         ({"n_identification": 5000}, r"n_identification=5000"),
         ({"dt": 0.0}, r"dt must be positive.*0.0"),
         ({"dt": -0.002}, r"dt must be positive.*-0.002"),
-        ({"cutoff_hz": 300.0}, r"cutoff_hz=300.0.*Nyquist"),
+        ({"simulation": Simulation(cutoff_hz=300.0)}, r"cutoff_hz=300.0.*Nyquist"),
         ({"validation": ["random", "sine"]}, r"unknown validation set\(s\) \['sine'\].*loading_unloading"),
         ({"inputs": ["E", "w"]}, r"unknown channel 'w'"),
-        ({"transient": -1.0}, r"transient.*-1.0"),
     ],
 )
 def test_recipe_bad_input(kwargs: dict, match: str) -> None:
     with pytest.raises(ValueError, match=match):
         MRDamperData(**{**FAST, **kwargs}).build(0)
+
+
+@pytest.mark.parametrize(
+    "part, key, bad, match",
+    [
+        (Simulation, "transient", -1.0, "transient must be >= 0 seconds"),
+        (Simulation, "x_std", -1, "x_std must be a non-negative finite number"),
+        (Simulation, "e_std", float("nan"), "e_std must be a non-negative finite number"),
+        (DamperSets, "sine_1hz_duration", -2.0, "sine_1hz_duration must be >= 0 seconds"),
+        (DamperSets, "loading_unloading_shape", "square", "loading_unloading_shape must be one of"),
+        (DamperSets, "noise_on_validation", "yes", "noise_on_validation must be true or false"),
+        (CSVFile, "delimiter", ";;", "delimiter must be a single character"),
+        (CSVFile, "dt", 0.0, "dt must be positive"),
+        (CSVFile, "units", ["m"], "units must map names to names"),
+        (CSVSets, "validation_fraction", 1.0, r"validation_fraction must be in \(0, 1\)"),
+        (CSVSets, "scaling", "std", "scaling must be one of"),
+    ],
+)
+def test_data_parts_refuse_a_bad_value_when_built_naming_the_field(part, key: str, bad, match: str) -> None:
+    with pytest.raises(ValueError, match=rf"^{match}"):
+        part(**{key: bad})
+
+
+def test_the_damper_recipe_records_the_settings_flat_as_before() -> None:
+    """The bundle's recipe names every setting at the top level (``transient``, not ``simulation.transient``):
+    the compensation experiment reads it so; the parts' field names are distinct."""
+    d = MRDamperData(simulation=Simulation(transient=0.5, substeps=2), **FAST)
+    flat = d.flat_params()
+    assert flat["transient"] == 0.5 and flat["substeps"] == 2 and flat["sine_3hz_duration"] == 1.0
+    assert "simulation" not in flat and "sets" not in flat
+    n_fields = len(Simulation.__dataclass_fields__) + len(DamperSets.__dataclass_fields__)
+    assert len(flat) == len(d.get_params()) - 2 + n_fields  # no field name shared by a part and the top level
+    assert set(MRDamperData.moved_keys) == set(flat) - set(d.get_params())
 
 
 # ---------------------------------------------------------------- CSV
@@ -262,7 +305,9 @@ def _record_csv(clean: DataBundle, path: Path) -> Path:
 
 def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_path: Path) -> None:
     path = _record_csv(clean, tmp_path / "rec.csv")
-    b = CSVData(str(path), time_column="time", n_identification=1500, scaling="none", **DAMPER_CSV).build(0)
+    b = CSVData(
+        str(path), file=CSVFile(time_column="time"), sets=CSVSets(n_identification=1500, scaling="none"), **DAMPER_CSV
+    ).build(0)
     assert list(b.validation) == ["recorded"]
     for mine, ref in [(b.identification, clean.identification), (b.validation["recorded"], clean.validation["random"])]:
         np.testing.assert_array_equal(mine.t, ref.t)
@@ -270,7 +315,9 @@ def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_p
         for k, arr in ref.channels.items():
             np.testing.assert_array_equal(mine.channel(k), arr, err_msg=k)
     # with max-abs scaling both builders give the same scales and arrays
-    bs = CSVData(str(path), time_column="time", n_identification=1500, **DAMPER_CSV).build(0)
+    bs = CSVData(str(path), file=CSVFile(time_column="time"), sets=CSVSets(n_identification=1500), **DAMPER_CSV).build(
+        0
+    )
     ms = MRDamperData(output_noise=0.0, **FAST).build(0)
     assert bs.scaling == ms.scaling
     for k, arr in ms.identification.channels.items():
@@ -278,13 +325,11 @@ def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_p
     # renaming, a sampling step instead of a time column, a fraction split
     r = CSVData(
         str(path),
-        dt=DT,
-        columns={"F": "force", "E": "volt"},
+        file=CSVFile(dt=DT, columns={"F": "force", "E": "volt"}),
         inputs=["volt", "sign(diff(x))"],
         output="force",
         aux=["x"],
-        validation_fraction=0.25,
-        scaling="none",
+        sets=CSVSets(validation_fraction=0.25, scaling="none"),
     ).build(0)
     assert len(r.identification) == 3000 and len(r.validation["recorded"]) == 1000
     np.testing.assert_array_equal(
@@ -297,8 +342,8 @@ def test_csv_round_trip_reproduces_the_simulated_arrays(clean: DataBundle, tmp_p
 def test_csv_noise_uses_the_same_code(tmp_path: Path) -> None:
     t = DT * np.arange(400)
     path = save_csv(tmp_path / "r.csv", {"t": t, "x": np.sin(t * 9), "E": np.cos(t), "F": np.sin(t * 7)})
-    a = CSVData(str(path), time_column="t", n_identification=200, output_noise=0.05, **DAMPER_CSV).build(3)
-    b = CSVData(str(path), time_column="t", n_identification=200, output_noise=0.05, **DAMPER_CSV).build(3)
+    a = CSVData(str(path), file=T_COLUMN, sets=CSVSets(n_identification=200), output_noise=0.05, **DAMPER_CSV).build(3)
+    b = CSVData(str(path), file=T_COLUMN, sets=CSVSets(n_identification=200), output_noise=0.05, **DAMPER_CSV).build(3)
     assert a.fingerprint == b.fingerprint
     assert a.identification.metadata["noise"]["applied"] is True
     assert a.validation["recorded"].metadata["noise"]["applied"] is False
@@ -334,7 +379,7 @@ def _write(path: Path, text: str) -> str:
             {"n_identification": 3},
             r"split longer than the record: n_identification=3.*3 samples",
         ),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None}, r"give time_column or dt"),
+        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None}, r"give file.time_column or file.dt"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"time_column": None, "dt": 0.0}, r"dt must be positive.*0.0"),
         (
             "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n",
@@ -349,13 +394,18 @@ def _write(path: Path, text: str) -> str:
         ),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1\n", {}, r"data row 1 \(line 3\) has 3 fields"),
         ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"columns": {"G": "F"}}, r"columns to rename \['G'\]"),
-        ("t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n", {"scaling": "std"}, r"unknown scaling 'std'"),
+        (
+            "t,x,E,F\n0,0,1,2\n0.002,1,1,2\n0.004,1,1,1\n",
+            {"scaling": "std"},
+            r"scaling must be one of \['maxabs', 'none'\], got 'std'",
+        ),
     ],
 )
 def test_csv_bad_input(tmp_path: Path, text: str, kwargs: dict, match: str) -> None:
-    args = {"time_column": "t", "n_identification": 2, **DAMPER_CSV, **kwargs}
+    file = {"time_column": "t", **{k: v for k, v in kwargs.items() if k in CSVFile.__dataclass_fields__}}
+    sets = {"n_identification": 2, **{k: v for k, v in kwargs.items() if k in CSVSets.__dataclass_fields__}}
     with pytest.raises(ValueError, match=match):
-        CSVData(_write(tmp_path / "bad.csv", text), **args).build(0)
+        CSVData(_write(tmp_path / "bad.csv", text), file=CSVFile(**file), sets=CSVSets(**sets), **DAMPER_CSV).build(0)
 
 
 # ---------------------------------------------------------------- save / load

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import scipy.signal
 
-from workbench.data import CSVData, DataBundle, load_bundle, read_csv, save_bundle, save_csv
+from workbench.data import CSVData, CSVFile, CSVSets, DataBundle, load_bundle, read_csv, save_bundle, save_csv
 
 DT = 0.01
 
@@ -39,8 +39,7 @@ def _generic(files: dict[str, Path], **kw) -> CSVData:
         inputs=["u"],
         output="y",
         aux=["z"],
-        time_column="t",
-        units={"u": "N", "y": "m", "z": "N"},
+        file=CSVFile(time_column="t", units={"u": "N", "y": "m", "z": "N"}),
     )
     return CSVData(**{**args, **kw})
 
@@ -62,11 +61,13 @@ def test_separate_validation_files_are_named_ordered_and_scaled_with_the_identif
 
 
 def test_identification_file_split_and_extra_files(files) -> None:
-    b = _generic(files, n_identification=200).build(0)
+    b = _generic(files, sets=CSVSets(n_identification=200)).build(0)
     assert list(b.validation) == ["recorded", "test", "sweep"]
     assert len(b.identification) == 200 and len(b.validation["recorded"]) == 100
     # the old single-file form: path + a split
-    one = CSVData(str(files["ident"]), inputs=["u"], output="y", time_column="t", n_identification=250).build(0)
+    one = CSVData(
+        str(files["ident"]), inputs=["u"], output="y", file=CSVFile(time_column="t"), sets=CSVSets(n_identification=250)
+    ).build(0)
     assert list(one.validation) == ["recorded"] and len(one.validation["recorded"]) == 50
 
 
@@ -78,9 +79,8 @@ def test_units_reach_every_dataset(files) -> None:
         str(files["ident"]),
         inputs=["u", "ddt(u)"],
         output="y",
-        time_column="t",
-        n_identification=250,
-        units={"u": "N", "y": "m"},
+        file=CSVFile(time_column="t", units={"u": "N", "y": "m"}),
+        sets=CSVSets(n_identification=250),
     ).build(0)
     assert d.identification.units["ddt(u)"] == "N/s"
 
@@ -91,8 +91,8 @@ def test_one_error_lists_every_missing_column_with_the_available_ones(files) -> 
         inputs=["u", "E", "sign(v)"],
         output="F",
         aux=["x2"],
-        time_column="time",
-        n_identification=200,
+        file=CSVFile(time_column="time"),
+        sets=CSVSets(n_identification=200),
     )
     with pytest.raises(ValueError) as e:
         c.build(0)
@@ -110,9 +110,6 @@ def test_one_error_lists_every_missing_column_with_the_available_ones(files) -> 
         ({"path": "x.csv"}, r"give data.path or data.identification, not both"),
         ({"validation": ["a.csv"]}, r"validation must map set names to CSV paths"),
         ({"validation": {"recorded": "a.csv"}}, r"set name 'recorded' is reserved"),
-        ({"delimiter": ";;"}, r"delimiter must be a single character.*';;'"),
-        ({"delimiter": ""}, r"delimiter must be a single character"),
-        ({"units": ["m"]}, r"units must map channel names to units"),
         ({"loops": [["u", "q"]]}, r"loops: channel\(s\) \['q'\] of pair \['u', 'q'\] not in dataset 'identification'"),
         ({"loops": [["u"]]}, r"loops: each entry must be an \[x, y\] pair"),
         ({"multi_valued": "z"}, r"multi_valued: 'z' is not an input of dataset 'identification'; inputs: \['u'\]"),
@@ -121,6 +118,24 @@ def test_one_error_lists_every_missing_column_with_the_available_ones(files) -> 
 def test_bad_settings_name_the_key(files, kw, match) -> None:
     with pytest.raises(ValueError, match=match):
         _generic(files, **kw).build(0)
+
+
+@pytest.mark.parametrize(
+    "kw,match",
+    [
+        ({"delimiter": ";;"}, r"^delimiter must be a single character.*';;'"),
+        ({"delimiter": ""}, r"^delimiter must be a single character"),
+        ({"units": ["m"]}, r"^units must map names to names"),
+    ],
+)
+def test_bad_file_settings_are_refused_when_the_part_is_built(kw, match) -> None:
+    with pytest.raises(ValueError, match=match):
+        CSVFile(**kw)
+
+
+def test_units_of_unknown_channels_name_file_units(files) -> None:
+    with pytest.raises(ValueError, match=r"file.units: unknown channel\(s\) \['w'\]"):
+        _generic(files, file=CSVFile(time_column="t", units={"w": "N"})).build(0)
 
 
 def test_validation_files_must_share_the_sampling_step(files, tmp_path: Path) -> None:
@@ -158,7 +173,7 @@ def test_generic_csv_config_has_no_damper_defaults(compose_cfg) -> None:
     cfg = compose_cfg(["data=csv"])
     for key in ("inputs", "output"):
         assert cfg.data._get_node(key)._is_missing(), key  # "???": required, Hydra names the key
-    assert list(cfg.data.aux) == [] and cfg.data.n_identification is None and cfg.data.path is None
+    assert list(cfg.data.aux) == [] and cfg.data.sets.n_identification is None and cfg.data.path is None
 
 
 # ------------------------------------------- through the application (issue 15: no tracebacks, presets compose)
@@ -179,7 +194,13 @@ def _report(compose_cfg, overrides, out: Path):
         (["data.path=rec.csv"], "data.inputs"),
         (["data.path=rec.csv", "data.inputs=[u]"], "data.output"),
         (
-            ["data.path=REC", "data.inputs=[u]", "data.output=y", "data.time_column=t", "data.delimiter=';;'"],
+            [
+                "data.path=REC",
+                "data.inputs=[u]",
+                "data.output=y",
+                "data.file.time_column=t",
+                "data.file.delimiter=';;'",
+            ],
             "delimiter must be a single character",
         ),
     ],
@@ -200,8 +221,8 @@ def test_tiny_preset_composes_with_data_csv(compose_cfg, files, tmp_path: Path) 
             f"data.validation={{test: '{files['test']}'}}",
             "data.inputs=[u]",
             "data.output=y",
-            "data.time_column=t",
-            "data.units={u: N, y: m}",
+            "data.file.time_column=t",
+            "data.file.units={u: N, y: m}",
             "pipelines=[classical]",
         ],
         tmp_path,

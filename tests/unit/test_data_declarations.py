@@ -7,16 +7,15 @@ import numpy as np
 import pytest
 
 from workbench.core.dataset import Dataset
-from workbench.data import MRDamperData
+from workbench.data import DamperSets, MRDamperData
 from workbench.experiment.summary import bounding_structure_reason, loop_analysis
 
 FAST = dict(
     n_samples=600,
     n_identification=300,
-    sine_3hz_duration=1.0,
-    sine_1hz_duration=2.0,
-    loading_unloading_period=2.0,
-    loading_unloading_cycles=2.0,
+    sets=DamperSets(
+        sine_3hz_duration=1.0, sine_1hz_duration=2.0, loading_unloading_period=2.0, loading_unloading_cycles=2.0
+    ),
 )
 
 

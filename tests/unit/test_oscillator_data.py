@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from workbench.core.validation import as_generator
-from workbench.data import BoucWenData, CSVData, Multisine, Sweep, save_csv
+from workbench.data import BoucWenData, CSVData, CSVFile, Multisine, Sweep, save_csv
 from workbench.systems import bouc_wen as bw
 from workbench.systems import excitations as ex
 
@@ -110,8 +110,7 @@ def csv_builder(files: dict[str, str]) -> CSVData:
         inputs=["u"],
         output="y",
         aux=["z"],
-        time_column="t",
-        units={"u": "N", "y": "m", "z": "N"},
+        file=CSVFile(time_column="t", units={"u": "N", "y": "m", "z": "N"}),
         loops=[["u", "y"], ["y", "z"]],
     )
 

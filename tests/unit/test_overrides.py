@@ -56,7 +56,7 @@ def test_the_readme_spelling_of_a_channel_expression_runs(tmp_path):
     out = tmp_path / "run"
     p = subprocess.run(
         [sys.executable, "experiments/compare.py", "data=csv_damper", f"data.path={tmp_path / 'rec.csv'}",
-         "data.n_identification=400", "data.inputs=[E,v,sign(v)]", "data.multi_valued=sign(v)", "tracking=off",
+         "data.sets.n_identification=400", "data.inputs=[E,v,sign(v)]", "data.multi_valued=sign(v)", "tracking=off",
          "run_index=off", "pipelines=[classical]", "catalog.classical.selection.n_terms=8", f"output_dir={out}"],
         cwd=ROOT, capture_output=True, text=True, timeout=600, env={**os.environ, "RERUN_ANALYTICS": "0"},
     )  # fmt: skip
