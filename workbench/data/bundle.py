@@ -211,6 +211,15 @@ def _finish(
     return DataBundle(ident_s, val_s, scaling, metadata=metadata, loops=loops, multi_valued=multi_valued)
 
 
+def check_parts(builder: Any, parts: Mapping[str, type]) -> None:
+    """ValueError naming the attribute when one of a data builder's ``parts`` (``{attribute: part class}``) is not
+    an instance of its class (a dict passed from Python instead of the part, say)."""
+    for key, cls in parts.items():
+        value = getattr(builder, key)
+        if not isinstance(value, cls):
+            raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {value!r}")
+
+
 def _plain(x: Any) -> Any:
     """JSON-friendly copy for metadata (see :func:`workbench.core.io.json_safe`, strict)."""
     return json_safe(x, strict=True)

@@ -15,7 +15,16 @@ from workbench.core.dataset import Dataset
 from workbench.core.params import constructor_params
 from workbench.core.parts import Part, plain_part
 from workbench.core.validation import as_generator
-from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list, check_total_samples
+from workbench.data.bundle import (
+    DataBundle,
+    _finish,
+    _plain,
+    _seed_info,
+    _split_point,
+    _str_list,
+    check_parts,
+    check_total_samples,
+)
 from workbench.data.channels import check_channel_lists, make_dataset
 from workbench.data.noise import _noise_fractions, add_noise
 from workbench.data.scaling import check_scaling_kind
@@ -271,9 +280,7 @@ class MRDamperData:
     def _plan(self) -> _Plan:
         """Every setting checked and converted, before anything is simulated."""
         p = resolve_params(dict(self.params) if isinstance(self.params, Mapping) else self.params)
-        for key, cls in (("simulation", Simulation), ("sets", DamperSets)):
-            if not isinstance(getattr(self, key), cls):
-                raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {getattr(self, key)!r}")
+        check_parts(self, {"simulation": Simulation, "sets": DamperSets})
         dt = float(self.dt)
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be positive and finite, got {self.dt!r}")

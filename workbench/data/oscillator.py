@@ -20,7 +20,7 @@ from workbench.core.params import constructor_params
 from workbench.core.parts import Part, plain_part
 from workbench.core.progress import Progress
 from workbench.core.validation import as_generator
-from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_total_samples
+from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_parts, check_total_samples
 from workbench.data.channels import make_dataset
 from workbench.data.recorded import read_csv
 from workbench.data.scaling import check_scaling_kind
@@ -215,9 +215,7 @@ class BoucWenData:
                 f"which experiment=bouc_wen selects)"
             ) from None
         ms = self.multisine
-        for key, cls in (("multisine", Multisine), ("sweep", Sweep)):
-            if not isinstance(getattr(self, key), cls):
-                raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {getattr(self, key)!r}")
+        check_parts(self, {"multisine": Multisine, "sweep": Sweep})
         n_periods = _count(ms.n_periods, "n_periods", 1)
         n_val = _count(ms.validation_periods, "validation_periods", 0)
         check_scaling_kind(self.scaling)

@@ -22,7 +22,7 @@ from workbench.core.io import atomic_write
 from workbench.core.params import constructor_params
 from workbench.core.parts import Part, plain_part
 from workbench.core.validation import as_generator
-from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list
+from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _split_point, _str_list, check_parts
 from workbench.data.channels import TRANSFORMS, _is_call, make_dataset
 from workbench.data.noise import _noise_fractions, add_noise
 from workbench.data.scaling import SCALING_KINDS, check_scaling_kind
@@ -361,9 +361,7 @@ class CSVData:
 
     def build(self, seed: int | np.random.Generator = 0) -> DataBundle:
         """Read, validate, split, add noise, derive channels and scale."""
-        for key, cls in (("file", CSVFile), ("sets", CSVSets)):
-            if not isinstance(getattr(self, key), cls):
-                raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {getattr(self, key)!r}")
+        check_parts(self, {"file": CSVFile, "sets": CSVSets})
         ident_path, files = self._files()
         inputs = _str_list(self.inputs, "inputs")
         aux = _str_list(self.aux, "aux")
