@@ -133,7 +133,7 @@ def test_a_poor_model_is_reported_as_poor_and_the_run_stays_ok(compose_cfg, tmp_
     n = 600
     save_csv(tmp_path / "noise.csv", {"t": 0.01 * np.arange(n), "u": rng.normal(size=n), "y": rng.normal(size=n)})
     over = ["experiment=tiny", "tracking=off", "data=csv", f"data.path={tmp_path / 'noise.csv'}", "data.inputs=[u]"]
-    over += ["data.output=y", "data.time_column=t", "pipelines=[classical,rbf]"]
+    over += ["data.output=y", "data.file.time_column=t", "pipelines=[classical,rbf]"]
     out = tmp_path / "run" / "0"
     rep = run(compose_cfg(over), output_dir=out)
     s = rep.summary
