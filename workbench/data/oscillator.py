@@ -20,7 +20,7 @@ from workbench.core.params import constructor_params
 from workbench.core.parts import Part, plain_part
 from workbench.core.progress import Progress
 from workbench.core.validation import as_generator
-from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_total_samples
+from workbench.data.bundle import DataBundle, _finish, _plain, _seed_info, _str_list, check_parts, check_total_samples
 from workbench.data.channels import make_dataset
 from workbench.data.recorded import read_csv
 from workbench.data.scaling import check_scaling_kind
@@ -126,6 +126,15 @@ class Sweep(Part):
     amplitude: float = 50.0
 
 
+#: the settings that moved into a part (issue 35): ``data.<old>`` -> ``data.<part>.<field>``
+MOVED_KEYS: Mapping[str, str] = MappingProxyType(
+    {
+        **{f: f"multisine.{f}" for f in Multisine.__dataclass_fields__},
+        **{f"sweep_{f}": f"sweep.{f}" for f in Sweep.__dataclass_fields__},
+    }
+)
+
+
 class BoucWenData:
     """Benchmark-like data of the Bouc–Wen oscillator; ``build(seed) -> DataBundle``.
 
@@ -159,6 +168,9 @@ class BoucWenData:
     seed, so runs may take it from the data cache (:mod:`workbench.data.cache`); a file's contents are not part
     of the recipe, so a bundle with one is always built afresh.
     """
+
+    #: the settings that moved into a part (``n_periods`` -> ``multisine.n_periods``), named by a config error
+    moved_keys: Mapping[str, str] = MOVED_KEYS
 
     def __init__(
         self,
@@ -203,9 +215,7 @@ class BoucWenData:
                 f"which experiment=bouc_wen selects)"
             ) from None
         ms = self.multisine
-        for key, cls in (("multisine", Multisine), ("sweep", Sweep)):
-            if not isinstance(getattr(self, key), cls):
-                raise ValueError(f"{key}: must be a {cls.__module__}.{cls.__name__}, got {getattr(self, key)!r}")
+        check_parts(self, {"multisine": Multisine, "sweep": Sweep})
         n_periods = _count(ms.n_periods, "n_periods", 1)
         n_val = _count(ms.validation_periods, "validation_periods", 0)
         check_scaling_kind(self.scaling)
