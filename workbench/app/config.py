@@ -211,6 +211,25 @@ def data_choices() -> list[str]:
     return sorted(p.stem for p in (Path(CONF) / "data").glob("*.yaml"))
 
 
+def recorded_data_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """A run's recorded config (its ``summary.json``'s ``config``) with the data settings that have since moved
+    into a part put there (``moved_keys`` of the data source: ``data.transient`` of a run recorded before
+    :class:`workbench.data.MRDamperData` had parts becomes ``data.simulation.transient``), so an old run's data
+    is rebuilt as it was; the rest unchanged."""
+    data = config.get("data")
+    cls = TARGETS.get(data.get("_target_")) if isinstance(data, Mapping) else None
+    moved = dict(getattr(cls, "moved_keys", None) or {})
+    if not moved:
+        return dict(config)
+    node = {k: dict(v) if isinstance(v, Mapping) else v for k, v in data.items() if k not in moved}
+    defaults = inspect.signature(cls).parameters
+    for key in data.keys() & moved.keys():
+        part, _, field = moved[key].partition(".")
+        kind = type(defaults[part].default)  # the part's class, from the constructor's default
+        node.setdefault(part, {"_target_": f"{kind.__module__}.{kind.__qualname__}"})[field] = data[key]
+    return {**config, "data": node}
+
+
 def data_builder(cfg: Any) -> Any:
     """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.experiment.runner.build_data``
     builds it); ConfigError when missing or malformed."""

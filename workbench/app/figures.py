@@ -18,7 +18,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-from workbench.app.config import analysis_settings, data_builder
+from workbench.app.config import analysis_settings, data_builder, recorded_data_config
 from workbench.app.outputs import load_run
 from workbench.app.sweep_outputs import sweep_table
 from workbench.experiment.index import index_location, open_index
@@ -37,7 +37,7 @@ def run_figures(directory: Path, out: Path | None, formats: tuple[str, ...]) -> 
     from workbench.figures import write_run_figures
 
     run = load_run(directory)
-    config = run.summary.get("config") or {}
+    config = recorded_data_config(run.summary.get("config") or {})  # a run recorded before the data's parts too
     bundle = data_builder(config).build(int(config.get("seed", 0)))
     check_same_data(bundle, run.summary, str(directory / SUMMARY))
     targets = {n: (e or {}).get("target", "") for n, e in (run.summary.get("pipelines") or {}).items()}
