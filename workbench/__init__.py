@@ -26,8 +26,8 @@ _EXPORTS = {
     "blas_threads": "workbench.core.threads",
     "load_model": "workbench.pipelines.io",
     "save_model": "workbench.pipelines.io",
-    "load_run": "workbench.experiment.loading",
-    "RunOutputs": "workbench.experiment.loading",
+    "load_run": "workbench.runs.loading",
+    "RunOutputs": "workbench.runs.loading",
 }
 __all__ = ["__version__", *sorted(_EXPORTS)]
 

@@ -2,7 +2,7 @@
 # Hysteresis compensation (docs/design.md, "Control"): identify as usual, then invert every model for the
 # voltage E and drive the Spencer damper simulator with its commands and the measured motion, in feedback
 # mode (the model's past outputs are the plant's measured forces) and pure feedforward; baselines passive-off,
-# passive-on, constant E and the static inverse. Every key mirrors workbench.experiment.compensation.CompensationSettings.
+# passive-on, constant E and the static inverse. Every key mirrors workbench.runs.compensation.CompensationSettings.
 pipelines: [arx, oe, classical, cluster, sem, rbf, neural_ss]
 compensation:
   command: E

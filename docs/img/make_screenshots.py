@@ -142,7 +142,7 @@ def shoot_sweep(out: Path, img: Path) -> list[str]:
     diverged, and every tab of the sweep recording."""
     import json
 
-    from workbench.experiment.sweep import collect
+    from workbench.runs.sweep import collect
     from workbench.tracking import write_sweep_recording
 
     sweep = out / "sweep"

@@ -1,4 +1,4 @@
-"""The side-by-side comparison end to end: ``workbench.experiment.run(cfg)``.
+"""The side-by-side comparison end to end: ``workbench.runs.run(cfg)``.
 
 The config is composed the way ``tests/integration`` does it: Hydra's
 ``initialize_config_dir`` on ``conf/`` + ``compose("compare", overrides)``, with

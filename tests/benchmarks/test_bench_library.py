@@ -8,7 +8,7 @@ ELS), the same model both ways (``tests/integration/test_model_deliverable.py`` 
   library user calls it: with the machine's default BLAS threads outside (this test lifts the benchmarks'
   one-thread limit to ``os.cpu_count()`` around it), the library limiting them inside ``fit``
   (``workbench.core.threads.blas_threads``), plus building and scaling the record from the arrays;
-- reference ``cli``: what ``experiment.run`` does, ``pipeline.fit(bundle.identification)`` on the scaled
+- reference ``cli``: what ``runs.run`` does, ``pipeline.fit(bundle.identification)`` on the scaled
   record inside the run's ``blas_threads(1)`` block: ``ratio_to_cli`` = min CPU(target) / min CPU(cli) is
   gated, ``meets_target`` says whether it is at most 1.2;
 - information: ``unlimited``, the same fit without any limit (BLAS at ``os.cpu_count()`` threads: what a

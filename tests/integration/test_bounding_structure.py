@@ -86,8 +86,8 @@ BAD_INPUTS = [
 def test_bad_inputs_fail_by_name_before_computing(override, message, tmp_path, monkeypatch):
     """Each mistake is a ConfigError naming the key; nothing is written (the examples are not computed)."""
     from workbench.app.schema import register
-    from workbench.experiment import reproduction as experiment
-    from workbench.experiment.errors import ConfigError
+    from workbench.runs import reproduction as experiment
+    from workbench.runs.errors import ConfigError
 
     register()
     monkeypatch.setattr(experiment, "example_results", lambda *a: pytest.fail("computed before the check"))

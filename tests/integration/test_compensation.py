@@ -6,7 +6,7 @@ import pytest
 
 from workbench.app.config import to_run_spec
 from workbench.app.main import run
-from workbench.experiment.compensation import CompensationSettings, Context
+from workbench.runs.compensation import CompensationSettings, Context
 from workbench.tracking.compensation import compensation_tabs
 
 SMALL = [

@@ -13,10 +13,10 @@ from workbench.app.figures import main as figures_main
 from workbench.app.main import run
 from workbench.app.outputs import load_run
 from workbench.core.io import with_checksum
-from workbench.experiment.comparison import comparison_table, record_rows
-from workbench.experiment.replay import replay
 from workbench.figures.run import bounding_figure, loops_figure, output_figure
 from workbench.figures.sweep import metric_figure
+from workbench.runs.comparison import comparison_table, record_rows
+from workbench.runs.replay import replay
 
 
 @pytest.fixture(scope="module")

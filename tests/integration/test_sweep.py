@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from workbench.experiment.sweep import aggregate, collect, to_markdown
+from workbench.runs.sweep import aggregate, collect, to_markdown
 
 from ..conftest import ROOT
 

@@ -16,7 +16,7 @@ import pytest
 from workbench.app.main import run
 from workbench.app.sweep_outputs import sweep_table
 from workbench.core import io as core_io
-from workbench.experiment.sweep import aggregate, collect, to_markdown
+from workbench.runs.sweep import aggregate, collect, to_markdown
 
 from ..conftest import ROOT
 

@@ -18,7 +18,7 @@ from workbench.app.main import run
 from workbench.app.outputs import load_model
 from workbench.core.io import read_json
 from workbench.data import CSVData, CSVFile, MRDamperData, Simulation, read_csv
-from workbench.experiment import AnalysisSettings
+from workbench.runs import AnalysisSettings
 
 from ..conftest import ROOT
 from ._helpers import no_hang

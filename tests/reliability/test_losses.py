@@ -26,7 +26,7 @@ from workbench.app.main import run
 from workbench.app.outputs import load_run
 from workbench.app.sweep_outputs import BASIC_SWEEPER, sweep_table, write_sweep_outputs
 from workbench.core.io import atomic_write
-from workbench.experiment.sweep import JOBS_FILE, SWEEP_ID
+from workbench.runs.sweep import JOBS_FILE, SWEEP_ID
 
 from ..conftest import ROOT
 

@@ -14,7 +14,7 @@ import pickle
 import pytest
 
 from workbench.app.config import build_pipeline, build_pipelines, data_builder, to_run_spec
-from workbench.experiment import ConfigError
+from workbench.runs import ConfigError
 
 
 class _Plant:

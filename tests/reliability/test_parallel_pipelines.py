@@ -1,4 +1,4 @@
-"""Pipelines fitted side by side (``pipeline_jobs``, ``workbench.experiment.workers``): the serial run's
+"""Pipelines fitted side by side (``pipeline_jobs``, ``workbench.runs.workers``): the serial run's
 results, Ctrl-C and a dying worker handled, a pipeline that cannot be pickled fitted in this process, and
 the setting checked."""
 
@@ -14,11 +14,11 @@ import torch
 
 from workbench.app.config import to_run_spec
 from workbench.app.main import run
-from workbench.experiment import PipelineSpec
-from workbench.experiment import run as run_experiment
-from workbench.experiment.settings import pipeline_jobs
 from workbench.pipelines import ClassicalPipeline
 from workbench.pipelines.rbf import RBFFitted
+from workbench.runs import PipelineSpec
+from workbench.runs import run as run_experiment
+from workbench.runs.settings import pipeline_jobs
 
 from ._helpers import differences, strip_volatile
 from .faults import DyingPipeline, TalkingPipeline
@@ -68,8 +68,8 @@ def test_the_workers_log_lines_reach_this_processs_log(compose_cfg, caplog):
         rep = run_experiment(spec)
     assert [r.status for r in rep.runs.values()] == ["ok", "ok"]
     msgs = [(r.name, r.getMessage()) for r in caplog.records]
-    assert ("workbench.experiment", "fitting sem") in msgs  # the longest, in this process
-    assert ("workbench.experiment", "fitting talking (in a worker process)") in msgs
+    assert ("workbench.runs", "fitting sem") in msgs  # the longest, in this process
+    assert ("workbench.runs", "fitting talking (in a worker process)") in msgs
     talk = [r for r in caplog.records if r.name == "workbench.pipelines.talking"]
     assert len(talk) == 1 and talk[0].process != os.getpid()
     assert talk[0].getMessage() == f"talking: fitting in process {talk[0].process}"  # named: lines interleave
@@ -112,7 +112,7 @@ def test_a_pipeline_that_cannot_be_pickled_is_fitted_here_with_a_warning(compose
     odd.hook = lambda: None  # a user's object holding a lambda
     spec.pipelines = [*spec.pipelines, PipelineSpec("odd", "ClassicalPipeline", odd)]
     spec.pipeline_jobs = 2
-    with caplog.at_level(logging.WARNING, logger="workbench.experiment"):
+    with caplog.at_level(logging.WARNING, logger="workbench.runs"):
         rep = run_experiment(spec)
     assert [r.status for r in rep.runs.values()] == ["ok", "ok", "ok"] and list(rep.runs) == ["sem", "cluster", "odd"]
     assert any("pipeline odd cannot be sent to a worker process" in r.getMessage() for r in caplog.records)
@@ -147,7 +147,7 @@ def test_a_worker_ends_without_the_interpreter_teardown_and_keeps_its_output(tmp
     script = (
         "import atexit, multiprocessing, sys\n"
         "atexit.register(lambda: print('teardown ran', flush=True))\n"
-        "from workbench.experiment.workers import _init_worker\n"
+        "from workbench.runs.workers import _init_worker\n"
         "_init_worker(multiprocessing.get_context('spawn').Queue(), 20, 1)\n"
         "print('written, not flushed', end='')\n"
         "sys.exit(0)\n"

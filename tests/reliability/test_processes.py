@@ -175,7 +175,7 @@ def test_a_worker_ends_when_its_parent_is_killed(tmp_path):
     ``end_with_parent`` has the kernel end them with it."""
     pidfile = tmp_path / "worker.pid"
     worker = (
-        "import os, time; from workbench.experiment.workers import end_with_parent\n"
+        "import os, time; from workbench.runs.workers import end_with_parent\n"
         f"assert end_with_parent(os.getppid()); open({str(pidfile)!r}, 'w').write(str(os.getpid())); time.sleep(120)\n"
     )
     parent = f"import subprocess, sys, time; subprocess.Popen([sys.executable, '-c', {worker!r}]); time.sleep(120)\n"

@@ -14,8 +14,8 @@ from hydra.utils import instantiate
 import workbench
 from workbench.app.main import run
 from workbench.data import CSVData, CSVFile, DamperSets, MRDamperData, save_csv
-from workbench.experiment import PACKAGES
 from workbench.pipelines.rbf import RBFFitted
+from workbench.runs import PACKAGES
 
 from ..conftest import ROOT
 from ._helpers import differences, strip_volatile

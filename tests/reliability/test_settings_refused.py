@@ -17,7 +17,7 @@ import workbench.app.main as app_main
 from workbench.app.main import aggregate_main, run
 from workbench.app.outputs import OutputLocationError
 from workbench.data import CSVData, CSVFile, save_csv
-from workbench.experiment.sweep import SWEEP_ID, collect
+from workbench.runs.sweep import SWEEP_ID, collect
 
 from ..conftest import ROOT
 

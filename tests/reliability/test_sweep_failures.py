@@ -10,7 +10,7 @@ import sys
 
 import pytest
 
-from workbench.experiment.sweep import collect
+from workbench.runs.sweep import collect
 
 from ..conftest import ROOT
 

@@ -17,11 +17,11 @@ from hypothesis import strategies as st
 
 from workbench.app.main import exit_code, run
 from workbench.data import MRDamperData, make_dataset
-from workbench.experiment import AnalysisSettings
 from workbench.narx import candidate_terms
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.polynomial import MAX_CANDIDATE_BYTES, candidate_count, check_pool_size, pool_size
+from workbench.runs import AnalysisSettings
 
 from ..conftest import ROOT
 

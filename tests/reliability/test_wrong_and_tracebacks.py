@@ -23,9 +23,9 @@ from workbench.app.main import exit_code, run
 from workbench.app.outputs import load_model, load_run
 from workbench.core.io import read_json, with_checksum
 from workbench.data import CSVData, CSVFile, save_csv
-from workbench.experiment.compensation import CompensationSettings
 from workbench.pipelines.polynomial import PolynomialFitted
 from workbench.pipelines.rbf import RBFFitted
+from workbench.runs.compensation import CompensationSettings
 
 from ..conftest import ROOT
 
@@ -197,7 +197,7 @@ def test_an_rbf_model_files_fields_are_checked(good_run, edit, msg):
 def test_a_summarys_fields_of_the_wrong_type_are_refused(good_run, tmp_path, edit, msg):
     """Each was read as is: the index showed status '5', compared a text seed, or raised AttributeError
     ('list' object has no attribute 'get'; 'int' object has no attribute 'removesuffix')."""
-    from workbench.experiment.records import run_record
+    from workbench.runs.records import run_record
 
     d = _copy(good_run, tmp_path)
     summary = json.loads((d / "summary.json").read_text())

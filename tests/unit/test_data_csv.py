@@ -181,7 +181,7 @@ def test_generic_csv_config_has_no_damper_defaults(compose_cfg) -> None:
 
 def _report(compose_cfg, overrides, out: Path):
     from workbench.app.config import to_run_spec
-    from workbench.experiment import run
+    from workbench.runs import run
 
     return run(to_run_spec(compose_cfg(["tracking=off", *overrides])))
 

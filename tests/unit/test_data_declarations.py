@@ -8,7 +8,7 @@ import pytest
 
 from workbench.core.dataset import Dataset
 from workbench.data import DamperSets, MRDamperData
-from workbench.experiment.summary import bounding_structure_reason, loop_analysis
+from workbench.runs.summary import bounding_structure_reason, loop_analysis
 
 FAST = dict(
     n_samples=600,
@@ -61,7 +61,7 @@ def test_damper_declares_its_loops_and_multi_valued_input() -> None:
 
 def test_damper_run_keeps_its_analysis(compose_cfg) -> None:
     from workbench.app.config import to_run_spec
-    from workbench.experiment import run
+    from workbench.runs import run
 
     rep = run(to_run_spec(compose_cfg(["experiment=tiny", "tracking=off", "pipelines=[classical]"])))
     p = rep.summary["pipelines"]["classical"]

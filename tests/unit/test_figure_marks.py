@@ -11,10 +11,10 @@ pytest.importorskip("matplotlib", reason="extra 'figures' not installed (pip ins
 
 from workbench.core.dataset import Dataset
 from workbench.core.results import SimulationResult
-from workbench.experiment.results import PipelineRun, SetResult
-from workbench.experiment.sweep import SweepRow, SweepTable
 from workbench.figures.run import output_figure
 from workbench.figures.sweep import metric_figure
+from workbench.runs.results import PipelineRun, SetResult
+from workbench.runs.sweep import SweepRow, SweepTable
 
 SETS = ("random", "loading_unloading")
 

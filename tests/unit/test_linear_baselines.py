@@ -11,11 +11,11 @@ import yaml
 
 from workbench.core.dataset import Dataset
 from workbench.data import MRDamperData
-from workbench.experiment import PipelineSpec, RunSpec, run
-from workbench.experiment.baselines import add_linear_ratios, best_linear, ratio, ratio_text, set_ratio_text
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.linear import ARXPipeline, OEPipeline, holdout_split, input_lag_range
 from workbench.pipelines.parts import Estimator, FROLSSelection, Refinement
+from workbench.runs import PipelineSpec, RunSpec, run
+from workbench.runs.baselines import add_linear_ratios, best_linear, ratio, ratio_text, set_ratio_text
 
 from ..conftest import ROOT
 
@@ -187,7 +187,7 @@ def test_the_summary_and_summary_md_show_each_model_s_ratio(small_report):
 
 
 def test_summary_md_flags_a_model_no_better_than_linear(small_report):
-    from workbench.experiment.summary_markdown import summary_markdown
+    from workbench.runs.summary_markdown import summary_markdown
 
     s = {**small_report.summary, "pipelines": {k: dict(v) for k, v in small_report.summary["pipelines"].items()}}
     s["pipelines"]["classical"]["no_better_than_linear"] = ["random"]
@@ -217,9 +217,9 @@ def test_the_default_pipeline_list_of_every_experiment_holds_both_baselines():
 
 
 def test_the_recording_s_error_table_and_the_sweep_tables_read_the_ratio(small_report, tmp_path):
-    from workbench.experiment.records import run_record
-    from workbench.experiment.runquery import default_columns
-    from workbench.experiment.sweep import aggregate, collect, job_line, to_markdown
+    from workbench.runs.records import run_record
+    from workbench.runs.runquery import default_columns
+    from workbench.runs.sweep import aggregate, collect, job_line, to_markdown
     from workbench.tracking.tables import errors_markdown
 
     v = small_report.summary["pipelines"]["classical"]["validation"]["random"]

@@ -15,10 +15,10 @@ import workbench
 from workbench.core.dataset import Dataset
 from workbench.core.scales import ChannelScales
 from workbench.core.threads import blas_threads
-from workbench.experiment.quality import POOR_RRSE, poor_reason
 from workbench.narx.equation import coefficient_unit
 from workbench.narx.model import PolynomialNARX
 from workbench.pipelines.polynomial_fitted import PolynomialFitted
+from workbench.runs.quality import POOR_RRSE, poor_reason
 
 from ..conftest import ROOT
 
@@ -126,7 +126,7 @@ def test_a_poor_model_is_reported_as_poor_and_the_run_stays_ok(compose_cfg, tmp_
     """White-noise output unrelated to the input: every model is no better than the mean."""
     from workbench.app.main import run
     from workbench.data.recorded import save_csv
-    from workbench.experiment.sweep import aggregate, collect, to_markdown
+    from workbench.runs.sweep import aggregate, collect, to_markdown
     from workbench.tracking.documents import model_markdown
 
     rng = np.random.default_rng(0)

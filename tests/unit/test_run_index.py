@@ -1,4 +1,4 @@
-"""The run index (workbench.experiment.index): concurrent writers, rebuild, corruption, filters."""
+"""The run index (workbench.runs.index): concurrent writers, rebuild, corruption, filters."""
 
 import json
 import os
@@ -9,9 +9,9 @@ import textwrap
 
 import pytest
 
-from workbench.experiment.index import open_index, record_run
-from workbench.experiment.records import run_record
-from workbench.experiment.runquery import Keys, matches, parse_filter, select, sort_rows
+from workbench.runs.index import open_index, record_run
+from workbench.runs.records import run_record
+from workbench.runs.runquery import Keys, matches, parse_filter, select, sort_rows
 
 from ..conftest import ROOT
 
@@ -71,7 +71,7 @@ def test_record_reads_every_metric_and_the_commit(tmp_path):
 _WRITER = textwrap.dedent(
     """
     import sys
-    from workbench.experiment.index import record_run
+    from workbench.runs.index import record_run
     index, dirs = sys.argv[1], sys.argv[2:]
     errors = [e for d in dirs if (e := record_run(d, index))]
     print("\\n".join(errors))
@@ -81,7 +81,7 @@ _WRITER = textwrap.dedent(
 
 
 def _joblib_job(index, dirs):
-    from workbench.experiment.index import record_run
+    from workbench.runs.index import record_run
 
     return [e for d in dirs if (e := record_run(d, index))]
 

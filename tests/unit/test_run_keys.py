@@ -7,8 +7,8 @@ import pytest
 import yaml
 
 from workbench.app.runs import main as runs_main
-from workbench.experiment.index import open_index
-from workbench.experiment.runquery import default_columns
+from workbench.runs.index import open_index
+from workbench.runs.runquery import default_columns
 
 SETS = ("random", "sine_1hz")
 
@@ -111,7 +111,7 @@ def test_list_shows_the_keys_the_command_lines_set(world, capsys):
 
 
 def test_without_a_hydra_record_the_differing_config_keys_less_the_interpolated_ones():
-    from workbench.experiment.runquery import varying_keys
+    from workbench.runs.runquery import varying_keys
 
     def row(seed, noise, derived):
         config = {"seed": seed, "data": _damper(noise), "catalog": {"rbf": {"seed": seed}}}

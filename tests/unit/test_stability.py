@@ -5,9 +5,9 @@ part's spectral radius equals the companion matrix's closed form."""
 import numpy as np
 import pytest
 
-from workbench.experiment.settings import AnalysisSettings
 from workbench.narx import PolynomialNARX
 from workbench.narx.stability import excursion, k_step_profile, lag_part
+from workbench.runs.settings import AnalysisSettings
 
 H = 100
 

@@ -4,7 +4,7 @@ import csv
 import io
 import json
 
-from workbench.experiment.sweep import aggregate, collect, residual_pass_counts, to_csv, to_markdown
+from workbench.runs.sweep import aggregate, collect, residual_pass_counts, to_csv, to_markdown
 
 
 def _summary(seed: int, narx_ok: dict, rrse: float) -> dict:

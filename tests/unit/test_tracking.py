@@ -161,7 +161,7 @@ def test_rrd_verify_and_same_run_twice_compares_equal(runs):
 def test_failed_pipeline_is_recorded(compose_cfg, tmp_path, monkeypatch):
     import dataclasses
 
-    import workbench.experiment.runner as ex
+    import workbench.runs.runner as ex
 
     real = ex.run_pipeline
 
@@ -217,7 +217,7 @@ def test_write_recording_honours_options(runs, tmp_path):
 
 
 def test_sweep_recording(runs, compose_cfg, tmp_path):
-    from workbench.experiment.sweep import collect
+    from workbench.runs.sweep import collect
     from workbench.tracking import write_sweep_recording
 
     root, a, _ = runs

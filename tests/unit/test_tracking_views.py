@@ -292,7 +292,7 @@ def test_every_input_and_recorded_channel_has_a_view_with_its_unit(bounded):
 
 
 def test_sweep_diverged_run_is_cut_marked_and_kept_off_the_axis(bounded, tmp_path):
-    from workbench.experiment.sweep import collect
+    from workbench.runs.sweep import collect
     from workbench.tracking import write_sweep_recording
     from workbench.tracking.sweep import JobRecording, error_ranges
 
@@ -385,7 +385,7 @@ def test_layout_follows_the_data_for_another_system(tmp_path):
     """An oscillator-like record (input u [N], output y [m], recorded z) with its own loop pairs: the views
     and their units come from the data; no damper name appears."""
     from workbench.data.scaling import Scaling
-    from workbench.experiment.results import Report
+    from workbench.runs.results import Report
     from workbench.tracking.recording import _layout
 
     n = 400
@@ -559,7 +559,7 @@ def test_the_bounding_view_shows_the_measured_loop_ticks_and_a_legend(bounded, t
 
 def test_active_tab_from_the_config(compose_cfg):
     from workbench.app.config import tracking_options
-    from workbench.experiment.errors import ConfigError
+    from workbench.runs.errors import ConfigError
 
     assert tracking_options(compose_cfg(["tracking.active_tab=bounding structures"])).active_tab == bp.BOUNDING_TAB
     assert tracking_options(compose_cfg(["tracking.active_tab=sine_3hz"])).active_tab == "sine_3hz"

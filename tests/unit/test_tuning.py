@@ -1,4 +1,4 @@
-"""What a trial of a settings search scores (workbench.experiment.tuning): the mean free-run RRSE on the chosen
+"""What a trial of a settings search scores (workbench.runs.tuning): the mean free-run RRSE on the chosen
 validation sets, inf for a diverged, failed or unevaluated realization, never a test set."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ import math
 
 import pytest
 
-from workbench.experiment.tuning import TrialScore, TuneSettings, realization_score
+from workbench.runs.tuning import TrialScore, TuneSettings, realization_score
 
 
 def _summary(status="ok", **sets):

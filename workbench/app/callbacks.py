@@ -39,8 +39,8 @@ from workbench.app.sweep_outputs import record_planned_jobs, write_sweep_outputs
 from workbench.app.tuning import write_tuning_outputs
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import atomic_write
-from workbench.experiment import ConfigError
-from workbench.experiment.sweep import JOBS_FILE, SWEEP_ID
+from workbench.runs import ConfigError
+from workbench.runs.sweep import JOBS_FILE, SWEEP_ID
 
 log = logging.getLogger("workbench.sweep")
 

@@ -21,7 +21,7 @@ import stat
 from pathlib import Path
 
 from workbench.core.files import UnsafePathError, file_kind, open_private_file
-from workbench.experiment import ConfigError
+from workbench.runs import ConfigError
 
 LOCK = ".workbench.lock"
 

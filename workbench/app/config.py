@@ -23,12 +23,12 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from workbench.app.schema import TARGETS, CompareConf, SystemConf, targets
-from workbench.experiment import AnalysisSettings, PipelineSpec, RunSpec
-from workbench.experiment.compensation import CompensationSettings
-from workbench.experiment.errors import ConfigError
-from workbench.experiment.settings import check_run_limits, pipeline_jobs
-from workbench.experiment.tuning import TuneSettings
-from workbench.experiment.workers import usable_cores
+from workbench.runs import AnalysisSettings, PipelineSpec, RunSpec
+from workbench.runs.compensation import CompensationSettings
+from workbench.runs.errors import ConfigError
+from workbench.runs.settings import check_run_limits, pipeline_jobs
+from workbench.runs.tuning import TuneSettings
+from workbench.runs.workers import usable_cores
 from workbench.tracking import TrackingOptions
 from workbench.tracking import blueprint as tracking_blueprint
 
@@ -201,7 +201,7 @@ def compensation_settings(cfg: Any) -> CompensationSettings | None:
 
 
 def tune_settings(cfg: Any) -> TuneSettings | None:
-    """``cfg.tune`` as :class:`~workbench.experiment.tuning.TuneSettings` (None: not a settings search); a bad
+    """``cfg.tune`` as :class:`~workbench.runs.tuning.TuneSettings` (None: not a settings search); a bad
     value or key -> ConfigError naming it."""
     return _optional_settings(cfg, "tune", TuneSettings)
 
@@ -231,7 +231,7 @@ def recorded_data_config(config: Mapping[str, Any]) -> dict[str, Any]:
 
 
 def data_builder(cfg: Any) -> Any:
-    """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.experiment.runner.build_data``
+    """The data builder of ``cfg.data`` (``_target_`` node), not yet built (``workbench.runs.runner.build_data``
     builds it); ConfigError when missing or malformed."""
     data_cfg = _node(cfg, "data")
     if not isinstance(data_cfg, (Mapping, DictConfig)) or "_target_" not in data_cfg:
@@ -349,7 +349,7 @@ def _multirun() -> bool:
 
 
 def to_run_spec(cfg: Any) -> RunSpec:
-    """Everything ``workbench.experiment.run`` needs; a configuration mistake is kept in ``spec.error``."""
+    """Everything ``workbench.runs.run`` needs; a configuration mistake is kept in ``spec.error``."""
     record = plain(cfg)
     try:
         analysis, error = analysis_settings(cfg), None

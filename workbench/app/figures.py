@@ -1,7 +1,7 @@
 """``python experiments/figures.py TARGET... [--out DIR] [--format pdf,png]``: figures for papers.
 
 - one run (an index ref, a run directory, a run id; as ``runs show`` takes it): its saved models are
-  evaluated again on the data rebuilt from its recorded config (``workbench.experiment.replay``; refused
+  evaluated again on the data rebuilt from its recorded config (``workbench.runs.replay``; refused
   when the data fingerprint differs from the run's) and drawn (``workbench.figures.write_run_figures``)
   into ``RUN/figures/``;
 - a sweep directory (``multirun/DATE/TIME``): its metric plots into ``SWEEP/figures/``;
@@ -21,9 +21,9 @@ from pathlib import Path
 from workbench.app.config import analysis_settings, data_builder, recorded_data_config
 from workbench.app.outputs import load_run
 from workbench.app.sweep_outputs import sweep_table
-from workbench.experiment.index import index_location, open_index
-from workbench.experiment.records import SUMMARY
-from workbench.experiment.replay import check_same_data, replay
+from workbench.runs.index import index_location, open_index
+from workbench.runs.records import SUMMARY
+from workbench.runs.replay import check_same_data, replay
 
 MISSING = "figures need matplotlib, the optional extra 'figures': pip install -e '.[figures]'"
 
@@ -92,8 +92,8 @@ def main(argv: list[str] | None = None) -> int:
         elif len(dirs) == 1:
             files = run_figures(dirs[0], out, formats)
         else:
-            from workbench.experiment.comparison import comparison_table, record_rows
             from workbench.figures import write_sweep_figures
+            from workbench.runs.comparison import comparison_table, record_rows
 
             files = write_sweep_figures(comparison_table(record_rows(dirs)), out or Path("figures"), formats=formats)
     except (ValueError, OSError) as exc:

@@ -1,6 +1,6 @@
 """The application: a composed Hydra config in, outputs on disk (the ``experiments/*.py`` entry points).
 
-- :func:`run`: the comparison (``conf/compare.yaml``): config -> objects -> ``workbench.experiment.run``
+- :func:`run`: the comparison (``conf/compare.yaml``): config -> objects -> ``workbench.runs.run``
   -> ``summary.json``, ``summary.md``, ``models/``, ``recording.rrd`` in the run's output directory;
 - :func:`compare_main`, :func:`bounding_structure_main`, :func:`aggregate_main`: the command lines.
 """
@@ -39,15 +39,15 @@ from workbench.core.allocator import keep_freed_memory
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.interrupts import EXIT_STATUSES, exit_status, sigterm_as_interrupt, terminated, terminated_by
 from workbench.core.io import atomic_write, file_size_limit, read_json
-from workbench.experiment import ConfigError, Report, config_hash
-from workbench.experiment import run as run_experiment
-from workbench.experiment.environment import environment
-from workbench.experiment.index import record_run
-from workbench.experiment.summary import make_summary
-from workbench.experiment.sweep import job_line, read_sweep_id
+from workbench.runs import ConfigError, Report, config_hash
+from workbench.runs import run as run_experiment
+from workbench.runs.environment import environment
+from workbench.runs.index import record_run
+from workbench.runs.summary import make_summary
+from workbench.runs.sweep import job_line, read_sweep_id
 from workbench.tracking import TrackingOptions
 
-log = logging.getLogger("workbench.experiment")
+log = logging.getLogger("workbench.runs")
 
 
 def hydra_output_dir() -> str | None:
@@ -59,7 +59,7 @@ def hydra_output_dir() -> str | None:
 
 
 def _sweep_id() -> str | None:
-    """The id of the sweep this job belongs to (``experiment.sweep.SWEEP_ID`` in the sweep directory)."""
+    """The id of the sweep this job belongs to (``runs.sweep.SWEEP_ID`` in the sweep directory)."""
     try:
         if not HydraConfig.initialized() or str(HydraConfig.get().mode) != "RunMode.MULTIRUN":
             return None
@@ -83,7 +83,7 @@ def run(cfg: Any, output_dir: str | os.PathLike[str] | None = None, *, refuse_co
 
     A configuration mistake found before computing (``report.error``: a setting, an unknown pipeline, a data
     key or CSV column) is written as a failed run's summary; with ``refuse_config_errors`` (the command line's
-    single run) it is a :class:`~workbench.experiment.ConfigError` instead, and the output directory is left
+    single run) it is a :class:`~workbench.runs.ConfigError` instead, and the output directory is left
     as it was (one this call created is removed again, nothing is indexed).
     """
     spec = to_run_spec(cfg)

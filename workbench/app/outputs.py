@@ -19,7 +19,7 @@ The life of an output directory (docs/design.md, "Outputs"):
    same limit), ``output_error`` says, in one message, both errors, what the rescue directory holds and
    what ``out`` kept (the earlier set, ``partial/``), and ``report.output_dir`` is None. ``partial/`` is
    always a set: models its summary does not list are removed when its summary cannot be written.
-3. :func:`~workbench.experiment.loading.load_run` (re-exported here) reads a run's outputs back as a set and
+3. :func:`~workbench.runs.loading.load_run` (re-exported here) reads a run's outputs back as a set and
    checks that every model file belongs to the summary (run id, data fingerprint, pipeline) and that no
    model is missing or stale.
 """
@@ -41,12 +41,12 @@ from typing import Any
 
 from workbench.app.claims import OutputExistsError, check_writable_entries, claim_directory
 from workbench.core.io import atomic_write, file_size_limit, probe_directory, read_json
-from workbench.experiment import ConfigError, PipelineRun, Report
-from workbench.experiment.loading import MODELS_DIR, SUMMARY_FILE, RunOutputs, load_run  # noqa: F401 (re-exported)
 from workbench.pipelines.io import MODEL_KINDS, RBF_KIND, load_model, save_model  # noqa: F401 (load_model re-exported)
+from workbench.runs import ConfigError, PipelineRun, Report
+from workbench.runs.loading import MODELS_DIR, SUMMARY_FILE, RunOutputs, load_run  # noqa: F401 (re-exported)
 from workbench.tracking import RecordingWriteError, TrackingOptions, write_recording
 
-log = logging.getLogger("workbench.experiment")
+log = logging.getLogger("workbench.runs")
 
 SUMMARY, SUMMARY_MD, MODELS = SUMMARY_FILE, "summary.md", MODELS_DIR
 #: what a directory may hold besides a run's outputs without counting as "used": Hydra's own files

@@ -1,9 +1,9 @@
 """``experiments/bounding_structure.py``: the paper reproduction's application side, like the comparison's.
 
 ``to_reproduction_spec(cfg)`` turns the composed ``conf/bounding_structure.yaml`` (schema
-``app.schema.BoundingStructureConf``) into a :class:`~workbench.experiment.reproduction.ReproductionSpec` once
+``app.schema.BoundingStructureConf``) into a :class:`~workbench.runs.reproduction.ReproductionSpec` once
 (a bad key or value is a ConfigError naming it, before anything is computed);
-``workbench.experiment.reproduction.run_reproduction`` computes; :func:`run` writes ``bounding_structure.json``,
+``workbench.runs.reproduction.run_reproduction`` computes; :func:`run` writes ``bounding_structure.json``,
 ``bounding_structure.md`` and ``recording.rrd`` into the output directory.
 """
 
@@ -17,8 +17,8 @@ from typing import Any
 from workbench.app.config import _node, check_fields, check_top_level, data_builder, plain, settings, tracking_options
 from workbench.app.schema import BoundingStructureConf, SystemConf
 from workbench.core.io import atomic_write
-from workbench.experiment.errors import ConfigError
-from workbench.experiment.reproduction import (
+from workbench.runs.errors import ConfigError
+from workbench.runs.reproduction import (
     ExamplesSettings,
     FamilySettings,
     Model19Settings,

@@ -31,11 +31,11 @@ from pathlib import Path
 from typing import Any
 
 from workbench.core.io import json_safe
-from workbench.experiment.comparison import comparison_table, runs_markdown
-from workbench.experiment.index import RunIndex, default_roots, find_run_dirs, index_location, open_index
-from workbench.experiment.records import SUMMARY, flatten, run_ref, sweep_job_dirs
-from workbench.experiment.runquery import Keys, default_columns, select, sort_rows, table_rows, text_of
-from workbench.experiment.sweep import DEFAULT_METRICS, aggregate, to_csv, to_markdown
+from workbench.runs.comparison import comparison_table, runs_markdown
+from workbench.runs.index import RunIndex, default_roots, find_run_dirs, index_location, open_index
+from workbench.runs.records import SUMMARY, flatten, run_ref, sweep_job_dirs
+from workbench.runs.runquery import Keys, default_columns, select, sort_rows, table_rows, text_of
+from workbench.runs.sweep import DEFAULT_METRICS, aggregate, to_csv, to_markdown
 
 TITLE = "# Comparison of {n} runs"
 

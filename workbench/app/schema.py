@@ -22,16 +22,16 @@ from omegaconf import MISSING, OmegaConf
 
 from workbench.core.parts import Part
 from workbench.data import BoucWenData, CSVData, MRDamperData
-from workbench.experiment.compensation import CompensationSettings
-from workbench.experiment.reproduction import ExamplesSettings, Model19Settings
-from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.tuning import TuneSettings
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.linear import ARXPipeline, OEPipeline
 from workbench.pipelines.neural_ss import NeuralSSPipeline
 from workbench.pipelines.rbf import RBFPipeline
 from workbench.pipelines.sem import SEMPipeline
+from workbench.runs.compensation import CompensationSettings
+from workbench.runs.reproduction import ExamplesSettings, Model19Settings
+from workbench.runs.settings import AnalysisSettings
+from workbench.runs.tuning import TuneSettings
 from workbench.tracking.options import TrackingOptions
 
 _SIMPLE = (int, float, bool, str)
@@ -208,7 +208,7 @@ class CompareConf:
     data_cache: str | None = "outputs/.cache/data"  # simulated data cached by recipe hash ("" or null: off)
     output_dir: str | None = None
     overwrite: bool = False  # replace the outputs of an earlier run in the output directory (else refused)
-    # the run index (workbench.experiment.index): None = $WORKBENCH_RUN_INDEX or outputs/runs.sqlite; "off": none
+    # the run index (workbench.runs.index): None = $WORKBENCH_RUN_INDEX or outputs/runs.sqlite; "off": none
     run_index: str | None = None
     compensation: Optional[CompensationSettings] = None  # noqa: UP045 - experiment=compensation sets it
     tune: Optional[TuneSettings] = None  # noqa: UP045 - experiment=tune / bouc_wen_tune set it (a settings search)

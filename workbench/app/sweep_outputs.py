@@ -12,7 +12,7 @@ import yaml
 
 from workbench.core.files import MAX_TEXT_BYTES, UnsafePathError, check_output_path, read_input_text
 from workbench.core.io import atomic_write
-from workbench.experiment.sweep import (
+from workbench.runs.sweep import (
     DEFAULT_METRICS,
     JOBS_FILE,
     SweepTable,
@@ -42,7 +42,7 @@ def planned_jobs(task: Sequence[str], params: Mapping[str, Any] | None = None, l
 
 
 def record_planned_jobs(root: Path, config: Any, loader: Any = None) -> list[list[str]] | None:
-    """Write :data:`~workbench.experiment.sweep.JOBS_FILE` for the sweep ``config`` (Hydra's composed
+    """Write :data:`~workbench.runs.sweep.JOBS_FILE` for the sweep ``config`` (Hydra's composed
     multirun config) starts in ``root``; None (nothing written) for another sweeper than the basic one."""
     hydra_cfg = config.hydra
     if str(hydra_cfg.sweeper.get("_target_")) != BASIC_SWEEPER:
@@ -69,7 +69,7 @@ def _planned_from_multirun_yaml(root: Path) -> list[dict[str, str]] | None:
 
 
 def sweep_table(root: str | Path) -> SweepTable:
-    """:func:`~workbench.experiment.sweep.collect` of ``root`` with the jobs the sweep should have: its own
+    """:func:`~workbench.runs.sweep.collect` of ``root`` with the jobs the sweep should have: its own
     record, else Hydra's expansion of its ``multirun.yaml``."""
     root = Path(root)
     planned = read_expected_jobs(root) if root.is_dir() else None

@@ -5,7 +5,7 @@ Optuna (``hydra-optuna-sweeper``, the ``tune`` extra) over the search space in `
 trial is one sweep job: :func:`run_trial` fits ``tune.pipeline`` alone on every seed of ``tune.realizations``
 (each a complete run of its own in ``JOB/realization-<seed>/``, recorded in the run index), writes
 ``JOB/trial.json`` and returns the mean validation free-run RRSE for Optuna to minimise
-(:mod:`workbench.experiment.tuning`). After the sweep, :func:`write_tuning_outputs` writes ``tuning.md`` (every
+(:mod:`workbench.runs.tuning`). After the sweep, :func:`write_tuning_outputs` writes ``tuning.md`` (every
 trial, best first) and ``tuned/experiment/<name>.yaml``: the base experiment with the best trial's settings,
 passed back with ``hydra.searchpath=[file://SWEEP/tuned] experiment=<name>``.
 """
@@ -24,8 +24,8 @@ from omegaconf import DictConfig, OmegaConf, open_dict
 
 from workbench.app.config import tune_settings
 from workbench.core.io import atomic_write
-from workbench.experiment import ConfigError
-from workbench.experiment.tuning import TrialScore, TuneSettings, realization_score
+from workbench.runs import ConfigError
+from workbench.runs.tuning import TrialScore, TuneSettings, realization_score
 
 log = logging.getLogger("workbench.tune")
 

@@ -10,7 +10,7 @@ page at a time (4 KiB: 3,840 faults and zeroed pages for that one) and unmapped 
 
 :func:`keep_freed_memory` raises both thresholds (``mallopt``), so such arrays come from the heap and the
 memory freed stays there for the next one. The command lines call it at start and a worker process of
-``pipeline_jobs`` at its start (``workbench.experiment.workers``); a library caller decides for its own
+``pipeline_jobs`` at its start (``workbench.runs.workers``); a library caller decides for its own
 process. It changes where memory comes from, never a value computed.
 """
 

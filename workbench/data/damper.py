@@ -208,7 +208,7 @@ class MRDamperData:
 
     def flat_params(self) -> dict[str, Any]:
         """:meth:`get_params` with the parts' fields at the top level (their names are distinct): the bundle
-        recipe's ``builder``, which :mod:`workbench.experiment.compensation` reads (``transient``, ``cutoff_hz``,
+        recipe's ``builder``, which :mod:`workbench.runs.compensation` reads (``transient``, ``cutoff_hz``,
         ``x_std``, ``numtaps``, ``substeps``)."""
         out: dict[str, Any] = {}
         for k, v in self.get_params().items():

@@ -3,7 +3,7 @@ the x–y loops of every pipeline, the bounding structure with the loop, and the
 and set (Martins & Aguirre 2016, figures of section 4).
 
 Inputs are the run's data (``DataBundle``, scaled channels times ``bundle.scaling``) and its pipelines
-evaluated on them (``PipelineRun``: ``workbench.experiment.replay``).
+evaluated on them (``PipelineRun``: ``workbench.runs.replay``).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from matplotlib.figure import Figure
 
 from workbench.analysis.hysteresis import last_cycle
 from workbench.data import DataBundle, Dataset
-from workbench.experiment.results import PipelineRun
 from workbench.figures.style import DOUBLE, MEASURED, SINGLE, branch_color, colors, label, new_figure, save, styled
+from workbench.runs.results import PipelineRun
 
 
 def _scale(bundle: DataBundle, name: str) -> float:

@@ -2,7 +2,7 @@
 the mean ± standard deviation over seeds as a line, poor models' runs as open diamonds, diverged runs as
 crosses on the top edge of the axis.
 
-Input: a :class:`~workbench.experiment.sweep.SweepTable` (``collect(multirun)`` or
+Input: a :class:`~workbench.runs.sweep.SweepTable` (``collect(multirun)`` or
 ``comparison_table(runs)``), read through ``long_format``: the same numbers as ``sweep.csv``.
 """
 
@@ -16,9 +16,9 @@ from typing import Any
 import numpy as np
 from matplotlib.figure import Figure
 
-from workbench.experiment.quality import EVALUATED
-from workbench.experiment.sweep import SEED_KEYS
 from workbench.figures.style import DOUBLE, colors, new_figure, save, styled
+from workbench.runs.quality import EVALUATED
+from workbench.runs.sweep import SEED_KEYS
 
 METRIC_NAMES = {"rrse": "free-run RRSE", "nrmse": "free-run NRMSE", "one_step_rrse": "one-step RRSE"}
 
@@ -51,7 +51,7 @@ def _spans_decades(v: Sequence[float], decades: float) -> bool:
     return len(v) > 1 and math.log10(max(v) / min(v)) >= decades and min(v) > 0
 
 
-#: the marker of a poor model's run (status ``poor``: :mod:`workbench.experiment.quality`), open so that the
+#: the marker of a poor model's run (status ``poor``: :mod:`workbench.runs.quality`), open so that the
 #: filled dots of the ``ok`` runs stay apart; a diverged run (no finite value) is a cross at the top edge
 POOR_MARKER, DIVERGED_MARKER = "D", "x"
 

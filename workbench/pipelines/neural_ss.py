@@ -156,7 +156,7 @@ class NeuralSSPipeline(ArrayPipeline, ComposedParams):
     """
 
     PARTS = {"linear": LinearInit, "networks": Networks, "training": SimulationTraining}
-    #: relative cost for the order in which parallel workers take pipelines (``workbench.experiment.workers``)
+    #: relative cost for the order in which parallel workers take pipelines (``workbench.runs.workers``)
     SCHEDULE_WEIGHT = 2
 
     def __init__(

@@ -102,7 +102,7 @@ class RBFPipeline(ArrayPipeline, ComposedParams):
         "runtime": Runtime,
     }
     #: relative cost for the order in which parallel workers take pipelines (longest first; wall time only;
-    #: ``workbench.experiment.workers``): gradient training over many epochs
+    #: ``workbench.runs.workers``): gradient training over many epochs
     SCHEDULE_WEIGHT = 2
 
     def __init__(

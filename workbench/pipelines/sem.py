@@ -55,7 +55,7 @@ class SEMPipeline(PolynomialPipeline):
 
     PARTS = {"selection": SEMSelection, "refinement": Refinement, "output_functions": OutputFunctions}
     #: relative cost for the order in which parallel workers take pipelines (longest first; wall time only,
-    #: never results; ``workbench.experiment.workers``): the search simulates thousands of candidate models
+    #: never results; ``workbench.runs.workers``): the search simulates thousands of candidate models
     SCHEDULE_WEIGHT = 3
 
     def __init__(

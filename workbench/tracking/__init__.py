@@ -1,6 +1,6 @@
 """rerun recordings of runs and sweeps (the only package that imports rerun).
 
-- :func:`write_recording` — ``recording.rrd`` of one run (``workbench.experiment.Report``).
+- :func:`write_recording` — ``recording.rrd`` of one run (``workbench.runs.Report``).
 - :func:`write_sweep_recording` — ``sweep.rrd`` comparing the runs of a multirun
   (``workbench.app.sweep_outputs``).
 - :func:`write_paper_recording` — the bounding structures of ``experiments/bounding_structure.py``.

@@ -7,7 +7,7 @@ from typing import Any
 
 import rerun as rr
 
-from workbench.experiment.summary_markdown import summary_markdown
+from workbench.runs.summary_markdown import summary_markdown
 from workbench.tracking import paths as P
 from workbench.tracking.style import viewer_safe
 from workbench.tracking.tables import errors_markdown

@@ -41,7 +41,7 @@ import rerun as rr
 from workbench.analysis.hysteresis import last_cycle
 from workbench.core.files import check_output_path, has_prefix
 from workbench.core.io import atomic_write
-from workbench.experiment.results import Report
+from workbench.runs.results import Report
 from workbench.tracking import blueprint as bp
 from workbench.tracking import channels as C
 from workbench.tracking import paths as P

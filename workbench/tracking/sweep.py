@@ -35,8 +35,8 @@ import numpy as np
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from workbench.experiment.quality import EVALUATED
-from workbench.experiment.sweep import SEED_KEYS, aggregate, to_markdown
+from workbench.runs.quality import EVALUATED
+from workbench.runs.sweep import SEED_KEYS, aggregate, to_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
@@ -544,8 +544,8 @@ def write_sweep_recording(
     active_tab: int | str = 0,
     title: str | None = None,
 ) -> Path:
-    """Write the comparison recording of a collected multirun (``workbench.experiment.sweep.collect``) or of
-    any runs (``workbench.experiment.comparison.comparison_table``) at ``path`` (``active_tab``: the tab the
+    """Write the comparison recording of a collected multirun (``workbench.runs.sweep.collect``) or of
+    any runs (``workbench.runs.comparison.comparison_table``) at ``path`` (``active_tab``: the tab the
     viewer opens on, index or name; ``title``: the summary document's heading)."""
     timeline, x_label, xs = x_axis(table)
     colors = pipeline_colors(table.pipelines)

@@ -7,7 +7,7 @@ import math
 from collections.abc import Sequence
 from typing import Any
 
-from workbench.experiment.baselines import NO_BETTER, set_ratio_text
+from workbench.runs.baselines import NO_BETTER, set_ratio_text
 from workbench.tracking import channels as C
 
 

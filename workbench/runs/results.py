@@ -1,6 +1,6 @@
 """Result objects of a comparison run: per set, per pipeline, and the whole report.
 
-The runner (:mod:`workbench.experiment.runner`) produces them; the summary, the recording
+The runner (:mod:`workbench.runs.runner`) produces them; the summary, the recording
 (:mod:`workbench.tracking`) and the application's writers only read them.
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 from workbench.analysis.hysteresis import BoundingStructure
 from workbench.core.results import ModelDescription, SimulationResult
 from workbench.data import DataBundle
-from workbench.experiment.settings import AnalysisSettings
 from workbench.narx.stability import KStepProfile
 from workbench.pipelines.base import Fitted
+from workbench.runs.settings import AnalysisSettings
 
 
 @dataclass
@@ -56,7 +56,7 @@ class EquilibriumAnalysis:
 @dataclass
 class PipelineRun:
     """One pipeline of a run: status (ok | poor | failed | timeout), the fitted model and its evaluation;
-    ``poor``: why the model is useless as a simulator (:mod:`workbench.experiment.quality`), else None."""
+    ``poor``: why the model is useless as a simulator (:mod:`workbench.runs.quality`), else None."""
 
     name: str
     target: str
@@ -71,7 +71,7 @@ class PipelineRun:
     analysis_error: str | None = None
     residual_tests: list[Any] = field(default_factory=list)  # ResidualAnalysis per one-step predictor
     residual_error: str | None = None  # why the correlation tests could not be computed
-    uncertainty: Any = None  # experiment.validation.UncertaintyAnalysis (polynomial models with a covariance)
+    uncertainty: Any = None  # runs.validation.UncertaintyAnalysis (polynomial models with a covariance)
     poor: str | None = None
 
     @property
@@ -96,4 +96,4 @@ class Report:
     error: str | None = None
     output_dir: Path | None = None
     files: dict[str, str] = field(default_factory=dict)
-    compensation: Any = None  # experiment=compensation: an ``experiment.compensation.CompensationResult``
+    compensation: Any = None  # experiment=compensation: an ``runs.compensation.CompensationResult``

@@ -14,10 +14,10 @@ from typing import Any
 from threadpoolctl import threadpool_limits
 
 from workbench.data import DataBundle
-from workbench.experiment.evaluation import evaluate_fitted
-from workbench.experiment.results import PipelineRun
-from workbench.experiment.settings import AnalysisSettings
 from workbench.pipelines.base import Fitted
+from workbench.runs.evaluation import evaluate_fitted
+from workbench.runs.results import PipelineRun
+from workbench.runs.settings import AnalysisSettings
 
 
 def check_same_data(bundle: DataBundle, summary: Mapping[str, Any], where: str) -> None:

@@ -6,7 +6,7 @@ evaluated pipeline's RRSE on that set is divided by it (``ratio_to_linear``, dim
 "0.41× ARX"). A model that is not a baseline and whose ratio is ≥ 1 (a diverged free run included) is *no better
 than linear* on that set.
 
-This is the one place the ratio is computed: :func:`workbench.experiment.summary.make_summary` writes it into
+This is the one place the ratio is computed: :func:`workbench.runs.summary.make_summary` writes it into
 ``summary.json``; ``summary.md``, the sweep tables, the run index and the recordings read it from there.
 """
 
@@ -16,7 +16,7 @@ import math
 from collections.abc import Mapping, MutableMapping
 from typing import Any
 
-from workbench.experiment.quality import EVALUATED
+from workbench.runs.quality import EVALUATED
 
 #: constructor path -> the baseline's kind, as the tables write it
 LINEAR_TARGETS = {"workbench.pipelines.linear.ARXPipeline": "ARX", "workbench.pipelines.linear.OEPipeline": "OE"}

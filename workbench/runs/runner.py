@@ -6,8 +6,8 @@ timeout) is recorded with its message and does not stop the others. Writing the 
 models, recording) is the application's job (``workbench.app.outputs``).
 
 What is done to each pipeline -- the fit under its time limit, the evaluation and the analyses -- is
-:func:`workbench.experiment.evaluation.run_pipeline`, run here one pipeline after another or side by side
-in processes (:mod:`workbench.experiment.workers`); this module orchestrates: the data, the run id, the
+:func:`workbench.runs.evaluation.run_pipeline`, run here one pipeline after another or side by side
+in processes (:mod:`workbench.runs.workers`); this module orchestrates: the data, the run id, the
 order of the pipelines, the progress reports, the compensation experiment and the report.
 """
 
@@ -25,17 +25,17 @@ from workbench.core.threads import blas_threads
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle
 from workbench.data.cache import cached_build
-from workbench.experiment.compensation import CompensationResult, CompensationSettings, compensate
-from workbench.experiment.environment import PACKAGES, environment
-from workbench.experiment.errors import ConfigError
-from workbench.experiment.evaluation import PipelineSpec, PipelineTimeout, output_scale, run_pipeline
-from workbench.experiment.results import PipelineRun, Report
-from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import make_summary
-from workbench.experiment.summary_markdown import summary_markdown
-from workbench.experiment.workers import DataNotSendable, RunInterrupted, run_parallel
+from workbench.runs.compensation import CompensationResult, CompensationSettings, compensate
+from workbench.runs.environment import PACKAGES, environment
+from workbench.runs.errors import ConfigError
+from workbench.runs.evaluation import PipelineSpec, PipelineTimeout, output_scale, run_pipeline
+from workbench.runs.results import PipelineRun, Report
+from workbench.runs.settings import AnalysisSettings
+from workbench.runs.summary import make_summary
+from workbench.runs.summary_markdown import summary_markdown
+from workbench.runs.workers import DataNotSendable, RunInterrupted, run_parallel
 
-log = logging.getLogger("workbench.experiment")
+log = logging.getLogger("workbench.runs")
 
 __all__ = ["PACKAGES", "ConfigError", "PipelineSpec", "PipelineTimeout", "RunSpec", "config_hash", "run"]
 
@@ -61,7 +61,7 @@ class RunSpec:
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
     blas_threads: int = 1
     #: processes fitting the pipelines side by side, this one included (1: here, one after another;
-    #: ``workbench.experiment.workers``); the results do not depend on it
+    #: ``workbench.runs.workers``); the results do not depend on it
     pipeline_jobs: int = 1
     pipeline_timeout_s: float = 900.0
     data_cache: str | None = None  # directory of the data cache (workbench.data.cache); None: off
@@ -249,7 +249,7 @@ def _data_for(spec: RunSpec) -> tuple[DataBundle | None, str | None]:
 
 
 def run_compensation(spec: RunSpec, bundle: DataBundle, runs: Mapping[str, PipelineRun]) -> CompensationRun:
-    """The compensation experiment on the fitted models (``experiment/compensation.py``), or its error message."""
+    """The compensation experiment on the fitted models (``runs/compensation.py``), or its error message."""
     fitted = {name: r.fitted for name, r in runs.items() if r.ok and r.fitted is not None}
     bound = divergence_bound(bundle.identification.output, spec.analysis.divergence_factor) * output_scale(
         bundle.identification

@@ -6,10 +6,10 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from workbench.experiment.baselines import NO_BETTER, set_ratio_text
-from workbench.experiment.compensation_markdown import compensation_markdown
-from workbench.experiment.settings import AnalysisSettings
 from workbench.narx.uncertainty import Z95
+from workbench.runs.baselines import NO_BETTER, set_ratio_text
+from workbench.runs.compensation_markdown import compensation_markdown
+from workbench.runs.settings import AnalysisSettings
 
 
 def _analysis_of(summary: Mapping[str, Any]) -> AnalysisSettings:
@@ -237,7 +237,7 @@ def _lag_part_lines(p: Mapping[str, Any]) -> list[str]:
 
 
 def _poor_lines(summary: Mapping[str, Any]) -> list[str]:
-    """Why each poor model is poor (``workbench.experiment.quality``)."""
+    """Why each poor model is poor (``workbench.runs.quality``)."""
     poor = [f"- **{n} is poor**: {p['poor']}" for n, p in summary["pipelines"].items() if p.get("poor")]
     return [*poor, ""] if poor else []
 

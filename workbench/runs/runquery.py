@@ -26,7 +26,7 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-from workbench.experiment.records import LOCATION_KEYS, flatten, number
+from workbench.runs.records import LOCATION_KEYS, flatten, number
 
 FIELDS = (
     "ref",

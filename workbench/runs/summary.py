@@ -1,7 +1,7 @@
 """The run summary ``summary.json`` (JSON-safe, timings under ``*_seconds`` keys); its Markdown rendering is
-:mod:`workbench.experiment.summary_markdown`.
+:mod:`workbench.runs.summary_markdown`.
 
-Pure functions of the run's results (:mod:`workbench.experiment.results`).
+Pure functions of the run's results (:mod:`workbench.runs.results`).
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import numpy as np
 from workbench.analysis.hysteresis import last_cycle, loop_area
 from workbench.core.io import json_safe
 from workbench.data import DataBundle, Dataset
-from workbench.experiment.baselines import add_linear_ratios
-from workbench.experiment.results import EquilibriumAnalysis, PipelineRun
-from workbench.experiment.settings import AnalysisSettings
 from workbench.narx.stability import lag_part
 from workbench.pipelines.base import Fitted
+from workbench.runs.baselines import add_linear_ratios
+from workbench.runs.results import EquilibriumAnalysis, PipelineRun
+from workbench.runs.settings import AnalysisSettings
 
 SUMMARY_SCHEMA = "workbench.summary/1"
 

@@ -1,8 +1,8 @@
 """Any runs side by side (``runs compare``), as the sweep aggregation sees a multirun.
 
 :func:`comparison_table` turns run directories from anywhere (different days, sweeps, single runs) into a
-:class:`~workbench.experiment.sweep.SweepTable` whose "swept" keys are the keys that tell the runs apart
-(:func:`~workbench.experiment.runquery.varying_keys`: what their command lines set, not the keys that only
+:class:`~workbench.runs.sweep.SweepTable` whose "swept" keys are the keys that tell the runs apart
+(:func:`~workbench.runs.runquery.varying_keys`: what their command lines set, not the keys that only
 follow those, such as ``catalog.rbf.seed: ${seed}``), so that ``aggregate``, ``to_markdown`` and the sweep recording (``tracking.sweep``) compare them
 exactly as they compare the jobs of one sweep. Runs whose configs do not tell them apart (the same config
 on two commits, say) get their index ``ref`` as an extra column so that each stays a row of its own.
@@ -14,9 +14,9 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-from workbench.experiment.records import read_summary, run_record
-from workbench.experiment.runquery import run_value, text_of, varying_keys
-from workbench.experiment.sweep import SweepRow, SweepTable
+from workbench.runs.records import read_summary, run_record
+from workbench.runs.runquery import run_value, text_of, varying_keys
+from workbench.runs.sweep import SweepRow, SweepTable
 
 RUN_KEY = "run"
 
@@ -35,7 +35,7 @@ def _row(i: int, run: Mapping[str, Any], overrides: dict[str, str]) -> SweepRow:
 def comparison_table(runs: Sequence[Mapping[str, Any]]) -> SweepTable:
     """The runs (index rows: ``path``, ``config``, ``ref``, ``choices``, ``overrides``, ``derived``) as a
     SweepTable, in the order given; each row's overrides are its values of the keys that tell the runs apart
-    (:func:`~workbench.experiment.runquery.varying_keys`; command-line spelling: ``data.output_noise=0.05``)."""
+    (:func:`~workbench.runs.runquery.varying_keys`; command-line spelling: ``data.output_noise=0.05``)."""
     if len(runs) < 2:
         raise ValueError(f"compare needs at least two runs, got {len(runs)}")
     keys = varying_keys(runs)

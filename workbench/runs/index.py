@@ -1,7 +1,7 @@
 """The run index: every run and sweep job in one SQLite file (docs/design.md, "Run index").
 
 The files of a run directory are the source of truth; the index is a cache of them that can always be
-rebuilt (:meth:`RunIndex.rebuild`). Each row is derived by :func:`workbench.experiment.records.run_record`.
+rebuilt (:meth:`RunIndex.rebuild`). Each row is derived by :func:`workbench.runs.records.run_record`.
 
 Concurrency (runs in parallel, joblib/submitit jobs, a rebuild while runs finish): the file is in WAL mode;
 every write is one ``BEGIN IMMEDIATE`` transaction, with SQLite's busy timeout and, past it, retries with
@@ -33,7 +33,7 @@ from typing import Any, TypeVar
 
 from workbench.core.files import UnsafePathError, check_output_path, open_private_file
 from workbench.core.io import file_size_limit
-from workbench.experiment.records import SUMMARY, RunRecord, hydra_keys, run_record
+from workbench.runs.records import SUMMARY, RunRecord, hydra_keys, run_record
 
 log = logging.getLogger("workbench.index")
 
@@ -271,7 +271,7 @@ class RunIndex:
 
     def rows(self) -> list[dict[str, Any]]:
         """Every run as a dict: the ``runs`` columns (choices, config, files decoded), ``overrides`` and
-        ``derived`` (:class:`~workbench.experiment.records.RunRecord`), ``pipelines`` {name: {status, error}}
+        ``derived`` (:class:`~workbench.runs.records.RunRecord`), ``pipelines`` {name: {status, error}}
         and ``metrics`` {(pipeline, set, metric): value}; newest first."""
         con = self.con
         out: dict[str, dict[str, Any]] = {}

@@ -21,10 +21,10 @@ from workbench.analysis.uncertainty import (
 )
 from workbench.core.metrics import rrse
 from workbench.data import Dataset
-from workbench.experiment.results import EquilibriumAnalysis
 from workbench.narx.stability import EXCURSION_LIMIT, KStepProfile, k_step_profile
 from workbench.narx.uncertainty import Z95
 from workbench.pipelines.base import Fitted
+from workbench.runs.results import EquilibriumAnalysis
 
 #: horizons k of the RRSE-against-k curve (plus the free run); the summary table reports SUMMARY_STEPS
 PREDICTION_STEPS = (1, 2, 3, 5, 10, 20, 50, 100)

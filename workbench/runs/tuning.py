@@ -16,7 +16,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
-from workbench.experiment.quality import EVALUATED
+from workbench.runs.quality import EVALUATED
 
 #: the sets no choice may look at, whatever the data source (the oscillator's benchmark test records)
 TEST_SETS = ("multisine_test", "sine_sweep")

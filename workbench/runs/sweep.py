@@ -24,15 +24,15 @@ import numpy as np
 
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
 from workbench.core.io import read_json
-from workbench.experiment.baselines import NO_BETTER, set_ratio_text
-from workbench.experiment.quality import EVALUATED
-from workbench.experiment.records import check_summary_document, override_dict
+from workbench.runs.baselines import NO_BETTER, set_ratio_text
+from workbench.runs.quality import EVALUATED
+from workbench.runs.records import check_summary_document, override_dict
 
 log = logging.getLogger("workbench.sweep")
 
 SUMMARY = "summary.json"
 #: ``ratio_to_linear``: the free-run RRSE over the best linear baseline's of the same run and set
-#: (:mod:`workbench.experiment.baselines`)
+#: (:mod:`workbench.runs.baselines`)
 DEFAULT_METRICS = ("rrse", "nrmse", "one_step_rrse", "ratio_to_linear")
 SEED_KEYS = ("seed",)
 

@@ -13,10 +13,10 @@ from workbench.analysis.hysteresis import (
     output_bounding_structure,
 )
 from workbench.data import DataBundle, Dataset
-from workbench.experiment.results import EquilibriumAnalysis, PipelineRun
-from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import bounding_structure_reason, output_driven
 from workbench.pipelines.base import Fitted
+from workbench.runs.results import EquilibriumAnalysis, PipelineRun
+from workbench.runs.settings import AnalysisSettings
+from workbench.runs.summary import bounding_structure_reason, output_driven
 
 __all__ = ["analyse_equilibria", "analyse_output_branches", "analyse_sets"]
 

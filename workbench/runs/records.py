@@ -10,7 +10,7 @@ index can always be rebuilt from the run directories (the files are the source o
 - ``.hydra/overrides.yaml`` and ``.hydra/config.yaml`` (when Hydra ran it): the keys the user set on the
   command line (``seed=1``, ``data=csv_damper``) and the keys whose value follows another's (an interpolation
   such as ``catalog.rbf.seed: ${seed}``, kept unresolved in Hydra's record): what tells runs apart
-  (:func:`workbench.experiment.runquery.varying_keys`);
+  (:func:`workbench.runs.runquery.varying_keys`);
 - the directory itself: its time (Hydra's ``DATE/TIME-*`` layout, else the summary's modification time),
   the sweep it belongs to (a numbered job directory beside a ``multirun.yaml``) and its files.
 """
@@ -237,11 +237,11 @@ def read_summary(directory: Path) -> dict[str, Any]:
     return doc
 
 
-#: the summary schemas this build reads (``workbench.experiment.summary.SUMMARY_SCHEMA`` writes the first)
+#: the summary schemas this build reads (``workbench.runs.summary.SUMMARY_SCHEMA`` writes the first)
 SUMMARY_SCHEMAS = ("workbench.summary/1",)
 #: a summary's keys that must be JSON objects where present (a list would be read as no pipeline at all)
 SUMMARY_OBJECTS = ("pipelines", "config", "data", "environment", "model_checksums")
-#: the statuses a run's summary may have (``workbench.experiment.summary`` and the outputs write them)
+#: the statuses a run's summary may have (``workbench.runs.summary`` and the outputs write them)
 RUN_STATUSES = ("ok", "failed", "interrupted", "incomplete")
 #: a summary's scalar keys and their JSON types where present and not null (an int ``run_id`` failed the
 #: index's lookups, a text ``seed`` was indexed as the seed): (key, types, what the message says)

@@ -13,9 +13,9 @@ from pathlib import Path
 from typing import Any
 
 from workbench.core.io import read_json
-from workbench.experiment.records import check_summary_document
 from workbench.pipelines.base import Fitted
 from workbench.pipelines.io import load_model
+from workbench.runs.records import check_summary_document
 
 #: the file names of a run's output set
 SUMMARY_FILE, MODELS_DIR = "summary.json", "models"

@@ -46,11 +46,11 @@ from threadpoolctl import threadpool_limits
 from workbench.core.allocator import keep_freed_memory
 from workbench.core.threads import blas_threads
 from workbench.data import DataBundle
-from workbench.experiment.evaluation import PipelineSpec, run_pipeline
-from workbench.experiment.results import PipelineRun
-from workbench.experiment.settings import AnalysisSettings
+from workbench.runs.evaluation import PipelineSpec, run_pipeline
+from workbench.runs.results import PipelineRun
+from workbench.runs.settings import AnalysisSettings
 
-log = logging.getLogger("workbench.experiment")
+log = logging.getLogger("workbench.runs")
 
 __all__ = ["DataNotSendable", "RunInterrupted", "run_parallel", "usable_cores"]
 
@@ -230,7 +230,7 @@ def run_parallel(
     threads: int,
     finished: Callable[[PipelineRun], None],
 ) -> None:
-    """Fit ``entries`` (:class:`~workbench.experiment.evaluation.PipelineSpec`) in ``jobs`` processes, this one included: the longest
+    """Fit ``entries`` (:class:`~workbench.runs.evaluation.PipelineSpec`) in ``jobs`` processes, this one included: the longest
     (:func:`longest_first`) here, the others in ``jobs - 1`` worker processes under ``threads`` BLAS/OpenMP
     threads; ``finished`` is called with each :class:`PipelineRun` as it ends (one call at a time, from this
     thread or a collector thread). A pipeline that cannot be pickled (a user's object holding a lambda,

@@ -1,9 +1,9 @@
 """One pipeline of a comparison fitted and judged: ``run_pipeline(entry, bundle, analysis, timeout) -> PipelineRun``.
 
-What the serial runner (:mod:`workbench.experiment.runner`) and the worker processes
-(:mod:`workbench.experiment.workers`) both run for each pipeline: the fit under the run's time limit
+What the serial runner (:mod:`workbench.runs.runner`) and the worker processes
+(:mod:`workbench.runs.workers`) both run for each pipeline: the fit under the run's time limit
 (:func:`time_limit`, SIGALRM), the free run, one-step and k-step prediction on every validation set with their
-metrics, the residual tests, the bounding-structure analyses (:mod:`workbench.experiment.equilibria`) and the
+metrics, the residual tests, the bounding-structure analyses (:mod:`workbench.runs.equilibria`) and the
 parameter uncertainty. A failure (exception, timeout) is recorded in the :class:`PipelineRun`, never raised.
 """
 
@@ -23,15 +23,15 @@ from workbench.analysis.hysteresis import local_memory
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
 from workbench.data import DataBundle, Dataset, Scaling
-from workbench.experiment.equilibria import analyse_equilibria, analyse_sets
-from workbench.experiment.quality import poor_reason
-from workbench.experiment.results import PipelineRun, SetResult
-from workbench.experiment.settings import AnalysisSettings
-from workbench.experiment.summary import loop_analysis
-from workbench.experiment.validation import k_step_validation, residual_tests, uncertainty_analysis
 from workbench.pipelines.base import Fitted, Pipeline
+from workbench.runs.equilibria import analyse_equilibria, analyse_sets
+from workbench.runs.quality import poor_reason
+from workbench.runs.results import PipelineRun, SetResult
+from workbench.runs.settings import AnalysisSettings
+from workbench.runs.summary import loop_analysis
+from workbench.runs.validation import k_step_validation, residual_tests, uncertainty_analysis
 
-log = logging.getLogger("workbench.experiment")
+log = logging.getLogger("workbench.runs")
 
 __all__ = ["PipelineSpec", "PipelineTimeout", "evaluate", "evaluate_fitted", "output_scale", "run_pipeline"]
 
@@ -159,8 +159,8 @@ def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSett
     """Free run and one-step prediction of ``run.fitted`` on every validation set of ``bundle`` and the
     equilibria / bounding-structure analyses (an analysis error is recorded in ``run.analysis_error``), the
     residual correlation tests on the identification record and the parameter-uncertainty analysis; a model no
-    better than useless gets status ``poor`` with the reason in ``run.poor`` (``experiment.quality``).
-    Also what re-evaluates a saved model on its run's data (``workbench.experiment.replay``)."""
+    better than useless gets status ``poor`` with the reason in ``run.poor`` (``runs.quality``).
+    Also what re-evaluates a saved model on its run's data (``workbench.runs.replay``)."""
     bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
     for set_name, ds in bundle.validation.items():
         run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)

@@ -39,7 +39,7 @@ from workbench.systems.damper_plant import DamperPlant, constant_velocity_force
 from workbench.systems.mr_damper import simulate as simulate_damper
 from workbench.systems.signals import filtered_noise
 
-log = logging.getLogger("workbench.experiment")
+log = logging.getLogger("workbench.runs")
 
 BASELINES = ("passive_off", "passive_on", "constant", "static_inverse")
 

@@ -27,10 +27,10 @@ from workbench.analysis.paper import (
 from workbench.core.io import json_safe
 from workbench.core.validation import finite_number, integer, positive_number
 from workbench.data import DataBundle
-from workbench.experiment.environment import environment
-from workbench.experiment.errors import ConfigError
-from workbench.experiment.runner import DataBuilder, build_data
 from workbench.narx.terms import Term
+from workbench.runs.environment import environment
+from workbench.runs.errors import ConfigError
+from workbench.runs.runner import DataBuilder, build_data
 
 SCHEMA = "workbench.bounding_structure/1"
 
