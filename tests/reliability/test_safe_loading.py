@@ -26,7 +26,7 @@ from ..conftest import ROOT
 SOURCES = sorted((ROOT / "workbench").rglob("*.py"))
 #: the one module allowed to import pickle: it hands pipelines, data and results between this process and
 #: its own worker processes (in memory, as multiprocessing itself does); it never reads a file
-IPC_MODULE = ROOT / "workbench" / "experiment" / "workers.py"
+IPC_MODULE = ROOT / "workbench" / "runs" / "workers.py"
 
 
 def _calls(tree, owner_names, attr):

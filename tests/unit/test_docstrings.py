@@ -31,11 +31,11 @@ DOCUMENTED = [
     "app",
     "control",
     "core",
-    "experiment",
     "figures",
     "narx",
     "pipelines",
     "rbf",
+    "runs",
     "systems",
     "tracking",
 ]
@@ -62,6 +62,8 @@ def _exempt(node: ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef) -> bool
 def undocumented(package: str) -> list[str]:
     """``path:line name`` of every public definition of ``workbench.<package>`` without a docstring."""
     missing = []
+    if not (WORKBENCH / package / "__init__.py").is_file():
+        raise ValueError(f"no package workbench.{package}")  # a renamed package is not vacuously documented
     for path in sorted((WORKBENCH / package).rglob("*.py")):
         if not _public_module(path):
             continue
