@@ -1,11 +1,13 @@
 # @package _global_
 # The neural state-space model at full size on the Noël & Schoukens (2016) Bouc–Wen benchmark (docs/design.md,
 # "Neural state-space baseline"): 3 states, 16 tanh units in f and h (244 parameters), an encoder from the past
-# 15 outputs and inputs, subsections of T = 100 in batches of 128, Adam 1e-3 with clipping, warm-up and cosine
-# decay over 40 epochs of 100 steps (~6 min of CPU on one core at ~85 ms a step), the full free run of the last
-# identification period (validation_fraction 0.25) scored after each epoch, the best kept. Settings from the
-# issue's prototype, never tuned on the test sets (multisine_test, sine_sweep). More epochs (100: ~15 min CPU)
-# are the issue's budget; not measured yet.
+# 15 outputs and inputs, subsections of T = 100 in batches of 128, Adam 3e-3 with clipping, warm-up and cosine
+# decay over 250 epochs of 100 steps, trained on the mean of the first three identification periods
+# (average_period: noise std 8e-6 / √3 m; subsections wrap around the period), the full free run of the fourth
+# (validation_fraction 0.25, as recorded) scored after each epoch, the best kept. A step costs ~14 ms of one
+# core (the compiled rollout), so the schedule takes ~6 min of CPU; cpu_budget_s (15 min) only guards it.
+# Settings from the issue's prototype; lr 3e-3 (not 1e-3) and the epochs chosen on the validation period,
+# never on the test sets (multisine_test, sine_sweep). Measured (issue 33, seeds 0-2): see the branch's report.
 defaults:
   - override /data: bouc_wen
   - override /system: noel_schoukens_2016
@@ -18,12 +20,14 @@ catalog:
       horizon: 100
       batch_size: 128
       batches_per_epoch: 100
-      epochs: 40
-      lr: 1.0e-3
+      epochs: 250
+      lr: 3.0e-3
       lr_final: 1.0e-5
-      patience: 40
+      patience: 250
       validation_fraction: 0.25
       time_budget_s: 3600
+      cpu_budget_s: 900
+      average_period: ${data.samples_per_period}
 pipeline_timeout_s: 3600
 analysis:
   loop_set: sine_sweep

@@ -29,3 +29,5 @@ training:                # SimulationTraining
   patience: 10
   validation_fraction: 0.2
   time_budget_s: 600.0
+  cpu_budget_s: null
+  average_period: 0

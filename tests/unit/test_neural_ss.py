@@ -16,6 +16,7 @@ from workbench.neural.network import DTYPE, Encoder, StateSpaceNet  # noqa: E402
 from workbench.neural.training import (  # noqa: E402
     TrainingSettings,
     initial_model,
+    periodic_mean,
     prepare,
     simulation_loss,
     subsections,
@@ -155,6 +156,77 @@ def test_rollout_equals_the_reference_step_map():
     np.testing.assert_allclose(xT.numpy(), x.numpy(), rtol=1e-12, atol=1e-12)
 
 
+@pytest.mark.parametrize("hidden", [5, 0])
+def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden):
+    torch.manual_seed(1)
+    net = StateSpaceNet(torch.eye(3) * 0.8, torch.randn(3, 2), torch.randn(1, 3), torch.randn(1, 2), hidden=hidden)
+    if hidden:
+        with torch.no_grad():
+            net.f.outer.weight.normal_(0.0, 0.3)
+            net.h.outer.weight.normal_(0.0, 0.3)
+    x0, u = torch.randn(6, 3, dtype=DTYPE, requires_grad=True), torch.randn(6, 40, 2, dtype=DTYPE)
+    params = [x0, *net.parameters()]
+    out = []
+    for run in (net.rollout, net.rollout_torch):
+        y, xT = run(x0, u)
+        loss = torch.sum(torch.sin(y)) + torch.sum(xT**2)  # both outputs carry a gradient
+        out.append([y.detach(), xT.detach(), *torch.autograd.grad(loss, params)])
+    for a, b in zip(*out):
+        np.testing.assert_allclose(a.numpy(), b.numpy(), rtol=1e-11, atol=1e-12 * float(b.abs().max()))
+    with torch.no_grad():  # without autograd: the kernel that saves nothing
+        np.testing.assert_allclose(net.rollout(x0, u)[0].numpy(), out[1][0].numpy(), rtol=1e-12, atol=1e-13)
+
+
+def test_periodic_mean_is_the_mean_of_the_periods_extended_circularly():
+    rng = np.random.default_rng(4)
+    P, L, T = 50, 4, 7
+    base_y, base_u = rng.standard_normal(P), rng.standard_normal((P, 2))
+    noise = 0.1 * rng.standard_normal(3 * P + 20)  # three whole periods and a partial one
+    y = np.concatenate([np.tile(base_y, 3), base_y[:20]]) + noise
+    U = np.concatenate([np.tile(base_u, (3, 1)), base_u[:20]])
+    ym, Um = periodic_mean(y, U, P, L, T)
+    mean = (y[:P] + y[P : 2 * P] + y[2 * P : 3 * P]) / 3.0
+    assert ym.shape == (L + P + T - 1,) and Um.shape == (L + P + T - 1, 2)
+    np.testing.assert_allclose(ym[L : L + P], mean, rtol=1e-15)
+    np.testing.assert_allclose(ym[:L], mean[-L:], rtol=1e-15)  # the window before the first sample: the period's end
+    np.testing.assert_allclose(ym[L + P :], mean[: T - 1], rtol=1e-15)
+    np.testing.assert_allclose(Um[L : L + P], base_u, rtol=1e-14)
+    with pytest.raises(ValueError, match="average_period=60"):
+        periodic_mean(y[:50], U[:50], 60, L, T)
+
+
+def test_averaged_record_trains_on_the_mean_period_and_holds_out_the_tail_as_recorded():
+    P, s = 100, settings(average_period=100, validation_fraction=0.25)
+    u1, y1 = nonlinear_record(P)
+    u, y = np.tile(u1, (4, 1)), np.tile(y1, 4) + 0.01 * np.random.default_rng(0).standard_normal(4 * P)
+    rec = prepare(y, u, s)
+    L, T = 2, s.horizon
+    assert rec.split == L + P + T - 1 and len(rec.y) == rec.split + P
+    train = rec.scaler.output_values(rec.y[L : L + P].numpy())
+    np.testing.assert_allclose(train, y[: 3 * P].reshape(3, P).mean(axis=0), rtol=1e-12)
+    np.testing.assert_allclose(rec.scaler.output_values(rec.y[rec.split :].numpy()), y[3 * P :], rtol=1e-12)
+    # the P subsection starts L .. L + P - 1 read P + T - 1 distinct phases of the mean period: every sample
+    starts = torch.arange(L, rec.split - T + 1)
+    assert len(starts) == P
+    fitted = NeuralSSPipeline(**{**TINY, "training": SimulationTraining(epochs=1, average_period=P)}).fit(
+        u, y, scaling="none"
+    )
+    assert fitted.training_.success and fitted.y_range[1] <= y.max()
+
+
+def test_cpu_time_budget_stops_training_after_the_epoch_that_spends_it():
+    u, y = nonlinear_record()
+    pipe = NeuralSSPipeline(**TINY).set_params(training__cpu_budget_s=1e-6, training__patience=100)
+    fitted = pipe.fit(u, y, scaling="none")
+    tr = fitted.training_
+    assert tr.stopped_early and tr.epochs_free_run == 1 and "CPU-time budget 1e-06 s" in tr.message
+    assert tr.cpu_time_s is not None and 0.0 < tr.cpu_time_s
+    with pytest.raises(ValueError, match="^cpu_budget_s must be"):
+        SimulationTraining(cpu_budget_s=0.0)
+    with pytest.raises(ValueError, match="^average_period must be"):
+        SimulationTraining(average_period=-1)
+
+
 TINY = dict(
     linear=LinearInit(orders=(2,)),
     networks=Networks(hidden=8, na=4, nb=4, encoder_hidden=4),
@@ -251,6 +323,7 @@ def test_experiment_bouc_wen_neural_composes_the_full_size_pipeline(compose_cfg)
     p = instantiate(cfg.catalog.neural_ss)
     assert isinstance(p, NeuralSSPipeline) and p.linear.orders == (3,)
     assert (p.networks.hidden, p.networks.na, p.networks.nb) == (16, 15, 15)
-    assert (p.training.horizon, p.training.batch_size, p.training.lr) == (100, 128, 1e-3)
+    assert (p.training.horizon, p.training.batch_size, p.training.lr) == (100, 128, 3e-3)
+    assert (p.training.average_period, p.training.cpu_budget_s) == (8192, 900)
     default = instantiate(compose_cfg(["tracking=off"]).catalog.neural_ss)
     assert default.get_params() == NeuralSSPipeline().get_params()

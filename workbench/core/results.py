@@ -45,7 +45,8 @@ class ModelDescription:
 
 @dataclass(frozen=True)
 class TrainingReport:
-    """Outcome of an iterative (gradient) fit: ``success`` false when the loss diverged (best parameters kept)."""
+    """Outcome of an iterative (gradient) fit: ``success`` false when the loss diverged (best parameters kept);
+    ``fit_time_s`` wall-clock and ``cpu_time_s`` CPU seconds of the fit (None: not measured)."""
 
     success: bool
     message: str
@@ -57,3 +58,4 @@ class TrainingReport:
     fit_time_s: float
     threads: int
     device: str
+    cpu_time_s: float | None = None

@@ -86,19 +86,48 @@ class StateSpaceNet(nn.Module):
 
         Equal to T calls of :meth:`step` (up to rounding): everything that depends on the inputs alone, the
         input parts of the linear map and of both hidden layers, is computed for all T steps at once, and f and
-        h share one matrix product per step (their hidden layers stacked, their output layers block-diagonal)."""
-        nx, T = self.n_states, u.shape[1]
-        lin_x = torch.cat([self.A, self.C], dim=0).T  # (n_x, n_x + 1)
-        pre = u @ torch.cat([self.B, self.D], dim=0).T + torch.cat([self.bx, self.by])  # (B, T, n_x + 1)
-        hid = self.f.hidden + self.h.hidden
-        if hid:
-            w1 = torch.cat([self.f.inner.weight, self.h.inner.weight], dim=0)  # (H, n_x + n_u)
-            b1 = torch.cat([self.f.inner.bias, self.h.inner.bias])
-            pre_h = u @ w1[:, nx:].T + b1  # (B, T, H)
-            w1x = w1[:, :nx].T
-            w2 = torch.block_diag(self.f.outer.weight.T, self.h.outer.weight.T)  # (H, n_x + 1)
+        h share one matrix product per step (their hidden layers stacked, their output layers block-diagonal).
+        On the CPU in float64 the recursion over the state is the compiled kernel
+        (:func:`workbench.neural.recursion.rollout`), elsewhere the torch loop (:meth:`rollout_torch`)."""
+        parts = self._rollout_parts(u)
+        if x0.device.type == "cpu" and x0.dtype == torch.float64:
+            from workbench.neural.recursion import rollout
+
+            return rollout(parts[0], parts[1], x0, *parts[2:])
+        return self._loop(x0, *parts)
+
+    def rollout_torch(self, x0: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """:meth:`rollout` as a loop of torch operations on any device (the compiled kernel's reference)."""
+        return self._loop(x0, *self._rollout_parts(u))
+
+    def _rollout_parts(self, u: torch.Tensor) -> tuple[torch.Tensor, ...]:
+        """(pre (B, T, n_x + 1), pre_h (B, T, H), lin_x (n_x, n_x + 1), w1x (n_x, H), w2 (H, n_x + 1)): the input
+        parts of the linear map and of the stacked hidden layers for all T steps, and the state parts' weights."""
+        nx = self.n_states
+        lin_x = torch.cat([self.A, self.C], dim=0).T
+        pre = u @ torch.cat([self.B, self.D], dim=0).T + torch.cat([self.bx, self.by])
+        if not self.f.hidden:  # f and h have the same size (``hidden``)
+            empty = lin_x.new_zeros(nx, 0)
+            return pre, pre.new_zeros(*pre.shape[:2], 0), lin_x, empty, empty.new_zeros(0, nx + 1)
+        w1 = torch.cat([self.f.inner.weight, self.h.inner.weight], dim=0)  # (H, n_x + n_u)
+        b1 = torch.cat([self.f.inner.bias, self.h.inner.bias])
+        pre_h = u @ w1[:, nx:].T + b1
+        w2 = torch.block_diag(self.f.outer.weight.T, self.h.outer.weight.T)  # (H, n_x + 1)
+        return pre, pre_h, lin_x, w1[:, :nx].T, w2
+
+    @staticmethod
+    def _loop(
+        x0: torch.Tensor,
+        pre: torch.Tensor,
+        pre_h: torch.Tensor,
+        lin_x: torch.Tensor,
+        w1x: torch.Tensor,
+        w2: torch.Tensor,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The recursion of :func:`workbench.neural.recursion.rollout` as T steps of torch operations."""
+        nx, hid = x0.shape[1], w1x.shape[1]
         x, ys = x0, []
-        for k in range(T):
+        for k in range(pre.shape[1]):
             out = torch.addmm(pre[:, k], x, lin_x)
             if hid:
                 out = out + torch.tanh(torch.addmm(pre_h[:, k], x, w1x)) @ w2

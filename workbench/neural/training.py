@@ -1,7 +1,8 @@
 """Training of the neural state-space model on the simulation error (Beintema, Schoukens & Tóth 2021).
 
 1. standardise inputs and output on the training part of the record (a held-out tail of ``validation_fraction``
-   is kept for early stopping);
+   is kept for early stopping); with ``average_period`` the training part's whole periods are first averaged into
+   one period, extended circularly so that subsections start at every phase (:func:`periodic_mean`);
 2. linear part: an output-error model of each order in ``orders`` (:mod:`workbench.neural.linear`), the best on
    the held-out tail, realised in the basis where its simulated states are white (unit covariance); residual
    networks f, h zero;
@@ -10,8 +11,8 @@
    across the training part, each started from the encoder's state; gradient-norm clipping, a short linear
    warm-up, then cosine decay of the learning rate over all ``epochs × batches_per_epoch`` steps;
 5. after every epoch, the full free run of the held-out tail (started by the encoder from its first samples):
-   the best parameters are kept and training stops after ``patience`` epochs without improvement, at the time
-   budget, or when the loss diverges (best parameters kept, ``success`` False).
+   the best parameters are kept and training stops after ``patience`` epochs without improvement, at the
+   wall-clock or CPU-time budget, or when the loss diverges (best parameters kept, ``success`` False).
 """
 
 from __future__ import annotations
@@ -68,6 +69,8 @@ class TrainingSettings:
     time_budget_s: float | None
     seed: int
     device: torch.device
+    cpu_budget_s: float | None = None
+    average_period: int = 0
 
 
 @dataclass(frozen=True)
@@ -81,10 +84,14 @@ class Record:
 
 
 def prepare(y: np.ndarray, U: np.ndarray, s: TrainingSettings) -> Record:
-    """Split off the held-out tail and standardise on the rest; ValueError when a part is too short."""
+    """Split off the held-out tail and standardise on the rest (averaged over its periods with
+    ``s.average_period``: :func:`periodic_mean`); ValueError when a part is too short."""
     N, L = y.shape[0], max(s.na, s.nb)
     n_hold = int(round(s.validation_fraction * N))
     split = N - n_hold if n_hold > L + 1 else N
+    if s.average_period:
+        yp, Up = periodic_mean(y[:split], U[:split], s.average_period, L, s.horizon)
+        y, U, split = np.concatenate([yp, y[split:]]), np.concatenate([Up, U[split:]]), yp.shape[0]
     if split - L - s.horizon < 1:
         raise ValueError(
             f"{N} samples (held-out tail {N - split}) leave no training subsection of horizon {s.horizon} "
@@ -94,6 +101,41 @@ def prepare(y: np.ndarray, U: np.ndarray, s: TrainingSettings) -> Record:
     yt, ut = sc.outputs(y), sc.inputs(U)
     dev = s.device
     return Record(torch.as_tensor(yt, dtype=DTYPE, device=dev), torch.as_tensor(ut, dtype=DTYPE, device=dev), split, sc)
+
+
+def periodic_mean(
+    y: np.ndarray, U: np.ndarray, period: int, window: int, horizon: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """The mean period of a periodic record in steady state, extended circularly.
+
+    Parameters
+    ----------
+    y : numpy.ndarray
+        (N,) outputs, model units.
+    U : numpy.ndarray
+        (N, n_u) inputs, model units.
+    period : int
+        Samples per period P; the first ⌊N / P⌋ whole periods are averaged (the rest dropped).
+    window, horizon : int
+        Encoder window L and subsection length T.
+
+    Returns
+    -------
+    tuple of numpy.ndarray
+        (y (L + P + T − 1,), U (L + P + T − 1, n_u)): the mean period m with its last L samples before it and its
+        first T − 1 after it, so that the P subsections starting at L .. L + P − 1 (after their window) cover
+        every phase once. ValueError when N < P or P ≤ L.
+    """
+    n = y.shape[0] // period
+    if n < 1 or period <= window:
+        raise ValueError(
+            f"average_period={period}: the training part of {y.shape[0]} samples needs at least one whole period "
+            f"longer than the encoder window {window}"
+        )
+    ym = y[: n * period].reshape(n, period).mean(axis=0)
+    Um = U[: n * period].reshape(n, period, U.shape[1]).mean(axis=0)
+    idx = np.arange(-window, period + horizon - 1) % period
+    return ym[idx], Um[idx]
 
 
 def initial_model(rec: Record, s: TrainingSettings) -> tuple[StateSpaceNet, Encoder, LinearModel, list[LinearModel]]:
@@ -211,6 +253,23 @@ def run_epoch(net: StateSpaceNet, enc: Encoder, rec: Record, opt: Adam, s: Train
     return float(np.mean(losses))
 
 
+def over_budget(s: TrainingSettings, t0: float, c0: float) -> str:
+    """Which budget is spent (\"\" when none): the wall clock since ``t0`` (``time.perf_counter``) against
+    ``s.time_budget_s``, the process's CPU time since ``c0`` (``time.process_time``) against ``s.cpu_budget_s``."""
+    if s.time_budget_s is not None and time.perf_counter() - t0 >= s.time_budget_s:
+        return f"time budget {s.time_budget_s:g} s"
+    if s.cpu_budget_s is not None and time.process_time() - c0 >= s.cpu_budget_s:
+        return f"CPU-time budget {s.cpu_budget_s:g} s"
+    return ""
+
+
+def y_range(rec: Record, y: np.ndarray, averaged: bool) -> tuple[float, float]:
+    """(min, max) of the training part's output in model units: of y (N,), or of the record's mean period when
+    ``averaged`` (:func:`periodic_mean`)."""
+    part = rec.scaler.output_values(rec.y[: rec.split].cpu().numpy()) if averaged else y[: rec.split]
+    return float(np.min(part)), float(np.max(part))
+
+
 def train(
     y: np.ndarray,
     U: np.ndarray,
@@ -223,6 +282,7 @@ def train(
     t0: float,
 ) -> NeuralSSFitted:
     """Fit the model on y (N,), U (N, n_u) (model units) as the module docstring describes."""
+    c0 = time.process_time()
     rec = prepare(y, U, s)
     net, enc, lin, cands = initial_model(rec, s)
     hold_y, hold_u = (rec.y[rec.split :], rec.u[rec.split :]) if rec.split < len(rec.y) else (rec.y, rec.u)
@@ -247,8 +307,9 @@ def train(
         if done:
             early, message = True, f"early stop after epoch {epoch}: {s.patience} epochs without improvement"
             break
-        if s.time_budget_s is not None and time.perf_counter() - t0 >= s.time_budget_s:
-            early, message = True, f"time budget {s.time_budget_s:g} s reached after epoch {epoch}"
+        budget = over_budget(s, t0, c0)
+        if budget:
+            early, message = True, f"{budget} reached after epoch {epoch}"
             break
     stop.restore()
     progress.finish(message)
@@ -263,6 +324,7 @@ def train(
         fit_time_s=time.perf_counter() - t0,
         threads=torch.get_num_threads(),
         device=str(s.device),
+        cpu_time_s=time.process_time() - c0,
     )
     linear = {
         "order": lin.order,
@@ -275,7 +337,7 @@ def train(
         scaler=rec.scaler,
         input_names=input_names,
         output_name=output_name,
-        y_range=(float(np.min(y[: rec.split])), float(np.max(y[: rec.split]))),
+        y_range=y_range(rec, y, s.average_period > 0),
         hyper=hyper,
         name=name,
         linear=linear,

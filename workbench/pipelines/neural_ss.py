@@ -110,6 +110,13 @@ class SimulationTraining(Part):
         Held-out tail of the record for the order choice and early stopping, in [0, 1) (0: the training part).
     time_budget_s : float or None
         Wall-clock budget of the fit, s: training stops after the epoch that reaches it (None: none).
+    cpu_budget_s : float or None
+        CPU-time budget of the fit (``time.process_time`` of the fitting process, s): training stops after the
+        epoch that reaches it (None: none). Unlike the wall clock it does not count other processes' time.
+    average_period : int
+        Samples per period of a periodic record in steady state (0: none). The training part's whole periods
+        are averaged into one (output noise std / √n for n periods; a partial period left before the held-out
+        tail is dropped), and its subsections wrap around that period; the held-out tail stays as recorded.
     """
 
     horizon: int = 50
@@ -122,6 +129,8 @@ class SimulationTraining(Part):
     patience: int = 10
     validation_fraction: float = 0.2
     time_budget_s: float | None = 600.0
+    cpu_budget_s: float | None = None
+    average_period: int = 0
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -131,8 +140,10 @@ class SimulationTraining(Part):
         positive(self.lr_final, "lr_final")
         positive(self.clip, "clip")
         fraction(self.validation_fraction, "validation_fraction")
-        if self.time_budget_s is not None:
-            positive(self.time_budget_s, "time_budget_s")
+        for key in ("time_budget_s", "cpu_budget_s"):
+            if getattr(self, key) is not None:
+                positive(getattr(self, key), key)
+        integer(self.average_period, "average_period", 0)
 
 
 class NeuralSSPipeline(ArrayFit):
