@@ -8,7 +8,7 @@ Composed of three parts, like the polynomial pipelines (:mod:`workbench.pipeline
   the held-out tail;
 - :class:`Networks`: the residual networks f, h and the encoder;
 - :class:`SimulationTraining`: truncated simulation-error training (subsections, Adam, clipping, cosine decay,
-  early stopping on the held-out free run, time budget).
+  early stopping on the held-out free run, wall-clock and CPU-time budgets, period averaging).
 
 The model and its training live in :mod:`workbench.neural` (torch, imported when a fit starts: building or
 validating a configuration never imports torch).
@@ -88,7 +88,7 @@ class Networks(Part):
 class SimulationTraining(Part):
     """Training on the truncated simulation error (:mod:`workbench.neural.training`). The defaults are a small
     size for the default damper record (1,500 samples: 600 Adam steps); ``experiment=bouc_wen_neural`` sets the
-    full size (T = 100, batches of 128, 10,000 steps).
+    full size (T = 100, batches of 128, 25,000 steps on the mean period of the oscillator's record).
 
     Parameters
     ----------
