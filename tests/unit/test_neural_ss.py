@@ -212,6 +212,7 @@ def test_averaged_record_trains_on_the_mean_period_and_holds_out_the_tail_as_rec
         u, y, scaling="none"
     )
     assert fitted.training_.success and fitted.y_range[1] <= y.max()
+    assert "trained on the mean of the training record's periods of 100 samples" in fitted.describe().text
 
 
 def test_cpu_time_budget_stops_training_after_the_epoch_that_spends_it():

@@ -314,6 +314,9 @@ class NeuralSSFitted:
             f"{nx} states, {H} tanh units in f and in h, {self.n_parameters} parameters (encoder {self.n_encoder_parameters}"
             f" from the past {self.encoder.na} outputs and {self.encoder.nb} inputs)"
         )
+        period = self.hyper.get("training", {}).get("average_period", 0)
+        if period:
+            text += f"; trained on the mean of the training record's periods of {period} samples"
         md = "\n".join(
             [
                 "### Neural state-space model (simulation-error training, encoder)",
