@@ -2,10 +2,10 @@
 # The neural state-space model at full size on the Noël & Schoukens (2016) Bouc–Wen benchmark (docs/design.md,
 # "Neural state-space baseline"): 3 states, 16 tanh units in f and h (244 parameters), an encoder from the past
 # 15 outputs and inputs, subsections of T = 100 in batches of 128, Adam 3e-3 with clipping, warm-up and cosine
-# decay over 500 epochs of 100 steps, trained on the mean of the first three identification periods
+# decay over 250 epochs of 100 steps, trained on the mean of the first three identification periods
 # (average_period: noise std 8e-6 / √3 m; subsections wrap around the period), the full free run of the fourth
 # (validation_fraction 0.25, as recorded) scored after each epoch, the best kept. A step costs ~14 ms of one
-# core (the compiled rollout), so the schedule takes ~12 min of CPU; cpu_budget_s (15 min) only guards it.
+# core (the compiled rollout), so the schedule takes ~6 min of CPU; cpu_budget_s (15 min) only guards it.
 # Settings from the issue's prototype; lr 3e-3 (not 1e-3) and the epochs chosen on the validation period,
 # never on the test sets (multisine_test, sine_sweep). Measured (issue 33, seeds 0-2): see the branch's report.
 defaults:
@@ -20,10 +20,10 @@ catalog:
       horizon: 100
       batch_size: 128
       batches_per_epoch: 100
-      epochs: 500
+      epochs: 250
       lr: 3.0e-3
       lr_final: 1.0e-5
-      patience: 500
+      patience: 250
       validation_fraction: 0.25
       time_budget_s: 3600
       cpu_budget_s: 900
