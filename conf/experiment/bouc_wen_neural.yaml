@@ -6,8 +6,11 @@
 # (average_period: noise std 8e-6 / √3 m; subsections wrap around the period), the full free run of the fourth
 # (validation_fraction 0.25, as recorded) scored after each epoch, the best kept. A step costs ~14 ms of one
 # core (the compiled rollout), so the schedule takes ~6 min of CPU; cpu_budget_s (15 min) only guards it.
-# Settings from the issue's prototype; lr 3e-3 (not 1e-3) and the epochs chosen on the validation period,
-# never on the test sets (multisine_test, sine_sweep). Measured (issue 33, seeds 0-2): see the branch's report.
+# Settings from the issue's prototype; lr 3e-3 (not 1e-3) chosen on the validation period (2-min runs: 1.75e-5 vs
+# 2.13e-5 m), the epochs sized to the time at hand (not tuned); never on the test sets. Measured (issue 33; seeds 0/1/2, one core shared with other
+# jobs, training CPU 349/310/346 s): validation RMSE 1.03e-5/8.9e-6/1.01e-5 m (noise std 8e-6 included),
+# multisine_test 7.4e-6/6.7e-6/7.4e-6 m (median 7.4e-6; before: 1.30/1.33/1.22e-5 after 63-93 epochs of the old
+# recipe), sine_sweep 1.02e-5/7.0e-6/1.60e-5 m. The issue's target (median 5.0e-6 within 15 min) is not reached.
 defaults:
   - override /data: bouc_wen
   - override /system: noel_schoukens_2016
