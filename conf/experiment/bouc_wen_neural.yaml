@@ -32,7 +32,7 @@ catalog:
       validation_fraction: 0.25
       time_budget_s: 3600
       cpu_budget_s: 900
-      average_period: ${data.samples_per_period}
+      average_period: ${data.multisine.samples_per_period}
 pipeline_timeout_s: 3600
 analysis:
   loop_set: sine_sweep

@@ -25,14 +25,16 @@ from pathlib import Path
 import pytest
 
 WORKBENCH = Path(__file__).resolve().parents[2] / "workbench"
-#: the packages whose public definitions must all have a docstring (extend to every package as they are done)
+#: the packages whose public definitions must all have a docstring: every package of the workbench
 DOCUMENTED = [
     "analysis",
     "app",
     "control",
     "core",
+    "data",
     "figures",
     "narx",
+    "neural",
     "pipelines",
     "rbf",
     "runs",
@@ -130,3 +132,8 @@ if __name__ == "__main__":
     print(f"{'total':12s} {total:4d}")
     for g in google_sections():
         print("google:", g)
+
+
+def test_every_package_is_checked():
+    packages = sorted(p.parent.name for p in WORKBENCH.glob("*/__init__.py"))
+    assert packages == sorted(DOCUMENTED)

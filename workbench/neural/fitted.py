@@ -16,7 +16,6 @@ predictor). Everything runs in float64 on the CPU.
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -34,44 +33,11 @@ from workbench.narx.prediction import check_steps
 from workbench.narx.steps import SelectionSteps
 from workbench.neural.equilibria import state_fixed_points
 from workbench.neural.network import DTYPE, Encoder, StateSpaceNet
+from workbench.neural.persistence import MODEL_KIND, MODEL_VERSION, from_document
+from workbench.neural.standardisation import Standardisation
 
-MODEL_KIND = "NeuralSS"
-MODEL_VERSION = 1
 #: start points per block of the k-step prediction (memory: block × k × n_x floats)
 START_BLOCK = 4096
-
-
-@dataclass(frozen=True)
-class Standardisation:
-    """ũ = (u − ``u_mean``)/``u_std`` (n_u,), ỹ = (y − ``y_mean``)/``y_std``, fitted on the training part."""
-
-    u_mean: np.ndarray
-    u_std: np.ndarray
-    y_mean: float
-    y_std: float
-
-    @classmethod
-    def fit(cls, y: np.ndarray, U: np.ndarray) -> Standardisation:
-        su, sy = U.std(axis=0), float(np.std(y))
-        return cls(U.mean(axis=0), np.where(su > 0, su, 1.0), float(np.mean(y)), sy if sy > 0 else 1.0)
-
-    def inputs(self, U: np.ndarray) -> np.ndarray:
-        return (np.asarray(U, dtype=float) - self.u_mean) / self.u_std
-
-    def outputs(self, y: np.ndarray) -> np.ndarray:
-        return (np.asarray(y, dtype=float) - self.y_mean) / self.y_std
-
-    def output_values(self, yt: np.ndarray) -> np.ndarray:
-        """Standardised outputs -> model units."""
-        return self.y_mean + self.y_std * np.asarray(yt, dtype=float)
-
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "u_mean": self.u_mean.tolist(),
-            "u_std": self.u_std.tolist(),
-            "y_mean": self.y_mean,
-            "y_std": self.y_std,
-        }
 
 
 class NeuralSSFitted:
@@ -120,18 +86,22 @@ class NeuralSSFitted:
     # -- sizes ---------------------------------------------------------------
     @property
     def n_states(self) -> int:
+        """The state order n_x (the linear part's, chosen on held-out data)."""
         return self.net.n_states
 
     @property
     def n_parameters(self) -> int:
+        """Parameters of the model: A, B, C, D, the offsets and the residual networks f, h (the encoder apart)."""
         return int(sum(p.numel() for p in self.net.parameters()))
 
     @property
     def n_encoder_parameters(self) -> int:
+        """Parameters of the encoder, used only to estimate initial states (reported apart from the model's)."""
         return int(sum(p.numel() for p in self.encoder.parameters()))
 
     @property
     def fit_time_s_(self) -> float | None:
+        """Wall-clock seconds of the fit (None for a model without a training report)."""
         return None if self.training_ is None else self.training_.fit_time_s
 
     # -- units ---------------------------------------------------------------
@@ -311,6 +281,8 @@ class NeuralSSFitted:
 
     # -- presentation, persistence --------------------------------------------
     def describe(self) -> ModelDescription:
+        """The printable form: the equations, the sizes (states, units, parameters, the encoder's window) and the
+        channel scales, as text and Markdown (:class:`~workbench.core.results.ModelDescription`)."""
         nx, H = self.n_states, self.net.f.hidden
         text = (
             f"neural state-space model: x(k+1) = A x + B u + f(x, u), {self.output_name}(k) = C x + D u + h(x, u); "
@@ -393,23 +365,19 @@ class NeuralSSFitted:
     def load(cls, path: str | Path, **_: Any) -> NeuralSSFitted:
         """Read a model written by :meth:`save`; every error is a ValueError naming the file (FileNotFoundError
         for a missing one)."""
-        from workbench.neural.persistence import from_document
-
         p = Path(path)
         pj = p if p.suffix == ".json" else p.with_name(p.name + ".json")
         if not pj.is_file():
             raise FileNotFoundError(f"neural state-space model file {pj} does not exist")
         try:
-            return from_document(read_json(pj))
+            return from_document(read_json(pj), cls)
         except ValueError as exc:
             raise ValueError(f"{pj}: {exc}") from None
 
     @classmethod
     def from_dict(cls, d: Mapping[str, Any]) -> NeuralSSFitted:
         """Rebuild from :meth:`document` (ValueError naming the bad field)."""
-        from workbench.neural.persistence import from_document
-
-        return from_document(d)
+        return from_document(d, cls)
 
     def __repr__(self) -> str:
         return (

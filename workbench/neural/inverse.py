@@ -37,6 +37,7 @@ class Layer:
 
     @classmethod
     def of(cls, net: Residual, n_in: int) -> Layer:
+        """The weights of ``net`` (a :class:`~workbench.neural.network.Residual` reading ``n_in`` values) as arrays."""
         if not net.hidden:
             return cls(np.zeros((0, n_in)), np.zeros(0), np.zeros((net.n_out, 0)))
         with torch.no_grad():

@@ -46,6 +46,7 @@ class LinearModel:
 
     @property
     def order(self) -> int:
+        """The order n: the number of denominator coefficients (and of states of the realisation)."""
         return int(self.a.shape[0])
 
     def simulate(self, u: np.ndarray) -> np.ndarray:
@@ -68,6 +69,7 @@ class LinearModel:
         return A, B, C, self.b[:, :1].T.copy(), bx
 
     def stable(self) -> bool:
+        """Whether every pole lies inside the unit circle (spectral radius below :data:`MAX_RADIUS`)."""
         return spectral_radius(self.a) < MAX_RADIUS
 
 

@@ -68,10 +68,12 @@ class StateSpaceNet(nn.Module):
 
     @property
     def n_states(self) -> int:
+        """The state dimension n_x."""
         return int(self.A.shape[0])
 
     @property
     def n_inputs(self) -> int:
+        """The number of inputs n_u."""
         return int(self.B.shape[1])
 
     def step(self, x: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

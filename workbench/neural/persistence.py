@@ -4,7 +4,7 @@ the sha256 checksum required, shapes checked against the declared sizes; pure JS
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -12,8 +12,15 @@ import torch
 from workbench.core.io import document_checksum
 from workbench.core.results import TrainingReport
 from workbench.core.scales import ChannelScales
-from workbench.neural.fitted import MODEL_KIND, MODEL_VERSION, NeuralSSFitted, Standardisation
 from workbench.neural.network import DTYPE, Encoder, StateSpaceNet
+from workbench.neural.standardisation import Standardisation
+
+if TYPE_CHECKING:
+    from workbench.neural.fitted import NeuralSSFitted
+
+#: the model document's ``kind`` and format version
+MODEL_KIND = "NeuralSS"
+MODEL_VERSION = 1
 
 
 def _int(d: Mapping[str, Any], key: str, low: int) -> int:
@@ -58,8 +65,9 @@ def _standardisation(d: Any, n_u: int) -> Standardisation:
     return Standardisation(um, us, float(ym), float(ys))
 
 
-def from_document(d: Any) -> NeuralSSFitted:
-    """The model of a document written by :meth:`NeuralSSFitted.document` (ValueError naming the bad field)."""
+def from_document(d: Any, cls: type[NeuralSSFitted]) -> NeuralSSFitted:
+    """The model (an instance of ``cls``, :class:`~workbench.neural.fitted.NeuralSSFitted`) of a document written by
+    :meth:`NeuralSSFitted.document` (ValueError naming the bad field)."""
     if not isinstance(d, Mapping) or d.get("kind") != MODEL_KIND:
         raise ValueError(f"not a {MODEL_KIND} document (kind={d.get('kind') if isinstance(d, Mapping) else None!r})")
     if d.get("version") != MODEL_VERSION:
@@ -88,7 +96,7 @@ def from_document(d: Any) -> NeuralSSFitted:
     yr = d.get("y_range")
     if not isinstance(yr, list) or len(yr) != 2:
         raise ValueError(f"y_range must be [low, high], got {yr!r}")
-    return NeuralSSFitted(
+    return cls(
         net=net,
         encoder=enc,
         scaler=_standardisation(d.get("standardisation"), m),

@@ -205,6 +205,8 @@ class Stopper:
         return {k: copy.deepcopy(m.state_dict()) for k, m in self.modules.items()}
 
     def update(self, loss: float, epoch: int) -> bool:
+        """Record the held-out ``loss`` of ``epoch`` (keeping the parameters when it is the lowest so far);
+        True when ``patience`` epochs have passed without a lower one."""
         if loss < self.best:
             self.best, self.best_epoch, self.since = loss, epoch, 0
             self.state = self._snapshot()
@@ -213,6 +215,7 @@ class Stopper:
         return self.since >= self.patience
 
     def restore(self) -> None:
+        """Load the best parameters kept into both modules."""
         for k, m in self.modules.items():
             m.load_state_dict(self.state[k])
 
@@ -281,38 +284,16 @@ def train(
     name: str,
     t0: float,
 ) -> NeuralSSFitted:
-    """Fit the model on y (N,), U (N, n_u) (model units) as the module docstring describes."""
+    """Fit the model on y (N,), U (N, n_u) (model units) as the module docstring describes (the epochs:
+    :func:`epochs_until_stop`)."""
     c0 = time.process_time()
     rec = prepare(y, U, s)
     net, enc, lin, cands = initial_model(rec, s)
-    hold_y, hold_u = (rec.y[rec.split :], rec.u[rec.split :]) if rec.split < len(rec.y) else (rec.y, rec.u)
-    opt = Adam([*net.parameters(), *enc.parameters()], lr=s.lr)
+    hold = (rec.y[rec.split :], rec.u[rec.split :]) if rec.split < len(rec.y) else (rec.y, rec.u)
     stop = Stopper({"net": net, "encoder": enc}, s.patience)
-    stop.update(free_run_mse(net, enc, hold_y, hold_u), 0)
+    stop.update(free_run_mse(net, enc, *hold), 0)
     linear_heldout = stop.best
-    state = {"step": 0, "gen": torch.Generator().manual_seed(s.seed)}
-    hist: dict[str, list[float]] = {"epoch": [], "train": [], "heldout": []}
-    progress = Progress("neural_ss training", s.epochs, logger, unit="epochs")
-    success, message, early = True, "", False
-    for epoch in range(1, s.epochs + 1):
-        tr = run_epoch(net, enc, rec, opt, s, state)
-        if not math.isfinite(tr):
-            success, message = False, f"training loss diverged in epoch {epoch}; best parameters kept"
-            break
-        ho = free_run_mse(net, enc, hold_y, hold_u)
-        for k, v in zip(hist, (epoch, tr, ho)):
-            hist[k].append(v)
-        done = stop.update(ho, epoch)
-        progress.advance(1, f"train {tr:.4g}, held-out free run {ho:.4g} (best {stop.best:.4g})")
-        if done:
-            early, message = True, f"early stop after epoch {epoch}: {s.patience} epochs without improvement"
-            break
-        budget = over_budget(s, t0, c0)
-        if budget:
-            early, message = True, f"{budget} reached after epoch {epoch}"
-            break
-    stop.restore()
-    progress.finish(message)
+    hist, success, message, early = epochs_until_stop(net, enc, rec, hold, stop, s, (t0, c0))
     report = TrainingReport(
         success=success,
         message=message or f"{s.epochs} epochs",
@@ -344,3 +325,43 @@ def train(
         loss_history={k: np.asarray(v) for k, v in hist.items()},
         training=report,
     )
+
+
+def epochs_until_stop(
+    net: StateSpaceNet,
+    enc: Encoder,
+    rec: Record,
+    hold: tuple[torch.Tensor, torch.Tensor],
+    stop: Stopper,
+    s: TrainingSettings,
+    clocks: tuple[float, float],
+) -> tuple[dict[str, list[float]], bool, str, bool]:
+    """Adam epochs (:func:`run_epoch`) with the held-out free run ``hold`` = (ỹ, ũ) scored after each, until
+    ``s.epochs``, ``patience`` epochs without improvement, the budgets from ``clocks`` = (wall ``perf_counter``,
+    CPU ``process_time`` at the start), or a diverging loss; the best parameters restored. Returns (the
+    history: epoch, train and held-out losses; success; the stop's message, "" after all epochs; stopped early)."""
+    opt = Adam([*net.parameters(), *enc.parameters()], lr=s.lr)
+    state = {"step": 0, "gen": torch.Generator().manual_seed(s.seed)}
+    hist: dict[str, list[float]] = {"epoch": [], "train": [], "heldout": []}
+    progress = Progress("neural_ss training", s.epochs, logger, unit="epochs")
+    success, message, early = True, "", False
+    for epoch in range(1, s.epochs + 1):
+        tr = run_epoch(net, enc, rec, opt, s, state)
+        if not math.isfinite(tr):
+            success, message = False, f"training loss diverged in epoch {epoch}; best parameters kept"
+            break
+        ho = free_run_mse(net, enc, *hold)
+        for k, v in zip(hist, (epoch, tr, ho)):
+            hist[k].append(v)
+        done = stop.update(ho, epoch)
+        progress.advance(1, f"train {tr:.4g}, held-out free run {ho:.4g} (best {stop.best:.4g})")
+        if done:
+            early, message = True, f"early stop after epoch {epoch}: {s.patience} epochs without improvement"
+            break
+        budget = over_budget(s, *clocks)
+        if budget:
+            early, message = True, f"{budget} reached after epoch {epoch}"
+            break
+    stop.restore()
+    progress.finish(message)
+    return hist, success, message, early
