@@ -20,6 +20,7 @@ import numpy as np
 
 from workbench.narx.equilibria import Equilibrium
 from workbench.narx.model import PolynomialNARX
+from workbench.narx.terms import Term
 
 PHI_VALUES = {"loading": 1.0, "unloading": -1.0}
 
@@ -430,8 +431,6 @@ def parameter_family(
     model: PolynomialNARX, term: str, values: Sequence[float], U: np.ndarray, y0: Sequence[float]
 ) -> np.ndarray:
     """Free runs (len(values), N) with one parameter replaced by each value (the paper's Fig. 9(b))."""
-    from workbench.narx.terms import Term
-
     t = Term.parse(term)
     if t not in model.terms:
         raise ValueError(f"term {term!r} is not in the model; terms: {[str(s) for s in model.terms]}")

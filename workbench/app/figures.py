@@ -8,7 +8,8 @@
 - several runs: the metric plots of their comparison (``runs compare``) into ``--out`` (default
   ``figures/``).
 
-matplotlib is the optional extra ``.[figures]``; without it: one line and exit 2.
+matplotlib is the optional extra ``.[figures]``; without it: one line and exit 2 (so ``workbench.figures``, which
+imports it, is imported only inside the functions that draw).
 """
 
 from __future__ import annotations
@@ -20,7 +21,9 @@ from pathlib import Path
 
 from workbench.app.config import analysis_settings, data_builder, recorded_data_config
 from workbench.app.outputs import load_run
+from workbench.app.runs import find_run
 from workbench.app.sweep_outputs import sweep_table
+from workbench.runs.comparison import comparison_table, record_rows
 from workbench.runs.index import index_location, open_index
 from workbench.runs.records import SUMMARY
 from workbench.runs.replay import check_same_data, replay
@@ -49,8 +52,6 @@ def _resolve(targets: list[str], index: str | None) -> list[Path]:
     """Run directories for ``targets`` (directories as they are, anything else through the run index)."""
     if all((Path(t) / SUMMARY).is_file() or _is_sweep(Path(t)) for t in targets):
         return [Path(t) for t in targets]
-    from workbench.app.runs import find_run
-
     path = index_location(index)
     if path is None:
         raise ValueError(f"{targets}: not run directories, and the run index is off")
@@ -93,7 +94,6 @@ def main(argv: list[str] | None = None) -> int:
             files = run_figures(dirs[0], out, formats)
         else:
             from workbench.figures import write_sweep_figures
-            from workbench.runs.comparison import comparison_table, record_rows
 
             files = write_sweep_figures(comparison_table(record_rows(dirs)), out or Path("figures"), formats=formats)
     except (ValueError, OSError) as exc:

@@ -30,10 +30,10 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from workbench.app import callbacks, claims, outputs, reproduction, tuning
-from workbench.app.config import CONF, plain, to_run_spec, tracking_options
+from workbench.app.config import CONF, moved_to, plain, to_run_spec, tracking_options
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.overrides import quote_channel_expressions
-from workbench.app.schema import register
+from workbench.app.schema import TARGETS, register
 from workbench.app.sweep_outputs import sweep_table, write_sweep_outputs
 from workbench.core.allocator import keep_freed_memory
 from workbench.core.files import MAX_TEXT_BYTES, read_input_text
@@ -374,9 +374,6 @@ def _unknown_key(exc: BaseException) -> str | None:
 def _moved_key(parent: Any, key: str, group: str) -> str:
     """`` (moved to GROUP.PART.FIELD)`` when ``parent`` is a node whose ``_target_`` class moved ``key`` into a part
     (``data.transient`` -> ``data.simulation.transient``, :func:`workbench.app.config.moved_to`), else ``""``."""
-    from workbench.app.config import moved_to
-    from workbench.app.schema import TARGETS
-
     try:
         target = parent.get("_target_") if parent is not None and hasattr(parent, "get") else None
     except Exception:  # an OmegaConf node that cannot answer: no hint

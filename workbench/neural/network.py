@@ -17,6 +17,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from workbench.neural.recursion import rollout as compiled_rollout
+
 DTYPE = torch.float64
 
 
@@ -93,9 +95,7 @@ class StateSpaceNet(nn.Module):
         (:func:`workbench.neural.recursion.rollout`), elsewhere the torch loop (:meth:`rollout_torch`)."""
         parts = self._rollout_parts(u)
         if x0.device.type == "cpu" and x0.dtype == torch.float64:
-            from workbench.neural.recursion import rollout
-
-            return rollout(parts[0], parts[1], x0, *parts[2:])
+            return compiled_rollout(parts[0], parts[1], x0, *parts[2:])
         return self._loop(x0, *parts)
 
     def rollout_torch(self, x0: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:

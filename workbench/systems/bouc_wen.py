@@ -52,6 +52,7 @@ import numpy as np
 
 from workbench.core.lazy import import_module, lazy
 from workbench.core.validation import positive, signal_1d
+from workbench.systems.excitations import Multisine, SineSweep, output_noise
 
 scipy_signal = lazy("scipy.signal")  # ~1.1 s to import: only the decimation needs it
 
@@ -437,8 +438,6 @@ class BenchmarkRecord:
 
 
 def _noisy(res: BoucWenResponse, keep: slice, noise_std: float, rng: Any, description: str) -> BenchmarkRecord:
-    from workbench.systems.excitations import output_noise
-
     y = res.y[keep]
     noise = output_noise(y.shape[0], noise_std, rng) if noise_std > 0 else np.zeros_like(y)
     return BenchmarkRecord(
@@ -472,8 +471,6 @@ def multisine_record(
     Output noise of std ``noise_std`` (:data:`TRAINING_NOISE_STD` for training
     data) needs an explicit ``rng`` (Generator or seed). ``progress``: see :func:`integrate`.
     """
-    from workbench.systems.excitations import Multisine
-
     if not isinstance(excitation, Multisine):
         raise ValueError(f"excitation must be a Multisine, got {type(excitation).__name__}")
     if (
@@ -508,8 +505,6 @@ def sweep_record(
     """Response from rest to a :class:`~workbench.systems.excitations.SineSweep` (exact at the
     fine rate, continued for :data:`GUARD` samples past the end, which are dropped); ``progress``: see
     :func:`integrate`."""
-    from workbench.systems.excitations import SineSweep
-
     if not isinstance(sweep, SineSweep):
         raise ValueError(f"sweep must be a SineSweep, got {type(sweep).__name__}")
     res = simulate_fine(
