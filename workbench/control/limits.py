@@ -4,8 +4,11 @@ from __future__ import annotations
 
 import math
 import numbers
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
 
 #: status of a controlled step: the command reaches the target / it is held at an amplitude or rate limit
 #: because the exact solution lies beyond it / no admissible command reaches the target and the best one
@@ -82,3 +85,19 @@ class ActuatorLimits:
         d = self.rate * dt
         prev = min(max(previous, self.lo), self.hi)
         return max(self.lo, prev - d), min(self.hi, prev + d)
+
+
+def bound_inputs(
+    channels: Sequence[str], command: str, inputs: Mapping[str, Any], scale: Mapping[str, float]
+) -> np.ndarray:
+    """The model-unit input matrix (N, len(channels)) of a record's other channels (``inputs``: channel -> (N,)
+    physical values, model value = physical / ``scale``), the command's column zero (it is solved for);
+    ValueError naming the channels ``inputs`` lacks."""
+    others = [ch for ch in channels if ch != command]
+    missing = [ch for ch in others if ch not in inputs]
+    if missing:
+        raise ValueError(f"inputs lack channel(s) {missing}; the model reads {others}")
+    n = len(np.asarray(inputs[others[0]])) if others else 0
+    return np.column_stack(
+        [np.asarray(inputs[ch], float) / scale[ch] if ch in inputs else np.zeros(n) for ch in channels]
+    )

@@ -7,7 +7,7 @@ from typing import Any
 
 import numpy as np
 
-from workbench.control.limits import REACHED, SATURATED, UNREACHABLE, channel_scales
+from workbench.control.limits import REACHED, SATURATED, UNREACHABLE, bound_inputs, channel_scales
 from workbench.control.polynomial import command_channels
 from workbench.rbf.fitted import RBFFitted
 from workbench.rbf.inverse import CommandMap, single_thread
@@ -48,14 +48,7 @@ class RBFInverse:
 
     def bind(self, inputs: Mapping[str, Any]) -> RBFInverse:
         """The other input channels over a record (physical, (N,) each); returns self."""
-        others = [ch for ch in self.input_names if ch != self.command]
-        missing = [ch for ch in others if ch not in inputs]
-        if missing:
-            raise ValueError(f"inputs lack channel(s) {missing}; the model reads {others}")
-        n = len(np.asarray(inputs[others[0]])) if others else 0
-        self._U = np.column_stack(
-            [np.asarray(inputs[ch], float) / self.scale[ch] if ch in inputs else np.zeros(n) for ch in self.input_names]
-        )
+        self._U = bound_inputs(self.input_names, self.command, inputs, self.scale)
         return self
 
     @property

@@ -14,7 +14,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from workbench.core.params import constructor_params, params_repr, set_constructor_params
+from workbench.core.parts import ComposedParams
 from workbench.core.scales import ChannelScales
 from workbench.core.validation import integer, positive_number
 from workbench.data import Dataset
@@ -183,7 +183,7 @@ def validation_choice(
     )
 
 
-class PolynomialPipeline(ArrayPipeline):
+class PolynomialPipeline(ArrayPipeline, ComposedParams):
     """What the polynomial pipelines share: constructor parameters stored as given (scikit-learn style), parts
     (:mod:`workbench.pipelines.parts`) as nested parameters, one check of every parameter before a fit.
 
@@ -254,41 +254,6 @@ class PolynomialPipeline(ArrayPipeline):
             models, split, selection.criterion, selection.chosen_size - 1, train, self.selection.choice_rtol
         )
         return selection.with_size(int(choice.sizes[choice.chosen])), choice
-
-    def get_params(self, deep: bool = True) -> dict[str, Any]:
-        """Constructor parameters in signature order; ``deep``: also ``part__field`` for every part's field."""
-        params = constructor_params(self)
-        if deep:
-            for key, value in list(params.items()):
-                if isinstance(value, Part):
-                    params.update({f"{key}__{k}": v for k, v in value.get_params().items()})
-        return params
-
-    def set_params(self, **params: Any) -> PolynomialPipeline:
-        """Set constructor parameters by name and part fields as ``part__field`` (unknown names and bad values
-        -> ValueError naming them); returns ``self``."""
-        nested: dict[str, dict[str, Any]] = {}
-        flat = {}
-        for key, value in params.items():
-            part, sep, sub = key.partition("__")
-            if sep:
-                nested.setdefault(part, {})[sub] = value
-            else:
-                flat[key] = value
-        allowed = list(self.get_params(deep=True))
-        unknown = sorted(k for k in params if "__" in k and k not in allowed)
-        if unknown:
-            raise ValueError(f"{type(self).__name__}: unknown parameter(s) {unknown}; allowed: {allowed}")
-        set_constructor_params(self, flat)
-        for part, sub in nested.items():
-            try:
-                setattr(self, part, getattr(self, part).replace(**sub))
-            except ValueError as exc:
-                raise ValueError(f"{part}__{exc}") from None
-        return self
-
-    def __repr__(self) -> str:
-        return params_repr(self)
 
     def check_params(self) -> None:
         """ValueError naming the parameter (``ylag``, ``selection``, …) for a bad value; runs first in ``fit``
