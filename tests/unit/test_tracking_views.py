@@ -242,11 +242,15 @@ def test_diverged_run_stops_at_its_divergence_sample_and_is_marked(bounded, tmp_
         assert view.properties["PlotLegend"].corner.as_arrow_array().to_pylist() == [2]  # RightTop
         (xr,) = view.properties["TimeAxis"].view_range.as_arrow_array().to_pylist()
         assert xr["start"] == 0 and (n - 1) / xr["end"] <= 1.0 - f + 1e-9 and xr["end"] > n - 1
-    # the legends' nominal height fits their plots (one entry a series: the default run's nine in the output
-    # view, measured and six free runs and two overlays, need 223 of its 314 px)
-    total = sum(bp.RUN_ROWS)
-    assert R.legend_share(9, bp.plot_px(bp.RUN_ROWS[0], total)) < 0.75
-    assert R.legend_share(7, bp.plot_px(bp.RUN_ROWS[1], total)) < 0.85
+    # the legends' nominal height fits their plots (one entry a series): the default run's ten in the output view
+    # (measured, seven free runs, two overlays) within RUN_ROWS' share; the oscillator's twelve (four overlays)
+    # get a taller view, the channels what is left
+    for out_rows, err_rows in ((10, 7), (12, 7), (3, 2)):
+        px = bp.right_column_px(out_rows, err_rows, 3)
+        assert sum(px) == pytest.approx(bp.CONTENT_PX) or px[2] == bp.MIN_CHANNEL_PX
+        for rows, h in ((out_rows, px[0]), (err_rows, px[1])):
+            assert R.legend_share(rows, h - bp.VIEW_CHROME_PX) <= bp.LEGEND_FIT + 1e-12
+    assert bp.right_column_px(3, 2, 3) == pytest.approx([bp.CONTENT_PX * r / 9 for r in bp.RUN_ROWS])  # short: shares
     assert (
         P.diverged(P.simulated(PIPE, SET)) in out_view.contents and P.diverged(P.error(PIPE, SET)) in err_view.contents
     )

@@ -42,7 +42,12 @@ Bounds = tuple[float, float, float, float]  # x0, x1, y0, y1 (display, y down)
 # estimated from (a bigger window leaves the legend more room, never less)
 CONTENT_PX = 810.0  # window minus the top bar, the tab bar and the collapsed time panel
 VIEW_CHROME_PX = 46.0  # a view's title bar and its x-axis labels
-RUN_ROWS = (4, 3, 2)  # output, error, channels in a set tab's right column (legends of ~10 and ~8 entries)
+RUN_ROWS = (4, 3, 2)  # output, error, channels in a set tab's right column, at least (legends of ~10 and ~8 entries)
+#: the share of a time-series plot's height the viewer gives its legend at most (measured: ~0.78); a longer legend
+#: is cut off, so a view with more entries gets the height they need (:func:`right_column_px`)
+LEGEND_FIT = 0.75
+#: the least height of the channels' row beside a tall output view (logical px)
+MIN_CHANNEL_PX = 120.0
 WINDOW_PX = 1600.0  # the screenshots' window width
 Y_AXIS_PX = 60.0  # a time-series view's y-axis labels and frame
 #: the longest view title that the 1600×900 screens show whole in a view a third of the window wide; what
@@ -171,6 +176,24 @@ def plot_px(share: float, total: float) -> float:
     return max(60.0, CONTENT_PX * share / total - VIEW_CHROME_PX)
 
 
+def legend_view_px(rows: int) -> float:
+    """The height (logical px) of a time-series view whose legend of ``rows`` entries fits its plot."""
+    return (rows * R.LEGEND_ROW_PX + R.LEGEND_PAD_PX) / LEGEND_FIT + VIEW_CHROME_PX
+
+
+def right_column_px(out_rows: int, err_rows: int, n_views: int) -> list[float]:
+    """Heights (logical px, used as row shares) of a set tab's right column: the output view, the error view and,
+    when ``n_views`` is 3, the channels' row — :data:`RUN_ROWS` of the content height, the first two raised to fit
+    legends of ``out_rows`` and ``err_rows`` entries (:func:`legend_view_px`), the channels keeping what is left
+    (at least :data:`MIN_CHANNEL_PX`)."""
+    base = RUN_ROWS[:n_views]
+    px = [CONTENT_PX * b / sum(base) for b in base]
+    px[0], px[1] = max(px[0], legend_view_px(out_rows)), max(px[1], legend_view_px(err_rows))
+    if n_views == 3:
+        px[2] = max(MIN_CHANNEL_PX, CONTENT_PX - px[0] - px[1])
+    return px
+
+
 def loop_view(
     set_name: str, plane: str, pipelines: Sequence[str], name: str | None = None, bounds: Bounds | None = None
 ) -> rrb.Spatial2DView:
@@ -264,7 +287,7 @@ def set_tab(layout: RunLayout, set_name: str) -> rrb.Container:
         views = [loop_view(set_name, v.plane, v.curves, v.title, v.bounds) for v in planes]
         if views:
             cols.append(rrb.Vertical(*views))
-    cols.append(rrb.Vertical(*right, row_shares=list(RUN_ROWS[: len(right)])))
+    cols.append(rrb.Vertical(*right, row_shares=right_column_px(len(out_contents), len(err_contents), len(right))))
     return rrb.Horizontal(*cols, column_shares=[2, 3][: len(cols)] if len(cols) == 2 else None, name=set_name)
 
 
