@@ -11,7 +11,7 @@ ELS), the same model both ways (``tests/integration/test_model_deliverable.py`` 
 - reference ``cli``: what ``runs.run`` does, ``pipeline.fit(bundle.identification)`` on the scaled
   record inside the run's ``blas_threads(1)`` block: ``ratio_to_cli`` = min CPU(target) / min CPU(cli) is
   gated, ``meets_target`` says whether it is at most 1.2;
-- information: ``unlimited``, the same fit without any limit (BLAS at ``os.cpu_count()`` threads: what a
+- information: ``unlimited``, the same fit without any limit (``fit_dataset``, BLAS at ``os.cpu_count()`` threads: what a
   library fit did before), timed after the gated rounds (its spinning BLAS threads would otherwise bill the
   next call's CPU time), its wall time over the target's (``unlimited_over_library_wall``).
 
@@ -61,7 +61,7 @@ def test_bench_library_fit_from_arrays(benchmark, interleaved, rounds, records, 
 
     scaled, raw = records
     U, y = raw.input_matrix, raw.output
-    unwrapped = ClassicalPipeline.fit.__wrapped__
+    unwrapped = ClassicalPipeline.fit_dataset  # the fit without fit()'s thread limit
 
     def library():
         return ClassicalPipeline().fit(U, y, dt=raw.dt, inputs=INPUTS, output=OUTPUT, units=UNITS)
