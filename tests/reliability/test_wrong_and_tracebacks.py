@@ -497,3 +497,30 @@ def test_a_memory_limit_is_reported_as_one_and_not_as_a_missing_library():
     if r.returncode == 0:
         pytest.skip("numba loads within 1.5 GB of address space on this machine")
     assert "MemoryError" in r.stderr and "ulimit -v 1464843 kB" in r.stderr, r.stderr[-2000:]
+
+
+def test_an_error_raised_while_handling_ctrl_c_is_the_interruption(monkeypatch, capsys):
+    """Ctrl-C during Hydra's composition once ended in OmegaConf's cleanup raising AttributeError on a half-built
+    node (a traceback, exit 1, on a loaded machine): an exception whose context is a KeyboardInterrupt is the
+    interruption, one line and exit 130."""
+    import hydra
+
+    from workbench.app import main as app_main
+
+    def composing(**_):
+        def run(task):
+            def go():
+                try:
+                    raise KeyboardInterrupt
+                except KeyboardInterrupt:
+                    raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'") from None
+
+            return go
+
+        return run
+
+    monkeypatch.setattr(hydra, "main", composing)
+    monkeypatch.setattr("sys.argv", ["experiments/compare.py"])
+    assert app_main._hydra_main("compare", lambda cfg, status: None) == 130
+    assert capsys.readouterr().err.strip() == "interrupted"
+    assert not app_main.interrupted_by_ctrl_c(ValueError("x"))

@@ -448,6 +448,9 @@ def _hydra_main(config_name: str, task: Any) -> int:
             _error(str(exc))
             status.report(2)
         except Exception as exc:
+            if interrupted_by_ctrl_c(exc):  # Ctrl-C inside a library's cleanup, which raised its own error on top
+                _interrupted(KeyboardInterrupt(), status)
+                return status.code
             message = None if full else _user_error(exc)
             if message is None:
                 raise
@@ -456,6 +459,20 @@ def _hydra_main(config_name: str, task: Any) -> int:
         finally:
             _finish(status)
     return status.code
+
+
+def interrupted_by_ctrl_c(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while a KeyboardInterrupt was being handled (its ``__context__``/``__cause__``
+    chain holds one): a Ctrl-C during Hydra's composition can end in OmegaConf's ``flag_override`` cleanup
+    raising ``AttributeError`` on a half-built node, which is the interruption, not a bug to show."""
+    seen: set[int] = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        seen.add(id(e))
+        e = e.__cause__ or e.__context__
+    return False
 
 
 @contextlib.contextmanager
