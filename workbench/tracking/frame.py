@@ -143,20 +143,28 @@ def log_plane_frame(
     _log_tick_values(rec, root, sx, sy, xt, yt)
     _log_axes_and_labels(rec, root, sx, sy, x_label, y_label)
     if legend:
-        pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-        rec.log(
-            f"{root}/{LEGEND}",
-            rr.Points2D(
-                pos,
-                radii=[0.025 * min(sx, sy)] * len(legend),
-                colors=[_rgba(c) for _, c in legend],
-                labels=[n for n, _ in legend],
-                show_labels=True,
-                draw_order=20.0,
-            ),
-            static=True,
-        )
+        log_legend(rec, f"{root}/{LEGEND}", fr, sx, sy, legend)
     return fr
+
+
+def log_legend(
+    rec: rr.RecordingStream, path: str, fr: Frame, sx: float, sy: float, items: Sequence[tuple[str, Sequence[int]]]
+) -> None:
+    """The legend column of the frame ``fr``: a dot in each item's colour with its name, at the frame's legend
+    positions (pre-multiplied by the plane's scales ``sx``, ``sy``), at ``path``."""
+    pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
+    rec.log(
+        path,
+        rr.Points2D(
+            pos,
+            radii=[0.025 * min(sx, sy)] * len(items),
+            colors=[_rgba(c) for _, c in items],
+            labels=[n for n, _ in items],
+            show_labels=True,
+            draw_order=20.0,
+        ),
+        static=True,
+    )
 
 
 def _log_box_and_grid(rec: rr.RecordingStream, root: str, sx: float, sy: float, xt: list, yt: list) -> None:

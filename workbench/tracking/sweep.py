@@ -40,7 +40,7 @@ from workbench.runs.sweep import SEED_KEYS, aggregate, to_markdown
 from workbench.tracking import blueprint as bp
 from workbench.tracking import paths as P
 from workbench.tracking import ranges as R
-from workbench.tracking.frame import frame_layout
+from workbench.tracking.frame import frame_layout, log_legend
 from workbench.tracking.options import APPLICATION_ID
 from workbench.tracking.recording import save_atomically
 from workbench.tracking.style import CLUSTER_PALETTE, MEASURED_COLOR, _rgba, log_marker, pipeline_colors, viewer_safe
@@ -486,19 +486,7 @@ def _log_loop_legends(
         for p in table.pipelines:
             items = loop_legend(table, jobs, labels, run_colors, s, p)
             fr = frame_layout([n for n, _ in items])
-            pos = [[fr.legend_x * sx, y * sy] for y in fr.legend_y]
-            rec.log(
-                P.loop_legend(s, planes[s], p),
-                rr.Points2D(
-                    pos,
-                    radii=[0.025 * min(sx, sy)] * len(items),
-                    colors=[_rgba(col) for _, col in items],
-                    labels=[n for n, _ in items],
-                    show_labels=True,
-                    draw_order=20.0,
-                ),
-                static=True,
-            )
+            log_legend(rec, P.loop_legend(s, planes[s], p), fr, sx, sy, items)
             frames[(s, p)] = fr
     return frames
 
