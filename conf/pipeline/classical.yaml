@@ -17,6 +17,8 @@ selection:               # FROLSSelection: ERR ordering of up to n_terms terms, 
   choice: validation     # validation: size by free-run error on the held-out last 20 % (criterion reported beside); criterion: AIC alone
   holdout: 0.2
   choice_rtol: 0.05       # the smallest bounded model within 5 % of the best held-out free-run RRSE (0: the best)
+  edge_limit: 0.0         # no edge test (cluster, sem: 10): the damper's classical models meet the k-step criterion without it (0 of 20
+                          # set-runs fail) and lose accuracy with it (seeds 0-4, worst loading-unloading RRSE 0.57 -> 1.07; docs/results.md)
 estimator:               # Estimator: extended least squares
   method: els
   n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow

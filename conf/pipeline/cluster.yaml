@@ -19,6 +19,7 @@ selection:               # ClusterSelection: the term-cluster rule
   choice: validation     # validation: size by free-run error on the held-out last 20 % (criterion reported beside); criterion: AIC alone
   holdout: 0.2
   choice_rtol: 0.05       # the smallest bounded model within 5 % of the best held-out free-run RRSE (0: the best)
+  edge_limit: 10.0        # a bounded candidate: k-step growth on the stress record (inputs x 1.5) <= 10x that inside the data (0: off)
 estimator:               # Estimator: extended least squares
   method: els
   n_noise_terms: 3       # ELS noise terms e(k-1..k-3): all that noise_lag 3, noise_degree 1 allow
@@ -28,3 +29,4 @@ refinement:              # Refinement: safeguarded simulation-error refinement (
   ridge: 0.0
   stress: 1.5            # a refined model must stay bounded with the continuous identification inputs x 1.5 (0: no safeguard)
   shooting: 100          # multi-step objective: plus free runs of 100-sample segments from measured outputs (0: free run alone)
+  edge_limit: 10.0       # and its k-step growth on the stress record <= max(10, the start's) x that inside the data (0: off)

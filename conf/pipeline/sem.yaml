@@ -16,5 +16,6 @@ selection:               # SEMSelection
   choice: validation     # validation: the search's model with the best free run on the held-out last 20 %; criterion: AIC alone
   holdout: 0.2
   choice_rtol: 0.05       # the smallest bounded model within 5 % of the best held-out free-run RRSE (0: the best)
+  edge_limit: 10.0        # a bounded candidate: k-step growth on the stress record (inputs x 1.5) <= 10x that inside the data (0: off)
 refinement:
   mode: none

@@ -8,6 +8,7 @@ import pytest
 
 from workbench.narx import PolynomialNARX
 from workbench.narx.choice import CHOICE_RTOL, choose_on_record
+from workbench.narx.stability import AMPLIFICATION_LIMIT
 from workbench.pipelines import ClassicalPipeline
 from workbench.pipelines.parts import Estimator, FROLSSelection
 from workbench.systems.examples import KNOWN_TERMS, known_structure_data
@@ -100,3 +101,31 @@ def test_choice_skips_a_candidate_that_blows_up_from_measured_starts():
     assert list(choice.bounded) == [True, False] and choice.chosen == 0
     with pytest.raises(ValueError, match="held-out record has 2 samples"):
         choose_on_record([calm], U[:2], y[:2], criterion="aic", criterion_index=0, record="test")
+
+
+def _edge_candidate(b: float) -> PolynomialNARX:
+    """y(k) = 0.5 y(k-1) - b y(k-1)·a(k-1) + v(k-1) with a = |v|: the damper's F·|v| term; its multiplier
+    0.5 - b|v| leaves the unit circle at |v| > 1.5 / b."""
+    return PolynomialNARX("y", ["v", "a"], ["y(k-1)", "y(k-1)*a(k-1)", "v(k-1)"], [0.5, -b, 1.0])
+
+
+def test_choice_refuses_a_candidate_whose_predictions_blow_up_just_outside_the_data():
+    # the record is the edgy candidate's own output (held-out RRSE 0) with |v| <= 1, where its multiplier stays
+    # within 0.5 - 1.2 = -0.7; on the stress record (inputs x 1.5) it reaches -1.3 for stretches of each cycle:
+    # a perturbation grows 28x within the horizon there (1x inside the data), though the free run stays bounded
+    k = np.arange(600)
+    v = np.sin(2 * np.pi * k / 100)
+    U = np.column_stack([v, np.abs(v)])
+    calm, edgy = _edge_candidate(0.4), _edge_candidate(1.2)
+    y = edgy.simulate(U, [0.0]).y
+    kw = {"criterion": "aic", "criterion_index": 1, "record": "test", "stress": (1.5 * U, y), "stress_reference": U}
+    choice = choose_on_record([calm, edgy], U[400:], y[400:], **kw)
+    assert choice.free_run_rrse[1] < 1e-12 < choice.free_run_rrse[0]
+    assert np.all(np.isfinite(choice.stress_peak))
+    assert choice.amplification[0] == pytest.approx(1.0) and choice.amplification[1] > 20.0
+    assert list(choice.bounded) == [True, False] and choice.chosen == 0
+    assert choice.to_dict()["amplification_limit"] == AMPLIFICATION_LIMIT
+    off = choose_on_record([calm, edgy], U[400:], y[400:], amplification_limit=0.0, **kw)
+    assert list(off.bounded) == [True, True] and off.chosen == 1
+    with pytest.raises(ValueError, match="stress_reference"):
+        choose_on_record([calm], U, y, criterion="aic", criterion_index=0, record="test", stress=(U, y))

@@ -13,6 +13,7 @@ from workbench.narx import Term
 from workbench.narx import refine as refinement
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import refine_simulation, safeguarded_refinement, stress_inputs, stress_peak
+from workbench.narx.stability import edge_amplification
 from workbench.pipelines.classical import ClassicalPipeline
 from workbench.pipelines.cluster import ClusterPipeline
 from workbench.pipelines.parts import ClusterSelection, Estimator, FROLSSelection, Refinement, SEMSelection
@@ -183,10 +184,31 @@ def test_safeguard_rejects_the_refinement_that_diverges_at_wider_inputs(damper_c
     raw = refine_simulation(start, U, y)
     assert raw.improved and stress_peak(raw.model, U_s, y, y_max) == float("inf")
     assert np.isfinite(stress_peak(start, U_s, y, y_max))
-    safe = safeguarded_refinement(start, U, y, _flags(ident, multi), max_nfev=100, ridge=0.0)
+    # the stress peak alone (edge_limit=0: the edge amplification is the next test's)
+    safe = safeguarded_refinement(start, U, y, _flags(ident, multi), max_nfev=100, ridge=0.0, edge_limit=0.0)
     assert safe.improved and "-> accepted" in safe.message and "ridge 0: stress peak inf" in safe.message
     assert np.isfinite(stress_peak(safe.model, U_s, y, y_max))
     assert raw.free_run_rrse_after <= safe.free_run_rrse_after < safe.free_run_rrse_before
+
+
+def test_safeguard_refuses_refinements_that_amplify_perturbations_more_at_the_edge(damper_cluster):
+    """The same start: the refinement the stress peak alone accepts makes a perturbation of the
+    outputs a prediction starts from grow far more within 100 steps on the stress record than the start does
+    (its F·|v| coefficient grows); with the edge test no rung passes and the start is kept."""
+    ident, start = damper_cluster
+    U, y, flags = _record(ident)
+    U_s = stress_inputs(U, flags)
+    y_max = float(np.max(np.abs(y)))
+    start_edge = edge_amplification(start, U, y, U_s, bound=10.0 * y_max)
+    peak_only = safeguarded_refinement(start, U, y, flags, max_nfev=100, ridge=0.0, edge_limit=0.0)
+    assert peak_only.improved
+    assert edge_amplification(peak_only.model, U, y, U_s, bound=10.0 * y_max) > 100.0 * start_edge
+    safe = safeguarded_refinement(start, U, y, flags, max_nfev=100, ridge=0.0)
+    assert not safe.improved and "no refinement passes, start kept" in safe.message
+    assert np.array_equal(safe.model.theta, safe.start.theta)
+    assert f"edge amplification ≤ {start_edge:.3g}" in safe.message
+    with pytest.raises(ValueError, match="edge_limit must be 0"):
+        Refinement("simulation", edge_limit=0.5)
 
 
 def test_safeguard_keeps_the_start_when_no_refinement_passes(damper_cluster, monkeypatch):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from workbench.narx import PolynomialNARX
-from workbench.narx.stability import excursion, k_step_profile, lag_part
+from workbench.narx.stability import amplification, edge_amplification, excursion, k_step_profile, lag_part
 from workbench.runs.settings import AnalysisSettings
 
 H = 100
@@ -91,3 +91,51 @@ def test_analysis_settings_refuse_a_bad_horizon_or_limit():
         AnalysisSettings(kstep_horizon=0)
     with pytest.raises(ValueError, match="analysis.kstep_excursion_limit"):
         AnalysisSettings(kstep_excursion_limit=0.5)
+
+
+# -- amplification near the data's edge --------------------------------------------------------------------
+
+
+def _edge_model(b: float) -> PolynomialNARX:
+    """y(k) = 0.5 y(k-1) - b y(k-1)·|v(k-1)| + v(k-1): ∂y(k)/∂y(k-1) = 0.5 - b|v(k-1)|, the damper's F·|v| term."""
+    return PolynomialNARX("y", ["v", "a"], ["y(k-1)", "y(k-1)*a(k-1)", "v(k-1)"], [0.5, -b, 1.0])
+
+
+def _edge_inputs(v: float, n: int = 40) -> np.ndarray:
+    """(n, 2): v alternating ±v (so |v| = v at every sample) and its absolute value a = |v|."""
+    s = np.where(np.arange(n) % 2 == 0, v, -v)
+    return np.column_stack([s, np.abs(s)])
+
+
+def test_amplification_is_the_closed_form_growth_of_a_constant_multiplier():
+    # at |v| = 1 the multiplier is 0.5 - 1.2 = -0.7 (contracting: a perturbation never exceeds its own size);
+    # at |v| = 1.5 it is 0.5 - 1.8 = -1.3: after h + 1 steps |δy| = 1.3^(h+1), the largest at h = H - 1 (the
+    # free run itself grows like 1.3^k over the 40 samples: bounded below 1e9)
+    model = _edge_model(1.2)
+    assert amplification(model, _edge_inputs(1.0), np.zeros(1), horizon=20) == pytest.approx(1.0)
+    assert amplification(model, _edge_inputs(1.5), np.zeros(1), 20, 1e9) == pytest.approx(1.3**20, rel=1e-12)
+    edge = edge_amplification(model, _edge_inputs(1.0), np.zeros(1), _edge_inputs(1.5), 20, 1e9)
+    assert edge == pytest.approx(1.3**20, rel=1e-12)
+    # a model without output lags cannot amplify; a run past the bound is inf
+    assert amplification(PolynomialNARX("y", ["v"], ["v(k-1)"], [1.0]), _edge_inputs(1.0)[:, :1], np.zeros(1)) == 1.0
+    assert amplification(model, _edge_inputs(3.0), np.zeros(1), horizon=20, bound=1e3) == np.inf
+
+
+def test_amplification_equals_finite_differences_of_perturbed_predictions():
+    # an independent check of the tangent-linear recursion on a second-order model with a cubic term: the
+    # prediction from a start whose latest output is perturbed by ε, minus the unperturbed one, over ε
+    model = PolynomialNARX(
+        "y", ["x1"], ["y(k-1)", "y(k-2)", "y(k-1)^3", "x1(k-1)"], [1.2, -0.5, -0.2, 1.0]
+    )
+    rng = np.random.default_rng(4)
+    U = 0.5 * rng.uniform(-1, 1, (80, 1))
+    H = 15
+    base = model.simulate(U, [0.0, 0.0]).y
+    eps, worst = 1e-7, 1.0
+    for t0 in range(2, 80 - H):
+        for d in (1, 2):  # perturb y(t0 - d)
+            y0 = base[t0 - 2 : t0].copy()
+            y0[2 - d] += eps
+            pert = model.simulate(U[t0 - 2 :], y0).y[2 : 2 + H]
+            worst = max(worst, float(np.max(np.abs(pert - base[t0 : t0 + H]))) / eps)
+    assert amplification(model, U, base[:2], horizon=H) == pytest.approx(worst, rel=1e-5)

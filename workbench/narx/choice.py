@@ -12,7 +12,12 @@ few hundred held-out samples do not resolve smaller differences). Bounded:
   :mod:`workbench.narx.stability`) stay within the excursion limit;
 - where a stress record is given (the identification inputs with the continuous ones scaled, as the
   refinement's safeguard builds it: :func:`workbench.narx.refine.stress_inputs`), the free run on it stays
-  within ``stress_bound``·max|y|.
+  within ``stress_bound``·max|y|, and a perturbation of the outputs a prediction starts from grows at most
+  ``AMPLIFICATION_LIMIT`` times more within the horizon along that free run than along the identification
+  record's (the edge amplification, :func:`workbench.narx.stability.edge_amplification`): the stress record
+  has no measured outputs to start k-step predictions from, and a model whose predictions blow up from
+  measured starts just outside the identification range (the damper's F(k−1)·|v(k−1)| terms at large |v|) is
+  refused there.
 
 Without a bounded candidate the smallest free-run RRSE is taken.
 """
@@ -29,7 +34,7 @@ import numpy as np
 from workbench.core.metrics import rrse
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.refine import STRESS_BOUND, stress_peak
-from workbench.narx.stability import EXCURSION_LIMIT, KSTEP_HORIZON, excursion
+from workbench.narx.stability import AMPLIFICATION_LIMIT, EXCURSION_LIMIT, KSTEP_HORIZON, edge_amplification, excursion
 
 #: the chosen model is the smallest whose held-out free-run RRSE is at most (1 + CHOICE_RTOL) × the best one's
 CHOICE_RTOL = 0.05
@@ -42,7 +47,8 @@ class ValidationChoice:
     ``sizes`` (n,): each candidate's number of terms; ``free_run_rrse`` (n,): its free-run RRSE on the record
     (inf: diverged); ``excursion`` (n,): the span of its k-step predictions (k = 1..``horizon``) over the
     measured span; ``stress_peak`` (n,): max|ŷ|/max|y| of its free run on the stress record (inf beyond the
-    bound; 0 without a stress record); ``chosen``: the index chosen; ``criterion_index``: the index an information criterion
+    bound; 0 without a stress record); ``amplification`` (n,): its edge amplification on the stress record (1
+    without one), bounded at most ``amplification_limit`` (0: not tested); ``chosen``: the index chosen; ``criterion_index``: the index an information criterion
     chose (``criterion``), reported beside; ``record``: which record was held out, in words; ``rtol``: the
     chosen model is the smallest bounded one within (1 + rtol) × the best free-run RRSE.
     """
@@ -59,11 +65,23 @@ class ValidationChoice:
     limit: float
     samples: tuple[int, int] = field(default=(0, 0))
     rtol: float = CHOICE_RTOL
+    amplification: np.ndarray | None = None
+    amplification_limit: float = AMPLIFICATION_LIMIT
+
+    def __post_init__(self) -> None:
+        if self.amplification is None:
+            object.__setattr__(self, "amplification", np.ones(len(self.sizes)))
 
     @property
     def bounded(self) -> np.ndarray:
         """(n,) the candidate's free run and k-step predictions stay bounded on the record."""
-        return np.isfinite(self.free_run_rrse) & (self.excursion <= self.limit) & np.isfinite(self.stress_peak)
+        amplified = (self.amplification_limit > 0) & (np.asarray(self.amplification) > self.amplification_limit)
+        return (
+            np.isfinite(self.free_run_rrse)
+            & (self.excursion <= self.limit)
+            & np.isfinite(self.stress_peak)
+            & ~amplified
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe record (summary.json ``selection.choice``)."""
@@ -83,6 +101,8 @@ class ValidationChoice:
             "free_run_rrse": [float(v) for v in self.free_run_rrse],
             "excursion": [float(v) for v in self.excursion],
             "stress_peak": [float(v) for v in self.stress_peak],
+            "amplification": [float(v) for v in np.asarray(self.amplification)],
+            "amplification_limit": self.amplification_limit,
             "bounded": [bool(v) for v in self.bounded],
         }
 
@@ -121,21 +141,27 @@ def choose_on_record(
     record: str,
     samples: tuple[int, int] = (0, 0),
     stress: tuple[np.ndarray, np.ndarray] | None = None,
+    stress_reference: np.ndarray | None = None,
     stress_bound: float = STRESS_BOUND,
     horizon: int = KSTEP_HORIZON,
     limit: float = EXCURSION_LIMIT,
     rtol: float = CHOICE_RTOL,
     bound_factor: float = 100.0,
+    amplification_limit: float = AMPLIFICATION_LIMIT,
 ) -> ValidationChoice:
     """The :class:`ValidationChoice` among ``models`` (n ≥ 1) on the held-out inputs ``U`` (N, n_inputs) and
     output ``y`` (N,) (module docstring); every candidate is scored from the same sample, the largest max_lag;
     a free run beyond ``bound_factor``·max|y| counts as diverged. ``stress``: (inputs (M, n_inputs), measured
     output (M,)) of the stress record, its initial conditions and max|y| from the output; ``stress_bound``
-    its bound. ``criterion``/``criterion_index``: the information criterion's choice among the same models,
+    its bound; ``stress_reference`` (M, n_inputs): the inputs it was made from (the identification inputs),
+    needed with ``stress``; ``amplification_limit`` the largest edge amplification counted as bounded (0: no
+    edge test). ``criterion``/``criterion_index``: the information criterion's choice among the same models,
     reported beside; ``record``/``samples``: which record (in words) and its samples in the identification
     record."""
     if not models:
         raise ValueError("no candidate model to choose from")
+    if stress is not None and stress_reference is None:
+        raise ValueError("a stress record needs stress_reference: the inputs it was made from")
     U = np.asarray(U, dtype=float)
     y = np.asarray(y, dtype=float)
     skip = max(m.max_lag for m in models)
@@ -143,11 +169,21 @@ def choose_on_record(
         raise ValueError(f"the held-out record has {y.shape[0]} samples, not more than the largest lag {skip} + 1")
     bound = bound_factor * max(float(np.max(np.abs(y))), 1e-300)
     scores = np.array([score(m, U, y, skip, horizon, bound) for m in models])
-    peaks = np.zeros(len(models))
+    peaks, amplified = np.zeros(len(models)), np.ones(len(models))
     if stress is not None:
         Us, ys = stress
+        edge = amplification_limit > 0
         y_max = max(float(np.max(np.abs(ys))), 1e-300)
         peaks = np.array([stress_peak(m, Us, ys, y_max, stress_bound) for m in models])
+        Ui = np.asarray(stress_reference, dtype=float)
+        amplified = np.array(
+            [
+                (edge_amplification(m, Ui, ys, Us, horizon, stress_bound * y_max) if edge else 1.0)
+                if np.isfinite(p)
+                else np.inf
+                for m, p in zip(models, peaks)
+            ]
+        )
     sizes = np.array([len(m.terms) for m in models])
     out = ValidationChoice(
         sizes,
@@ -162,6 +198,8 @@ def choose_on_record(
         float(limit),
         samples,
         float(rtol),
+        amplified,
+        float(amplification_limit),
     )
     ok = out.bounded
     pool = np.flatnonzero(ok) if ok.any() else np.arange(len(models))

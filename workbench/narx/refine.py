@@ -23,8 +23,13 @@ Extrapolation safeguard (identification information only): simulation-error refi
 coefficients of cubic output/input terms, and a refined model can diverge on inputs slightly outside
 the identification range. A refined model is therefore accepted only if its free run on the stress
 record -- the identification inputs with every continuous (not multi-valued) input scaled by
-``stress`` (default ``STRESS_SCALE``) -- stays within ``STRESS_BOUND``·max|y|. The ridge towards the start
-(``ridge``) is raised along ``RIDGE_LADDER`` until a refinement passes; when none does, the start is kept.
+``stress`` (default ``STRESS_SCALE``) -- stays within ``STRESS_BOUND``·max|y|, and its edge amplification
+there (:func:`workbench.narx.stability.edge_amplification`: how much more a perturbation of the outputs a
+prediction starts from grows within the k-step horizon than along the identification record) stays within
+the larger of ``AMPLIFICATION_LIMIT`` and the start's: a refinement may not make predictions from measured
+starts near the data's edge blow up (the damper's cluster model of seed 0: 1.2 -> 294 before this test). The
+ridge towards the start (``ridge``) is raised along ``RIDGE_LADDER`` until a refinement passes; when none does,
+the start is kept.
 """
 
 from __future__ import annotations
@@ -46,6 +51,7 @@ from workbench.core.validation import nonnegative
 from workbench.narx.equilibria import stability_domain
 from workbench.narx.model import PolynomialNARX, as_input_matrix
 from workbench.narx.sensitivity import SensitivityKernel, free_run_sensitivity
+from workbench.narx.stability import AMPLIFICATION_LIMIT, edge_amplification
 from workbench.narx.uncertainty import jacobian_covariance
 
 scipy_optimize = lazy("scipy.optimize")  # imported on the first refinement, not with the package
@@ -575,6 +581,7 @@ def safeguarded_refinement(
     ridge: float,
     stress: float = STRESS_SCALE,
     shooting: int = 0,
+    edge_limit: float = AMPLIFICATION_LIMIT,
 ) -> RefineResult:
     """Refinement on the identification inputs ``U`` (N, n_inputs) and output ``y`` (N,) with the extrapolation
     safeguard (module docstring): the first ridge of ``ridge`` followed by the larger ``RIDGE_LADDER`` entries
@@ -582,7 +589,8 @@ def safeguarded_refinement(
     as they are. ``seconds``, ``nfev`` and ``njev`` of the result cover every rung tried. ``stress``: the stress
     record's factor on every continuous input; 0 turns the safeguard off (one refinement at ``ridge``).
     ``shooting`` > 0: the multi-step objective over segments of that many samples (``refine_simulation(shooting=)``;
-    0: the free run alone)."""
+    0: the free run alone). ``edge_limit``: the refined model's edge amplification on the stress record must stay
+    within the larger of it and the start's (0: no edge test)."""
     opts = {"max_nfev": max_nfev, "shooting": int(shooting) if shooting else None}
     scale = nonnegative(stress, "stress")
     if scale == 0:
@@ -593,15 +601,25 @@ def safeguarded_refinement(
     verdicts: list[str] = []
     totals = {"nfev": 0, "njev": 0}
     t0 = time.perf_counter()
-    head = f"safeguard ({scale:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|): "
+    edge = float(edge_limit) > 0
+
+    def edge_of(m: PolynomialNARX) -> float:
+        return edge_amplification(m, U, y, U_s, bound=STRESS_BOUND * y_max) if edge else 1.0
+
+    amp_limit = max(float(edge_limit), edge_of(model)) if edge else float("inf")
+    head = f"safeguard ({scale:g}× continuous inputs, bound {STRESS_BOUND:g}·max|y|"
+    head += f", edge amplification ≤ {amp_limit:.3g}): " if edge else "): "
     res = None
     for r in ladder:
         res = refine_simulation(model, U, y, ridge=r, **opts)
         totals["nfev"] += res.nfev
         totals["njev"] += res.njev
         peak = stress_peak(res.model, U_s, y, y_max, STRESS_BOUND)
-        verdicts.append(f"ridge {r:g}: stress peak {peak:.3g}·max|y|")
-        if np.isfinite(peak):
+        amp = edge_of(res.model) if np.isfinite(peak) else np.inf
+        verdicts.append(
+            f"ridge {r:g}: stress peak {peak:.3g}·max|y|" + (f", edge amplification {amp:.3g}" if edge else "")
+        )
+        if np.isfinite(peak) and amp <= amp_limit:
             return dataclasses.replace(
                 res,
                 message=f"{res.message}; {head}{', '.join(verdicts)} -> accepted",
@@ -623,12 +641,22 @@ def refine_model(
     ridge: float,
     stress: float = STRESS_SCALE,
     shooting: int = 0,
+    edge_limit: float = AMPLIFICATION_LIMIT,
 ) -> tuple[PolynomialNARX, RefinementRecord]:
     """Refine ``model`` on the identification inputs ``U`` (N, n_inputs) and output ``y`` (N,) by simulation-error
-    minimisation, safeguarded (``multi_valued``, ``stress``, ``shooting`` of :func:`safeguarded_refinement`), with
+    minimisation, safeguarded (``multi_valued``, ``stress``, ``shooting``, ``edge_limit`` of
+    :func:`safeguarded_refinement`), with
     the stability domain before and after and the covariance at the refined parameters."""
     res = safeguarded_refinement(
-        model, U, y, multi_valued, max_nfev=max_nfev, ridge=ridge, stress=stress, shooting=shooting
+        model,
+        U,
+        y,
+        multi_valued,
+        max_nfev=max_nfev,
+        ridge=ridge,
+        stress=stress,
+        shooting=shooting,
+        edge_limit=edge_limit,
     )
     pts = stability_points(U, multi_valued)
     record = RefinementRecord(res, pts, stability_domain(model, pts), stability_domain(res.model, pts))

@@ -244,6 +244,17 @@ class SensitivityKernel:
         solve_sensitivities(a, Phi, S[L:])  # (I - A) S = Φ (docs/design.md, "The compiled free run")
         return S
 
+    def lag_partials(self, theta: np.ndarray, X: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """a (ylag + 1, N − max_lag): a[l, r] = ∂F/∂ŷ(k − l) at sample k = max_lag + r of the run ``y`` (N,), for
+        parameters ``theta`` (n,) and input parts ``X`` (N − max_lag, n) (:meth:`input_parts`); row 0 is 0. The
+        tangent-linear recursion of the free run: δŷ(k) = Σ_l a[l, k − max_lag] δŷ(k − l)."""
+        theta, y = np.asarray(theta, dtype=float), np.asarray(y, dtype=float)
+        L, R = self.max_lag, X.shape[0]
+        lagged = {lag: y[L - lag : R + L - lag] for lag in range(1, self.ylag + 1)}
+        a = np.empty((self.ylag + 1, R))
+        self._lag_partials(a, theta, X, lagged, MonomialValues(lagged, R))
+        return a
+
     def _lag_partials(
         self, a: np.ndarray, theta: np.ndarray, X: np.ndarray, lagged: dict[int, np.ndarray], mono: MonomialValues
     ) -> None:

@@ -13,6 +13,16 @@ Two measures beside the free run:
   recursion y(k) = Σ a_i y(k−i); its companion matrix has eigenvalues the roots of
   z^n − a_1 z^(n−1) − … − a_n. A lag part with spectral radius ≥ 1 is unstable by itself: the model is
   held bounded only by its nonlinear terms (e.g. sign(v)²·y products), which is reported.
+- **Amplification near the data's edge.** The k-step excursion needs measured outputs; inputs a little beyond
+  the identification range (the stress record of the refinement's safeguard: every continuous input × 1.5) have
+  none. There the model's own free run carries the tangent-linear recursion δŷ(k) = Σ_l ∂F/∂ŷ(k−l)·δŷ(k−l):
+  the *amplification* is the largest |δŷ(t₀ + h)| over starts t₀, steps h = 0..H−1 and unit perturbations of
+  one lagged output at t₀ — how much an error in the outputs a prediction starts from can grow within the
+  horizon. A term like F(k−1)·|v(k−1)| makes ∂F/∂F(k−1) = a − b|v| leave the unit circle at large |v|: the
+  free run stays bounded, the predictions from measured (noisy) starts blow up. A lightly damped model
+  amplifies within its own data already (the oscillator's: ~15×), so the measure is relative: the
+  amplification on the stress record over that on the identification record (:func:`edge_amplification`),
+  bounded at most ``AMPLIFICATION_LIMIT``.
 """
 
 from __future__ import annotations
@@ -24,12 +34,16 @@ import numpy as np
 
 from workbench.core.metrics import rrse
 from workbench.narx.equilibria import companion_eigenvalues
+from workbench.narx.model import PolynomialNARX
+from workbench.narx.sensitivity import SensitivityKernel
 from workbench.narx.terms import Term
 
 #: the stability verdict's horizon: k-step predictions for every k = 1..KSTEP_HORIZON (samples)
 KSTEP_HORIZON = 100
 #: the largest excursion (span of the k-step predictions / span of the measured output) counted as bounded
 EXCURSION_LIMIT = 2.0
+#: the largest edge amplification (stress record over identification record) counted as bounded
+AMPLIFICATION_LIMIT = 10.0
 
 
 @dataclass(frozen=True)
@@ -143,3 +157,52 @@ def lag_part(output: str, terms: tuple[Term, ...], theta: np.ndarray) -> LagPart
     n = max(coef, default=0)
     a = np.array([coef.get(i, 0.0) for i in range(1, n + 1)])
     return LagPart(a, companion_eigenvalues(a))
+
+
+def amplification(
+    model: PolynomialNARX, U: np.ndarray, y0: np.ndarray, horizon: int = KSTEP_HORIZON, bound: float | None = None
+) -> float:
+    """The amplification (module docstring) along ``model``'s free run on the inputs ``U`` (N, n_inputs) from the
+    outputs ``y0`` (its first max_lag samples are read): max over starts t₀, steps h = 0..``horizon``−1 and unit
+    perturbations of one lagged output of |δŷ(t₀ + h)|, at least 1 (a perturbation is its own size at h = 0);
+    1 without output lags; inf when the free run passes ``bound`` (None: the simulator's default) or the growth
+    passes 10¹² (counted as diverged). Cost: O(horizon · n_y² · N)."""
+    run = model.simulate(U, np.asarray(y0, dtype=float)[: model.max_lag], bound=bound)
+    if run.diverged:
+        return float("inf")
+    kernel = SensitivityKernel.from_model(model)
+    n_y = kernel.ylag
+    if n_y == 0 or not model.terms:
+        return 1.0
+    a = kernel.lag_partials(np.asarray(model.theta, dtype=float), kernel.input_parts(U), run.y)
+    R = a.shape[1]
+    lanes = np.arange(R)
+    best = 1.0
+    for d in range(n_y):  # lane r: the perturbation of ŷ(k − 1 − d) at the start k = max_lag + r
+        Z = np.zeros((n_y, R))  # Z[l − 1, r] = δŷ(t − l) of lane r at its current sample t
+        Z[d] = 1.0
+        for h in range(int(horizon)):
+            rows = lanes + h
+            live = rows < R
+            at = np.minimum(rows, R - 1)
+            new = np.einsum("lr,lr->r", a[1:, at], Z) * live
+            best = max(best, float(np.max(np.abs(new))))
+            if not best <= 1e12:  # also NaN
+                return float("inf")
+            Z = np.concatenate([new[None], Z[:-1]])
+    return best
+
+
+def edge_amplification(
+    model: PolynomialNARX,
+    U: np.ndarray,
+    y: np.ndarray,
+    U_stress: np.ndarray,
+    horizon: int = KSTEP_HORIZON,
+    bound: float | None = None,
+) -> float:
+    """:func:`amplification` on the stress inputs ``U_stress`` (M, n_inputs) over that on the identification
+    inputs ``U`` (N, n_inputs), both free runs from the first outputs of ``y`` (N,) (module docstring); inf when
+    either free run passes ``bound``."""
+    inside = amplification(model, U, y, horizon, bound)
+    return float("inf") if not np.isfinite(inside) else amplification(model, U_stress, y, horizon, bound) / inside

@@ -43,7 +43,7 @@ from workbench.narx.output_functions import check_functions
 from workbench.narx.pool import OUTPUT, CandidatePool, PoolSpec
 from workbench.narx.refine import STRESS_SCALE, RefinementRecord, refine_model
 from workbench.narx.sem import SEMResult, sem_select
-from workbench.narx.stability import KSTEP_HORIZON
+from workbench.narx.stability import AMPLIFICATION_LIMIT, KSTEP_HORIZON
 from workbench.narx.terms import Term
 
 #: information criteria of the ERR-based selections (``workbench.narx.criteria.CRITERIA``)
@@ -66,10 +66,17 @@ CHOICE_RTOL = DEFAULT_CHOICE_RTOL
 HOLDOUT = 0.2
 
 
+def check_edge_limit(value: Any) -> None:
+    """``edge_limit`` 0 (no edge test) or a number >= 1 (ValueError naming the field)."""
+    if nonnegative(value, "edge_limit") != 0 and value < 1:
+        raise ValueError(f"edge_limit must be 0 (no edge test) or >= 1, got {value!r}")
+
+
 def check_choice(part: Any) -> None:
     """``holdout`` in (0, 1) where ``choice`` is ``validation`` (ValueError naming the field)."""
     fraction(part.holdout, "holdout")
     nonnegative(part.choice_rtol, "choice_rtol")
+    check_edge_limit(part.edge_limit)
     if part.choice == "validation" and part.holdout <= 0:
         raise ValueError(f"holdout must be in (0, 1) with choice 'validation', got {part.holdout!r}")
 
@@ -150,6 +157,13 @@ class FROLSSelection(Part):
     choice_rtol : float
         ``choice: validation`` takes the smallest bounded candidate whose held-out free-run RRSE is at most
         (1 + choice_rtol) × the best one's (>= 0; 0: the best one).
+    edge_limit : float
+        ``choice: validation`` counts a candidate as bounded only where its edge amplification is at most this
+        (the growth within the k-step horizon of a perturbation of a prediction's starting outputs, along its free
+        run on the stress record, over that along the identification record:
+        :func:`workbench.narx.stability.edge_amplification`; dimensionless, 0 or >= 1; 0: no edge test). Off by
+        default here, ``AMPLIFICATION_LIMIT`` for the cluster and ``sem`` selections: the damper's classical
+        models meet the k-step criterion without it and lose accuracy with it (docs/results.md).
     """
 
     n_terms: int = 40
@@ -158,6 +172,7 @@ class FROLSSelection(Part):
     choice: ChoiceMode = "validation"
     holdout: float = HOLDOUT
     choice_rtol: float = CHOICE_RTOL
+    edge_limit: float = 0.0
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -199,6 +214,11 @@ class ClusterSelection(Part):
     choice_rtol : float
         ``choice: validation`` takes the smallest bounded candidate whose held-out free-run RRSE is at most
         (1 + choice_rtol) × the best one's (>= 0; 0: the best one).
+    edge_limit : float
+        ``choice: validation`` counts a candidate as bounded only where its edge amplification is at most this
+        (the growth within the k-step horizon of a perturbation of a prediction's starting outputs, along its free
+        run on the stress record, over that along the identification record:
+        :func:`workbench.narx.stability.edge_amplification`; dimensionless, 0 or >= 1; 0: no edge test).
     """
 
     n_order: int = 30
@@ -211,6 +231,7 @@ class ClusterSelection(Part):
     choice: ChoiceMode = "validation"
     holdout: float = HOLDOUT
     choice_rtol: float = CHOICE_RTOL
+    edge_limit: float = AMPLIFICATION_LIMIT
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -260,6 +281,11 @@ class SEMSelection(Part):
     choice_rtol : float
         ``choice: validation`` takes the smallest bounded candidate whose held-out free-run RRSE is at most
         (1 + choice_rtol) × the best one's (>= 0; 0: the best one).
+    edge_limit : float
+        ``choice: validation`` counts a candidate as bounded only where its edge amplification is at most this
+        (the growth within the k-step horizon of a perturbation of a prediction's starting outputs, along its free
+        run on the stress record, over that along the identification record:
+        :func:`workbench.narx.stability.edge_amplification`; dimensionless, 0 or >= 1; 0: no edge test).
     """
 
     n_max: int = 10
@@ -269,6 +295,7 @@ class SEMSelection(Part):
     choice: ChoiceMode = "validation"
     holdout: float = HOLDOUT
     choice_rtol: float = CHOICE_RTOL
+    edge_limit: float = AMPLIFICATION_LIMIT
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -312,6 +339,10 @@ class Refinement(Part):
         The multi-step objective: besides the free run over the record, the free runs of overlapping segments of
         ``shooting`` samples, each started from the measured outputs before it (multiple shooting; samples,
         >= 0; 0: the free run alone; docs/design.md, "Stability as a verdict").
+    edge_limit : float
+        The safeguard also requires the refined model's edge amplification on the stress record to stay within
+        the larger of ``edge_limit`` and the start's (:func:`workbench.narx.stability.edge_amplification`;
+        dimensionless, 0 or >= 1; 0: no edge test).
     """
 
     mode: RefineMode = "none"
@@ -319,6 +350,7 @@ class Refinement(Part):
     ridge: float = 0.0
     stress: float = STRESS_SCALE
     shooting: int = KSTEP_HORIZON
+    edge_limit: float = AMPLIFICATION_LIMIT
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -326,6 +358,7 @@ class Refinement(Part):
         nonnegative(self.ridge, "ridge")
         nonnegative(self.stress, "stress")
         integer(self.shooting, "shooting", 0)
+        check_edge_limit(self.edge_limit)
 
     def apply(
         self, model: PolynomialNARX, train: Dataset, multi_valued: tuple[str, ...]
@@ -343,6 +376,7 @@ class Refinement(Part):
             ridge=self.ridge,
             stress=self.stress,
             shooting=self.shooting,
+            edge_limit=self.edge_limit,
         )
 
 

@@ -24,6 +24,7 @@ from workbench.narx.frols import SelectionResult
 from workbench.narx.model import PolynomialNARX
 from workbench.narx.pool import OUTPUT, CandidatePool, PoolSpec, build_pool
 from workbench.narx.refine import STRESS_BOUND, STRESS_SCALE, stress_inputs
+from workbench.narx.stability import AMPLIFICATION_LIMIT
 from workbench.narx.steps import SelectionSteps
 from workbench.narx.uncertainty import one_step_covariance
 from workbench.pipelines.arrays import ArrayPipeline
@@ -162,6 +163,7 @@ def validation_choice(
     criterion_index: int,
     train: Dataset,
     rtol: float = CHOICE_RTOL,
+    edge_limit: float = AMPLIFICATION_LIMIT,
 ) -> ValidationChoice:
     """:func:`~workbench.narx.choice.choose_on_record` of ``models`` on the held-out part ``part``, with the
     stress record of the identification record ``train`` (its continuous inputs × ``STRESS_SCALE``, as the
@@ -178,8 +180,10 @@ def validation_choice(
         record=part.description,
         samples=part.samples,
         stress=stress,
+        stress_reference=train.input_matrix,
         stress_bound=STRESS_BOUND,
         rtol=rtol,
+        amplification_limit=edge_limit,
     )
 
 
@@ -251,7 +255,13 @@ class PolynomialPipeline(ArrayPipeline, ComposedParams):
             return selection, None
         models = selection.nested_models(OUTPUT, narx_inputs(train))
         choice = validation_choice(
-            models, split, selection.criterion, selection.chosen_size - 1, train, self.selection.choice_rtol
+            models,
+            split,
+            selection.criterion,
+            selection.chosen_size - 1,
+            train,
+            self.selection.choice_rtol,
+            self.selection.edge_limit,
         )
         return selection.with_size(int(choice.sizes[choice.chosen])), choice
 

@@ -102,7 +102,9 @@ class SEMPipeline(PolynomialPipeline):
             PolynomialNARX(OUTPUT, result.model.inputs, result.history[i].terms, result.history[i].theta) for i in steps
         ]
         crit = steps.index(result.chosen_step) if result.chosen_step in steps else len(steps) - 1
-        choice = validation_choice(models, split, result.criterion, crit, train, self.selection.choice_rtol)
+        choice = validation_choice(
+            models, split, result.criterion, crit, train, self.selection.choice_rtol, self.selection.edge_limit
+        )
         step = steps[choice.chosen]
         start = max(t.max_lag for t in result.history[step].terms)
         model, _ = Estimator(method="ls").fit(
