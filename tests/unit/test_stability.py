@@ -124,9 +124,7 @@ def test_amplification_is_the_closed_form_growth_of_a_constant_multiplier():
 def test_amplification_equals_finite_differences_of_perturbed_predictions():
     # an independent check of the tangent-linear recursion on a second-order model with a cubic term: the
     # prediction from a start whose latest output is perturbed by ε, minus the unperturbed one, over ε
-    model = PolynomialNARX(
-        "y", ["x1"], ["y(k-1)", "y(k-2)", "y(k-1)^3", "x1(k-1)"], [1.2, -0.5, -0.2, 1.0]
-    )
+    model = PolynomialNARX("y", ["x1"], ["y(k-1)", "y(k-2)", "y(k-1)^3", "x1(k-1)"], [1.2, -0.5, -0.2, 1.0])
     rng = np.random.default_rng(4)
     U = 0.5 * rng.uniform(-1, 1, (80, 1))
     H = 15
