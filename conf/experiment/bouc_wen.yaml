@@ -20,7 +20,10 @@ catalog:
     # refinement, which helps the larger models most; the same for cluster and sem below
     selection: {n_terms: 40, choice: criterion}
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
-    refinement: {mode: simulation}
+    # edge_limit 0: no edge-amplification test in the refinement's safeguard here (the test sets stay inside the
+    # training range; over realizations 0-4 the test refused one refinement, seed 4's, whose validation RRSE it
+    # raised 0.043 -> 0.103; the same for cluster and sem below; docs/results.md)
+    refinement: {mode: simulation, edge_limit: 0}
   # lags: all — the unit-delayed pool cannot hold a second-order model (2 terms, validation RMSE 5.7e-4 m
   # against 1.6e-4 m with every lag of the genuine clusters, on the validation period)
   # output functions as for classical: the cluster y*abs_dy is genuine (validation RMSE 7.2e-5 m; the linear
@@ -31,6 +34,7 @@ catalog:
     degree: 3
     selection: {n_order: 40, lags: all, choice: criterion}   # validation median 7.68e-5 m (held-out: 10.8e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
+    refinement: {edge_limit: 0}
   cluster_bic: {ylag: 6, xlag: 6, degree: 3, selection: {n_order: 40}}
   rbf: {ylag: 6, xlag: 6, one_step: {epochs: 20, batch_size: 512}, free_run: {epochs: 5}}
   # with the output functions as for classical and refinement: validation RMSE 3.75e-5 m (6.00e-5 without both)
@@ -40,7 +44,7 @@ catalog:
     degree: 3
     selection: {n_max: 30, prerank: 60, choice: criterion}   # validation median / worst 3.42 / 9.05e-5 m (held-out: 4.34 / 52.6e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
-    refinement: {mode: simulation}
+    refinement: {mode: simulation, edge_limit: 0}
   # the linear baselines on the lags the others search: 1..6 of y, 0..6 of u (direct feedthrough u(k))
   arx: {ylag: 6, xlag: {min: 0, max: 6}}
   oe: {ylag: 6, xlag: {min: 0, max: 6}}

@@ -25,6 +25,8 @@ hydra:
     n_jobs: 1
     sampler:
       seed: 0
+    # Optuna's range(a, b) includes b (hydra-optuna-sweeper 1.3 maps it to IntUniformDistribution(a, b); the
+    # basic sweeper's range(a, b) stops before b): range(2, 7) searches 2..7
     params:
       catalog.classical.ylag: range(2, 7)
       catalog.classical.xlag.max: range(2, 7)

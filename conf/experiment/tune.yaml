@@ -22,6 +22,8 @@ hydra:
     n_jobs: 1
     sampler:
       seed: 0
+    # Optuna's range(a, b) includes b (hydra-optuna-sweeper 1.3 maps it to IntUniformDistribution(a, b); the
+    # basic sweeper's range(a, b) stops before b): range(1, 4) searches 1..4
     params:
       catalog.classical.ylag: range(1, 4)
       catalog.classical.xlag: range(1, 4)
