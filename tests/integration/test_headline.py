@@ -3,8 +3,8 @@
 Reruns ``experiments/compare.py -m 'seed=range(5)' tracking=off`` (the default damper comparison over seeds 0–4) and
 compares every median / worst RRSE of the README's table with the sweep's ``sweep.csv`` (the figures are printed
 to three significant digits: 1 % relative, which also covers BLAS differences between CPUs of the kind), and the
-count of stable models with the jobs' summaries exactly. Slow: five full default runs (~2 min on a quiet 2-core
-machine).
+count of stable models with the jobs' summaries exactly, and issue 31's k-step criterion on every polynomial model.
+Slow: five full default runs (~2 min on a quiet 2-core machine).
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ LABELS = {
     "`neural_ss`": "neural_ss",
 }
 SETS = ["random", "sine_3hz", "sine_1hz", "loading_unloading"]
+POLYNOMIAL = ["classical", "cluster", "sem"]
 
 
 def readme_headline() -> dict[str, dict[str, object]]:
@@ -72,3 +73,12 @@ def test_the_readme_headline_table_is_what_its_command_gives(tmp_path):
             for j in range(5)
         )
         assert stable == want["stable"], name
+    # issue 31's k-step criterion, which the README states: for every polynomial model and set, the k-step RRSE
+    # for every k = 1..100 stays within max(1.5 x its free-run RRSE, 0.1)
+    for j in range(5):
+        runs = json.loads((tmp_path / "sweep" / str(j) / "summary.json").read_text())["pipelines"]
+        for name in POLYNOMIAL:
+            for s in SETS:
+                v = runs[name]["validation"][s]
+                assert not v["diverged"], (j, name, s)
+                assert v["k_step_stability"]["max_rrse"] <= max(1.5 * v["rrse"], 0.1), (j, name, s)

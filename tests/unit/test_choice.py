@@ -3,6 +3,8 @@ known NARX system the held-out choice picks the true size; where the one-step cr
 noise, a rich pool) it stops earlier than AIC; a held-out part shorter than the largest lag is one error
 naming the key; the criterion stays available and reported beside."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -11,6 +13,7 @@ from workbench.narx.choice import CHOICE_RTOL, choose_on_record
 from workbench.narx.stability import AMPLIFICATION_LIMIT
 from workbench.pipelines import ClassicalPipeline
 from workbench.pipelines.parts import Estimator, FROLSSelection
+from workbench.runs.summary_markdown import _edge_note
 from workbench.systems.examples import KNOWN_TERMS, known_structure_data
 
 
@@ -127,5 +130,9 @@ def test_choice_refuses_a_candidate_whose_predictions_blow_up_just_outside_the_d
     assert choice.to_dict()["amplification_limit"] == AMPLIFICATION_LIMIT
     off = choose_on_record([calm, edgy], U[400:], y[400:], amplification_limit=0.0, **kw)
     assert list(off.bounded) == [True, True] and off.chosen == 1
+    # summary.md's selection note counts the candidate the edge test alone refused (summary.json: inf as null)
+    record = json.loads(json.dumps(choice.to_dict()).replace("Infinity", "null"))
+    assert _edge_note(record) == ", edge amplification ≤ 10× that inside the data (1 refused by it alone)"
+    assert _edge_note(json.loads(json.dumps(off.to_dict()))) == ""
     with pytest.raises(ValueError, match="stress_reference"):
         choose_on_record([calm], U, y, criterion="aic", criterion_index=0, record="test", stress=(U, y))

@@ -3,6 +3,7 @@ table of the loop set and each model's selection record, from a ``summary.json``
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -454,8 +455,8 @@ def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
             f"  - size chosen by validation free-run RRSE on {ch['record']}: {ch['chosen_size']} terms (RRSE "
             f"{_fmt(ch['chosen_free_run_rrse'], '.4g')}); {ch['criterion'].upper()} would choose "
             f"{ch['criterion_size']} (RRSE {_fmt(ch['criterion_free_run_rrse'], '.4g')}); candidates "
-            f"bounded (k-step ≤ {ch['horizon']} within {ch['excursion_limit']:g}× the span, stress run): "
-            f"{sum(ch['bounded'])} of {len(ch['bounded'])}"
+            f"bounded (k-step ≤ {ch['horizon']} within {ch['excursion_limit']:g}× the span, stress run"
+            f"{_edge_note(ch)}): {sum(ch['bounded'])} of {len(ch['bounded'])}"
         )
     elif sel.get("criterion"):
         lines.append(f"  - size chosen by {sel['criterion'].upper()} ({sel.get('rule')}) on the one-step residuals")
@@ -471,6 +472,24 @@ def _selection_notes(sel: Mapping[str, Any]) -> list[str]:
             f"{_fmt(ref['stable_fraction_after'], '.0%')} of {ref['stability_points']} points)"
         )
     return lines
+
+
+def _edge_note(ch: Mapping[str, Any]) -> str:
+    """ ", edge amplification ≤ L× (N refused by it alone)" for a choice record with the edge test; "" without."""
+    limit = ch.get("amplification_limit") or 0
+    if not limit:
+        return ""
+
+    def finite(x: Any) -> bool:  # summary.json writes inf as null
+        return x is not None and math.isfinite(x)
+
+    amp = ch.get("amplification") or []
+    ok = [
+        finite(f) and finite(e) and e <= ch["excursion_limit"] and finite(p)
+        for f, e, p in zip(ch["free_run_rrse"], ch["excursion"], ch["stress_peak"])
+    ]
+    refused = sum(o and not (finite(a) and a <= limit) for o, a in zip(ok, amp))
+    return f", edge amplification ≤ {limit:g}× that inside the data ({refused} refused by it alone)"
 
 
 def _bounding_structure_note(eq: Mapping[str, Any], data_phi: str | None) -> str:
