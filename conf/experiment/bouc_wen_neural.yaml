@@ -2,17 +2,17 @@
 # The neural state-space model at full size on the Noël & Schoukens (2016) Bouc–Wen benchmark (docs/design.md,
 # "Neural state-space baseline"): 3 states, 16 tanh units in f and h (244 parameters), an encoder from the past
 # 15 outputs and inputs, subsections of T = 100 in batches of 128, Adam 3e-3 with clipping, warm-up and cosine
-# decay over 500 epochs of 100 steps, trained on the mean of the first three identification periods
+# decay over 600 epochs of 100 steps, trained on the mean of the first three identification periods
 # (average_period: noise std 8e-6 / √3 m; subsections wrap around the period), the full free run of the fourth
-# (validation_fraction 0.25, as recorded) scored after each epoch, the best kept. A step costs ~14 ms of one
-# core (the compiled rollout), so the schedule takes ~12 min of CPU; cpu_budget_s (15 min) only guards it.
+# (validation_fraction 0.25, as recorded) scored after each epoch, the best kept. A step costs ~12 ms of one
+# core on a quiet machine (the compiled rollout; up to ~16 ms while the other core is busy), so the schedule takes
+# 12-15 min of CPU; cpu_budget_s (15 min) stops it at the epoch that passes 900 s (one of the three runs below).
 # Settings from the issue's prototype; lr 3e-3 (not 1e-3) chosen on the validation period (2-min runs: 1.75e-5 vs
-# 2.13e-5 m), 500 epochs (not 250) on it too (validation RMSE seeds 0/1: 1.03e-5/8.9e-6 -> 9.0e-6/8.6e-6 m); never
-# on the test sets. Measured (issue 33; seeds 0/1/2, one core shared with other jobs; training CPU
-# 698/724/615 s): validation RMSE 9.0e-6/8.6e-6/8.9e-6 m (its noise std 8e-6 included), multisine_test
-# 4.95e-6/5.16e-6/5.06e-6 m (median 5.06e-6, 1 % above the issue's 5.0e-6; before: 1.30/1.33/1.22e-5 after
-# 63-93 epochs of the old recipe), sine_sweep 1.15e-5/5.7e-6/9.4e-6 m. 250 epochs (~6 min CPU): multisine_test
-# 7.4e-6/6.7e-6/7.4e-6 m.
+# 2.13e-5 m); epochs on it too: 250 -> 500 (validation RMSE seeds 0/1: 1.03e-5/8.9e-6 -> 9.0e-6/8.6e-6 m), 500 ->
+# 600 (seeds 0/1/2: 9.03/8.58/8.92e-6 -> 8.92/8.56/8.83e-6 m); never on the test sets. Measured (issue 33; seeds
+# 0/1/2, one pinned core, the other busy; training CPU 732/848/902 s, seed 2 cut by the budget after epoch 569):
+# validation RMSE 8.92/8.56/8.83e-6 m (its noise std 8e-6 included), multisine_test 4.60/4.87/4.86e-6 m (median
+# 4.86e-6, the issue's <= 5.0e-6 met; 500 epochs: 4.95/5.16/5.06e-6), sine_sweep 1.11e-5/6.2e-6/1.02e-5 m.
 defaults:
   - override /data: bouc_wen
   - override /system: noel_schoukens_2016
@@ -25,10 +25,10 @@ catalog:
       horizon: 100
       batch_size: 128
       batches_per_epoch: 100
-      epochs: 500
+      epochs: 600
       lr: 3.0e-3
       lr_final: 1.0e-5
-      patience: 500
+      patience: 600
       validation_fraction: 0.25
       time_budget_s: 3600
       cpu_budget_s: 900
