@@ -4,6 +4,7 @@ gradients of the truncated-simulation loss, persistence, predictions, equilibria
 from __future__ import annotations
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -215,7 +216,7 @@ def test_averaged_record_trains_on_the_mean_period_and_holds_out_the_tail_as_rec
     assert "trained on the mean of the training record's periods of 100 samples" in fitted.describe().text
 
 
-def test_cpu_time_budget_stops_training_after_the_epoch_that_spends_it():
+def test_cpu_time_budget_stops_training_before_an_epoch_that_would_pass_it():
     u, y = nonlinear_record()
     pipe = NeuralSSPipeline(**TINY).set_params(training__cpu_budget_s=1e-6, training__patience=100)
     fitted = pipe.fit(u, y, scaling="none")
@@ -224,6 +225,23 @@ def test_cpu_time_budget_stops_training_after_the_epoch_that_spends_it():
     assert tr.cpu_time_s is not None and 0.0 < tr.cpu_time_s
     with pytest.raises(ValueError, match="^cpu_budget_s must be"):
         SimulationTraining(cpu_budget_s=0.0)
+
+
+def test_cpu_time_budget_is_kept_with_the_mean_epoch(monkeypatch):
+    """A CPU clock that advances 1 s per reading (one reading at the start, one after each epoch): with a budget of
+    3.5 s the fit stops after epoch 3 (spent 3 s; a fourth epoch of ~1 s would pass 3.5), not after epoch 4."""
+    import types
+
+    from workbench.neural import training as training_module
+
+    ticks = iter(range(1000))
+    fake = types.SimpleNamespace(perf_counter=time.perf_counter, process_time=lambda: float(next(ticks)))
+    monkeypatch.setattr(training_module, "time", fake)
+    u, y = nonlinear_record()
+    pipe = NeuralSSPipeline(**TINY).set_params(training__cpu_budget_s=3.5, training__patience=100)
+    tr = pipe.fit(u, y, scaling="none").training_
+    assert tr.stopped_early and tr.epochs_free_run == 3
+    assert "CPU-time budget 3.5 s (another epoch of ~1 s would pass it): stopped after epoch 3" in tr.message
     with pytest.raises(ValueError, match="^average_period must be"):
         SimulationTraining(average_period=-1)
 

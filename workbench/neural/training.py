@@ -256,13 +256,17 @@ def run_epoch(net: StateSpaceNet, enc: Encoder, rec: Record, opt: Adam, s: Train
     return float(np.mean(losses))
 
 
-def over_budget(s: TrainingSettings, t0: float, c0: float) -> str:
-    """Which budget is spent (\"\" when none): the wall clock since ``t0`` (``time.perf_counter``) against
-    ``s.time_budget_s``, the process's CPU time since ``c0`` (``time.process_time``) against ``s.cpu_budget_s``."""
-    if s.time_budget_s is not None and time.perf_counter() - t0 >= s.time_budget_s:
-        return f"time budget {s.time_budget_s:g} s"
-    if s.cpu_budget_s is not None and time.process_time() - c0 >= s.cpu_budget_s:
-        return f"CPU-time budget {s.cpu_budget_s:g} s"
+def over_budget(s: TrainingSettings, t0: float, c0: float, epochs: int = 1) -> str:
+    """Which budget the next epoch would pass ("" when none): the wall clock since ``t0``
+    (``time.perf_counter``) against ``s.time_budget_s``, the process's CPU time since ``c0`` (``time.process_time``)
+    against ``s.cpu_budget_s``, each spent time plus the mean of the ``epochs`` epochs run so far (so a fit stays
+    within its budget; the first epoch always runs)."""
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    n = max(int(epochs), 1)
+    if s.time_budget_s is not None and wall + wall / n > s.time_budget_s:
+        return f"time budget {s.time_budget_s:g} s (another epoch of ~{wall / n:.3g} s would pass it)"
+    if s.cpu_budget_s is not None and cpu + cpu / n > s.cpu_budget_s:
+        return f"CPU-time budget {s.cpu_budget_s:g} s (another epoch of ~{cpu / n:.3g} s would pass it)"
     return ""
 
 
@@ -358,9 +362,9 @@ def epochs_until_stop(
         if done:
             early, message = True, f"early stop after epoch {epoch}: {s.patience} epochs without improvement"
             break
-        budget = over_budget(s, *clocks)
+        budget = over_budget(s, *clocks, epoch)
         if budget:
-            early, message = True, f"{budget} reached after epoch {epoch}"
+            early, message = True, f"{budget}: stopped after epoch {epoch}"
             break
     stop.restore()
     progress.finish(message)

@@ -108,10 +108,11 @@ class SimulationTraining(Part):
     validation_fraction : float
         Held-out tail of the record for the order choice and early stopping, in [0, 1) (0: the training part).
     time_budget_s : float or None
-        Wall-clock budget of the fit, s: training stops after the epoch that reaches it (None: none).
+        Wall-clock budget of the fit, s: training stops before an epoch that would pass it (the time spent plus
+        the mean epoch's; the first epoch always runs; None: none).
     cpu_budget_s : float or None
-        CPU-time budget of the fit (``time.process_time`` of the fitting process, s): training stops after the
-        epoch that reaches it (None: none). Unlike the wall clock it does not count other processes' time.
+        CPU-time budget of the fit (``time.process_time`` of the fitting process, s), kept the same way (None:
+        none). Unlike the wall clock it does not count other processes' time.
     average_period : int
         Samples per period of a periodic record in steady state (0: none). The training part's whole periods
         are averaged into one (output noise std / √n for n periods; a partial period left before the held-out
