@@ -17,5 +17,6 @@ selection:               # SEMSelection
   holdout: 0.2
   choice_rtol: 0.05       # the smallest bounded model within 5 % of the best held-out free-run RRSE (0: the best)
   edge_limit: 10.0        # a bounded candidate: k-step growth on the stress record (inputs x 1.5) <= 10x that inside the data (0: off)
+  initial: empty          # the search starts from the empty model (Piroddi & Spinelli); output_lags: from y(k-1..k-ylag)
 refinement:
   mode: none

@@ -128,3 +128,23 @@ def test_missing_signal_raises():
     del sig["x3"]
     with pytest.raises(ValueError, match="lack"):
         sem_select(POOL, sig, "y", ["x1", "x2", "x3"])
+
+
+def test_an_initial_model_starts_the_search_and_the_true_structure_is_found():
+    """A lightly damped second-order system, y(k) = 1.8 y(k-1) - 0.9 y(k-2) + 0.1 x1(k-1) (poles 0.95·e^(±0.32j)),
+    noise-free: started from the linear output lags, the search's first step is that pair, the one addition with
+    SRR >= 1e-3 is x1(k-1), and the chosen model is the system itself with its parameters exact."""
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(1200)
+    truth = PolynomialNARX("y", ["x1"], ["y(k-1)", "y(k-2)", "x1(k-1)"], [1.8, -0.9, 0.1])
+    y = truth.simulate(u[:, None], [0.0, 0.0]).y
+    pool = candidate_terms("y", ["x1"], 2, 2, 3)
+    res = sem_select(pool, {"y": y, "x1": u}, "y", ["x1"], prerank=10, srr_tol=1e-3, initial=["y(k-1)", "y(k-2)"])
+    assert set(res.history[0].terms) == {Term.parse("y(k-1)"), Term.parse("y(k-2)")}
+    assert res.history[1].action == "added" and res.history[1].term == Term.parse("x1(k-1)")
+    est = dict(zip(res.model.terms, res.model.theta))
+    assert set(est) == set(truth.terms)
+    for t, v in zip(truth.terms, truth.theta):
+        assert est[t] == pytest.approx(v, abs=1e-9)
+    with pytest.raises(ValueError, match=r"initial terms \['y\(k-3\)'\] are not in the candidate pool"):
+        sem_select(pool, {"y": y, "x1": u}, "y", ["x1"], initial=["y(k-3)"])

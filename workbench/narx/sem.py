@@ -263,13 +263,15 @@ class _Search:
         crit: str,
         power: float,
         srr_tol: float,
+        initial: Sequence[int] = (),
     ) -> None:
         self.ev, self.screener, self.n_screen, self.ranked = ev, screen, n_screen, tuple(ranked)
         self.crit, self.power, self.srr_tol, self.n_res = crit, power, srr_tol, ev.n_res
-        self.current: list[int] = []
-        self.mse, theta = ev([])
-        self.history = [SEMStep(0, "start", None, (), theta, self.mse, self.criterion(self.mse, 0))]
-        self.visited: set[tuple[int, ...]] = {()}
+        self.current: list[int] = sorted(initial)
+        self.mse, theta = ev(tuple(self.current))
+        start = tuple(self.ranked[i] for i in self.current)
+        self.history = [SEMStep(0, "start", None, start, theta, self.mse, self.criterion(self.mse, len(start)))]
+        self.visited: set[tuple[int, ...]] = {(), tuple(self.current)}
         self.steps = 0
         self.counts = {"near": 0, "far": 0, "screened out": 0}  # candidate models by how they were scored
         self.pessimism = 0.0  # largest (estimate - exact) / exact MSE of a trusted estimate seen
@@ -487,8 +489,10 @@ def _rank(
     inputs: Sequence[str],
     prerank: int,
     start: int | None,
+    initial: Sequence[Term] = (),
 ) -> _Problem:
-    """The pool deduplicated, its all-zero columns dropped, pre-ranked by ERR (one-step FROLS), top ``prerank``."""
+    """The pool deduplicated, its all-zero columns dropped, pre-ranked by ERR (one-step FROLS), top ``prerank``,
+    and the ``initial`` terms after them where the ranking left them out (ValueError for one not in the pool)."""
     N = check_signals(signals)
     missing = [s for s in [output, *inputs] if s not in signals]
     if missing:
@@ -503,6 +507,11 @@ def _rank(
         P, pool = P[:, nz], [pool[j] for j in nz]
     order = frols(P, y[start:], pool, n_terms=min(int(prerank), len(pool)), criterion="aic", check_duplicates=False)
     cols = list(order.indices)
+    where = {t: j for j, t in enumerate(pool)}
+    missing = [str(t) for t in initial if t not in where]
+    if missing:
+        raise ValueError(f"initial terms {missing} are not in the candidate pool")
+    cols += [where[t] for t in initial if where[t] not in cols]
     return _Problem(
         y, U, start, pool, np.asfortranarray(P[:, cols]), tuple(pool[j] for j in cols), cands.dedupe.removed
     )
@@ -522,6 +531,7 @@ def sem_select(
     start: int | None = None,
     srr_tol: float = 0.0,
     screen: int = SCREEN,
+    initial: Sequence[Term | str] = (),
 ) -> SEMResult:
     """Select terms from the pool ``terms`` by simulation error on ``signals`` (docs/design.md, "Simulation-error
     methods"; Piroddi & Spinelli 2003).
@@ -561,6 +571,11 @@ def sem_select(
         Once the model has :data:`SCREEN_FROM` terms, simulate exactly only the ``screen`` candidate models of
         each step that the first-order (sensitivity) estimate of their simulation error ranks best
         (:mod:`workbench.narx.screening`; 0: simulate every candidate).
+    initial : sequence of Term or str
+        Terms the search starts from (default: the empty model), e.g. the linear output lags y(k−1..k−n_y): a
+        greedy addition cannot see that two output lags together make a lightly damped second-order model,
+        while either alone, with least-squares parameters, runs worse than a pure input model (the oscillator's
+        measured record, docs/design.md, "Simulation-error methods"). They may be pruned like any other.
 
     Returns
     -------
@@ -575,7 +590,8 @@ def sem_select(
     """
     t0 = time.perf_counter()
     crit = _check_options(criterion, srr_tol, {"n_max": n_max, "prerank": prerank, "screen": screen})
-    prob = _rank(terms, signals, output, inputs, prerank, start)
+    first = tuple(t if isinstance(t, Term) else Term.parse(t) for t in initial)
+    prob = _rank(terms, signals, output, inputs, prerank, start, first)
     y, U, start, ranked = prob.y, prob.U, prob.start, prob.ranked
     target = y[start:]
     bound = float(bound_factor) * max(float(np.max(np.abs(y))), 1e-300)
@@ -583,7 +599,7 @@ def sem_select(
     power = max(float(target @ target) / target.size, np.finfo(float).tiny)
     max_steps = 4 * int(n_max) if max_steps is None else int(max_steps)
     screener = FirstOrderScreen(ranked, output, inputs, U, y, start) if screen and len(ranked) > screen else None
-    search = _Search(ev, screener, int(screen), ranked, crit, power, srr_tol)
+    search = _Search(ev, screener, int(screen), ranked, crit, power, srr_tol, [ranked.index(t) for t in first])
     n_top = min(int(n_max), len(ranked))
     progress = Progress("sem", n_top * (n_top + 1) / 2, log, unit="work units")
     message = search.run(int(n_max), max_steps, progress)
@@ -595,7 +611,8 @@ def _choose(search: _Search, prob: _Problem, output: str, inputs: Sequence[str],
     """The model of the history's lowest criterion, with its least-squares parameters."""
     history = search.history
     crits = np.array([s.criterion for s in history])
-    chosen = int(np.argmin(crits)) if np.any(np.isfinite(crits[1:])) else 0
+    started = bool(history[0].terms) and np.isfinite(crits[0])  # an initial model that runs bounded
+    chosen = int(np.argmin(crits)) if started or np.any(np.isfinite(crits[1:])) else 0
     best = history[chosen]
     if not best.terms:
         raise ValueError("simulation-error selection found no bounded model with at least one term")

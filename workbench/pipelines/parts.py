@@ -58,6 +58,8 @@ EstimatorMethod = Literal["ls", "els"]
 Lags = Literal["unit", "all"]
 #: no refinement, or simulation-error refinement of the final parameters
 RefineMode = Literal["none", "simulation"]
+#: the model simulation-error selection starts from: empty, or the linear output lags y(k-1..k-ylag)
+SEMStart = Literal["empty", "output_lags"]
 #: how the model size is chosen: free-run error on a held-out record, or the information criterion alone
 ChoiceMode = Literal["validation", "criterion"]
 #: ``choice_rtol``'s default: the held-out choice's tolerance (``workbench.narx.choice``)
@@ -286,6 +288,9 @@ class SEMSelection(Part):
         (the growth within the k-step horizon of a perturbation of a prediction's starting outputs, along its free
         run on the stress record, over that along the identification record:
         :func:`workbench.narx.stability.edge_amplification`; dimensionless, 0 or >= 1; 0: no edge test).
+    initial : {"empty", "output_lags"}
+        The model the search starts from: ``empty`` (Piroddi & Spinelli), or ``output_lags``, the linear terms
+        y(k−1)..y(k−ylag) (pruned like any other term; ``sem_select(initial=…)``).
     """
 
     n_max: int = 10
@@ -296,6 +301,7 @@ class SEMSelection(Part):
     holdout: float = HOLDOUT
     choice_rtol: float = CHOICE_RTOL
     edge_limit: float = AMPLIFICATION_LIMIT
+    initial: SEMStart = "empty"
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -316,6 +322,7 @@ class SEMSelection(Part):
             prerank=self.prerank,
             criterion=self.criterion,
             srr_tol=self.srr_tol,
+            initial=[f"{OUTPUT}(k-{i})" for i in range(1, spec.ylag + 1)] if self.initial == "output_lags" else (),
         )
 
 
