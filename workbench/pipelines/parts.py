@@ -24,6 +24,7 @@ the same from the YAML file to the function that uses it. The base, :class:`Part
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -59,7 +60,7 @@ Lags = Literal["unit", "all"]
 #: no refinement, or simulation-error refinement of the final parameters
 RefineMode = Literal["none", "simulation"]
 #: the model simulation-error selection starts from: empty, or the linear output lags y(k-1..k-ylag)
-SEMStart = Literal["empty", "output_lags"]
+SEMStart = Literal["empty", "output_lags", "best"]
 #: how the model size is chosen: free-run error on a held-out record, or the information criterion alone
 ChoiceMode = Literal["validation", "criterion"]
 #: ``choice_rtol``'s default: the held-out choice's tolerance (``workbench.narx.choice``)
@@ -288,9 +289,10 @@ class SEMSelection(Part):
         (the growth within the k-step horizon of a perturbation of a prediction's starting outputs, along its free
         run on the stress record, over that along the identification record:
         :func:`workbench.narx.stability.edge_amplification`; dimensionless, 0 or >= 1; 0: no edge test).
-    initial : {"empty", "output_lags"}
-        The model the search starts from: ``empty`` (Piroddi & Spinelli), or ``output_lags``, the linear terms
-        y(k−1)..y(k−ylag) (pruned like any other term; ``sem_select(initial=…)``).
+    initial : {"empty", "output_lags", "best"}
+        The model the search starts from: ``empty`` (Piroddi & Spinelli), ``output_lags``, the linear terms
+        y(k−1)..y(k−ylag) (pruned like any other term; ``sem_select(initial=…)``), or ``best``: both searches,
+        the one whose chosen model has the lower criterion on the identification record (twice the time).
     """
 
     n_max: int = 10
@@ -313,17 +315,21 @@ class SEMSelection(Part):
     def select(self, pool: CandidatePool, signals: Mapping[str, np.ndarray], spec: PoolSpec) -> SEMResult:
         """The simulation-error search over ``pool``, built on the NARX ``signals`` (name -> (N,)), for the inputs
         ``spec.inputs`` (:func:`workbench.narx.sem.sem_select`): the chosen model with least-squares parameters."""
-        return sem_select(
-            pool,
-            signals,
-            OUTPUT,
-            spec.inputs,
-            n_max=self.n_max,
-            prerank=self.prerank,
-            criterion=self.criterion,
-            srr_tol=self.srr_tol,
-            initial=[f"{OUTPUT}(k-{i})" for i in range(1, spec.ylag + 1)] if self.initial == "output_lags" else (),
-        )
+        lags = [f"{OUTPUT}(k-{i})" for i in range(1, spec.ylag + 1)]
+        opts = {"n_max": self.n_max, "prerank": self.prerank, "criterion": self.criterion, "srr_tol": self.srr_tol}
+        if self.initial != "best":
+            initial = lags if self.initial == "output_lags" else ()
+            return sem_select(pool, signals, OUTPUT, spec.inputs, initial=initial, **opts)
+        runs = {
+            name: sem_select(pool, signals, OUTPUT, spec.inputs, initial=i, **opts)
+            for name, i in (("empty", ()), ("output_lags", lags))
+        }
+        score = {name: r.history[r.chosen_step].criterion for name, r in runs.items()}
+        name = min(score, key=lambda k: (score[k], k != "empty"))
+        other = next(k for k in runs if k != name)
+        note = f"started from {name} (criterion {score[name]:.6g}; from {other}: {score[other]:.6g})"
+        res = runs[name]
+        return dataclasses.replace(res, message=f"{res.message}; {note}", seconds=sum(r.seconds for r in runs.values()))
 
 
 @dataclass(frozen=True)
