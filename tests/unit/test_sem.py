@@ -148,3 +148,24 @@ def test_an_initial_model_starts_the_search_and_the_true_structure_is_found():
         assert est[t] == pytest.approx(v, abs=1e-9)
     with pytest.raises(ValueError, match=r"initial terms \['y\(k-3\)'\] are not in the candidate pool"):
         sem_select(pool, {"y": y, "x1": u}, "y", ["x1"], initial=["y(k-3)"])
+
+
+def test_best_start_keeps_the_search_of_the_lower_criterion():
+    from workbench.narx.pool import PoolSpec
+    from workbench.pipelines.parts import SEMSelection
+
+    rng = np.random.default_rng(5)
+    u = rng.standard_normal(1200)
+    truth = PolynomialNARX("y", ["x1"], ["y(k-1)", "y(k-2)", "x1(k-1)"], [1.8, -0.9, 0.1])
+    y = truth.simulate(u[:, None], [0.0, 0.0]).y + 0.01 * rng.standard_normal(1200)
+    sig = {"y": y, "x1": u}
+    pool = build_pool(candidate_terms("y", ["x1"], 2, 2, 3), sig, start=2)
+    spec = PoolSpec(inputs=("x1",), ylag=2, xlag=2)
+    runs = {
+        start: SEMSelection(n_max=5, prerank=10, initial=start).select(pool, sig, spec)
+        for start in ("empty", "output_lags", "best")
+    }
+    crit = {k: r.history[r.chosen_step].criterion for k, r in runs.items()}
+    winner = min(("empty", "output_lags"), key=lambda k: (crit[k], k != "empty"))
+    assert runs["best"].terms == runs[winner].terms and crit["best"] == crit[winner]
+    assert f"started from {winner} (criterion {crit[winner]:.6g}" in runs["best"].message
