@@ -46,8 +46,8 @@ catalog:
     xlag: {min: 0, max: 6}
     degree: 3
     # initial: best -- the search from the empty model and from the linear output lags y(k-1..k-6), the one of the
-    # lower criterion kept: validation RMSE over realizations 0-4 and the measured record, median / worst 4.31 /
-    # 5.65e-5 m, no divergence on any record; from the empty model alone 5.26 / 47.7e-5 m (the measured record's
+    # lower criterion kept: validation RMSE over realizations 0-4 and the measured record, median / worst 3.97 /
+    # 6.14e-5 m, no divergence on any record; from the empty model alone 5.26 / 47.7e-5 m (the measured record's
     # search never adds an output lag in 120 steps and its model diverges on the multisine test)
     selection: {n_max: 30, prerank: 60, choice: criterion, initial: best}   # (empty start: validation median / worst over 0-4 3.42 / 9.05e-5 m; held-out: 4.34 / 52.6e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
