@@ -48,8 +48,8 @@ class ValidationChoice:
     (inf: diverged); ``excursion`` (n,): the span of its k-step predictions (k = 1..``horizon``) over the
     measured span; ``stress_peak`` (n,): max|ŷ|/max|y| of its free run on the stress record (inf beyond the
     bound; 0 without a stress record); ``amplification`` (n,): its edge amplification on the stress record (1
-    without one), bounded at most ``amplification_limit`` (0: not tested); ``chosen``: the index chosen; ``criterion_index``: the index an information criterion
-    chose (``criterion``), reported beside; ``record``: which record was held out, in words; ``rtol``: the
+    without one), bounded at most ``amplification_limit`` (0: not tested); ``chosen``: the index chosen;
+    ``criterion_index``: the index an information criterion chose (``criterion``), reported beside; ``record``: which record was held out, in words; ``rtol``: the
     chosen model is the smallest bounded one within (1 + rtol) × the best free-run RRSE.
     """
 

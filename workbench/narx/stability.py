@@ -1,6 +1,6 @@
 """Stability of a model near its data (docs/design.md, "Stability as a verdict").
 
-Two measures beside the free run:
+Three measures beside the free run:
 
 - **k-step excursion.** The k-step-ahead predictions ŷ_k(t) for every k = 1..H start from the *measured*
   outputs at every sample (:mod:`workbench.narx.prediction`): states near the data, not the model's own
