@@ -13,6 +13,7 @@ diverges scores +inf.
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import sys
 import time
@@ -605,6 +606,30 @@ def sem_select(
     message = search.run(int(n_max), max_steps, progress)
     progress.finish(f"{len(search.current)} terms, {ev.count} candidate models simulated; {message}")
     return _choose(search, prob, output, inputs, message, t0)
+
+
+def sem_select_from(
+    starts: Mapping[str, Sequence[Term | str]],
+    terms: Sequence[Term | str] | CandidatePool,
+    signals: Mapping[str, np.ndarray],
+    output: str,
+    inputs: Sequence[str],
+    **options: Any,
+) -> SEMResult:
+    """:func:`sem_select` from each named start (name -> initial terms, e.g. ``{"empty": (), "output_lags":
+    ("y(k-1)", "y(k-2)")}``); with more than one, the search whose chosen model has the lowest criterion (ties: the
+    first named), its message saying which and every start's criterion, its ``seconds`` every search's."""
+    runs = {
+        name: sem_select(terms, signals, output, inputs, initial=first, **options) for name, first in starts.items()
+    }
+    if len(runs) == 1:
+        return next(iter(runs.values()))
+    score = {name: r.history[r.chosen_step].criterion for name, r in runs.items()}
+    best = min(score, key=lambda k: (score[k], list(runs).index(k)))
+    others = "; ".join(f"from {k}: {v:.6g}" for k, v in score.items() if k != best)
+    res = runs[best]
+    note = f"started from {best} (criterion {score[best]:.6g}; {others})"
+    return dataclasses.replace(res, message=f"{res.message}; {note}", seconds=sum(r.seconds for r in runs.values()))
 
 
 def _choose(search: _Search, prob: _Problem, output: str, inputs: Sequence[str], message: str, t0: float) -> SEMResult:

@@ -24,7 +24,6 @@ the same from the YAML file to the function that uses it. The base, :class:`Part
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, Literal
@@ -43,7 +42,7 @@ from workbench.narx.model import PolynomialNARX
 from workbench.narx.output_functions import check_functions
 from workbench.narx.pool import OUTPUT, CandidatePool, PoolSpec
 from workbench.narx.refine import STRESS_SCALE, RefinementRecord, refine_model
-from workbench.narx.sem import SEMResult, sem_select
+from workbench.narx.sem import SEMResult, sem_select_from
 from workbench.narx.stability import AMPLIFICATION_LIMIT, KSTEP_HORIZON
 from workbench.narx.terms import Term
 
@@ -315,21 +314,12 @@ class SEMSelection(Part):
     def select(self, pool: CandidatePool, signals: Mapping[str, np.ndarray], spec: PoolSpec) -> SEMResult:
         """The simulation-error search over ``pool``, built on the NARX ``signals`` (name -> (N,)), for the inputs
         ``spec.inputs`` (:func:`workbench.narx.sem.sem_select`): the chosen model with least-squares parameters."""
-        lags = [f"{OUTPUT}(k-{i})" for i in range(1, spec.ylag + 1)]
-        opts = {"n_max": self.n_max, "prerank": self.prerank, "criterion": self.criterion, "srr_tol": self.srr_tol}
+        lags = tuple(f"{OUTPUT}(k-{i})" for i in range(1, spec.ylag + 1))
+        starts = {"empty": (), "output_lags": lags}
         if self.initial != "best":
-            initial = lags if self.initial == "output_lags" else ()
-            return sem_select(pool, signals, OUTPUT, spec.inputs, initial=initial, **opts)
-        runs = {
-            name: sem_select(pool, signals, OUTPUT, spec.inputs, initial=i, **opts)
-            for name, i in (("empty", ()), ("output_lags", lags))
-        }
-        score = {name: r.history[r.chosen_step].criterion for name, r in runs.items()}
-        name = min(score, key=lambda k: (score[k], k != "empty"))
-        other = next(k for k in runs if k != name)
-        note = f"started from {name} (criterion {score[name]:.6g}; from {other}: {score[other]:.6g})"
-        res = runs[name]
-        return dataclasses.replace(res, message=f"{res.message}; {note}", seconds=sum(r.seconds for r in runs.values()))
+            starts = {self.initial: starts[self.initial]}
+        opts = {"n_max": self.n_max, "prerank": self.prerank, "criterion": self.criterion, "srr_tol": self.srr_tol}
+        return sem_select_from(starts, pool, signals, OUTPUT, spec.inputs, **opts)
 
 
 @dataclass(frozen=True)
