@@ -10,14 +10,12 @@ Slow: five full default runs (~2 min on a quiet 2-core machine).
 from __future__ import annotations
 
 import csv
-import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from tests.integration.sweeps import job_pipelines, run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the README's row labels -> pipeline names
@@ -55,12 +53,9 @@ def test_the_readme_headline_table_is_parsed_whole():
 
 @pytest.mark.slow
 def test_the_readme_headline_table_is_what_its_command_gives(tmp_path):
-    env = {**os.environ, "RERUN_ANALYTICS": "0", "WORKBENCH_RUN_INDEX": "off"}
-    cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), "-m", "seed=range(5)", "tracking=off"]
-    cmd += [f"hydra.sweep.dir={tmp_path / 'sweep'}", f"data_cache={tmp_path / 'cache'}"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=1800)
-    assert r.returncode == 0, r.stderr[-3000:]
-    with open(tmp_path / "sweep" / "sweep.csv") as fh:
+    sweep = run_sweep(tmp_path, ["seed=range(5)"], timeout=1800)
+    jobs = job_pipelines(sweep, 5)
+    with open(sweep / "sweep.csv") as fh:
         got = {(row["pipeline"], row["set"]): row for row in csv.DictReader(fh)}
     for name, want in readme_headline().items():
         for s in SETS:
@@ -68,15 +63,11 @@ def test_the_readme_headline_table_is_what_its_command_gives(tmp_path):
             median, worst = float(row["rrse_median"]), float(row["rrse_worst"])
             assert median == pytest.approx(want[s][0], rel=0.01), (name, s, "median")
             assert worst == pytest.approx(want[s][1], rel=0.01), (name, s, "worst")
-        stable = sum(
-            bool(json.loads((tmp_path / "sweep" / str(j) / "summary.json").read_text())["pipelines"][name]["stable"])
-            for j in range(5)
-        )
+        stable = sum(bool(runs[name]["stable"]) for runs in jobs)
         assert stable == want["stable"], name
     # issue 31's k-step criterion, which the README states: for every polynomial model and set, the k-step RRSE
     # for every k = 1..100 stays within max(1.5 x its free-run RRSE, 0.1)
-    for j in range(5):
-        runs = json.loads((tmp_path / "sweep" / str(j) / "summary.json").read_text())["pipelines"]
+    for j, runs in enumerate(jobs):
         for name in POLYNOMIAL:
             for s in SETS:
                 v = runs[name]["validation"][s]

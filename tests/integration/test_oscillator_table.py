@@ -9,15 +9,13 @@ differences between CPUs of the kind), and the count of stable models exactly. S
 
 from __future__ import annotations
 
-import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+
+from tests.integration.sweeps import job_pipelines, run_sweep
 
 ROOT = Path(__file__).resolve().parents[2]
 #: the rows of the experiment's own settings: a label the row starts with -> pipeline
@@ -66,12 +64,7 @@ def test_the_oscillator_table_is_parsed_whole():
 
 @pytest.mark.slow
 def test_the_oscillator_table_is_what_its_command_gives(tmp_path):
-    env = {**os.environ, "RERUN_ANALYTICS": "0", "WORKBENCH_RUN_INDEX": "off"}
-    cmd = [sys.executable, str(ROOT / "experiments" / "compare.py"), "-m", "experiment=bouc_wen_seeds", "tracking=off"]
-    cmd += [f"hydra.sweep.dir={tmp_path / 'sweep'}", f"data_cache={tmp_path / 'cache'}"]
-    r = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=3600)
-    assert r.returncode == 0, r.stderr[-3000:]
-    runs = [json.loads((tmp_path / "sweep" / str(j) / "summary.json").read_text())["pipelines"] for j in range(5)]
+    runs = job_pipelines(run_sweep(tmp_path, ["experiment=bouc_wen_seeds"], timeout=3600), 5)
     for name, want in results_table().items():
         for s in SETS:
             got = [
