@@ -6,22 +6,24 @@ defaults:
   - override /data: bouc_wen
   - override /system: noel_schoukens_2016
 catalog:
-  # From the settings search (experiment=bouc_wen_tune: Optuna, 20 trials over ylag, u lags, size cap and the
-  # output functions' degree, each scored by the mean validation free-run RRSE over realizations 0-2; record in
-  # docs/results.md): lags 0..6 of u (direct feedthrough u(k)) and 1..7 of y, degree 3, AIC picks the size among
-  # <= 60 terms, with the output's increments (sign(Δy), |Δy| at lag 1 times monomials up to degree 3;
-  # docs/design.md, "Output-driven hysteresis") and simulation-error refinement. Mean validation RRSE over
-  # realizations 0-2: 0.0362 (worst 0.0377); the former setting (ylag 4, u lags 0..4, <= 40 terms, chosen on
-  # realization 0 alone) 0.0879 (worst 0.110)
+  # From two settings searches (experiment=bouc_wen_tune: Optuna, each trial scored by the mean validation
+  # free-run RRSE over realizations 0-2; record in docs/results.md, "Settings searches"). The first (20 trials over
+  # ylag 2-7, u lags 0..2-7, <= 20-65 terms, the output functions' degree 1-4) found ylag 7, u lags 0..6, <= 60
+  # terms, degree 3: 0.0362 (the former setting, ylag 4, u lags 0..4, <= 40 terms, chosen on realization 0 alone:
+  # 0.0879); its best lay on the boundary of the ranges, so the second (8 trials over ylag 6-9, u lags 0..4-9,
+  # <= 50-90 terms, degree 3) widened them: ylag 9, u lags 0..9, <= 90 terms, 0.0337 (worst realization 0.0356).
+  # Lags 0..9 of u (direct feedthrough u(k)) and 1..9 of y, degree 3, AIC picks the size, with the output's
+  # increments (sign(Δy), |Δy| at lag 1 times monomials up to degree 3; docs/design.md, "Output-driven
+  # hysteresis") and simulation-error refinement.
   classical:
-    ylag: 7
-    xlag: {min: 0, max: 6}
+    ylag: 9
+    xlag: {min: 0, max: 9}
     degree: 3
     # size by AIC, not by the held-out tail (selection.choice: criterion). Chosen on the `validation` period over
     # realizations 0-4 (docs/results.md; with the former setting): validation RMSE median / worst, criterion 3.35 / 7.31e-5 m, held-out
     # choice (the default elsewhere) 4.94 / 7.01e-5 m -- the held-out choice scores the candidates before the
     # refinement, which helps the larger models most; the same for cluster and sem below
-    selection: {n_terms: 60, choice: criterion}
+    selection: {n_terms: 90, choice: criterion}
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
     # edge_limit 0: no edge-amplification test in the refinement's safeguard here (the test sets stay inside the
     # training range; over realizations 0-4 the test refused one refinement, seed 4's, whose validation RRSE it
