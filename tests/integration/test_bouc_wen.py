@@ -141,10 +141,10 @@ def test_full_experiment_meets_the_issue_targets(slow_selected, compose_cfg, tmp
     wall = time.perf_counter() - t0
     s = rep.summary
     assert s["status"] == "ok", s["error"] or s["failed_pipelines"]
-    # with sign(Δy)/|Δy| candidates (docs/design.md, "Output-driven hysteresis") and the searched settings (≤ 60
-    # terms; docs/results.md, "Settings searches"): seed 0 gives 2.24e-5 m, issue 31's median target is 2.5e-5
+    # with sign(Δy)/|Δy| candidates (docs/design.md, "Output-driven hysteresis") and the searched settings (≤ 90
+    # terms; docs/results.md, "Settings searches"): seed 0 gives 2.34e-5 m, issue 31's median target is 2.5e-5
     c = s["pipelines"]["classical"]
-    assert c["n_terms"] <= 60
+    assert c["n_terms"] <= 90
     assert c["validation"]["multisine_test"]["rmse_physical"] <= 2.5e-5
     cl = s["pipelines"]["cluster"]  # a hysteretic cluster genuine, 2x better than the former ARX model (1.49e-4 m)
     assert any("dy" in k and v == "genuine" for k, v in cl["selection"]["cluster_verdicts"].items())

@@ -59,7 +59,7 @@ def results_table() -> dict[str, dict[str, object]]:
 def test_the_oscillator_table_is_parsed_whole():
     table = results_table()
     assert sorted(table) == sorted(ROWS.values())
-    assert table["classical"]["multisine_test"] == pytest.approx((2.51e-5, 2.97e-5))
+    assert table["classical"]["multisine_test"] == pytest.approx((2.26e-5, 2.67e-5))
 
 
 @pytest.mark.slow
