@@ -323,10 +323,11 @@ def test_damper_results_with_the_pools_off_match_the_reference():
 
     b = MRDamperData(n_samples=900, n_identification=500, validation=["random"]).build(0)
     ds = b.validation["random"]
-    # the reference was recorded with the size chosen by the criterion and the free-run refinement objective
-    # (issue 31 made the held-out choice and the multi-step objective the defaults): this test holds the
-    # pools-off selection and estimation to it, so it keeps those settings
-    criterion = {"selection__choice": "criterion", "refinement__shooting": 0}
+    # the reference was recorded with the size chosen by the criterion, the free-run refinement objective and no
+    # edge test in the refinement's safeguard (issue 31 made the held-out choice, the multi-step objective and
+    # the edge test the defaults): this test holds the pools-off selection and estimation to it, so it keeps
+    # those settings
+    criterion = {"selection__choice": "criterion", "refinement__shooting": 0, "refinement__edge_limit": 0.0}
     for pipe in (ClassicalPipeline().set_params(**criterion), ClusterPipeline().set_params(**criterion)):
         f = pipe.fit(b.identification)
         ref = DAMPER_REFERENCE[pipe.name]
