@@ -73,15 +73,21 @@ class ValidationChoice:
             object.__setattr__(self, "amplification", np.ones(len(self.sizes)))
 
     @property
+    def amplified(self) -> np.ndarray:
+        """(n,) the candidate's edge amplification passes the limit (never without the edge test)."""
+        return (self.amplification_limit > 0) & (np.asarray(self.amplification) > self.amplification_limit)
+
+    @property
     def bounded(self) -> np.ndarray:
         """(n,) the candidate's free run and k-step predictions stay bounded on the record."""
-        amplified = (self.amplification_limit > 0) & (np.asarray(self.amplification) > self.amplification_limit)
-        return (
-            np.isfinite(self.free_run_rrse)
-            & (self.excursion <= self.limit)
-            & np.isfinite(self.stress_peak)
-            & ~amplified
-        )
+        near = np.isfinite(self.free_run_rrse) & (self.excursion <= self.limit) & np.isfinite(self.stress_peak)
+        return near & ~self.amplified
+
+    @property
+    def edge_refused(self) -> int:
+        """Candidates the edge test alone counts as unbounded (bounded by every other test)."""
+        near = np.isfinite(self.free_run_rrse) & (self.excursion <= self.limit) & np.isfinite(self.stress_peak)
+        return int(np.sum(near & self.amplified))
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-safe record (summary.json ``selection.choice``)."""
@@ -103,6 +109,7 @@ class ValidationChoice:
             "stress_peak": [float(v) for v in self.stress_peak],
             "amplification": [float(v) for v in np.asarray(self.amplification)],
             "amplification_limit": self.amplification_limit,
+            "edge_refused": self.edge_refused,
             "bounded": [bool(v) for v in self.bounded],
         }
 

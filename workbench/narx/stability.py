@@ -189,7 +189,8 @@ def amplification(
             best = max(best, float(np.max(np.abs(new))))
             if not best <= 1e12:  # also NaN
                 return float("inf")
-            Z = np.concatenate([new[None], Z[:-1]])
+            Z[1:] = Z[:-1].copy()  # the lanes' lagged perturbations move one lag back
+            Z[0] = new
     return best
 
 

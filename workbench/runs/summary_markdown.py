@@ -3,7 +3,6 @@ table of the loop set and each model's selection record, from a ``summary.json``
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from typing import Any
 
@@ -479,17 +478,7 @@ def _edge_note(ch: Mapping[str, Any]) -> str:
     limit = ch.get("amplification_limit") or 0
     if not limit:
         return ""
-
-    def finite(x: Any) -> bool:  # summary.json writes inf as null
-        return x is not None and math.isfinite(x)
-
-    amp = ch.get("amplification") or []
-    ok = [
-        finite(f) and finite(e) and e <= ch["excursion_limit"] and finite(p)
-        for f, e, p in zip(ch["free_run_rrse"], ch["excursion"], ch["stress_peak"])
-    ]
-    refused = sum(o and not (finite(a) and a <= limit) for o, a in zip(ok, amp))
-    return f", edge amplification ≤ {limit:g}× that inside the data ({refused} refused by it alone)"
+    return f", edge amplification ≤ {limit:g}× that inside the data ({ch.get('edge_refused', 0)} refused by it alone)"
 
 
 def _bounding_structure_note(eq: Mapping[str, Any], data_phi: str | None) -> str:
