@@ -54,6 +54,9 @@ catalog:
     selection: {n_max: 30, prerank: 60, choice: criterion, initial: best}   # (empty start: validation median / worst over 0-4 3.42 / 9.05e-5 m; held-out: 4.34 / 52.6e-5)
     output_functions: {functions: [sign_dy, abs_dy], lags: 1, degree: 3}
     refinement: {mode: simulation, edge_limit: 0}
+  # 30 epochs, not the default's 300 (chosen on the damper): 30 take 3.5 s here, ~2x a damper epoch each, and
+  # this run's budget is 60 s; full size: experiment=bouc_wen_neural
+  neural_ss: {training: {epochs: 30, patience: 10}}
   # the linear baselines on the lags the others search: 1..6 of y, 0..6 of u (direct feedthrough u(k))
   arx: {ylag: 6, xlag: {min: 0, max: 6}}
   oe: {ylag: 6, xlag: {min: 0, max: 6}}

@@ -45,6 +45,25 @@ def test_summary_holds_every_validation_result(tiny):
     assert "k-step-ahead prediction RRSE" in md and "Residual correlation tests" in md and "parameters (± 95 %)" in md
 
 
+def test_the_coverage_split_recomposes_each_free_run_rrse(tiny):
+    """inside² f_in + outside² f_out = RRSE² (the split shares the record's denominator), for every model and set;
+    summary.md's coverage table has a row per pipeline."""
+    s = json.loads((tiny.output_dir / "summary.json").read_text())
+    for name, p in s["pipelines"].items():
+        for set_name, v in p["validation"].items():
+            if v["diverged"]:
+                assert v["coverage"] is None
+                continue
+            c = v["coverage"]
+            f_out = c["outside_fraction"]
+            parts = [(1 - f_out, c["rrse_inside"]), (f_out, c["rrse_outside"])]
+            total = sum(f * r**2 for f, r in parts if r is not None)
+            assert np.sqrt(total) == pytest.approx(v["rrse"], rel=1e-9), (name, set_name)
+    md = (tiny.output_dir / "summary.md").read_text()
+    table = md.split("identification inputs' coverage")[1].split("\n\n")[1]
+    assert len(table.splitlines()) == 2 + len(s["pipelines"])
+
+
 def test_saved_models_carry_their_covariance(tiny):
     doc = json.loads((tiny.output_dir / "models" / "cluster.json").read_text())
     model = PolynomialNARX.from_dict(doc["model"])

@@ -122,11 +122,11 @@ class SimulationTraining(Part):
     horizon: int = 50
     batch_size: int = 32
     batches_per_epoch: int = 20
-    epochs: int = 30
+    epochs: int = 300
     lr: float = 3e-3
     lr_final: float = 1e-5
     clip: float = 1.0
-    patience: int = 10
+    patience: int = 30
     validation_fraction: float = 0.2
     time_budget_s: float | None = 600.0
     cpu_budget_s: float | None = None

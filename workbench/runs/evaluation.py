@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from workbench.analysis.coverage import InputCoverage, coverage_split
 from workbench.analysis.hysteresis import local_memory
 from workbench.core.metrics import all_metrics, physical_metrics, rrse
 from workbench.core.validation import divergence_bound
@@ -99,9 +100,11 @@ def evaluate(
     analysis: AnalysisSettings,
     bound: float | None = None,
     loops: Sequence[tuple[str, str]] = (),
+    coverage: InputCoverage | None = None,
 ) -> SetResult:
     """Free run and one-step prediction of ``fitted`` on ``ds`` with their metrics (and RMSE/MAE in the
-    output's unit), the areas of the declared ``loops`` and local memory (reversals of the first loop's x)."""
+    output's unit), the areas of the declared ``loops``, local memory (reversals of the first loop's x) and the
+    free-run error split by the identification inputs' ``coverage`` (:mod:`workbench.analysis.coverage`)."""
     t0 = time.perf_counter()
     sim = fitted.simulate(ds, bound=bound)
     dt = time.perf_counter() - t0
@@ -117,6 +120,8 @@ def evaluate(
         if why:
             notes["local_memory"] = why
     out = SetResult(ds.name, sim, one, metrics, dt, areas, lm, not_applicable=notes)
+    if coverage is not None and not sim.diverged:
+        out.coverage = coverage_split(ds.output, sim.y, coverage.outside(ds.input_matrix), skip).to_dict()
     out.k_step_rrse, out.k_step_profile = k_step_validation(
         fitted,
         ds,
@@ -162,8 +167,10 @@ def evaluate_fitted(run: PipelineRun, bundle: DataBundle, analysis: AnalysisSett
     better than useless gets status ``poor`` with the reason in ``run.poor`` (``runs.quality``).
     Also what re-evaluates a saved model on its run's data (``workbench.runs.replay``)."""
     bound = divergence_bound(bundle.identification.output, analysis.divergence_factor)
+    ident = bundle.identification
+    coverage = InputCoverage.of_record(ident.input_matrix, ident.input_names, analysis.coverage_quantile)
     for set_name, ds in bundle.validation.items():
-        run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops)
+        run.sets[set_name] = evaluate(run.fitted, ds, analysis, bound, bundle.loops, coverage)
         compare_unrefined(run.fitted, ds, run.sets[set_name], bound)
     run.residual_tests, run.residual_error = residual_tests(
         run.fitted, bundle.identification, analysis.residual_max_lag, bundle.multi_valued

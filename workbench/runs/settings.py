@@ -5,7 +5,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from workbench.core.validation import boolean, integer, positive_number
+from workbench.analysis.coverage import COVERAGE_QUANTILE
+from workbench.core.validation import boolean, fraction, integer, positive_number
 from workbench.narx.stability import EXCURSION_LIMIT, KSTEP_HORIZON
 
 #: the largest grid of the bounding-structure analysis (each point solves for the equilibria of every
@@ -34,7 +35,9 @@ class AnalysisSettings:
     ``residual_max_lag``: lags −L..L of the residual correlation tests (docs/design.md, "Model validation");
     ``kstep_horizon``: the stability verdict's horizon H: k-step predictions for every k = 1..H from every
     measured start (capped at a record's length); ``kstep_excursion_limit``: their span over the measured
-    output's span above which they count as unbounded (docs/design.md, "Stability as a verdict").
+    output's span above which they count as unbounded (docs/design.md, "Stability as a verdict");
+    ``coverage_quantile``: α of the identification inputs' coverage [q(α), q(1 − α)] per channel, against which
+    each free-run error is split into inside and outside (docs/design.md, "Model validation", *Coverage split*).
 
     Validated on construction (``ValueError`` naming ``analysis.<key>``): a grid of fewer than 2 points
     would silently drop the analysis, and one above ``MAX_GRID_POINTS`` would run for days.
@@ -49,6 +52,7 @@ class AnalysisSettings:
     residual_max_lag: int = 20
     kstep_horizon: int = KSTEP_HORIZON
     kstep_excursion_limit: float = EXCURSION_LIMIT
+    coverage_quantile: float = COVERAGE_QUANTILE
 
     def __post_init__(self) -> None:
         _positive_int("grid_points", self.grid_points, 2, MAX_GRID_POINTS)
@@ -62,6 +66,8 @@ class AnalysisSettings:
                 f"analysis.kstep_excursion_limit must be >= 1 (the measured output's span), got "
                 f"{self.kstep_excursion_limit!r}"
             )
+        if fraction(self.coverage_quantile, "analysis.coverage_quantile") >= 0.5:
+            raise ValueError(f"analysis.coverage_quantile must lie in [0, 0.5), got {self.coverage_quantile!r}")
         for key in ("loop_set",):
             v = getattr(self, key)
             if not isinstance(v, str) or not v.strip():

@@ -176,6 +176,7 @@ def _set_summary(s: Any, bundle: DataBundle | None) -> dict[str, Any]:
         "simulate_seconds": s.simulate_seconds,
         "loop_area": s.loop_area,
         "local_memory": s.local_memory,
+        "coverage": s.coverage,
         "operating_range": s.operating_range,
         "containment": s.containment,
         "branch_distance": s.branch_distance,

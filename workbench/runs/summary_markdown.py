@@ -121,6 +121,38 @@ def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
     ]
 
 
+def _coverage_cell(v: Mapping[str, Any]) -> str:
+    """"inside / outside (outside share)" of one set, "diverged" or "—" where there is no split."""
+    if v.get("diverged"):
+        return "diverged"
+    c = v.get("coverage")
+    if not c:
+        return "—"
+    return f"{_fmt(c.get('rrse_inside'), '.3g')} / {_fmt(c.get('rrse_outside'), '.3g')} ({c['outside_fraction']:.0%})"
+
+
+def _coverage_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
+    """Free-run RRSE inside / outside the identification inputs' coverage per validation set (``coverage``)."""
+    rows = [
+        "| " + " | ".join([name, *(_coverage_cell((p.get("validation") or {}).get(s) or {}) for s in sets)]) + " |"
+        for name, p in summary["pipelines"].items()
+        if p.get("validation")
+    ]
+    if not rows or not sets:
+        return []
+    q = _analysis_of(summary).coverage_quantile
+    return [
+        f"Free-run RRSE inside / outside the identification inputs' coverage (every input within its {q:.1%}–"
+        f"{1 - q:.1%} quantiles of the identification record, or not; both over the set's output std, the share "
+        "of samples outside in brackets; docs/design.md, \"Model validation\"):",
+        "",
+        "| pipeline | " + " | ".join(sets) + " |",
+        "|" + "---|" * (len(sets) + 1),
+        *rows,
+        "",
+    ]
+
+
 K_COLUMNS = ("1", "5", "20", "free")
 TEST_COLUMNS = (
     ("xi_xi", "φ_ξξ"),
@@ -305,6 +337,7 @@ def summary_markdown(summary: Mapping[str, Any], timings: bool = True) -> str:
     lines += _poor_lines(summary)
     lines += _physical_table(summary, sets)
     lines += _scaling_table(summary)
+    lines += _coverage_table(summary, sets)
     lines += _k_step_table(summary, sets)
     lines += _residual_table(summary)
     lines += _hysteresis_table(summary)
