@@ -122,7 +122,7 @@ def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
 
 
 def _coverage_cell(v: Mapping[str, Any]) -> str:
-    """"inside / outside (outside share)" of one set, "diverged" or "—" where there is no split."""
+    """ "inside / outside (outside share)" of one set, "diverged" or "—" where there is no split."""
     if v.get("diverged"):
         return "diverged"
     c = v.get("coverage")
@@ -144,7 +144,7 @@ def _coverage_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
     return [
         f"Free-run RRSE inside / outside the identification inputs' coverage (every input within its {q:.1%}–"
         f"{1 - q:.1%} quantiles of the identification record, or not; both over the set's output std, the share "
-        "of samples outside in brackets; docs/design.md, \"Model validation\"):",
+        'of samples outside in brackets; docs/design.md, "Model validation"):',
         "",
         "| pipeline | " + " | ".join(sets) + " |",
         "|" + "---|" * (len(sets) + 1),
