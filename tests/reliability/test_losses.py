@@ -75,7 +75,7 @@ def test_a_file_size_limit_leaves_partial_a_set_and_one_message_names_every_plac
     ``partial/`` holds exactly the models its summary lists, and the message names the rescue directory
     and what it holds."""
     out = tmp_path / "run"
-    with file_size_limit(40_000):  # cluster's partial summary is ~33 kB, cluster's and rbf's ~47 kB
+    with file_size_limit(48_000):  # cluster's partial summary is ~40 kB, cluster's and rbf's ~57 kB
         rep = run(compose_cfg(FAST), output_dir=out)
     msg = rep.summary["output_error"]
     assert rep.failed and rep.output_dir is None and not (out / "summary.json").exists()
