@@ -252,3 +252,36 @@ def test_subset_cholesky_solve_equals_least_squares_and_refuses_collinear_terms(
     assert _compiled.subset_cholesky_solve(G, idx, b, 1e-10, z)
     np.testing.assert_allclose(z, np.linalg.lstsq(P[:, idx], target, rcond=None)[0], rtol=1e-10)
     assert not _compiled.subset_cholesky_solve(G, np.array([0, 3, 5], dtype=np.int64), b, 1e-10, np.empty(3))
+
+
+def test_segment_recursions_equal_one_recursion_per_segment_and_stop_at_the_first_divergence(model):
+    """Several segments of one output array in one compiled call: the values of one run_recursion per segment,
+    bit for bit (overlapping input rows, each segment from its own initial conditions); a diverging segment is
+    reported by its index and the later ones are not run."""
+    from workbench.narx.freerun import run_segment_recursions
+
+    kernel = SensitivityKernel.from_model(model)
+    u = _inputs(3000, 4)
+    X = np.ascontiguousarray(kernel.input_parts(u))  # row k - L at sample k
+    L = kernel.max_lag
+    y_meas = model.simulate(u, [0.0, 0.02, -0.01]).y
+    segs = [(0, 3000), (100, 400), (250, 900), (2000, 3000)]
+    total = sum(b - a for a, b in segs)
+    Y, pos, x_row0, lo, hi, ref = np.zeros(total), 0, [], [], [], []
+    for a, b in segs:
+        Y[pos : pos + L] = y_meas[a : a + L]
+        x_row0.append(pos - a + L), lo.append(pos + L), hi.append(pos + b - a)
+        one = np.zeros(b - a)
+        one[:L] = y_meas[a : a + L]
+        assert (
+            run_recursion(kernel.tables, np.ascontiguousarray(X[a : b - L]), L, model.theta, one, L, b - a, 1e6) == -1
+        )
+        ref.append(one)
+        pos += b - a
+    args = (np.array(x_row0), np.array(lo), np.array(hi))
+    assert run_segment_recursions(kernel.tables, X, model.theta, Y, *args, 1e6) == -1
+    np.testing.assert_array_equal(Y, np.concatenate(ref))
+    big = np.asarray(model.theta) * 3.0  # an unstable parameter set: the first segment diverges
+    assert run_segment_recursions(kernel.tables, X, big, Y.copy(), *args, 1.0) == 0
+    with pytest.raises(ValueError, match="rows outside"):
+        run_segment_recursions(kernel.tables, X, model.theta, Y, args[0] - [0, 0, 0, 5000], args[1], args[2], 1e6)

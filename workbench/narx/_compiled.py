@@ -89,6 +89,22 @@ def recursion(X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, lo,
     return -1
 
 
+_SEGMENTS = int64(_MATRIX, _VECTOR, *_TABLES, int64, boolean, float64[::1], _INTS, _INTS, _INTS, float64)
+
+
+@cached_njit(_SEGMENTS, nogil=True)
+def segment_recursions(X, coef, term_col, codes, pass_len, reach, derived, y, x_row0, lo, hi, bound):
+    """:func:`recursion` over several segments of one output array ``y``, one after another: segment s writes
+    ``y[lo[s]:hi[s]]`` (its history, the samples before ``lo[s]``, already in ``y``) reading row
+    ``k - x_row0[s]`` of ``X`` at sample k. Returns the first segment whose run diverged (non-finite or beyond
+    ``bound``; the later ones are not run), else -1. The same arithmetic as one :func:`recursion` per segment."""
+    for s in range(lo.shape[0]):
+        at = recursion(X, x_row0[s], coef, term_col, codes, pass_len, reach, derived, y, lo[s], hi[s], bound)
+        if at >= 0:
+            return s
+    return -1
+
+
 @cached_njit(_RECURSION_ERROR, nogil=True)
 def recursion_error(
     X, x_row0, coef, term_col, codes, pass_len, reach, derived, y, target, lo, start, chunk, bound, limit

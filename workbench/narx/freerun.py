@@ -95,6 +95,54 @@ def run_recursion(
     return int(compiled.recursion(X, int(x_row0), coef, *tables.arguments, y, int(lo), int(hi), float(bound)))
 
 
+def run_segment_recursions(
+    tables: RecursionTables,
+    X: np.ndarray,
+    theta: np.ndarray,
+    y: np.ndarray,
+    x_row0: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    bound: float,
+) -> int:
+    """:func:`run_recursion` of several segments of one output array in one compiled call (multiple shooting:
+    the segments' free runs end to end, without a Python call per segment).
+
+    Parameters
+    ----------
+    tables : RecursionTables
+        The structure (:func:`recursion_tables`).
+    X : numpy.ndarray
+        Input parts (rows, columns), C-contiguous float64; segment s reads row ``k - x_row0[s]`` at sample k.
+    theta : numpy.ndarray
+        Parameters (n,).
+    y : numpy.ndarray
+        Output (N,), contiguous float64, written in place: segment s writes ``y[lo[s]:hi[s]]`` from the samples
+        before ``lo[s]`` (its initial conditions, set by the caller).
+    x_row0, lo, hi : numpy.ndarray
+        Per segment (S,) int64: the sample of X's row 0, the first and one past the last sample written.
+    bound : float
+        A sample non-finite or beyond it in magnitude stops the runs (output units).
+
+    Returns
+    -------
+    int
+        The first segment whose run diverged (the later ones are not run), else -1; the values written are
+        those of one :func:`run_recursion` per segment, bit for bit.
+    """
+    x_row0, lo, hi = (np.ascontiguousarray(v, dtype=np.int64) for v in (x_row0, lo, hi))
+    if not x_row0.shape == lo.shape == hi.shape or lo.ndim != 1:
+        raise ValueError(f"x_row0, lo and hi must be vectors of one length, got {x_row0.shape}, {lo.shape}, {hi.shape}")
+    if lo.size:
+        _check(tables, X, int(x_row0[0]), y, int(lo[0]), int(hi[0]))  # layouts, and the first segment
+        rows_ok = (lo - x_row0 >= 0) & (hi - x_row0 <= X.shape[0]) if tables.n_columns else True
+        if not np.all((tables.reach <= lo) & (lo <= hi) & (hi <= y.shape[0]) & rows_ok):
+            raise ValueError("a segment reads outputs before the record or rows outside the input parts")
+    coef = _coefficients(tables, theta)
+    args = (*tables.arguments, y, x_row0, lo, hi, float(bound))
+    return int(compiled.segment_recursions(X, coef, *args))
+
+
 class RecursionEnd(IntEnum):
     """How the recursion of :func:`run_recursion_error` ended, as the compiled kernel reports it (a status
     >= 0 is not one of these: the sample where the run diverged)."""

@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import dataclasses
 import logging
+import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -49,7 +50,9 @@ from workbench.core.metrics import rrse
 from workbench.core.progress import Progress
 from workbench.core.validation import nonnegative
 from workbench.narx.equilibria import stability_domain
+from workbench.narx.freerun import run_segment_recursions
 from workbench.narx.model import PolynomialNARX, as_input_matrix
+from workbench.narx.reduction import reduced_problem
 from workbench.narx.sensitivity import SensitivityKernel, free_run_sensitivity
 from workbench.narx.stability import AMPLIFICATION_LIMIT, edge_amplification
 from workbench.narx.uncertainty import jacobian_covariance
@@ -65,6 +68,9 @@ STABILITY_POINTS = 40
 STRESS_SCALE = 1.5
 #: a free run on the stress record beyond this multiple of max|y| (identification) fails the safeguard
 STRESS_BOUND = 10.0
+#: ``method="lm"`` solves the reduced (n + 1)-row problem (workbench.narx.reduction); False: the full one (the
+#: reference the tests compare it with)
+REDUCED_LM = True
 #: ridges tried after ``ridge`` (those above it), in order, until a refinement passes the stress test
 RIDGE_LADDER = (1e-3, 1e-2, 1e-1)
 
@@ -188,9 +194,9 @@ class _Objective:
 
     ``plan``: per segment (input-part rows, initial conditions, first sample, stop, offset of the first
     residual).
-    ``evaluate`` caches the last point (least_squares asks for the Jacobian right after the residuals),
-    records the data objective of every evaluation (``history``, NaN when penalised) and the best
-    bounded point seen.
+    ``evaluate`` (and ``evaluate_reduced``, the same point as the reduced problem) caches the last point
+    (least_squares asks for the Jacobian right after the residuals), records the data objective of every
+    evaluation (``history``, NaN when penalised) and the best bounded point seen.
     """
 
     def __init__(
@@ -215,7 +221,7 @@ class _Objective:
         self.n = len(kernel.terms)
         if len(self.plan) > 1:
             self._stitch()
-        self.cache: dict[bytes, tuple[np.ndarray, np.ndarray | None]] = {}
+        self.cache: dict[bytes, _Point] = {}
         self.history: list[float] = []
         self.best_cost, self.best_theta = float("inf"), None
         self.diverged, self.njev = 0, 0
@@ -233,31 +239,38 @@ class _Objective:
     def objective(self, theta: np.ndarray) -> float:
         """Half the sum of squared residuals over the whole plan (inf if some run diverges): with a multi-step
         plan the free-run error over the record plus every short segment's."""
-        out = self._segments(theta)
-        return float("inf") if out is None else 0.5 * float(out[0] @ out[0])
+        point = self._runs(theta)
+        return float("inf") if point.diverged else 0.5 * float(point.r @ point.r)
 
     def _segments(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Residuals (n_res,) and Jacobian (n_res, n) over the segments, None if some free run diverges.
+        """Residuals (n_res,) and Jacobian (n_res, n) over the plan, None if some free run diverges (not recorded
+        in ``history``: :meth:`evaluate` records)."""
+        point = self._runs(theta)
+        return None if point.diverged else (point.r, point.jacobian())
 
-        One segment: the kernel's run. Several (multiple shooting): each segment's compiled free run, then
-        one Jacobian over the segments stitched end to end (:meth:`_stitch`): the NumPy assembly
-        and the banded solve run once over the record instead of once per segment."""
+    def _runs(self, theta: np.ndarray) -> _Point:
+        """The residuals and Jacobian of the plan at ``theta`` (a diverged :class:`_Point` if some free run diverges).
+
+        One segment: the kernel's run. Several (multiple shooting): the segments' compiled free runs in one call
+        (:func:`workbench.narx.freerun.run_segment_recursions`), then one Jacobian over the segments stitched end
+        to end (:meth:`_stitch`): the NumPy assembly and the banded solve run once over the record instead of
+        once per segment. The Jacobian is kept with a row per stitched sample (the rows without a residual, each
+        segment's initial conditions, are zero): the residual rows are gathered only when asked for."""
         if len(self.plan) == 1:
             X, y0, a, b, off = self.plan[0]
             fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=True)
             if fr.diverged:
-                return None
-            return fr.y[off:] - self.y[a + off : b], fr.S[off:]
-        Y = np.empty(self.stitched.shape[0] + self.kernel.max_lag)
-        for (X, y0, a, b, _), p in zip(self.plan, self.starts):
-            fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=False)
-            if fr.diverged:
-                return None
-            Y[p : p + b - a] = fr.y
+                return _Point.divergence()
+            S = fr.S[off:]
+            return _Point(fr.y[off:] - self.y[a + off : b], S, None, S)
+        Y = self.Y_start.copy()
+        if run_segment_recursions(self.kernel.tables, self.X_rows, theta, Y, *self.segment_rows, self.run_bound) >= 0:
+            return _Point.divergence()
         S = self.kernel.jacobian(theta, self.stitched, Y, restart=self.restart)
         if not np.all(np.isfinite(S)):
-            return None
-        return Y[self.rows] - self.y_rows, S[self.rows]
+            return _Point.divergence()
+        S[self.no_residual] = 0.0
+        return _Point(Y[self.rows] - self.y_rows, S, self.rows, None)
 
     def _stitch(self) -> None:
         """The segments end to end: input parts ``stitched`` (Σ(b - a) - L, n) with zero rows, marked in
@@ -278,29 +291,95 @@ class _Objective:
             [np.arange(p + off, p + b - a) for (_, _, a, b, off), p in zip(self.plan, self.starts)]
         )
         self.y_rows = np.concatenate([self.y[a + off : b] for _, _, a, b, off in self.plan])
+        self.no_residual = np.ones(total, dtype=bool)
+        self.no_residual[self.rows] = False
+        # the batched free runs: initial conditions in place, input rows, samples written, per segment
+        self.Y_start = np.zeros(total)
+        for (_, y0, a, b, _), p in zip(self.plan, self.starts):
+            self.Y_start[p : p + L] = y0
+        starts = np.array(self.starts, dtype=np.int64)
+        first = np.array([a for _, _, a, _, _ in self.plan], dtype=np.int64)
+        lengths = np.array([b - a for _, _, a, b, _ in self.plan], dtype=np.int64)
+        self.segment_rows = (starts - first + L, starts + L, starts + lengths)
+        self.X_rows = np.ascontiguousarray(self.X_full)  # the recursion reads rows
+        self.run_bound = min(float(self.bound), sys.float_info.max)
 
     def evaluate(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
-        """(residuals, Jacobian) at ``theta``; a diverged iterate: penalty residuals, no Jacobian."""
+        """(residuals (n_res,), Jacobian (n_res, n)) at ``theta``; a diverged iterate: penalty residuals, no
+        Jacobian."""
+        point = self._point(theta)
+        if point.diverged:
+            return np.full(self.n_res, self.penalty), None
+        return point.r, point.jacobian()
+
+    def evaluate_reduced(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+        """:meth:`evaluate` as the reduced problem (:func:`workbench.narx.reduction.reduced_problem`): residuals
+        (n + 1,) and Jacobian (n + 1, n) with the same JᵀJ, Jᵀr and ‖r‖; a diverged iterate: the penalty
+        residuals' norm in the last entry, no Jacobian."""
+        point = self._point(theta)
+        if point.diverged:
+            r = np.zeros(self.n + 1)
+            r[-1] = self.penalty * np.sqrt(self.n_res)
+            return r, None
+        return point.reduced()
+
+    def _point(self, theta: np.ndarray) -> _Point:
+        """The evaluation at ``theta``: the last point is cached (least_squares asks for the Jacobian right after
+        the residuals); a new point is recorded in ``history`` (NaN when penalised) and as the best bounded one."""
         key = theta.tobytes()
         hit = self.cache.get(key)
         if hit is not None:
             return hit
-        out = self._segments(theta)
-        if out is None:
+        point = self._runs(theta)
+        if point.diverged:
             self.diverged += 1
-            r, J = np.full(self.n_res, self.penalty), None
             self.history.append(float("nan"))
         else:
-            r, J = out
-            cost = 0.5 * float(r @ r)
+            cost = 0.5 * float(point.r @ point.r)
             self.history.append(cost)
             if cost < self.best_cost:
                 self.best_cost, self.best_theta = cost, theta.copy()
         self.cache.clear()
-        self.cache[key] = (r, J)
+        self.cache[key] = point
         best = f"best objective {self.best_cost:.6g}" if self.best_theta is not None else "no bounded iterate yet"
         self.progress.advance(1, detail=best)
-        return r, J
+        return point
+
+
+class _Point:
+    """One evaluation of :class:`_Objective`: residuals ``r`` (n_res,) and the Jacobian ``S`` (rows, n), either
+    the residual rows themselves (``rows`` None) or a row per stitched sample, zero where no residual is
+    (``rows`` (n_res,) the residual rows); ``diverged`` when some free run diverged (no residuals). The gathered
+    Jacobian and the reduced problem are formed once, when first asked for."""
+
+    def __init__(self, r: np.ndarray | None, S: np.ndarray | None, rows: np.ndarray | None, J: np.ndarray | None):
+        self.r, self.S, self.rows, self.J = r, S, rows, J
+        self.diverged = r is None
+        self._reduced: tuple[np.ndarray, np.ndarray] | None = None
+
+    @classmethod
+    def divergence(cls) -> _Point:
+        """A point whose free run diverged."""
+        return cls(None, None, None, None)
+
+    def jacobian(self) -> np.ndarray:
+        """The Jacobian's residual rows (n_res, n)."""
+        if self.J is None:
+            self.J = self.S[self.rows]
+        return self.J
+
+    def reduced(self) -> tuple[np.ndarray, np.ndarray]:
+        """(r̃ (n + 1,), J̃ (n + 1, n)) of :func:`workbench.narx.reduction.reduced_problem`; the zero rows of the
+        stitched Jacobian (and their zero residuals) add nothing to it, so they are not gathered away."""
+        if self._reduced is None:
+            if self.rows is None:
+                J_red, r_red = reduced_problem(self.S, self.r)
+            else:
+                r_full = np.zeros(self.S.shape[0])
+                r_full[self.rows] = self.r
+                J_red, r_red = reduced_problem(self.S, r_full)
+            self._reduced = (r_red, J_red)
+        return self._reduced
 
 
 def refine_simulation(
@@ -435,11 +514,15 @@ def _solve(
     xtol: float,
     gtol: float,
 ) -> Any:
-    """``least_squares`` on the residuals (plus the ridge rows ``weights``·(θ - θ0) when ``ridge`` > 0)."""
+    """``least_squares`` on the residuals (plus the ridge rows ``weights``·(θ - θ0) when ``ridge`` > 0); for
+    ``method="lm"`` on the reduced problem (:meth:`_Objective.evaluate_reduced`)."""
     n = theta0.shape[0]
+    # MINPACK's LM reads J and r only through JᵀJ, Jᵀr and ‖r‖: it gets the (n + 1)-row reduced problem
+    # (workbench.narx.reduction), the same iterates up to rounding at a fraction of its QR's cost
+    evaluate, rows = (obj.evaluate_reduced, n + 1) if method == "lm" and REDUCED_LM else (obj.evaluate, obj.n_res)
 
     def fun(theta: np.ndarray) -> np.ndarray:
-        r, J = obj.evaluate(theta)
+        r, J = evaluate(theta)
         if ridge == 0.0:
             return r
         extra = np.full(n, obj.penalty) if J is None else weights * (theta - theta0)
@@ -447,8 +530,8 @@ def _solve(
 
     def jac(theta: np.ndarray) -> np.ndarray:
         obj.njev += 1
-        J = obj.evaluate(theta)[1]
-        J = np.zeros((obj.n_res, n)) if J is None else J
+        J = evaluate(theta)[1]
+        J = np.zeros((rows, n)) if J is None else J
         return J if ridge == 0.0 else np.vstack([J, np.diag(weights)])
 
     with np.errstate(over="ignore", invalid="ignore"):
