@@ -280,22 +280,32 @@ class SensitivityKernel:
 
 class MonomialValues:
     """The values (R,) of output monomials over the lagged outputs ``lagged`` (lag -> (R,)), each computed once
-    (the empty monomial is 1.0): products of :func:`entry_value` in the key's order."""
+    (the empty monomial is 1.0): products of :func:`entry_value` in the key's order.
+
+    A key's value is its prefix's (cached) times its last entry's factor (cached per entry): the same products
+    in the same order as 1·f₁·f₂·… formed afresh, bit for bit, without recomputing shared prefixes and powers."""
 
     def __init__(self, lagged: dict[int, np.ndarray], rows: int) -> None:
         self.lagged, self.rows = lagged, rows
         self.cache: dict[YMono, np.ndarray] = {}
+        self.factors: dict[tuple, np.ndarray] = {}
 
     def __call__(self, key: YMono) -> np.ndarray | float:
         if not key:
             return 1.0
         v = self.cache.get(key)
         if v is None:
-            v = np.ones(self.rows)
-            for e in key:
-                v = v * entry_value(e, self.lagged)
+            head = np.ones(self.rows) if len(key) == 1 else self(key[:-1])
+            v = head * self._factor(key[-1])
             self.cache[key] = v
         return v
+
+    def _factor(self, e: tuple) -> np.ndarray:
+        """:func:`entry_value` of entry ``e`` (R,), computed once."""
+        f = self.factors.get(e)
+        if f is None:
+            f = self.factors[e] = entry_value(e, self.lagged)
+        return f
 
 
 def free_run_sensitivity(model: PolynomialNARX, u: Any, y0: Sequence[float], *, bound: float | None = None) -> FreeRun:
