@@ -63,7 +63,6 @@ catalog:
 analysis:
   loop_set: sine_sweep
 # the pipelines side by side on the usable cores (1 in a multirun job): on the 2-core machine the run's
-# fits took 24.9 s instead of 30.6 s with the former classical settings (now 85 s for the run, 56 s of it the
-# 90-term classical fit; docs/benchmarks.md); the damper's default run gains nothing (its RBF
-# takes most of the time) and stays with one process
+# fits took 24.9 s instead of 30.6 s with the former classical settings (now 44-49 s for the run, ~38 s of it
+# the 90-term classical fit in the main process; docs/benchmarks.md); the damper's default run stays with one process
 pipeline_jobs: auto

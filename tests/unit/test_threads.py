@@ -43,3 +43,32 @@ def test_a_library_loaded_inside_the_outer_block_is_limited_by_the_next_inner_bl
     assert out.returncode == 0, out.stderr[-2000:]
     # torch's pool before the inner block, inside it, torch's own count, after it, after the outer block
     assert out.stdout.strip() == "[2] [1] 1 [1] [2]", out.stdout
+
+
+SCIPY_SCRIPT = textwrap.dedent(
+    """
+    import sys
+    import numpy  # noqa: F401
+    from threadpoolctl import threadpool_info
+    from workbench.core.threads import blas_threads
+
+    assert "scipy.linalg" not in sys.modules
+    with blas_threads(1):
+        from scipy.linalg import blas  # first used inside a fit, as narx.reduction does
+        print(sorted({i["num_threads"] for i in threadpool_info() if i["internal_api"] == "openblas"}))
+    """
+)
+
+
+def test_scipys_openblas_first_used_inside_a_fit_runs_one_thread_at_once():
+    """SciPy's OpenBLAS (apart from NumPy's) is limited from the outermost block's start, not from the next
+    inner block: with two threads its products fought the other pipelines' process for the cores."""
+    out = subprocess.run(
+        [sys.executable, "-c", SCIPY_SCRIPT],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "OPENBLAS_NUM_THREADS": "2"},
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.strip() == "[1]", out.stdout

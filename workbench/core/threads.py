@@ -46,6 +46,14 @@ def _thread_controller() -> ThreadpoolController:
     return _controller["controller"]
 
 
+def _load_scipy_blas() -> None:
+    """Load SciPy's own OpenBLAS (``scipy.linalg``; a library apart from NumPy's) before the outermost block
+    limits the loaded libraries. Loaded later, inside a fit, it kept one thread per core until the next inner
+    block: the refinement's Gram products (``narx.reduction``) ran two threads against the other pipelines'
+    process and took 36 s instead of 17 (``experiment=bouc_wen``, 2026-12-25)."""
+    import scipy.linalg  # noqa: F401
+
+
 @contextlib.contextmanager
 def blas_threads(limit: int | None = DEFAULT_BLAS_THREADS) -> Iterator[None]:
     """Limit BLAS and OpenMP threads to ``limit`` inside the block (None: leave them as they are).
@@ -68,6 +76,7 @@ def blas_threads(limit: int | None = DEFAULT_BLAS_THREADS) -> Iterator[None]:
     if limit is None:
         yield
         return
+    _load_scipy_blas()
     with contextlib.ExitStack() as stack:
         stack.enter_context(_thread_controller().limit(limits=limit))
         token = _active.set(_Outer(limit, stack))

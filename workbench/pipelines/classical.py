@@ -69,6 +69,16 @@ class ClassicalPipeline(PolynomialPipeline):
         self.max_candidate_bytes = max_candidate_bytes
         self.output_functions = output_functions
 
+    @property
+    def SCHEDULE_WEIGHT(self) -> float:  # the workers' scheduling attribute (workbench.runs.workers)
+        """Relative cost for the order in which parallel workers take pipelines (longest first; wall time only,
+        never results): 1 + (n_terms / 40)² with the simulation-error refinement (its Jacobians cost O(n_terms²)
+        per sample: the oscillator's 90-term fit is the longest of ``experiment=bouc_wen``, weight 6.1 against
+        ``sem``'s 3), else 1."""
+        if self.refinement.mode == "none":
+            return 1.0
+        return 1.0 + (float(self.selection.n_terms) / 40.0) ** 2
+
     def fit_dataset(self, train: Dataset) -> PolynomialFitted:
         """Select, estimate and (optionally) refine a polynomial NARX model on the identification record ``train``.
 
