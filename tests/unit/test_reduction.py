@@ -74,6 +74,7 @@ def test_refinement_on_the_reduced_problem_equals_the_full_one(monkeypatch, ridg
     )
     y = truth.simulate(U, [0.0, 0.0, 0.0]).y + 0.02 * rng.standard_normal(n)
     start = PolynomialNARX("y", ["x1"], truth.terms, np.asarray(truth.theta) * [1.05, 0.9, 1.1, 0.8, 1.3])
+    monkeypatch.setattr(refine_module, "REDUCED_MIN_WORK", 0)  # the reduced problem whatever the size
     fast = refine_module.refine_simulation(start, U, y, shooting=60, max_nfev=30, ridge=ridge)
     monkeypatch.setattr(refine_module, "REDUCED_LM", False)
     full = refine_module.refine_simulation(start, U, y, shooting=60, max_nfev=30, ridge=ridge)

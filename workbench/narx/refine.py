@@ -71,6 +71,9 @@ STRESS_BOUND = 10.0
 #: ``method="lm"`` solves the reduced (n + 1)-row problem (workbench.narx.reduction); False: the full one (the
 #: reference the tests compare it with)
 REDUCED_LM = True
+#: ... when the tall problem's QR work m·n² reaches this (below, MINPACK's own QR is the faster: the damper's
+#: 4-term cluster refinement, 1,500 × 4, took 3.2 ms reduced against 2.4 ms; 1,500 × 24 took 21 against 23-33)
+REDUCED_MIN_WORK = 1e5
 #: ridges tried after ``ridge`` (those above it), in order, until a refinement passes the stress test
 RIDGE_LADDER = (1e-3, 1e-2, 1e-1)
 
@@ -519,7 +522,8 @@ def _solve(
     n = theta0.shape[0]
     # MINPACK's LM reads J and r only through JᵀJ, Jᵀr and ‖r‖: it gets the (n + 1)-row reduced problem
     # (workbench.narx.reduction), the same iterates up to rounding at a fraction of its QR's cost
-    evaluate, rows = (obj.evaluate_reduced, n + 1) if method == "lm" and REDUCED_LM else (obj.evaluate, obj.n_res)
+    reduced = method == "lm" and REDUCED_LM and obj.n_res * n * n >= REDUCED_MIN_WORK
+    evaluate, rows = (obj.evaluate_reduced, n + 1) if reduced else (obj.evaluate, obj.n_res)
 
     def fun(theta: np.ndarray) -> np.ndarray:
         r, J = evaluate(theta)
