@@ -23,7 +23,7 @@ defaults:
 seed: 0
 pipelines: [arx, oe, classical, cluster, sem, rbf, neural_ss]   # arx, oe: the linear baselines every error is compared with
 blas_threads: 1          # small LS problems run fastest single-threaded (and NumPy/SciPy BLAS pools don't fight)
-pipeline_jobs: 1         # processes fitting the pipelines side by side, this one included (1: one after another here); auto: the usable cores, at most one per pipeline, in a single run, 1 in a multirun job
+pipeline_jobs: auto      # processes fitting the pipelines side by side, this one included (1: one after another here); auto: the usable cores, at most one per pipeline, in a single run, 1 in a multirun job
 pipeline_timeout_s: 900  # a fit or analysis running longer is recorded as failed ("timeout")
 data_cache: outputs/.cache/data  # simulated data (the oscillator's) cached by its recipe's hash, verified on use; "" off
 overwrite: false         # true: replace an earlier run's outputs in output_dir / hydra.run.dir (else refused)

@@ -62,7 +62,3 @@ catalog:
   oe: {ylag: 6, xlag: {min: 0, max: 6}}
 analysis:
   loop_set: sine_sweep
-# the pipelines side by side on the usable cores (1 in a multirun job): on the 2-core machine the run's
-# fits took 24.9 s instead of 30.6 s with the former classical settings (now 44-49 s for the run, ~38 s of it
-# the 90-term classical fit in the main process; docs/benchmarks.md); the damper's default run stays with one process
-pipeline_jobs: auto

@@ -12,6 +12,8 @@ catalog:
     linear: {orders: [2]}
     networks: {hidden: 4, na: 4, nb: 4, encoder_hidden: 4}
     training: {horizon: 20, batch_size: 16, batches_per_epoch: 5, epochs: 3, patience: 3}
+# one process: a worker's start (imports) costs more than these seconds-long fits save
+pipeline_jobs: 1
 analysis:
   path_points: 40
   grid_points: 11

@@ -43,7 +43,7 @@ from workbench.app.schema import register
 
 CONF = Path(__file__).resolve().parents[2] / "conf"
 REDUCED = ["experiment=tiny", "tracking=off"]
-DEFAULT = ["tracking=off"]
+DEFAULT = ["tracking=off", "pipeline_jobs=1"]  # every fit in this process: its CPU time is the run's work
 REDUCED_ROUNDS, DEFAULT_ROUNDS = 5, 2
 
 

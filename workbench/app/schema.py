@@ -203,7 +203,7 @@ class CompareConf:
     blas_threads: int = 1
     # processes fitting the pipelines side by side, this one included: an integer >= 1, or "auto" (the usable
     # cores, at most one per pipeline, in a single run; 1 in a multirun job, whose launcher owns the parallelism)
-    pipeline_jobs: Any = 1
+    pipeline_jobs: Any = "auto"
     pipeline_timeout_s: float = 900.0
     data_cache: str | None = "outputs/.cache/data"  # simulated data cached by recipe hash ("" or null: off)
     output_dir: str | None = None

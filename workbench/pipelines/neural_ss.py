@@ -168,8 +168,15 @@ class NeuralSSPipeline(ArrayPipeline, ComposedParams):
     """
 
     PARTS = {"linear": LinearInit, "networks": Networks, "training": SimulationTraining}
-    #: relative cost for the order in which parallel workers take pipelines (``workbench.runs.workers``)
-    SCHEDULE_WEIGHT = 2
+
+    @property
+    def SCHEDULE_WEIGHT(self) -> float:  # the workers' scheduling attribute (workbench.runs.workers)
+        """Relative cost for the order in which parallel workers take pipelines (longest first; wall time only,
+        never results): 1 + the training's simulated samples (epochs × batches × batch size × horizon) / 10⁶ —
+        10.6 at the default 300 epochs (the damper comparison's longest fit: 2–17 s), 2.0 at the 30 of
+        ``experiment=bouc_wen``."""
+        t = self.training
+        return 1.0 + t.epochs * t.batches_per_epoch * t.batch_size * t.horizon / 1e6
 
     def __init__(
         self,
