@@ -171,7 +171,8 @@ def test_failed_pipeline_is_recorded(compose_cfg, tmp_path, monkeypatch):
         return real(entry, bundle, analysis, timeout)
 
     monkeypatch.setattr(ex, "run_pipeline", failing)
-    rep = _run(compose_cfg, tmp_path, ["pipelines=[classical,cluster]"])
+    # one process: the injected failure patches this process's runner (a worker would fit cluster unpatched)
+    rep = _run(compose_cfg, tmp_path, ["pipelines=[classical,cluster]", "pipeline_jobs=1"])
     assert rep.runs["cluster"].status == "failed"
     path = Path(rep.files["recording"])
     assert _cli("rrd", "verify", str(path)).returncode == 0
