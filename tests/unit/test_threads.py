@@ -30,17 +30,19 @@ SCRIPT = textwrap.dedent(
 )
 
 
+def run_fresh(script: str, threads_variable: str) -> subprocess.CompletedProcess:
+    """``script`` in a fresh interpreter with ``threads_variable`` = 2 (the libraries' own default on any machine),
+    asserted to exit 0."""
+    env = {**os.environ, threads_variable: "2"}
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True, timeout=120, env=env)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out
+
+
 def test_a_library_loaded_inside_the_outer_block_is_limited_by_the_next_inner_block():
     """torch's OpenMP pool, loaded after the run's outer limit began, runs one thread inside the next
     nested block and for the rest of the outer one; the outer block's end restores the machine's count."""
-    out = subprocess.run(
-        [sys.executable, "-c", SCRIPT],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "OMP_NUM_THREADS": "2"},
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
+    out = run_fresh(SCRIPT, "OMP_NUM_THREADS")
     # torch's pool before the inner block, inside it, torch's own count, after it, after the outer block
     assert out.stdout.strip() == "[2] [1] 1 [1] [2]", out.stdout
 
@@ -63,12 +65,5 @@ SCIPY_SCRIPT = textwrap.dedent(
 def test_scipys_openblas_first_used_inside_a_fit_runs_one_thread_at_once():
     """SciPy's OpenBLAS (apart from NumPy's) is limited from the outermost block's start, not from the next
     inner block: with two threads its products fought the other pipelines' process for the cores."""
-    out = subprocess.run(
-        [sys.executable, "-c", SCIPY_SCRIPT],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        env={**os.environ, "OPENBLAS_NUM_THREADS": "2"},
-    )
-    assert out.returncode == 0, out.stderr[-2000:]
+    out = run_fresh(SCIPY_SCRIPT, "OPENBLAS_NUM_THREADS")
     assert out.stdout.strip() == "[1]", out.stdout
