@@ -524,3 +524,34 @@ def test_an_error_raised_while_handling_ctrl_c_is_the_interruption(monkeypatch, 
     assert app_main._hydra_main("compare", lambda cfg, status: None) == 130
     assert capsys.readouterr().err.strip() == "interrupted"
     assert not app_main.interrupted_by_ctrl_c(ValueError("x"))
+
+
+def test_an_error_after_a_received_sigint_is_the_interruption_even_without_the_chain(monkeypatch, capsys):
+    """OmegaConf can re-raise its own error without the KeyboardInterrupt in the chain (a fresh clone's CI: Ctrl-C
+    0.7 s into the command, a traceback and exit 1): the SIGINT the entry point's handler saw decides."""
+    import hydra
+
+    from workbench.app import entry
+    from workbench.app import main as app_main
+
+    monkeypatch.setitem(entry._SIGINT, "received", False)
+    with pytest.raises(KeyboardInterrupt):  # the handler launch installs: Python's behaviour, remembered
+        entry._on_sigint(signal.SIGINT, None)
+    assert entry.ctrl_c_received()
+
+    def composing(**_):
+        def run(task):
+            def go():
+                raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
+
+            return go
+
+        return run
+
+    monkeypatch.setattr(hydra, "main", composing)
+    monkeypatch.setattr("sys.argv", ["experiments/compare.py"])
+    assert app_main._hydra_main("compare", lambda cfg, status: None) == 130
+    assert capsys.readouterr().err.strip() == "interrupted"
+    monkeypatch.setitem(entry._SIGINT, "received", False)  # without the signal the same error is a bug: shown
+    with pytest.raises(AttributeError):
+        app_main._hydra_main("compare", lambda cfg, status: None)

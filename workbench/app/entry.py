@@ -12,13 +12,32 @@ Run with a Python that lacks the workbench's packages (the system's ``python3``,
 from __future__ import annotations
 
 import importlib
+import signal
 import sys
+from types import FrameType
 from typing import NoReturn
 
 #: the exit code of an interrupted command (128 + SIGINT), as ``compare.py`` exits after a Ctrl-C
 INTERRUPTED = 130
 #: the top-level modules a command cannot start without: the workbench and its dependencies (pyproject.toml)
 REQUIRED = ("workbench", "numpy", "scipy", "torch", "rerun", "hydra", "omegaconf", "threadpoolctl", "yaml", "numba")
+
+
+#: whether this process received SIGINT (set by :func:`_on_sigint`, the handler :func:`launch` installs)
+_SIGINT = {"received": False}
+
+
+def _on_sigint(signum: int, frame: FrameType | None) -> None:
+    """Python's own Ctrl-C behaviour (raise KeyboardInterrupt), remembering that it happened: a library that
+    turns the KeyboardInterrupt into an error of its own while cleaning up (OmegaConf building a config node)
+    can cut the exception chain that would show it."""
+    _SIGINT["received"] = True
+    raise KeyboardInterrupt
+
+
+def ctrl_c_received() -> bool:
+    """Whether this process received SIGINT since :func:`launch` started (False when it did not start it)."""
+    return _SIGINT["received"]
 
 
 def not_installed(exc: ModuleNotFoundError) -> str:
@@ -32,6 +51,8 @@ def not_installed(exc: ModuleNotFoundError) -> str:
 def launch(module: str, function: str) -> NoReturn:
     """Import ``module``, call its ``function()`` and exit with what it returns (an int, or None for 0);
     a KeyboardInterrupt anywhere outside the command's own handling exits 130 with one line."""
+    if signal.getsignal(signal.SIGINT) is signal.default_int_handler:  # not one a caller installed
+        signal.signal(signal.SIGINT, _on_sigint)
     try:
         try:
             main = getattr(importlib.import_module(module), function)

@@ -31,6 +31,7 @@ from omegaconf import DictConfig
 
 from workbench.app import callbacks, claims, outputs, reproduction, tuning
 from workbench.app.config import CONF, moved_to, plain, to_run_spec, tracking_options
+from workbench.app.entry import ctrl_c_received
 from workbench.app.outputs import prepare_output_dir, write_outputs
 from workbench.app.overrides import quote_channel_expressions
 from workbench.app.schema import TARGETS, register
@@ -448,7 +449,8 @@ def _hydra_main(config_name: str, task: Any) -> int:
             _error(str(exc))
             status.report(2)
         except Exception as exc:
-            if interrupted_by_ctrl_c(exc):  # Ctrl-C inside a library's cleanup, which raised its own error on top
+            if interrupted_by_ctrl_c(exc) or ctrl_c_received():  # Ctrl-C inside a library's cleanup, which raised
+                # its own error on top (OmegaConf re-raises without the chain that would show it)
                 _interrupted(KeyboardInterrupt(), status)
                 return status.code
             message = None if full else _user_error(exc)
