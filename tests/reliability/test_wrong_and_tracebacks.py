@@ -499,28 +499,35 @@ def test_a_memory_limit_is_reported_as_one_and_not_as_a_missing_library():
     assert "MemoryError" in r.stderr and "ulimit -v 1464843 kB" in r.stderr, r.stderr[-2000:]
 
 
+#: what OmegaConf's cleanup raises on a half-built node when a Ctrl-C lands inside it
+CLEANUP_ERROR = "'NoneType' object has no attribute '_invalidate_flags_cache'"
+
+
+def compose_raising(monkeypatch, composition) -> None:
+    """``hydra.main`` replaced by one whose composition runs ``composition()`` (which raises), argv as the
+    command's."""
+    import hydra
+
+    def main(**_):
+        return lambda task: composition
+
+    monkeypatch.setattr(hydra, "main", main)
+    monkeypatch.setattr("sys.argv", ["experiments/compare.py"])
+
+
 def test_an_error_raised_while_handling_ctrl_c_is_the_interruption(monkeypatch, capsys):
     """Ctrl-C during Hydra's composition once ended in OmegaConf's cleanup raising AttributeError on a half-built
     node (a traceback, exit 1, on a loaded machine): an exception whose context is a KeyboardInterrupt is the
     interruption, one line and exit 130."""
-    import hydra
-
     from workbench.app import main as app_main
 
-    def composing(**_):
-        def run(task):
-            def go():
-                try:
-                    raise KeyboardInterrupt
-                except KeyboardInterrupt:
-                    raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'") from None
+    def composition():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise AttributeError(CLEANUP_ERROR) from None
 
-            return go
-
-        return run
-
-    monkeypatch.setattr(hydra, "main", composing)
-    monkeypatch.setattr("sys.argv", ["experiments/compare.py"])
+    compose_raising(monkeypatch, composition)
     assert app_main._hydra_main("compare", lambda cfg, status: None) == 130
     assert capsys.readouterr().err.strip() == "interrupted"
     assert not app_main.interrupted_by_ctrl_c(ValueError("x"))
@@ -529,8 +536,6 @@ def test_an_error_raised_while_handling_ctrl_c_is_the_interruption(monkeypatch, 
 def test_an_error_after_a_received_sigint_is_the_interruption_even_without_the_chain(monkeypatch, capsys):
     """OmegaConf can re-raise its own error without the KeyboardInterrupt in the chain (a fresh clone's CI: Ctrl-C
     0.7 s into the command, a traceback and exit 1): the SIGINT the entry point's handler saw decides."""
-    import hydra
-
     from workbench.app import entry
     from workbench.app import main as app_main
 
@@ -539,17 +544,10 @@ def test_an_error_after_a_received_sigint_is_the_interruption_even_without_the_c
         entry._on_sigint(signal.SIGINT, None)
     assert entry.ctrl_c_received()
 
-    def composing(**_):
-        def run(task):
-            def go():
-                raise AttributeError("'NoneType' object has no attribute '_invalidate_flags_cache'")
+    def composition():
+        raise AttributeError(CLEANUP_ERROR)
 
-            return go
-
-        return run
-
-    monkeypatch.setattr(hydra, "main", composing)
-    monkeypatch.setattr("sys.argv", ["experiments/compare.py"])
+    compose_raising(monkeypatch, composition)
     assert app_main._hydra_main("compare", lambda cfg, status: None) == 130
     assert capsys.readouterr().err.strip() == "interrupted"
     monkeypatch.setitem(entry._SIGINT, "received", False)  # without the signal the same error is a bug: shown

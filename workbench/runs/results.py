@@ -36,9 +36,8 @@ class SetResult:
     branch_distance: float | None = None  # RMS(ŷ - ȳ_active)/RMS(ŷ) along the loop record
     measured_branch_distance: float | None = None  # the same for the measured output
     not_applicable: dict[str, str] = field(default_factory=dict)  # analysis -> why it does not apply here
-    coverage: dict[str, float | None] | None = (
-        None  # free-run RRSE inside / outside the identification inputs' coverage
-    )
+    # free-run RRSE inside / outside the identification inputs' coverage (analysis.coverage.CoverageSplit.to_dict)
+    coverage: dict[str, float | None] | None = None
     unrefined: SimulationResult | None = None  # free run of the model before simulation-error refinement
     k_step_rrse: dict[str, float] = field(default_factory=dict)  # "1", "2", ..., "free" -> RRSE of ŷ_k
     k_step_profile: KStepProfile | None = None  # every k = 1..horizon: RRSE and excursion (stability verdict)

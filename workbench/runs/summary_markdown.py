@@ -122,7 +122,7 @@ def _physical_table(summary: Mapping[str, Any], sets: list[str]) -> list[str]:
 
 
 def _coverage_cell(v: Mapping[str, Any]) -> str:
-    """ "inside / outside (outside share)" of one set, "diverged" or "—" where there is no split."""
+    """One set's cell: RRSE inside / outside (the share outside), "diverged", or "—" where there is no split."""
     if v.get("diverged"):
         return "diverged"
     c = v.get("coverage")
