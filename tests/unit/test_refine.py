@@ -320,6 +320,25 @@ def test_multi_step_objective_gradient_equals_finite_differences(rich):
         assert rel <= 1e-6, (RICH_TERMS[j], rel)
 
 
+def test_objective_is_half_the_squared_residuals_without_building_a_jacobian(rich, monkeypatch):
+    """The judge of the candidates (``_Objective.objective``) runs the free runs only: the same value as half the
+    squared residuals of the full evaluation, and no Jacobian built, with one segment or the shooting plan."""
+    from workbench.narx.refine import _Objective
+
+    m, obj, _ = _shooting_objective(rich, 100)
+    th = np.asarray(m.theta) * 1.01
+    single = _Objective(obj.kernel, obj.U, obj.y, obj.skip, obj.bound, [(0, obj.U.shape[0])], obj.progress)
+    for o in (obj, single):
+        r, _ = o._segments(th)
+        calls = []
+        monkeypatch.setattr(o.kernel, "jacobian", lambda *a, **k: calls.append("jacobian"))
+        run = o.kernel.run
+        monkeypatch.setattr(o.kernel, "run", lambda *a, **k: calls.append(k["jacobian"]) or run(*a, **k))
+        assert o.objective(th) == pytest.approx(0.5 * float(r @ r), rel=1e-12)
+        assert "jacobian" not in calls and True not in calls
+        monkeypatch.undo()
+
+
 def test_refinement_with_shooting_never_worse_on_its_objective_and_bad_lengths_named(rich):
     m, obj, _ = _shooting_objective(rich, 100)
     start = PolynomialNARX("y", ["x1", "x2"], RICH_TERMS, np.asarray(RICH_THETA) * 1.05)

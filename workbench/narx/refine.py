@@ -241,8 +241,8 @@ class _Objective:
 
     def objective(self, theta: np.ndarray) -> float:
         """Half the sum of squared residuals over the whole plan (inf if some run diverges): with a multi-step
-        plan the free-run error over the record plus every short segment's."""
-        point = self._runs(theta)
+        plan the free-run error over the record plus every short segment's. The runs only: no Jacobian."""
+        point = self._runs(theta, jacobian=False)
         return float("inf") if point.diverged else 0.5 * float(point.r @ point.r)
 
     def _segments(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
@@ -251,8 +251,9 @@ class _Objective:
         point = self._runs(theta)
         return None if point.diverged else (point.r, point.jacobian())
 
-    def _runs(self, theta: np.ndarray) -> _Point:
-        """The residuals and Jacobian of the plan at ``theta`` (a diverged :class:`_Point` if some free run diverges).
+    def _runs(self, theta: np.ndarray, jacobian: bool = True) -> _Point:
+        """The residuals and Jacobian of the plan at ``theta`` (a diverged :class:`_Point` if some free run diverges;
+        without ``jacobian`` the residuals alone, and only a diverged free run makes the point diverged).
 
         One segment: the kernel's run. Several (multiple shooting): the segments' compiled free runs in one call
         (:func:`workbench.narx.freerun.run_segment_recursions`), then one Jacobian over the segments stitched end
@@ -261,14 +262,16 @@ class _Objective:
         segment's initial conditions, are zero): the residual rows are gathered only when asked for."""
         if len(self.plan) == 1:
             X, y0, a, b, off = self.plan[0]
-            fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=True)
+            fr = self.kernel.run(theta, X, y0, bound=self.bound, jacobian=jacobian)
             if fr.diverged:
                 return _Point.divergence()
-            S = fr.S[off:]
+            S = fr.S[off:] if jacobian else None
             return _Point(fr.y[off:] - self.y[a + off : b], S, None, S)
         Y = self.Y_start.copy()
         if run_segment_recursions(self.kernel.tables, self.X_rows, theta, Y, *self.segment_rows, self.run_bound) >= 0:
             return _Point.divergence()
+        if not jacobian:
+            return _Point(Y[self.rows] - self.y_rows, None, self.rows, None)
         S = self.kernel.jacobian(theta, self.stitched, Y, restart=self.restart)
         if not np.all(np.isfinite(S)):
             return _Point.divergence()
