@@ -22,11 +22,11 @@ training:                # SimulationTraining
   horizon: 50
   batch_size: 32
   batches_per_epoch: 20
-  epochs: 300           # with patience 30: chosen on the damper's held-out tail (docs/design.md, neural baseline)
+  epochs: 300           # with patience 100: chosen on the damper's held-out tail (docs/design.md, neural baseline)
   lr: 0.003
   lr_final: 1.0e-05
   clip: 1.0
-  patience: 30
+  patience: 100
   validation_fraction: 0.2
   time_budget_s: 600.0
   cpu_budget_s: null

@@ -330,10 +330,11 @@ def test_objective_is_half_the_squared_residuals_without_building_a_jacobian(ric
     single = _Objective(obj.kernel, obj.U, obj.y, obj.skip, obj.bound, [(0, obj.U.shape[0])], obj.progress)
     for o in (obj, single):
         r, _ = o._segments(th)
-        calls = []
-        monkeypatch.setattr(o.kernel, "jacobian", lambda *a, **k: calls.append("jacobian"))
-        run = o.kernel.run
-        monkeypatch.setattr(o.kernel, "run", lambda *a, **k: calls.append(k["jacobian"]) or run(*a, **k))
+        calls: list = []
+        monkeypatch.setattr(o.kernel, "jacobian", lambda *a, c=calls, **k: c.append("jacobian"))
+        monkeypatch.setattr(
+            o.kernel, "run", lambda *a, c=calls, f=o.kernel.run, **k: c.append(k["jacobian"]) or f(*a, **k)
+        )
         assert o.objective(th) == pytest.approx(0.5 * float(r @ r), rel=1e-12)
         assert "jacobian" not in calls and True not in calls
         monkeypatch.undo()

@@ -126,7 +126,7 @@ class SimulationTraining(Part):
     lr: float = 3e-3
     lr_final: float = 1e-5
     clip: float = 1.0
-    patience: int = 30
+    patience: int = 100
     validation_fraction: float = 0.2
     time_budget_s: float | None = 600.0
     cpu_budget_s: float | None = None
