@@ -86,8 +86,8 @@ class Networks(Part):
 @dataclass(frozen=True)
 class SimulationTraining(Part):
     """Training on the truncated simulation error (:mod:`workbench.neural.training`). The defaults are a small
-    size for the default damper record (1,500 samples: 600 Adam steps); ``experiment=bouc_wen_neural`` sets the
-    full size (T = 100, batches of 128, 25,000 steps on the mean period of the oscillator's record).
+    size for the default damper record (1,500 samples: 6,000 Adam steps at most); ``experiment=bouc_wen_neural``
+    sets the full size (T = 100, batches of 128, 25,000 steps on the mean period of the oscillator's record).
 
     Parameters
     ----------
@@ -173,7 +173,7 @@ class NeuralSSPipeline(ArrayPipeline, ComposedParams):
     def SCHEDULE_WEIGHT(self) -> float:  # the workers' scheduling attribute (workbench.runs.workers)
         """Relative cost for the order in which parallel workers take pipelines (longest first; wall time only,
         never results): 1 + the training's simulated samples (epochs × batches × batch size × horizon) / 10⁶ —
-        10.6 at the default 300 epochs (the damper comparison's longest fit: 2–17 s), 2.0 at the 30 of
+        10.6 at the default 300 epochs (the damper comparison's longest fit: 14–21 s), 2.0 at the 30 of
         ``experiment=bouc_wen``."""
         t = self.training
         return 1.0 + t.epochs * t.batches_per_epoch * t.batch_size * t.horizon / 1e6
