@@ -1,4 +1,7 @@
+import atexit
+import functools
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -9,10 +12,12 @@ ROOT = Path(__file__).resolve().parent.parent
 CONF = ROOT / "conf"
 
 os.environ.setdefault("RERUN_ANALYTICS", "0")
+#: the test session's scratch root (its run index and data cache), removed when the process exits, a usage error
+#: included (before, every session left both behind in the temporary directory: 677, 280 MB, on one machine)
+SESSION_SCRATCH = Path(tempfile.mkdtemp(prefix="workbench-tests-"))
+atexit.register(functools.partial(shutil.rmtree, SESSION_SCRATCH, ignore_errors=True))
 # the runs the tests make are recorded in a run index of the test session, never in the checkout's outputs/
-os.environ.setdefault(
-    "WORKBENCH_RUN_INDEX", str(Path(tempfile.mkdtemp(prefix="workbench-test-index-")) / "runs.sqlite")
-)
+os.environ.setdefault("WORKBENCH_RUN_INDEX", str(SESSION_SCRATCH / "index" / "runs.sqlite"))
 # The property tests draw the same examples on every run and machine (CI runs a fresh clone, with no example
 # database), so an unchanged tree passes or fails alike everywhere; HYPOTHESIS_PROFILE=explore draws new examples
 # (how y(k) = 5e-324's equilibrium was found, tests/reliability/test_properties.py).
@@ -21,7 +26,8 @@ hypothesis_settings.register_profile("explore", derandomize=False)
 hypothesis_settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "deterministic"))
 #: the simulated data the tests' runs cache (``data_cache``, default ``outputs/.cache/data`` of the working
 #: directory): one cache for the session, outside the checkout
-DATA_CACHE = Path(tempfile.mkdtemp(prefix="workbench-test-data-cache-"))
+DATA_CACHE = SESSION_SCRATCH / "data-cache"
+DATA_CACHE.mkdir()
 #: where runs land by default in the checkout: a test leaves nothing there (its runs go to tmp_path, through
 #: ``output_dir``, ``hydra.run.dir`` or ``hydra.sweep.dir``)
 RUN_ROOTS = (ROOT / "outputs", ROOT / "multirun")

@@ -76,3 +76,18 @@ def test_output_dir_is_hydras_run_directory(tmp_path):
     run = work / "elsewhere"
     assert "- seed=3" in (run / ".hydra" / "overrides.yaml").read_text()
     assert (run / "summary.json").is_file() and (run / "compare.log").is_file()
+
+
+@pytest.mark.parametrize("target", ["tests/unit/test_data_cache.py", "tests/no_such_file.py"], ids=["run", "usage"])
+def test_a_test_session_leaves_nothing_in_the_temporary_directory(tmp_path, target):
+    """The suite's run index and data cache live in one scratch root of the session (tests/conftest.py), removed
+    when the session ends, after a usage error too; before, every session left two directories behind."""
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    env = {k: v for k, v in os.environ.items() if k != "WORKBENCH_RUN_INDEX"}
+    env.update(TMPDIR=str(scratch), PYTHONPATH=str(ROOT))
+    cmd = [sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider", target]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, env=env, timeout=300)
+    assert p.returncode == (0 if target.endswith("test_data_cache.py") else 4), p.stdout[-2000:]
+    left = sorted(str(q.relative_to(scratch)) for q in scratch.iterdir() if not q.name.startswith("pytest-of-"))
+    assert left == [], left
