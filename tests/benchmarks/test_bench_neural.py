@@ -53,6 +53,7 @@ def _settings() -> TrainingSettings:
         na=NA,
         nb=NB,
         encoder_hidden=ENC_HIDDEN,
+        activation="tanh",
         horizon=HORIZON,
         batch_size=BATCH,
         batches_per_epoch=BATCHES,

@@ -5,8 +5,10 @@ once into NumPy arrays; a prediction of y(j) from the measured window before j �
 standardised units (``workbench.neural.network``)::
 
     x(j−1) = E(ỹ(j−1−n_a..j−2), ũ(j−1−n_b..j−2))                       the encoder
-    x(j)   = A x(j−1) + B ũ(j−1) + b_x + W_f tanh(V_f [x(j−1); ũ(j−1)] + c_f)
-    ỹ(j)   = C x(j) + D ũ(j) + b_y + W_h tanh(V_h [x(j); ũ(j)] + c_h)
+    x(j)   = A x(j−1) + B ũ(j−1) + b_x + W_f σ(V_f [x(j−1); ũ(j−1)] + c_f)
+    ỹ(j)   = C x(j) + D ũ(j) + b_y + W_h σ(V_h [x(j); ũ(j)] + c_h)
+
+(σ the networks' activation, tanh or relu; the encoder's residual network is tanh)
 
 — the model's own two-step-ahead prediction (``NeuralSSFitted.predict(steps=2)``). The command enters
 through ũ(j−1) (the state step) and ũ(j) (the output's direct feedthrough); solving y(j) = target for the
@@ -22,34 +24,45 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
+from workbench.neural import activations
 from workbench.neural.fitted import NeuralSSFitted
 from workbench.neural.network import Residual
 
 
 @dataclass(frozen=True)
 class Layer:
-    """One tanh residual network as arrays: out = W tanh(V z + c); V (H, n_in), c (H,), W (n_out, H)
-    (H = 0: the zero function)."""
+    """One residual network as arrays: out = W σ(V z + c); V (H, n_in), c (H,), W (n_out, H), σ the
+    ``activation`` (H = 0: the zero function)."""
 
     V: np.ndarray
     c: np.ndarray
     W: np.ndarray
+    activation: str = "tanh"
 
     @classmethod
     def of(cls, net: Residual, n_in: int) -> Layer:
         """The weights of ``net`` (a :class:`~workbench.neural.network.Residual` reading ``n_in`` values) as arrays."""
         if not net.hidden:
-            return cls(np.zeros((0, n_in)), np.zeros(0), np.zeros((net.n_out, 0)))
+            return cls(np.zeros((0, n_in)), np.zeros(0), np.zeros((net.n_out, 0)), net.activation)
         with torch.no_grad():
             return cls(
                 net.inner.weight.detach().cpu().numpy().astype(float),
                 net.inner.bias.detach().cpu().numpy().astype(float),
                 net.outer.weight.detach().cpu().numpy().astype(float),
+                net.activation,
             )
+
+    def hidden(self, z: np.ndarray) -> np.ndarray:
+        """The hidden units' activations (B, H) at z (B, n_in)."""
+        return activations.value(self.activation, z @ self.V.T + self.c)
+
+    def slope(self, a: np.ndarray) -> np.ndarray:
+        """σ' (B, H) at the pre-activations whose activations are ``a`` (:meth:`hidden`)."""
+        return activations.slope(self.activation, a)
 
     def value(self, z: np.ndarray) -> np.ndarray:
         """(B, n_in) -> (B, n_out)."""
-        return np.tanh(z @ self.V.T + self.c) @ self.W.T
+        return self.hidden(z) @ self.W.T
 
 
 class StateSpaceMap:
@@ -98,15 +111,15 @@ class StateSpaceMap:
     ) -> tuple[np.ndarray, np.ndarray]:
         """ỹ(k+1) (B,) = output(step(x0, ũ(k)), ũ(k+1)) from x0 (n_x,), ũ(k) = ``u_prev`` (B, n_u) and ũ(k+1) =
         ``u_now`` (B, n_u), and its derivative (B,) with respect to input column ``j`` moved in both samples
-        together (the held command), written out with tanh' = 1 − tanh²."""
+        together (the held command), written out with σ' (1 − tanh² for tanh; 1 or 0 for relu)."""
         nx = self.nx
         zf = np.concatenate([np.broadcast_to(x0, (u_prev.shape[0], nx)), u_prev], axis=1)
-        tf = np.tanh(zf @ self.f.V.T + self.f.c)  # (B, H_f)
+        tf = self.f.hidden(zf)  # (B, H_f)
         x1 = x0 @ self.A.T + u_prev @ self.B.T + self.bx + tf @ self.f.W.T
-        dx1 = self.B[:, j][None, :] + ((1.0 - tf * tf) * self.f.V[:, nx + j]) @ self.f.W.T  # (B, n_x)
+        dx1 = self.B[:, j][None, :] + (self.f.slope(tf) * self.f.V[:, nx + j]) @ self.f.W.T  # (B, n_x)
         zh = np.concatenate([x1, u_now], axis=1)
-        th = np.tanh(zh @ self.h.V.T + self.h.c)  # (B, H_h)
+        th = self.h.hidden(zh)  # (B, H_h)
         y = x1 @ self.C + u_now @ self.D + self.by + (th @ self.h.W.T)[:, 0]
         dzh = dx1 @ self.h.V[:, :nx].T + self.h.V[:, nx + j]  # (B, H_h)
-        dy = dx1 @ self.C + self.D[j] + (((1.0 - th * th) * dzh) @ self.h.W.T)[:, 0]
+        dy = dx1 @ self.C + self.D[j] + ((self.h.slope(th) * dzh) @ self.h.W.T)[:, 0]
         return y, dy

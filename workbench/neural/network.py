@@ -2,8 +2,9 @@
 
 Model, in standardised units (ũ = (u − μ_u)/σ_u, ỹ = (y − μ_y)/σ_y)::
 
-    x(k+1) = A x(k) + B ũ(k) + b_x + f_θ(x(k), ũ(k))        f, h: one tanh layer of ``hidden`` units each,
-    ỹ(k)   = C x(k) + D ũ(k) + b_y + h_θ(x(k), ũ(k))         output layer zero (no bias) at initialisation
+    x(k+1) = A x(k) + B ũ(k) + b_x + f_θ(x(k), ũ(k))        f, h: one hidden layer of ``hidden`` units each
+    ỹ(k)   = C x(k) + D ũ(k) + b_y + h_θ(x(k), ũ(k))         (tanh or relu), output layer zero (no bias) at
+                                                              initialisation
 
 (the offsets b_x, b_y carry the constant of the linear fit on standardised data; 3 states, 16 units, one input:
 244 parameters).
@@ -17,19 +18,24 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from workbench.neural.activations import check
 from workbench.neural.recursion import rollout as compiled_rollout
 
 DTYPE = torch.float64
+#: the torch form of each activation (:data:`workbench.neural.activations.ACTIVATIONS`)
+TORCH_ACTIVATIONS = {"tanh": torch.tanh, "relu": torch.relu}
 
 
 class Residual(nn.Module):
-    """One hidden tanh layer, ``n_in`` -> ``hidden`` -> ``n_out``; the output layer (no bias: the linear part has
-    the offsets) starts at zero, so a fresh residual network adds nothing (``hidden = 0``: the zero function)."""
+    """One hidden layer of ``activation`` units, ``n_in`` -> ``hidden`` -> ``n_out``; the output layer (no bias: the
+    linear part has the offsets) starts at zero, so a fresh residual network adds nothing (``hidden = 0``: the
+    zero function)."""
 
-    def __init__(self, n_in: int, hidden: int, n_out: int) -> None:
+    def __init__(self, n_in: int, hidden: int, n_out: int, activation: str = "tanh") -> None:
         super().__init__()
         self.hidden = int(hidden)
         self.n_out = int(n_out)
+        self.activation = check(activation)
         if self.hidden:
             self.inner = nn.Linear(n_in, self.hidden, dtype=DTYPE)
             self.outer = nn.Linear(self.hidden, n_out, bias=False, dtype=DTYPE)
@@ -39,13 +45,14 @@ class Residual(nn.Module):
         """(..., n_in) -> (..., n_out)."""
         if not self.hidden:
             return z.new_zeros(*z.shape[:-1], self.n_out)
-        return self.outer(torch.tanh(self.inner(z)))
+        return self.outer(TORCH_ACTIVATIONS[self.activation](self.inner(z)))
 
 
 class StateSpaceNet(nn.Module):
     """x(k+1) = A x + B ũ + b_x + f(x, ũ), ỹ = C x + D ũ + b_y + h(x, ũ) (module docstring); ``n_x`` states,
     ``n_u`` inputs, one output. The linear part starts at the given matrices (A (n_x, n_x), B (n_x, n_u),
-    C (1, n_x), D (1, n_u)) and offsets (b_x (n_x,), b_y (1,); zero when not given)."""
+    C (1, n_x), D (1, n_u)) and offsets (b_x (n_x,), b_y (1,); zero when not given); f and h have ``hidden``
+    units of ``activation`` (:data:`workbench.neural.activations.ACTIVATIONS`)."""
 
     def __init__(
         self,
@@ -56,6 +63,7 @@ class StateSpaceNet(nn.Module):
         hidden: int,
         bx: torch.Tensor | None = None,
         by: torch.Tensor | None = None,
+        activation: str = "tanh",
     ) -> None:
         super().__init__()
         self.A = nn.Parameter(torch.as_tensor(A, dtype=DTYPE).clone())
@@ -65,13 +73,18 @@ class StateSpaceNet(nn.Module):
         nx, nu = self.B.shape
         self.bx = nn.Parameter(torch.zeros(nx, dtype=DTYPE) if bx is None else torch.as_tensor(bx, dtype=DTYPE).clone())
         self.by = nn.Parameter(torch.zeros(1, dtype=DTYPE) if by is None else torch.as_tensor(by, dtype=DTYPE).clone())
-        self.f = Residual(nx + nu, hidden, nx)
-        self.h = Residual(nx + nu, hidden, 1)
+        self.f = Residual(nx + nu, hidden, nx, activation)
+        self.h = Residual(nx + nu, hidden, 1, activation)
 
     @property
     def n_states(self) -> int:
         """The state dimension n_x."""
         return int(self.A.shape[0])
+
+    @property
+    def activation(self) -> str:
+        """The activation of f's and h's hidden units."""
+        return self.f.activation
 
     @property
     def n_inputs(self) -> int:
@@ -95,12 +108,12 @@ class StateSpaceNet(nn.Module):
         (:func:`workbench.neural.recursion.rollout`), elsewhere the torch loop (:meth:`rollout_torch`)."""
         parts = self._rollout_parts(u)
         if x0.device.type == "cpu" and x0.dtype == torch.float64:
-            return compiled_rollout(parts[0], parts[1], x0, *parts[2:])
-        return self._loop(x0, *parts)
+            return compiled_rollout(parts[0], parts[1], x0, *parts[2:], activation=self.activation)
+        return self._loop(x0, *parts, activation=self.activation)
 
     def rollout_torch(self, x0: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`rollout` as a loop of torch operations on any device (the compiled kernel's reference)."""
-        return self._loop(x0, *self._rollout_parts(u))
+        return self._loop(x0, *self._rollout_parts(u), activation=self.activation)
 
     def _rollout_parts(self, u: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """(pre (B, T, n_x + 1), pre_h (B, T, H), lin_x (n_x, n_x + 1), w1x (n_x, H), w2 (H, n_x + 1)): the input
@@ -125,14 +138,16 @@ class StateSpaceNet(nn.Module):
         lin_x: torch.Tensor,
         w1x: torch.Tensor,
         w2: torch.Tensor,
+        activation: str = "tanh",
     ) -> tuple[torch.Tensor, torch.Tensor]:
         """The recursion of :func:`workbench.neural.recursion.rollout` as T steps of torch operations."""
         nx, hid = x0.shape[1], w1x.shape[1]
+        sigma = TORCH_ACTIVATIONS[activation]
         x, ys = x0, []
         for k in range(pre.shape[1]):
             out = torch.addmm(pre[:, k], x, lin_x)
             if hid:
-                out = out + torch.tanh(torch.addmm(pre_h[:, k], x, w1x)) @ w2
+                out = out + sigma(torch.addmm(pre_h[:, k], x, w1x)) @ w2
             x = out[:, :nx]
             ys.append(out[:, nx])
         y = torch.stack(ys, dim=1) if ys else x0.new_zeros(x0.shape[0], 0)

@@ -12,6 +12,7 @@ import torch
 from workbench.core.io import document_checksum
 from workbench.core.results import TrainingReport
 from workbench.core.scales import ChannelScales
+from workbench.neural.activations import check as check_activation
 from workbench.neural.network import DTYPE, Encoder, StateSpaceNet
 from workbench.neural.standardisation import Standardisation
 
@@ -80,11 +81,12 @@ def from_document(d: Any, cls: type[NeuralSSFitted]) -> NeuralSSFitted:
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names) or not isinstance(output, str):
         raise ValueError("input_names must be a list of names and output_name a name")
     nx, hidden = _int(d, "n_states", 1), _int(d, "hidden", 0)
+    activation = check_activation(d.get("activation", "tanh"))  # files written before the choice: tanh
     e = d.get("encoder") if isinstance(d.get("encoder"), Mapping) else {}
     na, nb, eh = _int(e, "na", 1), _int(e, "nb", 1), _int(e, "hidden", 0)
     m = len(names)
     net = StateSpaceNet(
-        torch.zeros(nx, nx), torch.zeros(nx, m), torch.zeros(1, nx), torch.zeros(1, m), hidden
+        torch.zeros(nx, nx), torch.zeros(nx, m), torch.zeros(1, nx), torch.zeros(1, m), hidden, activation=activation
     )  # filled below
     enc = Encoder(na, nb, m, nx, eh)
     params = d.get("parameters")

@@ -2,8 +2,8 @@
 "Neural state-space baseline", *Rollout*).
 
 :func:`rollout` is what :meth:`workbench.neural.network.StateSpaceNet.rollout` runs on the CPU in float64: per
-step the state part of the linear map and of both hidden layers, tanh, the stacked output layers and the
-shift of the state. Written as a loop of torch operations it costs ~6 small torch calls per step and as many
+step the state part of the linear map and of both hidden layers, the activation (tanh or relu), the stacked
+output layers and the shift of the state. Written as a loop of torch operations it costs ~6 small torch calls per step and as many
 autograd nodes during training (~37 ms of the 38 ms Adam step at T = 100, batch 128); here the forward
 recursion and its adjoint are numba kernels (:mod:`workbench.neural._rollout`, imported on first use) behind a
 :class:`torch.autograd.Function`, so autograd sees one node per call. The torch loop stays the reference
@@ -19,6 +19,7 @@ import numpy as np
 import torch
 
 from workbench.core.lazy import import_module
+from workbench.neural.activations import code
 
 _KERNELS: ModuleType | None = None
 
@@ -36,16 +37,16 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)
 
 
-def _run(args: tuple[torch.Tensor, ...], save: bool) -> tuple[np.ndarray, ...]:
-    """The forward kernel on (pre, pre_h, x0, lin_x, w1x, w2): (y (B, T), xT (B, n_x), X, Act); X (B, T, n_x) and
-    Act (B, T, H) with ``save``, else empty (0, 0, 0) arrays."""
+def _run(act: int, args: tuple[torch.Tensor, ...], save: bool) -> tuple[np.ndarray, ...]:
+    """The forward kernel of activation code ``act`` on (pre, pre_h, x0, lin_x, w1x, w2): (y (B, T), xT (B, n_x),
+    X, Act); X (B, T, n_x) and Act (B, T, H) with ``save``, else empty (0, 0, 0) arrays."""
     pre, pre_h, x0, lin_x, w1x, w2 = (_np(t) for t in args)
     nb, T, _ = pre.shape
     nx, H = w1x.shape
     y, xT = np.empty((nb, T)), np.empty((nb, nx))
     X = np.empty((nb, T, nx) if save else (0, 0, 0))
     Act = np.empty((nb, T, H) if save else (0, 0, 0))
-    _kernels().forward(pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act)
+    _kernels().forward(act, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act)
     return y, xT, X, Act
 
 
@@ -53,9 +54,9 @@ class _Rollout(torch.autograd.Function):
     """The recursion of :func:`rollout` with the adjoint kernel as its backward."""
 
     @staticmethod
-    def forward(ctx: Any, *args: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        y, xT, X, Act = _run(args, save=True)
-        ctx.arrays = (X, Act, *(_np(t) for t in args[3:]))
+    def forward(ctx: Any, act: int, *args: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        y, xT, X, Act = _run(act, args, save=True)
+        ctx.act, ctx.arrays = act, (X, Act, *(_np(t) for t in args[3:]))
         return torch.from_numpy(y), torch.from_numpy(xT)
 
     @staticmethod
@@ -66,9 +67,9 @@ class _Rollout(torch.autograd.Function):
         gxT_ = np.zeros((nb, nx)) if gxT is None else _np(gxT)
         g = [np.empty((nb, T, nx + 1)), np.empty((nb, T, H)), np.empty((nb, nx))]
         g += [np.zeros_like(lin_x), np.zeros_like(w1x), np.zeros_like(w2)]
-        _kernels().backward(gy_, gxT_, X, Act, lin_x, w1x, w2, *g)
-        need = ctx.needs_input_grad
-        return tuple(torch.from_numpy(v) if need[i] else None for i, v in enumerate(g))
+        _kernels().backward(ctx.act, gy_, gxT_, X, Act, lin_x, w1x, w2, *g)
+        need = ctx.needs_input_grad[1:]  # none for the activation code
+        return (None, *(torch.from_numpy(v) if need[i] else None for i, v in enumerate(g)))
 
 
 def rollout(
@@ -78,6 +79,7 @@ def rollout(
     lin_x: torch.Tensor,
     w1x: torch.Tensor,
     w2: torch.Tensor,
+    activation: str = "tanh",
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The free run of the state recursion over T steps of a batch of B runs (CPU, float64).
 
@@ -95,14 +97,16 @@ def rollout(
         (n_x, H): the state part of the stacked hidden layers.
     w2 : torch.Tensor
         (H, n_x + 1): the output layers of f and h, block-diagonal.
+    activation : str
+        The hidden units' activation, one of :data:`workbench.neural.activations.ACTIVATIONS`.
 
     Returns
     -------
     tuple of torch.Tensor
         (ỹ (B, T), the final state x(T) (B, n_x)), differentiable with respect to every argument.
     """
-    args = (pre, pre_h, x0, lin_x, w1x, w2)
+    args, act = (pre, pre_h, x0, lin_x, w1x, w2), code(activation)
     if torch.is_grad_enabled() and any(t.requires_grad for t in args):
-        return _Rollout.apply(*args)
-    y, xT, _, _ = _run(args, save=False)
+        return _Rollout.apply(act, *args)
+    y, xT, _, _ = _run(act, args, save=False)
     return torch.from_numpy(y), torch.from_numpy(xT)

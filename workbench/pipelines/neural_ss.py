@@ -26,6 +26,7 @@ import numpy as np
 from workbench.core.parts import ComposedParams, Part
 from workbench.core.validation import check_finite, fraction, integer, positive
 from workbench.data import Dataset
+from workbench.neural.activations import check as check_activation
 from workbench.pipelines.arrays import ArrayPipeline
 
 if TYPE_CHECKING:
@@ -63,17 +64,22 @@ class Networks(Part):
     Parameters
     ----------
     hidden : int
-        tanh units of f and of h (one hidden layer each; 0: the linear model alone).
+        Hidden units of f and of h (one hidden layer each; 0: the linear model alone).
     na, nb : int
         The encoder reads the past ``na`` outputs and ``nb`` inputs (the model's ``max_lag`` = max(na, nb)).
     encoder_hidden : int
         tanh units of the encoder's residual network (0: a linear encoder).
+    activation : str
+        The activation of f's and h's hidden units: ``relu`` (piecewise linear, extrapolates linearly; the
+        default, chosen on the damper's held-out tails: docs/design.md, "Neural state-space baseline") or
+        ``tanh`` (saturates outside the data; ``experiment=bouc_wen_neural``'s choice on the oscillator).
     """
 
     hidden: int = 16
     na: int = 10
     nb: int = 10
     encoder_hidden: int = 16
+    activation: str = "relu"
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -81,6 +87,7 @@ class Networks(Part):
         integer(self.na, "na", 1)
         integer(self.nb, "nb", 1)
         integer(self.encoder_hidden, "encoder_hidden", 0)
+        check_activation(self.activation)
 
 
 @dataclass(frozen=True)
@@ -219,6 +226,7 @@ class NeuralSSPipeline(ArrayPipeline, ComposedParams):
             na=net.na,
             nb=net.nb,
             encoder_hidden=net.encoder_hidden,
+            activation=net.activation,
             **{k: v for k, v in tr.get_params().items()},
             seed=self.seed,
             device=resolve_device(self.device),
