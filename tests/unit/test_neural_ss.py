@@ -167,7 +167,12 @@ def test_rollout_equals_the_reference_step_map(activation):
 def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, activation):
     torch.manual_seed(1)
     net = StateSpaceNet(
-        torch.eye(3) * 0.8, torch.randn(3, 2), torch.randn(1, 3), torch.randn(1, 2), hidden=hidden, activation=activation
+        torch.eye(3) * 0.8,
+        torch.randn(3, 2),
+        torch.randn(1, 3),
+        torch.randn(1, 2),
+        hidden=hidden,
+        activation=activation,
     )
     if hidden:
         with torch.no_grad():
