@@ -20,7 +20,7 @@ pipelines: [arx, oe, neural_ss]   # the linear baselines beside it (issue 31: in
 catalog:
   neural_ss:
     linear: {orders: [3]}
-    networks: {hidden: 16, na: 15, nb: 15, encoder_hidden: 16, activation: tanh}   # tanh: what the figures above are of
+    networks: {hidden: 16, na: 15, nb: 15, encoder_hidden: 16, activation_f: tanh, activation_h: tanh}
     training:
       horizon: 100
       batch_size: 128

@@ -4,7 +4,7 @@
 # Examples:
 #   catalog.neural_ss.linear.orders=[3]                  the state order fixed at 3 (default: 1..4, chosen on the held-out tail)
 #   catalog.neural_ss.networks.hidden=32                 32 units in f and in h
-#   catalog.neural_ss.networks.activation=tanh           tanh units in f and h (default relu)
+#   catalog.neural_ss.networks.activation_h=tanh         tanh units in the output map h (default relu)
 #   catalog.neural_ss.training.time_budget_s=120         stop training after 120 s, keep the best model (null: none)
 defaults:
   - neural_ss_schema
@@ -19,7 +19,8 @@ networks:                # Networks
   na: 10
   nb: 10
   encoder_hidden: 16
-  activation: relu       # of f's and h's units: relu | tanh; relu chosen on the damper's held-out tails (docs/design.md, neural baseline)
+  activation_f: tanh     # of f's (state map) units: tanh | relu; tanh is bounded, so a stable A keeps free runs bounded
+  activation_h: relu     # of h's (output map) units; both chosen on the damper's held-out tails (docs/design.md, neural baseline)
 training:                # SimulationTraining
   horizon: 50
   batch_size: 32

@@ -24,14 +24,14 @@ from workbench.neural.network import DTYPE, Encoder, StateSpaceNet  # noqa: E402
 SCALES = {"E": 2.0, "v": 10.0, "F": 100.0}
 
 
-def model(seed: int = 0, feedthrough: bool = True, activation: str = "tanh") -> NeuralSSFitted:
-    """A random stable 3-state model of inputs (E, v) with nonzero residual networks (of ``activation`` units)
-    and encoder; without ``feedthrough`` the output reads neither input at the same sample (D = 0, h's input
+def model(seed: int = 0, feedthrough: bool = True, activations: tuple[str, str] = ("tanh", "tanh")) -> NeuralSSFitted:
+    """A random stable 3-state model of inputs (E, v) with nonzero residual networks (f's and h's units of
+    ``activations``) and encoder; without ``feedthrough`` the output reads neither input at the same sample (D = 0, h's input
     weights 0)."""
     g = torch.Generator().manual_seed(seed)
     A = 0.5 * torch.linalg.qr(torch.randn(3, 3, generator=g, dtype=DTYPE))[0]  # |eig| = 0.5
     B, C, D = (torch.randn(*shape, generator=g) for shape in ((3, 2), (1, 3), (1, 2)))
-    net = StateSpaceNet(A, B, C, D, 6, activation=activation)
+    net = StateSpaceNet(A, B, C, D, 6, activation_f=activations[0], activation_h=activations[1])
     enc = Encoder(4, 3, 2, 3, 5)
     with torch.no_grad():
         for p in [*net.f.parameters(), *net.h.parameters(), *enc.parameters()]:
@@ -58,9 +58,9 @@ def free_run(f: NeuralSSFitted, e: np.ndarray, v: np.ndarray, y0: np.ndarray) ->
     return f.simulate(U, y0 / SCALES["F"], scaled=True).y * SCALES["F"]
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu"])
-def test_the_numpy_map_equals_the_network_and_its_derivative_autograd(activation):
-    f = model(activation=activation)
+@pytest.mark.parametrize("activations", [("tanh", "tanh"), ("relu", "relu"), ("tanh", "relu")])
+def test_the_numpy_map_equals_the_network_and_its_derivative_autograd(activations):
+    f = model(activations=activations)
     m = StateSpaceMap(f)
     rng = np.random.default_rng(1)
     yp, up = rng.standard_normal(6), rng.standard_normal((6, 2))
@@ -86,9 +86,9 @@ def test_the_numpy_map_equals_the_network_and_its_derivative_autograd(activation
     y_held, dy_held = m.output_derivative(x0, u_prev, u_now_held, 0)
     np.testing.assert_allclose(y_held, yy.detach().numpy(), rtol=1e-12, atol=1e-13)
     np.testing.assert_allclose(dy_held, grad.numpy(), rtol=1e-11, atol=1e-12)
-    if activation == "relu":  # both branches of the slope are exercised: some units off, some on
+    if "relu" in activations:  # both branches of the slope are exercised: some units off, some on
         with torch.no_grad():
-            a = f.net.f.inner(torch.cat([torch.as_tensor(np.repeat(x0[None], 5, 0)), torch.as_tensor(u_prev)], 1))
+            a = f.net.h.inner(torch.cat([x1.detach(), un_t.detach()], 1))
         assert bool((a < 0).any()) and bool((a > 0).any())
 
 

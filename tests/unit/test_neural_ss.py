@@ -54,7 +54,7 @@ def nonlinear_record(n: int = 3000, seed: int = 1) -> tuple[np.ndarray, np.ndarr
 
 def settings(**kw) -> TrainingSettings:
     base = dict(
-        orders=(2,), oe_max_nfev=50, hidden=0, na=2, nb=2, encoder_hidden=0, activation="tanh", horizon=20, batch_size=16,
+        orders=(2,), oe_max_nfev=50, hidden=0, na=2, nb=2, encoder_hidden=0, activation_f="tanh", activation_h="tanh", horizon=20, batch_size=16,
         batches_per_epoch=5, epochs=2, lr=1e-3, lr_final=1e-5, clip=1.0, patience=5, validation_fraction=0.2,
         time_budget_s=None, seed=0, device=torch.device("cpu"),
     )  # fmt: skip
@@ -115,13 +115,19 @@ def _flat_loss(net: StateSpaceNet, enc: Encoder, parts, theta: torch.Tensor) -> 
     return simulation_loss(net, enc, parts)
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu"])
-def test_truncated_simulation_loss_gradient_equals_finite_differences(activation):
+@pytest.mark.parametrize("act_f, act_h", [("tanh", "tanh"), ("relu", "relu"), ("tanh", "relu")])
+def test_truncated_simulation_loss_gradient_equals_finite_differences(act_f, act_h):
     torch.manual_seed(3)
     u, y = nonlinear_record(400)
     rec = prepare(y, u, settings())
     net = StateSpaceNet(
-        torch.eye(2) * 0.5, torch.ones(2, 1), torch.ones(1, 2), torch.zeros(1, 1), hidden=3, activation=activation
+        torch.eye(2) * 0.5,
+        torch.ones(2, 1),
+        torch.ones(1, 2),
+        torch.zeros(1, 1),
+        3,
+        activation_f=act_f,
+        activation_h=act_h,
     )
     enc = Encoder(2, 2, 1, 2, hidden=2)
     with torch.no_grad():  # nonzero residual output layers, so every parameter has a gradient
@@ -143,11 +149,17 @@ def test_truncated_simulation_loss_gradient_equals_finite_differences(activation
     np.testing.assert_allclose(grad.numpy(), fd.numpy(), rtol=1e-6, atol=1e-9)
 
 
-@pytest.mark.parametrize("activation", ["tanh", "relu"])
-def test_rollout_equals_the_reference_step_map(activation):
+@pytest.mark.parametrize("act_f, act_h", [("tanh", "tanh"), ("relu", "relu"), ("tanh", "relu")])
+def test_rollout_equals_the_reference_step_map(act_f, act_h):
     torch.manual_seed(0)
     net = StateSpaceNet(
-        torch.eye(3) * 0.3, torch.randn(3, 2), torch.randn(1, 3), torch.randn(1, 2), hidden=5, activation=activation
+        torch.eye(3) * 0.3,
+        torch.randn(3, 2),
+        torch.randn(1, 3),
+        torch.randn(1, 2),
+        5,
+        activation_f=act_f,
+        activation_h=act_h,
     )
     with torch.no_grad():
         net.f.outer.weight.normal_()
@@ -163,8 +175,10 @@ def test_rollout_equals_the_reference_step_map(activation):
     np.testing.assert_allclose(xT.numpy(), x.numpy(), rtol=1e-12, atol=1e-12)
 
 
-@pytest.mark.parametrize("hidden, activation", [(5, "tanh"), (0, "tanh"), (5, "relu")])
-def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, activation):
+@pytest.mark.parametrize(
+    "hidden, act_f, act_h", [(5, "tanh", "tanh"), (0, "tanh", "tanh"), (5, "relu", "relu"), (5, "tanh", "relu")]
+)
+def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, act_f, act_h):
     torch.manual_seed(1)
     net = StateSpaceNet(
         torch.eye(3) * 0.8,
@@ -172,7 +186,8 @@ def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, activ
         torch.randn(1, 3),
         torch.randn(1, 2),
         hidden=hidden,
-        activation=activation,
+        activation_f=act_f,
+        activation_h=act_h,
     )
     if hidden:
         with torch.no_grad():
@@ -294,38 +309,38 @@ def test_save_load_simulates_bit_for_bit_and_refuses_an_edited_file(tiny, tmp_pa
         workbench.load_model(path)
 
 
-def test_a_relu_model_saves_and_loads_bit_for_bit_and_a_file_names_its_activation(tmp_path):
+def test_a_relu_output_map_saves_and_loads_bit_for_bit_and_a_file_names_its_activations(tmp_path):
     from workbench.core.io import with_checksum
 
     u, y = nonlinear_record(600)
-    rec = prepare(y, u, settings(hidden=6, activation="relu"))
-    net, enc, _, _ = initial_model(rec, settings(hidden=6, activation="relu"))
+    rec = prepare(y, u, settings(hidden=6, activation_h="relu"))
+    net, enc, _, _ = initial_model(rec, settings(hidden=6, activation_h="relu"))
     with torch.no_grad():
         for m in (net.f.outer, net.h.outer):
             m.weight.normal_(0.0, 0.3, generator=torch.Generator().manual_seed(2))
     fitted = fitted_from(net, enc, rec)
-    assert net.activation == "relu" and "6 relu units" in fitted.describe().text
+    assert net.activations == ("tanh", "relu") and "6 tanh units in f and 6 relu in h" in fitted.describe().text
     path = workbench.save_model(fitted, tmp_path / "relu.json")
     back = workbench.load_model(path)
-    assert back.net.activation == "relu"
+    assert back.net.activations == ("tanh", "relu")
     np.testing.assert_array_equal(back.simulate(u, y[:2]).y, fitted.simulate(u, y[:2]).y)
-    with torch.no_grad():  # the relu units are what it runs: the same weights under tanh give another run
+    with torch.no_grad():  # h's relu units are what it runs: the same weights under tanh give another run
         tanh_net = StateSpaceNet(net.A, net.B, net.C, net.D, 6, bx=net.bx, by=net.by)
         tanh_net.load_state_dict(net.state_dict())
     assert np.max(np.abs(fitted_from(tanh_net, enc, rec).simulate(u, y[:2]).y - fitted.simulate(u, y[:2]).y)) > 1e-3
     doc = json.loads(path.read_text())
-    for value, expect in (("sigmoid", "activation must be one of"), (None, None)):
+    for value, expect in (("sigmoid", "activation_h must be one of"), (None, None)):
         edited = dict(doc)
         if value is None:  # a file written before the choice existed: tanh
-            del edited["activation"]
+            del edited["activation_h"]
         else:
-            edited["activation"] = value
+            edited["activation_h"] = value
         path.write_text(json.dumps(with_checksum(edited)))
         if expect:
             with pytest.raises(ValueError, match=expect):
                 workbench.load_model(path)
         else:
-            assert workbench.load_model(path).net.activation == "tanh"
+            assert workbench.load_model(path).net.activations == ("tanh", "tanh")
 
 
 def test_k_step_predictions_agree_with_free_runs_from_the_measured_window(tiny):
@@ -376,8 +391,8 @@ def test_bad_settings_are_refused_naming_the_field():
         SimulationTraining(horizon=0)
     with pytest.raises(ValueError, match=r"networks__na must be"):
         NeuralSSPipeline().set_params(networks__na=0)
-    with pytest.raises(ValueError, match=r"activation must be one of \['tanh', 'relu'\], got 'sigmoid'"):
-        Networks(activation="sigmoid")
+    with pytest.raises(ValueError, match=r"activation_f must be one of \['tanh', 'relu'\], got 'sigmoid'"):
+        Networks(activation_f="sigmoid")
     u, y = nonlinear_record(100)
     with pytest.raises(ValueError, match="no training subsection"):
         NeuralSSPipeline(**TINY).set_params(training__horizon=90).fit(u, y, scaling="none")

@@ -9,8 +9,8 @@ x = ``x0[b]`` (n_x,)::
     out_j    = pre[b, k, j] + Σ_i x_i lin_x[i, j] + Σ_c a_c w2[c, j]       j < n_x + 1
     y[b, k]  = out_{n_x};   x ← out_{0..n_x-1}
 
-with σ the activation of code ``act`` (0: tanh, 1: relu; :mod:`workbench.neural.activations`), and ``xT[b]``
-the state after the last step. The backward kernel is the adjoint of that recursion
+with σ of unit c the activation of code ``acts[c]`` (0: tanh, 1: relu; :mod:`workbench.neural.activations`),
+and ``xT[b]`` the state after the last step. The backward kernel is the adjoint of that recursion
 (back-propagation through time), run in reverse from the states ``X`` (B, T, n_x) and activations
 ``Act`` (B, T, H) the forward kernel saved.
 """
@@ -28,11 +28,12 @@ _R2 = types.Array(float64, 2, "C", readonly=True)
 _R3 = types.Array(float64, 3, "C", readonly=True)
 _W2, _W3 = float64[:, ::1], float64[:, :, ::1]
 _SCALAR = types.float64(types.float64)
+_CODES = types.Array(types.int64, 1, "C", readonly=True)
 _ACT = types.float64(types.int64, types.float64)
-#: (act, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act); X and Act of shape (0, 0, 0): nothing saved
-_FORWARD = types.void(types.int64, _R3, _R3, _R2, _R2, _R2, _R2, _W2, _W2, _W3, _W3)
-#: (act, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_x, g_w1x, g_w2)
-_BACKWARD = types.void(types.int64, _R2, _R2, _R3, _R3, _R2, _R2, _R2, _W3, _W3, _W2, _W2, _W2, _W2)
+#: (acts, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act); X and Act of shape (0, 0, 0): nothing saved
+_FORWARD = types.void(_CODES, _R3, _R3, _R2, _R2, _R2, _R2, _W2, _W2, _W3, _W3)
+#: (acts, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_x, g_w1x, g_w2)
+_BACKWARD = types.void(_CODES, _R2, _R2, _R3, _R3, _R2, _R2, _R2, _W3, _W3, _W2, _W2, _W2, _W2)
 
 
 @cached_njit(_SCALAR, nogil=True, inline="always")
@@ -61,7 +62,7 @@ def _slope(act, a):  # pragma: no cover - compiled
 
 
 @cached_njit(_FORWARD, nogil=True)
-def forward(act, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act):  # pragma: no cover - compiled
+def forward(acts, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act):  # pragma: no cover - compiled
     """Write ``y`` (B, T) and ``xT`` (B, n_x) by the recursion; with ``X`` (B, T, n_x) and ``Act`` (B, T, H) of
     full size also the state entering and the activations of every step (for :func:`backward`)."""
     nb, T, m = pre.shape
@@ -85,7 +86,7 @@ def forward(act, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act):  # pragma: no c
                 s = pre_h[b, k, c]
                 for i in range(nx):
                     s += x[i] * w1x[i, c]
-                a = _activation(act, s)
+                a = _activation(acts[c], s)
                 if save:
                     Act[b, k, c] = a
                 for j in range(m):
@@ -98,7 +99,7 @@ def forward(act, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act):  # pragma: no c
 
 
 @cached_njit(_BACKWARD, nogil=True)
-def backward(act, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_x, g_w1x, g_w2):  # pragma: no cover
+def backward(acts, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_x, g_w1x, g_w2):  # pragma: no cover
     """The adjoint of :func:`forward`: from the output gradients ``gy`` (B, T) and ``gxT`` (B, n_x) write
     ``g_pre`` (B, T, n_x + 1), ``g_pre_h`` (B, T, H), ``g_x0`` (B, n_x) and add the weight gradients into
     ``g_lin_x``, ``g_w1x``, ``g_w2`` (zeroed by the caller)."""
@@ -130,7 +131,7 @@ def backward(act, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_x
                 for j in range(m):
                     ga += w2[c, j] * gout[j]
                     g_w2[c, j] += a * gout[j]
-                gs = ga * _slope(act, a)
+                gs = ga * _slope(acts[c], a)
                 g_pre_h[b, k, c] = gs
                 for i in range(nx):
                     g_w1x[i, c] += X[b, k, i] * gs

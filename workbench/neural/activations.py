@@ -27,6 +27,12 @@ def code(name: str) -> int:
     return ACTIVATIONS.index(check(name))
 
 
+def unit_codes(f: str, n_f: int, h: str, n_h: int) -> np.ndarray:
+    """The codes (n_f + n_h,) int64 of the stacked hidden units of f (``n_f`` of activation ``f``) and h (``n_h``
+    of ``h``), in the compiled rollout's order (f's units first)."""
+    return np.array([code(f)] * n_f + [code(h)] * n_h, dtype=np.int64)
+
+
 def value(name: str, s: np.ndarray) -> np.ndarray:
     """The activation of the pre-activations ``s`` (any shape)."""
     return np.tanh(s) if check(name) == "tanh" else np.maximum(s, 0.0)

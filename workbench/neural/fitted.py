@@ -283,10 +283,11 @@ class NeuralSSFitted:
     def describe(self) -> ModelDescription:
         """The printable form: the equations, the sizes (states, units, parameters, the encoder's window) and the
         channel scales, as text and Markdown (:class:`~workbench.core.results.ModelDescription`)."""
-        nx, H, act = self.n_states, self.net.f.hidden, self.net.activation
+        nx, H, (act_f, act_h) = self.n_states, self.net.f.hidden, self.net.activations
+        units = f"{H} {act_f} units in f and in h" if act_f == act_h else f"{H} {act_f} units in f and {H} {act_h} in h"
         text = (
             f"neural state-space model: x(k+1) = A x + B u + f(x, u), {self.output_name}(k) = C x + D u + h(x, u); "
-            f"{nx} states, {H} {act} units in f and in h, {self.n_parameters} parameters (encoder {self.n_encoder_parameters}"
+            f"{nx} states, {units}, {self.n_parameters} parameters (encoder {self.n_encoder_parameters}"
             f" from the past {self.encoder.na} outputs and {self.encoder.nb} inputs)"
         )
         period = self.hyper.get("training", {}).get("average_period", 0)
@@ -297,7 +298,7 @@ class NeuralSSFitted:
                 "### Neural state-space model (simulation-error training, encoder)",
                 "",
                 f"- state: {nx} states; linear part initialised by an output-error model of order {self.linear.get('order', nx)}",
-                f"- residual networks f (→ {nx}) and h (→ 1): one layer of {H} {act} units each, on [x, ũ]",
+                f"- residual networks f (→ {nx}) and h (→ 1): one layer each, on [x, ũ]: {units}",
                 f"- inputs {', '.join('`' + n + '`' for n in self.input_names)} and output standardised inside the model",
                 f"- encoder: x(k) from {self.output_name}(k−{self.encoder.na}..k−1) and the inputs (k−{self.encoder.nb}..k−1), "
                 f"{self.encoder.residual.hidden} tanh units, {self.n_encoder_parameters} parameters (initial states only)",
@@ -309,7 +310,8 @@ class NeuralSSFitted:
         details: dict[str, Any] = {
             "n_states": nx,
             "hidden": H,
-            "activation": act,
+            "activation_f": act_f,
+            "activation_h": act_h,
             "n_encoder_parameters": self.n_encoder_parameters,
             "linear": dict(self.linear),
             "hyper": dict(self.hyper),
@@ -328,7 +330,8 @@ class NeuralSSFitted:
             "output_name": self.output_name,
             "n_states": self.n_states,
             "hidden": self.net.f.hidden,
-            "activation": self.net.activation,
+            "activation_f": self.net.f.activation,
+            "activation_h": self.net.h.activation,
             "encoder": {"na": self.encoder.na, "nb": self.encoder.nb, "hidden": self.encoder.residual.hidden},
             "n_parameters": self.n_parameters,
             "n_encoder_parameters": self.n_encoder_parameters,

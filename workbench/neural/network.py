@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from workbench.neural.activations import check
+from workbench.neural.activations import check, unit_codes
 from workbench.neural.recursion import rollout as compiled_rollout
 
 DTYPE = torch.float64
@@ -51,8 +51,10 @@ class Residual(nn.Module):
 class StateSpaceNet(nn.Module):
     """x(k+1) = A x + B ũ + b_x + f(x, ũ), ỹ = C x + D ũ + b_y + h(x, ũ) (module docstring); ``n_x`` states,
     ``n_u`` inputs, one output. The linear part starts at the given matrices (A (n_x, n_x), B (n_x, n_u),
-    C (1, n_x), D (1, n_u)) and offsets (b_x (n_x,), b_y (1,); zero when not given); f and h have ``hidden``
-    units of ``activation`` (:data:`workbench.neural.activations.ACTIVATIONS`)."""
+    C (1, n_x), D (1, n_u)) and offsets (b_x (n_x,), b_y (1,); zero when not given); f has ``hidden`` units of
+    ``activation_f``, h ``hidden`` units of ``activation_h`` (:data:`workbench.neural.activations.ACTIVATIONS`).
+    A bounded f (tanh) keeps every free run bounded when A is stable and the inputs are: x(k+1) = A x + (a
+    bounded term), whatever h is (h does not feed back)."""
 
     def __init__(
         self,
@@ -63,7 +65,8 @@ class StateSpaceNet(nn.Module):
         hidden: int,
         bx: torch.Tensor | None = None,
         by: torch.Tensor | None = None,
-        activation: str = "tanh",
+        activation_f: str = "tanh",
+        activation_h: str = "tanh",
     ) -> None:
         super().__init__()
         self.A = nn.Parameter(torch.as_tensor(A, dtype=DTYPE).clone())
@@ -73,8 +76,8 @@ class StateSpaceNet(nn.Module):
         nx, nu = self.B.shape
         self.bx = nn.Parameter(torch.zeros(nx, dtype=DTYPE) if bx is None else torch.as_tensor(bx, dtype=DTYPE).clone())
         self.by = nn.Parameter(torch.zeros(1, dtype=DTYPE) if by is None else torch.as_tensor(by, dtype=DTYPE).clone())
-        self.f = Residual(nx + nu, hidden, nx, activation)
-        self.h = Residual(nx + nu, hidden, 1, activation)
+        self.f = Residual(nx + nu, hidden, nx, activation_f)
+        self.h = Residual(nx + nu, hidden, 1, activation_h)
 
     @property
     def n_states(self) -> int:
@@ -82,9 +85,9 @@ class StateSpaceNet(nn.Module):
         return int(self.A.shape[0])
 
     @property
-    def activation(self) -> str:
-        """The activation of f's and h's hidden units."""
-        return self.f.activation
+    def activations(self) -> tuple[str, str]:
+        """The activations of f's and of h's hidden units."""
+        return self.f.activation, self.h.activation
 
     @property
     def n_inputs(self) -> int:
@@ -108,12 +111,13 @@ class StateSpaceNet(nn.Module):
         (:func:`workbench.neural.recursion.rollout`), elsewhere the torch loop (:meth:`rollout_torch`)."""
         parts = self._rollout_parts(u)
         if x0.device.type == "cpu" and x0.dtype == torch.float64:
-            return compiled_rollout(parts[0], parts[1], x0, *parts[2:], activation=self.activation)
-        return self._loop(x0, *parts, activation=self.activation)
+            codes = unit_codes(self.f.activation, self.f.hidden, self.h.activation, self.h.hidden)
+            return compiled_rollout(parts[0], parts[1], x0, *parts[2:], codes)
+        return self._loop(x0, *parts, activations=self.activations)
 
     def rollout_torch(self, x0: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """:meth:`rollout` as a loop of torch operations on any device (the compiled kernel's reference)."""
-        return self._loop(x0, *self._rollout_parts(u), activation=self.activation)
+        return self._loop(x0, *self._rollout_parts(u), activations=self.activations)
 
     def _rollout_parts(self, u: torch.Tensor) -> tuple[torch.Tensor, ...]:
         """(pre (B, T, n_x + 1), pre_h (B, T, H), lin_x (n_x, n_x + 1), w1x (n_x, H), w2 (H, n_x + 1)): the input
@@ -138,11 +142,17 @@ class StateSpaceNet(nn.Module):
         lin_x: torch.Tensor,
         w1x: torch.Tensor,
         w2: torch.Tensor,
-        activation: str = "tanh",
+        activations: tuple[str, str] = ("tanh", "tanh"),
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """The recursion of :func:`workbench.neural.recursion.rollout` as T steps of torch operations."""
+        """The recursion of :func:`workbench.neural.recursion.rollout` as T steps of torch operations (the
+        ``activations`` of f's units, the first half of the H stacked ones, and of h's)."""
         nx, hid = x0.shape[1], w1x.shape[1]
-        sigma = TORCH_ACTIVATIONS[activation]
+        sig_f, sig_h = (TORCH_ACTIVATIONS[a] for a in activations)
+        half = hid // 2  # f and h have the same size (``hidden``)
+
+        def sigma(s: torch.Tensor) -> torch.Tensor:
+            return sig_f(s) if sig_f is sig_h else torch.cat([sig_f(s[:, :half]), sig_h(s[:, half:])], dim=1)
+
         x, ys = x0, []
         for k in range(pre.shape[1]):
             out = torch.addmm(pre[:, k], x, lin_x)

@@ -81,12 +81,19 @@ def from_document(d: Any, cls: type[NeuralSSFitted]) -> NeuralSSFitted:
     if not isinstance(names, list) or not all(isinstance(n, str) for n in names) or not isinstance(output, str):
         raise ValueError("input_names must be a list of names and output_name a name")
     nx, hidden = _int(d, "n_states", 1), _int(d, "hidden", 0)
-    activation = check_activation(d.get("activation", "tanh"))  # files written before the choice: tanh
+    # files written before the choice: tanh in both
+    act_f, act_h = (check_activation(d.get(k, "tanh"), k) for k in ("activation_f", "activation_h"))
     e = d.get("encoder") if isinstance(d.get("encoder"), Mapping) else {}
     na, nb, eh = _int(e, "na", 1), _int(e, "nb", 1), _int(e, "hidden", 0)
     m = len(names)
     net = StateSpaceNet(
-        torch.zeros(nx, nx), torch.zeros(nx, m), torch.zeros(1, nx), torch.zeros(1, m), hidden, activation=activation
+        torch.zeros(nx, nx),
+        torch.zeros(nx, m),
+        torch.zeros(1, nx),
+        torch.zeros(1, m),
+        hidden,
+        activation_f=act_f,
+        activation_h=act_h,
     )  # filled below
     enc = Encoder(na, nb, m, nx, eh)
     params = d.get("parameters")

@@ -19,7 +19,6 @@ import numpy as np
 import torch
 
 from workbench.core.lazy import import_module
-from workbench.neural.activations import code
 
 _KERNELS: ModuleType | None = None
 
@@ -37,16 +36,16 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return np.ascontiguousarray(t.detach().numpy(), dtype=np.float64)
 
 
-def _run(act: int, args: tuple[torch.Tensor, ...], save: bool) -> tuple[np.ndarray, ...]:
-    """The forward kernel of activation code ``act`` on (pre, pre_h, x0, lin_x, w1x, w2): (y (B, T), xT (B, n_x),
-    X, Act); X (B, T, n_x) and Act (B, T, H) with ``save``, else empty (0, 0, 0) arrays."""
+def _run(acts: np.ndarray, args: tuple[torch.Tensor, ...], save: bool) -> tuple[np.ndarray, ...]:
+    """The forward kernel with the units' activation codes ``acts`` (H,) on (pre, pre_h, x0, lin_x, w1x, w2):
+    (y (B, T), xT (B, n_x), X, Act); X (B, T, n_x) and Act (B, T, H) with ``save``, else empty (0, 0, 0) arrays."""
     pre, pre_h, x0, lin_x, w1x, w2 = (_np(t) for t in args)
     nb, T, _ = pre.shape
     nx, H = w1x.shape
     y, xT = np.empty((nb, T)), np.empty((nb, nx))
     X = np.empty((nb, T, nx) if save else (0, 0, 0))
     Act = np.empty((nb, T, H) if save else (0, 0, 0))
-    _kernels().forward(act, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act)
+    _kernels().forward(acts, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act)
     return y, xT, X, Act
 
 
@@ -54,9 +53,9 @@ class _Rollout(torch.autograd.Function):
     """The recursion of :func:`rollout` with the adjoint kernel as its backward."""
 
     @staticmethod
-    def forward(ctx: Any, act: int, *args: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        y, xT, X, Act = _run(act, args, save=True)
-        ctx.act, ctx.arrays = act, (X, Act, *(_np(t) for t in args[3:]))
+    def forward(ctx: Any, acts: np.ndarray, *args: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        y, xT, X, Act = _run(acts, args, save=True)
+        ctx.acts, ctx.arrays = acts, (X, Act, *(_np(t) for t in args[3:]))
         return torch.from_numpy(y), torch.from_numpy(xT)
 
     @staticmethod
@@ -67,8 +66,8 @@ class _Rollout(torch.autograd.Function):
         gxT_ = np.zeros((nb, nx)) if gxT is None else _np(gxT)
         g = [np.empty((nb, T, nx + 1)), np.empty((nb, T, H)), np.empty((nb, nx))]
         g += [np.zeros_like(lin_x), np.zeros_like(w1x), np.zeros_like(w2)]
-        _kernels().backward(ctx.act, gy_, gxT_, X, Act, lin_x, w1x, w2, *g)
-        need = ctx.needs_input_grad[1:]  # none for the activation code
+        _kernels().backward(ctx.acts, gy_, gxT_, X, Act, lin_x, w1x, w2, *g)
+        need = ctx.needs_input_grad[1:]  # none for the activation codes
         return (None, *(torch.from_numpy(v) if need[i] else None for i, v in enumerate(g)))
 
 
@@ -79,7 +78,7 @@ def rollout(
     lin_x: torch.Tensor,
     w1x: torch.Tensor,
     w2: torch.Tensor,
-    activation: str = "tanh",
+    acts: np.ndarray,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """The free run of the state recursion over T steps of a batch of B runs (CPU, float64).
 
@@ -97,16 +96,16 @@ def rollout(
         (n_x, H): the state part of the stacked hidden layers.
     w2 : torch.Tensor
         (H, n_x + 1): the output layers of f and h, block-diagonal.
-    activation : str
-        The hidden units' activation, one of :data:`workbench.neural.activations.ACTIVATIONS`.
+    acts : numpy.ndarray
+        (H,) int64: each stacked unit's activation code (:func:`workbench.neural.activations.unit_codes`).
 
     Returns
     -------
     tuple of torch.Tensor
         (ỹ (B, T), the final state x(T) (B, n_x)), differentiable with respect to every argument.
     """
-    args, act = (pre, pre_h, x0, lin_x, w1x, w2), code(activation)
+    args = (pre, pre_h, x0, lin_x, w1x, w2)
     if torch.is_grad_enabled() and any(t.requires_grad for t in args):
-        return _Rollout.apply(act, *args)
-    y, xT, _, _ = _run(act, args, save=False)
+        return _Rollout.apply(acts, *args)
+    y, xT, _, _ = _run(acts, args, save=False)
     return torch.from_numpy(y), torch.from_numpy(xT)

@@ -57,7 +57,8 @@ class TrainingSettings:
     na: int
     nb: int
     encoder_hidden: int
-    activation: str
+    activation_f: str
+    activation_h: str
     horizon: int
     batch_size: int
     batches_per_epoch: int
@@ -147,7 +148,7 @@ def initial_model(rec: Record, s: TrainingSettings) -> tuple[StateSpaceNet, Enco
     x_lin = simulated_states(ss[0], ss[1], ss[4], u[: rec.split])
     ss, x_lin = whitened(ss, x_lin, burn_in(rec.split))
     A, B, C, D, bx = (torch.as_tensor(a) for a in ss)
-    net = StateSpaceNet(A, B, C, D, s.hidden, bx=bx, activation=s.activation)
+    net = StateSpaceNet(A, B, C, D, s.hidden, bx=bx, activation_f=s.activation_f, activation_h=s.activation_h)
     enc = Encoder(s.na, s.nb, u.shape[1], best.order, s.encoder_hidden)
     fit_encoder_linear(enc, y[: rec.split], u[: rec.split], x_lin)
     return net.to(s.device), enc.to(s.device), best, cands

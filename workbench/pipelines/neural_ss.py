@@ -69,17 +69,20 @@ class Networks(Part):
         The encoder reads the past ``na`` outputs and ``nb`` inputs (the model's ``max_lag`` = max(na, nb)).
     encoder_hidden : int
         tanh units of the encoder's residual network (0: a linear encoder).
-    activation : str
-        The activation of f's and h's hidden units: ``relu`` (piecewise linear, extrapolates linearly; the
-        default, chosen on the damper's held-out tails: docs/design.md, "Neural state-space baseline") or
-        ``tanh`` (saturates outside the data; ``experiment=bouc_wen_neural``'s choice on the oscillator).
+    activation_f, activation_h : str
+        The activation of f's (the state map's) and of h's (the output map's) hidden units: ``tanh`` (bounded:
+        with a stable A a bounded f keeps every free run bounded) or ``relu`` (piecewise linear, extrapolates
+        linearly; h does not feed back, so it cannot make a run unbounded). Defaults tanh in f, relu in h, chosen
+        on the damper's held-out tails (docs/design.md, "Neural state-space baseline");
+        ``experiment=bouc_wen_neural`` keeps tanh in both, what its figures were measured with.
     """
 
     hidden: int = 16
     na: int = 10
     nb: int = 10
     encoder_hidden: int = 16
-    activation: str = "relu"
+    activation_f: str = "tanh"
+    activation_h: str = "relu"
 
     def check(self) -> None:
         """ValueError naming the field for a bad value."""
@@ -87,7 +90,8 @@ class Networks(Part):
         integer(self.na, "na", 1)
         integer(self.nb, "nb", 1)
         integer(self.encoder_hidden, "encoder_hidden", 0)
-        check_activation(self.activation)
+        check_activation(self.activation_f, "activation_f")
+        check_activation(self.activation_h, "activation_h")
 
 
 @dataclass(frozen=True)
@@ -226,7 +230,8 @@ class NeuralSSPipeline(ArrayPipeline, ComposedParams):
             na=net.na,
             nb=net.nb,
             encoder_hidden=net.encoder_hidden,
-            activation=net.activation,
+            activation_f=net.activation_f,
+            activation_h=net.activation_h,
             **{k: v for k, v in tr.get_params().items()},
             seed=self.seed,
             device=resolve_device(self.device),
