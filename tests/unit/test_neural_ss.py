@@ -451,3 +451,23 @@ def test_the_damper_order_choice_refuses_the_ill_conditioned_orders():
     assert by_order[4].rmse < 0.98 * by_order[1].rmse  # order 4 would win on held-out error alone
     assert cancellation(by_order[4], ut[:split]) > 30 * MAX_CANCELLATION
     assert best.order == 1 and cancellation(best, ut[:split]) < 1.0
+
+
+def test_a_higher_order_is_chosen_only_when_it_gains_more_than_the_tolerance():
+    """choose_order takes the lowest order within ORDER_TOLERANCE of the best held-out RMSE: a first-order system
+    with a faint second mode stays at order 1 although order 2 is better on held-out data, and a second-order
+    system whose order-1 fit is far worse gets order 2."""
+    from workbench.neural.linear import ORDER_TOLERANCE, choose_order
+
+    u = np.random.default_rng(5).standard_normal((3000, 1))
+    x1, xa, xb = np.zeros(3000), np.zeros(3000), np.zeros(3000)
+    for k in range(2999):
+        x1[k + 1] = 0.8 * x1[k] + u[k, 0]
+        xa[k + 1], xb[k + 1] = 1.2 * xa[k] - 0.61 * xb[k] + u[k, 0], xa[k]
+    noise = 0.05 * np.random.default_rng(6).standard_normal(3000)
+    for y, expect in ((x1 + 0.04 * xa + noise, 1), (xa + noise, 2)):
+        best, cands = choose_order(y, u, 2400, (1, 2), 50)
+        rmse = {c.order: c.rmse for c in cands}
+        assert best.order == expect
+        gain = rmse[1] / rmse[2] - 1.0  # what order 2 gains over order 1 on the held-out part
+        assert (gain <= ORDER_TOLERANCE) == (expect == 1) and gain > 0.0

@@ -23,8 +23,12 @@ from scipy.signal import lfilter
 MAX_BURN_IN = 1000
 #: the order chosen is the lowest whose held-out RMSE is within this share of the best order's: an order that gains
 #: less is a near pole-zero cancellation, a barely excited mode that makes the realisation ill-conditioned (the
-#: damper: orders 1..4 within 0.7 %, order 4's poles moved by 0.35 in one Adam step of 3e-3)
-ORDER_TOLERANCE = 0.02
+#: damper: orders 1..4 within 0.7 %, order 4's poles moved by 0.35 in one Adam step of 3e-3), and the trained
+#: network with fewer states generalises better. 5 %, chosen on damper realizations 5-19 by the trained model's
+#: held-out free-run MSE (docs/design.md, "Neural state-space baseline"): with 2 % four of them started from 2
+#: states, whose order 1 was 2.5-3.9 % worse; with one state three of the four did 21-47 % better, one 21 % worse.
+#: The oscillator's order 2 is 11-13 % worse than its 3 and stays refused.
+ORDER_TOLERANCE = 0.05
 #: most cancellation (:func:`cancellation`) a candidate may have to be chosen: an output that is the small
 #: difference of a direct feedthrough and a state part each this many times larger is a near pole-zero
 #: cancellation fitted to noise (the damper, 5 % noise: orders 3 and 4 have feedthroughs −160 and 404 in
