@@ -52,6 +52,10 @@ def nonlinear_record(n: int = 3000, seed: int = 1) -> tuple[np.ndarray, np.ndarr
     return u, y
 
 
+#: (f's, h's) activations the network tests run with: the default of each, both relu, and the damper's mix
+ACTIVATION_PAIRS = [("tanh", "tanh"), ("relu", "relu"), ("tanh", "relu")]
+
+
 def settings(**kw) -> TrainingSettings:
     base = dict(
         orders=(2,), oe_max_nfev=50, hidden=0, na=2, nb=2, encoder_hidden=0, activation_f="tanh", activation_h="tanh", horizon=20, batch_size=16,
@@ -115,20 +119,13 @@ def _flat_loss(net: StateSpaceNet, enc: Encoder, parts, theta: torch.Tensor) -> 
     return simulation_loss(net, enc, parts)
 
 
-@pytest.mark.parametrize("act_f, act_h", [("tanh", "tanh"), ("relu", "relu"), ("tanh", "relu")])
+@pytest.mark.parametrize("act_f, act_h", ACTIVATION_PAIRS)
 def test_truncated_simulation_loss_gradient_equals_finite_differences(act_f, act_h):
     torch.manual_seed(3)
     u, y = nonlinear_record(400)
     rec = prepare(y, u, settings())
-    net = StateSpaceNet(
-        torch.eye(2) * 0.5,
-        torch.ones(2, 1),
-        torch.ones(1, 2),
-        torch.zeros(1, 1),
-        3,
-        activation_f=act_f,
-        activation_h=act_h,
-    )
+    acts = {"activation_f": act_f, "activation_h": act_h}
+    net = StateSpaceNet(torch.eye(2) * 0.5, torch.ones(2, 1), torch.ones(1, 2), torch.zeros(1, 1), 3, **acts)
     enc = Encoder(2, 2, 1, 2, hidden=2)
     with torch.no_grad():  # nonzero residual output layers, so every parameter has a gradient
         for m in (net.f.outer, net.h.outer, enc.residual.outer):
@@ -149,18 +146,11 @@ def test_truncated_simulation_loss_gradient_equals_finite_differences(act_f, act
     np.testing.assert_allclose(grad.numpy(), fd.numpy(), rtol=1e-6, atol=1e-9)
 
 
-@pytest.mark.parametrize("act_f, act_h", [("tanh", "tanh"), ("relu", "relu"), ("tanh", "relu")])
+@pytest.mark.parametrize("act_f, act_h", ACTIVATION_PAIRS)
 def test_rollout_equals_the_reference_step_map(act_f, act_h):
     torch.manual_seed(0)
-    net = StateSpaceNet(
-        torch.eye(3) * 0.3,
-        torch.randn(3, 2),
-        torch.randn(1, 3),
-        torch.randn(1, 2),
-        5,
-        activation_f=act_f,
-        activation_h=act_h,
-    )
+    acts = {"activation_f": act_f, "activation_h": act_h}
+    net = StateSpaceNet(torch.eye(3) * 0.3, torch.randn(3, 2), torch.randn(1, 3), torch.randn(1, 2), 5, **acts)
     with torch.no_grad():
         net.f.outer.weight.normal_()
         net.h.outer.weight.normal_()
@@ -180,15 +170,8 @@ def test_rollout_equals_the_reference_step_map(act_f, act_h):
 )
 def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, act_f, act_h):
     torch.manual_seed(1)
-    net = StateSpaceNet(
-        torch.eye(3) * 0.8,
-        torch.randn(3, 2),
-        torch.randn(1, 3),
-        torch.randn(1, 2),
-        hidden=hidden,
-        activation_f=act_f,
-        activation_h=act_h,
-    )
+    acts = {"activation_f": act_f, "activation_h": act_h}
+    net = StateSpaceNet(torch.eye(3) * 0.8, torch.randn(3, 2), torch.randn(1, 3), torch.randn(1, 2), hidden, **acts)
     if hidden:
         with torch.no_grad():
             net.f.outer.weight.normal_(0.0, 0.3)
