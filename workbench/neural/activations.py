@@ -2,9 +2,13 @@
 the compiled kernels' codes, and NumPy forms of each with its slope. No torch here: the pipeline validates a
 name without importing it.
 
-- ``tanh`` (the default): saturates outside the data, smooth everywhere;
+- ``tanh``: bounded (a tanh state map cannot make a run with a stable A unbounded), saturates outside the data,
+  smooth everywhere;
 - ``relu``: max(s, 0); its networks are piecewise linear and extrapolate linearly, slope 1 where s > 0 and 0
   elsewhere (torch's convention at s = 0).
+
+The pipeline's defaults (tanh in the state map f, relu in the output map h) are in
+``workbench.pipelines.neural_ss.Networks``.
 """
 
 from __future__ import annotations
