@@ -285,9 +285,10 @@ class NeuralSSFitted:
         channel scales, as text and Markdown (:class:`~workbench.core.results.ModelDescription`)."""
         nx, H, (act_f, act_h) = self.n_states, self.net.f.hidden, self.net.activations
         units = f"{H} {act_f} units in f and in h" if act_f == act_h else f"{H} {act_f} units in f and {H} {act_h} in h"
+        states = f"{nx} state{'' if nx == 1 else 's'}"
         text = (
             f"neural state-space model: x(k+1) = A x + B u + f(x, u), {self.output_name}(k) = C x + D u + h(x, u); "
-            f"{nx} states, {units}, {self.n_parameters} parameters (encoder {self.n_encoder_parameters}"
+            f"{states}, {units}, {self.n_parameters} parameters (encoder {self.n_encoder_parameters}"
             f" from the past {self.encoder.na} outputs and {self.encoder.nb} inputs)"
         )
         period = self.hyper.get("training", {}).get("average_period", 0)
@@ -297,7 +298,7 @@ class NeuralSSFitted:
             [
                 "### Neural state-space model (simulation-error training, encoder)",
                 "",
-                f"- state: {nx} states; linear part initialised by an output-error model of order {self.linear.get('order', nx)}",
+                f"- state: {states}; linear part initialised by an output-error model of order {self.linear.get('order', nx)}",
                 f"- residual networks f (→ {nx}) and h (→ 1): one layer each, on [x, ũ]: {units}",
                 f"- inputs {', '.join('`' + n + '`' for n in self.input_names)} and output standardised inside the model",
                 f"- encoder: x(k) from {self.output_name}(k−{self.encoder.na}..k−1) and the inputs (k−{self.encoder.nb}..k−1), "
