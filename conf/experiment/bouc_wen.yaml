@@ -56,7 +56,10 @@ catalog:
     refinement: {mode: simulation, edge_limit: 0}
   # 30 epochs, not the default's 300 (chosen on the damper): 30 take 3.5 s here, ~2x a damper epoch each, and
   # this run's budget is 60 s; full size: experiment=bouc_wen_neural
-  neural_ss: {networks: {activation_f: tanh, activation_h: tanh}, training: {epochs: 30, patience: 10}}
+  neural_ss:   # 3 states (what the linear start chose from 1..4) and tanh in both networks, as bouc_wen_neural
+    linear: {orders: [3]}
+    networks: {activation_f: tanh, activation_h: tanh}
+    training: {epochs: 30, patience: 10}
   # the linear baselines on the lags the others search: 1..6 of y, 0..6 of u (direct feedthrough u(k))
   arx: {ylag: 6, xlag: {min: 0, max: 6}}
   oe: {ylag: 6, xlag: {min: 0, max: 6}}

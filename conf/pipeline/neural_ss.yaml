@@ -2,7 +2,8 @@
 # Beintema, Schoukens & Tóth 2021). Mirrors workbench.pipelines.neural_ss.NeuralSSPipeline and its parts (their
 # docstrings document every key; every value here equals the constructor's default, tests/unit/test_conventions.py).
 # Examples:
-#   catalog.neural_ss.linear.orders=[3]                  the state order fixed at 3 (default: 1..4, chosen on the held-out tail)
+#   catalog.neural_ss.linear.orders=[3]                  the state order fixed at 3 (default: 1, the damper's)
+#   catalog.neural_ss.linear.orders=[1,2,3,4]            the order chosen by the linear start on the held-out tail
 #   catalog.neural_ss.networks.hidden=32                 32 units in f and in h
 #   catalog.neural_ss.networks.activation_h=tanh         tanh units in the output map h (default relu)
 #   catalog.neural_ss.training.time_budget_s=120         stop training after 120 s, keep the best model (null: none)
@@ -12,7 +13,7 @@ defaults:
 name: neural_ss
 seed: ${seed}
 device: cpu
-linear:                  # LinearInit (orders: 1..4 by default)
+linear:                  # LinearInit (orders: [1] by default: one state, chosen on the damper's held-out tails)
   max_nfev: 100
 networks:                # Networks
   hidden: 16

@@ -393,10 +393,13 @@ def test_experiment_bouc_wen_neural_composes_the_full_size_pipeline(compose_cfg)
     assert (p.training.average_period, p.training.cpu_budget_s) == (8192, 900)
     default = instantiate(compose_cfg(["tracking=off"]).catalog.neural_ss)
     assert default.get_params() == NeuralSSPipeline().get_params()
-    # the damper's default: tanh in the state map, relu in the output map; the oscillator's experiments: tanh in both
+    # the damper's default: one state, tanh in the state map, relu in the output map; the oscillator's
+    # experiments: 3 states and tanh in both (what their figures were measured with)
+    assert default.linear.orders == (1,)
     assert (default.networks.activation_f, default.networks.activation_h) == ("tanh", "relu")
     for experiment in ("bouc_wen_neural", "bouc_wen"):
         q = instantiate(compose_cfg([f"experiment={experiment}", "tracking=off"]).catalog.neural_ss)
+        assert q.linear.orders == (3,), experiment
         assert (q.networks.activation_f, q.networks.activation_h) == ("tanh", "tanh"), experiment
 
 

@@ -40,13 +40,15 @@ class LinearInit(Part):
     Parameters
     ----------
     orders : list of int
-        State orders tried: per order an ARX least-squares fit refined on the output error; the order whose free
+        State orders tried (default one state, the damper's: chosen on its held-out tails, docs/design.md,
+        "Neural state-space baseline"; ``[1, 2, 3, 4]`` lets the linear start choose): per order an ARX
+        least-squares fit refined on the output error; the order whose free
         run has the lowest RMSE on the held-out tail is the model's state dimension (one entry: that order).
     max_nfev : int
         Residual evaluations of each output-error refinement at most.
     """
 
-    orders: Sequence[int] = (1, 2, 3, 4)
+    orders: Sequence[int] = (1,)
     max_nfev: int = 100
 
     def check(self) -> None:
