@@ -186,7 +186,7 @@ class NeuralSSPipeline(ArrayPipeline, ComposedParams):
     def SCHEDULE_WEIGHT(self) -> float:  # the workers' scheduling attribute (workbench.runs.workers)
         """Relative cost for the order in which parallel workers take pipelines (longest first; wall time only,
         never results): 1 + the training's simulated samples (epochs × batches × batch size × horizon) / 10⁶ —
-        10.6 at the default 300 epochs (the damper comparison's longest fit: 10–22 s), 2.0 at the 30 of
+        10.6 at the default 300 epochs (the damper comparison's longest fit: 9–22 s), 2.0 at the 30 of
         ``experiment=bouc_wen``."""
         t = self.training
         return 1.0 + t.epochs * t.batches_per_epoch * t.batch_size * t.horizon / 1e6
