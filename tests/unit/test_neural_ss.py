@@ -166,7 +166,8 @@ def test_rollout_equals_the_reference_step_map(act_f, act_h):
 
 
 @pytest.mark.parametrize(
-    "hidden, act_f, act_h", [(5, "tanh", "tanh"), (0, "tanh", "tanh"), (5, "relu", "relu"), (5, "tanh", "relu")]
+    "hidden, act_f, act_h",
+    [(5, "tanh", "tanh"), (0, "tanh", "tanh"), (5, "relu", "relu"), (5, "tanh", "relu"), (5, "relu", "tanh")],
 )
 def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, act_f, act_h):
     torch.manual_seed(1)
@@ -187,6 +188,65 @@ def test_compiled_rollout_equals_the_torch_loop_with_its_gradients(hidden, act_f
         np.testing.assert_allclose(a.numpy(), b.numpy(), rtol=1e-11, atol=1e-12 * float(b.abs().max()))
     with torch.no_grad():  # without autograd: the kernel that saves nothing
         np.testing.assert_allclose(net.rollout(x0, u)[0].numpy(), out[1][0].numpy(), rtol=1e-12, atol=1e-13)
+
+
+def _kernel_outputs(codes, pre, pre_h, x0, lin_x, w1x, w2, gy, gxT):
+    """(y, xT) of the compiled forward kernel and the gradients (g_pre_h, g_x0, g_w1x) of Σ gy·y + Σ gxT·xT
+    from its backward kernel."""
+    from workbench.neural import _rollout
+
+    (nb, T, m), (nx, H) = pre.shape, w1x.shape
+    y, xT, X, Act = np.empty((nb, T)), np.empty((nb, nx)), np.empty((nb, T, nx)), np.empty((nb, T, H))
+    _rollout.forward(codes, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act)
+    g = [np.empty((nb, T, m)), np.empty((nb, T, H)), np.empty((nb, nx)), np.zeros((nx, m)), np.zeros((nx, H))]
+    g.append(np.zeros((H, m)))
+    _rollout.backward(codes, gy, gxT, X, Act, lin_x, w1x, w2, *g)
+    return y, xT, g[1], g[2], g[4]
+
+
+def test_the_kernels_give_each_unit_its_own_activation_in_any_order():
+    """Units in runs of tanh and relu (codes 0 1 1 0 1 0 0, not f's block then h's): the forward kernel equals
+    a NumPy recursion with each unit's activation and the backward kernel's gradients equal central
+    differences of the loss Σ gy·y + Σ gxT·xT."""
+    from workbench.neural.activations import ACTIVATIONS, value
+
+    rng = np.random.default_rng(3)
+    codes = np.array([0, 1, 1, 0, 1, 0, 0], dtype=np.int64)
+    nb, T, nx, H = 3, 12, 2, codes.size
+    pre, pre_h = rng.standard_normal((nb, T, nx + 1)), rng.standard_normal((nb, T, H))
+    x0, lin_x = rng.standard_normal((nb, nx)), 0.4 * rng.standard_normal((nx, nx + 1))
+    w1x, w2 = rng.standard_normal((nx, H)), 0.3 * rng.standard_normal((H, nx + 1))
+    gy, gxT = rng.standard_normal((nb, T)), rng.standard_normal((nb, nx))
+
+    def recursion(pre_h, x0, w1x):
+        x, ys = x0.copy(), []
+        for k in range(T):
+            s = pre_h[:, k] + x @ w1x
+            a = np.stack([value(ACTIVATIONS[c], s[:, j]) for j, c in enumerate(codes)], axis=1)
+            out = pre[:, k] + x @ lin_x + a @ w2
+            x = out[:, :nx]
+            ys.append(out[:, nx])
+        return np.stack(ys, axis=1), x
+
+    y, xT, g_pre_h, g_x0, g_w1x = _kernel_outputs(codes, pre, pre_h, x0, lin_x, w1x, w2, gy, gxT)
+    y_ref, xT_ref = recursion(pre_h, x0, w1x)
+    np.testing.assert_allclose(y, y_ref, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(xT, xT_ref, rtol=1e-13, atol=1e-13)
+
+    def loss(pre_h, x0, w1x):
+        y, xT = recursion(pre_h, x0, w1x)
+        return float(np.sum(gy * y) + np.sum(gxT * xT))
+
+    eps = 1e-6
+    for grad, arg in ((g_pre_h, 0), (g_x0, 1), (g_w1x, 2)):
+        args = [pre_h, x0, w1x]
+        fd = np.empty_like(grad)
+        for idx in np.ndindex(grad.shape):
+            plus, minus = [a.copy() for a in args], [a.copy() for a in args]
+            plus[arg][idx] += eps
+            minus[arg][idx] -= eps
+            fd[idx] = (loss(*plus) - loss(*minus)) / (2 * eps)
+        np.testing.assert_allclose(grad, fd, rtol=1e-6, atol=1e-8)
 
 
 def test_periodic_mean_is_the_mean_of_the_periods_extended_circularly():

@@ -29,7 +29,8 @@ _R3 = types.Array(float64, 3, "C", readonly=True)
 _W2, _W3 = float64[:, ::1], float64[:, :, ::1]
 _SCALAR = types.float64(types.float64)
 _CODES = types.Array(types.int64, 1, "C", readonly=True)
-_ACT = types.float64(types.int64, types.float64)
+_INTS = types.Array(types.int64, 1, "C")
+_RUNS = types.Tuple((_INTS, _INTS))(_CODES)
 #: (acts, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act); X and Act of shape (0, 0, 0): nothing saved
 _FORWARD = types.void(_CODES, _R3, _R3, _R2, _R2, _R2, _R2, _W2, _W2, _W3, _W3)
 #: (acts, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_x, g_w1x, g_w2)
@@ -45,20 +46,49 @@ def _tanh(s):  # pragma: no cover - compiled
     return r if s >= 0.0 else -r
 
 
-@cached_njit(_ACT, nogil=True, inline="always")
-def _activation(act, s):  # pragma: no cover - compiled
-    """σ(s) of code ``act``: tanh (0) or relu (1)."""
-    if act == 0:
-        return _tanh(s)
-    return s if s > 0.0 else 0.0
+@cached_njit(_RUNS, nogil=True)
+def _runs(acts):  # pragma: no cover - compiled
+    """The runs of equal codes in ``acts`` (H,): ``starts`` (R + 1,), run r covering units
+    ``starts[r]:starts[r + 1]``, and ``codes`` (R,), each run's code. The kernels apply one activation per run in
+    a loop without a branch, which the compiler vectorises (a branch per unit costs the forward kernel ~1/3 of
+    its time)."""
+    H = acts.shape[0]
+    starts = np.empty(H + 1, np.int64)
+    codes = np.empty(H, np.int64)
+    nr = 0
+    for c in range(H):
+        if c == 0 or acts[c] != acts[c - 1]:
+            starts[nr] = c
+            codes[nr] = acts[c]
+            nr += 1
+    starts[nr] = H
+    return starts[: nr + 1].copy(), codes[:nr].copy()
 
 
-@cached_njit(_ACT, nogil=True, inline="always")
-def _slope(act, a):  # pragma: no cover - compiled
-    """σ' at the pre-activation whose activation is ``a``: 1 − a² (tanh) or 1 where a > 0, else 0 (relu)."""
-    if act == 0:
-        return 1.0 - a * a
-    return 1.0 if a > 0.0 else 0.0
+@cached_njit(nogil=True, inline="always")
+def _activate(starts, codes, a):  # pragma: no cover - compiled
+    """Replace the pre-activations ``a`` (H,) by their activations, run by run: tanh (code 0) or relu (1)."""
+    for r in range(codes.shape[0]):
+        if codes[r] == 0:
+            for c in range(starts[r], starts[r + 1]):
+                a[c] = _tanh(a[c])
+        else:
+            for c in range(starts[r], starts[r + 1]):
+                a[c] = a[c] if a[c] > 0.0 else 0.0
+
+
+@cached_njit(nogil=True, inline="always")
+def _times_slope(starts, codes, Act, b, k, g):  # pragma: no cover - compiled
+    """Multiply ``g`` (H,) by σ' at the pre-activations whose activations are ``Act[b, k]`` (H,), run by run:
+    1 − a² (tanh) or 1 where a > 0, else 0 (relu)."""
+    for r in range(codes.shape[0]):
+        if codes[r] == 0:
+            for c in range(starts[r], starts[r + 1]):
+                a = Act[b, k, c]
+                g[c] *= 1.0 - a * a
+        else:
+            for c in range(starts[r], starts[r + 1]):
+                g[c] *= 1.0 if Act[b, k, c] > 0.0 else 0.0
 
 
 @cached_njit(_FORWARD, nogil=True)
@@ -68,29 +98,33 @@ def forward(acts, pre, pre_h, x0, lin_x, w1x, w2, y, xT, X, Act):  # pragma: no 
     nb, T, m = pre.shape
     nx, H = w1x.shape
     save = X.shape[0] > 0
+    starts, codes = _runs(acts)
     x = np.empty(nx)
     out = np.empty(m)
+    a = np.empty(H)
     for b in range(nb):
         for i in range(nx):
             x[i] = x0[b, i]
         for k in range(T):
             for j in range(m):
                 out[j] = pre[b, k, j]
+            for c in range(H):
+                a[c] = pre_h[b, k, c]
             for i in range(nx):
                 xi = x[i]
                 if save:
                     X[b, k, i] = xi
                 for j in range(m):
                     out[j] += xi * lin_x[i, j]
+                for c in range(H):
+                    a[c] += xi * w1x[i, c]
+            _activate(starts, codes, a)
             for c in range(H):
-                s = pre_h[b, k, c]
-                for i in range(nx):
-                    s += x[i] * w1x[i, c]
-                a = _activation(acts[c], s)
+                ac = a[c]
                 if save:
-                    Act[b, k, c] = a
+                    Act[b, k, c] = ac
                 for j in range(m):
-                    out[j] += a * w2[c, j]
+                    out[j] += ac * w2[c, j]
             for i in range(nx):
                 x[i] = out[i]
             y[b, k] = out[nx]
@@ -106,9 +140,11 @@ def backward(acts, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_
     nb, T, nx = X.shape
     H = w1x.shape[1]
     m = nx + 1
+    starts, codes = _runs(acts)
     gx = np.empty(nx)
     gxn = np.empty(nx)
     gout = np.empty(m)
+    gs = np.empty(H)
     for b in range(nb):
         for i in range(nx):
             gx[i] = gxT[b, i]
@@ -131,11 +167,15 @@ def backward(acts, gy, gxT, X, Act, lin_x, w1x, w2, g_pre, g_pre_h, g_x0, g_lin_
                 for j in range(m):
                     ga += w2[c, j] * gout[j]
                     g_w2[c, j] += a * gout[j]
-                gs = ga * _slope(acts[c], a)
-                g_pre_h[b, k, c] = gs
+                gs[c] = ga
+            _times_slope(starts, codes, Act, b, k, gs)
+            for c in range(H):
+                g_pre_h[b, k, c] = gs[c]
+            for c in range(H):
+                g = gs[c]
                 for i in range(nx):
-                    g_w1x[i, c] += X[b, k, i] * gs
-                    gxn[i] += w1x[i, c] * gs
+                    g_w1x[i, c] += X[b, k, i] * g
+                    gxn[i] += w1x[i, c] * g
             for i in range(nx):
                 gx[i] = gxn[i]
         for i in range(nx):
