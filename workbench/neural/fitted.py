@@ -323,6 +323,7 @@ class NeuralSSFitted:
 
     def to_dict(self, *, include_parameters: bool = False) -> dict[str, Any]:
         """JSON-able description; with ``include_parameters`` the weights of both networks as nested lists."""
+        act_f, act_h = self.net.activations
         d: dict[str, Any] = {
             "kind": MODEL_KIND,
             "version": MODEL_VERSION,
@@ -331,8 +332,8 @@ class NeuralSSFitted:
             "output_name": self.output_name,
             "n_states": self.n_states,
             "hidden": self.net.f.hidden,
-            "activation_f": self.net.f.activation,
-            "activation_h": self.net.h.activation,
+            "activation_f": act_f,
+            "activation_h": act_h,
             "encoder": {"na": self.encoder.na, "nb": self.encoder.nb, "hidden": self.encoder.residual.hidden},
             "n_parameters": self.n_parameters,
             "n_encoder_parameters": self.n_encoder_parameters,

@@ -78,6 +78,9 @@ class StateSpaceNet(nn.Module):
         self.by = nn.Parameter(torch.zeros(1, dtype=DTYPE) if by is None else torch.as_tensor(by, dtype=DTYPE).clone())
         self.f = Residual(nx + nu, hidden, nx, activation_f)
         self.h = Residual(nx + nu, hidden, 1, activation_h)
+        #: the compiled rollout's activation code of each stacked hidden unit (H,), fixed with the activations
+        self.unit_codes = unit_codes(activation_f, self.f.hidden, activation_h, self.h.hidden)
+        self.unit_codes.setflags(write=False)
 
     @property
     def n_states(self) -> int:
@@ -111,8 +114,7 @@ class StateSpaceNet(nn.Module):
         (:func:`workbench.neural.recursion.rollout`), elsewhere the torch loop (:meth:`rollout_torch`)."""
         parts = self._rollout_parts(u)
         if x0.device.type == "cpu" and x0.dtype == torch.float64:
-            codes = unit_codes(self.f.activation, self.f.hidden, self.h.activation, self.h.hidden)
-            return compiled_rollout(parts[0], parts[1], x0, *parts[2:], codes)
+            return compiled_rollout(parts[0], parts[1], x0, *parts[2:], self.unit_codes)
         return self._loop(x0, *parts, activations=self.activations)
 
     def rollout_torch(self, x0: torch.Tensor, u: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
